@@ -1,0 +1,590 @@
+//! Message payloads exchanged over iceoryx2.
+//!
+//! Every payload is `#[repr(C)]`, fixed-size and `Copy`, defined only here so all
+//! processes agree on name, size and alignment (iceoryx2 checks all three).
+//! Every payload starts with a [`Header`]: the rig session it belongs to, the
+//! tick and simulated time of the plant sample it derives from, and the
+//! monotonic timestamp of that plant sample, so end-to-end latency can be
+//! measured anywhere downstream.
+//!
+//! Units are SI and in the field names (`_rad_s`, `_nm`, `_n`, `_mps2`, `_ns`).
+
+use iceoryx2::prelude::*;
+
+/// Common header of every payload.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Header {
+    /// Rig session id; messages from another session are rejected.
+    pub session_id: u64,
+    /// Plant tick (1 ms) of the sample this message derives from.
+    pub tick: u64,
+    /// Simulated time of that sample [ns] (= tick * plant period).
+    pub sim_time_ns: u64,
+    /// CLOCK_MONOTONIC time at which the plant published that sample [ns].
+    pub plant_stamp_ns: u64,
+    /// CLOCK_MONOTONIC time at which this message was published [ns].
+    pub sent_ns: u64,
+}
+
+/// What an ECU can see: published by the plant each tick (1 kHz).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Sensors {
+    pub header: Header,
+    /// Engine (flywheel) speed sensor [rad/s].
+    pub engine_speed_rad_s: f64,
+    /// Driven-wheel speed sensor [rad/s].
+    pub wheel_speed_rad_s: f64,
+    /// Driver's engine-torque demand (pedal map) [Nm].
+    pub engine_torque_demand_nm: f64,
+    /// Engine torque actually delivered (engine ECU estimate) [Nm].
+    pub engine_torque_nm: f64,
+    /// Road-gradient sensor [rad].
+    pub road_gradient_rad: f64,
+    /// Engaged gear (1..=5).
+    pub gear: u32,
+    pub _pad: u32,
+}
+
+/// Full plant state (truth), published each tick for logging only.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct PlantState {
+    pub header: Header,
+    pub engine_torque_nm: f64,
+    pub engine_speed_rad_s: f64,
+    pub clutch_disc_speed_rad_s: f64,
+    pub clutch_slip_speed_rad_s: f64,
+    pub clutch_friction_torque_nm: f64,
+    pub clutch_capacity_nm: f64,
+    pub clamp_force_n: f64,
+    pub damper_twist_rad: f64,
+    pub damper_torque_nm: f64,
+    pub transmission_speed_rad_s: f64,
+    pub shaft_twist_rad: f64,
+    pub shaft_torque_nm: f64,
+    pub wheel_speed_rad_s: f64,
+    pub tire_slip: f64,
+    pub tire_force_n: f64,
+    pub vehicle_speed_mps: f64,
+    pub vehicle_accel_mps2: f64,
+    pub vehicle_position_m: f64,
+    pub clutch_work_j: f64,
+    pub clutch_slip_angle_rad: f64,
+    /// 1 while the clutch sticks, 0 while it slips.
+    pub clutch_stuck: u32,
+    /// 1 while the driveshaft backlash is in contact.
+    pub backlash_contact: u32,
+}
+
+/// The controller's command: clamp force to the actuator, and (for the
+/// engine-side baseline only) an engine-torque limit to the plant's engine.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ClutchCommand {
+    pub header: Header,
+    /// Demanded clamp force [N].
+    pub clamp_force_cmd_n: f64,
+    /// Engine-torque limit [Nm]; only applied when `engine_limit_active` is 1.
+    pub engine_torque_limit_nm: f64,
+    pub engine_limit_active: u32,
+    pub _pad: u32,
+}
+
+/// Controller internals, for logging.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ControllerState {
+    pub header: Header,
+    /// Desired vehicle acceleration (eq. 41 × r_w) [m/s²].
+    pub desired_accel_mps2: f64,
+    /// Vehicle acceleration estimated from the wheel-speed sensor [m/s²].
+    pub measured_accel_mps2: f64,
+    /// Controller gain currently in use (I-type controllers) [Nm per rad/s²].
+    pub gain: f64,
+    /// Clutch torque limit the controller asks for [Nm].
+    pub clutch_torque_limit_nm: f64,
+    /// Clamp force commanded [N].
+    pub clamp_force_cmd_n: f64,
+    /// Engine-torque limit commanded [Nm] (engine-side baseline), else NaN-free 0.
+    pub engine_torque_limit_nm: f64,
+    /// 0 idle, 1 active (transient), 2 handing back to nominal.
+    pub mode: u32,
+    pub _pad: u32,
+}
+
+/// Actuator state, published each tick (1 kHz); the plant applies `clamp_force_n`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ActuatorState {
+    pub header: Header,
+    /// Actual clamp force [N].
+    pub clamp_force_n: f64,
+    /// Last command received [N].
+    pub clamp_force_cmd_n: f64,
+    /// Age of the last command [s].
+    pub command_age_s: f64,
+    /// 1 while in watchdog fail-safe.
+    pub failsafe: u32,
+    pub _pad: u32,
+}
+
+/// min/p50/p99/p99.9/max of one HDR histogram, in microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[repr(C)]
+pub struct Percentiles {
+    pub min: f64,
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
+}
+
+/// Timing statistics of one process loop, published about once per second
+/// and once more at the end of the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct TimingReport {
+    pub header: Header,
+    /// Which process: see [`ProcessKind`].
+    pub process: u32,
+    /// 1 in the final report of the run.
+    pub is_final: u32,
+    pub cycles: u64,
+    pub deadline_misses: u64,
+    pub max_consecutive_misses: u64,
+    /// Messages rejected (NaN/Inf/out of range/wrong session).
+    pub rejected_messages: u64,
+    /// Heap allocations counted inside steady-state cycles (needs the counting allocator).
+    pub cycle_allocations: u64,
+    pub wake_late_us: Percentiles,
+    pub exec_us: Percentiles,
+    pub period_jitter_us: Percentiles,
+    /// Sensor-to-actuation latency seen by this process [µs] (plant: plant sample → clamp force applied).
+    pub e2e_latency_us: Percentiles,
+}
+
+/// Rig control, published by the orchestrator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct RigControl {
+    pub session_id: u64,
+    /// CLOCK_MONOTONIC start time every realtime loop aligns its tick 0 to [ns].
+    pub start_mono_ns: u64,
+    /// 1: stop now.
+    pub stop: u32,
+    pub _pad: u32,
+}
+
+/// Which process a [`TimingReport`] is from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ProcessKind {
+    Plant = 0,
+    Actuator = 1,
+    Controller = 2,
+}
+
+impl ProcessKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ProcessKind::Plant => "plant",
+            ProcessKind::Actuator => "actuator",
+            ProcessKind::Controller => "controller",
+        }
+    }
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(ProcessKind::Plant),
+            1 => Some(ProcessKind::Actuator),
+            2 => Some(ProcessKind::Controller),
+            _ => None,
+        }
+    }
+}
+
+impl Header {
+    /// Sensor-to-here latency: `now − plant_stamp_ns` [ns] (0 if the stamp is
+    /// in the future, e.g. an unset header). Real-time safe.
+    #[inline]
+    pub fn age_ns(&self, now_ns: u64) -> u64 {
+        now_ns.saturating_sub(self.plant_stamp_ns)
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Validation of received messages
+// ---------------------------------------------------------------------------
+
+/// Why a received message was rejected. `Copy` and allocation-free, so it can
+/// be produced and counted on the real-time path; `Display` for logs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RejectReason {
+    /// The message belongs to another rig session (e.g. a stale publisher).
+    WrongSession { expected: u64, got: u64 },
+    /// A float field is NaN or ±Inf.
+    NonFinite { field: &'static str },
+    /// A field is outside its physically meaningful range (see [`Validate`]).
+    OutOfRange { field: &'static str, value: f64 },
+}
+
+impl std::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RejectReason::WrongSession { expected, got } => {
+                write!(f, "wrong session: expected {expected}, got {got}")
+            }
+            RejectReason::NonFinite { field } => write!(f, "{field}: not finite"),
+            RejectReason::OutOfRange { field, value } => write!(f, "{field}: out of range ({value})"),
+        }
+    }
+}
+
+impl std::error::Error for RejectReason {}
+
+/// Accepted ranges. Wide enough for every scenario the rig can run (and for
+/// faults such as offsets), narrow enough to catch garbage and unit mix-ups.
+pub mod limits {
+    /// Any rotational speed, |ω| [rad/s] (≈ 19 000 rpm).
+    pub const MAX_ABS_SPEED_RAD_S: f64 = 2000.0;
+    /// Clamp force, both actual and commanded [N]: 0 ..= this.
+    pub const MAX_CLAMP_FORCE_N: f64 = 1.0e6;
+    /// Any torque, |T| [Nm] (a 1.6 L engine makes ~150 Nm; wheel torques reach ~10× that).
+    pub const MAX_ABS_TORQUE_NM: f64 = 1.0e5;
+    /// Road gradient, |θ| [rad] (≈ 45°).
+    pub const MAX_ABS_GRADIENT_RAD: f64 = 0.8;
+    /// Gears.
+    pub const GEARS: core::ops::RangeInclusive<u32> = 1..=5;
+    /// Vehicle speed, |v| [m/s].
+    pub const MAX_ABS_VEHICLE_SPEED_MPS: f64 = 150.0;
+    /// Command age reported by the actuator [s] (0 ..= this).
+    pub const MAX_COMMAND_AGE_S: f64 = 1.0e6;
+    /// Highest controller mode (0 idle, 1 active, 2 handing back).
+    pub const MAX_CONTROLLER_MODE: u32 = 2;
+}
+
+/// Checks a received payload before it is used.
+///
+/// Every f64 must be finite; in addition (see [`limits`]):
+/// - speeds `|ω| ≤ 2000 rad/s`, vehicle speed `|v| ≤ 150 m/s`;
+/// - clamp forces (actual and commanded) in `[0, 1e6] N`;
+/// - torques `|T| ≤ 1e5 Nm`; road gradient `|θ| ≤ 0.8 rad`;
+/// - gear in `1..=5`; 0/1 flags in `{0, 1}`; controller mode `≤ 2`;
+/// - timing percentiles `≥ 0`; `process` a known [`ProcessKind`].
+///
+/// Real-time safe: no allocation; stops at the first failing field.
+pub trait Validate {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason>;
+}
+
+#[inline]
+fn finite(field: &'static str, v: f64) -> Result<f64, RejectReason> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(RejectReason::NonFinite { field })
+    }
+}
+
+#[inline]
+fn within(field: &'static str, v: f64, lo: f64, hi: f64) -> Result<(), RejectReason> {
+    let v = finite(field, v)?;
+    if v < lo || v > hi {
+        Err(RejectReason::OutOfRange { field, value: v })
+    } else {
+        Ok(())
+    }
+}
+
+#[inline]
+fn abs_le(field: &'static str, v: f64, max: f64) -> Result<(), RejectReason> {
+    within(field, v, -max, max)
+}
+
+#[inline]
+fn flag(field: &'static str, v: u32) -> Result<(), RejectReason> {
+    if v > 1 {
+        Err(RejectReason::OutOfRange { field, value: v as f64 })
+    } else {
+        Ok(())
+    }
+}
+
+#[inline]
+fn session(expected: u64, got: u64) -> Result<(), RejectReason> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(RejectReason::WrongSession { expected, got })
+    }
+}
+
+impl Validate for Header {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        session(session_id, self.session_id)
+    }
+}
+
+impl Validate for Sensors {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        use limits::*;
+        self.header.validate(session_id)?;
+        abs_le("engine_speed_rad_s", self.engine_speed_rad_s, MAX_ABS_SPEED_RAD_S)?;
+        abs_le("wheel_speed_rad_s", self.wheel_speed_rad_s, MAX_ABS_SPEED_RAD_S)?;
+        abs_le("engine_torque_demand_nm", self.engine_torque_demand_nm, MAX_ABS_TORQUE_NM)?;
+        abs_le("engine_torque_nm", self.engine_torque_nm, MAX_ABS_TORQUE_NM)?;
+        abs_le("road_gradient_rad", self.road_gradient_rad, MAX_ABS_GRADIENT_RAD)?;
+        if !GEARS.contains(&self.gear) {
+            return Err(RejectReason::OutOfRange { field: "gear", value: self.gear as f64 });
+        }
+        Ok(())
+    }
+}
+
+impl Validate for PlantState {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        use limits::*;
+        self.header.validate(session_id)?;
+        for (field, v) in [
+            ("engine_speed_rad_s", self.engine_speed_rad_s),
+            ("clutch_disc_speed_rad_s", self.clutch_disc_speed_rad_s),
+            ("clutch_slip_speed_rad_s", self.clutch_slip_speed_rad_s),
+            ("transmission_speed_rad_s", self.transmission_speed_rad_s),
+            ("wheel_speed_rad_s", self.wheel_speed_rad_s),
+        ] {
+            abs_le(field, v, MAX_ABS_SPEED_RAD_S)?;
+        }
+        for (field, v) in [
+            ("engine_torque_nm", self.engine_torque_nm),
+            ("clutch_friction_torque_nm", self.clutch_friction_torque_nm),
+            ("clutch_capacity_nm", self.clutch_capacity_nm),
+            ("damper_torque_nm", self.damper_torque_nm),
+            ("shaft_torque_nm", self.shaft_torque_nm),
+        ] {
+            abs_le(field, v, MAX_ABS_TORQUE_NM)?;
+        }
+        within("clamp_force_n", self.clamp_force_n, 0.0, MAX_CLAMP_FORCE_N)?;
+        abs_le("vehicle_speed_mps", self.vehicle_speed_mps, MAX_ABS_VEHICLE_SPEED_MPS)?;
+        for (field, v) in [
+            ("damper_twist_rad", self.damper_twist_rad),
+            ("shaft_twist_rad", self.shaft_twist_rad),
+            ("tire_slip", self.tire_slip),
+            ("tire_force_n", self.tire_force_n),
+            ("vehicle_accel_mps2", self.vehicle_accel_mps2),
+            ("vehicle_position_m", self.vehicle_position_m),
+            ("clutch_work_j", self.clutch_work_j),
+            ("clutch_slip_angle_rad", self.clutch_slip_angle_rad),
+        ] {
+            finite(field, v)?;
+        }
+        flag("clutch_stuck", self.clutch_stuck)?;
+        flag("backlash_contact", self.backlash_contact)?;
+        Ok(())
+    }
+}
+
+impl Validate for ClutchCommand {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        use limits::*;
+        self.header.validate(session_id)?;
+        within("clamp_force_cmd_n", self.clamp_force_cmd_n, 0.0, MAX_CLAMP_FORCE_N)?;
+        abs_le("engine_torque_limit_nm", self.engine_torque_limit_nm, MAX_ABS_TORQUE_NM)?;
+        flag("engine_limit_active", self.engine_limit_active)?;
+        Ok(())
+    }
+}
+
+impl Validate for ControllerState {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        use limits::*;
+        self.header.validate(session_id)?;
+        finite("desired_accel_mps2", self.desired_accel_mps2)?;
+        finite("measured_accel_mps2", self.measured_accel_mps2)?;
+        finite("gain", self.gain)?;
+        abs_le("clutch_torque_limit_nm", self.clutch_torque_limit_nm, MAX_ABS_TORQUE_NM)?;
+        within("clamp_force_cmd_n", self.clamp_force_cmd_n, 0.0, MAX_CLAMP_FORCE_N)?;
+        abs_le("engine_torque_limit_nm", self.engine_torque_limit_nm, MAX_ABS_TORQUE_NM)?;
+        if self.mode > MAX_CONTROLLER_MODE {
+            return Err(RejectReason::OutOfRange { field: "mode", value: self.mode as f64 });
+        }
+        Ok(())
+    }
+}
+
+impl Validate for ActuatorState {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        use limits::*;
+        self.header.validate(session_id)?;
+        within("clamp_force_n", self.clamp_force_n, 0.0, MAX_CLAMP_FORCE_N)?;
+        within("clamp_force_cmd_n", self.clamp_force_cmd_n, 0.0, MAX_CLAMP_FORCE_N)?;
+        within("command_age_s", self.command_age_s, 0.0, MAX_COMMAND_AGE_S)?;
+        flag("failsafe", self.failsafe)?;
+        Ok(())
+    }
+}
+
+impl Percentiles {
+    fn validate_named(&self, field: &'static str) -> Result<(), RejectReason> {
+        for v in [self.min, self.p50, self.p99, self.p999, self.max] {
+            within(field, v, 0.0, f64::MAX)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for TimingReport {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        self.header.validate(session_id)?;
+        if ProcessKind::from_u32(self.process).is_none() {
+            return Err(RejectReason::OutOfRange { field: "process", value: self.process as f64 });
+        }
+        flag("is_final", self.is_final)?;
+        self.wake_late_us.validate_named("wake_late_us")?;
+        self.exec_us.validate_named("exec_us")?;
+        self.period_jitter_us.validate_named("period_jitter_us")?;
+        self.e2e_latency_us.validate_named("e2e_latency_us")?;
+        Ok(())
+    }
+}
+
+impl Validate for RigControl {
+    fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        session(session_id, self.session_id)?;
+        flag("stop", self.stop)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const S: u64 = 42;
+
+    fn hdr() -> Header {
+        Header { session_id: S, tick: 10, sim_time_ns: 10_000_000, plant_stamp_ns: 5, sent_ns: 6 }
+    }
+
+    fn sensors() -> Sensors {
+        Sensors {
+            header: hdr(),
+            engine_speed_rad_s: 200.0,
+            wheel_speed_rad_s: 25.0,
+            engine_torque_demand_nm: 90.0,
+            engine_torque_nm: -40.0,
+            road_gradient_rad: 0.0,
+            gear: 2,
+            _pad: 0,
+        }
+    }
+
+    #[test]
+    fn valid_messages_pass() {
+        assert_eq!(sensors().validate(S), Ok(()));
+        assert_eq!(PlantState { header: hdr(), clamp_force_n: 4000.0, clutch_stuck: 1, ..Default::default() }.validate(S), Ok(()));
+        assert_eq!(ClutchCommand { header: hdr(), clamp_force_cmd_n: 4000.0, ..Default::default() }.validate(S), Ok(()));
+        assert_eq!(ControllerState { header: hdr(), mode: 2, ..Default::default() }.validate(S), Ok(()));
+        assert_eq!(ActuatorState { header: hdr(), failsafe: 1, ..Default::default() }.validate(S), Ok(()));
+        assert_eq!(TimingReport { header: hdr(), process: 2, ..Default::default() }.validate(S), Ok(()));
+        assert_eq!(RigControl { session_id: S, start_mono_ns: 1, stop: 1, _pad: 0 }.validate(S), Ok(()));
+    }
+
+    #[test]
+    fn wrong_session_is_rejected_everywhere() {
+        let bad = S + 1;
+        let want = Err(RejectReason::WrongSession { expected: bad, got: S });
+        assert_eq!(sensors().validate(bad), want);
+        assert_eq!(PlantState { header: hdr(), ..Default::default() }.validate(bad), want);
+        assert_eq!(ClutchCommand { header: hdr(), ..Default::default() }.validate(bad), want);
+        assert_eq!(ControllerState { header: hdr(), ..Default::default() }.validate(bad), want);
+        assert_eq!(ActuatorState { header: hdr(), ..Default::default() }.validate(bad), want);
+        assert_eq!(TimingReport { header: hdr(), ..Default::default() }.validate(bad), want);
+        assert_eq!(RigControl { session_id: S, ..Default::default() }.validate(bad), want);
+    }
+
+    #[test]
+    fn nan_and_inf_are_rejected_naming_the_field() {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut s = sensors();
+            s.wheel_speed_rad_s = bad;
+            assert_eq!(s.validate(S), Err(RejectReason::NonFinite { field: "wheel_speed_rad_s" }));
+
+            let mut p = PlantState { header: hdr(), ..Default::default() };
+            p.vehicle_accel_mps2 = bad;
+            assert_eq!(p.validate(S), Err(RejectReason::NonFinite { field: "vehicle_accel_mps2" }));
+
+            let c = ClutchCommand { header: hdr(), clamp_force_cmd_n: bad, ..Default::default() };
+            assert_eq!(c.validate(S), Err(RejectReason::NonFinite { field: "clamp_force_cmd_n" }));
+
+            let c = ControllerState { header: hdr(), gain: bad, ..Default::default() };
+            assert_eq!(c.validate(S), Err(RejectReason::NonFinite { field: "gain" }));
+
+            let a = ActuatorState { header: hdr(), clamp_force_n: bad, ..Default::default() };
+            assert_eq!(a.validate(S), Err(RejectReason::NonFinite { field: "clamp_force_n" }));
+
+            let mut t = TimingReport { header: hdr(), ..Default::default() };
+            t.exec_us.p99 = bad;
+            assert_eq!(t.validate(S), Err(RejectReason::NonFinite { field: "exec_us" }));
+        }
+    }
+
+    #[test]
+    fn out_of_range_values_are_rejected() {
+        let mut s = sensors();
+        s.gear = 0;
+        assert!(matches!(s.validate(S), Err(RejectReason::OutOfRange { field: "gear", .. })));
+        s.gear = 6;
+        assert!(s.validate(S).is_err());
+        let mut s = sensors();
+        s.engine_speed_rad_s = -2000.1;
+        assert!(matches!(s.validate(S), Err(RejectReason::OutOfRange { field: "engine_speed_rad_s", .. })));
+
+        let c = |n| ClutchCommand { header: hdr(), clamp_force_cmd_n: n, ..Default::default() };
+        assert!(c(-1.0).validate(S).is_err(), "negative clamp force");
+        assert!(c(1.0e6 + 1.0).validate(S).is_err());
+        assert!(c(1.0e6).validate(S).is_ok());
+        assert!(c(0.0).validate(S).is_ok());
+        let mut cmd = c(10.0);
+        cmd.engine_limit_active = 2;
+        assert!(matches!(cmd.validate(S), Err(RejectReason::OutOfRange { field: "engine_limit_active", .. })));
+
+        let a = ActuatorState { header: hdr(), command_age_s: -0.1, ..Default::default() };
+        assert!(matches!(a.validate(S), Err(RejectReason::OutOfRange { field: "command_age_s", .. })));
+        let p = PlantState { header: hdr(), clutch_stuck: 7, ..Default::default() };
+        assert!(p.validate(S).is_err());
+        let m = ControllerState { header: hdr(), mode: 3, ..Default::default() };
+        assert!(m.validate(S).is_err());
+        let t = TimingReport { header: hdr(), process: 9, ..Default::default() };
+        assert!(matches!(t.validate(S), Err(RejectReason::OutOfRange { field: "process", .. })));
+        let mut t = TimingReport { header: hdr(), ..Default::default() };
+        t.wake_late_us.min = -1.0;
+        assert!(t.validate(S).is_err());
+    }
+
+    #[test]
+    fn reasons_display_as_one_line() {
+        let r = RejectReason::OutOfRange { field: "gear", value: 9.0 };
+        assert_eq!(r.to_string(), "gear: out of range (9)");
+        assert_eq!(RejectReason::WrongSession { expected: 1, got: 2 }.to_string(), "wrong session: expected 1, got 2");
+    }
+
+    #[test]
+    fn validation_does_not_allocate() {
+        let before = crate::alloc_count::thread_allocations();
+        let mut s = sensors();
+        for i in 0..1000 {
+            s.wheel_speed_rad_s = if i % 3 == 0 { f64::NAN } else { i as f64 };
+            std::hint::black_box(s.validate(S).is_ok());
+            std::hint::black_box(s.validate(S + 1).is_ok());
+        }
+        assert_eq!(crate::alloc_count::thread_allocations(), before);
+    }
+
+    #[test]
+    fn header_age() {
+        let h = Header { plant_stamp_ns: 1000, ..Default::default() };
+        assert_eq!(h.age_ns(1500), 500);
+        assert_eq!(h.age_ns(10), 0);
+    }
+}
