@@ -304,3 +304,47 @@ mod tests {
         assert!(p.validate(4000.0).unwrap_err().starts_with("actuator.max_clamp_force_n"));
     }
 }
+
+/// The actuator as a task speaking the bus's message types (used by the
+/// actuator-model process and the rig's in-process loop alike).
+pub mod task {
+    use super::{ActuatorParams, ClutchActuator};
+    use hil_bus::msg::{ActuatorState, ClutchCommand, Header};
+
+    pub struct ActuatorTask {
+        actuator: ClutchActuator,
+        tick_ns: u64,
+        command_stamp_ns: u64,
+    }
+
+    impl ActuatorTask {
+        pub fn new(params: &ActuatorParams, nominal_clamp_force_n: f64) -> Result<Self, String> {
+            Ok(ActuatorTask {
+                actuator: ClutchActuator::new(params, nominal_clamp_force_n, nominal_clamp_force_n)?,
+                tick_ns: (params.tick_s * 1e9).round() as u64,
+                command_stamp_ns: 0,
+            })
+        }
+
+        /// A command was delivered at plant tick `tick`.
+        pub fn on_command(&mut self, cmd: &ClutchCommand, tick: u64) {
+            self.actuator.command(cmd.clamp_force_cmd_n, (tick * self.tick_ns) as f64 * 1e-9);
+            self.command_stamp_ns = cmd.header.plant_stamp_ns;
+        }
+
+        /// Step for plant tick `tick`; `header` is that tick's sensor header
+        /// (so the force carries the plant stamp it answers).
+        pub fn step(&mut self, tick: u64, header: Header) -> ActuatorState {
+            let out = self.actuator.step((tick * self.tick_ns) as f64 * 1e-9);
+            ActuatorState {
+                header,
+                clamp_force_n: out.clamp_force_n,
+                clamp_force_cmd_n: out.clamp_force_cmd_n,
+                command_age_s: out.command_age_s,
+                command_stamp_ns: self.command_stamp_ns,
+                failsafe: out.failsafe as u32,
+                overrun: 0,
+            }
+        }
+    }
+}

@@ -36,6 +36,8 @@ pub struct Sensors {
     pub engine_speed_rad_s: f64,
     /// Driven-wheel speed sensor [rad/s].
     pub wheel_speed_rad_s: f64,
+    /// Vehicle speed from the undriven wheels' speed sensors [m/s].
+    pub vehicle_speed_mps: f64,
     /// Driver's engine-torque demand (pedal map) [Nm].
     pub engine_torque_demand_nm: f64,
     /// Engine torque actually delivered (engine ECU estimate) [Nm].
@@ -76,6 +78,9 @@ pub struct PlantState {
     pub clutch_stuck: u32,
     /// 1 while the driveshaft backlash is in contact.
     pub backlash_contact: u32,
+    /// 1 if the plant's previous cycle missed its deadline (marked in the trace).
+    pub overrun: u32,
+    pub _pad: u32,
 }
 
 /// The controller's command: clamp force to the actuator, and (for the
@@ -111,7 +116,8 @@ pub struct ControllerState {
     pub engine_torque_limit_nm: f64,
     /// 0 idle, 1 active (transient), 2 handing back to nominal.
     pub mode: u32,
-    pub _pad: u32,
+    /// 1 if the controller's previous cycle missed its deadline.
+    pub overrun: u32,
 }
 
 /// Actuator state, published each tick (1 kHz); the plant applies `clamp_force_n`.
@@ -125,9 +131,13 @@ pub struct ActuatorState {
     pub clamp_force_cmd_n: f64,
     /// Age of the last command [s].
     pub command_age_s: f64,
+    /// Plant stamp of the sensor sample behind the command in effect [ns]
+    /// (0 before the first command): the sensor-to-actuation latency origin.
+    pub command_stamp_ns: u64,
     /// 1 while in watchdog fail-safe.
     pub failsafe: u32,
-    pub _pad: u32,
+    /// 1 if the actuator's previous cycle missed its deadline.
+    pub overrun: u32,
 }
 
 /// min/p50/p99/p99.9/max of one HDR histogram, in microseconds.
@@ -332,6 +342,7 @@ impl Validate for Sensors {
         self.header.validate(session_id)?;
         abs_le("engine_speed_rad_s", self.engine_speed_rad_s, MAX_ABS_SPEED_RAD_S)?;
         abs_le("wheel_speed_rad_s", self.wheel_speed_rad_s, MAX_ABS_SPEED_RAD_S)?;
+        abs_le("vehicle_speed_mps", self.vehicle_speed_mps, MAX_ABS_VEHICLE_SPEED_MPS)?;
         abs_le("engine_torque_demand_nm", self.engine_torque_demand_nm, MAX_ABS_TORQUE_NM)?;
         abs_le("engine_torque_nm", self.engine_torque_nm, MAX_ABS_TORQUE_NM)?;
         abs_le("road_gradient_rad", self.road_gradient_rad, MAX_ABS_GRADIENT_RAD)?;
@@ -471,6 +482,7 @@ mod tests {
             header: hdr(),
             engine_speed_rad_s: 200.0,
             wheel_speed_rad_s: 25.0,
+            vehicle_speed_mps: 8.0,
             engine_torque_demand_nm: 90.0,
             engine_torque_nm: -40.0,
             road_gradient_rad: 0.0,

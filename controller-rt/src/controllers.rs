@@ -14,6 +14,8 @@ pub struct EcuInputs {
     pub time_s: f64,
     pub engine_speed_rad_s: f64,
     pub wheel_speed_rad_s: f64,
+    /// Vehicle speed from the undriven wheels [m/s].
+    pub vehicle_speed_mps: f64,
     /// Driver's torque demand (pedal map) [Nm].
     pub engine_torque_demand_nm: f64,
     /// Delivered engine torque (engine ECU) [Nm].
@@ -27,6 +29,7 @@ impl From<&hil_bus::msg::Sensors> for EcuInputs {
             time_s: s.header.sim_time_ns as f64 * 1e-9,
             engine_speed_rad_s: s.engine_speed_rad_s,
             wheel_speed_rad_s: s.wheel_speed_rad_s,
+            vehicle_speed_mps: s.vehicle_speed_mps,
             engine_torque_demand_nm: s.engine_torque_demand_nm,
             engine_torque_nm: s.engine_torque_nm,
             road_gradient_rad: s.road_gradient_rad,
@@ -222,7 +225,7 @@ struct Calibration {
     /// Eq. 39 / 40 [rad/s² per Nm].
     gain_engine: f64,
     gain_load: f64,
-    /// Eq. 36 denominator μ_slip·r_c·faces [m].
+    /// Eq. 36 denominator μ_stick·r_c·faces [m].
     torque_per_n: f64,
     nominal_n: f64,
     /// Road-load model for T_t (eq. 28).
@@ -233,7 +236,6 @@ struct Calibration {
     resistance: bool,
     /// Shuffle mode of the simplified model.
     shuffle_wd_rad_s: f64,
-    shuffle_zeta: f64,
 }
 
 /// The ECU: shared logic + one controller.
@@ -251,7 +253,7 @@ pub struct Ecu {
     t0: f64,
     settled_since: Option<f64>,
     torque_limit: f64,
-    /// Input shaping: integrated trim on top of the feed-forward [Nm].
+    /// Integrated (I-type) part on top of the feed-forward [Nm].
     trim_nm: f64,
     clamp_n: f64,
     /// Demand at activation and the new demand (for shaping).
@@ -279,7 +281,10 @@ impl Ecu {
             engine_inertia: plant.engine.flywheel_inertia_kg_m2,
             gain_engine: model.dc_gain_engine(),
             gain_load: model.dc_gain_load(),
-            torque_per_n: plant.clutch.mu_slip * plant.clutch_torque_per_mu_n(),
+            // Eq. 36 with the stiction coefficient: the clutch breaks away
+            // exactly when the transmitted torque exceeds the limit (and then
+            // slides at μ(v) ≈ μ_stick at the small slip speeds involved).
+            torque_per_n: plant.clutch.mu_stick * plant.clutch_torque_per_mu_n(),
             nominal_n: plant.clutch.nominal_clamp_force_n,
             mass: plant.vehicle.mass_kg,
             gravity: plant.vehicle.gravity_mps2,
@@ -287,7 +292,6 @@ impl Ecu {
             drag: 0.5 * plant.vehicle.air_density_kg_m3 * plant.vehicle.drag_coefficient * plant.vehicle.frontal_area_m2,
             resistance: plant.model.resistance == Switch::On,
             shuffle_wd_rad_s: wd,
-            shuffle_zeta: zeta,
         };
         // ZV shaper: impulses A1 at 0 and A2 = 1 − A1 at half the damped period.
         let k = (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
@@ -328,7 +332,7 @@ impl Ecu {
             return 0.0;
         }
         let c = &self.cal;
-        let v = c.wheel_radius_m * inp.wheel_speed_rad_s;
+        let v = inp.vehicle_speed_mps;
         let f = c.rolling * c.mass * c.gravity * inp.road_gradient_rad.cos() * if v > 0.05 { 1.0 } else { v / 0.05 }
             + c.drag * v * v.abs()
             + c.mass * c.gravity * inp.road_gradient_rad.sin();
@@ -341,8 +345,14 @@ impl Ecu {
         (self.cal.lumped_inertia * wheel_accel + load) / self.cal.ratio
     }
 
+    /// Slip torque at the nominal clamp force [Nm].
+    fn max_torque(&self) -> f64 {
+        self.cal.nominal_n * self.cal.torque_per_n
+    }
+
+    /// Eq. 36: clamp force for a clutch-torque limit (torque ≥ 0 for traction).
     fn clamp_for_torque(&self, torque_nm: f64) -> f64 {
-        (torque_nm.abs() / self.cal.torque_per_n).clamp(self.p.min_clamp_force_n.min(self.cal.nominal_n), self.cal.nominal_n)
+        (torque_nm.max(0.0) / self.cal.torque_per_n).clamp(self.p.min_clamp_force_n.min(self.cal.nominal_n), self.cal.nominal_n)
     }
 
     /// ZV-shaped torque demand (needs the demand history).
@@ -356,11 +366,15 @@ impl Ecu {
         let c = self.cal;
         let t = inp.time_s;
         let demand = inp.engine_torque_demand_nm;
-        // Wheel acceleration from the wheel-speed sensor (backward difference).
+        // Car acceleration (the paper's feedback, §3.6) from the undriven
+        // wheels' speed sensors, expressed as wheel angular acceleration
+        // (backward difference of 10 ms mean speeds). The driven wheel's
+        // speed carries the driveshaft/tire modes and aliases at 100 Hz.
+        let wheel_equiv_speed = inp.vehicle_speed_mps / c.wheel_radius_m;
         if let Some(prev) = self.prev_wheel_speed {
-            self.wheel_accel = (inp.wheel_speed_rad_s - prev) / ECU_PERIOD_S;
+            self.wheel_accel = (wheel_equiv_speed - prev) / ECU_PERIOD_S;
         }
-        self.prev_wheel_speed = Some(inp.wheel_speed_rad_s);
+        self.prev_wheel_speed = Some(wheel_equiv_speed);
         let demand_rate = self.prev_demand.map_or(0.0, |d| (demand - d) / ECU_PERIOD_S);
         let demand_before = self.prev_demand.unwrap_or(demand);
         self.prev_demand = Some(demand);
@@ -442,18 +456,25 @@ impl Ecu {
                     if self.kind == ControllerKind::GainScheduled && active_for > self.p.schedule_hold_s {
                         gain += self.p.schedule_slope_per_s * (active_for - self.p.schedule_hold_s);
                     }
-                    // I-type (fig. 17): T_c integrates K·(u − y).
-                    self.torque_limit += gain * error * ECU_PERIOD_S;
+                    // I-type (fig. 17): the clutch-torque limit integrates
+                    // K·(u − y) from the torque transmitted at activation,
+                    // capped by the predictive maximum of §3.1–3.2: the clutch
+                    // torque that gives the desired acceleration (eq. 41 into
+                    // eq. 44). The cap is also the anti-windup.
+                    let cap = self.clutch_torque_for(desired_wheel_accel, load).clamp(0.0, self.max_torque());
+                    self.torque_limit = (self.torque_limit + gain * error * ECU_PERIOD_S).clamp(0.0, cap);
                     self.clamp_n = self.clamp_for_torque(self.torque_limit);
                 }
                 ControllerKind::InputShaping => {
                     gain = self.p.shaping_trim_gain;
-                    // Feed-forward: the clutch passes the ZV-shaped demand,
-                    // less the flywheel's share; I-trim on the accel error.
+                    // The clutch passes the torque that gives the acceleration
+                    // of the ZV-shaped demand (two steps half a shuffle period
+                    // apart cancel the mode), plus a small I-trim.
                     let shaped = self.shaped_demand(demand);
-                    let feed_forward = shaped - c.engine_inertia * c.ratio * desired_wheel_accel;
-                    self.trim_nm += gain * error * ECU_PERIOD_S;
-                    self.torque_limit = feed_forward + self.trim_nm;
+                    let shaped_accel = c.gain_engine * shaped + c.gain_load * load;
+                    let feed_forward = self.clutch_torque_for(shaped_accel, load);
+                    self.trim_nm = (self.trim_nm + gain * error * ECU_PERIOD_S).clamp(-0.2 * self.max_torque(), 0.2 * self.max_torque());
+                    self.torque_limit = (feed_forward + self.trim_nm).clamp(0.0, self.max_torque());
                     self.clamp_n = self.clamp_for_torque(self.torque_limit);
                 }
                 ControllerKind::EngineShaping => {

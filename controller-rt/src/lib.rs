@@ -16,3 +16,53 @@
 pub mod controllers;
 
 pub use controllers::{ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, EcuOutput};
+
+/// The ECU as a task speaking the bus's message types.
+pub mod task {
+    use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};
+    use hil_bus::msg::{ClutchCommand, ControllerState, Sensors};
+    use plant_rt::DrivelineParams;
+
+    pub struct ControllerTask {
+        ecu: Ecu,
+    }
+
+    impl ControllerTask {
+        pub fn new(kind: ControllerKind, p: &ControllerParams, plant: &DrivelineParams, gear: u32) -> Result<Self, String> {
+            Ok(ControllerTask { ecu: Ecu::new(kind, p, plant, gear)? })
+        }
+
+        /// One ECU step, at plant tick `tick`, on a sensor sample. The
+        /// outputs carry the tick of the step and the plant stamp of the
+        /// sample (the origin of the sensor-to-actuation latency).
+        pub fn step(&mut self, tick: u64, sensors: &Sensors, sent_ns: u64) -> (ClutchCommand, ControllerState) {
+            let out = self.ecu.step(&EcuInputs::from(sensors));
+            let mut header = sensors.header;
+            let tick_ns = if sensors.header.tick > 0 { sensors.header.sim_time_ns / sensors.header.tick } else { 1_000_000 };
+            header.tick = tick;
+            header.sim_time_ns = tick * tick_ns;
+            header.sent_ns = sent_ns;
+            let limit = out.engine_torque_limit_nm;
+            (
+                ClutchCommand {
+                    header,
+                    clamp_force_cmd_n: out.clamp_force_cmd_n,
+                    engine_torque_limit_nm: limit.unwrap_or(0.0),
+                    engine_limit_active: limit.is_some() as u32,
+                    _pad: 0,
+                },
+                ControllerState {
+                    header,
+                    desired_accel_mps2: out.desired_accel_mps2,
+                    measured_accel_mps2: out.measured_accel_mps2,
+                    gain: out.gain,
+                    clutch_torque_limit_nm: out.clutch_torque_limit_nm,
+                    clamp_force_cmd_n: out.clamp_force_cmd_n,
+                    engine_torque_limit_nm: limit.unwrap_or(0.0),
+                    mode: out.mode as u32,
+                    overrun: 0,
+                },
+            )
+        }
+    }
+}

@@ -15,3 +15,5 @@ pub use linear::SimplifiedModel;
 pub use model::{Driveline, DrivelineState, PlantInputs, PlantOutputs};
 pub use params::{DrivelineParams, ParamError};
 pub use scenario::{DriveScenario, TorqueProfile};
+pub mod task;
+pub use task::PlantTask;

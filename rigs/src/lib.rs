@@ -1,1 +1,16 @@
+//! rigs (library behind the `rig` binary): scenarios and run specs, the
+//! in-process reference loop, the drivability metrics, run summaries,
+//! orchestration of the real processes, comparisons, sweeps and benchmarks.
+//!
+//! Knows processes and files; the equations live in plant-rt, the control
+//! laws in controller-rt.
 
+pub mod bench;
+pub mod cli;
+pub mod export;
+pub mod inprocess;
+pub mod metrics;
+pub mod orchestrate;
+pub mod report;
+pub mod spec;
+pub mod summary;

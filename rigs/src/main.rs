@@ -1,1 +1,65 @@
-fn main(){}
+//! `rig`: the clutch-hil orchestrator. A thin binary: parse, dispatch, map
+//! errors to exit codes (0 ok, 2 bad input, 1 a run that failed).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use rigs::cli;
+
+#[derive(Parser)]
+#[command(name = "rig", version, about = "clutch-hil: real-time HIL rig for driveline shunt and shuffle control by a dry clutch")]
+struct Args {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario (default: the whole rig in realtime).
+    Run(cli::RunArgs),
+    /// Run several controllers on one scenario and tabulate them (paper Table 4, measured).
+    Compare(cli::CompareArgs),
+    /// Sweep one parameter (paper fig. 20).
+    Sweep(cli::SweepArgs),
+    /// The simplified model of section 2.6: eq. 37-41 and the shuffle mode.
+    Model(cli::ModelArgs),
+    /// Timing benchmark: bare loop, iceoryx2 round trip, full rig realtime and lockstep.
+    Bench(cli::BenchArgs),
+    /// Inspect a recorded trace.rrd without a display.
+    Inspect(cli::InspectArgs),
+    /// List scenarios, controllers and parameters.
+    List,
+    /// Print the resolved run spec (JSON) the processes read with --spec.
+    Resolve(cli::ResolveArgs),
+    #[command(name = "__bench-pong", hide = true)]
+    BenchPong {
+        #[arg(long)]
+        instance: String,
+        #[arg(long)]
+        mode: String,
+    },
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let result = match args.cmd {
+        Cmd::Run(a) => cli::run(a),
+        Cmd::Compare(a) => cli::compare(a),
+        Cmd::Sweep(a) => cli::sweep(a),
+        Cmd::Model(a) => cli::model(a),
+        Cmd::Bench(a) => cli::bench(a),
+        Cmd::Inspect(a) => cli::inspect(a),
+        Cmd::List => cli::list(),
+        Cmd::Resolve(a) => cli::resolve(a),
+        Cmd::BenchPong { instance, mode } => cli::bench_pong(&instance, &mode),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            let _ = PathBuf::new();
+            eprintln!("error: {}", cli::one_line_error(&e));
+            cli::exit_code_for(&e)
+        }
+    }
+}

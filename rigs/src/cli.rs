@@ -1,0 +1,479 @@
+//! The `rig` subcommands. Each returns an exit code or an error; bad input
+//! is a [`BadInput`] (exit 2), everything else a failed run (exit 1).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::Args;
+use controller_rt::ControllerKind;
+use plant_rt::{DrivelineParams, SimplifiedModel};
+
+use crate::inprocess::{self, RunTrace};
+use crate::spec::{self, RunSpec, SpecError};
+use crate::summary::{Summary, TraceInfo};
+
+/// Bad input: one line, exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+pub fn bad(msg: impl Into<String>) -> anyhow::Error {
+    anyhow::Error::new(BadInput(msg.into()))
+}
+
+pub fn exit_code_for(e: &anyhow::Error) -> ExitCode {
+    if e.downcast_ref::<BadInput>().is_some() || e.downcast_ref::<SpecError>().is_some() {
+        ExitCode::from(2)
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+pub fn one_line_error(e: &anyhow::Error) -> String {
+    plant_rt::params::one_line(&format!("{e:#}"))
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+    Inprocess,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+            Mode::Inprocess => "inprocess",
+        }
+    }
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Built-in scenario name or path to a scenario TOML file.
+    pub scenario: String,
+    /// Controller (default: the scenario's, else gain-scheduled).
+    #[arg(long)]
+    pub controller: Option<String>,
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: Mode,
+    /// Output folder of this run (default: runs/<scenario>-<controller>-<time>/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a parameter: KEY=VALUE (repeatable), e.g. model.backlash=off, controller.gain=800.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Also write CSV files.
+    #[arg(long)]
+    pub csv: bool,
+    /// Also write PNG figures (with vs without controller, paper layout).
+    #[arg(long)]
+    pub plots: bool,
+    /// iceoryx2 instance id (namespace) of this rig (realtime/lockstep).
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// What to do when a process dies: "continue" (finish the run) or "halt".
+    #[arg(long, default_value = "continue")]
+    pub on_death: String,
+    /// Fault injection: SIGKILL this process at this simulated time (e.g. controller@6.05).
+    #[arg(long, value_name = "PROCESS@T_S")]
+    pub kill: Option<String>,
+    /// Restart a killed process after this many seconds (with --kill).
+    #[arg(long, value_name = "S")]
+    pub restart_after: Option<f64>,
+    /// Suppress the progress bar and the human summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct CompareArgs {
+    pub scenario: String,
+    /// Comma-separated controllers (default: all).
+    #[arg(long, value_delimiter = ',')]
+    pub controllers: Vec<String>,
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "inprocess")]
+    pub mode: Mode,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    pub scenario: String,
+    #[arg(long)]
+    pub controller: String,
+    /// KEY=FROM:TO:STEP, e.g. controller.gain=200:1200:100.
+    #[arg(long)]
+    pub param: String,
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "inprocess")]
+    pub mode: Mode,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ModelArgs {
+    #[arg(long, default_value_t = 2)]
+    pub gear: u32,
+    #[arg(long)]
+    pub json: bool,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Seconds per measurement.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
+    #[arg(long, default_value_t = 0)]
+    pub spin_us: u64,
+    /// CPU list for the loops, e.g. 1 or 0,1.
+    #[arg(long, value_delimiter = ',')]
+    pub cpu: Vec<usize>,
+    /// Run everything under N busy threads of CPU load.
+    #[arg(long, default_value_t = 0)]
+    pub load: usize,
+    /// Output folder for the rig runs of the bench.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct InspectArgs {
+    pub trace: PathBuf,
+    /// Compare with another recording, signal by signal.
+    #[arg(long)]
+    pub diff: Option<PathBuf>,
+    /// Relative tolerance for --diff.
+    #[arg(long, default_value_t = 0.0)]
+    pub rel_tol: f64,
+    /// Absolute tolerance for --diff.
+    #[arg(long, default_value_t = 0.0)]
+    pub abs_tol: f64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ResolveArgs {
+    pub scenario: String,
+    #[arg(long)]
+    pub controller: Option<String>,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+/// UTC timestamp for folder names, e.g. 20261214-161603.
+pub fn timestamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0) as i64;
+    let mut tm: libc::tm = unsafe { std::mem::zeroed() };
+    let t = secs as libc::time_t;
+    unsafe { libc::gmtime_r(&t, &mut tm) };
+    format!("{:04}{:02}{:02}-{:02}{:02}{:02}", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec)
+}
+
+fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
+    let dir = match out {
+        Some(d) => d.clone(),
+        None => PathBuf::from("runs").join(format!("{what}-{}", timestamp())),
+    };
+    std::fs::create_dir_all(&dir).map_err(|e| bad(format!("--out {}: cannot create: {e}", dir.display())))?;
+    Ok(dir)
+}
+
+/// Write the in-memory trace of an inprocess run to `.rrd`.
+pub fn write_rrd(trace: &RunTrace, path: &Path, recording_id: &str) -> anyhow::Result<u64> {
+    let mut w = viewer::trace::TraceWriter::create(path, recording_id)?;
+    let mut c = 0;
+    for (k, p) in trace.plant.iter().enumerate() {
+        w.plant_state(p)?;
+        w.sensors(&trace.sensors[k])?;
+        w.actuator(&trace.actuator[k])?;
+        while c < trace.controller.len() && trace.controller[c].header.tick <= p.header.tick {
+            w.controller(&trace.controller[c])?;
+            w.command(&trace.commands[c])?;
+            c += 1;
+        }
+    }
+    Ok(w.finish()?.plant)
+}
+
+/// One in-process run with its metrics.
+pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, crate::metrics::Metrics)> {
+    let trace = inprocess::run(spec, 1)?;
+    let m = trace.metrics(spec.params.sim.tick_s);
+    Ok((trace, m))
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+    let spec = RunSpec::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
+    std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
+    let started = Instant::now();
+    let (summary, trace) = match a.mode {
+        Mode::Inprocess => {
+            let (trace, metrics) = run_inprocess(&spec)?;
+            let mut s = Summary::new(&spec, "inprocess");
+            s.metrics = metrics;
+            let samples = write_rrd(&trace, &dir.join("trace.rrd"), &format!("{}-{}", spec.scenario, spec.controller))?;
+            s.trace = TraceInfo { path: "trace.rrd".into(), samples, dropped: 0 };
+            s.wall_s = started.elapsed().as_secs_f64();
+            (s, Some(trace))
+        }
+        Mode::Realtime | Mode::Lockstep => {
+            let outcome = crate::orchestrate::run(&spec, a.mode, &dir, &a)?;
+            (outcome, None)
+        }
+    };
+    summary.write(&dir.join("summary.json"))?;
+    if a.csv || a.plots {
+        let trace = match trace {
+            Some(t) => t,
+            None => crate::orchestrate::trace_from_rrd(&dir.join("trace.rrd"))?,
+        };
+        if a.csv {
+            crate::export::write_csv(&trace, &dir)?;
+        }
+        if a.plots {
+            let mut baseline_spec = spec.clone();
+            baseline_spec.controller = "none".into();
+            let (baseline, _) = run_inprocess(&baseline_spec)?;
+            let title = format!("{}: {} vs none", spec.scenario, spec.controller);
+            let runs: Vec<(&str, &RunTrace)> = vec![("none", &baseline), (spec.controller.as_str(), &trace)];
+            crate::export::plot_run(&dir.join("figure.png"), &title, &runs, &crate::export::PlotOptions::around_event(&trace, 1.0, 3.0))?;
+        }
+    }
+    if !a.quiet {
+        print_human(&summary, &dir);
+    }
+    Ok(if summary.outcome == "completed" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+fn fmt_opt(v: Option<f64>, prec: usize) -> String {
+    v.map_or("-".into(), |x| format!("{x:.prec$}"))
+}
+
+fn print_human(s: &Summary, dir: &Path) {
+    let m = &s.metrics;
+    println!("{} / {} / {}: {} in {:.2} s wall", s.scenario, s.controller, s.mode, s.outcome, s.wall_s);
+    println!(
+        "  accel: first p2p {} m/s², overshoot {} %, max jerk {} m/s³, shuffle {} Hz, settling {} s, delay {} s",
+        fmt_opt(m.accel_p2p_first_mps2, 3), fmt_opt(m.accel_overshoot_pct, 1), fmt_opt(m.jerk_max_mps3, 1),
+        fmt_opt(m.shuffle_freq_hz, 2), fmt_opt(m.settling_time_s, 2), fmt_opt(m.response_delay_s, 3)
+    );
+    println!("  clutch wear: work {:.1} J, slip {:.2} rad, max slip {:.1} rad/s", m.clutch_work_j, m.clutch_slip_rad, m.max_slip_speed_rad_s);
+    if let Some(t) = &s.timing {
+        for (name, p) in [("plant", &t.plant), ("actuator", &t.actuator), ("controller", &t.controller)] {
+            if let Some(p) = p {
+                println!(
+                    "  {name:<10} cycles {:>6}  misses {:>3} (max run {})  wake-late p99 {:>7.1} µs max {:>8.1} µs  exec p99 {:>6.1} µs",
+                    p.cycles, p.deadline_misses, p.max_consecutive_misses, p.wake_late_us.p99, p.wake_late_us.max, p.exec_us.p99
+                );
+            }
+        }
+        if let Some(e) = &t.e2e_latency_us {
+            println!("  sensor→actuation latency p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs", e.p50, e.p99, e.max);
+        }
+    }
+    println!("  trace: {} samples, {} dropped; faults: {}", s.trace.samples, s.trace.dropped, s.faults.len());
+    for f in &s.faults {
+        println!("    t={:.3} s {} {} {}", f.t_s, f.process, f.kind, f.detail);
+    }
+    println!("  written to {}", dir.display());
+}
+
+fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
+    if list.is_empty() {
+        return Ok(ControllerKind::ALL.iter().map(|k| k.name().to_string()).collect());
+    }
+    for c in list {
+        if ControllerKind::parse(c).is_none() {
+            return Err(bad(format!("--controllers: unknown controller \"{c}\" (known: {})", spec::controller_names())));
+        }
+    }
+    Ok(list.to_vec())
+}
+
+/// Runs of several specs, in parallel over the cores for inprocess.
+fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(RunTrace, crate::metrics::Metrics)>> {
+    match mode {
+        Mode::Inprocess => {
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(specs.len().max(1));
+            let mut results: Vec<Option<anyhow::Result<(RunTrace, crate::metrics::Metrics)>>> = (0..specs.len()).map(|_| None).collect();
+            std::thread::scope(|scope| {
+                let chunks: Vec<_> = results.chunks_mut(specs.len().div_ceil(threads)).enumerate().collect();
+                let size = specs.len().div_ceil(threads);
+                for (ci, chunk) in chunks {
+                    scope.spawn(move || {
+                        for (j, slot) in chunk.iter_mut().enumerate() {
+                            *slot = Some(run_inprocess(&specs[ci * size + j]));
+                        }
+                    });
+                }
+            });
+            results.into_iter().map(|r| r.expect("every slot ran")).collect()
+        }
+        Mode::Lockstep | Mode::Realtime => specs
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let sub = dir.join(format!("{:02}-{}", i, s.controller));
+                std::fs::create_dir_all(&sub)?;
+                let args = RunArgs {
+                    scenario: s.scenario.clone(), controller: None, mode, out: Some(sub.clone()), sets: vec![], csv: false,
+                    plots: false, instance: None, on_death: "continue".into(), kill: None, restart_after: None, quiet: true,
+                };
+                let summary = crate::orchestrate::run(s, mode, &sub, &args)?;
+                summary.write(&sub.join("summary.json"))?;
+                let trace = crate::orchestrate::trace_from_rrd(&sub.join("trace.rrd"))?;
+                Ok((trace, summary.metrics))
+            })
+            .collect(),
+    }
+}
+
+pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
+    let names = controllers_for(&a.controllers)?;
+    let specs: Vec<RunSpec> = names.iter().map(|c| RunSpec::resolve(&a.scenario, Some(c), &a.sets)).collect::<Result<_, _>>()?;
+    let dir = out_dir(&a.out, &format!("compare-{}", specs[0].scenario))?;
+    let results = run_many(&specs, a.mode, &dir)?;
+    let rows: Vec<(String, &crate::metrics::Metrics)> = names.iter().cloned().zip(results.iter().map(|r| &r.1)).collect();
+    let table = crate::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
+    std::fs::write(dir.join("compare.md"), &table)?;
+    let json = crate::report::compare_json(&specs[0].scenario, a.mode.name(), &rows);
+    std::fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&json)? + "\n")?;
+    let runs: Vec<(&str, &RunTrace)> = names.iter().map(|s| s.as_str()).zip(results.iter().map(|r| &r.0)).collect();
+    crate::export::plot_run(&dir.join("compare.png"), &format!("{}: controllers compared", specs[0].scenario), &runs,
+        &crate::export::PlotOptions::around_event(&results[0].0, 1.0, 3.0))?;
+    print!("{table}");
+    println!("written to {}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Parse KEY=FROM:TO:STEP into the key and the values.
+pub fn parse_sweep(param: &str) -> anyhow::Result<(String, Vec<f64>)> {
+    let err = |why: &str| bad(format!("--param {param}: {why} (expected KEY=FROM:TO:STEP)"));
+    let (key, range) = param.split_once('=').ok_or_else(|| err("missing '='"))?;
+    let parts: Vec<&str> = range.split(':').collect();
+    if parts.len() != 3 {
+        return Err(err("need three numbers"));
+    }
+    let nums: Vec<f64> = parts.iter().map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| err("not a number"))?;
+    let (from, to, step) = (nums[0], nums[1], nums[2]);
+    if !(from.is_finite() && to.is_finite() && step.is_finite()) || step <= 0.0 || to < from {
+        return Err(err("need FROM <= TO and STEP > 0"));
+    }
+    let n = ((to - from) / step + 1e-9).floor() as usize + 1;
+    if n > 1000 {
+        return Err(err("more than 1000 points"));
+    }
+    Ok((key.trim().to_string(), (0..n).map(|i| from + i as f64 * step).collect()))
+}
+
+pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
+    let (key, values) = parse_sweep(&a.param)?;
+    let specs: Vec<RunSpec> = values
+        .iter()
+        .map(|v| {
+            let mut sets = a.sets.clone();
+            sets.push(format!("{key}={v}"));
+            RunSpec::resolve(&a.scenario, Some(&a.controller), &sets)
+        })
+        .collect::<Result<_, _>>()?;
+    let dir = out_dir(&a.out, &format!("sweep-{}-{}", specs[0].scenario, a.controller))?;
+    let results = run_many(&specs, a.mode, &dir)?;
+    let points: Vec<(f64, &crate::metrics::Metrics)> = values.iter().copied().zip(results.iter().map(|r| &r.1)).collect();
+    let json = crate::report::sweep_json(&specs[0].scenario, &a.controller, &key, a.mode.name(), &points);
+    std::fs::write(dir.join("sweep.json"), serde_json::to_string_pretty(&json)? + "\n")?;
+    let md = crate::report::sweep_markdown(&specs[0].scenario, &a.controller, &key, &points);
+    std::fs::write(dir.join("sweep.md"), &md)?;
+    let plot: Vec<(f64, f64, f64)> = points
+        .iter()
+        .map(|(v, m)| (*v, m.accel_overshoot_pct.unwrap_or(0.0), m.clutch_work_j))
+        .collect();
+    crate::export::plot_sweep(&dir.join("sweep.png"), &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller), &key, &plot,
+        ("first-peak overshoot [%]", "clutch friction work [J]"))?;
+    print!("{md}");
+    println!("written to {}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn model(a: ModelArgs) -> anyhow::Result<ExitCode> {
+    let mut doc = DrivelineParams::default_value();
+    for s in &a.sets {
+        plant_rt::params::apply_override(&mut doc, s).map_err(|e| bad(format!("--set: {e}")))?;
+    }
+    let params = DrivelineParams::from_value(doc).map_err(|e| bad(format!("--set: {e}")))?;
+    let m = SimplifiedModel::new(&params, a.gear).map_err(|e| bad(format!("--gear: {}", e.reason)))?;
+    let r = m.report();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        let te = &r.tf_engine;
+        let tl = &r.tf_load;
+        println!("Simplified driveline (paper section 2.6), gear {} (n = {}), I_c = {:.3} kg·m²", r.gear, r.ratio, r.lumped_inertia_kg_m2);
+        println!("  eq. 37  y/T_f = ({:.6} s + {:.4}) / (s² + {:.4} s + {:.3})", te.num[0], te.num[1], te.den[1], te.den[2]);
+        println!("  eq. 38  y/T_t = ({:.6} s² + {:.6} s + {:.5}) / (s² + {:.4} s + {:.3})", tl.num[0], tl.num[1], tl.num[2], tl.den[1], tl.den[2]);
+        println!("  eq. 39  DC gain engine = {:.6} rad/s² per Nm", r.dc_gain_engine);
+        println!("  eq. 40  DC gain load   = {:.6} rad/s² per Nm", r.dc_gain_load);
+        println!("  eq. 41  θ̈_d = {:.4}·T_f {:+.4}·T_t  [rad/s²]", r.dc_gain_engine, r.dc_gain_load);
+        println!("  shuffle mode: {:.3} Hz damped ({:.3} Hz natural), damping ratio {:.3}", r.shuffle_freq_hz, r.shuffle_natural_freq_hz, r.shuffle_damping);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn list() -> anyhow::Result<ExitCode> {
+    println!("Scenarios (built-in; or pass a path to a TOML file):");
+    for (name, text) in spec::BUILTIN {
+        let s = RunSpec::resolve(name, None, &[])?;
+        let _ = text;
+        println!("  {name:<16} {}", s.description);
+    }
+    println!("\nControllers (--controller):");
+    for k in ControllerKind::ALL {
+        println!("  {:<16} {}", k.name(), k.describe());
+    }
+    println!("\nParameters (--set KEY=VALUE; driveline keys with or without the params. prefix):");
+    println!("{}", plant_rt::params::DEFAULT_PARAMS_TOML.lines().filter(|l| !l.trim().is_empty()).map(|l| format!("  {l}")).collect::<Vec<_>>().join("\n"));
+    let c = toml::to_string(&controller_rt::ControllerParams::default())?;
+    println!("\n  [controller]   # plus name = \"...\"\n{}", c.lines().map(|l| format!("  {l}")).collect::<Vec<_>>().join("\n"));
+    let act = toml::to_string(&actuator_model::ActuatorParams::default())?;
+    println!("\n  [actuator]\n{}", act.lines().map(|l| format!("  {l}")).collect::<Vec<_>>().join("\n"));
+    println!("\n  [links.<sensors_controller|controller_actuator|actuator_plant|controller_plant>]");
+    println!("  delay_ms, jitter_ms, jitter_dist (uniform|normal|exponential), drop_prob, stuck_from_s, offset, noise_std, seed");
+    println!("\n  [timing]\n  rt_priority, cpus, mlockall, timer_slack_ns, spin_us, overrun (ignore | \"tolerate N\" | halt), grace_cycles");
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
+    let spec = RunSpec::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    println!("{}", serde_json::to_string_pretty(&spec)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
+    crate::report::inspect(&a)
+}
+
+pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
+    crate::report::bench(&a)
+}
+
+pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
+    let mode: crate::bench::RoundTripMode = mode.parse().map_err(|e| bad(format!("--mode: {e}")))?;
+    crate::bench::pong_main(instance, mode)?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,502 @@
+//! Modes `realtime` and `lockstep`: the real processes over iceoryx2.
+//!
+//! The rig gives the run its own namespace (instance id), removes stale
+//! resources of dead earlier runs, spawns plant-rt, actuator-model,
+//! controller-rt and viewer (its sibling binaries), waits until every port is
+//! connected, publishes the common start time, watches the children (a death
+//! is noticed within one 10 ms poll), stops everything at the end, reaps its
+//! children and assembles `summary.json`. It knows processes and files only.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use hil_bus::msg::{ProcessKind, RigControl, TimingReport, Validate};
+use hil_bus::rt::now_ns;
+use hil_bus::services::{self, topic, Bus};
+use hil_bus::timing::TimingSummary;
+use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::service::port_factory::PortFactory as _;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::cli::{bad, Mode, RunArgs};
+use crate::inprocess::RunTrace;
+use crate::spec::RunSpec;
+use crate::summary::{Fault, Summary, TimingBlock, TraceInfo};
+
+pub const PROCESSES: [&str; 4] = ["plant-rt", "actuator-model", "controller-rt", "viewer"];
+
+pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}
+
+/// The directory holding the rig's sibling binaries.
+pub fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let mut dirs = vec![];
+    if let Some(d) = exe.parent() {
+        dirs.push(d.to_path_buf());
+        // Test binaries live in target/<profile>/deps.
+        if let Some(p) = d.parent() {
+            dirs.push(p.to_path_buf());
+        }
+    }
+    for d in dirs {
+        let p = d.join(name);
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    anyhow::bail!("cannot find the `{name}` binary next to {} (build the workspace: cargo build --release --workspace)", exe.display())
+}
+
+/// Holds an instance-id slot (rig0, rig1, …) for the run: ids are reused
+/// (iceoryx2 leaves one tiny file per prefix) and two rigs never share one.
+pub struct InstanceLock {
+    pub id: String,
+    _file: File,
+}
+
+pub fn lock_instance(requested: Option<&str>) -> anyhow::Result<InstanceLock> {
+    let dir = std::env::temp_dir().join("clutch-hil");
+    std::fs::create_dir_all(&dir)?;
+    let try_lock = |id: &str| -> anyhow::Result<Option<InstanceLock>> {
+        let f = File::create(dir.join(format!("{id}.lock")))?;
+        use std::os::fd::AsRawFd;
+        let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+        Ok((r == 0).then(|| InstanceLock { id: id.to_string(), _file: f }))
+    };
+    if let Some(id) = requested {
+        services::validate_instance_id(id).map_err(|e| bad(format!("--instance: {e}")))?;
+        return try_lock(id)?.ok_or_else(|| bad(format!("--instance {id}: another rig is running with this instance id")));
+    }
+    for n in 0..64 {
+        if let Some(l) = try_lock(&format!("rig{n}"))? {
+            return Ok(l);
+        }
+    }
+    anyhow::bail!("no free rig instance slot (64 rigs running?)")
+}
+
+struct Proc {
+    name: &'static str,
+    child: Option<Child>,
+    exit: Option<ExitStatus>,
+    args: Vec<String>,
+    log: PathBuf,
+}
+
+impl Proc {
+    fn spawn(name: &'static str, args: Vec<String>, dir: &Path) -> anyhow::Result<Proc> {
+        let log = dir.join(format!("{name}.log"));
+        let mut p = Proc { name, child: None, exit: None, args, log };
+        p.start()?;
+        Ok(p)
+    }
+
+    fn start(&mut self) -> anyhow::Result<()> {
+        let exe = sibling(self.name)?;
+        let log = std::fs::OpenOptions::new().create(true).append(true).open(&self.log)?;
+        let mut cmd = Command::new(exe);
+        cmd.args(&self.args).stdin(Stdio::null()).stdout(log.try_clone()?).stderr(log);
+        // Children die with the rig (SIGTERM lets them flush).
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        self.child = Some(cmd.spawn()?);
+        self.exit = None;
+        Ok(())
+    }
+
+    /// Reap if it exited; returns the status the first time it is seen.
+    fn poll(&mut self) -> Option<ExitStatus> {
+        let child = self.child.as_mut()?;
+        match child.try_wait() {
+            Ok(Some(st)) => {
+                self.child = None;
+                self.exit = Some(st);
+                Some(st)
+            }
+            _ => None,
+        }
+    }
+
+    fn running(&self) -> bool { self.child.is_some() }
+
+    fn signal(&self, sig: i32) {
+        if let Some(c) = &self.child {
+            unsafe { libc::kill(c.id() as i32, sig) };
+        }
+    }
+
+    /// Wait up to `timeout`, then SIGTERM, then SIGKILL; always reaps.
+    fn finish(&mut self, timeout: Duration) {
+        let t0 = Instant::now();
+        let mut termed = false;
+        while self.running() {
+            if self.poll().is_some() {
+                break;
+            }
+            if t0.elapsed() > timeout && !termed {
+                self.signal(libc::SIGTERM);
+                termed = true;
+            }
+            if t0.elapsed() > timeout * 2 + Duration::from_secs(1) {
+                self.signal(libc::SIGKILL);
+                if let Some(mut c) = self.child.take() {
+                    self.exit = c.wait().ok();
+                }
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+fn describe(st: &ExitStatus) -> String {
+    match (st.code(), st.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}{}", if s == 9 { " (SIGKILL)" } else { "" }),
+        _ => "unknown".into(),
+    }
+}
+
+/// Run the rig. Returns the summary (already complete; the caller writes it).
+pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Result<Summary> {
+    let _ = hil_bus::shutdown::install();
+    let lock = lock_instance(a.instance.as_deref())?;
+    let instance = lock.id.clone();
+    let kill = parse_kill(a.kill.as_deref())?;
+    if !matches!(a.on_death.as_str(), "continue" | "halt") {
+        return Err(bad(format!("--on-death: expected continue or halt, got {}", a.on_death)));
+    }
+    let cfg = services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _ = services::cleanup_stale(&cfg);
+    let spec_path = dir.join("run.json");
+    std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?)?;
+    let session = (now_ns() ^ ((std::process::id() as u64) << 32)) | 1;
+    let mode_s = mode.name();
+    let base = |spec_path: &Path| {
+        vec![
+            "--instance".to_string(), instance.clone(), "--session".into(), session.to_string(), "--mode".into(), mode_s.into(),
+            "--spec".into(), spec_path.display().to_string(),
+        ]
+    };
+    let bus = Bus::open(&instance, "rig").map_err(|e| anyhow::anyhow!("{e}"))?;
+    let control_pub = bus.publisher::<topic::RigControl>().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let timing_sub = bus.subscriber::<topic::TimingReport>().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let progress_sub = bus.subscriber::<topic::PlantState>().map_err(|e| anyhow::anyhow!("{e}"))?;
+
+    let mut procs = vec![
+        Proc::spawn("viewer", vec![
+            "--instance".into(), instance.clone(), "--session".into(), session.to_string(), "--mode".into(), mode_s.into(),
+            "--out".into(), dir.join("trace.rrd").display().to_string(), "--status".into(), dir.join("viewer.json").display().to_string(),
+        ], dir)?,
+        Proc::spawn("actuator-model", base(&spec_path), dir)?,
+        Proc::spawn("controller-rt", base(&spec_path), dir)?,
+        Proc::spawn("plant-rt", base(&spec_path), dir)?,
+    ];
+    let wall0 = Instant::now();
+    let mut faults: Vec<Fault> = Vec::new();
+    let mut outcome = "completed".to_string();
+
+    // Every port connected before the start: sensors (actuator, controller,
+    // viewer, ...), plant state (viewer, rig), control (all four).
+    let ready = wait_until(Duration::from_secs(30), &mut procs, || {
+        let sensors = bus.topic::<topic::PlantSensors>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
+        let state = bus.topic::<topic::PlantState>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
+        let control = bus.topic::<topic::RigControl>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
+        let actuator = bus.topic::<topic::ActuatorState>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
+        let _ = control_pub.update_connections();
+        sensors >= 3 && state >= 2 && control >= 4 && actuator >= 2
+    });
+    if let Err(e) = ready {
+        for p in procs.iter_mut() {
+            p.signal(libc::SIGTERM);
+            p.finish(Duration::from_millis(500));
+        }
+        let logs: String = procs.iter().map(|p| p.log_text()).filter(|l| !l.trim().is_empty()).collect::<Vec<_>>().join(" | ");
+        anyhow::bail!("the rig did not come up: {e}{}", if logs.is_empty() { String::new() } else { format!(": {}", plant_rt::params::one_line(&logs)) });
+    }
+    let start_mono_ns = now_ns() + 300_000_000;
+    let start_msg = RigControl { session_id: session, start_mono_ns, stop: 0, _pad: 0 };
+    let _ = control_pub.send_copy(start_msg);
+
+    let total_ticks = (spec.drive.duration_s / spec.params.sim.tick_s).round() as u64;
+    let pb = if a.quiet { ProgressBar::hidden() } else { progress_bar(total_ticks, &format!("{} {}", spec.scenario, mode_s)) };
+    let mut reports: BTreeMap<u32, TimingReport> = BTreeMap::new();
+    let mut rejected_reports = 0u64;
+    let mut sim_tick = 0u64;
+    let mut killed_at: Option<Instant> = None;
+    let mut plant_done_at: Option<Instant> = None;
+    let mut interrupted = false;
+    loop {
+        std::thread::sleep(Duration::from_millis(10));
+        let _ = control_pub.update_connections();
+        while let Ok(Some(s)) = progress_sub.receive() {
+            sim_tick = s.payload().header.tick;
+        }
+        drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
+        pb.set_position(sim_tick.min(total_ticks));
+        let t_s = sim_tick as f64 * spec.params.sim.tick_s;
+        if hil_bus::shutdown::requested() {
+            interrupted = true;
+            outcome = "interrupted".into();
+            break;
+        }
+        // Fault injection: SIGKILL a process at a simulated time.
+        if let Some((name, at_s)) = &kill {
+            if killed_at.is_none() && t_s >= *at_s {
+                if let Some(p) = procs.iter().find(|p| p.name == name.as_str()) {
+                    p.signal(libc::SIGKILL);
+                    killed_at = Some(Instant::now());
+                    faults.push(Fault { t_s, process: short(p.name).into(), kind: "killed".into(), detail: "SIGKILL injected by --kill".into() });
+                }
+            }
+            if let (Some(k), Some(after)) = (killed_at, a.restart_after) {
+                if let Some(p) = procs.iter_mut().find(|p| p.name == name.as_str()) {
+                    if !p.running() && p.exit.is_some() && k.elapsed().as_secs_f64() >= after {
+                        p.start()?;
+                        faults.push(Fault { t_s, process: short(p.name).into(), kind: "restarted".into(), detail: String::new() });
+                        killed_at = Some(Instant::now() + Duration::from_secs(1_000_000));
+                    }
+                }
+            }
+        }
+        let mut plant_exit = None;
+        for p in procs.iter_mut() {
+            if let Some(st) = p.poll() {
+                if p.name == "plant-rt" {
+                    plant_exit = Some(st);
+                } else if !(kill.as_ref().is_some_and(|(n, _)| n == p.name) && faults.iter().any(|f| f.kind == "killed" && f.process == short(p.name)) && st.signal() == Some(9)) {
+                    faults.push(Fault { t_s, process: short(p.name).into(), kind: "died".into(), detail: describe(&st) });
+                    if a.on_death == "halt" {
+                        outcome = "failed".into();
+                    }
+                } else {
+                    faults.push(Fault { t_s, process: short(p.name).into(), kind: "died".into(), detail: describe(&st) });
+                }
+            }
+        }
+        if let Some(st) = plant_exit {
+            plant_done_at = Some(Instant::now());
+            match st.code() {
+                Some(0) => {}
+                Some(3) => {
+                    outcome = "halted".into();
+                    let log = procs.iter().find(|p| p.name == "plant-rt").map(|p| p.log_text()).unwrap_or_default();
+                    let line = log.lines().rev().find(|l| l.contains("overrun policy")).unwrap_or("overrun policy halted the run").to_string();
+                    faults.push(Fault { t_s, process: "plant".into(), kind: "overrun-halt".into(), detail: line });
+                }
+                _ => {
+                    outcome = "failed".into();
+                    faults.push(Fault { t_s, process: "plant".into(), kind: "died".into(), detail: describe(&st) });
+                }
+            }
+            break;
+        }
+        if outcome != "completed" {
+            break;
+        }
+        // An actuator or controller halting on overrun ends the run too.
+        if let Some(p) = procs.iter().find(|p| p.exit.and_then(|e| e.code()) == Some(3)) {
+            outcome = "halted".into();
+            faults.push(Fault { t_s, process: short(p.name).into(), kind: "overrun-halt".into(), detail: p.log_text().lines().last().unwrap_or("").into() });
+            break;
+        }
+    }
+    let loop_wall_s = plant_done_at.map(|t| (t - wall0).as_secs_f64() - 0.0);
+    // Stop the loops, then the logger (it drains what is left).
+    let _ = control_pub.send_copy(RigControl { session_id: session, start_mono_ns, stop: 1, _pad: 0 });
+    for p in procs.iter_mut().filter(|p| p.name != "viewer") {
+        p.finish(Duration::from_secs(3));
+    }
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(500) && reports.values().filter(|r| r.is_final == 1).count() < 3 {
+        drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
+    let _ = control_pub.send_copy(RigControl { session_id: session, start_mono_ns, stop: 1, _pad: 0 });
+    if let Some(v) = procs.iter_mut().find(|p| p.name == "viewer") {
+        v.finish(Duration::from_secs(15));
+    }
+    pb.finish_and_clear();
+    let _ = services::cleanup_stale(&cfg);
+
+    let mut s = Summary::new(spec, mode_s);
+    s.outcome = outcome;
+    s.wall_s = wall0.elapsed().as_secs_f64();
+    s.loop_wall_s = loop_wall_s.map(|w| (w - 0.3).max(0.0));
+    let report_of = |k: ProcessKind| reports.get(&(k as u32)).map(TimingSummary::from);
+    let plant = report_of(ProcessKind::Plant);
+    s.timing = Some(TimingBlock {
+        e2e_latency_us: plant.and_then(|p| p.e2e_latency_us),
+        plant,
+        actuator: report_of(ProcessKind::Actuator),
+        controller: report_of(ProcessKind::Controller),
+    });
+    // The trace, its counts and the metrics recomputed from it.
+    let status: serde_json::Value = std::fs::read_to_string(dir.join("viewer.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    s.trace = TraceInfo {
+        path: "trace.rrd".into(),
+        samples: status.get("samples").and_then(|v| v.as_u64()).unwrap_or(0),
+        dropped: status.get("dropped").and_then(|v| v.as_u64()).unwrap_or(0),
+    };
+    match viewer::rrd::read_trace(dir.join("trace.rrd")) {
+        Ok(t) => {
+            if let Ok(m) = crate::report::metrics_from_trace(&t) {
+                s.metrics = m;
+            }
+            if let Some((time, fs)) = t.series("/actuator", "failsafe") {
+                if let Some(i) = fs.iter().position(|v| *v > 0.5) {
+                    s.faults.push(Fault { t_s: time[i] as f64 * 1e-9, process: "actuator".into(), kind: "failsafe".into(), detail: "watchdog: no command within the timeout".into() });
+                }
+            }
+        }
+        Err(e) => s.faults.push(Fault { t_s: 0.0, process: "viewer".into(), kind: "trace-unreadable".into(), detail: plant_rt::params::one_line(&format!("{e:#}")) }),
+    }
+    s.faults.extend(faults);
+    s.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    let warnings: Vec<String> = procs
+        .iter()
+        .flat_map(|p| p.log_text().lines().filter(|l| l.contains("warning")).map(String::from).collect::<Vec<_>>())
+        .collect();
+    s.rt = serde_json::json!({ "requested": spec.timing.knobs(), "warnings": warnings, "instance": instance });
+    if interrupted {
+        s.faults.push(Fault { t_s: sim_tick as f64 * spec.params.sim.tick_s, process: "rig".into(), kind: "interrupted".into(), detail: "Ctrl-C".into() });
+    }
+    drop(lock);
+    Ok(s)
+}
+
+fn short(name: &str) -> &str {
+    match name {
+        "plant-rt" => "plant",
+        "actuator-model" => "actuator",
+        "controller-rt" => "controller",
+        other => other,
+    }
+}
+
+fn parse_kill(s: Option<&str>) -> anyhow::Result<Option<(String, f64)>> {
+    let Some(s) = s else { return Ok(None) };
+    let (who, at) = s.split_once('@').ok_or_else(|| bad(format!("--kill {s}: expected PROCESS@T_S, e.g. controller@6.05")))?;
+    let name = match who {
+        "plant" | "plant-rt" => "plant-rt",
+        "actuator" | "actuator-model" => "actuator-model",
+        "controller" | "controller-rt" => "controller-rt",
+        "viewer" => "viewer",
+        _ => return Err(bad(format!("--kill {s}: unknown process {who} (plant, actuator, controller, viewer)"))),
+    };
+    let t: f64 = at.parse().map_err(|_| bad(format!("--kill {s}: {at} is not a time in seconds")))?;
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(bad(format!("--kill {s}: time must be >= 0")));
+    }
+    Ok(Some((name.to_string(), t)))
+}
+
+fn drain_reports(sub: &services::TopicSubscriber<TimingReport>, session: u64, out: &mut BTreeMap<u32, TimingReport>, rejected: &mut u64) {
+    while let Ok(Some(s)) = sub.receive() {
+        let r = *s.payload();
+        if r.validate(session).is_err() {
+            *rejected += 1;
+            continue;
+        }
+        // Keep the newest; a final report is never replaced by a periodic one.
+        let keep_old = out.get(&r.process).is_some_and(|old| old.is_final == 1 && r.is_final == 0);
+        if !keep_old {
+            out.insert(r.process, r);
+        }
+    }
+}
+
+fn wait_until(timeout: Duration, procs: &mut [Proc], mut ready: impl FnMut() -> bool) -> Result<(), String> {
+    let t0 = Instant::now();
+    loop {
+        if ready() {
+            return Ok(());
+        }
+        for p in procs.iter_mut() {
+            if let Some(st) = p.poll() {
+                return Err(format!("{} exited during start-up ({})", p.name, describe(&st)));
+            }
+        }
+        if hil_bus::shutdown::requested() {
+            return Err("interrupted".into());
+        }
+        if t0.elapsed() > timeout {
+            return Err(format!("ports not connected within {} s", timeout.as_secs()));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Rebuild the in-memory trace from a recording (for CSV/plots of IPC runs).
+pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
+    use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
+    let t = viewer::rrd::read_trace(path)?;
+    let col = |entity: &str, name: &str| -> Vec<f64> { t.series(entity, name).map(|(_, v)| v.to_vec()).unwrap_or_default() };
+    let (time, _) = t.series("/vehicle", "vehicle_accel").ok_or_else(|| anyhow::anyhow!("{}: no plant data", path.display()))?;
+    let n = time.len();
+    let ticks = t.entity("/vehicle").map(|e| e.tick.clone()).unwrap_or_default();
+    let header = |i: usize, time: &[i64], ticks: &[i64]| Header { tick: ticks.get(i).copied().unwrap_or(0) as u64, sim_time_ns: time[i] as u64, ..Default::default() };
+    let g = |v: &Vec<f64>, i: usize| v.get(i).copied().unwrap_or(0.0);
+    let (e_t, e_w) = (col("/engine", "engine_torque"), col("/engine", "engine_speed"));
+    let c: Vec<Vec<f64>> = ["clutch_disc_speed", "clutch_slip_speed", "clutch_friction_torque", "clutch_capacity", "clamp_force", "clutch_stuck", "clutch_work", "clutch_slip_angle"].iter().map(|s| col("/clutch", s)).collect();
+    let d: Vec<Vec<f64>> = ["damper_twist", "damper_torque", "transmission_speed", "shaft_twist", "shaft_torque", "backlash_contact"].iter().map(|s| col("/driveline", s)).collect();
+    let v: Vec<Vec<f64>> = ["wheel_speed", "tire_slip", "tire_force", "vehicle_speed", "vehicle_accel", "vehicle_position"].iter().map(|s| col("/vehicle", s)).collect();
+    let se: Vec<Vec<f64>> = ["engine_speed", "wheel_speed", "vehicle_speed", "engine_torque_demand", "engine_torque", "road_gradient", "gear"].iter().map(|s| col("/sensors", s)).collect();
+    let ac: Vec<Vec<f64>> = ["clamp_force", "clamp_force_cmd", "command_age", "failsafe"].iter().map(|s| col("/actuator", s)).collect();
+    let mut out = RunTrace::default();
+    for i in 0..n {
+        let h = header(i, time, &ticks);
+        out.plant.push(PlantState {
+            header: h, engine_torque_nm: g(&e_t, i), engine_speed_rad_s: g(&e_w, i), clutch_disc_speed_rad_s: g(&c[0], i),
+            clutch_slip_speed_rad_s: g(&c[1], i), clutch_friction_torque_nm: g(&c[2], i), clutch_capacity_nm: g(&c[3], i),
+            clamp_force_n: g(&c[4], i), clutch_stuck: g(&c[5], i) as u32, clutch_work_j: g(&c[6], i), clutch_slip_angle_rad: g(&c[7], i),
+            damper_twist_rad: g(&d[0], i), damper_torque_nm: g(&d[1], i), transmission_speed_rad_s: g(&d[2], i), shaft_twist_rad: g(&d[3], i),
+            shaft_torque_nm: g(&d[4], i), backlash_contact: g(&d[5], i) as u32, wheel_speed_rad_s: g(&v[0], i), tire_slip: g(&v[1], i),
+            tire_force_n: g(&v[2], i), vehicle_speed_mps: g(&v[3], i), vehicle_accel_mps2: g(&v[4], i), vehicle_position_m: g(&v[5], i),
+            overrun: 0, _pad: 0,
+        });
+        out.sensors.push(Sensors {
+            header: h, engine_speed_rad_s: g(&se[0], i), wheel_speed_rad_s: g(&se[1], i), vehicle_speed_mps: g(&se[2], i),
+            engine_torque_demand_nm: g(&se[3], i), engine_torque_nm: g(&se[4], i), road_gradient_rad: g(&se[5], i), gear: g(&se[6], i) as u32, _pad: 0,
+        });
+        out.actuator.push(ActuatorState {
+            header: h, clamp_force_n: g(&ac[0], i), clamp_force_cmd_n: g(&ac[1], i), command_age_s: g(&ac[2], i), command_stamp_ns: 0,
+            failsafe: g(&ac[3], i) as u32, overrun: 0,
+        });
+    }
+    if let Some(e) = t.entity("/controller") {
+        let cs: Vec<Vec<f64>> = ["desired_accel", "measured_accel", "gain", "clutch_torque_limit", "clamp_force_cmd", "engine_torque_limit", "mode"].iter().map(|s| col("/controller", s)).collect();
+        let cm: Vec<Vec<f64>> = ["clamp_force_cmd", "engine_torque_limit", "engine_limit_active"].iter().map(|s| col("/command", s)).collect();
+        for i in 0..e.len() {
+            let h = header(i, &e.sim_time_ns, &e.tick);
+            out.controller.push(ControllerState {
+                header: h, desired_accel_mps2: g(&cs[0], i), measured_accel_mps2: g(&cs[1], i), gain: g(&cs[2], i),
+                clutch_torque_limit_nm: g(&cs[3], i), clamp_force_cmd_n: g(&cs[4], i), engine_torque_limit_nm: g(&cs[5], i), mode: g(&cs[6], i) as u32, overrun: 0,
+            });
+            out.commands.push(ClutchCommand {
+                header: h, clamp_force_cmd_n: g(&cm[0], i), engine_torque_limit_nm: g(&cm[1], i), engine_limit_active: g(&cm[2], i) as u32, _pad: 0,
+            });
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,188 @@
+//! Tables and reports: `rig compare` (paper Table 4 with numbers), `rig
+//! sweep` (fig. 20), `rig inspect`, `rig bench`.
+
+use std::process::ExitCode;
+
+use serde_json::json;
+
+use crate::cli::{bad, BenchArgs, InspectArgs, Mode};
+use crate::metrics::Metrics;
+
+fn f(v: Option<f64>, prec: usize) -> String {
+    v.map_or("–".into(), |x| format!("{x:.prec$}"))
+}
+
+/// Paper Table 4, with measured numbers instead of words.
+pub fn compare_markdown(scenario: &str, mode: &str, rows: &[(String, &Metrics)]) -> String {
+    let mut s = format!("# {scenario}: controllers compared ({mode})\n\n");
+    s += "Acceleration metrics on the 15 Hz low-pass-filtered vehicle acceleration; wear over the whole run.\n\n";
+    s += "| controller | first p2p [m/s²] | overshoot [%] | max jerk [m/s³] | shuffle [Hz] | settling [s] | delay [s] | to 90 % [s] | clutch work [J] | slip angle [rad] | max slip [rad/s] |\n";
+    s += "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    for (name, m) in rows {
+        s += &format!(
+            "| {name} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.1} |\n",
+            f(m.accel_p2p_first_mps2, 3), f(m.accel_overshoot_pct, 1), f(m.jerk_max_mps3, 1), f(m.shuffle_freq_hz, 2),
+            f(m.settling_time_s, 2), f(m.response_delay_s, 3), f(m.time_to_90pct_s, 3), m.clutch_work_j, m.clutch_slip_rad,
+            m.max_slip_speed_rad_s
+        );
+    }
+    s
+}
+
+pub fn compare_json(scenario: &str, mode: &str, rows: &[(String, &Metrics)]) -> serde_json::Value {
+    json!({
+        "scenario": scenario,
+        "mode": mode,
+        "controllers": rows.iter().map(|(n, m)| json!({"controller": n, "metrics": m})).collect::<Vec<_>>(),
+    })
+}
+
+pub fn sweep_json(scenario: &str, controller: &str, key: &str, mode: &str, points: &[(f64, &Metrics)]) -> serde_json::Value {
+    json!({
+        "scenario": scenario, "controller": controller, "param": key, "mode": mode,
+        "points": points.iter().map(|(v, m)| json!({"value": v, "metrics": m})).collect::<Vec<_>>(),
+    })
+}
+
+pub fn sweep_markdown(scenario: &str, controller: &str, key: &str, points: &[(f64, &Metrics)]) -> String {
+    let mut s = format!("# {scenario} / {controller}: sweep of {key}\n\n");
+    s += &format!("| {key} | first p2p [m/s²] | overshoot [%] | settling [s] | clutch work [J] | slip angle [rad] | max slip [rad/s] |\n");
+    s += "|---:|---:|---:|---:|---:|---:|---:|\n";
+    for (v, m) in points {
+        s += &format!(
+            "| {v} | {} | {} | {} | {:.1} | {:.2} | {:.1} |\n",
+            f(m.accel_p2p_first_mps2, 3), f(m.accel_overshoot_pct, 1), f(m.settling_time_s, 2), m.clutch_work_j,
+            m.clutch_slip_rad, m.max_slip_speed_rad_s
+        );
+    }
+    s
+}
+
+/// Metrics recomputed from a recording (same code as the live run).
+pub fn metrics_from_trace(t: &viewer::rrd::Trace) -> anyhow::Result<Metrics> {
+    let get = |entity: &str, name: &str| -> anyhow::Result<(Vec<i64>, Vec<f64>)> {
+        let (time, v) = t.series(entity, name).ok_or_else(|| anyhow::anyhow!("{}: no series {entity}/{name}", t.path.display()))?;
+        Ok((time.to_vec(), v.to_vec()))
+    };
+    let (time, accel) = get("/vehicle", "vehicle_accel")?;
+    let dt = if time.len() > 1 { (time[1] - time[0]) as f64 * 1e-9 } else { 1e-3 };
+    Ok(crate::metrics::compute(&crate::metrics::Signals {
+        dt_s: dt,
+        vehicle_accel_mps2: accel,
+        engine_torque_demand_nm: get("/sensors", "engine_torque_demand")?.1,
+        clutch_work_j: get("/clutch", "clutch_work")?.1,
+        clutch_slip_angle_rad: get("/clutch", "clutch_slip_angle")?.1,
+        clutch_slip_speed_rad_s: get("/clutch", "clutch_slip_speed")?.1,
+    }))
+}
+
+pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
+    if !a.trace.exists() {
+        return Err(bad(format!("{}: no such file", a.trace.display())));
+    }
+    let t = viewer::rrd::read_trace(&a.trace).map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
+    let summary = viewer::rrd::summary(&t);
+    let metrics = metrics_from_trace(&t).ok();
+    if let Some(other) = &a.diff {
+        let b = viewer::rrd::read_trace(other).map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
+        let d = viewer::diff::diff(&t, &b, a.rel_tol, a.abs_tol);
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&json!({"equal": d.is_equal(), "report": d.to_string()}))?);
+        } else {
+            print!("{d}");
+            println!("{}", if d.is_equal() { "recordings are equal within tolerance" } else { "recordings DIFFER" });
+        }
+        return Ok(if d.is_equal() { ExitCode::SUCCESS } else { ExitCode::from(1) });
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&json!({"summary": summary, "metrics": metrics}))?);
+    } else {
+        print!("{summary}");
+        match &metrics {
+            Some(m) => {
+                println!("metrics (recomputed from the recording):");
+                let v = serde_json::to_value(m)?;
+                for (k, val) in v.as_object().into_iter().flatten() {
+                    println!("  {k:<24} {val}");
+                }
+            }
+            None => println!("metrics: not computable (missing plant or sensor series)"),
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
+    use crate::bench::{self, RoundTripMode, RoundTrips};
+    if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 3600.0) {
+        return Err(bad(format!("--seconds: must be in (0, 3600], got {}", a.seconds)));
+    }
+    let knobs = hil_bus::rt::RtKnobs {
+        rt_priority: a.rt_priority,
+        cpus: if a.cpu.is_empty() { None } else { Some(a.cpu.clone()) },
+        mlockall: false,
+        timer_slack_ns: if a.spin_us > 0 || a.rt_priority.is_some() { Some(1) } else { None },
+        spin_us: a.spin_us,
+    };
+    knobs.validate().map_err(|e| bad(format!("--{}", e.replace('_', "-"))))?;
+    let _load = (a.load > 0).then(|| bench::spawn_cpu_load(a.load));
+    let exe = std::env::current_exe()?;
+    let dir = match &a.out {
+        Some(d) => d.clone(),
+        None => std::path::PathBuf::from("runs").join(format!("bench-{}", crate::cli::timestamp())),
+    };
+    std::fs::create_dir_all(&dir)?;
+    let progress = crate::orchestrate::progress_bar(5, "bench");
+    progress.set_message("bare loop");
+    let bare = bench::bare_loop(a.seconds, &knobs);
+    progress.inc(1);
+    progress.set_message("iceoryx2 round trip (event)");
+    let instance = format!("bench{}", std::process::id());
+    let event = bench::ipc_roundtrip(RoundTrips::Seconds(a.seconds.min(10.0)), RoundTripMode::Event, &exe, &instance)?;
+    progress.inc(1);
+    progress.set_message("iceoryx2 round trip (spin)");
+    let spin = bench::ipc_roundtrip(RoundTrips::Seconds(a.seconds.min(10.0)), RoundTripMode::Spin, &exe, &instance)?;
+    progress.inc(1);
+    let mut report = bench::BenchReport::new(bare, Some(event), Some(spin));
+
+    // The full rig, realtime, for `seconds` of a constant-cruise scenario
+    // with the tip-in in the middle, then lockstep.
+    let mut sets = vec![format!("drive.duration_s={}", a.seconds.max(1.0))];
+    if let Some(p) = a.rt_priority {
+        sets.push(format!("timing.rt_priority={p}"));
+    }
+    if a.spin_us > 0 {
+        sets.push(format!("timing.spin_us={}", a.spin_us));
+    }
+    if !a.cpu.is_empty() {
+        sets.push(format!("timing.cpus=[{}]", a.cpu.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(",")));
+    }
+    let spec = crate::spec::RunSpec::resolve("tip-in", None, &sets)?;
+    progress.set_message("full rig, realtime");
+    let rt_args = crate::cli::RunArgs {
+        scenario: "tip-in".into(), controller: None, mode: Mode::Realtime, out: Some(dir.join("realtime")), sets: sets.clone(),
+        csv: false, plots: false, instance: None, on_death: "continue".into(), kill: None, restart_after: None, quiet: true,
+    };
+    std::fs::create_dir_all(dir.join("realtime"))?;
+    let rt = crate::orchestrate::run(&spec, Mode::Realtime, &dir.join("realtime"), &rt_args)?;
+    rt.write(&dir.join("realtime").join("summary.json"))?;
+    report.rig_realtime = Some(serde_json::to_value(&rt.timing)?);
+    progress.inc(1);
+    progress.set_message("full rig, lockstep");
+    let ls_args = crate::cli::RunArgs { mode: Mode::Lockstep, out: Some(dir.join("lockstep")), ..rt_args };
+    std::fs::create_dir_all(dir.join("lockstep"))?;
+    let ls = crate::orchestrate::run(&spec, Mode::Lockstep, &dir.join("lockstep"), &ls_args)?;
+    ls.write(&dir.join("lockstep").join("summary.json"))?;
+    let ticks = ls.timing.as_ref().and_then(|t| t.plant.as_ref()).map_or(0, |p| p.cycles);
+    report.rig_lockstep = Some(bench::LockstepBench::new(ticks, ls.loop_wall_s.unwrap_or(ls.wall_s), report.ipc_roundtrip_us.event.as_ref()));
+    progress.inc(1);
+    progress.finish_and_clear();
+    println!("{}", bench::render_table(&report));
+    let text = serde_json::to_string_pretty(&report)? + "\n";
+    std::fs::write(dir.join("bench.json"), &text)?;
+    if let Some(p) = &a.json {
+        std::fs::write(p, &text).map_err(|e| bad(format!("--json {}: {e}", p.display())))?;
+    }
+    println!("written to {}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}

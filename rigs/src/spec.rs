@@ -1,0 +1,208 @@
+//! Scenarios: built-in TOML files or user files, `--set KEY=VALUE`
+//! overrides, and validation into a resolved [`RunSpec`].
+//!
+//! Every error names the file, the key and the reason, on one line.
+
+use std::path::Path;
+
+use actuator_model::ActuatorParams;
+use controller_rt::{ControllerKind, ControllerParams};
+use hil_bus::config::{Links, TimingSpec};
+use plant_rt::params::{apply_override, deserialize_named, merge, one_line, toml_error, DrivelineParams};
+use plant_rt::DriveScenario;
+use serde::{Deserialize, Serialize};
+
+/// The built-in scenarios, by name.
+pub const BUILTIN: [(&str, &str); 4] = [
+    ("tip-in", include_str!("../scenarios/tip-in.toml")),
+    ("validation-ramp", include_str!("../scenarios/validation-ramp.toml")),
+    ("tip-out", include_str!("../scenarios/tip-out.toml")),
+    ("tip-in-latency", include_str!("../scenarios/tip-in-latency.toml")),
+];
+
+/// Driveline sections that `--set` accepts without the `params.` prefix.
+const DRIVELINE_SECTIONS: [&str; 10] =
+    ["engine", "clutch", "damper", "transmission", "driveshaft", "wheel", "tire", "vehicle", "model", "sim"];
+
+/// A bad scenario, parameter or flag: file, key, reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}: {key}: {reason}")]
+pub struct SpecError {
+    pub file: String,
+    pub key: String,
+    pub reason: String,
+}
+
+/// Everything one run needs, resolved and validated. Serialised to
+/// `run.json` for the processes, which each read the sections they need.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    pub scenario: String,
+    pub description: String,
+    /// Where the scenario came from ("built-in" or a path).
+    pub source: String,
+    pub drive: DriveScenario,
+    pub params: DrivelineParams,
+    pub controller: String,
+    pub controller_params: ControllerParams,
+    pub actuator: ActuatorParams,
+    pub links: Links,
+    pub timing: TimingSpec,
+    /// The `--set` overrides applied, for the record.
+    pub overrides: Vec<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: Option<String>,
+    #[serde(default)]
+    description: String,
+    drive: DriveScenario,
+    #[serde(default)]
+    params: toml::Table,
+    #[serde(default)]
+    controller: toml::Table,
+    #[serde(default)]
+    actuator: ActuatorParams,
+    #[serde(default)]
+    links: Links,
+    #[serde(default)]
+    timing: TimingSpec,
+}
+
+impl RunSpec {
+    pub fn kind(&self) -> ControllerKind {
+        ControllerKind::parse(&self.controller).expect("validated at resolve time")
+    }
+
+    /// Resolve a scenario (built-in name or path) with overrides; an explicit
+    /// `controller` replaces the scenario's.
+    pub fn resolve(scenario: &str, controller: Option<&str>, sets: &[String]) -> Result<RunSpec, SpecError> {
+        let (file, text, source) = match BUILTIN.iter().find(|(n, _)| *n == scenario) {
+            Some((name, text)) => (format!("{name} (built-in)"), text.to_string(), "built-in".to_string()),
+            None => {
+                let path = Path::new(scenario);
+                let text = std::fs::read_to_string(path).map_err(|e| SpecError {
+                    file: scenario.to_string(),
+                    key: "(file)".into(),
+                    reason: if path.exists() { one_line(&e.to_string()) } else {
+                        format!("no such file, and not a built-in scenario ({})", builtin_names())
+                    },
+                })?;
+                (scenario.to_string(), text, scenario.to_string())
+            }
+        };
+        let err = |key: &str, reason: String| SpecError { file: file.clone(), key: key.to_string(), reason };
+        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| {
+            let pe = toml_error(&text, &e);
+            err(&pe.key, pe.reason)
+        })?;
+        for set in sets {
+            let mapped = match set.split_once('.') {
+                Some((first, _)) if DRIVELINE_SECTIONS.contains(&first) => format!("params.{set}"),
+                _ => set.clone(),
+            };
+            apply_override(&mut doc, &mapped)
+                .map_err(|e| SpecError { file: "--set".into(), key: e.key, reason: e.reason })?;
+        }
+        if let Some(c) = controller {
+            apply_override(&mut doc, &format!("controller.name=\"{c}\""))
+                .map_err(|e| SpecError { file: "--controller".into(), key: e.key, reason: e.reason })?;
+        }
+        let f: ScenarioFile = deserialize_named(doc).map_err(|e| err(&e.key, e.reason))?;
+        f.drive.validate().map_err(|e| err(&format!("drive.{}", e.key), e.reason))?;
+
+        let mut params_doc = DrivelineParams::default_value();
+        merge(&mut params_doc, toml::Value::Table(f.params));
+        let params = DrivelineParams::from_value(params_doc).map_err(|e| err(&format!("params.{}", e.key), e.reason))?;
+        params.gear_ratio(f.drive.gear).map_err(|e| err("drive.gear", e.reason))?;
+
+        let mut ctrl = f.controller;
+        let name = match ctrl.remove("name") {
+            None => "gain-scheduled".to_string(),
+            Some(toml::Value::String(s)) => s,
+            Some(other) => return Err(err("controller.name", format!("must be a string, got {other}"))),
+        };
+        if ControllerKind::parse(&name).is_none() {
+            return Err(err("controller.name", format!("unknown controller \"{name}\" (known: {})", controller_names())));
+        }
+        let controller_params: ControllerParams =
+            deserialize_named(toml::Value::Table(ctrl)).map_err(|e| err(&format!("controller.{}", e.key), e.reason))?;
+        controller_params.validate().map_err(|e| split_err(&file, &e))?;
+        f.actuator.validate(params.clutch.nominal_clamp_force_n).map_err(|e| split_err(&file, &e))?;
+        f.links.validate().map_err(|e| split_err(&file, &e))?;
+        f.timing.validate().map_err(|e| split_err(&file, &e))?;
+        if (f.actuator.tick_s - params.sim.tick_s).abs() > 1e-12 {
+            return Err(err("actuator.tick_s", format!("must equal params.sim.tick_s ({} s)", params.sim.tick_s)));
+        }
+        // The initial operating point must exist (e.g. a cruise speed).
+        plant_rt::PlantTask::new(&params, &f.drive, 0).map_err(|e| {
+            let key = e.key.strip_prefix("scenario.").map(|k| format!("drive.{k}")).unwrap_or(e.key);
+            err(&key, e.reason)
+        })?;
+        controller_rt::Ecu::new(ControllerKind::parse(&name).unwrap(), &controller_params, &params, f.drive.gear)
+            .map_err(|e| split_err(&file, &e))?;
+        Ok(RunSpec {
+            scenario: f.name.unwrap_or_else(|| {
+                Path::new(scenario).file_stem().map_or(scenario.to_string(), |s| s.to_string_lossy().into_owned())
+            }),
+            description: f.description,
+            source,
+            drive: f.drive,
+            params,
+            controller: name,
+            controller_params,
+            actuator: f.actuator,
+            links: f.links,
+            timing: f.timing,
+            overrides: sets.to_vec(),
+        })
+    }
+}
+
+/// "key: reason" messages from the component validators → SpecError.
+fn split_err(file: &str, msg: &str) -> SpecError {
+    let (key, reason) = msg.split_once(": ").unwrap_or(("(value)", msg));
+    SpecError { file: file.to_string(), key: key.to_string(), reason: reason.to_string() }
+}
+
+pub fn builtin_names() -> String {
+    BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+}
+
+pub fn controller_names() -> String {
+    ControllerKind::ALL.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtins_resolve() {
+        for (name, _) in BUILTIN {
+            let s = RunSpec::resolve(name, None, &[]).unwrap();
+            assert_eq!(s.scenario, name);
+        }
+        let s = RunSpec::resolve("tip-in", Some("linear"), &["controller.gain=800".into(), "model.backlash=off".into()]).unwrap();
+        assert_eq!(s.controller, "linear");
+        assert_eq!(s.controller_params.gain, 800.0);
+        assert_eq!(s.params.model.backlash, plant_rt::params::Switch::Off);
+    }
+
+    #[test]
+    fn errors_name_file_and_key() {
+        let e = RunSpec::resolve("tip-in", None, &["vehicle.mass_kg=-1".into()]).unwrap_err();
+        assert_eq!(e.key, "params.vehicle.mass_kg");
+        assert!(e.file.contains("tip-in"));
+        let e = RunSpec::resolve("tip-in", Some("pid"), &[]).unwrap_err();
+        assert_eq!(e.key, "controller.name");
+        let e = RunSpec::resolve("nope.toml", None, &[]).unwrap_err();
+        assert_eq!(e.file, "nope.toml");
+        let e = RunSpec::resolve("tip-in", None, &["drive.gear=9".into()]).unwrap_err();
+        assert_eq!(e.key, "drive.gear");
+        let e = RunSpec::resolve("tip-in", None, &["links.controller_actuator.drop_prob=2".into()]).unwrap_err();
+        assert_eq!(e.key, "links.controller_actuator.drop_prob", "{e}");
+    }
+}

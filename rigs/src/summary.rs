@@ -1,0 +1,91 @@
+//! `summary.json`: the record of one run (keys documented in the README).
+
+use hil_bus::msg::Percentiles;
+use hil_bus::timing::TimingSummary;
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::Metrics;
+use crate::spec::RunSpec;
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TimingBlock {
+    pub plant: Option<TimingSummary>,
+    pub actuator: Option<TimingSummary>,
+    pub controller: Option<TimingSummary>,
+    /// Plant sample → clamp force applied by the plant [µs].
+    pub e2e_latency_us: Option<Percentiles>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TraceInfo {
+    /// Relative to the run folder.
+    pub path: String,
+    /// PlantState rows written (one per plant tick).
+    pub samples: u64,
+    /// Plant ticks the logger never received.
+    pub dropped: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fault {
+    /// Simulated time at which it was noticed [s].
+    pub t_s: f64,
+    pub process: String,
+    /// "died", "overrun-halt", "failsafe", "rejected-messages", ...
+    pub kind: String,
+    #[serde(default)]
+    pub detail: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub controller: String,
+    pub mode: String,
+    pub duration_s: f64,
+    /// "completed", "halted", "failed", "interrupted".
+    pub outcome: String,
+    pub metrics: Metrics,
+    /// Per-process timing; null in inprocess mode (no real-time loops).
+    pub timing: Option<TimingBlock>,
+    pub trace: TraceInfo,
+    pub faults: Vec<Fault>,
+    /// Wall-clock time of the run [s] (including start-up and shut-down).
+    pub wall_s: f64,
+    /// Wall-clock time of the plant loop alone [s] (realtime/lockstep).
+    #[serde(default)]
+    pub loop_wall_s: Option<f64>,
+    /// Real-time knobs requested and obtained, per process (realtime only).
+    #[serde(default)]
+    pub rt: serde_json::Value,
+    /// Every parameter used (the resolved run spec).
+    pub parameters: RunSpec,
+}
+
+impl Summary {
+    pub fn new(spec: &RunSpec, mode: &str) -> Summary {
+        Summary {
+            scenario: spec.scenario.clone(),
+            controller: spec.controller.clone(),
+            mode: mode.to_string(),
+            duration_s: spec.drive.duration_s,
+            outcome: "completed".into(),
+            metrics: Metrics::default(),
+            timing: None,
+            trace: TraceInfo::default(),
+            faults: Vec::new(),
+            wall_s: 0.0,
+            loop_wall_s: None,
+            rt: serde_json::Value::Null,
+            parameters: spec.clone(),
+        }
+    }
+
+    /// Write atomically (temp file + rename) so a reader never sees half a file.
+    pub fn write(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(self)? + "\n")?;
+        std::fs::rename(&tmp, path)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,260 @@
+//! Signal-by-signal comparison of two traces (`rig inspect A.rrd --diff B.rrd`).
+//!
+//! Samples are paired by `sim_time` (merge join over the sorted columns), so a
+//! trace that is shorter, or that misses a few samples, is compared where
+//! both have data and the rest is counted, not shifted against each other.
+//! Two values agree when `|a − b| ≤ abs_tol + rel_tol · max(|a|, |b|)`; NaN
+//! agrees only with NaN. With both tolerances 0 this is exact equality, the
+//! check for "lockstep over IPC is bit-identical to in-process".
+
+use std::fmt;
+
+use crate::rrd::{EntityTrace, Trace};
+
+/// The largest difference found in one series.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Worst {
+    /// Where [ns].
+    pub sim_time_ns: i64,
+    pub a: f64,
+    pub b: f64,
+}
+
+/// Comparison of one series present in both traces.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SeriesDiff {
+    pub entity: String,
+    pub series: String,
+    pub len_a: usize,
+    pub len_b: usize,
+    /// Samples paired by equal `sim_time`.
+    pub compared: usize,
+    /// Samples whose `sim_time` only one of the traces has.
+    pub only_in_a: usize,
+    pub only_in_b: usize,
+    /// Paired samples outside the tolerance.
+    pub out_of_tolerance: usize,
+    /// Largest |a − b| over paired samples (infinite if one side is NaN).
+    pub max_abs_diff: f64,
+    /// Where the largest difference is (`None` if no sample differs at all).
+    pub worst: Option<Worst>,
+}
+
+impl SeriesDiff {
+    /// Same length, same timestamps, every value within tolerance.
+    pub fn is_equal(&self) -> bool {
+        self.len_a == self.len_b
+            && self.only_in_a == 0
+            && self.only_in_b == 0
+            && self.out_of_tolerance == 0
+    }
+}
+
+/// Result of [`diff`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DiffReport {
+    pub rel_tol: f64,
+    pub abs_tol: f64,
+    /// `entity: series` present in A only.
+    pub missing_in_b: Vec<String>,
+    /// `entity: series` present in B only.
+    pub missing_in_a: Vec<String>,
+    /// Every series present in both, in entity then column order.
+    pub series: Vec<SeriesDiff>,
+}
+
+impl DiffReport {
+    /// No missing series and every series equal within tolerance.
+    pub fn is_equal(&self) -> bool {
+        self.missing_in_a.is_empty()
+            && self.missing_in_b.is_empty()
+            && self.series.iter().all(SeriesDiff::is_equal)
+    }
+
+    /// The series that differ.
+    pub fn differing(&self) -> impl Iterator<Item = &SeriesDiff> {
+        self.series.iter().filter(|s| !s.is_equal())
+    }
+}
+
+/// Compares every series of `a` with the same-named series of `b`.
+pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
+    let mut report = DiffReport {
+        rel_tol,
+        abs_tol,
+        missing_in_b: Vec::new(),
+        missing_in_a: Vec::new(),
+        series: Vec::new(),
+    };
+    for (path, ea) in &a.entities {
+        let eb = b.entities.get(path);
+        for (col, name) in ea.series_names.iter().enumerate() {
+            match eb.and_then(|eb| {
+                eb.series_names
+                    .iter()
+                    .position(|n| n == name)
+                    .map(|i| (eb, i))
+            }) {
+                Some((eb, col_b)) => report
+                    .series
+                    .push(compare(path, name, ea, col, eb, col_b, rel_tol, abs_tol)),
+                None => report.missing_in_b.push(format!("{path}: {name}")),
+            }
+        }
+    }
+    for (path, eb) in &b.entities {
+        let ea = a.entities.get(path);
+        for name in &eb.series_names {
+            if !ea.is_some_and(|ea| ea.series_names.contains(name)) {
+                report.missing_in_a.push(format!("{path}: {name}"));
+            }
+        }
+    }
+    report
+}
+
+/// |a − b| with NaN == NaN; infinite when only one side is NaN.
+fn abs_diff(a: f64, b: f64) -> f64 {
+    if a == b || (a.is_nan() && b.is_nan()) {
+        0.0
+    } else {
+        let d = (a - b).abs();
+        if d.is_nan() {
+            f64::INFINITY
+        } else {
+            d
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn compare(
+    entity: &str,
+    name: &str,
+    ea: &EntityTrace,
+    col_a: usize,
+    eb: &EntityTrace,
+    col_b: usize,
+    rel_tol: f64,
+    abs_tol: f64,
+) -> SeriesDiff {
+    let (ta, va) = (&ea.sim_time_ns, &ea.values[col_a]);
+    let (tb, vb) = (&eb.sim_time_ns, &eb.values[col_b]);
+    let mut d = SeriesDiff {
+        entity: entity.to_owned(),
+        series: name.to_owned(),
+        len_a: ta.len(),
+        len_b: tb.len(),
+        compared: 0,
+        only_in_a: 0,
+        only_in_b: 0,
+        out_of_tolerance: 0,
+        max_abs_diff: 0.0,
+        worst: None,
+    };
+    let (mut i, mut j) = (0, 0);
+    while i < ta.len() && j < tb.len() {
+        match ta[i].cmp(&tb[j]) {
+            std::cmp::Ordering::Less => {
+                d.only_in_a += 1;
+                i += 1;
+            }
+            std::cmp::Ordering::Greater => {
+                d.only_in_b += 1;
+                j += 1;
+            }
+            std::cmp::Ordering::Equal => {
+                let (x, y) = (va[i], vb[j]);
+                let delta = abs_diff(x, y);
+                d.compared += 1;
+                if delta > abs_tol + rel_tol * x.abs().max(y.abs()) {
+                    d.out_of_tolerance += 1;
+                }
+                if delta > d.max_abs_diff {
+                    d.max_abs_diff = delta;
+                    d.worst = Some(Worst {
+                        sim_time_ns: ta[i],
+                        a: x,
+                        b: y,
+                    });
+                }
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    d.only_in_a += ta.len() - i;
+    d.only_in_b += tb.len() - j;
+    d
+}
+
+impl fmt::Display for DiffReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let differing = self.differing().count();
+        writeln!(
+            f,
+            "{} series compared (rel_tol {:e}, abs_tol {:e}): {} differ, {} only in A, {} only in B",
+            self.series.len(),
+            self.rel_tol,
+            self.abs_tol,
+            differing,
+            self.missing_in_b.len(),
+            self.missing_in_a.len(),
+        )?;
+        for s in self.differing() {
+            write!(
+                f,
+                "  DIFF {}: {}: {} vs {} samples",
+                s.entity, s.series, s.len_a, s.len_b
+            )?;
+            if s.only_in_a + s.only_in_b > 0 {
+                write!(
+                    f,
+                    " ({} times only in A, {} only in B)",
+                    s.only_in_a, s.only_in_b
+                )?;
+            }
+            if s.out_of_tolerance > 0 {
+                write!(
+                    f,
+                    ", {} of {} beyond tolerance",
+                    s.out_of_tolerance, s.compared
+                )?;
+            }
+            if let Some(w) = s.worst {
+                write!(
+                    f,
+                    ", max |Δ| {:e} at {:.6} s (A {}, B {})",
+                    s.max_abs_diff,
+                    w.sim_time_ns as f64 * 1e-9,
+                    w.a,
+                    w.b
+                )?;
+            }
+            writeln!(f)?;
+        }
+        for m in &self.missing_in_b {
+            writeln!(f, "  ONLY IN A {m}")?;
+        }
+        for m in &self.missing_in_a {
+            writeln!(f, "  ONLY IN B {m}")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::abs_diff;
+
+    #[test]
+    fn nan_agrees_only_with_nan() {
+        assert_eq!(abs_diff(f64::NAN, f64::NAN), 0.0);
+        assert_eq!(abs_diff(f64::NAN, 1.0), f64::INFINITY);
+        assert_eq!(abs_diff(1.0, f64::NAN), f64::INFINITY);
+        assert_eq!(abs_diff(f64::INFINITY, f64::INFINITY), 0.0);
+        assert_eq!(abs_diff(f64::INFINITY, f64::NEG_INFINITY), f64::INFINITY);
+        assert_eq!(abs_diff(0.0, -0.0), 0.0);
+        assert_eq!(abs_diff(1.5, -0.5), 2.0);
+    }
+}

@@ -1,0 +1,22 @@
+//! viewer: the clutch-hil logger library.
+//!
+//! - [`trace`]: [`TraceWriter`] writes every bus signal to `trace.rrd` with
+//!   Rerun (one entity per signal group, `sim_time` in integer nanoseconds and
+//!   `tick` timelines, named series with units, flushed for crash safety).
+//! - [`rrd`]: [`read_trace`] reads such a file back into plain columns
+//!   (also a file whose writer was killed), [`summary`] for `rig inspect`.
+//! - [`diff`]: [`diff()`] compares two traces signal by signal.
+//! - [`process`]: the `viewer` process (binary `viewer`): subscribes to a rig
+//!   instance, logs everything with a [`TraceWriter`], counts drops and
+//!   rejects, runs the lockstep flow control, writes a status JSON.
+//!
+//! Only this crate depends on Rerun; the real-time processes never do.
+
+pub mod diff;
+pub mod process;
+pub mod rrd;
+pub mod trace;
+
+pub use diff::{diff, DiffReport, SeriesDiff};
+pub use rrd::{read_trace, summary, EntityTrace, Summary, Trace};
+pub use trace::{default_blueprint, SampleCounts, TraceOptions, TraceWriter};

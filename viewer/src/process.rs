@@ -1,0 +1,736 @@
+//! The `viewer` process: subscribes to every topic of one rig instance and
+//! logs what arrives to `trace.rrd` with a [`TraceWriter`].
+//!
+//! The viewer is not periodic and never on the critical path (spec §3): it
+//! drains every subscriber, writes the valid samples, and sleeps briefly
+//! ([`Options::poll`]) when there was little to do. Publishers never wait for
+//! it (safe overflow, `DiscardData`), so in realtime a slow viewer loses the
+//! oldest samples of a full buffer — it counts them from the gaps in
+//! `header.tick` ([`TickGaps`]). In lockstep it loses nothing: it runs the
+//! flow control of `hil_bus::services` (module docs, "Viewer flow control")
+//! with a notifier on `lockstep/viewer_done` ([`AckCounter`]).
+//!
+//! Start-up order: node, trace file, (lockstep) notifier, subscribers, with
+//! the `plant/state` subscriber created last — once a rig sees it connected,
+//! every other port of the viewer exists too.
+//!
+//! The run ends on a `rig/control` stop for this session, on SIGINT/SIGTERM
+//! ([`hil_bus::shutdown`]), when data stopped arriving for
+//! [`Options::idle_timeout`] after it had started (the plant died), or when
+//! the viewer was orphaned (its parent, the rig, is gone) and no data is
+//! flowing. It then drains once more for stragglers, finishes the file
+//! (footer) and writes the [`Status`] JSON.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use hil_bus::msg::{
+    self, ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind,
+    RejectReason, Sensors, TimingReport, Validate,
+};
+use hil_bus::services::{
+    events, tick_event_id, topic, Bus, EventNotifier, Topic, TopicSubscriber,
+    CONTROLLER_EVERY_TICKS, VIEWER_ACK_EVERY_TICKS,
+};
+use hil_bus::shutdown;
+
+use crate::trace::{SampleCounts, TraceWriter};
+
+/// How the rig runs; only lockstep changes what the viewer does (flow control).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+}
+
+/// Everything [`run`] needs. [`Options::new`] sets the defaults.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Rig instance id (iceoryx2 namespace).
+    pub instance: String,
+    /// Session id; samples of other sessions are rejected.
+    pub session: u64,
+    /// The `.rrd` file to write (its folder is created if missing).
+    pub out: PathBuf,
+    pub mode: Mode,
+    /// Where to write the [`Status`] JSON at the end, if anywhere.
+    pub status: Option<PathBuf>,
+    /// Rerun recording id; default: the session id in decimal.
+    pub recording_id: Option<String>,
+    /// End when no data arrived for this long after data had started. Default 5 s.
+    pub idle_timeout: Duration,
+    /// Sleep between drains when there was little to do. Default 0.5 ms.
+    pub poll: Duration,
+    /// Flush the trace at least this often (wall time). Default 1 s.
+    pub flush_every: Duration,
+    /// After the end was decided, keep draining until nothing arrived for
+    /// this long (default 50 ms), at most [`Options::straggler_max`] (1 s).
+    pub straggler_quiet: Duration,
+    pub straggler_max: Duration,
+}
+
+impl Options {
+    pub fn new(instance: impl Into<String>, session: u64, out: impl Into<PathBuf>, mode: Mode) -> Self {
+        Self {
+            instance: instance.into(),
+            session,
+            out: out.into(),
+            mode,
+            status: None,
+            recording_id: None,
+            idle_timeout: Duration::from_secs(5),
+            poll: Duration::from_micros(500),
+            flush_every: Duration::from_secs(1),
+            straggler_quiet: Duration::from_millis(50),
+            straggler_max: Duration::from_secs(1),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Drop counting
+// ---------------------------------------------------------------------------
+
+/// Counts ticks missing from a stream that should carry one sample every
+/// `stride` ticks (1 for the 1 kHz topics, 10 for the 100 Hz ones), from
+/// tick 0 to the newest tick seen.
+///
+/// Ticks at or below the newest one seen (duplicates, late samples, e.g. of
+/// a restarted controller) are counted in [`TickGaps::late`] and do not
+/// change the gap count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickGaps {
+    stride: u64,
+    first: Option<u64>,
+    last: u64,
+    missing: u64,
+    late: u64,
+}
+
+impl TickGaps {
+    pub fn new(stride: u64) -> Self {
+        assert!(stride > 0, "stride must be positive");
+        Self { stride, first: None, last: 0, missing: 0, late: 0 }
+    }
+
+    /// Records a received tick.
+    pub fn observe(&mut self, tick: u64) {
+        match self.first {
+            None => {
+                // lost at the start: the samples of ticks 0, stride, … < tick
+                self.missing += tick / self.stride;
+                self.first = Some(tick);
+                self.last = tick;
+            }
+            Some(_) if tick > self.last => {
+                self.missing += ((tick - self.last) / self.stride).saturating_sub(1);
+                self.last = tick;
+            }
+            Some(_) => self.late += 1,
+        }
+    }
+
+    /// Samples missing between tick 0 and [`TickGaps::last`].
+    pub fn missing(&self) -> u64 {
+        self.missing
+    }
+
+    /// First tick received.
+    pub fn first(&self) -> Option<u64> {
+        self.first
+    }
+
+    /// Newest tick received.
+    pub fn last(&self) -> Option<u64> {
+        self.first.map(|_| self.last)
+    }
+
+    /// Samples whose tick was not newer than the newest seen.
+    pub fn late(&self) -> u64 {
+        self.late
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Flow control
+// ---------------------------------------------------------------------------
+
+/// The viewer's side of the lockstep flow control: one ack per positive
+/// multiple of `every` (= [`VIEWER_ACK_EVERY_TICKS`]) that the viewer has
+/// got through.
+///
+/// [`AckCounter::advance`] returns the ticks to acknowledge now, in order.
+/// Normally that is exactly "the sample just logged, if its tick is a
+/// positive multiple of `every`". If a multiple never arrived (lost or
+/// rejected), the first later tick acknowledges it too, so the plant — which
+/// needs `n − 1` acks before tick `n·every` — never waits for an ack that
+/// cannot come; a late-starting viewer catches up the same way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AckCounter {
+    every: u64,
+    sent: u64,
+}
+
+impl AckCounter {
+    pub fn new(every: u64) -> Self {
+        assert!(every > 0, "ack interval must be positive");
+        Self { every, sent: 0 }
+    }
+
+    /// The viewer has got through `tick`: ticks whose ack is now due.
+    pub fn advance(&mut self, tick: u64) -> impl Iterator<Item = u64> {
+        let due = tick / self.every;
+        let from = self.sent + 1;
+        self.sent = self.sent.max(due);
+        let every = self.every;
+        (from..=due).map(move |n| n * every)
+    }
+
+    /// Acks due so far.
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Per-topic receiving
+// ---------------------------------------------------------------------------
+
+/// Payloads with a [`Header`].
+pub trait HasHeader {
+    fn header(&self) -> &Header;
+}
+
+macro_rules! has_header {
+    ($($t:ty),*) => {$(
+        impl HasHeader for $t {
+            #[inline]
+            fn header(&self) -> &Header {
+                &self.header
+            }
+        }
+    )*};
+}
+has_header!(Sensors, PlantState, ActuatorState, ClutchCommand, ControllerState, TimingReport);
+
+/// Most samples taken from one subscriber per drain; the rest wait for the
+/// next round (a publisher can never keep the loop in one drain forever).
+const MAX_DRAIN: usize = 4096;
+/// A drain this large means the viewer is behind: do not sleep.
+const BEHIND: usize = 256;
+
+/// Receive counters of one topic.
+#[derive(Debug, Clone, Copy)]
+struct TopicStats {
+    received: u64,
+    rejected: u64,
+    last_reject: Option<RejectReason>,
+    gaps: Option<TickGaps>,
+}
+
+impl TopicStats {
+    fn new(stride: Option<u64>) -> Self {
+        Self { received: 0, rejected: 0, last_reject: None, gaps: stride.map(TickGaps::new) }
+    }
+}
+
+/// One subscribed topic: subscriber, counters and the batch of valid samples
+/// of the last drain, in tick order.
+struct Stream<T: Topic> {
+    sub: TopicSubscriber<T::Payload>,
+    stats: TopicStats,
+    batch: Vec<T::Payload>,
+    /// Newest tick of a rejected sample of this session (flow control only).
+    rejected_own_tick: Option<u64>,
+}
+
+impl<T: Topic> Stream<T>
+where
+    T::Payload: Validate + HasHeader,
+{
+    fn new(bus: &Bus, stride: Option<u64>) -> anyhow::Result<Self> {
+        let sub = bus.subscriber::<T>()?;
+        Ok(Self {
+            sub,
+            stats: TopicStats::new(stride),
+            batch: Vec::with_capacity(T::SPEC.subscriber_max_buffer_size),
+            rejected_own_tick: None,
+        })
+    }
+
+    /// Receives what is pending into `batch` (valid samples only, sorted by
+    /// tick) and updates the counters. Returns the number received.
+    fn drain(&mut self, session: u64) -> anyhow::Result<usize> {
+        self.batch.clear();
+        let mut received = 0;
+        while received < MAX_DRAIN {
+            let sample = match self.sub.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => anyhow::bail!("receiving from \"{}\": {e:?}", T::SPEC.name),
+            };
+            let v: T::Payload = *sample.payload();
+            drop(sample);
+            received += 1;
+            match v.validate(session) {
+                Ok(()) => self.batch.push(v),
+                Err(reason) => {
+                    self.stats.rejected += 1;
+                    self.stats.last_reject = Some(reason);
+                    if !matches!(reason, RejectReason::WrongSession { .. }) {
+                        let t = v.header().tick;
+                        self.rejected_own_tick = Some(self.rejected_own_tick.map_or(t, |o| o.max(t)));
+                    }
+                }
+            }
+        }
+        self.stats.received += received as u64;
+        if !self.batch.is_sorted_by_key(|v| v.header().tick) {
+            self.batch.sort_by_key(|v| v.header().tick); // stable
+        }
+        if let Some(gaps) = &mut self.stats.gaps {
+            for v in &self.batch {
+                gaps.observe(v.header().tick);
+            }
+        }
+        Ok(received)
+    }
+}
+
+/// Why the run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EndReason {
+    /// `rig/control` stop for this session.
+    Stop,
+    /// SIGINT / SIGTERM (or [`shutdown::request`]).
+    Signal,
+    /// No data for [`Options::idle_timeout`] after data had started.
+    Idle,
+    /// The parent process (the rig) is gone and no data is flowing.
+    Orphaned,
+    /// Writing the trace failed.
+    Error,
+}
+
+/// The `--status` JSON written at the end of the run.
+///
+/// Topic maps are keyed by service name (`plant/state`, `plant/sensors`,
+/// `actuator/state`, `controller/command`, `controller/state`,
+/// `timing/report`, `rig/control`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Status {
+    /// Plant-state rows written (one per plant tick) — `trace.samples`.
+    pub samples: u64,
+    /// Plant ticks missing from the trace — `trace.dropped`.
+    pub dropped: u64,
+    /// Rows written per message kind.
+    pub counts: SampleCounts,
+    /// Samples missing per topic with a fixed rate (1 kHz topics and the
+    /// 100 Hz `controller/state` and `controller/command`, in units of samples).
+    pub dropped_by_topic: BTreeMap<&'static str, u64>,
+    /// Samples rejected by validation (wrong session, NaN/Inf, out of range).
+    pub rejected_by_topic: BTreeMap<&'static str, u64>,
+    /// Samples received (valid or not).
+    pub received_by_topic: BTreeMap<&'static str, u64>,
+    /// Samples whose tick was not newer than the newest seen (logged anyway).
+    pub late_by_topic: BTreeMap<&'static str, u64>,
+    /// Reason of the last rejection, for topics that had any.
+    pub last_reject_by_topic: BTreeMap<&'static str, String>,
+    /// First and last plant tick received (`null` without plant data).
+    pub first_tick: Option<u64>,
+    pub last_tick: Option<u64>,
+    pub mode: Mode,
+    pub session: u64,
+    /// Flow-control acks sent (lockstep; 0 in realtime).
+    pub acks_sent: u64,
+    pub end: EndReason,
+    /// Wall time from start-up to the end of the run [s].
+    pub wall_s: f64,
+    /// What went wrong, if the run ended with an error.
+    pub error: Option<String>,
+}
+
+/// All subscriptions of the viewer.
+struct Streams {
+    plant: Stream<topic::PlantState>,
+    sensors: Stream<topic::PlantSensors>,
+    actuator: Stream<topic::ActuatorState>,
+    command: Stream<topic::ControllerCommand>,
+    controller: Stream<topic::ControllerState>,
+    timing: Stream<topic::TimingReport>,
+    control: TopicSubscriber<msg::RigControl>,
+    control_stats: TopicStats,
+}
+
+/// What one round of draining found.
+#[derive(Debug, Default, Clone, Copy)]
+struct Round {
+    /// Data samples received (valid or not), all data topics.
+    data: usize,
+    /// Largest number taken from one subscriber.
+    largest: usize,
+    /// A stop for this session was received.
+    stop: bool,
+}
+
+struct Viewer {
+    session: u64,
+    streams: Streams,
+    writer: TraceWriter,
+    acks: Option<(EventNotifier, AckCounter)>,
+    ack_error_reported: bool,
+}
+
+impl Viewer {
+    /// Drains every subscriber once, writes the valid samples, sends due acks.
+    fn round(&mut self) -> anyhow::Result<Round> {
+        let s = self.session;
+        let st = &mut self.streams;
+        let mut r = Round::default();
+        for n in [
+            st.plant.drain(s)?,
+            st.sensors.drain(s)?,
+            st.actuator.drain(s)?,
+            st.command.drain(s)?,
+            st.controller.drain(s)?,
+            st.timing.drain(s)?,
+        ] {
+            r.data += n;
+            r.largest = r.largest.max(n);
+        }
+
+        let w = &mut self.writer;
+        for p in &st.plant.batch {
+            w.plant_state(p)?;
+            if p.overrun == 1 {
+                w.mark_overrun(ProcessKind::Plant, p.header.tick, p.header.sim_time_ns)?;
+            }
+        }
+        for v in &st.sensors.batch {
+            w.sensors(v)?;
+        }
+        for a in &st.actuator.batch {
+            w.actuator(a)?;
+            if a.overrun == 1 {
+                w.mark_overrun(ProcessKind::Actuator, a.header.tick, a.header.sim_time_ns)?;
+            }
+        }
+        for c in &st.command.batch {
+            w.command(c)?;
+        }
+        for c in &st.controller.batch {
+            w.controller(c)?;
+            if c.overrun == 1 {
+                w.mark_overrun(ProcessKind::Controller, c.header.tick, c.header.sim_time_ns)?;
+            }
+        }
+        for t in &st.timing.batch {
+            w.timing(t)?;
+        }
+
+        if let Some((notifier, counter)) = &mut self.acks {
+            let logged = st.plant.stats.gaps.and_then(|g| g.last());
+            let through = match (logged, st.plant.rejected_own_tick) {
+                (Some(a), Some(b)) => Some(a.max(b)),
+                (a, b) => a.or(b),
+            };
+            if let Some(tick) = through {
+                for acked in counter.advance(tick) {
+                    if let Err(e) = notifier.notify_with_custom_event_id(tick_event_id(acked)) {
+                        if !self.ack_error_reported {
+                            eprintln!("viewer: flow-control ack for tick {acked} failed: {e:?}");
+                            self.ack_error_reported = true;
+                        }
+                    }
+                }
+            }
+        }
+
+        // rig control last: data published before a stop is already drained
+        let cs = &mut st.control_stats;
+        let mut taken = 0;
+        while taken < MAX_DRAIN {
+            let sample = match st.control.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => anyhow::bail!("receiving from \"{}\": {e:?}", topic::RigControl::SPEC.name),
+            };
+            let c: msg::RigControl = *sample.payload();
+            drop(sample);
+            taken += 1;
+            cs.received += 1;
+            match c.validate(s) {
+                Ok(()) => r.stop |= c.stop == 1,
+                Err(reason) => {
+                    cs.rejected += 1;
+                    cs.last_reject = Some(reason);
+                }
+            }
+        }
+        Ok(r)
+    }
+
+    fn topic_stats(&self) -> [(&'static str, TopicStats); 7] {
+        let st = &self.streams;
+        [
+            (topic::PlantState::SPEC.name, st.plant.stats),
+            (topic::PlantSensors::SPEC.name, st.sensors.stats),
+            (topic::ActuatorState::SPEC.name, st.actuator.stats),
+            (topic::ControllerCommand::SPEC.name, st.command.stats),
+            (topic::ControllerState::SPEC.name, st.controller.stats),
+            (topic::TimingReport::SPEC.name, st.timing.stats),
+            (topic::RigControl::SPEC.name, st.control_stats),
+        ]
+    }
+}
+
+/// Runs the viewer until the end of the run (see the module docs) and
+/// returns its status (also written to [`Options::status`]).
+///
+/// Errors: the bus or the trace file could not be opened (nothing written),
+/// or writing failed mid-run (then the file is finished as far as possible,
+/// the status is still written with `end: "error"`, and the error returned).
+pub fn run(opts: &Options) -> anyhow::Result<Status> {
+    let t0 = Instant::now();
+    shutdown::install().context("installing the SIGINT/SIGTERM handler")?;
+    let bus = Bus::open(&opts.instance, "viewer")
+        .with_context(|| format!("cannot open the bus of instance \"{}\"", opts.instance))?;
+
+    if let Some(dir) = opts.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let recording_id = opts.recording_id.clone().unwrap_or_else(|| opts.session.to_string());
+    let writer = TraceWriter::create(&opts.out, &recording_id)?;
+
+    // Notifier before the subscribers, plant/state subscriber last (module docs).
+    let acks = match opts.mode {
+        Mode::Lockstep => Some((bus.notifier(&events::VIEWER_DONE)?, AckCounter::new(VIEWER_ACK_EVERY_TICKS))),
+        Mode::Realtime => None,
+    };
+    let control = bus.subscriber::<topic::RigControl>()?;
+    let timing = Stream::new(&bus, None)?;
+    let controller = Stream::new(&bus, Some(CONTROLLER_EVERY_TICKS))?;
+    let command = Stream::new(&bus, Some(CONTROLLER_EVERY_TICKS))?;
+    let actuator = Stream::new(&bus, Some(1))?;
+    let sensors = Stream::new(&bus, Some(1))?;
+    let plant = Stream::new(&bus, Some(1))?;
+    let streams = Streams {
+        plant,
+        sensors,
+        actuator,
+        command,
+        controller,
+        timing,
+        control,
+        control_stats: TopicStats::new(None),
+    };
+    let mut viewer = Viewer { session: opts.session, streams, writer, acks, ack_error_reported: false };
+
+    let parent = std::os::unix::process::parent_id();
+    let (end, error) = match main_loop(&mut viewer, opts, parent) {
+        Ok(end) => (end, None),
+        Err(e) => (EndReason::Error, Some(e)),
+    };
+
+    let stats = viewer.topic_stats();
+    let acks_sent = viewer.acks.as_ref().map_or(0, |(_, c)| c.sent());
+    let samples = viewer.writer.samples();
+    let (counts, error) = match (viewer.writer.finish(), error) {
+        (Ok(c), e) => (c, e),
+        (Err(fe), None) => (SampleCounts { plant: samples, ..SampleCounts::default() }, Some(fe)),
+        (Err(fe), Some(e)) => (SampleCounts { plant: samples, ..SampleCounts::default() }, Some(anyhow::anyhow!("{e:#}; finishing the trace also failed: {fe:#}"))),
+    };
+    let end = if error.is_some() { EndReason::Error } else { end };
+
+    let status = build_status(opts, &stats, counts, acks_sent, end, t0.elapsed(), error.as_ref());
+    if let Some(path) = &opts.status {
+        write_status(path, &status)?;
+    }
+    match error {
+        Some(e) => Err(e),
+        None => Ok(status),
+    }
+}
+
+fn main_loop(v: &mut Viewer, opts: &Options, parent: u32) -> anyhow::Result<EndReason> {
+    let mut last_flush = Instant::now();
+    let mut last_data: Option<Instant> = None;
+    let mut last_parent_check = Instant::now();
+    let end = loop {
+        let r = v.round()?;
+        let now = Instant::now();
+        if r.data > 0 {
+            last_data = Some(now);
+        }
+        if r.stop {
+            break EndReason::Stop;
+        }
+        if shutdown::requested() {
+            break EndReason::Signal;
+        }
+        if last_data.is_some_and(|t| now.duration_since(t) >= opts.idle_timeout) {
+            break EndReason::Idle;
+        }
+        if now.duration_since(last_parent_check) >= Duration::from_millis(100) {
+            last_parent_check = now;
+            let flowing = last_data.is_some_and(|t| now.duration_since(t) < Duration::from_millis(500));
+            if std::os::unix::process::parent_id() != parent && !flowing {
+                break EndReason::Orphaned;
+            }
+        }
+        if now.duration_since(last_flush) >= opts.flush_every {
+            v.writer.flush()?;
+            last_flush = Instant::now();
+        }
+        if r.largest < BEHIND {
+            std::thread::sleep(opts.poll);
+        }
+    };
+
+    // Stragglers: keep draining until quiet (or the cap).
+    let t_end = Instant::now();
+    let mut quiet_since = t_end;
+    loop {
+        let r = v.round()?;
+        let now = Instant::now();
+        if r.data > 0 {
+            quiet_since = now;
+        }
+        if now.duration_since(quiet_since) >= opts.straggler_quiet || now.duration_since(t_end) >= opts.straggler_max {
+            break;
+        }
+        if r.largest < BEHIND {
+            std::thread::sleep(opts.poll);
+        }
+    }
+    Ok(end)
+}
+
+fn build_status(
+    opts: &Options,
+    stats: &[(&'static str, TopicStats)],
+    counts: SampleCounts,
+    acks_sent: u64,
+    end: EndReason,
+    wall: Duration,
+    error: Option<&anyhow::Error>,
+) -> Status {
+    let plant_gaps = stats
+        .iter()
+        .find(|(name, _)| *name == topic::PlantState::SPEC.name)
+        .and_then(|(_, s)| s.gaps);
+    let mut status = Status {
+        samples: counts.plant,
+        dropped: plant_gaps.map_or(0, |g| g.missing()),
+        counts,
+        dropped_by_topic: BTreeMap::new(),
+        rejected_by_topic: BTreeMap::new(),
+        received_by_topic: BTreeMap::new(),
+        late_by_topic: BTreeMap::new(),
+        last_reject_by_topic: BTreeMap::new(),
+        first_tick: plant_gaps.and_then(|g| g.first()),
+        last_tick: plant_gaps.and_then(|g| g.last()),
+        mode: opts.mode,
+        session: opts.session,
+        acks_sent,
+        end,
+        wall_s: wall.as_secs_f64(),
+        error: error.map(|e| format!("{e:#}")),
+    };
+    for (name, s) in stats {
+        status.rejected_by_topic.insert(name, s.rejected);
+        status.received_by_topic.insert(name, s.received);
+        if let Some(g) = s.gaps {
+            status.dropped_by_topic.insert(name, g.missing());
+            status.late_by_topic.insert(name, g.late());
+        }
+        if let Some(r) = s.last_reject {
+            status.last_reject_by_topic.insert(name, r.to_string());
+        }
+    }
+    status
+}
+
+/// Writes the status JSON atomically (temporary file + rename), so a reader
+/// never sees half a file.
+pub fn write_status(path: &Path, status: &Status) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut json = serde_json::to_string_pretty(status).context("serialising the viewer status")?;
+    json.push('\n');
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, json).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaps_count_missing_ticks_including_the_start() {
+        let mut g = TickGaps::new(1);
+        assert_eq!((g.first(), g.last(), g.missing()), (None, None, 0));
+        for t in (0..100).chain(110..200) {
+            g.observe(t);
+        }
+        assert_eq!(g.missing(), 10);
+        assert_eq!((g.first(), g.last()), (Some(0), Some(199)));
+
+        let mut g = TickGaps::new(1);
+        for t in 5..10 {
+            g.observe(t);
+        }
+        assert_eq!(g.missing(), 5, "ticks 0..5 lost at the start");
+
+        let mut g = TickGaps::new(1);
+        g.observe(3);
+        g.observe(4);
+        g.observe(4); // duplicate
+        g.observe(2); // late
+        assert_eq!((g.missing(), g.late(), g.last()), (3, 2, Some(4)));
+    }
+
+    #[test]
+    fn gaps_of_a_100_hz_stream_count_samples() {
+        let mut g = TickGaps::new(CONTROLLER_EVERY_TICKS);
+        for t in (0..1000).step_by(10).filter(|t| !(300..350).contains(t)) {
+            g.observe(t);
+        }
+        assert_eq!(g.missing(), 5);
+        let mut g = TickGaps::new(10);
+        g.observe(20);
+        g.observe(25); // off the grid: no gap, no underflow
+        g.observe(40);
+        assert_eq!(g.missing(), 2 + 0);
+    }
+
+    #[test]
+    fn acks_one_per_positive_multiple() {
+        let mut a = AckCounter::new(512);
+        let mut acked = Vec::new();
+        for t in 0..3000 {
+            acked.extend(a.advance(t));
+        }
+        assert_eq!(acked, vec![512, 1024, 1536, 2048, 2560]);
+        assert_eq!(a.sent(), 5);
+        assert_eq!(a.advance(2999).count(), 0, "no ack twice");
+        assert_eq!(a.advance(100).count(), 0, "older ticks ack nothing");
+    }
+
+    #[test]
+    fn acks_catch_up_over_a_missing_multiple() {
+        let mut a = AckCounter::new(512);
+        assert_eq!(a.advance(511).collect::<Vec<_>>(), Vec::<u64>::new());
+        assert_eq!(a.advance(1030).collect::<Vec<_>>(), vec![512, 1024]);
+        assert_eq!(a.advance(1536).collect::<Vec<_>>(), vec![1536]);
+    }
+}

@@ -1,0 +1,840 @@
+//! Writing the run's `trace.rrd`: every bus signal on a `sim_time` timeline.
+//!
+//! Layout of the file (what [`crate::rrd::read_trace`] and the `rerun` CLI see):
+//! - one entity per signal group ([`groups`]), each holding *several* scalar
+//!   series: one `Scalars` column whose row is `[value of series 0, series 1, …]`;
+//! - series names, with their unit, logged once per entity as a static
+//!   `SeriesLines` (or `SeriesPoints` for the overrun markers), e.g.
+//!   `"vehicle_accel [m/s²]"`;
+//! - two timelines on every row: `sim_time`, a duration in integer
+//!   nanoseconds (float seconds would put the 1 kHz and 100 Hz samples of the
+//!   same instant on different timestamps), and `tick`, the plant tick as a
+//!   sequence. Both come from the message [`Header`], never from a clock, so a
+//!   lockstep run and the in-process run of the same scenario write the same
+//!   data. The SDK's wall-clock `log_time` timeline is disabled.
+//!
+//! Why columns in blocks: one `send_columns` call makes one chunk, so rows are
+//! buffered per group in buffers allocated once up front and sent every
+//! [`TraceOptions::block_rows`] rows (and on [`TraceWriter::flush`]). Row-wise
+//! `log` would cost a chunk of bookkeeping per value at 1 kHz.
+//!
+//! Durability: [`TraceWriter::flush`] sends the partial blocks and waits until
+//! the file writer has handed everything to the OS, so a writer that is
+//! SIGKILLed afterwards leaves a file readable up to that flush (without the
+//! footer, which only [`TraceWriter::finish`] / drop writes). Call it at least
+//! once per second.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+use hil_bus::msg::{
+    ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState, ProcessKind,
+    Sensors, TimingReport,
+};
+use rerun::blueprint::{Blueprint, ContainerLike, Grid, Tabs, TimeSeriesView};
+use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
+
+/// Rerun application id of every clutch-hil recording.
+pub const APP_ID: &str = "clutch-hil";
+/// Name of the simulated-time timeline (a duration, integer nanoseconds).
+pub const SIM_TIME: &str = "sim_time";
+/// Name of the plant-tick timeline (a sequence).
+pub const TICK: &str = "tick";
+/// Rows buffered per entity before a block is sent: 250 ms of 1 kHz data.
+pub const DEFAULT_BLOCK_ROWS: usize = 250;
+
+/// A signal group: one entity and the names of its series, in column order.
+///
+/// Names end with their unit in brackets; `[-]` is dimensionless, `[0/1]` a flag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Group {
+    /// Entity path, e.g. `/vehicle`.
+    pub path: &'static str,
+    /// Series names with units, one per value column.
+    pub series: &'static [&'static str],
+}
+
+impl Group {
+    /// Index of a series by its full name or by its name without the unit.
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.series
+            .iter()
+            .position(|s| *s == name || strip_unit(s) == name)
+    }
+}
+
+/// `"vehicle_accel [m/s²]"` → `"vehicle_accel"`.
+pub fn strip_unit(series_name: &str) -> &str {
+    series_name
+        .split_once(" [")
+        .map_or(series_name, |(bare, _)| bare)
+}
+
+/// The fixed signal groups. Timing groups are per process: see
+/// [`timing_entity`] and [`overrun_entity`].
+pub mod groups {
+    use super::Group;
+
+    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
+    pub const ENGINE: Group = Group {
+        path: "/engine",
+        series: &["engine_torque [Nm]", "engine_speed [rad/s]"],
+    };
+    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
+    pub const CLUTCH: Group = Group {
+        path: "/clutch",
+        series: &[
+            "clutch_disc_speed [rad/s]",
+            "clutch_slip_speed [rad/s]",
+            "clutch_friction_torque [Nm]",
+            "clutch_capacity [Nm]",
+            "clamp_force [N]",
+            "clutch_stuck [0/1]",
+            "clutch_work [J]",
+            "clutch_slip_angle [rad]",
+        ],
+    };
+    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
+    pub const DRIVELINE: Group = Group {
+        path: "/driveline",
+        series: &[
+            "damper_twist [rad]",
+            "damper_torque [Nm]",
+            "transmission_speed [rad/s]",
+            "shaft_twist [rad]",
+            "shaft_torque [Nm]",
+            "backlash_contact [0/1]",
+        ],
+    };
+    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
+    pub const VEHICLE: Group = Group {
+        path: "/vehicle",
+        series: &[
+            "wheel_speed [rad/s]",
+            "tire_slip [-]",
+            "tire_force [N]",
+            "vehicle_speed [m/s]",
+            "vehicle_accel [m/s²]",
+            "vehicle_position [m]",
+        ],
+    };
+    /// From [`Sensors`](hil_bus::msg::Sensors), 1 kHz: what the ECU sees.
+    pub const SENSORS: Group = Group {
+        path: "/sensors",
+        series: &[
+            "engine_speed [rad/s]",
+            "wheel_speed [rad/s]",
+            "vehicle_speed [m/s]",
+            "engine_torque_demand [Nm]",
+            "engine_torque [Nm]",
+            "road_gradient [rad]",
+            "gear [-]",
+        ],
+    };
+    /// From [`ActuatorState`](hil_bus::msg::ActuatorState), 1 kHz.
+    pub const ACTUATOR: Group = Group {
+        path: "/actuator",
+        series: &[
+            "clamp_force [N]",
+            "clamp_force_cmd [N]",
+            "command_age [s]",
+            "failsafe [0/1]",
+        ],
+    };
+    /// From [`ControllerState`](hil_bus::msg::ControllerState), 100 Hz.
+    pub const CONTROLLER: Group = Group {
+        path: "/controller",
+        series: &[
+            "desired_accel [m/s²]",
+            "measured_accel [m/s²]",
+            "gain [Nm/(rad/s²)]",
+            "clutch_torque_limit [Nm]",
+            "clamp_force_cmd [N]",
+            "engine_torque_limit [Nm]",
+            "mode [0 idle, 1 active, 2 hand-back]",
+        ],
+    };
+    /// From [`ClutchCommand`](hil_bus::msg::ClutchCommand), 100 Hz: what the
+    /// controller actually sent on the bus.
+    pub const COMMAND: Group = Group {
+        path: "/command",
+        series: &[
+            "clamp_force_cmd [N]",
+            "engine_torque_limit [Nm]",
+            "engine_limit_active [0/1]",
+        ],
+    };
+    /// From [`TimingReport`](hil_bus::msg::TimingReport), about 1 Hz per
+    /// process; the path is a prefix, see [`super::timing_entity`].
+    pub const TIMING: Group = Group {
+        path: "/timing",
+        series: &[
+            "cycles [-]",
+            "deadline_misses [-]",
+            "max_consecutive_misses [-]",
+            "rejected_messages [-]",
+            "cycle_allocations [-]",
+            "wake_late_min [µs]",
+            "wake_late_p50 [µs]",
+            "wake_late_p99 [µs]",
+            "wake_late_p999 [µs]",
+            "wake_late_max [µs]",
+            "exec_min [µs]",
+            "exec_p50 [µs]",
+            "exec_p99 [µs]",
+            "exec_p999 [µs]",
+            "exec_max [µs]",
+            "period_jitter_min [µs]",
+            "period_jitter_p50 [µs]",
+            "period_jitter_p99 [µs]",
+            "period_jitter_p999 [µs]",
+            "period_jitter_max [µs]",
+            "e2e_latency_min [µs]",
+            "e2e_latency_p50 [µs]",
+            "e2e_latency_p99 [µs]",
+            "e2e_latency_p999 [µs]",
+            "e2e_latency_max [µs]",
+        ],
+    };
+    /// One point (value 1) per deadline-miss cycle of a process; the path is
+    /// a prefix, see [`super::overrun_entity`].
+    pub const OVERRUNS: Group = Group {
+        path: "/timing/overruns",
+        series: &["deadline_miss [1]"],
+    };
+
+    /// The groups with a fixed entity path, in the order they are documented.
+    pub const FIXED: [Group; 8] = [
+        ENGINE, CLUTCH, DRIVELINE, VEHICLE, SENSORS, ACTUATOR, CONTROLLER, COMMAND,
+    ];
+}
+
+/// Name used in entity paths for the process of a [`TimingReport`].
+fn process_name(process: u32) -> String {
+    ProcessKind::from_u32(process)
+        .map_or_else(|| format!("process{process}"), |p| p.name().to_owned())
+}
+
+/// Entity of a process's timing statistics, e.g. `/timing/plant`.
+pub fn timing_entity(process: ProcessKind) -> String {
+    format!("{}/{}", groups::TIMING.path, process.name())
+}
+
+/// Entity of a process's deadline-miss markers, e.g. `/timing/overruns/plant`.
+pub fn overrun_entity(process: ProcessKind) -> String {
+    format!("{}/{}", groups::OVERRUNS.path, process.name())
+}
+
+/// Options of a [`TraceWriter`].
+#[derive(Debug, Clone)]
+pub struct TraceOptions {
+    /// Rows buffered per entity before a block (one chunk) is sent.
+    pub block_rows: usize,
+    /// Embed [`default_blueprint`] (paper-figure layout) in the file.
+    pub blueprint: bool,
+}
+
+impl Default for TraceOptions {
+    fn default() -> Self {
+        Self {
+            block_rows: DEFAULT_BLOCK_ROWS,
+            blueprint: true,
+        }
+    }
+}
+
+/// Rows written per message kind (rows handed to the writer, sent or buffered).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SampleCounts {
+    /// [`PlantState`] rows: one per plant tick.
+    pub plant: u64,
+    pub sensors: u64,
+    pub actuator: u64,
+    pub controller: u64,
+    pub command: u64,
+    /// [`TimingReport`] rows, all processes.
+    pub timing: u64,
+    /// Deadline-miss markers, all processes.
+    pub overruns: u64,
+}
+
+/// How the series of a block are drawn by default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Style {
+    Lines,
+    Points,
+}
+
+/// Column buffers of one entity, allocated once for `capacity` rows.
+struct Block {
+    entity: EntityPath,
+    names: &'static [&'static str],
+    style: Style,
+    capacity: usize,
+    sim_time_ns: Vec<i64>,
+    tick: Vec<i64>,
+    /// Row-major: `names.len()` values per row.
+    values: Vec<f64>,
+    /// Static names logged yet? (Done on the first row, so groups that never
+    /// get data do not appear in the file.)
+    names_logged: bool,
+}
+
+impl Block {
+    fn new(
+        entity: impl Into<EntityPath>,
+        names: &'static [&'static str],
+        style: Style,
+        capacity: usize,
+    ) -> Self {
+        Self {
+            entity: entity.into(),
+            names,
+            style,
+            capacity,
+            sim_time_ns: Vec::with_capacity(capacity),
+            tick: Vec::with_capacity(capacity),
+            values: Vec::with_capacity(capacity * names.len()),
+            names_logged: false,
+        }
+    }
+
+    fn push(&mut self, rec: &RecordingStream, header: &Header, row: &[f64]) -> anyhow::Result<()> {
+        self.push_at(rec, header.tick, header.sim_time_ns, row)
+    }
+
+    fn push_at(
+        &mut self,
+        rec: &RecordingStream,
+        tick: u64,
+        sim_time_ns: u64,
+        row: &[f64],
+    ) -> anyhow::Result<()> {
+        debug_assert_eq!(row.len(), self.names.len(), "row width of {}", self.entity);
+        if !self.names_logged {
+            self.log_names(rec)?;
+        }
+        // Timelines are i64; u64 values beyond i64::MAX (292 years) cannot occur.
+        self.sim_time_ns
+            .push(i64::try_from(sim_time_ns).unwrap_or(i64::MAX));
+        self.tick.push(i64::try_from(tick).unwrap_or(i64::MAX));
+        self.values.extend_from_slice(row);
+        if self.sim_time_ns.len() >= self.capacity {
+            self.send(rec)?;
+        }
+        Ok(())
+    }
+
+    fn log_names(&mut self, rec: &RecordingStream) -> anyhow::Result<()> {
+        match self.style {
+            Style::Lines => rec.log_static(
+                self.entity.clone(),
+                &SeriesLines::new().with_names(self.names.iter().copied()),
+            ),
+            Style::Points => rec.log_static(
+                self.entity.clone(),
+                &rerun::SeriesPoints::new()
+                    .with_names(self.names.iter().copied())
+                    .with_markers([rerun::components::MarkerShape::Cross]),
+            ),
+        }
+        .with_context(|| format!("logging series names of {}", self.entity))?;
+        self.names_logged = true;
+        Ok(())
+    }
+
+    /// Sends the buffered rows as one chunk and empties the buffers (keeping
+    /// their allocation).
+    fn send(&mut self, rec: &RecordingStream) -> anyhow::Result<()> {
+        let rows = self.sim_time_ns.len();
+        if rows == 0 {
+            return Ok(());
+        }
+        let width = self.names.len();
+        let columns = Scalars::new(self.values.iter().copied())
+            .columns(std::iter::repeat_n(width, rows))
+            .with_context(|| format!("serialising a block of {}", self.entity))?;
+        rec.send_columns(
+            self.entity.clone(),
+            [
+                rerun::TimeColumn::new_duration_nanos(SIM_TIME, self.sim_time_ns.iter().copied()),
+                rerun::TimeColumn::new_sequence(TICK, self.tick.iter().copied()),
+            ],
+            columns,
+        )
+        .with_context(|| format!("sending a block of {}", self.entity))?;
+        self.sim_time_ns.clear();
+        self.tick.clear();
+        self.values.clear();
+        Ok(())
+    }
+}
+
+/// Writes a clutch-hil trace to an `.rrd` file. See the [module docs](self).
+///
+/// Methods take `&mut self`: one writer, fed by the viewer's receive loop.
+pub struct TraceWriter {
+    path: PathBuf,
+    block_rows: usize,
+    engine: Block,
+    clutch: Block,
+    driveline: Block,
+    vehicle: Block,
+    sensors: Block,
+    actuator: Block,
+    controller: Block,
+    command: Block,
+    /// Per process, created on its first report (low rate).
+    timing: Vec<(u32, Block)>,
+    overruns: Vec<(ProcessKind, Block)>,
+    counts: SampleCounts,
+    /// Dropped last (fields drop in declaration order), after the blocks were
+    /// sent by `Drop`; dropping it writes the footer.
+    rec: RecordingStream,
+}
+
+impl TraceWriter {
+    /// Creates (truncating) the `.rrd` file at `path` with default options.
+    ///
+    /// `recording_id` names the run (use the rig session id), so that several
+    /// files of one run can be merged by the Rerun viewer.
+    pub fn create(path: impl AsRef<Path>, recording_id: &str) -> anyhow::Result<Self> {
+        Self::with_options(path, recording_id, TraceOptions::default())
+    }
+
+    /// Creates (truncating) the `.rrd` file at `path`.
+    pub fn with_options(
+        path: impl AsRef<Path>,
+        recording_id: &str,
+        options: TraceOptions,
+    ) -> anyhow::Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        anyhow::ensure!(options.block_rows > 0, "block_rows must be at least 1");
+        let mut builder = RecordingStreamBuilder::new(APP_ID)
+            .recording_id(recording_id)
+            // The logger's whole job is the file: ignore a `RERUN=off` in the environment.
+            .enabled(true);
+        if options.blueprint {
+            builder = builder.with_default_blueprint(default_blueprint());
+        }
+        let rec = builder
+            .save(&path)
+            .with_context(|| format!("creating trace file {}", path.display()))?;
+        // `log_static` would otherwise stamp wall-clock time; traces must be reproducible.
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+
+        let n = options.block_rows;
+        let block = |g: Group| Block::new(g.path, g.series, Style::Lines, n);
+        Ok(Self {
+            path,
+            block_rows: n,
+            engine: block(groups::ENGINE),
+            clutch: block(groups::CLUTCH),
+            driveline: block(groups::DRIVELINE),
+            vehicle: block(groups::VEHICLE),
+            sensors: block(groups::SENSORS),
+            actuator: block(groups::ACTUATOR),
+            controller: block(groups::CONTROLLER),
+            command: block(groups::COMMAND),
+            timing: Vec::new(),
+            overruns: Vec::new(),
+            counts: SampleCounts::default(),
+            rec,
+        })
+    }
+
+    /// Path of the file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Plant-state rows written so far: one per plant tick (`trace.samples`
+    /// of `summary.json`).
+    pub fn samples(&self) -> u64 {
+        self.counts.plant
+    }
+
+    /// Rows written so far, per message kind.
+    pub fn counts(&self) -> SampleCounts {
+        self.counts
+    }
+
+    /// Logs the plant truth into `/engine`, `/clutch`, `/driveline`, `/vehicle`.
+    pub fn plant_state(&mut self, s: &PlantState) -> anyhow::Result<()> {
+        let h = &s.header;
+        let rec = &self.rec;
+        self.engine
+            .push(rec, h, &[s.engine_torque_nm, s.engine_speed_rad_s])?;
+        self.clutch.push(
+            rec,
+            h,
+            &[
+                s.clutch_disc_speed_rad_s,
+                s.clutch_slip_speed_rad_s,
+                s.clutch_friction_torque_nm,
+                s.clutch_capacity_nm,
+                s.clamp_force_n,
+                f64::from(s.clutch_stuck),
+                s.clutch_work_j,
+                s.clutch_slip_angle_rad,
+            ],
+        )?;
+        self.driveline.push(
+            rec,
+            h,
+            &[
+                s.damper_twist_rad,
+                s.damper_torque_nm,
+                s.transmission_speed_rad_s,
+                s.shaft_twist_rad,
+                s.shaft_torque_nm,
+                f64::from(s.backlash_contact),
+            ],
+        )?;
+        self.vehicle.push(
+            rec,
+            h,
+            &[
+                s.wheel_speed_rad_s,
+                s.tire_slip,
+                s.tire_force_n,
+                s.vehicle_speed_mps,
+                s.vehicle_accel_mps2,
+                s.vehicle_position_m,
+            ],
+        )?;
+        self.counts.plant += 1;
+        Ok(())
+    }
+
+    /// Logs what the ECU sees into `/sensors`.
+    pub fn sensors(&mut self, s: &Sensors) -> anyhow::Result<()> {
+        self.sensors.push(
+            &self.rec,
+            &s.header,
+            &[
+                s.engine_speed_rad_s,
+                s.wheel_speed_rad_s,
+                s.vehicle_speed_mps,
+                s.engine_torque_demand_nm,
+                s.engine_torque_nm,
+                s.road_gradient_rad,
+                f64::from(s.gear),
+            ],
+        )?;
+        self.counts.sensors += 1;
+        Ok(())
+    }
+
+    /// Logs the actuator state into `/actuator`.
+    pub fn actuator(&mut self, s: &ActuatorState) -> anyhow::Result<()> {
+        self.actuator.push(
+            &self.rec,
+            &s.header,
+            &[
+                s.clamp_force_n,
+                s.clamp_force_cmd_n,
+                s.command_age_s,
+                f64::from(s.failsafe),
+            ],
+        )?;
+        self.counts.actuator += 1;
+        Ok(())
+    }
+
+    /// Logs the controller internals into `/controller`.
+    pub fn controller(&mut self, s: &ControllerState) -> anyhow::Result<()> {
+        self.controller.push(
+            &self.rec,
+            &s.header,
+            &[
+                s.desired_accel_mps2,
+                s.measured_accel_mps2,
+                s.gain,
+                s.clutch_torque_limit_nm,
+                s.clamp_force_cmd_n,
+                s.engine_torque_limit_nm,
+                f64::from(s.mode),
+            ],
+        )?;
+        self.counts.controller += 1;
+        Ok(())
+    }
+
+    /// Logs the command the controller sent into `/command`.
+    pub fn command(&mut self, c: &ClutchCommand) -> anyhow::Result<()> {
+        self.command.push(
+            &self.rec,
+            &c.header,
+            &[
+                c.clamp_force_cmd_n,
+                c.engine_torque_limit_nm,
+                f64::from(c.engine_limit_active),
+            ],
+        )?;
+        self.counts.command += 1;
+        Ok(())
+    }
+
+    /// Logs a process's timing statistics into `/timing/<process>`, at the
+    /// tick and simulated time of its header. Counters are logged as f64
+    /// (exact below 2^53).
+    pub fn timing(&mut self, r: &TimingReport) -> anyhow::Result<()> {
+        let idx = match self.timing.iter().position(|(p, _)| *p == r.process) {
+            Some(i) => i,
+            None => {
+                let entity = format!("{}/{}", groups::TIMING.path, process_name(r.process));
+                self.timing.push((
+                    r.process,
+                    Block::new(entity, groups::TIMING.series, Style::Lines, self.block_rows),
+                ));
+                self.timing.len() - 1
+            }
+        };
+        let mut row = [0.0; 25];
+        row[..5].copy_from_slice(&[
+            r.cycles as f64,
+            r.deadline_misses as f64,
+            r.max_consecutive_misses as f64,
+            r.rejected_messages as f64,
+            r.cycle_allocations as f64,
+        ]);
+        let hists = [
+            &r.wake_late_us,
+            &r.exec_us,
+            &r.period_jitter_us,
+            &r.e2e_latency_us,
+        ];
+        for (k, p) in hists.into_iter().enumerate() {
+            row[5 + 5 * k..10 + 5 * k].copy_from_slice(&percentile_row(p));
+        }
+        self.timing[idx].1.push(&self.rec, &r.header, &row)?;
+        self.counts.timing += 1;
+        Ok(())
+    }
+
+    /// Marks a deadline-miss cycle of `process` in `/timing/overruns/<process>`
+    /// (value 1 at that tick; drawn as crosses).
+    pub fn mark_overrun(
+        &mut self,
+        process: ProcessKind,
+        tick: u64,
+        sim_time_ns: u64,
+    ) -> anyhow::Result<()> {
+        let idx = match self.overruns.iter().position(|(p, _)| *p == process) {
+            Some(i) => i,
+            None => {
+                let block = Block::new(
+                    overrun_entity(process),
+                    groups::OVERRUNS.series,
+                    Style::Points,
+                    self.block_rows,
+                );
+                self.overruns.push((process, block));
+                self.overruns.len() - 1
+            }
+        };
+        self.overruns[idx]
+            .1
+            .push_at(&self.rec, tick, sim_time_ns, &[1.0])?;
+        self.counts.overruns += 1;
+        Ok(())
+    }
+
+    fn blocks_mut(&mut self) -> impl Iterator<Item = &mut Block> {
+        [
+            &mut self.engine,
+            &mut self.clutch,
+            &mut self.driveline,
+            &mut self.vehicle,
+            &mut self.sensors,
+            &mut self.actuator,
+            &mut self.controller,
+            &mut self.command,
+        ]
+        .into_iter()
+        .chain(self.timing.iter_mut().map(|(_, b)| b))
+        .chain(self.overruns.iter_mut().map(|(_, b)| b))
+    }
+
+    fn send_all(&mut self) -> anyhow::Result<()> {
+        let rec = self.rec.clone();
+        for block in self.blocks_mut() {
+            block.send(&rec)?;
+        }
+        Ok(())
+    }
+
+    /// Sends every buffered row and blocks until the file writer has handed
+    /// it all to the OS: after this returns, a SIGKILL loses nothing written
+    /// so far. Call it about once per second. It blocks while the SDK
+    /// compresses and writes what is pending: up to ~10 ms for a second of
+    /// 1 kHz data on the development machine, so the caller's subscriber
+    /// queues must hold that many samples (or flush from another thread).
+    pub fn flush(&mut self) -> anyhow::Result<()> {
+        self.send_all()?;
+        self.rec
+            .flush_blocking()
+            .with_context(|| format!("flushing trace file {}", self.path.display()))
+    }
+
+    /// Sends everything, writes the footer and closes the file; returns the
+    /// final counts. (Dropping the writer does the same but cannot report
+    /// errors.)
+    pub fn finish(mut self) -> anyhow::Result<SampleCounts> {
+        self.flush()?;
+        let counts = self.counts;
+        // Drop of the last `RecordingStream` handle joins the SDK threads; the
+        // file writer writes the footer (the RRD manifest) before exiting.
+        drop(self);
+        Ok(counts)
+    }
+}
+
+impl Drop for TraceWriter {
+    /// Best effort: send what is still buffered so that an early return or a
+    /// panic in the viewer loses as little as possible.
+    fn drop(&mut self) {
+        if let Err(err) = self.send_all() {
+            eprintln!(
+                "viewer: could not send the last rows of {}: {err:#}",
+                self.path.display()
+            );
+        }
+    }
+}
+
+fn percentile_row(p: &Percentiles) -> [f64; 5] {
+    [p.min, p.p50, p.p99, p.p999, p.max]
+}
+
+/// Visibility mask selecting `wanted` (names with or without unit) of `group`.
+fn only(group: Group, wanted: &[&str]) -> SeriesLines {
+    let mask: Vec<bool> = group
+        .series
+        .iter()
+        .map(|s| wanted.iter().any(|w| *w == *s || *w == strip_unit(s)))
+        .collect();
+    debug_assert_eq!(
+        mask.iter().filter(|v| **v).count(),
+        wanted.len(),
+        "unknown series in {wanted:?} of {}",
+        group.path
+    );
+    SeriesLines::new().with_visible_series(mask)
+}
+
+/// One time-series view showing the `wanted` series of each listed group.
+fn figure(name: &str, parts: &[(Group, &[&str])]) -> ContainerLike {
+    let mut view = TimeSeriesView::new(name)
+        .with_origin("/")
+        .with_contents(parts.iter().map(|(g, _)| g.path.to_owned()));
+    for (group, wanted) in parts {
+        view = view.with_override(group.path, &only(*group, wanted));
+    }
+    view.into()
+}
+
+/// The default layout, after the paper's figures: vehicle acceleration,
+/// clutch torque, clutch wear (friction work and slip angle) and clamp force
+/// in one tab; every signal group in its own plot in a second; timing in a
+/// third.
+pub fn default_blueprint() -> Blueprint {
+    use groups::*;
+    let paper = Grid::new([
+        figure(
+            "Vehicle acceleration [m/s²]",
+            &[
+                (VEHICLE, &["vehicle_accel"]),
+                (CONTROLLER, &["desired_accel", "measured_accel"]),
+            ],
+        ),
+        figure(
+            "Clutch torque [Nm]",
+            &[
+                (CLUTCH, &["clutch_friction_torque", "clutch_capacity"]),
+                (CONTROLLER, &["clutch_torque_limit"]),
+                (ENGINE, &["engine_torque"]),
+            ],
+        ),
+        figure(
+            "Clutch wear: friction work [J]",
+            &[(CLUTCH, &["clutch_work"])],
+        ),
+        figure(
+            "Clutch wear: slip angle [rad]",
+            &[(CLUTCH, &["clutch_slip_angle"])],
+        ),
+        figure(
+            "Clamp force [N]",
+            &[
+                (ACTUATOR, &["clamp_force", "clamp_force_cmd"]),
+                (CLUTCH, &["clamp_force"]),
+            ],
+        ),
+        figure(
+            "Clutch slip speed [rad/s]",
+            &[(CLUTCH, &["clutch_slip_speed"])],
+        ),
+    ])
+    .with_grid_columns(2)
+    .with_name("Paper figures");
+
+    let signals = Grid::new(groups::FIXED.iter().map(|g| {
+        TimeSeriesView::new(g.path.trim_start_matches('/'))
+            .with_origin(g.path)
+            .into()
+    }))
+    .with_grid_columns(2)
+    .with_name("All signals");
+
+    let timing = TimeSeriesView::new("Timing").with_origin(groups::TIMING.path);
+
+    Blueprint::new(Tabs::new([paper.into(), signals.into(), timing.into()]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_are_found_with_or_without_unit() {
+        assert_eq!(strip_unit("vehicle_accel [m/s²]"), "vehicle_accel");
+        assert_eq!(strip_unit("no_unit"), "no_unit");
+        assert_eq!(groups::VEHICLE.index_of("vehicle_accel"), Some(4));
+        assert_eq!(groups::VEHICLE.index_of("vehicle_accel [m/s²]"), Some(4));
+        assert_eq!(groups::VEHICLE.index_of("accel"), None);
+    }
+
+    #[test]
+    fn every_series_name_has_a_unit_and_is_unique_in_its_group() {
+        let all = groups::FIXED
+            .iter()
+            .chain([&groups::TIMING, &groups::OVERRUNS]);
+        for g in all {
+            for (i, s) in g.series.iter().enumerate() {
+                assert!(
+                    s.ends_with(']') && s.contains(" ["),
+                    "{}: {s} has no unit",
+                    g.path
+                );
+                assert_eq!(
+                    g.index_of(strip_unit(s)),
+                    Some(i),
+                    "{}: {s} not unique",
+                    g.path
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn blueprint_masks_select_the_named_series() {
+        // `only` must produce one flag per series, set exactly for the wanted ones.
+        let lines = only(groups::CLUTCH, &["clutch_work", "clutch_slip_angle [rad]"]);
+        let batch = lines.visible_series.expect("mask set");
+        assert_eq!(batch.array.len(), groups::CLUTCH.series.len());
+        let _ = default_blueprint(); // builds without panicking (debug-asserts the names)
+    }
+}

@@ -1,0 +1,87 @@
+//! `diff` on real files: identical traces are equal; a perturbed, shorter
+//! trace with a missing group is reported signal by signal.
+
+mod common;
+
+use common::*;
+use viewer::{diff, read_trace, TraceWriter};
+
+#[test]
+fn identical_traces_are_equal_and_differences_are_located() {
+    let dir = tempfile::tempdir().unwrap();
+    let a_path = dir.path().join("a.rrd");
+    let b_path = dir.path().join("b.rrd");
+    write_finished(&a_path, 2000);
+
+    // B: 1990 ticks, vehicle_accel off by 0.5 at tick 1234, no /command.
+    let mut w = TraceWriter::create(&b_path, "b").unwrap();
+    for k in 0..1990 {
+        let mut p = plant(k);
+        if k == 1234 {
+            p.vehicle_accel_mps2 += 0.5;
+        }
+        w.plant_state(&p).unwrap();
+        w.sensors(&sensors(k)).unwrap();
+        w.actuator(&actuator(k)).unwrap();
+        if k % CONTROLLER_EVERY == 0 {
+            w.controller(&controller(k)).unwrap();
+        }
+    }
+    w.finish().unwrap();
+
+    let a = read_trace(&a_path).unwrap();
+    let b = read_trace(&b_path).unwrap();
+
+    let same = diff(&a, &a, 0.0, 0.0);
+    assert!(same.is_equal(), "{same}");
+    assert_eq!(same.differing().count(), 0);
+
+    let d = diff(&a, &b, 1e-9, 1e-9);
+    assert!(!d.is_equal());
+    let accel = d
+        .series
+        .iter()
+        .find(|s| s.entity == "/vehicle" && s.series == "vehicle_accel [m/s²]")
+        .unwrap();
+    assert_eq!((accel.len_a, accel.len_b), (2000, 1990));
+    assert_eq!((accel.only_in_a, accel.only_in_b), (10, 0));
+    assert_eq!(accel.compared, 1990);
+    assert_eq!(accel.out_of_tolerance, 1);
+    let worst = accel.worst.unwrap();
+    assert_eq!(worst.sim_time_ns, 1234 * PERIOD_NS as i64);
+    assert!((accel.max_abs_diff - 0.5).abs() < 1e-12);
+
+    // Unperturbed series differ only by length.
+    let speed = d
+        .series
+        .iter()
+        .find(|s| s.entity == "/vehicle" && s.series == "vehicle_speed [m/s]")
+        .unwrap();
+    assert_eq!((speed.out_of_tolerance, speed.max_abs_diff), (0, 0.0));
+    assert!(!speed.is_equal());
+
+    // /command and the timing groups are missing in B, nothing only in B.
+    assert!(
+        d.missing_in_b
+            .iter()
+            .any(|m| m == "/command: clamp_force_cmd [N]"),
+        "{:?}",
+        d.missing_in_b
+    );
+    assert!(d
+        .missing_in_b
+        .iter()
+        .any(|m| m.starts_with("/timing/plant: ")));
+    assert!(d.missing_in_a.is_empty());
+
+    let text = d.to_string();
+    assert!(
+        text.contains("DIFF /vehicle: vehicle_accel [m/s²]"),
+        "{text}"
+    );
+    assert!(text.contains("at 1.234000 s"), "{text}");
+    assert!(
+        text.contains("ONLY IN A /command: clamp_force_cmd [N]"),
+        "{text}"
+    );
+}

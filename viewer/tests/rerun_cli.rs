@@ -1,0 +1,79 @@
+//! The files are readable by the real `rerun` CLI (PyPI `rerun-sdk` 0.36.3,
+//! installed into `<repo>/.venv-rerun` by `scripts/rerun-cli.sh` on first use).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use common::*;
+use viewer::TraceWriter;
+
+/// Path of the `rerun` executable; installs it when missing (needs pip and PyPI).
+fn rerun_cli() -> PathBuf {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/rerun-cli.sh");
+    let out = Command::new("bash")
+        .arg(&script)
+        .output()
+        .expect("running scripts/rerun-cli.sh");
+    assert!(
+        out.status.success(),
+        "scripts/rerun-cli.sh failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let path = PathBuf::from(String::from_utf8(out.stdout).unwrap().trim());
+    assert!(path.is_file(), "{} is not a file", path.display());
+    path
+}
+
+fn rerun(cli: &Path, args: &[&str], file: &Path) -> Output {
+    Command::new(cli)
+        .args(args)
+        .arg(file)
+        .env("CI", "1") // no analytics
+        .output()
+        .expect("running rerun")
+}
+
+fn show(out: &Output) -> String {
+    format!(
+        "status {}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+/// `rerun rrd verify` accepts a finished trace; `rerun rrd stats` reads a
+/// finished and a footerless (unfinished) one.
+#[test]
+fn rerun_cli_verifies_and_reads_our_files() {
+    let cli = rerun_cli();
+    let dir = tempfile::tempdir().unwrap();
+
+    let finished = dir.path().join("finished.rrd");
+    write_finished(&finished, 2000);
+    let verify = rerun(&cli, &["rrd", "verify"], &finished);
+    assert!(verify.status.success(), "rrd verify:\n{}", show(&verify));
+    let stats = rerun(&cli, &["rrd", "stats"], &finished);
+    assert!(stats.status.success(), "rrd stats:\n{}", show(&stats));
+    assert!(
+        !stats.stdout.is_empty() || !stats.stderr.is_empty(),
+        "rrd stats printed nothing"
+    );
+
+    // Flushed but never finished: no footer, still readable by linear scan.
+    let unfinished = dir.path().join("unfinished.rrd");
+    let mut w = TraceWriter::create(&unfinished, "unfinished").unwrap();
+    feed(&mut w, 0..1000, Some(500));
+    // Leak the writer: its threads stay idle until the test process exits,
+    // so the file stays as a killed writer would leave it.
+    std::mem::forget(w);
+    let stats = rerun(&cli, &["rrd", "stats"], &unfinished);
+    assert!(
+        stats.status.success(),
+        "rrd stats (no footer):\n{}",
+        show(&stats)
+    );
+    assert!(!viewer::read_trace(&unfinished).unwrap().has_footer);
+}
