@@ -49,10 +49,34 @@ pub fn sibling(name: &str) -> anyhow::Result<PathBuf> {
             dirs.push(p.to_path_buf());
         }
     }
-    for d in dirs {
+    for d in &dirs {
         let p = d.join(name);
         if p.is_file() {
             return Ok(p);
+        }
+    }
+    // Started by `cargo run` on a fresh clone: build the siblings once, so
+    // the README's single command is enough.
+    if let (Ok(cargo), Ok(manifest_dir)) = (std::env::var("CARGO"), std::env::var("CARGO_MANIFEST_DIR")) {
+        static BUILT: std::sync::Once = std::sync::Once::new();
+        let mut ok = false;
+        BUILT.call_once(|| {
+            eprintln!("rig: building the sibling binaries (plant-rt, actuator-model, controller-rt, viewer) ...");
+            let release = exe.parent().is_some_and(|d| d.ends_with("release"));
+            let mut cmd = Command::new(&cargo);
+            cmd.args(["build", "--workspace", "--bins", "--manifest-path"]).arg(Path::new(&manifest_dir).join("../Cargo.toml"));
+            if release {
+                cmd.arg("--release");
+            }
+            ok = cmd.status().map(|s| s.success()).unwrap_or(false);
+        });
+        if ok {
+            for d in &dirs {
+                let p = d.join(name);
+                if p.is_file() {
+                    return Ok(p);
+                }
+            }
         }
     }
     anyhow::bail!("cannot find the `{name}` binary next to {} (build the workspace: cargo build --release --workspace)", exe.display())
@@ -185,6 +209,9 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     if !matches!(a.on_death.as_str(), "continue" | "halt") {
         return Err(bad(format!("--on-death: expected continue or halt, got {}", a.on_death)));
     }
+    if let Some(r) = a.restart_after.filter(|r| !(r.is_finite() && *r >= 0.0)) {
+        return Err(bad(format!("--restart-after: must be a finite number of seconds >= 0, got {r}")));
+    }
     let cfg = services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = services::cleanup_stale(&cfg);
     let spec_path = dir.join("run.json");
@@ -283,6 +310,10 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             if let Some(st) = p.poll() {
                 if p.name == "plant-rt" {
                     plant_exit = Some(st);
+                } else if st.code() == Some(0) && plant_finished(&progress_sub, &mut sim_tick, total_ticks) {
+                    // Lockstep: the actuator and the controller exit 0 when
+                    // the plant signals the end after its last tick. That is
+                    // the end of the run, not a death.
                 } else if !(kill.as_ref().is_some_and(|(n, _)| n == p.name) && faults.iter().any(|f| f.kind == "killed" && f.process == short(p.name)) && st.signal() == Some(9)) {
                     faults.push(Fault { t_s, process: short(p.name).into(), kind: "died".into(), detail: describe(&st) });
                     if a.on_death == "halt" {
@@ -409,6 +440,16 @@ fn parse_kill(s: Option<&str>) -> anyhow::Result<Option<(String, f64)>> {
         return Err(bad(format!("--kill {s}: time must be >= 0")));
     }
     Ok(Some((name.to_string(), t)))
+}
+
+/// Has the plant published its last tick? Drains the progress subscriber
+/// first: the plant publishes the state of its last tick before it signals
+/// the end, so a process that exited on that signal is seen after it.
+fn plant_finished(sub: &services::TopicSubscriber<hil_bus::msg::PlantState>, sim_tick: &mut u64, total_ticks: u64) -> bool {
+    while let Ok(Some(s)) = sub.receive() {
+        *sim_tick = s.payload().header.tick;
+    }
+    *sim_tick + 1 >= total_ticks
 }
 
 fn drain_reports(sub: &services::TopicSubscriber<TimingReport>, session: u64, out: &mut BTreeMap<u32, TimingReport>, rejected: &mut u64) {
