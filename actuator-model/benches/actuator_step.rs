@@ -5,7 +5,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 fn bench(c: &mut Criterion) {
     let p = ActuatorParams::default();
     let mut a = ClutchActuator::new(&p, 4000.0, 4000.0).unwrap();
-    let mut t = 0.0;
+    let mut t: f64 = 0.0;
     c.bench_function("actuator_step_1ms", |b| {
         b.iter(|| {
             t += 1e-3;

@@ -163,6 +163,24 @@ pub struct Driveline {
     gear: u32,
 }
 
+/// Input-dependent constants, computed once per tick instead of in each of
+/// the 4·substeps right-hand-side evaluations (trigonometry and square roots
+/// dominate the cost otherwise).
+#[derive(Clone, Copy)]
+struct TickConsts {
+    cos_gradient: f64,
+    sin_gradient: f64,
+    clamp_n: f64,
+    k_stick: f64,
+    b_stick: f64,
+    /// Tire force linearised at the start of each substep, F ≈ F0 + F'·(κ − κ0):
+    /// one magic-formula evaluation per substep instead of four (κ moves by
+    /// ~1e-6 within 0.1 ms; the step-convergence test covers the error).
+    tire_kappa0: f64,
+    tire_f0: f64,
+    tire_df: f64,
+}
+
 /// Right-hand side result: derivative and the torques behind it.
 #[derive(Clone, Copy)]
 struct Rhs {
@@ -268,12 +286,17 @@ impl Driveline {
     /// Advance one tick (`sim.tick_s`) with inputs held. Allocation-free.
     pub fn step(&mut self, u: &PlantInputs) {
         let h = self.r.step;
+        let mut c = self.tick_consts(u);
         for _ in 0..self.r.substeps {
             let x = self.state.x;
-            let k1 = self.rhs(&x, u).dx;
-            let k2 = self.rhs(&axpy(&x, 0.5 * h, &k1), u).dx;
-            let k3 = self.rhs(&axpy(&x, 0.5 * h, &k2), u).dx;
-            let k4 = self.rhs(&axpy(&x, h, &k3), u).dx;
+            let (f0, df) = pacejka_with_slope(&self.r, x[TIRE_SLIP]);
+            c.tire_kappa0 = x[TIRE_SLIP];
+            c.tire_f0 = f0;
+            c.tire_df = df;
+            let k1 = self.rhs(&x, u, &c).dx;
+            let k2 = self.rhs(&axpy(&x, 0.5 * h, &k1), u, &c).dx;
+            let k3 = self.rhs(&axpy(&x, 0.5 * h, &k2), u, &c).dx;
+            let k4 = self.rhs(&axpy(&x, h, &k3), u, &c).dx;
             let mut next = x;
             for i in 0..N_STATES {
                 next[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
@@ -285,7 +308,10 @@ impl Driveline {
 
     /// Signals at the current state for inputs `u`.
     pub fn outputs(&self, u: &PlantInputs) -> PlantOutputs {
-        let rhs = self.rhs(&self.state.x, u);
+        let mut c = self.tick_consts(u);
+        c.tire_kappa0 = self.state.x[TIRE_SLIP];
+        c.tire_f0 = pacejka(&self.r, c.tire_kappa0);
+        let rhs = self.rhs(&self.state.x, u, &c);
         let clamp = u.clamp_force_n.max(0.0);
         PlantOutputs {
             engine_torque_nm: u.engine_torque_nm,
@@ -350,9 +376,25 @@ impl Driveline {
         }
     }
 
+    fn tick_consts(&self, u: &PlantInputs) -> TickConsts {
+        let r = &self.r;
+        let clamp_n = u.clamp_force_n.max(0.0);
+        let k_stick = r.mu_stick * clamp_n * r.friction_arm_m / r.stick_deflection;
+        TickConsts {
+            cos_gradient: u.road_gradient_rad.cos(),
+            sin_gradient: u.road_gradient_rad.sin(),
+            clamp_n,
+            k_stick,
+            b_stick: 2.0 * r.stick_damping_ratio * (k_stick * r.stick_inertia).sqrt(),
+            tire_kappa0: 0.0,
+            tire_f0: 0.0,
+            tire_df: 0.0,
+        }
+    }
+
     /// The right-hand side. Pure; allocation-free.
     #[inline]
-    fn rhs(&self, x: &[f64; N_STATES], u: &PlantInputs) -> Rhs {
+    fn rhs(&self, x: &[f64; N_STATES], u: &PlantInputs, c: &TickConsts) -> Rhs {
         let r = &self.r;
         let n = r.ratio;
         let w_f = x[ENGINE_SPEED];
@@ -360,7 +402,7 @@ impl Driveline {
         let w_t = x[TRANS_SPEED];
         let w_w = x[WHEEL_SPEED];
         let v = x[VEHICLE_SPEED];
-        let clamp = u.clamp_force_n.max(0.0);
+        let clamp = c.clamp_n;
         let mut dx = [0.0; N_STATES];
 
         // Driveshaft with backlash: modified dead zone, eq. 12–14.
@@ -390,12 +432,13 @@ impl Driveline {
 
         // Road loads, eq. 9–11 (rolling resistance faded in near standstill).
         let (f_aero, f_roll, f_grade) = if r.resistance {
-            let cos_b = u.road_gradient_rad.cos();
-            let sin_b = u.road_gradient_rad.sin();
+            // tanh saturates to ±1 in f64 beyond |x| = 20: skip it there.
+            let x_roll = v / r.rolling_threshold;
+            let fade = if x_roll.abs() > 20.0 { x_roll.signum() } else { x_roll.tanh() };
             (
                 r.drag * v * v.abs(),
-                r.rolling * r.mass * r.gravity * cos_b * (v / r.rolling_threshold).tanh(),
-                r.mass * r.gravity * sin_b,
+                r.rolling * r.mass * r.gravity * c.cos_gradient * fade,
+                r.mass * r.gravity * c.sin_gradient,
             )
         } else {
             (0.0, 0.0, 0.0)
@@ -414,7 +457,7 @@ impl Driveline {
             tire_loss = 0.0;
         } else {
             let kappa = x[TIRE_SLIP];
-            tire_force = pacejka(r, kappa);
+            tire_force = c.tire_f0 + c.tire_df * (kappa - c.tire_kappa0);
             let contact_speed = r.wheel_radius * w_w;
             // Relaxation: κ lags eq. 15's slip (rω − v)/max(|rω|, |v|) with
             // time constant σ/max(|rω|,|v|); at standstill it is a tread spring.
@@ -444,7 +487,7 @@ impl Driveline {
         } else {
             // Reset integrator (Haessig & Friedland): the bristle follows the
             // slip until it reaches ±z_0, then the interface slides (eq. 2–3).
-            let k_stick = r.mu_stick * clamp * r.friction_arm_m / r.stick_deflection;
+            let k_stick = c.k_stick;
             let z = x[BRISTLE];
             let z0 = r.stick_deflection;
             let sliding = (z >= z0 && slip > 0.0) || (z <= -z0 && slip < 0.0);
@@ -456,8 +499,7 @@ impl Driveline {
                 dx[BRISTLE] = 0.0;
                 stuck = false;
             } else {
-                let b_stick = 2.0 * r.stick_damping_ratio * (k_stick * r.stick_inertia).sqrt();
-                friction_torque = k_stick * z + b_stick * slip;
+                friction_torque = k_stick * z + c.b_stick * slip;
                 dx[BRISTLE] = slip;
                 stuck = true;
             }
@@ -520,6 +562,16 @@ fn axpy(x: &[f64; N_STATES], h: f64, k: &[f64; N_STATES]) -> [f64; N_STATES] {
 fn pacejka(r: &Resolved, kappa: f64) -> f64 {
     let bk = r.tire_b * kappa;
     r.tire_peak_n * (r.tire_c * (bk - r.tire_e * (bk - bk.atan())).atan()).sin()
+}
+
+/// Pacejka force and its slope dF/dκ [N] at slip κ (one sin_cos, two atan).
+#[inline]
+fn pacejka_with_slope(r: &Resolved, kappa: f64) -> (f64, f64) {
+    let bk = r.tire_b * kappa;
+    let phi = bk - r.tire_e * (bk - bk.atan());
+    let dphi = r.tire_b - r.tire_e * (r.tire_b - r.tire_b / (1.0 + bk * bk));
+    let (sin, cos) = (r.tire_c * phi.atan()).sin_cos();
+    (r.tire_peak_n * sin, r.tire_peak_n * cos * r.tire_c / (1.0 + phi * phi) * dphi)
 }
 
 /// Two-stage damper spring torque T_ck(θ_c), eq. 5, odd-symmetric, with a
