@@ -67,6 +67,12 @@ fn run(args: &ProcessArgs, mut task: ActuatorTask, links: &Links, timing: &Timin
         RunMode::Realtime => {
             let start = control.wait_for_start(Duration::from_secs(60))?;
             let mut lp = RtLoop::new(&bus, ProcessKind::Actuator, session, start, PLANT_PERIOD_NS, timing)?;
+            // Every publisher exists once the rig starts the run: connect to
+            // them now, or the loop's first receive() does it (opening shared
+            // memory and allocating inside cycle 0).
+            let _ = sensors_sub.update_connections();
+            let _ = command_sub.update_connections();
+            let _ = state_pub.update_connections();
             loop {
                 let tick = lp.begin();
                 control.poll();
@@ -102,6 +108,8 @@ fn run(args: &ProcessArgs, mut task: ActuatorTask, links: &Links, timing: &Timin
             let mut stats = LockstepStats::new(&bus, ProcessKind::Actuator, session, PLANT_PERIOD_NS)?;
             control.wait_for_start(Duration::from_secs(60))?;
             let _ = state_pub.update_connections();
+            let _ = sensors_sub.update_connections();
+            let _ = command_sub.update_connections();
             while process::wait_plant_tick(&tick_listener, Duration::from_secs(30), &mut control) {
                 // Sensors of tick k were published before the notification.
                 let mut newest = None;
@@ -111,6 +119,9 @@ fn run(args: &ProcessArgs, mut task: ActuatorTask, links: &Links, timing: &Timin
                 }
                 let Some(header) = newest else { continue };
                 let k = header.tick;
+                // The plant's listener exists once it ticks: connect outside
+                // the measured tick, not in its first notify.
+                let _ = done.update_connections();
                 stats.begin();
                 while let Ok(Some(s)) = command_sub.receive() {
                     let c = *s.payload();

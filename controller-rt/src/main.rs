@@ -59,6 +59,12 @@ fn run(args: &ProcessArgs, mut task: ControllerTask, links: &Links, timing: &Tim
         RunMode::Realtime => {
             let start = control.wait_for_start(Duration::from_secs(60))?;
             let mut lp = RtLoop::new(&bus, ProcessKind::Controller, session, start, CONTROLLER_PERIOD_NS, timing)?;
+            // Every publisher exists once the rig starts the run: connect to
+            // them now, or the loop's first receive() does it (opening shared
+            // memory and allocating inside cycle 0).
+            let _ = sensors_sub.update_connections();
+            let _ = command_pub.update_connections();
+            let _ = state_pub.update_connections();
             loop {
                 let cycle = lp.begin();
                 let wall_tick = cycle * CONTROLLER_EVERY_TICKS;
@@ -93,6 +99,7 @@ fn run(args: &ProcessArgs, mut task: ControllerTask, links: &Links, timing: &Tim
             control.wait_for_start(Duration::from_secs(60))?;
             let _ = command_pub.update_connections();
             let _ = state_pub.update_connections();
+            let _ = sensors_sub.update_connections();
             let _ = PLANT_PERIOD_NS;
             while process::wait_plant_tick(&tick_listener, Duration::from_secs(30), &mut control) {
                 // Every sensor sample goes through the link in tick order; the
@@ -108,6 +115,9 @@ fn run(args: &ProcessArgs, mut task: ControllerTask, links: &Links, timing: &Tim
                     if k % CONTROLLER_EVERY_TICKS != 0 {
                         continue;
                     }
+                    // The plant's listener exists once it ticks: connect
+                    // outside the measured step, not in its first notify.
+                    let _ = done.update_connections();
                     stats.begin();
                     if let Some(sample) = sensor_link.receive(k).or_else(|| sensor_link.latest()) {
                         let (cmd, state) = task.step(k, &sample.value, now_ns());

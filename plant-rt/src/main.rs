@@ -56,6 +56,11 @@ fn run(args: &ProcessArgs, mut task: PlantTask, links: &Links, timing: &TimingSp
         RunMode::Realtime => {
             let start = control.wait_for_start(Duration::from_secs(60))?;
             let mut lp = RtLoop::new(&bus, ProcessKind::Plant, session, start, PLANT_PERIOD_NS, timing)?;
+            // Every publisher exists once the rig starts the run: connect to
+            // them now, or the loop's first receive() does it (opening shared
+            // memory and allocating inside cycle 0).
+            let _ = actuator_sub.update_connections();
+            let _ = command_sub.update_connections();
             let mut last_command_stamp = 0u64;
             while !task.done() {
                 let wall_tick = lp.begin();
@@ -93,7 +98,7 @@ fn run(args: &ProcessArgs, mut task: PlantTask, links: &Links, timing: &TimingSp
                 lp.stats_mut().add_rejected(std::mem::take(&mut rejected));
                 if let OverrunAction::Halt { cycle } = lp.end(header) {
                     lp.publish_report(header, true);
-                    eprintln!("{NAME}: overrun policy \"{}\" halted the run at cycle {cycle} (tick {})", timing.overrun, task.tick());
+                    eprintln!("{NAME}: overrun policy \"{}\" halted the run at cycle {cycle} (tick {})", timing.overrun, header.tick);
                     return Ok(3);
                 }
             }
@@ -107,16 +112,23 @@ fn run(args: &ProcessArgs, mut task: PlantTask, links: &Links, timing: &TimingSp
             let viewer_svc = bus.event(&events::VIEWER_DONE).map_err(|e| e.to_string())?;
             let viewer_done = viewer_svc.listener_builder().create().map_err(|e| e.to_string())?;
             let mut stats = LockstepStats::new(&bus, ProcessKind::Plant, session, PLANT_PERIOD_NS)?;
-            control.wait_for_start(Duration::from_secs(60))?;
+            let start = control.wait_for_start(Duration::from_secs(60))?;
             if !services::wait_for_listeners(&tick_svc, 2, Duration::from_secs(30)) {
                 return Err("lockstep: actuator and controller did not connect".into());
             }
             let _ = sensors_pub.update_connections();
             let _ = state_pub.update_connections();
+            let _ = actuator_sub.update_connections();
+            let _ = command_sub.update_connections();
+            // The first notify would otherwise connect to the listeners
+            // (allocating inside tick 0).
+            let _ = tick_notifier.update_connections();
             let pace_viewer = viewer_svc.dynamic_config().number_of_notifiers() > 0;
             let mut viewer_acks = 0u64;
             let mut controller_alive = true;
             let mut viewer_alive = pace_viewer;
+            // Start at the common start time, so the rig can time the loop.
+            hil_bus::rt::sleep_until_ns(start);
             while !task.done() {
                 let k = task.tick();
                 stats.begin();

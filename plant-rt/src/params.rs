@@ -351,6 +351,7 @@ pub fn toml_error(text: &str, e: &toml::de::Error) -> ParamError {
     let key = e
         .span()
         .and_then(|span| key_at(text, span.start))
+        .filter(|k| !k.is_empty())
         .unwrap_or_else(|| "(file)".to_string());
     ParamError::new(key, msg)
 }
@@ -370,7 +371,12 @@ fn key_at(text: &str, pos: usize) -> Option<String> {
         } else if let Some((k, _)) = trimmed.split_once('=') {
             if offset + line.len() > pos {
                 let k = k.trim().trim_matches('"');
-                found = Some(if section.is_empty() { k.to_string() } else { format!("{section}.{k}") });
+                // A line without a key ("= 1") names its section, if any.
+                found = Some(match (section.is_empty(), k.is_empty()) {
+                    (false, false) => format!("{section}.{k}"),
+                    (false, true) => section.clone(),
+                    (true, _) => k.to_string(),
+                });
                 break;
             }
         }

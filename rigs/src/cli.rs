@@ -82,7 +82,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "PROCESS@T_S")]
     pub kill: Option<String>,
     /// Restart a killed process after this many seconds (with --kill).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub restart_after: Option<f64>,
     /// Suppress the progress bar and the human summary.
     #[arg(long)]
@@ -132,7 +132,7 @@ pub struct ModelArgs {
 #[derive(Args, Debug, Clone)]
 pub struct BenchArgs {
     /// Seconds per measurement.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub seconds: f64,
     #[arg(long)]
     pub json: Option<PathBuf>,

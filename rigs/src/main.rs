@@ -42,7 +42,16 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
-    let args = Args::parse();
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        // --help, --version, and the help shown for a bare `rig`.
+        Err(e) if !e.use_stderr() || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
+        Err(e) => {
+            // Bad flags: one line, exit 2 (clap's own message spans several).
+            eprintln!("{}", one_line_clap_error(&e.render().to_string()));
+            return ExitCode::from(2);
+        }
+    };
     let result = match args.cmd {
         Cmd::Run(a) => cli::run(a),
         Cmd::Compare(a) => cli::compare(a),
@@ -62,4 +71,14 @@ fn main() -> ExitCode {
             cli::exit_code_for(&e)
         }
     }
+}
+
+/// clap's multi-line error as one line, without its usage and help hints.
+fn one_line_clap_error(text: &str) -> String {
+    let kept: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .collect();
+    plant_rt::params::one_line(&kept.join(" "))
 }

@@ -373,7 +373,12 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let mut s = Summary::new(spec, mode_s);
     s.outcome = outcome;
     s.wall_s = wall0.elapsed().as_secs_f64();
-    s.loop_wall_s = loop_wall_s.map(|w| (w - 0.3).max(0.0));
+    // The plant loop runs from the common start time to its final report.
+    s.loop_wall_s = reports
+        .get(&(ProcessKind::Plant as u32))
+        .filter(|r| r.is_final == 1 && r.header.sent_ns > start_mono_ns)
+        .map(|r| (r.header.sent_ns - start_mono_ns) as f64 * 1e-9)
+        .or(loop_wall_s);
     let report_of = |k: ProcessKind| reports.get(&(k as u32)).map(TimingSummary::from);
     let plant = report_of(ProcessKind::Plant);
     s.timing = Some(TimingBlock {
@@ -395,7 +400,9 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
                 s.metrics = m;
             }
             if let Some((time, fs)) = t.series("/actuator", "failsafe") {
-                if let Some(i) = fs.iter().position(|v| *v > 0.5) {
+                // Every fail-safe episode, not just the first: an early one
+                // (a stalled controller) must not hide the one a death causes.
+                for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
                     s.faults.push(Fault { t_s: time[i] as f64 * 1e-9, process: "actuator".into(), kind: "failsafe".into(), detail: "watchdog: no command within the timeout".into() });
                 }
             }

@@ -136,6 +136,8 @@ impl RunSpec {
         if (f.actuator.tick_s - params.sim.tick_s).abs() > 1e-12 {
             return Err(err("actuator.tick_s", format!("must equal params.sim.tick_s ({} s)", params.sim.tick_s)));
         }
+        // Delays must fit the links' in-flight buffers (same sizes in every mode).
+        check_links(&f.links, params.sim.tick_s).map_err(|e| split_err(&file, &e))?;
         // The initial operating point must exist (e.g. a cruise speed).
         plant_rt::PlantTask::new(&params, &f.drive, 0).map_err(|e| {
             let key = e.key.strip_prefix("scenario.").map(|k| format!("drive.{k}")).unwrap_or(e.key);
@@ -159,6 +161,22 @@ impl RunSpec {
             overrides: sets.to_vec(),
         })
     }
+}
+
+/// Builds every link as the loops do, so a delay longer than a link holds is
+/// bad input up front, not a process failing at start-up.
+fn check_links(links: &Links, tick_s: f64) -> Result<(), String> {
+    use crate::inprocess::{ACTUATOR_LINK_CAP, COMMAND_LINK_CAP, SENSOR_LINK_CAP};
+    use hil_bus::link::Link;
+    use hil_bus::msg::{ActuatorState, ClutchCommand, Sensors};
+    fn named(name: &'static str) -> impl Fn(String) -> String {
+        move |e| format!("links.{name}.{e}")
+    }
+    Link::<Sensors, SENSOR_LINK_CAP>::new(&links.sensors_controller, tick_s).map_err(named("sensors_controller"))?;
+    Link::<ClutchCommand, COMMAND_LINK_CAP>::new(&links.controller_actuator, tick_s).map_err(named("controller_actuator"))?;
+    Link::<ActuatorState, ACTUATOR_LINK_CAP>::new(&links.actuator_plant, tick_s).map_err(named("actuator_plant"))?;
+    Link::<ClutchCommand, COMMAND_LINK_CAP>::new(&links.controller_plant, tick_s).map_err(named("controller_plant"))?;
+    Ok(())
 }
 
 /// "key: reason" messages from the component validators → SpecError.

@@ -1,1 +1,311 @@
+//! Helpers of the end-to-end tests (`tests/e2e.rs`): find the release
+//! binaries, run `rig` in a temporary folder with a unique iceoryx2 instance
+//! id, and read what it leaves behind (`summary.json`, `trace.rrd`, logs).
+//!
+//! The binaries are not built by `cargo test -p clutch-hil-tests`; build them
+//! first with `cargo build --release --workspace --bins`. The test executable
+//! is `target/<profile>/deps/<name>-<hash>`, the binaries are in
+//! `target/<profile>/`.
 
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// The binaries the rig needs, plus the rig itself.
+pub const BINARIES: [&str; 5] = ["rig", "plant-rt", "actuator-model", "controller-rt", "viewer"];
+
+/// The longest a single `rig` invocation may take before the test gives up
+/// (a hang, not slowness: a 10 s realtime run takes about 11 s).
+pub const RIG_TIMEOUT: Duration = Duration::from_secs(300);
+
+/// The folder holding the workspace binaries (`target/<profile>/`).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("current_exe");
+    let deps = exe.parent().expect("test executable has a parent folder");
+    // target/<profile>/deps/<test>-<hash> → target/<profile>/
+    let dir = if deps.file_name().is_some_and(|n| n == "deps") { deps.parent().unwrap_or(deps) } else { deps };
+    dir.to_path_buf()
+}
+
+/// Path of one workspace binary; panics with the build command if missing.
+pub fn bin(name: &str) -> PathBuf {
+    let p = bin_dir().join(name);
+    if !p.is_file() {
+        panic!(
+            "binary `{name}` not found at {} — build the binaries first: \
+             CARGO_TARGET_DIR=<same target dir> cargo build --release --workspace --bins",
+            p.display()
+        );
+    }
+    p
+}
+
+/// Panics (with the build command) unless every rig binary exists.
+pub fn require_binaries() {
+    for b in BINARIES {
+        bin(b);
+    }
+}
+
+/// A unique iceoryx2 instance id (`e2e<pid>n<k>`), so tests of one process
+/// and concurrent test processes never share a namespace. Dropping it removes
+/// what iceoryx2 and the rig leave behind per instance id (the tiny
+/// `global_mgmt` segment in /dev/shm, the rig's lock file) — only after the
+/// rig using it has exited.
+#[derive(Debug)]
+pub struct InstanceId(String);
+
+impl InstanceId {
+    pub fn new() -> InstanceId {
+        static NEXT: AtomicU32 = AtomicU32::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        InstanceId(format!("e2e{}n{n}", std::process::id()))
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl Default for InstanceId {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl std::fmt::Display for InstanceId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl Drop for InstanceId {
+    fn drop(&mut self) {
+        let prefix = format!("clutch-hil.{}.", self.0);
+        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+            for e in dir.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        let _ = std::fs::remove_file(std::env::temp_dir().join("clutch-hil").join(format!("{}.lock", self.0)));
+    }
+}
+
+/// One `rig run` invocation, to be started with [`RigRun::spawn`] or [`RigRun::run`].
+#[derive(Debug, Clone)]
+pub struct RigRun {
+    pub scenario: String,
+    pub mode: String,
+    pub controller: Option<String>,
+    pub sets: Vec<String>,
+    pub extra: Vec<String>,
+}
+
+impl RigRun {
+    pub fn new(scenario: &str, mode: &str) -> RigRun {
+        RigRun { scenario: scenario.into(), mode: mode.into(), controller: None, sets: vec![], extra: vec![] }
+    }
+
+    pub fn controller(mut self, c: &str) -> Self {
+        self.controller = Some(c.into());
+        self
+    }
+
+    /// `--set KEY=VALUE`.
+    pub fn set(mut self, kv: &str) -> Self {
+        self.sets.push(kv.into());
+        self
+    }
+
+    /// Any other arguments, e.g. `["--on-death", "halt"]`.
+    pub fn arg(mut self, a: &str) -> Self {
+        self.extra.push(a.into());
+        self
+    }
+
+    /// Start `rig run … --out <tmp>/run --instance <unique> --quiet`;
+    /// stdout and stderr go to files in the temporary folder.
+    pub fn spawn(&self) -> RunningRig {
+        require_binaries();
+        let tmp = tempfile::Builder::new().prefix("clutch-hil-e2e-").tempdir().expect("tempdir");
+        let out = tmp.path().join("run");
+        let instance = InstanceId::new();
+        let mut args: Vec<String> = vec!["run".into(), self.scenario.clone(), "--mode".into(), self.mode.clone()];
+        args.extend(["--out".into(), out.display().to_string(), "--instance".into(), instance.to_string(), "--quiet".into()]);
+        if let Some(c) = &self.controller {
+            args.extend(["--controller".into(), c.clone()]);
+        }
+        for s in &self.sets {
+            args.extend(["--set".into(), s.clone()]);
+        }
+        args.extend(self.extra.iter().cloned());
+        let stdout = std::fs::File::create(tmp.path().join("rig.stdout")).expect("stdout file");
+        let stderr = std::fs::File::create(tmp.path().join("rig.stderr")).expect("stderr file");
+        let child = Command::new(bin("rig"))
+            .args(&args)
+            // Under `cargo test` these are set, and a rig that misses a
+            // sibling binary would then start a nested cargo build: the
+            // tests use the binaries that exist (see require_binaries).
+            .env_remove("CARGO")
+            .env_remove("CARGO_MANIFEST_DIR")
+            .current_dir(tmp.path())
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(stderr)
+            .spawn()
+            .expect("spawning rig");
+        RunningRig { child, tmp, out, instance, args, started: Instant::now() }
+    }
+
+    /// [`spawn`](Self::spawn) and [`wait`](RunningRig::wait).
+    pub fn run(&self) -> RigOutput {
+        self.spawn().wait()
+    }
+}
+
+/// A started `rig run`.
+pub struct RunningRig {
+    child: std::process::Child,
+    tmp: tempfile::TempDir,
+    out: PathBuf,
+    instance: InstanceId,
+    args: Vec<String>,
+    started: Instant,
+}
+
+impl RunningRig {
+    /// Wait for the rig (killing it after [`RIG_TIMEOUT`]) and read summary.json.
+    pub fn wait(mut self) -> RigOutput {
+        let status = loop {
+            if let Some(st) = self.child.try_wait().expect("waiting for rig") {
+                break st;
+            }
+            if self.started.elapsed() > RIG_TIMEOUT {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                let logs = logs_of(&self.out);
+                panic!("rig {:?} did not finish within {} s; logs:\n{logs}", self.args, RIG_TIMEOUT.as_secs());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let wall = self.started.elapsed();
+        let read = |f: &str| std::fs::read_to_string(self.tmp.path().join(f)).unwrap_or_default();
+        let (stdout, stderr) = (read("rig.stdout"), read("rig.stderr"));
+        let summary = std::fs::read_to_string(self.out.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+        RigOutput { tmp: self.tmp, out: self.out, instance: self.instance, args: self.args, status, stdout, stderr, summary, wall }
+    }
+}
+
+/// What one `rig run` left behind.
+pub struct RigOutput {
+    /// Keeps the folder alive as long as the output is.
+    pub tmp: tempfile::TempDir,
+    /// The run folder (`--out`).
+    pub out: PathBuf,
+    pub instance: InstanceId,
+    pub args: Vec<String>,
+    pub status: ExitStatus,
+    pub stdout: String,
+    pub stderr: String,
+    /// summary.json, if it was written and parses.
+    pub summary: Option<Value>,
+    pub wall: Duration,
+}
+
+impl RigOutput {
+    /// Panics with stderr and the process logs unless the rig exited 0 with
+    /// outcome "completed".
+    pub fn assert_completed(&self) -> &Self {
+        let outcome = self.summary.as_ref().and_then(|s| s["outcome"].as_str()).unwrap_or("<no summary.json>");
+        assert!(
+            self.status.success() && outcome == "completed",
+            "rig {:?}: {} (outcome {outcome})\nstderr: {}\nfaults: {}\nlogs:\n{}",
+            self.args,
+            self.status,
+            self.stderr.trim(),
+            self.summary.as_ref().map_or("-".into(), |s| s["faults"].to_string()),
+            logs_of(&self.out)
+        );
+        self
+    }
+
+    /// The parsed summary.json (panics if there is none).
+    pub fn summary(&self) -> &Value {
+        self.summary.as_ref().unwrap_or_else(|| {
+            panic!("rig {:?}: no readable summary.json ({}); stderr: {}\nlogs:\n{}", self.args, self.status, self.stderr.trim(), logs_of(&self.out))
+        })
+    }
+
+    pub fn metrics(&self) -> &Value {
+        &self.summary()["metrics"]
+    }
+
+    pub fn trace_path(&self) -> PathBuf {
+        self.out.join("trace.rrd")
+    }
+
+    /// Keep the temporary folder (e.g. to look at a failure): set
+    /// `CLUTCH_HIL_E2E_KEEP=1`. Returns the folder.
+    pub fn keep_if_requested(self) -> Option<PathBuf> {
+        if std::env::var_os("CLUTCH_HIL_E2E_KEEP").is_some() {
+            Some(self.tmp.keep())
+        } else {
+            None
+        }
+    }
+}
+
+/// The process logs of a run folder, for failure messages.
+pub fn logs_of(dir: &Path) -> String {
+    let mut s = String::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        let mut paths: Vec<PathBuf> = rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "log")).collect();
+        paths.sort();
+        for p in paths {
+            let text = std::fs::read_to_string(&p).unwrap_or_default();
+            if !text.trim().is_empty() {
+                s += &format!("--- {}\n{}\n", p.file_name().unwrap_or_default().to_string_lossy(), text.trim_end());
+            }
+        }
+    }
+    if s.is_empty() {
+        s = "(no process logs)".into();
+    }
+    s
+}
+
+/// Run a binary to completion with a timeout; returns (status, stdout, stderr).
+pub fn run_binary(path: &Path, args: &[&str], timeout: Duration) -> (ExitStatus, String, String) {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = std::fs::File::create(tmp.path().join("stdout")).expect("stdout file");
+    let err = std::fs::File::create(tmp.path().join("stderr")).expect("stderr file");
+    let mut child = Command::new(path)
+        .args(args)
+        .env_remove("CARGO")
+        .env_remove("CARGO_MANIFEST_DIR")
+        .current_dir(tmp.path())
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawning {}: {e}", path.display()));
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+        if t0.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{} {args:?} did not exit within {} s", path.display(), timeout.as_secs());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let read = |f: &str| std::fs::read_to_string(tmp.path().join(f)).unwrap_or_default();
+    (status, read("stdout"), read("stderr"))
+}

@@ -171,6 +171,23 @@ pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
             LogMsg::SetStoreInfo(_) | LogMsg::BlueprintActivationCommand(_) => {}
         }
     }
+    // The decoder yields nothing (no error) for a file too short to hold a
+    // stream header: an empty or tiny non-RRD file must not read as an
+    // empty recording.
+    if messages == 0 {
+        use std::io::Read as _;
+        let mut head = Vec::with_capacity(4);
+        std::fs::File::open(path)
+            .and_then(|f| f.take(4).read_to_end(&mut head))
+            .with_context(|| format!("reading {}", path.display()))?;
+        if head[..] != re_log_encoding::RRD_FOURCC[..] {
+            anyhow::bail!(
+                "{} is not a readable .rrd file: {}",
+                path.display(),
+                if head.is_empty() { "empty file" } else { "no RRD stream header" }
+            );
+        }
+    }
     // Footers are parsed as they are met; one present means a clean finish.
     trace.has_footer = decoder.rrd_manifests().is_ok_and(|m| !m.is_empty());
 
