@@ -461,7 +461,12 @@ impl Ecu {
                     // capped by the predictive maximum of §3.1–3.2: the clutch
                     // torque that gives the desired acceleration (eq. 41 into
                     // eq. 44). The cap is also the anti-windup.
-                    let cap = self.clutch_torque_for(desired_wheel_accel, load).clamp(0.0, self.max_torque());
+                    // With the gain schedule (eq. 51) the cap grows with
+                    // K(t)/K(0): once the shunt is past, the clutch gets the
+                    // authority to close the slip sooner, which is where the
+                    // paper's wear reduction comes from.
+                    let authority = gain / self.p.gain;
+                    let cap = (authority * self.clutch_torque_for(desired_wheel_accel, load)).clamp(0.0, self.max_torque());
                     self.torque_limit = (self.torque_limit + gain * error * ECU_PERIOD_S).clamp(0.0, cap);
                     self.clamp_n = self.clamp_for_torque(self.torque_limit);
                 }

@@ -57,11 +57,14 @@ fn paper_qualitative_results() {
         low.accel_overshoot_pct.unwrap(), low.clutch_slip_rad, high.accel_overshoot_pct.unwrap(), high.clutch_slip_rad);
     assert!(high.accel_overshoot_pct.unwrap() > low.accel_overshoot_pct.unwrap());
     assert!(high.clutch_slip_rad < low.clutch_slip_rad);
-    // 4. The gain schedule roughly halves the wear of constant K — does NOT
-    //    reproduce here (the predictive cap binds before the gain matters; printed).
-    println!("gain schedule halves wear: {} (gain-scheduled {:.0} J vs linear {:.0} J; p2p {:.3} vs {:.3})",
-        gs.clutch_work_j < 0.7 * linear.clutch_work_j, gs.clutch_work_j, linear.clutch_work_j,
-        gs.accel_p2p_first_mps2.unwrap(), linear.accel_p2p_first_mps2.unwrap());
+    // 4. The gain schedule reduces the wear of constant K at similar
+    //    oscillation (asserted); the paper's "by half" does not reproduce
+    //    here (the factor is printed and documented).
+    let (gs_p2p, lin_p2p) = (gs.accel_p2p_first_mps2.unwrap(), linear.accel_p2p_first_mps2.unwrap());
+    println!("gain schedule: wear {:.0} J vs linear {:.0} J (factor {:.2}; paper: ~0.5), p2p {gs_p2p:.3} vs {lin_p2p:.3}",
+        gs.clutch_work_j, linear.clutch_work_j, gs.clutch_work_j / linear.clutch_work_j);
+    assert!(gs.clutch_work_j < linear.clutch_work_j);
+    assert!((gs_p2p - lin_p2p).abs() <= 0.25 * lin_p2p);
 }
 
 #[test]
