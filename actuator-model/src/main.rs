@@ -67,6 +67,7 @@ fn run(args: &ProcessArgs, mut task: ActuatorTask, links: &Links, timing: &Timin
         RunMode::Realtime => {
             let start = control.wait_for_start(Duration::from_secs(60))?;
             let mut lp = RtLoop::new(&bus, ProcessKind::Actuator, session, start, PLANT_PERIOD_NS, timing)?;
+            args.write_rt_obtained("actuator", &lp.obtained);
             // Every publisher exists once the rig starts the run: connect to
             // them now, or the loop's first receive() does it (opening shared
             // memory and allocating inside cycle 0).

@@ -78,6 +78,18 @@ impl ProcessArgs {
     }
 }
 
+impl ProcessArgs {
+    /// Record what the OS granted next to the run spec (`rt-<process>.json`),
+    /// for the rig's summary (requested vs obtained). Called once, before the loop.
+    pub fn write_rt_obtained(&self, process: &str, obtained: &RtObtained) {
+        if let Some(dir) = self.spec.parent() {
+            if let Ok(text) = serde_json::to_string_pretty(obtained) {
+                let _ = std::fs::write(dir.join(format!("rt-{process}.json")), text);
+            }
+        }
+    }
+}
+
 /// Print one line and exit: 2 for bad input, 1 for a failure.
 pub fn exit_with(process: &str, code: i32, msg: &str) -> ! {
     eprintln!("{process}: {msg}");

@@ -56,6 +56,7 @@ fn run(args: &ProcessArgs, mut task: PlantTask, links: &Links, timing: &TimingSp
         RunMode::Realtime => {
             let start = control.wait_for_start(Duration::from_secs(60))?;
             let mut lp = RtLoop::new(&bus, ProcessKind::Plant, session, start, PLANT_PERIOD_NS, timing)?;
+            args.write_rt_obtained("plant", &lp.obtained);
             // Every publisher exists once the rig starts the run: connect to
             // them now, or the loop's first receive() does it (opening shared
             // memory and allocating inside cycle 0).

@@ -112,7 +112,11 @@ pub fn compute(s: &Signals) -> Metrics {
     let event = event.saturating_sub(1);
     let a = filtfilt_lowpass(&s.vehicle_accel_mps2, dt, ACCEL_FILTER_HZ);
     let win = ((0.5 / dt) as usize).max(1);
-    let before = mean(&a[event.saturating_sub(win)..event.max(1)]);
+    // The baseline ends 50 ms before the event: the zero-phase filter rings
+    // a little ahead of a step.
+    let guard = (0.05 / dt) as usize;
+    let before_end = event.saturating_sub(guard).max(1);
+    let before = mean(&a[before_end.saturating_sub(win)..before_end]);
     let after_start = n.saturating_sub(win).max(event + 1);
     if after_start >= n {
         return m;
@@ -224,8 +228,11 @@ mod tests {
         assert!((m.shuffle_damping.unwrap() - zeta).abs() < 0.03);
         assert!((m.accel_overshoot_pct.unwrap() - overshoot).abs() < 3.0);
         assert!((m.accel_final_mps2.unwrap() - 2.0).abs() < 0.01);
-        assert!((m.accel_before_mps2.unwrap() - 0.5).abs() < 1e-6);
-        assert!(m.accel_p2p_first_mps2.unwrap() > 1.5 * 2.0 * overshoot / 100.0);
+        assert!((m.accel_before_mps2.unwrap() - 0.5).abs() < 1e-3);
+        // Peak at 1 + o, following trough at 1 − o² (the same decay per half period).
+        let o = overshoot / 100.0;
+        let p2p = 1.5 * (o + o * o);
+        assert!((m.accel_p2p_first_mps2.unwrap() - p2p).abs() < 0.05 * p2p, "p2p {:?} vs {p2p}", m.accel_p2p_first_mps2);
         assert_eq!(m.clutch_work_j, 5999.0);
         assert_eq!(m.max_slip_speed_rad_s, 3.0);
         assert!(m.settling_time_s.unwrap() > 0.5 && m.settling_time_s.unwrap() < 3.0);

@@ -415,7 +415,14 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         .iter()
         .flat_map(|p| p.log_text().lines().filter(|l| l.contains("warning")).map(String::from).collect::<Vec<_>>())
         .collect();
-    s.rt = serde_json::json!({ "requested": spec.timing.knobs(), "warnings": warnings, "instance": instance });
+    let obtained: serde_json::Map<String, serde_json::Value> = ["plant", "actuator", "controller"]
+        .iter()
+        .filter_map(|p| {
+            let text = std::fs::read_to_string(dir.join(format!("rt-{p}.json"))).ok()?;
+            Some((p.to_string(), serde_json::from_str(&text).ok()?))
+        })
+        .collect();
+    s.rt = serde_json::json!({ "requested": spec.timing.knobs(), "obtained": obtained, "warnings": warnings, "instance": instance });
     if interrupted {
         s.faults.push(Fault { t_s: sim_tick as f64 * spec.params.sim.tick_s, process: "rig".into(), kind: "interrupted".into(), detail: "Ctrl-C".into() });
     }
