@@ -14,7 +14,6 @@ use hil_bus::config::{Links, TimingSpec};
 use hil_bus::link::Link;
 use hil_bus::msg::{ClutchCommand, Header, ProcessKind, Validate};
 use hil_bus::process::{self, exit_with, send, Control, LockstepStats, ProcessArgs, RtLoop, RunMode};
-use hil_bus::rt::now_ns;
 use hil_bus::services::{events, tick_event_id, topic, Bus, PLANT_PERIOD_NS};
 use hil_bus::timing::OverrunAction;
 
@@ -145,6 +144,5 @@ fn run(args: &ProcessArgs, mut task: ActuatorTask, links: &Links, timing: &Timin
             stats.publish_report(last_header, true);
         }
     }
-    let _ = now_ns();
     Ok(0)
 }

@@ -17,7 +17,7 @@ use hil_bus::link::Link;
 use hil_bus::msg::{Header, ProcessKind, Sensors, Validate};
 use hil_bus::process::{self, exit_with, send, Control, LockstepStats, ProcessArgs, RtLoop, RunMode};
 use hil_bus::rt::now_ns;
-use hil_bus::services::{events, tick_event_id, topic, Bus, CONTROLLER_EVERY_TICKS, CONTROLLER_PERIOD_NS, PLANT_PERIOD_NS};
+use hil_bus::services::{events, tick_event_id, topic, Bus, CONTROLLER_EVERY_TICKS, CONTROLLER_PERIOD_NS};
 use hil_bus::timing::OverrunAction;
 use plant_rt::{DriveScenario, DrivelineParams};
 
@@ -101,7 +101,6 @@ fn run(args: &ProcessArgs, mut task: ControllerTask, links: &Links, timing: &Tim
             let _ = command_pub.update_connections();
             let _ = state_pub.update_connections();
             let _ = sensors_sub.update_connections();
-            let _ = PLANT_PERIOD_NS;
             while process::wait_plant_tick(&tick_listener, Duration::from_secs(30), &mut control) {
                 // Every sensor sample goes through the link in tick order; the
                 // ECU steps on ticks that are multiples of 10, as in-process.

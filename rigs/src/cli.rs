@@ -437,9 +437,8 @@ pub fn model(a: ModelArgs) -> anyhow::Result<ExitCode> {
 
 pub fn list() -> anyhow::Result<ExitCode> {
     println!("Scenarios (built-in; or pass a path to a TOML file):");
-    for (name, text) in spec::BUILTIN {
+    for (name, _) in spec::BUILTIN {
         let s = RunSpec::resolve(name, None, &[])?;
-        let _ = text;
         println!("  {name:<16} {}", s.description);
     }
     println!("\nControllers (--controller):");

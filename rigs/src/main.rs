@@ -1,7 +1,6 @@
 //! `rig`: the clutch-hil orchestrator. A thin binary: parse, dispatch, map
 //! errors to exit codes (0 ok, 2 bad input, 1 a run that failed).
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -66,7 +65,6 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            let _ = PathBuf::new();
             eprintln!("error: {}", cli::one_line_error(&e));
             cli::exit_code_for(&e)
         }
