@@ -691,3 +691,47 @@ fn bad_inputs_exit_2_with_a_message_naming_the_field() {
     }
     assert!(failures.is_empty(), "{} of {} cases failed:\n{}", failures.len(), cases.len(), failures.join("\n"));
 }
+
+/// Ctrl-C (SIGINT to the whole process group, as a terminal sends it) ends
+/// every process, flushes the trace and still writes the summary.
+#[test]
+fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
+    use std::os::unix::process::CommandExt;
+    let _g = rig_lock();
+    let tmp = tempfile::tempdir().unwrap();
+    let inst = Instance::new("ctrlc");
+    let dir = tmp.path().join("interrupted");
+    let mut child = rig()
+        .args(["run", "tip-in", "--out", dir.to_str().unwrap(), "--instance", &inst.0, "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let pgid = child.id() as i32;
+    std::thread::sleep(Duration::from_secs(3));
+    assert_eq!(unsafe { libc::kill(-pgid, libc::SIGINT) }, 0);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "rig did not stop on SIGINT");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(1), "an interrupted run is not a success");
+    let t0 = Instant::now();
+    while !group_members(pgid).is_empty() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "processes survived Ctrl-C: {:?}", group_members(pgid));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let run = Run { code: 1, stderr: String::new(), dir };
+    let s = run.summary();
+    assert_eq!(s.outcome, "interrupted");
+    let t = run.trace();
+    assert!(t.has_footer, "the logger finished the file on SIGINT");
+    let samples = t.entity("/vehicle").map_or(0, |e| e.len());
+    println!("interrupted after {samples} plant ticks; summary says {}", s.trace.samples);
+    assert!(samples > 500 && samples < 10_000, "{samples}");
+    assert_eq!(samples as u64, s.trace.samples);
+}
