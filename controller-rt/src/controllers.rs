@@ -128,6 +128,10 @@ pub struct ControllerParams {
     pub pulse_amplitude_n: f64,
     /// Pulse: frequency [Hz]; 0 = the shuffle frequency of the simplified model.
     pub pulse_freq_hz: f64,
+    /// Pulse: how many pulse periods after t_0 (then N = N_ave until the
+    /// hand-back). Chosen: one period — the pulse cancels the first shuffle
+    /// swing; pulsing on keeps the clutch slipping and only adds wear.
+    pub pulse_periods: f64,
     /// Lowest clamp force any controller commands [N] (keeps the clutch
     /// from opening fully).
     pub min_clamp_force_n: f64,
@@ -151,6 +155,7 @@ impl Default for ControllerParams {
             rule_band_n: 300.0,
             pulse_amplitude_n: 300.0,
             pulse_freq_hz: 0.0,
+            pulse_periods: 1.0,
             min_clamp_force_n: 500.0,
             shaping_trim_gain: 200.0,
         }
@@ -160,7 +165,7 @@ impl Default for ControllerParams {
 impl ControllerParams {
     /// Reject impossible values, naming the key (`controller.<field>`).
     pub fn validate(&self) -> Result<(), String> {
-        let fields: [(&str, f64, bool); 15] = [
+        let fields: [(&str, f64, bool); 16] = [
             ("gain", self.gain, false),
             ("schedule_hold_s", self.schedule_hold_s, true),
             ("schedule_slope_per_s", self.schedule_slope_per_s, true),
@@ -174,6 +179,7 @@ impl ControllerParams {
             ("rule_band_n", self.rule_band_n, true),
             ("pulse_amplitude_n", self.pulse_amplitude_n, true),
             ("pulse_freq_hz", self.pulse_freq_hz, true),
+            ("pulse_periods", self.pulse_periods, true),
             ("min_clamp_force_n", self.min_clamp_force_n, true),
             ("shaping_trim_gain", self.shaping_trim_gain, true),
         ];
@@ -448,7 +454,9 @@ impl Ecu {
                 ControllerKind::Pulse => {
                     let need = self.clutch_torque_for(desired_wheel_accel, load);
                     let f = if self.p.pulse_freq_hz > 0.0 { self.p.pulse_freq_hz * 2.0 * std::f64::consts::PI } else { c.shuffle_wd_rad_s };
-                    self.clamp_n = self.clamp_for_torque(need) + self.p.pulse_amplitude_n * (f * active_for).sin();
+                    let pulsing = f * active_for < 2.0 * std::f64::consts::PI * self.p.pulse_periods;
+                    let pulse = if pulsing { self.p.pulse_amplitude_n * (f * active_for).sin() } else { 0.0 };
+                    self.clamp_n = self.clamp_for_torque(need) + pulse;
                     self.torque_limit = self.clamp_n * c.torque_per_n;
                 }
                 ControllerKind::Linear | ControllerKind::GainScheduled => {
