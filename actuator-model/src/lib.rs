@@ -129,6 +129,9 @@ pub struct ClutchActuator {
     /// Latest command received (before dead time) [N].
     last_command_n: f64,
     last_command_s: Option<f64>,
+    /// Time of the first step: before any command, the watchdog counts from
+    /// here (a process that joins a realtime run late must not fail safe at once).
+    first_step_s: Option<f64>,
     ramp_n: f64,
     force_n: f64,
     failsafe: bool,
@@ -147,6 +150,7 @@ impl ClutchActuator {
             delay_head: 0,
             last_command_n: init,
             last_command_s: None,
+            first_step_s: None,
             ramp_n: init,
             force_n: init,
             failsafe: false,
@@ -169,8 +173,9 @@ impl ClutchActuator {
 
     /// Advance one tick ending at `now_s`. Allocation-free.
     pub fn step(&mut self, now_s: f64) -> ActuatorOutput {
-        let expired = watchdog_expired(now_s, self.last_command_s, self.params.watchdog_timeout_s);
-        // Once a command was seen, expiry means the controller is gone.
+        let started = *self.first_step_s.get_or_insert(now_s);
+        let expired = watchdog_expired(now_s, self.last_command_s.or(Some(started)), self.params.watchdog_timeout_s);
+        // Expiry means the controller is gone (or never came).
         self.failsafe = expired;
         // Dead time: the command issued `dead_ticks` ago takes effect now.
         let n = self.delay.len();
@@ -284,6 +289,16 @@ mod tests {
         assert!(!watchdog_expired(1.03, Some(1.0), 0.03));
         assert!(watchdog_expired(1.031, Some(1.0), 0.03));
         assert!(!watchdog_expired(0.01, None, 0.03));
+    }
+
+    #[test]
+    fn watchdog_counts_from_the_first_step_before_any_command() {
+        // An actuator joining a realtime run at t = 5 s is not failed safe at once.
+        let p = ActuatorParams::default();
+        let mut a = ClutchActuator::new(&p, 4000.0, 4000.0).unwrap();
+        assert!(!a.step(5.000).failsafe);
+        assert!(!a.step(5.030).failsafe);
+        assert!(a.step(5.031).failsafe);
     }
 
     #[test]

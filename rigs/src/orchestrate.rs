@@ -351,7 +351,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             break;
         }
     }
-    let loop_wall_s = plant_done_at.map(|t| (t - wall0).as_secs_f64() - 0.0);
+    let loop_wall_s = plant_done_at.map(|t| (t - wall0).as_secs_f64());
     // Stop the loops, then the logger (it drains what is left).
     let _ = control_pub.send_copy(RigControl { session_id: session, start_mono_ns, stop: 1, _pad: 0 });
     for p in procs.iter_mut().filter(|p| p.name != "viewer") {
