@@ -331,6 +331,9 @@ impl Ecu {
 
     pub fn kind(&self) -> ControllerKind { self.kind }
     pub fn mode(&self) -> EcuMode { self.mode }
+    /// Nominal clamp force N_0 [N]: what the ECU commands while it has no
+    /// sensor data yet (a heartbeat that keeps the actuator's watchdog fed).
+    pub fn nominal_clamp_force_n(&self) -> f64 { self.cal.nominal_n }
 
     /// Load torque at the wheels T_t (eq. 28) from the wheel speed and gradient.
     fn load_torque(&self, inp: &EcuInputs) -> f64 {

@@ -32,6 +32,18 @@ pub mod task {
             Ok(ControllerTask { ecu: Ecu::new(kind, p, plant, gear)? })
         }
 
+        /// The command while no sensor sample has arrived yet: hold N_0
+        /// (keeps the actuator's watchdog fed; nothing to control yet).
+        pub fn hold(&self, header: hil_bus::msg::Header) -> ClutchCommand {
+            ClutchCommand {
+                header,
+                clamp_force_cmd_n: self.ecu.nominal_clamp_force_n(),
+                engine_torque_limit_nm: 0.0,
+                engine_limit_active: 0,
+                _pad: 0,
+            }
+        }
+
         /// One ECU step, at plant tick `tick`, on a sensor sample. The
         /// outputs carry the tick of the step and the plant stamp of the
         /// sample (the origin of the sensor-to-actuation latency).

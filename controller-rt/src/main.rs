@@ -83,6 +83,9 @@ fn run(args: &ProcessArgs, mut task: ControllerTask, links: &Links, timing: &Tim
                     send(&command_pub, cmd);
                     send(&state_pub, state);
                     last_header = cmd.header;
+                } else {
+                    // No sensor data yet (the plant started late): hold N_0.
+                    send(&command_pub, task.hold(Header { sent_ns: now_ns(), ..last_header }));
                 }
                 lp.stats_mut().add_rejected(std::mem::take(&mut rejected));
                 if let OverrunAction::Halt { cycle } = lp.end(last_header) {
@@ -124,6 +127,9 @@ fn run(args: &ProcessArgs, mut task: ControllerTask, links: &Links, timing: &Tim
                         send(&command_pub, cmd);
                         send(&state_pub, state);
                         last_header = cmd.header;
+                    } else {
+                        // As in-process: hold N_0 until a sample arrives.
+                        send(&command_pub, task.hold(Header { sent_ns: now_ns(), ..v.header }));
                     }
                     let _ = done.notify_with_custom_event_id(tick_event_id(k));
                     stats.stats.add_rejected(std::mem::take(&mut rejected));

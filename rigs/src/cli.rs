@@ -197,15 +197,19 @@ fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
 /// Write the in-memory trace of an inprocess run to `.rrd`.
 pub fn write_rrd(trace: &RunTrace, path: &Path, recording_id: &str) -> anyhow::Result<u64> {
     let mut w = viewer::trace::TraceWriter::create(path, recording_id)?;
-    let mut c = 0;
+    let (mut c, mut m) = (0, 0);
     for (k, p) in trace.plant.iter().enumerate() {
         w.plant_state(p)?;
         w.sensors(&trace.sensors[k])?;
         w.actuator(&trace.actuator[k])?;
         while c < trace.controller.len() && trace.controller[c].header.tick <= p.header.tick {
             w.controller(&trace.controller[c])?;
-            w.command(&trace.commands[c])?;
             c += 1;
+        }
+        // Commands include the hold commands sent before the first sample.
+        while m < trace.commands.len() && trace.commands[m].header.tick <= p.header.tick {
+            w.command(&trace.commands[m])?;
+            m += 1;
         }
     }
     Ok(w.finish()?.plant)

@@ -87,12 +87,17 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
         step_actuator_side(k, &mut actuator, &mut command_link, &mut actuator_link, &mut engine_link, &mut plant, sensors, &mut trace);
         sensor_link.send(k, sensors);
         if k % CONTROLLER_EVERY_TICKS == 0 {
+            // Commands are visible to the receivers from the next tick on.
             if let Some(sample) = sensor_link.receive(k).or_else(|| sensor_link.latest()) {
                 let (cmd, state) = controller.step(k, &sample.value, 0);
-                // Visible to the receivers from the next tick on.
                 command_link.send(k + 1, cmd);
                 engine_link.send(k + 1, cmd);
                 trace.controller.push(state);
+                trace.commands.push(cmd);
+            } else {
+                let cmd = controller.hold(sensors.header);
+                command_link.send(k + 1, cmd);
+                engine_link.send(k + 1, cmd);
                 trace.commands.push(cmd);
             }
         }
