@@ -119,3 +119,25 @@ fn model_json_has_the_spec_keys_and_the_paper_values() {
     assert!(f > 3.5 && f < 4.5, "{f}");
     assert!(v["shuffle_damping"].as_f64().unwrap() > 0.1);
 }
+
+#[test]
+fn run_writes_csv_and_figures_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_rig"))
+        .args(["run", "tip-in", "--mode", "inprocess", "--csv", "--plots", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let plant = std::fs::read_to_string(out.join("plant_1khz.csv")).unwrap();
+    assert_eq!(plant.lines().count(), 10_001, "header + one row per plant tick");
+    assert!(plant.lines().next().unwrap().contains("vehicle_accel [m/s^2]"));
+    let ctrl = std::fs::read_to_string(out.join("controller_100hz.csv")).unwrap();
+    assert_eq!(ctrl.lines().count(), 1_001);
+    let png = std::fs::read(out.join("figure.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["mode"], "inprocess");
+    assert_eq!(summary["trace"]["samples"], 10_000);
+}
