@@ -120,6 +120,13 @@ pub struct ControllerParams {
     pub settle_hold_s: f64,
     /// Hand-back ramp to N_0 [N/s]; slow enough not to cause a second shunt.
     pub handback_rate_n_per_s: f64,
+    /// Hand-back: while the clutch still slips more than this [rad/s]
+    /// (engine speed − n·wheel speed), close the slip first ...
+    pub handback_slip_rad_s: f64,
+    /// ... by passing this much more torque than the desired acceleration
+    /// needs [Nm]: the engine is pulled down gently (≈ 0.2 s for 10 rad/s)
+    /// instead of the clutch grabbing at lock-up (a second shunt).
+    pub handback_margin_nm: f64,
     /// Rule-based: step per sample [N] (eq. 42: 10).
     pub rule_step_n: f64,
     /// Rule-based: half-width of the band around the eq. 36 force [N].
@@ -151,6 +158,8 @@ impl Default for ControllerParams {
             settle_band: 0.05,
             settle_hold_s: 0.3,
             handback_rate_n_per_s: 2000.0,
+            handback_slip_rad_s: 3.0,
+            handback_margin_nm: 8.0,
             rule_step_n: 10.0,
             rule_band_n: 300.0,
             pulse_amplitude_n: 300.0,
@@ -165,7 +174,7 @@ impl Default for ControllerParams {
 impl ControllerParams {
     /// Reject impossible values, naming the key (`controller.<field>`).
     pub fn validate(&self) -> Result<(), String> {
-        let fields: [(&str, f64, bool); 16] = [
+        let fields: [(&str, f64, bool); 18] = [
             ("gain", self.gain, false),
             ("schedule_hold_s", self.schedule_hold_s, true),
             ("schedule_slope_per_s", self.schedule_slope_per_s, true),
@@ -175,6 +184,8 @@ impl ControllerParams {
             ("settle_band", self.settle_band, false),
             ("settle_hold_s", self.settle_hold_s, true),
             ("handback_rate_n_per_s", self.handback_rate_n_per_s, false),
+            ("handback_slip_rad_s", self.handback_slip_rad_s, false),
+            ("handback_margin_nm", self.handback_margin_nm, true),
             ("rule_step_n", self.rule_step_n, false),
             ("rule_band_n", self.rule_band_n, true),
             ("pulse_amplitude_n", self.pulse_amplitude_n, true),
@@ -440,7 +451,14 @@ impl Ecu {
                 self.torque_limit = self.clutch_torque_for(self.wheel_accel, load);
             }
             EcuMode::HandBack => {
-                self.clamp_n = (self.clamp_n + self.p.handback_rate_n_per_s * ECU_PERIOD_S).min(c.nominal_n);
+                let slip = inp.engine_speed_rad_s - c.ratio * inp.wheel_speed_rad_s;
+                let ramped = (self.clamp_n + self.p.handback_rate_n_per_s * ECU_PERIOD_S).min(c.nominal_n);
+                self.clamp_n = if slip.abs() > self.p.handback_slip_rad_s {
+                    let closing = self.clutch_torque_for(desired_wheel_accel, load) + self.p.handback_margin_nm;
+                    self.clamp_for_torque(closing).min(ramped)
+                } else {
+                    ramped
+                };
                 if self.clamp_n >= c.nominal_n {
                     self.mode = EcuMode::Idle;
                 }

@@ -141,3 +141,26 @@ fn run_writes_csv_and_figures_on_request() {
     assert_eq!(summary["mode"], "inprocess");
     assert_eq!(summary["trace"]["samples"], 10_000);
 }
+
+/// The hand-back to N_0 must not cause a second shunt: the lock-up bump
+/// stays well under the first overshoot of the uncontrolled tip-in.
+#[test]
+fn hand_back_causes_no_second_shunt() {
+    let spec = RunSpec::resolve("tip-in", Some("none"), &[]).unwrap();
+    let none = rigs::inprocess::run(&spec, 1).unwrap();
+    let fin = |a: &[f64]| a[a.len() - 500..].iter().sum::<f64>() / 500.0;
+    let accel = |t: &rigs::inprocess::RunTrace| t.plant.iter().map(|p| p.vehicle_accel_mps2).collect::<Vec<_>>();
+    let a_none = accel(&none);
+    let shunt = a_none[6000..].iter().cloned().fold(f64::MIN, f64::max) - fin(&a_none);
+    for name in ["rule-based", "pulse", "linear", "gain-scheduled", "input-shaping"] {
+        let spec = RunSpec::resolve("tip-in", Some(name), &[]).unwrap();
+        let t = rigs::inprocess::run(&spec, 1).unwrap();
+        let a = accel(&t);
+        let start = t.controller.iter().find(|c| c.mode == 2).map(|c| c.header.tick as usize).expect("a hand-back happens");
+        let ended = t.controller.iter().rev().find(|c| c.mode == 2).map(|c| c.header.tick as usize).unwrap();
+        let bump = a[start..].iter().cloned().fold(f64::MIN, f64::max) - fin(&a);
+        println!("{name:<15} hand-back {:.2}–{:.2} s, bump {bump:.3} m/s² (uncontrolled shunt {shunt:.3})", start as f64 * 1e-3, ended as f64 * 1e-3);
+        assert!(bump < 0.5 * shunt, "{name}: hand-back bump {bump} vs shunt {shunt}");
+        assert_eq!(t.commands.last().unwrap().clamp_force_cmd_n, 4000.0, "{name} hands back to N_0");
+    }
+}
