@@ -224,6 +224,12 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, crate::metrics
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let spec = RunSpec::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    if a.mode == Mode::Inprocess && (a.kill.is_some() || a.restart_after.is_some()) {
+        return Err(bad("--kill/--restart-after: need --mode realtime or lockstep (inprocess runs no processes)"));
+    }
+    if a.restart_after.is_some() && a.kill.is_none() {
+        return Err(bad("--restart-after: needs --kill PROCESS@T_S"));
+    }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
     let started = Instant::now();

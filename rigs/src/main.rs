@@ -41,6 +41,8 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    // Like any Unix filter: `rig inspect … | head` ends quietly on a closed pipe.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let args = match Args::try_parse() {
         Ok(a) => a,
         // --help, --version, and the help shown for a bare `rig`.
