@@ -179,6 +179,9 @@ pub struct LinkStats {
 struct Slot<T> {
     arrival_tick: u64,
     send_tick: u64,
+    /// Send order: breaks ties between messages sent in the same tick (a
+    /// realtime receiver drains several per tick), so the newest one wins.
+    seq: u64,
     value: T,
 }
 
@@ -200,6 +203,7 @@ pub struct Link<T: Corruptible, const CAP: usize> {
     noise_rng: ChaCha8Rng,
     slots: [Option<Slot<T>>; CAP],
     latest: Option<Delivery<T>>,
+    latest_seq: u64,
     frozen: Option<T>,
     stats: LinkStats,
 }
@@ -264,6 +268,7 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
             noise_rng: stream(3),
             slots: [None; CAP],
             latest: None,
+            latest_seq: 0,
             frozen: None,
             stats: LinkStats::default(),
         })
@@ -315,7 +320,7 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
         }
         let arrival_tick = send_tick + self.draw_delay_ticks();
         match self.slots.iter_mut().find(|s| s.is_none()) {
-            Some(slot) => *slot = Some(Slot { arrival_tick, send_tick, value }),
+            Some(slot) => *slot = Some(Slot { arrival_tick, send_tick, seq: self.stats.sent, value }),
             None => self.stats.overflowed += 1,
         }
     }
@@ -336,7 +341,7 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
                 if s.arrival_tick <= now_tick {
                     *slot = None;
                     match newest {
-                        Some(n) if n.send_tick >= s.send_tick => self.stats.superseded += 1,
+                        Some(n) if (n.send_tick, n.seq) >= (s.send_tick, s.seq) => self.stats.superseded += 1,
                         Some(_) => {
                             self.stats.superseded += 1;
                             newest = Some(s);
@@ -347,7 +352,7 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
             }
         }
         let s = newest?;
-        if self.latest.is_some_and(|l| l.send_tick >= s.send_tick) {
+        if self.latest.is_some_and(|l| (l.send_tick, self.latest_seq) >= (s.send_tick, s.seq)) {
             self.stats.superseded += 1;
             return None;
         }
@@ -360,6 +365,7 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
         }
         let d = Delivery { value, send_tick: s.send_tick, arrival_tick: now_tick };
         self.latest = Some(d);
+        self.latest_seq = s.seq;
         self.stats.delivered += 1;
         Some(d)
     }
@@ -453,6 +459,20 @@ mod tests {
         let got = run::<4>(&f, 20_000).iter().filter(|d| d.is_some()).count();
         let frac = 1.0 - got as f64 / 20_000.0;
         assert!((frac - 0.25).abs() < 0.02, "drop fraction {frac}");
+    }
+
+    #[test]
+    fn newest_of_several_sent_in_one_tick_wins() {
+        // A realtime receiver drains ten samples in one cycle: it must get the last.
+        let mut link: Link<f64, 32> = Link::new(&LinkFaults::default(), 1e-3).unwrap();
+        for v in 0..10 {
+            link.send(100, v as f64);
+        }
+        assert_eq!(link.receive(100).unwrap().value, 9.0);
+        for v in 10..20 {
+            link.send(110, v as f64);
+        }
+        assert_eq!(link.receive(110).unwrap().value, 19.0);
     }
 
     #[test]
