@@ -103,6 +103,13 @@ impl LinkFaults {
 }
 
 /// A message whose main value can be corrupted and frozen by a [`Link`].
+/// The rig's links, with the capacities every mode uses (in-process,
+/// lockstep, realtime and the rig's up-front validation), defined once.
+/// Sensors and actuator states flow at 1 kHz, commands at 100 Hz.
+pub type SensorLink = Link<Sensors, 256>;
+pub type CommandLink = Link<ClutchCommand, 64>;
+pub type ActuatorLink = Link<ActuatorState, 256>;
+
 pub trait Corruptible: Copy {
     /// Add `offset + noise` to the main value(s).
     fn corrupt(&mut self, offset: f64, noise: f64);

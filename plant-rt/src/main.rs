@@ -11,8 +11,8 @@ use iceoryx2::prelude::*;
 
 use hil_bus::alloc_count::CountingAllocator;
 use hil_bus::config::{Links, TimingSpec};
-use hil_bus::link::Link;
-use hil_bus::msg::{ActuatorState, ClutchCommand, ProcessKind, Validate};
+use hil_bus::link::{ActuatorLink, CommandLink};
+use hil_bus::msg::{ProcessKind, Validate};
 use hil_bus::process::{self, exit_with, send, Control, LockstepStats, ProcessArgs, RtLoop, RunMode};
 use hil_bus::rt::now_ns;
 use hil_bus::services::{self, events, topic, tick_event_id, Bus, CONTROLLER_EVERY_TICKS, PLANT_PERIOD_NS, VIEWER_ACK_EVERY_TICKS};
@@ -46,8 +46,8 @@ fn run(args: &ProcessArgs, mut task: PlantTask, links: &Links, timing: &TimingSp
     let state_pub = bus.publisher::<topic::PlantState>().map_err(|e| e.to_string())?;
     let actuator_sub = bus.subscriber::<topic::ActuatorState>().map_err(|e| e.to_string())?;
     let command_sub = bus.subscriber::<topic::ControllerCommand>().map_err(|e| e.to_string())?;
-    let mut actuator_link: Link<ActuatorState, 256> = Link::new(&links.actuator_plant, tick_s)?;
-    let mut engine_link: Link<ClutchCommand, 64> = Link::new(&links.controller_plant, tick_s)?;
+    let mut actuator_link = ActuatorLink::new(&links.actuator_plant, tick_s)?;
+    let mut engine_link = CommandLink::new(&links.controller_plant, tick_s)?;
     let mut control = Control::new(&bus, args.session)?;
     let session = args.session;
     let mut rejected = 0u64;

@@ -15,7 +15,7 @@
 
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
-use hil_bus::link::Link;
+use hil_bus::link::{ActuatorLink, CommandLink, Link, SensorLink};
 use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
 use hil_bus::services::CONTROLLER_EVERY_TICKS;
 use plant_rt::PlantTask;
@@ -23,10 +23,6 @@ use plant_rt::PlantTask;
 use crate::metrics::{self, Metrics, Signals};
 use crate::spec::RunSpec;
 
-/// Link capacities (messages in flight).
-pub const SENSOR_LINK_CAP: usize = 256;
-pub const COMMAND_LINK_CAP: usize = 64;
-pub const ACTUATOR_LINK_CAP: usize = 256;
 
 /// Everything one run produced, one entry per sample.
 #[derive(Debug, Clone, Default)]
@@ -64,13 +60,13 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
     let mut controller = ControllerTask::new(spec.kind(), &spec.controller_params, &spec.params, spec.drive.gear)
         .map_err(anyhow::Error::msg)?;
     let tick_s = spec.params.sim.tick_s;
-    let mut sensor_link: Link<Sensors, SENSOR_LINK_CAP> =
+    let mut sensor_link: SensorLink =
         Link::new(&spec.links.sensors_controller, tick_s).map_err(anyhow::Error::msg)?;
-    let mut command_link: Link<ClutchCommand, COMMAND_LINK_CAP> =
+    let mut command_link: CommandLink =
         Link::new(&spec.links.controller_actuator, tick_s).map_err(anyhow::Error::msg)?;
-    let mut engine_link: Link<ClutchCommand, COMMAND_LINK_CAP> =
+    let mut engine_link: CommandLink =
         Link::new(&spec.links.controller_plant, tick_s).map_err(anyhow::Error::msg)?;
-    let mut actuator_link: Link<ActuatorState, ACTUATOR_LINK_CAP> =
+    let mut actuator_link: ActuatorLink =
         Link::new(&spec.links.actuator_plant, tick_s).map_err(anyhow::Error::msg)?;
 
     let ticks = plant.total_ticks() as usize;
@@ -112,9 +108,9 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
 fn step_actuator_side(
     k: u64,
     actuator: &mut ActuatorTask,
-    command_link: &mut Link<ClutchCommand, COMMAND_LINK_CAP>,
-    actuator_link: &mut Link<ActuatorState, ACTUATOR_LINK_CAP>,
-    engine_link: &mut Link<ClutchCommand, COMMAND_LINK_CAP>,
+    command_link: &mut CommandLink,
+    actuator_link: &mut ActuatorLink,
+    engine_link: &mut CommandLink,
     plant: &mut PlantTask,
     sensors: Sensors,
     trace: &mut RunTrace,

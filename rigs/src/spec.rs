@@ -166,16 +166,14 @@ impl RunSpec {
 /// Builds every link as the loops do, so a delay longer than a link holds is
 /// bad input up front, not a process failing at start-up.
 fn check_links(links: &Links, tick_s: f64) -> Result<(), String> {
-    use crate::inprocess::{ACTUATOR_LINK_CAP, COMMAND_LINK_CAP, SENSOR_LINK_CAP};
-    use hil_bus::link::Link;
-    use hil_bus::msg::{ActuatorState, ClutchCommand, Sensors};
+    use hil_bus::link::{ActuatorLink, CommandLink, SensorLink};
     fn named(name: &'static str) -> impl Fn(String) -> String {
         move |e| format!("links.{name}.{e}")
     }
-    Link::<Sensors, SENSOR_LINK_CAP>::new(&links.sensors_controller, tick_s).map_err(named("sensors_controller"))?;
-    Link::<ClutchCommand, COMMAND_LINK_CAP>::new(&links.controller_actuator, tick_s).map_err(named("controller_actuator"))?;
-    Link::<ActuatorState, ACTUATOR_LINK_CAP>::new(&links.actuator_plant, tick_s).map_err(named("actuator_plant"))?;
-    Link::<ClutchCommand, COMMAND_LINK_CAP>::new(&links.controller_plant, tick_s).map_err(named("controller_plant"))?;
+    SensorLink::new(&links.sensors_controller, tick_s).map_err(named("sensors_controller"))?;
+    CommandLink::new(&links.controller_actuator, tick_s).map_err(named("controller_actuator"))?;
+    ActuatorLink::new(&links.actuator_plant, tick_s).map_err(named("actuator_plant"))?;
+    CommandLink::new(&links.controller_plant, tick_s).map_err(named("controller_plant"))?;
     Ok(())
 }
 

@@ -545,13 +545,13 @@ fn edit_text(text: &mut String, e: &TextEdit) {
 /// What resolve accepts, every loop accepts: each link builds with the
 /// capacity the processes and the in-process loop give it.
 fn links_build(spec: &RunSpec) -> Result<(), TestCaseError> {
-    use rigs::inprocess::{ACTUATOR_LINK_CAP, COMMAND_LINK_CAP, SENSOR_LINK_CAP};
+    use hil_bus::link::{ActuatorLink, CommandLink, SensorLink};
     let (l, dt) = (&spec.links, spec.params.sim.tick_s);
     let r = [
-        Link::<Sensors, SENSOR_LINK_CAP>::new(&l.sensors_controller, dt).err(),
-        Link::<ClutchCommand, COMMAND_LINK_CAP>::new(&l.controller_actuator, dt).err(),
-        Link::<ActuatorState, ACTUATOR_LINK_CAP>::new(&l.actuator_plant, dt).err(),
-        Link::<ClutchCommand, COMMAND_LINK_CAP>::new(&l.controller_plant, dt).err(),
+        SensorLink::new(&l.sensors_controller, dt).err(),
+        CommandLink::new(&l.controller_actuator, dt).err(),
+        ActuatorLink::new(&l.actuator_plant, dt).err(),
+        CommandLink::new(&l.controller_plant, dt).err(),
     ];
     prop_assert!(r.iter().all(Option::is_none), "resolved, but a link does not build: {:?}", r);
     Ok(())
