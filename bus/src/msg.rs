@@ -114,10 +114,17 @@ pub struct ControllerState {
     pub clamp_force_cmd_n: f64,
     /// Engine-torque limit commanded [Nm] (engine-side baseline), else NaN-free 0.
     pub engine_torque_limit_nm: f64,
-    /// 0 idle, 1 active (transient), 2 handing back to nominal.
+    /// 0 idle, 1 active (transient), 2 handing back to nominal, 3 hand-back
+    /// timed out (ramping to nominal with the clutch still slipping).
     pub mode: u32,
     /// 1 if the controller's previous cycle missed its deadline.
     pub overrun: u32,
+    /// Plant tick of the sensor sample this step used.
+    pub sensor_tick: u64,
+    /// Sensor samples seen again (same stamp) so far: held, not differentiated.
+    pub repeated_samples: u32,
+    /// Sensor samples that came more than 1.5 ECU periods after the previous one, so far.
+    pub late_samples: u32,
 }
 
 /// Actuator state, published each tick (1 kHz); the plant applies `clamp_force_n`.
@@ -271,7 +278,7 @@ pub mod limits {
     /// Command age reported by the actuator [s] (0 ..= this).
     pub const MAX_COMMAND_AGE_S: f64 = 1.0e6;
     /// Highest controller mode (0 idle, 1 active, 2 handing back).
-    pub const MAX_CONTROLLER_MODE: u32 = 2;
+    pub const MAX_CONTROLLER_MODE: u32 = 3;
 }
 
 /// Checks a received payload before it is used.
@@ -565,7 +572,7 @@ mod tests {
         assert!(matches!(a.validate(S), Err(RejectReason::OutOfRange { field: "command_age_s", .. })));
         let p = PlantState { header: hdr(), clutch_stuck: 7, ..Default::default() };
         assert!(p.validate(S).is_err());
-        let m = ControllerState { header: hdr(), mode: 3, ..Default::default() };
+        let m = ControllerState { header: hdr(), mode: 4, ..Default::default() };
         assert!(m.validate(S).is_err());
         let t = TimingReport { header: hdr(), process: 9, ..Default::default() };
         assert!(matches!(t.validate(S), Err(RejectReason::OutOfRange { field: "process", .. })));

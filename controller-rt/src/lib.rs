@@ -15,7 +15,9 @@
 
 pub mod controllers;
 
-pub use controllers::{ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, EcuOutput};
+pub use controllers::{
+    resolve_controller, ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, EcuOutput, Eq36Friction, RuleBand, Variant, VARIANTS,
+};
 
 /// The ECU as a task speaking the bus's message types.
 pub mod task {
@@ -25,11 +27,21 @@ pub mod task {
 
     pub struct ControllerTask {
         ecu: Ecu,
+        /// Plant tick [ns]: the ECU's own time is its step's tick × this.
+        tick_ns: u64,
+        /// ECU period in plant ticks.
+        period_ticks: u64,
     }
 
     impl ControllerTask {
         pub fn new(kind: ControllerKind, p: &ControllerParams, plant: &DrivelineParams, gear: u32) -> Result<Self, String> {
-            Ok(ControllerTask { ecu: Ecu::new(kind, p, plant, gear)? })
+            let period_ticks = p.period_ticks(plant.sim.tick_s)?;
+            Ok(ControllerTask { ecu: Ecu::new(kind, p, plant, gear)?, tick_ns: (plant.sim.tick_s * 1e9).round() as u64, period_ticks })
+        }
+
+        /// The ECU's period in plant ticks (`controller.period_ms` / tick).
+        pub fn period_ticks(&self) -> u64 {
+            self.period_ticks
         }
 
         /// The command while no sensor sample has arrived yet: hold N_0
@@ -48,11 +60,11 @@ pub mod task {
         /// outputs carry the tick of the step and the plant stamp of the
         /// sample (the origin of the sensor-to-actuation latency).
         pub fn step(&mut self, tick: u64, sensors: &Sensors, sent_ns: u64) -> (ClutchCommand, ControllerState) {
-            let out = self.ecu.step(&EcuInputs::from(sensors));
+            let ecu_time_ns = tick * self.tick_ns;
+            let out = self.ecu.step(&EcuInputs::from_sensors(sensors, ecu_time_ns as f64 * 1e-9));
             let mut header = sensors.header;
-            let tick_ns = if sensors.header.tick > 0 { sensors.header.sim_time_ns / sensors.header.tick } else { 1_000_000 };
             header.tick = tick;
-            header.sim_time_ns = tick * tick_ns;
+            header.sim_time_ns = ecu_time_ns;
             header.sent_ns = sent_ns;
             let limit = out.engine_torque_limit_nm;
             (
@@ -73,6 +85,9 @@ pub mod task {
                     engine_torque_limit_nm: limit.unwrap_or(0.0),
                     mode: out.mode as u32,
                     overrun: 0,
+                    sensor_tick: sensors.header.tick,
+                    repeated_samples: out.repeated_samples,
+                    late_samples: out.late_samples,
                 },
             )
         }

@@ -10,7 +10,7 @@ use std::time::Duration;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 
 use controller_rt::task::ControllerTask;
-use controller_rt::{ControllerKind, ControllerParams};
+use controller_rt::ControllerParams;
 use hil_bus::alloc_count::CountingAllocator;
 use hil_bus::config::{Links, TimingSpec};
 use hil_bus::link::SensorLink;
@@ -31,7 +31,9 @@ fn main() {
     let args = ProcessArgs::parse().unwrap_or_else(|e| exit_with(NAME, 2, &e));
     let spec = args.load_spec().unwrap_or_else(|e| exit_with(NAME, 2, &e));
     let name: String = args.section(&spec, "controller").unwrap_or_else(|e| exit_with(NAME, 2, &e));
-    let kind = ControllerKind::parse(&name).unwrap_or_else(|| exit_with(NAME, 2, &format!("controller: unknown \"{name}\"")));
+    let kind = controller_rt::resolve_controller(&name)
+        .map(|(k, _)| k)
+        .unwrap_or_else(|| exit_with(NAME, 2, &format!("controller: unknown \"{name}\"")));
     let cp: ControllerParams = args.section(&spec, "controller_params").unwrap_or_else(|e| exit_with(NAME, 2, &e));
     let params: DrivelineParams = args.section(&spec, "params").unwrap_or_else(|e| exit_with(NAME, 2, &e));
     let drive: DriveScenario = args.section(&spec, "drive").unwrap_or_else(|e| exit_with(NAME, 2, &e));

@@ -4,6 +4,7 @@
 //!
 //! The `plant-rt` binary (src/main.rs) is the thin 1 kHz process around it.
 
+pub mod engine;
 pub mod equilibrium;
 pub mod linear;
 pub mod model;

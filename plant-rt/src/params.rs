@@ -32,6 +32,20 @@ impl ParamError {
 pub struct EngineParams {
     /// Engine + flywheel inertia I_f [kg·m²].
     pub flywheel_inertia_kg_m2: f64,
+    /// The torque envelope below ("on"), or any requested torque delivered ("off").
+    pub envelope: Switch,
+    /// Full-load torque curve, `[rpm, Nm]` points sorted by rpm.
+    pub full_load_torque_nm: Vec<[f64; 2]>,
+    /// Closed-throttle (friction + pumping) torque curve, `[rpm, Nm]`, Nm ≤ 0.
+    pub motoring_torque_nm: Vec<[f64; 2]>,
+    /// Idle speed the idle governor holds [rpm].
+    pub idle_speed_rpm: f64,
+    /// Idle governor: torque per speed error below idle [Nm per rad/s].
+    pub idle_governor_gain_nm_per_rad_s: f64,
+    /// Fuel cut (rev limiter) at this speed [rpm] ...
+    pub rev_limit_rpm: f64,
+    /// ... faded in over this band below it [rpm].
+    pub rev_limit_band_rpm: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -281,6 +295,7 @@ impl DrivelineParams {
             return Err(ParamError::new("damper.stop_angle_rad", format!(
                 "must exceed damper.stage1_limit_rad ({}), got {}", self.damper.stage1_limit_rad, self.damper.stop_angle_rad)));
         }
+        self.validate_engine()?;
         let f = self.vehicle.driven_axle_load_fraction;
         if !(f > 0.0 && f <= 1.0) {
             return Err(ParamError::new("vehicle.driven_axle_load_fraction", format!("must be in (0, 1], got {f}")));
@@ -306,6 +321,45 @@ impl DrivelineParams {
         if self.sim.step_s > 5e-4 {
             return Err(ParamError::new("sim.step_s", format!(
                 "must be <= 5e-4 s for a stable explicit integration of the stiff chain, got {} s", self.sim.step_s)));
+        }
+        Ok(())
+    }
+}
+
+impl DrivelineParams {
+    fn validate_engine(&self) -> Result<(), ParamError> {
+        let e = &self.engine;
+        Bound::Positive.check("engine.idle_speed_rpm", e.idle_speed_rpm)?;
+        Bound::NonNegative.check("engine.idle_governor_gain_nm_per_rad_s", e.idle_governor_gain_nm_per_rad_s)?;
+        Bound::Positive.check("engine.rev_limit_band_rpm", e.rev_limit_band_rpm)?;
+        Bound::Positive.check("engine.rev_limit_rpm", e.rev_limit_rpm)?;
+        if e.rev_limit_rpm - e.rev_limit_band_rpm <= e.idle_speed_rpm {
+            return Err(ParamError::new("engine.rev_limit_rpm", format!(
+                "the fuel cut ({} rpm minus the {} rpm band) must start above idle ({} rpm)",
+                e.rev_limit_rpm, e.rev_limit_band_rpm, e.idle_speed_rpm)));
+        }
+        for (key, curve) in [("engine.full_load_torque_nm", &e.full_load_torque_nm), ("engine.motoring_torque_nm", &e.motoring_torque_nm)] {
+            if curve.is_empty() {
+                return Err(ParamError::new(key, "must list at least one [rpm, Nm] point"));
+            }
+            for (i, w) in curve.iter().enumerate() {
+                if !(w[0].is_finite() && w[1].is_finite() && w[0] >= 0.0) {
+                    return Err(ParamError::new(format!("{key}[{i}]"), format!("must be [rpm >= 0, finite Nm], got {w:?}")));
+                }
+                if i > 0 && w[0] <= curve[i - 1][0] {
+                    return Err(ParamError::new(format!("{key}[{i}]"), format!("rpm must increase, got {} after {}", w[0], curve[i - 1][0])));
+                }
+            }
+        }
+        for (i, w) in e.full_load_torque_nm.iter().enumerate() {
+            if w[1] <= 0.0 {
+                return Err(ParamError::new(format!("engine.full_load_torque_nm[{i}]"), format!("must be > 0 Nm, got {}", w[1])));
+            }
+        }
+        for (i, w) in e.motoring_torque_nm.iter().enumerate() {
+            if w[1] > 0.0 {
+                return Err(ParamError::new(format!("engine.motoring_torque_nm[{i}]"), format!("must be <= 0 Nm, got {}", w[1])));
+            }
         }
         Ok(())
     }

@@ -5,6 +5,7 @@
 
 use hil_bus::msg::{Header, PlantState, Sensors};
 
+use crate::engine::{self, EngineLimit};
 use crate::equilibrium::{driveline_at, OperatingPoint};
 use crate::model::{Driveline, PlantInputs};
 use crate::params::{DrivelineParams, ParamError};
@@ -23,6 +24,8 @@ pub struct PlantTask {
     engine_speeds: [f64; SPEED_SENSOR_WINDOW],
     vehicle_speeds: [f64; SPEED_SENSOR_WINDOW],
     scenario: DriveScenario,
+    /// The engine's torque envelope (full load, motoring, rev limiter, idle).
+    engine: crate::params::EngineParams,
     session_id: u64,
     tick: u64,
     tick_ns: u64,
@@ -44,6 +47,22 @@ impl PlantTask {
             clamp_force_n: clamp,
         };
         let (driveline, _) = driveline_at(params, &op)?;
+        // The start is an equilibrium only if the engine can deliver the
+        // initial torque at the initial speed.
+        let speed = driveline.state().engine_speed_rad_s();
+        let start = engine::delivered_torque(&params.engine, op.engine_torque_nm, speed);
+        if start.limit != EngineLimit::None {
+            return Err(ParamError::new(
+                "scenario.engine_torque",
+                format!(
+                    "the initial {} Nm is outside the engine's envelope at the initial {:.0} rpm ({:?}: {:.1} Nm)",
+                    op.engine_torque_nm,
+                    speed * 30.0 / std::f64::consts::PI,
+                    start.limit,
+                    start.torque_nm
+                ),
+            ));
+        }
         let tick_ns = (params.sim.tick_s * 1e9).round() as u64;
         let w = driveline.state().wheel_speed_rad_s();
         let e = driveline.state().engine_speed_rad_s();
@@ -55,6 +74,7 @@ impl PlantTask {
             vehicle_speeds: [v; SPEED_SENSOR_WINDOW],
             total_ticks: (scenario.duration_s / params.sim.tick_s).round() as u64,
             scenario: scenario.clone(),
+            engine: params.engine.clone(),
             session_id,
             tick: 0,
             tick_ns,
@@ -79,11 +99,16 @@ impl PlantTask {
 
     pub fn demand_nm(&self) -> f64 { self.scenario.engine_torque.at(self.sim_time_s()) }
 
-    /// Inputs over the current tick.
+    /// Inputs over the current tick. The engine delivers the demand (or the
+    /// ECU's engine-torque limit, if lower) within its envelope at the
+    /// engine speed at the start of the tick, held over the tick like the
+    /// clamp force (a sampled engine ECU).
     pub fn inputs(&self) -> PlantInputs {
         let demand = self.demand_nm();
+        let request = self.engine_limit_nm.map_or(demand, |l| demand.min(l));
+        let speed = self.driveline.state().engine_speed_rad_s();
         PlantInputs {
-            engine_torque_nm: self.engine_limit_nm.map_or(demand, |l| demand.min(l)),
+            engine_torque_nm: engine::delivered_torque(&self.engine, request, speed).torque_nm,
             clamp_force_n: self.clamp_force_n,
             road_gradient_rad: self.scenario.road_gradient_rad,
         }

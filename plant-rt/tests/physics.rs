@@ -146,7 +146,7 @@ fn equilibrium_start_has_no_transient() {
     assert!(max < 1e-3, "start-up transient {max} m/s²");
 }
 
-fn energy_check(clamp: impl Fn(f64) -> f64 + Copy, label: &str) {
+fn energy_check(clamp: impl Fn(f64) -> f64 + Copy, label: &str) -> f64 {
     let p = DrivelineParams::default();
     let profile = tip_in_profile();
     let op = OperatingPoint { gear: 2, engine_torque_nm: 10.0, vehicle_speed_mps: None, road_gradient_rad: 0.0, clamp_force_n: clamp(0.0) };
@@ -160,9 +160,10 @@ fn energy_check(clamp: impl Fn(f64) -> f64 + Copy, label: &str) {
     let spring = d.spring_energy_j(clamp(10.0)) - e_spring0;
     let dissipated = s.clutch_work_j() + s.other_losses_j();
     let balance = engine - kinetic - spring - dissipated;
-    println!("{label}: engine {engine:.1} J = kinetic {kinetic:.1} + spring {spring:.2} + clutch {:.1} + other {:.1}; residual {balance:.3} J ({:.4} %)",
-        s.clutch_work_j(), s.other_losses_j(), 100.0 * balance / engine);
+    println!("{label}: engine {engine:.1} J = kinetic {kinetic:.1} + spring {spring:.2} + clutch {:.1} + other {:.1}; residual {balance:.3} J ({:.4} % of engine work, {:.4} % of clutch work)",
+        s.clutch_work_j(), s.other_losses_j(), 100.0 * balance / engine, 100.0 * balance / s.clutch_work_j().max(1e-12));
     assert!((balance / engine).abs() < 0.01);
+    s.clutch_work_j()
 }
 
 #[test]
@@ -170,6 +171,49 @@ fn energy_balance_over_tip_in() {
     energy_check(|_| 4000.0, "clutch clamped");
     // With the clutch forced to slip during the transient (clamp force dips).
     energy_check(|t| if (6.0..6.6).contains(&t) { 1500.0 } else { 4000.0 }, "clutch slipping");
+}
+
+/// The balance must close to a small fraction of the clutch work itself,
+/// not only of the (much larger) engine work: a plant that lost or
+/// double-counted the friction work would pass the engine-normalised check
+/// but fails this one.
+#[test]
+fn energy_balance_closes_to_a_fraction_of_the_clutch_work() {
+    let p = DrivelineParams::default();
+    let clamp = |t: f64| if (6.0..6.6).contains(&t) { 1500.0 } else { 4000.0 };
+    let op = OperatingPoint { gear: 2, engine_torque_nm: 10.0, vehicle_speed_mps: None, road_gradient_rad: 0.0, clamp_force_n: clamp(0.0) };
+    let (d0, _) = driveline_at(&p, &op).unwrap();
+    let (d, _) = run(&p, 2, &tip_in_profile(), 10.0, clamp);
+    let s = d.state();
+    let stored = d.kinetic_energy_j() - d0.kinetic_energy_j() + d.spring_energy_j(clamp(10.0)) - d0.spring_energy_j(clamp(0.0));
+    let clutch = s.clutch_work_j();
+    assert!(clutch > 100.0, "the clutch must really slip in this test: {clutch} J");
+    let residual = s.engine_work_j() - stored - clutch - s.other_losses_j();
+    println!("clutch work {clutch:.1} J, residual {residual:.4} J ({:.4} % of the clutch work)", 100.0 * residual / clutch);
+    assert!((residual / clutch).abs() < 0.005, "residual {residual} J vs clutch work {clutch} J");
+}
+
+/// A car at rest with the clutch open stays at rest whatever the engine
+/// does (no torque leaks through an open clutch), and the engine spins up
+/// exactly as its inertia says.
+#[test]
+fn open_clutch_at_standstill_does_not_move_the_car() {
+    let p = DrivelineParams::default();
+    let mut d = Driveline::new(&p, 1).unwrap();
+    let w0 = 90.0;
+    d.set_state(plant_rt::DrivelineState::standstill(w0));
+    let torque = 40.0;
+    let u = PlantInputs { engine_torque_nm: torque, clamp_force_n: 0.0, road_gradient_rad: 0.0 };
+    let secs = 2.0;
+    for _ in 0..(secs * 1000.0) as usize {
+        d.step(&u);
+    }
+    let s = d.state();
+    println!("after {secs} s: v = {:.2e} m/s, engine {:.3} rad/s", s.vehicle_speed_mps(), s.engine_speed_rad_s());
+    assert!(s.vehicle_speed_mps().abs() < 1e-9, "the car moved: {} m/s", s.vehicle_speed_mps());
+    assert!(s.vehicle_position_m().abs() < 1e-9);
+    let expected = w0 + torque / p.engine.flywheel_inertia_kg_m2 * secs;
+    assert!((s.engine_speed_rad_s() - expected).abs() < 1e-6 * expected, "engine {} vs {expected}", s.engine_speed_rad_s());
 }
 
 #[test]

@@ -10,6 +10,7 @@ use controller_rt::ControllerKind;
 use plant_rt::{DrivelineParams, SimplifiedModel};
 
 use crate::inprocess::{self, RunTrace};
+use crate::metrics::Analysis;
 use crate::spec::{self, RunSpec, SpecError};
 use crate::summary::{Summary, TraceInfo};
 
@@ -215,11 +216,11 @@ pub fn write_rrd(trace: &RunTrace, path: &Path, recording_id: &str) -> anyhow::R
     Ok(w.finish()?.plant)
 }
 
-/// One in-process run with its metrics.
-pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, crate::metrics::Metrics)> {
+/// One in-process run with its metrics and warnings.
+pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
     let trace = inprocess::run(spec, 1)?;
-    let m = trace.metrics(spec.params.sim.tick_s);
-    Ok((trace, m))
+    let analysis = trace.analyse(spec);
+    Ok((trace, analysis))
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
@@ -235,9 +236,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let (summary, trace) = match a.mode {
         Mode::Inprocess => {
-            let (trace, metrics) = run_inprocess(&spec)?;
+            let (trace, analysis) = run_inprocess(&spec)?;
             let mut s = Summary::new(&spec, "inprocess");
-            s.metrics = metrics;
+            s.metrics = analysis.metrics;
+            s.warnings = analysis.warnings;
             let samples = write_rrd(&trace, &dir.join("trace.rrd"), &format!("{}-{}", spec.scenario, spec.controller))?;
             s.trace = TraceInfo { path: "trace.rrd".into(), samples, dropped: 0 };
             s.wall_s = started.elapsed().as_secs_f64();
@@ -298,6 +300,19 @@ fn print_human(s: &Summary, dir: &Path) {
             println!("  sensor→actuation latency p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs", e.p50, e.p99, e.max);
         }
     }
+    if let (Some(r), Some(l)) = (m.ecu_repeated_samples, m.ecu_late_samples) {
+        println!(
+            "  clutch: work active {} J / hand-back {} J, lock-up {} s after the event, final slip {} rad/s, engine flare {} rad/s; ECU samples repeated {r}, late {l}",
+            fmt_opt(m.clutch_work_active_j, 1), fmt_opt(m.clutch_work_handback_j, 1), fmt_opt(m.lockup_time_s, 2),
+            fmt_opt(m.final_slip_rad_s, 2), fmt_opt(m.engine_flare_rad_s, 1)
+        );
+    }
+    if s.warnings.is_empty() {
+        println!("  warnings: none");
+    }
+    for w in &s.warnings {
+        println!("  WARNING {}: {}", w.kind, w.detail);
+    }
     println!("  trace: {} samples, {} dropped; faults: {}", s.trace.samples, s.trace.dropped, s.faults.len());
     for f in &s.faults {
         println!("    t={:.3} s {} {} {}", f.t_s, f.process, f.kind, f.detail);
@@ -307,10 +322,10 @@ fn print_human(s: &Summary, dir: &Path) {
 
 fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
     if list.is_empty() {
-        return Ok(ControllerKind::ALL.iter().map(|k| k.name().to_string()).collect());
+        return Ok(ControllerKind::ALL.iter().map(|k| k.name()).chain(controller_rt::VARIANTS.iter().map(|v| v.name)).map(str::to_string).collect());
     }
     for c in list {
-        if ControllerKind::parse(c).is_none() {
+        if controller_rt::resolve_controller(c).is_none() {
             return Err(bad(format!("--controllers: unknown controller \"{c}\" (known: {})", spec::controller_names())));
         }
     }
@@ -318,11 +333,11 @@ fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
 }
 
 /// Runs of several specs, in parallel over the cores for inprocess.
-fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(RunTrace, crate::metrics::Metrics)>> {
+fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(RunTrace, Analysis)>> {
     match mode {
         Mode::Inprocess => {
             let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(specs.len().max(1));
-            let mut results: Vec<Option<anyhow::Result<(RunTrace, crate::metrics::Metrics)>>> = (0..specs.len()).map(|_| None).collect();
+            let mut results: Vec<Option<anyhow::Result<(RunTrace, Analysis)>>> = (0..specs.len()).map(|_| None).collect();
             std::thread::scope(|scope| {
                 let chunks: Vec<_> = results.chunks_mut(specs.len().div_ceil(threads)).enumerate().collect();
                 let size = specs.len().div_ceil(threads);
@@ -349,7 +364,7 @@ fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(Ru
                 let summary = crate::orchestrate::run(s, mode, &sub, &args)?;
                 summary.write(&sub.join("summary.json"))?;
                 let trace = crate::orchestrate::trace_from_rrd(&sub.join("trace.rrd"))?;
-                Ok((trace, summary.metrics))
+                Ok((trace, Analysis { metrics: summary.metrics, warnings: summary.warnings }))
             })
             .collect(),
     }
@@ -360,10 +375,12 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
     let specs: Vec<RunSpec> = names.iter().map(|c| RunSpec::resolve(&a.scenario, Some(c), &a.sets)).collect::<Result<_, _>>()?;
     let dir = out_dir(&a.out, &format!("compare-{}", specs[0].scenario))?;
     let results = run_many(&specs, a.mode, &dir)?;
-    let rows: Vec<(String, &crate::metrics::Metrics)> = names.iter().cloned().zip(results.iter().map(|r| &r.1)).collect();
-    let table = crate::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
+    let rows: Vec<(String, &Analysis)> = names.iter().cloned().zip(results.iter().map(|r| &r.1)).collect();
+    let claims = crate::claims::evaluate(&a.scenario, &a.sets, &rows)?;
+    let mut table = crate::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
+    table += &crate::report::claims_markdown(&claims);
     std::fs::write(dir.join("compare.md"), &table)?;
-    let json = crate::report::compare_json(&specs[0].scenario, a.mode.name(), &rows);
+    let json = crate::report::compare_json(&specs[0].scenario, a.mode.name(), &rows, &claims);
     std::fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&json)? + "\n")?;
     let runs: Vec<(&str, &RunTrace)> = names.iter().map(|s| s.as_str()).zip(results.iter().map(|r| &r.0)).collect();
     crate::export::plot_run(&dir.join("compare.png"), &format!("{}: controllers compared", specs[0].scenario), &runs,
@@ -405,7 +422,7 @@ pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
         .collect::<Result<_, _>>()?;
     let dir = out_dir(&a.out, &format!("sweep-{}-{}", specs[0].scenario, a.controller))?;
     let results = run_many(&specs, a.mode, &dir)?;
-    let points: Vec<(f64, &crate::metrics::Metrics)> = values.iter().copied().zip(results.iter().map(|r| &r.1)).collect();
+    let points: Vec<(f64, &crate::metrics::Metrics)> = values.iter().copied().zip(results.iter().map(|r| &r.1.metrics)).collect();
     let json = crate::report::sweep_json(&specs[0].scenario, &a.controller, &key, a.mode.name(), &points);
     std::fs::write(dir.join("sweep.json"), serde_json::to_string_pretty(&json)? + "\n")?;
     let md = crate::report::sweep_markdown(&specs[0].scenario, &a.controller, &key, &points);
@@ -453,7 +470,12 @@ pub fn list() -> anyhow::Result<ExitCode> {
     }
     println!("\nControllers (--controller):");
     for k in ControllerKind::ALL {
-        println!("  {:<16} {}", k.name(), k.describe());
+        println!("  {:<24} {}", k.name(), k.describe());
+    }
+    println!("\nNamed variants (deviations from the paper, each compared side by side with `rig compare`):");
+    for v in controller_rt::VARIANTS {
+        let sets = v.sets.iter().map(|(k, val)| format!("{k}={val}")).collect::<Vec<_>>().join(", ");
+        println!("  {:<24} {} [{} + {sets}]", v.name, v.describe, v.kind.name());
     }
     println!("\nParameters (--set KEY=VALUE; driveline keys with or without the params. prefix):");
     println!("{}", plant_rt::params::DEFAULT_PARAMS_TOML.lines().filter(|l| !l.trim().is_empty()).map(|l| format!("  {l}")).collect::<Vec<_>>().join("\n"));

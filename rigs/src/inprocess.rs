@@ -9,7 +9,7 @@
 //!    tick j becomes visible at tick j+1+delay) and steps → A_k;
 //! 3. the plant takes A_k's clamp force (actuator → plant link) and any
 //!    engine-torque limit that has arrived;
-//! 4. if k is a multiple of 10 the controller steps on the newest sensor
+//! 4. if k is a multiple of the ECU period (10 ticks by default) the controller steps on the newest sensor
 //!    sample that has arrived (sensors → controller link) → C_k;
 //! 5. the plant integrates x_k → x_{k+1} over the tick.
 
@@ -17,10 +17,9 @@ use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
 use hil_bus::link::{ActuatorLink, CommandLink, Link, SensorLink};
 use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
-use hil_bus::services::CONTROLLER_EVERY_TICKS;
 use plant_rt::PlantTask;
 
-use crate::metrics::{self, Metrics, Signals};
+use crate::metrics::{self, Analysis, EcuSample, Metrics, Signals};
 use crate::spec::RunSpec;
 
 
@@ -35,8 +34,9 @@ pub struct RunTrace {
 }
 
 impl RunTrace {
-    /// The metric inputs.
-    pub fn signals(&self, dt_s: f64) -> Signals {
+    /// The metric inputs. `rev_limit_rad_s`: the engine's fuel-cut speed,
+    /// for the rev-limiter warning.
+    pub fn signals(&self, dt_s: f64, rev_limit_rad_s: Option<f64>) -> Signals {
         Signals {
             dt_s,
             vehicle_accel_mps2: self.plant.iter().map(|p| p.vehicle_accel_mps2).collect(),
@@ -44,11 +44,33 @@ impl RunTrace {
             clutch_work_j: self.plant.iter().map(|p| p.clutch_work_j).collect(),
             clutch_slip_angle_rad: self.plant.iter().map(|p| p.clutch_slip_angle_rad).collect(),
             clutch_slip_speed_rad_s: self.plant.iter().map(|p| p.clutch_slip_speed_rad_s).collect(),
+            engine_speed_rad_s: self.plant.iter().map(|p| p.engine_speed_rad_s).collect(),
+            clutch_stuck: self.plant.iter().map(|p| p.clutch_stuck != 0).collect(),
+            actuator_failsafe: self.actuator.iter().map(|a| a.failsafe != 0).collect(),
+            ecu: self
+                .controller
+                .iter()
+                .map(|c| EcuSample {
+                    tick: c.header.tick,
+                    mode: c.mode,
+                    clamp_force_cmd_n: c.clamp_force_cmd_n,
+                    repeated_samples: c.repeated_samples,
+                    late_samples: c.late_samples,
+                })
+                .collect(),
+            rev_limit_rad_s,
         }
     }
 
     pub fn metrics(&self, dt_s: f64) -> Metrics {
-        metrics::compute(&self.signals(dt_s))
+        metrics::compute(&self.signals(dt_s, None))
+    }
+
+    /// Metrics and warnings, with the run's parameters.
+    pub fn analyse(&self, spec: &RunSpec) -> Analysis {
+        let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
+            .then(|| plant_rt::engine::rev_limit_rad_s(&spec.params.engine));
+        metrics::analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
     }
 }
 
@@ -70,19 +92,20 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
         Link::new(&spec.links.actuator_plant, tick_s).map_err(anyhow::Error::msg)?;
 
     let ticks = plant.total_ticks() as usize;
+    let ecu_every = controller.period_ticks();
     let mut trace = RunTrace {
         sensors: Vec::with_capacity(ticks),
         plant: Vec::with_capacity(ticks),
         actuator: Vec::with_capacity(ticks),
-        controller: Vec::with_capacity(ticks / CONTROLLER_EVERY_TICKS as usize + 1),
-        commands: Vec::with_capacity(ticks / CONTROLLER_EVERY_TICKS as usize + 1),
+        controller: Vec::with_capacity(ticks / ecu_every as usize + 1),
+        commands: Vec::with_capacity(ticks / ecu_every as usize + 1),
     };
     while !plant.done() {
         let k = plant.tick();
         let sensors = plant.sensors(0);
         step_actuator_side(k, &mut actuator, &mut command_link, &mut actuator_link, &mut engine_link, &mut plant, sensors, &mut trace);
         sensor_link.send(k, sensors);
-        if k % CONTROLLER_EVERY_TICKS == 0 {
+        if k % ecu_every == 0 {
             // Commands are visible to the receivers from the next tick on.
             if let Some(sample) = sensor_link.receive(k).or_else(|| sensor_link.latest()) {
                 let (cmd, state) = controller.step(k, &sample.value, 0);

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 /// Low-pass corner for the acceleration metrics [Hz].
 pub const ACCEL_FILTER_HZ: f64 = 15.0;
 
-/// Signals the metrics need, one sample per plant tick.
+/// Signals the metrics need, one sample per plant tick (the `ecu` samples
+/// at the ECU's rate).
 #[derive(Debug, Clone, Default)]
 pub struct Signals {
     pub dt_s: f64,
@@ -22,6 +23,71 @@ pub struct Signals {
     /// Cumulative clutch slip angle [rad].
     pub clutch_slip_angle_rad: Vec<f64>,
     pub clutch_slip_speed_rad_s: Vec<f64>,
+    /// Empty where not recorded: the metrics that need them are then null.
+    pub engine_speed_rad_s: Vec<f64>,
+    pub clutch_stuck: Vec<bool>,
+    /// Actuator in fail-safe, per plant tick.
+    pub actuator_failsafe: Vec<bool>,
+    /// The ECU's steps, in order.
+    pub ecu: Vec<EcuSample>,
+    /// The engine's fuel-cut speed [rad/s], for the rev-limiter warning.
+    pub rev_limit_rad_s: Option<f64>,
+}
+
+/// One ECU step as recorded (`/controller`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EcuSample {
+    /// Plant tick of the step.
+    pub tick: u64,
+    /// 0 idle, 1 active, 2 hand-back, 3 hand-back timed out.
+    pub mode: u32,
+    pub clamp_force_cmd_n: f64,
+    /// Cumulative counts of the ECU's sensing.
+    pub repeated_samples: u32,
+    pub late_samples: u32,
+}
+
+/// Something about a run a user should look at, whatever the metrics say.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Warning {
+    /// "never-locked-up", "ended-slipping", "limit-cycle", "failsafe",
+    /// "handback-timeout", "rev-limiter".
+    pub kind: String,
+    pub detail: String,
+}
+
+/// Warning kinds, as written to `summary.json`.
+pub mod warning {
+    pub const NEVER_LOCKED_UP: &str = "never-locked-up";
+    pub const ENDED_SLIPPING: &str = "ended-slipping";
+    pub const LIMIT_CYCLE: &str = "limit-cycle";
+    pub const FAILSAFE: &str = "failsafe";
+    pub const HANDBACK_TIMEOUT: &str = "handback-timeout";
+    pub const REV_LIMITER: &str = "rev-limiter";
+    pub const ALL: [&str; 6] = [NEVER_LOCKED_UP, ENDED_SLIPPING, LIMIT_CYCLE, FAILSAFE, HANDBACK_TIMEOUT, REV_LIMITER];
+}
+
+/// The clutch counts as slipping at the end above this slip speed [rad/s].
+pub const FINAL_SLIP_LIMIT_RAD_S: f64 = 1.0;
+/// Limit cycle: more stick↔slip transitions per second than this in the
+/// active phase (a clutch that grabs and lets go at the shuffle rate) ...
+pub const LIMIT_CYCLE_STICK_SLIP_PER_S: f64 = 4.0;
+/// ... or a sustained oscillation after settling larger than this
+/// peak-to-peak [m/s²] (twice the ±0.05 m/s² settling band).
+pub const LIMIT_CYCLE_P2P_MPS2: f64 = 0.2;
+
+/// Metrics and warnings of one run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Analysis {
+    pub metrics: Metrics,
+    pub warnings: Vec<Warning>,
+}
+
+/// Metrics, then the warnings they imply.
+pub fn analyse(s: &Signals) -> Analysis {
+    let metrics = compute(s);
+    let warnings = warnings(s, &metrics);
+    Analysis { metrics, warnings }
 }
 
 /// SPEC §8 / §9 `metrics`. `None` (JSON null) where a metric does not apply.
@@ -51,6 +117,29 @@ pub struct Metrics {
     /// ∫|ω_slip| dt over the run [rad].
     pub clutch_slip_rad: f64,
     pub max_slip_speed_rad_s: f64,
+    /// Clutch work while the controller was active (mode 1) [J] ...
+    pub clutch_work_active_j: Option<f64>,
+    /// ... and while it handed back to N_0 (modes 2, 3) [J].
+    pub clutch_work_handback_j: Option<f64>,
+    /// Event → the clutch sticks for good (stuck from then to the end) [s];
+    /// 0 if it never slipped; null if it is slipping at the end.
+    pub lockup_time_s: Option<f64>,
+    /// |slip speed| averaged over the last 100 ms [rad/s].
+    pub final_slip_rad_s: Option<f64>,
+    /// Largest engine speed above the clutch disc after the event, in the
+    /// direction of the torque step (tip-in: engine over disc) [rad/s].
+    pub engine_flare_rad_s: Option<f64>,
+    /// Limit-cycle figures of the active phase: stick↔slip transitions per
+    /// second ...
+    pub stick_slip_per_s: Option<f64>,
+    /// ... and reversals of the clamp-force command's direction per second.
+    pub command_reversals_per_s: Option<f64>,
+    /// Peak-to-peak of the filtered acceleration from settling (or the last
+    /// second, if it never settles) to the end [m/s²].
+    pub residual_p2p_mps2: Option<f64>,
+    /// ECU sensing: sensor samples seen twice (held) and late (a sample missed).
+    pub ecu_repeated_samples: Option<u64>,
+    pub ecu_late_samples: Option<u64>,
 }
 
 /// 2nd-order Butterworth low-pass, forward then backward.
@@ -92,6 +181,12 @@ fn mean(x: &[f64]) -> f64 {
 
 /// Compute all metrics.
 pub fn compute(s: &Signals) -> Metrics {
+    let mut m = acceleration_metrics(s);
+    clutch_and_ecu(s, &mut m);
+    m
+}
+
+fn acceleration_metrics(s: &Signals) -> Metrics {
     let n = s.vehicle_accel_mps2.len();
     let dt = s.dt_s;
     let mut m = Metrics::default();
@@ -176,21 +271,165 @@ pub fn compute(s: &Signals) -> Metrics {
         m.accel_overshoot_pct = Some(100.0 * (peak / step.abs() - 1.0).max(0.0));
         m.accel_p2p_first_mps2 = Some(0.0);
     }
-    // Shuffle frequency and damping from successive maxima (≥ 2 needed).
-    let maxima: Vec<(usize, f64)> = extrema.iter().step_by(2).copied().collect();
-    if maxima.len() >= 2 {
-        let period = (maxima[1].0 - maxima[0].0) as f64 * dt;
-        m.shuffle_freq_hz = Some(1.0 / period);
-        let (x1, x2) = (maxima[0].1 - 1.0, maxima[1].1 - 1.0);
-        if x1 > 0.0 && x2 > 0.0 && x2 < x1 {
-            let delta = (x1 / x2).ln();
-            m.shuffle_damping = Some(delta / (4.0 * std::f64::consts::PI.powi(2) + delta * delta).sqrt());
-        }
-    }
+    // Shuffle frequency and damping: only from a consistent oscillation —
+    // a peak above and a trough below the final value, then a second peak,
+    // within 2 s of the event, with half periods that agree within 25 % and
+    // a frequency in the 1–10 Hz shuffle band. Anything else (a controlled
+    // response with a wiggle, a limit cycle) is not a shuffle mode.
+    (m.shuffle_freq_hz, m.shuffle_damping) = shuffle_mode(&extrema, dt, event);
     // Settling: last sample outside the band.
     let band = (0.05_f64).max(0.05 / step.abs());
     m.settling_time_s = (event..n).rev().find(|&i| (y[i] - 1.0).abs() > band).map(|i| (i + 1) as f64 * dt - t_event);
+    // Residual oscillation after settling (or over the last second).
+    let from = m.settling_time_s.map_or(n.saturating_sub((1.0 / dt) as usize), |ts| ((t_event + ts) / dt) as usize).min(n - 1);
+    let (lo, hi) = a[from..].iter().fold((f64::MAX, f64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    m.residual_p2p_mps2 = Some(hi - lo);
+    // Engine flare: slip in the direction of the step, after the event.
+    m.engine_flare_rad_s = Some(s.clutch_slip_speed_rad_s.get(event..).unwrap_or(&[]).iter().fold(0.0, |f: f64, &w| f.max(w * sign)));
     m
+}
+
+fn shuffle_mode(extrema: &[(usize, f64)], dt: f64, event: usize) -> (Option<f64>, Option<f64>) {
+    if extrema.len() < 3 {
+        return (None, None);
+    }
+    let (p1, t1, p2) = (extrema[0], extrema[1], extrema[2]);
+    let window = (2.0 / dt) as usize;
+    let oscillates = p1.1 > 1.0 && t1.1 < 1.0 && p2.1 > 1.0 && p2.0 <= event + window;
+    let half1 = (t1.0 - p1.0) as f64 * dt;
+    let half2 = (p2.0 - t1.0) as f64 * dt;
+    if !oscillates || (half1 - half2).abs() > 0.25 * half1.max(half2) {
+        return (None, None);
+    }
+    let freq = 1.0 / (half1 + half2);
+    if !(1.0..=10.0).contains(&freq) {
+        return (None, None);
+    }
+    let (x1, x2) = (p1.1 - 1.0, p2.1 - 1.0);
+    let damping = (x2 < x1).then(|| {
+        let delta = (x1 / x2).ln();
+        delta / (4.0 * std::f64::consts::PI.powi(2) + delta * delta).sqrt()
+    });
+    (Some(freq), damping)
+}
+
+/// The metrics of the clutch and the ECU that need more than the
+/// acceleration (filled in by [`compute`] where the signals exist).
+fn clutch_and_ecu(s: &Signals, m: &mut Metrics) {
+    let n = s.clutch_slip_speed_rad_s.len();
+    if n == 0 {
+        return;
+    }
+    let dt = s.dt_s;
+    let last = (0.1 / dt).max(1.0) as usize;
+    let tail = &s.clutch_slip_speed_rad_s[n.saturating_sub(last)..];
+    m.final_slip_rad_s = Some(tail.iter().map(|w| w.abs()).sum::<f64>() / tail.len() as f64);
+    let event = m.event_time_s.map_or(0, |t| (t / dt).round() as usize).min(n - 1);
+    if s.clutch_stuck.len() == n {
+        let stuck = &s.clutch_stuck;
+        m.lockup_time_s = if stuck[n - 1] {
+            // The last tick the clutch slipped, after the event.
+            match (event..n).rev().find(|&i| !stuck[i]) {
+                Some(i) => Some((i + 1 - event) as f64 * dt),
+                None => Some(0.0),
+            }
+        } else {
+            None
+        };
+    }
+    // Per plant tick: the ECU mode in force (the newest step at or before it).
+    if s.ecu.is_empty() {
+        return;
+    }
+    let mut mode = vec![0u32; n];
+    let mut j = 0;
+    for (k, slot) in mode.iter_mut().enumerate() {
+        while j + 1 < s.ecu.len() && s.ecu[j + 1].tick as usize <= k {
+            j += 1;
+        }
+        if s.ecu[j].tick as usize <= k {
+            *slot = s.ecu[j].mode;
+        }
+    }
+    if s.clutch_work_j.len() == n {
+        let (mut active, mut handback) = (0.0, 0.0);
+        for k in 1..n {
+            let w = s.clutch_work_j[k] - s.clutch_work_j[k - 1];
+            match mode[k - 1] {
+                1 => active += w,
+                2 | 3 => handback += w,
+                _ => {}
+            }
+        }
+        m.clutch_work_active_j = Some(active);
+        m.clutch_work_handback_j = Some(handback);
+    }
+    let active_ticks = mode.iter().filter(|&&md| md == 1).count();
+    if active_ticks > 0 {
+        let active_s = active_ticks as f64 * dt;
+        if s.clutch_stuck.len() == n {
+            let transitions = (1..n).filter(|&k| mode[k] == 1 && s.clutch_stuck[k] != s.clutch_stuck[k - 1]).count();
+            m.stick_slip_per_s = Some(transitions as f64 / active_s);
+        }
+        let steps: Vec<&EcuSample> = s.ecu.iter().filter(|e| e.mode == 1).collect();
+        let mut reversals = 0;
+        let mut last_dir = 0.0;
+        for w in steps.windows(2) {
+            let d = w[1].clamp_force_cmd_n - w[0].clamp_force_cmd_n;
+            if d != 0.0 {
+                if last_dir != 0.0 && d.signum() != last_dir {
+                    reversals += 1;
+                }
+                last_dir = d.signum();
+            }
+        }
+        m.command_reversals_per_s = Some(reversals as f64 / active_s);
+    }
+    let last = s.ecu[s.ecu.len() - 1];
+    m.ecu_repeated_samples = Some(u64::from(last.repeated_samples));
+    m.ecu_late_samples = Some(u64::from(last.late_samples));
+}
+
+/// The warnings a run's signals and metrics imply.
+pub fn warnings(s: &Signals, m: &Metrics) -> Vec<Warning> {
+    let mut out = Vec::new();
+    let mut warn = |kind: &str, detail: String| out.push(Warning { kind: kind.to_string(), detail });
+    let n = s.clutch_slip_speed_rad_s.len();
+    let event = m.event_time_s.map_or(0, |t| (t / s.dt_s).round() as usize);
+    if s.clutch_stuck.len() == n && n > 0 && event < n {
+        let slipped = s.clutch_stuck[event..].iter().any(|&st| !st);
+        let relocked = slipped && {
+            let first_slip = event + s.clutch_stuck[event..].iter().position(|&st| !st).unwrap_or(0);
+            s.clutch_stuck[first_slip..].iter().any(|&st| st)
+        };
+        let final_slip = m.final_slip_rad_s.unwrap_or(0.0);
+        if slipped && !relocked {
+            warn(warning::NEVER_LOCKED_UP, format!("the clutch slipped from the event on and never stuck again (final slip {final_slip:.1} rad/s)"));
+        } else if final_slip > FINAL_SLIP_LIMIT_RAD_S {
+            warn(warning::ENDED_SLIPPING, format!("the run ended with the clutch slipping at {final_slip:.1} rad/s"));
+        }
+    }
+    let stick_slip = m.stick_slip_per_s.unwrap_or(0.0);
+    let residual = m.residual_p2p_mps2.unwrap_or(0.0);
+    if stick_slip > LIMIT_CYCLE_STICK_SLIP_PER_S || residual > LIMIT_CYCLE_P2P_MPS2 {
+        warn(warning::LIMIT_CYCLE, format!(
+            "{stick_slip:.1} stick-slip transitions/s while active (limit {LIMIT_CYCLE_STICK_SLIP_PER_S}), residual oscillation {residual:.3} m/s² p2p (limit {LIMIT_CYCLE_P2P_MPS2})"));
+    }
+    if let Some(k) = s.actuator_failsafe.iter().position(|&f| f) {
+        let ticks = s.actuator_failsafe.iter().filter(|&&f| f).count();
+        warn(warning::FAILSAFE, format!("actuator in fail-safe from t = {:.3} s ({:.3} s in all)", k as f64 * s.dt_s, ticks as f64 * s.dt_s));
+    }
+    if let Some(e) = s.ecu.iter().find(|e| e.mode == 3) {
+        warn(warning::HANDBACK_TIMEOUT, format!("the hand-back could not close the slip; ramped to N_0 regardless from t = {:.3} s", e.tick as f64 * s.dt_s));
+    }
+    if let Some(limit) = s.rev_limit_rad_s {
+        // The fuel cut starts a band below the limit; count reaching the limit.
+        if let Some(k) = s.engine_speed_rad_s.iter().position(|&w| w >= limit - 1.0) {
+            let peak = s.engine_speed_rad_s.iter().fold(0.0f64, |a, &w| a.max(w));
+            warn(warning::REV_LIMITER, format!("engine at the rev limiter from t = {:.3} s (peak {:.0} rpm)", k as f64 * s.dt_s, peak * 30.0 / std::f64::consts::PI));
+        }
+    }
+    out
 }
 
 #[cfg(test)]

@@ -206,6 +206,14 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let lock = lock_instance(a.instance.as_deref())?;
     let instance = lock.id.clone();
     let kill = parse_kill(a.kill.as_deref())?;
+    if (spec.controller_params.period_ms - controller_rt::controllers::DEFAULT_ECU_PERIOD_MS).abs() > 1e-9 {
+        // The process loops still run the ECU at the fixed 100 Hz; the
+        // one-runner work (issue 11) takes the period from the spec.
+        return Err(bad(format!(
+            "controller.period_ms: {} ms runs only in --mode inprocess for now (realtime/lockstep run the ECU at 10 ms)",
+            spec.controller_params.period_ms
+        )));
+    }
     if !matches!(a.on_death.as_str(), "continue" | "halt") {
         return Err(bad(format!("--on-death: expected continue or halt, got {}", a.on_death)));
     }
@@ -396,8 +404,9 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     };
     match viewer::rrd::read_trace(dir.join("trace.rrd")) {
         Ok(t) => {
-            if let Ok(m) = crate::report::metrics_from_trace(&t) {
-                s.metrics = m;
+            if let Ok(a) = crate::report::metrics_from_trace(&t, spec) {
+                s.metrics = a.metrics;
+                s.warnings = a.warnings;
             }
             if let Some((time, fs)) = t.series("/actuator", "failsafe") {
                 // Every fail-safe episode, not just the first: an early one
@@ -504,8 +513,13 @@ fn wait_until(timeout: Duration, procs: &mut [Proc], mut ready: impl FnMut() -> 
 
 /// Rebuild the in-memory trace from a recording (for CSV/plots of IPC runs).
 pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
+    trace_from_loaded(&viewer::rrd::read_trace(path)?)
+}
+
+/// Rebuild the in-memory trace from a loaded recording.
+pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
     use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
-    let t = viewer::rrd::read_trace(path)?;
+    let path = &t.path;
     let col = |entity: &str, name: &str| -> Vec<f64> { t.series(entity, name).map(|(_, v)| v.to_vec()).unwrap_or_default() };
     let (time, _) = t.series("/vehicle", "vehicle_accel").ok_or_else(|| anyhow::anyhow!("{}: no plant data", path.display()))?;
     let n = time.len();
@@ -540,13 +554,14 @@ pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
         });
     }
     if let Some(e) = t.entity("/controller") {
-        let cs: Vec<Vec<f64>> = ["desired_accel", "measured_accel", "gain", "clutch_torque_limit", "clamp_force_cmd", "engine_torque_limit", "mode"].iter().map(|s| col("/controller", s)).collect();
+        let cs: Vec<Vec<f64>> = ["desired_accel", "measured_accel", "gain", "clutch_torque_limit", "clamp_force_cmd", "engine_torque_limit", "mode", "sensor_tick", "repeated_samples", "late_samples"].iter().map(|s| col("/controller", s)).collect();
         let cm: Vec<Vec<f64>> = ["clamp_force_cmd", "engine_torque_limit", "engine_limit_active"].iter().map(|s| col("/command", s)).collect();
         for i in 0..e.len() {
             let h = header(i, &e.sim_time_ns, &e.tick);
             out.controller.push(ControllerState {
                 header: h, desired_accel_mps2: g(&cs[0], i), measured_accel_mps2: g(&cs[1], i), gain: g(&cs[2], i),
                 clutch_torque_limit_nm: g(&cs[3], i), clamp_force_cmd_n: g(&cs[4], i), engine_torque_limit_nm: g(&cs[5], i), mode: g(&cs[6], i) as u32, overrun: 0,
+                sensor_tick: g(&cs[7], i) as u64, repeated_samples: g(&cs[8], i) as u32, late_samples: g(&cs[9], i) as u32,
             });
             out.commands.push(ClutchCommand {
                 header: h, clamp_force_cmd_n: g(&cm[0], i), engine_torque_limit_nm: g(&cm[1], i), engine_limit_active: g(&cm[2], i) as u32, _pad: 0,

@@ -6,34 +6,61 @@ use std::process::ExitCode;
 use serde_json::json;
 
 use crate::cli::{bad, BenchArgs, InspectArgs, Mode};
-use crate::metrics::Metrics;
+use crate::claims::Claim;
+use crate::metrics::{Analysis, Metrics};
 
 fn f(v: Option<f64>, prec: usize) -> String {
     v.map_or("–".into(), |x| format!("{x:.prec$}"))
 }
 
 /// Paper Table 4, with measured numbers instead of words.
-pub fn compare_markdown(scenario: &str, mode: &str, rows: &[(String, &Metrics)]) -> String {
+pub fn compare_markdown(scenario: &str, mode: &str, rows: &[(String, &Analysis)]) -> String {
     let mut s = format!("# {scenario}: controllers compared ({mode})\n\n");
-    s += "Acceleration metrics on the 15 Hz low-pass-filtered vehicle acceleration; wear over the whole run.\n\n";
-    s += "| controller | first p2p [m/s²] | overshoot [%] | max jerk [m/s³] | shuffle [Hz] | settling [s] | delay [s] | to 90 % [s] | clutch work [J] | slip angle [rad] | max slip [rad/s] |\n";
-    s += "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
-    for (name, m) in rows {
+    s += "Acceleration metrics on the 15 Hz low-pass-filtered vehicle acceleration; wear over the whole run \
+          (work split into the active phase and the hand-back); lock-up: event → clutch stuck for good.\n\n";
+    s += "| controller | first p2p [m/s²] | overshoot [%] | max jerk [m/s³] | shuffle [Hz] | settling [s] | to 90 % [s] | clutch work [J] | active / hand-back [J] | slip angle [rad] | max slip [rad/s] | lock-up [s] | final slip [rad/s] | warnings |\n";
+    s += "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+    for (name, a) in rows {
+        let m = &a.metrics;
+        let warnings = if a.warnings.is_empty() { "–".to_string() } else { a.warnings.iter().map(|w| w.kind.as_str()).collect::<Vec<_>>().join(", ") };
         s += &format!(
-            "| {name} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.1} |\n",
+            "| {name} | {} | {} | {} | {} | {} | {} | {:.1} | {} / {} | {:.2} | {:.1} | {} | {} | {warnings} |\n",
             f(m.accel_p2p_first_mps2, 3), f(m.accel_overshoot_pct, 1), f(m.jerk_max_mps3, 1), f(m.shuffle_freq_hz, 2),
-            f(m.settling_time_s, 2), f(m.response_delay_s, 3), f(m.time_to_90pct_s, 3), m.clutch_work_j, m.clutch_slip_rad,
-            m.max_slip_speed_rad_s
+            f(m.settling_time_s, 2), f(m.time_to_90pct_s, 3), m.clutch_work_j, f(m.clutch_work_active_j, 0), f(m.clutch_work_handback_j, 0),
+            m.clutch_slip_rad, m.max_slip_speed_rad_s, f(m.lockup_time_s, 2), f(m.final_slip_rad_s, 2)
         );
+    }
+    let warned: Vec<String> = rows
+        .iter()
+        .flat_map(|(name, a)| a.warnings.iter().map(move |w| format!("- **{name}** `{}`: {}\n", w.kind, w.detail)))
+        .collect();
+    if !warned.is_empty() {
+        s += "\nWarnings:\n\n";
+        s += &warned.concat();
     }
     s
 }
 
-pub fn compare_json(scenario: &str, mode: &str, rows: &[(String, &Metrics)]) -> serde_json::Value {
+/// The claims section of `rig compare`.
+pub fn claims_markdown(claims: &[Claim]) -> String {
+    let mut s = String::from("\n## The paper's claims, measured\n\n");
+    for c in claims {
+        let mark = match c.holds {
+            Some(true) => "✓",
+            Some(false) => "✗",
+            None => "–",
+        };
+        s += &format!("- {mark} {} ({}): {}\n", c.claim, c.source, c.evidence);
+    }
+    s
+}
+
+pub fn compare_json(scenario: &str, mode: &str, rows: &[(String, &Analysis)], claims: &[Claim]) -> serde_json::Value {
     json!({
         "scenario": scenario,
         "mode": mode,
-        "controllers": rows.iter().map(|(n, m)| json!({"controller": n, "metrics": m})).collect::<Vec<_>>(),
+        "controllers": rows.iter().map(|(n, a)| json!({"controller": n, "metrics": a.metrics, "warnings": a.warnings})).collect::<Vec<_>>(),
+        "claims": claims,
     })
 }
 
@@ -58,22 +85,22 @@ pub fn sweep_markdown(scenario: &str, controller: &str, key: &str, points: &[(f6
     s
 }
 
-/// Metrics recomputed from a recording (same code as the live run).
-pub fn metrics_from_trace(t: &viewer::rrd::Trace) -> anyhow::Result<Metrics> {
-    let get = |entity: &str, name: &str| -> anyhow::Result<(Vec<i64>, Vec<f64>)> {
-        let (time, v) = t.series(entity, name).ok_or_else(|| anyhow::anyhow!("{}: no series {entity}/{name}", t.path.display()))?;
-        Ok((time.to_vec(), v.to_vec()))
-    };
-    let (time, accel) = get("/vehicle", "vehicle_accel")?;
-    let dt = if time.len() > 1 { (time[1] - time[0]) as f64 * 1e-9 } else { 1e-3 };
-    Ok(crate::metrics::compute(&crate::metrics::Signals {
-        dt_s: dt,
-        vehicle_accel_mps2: accel,
-        engine_torque_demand_nm: get("/sensors", "engine_torque_demand")?.1,
-        clutch_work_j: get("/clutch", "clutch_work")?.1,
-        clutch_slip_angle_rad: get("/clutch", "clutch_slip_angle")?.1,
-        clutch_slip_speed_rad_s: get("/clutch", "clutch_slip_speed")?.1,
-    }))
+/// Metrics and warnings recomputed from a recording (same code as the
+/// live run), with the run's parameters (for the engine's rev limit).
+pub fn metrics_from_trace(t: &viewer::rrd::Trace, spec: &crate::spec::RunSpec) -> anyhow::Result<Analysis> {
+    let trace = crate::orchestrate::trace_from_loaded(t)?;
+    Ok(trace.analyse(spec))
+}
+
+/// The run spec beside a recording (`run.json` in its folder), or the
+/// built-in tip-in's defaults for a bare `.rrd`.
+pub fn spec_beside(trace: &std::path::Path) -> crate::spec::RunSpec {
+    trace
+        .parent()
+        .map(|d| d.join("run.json"))
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_else(|| crate::spec::RunSpec::resolve("tip-in", None, &[]).expect("the built-in tip-in resolves"))
 }
 
 pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
@@ -82,7 +109,9 @@ pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
     }
     let t = viewer::rrd::read_trace(&a.trace).map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
     let summary = viewer::rrd::summary(&t);
-    let metrics = metrics_from_trace(&t).ok();
+    let analysis = metrics_from_trace(&t, &spec_beside(&a.trace)).ok();
+    let metrics = analysis.as_ref().map(|a| &a.metrics);
+    let warnings = analysis.as_ref().map(|a| &a.warnings);
     if let Some(other) = &a.diff {
         let b = viewer::rrd::read_trace(other).map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
         let d = viewer::diff::diff(&t, &b, a.rel_tol, a.abs_tol);
@@ -95,7 +124,7 @@ pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
         return Ok(if d.is_equal() { ExitCode::SUCCESS } else { ExitCode::from(1) });
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&json!({"summary": summary, "metrics": metrics}))?);
+        println!("{}", serde_json::to_string_pretty(&json!({"summary": summary, "metrics": metrics, "warnings": warnings}))?);
     } else {
         print!("{summary}");
         match &metrics {
@@ -107,6 +136,15 @@ pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
                 }
             }
             None => println!("metrics: not computable (missing plant or sensor series)"),
+        }
+        match warnings {
+            Some(w) if w.is_empty() => println!("warnings: none"),
+            Some(w) => {
+                for w in w {
+                    println!("WARNING {}: {}", w.kind, w.detail);
+                }
+            }
+            None => {}
         }
     }
     Ok(ExitCode::SUCCESS)

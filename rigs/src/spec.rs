@@ -73,7 +73,7 @@ struct ScenarioFile {
 
 impl RunSpec {
     pub fn kind(&self) -> ControllerKind {
-        ControllerKind::parse(&self.controller).expect("validated at resolve time")
+        controller_rt::resolve_controller(&self.controller).expect("validated at resolve time").0
     }
 
     /// Resolve a scenario (built-in name or path) with overrides; an explicit
@@ -124,8 +124,15 @@ impl RunSpec {
             Some(toml::Value::String(s)) => s,
             Some(other) => return Err(err("controller.name", format!("must be a string, got {other}"))),
         };
-        if ControllerKind::parse(&name).is_none() {
+        let Some((kind, variant_sets)) = controller_rt::resolve_controller(&name) else {
             return Err(err("controller.name", format!("unknown controller \"{name}\" (known: {})", controller_names())));
+        };
+        // A named variant sets its options unless the scenario or --set does.
+        for (key, value) in variant_sets {
+            if !ctrl.contains_key(*key) {
+                let v: toml::Table = toml::from_str(&format!("v = {value}")).expect("variant values are TOML");
+                ctrl.insert(key.to_string(), v["v"].clone());
+            }
         }
         let controller_params: ControllerParams =
             deserialize_named(toml::Value::Table(ctrl)).map_err(|e| err(&format!("controller.{}", e.key), e.reason))?;
@@ -143,8 +150,7 @@ impl RunSpec {
             let key = e.key.strip_prefix("scenario.").map(|k| format!("drive.{k}")).unwrap_or(e.key);
             err(&key, e.reason)
         })?;
-        controller_rt::Ecu::new(ControllerKind::parse(&name).unwrap(), &controller_params, &params, f.drive.gear)
-            .map_err(|e| split_err(&file, &e))?;
+        controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear).map_err(|e| split_err(&file, &e))?;
         Ok(RunSpec {
             scenario: f.name.unwrap_or_else(|| {
                 Path::new(scenario).file_stem().map_or(scenario.to_string(), |s| s.to_string_lossy().into_owned())
@@ -188,7 +194,7 @@ pub fn builtin_names() -> String {
 }
 
 pub fn controller_names() -> String {
-    ControllerKind::ALL.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+    ControllerKind::ALL.iter().map(|k| k.name()).chain(controller_rt::VARIANTS.iter().map(|v| v.name)).collect::<Vec<_>>().join(", ")
 }
 
 #[cfg(test)]

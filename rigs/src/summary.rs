@@ -4,7 +4,7 @@ use hil_bus::msg::Percentiles;
 use hil_bus::timing::TimingSummary;
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::Metrics;
+use crate::metrics::{Metrics, Warning};
 use crate::spec::RunSpec;
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -46,6 +46,10 @@ pub struct Summary {
     /// "completed", "halted", "failed", "interrupted".
     pub outcome: String,
     pub metrics: Metrics,
+    /// What a user should look at (never locked up, ended slipping, limit
+    /// cycle, fail-safe, hand-back timeout, rev limiter).
+    #[serde(default)]
+    pub warnings: Vec<Warning>,
     /// Per-process timing; null in inprocess mode (no real-time loops).
     pub timing: Option<TimingBlock>,
     pub trace: TraceInfo,
@@ -71,6 +75,7 @@ impl Summary {
             duration_s: spec.drive.duration_s,
             outcome: "completed".into(),
             metrics: Metrics::default(),
+            warnings: Vec::new(),
             timing: None,
             trace: TraceInfo::default(),
             faults: Vec::new(),

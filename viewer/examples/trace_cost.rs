@@ -114,6 +114,9 @@ fn main() -> anyhow::Result<()> {
                 engine_torque_limit_nm: 0.0,
                 mode: 1,
                 overrun: 0,
+                sensor_tick: k.saturating_sub(1),
+                repeated_samples: 0,
+                late_samples: 0,
             })?;
             w.command(&ClutchCommand {
                 header,

@@ -151,7 +151,10 @@ pub mod groups {
             "clutch_torque_limit [Nm]",
             "clamp_force_cmd [N]",
             "engine_torque_limit [Nm]",
-            "mode [0 idle, 1 active, 2 hand-back]",
+            "mode [0 idle, 1 active, 2 hand-back, 3 hand-back timed out]",
+            "sensor_tick [-]",
+            "repeated_samples [-]",
+            "late_samples [-]",
         ],
     };
     /// From [`ClutchCommand`](hil_bus::msg::ClutchCommand), 100 Hz: what the
@@ -556,6 +559,9 @@ impl TraceWriter {
                 s.clamp_force_cmd_n,
                 s.engine_torque_limit_nm,
                 f64::from(s.mode),
+                s.sensor_tick as f64,
+                f64::from(s.repeated_samples),
+                f64::from(s.late_samples),
             ],
         )?;
         self.counts.controller += 1;

@@ -102,6 +102,9 @@ pub fn controller(k: u64) -> ControllerState {
         engine_torque_limit_nm: v(k, 35),
         mode: ((k / 10) % 3) as u32,
         overrun: 0,
+        sensor_tick: k.saturating_sub(1),
+        repeated_samples: (k / 100) as u32,
+        late_samples: (k / 50) as u32,
     }
 }
 
