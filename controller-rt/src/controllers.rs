@@ -190,9 +190,13 @@ pub struct ControllerParams {
     /// ... by passing this much more torque than the desired acceleration
     /// needs [Nm] ...
     pub handback_margin_nm: f64,
-    /// ... plus this much per rad/s of slip [Nm per rad/s] (feedback on the
-    /// slip itself: the larger the slip, the harder the engine is pulled
-    /// down; the clamp force only ever rises during the hand-back) ...
+    /// ... plus this much per rad/s of slip [Nm per rad/s]: feedback on the
+    /// slip itself, so a slip the margin cannot close (eq. 36's μ_stick
+    /// over-estimates a sliding clutch) pulls harder the larger it is, and
+    /// the extra torque fades as the slip closes (a small torque step at
+    /// lock-up, no second shunt). Margin 4 Nm + 0.3 Nm per rad/s below 1
+    /// rad/s chosen from a sweep: lock-up bump ≤ 0.24 m/s² for every paper
+    /// controller (PERFORMANCE.md) ...
     pub handback_slip_gain_nm_per_rad_s: f64,
     /// ... for at most this long [s]; then ramp to N_0 regardless and
     /// flag it (mode 3, warning "handback-timeout").
@@ -240,9 +244,9 @@ impl Default for ControllerParams {
             settle_band: 0.05,
             settle_hold_s: 0.3,
             handback_rate_n_per_s: 2000.0,
-            handback_slip_rad_s: 3.0,
-            handback_margin_nm: 8.0,
-            handback_slip_gain_nm_per_rad_s: 0.5,
+            handback_slip_rad_s: 1.0,
+            handback_margin_nm: 4.0,
+            handback_slip_gain_nm_per_rad_s: 0.3,
             handback_timeout_s: 1.5,
             rule_step_n: 10.0,
             rule_band_n: 300.0,
@@ -720,13 +724,12 @@ impl Ecu {
                     self.mode = EcuMode::HandBackTimeout;
                 }
                 self.clamp_n = if self.mode == EcuMode::HandBack && slipping {
-                    // Close the slip first: feedback on the slip itself, the
-                    // clamp force rising no faster than the ramp and never
-                    // falling (no second release).
+                    // Close the slip first: feedback on the slip itself,
+                    // the clamp force rising no faster than the ramp.
                     let closing = predicted_torque.abs()
                         + self.p.handback_margin_nm
                         + self.p.handback_slip_gain_nm_per_rad_s * slip.abs();
-                    self.clamp_for_torque(closing).min(ramped).max(self.clamp_n)
+                    self.clamp_for_torque(closing).min(ramped)
                 } else {
                     ramped
                 };

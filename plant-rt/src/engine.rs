@@ -68,6 +68,11 @@ pub fn rev_limit_rad_s(p: &EngineParams) -> f64 {
     p.rev_limit_rpm * RPM_TO_RAD_S
 }
 
+/// Speed from which the fuel cut fades in [rad/s].
+pub fn fuel_cut_from_rad_s(p: &EngineParams) -> f64 {
+    (p.rev_limit_rpm - p.rev_limit_band_rpm) * RPM_TO_RAD_S
+}
+
 /// The torque the engine delivers for `request_nm` at `speed_rad_s`.
 pub fn delivered_torque(p: &EngineParams, request_nm: f64, speed_rad_s: f64) -> DeliveredTorque {
     if p.envelope == Switch::Off {
@@ -137,7 +142,7 @@ mod tests {
         let p = engine();
         let at_limit = delivered_torque(&p, 500.0, p.rev_limit_rpm * RPM_TO_RAD_S);
         assert_eq!(at_limit.limit, EngineLimit::RevLimiter);
-        assert_eq!(at_limit.torque_nm, motoring_torque_nm(&p, rev_limit_rad_s(&p)));
+        assert!((at_limit.torque_nm - motoring_torque_nm(&p, rev_limit_rad_s(&p))).abs() < 1e-9);
         assert!(at_limit.torque_nm < 0.0);
         // Continuous through the band (no step the integrator would chatter on).
         let mut prev = delivered_torque(&p, 500.0, (p.rev_limit_rpm - 200.0) * RPM_TO_RAD_S).torque_nm;

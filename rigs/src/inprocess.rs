@@ -34,8 +34,8 @@ pub struct RunTrace {
 }
 
 impl RunTrace {
-    /// The metric inputs. `rev_limit_rad_s`: the engine's fuel-cut speed,
-    /// for the rev-limiter warning.
+    /// The metric inputs. `rev_limit_rad_s`: the speed the engine's fuel
+    /// cut starts at, for the rev-limiter warning.
     pub fn signals(&self, dt_s: f64, rev_limit_rad_s: Option<f64>) -> Signals {
         Signals {
             dt_s,
@@ -69,7 +69,7 @@ impl RunTrace {
     /// Metrics and warnings, with the run's parameters.
     pub fn analyse(&self, spec: &RunSpec) -> Analysis {
         let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
-            .then(|| plant_rt::engine::rev_limit_rad_s(&spec.params.engine));
+            .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
         metrics::analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
     }
 }

@@ -30,7 +30,7 @@ pub struct Signals {
     pub actuator_failsafe: Vec<bool>,
     /// The ECU's steps, in order.
     pub ecu: Vec<EcuSample>,
-    /// The engine's fuel-cut speed [rad/s], for the rev-limiter warning.
+    /// The speed the engine's fuel cut starts at [rad/s], for the rev-limiter warning.
     pub rev_limit_rad_s: Option<f64>,
 }
 
@@ -423,8 +423,7 @@ pub fn warnings(s: &Signals, m: &Metrics) -> Vec<Warning> {
         warn(warning::HANDBACK_TIMEOUT, format!("the hand-back could not close the slip; ramped to N_0 regardless from t = {:.3} s", e.tick as f64 * s.dt_s));
     }
     if let Some(limit) = s.rev_limit_rad_s {
-        // The fuel cut starts a band below the limit; count reaching the limit.
-        if let Some(k) = s.engine_speed_rad_s.iter().position(|&w| w >= limit - 1.0) {
+        if let Some(k) = s.engine_speed_rad_s.iter().position(|&w| w >= limit) {
             let peak = s.engine_speed_rad_s.iter().fold(0.0f64, |a, &w| a.max(w));
             warn(warning::REV_LIMITER, format!("engine at the rev limiter from t = {:.3} s (peak {:.0} rpm)", k as f64 * s.dt_s, peak * 30.0 / std::f64::consts::PI));
         }
