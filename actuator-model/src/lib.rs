@@ -324,7 +324,8 @@ mod tests {
 /// actuator-model process and the rig's in-process loop alike).
 pub mod task {
     use super::{ActuatorParams, ClutchActuator};
-    use hil_bus::msg::{ActuatorState, ClutchCommand, Header};
+    use hil_bus::msg::{ActuatorState, ClutchCommand, Header, ProcessKind};
+    use hil_bus::schedule::{ActuatorIn, Task};
 
     pub struct ActuatorTask {
         actuator: ClutchActuator,
@@ -349,7 +350,7 @@ pub mod task {
 
         /// Step for plant tick `tick`; `header` is that tick's sensor header
         /// (so the force carries the plant stamp it answers).
-        pub fn step(&mut self, tick: u64, header: Header) -> ActuatorState {
+        pub fn step_at(&mut self, tick: u64, header: Header) -> ActuatorState {
             let out = self.actuator.step((tick * self.tick_ns) as f64 * 1e-9);
             ActuatorState {
                 header,
@@ -360,6 +361,22 @@ pub mod task {
                 failsafe: out.failsafe as u32,
                 overrun: 0,
             }
+        }
+    }
+
+    impl Task for ActuatorTask {
+        type Sample = ();
+        type Inputs = ActuatorIn;
+        type Outputs = ActuatorState;
+        const KIND: ProcessKind = ProcessKind::Actuator;
+
+        fn sample(&mut self, _tick: u64, _stamp_ns: u64) {}
+
+        fn step(&mut self, tick: u64, inputs: &ActuatorIn, _stamp_ns: u64) -> ActuatorState {
+            if let Some(d) = inputs.command {
+                self.on_command(&d.value, tick);
+            }
+            self.step_at(tick, inputs.sensors)
         }
     }
 }

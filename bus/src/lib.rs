@@ -19,6 +19,10 @@
 //!   bookkeeping, the overrun policy, and the `TimingReport` / summary.json shapes.
 //! - [`alloc_count`]: a counting global allocator to prove the steady-state
 //!   loops allocate nothing.
+//! - [`schedule`]: the tick schedule written once — the [`schedule::Task`]
+//!   trait, each task's typed inputs, the visibility rule of every link.
+//! - [`runner`]: the realtime and lockstep runners driving any task over
+//!   iceoryx2 ([`runner::Ports`] per process).
 //! - [`link`]: deterministic per-link fault injection (delay, jitter, drops,
 //!   stuck value, offset, noise) in ticks, allocation-free after construction.
 //!
@@ -31,6 +35,8 @@ pub mod link;
 pub mod msg;
 pub mod process;
 pub mod rt;
+pub mod runner;
+pub mod schedule;
 pub mod services;
 pub mod shutdown;
 pub mod timing;

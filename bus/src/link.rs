@@ -106,9 +106,14 @@ impl LinkFaults {
 /// The rig's links, with the capacities every mode uses (in-process,
 /// lockstep, realtime and the rig's up-front validation), defined once.
 /// Sensors and actuator states flow at 1 kHz, commands at 100 Hz.
-pub type SensorLink = Link<Sensors, 256>;
-pub type CommandLink = Link<ClutchCommand, 64>;
-pub type ActuatorLink = Link<ActuatorState, 256>;
+pub type SensorLink = Link<Sensors, SENSOR_LINK_CAPACITY>;
+pub type CommandLink = Link<ClutchCommand, COMMAND_LINK_CAPACITY>;
+pub type ActuatorLink = Link<ActuatorState, ACTUATOR_LINK_CAPACITY>;
+/// In-flight slots of each link (see the type aliases above).
+pub const SENSOR_LINK_CAPACITY: usize = 256;
+pub const COMMAND_LINK_CAPACITY: usize = 64;
+pub const ACTUATOR_LINK_CAPACITY: usize = 256;
+
 
 pub trait Corruptible: Copy {
     /// Add `offset + noise` to the main value(s).

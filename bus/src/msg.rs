@@ -173,6 +173,10 @@ pub struct TimingReport {
     pub max_consecutive_misses: u64,
     /// Messages rejected (NaN/Inf/out of range/wrong session).
     pub rejected_messages: u64,
+    /// Sends and lockstep notifications that failed.
+    pub send_failures: u64,
+    /// Receives that failed.
+    pub receive_failures: u64,
     /// Heap allocations counted inside steady-state cycles (needs the counting allocator).
     pub cycle_allocations: u64,
     pub wake_late_us: Percentiles,

@@ -11,6 +11,7 @@ use crate::config::TimingSpec;
 use crate::msg::{Header, ProcessKind, RigControl, TimingReport, Validate};
 use crate::rt::{self, PeriodicTimer, RtObtained};
 use crate::services::{topic, Bus, TopicPublisher, TopicSubscriber};
+
 use crate::timing::{LoopStats, OverrunAction};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,7 +79,61 @@ impl ProcessArgs {
     }
 }
 
+/// Which period a process's task runs at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskPeriod {
+    /// Every plant tick (plant, actuator).
+    EveryTick,
+    /// The ECU period (`controller_params.period_ms`).
+    Controller,
+}
+
+/// The ECU period in plant ticks: `controller_params.period_ms` of the run
+/// spec if present, else [`crate::services::CONTROLLER_PERIOD_NS`]. Must be a
+/// whole number (≥ 1) of plant ticks.
+pub fn controller_period_ticks(period_ms: Option<f64>, tick_s: f64) -> Result<u64, String> {
+    let period_ms = period_ms.unwrap_or(crate::services::CONTROLLER_PERIOD_NS as f64 * 1e-6);
+    let ticks = period_ms * 1e-3 / tick_s;
+    let whole = ticks.round();
+    if !(ticks.is_finite() && whole >= 1.0 && (ticks - whole).abs() < 1e-9) {
+        return Err(format!("controller_params.period_ms: must be a whole number of plant ticks ({} ms), got {period_ms}", tick_s * 1e3));
+    }
+    Ok(whole as u64)
+}
+
 impl ProcessArgs {
+    /// Everything a runner needs from the run spec (`links`, `timing`, the
+    /// ECU period) for a task running at `period`.
+    pub fn run_config(&self, spec: &serde_json::Value, tick_s: f64, period: TaskPeriod) -> Result<crate::runner::RunConfig, String> {
+        let links: crate::config::Links = self.section(spec, "links")?;
+        let timing: TimingSpec = self.section(spec, "timing")?;
+        let period_ms = spec.get("controller_params").and_then(|c| c.get("period_ms")).and_then(|v| v.as_f64());
+        let controller_period_ticks =
+            controller_period_ticks(period_ms, tick_s).map_err(|e| format!("{}: {e}", self.spec.display()))?;
+        Ok(crate::runner::RunConfig {
+            args: self.clone(),
+            links,
+            timing,
+            tick_s,
+            period_ticks: match period {
+                TaskPeriod::EveryTick => 1,
+                TaskPeriod::Controller => controller_period_ticks,
+            },
+            controller_period_ticks,
+        })
+    }
+
+    /// Write this process's [`ProcessStatus`] next to the run spec (atomically:
+    /// a temporary file renamed into place). Called once, after the loop.
+    pub fn write_status(&self, process: &str, status: &ProcessStatus) -> Result<(), String> {
+        let dir = self.spec.parent().ok_or_else(|| format!("{}: no parent folder", self.spec.display()))?;
+        let path = ProcessStatus::path(dir, process);
+        let tmp = path.with_extension("json.tmp");
+        let text = serde_json::to_string_pretty(status).map_err(|e| format!("{}: {e}", path.display()))?;
+        std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
     /// Record what the OS granted next to the run spec (`rt-<process>.json`),
     /// for the rig's summary (requested vs obtained). Called once, before the loop.
     pub fn write_rt_obtained(&self, process: &str, obtained: &RtObtained) {
@@ -86,6 +141,58 @@ impl ProcessArgs {
             if let Ok(text) = serde_json::to_string_pretty(obtained) {
                 let _ = std::fs::write(dir.join(format!("rt-{process}.json")), text);
             }
+        }
+    }
+}
+
+/// How a loop process exits; the rig maps these codes to a run outcome
+/// (documented in ARCHITECTURE.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(i32)]
+pub enum ExitCode {
+    /// The scenario ended or the rig stopped the run.
+    Ok = 0,
+    /// Something failed at run time (bus, peers, files).
+    Failure = 1,
+    /// Bad arguments or run spec; nothing ran.
+    BadInput = 2,
+    /// The overrun policy halted the run.
+    OverrunHalt = 3,
+}
+
+/// How a loop process ended, as written to its status file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProcessOutcome {
+    Done,
+    OverrunHalt,
+    Failed,
+}
+
+/// `status-<process>.json`, written next to the run spec when a loop process
+/// ends: the process ↔ rig protocol for halts and warnings (the rig does not
+/// read the processes' logs).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ProcessStatus {
+    pub outcome: ProcessOutcome,
+    /// One line: why it halted or failed (empty when done).
+    pub detail: String,
+    /// Things the rig should know, e.g. a peer that stopped answering.
+    pub warnings: Vec<String>,
+}
+
+impl ProcessStatus {
+    /// The status file of `process` (`plant`, `actuator`, `controller`) in a run folder.
+    pub fn path(run_dir: &std::path::Path, process: &str) -> PathBuf {
+        run_dir.join(format!("status-{process}.json"))
+    }
+    /// Read a process's status; `Ok(None)` when it wrote none (it was killed).
+    pub fn read(run_dir: &std::path::Path, process: &str) -> Result<Option<Self>, String> {
+        let path = Self::path(run_dir, process);
+        match std::fs::read_to_string(&path) {
+            Ok(text) => serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: {e}", path.display())),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(format!("{}: {e}", path.display())),
         }
     }
 }
@@ -233,15 +340,6 @@ impl RtLoop {
     }
 }
 
-/// Send a payload, keeping iceoryx2's internal per-send allocation out of
-/// our per-cycle allocation count (it is counted separately).
-#[inline]
-pub fn send<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(p: &TopicPublisher<T>, v: T) {
-    alloc_count::excluded(|| {
-        let _ = p.send_copy(v);
-    });
-}
-
 /// Lockstep statistics: per-tick execution cost, no deadlines.
 pub struct LockstepStats {
     pub stats: LoopStats,
@@ -284,58 +382,5 @@ impl LockstepStats {
         alloc_count::excluded(|| {
             let _ = self.report_pub.send_copy(r);
         });
-    }
-}
-
-/// Lockstep: wait until `listener` delivers the event `tick_event_id(tick)`
-/// (other ids are ignored; events coalesce, so everything is drained).
-/// Returns false on stop/shutdown or after `timeout`. Real-time safe.
-pub fn wait_tick_event(
-    listener: &crate::services::EventListener,
-    tick: u64,
-    timeout: Duration,
-    control: &mut Control,
-) -> bool {
-    let t0 = Instant::now();
-    loop {
-        let mut got = false;
-        let _ = listener.timed_wait(|a| got |= crate::services::is_tick_event(a.id, tick), Duration::from_millis(50));
-        if got {
-            return true;
-        }
-        control.poll();
-        if control.stop_requested() || t0.elapsed() > timeout {
-            return false;
-        }
-    }
-}
-
-/// Lockstep: wait for the next plant tick notification; returns `false` when
-/// the plant signalled the end (or stop/shutdown/timeout).
-pub fn wait_plant_tick(listener: &crate::services::EventListener, timeout: Duration, control: &mut Control) -> bool {
-    let t0 = Instant::now();
-    loop {
-        let mut tick = false;
-        let mut stop = false;
-        let _ = listener.timed_wait(
-            |a| {
-                if a.id.as_value() == crate::services::EVENT_ID_STOP {
-                    stop = true;
-                } else if a.id.as_value() < crate::services::EVENT_ID_STOP {
-                    tick = true;
-                }
-            },
-            Duration::from_millis(50),
-        );
-        if stop {
-            return false;
-        }
-        if tick {
-            return true;
-        }
-        control.poll();
-        if control.stop_requested() || t0.elapsed() > timeout {
-            return false;
-        }
     }
 }

@@ -441,6 +441,17 @@ pub fn drain_latest<T>(sub: &TopicSubscriber<T>, session_id: u64) -> Result<Drai
 where
     T: Debug + ZeroCopySend + Copy + Validate + 'static,
 {
+    drain_each(sub, session_id, |_| {})
+}
+
+/// The one receive path: receives everything pending, hands every valid
+/// sample to `on_valid` in arrival order (so a fault-injecting link sees each
+/// message) and keeps the newest in [`Drained::latest`]. Invalid samples are
+/// counted and skipped. Real-time safe on the success path.
+pub fn drain_each<T>(sub: &TopicSubscriber<T>, session_id: u64, mut on_valid: impl FnMut(T)) -> Result<Drained<T>, BusError>
+where
+    T: Debug + ZeroCopySend + Copy + Validate + 'static,
+{
     let mut out = Drained { latest: None, received: 0, rejected: 0, last_reject: None };
     loop {
         match sub.receive() {
@@ -448,7 +459,10 @@ where
                 out.received += 1;
                 let v: T = *sample.payload();
                 match v.validate(session_id) {
-                    Ok(()) => out.latest = Some(v),
+                    Ok(()) => {
+                        on_valid(v);
+                        out.latest = Some(v);
+                    }
                     Err(r) => {
                         out.rejected += 1;
                         out.last_reject = Some(r);

@@ -130,6 +130,8 @@ pub struct LoopStats {
     consecutive_misses: u64,
     max_consecutive_misses: u64,
     rejected_messages: u64,
+    send_failures: u64,
+    receive_failures: u64,
     cycle_allocations: u64,
     /// (cycle, wake_ns) of the previous executed cycle, for the jitter.
     prev: Option<(u64, u64)>,
@@ -153,6 +155,8 @@ impl LoopStats {
             consecutive_misses: 0,
             max_consecutive_misses: 0,
             rejected_messages: 0,
+            send_failures: 0,
+            receive_failures: 0,
             cycle_allocations: 0,
             prev: None,
         }
@@ -252,6 +256,21 @@ impl LoopStats {
         self.e2e_latency.saturating_record(latency_ns);
     }
 
+    /// Adds one cycle's port counters. Real-time safe.
+    #[inline]
+    pub fn add_io(&mut self, io: &IoCounters) {
+        self.rejected_messages += io.rejected;
+        self.send_failures += io.send_failures;
+        self.receive_failures += io.receive_failures;
+    }
+
+    pub fn send_failures(&self) -> u64 {
+        self.send_failures
+    }
+    pub fn receive_failures(&self) -> u64 {
+        self.receive_failures
+    }
+
     /// Counts messages rejected by [`crate::msg::Validate`]. Real-time safe.
     #[inline]
     pub fn add_rejected(&mut self, n: u64) {
@@ -276,6 +295,8 @@ impl LoopStats {
             deadline_misses: self.deadline_misses,
             max_consecutive_misses: self.max_consecutive_misses,
             rejected_messages: self.rejected_messages,
+            send_failures: self.send_failures,
+            receive_failures: self.receive_failures,
             cycle_allocations: self.cycle_allocations,
             wake_late_us: percentiles_us(&self.wake_late),
             exec_us: percentiles_us(&self.exec),
@@ -283,6 +304,15 @@ impl LoopStats {
             e2e_latency_us: percentiles_us(&self.e2e_latency),
         }
     }
+}
+
+/// What one cycle's ports counted (messages rejected by validation — bus
+/// and rig control —, failed sends and receives); added to [`LoopStats`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct IoCounters {
+    pub rejected: u64,
+    pub send_failures: u64,
+    pub receive_failures: u64,
 }
 
 /// The per-process timing object of summary.json.
@@ -301,6 +331,12 @@ pub struct TimingSummary {
     pub deadline_misses: u64,
     pub max_consecutive_misses: u64,
     pub rejected_messages: u64,
+    /// Sends (and lockstep notifications) that failed.
+    #[serde(default)]
+    pub send_failures: u64,
+    /// Receives that failed (the subscriber was drained no further that cycle).
+    #[serde(default)]
+    pub receive_failures: u64,
     pub cycle_allocations: u64,
     pub wake_late_us: Percentiles,
     pub exec_us: Percentiles,
@@ -317,6 +353,8 @@ impl From<&TimingReport> for TimingSummary {
             deadline_misses: r.deadline_misses,
             max_consecutive_misses: r.max_consecutive_misses,
             rejected_messages: r.rejected_messages,
+            send_failures: r.send_failures,
+            receive_failures: r.receive_failures,
             cycle_allocations: r.cycle_allocations,
             wake_late_us: r.wake_late_us,
             exec_us: r.exec_us,

@@ -22,7 +22,8 @@ pub use controllers::{
 /// The ECU as a task speaking the bus's message types.
 pub mod task {
     use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};
-    use hil_bus::msg::{ClutchCommand, ControllerState, Sensors};
+    use hil_bus::msg::{ClutchCommand, ControllerState, ProcessKind, Sensors};
+    use hil_bus::schedule::{ControllerIn, ControllerOut, Task};
     use plant_rt::DrivelineParams;
 
     pub struct ControllerTask {
@@ -59,7 +60,7 @@ pub mod task {
         /// One ECU step, at plant tick `tick`, on a sensor sample. The
         /// outputs carry the tick of the step and the plant stamp of the
         /// sample (the origin of the sensor-to-actuation latency).
-        pub fn step(&mut self, tick: u64, sensors: &Sensors, sent_ns: u64) -> (ClutchCommand, ControllerState) {
+        pub fn step_on(&mut self, tick: u64, sensors: &Sensors, sent_ns: u64) -> (ClutchCommand, ControllerState) {
             let ecu_time_ns = tick * self.tick_ns;
             let out = self.ecu.step(&EcuInputs::from_sensors(sensors, ecu_time_ns as f64 * 1e-9));
             let mut header = sensors.header;
@@ -90,6 +91,27 @@ pub mod task {
                     late_samples: out.late_samples,
                 },
             )
+        }
+    }
+
+    impl Task for ControllerTask {
+        type Sample = ();
+        type Inputs = ControllerIn;
+        type Outputs = ControllerOut;
+        const KIND: ProcessKind = ProcessKind::Controller;
+
+        fn sample(&mut self, _tick: u64, _stamp_ns: u64) {}
+
+        /// Steps on the newest sensor sample held; until one has arrived it
+        /// holds N_0 (keeps the actuator's watchdog fed).
+        fn step(&mut self, tick: u64, inputs: &ControllerIn, stamp_ns: u64) -> ControllerOut {
+            match inputs.sensors {
+                Some(d) => {
+                    let (command, state) = self.step_on(tick, &d.value, stamp_ns);
+                    ControllerOut { command, state: Some(state) }
+                }
+                None => ControllerOut { command: self.hold(hil_bus::msg::Header { sent_ns: stamp_ns, ..inputs.now }), state: None },
+            }
         }
     }
 }

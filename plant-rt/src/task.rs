@@ -3,7 +3,8 @@
 //! process and by the rig's in-process loop, so both step identically.
 //! No I/O and no clocks here: timestamps are passed in.
 
-use hil_bus::msg::{Header, PlantState, Sensors};
+use hil_bus::msg::{Header, PlantState, ProcessKind, Sensors};
+use hil_bus::schedule::{PlantIn, PlantOut, Task};
 
 use crate::engine::{self, EngineLimit};
 use crate::equilibrium::{driveline_at, OperatingPoint};
@@ -178,5 +179,37 @@ impl PlantTask {
         self.wheel_speeds[slot] = self.driveline.state().wheel_speed_rad_s();
         self.engine_speeds[slot] = self.driveline.state().engine_speed_rad_s();
         self.vehicle_speeds[slot] = self.driveline.state().vehicle_speed_mps();
+    }
+}
+
+impl Task for PlantTask {
+    type Sample = Sensors;
+    type Inputs = PlantIn;
+    type Outputs = PlantOut;
+    const KIND: ProcessKind = ProcessKind::Plant;
+
+    /// The sensors of the current tick (before this tick's inputs apply).
+    fn sample(&mut self, _tick: u64, stamp_ns: u64) -> Sensors {
+        self.sensors(stamp_ns)
+    }
+
+    /// Applies what arrived, records the state over the tick, integrates.
+    /// The plant integrates exactly one tick per step: it keeps its own tick
+    /// count (in realtime a skipped cycle is simulated time the plant lags).
+    fn step(&mut self, _tick: u64, inputs: &PlantIn, stamp_ns: u64) -> PlantOut {
+        if let Some(d) = inputs.actuator {
+            self.set_clamp_force(d.value.clamp_force_n);
+        }
+        if let Some(d) = inputs.command {
+            let c = d.value;
+            self.set_engine_limit((c.engine_limit_active == 1).then_some(c.engine_torque_limit_nm));
+        }
+        let state = self.state(stamp_ns);
+        self.advance();
+        PlantOut { state }
+    }
+
+    fn done(&self) -> bool {
+        PlantTask::done(self)
     }
 }

@@ -1,27 +1,18 @@
-//! Mode `inprocess`: plant (1 kHz), actuator (1 kHz) and controller (100 Hz)
-//! stepped in one thread with no IPC. This is the reference schedule; the
-//! lockstep processes implement exactly the same one, so a lockstep run over
-//! iceoryx2 gives bit-identical signals.
-//!
-//! Tick k (t_k = k·1 ms), state x_k:
-//! 1. the plant samples its sensors S_k;
-//! 2. the actuator takes the commands that have arrived (a command issued at
-//!    tick j becomes visible at tick j+1+delay) and steps → A_k;
-//! 3. the plant takes A_k's clamp force (actuator → plant link) and any
-//!    engine-torque limit that has arrived;
-//! 4. if k is a multiple of the ECU period (10 ticks by default) the controller steps on the newest sensor
-//!    sample that has arrived (sensors → controller link) → C_k;
-//! 5. the plant integrates x_k → x_{k+1} over the tick.
+//! Mode `inprocess`: plant (1 kHz), actuator (1 kHz) and controller (every
+//! `controller_period_ticks`, 100 Hz by default) stepped in one thread with
+//! no IPC. The tasks, their typed inputs and the links (with the visibility
+//! rule) are the ones the processes use (`hil_bus::schedule`); only the
+//! transport differs, so a lockstep run over iceoryx2 gives bit-identical
+//! signals. The tick order is documented in `hil_bus::schedule`.
 
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
-use hil_bus::link::{ActuatorLink, CommandLink, Link, SensorLink};
 use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
+use hil_bus::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound, Task};
 use plant_rt::PlantTask;
 
 use crate::metrics::{self, Analysis, EcuSample, Metrics, Signals};
 use crate::spec::RunSpec;
-
 
 /// Everything one run produced, one entry per sample.
 #[derive(Debug, Clone, Default)]
@@ -82,73 +73,42 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
     let mut controller = ControllerTask::new(spec.kind(), &spec.controller_params, &spec.params, spec.drive.gear)
         .map_err(anyhow::Error::msg)?;
     let tick_s = spec.params.sim.tick_s;
-    let mut sensor_link: SensorLink =
-        Link::new(&spec.links.sensors_controller, tick_s).map_err(anyhow::Error::msg)?;
-    let mut command_link: CommandLink =
-        Link::new(&spec.links.controller_actuator, tick_s).map_err(anyhow::Error::msg)?;
-    let mut engine_link: CommandLink =
-        Link::new(&spec.links.controller_plant, tick_s).map_err(anyhow::Error::msg)?;
-    let mut actuator_link: ActuatorLink =
-        Link::new(&spec.links.actuator_plant, tick_s).map_err(anyhow::Error::msg)?;
+    let links = &spec.links;
+    let mut plant_in = PlantInbound::new(&links.actuator_plant, &links.controller_plant, tick_s).map_err(anyhow::Error::msg)?;
+    let mut actuator_in = ActuatorInbound::new(&links.controller_actuator, tick_s, session_id).map_err(anyhow::Error::msg)?;
+    let mut controller_in =
+        ControllerInbound::new(&links.sensors_controller, tick_s, session_id).map_err(anyhow::Error::msg)?;
+    let controller_every = controller.period_ticks();
 
     let ticks = plant.total_ticks() as usize;
-    let ecu_every = controller.period_ticks();
     let mut trace = RunTrace {
         sensors: Vec::with_capacity(ticks),
         plant: Vec::with_capacity(ticks),
         actuator: Vec::with_capacity(ticks),
-        controller: Vec::with_capacity(ticks / ecu_every as usize + 1),
-        commands: Vec::with_capacity(ticks / ecu_every as usize + 1),
+        controller: Vec::with_capacity(ticks / controller_every as usize + 1),
+        commands: Vec::with_capacity(ticks / controller_every as usize + 1),
     };
+    // In-memory transport: every message is "received" when it is sent, with
+    // its own tick (the visibility rule then applies the link's lag).
+    let at = Arrival::Stamped;
     while !plant.done() {
         let k = plant.tick();
-        let sensors = plant.sensors(0);
-        step_actuator_side(k, &mut actuator, &mut command_link, &mut actuator_link, &mut engine_link, &mut plant, sensors, &mut trace);
-        sensor_link.send(k, sensors);
-        if k % ecu_every == 0 {
-            // Commands are visible to the receivers from the next tick on.
-            if let Some(sample) = sensor_link.receive(k).or_else(|| sensor_link.latest()) {
-                let (cmd, state) = controller.step(k, &sample.value, 0);
-                command_link.send(k + 1, cmd);
-                engine_link.send(k + 1, cmd);
-                trace.controller.push(state);
-                trace.commands.push(cmd);
-            } else {
-                let cmd = controller.hold(sensors.header);
-                command_link.send(k + 1, cmd);
-                engine_link.send(k + 1, cmd);
-                trace.commands.push(cmd);
-            }
+        let sensors = plant.sample(k, 0);
+        actuator_in.sensors = sensors.header;
+        let act = actuator.step(k, &actuator_in.inputs(k), 0);
+        plant_in.actuator.accept(at, act);
+        controller_in.accept(at, sensors);
+        if k % controller_every == 0 {
+            let out = controller.step(k, &controller_in.inputs(k), 0);
+            actuator_in.command.accept(at, out.command);
+            plant_in.command.accept(at, out.command);
+            trace.controller.extend(out.state);
+            trace.commands.push(out.command);
         }
+        let out = plant.step(k, &plant_in.inputs(k), 0);
         trace.sensors.push(sensors);
-        trace.plant.push(plant.state(0));
-        plant.advance();
+        trace.actuator.push(act);
+        trace.plant.push(out.state);
     }
     Ok(trace)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn step_actuator_side(
-    k: u64,
-    actuator: &mut ActuatorTask,
-    command_link: &mut CommandLink,
-    actuator_link: &mut ActuatorLink,
-    engine_link: &mut CommandLink,
-    plant: &mut PlantTask,
-    sensors: Sensors,
-    trace: &mut RunTrace,
-) {
-    if let Some(d) = command_link.receive(k) {
-        actuator.on_command(&d.value, k);
-    }
-    let act = actuator.step(k, sensors.header);
-    actuator_link.send(k, act);
-    if let Some(d) = actuator_link.receive(k) {
-        plant.set_clamp_force(d.value.clamp_force_n);
-    }
-    if let Some(d) = engine_link.receive(k) {
-        let c = d.value;
-        plant.set_engine_limit((c.engine_limit_active == 1).then_some(c.engine_torque_limit_nm));
-    }
-    trace.actuator.push(act);
 }

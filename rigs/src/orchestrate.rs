@@ -15,6 +15,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use hil_bus::msg::{ProcessKind, RigControl, TimingReport, Validate};
+use hil_bus::process::ProcessStatus;
 use hil_bus::rt::now_ns;
 use hil_bus::services::{self, topic, Bus};
 use hil_bus::timing::TimingSummary;
@@ -223,7 +224,11 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let cfg = services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = services::cleanup_stale(&cfg);
     let spec_path = dir.join("run.json");
-    std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?)?;
+    std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?).map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
+    // Status files of an earlier run in the same folder must not be read as this run's.
+    for p in ["plant", "actuator", "controller"] {
+        let _ = std::fs::remove_file(ProcessStatus::path(dir, p));
+    }
     let session = (now_ns() ^ ((std::process::id() as u64) << 32)) | 1;
     let mode_s = mode.name();
     let base = |spec_path: &Path| {
@@ -336,11 +341,9 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             plant_done_at = Some(Instant::now());
             match st.code() {
                 Some(0) => {}
-                Some(3) => {
+                Some(OVERRUN_HALT) => {
                     outcome = "halted".into();
-                    let log = procs.iter().find(|p| p.name == "plant-rt").map(|p| p.log_text()).unwrap_or_default();
-                    let line = log.lines().rev().find(|l| l.contains("overrun policy")).unwrap_or("overrun policy halted the run").to_string();
-                    faults.push(Fault { t_s, process: "plant".into(), kind: "overrun-halt".into(), detail: line });
+                    faults.push(Fault { t_s, process: "plant".into(), kind: "overrun-halt".into(), detail: halt_detail(dir, "plant") });
                 }
                 _ => {
                     outcome = "failed".into();
@@ -353,9 +356,9 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             break;
         }
         // An actuator or controller halting on overrun ends the run too.
-        if let Some(p) = procs.iter().find(|p| p.exit.and_then(|e| e.code()) == Some(3)) {
+        if let Some(p) = procs.iter().find(|p| p.exit.and_then(|e| e.code()) == Some(OVERRUN_HALT)) {
             outcome = "halted".into();
-            faults.push(Fault { t_s, process: short(p.name).into(), kind: "overrun-halt".into(), detail: p.log_text().lines().last().unwrap_or("").into() });
+            faults.push(Fault { t_s, process: short(p.name).into(), kind: "overrun-halt".into(), detail: halt_detail(dir, short(p.name)) });
             break;
         }
     }
@@ -420,10 +423,6 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     }
     s.faults.extend(faults);
     s.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-    let warnings: Vec<String> = procs
-        .iter()
-        .flat_map(|p| p.log_text().lines().filter(|l| l.contains("warning")).map(String::from).collect::<Vec<_>>())
-        .collect();
     let obtained: serde_json::Map<String, serde_json::Value> = ["plant", "actuator", "controller"]
         .iter()
         .filter_map(|p| {
@@ -431,6 +430,20 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             Some((p.to_string(), serde_json::from_str(&text).ok()?))
         })
         .collect();
+    // Warnings come from files the processes write (the OS refusing an RT
+    // knob: rt-<p>.json; a peer that stopped answering: status-<p>.json),
+    // never from their logs.
+    let mut warnings: Vec<String> = Vec::new();
+    for p in ["plant", "actuator", "controller"] {
+        if let Some(ws) = obtained.get(p).and_then(|o| o.get("warnings")).and_then(|w| w.as_array()) {
+            warnings.extend(ws.iter().filter_map(|w| w.as_str()).map(|w| format!("{p}: warning: {w}")));
+        }
+        match ProcessStatus::read(dir, p) {
+            Ok(Some(st)) => warnings.extend(st.warnings.iter().map(|w| format!("{p}: warning: {w}"))),
+            Ok(None) => {}
+            Err(e) => warnings.push(format!("{p}: warning: unreadable status: {e}")),
+        }
+    }
     s.rt = serde_json::json!({ "requested": spec.timing.knobs(), "obtained": obtained, "warnings": warnings, "instance": instance });
     if interrupted {
         s.faults.push(Fault { t_s: sim_tick as f64 * spec.params.sim.tick_s, process: "rig".into(), kind: "interrupted".into(), detail: "Ctrl-C".into() });
@@ -511,6 +524,18 @@ fn wait_until(timeout: Duration, procs: &mut [Proc], mut ready: impl FnMut() -> 
     }
 }
 
+/// Exit code of a loop process halted by its overrun policy.
+const OVERRUN_HALT: i32 = hil_bus::process::ExitCode::OverrunHalt as i32;
+
+/// The one-line reason a process gave for its halt (its status file).
+fn halt_detail(dir: &Path, process: &str) -> String {
+    match ProcessStatus::read(dir, process) {
+        Ok(Some(st)) if !st.detail.is_empty() => st.detail,
+        Ok(_) => "overrun policy halted the run".into(),
+        Err(e) => format!("overrun policy halted the run (status unreadable: {e})"),
+    }
+}
+
 /// Rebuild the in-memory trace from a recording (for CSV/plots of IPC runs).
 pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
     trace_from_loaded(&viewer::rrd::read_trace(path)?)
@@ -520,51 +545,74 @@ pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
 pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
     use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
     let path = &t.path;
-    let col = |entity: &str, name: &str| -> Vec<f64> { t.series(entity, name).map(|(_, v)| v.to_vec()).unwrap_or_default() };
-    let (time, _) = t.series("/vehicle", "vehicle_accel").ok_or_else(|| anyhow::anyhow!("{}: no plant data", path.display()))?;
-    let n = time.len();
-    let ticks = t.entity("/vehicle").map(|e| e.tick.clone()).unwrap_or_default();
-    let header = |i: usize, time: &[i64], ticks: &[i64]| Header { tick: ticks.get(i).copied().unwrap_or(0) as u64, sim_time_ns: time[i] as u64, ..Default::default() };
-    let g = |v: &Vec<f64>, i: usize| v.get(i).copied().unwrap_or(0.0);
-    let (e_t, e_w) = (col("/engine", "engine_torque"), col("/engine", "engine_speed"));
-    let c: Vec<Vec<f64>> = ["clutch_disc_speed", "clutch_slip_speed", "clutch_friction_torque", "clutch_capacity", "clamp_force", "clutch_stuck", "clutch_work", "clutch_slip_angle"].iter().map(|s| col("/clutch", s)).collect();
-    let d: Vec<Vec<f64>> = ["damper_twist", "damper_torque", "transmission_speed", "shaft_twist", "shaft_torque", "backlash_contact"].iter().map(|s| col("/driveline", s)).collect();
-    let v: Vec<Vec<f64>> = ["wheel_speed", "tire_slip", "tire_force", "vehicle_speed", "vehicle_accel", "vehicle_position"].iter().map(|s| col("/vehicle", s)).collect();
-    let se: Vec<Vec<f64>> = ["engine_speed", "wheel_speed", "vehicle_speed", "engine_torque_demand", "engine_torque", "road_gradient", "gear"].iter().map(|s| col("/sensors", s)).collect();
-    let ac: Vec<Vec<f64>> = ["clamp_force", "clamp_force_cmd", "command_age", "failsafe"].iter().map(|s| col("/actuator", s)).collect();
+    // Every entity is read on its own rows (the ECU's /command has rows of
+    // its own: hold commands precede the first /controller sample); a
+    // missing series or a column of another length is an error, never 0.
+    let entity = |name: &str| -> anyhow::Result<&viewer::rrd::EntityTrace> {
+        t.entity(name).ok_or_else(|| anyhow::anyhow!("{}: no {name} data", path.display()))
+    };
+    let cols = |name: &str, series: &[&str], n: usize| -> anyhow::Result<Vec<&[f64]>> {
+        let e = entity(name)?;
+        series
+            .iter()
+            .map(|s| {
+                let (_, v) = e.series(s).ok_or_else(|| anyhow::anyhow!("{}: {name}: series {s} missing", path.display()))?;
+                anyhow::ensure!(v.len() == n, "{}: {name}/{s}: {} rows, expected {n}", path.display(), v.len());
+                Ok(v)
+            })
+            .collect()
+    };
+    let header = |e: &viewer::rrd::EntityTrace, i: usize| Header { tick: e.tick[i] as u64, sim_time_ns: e.sim_time_ns[i] as u64, ..Default::default() };
+    let vehicle = entity("/vehicle")?;
+    let n = vehicle.len();
+    let en = cols("/engine", &["engine_torque", "engine_speed"], n)?;
+    let c = cols("/clutch", &["clutch_disc_speed", "clutch_slip_speed", "clutch_friction_torque", "clutch_capacity", "clamp_force", "clutch_stuck", "clutch_work", "clutch_slip_angle"], n)?;
+    let d = cols("/driveline", &["damper_twist", "damper_torque", "transmission_speed", "shaft_twist", "shaft_torque", "backlash_contact"], n)?;
+    let v = cols("/vehicle", &["wheel_speed", "tire_slip", "tire_force", "vehicle_speed", "vehicle_accel", "vehicle_position"], n)?;
     let mut out = RunTrace::default();
     for i in 0..n {
-        let h = header(i, time, &ticks);
         out.plant.push(PlantState {
-            header: h, engine_torque_nm: g(&e_t, i), engine_speed_rad_s: g(&e_w, i), clutch_disc_speed_rad_s: g(&c[0], i),
-            clutch_slip_speed_rad_s: g(&c[1], i), clutch_friction_torque_nm: g(&c[2], i), clutch_capacity_nm: g(&c[3], i),
-            clamp_force_n: g(&c[4], i), clutch_stuck: g(&c[5], i) as u32, clutch_work_j: g(&c[6], i), clutch_slip_angle_rad: g(&c[7], i),
-            damper_twist_rad: g(&d[0], i), damper_torque_nm: g(&d[1], i), transmission_speed_rad_s: g(&d[2], i), shaft_twist_rad: g(&d[3], i),
-            shaft_torque_nm: g(&d[4], i), backlash_contact: g(&d[5], i) as u32, wheel_speed_rad_s: g(&v[0], i), tire_slip: g(&v[1], i),
-            tire_force_n: g(&v[2], i), vehicle_speed_mps: g(&v[3], i), vehicle_accel_mps2: g(&v[4], i), vehicle_position_m: g(&v[5], i),
+            header: header(vehicle, i), engine_torque_nm: en[0][i], engine_speed_rad_s: en[1][i], clutch_disc_speed_rad_s: c[0][i],
+            clutch_slip_speed_rad_s: c[1][i], clutch_friction_torque_nm: c[2][i], clutch_capacity_nm: c[3][i],
+            clamp_force_n: c[4][i], clutch_stuck: c[5][i] as u32, clutch_work_j: c[6][i], clutch_slip_angle_rad: c[7][i],
+            damper_twist_rad: d[0][i], damper_torque_nm: d[1][i], transmission_speed_rad_s: d[2][i], shaft_twist_rad: d[3][i],
+            shaft_torque_nm: d[4][i], backlash_contact: d[5][i] as u32, wheel_speed_rad_s: v[0][i], tire_slip: v[1][i],
+            tire_force_n: v[2][i], vehicle_speed_mps: v[3][i], vehicle_accel_mps2: v[4][i], vehicle_position_m: v[5][i],
             overrun: 0, _pad: 0,
         });
+    }
+    let e = entity("/sensors")?;
+    let se = cols("/sensors", &["engine_speed", "wheel_speed", "vehicle_speed", "engine_torque_demand", "engine_torque", "road_gradient", "gear"], e.len())?;
+    for i in 0..e.len() {
         out.sensors.push(Sensors {
-            header: h, engine_speed_rad_s: g(&se[0], i), wheel_speed_rad_s: g(&se[1], i), vehicle_speed_mps: g(&se[2], i),
-            engine_torque_demand_nm: g(&se[3], i), engine_torque_nm: g(&se[4], i), road_gradient_rad: g(&se[5], i), gear: g(&se[6], i) as u32, _pad: 0,
-        });
-        out.actuator.push(ActuatorState {
-            header: h, clamp_force_n: g(&ac[0], i), clamp_force_cmd_n: g(&ac[1], i), command_age_s: g(&ac[2], i), command_stamp_ns: 0,
-            failsafe: g(&ac[3], i) as u32, overrun: 0,
+            header: header(e, i), engine_speed_rad_s: se[0][i], wheel_speed_rad_s: se[1][i], vehicle_speed_mps: se[2][i],
+            engine_torque_demand_nm: se[3][i], engine_torque_nm: se[4][i], road_gradient_rad: se[5][i], gear: se[6][i] as u32, _pad: 0,
         });
     }
+    let e = entity("/actuator")?;
+    let ac = cols("/actuator", &["clamp_force", "clamp_force_cmd", "command_age", "failsafe"], e.len())?;
+    for i in 0..e.len() {
+        out.actuator.push(ActuatorState {
+            header: header(e, i), clamp_force_n: ac[0][i], clamp_force_cmd_n: ac[1][i], command_age_s: ac[2][i], command_stamp_ns: 0,
+            failsafe: ac[3][i] as u32, overrun: 0,
+        });
+    }
+    // The ECU may have sent nothing (killed at once): then neither entity exists.
     if let Some(e) = t.entity("/controller") {
-        let cs: Vec<Vec<f64>> = ["desired_accel", "measured_accel", "gain", "clutch_torque_limit", "clamp_force_cmd", "engine_torque_limit", "mode", "sensor_tick", "repeated_samples", "late_samples"].iter().map(|s| col("/controller", s)).collect();
-        let cm: Vec<Vec<f64>> = ["clamp_force_cmd", "engine_torque_limit", "engine_limit_active"].iter().map(|s| col("/command", s)).collect();
+        let cs = cols("/controller", &["desired_accel", "measured_accel", "gain", "clutch_torque_limit", "clamp_force_cmd", "engine_torque_limit", "mode", "sensor_tick", "repeated_samples", "late_samples"], e.len())?;
         for i in 0..e.len() {
-            let h = header(i, &e.sim_time_ns, &e.tick);
             out.controller.push(ControllerState {
-                header: h, desired_accel_mps2: g(&cs[0], i), measured_accel_mps2: g(&cs[1], i), gain: g(&cs[2], i),
-                clutch_torque_limit_nm: g(&cs[3], i), clamp_force_cmd_n: g(&cs[4], i), engine_torque_limit_nm: g(&cs[5], i), mode: g(&cs[6], i) as u32, overrun: 0,
-                sensor_tick: g(&cs[7], i) as u64, repeated_samples: g(&cs[8], i) as u32, late_samples: g(&cs[9], i) as u32,
+                header: header(e, i), desired_accel_mps2: cs[0][i], measured_accel_mps2: cs[1][i], gain: cs[2][i],
+                clutch_torque_limit_nm: cs[3][i], clamp_force_cmd_n: cs[4][i], engine_torque_limit_nm: cs[5][i], mode: cs[6][i] as u32, overrun: 0,
+                sensor_tick: cs[7][i] as u64, repeated_samples: cs[8][i] as u32, late_samples: cs[9][i] as u32,
             });
+        }
+    }
+    if let Some(e) = t.entity("/command") {
+        let cm = cols("/command", &["clamp_force_cmd", "engine_torque_limit", "engine_limit_active"], e.len())?;
+        for i in 0..e.len() {
             out.commands.push(ClutchCommand {
-                header: h, clamp_force_cmd_n: g(&cm[0], i), engine_torque_limit_nm: g(&cm[1], i), engine_limit_active: g(&cm[2], i) as u32, _pad: 0,
+                header: header(e, i), clamp_force_cmd_n: cm[0][i], engine_torque_limit_nm: cm[1][i], engine_limit_active: cm[2][i] as u32, _pad: 0,
             });
         }
     }

@@ -245,7 +245,7 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
                 assert_ordered_percentiles(&format!("{what}: timing.{p}.{h}"), &t[p][h]);
             }
             // Steady-state cycles allocate nothing (iceoryx2's own per-send
-            // allocation is excluded by hil_bus::process::send).
+            // allocation is excluded by hil_bus::runner::send).
             assert_eq!(t[p]["cycle_allocations"], 0, "{what}: {p} allocated inside steady-state cycles");
             assert!(
                 t[p]["max_consecutive_misses"].as_u64() <= t[p]["deadline_misses"].as_u64(),

@@ -148,6 +148,8 @@ fn timing(k: u64, process: ProcessKind) -> TimingReport {
         deadline_misses: k / 1000 + p,
         max_consecutive_misses: p + 1,
         rejected_messages: 3 * p,
+        send_failures: 0,
+        receive_failures: 0,
         cycle_allocations: 0,
         wake_late_us: pct(40),
         exec_us: pct(45),

@@ -138,6 +138,8 @@ pub fn timing(k: u64, process: ProcessKind) -> TimingReport {
         deadline_misses: k / 1000 + p,
         max_consecutive_misses: p + 1,
         rejected_messages: 3 * p,
+        send_failures: 0,
+        receive_failures: 0,
         cycle_allocations: 0,
         wake_late_us: pct(k, 40),
         exec_us: pct(k, 45),

@@ -1,0 +1,657 @@
+//! The runners: drive any [`Task`] over iceoryx2, in realtime (absolute
+//! deadlines, newest-message links, statistics, overrun policy) or lockstep
+//! (plant tick events). The tick schedule and the visibility rule live in
+//! [`crate::schedule`]; this module only moves messages between the bus and
+//! the task's typed inputs and outputs ([`Ports`]).
+//!
+//! A process `main` parses its arguments, builds its task and calls
+//! [`run_process`].
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
+
+use crate::alloc_count;
+use crate::config::{Links, TimingSpec};
+use crate::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors, Validate};
+use crate::process::{Control, ExitCode, LockstepStats, ProcessArgs, ProcessOutcome, ProcessStatus, RtLoop, RunMode};
+use crate::rt::now_ns;
+use crate::schedule::{
+    ActuatorIn, ActuatorInbound, Arrival, ControllerIn, ControllerInbound, ControllerOut, PlantIn, PlantInbound,
+    PlantOut, Task,
+};
+use crate::services::{
+    self, drain_each, events, tick_event_id, topic, Bus, EventListener, EventNotifier, EventSpec, TopicPublisher,
+    TopicSubscriber, EVENT_ID_STOP, VIEWER_ACK_EVERY_TICKS,
+};
+use crate::timing::{IoCounters, OverrunAction};
+
+/// How long a process waits for the rig's start time.
+const START_TIMEOUT: Duration = Duration::from_secs(60);
+/// How long a lockstep follower waits for its next plant tick.
+const FOLLOWER_TICK_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// What a runner needs besides the task: the run's timing and periods.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    pub args: ProcessArgs,
+    pub links: Links,
+    pub timing: TimingSpec,
+    /// Plant tick [s] (every period below is in these ticks).
+    pub tick_s: f64,
+    /// This task's period in plant ticks (plant 1, actuator 1, ECU 10 by default).
+    pub period_ticks: u64,
+    /// The ECU's period in plant ticks (the lockstep leader waits for it).
+    pub controller_period_ticks: u64,
+}
+
+impl RunConfig {
+    pub fn tick_ns(&self) -> u64 {
+        (self.tick_s * 1e9).round() as u64
+    }
+    /// Test hook for the overrun policy: the plant busy-waits in one chosen cycle.
+    fn slow_cycle_hook(&self, kind: ProcessKind, tick: u64) {
+        let t = &self.timing;
+        if kind == ProcessKind::Plant && t.slow_cycle_us > 0 && tick == t.slow_cycle {
+            let until = now_ns() + t.slow_cycle_us * 1000;
+            while now_ns() < until {
+                std::hint::spin_loop();
+            }
+        }
+    }
+}
+
+/// How a run ended (mapped to the process exit code).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Finish {
+    /// The scenario ended or the rig asked to stop.
+    Done,
+    /// The overrun policy stopped the run at this cycle / plant tick.
+    OverrunHalt { cycle: u64, tick: u64 },
+}
+
+/// The bus side of one task: its publishers, subscribers and inbound links.
+pub trait Ports: Sized {
+    type Sample: Copy;
+    type Inputs: Copy;
+    type Outputs: Copy;
+    const KIND: ProcessKind;
+    /// Lockstep: the event this process acknowledges a tick on (none for the leader).
+    const DONE_EVENT: Option<EventSpec>;
+
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String>;
+    /// Connect to every peer now, outside the measured loop (the first
+    /// receive/send would otherwise open shared memory inside cycle 0).
+    fn connect(&mut self);
+    /// Drain every subscriber into its inbound link. Real-time safe.
+    fn receive(&mut self, arrival: Arrival, io: &mut IoCounters);
+    /// The inputs visible at `tick`. Real-time safe.
+    fn inputs(&mut self, tick: u64) -> Self::Inputs;
+    fn publish_sample(&mut self, sample: &Self::Sample, io: &mut IoCounters);
+    /// `missed`: the previous cycle missed its deadline (trace marker).
+    fn publish(&mut self, out: &Self::Outputs, missed: bool, io: &mut IoCounters);
+    /// Header of the newest message published (stamps timing reports).
+    fn header(&self) -> Header;
+    /// The tick the task is about to step at, by its own count (the plant
+    /// counts its own ticks: after a skipped cycle it lags the wall clock).
+    fn task_tick(&self, wall_tick: u64) -> u64 {
+        wall_tick
+    }
+    /// Lockstep followers: the tick of the newest sensor sample received
+    /// (the plant's clock), `None` before the first.
+    fn newest_tick(&self) -> Option<u64> {
+        None
+    }
+    /// Sensor-to-actuation latency these inputs complete [ns] (the plant's).
+    fn e2e_latency_ns(&mut self, _inputs: &Self::Inputs, _now_ns: u64) -> Option<u64> {
+        None
+    }
+    /// Lockstep role: followers wait for plant ticks; the plant overrides this.
+    fn run_lockstep<T>(&mut self, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control, warnings: &mut Vec<String>) -> Result<Finish, String>
+    where
+        T: Task<Sample = Self::Sample, Inputs = Self::Inputs, Outputs = Self::Outputs>,
+    {
+        let _ = warnings;
+        lockstep_follower(self, bus, task, cfg, control)
+    }
+}
+
+/// Run a process: open the bus and ports, run the task in the requested
+/// mode, write `status-<process>.json` next to the run spec (how it ended,
+/// warnings: the rig reads this, not the log) and exit with the documented
+/// code ([`ExitCode`]). Never returns.
+pub fn run_process<P, T>(name: &str, node_name: &str, task: T, cfg: RunConfig) -> !
+where
+    P: Ports,
+    T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
+{
+    let mut task = task;
+    let mut warnings = Vec::new();
+    let result = run_ports::<P, T>(node_name, &mut task, &cfg, &mut warnings);
+    let (status, code) = match &result {
+        Ok(Finish::Done) => (ProcessOutcome::Done, ExitCode::Ok),
+        Ok(Finish::OverrunHalt { .. }) => (ProcessOutcome::OverrunHalt, ExitCode::OverrunHalt),
+        Err(_) => (ProcessOutcome::Failed, ExitCode::Failure),
+    };
+    let detail = match &result {
+        Ok(Finish::Done) => String::new(),
+        Ok(Finish::OverrunHalt { cycle, tick }) => {
+            format!("overrun policy \"{}\" halted the run at cycle {cycle} (tick {tick})", cfg.timing.overrun)
+        }
+        Err(e) => e.clone(),
+    };
+    for w in &warnings {
+        eprintln!("{name}: warning: {w}");
+    }
+    if let Err(e) = cfg.args.write_status(P::KIND.name(), &ProcessStatus { outcome: status, detail: detail.clone(), warnings }) {
+        eprintln!("{name}: warning: {e}");
+    }
+    if code != ExitCode::Ok {
+        eprintln!("{name}: {detail}");
+    }
+    std::process::exit(code as i32)
+}
+
+fn run_ports<P, T>(node_name: &str, task: &mut T, cfg: &RunConfig, warnings: &mut Vec<String>) -> Result<Finish, String>
+where
+    P: Ports,
+    T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
+{
+    let bus = Bus::open(&cfg.args.instance, node_name).map_err(|e| e.to_string())?;
+    let mut ports = P::open(&bus, cfg)?;
+    let mut control = Control::new(&bus, cfg.args.session)?;
+    match cfg.args.mode {
+        RunMode::Realtime => realtime(&mut ports, &bus, task, cfg, &mut control),
+        RunMode::Lockstep => ports.run_lockstep(&bus, task, cfg, &mut control, warnings),
+    }
+}
+
+/// The realtime loop: tick k = cycle · period, absolute deadlines from the
+/// rig's start time, every message through its link at the tick it was drained.
+pub fn realtime<P, T>(ports: &mut P, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control) -> Result<Finish, String>
+where
+    P: Ports,
+    T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
+{
+    let start = control.wait_for_start(START_TIMEOUT)?;
+    let period_ns = cfg.period_ticks * cfg.tick_ns();
+    let mut lp = RtLoop::new(bus, P::KIND, cfg.args.session, start, period_ns, &cfg.timing)?;
+    cfg.args.write_rt_obtained(P::KIND.name(), &lp.obtained);
+    ports.connect();
+    let mut io = IoCounters::default();
+    while !task.done() {
+        let k = lp.begin() * cfg.period_ticks;
+        control.poll();
+        if control.stop_requested() {
+            break;
+        }
+        let now = now_ns();
+        let sample = task.sample(k, now);
+        ports.publish_sample(&sample, &mut io);
+        ports.receive(Arrival::Drained { wall_tick: k }, &mut io);
+        let inputs = ports.inputs(k);
+        if let Some(latency) = ports.e2e_latency_ns(&inputs, now_ns()) {
+            lp.stats_mut().record_e2e_latency_ns(latency);
+        }
+        cfg.slow_cycle_hook(P::KIND, ports.task_tick(k));
+        let out = task.step(k, &inputs, now);
+        ports.publish(&out, lp.last_missed(), &mut io);
+        io.rejected += std::mem::take(&mut control.rejected);
+        lp.stats_mut().add_io(&std::mem::take(&mut io));
+        let header = ports.header();
+        if let OverrunAction::Halt { cycle } = lp.end(header) {
+            lp.publish_report(header, true);
+            return Ok(Finish::OverrunHalt { cycle, tick: header.tick });
+        }
+    }
+    lp.publish_report(ports.header(), true);
+    Ok(Finish::Done)
+}
+
+/// Outcome of waiting for a plant tick event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TickWait {
+    Tick,
+    /// The plant signalled the end of the run.
+    End,
+    /// Stop requested, or nothing within the timeout.
+    Stopped,
+}
+
+/// Wait until `listener` delivers the event of plant tick `tick` (`None`:
+/// any plant tick). Other ids and iceoryx2's own notifier events are
+/// ignored; events coalesce, so everything pending is drained. Real-time safe.
+pub fn wait_for_tick(listener: &EventListener, tick: Option<u64>, timeout: Duration, control: &mut Control) -> TickWait {
+    let t0 = Instant::now();
+    loop {
+        let (mut got, mut end) = (false, false);
+        // A failed wait (e.g. interrupted by a signal) is retried below; the
+        // shutdown flag and the timeout end the loop.
+        let _ = listener.timed_wait(
+            |a| {
+                let id = a.id.as_value();
+                got |= match tick {
+                    Some(t) => services::is_tick_event(a.id, t),
+                    None => id < EVENT_ID_STOP,
+                };
+                end |= id == EVENT_ID_STOP;
+            },
+            Duration::from_millis(50),
+        );
+        if got {
+            return TickWait::Tick;
+        }
+        if end {
+            return TickWait::End;
+        }
+        control.poll();
+        if control.stop_requested() || t0.elapsed() > timeout {
+            return TickWait::Stopped;
+        }
+    }
+}
+
+/// Lockstep follower (actuator, ECU): step on every plant tick that is a
+/// multiple of the period, then acknowledge it.
+pub fn lockstep_follower<P, T>(ports: &mut P, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control) -> Result<Finish, String>
+where
+    P: Ports,
+    T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
+{
+    let done_event = P::DONE_EVENT.ok_or("lockstep: this process has no tick acknowledgement")?;
+    let tick_listener = bus.listener(&events::PLANT_TICK).map_err(|e| e.to_string())?;
+    let done = bus.notifier(&done_event).map_err(|e| e.to_string())?;
+    let period_ns = cfg.period_ticks * cfg.tick_ns();
+    let mut stats = LockstepStats::new(bus, P::KIND, cfg.args.session, period_ns)?;
+    control.wait_for_start(START_TIMEOUT)?;
+    ports.connect();
+    let report_every = (1_000_000_000 / period_ns).max(1);
+    let mut io = IoCounters::default();
+    let mut last_step: Option<u64> = None;
+    while wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, control) == TickWait::Tick {
+        // Everything up to the notified tick was published before the
+        // notification; the newest sensor sample names that tick.
+        ports.receive(Arrival::Stamped, &mut io);
+        let Some(newest) = ports.newest_tick() else { continue };
+        // Step on the newest due tick; a follower that fell behind (the plant
+        // stopped waiting for it) skips the overdue steps, never bursts.
+        let k = newest - newest % cfg.period_ticks;
+        if last_step.is_some_and(|l| k <= l) {
+            continue;
+        }
+        last_step = Some(k);
+        // The plant's listener exists once it ticks: connect outside the
+        // measured step, not in its first notify.
+        let _ = done.update_connections();
+        stats.begin();
+        let now = now_ns();
+        let sample = task.sample(k, now);
+        ports.publish_sample(&sample, &mut io);
+        let inputs = ports.inputs(k);
+        let out = task.step(k, &inputs, now);
+        ports.publish(&out, false, &mut io);
+        notify(&done, tick_event_id(k), &mut io);
+        io.rejected += std::mem::take(&mut control.rejected);
+        stats.stats.add_io(&std::mem::take(&mut io));
+        let step = k / cfg.period_ticks;
+        stats.end(step);
+        if step % report_every == report_every - 1 {
+            stats.publish_report(ports.header(), false);
+        }
+    }
+    stats.publish_report(ports.header(), true);
+    Ok(Finish::Done)
+}
+
+/// Lockstep leader (the plant): publishes its sensors, notifies the tick,
+/// waits for the actuator (every tick), the ECU (every period) and — for
+/// flow control — the viewer, then steps.
+pub fn lockstep_leader<T>(
+    ports: &mut PlantPorts,
+    bus: &Bus,
+    task: &mut T,
+    cfg: &RunConfig,
+    control: &mut Control,
+    warnings: &mut Vec<String>,
+) -> Result<Finish, String>
+where
+    T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+{
+    let tick_svc = bus.event(&events::PLANT_TICK).map_err(|e| e.to_string())?;
+    let tick_notifier = tick_svc.notifier_builder().create().map_err(|e| e.to_string())?;
+    let actuator_done = bus.listener(&events::ACTUATOR_DONE).map_err(|e| e.to_string())?;
+    let controller_done = bus.listener(&events::CONTROLLER_DONE).map_err(|e| e.to_string())?;
+    let viewer_svc = bus.event(&events::VIEWER_DONE).map_err(|e| e.to_string())?;
+    let viewer_done = viewer_svc.listener_builder().create().map_err(|e| e.to_string())?;
+    let mut stats = LockstepStats::new(bus, ProcessKind::Plant, cfg.args.session, cfg.tick_ns())?;
+    let start = control.wait_for_start(START_TIMEOUT)?;
+    if !services::wait_for_listeners(&tick_svc, 2, Duration::from_secs(30)) {
+        return Err("lockstep: actuator and controller did not connect".into());
+    }
+    ports.connect();
+    // The first notify would otherwise connect to the listeners (allocating inside tick 0).
+    let _ = tick_notifier.update_connections();
+    let mut viewer = ViewerPacing::new(viewer_svc.dynamic_config().number_of_notifiers() > 0);
+    let mut controller_alive = true;
+    let mut io = IoCounters::default();
+    // Start at the common start time, so the rig can time the loop.
+    crate::rt::sleep_until_ns(start);
+    let mut k = 0u64;
+    while !task.done() {
+        stats.begin();
+        control.poll();
+        if control.stop_requested() {
+            break;
+        }
+        if viewer.pace(&viewer_done, k) {
+            warnings.push("the viewer stopped acknowledging; no longer waiting for it".into());
+        }
+        let now = now_ns();
+        let sensors = task.sample(k, now);
+        ports.publish_sample(&sensors, &mut io);
+        notify(&tick_notifier, tick_event_id(k), &mut io);
+        match wait_for_tick(&actuator_done, Some(k), Duration::from_secs(10), control) {
+            TickWait::Tick => {}
+            _ if control.stop_requested() => break,
+            _ => return Err(format!("lockstep: the actuator did not answer tick {k} within 10 s")),
+        }
+        ports.receive(Arrival::Stamped, &mut io);
+        if controller_alive && k % cfg.controller_period_ticks == 0 {
+            match wait_for_tick(&controller_done, Some(k), Duration::from_secs(2), control) {
+                TickWait::Tick => {}
+                _ if control.stop_requested() => break,
+                _ => {
+                    warnings.push(format!("the controller did not answer tick {k}; continuing without waiting for it"));
+                    controller_alive = false;
+                }
+            }
+        }
+        let inputs = ports.inputs(k);
+        let out = task.step(k, &inputs, now);
+        ports.publish(&out, false, &mut io);
+        io.rejected += std::mem::take(&mut control.rejected);
+        stats.stats.add_io(&std::mem::take(&mut io));
+        stats.end(k);
+        if k % 1000 == 999 {
+            stats.publish_report(ports.header(), false);
+        }
+        k += 1;
+    }
+    stats.publish_report(ports.header(), true);
+    notify(&tick_notifier, EventId::new(EVENT_ID_STOP), &mut io);
+    Ok(Finish::Done)
+}
+
+/// Lockstep flow control so the logger never loses a sample: the viewer
+/// acknowledges every `VIEWER_ACK_EVERY_TICKS` ticks and the plant never runs
+/// more than two such blocks ahead (see `bus::services`).
+struct ViewerPacing {
+    alive: bool,
+    acks: u64,
+}
+
+impl ViewerPacing {
+    fn new(alive: bool) -> Self {
+        ViewerPacing { alive, acks: 0 }
+    }
+
+    /// Returns true when the viewer just stopped answering (then it is no longer waited for).
+    fn pace(&mut self, viewer_done: &EventListener, k: u64) -> bool {
+        // Viewer acks carry tick ids (< 251); iceoryx2's own notifier
+        // created/dropped/dead events (ids 252–254) are not acks.
+        let ack_count = |id: usize, count: u64| if id < EVENT_ID_STOP { count } else { 0 };
+        if !self.alive {
+            return false;
+        }
+        if k >= 2 * VIEWER_ACK_EVERY_TICKS && k % VIEWER_ACK_EVERY_TICKS == 0 {
+            let need = k / VIEWER_ACK_EVERY_TICKS - 1;
+            let t0 = Instant::now();
+            while self.acks < need {
+                let acks = &mut self.acks;
+                let _ = viewer_done.timed_wait(|a| *acks += ack_count(a.id.as_value(), a.count), Duration::from_millis(50));
+                if t0.elapsed() > Duration::from_secs(5) {
+                    self.alive = false;
+                    return true;
+                }
+            }
+        } else {
+            let acks = &mut self.acks;
+            let _ = viewer_done.try_wait(|a| *acks += ack_count(a.id.as_value(), a.count));
+        }
+        false
+    }
+}
+
+/// Send a payload; a failed send is counted, never dropped silently.
+/// iceoryx2's internal per-send allocation is kept out of our per-cycle
+/// allocation count (see `bus::alloc_count`). Real-time safe.
+#[inline]
+pub fn send<T: std::fmt::Debug + Copy + ZeroCopySend + 'static>(p: &TopicPublisher<T>, v: T, io: &mut IoCounters) {
+    if alloc_count::excluded(|| p.send_copy(v)).is_err() {
+        io.send_failures += 1;
+    }
+}
+
+#[inline]
+fn notify(n: &EventNotifier, id: EventId, io: &mut IoCounters) {
+    if n.notify_with_custom_event_id(id).is_err() {
+        io.send_failures += 1;
+    }
+}
+
+/// Drain `sub` through [`drain_each`], counting rejects and receive failures.
+#[inline]
+fn drain<T>(sub: &TopicSubscriber<T>, session_id: u64, io: &mut IoCounters, f: impl FnMut(T))
+where
+    T: std::fmt::Debug + ZeroCopySend + Copy + Validate + 'static,
+{
+    match drain_each(sub, session_id, f) {
+        Ok(d) => io.rejected += d.rejected,
+        Err(_) => io.receive_failures += 1,
+    }
+}
+
+/// The plant's ports: sensors and full state out; actuator state and ECU command in.
+pub struct PlantPorts {
+    session: u64,
+    sensors_pub: TopicPublisher<Sensors>,
+    state_pub: TopicPublisher<PlantState>,
+    actuator_sub: TopicSubscriber<ActuatorState>,
+    command_sub: TopicSubscriber<ClutchCommand>,
+    inbound: PlantInbound,
+    header: Header,
+    sample_tick: u64,
+    last_command_stamp_ns: u64,
+}
+
+impl Ports for PlantPorts {
+    type Sample = Sensors;
+    type Inputs = PlantIn;
+    type Outputs = PlantOut;
+    const KIND: ProcessKind = ProcessKind::Plant;
+    const DONE_EVENT: Option<EventSpec> = None;
+
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
+        let e = |e: services::BusError| e.to_string();
+        Ok(PlantPorts {
+            session: cfg.args.session,
+            sensors_pub: bus.publisher::<topic::PlantSensors>().map_err(e)?,
+            state_pub: bus.publisher::<topic::PlantState>().map_err(e)?,
+            actuator_sub: bus.subscriber::<topic::ActuatorState>().map_err(e)?,
+            command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
+            inbound: PlantInbound::new(&cfg.links.actuator_plant, &cfg.links.controller_plant, cfg.tick_s)?,
+            header: Header { session_id: cfg.args.session, ..Default::default() },
+            sample_tick: 0,
+            last_command_stamp_ns: 0,
+        })
+    }
+    fn connect(&mut self) {
+        let _ = self.sensors_pub.update_connections();
+        let _ = self.state_pub.update_connections();
+        let _ = self.actuator_sub.update_connections();
+        let _ = self.command_sub.update_connections();
+    }
+    fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
+        let inbound = &mut self.inbound;
+        drain(&self.actuator_sub, self.session, io, |a| inbound.actuator.accept(arrival, a));
+        drain(&self.command_sub, self.session, io, |c| inbound.command.accept(arrival, c));
+    }
+    fn inputs(&mut self, tick: u64) -> PlantIn {
+        self.inbound.inputs(tick)
+    }
+    fn publish_sample(&mut self, sensors: &Sensors, io: &mut IoCounters) {
+        self.sample_tick = sensors.header.tick;
+        send(&self.sensors_pub, *sensors, io);
+    }
+    fn task_tick(&self, _wall_tick: u64) -> u64 {
+        self.sample_tick
+    }
+    fn publish(&mut self, out: &PlantOut, missed: bool, io: &mut IoCounters) {
+        let mut state = out.state;
+        state.overrun = missed as u32;
+        self.header = state.header;
+        send(&self.state_pub, state, io);
+    }
+    fn header(&self) -> Header {
+        self.header
+    }
+    /// Plant sample → the clamp force answering it applied: once per new command.
+    fn e2e_latency_ns(&mut self, inputs: &PlantIn, now_ns: u64) -> Option<u64> {
+        let stamp = inputs.actuator?.value.command_stamp_ns;
+        if stamp == 0 || stamp == self.last_command_stamp_ns {
+            return None;
+        }
+        self.last_command_stamp_ns = stamp;
+        Some(now_ns.saturating_sub(stamp))
+    }
+    fn run_lockstep<T>(&mut self, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control, warnings: &mut Vec<String>) -> Result<Finish, String>
+    where
+        T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+    {
+        lockstep_leader(self, bus, task, cfg, control, warnings)
+    }
+}
+
+/// The actuator's ports: ECU command and sensor headers in, actuator state out.
+pub struct ActuatorPorts {
+    session: u64,
+    state_pub: TopicPublisher<ActuatorState>,
+    sensors_sub: TopicSubscriber<Sensors>,
+    command_sub: TopicSubscriber<ClutchCommand>,
+    inbound: ActuatorInbound,
+    header: Header,
+    newest_tick: Option<u64>,
+}
+
+impl Ports for ActuatorPorts {
+    type Sample = ();
+    type Inputs = ActuatorIn;
+    type Outputs = ActuatorState;
+    const KIND: ProcessKind = ProcessKind::Actuator;
+    const DONE_EVENT: Option<EventSpec> = Some(events::ACTUATOR_DONE);
+
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
+        let e = |e: services::BusError| e.to_string();
+        Ok(ActuatorPorts {
+            session: cfg.args.session,
+            state_pub: bus.publisher::<topic::ActuatorState>().map_err(e)?,
+            sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
+            command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
+            inbound: ActuatorInbound::new(&cfg.links.controller_actuator, cfg.tick_s, cfg.args.session)?,
+            header: Header { session_id: cfg.args.session, ..Default::default() },
+            newest_tick: None,
+        })
+    }
+    fn connect(&mut self) {
+        let _ = self.state_pub.update_connections();
+        let _ = self.sensors_sub.update_connections();
+        let _ = self.command_sub.update_connections();
+    }
+    fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
+        let (inbound, newest) = (&mut self.inbound, &mut self.newest_tick);
+        drain(&self.sensors_sub, self.session, io, |s| {
+            inbound.sensors = s.header;
+            *newest = Some(s.header.tick);
+        });
+        drain(&self.command_sub, self.session, io, |c| inbound.command.accept(arrival, c));
+    }
+    fn inputs(&mut self, tick: u64) -> ActuatorIn {
+        self.inbound.inputs(tick)
+    }
+    fn publish_sample(&mut self, _: &(), _: &mut IoCounters) {}
+    fn newest_tick(&self) -> Option<u64> {
+        self.newest_tick
+    }
+    fn publish(&mut self, out: &ActuatorState, missed: bool, io: &mut IoCounters) {
+        let mut state = *out;
+        state.overrun = missed as u32;
+        self.header = state.header;
+        send(&self.state_pub, state, io);
+    }
+    fn header(&self) -> Header {
+        self.header
+    }
+}
+
+/// The ECU's ports: sensors in; clamp-force command and internals out.
+pub struct ControllerPorts {
+    session: u64,
+    command_pub: TopicPublisher<ClutchCommand>,
+    state_pub: TopicPublisher<ControllerState>,
+    sensors_sub: TopicSubscriber<Sensors>,
+    inbound: ControllerInbound,
+    header: Header,
+    newest_tick: Option<u64>,
+}
+
+impl Ports for ControllerPorts {
+    type Sample = ();
+    type Inputs = ControllerIn;
+    type Outputs = ControllerOut;
+    const KIND: ProcessKind = ProcessKind::Controller;
+    const DONE_EVENT: Option<EventSpec> = Some(events::CONTROLLER_DONE);
+
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
+        let e = |e: services::BusError| e.to_string();
+        Ok(ControllerPorts {
+            session: cfg.args.session,
+            command_pub: bus.publisher::<topic::ControllerCommand>().map_err(e)?,
+            state_pub: bus.publisher::<topic::ControllerState>().map_err(e)?,
+            sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
+            inbound: ControllerInbound::new(&cfg.links.sensors_controller, cfg.tick_s, cfg.args.session)?,
+            header: Header { session_id: cfg.args.session, ..Default::default() },
+            newest_tick: None,
+        })
+    }
+    fn connect(&mut self) {
+        let _ = self.sensors_sub.update_connections();
+        let _ = self.command_pub.update_connections();
+        let _ = self.state_pub.update_connections();
+    }
+    fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
+        let (inbound, newest) = (&mut self.inbound, &mut self.newest_tick);
+        drain(&self.sensors_sub, self.session, io, |s| {
+            inbound.accept(arrival, s);
+            *newest = Some(s.header.tick);
+        });
+    }
+    fn inputs(&mut self, tick: u64) -> ControllerIn {
+        self.inbound.inputs(tick)
+    }
+    fn publish_sample(&mut self, _: &(), _: &mut IoCounters) {}
+    fn newest_tick(&self) -> Option<u64> {
+        self.newest_tick
+    }
+    fn publish(&mut self, out: &ControllerOut, missed: bool, io: &mut IoCounters) {
+        send(&self.command_pub, out.command, io);
+        if let Some(mut state) = out.state {
+            state.overrun = missed as u32;
+            send(&self.state_pub, state, io);
+        }
+        self.header = out.command.header;
+    }
+    fn header(&self) -> Header {
+        self.header
+    }
+}
