@@ -93,8 +93,11 @@ pub trait Ports: Sized {
     fn publish(&mut self, out: &Self::Outputs, missed: bool, io: &mut IoCounters);
     /// Header of the newest message published (stamps timing reports).
     fn header(&self) -> Header;
-    /// The tick the task is about to step at, by its own count (the plant
-    /// counts its own ticks: after a skipped cycle it lags the wall clock).
+    /// Realtime: the tick (in the plant's time base) the task steps at, once
+    /// its inputs are taken. The plant counts its own ticks (after a skipped
+    /// cycle it lags the wall clock); the ECU stamps its step with the tick
+    /// of the sample it answers, so its outputs line up with the plant's
+    /// time even when the plant lags. Default: the wall tick.
     fn task_tick(&self, wall_tick: u64) -> u64 {
         wall_tick
     }
@@ -194,8 +197,9 @@ where
         if let Some(latency) = ports.e2e_latency_ns(&inputs, now_ns()) {
             lp.stats_mut().record_e2e_latency_ns(latency);
         }
-        cfg.slow_cycle_hook(P::KIND, ports.task_tick(k));
-        let out = task.step(k, &inputs, now);
+        let tick = ports.task_tick(k);
+        cfg.slow_cycle_hook(P::KIND, tick);
+        let out = task.step(tick, &inputs, now);
         ports.publish(&out, lp.last_missed(), &mut io);
         io.rejected += std::mem::take(&mut control.rejected);
         lp.stats_mut().add_io(&std::mem::take(&mut io));
@@ -603,6 +607,8 @@ pub struct ControllerPorts {
     inbound: ControllerInbound,
     header: Header,
     newest_tick: Option<u64>,
+    /// Tick of the sample the current step answers.
+    step_tick: Option<u64>,
 }
 
 impl Ports for ControllerPorts {
@@ -622,6 +628,7 @@ impl Ports for ControllerPorts {
             inbound: ControllerInbound::new(&cfg.links.sensors_controller, cfg.tick_s, cfg.args.session)?,
             header: Header { session_id: cfg.args.session, ..Default::default() },
             newest_tick: None,
+            step_tick: None,
         })
     }
     fn connect(&mut self) {
@@ -637,7 +644,12 @@ impl Ports for ControllerPorts {
         });
     }
     fn inputs(&mut self, tick: u64) -> ControllerIn {
-        self.inbound.inputs(tick)
+        let inputs = self.inbound.inputs(tick);
+        self.step_tick = inputs.sensors.map(|d| d.value.header.tick);
+        inputs
+    }
+    fn task_tick(&self, wall_tick: u64) -> u64 {
+        self.step_tick.unwrap_or(wall_tick)
     }
     fn publish_sample(&mut self, _: &(), _: &mut IoCounters) {}
     fn newest_tick(&self) -> Option<u64> {
