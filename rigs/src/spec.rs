@@ -76,12 +76,6 @@ impl RunSpec {
         controller_rt::resolve_controller(&self.controller).expect("validated at resolve time").0
     }
 
-    /// The ECU period in plant ticks (the processes compute it the same way,
-    /// `hil_bus::process::controller_period_ticks`).
-    pub fn controller_period_ticks(&self) -> anyhow::Result<u64> {
-        hil_bus::process::controller_period_ticks(None, self.params.sim.tick_s).map_err(anyhow::Error::msg)
-    }
-
     /// Resolve a scenario (built-in name or path) with overrides; an explicit
     /// `controller` replaces the scenario's.
     pub fn resolve(scenario: &str, controller: Option<&str>, sets: &[String]) -> Result<RunSpec, SpecError> {
