@@ -14,4 +14,5 @@ pub mod metrics;
 pub mod orchestrate;
 pub mod report;
 pub mod spec;
+pub mod suite;
 pub mod summary;

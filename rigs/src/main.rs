@@ -31,6 +31,8 @@ enum Cmd {
     List,
     /// Print the resolved run spec (JSON) the processes read with --spec.
     Resolve(cli::ResolveArgs),
+    /// Run the scenarios that have expectations ([expect]) as a test suite; `rig test merge` joins reports.
+    Test(rigs::suite::TestArgs),
     #[command(name = "__bench-pong", hide = true)]
     BenchPong {
         #[arg(long)]
@@ -62,6 +64,7 @@ fn main() -> ExitCode {
         Cmd::Inspect(a) => cli::inspect(a),
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),
+        Cmd::Test(a) => rigs::suite::test(a),
         Cmd::BenchPong { instance, mode } => cli::bench_pong(&instance, &mode),
     };
     match result {

@@ -69,6 +69,11 @@ struct ScenarioFile {
     links: Links,
     #[serde(default)]
     timing: TimingSpec,
+    /// `rig test`: expectations and how to run the test (see `suite::expect`).
+    #[serde(default)]
+    expect: Option<toml::Table>,
+    #[serde(default)]
+    test: Option<toml::Table>,
 }
 
 impl RunSpec {
@@ -111,6 +116,7 @@ impl RunSpec {
                 .map_err(|e| SpecError { file: "--controller".into(), key: e.key, reason: e.reason })?;
         }
         let f: ScenarioFile = deserialize_named(doc).map_err(|e| err(&e.key, e.reason))?;
+        crate::suite::runner::parse_tables(&file, f.expect.as_ref(), f.test.as_ref(), false)?;
         f.drive.validate().map_err(|e| err(&format!("drive.{}", e.key), e.reason))?;
 
         let mut params_doc = DrivelineParams::default_value();

@@ -1,0 +1,194 @@
+//! The result of `rig test`: one [`SuiteReport`] per run (or per partition),
+//! written as JSON (`--json`) and JUnit XML (`--junit`), printed as a table,
+//! and joined by `rig test merge`.
+
+use std::fmt::Write as _;
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use super::expect::{Check, CheckStatus};
+use super::partition::Partition;
+
+/// `format` of the JSON report.
+pub const FORMAT: &str = "clutch-hil rig test report v1";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    Pass,
+    /// Failed first, passed on a retry (counts as a pass for the exit code).
+    Flaky,
+    Fail,
+    /// Could not run or could not be checked (a crash, no summary.json).
+    Error,
+    /// Not run (e.g. a fault-injection test forced to inprocess).
+    Skip,
+}
+
+impl Status {
+    pub fn label(self) -> &'static str {
+        match self {
+            Status::Pass => "PASS",
+            Status::Flaky => "FLAKY",
+            Status::Fail => "FAIL",
+            Status::Error => "ERROR",
+            Status::Skip => "SKIP",
+        }
+    }
+
+    pub fn is_bad(self) -> bool {
+        matches!(self, Status::Fail | Status::Error)
+    }
+}
+
+/// One run of a test (the first, or a retry).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Attempt {
+    pub status: Status,
+    pub duration_s: f64,
+    #[serde(default)]
+    pub run_dir: Option<String>,
+    /// The failed expectations (or the error), one line each.
+    #[serde(default)]
+    pub failures: Vec<String>,
+}
+
+/// One test: a scenario file with expectations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TestResult {
+    /// The scenario file, as collected (unique in a suite).
+    pub id: String,
+    /// Position in the whole sorted suite (before partitioning).
+    pub index: usize,
+    pub scenario: String,
+    pub controller: String,
+    pub mode: String,
+    pub status: Status,
+    /// Of every attempt together [s].
+    pub duration_s: f64,
+    /// The run folder of the last attempt.
+    #[serde(default)]
+    pub run_dir: Option<String>,
+    /// Failed expectations of the last attempt, the error, or why skipped.
+    #[serde(default)]
+    pub failures: Vec<String>,
+    /// Every expectation of the last attempt, with what was measured.
+    #[serde(default)]
+    pub checks: Vec<Check>,
+    /// `metrics` of the last attempt's summary.json.
+    #[serde(default)]
+    pub metrics: Value,
+    #[serde(default)]
+    pub attempts: Vec<Attempt>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counts {
+    pub total: usize,
+    pub passed: usize,
+    pub flaky: usize,
+    pub failed: usize,
+    pub errors: usize,
+    pub skipped: usize,
+}
+
+impl Counts {
+    pub fn of(tests: &[TestResult]) -> Counts {
+        let n = |s: Status| tests.iter().filter(|t| t.status == s).count();
+        Counts {
+            total: tests.len(),
+            passed: n(Status::Pass),
+            flaky: n(Status::Flaky),
+            failed: n(Status::Fail),
+            errors: n(Status::Error),
+            skipped: n(Status::Skip),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuiteReport {
+    pub format: String,
+    /// The slice this report covers (`None`: the whole suite, or a merge).
+    #[serde(default)]
+    pub partition: Option<Partition>,
+    /// Partitions joined into this report by `rig test merge`.
+    #[serde(default)]
+    pub merged_partitions: Vec<Partition>,
+    /// Tests in the whole suite, before partitioning.
+    pub suite_size: usize,
+    /// `--mode`, if given.
+    #[serde(default)]
+    pub mode_override: Option<String>,
+    pub started_utc: String,
+    /// Wall time (of a merge: the sum over the parts) [s].
+    pub duration_s: f64,
+    pub counts: Counts,
+    pub tests: Vec<TestResult>,
+}
+
+impl SuiteReport {
+    /// Exit code: 1 when any test failed or errored.
+    pub fn all_passed(&self) -> bool {
+        !self.tests.iter().any(|t| t.status.is_bad())
+    }
+
+    /// "12 tests: 10 passed, 1 flaky, 1 failed, 0 errors, 0 skipped in 3.4 s".
+    pub fn totals_line(&self) -> String {
+        let c = &self.counts;
+        format!(
+            "{} tests: {} passed, {} flaky, {} failed, {} errors, {} skipped in {:.1} s",
+            c.total, c.passed, c.flaky, c.failed, c.errors, c.skipped, self.duration_s
+        )
+    }
+
+    /// The final table: one row per test, then each failure with the
+    /// expectation, the measured value and the bound.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let width = self.tests.iter().map(|t| t.id.len()).max().unwrap_or(4).max(4);
+        let _ = writeln!(s, "{:<6} {:>9}  {:<9}  {:<width$}  run folder", "status", "time", "mode", "test");
+        for t in &self.tests {
+            let tries = if t.attempts.len() > 1 { format!(" ({} tries)", t.attempts.len()) } else { String::new() };
+            let _ = writeln!(
+                s,
+                "{:<6} {:>7.2} s  {:<9}  {:<width$}  {}{tries}",
+                t.status.label(),
+                t.duration_s,
+                t.mode,
+                t.id,
+                t.run_dir.as_deref().unwrap_or("-")
+            );
+        }
+        let bad: Vec<&TestResult> = self.tests.iter().filter(|t| t.status.is_bad() || t.status == Status::Flaky || t.status == Status::Skip).collect();
+        if !bad.is_empty() {
+            s += "\n";
+            for t in bad {
+                let _ = writeln!(s, "{} {}", t.status.label(), t.id);
+                let lines: Vec<String> = if t.status == Status::Flaky {
+                    t.attempts.iter().enumerate().filter(|(_, a)| a.status != Status::Pass)
+                        .flat_map(|(i, a)| a.failures.iter().map(move |f| format!("try {}: {f}", i + 1))).collect()
+                } else {
+                    t.failures.clone()
+                };
+                for l in lines {
+                    let _ = writeln!(s, "    {l}");
+                }
+            }
+        }
+        let _ = writeln!(s, "\n{}", self.totals_line());
+        s
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
+    }
+}
+
+impl TestResult {
+    /// The failed checks of a finished run, as lines.
+    pub fn failure_lines(checks: &[Check]) -> Vec<String> {
+        checks.iter().filter(|c| c.status == CheckStatus::Fail).map(Check::describe).collect()
+    }
+}
