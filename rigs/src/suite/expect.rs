@@ -52,8 +52,8 @@ impl Bound {
         let t = text.trim();
         let num = |s: &str| -> Result<f64, String> {
             let s = s.trim();
-            let v: f64 = s.parse().map_err(|_| format!("\"{s}\" is not a number in bound \"{text}\""))?;
-            if v.is_finite() { Ok(v) } else { Err(format!("bound \"{text}\" must be finite")) }
+            let v: f64 = s.parse().map_err(|_| format!("malformed bound \"{text}\": \"{s}\" is not a number"))?;
+            if v.is_finite() { Ok(v) } else { Err(format!("malformed bound \"{text}\": must be finite")) }
         };
         for (op, make) in [
             ("<=", (|v| Bound::Le { value: v }) as fn(f64) -> Bound),
@@ -76,7 +76,7 @@ impl Bound {
                 return Ok(Bound::Approx { value, tol });
             }
         }
-        if let Some((lo, hi)) = t.split_once("..") {
+        if let Some((lo, hi)) = t.strip_prefix("in ").unwrap_or(t).split_once("..") {
             let (low, high) = (num(lo)?, num(hi)?);
             if low > high {
                 return Err(format!("bound \"{text}\": empty range"));
@@ -296,7 +296,7 @@ impl Expectations {
         let must: BTreeSet<String> = self.faults.iter().cloned().collect();
         let missing: Vec<&String> = must.difference(&faults).collect();
         let unexpected: Vec<&String> =
-            faults.iter().filter(|k| !must.contains(*k) && !self.allow_faults.contains(k)).collect();
+            faults.iter().filter(|k| !must.contains(*k) && !self.allow_faults.contains(*k)).collect();
         let mut why = Vec::new();
         if !missing.is_empty() {
             why.push(format!("missing {}", list(&missing)));
@@ -530,6 +530,7 @@ mod tests {
             ("< 0.2", 0.1, true), ("< 0.2", 0.2, false), ("<= 10", 10.0, true), ("> 1", 1.0, false), (">=1", 1.0, true),
             ("== 0", 0.0, true), ("!= 0", 0.0, false), ("0.1..0.3", 0.3, true), ("0.1..0.3", 0.31, false),
             ("1.2 +- 0.1", 1.29, true), ("1.2 ± 0.1", 1.31, false), ("3", 3.0, true), ("-1e-3 .. 2e-3", 0.0, true),
+            ("in 1..2", 1.5, true),
         ];
         for (text, x, want) in cases {
             let b = Bound::parse(text).unwrap_or_else(|e| panic!("{text}: {e}"));

@@ -273,7 +273,7 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                         let failures = attr(e, "message")?.map(|m| m.split("; ").map(String::from).collect()).unwrap_or_default();
                         pending = Some((tag, Attempt { status, duration_s: num_attr(e, "time")?, run_dir: None, failures }));
                     }
-                    "system-out" => {
+                    "system-out" | "stackTrace" => {
                         text_of = Some(tag);
                         text.clear();
                     }
@@ -301,6 +301,12 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                             (Some((_, a)), _) => a.run_dir = dir,
                             (None, Some(t)) => t.run_dir = t.run_dir.take().or(dir),
                             _ => {}
+                        }
+                        text_of = None;
+                    }
+                    "stackTrace" => {
+                        if let Some((_, a)) = &mut pending {
+                            a.failures = text.lines().map(String::from).filter(|l| !l.is_empty()).collect();
                         }
                         text_of = None;
                     }
@@ -384,7 +390,7 @@ mod tests {
     fn round_trips_through_xml() {
         let mut flaky = result("rigs/hil/b <&> \"q\".toml", Status::Flaky, &[]);
         flaky.attempts = vec![
-            Attempt { status: Status::Fail, duration_s: 1.0, run_dir: Some("runs/b-1".into()), failures: vec!["timing.plant.deadline_misses <= 10: measured 12".into()] },
+            Attempt { status: Status::Fail, duration_s: 1.0, run_dir: Some("runs/b-1".into()), failures: vec!["timing.plant.deadline_misses <= 10: measured 12".into(), "faults == []: measured [\"x\"] (missing \"a\"; unexpected \"x\")".into()] },
             Attempt { status: Status::Pass, duration_s: 0.0, run_dir: flaky.run_dir.clone(), failures: vec![] },
         ];
         let r = report(vec![

@@ -148,7 +148,7 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         counts: Counts::of(&tests),
         tests,
     };
-    finish(&report, &a.json, &a.junit, Some(&cfg.out))
+    finish(&report, &a.json, &a.junit, Some(cfg.out.as_path()))
 }
 
 /// Print the table, write the reports, pick the exit code.
@@ -318,7 +318,11 @@ pub fn merge(m: MergeArgs) -> anyhow::Result<ExitCode> {
     for p in [&m.junit, &m.json].into_iter().flatten() {
         check_writable(p)?;
     }
-    let parts: Vec<(String, SuiteReport)> = m.reports.iter().map(|p| Ok((p.display().to_string(), read_report(p)?))).collect::<anyhow::Result<_>>()?;
+    let parts: Vec<(String, SuiteReport)> = m
+        .reports
+        .iter()
+        .map(|p| -> anyhow::Result<(String, SuiteReport)> { Ok((p.display().to_string(), read_report(p)?)) })
+        .collect::<anyhow::Result<_>>()?;
     let merged = merge_reports(&parts)?;
     let missing = missing_partitions(&merged.merged_partitions);
     if !missing.is_empty() {

@@ -178,15 +178,22 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         result.attempts.push(Attempt { status, duration_s: dt, run_dir: Some(dir.display().to_string()), failures: failures.clone() });
         result.run_dir = Some(dir.display().to_string());
         (result.failures, result.checks, result.metrics) = (failures, checks, metrics);
-        result.status = status;
         if status == Status::Pass {
             break;
         }
     }
-    if result.status == Status::Pass && result.attempts.len() > 1 {
-        result.status = Status::Flaky;
-    }
+    result.status = final_status(&result.attempts);
     result
+}
+
+/// A test's status from its tries: the last one's, and flaky when it passed
+/// only on a retry.
+pub fn final_status(attempts: &[Attempt]) -> Status {
+    match attempts.last() {
+        None => Status::Skip,
+        Some(a) if a.status == Status::Pass && attempts.len() > 1 => Status::Flaky,
+        Some(a) => a.status,
+    }
 }
 
 /// One run through `rig run`'s own code path, then the checks.
@@ -232,6 +239,9 @@ fn run_once(case: &TestCase, cfg: &RunConfig, mode: Mode, dir: &Path) -> (Status
 fn check_golden(g: &super::expect::Golden, trace: &Path, update: bool) -> Check {
     let expectation = format!("trace.rrd == golden {} (rel_tol {:e}, abs_tol {:e})", g.shown, g.rel_tol, g.abs_tol);
     if update {
+        if let Some(parent) = g.path.parent() {
+            let _ = std::fs::create_dir_all(parent);
+        }
         return match std::fs::copy(trace, &g.path) {
             Ok(_) => Check { expectation, measured: Value::from("updated"), status: CheckStatus::Pass, message: format!("golden {} rewritten from this run (--update-golden)", g.path.display()) },
             Err(e) => Check::new(expectation, Value::Null, false, format!("--update-golden: cannot write {}: {e}", g.path.display())),
@@ -263,4 +273,23 @@ fn check_golden(g: &super::expect::Golden, trace: &Path, update: bool) -> Check 
         why.push(format!("{} series only in the run, {} only in the golden", d.missing_in_b.len(), d.missing_in_a.len()));
     }
     Check::new(expectation, measured, false, why.join("; "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tries(s: &[Status]) -> Vec<Attempt> {
+        s.iter().map(|&status| Attempt { status, duration_s: 1.0, run_dir: None, failures: vec![] }).collect()
+    }
+
+    #[test]
+    fn a_pass_on_a_retry_is_flaky() {
+        assert_eq!(final_status(&tries(&[Status::Pass])), Status::Pass);
+        assert_eq!(final_status(&tries(&[Status::Fail, Status::Pass])), Status::Flaky);
+        assert_eq!(final_status(&tries(&[Status::Error, Status::Fail, Status::Pass])), Status::Flaky);
+        assert_eq!(final_status(&tries(&[Status::Fail, Status::Fail])), Status::Fail);
+        assert_eq!(final_status(&tries(&[Status::Fail, Status::Error])), Status::Error);
+        assert_eq!(final_status(&[]), Status::Skip);
+    }
 }
