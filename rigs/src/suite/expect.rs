@@ -500,6 +500,16 @@ pub struct Check {
     pub message: String,
 }
 
+impl CheckStatus {
+    pub fn label(self) -> &'static str {
+        match self {
+            CheckStatus::Pass => "PASS",
+            CheckStatus::Fail => "FAIL",
+            CheckStatus::Skip => "SKIP",
+        }
+    }
+}
+
 impl Check {
     pub fn new(expectation: String, measured: Value, ok: bool, message: String) -> Check {
         Check { expectation, measured, status: if ok { CheckStatus::Pass } else { CheckStatus::Fail }, message }

@@ -137,7 +137,7 @@ pub fn write(r: &SuiteReport) -> String {
         }
         let mut out = format!("run folder: {}\n", t.run_dir.as_deref().unwrap_or("-"));
         for chk in &t.checks {
-            let _ = writeln!(out, "{} {}", format!("{:?}", chk.status).to_uppercase(), chk.describe());
+            let _ = writeln!(out, "{} {}", chk.status.label(), chk.describe());
         }
         let _ = writeln!(s, "      <system-out>{}</system-out>", escape_text(&out));
         s += "    </testcase>\n";
