@@ -147,6 +147,11 @@ fn shipped_suite_passes_in_its_ci_modes() {
     // The fault-injection test saw the kill and the fail-safe.
     let kill = cases.iter().find(|c| c.attrs["name"] == "controller-killed-failsafe").expect("kill test");
     assert!(kill.system_out.contains("PASS faults == [\"killed\", \"died\", \"failsafe\"]"), "{}", kill.system_out);
+    // Lockstep over IPC matches the golden recorded in process, bit for bit.
+    let golden = shipped_suite().join("golden-tip-in-none.toml");
+    let (st, stdout, stderr) = rig(&["test", &s(&golden), "--mode", "lockstep", "--out", &s(&tmp.path().join("golden-lockstep"))]);
+    assert!(st.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("1 tests: 1 passed"), "{stdout}");
     // In process the timing bounds are not applicable, and said so.
     let gs = cases.iter().find(|c| c.attrs["name"] == "tip-in-gain-scheduled").unwrap();
     assert!(gs.system_out.contains("SKIP timing.plant.deadline_misses <= 10"), "{}", gs.system_out);

@@ -252,7 +252,12 @@ fn check_golden(g: &super::expect::Golden, trace: &Path, update: bool) -> Check 
         (Ok(a), Ok(b)) => (a, b),
         (Err(e), _) | (_, Err(e)) => return Check::new(expectation, Value::Null, false, format!("cannot compare: {e}")),
     };
-    let d = viewer::diff::diff(&a, &b, g.rel_tol, g.abs_tol);
+    let mut d = viewer::diff::diff(&a, &b, g.rel_tol, g.abs_tol);
+    // The loops' timing reports (realtime and lockstep only) are not signals.
+    let signal = |entity: &str| !entity.starts_with("/timing");
+    d.series.retain(|s| signal(&s.entity));
+    d.missing_in_a.retain(|m| signal(m));
+    d.missing_in_b.retain(|m| signal(m));
     let differing: Vec<&viewer::diff::SeriesDiff> = d.differing().collect();
     let measured = Value::from(format!("{} of {} series differ", differing.len(), d.series.len()));
     if d.is_equal() {
