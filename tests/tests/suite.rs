@@ -366,3 +366,22 @@ fn retries_rerun_a_failed_realtime_test() {
     assert_eq!(st.code(), Some(1));
     assert_eq!(json(&rep)["tests"][0]["attempts"].as_array().unwrap().len(), 1);
 }
+
+/// A golden recording: `--update-golden` writes it, the same scenario then
+/// matches it, and a changed parameter is caught signal by signal.
+#[test]
+fn golden_trace_is_written_matched_and_catches_a_change() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = scenario(tmp.path(), "g", "gain-scheduled", "[expect]\ngolden = { path = \"golden/g.rrd\", rel_tol = 1e-9 }");
+    let golden = tmp.path().join("golden/g.rrd");
+    let out = |n: &str| s(&tmp.path().join(n));
+    let (st, _, stderr) = rig(&["test", &s(&p), "--out", &out("r0")]);
+    assert_eq!(st.code(), Some(2), "missing golden is bad input: {stderr}");
+    let (st, stdout, stderr) = rig(&["test", &s(&p), "--update-golden", "--out", &out("r1")]);
+    assert!(st.success() && golden.is_file(), "{stdout}\n{stderr}");
+    let (st, stdout, _) = rig(&["test", &s(&p), "--out", &out("r2")]);
+    assert!(st.success(), "{stdout}");
+    let (st, stdout, _) = rig(&["test", &s(&p), "--set", "vehicle.mass_kg=1500", "--out", &out("r3")]);
+    assert_eq!(st.code(), Some(1), "{stdout}");
+    assert!(stdout.contains("trace.rrd == golden golden/g.rrd") && stdout.contains("series differ") && stdout.contains("/vehicle/"), "{stdout}");
+}
