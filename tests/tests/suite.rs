@@ -383,5 +383,5 @@ fn golden_trace_is_written_matched_and_catches_a_change() {
     assert!(st.success(), "{stdout}");
     let (st, stdout, _) = rig(&["test", &s(&p), "--set", "vehicle.mass_kg=1500", "--out", &out("r3")]);
     assert_eq!(st.code(), Some(1), "{stdout}");
-    assert!(stdout.contains("trace.rrd == golden golden/g.rrd") && stdout.contains("series differ") && stdout.contains("/vehicle/"), "{stdout}");
+    assert!(stdout.contains("trace.rrd == golden golden/g.rrd") && stdout.contains("series differ") && stdout.contains("max |Δ|"), "{stdout}");
 }
