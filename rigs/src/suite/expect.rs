@@ -272,8 +272,13 @@ impl Expectations {
                 }
                 "faults" => e.faults = strings(key, v)?,
                 "allow_faults" => e.allow_faults = strings(key, v)?,
-                "warnings" => e.warnings = WarningRule::Exactly(strings(key, v)?),
-                "allow_warnings" => e.warnings = WarningRule::Allow(strings(key, v)?),
+                "warnings" | "allow_warnings" => {
+                    let kinds = strings(key, v)?;
+                    if let Some(k) = kinds.iter().find(|k| !crate::metrics::warning::ALL.contains(&k.as_str())) {
+                        return Err(err(key, format!("unknown warning kind \"{k}\" (known: {})", crate::metrics::warning::ALL.join(", "))));
+                    }
+                    e.warnings = if key == "warnings" { WarningRule::Exactly(kinds) } else { WarningRule::Allow(kinds) };
+                }
                 "golden" => e.golden = Some(parse_golden(file, dir, v, require_golden)?),
                 _ => collect_bounds(file, key, v, &mut e.bounds)?,
             }
@@ -560,11 +565,17 @@ mod tests {
             "timing.e2e_latency_us.p99" = "< 5000"
             timing.controller.cycles = ">= 1"
             "trace.dropped" = 0
+            lockup_time_s = "< 1.5"
+            final_slip_rad_s = "< 1"
+            engine_flare_rad_s = "< 50"
             faults = ["failsafe"]
             warnings = []
         "#).unwrap();
         let paths: Vec<&str> = e.bounds.iter().map(|b| b.path.as_str()).collect();
-        assert_eq!(paths, ["metrics.accel_p2p_first_mps2", "timing.controller.cycles", "timing.e2e_latency_us.p99", "timing.plant.deadline_misses", "trace.dropped"]);
+        assert_eq!(paths, [
+            "metrics.accel_p2p_first_mps2", "metrics.engine_flare_rad_s", "metrics.final_slip_rad_s", "metrics.lockup_time_s",
+            "timing.controller.cycles", "timing.e2e_latency_us.p99", "timing.plant.deadline_misses", "trace.dropped",
+        ]);
         assert_eq!(e.faults, ["failsafe"]);
         assert_eq!(e.warnings, WarningRule::Exactly(vec![]));
         assert_eq!(e.outcome, "completed");
@@ -584,6 +595,7 @@ mod tests {
             ("warnings = []\nallow_warnings = []", "expect.allow_warnings", "not both"),
             ("golden = \"nope/missing.rrd\"", "expect.golden", "no such file"),
             ("golden = { path = \"x.rrd\", tol = 1 }", "expect.golden.tol", "unknown key"),
+            ("allow_warnings = [\"limit-cycles\"]", "expect.allow_warnings", "unknown warning kind"),
         ];
         for (text, key, reason) in cases {
             let e = parse(text).expect_err(text);

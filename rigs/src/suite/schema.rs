@@ -407,6 +407,10 @@ mod tests {
         assert!(shape.at("metrics.no_such_metric").is_none());
         assert!(shape.at("timing.plant.deadline_misses.p99").is_none());
         assert!(matches!(shape.at("faults"), Some(Shape::List(_))));
+        match shape.at("warnings") {
+            Some(Shape::List(w)) => assert_eq!((w.at("kind"), w.at("detail")), (Some(&Shape::Text), Some(&Shape::Text))),
+            other => panic!("warnings: {other:?}"),
+        }
         // The trace goes on past `parameters` (a field of custom types).
         assert!(matches!(shape.at("parameters"), Some(Shape::Object(_))));
     }
