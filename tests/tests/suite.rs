@@ -165,9 +165,15 @@ fn failed_expectations_exit_1_with_measured_values() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("suite");
     std::fs::create_dir(&dir).unwrap();
-    scenario(&dir, "a-passes", "gain-scheduled", "[expect]\naccel_p2p_first_mps2 = \"< 0.2\"\nfaults = []");
+    scenario(&dir, "a-passes", "gain-scheduled-capped", "[expect]\naccel_p2p_first_mps2 = \"< 0.2\"\nfaults = []");
     scenario(&dir, "b-too-strict", "none", "[expect]\naccel_p2p_first_mps2 = \"< 0.01\"\n\"trace.samples\" = \">= 3000\"");
-    scenario(&dir, "c-null-metric", "gain-scheduled", "[expect]\nshuffle_damping = \"> 0.1\"");
+    // No torque step: nothing to measure, the drivability metrics are null.
+    std::fs::write(
+        dir.join("c-null-metric.toml"),
+        "name = \"c\"\n[drive]\ngear = 2\nduration_s = 2.0\nengine_torque = [[0.0, 10.0]]\n[test]\nmode = \"inprocess\"\n\
+         [expect]\nshuffle_damping = \"> 0.1\"\n",
+    )
+    .unwrap();
     std::fs::write(dir.join("not-a-test.toml"), "name = \"x\"\n[drive]\ngear = 2\nduration_s = 1.0\nengine_torque = [[0.0, 10.0]]\n").unwrap();
     let (xml, rep) = (tmp.path().join("j.xml"), tmp.path().join("r.json"));
     let (st, stdout, stderr) = rig(&["test", &s(&dir), "--junit", &s(&xml), "--json", &s(&rep), "--out", &s(&tmp.path().join("runs")), "-j", "2"]);
