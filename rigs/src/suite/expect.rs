@@ -36,15 +36,33 @@ pub const OUTCOMES: [&str; 4] = ["completed", "halted", "failed", "interrupted"]
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "op", rename_all = "snake_case")]
 pub enum Bound {
-    Lt { value: f64 },
-    Le { value: f64 },
-    Gt { value: f64 },
-    Ge { value: f64 },
-    Eq { value: f64 },
-    Ne { value: f64 },
+    Lt {
+        value: f64,
+    },
+    Le {
+        value: f64,
+    },
+    Gt {
+        value: f64,
+    },
+    Ge {
+        value: f64,
+    },
+    Eq {
+        value: f64,
+    },
+    Ne {
+        value: f64,
+    },
     /// Inclusive.
-    Range { low: f64, high: f64 },
-    Approx { value: f64, tol: f64 },
+    Range {
+        low: f64,
+        high: f64,
+    },
+    Approx {
+        value: f64,
+        tol: f64,
+    },
 }
 
 impl Bound {
@@ -52,8 +70,14 @@ impl Bound {
         let t = text.trim();
         let num = |s: &str| -> Result<f64, String> {
             let s = s.trim();
-            let v: f64 = s.parse().map_err(|_| format!("malformed bound \"{text}\": \"{s}\" is not a number"))?;
-            if v.is_finite() { Ok(v) } else { Err(format!("malformed bound \"{text}\": must be finite")) }
+            let v: f64 = s
+                .parse()
+                .map_err(|_| format!("malformed bound \"{text}\": \"{s}\" is not a number"))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(format!("malformed bound \"{text}\": must be finite"))
+            }
         };
         for (op, make) in [
             ("<=", (|v| Bound::Le { value: v }) as fn(f64) -> Bound),
@@ -179,22 +203,46 @@ pub struct TestOptions {
 
 impl TestOptions {
     pub fn parse(file: &str, table: Option<&toml::Table>) -> Result<TestOptions, SpecError> {
-        let err = |key: &str, reason: String| SpecError { file: file.to_string(), key: format!("test.{key}"), reason };
-        let Some(table) = table else { return Ok(TestOptions::default()) };
-        let o: TestOptions = plant_rt::params::deserialize_named(toml::Value::Table(table.clone())).map_err(|e| err(&e.key, e.reason))?;
+        let err = |key: &str, reason: String| SpecError {
+            file: file.to_string(),
+            key: format!("test.{key}"),
+            reason,
+        };
+        let Some(table) = table else {
+            return Ok(TestOptions::default());
+        };
+        let o: TestOptions = plant_rt::params::deserialize_named(toml::Value::Table(table.clone()))
+            .map_err(|e| err(&e.key, e.reason))?;
         if let Some(m) = &o.mode {
-            parse_mode(m).ok_or_else(|| err("mode", format!("expected realtime, lockstep or inprocess, got \"{m}\"")))?;
+            parse_mode(m).ok_or_else(|| {
+                err(
+                    "mode",
+                    format!("expected realtime, lockstep or inprocess, got \"{m}\""),
+                )
+            })?;
         }
         if let Some(k) = &o.kill {
             let ok = k.split_once('@').is_some_and(|(who, at)| {
-                ["plant", "actuator", "controller", "viewer", "plant-rt", "actuator-model", "controller-rt"].contains(&who)
+                [
+                    "plant",
+                    "actuator",
+                    "controller",
+                    "viewer",
+                    "plant-rt",
+                    "actuator-model",
+                    "controller-rt",
+                ]
+                .contains(&who)
                     && at.parse::<f64>().is_ok_and(|t| t.is_finite() && t >= 0.0)
             });
             if !ok {
                 return Err(err("kill", format!("expected PROCESS@T_S (plant, actuator, controller or viewer; T_S >= 0), got \"{k}\"")));
             }
             if o.mode.as_deref() == Some("inprocess") {
-                return Err(err("kill", "needs mode realtime or lockstep (inprocess runs no processes)".into()));
+                return Err(err(
+                    "kill",
+                    "needs mode realtime or lockstep (inprocess runs no processes)".into(),
+                ));
             }
         }
         if let Some(r) = o.restart_after {
@@ -202,12 +250,18 @@ impl TestOptions {
                 return Err(err("restart_after", "needs test.kill".into()));
             }
             if !(r.is_finite() && r >= 0.0) {
-                return Err(err("restart_after", format!("must be a finite number of seconds >= 0, got {r}")));
+                return Err(err(
+                    "restart_after",
+                    format!("must be a finite number of seconds >= 0, got {r}"),
+                ));
             }
         }
         if let Some(d) = &o.on_death {
             if !matches!(d.as_str(), "continue" | "halt") {
-                return Err(err("on_death", format!("expected continue or halt, got \"{d}\"")));
+                return Err(err(
+                    "on_death",
+                    format!("expected continue or halt, got \"{d}\""),
+                ));
             }
         }
         Ok(o)
@@ -215,7 +269,10 @@ impl TestOptions {
 
     /// The scenario's own mode (realtime if it names none).
     pub fn mode(&self) -> Mode {
-        self.mode.as_deref().and_then(parse_mode).unwrap_or(Mode::Realtime)
+        self.mode
+            .as_deref()
+            .and_then(parse_mode)
+            .unwrap_or(Mode::Realtime)
     }
 
     /// Whether the test can run in `mode` (fault injection needs processes).
@@ -242,12 +299,27 @@ impl Expectations {
     /// With `require_golden` a golden recording that does not exist is an
     /// error (`rig test`); without, only its syntax is checked (`rig run`,
     /// `rig test --update-golden`, which writes it).
-    pub fn parse(file: &str, dir: &Path, table: &toml::Table, require_golden: bool) -> Result<Expectations, SpecError> {
-        let err = |key: &str, reason: String| SpecError { file: file.to_string(), key: format!("expect.{key}"), reason };
+    pub fn parse(
+        file: &str,
+        dir: &Path,
+        table: &toml::Table,
+        require_golden: bool,
+    ) -> Result<Expectations, SpecError> {
+        let err = |key: &str, reason: String| SpecError {
+            file: file.to_string(),
+            key: format!("expect.{key}"),
+            reason,
+        };
         let strings = |key: &str, v: &toml::Value| -> Result<Vec<String>, SpecError> {
-            let arr = v.as_array().ok_or_else(|| err(key, format!("expected an array of strings, got {v}")))?;
+            let arr = v
+                .as_array()
+                .ok_or_else(|| err(key, format!("expected an array of strings, got {v}")))?;
             arr.iter()
-                .map(|s| s.as_str().map(String::from).ok_or_else(|| err(key, format!("expected an array of strings, got {s} in it"))))
+                .map(|s| {
+                    s.as_str().map(String::from).ok_or_else(|| {
+                        err(key, format!("expected an array of strings, got {s} in it"))
+                    })
+                })
                 .collect()
         };
         let mut e = Expectations {
@@ -259,14 +331,23 @@ impl Expectations {
             golden: None,
         };
         if table.contains_key("warnings") && table.contains_key("allow_warnings") {
-            return Err(err("allow_warnings", "give either warnings (exactly these) or allow_warnings (at most these), not both".into()));
+            return Err(err(
+                "allow_warnings",
+                "give either warnings (exactly these) or allow_warnings (at most these), not both"
+                    .into(),
+            ));
         }
         for (key, v) in table {
             match key.as_str() {
                 "outcome" => {
-                    let o = v.as_str().ok_or_else(|| err(key, format!("expected a string, got {v}")))?;
+                    let o = v
+                        .as_str()
+                        .ok_or_else(|| err(key, format!("expected a string, got {v}")))?;
                     if !OUTCOMES.contains(&o) {
-                        return Err(err(key, format!("expected one of {}, got \"{o}\"", OUTCOMES.join(", "))));
+                        return Err(err(
+                            key,
+                            format!("expected one of {}, got \"{o}\"", OUTCOMES.join(", ")),
+                        ));
                     }
                     e.outcome = o.to_string();
                 }
@@ -274,10 +355,23 @@ impl Expectations {
                 "allow_faults" => e.allow_faults = strings(key, v)?,
                 "warnings" | "allow_warnings" => {
                     let kinds = strings(key, v)?;
-                    if let Some(k) = kinds.iter().find(|k| !crate::metrics::warning::ALL.contains(&k.as_str())) {
-                        return Err(err(key, format!("unknown warning kind \"{k}\" (known: {})", crate::metrics::warning::ALL.join(", "))));
+                    if let Some(k) = kinds
+                        .iter()
+                        .find(|k| !crate::metrics::warning::ALL.contains(&k.as_str()))
+                    {
+                        return Err(err(
+                            key,
+                            format!(
+                                "unknown warning kind \"{k}\" (known: {})",
+                                crate::metrics::warning::ALL.join(", ")
+                            ),
+                        ));
                     }
-                    e.warnings = if key == "warnings" { WarningRule::Exactly(kinds) } else { WarningRule::Allow(kinds) };
+                    e.warnings = if key == "warnings" {
+                        WarningRule::Exactly(kinds)
+                    } else {
+                        WarningRule::Allow(kinds)
+                    };
                 }
                 "golden" => e.golden = Some(parse_golden(file, dir, v, require_golden)?),
                 _ => collect_bounds(file, key, v, &mut e.bounds)?,
@@ -289,19 +383,33 @@ impl Expectations {
     /// Check a finished run. `summary` is its summary.json.
     pub fn check(&self, summary: &Value) -> Vec<Check> {
         let mut out = Vec::new();
-        let outcome = summary.get("outcome").and_then(Value::as_str).unwrap_or("(none)");
-        out.push(Check::new(format!("outcome == {}", self.outcome), Value::from(outcome), outcome == self.outcome, String::new()));
+        let outcome = summary
+            .get("outcome")
+            .and_then(Value::as_str)
+            .unwrap_or("(none)");
+        out.push(Check::new(
+            format!("outcome == {}", self.outcome),
+            Value::from(outcome),
+            outcome == self.outcome,
+            String::new(),
+        ));
 
         let kinds = |list: &str| -> BTreeSet<String> {
-            summary.get(list).and_then(Value::as_array).into_iter().flatten()
+            summary
+                .get(list)
+                .and_then(Value::as_array)
+                .into_iter()
+                .flatten()
                 .filter_map(|f| f.get("kind").and_then(Value::as_str).map(String::from))
                 .collect()
         };
         let faults = kinds("faults");
         let must: BTreeSet<String> = self.faults.iter().cloned().collect();
         let missing: Vec<&String> = must.difference(&faults).collect();
-        let unexpected: Vec<&String> =
-            faults.iter().filter(|k| !must.contains(*k) && !self.allow_faults.contains(*k)).collect();
+        let unexpected: Vec<&String> = faults
+            .iter()
+            .filter(|k| !must.contains(*k) && !self.allow_faults.contains(*k))
+            .collect();
         let mut why = Vec::new();
         if !missing.is_empty() {
             why.push(format!("missing {}", list(&missing)));
@@ -309,11 +417,22 @@ impl Expectations {
         if !unexpected.is_empty() {
             why.push(format!("unexpected {}", list(&unexpected)));
         }
-        let mut expectation = format!("faults == [{}]", list(&self.faults.iter().collect::<Vec<_>>()));
+        let mut expectation = format!(
+            "faults == [{}]",
+            list(&self.faults.iter().collect::<Vec<_>>())
+        );
         if !self.allow_faults.is_empty() {
-            expectation += &format!(" (allowed: {})", list(&self.allow_faults.iter().collect::<Vec<_>>()));
+            expectation += &format!(
+                " (allowed: {})",
+                list(&self.allow_faults.iter().collect::<Vec<_>>())
+            );
         }
-        out.push(Check::new(expectation, Value::from(faults.iter().cloned().collect::<Vec<_>>()), why.is_empty(), why.join("; ")));
+        out.push(Check::new(
+            expectation,
+            Value::from(faults.iter().cloned().collect::<Vec<_>>()),
+            why.is_empty(),
+            why.join("; "),
+        ));
 
         let warnings = kinds("warnings");
         let warning_list = || Value::from(warnings.iter().cloned().collect::<Vec<_>>());
@@ -322,21 +441,42 @@ impl Expectations {
             WarningRule::Exactly(want) => {
                 let want: BTreeSet<String> = want.iter().cloned().collect();
                 let ok = want == warnings;
-                let why = if ok { String::new() } else {
+                let why = if ok {
+                    String::new()
+                } else {
                     let miss: Vec<&String> = want.difference(&warnings).collect();
                     let extra: Vec<&String> = warnings.difference(&want).collect();
-                    [(!miss.is_empty()).then(|| format!("missing {}", list(&miss))), (!extra.is_empty()).then(|| format!("unexpected {}", list(&extra)))]
-                        .into_iter().flatten().collect::<Vec<_>>().join("; ")
+                    [
+                        (!miss.is_empty()).then(|| format!("missing {}", list(&miss))),
+                        (!extra.is_empty()).then(|| format!("unexpected {}", list(&extra))),
+                    ]
+                    .into_iter()
+                    .flatten()
+                    .collect::<Vec<_>>()
+                    .join("; ")
                 };
-                out.push(Check::new(format!("warnings == [{}]", list(&want.iter().collect::<Vec<_>>())), warning_list(), ok, why));
+                out.push(Check::new(
+                    format!("warnings == [{}]", list(&want.iter().collect::<Vec<_>>())),
+                    warning_list(),
+                    ok,
+                    why,
+                ));
             }
             WarningRule::Allow(allowed) => {
-                let extra: Vec<&String> = warnings.iter().filter(|w| !allowed.contains(w)).collect();
+                let extra: Vec<&String> =
+                    warnings.iter().filter(|w| !allowed.contains(w)).collect();
                 out.push(Check::new(
-                    format!("warnings within [{}]", list(&allowed.iter().collect::<Vec<_>>())),
+                    format!(
+                        "warnings within [{}]",
+                        list(&allowed.iter().collect::<Vec<_>>())
+                    ),
                     warning_list(),
                     extra.is_empty(),
-                    if extra.is_empty() { String::new() } else { format!("unexpected {}", list(&extra)) },
+                    if extra.is_empty() {
+                        String::new()
+                    } else {
+                        format!("unexpected {}", list(&extra))
+                    },
                 ));
             }
         }
@@ -349,7 +489,16 @@ impl Expectations {
                 Some(Value::Number(n)) => {
                     let x = n.as_f64().unwrap_or(f64::NAN);
                     let ok = b.bound.holds(x);
-                    Check::new(expectation, Value::Number(n.clone()), ok, if ok { String::new() } else { format!("measured {x}") })
+                    Check::new(
+                        expectation,
+                        Value::Number(n.clone()),
+                        ok,
+                        if ok {
+                            String::new()
+                        } else {
+                            format!("measured {x}")
+                        },
+                    )
                 }
                 // Inprocess runs have no real-time loops, hence no timing.
                 None | Some(Value::Null) if inprocess && b.path.starts_with("timing.") => Check {
@@ -358,9 +507,27 @@ impl Expectations {
                     status: CheckStatus::Skip,
                     message: "not applicable: no timing in inprocess mode".into(),
                 },
-                Some(Value::Null) => Check::new(expectation, Value::Null, false, format!("{} is null (not measured in this run: nothing to compare)", b.path)),
-                None => Check::new(expectation, Value::Null, false, format!("{} is absent from summary.json", b.path)),
-                Some(other) => Check::new(expectation, other.clone(), false, format!("{} is not a number: {other}", b.path)),
+                Some(Value::Null) => Check::new(
+                    expectation,
+                    Value::Null,
+                    false,
+                    format!(
+                        "{} is null (not measured in this run: nothing to compare)",
+                        b.path
+                    ),
+                ),
+                None => Check::new(
+                    expectation,
+                    Value::Null,
+                    false,
+                    format!("{} is absent from summary.json", b.path),
+                ),
+                Some(other) => Check::new(
+                    expectation,
+                    other.clone(),
+                    false,
+                    format!("{} is not a number: {other}", b.path),
+                ),
             };
             out.push(check);
         }
@@ -369,7 +536,11 @@ impl Expectations {
 }
 
 fn list<S: AsRef<str>>(items: &[S]) -> String {
-    items.iter().map(|s| format!("\"{}\"", s.as_ref())).collect::<Vec<_>>().join(", ")
+    items
+        .iter()
+        .map(|s| format!("\"{}\"", s.as_ref()))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// A value at a dotted path of a JSON document.
@@ -385,40 +556,89 @@ pub fn lookup<'a>(doc: &'a Value, path: &str) -> Option<&'a Value> {
     Some(here)
 }
 
-fn parse_golden(file: &str, dir: &Path, v: &toml::Value, require: bool) -> Result<Golden, SpecError> {
-    let err = |key: &str, reason: String| SpecError { file: file.to_string(), key: format!("expect.golden{key}"), reason };
+fn parse_golden(
+    file: &str,
+    dir: &Path,
+    v: &toml::Value,
+    require: bool,
+) -> Result<Golden, SpecError> {
+    let err = |key: &str, reason: String| SpecError {
+        file: file.to_string(),
+        key: format!("expect.golden{key}"),
+        reason,
+    };
     let (shown, rel_tol, abs_tol) = match v {
         toml::Value::String(s) => (s.clone(), 0.0, 0.0),
         toml::Value::Table(t) => {
             for k in t.keys() {
                 if !["path", "rel_tol", "abs_tol"].contains(&k.as_str()) {
-                    return Err(err(&format!(".{k}"), "unknown key (expected path, rel_tol, abs_tol)".into()));
+                    return Err(err(
+                        &format!(".{k}"),
+                        "unknown key (expected path, rel_tol, abs_tol)".into(),
+                    ));
                 }
             }
-            let path = t.get("path").and_then(|p| p.as_str()).ok_or_else(|| err(".path", "missing: the recording to compare with".into()))?;
+            let path = t
+                .get("path")
+                .and_then(|p| p.as_str())
+                .ok_or_else(|| err(".path", "missing: the recording to compare with".into()))?;
             let tol = |k: &str| -> Result<f64, SpecError> {
                 match t.get(k) {
                     None => Ok(0.0),
                     Some(x) => {
-                        let x = x.as_float().or_else(|| x.as_integer().map(|i| i as f64)).ok_or_else(|| err(&format!(".{k}"), format!("expected a number, got {x}")))?;
-                        if x.is_finite() && x >= 0.0 { Ok(x) } else { Err(err(&format!(".{k}"), format!("must be >= 0, got {x}"))) }
+                        let x = x
+                            .as_float()
+                            .or_else(|| x.as_integer().map(|i| i as f64))
+                            .ok_or_else(|| {
+                                err(&format!(".{k}"), format!("expected a number, got {x}"))
+                            })?;
+                        if x.is_finite() && x >= 0.0 {
+                            Ok(x)
+                        } else {
+                            Err(err(&format!(".{k}"), format!("must be >= 0, got {x}")))
+                        }
                     }
                 }
             };
             (path.to_string(), tol("rel_tol")?, tol("abs_tol")?)
         }
-        other => return Err(err("", format!("expected a path or {{ path, rel_tol, abs_tol }}, got {other}"))),
+        other => {
+            return Err(err(
+                "",
+                format!("expected a path or {{ path, rel_tol, abs_tol }}, got {other}"),
+            ))
+        }
     };
     let path = dir.join(&shown);
     if require && !path.is_file() {
-        return Err(err("", format!("{}: no such file (rig test --update-golden writes it)", path.display())));
+        return Err(err(
+            "",
+            format!(
+                "{}: no such file (rig test --update-golden writes it)",
+                path.display()
+            ),
+        ));
     }
-    Ok(Golden { shown, path, rel_tol, abs_tol })
+    Ok(Golden {
+        shown,
+        path,
+        rel_tol,
+        abs_tol,
+    })
 }
 
 /// A bound (or a table of them, `[expect.timing.plant]`) under `key`.
-fn collect_bounds(file: &str, key: &str, v: &toml::Value, out: &mut Vec<FigureBound>) -> Result<(), SpecError> {
-    let err = |reason: String| SpecError { file: file.to_string(), key: format!("expect.{key}"), reason };
+fn collect_bounds(
+    file: &str,
+    key: &str,
+    v: &toml::Value,
+    out: &mut Vec<FigureBound>,
+) -> Result<(), SpecError> {
+    let err = |reason: String| SpecError {
+        file: file.to_string(),
+        key: format!("expect.{key}"),
+        reason,
+    };
     if let toml::Value::Table(t) = v {
         // A dotted key without quotes is a nested table in TOML.
         for (k, v) in t {
@@ -439,9 +659,17 @@ fn collect_bounds(file: &str, key: &str, v: &toml::Value, out: &mut Vec<FigureBo
         toml::Value::String(s) => Bound::parse(s).map_err(err)?,
         toml::Value::Integer(i) => Bound::Eq { value: *i as f64 },
         toml::Value::Float(x) if x.is_finite() => Bound::Eq { value: *x },
-        other => return Err(err(format!("expected a bound such as \"< 0.2\", got {other}"))),
+        other => {
+            return Err(err(format!(
+                "expected a bound such as \"< 0.2\", got {other}"
+            )))
+        }
     };
-    out.push(FigureBound { key: key.to_string(), path, bound });
+    out.push(FigureBound {
+        key: key.to_string(),
+        path,
+        bound,
+    });
     Ok(())
 }
 
@@ -459,7 +687,12 @@ fn unknown_reason(path: &str) -> String {
     let nearest = known
         .iter()
         .filter(|k| !k.starts_with("parameters."))
-        .map(|k| (edit_distance(k, path).min(edit_distance(k.rsplit('.').next().unwrap_or(k), path)), k))
+        .map(|k| {
+            (
+                edit_distance(k, path).min(edit_distance(k.rsplit('.').next().unwrap_or(k), path)),
+                k,
+            )
+        })
         .min();
     let hint = match nearest {
         Some((d, k)) if d <= 4 => format!("; did you mean {k}?"),
@@ -476,7 +709,11 @@ fn edit_distance(a: &str, b: &str) -> usize {
         row[0] = i + 1;
         for j in 0..b.len() {
             let cur = row[j + 1];
-            row[j + 1] = if ca == b[j] { prev } else { 1 + prev.min(row[j]).min(row[j + 1]) };
+            row[j + 1] = if ca == b[j] {
+                prev
+            } else {
+                1 + prev.min(row[j]).min(row[j + 1])
+            };
             prev = cur;
         }
     }
@@ -517,7 +754,16 @@ impl CheckStatus {
 
 impl Check {
     pub fn new(expectation: String, measured: Value, ok: bool, message: String) -> Check {
-        Check { expectation, measured, status: if ok { CheckStatus::Pass } else { CheckStatus::Fail }, message }
+        Check {
+            expectation,
+            measured,
+            status: if ok {
+                CheckStatus::Pass
+            } else {
+                CheckStatus::Fail
+            },
+            message,
+        }
     }
 
     /// "expectation: measured VALUE (why)".
@@ -542,15 +788,29 @@ mod tests {
     #[test]
     fn bounds_parse_and_hold() {
         let cases = [
-            ("< 0.2", 0.1, true), ("< 0.2", 0.2, false), ("<= 10", 10.0, true), ("> 1", 1.0, false), (">=1", 1.0, true),
-            ("== 0", 0.0, true), ("!= 0", 0.0, false), ("0.1..0.3", 0.3, true), ("0.1..0.3", 0.31, false),
-            ("1.2 +- 0.1", 1.29, true), ("1.2 ± 0.1", 1.31, false), ("3", 3.0, true), ("-1e-3 .. 2e-3", 0.0, true),
+            ("< 0.2", 0.1, true),
+            ("< 0.2", 0.2, false),
+            ("<= 10", 10.0, true),
+            ("> 1", 1.0, false),
+            (">=1", 1.0, true),
+            ("== 0", 0.0, true),
+            ("!= 0", 0.0, false),
+            ("0.1..0.3", 0.3, true),
+            ("0.1..0.3", 0.31, false),
+            ("1.2 +- 0.1", 1.29, true),
+            ("1.2 ± 0.1", 1.31, false),
+            ("3", 3.0, true),
+            ("-1e-3 .. 2e-3", 0.0, true),
             ("in 1..2", 1.5, true),
         ];
         for (text, x, want) in cases {
             let b = Bound::parse(text).unwrap_or_else(|e| panic!("{text}: {e}"));
             assert_eq!(b.holds(x), want, "{text} with {x}");
-            assert_eq!(Bound::parse(&b.to_string()).map(|b2| b2.holds(x)), Ok(want), "Display of {text} parses back");
+            assert_eq!(
+                Bound::parse(&b.to_string()).map(|b2| b2.holds(x)),
+                Ok(want),
+                "Display of {text} parses back"
+            );
         }
         for bad in ["", "<", "< abc", "~ 3", "3..1", "1 +- -1", "< inf", "<< 2"] {
             assert!(Bound::parse(bad).is_err(), "{bad:?} should be malformed");
@@ -559,7 +819,8 @@ mod tests {
 
     #[test]
     fn keys_resolve_against_the_summary_schema() {
-        let e = parse(r#"
+        let e = parse(
+            r#"
             accel_p2p_first_mps2 = "< 0.2"
             "timing.plant.deadline_misses" = "<= 10"
             "timing.e2e_latency_us.p99" = "< 5000"
@@ -570,12 +831,23 @@ mod tests {
             engine_flare_rad_s = "< 50"
             faults = ["failsafe"]
             warnings = []
-        "#).unwrap();
+        "#,
+        )
+        .unwrap();
         let paths: Vec<&str> = e.bounds.iter().map(|b| b.path.as_str()).collect();
-        assert_eq!(paths, [
-            "metrics.accel_p2p_first_mps2", "metrics.engine_flare_rad_s", "metrics.final_slip_rad_s", "metrics.lockup_time_s",
-            "timing.controller.cycles", "timing.e2e_latency_us.p99", "timing.plant.deadline_misses", "trace.dropped",
-        ]);
+        assert_eq!(
+            paths,
+            [
+                "metrics.accel_p2p_first_mps2",
+                "metrics.engine_flare_rad_s",
+                "metrics.final_slip_rad_s",
+                "metrics.lockup_time_s",
+                "timing.controller.cycles",
+                "timing.e2e_latency_us.p99",
+                "timing.plant.deadline_misses",
+                "trace.dropped",
+            ]
+        );
         assert_eq!(e.faults, ["failsafe"]);
         assert_eq!(e.warnings, WarningRule::Exactly(vec![]));
         assert_eq!(e.outcome, "completed");
@@ -584,18 +856,54 @@ mod tests {
     #[test]
     fn bad_expectations_name_the_key() {
         let cases = [
-            ("accel_p2p_frist_mps2 = \"< 0.2\"", "expect.accel_p2p_frist_mps2", "did you mean metrics.accel_p2p_first_mps2"),
-            ("\"timing.plant.misses\" = \"< 1\"", "expect.timing.plant.misses", "unknown key"),
-            ("\"timing.e2e_latency_us\" = \"< 1\"", "expect.timing.e2e_latency_us", "timing.e2e_latency_us.p99"),
+            (
+                "accel_p2p_frist_mps2 = \"< 0.2\"",
+                "expect.accel_p2p_frist_mps2",
+                "did you mean metrics.accel_p2p_first_mps2",
+            ),
+            (
+                "\"timing.plant.misses\" = \"< 1\"",
+                "expect.timing.plant.misses",
+                "unknown key",
+            ),
+            (
+                "\"timing.e2e_latency_us\" = \"< 1\"",
+                "expect.timing.e2e_latency_us",
+                "timing.e2e_latency_us.p99",
+            ),
             ("scenario = \"< 1\"", "expect.scenario", "not a number"),
-            ("accel_p2p_first_mps2 = \"about 3\"", "expect.accel_p2p_first_mps2", "malformed bound"),
-            ("accel_p2p_first_mps2 = true", "expect.accel_p2p_first_mps2", "expected a bound"),
+            (
+                "accel_p2p_first_mps2 = \"about 3\"",
+                "expect.accel_p2p_first_mps2",
+                "malformed bound",
+            ),
+            (
+                "accel_p2p_first_mps2 = true",
+                "expect.accel_p2p_first_mps2",
+                "expected a bound",
+            ),
             ("outcome = \"fine\"", "expect.outcome", "completed"),
             ("faults = \"failsafe\"", "expect.faults", "array of strings"),
-            ("warnings = []\nallow_warnings = []", "expect.allow_warnings", "not both"),
-            ("golden = \"nope/missing.rrd\"", "expect.golden", "no such file"),
-            ("golden = { path = \"x.rrd\", tol = 1 }", "expect.golden.tol", "unknown key"),
-            ("allow_warnings = [\"limit-cycles\"]", "expect.allow_warnings", "unknown warning kind"),
+            (
+                "warnings = []\nallow_warnings = []",
+                "expect.allow_warnings",
+                "not both",
+            ),
+            (
+                "golden = \"nope/missing.rrd\"",
+                "expect.golden",
+                "no such file",
+            ),
+            (
+                "golden = { path = \"x.rrd\", tol = 1 }",
+                "expect.golden.tol",
+                "unknown key",
+            ),
+            (
+                "allow_warnings = [\"limit-cycles\"]",
+                "expect.allow_warnings",
+                "unknown warning kind",
+            ),
         ];
         for (text, key, reason) in cases {
             let e = parse(text).expect_err(text);
@@ -617,21 +925,32 @@ mod tests {
     }
 
     fn statuses(e: &Expectations, s: &Value) -> Vec<(String, CheckStatus)> {
-        e.check(s).into_iter().map(|c| (c.expectation, c.status)).collect()
+        e.check(s)
+            .into_iter()
+            .map(|c| (c.expectation, c.status))
+            .collect()
     }
 
     #[test]
     fn checks_against_a_summary() {
-        let e = parse(r#"
+        let e = parse(
+            r#"
             accel_p2p_first_mps2 = "< 0.2"
             shuffle_freq_hz = "< 3"
             "timing.plant.deadline_misses" = "<= 10"
             faults = ["failsafe"]
             allow_faults = ["killed"]
             allow_warnings = ["limit-cycle"]
-        "#).unwrap();
+        "#,
+        )
+        .unwrap();
         let checks = e.check(&summary("lockstep"));
-        let by = |x: &str| checks.iter().find(|c| c.expectation.starts_with(x)).unwrap_or_else(|| panic!("{x}: {checks:#?}"));
+        let by = |x: &str| {
+            checks
+                .iter()
+                .find(|c| c.expectation.starts_with(x))
+                .unwrap_or_else(|| panic!("{x}: {checks:#?}"))
+        };
         assert_eq!(by("outcome").status, CheckStatus::Pass);
         assert_eq!(by("faults").status, CheckStatus::Pass, "{:?}", by("faults"));
         assert_eq!(by("warnings").status, CheckStatus::Pass);
@@ -640,25 +959,55 @@ mod tests {
         assert_eq!(null.status, CheckStatus::Fail);
         assert!(null.message.contains("is null"), "{null:?}");
         let misses = by("timing.plant.deadline_misses");
-        assert_eq!((misses.status, misses.measured.clone()), (CheckStatus::Fail, Value::from(12)));
-        assert_eq!(misses.describe(), "timing.plant.deadline_misses <= 10: measured 12");
+        assert_eq!(
+            (misses.status, misses.measured.clone()),
+            (CheckStatus::Fail, Value::from(12))
+        );
+        assert_eq!(
+            misses.describe(),
+            "timing.plant.deadline_misses <= 10: measured 12"
+        );
         // Inprocess: no timing, so the timing bound is not applicable.
         let checks = e.check(&summary("inprocess"));
-        assert_eq!(checks.iter().find(|c| c.expectation.starts_with("timing.")).unwrap().status, CheckStatus::Skip);
+        assert_eq!(
+            checks
+                .iter()
+                .find(|c| c.expectation.starts_with("timing."))
+                .unwrap()
+                .status,
+            CheckStatus::Skip
+        );
 
         let strict = parse("faults = [\"failsafe\"]\nwarnings = []").unwrap();
         let st = statuses(&strict, &summary("lockstep"));
-        assert!(st.contains(&("faults == [\"failsafe\"]".into(), CheckStatus::Fail)), "{st:?}");
-        assert!(st.contains(&("warnings == []".into(), CheckStatus::Fail)), "{st:?}");
+        assert!(
+            st.contains(&("faults == [\"failsafe\"]".into(), CheckStatus::Fail)),
+            "{st:?}"
+        );
+        assert!(
+            st.contains(&("warnings == []".into(), CheckStatus::Fail)),
+            "{st:?}"
+        );
         let halted = parse("outcome = \"halted\"").unwrap();
-        assert_eq!(halted.check(&summary("lockstep"))[0].status, CheckStatus::Fail);
+        assert_eq!(
+            halted.check(&summary("lockstep"))[0].status,
+            CheckStatus::Fail
+        );
     }
 
     #[test]
     fn test_options_validate() {
         let t = |s: &str| TestOptions::parse("t.toml", Some(&toml::from_str(s).unwrap()));
-        assert_eq!(t("mode = \"lockstep\"\nkill = \"controller@6.05\"").unwrap().mode(), Mode::Lockstep);
-        assert_eq!(TestOptions::parse("t.toml", None).unwrap().mode(), Mode::Realtime);
+        assert_eq!(
+            t("mode = \"lockstep\"\nkill = \"controller@6.05\"")
+                .unwrap()
+                .mode(),
+            Mode::Lockstep
+        );
+        assert_eq!(
+            TestOptions::parse("t.toml", None).unwrap().mode(),
+            Mode::Realtime
+        );
         for (text, key) in [
             ("mode = \"fast\"", "test.mode"),
             ("kill = \"ecu@1\"", "test.kill"),

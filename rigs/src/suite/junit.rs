@@ -52,7 +52,12 @@ fn classname(id: &str) -> String {
 }
 
 fn property(s: &mut String, indent: &str, name: &str, value: &str) {
-    let _ = writeln!(s, "{indent}<property name=\"{}\" value=\"{}\"/>", escape(name), escape(value));
+    let _ = writeln!(
+        s,
+        "{indent}<property name=\"{}\" value=\"{}\"/>",
+        escape(name),
+        escape(value)
+    );
 }
 
 fn metric_text(v: &Value) -> String {
@@ -72,7 +77,11 @@ pub fn write(r: &SuiteReport) -> String {
         c.total, c.failed, c.errors, c.skipped, r.duration_s
     );
     let _ = writeln!(s, "<testsuites {suite_attrs}>");
-    let _ = writeln!(s, "  <testsuite {suite_attrs} timestamp=\"{}\">", escape(&r.started_utc));
+    let _ = writeln!(
+        s,
+        "  <testsuite {suite_attrs} timestamp=\"{}\">",
+        escape(&r.started_utc)
+    );
     s += "    <properties>\n";
     property(&mut s, "      ", "format", FORMAT);
     property(&mut s, "      ", "suite_size", &r.suite_size.to_string());
@@ -87,7 +96,11 @@ pub fn write(r: &SuiteReport) -> String {
     }
     s += "    </properties>\n";
     for t in &r.tests {
-        let name = t.id.rsplit('/').next().unwrap_or(&t.id).trim_end_matches(".toml");
+        let name =
+            t.id.rsplit('/')
+                .next()
+                .unwrap_or(&t.id)
+                .trim_end_matches(".toml");
         let _ = writeln!(
             s,
             "    <testcase name=\"{}\" classname=\"{}\" file=\"{}\" time=\"{:.3}\">",
@@ -97,7 +110,12 @@ pub fn write(r: &SuiteReport) -> String {
             t.duration_s
         );
         s += "      <properties>\n";
-        for (k, v) in [("index", t.index.to_string()), ("scenario", t.scenario.clone()), ("controller", t.controller.clone()), ("mode", t.mode.clone())] {
+        for (k, v) in [
+            ("index", t.index.to_string()),
+            ("scenario", t.scenario.clone()),
+            ("controller", t.controller.clone()),
+            ("mode", t.mode.clone()),
+        ] {
             property(&mut s, "        ", k, &v);
         }
         if let Some(d) = &t.run_dir {
@@ -111,10 +129,20 @@ pub fn write(r: &SuiteReport) -> String {
         let body = t.failures.join("\n");
         match t.status {
             Status::Fail => {
-                let _ = writeln!(s, "      <failure message=\"{}\" type=\"expectation\">{}</failure>", escape(&message), escape_text(&body));
+                let _ = writeln!(
+                    s,
+                    "      <failure message=\"{}\" type=\"expectation\">{}</failure>",
+                    escape(&message),
+                    escape_text(&body)
+                );
             }
             Status::Error => {
-                let _ = writeln!(s, "      <error message=\"{}\" type=\"run\">{}</error>", escape(&message), escape_text(&body));
+                let _ = writeln!(
+                    s,
+                    "      <error message=\"{}\" type=\"run\">{}</error>",
+                    escape(&message),
+                    escape_text(&body)
+                );
             }
             Status::Skip => {
                 let _ = writeln!(s, "      <skipped message=\"{}\"/>", escape(&message));
@@ -123,17 +151,41 @@ pub fn write(r: &SuiteReport) -> String {
         }
         // Earlier tries: flaky (passed later) or reruns of a failed test.
         let last = t.attempts.len().saturating_sub(1);
-        let tag = if t.status == Status::Flaky { "flakyFailure" } else { "rerunFailure" };
-        for a in t.attempts.iter().take(last).filter(|a| a.status != Status::Pass) {
+        let tag = if t.status == Status::Flaky {
+            "flakyFailure"
+        } else {
+            "rerunFailure"
+        };
+        for a in t
+            .attempts
+            .iter()
+            .take(last)
+            .filter(|a| a.status != Status::Pass)
+        {
             let _ = write!(
                 s,
                 "      <{tag} message=\"{}\" type=\"{}\" time=\"{:.3}\">",
                 escape(&a.failures.join("; ")),
-                if a.status == Status::Error { "run" } else { "expectation" },
+                if a.status == Status::Error {
+                    "run"
+                } else {
+                    "expectation"
+                },
                 a.duration_s
             );
-            let _ = write!(s, "<system-out>{}</system-out>", escape_text(&format!("run folder: {}", a.run_dir.as_deref().unwrap_or("-"))));
-            let _ = writeln!(s, "<stackTrace>{}</stackTrace></{tag}>", escape_text(&a.failures.join("\n")));
+            let _ = write!(
+                s,
+                "<system-out>{}</system-out>",
+                escape_text(&format!(
+                    "run folder: {}",
+                    a.run_dir.as_deref().unwrap_or("-")
+                ))
+            );
+            let _ = writeln!(
+                s,
+                "<stackTrace>{}</stackTrace></{tag}>",
+                escape_text(&a.failures.join("\n"))
+            );
         }
         let mut out = format!("run folder: {}\n", t.run_dir.as_deref().unwrap_or("-"));
         for chk in &t.checks {
@@ -150,7 +202,9 @@ fn attr(e: &BytesStart, name: &str) -> Result<Option<String>, String> {
     for a in e.attributes() {
         let a = a.map_err(|e| e.to_string())?;
         if a.key.as_ref() == name.as_bytes() {
-            return Ok(Some(a.unescape_value().map_err(|e| e.to_string())?.into_owned()));
+            return Ok(Some(
+                a.unescape_value().map_err(|e| e.to_string())?.into_owned(),
+            ));
         }
     }
     Ok(None)
@@ -184,7 +238,9 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
     let mut pending: Option<(String, Attempt)> = None;
     let mut depth_in_case_props = false;
     loop {
-        let ev = reader.read_event().map_err(|e| format!("at byte {}: {e}", reader.buffer_position()))?;
+        let ev = reader
+            .read_event()
+            .map_err(|e| format!("at byte {}: {e}", reader.buffer_position()))?;
         match ev {
             Event::Start(ref e) | Event::Empty(ref e) => {
                 let empty = matches!(ev, Event::Empty(_));
@@ -200,7 +256,11 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                     "testcase" => {
                         let id = match attr(e, "file")? {
                             Some(f) => f,
-                            None => format!("{}.{}", attr(e, "classname")?.unwrap_or_default(), attr(e, "name")?.unwrap_or_default()),
+                            None => format!(
+                                "{}.{}",
+                                attr(e, "classname")?.unwrap_or_default(),
+                                attr(e, "name")?.unwrap_or_default()
+                            ),
                         };
                         case = Some(TestResult {
                             id,
@@ -222,7 +282,10 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                     }
                     "properties" if case.is_some() => depth_in_case_props = true,
                     "property" => {
-                        let (name, value) = (attr(e, "name")?.unwrap_or_default(), attr(e, "value")?.unwrap_or_default());
+                        let (name, value) = (
+                            attr(e, "name")?.unwrap_or_default(),
+                            attr(e, "value")?.unwrap_or_default(),
+                        );
                         match (&mut case, depth_in_case_props) {
                             (Some(t), true) => match name.as_str() {
                                 "index" => t.index = value.parse().unwrap_or(0),
@@ -231,7 +294,8 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                                 "mode" => t.mode = value,
                                 "run_dir" => t.run_dir = Some(value),
                                 m if m.starts_with("metrics.") => {
-                                    let v = serde_json::from_str::<Value>(&value).unwrap_or(Value::String(value));
+                                    let v = serde_json::from_str::<Value>(&value)
+                                        .unwrap_or(Value::String(value));
                                     if let Value::Object(o) = &mut t.metrics {
                                         o.insert(m["metrics.".len()..].to_string(), v);
                                     }
@@ -239,9 +303,15 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                                 _ => {}
                             },
                             _ => match name.as_str() {
-                                "suite_size" => report.suite_size += value.parse::<usize>().unwrap_or(0),
-                                "partition" => report.merged_partitions.extend(value.parse::<Partition>().ok()),
-                                "merged_partition" => report.merged_partitions.extend(value.parse::<Partition>().ok()),
+                                "suite_size" => {
+                                    report.suite_size += value.parse::<usize>().unwrap_or(0)
+                                }
+                                "partition" => report
+                                    .merged_partitions
+                                    .extend(value.parse::<Partition>().ok()),
+                                "merged_partition" => report
+                                    .merged_partitions
+                                    .extend(value.parse::<Partition>().ok()),
                                 "mode_override" => report.mode_override = Some(value),
                                 _ => {}
                             },
@@ -255,7 +325,10 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                                 _ => Status::Skip,
                             };
                             if tag == "skipped" {
-                                t.failures = attr(e, "message")?.into_iter().filter(|m| !m.is_empty()).collect();
+                                t.failures = attr(e, "message")?
+                                    .into_iter()
+                                    .filter(|m| !m.is_empty())
+                                    .collect();
                             }
                         }
                         if !empty && tag != "skipped" {
@@ -269,9 +342,23 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                                 t.status = Status::Flaky;
                             }
                         }
-                        let status = if attr(e, "type")?.as_deref() == Some("run") { Status::Error } else { Status::Fail };
-                        let failures = attr(e, "message")?.map(|m| m.split("; ").map(String::from).collect()).unwrap_or_default();
-                        pending = Some((tag, Attempt { status, duration_s: num_attr(e, "time")?, run_dir: None, failures }));
+                        let status = if attr(e, "type")?.as_deref() == Some("run") {
+                            Status::Error
+                        } else {
+                            Status::Fail
+                        };
+                        let failures = attr(e, "message")?
+                            .map(|m| m.split("; ").map(String::from).collect())
+                            .unwrap_or_default();
+                        pending = Some((
+                            tag,
+                            Attempt {
+                                status,
+                                duration_s: num_attr(e, "time")?,
+                                run_dir: None,
+                                failures,
+                            },
+                        ));
                     }
                     "system-out" | "stackTrace" => {
                         text_of = Some(tag);
@@ -291,12 +378,20 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                     "properties" => depth_in_case_props = false,
                     "failure" | "error" => {
                         if let Some(t) = &mut case {
-                            t.failures = text.lines().map(String::from).filter(|l| !l.is_empty()).collect();
+                            t.failures = text
+                                .lines()
+                                .map(String::from)
+                                .filter(|l| !l.is_empty())
+                                .collect();
                         }
                         text_of = None;
                     }
                     "system-out" => {
-                        let dir = text.lines().find_map(|l| l.strip_prefix("run folder: ")).filter(|d| *d != "-").map(String::from);
+                        let dir = text
+                            .lines()
+                            .find_map(|l| l.strip_prefix("run folder: "))
+                            .filter(|d| *d != "-")
+                            .map(String::from);
                         match (&mut pending, &mut case) {
                             (Some((_, a)), _) => a.run_dir = dir,
                             (None, Some(t)) => t.run_dir = t.run_dir.take().or(dir),
@@ -306,7 +401,11 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                     }
                     "stackTrace" => {
                         if let Some((_, a)) = &mut pending {
-                            a.failures = text.lines().map(String::from).filter(|l| !l.is_empty()).collect();
+                            a.failures = text
+                                .lines()
+                                .map(String::from)
+                                .filter(|l| !l.is_empty())
+                                .collect();
                         }
                         text_of = None;
                     }
@@ -319,8 +418,17 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                         if let Some(mut t) = case.take() {
                             // The last try is the testcase itself.
                             if t.status != Status::Skip {
-                                let last_status = if t.status == Status::Flaky { Status::Pass } else { t.status };
-                                t.attempts.push(Attempt { status: last_status, duration_s: 0.0, run_dir: t.run_dir.clone(), failures: t.failures.clone() });
+                                let last_status = if t.status == Status::Flaky {
+                                    Status::Pass
+                                } else {
+                                    t.status
+                                };
+                                t.attempts.push(Attempt {
+                                    status: last_status,
+                                    duration_s: 0.0,
+                                    run_dir: t.run_dir.clone(),
+                                    failures: t.failures.clone(),
+                                });
                             }
                             report.tests.push(t);
                         }
@@ -358,10 +466,22 @@ mod tests {
             duration_s: 1.25,
             run_dir: Some(format!("runs/t/{id}")),
             failures: failures.iter().map(|s| s.to_string()).collect(),
-            checks: vec![Check { expectation: "metrics.x < 1".into(), measured: Value::from(2.0), status: CheckStatus::Fail, message: "measured 2".into() }],
+            checks: vec![Check {
+                expectation: "metrics.x < 1".into(),
+                measured: Value::from(2.0),
+                status: CheckStatus::Fail,
+                message: "measured 2".into(),
+            }],
             metrics: serde_json::json!({"accel_p2p_first_mps2": 0.125, "shuffle_freq_hz": null}),
-            attempts: if status == Status::Skip { vec![] } else {
-                vec![Attempt { status, duration_s: 1.25, run_dir: Some(format!("runs/t/{id}")), failures: failures.iter().map(|s| s.to_string()).collect() }]
+            attempts: if status == Status::Skip {
+                vec![]
+            } else {
+                vec![Attempt {
+                    status,
+                    duration_s: 1.25,
+                    run_dir: Some(format!("runs/t/{id}")),
+                    failures: failures.iter().map(|s| s.to_string()).collect(),
+                }]
             },
         }
     }
@@ -382,7 +502,10 @@ mod tests {
 
     #[test]
     fn escapes_markup_and_control_characters() {
-        assert_eq!(escape("a<b & \"c\" 'd'>"), "a&lt;b &amp; &quot;c&quot; &apos;d&apos;&gt;");
+        assert_eq!(
+            escape("a<b & \"c\" 'd'>"),
+            "a&lt;b &amp; &quot;c&quot; &apos;d&apos;&gt;"
+        );
         assert_eq!(escape("x\u{1}y\nz"), "x\u{FFFD}y&#10;z");
     }
 
@@ -390,14 +513,42 @@ mod tests {
     fn round_trips_through_xml() {
         let mut flaky = result("rigs/hil/b <&> \"q\".toml", Status::Flaky, &[]);
         flaky.attempts = vec![
-            Attempt { status: Status::Fail, duration_s: 1.0, run_dir: Some("runs/b-1".into()), failures: vec!["timing.plant.deadline_misses <= 10: measured 12".into(), "faults == []: measured [\"x\"] (missing \"a\"; unexpected \"x\")".into()] },
-            Attempt { status: Status::Pass, duration_s: 0.0, run_dir: flaky.run_dir.clone(), failures: vec![] },
+            Attempt {
+                status: Status::Fail,
+                duration_s: 1.0,
+                run_dir: Some("runs/b-1".into()),
+                failures: vec![
+                    "timing.plant.deadline_misses <= 10: measured 12".into(),
+                    "faults == []: measured [\"x\"] (missing \"a\"; unexpected \"x\")".into(),
+                ],
+            },
+            Attempt {
+                status: Status::Pass,
+                duration_s: 0.0,
+                run_dir: flaky.run_dir.clone(),
+                failures: vec![],
+            },
         ];
         let r = report(vec![
-            result("rigs/hil/a.toml", Status::Fail, &["metrics.accel_p2p_first_mps2 < 0.2: measured 0.31", "faults == []: measured [\"failsafe\"] (unexpected \"failsafe\")"]),
+            result(
+                "rigs/hil/a.toml",
+                Status::Fail,
+                &[
+                    "metrics.accel_p2p_first_mps2 < 0.2: measured 0.31",
+                    "faults == []: measured [\"failsafe\"] (unexpected \"failsafe\")",
+                ],
+            ),
             flaky,
-            result("c.toml", Status::Error, &["the rig did not come up: <plant-rt> exited"]),
-            result("d.toml", Status::Skip, &["--kill needs realtime or lockstep"]),
+            result(
+                "c.toml",
+                Status::Error,
+                &["the rig did not come up: <plant-rt> exited"],
+            ),
+            result(
+                "d.toml",
+                Status::Skip,
+                &["--kill needs realtime or lockstep"],
+            ),
             result("e.toml", Status::Pass, &[]),
         ]);
         let xml = write(&r);
@@ -407,15 +558,27 @@ mod tests {
         assert_eq!(back.suite_size, 9);
         assert_eq!(back.tests.len(), r.tests.len());
         for (a, b) in r.tests.iter().zip(&back.tests) {
-            assert_eq!((&a.id, a.status, &a.failures, &a.run_dir), (&b.id, b.status, &b.failures, &b.run_dir), "{xml}");
-            assert_eq!((&a.scenario, &a.controller, &a.mode, a.index), (&b.scenario, &b.controller, &b.mode, b.index));
+            assert_eq!(
+                (&a.id, a.status, &a.failures, &a.run_dir),
+                (&b.id, b.status, &b.failures, &b.run_dir),
+                "{xml}"
+            );
+            assert_eq!(
+                (&a.scenario, &a.controller, &a.mode, a.index),
+                (&b.scenario, &b.controller, &b.mode, b.index)
+            );
             assert_eq!(a.metrics, b.metrics);
             assert_eq!(a.attempts.len(), b.attempts.len());
             for (x, y) in a.attempts.iter().zip(&b.attempts) {
-                assert_eq!((x.status, &x.failures, &x.run_dir), (y.status, &y.failures, &y.run_dir));
+                assert_eq!(
+                    (x.status, &x.failures, &x.run_dir),
+                    (y.status, &y.failures, &y.run_dir)
+                );
             }
         }
-        assert!(xml.contains("<failure message=\"metrics.accel_p2p_first_mps2 &lt; 0.2: measured 0.31; faults"));
+        assert!(xml.contains(
+            "<failure message=\"metrics.accel_p2p_first_mps2 &lt; 0.2: measured 0.31; faults"
+        ));
     }
 
     #[test]

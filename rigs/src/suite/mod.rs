@@ -100,11 +100,25 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
     }
     // Everything is read and validated before anything runs.
     let files = runner::collect(&a.paths)?;
-    let cases: Vec<TestCase> = files.iter().enumerate().map(|(i, p)| runner::load(p, i, &a.sets, !a.update_golden)).collect::<Result<_, _>>()?;
+    let cases: Vec<TestCase> = files
+        .iter()
+        .enumerate()
+        .map(|(i, p)| runner::load(p, i, &a.sets, !a.update_golden))
+        .collect::<Result<_, _>>()?;
     if cases.is_empty() {
-        return Err(bad(format!("no scenario file with an [expect] table under {}", a.paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))));
+        return Err(bad(format!(
+            "no scenario file with an [expect] table under {}",
+            a.paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
     }
-    let filtered: Vec<TestCase> = cases.into_iter().filter(|c| a.filter.is_empty() || a.filter.iter().any(|f| c.id.contains(f.as_str()))).collect();
+    let filtered: Vec<TestCase> = cases
+        .into_iter()
+        .filter(|c| a.filter.is_empty() || a.filter.iter().any(|f| c.id.contains(f.as_str())))
+        .collect();
     let suite_size = filtered.len();
     let selected = match a.partition {
         Some(p) => p.select(&filtered),
@@ -126,14 +140,26 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
-    std::fs::create_dir_all(&cfg.out).map_err(|e| bad(format!("--out {}: cannot create: {e}", cfg.out.display())))?;
+    std::fs::create_dir_all(&cfg.out)
+        .map_err(|e| bad(format!("--out {}: cannot create: {e}", cfg.out.display())))?;
     let _ = hil_bus::shutdown::install();
-    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let started_utc = utc_now();
     let t0 = Instant::now();
     match a.partition {
-        Some(p) => println!("rig test: {} of {} tests (partition {p}), run folders in {}", selected.len(), suite_size, cfg.out.display()),
-        None => println!("rig test: {} tests, run folders in {}", selected.len(), cfg.out.display()),
+        Some(p) => println!(
+            "rig test: {} of {} tests (partition {p}), run folders in {}",
+            selected.len(),
+            suite_size,
+            cfg.out.display()
+        ),
+        None => println!(
+            "rig test: {} tests, run folders in {}",
+            selected.len(),
+            cfg.out.display()
+        ),
     }
     let mut tests = run_all(&selected, &cfg, jobs);
     tests.sort_by_key(|t| t.index);
@@ -152,7 +178,12 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// Print the table, write the reports, pick the exit code.
-fn finish(report: &SuiteReport, json: &Option<PathBuf>, junit: &Option<PathBuf>, out: Option<&Path>) -> anyhow::Result<ExitCode> {
+fn finish(
+    report: &SuiteReport,
+    json: &Option<PathBuf>,
+    junit: &Option<PathBuf>,
+    out: Option<&Path>,
+) -> anyhow::Result<ExitCode> {
     println!();
     print!("{}", report.table());
     let text = report.to_json();
@@ -163,15 +194,27 @@ fn finish(report: &SuiteReport, json: &Option<PathBuf>, junit: &Option<PathBuf>,
         std::fs::write(p, &text).map_err(|e| anyhow::anyhow!("--json {}: {e}", p.display()))?;
     }
     if let Some(p) = junit {
-        std::fs::write(p, junit::write(report)).map_err(|e| anyhow::anyhow!("--junit {}: {e}", p.display()))?;
+        std::fs::write(p, junit::write(report))
+            .map_err(|e| anyhow::anyhow!("--junit {}: {e}", p.display()))?;
     }
-    Ok(if report.all_passed() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if report.all_passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn check_writable(p: &Path) -> anyhow::Result<()> {
-    let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     if !dir.is_dir() {
-        return Err(bad(format!("{}: no such folder {}", p.display(), dir.display())));
+        return Err(bad(format!(
+            "{}: no such folder {}",
+            p.display(),
+            dir.display()
+        )));
     }
     Ok(())
 }
@@ -181,7 +224,8 @@ fn check_writable(p: &Path) -> anyhow::Result<()> {
 /// test always.
 fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<TestResult> {
     let pb = crate::orchestrate::progress_bar(cases.len() as u64, "rig test");
-    let (parallel, serial): (Vec<&TestCase>, Vec<&TestCase>) = cases.iter().partition(|c| c.mode(cfg) != Mode::Realtime);
+    let (parallel, serial): (Vec<&TestCase>, Vec<&TestCase>) =
+        cases.iter().partition(|c| c.mode(cfg) != Mode::Realtime);
     let (tx, rx) = crossbeam_channel::unbounded::<TestResult>();
     let mut results = Vec::with_capacity(cases.len());
     let failed = AtomicUsize::new(0);
@@ -190,7 +234,13 @@ fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<TestResult> 
             failed.fetch_add(1, Ordering::Relaxed);
         }
         pb.suspend(|| {
-            println!("{:>6} [{:>7.2} s] {} ({})", r.status.label(), r.duration_s, r.id, r.mode);
+            println!(
+                "{:>6} [{:>7.2} s] {} ({})",
+                r.status.label(),
+                r.duration_s,
+                r.id,
+                r.mode
+            );
             if r.status != Status::Pass {
                 for f in &r.failures {
                     println!("         {f}");
@@ -209,7 +259,11 @@ fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<TestResult> 
             scope.spawn(move || loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(case) = parallel.get(i) else { break };
-                let r = if hil_bus::shutdown::requested() { interrupted(case, cfg) } else { runner::run_test(case, cfg) };
+                let r = if hil_bus::shutdown::requested() {
+                    interrupted(case, cfg)
+                } else {
+                    runner::run_test(case, cfg)
+                };
                 if tx.send(r).is_err() {
                     break;
                 }
@@ -221,8 +275,16 @@ fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<TestResult> 
         }
     });
     for case in serial {
-        pb.set_message(format!("{} failed, running {} (realtime)", failed.load(Ordering::Relaxed), case.id));
-        let r = if hil_bus::shutdown::requested() { interrupted(case, cfg) } else { runner::run_test(case, cfg) };
+        pb.set_message(format!(
+            "{} failed, running {} (realtime)",
+            failed.load(Ordering::Relaxed),
+            case.id
+        ));
+        let r = if hil_bus::shutdown::requested() {
+            interrupted(case, cfg)
+        } else {
+            runner::run_test(case, cfg)
+        };
         report(r, &mut results);
     }
     pb.finish_and_clear();
@@ -250,7 +312,15 @@ fn interrupted(case: &TestCase, cfg: &RunConfig) -> TestResult {
 fn utc_now() -> String {
     let t = crate::cli::timestamp(); // 20261215-010203
     if t.len() == 15 {
-        format!("{}-{}-{}T{}:{}:{}Z", &t[0..4], &t[4..6], &t[6..8], &t[9..11], &t[11..13], &t[13..15])
+        format!(
+            "{}-{}-{}T{}:{}:{}Z",
+            &t[0..4],
+            &t[4..6],
+            &t[6..8],
+            &t[9..11],
+            &t[11..13],
+            &t[13..15]
+        )
     } else {
         t
     }
@@ -258,13 +328,29 @@ fn utc_now() -> String {
 
 /// Read one partial report, JSON or JUnit (by its first character).
 pub fn read_report(path: &Path) -> anyhow::Result<SuiteReport> {
-    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
     if text.trim_start().starts_with('<') {
-        junit::parse(&text).map_err(|e| bad(format!("{}: not a JUnit report of rig test: {e}", path.display())))
+        junit::parse(&text).map_err(|e| {
+            bad(format!(
+                "{}: not a JUnit report of rig test: {e}",
+                path.display()
+            ))
+        })
     } else {
-        let r: SuiteReport = serde_json::from_str(&text).map_err(|e| bad(format!("{}: not a JSON report of rig test: {}", path.display(), plant_rt::params::one_line(&e.to_string()))))?;
+        let r: SuiteReport = serde_json::from_str(&text).map_err(|e| {
+            bad(format!(
+                "{}: not a JSON report of rig test: {}",
+                path.display(),
+                plant_rt::params::one_line(&e.to_string())
+            ))
+        })?;
         if r.format != FORMAT {
-            return Err(bad(format!("{}: format \"{}\", expected \"{FORMAT}\"", path.display(), r.format)));
+            return Err(bad(format!(
+                "{}: format \"{}\", expected \"{FORMAT}\"",
+                path.display(),
+                r.format
+            )));
         }
         Ok(r)
     }
@@ -279,7 +365,10 @@ pub fn merge_reports(parts: &[(String, SuiteReport)]) -> anyhow::Result<SuiteRep
     for (name, r) in parts {
         for t in &r.tests {
             if let Some(other) = seen.insert(t.id.clone(), name) {
-                return Err(bad(format!("{name}: test {} is also in {other} (overlapping partitions?)", t.id)));
+                return Err(bad(format!(
+                    "{name}: test {} is also in {other} (overlapping partitions?)",
+                    t.id
+                )));
             }
             tests.push(t.clone());
         }
@@ -290,7 +379,12 @@ pub fn merge_reports(parts: &[(String, SuiteReport)]) -> anyhow::Result<SuiteRep
     partitions.sort_by_key(|p| (p.n, p.k));
     partitions.dedup();
     tests.sort_by(|a, b| (a.index, &a.id).cmp(&(b.index, &b.id)));
-    let started_utc = parts.iter().map(|(_, r)| r.started_utc.clone()).filter(|s| !s.is_empty()).min().unwrap_or_default();
+    let started_utc = parts
+        .iter()
+        .map(|(_, r)| r.started_utc.clone())
+        .filter(|s| !s.is_empty())
+        .min()
+        .unwrap_or_default();
     Ok(SuiteReport {
         format: FORMAT.into(),
         partition: None,
@@ -306,11 +400,16 @@ pub fn merge_reports(parts: &[(String, SuiteReport)]) -> anyhow::Result<SuiteRep
 
 /// Partitions of K/N not among `have` (if they all share one N).
 pub fn missing_partitions(have: &[Partition]) -> Vec<Partition> {
-    let Some(n) = have.first().map(|p| p.n) else { return vec![] };
+    let Some(n) = have.first().map(|p| p.n) else {
+        return vec![];
+    };
     if have.iter().any(|p| p.n != n) {
         return vec![];
     }
-    (1..=n).map(|k| Partition { k, n }).filter(|p| !have.contains(p)).collect()
+    (1..=n)
+        .map(|k| Partition { k, n })
+        .filter(|p| !have.contains(p))
+        .collect()
 }
 
 /// `rig test merge`.
@@ -321,15 +420,28 @@ pub fn merge(m: MergeArgs) -> anyhow::Result<ExitCode> {
     let parts: Vec<(String, SuiteReport)> = m
         .reports
         .iter()
-        .map(|p| -> anyhow::Result<(String, SuiteReport)> { Ok((p.display().to_string(), read_report(p)?)) })
+        .map(|p| -> anyhow::Result<(String, SuiteReport)> {
+            Ok((p.display().to_string(), read_report(p)?))
+        })
         .collect::<anyhow::Result<_>>()?;
     let merged = merge_reports(&parts)?;
     let missing = missing_partitions(&merged.merged_partitions);
     if !missing.is_empty() {
-        eprintln!("warning: partitions missing from the merge: {}", missing.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(", "));
+        eprintln!(
+            "warning: partitions missing from the merge: {}",
+            missing
+                .iter()
+                .map(|p| p.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     if merged.tests.len() < merged.suite_size && missing.is_empty() {
-        eprintln!("warning: the merged reports hold {} of the suite's {} tests", merged.tests.len(), merged.suite_size);
+        eprintln!(
+            "warning: the merged reports hold {} of the suite's {} tests",
+            merged.tests.len(),
+            merged.suite_size
+        );
     }
     finish(&merged, &m.json, &m.junit, None)
 }
@@ -371,18 +483,47 @@ mod tests {
 
     #[test]
     fn merge_joins_in_suite_order_and_rejects_overlaps() {
-        let a = part(1, 2, &[("a", 0, Status::Pass), ("c", 2, Status::Fail), ("e", 4, Status::Pass)]);
+        let a = part(
+            1,
+            2,
+            &[
+                ("a", 0, Status::Pass),
+                ("c", 2, Status::Fail),
+                ("e", 4, Status::Pass),
+            ],
+        );
         let b = part(2, 2, &[("b", 1, Status::Flaky), ("d", 3, Status::Pass)]);
-        let m = merge_reports(&[("b.json".into(), b.clone()), ("a.json".into(), a.clone())]).unwrap();
-        assert_eq!(m.tests.iter().map(|t| t.id.as_str()).collect::<Vec<_>>(), ["a", "b", "c", "d", "e"]);
-        assert_eq!(m.counts, Counts { total: 5, passed: 3, flaky: 1, failed: 1, errors: 0, skipped: 0 });
-        assert_eq!(m.merged_partitions, [Partition { k: 1, n: 2 }, Partition { k: 2, n: 2 }]);
+        let m =
+            merge_reports(&[("b.json".into(), b.clone()), ("a.json".into(), a.clone())]).unwrap();
+        assert_eq!(
+            m.tests.iter().map(|t| t.id.as_str()).collect::<Vec<_>>(),
+            ["a", "b", "c", "d", "e"]
+        );
+        assert_eq!(
+            m.counts,
+            Counts {
+                total: 5,
+                passed: 3,
+                flaky: 1,
+                failed: 1,
+                errors: 0,
+                skipped: 0
+            }
+        );
+        assert_eq!(
+            m.merged_partitions,
+            [Partition { k: 1, n: 2 }, Partition { k: 2, n: 2 }]
+        );
         assert!(missing_partitions(&m.merged_partitions).is_empty());
         assert_eq!(m.duration_s, 4.0);
         assert_eq!(m.started_utc, "2026-12-15T00:00:01Z");
         assert!(!m.all_passed());
-        assert_eq!(missing_partitions(&[Partition { k: 2, n: 3 }]), [Partition { k: 1, n: 3 }, Partition { k: 3, n: 3 }]);
-        let e = merge_reports(&[("a.json".into(), a.clone()), ("again.json".into(), a)]).unwrap_err();
+        assert_eq!(
+            missing_partitions(&[Partition { k: 2, n: 3 }]),
+            [Partition { k: 1, n: 3 }, Partition { k: 3, n: 3 }]
+        );
+        let e =
+            merge_reports(&[("a.json".into(), a.clone()), ("again.json".into(), a)]).unwrap_err();
         assert!(e.to_string().contains("overlapping"), "{e}");
     }
 }

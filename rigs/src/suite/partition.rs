@@ -20,10 +20,16 @@ impl FromStr for Partition {
 
     fn from_str(s: &str) -> Result<Partition, String> {
         let t = s.trim().strip_prefix("count:").unwrap_or(s.trim());
-        let (k, n) = t.split_once('/').ok_or_else(|| format!("expected K/N (e.g. 2/4), got \"{s}\""))?;
+        let (k, n) = t
+            .split_once('/')
+            .ok_or_else(|| format!("expected K/N (e.g. 2/4), got \"{s}\""))?;
         let (k, n): (usize, usize) = match (k.trim().parse(), n.trim().parse()) {
             (Ok(k), Ok(n)) => (k, n),
-            _ => return Err(format!("expected K/N with whole numbers (e.g. 2/4), got \"{s}\"")),
+            _ => {
+                return Err(format!(
+                    "expected K/N with whole numbers (e.g. 2/4), got \"{s}\""
+                ))
+            }
         };
         if n == 0 || k == 0 || k > n {
             return Err(format!("need 1 <= K <= N, got \"{s}\""));
@@ -46,7 +52,12 @@ impl Partition {
 
     /// This slice of `items` (already in suite order).
     pub fn select<T: Clone>(&self, items: &[T]) -> Vec<T> {
-        items.iter().enumerate().filter(|(i, _)| self.contains(*i)).map(|(_, t)| t.clone()).collect()
+        items
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.contains(*i))
+            .map(|(_, t)| t.clone())
+            .collect()
     }
 }
 
@@ -68,7 +79,10 @@ mod tests {
     #[test]
     fn round_robin_by_index() {
         let p = Partition { k: 2, n: 3 };
-        assert_eq!(p.select(&["a", "b", "c", "d", "e", "f", "g"]), vec!["b", "e"]);
+        assert_eq!(
+            p.select(&["a", "b", "c", "d", "e", "f", "g"]),
+            vec!["b", "e"]
+        );
     }
 
     proptest! {

@@ -147,10 +147,24 @@ impl SuiteReport {
     /// expectation, the measured value and the bound.
     pub fn table(&self) -> String {
         let mut s = String::new();
-        let width = self.tests.iter().map(|t| t.id.len()).max().unwrap_or(4).max(4);
-        let _ = writeln!(s, "{:<6} {:>9}  {:<9}  {:<width$}  run folder", "status", "time", "mode", "test");
+        let width = self
+            .tests
+            .iter()
+            .map(|t| t.id.len())
+            .max()
+            .unwrap_or(4)
+            .max(4);
+        let _ = writeln!(
+            s,
+            "{:<6} {:>9}  {:<9}  {:<width$}  run folder",
+            "status", "time", "mode", "test"
+        );
         for t in &self.tests {
-            let tries = if t.attempts.len() > 1 { format!(" ({} tries)", t.attempts.len()) } else { String::new() };
+            let tries = if t.attempts.len() > 1 {
+                format!(" ({} tries)", t.attempts.len())
+            } else {
+                String::new()
+            };
             let _ = writeln!(
                 s,
                 "{:<6} {:>7.2} s  {:<9}  {:<width$}  {}{tries}",
@@ -161,14 +175,26 @@ impl SuiteReport {
                 t.run_dir.as_deref().unwrap_or("-")
             );
         }
-        let bad: Vec<&TestResult> = self.tests.iter().filter(|t| t.status.is_bad() || t.status == Status::Flaky || t.status == Status::Skip).collect();
+        let bad: Vec<&TestResult> = self
+            .tests
+            .iter()
+            .filter(|t| t.status.is_bad() || t.status == Status::Flaky || t.status == Status::Skip)
+            .collect();
         if !bad.is_empty() {
             s += "\n";
             for t in bad {
                 let _ = writeln!(s, "{} {}", t.status.label(), t.id);
                 let lines: Vec<String> = if t.status == Status::Flaky {
-                    t.attempts.iter().enumerate().filter(|(_, a)| a.status != Status::Pass)
-                        .flat_map(|(i, a)| a.failures.iter().map(move |f| format!("try {}: {f}", i + 1))).collect()
+                    t.attempts
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, a)| a.status != Status::Pass)
+                        .flat_map(|(i, a)| {
+                            a.failures
+                                .iter()
+                                .map(move |f| format!("try {}: {f}", i + 1))
+                        })
+                        .collect()
                 } else {
                     t.failures.clone()
                 };
@@ -189,6 +215,10 @@ impl SuiteReport {
 impl TestResult {
     /// The failed checks of a finished run, as lines.
     pub fn failure_lines(checks: &[Check]) -> Vec<String> {
-        checks.iter().filter(|c| c.status == CheckStatus::Fail).map(Check::describe).collect()
+        checks
+            .iter()
+            .filter(|c| c.status == CheckStatus::Fail)
+            .map(Check::describe)
+            .collect()
     }
 }

@@ -43,23 +43,39 @@ pub fn parse_tables(
     let dir = Path::new(file).parent().unwrap_or(Path::new("."));
     let options = TestOptions::parse(file, test)?;
     match expect {
-        Some(t) => Ok(Some((Expectations::parse(file, dir, t, require_golden)?, options))),
-        None if test.is_some() => Err(SpecError { file: file.into(), key: "test".into(), reason: "a [test] table needs an [expect] table".into() }),
+        Some(t) => Ok(Some((
+            Expectations::parse(file, dir, t, require_golden)?,
+            options,
+        ))),
+        None if test.is_some() => Err(SpecError {
+            file: file.into(),
+            key: "test".into(),
+            reason: "a [test] table needs an [expect] table".into(),
+        }),
         None => Ok(None),
     }
 }
 
 fn file_error(file: &Path, reason: String) -> SpecError {
-    SpecError { file: file.display().to_string(), key: "(file)".into(), reason }
+    SpecError {
+        file: file.display().to_string(),
+        key: "(file)".into(),
+        reason,
+    }
 }
 
 /// Whether a TOML file has an `[expect]` table (unreadable or invalid TOML
 /// is an error: the suite must not silently lose a test).
 fn has_expectations(path: &Path) -> Result<bool, SpecError> {
-    let text = std::fs::read_to_string(path).map_err(|e| file_error(path, plant_rt::params::one_line(&e.to_string())))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| file_error(path, plant_rt::params::one_line(&e.to_string())))?;
     let doc: toml::Table = toml::from_str(&text).map_err(|e| {
         let pe = plant_rt::params::toml_error(&text, &e);
-        SpecError { file: path.display().to_string(), key: pe.key, reason: pe.reason }
+        SpecError {
+            file: path.display().to_string(),
+            key: pe.key,
+            reason: pe.reason,
+        }
     })?;
     Ok(doc.contains_key("expect"))
 }
@@ -73,7 +89,8 @@ pub fn collect(paths: &[PathBuf]) -> Result<Vec<PathBuf>, SpecError> {
         if p.is_dir() {
             let mut stack = vec![p.clone()];
             while let Some(dir) = stack.pop() {
-                let rd = std::fs::read_dir(&dir).map_err(|e| file_error(&dir, plant_rt::params::one_line(&e.to_string())))?;
+                let rd = std::fs::read_dir(&dir)
+                    .map_err(|e| file_error(&dir, plant_rt::params::one_line(&e.to_string())))?;
                 for entry in rd.flatten() {
                     let path = entry.path();
                     let hidden = entry.file_name().to_string_lossy().starts_with('.');
@@ -82,14 +99,20 @@ pub fn collect(paths: &[PathBuf]) -> Result<Vec<PathBuf>, SpecError> {
                     }
                     if path.is_dir() {
                         stack.push(path);
-                    } else if path.extension().is_some_and(|x| x == "toml") && has_expectations(&path)? {
+                    } else if path.extension().is_some_and(|x| x == "toml")
+                        && has_expectations(&path)?
+                    {
                         found.push(path);
                     }
                 }
             }
         } else if p.is_file() {
             if !has_expectations(p)? {
-                return Err(SpecError { file: p.display().to_string(), key: "expect".into(), reason: "no [expect] table: rig test runs scenarios with expectations".into() });
+                return Err(SpecError {
+                    file: p.display().to_string(),
+                    key: "expect".into(),
+                    reason: "no [expect] table: rig test runs scenarios with expectations".into(),
+                });
             }
             found.push(p.clone());
         } else {
@@ -109,15 +132,33 @@ pub fn id_of(p: &Path) -> String {
 }
 
 /// Resolve (validate) a scenario file and read its expectations.
-pub fn load(path: &Path, index: usize, sets: &[String], require_golden: bool) -> Result<TestCase, SpecError> {
+pub fn load(
+    path: &Path,
+    index: usize,
+    sets: &[String],
+    require_golden: bool,
+) -> Result<TestCase, SpecError> {
     let file = path.display().to_string();
     let spec = RunSpec::resolve(&file, None, sets)?;
     let text = std::fs::read_to_string(path).map_err(|e| file_error(path, e.to_string()))?;
-    let doc: toml::Table = toml::from_str(&text).map_err(|e| file_error(path, plant_rt::params::one_line(&e.to_string())))?;
+    let doc: toml::Table = toml::from_str(&text)
+        .map_err(|e| file_error(path, plant_rt::params::one_line(&e.to_string())))?;
     let table = |k: &str| doc.get(k).and_then(|v| v.as_table());
     let (expect, options) = parse_tables(&file, table("expect"), table("test"), require_golden)?
-        .ok_or_else(|| SpecError { file: file.clone(), key: "expect".into(), reason: "no [expect] table".into() })?;
-    Ok(TestCase { id: id_of(path), path: path.to_path_buf(), index, scenario: spec.scenario, controller: spec.controller, expect, options })
+        .ok_or_else(|| SpecError {
+            file: file.clone(),
+            key: "expect".into(),
+            reason: "no [expect] table".into(),
+        })?;
+    Ok(TestCase {
+        id: id_of(path),
+        path: path.to_path_buf(),
+        index,
+        scenario: spec.scenario,
+        controller: spec.controller,
+        expect,
+        options,
+    })
 }
 
 /// What one test run needs besides its case.
@@ -137,9 +178,16 @@ impl TestCase {
 
     /// The run folder of one try.
     fn run_dir(&self, cfg: &RunConfig, attempt: u32) -> PathBuf {
-        let stem = self.path.file_stem().map_or("test".into(), |s| s.to_string_lossy().into_owned());
+        let stem = self
+            .path
+            .file_stem()
+            .map_or("test".into(), |s| s.to_string_lossy().into_owned());
         let base = format!("{:03}-{stem}", self.index);
-        cfg.out.join(if attempt == 0 { base } else { format!("{base}.retry{attempt}") })
+        cfg.out.join(if attempt == 0 {
+            base
+        } else {
+            format!("{base}.retry{attempt}")
+        })
     }
 }
 
@@ -165,7 +213,11 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         return result;
     }
     // Deterministic modes give the same result again: only realtime retries.
-    let tries = if mode == Mode::Realtime { cfg.retries + 1 } else { 1 };
+    let tries = if mode == Mode::Realtime {
+        cfg.retries + 1
+    } else {
+        1
+    };
     for attempt in 0..tries {
         if attempt > 0 && hil_bus::shutdown::requested() {
             break;
@@ -175,7 +227,12 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         let (status, failures, checks, metrics) = run_once(case, cfg, mode, &dir);
         let dt = t0.elapsed().as_secs_f64();
         result.duration_s += dt;
-        result.attempts.push(Attempt { status, duration_s: dt, run_dir: Some(dir.display().to_string()), failures: failures.clone() });
+        result.attempts.push(Attempt {
+            status,
+            duration_s: dt,
+            run_dir: Some(dir.display().to_string()),
+            failures: failures.clone(),
+        });
         result.run_dir = Some(dir.display().to_string());
         (result.failures, result.checks, result.metrics) = (failures, checks, metrics);
         if status == Status::Pass {
@@ -197,10 +254,18 @@ pub fn final_status(attempts: &[Attempt]) -> Status {
 }
 
 /// One run through `rig run`'s own code path, then the checks.
-fn run_once(case: &TestCase, cfg: &RunConfig, mode: Mode, dir: &Path) -> (Status, Vec<String>, Vec<Check>, Value) {
+fn run_once(
+    case: &TestCase,
+    cfg: &RunConfig,
+    mode: Mode,
+    dir: &Path,
+) -> (Status, Vec<String>, Vec<Check>, Value) {
     let error = |msg: String| (Status::Error, vec![msg], vec![], Value::Null);
     if let Err(e) = std::fs::create_dir_all(dir) {
-        return error(format!("cannot create the run folder {}: {e}", dir.display()));
+        return error(format!(
+            "cannot create the run folder {}: {e}",
+            dir.display()
+        ));
     }
     let args = RunArgs {
         scenario: case.path.display().to_string(),
@@ -211,7 +276,11 @@ fn run_once(case: &TestCase, cfg: &RunConfig, mode: Mode, dir: &Path) -> (Status
         csv: false,
         plots: false,
         instance: None,
-        on_death: case.options.on_death.clone().unwrap_or_else(|| "continue".into()),
+        on_death: case
+            .options
+            .on_death
+            .clone()
+            .unwrap_or_else(|| "continue".into()),
         kill: case.options.kill.clone(),
         restart_after: case.options.restart_after,
         quiet: true,
@@ -221,36 +290,84 @@ fn run_once(case: &TestCase, cfg: &RunConfig, mode: Mode, dir: &Path) -> (Status
     if let Err(e) = crate::cli::run(args) {
         return error(crate::cli::one_line_error(&e));
     }
-    let summary: Value = match std::fs::read_to_string(dir.join("summary.json")).map_err(|e| e.to_string()).and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string())) {
+    let summary: Value = match std::fs::read_to_string(dir.join("summary.json"))
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+    {
         Ok(v) => v,
-        Err(e) => return error(format!("{}: unreadable: {e}", dir.join("summary.json").display())),
+        Err(e) => {
+            return error(format!(
+                "{}: unreadable: {e}",
+                dir.join("summary.json").display()
+            ))
+        }
     };
     let mut checks = case.expect.check(&summary);
     if let Some(g) = &case.expect.golden {
         checks.push(check_golden(g, &dir.join("trace.rrd"), cfg.update_golden));
     }
     let failures = TestResult::failure_lines(&checks);
-    let status = if failures.is_empty() { Status::Pass } else { Status::Fail };
-    (status, failures, checks, summary.get("metrics").cloned().unwrap_or(Value::Null))
+    let status = if failures.is_empty() {
+        Status::Pass
+    } else {
+        Status::Fail
+    };
+    (
+        status,
+        failures,
+        checks,
+        summary.get("metrics").cloned().unwrap_or(Value::Null),
+    )
 }
 
 /// The run's trace against a golden recording, signal by signal (as
 /// `rig inspect --diff`).
 fn check_golden(g: &super::expect::Golden, trace: &Path, update: bool) -> Check {
-    let expectation = format!("trace.rrd == golden {} (rel_tol {:e}, abs_tol {:e})", g.shown, g.rel_tol, g.abs_tol);
+    let expectation = format!(
+        "trace.rrd == golden {} (rel_tol {:e}, abs_tol {:e})",
+        g.shown, g.rel_tol, g.abs_tol
+    );
     if update {
         if let Some(parent) = g.path.parent() {
             let _ = std::fs::create_dir_all(parent);
         }
         return match std::fs::copy(trace, &g.path) {
-            Ok(_) => Check { expectation, measured: Value::from("updated"), status: CheckStatus::Pass, message: format!("golden {} rewritten from this run (--update-golden)", g.path.display()) },
-            Err(e) => Check::new(expectation, Value::Null, false, format!("--update-golden: cannot write {}: {e}", g.path.display())),
+            Ok(_) => Check {
+                expectation,
+                measured: Value::from("updated"),
+                status: CheckStatus::Pass,
+                message: format!(
+                    "golden {} rewritten from this run (--update-golden)",
+                    g.path.display()
+                ),
+            },
+            Err(e) => Check::new(
+                expectation,
+                Value::Null,
+                false,
+                format!("--update-golden: cannot write {}: {e}", g.path.display()),
+            ),
         };
     }
-    let read = |p: &Path| viewer::rrd::read_trace(p).map_err(|e| format!("{}: {}", p.display(), plant_rt::params::one_line(&format!("{e:#}"))));
+    let read = |p: &Path| {
+        viewer::rrd::read_trace(p).map_err(|e| {
+            format!(
+                "{}: {}",
+                p.display(),
+                plant_rt::params::one_line(&format!("{e:#}"))
+            )
+        })
+    };
     let (a, b) = match (read(trace), read(&g.path)) {
         (Ok(a), Ok(b)) => (a, b),
-        (Err(e), _) | (_, Err(e)) => return Check::new(expectation, Value::Null, false, format!("cannot compare: {e}")),
+        (Err(e), _) | (_, Err(e)) => {
+            return Check::new(
+                expectation,
+                Value::Null,
+                false,
+                format!("cannot compare: {e}"),
+            )
+        }
     };
     let mut d = viewer::diff::diff(&a, &b, g.rel_tol, g.abs_tol);
     // The loops' timing reports (realtime and lockstep only) are not signals.
@@ -259,7 +376,11 @@ fn check_golden(g: &super::expect::Golden, trace: &Path, update: bool) -> Check 
     d.missing_in_a.retain(|m| signal(m));
     d.missing_in_b.retain(|m| signal(m));
     let differing: Vec<&viewer::diff::SeriesDiff> = d.differing().collect();
-    let measured = Value::from(format!("{} of {} series differ", differing.len(), d.series.len()));
+    let measured = Value::from(format!(
+        "{} of {} series differ",
+        differing.len(),
+        d.series.len()
+    ));
     if d.is_equal() {
         return Check::new(expectation, measured, true, String::new());
     }
@@ -267,15 +388,28 @@ fn check_golden(g: &super::expect::Golden, trace: &Path, update: bool) -> Check 
         .iter()
         .take(3)
         .map(|s| match s.worst {
-            Some(w) if s.out_of_tolerance > 0 => format!("{}/{}: max |Δ| {:e} at {:.3} s", s.entity, s.series, s.max_abs_diff, w.sim_time_ns as f64 * 1e-9),
-            _ => format!("{}/{}: {} vs {} samples", s.entity, s.series, s.len_a, s.len_b),
+            Some(w) if s.out_of_tolerance > 0 => format!(
+                "{}/{}: max |Δ| {:e} at {:.3} s",
+                s.entity,
+                s.series,
+                s.max_abs_diff,
+                w.sim_time_ns as f64 * 1e-9
+            ),
+            _ => format!(
+                "{}/{}: {} vs {} samples",
+                s.entity, s.series, s.len_a, s.len_b
+            ),
         })
         .collect();
     if differing.len() > 3 {
         why.push(format!("{} more", differing.len() - 3));
     }
     if !d.missing_in_a.is_empty() || !d.missing_in_b.is_empty() {
-        why.push(format!("{} series only in the run, {} only in the golden", d.missing_in_b.len(), d.missing_in_a.len()));
+        why.push(format!(
+            "{} series only in the run, {} only in the golden",
+            d.missing_in_b.len(),
+            d.missing_in_a.len()
+        ));
     }
     Check::new(expectation, measured, false, why.join("; "))
 }
@@ -285,16 +419,35 @@ mod tests {
     use super::*;
 
     fn tries(s: &[Status]) -> Vec<Attempt> {
-        s.iter().map(|&status| Attempt { status, duration_s: 1.0, run_dir: None, failures: vec![] }).collect()
+        s.iter()
+            .map(|&status| Attempt {
+                status,
+                duration_s: 1.0,
+                run_dir: None,
+                failures: vec![],
+            })
+            .collect()
     }
 
     #[test]
     fn a_pass_on_a_retry_is_flaky() {
         assert_eq!(final_status(&tries(&[Status::Pass])), Status::Pass);
-        assert_eq!(final_status(&tries(&[Status::Fail, Status::Pass])), Status::Flaky);
-        assert_eq!(final_status(&tries(&[Status::Error, Status::Fail, Status::Pass])), Status::Flaky);
-        assert_eq!(final_status(&tries(&[Status::Fail, Status::Fail])), Status::Fail);
-        assert_eq!(final_status(&tries(&[Status::Fail, Status::Error])), Status::Error);
+        assert_eq!(
+            final_status(&tries(&[Status::Fail, Status::Pass])),
+            Status::Flaky
+        );
+        assert_eq!(
+            final_status(&tries(&[Status::Error, Status::Fail, Status::Pass])),
+            Status::Flaky
+        );
+        assert_eq!(
+            final_status(&tries(&[Status::Fail, Status::Fail])),
+            Status::Fail
+        );
+        assert_eq!(
+            final_status(&tries(&[Status::Fail, Status::Error])),
+            Status::Error
+        );
         assert_eq!(final_status(&[]), Status::Skip);
     }
 }

@@ -54,7 +54,11 @@ impl Shape {
         let mut out = Vec::new();
         if let Shape::Object(fields) = self {
             for (k, v) in fields {
-                let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
                 match v {
                     Shape::Number => out.push(p),
                     Shape::Object(_) => out.extend(v.number_paths(&p)),
@@ -78,13 +82,19 @@ pub fn summary_shape() -> &'static Shape {
 pub fn trace<T: for<'de> Deserialize<'de>>() -> Shape {
     let root = Node::new();
     // The first pass learns the field names (and traces them in order).
-    let _ = T::deserialize(Tracer { node: root.clone(), only: None });
+    let _ = T::deserialize(Tracer {
+        node: root.clone(),
+        only: None,
+    });
     let names: Vec<&'static str> = match &*root.0.borrow() {
         Kind::Object(fields) => fields.iter().map(|(n, _)| *n).collect(),
         _ => vec![],
     };
     for name in names {
-        let _ = T::deserialize(Tracer { node: root.clone(), only: Some(name) });
+        let _ = T::deserialize(Tracer {
+            node: root.clone(),
+            only: Some(name),
+        });
     }
     root.finish()
 }
@@ -120,7 +130,12 @@ impl Node {
             Kind::Bool => Shape::Bool,
             Kind::Open => Shape::Open,
             Kind::List(n) => Shape::List(Box::new(n.finish())),
-            Kind::Object(fields) => Shape::Object(fields.iter().map(|(k, n)| (k.to_string(), n.finish())).collect()),
+            Kind::Object(fields) => Shape::Object(
+                fields
+                    .iter()
+                    .map(|(k, n)| (k.to_string(), n.finish()))
+                    .collect(),
+            ),
         }
     }
 
@@ -132,7 +147,11 @@ impl Node {
             *k = Kind::Object(fields.iter().map(|f| (*f, Node::new())).collect());
         }
         match &*k {
-            Kind::Object(v) => v.iter().find(|(n, _)| *n == name).map(|(_, n)| n.clone()).unwrap_or_else(Node::new),
+            Kind::Object(v) => v
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, n)| n.clone())
+                .unwrap_or_else(Node::new),
             _ => unreachable!(),
         }
     }
@@ -228,33 +247,61 @@ impl<'de> Deserializer<'de> for Tracer {
         visitor.visit_unit()
     }
 
-    fn deserialize_unit_struct<V: Visitor<'de>>(self, _name: &'static str, visitor: V) -> Result<V::Value, TraceError> {
+    fn deserialize_unit_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        visitor: V,
+    ) -> Result<V::Value, TraceError> {
         self.deserialize_unit(visitor)
     }
 
-    fn deserialize_newtype_struct<V: Visitor<'de>>(self, _name: &'static str, visitor: V) -> Result<V::Value, TraceError> {
+    fn deserialize_newtype_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        visitor: V,
+    ) -> Result<V::Value, TraceError> {
         visitor.visit_newtype_struct(self)
     }
 
     fn deserialize_seq<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, TraceError> {
         let elem = Node::new();
         self.node.set(Kind::List(elem.clone()));
-        visitor.visit_seq(Elements { node: elem, left: 1 })
+        visitor.visit_seq(Elements {
+            node: elem,
+            left: 1,
+        })
     }
 
-    fn deserialize_tuple<V: Visitor<'de>>(self, len: usize, visitor: V) -> Result<V::Value, TraceError> {
+    fn deserialize_tuple<V: Visitor<'de>>(
+        self,
+        len: usize,
+        visitor: V,
+    ) -> Result<V::Value, TraceError> {
         let elem = Node::new();
         self.node.set(Kind::List(elem.clone()));
-        visitor.visit_seq(Elements { node: elem, left: len })
+        visitor.visit_seq(Elements {
+            node: elem,
+            left: len,
+        })
     }
 
-    fn deserialize_tuple_struct<V: Visitor<'de>>(self, _name: &'static str, len: usize, visitor: V) -> Result<V::Value, TraceError> {
+    fn deserialize_tuple_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        len: usize,
+        visitor: V,
+    ) -> Result<V::Value, TraceError> {
         self.deserialize_tuple(len, visitor)
     }
 
     fn deserialize_map<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, TraceError> {
         self.node.set(Kind::Open);
-        visitor.visit_map(Fields { node: self.node, all: &[], offered: Vec::new(), current: None })
+        visitor.visit_map(Fields {
+            node: self.node,
+            all: &[],
+            offered: Vec::new(),
+            current: None,
+        })
     }
 
     fn deserialize_struct<V: Visitor<'de>>(
@@ -263,12 +310,18 @@ impl<'de> Deserializer<'de> for Tracer {
         fields: &'static [&'static str],
         visitor: V,
     ) -> Result<V::Value, TraceError> {
-        self.node.field(fields, fields.first().copied().unwrap_or(""));
+        self.node
+            .field(fields, fields.first().copied().unwrap_or(""));
         let offered: Vec<&'static str> = match self.only {
             Some(one) => vec![one],
             None => fields.to_vec(),
         };
-        visitor.visit_map(Fields { node: self.node, all: fields, offered, current: None })
+        visitor.visit_map(Fields {
+            node: self.node,
+            all: fields,
+            offered,
+            current: None,
+        })
     }
 
     fn deserialize_enum<V: Visitor<'de>>(
@@ -278,7 +331,10 @@ impl<'de> Deserializer<'de> for Tracer {
         visitor: V,
     ) -> Result<V::Value, TraceError> {
         self.node.set(Kind::Text);
-        visitor.visit_enum(Variant { node: self.node, name: variants.first().copied().unwrap_or("") })
+        visitor.visit_enum(Variant {
+            node: self.node,
+            name: variants.first().copied().unwrap_or(""),
+        })
     }
 
     fn deserialize_identifier<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, TraceError> {
@@ -298,7 +354,10 @@ struct Elements {
 impl<'de> de::SeqAccess<'de> for Elements {
     type Error = TraceError;
 
-    fn next_element_seed<T: DeserializeSeed<'de>>(&mut self, seed: T) -> Result<Option<T::Value>, TraceError> {
+    fn next_element_seed<T: DeserializeSeed<'de>>(
+        &mut self,
+        seed: T,
+    ) -> Result<Option<T::Value>, TraceError> {
         if self.left == 0 {
             return Ok(None);
         }
@@ -318,7 +377,10 @@ struct Fields {
 impl<'de> de::MapAccess<'de> for Fields {
     type Error = TraceError;
 
-    fn next_key_seed<K: DeserializeSeed<'de>>(&mut self, seed: K) -> Result<Option<K::Value>, TraceError> {
+    fn next_key_seed<K: DeserializeSeed<'de>>(
+        &mut self,
+        seed: K,
+    ) -> Result<Option<K::Value>, TraceError> {
         if self.offered.is_empty() {
             return Ok(None);
         }
@@ -327,8 +389,14 @@ impl<'de> de::MapAccess<'de> for Fields {
         seed.deserialize(key.into_deserializer()).map(Some)
     }
 
-    fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, TraceError> {
-        let key = self.current.take().ok_or_else(|| TraceError("value before key".into()))?;
+    fn next_value_seed<V: DeserializeSeed<'de>>(
+        &mut self,
+        seed: V,
+    ) -> Result<V::Value, TraceError> {
+        let key = self
+            .current
+            .take()
+            .ok_or_else(|| TraceError("value before key".into()))?;
         let node = self.node.field(self.all, key);
         seed.deserialize(Tracer::child(node))
     }
@@ -343,7 +411,10 @@ impl<'de> de::EnumAccess<'de> for Variant {
     type Error = TraceError;
     type Variant = Tracer;
 
-    fn variant_seed<V: DeserializeSeed<'de>>(self, seed: V) -> Result<(V::Value, Tracer), TraceError> {
+    fn variant_seed<V: DeserializeSeed<'de>>(
+        self,
+        seed: V,
+    ) -> Result<(V::Value, Tracer), TraceError> {
         let v = seed.deserialize(self.name.into_deserializer())?;
         Ok((v, Tracer::child(self.node)))
     }
@@ -356,15 +427,26 @@ impl<'de> de::VariantAccess<'de> for Tracer {
         Ok(())
     }
 
-    fn newtype_variant_seed<T: DeserializeSeed<'de>>(self, seed: T) -> Result<T::Value, TraceError> {
+    fn newtype_variant_seed<T: DeserializeSeed<'de>>(
+        self,
+        seed: T,
+    ) -> Result<T::Value, TraceError> {
         seed.deserialize(self)
     }
 
-    fn tuple_variant<V: Visitor<'de>>(self, len: usize, visitor: V) -> Result<V::Value, TraceError> {
+    fn tuple_variant<V: Visitor<'de>>(
+        self,
+        len: usize,
+        visitor: V,
+    ) -> Result<V::Value, TraceError> {
         self.deserialize_tuple(len, visitor)
     }
 
-    fn struct_variant<V: Visitor<'de>>(self, fields: &'static [&'static str], visitor: V) -> Result<V::Value, TraceError> {
+    fn struct_variant<V: Visitor<'de>>(
+        self,
+        fields: &'static [&'static str],
+        visitor: V,
+    ) -> Result<V::Value, TraceError> {
         self.deserialize_struct("", fields, visitor)
     }
 }
@@ -374,7 +456,9 @@ mod tests {
     use super::*;
 
     fn keys(v: &serde_json::Value) -> Vec<String> {
-        v.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default()
+        v.as_object()
+            .map(|o| o.keys().cloned().collect())
+            .unwrap_or_default()
     }
 
     #[test]
@@ -382,9 +466,16 @@ mod tests {
         let shape = summary_shape();
         // Cross-check with what serialisation writes.
         for k in keys(&serde_json::to_value(crate::metrics::Metrics::default()).unwrap()) {
-            assert_eq!(shape.at(&format!("metrics.{k}")), Some(&Shape::Number), "metrics.{k}");
+            assert_eq!(
+                shape.at(&format!("metrics.{k}")),
+                Some(&Shape::Number),
+                "metrics.{k}"
+            );
         }
-        let t = hil_bus::timing::TimingSummary { e2e_latency_us: Some(Default::default()), ..Default::default() };
+        let t = hil_bus::timing::TimingSummary {
+            e2e_latency_us: Some(Default::default()),
+            ..Default::default()
+        };
         let tv = serde_json::to_value(t).unwrap();
         for process in ["plant", "actuator", "controller"] {
             for k in keys(&tv) {
@@ -399,7 +490,14 @@ mod tests {
                 }
             }
         }
-        for p in ["timing.e2e_latency_us.p99", "duration_s", "wall_s", "loop_wall_s", "trace.samples", "trace.dropped"] {
+        for p in [
+            "timing.e2e_latency_us.p99",
+            "duration_s",
+            "wall_s",
+            "loop_wall_s",
+            "trace.samples",
+            "trace.dropped",
+        ] {
             assert_eq!(shape.at(p), Some(&Shape::Number), "{p}");
         }
         assert_eq!(shape.at("outcome"), Some(&Shape::Text));
@@ -408,7 +506,10 @@ mod tests {
         assert!(shape.at("timing.plant.deadline_misses.p99").is_none());
         assert!(matches!(shape.at("faults"), Some(Shape::List(_))));
         match shape.at("warnings") {
-            Some(Shape::List(w)) => assert_eq!((w.at("kind"), w.at("detail")), (Some(&Shape::Text), Some(&Shape::Text))),
+            Some(Shape::List(w)) => assert_eq!(
+                (w.at("kind"), w.at("detail")),
+                (Some(&Shape::Text), Some(&Shape::Text))
+            ),
             other => panic!("warnings: {other:?}"),
         }
         // The trace goes on past `parameters` (a field of custom types).
@@ -441,7 +542,10 @@ mod tests {
         assert_eq!(s.at("a"), Some(&Shape::Number));
         assert_eq!(s.at("b"), Some(&Shape::Opaque));
         assert_eq!(s.at("c.x"), Some(&Shape::Number));
-        assert_eq!(s.at("c.y"), Some(&Shape::List(Box::new(Shape::List(Box::new(Shape::Number))))));
+        assert_eq!(
+            s.at("c.y"),
+            Some(&Shape::List(Box::new(Shape::List(Box::new(Shape::Number)))))
+        );
         assert_eq!(s.number_paths(""), vec!["a".to_string(), "c.x".to_string()]);
     }
 }
