@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use crate::alloc_count;
-use crate::config::TimingSpec;
+use crate::config::{LockstepWait, TimedProcess, TimingSpec};
 use crate::msg::{Header, ProcessKind, RigControl, TimingReport, Validate};
-use crate::rt::{self, PeriodicTimer, RtObtained};
+use crate::rt::{self, PeriodicTimer, RtObtained, WakeLog};
 use crate::services::{topic, Bus, TopicPublisher, TopicSubscriber};
 
 use crate::timing::{LoopStats, OverrunAction};
@@ -270,20 +270,32 @@ pub struct RtLoop {
     allocs_before: u64,
     last_missed: bool,
     pub obtained: RtObtained,
+    /// Per-cycle lateness (`[timing] wake_log`); empty otherwise.
+    wake_log: WakeLog,
+    /// Where the wake log goes when the loop is dropped (see [`RtLoop::record_to`]).
+    wake_log_path: Option<PathBuf>,
 }
 
 impl RtLoop {
-    /// Applies the real-time knobs to the calling thread (warnings on stderr).
+    /// Applies this process's real-time knobs ([`TimingSpec::for_process`]:
+    /// its own `[timing.<process>]`, else `[timing]`, else the default
+    /// layout) to the calling thread (warnings on stderr); the deadlines are
+    /// `start + k·period + phase`.
     pub fn new(bus: &Bus, kind: ProcessKind, session: u64, start_ns: u64, period_ns: u64, timing: &TimingSpec) -> Result<Self, String> {
         let report_pub = bus.publisher::<topic::TimingReport>().map_err(|e| e.to_string())?;
-        let knobs = timing.knobs();
-        let obtained = rt::apply(&knobs);
+        let mine = timing.for_process(TimedProcess::from(kind));
+        let wake_log = if timing.wake_log { WakeLog::with_capacity(rt::WAKE_LOG_CAPACITY) } else { WakeLog::default() };
+        // After the wake log's allocation, so mlockall locks it too.
+        let obtained = rt::apply(&mine.knobs);
         for w in &obtained.warnings {
             eprintln!("{}: warning: {w}", kind.name());
         }
         let mut timer = PeriodicTimer::new(start_ns, period_ns);
-        timer.set_spin_ns(knobs.spin_ns());
+        timer.set_spin_ns(mine.knobs.spin_ns());
+        timer.set_phase_ns(mine.phase_ns());
         Ok(RtLoop {
+            wake_log,
+            wake_log_path: None,
             timer,
             stats: LoopStats::new(period_ns).with_overrun_policy(timing.overrun, timing.grace_cycles),
             kind,
@@ -317,6 +329,7 @@ impl RtLoop {
         self.stats.add_cycle_allocations(allocs);
         let action = match self.timer.end_cycle() {
             Some(t) => {
+                self.wake_log.record(&t);
                 self.last_missed = t.missed();
                 self.stats.on_cycle_end(&t)
             }
@@ -328,6 +341,18 @@ impl RtLoop {
         action
     }
 
+    /// Writes what the OS granted (`rt-<process>.json`, as
+    /// [`ProcessArgs::write_rt_obtained`]) and, with `[timing] wake_log`,
+    /// arranges for the per-cycle wake log to be written to
+    /// `wake-<process>.json` next to the run spec when the loop ends (on
+    /// every path out of it, since it happens on drop).
+    pub fn record_to(&mut self, args: &ProcessArgs, process: &str) {
+        args.write_rt_obtained(process, &self.obtained);
+        if self.wake_log.cycle.capacity() > 0 {
+            self.wake_log_path = args.spec.parent().map(|d| d.join(format!("wake-{process}.json")));
+        }
+    }
+
     /// Publish a timing report (the iceoryx2 send's own allocation is
     /// excluded: it is inside iceoryx2 0.10, see bus::alloc_count).
     pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
@@ -337,6 +362,19 @@ impl RtLoop {
         alloc_count::excluded(|| {
             let _ = self.report_pub.send_copy(r);
         });
+    }
+}
+
+impl Drop for RtLoop {
+    fn drop(&mut self) {
+        if let Some(path) = self.wake_log_path.take() {
+            let doc = serde_json::json!({
+                "period_ns": self.timer.period_ns(),
+                "phase_ns": self.timer.phase_ns(),
+                "log": &self.wake_log,
+            });
+            let _ = std::fs::write(path, doc.to_string());
+        }
     }
 }
 
@@ -384,3 +422,51 @@ impl LockstepStats {
         });
     }
 }
+
+/// One wait of a lockstep process for events on `listener`, by the chosen
+/// strategy ([`LockstepWait`]). `on_event` sees every pending event id once
+/// (events coalesce). Returns after events arrived or after a slice of
+/// waiting (event: blocks up to 50 ms; spin: polls without blocking for up to
+/// ~1 ms, spinning briefly and then yielding the CPU between polls, so the
+/// processes it waits for can run on the same core). The caller loops,
+/// checking stop/timeout between slices. Real-time safe (no allocation).
+pub fn lockstep_wait_slice(
+    listener: &crate::services::EventListener,
+    wait: LockstepWait,
+    mut on_event: impl FnMut(iceoryx2::prelude::EventId) -> bool,
+) -> bool {
+    match wait {
+        LockstepWait::Event => {
+            let mut done = false;
+            let _ = listener.timed_wait(|a| done |= on_event(a.id), Duration::from_millis(50));
+            done
+        }
+        LockstepWait::Spin => {
+            let t0 = rt::now_ns();
+            let mut polls = 0u32;
+            loop {
+                let mut done = false;
+                let _ = listener.try_wait(|a| done |= on_event(a.id));
+                if done {
+                    return true;
+                }
+                polls = polls.wrapping_add(1);
+                if polls <= SPIN_POLLS_BEFORE_YIELD {
+                    std::hint::spin_loop();
+                } else {
+                    // SAFETY: plain syscall; gives the core to another runnable task.
+                    unsafe { libc::sched_yield() };
+                    if polls % 64 == 0 && rt::now_ns() - t0 > 1_000_000 {
+                        return false;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Spin lockstep: polls before each poll is followed by a `sched_yield`. A
+/// peer on the other core answers within a few µs, so a short spin catches
+/// it without a syscall; beyond that, yielding lets a peer on the same core run.
+const SPIN_POLLS_BEFORE_YIELD: u32 = 32;
+

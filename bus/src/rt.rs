@@ -206,6 +206,8 @@ pub struct PeriodicTimer<C: Clock = MonotonicClock> {
     clock: C,
     start_ns: u64,
     period_ns: u64,
+    /// Offset of every deadline after `start + k·period` [ns], `< period`.
+    phase_ns: u64,
     spin_ns: u64,
     /// Cycle the next `wait_next` sleeps for; `None` before the first call.
     next_cycle: Option<u64>,
@@ -231,6 +233,7 @@ impl<C: Clock> PeriodicTimer<C> {
             clock,
             start_ns,
             period_ns,
+            phase_ns: 0,
             spin_ns: 0,
             next_cycle: None,
             current: None,
@@ -245,6 +248,19 @@ impl<C: Clock> PeriodicTimer<C> {
         self.spin_ns = spin_ns.min(self.period_ns);
     }
 
+    /// Phase offset: deadline `k` becomes `start + k·period + phase` [ns],
+    /// so loops sharing one start time can run one after the other within a
+    /// period (the ECU just after the plant publishes, the actuator just after
+    /// the ECU). Clamped below one period. Set it before the first
+    /// [`wait_next`](Self::wait_next).
+    pub fn set_phase_ns(&mut self, phase_ns: u64) {
+        self.phase_ns = phase_ns.min(self.period_ns - 1);
+    }
+
+    pub fn phase_ns(&self) -> u64 {
+        self.phase_ns
+    }
+
     pub fn clock(&self) -> &C {
         &self.clock
     }
@@ -254,10 +270,16 @@ impl<C: Clock> PeriodicTimer<C> {
     pub fn period_ns(&self) -> u64 {
         self.period_ns
     }
-    /// Deadline (release time) of cycle `k` [ns].
+    /// Deadline (release time) of cycle `k`: `start + k·period + phase` [ns].
     #[inline]
     pub fn deadline_ns(&self, k: u64) -> u64 {
-        self.start_ns.saturating_add(k.saturating_mul(self.period_ns))
+        self.origin_ns().saturating_add(k.saturating_mul(self.period_ns))
+    }
+
+    /// Deadline of cycle 0 [ns].
+    #[inline]
+    fn origin_ns(&self) -> u64 {
+        self.start_ns.saturating_add(self.phase_ns)
     }
     /// Index of the cycle currently running (the one the last `wait_next`
     /// woke for); 0 before the first `wait_next`.
@@ -278,10 +300,11 @@ impl<C: Clock> PeriodicTimer<C> {
     /// First cycle index whose deadline is `>= t_ns`.
     #[inline]
     fn first_cycle_not_before(&self, t_ns: u64) -> u64 {
-        if t_ns <= self.start_ns {
+        let origin = self.origin_ns();
+        if t_ns <= origin {
             0
         } else {
-            (t_ns - self.start_ns).div_ceil(self.period_ns)
+            (t_ns - origin).div_ceil(self.period_ns)
         }
     }
 
@@ -333,6 +356,54 @@ impl<C: Clock> PeriodicTimer<C> {
         self.current = Some((k, wake_ns));
         self.next_cycle = Some(k + 1);
         wake_ns.saturating_sub(deadline)
+    }
+}
+
+/// Per-cycle record of a loop's wake-up lateness and misses, for the
+/// timeline figure of `rig bench` (`[timing] wake_log = true`).
+///
+/// Preallocated: [`WakeLog::with_capacity`] reserves every entry up front and
+/// [`WakeLog::record`] never grows it (entries past the capacity are counted
+/// in [`WakeLog::dropped`], not stored), so recording is real-time safe.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct WakeLog {
+    /// Cycle index of each entry.
+    pub cycle: Vec<u64>,
+    /// Wake-up lateness of each entry [µs].
+    pub wake_late_us: Vec<f32>,
+    /// Deadlines that cycle missed (0 = on time).
+    pub missed: Vec<u32>,
+    /// Cycles not stored because the log was full.
+    pub dropped: u64,
+}
+
+/// Entries a process reserves for its wake log: 65 s at 1 kHz (≈ 1 MB).
+pub const WAKE_LOG_CAPACITY: usize = 65_536;
+
+impl WakeLog {
+    /// A log holding up to `n` cycles (allocates now, never later).
+    pub fn with_capacity(n: usize) -> Self {
+        WakeLog { cycle: Vec::with_capacity(n), wake_late_us: Vec::with_capacity(n), missed: Vec::with_capacity(n), dropped: 0 }
+    }
+
+    /// Records one executed cycle. Real-time safe (no allocation).
+    #[inline]
+    pub fn record(&mut self, t: &CycleTiming) {
+        if self.cycle.len() < self.cycle.capacity() {
+            self.cycle.push(t.cycle);
+            self.wake_late_us.push(t.lateness_ns() as f32 / 1000.0);
+            self.missed.push(t.missed_deadlines.min(u32::MAX as u64) as u32);
+        } else if self.cycle.capacity() > 0 {
+            self.dropped += 1;
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.cycle.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cycle.is_empty()
     }
 }
 
@@ -390,7 +461,7 @@ impl RtKnobs {
 }
 
 /// What the OS actually gave, to go next to the request in summary.json.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RtObtained {
     /// Scheduling policy of the calling thread after `apply` ("SCHED_FIFO", "SCHED_OTHER", ...).
     pub sched_policy: String,
@@ -417,16 +488,19 @@ fn current_policy() -> (String, Option<i32>) {
     let policy = unsafe { libc::sched_getscheduler(0) };
     let mut param = libc::sched_param { sched_priority: 0 };
     unsafe { libc::sched_getparam(0, &mut param) };
-    let name = match policy {
+    let prio = matches!(policy, libc::SCHED_FIFO | libc::SCHED_RR).then_some(param.sched_priority);
+    (policy_name(policy).to_string(), prio)
+}
+
+fn policy_name(policy: i32) -> &'static str {
+    match policy {
         libc::SCHED_OTHER => "SCHED_OTHER",
         libc::SCHED_FIFO => "SCHED_FIFO",
         libc::SCHED_RR => "SCHED_RR",
         libc::SCHED_BATCH => "SCHED_BATCH",
         libc::SCHED_IDLE => "SCHED_IDLE",
         _ => "unknown",
-    };
-    let prio = matches!(policy, libc::SCHED_FIFO | libc::SCHED_RR).then_some(param.sched_priority);
-    (name.to_string(), prio)
+    }
 }
 
 fn current_cpus() -> Vec<usize> {
@@ -540,6 +614,92 @@ pub fn apply(knobs: &RtKnobs) -> RtObtained {
         mlockall: mlocked,
         timer_slack_ns: current_timer_slack_ns(),
         spin_us: knobs.spin_us,
+        warnings,
+    }
+}
+
+/// A held PM QoS request on `/dev/cpu_dma_latency`: while it is open, no
+/// CPU enters an idle state whose exit latency exceeds the value, which is
+/// what `cyclictest` does by default (it writes 0). On this kind of VM the
+/// guest idle driver (haltpoll) then polls instead of halting, and a timer
+/// wake-up no longer pays the exit from halt (tens of µs, sometimes far
+/// more). System-wide; released when dropped.
+#[derive(Debug)]
+pub struct CpuDmaLatency {
+    _file: std::fs::File,
+    pub latency_us: i32,
+}
+
+/// Requests a CPU wake-up latency limit of `latency_us` (0 = never sleep
+/// deeper than polling) for as long as the returned guard lives. Needs root
+/// (the file is mode 600). Not real-time safe; call before the loops.
+pub fn request_cpu_dma_latency(latency_us: i32) -> Result<CpuDmaLatency, String> {
+    use std::io::Write as _;
+    let path = "/dev/cpu_dma_latency";
+    let mut f = std::fs::OpenOptions::new().write(true).open(path).map_err(|e| format!("cpu_dma_latency_us: {path}: {e}"))?;
+    // The kernel takes a binary s32 (or a hex string); binary is unambiguous.
+    f.write_all(&latency_us.to_ne_bytes()).map_err(|e| format!("cpu_dma_latency_us: writing {path}: {e}"))?;
+    Ok(CpuDmaLatency { _file: f, latency_us })
+}
+
+/// Applies the knobs that can be set from outside to every thread of
+/// another process `pid` (the logger, which runs no loop of ours): CPU
+/// affinity (`sched_setaffinity` on each `/proc/PID/task/*`) and timer slack
+/// (`/proc/PID/timerslack_ns`, needs CAP_SYS_NICE for another process).
+/// Priority, spin and mlockall are not applied (the logger is never
+/// real-time; `TimingSpec::validate` rejects them for it). Never fails:
+/// refusals become warnings. Not real-time safe.
+pub fn apply_to_process(pid: u32, knobs: &RtKnobs) -> RtObtained {
+    let mut warnings = Vec::new();
+    let tids: Vec<i32> = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .map(|d| d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok()).collect())
+        .unwrap_or_else(|_| vec![pid as i32]);
+    if let Some(cpus) = &knobs.cpus {
+        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) }.max(1) as usize;
+        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        let usable: Vec<usize> = cpus.iter().copied().filter(|&c| c < online && c < libc::CPU_SETSIZE as usize).collect();
+        for &c in &usable {
+            unsafe { libc::CPU_SET(c, &mut set) };
+        }
+        if usable.len() < cpus.len() {
+            warnings.push(format!("cpus: some of {cpus:?} do not exist (this machine has {online}); ignored"));
+        }
+        if usable.is_empty() {
+            warnings.push("cpus: no usable CPU in the list; running unpinned".into());
+        } else {
+            for &tid in &tids {
+                let rc = unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+                if rc != 0 {
+                    warnings.push(format!("cpus: sched_setaffinity(thread {tid}, {cpus:?}) refused: {}", os_error()));
+                }
+            }
+        }
+    }
+    if let Some(slack) = knobs.timer_slack_ns {
+        for &tid in &tids {
+            match std::fs::write(format!("/proc/{pid}/task/{tid}/timerslack_ns"), slack.max(1).to_string()) {
+                // A thread that ended meanwhile needs no slack.
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    warnings.push(format!("timer_slack_ns: thread {tid}: {e}"));
+                    break;
+                }
+                _ => {}
+            }
+        }
+    }
+    // What the main thread has now.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::sched_getaffinity(pid as i32, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    let cpus = if rc == 0 { (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect() } else { Vec::new() };
+    let policy = unsafe { libc::sched_getscheduler(pid as i32) };
+    let timer_slack_ns = std::fs::read_to_string(format!("/proc/{pid}/timerslack_ns")).ok().and_then(|t| t.trim().parse().ok()).unwrap_or(0);
+    RtObtained {
+        sched_policy: policy_name(policy).to_string(),
+        rt_priority: None,
+        cpus,
+        mlockall: false,
+        timer_slack_ns,
+        spin_us: 0,
         warnings,
     }
 }
@@ -694,6 +854,77 @@ mod tests {
             std::hint::black_box(t.end_cycle());
         }
         assert_eq!(thread_allocations(), before);
+    }
+
+    #[test]
+    fn phase_shifts_every_deadline_by_the_offset() {
+        let (clock, mut t) = timer_at(10 * P, 0);
+        t.set_phase_ns(300_000);
+        for k in 0..4u64 {
+            assert_eq!(t.wait_next(), 0);
+            assert_eq!(t.cycle(), k);
+            assert_eq!(clock.now_ns(), 10 * P + k * P + 300_000, "deadline k = start + k·period + phase");
+            assert_eq!(t.deadline_ns(k), 10 * P + k * P + 300_000);
+            clock.advance_ns(50_000);
+            assert_eq!(t.end_cycle().unwrap().missed_deadlines, 0);
+        }
+        // the miss rule is relative to the shifted deadlines: ending 1 ns
+        // after deadline k+1 (= start + (k+1)·P + phase) is a miss
+        t.wait_next();
+        let k = t.cycle();
+        clock.set_ns(t.deadline_ns(k + 1));
+        assert_eq!(t.end_cycle().unwrap().missed_deadlines, 0);
+        t.wait_next();
+        let k = t.cycle();
+        clock.set_ns(t.deadline_ns(k + 1) + 1);
+        assert_eq!(t.end_cycle().unwrap().missed_deadlines, 1);
+    }
+
+    #[test]
+    fn phase_orders_loops_that_share_one_start() {
+        // plant at phase 0, ECU at 300 µs, actuator at 600 µs: within every
+        // tick they are released in that order, one after the other.
+        let clock = MockClock::new(0);
+        let mut timers: Vec<PeriodicTimer<MockClock>> = [0u64, 300_000, 600_000]
+            .iter()
+            .map(|&ph| {
+                let mut t = PeriodicTimer::with_clock(clock.clone(), 5 * P, P);
+                t.set_phase_ns(ph);
+                t
+            })
+            .collect();
+        for k in 0..3 {
+            let d: Vec<u64> = timers.iter().map(|t| t.deadline_ns(k)).collect();
+            assert!(d[0] < d[1] && d[1] < d[2] && d[2] < timers[0].deadline_ns(k + 1), "{d:?}");
+        }
+        // a timer started late joins at the first shifted deadline not yet passed
+        clock.set_ns(5 * P + 2 * P + 400_000);
+        timers[2].wait_next();
+        assert_eq!(timers[2].cycle(), 2, "deadline 2 of the 600 µs loop is still ahead");
+        assert_eq!(clock.now_ns(), 5 * P + 2 * P + 600_000);
+        timers[1].wait_next();
+        assert_eq!(timers[1].cycle(), 3, "deadline 2 of the 300 µs loop has passed");
+        // the phase is clamped below one period
+        timers[0].set_phase_ns(5 * P);
+        assert_eq!(timers[0].phase_ns(), P - 1);
+    }
+
+    #[test]
+    fn wake_log_is_preallocated_and_never_grows() {
+        let (clock, mut t) = timer_at(0, 0);
+        let mut log = WakeLog::with_capacity(100);
+        let before = thread_allocations();
+        for i in 0..150u64 {
+            t.wait_next();
+            clock.advance_ns(if i == 10 { 2 * P + 1000 } else { 1000 });
+            log.record(&t.end_cycle().unwrap());
+        }
+        assert_eq!(thread_allocations(), before);
+        assert_eq!(log.len(), 100);
+        assert_eq!(log.dropped, 50);
+        assert_eq!(log.missed[10], 2);
+        assert_eq!(log.cycle[11], 13, "the two skipped releases are not logged as cycles");
+        assert!(WakeLog::default().is_empty());
     }
 
     #[test]

@@ -180,7 +180,8 @@ where
     let start = control.wait_for_start(START_TIMEOUT)?;
     let period_ns = cfg.period_ticks * cfg.tick_ns();
     let mut lp = RtLoop::new(bus, P::KIND, cfg.args.session, start, period_ns, &cfg.timing)?;
-    cfg.args.write_rt_obtained(P::KIND.name(), &lp.obtained);
+    // rt-<process>.json now, and the wake log (timing.wake_log) when the loop ends.
+    lp.record_to(&cfg.args, P::KIND.name());
     ports.connect();
     let mut io = IoCounters::default();
     while !task.done() {
@@ -226,23 +227,27 @@ pub enum TickWait {
 /// Wait until `listener` delivers the event of plant tick `tick` (`None`:
 /// any plant tick). Other ids and iceoryx2's own notifier events are
 /// ignored; events coalesce, so everything pending is drained. Real-time safe.
-pub fn wait_for_tick(listener: &EventListener, tick: Option<u64>, timeout: Duration, control: &mut Control) -> TickWait {
+/// How it waits is `[timing] lockstep_wait` ([`crate::process::lockstep_wait_slice`]).
+pub fn wait_for_tick(
+    listener: &EventListener,
+    tick: Option<u64>,
+    timeout: Duration,
+    control: &mut Control,
+    wait: crate::config::LockstepWait,
+) -> TickWait {
     let t0 = Instant::now();
     loop {
         let (mut got, mut end) = (false, false);
         // A failed wait (e.g. interrupted by a signal) is retried below; the
         // shutdown flag and the timeout end the loop.
-        let _ = listener.timed_wait(
-            |a| {
-                let id = a.id.as_value();
-                got |= match tick {
-                    Some(t) => services::is_tick_event(a.id, t),
-                    None => id < EVENT_ID_STOP,
-                };
-                end |= id == EVENT_ID_STOP;
-            },
-            Duration::from_millis(50),
-        );
+        crate::process::lockstep_wait_slice(listener, wait, |id| {
+            got |= match tick {
+                Some(t) => services::is_tick_event(id, t),
+                None => id.as_value() < EVENT_ID_STOP,
+            };
+            end |= id.as_value() == EVENT_ID_STOP;
+            got || end
+        });
         if got {
             return TickWait::Tick;
         }
@@ -273,7 +278,7 @@ where
     let report_every = (1_000_000_000 / period_ns).max(1);
     let mut io = IoCounters::default();
     let mut last_step: Option<u64> = None;
-    while wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, control) == TickWait::Tick {
+    while wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, control, cfg.timing.lockstep_wait) == TickWait::Tick {
         // Everything up to the notified tick was published before the
         // notification; the newest sensor sample names that tick.
         ports.receive(Arrival::Stamped, &mut io);
@@ -355,14 +360,14 @@ where
         let sensors = task.sample(k, now);
         ports.publish_sample(&sensors, &mut io);
         notify(&tick_notifier, tick_event_id(k), &mut io);
-        match wait_for_tick(&actuator_done, Some(k), Duration::from_secs(10), control) {
+        match wait_for_tick(&actuator_done, Some(k), Duration::from_secs(10), control, cfg.timing.lockstep_wait) {
             TickWait::Tick => {}
             _ if control.stop_requested() => break,
             _ => return Err(format!("lockstep: the actuator did not answer tick {k} within 10 s")),
         }
         ports.receive(Arrival::Stamped, &mut io);
         if controller_alive && k % cfg.controller_period_ticks == 0 {
-            match wait_for_tick(&controller_done, Some(k), Duration::from_secs(2), control) {
+            match wait_for_tick(&controller_done, Some(k), Duration::from_secs(2), control, cfg.timing.lockstep_wait) {
                 TickWait::Tick => {}
                 _ if control.stop_requested() => break,
                 _ => {

@@ -30,7 +30,7 @@ use std::time::Duration;
 use anyhow::{anyhow, bail, Context as _};
 use hdrhistogram::Histogram;
 use hil_bus::msg::{Header, Percentiles, Sensors};
-use hil_bus::rt::{self, now_ns, PeriodicTimer, RtKnobs, RtObtained};
+use hil_bus::rt::{self, now_ns, PeriodicTimer, RtKnobs, RtObtained, WakeLog};
 use hil_bus::services::{
     self, cleanup_stale, instance_config, wait_for_listeners, wait_for_subscribers, Bus, EventSpec, Topic, TopicSpec,
 };
@@ -70,6 +70,11 @@ pub struct BareLoopResult {
     /// What the OS granted the measuring thread (priority, affinity, mlockall,
     /// timer slack, spin tail) and one warning per refused request.
     pub rt: RtObtained,
+    /// Wake-up lateness in 1 µs buckets (`[[µs, count], ..]`, non-empty only).
+    pub histogram_us: HistogramUs,
+    /// Every cycle's lateness, for the timeline figure (not in the JSON).
+    #[serde(skip)]
+    pub wake_log: WakeLog,
 }
 
 /// Runs a cyclictest-like periodic loop at 1 kHz for `seconds` and measures
@@ -107,6 +112,7 @@ fn seconds_to_cycles(seconds: f64) -> u64 {
 }
 
 fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
+    let mut wake_log = WakeLog::with_capacity(deadlines.min(rt::WAKE_LOG_CAPACITY as u64) as usize);
     let rt = rt::apply(knobs);
     let mut stats = LoopStats::new(BARE_LOOP_PERIOD_NS);
     if deadlines > 0 {
@@ -120,6 +126,7 @@ fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
             // misses (a very late last wake would otherwise overshoot).
             t.missed_deadlines = t.missed_deadlines.min(deadlines - (t.cycle + 1));
             stats.on_cycle_end(&t);
+            wake_log.record(&t);
             // Deadlines 0..=t.cycle are done, and the skipped ones after it.
             if t.cycle + 1 + t.missed_deadlines >= deadlines || shutdown::requested() {
                 break;
@@ -132,7 +139,167 @@ fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
         max_consecutive_misses: stats.max_consecutive_misses(),
         wake_late_us: percentiles_us(stats.wake_late_hist()),
         rt,
+        histogram_us: histogram_from_hdr(stats.wake_late_hist()),
+        wake_log,
     }
+}
+
+// ---------------------------------------------------------------------------
+// Histograms in 1 µs buckets (the way cyclictest reports them)
+// ---------------------------------------------------------------------------
+
+/// A latency histogram in 1 µs buckets: `[[lower edge µs, count], ..]`,
+/// ascending, non-empty buckets only (bucket `b` holds `b ≤ x < b + 1` µs).
+pub type HistogramUs = Vec<[u64; 2]>;
+
+/// 1 µs buckets of a ns HDR histogram (each recorded value goes to the
+/// bucket of its HDR-equivalent value).
+pub fn histogram_from_hdr(h: &Histogram<u64>) -> HistogramUs {
+    let mut buckets = std::collections::BTreeMap::<u64, u64>::new();
+    for v in h.iter_recorded() {
+        *buckets.entry(v.value_iterated_to() / 1000).or_default() += v.count_at_value();
+    }
+    buckets.into_iter().map(|(b, n)| [b, n]).collect()
+}
+
+/// 1 µs buckets of values in µs (negative and NaN go to bucket 0).
+pub fn histogram_from_us(values: impl IntoIterator<Item = f64>) -> HistogramUs {
+    let mut buckets = std::collections::BTreeMap::<u64, u64>::new();
+    for v in values {
+        let b = if v.is_finite() && v > 0.0 { v.floor() as u64 } else { 0 };
+        *buckets.entry(b).or_default() += 1;
+    }
+    buckets.into_iter().map(|(b, n)| [b, n]).collect()
+}
+
+/// min/p50/p99/p99.9/max of a 1 µs histogram (lower bucket edges, as
+/// cyclictest's own histogram), `overflow` samples above the last bucket
+/// counted at `overflow_at_us`.
+pub fn histogram_percentiles(h: &HistogramUs, overflow: u64, overflow_at_us: f64) -> Percentiles {
+    let total: u64 = h.iter().map(|b| b[1]).sum::<u64>() + overflow;
+    if total == 0 {
+        return Percentiles::default();
+    }
+    let at = |q: f64| {
+        let rank = ((q * total as f64).ceil() as u64).clamp(1, total);
+        let mut seen = 0;
+        for b in h {
+            seen += b[1];
+            if seen >= rank {
+                return b[0] as f64;
+            }
+        }
+        overflow_at_us
+    };
+    Percentiles {
+        min: h.first().map_or(overflow_at_us, |b| b[0] as f64),
+        p50: at(0.5),
+        p99: at(0.99),
+        p999: at(0.999),
+        max: if overflow > 0 { overflow_at_us } else { h.last().map_or(0.0, |b| b[0] as f64) },
+    }
+}
+
+// ---------------------------------------------------------------------------
+// cyclictest (rt-tests), when installed
+// ---------------------------------------------------------------------------
+
+/// Largest latency cyclictest's histogram tracks in the bench [µs] (`-h`).
+pub const CYCLICTEST_HIST_MAX_US: u64 = 100_000;
+
+/// The real `cyclictest` run by `rig bench` next to [`bare_loop`], with the
+/// same interval (1 ms), priority and CPUs, for as many loops.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CyclictestResult {
+    /// The exact command line.
+    pub command: String,
+    pub cycles: u64,
+    /// min/max as cyclictest reports them; p50/p99/p99.9 from its 1 µs histogram [µs].
+    pub wake_late_us: Percentiles,
+    /// cyclictest's own mean [µs].
+    pub avg_us: f64,
+    /// Wake-ups one whole period (1 ms) or more late: the cycles our loops
+    /// would count as missed deadlines. cyclictest does not skip releases, so
+    /// one late wake is one count here.
+    pub late_by_a_period: u64,
+    /// Samples beyond the histogram's range ([`CYCLICTEST_HIST_MAX_US`]).
+    pub histogram_overflows: u64,
+    pub histogram_us: HistogramUs,
+}
+
+/// Runs `program` (normally `"cyclictest"`) for `seconds` at 1 ms with the
+/// priority and CPUs of `knobs` (`-p`, `-a`; no `-p` means SCHED_OTHER, as the
+/// bare loop), writing its JSON to `json_path`. `Ok(None)` when the program is
+/// not installed; an error when it ran but failed or its output is unreadable.
+///
+/// `dma_latency_us`: the PM QoS limit the rest of the bench runs under;
+/// cyclictest requests it too (`--latency`), and with `None` it is told not
+/// to tune the system at all (`--default-system`; by default it would hold
+/// `/dev/cpu_dma_latency` at 0 and measure a better-tuned machine than the
+/// rig's).
+pub fn cyclictest(
+    program: &str,
+    seconds: f64,
+    knobs: &RtKnobs,
+    dma_latency_us: Option<i32>,
+    json_path: &Path,
+) -> anyhow::Result<Option<CyclictestResult>> {
+    let loops = seconds_to_cycles(seconds).max(1);
+    let mut args: Vec<String> = vec!["-q".into(), "-i".into(), "1000".into(), "-l".into(), loops.to_string()];
+    match dma_latency_us {
+        Some(v) => args.push(format!("--latency={v}")),
+        None => args.push("--default-system".into()),
+    }
+    args.push("-h".into());
+    args.push(CYCLICTEST_HIST_MAX_US.to_string());
+    args.push("--histfile=/dev/null".into());
+    if let Some(p) = knobs.rt_priority {
+        args.push("-p".into());
+        args.push(p.to_string());
+    }
+    if knobs.mlockall {
+        args.push("-m".into());
+    }
+    if let Some(cpus) = &knobs.cpus {
+        args.push("-a".into());
+        args.push(cpus.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","));
+    }
+    args.push(format!("--json={}", json_path.display()));
+    let command = std::iter::once(program.to_string()).chain(args.iter().cloned()).collect::<Vec<_>>().join(" ");
+    let out = match Command::new(program).args(&args).stdin(Stdio::null()).output() {
+        Ok(o) => o,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(anyhow!("{program}: {e}")),
+    };
+    if !out.status.success() {
+        bail!("`{command}` failed ({}): {}", out.status, plant_rt::params::one_line(&String::from_utf8_lossy(&out.stderr)));
+    }
+    let text = std::fs::read_to_string(json_path).with_context(|| format!("reading {}", json_path.display()))?;
+    parse_cyclictest_json(&text, command).map(Some)
+}
+
+/// Reads cyclictest's `--json` output (thread 0): cycles, min, avg, max and
+/// the 1 µs histogram.
+pub fn parse_cyclictest_json(text: &str, command: String) -> anyhow::Result<CyclictestResult> {
+    let v: serde_json::Value = serde_json::from_str(text).context("cyclictest JSON")?;
+    let t = v.pointer("/thread/0").ok_or_else(|| anyhow!("cyclictest JSON: no thread 0"))?;
+    let num = |k: &str| t.get(k).and_then(|x| x.as_f64()).ok_or_else(|| anyhow!("cyclictest JSON: thread 0 has no {k}"));
+    let cycles = num("cycles")? as u64;
+    let mut hist: HistogramUs = t
+        .get("histogram")
+        .and_then(|h| h.as_object())
+        .map(|h| h.iter().filter_map(|(k, n)| Some([k.parse().ok()?, n.as_u64()?])).filter(|b| b[1] > 0).collect())
+        .unwrap_or_default();
+    hist.sort_unstable();
+    let in_hist: u64 = hist.iter().map(|b| b[1]).sum();
+    let overflows = cycles.saturating_sub(in_hist);
+    let max = num("max")?;
+    let mut p = histogram_percentiles(&hist, overflows, max);
+    p.min = num("min")?;
+    p.max = max;
+    let period_us = BARE_LOOP_PERIOD_NS / 1000;
+    let late_by_a_period = hist.iter().filter(|b| b[0] >= period_us).map(|b| b[1]).sum::<u64>() + overflows;
+    Ok(CyclictestResult { command, cycles, wake_late_us: p, avg_us: num("avg")?, late_by_a_period, histogram_overflows: overflows, histogram_us: hist })
 }
 
 // ---------------------------------------------------------------------------
@@ -262,6 +429,53 @@ pub struct RoundTripResult {
     /// (by us, after the stop grace) or died by a signal.
     #[serde(skip)]
     pub pong_exit_code: Option<i32>,
+    /// RT knobs both sides applied ([`ipc_roundtrip_rt`]); `null` = none.
+    #[serde(default)]
+    pub knobs: Option<RtKnobs>,
+    /// What the OS granted the measuring (ping) thread.
+    #[serde(default)]
+    pub ping_rt: Option<RtObtained>,
+}
+
+/// Environment variable carrying the RT knobs (JSON [`RtKnobs`]) to the pong
+/// child; [`pong_main`] applies them before it connects.
+pub const PONG_KNOBS_ENV: &str = "RIG_BENCH_PONG_KNOBS";
+
+/// The knobs a round trip in `mode` runs with: as given for event mode; for
+/// spin mode without SCHED_FIFO and spin tail, because two busy-polling
+/// SCHED_FIFO threads on a 2-core machine would take both cores from
+/// everything else for the whole measurement (the kernel's RT throttling
+/// then stalls them for 50 ms every second, which is all one would measure).
+pub fn roundtrip_knobs(knobs: &RtKnobs, mode: RoundTripMode) -> RtKnobs {
+    match mode {
+        RoundTripMode::Event => knobs.clone(),
+        RoundTripMode::Spin => RtKnobs { rt_priority: None, spin_us: 0, ..knobs.clone() },
+    }
+}
+
+/// [`ipc_roundtrip`] with RT knobs on both sides ([`roundtrip_knobs`]): the
+/// ping side runs in a thread of its own that applies them first, the pong
+/// child applies them from [`PONG_KNOBS_ENV`].
+pub fn ipc_roundtrip_rt(
+    amount: RoundTrips,
+    mode: RoundTripMode,
+    pong_exe: &Path,
+    instance_id: &str,
+    knobs: &RtKnobs,
+) -> anyhow::Result<RoundTripResult> {
+    let knobs = roundtrip_knobs(knobs, mode);
+    let mut cmd = pong_command(pong_exe, instance_id, mode);
+    cmd.env(PONG_KNOBS_ENV, serde_json::to_string(&knobs)?);
+    let id = instance_id.to_string();
+    let thread_knobs = knobs.clone();
+    let handle = std::thread::Builder::new().name("bench-ping".into()).spawn(move || {
+        let got = rt::apply(&thread_knobs);
+        ipc_roundtrip_with(amount, mode, &id, cmd).map(|r| (r, got))
+    })?;
+    let (mut r, got) = handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+    r.knobs = Some(knobs);
+    r.ping_rt = Some(got);
+    Ok(r)
 }
 
 /// The default pong command: `pong_exe __bench-pong --instance ID --mode M`.
@@ -441,6 +655,8 @@ pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: 
         stray_samples: stray,
         pong_pid,
         pong_exit_code: status.code(),
+        knobs: None,
+        ping_rt: None,
     })
 }
 
@@ -533,6 +749,12 @@ pub fn pong_main(instance_id: &str, mode: RoundTripMode) -> anyhow::Result<()> {
 /// [`pong_main`] with another idle timeout (tests).
 pub fn pong_main_with(instance_id: &str, mode: RoundTripMode, idle_timeout: Duration) -> anyhow::Result<()> {
     shutdown::install().context("installing the signal handler")?;
+    if let Ok(text) = std::env::var(PONG_KNOBS_ENV) {
+        let knobs: RtKnobs = serde_json::from_str(&text).with_context(|| format!("{PONG_KNOBS_ENV}: not RT knobs: {text}"))?;
+        for w in rt::apply(&knobs).warnings {
+            eprintln!("bench pong: warning: {w}");
+        }
+    }
     // SAFETY: plain syscall.
     let parent = unsafe { libc::getppid() };
     let parent_gone = || unsafe { libc::getppid() } != parent;
@@ -629,7 +851,7 @@ pub struct IpcRoundTrips {
     pub spin: Option<RoundTripResult>,
 }
 
-/// `"rig_lockstep"` of the bench report.
+/// `"rig_lockstep"` / `"rig_lockstep_spin"` of the bench report.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LockstepBench {
     /// Plant ticks of the lockstep run.
@@ -638,9 +860,18 @@ pub struct LockstepBench {
     pub wall_s: f64,
     /// `wall_s / ticks` [µs].
     pub per_tick_us: f64,
+    /// `ticks / wall_s`.
+    #[serde(default)]
+    pub ticks_per_s: f64,
+    /// Simulated time over wall time (1 tick = 1 ms simulated).
+    #[serde(default)]
+    pub realtime_factor: f64,
     /// `per_tick_us / ` the *mean* event-driven round trip of the same run
     /// (SPEC §12 target ≤ 1.3); `null` if the round trip was not measured.
     pub ratio_to_event_roundtrip: Option<f64>,
+    /// `per_tick_us / ` the mean busy-polling round trip of the same run.
+    #[serde(default)]
+    pub ratio_to_spin_roundtrip: Option<f64>,
 }
 
 impl LockstepBench {
@@ -648,25 +879,50 @@ impl LockstepBench {
     pub fn new(ticks: u64, wall_s: f64, event: Option<&RoundTripResult>) -> Self {
         let per_tick_us = if ticks == 0 { 0.0 } else { wall_s * 1e6 / ticks as f64 };
         let ratio_to_event_roundtrip = event.and_then(|e| ratio(per_tick_us, e.mean));
-        Self { ticks, wall_s, per_tick_us, ratio_to_event_roundtrip }
+        let ticks_per_s = if wall_s > 0.0 { ticks as f64 / wall_s } else { 0.0 };
+        Self {
+            ticks,
+            wall_s,
+            per_tick_us,
+            ticks_per_s,
+            realtime_factor: ticks_per_s * BARE_LOOP_PERIOD_NS as f64 * 1e-9,
+            ratio_to_event_roundtrip,
+            ratio_to_spin_roundtrip: None,
+        }
+    }
+
+    /// Adds the ratio to `spin`'s mean round trip.
+    pub fn with_spin(mut self, spin: Option<&RoundTripResult>) -> Self {
+        self.ratio_to_spin_roundtrip = spin.filter(|s| s.round_trips > 0).and_then(|s| ratio(self.per_tick_us, s.mean));
+        self
     }
 }
 
-/// The `rig bench --json` document (SPEC §13):
+/// The `rig bench --json` document (SPEC §13, issue 13):
 ///
 /// ```json
 /// {"bare_loop": {"cycles":..,"deadline_misses":..,"max_consecutive_misses":..,
-///                "wake_late_us":{..},"rt":{..}},
+///                "wake_late_us":{..},"rt":{..},"histogram_us":[[µs,n],..]},
+///  "cyclictest": {"command":..,"cycles":..,"wake_late_us":{..},"histogram_us":[..],..} | null,
+///  "cyclictest_note": "not installed (...)" | null,
 ///  "ipc_roundtrip_us": {"event":{..},"spin":{..}},
 ///  "rig_realtime": { the "timing" object of summary.json } | null,
-///  "rig_lockstep": {"ticks":..,"wall_s":..,"per_tick_us":..,
-///                   "ratio_to_event_roundtrip":..} | null}
+///  "rig_realtime_rt": { the "rt" object of summary.json: requested vs obtained per process } | null,
+///  "histograms_us": {"plant":[[µs,n],..],"actuator":..,"controller":..},
+///  "rig_lockstep": {"ticks":..,"wall_s":..,"per_tick_us":..,"ticks_per_s":..,
+///                   "ratio_to_event_roundtrip":..,..} | null,
+///  "rig_lockstep_spin": { same, lockstep_wait = "spin" } | null,
+///  "ratios": {..}}
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchReport {
     /// The OS floor: [`bare_loop`] (a superset of SPEC's `{cycles,
     /// deadline_misses, wake_late_us}`).
     pub bare_loop: BareLoopResult,
+    /// The real cyclictest at the same priority, when installed.
+    pub cyclictest: Option<CyclictestResult>,
+    /// Why `cyclictest` is null.
+    pub cyclictest_note: Option<String>,
     /// The raw iceoryx2 round trips ([`ipc_roundtrip`]).
     pub ipc_roundtrip_us: IpcRoundTrips,
     /// Filled by the caller from a full realtime rig run: the `"timing"` object
@@ -674,15 +930,40 @@ pub struct BenchReport {
     /// "controller":{..},"e2e_latency_us":{..}}`), kept as JSON so this module
     /// does not depend on the summary types. `null` when not run.
     pub rig_realtime: Option<serde_json::Value>,
+    /// The `"rt"` object of that run's summary.json (layout requested and
+    /// obtained per process).
+    pub rig_realtime_rt: Option<serde_json::Value>,
+    /// Wake-up lateness of each realtime rig process in 1 µs buckets (from
+    /// its per-cycle wake log).
+    pub histograms_us: std::collections::BTreeMap<String, HistogramUs>,
     /// Filled by the caller from a full lockstep rig run ([`LockstepBench::new`]).
     /// `null` when not run.
     pub rig_lockstep: Option<LockstepBench>,
+    /// The same with `lockstep_wait = "spin"`.
+    pub rig_lockstep_spin: Option<LockstepBench>,
 }
 
 impl BenchReport {
     /// A report with the measurements of this module; the rig parts empty.
     pub fn new(bare_loop: BareLoopResult, event: Option<RoundTripResult>, spin: Option<RoundTripResult>) -> Self {
-        Self { bare_loop, ipc_roundtrip_us: IpcRoundTrips { event, spin }, rig_realtime: None, rig_lockstep: None }
+        Self {
+            bare_loop,
+            cyclictest: None,
+            cyclictest_note: None,
+            ipc_roundtrip_us: IpcRoundTrips { event, spin },
+            rig_realtime: None,
+            rig_realtime_rt: None,
+            histograms_us: Default::default(),
+            rig_lockstep: None,
+            rig_lockstep_spin: None,
+        }
+    }
+
+    /// The report as JSON, with `"ratios"` added.
+    pub fn to_json(&self) -> serde_json::Result<String> {
+        let mut v = serde_json::to_value(self)?;
+        v["ratios"] = serde_json::to_value(self.ratios())?;
+        serde_json::to_string_pretty(&v)
     }
 
     /// Wake-up lateness of one process of `rig_realtime` (`"plant"`, ...).
@@ -691,45 +972,88 @@ impl BenchReport {
         serde_json::from_value(v.clone()).ok()
     }
 
-    /// The ratios of SPEC §12, computed from what is present.
+    /// Deadline misses per 10 000 deadlines of one realtime rig process.
+    pub fn realtime_misses_per_10k(&self, process: &str) -> Option<f64> {
+        let p = self.rig_realtime.as_ref()?.get(process)?;
+        let cycles = p.get("cycles")?.as_f64()?;
+        let misses = p.get("deadline_misses")?.as_f64()?;
+        (cycles + misses > 0.0).then(|| misses * 10_000.0 / (cycles + misses))
+    }
+
+    /// The ratios of SPEC §12 and issue 13, computed from what is present.
     pub fn ratios(&self) -> BenchRatios {
         let bare_p99 = (self.bare_loop.cycles > 0).then_some(self.bare_loop.wake_late_us.p99);
-        let plant_p99 = self.realtime_wake_late_us("plant").map(|p| p.p99);
+        let ct_p99 = self.cyclictest.as_ref().filter(|c| c.cycles > 0).map(|c| c.wake_late_us.p99);
+        let p99 = |p: &str| self.realtime_wake_late_us(p).map(|x| x.p99);
         let event = self.ipc_roundtrip_us.event.as_ref().filter(|e| e.round_trips > 0);
         let per_tick = self.rig_lockstep.filter(|l| l.ticks > 0).map(|l| l.per_tick_us);
-        let plant_misses = self.rig_realtime.as_ref().and_then(|v| {
-            let p = v.get("plant")?;
-            let cycles = p.get("cycles")?.as_f64()?;
-            let misses = p.get("deadline_misses")?.as_f64()?;
-            (cycles + misses > 0.0).then(|| misses * 10_000.0 / (cycles + misses))
-        });
+        let bare_misses = {
+            let n = self.bare_loop.cycles + self.bare_loop.deadline_misses;
+            (n > 0).then(|| self.bare_loop.deadline_misses as f64 * 10_000.0 / n as f64)
+        };
+        let div = |a: Option<f64>, b: Option<f64>| a.zip(b).and_then(|(a, b)| ratio(a, b));
+        let spin = self.rig_lockstep_spin.filter(|l| l.ticks > 0);
         BenchRatios {
-            realtime_plant_wake_p99_to_bare_p99: plant_p99.zip(bare_p99).and_then(|(a, b)| ratio(a, b)),
+            realtime_plant_wake_p99_to_bare_p99: div(p99("plant"), bare_p99),
+            realtime_actuator_wake_p99_to_bare_p99: div(p99("actuator"), bare_p99),
+            realtime_controller_wake_p99_to_bare_p99: div(p99("controller"), bare_p99),
+            realtime_plant_wake_p99_to_cyclictest_p99: div(p99("plant"), ct_p99),
+            bare_wake_p99_to_cyclictest_p99: div(bare_p99, ct_p99),
             lockstep_per_tick_to_event_mean: per_tick.zip(event).and_then(|(t, e)| ratio(t, e.mean)),
             lockstep_per_tick_to_event_p50: per_tick.zip(event).and_then(|(t, e)| ratio(t, e.latency.p50)),
-            realtime_plant_misses_per_10k: plant_misses,
-            bare_loop_misses_per_10k: {
-                let n = self.bare_loop.cycles + self.bare_loop.deadline_misses;
-                (n > 0).then(|| self.bare_loop.deadline_misses as f64 * 10_000.0 / n as f64)
-            },
+            realtime_plant_misses_per_10k: self.realtime_misses_per_10k("plant"),
+            realtime_actuator_misses_per_10k: self.realtime_misses_per_10k("actuator"),
+            realtime_controller_misses_per_10k: self.realtime_misses_per_10k("controller"),
+            bare_loop_misses_per_10k: bare_misses,
+            realtime_plant_misses_to_bare: div(self.realtime_misses_per_10k("plant"), bare_misses),
+            realtime_actuator_misses_to_bare: div(self.realtime_misses_per_10k("actuator"), bare_misses),
+            realtime_controller_misses_to_bare: div(self.realtime_misses_per_10k("controller"), bare_misses),
+            e2e_latency_p50_us: self
+                .rig_realtime
+                .as_ref()
+                .and_then(|v| v.get("e2e_latency_us")?.get("p50")?.as_f64()),
+            lockstep_spin_per_tick_to_spin_roundtrip_mean: spin.and_then(|l| l.ratio_to_spin_roundtrip),
+            lockstep_spin_speedup_over_event: spin.zip(per_tick).and_then(|(s, e)| ratio(e, s.per_tick_us)),
+            lockstep_spin_realtime_factor: spin.map(|l| l.realtime_factor),
         }
     }
 }
 
 /// The ratios [`render_table`] prints (`None` where a part is missing or a
-/// denominator is 0).
+/// denominator is 0). Wake ratios compare p99 wake-up lateness; miss ratios
+/// compare misses per 10 000 deadlines, with the bare loop's as the floor.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct BenchRatios {
-    /// Realtime plant wake-up lateness p99 / bare loop p99 (target ≤ 1).
+    /// Realtime plant wake-up lateness p99 / bare loop p99 (issue 13 goal ≤ 1.2).
     pub realtime_plant_wake_p99_to_bare_p99: Option<f64>,
+    pub realtime_actuator_wake_p99_to_bare_p99: Option<f64>,
+    pub realtime_controller_wake_p99_to_bare_p99: Option<f64>,
+    /// Realtime plant wake p99 / cyclictest p99 at the same priority.
+    pub realtime_plant_wake_p99_to_cyclictest_p99: Option<f64>,
+    /// Our bare loop's p99 / cyclictest's: is the floor loop itself as good as cyclictest?
+    pub bare_wake_p99_to_cyclictest_p99: Option<f64>,
     /// Lockstep cost per tick / mean event round trip (target ≤ 1.3).
     pub lockstep_per_tick_to_event_mean: Option<f64>,
     /// Lockstep cost per tick / median event round trip.
     pub lockstep_per_tick_to_event_p50: Option<f64>,
-    /// Realtime plant deadline misses per 10 000 deadlines (target ≤ 1).
+    /// Realtime plant deadline misses per 10 000 deadlines.
     pub realtime_plant_misses_per_10k: Option<f64>,
+    pub realtime_actuator_misses_per_10k: Option<f64>,
+    pub realtime_controller_misses_per_10k: Option<f64>,
     /// Bare loop deadline misses per 10 000 deadlines (the floor).
     pub bare_loop_misses_per_10k: Option<f64>,
+    /// Plant misses per 10k / the bare loop's (issue 13 goal ≤ 1.2).
+    pub realtime_plant_misses_to_bare: Option<f64>,
+    pub realtime_actuator_misses_to_bare: Option<f64>,
+    pub realtime_controller_misses_to_bare: Option<f64>,
+    /// Sensor → actuation latency p50 of the realtime rig [µs] (goal ≤ 1200).
+    pub e2e_latency_p50_us: Option<f64>,
+    /// Spin lockstep per tick / mean busy-polling round trip.
+    pub lockstep_spin_per_tick_to_spin_roundtrip_mean: Option<f64>,
+    /// Event lockstep per tick / spin lockstep per tick.
+    pub lockstep_spin_speedup_over_event: Option<f64>,
+    /// Spin lockstep: simulated / wall time (goal ≥ 50).
+    pub lockstep_spin_realtime_factor: Option<f64>,
 }
 
 fn ratio(a: f64, b: f64) -> Option<f64> {
@@ -753,7 +1077,8 @@ fn fmt_opt(x: Option<f64>) -> String {
 }
 
 /// The side-by-side table of `rig bench` (plain text, fixed-width columns),
-/// followed by the ratios against the SPEC §12 targets. Missing parts show "—".
+/// followed by the ratios against the SPEC §12 / issue 13 goals. Missing
+/// parts show "—".
 pub fn render_table(r: &BenchReport) -> String {
     struct Row {
         label: String,
@@ -771,6 +1096,22 @@ pub fn render_table(r: &BenchReport) -> String {
         mean: None,
         misses: Some(b.deadline_misses),
     });
+    match &r.cyclictest {
+        Some(c) => rows.push(Row {
+            label: "cyclictest 1 kHz (misses: ≥ 1 ms late)".into(),
+            n: Some(c.cycles),
+            p: Some(c.wake_late_us),
+            mean: Some(c.avg_us),
+            misses: Some(c.late_by_a_period),
+        }),
+        None => rows.push(Row {
+            label: format!("cyclictest ({})", r.cyclictest_note.as_deref().unwrap_or("not run")),
+            n: None,
+            p: None,
+            mean: None,
+            misses: None,
+        }),
+    }
     for (label, rt) in [("iceoryx2 round trip, event", &r.ipc_roundtrip_us.event), ("iceoryx2 round trip, spin", &r.ipc_roundtrip_us.spin)] {
         rows.push(Row {
             label: label.into(),
@@ -798,9 +1139,11 @@ pub fn render_table(r: &BenchReport) -> String {
         }
         None => rows.push(Row { label: "rig realtime (not run)".into(), n: None, p: None, mean: None, misses: None }),
     }
-    match &r.rig_lockstep {
-        Some(l) => rows.push(Row { label: "rig lockstep, cost per tick".into(), n: Some(l.ticks), p: None, mean: Some(l.per_tick_us), misses: None }),
-        None => rows.push(Row { label: "rig lockstep (not run)".into(), n: None, p: None, mean: None, misses: None }),
+    for (label, l) in [("rig lockstep, cost per tick", &r.rig_lockstep), ("rig lockstep spin, cost per tick", &r.rig_lockstep_spin)] {
+        match l {
+            Some(l) => rows.push(Row { label: label.into(), n: Some(l.ticks), p: None, mean: Some(l.per_tick_us), misses: None }),
+            None => rows.push(Row { label: format!("{} (not run)", label.trim_end_matches(", cost per tick")), n: None, p: None, mean: None, misses: None }),
+        }
     }
 
     let w = rows.iter().map(|r| r.label.chars().count()).max().unwrap_or(0).max(20);
@@ -831,15 +1174,28 @@ pub fn render_table(r: &BenchReport) -> String {
     }
     let q = r.ratios();
     out.push('\n');
-    let _ = writeln!(out, "ratios (same run)                                   value   target (SPEC §12)");
+    let _ = writeln!(out, "ratios (same run)                                     value   goal");
     let line = |out: &mut String, label: &str, v: Option<f64>, target: &str| {
-        let _ = writeln!(out, "  {label:<48} {:>7}   {target}", fmt_opt(v));
+        let _ = writeln!(out, "  {label:<50} {:>7}   {target}", fmt_opt(v));
     };
-    line(&mut out, "rig realtime plant wake p99 / bare loop p99", q.realtime_plant_wake_p99_to_bare_p99, "≤ 1.0");
+    line(&mut out, "rig realtime plant wake p99 / bare loop p99", q.realtime_plant_wake_p99_to_bare_p99, "≤ 1.2");
+    line(&mut out, "rig realtime actuator wake p99 / bare loop p99", q.realtime_actuator_wake_p99_to_bare_p99, "≤ 1.2");
+    line(&mut out, "rig realtime controller wake p99 / bare loop p99", q.realtime_controller_wake_p99_to_bare_p99, "≤ 1.2");
+    line(&mut out, "rig realtime plant wake p99 / cyclictest p99", q.realtime_plant_wake_p99_to_cyclictest_p99, "");
+    line(&mut out, "bare loop wake p99 / cyclictest p99", q.bare_wake_p99_to_cyclictest_p99, "");
+    line(&mut out, "rig realtime plant misses per 10 000 deadlines", q.realtime_plant_misses_per_10k, "");
+    line(&mut out, "rig realtime actuator misses per 10 000 deadlines", q.realtime_actuator_misses_per_10k, "");
+    line(&mut out, "rig realtime controller misses per 10 000 deadlines", q.realtime_controller_misses_per_10k, "");
+    line(&mut out, "bare loop misses per 10 000 deadlines (floor)", q.bare_loop_misses_per_10k, "");
+    line(&mut out, "plant misses / bare loop misses", q.realtime_plant_misses_to_bare, "≤ 1.2");
+    line(&mut out, "actuator misses / bare loop misses", q.realtime_actuator_misses_to_bare, "≤ 1.2");
+    line(&mut out, "controller misses / bare loop misses", q.realtime_controller_misses_to_bare, "≤ 1.2");
+    line(&mut out, "sensor → actuation latency p50 [µs]", q.e2e_latency_p50_us, "≤ 1200");
     line(&mut out, "rig lockstep per tick / event round trip mean", q.lockstep_per_tick_to_event_mean, "≤ 1.3");
     line(&mut out, "rig lockstep per tick / event round trip p50", q.lockstep_per_tick_to_event_p50, "");
-    line(&mut out, "rig realtime plant misses per 10 000 cycles", q.realtime_plant_misses_per_10k, "≤ 1");
-    line(&mut out, "bare loop misses per 10 000 cycles (floor)", q.bare_loop_misses_per_10k, "");
+    line(&mut out, "lockstep spin per tick / spin round trip mean", q.lockstep_spin_per_tick_to_spin_roundtrip_mean, "");
+    line(&mut out, "lockstep spin speed-up over event", q.lockstep_spin_speedup_over_event, "");
+    line(&mut out, "lockstep spin, simulated / wall time", q.lockstep_spin_realtime_factor, "≥ 50");
     for w in &r.bare_loop.rt.warnings {
         let _ = writeln!(out, "warning (bare loop): {w}");
     }

@@ -150,6 +150,9 @@ pub struct BenchArgs {
     /// Output folder for the rig runs of the bench.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Override a key of the rig runs (e.g. a layout: `timing.controller.phase_us=0`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
 }
 
 #[derive(Args, Debug, Clone)]

@@ -6,6 +6,7 @@
 //! laws in controller-rt.
 
 pub mod bench;
+pub mod bench_figures;
 pub mod claims;
 pub mod cli;
 pub mod export;

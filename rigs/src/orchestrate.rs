@@ -223,6 +223,8 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     }
     let cfg = services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = services::cleanup_stale(&cfg);
+    // Held for the whole run (PM QoS: idle CPUs wake fast); see hil_bus::rt.
+    let dma_latency = spec.timing.cpu_dma_latency().map(hil_bus::rt::request_cpu_dma_latency);
     let spec_path = dir.join("run.json");
     std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?).map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
     // Status files of an earlier run in the same folder must not be read as this run's.
@@ -251,6 +253,12 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         Proc::spawn("controller-rt", base(&spec_path), dir)?,
         Proc::spawn("plant-rt", base(&spec_path), dir)?,
     ];
+    // The logger runs no loop of ours: its knobs (cpus, timer slack) are applied from here.
+    let viewer_obtained = procs
+        .iter()
+        .find(|p| p.name == "viewer")
+        .and_then(|p| p.child.as_ref())
+        .map(|c| hil_bus::rt::apply_to_process(c.id(), &spec.timing.for_process(hil_bus::config::TimedProcess::Viewer).knobs));
     let wall0 = Instant::now();
     let mut faults: Vec<Fault> = Vec::new();
     let mut outcome = "completed".to_string();
@@ -423,7 +431,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     }
     s.faults.extend(faults);
     s.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-    let obtained: serde_json::Map<String, serde_json::Value> = ["plant", "actuator", "controller"]
+    let mut obtained: serde_json::Map<String, serde_json::Value> = ["plant", "actuator", "controller"]
         .iter()
         .filter_map(|p| {
             let text = std::fs::read_to_string(dir.join(format!("rt-{p}.json"))).ok()?;
@@ -444,7 +452,22 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             Err(e) => warnings.push(format!("{p}: warning: unreadable status: {e}")),
         }
     }
-    s.rt = serde_json::json!({ "requested": spec.timing.knobs(), "obtained": obtained, "warnings": warnings, "instance": instance });
+    if let Some(v) = viewer_obtained.and_then(|v| serde_json::to_value(v).ok()) {
+        obtained.insert("viewer".into(), v);
+    }
+    let dma = match &dma_latency {
+        None => serde_json::json!(null),
+        Some(Ok(g)) => serde_json::json!({ "requested": g.latency_us, "held": true }),
+        Some(Err(e)) => {
+            warnings.push(format!("rig: warning: {e}"));
+            serde_json::json!({ "requested": spec.timing.cpu_dma_latency(), "held": false })
+        }
+    };
+    s.rt = serde_json::json!({
+        "requested": spec.timing.requested(), "obtained": obtained, "lockstep_wait": spec.timing.lockstep_wait.name(),
+        "cpu_dma_latency_us": dma, "warnings": warnings, "instance": instance,
+    });
+    drop(dma_latency);
     if interrupted {
         s.faults.push(Fault { t_s: sim_tick as f64 * spec.params.sim.tick_s, process: "rig".into(), kind: "interrupted".into(), detail: "Ctrl-C".into() });
     }

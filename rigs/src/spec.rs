@@ -145,7 +145,10 @@ impl RunSpec {
         controller_params.validate().map_err(|e| split_err(&file, &e))?;
         f.actuator.validate(params.clutch.nominal_clamp_force_n).map_err(|e| split_err(&file, &e))?;
         f.links.validate().map_err(|e| split_err(&file, &e))?;
-        f.timing.validate().map_err(|e| split_err(&file, &e))?;
+        // A phase must fit in its loop's period (the ECU's is `controller.period_ms`).
+        let plant_period_ns = (params.sim.tick_s * 1e9).round() as u64;
+        let controller_period_ns = (controller_params.period_ms * 1e6).round() as u64;
+        f.timing.validate_with_periods(plant_period_ns, controller_period_ns).map_err(|e| split_err(&file, &e))?;
         if (f.actuator.tick_s - params.sim.tick_s).abs() > 1e-12 {
             return Err(err("actuator.tick_s", format!("must equal params.sim.tick_s ({} s)", params.sim.tick_s)));
         }

@@ -272,6 +272,8 @@ fn report_json_shape_and_table() {
         stray_samples: 0,
         pong_pid: 0,
         pong_exit_code: Some(0),
+        knobs: None,
+        ping_rt: None,
     };
     let event = rt(RoundTripMode::Event, 60.0, 50.0);
     let mut report = BenchReport::new(bare.clone(), Some(event.clone()), Some(rt(RoundTripMode::Spin, 1.5, 1.4)));
@@ -355,4 +357,55 @@ fn measure_on_this_machine() {
     let report = BenchReport::new(bare, event, spin);
     eprintln!("{}", serde_json::to_string(&report).unwrap());
     eprintln!("{}", bench::render_table(&report));
+}
+
+#[test]
+fn cyclictest_absent_is_none_and_its_json_is_read() {
+    let tmp = tempfile::tempdir().unwrap();
+    let r = bench::cyclictest("no-such-cyclictest-binary", 0.01, &RtKnobs::default(), None, &tmp.path().join("ct.json")).unwrap();
+    assert!(r.is_none(), "a missing cyclictest is not an error: the bench runs without it");
+    // The shape cyclictest 2.x writes with --json (thread 0, 1 µs histogram).
+    let text = r#"{"thread": {"0": {"histogram": {"15": 2, "20": 5, "1200": 1, "0": 0}, "cycles": 10, "min": 15, "max": 250000, "avg": 25010.5}}}"#;
+    let c = bench::parse_cyclictest_json(text, "cyclictest -q".into()).unwrap();
+    assert_eq!(c.cycles, 10);
+    assert_eq!(c.histogram_us, vec![[15, 2], [20, 5], [1200, 1]]);
+    assert_eq!(c.histogram_overflows, 2, "10 cycles, 8 in the histogram");
+    assert_eq!(c.late_by_a_period, 3, "the 1200 µs bucket and both overflows");
+    assert_eq!((c.wake_late_us.min, c.wake_late_us.p50, c.wake_late_us.max), (15.0, 20.0, 250000.0));
+    assert_eq!(c.wake_late_us.p99, 250000.0, "overflows count at cyclictest's max");
+    assert!(bench::parse_cyclictest_json("{}", String::new()).is_err());
+}
+
+#[test]
+fn histograms_in_microsecond_buckets() {
+    let h = bench::histogram_from_us([0.2, 0.9, 1.5, 1.7, 30.0, f64::NAN, -3.0]);
+    assert_eq!(h, vec![[0, 4], [1, 2], [30, 1]]);
+    let p = bench::histogram_percentiles(&h, 0, 0.0);
+    assert_eq!((p.min, p.p50, p.p99, p.max), (0.0, 0.0, 30.0, 30.0));
+    let mut hdr = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).unwrap();
+    for ns in [500u64, 1_500, 1_700, 250_000] {
+        hdr.record(ns).unwrap();
+    }
+    let h = bench::histogram_from_hdr(&hdr);
+    assert_eq!(h.iter().map(|b| b[1]).sum::<u64>(), 4);
+    assert_eq!(h.first().unwrap()[0], 0);
+    assert_eq!(h.last().unwrap()[0], 250);
+}
+
+#[test]
+fn bench_figures_render_from_histograms_and_wake_logs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bare = bench::bare_loop(0.05, &RtKnobs::default());
+    assert_eq!(bare.wake_log.len() as u64, bare.cycles, "the bare loop logs every executed cycle");
+    let other: bench::HistogramUs = vec![[3, 100], [40, 7], [2500, 1]];
+    let hist = tmp.path().join("h.png");
+    rigs::bench_figures::plot_latency_histograms(&hist, "test", &[("bare loop".into(), &bare.histogram_us), ("plant".into(), &other)]).unwrap();
+    let timeline = tmp.path().join("t.png");
+    rigs::bench_figures::plot_wake_timelines(&timeline, "test", &[("bare loop".into(), &bare.wake_log, bench::BARE_LOOP_PERIOD_NS)]).unwrap();
+    for p in [&hist, &timeline] {
+        let bytes = std::fs::read(p).unwrap();
+        assert!(bytes.len() > 1000 && bytes.starts_with(b"\x89PNG"), "{}: not a PNG", p.display());
+    }
+    // nothing to draw is an error, not an empty picture
+    assert!(rigs::bench_figures::plot_latency_histograms(&hist, "x", &[]).is_err());
 }

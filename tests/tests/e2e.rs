@@ -259,7 +259,10 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
         assert_ordered_percentiles(&format!("{what}: timing.e2e_latency_us"), e2e);
         assert_eq!(e2e, &t["plant"]["e2e_latency_us"], "{what}: timing.e2e_latency_us is the plant's");
         let p50 = num(e2e, "/p50");
-        assert!((1_000.0..=50_000.0).contains(&p50), "{what}: e2e latency p50 {p50} µs not in [1 ms, 50 ms]");
+        // About one plant tick with the default phases (a sample reaches the
+        // clamp force of the next tick), less when the sampling tick woke later
+        // than the applying one: never below half a tick.
+        assert!((500.0..=50_000.0).contains(&p50), "{what}: e2e latency p50 {p50} µs not in [0.5 ms, 50 ms]");
         // The logger got every plant tick.
         assert_eq!(s["trace"]["samples"], 10_000, "{what}: trace samples");
         assert_eq!(s["trace"]["dropped"], 0, "{what}: trace dropped");
