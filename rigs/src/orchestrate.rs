@@ -207,14 +207,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let lock = lock_instance(a.instance.as_deref())?;
     let instance = lock.id.clone();
     let kill = parse_kill(a.kill.as_deref())?;
-    if (spec.controller_params.period_ms - controller_rt::controllers::DEFAULT_ECU_PERIOD_MS).abs() > 1e-9 {
-        // The process loops still run the ECU at the fixed 100 Hz; the
-        // one-runner work (issue 11) takes the period from the spec.
-        return Err(bad(format!(
-            "controller.period_ms: {} ms runs only in --mode inprocess for now (realtime/lockstep run the ECU at 10 ms)",
-            spec.controller_params.period_ms
-        )));
-    }
+    let controller_every_ticks = spec.controller_params.period_ticks(spec.params.sim.tick_s).map_err(bad)?;
     if !matches!(a.on_death.as_str(), "continue" | "halt") {
         return Err(bad(format!("--on-death: expected continue or halt, got {}", a.on_death)));
     }
@@ -248,6 +241,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         Proc::spawn("viewer", vec![
             "--instance".into(), instance.clone(), "--session".into(), session.to_string(), "--mode".into(), mode_s.into(),
             "--out".into(), dir.join("trace.rrd").display().to_string(), "--status".into(), dir.join("viewer.json").display().to_string(),
+            "--controller-every-ticks".into(), controller_every_ticks.to_string(),
         ], dir)?,
         Proc::spawn("actuator-model", base(&spec_path), dir)?,
         Proc::spawn("controller-rt", base(&spec_path), dir)?,

@@ -43,6 +43,9 @@ struct Cli {
     /// End the run when no data arrived for this long after data had started [s].
     #[arg(long, default_value_t = 5.0, value_parser = positive_seconds)]
     idle_timeout_s: f64,
+    /// Plant ticks per ECU step (`controller.period_ms` / tick).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=100))]
+    controller_every_ticks: u64,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
     opts.status = cli.status;
     opts.recording_id = cli.recording_id;
     opts.idle_timeout = Duration::from_secs_f64(cli.idle_timeout_s);
+    opts.controller_every_ticks = cli.controller_every_ticks;
     match process::run(&opts) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {

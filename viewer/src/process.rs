@@ -70,6 +70,9 @@ pub struct Options {
     /// this long (default 50 ms), at most [`Options::straggler_max`] (1 s).
     pub straggler_quiet: Duration,
     pub straggler_max: Duration,
+    /// Plant ticks per ECU step (`controller.period_ms` / tick), for the
+    /// controller streams' gap counting. Default 10 (100 Hz).
+    pub controller_every_ticks: u64,
 }
 
 impl Options {
@@ -86,6 +89,7 @@ impl Options {
             flush_every: Duration::from_secs(1),
             straggler_quiet: Duration::from_millis(50),
             straggler_max: Duration::from_secs(1),
+            controller_every_ticks: CONTROLLER_EVERY_TICKS,
         }
     }
 }
@@ -513,8 +517,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
     };
     let control = bus.subscriber::<topic::RigControl>()?;
     let timing = Stream::new(&bus, None)?;
-    let controller = Stream::new(&bus, Some(CONTROLLER_EVERY_TICKS))?;
-    let command = Stream::new(&bus, Some(CONTROLLER_EVERY_TICKS))?;
+    let controller = Stream::new(&bus, Some(opts.controller_every_ticks))?;
+    let command = Stream::new(&bus, Some(opts.controller_every_ticks))?;
     let actuator = Stream::new(&bus, Some(1))?;
     let sensors = Stream::new(&bus, Some(1))?;
     let plant = Stream::new(&bus, Some(1))?;
