@@ -8,13 +8,45 @@
 //! measured anywhere downstream.
 //!
 //! Units are SI and in the field names (`_rad_s`, `_nm`, `_n`, `_mps2`, `_ns`).
+//!
+//! # The ABI
+//! These structs are the bus ABI an external ECU or actuator speaks
+//! (`docs/bus.md`; the C header `bus/include/clutch_hil_bus.h` is checked
+//! against them field by field by `bus/tests/abi.rs`). Each has an explicit,
+//! stable iceoryx2 type name (`clutch_hil::<Struct>`, see [`TYPE_NAMES`]),
+//! independent of the Rust module path, so a C/C++/Python peer can declare the
+//! same name. iceoryx2 refuses a peer whose name, size or alignment differs
+//! when it opens the service; [`ABI_VERSION`] in every header (and in
+//! [`RigControl`]) catches the rest: a message of another ABI version is
+//! rejected ([`RejectReason::AbiVersion`]) and counted, never used.
 
 use iceoryx2::prelude::*;
 
-/// Common header of every payload.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+/// Version of the bus ABI: bump on any change of a payload's layout, units or
+/// meaning. Every payload carries it (first field of [`Header`],
+/// [`RigControl::abi_version`]); receivers reject other versions.
+pub const ABI_VERSION: u32 = 1;
+
+/// The iceoryx2 type name of every payload, as an external peer must declare it.
+pub const TYPE_NAMES: [(&str, &str); 8] = [
+    ("Header", "clutch_hil::Header"),
+    ("Sensors", "clutch_hil::Sensors"),
+    ("PlantState", "clutch_hil::PlantState"),
+    ("ClutchCommand", "clutch_hil::ClutchCommand"),
+    ("ControllerState", "clutch_hil::ControllerState"),
+    ("ActuatorState", "clutch_hil::ActuatorState"),
+    ("TimingReport", "clutch_hil::TimingReport"),
+    ("RigControl", "clutch_hil::RigControl"),
+];
+
+/// Common header of every payload (except [`RigControl`]).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::Header")]
 #[repr(C)]
 pub struct Header {
+    /// Bus ABI version of the sender ([`ABI_VERSION`]); other versions are rejected.
+    pub abi_version: u32,
+    pub _reserved: u32,
     /// Rig session id; messages from another session are rejected.
     pub session_id: u64,
     /// Plant tick (1 ms) of the sample this message derives from.
@@ -29,6 +61,7 @@ pub struct Header {
 
 /// What an ECU can see: published by the plant each tick (1 kHz).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::Sensors")]
 #[repr(C)]
 pub struct Sensors {
     pub header: Header,
@@ -51,6 +84,7 @@ pub struct Sensors {
 
 /// Full plant state (truth), published each tick for logging only.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::PlantState")]
 #[repr(C)]
 pub struct PlantState {
     pub header: Header,
@@ -86,6 +120,7 @@ pub struct PlantState {
 /// The controller's command: clamp force to the actuator, and (for the
 /// engine-side baseline only) an engine-torque limit to the plant's engine.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::ClutchCommand")]
 #[repr(C)]
 pub struct ClutchCommand {
     pub header: Header,
@@ -99,6 +134,7 @@ pub struct ClutchCommand {
 
 /// Controller internals, for logging.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::ControllerState")]
 #[repr(C)]
 pub struct ControllerState {
     pub header: Header,
@@ -129,6 +165,7 @@ pub struct ControllerState {
 
 /// Actuator state, published each tick (1 kHz); the plant applies `clamp_force_n`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::ActuatorState")]
 #[repr(C)]
 pub struct ActuatorState {
     pub header: Header,
@@ -149,6 +186,7 @@ pub struct ActuatorState {
 
 /// min/p50/p99/p99.9/max of one HDR histogram, in microseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[type_name("clutch_hil::Percentiles")]
 #[repr(C)]
 pub struct Percentiles {
     pub min: f64,
@@ -161,6 +199,7 @@ pub struct Percentiles {
 /// Timing statistics of one process loop, published about once per second
 /// and once more at the end of the run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::TimingReport")]
 #[repr(C)]
 pub struct TimingReport {
     pub header: Header,
@@ -187,15 +226,40 @@ pub struct TimingReport {
 }
 
 /// Rig control, published by the orchestrator.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+///
+/// Before the start the rig publishes it with `start_mono_ns = 0`: that
+/// announces the session id to processes that were not given it (an external
+/// ECU); history 1 hands it to late subscribers.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clutch_hil::RigControl")]
 #[repr(C)]
 pub struct RigControl {
     pub session_id: u64,
-    /// CLOCK_MONOTONIC start time every realtime loop aligns its tick 0 to [ns].
+    /// CLOCK_MONOTONIC start time every realtime loop aligns its tick 0 to [ns]; 0 = not started yet.
     pub start_mono_ns: u64,
     /// 1: stop now.
     pub stop: u32,
-    pub _pad: u32,
+    /// Bus ABI version of the rig ([`ABI_VERSION`]).
+    pub abi_version: u32,
+}
+
+impl Default for Header {
+    fn default() -> Self {
+        Header { abi_version: ABI_VERSION, _reserved: 0, session_id: 0, tick: 0, sim_time_ns: 0, plant_stamp_ns: 0, sent_ns: 0 }
+    }
+}
+
+impl Default for RigControl {
+    fn default() -> Self {
+        RigControl { session_id: 0, start_mono_ns: 0, stop: 0, abi_version: ABI_VERSION }
+    }
+}
+
+impl RigControl {
+    /// A control message of `session` speaking this crate's ABI.
+    pub fn new(session_id: u64, start_mono_ns: u64, stop: bool) -> Self {
+        RigControl { session_id, start_mono_ns, stop: stop as u32, abi_version: ABI_VERSION }
+    }
 }
 
 /// Which process a [`TimingReport`] is from.
@@ -242,6 +306,8 @@ impl Header {
 /// be produced and counted on the real-time path; `Display` for logs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RejectReason {
+    /// The sender speaks another bus ABI version (see [`ABI_VERSION`]).
+    AbiVersion { expected: u32, got: u32 },
     /// The message belongs to another rig session (e.g. a stale publisher).
     WrongSession { expected: u64, got: u64 },
     /// A float field is NaN or ±Inf.
@@ -253,6 +319,9 @@ pub enum RejectReason {
 impl std::fmt::Display for RejectReason {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            RejectReason::AbiVersion { expected, got } => {
+                write!(f, "bus ABI version {got}, this rig speaks {expected}")
+            }
             RejectReason::WrongSession { expected, got } => {
                 write!(f, "wrong session: expected {expected}, got {got}")
             }
@@ -341,8 +410,20 @@ fn session(expected: u64, got: u64) -> Result<(), RejectReason> {
     }
 }
 
+#[inline]
+fn abi(got: u32) -> Result<(), RejectReason> {
+    if got == ABI_VERSION {
+        Ok(())
+    } else {
+        Err(RejectReason::AbiVersion { expected: ABI_VERSION, got })
+    }
+}
+
 impl Validate for Header {
+    /// ABI version first (a peer of another ABI may mean anything by the
+    /// other fields), then the session.
     fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        abi(self.abi_version)?;
         session(session_id, self.session_id)
     }
 }
@@ -472,6 +553,7 @@ impl Validate for TimingReport {
 
 impl Validate for RigControl {
     fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
+        abi(self.abi_version)?;
         session(session_id, self.session_id)?;
         flag("stop", self.stop)?;
         Ok(())
@@ -485,7 +567,7 @@ mod tests {
     const S: u64 = 42;
 
     fn hdr() -> Header {
-        Header { session_id: S, tick: 10, sim_time_ns: 10_000_000, plant_stamp_ns: 5, sent_ns: 6 }
+        Header { session_id: S, tick: 10, sim_time_ns: 10_000_000, plant_stamp_ns: 5, sent_ns: 6, ..Default::default() }
     }
 
     fn sensors() -> Sensors {
@@ -510,7 +592,7 @@ mod tests {
         assert_eq!(ControllerState { header: hdr(), mode: 2, ..Default::default() }.validate(S), Ok(()));
         assert_eq!(ActuatorState { header: hdr(), failsafe: 1, ..Default::default() }.validate(S), Ok(()));
         assert_eq!(TimingReport { header: hdr(), process: 2, ..Default::default() }.validate(S), Ok(()));
-        assert_eq!(RigControl { session_id: S, start_mono_ns: 1, stop: 1, _pad: 0 }.validate(S), Ok(()));
+        assert_eq!(RigControl::new(S, 1, true).validate(S), Ok(()));
     }
 
     #[test]
@@ -583,6 +665,59 @@ mod tests {
         let mut t = TimingReport { header: hdr(), ..Default::default() };
         t.wake_late_us.min = -1.0;
         assert!(t.validate(S).is_err());
+    }
+
+    #[test]
+    fn another_abi_version_is_rejected_before_anything_else() {
+        let want = Err(RejectReason::AbiVersion { expected: ABI_VERSION, got: ABI_VERSION + 1 });
+        let mut h = hdr();
+        h.abi_version = ABI_VERSION + 1;
+        // checked before the session: wrong session too, still an ABI reject
+        assert_eq!(h.validate(S + 1), want);
+        let mut s = sensors();
+        s.header = h;
+        assert_eq!(s.validate(S), want);
+        assert_eq!(ClutchCommand { header: h, ..Default::default() }.validate(S), want);
+        assert_eq!(ActuatorState { header: h, ..Default::default() }.validate(S), want);
+        assert_eq!(TimingReport { header: h, ..Default::default() }.validate(S), want);
+        let c = RigControl { abi_version: 0, ..RigControl::new(S, 1, false) };
+        assert_eq!(c.validate(S), Err(RejectReason::AbiVersion { expected: ABI_VERSION, got: 0 }));
+        // a zeroed header (a peer that forgot the field) is refused too
+        let zeroed = Header { abi_version: 0, ..hdr() };
+        assert!(matches!(zeroed.validate(S), Err(RejectReason::AbiVersion { got: 0, .. })));
+        assert_eq!(
+            RejectReason::AbiVersion { expected: 1, got: 7 }.to_string(),
+            "bus ABI version 7, this rig speaks 1"
+        );
+    }
+
+    #[test]
+    fn defaults_carry_the_abi_version() {
+        assert_eq!(Header::default().abi_version, ABI_VERSION);
+        assert_eq!(Sensors::default().header.abi_version, ABI_VERSION);
+        assert_eq!(RigControl::default().abi_version, ABI_VERSION);
+    }
+
+    #[test]
+    fn type_names_are_explicit_and_stable() {
+        use iceoryx2::prelude::ZeroCopySend;
+        // SAFETY: type_name() only returns a &'static str.
+        let got = unsafe {
+            [
+                Header::type_name(),
+                Sensors::type_name(),
+                PlantState::type_name(),
+                ClutchCommand::type_name(),
+                ControllerState::type_name(),
+                ActuatorState::type_name(),
+                TimingReport::type_name(),
+                RigControl::type_name(),
+            ]
+        };
+        for ((name, want), got) in TYPE_NAMES.iter().zip(got) {
+            assert_eq!(got, *want, "{name}");
+            assert!(!got.contains("hil_bus"), "{name}: a Rust module path leaked into the type name");
+        }
     }
 
     #[test]

@@ -4,10 +4,19 @@
 //!
 //! # Namespaces
 //! Each rig instance has an id (`[A-Za-z0-9_-]`, 1..=32 chars). Its iceoryx2
-//! [`Config`] gets the file prefix `clutch-hil.<id>.` ([`instance_config`]),
+//! [`Config`] gets the file prefix `clutch-hil.<uid>.<id>.` ([`instance_config`]),
 //! so two rigs on one machine never see each other's nodes or services. The
 //! `.` separators cannot occur in an id, so no instance's prefix is a prefix
 //! of another's (`a` vs `a_b`).
+//!
+//! # Per-user runtime directory
+//! Everything else a rig keeps on disk lives in the user's own
+//! [`runtime_dir`] (`<tmp>/clutch-hil-<uid>/`, mode 0700, checked to be ours):
+//! the iceoryx2 root (node and service records, event sockets) and the
+//! instance lock files (`locks/`). iceoryx2's shared-memory segments are in
+//! `/dev/shm`, named with the prefix above, which carries the uid: two users
+//! running `rig0` at once never touch each other's files, and only the owner
+//! (files are 0600) can attach to a rig.
 //!
 //! # Services
 //! The iceoryx2 service *creator* fixes a service's settings and later openers
@@ -89,6 +98,8 @@ pub enum BusError {
     InvalidName { what: &'static str, name: String, reason: String },
     #[error("{context}: {message}")]
     Iceoryx { context: String, message: String },
+    #[error("{path}: {reason}")]
+    RuntimeDir { path: String, reason: String },
 }
 
 fn ice<E: Debug>(context: impl Into<String>) -> impl FnOnce(E) -> BusError {
@@ -137,9 +148,59 @@ pub fn validate_instance_id(id: &str) -> Result<(), BusError> {
     Ok(())
 }
 
-/// The iceoryx2 file prefix of an instance.
+/// The real user id of this process.
+pub fn uid() -> u32 {
+    // SAFETY: getuid cannot fail.
+    unsafe { libc::getuid() }
+}
+
+/// The iceoryx2 file prefix of an instance of this user: `clutch-hil.<uid>.<id>.`.
 pub fn instance_prefix(instance_id: &str) -> String {
-    format!("clutch-hil.{instance_id}.")
+    format!("clutch-hil.{}.{instance_id}.", uid())
+}
+
+/// This user's clutch-hil runtime directory, `<tmp>/clutch-hil-<uid>/`
+/// (`<tmp>` = `$TMPDIR` or `/tmp`), created with mode 0700 if missing. An
+/// existing one must be a real directory owned by this user (not a symlink);
+/// group/other permissions are removed. Errors name the path.
+pub fn runtime_dir() -> Result<std::path::PathBuf, BusError> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let path = std::env::temp_dir().join(format!("clutch-hil-{}", uid()));
+    let err = |reason: String| BusError::RuntimeDir { path: path.display().to_string(), reason };
+    match std::fs::DirBuilder::new().mode(0o700).create(&path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(err(format!("cannot create: {e}"))),
+    }
+    let meta = std::fs::symlink_metadata(&path).map_err(|e| err(e.to_string()))?;
+    if !meta.file_type().is_dir() {
+        return Err(err("exists and is not a directory (remove it)".into()));
+    }
+    if meta.uid() != uid() {
+        return Err(err(format!("owned by uid {}, not by this user (uid {}): remove it or set TMPDIR", meta.uid(), uid())));
+    }
+    if meta.mode() & 0o077 != 0 {
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o700)).map_err(|e| err(format!("cannot chmod 0700: {e}")))?;
+    }
+    Ok(path)
+}
+
+/// A sub-directory of [`runtime_dir`] (e.g. `locks`), created 0700 if missing.
+pub fn runtime_subdir(name: &str) -> Result<std::path::PathBuf, BusError> {
+    use std::os::unix::fs::DirBuilderExt;
+    let path = runtime_dir()?.join(name);
+    match std::fs::DirBuilder::new().mode(0o700).create(&path) {
+        Ok(()) => Ok(path),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(path),
+        Err(e) => Err(BusError::RuntimeDir { path: path.display().to_string(), reason: format!("cannot create: {e}") }),
+    }
+}
+
+/// The iceoryx2 root directory of this user (inside [`runtime_dir`]; kept
+/// short: iceoryx2's event sockets live there and socket paths are limited to
+/// 108 bytes).
+pub fn iceoryx_root() -> Result<std::path::PathBuf, BusError> {
+    runtime_subdir("iox2")
 }
 
 /// Sets iceoryx2's log level to `Error` once per process (an `IOX2_LOG_LEVEL`
@@ -163,6 +224,14 @@ pub fn instance_config(instance_id: &str) -> Result<Config, BusError> {
         name: prefix.clone(),
         reason: format!("{e:?}"),
     })?;
+    let root = iceoryx_root()?;
+    // iceoryx2 wants a trailing separator on directories.
+    let root_s = format!("{}/", root.display());
+    let root_path = iceoryx2::prelude::Path::new(root_s.as_bytes()).map_err(|e| BusError::RuntimeDir {
+        path: root_s.clone(),
+        reason: format!("not usable as the iceoryx2 root ({e:?})"),
+    })?;
+    cfg.global.set_root_path(&root_path);
     Ok(cfg)
 }
 
@@ -630,7 +699,9 @@ mod tests {
         }
         assert!(instance_config("bad id").is_err());
         let cfg = instance_config("abc").unwrap();
-        assert_eq!(cfg.global.prefix.as_str(), "clutch-hil.abc.");
+        assert_eq!(cfg.global.prefix.as_str(), format!("clutch-hil.{}.abc.", uid()));
+        let root = cfg.global.root_path().to_string();
+        assert!(root.ends_with(&format!("clutch-hil-{}/iox2/", uid())), "{root}");
     }
 
     #[test]
@@ -690,8 +761,8 @@ mod tests {
         let id = test_id("history");
         let bus = Bus::open(&id, "rig").unwrap();
         let p = bus.publisher::<topic::RigControl>().unwrap();
-        p.send_copy(msg::RigControl { session_id: 5, start_mono_ns: 1, stop: 0, _pad: 0 }).unwrap();
-        p.send_copy(msg::RigControl { session_id: 5, start_mono_ns: 2, stop: 0, _pad: 0 }).unwrap();
+        p.send_copy(msg::RigControl::new(5, 1, false)).unwrap();
+        p.send_copy(msg::RigControl::new(5, 2, false)).unwrap();
         let late = bus.subscriber::<topic::RigControl>().unwrap();
         p.update_connections().unwrap(); // history is delivered on the publisher's next update
         let got = late.receive().unwrap().expect("history sample");

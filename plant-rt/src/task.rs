@@ -116,7 +116,7 @@ impl PlantTask {
     }
 
     pub fn header(&self, plant_stamp_ns: u64, sent_ns: u64) -> Header {
-        Header { session_id: self.session_id, tick: self.tick, sim_time_ns: self.sim_time_ns(), plant_stamp_ns, sent_ns }
+        Header { session_id: self.session_id, tick: self.tick, sim_time_ns: self.sim_time_ns(), plant_stamp_ns, sent_ns, ..Default::default() }
     }
 
     /// What the ECU sees at the current tick.

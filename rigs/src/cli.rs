@@ -88,6 +88,14 @@ pub struct RunArgs {
     /// Suppress the progress bar and the human summary.
     #[arg(long)]
     pub quiet: bool,
+    /// Do not spawn this process: an external one (a real ECU, a bench
+    /// actuator) attaches over the bus (see connect.json, docs/bus.md).
+    /// controller | actuator, repeatable.
+    #[arg(long, value_name = "PROCESS", value_delimiter = ',')]
+    pub external: Vec<String>,
+    /// How long to wait for the external process's ports [s].
+    #[arg(long, value_name = "S", default_value_t = 30.0, allow_negative_numbers = true)]
+    pub connect_timeout: f64,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -228,6 +236,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     if a.mode == Mode::Inprocess && (a.kill.is_some() || a.restart_after.is_some()) {
         return Err(bad("--kill/--restart-after: need --mode realtime or lockstep (inprocess runs no processes)"));
     }
+    if a.mode == Mode::Inprocess && !a.external.is_empty() {
+        return Err(bad("--external: needs --mode realtime or lockstep (inprocess runs no processes)"));
+    }
     if a.restart_after.is_some() && a.kill.is_none() {
         return Err(bad("--restart-after: needs --kill PROCESS@T_S"));
     }
@@ -360,6 +371,7 @@ fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(Ru
                 let args = RunArgs {
                     scenario: s.scenario.clone(), controller: None, mode, out: Some(sub.clone()), sets: vec![], csv: false,
                     plots: false, instance: None, on_death: "continue".into(), kill: None, restart_after: None, quiet: true,
+                    external: vec![], connect_timeout: 30.0,
                 };
                 let summary = crate::orchestrate::run(s, mode, &sub, &args)?;
                 summary.write(&sub.join("summary.json"))?;

@@ -679,7 +679,7 @@ mod tests {
     const TICKS: u64 = 400;
 
     fn hdr(tick: u64) -> Header {
-        Header { session_id: 7, tick, sim_time_ns: tick * 1_000_000, plant_stamp_ns: 0, sent_ns: 0 }
+        Header { session_id: 7, tick, sim_time_ns: tick * 1_000_000, plant_stamp_ns: 0, sent_ns: 0, ..Default::default() }
     }
 
     /// 400 ms of a synthetic tip-in at 100 ms with a decaying 8 Hz shuffle;

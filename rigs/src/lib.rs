@@ -9,6 +9,7 @@ pub mod bench;
 pub mod claims;
 pub mod cli;
 pub mod export;
+pub mod external;
 pub mod inprocess;
 pub mod metrics;
 pub mod orchestrate;

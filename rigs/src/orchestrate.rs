@@ -91,10 +91,12 @@ pub struct InstanceLock {
 }
 
 pub fn lock_instance(requested: Option<&str>) -> anyhow::Result<InstanceLock> {
-    let dir = std::env::temp_dir().join("clutch-hil");
-    std::fs::create_dir_all(&dir)?;
+    // Per user (bus::services::runtime_dir): another user's rigs neither
+    // block nor see ours.
+    let dir = services::runtime_subdir("locks").map_err(|e| anyhow::anyhow!("{e}"))?;
     let try_lock = |id: &str| -> anyhow::Result<Option<InstanceLock>> {
-        let f = File::create(dir.join(format!("{id}.lock")))?;
+        let path = dir.join(format!("{id}.lock"));
+        let f = File::create(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         use std::os::fd::AsRawFd;
         let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
         Ok((r == 0).then(|| InstanceLock { id: id.to_string(), _file: f }))
@@ -215,6 +217,10 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             spec.controller_params.period_ms
         )));
     }
+    let external = crate::external::parse(&a.external, a.connect_timeout)?;
+    if let Some((name, _)) = kill.as_ref().filter(|(n, _)| !crate::external::spawns(n, &external)) {
+        return Err(bad(format!("--kill {name}: that process is external (the rig does not own it)")));
+    }
     if !matches!(a.on_death.as_str(), "continue" | "halt") {
         return Err(bad(format!("--on-death: expected continue or halt, got {}", a.on_death)));
     }
@@ -241,40 +247,64 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let control_pub = bus.publisher::<topic::RigControl>().map_err(|e| anyhow::anyhow!("{e}"))?;
     let timing_sub = bus.subscriber::<topic::TimingReport>().map_err(|e| anyhow::anyhow!("{e}"))?;
     let progress_sub = bus.subscriber::<topic::PlantState>().map_err(|e| anyhow::anyhow!("{e}"))?;
+    // Announce the session before anyone starts (start time 0 = not yet):
+    // an external process learns it here (history 1).
+    let _ = control_pub.send_copy(RigControl::new(session, 0, false));
+    let mut observer = crate::external::Observer::new(&bus, session, &external)?;
+    let connect_json = if external.is_empty() {
+        None
+    } else {
+        let info = crate::external::connect_info(&cfg, &instance, session, mode_s, &spec_path, &external, a.connect_timeout, services::CONTROLLER_PERIOD_NS);
+        Some(crate::external::announce(dir, &info, a.quiet)?)
+    };
 
-    let mut procs = vec![
-        Proc::spawn("viewer", vec![
+    let mut procs: Vec<Proc> = Vec::new();
+    let mut spawn = |name: &'static str, args: Vec<String>| -> anyhow::Result<()> {
+        if crate::external::spawns(name, &external) {
+            procs.push(Proc::spawn(name, args, dir)?);
+        }
+        Ok(())
+    };
+    {
+        spawn("viewer", vec![
             "--instance".into(), instance.clone(), "--session".into(), session.to_string(), "--mode".into(), mode_s.into(),
             "--out".into(), dir.join("trace.rrd").display().to_string(), "--status".into(), dir.join("viewer.json").display().to_string(),
-        ], dir)?,
-        Proc::spawn("actuator-model", base(&spec_path), dir)?,
-        Proc::spawn("controller-rt", base(&spec_path), dir)?,
-        Proc::spawn("plant-rt", base(&spec_path), dir)?,
-    ];
+        ])?;
+        spawn("actuator-model", base(&spec_path))?;
+        spawn("controller-rt", base(&spec_path))?;
+        spawn("plant-rt", base(&spec_path))?;
+    }
     let wall0 = Instant::now();
     let mut faults: Vec<Fault> = Vec::new();
     let mut outcome = "completed".to_string();
 
     // Every port connected before the start: sensors (actuator, controller,
     // viewer, ...), plant state (viewer, rig), control (all four).
-    let ready = wait_until(Duration::from_secs(30), &mut procs, || {
+    // External processes (if any) must have their ports too, within --connect-timeout.
+    let sensor_subs = crate::external::expected_sensor_subscribers(&external);
+    let ready_timeout = if external.is_empty() { Duration::from_secs(30) } else { Duration::from_secs_f64(a.connect_timeout) };
+    let ready = wait_until(ready_timeout, &mut procs, || {
         let sensors = bus.topic::<topic::PlantSensors>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
         let state = bus.topic::<topic::PlantState>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
         let control = bus.topic::<topic::RigControl>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
         let actuator = bus.topic::<topic::ActuatorState>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
         let _ = control_pub.update_connections();
-        sensors >= 3 && state >= 2 && control >= 4 && actuator >= 2
+        sensors >= sensor_subs && state >= 2 && control >= 4 && actuator >= 2 && crate::external::connected(&bus, &external)
     });
     if let Err(e) = ready {
         for p in procs.iter_mut() {
             p.signal(libc::SIGTERM);
             p.finish(Duration::from_millis(500));
         }
+        if let (Some(path), true) = (&connect_json, e.starts_with("ports not connected")) {
+            return Err(crate::external::not_connected_error(&external, a.connect_timeout, path));
+        }
         let logs: String = procs.iter().map(|p| p.log_text()).filter(|l| !l.trim().is_empty()).collect::<Vec<_>>().join(" | ");
         anyhow::bail!("the rig did not come up: {e}{}", if logs.is_empty() { String::new() } else { format!(": {}", plant_rt::params::one_line(&logs)) });
     }
+    observer.mark_connected(wall0.elapsed());
     let start_mono_ns = now_ns() + 300_000_000;
-    let start_msg = RigControl { session_id: session, start_mono_ns, stop: 0, _pad: 0 };
+    let start_msg = RigControl::new(session, start_mono_ns, false);
     let _ = control_pub.send_copy(start_msg);
 
     let total_ticks = (spec.drive.duration_s / spec.params.sim.tick_s).round() as u64;
@@ -294,6 +324,9 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
         pb.set_position(sim_tick.min(total_ticks));
         let t_s = sim_tick as f64 * spec.params.sim.tick_s;
+        for (process, kind, detail) in observer.poll() {
+            faults.push(Fault { t_s, process, kind: kind.into(), detail });
+        }
         if hil_bus::shutdown::requested() {
             interrupted = true;
             outcome = "interrupted".into();
@@ -364,7 +397,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     }
     let loop_wall_s = plant_done_at.map(|t| (t - wall0).as_secs_f64());
     // Stop the loops, then the logger (it drains what is left).
-    let _ = control_pub.send_copy(RigControl { session_id: session, start_mono_ns, stop: 1, _pad: 0 });
+    let _ = control_pub.send_copy(RigControl::new(session, start_mono_ns, true));
     for p in procs.iter_mut().filter(|p| p.name != "viewer") {
         p.finish(Duration::from_secs(3));
     }
@@ -374,7 +407,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         std::thread::sleep(Duration::from_millis(10));
     }
     drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
-    let _ = control_pub.send_copy(RigControl { session_id: session, start_mono_ns, stop: 1, _pad: 0 });
+    let _ = control_pub.send_copy(RigControl::new(session, start_mono_ns, true));
     if let Some(v) = procs.iter_mut().find(|p| p.name == "viewer") {
         v.finish(Duration::from_secs(15));
     }
@@ -390,6 +423,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         .filter(|r| r.is_final == 1 && r.header.sent_ns > start_mono_ns)
         .map(|r| (r.header.sent_ns - start_mono_ns) as f64 * 1e-9)
         .or(loop_wall_s);
+    s.external = observer.finish(|k| reports.contains_key(&(k as u32)));
     let report_of = |k: ProcessKind| reports.get(&(k as u32)).map(TimingSummary::from);
     let plant = report_of(ProcessKind::Plant);
     s.timing = Some(TimingBlock {

@@ -200,6 +200,7 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     let rt_args = crate::cli::RunArgs {
         scenario: "tip-in".into(), controller: None, mode: Mode::Realtime, out: Some(dir.join("realtime")), sets: sets.clone(),
         csv: false, plots: false, instance: None, on_death: "continue".into(), kill: None, restart_after: None, quiet: true,
+        external: vec![], connect_timeout: 30.0,
     };
     std::fs::create_dir_all(dir.join("realtime"))?;
     let rt = crate::orchestrate::run(&spec, Mode::Realtime, &dir.join("realtime"), &rt_args)?;

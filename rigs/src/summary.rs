@@ -62,6 +62,9 @@ pub struct Summary {
     /// Real-time knobs requested and obtained, per process (realtime only).
     #[serde(default)]
     pub rt: serde_json::Value,
+    /// What the rig saw of each external process (`rig run --external`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external: Vec<crate::external::ExternalReport>,
     /// Every parameter used (the resolved run spec).
     pub parameters: RunSpec,
 }
@@ -82,6 +85,7 @@ impl Summary {
             wall_s: 0.0,
             loop_wall_s: None,
             rt: serde_json::Value::Null,
+            external: Vec::new(),
             parameters: spec.clone(),
         }
     }

@@ -56,7 +56,7 @@ impl Drop for Instance {
             let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
         }
         // The rig's instance lock file (see orchestrate::lock_instance).
-        let _ = std::fs::remove_file(std::env::temp_dir().join("clutch-hil").join(format!("{}.lock", self.0)));
+        let _ = std::fs::remove_file(hil_bus::services::runtime_dir().unwrap().join("locks").join(format!("{}.lock", self.0)));
     }
 }
 

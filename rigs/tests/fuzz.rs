@@ -46,7 +46,7 @@ fn any_session() -> impl Strategy<Value = u64> {
 
 fn header(session: u64) -> impl Strategy<Value = Header> {
     (Just(session), any::<u64>(), any::<u64>(), any::<u64>(), any::<u64>())
-        .prop_map(|(session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns)| Header { session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns })
+        .prop_map(|(session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns)| Header { session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns, ..Default::default() })
 }
 
 fn any_u32() -> impl Strategy<Value = u32> {

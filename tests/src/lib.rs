@@ -84,7 +84,7 @@ impl std::fmt::Display for InstanceId {
 
 impl Drop for InstanceId {
     fn drop(&mut self) {
-        let prefix = format!("clutch-hil.{}.", self.0);
+        let prefix = hil_bus::services::instance_prefix(&self.0);
         if let Ok(dir) = std::fs::read_dir("/dev/shm") {
             for e in dir.flatten() {
                 if e.file_name().to_string_lossy().starts_with(&prefix) {
@@ -92,8 +92,13 @@ impl Drop for InstanceId {
                 }
             }
         }
-        let _ = std::fs::remove_file(std::env::temp_dir().join("clutch-hil").join(format!("{}.lock", self.0)));
+        let _ = std::fs::remove_file(runtime_dir().join("locks").join(format!("{}.lock", self.0)));
     }
+}
+
+/// This user's clutch-hil runtime directory (see `hil_bus::services::runtime_dir`).
+pub fn runtime_dir() -> PathBuf {
+    hil_bus::services::runtime_dir().expect("runtime dir")
 }
 
 /// One `rig run` invocation, to be started with [`RigRun::spawn`] or [`RigRun::run`].
@@ -179,6 +184,27 @@ pub struct RunningRig {
 }
 
 impl RunningRig {
+    /// The run folder (`--out`).
+    pub fn out(&self) -> &Path {
+        &self.out
+    }
+
+    /// Waits until `<out>/<name>` exists (e.g. `connect.json`) or the rig exits.
+    pub fn wait_for_file(&mut self, name: &str, timeout: Duration) -> Option<PathBuf> {
+        let path = self.out.join(name);
+        let t0 = Instant::now();
+        while t0.elapsed() < timeout {
+            if path.is_file() {
+                return Some(path);
+            }
+            if self.child.try_wait().ok().flatten().is_some() {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+
     /// Wait for the rig (killing it after [`RIG_TIMEOUT`]) and read summary.json.
     pub fn wait(mut self) -> RigOutput {
         let status = loop {

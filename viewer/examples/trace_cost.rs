@@ -54,6 +54,7 @@ fn main() -> anyhow::Result<()> {
             sim_time_ns: k * 1_000_000,
             plant_stamp_ns: k,
             sent_ns: k,
+            ..Default::default()
         };
         let f = |i| sig(k, i);
         w.plant_state(&PlantState {

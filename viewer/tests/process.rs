@@ -37,6 +37,7 @@ fn header(k: u64) -> Header {
         sim_time_ns: k * PERIOD_NS,
         plant_stamp_ns: 1_000_000_000 + k * PERIOD_NS,
         sent_ns: 1_000_000_000 + k * PERIOD_NS + 2_000,
+        ..Default::default()
     }
 }
 
@@ -321,7 +322,7 @@ impl FakeRig {
     }
 
     fn stop(&self) {
-        self.control.send_copy(msg::RigControl { session_id: SESSION, start_mono_ns: 1, stop: 1, _pad: 0 }).unwrap();
+        self.control.send_copy(msg::RigControl::new(SESSION, 1, true)).unwrap();
     }
 }
 
@@ -425,7 +426,7 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
         }
     }
     // a stop of another session is rejected, ours ends the run
-    rig.control.send_copy(msg::RigControl { session_id: SESSION + 1, start_mono_ns: 1, stop: 1, _pad: 0 }).unwrap();
+    rig.control.send_copy(msg::RigControl::new(SESSION + 1, 1, true)).unwrap();
     rig.stop();
     let (status, stdout, stderr) = viewer.wait(Duration::from_secs(60));
     assert!(status.success(), "viewer exit {status:?}; stderr:\n{stderr}");

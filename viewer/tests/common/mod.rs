@@ -26,6 +26,7 @@ pub fn header(k: u64) -> Header {
         sim_time_ns: k * PERIOD_NS,
         plant_stamp_ns: 1_000_000_000 + k * PERIOD_NS,
         sent_ns: 1_000_000_000 + k * PERIOD_NS + 3_000,
+        ..Default::default()
     }
 }
 

@@ -1,0 +1,132 @@
+"""The clutch-hil bus ABI in Python (ctypes), for the iceoryx2 PyPI package.
+
+Mirrors bus/include/clutch_hil_bus.h (and bus/src/msg.rs): same field order,
+types and explicit padding, so ctypes lays the structs out exactly like the
+C compiler and Rust do (bus/tests/abi.rs checks C against Rust; the
+end-to-end test tests/tests/python_ecu.rs checks this file against the
+Rust sizes through iceoryx2's own type check and a real run).
+
+Each struct's `type_name()` is the stable iceoryx2 type name the rig uses;
+iceoryx2 refuses to connect a port whose payload name, size or alignment
+differ from the service's.
+"""
+
+import ctypes
+
+ABI_VERSION = 1
+
+TICK_EVENT_ID_MODULUS = 250
+EVENT_ID_STOP = 251
+
+PROCESS_PLANT = 0
+PROCESS_ACTUATOR = 1
+PROCESS_CONTROLLER = 2
+
+
+class _Payload(ctypes.Structure):
+    _type_name = ""
+
+    @classmethod
+    def type_name(cls) -> str:
+        return cls._type_name
+
+
+class Header(_Payload):
+    _type_name = "clutch_hil::Header"
+    _fields_ = [
+        ("abi_version", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+        ("session_id", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("sim_time_ns", ctypes.c_uint64),
+        ("plant_stamp_ns", ctypes.c_uint64),
+        ("sent_ns", ctypes.c_uint64),
+    ]
+
+
+class Sensors(_Payload):
+    _type_name = "clutch_hil::Sensors"
+    _fields_ = [
+        ("header", Header),
+        ("engine_speed_rad_s", ctypes.c_double),
+        ("wheel_speed_rad_s", ctypes.c_double),
+        ("vehicle_speed_mps", ctypes.c_double),
+        ("engine_torque_demand_nm", ctypes.c_double),
+        ("engine_torque_nm", ctypes.c_double),
+        ("road_gradient_rad", ctypes.c_double),
+        ("gear", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+    ]
+
+
+class ClutchCommand(_Payload):
+    _type_name = "clutch_hil::ClutchCommand"
+    _fields_ = [
+        ("header", Header),
+        ("clamp_force_cmd_n", ctypes.c_double),
+        ("engine_torque_limit_nm", ctypes.c_double),
+        ("engine_limit_active", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+    ]
+
+
+class ControllerState(_Payload):
+    _type_name = "clutch_hil::ControllerState"
+    _fields_ = [
+        ("header", Header),
+        ("desired_accel_mps2", ctypes.c_double),
+        ("measured_accel_mps2", ctypes.c_double),
+        ("gain", ctypes.c_double),
+        ("clutch_torque_limit_nm", ctypes.c_double),
+        ("clamp_force_cmd_n", ctypes.c_double),
+        ("engine_torque_limit_nm", ctypes.c_double),
+        ("mode", ctypes.c_uint32),
+        ("overrun", ctypes.c_uint32),
+    ]
+
+
+class Percentiles(_Payload):
+    _type_name = "clutch_hil::Percentiles"
+    _fields_ = [(n, ctypes.c_double) for n in ("min", "p50", "p99", "p999", "max")]
+
+
+class TimingReport(_Payload):
+    _type_name = "clutch_hil::TimingReport"
+    _fields_ = [
+        ("header", Header),
+        ("process", ctypes.c_uint32),
+        ("is_final", ctypes.c_uint32),
+        ("cycles", ctypes.c_uint64),
+        ("deadline_misses", ctypes.c_uint64),
+        ("max_consecutive_misses", ctypes.c_uint64),
+        ("rejected_messages", ctypes.c_uint64),
+        ("cycle_allocations", ctypes.c_uint64),
+        ("wake_late_us", Percentiles),
+        ("exec_us", Percentiles),
+        ("period_jitter_us", Percentiles),
+        ("e2e_latency_us", Percentiles),
+    ]
+
+
+class RigControl(_Payload):
+    _type_name = "clutch_hil::RigControl"
+    _fields_ = [
+        ("session_id", ctypes.c_uint64),
+        ("start_mono_ns", ctypes.c_uint64),
+        ("stop", ctypes.c_uint32),
+        ("abi_version", ctypes.c_uint32),
+    ]
+
+
+# Sizes the C header / Rust types have (checked at import: a mistake here
+# would otherwise only show as iceoryx2 refusing the service).
+SIZES = {
+    Header: 48,
+    Sensors: 104,
+    ClutchCommand: 72,
+    ControllerState: 104,
+    TimingReport: 256,
+    RigControl: 24,
+}
+for _t, _n in SIZES.items():
+    assert ctypes.sizeof(_t) == _n and ctypes.alignment(_t) == 8, (_t.__name__, ctypes.sizeof(_t))
