@@ -174,3 +174,43 @@ fn nothing_connecting_is_one_clear_line_and_exit_1() {
     let kill = RigRun::new("tip-in", "realtime").arg("--external").arg("controller").arg("--kill").arg("controller@1").run();
     assert_eq!(kill.status.code(), Some(2), "{}", kill.stderr);
 }
+
+#[test]
+fn python_ecu_follows_the_lockstep_protocol() {
+    let mut rig = RigRun::new("tip-in", "lockstep").set("drive.duration_s=7").arg("--external").arg("controller").arg("--connect-timeout").arg("60").spawn();
+    let (ecu, log) = start_ecu(&mut rig, &[]);
+    let (out, ecu_log) = finish(ecu, &log, rig);
+    out.assert_completed();
+    let ctx = format!("python: {ecu_log}\nlogs:\n{}", logs_of(&out.out));
+    let e = external(&out);
+    // Lockstep: exactly one command per 10th plant tick, none lost.
+    assert_eq!(e["accepted"], 700, "{e}\n{ctx}");
+    assert!(faults(&out).is_empty(), "{:?}\n{ctx}", faults(&out));
+    let none = RigRun::new("tip-in", "inprocess").controller("none").set("drive.duration_s=7").run();
+    let (py, base) = (p2p(&out), p2p(&none));
+    assert!(py < 0.7 * base, "first shuffle p2p: python ECU {py:.3} vs none {base:.3}\n{ctx}");
+}
+
+/// `--external actuator`: here the rig's own actuator-model binary, started
+/// by hand from what connect.json says, plays the external actuator.
+#[test]
+fn an_external_actuator_attaches_from_connect_json() {
+    let mut rig = RigRun::new("tip-in", "realtime").set("drive.duration_s=3").arg("--external").arg("actuator").arg("--connect-timeout").arg("60").spawn();
+    let connect = rig.wait_for_file("connect.json", Duration::from_secs(60)).expect("connect.json");
+    let info: Value = serde_json::from_str(&std::fs::read_to_string(&connect).unwrap()).unwrap();
+    let log = rig.out().join("external-actuator.stderr");
+    let actuator = Command::new(clutch_hil_tests::bin("actuator-model"))
+        .args(["--instance", info["instance"].as_str().unwrap(), "--session", &info["session_id"].to_string(), "--mode", "realtime", "--spec"])
+        .arg(info["spec"].as_str().unwrap())
+        .stdin(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let (out, alog) = finish(actuator, &log, rig);
+    out.assert_completed();
+    let e = &out.summary()["external"][0];
+    assert_eq!(e["process"], "actuator", "{e}");
+    assert!(e["accepted"].as_u64().unwrap() > 2500, "{e}\n{alog}");
+    assert_eq!(e["timing_report"], true, "{e}");
+    assert!(out.summary()["timing"]["actuator"]["cycles"].as_u64().unwrap() > 2500);
+}
