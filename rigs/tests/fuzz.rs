@@ -13,7 +13,7 @@
 use std::sync::OnceLock;
 
 use hil_bus::link::{Corruptible, JitterDist, Link, LinkFaults};
-use hil_bus::msg::{ActuatorState, ClutchCommand, Header, PlantState, RejectReason, Sensors, Validate};
+use hil_bus::msg::{ActuatorState, ClutchCommand, Header, PlantState, RejectReason, Sensors, Validate, ABI_VERSION};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 use rigs::spec::RunSpec;
@@ -216,17 +216,25 @@ proptest! {
         bytes in prop::collection::vec(any::<u8>(), 256),
         probe in any_session(),
         force_session in any::<bool>(),
+        force_abi in any::<bool>(),
     ) {
-        fn as_msg<T: Copy + Validate>(bytes: &[u8], probe: u64, force: bool, floats: impl Fn(&T) -> Vec<f64>, hdr: impl Fn(&mut T) -> &mut Header) -> Result<(), TestCaseError> {
+        fn as_msg<T: Copy + Validate>(bytes: &[u8], probe: u64, force: bool, force_abi: bool, floats: impl Fn(&T) -> Vec<f64>, hdr: impl Fn(&mut T) -> &mut Header) -> Result<(), TestCaseError> {
             let mut m: T = from_bytes(&bytes[..std::mem::size_of::<T>()]);
             if force { hdr(&mut m).session_id = probe; }
+            if force_abi { hdr(&mut m).abi_version = ABI_VERSION; }
             let own = hdr(&mut m).session_id;
+            let abi = hdr(&mut m).abi_version;
+            if abi != ABI_VERSION {
+                // Another ABI version is refused before anything else is read.
+                prop_assert_eq!(m.validate(probe), Err(RejectReason::AbiVersion { expected: ABI_VERSION, got: abi }));
+                return Ok(());
+            }
             check_validation(&m, own, probe, &floats(&m))
         }
-        as_msg::<Sensors>(&bytes, probe, force_session, |m| sensor_floats(m).to_vec(), |m| &mut m.header)?;
-        as_msg::<ClutchCommand>(&bytes, probe, force_session, |m| vec![m.clamp_force_cmd_n, m.engine_torque_limit_nm], |m| &mut m.header)?;
-        as_msg::<ActuatorState>(&bytes, probe, force_session, |m| vec![m.clamp_force_n, m.clamp_force_cmd_n, m.command_age_s], |m| &mut m.header)?;
-        as_msg::<PlantState>(&bytes, probe, force_session, |m| plant_floats(m).to_vec(), |m| &mut m.header)?;
+        as_msg::<Sensors>(&bytes, probe, force_session, force_abi, |m| sensor_floats(m).to_vec(), |m| &mut m.header)?;
+        as_msg::<ClutchCommand>(&bytes, probe, force_session, force_abi, |m| vec![m.clamp_force_cmd_n, m.engine_torque_limit_nm], |m| &mut m.header)?;
+        as_msg::<ActuatorState>(&bytes, probe, force_session, force_abi, |m| vec![m.clamp_force_n, m.clamp_force_cmd_n, m.command_age_s], |m| &mut m.header)?;
+        as_msg::<PlantState>(&bytes, probe, force_session, force_abi, |m| plant_floats(m).to_vec(), |m| &mut m.header)?;
     }
 
     /// The validator is not just "reject everything": in-range messages pass.
