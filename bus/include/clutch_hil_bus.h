@@ -114,8 +114,11 @@ typedef struct clutch_hil_controller_state {
     double clutch_torque_limit_nm;
     double clamp_force_cmd_n;
     double engine_torque_limit_nm;
-    uint32_t mode;                 /* 0 idle, 1 active, 2 handing back */
+    uint32_t mode;                 /* 0 idle, 1 active, 2 handing back, 3 hand-back timed out */
     uint32_t overrun;
+    uint64_t sensor_tick;          /* plant tick of the sensor sample this step used */
+    uint32_t repeated_samples;     /* samples seen again (same stamp) so far */
+    uint32_t late_samples;         /* samples more than 1.5 ECU periods after the previous, so far */
 } clutch_hil_controller_state;
 
 /* actuator/state, 1 kHz: the plant applies clamp_force_n. */

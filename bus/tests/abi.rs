@@ -57,7 +57,7 @@ fn rust_layouts() -> BTreeMap<String, Layout> {
         ]),
         rust_layout!(ControllerState, "clutch_hil_controller_state", [
             header, desired_accel_mps2, measured_accel_mps2, gain, clutch_torque_limit_nm, clamp_force_cmd_n,
-            engine_torque_limit_nm, mode, overrun
+            engine_torque_limit_nm, mode, overrun, sensor_tick, repeated_samples, late_samples
         ]),
         rust_layout!(ActuatorState, "clutch_hil_actuator_state", [
             header, clamp_force_n, clamp_force_cmd_n, command_age_s, command_stamp_ns, failsafe, overrun
@@ -210,4 +210,23 @@ fn c_header_declares_the_abi_version_and_type_names() {
     assert_eq!(c_define(&text, "CLUTCH_HIL_PROCESS_CONTROLLER"), format!("{}u", msg::ProcessKind::Controller as u32));
     assert_eq!(c_define(&text, "CLUTCH_HIL_PROCESS_ACTUATOR"), format!("{}u", msg::ProcessKind::Actuator as u32));
     assert_eq!(c_define(&text, "CLUTCH_HIL_PROCESS_PLANT"), format!("{}u", msg::ProcessKind::Plant as u32));
+}
+
+#[test]
+fn docs_list_every_payload_with_its_size() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/bus.md");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let rust: BTreeMap<String, usize> = rust_layouts().into_iter().map(|(c, l)| (c, l.size)).collect();
+    for (rust_name, type_name) in TYPE_NAMES {
+        let line = text
+            .lines()
+            .find(|l| l.contains(&format!("`{type_name}`")) && l.starts_with('|'))
+            .unwrap_or_else(|| panic!("{}: no table row for {type_name}", path.display()));
+        let size: usize = line.trim_end_matches('|').rsplit('|').next().unwrap().trim().parse().unwrap();
+        let c_name = c_structs(&std::fs::read_to_string(header_path()).unwrap())
+            .into_keys()
+            .find(|c| c.replace('_', "") == format!("clutchhil{}", rust_name.to_lowercase()))
+            .unwrap();
+        assert_eq!(size, rust[&c_name], "{}: size of {type_name}", path.display());
+    }
 }

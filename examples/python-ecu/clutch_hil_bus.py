@@ -82,6 +82,9 @@ class ControllerState(_Payload):
         ("engine_torque_limit_nm", ctypes.c_double),
         ("mode", ctypes.c_uint32),
         ("overrun", ctypes.c_uint32),
+        ("sensor_tick", ctypes.c_uint64),
+        ("repeated_samples", ctypes.c_uint32),
+        ("late_samples", ctypes.c_uint32),
     ]
 
 
@@ -124,7 +127,7 @@ SIZES = {
     Header: 48,
     Sensors: 104,
     ClutchCommand: 72,
-    ControllerState: 104,
+    ControllerState: 120,
     TimingReport: 256,
     RigControl: 24,
 }

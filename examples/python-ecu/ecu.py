@@ -268,7 +268,8 @@ def main():
         state_pub.send_copy(bus.ControllerState(
             header=h, desired_accel_mps2=ecu.desired * cal.wheel_radius_m,
             measured_accel_mps2=ecu.wheel_accel * cal.wheel_radius_m, gain=ecu.gain if ecu.mode == ecu.ACTIVE else 0.0,
-            clutch_torque_limit_nm=max(ecu.torque_limit, 0.0), clamp_force_cmd_n=clamp, mode=ecu.mode))
+            clutch_torque_limit_nm=max(ecu.torque_limit, 0.0), clamp_force_cmd_n=clamp, mode=ecu.mode,
+            sensor_tick=s.header.tick))
         last_header = h
 
     def hold():

@@ -66,6 +66,14 @@ fn finish(mut ecu: Child, log: &Path, rig: RunningRig) -> (RigOutput, String) {
     (out, std::fs::read_to_string(log).unwrap_or_default())
 }
 
+/// Like `assert_completed`, with the ECU's own stderr (e.g. why it refused the rig).
+fn assert_completed(out: &RigOutput, ecu_log: &str) {
+    if !out.status.success() {
+        panic!("rig failed ({}); python ECU stderr:\n{ecu_log}\nrig stderr:\n{}", out.status, out.stderr);
+    }
+    out.assert_completed();
+}
+
 fn external(out: &RigOutput) -> &Value {
     let e = &out.summary()["external"];
     assert_eq!(e[0]["process"], "controller", "summary external: {e}");
@@ -90,7 +98,7 @@ fn python_ecu_runs_the_tip_in_and_damps_the_shuffle() {
     let mut rig = external_rig(&[]).spawn();
     let (ecu, log) = start_ecu(&mut rig, &[]);
     let (out, ecu_log) = finish(ecu, &log, rig);
-    out.assert_completed();
+    assert_completed(&out, &ecu_log);
     let ctx = format!("python ecu stderr: {ecu_log}\nlogs:\n{}", logs_of(&out.out));
     let e = external(&out);
     // 10 s at 100 Hz: the rig saw (nearly) every command, none rejected.
@@ -122,7 +130,7 @@ fn killing_the_python_ecu_mid_run_makes_the_actuator_fail_safe() {
     ecu.kill().unwrap();
     ecu.wait().unwrap();
     let (out, ecu_log) = finish(ecu, &log, rig);
-    out.assert_completed();
+    assert_completed(&out, &ecu_log);
     let f = faults(&out);
     let ctx = format!("faults {f:?}\npython: {ecu_log}\nlogs:\n{}", logs_of(&out.out));
     let silent = f.iter().find(|(p, k, _)| p == "controller" && k == "external-silent").unwrap_or_else(|| panic!("no external-silent\n{ctx}"));
@@ -142,7 +150,7 @@ fn an_ecu_of_another_session_or_abi_version_is_refused_and_counted() {
         let mut rig = external_rig(&[]).set("drive.duration_s=2").spawn();
         let (ecu, log) = start_ecu(&mut rig, &[flag, value]);
         let (out, ecu_log) = finish(ecu, &log, rig);
-        out.assert_completed();
+        assert_completed(&out, &ecu_log);
         let e = external(&out);
         let ctx = format!("{flag} {value}: {e}\nstderr: {}\npython: {ecu_log}", out.stderr);
         assert_eq!(e["accepted"], 0, "{ctx}");
@@ -180,7 +188,7 @@ fn python_ecu_follows_the_lockstep_protocol() {
     let mut rig = RigRun::new("tip-in", "lockstep").set("drive.duration_s=7").arg("--external").arg("controller").arg("--connect-timeout").arg("60").spawn();
     let (ecu, log) = start_ecu(&mut rig, &[]);
     let (out, ecu_log) = finish(ecu, &log, rig);
-    out.assert_completed();
+    assert_completed(&out, &ecu_log);
     let ctx = format!("python: {ecu_log}\nlogs:\n{}", logs_of(&out.out));
     let e = external(&out);
     // Lockstep: exactly one command per 10th plant tick, none lost.
