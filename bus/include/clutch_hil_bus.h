@@ -150,6 +150,8 @@ typedef struct clutch_hil_timing_report {
     uint64_t deadline_misses;
     uint64_t max_consecutive_misses;
     uint64_t rejected_messages;
+    uint64_t send_failures;
+    uint64_t receive_failures;
     uint64_t cycle_allocations;
     clutch_hil_percentiles wake_late_us;
     clutch_hil_percentiles exec_us;

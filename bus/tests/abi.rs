@@ -65,7 +65,7 @@ fn rust_layouts() -> BTreeMap<String, Layout> {
         rust_layout!(Percentiles, "clutch_hil_percentiles", [min, p50, p99, p999, max]),
         rust_layout!(TimingReport, "clutch_hil_timing_report", [
             header, process, is_final, cycles, deadline_misses, max_consecutive_misses, rejected_messages,
-            cycle_allocations, wake_late_us, exec_us, period_jitter_us, e2e_latency_us
+            send_failures, receive_failures, cycle_allocations, wake_late_us, exec_us, period_jitter_us, e2e_latency_us
         ]),
         rust_layout!(RigControl, "clutch_hil_rig_control", [session_id, start_mono_ns, stop, abi_version]),
     ])

@@ -103,6 +103,8 @@ class TimingReport(_Payload):
         ("deadline_misses", ctypes.c_uint64),
         ("max_consecutive_misses", ctypes.c_uint64),
         ("rejected_messages", ctypes.c_uint64),
+        ("send_failures", ctypes.c_uint64),
+        ("receive_failures", ctypes.c_uint64),
         ("cycle_allocations", ctypes.c_uint64),
         ("wake_late_us", Percentiles),
         ("exec_us", Percentiles),
@@ -128,7 +130,7 @@ SIZES = {
     Sensors: 104,
     ClutchCommand: 72,
     ControllerState: 120,
-    TimingReport: 256,
+    TimingReport: 272,
     RigControl: 24,
 }
 for _t, _n in SIZES.items():
