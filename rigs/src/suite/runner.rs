@@ -284,6 +284,8 @@ fn run_once(
         kill: case.options.kill.clone(),
         restart_after: case.options.restart_after,
         quiet: true,
+        external: vec![],
+        connect_timeout: 30.0,
     };
     // The exit code only says whether the outcome was "completed"; the
     // expectations decide (a test may expect "halted").
