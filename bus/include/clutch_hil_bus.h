@@ -5,7 +5,7 @@
  * compiles this header with the system C compiler.
  *
  * Every payload is a fixed-size, naturally aligned struct (no implicit
- * padding: the _pad/_reserved fields are explicit and must be 0). Units are
+ * padding: the _pad fields are explicit and must be 0). Units are
  * SI and in the field names. Services, rates, QoS and the session handshake:
  * docs/bus.md.
  *
@@ -46,7 +46,7 @@ extern "C" {
 /* Common header of every payload except clutch_hil_rig_control. */
 typedef struct clutch_hil_header {
     uint32_t abi_version;    /* CLUTCH_HIL_ABI_VERSION */
-    uint32_t _reserved;      /* 0 */
+    uint32_t seq;            /* sender's own message count on this topic (0, 1, 2, ...); 0 allowed */
     uint64_t session_id;     /* the rig session (from rig/control); others are rejected */
     uint64_t tick;           /* plant tick (1 ms) of the sample this message derives from */
     uint64_t sim_time_ns;    /* simulated time of that sample [ns] */

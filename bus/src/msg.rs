@@ -46,7 +46,12 @@ pub const TYPE_NAMES: [(&str, &str); 8] = [
 pub struct Header {
     /// Bus ABI version of the sender ([`ABI_VERSION`]); other versions are rejected.
     pub abi_version: u32,
-    pub _reserved: u32,
+    /// The sender's own count of messages it sent on this topic before this
+    /// one (0, 1, 2, …, wrapping at 2^32; set by the runner's publisher at
+    /// send time; an external sender may leave it 0). A gap is a lost
+    /// sample, a step back a restarted sender. With `sent_ns` it puts every
+    /// sample on its producer's own clock, whatever plant tick it answers.
+    pub seq: u32,
     /// Rig session id; messages from another session are rejected.
     pub session_id: u64,
     /// Plant tick (1 ms) of the sample this message derives from.
@@ -245,7 +250,7 @@ pub struct RigControl {
 
 impl Default for Header {
     fn default() -> Self {
-        Header { abi_version: ABI_VERSION, _reserved: 0, session_id: 0, tick: 0, sim_time_ns: 0, plant_stamp_ns: 0, sent_ns: 0 }
+        Header { abi_version: ABI_VERSION, seq: 0, session_id: 0, tick: 0, sim_time_ns: 0, plant_stamp_ns: 0, sent_ns: 0 }
     }
 }
 
@@ -288,6 +293,28 @@ impl ProcessKind {
         }
     }
 }
+
+/// Messages that carry a [`Header`] (every data topic).
+pub trait HasHeader {
+    fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+macro_rules! has_header {
+    ($($t:ty),*) => {$(
+        impl HasHeader for $t {
+            #[inline]
+            fn header(&self) -> &Header {
+                &self.header
+            }
+            #[inline]
+            fn header_mut(&mut self) -> &mut Header {
+                &mut self.header
+            }
+        }
+    )*};
+}
+has_header!(Sensors, PlantState, ActuatorState, ClutchCommand, ControllerState, TimingReport);
 
 impl Header {
     /// Sensor-to-here latency: `now − plant_stamp_ns` [ns] (0 if the stamp is

@@ -179,6 +179,10 @@ pub struct ProcessStatus {
     pub detail: String,
     /// Things the rig should know, e.g. a peer that stopped answering.
     pub warnings: Vec<String>,
+    /// Messages this process sent per data topic (its own count; the rig's
+    /// `summary.trace.topics.<topic>.sent`). Timing reports are not in it.
+    #[serde(default)]
+    pub sent: std::collections::BTreeMap<String, u64>,
 }
 
 impl ProcessStatus {
@@ -269,6 +273,8 @@ pub struct RtLoop {
     report_every: u64,
     allocs_before: u64,
     last_missed: bool,
+    /// Timing reports sent so far (the next report's `header.seq`).
+    reports_sent: u64,
     pub obtained: RtObtained,
     /// Per-cycle lateness (`[timing] wake_log`); empty otherwise.
     wake_log: WakeLog,
@@ -304,6 +310,7 @@ impl RtLoop {
             report_every: (1_000_000_000 / period_ns).max(1),
             allocs_before: 0,
             last_missed: false,
+            reports_sent: 0,
             obtained,
         })
     }
@@ -358,10 +365,13 @@ impl RtLoop {
     pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
         header.session_id = self.session;
         header.sent_ns = rt::now_ns();
+        header.seq = self.reports_sent as u32;
         let r = self.stats.report(header, self.kind, is_final);
-        alloc_count::excluded(|| {
-            let _ = self.report_pub.send_copy(r);
-        });
+        // A failed report is not counted as sent (no gap in `seq`); the
+        // cycle counters still go out in the next one.
+        if alloc_count::excluded(|| self.report_pub.send_copy(r)).is_ok() {
+            self.reports_sent += 1;
+        }
     }
 }
 
@@ -386,6 +396,8 @@ pub struct LockstepStats {
     report_pub: TopicPublisher<TimingReport>,
     t0: u64,
     allocs_before: u64,
+    /// Timing reports sent so far (the next report's `header.seq`).
+    reports_sent: u64,
 }
 
 impl LockstepStats {
@@ -397,6 +409,7 @@ impl LockstepStats {
             report_pub: bus.publisher::<topic::TimingReport>().map_err(|e| e.to_string())?,
             t0: 0,
             allocs_before: 0,
+            reports_sent: 0,
         })
     }
     #[inline]
@@ -416,10 +429,13 @@ impl LockstepStats {
     pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
         header.session_id = self.session;
         header.sent_ns = rt::now_ns();
+        header.seq = self.reports_sent as u32;
         let r = self.stats.report(header, self.kind, is_final);
-        alloc_count::excluded(|| {
-            let _ = self.report_pub.send_copy(r);
-        });
+        // A failed report is not counted as sent (no gap in `seq`); the
+        // cycle counters still go out in the next one.
+        if alloc_count::excluded(|| self.report_pub.send_copy(r)).is_ok() {
+            self.reports_sent += 1;
+        }
     }
 }
 

@@ -14,7 +14,7 @@ use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
 
 use crate::alloc_count;
 use crate::config::{Links, TimingSpec};
-use crate::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors, Validate};
+use crate::msg::{ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind, Sensors, Validate};
 use crate::process::{Control, ExitCode, LockstepStats, ProcessArgs, ProcessOutcome, ProcessStatus, RtLoop, RunMode};
 use crate::rt::now_ns;
 use crate::schedule::{
@@ -93,6 +93,8 @@ pub trait Ports: Sized {
     fn publish(&mut self, out: &Self::Outputs, missed: bool, io: &mut IoCounters);
     /// Header of the newest message published (stamps timing reports).
     fn header(&self) -> Header;
+    /// Messages sent so far per data topic (the sender's own count).
+    fn sent(&self) -> Vec<(&'static str, u64)>;
     /// Realtime: the tick (in the plant's time base) the task steps at, once
     /// its inputs are taken. The plant counts its own ticks (after a skipped
     /// cycle it lags the wall clock); the ECU stamps its step with the tick
@@ -131,7 +133,8 @@ where
 {
     let mut task = task;
     let mut warnings = Vec::new();
-    let result = run_ports::<P, T>(node_name, &mut task, &cfg, &mut warnings);
+    let mut sent = Vec::new();
+    let result = run_ports::<P, T>(node_name, &mut task, &cfg, &mut warnings, &mut sent);
     let (status, code) = match &result {
         Ok(Finish::Done) => (ProcessOutcome::Done, ExitCode::Ok),
         Ok(Finish::OverrunHalt { .. }) => (ProcessOutcome::OverrunHalt, ExitCode::OverrunHalt),
@@ -147,7 +150,12 @@ where
     for w in &warnings {
         eprintln!("{name}: warning: {w}");
     }
-    if let Err(e) = cfg.args.write_status(P::KIND.name(), &ProcessStatus { outcome: status, detail: detail.clone(), warnings }) {
+    if let Err(e) = cfg.args.write_status(P::KIND.name(), &ProcessStatus {
+        outcome: status,
+        detail: detail.clone(),
+        warnings,
+        sent: sent.into_iter().map(|(t, n)| (t.to_string(), n)).collect(),
+    }) {
         eprintln!("{name}: warning: {e}");
     }
     if code != ExitCode::Ok {
@@ -156,7 +164,13 @@ where
     std::process::exit(code as i32)
 }
 
-fn run_ports<P, T>(node_name: &str, task: &mut T, cfg: &RunConfig, warnings: &mut Vec<String>) -> Result<Finish, String>
+fn run_ports<P, T>(
+    node_name: &str,
+    task: &mut T,
+    cfg: &RunConfig,
+    warnings: &mut Vec<String>,
+    sent: &mut Vec<(&'static str, u64)>,
+) -> Result<Finish, String>
 where
     P: Ports,
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
@@ -164,10 +178,12 @@ where
     let bus = Bus::open(&cfg.args.instance, node_name).map_err(|e| e.to_string())?;
     let mut ports = P::open(&bus, cfg)?;
     let mut control = Control::new(&bus, cfg.args.session)?;
-    match cfg.args.mode {
+    let finish = match cfg.args.mode {
         RunMode::Realtime => realtime(&mut ports, &bus, task, cfg, &mut control),
         RunMode::Lockstep => ports.run_lockstep(&bus, task, cfg, &mut control, warnings),
-    }
+    };
+    *sent = ports.sent();
+    finish
 }
 
 /// The realtime loop: tick k = cycle · period, absolute deadlines from the
@@ -432,6 +448,39 @@ impl ViewerPacing {
     }
 }
 
+/// A publisher that numbers what it sends: `header.seq` is the count of
+/// messages sent before (the sender's own count, `summary.trace.topics.*.sent`).
+/// A failed send is counted in `io.send_failures` and takes no number, so a
+/// gap in `seq` on the receiving side is always a lost sample.
+pub struct CountedPublisher<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> {
+    publisher: TopicPublisher<T>,
+    topic: &'static str,
+    sent: u64,
+}
+
+impl<T: std::fmt::Debug + Copy + ZeroCopySend + HasHeader + 'static> CountedPublisher<T> {
+    pub fn new<Tp: services::Topic<Payload = T>>(bus: &Bus) -> Result<Self, String> {
+        Ok(CountedPublisher { publisher: bus.publisher::<Tp>().map_err(|e| e.to_string())?, topic: Tp::SPEC.name, sent: 0 })
+    }
+    /// Real-time safe.
+    #[inline]
+    pub fn send(&mut self, mut v: T, io: &mut IoCounters) {
+        v.header_mut().seq = self.sent as u32; // wraps after 2^32 messages (50 days at 1 kHz)
+        if alloc_count::excluded(|| self.publisher.send_copy(v)).is_ok() {
+            self.sent += 1;
+        } else {
+            io.send_failures += 1;
+        }
+    }
+    fn update_connections(&self) {
+        let _ = self.publisher.update_connections();
+    }
+    /// (topic name, messages sent).
+    pub fn sent(&self) -> (&'static str, u64) {
+        (self.topic, self.sent)
+    }
+}
+
 /// Send a payload; a failed send is counted, never dropped silently.
 /// iceoryx2's internal per-send allocation is kept out of our per-cycle
 /// allocation count (see `bus::alloc_count`). Real-time safe.
@@ -464,8 +513,8 @@ where
 /// The plant's ports: sensors and full state out; actuator state and ECU command in.
 pub struct PlantPorts {
     session: u64,
-    sensors_pub: TopicPublisher<Sensors>,
-    state_pub: TopicPublisher<PlantState>,
+    sensors_pub: CountedPublisher<Sensors>,
+    state_pub: CountedPublisher<PlantState>,
     actuator_sub: TopicSubscriber<ActuatorState>,
     command_sub: TopicSubscriber<ClutchCommand>,
     inbound: PlantInbound,
@@ -485,8 +534,8 @@ impl Ports for PlantPorts {
         let e = |e: services::BusError| e.to_string();
         Ok(PlantPorts {
             session: cfg.args.session,
-            sensors_pub: bus.publisher::<topic::PlantSensors>().map_err(e)?,
-            state_pub: bus.publisher::<topic::PlantState>().map_err(e)?,
+            sensors_pub: CountedPublisher::new::<topic::PlantSensors>(bus)?,
+            state_pub: CountedPublisher::new::<topic::PlantState>(bus)?,
             actuator_sub: bus.subscriber::<topic::ActuatorState>().map_err(e)?,
             command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
             inbound: PlantInbound::new(&cfg.links.actuator_plant, &cfg.links.controller_plant, cfg.tick_s)?,
@@ -496,8 +545,8 @@ impl Ports for PlantPorts {
         })
     }
     fn connect(&mut self) {
-        let _ = self.sensors_pub.update_connections();
-        let _ = self.state_pub.update_connections();
+        self.sensors_pub.update_connections();
+        self.state_pub.update_connections();
         let _ = self.actuator_sub.update_connections();
         let _ = self.command_sub.update_connections();
     }
@@ -511,7 +560,7 @@ impl Ports for PlantPorts {
     }
     fn publish_sample(&mut self, sensors: &Sensors, io: &mut IoCounters) {
         self.sample_tick = sensors.header.tick;
-        send(&self.sensors_pub, *sensors, io);
+        self.sensors_pub.send(*sensors, io);
     }
     fn task_tick(&self, _wall_tick: u64) -> u64 {
         self.sample_tick
@@ -519,11 +568,14 @@ impl Ports for PlantPorts {
     fn publish(&mut self, out: &PlantOut, missed: bool, io: &mut IoCounters) {
         let mut state = out.state;
         state.overrun = missed as u32;
+        self.state_pub.send(state, io);
         self.header = state.header;
-        send(&self.state_pub, state, io);
     }
     fn header(&self) -> Header {
         self.header
+    }
+    fn sent(&self) -> Vec<(&'static str, u64)> {
+        vec![self.sensors_pub.sent(), self.state_pub.sent()]
     }
     /// Plant sample → the clamp force answering it applied: once per new command.
     fn e2e_latency_ns(&mut self, inputs: &PlantIn, now_ns: u64) -> Option<u64> {
@@ -545,7 +597,7 @@ impl Ports for PlantPorts {
 /// The actuator's ports: ECU command and sensor headers in, actuator state out.
 pub struct ActuatorPorts {
     session: u64,
-    state_pub: TopicPublisher<ActuatorState>,
+    state_pub: CountedPublisher<ActuatorState>,
     sensors_sub: TopicSubscriber<Sensors>,
     command_sub: TopicSubscriber<ClutchCommand>,
     inbound: ActuatorInbound,
@@ -564,7 +616,7 @@ impl Ports for ActuatorPorts {
         let e = |e: services::BusError| e.to_string();
         Ok(ActuatorPorts {
             session: cfg.args.session,
-            state_pub: bus.publisher::<topic::ActuatorState>().map_err(e)?,
+            state_pub: CountedPublisher::new::<topic::ActuatorState>(bus)?,
             sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
             command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
             inbound: ActuatorInbound::new(&cfg.links.controller_actuator, cfg.tick_s, cfg.args.session)?,
@@ -573,7 +625,7 @@ impl Ports for ActuatorPorts {
         })
     }
     fn connect(&mut self) {
-        let _ = self.state_pub.update_connections();
+        self.state_pub.update_connections();
         let _ = self.sensors_sub.update_connections();
         let _ = self.command_sub.update_connections();
     }
@@ -595,19 +647,22 @@ impl Ports for ActuatorPorts {
     fn publish(&mut self, out: &ActuatorState, missed: bool, io: &mut IoCounters) {
         let mut state = *out;
         state.overrun = missed as u32;
+        self.state_pub.send(state, io);
         self.header = state.header;
-        send(&self.state_pub, state, io);
     }
     fn header(&self) -> Header {
         self.header
+    }
+    fn sent(&self) -> Vec<(&'static str, u64)> {
+        vec![self.state_pub.sent()]
     }
 }
 
 /// The ECU's ports: sensors in; clamp-force command and internals out.
 pub struct ControllerPorts {
     session: u64,
-    command_pub: TopicPublisher<ClutchCommand>,
-    state_pub: TopicPublisher<ControllerState>,
+    command_pub: CountedPublisher<ClutchCommand>,
+    state_pub: CountedPublisher<ControllerState>,
     sensors_sub: TopicSubscriber<Sensors>,
     inbound: ControllerInbound,
     header: Header,
@@ -627,8 +682,8 @@ impl Ports for ControllerPorts {
         let e = |e: services::BusError| e.to_string();
         Ok(ControllerPorts {
             session: cfg.args.session,
-            command_pub: bus.publisher::<topic::ControllerCommand>().map_err(e)?,
-            state_pub: bus.publisher::<topic::ControllerState>().map_err(e)?,
+            command_pub: CountedPublisher::new::<topic::ControllerCommand>(bus)?,
+            state_pub: CountedPublisher::new::<topic::ControllerState>(bus)?,
             sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
             inbound: ControllerInbound::new(&cfg.links.sensors_controller, cfg.tick_s, cfg.args.session)?,
             header: Header { session_id: cfg.args.session, ..Default::default() },
@@ -638,8 +693,8 @@ impl Ports for ControllerPorts {
     }
     fn connect(&mut self) {
         let _ = self.sensors_sub.update_connections();
-        let _ = self.command_pub.update_connections();
-        let _ = self.state_pub.update_connections();
+        self.command_pub.update_connections();
+        self.state_pub.update_connections();
     }
     fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
         let (inbound, newest) = (&mut self.inbound, &mut self.newest_tick);
@@ -661,14 +716,17 @@ impl Ports for ControllerPorts {
         self.newest_tick
     }
     fn publish(&mut self, out: &ControllerOut, missed: bool, io: &mut IoCounters) {
-        send(&self.command_pub, out.command, io);
+        self.command_pub.send(out.command, io);
         if let Some(mut state) = out.state {
             state.overrun = missed as u32;
-            send(&self.state_pub, state, io);
+            self.state_pub.send(state, io);
         }
         self.header = out.command.header;
     }
     fn header(&self) -> Header {
         self.header
+    }
+    fn sent(&self) -> Vec<(&'static str, u64)> {
+        vec![self.command_pub.sent(), self.state_pub.sent()]
     }
 }

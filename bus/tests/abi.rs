@@ -40,7 +40,7 @@ macro_rules! rust_layout {
 fn rust_layouts() -> BTreeMap<String, Layout> {
     use msg::*;
     BTreeMap::from([
-        rust_layout!(Header, "clutch_hil_header", [abi_version, _reserved, session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns]),
+        rust_layout!(Header, "clutch_hil_header", [abi_version, seq, session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns]),
         rust_layout!(Sensors, "clutch_hil_sensors", [
             header, engine_speed_rad_s, wheel_speed_rad_s, vehicle_speed_mps, engine_torque_demand_nm, engine_torque_nm,
             road_gradient_rad, gear, _pad

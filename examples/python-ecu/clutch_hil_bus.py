@@ -35,7 +35,7 @@ class Header(_Payload):
     _type_name = "clutch_hil::Header"
     _fields_ = [
         ("abi_version", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("seq", ctypes.c_uint32),
         ("session_id", ctypes.c_uint64),
         ("tick", ctypes.c_uint64),
         ("sim_time_ns", ctypes.c_uint64),

@@ -255,7 +255,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             s.metrics = analysis.metrics;
             s.warnings = analysis.warnings;
             let samples = write_rrd(&trace, &dir.join("trace.rrd"), &format!("{}-{}", spec.scenario, spec.controller))?;
-            s.trace = TraceInfo { path: "trace.rrd".into(), samples, dropped: 0 };
+            s.trace = TraceInfo { path: "trace.rrd".into(), samples, dropped: 0, topics: Default::default() };
             s.wall_s = started.elapsed().as_secs_f64();
             (s, Some(trace))
         }
@@ -328,6 +328,9 @@ fn print_human(s: &Summary, dir: &Path) {
         println!("  WARNING {}: {}", w.kind, w.detail);
     }
     println!("  trace: {} samples, {} dropped; faults: {}", s.trace.samples, s.trace.dropped, s.faults.len());
+    for (name, t) in s.trace.topics.iter().filter(|(_, t)| t.dropped > 0) {
+        println!("    {name}: sent {}, logged {}, dropped {}", t.sent, t.logged, t.dropped);
+    }
     for f in &s.faults {
         println!("    t={:.3} s {} {} {}", f.t_s, f.process, f.kind, f.detail);
     }

@@ -436,10 +436,12 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     });
     // The trace, its counts and the metrics recomputed from it.
     let status: serde_json::Value = std::fs::read_to_string(dir.join("viewer.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    let topics = trace_topics(dir, &status);
     s.trace = TraceInfo {
         path: "trace.rrd".into(),
         samples: status.get("samples").and_then(|v| v.as_u64()).unwrap_or(0),
-        dropped: status.get("dropped").and_then(|v| v.as_u64()).unwrap_or(0),
+        dropped: topics.values().map(|t| t.dropped).sum(),
+        topics,
     };
     match viewer::rrd::read_trace(dir.join("trace.rrd")) {
         Ok(t) => {
@@ -668,4 +670,31 @@ pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
         }
     }
     Ok(out)
+}
+
+/// `summary.trace.topics`: per topic, the sender's own count of messages
+/// sent (`status-<process>.json`; a killed sender wrote none, then the
+/// numbering the logger saw, `viewer.json` `topics.*.sent_seen`), what the
+/// logger wrote, and the difference.
+fn trace_topics(dir: &std::path::Path, viewer_status: &serde_json::Value) -> std::collections::BTreeMap<String, crate::summary::TopicTrace> {
+    let mut sender_counts = std::collections::BTreeMap::<String, u64>::new();
+    for p in ["plant", "actuator", "controller"] {
+        if let Ok(Some(st)) = ProcessStatus::read(dir, p) {
+            sender_counts.extend(st.sent);
+        }
+    }
+    let mut out = std::collections::BTreeMap::new();
+    let Some(topics) = viewer_status.get("topics").and_then(|t| t.as_object()) else { return out };
+    for (name, t) in topics {
+        let field = |k: &str| t.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
+        let logged = field("logged");
+        let restarts = field("restarts");
+        // A restarted sender's status file holds only its last life's count.
+        let sent = match sender_counts.get(name) {
+            Some(&n) if restarts == 0 => n.max(field("sent_seen")),
+            _ => field("sent_seen"),
+        };
+        out.insert(name.clone(), crate::summary::TopicTrace { sent, logged, dropped: sent.saturating_sub(logged) });
+    }
+    out
 }

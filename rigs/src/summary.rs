@@ -22,7 +22,26 @@ pub struct TraceInfo {
     pub path: String,
     /// PlantState rows written (one per plant tick).
     pub samples: u64,
-    /// Plant ticks the logger never received.
+    /// Samples lost on the way to the trace, every topic counted
+    /// (= the sum of `topics.*.dropped`; plant ticks only in in-process mode,
+    /// where nothing can be lost).
+    pub dropped: u64,
+    /// Per bus topic (`plant/state`, `actuator/state`, …): sent, logged, dropped.
+    /// Empty in in-process mode (no bus).
+    #[serde(default)]
+    pub topics: std::collections::BTreeMap<String, TopicTrace>,
+}
+
+/// The accounting of one topic in `summary.trace.topics`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TopicTrace {
+    /// Messages the sender sent: its own count from `status-<process>.json`,
+    /// or — when it wrote none (killed) or for `timing/report` — the number
+    /// it gave the newest sample the logger saw (`header.seq` + 1).
+    pub sent: u64,
+    /// Samples written to the trace.
+    pub logged: u64,
+    /// `sent − logged`: lost in transit, rejected, or never drained.
     pub dropped: u64,
 }
 

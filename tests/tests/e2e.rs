@@ -160,6 +160,7 @@ fn lockstep_equals_inprocess_bit_for_bit() {
         assert_no_faults(&what, &ls);
         assert_eq!(ls.summary()["trace"]["samples"], SHORT_TICKS, "{what}: lockstep trace samples");
         assert_eq!(ls.summary()["trace"]["dropped"], 0, "{what}: lockstep must not drop samples");
+        assert_topics_add_up(&what, ls.summary());
         assert_eq!(ip.summary()["trace"]["samples"], SHORT_TICKS, "{what}: inprocess trace samples");
         assert_bit_identical(&what, &read(&ls), &read(&ip), &context(&ls));
         assert_same_metrics(&what, &ls, &ip);
@@ -207,6 +208,21 @@ fn assert_summary_shape(s: &Value) {
     let tr = &s["trace"];
     assert!(tr["path"].is_string() && tr["samples"].is_u64() && tr["dropped"].is_u64(), "summary.trace: {tr}");
     assert!(s["faults"].is_array(), "summary.faults: {}", s["faults"]);
+}
+
+/// `summary.trace.topics`: every bus topic is there, nothing was lost
+/// (sent = logged, dropped 0), and `trace.dropped` is their sum.
+fn assert_topics_add_up(what: &str, s: &Value) {
+    let topics = s["trace"]["topics"].as_object().unwrap_or_else(|| panic!("{what}: no summary.trace.topics: {}", s["trace"]));
+    for t in ["plant/state", "plant/sensors", "actuator/state", "controller/command", "controller/state", "timing/report"] {
+        let c = &topics.get(t).unwrap_or_else(|| panic!("{what}: no summary.trace.topics.{t}"));
+        let (sent, logged, dropped) = (num(c, "/sent"), num(c, "/logged"), num(c, "/dropped"));
+        assert!(sent > 0.0, "{what}: {t}: nothing sent: {c}");
+        assert_eq!(sent - logged, dropped, "{what}: {t}: sent − logged ≠ dropped: {c}");
+        assert_eq!(dropped, 0.0, "{what}: {t} lost samples: {c}");
+    }
+    let total: u64 = topics.values().map(|c| c["dropped"].as_u64().unwrap()).sum();
+    assert_eq!(s["trace"]["dropped"].as_u64(), Some(total), "{what}: trace.dropped is not the sum over topics");
 }
 
 #[test]
@@ -263,9 +279,12 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
         // clamp force of the next tick), less when the sampling tick woke later
         // than the applying one: never below half a tick.
         assert!((500.0..=50_000.0).contains(&p50), "{what}: e2e latency p50 {p50} µs not in [0.5 ms, 50 ms]");
-        // The logger got every plant tick.
+        // The logger got every plant tick, and every sample of every topic:
+        // the sender's own count equals what was logged (the realtime
+        // actuator stamps several cycles with one plant tick; none of them
+        // may be lost or counted as lost).
         assert_eq!(s["trace"]["samples"], 10_000, "{what}: trace samples");
-        assert_eq!(s["trace"]["dropped"], 0, "{what}: trace dropped");
+        assert_topics_add_up(what, s);
         let trace = read(run);
         let v = trace.entity("/vehicle").expect("/vehicle in trace.rrd");
         assert_eq!(v.len(), 10_000, "{what}: /vehicle rows in trace.rrd");

@@ -26,10 +26,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use hil_bus::msg::{
-    self, ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind,
-    RejectReason, Sensors, TimingReport, Validate,
-};
+use hil_bus::msg::{self, ProcessKind, RejectReason, TimingReport, Validate};
 use hil_bus::services::{
     events, tick_event_id, topic, Bus, EventNotifier, Topic, TopicSubscriber,
     CONTROLLER_EVERY_TICKS, VIEWER_ACK_EVERY_TICKS,
@@ -158,6 +155,66 @@ impl TickGaps {
     }
 }
 
+/// Counts one sender's samples by their `header.seq` (the sender's own
+/// message count): `sent` is what the sender numbered up to the newest
+/// sample seen, `logged` what arrived valid, so `sent − logged` is exactly
+/// what was lost — whatever plant tick the samples carry (a realtime
+/// actuator stamps several cycles with the same plant tick).
+///
+/// A sample whose `seq` is not above the previous one starts a new epoch: a
+/// restarted sender counts from 0 again (one publisher never reorders).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SeqCount {
+    /// Messages numbered by the sender in finished epochs.
+    sent_before: u64,
+    /// Newest `seq` of the current epoch.
+    last: Option<u64>,
+    logged: u64,
+    restarts: u64,
+}
+
+impl SeqCount {
+    pub fn observe(&mut self, seq: u64) {
+        match self.last {
+            Some(l) if seq <= l => {
+                self.sent_before += l + 1;
+                self.restarts += 1;
+            }
+            _ => {}
+        }
+        self.last = Some(seq);
+        self.logged += 1;
+    }
+    /// Messages the sender numbered up to the newest one seen.
+    pub fn sent(&self) -> u64 {
+        self.sent_before + self.last.map_or(0, |l| l + 1)
+    }
+    pub fn logged(&self) -> u64 {
+        self.logged
+    }
+    /// Numbered but never received (lost, or rejected by validation).
+    pub fn missing(&self) -> u64 {
+        self.sent().saturating_sub(self.logged)
+    }
+    /// Times the numbering started again (a restarted sender).
+    pub fn restarts(&self) -> u64 {
+        self.restarts
+    }
+}
+
+/// Per-topic accounting of `viewer.json` (`topics.<topic>`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct TopicCount {
+    /// Numbered by the sender(s) up to the newest sample seen (`header.seq`).
+    pub sent_seen: u64,
+    /// Valid samples received and written to the trace.
+    pub logged: u64,
+    /// `sent_seen − logged`.
+    pub dropped: u64,
+    /// Sender restarts seen (numbering started again).
+    pub restarts: u64,
+}
+
 // ---------------------------------------------------------------------------
 // Flow control
 // ---------------------------------------------------------------------------
@@ -203,22 +260,7 @@ impl AckCounter {
 // Per-topic receiving
 // ---------------------------------------------------------------------------
 
-/// Payloads with a [`Header`].
-pub trait HasHeader {
-    fn header(&self) -> &Header;
-}
-
-macro_rules! has_header {
-    ($($t:ty),*) => {$(
-        impl HasHeader for $t {
-            #[inline]
-            fn header(&self) -> &Header {
-                &self.header
-            }
-        }
-    )*};
-}
-has_header!(Sensors, PlantState, ActuatorState, ClutchCommand, ControllerState, TimingReport);
+pub use hil_bus::msg::HasHeader;
 
 /// Most samples taken from one subscriber per drain; the rest wait for the
 /// next round (a publisher can never keep the loop in one drain forever).
@@ -232,12 +274,46 @@ struct TopicStats {
     received: u64,
     rejected: u64,
     last_reject: Option<RejectReason>,
+    /// Plant ticks seen (first/last tick, late samples); not the drop count.
     gaps: Option<TickGaps>,
+    /// Sender's numbering, one per sender: index = `ProcessKind` for
+    /// `timing/report` (three senders on one topic), 0 otherwise.
+    seq: [SeqCount; 3],
 }
 
 impl TopicStats {
     fn new(stride: Option<u64>) -> Self {
-        Self { received: 0, rejected: 0, last_reject: None, gaps: stride.map(TickGaps::new) }
+        Self { received: 0, rejected: 0, last_reject: None, gaps: stride.map(TickGaps::new), seq: [SeqCount::default(); 3] }
+    }
+
+    fn count(&self) -> TopicCount {
+        let mut c = TopicCount::default();
+        for s in &self.seq {
+            c.sent_seen += s.sent();
+            c.logged += s.logged();
+            c.dropped += s.missing();
+            c.restarts += s.restarts();
+        }
+        c
+    }
+}
+
+/// Which sender of a topic a sample is from (see [`TopicStats::seq`]).
+pub trait Sender {
+    #[inline]
+    fn sender(&self) -> usize {
+        0
+    }
+}
+impl Sender for msg::Sensors {}
+impl Sender for msg::PlantState {}
+impl Sender for msg::ActuatorState {}
+impl Sender for msg::ClutchCommand {}
+impl Sender for msg::ControllerState {}
+impl Sender for TimingReport {
+    #[inline]
+    fn sender(&self) -> usize {
+        (self.process as usize).min(2)
     }
 }
 
@@ -253,7 +329,7 @@ struct Stream<T: Topic> {
 
 impl<T: Topic> Stream<T>
 where
-    T::Payload: Validate + HasHeader,
+    T::Payload: Validate + HasHeader + Sender,
 {
     fn new(bus: &Bus, stride: Option<u64>) -> anyhow::Result<Self> {
         let sub = bus.subscriber::<T>()?;
@@ -280,7 +356,11 @@ where
             drop(sample);
             received += 1;
             match v.validate(session) {
-                Ok(()) => self.batch.push(v),
+                Ok(()) => {
+                    // In receive order: one sender's samples arrive in its send order.
+                    self.stats.seq[v.sender()].observe(u64::from(v.header().seq));
+                    self.batch.push(v);
+                }
                 Err(reason) => {
                     self.stats.rejected += 1;
                     self.stats.last_reject = Some(reason);
@@ -333,9 +413,12 @@ pub struct Status {
     pub dropped: u64,
     /// Rows written per message kind.
     pub counts: SampleCounts,
-    /// Samples missing per topic with a fixed rate (1 kHz topics and the
-    /// 100 Hz `controller/state` and `controller/command`, in units of samples).
+    /// Samples lost per data topic: numbered by the sender (`header.seq`)
+    /// but never logged (= `topics.<topic>.dropped`).
     pub dropped_by_topic: BTreeMap<&'static str, u64>,
+    /// Per data topic: sent (as numbered by the sender, up to the newest
+    /// sample seen), logged, dropped, sender restarts.
+    pub topics: BTreeMap<&'static str, TopicCount>,
     /// Samples rejected by validation (wrong session, NaN/Inf, out of range).
     pub rejected_by_topic: BTreeMap<&'static str, u64>,
     /// Samples received (valid or not).
@@ -632,6 +715,7 @@ fn build_status(
         dropped: plant_gaps.map_or(0, |g| g.missing()),
         counts,
         dropped_by_topic: BTreeMap::new(),
+        topics: BTreeMap::new(),
         rejected_by_topic: BTreeMap::new(),
         received_by_topic: BTreeMap::new(),
         late_by_topic: BTreeMap::new(),
@@ -649,8 +733,12 @@ fn build_status(
         status.rejected_by_topic.insert(name, s.rejected);
         status.received_by_topic.insert(name, s.received);
         if let Some(g) = s.gaps {
-            status.dropped_by_topic.insert(name, g.missing());
             status.late_by_topic.insert(name, g.late());
+        }
+        if *name != topic::RigControl::SPEC.name {
+            let c = s.count();
+            status.dropped_by_topic.insert(name, c.dropped);
+            status.topics.insert(name, c);
         }
         if let Some(r) = s.last_reject {
             status.last_reject_by_topic.insert(name, r.to_string());
@@ -715,6 +803,25 @@ mod tests {
         g.observe(25); // off the grid: no gap, no underflow
         g.observe(40);
         assert_eq!(g.missing(), 2 + 0);
+    }
+
+    #[test]
+    fn seq_counts_what_the_sender_numbered_whatever_the_tick() {
+        // A realtime actuator: several cycles stamped with the same plant
+        // tick are distinct samples; a gap in the numbering is a loss.
+        let mut c = SeqCount::default();
+        for seq in (0..100).filter(|s| !(40..43).contains(s)) {
+            c.observe(seq);
+        }
+        assert_eq!((c.sent(), c.logged(), c.missing(), c.restarts()), (100, 97, 3, 0));
+        // Lost at the start of the run count too.
+        let mut c = SeqCount::default();
+        c.observe(5);
+        assert_eq!((c.sent(), c.missing()), (6, 5));
+        // A restarted sender numbers from 0 again: a new epoch, nothing lost.
+        let mut c = SeqCount::default();
+        (0..50).chain(0..30).for_each(|s| c.observe(s));
+        assert_eq!((c.sent(), c.logged(), c.missing(), c.restarts()), (80, 80, 0, 1));
     }
 
     #[test]

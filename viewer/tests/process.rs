@@ -31,7 +31,14 @@ const TIMING_EVERY: u64 = 1000;
 // ---------------------------------------------------------------------------
 
 fn header(k: u64) -> Header {
+    header_seq(k, k)
+}
+
+/// `seq`: the sender's own message count (1 kHz topics: the tick; 100 Hz:
+/// tick / 10; timing: tick / 1000).
+fn header_seq(k: u64, seq: u64) -> Header {
     Header {
+        seq: seq as u32,
         session_id: SESSION,
         tick: k,
         sim_time_ns: k * PERIOD_NS,
@@ -113,7 +120,7 @@ fn actuator(k: u64) -> ActuatorState {
 
 fn controller(k: u64) -> ControllerState {
     ControllerState {
-        header: header(k),
+        header: header_seq(k, k / CONTROLLER_EVERY),
         desired_accel_mps2: u(k, 30),
         measured_accel_mps2: u(k, 31),
         gain: u(k, 32),
@@ -130,7 +137,7 @@ fn controller(k: u64) -> ControllerState {
 
 fn command(k: u64) -> ClutchCommand {
     ClutchCommand {
-        header: header(k),
+        header: header_seq(k, k / CONTROLLER_EVERY),
         clamp_force_cmd_n: u(k, 36),
         engine_torque_limit_nm: u(k, 37),
         engine_limit_active: ((k / 20) % 2) as u32,
@@ -142,7 +149,7 @@ fn timing(k: u64, process: ProcessKind) -> TimingReport {
     let p = process as u64;
     let pct = |base: u32| Percentiles { min: u(k, base), p50: u(k, base + 1), p99: u(k, base + 2), p999: u(k, base + 3), max: u(k, base + 4) };
     TimingReport {
-        header: header(k),
+        header: header_seq(k, k / TIMING_EVERY),
         process: process as u32,
         is_final: 0,
         cycles: k + 1 + p,
@@ -536,6 +543,12 @@ fn realtime_reports_skipped_ticks_as_dropped() {
     assert_eq!(s["dropped_by_topic"]["plant/sensors"], 10);
     assert_eq!(s["dropped_by_topic"]["actuator/state"], 10);
     assert_eq!(s["dropped_by_topic"]["controller/state"], 1, "tick 100 of the 100 Hz stream");
+    // The same from the senders' numbering (`header.seq`), per topic.
+    for (t, sent, lost) in [("plant/state", TICKS, 10), ("actuator/state", TICKS, 10), ("controller/command", TICKS / CONTROLLER_EVERY, 1)] {
+        let c = &s["topics"][t];
+        assert_eq!((c["sent_seen"].as_u64(), c["logged"].as_u64(), c["dropped"].as_u64()), (Some(sent), Some(sent - lost), Some(lost)), "{t}: {c}");
+    }
+    assert_eq!(s["topics"]["timing/report"]["dropped"], 0, "three senders on one topic, each numbered on its own");
     assert_eq!(s["acks_sent"], 0);
     assert_eq!(s["mode"], "realtime");
 
