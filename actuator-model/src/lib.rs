@@ -51,7 +51,13 @@ impl ActuatorParams {
     /// Reject impossible values, naming the key (`actuator.<field>`).
     pub fn validate(&self, nominal_clamp_force_n: f64) -> Result<(), String> {
         let pos = |k: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("actuator.{k}: must be a finite number > 0, got {v}")) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!(
+                    "actuator.{k}: must be a finite number > 0, got {v}"
+                ))
+            }
         };
         pos("stroke_time_s", self.stroke_time_s)?;
         pos("lag_time_constant_s", self.lag_time_constant_s)?;
@@ -59,10 +65,17 @@ impl ActuatorParams {
         pos("watchdog_timeout_s", self.watchdog_timeout_s)?;
         pos("tick_s", self.tick_s)?;
         if !(self.dead_time_s.is_finite() && self.dead_time_s >= 0.0) {
-            return Err(format!("actuator.dead_time_s: must be >= 0, got {}", self.dead_time_s));
+            return Err(format!(
+                "actuator.dead_time_s: must be >= 0, got {}",
+                self.dead_time_s
+            ));
         }
         if self.dead_time_s / self.tick_s > MAX_DEAD_TICKS as f64 {
-            return Err(format!("actuator.dead_time_s: at most {} s, got {}", MAX_DEAD_TICKS as f64 * self.tick_s, self.dead_time_s));
+            return Err(format!(
+                "actuator.dead_time_s: at most {} s, got {}",
+                MAX_DEAD_TICKS as f64 * self.tick_s,
+                self.dead_time_s
+            ));
         }
         if self.lag_time_constant_s * 4.0 >= self.stroke_time_s {
             return Err(format!(
@@ -84,13 +97,21 @@ impl ActuatorParams {
         let tau = self.lag_time_constant_s;
         let total = |ramp: f64| {
             let trail = tau * (1.0 - (-ramp / tau).exp()) / ramp; // fraction of stroke
-            let settle = if trail > STROKE_BAND { tau * (trail / STROKE_BAND).ln() } else { 0.0 };
+            let settle = if trail > STROKE_BAND {
+                tau * (trail / STROKE_BAND).ln()
+            } else {
+                0.0
+            };
             ramp + settle
         };
         let (mut lo, mut hi) = (1e-6, self.stroke_time_s);
         for _ in 0..100 {
             let mid = 0.5 * (lo + hi);
-            if total(mid) < self.stroke_time_s { lo = mid } else { hi = mid }
+            if total(mid) < self.stroke_time_s {
+                lo = mid
+            } else {
+                hi = mid
+            }
         }
         nominal / (0.5 * (lo + hi))
     }
@@ -139,7 +160,11 @@ pub struct ClutchActuator {
 
 impl ClutchActuator {
     /// Start fully engaged at `initial_force_n` (normally N_0).
-    pub fn new(params: &ActuatorParams, nominal_clamp_force_n: f64, initial_force_n: f64) -> Result<Self, String> {
+    pub fn new(
+        params: &ActuatorParams,
+        nominal_clamp_force_n: f64,
+        initial_force_n: f64,
+    ) -> Result<Self, String> {
         params.validate(nominal_clamp_force_n)?;
         let dead_ticks = (params.dead_time_s / params.tick_s).round() as usize;
         let init = initial_force_n.clamp(0.0, params.max_clamp_force_n);
@@ -159,9 +184,15 @@ impl ClutchActuator {
         })
     }
 
-    pub fn params(&self) -> &ActuatorParams { &self.params }
-    pub fn rate_limit_n_per_s(&self) -> f64 { self.rate_n_per_s }
-    pub fn clamp_force_n(&self) -> f64 { self.force_n }
+    pub fn params(&self) -> &ActuatorParams {
+        &self.params
+    }
+    pub fn rate_limit_n_per_s(&self) -> f64 {
+        self.rate_n_per_s
+    }
+    pub fn clamp_force_n(&self) -> f64 {
+        self.force_n
+    }
 
     /// A command arrived (at time `now_s`). Non-finite commands are ignored.
     pub fn command(&mut self, clamp_force_cmd_n: f64, now_s: f64) {
@@ -174,7 +205,11 @@ impl ClutchActuator {
     /// Advance one tick ending at `now_s`. Allocation-free.
     pub fn step(&mut self, now_s: f64) -> ActuatorOutput {
         let started = *self.first_step_s.get_or_insert(now_s);
-        let expired = watchdog_expired(now_s, self.last_command_s.or(Some(started)), self.params.watchdog_timeout_s);
+        let expired = watchdog_expired(
+            now_s,
+            self.last_command_s.or(Some(started)),
+            self.params.watchdog_timeout_s,
+        );
         // Expiry means the controller is gone (or never came).
         self.failsafe = expired;
         // Dead time: the command issued `dead_ticks` ago takes effect now.
@@ -234,7 +269,9 @@ mod tests {
         a.command(9000.0, 0.0);
         let mut out = ActuatorOutput::default();
         for k in 1..=200 {
-            if k % 10 == 0 { a.command(9000.0, k as f64 * 1e-3) }
+            if k % 10 == 0 {
+                a.command(9000.0, k as f64 * 1e-3)
+            }
             out = a.step(k as f64 * 1e-3);
         }
         assert!(out.clamp_force_n <= 4000.0 + 1e-9 && out.clamp_force_n > 3990.0);
@@ -258,7 +295,9 @@ mod tests {
         while t < 0.3 {
             k += 1;
             t = k as f64 * 1e-3;
-            if k % 10 == 0 { a.command(1000.0, t) }
+            if k % 10 == 0 {
+                a.command(1000.0, t)
+            }
             a.step(t);
         }
         let died = 0.3;
@@ -268,13 +307,23 @@ mod tests {
             k += 1;
             t = k as f64 * 1e-3;
             let out = a.step(t);
-            if out.failsafe && failsafe_at.is_none() { failsafe_at = Some(t) }
-            if out.clamp_force_n >= 0.98 * 4000.0 && engaged_at.is_none() { engaged_at = Some(t) }
+            if out.failsafe && failsafe_at.is_none() {
+                failsafe_at = Some(t)
+            }
+            if out.clamp_force_n >= 0.98 * 4000.0 && engaged_at.is_none() {
+                engaged_at = Some(t)
+            }
         }
         let fs = failsafe_at.expect("failsafe");
         let eng = engaged_at.expect("engaged");
-        println!("failsafe after {:.3} s, engaged (98 %) {:.3} s after death", fs - died, eng - died);
-        assert!(fs - died > p.watchdog_timeout_s - 1e-3 && fs - died <= p.watchdog_timeout_s + 2e-3);
+        println!(
+            "failsafe after {:.3} s, engaged (98 %) {:.3} s after death",
+            fs - died,
+            eng - died
+        );
+        assert!(
+            fs - died > p.watchdog_timeout_s - 1e-3 && fs - died <= p.watchdog_timeout_s + 2e-3
+        );
         assert!(eng - died <= p.watchdog_timeout_s + p.stroke_time_s + 2e-3);
         // A fresh command leaves the fail-safe.
         a.command(2000.0, t);
@@ -303,20 +352,37 @@ mod tests {
 
     #[test]
     fn dead_time_delays_the_command_by_whole_ticks() {
-        let p = ActuatorParams { dead_time_s: 0.005, ..Default::default() };
+        let p = ActuatorParams {
+            dead_time_s: 0.005,
+            ..Default::default()
+        };
         let mut a = ClutchActuator::new(&p, 4000.0, 4000.0).unwrap();
         a.command(0.0, 0.0);
-        let cmds: Vec<f64> = (1..=8).map(|k| a.step(k as f64 * 1e-3).clamp_force_cmd_n).collect();
+        let cmds: Vec<f64> = (1..=8)
+            .map(|k| a.step(k as f64 * 1e-3).clamp_force_cmd_n)
+            .collect();
         assert_eq!(&cmds[..5], &[4000.0; 5]);
         assert_eq!(cmds[5], 0.0);
     }
 
     #[test]
     fn bad_params_name_the_field() {
-        let p = ActuatorParams { stroke_time_s: -1.0, ..Default::default() };
-        assert!(p.validate(4000.0).unwrap_err().starts_with("actuator.stroke_time_s"));
-        let p = ActuatorParams { max_clamp_force_n: 100.0, ..Default::default() };
-        assert!(p.validate(4000.0).unwrap_err().starts_with("actuator.max_clamp_force_n"));
+        let p = ActuatorParams {
+            stroke_time_s: -1.0,
+            ..Default::default()
+        };
+        assert!(p
+            .validate(4000.0)
+            .unwrap_err()
+            .starts_with("actuator.stroke_time_s"));
+        let p = ActuatorParams {
+            max_clamp_force_n: 100.0,
+            ..Default::default()
+        };
+        assert!(p
+            .validate(4000.0)
+            .unwrap_err()
+            .starts_with("actuator.max_clamp_force_n"));
     }
 }
 
@@ -336,7 +402,11 @@ pub mod task {
     impl ActuatorTask {
         pub fn new(params: &ActuatorParams, nominal_clamp_force_n: f64) -> Result<Self, String> {
             Ok(ActuatorTask {
-                actuator: ClutchActuator::new(params, nominal_clamp_force_n, nominal_clamp_force_n)?,
+                actuator: ClutchActuator::new(
+                    params,
+                    nominal_clamp_force_n,
+                    nominal_clamp_force_n,
+                )?,
                 tick_ns: (params.tick_s * 1e9).round() as u64,
                 command_stamp_ns: 0,
             })
@@ -344,7 +414,8 @@ pub mod task {
 
         /// A command was delivered at plant tick `tick`.
         pub fn on_command(&mut self, cmd: &ClutchCommand, tick: u64) {
-            self.actuator.command(cmd.clamp_force_cmd_n, (tick * self.tick_ns) as f64 * 1e-9);
+            self.actuator
+                .command(cmd.clamp_force_cmd_n, (tick * self.tick_ns) as f64 * 1e-9);
             self.command_stamp_ns = cmd.header.plant_stamp_ns;
         }
 

@@ -4,8 +4,14 @@
 use std::process::Command;
 
 fn run(args: &[&str]) -> (Option<i32>, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_actuator-model")).args(args).output().expect("running actuator-model");
-    (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_actuator-model"))
+        .args(args)
+        .output()
+        .expect("running actuator-model");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -14,7 +20,14 @@ fn bad_arguments_exit_2_with_one_line() {
         let (code, stderr) = run(args);
         assert_eq!(code, Some(2), "{args:?}: stderr {stderr:?}");
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
-        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: expected one line: {stderr:?}");
-        assert!(stderr.starts_with("actuator-model: "), "{args:?}: {stderr:?}");
+        assert_eq!(
+            stderr.trim_end().lines().count(),
+            1,
+            "{args:?}: expected one line: {stderr:?}"
+        );
+        assert!(
+            stderr.starts_with("actuator-model: "),
+            "{args:?}: {stderr:?}"
+        );
     }
 }

@@ -159,10 +159,18 @@ mod tests {
 
     #[test]
     fn excluded_moves_the_count() {
-        let (a0, e0, p0) = (thread_allocations(), thread_excluded_allocations(), allocations());
+        let (a0, e0, p0) = (
+            thread_allocations(),
+            thread_excluded_allocations(),
+            allocations(),
+        );
         let v = excluded(|| std::hint::black_box(vec![1u8; 10]));
         assert_eq!(v.len(), 10);
-        assert_eq!(thread_allocations(), a0, "excluded allocation still counted");
+        assert_eq!(
+            thread_allocations(),
+            a0,
+            "excluded allocation still counted"
+        );
         assert_eq!(thread_excluded_allocations(), e0 + 1);
         assert!(allocations() > p0, "the process-wide count stays honest");
     }
@@ -189,6 +197,10 @@ mod tests {
         });
         let after = thread_allocations();
         assert!(mid >= before);
-        assert!(after - mid < 1000, "child allocations leaked into parent count: {}", after - mid);
+        assert!(
+            after - mid < 1000,
+            "child allocations leaked into parent count: {}",
+            after - mid
+        );
     }
 }

@@ -78,7 +78,12 @@ pub enum TimedProcess {
 }
 
 impl TimedProcess {
-    pub const ALL: [TimedProcess; 4] = [TimedProcess::Plant, TimedProcess::Actuator, TimedProcess::Controller, TimedProcess::Viewer];
+    pub const ALL: [TimedProcess; 4] = [
+        TimedProcess::Plant,
+        TimedProcess::Actuator,
+        TimedProcess::Controller,
+        TimedProcess::Viewer,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -294,11 +299,21 @@ impl TimingSpec {
         let cpus = own.cpus.clone().or_else(|| self.cpus.clone());
         let timer_slack_ns = own.timer_slack_ns.or(self.timer_slack_ns);
         if p == TimedProcess::Viewer {
-            return ProcessTiming { knobs: RtKnobs { cpus, timer_slack_ns, ..RtKnobs::default() }, phase_us: 0 };
+            return ProcessTiming {
+                knobs: RtKnobs {
+                    cpus,
+                    timer_slack_ns,
+                    ..RtKnobs::default()
+                },
+                phase_us: 0,
+            };
         }
         ProcessTiming {
             knobs: RtKnobs {
-                rt_priority: own.rt_priority.or_else(|| self.rt_priority.and_then(|top| p.rate_monotonic_priority(top))),
+                rt_priority: own.rt_priority.or_else(|| {
+                    self.rt_priority
+                        .and_then(|top| p.rate_monotonic_priority(top))
+                }),
                 cpus,
                 mlockall: own.mlockall.unwrap_or(self.mlockall),
                 timer_slack_ns,
@@ -310,7 +325,10 @@ impl TimingSpec {
 
     /// Every process's resolved timing, keyed by name (`summary.rt.requested`).
     pub fn requested(&self) -> std::collections::BTreeMap<&'static str, ProcessTiming> {
-        TimedProcess::ALL.iter().map(|&p| (p.name(), self.for_process(p))).collect()
+        TimedProcess::ALL
+            .iter()
+            .map(|&p| (p.name(), self.for_process(p)))
+            .collect()
     }
 
     /// Checks everything with the default periods (plant and actuator 1 ms,
@@ -322,10 +340,17 @@ impl TimingSpec {
     /// Checks the values before anything runs; the error names the field
     /// (`timing.plant.phase_us: ...`). A phase must be shorter than the
     /// loop's period; the logger takes no priority, spin, phase or mlockall.
-    pub fn validate_with_periods(&self, plant_period_ns: u64, controller_period_ns: u64) -> Result<(), String> {
+    pub fn validate_with_periods(
+        &self,
+        plant_period_ns: u64,
+        controller_period_ns: u64,
+    ) -> Result<(), String> {
         self.knobs().validate().map_err(|e| format!("timing.{e}"))?;
         if self.slow_cycle_us > 1_000_000 {
-            return Err(format!("timing.slow_cycle_us: at most 1000000, got {}", self.slow_cycle_us));
+            return Err(format!(
+                "timing.slow_cycle_us: at most 1000000, got {}",
+                self.slow_cycle_us
+            ));
         }
         if let Some(v) = self.cpu_dma_latency_us {
             if !(-1..=1_000_000).contains(&v) {
@@ -342,24 +367,39 @@ impl TimingSpec {
                 timer_slack_ns: own.timer_slack_ns,
                 spin_us: own.spin_us.unwrap_or(0),
             };
-            as_knobs.validate().map_err(|e| format!("timing.{name}.{e}"))?;
+            as_knobs
+                .validate()
+                .map_err(|e| format!("timing.{name}.{e}"))?;
             if p == TimedProcess::Viewer {
                 let refuse = |field: &str, why: &str| Err(format!("timing.viewer.{field}: {why}"));
                 if own.rt_priority.is_some() {
                     return refuse("rt_priority", "the logger never runs real-time (it would compete with the 1 kHz loops); only cpus and timer_slack_ns apply to it");
                 }
                 if own.spin_us.is_some() {
-                    return refuse("spin_us", "the logger never spins; only cpus and timer_slack_ns apply to it");
+                    return refuse(
+                        "spin_us",
+                        "the logger never spins; only cpus and timer_slack_ns apply to it",
+                    );
                 }
                 if own.phase_us.is_some() {
-                    return refuse("phase_us", "the logger has no periodic loop; only cpus and timer_slack_ns apply to it");
+                    return refuse(
+                        "phase_us",
+                        "the logger has no periodic loop; only cpus and timer_slack_ns apply to it",
+                    );
                 }
                 if own.mlockall.is_some() {
-                    return refuse("mlockall", "not applied to the logger; only cpus and timer_slack_ns apply to it");
+                    return refuse(
+                        "mlockall",
+                        "not applied to the logger; only cpus and timer_slack_ns apply to it",
+                    );
                 }
                 continue;
             }
-            let period_ns = if p == TimedProcess::Controller { controller_period_ns } else { plant_period_ns };
+            let period_ns = if p == TimedProcess::Controller {
+                controller_period_ns
+            } else {
+                plant_period_ns
+            };
             if let Some(ph) = own.phase_us {
                 if ph.saturating_mul(1000) >= period_ns {
                     return Err(format!(
@@ -394,7 +434,11 @@ mod tests {
             assert_eq!(t.for_process(p).knobs.rt_priority, None, "{p:?}");
         }
         assert_eq!(t.lockstep_wait, LockstepWait::Event);
-        assert_eq!(t.cpu_dma_latency(), None, "no PM QoS request without the real-time layout");
+        assert_eq!(
+            t.cpu_dma_latency(),
+            None,
+            "no PM QoS request without the real-time layout"
+        );
     }
 
     #[test]
@@ -407,19 +451,41 @@ mod tests {
         assert_eq!(prio(TimedProcess::Viewer), None);
         let v = t.for_process(TimedProcess::Viewer);
         assert_eq!(v.knobs.spin_us, 0, "the logger never spins");
-        assert_eq!(v.knobs.cpus, Some(vec![1]), "cpus are the common default for everyone");
+        assert_eq!(
+            v.knobs.cpus,
+            Some(vec![1]),
+            "cpus are the common default for everyone"
+        );
         assert_eq!(t.for_process(TimedProcess::Controller).knobs.spin_us, 150);
-        assert_eq!(t.cpu_dma_latency(), Some(0), "the real-time layout keeps idle CPUs polling");
-        assert_eq!(parse("rt_priority = 80\ncpu_dma_latency_us = -1").unwrap().cpu_dma_latency(), None);
-        assert_eq!(parse("cpu_dma_latency_us = 20").unwrap().cpu_dma_latency(), Some(20));
+        assert_eq!(
+            t.cpu_dma_latency(),
+            Some(0),
+            "the real-time layout keeps idle CPUs polling"
+        );
+        assert_eq!(
+            parse("rt_priority = 80\ncpu_dma_latency_us = -1")
+                .unwrap()
+                .cpu_dma_latency(),
+            None
+        );
+        assert_eq!(
+            parse("cpu_dma_latency_us = 20").unwrap().cpu_dma_latency(),
+            Some(20)
+        );
         // low priorities never go below 1
         let t = parse("rt_priority = 5").unwrap();
-        assert_eq!(t.for_process(TimedProcess::Controller).knobs.rt_priority, Some(1));
+        assert_eq!(
+            t.for_process(TimedProcess::Controller).knobs.rt_priority,
+            Some(1)
+        );
     }
 
     #[test]
     fn per_process_sections_override_field_by_field() {
-        let t = parse("rt_priority = 80\nspin_us = 100\nmlockall = true\nlockstep_wait = \"spin\"\n[plant]\n").unwrap();
+        let t = parse(
+            "rt_priority = 80\nspin_us = 100\nmlockall = true\nlockstep_wait = \"spin\"\n[plant]\n",
+        )
+        .unwrap();
         assert_eq!(t.lockstep_wait, LockstepWait::Spin);
         let t2: TimingSpec = toml::from_str(
             "rt_priority = 80\nspin_us = 100\n[plant]\nphase_us = 50\ncpus = [1]\n[controller]\nrt_priority = 40\nspin_us = 0\nmlockall = true\n[viewer]\ncpus = [0]\n",
@@ -427,14 +493,36 @@ mod tests {
         .unwrap();
         t2.validate().unwrap();
         let plant = t2.for_process(TimedProcess::Plant);
-        assert_eq!((plant.phase_us, plant.knobs.cpus.clone(), plant.knobs.spin_us, plant.knobs.rt_priority), (50, Some(vec![1]), 100, Some(80)));
+        assert_eq!(
+            (
+                plant.phase_us,
+                plant.knobs.cpus.clone(),
+                plant.knobs.spin_us,
+                plant.knobs.rt_priority
+            ),
+            (50, Some(vec![1]), 100, Some(80))
+        );
         let ctrl = t2.for_process(TimedProcess::Controller);
-        assert_eq!((ctrl.knobs.rt_priority, ctrl.knobs.spin_us, ctrl.knobs.mlockall, ctrl.phase_us), (Some(40), 0, true, 300));
+        assert_eq!(
+            (
+                ctrl.knobs.rt_priority,
+                ctrl.knobs.spin_us,
+                ctrl.knobs.mlockall,
+                ctrl.phase_us
+            ),
+            (Some(40), 0, true, 300)
+        );
         assert_eq!(t2.for_process(TimedProcess::Actuator).knobs.cpus, None);
-        assert_eq!(t2.for_process(TimedProcess::Viewer).knobs.cpus, Some(vec![0]));
+        assert_eq!(
+            t2.for_process(TimedProcess::Viewer).knobs.cpus,
+            Some(vec![0])
+        );
         assert!(t.for_process(TimedProcess::Plant).knobs.mlockall);
         let req = t2.requested();
-        assert_eq!(req.keys().copied().collect::<Vec<_>>(), vec!["actuator", "controller", "plant", "viewer"]);
+        assert_eq!(
+            req.keys().copied().collect::<Vec<_>>(),
+            vec!["actuator", "controller", "plant", "viewer"]
+        );
         // requested serialises flat: {rt_priority, cpus, ..., phase_us}
         let v = serde_json::to_value(&req["plant"]).unwrap();
         assert_eq!(v["phase_us"], 50);
@@ -444,11 +532,20 @@ mod tests {
     #[test]
     fn bad_timing_names_the_field() {
         let cases = [
-            ("[actuator]\nphase_us = 1000", "timing.actuator.phase_us: must be less than the actuator's period (1000 µs)"),
-            ("[controller]\nphase_us = 10000", "timing.controller.phase_us: must be less than the controller's period (10000 µs)"),
+            (
+                "[actuator]\nphase_us = 1000",
+                "timing.actuator.phase_us: must be less than the actuator's period (1000 µs)",
+            ),
+            (
+                "[controller]\nphase_us = 10000",
+                "timing.controller.phase_us: must be less than the controller's period (10000 µs)",
+            ),
             ("[plant]\nrt_priority = 0", "timing.plant.rt_priority:"),
             ("[controller]\ncpus = []", "timing.controller.cpus:"),
-            ("[viewer]\nrt_priority = 10", "timing.viewer.rt_priority: the logger never runs real-time"),
+            (
+                "[viewer]\nrt_priority = 10",
+                "timing.viewer.rt_priority: the logger never runs real-time",
+            ),
             ("[viewer]\nspin_us = 10", "timing.viewer.spin_us:"),
             ("[viewer]\nphase_us = 10", "timing.viewer.phase_us:"),
             ("rt_priority = 100", "timing.rt_priority:"),
@@ -459,12 +556,23 @@ mod tests {
             assert!(e.starts_with(want), "{text:?}: got {e:?}, want {want:?}");
         }
         // unknown names are rejected by the parser
-        for text in ["lockstep_wait = \"poll\"", "[ecu]\nrt_priority = 1", "phase_us = 10", "[plant]\nphase = 1"] {
-            assert!(toml::from_str::<TimingSpec>(text).is_err(), "{text:?} must not parse");
+        for text in [
+            "lockstep_wait = \"poll\"",
+            "[ecu]\nrt_priority = 1",
+            "phase_us = 10",
+            "[plant]\nphase = 1",
+        ] {
+            assert!(
+                toml::from_str::<TimingSpec>(text).is_err(),
+                "{text:?} must not parse"
+            );
         }
         // a shorter ECU period tightens its phase limit
         let t: TimingSpec = toml::from_str("[controller]\nphase_us = 1500").unwrap();
         assert!(t.validate().is_ok());
-        assert!(t.validate_with_periods(PLANT_PERIOD_NS, 1_000_000).unwrap_err().starts_with("timing.controller.phase_us"));
+        assert!(t
+            .validate_with_periods(PLANT_PERIOD_NS, 1_000_000)
+            .unwrap_err()
+            .starts_with("timing.controller.phase_us"));
     }
 }

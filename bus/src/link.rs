@@ -82,12 +82,37 @@ impl LinkFaults {
     /// Checks every value; the error names the field, e.g.
     /// `"drop_prob: must be in [0, 1], got 1.5"`.
     pub fn validate(&self) -> Result<(), String> {
-        check("delay_ms", self.delay_ms, |x| x >= 0.0, "must be a finite number >= 0")?;
-        check("jitter_ms", self.jitter_ms, |x| x >= 0.0, "must be a finite number >= 0")?;
-        check("drop_prob", self.drop_prob, |x| (0.0..=1.0).contains(&x), "must be in [0, 1]")?;
-        check("stuck_from_s", self.stuck_from_s, |x| x >= 0.0, "must be a finite number >= 0")?;
+        check(
+            "delay_ms",
+            self.delay_ms,
+            |x| x >= 0.0,
+            "must be a finite number >= 0",
+        )?;
+        check(
+            "jitter_ms",
+            self.jitter_ms,
+            |x| x >= 0.0,
+            "must be a finite number >= 0",
+        )?;
+        check(
+            "drop_prob",
+            self.drop_prob,
+            |x| (0.0..=1.0).contains(&x),
+            "must be in [0, 1]",
+        )?;
+        check(
+            "stuck_from_s",
+            self.stuck_from_s,
+            |x| x >= 0.0,
+            "must be a finite number >= 0",
+        )?;
         check("offset", self.offset, |_| true, "must be finite")?;
-        check("noise_std", self.noise_std, |x| x >= 0.0, "must be a finite number >= 0")?;
+        check(
+            "noise_std",
+            self.noise_std,
+            |x| x >= 0.0,
+            "must be a finite number >= 0",
+        )?;
         Ok(())
     }
 
@@ -113,7 +138,6 @@ pub type ActuatorLink = Link<ActuatorState, ACTUATOR_LINK_CAPACITY>;
 pub const SENSOR_LINK_CAPACITY: usize = 256;
 pub const COMMAND_LINK_CAPACITY: usize = 64;
 pub const ACTUATOR_LINK_CAPACITY: usize = 256;
-
 
 pub trait Corruptible: Copy {
     /// Add `offset + noise` to the main value(s).
@@ -224,7 +248,11 @@ pub struct Link<T: Corruptible, const CAP: usize> {
 /// integer (so 0.003 s / 0.001 s = 3.0000000000000004 is 3 ticks).
 fn ceil_tolerant(x: f64) -> f64 {
     let r = x.round();
-    if (x - r).abs() < 1e-9 { r } else { x.ceil() }
+    if (x - r).abs() < 1e-9 {
+        r
+    } else {
+        x.ceil()
+    }
 }
 
 impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
@@ -233,7 +261,9 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
     pub fn new(faults: &LinkFaults, tick_period_s: f64) -> Result<Self, String> {
         faults.validate()?;
         if !(tick_period_s.is_finite() && tick_period_s > 0.0) {
-            return Err(format!("tick period: must be a finite number > 0 s, got {tick_period_s}"));
+            return Err(format!(
+                "tick period: must be a finite number > 0 s, got {tick_period_s}"
+            ));
         }
         if CAP == 0 {
             return Err("link capacity: must be at least 1".into());
@@ -271,7 +301,9 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
             jitter_ticks,
             jitter_dist,
             drop_prob: faults.drop_prob.unwrap_or(0.0),
-            stuck_from_tick: faults.stuck_from_s.map(|s| ceil_tolerant(s / tick_period_s) as u64),
+            stuck_from_tick: faults
+                .stuck_from_s
+                .map(|s| ceil_tolerant(s / tick_period_s) as u64),
             offset,
             noise_std,
             corrupting: offset != 0.0 || noise_std != 0.0,
@@ -332,7 +364,14 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
         }
         let arrival_tick = send_tick + self.draw_delay_ticks();
         match self.slots.iter_mut().find(|s| s.is_none()) {
-            Some(slot) => *slot = Some(Slot { arrival_tick, send_tick, seq: self.stats.sent, value }),
+            Some(slot) => {
+                *slot = Some(Slot {
+                    arrival_tick,
+                    send_tick,
+                    seq: self.stats.sent,
+                    value,
+                })
+            }
             None => self.stats.overflowed += 1,
         }
     }
@@ -353,7 +392,9 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
                 if s.arrival_tick <= now_tick {
                     *slot = None;
                     match newest {
-                        Some(n) if (n.send_tick, n.seq) >= (s.send_tick, s.seq) => self.stats.superseded += 1,
+                        Some(n) if (n.send_tick, n.seq) >= (s.send_tick, s.seq) => {
+                            self.stats.superseded += 1
+                        }
                         Some(_) => {
                             self.stats.superseded += 1;
                             newest = Some(s);
@@ -364,7 +405,10 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
             }
         }
         let s = newest?;
-        if self.latest.is_some_and(|l| (l.send_tick, self.latest_seq) >= (s.send_tick, s.seq)) {
+        if self
+            .latest
+            .is_some_and(|l| (l.send_tick, self.latest_seq) >= (s.send_tick, s.seq))
+        {
             self.stats.superseded += 1;
             return None;
         }
@@ -375,7 +419,11 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
                 None => self.frozen = Some(value),
             }
         }
-        let d = Delivery { value, send_tick: s.send_tick, arrival_tick: now_tick };
+        let d = Delivery {
+            value,
+            send_tick: s.send_tick,
+            arrival_tick: now_tick,
+        };
         self.latest = Some(d);
         self.latest_seq = s.seq;
         self.stats.delivered += 1;
@@ -429,7 +477,10 @@ mod tests {
     #[test]
     fn fixed_delay_shifts_by_exactly_d_ticks() {
         for d in [1u64, 3, 7, 20] {
-            let f = LinkFaults { delay_ms: Some(d as f64), ..Default::default() };
+            let f = LinkFaults {
+                delay_ms: Some(d as f64),
+                ..Default::default()
+            };
             let out = run::<32>(&f, 100);
             for (t, r) in out.iter().enumerate() {
                 let t = t as u64;
@@ -443,7 +494,10 @@ mod tests {
             }
         }
         // a delay given in ms on a 10 ms receiver tick: 30 ms = 3 ticks
-        let f = LinkFaults { delay_ms: Some(30.0), ..Default::default() };
+        let f = LinkFaults {
+            delay_ms: Some(30.0),
+            ..Default::default()
+        };
         let mut link: Link<f64, 8> = Link::new(&f, 0.01).unwrap();
         link.send(0, 1.0);
         assert!(link.receive(2).is_none());
@@ -452,7 +506,10 @@ mod tests {
 
     #[test]
     fn drop_prob_one_yields_nothing_and_zero_drops_nothing() {
-        let f = LinkFaults { drop_prob: Some(1.0), ..Default::default() };
+        let f = LinkFaults {
+            drop_prob: Some(1.0),
+            ..Default::default()
+        };
         let mut link: Link<f64, 4> = Link::new(&f, DT).unwrap();
         for t in 0..1000 {
             link.send(t, 1.0);
@@ -461,13 +518,21 @@ mod tests {
         assert_eq!(link.stats().dropped, 1000);
         assert!(link.latest().is_none());
 
-        let f = LinkFaults { drop_prob: Some(0.0), seed: Some(9), ..Default::default() };
+        let f = LinkFaults {
+            drop_prob: Some(0.0),
+            seed: Some(9),
+            ..Default::default()
+        };
         assert!(run::<4>(&f, 1000).iter().all(Option::is_some));
     }
 
     #[test]
     fn drop_rate_is_about_right() {
-        let f = LinkFaults { drop_prob: Some(0.25), seed: Some(1), ..Default::default() };
+        let f = LinkFaults {
+            drop_prob: Some(0.25),
+            seed: Some(1),
+            ..Default::default()
+        };
         let got = run::<4>(&f, 20_000).iter().filter(|d| d.is_some()).count();
         let frac = 1.0 - got as f64 / 20_000.0;
         assert!((frac - 0.25).abs() < 0.02, "drop fraction {frac}");
@@ -498,7 +563,9 @@ mod tests {
             ..Default::default()
         };
         let bits = |v: &[Option<Delivery<f64>>]| -> Vec<Option<(u64, u64)>> {
-            v.iter().map(|d| d.map(|d| (d.send_tick, d.value.to_bits()))).collect()
+            v.iter()
+                .map(|d| d.map(|d| (d.send_tick, d.value.to_bits())))
+                .collect()
         };
         let a = bits(&run::<64>(&f(42), 2000));
         let b = bits(&run::<64>(&f(42), 2000));
@@ -509,15 +576,32 @@ mod tests {
 
     #[test]
     fn noise_does_not_change_the_drop_pattern() {
-        let base = LinkFaults { drop_prob: Some(0.3), seed: Some(5), ..Default::default() };
-        let noisy = LinkFaults { noise_std: Some(1.0), ..base.clone() };
-        let pattern = |f: &LinkFaults| run::<4>(f, 500).iter().map(|d| d.map(|d| d.send_tick)).collect::<Vec<_>>();
+        let base = LinkFaults {
+            drop_prob: Some(0.3),
+            seed: Some(5),
+            ..Default::default()
+        };
+        let noisy = LinkFaults {
+            noise_std: Some(1.0),
+            ..base.clone()
+        };
+        let pattern = |f: &LinkFaults| {
+            run::<4>(f, 500)
+                .iter()
+                .map(|d| d.map(|d| d.send_tick))
+                .collect::<Vec<_>>()
+        };
         assert_eq!(pattern(&base), pattern(&noisy));
     }
 
     #[test]
     fn jitter_stays_within_bounds_and_never_goes_backwards() {
-        let f = LinkFaults { delay_ms: Some(2.0), jitter_ms: Some(4.0), seed: Some(3), ..Default::default() };
+        let f = LinkFaults {
+            delay_ms: Some(2.0),
+            jitter_ms: Some(4.0),
+            seed: Some(3),
+            ..Default::default()
+        };
         let out = run::<16>(&f, 5000);
         let mut last = None;
         let mut delays = std::collections::BTreeSet::new();
@@ -530,13 +614,21 @@ mod tests {
             }
             last = Some(d.send_tick);
         }
-        assert!(delays.len() >= 4, "jitter should spread the delay: {delays:?}");
+        assert!(
+            delays.len() >= 4,
+            "jitter should spread the delay: {delays:?}"
+        );
     }
 
     #[test]
     fn superseded_messages_are_discarded() {
         // Exponential jitter reorders messages; the receiver must only move forward.
-        let f = LinkFaults { jitter_ms: Some(3.0), jitter_dist: Some(JitterDist::Normal), seed: Some(8), ..Default::default() };
+        let f = LinkFaults {
+            jitter_ms: Some(3.0),
+            jitter_dist: Some(JitterDist::Normal),
+            seed: Some(8),
+            ..Default::default()
+        };
         let mut link: Link<f64, 32> = Link::new(&f, DT).unwrap();
         for t in 0..3000 {
             link.send(t, t as f64);
@@ -544,20 +636,34 @@ mod tests {
         }
         let s = link.stats();
         assert!(s.superseded > 0);
-        assert_eq!(s.sent, s.delivered + s.superseded + s.dropped + s.overflowed + link.in_flight() as u64);
+        assert_eq!(
+            s.sent,
+            s.delivered + s.superseded + s.dropped + s.overflowed + link.in_flight() as u64
+        );
     }
 
     #[test]
     fn offset_and_noise_apply_to_the_main_value_only() {
-        let f = LinkFaults { offset: Some(10.0), ..Default::default() };
+        let f = LinkFaults {
+            offset: Some(10.0),
+            ..Default::default()
+        };
         let mut link: Link<ClutchCommand, 2> = Link::new(&f, DT).unwrap();
-        let cmd = ClutchCommand { clamp_force_cmd_n: 1000.0, engine_torque_limit_nm: 50.0, ..Default::default() };
+        let cmd = ClutchCommand {
+            clamp_force_cmd_n: 1000.0,
+            engine_torque_limit_nm: 50.0,
+            ..Default::default()
+        };
         link.send(0, cmd);
         let got = link.receive(0).unwrap().value;
         assert_eq!(got.clamp_force_cmd_n, 1010.0);
         assert_eq!(got.engine_torque_limit_nm, 50.0);
 
-        let f = LinkFaults { noise_std: Some(2.0), seed: Some(1), ..Default::default() };
+        let f = LinkFaults {
+            noise_std: Some(2.0),
+            seed: Some(1),
+            ..Default::default()
+        };
         let mut link: Link<f64, 2> = Link::new(&f, DT).unwrap();
         let n = 20_000;
         let (mut sum, mut sq) = (0.0, 0.0);
@@ -575,7 +681,10 @@ mod tests {
 
     #[test]
     fn stuck_freezes_the_value_but_keeps_headers_fresh() {
-        let f = LinkFaults { stuck_from_s: Some(0.005), ..Default::default() };
+        let f = LinkFaults {
+            stuck_from_s: Some(0.005),
+            ..Default::default()
+        };
         let mut link: Link<Sensors, 2> = Link::new(&f, DT).unwrap();
         for t in 0..10u64 {
             let mut s = Sensors::default();
@@ -585,13 +694,21 @@ mod tests {
             link.send(t, s);
             let got = link.receive(t).unwrap().value;
             assert_eq!(got.header.tick, t, "header stays fresh");
-            assert_eq!(got.engine_speed_rad_s, 100.0 + t as f64, "other fields untouched");
+            assert_eq!(
+                got.engine_speed_rad_s,
+                100.0 + t as f64,
+                "other fields untouched"
+            );
             // held value at tick 5 is the tick-4 value → frozen at 4.0
             let expect = if t >= 5 { 4.0 } else { t as f64 };
             assert_eq!(got.wheel_speed_rad_s, expect, "tick {t}");
         }
         // stuck before anything arrived: the first arrival is what sticks
-        let f = LinkFaults { stuck_from_s: Some(0.0), delay_ms: Some(2.0), ..Default::default() };
+        let f = LinkFaults {
+            stuck_from_s: Some(0.0),
+            delay_ms: Some(2.0),
+            ..Default::default()
+        };
         let mut link: Link<f64, 4> = Link::new(&f, DT).unwrap();
         let mut seen = vec![];
         for t in 0..6u64 {
@@ -605,27 +722,63 @@ mod tests {
 
     #[test]
     fn validate_names_the_field() {
-        let e = LinkFaults { drop_prob: Some(1.5), ..Default::default() }.validate().unwrap_err();
+        let e = LinkFaults {
+            drop_prob: Some(1.5),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e, "drop_prob: must be in [0, 1], got 1.5");
-        let e = LinkFaults { delay_ms: Some(-1.0), ..Default::default() }.validate().unwrap_err();
+        let e = LinkFaults {
+            delay_ms: Some(-1.0),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.starts_with("delay_ms:"), "{e}");
-        let e = LinkFaults { noise_std: Some(f64::NAN), ..Default::default() }.validate().unwrap_err();
+        let e = LinkFaults {
+            noise_std: Some(f64::NAN),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.starts_with("noise_std:"), "{e}");
-        let e = LinkFaults { offset: Some(f64::INFINITY), ..Default::default() }.validate().unwrap_err();
+        let e = LinkFaults {
+            offset: Some(f64::INFINITY),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.starts_with("offset:"), "{e}");
         assert!(LinkFaults::default().validate().is_ok());
         assert!(LinkFaults::default().is_noop());
         // capacity too small for the delay
-        let e = Link::<f64, 4>::new(&LinkFaults { delay_ms: Some(10.0), ..Default::default() }, DT).unwrap_err();
+        let e = Link::<f64, 4>::new(
+            &LinkFaults {
+                delay_ms: Some(10.0),
+                ..Default::default()
+            },
+            DT,
+        )
+        .unwrap_err();
         assert!(e.starts_with("delay_ms:"), "{e}");
-        let e = Link::<f64, 4>::new(&LinkFaults { jitter_ms: Some(10.0), ..Default::default() }, DT).unwrap_err();
+        let e = Link::<f64, 4>::new(
+            &LinkFaults {
+                jitter_ms: Some(10.0),
+                ..Default::default()
+            },
+            DT,
+        )
+        .unwrap_err();
         assert!(e.starts_with("jitter_ms:"), "{e}");
         assert!(Link::<f64, 4>::new(&LinkFaults::default(), 0.0).is_err());
     }
 
     #[test]
     fn deserializes_from_toml_and_rejects_typos() {
-        let f: LinkFaults = toml::from_str("delay_ms = 5\njitter_ms = 1.5\njitter_dist = \"normal\"\nseed = 7").unwrap();
+        let f: LinkFaults =
+            toml::from_str("delay_ms = 5\njitter_ms = 1.5\njitter_dist = \"normal\"\nseed = 7")
+                .unwrap();
         assert_eq!(f.delay_ms, Some(5.0));
         assert_eq!(f.jitter_dist, Some(JitterDist::Normal));
         assert_eq!(f.seed, Some(7));

@@ -190,7 +190,9 @@ pub struct ActuatorState {
 }
 
 /// min/p50/p99/p99.9/max of one HDR histogram, in microseconds.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("clutch_hil::Percentiles")]
 #[repr(C)]
 pub struct Percentiles {
@@ -250,20 +252,38 @@ pub struct RigControl {
 
 impl Default for Header {
     fn default() -> Self {
-        Header { abi_version: ABI_VERSION, seq: 0, session_id: 0, tick: 0, sim_time_ns: 0, plant_stamp_ns: 0, sent_ns: 0 }
+        Header {
+            abi_version: ABI_VERSION,
+            seq: 0,
+            session_id: 0,
+            tick: 0,
+            sim_time_ns: 0,
+            plant_stamp_ns: 0,
+            sent_ns: 0,
+        }
     }
 }
 
 impl Default for RigControl {
     fn default() -> Self {
-        RigControl { session_id: 0, start_mono_ns: 0, stop: 0, abi_version: ABI_VERSION }
+        RigControl {
+            session_id: 0,
+            start_mono_ns: 0,
+            stop: 0,
+            abi_version: ABI_VERSION,
+        }
     }
 }
 
 impl RigControl {
     /// A control message of `session` speaking this crate's ABI.
     pub fn new(session_id: u64, start_mono_ns: u64, stop: bool) -> Self {
-        RigControl { session_id, start_mono_ns, stop: stop as u32, abi_version: ABI_VERSION }
+        RigControl {
+            session_id,
+            start_mono_ns,
+            stop: stop as u32,
+            abi_version: ABI_VERSION,
+        }
     }
 }
 
@@ -314,7 +334,14 @@ macro_rules! has_header {
         }
     )*};
 }
-has_header!(Sensors, PlantState, ActuatorState, ClutchCommand, ControllerState, TimingReport);
+has_header!(
+    Sensors,
+    PlantState,
+    ActuatorState,
+    ClutchCommand,
+    ControllerState,
+    TimingReport
+);
 
 impl Header {
     /// Sensor-to-here latency: `now − plant_stamp_ns` [ns] (0 if the stamp is
@@ -353,7 +380,9 @@ impl std::fmt::Display for RejectReason {
                 write!(f, "wrong session: expected {expected}, got {got}")
             }
             RejectReason::NonFinite { field } => write!(f, "{field}: not finite"),
-            RejectReason::OutOfRange { field, value } => write!(f, "{field}: out of range ({value})"),
+            RejectReason::OutOfRange { field, value } => {
+                write!(f, "{field}: out of range ({value})")
+            }
         }
     }
 }
@@ -422,7 +451,10 @@ fn abs_le(field: &'static str, v: f64, max: f64) -> Result<(), RejectReason> {
 #[inline]
 fn flag(field: &'static str, v: u32) -> Result<(), RejectReason> {
     if v > 1 {
-        Err(RejectReason::OutOfRange { field, value: v as f64 })
+        Err(RejectReason::OutOfRange {
+            field,
+            value: v as f64,
+        })
     } else {
         Ok(())
     }
@@ -442,7 +474,10 @@ fn abi(got: u32) -> Result<(), RejectReason> {
     if got == ABI_VERSION {
         Ok(())
     } else {
-        Err(RejectReason::AbiVersion { expected: ABI_VERSION, got })
+        Err(RejectReason::AbiVersion {
+            expected: ABI_VERSION,
+            got,
+        })
     }
 }
 
@@ -459,14 +494,37 @@ impl Validate for Sensors {
     fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
         use limits::*;
         self.header.validate(session_id)?;
-        abs_le("engine_speed_rad_s", self.engine_speed_rad_s, MAX_ABS_SPEED_RAD_S)?;
-        abs_le("wheel_speed_rad_s", self.wheel_speed_rad_s, MAX_ABS_SPEED_RAD_S)?;
-        abs_le("vehicle_speed_mps", self.vehicle_speed_mps, MAX_ABS_VEHICLE_SPEED_MPS)?;
-        abs_le("engine_torque_demand_nm", self.engine_torque_demand_nm, MAX_ABS_TORQUE_NM)?;
+        abs_le(
+            "engine_speed_rad_s",
+            self.engine_speed_rad_s,
+            MAX_ABS_SPEED_RAD_S,
+        )?;
+        abs_le(
+            "wheel_speed_rad_s",
+            self.wheel_speed_rad_s,
+            MAX_ABS_SPEED_RAD_S,
+        )?;
+        abs_le(
+            "vehicle_speed_mps",
+            self.vehicle_speed_mps,
+            MAX_ABS_VEHICLE_SPEED_MPS,
+        )?;
+        abs_le(
+            "engine_torque_demand_nm",
+            self.engine_torque_demand_nm,
+            MAX_ABS_TORQUE_NM,
+        )?;
         abs_le("engine_torque_nm", self.engine_torque_nm, MAX_ABS_TORQUE_NM)?;
-        abs_le("road_gradient_rad", self.road_gradient_rad, MAX_ABS_GRADIENT_RAD)?;
+        abs_le(
+            "road_gradient_rad",
+            self.road_gradient_rad,
+            MAX_ABS_GRADIENT_RAD,
+        )?;
         if !GEARS.contains(&self.gear) {
-            return Err(RejectReason::OutOfRange { field: "gear", value: self.gear as f64 });
+            return Err(RejectReason::OutOfRange {
+                field: "gear",
+                value: self.gear as f64,
+            });
         }
         Ok(())
     }
@@ -495,7 +553,11 @@ impl Validate for PlantState {
             abs_le(field, v, MAX_ABS_TORQUE_NM)?;
         }
         within("clamp_force_n", self.clamp_force_n, 0.0, MAX_CLAMP_FORCE_N)?;
-        abs_le("vehicle_speed_mps", self.vehicle_speed_mps, MAX_ABS_VEHICLE_SPEED_MPS)?;
+        abs_le(
+            "vehicle_speed_mps",
+            self.vehicle_speed_mps,
+            MAX_ABS_VEHICLE_SPEED_MPS,
+        )?;
         for (field, v) in [
             ("damper_twist_rad", self.damper_twist_rad),
             ("shaft_twist_rad", self.shaft_twist_rad),
@@ -518,8 +580,17 @@ impl Validate for ClutchCommand {
     fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
         use limits::*;
         self.header.validate(session_id)?;
-        within("clamp_force_cmd_n", self.clamp_force_cmd_n, 0.0, MAX_CLAMP_FORCE_N)?;
-        abs_le("engine_torque_limit_nm", self.engine_torque_limit_nm, MAX_ABS_TORQUE_NM)?;
+        within(
+            "clamp_force_cmd_n",
+            self.clamp_force_cmd_n,
+            0.0,
+            MAX_CLAMP_FORCE_N,
+        )?;
+        abs_le(
+            "engine_torque_limit_nm",
+            self.engine_torque_limit_nm,
+            MAX_ABS_TORQUE_NM,
+        )?;
         flag("engine_limit_active", self.engine_limit_active)?;
         Ok(())
     }
@@ -532,11 +603,27 @@ impl Validate for ControllerState {
         finite("desired_accel_mps2", self.desired_accel_mps2)?;
         finite("measured_accel_mps2", self.measured_accel_mps2)?;
         finite("gain", self.gain)?;
-        abs_le("clutch_torque_limit_nm", self.clutch_torque_limit_nm, MAX_ABS_TORQUE_NM)?;
-        within("clamp_force_cmd_n", self.clamp_force_cmd_n, 0.0, MAX_CLAMP_FORCE_N)?;
-        abs_le("engine_torque_limit_nm", self.engine_torque_limit_nm, MAX_ABS_TORQUE_NM)?;
+        abs_le(
+            "clutch_torque_limit_nm",
+            self.clutch_torque_limit_nm,
+            MAX_ABS_TORQUE_NM,
+        )?;
+        within(
+            "clamp_force_cmd_n",
+            self.clamp_force_cmd_n,
+            0.0,
+            MAX_CLAMP_FORCE_N,
+        )?;
+        abs_le(
+            "engine_torque_limit_nm",
+            self.engine_torque_limit_nm,
+            MAX_ABS_TORQUE_NM,
+        )?;
         if self.mode > MAX_CONTROLLER_MODE {
-            return Err(RejectReason::OutOfRange { field: "mode", value: self.mode as f64 });
+            return Err(RejectReason::OutOfRange {
+                field: "mode",
+                value: self.mode as f64,
+            });
         }
         Ok(())
     }
@@ -547,7 +634,12 @@ impl Validate for ActuatorState {
         use limits::*;
         self.header.validate(session_id)?;
         within("clamp_force_n", self.clamp_force_n, 0.0, MAX_CLAMP_FORCE_N)?;
-        within("clamp_force_cmd_n", self.clamp_force_cmd_n, 0.0, MAX_CLAMP_FORCE_N)?;
+        within(
+            "clamp_force_cmd_n",
+            self.clamp_force_cmd_n,
+            0.0,
+            MAX_CLAMP_FORCE_N,
+        )?;
         within("command_age_s", self.command_age_s, 0.0, MAX_COMMAND_AGE_S)?;
         flag("failsafe", self.failsafe)?;
         Ok(())
@@ -567,7 +659,10 @@ impl Validate for TimingReport {
     fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
         self.header.validate(session_id)?;
         if ProcessKind::from_u32(self.process).is_none() {
-            return Err(RejectReason::OutOfRange { field: "process", value: self.process as f64 });
+            return Err(RejectReason::OutOfRange {
+                field: "process",
+                value: self.process as f64,
+            });
         }
         flag("is_final", self.is_final)?;
         self.wake_late_us.validate_named("wake_late_us")?;
@@ -594,7 +689,14 @@ mod tests {
     const S: u64 = 42;
 
     fn hdr() -> Header {
-        Header { session_id: S, tick: 10, sim_time_ns: 10_000_000, plant_stamp_ns: 5, sent_ns: 6, ..Default::default() }
+        Header {
+            session_id: S,
+            tick: 10,
+            sim_time_ns: 10_000_000,
+            plant_stamp_ns: 5,
+            sent_ns: 6,
+            ..Default::default()
+        }
     }
 
     fn sensors() -> Sensors {
@@ -614,25 +716,111 @@ mod tests {
     #[test]
     fn valid_messages_pass() {
         assert_eq!(sensors().validate(S), Ok(()));
-        assert_eq!(PlantState { header: hdr(), clamp_force_n: 4000.0, clutch_stuck: 1, ..Default::default() }.validate(S), Ok(()));
-        assert_eq!(ClutchCommand { header: hdr(), clamp_force_cmd_n: 4000.0, ..Default::default() }.validate(S), Ok(()));
-        assert_eq!(ControllerState { header: hdr(), mode: 2, ..Default::default() }.validate(S), Ok(()));
-        assert_eq!(ActuatorState { header: hdr(), failsafe: 1, ..Default::default() }.validate(S), Ok(()));
-        assert_eq!(TimingReport { header: hdr(), process: 2, ..Default::default() }.validate(S), Ok(()));
+        assert_eq!(
+            PlantState {
+                header: hdr(),
+                clamp_force_n: 4000.0,
+                clutch_stuck: 1,
+                ..Default::default()
+            }
+            .validate(S),
+            Ok(())
+        );
+        assert_eq!(
+            ClutchCommand {
+                header: hdr(),
+                clamp_force_cmd_n: 4000.0,
+                ..Default::default()
+            }
+            .validate(S),
+            Ok(())
+        );
+        assert_eq!(
+            ControllerState {
+                header: hdr(),
+                mode: 2,
+                ..Default::default()
+            }
+            .validate(S),
+            Ok(())
+        );
+        assert_eq!(
+            ActuatorState {
+                header: hdr(),
+                failsafe: 1,
+                ..Default::default()
+            }
+            .validate(S),
+            Ok(())
+        );
+        assert_eq!(
+            TimingReport {
+                header: hdr(),
+                process: 2,
+                ..Default::default()
+            }
+            .validate(S),
+            Ok(())
+        );
         assert_eq!(RigControl::new(S, 1, true).validate(S), Ok(()));
     }
 
     #[test]
     fn wrong_session_is_rejected_everywhere() {
         let bad = S + 1;
-        let want = Err(RejectReason::WrongSession { expected: bad, got: S });
+        let want = Err(RejectReason::WrongSession {
+            expected: bad,
+            got: S,
+        });
         assert_eq!(sensors().validate(bad), want);
-        assert_eq!(PlantState { header: hdr(), ..Default::default() }.validate(bad), want);
-        assert_eq!(ClutchCommand { header: hdr(), ..Default::default() }.validate(bad), want);
-        assert_eq!(ControllerState { header: hdr(), ..Default::default() }.validate(bad), want);
-        assert_eq!(ActuatorState { header: hdr(), ..Default::default() }.validate(bad), want);
-        assert_eq!(TimingReport { header: hdr(), ..Default::default() }.validate(bad), want);
-        assert_eq!(RigControl { session_id: S, ..Default::default() }.validate(bad), want);
+        assert_eq!(
+            PlantState {
+                header: hdr(),
+                ..Default::default()
+            }
+            .validate(bad),
+            want
+        );
+        assert_eq!(
+            ClutchCommand {
+                header: hdr(),
+                ..Default::default()
+            }
+            .validate(bad),
+            want
+        );
+        assert_eq!(
+            ControllerState {
+                header: hdr(),
+                ..Default::default()
+            }
+            .validate(bad),
+            want
+        );
+        assert_eq!(
+            ActuatorState {
+                header: hdr(),
+                ..Default::default()
+            }
+            .validate(bad),
+            want
+        );
+        assert_eq!(
+            TimingReport {
+                header: hdr(),
+                ..Default::default()
+            }
+            .validate(bad),
+            want
+        );
+        assert_eq!(
+            RigControl {
+                session_id: S,
+                ..Default::default()
+            }
+            .validate(bad),
+            want
+        );
     }
 
     #[test]
@@ -640,24 +828,68 @@ mod tests {
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let mut s = sensors();
             s.wheel_speed_rad_s = bad;
-            assert_eq!(s.validate(S), Err(RejectReason::NonFinite { field: "wheel_speed_rad_s" }));
+            assert_eq!(
+                s.validate(S),
+                Err(RejectReason::NonFinite {
+                    field: "wheel_speed_rad_s"
+                })
+            );
 
-            let mut p = PlantState { header: hdr(), ..Default::default() };
+            let mut p = PlantState {
+                header: hdr(),
+                ..Default::default()
+            };
             p.vehicle_accel_mps2 = bad;
-            assert_eq!(p.validate(S), Err(RejectReason::NonFinite { field: "vehicle_accel_mps2" }));
+            assert_eq!(
+                p.validate(S),
+                Err(RejectReason::NonFinite {
+                    field: "vehicle_accel_mps2"
+                })
+            );
 
-            let c = ClutchCommand { header: hdr(), clamp_force_cmd_n: bad, ..Default::default() };
-            assert_eq!(c.validate(S), Err(RejectReason::NonFinite { field: "clamp_force_cmd_n" }));
+            let c = ClutchCommand {
+                header: hdr(),
+                clamp_force_cmd_n: bad,
+                ..Default::default()
+            };
+            assert_eq!(
+                c.validate(S),
+                Err(RejectReason::NonFinite {
+                    field: "clamp_force_cmd_n"
+                })
+            );
 
-            let c = ControllerState { header: hdr(), gain: bad, ..Default::default() };
-            assert_eq!(c.validate(S), Err(RejectReason::NonFinite { field: "gain" }));
+            let c = ControllerState {
+                header: hdr(),
+                gain: bad,
+                ..Default::default()
+            };
+            assert_eq!(
+                c.validate(S),
+                Err(RejectReason::NonFinite { field: "gain" })
+            );
 
-            let a = ActuatorState { header: hdr(), clamp_force_n: bad, ..Default::default() };
-            assert_eq!(a.validate(S), Err(RejectReason::NonFinite { field: "clamp_force_n" }));
+            let a = ActuatorState {
+                header: hdr(),
+                clamp_force_n: bad,
+                ..Default::default()
+            };
+            assert_eq!(
+                a.validate(S),
+                Err(RejectReason::NonFinite {
+                    field: "clamp_force_n"
+                })
+            );
 
-            let mut t = TimingReport { header: hdr(), ..Default::default() };
+            let mut t = TimingReport {
+                header: hdr(),
+                ..Default::default()
+            };
             t.exec_us.p99 = bad;
-            assert_eq!(t.validate(S), Err(RejectReason::NonFinite { field: "exec_us" }));
+            assert_eq!(
+                t.validate(S),
+                Err(RejectReason::NonFinite { field: "exec_us" })
+            );
         }
     }
 
@@ -665,38 +897,91 @@ mod tests {
     fn out_of_range_values_are_rejected() {
         let mut s = sensors();
         s.gear = 0;
-        assert!(matches!(s.validate(S), Err(RejectReason::OutOfRange { field: "gear", .. })));
+        assert!(matches!(
+            s.validate(S),
+            Err(RejectReason::OutOfRange { field: "gear", .. })
+        ));
         s.gear = 6;
         assert!(s.validate(S).is_err());
         let mut s = sensors();
         s.engine_speed_rad_s = -2000.1;
-        assert!(matches!(s.validate(S), Err(RejectReason::OutOfRange { field: "engine_speed_rad_s", .. })));
+        assert!(matches!(
+            s.validate(S),
+            Err(RejectReason::OutOfRange {
+                field: "engine_speed_rad_s",
+                ..
+            })
+        ));
 
-        let c = |n| ClutchCommand { header: hdr(), clamp_force_cmd_n: n, ..Default::default() };
+        let c = |n| ClutchCommand {
+            header: hdr(),
+            clamp_force_cmd_n: n,
+            ..Default::default()
+        };
         assert!(c(-1.0).validate(S).is_err(), "negative clamp force");
         assert!(c(1.0e6 + 1.0).validate(S).is_err());
         assert!(c(1.0e6).validate(S).is_ok());
         assert!(c(0.0).validate(S).is_ok());
         let mut cmd = c(10.0);
         cmd.engine_limit_active = 2;
-        assert!(matches!(cmd.validate(S), Err(RejectReason::OutOfRange { field: "engine_limit_active", .. })));
+        assert!(matches!(
+            cmd.validate(S),
+            Err(RejectReason::OutOfRange {
+                field: "engine_limit_active",
+                ..
+            })
+        ));
 
-        let a = ActuatorState { header: hdr(), command_age_s: -0.1, ..Default::default() };
-        assert!(matches!(a.validate(S), Err(RejectReason::OutOfRange { field: "command_age_s", .. })));
-        let p = PlantState { header: hdr(), clutch_stuck: 7, ..Default::default() };
+        let a = ActuatorState {
+            header: hdr(),
+            command_age_s: -0.1,
+            ..Default::default()
+        };
+        assert!(matches!(
+            a.validate(S),
+            Err(RejectReason::OutOfRange {
+                field: "command_age_s",
+                ..
+            })
+        ));
+        let p = PlantState {
+            header: hdr(),
+            clutch_stuck: 7,
+            ..Default::default()
+        };
         assert!(p.validate(S).is_err());
-        let m = ControllerState { header: hdr(), mode: 4, ..Default::default() };
+        let m = ControllerState {
+            header: hdr(),
+            mode: 4,
+            ..Default::default()
+        };
         assert!(m.validate(S).is_err());
-        let t = TimingReport { header: hdr(), process: 9, ..Default::default() };
-        assert!(matches!(t.validate(S), Err(RejectReason::OutOfRange { field: "process", .. })));
-        let mut t = TimingReport { header: hdr(), ..Default::default() };
+        let t = TimingReport {
+            header: hdr(),
+            process: 9,
+            ..Default::default()
+        };
+        assert!(matches!(
+            t.validate(S),
+            Err(RejectReason::OutOfRange {
+                field: "process",
+                ..
+            })
+        ));
+        let mut t = TimingReport {
+            header: hdr(),
+            ..Default::default()
+        };
         t.wake_late_us.min = -1.0;
         assert!(t.validate(S).is_err());
     }
 
     #[test]
     fn another_abi_version_is_rejected_before_anything_else() {
-        let want = Err(RejectReason::AbiVersion { expected: ABI_VERSION, got: ABI_VERSION + 1 });
+        let want = Err(RejectReason::AbiVersion {
+            expected: ABI_VERSION,
+            got: ABI_VERSION + 1,
+        });
         let mut h = hdr();
         h.abi_version = ABI_VERSION + 1;
         // checked before the session: wrong session too, still an ABI reject
@@ -704,16 +989,56 @@ mod tests {
         let mut s = sensors();
         s.header = h;
         assert_eq!(s.validate(S), want);
-        assert_eq!(ClutchCommand { header: h, ..Default::default() }.validate(S), want);
-        assert_eq!(ActuatorState { header: h, ..Default::default() }.validate(S), want);
-        assert_eq!(TimingReport { header: h, ..Default::default() }.validate(S), want);
-        let c = RigControl { abi_version: 0, ..RigControl::new(S, 1, false) };
-        assert_eq!(c.validate(S), Err(RejectReason::AbiVersion { expected: ABI_VERSION, got: 0 }));
-        // a zeroed header (a peer that forgot the field) is refused too
-        let zeroed = Header { abi_version: 0, ..hdr() };
-        assert!(matches!(zeroed.validate(S), Err(RejectReason::AbiVersion { got: 0, .. })));
         assert_eq!(
-            RejectReason::AbiVersion { expected: 1, got: 7 }.to_string(),
+            ClutchCommand {
+                header: h,
+                ..Default::default()
+            }
+            .validate(S),
+            want
+        );
+        assert_eq!(
+            ActuatorState {
+                header: h,
+                ..Default::default()
+            }
+            .validate(S),
+            want
+        );
+        assert_eq!(
+            TimingReport {
+                header: h,
+                ..Default::default()
+            }
+            .validate(S),
+            want
+        );
+        let c = RigControl {
+            abi_version: 0,
+            ..RigControl::new(S, 1, false)
+        };
+        assert_eq!(
+            c.validate(S),
+            Err(RejectReason::AbiVersion {
+                expected: ABI_VERSION,
+                got: 0
+            })
+        );
+        // a zeroed header (a peer that forgot the field) is refused too
+        let zeroed = Header {
+            abi_version: 0,
+            ..hdr()
+        };
+        assert!(matches!(
+            zeroed.validate(S),
+            Err(RejectReason::AbiVersion { got: 0, .. })
+        ));
+        assert_eq!(
+            RejectReason::AbiVersion {
+                expected: 1,
+                got: 7
+            }
+            .to_string(),
             "bus ABI version 7, this rig speaks 1"
         );
     }
@@ -743,15 +1068,28 @@ mod tests {
         };
         for ((name, want), got) in TYPE_NAMES.iter().zip(got) {
             assert_eq!(got, *want, "{name}");
-            assert!(!got.contains("hil_bus"), "{name}: a Rust module path leaked into the type name");
+            assert!(
+                !got.contains("hil_bus"),
+                "{name}: a Rust module path leaked into the type name"
+            );
         }
     }
 
     #[test]
     fn reasons_display_as_one_line() {
-        let r = RejectReason::OutOfRange { field: "gear", value: 9.0 };
+        let r = RejectReason::OutOfRange {
+            field: "gear",
+            value: 9.0,
+        };
         assert_eq!(r.to_string(), "gear: out of range (9)");
-        assert_eq!(RejectReason::WrongSession { expected: 1, got: 2 }.to_string(), "wrong session: expected 1, got 2");
+        assert_eq!(
+            RejectReason::WrongSession {
+                expected: 1,
+                got: 2
+            }
+            .to_string(),
+            "wrong session: expected 1, got 2"
+        );
     }
 
     #[test]
@@ -768,7 +1106,10 @@ mod tests {
 
     #[test]
     fn header_age() {
-        let h = Header { plant_stamp_ns: 1000, ..Default::default() };
+        let h = Header {
+            plant_stamp_ns: 1000,
+            ..Default::default()
+        };
         assert_eq!(h.age_ns(1500), 500);
         assert_eq!(h.age_ns(10), 0);
     }

@@ -43,13 +43,20 @@ impl ProcessArgs {
                 "--instance" => instance = Some(val("--instance")?),
                 "--session" => {
                     let v = val("--session")?;
-                    session = Some(v.parse::<u64>().map_err(|_| format!("--session: not a number: {v}"))?);
+                    session = Some(
+                        v.parse::<u64>()
+                            .map_err(|_| format!("--session: not a number: {v}"))?,
+                    );
                 }
                 "--mode" => {
                     mode = Some(match val("--mode")?.as_str() {
                         "realtime" => RunMode::Realtime,
                         "lockstep" => RunMode::Lockstep,
-                        other => return Err(format!("--mode: expected realtime or lockstep, got {other}")),
+                        other => {
+                            return Err(format!(
+                                "--mode: expected realtime or lockstep, got {other}"
+                            ))
+                        }
                     })
                 }
                 "--spec" => spec = Some(PathBuf::from(val("--spec")?)),
@@ -68,13 +75,21 @@ impl ProcessArgs {
     }
 
     /// Read one section of the run spec, e.g. `"params"`.
-    pub fn section<T: serde::de::DeserializeOwned>(&self, spec: &serde_json::Value, key: &str) -> Result<T, String> {
-        let v = spec.get(key).ok_or_else(|| format!("{}: {key}: missing", self.spec.display()))?;
-        serde_json::from_value(v.clone()).map_err(|e| format!("{}: {key}: {e}", self.spec.display()))
+    pub fn section<T: serde::de::DeserializeOwned>(
+        &self,
+        spec: &serde_json::Value,
+        key: &str,
+    ) -> Result<T, String> {
+        let v = spec
+            .get(key)
+            .ok_or_else(|| format!("{}: {key}: missing", self.spec.display()))?;
+        serde_json::from_value(v.clone())
+            .map_err(|e| format!("{}: {key}: {e}", self.spec.display()))
     }
 
     pub fn load_spec(&self) -> Result<serde_json::Value, String> {
-        let text = std::fs::read_to_string(&self.spec).map_err(|e| format!("{}: {e}", self.spec.display()))?;
+        let text = std::fs::read_to_string(&self.spec)
+            .map_err(|e| format!("{}: {e}", self.spec.display()))?;
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", self.spec.display()))
     }
 }
@@ -104,12 +119,20 @@ pub fn controller_period_ticks(period_ms: Option<f64>, tick_s: f64) -> Result<u6
 impl ProcessArgs {
     /// Everything a runner needs from the run spec (`links`, `timing`, the
     /// ECU period) for a task running at `period`.
-    pub fn run_config(&self, spec: &serde_json::Value, tick_s: f64, period: TaskPeriod) -> Result<crate::runner::RunConfig, String> {
+    pub fn run_config(
+        &self,
+        spec: &serde_json::Value,
+        tick_s: f64,
+        period: TaskPeriod,
+    ) -> Result<crate::runner::RunConfig, String> {
         let links: crate::config::Links = self.section(spec, "links")?;
         let timing: TimingSpec = self.section(spec, "timing")?;
-        let period_ms = spec.get("controller_params").and_then(|c| c.get("period_ms")).and_then(|v| v.as_f64());
-        let controller_period_ticks =
-            controller_period_ticks(period_ms, tick_s).map_err(|e| format!("{}: {e}", self.spec.display()))?;
+        let period_ms = spec
+            .get("controller_params")
+            .and_then(|c| c.get("period_ms"))
+            .and_then(|v| v.as_f64());
+        let controller_period_ticks = controller_period_ticks(period_ms, tick_s)
+            .map_err(|e| format!("{}: {e}", self.spec.display()))?;
         Ok(crate::runner::RunConfig {
             args: self.clone(),
             links,
@@ -126,10 +149,14 @@ impl ProcessArgs {
     /// Write this process's [`ProcessStatus`] next to the run spec (atomically:
     /// a temporary file renamed into place). Called once, after the loop.
     pub fn write_status(&self, process: &str, status: &ProcessStatus) -> Result<(), String> {
-        let dir = self.spec.parent().ok_or_else(|| format!("{}: no parent folder", self.spec.display()))?;
+        let dir = self
+            .spec
+            .parent()
+            .ok_or_else(|| format!("{}: no parent folder", self.spec.display()))?;
         let path = ProcessStatus::path(dir, process);
         let tmp = path.with_extension("json.tmp");
-        let text = serde_json::to_string_pretty(status).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text =
+            serde_json::to_string_pretty(status).map_err(|e| format!("{}: {e}", path.display()))?;
         std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
         std::fs::rename(&tmp, &path).map_err(|e| format!("{}: {e}", path.display()))
     }
@@ -194,7 +221,9 @@ impl ProcessStatus {
     pub fn read(run_dir: &std::path::Path, process: &str) -> Result<Option<Self>, String> {
         let path = Self::path(run_dir, process);
         match std::fs::read_to_string(&path) {
-            Ok(text) => serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: {e}", path.display())),
+            Ok(text) => serde_json::from_str(&text)
+                .map(Some)
+                .map_err(|e| format!("{}: {e}", path.display())),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
             Err(e) => Err(format!("{}: {e}", path.display())),
         }
@@ -218,8 +247,16 @@ pub struct Control {
 
 impl Control {
     pub fn new(bus: &Bus, session: u64) -> Result<Self, String> {
-        let sub = bus.subscriber::<topic::RigControl>().map_err(|e| e.to_string())?;
-        Ok(Control { sub, session, start_mono_ns: None, stop: false, rejected: 0 })
+        let sub = bus
+            .subscriber::<topic::RigControl>()
+            .map_err(|e| e.to_string())?;
+        Ok(Control {
+            sub,
+            session,
+            start_mono_ns: None,
+            stop: false,
+            rejected: 0,
+        })
     }
 
     /// Drain control messages. Real-time safe (receive does not allocate).
@@ -251,7 +288,10 @@ impl Control {
                 return Err("stopped before start".into());
             }
             if t0.elapsed() > timeout {
-                return Err(format!("no start from the rig within {:.0} s", timeout.as_secs_f64()));
+                return Err(format!(
+                    "no start from the rig within {:.0} s",
+                    timeout.as_secs_f64()
+                ));
             }
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -287,10 +327,23 @@ impl RtLoop {
     /// its own `[timing.<process>]`, else `[timing]`, else the default
     /// layout) to the calling thread (warnings on stderr); the deadlines are
     /// `start + k·period + phase`.
-    pub fn new(bus: &Bus, kind: ProcessKind, session: u64, start_ns: u64, period_ns: u64, timing: &TimingSpec) -> Result<Self, String> {
-        let report_pub = bus.publisher::<topic::TimingReport>().map_err(|e| e.to_string())?;
+    pub fn new(
+        bus: &Bus,
+        kind: ProcessKind,
+        session: u64,
+        start_ns: u64,
+        period_ns: u64,
+        timing: &TimingSpec,
+    ) -> Result<Self, String> {
+        let report_pub = bus
+            .publisher::<topic::TimingReport>()
+            .map_err(|e| e.to_string())?;
         let mine = timing.for_process(TimedProcess::from(kind));
-        let wake_log = if timing.wake_log { WakeLog::with_capacity(rt::WAKE_LOG_CAPACITY) } else { WakeLog::default() };
+        let wake_log = if timing.wake_log {
+            WakeLog::with_capacity(rt::WAKE_LOG_CAPACITY)
+        } else {
+            WakeLog::default()
+        };
         // After the wake log's allocation, so mlockall locks it too.
         let obtained = rt::apply(&mine.knobs);
         for w in &obtained.warnings {
@@ -303,7 +356,8 @@ impl RtLoop {
             wake_log,
             wake_log_path: None,
             timer,
-            stats: LoopStats::new(period_ns).with_overrun_policy(timing.overrun, timing.grace_cycles),
+            stats: LoopStats::new(period_ns)
+                .with_overrun_policy(timing.overrun, timing.grace_cycles),
             kind,
             session,
             report_pub,
@@ -324,9 +378,13 @@ impl RtLoop {
     }
 
     /// Did the previous cycle miss its deadline (for the trace marker)?
-    pub fn last_missed(&self) -> bool { self.last_missed }
+    pub fn last_missed(&self) -> bool {
+        self.last_missed
+    }
 
-    pub fn stats_mut(&mut self) -> &mut LoopStats { &mut self.stats }
+    pub fn stats_mut(&mut self) -> &mut LoopStats {
+        &mut self.stats
+    }
 
     /// Close the cycle: count allocations made by our code in it, record the
     /// timing, publish a report about once per second, apply the policy.
@@ -356,7 +414,10 @@ impl RtLoop {
     pub fn record_to(&mut self, args: &ProcessArgs, process: &str) {
         args.write_rt_obtained(process, &self.obtained);
         if self.wake_log.cycle.capacity() > 0 {
-            self.wake_log_path = args.spec.parent().map(|d| d.join(format!("wake-{process}.json")));
+            self.wake_log_path = args
+                .spec
+                .parent()
+                .map(|d| d.join(format!("wake-{process}.json")));
         }
     }
 
@@ -406,7 +467,9 @@ impl LockstepStats {
             stats: LoopStats::new(period_ns),
             kind,
             session,
-            report_pub: bus.publisher::<topic::TimingReport>().map_err(|e| e.to_string())?,
+            report_pub: bus
+                .publisher::<topic::TimingReport>()
+                .map_err(|e| e.to_string())?,
             t0: 0,
             allocs_before: 0,
             reports_sent: 0,
@@ -423,7 +486,13 @@ impl LockstepStats {
         let allocs = alloc_count::thread_allocations().wrapping_sub(self.allocs_before);
         self.stats.add_cycle_allocations(allocs);
         let end = rt::now_ns();
-        let t = rt::CycleTiming { cycle, deadline_ns: self.t0, wake_ns: self.t0, end_ns: end, missed_deadlines: 0 };
+        let t = rt::CycleTiming {
+            cycle,
+            deadline_ns: self.t0,
+            wake_ns: self.t0,
+            end_ns: end,
+            missed_deadlines: 0,
+        };
         self.stats.on_cycle_end(&t);
     }
     pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
@@ -485,4 +554,3 @@ pub fn lockstep_wait_slice(
 /// peer on the other core answers within a few µs, so a short spin catches
 /// it without a syscall; beyond that, yielding lets a peer on the same core run.
 const SPIN_POLLS_BEFORE_YIELD: u32 = 32;
-

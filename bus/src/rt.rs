@@ -19,7 +19,10 @@ use serde::{Deserialize, Serialize};
 /// Current CLOCK_MONOTONIC time [ns]. Real-time safe (vDSO, no syscall).
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -37,7 +40,12 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     loop {
         // SAFETY: valid timespec; the remainder pointer may be null with TIMER_ABSTIME.
         let rc = unsafe {
-            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut())
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
         };
         // clock_nanosleep returns the error number directly (not via errno).
         if rc != libc::EINTR {
@@ -273,7 +281,8 @@ impl<C: Clock> PeriodicTimer<C> {
     /// Deadline (release time) of cycle `k`: `start + k·period + phase` [ns].
     #[inline]
     pub fn deadline_ns(&self, k: u64) -> u64 {
-        self.origin_ns().saturating_add(k.saturating_mul(self.period_ns))
+        self.origin_ns()
+            .saturating_add(k.saturating_mul(self.period_ns))
     }
 
     /// Deadline of cycle 0 [ns].
@@ -285,7 +294,10 @@ impl<C: Clock> PeriodicTimer<C> {
     /// woke for); 0 before the first `wait_next`.
     #[inline]
     pub fn cycle(&self) -> u64 {
-        self.current.map(|(k, _)| k).or(self.last.map(|t| t.cycle)).unwrap_or(0)
+        self.current
+            .map(|(k, _)| k)
+            .or(self.last.map(|t| t.cycle))
+            .unwrap_or(0)
     }
     /// The last cycle closed by [`end_cycle`](Self::end_cycle) (explicitly or
     /// implicitly by `wait_next`).
@@ -383,7 +395,12 @@ pub const WAKE_LOG_CAPACITY: usize = 65_536;
 impl WakeLog {
     /// A log holding up to `n` cycles (allocates now, never later).
     pub fn with_capacity(n: usize) -> Self {
-        WakeLog { cycle: Vec::with_capacity(n), wake_late_us: Vec::with_capacity(n), missed: Vec::with_capacity(n), dropped: 0 }
+        WakeLog {
+            cycle: Vec::with_capacity(n),
+            wake_late_us: Vec::with_capacity(n),
+            missed: Vec::with_capacity(n),
+            dropped: 0,
+        }
     }
 
     /// Records one executed cycle. Real-time safe (no allocation).
@@ -392,7 +409,8 @@ impl WakeLog {
         if self.cycle.len() < self.cycle.capacity() {
             self.cycle.push(t.cycle);
             self.wake_late_us.push(t.lateness_ns() as f32 / 1000.0);
-            self.missed.push(t.missed_deadlines.min(u32::MAX as u64) as u32);
+            self.missed
+                .push(t.missed_deadlines.min(u32::MAX as u64) as u32);
         } else if self.cycle.capacity() > 0 {
             self.dropped += 1;
         }
@@ -445,16 +463,24 @@ impl RtKnobs {
                 return Err("cpus: must list at least one CPU".into());
             }
             if let Some(c) = cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
-                return Err(format!("cpus: CPU index {c} is out of range (< {})", libc::CPU_SETSIZE));
+                return Err(format!(
+                    "cpus: CPU index {c} is out of range (< {})",
+                    libc::CPU_SETSIZE
+                ));
             }
         }
         if let Some(s) = self.timer_slack_ns {
             if s == 0 || s > 1_000_000_000 {
-                return Err(format!("timer_slack_ns: must be in 1..=1000000000, got {s}"));
+                return Err(format!(
+                    "timer_slack_ns: must be in 1..=1000000000, got {s}"
+                ));
             }
         }
         if self.spin_us > 100_000 {
-            return Err(format!("spin_us: must be at most 100000 (0.1 s), got {}", self.spin_us));
+            return Err(format!(
+                "spin_us: must be at most 100000 (0.1 s), got {}",
+                self.spin_us
+            ));
         }
         Ok(())
     }
@@ -506,11 +532,14 @@ fn policy_name(policy: i32) -> &'static str {
 fn current_cpus() -> Vec<usize> {
     // SAFETY: cpu_set_t is plain data; zeroed is a valid empty set.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    let rc =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
     if rc != 0 {
         return Vec::new();
     }
-    (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect()
+    (0..libc::CPU_SETSIZE as usize)
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect()
 }
 
 fn current_timer_slack_ns() -> u64 {
@@ -547,16 +576,22 @@ pub fn apply(knobs: &RtKnobs) -> RtObtained {
         let mut any = false;
         for &c in cpus {
             if c >= online || c >= libc::CPU_SETSIZE as usize {
-                warnings.push(format!("cpus: CPU {c} does not exist (this machine has {online}); ignored"));
+                warnings.push(format!(
+                    "cpus: CPU {c} does not exist (this machine has {online}); ignored"
+                ));
             } else {
                 unsafe { libc::CPU_SET(c, &mut set) };
                 any = true;
             }
         }
         if any {
-            let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+            let rc =
+                unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
             if rc != 0 {
-                warnings.push(format!("cpus: sched_setaffinity({cpus:?}) refused: {}; running unpinned", os_error()));
+                warnings.push(format!(
+                    "cpus: sched_setaffinity({cpus:?}) refused: {}; running unpinned",
+                    os_error()
+                ));
             }
         } else {
             warnings.push("cpus: no usable CPU in the list; running unpinned".into());
@@ -579,17 +614,29 @@ pub fn apply(knobs: &RtKnobs) -> RtObtained {
         let slack = slack.max(1);
         let rc = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, slack as libc::c_ulong, 0, 0, 0) };
         if rc != 0 {
-            warnings.push(format!("timer_slack_ns: prctl(PR_SET_TIMERSLACK, {slack}) refused: {}", os_error()));
+            warnings.push(format!(
+                "timer_slack_ns: prctl(PR_SET_TIMERSLACK, {slack}) refused: {}",
+                os_error()
+            ));
         }
     }
 
     // Priority last, so the set-up above still runs at normal priority.
     if let Some(prio) = knobs.rt_priority {
-        let (lo, hi) = unsafe { (libc::sched_get_priority_min(libc::SCHED_FIFO), libc::sched_get_priority_max(libc::SCHED_FIFO)) };
+        let (lo, hi) = unsafe {
+            (
+                libc::sched_get_priority_min(libc::SCHED_FIFO),
+                libc::sched_get_priority_max(libc::SCHED_FIFO),
+            )
+        };
         if prio < lo || prio > hi {
-            warnings.push(format!("rt_priority: {prio} is outside {lo}..={hi}; staying at normal priority"));
+            warnings.push(format!(
+                "rt_priority: {prio} is outside {lo}..={hi}; staying at normal priority"
+            ));
         } else {
-            let param = libc::sched_param { sched_priority: prio };
+            let param = libc::sched_param {
+                sched_priority: prio,
+            };
             let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
             if rc != 0 {
                 warnings.push(format!(
@@ -636,10 +683,17 @@ pub struct CpuDmaLatency {
 pub fn request_cpu_dma_latency(latency_us: i32) -> Result<CpuDmaLatency, String> {
     use std::io::Write as _;
     let path = "/dev/cpu_dma_latency";
-    let mut f = std::fs::OpenOptions::new().write(true).open(path).map_err(|e| format!("cpu_dma_latency_us: {path}: {e}"))?;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(path)
+        .map_err(|e| format!("cpu_dma_latency_us: {path}: {e}"))?;
     // The kernel takes a binary s32 (or a hex string); binary is unambiguous.
-    f.write_all(&latency_us.to_ne_bytes()).map_err(|e| format!("cpu_dma_latency_us: writing {path}: {e}"))?;
-    Ok(CpuDmaLatency { _file: f, latency_us })
+    f.write_all(&latency_us.to_ne_bytes())
+        .map_err(|e| format!("cpu_dma_latency_us: writing {path}: {e}"))?;
+    Ok(CpuDmaLatency {
+        _file: f,
+        latency_us,
+    })
 }
 
 /// Applies the knobs that can be set from outside to every thread of
@@ -652,32 +706,49 @@ pub fn request_cpu_dma_latency(latency_us: i32) -> Result<CpuDmaLatency, String>
 pub fn apply_to_process(pid: u32, knobs: &RtKnobs) -> RtObtained {
     let mut warnings = Vec::new();
     let tids: Vec<i32> = std::fs::read_dir(format!("/proc/{pid}/task"))
-        .map(|d| d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok()).collect())
+        .map(|d| {
+            d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+                .collect()
+        })
         .unwrap_or_else(|_| vec![pid as i32]);
     if let Some(cpus) = &knobs.cpus {
         let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) }.max(1) as usize;
         let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-        let usable: Vec<usize> = cpus.iter().copied().filter(|&c| c < online && c < libc::CPU_SETSIZE as usize).collect();
+        let usable: Vec<usize> = cpus
+            .iter()
+            .copied()
+            .filter(|&c| c < online && c < libc::CPU_SETSIZE as usize)
+            .collect();
         for &c in &usable {
             unsafe { libc::CPU_SET(c, &mut set) };
         }
         if usable.len() < cpus.len() {
-            warnings.push(format!("cpus: some of {cpus:?} do not exist (this machine has {online}); ignored"));
+            warnings.push(format!(
+                "cpus: some of {cpus:?} do not exist (this machine has {online}); ignored"
+            ));
         }
         if usable.is_empty() {
             warnings.push("cpus: no usable CPU in the list; running unpinned".into());
         } else {
             for &tid in &tids {
-                let rc = unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+                let rc = unsafe {
+                    libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set)
+                };
                 if rc != 0 {
-                    warnings.push(format!("cpus: sched_setaffinity(thread {tid}, {cpus:?}) refused: {}", os_error()));
+                    warnings.push(format!(
+                        "cpus: sched_setaffinity(thread {tid}, {cpus:?}) refused: {}",
+                        os_error()
+                    ));
                 }
             }
         }
     }
     if let Some(slack) = knobs.timer_slack_ns {
         for &tid in &tids {
-            match std::fs::write(format!("/proc/{pid}/task/{tid}/timerslack_ns"), slack.max(1).to_string()) {
+            match std::fs::write(
+                format!("/proc/{pid}/task/{tid}/timerslack_ns"),
+                slack.max(1).to_string(),
+            ) {
                 // A thread that ended meanwhile needs no slack.
                 Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
                     warnings.push(format!("timer_slack_ns: thread {tid}: {e}"));
@@ -689,10 +760,21 @@ pub fn apply_to_process(pid: u32, knobs: &RtKnobs) -> RtObtained {
     }
     // What the main thread has now.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::sched_getaffinity(pid as i32, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
-    let cpus = if rc == 0 { (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect() } else { Vec::new() };
+    let rc = unsafe {
+        libc::sched_getaffinity(pid as i32, std::mem::size_of::<libc::cpu_set_t>(), &mut set)
+    };
+    let cpus = if rc == 0 {
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let policy = unsafe { libc::sched_getscheduler(pid as i32) };
-    let timer_slack_ns = std::fs::read_to_string(format!("/proc/{pid}/timerslack_ns")).ok().and_then(|t| t.trim().parse().ok()).unwrap_or(0);
+    let timer_slack_ns = std::fs::read_to_string(format!("/proc/{pid}/timerslack_ns"))
+        .ok()
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or(0);
     RtObtained {
         sched_policy: policy_name(policy).to_string(),
         rt_priority: None,
@@ -758,7 +840,11 @@ mod tests {
         let late = t.wait_next();
         assert_eq!(t.cycle(), 1, "a late wake is not a skip");
         assert_eq!(late, 50_000);
-        assert_eq!(clock.sleeps(), sleeps_before, "deadline passed: must not sleep");
+        assert_eq!(
+            clock.sleeps(),
+            sleeps_before,
+            "deadline passed: must not sleep"
+        );
     }
 
     #[test]
@@ -863,7 +949,11 @@ mod tests {
         for k in 0..4u64 {
             assert_eq!(t.wait_next(), 0);
             assert_eq!(t.cycle(), k);
-            assert_eq!(clock.now_ns(), 10 * P + k * P + 300_000, "deadline k = start + k·period + phase");
+            assert_eq!(
+                clock.now_ns(),
+                10 * P + k * P + 300_000,
+                "deadline k = start + k·period + phase"
+            );
             assert_eq!(t.deadline_ns(k), 10 * P + k * P + 300_000);
             clock.advance_ns(50_000);
             assert_eq!(t.end_cycle().unwrap().missed_deadlines, 0);
@@ -895,15 +985,26 @@ mod tests {
             .collect();
         for k in 0..3 {
             let d: Vec<u64> = timers.iter().map(|t| t.deadline_ns(k)).collect();
-            assert!(d[0] < d[1] && d[1] < d[2] && d[2] < timers[0].deadline_ns(k + 1), "{d:?}");
+            assert!(
+                d[0] < d[1] && d[1] < d[2] && d[2] < timers[0].deadline_ns(k + 1),
+                "{d:?}"
+            );
         }
         // a timer started late joins at the first shifted deadline not yet passed
         clock.set_ns(5 * P + 2 * P + 400_000);
         timers[2].wait_next();
-        assert_eq!(timers[2].cycle(), 2, "deadline 2 of the 600 µs loop is still ahead");
+        assert_eq!(
+            timers[2].cycle(),
+            2,
+            "deadline 2 of the 600 µs loop is still ahead"
+        );
         assert_eq!(clock.now_ns(), 5 * P + 2 * P + 600_000);
         timers[1].wait_next();
-        assert_eq!(timers[1].cycle(), 3, "deadline 2 of the 300 µs loop has passed");
+        assert_eq!(
+            timers[1].cycle(),
+            3,
+            "deadline 2 of the 300 µs loop has passed"
+        );
         // the phase is clamped below one period
         timers[0].set_phase_ns(5 * P);
         assert_eq!(timers[0].phase_ns(), P - 1);
@@ -923,26 +1024,50 @@ mod tests {
         assert_eq!(log.len(), 100);
         assert_eq!(log.dropped, 50);
         assert_eq!(log.missed[10], 2);
-        assert_eq!(log.cycle[11], 13, "the two skipped releases are not logged as cycles");
+        assert_eq!(
+            log.cycle[11], 13,
+            "the two skipped releases are not logged as cycles"
+        );
         assert!(WakeLog::default().is_empty());
     }
 
     #[test]
     fn knobs_validate_names_the_field() {
         assert!(RtKnobs::default().validate().is_ok());
-        let e = RtKnobs { rt_priority: Some(150), ..Default::default() }.validate().unwrap_err();
+        let e = RtKnobs {
+            rt_priority: Some(150),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.starts_with("rt_priority:"), "{e}");
-        let e = RtKnobs { cpus: Some(vec![]), ..Default::default() }.validate().unwrap_err();
+        let e = RtKnobs {
+            cpus: Some(vec![]),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.starts_with("cpus:"), "{e}");
-        let e = RtKnobs { timer_slack_ns: Some(0), ..Default::default() }.validate().unwrap_err();
+        let e = RtKnobs {
+            timer_slack_ns: Some(0),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.starts_with("timer_slack_ns:"), "{e}");
-        let e = RtKnobs { spin_us: 1_000_000, ..Default::default() }.validate().unwrap_err();
+        let e = RtKnobs {
+            spin_us: 1_000_000,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.starts_with("spin_us:"), "{e}");
     }
 
     #[test]
     fn knobs_deserialize_and_reject_unknown_fields() {
-        let k: RtKnobs = toml::from_str("rt_priority = 80\ncpus = [1]\nmlockall = true\nspin_us = 150").unwrap();
+        let k: RtKnobs =
+            toml::from_str("rt_priority = 80\ncpus = [1]\nmlockall = true\nspin_us = 150").unwrap();
         assert_eq!(k.rt_priority, Some(80));
         assert_eq!(k.cpus, Some(vec![1]));
         assert!(k.mlockall);
@@ -967,21 +1092,38 @@ mod tests {
                 spin_us: 0,
             };
             let got = apply(&k);
-            assert!(got.warnings.iter().any(|w| w.starts_with("rt_priority:")), "{:?}", got.warnings);
-            assert!(got.warnings.iter().any(|w| w.starts_with("cpus:")), "{:?}", got.warnings);
-            assert_eq!(got.cpus, before, "failed pinning must leave affinity unchanged");
+            assert!(
+                got.warnings.iter().any(|w| w.starts_with("rt_priority:")),
+                "{:?}",
+                got.warnings
+            );
+            assert!(
+                got.warnings.iter().any(|w| w.starts_with("cpus:")),
+                "{:?}",
+                got.warnings
+            );
+            assert_eq!(
+                got.cpus, before,
+                "failed pinning must leave affinity unchanged"
+            );
             assert_eq!(got.rt_priority, None);
             assert_eq!(got.sched_policy, "SCHED_OTHER");
             assert_eq!(got.timer_slack_ns, 1, "timer slack needs no privilege");
 
             // pin to the first allowed CPU: always permitted for one's own thread
             let first = before[0];
-            let got = apply(&RtKnobs { cpus: Some(vec![first]), ..Default::default() });
+            let got = apply(&RtKnobs {
+                cpus: Some(vec![first]),
+                ..Default::default()
+            });
             assert!(got.warnings.is_empty(), "{:?}", got.warnings);
             assert_eq!(got.cpus, vec![first]);
 
             // SCHED_FIFO may or may not be allowed; either way it must be coherent
-            let got = apply(&RtKnobs { rt_priority: Some(10), ..Default::default() });
+            let got = apply(&RtKnobs {
+                rt_priority: Some(10),
+                ..Default::default()
+            });
             match got.rt_priority {
                 Some(p) => {
                     assert_eq!(p, 10);

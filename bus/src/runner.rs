@@ -14,16 +14,21 @@ use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
 
 use crate::alloc_count;
 use crate::config::{Links, TimingSpec};
-use crate::msg::{ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind, Sensors, Validate};
-use crate::process::{Control, ExitCode, LockstepStats, ProcessArgs, ProcessOutcome, ProcessStatus, RtLoop, RunMode};
+use crate::msg::{
+    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
+    Sensors, Validate,
+};
+use crate::process::{
+    Control, ExitCode, LockstepStats, ProcessArgs, ProcessOutcome, ProcessStatus, RtLoop, RunMode,
+};
 use crate::rt::now_ns;
 use crate::schedule::{
-    ActuatorIn, ActuatorInbound, Arrival, ControllerIn, ControllerInbound, ControllerOut, PlantIn, PlantInbound,
-    PlantOut, Task,
+    ActuatorIn, ActuatorInbound, Arrival, ControllerIn, ControllerInbound, ControllerOut, PlantIn,
+    PlantInbound, PlantOut, Task,
 };
 use crate::services::{
-    self, drain_each, events, tick_event_id, topic, Bus, EventListener, EventNotifier, EventSpec, TopicPublisher,
-    TopicSubscriber, EVENT_ID_STOP, VIEWER_ACK_EVERY_TICKS,
+    self, drain_each, events, tick_event_id, topic, Bus, EventListener, EventNotifier, EventSpec,
+    TopicPublisher, TopicSubscriber, EVENT_ID_STOP, VIEWER_ACK_EVERY_TICKS,
 };
 use crate::timing::{IoCounters, OverrunAction};
 
@@ -113,7 +118,14 @@ pub trait Ports: Sized {
         None
     }
     /// Lockstep role: followers wait for plant ticks; the plant overrides this.
-    fn run_lockstep<T>(&mut self, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control, warnings: &mut Vec<String>) -> Result<Finish, String>
+    fn run_lockstep<T>(
+        &mut self,
+        bus: &Bus,
+        task: &mut T,
+        cfg: &RunConfig,
+        control: &mut Control,
+        warnings: &mut Vec<String>,
+    ) -> Result<Finish, String>
     where
         T: Task<Sample = Self::Sample, Inputs = Self::Inputs, Outputs = Self::Outputs>,
     {
@@ -143,19 +155,25 @@ where
     let detail = match &result {
         Ok(Finish::Done) => String::new(),
         Ok(Finish::OverrunHalt { cycle, tick }) => {
-            format!("overrun policy \"{}\" halted the run at cycle {cycle} (tick {tick})", cfg.timing.overrun)
+            format!(
+                "overrun policy \"{}\" halted the run at cycle {cycle} (tick {tick})",
+                cfg.timing.overrun
+            )
         }
         Err(e) => e.clone(),
     };
     for w in &warnings {
         eprintln!("{name}: warning: {w}");
     }
-    if let Err(e) = cfg.args.write_status(P::KIND.name(), &ProcessStatus {
-        outcome: status,
-        detail: detail.clone(),
-        warnings,
-        sent: sent.into_iter().map(|(t, n)| (t.to_string(), n)).collect(),
-    }) {
+    if let Err(e) = cfg.args.write_status(
+        P::KIND.name(),
+        &ProcessStatus {
+            outcome: status,
+            detail: detail.clone(),
+            warnings,
+            sent: sent.into_iter().map(|(t, n)| (t.to_string(), n)).collect(),
+        },
+    ) {
         eprintln!("{name}: warning: {e}");
     }
     if code != ExitCode::Ok {
@@ -188,14 +206,27 @@ where
 
 /// The realtime loop: tick k = cycle · period, absolute deadlines from the
 /// rig's start time, every message through its link at the tick it was drained.
-pub fn realtime<P, T>(ports: &mut P, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control) -> Result<Finish, String>
+pub fn realtime<P, T>(
+    ports: &mut P,
+    bus: &Bus,
+    task: &mut T,
+    cfg: &RunConfig,
+    control: &mut Control,
+) -> Result<Finish, String>
 where
     P: Ports,
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
 {
     let start = control.wait_for_start(START_TIMEOUT)?;
     let period_ns = cfg.period_ticks * cfg.tick_ns();
-    let mut lp = RtLoop::new(bus, P::KIND, cfg.args.session, start, period_ns, &cfg.timing)?;
+    let mut lp = RtLoop::new(
+        bus,
+        P::KIND,
+        cfg.args.session,
+        start,
+        period_ns,
+        &cfg.timing,
+    )?;
     // rt-<process>.json now, and the wake log (timing.wake_log) when the loop ends.
     lp.record_to(&cfg.args, P::KIND.name());
     ports.connect();
@@ -223,7 +254,10 @@ where
         let header = ports.header();
         if let OverrunAction::Halt { cycle } = lp.end(header) {
             lp.publish_report(header, true);
-            return Ok(Finish::OverrunHalt { cycle, tick: header.tick });
+            return Ok(Finish::OverrunHalt {
+                cycle,
+                tick: header.tick,
+            });
         }
     }
     lp.publish_report(ports.header(), true);
@@ -279,13 +313,21 @@ pub fn wait_for_tick(
 
 /// Lockstep follower (actuator, ECU): step on every plant tick that is a
 /// multiple of the period, then acknowledge it.
-pub fn lockstep_follower<P, T>(ports: &mut P, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control) -> Result<Finish, String>
+pub fn lockstep_follower<P, T>(
+    ports: &mut P,
+    bus: &Bus,
+    task: &mut T,
+    cfg: &RunConfig,
+    control: &mut Control,
+) -> Result<Finish, String>
 where
     P: Ports,
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
 {
     let done_event = P::DONE_EVENT.ok_or("lockstep: this process has no tick acknowledgement")?;
-    let tick_listener = bus.listener(&events::PLANT_TICK).map_err(|e| e.to_string())?;
+    let tick_listener = bus
+        .listener(&events::PLANT_TICK)
+        .map_err(|e| e.to_string())?;
     let done = bus.notifier(&done_event).map_err(|e| e.to_string())?;
     let period_ns = cfg.period_ticks * cfg.tick_ns();
     let mut stats = LockstepStats::new(bus, P::KIND, cfg.args.session, period_ns)?;
@@ -294,11 +336,20 @@ where
     let report_every = (1_000_000_000 / period_ns).max(1);
     let mut io = IoCounters::default();
     let mut last_step: Option<u64> = None;
-    while wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, control, cfg.timing.lockstep_wait) == TickWait::Tick {
+    while wait_for_tick(
+        &tick_listener,
+        None,
+        FOLLOWER_TICK_TIMEOUT,
+        control,
+        cfg.timing.lockstep_wait,
+    ) == TickWait::Tick
+    {
         // Everything up to the notified tick was published before the
         // notification; the newest sensor sample names that tick.
         ports.receive(Arrival::Stamped, &mut io);
-        let Some(newest) = ports.newest_tick() else { continue };
+        let Some(newest) = ports.newest_tick() else {
+            continue;
+        };
         // Step on the newest due tick; a follower that fell behind (the plant
         // stopped waiting for it) skips the overdue steps, never bursts.
         let k = newest - newest % cfg.period_ticks;
@@ -344,11 +395,21 @@ where
     T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
 {
     let tick_svc = bus.event(&events::PLANT_TICK).map_err(|e| e.to_string())?;
-    let tick_notifier = tick_svc.notifier_builder().create().map_err(|e| e.to_string())?;
-    let actuator_done = bus.listener(&events::ACTUATOR_DONE).map_err(|e| e.to_string())?;
-    let controller_done = bus.listener(&events::CONTROLLER_DONE).map_err(|e| e.to_string())?;
+    let tick_notifier = tick_svc
+        .notifier_builder()
+        .create()
+        .map_err(|e| e.to_string())?;
+    let actuator_done = bus
+        .listener(&events::ACTUATOR_DONE)
+        .map_err(|e| e.to_string())?;
+    let controller_done = bus
+        .listener(&events::CONTROLLER_DONE)
+        .map_err(|e| e.to_string())?;
     let viewer_svc = bus.event(&events::VIEWER_DONE).map_err(|e| e.to_string())?;
-    let viewer_done = viewer_svc.listener_builder().create().map_err(|e| e.to_string())?;
+    let viewer_done = viewer_svc
+        .listener_builder()
+        .create()
+        .map_err(|e| e.to_string())?;
     let mut stats = LockstepStats::new(bus, ProcessKind::Plant, cfg.args.session, cfg.tick_ns())?;
     let start = control.wait_for_start(START_TIMEOUT)?;
     if !services::wait_for_listeners(&tick_svc, 2, Duration::from_secs(30)) {
@@ -376,18 +437,36 @@ where
         let sensors = task.sample(k, now);
         ports.publish_sample(&sensors, &mut io);
         notify(&tick_notifier, tick_event_id(k), &mut io);
-        match wait_for_tick(&actuator_done, Some(k), Duration::from_secs(10), control, cfg.timing.lockstep_wait) {
+        match wait_for_tick(
+            &actuator_done,
+            Some(k),
+            Duration::from_secs(10),
+            control,
+            cfg.timing.lockstep_wait,
+        ) {
             TickWait::Tick => {}
             _ if control.stop_requested() => break,
-            _ => return Err(format!("lockstep: the actuator did not answer tick {k} within 10 s")),
+            _ => {
+                return Err(format!(
+                    "lockstep: the actuator did not answer tick {k} within 10 s"
+                ))
+            }
         }
         ports.receive(Arrival::Stamped, &mut io);
         if controller_alive && k % cfg.controller_period_ticks == 0 {
-            match wait_for_tick(&controller_done, Some(k), Duration::from_secs(2), control, cfg.timing.lockstep_wait) {
+            match wait_for_tick(
+                &controller_done,
+                Some(k),
+                Duration::from_secs(2),
+                control,
+                cfg.timing.lockstep_wait,
+            ) {
                 TickWait::Tick => {}
                 _ if control.stop_requested() => break,
                 _ => {
-                    warnings.push(format!("the controller did not answer tick {k}; continuing without waiting for it"));
+                    warnings.push(format!(
+                        "the controller did not answer tick {k}; continuing without waiting for it"
+                    ));
                     controller_alive = false;
                 }
             }
@@ -434,7 +513,10 @@ impl ViewerPacing {
             let t0 = Instant::now();
             while self.acks < need {
                 let acks = &mut self.acks;
-                let _ = viewer_done.timed_wait(|a| *acks += ack_count(a.id.as_value(), a.count), Duration::from_millis(50));
+                let _ = viewer_done.timed_wait(
+                    |a| *acks += ack_count(a.id.as_value(), a.count),
+                    Duration::from_millis(50),
+                );
                 if t0.elapsed() > Duration::from_secs(5) {
                     self.alive = false;
                     return true;
@@ -460,7 +542,11 @@ pub struct CountedPublisher<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> 
 
 impl<T: std::fmt::Debug + Copy + ZeroCopySend + HasHeader + 'static> CountedPublisher<T> {
     pub fn new<Tp: services::Topic<Payload = T>>(bus: &Bus) -> Result<Self, String> {
-        Ok(CountedPublisher { publisher: bus.publisher::<Tp>().map_err(|e| e.to_string())?, topic: Tp::SPEC.name, sent: 0 })
+        Ok(CountedPublisher {
+            publisher: bus.publisher::<Tp>().map_err(|e| e.to_string())?,
+            topic: Tp::SPEC.name,
+            sent: 0,
+        })
     }
     /// Real-time safe.
     #[inline]
@@ -485,7 +571,11 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + HasHeader + 'static> CountedPubl
 /// iceoryx2's internal per-send allocation is kept out of our per-cycle
 /// allocation count (see `bus::alloc_count`). Real-time safe.
 #[inline]
-pub fn send<T: std::fmt::Debug + Copy + ZeroCopySend + 'static>(p: &TopicPublisher<T>, v: T, io: &mut IoCounters) {
+pub fn send<T: std::fmt::Debug + Copy + ZeroCopySend + 'static>(
+    p: &TopicPublisher<T>,
+    v: T,
+    io: &mut IoCounters,
+) {
     if alloc_count::excluded(|| p.send_copy(v)).is_err() {
         io.send_failures += 1;
     }
@@ -538,8 +628,15 @@ impl Ports for PlantPorts {
             state_pub: CountedPublisher::new::<topic::PlantState>(bus)?,
             actuator_sub: bus.subscriber::<topic::ActuatorState>().map_err(e)?,
             command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
-            inbound: PlantInbound::new(&cfg.links.actuator_plant, &cfg.links.controller_plant, cfg.tick_s)?,
-            header: Header { session_id: cfg.args.session, ..Default::default() },
+            inbound: PlantInbound::new(
+                &cfg.links.actuator_plant,
+                &cfg.links.controller_plant,
+                cfg.tick_s,
+            )?,
+            header: Header {
+                session_id: cfg.args.session,
+                ..Default::default()
+            },
             sample_tick: 0,
             last_command_stamp_ns: 0,
         })
@@ -552,8 +649,12 @@ impl Ports for PlantPorts {
     }
     fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
         let inbound = &mut self.inbound;
-        drain(&self.actuator_sub, self.session, io, |a| inbound.actuator.accept(arrival, a));
-        drain(&self.command_sub, self.session, io, |c| inbound.command.accept(arrival, c));
+        drain(&self.actuator_sub, self.session, io, |a| {
+            inbound.actuator.accept(arrival, a)
+        });
+        drain(&self.command_sub, self.session, io, |c| {
+            inbound.command.accept(arrival, c)
+        });
     }
     fn inputs(&mut self, tick: u64) -> PlantIn {
         self.inbound.inputs(tick)
@@ -586,7 +687,14 @@ impl Ports for PlantPorts {
         self.last_command_stamp_ns = stamp;
         Some(now_ns.saturating_sub(stamp))
     }
-    fn run_lockstep<T>(&mut self, bus: &Bus, task: &mut T, cfg: &RunConfig, control: &mut Control, warnings: &mut Vec<String>) -> Result<Finish, String>
+    fn run_lockstep<T>(
+        &mut self,
+        bus: &Bus,
+        task: &mut T,
+        cfg: &RunConfig,
+        control: &mut Control,
+        warnings: &mut Vec<String>,
+    ) -> Result<Finish, String>
     where
         T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
     {
@@ -619,8 +727,15 @@ impl Ports for ActuatorPorts {
             state_pub: CountedPublisher::new::<topic::ActuatorState>(bus)?,
             sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
             command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
-            inbound: ActuatorInbound::new(&cfg.links.controller_actuator, cfg.tick_s, cfg.args.session)?,
-            header: Header { session_id: cfg.args.session, ..Default::default() },
+            inbound: ActuatorInbound::new(
+                &cfg.links.controller_actuator,
+                cfg.tick_s,
+                cfg.args.session,
+            )?,
+            header: Header {
+                session_id: cfg.args.session,
+                ..Default::default()
+            },
             newest_tick: None,
         })
     }
@@ -635,7 +750,9 @@ impl Ports for ActuatorPorts {
             inbound.sensors = s.header;
             *newest = Some(s.header.tick);
         });
-        drain(&self.command_sub, self.session, io, |c| inbound.command.accept(arrival, c));
+        drain(&self.command_sub, self.session, io, |c| {
+            inbound.command.accept(arrival, c)
+        });
     }
     fn inputs(&mut self, tick: u64) -> ActuatorIn {
         self.inbound.inputs(tick)
@@ -685,8 +802,15 @@ impl Ports for ControllerPorts {
             command_pub: CountedPublisher::new::<topic::ControllerCommand>(bus)?,
             state_pub: CountedPublisher::new::<topic::ControllerState>(bus)?,
             sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
-            inbound: ControllerInbound::new(&cfg.links.sensors_controller, cfg.tick_s, cfg.args.session)?,
-            header: Header { session_id: cfg.args.session, ..Default::default() },
+            inbound: ControllerInbound::new(
+                &cfg.links.sensors_controller,
+                cfg.tick_s,
+                cfg.args.session,
+            )?,
+            header: Header {
+                session_id: cfg.args.session,
+                ..Default::default()
+            },
             newest_tick: None,
             step_tick: None,
         })

@@ -26,8 +26,13 @@
 
 use std::fmt::Debug;
 
-use crate::link::{Corruptible, Delivery, Link, LinkFaults, LinkStats, ACTUATOR_LINK_CAPACITY, COMMAND_LINK_CAPACITY, SENSOR_LINK_CAPACITY};
-use crate::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors};
+use crate::link::{
+    Corruptible, Delivery, Link, LinkFaults, LinkStats, ACTUATOR_LINK_CAPACITY,
+    COMMAND_LINK_CAPACITY, SENSOR_LINK_CAPACITY,
+};
+use crate::msg::{
+    ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
+};
 
 /// One periodic task (plant, actuator, ECU): what every runner drives.
 /// Implementations do no I/O and read no clock; stamps come in as arguments.
@@ -143,7 +148,10 @@ pub struct Inbound<T: Corruptible + Stamped, const CAP: usize> {
 
 impl<T: Corruptible + Stamped, const CAP: usize> Inbound<T, CAP> {
     pub fn new(faults: &LinkFaults, tick_s: f64, lag_ticks: u64) -> Result<Self, String> {
-        Ok(Inbound { link: Link::new(faults, tick_s)?, lag_ticks })
+        Ok(Inbound {
+            link: Link::new(faults, tick_s)?,
+            lag_ticks,
+        })
     }
     /// A message reached the receiver. Real-time safe.
     #[inline]
@@ -177,7 +185,11 @@ pub struct PlantInbound {
 }
 
 impl PlantInbound {
-    pub fn new(actuator_plant: &LinkFaults, controller_plant: &LinkFaults, tick_s: f64) -> Result<Self, String> {
+    pub fn new(
+        actuator_plant: &LinkFaults,
+        controller_plant: &LinkFaults,
+        tick_s: f64,
+    ) -> Result<Self, String> {
         Ok(PlantInbound {
             actuator: Inbound::new(actuator_plant, tick_s, ACTUATOR_LAG_TICKS)?,
             command: Inbound::new(controller_plant, tick_s, COMMAND_LAG_TICKS)?,
@@ -185,7 +197,10 @@ impl PlantInbound {
     }
     #[inline]
     pub fn inputs(&mut self, tick: u64) -> PlantIn {
-        PlantIn { actuator: self.actuator.receive(tick), command: self.command.receive(tick) }
+        PlantIn {
+            actuator: self.actuator.receive(tick),
+            command: self.command.receive(tick),
+        }
     }
 }
 
@@ -198,16 +213,25 @@ pub struct ActuatorInbound {
 }
 
 impl ActuatorInbound {
-    pub fn new(controller_actuator: &LinkFaults, tick_s: f64, session_id: u64) -> Result<Self, String> {
+    pub fn new(
+        controller_actuator: &LinkFaults,
+        tick_s: f64,
+        session_id: u64,
+    ) -> Result<Self, String> {
         Ok(ActuatorInbound {
-            command: Inbound::new(controller_actuator, tick_s, COMMAND_LAG_TICKS)
-                ?,
-            sensors: Header { session_id, ..Default::default() },
+            command: Inbound::new(controller_actuator, tick_s, COMMAND_LAG_TICKS)?,
+            sensors: Header {
+                session_id,
+                ..Default::default()
+            },
         })
     }
     #[inline]
     pub fn inputs(&mut self, tick: u64) -> ActuatorIn {
-        ActuatorIn { command: self.command.receive(tick), sensors: self.sensors }
+        ActuatorIn {
+            command: self.command.receive(tick),
+            sensors: self.sensors,
+        }
     }
 }
 
@@ -220,11 +244,17 @@ pub struct ControllerInbound {
 }
 
 impl ControllerInbound {
-    pub fn new(sensors_controller: &LinkFaults, tick_s: f64, session_id: u64) -> Result<Self, String> {
+    pub fn new(
+        sensors_controller: &LinkFaults,
+        tick_s: f64,
+        session_id: u64,
+    ) -> Result<Self, String> {
         Ok(ControllerInbound {
-            sensors: Inbound::new(sensors_controller, tick_s, SENSOR_LAG_TICKS)
-                ?,
-            now: Header { session_id, ..Default::default() },
+            sensors: Inbound::new(sensors_controller, tick_s, SENSOR_LAG_TICKS)?,
+            now: Header {
+                session_id,
+                ..Default::default()
+            },
         })
     }
     #[inline]
@@ -234,7 +264,10 @@ impl ControllerInbound {
     }
     #[inline]
     pub fn inputs(&mut self, tick: u64) -> ControllerIn {
-        ControllerIn { sensors: self.sensors.newest(tick), now: self.now }
+        ControllerIn {
+            sensors: self.sensors.newest(tick),
+            now: self.now,
+        }
     }
 }
 
@@ -244,7 +277,14 @@ mod tests {
     use crate::alloc_count::thread_allocations;
 
     fn cmd(tick: u64, force: f64) -> ClutchCommand {
-        ClutchCommand { header: Header { tick, ..Default::default() }, clamp_force_cmd_n: force, ..Default::default() }
+        ClutchCommand {
+            header: Header {
+                tick,
+                ..Default::default()
+            },
+            clamp_force_cmd_n: force,
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -253,43 +293,72 @@ mod tests {
         a.command.accept(Arrival::Stamped, cmd(10, 5.0));
         assert_eq!(a.inputs(10).command, None, "not at the tick it was issued");
         let d = a.inputs(11).command.expect("visible one tick later");
-        assert_eq!((d.value.clamp_force_cmd_n, d.send_tick, d.arrival_tick), (5.0, 11, 11));
+        assert_eq!(
+            (d.value.clamp_force_cmd_n, d.send_tick, d.arrival_tick),
+            (5.0, 11, 11)
+        );
         assert_eq!(a.inputs(12).command, None, "delivered once");
     }
 
     #[test]
     fn delay_adds_to_the_lag_and_realtime_uses_the_drain_tick() {
-        let faults = LinkFaults { delay_ms: Some(3.0), ..Default::default() };
+        let faults = LinkFaults {
+            delay_ms: Some(3.0),
+            ..Default::default()
+        };
         let mut p = PlantInbound::new(&LinkFaults::default(), &faults, 0.001).unwrap();
         p.command.accept(Arrival::Stamped, cmd(10, 1.0));
         assert!((11..14).all(|k| p.inputs(k).command.is_none()));
         assert_eq!(p.inputs(14).command.map(|d| d.send_tick), Some(11));
         // Realtime: the header's tick is irrelevant, the drain tick counts.
-        p.command.accept(Arrival::Drained { wall_tick: 20 }, cmd(3, 2.0));
+        p.command
+            .accept(Arrival::Drained { wall_tick: 20 }, cmd(3, 2.0));
         assert!(p.inputs(22).command.is_none());
-        assert_eq!(p.inputs(23).command.map(|d| d.value.clamp_force_cmd_n), Some(2.0));
+        assert_eq!(
+            p.inputs(23).command.map(|d| d.value.clamp_force_cmd_n),
+            Some(2.0)
+        );
     }
 
     #[test]
     fn sensors_and_actuator_states_are_visible_in_their_own_tick() {
         let mut c = ControllerInbound::new(&LinkFaults::default(), 0.001, 1).unwrap();
         assert_eq!(c.inputs(0).sensors, None, "nothing yet: the ECU holds");
-        let s = Sensors { header: Header { tick: 10, ..Default::default() }, wheel_speed_rad_s: 7.0, ..Default::default() };
+        let s = Sensors {
+            header: Header {
+                tick: 10,
+                ..Default::default()
+            },
+            wheel_speed_rad_s: 7.0,
+            ..Default::default()
+        };
         c.accept(Arrival::Stamped, s);
         let d = c.inputs(10).sensors.expect("same tick");
         assert_eq!(d.value.wheel_speed_rad_s, 7.0);
         assert_eq!(c.inputs(20).sensors, Some(d), "the newest sample is kept");
         assert_eq!(c.now.tick, 10);
 
-        let mut p = PlantInbound::new(&LinkFaults::default(), &LinkFaults::default(), 0.001).unwrap();
-        let a = ActuatorState { header: Header { tick: 4, ..Default::default() }, clamp_force_n: 9.0, ..Default::default() };
+        let mut p =
+            PlantInbound::new(&LinkFaults::default(), &LinkFaults::default(), 0.001).unwrap();
+        let a = ActuatorState {
+            header: Header {
+                tick: 4,
+                ..Default::default()
+            },
+            clamp_force_n: 9.0,
+            ..Default::default()
+        };
         p.actuator.accept(Arrival::Stamped, a);
-        assert_eq!(p.inputs(4).actuator.map(|d| d.value.clamp_force_n), Some(9.0));
+        assert_eq!(
+            p.inputs(4).actuator.map(|d| d.value.clamp_force_n),
+            Some(9.0)
+        );
     }
 
     #[test]
     fn inbound_links_are_allocation_free_after_construction() {
-        let mut p = PlantInbound::new(&LinkFaults::default(), &LinkFaults::default(), 0.001).unwrap();
+        let mut p =
+            PlantInbound::new(&LinkFaults::default(), &LinkFaults::default(), 0.001).unwrap();
         let before = thread_allocations();
         for k in 0..1000 {
             p.command.accept(Arrival::Stamped, cmd(k, k as f64));

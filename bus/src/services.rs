@@ -78,11 +78,11 @@ use std::fmt::Debug;
 use std::sync::Once;
 use std::time::{Duration, Instant};
 
+use iceoryx2::node::{NodeCleanupFailure, NodeView};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::node::{NodeCleanupFailure, NodeView};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -95,7 +95,11 @@ pub enum BusError {
     #[error("instance id \"{id}\": {reason}")]
     InvalidInstanceId { id: String, reason: &'static str },
     #[error("{what} \"{name}\": not a valid iceoryx2 name ({reason})")]
-    InvalidName { what: &'static str, name: String, reason: String },
+    InvalidName {
+        what: &'static str,
+        name: String,
+        reason: String,
+    },
     #[error("{context}: {message}")]
     Iceoryx { context: String, message: String },
     #[error("{path}: {reason}")]
@@ -103,7 +107,10 @@ pub enum BusError {
 }
 
 fn ice<E: Debug>(context: impl Into<String>) -> impl FnOnce(E) -> BusError {
-    move |e| BusError::Iceoryx { context: context.into(), message: format!("{e:?}") }
+    move |e| BusError::Iceoryx {
+        context: context.into(),
+        message: format!("{e:?}"),
+    }
 }
 
 pub type IpcNode = Node<ipc::Service>;
@@ -135,14 +142,22 @@ pub const INSTANCE_ID_MAX_LEN: usize = 32;
 
 /// Checks an instance id: 1..=32 characters from `[A-Za-z0-9_-]`.
 pub fn validate_instance_id(id: &str) -> Result<(), BusError> {
-    let err = |reason| Err(BusError::InvalidInstanceId { id: id.to_string(), reason });
+    let err = |reason| {
+        Err(BusError::InvalidInstanceId {
+            id: id.to_string(),
+            reason,
+        })
+    };
     if id.is_empty() {
         return err("must not be empty");
     }
     if id.len() > INSTANCE_ID_MAX_LEN {
         return err("must be at most 32 characters");
     }
-    if !id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-') {
+    if !id
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+    {
         return err("may only contain A-Z, a-z, 0-9, '_' and '-'");
     }
     Ok(())
@@ -166,7 +181,10 @@ pub fn instance_prefix(instance_id: &str) -> String {
 pub fn runtime_dir() -> Result<std::path::PathBuf, BusError> {
     use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
     let path = std::env::temp_dir().join(format!("clutch-hil-{}", uid()));
-    let err = |reason: String| BusError::RuntimeDir { path: path.display().to_string(), reason };
+    let err = |reason: String| BusError::RuntimeDir {
+        path: path.display().to_string(),
+        reason,
+    };
     match std::fs::DirBuilder::new().mode(0o700).create(&path) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
@@ -177,10 +195,15 @@ pub fn runtime_dir() -> Result<std::path::PathBuf, BusError> {
         return Err(err("exists and is not a directory (remove it)".into()));
     }
     if meta.uid() != uid() {
-        return Err(err(format!("owned by uid {}, not by this user (uid {}): remove it or set TMPDIR", meta.uid(), uid())));
+        return Err(err(format!(
+            "owned by uid {}, not by this user (uid {}): remove it or set TMPDIR",
+            meta.uid(),
+            uid()
+        )));
     }
     if meta.mode() & 0o077 != 0 {
-        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o700)).map_err(|e| err(format!("cannot chmod 0700: {e}")))?;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o700))
+            .map_err(|e| err(format!("cannot chmod 0700: {e}")))?;
     }
     Ok(path)
 }
@@ -192,7 +215,10 @@ pub fn runtime_subdir(name: &str) -> Result<std::path::PathBuf, BusError> {
     match std::fs::DirBuilder::new().mode(0o700).create(&path) {
         Ok(()) => Ok(path),
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(path),
-        Err(e) => Err(BusError::RuntimeDir { path: path.display().to_string(), reason: format!("cannot create: {e}") }),
+        Err(e) => Err(BusError::RuntimeDir {
+            path: path.display().to_string(),
+            reason: format!("cannot create: {e}"),
+        }),
     }
 }
 
@@ -227,10 +253,11 @@ pub fn instance_config(instance_id: &str) -> Result<Config, BusError> {
     let root = iceoryx_root()?;
     // iceoryx2 wants a trailing separator on directories.
     let root_s = format!("{}/", root.display());
-    let root_path = iceoryx2::prelude::Path::new(root_s.as_bytes()).map_err(|e| BusError::RuntimeDir {
-        path: root_s.clone(),
-        reason: format!("not usable as the iceoryx2 root ({e:?})"),
-    })?;
+    let root_path =
+        iceoryx2::prelude::Path::new(root_s.as_bytes()).map_err(|e| BusError::RuntimeDir {
+            path: root_s.clone(),
+            reason: format!("not usable as the iceoryx2 root ({e:?})"),
+        })?;
     cfg.global.set_root_path(&root_path);
     Ok(cfg)
 }
@@ -252,7 +279,11 @@ pub fn create_node(cfg: &Config, node_name: &str) -> Result<IpcNode, BusError> {
 }
 
 fn service_name(name: &'static str) -> Result<ServiceName, BusError> {
-    ServiceName::new(name).map_err(|e| BusError::InvalidName { what: "service name", name: name.to_string(), reason: format!("{e:?}") })
+    ServiceName::new(name).map_err(|e| BusError::InvalidName {
+        what: "service name",
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    })
 }
 
 // ---------------------------------------------------------------------------
@@ -286,7 +317,14 @@ pub const BUFFER_1KHZ: usize = 2048;
 pub const BUFFER_100HZ: usize = 256;
 
 const fn spec(name: &'static str, buffer: usize, max_publishers: usize) -> TopicSpec {
-    TopicSpec { name, history_size: 1, subscriber_max_buffer_size: buffer, max_publishers, max_subscribers: 8, max_nodes: MAX_NODES }
+    TopicSpec {
+        name,
+        history_size: 1,
+        subscriber_max_buffer_size: buffer,
+        max_publishers,
+        max_subscribers: 8,
+        max_nodes: MAX_NODES,
+    }
 }
 
 /// The topics, one type each: `bus.publisher::<topic::PlantSensors>()`.
@@ -397,13 +435,33 @@ pub mod events {
     use super::{EventSpec, MAX_NODES};
 
     /// Plant → actuator, controller, viewer: sensors of tick k are published.
-    pub const PLANT_TICK: EventSpec = EventSpec { name: "lockstep/plant_tick", max_notifiers: 4, max_listeners: 8, max_nodes: MAX_NODES };
+    pub const PLANT_TICK: EventSpec = EventSpec {
+        name: "lockstep/plant_tick",
+        max_notifiers: 4,
+        max_listeners: 8,
+        max_nodes: MAX_NODES,
+    };
     /// Actuator → plant: actuator state of tick k is published.
-    pub const ACTUATOR_DONE: EventSpec = EventSpec { name: "lockstep/actuator_done", max_notifiers: 4, max_listeners: 4, max_nodes: MAX_NODES };
+    pub const ACTUATOR_DONE: EventSpec = EventSpec {
+        name: "lockstep/actuator_done",
+        max_notifiers: 4,
+        max_listeners: 4,
+        max_nodes: MAX_NODES,
+    };
     /// Controller → plant: command for tick k is published (every 10th tick).
-    pub const CONTROLLER_DONE: EventSpec = EventSpec { name: "lockstep/controller_done", max_notifiers: 4, max_listeners: 4, max_nodes: MAX_NODES };
+    pub const CONTROLLER_DONE: EventSpec = EventSpec {
+        name: "lockstep/controller_done",
+        max_notifiers: 4,
+        max_listeners: 4,
+        max_nodes: MAX_NODES,
+    };
     /// Viewer → plant: flow-control acks (see the module docs).
-    pub const VIEWER_DONE: EventSpec = EventSpec { name: "lockstep/viewer_done", max_notifiers: 4, max_listeners: 4, max_nodes: MAX_NODES };
+    pub const VIEWER_DONE: EventSpec = EventSpec {
+        name: "lockstep/viewer_done",
+        max_notifiers: 4,
+        max_listeners: 4,
+        max_nodes: MAX_NODES,
+    };
 
     pub const ALL: [EventSpec; 4] = [PLANT_TICK, ACTUATOR_DONE, CONTROLLER_DONE, VIEWER_DONE];
 }
@@ -448,7 +506,11 @@ impl Bus {
     pub fn open(instance_id: &str, node_name: &str) -> Result<Self, BusError> {
         let config = instance_config(instance_id)?;
         let node = create_node(&config, node_name)?;
-        Ok(Self { instance_id: instance_id.to_string(), config, node })
+        Ok(Self {
+            instance_id: instance_id.to_string(),
+            config,
+            node,
+        })
     }
     pub fn instance_id(&self) -> &str {
         &self.instance_id
@@ -482,10 +544,16 @@ impl Bus {
         open_event(&self.node, spec)
     }
     pub fn notifier(&self, spec: &EventSpec) -> Result<EventNotifier, BusError> {
-        self.event(spec)?.notifier_builder().create().map_err(ice(format!("creating notifier on \"{}\"", spec.name)))
+        self.event(spec)?
+            .notifier_builder()
+            .create()
+            .map_err(ice(format!("creating notifier on \"{}\"", spec.name)))
     }
     pub fn listener(&self, spec: &EventSpec) -> Result<EventListener, BusError> {
-        self.event(spec)?.listener_builder().create().map_err(ice(format!("creating listener on \"{}\"", spec.name)))
+        self.event(spec)?
+            .listener_builder()
+            .create()
+            .map_err(ice(format!("creating listener on \"{}\"", spec.name)))
     }
 }
 
@@ -517,11 +585,20 @@ where
 /// sample to `on_valid` in arrival order (so a fault-injecting link sees each
 /// message) and keeps the newest in [`Drained::latest`]. Invalid samples are
 /// counted and skipped. Real-time safe on the success path.
-pub fn drain_each<T>(sub: &TopicSubscriber<T>, session_id: u64, mut on_valid: impl FnMut(T)) -> Result<Drained<T>, BusError>
+pub fn drain_each<T>(
+    sub: &TopicSubscriber<T>,
+    session_id: u64,
+    mut on_valid: impl FnMut(T),
+) -> Result<Drained<T>, BusError>
 where
     T: Debug + ZeroCopySend + Copy + Validate + 'static,
 {
-    let mut out = Drained { latest: None, received: 0, rejected: 0, last_reject: None };
+    let mut out = Drained {
+        latest: None,
+        received: 0,
+        rejected: 0,
+        last_reject: None,
+    };
     loop {
         match sub.receive() {
             Ok(Some(sample)) => {
@@ -551,8 +628,14 @@ pub fn wait_for_listeners(svc: &EventService, n: usize, timeout: Duration) -> bo
 }
 
 /// Polls (1 ms) until the topic has at least `n` subscribers, or the timeout passes.
-pub fn wait_for_subscribers<T: Debug + ZeroCopySend + 'static>(svc: &TopicService<T>, n: usize, timeout: Duration) -> bool {
-    wait_until(timeout, || svc.dynamic_config().number_of_subscribers() >= n)
+pub fn wait_for_subscribers<T: Debug + ZeroCopySend + 'static>(
+    svc: &TopicService<T>,
+    n: usize,
+    timeout: Duration,
+) -> bool {
+    wait_until(timeout, || {
+        svc.dynamic_config().number_of_subscribers() >= n
+    })
 }
 
 fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
@@ -686,7 +769,15 @@ mod tests {
     }
 
     fn sensors(session: u64, tick: u64) -> Sensors {
-        Sensors { header: Header { session_id: session, tick, ..Default::default() }, gear: 2, ..Default::default() }
+        Sensors {
+            header: Header {
+                session_id: session,
+                tick,
+                ..Default::default()
+            },
+            gear: 2,
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -699,9 +790,15 @@ mod tests {
         }
         assert!(instance_config("bad id").is_err());
         let cfg = instance_config("abc").unwrap();
-        assert_eq!(cfg.global.prefix.as_str(), format!("clutch-hil.{}.abc.", uid()));
+        assert_eq!(
+            cfg.global.prefix.as_str(),
+            format!("clutch-hil.{}.abc.", uid())
+        );
         let root = cfg.global.root_path().to_string();
-        assert!(root.ends_with(&format!("clutch-hil-{}/iox2/", uid())), "{root}");
+        assert!(
+            root.ends_with(&format!("clutch-hil-{}/iox2/", uid())),
+            "{root}"
+        );
     }
 
     #[test]
@@ -714,13 +811,34 @@ mod tests {
         let sub_b = b.subscriber::<topic::PlantSensors>().unwrap();
 
         let delivered = publisher.send_copy(sensors(1, 7)).unwrap();
-        assert_eq!(delivered, 1, "only the same-instance subscriber may be connected");
-        let got = sub_a.receive().unwrap().expect("same instance: message crosses");
+        assert_eq!(
+            delivered, 1,
+            "only the same-instance subscriber may be connected"
+        );
+        let got = sub_a
+            .receive()
+            .unwrap()
+            .expect("same instance: message crosses");
         assert_eq!(got.payload().header.tick, 7);
-        assert!(sub_b.receive().unwrap().is_none(), "other instance: nothing crosses");
+        assert!(
+            sub_b.receive().unwrap().is_none(),
+            "other instance: nothing crosses"
+        );
 
-        assert_eq!(a.topic::<topic::PlantSensors>().unwrap().dynamic_config().number_of_subscribers(), 1);
-        assert_eq!(b.topic::<topic::PlantSensors>().unwrap().dynamic_config().number_of_publishers(), 0);
+        assert_eq!(
+            a.topic::<topic::PlantSensors>()
+                .unwrap()
+                .dynamic_config()
+                .number_of_subscribers(),
+            1
+        );
+        assert_eq!(
+            b.topic::<topic::PlantSensors>()
+                .unwrap()
+                .dynamic_config()
+                .number_of_publishers(),
+            0
+        );
 
         // nodes are separate too
         let names = |bus: &Bus| list_nodes(bus.config()).unwrap().len();
@@ -748,7 +866,14 @@ mod tests {
                 second.topic::<$t>().unwrap();
             )*};
         }
-        both!(topic::PlantSensors, topic::ActuatorState, topic::ControllerCommand, topic::ControllerState, topic::TimingReport, topic::RigControl);
+        both!(
+            topic::PlantSensors,
+            topic::ActuatorState,
+            topic::ControllerCommand,
+            topic::ControllerState,
+            topic::TimingReport,
+            topic::RigControl
+        );
         for e in events::ALL {
             first.event(&e).unwrap();
             let svc = second.event(&e).unwrap();
@@ -786,7 +911,13 @@ mod tests {
         assert_eq!(d.received, 4);
         assert_eq!(d.rejected, 2);
         assert_eq!(d.latest.unwrap().header.tick, 2);
-        assert_eq!(d.last_reject, Some(RejectReason::WrongSession { expected: 9, got: 8 }));
+        assert_eq!(
+            d.last_reject,
+            Some(RejectReason::WrongSession {
+                expected: 9,
+                got: 8
+            })
+        );
         assert_eq!(drain_latest(&sub, 9).unwrap().received, 0);
     }
 
@@ -822,13 +953,21 @@ mod tests {
             let mut stop = false;
             while !stop {
                 tick_listener
-                    .timed_wait(|a| stop |= a.id.as_value() == EVENT_ID_STOP, Duration::from_secs(5))
+                    .timed_wait(
+                        |a| stop |= a.id.as_value() == EVENT_ID_STOP,
+                        Duration::from_secs(5),
+                    )
                     .unwrap();
                 let d = drain_latest(&sensors_sub, SESSION).unwrap();
                 if let Some(s) = d.latest {
-                    let reply = ActuatorState { header: s.header, clamp_force_n: s.header.tick as f64, ..Default::default() };
+                    let reply = ActuatorState {
+                        header: s.header,
+                        clamp_force_n: s.header.tick as f64,
+                        ..Default::default()
+                    };
                     state_pub.send_copy(reply).unwrap();
-                    done.notify_with_custom_event_id(tick_event_id(s.header.tick)).unwrap();
+                    done.notify_with_custom_event_id(tick_event_id(s.header.tick))
+                        .unwrap();
                     answered += 1;
                 }
             }
@@ -843,7 +982,11 @@ mod tests {
         let done_listener = bus.listener(&events::ACTUATOR_DONE).unwrap();
         ready_rx.recv().unwrap();
         assert!(wait_for_listeners(&tick_svc, 1, Duration::from_secs(5)));
-        assert!(wait_for_subscribers(&bus.topic::<topic::PlantSensors>().unwrap(), 1, Duration::from_secs(5)));
+        assert!(wait_for_subscribers(
+            &bus.topic::<topic::PlantSensors>().unwrap(),
+            1,
+            Duration::from_secs(5)
+        ));
         // the subscriber side must see our publisher before the first sample
         sensors_pub.update_connections().unwrap();
 
@@ -857,9 +1000,15 @@ mod tests {
             let mut got_done = false;
             let t0 = Instant::now();
             while !got_done {
-                assert!(t0.elapsed() < Duration::from_secs(5), "no answer for tick {k}");
+                assert!(
+                    t0.elapsed() < Duration::from_secs(5),
+                    "no answer for tick {k}"
+                );
                 done_listener
-                    .timed_wait(|a| got_done |= is_tick_event(a.id, k), Duration::from_millis(100))
+                    .timed_wait(
+                        |a| got_done |= is_tick_event(a.id, k),
+                        Duration::from_millis(100),
+                    )
                     .unwrap();
             }
             let d = drain_latest(&state_sub, SESSION).unwrap();
@@ -871,19 +1020,28 @@ mod tests {
                 allocs_in_send += crate::alloc_count::thread_excluded_allocations() - x0;
             }
         }
-        tick.notify_with_custom_event_id(EventId::new(EVENT_ID_STOP)).unwrap();
+        tick.notify_with_custom_event_id(EventId::new(EVENT_ID_STOP))
+            .unwrap();
         assert_eq!(actuator.join().unwrap(), TICKS);
         // Known iceoryx2 0.10 behaviour: one small Arc per loaned sample. If
         // this changes (upgrade), update the alloc_count::excluded docs.
-        assert!(allocs_in_send <= TICKS - 10, "send_copy allocated more than once per sample: {allocs_in_send}");
-        assert_eq!(allocs_steady, 0, "notify/timed_wait/receive/drain allocated on the plant side");
+        assert!(
+            allocs_in_send <= TICKS - 10,
+            "send_copy allocated more than once per sample: {allocs_in_send}"
+        );
+        assert_eq!(
+            allocs_steady, 0,
+            "notify/timed_wait/receive/drain allocated on the plant side"
+        );
     }
 
     /// Child half of `cleanup_removes_dead_nodes`: does nothing unless started
     /// by that test with the env var; then creates a node and SIGKILLs itself.
     #[test]
     fn child_process_helper() {
-        let Ok(id) = std::env::var("HIL_BUS_TEST_DEAD_CHILD") else { return };
+        let Ok(id) = std::env::var("HIL_BUS_TEST_DEAD_CHILD") else {
+            return;
+        };
         let bus = Bus::open(&id, "doomed").unwrap();
         let _p = bus.publisher::<topic::PlantSensors>().unwrap();
         // SAFETY: killing ourselves; nothing after this runs.
@@ -895,7 +1053,12 @@ mod tests {
     fn cleanup_removes_dead_nodes() {
         let id = test_id("stale");
         let status = std::process::Command::new(std::env::current_exe().unwrap())
-            .args(["services::tests::child_process_helper", "--exact", "--test-threads=1", "--nocapture"])
+            .args([
+                "services::tests::child_process_helper",
+                "--exact",
+                "--test-threads=1",
+                "--nocapture",
+            ])
             .env("HIL_BUS_TEST_DEAD_CHILD", &*id)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
@@ -910,7 +1073,13 @@ mod tests {
         assert_eq!(nodes[0].name.as_deref(), Some("doomed"));
 
         let r = cleanup_stale(&cfg).unwrap();
-        assert_eq!(r, CleanupReport { removed: 1, failed: 0 });
+        assert_eq!(
+            r,
+            CleanupReport {
+                removed: 1,
+                failed: 0
+            }
+        );
         assert!(list_nodes(&cfg).unwrap().is_empty());
         assert_eq!(cleanup_stale(&cfg).unwrap(), CleanupReport::default());
 

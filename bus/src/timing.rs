@@ -60,7 +60,9 @@ impl FromStr for OverrunPolicy {
                 .map(OverrunPolicy::Tolerate)
                 .map_err(|_| format!("overrun policy: \"{s}\": expected \"tolerate N\" with N a non-negative integer"));
         }
-        Err(format!("overrun policy: \"{s}\": expected \"ignore\", \"tolerate N\" or \"halt\""))
+        Err(format!(
+            "overrun policy: \"{s}\": expected \"ignore\", \"tolerate N\" or \"halt\""
+        ))
     }
 }
 
@@ -92,11 +94,14 @@ impl<'de> Deserialize<'de> for OverrunPolicy {
 pub enum OverrunAction {
     Continue,
     /// The policy says stop; `cycle` is the cycle that broke it.
-    Halt { cycle: u64 },
+    Halt {
+        cycle: u64,
+    },
 }
 
 fn new_hist() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, HIST_MAX_NS, HIST_SIGFIG).expect("static histogram bounds are valid")
+    Histogram::new_with_bounds(1, HIST_MAX_NS, HIST_SIGFIG)
+        .expect("static histogram bounds are valid")
 }
 
 /// min/p50/p99/p99.9/max of a ns histogram, in µs. Real-time safe (one pass
@@ -110,7 +115,13 @@ pub fn percentiles_us(h: &Histogram<u64>) -> Percentiles {
         *slot = v;
     }
     let us = |ns: u64| ns as f64 / 1000.0;
-    Percentiles { min: us(h.min()), p50: us(q[0]), p99: us(q[1]), p999: us(q[2]), max: us(h.max()) }
+    Percentiles {
+        min: us(h.min()),
+        p50: us(q[0]),
+        p99: us(q[1]),
+        p999: us(q[2]),
+        max: us(h.max()),
+    }
 }
 
 /// Timing statistics of one periodic loop. Create before the loop (allocates
@@ -374,7 +385,13 @@ mod tests {
 
     fn ct(cycle: u64, late: u64, exec: u64, missed: u64) -> CycleTiming {
         let deadline_ns = cycle * P;
-        CycleTiming { cycle, deadline_ns, wake_ns: deadline_ns + late, end_ns: deadline_ns + late + exec, missed_deadlines: missed }
+        CycleTiming {
+            cycle,
+            deadline_ns,
+            wake_ns: deadline_ns + late,
+            end_ns: deadline_ns + late + exec,
+            missed_deadlines: missed,
+        }
     }
 
     #[test]
@@ -386,8 +403,15 @@ mod tests {
         assert_eq!("tolerate=0".parse(), Ok(OverrunPolicy::Tolerate(0)));
         assert!("tolerate".parse::<OverrunPolicy>().is_err());
         assert!("tolerate -1".parse::<OverrunPolicy>().is_err());
-        assert!("stop".parse::<OverrunPolicy>().unwrap_err().contains("\"stop\""));
-        for p in [OverrunPolicy::Ignore, OverrunPolicy::Tolerate(3), OverrunPolicy::Halt] {
+        assert!("stop"
+            .parse::<OverrunPolicy>()
+            .unwrap_err()
+            .contains("\"stop\""));
+        for p in [
+            OverrunPolicy::Ignore,
+            OverrunPolicy::Tolerate(3),
+            OverrunPolicy::Halt,
+        ] {
             assert_eq!(p.to_string().parse(), Ok(p), "Display must round-trip");
         }
     }
@@ -400,7 +424,10 @@ mod tests {
         }
         let t: T = toml::from_str("overrun = \"tolerate:4\"").unwrap();
         assert_eq!(t.overrun, OverrunPolicy::Tolerate(4));
-        assert_eq!(serde_json::to_string(&t).unwrap(), r#"{"overrun":"tolerate 4"}"#);
+        assert_eq!(
+            serde_json::to_string(&t).unwrap(),
+            r#"{"overrun":"tolerate 4"}"#
+        );
         assert!(toml::from_str::<T>("overrun = \"sometimes\"").is_err());
     }
 
@@ -424,20 +451,33 @@ mod tests {
         let mut s = LoopStats::new(P).with_overrun_policy(OverrunPolicy::Tolerate(2), 0);
         assert_eq!(s.on_cycle_end(&ct(0, 0, 10, 1)), OverrunAction::Continue);
         assert_eq!(s.on_cycle_end(&ct(2, 0, 10, 1)), OverrunAction::Continue);
-        assert_eq!(s.on_cycle_end(&ct(4, 0, 10, 0)), OverrunAction::Continue, "a clean cycle resets the run");
+        assert_eq!(
+            s.on_cycle_end(&ct(4, 0, 10, 0)),
+            OverrunAction::Continue,
+            "a clean cycle resets the run"
+        );
         assert_eq!(s.on_cycle_end(&ct(5, 0, 10, 1)), OverrunAction::Continue);
         assert_eq!(s.on_cycle_end(&ct(7, 0, 10, 1)), OverrunAction::Continue);
-        assert_eq!(s.on_cycle_end(&ct(9, 0, 10, 1)), OverrunAction::Halt { cycle: 9 });
+        assert_eq!(
+            s.on_cycle_end(&ct(9, 0, 10, 1)),
+            OverrunAction::Halt { cycle: 9 }
+        );
     }
 
     #[test]
     fn halt_and_ignore() {
         let mut s = LoopStats::new(P).with_overrun_policy(OverrunPolicy::Halt, 0);
         assert_eq!(s.on_cycle_end(&ct(0, 0, 10, 0)), OverrunAction::Continue);
-        assert_eq!(s.on_cycle_end(&ct(1, 0, 10, 1)), OverrunAction::Halt { cycle: 1 });
+        assert_eq!(
+            s.on_cycle_end(&ct(1, 0, 10, 1)),
+            OverrunAction::Halt { cycle: 1 }
+        );
         let mut s = LoopStats::new(P);
         for k in 0..100 {
-            assert_eq!(s.on_cycle_end(&ct(2 * k, 0, 10, 1)), OverrunAction::Continue);
+            assert_eq!(
+                s.on_cycle_end(&ct(2 * k, 0, 10, 1)),
+                OverrunAction::Continue
+            );
         }
         assert_eq!(s.deadline_misses(), 100);
     }
@@ -451,8 +491,15 @@ mod tests {
         assert_eq!(s.grace_misses(), 3);
         assert_eq!(s.deadline_misses(), 0);
         assert_eq!(s.max_consecutive_misses(), 0);
-        assert_eq!(s.wake_late_hist().len(), 3, "grace cycles still recorded in histograms");
-        assert_eq!(s.on_cycle_end(&ct(6, 0, 10, 1)), OverrunAction::Halt { cycle: 6 });
+        assert_eq!(
+            s.wake_late_hist().len(),
+            3,
+            "grace cycles still recorded in histograms"
+        );
+        assert_eq!(
+            s.on_cycle_end(&ct(6, 0, 10, 1)),
+            OverrunAction::Halt { cycle: 6 }
+        );
     }
 
     #[test]
@@ -478,7 +525,11 @@ mod tests {
         s.record_e2e_latency_ns(250_000);
         s.add_rejected(2);
         s.add_cycle_allocations(1);
-        let h = Header { session_id: 7, tick: 1000, ..Default::default() };
+        let h = Header {
+            session_id: 7,
+            tick: 1000,
+            ..Default::default()
+        };
         let r = s.report(h, ProcessKind::Actuator, true);
         assert_eq!(r.header, h);
         assert_eq!(r.process, ProcessKind::Actuator as u32);
@@ -515,7 +566,11 @@ mod tests {
         let before = thread_allocations();
         for k in 0..5000u64 {
             timer.wait_next();
-            clock.advance_ns(if k % 97 == 0 { 3 * P } else { 1000 + k % 500_000 });
+            clock.advance_ns(if k % 97 == 0 {
+                3 * P
+            } else {
+                1000 + k % 500_000
+            });
             let t = timer.end_cycle().unwrap();
             std::hint::black_box(s.on_cycle_end(&t));
             s.record_e2e_latency_ns(clock.now_ns() % 7_000_000);
@@ -537,11 +592,22 @@ mod tests {
         let sum = TimingSummary::from(&r);
         assert_eq!(sum.e2e_latency_us, None);
         let v: serde_json::Value = serde_json::to_value(sum).unwrap();
-        for key in ["cycles", "deadline_misses", "max_consecutive_misses", "rejected_messages", "wake_late_us", "exec_us", "period_jitter_us"] {
+        for key in [
+            "cycles",
+            "deadline_misses",
+            "max_consecutive_misses",
+            "rejected_messages",
+            "wake_late_us",
+            "exec_us",
+            "period_jitter_us",
+        ] {
             assert!(v.get(key).is_some(), "missing {key}");
         }
         for key in ["min", "p50", "p99", "p999", "max"] {
-            assert!(v["wake_late_us"][key].is_number(), "missing wake_late_us.{key}");
+            assert!(
+                v["wake_late_us"][key].is_number(),
+                "missing wake_late_us.{key}"
+            );
         }
         assert!(v["e2e_latency_us"].is_null());
         s.record_e2e_latency_ns(5000);

@@ -40,34 +40,137 @@ macro_rules! rust_layout {
 fn rust_layouts() -> BTreeMap<String, Layout> {
     use msg::*;
     BTreeMap::from([
-        rust_layout!(Header, "clutch_hil_header", [abi_version, seq, session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns]),
-        rust_layout!(Sensors, "clutch_hil_sensors", [
-            header, engine_speed_rad_s, wheel_speed_rad_s, vehicle_speed_mps, engine_torque_demand_nm, engine_torque_nm,
-            road_gradient_rad, gear, _pad
-        ]),
-        rust_layout!(PlantState, "clutch_hil_plant_state", [
-            header, engine_torque_nm, engine_speed_rad_s, clutch_disc_speed_rad_s, clutch_slip_speed_rad_s,
-            clutch_friction_torque_nm, clutch_capacity_nm, clamp_force_n, damper_twist_rad, damper_torque_nm,
-            transmission_speed_rad_s, shaft_twist_rad, shaft_torque_nm, wheel_speed_rad_s, tire_slip, tire_force_n,
-            vehicle_speed_mps, vehicle_accel_mps2, vehicle_position_m, clutch_work_j, clutch_slip_angle_rad,
-            clutch_stuck, backlash_contact, overrun, _pad
-        ]),
-        rust_layout!(ClutchCommand, "clutch_hil_clutch_command", [
-            header, clamp_force_cmd_n, engine_torque_limit_nm, engine_limit_active, _pad
-        ]),
-        rust_layout!(ControllerState, "clutch_hil_controller_state", [
-            header, desired_accel_mps2, measured_accel_mps2, gain, clutch_torque_limit_nm, clamp_force_cmd_n,
-            engine_torque_limit_nm, mode, overrun, sensor_tick, repeated_samples, late_samples
-        ]),
-        rust_layout!(ActuatorState, "clutch_hil_actuator_state", [
-            header, clamp_force_n, clamp_force_cmd_n, command_age_s, command_stamp_ns, failsafe, overrun
-        ]),
-        rust_layout!(Percentiles, "clutch_hil_percentiles", [min, p50, p99, p999, max]),
-        rust_layout!(TimingReport, "clutch_hil_timing_report", [
-            header, process, is_final, cycles, deadline_misses, max_consecutive_misses, rejected_messages,
-            send_failures, receive_failures, cycle_allocations, wake_late_us, exec_us, period_jitter_us, e2e_latency_us
-        ]),
-        rust_layout!(RigControl, "clutch_hil_rig_control", [session_id, start_mono_ns, stop, abi_version]),
+        rust_layout!(
+            Header,
+            "clutch_hil_header",
+            [
+                abi_version,
+                seq,
+                session_id,
+                tick,
+                sim_time_ns,
+                plant_stamp_ns,
+                sent_ns
+            ]
+        ),
+        rust_layout!(
+            Sensors,
+            "clutch_hil_sensors",
+            [
+                header,
+                engine_speed_rad_s,
+                wheel_speed_rad_s,
+                vehicle_speed_mps,
+                engine_torque_demand_nm,
+                engine_torque_nm,
+                road_gradient_rad,
+                gear,
+                _pad
+            ]
+        ),
+        rust_layout!(
+            PlantState,
+            "clutch_hil_plant_state",
+            [
+                header,
+                engine_torque_nm,
+                engine_speed_rad_s,
+                clutch_disc_speed_rad_s,
+                clutch_slip_speed_rad_s,
+                clutch_friction_torque_nm,
+                clutch_capacity_nm,
+                clamp_force_n,
+                damper_twist_rad,
+                damper_torque_nm,
+                transmission_speed_rad_s,
+                shaft_twist_rad,
+                shaft_torque_nm,
+                wheel_speed_rad_s,
+                tire_slip,
+                tire_force_n,
+                vehicle_speed_mps,
+                vehicle_accel_mps2,
+                vehicle_position_m,
+                clutch_work_j,
+                clutch_slip_angle_rad,
+                clutch_stuck,
+                backlash_contact,
+                overrun,
+                _pad
+            ]
+        ),
+        rust_layout!(
+            ClutchCommand,
+            "clutch_hil_clutch_command",
+            [
+                header,
+                clamp_force_cmd_n,
+                engine_torque_limit_nm,
+                engine_limit_active,
+                _pad
+            ]
+        ),
+        rust_layout!(
+            ControllerState,
+            "clutch_hil_controller_state",
+            [
+                header,
+                desired_accel_mps2,
+                measured_accel_mps2,
+                gain,
+                clutch_torque_limit_nm,
+                clamp_force_cmd_n,
+                engine_torque_limit_nm,
+                mode,
+                overrun,
+                sensor_tick,
+                repeated_samples,
+                late_samples
+            ]
+        ),
+        rust_layout!(
+            ActuatorState,
+            "clutch_hil_actuator_state",
+            [
+                header,
+                clamp_force_n,
+                clamp_force_cmd_n,
+                command_age_s,
+                command_stamp_ns,
+                failsafe,
+                overrun
+            ]
+        ),
+        rust_layout!(
+            Percentiles,
+            "clutch_hil_percentiles",
+            [min, p50, p99, p999, max]
+        ),
+        rust_layout!(
+            TimingReport,
+            "clutch_hil_timing_report",
+            [
+                header,
+                process,
+                is_final,
+                cycles,
+                deadline_misses,
+                max_consecutive_misses,
+                rejected_messages,
+                send_failures,
+                receive_failures,
+                cycle_allocations,
+                wake_late_us,
+                exec_us,
+                period_jitter_us,
+                e2e_latency_us
+            ]
+        ),
+        rust_layout!(
+            RigControl,
+            "clutch_hil_rig_control",
+            [session_id, start_mono_ns, stop, abi_version]
+        ),
     ])
 }
 
@@ -122,7 +225,9 @@ fn c_layouts(structs: &BTreeMap<String, Vec<String>>) -> BTreeMap<String, Layout
     for (s, fields) in structs {
         prog += &format!("  printf(\"S {s} %zu %zu\\n\", sizeof({s}), _Alignof({s}));\n");
         for f in fields {
-            prog += &format!("  printf(\"F {s} {f} %zu %zu\\n\", offsetof({s}, {f}), sizeof((({s}*)0)->{f}));\n");
+            prog += &format!(
+                "  printf(\"F {s} {f} %zu %zu\\n\", offsetof({s}, {f}), sizeof((({s}*)0)->{f}));\n"
+            );
         }
     }
     prog += "  return 0;\n}\n";
@@ -138,8 +243,15 @@ fn c_layouts(structs: &BTreeMap<String, Vec<String>>) -> BTreeMap<String, Layout
         .arg("-o")
         .arg(&exe)
         .output()
-        .unwrap_or_else(|e| panic!("running the C compiler `{cc}`: {e} (install gcc; .ci/run does)"));
-    assert!(out.status.success(), "{cc} failed on {}:\n{}", header_path().display(), String::from_utf8_lossy(&out.stderr));
+        .unwrap_or_else(|e| {
+            panic!("running the C compiler `{cc}`: {e} (install gcc; .ci/run does)")
+        });
+    assert!(
+        out.status.success(),
+        "{cc} failed on {}:\n{}",
+        header_path().display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let run = Command::new(&exe).output().unwrap();
     assert!(run.status.success());
     let mut layouts: BTreeMap<String, Layout> = BTreeMap::new();
@@ -147,9 +259,20 @@ fn c_layouts(structs: &BTreeMap<String, Vec<String>>) -> BTreeMap<String, Layout
         let w: Vec<&str> = line.split_whitespace().collect();
         match w[0] {
             "S" => {
-                layouts.insert(w[1].into(), Layout { size: w[2].parse().unwrap(), align: w[3].parse().unwrap(), fields: vec![] });
+                layouts.insert(
+                    w[1].into(),
+                    Layout {
+                        size: w[2].parse().unwrap(),
+                        align: w[3].parse().unwrap(),
+                        fields: vec![],
+                    },
+                );
             }
-            _ => layouts.get_mut(w[1]).unwrap().fields.push((w[2].into(), w[3].parse().unwrap(), w[4].parse().unwrap())),
+            _ => layouts.get_mut(w[1]).unwrap().fields.push((
+                w[2].into(),
+                w[3].parse().unwrap(),
+                w[4].parse().unwrap(),
+            )),
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -181,19 +304,33 @@ fn c_header_matches_the_rust_types_field_by_field() {
     let text = std::fs::read_to_string(header_path()).unwrap();
     let structs = c_structs(&text);
     let rust = rust_layouts();
-    assert_eq!(structs.keys().collect::<Vec<_>>(), rust.keys().collect::<Vec<_>>(), "the header declares exactly the Rust payloads");
+    assert_eq!(
+        structs.keys().collect::<Vec<_>>(),
+        rust.keys().collect::<Vec<_>>(),
+        "the header declares exactly the Rust payloads"
+    );
     let c = c_layouts(&structs);
     for (name, r) in &rust {
         let c = &c[name];
-        assert_eq!((c.size, c.align), (r.size, r.align), "{name}: (size, alignment) C vs Rust");
-        assert_eq!(c.fields, r.fields, "{name}: fields (name, offset, size) C vs Rust");
+        assert_eq!(
+            (c.size, c.align),
+            (r.size, r.align),
+            "{name}: (size, alignment) C vs Rust"
+        );
+        assert_eq!(
+            c.fields, r.fields,
+            "{name}: fields (name, offset, size) C vs Rust"
+        );
     }
 }
 
 #[test]
 fn c_header_declares_the_abi_version_and_type_names() {
     let text = std::fs::read_to_string(header_path()).unwrap();
-    assert_eq!(c_define(&text, "CLUTCH_HIL_ABI_VERSION"), format!("{ABI_VERSION}u"));
+    assert_eq!(
+        c_define(&text, "CLUTCH_HIL_ABI_VERSION"),
+        format!("{ABI_VERSION}u")
+    );
     for (rust, type_name) in TYPE_NAMES {
         // PlantState -> PLANT_STATE
         let mut upper = String::new();
@@ -203,30 +340,64 @@ fn c_header_declares_the_abi_version_and_type_names() {
             }
             upper.push(ch.to_ascii_uppercase());
         }
-        assert_eq!(c_define(&text, &format!("CLUTCH_HIL_TYPE_NAME_{upper}")), format!("\"{type_name}\""), "{rust}");
+        assert_eq!(
+            c_define(&text, &format!("CLUTCH_HIL_TYPE_NAME_{upper}")),
+            format!("\"{type_name}\""),
+            "{rust}"
+        );
     }
-    assert_eq!(c_define(&text, "CLUTCH_HIL_EVENT_ID_STOP"), format!("{}u", hil_bus::services::EVENT_ID_STOP));
-    assert_eq!(c_define(&text, "CLUTCH_HIL_TICK_EVENT_ID_MODULUS"), format!("{}u", hil_bus::services::TICK_EVENT_ID_MODULUS));
-    assert_eq!(c_define(&text, "CLUTCH_HIL_PROCESS_CONTROLLER"), format!("{}u", msg::ProcessKind::Controller as u32));
-    assert_eq!(c_define(&text, "CLUTCH_HIL_PROCESS_ACTUATOR"), format!("{}u", msg::ProcessKind::Actuator as u32));
-    assert_eq!(c_define(&text, "CLUTCH_HIL_PROCESS_PLANT"), format!("{}u", msg::ProcessKind::Plant as u32));
+    assert_eq!(
+        c_define(&text, "CLUTCH_HIL_EVENT_ID_STOP"),
+        format!("{}u", hil_bus::services::EVENT_ID_STOP)
+    );
+    assert_eq!(
+        c_define(&text, "CLUTCH_HIL_TICK_EVENT_ID_MODULUS"),
+        format!("{}u", hil_bus::services::TICK_EVENT_ID_MODULUS)
+    );
+    assert_eq!(
+        c_define(&text, "CLUTCH_HIL_PROCESS_CONTROLLER"),
+        format!("{}u", msg::ProcessKind::Controller as u32)
+    );
+    assert_eq!(
+        c_define(&text, "CLUTCH_HIL_PROCESS_ACTUATOR"),
+        format!("{}u", msg::ProcessKind::Actuator as u32)
+    );
+    assert_eq!(
+        c_define(&text, "CLUTCH_HIL_PROCESS_PLANT"),
+        format!("{}u", msg::ProcessKind::Plant as u32)
+    );
 }
 
 #[test]
 fn docs_list_every_payload_with_its_size() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/bus.md");
     let text = std::fs::read_to_string(&path).unwrap();
-    let rust: BTreeMap<String, usize> = rust_layouts().into_iter().map(|(c, l)| (c, l.size)).collect();
+    let rust: BTreeMap<String, usize> = rust_layouts()
+        .into_iter()
+        .map(|(c, l)| (c, l.size))
+        .collect();
     for (rust_name, type_name) in TYPE_NAMES {
         let line = text
             .lines()
             .find(|l| l.contains(&format!("`{type_name}`")) && l.starts_with('|'))
             .unwrap_or_else(|| panic!("{}: no table row for {type_name}", path.display()));
-        let size: usize = line.trim_end_matches('|').rsplit('|').next().unwrap().trim().parse().unwrap();
+        let size: usize = line
+            .trim_end_matches('|')
+            .rsplit('|')
+            .next()
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
         let c_name = c_structs(&std::fs::read_to_string(header_path()).unwrap())
             .into_keys()
             .find(|c| c.replace('_', "") == format!("clutchhil{}", rust_name.to_lowercase()))
             .unwrap();
-        assert_eq!(size, rust[&c_name], "{}: size of {type_name}", path.display());
+        assert_eq!(
+            size,
+            rust[&c_name],
+            "{}: size of {type_name}",
+            path.display()
+        );
     }
 }

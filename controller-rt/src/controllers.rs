@@ -1,7 +1,7 @@
 //! The controllers and the shared ECU logic around them.
 
-use plant_rt::params::{DrivelineParams, Switch};
 use plant_rt::engine;
+use plant_rt::params::{DrivelineParams, Switch};
 use plant_rt::SimplifiedModel;
 use serde::{Deserialize, Serialize};
 
@@ -100,12 +100,18 @@ impl ControllerKind {
     pub fn describe(self) -> &'static str {
         match self {
             ControllerKind::None => "clutch fully clamped at N_0 (baseline)",
-            ControllerKind::RuleBased => "eq. 42: N -/+ 10 N per 10 ms inside a band around the eq. 36 force",
+            ControllerKind::RuleBased => {
+                "eq. 42: N -/+ 10 N per 10 ms inside a band around the eq. 36 force"
+            }
             ControllerKind::Pulse => "eq. 43: N_ave + N' sin(w (t - t0))",
             ControllerKind::Linear => "I-type on the acceleration error, K = 600 (fig. 17-18)",
             ControllerKind::GainScheduled => "eq. 51: K = 600, then 600 + 600 (t - 0.3) (default)",
-            ControllerKind::InputShaping => "model-based: ZV-shaped clutch torque limit at the shuffle mode + I trim",
-            ControllerKind::EngineShaping => "engine-side baseline: ZV-shaped engine torque, clutch clamped",
+            ControllerKind::InputShaping => {
+                "model-based: ZV-shaped clutch torque limit at the shuffle mode + I trim"
+            }
+            ControllerKind::EngineShaping => {
+                "engine-side baseline: ZV-shaped engine torque, clutch clamped"
+            }
         }
     }
 }
@@ -278,7 +284,11 @@ impl ControllerParams {
             ("handback_rate_n_per_s", self.handback_rate_n_per_s, false),
             ("handback_slip_rad_s", self.handback_slip_rad_s, false),
             ("handback_margin_nm", self.handback_margin_nm, true),
-            ("handback_slip_gain_nm_per_rad_s", self.handback_slip_gain_nm_per_rad_s, true),
+            (
+                "handback_slip_gain_nm_per_rad_s",
+                self.handback_slip_gain_nm_per_rad_s,
+                true,
+            ),
             ("handback_timeout_s", self.handback_timeout_s, false),
             ("rule_step_n", self.rule_step_n, false),
             ("rule_band_n", self.rule_band_n, true),
@@ -293,14 +303,22 @@ impl ControllerParams {
             let ok = v.is_finite() && if zero_ok { v >= 0.0 } else { v > 0.0 };
             if !ok {
                 let want = if zero_ok { ">= 0" } else { "> 0" };
-                return Err(format!("controller.{k}: must be a finite number {want}, got {v}"));
+                return Err(format!(
+                    "controller.{k}: must be a finite number {want}, got {v}"
+                ));
             }
         }
         if self.period_ms > 100.0 {
-            return Err(format!("controller.period_ms: must be <= 100 ms, got {}", self.period_ms));
+            return Err(format!(
+                "controller.period_ms: must be <= 100 ms, got {}",
+                self.period_ms
+            ));
         }
         if self.max_active_s < self.min_active_s {
-            return Err(format!("controller.max_active_s: must be >= min_active_s ({}), got {}", self.min_active_s, self.max_active_s));
+            return Err(format!(
+                "controller.max_active_s: must be >= min_active_s ({}), got {}",
+                self.min_active_s, self.max_active_s
+            ));
         }
         Ok(())
     }
@@ -343,7 +361,8 @@ pub const VARIANTS: [Variant; 6] = [
         name: "linear-capped",
         kind: ControllerKind::Linear,
         sets: &[("predictive_cap", "true")],
-        describe: "I-type capped at the predicted clutch torque for the desired acceleration (3.1-3.2)",
+        describe:
+            "I-type capped at the predicted clutch torque for the desired acceleration (3.1-3.2)",
     },
     Variant {
         name: "gain-scheduled-capped",
@@ -378,11 +397,16 @@ pub const VARIANTS: [Variant; 6] = [
 ];
 
 /// A controller name: a [`ControllerKind`] or a [`Variant`].
-pub fn resolve_controller(name: &str) -> Option<(ControllerKind, &'static [(&'static str, &'static str)])> {
+pub fn resolve_controller(
+    name: &str,
+) -> Option<(ControllerKind, &'static [(&'static str, &'static str)])> {
     if let Some(k) = ControllerKind::parse(name) {
         return Some((k, &[]));
     }
-    VARIANTS.iter().find(|v| v.name == name).map(|v| (v.kind, v.sets))
+    VARIANTS
+        .iter()
+        .find(|v| v.name == name)
+        .map(|v| (v.kind, v.sets))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -485,7 +509,12 @@ pub struct Ecu {
 
 impl Ecu {
     /// Calibrate from the driveline parameters (gear fixed for the run).
-    pub fn new(kind: ControllerKind, p: &ControllerParams, plant: &DrivelineParams, gear: u32) -> Result<Self, String> {
+    pub fn new(
+        kind: ControllerKind,
+        p: &ControllerParams,
+        plant: &DrivelineParams,
+        gear: u32,
+    ) -> Result<Self, String> {
         p.validate()?;
         p.period_ticks(plant.sim.tick_s)?;
         let model = SimplifiedModel::new(plant, gear).map_err(|e| e.to_string())?;
@@ -507,16 +536,23 @@ impl Ecu {
             mass: plant.vehicle.mass_kg,
             gravity: plant.vehicle.gravity_mps2,
             rolling: plant.vehicle.rolling_resistance,
-            drag: 0.5 * plant.vehicle.air_density_kg_m3 * plant.vehicle.drag_coefficient * plant.vehicle.frontal_area_m2,
+            drag: 0.5
+                * plant.vehicle.air_density_kg_m3
+                * plant.vehicle.drag_coefficient
+                * plant.vehicle.frontal_area_m2,
             resistance: plant.model.resistance == Switch::On,
             shuffle_wd_rad_s: wd,
             engine: plant.engine.clone(),
         };
         // ZV shaper: impulses A1 at 0 and A2 = 1 − A1 at half the damped
         // period, at the simplified model's mode or a given frequency.
-        let (shaper_wd, shaper_zeta) =
-            if p.shaping_freq_hz > 0.0 { (2.0 * std::f64::consts::PI * p.shaping_freq_hz, zeta) } else { (wd, zeta) };
-        let k = (-shaper_zeta * std::f64::consts::PI / (1.0 - shaper_zeta * shaper_zeta).sqrt()).exp();
+        let (shaper_wd, shaper_zeta) = if p.shaping_freq_hz > 0.0 {
+            (2.0 * std::f64::consts::PI * p.shaping_freq_hz, zeta)
+        } else {
+            (wd, zeta)
+        };
+        let k =
+            (-shaper_zeta * std::f64::consts::PI / (1.0 - shaper_zeta * shaper_zeta).sqrt()).exp();
         let half_period = std::f64::consts::PI / shaper_wd;
         let delay = (half_period / p.period_s()).round() as usize;
         if delay + 1 >= SHAPER_HISTORY {
@@ -552,12 +588,20 @@ impl Ecu {
         })
     }
 
-    pub fn kind(&self) -> ControllerKind { self.kind }
-    pub fn mode(&self) -> EcuMode { self.mode }
-    pub fn params(&self) -> &ControllerParams { &self.p }
+    pub fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+    pub fn mode(&self) -> EcuMode {
+        self.mode
+    }
+    pub fn params(&self) -> &ControllerParams {
+        &self.p
+    }
     /// Nominal clamp force N_0 [N]: what the ECU commands while it has no
     /// sensor data yet (a heartbeat that keeps the actuator's watchdog fed).
-    pub fn nominal_clamp_force_n(&self) -> f64 { self.cal.nominal_n }
+    pub fn nominal_clamp_force_n(&self) -> f64 {
+        self.cal.nominal_n
+    }
 
     /// Load torque at the wheels T_t (eq. 28) from the wheel speed and gradient.
     fn load_torque(&self, inp: &EcuInputs) -> f64 {
@@ -566,7 +610,11 @@ impl Ecu {
         }
         let c = &self.cal;
         let v = inp.vehicle_speed_mps;
-        let f = c.rolling * c.mass * c.gravity * inp.road_gradient_rad.cos() * if v > 0.05 { 1.0 } else { v / 0.05 }
+        let f = c.rolling
+            * c.mass
+            * c.gravity
+            * inp.road_gradient_rad.cos()
+            * if v > 0.05 { 1.0 } else { v / 0.05 }
             + c.drag * v * v.abs()
             + c.mass * c.gravity * inp.road_gradient_rad.sin();
         f * c.wheel_radius_m
@@ -585,7 +633,10 @@ impl Ecu {
 
     /// The clamp-force limits every command stays within [N].
     fn force_limits(&self) -> (f64, f64) {
-        (self.p.min_clamp_force_n.min(self.cal.nominal_n), self.cal.nominal_n)
+        (
+            self.p.min_clamp_force_n.min(self.cal.nominal_n),
+            self.cal.nominal_n,
+        )
     }
 
     /// Eq. 36: clamp force for a clutch-torque limit. The clutch holds |T|
@@ -673,7 +724,10 @@ impl Ecu {
         let predicted_torque = self.clutch_torque_for(desired_wheel_accel, load);
 
         // Tip-in / tip-out detection (§3.1).
-        if self.kind != ControllerKind::None && self.demand_rate.abs() > self.p.detect_rate_nm_per_s && self.mode != EcuMode::Active {
+        if self.kind != ControllerKind::None
+            && self.demand_rate.abs() > self.p.detect_rate_nm_per_s
+            && self.mode != EcuMode::Active
+        {
             self.mode = EcuMode::Active;
             self.t0 = t;
             self.settled_since = None;
@@ -704,7 +758,9 @@ impl Ecu {
             } else {
                 self.settled_since = None;
             }
-            let settled = self.settled_since.is_some_and(|s| t - s >= self.p.settle_hold_s);
+            let settled = self
+                .settled_since
+                .is_some_and(|s| t - s >= self.p.settle_hold_s);
             if active_for >= self.p.max_active_s || (active_for >= self.p.min_active_s && settled) {
                 self.mode = EcuMode::HandBack;
                 self.handback_since = t;
@@ -718,9 +774,13 @@ impl Ecu {
             }
             EcuMode::HandBack | EcuMode::HandBackTimeout => {
                 let slip = inp.engine_speed_rad_s - ratio * inp.wheel_speed_rad_s;
-                let ramped = (self.clamp_n + self.p.handback_rate_n_per_s * self.period_s).min(nominal);
+                let ramped =
+                    (self.clamp_n + self.p.handback_rate_n_per_s * self.period_s).min(nominal);
                 let slipping = slip.abs() > self.p.handback_slip_rad_s;
-                if self.mode == EcuMode::HandBack && slipping && t - self.handback_since > self.p.handback_timeout_s {
+                if self.mode == EcuMode::HandBack
+                    && slipping
+                    && t - self.handback_since > self.p.handback_timeout_s
+                {
                     self.mode = EcuMode::HandBackTimeout;
                 }
                 self.clamp_n = if self.mode == EcuMode::HandBack && slipping {
@@ -747,8 +807,14 @@ impl Ecu {
                         RuleBand::Below => (n36 - self.p.rule_band_n, n36),
                         RuleBand::Centred => (n36 - self.p.rule_band_n, n36 + self.p.rule_band_n),
                     };
-                    let step = if error < 0.0 { -self.p.rule_step_n } else { self.p.rule_step_n };
-                    self.clamp_n = (self.clamp_n + step).clamp(lo, hi).clamp(force_lo, force_hi);
+                    let step = if error < 0.0 {
+                        -self.p.rule_step_n
+                    } else {
+                        self.p.rule_step_n
+                    };
+                    self.clamp_n = (self.clamp_n + step)
+                        .clamp(lo, hi)
+                        .clamp(force_lo, force_hi);
                     self.torque_limit = self.clamp_n * self.cal.torque_per_n;
                 }
                 ControllerKind::Pulse => {
@@ -758,14 +824,22 @@ impl Ecu {
                     } else {
                         self.cal.shuffle_wd_rad_s
                     };
-                    let pulsing = self.p.pulse_periods == 0.0 || f * active_for < 2.0 * std::f64::consts::PI * self.p.pulse_periods;
-                    let pulse = if pulsing { self.p.pulse_amplitude_n * (f * active_for).sin() } else { 0.0 };
-                    self.clamp_n = (self.clamp_for_torque(predicted_torque) + pulse).clamp(force_lo, force_hi);
+                    let pulsing = self.p.pulse_periods == 0.0
+                        || f * active_for < 2.0 * std::f64::consts::PI * self.p.pulse_periods;
+                    let pulse = if pulsing {
+                        self.p.pulse_amplitude_n * (f * active_for).sin()
+                    } else {
+                        0.0
+                    };
+                    self.clamp_n =
+                        (self.clamp_for_torque(predicted_torque) + pulse).clamp(force_lo, force_hi);
                     self.torque_limit = self.clamp_n * self.cal.torque_per_n;
                 }
                 ControllerKind::Linear | ControllerKind::GainScheduled => {
                     gain = self.p.gain;
-                    if self.kind == ControllerKind::GainScheduled && active_for > self.p.schedule_hold_s {
+                    if self.kind == ControllerKind::GainScheduled
+                        && active_for > self.p.schedule_hold_s
+                    {
                         // Eq. 51.
                         gain += self.p.schedule_slope_per_s * (active_for - self.p.schedule_hold_s);
                     }
@@ -775,14 +849,23 @@ impl Ecu {
                     // predicted torque's sign (traction or overrun) by the
                     // predictive maximum of §3.1–3.2 (the anti-windup too),
                     // or by the nominal capacity without it.
-                    let authority = if self.p.schedule_scales_cap { gain / self.p.gain } else { 1.0 };
+                    let authority = if self.p.schedule_scales_cap {
+                        gain / self.p.gain
+                    } else {
+                        1.0
+                    };
                     let bound = if self.p.predictive_cap {
                         (authority * predicted_torque.abs()).min(self.max_torque())
                     } else {
                         self.max_torque()
                     };
-                    let (lo, hi) = if predicted_torque >= 0.0 { (0.0, bound) } else { (-bound, 0.0) };
-                    self.torque_limit = (self.torque_limit + gain * error * self.period_s).clamp(lo, hi);
+                    let (lo, hi) = if predicted_torque >= 0.0 {
+                        (0.0, bound)
+                    } else {
+                        (-bound, 0.0)
+                    };
+                    self.torque_limit =
+                        (self.torque_limit + gain * error * self.period_s).clamp(lo, hi);
                     self.clamp_n = self.clamp_for_torque(self.torque_limit);
                 }
                 ControllerKind::InputShaping => {
@@ -794,8 +877,10 @@ impl Ecu {
                     let shaped_accel = self.cal.gain_engine * shaped + self.cal.gain_load * load;
                     let feed_forward = self.clutch_torque_for(shaped_accel, load);
                     let trim_max = 0.2 * self.max_torque();
-                    self.trim_nm = (self.trim_nm + gain * error * self.period_s).clamp(-trim_max, trim_max);
-                    self.torque_limit = (feed_forward + self.trim_nm).clamp(-self.max_torque(), self.max_torque());
+                    self.trim_nm =
+                        (self.trim_nm + gain * error * self.period_s).clamp(-trim_max, trim_max);
+                    self.torque_limit =
+                        (feed_forward + self.trim_nm).clamp(-self.max_torque(), self.max_torque());
                     self.clamp_n = self.clamp_for_torque(self.torque_limit);
                 }
                 ControllerKind::EngineShaping => {
@@ -821,7 +906,9 @@ impl Ecu {
     }
 
     /// Shaper parameters (for reporting): delay [ECU steps], first impulse.
-    pub fn shaper(&self) -> (usize, f64) { (self.shaper_delay_samples, self.shaper_a1) }
+    pub fn shaper(&self) -> (usize, f64) {
+        (self.shaper_delay_samples, self.shaper_a1)
+    }
 }
 
 #[cfg(test)]
@@ -829,7 +916,13 @@ mod tests {
     use super::*;
 
     fn ecu() -> Ecu {
-        Ecu::new(ControllerKind::Linear, &ControllerParams::default(), &DrivelineParams::default(), 2).unwrap()
+        Ecu::new(
+            ControllerKind::Linear,
+            &ControllerParams::default(),
+            &DrivelineParams::default(),
+            2,
+        )
+        .unwrap()
     }
 
     /// Inputs at ECU time `t_ecu` on a sample stamped `t_sample`, the car
@@ -857,7 +950,11 @@ mod tests {
         for (i, &ts) in stamps.iter().enumerate() {
             let out = e.step(&at(i as f64 * 0.01, ts, 1.5));
             if i > 0 {
-                assert!((out.measured_accel_mps2 - 1.5).abs() < 1e-9, "step {i}: {}", out.measured_accel_mps2);
+                assert!(
+                    (out.measured_accel_mps2 - 1.5).abs() < 1e-9,
+                    "step {i}: {}",
+                    out.measured_accel_mps2
+                );
             }
         }
         assert_eq!((e.repeated_samples, e.late_samples), (0, 0));
@@ -870,11 +967,19 @@ mod tests {
         e.step(&at(0.01, 0.010, 2.0));
         // The same sample again (the plant's next one has not arrived).
         let out = e.step(&at(0.02, 0.010, 2.0));
-        assert!((out.measured_accel_mps2 - 2.0).abs() < 1e-9, "held, not zero: {}", out.measured_accel_mps2);
+        assert!(
+            (out.measured_accel_mps2 - 2.0).abs() < 1e-9,
+            "held, not zero: {}",
+            out.measured_accel_mps2
+        );
         assert_eq!(out.repeated_samples, 1);
         // The next one spans 20 ms: one derivative over the real interval, not a double step.
         let out = e.step(&at(0.03, 0.030, 2.0));
-        assert!((out.measured_accel_mps2 - 2.0).abs() < 1e-9, "{}", out.measured_accel_mps2);
+        assert!(
+            (out.measured_accel_mps2 - 2.0).abs() < 1e-9,
+            "{}",
+            out.measured_accel_mps2
+        );
         assert_eq!(out.late_samples, 1);
     }
 
@@ -892,7 +997,11 @@ mod tests {
         let mut next = at(0.12, 0.12, 1.0);
         next.vehicle_speed_mps = 9.0 - 0.5 * 0.01;
         let out = e.step(&next);
-        assert!((out.measured_accel_mps2 + 0.5).abs() < 1e-9, "{}", out.measured_accel_mps2);
+        assert!(
+            (out.measured_accel_mps2 + 0.5).abs() < 1e-9,
+            "{}",
+            out.measured_accel_mps2
+        );
     }
 
     #[test]
@@ -910,7 +1019,11 @@ mod tests {
 
     #[test]
     fn pulse_and_rule_based_stay_within_the_force_limits() {
-        let p = ControllerParams { pulse_amplitude_n: 5000.0, rule_band_n: 8000.0, ..Default::default() };
+        let p = ControllerParams {
+            pulse_amplitude_n: 5000.0,
+            rule_band_n: 8000.0,
+            ..Default::default()
+        };
         for kind in [ControllerKind::Pulse, ControllerKind::RuleBased] {
             let mut e = Ecu::new(kind, &p, &DrivelineParams::default(), 2).unwrap();
             for k in 0..200 {
@@ -918,7 +1031,11 @@ mod tests {
                 let mut inp = at(t, t, 0.0);
                 inp.engine_torque_demand_nm = if t < 0.5 { 10.0 } else { 90.0 };
                 let out = e.step(&inp);
-                assert!((500.0..=4000.0).contains(&out.clamp_force_cmd_n), "{kind:?} at {t}: {}", out.clamp_force_cmd_n);
+                assert!(
+                    (500.0..=4000.0).contains(&out.clamp_force_cmd_n),
+                    "{kind:?} at {t}: {}",
+                    out.clamp_force_cmd_n
+                );
             }
         }
     }
@@ -937,7 +1054,11 @@ mod tests {
             assert_eq!(kind, v.kind);
             let fields = serde_json::to_value(ControllerParams::default()).unwrap();
             for (key, _) in sets {
-                assert!(fields.get(key).is_some(), "{}: unknown option {key}", v.name);
+                assert!(
+                    fields.get(key).is_some(),
+                    "{}: unknown option {key}",
+                    v.name
+                );
             }
         }
         assert!(resolve_controller("nope").is_none());

@@ -16,7 +16,8 @@
 pub mod controllers;
 
 pub use controllers::{
-    resolve_controller, ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, EcuOutput, Eq36Friction, RuleBand, Variant, VARIANTS,
+    resolve_controller, ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, EcuOutput,
+    Eq36Friction, RuleBand, Variant, VARIANTS,
 };
 
 /// The ECU as a task speaking the bus's message types.
@@ -35,9 +36,18 @@ pub mod task {
     }
 
     impl ControllerTask {
-        pub fn new(kind: ControllerKind, p: &ControllerParams, plant: &DrivelineParams, gear: u32) -> Result<Self, String> {
+        pub fn new(
+            kind: ControllerKind,
+            p: &ControllerParams,
+            plant: &DrivelineParams,
+            gear: u32,
+        ) -> Result<Self, String> {
             let period_ticks = p.period_ticks(plant.sim.tick_s)?;
-            Ok(ControllerTask { ecu: Ecu::new(kind, p, plant, gear)?, tick_ns: (plant.sim.tick_s * 1e9).round() as u64, period_ticks })
+            Ok(ControllerTask {
+                ecu: Ecu::new(kind, p, plant, gear)?,
+                tick_ns: (plant.sim.tick_s * 1e9).round() as u64,
+                period_ticks,
+            })
         }
 
         /// The ECU's period in plant ticks (`controller.period_ms` / tick).
@@ -60,9 +70,16 @@ pub mod task {
         /// One ECU step, at plant tick `tick`, on a sensor sample. The
         /// outputs carry the tick of the step and the plant stamp of the
         /// sample (the origin of the sensor-to-actuation latency).
-        pub fn step_on(&mut self, tick: u64, sensors: &Sensors, sent_ns: u64) -> (ClutchCommand, ControllerState) {
+        pub fn step_on(
+            &mut self,
+            tick: u64,
+            sensors: &Sensors,
+            sent_ns: u64,
+        ) -> (ClutchCommand, ControllerState) {
             let ecu_time_ns = tick * self.tick_ns;
-            let out = self.ecu.step(&EcuInputs::from_sensors(sensors, ecu_time_ns as f64 * 1e-9));
+            let out = self
+                .ecu
+                .step(&EcuInputs::from_sensors(sensors, ecu_time_ns as f64 * 1e-9));
             let mut header = sensors.header;
             header.tick = tick;
             header.sim_time_ns = ecu_time_ns;
@@ -108,9 +125,18 @@ pub mod task {
             match inputs.sensors {
                 Some(d) => {
                     let (command, state) = self.step_on(tick, &d.value, stamp_ns);
-                    ControllerOut { command, state: Some(state) }
+                    ControllerOut {
+                        command,
+                        state: Some(state),
+                    }
                 }
-                None => ControllerOut { command: self.hold(hil_bus::msg::Header { sent_ns: stamp_ns, ..inputs.now }), state: None },
+                None => ControllerOut {
+                    command: self.hold(hil_bus::msg::Header {
+                        sent_ns: stamp_ns,
+                        ..inputs.now
+                    }),
+                    state: None,
+                },
             }
         }
     }

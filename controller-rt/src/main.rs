@@ -24,12 +24,23 @@ fn main() {
     let args = ProcessArgs::parse().unwrap_or_else(|e| bad(e));
     let spec = args.load_spec().unwrap_or_else(|e| bad(e));
     let name: String = args.section(&spec, "controller").unwrap_or_else(|e| bad(e));
-    let kind = controller_rt::resolve_controller(&name).map(|(k, _)| k).unwrap_or_else(|| bad(format!("controller: unknown \"{name}\"")));
-    let cp: ControllerParams = args.section(&spec, "controller_params").unwrap_or_else(|e| bad(e));
+    let kind = controller_rt::resolve_controller(&name)
+        .map(|(k, _)| k)
+        .unwrap_or_else(|| bad(format!("controller: unknown \"{name}\"")));
+    let cp: ControllerParams = args
+        .section(&spec, "controller_params")
+        .unwrap_or_else(|e| bad(e));
     let params: DrivelineParams = args.section(&spec, "params").unwrap_or_else(|e| bad(e));
     let drive: DriveScenario = args.section(&spec, "drive").unwrap_or_else(|e| bad(e));
     let task = ControllerTask::new(kind, &cp, &params, drive.gear).unwrap_or_else(|e| bad(e));
-    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::Controller).unwrap_or_else(|e| bad(e));
+    let cfg = args
+        .run_config(&spec, params.sim.tick_s, TaskPeriod::Controller)
+        .unwrap_or_else(|e| bad(e));
     // A restarted ECU must not collide with the old node's name.
-    run_process::<ControllerPorts, _>(NAME, &format!("controller-{}", std::process::id()), task, cfg)
+    run_process::<ControllerPorts, _>(
+        NAME,
+        &format!("controller-{}", std::process::id()),
+        task,
+        cfg,
+    )
 }

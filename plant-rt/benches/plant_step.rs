@@ -12,16 +12,35 @@ fn driveline(sets: &[&str]) -> plant_rt::Driveline {
         apply_override(&mut doc, s).unwrap();
     }
     let p = DrivelineParams::from_value(doc).unwrap();
-    let op = OperatingPoint { gear: 2, engine_torque_nm: 10.0, vehicle_speed_mps: Some(11.0), road_gradient_rad: 0.0, clamp_force_n: 4000.0 };
+    let op = OperatingPoint {
+        gear: 2,
+        engine_torque_nm: 10.0,
+        vehicle_speed_mps: Some(11.0),
+        road_gradient_rad: 0.0,
+        clamp_force_n: 4000.0,
+    };
     driveline_at(&p, &op).unwrap().0
 }
 
 fn bench(c: &mut Criterion) {
-    let u = PlantInputs { engine_torque_nm: 90.0, clamp_force_n: 3000.0, road_gradient_rad: 0.0 };
+    let u = PlantInputs {
+        engine_torque_nm: 90.0,
+        clamp_force_n: 3000.0,
+        road_gradient_rad: 0.0,
+    };
     let mut full = driveline(&[]);
-    c.bench_function("plant_tick_full_nonlinear_1ms", |b| b.iter(|| full.step(black_box(&u))));
-    let mut rigid = driveline(&["model.clutch=rigid", "model.backlash=off", "model.tire=rigid", "model.resistance=off"]);
-    c.bench_function("plant_tick_rigid_3state_baseline_1ms", |b| b.iter(|| rigid.step(black_box(&u))));
+    c.bench_function("plant_tick_full_nonlinear_1ms", |b| {
+        b.iter(|| full.step(black_box(&u)))
+    });
+    let mut rigid = driveline(&[
+        "model.clutch=rigid",
+        "model.backlash=off",
+        "model.tire=rigid",
+        "model.resistance=off",
+    ]);
+    c.bench_function("plant_tick_rigid_3state_baseline_1ms", |b| {
+        b.iter(|| rigid.step(black_box(&u)))
+    });
 }
 
 criterion_group!(benches, bench);

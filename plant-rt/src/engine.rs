@@ -76,7 +76,10 @@ pub fn fuel_cut_from_rad_s(p: &EngineParams) -> f64 {
 /// The torque the engine delivers for `request_nm` at `speed_rad_s`.
 pub fn delivered_torque(p: &EngineParams, request_nm: f64, speed_rad_s: f64) -> DeliveredTorque {
     if p.envelope == Switch::Off {
-        return DeliveredTorque { torque_nm: request_nm, limit: EngineLimit::None };
+        return DeliveredTorque {
+            torque_nm: request_nm,
+            limit: EngineLimit::None,
+        };
     }
     let rpm = speed_rad_s / RPM_TO_RAD_S;
     let max = interpolate(&p.full_load_torque_nm, rpm);
@@ -106,7 +109,10 @@ pub fn delivered_torque(p: &EngineParams, request_nm: f64, speed_rad_s: f64) -> 
         torque = torque * (1.0 - f) + min * f;
         limit = EngineLimit::RevLimiter;
     }
-    DeliveredTorque { torque_nm: torque, limit }
+    DeliveredTorque {
+        torque_nm: torque,
+        limit,
+    }
 }
 
 #[cfg(test)]
@@ -122,14 +128,24 @@ mod tests {
     fn inside_the_envelope_the_request_is_delivered_unchanged() {
         let p = engine();
         let d = delivered_torque(&p, 90.0, 2600.0 * RPM_TO_RAD_S);
-        assert_eq!(d, DeliveredTorque { torque_nm: 90.0, limit: EngineLimit::None });
+        assert_eq!(
+            d,
+            DeliveredTorque {
+                torque_nm: 90.0,
+                limit: EngineLimit::None
+            }
+        );
     }
 
     #[test]
     fn full_load_caps_the_request_and_falls_with_speed_above_the_peak() {
         let p = engine();
         let at = |rpm: f64| delivered_torque(&p, 500.0, rpm * RPM_TO_RAD_S);
-        assert_eq!(at(3800.0).torque_nm, 148.0, "EA113 1.6 8V: 148 Nm at 3800 rpm");
+        assert_eq!(
+            at(3800.0).torque_nm,
+            148.0,
+            "EA113 1.6 8V: 148 Nm at 3800 rpm"
+        );
         assert_eq!(at(3800.0).limit, EngineLimit::FullLoad);
         // 75 kW at 5600 rpm.
         let power_kw = at(5600.0).torque_nm * 5600.0 * RPM_TO_RAD_S / 1000.0;
@@ -145,11 +161,16 @@ mod tests {
         assert!((at_limit.torque_nm - motoring_torque_nm(&p, rev_limit_rad_s(&p))).abs() < 1e-9);
         assert!(at_limit.torque_nm < 0.0);
         // Continuous through the band (no step the integrator would chatter on).
-        let mut prev = delivered_torque(&p, 500.0, (p.rev_limit_rpm - 200.0) * RPM_TO_RAD_S).torque_nm;
+        let mut prev =
+            delivered_torque(&p, 500.0, (p.rev_limit_rpm - 200.0) * RPM_TO_RAD_S).torque_nm;
         for i in 1..=300 {
             let rpm = p.rev_limit_rpm - 200.0 + i as f64;
             let t = delivered_torque(&p, 500.0, rpm * RPM_TO_RAD_S).torque_nm;
-            assert!((t - prev).abs() < 3.0, "step of {} Nm at {rpm} rpm", t - prev);
+            assert!(
+                (t - prev).abs() < 3.0,
+                "step of {} Nm at {rpm} rpm",
+                t - prev
+            );
             prev = t;
         }
     }
@@ -162,13 +183,19 @@ mod tests {
         assert!(low.torque_nm > 0.0);
         let overrun = delivered_torque(&p, -500.0, 3000.0 * RPM_TO_RAD_S);
         assert_eq!(overrun.limit, EngineLimit::Motoring);
-        assert_eq!(overrun.torque_nm, motoring_torque_nm(&p, 3000.0 * RPM_TO_RAD_S));
+        assert_eq!(
+            overrun.torque_nm,
+            motoring_torque_nm(&p, 3000.0 * RPM_TO_RAD_S)
+        );
     }
 
     #[test]
     fn switched_off_the_envelope_passes_everything() {
         let mut p = engine();
         p.envelope = Switch::Off;
-        assert_eq!(delivered_torque(&p, 900.0, 9000.0 * RPM_TO_RAD_S).torque_nm, 900.0);
+        assert_eq!(
+            delivered_torque(&p, 900.0, 9000.0 * RPM_TO_RAD_S).torque_nm,
+            900.0
+        );
     }
 }

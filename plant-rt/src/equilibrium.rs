@@ -29,7 +29,10 @@ pub struct Equilibrium {
 }
 
 /// Solve the operating point and return a driveline ready to run from it.
-pub fn driveline_at(p: &DrivelineParams, op: &OperatingPoint) -> Result<(Driveline, Equilibrium), ParamError> {
+pub fn driveline_at(
+    p: &DrivelineParams,
+    op: &OperatingPoint,
+) -> Result<(Driveline, Equilibrium), ParamError> {
     let eq = solve(p, op)?;
     let mut d = Driveline::new(p, op.gear)?;
     d.set_state(eq.state);
@@ -42,7 +45,11 @@ fn resistance(p: &DrivelineParams, v: f64, gradient: f64) -> f64 {
     }
     let veh = &p.vehicle;
     0.5 * veh.air_density_kg_m3 * veh.drag_coefficient * veh.frontal_area_m2 * v * v.abs()
-        + veh.rolling_resistance * veh.mass_kg * veh.gravity_mps2 * gradient.cos() * (v / veh.rolling_speed_threshold_mps).tanh()
+        + veh.rolling_resistance
+            * veh.mass_kg
+            * veh.gravity_mps2
+            * gradient.cos()
+            * (v / veh.rolling_speed_threshold_mps).tanh()
         + veh.mass_kg * veh.gravity_mps2 * gradient.sin()
 }
 
@@ -56,18 +63,32 @@ fn slip_for_force(p: &DrivelineParams, f: f64) -> Result<f64, ParamError> {
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
         let rising = tire_force_for(p, mid + 1e-9) > tire_force_for(p, mid);
-        if rising { lo = mid } else { hi = mid }
+        if rising {
+            lo = mid
+        } else {
+            hi = mid
+        }
     }
     let peak_slip = lo;
     let peak = tire_force_for(p, peak_slip);
     if f.abs() >= peak {
-        return Err(ParamError::new("scenario.initial_engine_torque", format!(
-            "needs {:.0} N of tire force, more than the tire's peak {:.0} N", f.abs(), peak)));
+        return Err(ParamError::new(
+            "scenario.initial_engine_torque",
+            format!(
+                "needs {:.0} N of tire force, more than the tire's peak {:.0} N",
+                f.abs(),
+                peak
+            ),
+        ));
     }
     let (mut lo, mut hi) = (0.0, peak_slip);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if tire_force_for(p, mid) < f.abs() { lo = mid } else { hi = mid }
+        if tire_force_for(p, mid) < f.abs() {
+            lo = mid
+        } else {
+            hi = mid
+        }
     }
     Ok((0.5 * (lo + hi)).copysign(f))
 }
@@ -79,7 +100,11 @@ pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, Pa
     let r = p.wheel.radius_m;
     let m = p.vehicle.mass_kg;
     let rigid_clutch = p.model.clutch == ClutchModel::Rigid;
-    let (i_f, i_d, i_t) = (p.engine.flywheel_inertia_kg_m2, p.clutch.disc_inertia_kg_m2, p.transmission.inertia_kg_m2);
+    let (i_f, i_d, i_t) = (
+        p.engine.flywheel_inertia_kg_m2,
+        p.clutch.disc_inertia_kg_m2,
+        p.transmission.inertia_kg_m2,
+    );
     let i_w2 = 2.0 * p.wheel.inertia_kg_m2;
     let b_t = p.transmission.damping_nm_s_per_rad;
     let t_f = op.engine_torque_nm;
@@ -88,7 +113,13 @@ pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, Pa
     }
 
     // ω_w = G·v with G from the steady slip: traction rω = v/(1−κ), braking rω = v(1+κ).
-    let gain_for = |kappa: f64| if kappa >= 0.0 { 1.0 / (r * (1.0 - kappa)) } else { (1.0 + kappa) / r };
+    let gain_for = |kappa: f64| {
+        if kappa >= 0.0 {
+            1.0 / (r * (1.0 - kappa))
+        } else {
+            (1.0 + kappa) / r
+        }
+    };
     // Uniform acceleration a of the whole chain at speed v with slip κ.
     let accel = |v: f64, kappa: f64| {
         let g = gain_for(kappa);
@@ -117,7 +148,11 @@ pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, Pa
                 }
                 for _ in 0..200 {
                     let mid = 0.5 * (lo + hi);
-                    if accel(mid, kappa) > 0.0 { lo = mid } else { hi = mid }
+                    if accel(mid, kappa) > 0.0 {
+                        lo = mid
+                    } else {
+                        hi = mid
+                    }
                 }
                 v = 0.5 * (lo + hi);
                 a = 0.0;
@@ -136,7 +171,11 @@ pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, Pa
     let alpha_w = g * a;
     let f_t = m * a + resistance(p, v, op.road_gradient_rad);
     let t_d = i_w2 * alpha_w + r * f_t;
-    let half_lash = if p.model.backlash == Switch::On { 0.5 * p.driveshaft.backlash_rad } else { 0.0 };
+    let half_lash = if p.model.backlash == Switch::On {
+        0.5 * p.driveshaft.backlash_rad
+    } else {
+        0.0
+    };
     let shaft_twist = if t_d > 0.0 {
         half_lash + t_d / p.driveshaft.stiffness_nm_per_rad
     } else if t_d < 0.0 {
@@ -151,10 +190,20 @@ pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, Pa
     } else {
         let capacity = p.clutch.mu_stick * op.clamp_force_n * p.clutch_torque_per_mu_n();
         if t_fric.abs() >= capacity {
-            return Err(ParamError::new("scenario.initial_engine_torque", format!(
-                "the clutch must transmit {:.1} Nm but can hold only {:.1} Nm at {} N", t_fric.abs(), capacity, op.clamp_force_n)));
+            return Err(ParamError::new(
+                "scenario.initial_engine_torque",
+                format!(
+                    "the clutch must transmit {:.1} Nm but can hold only {:.1} Nm at {} N",
+                    t_fric.abs(),
+                    capacity,
+                    op.clamp_force_n
+                ),
+            ));
         }
-        (damper_twist_for(p, t_c), t_fric / capacity * p.clutch.stick_deflection_rad)
+        (
+            damper_twist_for(p, t_c),
+            t_fric / capacity * p.clutch.stick_deflection_rad,
+        )
     };
     let state = Driveline::state_from([
         (StateVar::EngineSpeed, n * w_w),
@@ -167,5 +216,9 @@ pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, Pa
         (StateVar::TireSlip, kappa),
         (StateVar::VehicleSpeed, v),
     ]);
-    Ok(Equilibrium { state, vehicle_accel_mps2: a, tire_force_n: f_t })
+    Ok(Equilibrium {
+        state,
+        vehicle_accel_mps2: a,
+        tire_force_n: f_t,
+    })
 }

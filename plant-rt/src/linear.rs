@@ -101,20 +101,30 @@ impl SimplifiedModel {
         // the chain has a free rigid-body mode, num's constant term likewise).
         let den = vec![charp[0], charp[1], charp[2]];
         let mut num: Vec<f64> = num[..3].to_vec();
-        while num.len() > 1 && num[0].abs() < 1e-12 * num.iter().fold(0.0_f64, |m, v| m.max(v.abs())) {
+        while num.len() > 1
+            && num[0].abs() < 1e-12 * num.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+        {
             num.remove(0);
         }
         TransferFunction { num, den }
     }
 
     /// Eq. 37: y/T_f.
-    pub fn tf_engine(&self) -> TransferFunction { self.transfer(0) }
+    pub fn tf_engine(&self) -> TransferFunction {
+        self.transfer(0)
+    }
     /// Eq. 38: y/T_t.
-    pub fn tf_load(&self) -> TransferFunction { self.transfer(1) }
+    pub fn tf_load(&self) -> TransferFunction {
+        self.transfer(1)
+    }
     /// Eq. 39 [rad/s² per Nm].
-    pub fn dc_gain_engine(&self) -> f64 { self.tf_engine().dc_gain() }
+    pub fn dc_gain_engine(&self) -> f64 {
+        self.tf_engine().dc_gain()
+    }
     /// Eq. 40 [rad/s² per Nm].
-    pub fn dc_gain_load(&self) -> f64 { self.tf_load().dc_gain() }
+    pub fn dc_gain_load(&self) -> f64 {
+        self.tf_load().dc_gain()
+    }
 
     /// Eq. 41: desired wheel angular acceleration for engine torque T_f and
     /// load torque T_t at the wheels [rad/s²].
@@ -137,7 +147,13 @@ impl SimplifiedModel {
 
     /// Simulate y(t) for piecewise inputs from x(0) = x0 with RK4 at step `h` [s];
     /// returns y at each step (after the step).
-    pub fn simulate(&self, x0: Vector3<f64>, h: f64, steps: usize, input: impl Fn(f64) -> Vector2<f64>) -> Vec<f64> {
+    pub fn simulate(
+        &self,
+        x0: Vector3<f64>,
+        h: f64,
+        steps: usize,
+        input: impl Fn(f64) -> Vector2<f64>,
+    ) -> Vec<f64> {
         let f = |x: &Vector3<f64>, u: &Vector2<f64>| self.a * x + self.b * u;
         let mut x = x0;
         let mut out = Vec::with_capacity(steps);
@@ -208,7 +224,10 @@ mod tests {
 
     fn close(name: &str, got: f64, paper: f64, rel: f64) {
         let err = ((got - paper) / paper).abs();
-        println!("{name}: computed {got:.6}, paper {paper}, rel. diff {:.2} %", 100.0 * err);
+        println!(
+            "{name}: computed {got:.6}, paper {paper}, rel. diff {:.2} %",
+            100.0 * err
+        );
         assert!(err <= rel, "{name}: computed {got}, paper {paper}");
     }
 

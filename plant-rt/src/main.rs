@@ -22,7 +22,10 @@ fn main() {
     let spec = args.load_spec().unwrap_or_else(|e| bad(e));
     let params: DrivelineParams = args.section(&spec, "params").unwrap_or_else(|e| bad(e));
     let drive: DriveScenario = args.section(&spec, "drive").unwrap_or_else(|e| bad(e));
-    let task = PlantTask::new(&params, &drive, args.session).unwrap_or_else(|e| bad(format!("params: {e}")));
-    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::EveryTick).unwrap_or_else(|e| bad(e));
+    let task = PlantTask::new(&params, &drive, args.session)
+        .unwrap_or_else(|e| bad(format!("params: {e}")));
+    let cfg = args
+        .run_config(&spec, params.sim.tick_s, TaskPeriod::EveryTick)
+        .unwrap_or_else(|e| bad(e));
     run_process::<PlantPorts, _>(NAME, "plant", task, cfg)
 }

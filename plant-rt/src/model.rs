@@ -53,27 +53,61 @@ pub struct DrivelineState {
 }
 
 impl DrivelineState {
-    pub fn engine_speed_rad_s(&self) -> f64 { self.x[ENGINE_SPEED] }
-    pub fn clutch_bristle_rad(&self) -> f64 { self.x[BRISTLE] }
-    pub fn clutch_disc_speed_rad_s(&self) -> f64 { self.x[DISC_SPEED] }
-    pub fn damper_twist_rad(&self) -> f64 { self.x[DAMPER_TWIST] }
-    pub fn transmission_speed_rad_s(&self) -> f64 { self.x[TRANS_SPEED] }
-    pub fn shaft_twist_rad(&self) -> f64 { self.x[SHAFT_TWIST] }
-    pub fn wheel_speed_rad_s(&self) -> f64 { self.x[WHEEL_SPEED] }
-    pub fn tire_slip(&self) -> f64 { self.x[TIRE_SLIP] }
-    pub fn vehicle_speed_mps(&self) -> f64 { self.x[VEHICLE_SPEED] }
-    pub fn vehicle_position_m(&self) -> f64 { self.x[POSITION] }
-    pub fn engine_work_j(&self) -> f64 { self.x[ENGINE_WORK] }
+    pub fn engine_speed_rad_s(&self) -> f64 {
+        self.x[ENGINE_SPEED]
+    }
+    pub fn clutch_bristle_rad(&self) -> f64 {
+        self.x[BRISTLE]
+    }
+    pub fn clutch_disc_speed_rad_s(&self) -> f64 {
+        self.x[DISC_SPEED]
+    }
+    pub fn damper_twist_rad(&self) -> f64 {
+        self.x[DAMPER_TWIST]
+    }
+    pub fn transmission_speed_rad_s(&self) -> f64 {
+        self.x[TRANS_SPEED]
+    }
+    pub fn shaft_twist_rad(&self) -> f64 {
+        self.x[SHAFT_TWIST]
+    }
+    pub fn wheel_speed_rad_s(&self) -> f64 {
+        self.x[WHEEL_SPEED]
+    }
+    pub fn tire_slip(&self) -> f64 {
+        self.x[TIRE_SLIP]
+    }
+    pub fn vehicle_speed_mps(&self) -> f64 {
+        self.x[VEHICLE_SPEED]
+    }
+    pub fn vehicle_position_m(&self) -> f64 {
+        self.x[POSITION]
+    }
+    pub fn engine_work_j(&self) -> f64 {
+        self.x[ENGINE_WORK]
+    }
     /// Clutch friction work ∫|T_fric·ω_slip| dt [J] (wear).
-    pub fn clutch_work_j(&self) -> f64 { self.x[CLUTCH_WORK] }
+    pub fn clutch_work_j(&self) -> f64 {
+        self.x[CLUTCH_WORK]
+    }
     /// Clutch slip angle ∫|ω_slip| dt [rad] (wear).
-    pub fn clutch_slip_angle_rad(&self) -> f64 { self.x[SLIP_ANGLE] }
+    pub fn clutch_slip_angle_rad(&self) -> f64 {
+        self.x[SLIP_ANGLE]
+    }
     /// Energy dissipated outside the clutch interface [J].
-    pub fn other_losses_j(&self) -> f64 { self.x[OTHER_LOSS] }
-    pub fn clutch_slip_speed_rad_s(&self) -> f64 { self.x[ENGINE_SPEED] - self.x[DISC_SPEED] }
+    pub fn other_losses_j(&self) -> f64 {
+        self.x[OTHER_LOSS]
+    }
+    pub fn clutch_slip_speed_rad_s(&self) -> f64 {
+        self.x[ENGINE_SPEED] - self.x[DISC_SPEED]
+    }
     /// Raw state vector (for determinism checks).
-    pub fn as_array(&self) -> &[f64; N_STATES] { &self.x }
-    pub fn is_finite(&self) -> bool { self.x.iter().all(|v| v.is_finite()) }
+    pub fn as_array(&self) -> &[f64; N_STATES] {
+        &self.x
+    }
+    pub fn is_finite(&self) -> bool {
+        self.x.iter().all(|v| v.is_finite())
+    }
 
     /// Car at rest, engine turning at `engine_speed_rad_s`, clutch open
     /// (for drive-away tests).
@@ -216,7 +250,10 @@ impl Driveline {
                     + p.driveshaft.damping_nm_s_per_rad
                     + p.transmission.damping_nm_s_per_rad)
                     / trans;
-                let stiffness_rate = ((p.damper.stop_stiffness_nm_per_rad * n * n + p.driveshaft.stiffness_nm_per_rad) / trans).sqrt();
+                let stiffness_rate = ((p.damper.stop_stiffness_nm_per_rad * n * n
+                    + p.driveshaft.stiffness_nm_per_rad)
+                    / trans)
+                    .sqrt();
                 (2.5 / damping_rate).min(2.5 / stiffness_rate)
             };
             requested.max((p.sim.tick_s / stable).ceil() as u32)
@@ -235,7 +272,11 @@ impl Driveline {
             mu_viscous: p.clutch.mu_viscous_s_per_rad,
             stick_deflection: p.clutch.stick_deflection_rad,
             stick_damping_ratio: p.clutch.stick_damping_ratio,
-            stick_inertia: if rigid_clutch { 0.0 } else { engine * disc / (engine + disc) },
+            stick_inertia: if rigid_clutch {
+                0.0
+            } else {
+                engine * disc / (engine + disc)
+            },
             k1: p.damper.stiffness1_nm_per_rad,
             k2: p.damper.stiffness2_nm_per_rad,
             theta1: p.damper.stage1_limit_rad,
@@ -244,7 +285,11 @@ impl Driveline {
             damper_damping: p.damper.damping_nm_s_per_rad,
             shaft_k: p.driveshaft.stiffness_nm_per_rad,
             shaft_c: p.driveshaft.damping_nm_s_per_rad,
-            half_lash: if p.model.backlash == Switch::On { 0.5 * p.driveshaft.backlash_rad } else { 0.0 },
+            half_lash: if p.model.backlash == Switch::On {
+                0.5 * p.driveshaft.backlash_rad
+            } else {
+                0.0
+            },
             wheels_inertia: 2.0 * p.wheel.inertia_kg_m2,
             wheel_radius: p.wheel.radius_m,
             tire_b: p.tire.pacejka_b,
@@ -257,7 +302,10 @@ impl Driveline {
             relaxation: p.tire.relaxation_length_m,
             mass: p.vehicle.mass_kg,
             gravity: p.vehicle.gravity_mps2,
-            drag: 0.5 * p.vehicle.air_density_kg_m3 * p.vehicle.drag_coefficient * p.vehicle.frontal_area_m2,
+            drag: 0.5
+                * p.vehicle.air_density_kg_m3
+                * p.vehicle.drag_coefficient
+                * p.vehicle.frontal_area_m2,
             rolling: p.vehicle.rolling_resistance,
             rolling_threshold: p.vehicle.rolling_speed_threshold_mps,
             rigid_clutch,
@@ -266,15 +314,29 @@ impl Driveline {
             step: p.sim.tick_s / substeps as f64,
             substeps,
         };
-        Ok(Driveline { r, state: DrivelineState { x: [0.0; N_STATES] }, gear })
+        Ok(Driveline {
+            r,
+            state: DrivelineState { x: [0.0; N_STATES] },
+            gear,
+        })
     }
 
-    pub fn gear(&self) -> u32 { self.gear }
+    pub fn gear(&self) -> u32 {
+        self.gear
+    }
     /// Internal RK4 steps per tick (sim.step_s, refined where stability needs it).
-    pub fn substeps(&self) -> u32 { self.r.substeps }
-    pub fn ratio(&self) -> f64 { self.r.ratio }
-    pub fn state(&self) -> &DrivelineState { &self.state }
-    pub fn wheel_radius_m(&self) -> f64 { self.r.wheel_radius }
+    pub fn substeps(&self) -> u32 {
+        self.r.substeps
+    }
+    pub fn ratio(&self) -> f64 {
+        self.r.ratio
+    }
+    pub fn state(&self) -> &DrivelineState {
+        &self.state
+    }
+    pub fn wheel_radius_m(&self) -> f64 {
+        self.r.wheel_radius
+    }
 
     /// Replace the state (e.g. with an equilibrium). Constraints of the
     /// rigid switches are re-imposed.
@@ -317,7 +379,11 @@ impl Driveline {
             engine_torque_nm: u.engine_torque_nm,
             clamp_force_n: clamp,
             clutch_friction_torque_nm: rhs.friction_torque,
-            clutch_capacity_nm: if self.r.rigid_clutch { f64::INFINITY } else { self.r.mu_slip * clamp * self.r.friction_arm_m },
+            clutch_capacity_nm: if self.r.rigid_clutch {
+                f64::INFINITY
+            } else {
+                self.r.mu_slip * clamp * self.r.friction_arm_m
+            },
             clutch_stuck: rhs.stuck,
             damper_torque_nm: rhs.damper_torque,
             shaft_torque_nm: rhs.shaft_torque,
@@ -332,7 +398,11 @@ impl Driveline {
     pub fn spring_energy_j(&self, clamp_force_n: f64) -> f64 {
         let r = &self.r;
         let x = &self.state.x;
-        let damper = if r.rigid_clutch { 0.0 } else { damper_energy(r, x[DAMPER_TWIST]) };
+        let damper = if r.rigid_clutch {
+            0.0
+        } else {
+            damper_energy(r, x[DAMPER_TWIST])
+        };
         let excess = (x[SHAFT_TWIST].abs() - r.half_lash).max(0.0);
         let k_stick = r.mu_stick * clamp_force_n.max(0.0) * r.friction_arm_m / r.stick_deflection;
         damper + 0.5 * r.shaft_k * excess * excess + 0.5 * k_stick * x[BRISTLE] * x[BRISTLE]
@@ -434,7 +504,11 @@ impl Driveline {
         let (f_aero, f_roll, f_grade) = if r.resistance {
             // tanh saturates to ±1 in f64 beyond |x| = 20: skip it there.
             let x_roll = v / r.rolling_threshold;
-            let fade = if x_roll.abs() > 20.0 { x_roll.signum() } else { x_roll.tanh() };
+            let fade = if x_roll.abs() > 20.0 {
+                x_roll.signum()
+            } else {
+                x_roll.tanh()
+            };
             (
                 r.drag * v * v.abs(),
                 r.rolling * r.mass * r.gravity * c.cos_gradient * fade,
@@ -519,7 +593,8 @@ impl Driveline {
         dx[ENGINE_WORK] = u.engine_torque_nm * w_f;
         dx[CLUTCH_WORK] = (friction_torque * slip).abs();
         dx[SLIP_ANGLE] = slip.abs();
-        dx[OTHER_LOSS] = damper_loss + r.trans_damping * w_t * w_t + shaft_loss + tire_loss + f_resist * v;
+        dx[OTHER_LOSS] =
+            damper_loss + r.trans_damping * w_t * w_t + shaft_loss + tire_loss + f_resist * v;
 
         Rhs {
             dx,
@@ -571,7 +646,10 @@ fn pacejka_with_slope(r: &Resolved, kappa: f64) -> (f64, f64) {
     let phi = bk - r.tire_e * (bk - bk.atan());
     let dphi = r.tire_b - r.tire_e * (r.tire_b - r.tire_b / (1.0 + bk * bk));
     let (sin, cos) = (r.tire_c * phi.atan()).sin_cos();
-    (r.tire_peak_n * sin, r.tire_peak_n * cos * r.tire_c / (1.0 + phi * phi) * dphi)
+    (
+        r.tire_peak_n * sin,
+        r.tire_peak_n * cos * r.tire_c / (1.0 + phi * phi) * dphi,
+    )
 }
 
 /// Two-stage damper spring torque T_ck(θ_c), eq. 5, odd-symmetric, with a
@@ -626,5 +704,7 @@ pub(crate) fn damper_twist_for(p: &DrivelineParams, torque: f64) -> f64 {
 pub(crate) fn tire_force_for(p: &DrivelineParams, kappa: f64) -> f64 {
     let fz = p.vehicle.driven_axle_load_fraction * p.vehicle.mass_kg * p.vehicle.gravity_mps2;
     let bk = p.tire.pacejka_b * kappa;
-    p.tire.pacejka_d * fz * (p.tire.pacejka_c * (bk - p.tire.pacejka_e * (bk - bk.atan())).atan()).sin()
+    p.tire.pacejka_d
+        * fz
+        * (p.tire.pacejka_c * (bk - p.tire.pacejka_e * (bk - bk.atan())).atan()).sin()
 }

@@ -23,7 +23,10 @@ pub struct ParamError {
 
 impl ParamError {
     pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
-        ParamError { key: key.into(), reason: reason.into() }
+        ParamError {
+            key: key.into(),
+            reason: reason.into(),
+        }
     }
 }
 
@@ -207,8 +210,8 @@ impl Default for DrivelineParams {
 impl DrivelineParams {
     /// Parse and validate a complete parameter document.
     pub fn from_toml_str(text: &str) -> Result<Self, ParamError> {
-        let value: toml::Value =
-            toml::from_str(text).map_err(|e| ParamError::new("(file)", one_line(&e.to_string())))?;
+        let value: toml::Value = toml::from_str(text)
+            .map_err(|e| ParamError::new("(file)", one_line(&e.to_string())))?;
         Self::from_value(value)
     }
 
@@ -228,7 +231,10 @@ impl DrivelineParams {
     pub fn gear_ratio(&self, gear: u32) -> Result<f64, ParamError> {
         let ratios = &self.transmission.gear_ratios;
         if gear == 0 || gear as usize > ratios.len() {
-            return Err(ParamError::new("gear", format!("must be 1..={}, got {gear}", ratios.len())));
+            return Err(ParamError::new(
+                "gear",
+                format!("must be 1..={}, got {gear}", ratios.len()),
+            ));
         }
         Ok(ratios[gear as usize - 1])
     }
@@ -242,81 +248,220 @@ impl DrivelineParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         let rigid_clutch = self.model.clutch == ClutchModel::Rigid;
         let mut checks: Vec<(&str, f64, Bound)> = vec![
-            ("engine.flywheel_inertia_kg_m2", self.engine.flywheel_inertia_kg_m2, Bound::Positive),
+            (
+                "engine.flywheel_inertia_kg_m2",
+                self.engine.flywheel_inertia_kg_m2,
+                Bound::Positive,
+            ),
             ("clutch.radius_m", self.clutch.radius_m, Bound::Positive),
             ("clutch.faces", self.clutch.faces as f64, Bound::Positive),
-            ("clutch.nominal_clamp_force_n", self.clutch.nominal_clamp_force_n, Bound::Positive),
+            (
+                "clutch.nominal_clamp_force_n",
+                self.clutch.nominal_clamp_force_n,
+                Bound::Positive,
+            ),
             ("clutch.mu_slip", self.clutch.mu_slip, Bound::Positive),
             ("clutch.mu_stick", self.clutch.mu_stick, Bound::Positive),
-            ("clutch.stribeck_speed_rad_s", self.clutch.stribeck_speed_rad_s, Bound::Positive),
-            ("clutch.mu_viscous_s_per_rad", self.clutch.mu_viscous_s_per_rad, Bound::NonNegative),
-            ("clutch.stick_deflection_rad", self.clutch.stick_deflection_rad, Bound::Positive),
-            ("clutch.stick_damping_ratio", self.clutch.stick_damping_ratio, Bound::NonNegative),
-            ("damper.stiffness1_nm_per_rad", self.damper.stiffness1_nm_per_rad, Bound::Positive),
-            ("damper.stiffness2_nm_per_rad", self.damper.stiffness2_nm_per_rad, Bound::Positive),
-            ("damper.stage1_limit_rad", self.damper.stage1_limit_rad, Bound::Positive),
-            ("damper.stop_angle_rad", self.damper.stop_angle_rad, Bound::Positive),
-            ("damper.stop_stiffness_nm_per_rad", self.damper.stop_stiffness_nm_per_rad, Bound::Positive),
-            ("damper.damping_nm_s_per_rad", self.damper.damping_nm_s_per_rad, Bound::NonNegative),
-            ("transmission.damping_nm_s_per_rad", self.transmission.damping_nm_s_per_rad, Bound::NonNegative),
-            ("driveshaft.stiffness_nm_per_rad", self.driveshaft.stiffness_nm_per_rad, Bound::Positive),
-            ("driveshaft.damping_nm_s_per_rad", self.driveshaft.damping_nm_s_per_rad, Bound::NonNegative),
-            ("driveshaft.backlash_rad", self.driveshaft.backlash_rad, Bound::NonNegative),
-            ("wheel.inertia_kg_m2", self.wheel.inertia_kg_m2, Bound::Positive),
+            (
+                "clutch.stribeck_speed_rad_s",
+                self.clutch.stribeck_speed_rad_s,
+                Bound::Positive,
+            ),
+            (
+                "clutch.mu_viscous_s_per_rad",
+                self.clutch.mu_viscous_s_per_rad,
+                Bound::NonNegative,
+            ),
+            (
+                "clutch.stick_deflection_rad",
+                self.clutch.stick_deflection_rad,
+                Bound::Positive,
+            ),
+            (
+                "clutch.stick_damping_ratio",
+                self.clutch.stick_damping_ratio,
+                Bound::NonNegative,
+            ),
+            (
+                "damper.stiffness1_nm_per_rad",
+                self.damper.stiffness1_nm_per_rad,
+                Bound::Positive,
+            ),
+            (
+                "damper.stiffness2_nm_per_rad",
+                self.damper.stiffness2_nm_per_rad,
+                Bound::Positive,
+            ),
+            (
+                "damper.stage1_limit_rad",
+                self.damper.stage1_limit_rad,
+                Bound::Positive,
+            ),
+            (
+                "damper.stop_angle_rad",
+                self.damper.stop_angle_rad,
+                Bound::Positive,
+            ),
+            (
+                "damper.stop_stiffness_nm_per_rad",
+                self.damper.stop_stiffness_nm_per_rad,
+                Bound::Positive,
+            ),
+            (
+                "damper.damping_nm_s_per_rad",
+                self.damper.damping_nm_s_per_rad,
+                Bound::NonNegative,
+            ),
+            (
+                "transmission.damping_nm_s_per_rad",
+                self.transmission.damping_nm_s_per_rad,
+                Bound::NonNegative,
+            ),
+            (
+                "driveshaft.stiffness_nm_per_rad",
+                self.driveshaft.stiffness_nm_per_rad,
+                Bound::Positive,
+            ),
+            (
+                "driveshaft.damping_nm_s_per_rad",
+                self.driveshaft.damping_nm_s_per_rad,
+                Bound::NonNegative,
+            ),
+            (
+                "driveshaft.backlash_rad",
+                self.driveshaft.backlash_rad,
+                Bound::NonNegative,
+            ),
+            (
+                "wheel.inertia_kg_m2",
+                self.wheel.inertia_kg_m2,
+                Bound::Positive,
+            ),
             ("wheel.radius_m", self.wheel.radius_m, Bound::Positive),
             ("tire.pacejka_b", self.tire.pacejka_b, Bound::Positive),
             ("tire.pacejka_c", self.tire.pacejka_c, Bound::Positive),
             ("tire.pacejka_d", self.tire.pacejka_d, Bound::Positive),
             ("tire.pacejka_e", self.tire.pacejka_e, Bound::Finite),
-            ("tire.relaxation_length_m", self.tire.relaxation_length_m, Bound::Positive),
+            (
+                "tire.relaxation_length_m",
+                self.tire.relaxation_length_m,
+                Bound::Positive,
+            ),
             ("vehicle.mass_kg", self.vehicle.mass_kg, Bound::Positive),
-            ("vehicle.frontal_area_m2", self.vehicle.frontal_area_m2, Bound::NonNegative),
-            ("vehicle.drag_coefficient", self.vehicle.drag_coefficient, Bound::NonNegative),
-            ("vehicle.rolling_resistance", self.vehicle.rolling_resistance, Bound::NonNegative),
-            ("vehicle.air_density_kg_m3", self.vehicle.air_density_kg_m3, Bound::NonNegative),
-            ("vehicle.gravity_mps2", self.vehicle.gravity_mps2, Bound::Positive),
-            ("vehicle.rolling_speed_threshold_mps", self.vehicle.rolling_speed_threshold_mps, Bound::Positive),
+            (
+                "vehicle.frontal_area_m2",
+                self.vehicle.frontal_area_m2,
+                Bound::NonNegative,
+            ),
+            (
+                "vehicle.drag_coefficient",
+                self.vehicle.drag_coefficient,
+                Bound::NonNegative,
+            ),
+            (
+                "vehicle.rolling_resistance",
+                self.vehicle.rolling_resistance,
+                Bound::NonNegative,
+            ),
+            (
+                "vehicle.air_density_kg_m3",
+                self.vehicle.air_density_kg_m3,
+                Bound::NonNegative,
+            ),
+            (
+                "vehicle.gravity_mps2",
+                self.vehicle.gravity_mps2,
+                Bound::Positive,
+            ),
+            (
+                "vehicle.rolling_speed_threshold_mps",
+                self.vehicle.rolling_speed_threshold_mps,
+                Bound::Positive,
+            ),
             ("sim.step_s", self.sim.step_s, Bound::Positive),
             ("sim.tick_s", self.sim.tick_s, Bound::Positive),
         ];
         // A rigid clutch lumps disc and transmission into the engine side, so
         // zero inertias are allowed there (the section 2.6 model neglects them).
-        let inertia_bound = if rigid_clutch { Bound::NonNegative } else { Bound::Positive };
-        checks.push(("clutch.disc_inertia_kg_m2", self.clutch.disc_inertia_kg_m2, inertia_bound));
-        checks.push(("transmission.inertia_kg_m2", self.transmission.inertia_kg_m2, inertia_bound));
+        let inertia_bound = if rigid_clutch {
+            Bound::NonNegative
+        } else {
+            Bound::Positive
+        };
+        checks.push((
+            "clutch.disc_inertia_kg_m2",
+            self.clutch.disc_inertia_kg_m2,
+            inertia_bound,
+        ));
+        checks.push((
+            "transmission.inertia_kg_m2",
+            self.transmission.inertia_kg_m2,
+            inertia_bound,
+        ));
         for (key, value, bound) in checks {
             bound.check(key, value)?;
         }
         if self.clutch.mu_stick < self.clutch.mu_slip {
-            return Err(ParamError::new("clutch.mu_stick", format!(
-                "must be >= clutch.mu_slip ({}), got {}", self.clutch.mu_slip, self.clutch.mu_stick)));
+            return Err(ParamError::new(
+                "clutch.mu_stick",
+                format!(
+                    "must be >= clutch.mu_slip ({}), got {}",
+                    self.clutch.mu_slip, self.clutch.mu_stick
+                ),
+            ));
         }
         if self.damper.stop_angle_rad <= self.damper.stage1_limit_rad {
-            return Err(ParamError::new("damper.stop_angle_rad", format!(
-                "must exceed damper.stage1_limit_rad ({}), got {}", self.damper.stage1_limit_rad, self.damper.stop_angle_rad)));
+            return Err(ParamError::new(
+                "damper.stop_angle_rad",
+                format!(
+                    "must exceed damper.stage1_limit_rad ({}), got {}",
+                    self.damper.stage1_limit_rad, self.damper.stop_angle_rad
+                ),
+            ));
         }
         self.validate_engine()?;
         let f = self.vehicle.driven_axle_load_fraction;
         if !(f > 0.0 && f <= 1.0) {
-            return Err(ParamError::new("vehicle.driven_axle_load_fraction", format!("must be in (0, 1], got {f}")));
+            return Err(ParamError::new(
+                "vehicle.driven_axle_load_fraction",
+                format!("must be in (0, 1], got {f}"),
+            ));
         }
         if self.transmission.gear_ratios.len() != 5 {
-            return Err(ParamError::new("transmission.gear_ratios", format!(
-                "must list 5 gears, got {}", self.transmission.gear_ratios.len())));
+            return Err(ParamError::new(
+                "transmission.gear_ratios",
+                format!(
+                    "must list 5 gears, got {}",
+                    self.transmission.gear_ratios.len()
+                ),
+            ));
         }
         for (i, &r) in self.transmission.gear_ratios.iter().enumerate() {
             if !(r.is_finite() && r > 0.0) {
-                return Err(ParamError::new(format!("transmission.gear_ratios[{i}]"), format!("must be > 0, got {r}")));
+                return Err(ParamError::new(
+                    format!("transmission.gear_ratios[{i}]"),
+                    format!("must be > 0, got {r}"),
+                ));
             }
         }
         if self.sim.step_s > self.sim.tick_s {
-            return Err(ParamError::new("sim.step_s", format!(
-                "must not exceed sim.tick_s ({} s), got {} s", self.sim.tick_s, self.sim.step_s)));
+            return Err(ParamError::new(
+                "sim.step_s",
+                format!(
+                    "must not exceed sim.tick_s ({} s), got {} s",
+                    self.sim.tick_s, self.sim.step_s
+                ),
+            ));
         }
         let substeps = self.sim.tick_s / self.sim.step_s;
         if (substeps - substeps.round()).abs() > 1e-6 {
-            return Err(ParamError::new("sim.step_s", format!(
-                "must divide sim.tick_s ({} s) into whole steps, got {} s", self.sim.tick_s, self.sim.step_s)));
+            return Err(ParamError::new(
+                "sim.step_s",
+                format!(
+                    "must divide sim.tick_s ({} s) into whole steps, got {} s",
+                    self.sim.tick_s, self.sim.step_s
+                ),
+            ));
         }
         if self.sim.step_s > 5e-4 {
             return Err(ParamError::new("sim.step_s", format!(
@@ -330,35 +475,60 @@ impl DrivelineParams {
     fn validate_engine(&self) -> Result<(), ParamError> {
         let e = &self.engine;
         Bound::Positive.check("engine.idle_speed_rpm", e.idle_speed_rpm)?;
-        Bound::NonNegative.check("engine.idle_governor_gain_nm_per_rad_s", e.idle_governor_gain_nm_per_rad_s)?;
+        Bound::NonNegative.check(
+            "engine.idle_governor_gain_nm_per_rad_s",
+            e.idle_governor_gain_nm_per_rad_s,
+        )?;
         Bound::Positive.check("engine.rev_limit_band_rpm", e.rev_limit_band_rpm)?;
         Bound::Positive.check("engine.rev_limit_rpm", e.rev_limit_rpm)?;
         if e.rev_limit_rpm - e.rev_limit_band_rpm <= e.idle_speed_rpm {
-            return Err(ParamError::new("engine.rev_limit_rpm", format!(
-                "the fuel cut ({} rpm minus the {} rpm band) must start above idle ({} rpm)",
-                e.rev_limit_rpm, e.rev_limit_band_rpm, e.idle_speed_rpm)));
+            return Err(ParamError::new(
+                "engine.rev_limit_rpm",
+                format!(
+                    "the fuel cut ({} rpm minus the {} rpm band) must start above idle ({} rpm)",
+                    e.rev_limit_rpm, e.rev_limit_band_rpm, e.idle_speed_rpm
+                ),
+            ));
         }
-        for (key, curve) in [("engine.full_load_torque_nm", &e.full_load_torque_nm), ("engine.motoring_torque_nm", &e.motoring_torque_nm)] {
+        for (key, curve) in [
+            ("engine.full_load_torque_nm", &e.full_load_torque_nm),
+            ("engine.motoring_torque_nm", &e.motoring_torque_nm),
+        ] {
             if curve.is_empty() {
-                return Err(ParamError::new(key, "must list at least one [rpm, Nm] point"));
+                return Err(ParamError::new(
+                    key,
+                    "must list at least one [rpm, Nm] point",
+                ));
             }
             for (i, w) in curve.iter().enumerate() {
                 if !(w[0].is_finite() && w[1].is_finite() && w[0] >= 0.0) {
-                    return Err(ParamError::new(format!("{key}[{i}]"), format!("must be [rpm >= 0, finite Nm], got {w:?}")));
+                    return Err(ParamError::new(
+                        format!("{key}[{i}]"),
+                        format!("must be [rpm >= 0, finite Nm], got {w:?}"),
+                    ));
                 }
                 if i > 0 && w[0] <= curve[i - 1][0] {
-                    return Err(ParamError::new(format!("{key}[{i}]"), format!("rpm must increase, got {} after {}", w[0], curve[i - 1][0])));
+                    return Err(ParamError::new(
+                        format!("{key}[{i}]"),
+                        format!("rpm must increase, got {} after {}", w[0], curve[i - 1][0]),
+                    ));
                 }
             }
         }
         for (i, w) in e.full_load_torque_nm.iter().enumerate() {
             if w[1] <= 0.0 {
-                return Err(ParamError::new(format!("engine.full_load_torque_nm[{i}]"), format!("must be > 0 Nm, got {}", w[1])));
+                return Err(ParamError::new(
+                    format!("engine.full_load_torque_nm[{i}]"),
+                    format!("must be > 0 Nm, got {}", w[1]),
+                ));
             }
         }
         for (i, w) in e.motoring_torque_nm.iter().enumerate() {
             if w[1] > 0.0 {
-                return Err(ParamError::new(format!("engine.motoring_torque_nm[{i}]"), format!("must be <= 0 Nm, got {}", w[1])));
+                return Err(ParamError::new(
+                    format!("engine.motoring_torque_nm[{i}]"),
+                    format!("must be <= 0 Nm, got {}", w[1]),
+                ));
             }
         }
         Ok(())
@@ -393,9 +563,12 @@ impl Bound {
 }
 
 /// Deserialise a TOML value into `T`, reporting the failing key path.
-pub fn deserialize_named<T: serde::de::DeserializeOwned>(value: toml::Value) -> Result<T, ParamError> {
+pub fn deserialize_named<T: serde::de::DeserializeOwned>(
+    value: toml::Value,
+) -> Result<T, ParamError> {
     // Round-tripping through text lets the toml deserializer report the key.
-    let text = toml::to_string(&value).map_err(|e| ParamError::new("(file)", one_line(&e.to_string())))?;
+    let text =
+        toml::to_string(&value).map_err(|e| ParamError::new("(file)", one_line(&e.to_string())))?;
     toml::from_str::<T>(&text).map_err(|e| toml_error(&text, &e))
 }
 
@@ -418,7 +591,10 @@ fn key_at(text: &str, pos: usize) -> Option<String> {
     for line in text.split_inclusive('\n') {
         let trimmed = line.trim();
         if trimmed.starts_with('[') {
-            section = trimmed.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            section = trimmed
+                .trim_matches(|c| c == '[' || c == ']')
+                .trim()
+                .to_string();
             if offset + line.len() > pos {
                 return Some(section);
             }
@@ -439,7 +615,11 @@ fn key_at(text: &str, pos: usize) -> Option<String> {
             break;
         }
     }
-    found.or(if section.is_empty() { None } else { Some(section) })
+    found.or(if section.is_empty() {
+        None
+    } else {
+        Some(section)
+    })
 }
 
 /// Collapse a multi-line message into one line.
@@ -463,9 +643,9 @@ pub fn apply_override(doc: &mut toml::Value, assignment: &str) -> Result<(), Par
     let parts: Vec<&str> = key.split('.').collect();
     let mut node = doc;
     for (i, part) in parts.iter().enumerate() {
-        let table = node
-            .as_table_mut()
-            .ok_or_else(|| ParamError::new(key, format!("'{}' is not a table", parts[..i].join("."))))?;
+        let table = node.as_table_mut().ok_or_else(|| {
+            ParamError::new(key, format!("'{}' is not a table", parts[..i].join(".")))
+        })?;
         if i + 1 == parts.len() {
             table.insert(part.to_string(), value);
             return Ok(());
@@ -547,7 +727,10 @@ mod tests {
 
         let mut doc = DrivelineParams::default_value();
         apply_override(&mut doc, "sim.step_s=0.002").unwrap();
-        assert_eq!(DrivelineParams::from_value(doc).unwrap_err().key, "sim.step_s");
+        assert_eq!(
+            DrivelineParams::from_value(doc).unwrap_err().key,
+            "sim.step_s"
+        );
         assert!(apply_override(&mut DrivelineParams::default_value(), "novalue").is_err());
     }
 }

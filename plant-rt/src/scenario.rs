@@ -14,17 +14,29 @@ pub struct TorqueProfile(pub Vec<[f64; 2]>);
 impl TorqueProfile {
     pub fn validate(&self, key: &str) -> Result<(), ParamError> {
         if self.0.is_empty() {
-            return Err(ParamError::new(key, "needs at least one [t_s, torque_nm] point"));
+            return Err(ParamError::new(
+                key,
+                "needs at least one [t_s, torque_nm] point",
+            ));
         }
         for (i, w) in self.0.iter().enumerate() {
             if !w[0].is_finite() || !w[1].is_finite() {
-                return Err(ParamError::new(format!("{key}[{i}]"), "must be finite numbers"));
+                return Err(ParamError::new(
+                    format!("{key}[{i}]"),
+                    "must be finite numbers",
+                ));
             }
             if w[1].abs() > 1000.0 {
-                return Err(ParamError::new(format!("{key}[{i}]"), format!("torque must be within ±1000 Nm, got {}", w[1])));
+                return Err(ParamError::new(
+                    format!("{key}[{i}]"),
+                    format!("torque must be within ±1000 Nm, got {}", w[1]),
+                ));
             }
             if i > 0 && w[0] < self.0[i - 1][0] {
-                return Err(ParamError::new(format!("{key}[{i}]"), "times must not decrease"));
+                return Err(ParamError::new(
+                    format!("{key}[{i}]"),
+                    "times must not decrease",
+                ));
             }
         }
         Ok(())
@@ -48,7 +60,9 @@ impl TorqueProfile {
         pts[pts.len() - 1][1]
     }
 
-    pub fn initial(&self) -> f64 { self.0[0][1] }
+    pub fn initial(&self) -> f64 {
+        self.0[0][1]
+    }
 }
 
 /// The part of a scenario the plant needs.
@@ -72,18 +86,30 @@ pub struct DriveScenario {
 impl DriveScenario {
     pub fn validate(&self) -> Result<(), ParamError> {
         if !(1..=5).contains(&self.gear) {
-            return Err(ParamError::new("gear", format!("must be 1..=5, got {}", self.gear)));
+            return Err(ParamError::new(
+                "gear",
+                format!("must be 1..=5, got {}", self.gear),
+            ));
         }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 3600.0) {
-            return Err(ParamError::new("duration_s", format!("must be in (0, 3600] s, got {}", self.duration_s)));
+            return Err(ParamError::new(
+                "duration_s",
+                format!("must be in (0, 3600] s, got {}", self.duration_s),
+            ));
         }
         if let Some(v) = self.initial_speed_mps {
             if !(v.is_finite() && (0.0..=80.0).contains(&v)) {
-                return Err(ParamError::new("initial_speed_mps", format!("must be in [0, 80] m/s, got {v}")));
+                return Err(ParamError::new(
+                    "initial_speed_mps",
+                    format!("must be in [0, 80] m/s, got {v}"),
+                ));
             }
         }
         if !(self.road_gradient_rad.is_finite() && self.road_gradient_rad.abs() <= 0.35) {
-            return Err(ParamError::new("road_gradient_rad", format!("must be within ±0.35 rad, got {}", self.road_gradient_rad)));
+            return Err(ParamError::new(
+                "road_gradient_rad",
+                format!("must be within ±0.35 rad, got {}", self.road_gradient_rad),
+            ));
         }
         self.engine_torque.validate("engine_torque")
     }
@@ -101,6 +127,8 @@ mod tests {
         assert_eq!(p.at(9.0), 90.0);
         let step = TorqueProfile(vec![[1.0, 0.0], [1.0, 5.0]]);
         assert_eq!(step.at(1.0), 5.0);
-        assert!(TorqueProfile(vec![[1.0, 0.0], [0.5, 5.0]]).validate("t").is_err());
+        assert!(TorqueProfile(vec![[1.0, 0.0], [0.5, 5.0]])
+            .validate("t")
+            .is_err());
     }
 }

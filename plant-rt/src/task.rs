@@ -37,7 +37,11 @@ pub struct PlantTask {
 
 impl PlantTask {
     /// Start in the scenario's initial equilibrium, clutch at N_0.
-    pub fn new(params: &DrivelineParams, scenario: &DriveScenario, session_id: u64) -> Result<Self, ParamError> {
+    pub fn new(
+        params: &DrivelineParams,
+        scenario: &DriveScenario,
+        session_id: u64,
+    ) -> Result<Self, ParamError> {
         scenario.validate()?;
         let clamp = params.clutch.nominal_clamp_force_n;
         let op = OperatingPoint {
@@ -84,21 +88,41 @@ impl PlantTask {
         })
     }
 
-    pub fn tick(&self) -> u64 { self.tick }
-    pub fn tick_ns(&self) -> u64 { self.tick_ns }
-    pub fn total_ticks(&self) -> u64 { self.total_ticks }
-    pub fn done(&self) -> bool { self.tick >= self.total_ticks }
-    pub fn sim_time_ns(&self) -> u64 { self.tick * self.tick_ns }
-    pub fn driveline(&self) -> &Driveline { &self.driveline }
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    pub fn tick_ns(&self) -> u64 {
+        self.tick_ns
+    }
+    pub fn total_ticks(&self) -> u64 {
+        self.total_ticks
+    }
+    pub fn done(&self) -> bool {
+        self.tick >= self.total_ticks
+    }
+    pub fn sim_time_ns(&self) -> u64 {
+        self.tick * self.tick_ns
+    }
+    pub fn driveline(&self) -> &Driveline {
+        &self.driveline
+    }
 
     /// Clamp force applied from now on [N] (from the actuator).
-    pub fn set_clamp_force(&mut self, clamp_force_n: f64) { self.clamp_force_n = clamp_force_n; }
+    pub fn set_clamp_force(&mut self, clamp_force_n: f64) {
+        self.clamp_force_n = clamp_force_n;
+    }
     /// Engine-torque limit from the ECU (engine-side baseline), `None` = off.
-    pub fn set_engine_limit(&mut self, limit_nm: Option<f64>) { self.engine_limit_nm = limit_nm; }
+    pub fn set_engine_limit(&mut self, limit_nm: Option<f64>) {
+        self.engine_limit_nm = limit_nm;
+    }
 
-    fn sim_time_s(&self) -> f64 { self.sim_time_ns() as f64 * 1e-9 }
+    fn sim_time_s(&self) -> f64 {
+        self.sim_time_ns() as f64 * 1e-9
+    }
 
-    pub fn demand_nm(&self) -> f64 { self.scenario.engine_torque.at(self.sim_time_s()) }
+    pub fn demand_nm(&self) -> f64 {
+        self.scenario.engine_torque.at(self.sim_time_s())
+    }
 
     /// Inputs over the current tick. The engine delivers the demand (or the
     /// ECU's engine-torque limit, if lower) within its envelope at the
@@ -116,13 +140,21 @@ impl PlantTask {
     }
 
     pub fn header(&self, plant_stamp_ns: u64, sent_ns: u64) -> Header {
-        Header { session_id: self.session_id, tick: self.tick, sim_time_ns: self.sim_time_ns(), plant_stamp_ns, sent_ns, ..Default::default() }
+        Header {
+            session_id: self.session_id,
+            tick: self.tick,
+            sim_time_ns: self.sim_time_ns(),
+            plant_stamp_ns,
+            sent_ns,
+            ..Default::default()
+        }
     }
 
     /// What the ECU sees at the current tick.
     pub fn sensors(&self, stamp_ns: u64) -> Sensors {
         let u = self.inputs();
-        let mean = |v: &[f64; SPEED_SENSOR_WINDOW]| v.iter().sum::<f64>() / SPEED_SENSOR_WINDOW as f64;
+        let mean =
+            |v: &[f64; SPEED_SENSOR_WINDOW]| v.iter().sum::<f64>() / SPEED_SENSOR_WINDOW as f64;
         Sensors {
             header: self.header(stamp_ns, stamp_ns),
             engine_speed_rad_s: mean(&self.engine_speeds),
@@ -148,7 +180,11 @@ impl PlantTask {
             clutch_disc_speed_rad_s: s.clutch_disc_speed_rad_s(),
             clutch_slip_speed_rad_s: s.clutch_slip_speed_rad_s(),
             clutch_friction_torque_nm: o.clutch_friction_torque_nm,
-            clutch_capacity_nm: if o.clutch_capacity_nm.is_finite() { o.clutch_capacity_nm } else { 0.0 },
+            clutch_capacity_nm: if o.clutch_capacity_nm.is_finite() {
+                o.clutch_capacity_nm
+            } else {
+                0.0
+            },
             clamp_force_n: o.clamp_force_n,
             damper_twist_rad: s.damper_twist_rad(),
             damper_torque_nm: o.damper_torque_nm,

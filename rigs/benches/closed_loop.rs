@@ -8,7 +8,9 @@ fn bench(c: &mut Criterion) {
     let spec = RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap();
     let mut g = c.benchmark_group("tip_in_10s");
     g.sample_size(20);
-    g.bench_function("closed_loop_inprocess", |b| b.iter(|| rigs::inprocess::run(&spec, 1).unwrap()));
+    g.bench_function("closed_loop_inprocess", |b| {
+        b.iter(|| rigs::inprocess::run(&spec, 1).unwrap())
+    });
     g.bench_function("plant_only_baseline", |b| {
         b.iter(|| {
             let mut t = plant_rt::PlantTask::new(&spec.params, &spec.drive, 1).unwrap();

@@ -32,7 +32,8 @@ use hdrhistogram::Histogram;
 use hil_bus::msg::{Header, Percentiles, Sensors};
 use hil_bus::rt::{self, now_ns, PeriodicTimer, RtKnobs, RtObtained, WakeLog};
 use hil_bus::services::{
-    self, cleanup_stale, instance_config, wait_for_listeners, wait_for_subscribers, Bus, EventSpec, Topic, TopicSpec,
+    self, cleanup_stale, instance_config, wait_for_listeners, wait_for_subscribers, Bus, EventSpec,
+    Topic, TopicSpec,
 };
 use hil_bus::shutdown;
 use hil_bus::timing::{percentiles_us, LoopStats, HIST_MAX_NS};
@@ -97,7 +98,9 @@ pub fn bare_loop(seconds: f64, knobs: &RtKnobs) -> BareLoopResult {
         .name("bench-bare-loop".into())
         .spawn(move || run_bare_loop(deadlines, &thread_knobs));
     match spawned {
-        Ok(handle) => handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+        Ok(handle) => handle
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
         // Could not start a thread (resource limits): measure on this one.
         Err(_) => run_bare_loop(deadlines, knobs),
     }
@@ -121,7 +124,9 @@ fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
         timer.set_spin_ns(knobs.spin_ns());
         loop {
             timer.wait_next();
-            let Some(mut t) = timer.end_cycle() else { break };
+            let Some(mut t) = timer.end_cycle() else {
+                break;
+            };
             // Releases skipped past the end of the span are not this loop's
             // misses (a very late last wake would otherwise overshoot).
             t.missed_deadlines = t.missed_deadlines.min(deadlines - (t.cycle + 1));
@@ -166,7 +171,11 @@ pub fn histogram_from_hdr(h: &Histogram<u64>) -> HistogramUs {
 pub fn histogram_from_us(values: impl IntoIterator<Item = f64>) -> HistogramUs {
     let mut buckets = std::collections::BTreeMap::<u64, u64>::new();
     for v in values {
-        let b = if v.is_finite() && v > 0.0 { v.floor() as u64 } else { 0 };
+        let b = if v.is_finite() && v > 0.0 {
+            v.floor() as u64
+        } else {
+            0
+        };
         *buckets.entry(b).or_default() += 1;
     }
     buckets.into_iter().map(|(b, n)| [b, n]).collect()
@@ -196,7 +205,11 @@ pub fn histogram_percentiles(h: &HistogramUs, overflow: u64, overflow_at_us: f64
         p50: at(0.5),
         p99: at(0.99),
         p999: at(0.999),
-        max: if overflow > 0 { overflow_at_us } else { h.last().map_or(0.0, |b| b[0] as f64) },
+        max: if overflow > 0 {
+            overflow_at_us
+        } else {
+            h.last().map_or(0.0, |b| b[0] as f64)
+        },
     }
 }
 
@@ -245,7 +258,13 @@ pub fn cyclictest(
     json_path: &Path,
 ) -> anyhow::Result<Option<CyclictestResult>> {
     let loops = seconds_to_cycles(seconds).max(1);
-    let mut args: Vec<String> = vec!["-q".into(), "-i".into(), "1000".into(), "-l".into(), loops.to_string()];
+    let mut args: Vec<String> = vec![
+        "-q".into(),
+        "-i".into(),
+        "1000".into(),
+        "-l".into(),
+        loops.to_string(),
+    ];
     match dma_latency_us {
         Some(v) => args.push(format!("--latency={v}")),
         None => args.push("--default-system".into()),
@@ -262,19 +281,36 @@ pub fn cyclictest(
     }
     if let Some(cpus) = &knobs.cpus {
         args.push("-a".into());
-        args.push(cpus.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","));
+        args.push(
+            cpus.iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
     }
     args.push(format!("--json={}", json_path.display()));
-    let command = std::iter::once(program.to_string()).chain(args.iter().cloned()).collect::<Vec<_>>().join(" ");
-    let out = match Command::new(program).args(&args).stdin(Stdio::null()).output() {
+    let command = std::iter::once(program.to_string())
+        .chain(args.iter().cloned())
+        .collect::<Vec<_>>()
+        .join(" ");
+    let out = match Command::new(program)
+        .args(&args)
+        .stdin(Stdio::null())
+        .output()
+    {
         Ok(o) => o,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(anyhow!("{program}: {e}")),
     };
     if !out.status.success() {
-        bail!("`{command}` failed ({}): {}", out.status, plant_rt::params::one_line(&String::from_utf8_lossy(&out.stderr)));
+        bail!(
+            "`{command}` failed ({}): {}",
+            out.status,
+            plant_rt::params::one_line(&String::from_utf8_lossy(&out.stderr))
+        );
     }
-    let text = std::fs::read_to_string(json_path).with_context(|| format!("reading {}", json_path.display()))?;
+    let text = std::fs::read_to_string(json_path)
+        .with_context(|| format!("reading {}", json_path.display()))?;
     parse_cyclictest_json(&text, command).map(Some)
 }
 
@@ -282,13 +318,24 @@ pub fn cyclictest(
 /// the 1 µs histogram.
 pub fn parse_cyclictest_json(text: &str, command: String) -> anyhow::Result<CyclictestResult> {
     let v: serde_json::Value = serde_json::from_str(text).context("cyclictest JSON")?;
-    let t = v.pointer("/thread/0").ok_or_else(|| anyhow!("cyclictest JSON: no thread 0"))?;
-    let num = |k: &str| t.get(k).and_then(|x| x.as_f64()).ok_or_else(|| anyhow!("cyclictest JSON: thread 0 has no {k}"));
+    let t = v
+        .pointer("/thread/0")
+        .ok_or_else(|| anyhow!("cyclictest JSON: no thread 0"))?;
+    let num = |k: &str| {
+        t.get(k)
+            .and_then(|x| x.as_f64())
+            .ok_or_else(|| anyhow!("cyclictest JSON: thread 0 has no {k}"))
+    };
     let cycles = num("cycles")? as u64;
     let mut hist: HistogramUs = t
         .get("histogram")
         .and_then(|h| h.as_object())
-        .map(|h| h.iter().filter_map(|(k, n)| Some([k.parse().ok()?, n.as_u64()?])).filter(|b| b[1] > 0).collect())
+        .map(|h| {
+            h.iter()
+                .filter_map(|(k, n)| Some([k.parse().ok()?, n.as_u64()?]))
+                .filter(|b| b[1] > 0)
+                .collect()
+        })
         .unwrap_or_default();
     hist.sort_unstable();
     let in_hist: u64 = hist.iter().map(|b| b[1]).sum();
@@ -298,8 +345,21 @@ pub fn parse_cyclictest_json(text: &str, command: String) -> anyhow::Result<Cycl
     p.min = num("min")?;
     p.max = max;
     let period_us = BARE_LOOP_PERIOD_NS / 1000;
-    let late_by_a_period = hist.iter().filter(|b| b[0] >= period_us).map(|b| b[1]).sum::<u64>() + overflows;
-    Ok(CyclictestResult { command, cycles, wake_late_us: p, avg_us: num("avg")?, late_by_a_period, histogram_overflows: overflows, histogram_us: hist })
+    let late_by_a_period = hist
+        .iter()
+        .filter(|b| b[0] >= period_us)
+        .map(|b| b[1])
+        .sum::<u64>()
+        + overflows;
+    Ok(CyclictestResult {
+        command,
+        cycles,
+        wake_late_us: p,
+        avg_us: num("avg")?,
+        late_by_a_period,
+        histogram_overflows: overflows,
+        histogram_us: hist,
+    })
 }
 
 // ---------------------------------------------------------------------------
@@ -340,7 +400,9 @@ impl std::str::FromStr for RoundTripMode {
         match s.trim().to_ascii_lowercase().as_str() {
             "event" => Ok(RoundTripMode::Event),
             "spin" => Ok(RoundTripMode::Spin),
-            _ => Err(format!("round-trip mode \"{s}\": expected \"event\" or \"spin\"")),
+            _ => Err(format!(
+                "round-trip mode \"{s}\": expected \"event\" or \"spin\""
+            )),
         }
     }
 }
@@ -393,12 +455,29 @@ impl Topic for PongTopic {
 /// One sample in flight at a time; history 0, so a late subscriber never sees
 /// an old ping. Room for a not-yet-cleaned dead peer.
 const fn bench_topic(name: &'static str) -> TopicSpec {
-    TopicSpec { name, history_size: 0, subscriber_max_buffer_size: 16, max_publishers: 2, max_subscribers: 2, max_nodes: 8 }
+    TopicSpec {
+        name,
+        history_size: 0,
+        subscriber_max_buffer_size: 16,
+        max_publishers: 2,
+        max_subscribers: 2,
+        max_nodes: 8,
+    }
 }
 
 /// Event services of the same names (allowed by iceoryx2), for [`RoundTripMode::Event`].
-const PING_EVENT: EventSpec = EventSpec { name: "bench/ping", max_notifiers: 2, max_listeners: 2, max_nodes: 8 };
-const PONG_EVENT: EventSpec = EventSpec { name: "bench/pong", max_notifiers: 2, max_listeners: 2, max_nodes: 8 };
+const PING_EVENT: EventSpec = EventSpec {
+    name: "bench/ping",
+    max_notifiers: 2,
+    max_listeners: 2,
+    max_nodes: 8,
+};
+const PONG_EVENT: EventSpec = EventSpec {
+    name: "bench/pong",
+    max_notifiers: 2,
+    max_listeners: 2,
+    max_nodes: 8,
+};
 
 /// Result of [`ipc_roundtrip`]; all latencies in µs.
 ///
@@ -449,7 +528,11 @@ pub const PONG_KNOBS_ENV: &str = "RIG_BENCH_PONG_KNOBS";
 pub fn roundtrip_knobs(knobs: &RtKnobs, mode: RoundTripMode) -> RtKnobs {
     match mode {
         RoundTripMode::Event => knobs.clone(),
-        RoundTripMode::Spin => RtKnobs { rt_priority: None, spin_us: 0, ..knobs.clone() },
+        RoundTripMode::Spin => RtKnobs {
+            rt_priority: None,
+            spin_us: 0,
+            ..knobs.clone()
+        },
     }
 }
 
@@ -468,11 +551,15 @@ pub fn ipc_roundtrip_rt(
     cmd.env(PONG_KNOBS_ENV, serde_json::to_string(&knobs)?);
     let id = instance_id.to_string();
     let thread_knobs = knobs.clone();
-    let handle = std::thread::Builder::new().name("bench-ping".into()).spawn(move || {
-        let got = rt::apply(&thread_knobs);
-        ipc_roundtrip_with(amount, mode, &id, cmd).map(|r| (r, got))
-    })?;
-    let (mut r, got) = handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+    let handle = std::thread::Builder::new()
+        .name("bench-ping".into())
+        .spawn(move || {
+            let got = rt::apply(&thread_knobs);
+            ipc_roundtrip_with(amount, mode, &id, cmd).map(|r| (r, got))
+        })?;
+    let (mut r, got) = handle
+        .join()
+        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
     r.knobs = Some(knobs);
     r.ping_rt = Some(got);
     Ok(r)
@@ -482,15 +569,31 @@ pub fn ipc_roundtrip_rt(
 /// `pong_exe` is normally the `rig` binary itself (`std::env::current_exe()`).
 pub fn pong_command(pong_exe: &Path, instance_id: &str, mode: RoundTripMode) -> Command {
     let mut cmd = Command::new(pong_exe);
-    cmd.args([PONG_SUBCOMMAND, "--instance", instance_id, "--mode", mode.as_str()]);
+    cmd.args([
+        PONG_SUBCOMMAND,
+        "--instance",
+        instance_id,
+        "--mode",
+        mode.as_str(),
+    ]);
     cmd
 }
 
 /// Measures the iceoryx2 round trip between this process and a pong child
 /// started as `pong_exe __bench-pong --instance ID --mode M` (see
 /// [`pong_command`], [`ipc_roundtrip_with`]).
-pub fn ipc_roundtrip(amount: RoundTrips, mode: RoundTripMode, pong_exe: &Path, instance_id: &str) -> anyhow::Result<RoundTripResult> {
-    ipc_roundtrip_with(amount, mode, instance_id, pong_command(pong_exe, instance_id, mode))
+pub fn ipc_roundtrip(
+    amount: RoundTrips,
+    mode: RoundTripMode,
+    pong_exe: &Path,
+    instance_id: &str,
+) -> anyhow::Result<RoundTripResult> {
+    ipc_roundtrip_with(
+        amount,
+        mode,
+        instance_id,
+        pong_command(pong_exe, instance_id, mode),
+    )
 }
 
 /// Measures the iceoryx2 round trip with any command that ends up calling
@@ -512,7 +615,12 @@ pub fn ipc_roundtrip(amount: RoundTrips, mode: RoundTripMode, pong_exe: &Path, i
 /// Errors: the child cannot be started, does not connect within 10 s, exits,
 /// or leaves a round trip unanswered for 5 s; or a shutdown was requested
 /// (Ctrl-C). The child is reaped on every path.
-pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: &str, pong: Command) -> anyhow::Result<RoundTripResult> {
+pub fn ipc_roundtrip_with(
+    amount: RoundTrips,
+    mode: RoundTripMode,
+    instance_id: &str,
+    pong: Command,
+) -> anyhow::Result<RoundTripResult> {
     if let RoundTrips::Seconds(s) = amount {
         if !(s.is_finite() && s >= 0.0) {
             bail!("ipc round trip: seconds must be a non-negative number, got {s}");
@@ -539,13 +647,17 @@ pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: 
         let connected = wait_for_subscribers(&ping_topic, 1, Duration::ZERO)
             && pong_topic.dynamic_config().number_of_publishers() >= 1
             && (mode == RoundTripMode::Spin
-                || (wait_for_listeners(&ping_event, 1, Duration::ZERO) && pong_event.dynamic_config().number_of_notifiers() >= 1));
+                || (wait_for_listeners(&ping_event, 1, Duration::ZERO)
+                    && pong_event.dynamic_config().number_of_notifiers() >= 1));
         if connected {
             break;
         }
         child.check_alive()?;
         if t_connect.elapsed() > CONNECT_TIMEOUT {
-            bail!("bench pong process did not connect within {} s", CONNECT_TIMEOUT.as_secs());
+            bail!(
+                "bench pong process did not connect within {} s",
+                CONNECT_TIMEOUT.as_secs()
+            );
         }
         if shutdown::requested() {
             bail!("interrupted");
@@ -553,25 +665,43 @@ pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: 
         std::thread::sleep(Duration::from_millis(1));
     }
     // Make sure the child's subscriber is connected before the first sample.
-    ping_pub.update_connections().map_err(|e| anyhow!("bench/ping: update_connections: {e:?}"))?;
+    ping_pub
+        .update_connections()
+        .map_err(|e| anyhow!("bench/ping: update_connections: {e:?}"))?;
 
     // A session id of our own, so echoes of anything else are recognised.
     let session_id = (u64::from(std::process::id()) << 32) ^ (now_ns() & 0xffff_ffff) | 1;
-    let mut hist = Histogram::<u64>::new_with_bounds(1, HIST_MAX_NS, 3).expect("valid histogram bounds");
+    let mut hist =
+        Histogram::<u64>::new_with_bounds(1, HIST_MAX_NS, 3).expect("valid histogram bounds");
     let mut sum_ns: u128 = 0;
     let mut stray = 0u64;
     let mut tick = 0u64;
 
     let one = |tick: u64, stray: &mut u64, child: &mut PongChild| -> anyhow::Result<u64> {
-        let ping = Sensors { header: Header { session_id, tick, sent_ns: now_ns(), ..Default::default() }, ..Default::default() };
+        let ping = Sensors {
+            header: Header {
+                session_id,
+                tick,
+                sent_ns: now_ns(),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
         let t0 = now_ns();
-        ping_pub.send_copy(ping).map_err(|e| anyhow!("bench/ping: send: {e:?}"))?;
+        ping_pub
+            .send_copy(ping)
+            .map_err(|e| anyhow!("bench/ping: send: {e:?}"))?;
         if let Some((notifier, _)) = &event_ports {
-            notifier.notify().map_err(|e| anyhow!("bench/ping: notify: {e:?}"))?;
+            notifier
+                .notify()
+                .map_err(|e| anyhow!("bench/ping: notify: {e:?}"))?;
         }
         let mut polls = 0u32;
         loop {
-            match pong_sub.receive().map_err(|e| anyhow!("bench/pong: receive: {e:?}"))? {
+            match pong_sub
+                .receive()
+                .map_err(|e| anyhow!("bench/pong: receive: {e:?}"))?
+            {
                 Some(s) => {
                     let h = s.payload().header;
                     if h.session_id == session_id && h.tick == tick {
@@ -584,7 +714,9 @@ pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: 
             }
             let check = match &event_ports {
                 Some((_, listener)) => {
-                    let n = listener.timed_wait(|_| {}, WAIT_SLICE).map_err(|e| anyhow!("bench/pong: wait: {e:?}"))?;
+                    let n = listener
+                        .timed_wait(|_| {}, WAIT_SLICE)
+                        .map_err(|e| anyhow!("bench/pong: wait: {e:?}"))?;
                     n == 0 // a wait slice passed without any notification
                 }
                 None => {
@@ -599,7 +731,10 @@ pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: 
                     child.check_alive()?;
                 }
                 if waited > ROUND_TRIP_TIMEOUT_NS {
-                    bail!("bench pong process did not answer round trip {tick} within {} s", ROUND_TRIP_TIMEOUT_NS / 1_000_000_000);
+                    bail!(
+                        "bench pong process did not answer round trip {tick} within {} s",
+                        ROUND_TRIP_TIMEOUT_NS / 1_000_000_000
+                    );
                 }
                 if shutdown::requested() {
                     bail!("interrupted");
@@ -636,7 +771,14 @@ pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: 
     })();
 
     // Stop the child on every path, then reap it.
-    let stop = Sensors { header: Header { session_id, tick: STOP_TICK, ..Default::default() }, ..Default::default() };
+    let stop = Sensors {
+        header: Header {
+            session_id,
+            tick: STOP_TICK,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
     let _ = ping_pub.send_copy(stop);
     if let Some((notifier, _)) = &event_ports {
         let _ = notifier.notify();
@@ -650,7 +792,11 @@ pub fn ipc_roundtrip_with(amount: RoundTrips, mode: RoundTripMode, instance_id: 
         mode,
         round_trips: n,
         warmup: IPC_WARMUP_ROUND_TRIPS,
-        mean: if n == 0 { 0.0 } else { sum_ns as f64 / n as f64 / 1000.0 },
+        mean: if n == 0 {
+            0.0
+        } else {
+            sum_ns as f64 / n as f64 / 1000.0
+        },
         latency: percentiles_us(&hist),
         stray_samples: stray,
         pong_pid,
@@ -670,14 +816,21 @@ impl PongChild {
     fn spawn(mut cmd: Command) -> std::io::Result<Self> {
         use std::os::unix::process::CommandExt as _;
         cmd.stdin(Stdio::null()).stdout(Stdio::null()); // stderr as the caller set it (default: inherited)
-        // SAFETY: getpid is async-signal-safe.
+                                                        // SAFETY: getpid is async-signal-safe.
         let parent = unsafe { libc::getpid() };
         // SAFETY: the closure runs between fork and exec and calls only
         // async-signal-safe functions (prctl, getppid, _exit).
         unsafe {
             cmd.pre_exec(move || {
                 // Die with the thread that started us...
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
+                if libc::prctl(
+                    libc::PR_SET_PDEATHSIG,
+                    libc::SIGKILL as libc::c_ulong,
+                    0,
+                    0,
+                    0,
+                ) != 0
+                {
                     return Err(std::io::Error::last_os_error());
                 }
                 // ...also if it died before the prctl above.
@@ -689,7 +842,10 @@ impl PongChild {
         }
         let child = cmd.spawn()?;
         let pid = child.id();
-        Ok(Self { child: Some(child), pid })
+        Ok(Self {
+            child: Some(child),
+            pid,
+        })
     }
 
     fn pid(&self) -> u32 {
@@ -747,10 +903,15 @@ pub fn pong_main(instance_id: &str, mode: RoundTripMode) -> anyhow::Result<()> {
 }
 
 /// [`pong_main`] with another idle timeout (tests).
-pub fn pong_main_with(instance_id: &str, mode: RoundTripMode, idle_timeout: Duration) -> anyhow::Result<()> {
+pub fn pong_main_with(
+    instance_id: &str,
+    mode: RoundTripMode,
+    idle_timeout: Duration,
+) -> anyhow::Result<()> {
     shutdown::install().context("installing the signal handler")?;
     if let Ok(text) = std::env::var(PONG_KNOBS_ENV) {
-        let knobs: RtKnobs = serde_json::from_str(&text).with_context(|| format!("{PONG_KNOBS_ENV}: not RT knobs: {text}"))?;
+        let knobs: RtKnobs = serde_json::from_str(&text)
+            .with_context(|| format!("{PONG_KNOBS_ENV}: not RT knobs: {text}"))?;
         for w in rt::apply(&knobs).warnings {
             eprintln!("bench pong: warning: {w}");
         }
@@ -765,7 +926,11 @@ pub fn pong_main_with(instance_id: &str, mode: RoundTripMode, idle_timeout: Dura
     let pong_pub = bus.publisher::<PongTopic>()?;
     let pong_topic = bus.topic::<PongTopic>()?;
     let event_ports = match mode {
-        RoundTripMode::Event => Some((bus.listener(&PING_EVENT)?, bus.notifier(&PONG_EVENT)?, bus.event(&PONG_EVENT)?)),
+        RoundTripMode::Event => Some((
+            bus.listener(&PING_EVENT)?,
+            bus.notifier(&PONG_EVENT)?,
+            bus.event(&PONG_EVENT)?,
+        )),
         RoundTripMode::Spin => None,
     };
 
@@ -773,7 +938,9 @@ pub fn pong_main_with(instance_id: &str, mode: RoundTripMode, idle_timeout: Dura
     let t0 = std::time::Instant::now();
     loop {
         let connected = wait_for_subscribers(&pong_topic, 1, Duration::ZERO)
-            && event_ports.as_ref().is_none_or(|(_, _, svc)| wait_for_listeners(svc, 1, Duration::ZERO));
+            && event_ports
+                .as_ref()
+                .is_none_or(|(_, _, svc)| wait_for_listeners(svc, 1, Duration::ZERO));
         if connected {
             break;
         }
@@ -788,7 +955,9 @@ pub fn pong_main_with(instance_id: &str, mode: RoundTripMode, idle_timeout: Dura
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-    pong_pub.update_connections().map_err(|e| anyhow!("bench/pong: update_connections: {e:?}"))?;
+    pong_pub
+        .update_connections()
+        .map_err(|e| anyhow!("bench/pong: update_connections: {e:?}"))?;
 
     let idle_ns = idle_timeout.as_nanos().min(u64::MAX as u128) as u64;
     let mut last_ping_ns = now_ns();
@@ -796,15 +965,22 @@ pub fn pong_main_with(instance_id: &str, mode: RoundTripMode, idle_timeout: Dura
     loop {
         // Drain: echo every ping, stop on the stop message.
         let mut got = false;
-        while let Some(s) = ping_sub.receive().map_err(|e| anyhow!("bench/ping: receive: {e:?}"))? {
+        while let Some(s) = ping_sub
+            .receive()
+            .map_err(|e| anyhow!("bench/ping: receive: {e:?}"))?
+        {
             let ping = *s.payload();
             drop(s);
             if ping.header.tick == STOP_TICK {
                 return Ok(());
             }
-            pong_pub.send_copy(ping).map_err(|e| anyhow!("bench/pong: send: {e:?}"))?;
+            pong_pub
+                .send_copy(ping)
+                .map_err(|e| anyhow!("bench/pong: send: {e:?}"))?;
             if let Some((_, notifier, _)) = &event_ports {
-                notifier.notify().map_err(|e| anyhow!("bench/pong: notify: {e:?}"))?;
+                notifier
+                    .notify()
+                    .map_err(|e| anyhow!("bench/pong: notify: {e:?}"))?;
             }
             got = true;
         }
@@ -815,7 +991,9 @@ pub fn pong_main_with(instance_id: &str, mode: RoundTripMode, idle_timeout: Dura
         // Liveness checks only when idle (or rarely), never between a ping and its echo.
         let check = match &event_ports {
             Some((listener, _, _)) => {
-                let n = listener.timed_wait(|_| {}, WAIT_SLICE).map_err(|e| anyhow!("bench/ping: wait: {e:?}"))?;
+                let n = listener
+                    .timed_wait(|_| {}, WAIT_SLICE)
+                    .map_err(|e| anyhow!("bench/ping: wait: {e:?}"))?;
                 wakes = wakes.wrapping_add(1);
                 n == 0 || wakes % 1024 == 0
             }
@@ -877,9 +1055,17 @@ pub struct LockstepBench {
 impl LockstepBench {
     /// Computes `per_tick_us` and the ratio to `event`'s mean round trip.
     pub fn new(ticks: u64, wall_s: f64, event: Option<&RoundTripResult>) -> Self {
-        let per_tick_us = if ticks == 0 { 0.0 } else { wall_s * 1e6 / ticks as f64 };
+        let per_tick_us = if ticks == 0 {
+            0.0
+        } else {
+            wall_s * 1e6 / ticks as f64
+        };
         let ratio_to_event_roundtrip = event.and_then(|e| ratio(per_tick_us, e.mean));
-        let ticks_per_s = if wall_s > 0.0 { ticks as f64 / wall_s } else { 0.0 };
+        let ticks_per_s = if wall_s > 0.0 {
+            ticks as f64 / wall_s
+        } else {
+            0.0
+        };
         Self {
             ticks,
             wall_s,
@@ -893,7 +1079,9 @@ impl LockstepBench {
 
     /// Adds the ratio to `spin`'s mean round trip.
     pub fn with_spin(mut self, spin: Option<&RoundTripResult>) -> Self {
-        self.ratio_to_spin_roundtrip = spin.filter(|s| s.round_trips > 0).and_then(|s| ratio(self.per_tick_us, s.mean));
+        self.ratio_to_spin_roundtrip = spin
+            .filter(|s| s.round_trips > 0)
+            .and_then(|s| ratio(self.per_tick_us, s.mean));
         self
     }
 }
@@ -945,7 +1133,11 @@ pub struct BenchReport {
 
 impl BenchReport {
     /// A report with the measurements of this module; the rig parts empty.
-    pub fn new(bare_loop: BareLoopResult, event: Option<RoundTripResult>, spin: Option<RoundTripResult>) -> Self {
+    pub fn new(
+        bare_loop: BareLoopResult,
+        event: Option<RoundTripResult>,
+        spin: Option<RoundTripResult>,
+    ) -> Self {
         Self {
             bare_loop,
             cyclictest: None,
@@ -968,7 +1160,11 @@ impl BenchReport {
 
     /// Wake-up lateness of one process of `rig_realtime` (`"plant"`, ...).
     pub fn realtime_wake_late_us(&self, process: &str) -> Option<Percentiles> {
-        let v = self.rig_realtime.as_ref()?.get(process)?.get("wake_late_us")?;
+        let v = self
+            .rig_realtime
+            .as_ref()?
+            .get(process)?
+            .get("wake_late_us")?;
         serde_json::from_value(v.clone()).ok()
     }
 
@@ -983,10 +1179,21 @@ impl BenchReport {
     /// The ratios of SPEC §12 and issue 13, computed from what is present.
     pub fn ratios(&self) -> BenchRatios {
         let bare_p99 = (self.bare_loop.cycles > 0).then_some(self.bare_loop.wake_late_us.p99);
-        let ct_p99 = self.cyclictest.as_ref().filter(|c| c.cycles > 0).map(|c| c.wake_late_us.p99);
+        let ct_p99 = self
+            .cyclictest
+            .as_ref()
+            .filter(|c| c.cycles > 0)
+            .map(|c| c.wake_late_us.p99);
         let p99 = |p: &str| self.realtime_wake_late_us(p).map(|x| x.p99);
-        let event = self.ipc_roundtrip_us.event.as_ref().filter(|e| e.round_trips > 0);
-        let per_tick = self.rig_lockstep.filter(|l| l.ticks > 0).map(|l| l.per_tick_us);
+        let event = self
+            .ipc_roundtrip_us
+            .event
+            .as_ref()
+            .filter(|e| e.round_trips > 0);
+        let per_tick = self
+            .rig_lockstep
+            .filter(|l| l.ticks > 0)
+            .map(|l| l.per_tick_us);
         let bare_misses = {
             let n = self.bare_loop.cycles + self.bare_loop.deadline_misses;
             (n > 0).then(|| self.bare_loop.deadline_misses as f64 * 10_000.0 / n as f64)
@@ -999,21 +1206,34 @@ impl BenchReport {
             realtime_controller_wake_p99_to_bare_p99: div(p99("controller"), bare_p99),
             realtime_plant_wake_p99_to_cyclictest_p99: div(p99("plant"), ct_p99),
             bare_wake_p99_to_cyclictest_p99: div(bare_p99, ct_p99),
-            lockstep_per_tick_to_event_mean: per_tick.zip(event).and_then(|(t, e)| ratio(t, e.mean)),
-            lockstep_per_tick_to_event_p50: per_tick.zip(event).and_then(|(t, e)| ratio(t, e.latency.p50)),
+            lockstep_per_tick_to_event_mean: per_tick
+                .zip(event)
+                .and_then(|(t, e)| ratio(t, e.mean)),
+            lockstep_per_tick_to_event_p50: per_tick
+                .zip(event)
+                .and_then(|(t, e)| ratio(t, e.latency.p50)),
             realtime_plant_misses_per_10k: self.realtime_misses_per_10k("plant"),
             realtime_actuator_misses_per_10k: self.realtime_misses_per_10k("actuator"),
             realtime_controller_misses_per_10k: self.realtime_misses_per_10k("controller"),
             bare_loop_misses_per_10k: bare_misses,
             realtime_plant_misses_to_bare: div(self.realtime_misses_per_10k("plant"), bare_misses),
-            realtime_actuator_misses_to_bare: div(self.realtime_misses_per_10k("actuator"), bare_misses),
-            realtime_controller_misses_to_bare: div(self.realtime_misses_per_10k("controller"), bare_misses),
+            realtime_actuator_misses_to_bare: div(
+                self.realtime_misses_per_10k("actuator"),
+                bare_misses,
+            ),
+            realtime_controller_misses_to_bare: div(
+                self.realtime_misses_per_10k("controller"),
+                bare_misses,
+            ),
             e2e_latency_p50_us: self
                 .rig_realtime
                 .as_ref()
                 .and_then(|v| v.get("e2e_latency_us")?.get("p50")?.as_f64()),
-            lockstep_spin_per_tick_to_spin_roundtrip_mean: spin.and_then(|l| l.ratio_to_spin_roundtrip),
-            lockstep_spin_speedup_over_event: spin.zip(per_tick).and_then(|(s, e)| ratio(e, s.per_tick_us)),
+            lockstep_spin_per_tick_to_spin_roundtrip_mean: spin
+                .and_then(|l| l.ratio_to_spin_roundtrip),
+            lockstep_spin_speedup_over_event: spin
+                .zip(per_tick)
+                .and_then(|(s, e)| ratio(e, s.per_tick_us)),
             lockstep_spin_realtime_factor: spin.map(|l| l.realtime_factor),
         }
     }
@@ -1105,14 +1325,20 @@ pub fn render_table(r: &BenchReport) -> String {
             misses: Some(c.late_by_a_period),
         }),
         None => rows.push(Row {
-            label: format!("cyclictest ({})", r.cyclictest_note.as_deref().unwrap_or("not run")),
+            label: format!(
+                "cyclictest ({})",
+                r.cyclictest_note.as_deref().unwrap_or("not run")
+            ),
             n: None,
             p: None,
             mean: None,
             misses: None,
         }),
     }
-    for (label, rt) in [("iceoryx2 round trip, event", &r.ipc_roundtrip_us.event), ("iceoryx2 round trip, spin", &r.ipc_roundtrip_us.spin)] {
+    for (label, rt) in [
+        ("iceoryx2 round trip, event", &r.ipc_roundtrip_us.event),
+        ("iceoryx2 round trip, spin", &r.ipc_roundtrip_us.spin),
+    ] {
         rows.push(Row {
             label: label.into(),
             n: rt.as_ref().map(|x| x.round_trips),
@@ -1133,20 +1359,55 @@ pub fn render_table(r: &BenchReport) -> String {
                     misses: pv.get("deadline_misses").and_then(|x| x.as_u64()),
                 });
             }
-            if let Some(e2e) = v.get("e2e_latency_us").and_then(|x| serde_json::from_value::<Percentiles>(x.clone()).ok()) {
-                rows.push(Row { label: "rig realtime, end-to-end latency".into(), n: None, p: Some(e2e), mean: None, misses: None });
+            if let Some(e2e) = v
+                .get("e2e_latency_us")
+                .and_then(|x| serde_json::from_value::<Percentiles>(x.clone()).ok())
+            {
+                rows.push(Row {
+                    label: "rig realtime, end-to-end latency".into(),
+                    n: None,
+                    p: Some(e2e),
+                    mean: None,
+                    misses: None,
+                });
             }
         }
-        None => rows.push(Row { label: "rig realtime (not run)".into(), n: None, p: None, mean: None, misses: None }),
+        None => rows.push(Row {
+            label: "rig realtime (not run)".into(),
+            n: None,
+            p: None,
+            mean: None,
+            misses: None,
+        }),
     }
-    for (label, l) in [("rig lockstep, cost per tick", &r.rig_lockstep), ("rig lockstep spin, cost per tick", &r.rig_lockstep_spin)] {
+    for (label, l) in [
+        ("rig lockstep, cost per tick", &r.rig_lockstep),
+        ("rig lockstep spin, cost per tick", &r.rig_lockstep_spin),
+    ] {
         match l {
-            Some(l) => rows.push(Row { label: label.into(), n: Some(l.ticks), p: None, mean: Some(l.per_tick_us), misses: None }),
-            None => rows.push(Row { label: format!("{} (not run)", label.trim_end_matches(", cost per tick")), n: None, p: None, mean: None, misses: None }),
+            Some(l) => rows.push(Row {
+                label: label.into(),
+                n: Some(l.ticks),
+                p: None,
+                mean: Some(l.per_tick_us),
+                misses: None,
+            }),
+            None => rows.push(Row {
+                label: format!("{} (not run)", label.trim_end_matches(", cost per tick")),
+                n: None,
+                p: None,
+                mean: None,
+                misses: None,
+            }),
         }
     }
 
-    let w = rows.iter().map(|r| r.label.chars().count()).max().unwrap_or(0).max(20);
+    let w = rows
+        .iter()
+        .map(|r| r.label.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(20);
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -1157,7 +1418,10 @@ pub fn render_table(r: &BenchReport) -> String {
     for row in &rows {
         let n = row.n.map(|n| n.to_string()).unwrap_or_else(|| "—".into());
         let p = |f: fn(&Percentiles) -> f64| fmt_opt(row.p.as_ref().map(f));
-        let misses = row.misses.map(|m| m.to_string()).unwrap_or_else(|| "".into());
+        let misses = row
+            .misses
+            .map(|m| m.to_string())
+            .unwrap_or_else(|| "".into());
         let _ = writeln!(
             out,
             "{:<w$} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
@@ -1174,28 +1438,121 @@ pub fn render_table(r: &BenchReport) -> String {
     }
     let q = r.ratios();
     out.push('\n');
-    let _ = writeln!(out, "ratios (same run)                                     value   goal");
+    let _ = writeln!(
+        out,
+        "ratios (same run)                                     value   goal"
+    );
     let line = |out: &mut String, label: &str, v: Option<f64>, target: &str| {
         let _ = writeln!(out, "  {label:<50} {:>7}   {target}", fmt_opt(v));
     };
-    line(&mut out, "rig realtime plant wake p99 / bare loop p99", q.realtime_plant_wake_p99_to_bare_p99, "≤ 1.2");
-    line(&mut out, "rig realtime actuator wake p99 / bare loop p99", q.realtime_actuator_wake_p99_to_bare_p99, "≤ 1.2");
-    line(&mut out, "rig realtime controller wake p99 / bare loop p99", q.realtime_controller_wake_p99_to_bare_p99, "≤ 1.2");
-    line(&mut out, "rig realtime plant wake p99 / cyclictest p99", q.realtime_plant_wake_p99_to_cyclictest_p99, "");
-    line(&mut out, "bare loop wake p99 / cyclictest p99", q.bare_wake_p99_to_cyclictest_p99, "");
-    line(&mut out, "rig realtime plant misses per 10 000 deadlines", q.realtime_plant_misses_per_10k, "");
-    line(&mut out, "rig realtime actuator misses per 10 000 deadlines", q.realtime_actuator_misses_per_10k, "");
-    line(&mut out, "rig realtime controller misses per 10 000 deadlines", q.realtime_controller_misses_per_10k, "");
-    line(&mut out, "bare loop misses per 10 000 deadlines (floor)", q.bare_loop_misses_per_10k, "");
-    line(&mut out, "plant misses / bare loop misses", q.realtime_plant_misses_to_bare, "≤ 1.2");
-    line(&mut out, "actuator misses / bare loop misses", q.realtime_actuator_misses_to_bare, "≤ 1.2");
-    line(&mut out, "controller misses / bare loop misses", q.realtime_controller_misses_to_bare, "≤ 1.2");
-    line(&mut out, "sensor → actuation latency p50 [µs]", q.e2e_latency_p50_us, "≤ 1200");
-    line(&mut out, "rig lockstep per tick / event round trip mean", q.lockstep_per_tick_to_event_mean, "≤ 1.3");
-    line(&mut out, "rig lockstep per tick / event round trip p50", q.lockstep_per_tick_to_event_p50, "");
-    line(&mut out, "lockstep spin per tick / spin round trip mean", q.lockstep_spin_per_tick_to_spin_roundtrip_mean, "");
-    line(&mut out, "lockstep spin speed-up over event", q.lockstep_spin_speedup_over_event, "");
-    line(&mut out, "lockstep spin, simulated / wall time", q.lockstep_spin_realtime_factor, "≥ 50");
+    line(
+        &mut out,
+        "rig realtime plant wake p99 / bare loop p99",
+        q.realtime_plant_wake_p99_to_bare_p99,
+        "≤ 1.2",
+    );
+    line(
+        &mut out,
+        "rig realtime actuator wake p99 / bare loop p99",
+        q.realtime_actuator_wake_p99_to_bare_p99,
+        "≤ 1.2",
+    );
+    line(
+        &mut out,
+        "rig realtime controller wake p99 / bare loop p99",
+        q.realtime_controller_wake_p99_to_bare_p99,
+        "≤ 1.2",
+    );
+    line(
+        &mut out,
+        "rig realtime plant wake p99 / cyclictest p99",
+        q.realtime_plant_wake_p99_to_cyclictest_p99,
+        "",
+    );
+    line(
+        &mut out,
+        "bare loop wake p99 / cyclictest p99",
+        q.bare_wake_p99_to_cyclictest_p99,
+        "",
+    );
+    line(
+        &mut out,
+        "rig realtime plant misses per 10 000 deadlines",
+        q.realtime_plant_misses_per_10k,
+        "",
+    );
+    line(
+        &mut out,
+        "rig realtime actuator misses per 10 000 deadlines",
+        q.realtime_actuator_misses_per_10k,
+        "",
+    );
+    line(
+        &mut out,
+        "rig realtime controller misses per 10 000 deadlines",
+        q.realtime_controller_misses_per_10k,
+        "",
+    );
+    line(
+        &mut out,
+        "bare loop misses per 10 000 deadlines (floor)",
+        q.bare_loop_misses_per_10k,
+        "",
+    );
+    line(
+        &mut out,
+        "plant misses / bare loop misses",
+        q.realtime_plant_misses_to_bare,
+        "≤ 1.2",
+    );
+    line(
+        &mut out,
+        "actuator misses / bare loop misses",
+        q.realtime_actuator_misses_to_bare,
+        "≤ 1.2",
+    );
+    line(
+        &mut out,
+        "controller misses / bare loop misses",
+        q.realtime_controller_misses_to_bare,
+        "≤ 1.2",
+    );
+    line(
+        &mut out,
+        "sensor → actuation latency p50 [µs]",
+        q.e2e_latency_p50_us,
+        "≤ 1200",
+    );
+    line(
+        &mut out,
+        "rig lockstep per tick / event round trip mean",
+        q.lockstep_per_tick_to_event_mean,
+        "≤ 1.3",
+    );
+    line(
+        &mut out,
+        "rig lockstep per tick / event round trip p50",
+        q.lockstep_per_tick_to_event_p50,
+        "",
+    );
+    line(
+        &mut out,
+        "lockstep spin per tick / spin round trip mean",
+        q.lockstep_spin_per_tick_to_spin_roundtrip_mean,
+        "",
+    );
+    line(
+        &mut out,
+        "lockstep spin speed-up over event",
+        q.lockstep_spin_speedup_over_event,
+        "",
+    );
+    line(
+        &mut out,
+        "lockstep spin, simulated / wall time",
+        q.lockstep_spin_realtime_factor,
+        "≥ 50",
+    );
     for w in &r.bare_loop.rt.warnings {
         let _ = writeln!(out, "warning (bare loop): {w}");
     }

@@ -29,11 +29,18 @@ pub struct Claim {
 }
 
 fn find<'a>(rows: &'a [(String, &Analysis)], name: &str) -> Option<&'a Metrics> {
-    rows.iter().find(|(n, _)| n == name).map(|(_, a)| &a.metrics)
+    rows.iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, a)| &a.metrics)
 }
 
 fn missing(claim: &str, source: &str, need: &str) -> Claim {
-    Claim { claim: claim.into(), source: source.into(), holds: None, evidence: format!("not evaluated: needs {need} in --controllers") }
+    Claim {
+        claim: claim.into(),
+        source: source.into(),
+        holds: None,
+        evidence: format!("not evaluated: needs {need} in --controllers"),
+    }
 }
 
 /// Spearman's rank correlation (no ties expected in swept gains).
@@ -63,21 +70,36 @@ pub fn k_sweep(scenario: &str, sets: &[String]) -> anyhow::Result<Vec<(f64, f64,
             s.push(format!("controller.gain={k}"));
             let spec = RunSpec::resolve(scenario, Some("linear"), &s)?;
             let m = crate::inprocess::run(&spec, 1)?.analyse(&spec).metrics;
-            Ok((k, m.accel_overshoot_pct.unwrap_or(0.0), m.clutch_slip_rad, m.clutch_work_j))
+            Ok((
+                k,
+                m.accel_overshoot_pct.unwrap_or(0.0),
+                m.clutch_slip_rad,
+                m.clutch_work_j,
+            ))
         })
         .collect()
 }
 
 /// Evaluate every claim on the compared rows (and the K sweep).
-pub fn evaluate(scenario: &str, sets: &[String], rows: &[(String, &Analysis)]) -> anyhow::Result<Vec<Claim>> {
+pub fn evaluate(
+    scenario: &str,
+    sets: &[String],
+    rows: &[(String, &Analysis)],
+) -> anyhow::Result<Vec<Claim>> {
     let mut out = Vec::new();
     // 1. Every controller damps shuffle.
-    let c1 = ("every paper controller damps the shuffle (first p2p below `none`)", "§5, Figs. 14, 15, 19, 22");
+    let c1 = (
+        "every paper controller damps the shuffle (first p2p below `none`)",
+        "§5, Figs. 14, 15, 19, 22",
+    );
     match find(rows, "none").and_then(|m| m.accel_p2p_first_mps2) {
         Some(base) => {
             let mut worst = Vec::new();
             let mut all = true;
-            for (name, a) in rows.iter().filter(|(n, _)| PAPER_CONTROLLERS.contains(&n.as_str())) {
+            for (name, a) in rows
+                .iter()
+                .filter(|(n, _)| PAPER_CONTROLLERS.contains(&n.as_str()))
+            {
                 let p = a.metrics.accel_p2p_first_mps2.unwrap_or(f64::INFINITY);
                 all &= p < base;
                 worst.push(format!("{name} {p:.3}"));
@@ -91,10 +113,17 @@ pub fn evaluate(scenario: &str, sets: &[String], rows: &[(String, &Analysis)]) -
         }
         None => out.push(missing(c1.0, c1.1, "none")),
     }
-    let three = (find(rows, "rule-based"), find(rows, "pulse"), find(rows, "linear"));
+    let three = (
+        find(rows, "rule-based"),
+        find(rows, "pulse"),
+        find(rows, "linear"),
+    );
     // 2. Linear has the best acceleration response of the three.
     let c2 = ("linear has the best acceleration response of rule-based / pulse / linear (shortest settling)", "§5, Table 4 'Performance'");
-    let c3 = ("pulse has the least clutch wear of rule-based / pulse / linear", "§5, Table 4 'Clutch wear'");
+    let c3 = (
+        "pulse has the least clutch wear of rule-based / pulse / linear",
+        "§5, Table 4 'Clutch wear'",
+    );
     match three {
         (Some(r), Some(p), Some(l)) => {
             let st = |m: &Metrics| m.settling_time_s.unwrap_or(f64::INFINITY);
@@ -112,7 +141,10 @@ pub fn evaluate(scenario: &str, sets: &[String], rows: &[(String, &Analysis)]) -
                 claim: c3.0.into(),
                 source: c3.1.into(),
                 holds: Some(p.clutch_work_j < r.clutch_work_j && p.clutch_work_j < l.clutch_work_j),
-                evidence: format!("clutch work: pulse {:.0} J, rule-based {:.0} J, linear {:.0} J", p.clutch_work_j, r.clutch_work_j, l.clutch_work_j),
+                evidence: format!(
+                    "clutch work: pulse {:.0} J, rule-based {:.0} J, linear {:.0} J",
+                    p.clutch_work_j, r.clutch_work_j, l.clutch_work_j
+                ),
             });
         }
         _ => {
@@ -121,7 +153,8 @@ pub fn evaluate(scenario: &str, sets: &[String], rows: &[(String, &Analysis)]) -
         }
     }
     // 4. Larger K: more overshoot, less slip (the trend over a sweep).
-    let c4 = "larger K gives more overshoot and less clutch slip (trend over K = 200…1200, in-process)";
+    let c4 =
+        "larger K gives more overshoot and less clutch slip (trend over K = 200…1200, in-process)";
     if find(rows, "linear").is_some() {
         let pts = k_sweep(scenario, sets)?;
         let ks: Vec<f64> = pts.iter().map(|p| p.0).collect();

@@ -94,7 +94,12 @@ pub struct RunArgs {
     #[arg(long, value_name = "PROCESS", value_delimiter = ',')]
     pub external: Vec<String>,
     /// How long to wait for the external process's ports [s].
-    #[arg(long, value_name = "S", default_value_t = 30.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 30.0,
+        allow_negative_numbers = true
+    )]
     pub connect_timeout: f64,
 }
 
@@ -190,11 +195,22 @@ pub struct ResolveArgs {
 
 /// UTC timestamp for folder names, e.g. 20261214-161603.
 pub fn timestamp() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0) as i64;
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
     let mut tm: libc::tm = unsafe { std::mem::zeroed() };
     let t = secs as libc::time_t;
     unsafe { libc::gmtime_r(&t, &mut tm) };
-    format!("{:04}{:02}{:02}-{:02}{:02}{:02}", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec)
+    format!(
+        "{:04}{:02}{:02}-{:02}{:02}{:02}",
+        tm.tm_year + 1900,
+        tm.tm_mon + 1,
+        tm.tm_mday,
+        tm.tm_hour,
+        tm.tm_min,
+        tm.tm_sec
+    )
 }
 
 fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
@@ -202,7 +218,8 @@ fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
         Some(d) => d.clone(),
         None => PathBuf::from("runs").join(format!("{what}-{}", timestamp())),
     };
-    std::fs::create_dir_all(&dir).map_err(|e| bad(format!("--out {}: cannot create: {e}", dir.display())))?;
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| bad(format!("--out {}: cannot create: {e}", dir.display())))?;
     Ok(dir)
 }
 
@@ -240,7 +257,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         return Err(bad("--kill/--restart-after: need --mode realtime or lockstep (inprocess runs no processes)"));
     }
     if a.mode == Mode::Inprocess && !a.external.is_empty() {
-        return Err(bad("--external: needs --mode realtime or lockstep (inprocess runs no processes)"));
+        return Err(bad(
+            "--external: needs --mode realtime or lockstep (inprocess runs no processes)",
+        ));
     }
     if a.restart_after.is_some() && a.kill.is_none() {
         return Err(bad("--restart-after: needs --kill PROCESS@T_S"));
@@ -254,8 +273,17 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             let mut s = Summary::new(&spec, "inprocess");
             s.metrics = analysis.metrics;
             s.warnings = analysis.warnings;
-            let samples = write_rrd(&trace, &dir.join("trace.rrd"), &format!("{}-{}", spec.scenario, spec.controller))?;
-            s.trace = TraceInfo { path: "trace.rrd".into(), samples, dropped: 0, topics: Default::default() };
+            let samples = write_rrd(
+                &trace,
+                &dir.join("trace.rrd"),
+                &format!("{}-{}", spec.scenario, spec.controller),
+            )?;
+            s.trace = TraceInfo {
+                path: "trace.rrd".into(),
+                samples,
+                dropped: 0,
+                topics: Default::default(),
+            };
             s.wall_s = started.elapsed().as_secs_f64();
             (s, Some(trace))
         }
@@ -278,14 +306,24 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             baseline_spec.controller = "none".into();
             let (baseline, _) = run_inprocess(&baseline_spec)?;
             let title = format!("{}: {} vs none", spec.scenario, spec.controller);
-            let runs: Vec<(&str, &RunTrace)> = vec![("none", &baseline), (spec.controller.as_str(), &trace)];
-            crate::export::plot_run(&dir.join("figure.png"), &title, &runs, &crate::export::PlotOptions::around_event(&trace, 1.0, 3.0))?;
+            let runs: Vec<(&str, &RunTrace)> =
+                vec![("none", &baseline), (spec.controller.as_str(), &trace)];
+            crate::export::plot_run(
+                &dir.join("figure.png"),
+                &title,
+                &runs,
+                &crate::export::PlotOptions::around_event(&trace, 1.0, 3.0),
+            )?;
         }
     }
     if !a.quiet {
         print_human(&summary, &dir);
     }
-    Ok(if summary.outcome == "completed" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if summary.outcome == "completed" {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn fmt_opt(v: Option<f64>, prec: usize) -> String {
@@ -294,15 +332,25 @@ fn fmt_opt(v: Option<f64>, prec: usize) -> String {
 
 fn print_human(s: &Summary, dir: &Path) {
     let m = &s.metrics;
-    println!("{} / {} / {}: {} in {:.2} s wall", s.scenario, s.controller, s.mode, s.outcome, s.wall_s);
+    println!(
+        "{} / {} / {}: {} in {:.2} s wall",
+        s.scenario, s.controller, s.mode, s.outcome, s.wall_s
+    );
     println!(
         "  accel: first p2p {} m/s², overshoot {} %, max jerk {} m/s³, shuffle {} Hz, settling {} s, delay {} s",
         fmt_opt(m.accel_p2p_first_mps2, 3), fmt_opt(m.accel_overshoot_pct, 1), fmt_opt(m.jerk_max_mps3, 1),
         fmt_opt(m.shuffle_freq_hz, 2), fmt_opt(m.settling_time_s, 2), fmt_opt(m.response_delay_s, 3)
     );
-    println!("  clutch wear: work {:.1} J, slip {:.2} rad, max slip {:.1} rad/s", m.clutch_work_j, m.clutch_slip_rad, m.max_slip_speed_rad_s);
+    println!(
+        "  clutch wear: work {:.1} J, slip {:.2} rad, max slip {:.1} rad/s",
+        m.clutch_work_j, m.clutch_slip_rad, m.max_slip_speed_rad_s
+    );
     if let Some(t) = &s.timing {
-        for (name, p) in [("plant", &t.plant), ("actuator", &t.actuator), ("controller", &t.controller)] {
+        for (name, p) in [
+            ("plant", &t.plant),
+            ("actuator", &t.actuator),
+            ("controller", &t.controller),
+        ] {
             if let Some(p) = p {
                 println!(
                     "  {name:<10} cycles {:>6}  misses {:>3} (max run {})  wake-late p99 {:>7.1} µs max {:>8.1} µs  exec p99 {:>6.1} µs",
@@ -311,7 +359,10 @@ fn print_human(s: &Summary, dir: &Path) {
             }
         }
         if let Some(e) = &t.e2e_latency_us {
-            println!("  sensor→actuation latency p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs", e.p50, e.p99, e.max);
+            println!(
+                "  sensor→actuation latency p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs",
+                e.p50, e.p99, e.max
+            );
         }
     }
     if let (Some(r), Some(l)) = (m.ecu_repeated_samples, m.ecu_late_samples) {
@@ -327,9 +378,17 @@ fn print_human(s: &Summary, dir: &Path) {
     for w in &s.warnings {
         println!("  WARNING {}: {}", w.kind, w.detail);
     }
-    println!("  trace: {} samples, {} dropped; faults: {}", s.trace.samples, s.trace.dropped, s.faults.len());
+    println!(
+        "  trace: {} samples, {} dropped; faults: {}",
+        s.trace.samples,
+        s.trace.dropped,
+        s.faults.len()
+    );
     for (name, t) in s.trace.topics.iter().filter(|(_, t)| t.dropped > 0) {
-        println!("    {name}: sent {}, logged {}, dropped {}", t.sent, t.logged, t.dropped);
+        println!(
+            "    {name}: sent {}, logged {}, dropped {}",
+            t.sent, t.logged, t.dropped
+        );
     }
     for f in &s.faults {
         println!("    t={:.3} s {} {} {}", f.t_s, f.process, f.kind, f.detail);
@@ -339,24 +398,42 @@ fn print_human(s: &Summary, dir: &Path) {
 
 fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
     if list.is_empty() {
-        return Ok(ControllerKind::ALL.iter().map(|k| k.name()).chain(controller_rt::VARIANTS.iter().map(|v| v.name)).map(str::to_string).collect());
+        return Ok(ControllerKind::ALL
+            .iter()
+            .map(|k| k.name())
+            .chain(controller_rt::VARIANTS.iter().map(|v| v.name))
+            .map(str::to_string)
+            .collect());
     }
     for c in list {
         if controller_rt::resolve_controller(c).is_none() {
-            return Err(bad(format!("--controllers: unknown controller \"{c}\" (known: {})", spec::controller_names())));
+            return Err(bad(format!(
+                "--controllers: unknown controller \"{c}\" (known: {})",
+                spec::controller_names()
+            )));
         }
     }
     Ok(list.to_vec())
 }
 
 /// Runs of several specs, in parallel over the cores for inprocess.
-fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(RunTrace, Analysis)>> {
+fn run_many(
+    specs: &[RunSpec],
+    mode: Mode,
+    dir: &Path,
+) -> anyhow::Result<Vec<(RunTrace, Analysis)>> {
     match mode {
         Mode::Inprocess => {
-            let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(specs.len().max(1));
-            let mut results: Vec<Option<anyhow::Result<(RunTrace, Analysis)>>> = (0..specs.len()).map(|_| None).collect();
+            let threads = std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .min(specs.len().max(1));
+            let mut results: Vec<Option<anyhow::Result<(RunTrace, Analysis)>>> =
+                (0..specs.len()).map(|_| None).collect();
             std::thread::scope(|scope| {
-                let chunks: Vec<_> = results.chunks_mut(specs.len().div_ceil(threads)).enumerate().collect();
+                let chunks: Vec<_> = results
+                    .chunks_mut(specs.len().div_ceil(threads))
+                    .enumerate()
+                    .collect();
                 let size = specs.len().div_ceil(threads);
                 for (ci, chunk) in chunks {
                     scope.spawn(move || {
@@ -366,7 +443,10 @@ fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(Ru
                     });
                 }
             });
-            results.into_iter().map(|r| r.expect("every slot ran")).collect()
+            results
+                .into_iter()
+                .map(|r| r.expect("every slot ran"))
+                .collect()
         }
         Mode::Lockstep | Mode::Realtime => specs
             .iter()
@@ -375,14 +455,31 @@ fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(Ru
                 let sub = dir.join(format!("{:02}-{}", i, s.controller));
                 std::fs::create_dir_all(&sub)?;
                 let args = RunArgs {
-                    scenario: s.scenario.clone(), controller: None, mode, out: Some(sub.clone()), sets: vec![], csv: false,
-                    plots: false, instance: None, on_death: "continue".into(), kill: None, restart_after: None, quiet: true,
-                    external: vec![], connect_timeout: 30.0,
+                    scenario: s.scenario.clone(),
+                    controller: None,
+                    mode,
+                    out: Some(sub.clone()),
+                    sets: vec![],
+                    csv: false,
+                    plots: false,
+                    instance: None,
+                    on_death: "continue".into(),
+                    kill: None,
+                    restart_after: None,
+                    quiet: true,
+                    external: vec![],
+                    connect_timeout: 30.0,
                 };
                 let summary = crate::orchestrate::run(s, mode, &sub, &args)?;
                 summary.write(&sub.join("summary.json"))?;
                 let trace = crate::orchestrate::trace_from_rrd(&sub.join("trace.rrd"))?;
-                Ok((trace, Analysis { metrics: summary.metrics, warnings: summary.warnings }))
+                Ok((
+                    trace,
+                    Analysis {
+                        metrics: summary.metrics,
+                        warnings: summary.warnings,
+                    },
+                ))
             })
             .collect(),
     }
@@ -390,19 +487,37 @@ fn run_many(specs: &[RunSpec], mode: Mode, dir: &Path) -> anyhow::Result<Vec<(Ru
 
 pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
     let names = controllers_for(&a.controllers)?;
-    let specs: Vec<RunSpec> = names.iter().map(|c| RunSpec::resolve(&a.scenario, Some(c), &a.sets)).collect::<Result<_, _>>()?;
+    let specs: Vec<RunSpec> = names
+        .iter()
+        .map(|c| RunSpec::resolve(&a.scenario, Some(c), &a.sets))
+        .collect::<Result<_, _>>()?;
     let dir = out_dir(&a.out, &format!("compare-{}", specs[0].scenario))?;
     let results = run_many(&specs, a.mode, &dir)?;
-    let rows: Vec<(String, &Analysis)> = names.iter().cloned().zip(results.iter().map(|r| &r.1)).collect();
+    let rows: Vec<(String, &Analysis)> = names
+        .iter()
+        .cloned()
+        .zip(results.iter().map(|r| &r.1))
+        .collect();
     let claims = crate::claims::evaluate(&a.scenario, &a.sets, &rows)?;
     let mut table = crate::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
     table += &crate::report::claims_markdown(&claims);
     std::fs::write(dir.join("compare.md"), &table)?;
     let json = crate::report::compare_json(&specs[0].scenario, a.mode.name(), &rows, &claims);
-    std::fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&json)? + "\n")?;
-    let runs: Vec<(&str, &RunTrace)> = names.iter().map(|s| s.as_str()).zip(results.iter().map(|r| &r.0)).collect();
-    crate::export::plot_run(&dir.join("compare.png"), &format!("{}: controllers compared", specs[0].scenario), &runs,
-        &crate::export::PlotOptions::around_event(&results[0].0, 1.0, 3.0))?;
+    std::fs::write(
+        dir.join("compare.json"),
+        serde_json::to_string_pretty(&json)? + "\n",
+    )?;
+    let runs: Vec<(&str, &RunTrace)> = names
+        .iter()
+        .map(|s| s.as_str())
+        .zip(results.iter().map(|r| &r.0))
+        .collect();
+    crate::export::plot_run(
+        &dir.join("compare.png"),
+        &format!("{}: controllers compared", specs[0].scenario),
+        &runs,
+        &crate::export::PlotOptions::around_event(&results[0].0, 1.0, 3.0),
+    )?;
     print!("{table}");
     println!("written to {}", dir.display());
     Ok(ExitCode::SUCCESS)
@@ -410,13 +525,21 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
 
 /// Parse KEY=FROM:TO:STEP into the key and the values.
 pub fn parse_sweep(param: &str) -> anyhow::Result<(String, Vec<f64>)> {
-    let err = |why: &str| bad(format!("--param {param}: {why} (expected KEY=FROM:TO:STEP)"));
+    let err = |why: &str| {
+        bad(format!(
+            "--param {param}: {why} (expected KEY=FROM:TO:STEP)"
+        ))
+    };
     let (key, range) = param.split_once('=').ok_or_else(|| err("missing '='"))?;
     let parts: Vec<&str> = range.split(':').collect();
     if parts.len() != 3 {
         return Err(err("need three numbers"));
     }
-    let nums: Vec<f64> = parts.iter().map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| err("not a number"))?;
+    let nums: Vec<f64> = parts
+        .iter()
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| err("not a number"))?;
     let (from, to, step) = (nums[0], nums[1], nums[2]);
     if !(from.is_finite() && to.is_finite() && step.is_finite()) || step <= 0.0 || to < from {
         return Err(err("need FROM <= TO and STEP > 0"));
@@ -425,7 +548,10 @@ pub fn parse_sweep(param: &str) -> anyhow::Result<(String, Vec<f64>)> {
     if n > 1000 {
         return Err(err("more than 1000 points"));
     }
-    Ok((key.trim().to_string(), (0..n).map(|i| from + i as f64 * step).collect()))
+    Ok((
+        key.trim().to_string(),
+        (0..n).map(|i| from + i as f64 * step).collect(),
+    ))
 }
 
 pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
@@ -438,19 +564,40 @@ pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
             RunSpec::resolve(&a.scenario, Some(&a.controller), &sets)
         })
         .collect::<Result<_, _>>()?;
-    let dir = out_dir(&a.out, &format!("sweep-{}-{}", specs[0].scenario, a.controller))?;
+    let dir = out_dir(
+        &a.out,
+        &format!("sweep-{}-{}", specs[0].scenario, a.controller),
+    )?;
     let results = run_many(&specs, a.mode, &dir)?;
-    let points: Vec<(f64, &crate::metrics::Metrics)> = values.iter().copied().zip(results.iter().map(|r| &r.1.metrics)).collect();
-    let json = crate::report::sweep_json(&specs[0].scenario, &a.controller, &key, a.mode.name(), &points);
-    std::fs::write(dir.join("sweep.json"), serde_json::to_string_pretty(&json)? + "\n")?;
+    let points: Vec<(f64, &crate::metrics::Metrics)> = values
+        .iter()
+        .copied()
+        .zip(results.iter().map(|r| &r.1.metrics))
+        .collect();
+    let json = crate::report::sweep_json(
+        &specs[0].scenario,
+        &a.controller,
+        &key,
+        a.mode.name(),
+        &points,
+    );
+    std::fs::write(
+        dir.join("sweep.json"),
+        serde_json::to_string_pretty(&json)? + "\n",
+    )?;
     let md = crate::report::sweep_markdown(&specs[0].scenario, &a.controller, &key, &points);
     std::fs::write(dir.join("sweep.md"), &md)?;
     let plot: Vec<(f64, f64, f64)> = points
         .iter()
         .map(|(v, m)| (*v, m.accel_overshoot_pct.unwrap_or(0.0), m.clutch_work_j))
         .collect();
-    crate::export::plot_sweep(&dir.join("sweep.png"), &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller), &key, &plot,
-        ("first-peak overshoot [%]", "clutch friction work [J]"))?;
+    crate::export::plot_sweep(
+        &dir.join("sweep.png"),
+        &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller),
+        &key,
+        &plot,
+        ("first-peak overshoot [%]", "clutch friction work [J]"),
+    )?;
     print!("{md}");
     println!("written to {}", dir.display());
     Ok(ExitCode::SUCCESS)
@@ -462,20 +609,42 @@ pub fn model(a: ModelArgs) -> anyhow::Result<ExitCode> {
         plant_rt::params::apply_override(&mut doc, s).map_err(|e| bad(format!("--set: {e}")))?;
     }
     let params = DrivelineParams::from_value(doc).map_err(|e| bad(format!("--set: {e}")))?;
-    let m = SimplifiedModel::new(&params, a.gear).map_err(|e| bad(format!("--gear: {}", e.reason)))?;
+    let m =
+        SimplifiedModel::new(&params, a.gear).map_err(|e| bad(format!("--gear: {}", e.reason)))?;
     let r = m.report();
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
         let te = &r.tf_engine;
         let tl = &r.tf_load;
-        println!("Simplified driveline (paper section 2.6), gear {} (n = {}), I_c = {:.3} kg·m²", r.gear, r.ratio, r.lumped_inertia_kg_m2);
-        println!("  eq. 37  y/T_f = ({:.6} s + {:.4}) / (s² + {:.4} s + {:.3})", te.num[0], te.num[1], te.den[1], te.den[2]);
-        println!("  eq. 38  y/T_t = ({:.6} s² + {:.6} s + {:.5}) / (s² + {:.4} s + {:.3})", tl.num[0], tl.num[1], tl.num[2], tl.den[1], tl.den[2]);
-        println!("  eq. 39  DC gain engine = {:.6} rad/s² per Nm", r.dc_gain_engine);
-        println!("  eq. 40  DC gain load   = {:.6} rad/s² per Nm", r.dc_gain_load);
-        println!("  eq. 41  θ̈_d = {:.4}·T_f {:+.4}·T_t  [rad/s²]", r.dc_gain_engine, r.dc_gain_load);
-        println!("  shuffle mode: {:.3} Hz damped ({:.3} Hz natural), damping ratio {:.3}", r.shuffle_freq_hz, r.shuffle_natural_freq_hz, r.shuffle_damping);
+        println!(
+            "Simplified driveline (paper section 2.6), gear {} (n = {}), I_c = {:.3} kg·m²",
+            r.gear, r.ratio, r.lumped_inertia_kg_m2
+        );
+        println!(
+            "  eq. 37  y/T_f = ({:.6} s + {:.4}) / (s² + {:.4} s + {:.3})",
+            te.num[0], te.num[1], te.den[1], te.den[2]
+        );
+        println!(
+            "  eq. 38  y/T_t = ({:.6} s² + {:.6} s + {:.5}) / (s² + {:.4} s + {:.3})",
+            tl.num[0], tl.num[1], tl.num[2], tl.den[1], tl.den[2]
+        );
+        println!(
+            "  eq. 39  DC gain engine = {:.6} rad/s² per Nm",
+            r.dc_gain_engine
+        );
+        println!(
+            "  eq. 40  DC gain load   = {:.6} rad/s² per Nm",
+            r.dc_gain_load
+        );
+        println!(
+            "  eq. 41  θ̈_d = {:.4}·T_f {:+.4}·T_t  [rad/s²]",
+            r.dc_gain_engine, r.dc_gain_load
+        );
+        println!(
+            "  shuffle mode: {:.3} Hz damped ({:.3} Hz natural), damping ratio {:.3}",
+            r.shuffle_freq_hz, r.shuffle_natural_freq_hz, r.shuffle_damping
+        );
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -492,16 +661,48 @@ pub fn list() -> anyhow::Result<ExitCode> {
     }
     println!("\nNamed variants (deviations from the paper, each compared side by side with `rig compare`):");
     for v in controller_rt::VARIANTS {
-        let sets = v.sets.iter().map(|(k, val)| format!("{k}={val}")).collect::<Vec<_>>().join(", ");
-        println!("  {:<24} {} [{} + {sets}]", v.name, v.describe, v.kind.name());
+        let sets = v
+            .sets
+            .iter()
+            .map(|(k, val)| format!("{k}={val}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        println!(
+            "  {:<24} {} [{} + {sets}]",
+            v.name,
+            v.describe,
+            v.kind.name()
+        );
     }
     println!("\nParameters (--set KEY=VALUE; driveline keys with or without the params. prefix):");
-    println!("{}", plant_rt::params::DEFAULT_PARAMS_TOML.lines().filter(|l| !l.trim().is_empty()).map(|l| format!("  {l}")).collect::<Vec<_>>().join("\n"));
+    println!(
+        "{}",
+        plant_rt::params::DEFAULT_PARAMS_TOML
+            .lines()
+            .filter(|l| !l.trim().is_empty())
+            .map(|l| format!("  {l}"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
     let c = toml::to_string(&controller_rt::ControllerParams::default())?;
-    println!("\n  [controller]   # plus name = \"...\"\n{}", c.lines().map(|l| format!("  {l}")).collect::<Vec<_>>().join("\n"));
+    println!(
+        "\n  [controller]   # plus name = \"...\"\n{}",
+        c.lines()
+            .map(|l| format!("  {l}"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
     let act = toml::to_string(&actuator_model::ActuatorParams::default())?;
-    println!("\n  [actuator]\n{}", act.lines().map(|l| format!("  {l}")).collect::<Vec<_>>().join("\n"));
-    println!("\n  [links.<sensors_controller|controller_actuator|actuator_plant|controller_plant>]");
+    println!(
+        "\n  [actuator]\n{}",
+        act.lines()
+            .map(|l| format!("  {l}"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    println!(
+        "\n  [links.<sensors_controller|controller_actuator|actuator_plant|controller_plant>]"
+    );
     println!("  delay_ms, jitter_ms, jitter_dist (uniform|normal|exponential), drop_prob, stuck_from_s, offset, noise_std, seed");
     println!("\n  [timing]\n  rt_priority, cpus, mlockall, timer_slack_ns, spin_us, overrun (ignore | \"tolerate N\" | halt), grace_cycles");
     Ok(ExitCode::SUCCESS)
@@ -522,7 +723,8 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
 }
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
-    let mode: crate::bench::RoundTripMode = mode.parse().map_err(|e| bad(format!("--mode: {e}")))?;
+    let mode: crate::bench::RoundTripMode =
+        mode.parse().map_err(|e| bad(format!("--mode: {e}")))?;
     crate::bench::pong_main(instance, mode)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -67,68 +67,252 @@ use Value::{F, U};
 
 /// Plant truth, one row per tick.
 pub const PLANT_COLUMNS: &[Column<PlantState>] = &[
-    Column { name: "engine_torque", unit: "Nm", get: |p| F(p.engine_torque_nm) },
-    Column { name: "engine_speed", unit: "rad/s", get: |p| F(p.engine_speed_rad_s) },
-    Column { name: "clutch_disc_speed", unit: "rad/s", get: |p| F(p.clutch_disc_speed_rad_s) },
-    Column { name: "clutch_slip_speed", unit: "rad/s", get: |p| F(p.clutch_slip_speed_rad_s) },
-    Column { name: "clutch_friction_torque", unit: "Nm", get: |p| F(p.clutch_friction_torque_nm) },
-    Column { name: "clutch_capacity", unit: "Nm", get: |p| F(p.clutch_capacity_nm) },
-    Column { name: "clamp_force", unit: "N", get: |p| F(p.clamp_force_n) },
-    Column { name: "damper_twist", unit: "rad", get: |p| F(p.damper_twist_rad) },
-    Column { name: "damper_torque", unit: "Nm", get: |p| F(p.damper_torque_nm) },
-    Column { name: "transmission_speed", unit: "rad/s", get: |p| F(p.transmission_speed_rad_s) },
-    Column { name: "shaft_twist", unit: "rad", get: |p| F(p.shaft_twist_rad) },
-    Column { name: "shaft_torque", unit: "Nm", get: |p| F(p.shaft_torque_nm) },
-    Column { name: "wheel_speed", unit: "rad/s", get: |p| F(p.wheel_speed_rad_s) },
-    Column { name: "tire_slip", unit: "-", get: |p| F(p.tire_slip) },
-    Column { name: "tire_force", unit: "N", get: |p| F(p.tire_force_n) },
-    Column { name: "vehicle_speed", unit: "m/s", get: |p| F(p.vehicle_speed_mps) },
-    Column { name: "vehicle_accel", unit: "m/s^2", get: |p| F(p.vehicle_accel_mps2) },
-    Column { name: "vehicle_position", unit: "m", get: |p| F(p.vehicle_position_m) },
-    Column { name: "clutch_work", unit: "J", get: |p| F(p.clutch_work_j) },
-    Column { name: "clutch_slip_angle", unit: "rad", get: |p| F(p.clutch_slip_angle_rad) },
-    Column { name: "clutch_stuck", unit: "-", get: |p| U(p.clutch_stuck as u64) },
-    Column { name: "backlash_contact", unit: "-", get: |p| U(p.backlash_contact as u64) },
-    Column { name: "overrun", unit: "-", get: |p| U(p.overrun as u64) },
+    Column {
+        name: "engine_torque",
+        unit: "Nm",
+        get: |p| F(p.engine_torque_nm),
+    },
+    Column {
+        name: "engine_speed",
+        unit: "rad/s",
+        get: |p| F(p.engine_speed_rad_s),
+    },
+    Column {
+        name: "clutch_disc_speed",
+        unit: "rad/s",
+        get: |p| F(p.clutch_disc_speed_rad_s),
+    },
+    Column {
+        name: "clutch_slip_speed",
+        unit: "rad/s",
+        get: |p| F(p.clutch_slip_speed_rad_s),
+    },
+    Column {
+        name: "clutch_friction_torque",
+        unit: "Nm",
+        get: |p| F(p.clutch_friction_torque_nm),
+    },
+    Column {
+        name: "clutch_capacity",
+        unit: "Nm",
+        get: |p| F(p.clutch_capacity_nm),
+    },
+    Column {
+        name: "clamp_force",
+        unit: "N",
+        get: |p| F(p.clamp_force_n),
+    },
+    Column {
+        name: "damper_twist",
+        unit: "rad",
+        get: |p| F(p.damper_twist_rad),
+    },
+    Column {
+        name: "damper_torque",
+        unit: "Nm",
+        get: |p| F(p.damper_torque_nm),
+    },
+    Column {
+        name: "transmission_speed",
+        unit: "rad/s",
+        get: |p| F(p.transmission_speed_rad_s),
+    },
+    Column {
+        name: "shaft_twist",
+        unit: "rad",
+        get: |p| F(p.shaft_twist_rad),
+    },
+    Column {
+        name: "shaft_torque",
+        unit: "Nm",
+        get: |p| F(p.shaft_torque_nm),
+    },
+    Column {
+        name: "wheel_speed",
+        unit: "rad/s",
+        get: |p| F(p.wheel_speed_rad_s),
+    },
+    Column {
+        name: "tire_slip",
+        unit: "-",
+        get: |p| F(p.tire_slip),
+    },
+    Column {
+        name: "tire_force",
+        unit: "N",
+        get: |p| F(p.tire_force_n),
+    },
+    Column {
+        name: "vehicle_speed",
+        unit: "m/s",
+        get: |p| F(p.vehicle_speed_mps),
+    },
+    Column {
+        name: "vehicle_accel",
+        unit: "m/s^2",
+        get: |p| F(p.vehicle_accel_mps2),
+    },
+    Column {
+        name: "vehicle_position",
+        unit: "m",
+        get: |p| F(p.vehicle_position_m),
+    },
+    Column {
+        name: "clutch_work",
+        unit: "J",
+        get: |p| F(p.clutch_work_j),
+    },
+    Column {
+        name: "clutch_slip_angle",
+        unit: "rad",
+        get: |p| F(p.clutch_slip_angle_rad),
+    },
+    Column {
+        name: "clutch_stuck",
+        unit: "-",
+        get: |p| U(p.clutch_stuck as u64),
+    },
+    Column {
+        name: "backlash_contact",
+        unit: "-",
+        get: |p| U(p.backlash_contact as u64),
+    },
+    Column {
+        name: "overrun",
+        unit: "-",
+        get: |p| U(p.overrun as u64),
+    },
 ];
 
 /// Sensors, prefixed `sensor_` in the 1 kHz file.
 pub const SENSOR_COLUMNS: &[Column<Sensors>] = &[
-    Column { name: "engine_speed", unit: "rad/s", get: |s| F(s.engine_speed_rad_s) },
-    Column { name: "wheel_speed", unit: "rad/s", get: |s| F(s.wheel_speed_rad_s) },
-    Column { name: "vehicle_speed", unit: "m/s", get: |s| F(s.vehicle_speed_mps) },
-    Column { name: "engine_torque_demand", unit: "Nm", get: |s| F(s.engine_torque_demand_nm) },
-    Column { name: "engine_torque", unit: "Nm", get: |s| F(s.engine_torque_nm) },
-    Column { name: "road_gradient", unit: "rad", get: |s| F(s.road_gradient_rad) },
-    Column { name: "gear", unit: "-", get: |s| U(s.gear as u64) },
+    Column {
+        name: "engine_speed",
+        unit: "rad/s",
+        get: |s| F(s.engine_speed_rad_s),
+    },
+    Column {
+        name: "wheel_speed",
+        unit: "rad/s",
+        get: |s| F(s.wheel_speed_rad_s),
+    },
+    Column {
+        name: "vehicle_speed",
+        unit: "m/s",
+        get: |s| F(s.vehicle_speed_mps),
+    },
+    Column {
+        name: "engine_torque_demand",
+        unit: "Nm",
+        get: |s| F(s.engine_torque_demand_nm),
+    },
+    Column {
+        name: "engine_torque",
+        unit: "Nm",
+        get: |s| F(s.engine_torque_nm),
+    },
+    Column {
+        name: "road_gradient",
+        unit: "rad",
+        get: |s| F(s.road_gradient_rad),
+    },
+    Column {
+        name: "gear",
+        unit: "-",
+        get: |s| U(s.gear as u64),
+    },
 ];
 
 /// Actuator, prefixed `actuator_` in the 1 kHz file.
 pub const ACTUATOR_COLUMNS: &[Column<ActuatorState>] = &[
-    Column { name: "clamp_force", unit: "N", get: |a| F(a.clamp_force_n) },
-    Column { name: "clamp_force_cmd", unit: "N", get: |a| F(a.clamp_force_cmd_n) },
-    Column { name: "command_age", unit: "s", get: |a| F(a.command_age_s) },
-    Column { name: "failsafe", unit: "-", get: |a| U(a.failsafe as u64) },
-    Column { name: "overrun", unit: "-", get: |a| U(a.overrun as u64) },
+    Column {
+        name: "clamp_force",
+        unit: "N",
+        get: |a| F(a.clamp_force_n),
+    },
+    Column {
+        name: "clamp_force_cmd",
+        unit: "N",
+        get: |a| F(a.clamp_force_cmd_n),
+    },
+    Column {
+        name: "command_age",
+        unit: "s",
+        get: |a| F(a.command_age_s),
+    },
+    Column {
+        name: "failsafe",
+        unit: "-",
+        get: |a| U(a.failsafe as u64),
+    },
+    Column {
+        name: "overrun",
+        unit: "-",
+        get: |a| U(a.overrun as u64),
+    },
 ];
 
 /// Controller internals, one row per controller step.
 pub const CONTROLLER_COLUMNS: &[Column<ControllerState>] = &[
-    Column { name: "desired_accel", unit: "m/s^2", get: |c| F(c.desired_accel_mps2) },
-    Column { name: "measured_accel", unit: "m/s^2", get: |c| F(c.measured_accel_mps2) },
-    Column { name: "gain", unit: "Nm/(rad/s^2)", get: |c| F(c.gain) },
-    Column { name: "clutch_torque_limit", unit: "Nm", get: |c| F(c.clutch_torque_limit_nm) },
-    Column { name: "clamp_force_cmd", unit: "N", get: |c| F(c.clamp_force_cmd_n) },
-    Column { name: "engine_torque_limit", unit: "Nm", get: |c| F(c.engine_torque_limit_nm) },
-    Column { name: "mode", unit: "-", get: |c| U(c.mode as u64) },
-    Column { name: "overrun", unit: "-", get: |c| U(c.overrun as u64) },
+    Column {
+        name: "desired_accel",
+        unit: "m/s^2",
+        get: |c| F(c.desired_accel_mps2),
+    },
+    Column {
+        name: "measured_accel",
+        unit: "m/s^2",
+        get: |c| F(c.measured_accel_mps2),
+    },
+    Column {
+        name: "gain",
+        unit: "Nm/(rad/s^2)",
+        get: |c| F(c.gain),
+    },
+    Column {
+        name: "clutch_torque_limit",
+        unit: "Nm",
+        get: |c| F(c.clutch_torque_limit_nm),
+    },
+    Column {
+        name: "clamp_force_cmd",
+        unit: "N",
+        get: |c| F(c.clamp_force_cmd_n),
+    },
+    Column {
+        name: "engine_torque_limit",
+        unit: "Nm",
+        get: |c| F(c.engine_torque_limit_nm),
+    },
+    Column {
+        name: "mode",
+        unit: "-",
+        get: |c| U(c.mode as u64),
+    },
+    Column {
+        name: "overrun",
+        unit: "-",
+        get: |c| U(c.overrun as u64),
+    },
 ];
 
 /// Command issued, prefixed `cmd_` in the 100 Hz file.
 pub const COMMAND_COLUMNS: &[Column<ClutchCommand>] = &[
-    Column { name: "clamp_force_cmd", unit: "N", get: |c| F(c.clamp_force_cmd_n) },
-    Column { name: "engine_torque_limit", unit: "Nm", get: |c| F(c.engine_torque_limit_nm) },
-    Column { name: "engine_limit_active", unit: "-", get: |c| U(c.engine_limit_active as u64) },
+    Column {
+        name: "clamp_force_cmd",
+        unit: "N",
+        get: |c| F(c.clamp_force_cmd_n),
+    },
+    Column {
+        name: "engine_torque_limit",
+        unit: "Nm",
+        get: |c| F(c.engine_torque_limit_nm),
+    },
+    Column {
+        name: "engine_limit_active",
+        unit: "-",
+        get: |c| U(c.engine_limit_active as u64),
+    },
 ];
 
 /// The two leading columns of every file.
@@ -142,7 +326,13 @@ trait Stamped {
 macro_rules! stamped {
     ($($t:ty),*) => { $(impl Stamped for $t { fn header(&self) -> &Header { &self.header } })* };
 }
-stamped!(Sensors, PlantState, ActuatorState, ControllerState, ClutchCommand);
+stamped!(
+    Sensors,
+    PlantState,
+    ActuatorState,
+    ControllerState,
+    ClutchCommand
+);
 
 /// One message stream of a rate group, with its columns.
 struct Part<'a, T: 'static> {
@@ -234,7 +424,8 @@ fn write_group(path: &Path, parts: &[&dyn GroupPart]) -> anyhow::Result<()> {
         }
         out.write_all(b"\n")?;
     }
-    out.flush().with_context(|| format!("writing {}", path.display()))?;
+    out.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
@@ -254,18 +445,42 @@ pub fn controller_csv_header() -> String {
 
 fn plant_group(
     trace: &RunTrace,
-) -> (Part<'_, PlantState>, Part<'_, Sensors>, Part<'_, ActuatorState>) {
+) -> (
+    Part<'_, PlantState>,
+    Part<'_, Sensors>,
+    Part<'_, ActuatorState>,
+) {
     (
-        Part { prefix: "", columns: PLANT_COLUMNS, items: &trace.plant },
-        Part { prefix: "sensor_", columns: SENSOR_COLUMNS, items: &trace.sensors },
-        Part { prefix: "actuator_", columns: ACTUATOR_COLUMNS, items: &trace.actuator },
+        Part {
+            prefix: "",
+            columns: PLANT_COLUMNS,
+            items: &trace.plant,
+        },
+        Part {
+            prefix: "sensor_",
+            columns: SENSOR_COLUMNS,
+            items: &trace.sensors,
+        },
+        Part {
+            prefix: "actuator_",
+            columns: ACTUATOR_COLUMNS,
+            items: &trace.actuator,
+        },
     )
 }
 
 fn controller_group(trace: &RunTrace) -> (Part<'_, ControllerState>, Part<'_, ClutchCommand>) {
     (
-        Part { prefix: "", columns: CONTROLLER_COLUMNS, items: &trace.controller },
-        Part { prefix: "cmd_", columns: COMMAND_COLUMNS, items: &trace.commands },
+        Part {
+            prefix: "",
+            columns: CONTROLLER_COLUMNS,
+            items: &trace.controller,
+        },
+        Part {
+            prefix: "cmd_",
+            columns: COMMAND_COLUMNS,
+            items: &trace.commands,
+        },
     )
 }
 
@@ -321,15 +536,28 @@ fn register_system_font() -> Result<PathBuf, String> {
     find_ttf(Path::new(FONT_DIR), 6, &mut found);
     // Regular sans faces first, then the rest, each alphabetically.
     found.sort_by_key(|p| {
-        let name = p.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
-        let styled = ["bold", "italic", "oblique", "light", "mono", "math", "condensed"]
-            .iter()
-            .any(|s| name.contains(s));
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().to_lowercase())
+            .unwrap_or_default();
+        let styled = [
+            "bold",
+            "italic",
+            "oblique",
+            "light",
+            "mono",
+            "math",
+            "condensed",
+        ]
+        .iter()
+        .any(|s| name.contains(s));
         (!name.contains("sans"), styled, p.clone())
     });
     candidates.extend(found);
     for path in &candidates {
-        let Ok(bytes) = std::fs::read(path) else { continue };
+        let Ok(bytes) = std::fs::read(path) else {
+            continue;
+        };
         // plotters keeps a 'static reference: the font lives for the process.
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
         if plotters::style::register_font(FAMILY, FontStyle::Normal, bytes).is_ok() {
@@ -343,7 +571,9 @@ fn register_system_font() -> Result<PathBuf, String> {
 }
 
 fn find_ttf(dir: &Path, depth: u32, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in entries.flatten() {
         let p = e.path();
         if p.is_dir() {
@@ -386,7 +616,10 @@ impl PlotOptions {
     /// the demand never moves.
     pub fn around_event(trace: &RunTrace, before_s: f64, after_s: f64) -> Self {
         match event_time_s(trace) {
-            Some(t) => Self { t_from_s: Some((t - before_s).max(0.0)), t_to_s: Some(t + after_s) },
+            Some(t) => Self {
+                t_from_s: Some((t - before_s).max(0.0)),
+                t_to_s: Some(t + after_s),
+            },
             None => Self::default(),
         }
     }
@@ -424,10 +657,26 @@ struct RunPanel {
 
 /// The paper's layout: (a) top left, (b) top right, (c) bottom left, (d) bottom right.
 const RUN_PANELS: [RunPanel; 4] = [
-    RunPanel { caption: "(a) vehicle acceleration", ylabel: "acceleration [m/s²]", get: |p| p.vehicle_accel_mps2 },
-    RunPanel { caption: "(b) clutch torque", ylabel: "clutch torque [Nm]", get: |p| p.clutch_friction_torque_nm },
-    RunPanel { caption: "(c) clutch wear (friction work)", ylabel: "friction work [J]", get: |p| p.clutch_work_j },
-    RunPanel { caption: "(d) clutch normal force", ylabel: "clamp force [N]", get: |p| p.clamp_force_n },
+    RunPanel {
+        caption: "(a) vehicle acceleration",
+        ylabel: "acceleration [m/s²]",
+        get: |p| p.vehicle_accel_mps2,
+    },
+    RunPanel {
+        caption: "(b) clutch torque",
+        ylabel: "clutch torque [Nm]",
+        get: |p| p.clutch_friction_torque_nm,
+    },
+    RunPanel {
+        caption: "(c) clutch wear (friction work)",
+        ylabel: "friction work [J]",
+        get: |p| p.clutch_work_j,
+    },
+    RunPanel {
+        caption: "(d) clutch normal force",
+        ylabel: "clamp force [N]",
+        get: |p| p.clamp_force_n,
+    },
 ];
 
 /// Distinct line colours, cycled.
@@ -509,12 +758,16 @@ fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// `"clutch work [J]"` → `"clutch work"`.
 fn without_unit(label: &str) -> &str {
-    label.split_once(" [").map_or(label, |(name, _)| name).trim_end()
+    label
+        .split_once(" [")
+        .map_or(label, |(name, _)| name)
+        .trim_end()
 }
 
 fn ensure_parent(path: &Path) -> anyhow::Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
     }
     Ok(())
 }
@@ -525,16 +778,29 @@ fn ensure_parent(path: &Path) -> anyhow::Result<()> {
 /// simulated time [s]. Each `(label, trace)` is one overlaid line in its own
 /// colour; a shared legend sits under the title. `opts` limits the time
 /// window (e.g. [`PlotOptions::around_event`]).
-pub fn plot_run(path: &Path, title: &str, runs: &[(&str, &RunTrace)], opts: &PlotOptions) -> anyhow::Result<()> {
+pub fn plot_run(
+    path: &Path,
+    title: &str,
+    runs: &[(&str, &RunTrace)],
+    opts: &PlotOptions,
+) -> anyhow::Result<()> {
     if runs.is_empty() {
         bail!("plot_run: no runs to plot");
     }
     ensure_font()?;
     ensure_parent(path)?;
 
-    let times = runs.iter().flat_map(|(_, t)| t.plant.iter().map(|p| time_s(&p.header)));
-    let (data_t0, data_t1) = times.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| (a.min(t), b.max(t)));
-    let (data_t0, data_t1) = if data_t0.is_finite() { (data_t0, data_t1) } else { (0.0, 1.0) };
+    let times = runs
+        .iter()
+        .flat_map(|(_, t)| t.plant.iter().map(|p| time_s(&p.header)));
+    let (data_t0, data_t1) = times.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
+        (a.min(t), b.max(t))
+    });
+    let (data_t0, data_t1) = if data_t0.is_finite() {
+        (data_t0, data_t1)
+    } else {
+        (0.0, 1.0)
+    };
     let t0 = opts.t_from_s.unwrap_or(data_t0);
     let mut t1 = opts.t_to_s.unwrap_or(data_t1);
     if !(t0.is_finite() && t1.is_finite()) || t1 < t0 {
@@ -546,7 +812,10 @@ pub fn plot_run(path: &Path, title: &str, runs: &[(&str, &RunTrace)], opts: &Plo
 
     let root = BitMapBackend::new(path, RUN_FIGURE_PX).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
-    let root = root.margin(8, 0, 0, 0).titled(title, (FAMILY, 28)).map_err(plot_err)?;
+    let root = root
+        .margin(8, 0, 0, 0)
+        .titled(title, (FAMILY, 28))
+        .map_err(plot_err)?;
     let (legend_area, grid) = root.split_vertically(40);
     draw_legend(&legend_area, runs.iter().map(|(name, _)| *name))?;
 
@@ -576,7 +845,9 @@ pub fn plot_run(path: &Path, title: &str, runs: &[(&str, &RunTrace)], opts: &Plo
             .draw()
             .map_err(plot_err)?;
         for (i, line) in lines.into_iter().enumerate() {
-            chart.draw_series(LineSeries::new(line, colour(i).stroke_width(2))).map_err(plot_err)?;
+            chart
+                .draw_series(LineSeries::new(line, colour(i).stroke_width(2)))
+                .map_err(plot_err)?;
         }
     }
     root.present().map_err(plot_err)?;
@@ -588,23 +859,35 @@ fn draw_legend<'a, DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     labels: impl Iterator<Item = &'a str> + Clone,
 ) -> anyhow::Result<()> {
-    let text_style = TextStyle::from((FAMILY, 18).into_font()).pos(plotters::style::text_anchor::Pos::new(
-        plotters::style::text_anchor::HPos::Left,
-        plotters::style::text_anchor::VPos::Center,
-    ));
+    let text_style =
+        TextStyle::from((FAMILY, 18).into_font()).pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Left,
+            plotters::style::text_anchor::VPos::Center,
+        ));
     let (seg, gap, space) = (36i32, 8i32, 36i32);
     let widths: Vec<i32> = labels
         .clone()
-        .map(|l| area.estimate_text_size(l, &text_style).map(|(w, _)| w as i32).unwrap_or(8 * l.len() as i32))
+        .map(|l| {
+            area.estimate_text_size(l, &text_style)
+                .map(|(w, _)| w as i32)
+                .unwrap_or(8 * l.len() as i32)
+        })
         .collect();
-    let total: i32 = widths.iter().map(|w| seg + gap + w).sum::<i32>() + space * (widths.len() as i32 - 1).max(0);
+    let total: i32 = widths.iter().map(|w| seg + gap + w).sum::<i32>()
+        + space * (widths.len() as i32 - 1).max(0);
     let (w, h) = area.dim_in_pixel();
     let mut x = ((w as i32 - total) / 2).max(10);
     let y = h as i32 / 2;
     for (i, (label, lw)) in labels.zip(widths).enumerate() {
         let style = colour(i).stroke_width(3);
-        area.draw(&PathElement::new(vec![(x, y), (x + seg, y)], style)).map_err(plot_err)?;
-        area.draw(&Text::new(label.to_string(), (x + seg + gap, y), text_style.clone())).map_err(plot_err)?;
+        area.draw(&PathElement::new(vec![(x, y), (x + seg, y)], style))
+            .map_err(plot_err)?;
+        area.draw(&Text::new(
+            label.to_string(),
+            (x + seg + gap, y),
+            text_style.clone(),
+        ))
+        .map_err(plot_err)?;
         x += seg + gap + lw + space;
     }
     Ok(())
@@ -626,7 +909,8 @@ pub fn plot_sweep(
     }
     ensure_font()?;
     ensure_parent(path)?;
-    let mut pts: Vec<(f64, f64, f64)> = points.iter().copied().filter(|p| p.0.is_finite()).collect();
+    let mut pts: Vec<(f64, f64, f64)> =
+        points.iter().copied().filter(|p| p.0.is_finite()).collect();
     if pts.is_empty() {
         bail!("plot_sweep: no point has a finite x");
     }
@@ -635,14 +919,25 @@ pub fn plot_sweep(
 
     let root = BitMapBackend::new(path, SWEEP_FIGURE_PX).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
-    let root = root.margin(8, 0, 0, 0).titled(title, (FAMILY, 28)).map_err(plot_err)?;
+    let root = root
+        .margin(8, 0, 0, 0)
+        .titled(title, (FAMILY, 28))
+        .map_err(plot_err)?;
     let panels: [(&str, &str, fn(&(f64, f64, f64)) -> f64); 2] =
         [("(a)", ylabels.0, |p| p.1), ("(b)", ylabels.1, |p| p.2)];
-    for (i, (area, (tag, ylabel, get))) in root.split_evenly((1, 2)).iter().zip(panels).enumerate() {
-        let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, get(p))).filter(|p| p.1.is_finite()).collect();
+    for (i, (area, (tag, ylabel, get))) in root.split_evenly((1, 2)).iter().zip(panels).enumerate()
+    {
+        let line: Vec<(f64, f64)> = pts
+            .iter()
+            .map(|p| (p.0, get(p)))
+            .filter(|p| p.1.is_finite())
+            .collect();
         let (y0, y1) = padded_range(line.iter().map(|p| p.1));
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("{tag} {} vs {}", without_unit(ylabel), without_unit(xlabel)), (FAMILY, 20))
+            .caption(
+                format!("{tag} {} vs {}", without_unit(ylabel), without_unit(xlabel)),
+                (FAMILY, 20),
+            )
             .margin(10)
             .margin_right(22)
             .x_label_area_size(48)
@@ -661,8 +956,12 @@ pub fn plot_sweep(
             .draw()
             .map_err(plot_err)?;
         let c = colour(i);
-        chart.draw_series(LineSeries::new(line.iter().copied(), c.stroke_width(2))).map_err(plot_err)?;
-        chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, c.filled()))).map_err(plot_err)?;
+        chart
+            .draw_series(LineSeries::new(line.iter().copied(), c.stroke_width(2)))
+            .map_err(plot_err)?;
+        chart
+            .draw_series(line.iter().map(|&p| Circle::new(p, 4, c.filled())))
+            .map_err(plot_err)?;
     }
     root.present().map_err(plot_err)?;
     Ok(())
@@ -679,7 +978,14 @@ mod tests {
     const TICKS: u64 = 400;
 
     fn hdr(tick: u64) -> Header {
-        Header { session_id: 7, tick, sim_time_ns: tick * 1_000_000, plant_stamp_ns: 0, sent_ns: 0, ..Default::default() }
+        Header {
+            session_id: 7,
+            tick,
+            sim_time_ns: tick * 1_000_000,
+            plant_stamp_ns: 0,
+            sent_ns: 0,
+            ..Default::default()
+        }
     }
 
     /// 400 ms of a synthetic tip-in at 100 ms with a decaying 8 Hz shuffle;
@@ -692,9 +998,19 @@ mod tests {
             let time = k as f64 * 1e-3;
             let after = (time - 0.1).max(0.0);
             let on = if time >= 0.1 { 1.0 } else { 0.0 };
-            let accel = on * (1.5 + amp * 1.2 * (-after * 6.0).exp() * (2.0 * std::f64::consts::PI * 8.0 * after).sin());
-            let clamp = if damped && on > 0.0 && after < 0.15 { 2500.0 } else { 4000.0 };
-            let torque = 20.0 + on * 60.0 + amp * 15.0 * (-after * 5.0).exp() * (50.0 * after).sin() * on;
+            let accel = on
+                * (1.5
+                    + amp
+                        * 1.2
+                        * (-after * 6.0).exp()
+                        * (2.0 * std::f64::consts::PI * 8.0 * after).sin());
+            let clamp = if damped && on > 0.0 && after < 0.15 {
+                2500.0
+            } else {
+                4000.0
+            };
+            let torque =
+                20.0 + on * 60.0 + amp * 15.0 * (-after * 5.0).exp() * (50.0 * after).sin() * on;
             if damped && on > 0.0 && after < 0.15 {
                 work += 5.0;
             }
@@ -730,7 +1046,11 @@ mod tests {
                     mode: if on > 0.0 { 1 } else { 0 },
                     ..Default::default()
                 });
-                t.commands.push(ClutchCommand { header: hdr(k), clamp_force_cmd_n: clamp, ..Default::default() });
+                t.commands.push(ClutchCommand {
+                    header: hdr(k),
+                    clamp_force_cmd_n: clamp,
+                    ..Default::default()
+                });
             }
         }
         t
@@ -745,7 +1065,10 @@ mod tests {
     }
 
     fn col(rows: &[Vec<String>], name: &str) -> usize {
-        rows[0].iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name:?} in {:?}", rows[0]))
+        rows[0]
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name:?} in {:?}", rows[0]))
     }
 
     #[test]
@@ -753,12 +1076,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let trace = synthetic(true);
         let paths = write_csv(&trace, dir.path()).unwrap();
-        assert_eq!(paths, vec![dir.path().join(PLANT_CSV), dir.path().join(CONTROLLER_CSV)]);
+        assert_eq!(
+            paths,
+            vec![dir.path().join(PLANT_CSV), dir.path().join(CONTROLLER_CSV)]
+        );
 
         let plant = read_rows(&paths[0]);
         let n_cols = 2 + PLANT_COLUMNS.len() + SENSOR_COLUMNS.len() + ACTUATOR_COLUMNS.len();
         assert_eq!(plant.len() as u64, TICKS + 1, "header + one row per tick");
-        assert!(plant.iter().all(|r| r.len() == n_cols), "every row has {n_cols} columns");
+        assert!(
+            plant.iter().all(|r| r.len() == n_cols),
+            "every row has {n_cols} columns"
+        );
         assert_eq!(plant[0][0], "time [s]");
         assert_eq!(plant[0][1], "tick [-]");
         for name in [
@@ -810,8 +1139,16 @@ mod tests {
         for (k, p) in trace.plant.iter().enumerate() {
             let r = &rows[k + 1];
             assert_eq!(r[1], k.to_string());
-            assert_eq!(r[ia].parse::<f64>().unwrap().to_bits(), p.vehicle_accel_mps2.to_bits(), "row {k}");
-            assert_eq!(r[ie].parse::<f64>().unwrap().to_bits(), p.engine_speed_rad_s.to_bits(), "row {k}");
+            assert_eq!(
+                r[ia].parse::<f64>().unwrap().to_bits(),
+                p.vehicle_accel_mps2.to_bits(),
+                "row {k}"
+            );
+            assert_eq!(
+                r[ie].parse::<f64>().unwrap().to_bits(),
+                p.engine_speed_rad_s.to_bits(),
+                "row {k}"
+            );
             assert_eq!(r[it].parse::<f64>().unwrap(), -1.0e-300);
             assert_eq!(r[is], p.clutch_stuck.to_string());
             assert_eq!(r[iw].parse::<f64>().unwrap(), k as f64 / 1000.0);
@@ -852,12 +1189,23 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (none, ctrl) = (synthetic(false), synthetic(true));
         let path = dir.path().join("figs/tip_in.png");
-        plot_run(&path, "tip-in: with vs without controller", &[("none", &none), ("gain-scheduled", &ctrl)], &PlotOptions::full())
-            .unwrap();
+        plot_run(
+            &path,
+            "tip-in: with vs without controller",
+            &[("none", &none), ("gain-scheduled", &ctrl)],
+            &PlotOptions::full(),
+        )
+        .unwrap();
         assert_eq!(png_size(&path), RUN_FIGURE_PX);
 
         let opts = PlotOptions::around_event(&none, 0.05, 0.2);
-        assert_eq!(opts, PlotOptions { t_from_s: Some(0.1 - 0.05), t_to_s: Some(0.1 + 0.2) });
+        assert_eq!(
+            opts,
+            PlotOptions {
+                t_from_s: Some(0.1 - 0.05),
+                t_to_s: Some(0.1 + 0.2)
+            }
+        );
         let path2 = dir.path().join("window.png");
         plot_run(&path2, "window", &[("none", &none)], &opts).unwrap();
         assert_eq!(png_size(&path2), RUN_FIGURE_PX);
@@ -866,7 +1214,10 @@ mod tests {
             std::fs::copy(&path, Path::new(&keep).join("run.png")).unwrap();
         }
         assert!(plot_run(&path, "x", &[], &PlotOptions::full()).is_err());
-        let bad = PlotOptions { t_from_s: Some(1.0), t_to_s: Some(0.5) };
+        let bad = PlotOptions {
+            t_from_s: Some(1.0),
+            t_to_s: Some(0.5),
+        };
         assert!(plot_run(&path, "x", &[("none", &none)], &bad).is_err());
     }
 
@@ -875,14 +1226,23 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let pts: Vec<(f64, f64, f64)> = [1200.0, 200.0, 600.0, 400.0, 800.0, 1000.0]
             .iter()
-            .map(|&k| (k, (k - 500.0f64).max(0.0) / 20.0, 4000.0 / (1.0 + k / 300.0)))
+            .map(|&k| {
+                (
+                    k,
+                    (k - 500.0f64).max(0.0) / 20.0,
+                    4000.0 / (1.0 + k / 300.0),
+                )
+            })
             .chain([(1400.0, f64::NAN, 900.0)])
             .collect();
         let path = dir.path().join("gain_sweep.png");
-        plot_sweep(&path, "fig. 20: constant-gain linear controller", "gain K [Nm/(rad/s²)]", &pts, (
-            "overshoot [%]",
-            "clutch work [J]",
-        ))
+        plot_sweep(
+            &path,
+            "fig. 20: constant-gain linear controller",
+            "gain K [Nm/(rad/s²)]",
+            &pts,
+            ("overshoot [%]", "clutch work [J]"),
+        )
         .unwrap();
         assert_eq!(png_size(&path), SWEEP_FIGURE_PX);
         if let Ok(keep) = std::env::var("EXPORT_KEEP_PNG") {
@@ -893,7 +1253,9 @@ mod tests {
 
     #[test]
     fn decimation_keeps_extremes_and_bounds_size() {
-        let pts: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, if i == 4321 { 99.0 } else { (i as f64).sin() })).collect();
+        let pts: Vec<(f64, f64)> = (0..10_000)
+            .map(|i| (i as f64, if i == 4321 { 99.0 } else { (i as f64).sin() }))
+            .collect();
         let d = decimate(pts.clone(), 1000);
         assert!(d.len() <= 1002 && d.len() >= 500, "{}", d.len());
         assert!(d.contains(&(4321.0, 99.0)));

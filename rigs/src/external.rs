@@ -14,7 +14,9 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use hil_bus::msg::{self, ActuatorState, ClutchCommand, Header, Percentiles, RejectReason, Validate, ABI_VERSION};
+use hil_bus::msg::{
+    self, ActuatorState, ClutchCommand, Header, Percentiles, RejectReason, Validate, ABI_VERSION,
+};
 use hil_bus::services::{self, topic, Bus, Topic, TopicSubscriber};
 use iceoryx2::service::port_factory::PortFactory as _;
 use serde::{Deserialize, Serialize};
@@ -33,7 +35,9 @@ impl Role {
         match s {
             "controller" | "controller-rt" | "ecu" => Ok(Role::Controller),
             "actuator" | "actuator-model" => Ok(Role::Actuator),
-            other => Err(bad(format!("--external {other}: expected controller or actuator"))),
+            other => Err(bad(format!(
+                "--external {other}: expected controller or actuator"
+            ))),
         }
     }
     /// The sibling binary the rig would otherwise spawn.
@@ -60,7 +64,10 @@ impl Role {
     fn inputs(self) -> [&'static str; 2] {
         match self {
             Role::Controller => [topic::PlantSensors::SPEC.name, topic::RigControl::SPEC.name],
-            Role::Actuator => [topic::ControllerCommand::SPEC.name, topic::RigControl::SPEC.name],
+            Role::Actuator => [
+                topic::ControllerCommand::SPEC.name,
+                topic::RigControl::SPEC.name,
+            ],
         }
     }
 }
@@ -75,7 +82,9 @@ pub fn parse(external: &[String], connect_timeout_s: f64) -> anyhow::Result<Vec<
         }
     }
     if !(connect_timeout_s.is_finite() && connect_timeout_s > 0.0) {
-        return Err(bad(format!("--connect-timeout: must be a finite number of seconds > 0, got {connect_timeout_s}")));
+        return Err(bad(format!(
+            "--connect-timeout: must be a finite number of seconds > 0, got {connect_timeout_s}"
+        )));
     }
     Ok(roles)
 }
@@ -97,18 +106,37 @@ pub fn expected_sensor_subscribers(external: &[Role]) -> usize {
 /// built-in processes).
 pub fn connected(bus: &Bus, external: &[Role]) -> bool {
     external.iter().all(|r| match r {
-        Role::Controller => bus.topic::<topic::ControllerCommand>().is_ok_and(|t| t.dynamic_config().number_of_publishers() >= 1),
-        Role::Actuator => bus.topic::<topic::ActuatorState>().is_ok_and(|t| t.dynamic_config().number_of_publishers() >= 1),
+        Role::Controller => bus
+            .topic::<topic::ControllerCommand>()
+            .is_ok_and(|t| t.dynamic_config().number_of_publishers() >= 1),
+        Role::Actuator => bus
+            .topic::<topic::ActuatorState>()
+            .is_ok_and(|t| t.dynamic_config().number_of_publishers() >= 1),
     })
 }
 
 /// The one-line error when nothing connected in time.
-pub fn not_connected_error(external: &[Role], timeout_s: f64, connect_json: &Path) -> anyhow::Error {
+pub fn not_connected_error(
+    external: &[Role],
+    timeout_s: f64,
+    connect_json: &Path,
+) -> anyhow::Error {
     let what: Vec<String> = external
         .iter()
-        .map(|r| format!("external {} (publisher on {}, subscribers on {})", r.name(), r.output(), r.inputs().join(", ")))
+        .map(|r| {
+            format!(
+                "external {} (publisher on {}, subscribers on {})",
+                r.name(),
+                r.output(),
+                r.inputs().join(", ")
+            )
+        })
         .collect();
-    anyhow::anyhow!("nothing connected within {timeout_s} s: expected {} (see {})", what.join(" and "), connect_json.display())
+    anyhow::anyhow!(
+        "nothing connected within {timeout_s} s: expected {} (see {})",
+        what.join(" and "),
+        connect_json.display()
+    )
 }
 
 /// One service as an external process must open it.
@@ -216,17 +244,36 @@ pub fn connect_info(
 pub fn announce(dir: &Path, info: &ConnectInfo, quiet: bool) -> anyhow::Result<PathBuf> {
     let path = dir.join("connect.json");
     let tmp = dir.join("connect.json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(info)? + "\n").map_err(|e| anyhow::anyhow!("{}: {e}", tmp.display()))?;
+    std::fs::write(&tmp, serde_json::to_string_pretty(info)? + "\n")
+        .map_err(|e| anyhow::anyhow!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, &path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let who = info.external.join(" and ");
     if quiet {
-        eprintln!("rig: waiting up to {} s for the external {who}: connect with {}", info.connect_timeout_s, path.display());
+        eprintln!(
+            "rig: waiting up to {} s for the external {who}: connect with {}",
+            info.connect_timeout_s,
+            path.display()
+        );
     } else {
-        eprintln!("rig: waiting up to {} s for the external {who} (bus ABI {}):", info.connect_timeout_s, info.abi_version);
-        eprintln!("  iceoryx2 root {}  prefix {}  (instance {})", info.iceoryx2_root_path, info.iceoryx2_prefix, info.instance);
-        eprintln!("  session {}  mode {}  plant 1 kHz, controller every {} ms", info.session_id, info.mode, info.controller_period_ns / 1_000_000);
+        eprintln!(
+            "rig: waiting up to {} s for the external {who} (bus ABI {}):",
+            info.connect_timeout_s, info.abi_version
+        );
+        eprintln!(
+            "  iceoryx2 root {}  prefix {}  (instance {})",
+            info.iceoryx2_root_path, info.iceoryx2_prefix, info.instance
+        );
+        eprintln!(
+            "  session {}  mode {}  plant 1 kHz, controller every {} ms",
+            info.session_id,
+            info.mode,
+            info.controller_period_ns / 1_000_000
+        );
         for s in &info.services {
-            eprintln!("  service {:<20} type {:<28} {} bytes", s.name, s.type_name, s.size);
+            eprintln!(
+                "  service {:<20} type {:<28} {} bytes",
+                s.name, s.type_name, s.size
+            );
         }
         eprintln!("  everything above, machine-readable: {}", path.display());
     }
@@ -301,7 +348,8 @@ impl<T: Stamped> Watch<T> {
                     }
                     if let Some(last) = self.last_rx {
                         let gap = (now - last).as_secs_f64() * 1e3;
-                        self.report.max_gap_ms = Some(self.report.max_gap_ms.map_or(gap, |g: f64| g.max(gap)));
+                        self.report.max_gap_ms =
+                            Some(self.report.max_gap_ms.map_or(gap, |g: f64| g.max(gap)));
                     }
                     self.last_rx = Some(now);
                 }
@@ -311,7 +359,14 @@ impl<T: Stamped> Watch<T> {
         match self.last_rx {
             Some(last) if !self.silent && now - last > SILENCE => {
                 self.silent = true;
-                Some(("external-silent", format!("no valid message on {} for {} ms", self.report.topic, SILENCE.as_millis())))
+                Some((
+                    "external-silent",
+                    format!(
+                        "no valid message on {} for {} ms",
+                        self.report.topic,
+                        SILENCE.as_millis()
+                    ),
+                ))
             }
             Some(last) if self.silent && now - last < SILENCE => {
                 self.silent = false;
@@ -338,7 +393,10 @@ impl<T: Stamped> Watch<T> {
             }
         };
         if first {
-            let line = format!("refused {} from the external {}: {r}", self.report.topic, self.report.process);
+            let line = format!(
+                "refused {} from the external {}: {r}",
+                self.report.topic, self.report.process
+            );
             eprintln!("rig: {line} (counted in summary.json external.rejected)");
             self.report.reject_reasons.push(line);
         }
@@ -347,8 +405,16 @@ impl<T: Stamped> Watch<T> {
     fn finish(mut self) -> ExternalReport {
         if !self.ages_ns.is_empty() {
             self.ages_ns.sort_unstable();
-            let q = |p: f64| self.ages_ns[((self.ages_ns.len() - 1) as f64 * p).round() as usize] as f64 * 1e-3;
-            self.report.sample_age_us = Some(Percentiles { min: q(0.0), p50: q(0.5), p99: q(0.99), p999: q(0.999), max: q(1.0) });
+            let q = |p: f64| {
+                self.ages_ns[((self.ages_ns.len() - 1) as f64 * p).round() as usize] as f64 * 1e-3
+            };
+            self.report.sample_age_us = Some(Percentiles {
+                min: q(0.0),
+                p50: q(0.5),
+                p99: q(0.99),
+                p999: q(0.999),
+                max: q(1.0),
+            });
         }
         self.report
     }
@@ -370,7 +436,11 @@ impl Observer {
     pub fn new(bus: &Bus, session: u64, external: &[Role]) -> anyhow::Result<Observer> {
         let mut watches = Vec::new();
         for r in external {
-            let report = ExternalReport { process: r.name().into(), topic: r.output().into(), ..Default::default() };
+            let report = ExternalReport {
+                process: r.name().into(),
+                topic: r.output().into(),
+                ..Default::default()
+            };
             let e = |e: services::BusError| anyhow::anyhow!("{e}");
             watches.push(match r {
                 Role::Controller => AnyWatch::Command(Watch {

@@ -31,10 +31,18 @@ impl RunTrace {
         Signals {
             dt_s,
             vehicle_accel_mps2: self.plant.iter().map(|p| p.vehicle_accel_mps2).collect(),
-            engine_torque_demand_nm: self.sensors.iter().map(|s| s.engine_torque_demand_nm).collect(),
+            engine_torque_demand_nm: self
+                .sensors
+                .iter()
+                .map(|s| s.engine_torque_demand_nm)
+                .collect(),
             clutch_work_j: self.plant.iter().map(|p| p.clutch_work_j).collect(),
             clutch_slip_angle_rad: self.plant.iter().map(|p| p.clutch_slip_angle_rad).collect(),
-            clutch_slip_speed_rad_s: self.plant.iter().map(|p| p.clutch_slip_speed_rad_s).collect(),
+            clutch_slip_speed_rad_s: self
+                .plant
+                .iter()
+                .map(|p| p.clutch_slip_speed_rad_s)
+                .collect(),
             engine_speed_rad_s: self.plant.iter().map(|p| p.engine_speed_rad_s).collect(),
             clutch_stuck: self.plant.iter().map(|p| p.clutch_stuck != 0).collect(),
             actuator_failsafe: self.actuator.iter().map(|a| a.failsafe != 0).collect(),
@@ -69,15 +77,23 @@ impl RunTrace {
 /// same trace, bit for bit.
 pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
     let mut plant = PlantTask::new(&spec.params, &spec.drive, session_id)?;
-    let mut actuator = ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n).map_err(anyhow::Error::msg)?;
-    let mut controller = ControllerTask::new(spec.kind(), &spec.controller_params, &spec.params, spec.drive.gear)
+    let mut actuator = ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n)
         .map_err(anyhow::Error::msg)?;
+    let mut controller = ControllerTask::new(
+        spec.kind(),
+        &spec.controller_params,
+        &spec.params,
+        spec.drive.gear,
+    )
+    .map_err(anyhow::Error::msg)?;
     let tick_s = spec.params.sim.tick_s;
     let links = &spec.links;
-    let mut plant_in = PlantInbound::new(&links.actuator_plant, &links.controller_plant, tick_s).map_err(anyhow::Error::msg)?;
-    let mut actuator_in = ActuatorInbound::new(&links.controller_actuator, tick_s, session_id).map_err(anyhow::Error::msg)?;
-    let mut controller_in =
-        ControllerInbound::new(&links.sensors_controller, tick_s, session_id).map_err(anyhow::Error::msg)?;
+    let mut plant_in = PlantInbound::new(&links.actuator_plant, &links.controller_plant, tick_s)
+        .map_err(anyhow::Error::msg)?;
+    let mut actuator_in = ActuatorInbound::new(&links.controller_actuator, tick_s, session_id)
+        .map_err(anyhow::Error::msg)?;
+    let mut controller_in = ControllerInbound::new(&links.sensors_controller, tick_s, session_id)
+        .map_err(anyhow::Error::msg)?;
     let controller_every = controller.period_ticks();
 
     let ticks = plant.total_ticks() as usize;

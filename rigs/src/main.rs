@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use rigs::cli;
 
 #[derive(Parser)]
-#[command(name = "rig", version, about = "clutch-hil: real-time HIL rig for driveline shunt and shuffle control by a dry clutch")]
+#[command(
+    name = "rig",
+    version,
+    about = "clutch-hil: real-time HIL rig for driveline shunt and shuffle control by a dry clutch"
+)]
 struct Args {
     #[command(subcommand)]
     cmd: Cmd,
@@ -48,7 +52,12 @@ fn main() -> ExitCode {
     let args = match Args::try_parse() {
         Ok(a) => a,
         // --help, --version, and the help shown for a bare `rig`.
-        Err(e) if !e.use_stderr() || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
         Err(e) => {
             // Bad flags: one line, exit 2 (clap's own message spans several).
             eprintln!("{}", one_line_clap_error(&e.render().to_string()));
@@ -81,7 +90,9 @@ fn one_line_clap_error(text: &str) -> String {
     let kept: Vec<&str> = text
         .lines()
         .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .filter(|l| {
+            !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information")
+        })
         .collect();
     plant_rt::params::one_line(&kept.join(" "))
 }

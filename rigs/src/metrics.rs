@@ -64,7 +64,14 @@ pub mod warning {
     pub const FAILSAFE: &str = "failsafe";
     pub const HANDBACK_TIMEOUT: &str = "handback-timeout";
     pub const REV_LIMITER: &str = "rev-limiter";
-    pub const ALL: [&str; 6] = [NEVER_LOCKED_UP, ENDED_SLIPPING, LIMIT_CYCLE, FAILSAFE, HANDBACK_TIMEOUT, REV_LIMITER];
+    pub const ALL: [&str; 6] = [
+        NEVER_LOCKED_UP,
+        ENDED_SLIPPING,
+        LIMIT_CYCLE,
+        FAILSAFE,
+        HANDBACK_TIMEOUT,
+        REV_LIMITER,
+    ];
 }
 
 /// The clutch counts as slipping at the end above this slip speed [rad/s].
@@ -197,11 +204,18 @@ fn acceleration_metrics(s: &Signals) -> Metrics {
     let last = |v: &Vec<f64>| v.last().copied().unwrap_or(0.0);
     m.clutch_work_j = last(&s.clutch_work_j) - first(&s.clutch_work_j);
     m.clutch_slip_rad = last(&s.clutch_slip_angle_rad) - first(&s.clutch_slip_angle_rad);
-    m.max_slip_speed_rad_s = s.clutch_slip_speed_rad_s.iter().fold(0.0, |a, v| a.max(v.abs()));
+    m.max_slip_speed_rad_s = s
+        .clutch_slip_speed_rad_s
+        .iter()
+        .fold(0.0, |a, v| a.max(v.abs()));
 
     // The event: the first change of the torque demand.
     let d0 = s.engine_torque_demand_nm.first().copied().unwrap_or(0.0);
-    let Some(event) = s.engine_torque_demand_nm.iter().position(|d| (d - d0).abs() > 0.5) else {
+    let Some(event) = s
+        .engine_torque_demand_nm
+        .iter()
+        .position(|d| (d - d0).abs() > 0.5)
+    else {
         return m;
     };
     let event = event.saturating_sub(1);
@@ -239,7 +253,11 @@ fn acceleration_metrics(s: &Signals) -> Metrics {
     };
     // Jerk from the filtered acceleration.
     let from = event.saturating_sub((0.1 / dt) as usize);
-    m.jerk_max_mps3 = Some((from + 1..n).map(|i| ((a[i] - a[i - 1]) / dt).abs()).fold(0.0, f64::max));
+    m.jerk_max_mps3 = Some(
+        (from + 1..n)
+            .map(|i| ((a[i] - a[i - 1]) / dt).abs())
+            .fold(0.0, f64::max),
+    );
     // Local extrema of the response after it reached half the step.
     let start = (event..n).find(|&i| y[i] >= 0.5).unwrap_or(n);
     let prominence = 0.02;
@@ -248,14 +266,18 @@ fn acceleration_metrics(s: &Signals) -> Metrics {
     let mut cand = start;
     for i in start..n {
         if looking_for_max {
-            if y[i] > y[cand] { cand = i; }
+            if y[i] > y[cand] {
+                cand = i;
+            }
             if y[cand] - y[i] > prominence {
                 extrema.push((cand, y[cand]));
                 looking_for_max = false;
                 cand = i;
             }
         } else {
-            if y[i] < y[cand] { cand = i; }
+            if y[i] < y[cand] {
+                cand = i;
+            }
             if y[i] - y[cand] > prominence {
                 extrema.push((cand, y[cand]));
                 looking_for_max = true;
@@ -263,10 +285,16 @@ fn acceleration_metrics(s: &Signals) -> Metrics {
             }
         }
     }
-    let peak = a[start..].iter().map(|v| (v - before) * sign).fold(f64::MIN, f64::max);
+    let peak = a[start..]
+        .iter()
+        .map(|v| (v - before) * sign)
+        .fold(f64::MIN, f64::max);
     if let Some(&(_, y_peak)) = extrema.first() {
         m.accel_overshoot_pct = Some(100.0 * (y_peak - 1.0).max(0.0));
-        m.accel_p2p_first_mps2 = extrema.get(1).map(|&(_, y_min)| (y_peak - y_min) * step.abs()).or(Some(0.0));
+        m.accel_p2p_first_mps2 = extrema
+            .get(1)
+            .map(|&(_, y_min)| (y_peak - y_min) * step.abs())
+            .or(Some(0.0));
     } else {
         m.accel_overshoot_pct = Some(100.0 * (peak / step.abs() - 1.0).max(0.0));
         m.accel_p2p_first_mps2 = Some(0.0);
@@ -279,13 +307,29 @@ fn acceleration_metrics(s: &Signals) -> Metrics {
     (m.shuffle_freq_hz, m.shuffle_damping) = shuffle_mode(&extrema, dt, event);
     // Settling: last sample outside the band.
     let band = (0.05_f64).max(0.05 / step.abs());
-    m.settling_time_s = (event..n).rev().find(|&i| (y[i] - 1.0).abs() > band).map(|i| (i + 1) as f64 * dt - t_event);
+    m.settling_time_s = (event..n)
+        .rev()
+        .find(|&i| (y[i] - 1.0).abs() > band)
+        .map(|i| (i + 1) as f64 * dt - t_event);
     // Residual oscillation after settling (or over the last second).
-    let from = m.settling_time_s.map_or(n.saturating_sub((1.0 / dt) as usize), |ts| ((t_event + ts) / dt) as usize).min(n - 1);
-    let (lo, hi) = a[from..].iter().fold((f64::MAX, f64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let from = m
+        .settling_time_s
+        .map_or(n.saturating_sub((1.0 / dt) as usize), |ts| {
+            ((t_event + ts) / dt) as usize
+        })
+        .min(n - 1);
+    let (lo, hi) = a[from..]
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
     m.residual_p2p_mps2 = Some(hi - lo);
     // Engine flare: slip in the direction of the step, after the event.
-    m.engine_flare_rad_s = Some(s.clutch_slip_speed_rad_s.get(event..).unwrap_or(&[]).iter().fold(0.0, |f: f64, &w| f.max(w * sign)));
+    m.engine_flare_rad_s = Some(
+        s.clutch_slip_speed_rad_s
+            .get(event..)
+            .unwrap_or(&[])
+            .iter()
+            .fold(0.0, |f: f64, &w| f.max(w * sign)),
+    );
     m
 }
 
@@ -324,7 +368,10 @@ fn clutch_and_ecu(s: &Signals, m: &mut Metrics) {
     let last = (0.1 / dt).max(1.0) as usize;
     let tail = &s.clutch_slip_speed_rad_s[n.saturating_sub(last)..];
     m.final_slip_rad_s = Some(tail.iter().map(|w| w.abs()).sum::<f64>() / tail.len() as f64);
-    let event = m.event_time_s.map_or(0, |t| (t / dt).round() as usize).min(n - 1);
+    let event = m
+        .event_time_s
+        .map_or(0, |t| (t / dt).round() as usize)
+        .min(n - 1);
     if s.clutch_stuck.len() == n {
         let stuck = &s.clutch_stuck;
         m.lockup_time_s = if stuck[n - 1] {
@@ -368,7 +415,9 @@ fn clutch_and_ecu(s: &Signals, m: &mut Metrics) {
     if active_ticks > 0 {
         let active_s = active_ticks as f64 * dt;
         if s.clutch_stuck.len() == n {
-            let transitions = (1..n).filter(|&k| mode[k] == 1 && s.clutch_stuck[k] != s.clutch_stuck[k - 1]).count();
+            let transitions = (1..n)
+                .filter(|&k| mode[k] == 1 && s.clutch_stuck[k] != s.clutch_stuck[k - 1])
+                .count();
             m.stick_slip_per_s = Some(transitions as f64 / active_s);
         }
         let steps: Vec<&EcuSample> = s.ecu.iter().filter(|e| e.mode == 1).collect();
@@ -393,20 +442,32 @@ fn clutch_and_ecu(s: &Signals, m: &mut Metrics) {
 /// The warnings a run's signals and metrics imply.
 pub fn warnings(s: &Signals, m: &Metrics) -> Vec<Warning> {
     let mut out = Vec::new();
-    let mut warn = |kind: &str, detail: String| out.push(Warning { kind: kind.to_string(), detail });
+    let mut warn = |kind: &str, detail: String| {
+        out.push(Warning {
+            kind: kind.to_string(),
+            detail,
+        })
+    };
     let n = s.clutch_slip_speed_rad_s.len();
     let event = m.event_time_s.map_or(0, |t| (t / s.dt_s).round() as usize);
     if s.clutch_stuck.len() == n && n > 0 && event < n {
         let slipped = s.clutch_stuck[event..].iter().any(|&st| !st);
         let relocked = slipped && {
-            let first_slip = event + s.clutch_stuck[event..].iter().position(|&st| !st).unwrap_or(0);
+            let first_slip = event
+                + s.clutch_stuck[event..]
+                    .iter()
+                    .position(|&st| !st)
+                    .unwrap_or(0);
             s.clutch_stuck[first_slip..].iter().any(|&st| st)
         };
         let final_slip = m.final_slip_rad_s.unwrap_or(0.0);
         if slipped && !relocked {
             warn(warning::NEVER_LOCKED_UP, format!("the clutch slipped from the event on and never stuck again (final slip {final_slip:.1} rad/s)"));
         } else if final_slip > FINAL_SLIP_LIMIT_RAD_S {
-            warn(warning::ENDED_SLIPPING, format!("the run ended with the clutch slipping at {final_slip:.1} rad/s"));
+            warn(
+                warning::ENDED_SLIPPING,
+                format!("the run ended with the clutch slipping at {final_slip:.1} rad/s"),
+            );
         }
     }
     let stick_slip = m.stick_slip_per_s.unwrap_or(0.0);
@@ -417,15 +478,35 @@ pub fn warnings(s: &Signals, m: &Metrics) -> Vec<Warning> {
     }
     if let Some(k) = s.actuator_failsafe.iter().position(|&f| f) {
         let ticks = s.actuator_failsafe.iter().filter(|&&f| f).count();
-        warn(warning::FAILSAFE, format!("actuator in fail-safe from t = {:.3} s ({:.3} s in all)", k as f64 * s.dt_s, ticks as f64 * s.dt_s));
+        warn(
+            warning::FAILSAFE,
+            format!(
+                "actuator in fail-safe from t = {:.3} s ({:.3} s in all)",
+                k as f64 * s.dt_s,
+                ticks as f64 * s.dt_s
+            ),
+        );
     }
     if let Some(e) = s.ecu.iter().find(|e| e.mode == 3) {
-        warn(warning::HANDBACK_TIMEOUT, format!("the hand-back could not close the slip; ramped to N_0 regardless from t = {:.3} s", e.tick as f64 * s.dt_s));
+        warn(
+            warning::HANDBACK_TIMEOUT,
+            format!(
+                "the hand-back could not close the slip; ramped to N_0 regardless from t = {:.3} s",
+                e.tick as f64 * s.dt_s
+            ),
+        );
     }
     if let Some(limit) = s.rev_limit_rad_s {
         if let Some(k) = s.engine_speed_rad_s.iter().position(|&w| w >= limit) {
             let peak = s.engine_speed_rad_s.iter().fold(0.0f64, |a, &w| a.max(w));
-            warn(warning::REV_LIMITER, format!("engine at the rev limiter from t = {:.3} s (peak {:.0} rpm)", k as f64 * s.dt_s, peak * 30.0 / std::f64::consts::PI));
+            warn(
+                warning::REV_LIMITER,
+                format!(
+                    "engine at the rev limiter from t = {:.3} s (peak {:.0} rpm)",
+                    k as f64 * s.dt_s,
+                    peak * 30.0 / std::f64::consts::PI
+                ),
+            );
         }
     }
     out
@@ -440,18 +521,25 @@ mod tests {
         let dt = 1e-3;
         let wn = 2.0 * std::f64::consts::PI * freq_hz / (1.0 - zeta * zeta).sqrt();
         let wd = wn * (1.0 - zeta * zeta).sqrt();
-        let mut s = Signals { dt_s: dt, ..Default::default() };
+        let mut s = Signals {
+            dt_s: dt,
+            ..Default::default()
+        };
         for k in 0..6000 {
             let t = k as f64 * dt;
             let te = t - 2.0;
-            let y = if te <= 0.0 { 0.0 } else {
+            let y = if te <= 0.0 {
+                0.0
+            } else {
                 1.0 - (-zeta * wn * te).exp() * ((wd * te).cos() + zeta * wn / wd * (wd * te).sin())
             };
             s.vehicle_accel_mps2.push(0.5 + 1.5 * y);
-            s.engine_torque_demand_nm.push(if te <= 0.0 { 10.0 } else { 90.0 });
+            s.engine_torque_demand_nm
+                .push(if te <= 0.0 { 10.0 } else { 90.0 });
             s.clutch_work_j.push(k as f64);
             s.clutch_slip_angle_rad.push(0.0);
-            s.clutch_slip_speed_rad_s.push(if k == 100 { -3.0 } else { 0.0 });
+            s.clutch_slip_speed_rad_s
+                .push(if k == 100 { -3.0 } else { 0.0 });
         }
         s
     }
@@ -470,7 +558,11 @@ mod tests {
         // Peak at 1 + o, following trough at 1 − o² (the same decay per half period).
         let o = overshoot / 100.0;
         let p2p = 1.5 * (o + o * o);
-        assert!((m.accel_p2p_first_mps2.unwrap() - p2p).abs() < 0.05 * p2p, "p2p {:?} vs {p2p}", m.accel_p2p_first_mps2);
+        assert!(
+            (m.accel_p2p_first_mps2.unwrap() - p2p).abs() < 0.05 * p2p,
+            "p2p {:?} vs {p2p}",
+            m.accel_p2p_first_mps2
+        );
         assert_eq!(m.clutch_work_j, 5999.0);
         assert_eq!(m.max_slip_speed_rad_s, 3.0);
         assert!(m.settling_time_s.unwrap() > 0.5 && m.settling_time_s.unwrap() < 3.0);
@@ -481,7 +573,13 @@ mod tests {
         let mut s = synthetic(4.0, 0.15);
         for (k, a) in s.vehicle_accel_mps2.iter_mut().enumerate() {
             let te = k as f64 * 1e-3 - 2.0;
-            *a = 0.5 + 1.5 * if te <= 0.0 { 0.0 } else { 1.0 - (-te / 0.2).exp() };
+            *a = 0.5
+                + 1.5
+                    * if te <= 0.0 {
+                        0.0
+                    } else {
+                        1.0 - (-te / 0.2).exp()
+                    };
         }
         let m = compute(&s);
         assert_eq!(m.shuffle_freq_hz, None);

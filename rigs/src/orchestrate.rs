@@ -33,7 +33,8 @@ pub const PROCESSES: [&str; 4] = ["plant-rt", "actuator-model", "controller-rt",
 pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len);
     pb.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     pb.set_prefix(what.to_string());
     pb
@@ -58,7 +59,9 @@ pub fn sibling(name: &str) -> anyhow::Result<PathBuf> {
     }
     // Started by `cargo run` on a fresh clone: build the siblings once, so
     // the README's single command is enough.
-    if let (Ok(cargo), Ok(manifest_dir)) = (std::env::var("CARGO"), std::env::var("CARGO_MANIFEST_DIR")) {
+    if let (Ok(cargo), Ok(manifest_dir)) =
+        (std::env::var("CARGO"), std::env::var("CARGO_MANIFEST_DIR"))
+    {
         static BUILT: std::sync::Once = std::sync::Once::new();
         let mut ok = false;
         BUILT.call_once(|| {
@@ -99,11 +102,18 @@ pub fn lock_instance(requested: Option<&str>) -> anyhow::Result<InstanceLock> {
         let f = File::create(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         use std::os::fd::AsRawFd;
         let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-        Ok((r == 0).then(|| InstanceLock { id: id.to_string(), _file: f }))
+        Ok((r == 0).then(|| InstanceLock {
+            id: id.to_string(),
+            _file: f,
+        }))
     };
     if let Some(id) = requested {
         services::validate_instance_id(id).map_err(|e| bad(format!("--instance: {e}")))?;
-        return try_lock(id)?.ok_or_else(|| bad(format!("--instance {id}: another rig is running with this instance id")));
+        return try_lock(id)?.ok_or_else(|| {
+            bad(format!(
+                "--instance {id}: another rig is running with this instance id"
+            ))
+        });
     }
     for n in 0..64 {
         if let Some(l) = try_lock(&format!("rig{n}"))? {
@@ -124,16 +134,28 @@ struct Proc {
 impl Proc {
     fn spawn(name: &'static str, args: Vec<String>, dir: &Path) -> anyhow::Result<Proc> {
         let log = dir.join(format!("{name}.log"));
-        let mut p = Proc { name, child: None, exit: None, args, log };
+        let mut p = Proc {
+            name,
+            child: None,
+            exit: None,
+            args,
+            log,
+        };
         p.start()?;
         Ok(p)
     }
 
     fn start(&mut self) -> anyhow::Result<()> {
         let exe = sibling(self.name)?;
-        let log = std::fs::OpenOptions::new().create(true).append(true).open(&self.log)?;
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log)?;
         let mut cmd = Command::new(exe);
-        cmd.args(&self.args).stdin(Stdio::null()).stdout(log.try_clone()?).stderr(log);
+        cmd.args(&self.args)
+            .stdin(Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log);
         // Children die with the rig (SIGTERM lets them flush).
         unsafe {
             cmd.pre_exec(|| {
@@ -159,7 +181,9 @@ impl Proc {
         }
     }
 
-    fn running(&self) -> bool { self.child.is_some() }
+    fn running(&self) -> bool {
+        self.child.is_some()
+    }
 
     fn signal(&self, sig: i32) {
         if let Some(c) = &self.child {
@@ -198,7 +222,10 @@ impl Proc {
 fn describe(st: &ExitStatus) -> String {
     match (st.code(), st.signal()) {
         (Some(c), _) => format!("exit code {c}"),
-        (None, Some(s)) => format!("killed by signal {s}{}", if s == 9 { " (SIGKILL)" } else { "" }),
+        (None, Some(s)) => format!(
+            "killed by signal {s}{}",
+            if s == 9 { " (SIGKILL)" } else { "" }
+        ),
         _ => "unknown".into(),
     }
 }
@@ -209,23 +236,40 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let lock = lock_instance(a.instance.as_deref())?;
     let instance = lock.id.clone();
     let kill = parse_kill(a.kill.as_deref())?;
-    let controller_every_ticks = spec.controller_params.period_ticks(spec.params.sim.tick_s).map_err(bad)?;
+    let controller_every_ticks = spec
+        .controller_params
+        .period_ticks(spec.params.sim.tick_s)
+        .map_err(bad)?;
     let external = crate::external::parse(&a.external, a.connect_timeout)?;
-    if let Some((name, _)) = kill.as_ref().filter(|(n, _)| !crate::external::spawns(n, &external)) {
-        return Err(bad(format!("--kill {name}: that process is external (the rig does not own it)")));
+    if let Some((name, _)) = kill
+        .as_ref()
+        .filter(|(n, _)| !crate::external::spawns(n, &external))
+    {
+        return Err(bad(format!(
+            "--kill {name}: that process is external (the rig does not own it)"
+        )));
     }
     if !matches!(a.on_death.as_str(), "continue" | "halt") {
-        return Err(bad(format!("--on-death: expected continue or halt, got {}", a.on_death)));
+        return Err(bad(format!(
+            "--on-death: expected continue or halt, got {}",
+            a.on_death
+        )));
     }
     if let Some(r) = a.restart_after.filter(|r| !(r.is_finite() && *r >= 0.0)) {
-        return Err(bad(format!("--restart-after: must be a finite number of seconds >= 0, got {r}")));
+        return Err(bad(format!(
+            "--restart-after: must be a finite number of seconds >= 0, got {r}"
+        )));
     }
     let cfg = services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = services::cleanup_stale(&cfg);
     // Held for the whole run (PM QoS: idle CPUs wake fast); see hil_bus::rt.
-    let dma_latency = spec.timing.cpu_dma_latency().map(hil_bus::rt::request_cpu_dma_latency);
+    let dma_latency = spec
+        .timing
+        .cpu_dma_latency()
+        .map(hil_bus::rt::request_cpu_dma_latency);
     let spec_path = dir.join("run.json");
-    std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?).map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
+    std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
     // Status files of an earlier run in the same folder must not be read as this run's.
     for p in ["plant", "actuator", "controller"] {
         let _ = std::fs::remove_file(ProcessStatus::path(dir, p));
@@ -234,14 +278,26 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let mode_s = mode.name();
     let base = |spec_path: &Path| {
         vec![
-            "--instance".to_string(), instance.clone(), "--session".into(), session.to_string(), "--mode".into(), mode_s.into(),
-            "--spec".into(), spec_path.display().to_string(),
+            "--instance".to_string(),
+            instance.clone(),
+            "--session".into(),
+            session.to_string(),
+            "--mode".into(),
+            mode_s.into(),
+            "--spec".into(),
+            spec_path.display().to_string(),
         ]
     };
     let bus = Bus::open(&instance, "rig").map_err(|e| anyhow::anyhow!("{e}"))?;
-    let control_pub = bus.publisher::<topic::RigControl>().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let timing_sub = bus.subscriber::<topic::TimingReport>().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let progress_sub = bus.subscriber::<topic::PlantState>().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let control_pub = bus
+        .publisher::<topic::RigControl>()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let timing_sub = bus
+        .subscriber::<topic::TimingReport>()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let progress_sub = bus
+        .subscriber::<topic::PlantState>()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     // Announce the session before anyone starts (start time 0 = not yet):
     // an external process learns it here (history 1).
     let _ = control_pub.send_copy(RigControl::new(session, 0, false));
@@ -249,7 +305,16 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let connect_json = if external.is_empty() {
         None
     } else {
-        let info = crate::external::connect_info(&cfg, &instance, session, mode_s, &spec_path, &external, a.connect_timeout, controller_every_ticks * (spec.params.sim.tick_s * 1e9).round() as u64);
+        let info = crate::external::connect_info(
+            &cfg,
+            &instance,
+            session,
+            mode_s,
+            &spec_path,
+            &external,
+            a.connect_timeout,
+            controller_every_ticks * (spec.params.sim.tick_s * 1e9).round() as u64,
+        );
         Some(crate::external::announce(dir, &info, a.quiet)?)
     };
 
@@ -261,11 +326,23 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         Ok(())
     };
     {
-        spawn("viewer", vec![
-            "--instance".into(), instance.clone(), "--session".into(), session.to_string(), "--mode".into(), mode_s.into(),
-            "--out".into(), dir.join("trace.rrd").display().to_string(), "--status".into(), dir.join("viewer.json").display().to_string(),
-            "--controller-every-ticks".into(), controller_every_ticks.to_string(),
-        ])?;
+        spawn(
+            "viewer",
+            vec![
+                "--instance".into(),
+                instance.clone(),
+                "--session".into(),
+                session.to_string(),
+                "--mode".into(),
+                mode_s.into(),
+                "--out".into(),
+                dir.join("trace.rrd").display().to_string(),
+                "--status".into(),
+                dir.join("viewer.json").display().to_string(),
+                "--controller-every-ticks".into(),
+                controller_every_ticks.to_string(),
+            ],
+        )?;
         spawn("actuator-model", base(&spec_path))?;
         spawn("controller-rt", base(&spec_path))?;
         spawn("plant-rt", base(&spec_path))?;
@@ -275,7 +352,15 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         .iter()
         .find(|p| p.name == "viewer")
         .and_then(|p| p.child.as_ref())
-        .map(|c| hil_bus::rt::apply_to_process(c.id(), &spec.timing.for_process(hil_bus::config::TimedProcess::Viewer).knobs));
+        .map(|c| {
+            hil_bus::rt::apply_to_process(
+                c.id(),
+                &spec
+                    .timing
+                    .for_process(hil_bus::config::TimedProcess::Viewer)
+                    .knobs,
+            )
+        });
     let wall0 = Instant::now();
     let mut faults: Vec<Fault> = Vec::new();
     let mut outcome = "completed".to_string();
@@ -284,14 +369,34 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     // viewer, ...), plant state (viewer, rig), control (all four).
     // External processes (if any) must have their ports too, within --connect-timeout.
     let sensor_subs = crate::external::expected_sensor_subscribers(&external);
-    let ready_timeout = if external.is_empty() { Duration::from_secs(30) } else { Duration::from_secs_f64(a.connect_timeout) };
+    let ready_timeout = if external.is_empty() {
+        Duration::from_secs(30)
+    } else {
+        Duration::from_secs_f64(a.connect_timeout)
+    };
     let ready = wait_until(ready_timeout, &mut procs, || {
-        let sensors = bus.topic::<topic::PlantSensors>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
-        let state = bus.topic::<topic::PlantState>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
-        let control = bus.topic::<topic::RigControl>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
-        let actuator = bus.topic::<topic::ActuatorState>().map(|t| t.dynamic_config().number_of_subscribers()).unwrap_or(0);
+        let sensors = bus
+            .topic::<topic::PlantSensors>()
+            .map(|t| t.dynamic_config().number_of_subscribers())
+            .unwrap_or(0);
+        let state = bus
+            .topic::<topic::PlantState>()
+            .map(|t| t.dynamic_config().number_of_subscribers())
+            .unwrap_or(0);
+        let control = bus
+            .topic::<topic::RigControl>()
+            .map(|t| t.dynamic_config().number_of_subscribers())
+            .unwrap_or(0);
+        let actuator = bus
+            .topic::<topic::ActuatorState>()
+            .map(|t| t.dynamic_config().number_of_subscribers())
+            .unwrap_or(0);
         let _ = control_pub.update_connections();
-        sensors >= sensor_subs && state >= 2 && control >= 4 && actuator >= 2 && crate::external::connected(&bus, &external)
+        sensors >= sensor_subs
+            && state >= 2
+            && control >= 4
+            && actuator >= 2
+            && crate::external::connected(&bus, &external)
     });
     if let Err(e) = ready {
         for p in procs.iter_mut() {
@@ -299,10 +404,26 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             p.finish(Duration::from_millis(500));
         }
         if let (Some(path), true) = (&connect_json, e.starts_with("ports not connected")) {
-            return Err(crate::external::not_connected_error(&external, a.connect_timeout, path));
+            return Err(crate::external::not_connected_error(
+                &external,
+                a.connect_timeout,
+                path,
+            ));
         }
-        let logs: String = procs.iter().map(|p| p.log_text()).filter(|l| !l.trim().is_empty()).collect::<Vec<_>>().join(" | ");
-        anyhow::bail!("the rig did not come up: {e}{}", if logs.is_empty() { String::new() } else { format!(": {}", plant_rt::params::one_line(&logs)) });
+        let logs: String = procs
+            .iter()
+            .map(|p| p.log_text())
+            .filter(|l| !l.trim().is_empty())
+            .collect::<Vec<_>>()
+            .join(" | ");
+        anyhow::bail!(
+            "the rig did not come up: {e}{}",
+            if logs.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", plant_rt::params::one_line(&logs))
+            }
+        );
     }
     observer.mark_connected(wall0.elapsed());
     let start_mono_ns = now_ns() + 300_000_000;
@@ -310,7 +431,11 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     let _ = control_pub.send_copy(start_msg);
 
     let total_ticks = (spec.drive.duration_s / spec.params.sim.tick_s).round() as u64;
-    let pb = if a.quiet { ProgressBar::hidden() } else { progress_bar(total_ticks, &format!("{} {}", spec.scenario, mode_s)) };
+    let pb = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        progress_bar(total_ticks, &format!("{} {}", spec.scenario, mode_s))
+    };
     let mut reports: BTreeMap<u32, TimingReport> = BTreeMap::new();
     let mut rejected_reports = 0u64;
     let mut sim_tick = 0u64;
@@ -327,7 +452,12 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         pb.set_position(sim_tick.min(total_ticks));
         let t_s = sim_tick as f64 * spec.params.sim.tick_s;
         for (process, kind, detail) in observer.poll() {
-            faults.push(Fault { t_s, process, kind: kind.into(), detail });
+            faults.push(Fault {
+                t_s,
+                process,
+                kind: kind.into(),
+                detail,
+            });
         }
         if hil_bus::shutdown::requested() {
             interrupted = true;
@@ -340,14 +470,24 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
                 if let Some(p) = procs.iter().find(|p| p.name == name.as_str()) {
                     p.signal(libc::SIGKILL);
                     killed_at = Some(Instant::now());
-                    faults.push(Fault { t_s, process: short(p.name).into(), kind: "killed".into(), detail: "SIGKILL injected by --kill".into() });
+                    faults.push(Fault {
+                        t_s,
+                        process: short(p.name).into(),
+                        kind: "killed".into(),
+                        detail: "SIGKILL injected by --kill".into(),
+                    });
                 }
             }
             if let (Some(k), Some(after)) = (killed_at, a.restart_after) {
                 if let Some(p) = procs.iter_mut().find(|p| p.name == name.as_str()) {
                     if !p.running() && p.exit.is_some() && k.elapsed().as_secs_f64() >= after {
                         p.start()?;
-                        faults.push(Fault { t_s, process: short(p.name).into(), kind: "restarted".into(), detail: String::new() });
+                        faults.push(Fault {
+                            t_s,
+                            process: short(p.name).into(),
+                            kind: "restarted".into(),
+                            detail: String::new(),
+                        });
                         killed_at = Some(Instant::now() + Duration::from_secs(1_000_000));
                     }
                 }
@@ -358,17 +498,34 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             if let Some(st) = p.poll() {
                 if p.name == "plant-rt" {
                     plant_exit = Some(st);
-                } else if st.code() == Some(0) && plant_finished(&progress_sub, &mut sim_tick, total_ticks) {
+                } else if st.code() == Some(0)
+                    && plant_finished(&progress_sub, &mut sim_tick, total_ticks)
+                {
                     // Lockstep: the actuator and the controller exit 0 when
                     // the plant signals the end after its last tick. That is
                     // the end of the run, not a death.
-                } else if !(kill.as_ref().is_some_and(|(n, _)| n == p.name) && faults.iter().any(|f| f.kind == "killed" && f.process == short(p.name)) && st.signal() == Some(9)) {
-                    faults.push(Fault { t_s, process: short(p.name).into(), kind: "died".into(), detail: describe(&st) });
+                } else if !(kill.as_ref().is_some_and(|(n, _)| n == p.name)
+                    && faults
+                        .iter()
+                        .any(|f| f.kind == "killed" && f.process == short(p.name))
+                    && st.signal() == Some(9))
+                {
+                    faults.push(Fault {
+                        t_s,
+                        process: short(p.name).into(),
+                        kind: "died".into(),
+                        detail: describe(&st),
+                    });
                     if a.on_death == "halt" {
                         outcome = "failed".into();
                     }
                 } else {
-                    faults.push(Fault { t_s, process: short(p.name).into(), kind: "died".into(), detail: describe(&st) });
+                    faults.push(Fault {
+                        t_s,
+                        process: short(p.name).into(),
+                        kind: "died".into(),
+                        detail: describe(&st),
+                    });
                 }
             }
         }
@@ -378,11 +535,21 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
                 Some(0) => {}
                 Some(OVERRUN_HALT) => {
                     outcome = "halted".into();
-                    faults.push(Fault { t_s, process: "plant".into(), kind: "overrun-halt".into(), detail: halt_detail(dir, "plant") });
+                    faults.push(Fault {
+                        t_s,
+                        process: "plant".into(),
+                        kind: "overrun-halt".into(),
+                        detail: halt_detail(dir, "plant"),
+                    });
                 }
                 _ => {
                     outcome = "failed".into();
-                    faults.push(Fault { t_s, process: "plant".into(), kind: "died".into(), detail: describe(&st) });
+                    faults.push(Fault {
+                        t_s,
+                        process: "plant".into(),
+                        kind: "died".into(),
+                        detail: describe(&st),
+                    });
                 }
             }
             break;
@@ -391,9 +558,17 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
             break;
         }
         // An actuator or controller halting on overrun ends the run too.
-        if let Some(p) = procs.iter().find(|p| p.exit.and_then(|e| e.code()) == Some(OVERRUN_HALT)) {
+        if let Some(p) = procs
+            .iter()
+            .find(|p| p.exit.and_then(|e| e.code()) == Some(OVERRUN_HALT))
+        {
             outcome = "halted".into();
-            faults.push(Fault { t_s, process: short(p.name).into(), kind: "overrun-halt".into(), detail: halt_detail(dir, short(p.name)) });
+            faults.push(Fault {
+                t_s,
+                process: short(p.name).into(),
+                kind: "overrun-halt".into(),
+                detail: halt_detail(dir, short(p.name)),
+            });
             break;
         }
     }
@@ -404,7 +579,9 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         p.finish(Duration::from_secs(3));
     }
     let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_millis(500) && reports.values().filter(|r| r.is_final == 1).count() < 3 {
+    while t0.elapsed() < Duration::from_millis(500)
+        && reports.values().filter(|r| r.is_final == 1).count() < 3
+    {
         drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -435,7 +612,10 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
         controller: report_of(ProcessKind::Controller),
     });
     // The trace, its counts and the metrics recomputed from it.
-    let status: serde_json::Value = std::fs::read_to_string(dir.join("viewer.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    let status: serde_json::Value = std::fs::read_to_string(dir.join("viewer.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
     let topics = trace_topics(dir, &status);
     s.trace = TraceInfo {
         path: "trace.rrd".into(),
@@ -453,31 +633,52 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
                 // Every fail-safe episode, not just the first: an early one
                 // (a stalled controller) must not hide the one a death causes.
                 for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
-                    s.faults.push(Fault { t_s: time[i] as f64 * 1e-9, process: "actuator".into(), kind: "failsafe".into(), detail: "watchdog: no command within the timeout".into() });
+                    s.faults.push(Fault {
+                        t_s: time[i] as f64 * 1e-9,
+                        process: "actuator".into(),
+                        kind: "failsafe".into(),
+                        detail: "watchdog: no command within the timeout".into(),
+                    });
                 }
             }
         }
-        Err(e) => s.faults.push(Fault { t_s: 0.0, process: "viewer".into(), kind: "trace-unreadable".into(), detail: plant_rt::params::one_line(&format!("{e:#}")) }),
+        Err(e) => s.faults.push(Fault {
+            t_s: 0.0,
+            process: "viewer".into(),
+            kind: "trace-unreadable".into(),
+            detail: plant_rt::params::one_line(&format!("{e:#}")),
+        }),
     }
     s.faults.extend(faults);
     s.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-    let mut obtained: serde_json::Map<String, serde_json::Value> = ["plant", "actuator", "controller"]
-        .iter()
-        .filter_map(|p| {
-            let text = std::fs::read_to_string(dir.join(format!("rt-{p}.json"))).ok()?;
-            Some((p.to_string(), serde_json::from_str(&text).ok()?))
-        })
-        .collect();
+    let mut obtained: serde_json::Map<String, serde_json::Value> =
+        ["plant", "actuator", "controller"]
+            .iter()
+            .filter_map(|p| {
+                let text = std::fs::read_to_string(dir.join(format!("rt-{p}.json"))).ok()?;
+                Some((p.to_string(), serde_json::from_str(&text).ok()?))
+            })
+            .collect();
     // Warnings come from files the processes write (the OS refusing an RT
     // knob: rt-<p>.json; a peer that stopped answering: status-<p>.json),
     // never from their logs.
     let mut warnings: Vec<String> = Vec::new();
     for p in ["plant", "actuator", "controller"] {
-        if let Some(ws) = obtained.get(p).and_then(|o| o.get("warnings")).and_then(|w| w.as_array()) {
-            warnings.extend(ws.iter().filter_map(|w| w.as_str()).map(|w| format!("{p}: warning: {w}")));
+        if let Some(ws) = obtained
+            .get(p)
+            .and_then(|o| o.get("warnings"))
+            .and_then(|w| w.as_array())
+        {
+            warnings.extend(
+                ws.iter()
+                    .filter_map(|w| w.as_str())
+                    .map(|w| format!("{p}: warning: {w}")),
+            );
         }
         match ProcessStatus::read(dir, p) {
-            Ok(Some(st)) => warnings.extend(st.warnings.iter().map(|w| format!("{p}: warning: {w}"))),
+            Ok(Some(st)) => {
+                warnings.extend(st.warnings.iter().map(|w| format!("{p}: warning: {w}")))
+            }
             Ok(None) => {}
             Err(e) => warnings.push(format!("{p}: warning: unreadable status: {e}")),
         }
@@ -499,7 +700,12 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     });
     drop(dma_latency);
     if interrupted {
-        s.faults.push(Fault { t_s: sim_tick as f64 * spec.params.sim.tick_s, process: "rig".into(), kind: "interrupted".into(), detail: "Ctrl-C".into() });
+        s.faults.push(Fault {
+            t_s: sim_tick as f64 * spec.params.sim.tick_s,
+            process: "rig".into(),
+            kind: "interrupted".into(),
+            detail: "Ctrl-C".into(),
+        });
     }
     drop(lock);
     Ok(s)
@@ -516,15 +722,25 @@ fn short(name: &str) -> &str {
 
 fn parse_kill(s: Option<&str>) -> anyhow::Result<Option<(String, f64)>> {
     let Some(s) = s else { return Ok(None) };
-    let (who, at) = s.split_once('@').ok_or_else(|| bad(format!("--kill {s}: expected PROCESS@T_S, e.g. controller@6.05")))?;
+    let (who, at) = s.split_once('@').ok_or_else(|| {
+        bad(format!(
+            "--kill {s}: expected PROCESS@T_S, e.g. controller@6.05"
+        ))
+    })?;
     let name = match who {
         "plant" | "plant-rt" => "plant-rt",
         "actuator" | "actuator-model" => "actuator-model",
         "controller" | "controller-rt" => "controller-rt",
         "viewer" => "viewer",
-        _ => return Err(bad(format!("--kill {s}: unknown process {who} (plant, actuator, controller, viewer)"))),
+        _ => {
+            return Err(bad(format!(
+                "--kill {s}: unknown process {who} (plant, actuator, controller, viewer)"
+            )))
+        }
     };
-    let t: f64 = at.parse().map_err(|_| bad(format!("--kill {s}: {at} is not a time in seconds")))?;
+    let t: f64 = at
+        .parse()
+        .map_err(|_| bad(format!("--kill {s}: {at} is not a time in seconds")))?;
     if !(t.is_finite() && t >= 0.0) {
         return Err(bad(format!("--kill {s}: time must be >= 0")));
     }
@@ -534,14 +750,23 @@ fn parse_kill(s: Option<&str>) -> anyhow::Result<Option<(String, f64)>> {
 /// Has the plant published its last tick? Drains the progress subscriber
 /// first: the plant publishes the state of its last tick before it signals
 /// the end, so a process that exited on that signal is seen after it.
-fn plant_finished(sub: &services::TopicSubscriber<hil_bus::msg::PlantState>, sim_tick: &mut u64, total_ticks: u64) -> bool {
+fn plant_finished(
+    sub: &services::TopicSubscriber<hil_bus::msg::PlantState>,
+    sim_tick: &mut u64,
+    total_ticks: u64,
+) -> bool {
     while let Ok(Some(s)) = sub.receive() {
         *sim_tick = s.payload().header.tick;
     }
     *sim_tick + 1 >= total_ticks
 }
 
-fn drain_reports(sub: &services::TopicSubscriber<TimingReport>, session: u64, out: &mut BTreeMap<u32, TimingReport>, rejected: &mut u64) {
+fn drain_reports(
+    sub: &services::TopicSubscriber<TimingReport>,
+    session: u64,
+    out: &mut BTreeMap<u32, TimingReport>,
+    rejected: &mut u64,
+) {
     while let Ok(Some(s)) = sub.receive() {
         let r = *s.payload();
         if r.validate(session).is_err() {
@@ -549,14 +774,20 @@ fn drain_reports(sub: &services::TopicSubscriber<TimingReport>, session: u64, ou
             continue;
         }
         // Keep the newest; a final report is never replaced by a periodic one.
-        let keep_old = out.get(&r.process).is_some_and(|old| old.is_final == 1 && r.is_final == 0);
+        let keep_old = out
+            .get(&r.process)
+            .is_some_and(|old| old.is_final == 1 && r.is_final == 0);
         if !keep_old {
             out.insert(r.process, r);
         }
     }
 }
 
-fn wait_until(timeout: Duration, procs: &mut [Proc], mut ready: impl FnMut() -> bool) -> Result<(), String> {
+fn wait_until(
+    timeout: Duration,
+    procs: &mut [Proc],
+    mut ready: impl FnMut() -> bool,
+) -> Result<(), String> {
     let t0 = Instant::now();
     loop {
         if ready() {
@@ -564,14 +795,21 @@ fn wait_until(timeout: Duration, procs: &mut [Proc], mut ready: impl FnMut() -> 
         }
         for p in procs.iter_mut() {
             if let Some(st) = p.poll() {
-                return Err(format!("{} exited during start-up ({})", p.name, describe(&st)));
+                return Err(format!(
+                    "{} exited during start-up ({})",
+                    p.name,
+                    describe(&st)
+                ));
             }
         }
         if hil_bus::shutdown::requested() {
             return Err("interrupted".into());
         }
         if t0.elapsed() > timeout {
-            return Err(format!("ports not connected within {} s", timeout.as_secs()));
+            return Err(format!(
+                "ports not connected within {} s",
+                timeout.as_secs()
+            ));
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -596,76 +834,207 @@ pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
 
 /// Rebuild the in-memory trace from a loaded recording.
 pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
-    use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
+    use hil_bus::msg::{
+        ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors,
+    };
     let path = &t.path;
     // Every entity is read on its own rows (the ECU's /command has rows of
     // its own: hold commands precede the first /controller sample); a
     // missing series or a column of another length is an error, never 0.
     let entity = |name: &str| -> anyhow::Result<&viewer::rrd::EntityTrace> {
-        t.entity(name).ok_or_else(|| anyhow::anyhow!("{}: no {name} data", path.display()))
+        t.entity(name)
+            .ok_or_else(|| anyhow::anyhow!("{}: no {name} data", path.display()))
     };
     let cols = |name: &str, series: &[&str], n: usize| -> anyhow::Result<Vec<&[f64]>> {
         let e = entity(name)?;
         series
             .iter()
             .map(|s| {
-                let (_, v) = e.series(s).ok_or_else(|| anyhow::anyhow!("{}: {name}: series {s} missing", path.display()))?;
-                anyhow::ensure!(v.len() == n, "{}: {name}/{s}: {} rows, expected {n}", path.display(), v.len());
+                let (_, v) = e.series(s).ok_or_else(|| {
+                    anyhow::anyhow!("{}: {name}: series {s} missing", path.display())
+                })?;
+                anyhow::ensure!(
+                    v.len() == n,
+                    "{}: {name}/{s}: {} rows, expected {n}",
+                    path.display(),
+                    v.len()
+                );
                 Ok(v)
             })
             .collect()
     };
-    let header = |e: &viewer::rrd::EntityTrace, i: usize| Header { tick: e.tick[i] as u64, sim_time_ns: e.sim_time_ns[i] as u64, ..Default::default() };
+    let header = |e: &viewer::rrd::EntityTrace, i: usize| Header {
+        tick: e.tick[i] as u64,
+        sim_time_ns: e.sim_time_ns[i] as u64,
+        ..Default::default()
+    };
     let vehicle = entity("/vehicle")?;
     let n = vehicle.len();
     let en = cols("/engine", &["engine_torque", "engine_speed"], n)?;
-    let c = cols("/clutch", &["clutch_disc_speed", "clutch_slip_speed", "clutch_friction_torque", "clutch_capacity", "clamp_force", "clutch_stuck", "clutch_work", "clutch_slip_angle"], n)?;
-    let d = cols("/driveline", &["damper_twist", "damper_torque", "transmission_speed", "shaft_twist", "shaft_torque", "backlash_contact"], n)?;
-    let v = cols("/vehicle", &["wheel_speed", "tire_slip", "tire_force", "vehicle_speed", "vehicle_accel", "vehicle_position"], n)?;
+    let c = cols(
+        "/clutch",
+        &[
+            "clutch_disc_speed",
+            "clutch_slip_speed",
+            "clutch_friction_torque",
+            "clutch_capacity",
+            "clamp_force",
+            "clutch_stuck",
+            "clutch_work",
+            "clutch_slip_angle",
+        ],
+        n,
+    )?;
+    let d = cols(
+        "/driveline",
+        &[
+            "damper_twist",
+            "damper_torque",
+            "transmission_speed",
+            "shaft_twist",
+            "shaft_torque",
+            "backlash_contact",
+        ],
+        n,
+    )?;
+    let v = cols(
+        "/vehicle",
+        &[
+            "wheel_speed",
+            "tire_slip",
+            "tire_force",
+            "vehicle_speed",
+            "vehicle_accel",
+            "vehicle_position",
+        ],
+        n,
+    )?;
     let mut out = RunTrace::default();
     for i in 0..n {
         out.plant.push(PlantState {
-            header: header(vehicle, i), engine_torque_nm: en[0][i], engine_speed_rad_s: en[1][i], clutch_disc_speed_rad_s: c[0][i],
-            clutch_slip_speed_rad_s: c[1][i], clutch_friction_torque_nm: c[2][i], clutch_capacity_nm: c[3][i],
-            clamp_force_n: c[4][i], clutch_stuck: c[5][i] as u32, clutch_work_j: c[6][i], clutch_slip_angle_rad: c[7][i],
-            damper_twist_rad: d[0][i], damper_torque_nm: d[1][i], transmission_speed_rad_s: d[2][i], shaft_twist_rad: d[3][i],
-            shaft_torque_nm: d[4][i], backlash_contact: d[5][i] as u32, wheel_speed_rad_s: v[0][i], tire_slip: v[1][i],
-            tire_force_n: v[2][i], vehicle_speed_mps: v[3][i], vehicle_accel_mps2: v[4][i], vehicle_position_m: v[5][i],
-            overrun: 0, _pad: 0,
+            header: header(vehicle, i),
+            engine_torque_nm: en[0][i],
+            engine_speed_rad_s: en[1][i],
+            clutch_disc_speed_rad_s: c[0][i],
+            clutch_slip_speed_rad_s: c[1][i],
+            clutch_friction_torque_nm: c[2][i],
+            clutch_capacity_nm: c[3][i],
+            clamp_force_n: c[4][i],
+            clutch_stuck: c[5][i] as u32,
+            clutch_work_j: c[6][i],
+            clutch_slip_angle_rad: c[7][i],
+            damper_twist_rad: d[0][i],
+            damper_torque_nm: d[1][i],
+            transmission_speed_rad_s: d[2][i],
+            shaft_twist_rad: d[3][i],
+            shaft_torque_nm: d[4][i],
+            backlash_contact: d[5][i] as u32,
+            wheel_speed_rad_s: v[0][i],
+            tire_slip: v[1][i],
+            tire_force_n: v[2][i],
+            vehicle_speed_mps: v[3][i],
+            vehicle_accel_mps2: v[4][i],
+            vehicle_position_m: v[5][i],
+            overrun: 0,
+            _pad: 0,
         });
     }
     let e = entity("/sensors")?;
-    let se = cols("/sensors", &["engine_speed", "wheel_speed", "vehicle_speed", "engine_torque_demand", "engine_torque", "road_gradient", "gear"], e.len())?;
+    let se = cols(
+        "/sensors",
+        &[
+            "engine_speed",
+            "wheel_speed",
+            "vehicle_speed",
+            "engine_torque_demand",
+            "engine_torque",
+            "road_gradient",
+            "gear",
+        ],
+        e.len(),
+    )?;
     for i in 0..e.len() {
         out.sensors.push(Sensors {
-            header: header(e, i), engine_speed_rad_s: se[0][i], wheel_speed_rad_s: se[1][i], vehicle_speed_mps: se[2][i],
-            engine_torque_demand_nm: se[3][i], engine_torque_nm: se[4][i], road_gradient_rad: se[5][i], gear: se[6][i] as u32, _pad: 0,
+            header: header(e, i),
+            engine_speed_rad_s: se[0][i],
+            wheel_speed_rad_s: se[1][i],
+            vehicle_speed_mps: se[2][i],
+            engine_torque_demand_nm: se[3][i],
+            engine_torque_nm: se[4][i],
+            road_gradient_rad: se[5][i],
+            gear: se[6][i] as u32,
+            _pad: 0,
         });
     }
     let e = entity("/actuator")?;
-    let ac = cols("/actuator", &["clamp_force", "clamp_force_cmd", "command_age", "failsafe"], e.len())?;
+    let ac = cols(
+        "/actuator",
+        &["clamp_force", "clamp_force_cmd", "command_age", "failsafe"],
+        e.len(),
+    )?;
     for i in 0..e.len() {
         out.actuator.push(ActuatorState {
-            header: header(e, i), clamp_force_n: ac[0][i], clamp_force_cmd_n: ac[1][i], command_age_s: ac[2][i], command_stamp_ns: 0,
-            failsafe: ac[3][i] as u32, overrun: 0,
+            header: header(e, i),
+            clamp_force_n: ac[0][i],
+            clamp_force_cmd_n: ac[1][i],
+            command_age_s: ac[2][i],
+            command_stamp_ns: 0,
+            failsafe: ac[3][i] as u32,
+            overrun: 0,
         });
     }
     // The ECU may have sent nothing (killed at once): then neither entity exists.
     if let Some(e) = t.entity("/controller") {
-        let cs = cols("/controller", &["desired_accel", "measured_accel", "gain", "clutch_torque_limit", "clamp_force_cmd", "engine_torque_limit", "mode", "sensor_tick", "repeated_samples", "late_samples"], e.len())?;
+        let cs = cols(
+            "/controller",
+            &[
+                "desired_accel",
+                "measured_accel",
+                "gain",
+                "clutch_torque_limit",
+                "clamp_force_cmd",
+                "engine_torque_limit",
+                "mode",
+                "sensor_tick",
+                "repeated_samples",
+                "late_samples",
+            ],
+            e.len(),
+        )?;
         for i in 0..e.len() {
             out.controller.push(ControllerState {
-                header: header(e, i), desired_accel_mps2: cs[0][i], measured_accel_mps2: cs[1][i], gain: cs[2][i],
-                clutch_torque_limit_nm: cs[3][i], clamp_force_cmd_n: cs[4][i], engine_torque_limit_nm: cs[5][i], mode: cs[6][i] as u32, overrun: 0,
-                sensor_tick: cs[7][i] as u64, repeated_samples: cs[8][i] as u32, late_samples: cs[9][i] as u32,
+                header: header(e, i),
+                desired_accel_mps2: cs[0][i],
+                measured_accel_mps2: cs[1][i],
+                gain: cs[2][i],
+                clutch_torque_limit_nm: cs[3][i],
+                clamp_force_cmd_n: cs[4][i],
+                engine_torque_limit_nm: cs[5][i],
+                mode: cs[6][i] as u32,
+                overrun: 0,
+                sensor_tick: cs[7][i] as u64,
+                repeated_samples: cs[8][i] as u32,
+                late_samples: cs[9][i] as u32,
             });
         }
     }
     if let Some(e) = t.entity("/command") {
-        let cm = cols("/command", &["clamp_force_cmd", "engine_torque_limit", "engine_limit_active"], e.len())?;
+        let cm = cols(
+            "/command",
+            &[
+                "clamp_force_cmd",
+                "engine_torque_limit",
+                "engine_limit_active",
+            ],
+            e.len(),
+        )?;
         for i in 0..e.len() {
             out.commands.push(ClutchCommand {
-                header: header(e, i), clamp_force_cmd_n: cm[0][i], engine_torque_limit_nm: cm[1][i], engine_limit_active: cm[2][i] as u32, _pad: 0,
+                header: header(e, i),
+                clamp_force_cmd_n: cm[0][i],
+                engine_torque_limit_nm: cm[1][i],
+                engine_limit_active: cm[2][i] as u32,
+                _pad: 0,
             });
         }
     }
@@ -676,7 +1045,10 @@ pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
 /// sent (`status-<process>.json`; a killed sender wrote none, then the
 /// numbering the logger saw, `viewer.json` `topics.*.sent_seen`), what the
 /// logger wrote, and the difference.
-fn trace_topics(dir: &std::path::Path, viewer_status: &serde_json::Value) -> std::collections::BTreeMap<String, crate::summary::TopicTrace> {
+fn trace_topics(
+    dir: &std::path::Path,
+    viewer_status: &serde_json::Value,
+) -> std::collections::BTreeMap<String, crate::summary::TopicTrace> {
     let mut sender_counts = std::collections::BTreeMap::<String, u64>::new();
     for p in ["plant", "actuator", "controller"] {
         if let Ok(Some(st)) = ProcessStatus::read(dir, p) {
@@ -684,7 +1056,9 @@ fn trace_topics(dir: &std::path::Path, viewer_status: &serde_json::Value) -> std
         }
     }
     let mut out = std::collections::BTreeMap::new();
-    let Some(topics) = viewer_status.get("topics").and_then(|t| t.as_object()) else { return out };
+    let Some(topics) = viewer_status.get("topics").and_then(|t| t.as_object()) else {
+        return out;
+    };
     for (name, t) in topics {
         let field = |k: &str| t.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
         let logged = field("logged");
@@ -694,7 +1068,14 @@ fn trace_topics(dir: &std::path::Path, viewer_status: &serde_json::Value) -> std
             Some(&n) if restarts == 0 => n.max(field("sent_seen")),
             _ => field("sent_seen"),
         };
-        out.insert(name.clone(), crate::summary::TopicTrace { sent, logged, dropped: sent.saturating_sub(logged) });
+        out.insert(
+            name.clone(),
+            crate::summary::TopicTrace {
+                sent,
+                logged,
+                dropped: sent.saturating_sub(logged),
+            },
+        );
     }
     out
 }

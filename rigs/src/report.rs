@@ -5,8 +5,8 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use crate::cli::{bad, BenchArgs, InspectArgs, Mode};
 use crate::claims::Claim;
+use crate::cli::{bad, BenchArgs, InspectArgs, Mode};
 use crate::metrics::{Analysis, Metrics};
 
 fn f(v: Option<f64>, prec: usize) -> String {
@@ -22,7 +22,15 @@ pub fn compare_markdown(scenario: &str, mode: &str, rows: &[(String, &Analysis)]
     s += "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
     for (name, a) in rows {
         let m = &a.metrics;
-        let warnings = if a.warnings.is_empty() { "–".to_string() } else { a.warnings.iter().map(|w| w.kind.as_str()).collect::<Vec<_>>().join(", ") };
+        let warnings = if a.warnings.is_empty() {
+            "–".to_string()
+        } else {
+            a.warnings
+                .iter()
+                .map(|w| w.kind.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         s += &format!(
             "| {name} | {} | {} | {} | {} | {} | {} | {:.1} | {} / {} | {:.2} | {:.1} | {} | {} | {warnings} |\n",
             f(m.accel_p2p_first_mps2, 3), f(m.accel_overshoot_pct, 1), f(m.jerk_max_mps3, 1), f(m.shuffle_freq_hz, 2),
@@ -32,7 +40,11 @@ pub fn compare_markdown(scenario: &str, mode: &str, rows: &[(String, &Analysis)]
     }
     let warned: Vec<String> = rows
         .iter()
-        .flat_map(|(name, a)| a.warnings.iter().map(move |w| format!("- **{name}** `{}`: {}\n", w.kind, w.detail)))
+        .flat_map(|(name, a)| {
+            a.warnings
+                .iter()
+                .map(move |w| format!("- **{name}** `{}`: {}\n", w.kind, w.detail))
+        })
         .collect();
     if !warned.is_empty() {
         s += "\nWarnings:\n\n";
@@ -55,7 +67,12 @@ pub fn claims_markdown(claims: &[Claim]) -> String {
     s
 }
 
-pub fn compare_json(scenario: &str, mode: &str, rows: &[(String, &Analysis)], claims: &[Claim]) -> serde_json::Value {
+pub fn compare_json(
+    scenario: &str,
+    mode: &str,
+    rows: &[(String, &Analysis)],
+    claims: &[Claim],
+) -> serde_json::Value {
     json!({
         "scenario": scenario,
         "mode": mode,
@@ -64,22 +81,37 @@ pub fn compare_json(scenario: &str, mode: &str, rows: &[(String, &Analysis)], cl
     })
 }
 
-pub fn sweep_json(scenario: &str, controller: &str, key: &str, mode: &str, points: &[(f64, &Metrics)]) -> serde_json::Value {
+pub fn sweep_json(
+    scenario: &str,
+    controller: &str,
+    key: &str,
+    mode: &str,
+    points: &[(f64, &Metrics)],
+) -> serde_json::Value {
     json!({
         "scenario": scenario, "controller": controller, "param": key, "mode": mode,
         "points": points.iter().map(|(v, m)| json!({"value": v, "metrics": m})).collect::<Vec<_>>(),
     })
 }
 
-pub fn sweep_markdown(scenario: &str, controller: &str, key: &str, points: &[(f64, &Metrics)]) -> String {
+pub fn sweep_markdown(
+    scenario: &str,
+    controller: &str,
+    key: &str,
+    points: &[(f64, &Metrics)],
+) -> String {
     let mut s = format!("# {scenario} / {controller}: sweep of {key}\n\n");
     s += &format!("| {key} | first p2p [m/s²] | overshoot [%] | settling [s] | clutch work [J] | slip angle [rad] | max slip [rad/s] |\n");
     s += "|---:|---:|---:|---:|---:|---:|---:|\n";
     for (v, m) in points {
         s += &format!(
             "| {v} | {} | {} | {} | {:.1} | {:.2} | {:.1} |\n",
-            f(m.accel_p2p_first_mps2, 3), f(m.accel_overshoot_pct, 1), f(m.settling_time_s, 2), m.clutch_work_j,
-            m.clutch_slip_rad, m.max_slip_speed_rad_s
+            f(m.accel_p2p_first_mps2, 3),
+            f(m.accel_overshoot_pct, 1),
+            f(m.settling_time_s, 2),
+            m.clutch_work_j,
+            m.clutch_slip_rad,
+            m.max_slip_speed_rad_s
         );
     }
     s
@@ -87,7 +119,10 @@ pub fn sweep_markdown(scenario: &str, controller: &str, key: &str, points: &[(f6
 
 /// Metrics and warnings recomputed from a recording (same code as the
 /// live run), with the run's parameters (for the engine's rev limit).
-pub fn metrics_from_trace(t: &viewer::rrd::Trace, spec: &crate::spec::RunSpec) -> anyhow::Result<Analysis> {
+pub fn metrics_from_trace(
+    t: &viewer::rrd::Trace,
+    spec: &crate::spec::RunSpec,
+) -> anyhow::Result<Analysis> {
     let trace = crate::orchestrate::trace_from_loaded(t)?;
     Ok(trace.analyse(spec))
 }
@@ -100,31 +135,57 @@ pub fn spec_beside(trace: &std::path::Path) -> crate::spec::RunSpec {
         .map(|d| d.join("run.json"))
         .and_then(|p| std::fs::read_to_string(p).ok())
         .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_else(|| crate::spec::RunSpec::resolve("tip-in", None, &[]).expect("the built-in tip-in resolves"))
+        .unwrap_or_else(|| {
+            crate::spec::RunSpec::resolve("tip-in", None, &[])
+                .expect("the built-in tip-in resolves")
+        })
 }
 
 pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
     if !a.trace.exists() {
         return Err(bad(format!("{}: no such file", a.trace.display())));
     }
-    let t = viewer::rrd::read_trace(&a.trace).map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
+    let t = viewer::rrd::read_trace(&a.trace)
+        .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
     let summary = viewer::rrd::summary(&t);
     let analysis = metrics_from_trace(&t, &spec_beside(&a.trace)).ok();
     let metrics = analysis.as_ref().map(|a| &a.metrics);
     let warnings = analysis.as_ref().map(|a| &a.warnings);
     if let Some(other) = &a.diff {
-        let b = viewer::rrd::read_trace(other).map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
+        let b = viewer::rrd::read_trace(other)
+            .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
         let d = viewer::diff::diff(&t, &b, a.rel_tol, a.abs_tol);
         if a.json {
-            println!("{}", serde_json::to_string_pretty(&json!({"equal": d.is_equal(), "report": d.to_string()}))?);
+            println!(
+                "{}",
+                serde_json::to_string_pretty(
+                    &json!({"equal": d.is_equal(), "report": d.to_string()})
+                )?
+            );
         } else {
             print!("{d}");
-            println!("{}", if d.is_equal() { "recordings are equal within tolerance" } else { "recordings DIFFER" });
+            println!(
+                "{}",
+                if d.is_equal() {
+                    "recordings are equal within tolerance"
+                } else {
+                    "recordings DIFFER"
+                }
+            );
         }
-        return Ok(if d.is_equal() { ExitCode::SUCCESS } else { ExitCode::from(1) });
+        return Ok(if d.is_equal() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        });
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&json!({"summary": summary, "metrics": metrics, "warnings": warnings}))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"summary": summary, "metrics": metrics, "warnings": warnings})
+            )?
+        );
     } else {
         print!("{summary}");
         match &metrics {
@@ -153,21 +214,37 @@ pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
 pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     use crate::bench::{self, RoundTripMode, RoundTrips};
     if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 3600.0) {
-        return Err(bad(format!("--seconds: must be in (0, 3600], got {}", a.seconds)));
+        return Err(bad(format!(
+            "--seconds: must be in (0, 3600], got {}",
+            a.seconds
+        )));
     }
     let knobs = hil_bus::rt::RtKnobs {
         rt_priority: a.rt_priority,
-        cpus: if a.cpu.is_empty() { None } else { Some(a.cpu.clone()) },
+        cpus: if a.cpu.is_empty() {
+            None
+        } else {
+            Some(a.cpu.clone())
+        },
         mlockall: false,
-        timer_slack_ns: if a.spin_us > 0 || a.rt_priority.is_some() { Some(1) } else { None },
+        timer_slack_ns: if a.spin_us > 0 || a.rt_priority.is_some() {
+            Some(1)
+        } else {
+            None
+        },
         spin_us: a.spin_us,
     };
-    knobs.validate().map_err(|e| bad(format!("--{}", e.replace('_', "-"))))?;
+    knobs
+        .validate()
+        .map_err(|e| bad(format!("--{}", e.replace('_', "-"))))?;
     // The full rig, realtime, for `seconds` of the tip-in (event at 6 s),
     // then lockstep (event and spin waits): the same knobs as the floor, as
     // `[timing]`, so every loop gets the default layout derived from them
     // (rate-monotonic priorities, phases); `--set` changes the layout.
-    let mut sets = vec![format!("drive.duration_s={}", a.seconds.max(1.0)), "timing.wake_log=true".to_string()];
+    let mut sets = vec![
+        format!("drive.duration_s={}", a.seconds.max(1.0)),
+        "timing.wake_log=true".to_string(),
+    ];
     if let Some(p) = a.rt_priority {
         sets.push(format!("timing.rt_priority={p}"));
     }
@@ -178,7 +255,14 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
         sets.push(format!("timing.timer_slack_ns={s}"));
     }
     if !a.cpu.is_empty() {
-        sets.push(format!("timing.cpus=[{}]", a.cpu.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(",")));
+        sets.push(format!(
+            "timing.cpus=[{}]",
+            a.cpu
+                .iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        ));
     }
     sets.extend(a.sets.iter().cloned());
     // Bad input is rejected before anything is measured.
@@ -210,7 +294,13 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     let bare = bench::bare_loop(a.seconds, &knobs);
     progress.inc(1);
     progress.set_message("cyclictest");
-    let cyclictest = bench::cyclictest("cyclictest", a.seconds, &knobs, dma_latency, &dir.join("cyclictest.json"));
+    let cyclictest = bench::cyclictest(
+        "cyclictest",
+        a.seconds,
+        &knobs,
+        dma_latency,
+        &dir.join("cyclictest.json"),
+    );
     progress.inc(1);
     progress.set_message("iceoryx2 round trip (event)");
     let instance = format!("bench{}", std::process::id());
@@ -224,14 +314,27 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     match cyclictest {
         Ok(Some(c)) => report.cyclictest = Some(c),
         Ok(None) => report.cyclictest_note = Some("not installed: Debian package rt-tests".into()),
-        Err(e) => report.cyclictest_note = Some(format!("failed: {}", crate::cli::one_line_error(&e))),
+        Err(e) => {
+            report.cyclictest_note = Some(format!("failed: {}", crate::cli::one_line_error(&e)))
+        }
     }
 
     progress.set_message("full rig, realtime");
     let rt_args = crate::cli::RunArgs {
-        scenario: "tip-in".into(), controller: None, mode: Mode::Realtime, out: Some(dir.join("realtime")), sets: sets.clone(),
-        csv: false, plots: false, instance: None, on_death: "continue".into(), kill: None, restart_after: None, quiet: true,
-        external: vec![], connect_timeout: 30.0,
+        scenario: "tip-in".into(),
+        controller: None,
+        mode: Mode::Realtime,
+        out: Some(dir.join("realtime")),
+        sets: sets.clone(),
+        csv: false,
+        plots: false,
+        instance: None,
+        on_death: "continue".into(),
+        kill: None,
+        restart_after: None,
+        quiet: true,
+        external: vec![],
+        connect_timeout: 30.0,
     };
     std::fs::create_dir_all(dir.join("realtime"))?;
     let rt = crate::orchestrate::run(&spec, Mode::Realtime, &dir.join("realtime"), &rt_args)?;
@@ -240,29 +343,51 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     report.rig_realtime_rt = Some(rt.rt.clone());
     let mut logs = Vec::new();
     for p in ["plant", "actuator", "controller"] {
-        let Some(doc) = std::fs::read_to_string(dir.join("realtime").join(format!("wake-{p}.json")))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        let Some(doc) =
+            std::fs::read_to_string(dir.join("realtime").join(format!("wake-{p}.json")))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         else {
             continue;
         };
-        let (Some(log), Some(period_ns)) =
-            (doc.get("log").and_then(|l| serde_json::from_value::<hil_bus::rt::WakeLog>(l.clone()).ok()), doc["period_ns"].as_u64())
-        else {
+        let (Some(log), Some(period_ns)) = (
+            doc.get("log")
+                .and_then(|l| serde_json::from_value::<hil_bus::rt::WakeLog>(l.clone()).ok()),
+            doc["period_ns"].as_u64(),
+        ) else {
             continue;
         };
-        report.histograms_us.insert(p.to_string(), bench::histogram_from_us(log.wake_late_us.iter().map(|&x| x as f64)));
+        report.histograms_us.insert(
+            p.to_string(),
+            bench::histogram_from_us(log.wake_late_us.iter().map(|&x| x as f64)),
+        );
         logs.push((p, log, period_ns));
     }
     progress.inc(1);
-    let lockstep = |spec: &crate::spec::RunSpec, name: &str, sets: &[String]| -> anyhow::Result<bench::LockstepBench> {
-        let ls_args = crate::cli::RunArgs { mode: Mode::Lockstep, out: Some(dir.join(name)), sets: sets.to_vec(), ..rt_args.clone() };
+    let lockstep = |spec: &crate::spec::RunSpec,
+                    name: &str,
+                    sets: &[String]|
+     -> anyhow::Result<bench::LockstepBench> {
+        let ls_args = crate::cli::RunArgs {
+            mode: Mode::Lockstep,
+            out: Some(dir.join(name)),
+            sets: sets.to_vec(),
+            ..rt_args.clone()
+        };
         std::fs::create_dir_all(dir.join(name))?;
         let ls = crate::orchestrate::run(spec, Mode::Lockstep, &dir.join(name), &ls_args)?;
         ls.write(&dir.join(name).join("summary.json"))?;
-        let ticks = ls.timing.as_ref().and_then(|t| t.plant.as_ref()).map_or(0, |p| p.cycles);
-        Ok(bench::LockstepBench::new(ticks, ls.loop_wall_s.unwrap_or(ls.wall_s), report.ipc_roundtrip_us.event.as_ref())
-            .with_spin(report.ipc_roundtrip_us.spin.as_ref()))
+        let ticks = ls
+            .timing
+            .as_ref()
+            .and_then(|t| t.plant.as_ref())
+            .map_or(0, |p| p.cycles);
+        Ok(bench::LockstepBench::new(
+            ticks,
+            ls.loop_wall_s.unwrap_or(ls.wall_s),
+            report.ipc_roundtrip_us.event.as_ref(),
+        )
+        .with_spin(report.ipc_roundtrip_us.spin.as_ref()))
     };
     progress.set_message("full rig, lockstep (event)");
     let ls_event = lockstep(&spec, "lockstep", &sets)?;
@@ -276,11 +401,18 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     println!("{}", bench::render_table(&report));
 
     // Figures: histograms of every loop against the floor, and the timelines.
-    let prio = a.rt_priority.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"));
-    let load = if a.load > 0 { format!(", load {}", a.load) } else { String::new() };
+    let prio = a
+        .rt_priority
+        .map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"));
+    let load = if a.load > 0 {
+        format!(", load {}", a.load)
+    } else {
+        String::new()
+    };
     let dma = dma_latency.map_or(String::new(), |v| format!(", cpu_dma_latency {v} µs"));
     let what = format!("{prio}, spin {} µs{dma}{load}, {} s", a.spin_us, a.seconds);
-    let mut hists: Vec<(String, &bench::HistogramUs)> = vec![("bare loop".into(), &report.bare_loop.histogram_us)];
+    let mut hists: Vec<(String, &bench::HistogramUs)> =
+        vec![("bare loop".into(), &report.bare_loop.histogram_us)];
     if let Some(c) = &report.cyclictest {
         hists.push(("cyclictest".into(), &c.histogram_us));
     }
@@ -288,16 +420,27 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
         hists.push((format!("rig {p}"), h));
     }
     let hist_png = dir.join("latency-histogram.png");
-    if let Err(e) = crate::bench_figures::plot_latency_histograms(&hist_png, &format!("wake-up lateness, {what}"), &hists) {
+    if let Err(e) = crate::bench_figures::plot_latency_histograms(
+        &hist_png,
+        &format!("wake-up lateness, {what}"),
+        &hists,
+    ) {
         eprintln!("warning: {hist_png:?}: {e:#}");
     }
-    let mut panels: Vec<(String, &hil_bus::rt::WakeLog, u64)> =
-        vec![("bare loop".into(), &report.bare_loop.wake_log, bench::BARE_LOOP_PERIOD_NS)];
+    let mut panels: Vec<(String, &hil_bus::rt::WakeLog, u64)> = vec![(
+        "bare loop".into(),
+        &report.bare_loop.wake_log,
+        bench::BARE_LOOP_PERIOD_NS,
+    )];
     for (p, log, period) in &logs {
         panels.push((format!("rig {p}"), log, *period));
     }
     let timeline_png = dir.join("wake-timeline.png");
-    if let Err(e) = crate::bench_figures::plot_wake_timelines(&timeline_png, &format!("wake-up lateness per cycle, {what}"), &panels) {
+    if let Err(e) = crate::bench_figures::plot_wake_timelines(
+        &timeline_png,
+        &format!("wake-up lateness per cycle, {what}"),
+        &panels,
+    ) {
         eprintln!("warning: {timeline_png:?}: {e:#}");
     }
     let text = report.to_json()? + "\n";
@@ -305,6 +448,9 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     if let Some(p) = &a.json {
         std::fs::write(p, &text).map_err(|e| bad(format!("--json {}: {e}", p.display())))?;
     }
-    println!("written to {} (bench.json, latency-histogram.png, wake-timeline.png)", dir.display());
+    println!(
+        "written to {} (bench.json, latency-histogram.png, wake-timeline.png)",
+        dir.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -8,21 +8,39 @@ use std::path::Path;
 use actuator_model::ActuatorParams;
 use controller_rt::{ControllerKind, ControllerParams};
 use hil_bus::config::{Links, TimingSpec};
-use plant_rt::params::{apply_override, deserialize_named, merge, one_line, toml_error, DrivelineParams};
+use plant_rt::params::{
+    apply_override, deserialize_named, merge, one_line, toml_error, DrivelineParams,
+};
 use plant_rt::DriveScenario;
 use serde::{Deserialize, Serialize};
 
 /// The built-in scenarios, by name.
 pub const BUILTIN: [(&str, &str); 4] = [
     ("tip-in", include_str!("../scenarios/tip-in.toml")),
-    ("validation-ramp", include_str!("../scenarios/validation-ramp.toml")),
+    (
+        "validation-ramp",
+        include_str!("../scenarios/validation-ramp.toml"),
+    ),
     ("tip-out", include_str!("../scenarios/tip-out.toml")),
-    ("tip-in-latency", include_str!("../scenarios/tip-in-latency.toml")),
+    (
+        "tip-in-latency",
+        include_str!("../scenarios/tip-in-latency.toml"),
+    ),
 ];
 
 /// Driveline sections that `--set` accepts without the `params.` prefix.
-const DRIVELINE_SECTIONS: [&str; 10] =
-    ["engine", "clutch", "damper", "transmission", "driveshaft", "wheel", "tire", "vehicle", "model", "sim"];
+const DRIVELINE_SECTIONS: [&str; 10] = [
+    "engine",
+    "clutch",
+    "damper",
+    "transmission",
+    "driveshaft",
+    "wheel",
+    "tire",
+    "vehicle",
+    "model",
+    "sim",
+];
 
 /// A bad scenario, parameter or flag: file, key, reason.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -78,27 +96,46 @@ struct ScenarioFile {
 
 impl RunSpec {
     pub fn kind(&self) -> ControllerKind {
-        controller_rt::resolve_controller(&self.controller).expect("validated at resolve time").0
+        controller_rt::resolve_controller(&self.controller)
+            .expect("validated at resolve time")
+            .0
     }
 
     /// Resolve a scenario (built-in name or path) with overrides; an explicit
     /// `controller` replaces the scenario's.
-    pub fn resolve(scenario: &str, controller: Option<&str>, sets: &[String]) -> Result<RunSpec, SpecError> {
+    pub fn resolve(
+        scenario: &str,
+        controller: Option<&str>,
+        sets: &[String],
+    ) -> Result<RunSpec, SpecError> {
         let (file, text, source) = match BUILTIN.iter().find(|(n, _)| *n == scenario) {
-            Some((name, text)) => (format!("{name} (built-in)"), text.to_string(), "built-in".to_string()),
+            Some((name, text)) => (
+                format!("{name} (built-in)"),
+                text.to_string(),
+                "built-in".to_string(),
+            ),
             None => {
                 let path = Path::new(scenario);
                 let text = std::fs::read_to_string(path).map_err(|e| SpecError {
                     file: scenario.to_string(),
                     key: "(file)".into(),
-                    reason: if path.exists() { one_line(&e.to_string()) } else {
-                        format!("no such file, and not a built-in scenario ({})", builtin_names())
+                    reason: if path.exists() {
+                        one_line(&e.to_string())
+                    } else {
+                        format!(
+                            "no such file, and not a built-in scenario ({})",
+                            builtin_names()
+                        )
                     },
                 })?;
                 (scenario.to_string(), text, scenario.to_string())
             }
         };
-        let err = |key: &str, reason: String| SpecError { file: file.clone(), key: key.to_string(), reason };
+        let err = |key: &str, reason: String| SpecError {
+            file: file.clone(),
+            key: key.to_string(),
+            reason,
+        };
         let mut doc: toml::Value = toml::from_str(&text).map_err(|e| {
             let pe = toml_error(&text, &e);
             err(&pe.key, pe.reason)
@@ -108,61 +145,102 @@ impl RunSpec {
                 Some((first, _)) if DRIVELINE_SECTIONS.contains(&first) => format!("params.{set}"),
                 _ => set.clone(),
             };
-            apply_override(&mut doc, &mapped)
-                .map_err(|e| SpecError { file: "--set".into(), key: e.key, reason: e.reason })?;
+            apply_override(&mut doc, &mapped).map_err(|e| SpecError {
+                file: "--set".into(),
+                key: e.key,
+                reason: e.reason,
+            })?;
         }
         if let Some(c) = controller {
-            apply_override(&mut doc, &format!("controller.name=\"{c}\""))
-                .map_err(|e| SpecError { file: "--controller".into(), key: e.key, reason: e.reason })?;
+            apply_override(&mut doc, &format!("controller.name=\"{c}\"")).map_err(|e| {
+                SpecError {
+                    file: "--controller".into(),
+                    key: e.key,
+                    reason: e.reason,
+                }
+            })?;
         }
         let f: ScenarioFile = deserialize_named(doc).map_err(|e| err(&e.key, e.reason))?;
         crate::suite::runner::parse_tables(&file, f.expect.as_ref(), f.test.as_ref(), false)?;
-        f.drive.validate().map_err(|e| err(&format!("drive.{}", e.key), e.reason))?;
+        f.drive
+            .validate()
+            .map_err(|e| err(&format!("drive.{}", e.key), e.reason))?;
 
         let mut params_doc = DrivelineParams::default_value();
         merge(&mut params_doc, toml::Value::Table(f.params));
-        let params = DrivelineParams::from_value(params_doc).map_err(|e| err(&format!("params.{}", e.key), e.reason))?;
-        params.gear_ratio(f.drive.gear).map_err(|e| err("drive.gear", e.reason))?;
+        let params = DrivelineParams::from_value(params_doc)
+            .map_err(|e| err(&format!("params.{}", e.key), e.reason))?;
+        params
+            .gear_ratio(f.drive.gear)
+            .map_err(|e| err("drive.gear", e.reason))?;
 
         let mut ctrl = f.controller;
         let name = match ctrl.remove("name") {
             None => "gain-scheduled".to_string(),
             Some(toml::Value::String(s)) => s,
-            Some(other) => return Err(err("controller.name", format!("must be a string, got {other}"))),
+            Some(other) => {
+                return Err(err(
+                    "controller.name",
+                    format!("must be a string, got {other}"),
+                ))
+            }
         };
         let Some((kind, variant_sets)) = controller_rt::resolve_controller(&name) else {
-            return Err(err("controller.name", format!("unknown controller \"{name}\" (known: {})", controller_names())));
+            return Err(err(
+                "controller.name",
+                format!(
+                    "unknown controller \"{name}\" (known: {})",
+                    controller_names()
+                ),
+            ));
         };
         // A named variant sets its options unless the scenario or --set does.
         for (key, value) in variant_sets {
             if !ctrl.contains_key(*key) {
-                let v: toml::Table = toml::from_str(&format!("v = {value}")).expect("variant values are TOML");
+                let v: toml::Table =
+                    toml::from_str(&format!("v = {value}")).expect("variant values are TOML");
                 ctrl.insert(key.to_string(), v["v"].clone());
             }
         }
-        let controller_params: ControllerParams =
-            deserialize_named(toml::Value::Table(ctrl)).map_err(|e| err(&format!("controller.{}", e.key), e.reason))?;
-        controller_params.validate().map_err(|e| split_err(&file, &e))?;
-        f.actuator.validate(params.clutch.nominal_clamp_force_n).map_err(|e| split_err(&file, &e))?;
+        let controller_params: ControllerParams = deserialize_named(toml::Value::Table(ctrl))
+            .map_err(|e| err(&format!("controller.{}", e.key), e.reason))?;
+        controller_params
+            .validate()
+            .map_err(|e| split_err(&file, &e))?;
+        f.actuator
+            .validate(params.clutch.nominal_clamp_force_n)
+            .map_err(|e| split_err(&file, &e))?;
         f.links.validate().map_err(|e| split_err(&file, &e))?;
         // A phase must fit in its loop's period (the ECU's is `controller.period_ms`).
         let plant_period_ns = (params.sim.tick_s * 1e9).round() as u64;
         let controller_period_ns = (controller_params.period_ms * 1e6).round() as u64;
-        f.timing.validate_with_periods(plant_period_ns, controller_period_ns).map_err(|e| split_err(&file, &e))?;
+        f.timing
+            .validate_with_periods(plant_period_ns, controller_period_ns)
+            .map_err(|e| split_err(&file, &e))?;
         if (f.actuator.tick_s - params.sim.tick_s).abs() > 1e-12 {
-            return Err(err("actuator.tick_s", format!("must equal params.sim.tick_s ({} s)", params.sim.tick_s)));
+            return Err(err(
+                "actuator.tick_s",
+                format!("must equal params.sim.tick_s ({} s)", params.sim.tick_s),
+            ));
         }
         // Delays must fit the links' in-flight buffers (same sizes in every mode).
         check_links(&f.links, params.sim.tick_s).map_err(|e| split_err(&file, &e))?;
         // The initial operating point must exist (e.g. a cruise speed).
         plant_rt::PlantTask::new(&params, &f.drive, 0).map_err(|e| {
-            let key = e.key.strip_prefix("scenario.").map(|k| format!("drive.{k}")).unwrap_or(e.key);
+            let key = e
+                .key
+                .strip_prefix("scenario.")
+                .map(|k| format!("drive.{k}"))
+                .unwrap_or(e.key);
             err(&key, e.reason)
         })?;
-        controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear).map_err(|e| split_err(&file, &e))?;
+        controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear)
+            .map_err(|e| split_err(&file, &e))?;
         Ok(RunSpec {
             scenario: f.name.unwrap_or_else(|| {
-                Path::new(scenario).file_stem().map_or(scenario.to_string(), |s| s.to_string_lossy().into_owned())
+                Path::new(scenario)
+                    .file_stem()
+                    .map_or(scenario.to_string(), |s| s.to_string_lossy().into_owned())
             }),
             description: f.description,
             source,
@@ -195,15 +273,28 @@ fn check_links(links: &Links, tick_s: f64) -> Result<(), String> {
 /// "key: reason" messages from the component validators → SpecError.
 fn split_err(file: &str, msg: &str) -> SpecError {
     let (key, reason) = msg.split_once(": ").unwrap_or(("(value)", msg));
-    SpecError { file: file.to_string(), key: key.to_string(), reason: reason.to_string() }
+    SpecError {
+        file: file.to_string(),
+        key: key.to_string(),
+        reason: reason.to_string(),
+    }
 }
 
 pub fn builtin_names() -> String {
-    BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+    BUILTIN
+        .iter()
+        .map(|(n, _)| *n)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 pub fn controller_names() -> String {
-    ControllerKind::ALL.iter().map(|k| k.name()).chain(controller_rt::VARIANTS.iter().map(|v| v.name)).collect::<Vec<_>>().join(", ")
+    ControllerKind::ALL
+        .iter()
+        .map(|k| k.name())
+        .chain(controller_rt::VARIANTS.iter().map(|v| v.name))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 #[cfg(test)]
@@ -216,7 +307,12 @@ mod tests {
             let s = RunSpec::resolve(name, None, &[]).unwrap();
             assert_eq!(s.scenario, name);
         }
-        let s = RunSpec::resolve("tip-in", Some("linear"), &["controller.gain=800".into(), "model.backlash=off".into()]).unwrap();
+        let s = RunSpec::resolve(
+            "tip-in",
+            Some("linear"),
+            &["controller.gain=800".into(), "model.backlash=off".into()],
+        )
+        .unwrap();
         assert_eq!(s.controller, "linear");
         assert_eq!(s.controller_params.gain, 800.0);
         assert_eq!(s.params.model.backlash, plant_rt::params::Switch::Off);
@@ -233,7 +329,12 @@ mod tests {
         assert_eq!(e.file, "nope.toml");
         let e = RunSpec::resolve("tip-in", None, &["drive.gear=9".into()]).unwrap_err();
         assert_eq!(e.key, "drive.gear");
-        let e = RunSpec::resolve("tip-in", None, &["links.controller_actuator.drop_prob=2".into()]).unwrap_err();
+        let e = RunSpec::resolve(
+            "tip-in",
+            None,
+            &["links.controller_actuator.drop_prob=2".into()],
+        )
+        .unwrap_err();
         assert_eq!(e.key, "links.controller_actuator.drop_prob", "{e}");
     }
 }

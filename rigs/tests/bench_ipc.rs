@@ -51,10 +51,14 @@ impl Drop for TestId {
 /// Child entry: does nothing unless started with `CLUTCH_HIL_PONG`.
 #[test]
 fn pong_child_entry() {
-    let Ok(mode) = std::env::var(ENV_MODE) else { return };
+    let Ok(mode) = std::env::var(ENV_MODE) else {
+        return;
+    };
     let mode: RoundTripMode = mode.parse().unwrap();
     let id = std::env::var(ENV_INSTANCE).unwrap();
-    let idle = std::env::var(ENV_IDLE_MS).ok().map(|ms| Duration::from_millis(ms.parse().unwrap()));
+    let idle = std::env::var(ENV_IDLE_MS)
+        .ok()
+        .map(|ms| Duration::from_millis(ms.parse().unwrap()));
     let r = bench::pong_main_with(&id, mode, idle.unwrap_or(bench::PONG_IDLE_TIMEOUT));
     // Exit here so the harness adds nothing; the code tells the parent how it went.
     match r {
@@ -68,15 +72,23 @@ fn pong_child_entry() {
 
 fn pong_cmd(id: &str, mode: RoundTripMode) -> Command {
     let mut cmd = Command::new(std::env::current_exe().unwrap());
-    cmd.args(["--exact", "pong_child_entry", "--nocapture", "--test-threads=1"])
-        .env(ENV_MODE, mode.as_str())
-        .env(ENV_INSTANCE, id);
+    cmd.args([
+        "--exact",
+        "pong_child_entry",
+        "--nocapture",
+        "--test-threads=1",
+    ])
+    .env(ENV_MODE, mode.as_str())
+    .env(ENV_INSTANCE, id);
     cmd
 }
 
 fn assert_ordered(p: &Percentiles, what: &str) {
     assert!(p.min > 0.0, "{what}: {p:?}");
-    assert!(p.min <= p.p50 && p.p50 <= p.p99 && p.p99 <= p.p999 && p.p999 <= p.max, "{what}: percentiles out of order: {p:?}");
+    assert!(
+        p.min <= p.p50 && p.p50 <= p.p99 && p.p99 <= p.p999 && p.p999 <= p.max,
+        "{what}: percentiles out of order: {p:?}"
+    );
 }
 
 /// Whether process `pid` is gone entirely (reaped), not just a zombie.
@@ -88,20 +100,41 @@ fn reaped(pid: u32) -> bool {
 
 fn check_round_trip(mode: RoundTripMode, count: u64) -> bench::RoundTripResult {
     let id = TestId::new(mode.as_str());
-    let r = bench::ipc_roundtrip_with(RoundTrips::Count(count), mode, &id.0, pong_cmd(&id.0, mode)).unwrap();
+    let r = bench::ipc_roundtrip_with(RoundTrips::Count(count), mode, &id.0, pong_cmd(&id.0, mode))
+        .unwrap();
     assert_eq!(r.mode, mode);
-    assert_eq!(r.round_trips, count, "every requested round trip completed and was recorded");
+    assert_eq!(
+        r.round_trips, count,
+        "every requested round trip completed and was recorded"
+    );
     assert_eq!(r.warmup, bench::IPC_WARMUP_ROUND_TRIPS);
     assert_eq!(r.stray_samples, 0);
     assert_ordered(&r.latency, mode.as_str());
     assert!(r.latency.min <= r.mean && r.mean <= r.latency.max, "{r:?}");
-    assert_eq!(r.pong_exit_code, Some(0), "the child ended on the stop message");
+    assert_eq!(
+        r.pong_exit_code,
+        Some(0),
+        "the child ended on the stop message"
+    );
     assert!(reaped(r.pong_pid), "child {} not reaped", r.pong_pid);
     // Nothing of the instance is left alive.
     let nodes = list_nodes(&instance_config(&id.0).unwrap()).unwrap();
-    assert!(nodes.iter().all(|n| n.liveness != NodeLiveness::Alive), "{nodes:?}");
+    assert!(
+        nodes.iter().all(|n| n.liveness != NodeLiveness::Alive),
+        "{nodes:?}"
+    );
     let json = serde_json::to_value(&r).unwrap();
-    for k in ["mode", "round_trips", "warmup", "mean", "min", "p50", "p99", "p999", "max"] {
+    for k in [
+        "mode",
+        "round_trips",
+        "warmup",
+        "mean",
+        "min",
+        "p50",
+        "p99",
+        "p999",
+        "max",
+    ] {
         assert!(json.get(k).is_some(), "missing {k} in {json}");
     }
     eprintln!("{mode}: {}", json);
@@ -125,7 +158,13 @@ fn round_trips_for_a_duration() {
     let _g = ipc_lock();
     let id = TestId::new("secs");
     let t0 = Instant::now();
-    let r = bench::ipc_roundtrip_with(RoundTrips::Seconds(0.2), RoundTripMode::Event, &id.0, pong_cmd(&id.0, RoundTripMode::Event)).unwrap();
+    let r = bench::ipc_roundtrip_with(
+        RoundTrips::Seconds(0.2),
+        RoundTripMode::Event,
+        &id.0,
+        pong_cmd(&id.0, RoundTripMode::Event),
+    )
+    .unwrap();
     assert!(r.round_trips > 0);
     assert!(t0.elapsed() < Duration::from_secs(30));
     assert_ordered(&r.latency, "event, 0.2 s");
@@ -138,9 +177,11 @@ fn a_pong_that_cannot_start_is_an_error_not_a_hang() {
     let id = TestId::new("nostart");
     // The child exits at once: wrong mode string makes pong_child_entry panic.
     let mut cmd = pong_cmd(&id.0, RoundTripMode::Event);
-    cmd.env(ENV_MODE, "bogus").stderr(std::process::Stdio::null());
+    cmd.env(ENV_MODE, "bogus")
+        .stderr(std::process::Stdio::null());
     let t0 = Instant::now();
-    let e = bench::ipc_roundtrip_with(RoundTrips::Count(10), RoundTripMode::Event, &id.0, cmd).unwrap_err();
+    let e = bench::ipc_roundtrip_with(RoundTrips::Count(10), RoundTripMode::Event, &id.0, cmd)
+        .unwrap_err();
     assert!(e.to_string().contains("exited early"), "{e:#}");
     assert!(t0.elapsed() < Duration::from_secs(10));
 }
@@ -156,7 +197,11 @@ fn pong_gives_up_when_nobody_connects() {
         .stderr(std::process::Stdio::null())
         .status()
         .unwrap();
-    assert_eq!(status.code(), Some(3), "pong must fail after its idle timeout");
+    assert_eq!(
+        status.code(),
+        Some(3),
+        "pong must fail after its idle timeout"
+    );
     assert!(t0.elapsed() < Duration::from_secs(10));
 }
 
@@ -164,14 +209,25 @@ fn pong_gives_up_when_nobody_connects() {
 /// pong child is connected and pinged, `_exit`s (like a crash).
 #[test]
 fn fake_parent_entry() {
-    let Ok(id) = std::env::var(ENV_FAKE_PARENT) else { return };
+    let Ok(id) = std::env::var(ENV_FAKE_PARENT) else {
+        return;
+    };
     let pong_id = id.clone();
     std::thread::spawn(move || {
-        let _ = bench::ipc_roundtrip_with(RoundTrips::Seconds(60.0), RoundTripMode::Event, &pong_id, pong_cmd(&pong_id, RoundTripMode::Event));
+        let _ = bench::ipc_roundtrip_with(
+            RoundTrips::Seconds(60.0),
+            RoundTripMode::Event,
+            &pong_id,
+            pong_cmd(&pong_id, RoundTripMode::Event),
+        );
     });
     let cfg = instance_config(&id).unwrap();
     let t0 = Instant::now();
-    while !list_nodes(&cfg).unwrap().iter().any(|n| n.name.as_deref() == Some("bench-pong") && n.liveness == NodeLiveness::Alive) {
+    while !list_nodes(&cfg)
+        .unwrap()
+        .iter()
+        .any(|n| n.name.as_deref() == Some("bench-pong") && n.liveness == NodeLiveness::Alive)
+    {
         if t0.elapsed() > Duration::from_secs(20) {
             std::process::exit(1);
         }
@@ -188,14 +244,25 @@ fn pong_dies_with_its_parent() {
     let id = TestId::new("orphan");
     // Orphans are re-parented to us, so we can reap the pong and see how it died.
     // SAFETY: plain prctl on this process.
-    assert_eq!(unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) }, 0);
+    assert_eq!(
+        unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) },
+        0
+    );
     let status = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "fake_parent_entry", "--nocapture", "--test-threads=1"])
+        .args([
+            "--exact",
+            "fake_parent_entry",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(ENV_FAKE_PARENT, &id.0)
         .stdout(std::process::Stdio::null())
         .status()
         .unwrap();
-    assert!(status.success(), "fake parent: the pong never came up ({status})");
+    assert!(
+        status.success(),
+        "fake parent: the pong never came up ({status})"
+    );
     // The pong's node (alive as a zombie, or dead) names its pid.
     let cfg = instance_config(&id.0).unwrap();
     let pong_pid = list_nodes(&cfg)
@@ -213,11 +280,21 @@ fn pong_dies_with_its_parent() {
         if rc == pong_pid {
             break;
         }
-        assert!(rc == 0, "waitpid({pong_pid}) = {rc}: {}", std::io::Error::last_os_error());
-        assert!(t1.elapsed() < Duration::from_secs(5), "pong {pong_pid} still running after its parent died");
+        assert!(
+            rc == 0,
+            "waitpid({pong_pid}) = {rc}: {}",
+            std::io::Error::last_os_error()
+        );
+        assert!(
+            t1.elapsed() < Duration::from_secs(5),
+            "pong {pong_pid} still running after its parent died"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
-    assert!(libc::WIFSIGNALED(wstatus) && libc::WTERMSIG(wstatus) == libc::SIGKILL, "pong ended with status {wstatus:#x}");
+    assert!(
+        libc::WIFSIGNALED(wstatus) && libc::WTERMSIG(wstatus) == libc::SIGKILL,
+        "pong ended with status {wstatus:#x}"
+    );
     // Both nodes are dead now and can be cleaned.
     let r = hil_bus::services::cleanup_stale(&cfg).unwrap();
     assert_eq!(r.failed, 0);
@@ -230,21 +307,43 @@ fn bare_loop_counts_cycles_and_orders_percentiles() {
     let r = bench::bare_loop(0.2, &RtKnobs::default());
     // ~200 cycles: exactly 200 deadlines, each either run or missed (under
     // heavy load many are missed; idle, 0..3 are).
-    assert_eq!(r.cycles + r.deadline_misses, 200, "every deadline is either run or missed: {r:?}");
+    assert_eq!(
+        r.cycles + r.deadline_misses,
+        200,
+        "every deadline is either run or missed: {r:?}"
+    );
     assert!(r.cycles > 0, "{r:?}");
-    assert!(t0.elapsed() >= Duration::from_millis(199), "absolute deadlines span the whole 0.2 s");
+    assert!(
+        t0.elapsed() >= Duration::from_millis(199),
+        "absolute deadlines span the whole 0.2 s"
+    );
     assert!(r.max_consecutive_misses <= r.deadline_misses);
     let p = r.wake_late_us;
-    assert!(p.min <= p.p50 && p.p50 <= p.p99 && p.p99 <= p.p999 && p.p999 <= p.max, "{p:?}");
+    assert!(
+        p.min <= p.p50 && p.p50 <= p.p99 && p.p99 <= p.p999 && p.p999 <= p.max,
+        "{p:?}"
+    );
     assert!(p.max > 0.0);
     assert_eq!(r.rt.sched_policy, "SCHED_OTHER");
     assert!(r.rt.warnings.is_empty());
     let v = serde_json::to_value(&r).unwrap();
-    for k in ["cycles", "deadline_misses", "max_consecutive_misses", "wake_late_us", "rt"] {
+    for k in [
+        "cycles",
+        "deadline_misses",
+        "max_consecutive_misses",
+        "wake_late_us",
+        "rt",
+    ] {
         assert!(v.get(k).is_some(), "missing {k}");
     }
     // The caller's thread is untouched by the knobs; and nothing is measured for 0 s.
-    let z = bench::bare_loop(0.0, &RtKnobs { spin_us: 100, ..Default::default() });
+    let z = bench::bare_loop(
+        0.0,
+        &RtKnobs {
+            spin_us: 100,
+            ..Default::default()
+        },
+    );
     assert_eq!((z.cycles, z.deadline_misses), (0, 0));
     assert_eq!(z.rt.spin_us, 100);
 }
@@ -253,7 +352,14 @@ fn bare_loop_counts_cycles_and_orders_percentiles() {
 fn bare_loop_with_spin_tail_and_load() {
     let load = bench::spawn_cpu_load(1);
     assert_eq!(load.threads(), 1);
-    let r = bench::bare_loop(0.1, &RtKnobs { spin_us: 200, timer_slack_ns: Some(1), ..Default::default() });
+    let r = bench::bare_loop(
+        0.1,
+        &RtKnobs {
+            spin_us: 200,
+            timer_slack_ns: Some(1),
+            ..Default::default()
+        },
+    );
     drop(load);
     assert_eq!(r.cycles + r.deadline_misses, 100, "{r:?}");
     assert_eq!(r.rt.timer_slack_ns, 1);
@@ -268,7 +374,13 @@ fn report_json_shape_and_table() {
         round_trips: 1000,
         warmup: 500,
         mean,
-        latency: Percentiles { min: mean / 2.0, p50, p99: mean * 2.0, p999: mean * 3.0, max: mean * 10.0 },
+        latency: Percentiles {
+            min: mean / 2.0,
+            p50,
+            p99: mean * 2.0,
+            p999: mean * 3.0,
+            max: mean * 10.0,
+        },
         stray_samples: 0,
         pong_pid: 0,
         pong_exit_code: Some(0),
@@ -276,7 +388,11 @@ fn report_json_shape_and_table() {
         ping_rt: None,
     };
     let event = rt(RoundTripMode::Event, 60.0, 50.0);
-    let mut report = BenchReport::new(bare.clone(), Some(event.clone()), Some(rt(RoundTripMode::Spin, 1.5, 1.4)));
+    let mut report = BenchReport::new(
+        bare.clone(),
+        Some(event.clone()),
+        Some(rt(RoundTripMode::Spin, 1.5, 1.4)),
+    );
     // Before the rig parts are filled in: nulls, and the table says so.
     let v = serde_json::to_value(&report).unwrap();
     assert!(v["rig_realtime"].is_null() && v["rig_lockstep"].is_null());
@@ -303,7 +419,10 @@ fn report_json_shape_and_table() {
     }
     for mode in ["event", "spin"] {
         for k in ["min", "p50", "p99", "p999", "max", "mean"] {
-            assert!(v["ipc_roundtrip_us"][mode][k].is_number(), "ipc_roundtrip_us.{mode}.{k}");
+            assert!(
+                v["ipc_roundtrip_us"][mode][k].is_number(),
+                "ipc_roundtrip_us.{mode}.{k}"
+            );
         }
     }
     assert_eq!(v["rig_realtime"]["plant"]["cycles"], 9999);
@@ -319,7 +438,18 @@ fn report_json_shape_and_table() {
         assert!((q.realtime_plant_wake_p99_to_bare_p99.unwrap() - 1.5).abs() < 1e-6);
     }
     let table = bench::render_table(&report);
-    for needle in ["bare loop", "round trip, event", "round trip, spin", "plant wake-up", "actuator wake-up", "end-to-end", "lockstep", "1.20", "1.44", "≤ 1.3"] {
+    for needle in [
+        "bare loop",
+        "round trip, event",
+        "round trip, spin",
+        "plant wake-up",
+        "actuator wake-up",
+        "end-to-end",
+        "lockstep",
+        "1.20",
+        "1.44",
+        "≤ 1.3",
+    ] {
         assert!(table.contains(needle), "table lacks {needle:?}:\n{table}");
     }
     eprintln!("{table}");
@@ -342,14 +472,24 @@ fn children_cpu_s() -> f64 {
 fn measure_on_this_machine() {
     let _g = ipc_lock();
     let env = |k: &str| std::env::var(k).ok().map(|v| v.parse().unwrap());
-    let knobs = RtKnobs { rt_priority: env("BENCH_RT_PRIORITY").map(|p: u64| p as i32), spin_us: env("BENCH_SPIN_US").unwrap_or(0), ..Default::default() };
+    let knobs = RtKnobs {
+        rt_priority: env("BENCH_RT_PRIORITY").map(|p: u64| p as i32),
+        spin_us: env("BENCH_SPIN_US").unwrap_or(0),
+        ..Default::default()
+    };
     let bare = bench::bare_loop(2.0, &knobs);
     let mut rts = Vec::new();
     for mode in [RoundTripMode::Event, RoundTripMode::Spin] {
         let id = TestId::new(mode.as_str());
         let (cpu0, t0) = (children_cpu_s(), Instant::now());
-        let r = bench::ipc_roundtrip_with(RoundTrips::Seconds(2.0), mode, &id.0, pong_cmd(&id.0, mode)).unwrap();
-        eprintln!("{mode}: pong child CPU {:.2} s over {:.2} s wall", children_cpu_s() - cpu0, t0.elapsed().as_secs_f64());
+        let r =
+            bench::ipc_roundtrip_with(RoundTrips::Seconds(2.0), mode, &id.0, pong_cmd(&id.0, mode))
+                .unwrap();
+        eprintln!(
+            "{mode}: pong child CPU {:.2} s over {:.2} s wall",
+            children_cpu_s() - cpu0,
+            t0.elapsed().as_secs_f64()
+        );
         rts.push(r);
     }
     let spin = rts.pop();
@@ -362,17 +502,36 @@ fn measure_on_this_machine() {
 #[test]
 fn cyclictest_absent_is_none_and_its_json_is_read() {
     let tmp = tempfile::tempdir().unwrap();
-    let r = bench::cyclictest("no-such-cyclictest-binary", 0.01, &RtKnobs::default(), None, &tmp.path().join("ct.json")).unwrap();
-    assert!(r.is_none(), "a missing cyclictest is not an error: the bench runs without it");
+    let r = bench::cyclictest(
+        "no-such-cyclictest-binary",
+        0.01,
+        &RtKnobs::default(),
+        None,
+        &tmp.path().join("ct.json"),
+    )
+    .unwrap();
+    assert!(
+        r.is_none(),
+        "a missing cyclictest is not an error: the bench runs without it"
+    );
     // The shape cyclictest 2.x writes with --json (thread 0, 1 µs histogram).
     let text = r#"{"thread": {"0": {"histogram": {"15": 2, "20": 5, "1200": 1, "0": 0}, "cycles": 10, "min": 15, "max": 250000, "avg": 25010.5}}}"#;
     let c = bench::parse_cyclictest_json(text, "cyclictest -q".into()).unwrap();
     assert_eq!(c.cycles, 10);
     assert_eq!(c.histogram_us, vec![[15, 2], [20, 5], [1200, 1]]);
     assert_eq!(c.histogram_overflows, 2, "10 cycles, 8 in the histogram");
-    assert_eq!(c.late_by_a_period, 3, "the 1200 µs bucket and both overflows");
-    assert_eq!((c.wake_late_us.min, c.wake_late_us.p50, c.wake_late_us.max), (15.0, 20.0, 250000.0));
-    assert_eq!(c.wake_late_us.p99, 250000.0, "overflows count at cyclictest's max");
+    assert_eq!(
+        c.late_by_a_period, 3,
+        "the 1200 µs bucket and both overflows"
+    );
+    assert_eq!(
+        (c.wake_late_us.min, c.wake_late_us.p50, c.wake_late_us.max),
+        (15.0, 20.0, 250000.0)
+    );
+    assert_eq!(
+        c.wake_late_us.p99, 250000.0,
+        "overflows count at cyclictest's max"
+    );
     assert!(bench::parse_cyclictest_json("{}", String::new()).is_err());
 }
 
@@ -396,15 +555,40 @@ fn histograms_in_microsecond_buckets() {
 fn bench_figures_render_from_histograms_and_wake_logs() {
     let tmp = tempfile::tempdir().unwrap();
     let bare = bench::bare_loop(0.05, &RtKnobs::default());
-    assert_eq!(bare.wake_log.len() as u64, bare.cycles, "the bare loop logs every executed cycle");
+    assert_eq!(
+        bare.wake_log.len() as u64,
+        bare.cycles,
+        "the bare loop logs every executed cycle"
+    );
     let other: bench::HistogramUs = vec![[3, 100], [40, 7], [2500, 1]];
     let hist = tmp.path().join("h.png");
-    rigs::bench_figures::plot_latency_histograms(&hist, "test", &[("bare loop".into(), &bare.histogram_us), ("plant".into(), &other)]).unwrap();
+    rigs::bench_figures::plot_latency_histograms(
+        &hist,
+        "test",
+        &[
+            ("bare loop".into(), &bare.histogram_us),
+            ("plant".into(), &other),
+        ],
+    )
+    .unwrap();
     let timeline = tmp.path().join("t.png");
-    rigs::bench_figures::plot_wake_timelines(&timeline, "test", &[("bare loop".into(), &bare.wake_log, bench::BARE_LOOP_PERIOD_NS)]).unwrap();
+    rigs::bench_figures::plot_wake_timelines(
+        &timeline,
+        "test",
+        &[(
+            "bare loop".into(),
+            &bare.wake_log,
+            bench::BARE_LOOP_PERIOD_NS,
+        )],
+    )
+    .unwrap();
     for p in [&hist, &timeline] {
         let bytes = std::fs::read(p).unwrap();
-        assert!(bytes.len() > 1000 && bytes.starts_with(b"\x89PNG"), "{}: not a PNG", p.display());
+        assert!(
+            bytes.len() > 1000 && bytes.starts_with(b"\x89PNG"),
+            "{}: not a PNG",
+            p.display()
+        );
     }
     // nothing to draw is an error, not an empty picture
     assert!(rigs::bench_figures::plot_latency_histograms(&hist, "x", &[]).is_err());

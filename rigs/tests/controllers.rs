@@ -11,24 +11,37 @@ use rigs::spec::RunSpec;
 fn run(controller: &str, sets: &[&str]) -> Metrics {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let spec = RunSpec::resolve("tip-in", Some(controller), &sets).unwrap();
-    rigs::inprocess::run(&spec, 1).unwrap().metrics(spec.params.sim.tick_s)
+    rigs::inprocess::run(&spec, 1)
+        .unwrap()
+        .metrics(spec.params.sim.tick_s)
 }
 
 #[test]
 fn every_controller_reduces_the_first_shuffle_peak_to_peak() {
     let none = run("none", &[]);
     let p2p_none = none.accel_p2p_first_mps2.unwrap();
-    println!("{:<16} {:>9} {:>9} {:>9} {:>10} {:>9}", "controller", "p2p", "overshoot", "settling", "work [J]", "slip [rad]");
+    println!(
+        "{:<16} {:>9} {:>9} {:>9} {:>10} {:>9}",
+        "controller", "p2p", "overshoot", "settling", "work [J]", "slip [rad]"
+    );
     for kind in ControllerKind::ALL {
         let m = run(kind.name(), &[]);
         println!(
             "{:<16} {:>9.3} {:>9.1} {:>9.2} {:>10.1} {:>9.2}",
-            kind.name(), m.accel_p2p_first_mps2.unwrap_or(f64::NAN), m.accel_overshoot_pct.unwrap_or(f64::NAN),
-            m.settling_time_s.unwrap_or(f64::NAN), m.clutch_work_j, m.clutch_slip_rad
+            kind.name(),
+            m.accel_p2p_first_mps2.unwrap_or(f64::NAN),
+            m.accel_overshoot_pct.unwrap_or(f64::NAN),
+            m.settling_time_s.unwrap_or(f64::NAN),
+            m.clutch_work_j,
+            m.clutch_slip_rad
         );
         if kind != ControllerKind::None {
             let p2p = m.accel_p2p_first_mps2.unwrap();
-            assert!(p2p < p2p_none, "{} does not reduce the shuffle: {p2p} vs none {p2p_none}", kind.name());
+            assert!(
+                p2p < p2p_none,
+                "{} does not reduce the shuffle: {p2p} vs none {p2p_none}",
+                kind.name()
+            );
         }
     }
     // The baseline really shows shunt and shuffle.
@@ -50,16 +63,34 @@ fn analyse(controller: &str, sets: &[&str]) -> Analysis {
 fn paper_claims_as_measured() {
     let names = ["none", "rule-based", "pulse", "linear", "gain-scheduled"];
     let analyses: Vec<Analysis> = names.iter().map(|n| analyse(n, &[])).collect();
-    let rows: Vec<(String, &Analysis)> = names.iter().map(|n| n.to_string()).zip(analyses.iter()).collect();
+    let rows: Vec<(String, &Analysis)> = names
+        .iter()
+        .map(|n| n.to_string())
+        .zip(analyses.iter())
+        .collect();
     let claims = rigs::claims::evaluate("tip-in", &[], &rows).unwrap();
     for c in &claims {
         println!("{:?} {}: {}", c.holds, c.claim, c.evidence);
     }
-    let verdict = |needle: &str| claims.iter().find(|c| c.claim.contains(needle)).unwrap().holds;
+    let verdict = |needle: &str| {
+        claims
+            .iter()
+            .find(|c| c.claim.contains(needle))
+            .unwrap()
+            .holds
+    };
     assert_eq!(verdict("damps the shuffle"), Some(true));
     assert_eq!(verdict("best acceleration response"), Some(true));
-    assert_eq!(verdict("least clutch wear"), Some(false), "pulse (eq. 43 as written) slips through the whole active phase");
-    assert_eq!(verdict("about halves"), Some(false), "the slip has closed before eq. 51 raises K");
+    assert_eq!(
+        verdict("least clutch wear"),
+        Some(false),
+        "pulse (eq. 43 as written) slips through the whole active phase"
+    );
+    assert_eq!(
+        verdict("about halves"),
+        Some(false),
+        "the slip has closed before eq. 51 raises K"
+    );
 }
 
 /// Fig. 20 over the whole sweep, not two end points: with the I-type as
@@ -75,12 +106,20 @@ fn larger_gain_gives_less_slip_and_more_overshoot_over_the_sweep() {
         println!("K={k:>6.0}: overshoot {over:5.1} %, slip {slip:6.2} rad, work {work:7.1} J");
     }
     for w in pts.windows(2) {
-        assert!(w[1].2 < w[0].2, "slip must fall with K: {:?} -> {:?}", w[0], w[1]);
+        assert!(
+            w[1].2 < w[0].2,
+            "slip must fall with K: {:?} -> {:?}",
+            w[0],
+            w[1]
+        );
     }
     let over: Vec<f64> = pts.iter().map(|p| p.1).collect();
     let low = over[..3].iter().cloned().fold(f64::MIN, f64::max);
     let high = over[3..].iter().cloned().fold(f64::MAX, f64::min);
-    assert!(high > low + 5.0, "K >= 800 must overshoot more than K <= 600: {over:?}");
+    assert!(
+        high > low + 5.0,
+        "K >= 800 must overshoot more than K <= 600: {over:?}"
+    );
 }
 
 /// Issue 10: with 1–2 ms of sensor-link delay and jitter (what realtime
@@ -89,7 +128,13 @@ fn larger_gain_gives_less_slip_and_more_overshoot_over_the_sweep() {
 /// gain-scheduled run tripled its wear.)
 #[test]
 fn paper_controllers_are_robust_to_sensor_jitter() {
-    for name in ["rule-based", "pulse", "linear", "gain-scheduled", "linear-capped"] {
+    for name in [
+        "rule-based",
+        "pulse",
+        "linear",
+        "gain-scheduled",
+        "linear-capped",
+    ] {
         let clean = analyse(name, &[]).metrics;
         for j in ["1", "2"] {
             let d = format!("links.sensors_controller.delay_ms={j}");
@@ -98,9 +143,21 @@ fn paper_controllers_are_robust_to_sensor_jitter() {
             let m = &a.metrics;
             println!("{name:<15} jitter {j} ms: work {:.0} J (clean {:.0}), settling {:.2} s (clean {:.2})",
                 m.clutch_work_j, clean.clutch_work_j, m.settling_time_s.unwrap(), clean.settling_time_s.unwrap());
-            assert!(m.clutch_work_j <= 1.5 * clean.clutch_work_j.max(1.0), "{name} with {j} ms jitter: work {} vs {}", m.clutch_work_j, clean.clutch_work_j);
-            assert!(m.settling_time_s.unwrap() <= 1.5 * clean.settling_time_s.unwrap(), "{name} with {j} ms jitter: settling");
-            assert!(a.warnings.is_empty(), "{name} with {j} ms jitter: {:?}", a.warnings);
+            assert!(
+                m.clutch_work_j <= 1.5 * clean.clutch_work_j.max(1.0),
+                "{name} with {j} ms jitter: work {} vs {}",
+                m.clutch_work_j,
+                clean.clutch_work_j
+            );
+            assert!(
+                m.settling_time_s.unwrap() <= 1.5 * clean.settling_time_s.unwrap(),
+                "{name} with {j} ms jitter: settling"
+            );
+            assert!(
+                a.warnings.is_empty(),
+                "{name} with {j} ms jitter: {:?}",
+                a.warnings
+            );
         }
     }
 }
@@ -110,14 +167,32 @@ fn paper_controllers_are_robust_to_sensor_jitter() {
 /// limit cycle the μ_slip variant is known for.
 #[test]
 fn every_controller_ends_locked_up() {
-    let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).chain(controller_rt::VARIANTS.iter().map(|v| v.name)).collect();
+    let names: Vec<&str> = ControllerKind::ALL
+        .iter()
+        .map(|k| k.name())
+        .chain(controller_rt::VARIANTS.iter().map(|v| v.name))
+        .collect();
     for name in names {
         let a = analyse(name, &[]);
         let m = &a.metrics;
-        println!("{name:<26} lock-up {:?} s, final slip {:.2e} rad/s, warnings {:?}", m.lockup_time_s, m.final_slip_rad_s.unwrap(), a.warnings);
+        println!(
+            "{name:<26} lock-up {:?} s, final slip {:.2e} rad/s, warnings {:?}",
+            m.lockup_time_s,
+            m.final_slip_rad_s.unwrap(),
+            a.warnings
+        );
         assert!(m.lockup_time_s.is_some(), "{name} never locked up");
-        assert!(m.final_slip_rad_s.unwrap() < rigs::metrics::FINAL_SLIP_LIMIT_RAD_S, "{name} ends slipping");
-        assert!(a.warnings.iter().all(|w| w.kind == "limit-cycle" && name == "gain-scheduled-slip-mu"), "{name}: {:?}", a.warnings);
+        assert!(
+            m.final_slip_rad_s.unwrap() < rigs::metrics::FINAL_SLIP_LIMIT_RAD_S,
+            "{name} ends slipping"
+        );
+        assert!(
+            a.warnings
+                .iter()
+                .all(|w| w.kind == "limit-cycle" && name == "gain-scheduled-slip-mu"),
+            "{name}: {:?}",
+            a.warnings
+        );
     }
 }
 
@@ -130,10 +205,26 @@ fn a_demand_above_full_load_is_capped_by_the_engine() {
         let spec = RunSpec::resolve("tip-in", Some(name), &sets.map(String::from)).unwrap();
         let t = rigs::inprocess::run(&spec, 1).unwrap();
         let a = t.analyse(&spec);
-        let peak_rpm = t.plant.iter().map(|p| p.engine_speed_rad_s).fold(0.0, f64::max) * 30.0 / std::f64::consts::PI;
-        let max_torque = t.plant.iter().map(|p| p.engine_torque_nm).fold(f64::MIN, f64::max);
-        println!("{name}: peak {peak_rpm:.0} rpm, max delivered {max_torque:.1} Nm, warnings {:?}", a.warnings);
-        assert!(max_torque <= 148.0 + 1e-9, "more than full load delivered: {max_torque}");
+        let peak_rpm = t
+            .plant
+            .iter()
+            .map(|p| p.engine_speed_rad_s)
+            .fold(0.0, f64::max)
+            * 30.0
+            / std::f64::consts::PI;
+        let max_torque = t
+            .plant
+            .iter()
+            .map(|p| p.engine_torque_nm)
+            .fold(f64::MIN, f64::max);
+        println!(
+            "{name}: peak {peak_rpm:.0} rpm, max delivered {max_torque:.1} Nm, warnings {:?}",
+            a.warnings
+        );
+        assert!(
+            max_torque <= 148.0 + 1e-9,
+            "more than full load delivered: {max_torque}"
+        );
         assert!(peak_rpm < spec.params.engine.rev_limit_rpm);
         assert!(a.warnings.is_empty(), "{:?}", a.warnings);
         assert!(a.metrics.final_slip_rad_s.unwrap() < 1.0);
@@ -145,12 +236,22 @@ fn a_demand_above_full_load_is_capped_by_the_engine() {
 /// limiter. The run must say so, not report "completed" and a fine p2p.
 #[test]
 fn a_clutch_that_cannot_hold_the_engine_is_reported() {
-    let sets = ["clutch.nominal_clamp_force_n=2000", "actuator.max_clamp_force_n=2000", "drive.engine_torque=[[6.0, 10.0], [6.1, 200.0]]"];
+    let sets = [
+        "clutch.nominal_clamp_force_n=2000",
+        "actuator.max_clamp_force_n=2000",
+        "drive.engine_torque=[[6.0, 10.0], [6.1, 200.0]]",
+    ];
     for name in ["none", "gain-scheduled"] {
         let a = analyse(name, &sets);
         let kinds: Vec<&str> = a.warnings.iter().map(|w| w.kind.as_str()).collect();
-        println!("{name}: {:?}, flare {:?} rad/s", a.warnings, a.metrics.engine_flare_rad_s);
-        assert!(kinds.contains(&"never-locked-up") || kinds.contains(&"ended-slipping"), "{name}: {kinds:?}");
+        println!(
+            "{name}: {:?}, flare {:?} rad/s",
+            a.warnings, a.metrics.engine_flare_rad_s
+        );
+        assert!(
+            kinds.contains(&"never-locked-up") || kinds.contains(&"ended-slipping"),
+            "{name}: {kinds:?}"
+        );
         assert!(kinds.contains(&"rev-limiter"), "{name}: {kinds:?}");
         assert_eq!(a.metrics.lockup_time_s, None);
         assert!(a.metrics.engine_flare_rad_s.unwrap() > 100.0);
@@ -162,10 +263,19 @@ fn a_clutch_that_cannot_hold_the_engine_is_reported() {
 /// summary warns — and the clutch still ends locked.
 #[test]
 fn a_hand_back_that_cannot_close_the_slip_times_out_and_warns() {
-    let sets = ["controller.handback_timeout_s=0.02", "controller.handback_slip_gain_nm_per_rad_s=0", "controller.handback_margin_nm=0", "controller.handback_slip_rad_s=0.01"];
+    let sets = [
+        "controller.handback_timeout_s=0.02",
+        "controller.handback_slip_gain_nm_per_rad_s=0",
+        "controller.handback_margin_nm=0",
+        "controller.handback_slip_rad_s=0.01",
+    ];
     let a = analyse("pulse", &sets);
     println!("{:?}", a.warnings);
-    assert!(a.warnings.iter().any(|w| w.kind == "handback-timeout"), "{:?}", a.warnings);
+    assert!(
+        a.warnings.iter().any(|w| w.kind == "handback-timeout"),
+        "{:?}",
+        a.warnings
+    );
     assert!(a.metrics.final_slip_rad_s.unwrap() < 1.0);
 }
 
@@ -175,14 +285,34 @@ fn a_hand_back_that_cannot_close_the_slip_times_out_and_warns() {
 fn halving_the_plant_step_under_control_changes_the_metrics_by_under_1_percent() {
     let coarse = analyse("gain-scheduled", &[]).metrics;
     let fine = analyse("gain-scheduled", &["sim.step_s=5e-5"]).metrics;
-    assert!(coarse.clutch_work_j > 100.0, "the clutch must slip in this test");
+    assert!(
+        coarse.clutch_work_j > 100.0,
+        "the clutch must slip in this test"
+    );
     let rel = |a: f64, b: f64| ((a - b) / b).abs();
-    println!("work {:.3} vs {:.3} J, p2p {:?} vs {:?}, slip {:.4} vs {:.4} rad", coarse.clutch_work_j, fine.clutch_work_j,
-        coarse.accel_p2p_first_mps2, fine.accel_p2p_first_mps2, coarse.clutch_slip_rad, fine.clutch_slip_rad);
+    println!(
+        "work {:.3} vs {:.3} J, p2p {:?} vs {:?}, slip {:.4} vs {:.4} rad",
+        coarse.clutch_work_j,
+        fine.clutch_work_j,
+        coarse.accel_p2p_first_mps2,
+        fine.accel_p2p_first_mps2,
+        coarse.clutch_slip_rad,
+        fine.clutch_slip_rad
+    );
     assert!(rel(coarse.clutch_work_j, fine.clutch_work_j) < 0.01);
     assert!(rel(coarse.clutch_slip_rad, fine.clutch_slip_rad) < 0.01);
-    assert!(rel(coarse.accel_p2p_first_mps2.unwrap(), fine.accel_p2p_first_mps2.unwrap()) < 0.01);
-    assert!(rel(coarse.settling_time_s.unwrap(), fine.settling_time_s.unwrap()) < 0.01);
+    assert!(
+        rel(
+            coarse.accel_p2p_first_mps2.unwrap(),
+            fine.accel_p2p_first_mps2.unwrap()
+        ) < 0.01
+    );
+    assert!(
+        rel(
+            coarse.settling_time_s.unwrap(),
+            fine.settling_time_s.unwrap()
+        ) < 0.01
+    );
 }
 
 /// `controller.period_ms` 1, 5, 10, 20 all run; near-continuous control
@@ -192,20 +322,40 @@ fn the_ecu_period_can_be_set() {
     let mut works = Vec::new();
     for p in ["1", "5", "10", "20"] {
         let a = analyse("gain-scheduled", &[&format!("controller.period_ms={p}")]);
-        println!("period {p} ms: work {:.0} J, p2p {:?}, warnings {:?}", a.metrics.clutch_work_j, a.metrics.accel_p2p_first_mps2, a.warnings);
-        assert!(a.metrics.lockup_time_s.is_some(), "period {p} ms never locks up");
+        println!(
+            "period {p} ms: work {:.0} J, p2p {:?}, warnings {:?}",
+            a.metrics.clutch_work_j, a.metrics.accel_p2p_first_mps2, a.warnings
+        );
+        assert!(
+            a.metrics.lockup_time_s.is_some(),
+            "period {p} ms never locks up"
+        );
         works.push(a.metrics.clutch_work_j);
     }
-    assert!(RunSpec::resolve("tip-in", None, &["controller.period_ms=2.5".into()]).is_err(), "not a whole number of ticks");
+    assert!(
+        RunSpec::resolve("tip-in", None, &["controller.period_ms=2.5".into()]).is_err(),
+        "not a whole number of ticks"
+    );
 }
 
 #[test]
 fn compare_and_sweep_are_deterministic() {
-    let a = rigs::inprocess::run(&RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap(), 1).unwrap();
-    let b = rigs::inprocess::run(&RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap(), 1).unwrap();
+    let a = rigs::inprocess::run(
+        &RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap(),
+        1,
+    )
+    .unwrap();
+    let b = rigs::inprocess::run(
+        &RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap(),
+        1,
+    )
+    .unwrap();
     assert_eq!(a.plant.len(), b.plant.len());
     for (x, y) in a.plant.iter().zip(&b.plant) {
-        assert_eq!(x.vehicle_accel_mps2.to_bits(), y.vehicle_accel_mps2.to_bits());
+        assert_eq!(
+            x.vehicle_accel_mps2.to_bits(),
+            y.vehicle_accel_mps2.to_bits()
+        );
         assert_eq!(x.clutch_work_j.to_bits(), y.clutch_work_j.to_bits());
     }
     // The CLI outputs, twice.
@@ -215,19 +365,41 @@ fn compare_and_sweep_are_deterministic() {
     for i in 0..2 {
         let out = dir.path().join(format!("sweep{i}"));
         let st = std::process::Command::new(rig)
-            .args(["sweep", "tip-in", "--controller", "linear", "--param", "controller.gain=400:800:200", "--out"])
+            .args([
+                "sweep",
+                "tip-in",
+                "--controller",
+                "linear",
+                "--param",
+                "controller.gain=400:800:200",
+                "--out",
+            ])
             .arg(&out)
             .output()
             .unwrap();
-        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
         outputs.push(std::fs::read_to_string(out.join("sweep.json")).unwrap());
         let cmp = dir.path().join(format!("cmp{i}"));
         let st = std::process::Command::new(rig)
-            .args(["compare", "tip-in", "--controllers", "none,rule-based,linear", "--out"])
+            .args([
+                "compare",
+                "tip-in",
+                "--controllers",
+                "none,rule-based,linear",
+                "--out",
+            ])
             .arg(&cmp)
             .output()
             .unwrap();
-        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
         outputs.push(std::fs::read_to_string(cmp.join("compare.json")).unwrap());
         assert!(cmp.join("compare.md").exists() && cmp.join("compare.png").exists());
     }
@@ -237,7 +409,10 @@ fn compare_and_sweep_are_deterministic() {
 
 #[test]
 fn model_json_has_the_spec_keys_and_the_paper_values() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rig")).args(["model", "--gear", "2", "--json"]).output().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rig"))
+        .args(["model", "--gear", "2", "--json"])
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["gear"], 2);
@@ -257,19 +432,41 @@ fn run_writes_csv_and_figures_on_request() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let st = std::process::Command::new(env!("CARGO_BIN_EXE_rig"))
-        .args(["run", "tip-in", "--mode", "inprocess", "--csv", "--plots", "--quiet", "--out"])
+        .args([
+            "run",
+            "tip-in",
+            "--mode",
+            "inprocess",
+            "--csv",
+            "--plots",
+            "--quiet",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let plant = std::fs::read_to_string(out.join("plant_1khz.csv")).unwrap();
-    assert_eq!(plant.lines().count(), 10_001, "header + one row per plant tick");
-    assert!(plant.lines().next().unwrap().contains("vehicle_accel [m/s^2]"));
+    assert_eq!(
+        plant.lines().count(),
+        10_001,
+        "header + one row per plant tick"
+    );
+    assert!(plant
+        .lines()
+        .next()
+        .unwrap()
+        .contains("vehicle_accel [m/s^2]"));
     let ctrl = std::fs::read_to_string(out.join("controller_100hz.csv")).unwrap();
     assert_eq!(ctrl.lines().count(), 1_001);
     let png = std::fs::read(out.join("figure.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["mode"], "inprocess");
     assert_eq!(summary["trace"]["samples"], 10_000);
 }
@@ -281,21 +478,54 @@ fn hand_back_causes_no_second_shunt() {
     let spec = RunSpec::resolve("tip-in", Some("none"), &[]).unwrap();
     let none = rigs::inprocess::run(&spec, 1).unwrap();
     let fin = |a: &[f64]| a[a.len() - 500..].iter().sum::<f64>() / 500.0;
-    let accel = |t: &rigs::inprocess::RunTrace| t.plant.iter().map(|p| p.vehicle_accel_mps2).collect::<Vec<_>>();
+    let accel = |t: &rigs::inprocess::RunTrace| {
+        t.plant
+            .iter()
+            .map(|p| p.vehicle_accel_mps2)
+            .collect::<Vec<_>>()
+    };
     let a_none = accel(&none);
     let shunt = a_none[6000..].iter().cloned().fold(f64::MIN, f64::max) - fin(&a_none);
-    for name in ["rule-based", "pulse", "linear", "gain-scheduled", "input-shaping"] {
+    for name in [
+        "rule-based",
+        "pulse",
+        "linear",
+        "gain-scheduled",
+        "input-shaping",
+    ] {
         let spec = RunSpec::resolve("tip-in", Some(name), &[]).unwrap();
         let t = rigs::inprocess::run(&spec, 1).unwrap();
         let a = accel(&t);
-        let start = t.controller.iter().find(|c| c.mode == 2).map(|c| c.header.tick as usize).expect("a hand-back happens");
-        let ended = t.controller.iter().rev().find(|c| c.mode == 2).map(|c| c.header.tick as usize).unwrap();
+        let start = t
+            .controller
+            .iter()
+            .find(|c| c.mode == 2)
+            .map(|c| c.header.tick as usize)
+            .expect("a hand-back happens");
+        let ended = t
+            .controller
+            .iter()
+            .rev()
+            .find(|c| c.mode == 2)
+            .map(|c| c.header.tick as usize)
+            .unwrap();
         let bump = a[start..].iter().cloned().fold(f64::MIN, f64::max) - fin(&a);
         println!("{name:<15} hand-back {:.2}–{:.2} s, bump {bump:.3} m/s² (uncontrolled shunt {shunt:.3})", start as f64 * 1e-3, ended as f64 * 1e-3);
-        assert!(bump < 0.5 * shunt, "{name}: hand-back bump {bump} vs shunt {shunt}");
-        assert_eq!(t.plant.last().unwrap().clutch_stuck, 1, "{name}: the clutch is locked at the end");
+        assert!(
+            bump < 0.5 * shunt,
+            "{name}: hand-back bump {bump} vs shunt {shunt}"
+        );
+        assert_eq!(
+            t.plant.last().unwrap().clutch_stuck,
+            1,
+            "{name}: the clutch is locked at the end"
+        );
         if start < 8000 {
-            assert_eq!(t.commands.last().unwrap().clamp_force_cmd_n, 4000.0, "{name} hands back to N_0");
+            assert_eq!(
+                t.commands.last().unwrap().clamp_force_cmd_n,
+                4000.0,
+                "{name} hands back to N_0"
+            );
         }
     }
 }

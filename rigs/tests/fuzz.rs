@@ -13,7 +13,9 @@
 use std::sync::OnceLock;
 
 use hil_bus::link::{Corruptible, JitterDist, Link, LinkFaults};
-use hil_bus::msg::{ActuatorState, ClutchCommand, Header, PlantState, RejectReason, Sensors, Validate, ABI_VERSION};
+use hil_bus::msg::{
+    ActuatorState, ClutchCommand, Header, PlantState, RejectReason, Sensors, Validate, ABI_VERSION,
+};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 use rigs::spec::RunSpec;
@@ -21,7 +23,11 @@ use rigs::spec::RunSpec;
 const CASES: u32 = 256;
 
 fn config() -> Config {
-    Config { cases: CASES, failure_persistence: None, ..Config::default() }
+    Config {
+        cases: CASES,
+        failure_persistence: None,
+        ..Config::default()
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -45,48 +51,97 @@ fn any_session() -> impl Strategy<Value = u64> {
 }
 
 fn header(session: u64) -> impl Strategy<Value = Header> {
-    (Just(session), any::<u64>(), any::<u64>(), any::<u64>(), any::<u64>())
-        .prop_map(|(session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns)| Header { session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns, ..Default::default() })
+    (
+        Just(session),
+        any::<u64>(),
+        any::<u64>(),
+        any::<u64>(),
+        any::<u64>(),
+    )
+        .prop_map(
+            |(session_id, tick, sim_time_ns, plant_stamp_ns, sent_ns)| Header {
+                session_id,
+                tick,
+                sim_time_ns,
+                plant_stamp_ns,
+                sent_ns,
+                ..Default::default()
+            },
+        )
 }
 
 fn any_u32() -> impl Strategy<Value = u32> {
     prop_oneof![0u32..8, any::<u32>()]
 }
 
-fn sensors(h: impl Strategy<Value = Header>, f: impl Strategy<Value = f64> + Clone, gear: impl Strategy<Value = u32>) -> impl Strategy<Value = Sensors> {
-    (h, [f.clone(), f.clone(), f.clone(), f.clone(), f.clone(), f], gear, any::<u32>()).prop_map(|(header, v, gear, _pad)| Sensors {
-        header,
-        engine_speed_rad_s: v[0],
-        wheel_speed_rad_s: v[1],
-        vehicle_speed_mps: v[2],
-        engine_torque_demand_nm: v[3],
-        engine_torque_nm: v[4],
-        road_gradient_rad: v[5],
+fn sensors(
+    h: impl Strategy<Value = Header>,
+    f: impl Strategy<Value = f64> + Clone,
+    gear: impl Strategy<Value = u32>,
+) -> impl Strategy<Value = Sensors> {
+    (
+        h,
+        [f.clone(), f.clone(), f.clone(), f.clone(), f.clone(), f],
         gear,
-        _pad,
-    })
+        any::<u32>(),
+    )
+        .prop_map(|(header, v, gear, _pad)| Sensors {
+            header,
+            engine_speed_rad_s: v[0],
+            wheel_speed_rad_s: v[1],
+            vehicle_speed_mps: v[2],
+            engine_torque_demand_nm: v[3],
+            engine_torque_nm: v[4],
+            road_gradient_rad: v[5],
+            gear,
+            _pad,
+        })
 }
 
-fn command(h: impl Strategy<Value = Header>, force: impl Strategy<Value = f64>, torque: impl Strategy<Value = f64>, flag: impl Strategy<Value = u32>) -> impl Strategy<Value = ClutchCommand> {
-    (h, force, torque, flag, any::<u32>()).prop_map(|(header, clamp_force_cmd_n, engine_torque_limit_nm, engine_limit_active, _pad)| ClutchCommand {
-        header,
-        clamp_force_cmd_n,
-        engine_torque_limit_nm,
-        engine_limit_active,
-        _pad,
-    })
+fn command(
+    h: impl Strategy<Value = Header>,
+    force: impl Strategy<Value = f64>,
+    torque: impl Strategy<Value = f64>,
+    flag: impl Strategy<Value = u32>,
+) -> impl Strategy<Value = ClutchCommand> {
+    (h, force, torque, flag, any::<u32>()).prop_map(
+        |(header, clamp_force_cmd_n, engine_torque_limit_nm, engine_limit_active, _pad)| {
+            ClutchCommand {
+                header,
+                clamp_force_cmd_n,
+                engine_torque_limit_nm,
+                engine_limit_active,
+                _pad,
+            }
+        },
+    )
 }
 
-fn actuator(h: impl Strategy<Value = Header>, f: impl Strategy<Value = f64> + Clone, age: impl Strategy<Value = f64>, flag: impl Strategy<Value = u32>) -> impl Strategy<Value = ActuatorState> {
-    (h, f.clone(), f, age, any::<u64>(), flag, any_u32()).prop_map(|(header, clamp_force_n, clamp_force_cmd_n, command_age_s, command_stamp_ns, failsafe, overrun)| ActuatorState {
-        header,
-        clamp_force_n,
-        clamp_force_cmd_n,
-        command_age_s,
-        command_stamp_ns,
-        failsafe,
-        overrun,
-    })
+fn actuator(
+    h: impl Strategy<Value = Header>,
+    f: impl Strategy<Value = f64> + Clone,
+    age: impl Strategy<Value = f64>,
+    flag: impl Strategy<Value = u32>,
+) -> impl Strategy<Value = ActuatorState> {
+    (h, f.clone(), f, age, any::<u64>(), flag, any_u32()).prop_map(
+        |(
+            header,
+            clamp_force_n,
+            clamp_force_cmd_n,
+            command_age_s,
+            command_stamp_ns,
+            failsafe,
+            overrun,
+        )| ActuatorState {
+            header,
+            clamp_force_n,
+            clamp_force_cmd_n,
+            command_age_s,
+            command_stamp_ns,
+            failsafe,
+            overrun,
+        },
+    )
 }
 
 /// PlantState from 20 floats (in declaration order) and 4 u32.
@@ -122,15 +177,38 @@ fn plant_from(header: Header, v: &[f64], u: [u32; 4]) -> PlantState {
 
 fn plant_floats(p: &PlantState) -> [f64; 20] {
     [
-        p.engine_torque_nm, p.engine_speed_rad_s, p.clutch_disc_speed_rad_s, p.clutch_slip_speed_rad_s, p.clutch_friction_torque_nm,
-        p.clutch_capacity_nm, p.clamp_force_n, p.damper_twist_rad, p.damper_torque_nm, p.transmission_speed_rad_s, p.shaft_twist_rad,
-        p.shaft_torque_nm, p.wheel_speed_rad_s, p.tire_slip, p.tire_force_n, p.vehicle_speed_mps, p.vehicle_accel_mps2,
-        p.vehicle_position_m, p.clutch_work_j, p.clutch_slip_angle_rad,
+        p.engine_torque_nm,
+        p.engine_speed_rad_s,
+        p.clutch_disc_speed_rad_s,
+        p.clutch_slip_speed_rad_s,
+        p.clutch_friction_torque_nm,
+        p.clutch_capacity_nm,
+        p.clamp_force_n,
+        p.damper_twist_rad,
+        p.damper_torque_nm,
+        p.transmission_speed_rad_s,
+        p.shaft_twist_rad,
+        p.shaft_torque_nm,
+        p.wheel_speed_rad_s,
+        p.tire_slip,
+        p.tire_force_n,
+        p.vehicle_speed_mps,
+        p.vehicle_accel_mps2,
+        p.vehicle_position_m,
+        p.clutch_work_j,
+        p.clutch_slip_angle_rad,
     ]
 }
 
 fn sensor_floats(s: &Sensors) -> [f64; 6] {
-    [s.engine_speed_rad_s, s.wheel_speed_rad_s, s.vehicle_speed_mps, s.engine_torque_demand_nm, s.engine_torque_nm, s.road_gradient_rad]
+    [
+        s.engine_speed_rad_s,
+        s.wheel_speed_rad_s,
+        s.vehicle_speed_mps,
+        s.engine_torque_demand_nm,
+        s.engine_torque_nm,
+        s.road_gradient_rad,
+    ]
 }
 
 /// A message as its raw bytes (all payloads are plain `#[repr(C)]` u64/f64/u32).
@@ -148,13 +226,29 @@ fn from_bytes<T: Copy>(b: &[u8]) -> T {
 }
 
 /// The properties every message type must have under validation.
-fn check_validation<T: Validate>(msg: &T, own_session: u64, probe: u64, floats: &[f64]) -> Result<(), TestCaseError> {
+fn check_validation<T: Validate>(
+    msg: &T,
+    own_session: u64,
+    probe: u64,
+    floats: &[f64],
+) -> Result<(), TestCaseError> {
     let r = msg.validate(probe);
     if probe != own_session {
-        prop_assert_eq!(r, Err(RejectReason::WrongSession { expected: probe, got: own_session }), "wrong session accepted");
+        prop_assert_eq!(
+            r,
+            Err(RejectReason::WrongSession {
+                expected: probe,
+                got: own_session
+            }),
+            "wrong session accepted"
+        );
     } else {
         if floats.iter().any(|v| !v.is_finite()) {
-            prop_assert!(r.is_err(), "a message with NaN/Inf was accepted: {:?}", floats);
+            prop_assert!(
+                r.is_err(),
+                "a message with NaN/Inf was accepted: {:?}",
+                floats
+            );
         }
         if let Err(RejectReason::WrongSession { .. }) = r {
             prop_assert!(false, "own session rejected as wrong");
@@ -170,7 +264,8 @@ fn check_validation<T: Validate>(msg: &T, own_session: u64, probe: u64, floats: 
 /// Two sessions: the message's own, and the one the receiver checks with
 /// (equal half of the time).
 fn sessions() -> impl Strategy<Value = (u64, u64)> {
-    (any_session(), any_session(), any::<bool>()).prop_map(|(a, b, same)| (a, if same { a } else { b }))
+    (any_session(), any_session(), any::<bool>())
+        .prop_map(|(a, b, same)| (a, if same { a } else { b }))
 }
 
 proptest! {
@@ -264,7 +359,9 @@ proptest! {
 
 // --- links ---
 
-fn opt<T: std::fmt::Debug + Clone + 'static>(s: impl Strategy<Value = T> + 'static) -> BoxedStrategy<Option<T>> {
+fn opt<T: std::fmt::Debug + Clone + 'static>(
+    s: impl Strategy<Value = T> + 'static,
+) -> BoxedStrategy<Option<T>> {
     prop_oneof![2 => Just(None), 3 => s.prop_map(Some)].boxed()
 }
 
@@ -276,23 +373,38 @@ fn link_faults() -> impl Strategy<Value = LinkFaults> {
     (
         opt(delay_like()),
         opt(delay_like()),
-        opt(prop_oneof![Just(JitterDist::Uniform), Just(JitterDist::Normal), Just(JitterDist::Exponential)]),
+        opt(prop_oneof![
+            Just(JitterDist::Uniform),
+            Just(JitterDist::Normal),
+            Just(JitterDist::Exponential)
+        ]),
         opt(prop_oneof![4 => 0.0..=1.0f64, 1 => any_f64()]),
         opt(prop_oneof![3 => 0.0..0.5f64, 1 => any_f64()]),
         opt(any_f64()),
         opt(prop_oneof![3 => 0.0..100.0f64, 1 => any_f64()]),
         opt(any::<u64>()),
     )
-        .prop_map(|(delay_ms, jitter_ms, jitter_dist, drop_prob, stuck_from_s, offset, noise_std, seed)| LinkFaults {
-            delay_ms,
-            jitter_ms,
-            jitter_dist,
-            drop_prob,
-            stuck_from_s,
-            offset,
-            noise_std,
-            seed,
-        })
+        .prop_map(
+            |(
+                delay_ms,
+                jitter_ms,
+                jitter_dist,
+                drop_prob,
+                stuck_from_s,
+                offset,
+                noise_std,
+                seed,
+            )| LinkFaults {
+                delay_ms,
+                jitter_ms,
+                jitter_dist,
+                drop_prob,
+                stuck_from_s,
+                offset,
+                noise_std,
+                seed,
+            },
+        )
 }
 
 /// One step of a receiver loop: advance the clock by `dt` ticks, maybe send
@@ -306,14 +418,23 @@ struct Step {
 
 fn steps() -> impl Strategy<Value = Vec<Step>> {
     prop::collection::vec(
-        (prop_oneof![6 => Just(1u64), 2 => Just(0u64), 1 => 2u64..50], prop::bool::weighted(0.8), prop::collection::vec(any::<u8>(), 256))
+        (
+            prop_oneof![6 => Just(1u64), 2 => Just(0u64), 1 => 2u64..50],
+            prop::bool::weighted(0.8),
+            prop::collection::vec(any::<u8>(), 256),
+        )
             .prop_map(|(dt, send, bytes)| Step { dt, send, bytes }),
         0..300,
     )
 }
 
 /// Drive a link with random messages and check its bookkeeping.
-fn drive_link<T: Corruptible + std::fmt::Debug, const CAP: usize>(faults: &LinkFaults, period_s: f64, start: u64, steps: &[Step]) -> Result<(), TestCaseError> {
+fn drive_link<T: Corruptible + std::fmt::Debug, const CAP: usize>(
+    faults: &LinkFaults,
+    period_s: f64,
+    start: u64,
+    steps: &[Step],
+) -> Result<(), TestCaseError> {
     let link = Link::<T, CAP>::new(faults, period_s);
     let mut link = match link {
         Ok(l) => l,
@@ -324,8 +445,14 @@ fn drive_link<T: Corruptible + std::fmt::Debug, const CAP: usize>(faults: &LinkF
             return Ok(());
         }
     };
-    prop_assert!(faults.validate().is_ok(), "Link::new accepted what validate rejects: {:?}", faults);
-    let exact = faults.offset.unwrap_or(0.0) == 0.0 && faults.noise_std.unwrap_or(0.0) == 0.0 && faults.stuck_from_s.is_none();
+    prop_assert!(
+        faults.validate().is_ok(),
+        "Link::new accepted what validate rejects: {:?}",
+        faults
+    );
+    let exact = faults.offset.unwrap_or(0.0) == 0.0
+        && faults.noise_std.unwrap_or(0.0) == 0.0
+        && faults.stuck_from_s.is_none();
     let min_delay = (faults.delay_ms.unwrap_or(0.0) / (period_s * 1000.0)).round() as u64;
     let mut sent: std::collections::BTreeMap<u64, Vec<u8>> = Default::default();
     let mut now = start;
@@ -342,21 +469,41 @@ fn drive_link<T: Corruptible + std::fmt::Debug, const CAP: usize>(faults: &LinkF
         }
         if let Some(d) = link.receive(now) {
             prop_assert_eq!(d.arrival_tick, now);
-            prop_assert!(d.send_tick <= now, "arrived before it was sent: {:?}", (d.send_tick, now));
-            prop_assert!(now - d.send_tick >= min_delay, "arrived after {} ticks, fixed delay is {}", now - d.send_tick, min_delay);
+            prop_assert!(
+                d.send_tick <= now,
+                "arrived before it was sent: {:?}",
+                (d.send_tick, now)
+            );
+            prop_assert!(
+                now - d.send_tick >= min_delay,
+                "arrived after {} ticks, fixed delay is {}",
+                now - d.send_tick,
+                min_delay
+            );
             if let Some(l) = last_delivered {
                 prop_assert!(d.send_tick > l, "receiver went back in time");
             }
             last_delivered = Some(d.send_tick);
-            let original = sent.get(&d.send_tick).expect("delivered a message never sent");
+            let original = sent
+                .get(&d.send_tick)
+                .expect("delivered a message never sent");
             if exact {
-                prop_assert_eq!(&to_bytes(&d.value), original, "a perfect link changed the message");
+                prop_assert_eq!(
+                    &to_bytes(&d.value),
+                    original,
+                    "a perfect link changed the message"
+                );
             }
             let latest = link.latest().unwrap();
             prop_assert_eq!(latest.send_tick, d.send_tick);
         }
         let st = link.stats();
-        prop_assert_eq!(st.sent, st.delivered + st.superseded + st.dropped + st.overflowed + link.in_flight() as u64, "stats: {:?}", st);
+        prop_assert_eq!(
+            st.sent,
+            st.delivered + st.superseded + st.dropped + st.overflowed + link.in_flight() as u64,
+            "stats: {:?}",
+            st
+        );
         prop_assert!(link.in_flight() <= CAP);
     }
     if faults.drop_prob == Some(1.0) {
@@ -420,7 +567,11 @@ fn full_tip_in() -> &'static toml::Value {
 fn paths(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
     if let toml::Value::Table(t) = v {
         for (k, v) in t {
-            let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            let p = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
             out.push(p.clone());
             paths(v, &p, out);
         }
@@ -451,7 +602,8 @@ fn any_value() -> impl Strategy<Value = toml::Value> {
     leaf.prop_recursive(2, 8, 4, |inner| {
         prop_oneof![
             prop::collection::vec(inner.clone(), 0..4).prop_map(toml::Value::Array),
-            prop::collection::btree_map("[a-z_]{1,8}", inner, 0..3).prop_map(|m| toml::Value::Table(m.into_iter().collect())),
+            prop::collection::btree_map("[a-z_]{1,8}", inner, 0..3)
+                .prop_map(|m| toml::Value::Table(m.into_iter().collect())),
         ]
     })
 }
@@ -475,17 +627,26 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 
 fn apply(doc: &mut toml::Value, m: &Mutation) {
     let (idx, f): (usize, Box<dyn Fn(&mut toml::value::Table, &str)>) = match m {
-        Mutation::Replace(i, v) => (*i, Box::new(move |t: &mut toml::value::Table, k: &str| {
-            if t.contains_key(k) {
-                t.insert(k.to_string(), v.clone());
-            }
-        })),
-        Mutation::Delete(i) => (*i, Box::new(|t: &mut toml::value::Table, k: &str| {
-            t.remove(k);
-        })),
-        Mutation::Add(i, key, v) => (*i, Box::new(move |t: &mut toml::value::Table, _k: &str| {
-            t.insert(key.clone(), v.clone());
-        })),
+        Mutation::Replace(i, v) => (
+            *i,
+            Box::new(move |t: &mut toml::value::Table, k: &str| {
+                if t.contains_key(k) {
+                    t.insert(k.to_string(), v.clone());
+                }
+            }),
+        ),
+        Mutation::Delete(i) => (
+            *i,
+            Box::new(|t: &mut toml::value::Table, k: &str| {
+                t.remove(k);
+            }),
+        ),
+        Mutation::Add(i, key, v) => (
+            *i,
+            Box::new(move |t: &mut toml::value::Table, _k: &str| {
+                t.insert(key.clone(), v.clone());
+            }),
+        ),
     };
     let path = &all_paths()[idx];
     let parts: Vec<&str> = path.split('.').collect();
@@ -512,7 +673,14 @@ enum TextEdit {
 fn text_edit() -> impl Strategy<Value = TextEdit> {
     prop_oneof![
         (any::<usize>(), 1usize..20).prop_map(|(a, n)| TextEdit::Delete(a, n)),
-        (any::<usize>(), prop_oneof!["[\\[\\]=.\"'#\\n,{}0-9a-z \\-+]{1,6}", Just("\u{0}".to_string()), Just("é".to_string())])
+        (
+            any::<usize>(),
+            prop_oneof![
+                "[\\[\\]=.\"'#\\n,{}0-9a-z \\-+]{1,6}",
+                Just("\u{0}".to_string()),
+                Just("é".to_string())
+            ]
+        )
             .prop_map(|(a, s)| TextEdit::Insert(a, s)),
         any::<usize>().prop_map(TextEdit::DupLine),
     ]
@@ -561,7 +729,11 @@ fn links_build(spec: &RunSpec) -> Result<(), TestCaseError> {
         ActuatorLink::new(&l.actuator_plant, dt).err(),
         CommandLink::new(&l.controller_plant, dt).err(),
     ];
-    prop_assert!(r.iter().all(Option::is_none), "resolved, but a link does not build: {:?}", r);
+    prop_assert!(
+        r.iter().all(Option::is_none),
+        "resolved, but a link does not build: {:?}",
+        r
+    );
     Ok(())
 }
 
@@ -573,14 +745,20 @@ fn resolve_file(dir: &std::path::Path, text: &str) -> Result<(), TestCaseError> 
     match RunSpec::resolve(p, None, &[]) {
         Ok(spec) => {
             // Whatever passed is physically sane.
-            prop_assert!(spec.params.sim.step_s > 0.0 && spec.params.sim.step_s <= spec.params.sim.tick_s);
+            prop_assert!(
+                spec.params.sim.step_s > 0.0 && spec.params.sim.step_s <= spec.params.sim.tick_s
+            );
             prop_assert!(spec.drive.duration_s > 0.0 && spec.drive.duration_s.is_finite());
             prop_assert!(spec.params.vehicle.mass_kg > 0.0);
             links_build(&spec)?;
         }
         Err(e) => {
             prop_assert_eq!(&e.file, p);
-            prop_assert!(!e.key.is_empty() && !e.reason.is_empty(), "error without key or reason: {:?}", e);
+            prop_assert!(
+                !e.key.is_empty() && !e.reason.is_empty(),
+                "error without key or reason: {:?}",
+                e
+            );
         }
     }
     Ok(())
@@ -593,7 +771,10 @@ fn scratch() -> &'static tempfile::TempDir {
 
 fn thread_dir() -> std::path::PathBuf {
     // One folder per test thread: the proptests below run in parallel.
-    let d = scratch().path().join(format!("{:?}", std::thread::current().id()).replace(|c: char| !c.is_ascii_alphanumeric(), ""));
+    let d = scratch().path().join(
+        format!("{:?}", std::thread::current().id())
+            .replace(|c: char| !c.is_ascii_alphanumeric(), ""),
+    );
     std::fs::create_dir_all(&d).unwrap();
     d
 }
@@ -672,7 +853,8 @@ fn full_tip_in_resolves_and_mutations_are_rejected_by_key() {
     let dir = thread_dir();
     let path = dir.join("full.toml");
     std::fs::write(&path, toml::to_string(full_tip_in()).unwrap()).unwrap();
-    let spec = RunSpec::resolve(path.to_str().unwrap(), None, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let spec =
+        RunSpec::resolve(path.to_str().unwrap(), None, &[]).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(spec.scenario, "tip-in");
     assert_eq!(spec.links.actuator_plant.delay_ms, Some(2.0));
     let mut doc = full_tip_in().clone();

@@ -10,10 +10,20 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
     // A 15 ms sensor delay: the ECU's first two steps (ticks 0 and 10) see no
     // sample yet and send hold commands, so /command has two more rows than
     // /controller.
-    let sets: Vec<String> = ["drive.duration_s=0.5", "links.sensors_controller.delay_ms=15"].iter().map(|s| s.to_string()).collect();
+    let sets: Vec<String> = [
+        "drive.duration_s=0.5",
+        "links.sensors_controller.delay_ms=15",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     let spec = RunSpec::resolve("tip-in", Some("gain-scheduled"), &sets).unwrap();
     let written = rigs::inprocess::run(&spec, 1).unwrap();
-    assert_eq!(written.commands.len(), written.controller.len() + 2, "the scenario must produce hold commands");
+    assert_eq!(
+        written.commands.len(),
+        written.controller.len() + 2,
+        "the scenario must produce hold commands"
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("trace.rrd");
@@ -24,20 +34,47 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
     assert_eq!(read.sensors.len(), written.sensors.len());
     assert_eq!(read.actuator.len(), written.actuator.len());
     assert_eq!(read.controller.len(), written.controller.len());
-    assert_eq!(read.commands.len(), written.commands.len(), "every command, the last one included");
+    assert_eq!(
+        read.commands.len(),
+        written.commands.len(),
+        "every command, the last one included"
+    );
     for (r, w) in read.commands.iter().zip(&written.commands) {
-        assert_eq!(r.header.tick, w.header.tick, "command rows keep their own ticks");
-        assert_eq!(r.clamp_force_cmd_n, w.clamp_force_cmd_n, "tick {}", w.header.tick);
-        assert_eq!(r.engine_limit_active, w.engine_limit_active, "tick {}", w.header.tick);
+        assert_eq!(
+            r.header.tick, w.header.tick,
+            "command rows keep their own ticks"
+        );
+        assert_eq!(
+            r.clamp_force_cmd_n, w.clamp_force_cmd_n,
+            "tick {}",
+            w.header.tick
+        );
+        assert_eq!(
+            r.engine_limit_active, w.engine_limit_active,
+            "tick {}",
+            w.header.tick
+        );
     }
     for (r, w) in read.controller.iter().zip(&written.controller) {
         assert_eq!(r.header.tick, w.header.tick);
-        assert_eq!(r.clamp_force_cmd_n, w.clamp_force_cmd_n, "tick {}", w.header.tick);
-        assert_eq!(r.desired_accel_mps2, w.desired_accel_mps2, "tick {}", w.header.tick);
+        assert_eq!(
+            r.clamp_force_cmd_n, w.clamp_force_cmd_n,
+            "tick {}",
+            w.header.tick
+        );
+        assert_eq!(
+            r.desired_accel_mps2, w.desired_accel_mps2,
+            "tick {}",
+            w.header.tick
+        );
     }
     for (r, w) in read.plant.iter().zip(&written.plant) {
         assert_eq!(r.header.tick, w.header.tick);
-        assert_eq!(r.vehicle_accel_mps2, w.vehicle_accel_mps2, "tick {}", w.header.tick);
+        assert_eq!(
+            r.vehicle_accel_mps2, w.vehicle_accel_mps2,
+            "tick {}",
+            w.header.tick
+        );
         assert_eq!(r.clutch_work_j, w.clutch_work_j, "tick {}", w.header.tick);
     }
     for (r, w) in read.actuator.iter().zip(&written.actuator) {
@@ -49,7 +86,15 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
 fn a_recording_without_plant_data_is_an_error_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("empty.rrd");
-    viewer::trace::TraceWriter::create(&path, "empty").unwrap().finish().unwrap();
-    let err = rigs::orchestrate::trace_from_rrd(&path).unwrap_err().to_string();
-    assert!(err.contains("empty.rrd") && err.contains("/vehicle"), "{err}");
+    viewer::trace::TraceWriter::create(&path, "empty")
+        .unwrap()
+        .finish()
+        .unwrap();
+    let err = rigs::orchestrate::trace_from_rrd(&path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("empty.rrd") && err.contains("/vehicle"),
+        "{err}"
+    );
 }

@@ -15,7 +15,13 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 /// The binaries the rig needs, plus the rig itself.
-pub const BINARIES: [&str; 5] = ["rig", "plant-rt", "actuator-model", "controller-rt", "viewer"];
+pub const BINARIES: [&str; 5] = [
+    "rig",
+    "plant-rt",
+    "actuator-model",
+    "controller-rt",
+    "viewer",
+];
 
 /// The longest a single `rig` invocation may take before the test gives up
 /// (a hang, not slowness: a 10 s realtime run takes about 11 s).
@@ -26,7 +32,11 @@ pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("current_exe");
     let deps = exe.parent().expect("test executable has a parent folder");
     // target/<profile>/deps/<test>-<hash> → target/<profile>/
-    let dir = if deps.file_name().is_some_and(|n| n == "deps") { deps.parent().unwrap_or(deps) } else { deps };
+    let dir = if deps.file_name().is_some_and(|n| n == "deps") {
+        deps.parent().unwrap_or(deps)
+    } else {
+        deps
+    };
     dir.to_path_buf()
 }
 
@@ -113,7 +123,13 @@ pub struct RigRun {
 
 impl RigRun {
     pub fn new(scenario: &str, mode: &str) -> RigRun {
-        RigRun { scenario: scenario.into(), mode: mode.into(), controller: None, sets: vec![], extra: vec![] }
+        RigRun {
+            scenario: scenario.into(),
+            mode: mode.into(),
+            controller: None,
+            sets: vec![],
+            extra: vec![],
+        }
     }
 
     pub fn controller(mut self, c: &str) -> Self {
@@ -137,11 +153,25 @@ impl RigRun {
     /// stdout and stderr go to files in the temporary folder.
     pub fn spawn(&self) -> RunningRig {
         require_binaries();
-        let tmp = tempfile::Builder::new().prefix("clutch-hil-e2e-").tempdir().expect("tempdir");
+        let tmp = tempfile::Builder::new()
+            .prefix("clutch-hil-e2e-")
+            .tempdir()
+            .expect("tempdir");
         let out = tmp.path().join("run");
         let instance = InstanceId::new();
-        let mut args: Vec<String> = vec!["run".into(), self.scenario.clone(), "--mode".into(), self.mode.clone()];
-        args.extend(["--out".into(), out.display().to_string(), "--instance".into(), instance.to_string(), "--quiet".into()]);
+        let mut args: Vec<String> = vec![
+            "run".into(),
+            self.scenario.clone(),
+            "--mode".into(),
+            self.mode.clone(),
+        ];
+        args.extend([
+            "--out".into(),
+            out.display().to_string(),
+            "--instance".into(),
+            instance.to_string(),
+            "--quiet".into(),
+        ]);
         if let Some(c) = &self.controller {
             args.extend(["--controller".into(), c.clone()]);
         }
@@ -164,7 +194,14 @@ impl RigRun {
             .stderr(stderr)
             .spawn()
             .expect("spawning rig");
-        RunningRig { child, tmp, out, instance, args, started: Instant::now() }
+        RunningRig {
+            child,
+            tmp,
+            out,
+            instance,
+            args,
+            started: Instant::now(),
+        }
     }
 
     /// [`spawn`](Self::spawn) and [`wait`](RunningRig::wait).
@@ -215,15 +252,31 @@ impl RunningRig {
                 let _ = self.child.kill();
                 let _ = self.child.wait();
                 let logs = logs_of(&self.out);
-                panic!("rig {:?} did not finish within {} s; logs:\n{logs}", self.args, RIG_TIMEOUT.as_secs());
+                panic!(
+                    "rig {:?} did not finish within {} s; logs:\n{logs}",
+                    self.args,
+                    RIG_TIMEOUT.as_secs()
+                );
             }
             std::thread::sleep(Duration::from_millis(20));
         };
         let wall = self.started.elapsed();
         let read = |f: &str| std::fs::read_to_string(self.tmp.path().join(f)).unwrap_or_default();
         let (stdout, stderr) = (read("rig.stdout"), read("rig.stderr"));
-        let summary = std::fs::read_to_string(self.out.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
-        RigOutput { tmp: self.tmp, out: self.out, instance: self.instance, args: self.args, status, stdout, stderr, summary, wall }
+        let summary = std::fs::read_to_string(self.out.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+        RigOutput {
+            tmp: self.tmp,
+            out: self.out,
+            instance: self.instance,
+            args: self.args,
+            status,
+            stdout,
+            stderr,
+            summary,
+            wall,
+        }
     }
 }
 
@@ -247,14 +300,20 @@ impl RigOutput {
     /// Panics with stderr and the process logs unless the rig exited 0 with
     /// outcome "completed".
     pub fn assert_completed(&self) -> &Self {
-        let outcome = self.summary.as_ref().and_then(|s| s["outcome"].as_str()).unwrap_or("<no summary.json>");
+        let outcome = self
+            .summary
+            .as_ref()
+            .and_then(|s| s["outcome"].as_str())
+            .unwrap_or("<no summary.json>");
         assert!(
             self.status.success() && outcome == "completed",
             "rig {:?}: {} (outcome {outcome})\nstderr: {}\nfaults: {}\nlogs:\n{}",
             self.args,
             self.status,
             self.stderr.trim(),
-            self.summary.as_ref().map_or("-".into(), |s| s["faults"].to_string()),
+            self.summary
+                .as_ref()
+                .map_or("-".into(), |s| s["faults"].to_string()),
             logs_of(&self.out)
         );
         self
@@ -263,7 +322,13 @@ impl RigOutput {
     /// The parsed summary.json (panics if there is none).
     pub fn summary(&self) -> &Value {
         self.summary.as_ref().unwrap_or_else(|| {
-            panic!("rig {:?}: no readable summary.json ({}); stderr: {}\nlogs:\n{}", self.args, self.status, self.stderr.trim(), logs_of(&self.out))
+            panic!(
+                "rig {:?}: no readable summary.json ({}); stderr: {}\nlogs:\n{}",
+                self.args,
+                self.status,
+                self.stderr.trim(),
+                logs_of(&self.out)
+            )
         })
     }
 
@@ -290,12 +355,20 @@ impl RigOutput {
 pub fn logs_of(dir: &Path) -> String {
     let mut s = String::new();
     if let Ok(rd) = std::fs::read_dir(dir) {
-        let mut paths: Vec<PathBuf> = rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "log")).collect();
+        let mut paths: Vec<PathBuf> = rd
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "log"))
+            .collect();
         paths.sort();
         for p in paths {
             let text = std::fs::read_to_string(&p).unwrap_or_default();
             if !text.trim().is_empty() {
-                s += &format!("--- {}\n{}\n", p.file_name().unwrap_or_default().to_string_lossy(), text.trim_end());
+                s += &format!(
+                    "--- {}\n{}\n",
+                    p.file_name().unwrap_or_default().to_string_lossy(),
+                    text.trim_end()
+                );
             }
         }
     }
@@ -328,7 +401,11 @@ pub fn run_binary(path: &Path, args: &[&str], timeout: Duration) -> (ExitStatus,
         if t0.elapsed() > timeout {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("{} {args:?} did not exit within {} s", path.display(), timeout.as_secs());
+            panic!(
+                "{} {args:?} did not exit within {} s",
+                path.display(),
+                timeout.as_secs()
+            );
         }
         std::thread::sleep(Duration::from_millis(10));
     };

@@ -17,9 +17,25 @@ use viewer::rrd::{read_trace, Trace};
 
 /// Entities written from the plant, actuator and controller messages (the
 /// `/timing/*` entities exist only in realtime/lockstep and are not signals).
-const PLANT_SIDE: [&str; 8] = ["/engine", "/clutch", "/driveline", "/vehicle", "/sensors", "/actuator", "/controller", "/command"];
+const PLANT_SIDE: [&str; 8] = [
+    "/engine",
+    "/clutch",
+    "/driveline",
+    "/vehicle",
+    "/sensors",
+    "/actuator",
+    "/controller",
+    "/command",
+];
 /// The 1 kHz entities: one row per plant tick.
-const PER_TICK: [&str; 6] = ["/engine", "/clutch", "/driveline", "/vehicle", "/sensors", "/actuator"];
+const PER_TICK: [&str; 6] = [
+    "/engine",
+    "/clutch",
+    "/driveline",
+    "/vehicle",
+    "/sensors",
+    "/actuator",
+];
 /// The 100 Hz entities: one row per controller step (every 10th tick).
 const PER_CONTROLLER_STEP: [&str; 2] = ["/controller", "/command"];
 
@@ -28,11 +44,15 @@ const SHORT: &str = "drive.duration_s=7";
 const SHORT_TICKS: usize = 7000;
 
 fn lockstep(controller: &str) -> RigRun {
-    RigRun::new("tip-in", "lockstep").controller(controller).set(SHORT)
+    RigRun::new("tip-in", "lockstep")
+        .controller(controller)
+        .set(SHORT)
 }
 
 fn inprocess(controller: &str) -> RigRun {
-    RigRun::new("tip-in", "inprocess").controller(controller).set(SHORT)
+    RigRun::new("tip-in", "inprocess")
+        .controller(controller)
+        .set(SHORT)
 }
 
 fn read(run: &RigOutput) -> Trace {
@@ -45,10 +65,15 @@ fn read(run: &RigOutput) -> Trace {
 /// depend on how precisely serde_json parses them back.
 fn raw_flat_object(text: &str, key: &str) -> String {
     let needle = format!("\"{key}\": {{");
-    let start = text.find(&needle).unwrap_or_else(|| panic!("no \"{key}\" object in:\n{text}"));
+    let start = text
+        .find(&needle)
+        .unwrap_or_else(|| panic!("no \"{key}\" object in:\n{text}"));
     let rest = &text[start..];
     let end = rest.find('}').expect("object end");
-    rest[..=end].chars().filter(|c| !c.is_whitespace()).collect()
+    rest[..=end]
+        .chars()
+        .filter(|c| !c.is_whitespace())
+        .collect()
 }
 
 fn summary_text(run: &RigOutput) -> String {
@@ -57,7 +82,13 @@ fn summary_text(run: &RigOutput) -> String {
 
 /// summary.json metrics of two runs: equal as JSON values and as text.
 fn assert_same_metrics(what: &str, a: &RigOutput, b: &RigOutput) {
-    assert_eq!(a.metrics(), b.metrics(), "{what}: metrics differ\n{}{}", context(a), context(b));
+    assert_eq!(
+        a.metrics(),
+        b.metrics(),
+        "{what}: metrics differ\n{}{}",
+        context(a),
+        context(b)
+    );
     assert_eq!(
         raw_flat_object(&summary_text(a), "metrics"),
         raw_flat_object(&summary_text(b), "metrics"),
@@ -93,28 +124,50 @@ fn assert_bit_identical(what: &str, a: &Trace, b: &Trace, ctx: &str) {
     let (pa, pb) = (only(a), only(b));
     for e in PLANT_SIDE {
         for (side, t) in [("A", &pa), ("B", &pb)] {
-            let ent = t.entity(e).unwrap_or_else(|| panic!("{what}: trace {side} ({}) has no entity {e}", t.path.display()));
-            assert!(!ent.is_empty() && !ent.series_names.is_empty(), "{what}: trace {side}: {e} is empty");
+            let ent = t.entity(e).unwrap_or_else(|| {
+                panic!(
+                    "{what}: trace {side} ({}) has no entity {e}",
+                    t.path.display()
+                )
+            });
+            assert!(
+                !ent.is_empty() && !ent.series_names.is_empty(),
+                "{what}: trace {side}: {e} is empty"
+            );
         }
     }
     let report = viewer::diff::diff(&pa, &pb, 0.0, 0.0);
-    assert!(report.is_equal(), "{what}: traces differ (A = {}, B = {}):\n{report}\n{ctx}", pa.path.display(), pb.path.display());
+    assert!(
+        report.is_equal(),
+        "{what}: traces differ (A = {}, B = {}):\n{report}\n{ctx}",
+        pa.path.display(),
+        pb.path.display()
+    );
 
     let mut problems = Vec::new();
     let mut compared = 0usize;
     for e in PLANT_SIDE {
         let (ea, eb) = (pa.entity(e).unwrap(), pb.entity(e).unwrap());
         if ea.series_names != eb.series_names {
-            problems.push(format!("{e}: series {:?} vs {:?}", ea.series_names, eb.series_names));
+            problems.push(format!(
+                "{e}: series {:?} vs {:?}",
+                ea.series_names, eb.series_names
+            ));
             continue;
         }
         if ea.tick != eb.tick || ea.sim_time_ns != eb.sim_time_ns {
-            problems.push(format!("{e}: stamps differ ({} vs {} rows)", ea.len(), eb.len()));
+            problems.push(format!(
+                "{e}: stamps differ ({} vs {} rows)",
+                ea.len(),
+                eb.len()
+            ));
             continue;
         }
         for (c, name) in ea.series_names.iter().enumerate() {
             let (va, vb) = (&ea.values[c], &eb.values[c]);
-            let bad: Vec<usize> = (0..va.len()).filter(|&i| va[i].to_bits() != vb[i].to_bits()).collect();
+            let bad: Vec<usize> = (0..va.len())
+                .filter(|&i| va[i].to_bits() != vb[i].to_bits())
+                .collect();
             compared += va.len();
             if let Some(&i) = bad.first() {
                 problems.push(format!(
@@ -128,20 +181,35 @@ fn assert_bit_identical(what: &str, a: &Trace, b: &Trace, ctx: &str) {
             }
         }
     }
-    assert!(problems.is_empty(), "{what}: not bit-identical:\n  {}\n{ctx}", problems.join("\n  "));
-    println!("{what}: {} series, {compared} values bit-identical", report.series.len());
+    assert!(
+        problems.is_empty(),
+        "{what}: not bit-identical:\n  {}\n{ctx}",
+        problems.join("\n  ")
+    );
+    println!(
+        "{what}: {} series, {compared} values bit-identical",
+        report.series.len()
+    );
 }
 
 fn faults(run: &RigOutput) -> &Vec<Value> {
-    run.summary()["faults"].as_array().expect("faults is an array")
+    run.summary()["faults"]
+        .as_array()
+        .expect("faults is an array")
 }
 
 fn assert_no_faults(what: &str, run: &RigOutput) {
-    assert!(faults(run).is_empty(), "{what}: a clean run reported faults: {}", run.summary()["faults"]);
+    assert!(
+        faults(run).is_empty(),
+        "{what}: a clean run reported faults: {}",
+        run.summary()["faults"]
+    );
 }
 
 fn num(v: &Value, path: &str) -> f64 {
-    v.pointer(path).and_then(Value::as_f64).unwrap_or_else(|| panic!("{path}: not a number in summary: {v}"))
+    v.pointer(path)
+        .and_then(Value::as_f64)
+        .unwrap_or_else(|| panic!("{path}: not a number in summary: {v}"))
 }
 
 #[test]
@@ -158,20 +226,42 @@ fn lockstep_equals_inprocess_bit_for_bit() {
         assert_eq!(ip.summary()["mode"], "inprocess");
         assert_eq!(ls.summary()["controller"], controller);
         assert_no_faults(&what, &ls);
-        assert_eq!(ls.summary()["trace"]["samples"], SHORT_TICKS, "{what}: lockstep trace samples");
-        assert_eq!(ls.summary()["trace"]["dropped"], 0, "{what}: lockstep must not drop samples");
+        assert_eq!(
+            ls.summary()["trace"]["samples"],
+            SHORT_TICKS,
+            "{what}: lockstep trace samples"
+        );
+        assert_eq!(
+            ls.summary()["trace"]["dropped"],
+            0,
+            "{what}: lockstep must not drop samples"
+        );
         assert_topics_add_up(&what, ls.summary());
-        assert_eq!(ip.summary()["trace"]["samples"], SHORT_TICKS, "{what}: inprocess trace samples");
+        assert_eq!(
+            ip.summary()["trace"]["samples"],
+            SHORT_TICKS,
+            "{what}: inprocess trace samples"
+        );
         assert_bit_identical(&what, &read(&ls), &read(&ip), &context(&ls));
         assert_same_metrics(&what, &ls, &ip);
-        println!("{what}: accel_p2p_first {} m/s², clutch_work {} J", ls.metrics()["accel_p2p_first_mps2"], ls.metrics()["clutch_work_j"]);
+        println!(
+            "{what}: accel_p2p_first {} m/s², clutch_work {} J",
+            ls.metrics()["accel_p2p_first_mps2"],
+            ls.metrics()["clutch_work_j"]
+        );
     }
 }
 
 fn assert_ordered_percentiles(what: &str, p: &Value) {
-    let get = |k: &str| p[k].as_f64().unwrap_or_else(|| panic!("{what}.{k}: not a number: {p}"));
+    let get = |k: &str| {
+        p[k].as_f64()
+            .unwrap_or_else(|| panic!("{what}.{k}: not a number: {p}"))
+    };
     let v = [get("min"), get("p50"), get("p99"), get("p999"), get("max")];
-    assert!(v.windows(2).all(|w| w[0] <= w[1]), "{what}: percentiles not ordered min ≤ p50 ≤ p99 ≤ p999 ≤ max: {p}");
+    assert!(
+        v.windows(2).all(|w| w[0] <= w[1]),
+        "{what}: percentiles not ordered min ≤ p50 ≤ p99 ≤ p999 ≤ max: {p}"
+    );
     assert!(v[0] >= 0.0, "{what}: negative time: {p}");
 }
 
@@ -186,43 +276,95 @@ fn assert_summary_shape(s: &Value) {
     }
     assert!(s["duration_s"].is_number(), "summary.duration_s");
     let m = &s["metrics"];
-    for k in ["accel_p2p_first_mps2", "accel_overshoot_pct", "jerk_max_mps3", "shuffle_freq_hz", "settling_time_s", "response_delay_s"] {
-        assert!(m.get(k).is_some_and(|v| v.is_number() || v.is_null()), "summary.metrics.{k} missing: {m}");
+    for k in [
+        "accel_p2p_first_mps2",
+        "accel_overshoot_pct",
+        "jerk_max_mps3",
+        "shuffle_freq_hz",
+        "settling_time_s",
+        "response_delay_s",
+    ] {
+        assert!(
+            m.get(k).is_some_and(|v| v.is_number() || v.is_null()),
+            "summary.metrics.{k} missing: {m}"
+        );
     }
     for k in ["clutch_work_j", "clutch_slip_rad", "max_slip_speed_rad_s"] {
-        assert!(m[k].is_number(), "summary.metrics.{k} missing or not a number: {m}");
+        assert!(
+            m[k].is_number(),
+            "summary.metrics.{k} missing or not a number: {m}"
+        );
     }
     let t = &s["timing"];
     for p in ["plant", "actuator", "controller"] {
         let pt = &t[p];
-        for k in ["cycles", "deadline_misses", "max_consecutive_misses", "cycle_allocations"] {
-            assert!(pt[k].is_u64(), "summary.timing.{p}.{k} missing or not a count: {pt}");
+        for k in [
+            "cycles",
+            "deadline_misses",
+            "max_consecutive_misses",
+            "cycle_allocations",
+        ] {
+            assert!(
+                pt[k].is_u64(),
+                "summary.timing.{p}.{k} missing or not a count: {pt}"
+            );
         }
         for h in ["wake_late_us", "exec_us"] {
             for q in ["min", "p50", "p99", "p999", "max"] {
-                assert!(pt[h][q].is_number(), "summary.timing.{p}.{h}.{q} missing: {pt}");
+                assert!(
+                    pt[h][q].is_number(),
+                    "summary.timing.{p}.{h}.{q} missing: {pt}"
+                );
             }
         }
     }
-    assert!(t.get("e2e_latency_us").is_some(), "summary.timing.e2e_latency_us missing");
+    assert!(
+        t.get("e2e_latency_us").is_some(),
+        "summary.timing.e2e_latency_us missing"
+    );
     let tr = &s["trace"];
-    assert!(tr["path"].is_string() && tr["samples"].is_u64() && tr["dropped"].is_u64(), "summary.trace: {tr}");
+    assert!(
+        tr["path"].is_string() && tr["samples"].is_u64() && tr["dropped"].is_u64(),
+        "summary.trace: {tr}"
+    );
     assert!(s["faults"].is_array(), "summary.faults: {}", s["faults"]);
 }
 
 /// `summary.trace.topics`: every bus topic is there, nothing was lost
 /// (sent = logged, dropped 0), and `trace.dropped` is their sum.
 fn assert_topics_add_up(what: &str, s: &Value) {
-    let topics = s["trace"]["topics"].as_object().unwrap_or_else(|| panic!("{what}: no summary.trace.topics: {}", s["trace"]));
-    for t in ["plant/state", "plant/sensors", "actuator/state", "controller/command", "controller/state", "timing/report"] {
-        let c = &topics.get(t).unwrap_or_else(|| panic!("{what}: no summary.trace.topics.{t}"));
+    let topics = s["trace"]["topics"]
+        .as_object()
+        .unwrap_or_else(|| panic!("{what}: no summary.trace.topics: {}", s["trace"]));
+    for t in [
+        "plant/state",
+        "plant/sensors",
+        "actuator/state",
+        "controller/command",
+        "controller/state",
+        "timing/report",
+    ] {
+        let c = &topics
+            .get(t)
+            .unwrap_or_else(|| panic!("{what}: no summary.trace.topics.{t}"));
         let (sent, logged, dropped) = (num(c, "/sent"), num(c, "/logged"), num(c, "/dropped"));
         assert!(sent > 0.0, "{what}: {t}: nothing sent: {c}");
-        assert_eq!(sent - logged, dropped, "{what}: {t}: sent − logged ≠ dropped: {c}");
+        assert_eq!(
+            sent - logged,
+            dropped,
+            "{what}: {t}: sent − logged ≠ dropped: {c}"
+        );
         assert_eq!(dropped, 0.0, "{what}: {t} lost samples: {c}");
     }
-    let total: u64 = topics.values().map(|c| c["dropped"].as_u64().unwrap()).sum();
-    assert_eq!(s["trace"]["dropped"].as_u64(), Some(total), "{what}: trace.dropped is not the sum over topics");
+    let total: u64 = topics
+        .values()
+        .map(|c| c["dropped"].as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        s["trace"]["dropped"].as_u64(),
+        Some(total),
+        "{what}: trace.dropped is not the sum over topics"
+    );
 }
 
 #[test]
@@ -233,7 +375,10 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
     let base = RigRun::new("tip-in", "realtime").controller("none").spawn();
     let (ctl, base) = (ctl.wait(), base.wait());
 
-    for (what, run) in [("realtime tip-in (default controller)", &ctl), ("realtime tip-in (none)", &base)] {
+    for (what, run) in [
+        ("realtime tip-in (default controller)", &ctl),
+        ("realtime tip-in (none)", &base),
+    ] {
         run.assert_completed();
         let s = run.summary();
         assert_summary_shape(s);
@@ -253,16 +398,25 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
         // The plant runs exactly duration / tick ticks, late or not.
         assert_eq!(t["plant"]["cycles"], 10_000, "{what}: plant cycles");
         let act = num(t, "/actuator/cycles");
-        assert!(within_pct(act, 10_000.0, 5.0), "{what}: actuator cycles {act} not within 5 % of 10000");
+        assert!(
+            within_pct(act, 10_000.0, 5.0),
+            "{what}: actuator cycles {act} not within 5 % of 10000"
+        );
         let c = num(t, "/controller/cycles");
-        assert!(within_pct(c, 1_000.0, 5.0), "{what}: controller cycles {c} not within 5 % of 1000");
+        assert!(
+            within_pct(c, 1_000.0, 5.0),
+            "{what}: controller cycles {c} not within 5 % of 1000"
+        );
         for p in ["plant", "actuator", "controller"] {
             for h in ["wake_late_us", "exec_us", "period_jitter_us"] {
                 assert_ordered_percentiles(&format!("{what}: timing.{p}.{h}"), &t[p][h]);
             }
             // Steady-state cycles allocate nothing (iceoryx2's own per-send
             // allocation is excluded by hil_bus::runner::send).
-            assert_eq!(t[p]["cycle_allocations"], 0, "{what}: {p} allocated inside steady-state cycles");
+            assert_eq!(
+                t[p]["cycle_allocations"], 0,
+                "{what}: {p} allocated inside steady-state cycles"
+            );
             assert!(
                 t[p]["max_consecutive_misses"].as_u64() <= t[p]["deadline_misses"].as_u64(),
                 "{what}: {p}: max_consecutive_misses > deadline_misses"
@@ -273,12 +427,18 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
         let e2e = &t["e2e_latency_us"];
         assert!(e2e.is_object(), "{what}: no e2e latency recorded: {e2e}");
         assert_ordered_percentiles(&format!("{what}: timing.e2e_latency_us"), e2e);
-        assert_eq!(e2e, &t["plant"]["e2e_latency_us"], "{what}: timing.e2e_latency_us is the plant's");
+        assert_eq!(
+            e2e, &t["plant"]["e2e_latency_us"],
+            "{what}: timing.e2e_latency_us is the plant's"
+        );
         let p50 = num(e2e, "/p50");
         // About one plant tick with the default phases (a sample reaches the
         // clamp force of the next tick), less when the sampling tick woke later
         // than the applying one: never below half a tick.
-        assert!((500.0..=50_000.0).contains(&p50), "{what}: e2e latency p50 {p50} µs not in [0.5 ms, 50 ms]");
+        assert!(
+            (500.0..=50_000.0).contains(&p50),
+            "{what}: e2e latency p50 {p50} µs not in [0.5 ms, 50 ms]"
+        );
         // The logger got every plant tick, and every sample of every topic:
         // the sender's own count equals what was logged (the realtime
         // actuator stamps several cycles with one plant tick; none of them
@@ -288,19 +448,35 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
         let trace = read(run);
         let v = trace.entity("/vehicle").expect("/vehicle in trace.rrd");
         assert_eq!(v.len(), 10_000, "{what}: /vehicle rows in trace.rrd");
-        assert!(v.tick.iter().enumerate().all(|(i, &k)| k == i as i64), "{what}: /vehicle ticks are not 0..10000");
+        assert!(
+            v.tick.iter().enumerate().all(|(i, &k)| k == i as i64),
+            "{what}: /vehicle ticks are not 0..10000"
+        );
         // No process died or halted in a completed run.
         for f in faults(run) {
             let kind = f["kind"].as_str().unwrap_or("");
-            assert!(!matches!(kind, "died" | "killed" | "overrun-halt" | "trace-unreadable"), "{what}: fault {f}");
+            assert!(
+                !matches!(
+                    kind,
+                    "died" | "killed" | "overrun-halt" | "trace-unreadable"
+                ),
+                "{what}: fault {f}"
+            );
         }
     }
-    assert_eq!(ctl.summary()["controller"], "gain-scheduled", "the tip-in scenario's default controller");
+    assert_eq!(
+        ctl.summary()["controller"],
+        "gain-scheduled",
+        "the tip-in scenario's default controller"
+    );
     assert_eq!(base.summary()["controller"], "none");
     let p2p_ctl = num(ctl.metrics(), "/accel_p2p_first_mps2");
     let p2p_none = num(base.metrics(), "/accel_p2p_first_mps2");
     println!("first shuffle peak-to-peak: gain-scheduled {p2p_ctl:.4} m/s², none {p2p_none:.4} m/s² ({:.0} % less)", 100.0 * (1.0 - p2p_ctl / p2p_none));
-    assert!(p2p_ctl < p2p_none, "the controller did not reduce the shuffle: {p2p_ctl} vs {p2p_none} m/s²");
+    assert!(
+        p2p_ctl < p2p_none,
+        "the controller did not reduce the shuffle: {p2p_ctl} vs {p2p_none} m/s²"
+    );
 }
 
 #[test]
@@ -317,18 +493,35 @@ fn two_rigs_at_once_do_not_interfere() {
         reference.assert_completed();
         let what = format!("concurrent lockstep tip-in/{name}");
         assert_eq!(run.summary()["controller"], name, "{what}: controller");
-        assert_eq!(run.summary()["rt"]["instance"], run.instance.as_str(), "{what}: the rig used another instance id");
+        assert_eq!(
+            run.summary()["rt"]["instance"],
+            run.instance.as_str(),
+            "{what}: the rig used another instance id"
+        );
         assert_no_faults(&what, run);
-        assert_eq!(run.summary()["trace"]["samples"], SHORT_TICKS, "{what}: samples");
+        assert_eq!(
+            run.summary()["trace"]["samples"],
+            SHORT_TICKS,
+            "{what}: samples"
+        );
         assert_eq!(run.summary()["trace"]["dropped"], 0, "{what}: dropped");
-        assert_eq!(run.summary()["timing"]["plant"]["rejected_messages"], 0, "{what}: the plant saw another rig's messages");
+        assert_eq!(
+            run.summary()["timing"]["plant"]["rejected_messages"],
+            0,
+            "{what}: the plant saw another rig's messages"
+        );
         assert_same_metrics(&what, run, reference);
         assert_bit_identical(&what, &read(run), &read(reference), &context(run));
     }
-    assert_ne!(a.metrics(), b.metrics(), "different controllers must give different runs");
+    assert_ne!(
+        a.metrics(),
+        b.metrics(),
+        "different controllers must give different runs"
+    );
     println!(
         "accel_p2p_first: none {} m/s², linear {} m/s²",
-        a.metrics()["accel_p2p_first_mps2"], b.metrics()["accel_p2p_first_mps2"]
+        a.metrics()["accel_p2p_first_mps2"],
+        b.metrics()["accel_p2p_first_mps2"]
     );
 }
 
@@ -346,19 +539,44 @@ fn rrd_has_one_sample_per_plant_tick_and_inspect_matches_summary() {
     assert_eq!(s["trace"]["dropped"], 0, "summary trace.dropped");
     // Lockstep counts allocations per tick too: none after start-up.
     for p in ["plant", "actuator", "controller"] {
-        assert_eq!(s["timing"][p]["cycle_allocations"], 0, "lockstep: {p} allocated inside its ticks");
-        assert_eq!(s["timing"][p]["rejected_messages"], 0, "lockstep: {p} rejected messages");
+        assert_eq!(
+            s["timing"][p]["cycle_allocations"], 0,
+            "lockstep: {p} allocated inside its ticks"
+        );
+        assert_eq!(
+            s["timing"][p]["rejected_messages"], 0,
+            "lockstep: {p} rejected messages"
+        );
     }
-    assert_eq!(s["timing"]["controller"]["cycles"], ticks / 10, "controller steps");
+    assert_eq!(
+        s["timing"]["controller"]["cycles"],
+        ticks / 10,
+        "controller steps"
+    );
 
     // `rig inspect --json` recomputes the metrics from the recording.
     let trace_path = run.trace_path();
-    let (st, stdout, stderr) = run_binary(&bin("rig"), &["inspect", trace_path.to_str().unwrap(), "--json"], Duration::from_secs(120));
+    let (st, stdout, stderr) = run_binary(
+        &bin("rig"),
+        &["inspect", trace_path.to_str().unwrap(), "--json"],
+        Duration::from_secs(120),
+    );
     assert!(st.success(), "rig inspect: {st}: {stderr}");
-    let inspect: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("rig inspect --json: {e}: {stdout}"));
-    assert_eq!(inspect["metrics"], s["metrics"], "rig inspect metrics != summary.json metrics");
-    assert_eq!(inspect["summary"]["has_footer"], true, "the viewer finished the file");
-    assert!(inspect["summary"]["stopped_early"].is_null(), "{}", inspect["summary"]["stopped_early"]);
+    let inspect: Value = serde_json::from_str(&stdout)
+        .unwrap_or_else(|e| panic!("rig inspect --json: {e}: {stdout}"));
+    assert_eq!(
+        inspect["metrics"], s["metrics"],
+        "rig inspect metrics != summary.json metrics"
+    );
+    assert_eq!(
+        inspect["summary"]["has_footer"], true,
+        "the viewer finished the file"
+    );
+    assert!(
+        inspect["summary"]["stopped_early"].is_null(),
+        "{}",
+        inspect["summary"]["stopped_early"]
+    );
 
     // One row per plant tick, ticks 0..N contiguous, sim_time = tick · dt.
     let trace = read(&run);
@@ -367,15 +585,36 @@ fn rrd_has_one_sample_per_plant_tick_and_inspect_matches_summary() {
         let ent = trace.entity(e).unwrap_or_else(|| panic!("no {e}"));
         assert_eq!(ent.len(), ticks, "{e}: rows");
         let bad = ent.tick.iter().enumerate().find(|&(i, &k)| k != i as i64);
-        assert!(bad.is_none(), "{e}: ticks not contiguous 0..{ticks}: first mismatch {bad:?}");
-        let bad = ent.sim_time_ns.iter().enumerate().find(|&(i, &t)| t != i as i64 * tick_ns);
-        assert!(bad.is_none(), "{e}: sim_time != tick · {tick_ns} ns: {bad:?}");
+        assert!(
+            bad.is_none(),
+            "{e}: ticks not contiguous 0..{ticks}: first mismatch {bad:?}"
+        );
+        let bad = ent
+            .sim_time_ns
+            .iter()
+            .enumerate()
+            .find(|&(i, &t)| t != i as i64 * tick_ns);
+        assert!(
+            bad.is_none(),
+            "{e}: sim_time != tick · {tick_ns} ns: {bad:?}"
+        );
     }
     for e in PER_CONTROLLER_STEP {
         let ent = trace.entity(e).unwrap_or_else(|| panic!("no {e}"));
-        assert_eq!(ent.len(), ticks / 10, "{e}: rows (one per 10 ms controller step)");
-        let bad = ent.tick.iter().enumerate().find(|&(i, &k)| k != 10 * i as i64);
-        assert!(bad.is_none(), "{e}: controller steps not at ticks 0, 10, 20, …: {bad:?}");
+        assert_eq!(
+            ent.len(),
+            ticks / 10,
+            "{e}: rows (one per 10 ms controller step)"
+        );
+        let bad = ent
+            .tick
+            .iter()
+            .enumerate()
+            .find(|&(i, &k)| k != 10 * i as i64);
+        assert!(
+            bad.is_none(),
+            "{e}: controller steps not at ticks 0, 10, 20, …: {bad:?}"
+        );
     }
     // The inspect summary counts the same rows.
     for ent in inspect["summary"]["entities"].as_array().expect("entities") {
@@ -392,7 +631,11 @@ fn rrd_has_one_sample_per_plant_tick_and_inspect_matches_summary() {
 /// no fault, and `--on-death halt` must not turn it into "failed".
 #[test]
 fn clean_lockstep_end_is_not_a_process_death() {
-    let run = RigRun::new("tip-in", "lockstep").set("drive.duration_s=2").arg("--on-death").arg("halt").run();
+    let run = RigRun::new("tip-in", "lockstep")
+        .set("drive.duration_s=2")
+        .arg("--on-death")
+        .arg("halt")
+        .run();
     run.assert_completed();
     assert_no_faults("lockstep tip-in with --on-death halt", &run);
     assert_eq!(run.summary()["trace"]["samples"], 2000);
@@ -401,12 +644,26 @@ fn clean_lockstep_end_is_not_a_process_death() {
 fn assert_one_line_usage_error(name: &str, args: &[&str]) {
     let (st, stdout, stderr) = run_binary(&bin(name), args, Duration::from_secs(30));
     let what = format!("{name} {args:?}");
-    assert_eq!(st.code(), Some(2), "{what}: exit status {st} (stderr: {stderr})");
+    assert_eq!(
+        st.code(),
+        Some(2),
+        "{what}: exit status {st} (stderr: {stderr})"
+    );
     assert!(!stderr.contains("panicked"), "{what}: panicked: {stderr}");
     let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "{what}: expected one stderr line, got: {stderr:?}");
-    assert!(lines[0].starts_with(&format!("{name}: ")), "{what}: message not prefixed with the process name: {stderr:?}");
-    assert!(stdout.trim().is_empty(), "{what}: printed on stdout: {stdout:?}");
+    assert_eq!(
+        lines.len(),
+        1,
+        "{what}: expected one stderr line, got: {stderr:?}"
+    );
+    assert!(
+        lines[0].starts_with(&format!("{name}: ")),
+        "{what}: message not prefixed with the process name: {stderr:?}"
+    );
+    assert!(
+        stdout.trim().is_empty(),
+        "{what}: printed on stdout: {stdout:?}"
+    );
 }
 
 #[test]
@@ -425,15 +682,69 @@ fn process_binaries_reject_bad_arguments() {
     let cases: Vec<Vec<&str>> = vec![
         vec![],
         vec!["--mode", "bogus"],
-        vec!["--instance", id, "--session", "1", "--mode", "bogus", "--spec", missing],
-        vec!["--instance", id, "--session", "one", "--mode", "lockstep", "--spec", missing],
-        vec!["--instance", "not an id", "--session", "1", "--mode", "lockstep", "--spec", missing],
+        vec![
+            "--instance",
+            id,
+            "--session",
+            "1",
+            "--mode",
+            "bogus",
+            "--spec",
+            missing,
+        ],
+        vec![
+            "--instance",
+            id,
+            "--session",
+            "one",
+            "--mode",
+            "lockstep",
+            "--spec",
+            missing,
+        ],
+        vec![
+            "--instance",
+            "not an id",
+            "--session",
+            "1",
+            "--mode",
+            "lockstep",
+            "--spec",
+            missing,
+        ],
         vec!["--instance", id, "--session", "1", "--mode", "lockstep"],
         vec!["--instance", id, "--session"],
         vec!["--no-such-flag"],
-        vec!["--instance", id, "--session", "1", "--mode", "lockstep", "--spec", missing],
-        vec!["--instance", id, "--session", "1", "--mode", "realtime", "--spec", bad_json],
-        vec!["--instance", id, "--session", "1", "--mode", "realtime", "--spec", empty_spec],
+        vec![
+            "--instance",
+            id,
+            "--session",
+            "1",
+            "--mode",
+            "lockstep",
+            "--spec",
+            missing,
+        ],
+        vec![
+            "--instance",
+            id,
+            "--session",
+            "1",
+            "--mode",
+            "realtime",
+            "--spec",
+            bad_json,
+        ],
+        vec![
+            "--instance",
+            id,
+            "--session",
+            "1",
+            "--mode",
+            "realtime",
+            "--spec",
+            empty_spec,
+        ],
     ];
     for name in ["plant-rt", "actuator-model", "controller-rt"] {
         for args in &cases {
@@ -444,16 +755,58 @@ fn process_binaries_reject_bad_arguments() {
     let out = tmp.path().join("out");
     let out = out.to_str().unwrap();
     for args in [
-        vec!["run", "no-such-scenario", "--mode", "inprocess", "--out", out, "--quiet"],
-        vec!["run", "tip-in", "--mode", "inprocess", "--out", out, "--quiet", "--set", "nosuch.key=1"],
-        vec!["run", "tip-in", "--mode", "inprocess", "--out", out, "--quiet", "--controller", "no-such-controller"],
-        vec!["run", "tip-in", "--mode", "lockstep", "--out", out, "--quiet", "--instance", "not an id"],
+        vec![
+            "run",
+            "no-such-scenario",
+            "--mode",
+            "inprocess",
+            "--out",
+            out,
+            "--quiet",
+        ],
+        vec![
+            "run",
+            "tip-in",
+            "--mode",
+            "inprocess",
+            "--out",
+            out,
+            "--quiet",
+            "--set",
+            "nosuch.key=1",
+        ],
+        vec![
+            "run",
+            "tip-in",
+            "--mode",
+            "inprocess",
+            "--out",
+            out,
+            "--quiet",
+            "--controller",
+            "no-such-controller",
+        ],
+        vec![
+            "run",
+            "tip-in",
+            "--mode",
+            "lockstep",
+            "--out",
+            out,
+            "--quiet",
+            "--instance",
+            "not an id",
+        ],
         vec!["inspect", missing],
     ] {
         let (st, _, stderr) = run_binary(&bin("rig"), &args, Duration::from_secs(60));
         assert_eq!(st.code(), Some(2), "rig {args:?}: {st}: {stderr}");
         assert!(!stderr.contains("panicked"), "rig {args:?}: {stderr}");
-        assert_eq!(stderr.trim().lines().count(), 1, "rig {args:?}: expected one line: {stderr:?}");
+        assert_eq!(
+            stderr.trim().lines().count(),
+            1,
+            "rig {args:?}: expected one line: {stderr:?}"
+        );
         assert!(stderr.starts_with("error: "), "rig {args:?}: {stderr:?}");
     }
 }

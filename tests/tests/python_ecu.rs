@@ -24,15 +24,24 @@ fn repo() -> PathBuf {
 fn python() -> &'static Path {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| {
-        let out = Command::new("bash").arg(repo().join("scripts/iceoryx2-python.sh")).output().expect("running scripts/iceoryx2-python.sh");
-        assert!(out.status.success(), "scripts/iceoryx2-python.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
+        let out = Command::new("bash")
+            .arg(repo().join("scripts/iceoryx2-python.sh"))
+            .output()
+            .expect("running scripts/iceoryx2-python.sh");
+        assert!(
+            out.status.success(),
+            "scripts/iceoryx2-python.sh failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
     })
 }
 
 /// Starts the Python ECU against the run of `rig` once its connect.json exists.
 fn start_ecu(rig: &mut RunningRig, extra: &[&str]) -> (Child, PathBuf) {
-    let connect = rig.wait_for_file("connect.json", Duration::from_secs(60)).expect("the rig wrote no connect.json");
+    let connect = rig
+        .wait_for_file("connect.json", Duration::from_secs(60))
+        .expect("the rig wrote no connect.json");
     let log = rig.out().join("python-ecu.stderr");
     let child = Command::new(python())
         .arg(repo().join("examples/python-ecu/ecu.py"))
@@ -48,7 +57,11 @@ fn start_ecu(rig: &mut RunningRig, extra: &[&str]) -> (Child, PathBuf) {
 }
 
 fn external_rig(extra: &[&str]) -> RigRun {
-    let mut r = RigRun::new("tip-in", "realtime").arg("--external").arg("controller").arg("--connect-timeout").arg("60");
+    let mut r = RigRun::new("tip-in", "realtime")
+        .arg("--external")
+        .arg("controller")
+        .arg("--connect-timeout")
+        .arg("60");
     for a in extra {
         r = r.arg(a);
     }
@@ -69,7 +82,10 @@ fn finish(mut ecu: Child, log: &Path, rig: RunningRig) -> (RigOutput, String) {
 /// Like `assert_completed`, with the ECU's own stderr (e.g. why it refused the rig).
 fn assert_completed(out: &RigOutput, ecu_log: &str) {
     if !out.status.success() {
-        panic!("rig failed ({}); python ECU stderr:\n{ecu_log}\nrig stderr:\n{}", out.status, out.stderr);
+        panic!(
+            "rig failed ({}); python ECU stderr:\n{ecu_log}\nrig stderr:\n{}",
+            out.status, out.stderr
+        );
     }
     out.assert_completed();
 }
@@ -85,12 +101,20 @@ fn faults(out: &RigOutput) -> Vec<(String, String, f64)> {
         .as_array()
         .unwrap()
         .iter()
-        .map(|f| (f["process"].as_str().unwrap().to_string(), f["kind"].as_str().unwrap().to_string(), f["t_s"].as_f64().unwrap()))
+        .map(|f| {
+            (
+                f["process"].as_str().unwrap().to_string(),
+                f["kind"].as_str().unwrap().to_string(),
+                f["t_s"].as_f64().unwrap(),
+            )
+        })
         .collect()
 }
 
 fn p2p(out: &RigOutput) -> f64 {
-    out.metrics()["accel_p2p_first_mps2"].as_f64().unwrap_or_else(|| panic!("no first shuffle p2p: {}", out.metrics()))
+    out.metrics()["accel_p2p_first_mps2"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no first shuffle p2p: {}", out.metrics()))
 }
 
 #[test]
@@ -106,20 +130,35 @@ fn python_ecu_runs_the_tip_in_and_damps_the_shuffle() {
     assert!(accepted > 900, "accepted {accepted}: {e}\n{ctx}");
     assert_eq!(e["rejected"], 0, "{e}\n{ctx}");
     assert!(e["sample_age_us"]["p50"].as_f64().unwrap() > 0.0, "{e}");
-    assert_eq!(e["timing_report"], true, "the ECU sends a final timing report: {e}\n{ctx}");
+    assert_eq!(
+        e["timing_report"], true,
+        "the ECU sends a final timing report: {e}\n{ctx}"
+    );
     let t = &out.summary()["timing"]["controller"];
-    assert!(t["cycles"].as_u64().unwrap() > 900, "python timing report: {t}");
+    assert!(
+        t["cycles"].as_u64().unwrap() > 900,
+        "python timing report: {t}"
+    );
     // It ran the whole time: never silent. (A Python loop on a loaded
     // 2-core machine can miss the actuator's 30 ms watchdog now and then;
     // a brief failsafe is then recorded, which is the rig working.)
     let f = faults(&out);
-    assert!(!f.iter().any(|(_, k, _)| k.starts_with("external-")), "faults {f:?}\n{ctx}");
-    assert!(ecu_log.contains("python-ecu:") && ecu_log.contains("cycles"), "{ecu_log}");
+    assert!(
+        !f.iter().any(|(_, k, _)| k.starts_with("external-")),
+        "faults {f:?}\n{ctx}"
+    );
+    assert!(
+        ecu_log.contains("python-ecu:") && ecu_log.contains("cycles"),
+        "{ecu_log}"
+    );
 
     let none = RigRun::new("tip-in", "inprocess").controller("none").run();
     none.assert_completed();
     let (py, base) = (p2p(&out), p2p(&none));
-    assert!(py < 0.7 * base, "first shuffle p2p: python ECU {py:.3} m/s² vs none {base:.3} m/s²\n{ctx}");
+    assert!(
+        py < 0.7 * base,
+        "first shuffle p2p: python ECU {py:.3} m/s² vs none {base:.3} m/s²\n{ctx}"
+    );
     eprintln!("first shuffle p2p: python ECU {py:.3} m/s², none {base:.3} m/s²");
 }
 
@@ -134,11 +173,29 @@ fn killing_the_python_ecu_mid_run_makes_the_actuator_fail_safe() {
     let (out, ecu_log) = finish(ecu, &log, rig);
     assert_completed(&out, &ecu_log);
     let f = faults(&out);
-    let ctx = format!("faults {f:?}\npython: {ecu_log}\nlogs:\n{}", logs_of(&out.out));
-    let silent = f.iter().find(|(p, k, _)| p == "controller" && k == "external-silent").unwrap_or_else(|| panic!("no external-silent\n{ctx}"));
-    let failsafe = f.iter().find(|(p, k, _)| p == "actuator" && k == "failsafe").unwrap_or_else(|| panic!("no failsafe\n{ctx}"));
-    assert!(failsafe.2 > 2.0 && failsafe.2 < 9.0, "failsafe at {} s\n{ctx}", failsafe.2);
-    assert!((silent.2 - failsafe.2).abs() < 1.0, "silence at {} s, failsafe at {} s\n{ctx}", silent.2, failsafe.2);
+    let ctx = format!(
+        "faults {f:?}\npython: {ecu_log}\nlogs:\n{}",
+        logs_of(&out.out)
+    );
+    let silent = f
+        .iter()
+        .find(|(p, k, _)| p == "controller" && k == "external-silent")
+        .unwrap_or_else(|| panic!("no external-silent\n{ctx}"));
+    let failsafe = f
+        .iter()
+        .find(|(p, k, _)| p == "actuator" && k == "failsafe")
+        .unwrap_or_else(|| panic!("no failsafe\n{ctx}"));
+    assert!(
+        failsafe.2 > 2.0 && failsafe.2 < 9.0,
+        "failsafe at {} s\n{ctx}",
+        failsafe.2
+    );
+    assert!(
+        (silent.2 - failsafe.2).abs() < 1.0,
+        "silence at {} s, failsafe at {} s\n{ctx}",
+        silent.2,
+        failsafe.2
+    );
     let e = external(&out);
     assert!(e["accepted"].as_u64().unwrap() > 100, "{e}");
 }
@@ -147,47 +204,95 @@ fn killing_the_python_ecu_mid_run_makes_the_actuator_fail_safe() {
 fn an_ecu_of_another_session_or_abi_version_is_refused_and_counted() {
     for (flag, value, counter, line) in [
         ("--session", "12345", "rejected_session", "wrong session"),
-        ("--abi-version", "9", "rejected_abi_version", "bus ABI version 9, this rig speaks 1"),
+        (
+            "--abi-version",
+            "9",
+            "rejected_abi_version",
+            "bus ABI version 9, this rig speaks 1",
+        ),
     ] {
         let mut rig = external_rig(&[]).set("drive.duration_s=2").spawn();
         let (ecu, log) = start_ecu(&mut rig, &[flag, value]);
         let (out, ecu_log) = finish(ecu, &log, rig);
         assert_completed(&out, &ecu_log);
         let e = external(&out);
-        let ctx = format!("{flag} {value}: {e}\nstderr: {}\npython: {ecu_log}", out.stderr);
+        let ctx = format!(
+            "{flag} {value}: {e}\nstderr: {}\npython: {ecu_log}",
+            out.stderr
+        );
         assert_eq!(e["accepted"], 0, "{ctx}");
         assert!(e[counter].as_u64().unwrap() > 100, "{ctx}");
         assert_eq!(e["rejected"], e[counter], "{ctx}");
         // One line on the rig's stderr, not one per message.
-        let refused: Vec<&str> = out.stderr.lines().filter(|l| l.contains("refused controller/command")).collect();
+        let refused: Vec<&str> = out
+            .stderr
+            .lines()
+            .filter(|l| l.contains("refused controller/command"))
+            .collect();
         assert_eq!(refused.len(), 1, "{ctx}");
         assert!(refused[0].contains(line), "{ctx}");
         // Never used: the actuator saw no valid command and failed safe.
         let f = faults(&out);
-        assert!(f.iter().any(|(p, k, _)| p == "actuator" && k == "failsafe"), "{f:?}\n{ctx}");
-        let rejected_by_actuator = out.summary()["timing"]["actuator"]["rejected_messages"].as_u64().unwrap();
-        assert!(rejected_by_actuator > 100, "actuator rejected {rejected_by_actuator}\n{ctx}");
+        assert!(
+            f.iter().any(|(p, k, _)| p == "actuator" && k == "failsafe"),
+            "{f:?}\n{ctx}"
+        );
+        let rejected_by_actuator = out.summary()["timing"]["actuator"]["rejected_messages"]
+            .as_u64()
+            .unwrap();
+        assert!(
+            rejected_by_actuator > 100,
+            "actuator rejected {rejected_by_actuator}\n{ctx}"
+        );
     }
 }
 
 #[test]
 fn nothing_connecting_is_one_clear_line_and_exit_1() {
-    let out = RigRun::new("tip-in", "realtime").arg("--external").arg("controller").arg("--connect-timeout").arg("1").run();
+    let out = RigRun::new("tip-in", "realtime")
+        .arg("--external")
+        .arg("controller")
+        .arg("--connect-timeout")
+        .arg("1")
+        .run();
     assert_eq!(out.status.code(), Some(1), "stderr: {}", out.stderr);
     let last = out.stderr.lines().last().unwrap_or("");
-    assert!(last.contains("nothing connected within 1 s") && last.contains("controller/command"), "stderr: {}", out.stderr);
+    assert!(
+        last.contains("nothing connected within 1 s") && last.contains("controller/command"),
+        "stderr: {}",
+        out.stderr
+    );
     assert!(out.stderr.contains("connect.json"), "{}", out.stderr);
     // The rig's own processes were stopped: nothing of this run is left running.
-    let bad = RigRun::new("tip-in", "realtime").arg("--external").arg("plant").run();
+    let bad = RigRun::new("tip-in", "realtime")
+        .arg("--external")
+        .arg("plant")
+        .run();
     assert_eq!(bad.status.code(), Some(2), "{}", bad.stderr);
-    assert!(bad.stderr.contains("--external plant: expected controller or actuator"), "{}", bad.stderr);
-    let kill = RigRun::new("tip-in", "realtime").arg("--external").arg("controller").arg("--kill").arg("controller@1").run();
+    assert!(
+        bad.stderr
+            .contains("--external plant: expected controller or actuator"),
+        "{}",
+        bad.stderr
+    );
+    let kill = RigRun::new("tip-in", "realtime")
+        .arg("--external")
+        .arg("controller")
+        .arg("--kill")
+        .arg("controller@1")
+        .run();
     assert_eq!(kill.status.code(), Some(2), "{}", kill.stderr);
 }
 
 #[test]
 fn python_ecu_follows_the_lockstep_protocol() {
-    let mut rig = RigRun::new("tip-in", "lockstep").set("drive.duration_s=7").arg("--external").arg("controller").arg("--connect-timeout").arg("60").spawn();
+    let mut rig = RigRun::new("tip-in", "lockstep")
+        .set("drive.duration_s=7")
+        .arg("--external")
+        .arg("controller")
+        .arg("--connect-timeout")
+        .arg("60")
+        .spawn();
     let (ecu, log) = start_ecu(&mut rig, &[]);
     let (out, ecu_log) = finish(ecu, &log, rig);
     assert_completed(&out, &ecu_log);
@@ -196,21 +301,43 @@ fn python_ecu_follows_the_lockstep_protocol() {
     // Lockstep: exactly one command per 10th plant tick, none lost.
     assert_eq!(e["accepted"], 700, "{e}\n{ctx}");
     assert!(faults(&out).is_empty(), "{:?}\n{ctx}", faults(&out));
-    let none = RigRun::new("tip-in", "inprocess").controller("none").set("drive.duration_s=7").run();
+    let none = RigRun::new("tip-in", "inprocess")
+        .controller("none")
+        .set("drive.duration_s=7")
+        .run();
     let (py, base) = (p2p(&out), p2p(&none));
-    assert!(py < 0.7 * base, "first shuffle p2p: python ECU {py:.3} vs none {base:.3}\n{ctx}");
+    assert!(
+        py < 0.7 * base,
+        "first shuffle p2p: python ECU {py:.3} vs none {base:.3}\n{ctx}"
+    );
 }
 
 /// `--external actuator`: here the rig's own actuator-model binary, started
 /// by hand from what connect.json says, plays the external actuator.
 #[test]
 fn an_external_actuator_attaches_from_connect_json() {
-    let mut rig = RigRun::new("tip-in", "realtime").set("drive.duration_s=3").arg("--external").arg("actuator").arg("--connect-timeout").arg("60").spawn();
-    let connect = rig.wait_for_file("connect.json", Duration::from_secs(60)).expect("connect.json");
+    let mut rig = RigRun::new("tip-in", "realtime")
+        .set("drive.duration_s=3")
+        .arg("--external")
+        .arg("actuator")
+        .arg("--connect-timeout")
+        .arg("60")
+        .spawn();
+    let connect = rig
+        .wait_for_file("connect.json", Duration::from_secs(60))
+        .expect("connect.json");
     let info: Value = serde_json::from_str(&std::fs::read_to_string(&connect).unwrap()).unwrap();
     let log = rig.out().join("external-actuator.stderr");
     let actuator = Command::new(clutch_hil_tests::bin("actuator-model"))
-        .args(["--instance", info["instance"].as_str().unwrap(), "--session", &info["session_id"].to_string(), "--mode", "realtime", "--spec"])
+        .args([
+            "--instance",
+            info["instance"].as_str().unwrap(),
+            "--session",
+            &info["session_id"].to_string(),
+            "--mode",
+            "realtime",
+            "--spec",
+        ])
         .arg(info["spec"].as_str().unwrap())
         .stdin(Stdio::null())
         .stderr(std::fs::File::create(&log).unwrap())
@@ -222,5 +349,10 @@ fn an_external_actuator_attaches_from_connect_json() {
     assert_eq!(e["process"], "actuator", "{e}");
     assert!(e["accepted"].as_u64().unwrap() > 2500, "{e}\n{alog}");
     assert_eq!(e["timing_report"], true, "{e}");
-    assert!(out.summary()["timing"]["actuator"]["cycles"].as_u64().unwrap() > 2500);
+    assert!(
+        out.summary()["timing"]["actuator"]["cycles"]
+            .as_u64()
+            .unwrap()
+            > 2500
+    );
 }

@@ -18,32 +18,69 @@ const USER: &str = "clutch-hil-ci";
 
 fn id(flag: &str) -> u32 {
     let out = Command::new("id").args([flag, USER]).output().expect("id");
-    String::from_utf8(out.stdout).unwrap().trim().parse().unwrap_or_else(|_| panic!("id {flag} {USER}"))
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("id {flag} {USER}"))
 }
 
 fn ensure_user() -> (u32, u32) {
-    let exists = Command::new("id").arg(USER).stdout(Stdio::null()).stderr(Stdio::null()).status().unwrap().success();
+    let exists = Command::new("id")
+        .arg(USER)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap()
+        .success();
     if !exists {
-        let st = Command::new("useradd").args(["--system", "--no-create-home", "--shell", "/usr/sbin/nologin", USER]).status().expect("useradd");
+        let st = Command::new("useradd")
+            .args([
+                "--system",
+                "--no-create-home",
+                "--shell",
+                "/usr/sbin/nologin",
+                USER,
+            ])
+            .status()
+            .expect("useradd");
         // A parallel test process may have created it meanwhile.
-        assert!(st.success() || Command::new("id").arg(USER).status().unwrap().success(), "useradd {USER} failed");
+        assert!(
+            st.success() || Command::new("id").arg(USER).status().unwrap().success(),
+            "useradd {USER} failed"
+        );
     }
     (id("-u"), id("-g"))
 }
 
 /// A `rig` command, as root or (with `as_user`) as the second user, with a
 /// clean environment (no root TMPDIR/HOME leaking into the other user).
-fn rig(bin_dir: &Path, as_user: Option<(u32, u32)>, args: &[String], tmpdir: Option<&Path>) -> Command {
+fn rig(
+    bin_dir: &Path,
+    as_user: Option<(u32, u32)>,
+    args: &[String],
+    tmpdir: Option<&Path>,
+) -> Command {
     let mut cmd = match as_user {
         Some((uid, gid)) => {
             let mut c = Command::new("setpriv");
-            c.args(["--reuid", &uid.to_string(), "--regid", &gid.to_string(), "--clear-groups", "--"]);
+            c.args([
+                "--reuid",
+                &uid.to_string(),
+                "--regid",
+                &gid.to_string(),
+                "--clear-groups",
+                "--",
+            ]);
             c.arg(bin_dir.join("rig"));
             c
         }
         None => Command::new(bin_dir.join("rig")),
     };
-    cmd.args(args).env_clear().env("PATH", "/usr/local/bin:/usr/bin:/bin").stdin(Stdio::null());
+    cmd.args(args)
+        .env_clear()
+        .env("PATH", "/usr/local/bin:/usr/bin:/bin")
+        .stdin(Stdio::null());
     if let Some(t) = tmpdir {
         cmd.env("TMPDIR", t);
     }
@@ -51,12 +88,22 @@ fn rig(bin_dir: &Path, as_user: Option<(u32, u32)>, args: &[String], tmpdir: Opt
 }
 
 fn outcome(dir: &Path) -> (String, String) {
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default()).unwrap_or_default();
-    (s["outcome"].as_str().unwrap_or("<no summary>").to_string(), s["rt"]["instance"].as_str().unwrap_or("").to_string())
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default(),
+    )
+    .unwrap_or_default();
+    (
+        s["outcome"].as_str().unwrap_or("<no summary>").to_string(),
+        s["rt"]["instance"].as_str().unwrap_or("").to_string(),
+    )
 }
 
 fn show(o: &Output) -> String {
-    format!("{}\nstderr: {}", o.status, String::from_utf8_lossy(&o.stderr))
+    format!(
+        "{}\nstderr: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 #[test]
@@ -68,7 +115,10 @@ fn root_and_another_user_run_rigs_side_by_side() {
     require_binaries();
     let (uid, gid) = ensure_user();
     // The binaries where the other user can run them (the target dir may be under /root).
-    let tmp = tempfile::Builder::new().prefix("clutch-hil-users-").tempdir().unwrap();
+    let tmp = tempfile::Builder::new()
+        .prefix("clutch-hil-users-")
+        .tempdir()
+        .unwrap();
     std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
     let bins = tmp.path().join("bin");
     std::fs::create_dir(&bins).unwrap();
@@ -81,13 +131,37 @@ fn root_and_another_user_run_rigs_side_by_side() {
     std::os::unix::fs::chown(&user_out, Some(uid), Some(gid)).unwrap();
 
     let run_args = |out: &Path| -> Vec<String> {
-        ["run", "tip-in", "--mode", "lockstep", "--set", "drive.duration_s=1.5", "--quiet", "--out"].iter().map(|s| s.to_string()).chain([out.display().to_string()]).collect()
+        [
+            "run",
+            "tip-in",
+            "--mode",
+            "lockstep",
+            "--set",
+            "drive.duration_s=1.5",
+            "--quiet",
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([out.display().to_string()])
+        .collect()
     };
     let root_args = run_args(&root_out);
     let user_args = run_args(&user_out);
-    let root_run = rig(&bins, None, &root_args, None).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let user_run = rig(&bins, Some((uid, gid)), &user_args, None).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let (root_o, user_o) = (root_run.wait_with_output().unwrap(), user_run.wait_with_output().unwrap());
+    let root_run = rig(&bins, None, &root_args, None)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let user_run = rig(&bins, Some((uid, gid)), &user_args, None)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (root_o, user_o) = (
+        root_run.wait_with_output().unwrap(),
+        user_run.wait_with_output().unwrap(),
+    );
     assert!(root_o.status.success(), "root: {}", show(&root_o));
     assert!(user_o.status.success(), "{USER}: {}", show(&user_o));
     let (root_outcome, _) = outcome(&root_out);
@@ -99,7 +173,12 @@ fn root_and_another_user_run_rigs_side_by_side() {
     assert_eq!(user_instance, "rig0");
     let user_dir = PathBuf::from(format!("/tmp/clutch-hil-{uid}"));
     let meta = std::fs::metadata(&user_dir).unwrap();
-    assert_eq!((meta.uid(), meta.mode() & 0o777), (uid, 0o700), "{}", user_dir.display());
+    assert_eq!(
+        (meta.uid(), meta.mode() & 0o777),
+        (uid, 0o700),
+        "{}",
+        user_dir.display()
+    );
     assert!(user_dir.join("iox2").is_dir() && user_dir.join("locks/rig0.lock").is_file());
 
     // A runtime directory that is not the user's (here: root's, planted in
@@ -109,9 +188,14 @@ fn root_and_another_user_run_rigs_side_by_side() {
     std::fs::set_permissions(&planted_tmp, std::fs::Permissions::from_mode(0o777)).unwrap();
     let planted = planted_tmp.join(format!("clutch-hil-{uid}"));
     std::fs::create_dir(&planted).unwrap();
-    let o = rig(&bins, Some((uid, gid)), &user_args, Some(&planted_tmp)).output().unwrap();
+    let o = rig(&bins, Some((uid, gid)), &user_args, Some(&planted_tmp))
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{}", show(&o));
     assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
-    assert!(err.contains(&planted.display().to_string()) && err.contains("owned by uid 0"), "{err}");
+    assert!(
+        err.contains(&planted.display().to_string()) && err.contains("owned by uid 0"),
+        "{err}"
+    );
 }

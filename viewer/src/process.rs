@@ -73,7 +73,12 @@ pub struct Options {
 }
 
 impl Options {
-    pub fn new(instance: impl Into<String>, session: u64, out: impl Into<PathBuf>, mode: Mode) -> Self {
+    pub fn new(
+        instance: impl Into<String>,
+        session: u64,
+        out: impl Into<PathBuf>,
+        mode: Mode,
+    ) -> Self {
         Self {
             instance: instance.into(),
             session,
@@ -114,7 +119,13 @@ pub struct TickGaps {
 impl TickGaps {
     pub fn new(stride: u64) -> Self {
         assert!(stride > 0, "stride must be positive");
-        Self { stride, first: None, last: 0, missing: 0, late: 0 }
+        Self {
+            stride,
+            first: None,
+            last: 0,
+            missing: 0,
+            late: 0,
+        }
     }
 
     /// Records a received tick.
@@ -283,7 +294,13 @@ struct TopicStats {
 
 impl TopicStats {
     fn new(stride: Option<u64>) -> Self {
-        Self { received: 0, rejected: 0, last_reject: None, gaps: stride.map(TickGaps::new), seq: [SeqCount::default(); 3] }
+        Self {
+            received: 0,
+            rejected: 0,
+            last_reject: None,
+            gaps: stride.map(TickGaps::new),
+            seq: [SeqCount::default(); 3],
+        }
     }
 
     fn count(&self) -> TopicCount {
@@ -366,7 +383,8 @@ where
                     self.stats.last_reject = Some(reason);
                     if !matches!(reason, RejectReason::WrongSession { .. }) {
                         let t = v.header().tick;
-                        self.rejected_own_tick = Some(self.rejected_own_tick.map_or(t, |o| o.max(t)));
+                        self.rejected_own_tick =
+                            Some(self.rejected_own_tick.map_or(t, |o| o.max(t)));
                     }
                 }
             }
@@ -544,7 +562,9 @@ impl Viewer {
             let sample = match st.control.receive() {
                 Ok(Some(s)) => s,
                 Ok(None) => break,
-                Err(e) => anyhow::bail!("receiving from \"{}\": {e:?}", topic::RigControl::SPEC.name),
+                Err(e) => {
+                    anyhow::bail!("receiving from \"{}\": {e:?}", topic::RigControl::SPEC.name)
+                }
             };
             let c: msg::RigControl = *sample.payload();
             drop(sample);
@@ -590,12 +610,18 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
     if let Some(dir) = opts.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let recording_id = opts.recording_id.clone().unwrap_or_else(|| opts.session.to_string());
+    let recording_id = opts
+        .recording_id
+        .clone()
+        .unwrap_or_else(|| opts.session.to_string());
     let writer = TraceWriter::create(&opts.out, &recording_id)?;
 
     // Notifier before the subscribers, plant/state subscriber last (module docs).
     let acks = match opts.mode {
-        Mode::Lockstep => Some((bus.notifier(&events::VIEWER_DONE)?, AckCounter::new(VIEWER_ACK_EVERY_TICKS))),
+        Mode::Lockstep => Some((
+            bus.notifier(&events::VIEWER_DONE)?,
+            AckCounter::new(VIEWER_ACK_EVERY_TICKS),
+        )),
         Mode::Realtime => None,
     };
     let control = bus.subscriber::<topic::RigControl>()?;
@@ -615,7 +641,13 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         control,
         control_stats: TopicStats::new(None),
     };
-    let mut viewer = Viewer { session: opts.session, streams, writer, acks, ack_error_reported: false };
+    let mut viewer = Viewer {
+        session: opts.session,
+        streams,
+        writer,
+        acks,
+        ack_error_reported: false,
+    };
 
     let parent = std::os::unix::process::parent_id();
     let (end, error) = match main_loop(&mut viewer, opts, parent) {
@@ -628,12 +660,38 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
     let samples = viewer.writer.samples();
     let (counts, error) = match (viewer.writer.finish(), error) {
         (Ok(c), e) => (c, e),
-        (Err(fe), None) => (SampleCounts { plant: samples, ..SampleCounts::default() }, Some(fe)),
-        (Err(fe), Some(e)) => (SampleCounts { plant: samples, ..SampleCounts::default() }, Some(anyhow::anyhow!("{e:#}; finishing the trace also failed: {fe:#}"))),
+        (Err(fe), None) => (
+            SampleCounts {
+                plant: samples,
+                ..SampleCounts::default()
+            },
+            Some(fe),
+        ),
+        (Err(fe), Some(e)) => (
+            SampleCounts {
+                plant: samples,
+                ..SampleCounts::default()
+            },
+            Some(anyhow::anyhow!(
+                "{e:#}; finishing the trace also failed: {fe:#}"
+            )),
+        ),
     };
-    let end = if error.is_some() { EndReason::Error } else { end };
+    let end = if error.is_some() {
+        EndReason::Error
+    } else {
+        end
+    };
 
-    let status = build_status(opts, &stats, counts, acks_sent, end, t0.elapsed(), error.as_ref());
+    let status = build_status(
+        opts,
+        &stats,
+        counts,
+        acks_sent,
+        end,
+        t0.elapsed(),
+        error.as_ref(),
+    );
     if let Some(path) = &opts.status {
         write_status(path, &status)?;
     }
@@ -664,7 +722,8 @@ fn main_loop(v: &mut Viewer, opts: &Options, parent: u32) -> anyhow::Result<EndR
         }
         if now.duration_since(last_parent_check) >= Duration::from_millis(100) {
             last_parent_check = now;
-            let flowing = last_data.is_some_and(|t| now.duration_since(t) < Duration::from_millis(500));
+            let flowing =
+                last_data.is_some_and(|t| now.duration_since(t) < Duration::from_millis(500));
             if std::os::unix::process::parent_id() != parent && !flowing {
                 break EndReason::Orphaned;
             }
@@ -687,7 +746,9 @@ fn main_loop(v: &mut Viewer, opts: &Options, parent: u32) -> anyhow::Result<EndR
         if r.data > 0 {
             quiet_since = now;
         }
-        if now.duration_since(quiet_since) >= opts.straggler_quiet || now.duration_since(t_end) >= opts.straggler_max {
+        if now.duration_since(quiet_since) >= opts.straggler_quiet
+            || now.duration_since(t_end) >= opts.straggler_max
+        {
             break;
         }
         if r.largest < BEHIND {
@@ -759,7 +820,8 @@ pub fn write_status(path: &Path, status: &Status) -> anyhow::Result<()> {
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
     std::fs::write(&tmp, json).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }
 
@@ -813,7 +875,10 @@ mod tests {
         for seq in (0..100).filter(|s| !(40..43).contains(s)) {
             c.observe(seq);
         }
-        assert_eq!((c.sent(), c.logged(), c.missing(), c.restarts()), (100, 97, 3, 0));
+        assert_eq!(
+            (c.sent(), c.logged(), c.missing(), c.restarts()),
+            (100, 97, 3, 0)
+        );
         // Lost at the start of the run count too.
         let mut c = SeqCount::default();
         c.observe(5);
@@ -821,7 +886,10 @@ mod tests {
         // A restarted sender numbers from 0 again: a new epoch, nothing lost.
         let mut c = SeqCount::default();
         (0..50).chain(0..30).for_each(|s| c.observe(s));
-        assert_eq!((c.sent(), c.logged(), c.missing(), c.restarts()), (80, 80, 0, 1));
+        assert_eq!(
+            (c.sent(), c.logged(), c.missing(), c.restarts()),
+            (80, 80, 0, 1)
+        );
     }
 
     #[test]

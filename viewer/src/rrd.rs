@@ -184,7 +184,11 @@ pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
             anyhow::bail!(
                 "{} is not a readable .rrd file: {}",
                 path.display(),
-                if head.is_empty() { "empty file" } else { "no RRD stream header" }
+                if head.is_empty() {
+                    "empty file"
+                } else {
+                    "no RRD stream header"
+                }
             );
         }
     }

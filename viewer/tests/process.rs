@@ -147,7 +147,13 @@ fn command(k: u64) -> ClutchCommand {
 
 fn timing(k: u64, process: ProcessKind) -> TimingReport {
     let p = process as u64;
-    let pct = |base: u32| Percentiles { min: u(k, base), p50: u(k, base + 1), p99: u(k, base + 2), p999: u(k, base + 3), max: u(k, base + 4) };
+    let pct = |base: u32| Percentiles {
+        min: u(k, base),
+        p50: u(k, base + 1),
+        p99: u(k, base + 2),
+        p999: u(k, base + 3),
+        max: u(k, base + 4),
+    };
     TimingReport {
         header: header_seq(k, k / TIMING_EVERY),
         process: process as u32,
@@ -166,7 +172,11 @@ fn timing(k: u64, process: ProcessKind) -> TimingReport {
     }
 }
 
-const PROCESSES: [ProcessKind; 3] = [ProcessKind::Plant, ProcessKind::Actuator, ProcessKind::Controller];
+const PROCESSES: [ProcessKind; 3] = [
+    ProcessKind::Plant,
+    ProcessKind::Actuator,
+    ProcessKind::Controller,
+];
 
 /// What the viewer should have written for `ticks`: the same messages fed
 /// straight into a `TraceWriter` (overrun markers as the viewer sets them).
@@ -175,7 +185,8 @@ fn write_reference(path: &Path, ticks: impl Iterator<Item = u64>) {
     for k in ticks {
         w.plant_state(&plant(k)).unwrap();
         if plant_overrun(k) {
-            w.mark_overrun(ProcessKind::Plant, k, k * PERIOD_NS).unwrap();
+            w.mark_overrun(ProcessKind::Plant, k, k * PERIOD_NS)
+                .unwrap();
         }
         w.sensors(&sensors(k)).unwrap();
         w.actuator(&actuator(k)).unwrap();
@@ -183,7 +194,8 @@ fn write_reference(path: &Path, ticks: impl Iterator<Item = u64>) {
             w.command(&command(k)).unwrap();
             w.controller(&controller(k)).unwrap();
             if controller_overrun(k) {
-                w.mark_overrun(ProcessKind::Controller, k, k * PERIOD_NS).unwrap();
+                w.mark_overrun(ProcessKind::Controller, k, k * PERIOD_NS)
+                    .unwrap();
             }
         }
         if k % TIMING_EVERY == 0 {
@@ -227,7 +239,14 @@ struct ViewerChild(Option<Child>);
 impl ViewerChild {
     fn spawn(id: &str, mode: &str, dir: &Path, extra: &[&str]) -> Self {
         let child = Command::new(env!("CARGO_BIN_EXE_viewer"))
-            .args(["--instance", id, "--session", &SESSION.to_string(), "--mode", mode])
+            .args([
+                "--instance",
+                id,
+                "--session",
+                &SESSION.to_string(),
+                "--mode",
+                mode,
+            ])
             .arg("--out")
             .arg(dir.join("trace.rrd"))
             .arg("--status")
@@ -260,7 +279,10 @@ impl ViewerChild {
             if t0.elapsed() > timeout {
                 let _ = child.kill();
                 let out = child.wait_with_output().unwrap();
-                panic!("viewer did not exit within {timeout:?}; stderr:\n{}", String::from_utf8_lossy(&out.stderr));
+                panic!(
+                    "viewer did not exit within {timeout:?}; stderr:\n{}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
             }
             std::thread::sleep(Duration::from_millis(5));
         }
@@ -329,7 +351,9 @@ impl FakeRig {
     }
 
     fn stop(&self) {
-        self.control.send_copy(msg::RigControl::new(SESSION, 1, true)).unwrap();
+        self.control
+            .send_copy(msg::RigControl::new(SESSION, 1, true))
+            .unwrap();
     }
 }
 
@@ -366,7 +390,11 @@ impl AckListener {
         let need = k / w - 1;
         let t0 = Instant::now();
         while self.acks < need {
-            assert!(t0.elapsed() < Duration::from_secs(30), "no ack {need} before tick {k} (have {})", self.acks);
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "no ack {need} before tick {k} (have {})",
+                self.acks
+            );
             self.collect(Duration::from_millis(100));
         }
     }
@@ -388,11 +416,19 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
     let rig = FakeRig::new(&id.0);
     let ack_svc = rig.bus.event(&events::VIEWER_DONE).unwrap();
     // the listener exists before the viewer's notifier does: no ack is missed
-    let mut acks = AckListener { listener: ack_svc.listener_builder().create().unwrap(), acks: 0, ids: Vec::new() };
+    let mut acks = AckListener {
+        listener: ack_svc.listener_builder().create().unwrap(),
+        acks: 0,
+        ids: Vec::new(),
+    };
 
     let viewer = ViewerChild::spawn(&id.0, "lockstep", dir.path(), &[]);
     rig.wait_for_viewer();
-    assert_eq!(ack_svc.dynamic_config().number_of_notifiers(), 1, "lockstep viewer has its ack notifier");
+    assert_eq!(
+        ack_svc.dynamic_config().number_of_notifiers(),
+        1,
+        "lockstep viewer has its ack notifier"
+    );
 
     let mut bad_sent = [0u64; 4]; // plant/state, plant/sensors, controller/state, controller/command
     for k in 0..TICKS {
@@ -433,17 +469,31 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
         }
     }
     // a stop of another session is rejected, ours ends the run
-    rig.control.send_copy(msg::RigControl::new(SESSION + 1, 1, true)).unwrap();
+    rig.control
+        .send_copy(msg::RigControl::new(SESSION + 1, 1, true))
+        .unwrap();
     rig.stop();
     let (status, stdout, stderr) = viewer.wait(Duration::from_secs(60));
-    assert!(status.success(), "viewer exit {status:?}; stderr:\n{stderr}");
-    assert!(stdout.is_empty() && stderr.is_empty(), "viewer printed: {stdout}{stderr}");
+    assert!(
+        status.success(),
+        "viewer exit {status:?}; stderr:\n{stderr}"
+    );
+    assert!(
+        stdout.is_empty() && stderr.is_empty(),
+        "viewer printed: {stdout}{stderr}"
+    );
 
     // every due ack came, each exactly once, with the tick's event id
     acks.collect(Duration::from_millis(200));
     let w = VIEWER_ACK_EVERY_TICKS;
-    let due: Vec<usize> = (1..=(TICKS - 1) / w).map(|n| ((n * w) % TICK_EVENT_ID_MODULUS) as usize).collect();
-    assert_eq!(acks.acks, due.len() as u64, "one ack per positive multiple of {w}");
+    let due: Vec<usize> = (1..=(TICKS - 1) / w)
+        .map(|n| ((n * w) % TICK_EVENT_ID_MODULUS) as usize)
+        .collect();
+    assert_eq!(
+        acks.acks,
+        due.len() as u64,
+        "one ack per positive multiple of {w}"
+    );
     let (mut got_ids, mut want_ids) = (acks.ids.clone(), due.clone());
     got_ids.sort_unstable();
     want_ids.sort_unstable();
@@ -454,32 +504,60 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
     assert_eq!(trace.stopped_early, None);
     assert_eq!(trace.recording_id.as_deref(), Some("42"));
     let vehicle = trace.entity("/vehicle").unwrap();
-    assert_eq!(vehicle.tick, (0..TICKS as i64).collect::<Vec<_>>(), "exactly ticks 0..3000");
+    assert_eq!(
+        vehicle.tick,
+        (0..TICKS as i64).collect::<Vec<_>>(),
+        "exactly ticks 0..3000"
+    );
     // values: bit for bit what was sent, checked directly for a few series…
     for (i, k) in (0..TICKS).enumerate() {
         let (p, v) = (plant(k), &vehicle.values);
         assert_eq!(vehicle.sim_time_ns[i], (k * PERIOD_NS) as i64);
-        assert_eq!(v[vehicle.index_of("vehicle_accel").unwrap()][i].to_bits(), p.vehicle_accel_mps2.to_bits());
-        assert_eq!(v[vehicle.index_of("wheel_speed").unwrap()][i].to_bits(), p.wheel_speed_rad_s.to_bits());
+        assert_eq!(
+            v[vehicle.index_of("vehicle_accel").unwrap()][i].to_bits(),
+            p.vehicle_accel_mps2.to_bits()
+        );
+        assert_eq!(
+            v[vehicle.index_of("wheel_speed").unwrap()][i].to_bits(),
+            p.wheel_speed_rad_s.to_bits()
+        );
     }
     let (t, gear) = trace.series("/sensors", "gear").unwrap();
     assert_eq!(t.len(), TICKS as usize);
     assert!((0..TICKS).all(|k| gear[k as usize] == f64::from(sensors(k).gear)));
     let (t, gain) = trace.series("/controller", "gain").unwrap();
     assert_eq!(t.len(), (TICKS / CONTROLLER_EVERY) as usize);
-    assert!((0..TICKS).step_by(10).enumerate().all(|(i, k)| gain[i].to_bits() == controller(k).gain.to_bits()));
+    assert!((0..TICKS)
+        .step_by(10)
+        .enumerate()
+        .all(|(i, k)| gain[i].to_bits() == controller(k).gain.to_bits()));
     let (_, cycles) = trace.series("/timing/actuator", "cycles").unwrap();
     assert_eq!(cycles, [1.0 + 1.0, 1001.0 + 1.0, 2001.0 + 1.0]);
     let marks = |e: &str| trace.entity(e).map(|e| e.tick.clone()).unwrap_or_default();
-    assert_eq!(marks("/timing/overruns/plant"), (0..TICKS as i64).filter(|&k| plant_overrun(k as u64)).collect::<Vec<_>>());
+    assert_eq!(
+        marks("/timing/overruns/plant"),
+        (0..TICKS as i64)
+            .filter(|&k| plant_overrun(k as u64))
+            .collect::<Vec<_>>()
+    );
     assert_eq!(marks("/timing/overruns/controller"), vec![1230]);
     assert!(trace.entity("/timing/overruns/actuator").is_none());
     // …and for every series: equal to the same messages written in-process
     let reference = dir.path().join("reference.rrd");
     write_reference(&reference, 0..TICKS);
     let report = viewer::diff(&trace, &read_trace(&reference).unwrap(), 0.0, 0.0);
-    assert!(report.is_equal(), "viewer trace differs from the reference:\n{report}");
-    assert_eq!(trace.entities.keys().collect::<Vec<_>>(), read_trace(&reference).unwrap().entities.keys().collect::<Vec<_>>());
+    assert!(
+        report.is_equal(),
+        "viewer trace differs from the reference:\n{report}"
+    );
+    assert_eq!(
+        trace.entities.keys().collect::<Vec<_>>(),
+        read_trace(&reference)
+            .unwrap()
+            .entities
+            .keys()
+            .collect::<Vec<_>>()
+    );
 
     let s = read_status(dir.path());
     assert_eq!(s["samples"], TICKS);
@@ -492,8 +570,17 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
     assert_eq!(s["counts"]["controller"], TICKS / CONTROLLER_EVERY);
     assert_eq!(s["counts"]["command"], TICKS / CONTROLLER_EVERY);
     assert_eq!(s["counts"]["timing"], 3 * TICKS / TIMING_EVERY);
-    assert_eq!(s["counts"]["overruns"], (0..TICKS).filter(|&k| plant_overrun(k)).count() as u64 + 1);
-    for t in ["plant/state", "plant/sensors", "actuator/state", "controller/state", "controller/command"] {
+    assert_eq!(
+        s["counts"]["overruns"],
+        (0..TICKS).filter(|&k| plant_overrun(k)).count() as u64 + 1
+    );
+    for t in [
+        "plant/state",
+        "plant/sensors",
+        "actuator/state",
+        "controller/state",
+        "controller/command",
+    ] {
         assert_eq!(s["dropped_by_topic"][t], 0, "{t} dropped");
     }
     assert_eq!(s["rejected_by_topic"]["plant/state"], bad_sent[0]);
@@ -507,7 +594,10 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
     assert_eq!(s["acks_sent"], due.len() as u64);
     assert_eq!(s["mode"], "lockstep");
     assert_eq!(s["end"], "stop");
-    assert!(s["last_reject_by_topic"]["plant/state"].as_str().unwrap().contains("engine_speed_rad_s"));
+    assert!(s["last_reject_by_topic"]["plant/state"]
+        .as_str()
+        .unwrap()
+        .contains("engine_speed_rad_s"));
 }
 
 /// Realtime: no flow control (no notifier); ticks 100..110 are skipped on
@@ -521,7 +611,11 @@ fn realtime_reports_skipped_ticks_as_dropped() {
 
     let viewer = ViewerChild::spawn(&id.0, "realtime", dir.path(), &[]);
     rig.wait_for_viewer();
-    assert_eq!(ack_svc.dynamic_config().number_of_notifiers(), 0, "realtime viewer never acks");
+    assert_eq!(
+        ack_svc.dynamic_config().number_of_notifiers(),
+        0,
+        "realtime viewer never acks"
+    );
 
     for k in (0..TICKS).filter(|k| !(100..110).contains(k)) {
         rig.publish_tick(k);
@@ -532,7 +626,10 @@ fn realtime_reports_skipped_ticks_as_dropped() {
     }
     rig.stop();
     let (status, _, stderr) = viewer.wait(Duration::from_secs(60));
-    assert!(status.success(), "viewer exit {status:?}; stderr:\n{stderr}");
+    assert!(
+        status.success(),
+        "viewer exit {status:?}; stderr:\n{stderr}"
+    );
 
     let s = read_status(dir.path());
     assert_eq!(s["dropped"], 10);
@@ -542,19 +639,39 @@ fn realtime_reports_skipped_ticks_as_dropped() {
     assert_eq!(s["dropped_by_topic"]["plant/state"], 10);
     assert_eq!(s["dropped_by_topic"]["plant/sensors"], 10);
     assert_eq!(s["dropped_by_topic"]["actuator/state"], 10);
-    assert_eq!(s["dropped_by_topic"]["controller/state"], 1, "tick 100 of the 100 Hz stream");
+    assert_eq!(
+        s["dropped_by_topic"]["controller/state"], 1,
+        "tick 100 of the 100 Hz stream"
+    );
     // The same from the senders' numbering (`header.seq`), per topic.
-    for (t, sent, lost) in [("plant/state", TICKS, 10), ("actuator/state", TICKS, 10), ("controller/command", TICKS / CONTROLLER_EVERY, 1)] {
+    for (t, sent, lost) in [
+        ("plant/state", TICKS, 10),
+        ("actuator/state", TICKS, 10),
+        ("controller/command", TICKS / CONTROLLER_EVERY, 1),
+    ] {
         let c = &s["topics"][t];
-        assert_eq!((c["sent_seen"].as_u64(), c["logged"].as_u64(), c["dropped"].as_u64()), (Some(sent), Some(sent - lost), Some(lost)), "{t}: {c}");
+        assert_eq!(
+            (
+                c["sent_seen"].as_u64(),
+                c["logged"].as_u64(),
+                c["dropped"].as_u64()
+            ),
+            (Some(sent), Some(sent - lost), Some(lost)),
+            "{t}: {c}"
+        );
     }
-    assert_eq!(s["topics"]["timing/report"]["dropped"], 0, "three senders on one topic, each numbered on its own");
+    assert_eq!(
+        s["topics"]["timing/report"]["dropped"], 0,
+        "three senders on one topic, each numbered on its own"
+    );
     assert_eq!(s["acks_sent"], 0);
     assert_eq!(s["mode"], "realtime");
 
     let trace = read_trace(dir.path().join("trace.rrd")).unwrap();
     assert!(trace.has_footer);
-    let want: Vec<i64> = (0..TICKS as i64).filter(|k| !(100..110).contains(k)).collect();
+    let want: Vec<i64> = (0..TICKS as i64)
+        .filter(|k| !(100..110).contains(k))
+        .collect();
     assert_eq!(trace.entity("/engine").unwrap().tick, want);
     assert_eq!(trace.entity("/sensors").unwrap().tick, want);
 }
@@ -577,9 +694,15 @@ fn sigterm_and_idle_end_the_run_cleanly() {
     // SAFETY: signalling our own child.
     assert_eq!(unsafe { libc::kill(viewer.pid(), libc::SIGTERM) }, 0);
     let (status, _, stderr) = viewer.wait(Duration::from_secs(30));
-    assert!(status.success(), "viewer exit {status:?}; stderr:\n{stderr}");
+    assert!(
+        status.success(),
+        "viewer exit {status:?}; stderr:\n{stderr}"
+    );
     let s = read_status(dir.path());
-    assert_eq!((s["samples"].as_u64(), s["dropped"].as_u64()), (Some(100), Some(0)));
+    assert_eq!(
+        (s["samples"].as_u64(), s["dropped"].as_u64()),
+        (Some(100), Some(0))
+    );
     assert_eq!(s["end"], "signal");
     assert!(read_trace(dir.path().join("trace.rrd")).unwrap().has_footer);
 
@@ -594,7 +717,10 @@ fn sigterm_and_idle_end_the_run_cleanly() {
         rig.publish_tick(k);
     }
     let (status, _, stderr) = viewer.wait(Duration::from_secs(30));
-    assert!(status.success(), "viewer exit {status:?}; stderr:\n{stderr}");
+    assert!(
+        status.success(),
+        "viewer exit {status:?}; stderr:\n{stderr}"
+    );
     let s = read_status(dir.path());
     assert_eq!(s["end"], "idle");
     assert_eq!(s["first_tick"], 50);
@@ -607,7 +733,15 @@ fn sigterm_and_idle_end_the_run_cleanly() {
 fn bad_instance_id_is_a_flag_error() {
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_viewer"))
-        .args(["--instance", "no spaces", "--session", "1", "--mode", "realtime", "--out"])
+        .args([
+            "--instance",
+            "no spaces",
+            "--session",
+            "1",
+            "--mode",
+            "realtime",
+            "--out",
+        ])
         .arg(dir.path().join("trace.rrd"))
         .output()
         .unwrap();
@@ -653,6 +787,10 @@ fn cpu_use_at_1_khz() {
     let (status, _, stderr) = viewer.wait(Duration::from_secs(30));
     assert!(status.success(), "{stderr}");
     let s = read_status(dir.path());
-    println!("viewer CPU at 1 kHz: {:.1} % of one core ({cpu:.2} s in {wall:.2} s); dropped {}", 100.0 * cpu / wall, s["dropped"]);
+    println!(
+        "viewer CPU at 1 kHz: {:.1} % of one core ({cpu:.2} s in {wall:.2} s); dropped {}",
+        100.0 * cpu / wall,
+        s["dropped"]
+    );
     assert_eq!(s["dropped"], 0);
 }
