@@ -126,6 +126,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::vec_init_then_push)] // the push is what the test counts
     fn vec_push_is_counted() {
         let before_thread = thread_allocations();
         let before_process = allocations();

@@ -400,7 +400,7 @@ impl RtLoop {
             }
             None => OverrunAction::Continue,
         };
-        if self.stats.cycles() % self.report_every == 0 {
+        if self.stats.cycles().is_multiple_of(self.report_every) {
             self.publish_report(header, false);
         }
         action
@@ -541,7 +541,7 @@ pub fn lockstep_wait_slice(
                 } else {
                     // SAFETY: plain syscall; gives the core to another runnable task.
                     unsafe { libc::sched_yield() };
-                    if polls % 64 == 0 && rt::now_ns() - t0 > 1_000_000 {
+                    if polls.is_multiple_of(64) && rt::now_ns() - t0 > 1_000_000 {
                         return false;
                     }
                 }

@@ -453,7 +453,7 @@ where
             }
         }
         ports.receive(Arrival::Stamped, &mut io);
-        if controller_alive && k % cfg.controller_period_ticks == 0 {
+        if controller_alive && k.is_multiple_of(cfg.controller_period_ticks) {
             match wait_for_tick(
                 &controller_done,
                 Some(k),
@@ -508,7 +508,7 @@ impl ViewerPacing {
         if !self.alive {
             return false;
         }
-        if k >= 2 * VIEWER_ACK_EVERY_TICKS && k % VIEWER_ACK_EVERY_TICKS == 0 {
+        if k >= 2 * VIEWER_ACK_EVERY_TICKS && k.is_multiple_of(VIEWER_ACK_EVERY_TICKS) {
             let need = k / VIEWER_ACK_EVERY_TICKS - 1;
             let t0 = Instant::now();
             while self.acks < need {

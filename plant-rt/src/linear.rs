@@ -189,6 +189,7 @@ pub struct ModelReport {
 }
 
 impl SimplifiedModel {
+    #[allow(clippy::needless_range_loop)] // matrix entries by index, as in the paper's eq. 31
     pub fn report(&self) -> ModelReport {
         let (wn, zeta) = self.shuffle_mode();
         let mut a = [[0.0; 3]; 3];

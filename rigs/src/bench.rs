@@ -698,19 +698,16 @@ pub fn ipc_roundtrip_with(
         }
         let mut polls = 0u32;
         loop {
-            match pong_sub
+            if let Some(s) = pong_sub
                 .receive()
                 .map_err(|e| anyhow!("bench/pong: receive: {e:?}"))?
             {
-                Some(s) => {
-                    let h = s.payload().header;
-                    if h.session_id == session_id && h.tick == tick {
-                        return Ok(now_ns() - t0);
-                    }
-                    *stray += 1;
-                    continue;
+                let h = s.payload().header;
+                if h.session_id == session_id && h.tick == tick {
+                    return Ok(now_ns() - t0);
                 }
-                None => {}
+                *stray += 1;
+                continue;
             }
             let check = match &event_ports {
                 Some((_, listener)) => {
@@ -722,7 +719,7 @@ pub fn ipc_roundtrip_with(
                 None => {
                     std::hint::spin_loop();
                     polls = polls.wrapping_add(1);
-                    polls % 65_536 == 0
+                    polls.is_multiple_of(65_536)
                 }
             };
             if check {
@@ -995,12 +992,12 @@ pub fn pong_main_with(
                     .timed_wait(|_| {}, WAIT_SLICE)
                     .map_err(|e| anyhow!("bench/ping: wait: {e:?}"))?;
                 wakes = wakes.wrapping_add(1);
-                n == 0 || wakes % 1024 == 0
+                n == 0 || wakes.is_multiple_of(1024)
             }
             None => {
                 std::hint::spin_loop();
                 wakes = wakes.wrapping_add(1);
-                wakes % 16_384 == 0
+                wakes.is_multiple_of(16_384)
             }
         };
         if check {

@@ -897,6 +897,7 @@ fn draw_legend<'a, DB: DrawingBackend>(
 /// panels, (a) `y1` vs `x` and (b) `y2` vs `x`, as lines with markers.
 /// `points` are `(x, y1, y2)` in any order (sorted by `x` here); non-finite
 /// values are left out of their panel.
+#[allow(clippy::type_complexity)] // two panels of a figure, each a label pair and an accessor
 pub fn plot_sweep(
     path: &Path,
     title: &str,

@@ -833,6 +833,7 @@ pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
 }
 
 /// Rebuild the in-memory trace from a loaded recording.
+#[allow(clippy::needless_range_loop)] // columns of one entity, indexed by row
 pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
     use hil_bus::msg::{
         ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors,

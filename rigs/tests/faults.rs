@@ -711,6 +711,7 @@ fn cmd_series(t: &Trace) -> Vec<f64> {
 }
 
 /// Every recorded signal except timing, bit for bit.
+#[allow(clippy::type_complexity)] // a test helper's one-off map
 fn signals(t: &Trace) -> BTreeMap<String, (Vec<i64>, Vec<i64>, Vec<Vec<u64>>)> {
     t.entities
         .iter()
@@ -732,6 +733,7 @@ fn signals(t: &Trace) -> BTreeMap<String, (Vec<i64>, Vec<i64>, Vec<Vec<u64>>)> {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // parallel arrays indexed by tick
 fn delay_shifts_actuator_trace_by_exactly_d_ticks() {
     let _g = rig_lock();
     let tmp = tempfile::tempdir().unwrap();

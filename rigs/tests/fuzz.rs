@@ -625,6 +625,7 @@ fn mutation() -> impl Strategy<Value = Mutation> {
     ]
 }
 
+#[allow(clippy::type_complexity)] // a one-off mutation table
 fn apply(doc: &mut toml::Value, m: &Mutation) {
     let (idx, f): (usize, Box<dyn Fn(&mut toml::value::Table, &str)>) = match m {
         Mutation::Replace(i, v) => (

@@ -864,7 +864,7 @@ mod tests {
         g.observe(20);
         g.observe(25); // off the grid: no gap, no underflow
         g.observe(40);
-        assert_eq!(g.missing(), 2 + 0);
+        assert_eq!(g.missing(), 2);
     }
 
     #[test]

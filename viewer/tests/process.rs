@@ -339,11 +339,11 @@ impl FakeRig {
         self.plant.send_copy(plant(k)).unwrap();
         self.sensors.send_copy(sensors(k)).unwrap();
         self.actuator.send_copy(actuator(k)).unwrap();
-        if k % CONTROLLER_EVERY == 0 {
+        if k.is_multiple_of(CONTROLLER_EVERY) {
             self.controller.send_copy(controller(k)).unwrap();
             self.command.send_copy(command(k)).unwrap();
         }
-        if k % TIMING_EVERY == 0 {
+        if k.is_multiple_of(TIMING_EVERY) {
             for p in PROCESSES {
                 self.timing.send_copy(timing(k, p)).unwrap();
             }
@@ -384,7 +384,7 @@ impl AckListener {
     /// The plant's rule: before publishing tick `n·W` (n ≥ 2) wait for n − 1 acks.
     fn wait_before(&mut self, k: u64) {
         let w = VIEWER_ACK_EVERY_TICKS;
-        if k < 2 * w || k % w != 0 {
+        if k < 2 * w || !k.is_multiple_of(w) {
             return;
         }
         let need = k / w - 1;

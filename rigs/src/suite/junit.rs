@@ -367,10 +367,8 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                     _ => {}
                 }
             }
-            Event::Text(t) => {
-                if text_of.is_some() {
-                    text += &t.unescape().map_err(|e| e.to_string())?;
-                }
+            Event::Text(t) if text_of.is_some() => {
+                text += &t.unescape().map_err(|e| e.to_string())?;
             }
             Event::End(ref e) => {
                 let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
