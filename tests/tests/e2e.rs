@@ -212,6 +212,31 @@ fn num(v: &Value, path: &str) -> f64 {
         .unwrap_or_else(|| panic!("{path}: not a number in summary: {v}"))
 }
 
+/// `controller.period_ms` over IPC (issue 10): a 5 ms ECU in lockstep is the
+/// in-process run of the same spec, bit for bit, with twice the ECU steps.
+#[test]
+fn a_5_ms_ecu_in_lockstep_equals_inprocess_bit_for_bit() {
+    let period = "controller.period_ms=5";
+    let ls = lockstep("gain-scheduled").set(period).spawn();
+    let ip = inprocess("gain-scheduled").set(period).run();
+    let ls = ls.wait();
+    ls.assert_completed();
+    ip.assert_completed();
+    let what = "tip-in/gain-scheduled, 5 ms ECU, lockstep vs inprocess";
+    assert_no_faults(what, &ls);
+    assert_topics_add_up(what, ls.summary());
+    let steps = ls.summary()["trace"]["topics"]["controller/state"]["logged"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(
+        steps as usize,
+        SHORT_TICKS / 5,
+        "{what}: one ECU step per 5 ticks"
+    );
+    assert_bit_identical(what, &read(&ls), &read(&ip), &context(&ls));
+    assert_same_metrics(what, &ls, &ip);
+}
+
 #[test]
 fn lockstep_equals_inprocess_bit_for_bit() {
     for controller in ["gain-scheduled", "none"] {
