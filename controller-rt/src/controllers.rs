@@ -201,7 +201,7 @@ pub struct ControllerParams {
     /// over-estimates a sliding clutch) pulls harder the larger it is, and
     /// the extra torque fades as the slip closes (a small torque step at
     /// lock-up, no second shunt). Margin 4 Nm + 0.3 Nm per rad/s below 1
-    /// rad/s chosen from a sweep: lock-up bump ≤ 0.24 m/s² for every paper
+    /// rad/s chosen from a sweep: lock-up bump ≤ 0.241 m/s² for every paper
     /// controller (PERFORMANCE.md) ...
     pub handback_slip_gain_nm_per_rad_s: f64,
     /// ... for at most this long [s]; then ramp to N_0 regardless and
@@ -646,6 +646,16 @@ impl Ecu {
         (torque_nm.abs() / self.cal.torque_per_n).clamp(lo, hi)
     }
 
+    /// Rule-based band [N] around the eq. 36 force for `predicted_torque`
+    /// (see [`RuleBand`]).
+    fn rule_band(&self, predicted_torque: f64) -> (f64, f64) {
+        let n36 = self.clamp_for_torque(predicted_torque);
+        match self.p.rule_band {
+            RuleBand::Below => (n36 - self.p.rule_band_n, n36),
+            RuleBand::Centred => (n36 - self.p.rule_band_n, n36 + self.p.rule_band_n),
+        }
+    }
+
     /// ZV-shaped torque demand (needs the demand history).
     fn shaped_demand(&self, demand_now: f64) -> f64 {
         let delayed = self.demand_hist[(self.hist_head + 1) % self.hist_len];
@@ -739,11 +749,7 @@ impl Ecu {
             self.torque_limit = before - engine_share;
             if self.kind == ControllerKind::RuleBased {
                 // Start at the top of the band.
-                let n36 = self.clamp_for_torque(predicted_torque);
-                self.clamp_n = match self.p.rule_band {
-                    RuleBand::Below => n36,
-                    RuleBand::Centred => n36 + self.p.rule_band_n,
-                };
+                self.clamp_n = self.rule_band(predicted_torque).1;
             }
         }
 
@@ -802,11 +808,7 @@ impl Ecu {
                 ControllerKind::RuleBased => {
                     // Eq. 42: ±step inside the band, re-clamped to the
                     // actuator's force limits.
-                    let n36 = self.clamp_for_torque(predicted_torque);
-                    let (lo, hi) = match self.p.rule_band {
-                        RuleBand::Below => (n36 - self.p.rule_band_n, n36),
-                        RuleBand::Centred => (n36 - self.p.rule_band_n, n36 + self.p.rule_band_n),
-                    };
+                    let (lo, hi) = self.rule_band(predicted_torque);
                     let step = if error < 0.0 {
                         -self.p.rule_step_n
                     } else {
