@@ -23,6 +23,8 @@
 //!   trait, each task's typed inputs, the visibility rule of every link.
 //! - [`runner`]: the realtime and lockstep runners driving any task over
 //!   iceoryx2 ([`runner::Ports`] per process).
+//! - [`signals`]: the signal schema — per message, entities, names, units and
+//!   accessors; the trace writer, CSV, `.rrd` read-back and plots read it.
 //! - [`link`]: deterministic per-link fault injection (delay, jitter, drops,
 //!   stuck value, offset, noise) in ticks, allocation-free after construction.
 //!
@@ -39,6 +41,7 @@ pub mod runner;
 pub mod schedule;
 pub mod services;
 pub mod shutdown;
+pub mod signals;
 pub mod timing;
 
 // The unit-test binary counts its own allocations so tests can assert that the

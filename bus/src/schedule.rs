@@ -106,6 +106,16 @@ pub struct ControllerOut {
 pub trait Stamped: Copy {
     fn header(&self) -> &Header;
 }
+impl Stamped for PlantState {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+impl Stamped for ControllerState {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
 impl Stamped for Sensors {
     fn header(&self) -> &Header {
         &self.header

@@ -4,7 +4,8 @@
 //! - [`write_csv`]: one CSV per rate group, `plant_1khz.csv` (plant truth,
 //!   sensors and actuator, one row per 1 ms tick) and `controller_100hz.csv`
 //!   (controller internals and the command it issued, one row per 10 ms).
-//!   Column names carry their units (`vehicle_accel [m/s^2]`); values are
+//!   Columns are the signal schema's ([`hil_bus::signals`]), named with their
+//!   units (`vehicle_accel [m/s²]`); values are
 //!   written with Rust's shortest round-trip formatting, so parsing a cell
 //!   gives back the exact f64.
 //! - [`plot_run`]: the paper's 2×2 response figure (figs. 14, 15, 19, 22):
@@ -25,6 +26,8 @@ use std::sync::OnceLock;
 
 use anyhow::{anyhow, bail, Context};
 use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
+use hil_bus::schedule::Stamped;
+use hil_bus::signals::{self, Group, Kind, Signal};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -39,306 +42,31 @@ pub const PLANT_CSV: &str = "plant_1khz.csv";
 /// File name of the 100 Hz group (controller state + command).
 pub const CONTROLLER_CSV: &str = "controller_100hz.csv";
 
-/// One cell value: floats in shortest round-trip form, integers as integers.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Value {
-    F(f64),
-    U(u64),
-}
-
-impl fmt::Display for Value {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Value::F(v) => write!(f, "{v}"),
-            Value::U(v) => write!(f, "{v}"),
-        }
-    }
-}
-
-/// One CSV column of message type `T`: bare name, unit, accessor.
-/// The header cell is `"{prefix}{name} [{unit}]"`.
-pub struct Column<T> {
-    pub name: &'static str,
-    pub unit: &'static str,
-    pub get: fn(&T) -> Value,
-}
-
-use Value::{F, U};
-
-/// Plant truth, one row per tick.
-pub const PLANT_COLUMNS: &[Column<PlantState>] = &[
-    Column {
-        name: "engine_torque",
-        unit: "Nm",
-        get: |p| F(p.engine_torque_nm),
-    },
-    Column {
-        name: "engine_speed",
-        unit: "rad/s",
-        get: |p| F(p.engine_speed_rad_s),
-    },
-    Column {
-        name: "clutch_disc_speed",
-        unit: "rad/s",
-        get: |p| F(p.clutch_disc_speed_rad_s),
-    },
-    Column {
-        name: "clutch_slip_speed",
-        unit: "rad/s",
-        get: |p| F(p.clutch_slip_speed_rad_s),
-    },
-    Column {
-        name: "clutch_friction_torque",
-        unit: "Nm",
-        get: |p| F(p.clutch_friction_torque_nm),
-    },
-    Column {
-        name: "clutch_capacity",
-        unit: "Nm",
-        get: |p| F(p.clutch_capacity_nm),
-    },
-    Column {
-        name: "clamp_force",
-        unit: "N",
-        get: |p| F(p.clamp_force_n),
-    },
-    Column {
-        name: "damper_twist",
-        unit: "rad",
-        get: |p| F(p.damper_twist_rad),
-    },
-    Column {
-        name: "damper_torque",
-        unit: "Nm",
-        get: |p| F(p.damper_torque_nm),
-    },
-    Column {
-        name: "transmission_speed",
-        unit: "rad/s",
-        get: |p| F(p.transmission_speed_rad_s),
-    },
-    Column {
-        name: "shaft_twist",
-        unit: "rad",
-        get: |p| F(p.shaft_twist_rad),
-    },
-    Column {
-        name: "shaft_torque",
-        unit: "Nm",
-        get: |p| F(p.shaft_torque_nm),
-    },
-    Column {
-        name: "wheel_speed",
-        unit: "rad/s",
-        get: |p| F(p.wheel_speed_rad_s),
-    },
-    Column {
-        name: "tire_slip",
-        unit: "-",
-        get: |p| F(p.tire_slip),
-    },
-    Column {
-        name: "tire_force",
-        unit: "N",
-        get: |p| F(p.tire_force_n),
-    },
-    Column {
-        name: "vehicle_speed",
-        unit: "m/s",
-        get: |p| F(p.vehicle_speed_mps),
-    },
-    Column {
-        name: "vehicle_accel",
-        unit: "m/s^2",
-        get: |p| F(p.vehicle_accel_mps2),
-    },
-    Column {
-        name: "vehicle_position",
-        unit: "m",
-        get: |p| F(p.vehicle_position_m),
-    },
-    Column {
-        name: "clutch_work",
-        unit: "J",
-        get: |p| F(p.clutch_work_j),
-    },
-    Column {
-        name: "clutch_slip_angle",
-        unit: "rad",
-        get: |p| F(p.clutch_slip_angle_rad),
-    },
-    Column {
-        name: "clutch_stuck",
-        unit: "-",
-        get: |p| U(p.clutch_stuck as u64),
-    },
-    Column {
-        name: "backlash_contact",
-        unit: "-",
-        get: |p| U(p.backlash_contact as u64),
-    },
-    Column {
-        name: "overrun",
-        unit: "-",
-        get: |p| U(p.overrun as u64),
-    },
-];
-
-/// Sensors, prefixed `sensor_` in the 1 kHz file.
-pub const SENSOR_COLUMNS: &[Column<Sensors>] = &[
-    Column {
-        name: "engine_speed",
-        unit: "rad/s",
-        get: |s| F(s.engine_speed_rad_s),
-    },
-    Column {
-        name: "wheel_speed",
-        unit: "rad/s",
-        get: |s| F(s.wheel_speed_rad_s),
-    },
-    Column {
-        name: "vehicle_speed",
-        unit: "m/s",
-        get: |s| F(s.vehicle_speed_mps),
-    },
-    Column {
-        name: "engine_torque_demand",
-        unit: "Nm",
-        get: |s| F(s.engine_torque_demand_nm),
-    },
-    Column {
-        name: "engine_torque",
-        unit: "Nm",
-        get: |s| F(s.engine_torque_nm),
-    },
-    Column {
-        name: "road_gradient",
-        unit: "rad",
-        get: |s| F(s.road_gradient_rad),
-    },
-    Column {
-        name: "gear",
-        unit: "-",
-        get: |s| U(s.gear as u64),
-    },
-];
-
-/// Actuator, prefixed `actuator_` in the 1 kHz file.
-pub const ACTUATOR_COLUMNS: &[Column<ActuatorState>] = &[
-    Column {
-        name: "clamp_force",
-        unit: "N",
-        get: |a| F(a.clamp_force_n),
-    },
-    Column {
-        name: "clamp_force_cmd",
-        unit: "N",
-        get: |a| F(a.clamp_force_cmd_n),
-    },
-    Column {
-        name: "command_age",
-        unit: "s",
-        get: |a| F(a.command_age_s),
-    },
-    Column {
-        name: "failsafe",
-        unit: "-",
-        get: |a| U(a.failsafe as u64),
-    },
-    Column {
-        name: "overrun",
-        unit: "-",
-        get: |a| U(a.overrun as u64),
-    },
-];
-
-/// Controller internals, one row per controller step.
-pub const CONTROLLER_COLUMNS: &[Column<ControllerState>] = &[
-    Column {
-        name: "desired_accel",
-        unit: "m/s^2",
-        get: |c| F(c.desired_accel_mps2),
-    },
-    Column {
-        name: "measured_accel",
-        unit: "m/s^2",
-        get: |c| F(c.measured_accel_mps2),
-    },
-    Column {
-        name: "gain",
-        unit: "Nm/(rad/s^2)",
-        get: |c| F(c.gain),
-    },
-    Column {
-        name: "clutch_torque_limit",
-        unit: "Nm",
-        get: |c| F(c.clutch_torque_limit_nm),
-    },
-    Column {
-        name: "clamp_force_cmd",
-        unit: "N",
-        get: |c| F(c.clamp_force_cmd_n),
-    },
-    Column {
-        name: "engine_torque_limit",
-        unit: "Nm",
-        get: |c| F(c.engine_torque_limit_nm),
-    },
-    Column {
-        name: "mode",
-        unit: "-",
-        get: |c| U(c.mode as u64),
-    },
-    Column {
-        name: "overrun",
-        unit: "-",
-        get: |c| U(c.overrun as u64),
-    },
-];
-
-/// Command issued, prefixed `cmd_` in the 100 Hz file.
-pub const COMMAND_COLUMNS: &[Column<ClutchCommand>] = &[
-    Column {
-        name: "clamp_force_cmd",
-        unit: "N",
-        get: |c| F(c.clamp_force_cmd_n),
-    },
-    Column {
-        name: "engine_torque_limit",
-        unit: "Nm",
-        get: |c| F(c.engine_torque_limit_nm),
-    },
-    Column {
-        name: "engine_limit_active",
-        unit: "-",
-        get: |c| U(c.engine_limit_active as u64),
-    },
-];
-
 /// The two leading columns of every file.
 const TIME_COLUMN: &str = "time [s]";
 const TICK_COLUMN: &str = "tick [-]";
 
-/// Messages that carry a [`Header`].
-trait Stamped {
-    fn header(&self) -> &Header;
-}
-macro_rules! stamped {
-    ($($t:ty),*) => { $(impl Stamped for $t { fn header(&self) -> &Header { &self.header } })* };
-}
-stamped!(
-    Sensors,
-    PlantState,
-    ActuatorState,
-    ControllerState,
-    ClutchCommand
-);
-
-/// One message stream of a rate group, with its columns.
+/// One message stream of a rate group: its schema groups ([`signals`]),
+/// in column order, and a prefix for its header cells.
 struct Part<'a, T: 'static> {
     prefix: &'static str,
-    columns: &'static [Column<T>],
+    groups: &'a [&'static Group<T>],
     items: &'a [T],
+}
+
+impl<T> Part<'_, T> {
+    fn columns(&self) -> impl Iterator<Item = &'static Signal<T>> + '_ {
+        self.groups.iter().flat_map(|g| g.signals.iter())
+    }
+}
+
+/// A cell: reals in Rust's shortest round-trip form (parsing gives back the
+/// exact f64), counts and flags as integers.
+fn cell(out: &mut dyn Write, s: &Signal<impl Sized>, value: f64) -> std::io::Result<()> {
+    match s.kind {
+        Kind::Real => write!(out, ",{value}"),
+        Kind::Count | Kind::Flag => write!(out, ",{}", value as u64),
+    }
 }
 
 /// Object-safe view of a [`Part`], so one group can mix message types.
@@ -358,8 +86,8 @@ impl<T: Stamped + 'static> GroupPart for Part<'_, T> {
         self.items[i].header()
     }
     fn write_header(&self, out: &mut dyn Write) -> std::io::Result<()> {
-        for c in self.columns {
-            write!(out, ",{}{} [{}]", self.prefix, c.name, c.unit)?;
+        for c in self.columns() {
+            write!(out, ",{}{}", self.prefix, c.series)?;
         }
         Ok(())
     }
@@ -367,12 +95,12 @@ impl<T: Stamped + 'static> GroupPart for Part<'_, T> {
         match i {
             Some(i) => {
                 let item = &self.items[i];
-                for c in self.columns {
-                    write!(out, ",{}", (c.get)(item))?;
+                for c in self.columns() {
+                    cell(out, c, (c.get)(item))?;
                 }
             }
             None => {
-                for _ in self.columns {
+                for _ in self.columns() {
                     out.write_all(b",")?;
                 }
             }
@@ -453,17 +181,17 @@ fn plant_group(
     (
         Part {
             prefix: "",
-            columns: PLANT_COLUMNS,
+            groups: &signals::PLANT,
             items: &trace.plant,
         },
         Part {
             prefix: "sensor_",
-            columns: SENSOR_COLUMNS,
+            groups: &[&signals::SENSORS],
             items: &trace.sensors,
         },
         Part {
             prefix: "actuator_",
-            columns: ACTUATOR_COLUMNS,
+            groups: &[&signals::ACTUATOR],
             items: &trace.actuator,
         },
     )
@@ -473,12 +201,12 @@ fn controller_group(trace: &RunTrace) -> (Part<'_, ControllerState>, Part<'_, Cl
     (
         Part {
             prefix: "",
-            columns: CONTROLLER_COLUMNS,
+            groups: &[&signals::CONTROLLER],
             items: &trace.controller,
         },
         Part {
             prefix: "cmd_",
-            columns: COMMAND_COLUMNS,
+            groups: &[&signals::COMMAND],
             items: &trace.commands,
         },
     )
@@ -648,34 +376,51 @@ fn time_s(h: &Header) -> f64 {
     h.sim_time_ns as f64 / 1e9
 }
 
-/// One panel of the run figure.
+/// One panel of the run figure: a plant signal of the schema.
 struct RunPanel {
     caption: &'static str,
-    ylabel: &'static str,
-    get: fn(&PlantState) -> f64,
+    /// Axis label; the unit comes from the schema.
+    quantity: &'static str,
+    group: &'static Group<PlantState>,
+    signal: &'static str,
+}
+
+impl RunPanel {
+    fn signal(&self) -> &'static Signal<PlantState> {
+        self.group
+            .signal(self.signal)
+            .unwrap_or_else(|| panic!("{}: no signal {}", self.group.entity, self.signal))
+    }
+    fn ylabel(&self) -> String {
+        format!("{} [{}]", self.quantity, self.signal().unit)
+    }
 }
 
 /// The paper's layout: (a) top left, (b) top right, (c) bottom left, (d) bottom right.
 const RUN_PANELS: [RunPanel; 4] = [
     RunPanel {
         caption: "(a) vehicle acceleration",
-        ylabel: "acceleration [m/s²]",
-        get: |p| p.vehicle_accel_mps2,
+        quantity: "acceleration",
+        group: &signals::VEHICLE,
+        signal: "vehicle_accel",
     },
     RunPanel {
         caption: "(b) clutch torque",
-        ylabel: "clutch torque [Nm]",
-        get: |p| p.clutch_friction_torque_nm,
+        quantity: "clutch torque",
+        group: &signals::CLUTCH,
+        signal: "clutch_friction_torque",
     },
     RunPanel {
         caption: "(c) clutch wear (friction work)",
-        ylabel: "friction work [J]",
-        get: |p| p.clutch_work_j,
+        quantity: "friction work",
+        group: &signals::CLUTCH,
+        signal: "clutch_work",
     },
     RunPanel {
         caption: "(d) clutch normal force",
-        ylabel: "clamp force [N]",
-        get: |p| p.clamp_force_n,
+        quantity: "clamp force",
+        group: &signals::CLUTCH,
+        signal: "clamp_force",
     },
 ];
 
@@ -822,7 +567,7 @@ pub fn plot_run(
     for (area, panel) in grid.split_evenly((2, 2)).iter().zip(RUN_PANELS.iter()) {
         let lines: Vec<Vec<(f64, f64)>> = runs
             .iter()
-            .map(|(_, trace)| decimate(series(trace, panel.get, t0, t1), MAX_POINTS))
+            .map(|(_, trace)| decimate(series(trace, panel.signal().get, t0, t1), MAX_POINTS))
             .collect();
         let (y0, y1) = padded_range(lines.iter().flatten().map(|p| p.1));
         let mut chart = ChartBuilder::on(area)
@@ -836,7 +581,7 @@ pub fn plot_run(
         chart
             .configure_mesh()
             .x_desc("time [s]")
-            .y_desc(panel.ylabel)
+            .y_desc(panel.ylabel())
             .label_style((FAMILY, 14))
             .axis_desc_style((FAMILY, 16))
             .max_light_lines(4)
@@ -1083,7 +828,13 @@ mod tests {
         );
 
         let plant = read_rows(&paths[0]);
-        let n_cols = 2 + PLANT_COLUMNS.len() + SENSOR_COLUMNS.len() + ACTUATOR_COLUMNS.len();
+        let n_cols = 2
+            + signals::PLANT
+                .iter()
+                .map(|g| g.signals.len())
+                .sum::<usize>()
+            + signals::SENSORS.signals.len()
+            + signals::ACTUATOR.signals.len();
         assert_eq!(plant.len() as u64, TICKS + 1, "header + one row per tick");
         assert!(
             plant.iter().all(|r| r.len() == n_cols),
@@ -1092,7 +843,7 @@ mod tests {
         assert_eq!(plant[0][0], "time [s]");
         assert_eq!(plant[0][1], "tick [-]");
         for name in [
-            "vehicle_accel [m/s^2]",
+            "vehicle_accel [m/s²]",
             "clamp_force [N]",
             "clutch_friction_torque [Nm]",
             "clutch_work [J]",
@@ -1113,12 +864,12 @@ mod tests {
         }
 
         let ctrl = read_rows(&paths[1]);
-        let n_ctrl = 2 + CONTROLLER_COLUMNS.len() + COMMAND_COLUMNS.len();
+        let n_ctrl = 2 + signals::CONTROLLER.signals.len() + signals::COMMAND.signals.len();
         assert_eq!(ctrl.len(), trace.controller.len() + 1);
         assert_eq!(ctrl.len() as u64, TICKS / 10 + 1);
         assert!(ctrl.iter().all(|r| r.len() == n_ctrl));
         assert_eq!(ctrl[0].join(","), controller_csv_header());
-        col(&ctrl, "gain [Nm/(rad/s^2)]");
+        col(&ctrl, "gain [Nm/(rad/s²)]");
         col(&ctrl, "cmd_clamp_force_cmd [N]");
         assert_eq!(ctrl[3][1], "20");
         assert_eq!(ctrl[3][0], "0.02");
@@ -1131,9 +882,9 @@ mod tests {
         let paths = write_csv(&trace, dir.path()).unwrap();
         let rows = read_rows(&paths[0]);
         let (ia, ie, is, it, iw) = (
-            col(&rows, "vehicle_accel [m/s^2]"),
+            col(&rows, "vehicle_accel [m/s²]"),
             col(&rows, "engine_speed [rad/s]"),
-            col(&rows, "clutch_stuck [-]"),
+            col(&rows, "clutch_stuck [0/1]"),
             col(&rows, "tire_slip [-]"),
             col(&rows, "time [s]"),
         );
@@ -1271,6 +1022,13 @@ mod tests {
         assert!(a < 4000.0 && b > 4000.0);
         let (a, b) = padded_range([0.0, f64::NAN, 10.0].into_iter());
         assert!(a < 0.0 && b > 10.0);
+    }
+
+    #[test]
+    fn run_panels_name_schema_signals() {
+        let labels: Vec<String> = RUN_PANELS.iter().map(RunPanel::ylabel).collect();
+        assert_eq!(labels[0], "acceleration [m/s²]");
+        assert_eq!(labels[3], "clamp force [N]");
     }
 
     #[test]

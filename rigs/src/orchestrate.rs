@@ -832,214 +832,32 @@ pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
     trace_from_loaded(&viewer::rrd::read_trace(path)?)
 }
 
-/// Rebuild the in-memory trace from a loaded recording.
-#[allow(clippy::needless_range_loop)] // columns of one entity, indexed by row
+/// Rebuild the in-memory trace from a loaded recording, through the signal
+/// schema ([`hil_bus::signals`]): each entity on its own rows (the ECU's
+/// `/command` has rows of its own: hold commands precede the first
+/// `/controller` sample); a missing series is an error, never 0.
 pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
-    use hil_bus::msg::{
-        ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors,
-    };
-    let path = &t.path;
-    // Every entity is read on its own rows (the ECU's /command has rows of
-    // its own: hold commands precede the first /controller sample); a
-    // missing series or a column of another length is an error, never 0.
-    let entity = |name: &str| -> anyhow::Result<&viewer::rrd::EntityTrace> {
-        t.entity(name)
-            .ok_or_else(|| anyhow::anyhow!("{}: no {name} data", path.display()))
-    };
-    let cols = |name: &str, series: &[&str], n: usize| -> anyhow::Result<Vec<&[f64]>> {
-        let e = entity(name)?;
-        series
-            .iter()
-            .map(|s| {
-                let (_, v) = e.series(s).ok_or_else(|| {
-                    anyhow::anyhow!("{}: {name}: series {s} missing", path.display())
-                })?;
-                anyhow::ensure!(
-                    v.len() == n,
-                    "{}: {name}/{s}: {} rows, expected {n}",
-                    path.display(),
-                    v.len()
-                );
-                Ok(v)
-            })
-            .collect()
-    };
-    let header = |e: &viewer::rrd::EntityTrace, i: usize| Header {
-        tick: e.tick[i] as u64,
-        sim_time_ns: e.sim_time_ns[i] as u64,
-        ..Default::default()
-    };
-    let vehicle = entity("/vehicle")?;
-    let n = vehicle.len();
-    let en = cols("/engine", &["engine_torque", "engine_speed"], n)?;
-    let c = cols(
-        "/clutch",
-        &[
-            "clutch_disc_speed",
-            "clutch_slip_speed",
-            "clutch_friction_torque",
-            "clutch_capacity",
-            "clamp_force",
-            "clutch_stuck",
-            "clutch_work",
-            "clutch_slip_angle",
-        ],
-        n,
-    )?;
-    let d = cols(
-        "/driveline",
-        &[
-            "damper_twist",
-            "damper_torque",
-            "transmission_speed",
-            "shaft_twist",
-            "shaft_torque",
-            "backlash_contact",
-        ],
-        n,
-    )?;
-    let v = cols(
-        "/vehicle",
-        &[
-            "wheel_speed",
-            "tire_slip",
-            "tire_force",
-            "vehicle_speed",
-            "vehicle_accel",
-            "vehicle_position",
-        ],
-        n,
-    )?;
-    let mut out = RunTrace::default();
-    for i in 0..n {
-        out.plant.push(PlantState {
-            header: header(vehicle, i),
-            engine_torque_nm: en[0][i],
-            engine_speed_rad_s: en[1][i],
-            clutch_disc_speed_rad_s: c[0][i],
-            clutch_slip_speed_rad_s: c[1][i],
-            clutch_friction_torque_nm: c[2][i],
-            clutch_capacity_nm: c[3][i],
-            clamp_force_n: c[4][i],
-            clutch_stuck: c[5][i] as u32,
-            clutch_work_j: c[6][i],
-            clutch_slip_angle_rad: c[7][i],
-            damper_twist_rad: d[0][i],
-            damper_torque_nm: d[1][i],
-            transmission_speed_rad_s: d[2][i],
-            shaft_twist_rad: d[3][i],
-            shaft_torque_nm: d[4][i],
-            backlash_contact: d[5][i] as u32,
-            wheel_speed_rad_s: v[0][i],
-            tire_slip: v[1][i],
-            tire_force_n: v[2][i],
-            vehicle_speed_mps: v[3][i],
-            vehicle_accel_mps2: v[4][i],
-            vehicle_position_m: v[5][i],
-            overrun: 0,
-            _pad: 0,
-        });
-    }
-    let e = entity("/sensors")?;
-    let se = cols(
-        "/sensors",
-        &[
-            "engine_speed",
-            "wheel_speed",
-            "vehicle_speed",
-            "engine_torque_demand",
-            "engine_torque",
-            "road_gradient",
-            "gear",
-        ],
-        e.len(),
-    )?;
-    for i in 0..e.len() {
-        out.sensors.push(Sensors {
-            header: header(e, i),
-            engine_speed_rad_s: se[0][i],
-            wheel_speed_rad_s: se[1][i],
-            vehicle_speed_mps: se[2][i],
-            engine_torque_demand_nm: se[3][i],
-            engine_torque_nm: se[4][i],
-            road_gradient_rad: se[5][i],
-            gear: se[6][i] as u32,
-            _pad: 0,
-        });
-    }
-    let e = entity("/actuator")?;
-    let ac = cols(
-        "/actuator",
-        &["clamp_force", "clamp_force_cmd", "command_age", "failsafe"],
-        e.len(),
-    )?;
-    for i in 0..e.len() {
-        out.actuator.push(ActuatorState {
-            header: header(e, i),
-            clamp_force_n: ac[0][i],
-            clamp_force_cmd_n: ac[1][i],
-            command_age_s: ac[2][i],
-            command_stamp_ns: 0,
-            failsafe: ac[3][i] as u32,
-            overrun: 0,
-        });
-    }
-    // The ECU may have sent nothing (killed at once): then neither entity exists.
-    if let Some(e) = t.entity("/controller") {
-        let cs = cols(
-            "/controller",
-            &[
-                "desired_accel",
-                "measured_accel",
-                "gain",
-                "clutch_torque_limit",
-                "clamp_force_cmd",
-                "engine_torque_limit",
-                "mode",
-                "sensor_tick",
-                "repeated_samples",
-                "late_samples",
-            ],
-            e.len(),
-        )?;
-        for i in 0..e.len() {
-            out.controller.push(ControllerState {
-                header: header(e, i),
-                desired_accel_mps2: cs[0][i],
-                measured_accel_mps2: cs[1][i],
-                gain: cs[2][i],
-                clutch_torque_limit_nm: cs[3][i],
-                clamp_force_cmd_n: cs[4][i],
-                engine_torque_limit_nm: cs[5][i],
-                mode: cs[6][i] as u32,
-                overrun: 0,
-                sensor_tick: cs[7][i] as u64,
-                repeated_samples: cs[8][i] as u32,
-                late_samples: cs[9][i] as u32,
-            });
-        }
-    }
-    if let Some(e) = t.entity("/command") {
-        let cm = cols(
-            "/command",
-            &[
-                "clamp_force_cmd",
-                "engine_torque_limit",
-                "engine_limit_active",
-            ],
-            e.len(),
-        )?;
-        for i in 0..e.len() {
-            out.commands.push(ClutchCommand {
-                header: header(e, i),
-                clamp_force_cmd_n: cm[0][i],
-                engine_torque_limit_nm: cm[1][i],
-                engine_limit_active: cm[2][i] as u32,
-                _pad: 0,
-            });
-        }
-    }
-    Ok(out)
+    use hil_bus::signals;
+    let need = |what: &str| anyhow::anyhow!("{}: no {what} data", t.path.display());
+    let plant_entities: Vec<&str> = signals::PLANT.iter().map(|g| g.entity).collect();
+    Ok(RunTrace {
+        plant: t
+            .messages(&signals::PLANT, |m| &mut m.header)?
+            .ok_or_else(|| need(&plant_entities.join(", ")))?,
+        sensors: t
+            .messages(&[&signals::SENSORS], |m| &mut m.header)?
+            .ok_or_else(|| need("/sensors"))?,
+        actuator: t
+            .messages(&[&signals::ACTUATOR], |m| &mut m.header)?
+            .ok_or_else(|| need("/actuator"))?,
+        // The ECU may have sent nothing (killed at once): then neither entity exists.
+        controller: t
+            .messages(&[&signals::CONTROLLER], |m| &mut m.header)?
+            .unwrap_or_default(),
+        commands: t
+            .messages(&[&signals::COMMAND], |m| &mut m.header)?
+            .unwrap_or_default(),
+    })
 }
 
 /// `summary.trace.topics`: per topic, the sender's own count of messages

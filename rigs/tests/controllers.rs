@@ -460,7 +460,7 @@ fn run_writes_csv_and_figures_on_request() {
         .lines()
         .next()
         .unwrap()
-        .contains("vehicle_accel [m/s^2]"));
+        .contains("vehicle_accel [m/s²]"));
     let ctrl = std::fs::read_to_string(out.join("controller_100hz.csv")).unwrap();
     assert_eq!(ctrl.lines().count(), 1_001);
     let png = std::fs::read(out.join("figure.png")).unwrap();

@@ -12,32 +12,26 @@
 use std::time::Duration;
 
 use clutch_hil_tests::{bin, require_binaries, run_binary, RigOutput, RigRun};
+use hil_bus::signals;
 use serde_json::Value;
 use viewer::rrd::{read_trace, Trace};
 
-/// Entities written from the plant, actuator and controller messages (the
-/// `/timing/*` entities exist only in realtime/lockstep and are not signals).
-const PLANT_SIDE: [&str; 8] = [
-    "/engine",
-    "/clutch",
-    "/driveline",
-    "/vehicle",
-    "/sensors",
-    "/actuator",
-    "/controller",
-    "/command",
-];
+/// Entities written from the plant, actuator and controller messages, from
+/// the signal schema (the `/timing/*` entities exist only in
+/// realtime/lockstep and are not signals).
+fn plant_side() -> Vec<&'static str> {
+    signals::fixed_groups().iter().map(|g| g.entity()).collect()
+}
 /// The 1 kHz entities: one row per plant tick.
-const PER_TICK: [&str; 6] = [
-    "/engine",
-    "/clutch",
-    "/driveline",
-    "/vehicle",
-    "/sensors",
-    "/actuator",
-];
+fn per_tick() -> Vec<&'static str> {
+    signals::PLANT
+        .iter()
+        .map(|g| g.entity)
+        .chain([signals::SENSORS.entity, signals::ACTUATOR.entity])
+        .collect()
+}
 /// The 100 Hz entities: one row per controller step (every 10th tick).
-const PER_CONTROLLER_STEP: [&str; 2] = ["/controller", "/command"];
+const PER_CONTROLLER_STEP: [&str; 2] = [signals::CONTROLLER.entity, signals::COMMAND.entity];
 
 /// Shortened tip-in (event at 6 s, 1 s after it) for the lockstep tests.
 const SHORT: &str = "drive.duration_s=7";
@@ -118,11 +112,11 @@ fn context(run: &RigOutput) -> String {
 fn assert_bit_identical(what: &str, a: &Trace, b: &Trace, ctx: &str) {
     let only = |t: &Trace| {
         let mut t = t.clone();
-        t.entities.retain(|k, _| PLANT_SIDE.contains(&k.as_str()));
+        t.entities.retain(|k, _| plant_side().contains(&k.as_str()));
         t
     };
     let (pa, pb) = (only(a), only(b));
-    for e in PLANT_SIDE {
+    for e in plant_side() {
         for (side, t) in [("A", &pa), ("B", &pb)] {
             let ent = t.entity(e).unwrap_or_else(|| {
                 panic!(
@@ -146,7 +140,7 @@ fn assert_bit_identical(what: &str, a: &Trace, b: &Trace, ctx: &str) {
 
     let mut problems = Vec::new();
     let mut compared = 0usize;
-    for e in PLANT_SIDE {
+    for e in plant_side() {
         let (ea, eb) = (pa.entity(e).unwrap(), pb.entity(e).unwrap());
         if ea.series_names != eb.series_names {
             problems.push(format!(
@@ -606,7 +600,7 @@ fn rrd_has_one_sample_per_plant_tick_and_inspect_matches_summary() {
     // One row per plant tick, ticks 0..N contiguous, sim_time = tick · dt.
     let trace = read(&run);
     let tick_ns = (tick_s * 1e9).round() as i64;
-    for e in PER_TICK {
+    for e in per_tick() {
         let ent = trace.entity(e).unwrap_or_else(|| panic!("no {e}"));
         assert_eq!(ent.len(), ticks, "{e}: rows");
         let bad = ent.tick.iter().enumerate().find(|&(i, &k)| k != i as i64);

@@ -7,19 +7,14 @@
 use std::time::Duration;
 
 use clutch_hil_tests::{bin, require_binaries, run_binary, RigRun};
+use hil_bus::signals;
 use viewer::rrd::read_trace;
 
-/// The 1 kHz and 100 Hz entities the plant, actuator and controller write.
-const PLANT_SIDE: [&str; 8] = [
-    "/engine",
-    "/clutch",
-    "/driveline",
-    "/vehicle",
-    "/sensors",
-    "/actuator",
-    "/controller",
-    "/command",
-];
+/// The 1 kHz and 100 Hz entities the plant, actuator and controller write
+/// (the signal schema's).
+fn plant_side() -> Vec<&'static str> {
+    signals::fixed_groups().iter().map(|g| g.entity()).collect()
+}
 
 #[test]
 fn spin_lockstep_is_bit_identical_to_inprocess() {
@@ -56,7 +51,7 @@ fn spin_lockstep_is_bit_identical_to_inprocess() {
         read_trace(ip.trace_path()).unwrap(),
     );
     let mut compared = 0usize;
-    for e in PLANT_SIDE {
+    for e in plant_side() {
         let (ea, eb) = (
             a.entity(e)
                 .unwrap_or_else(|| panic!("lockstep trace has no {e}")),

@@ -22,6 +22,9 @@ use rerun::external::arrow::datatypes::Float64Type;
 use rerun::log::{Chunk, LogMsg};
 use rerun::{Scalars, SeriesLines, SeriesPoints, StoreKind, TimelineName};
 
+use hil_bus::msg::Header;
+use hil_bus::signals::Group;
+
 use crate::trace::{strip_unit, SIM_TIME, TICK};
 
 /// The signals of one entity, sorted by (`sim_time`, `tick`), concatenated
@@ -97,6 +100,73 @@ impl Trace {
     /// The entity of that path.
     pub fn entity(&self, entity: &str) -> Option<&EntityTrace> {
         self.entities.get(entity)
+    }
+}
+
+impl Trace {
+    /// Rebuilds the messages of type `T` logged under `groups` (a message
+    /// table of [`hil_bus::signals`]), one per row of the groups' entities,
+    /// with the header's tick and simulated time from the rows' timelines.
+    ///
+    /// Every entity is read on its own rows; the groups of one message must
+    /// have the same rows. Fails (naming the file, entity and series) when
+    /// an entity or series is missing or a column has another length: a
+    /// missing signal never silently becomes 0. Returns `Ok(None)` when none
+    /// of the entities exists (the process sent nothing).
+    pub fn messages<T: Default>(
+        &self,
+        groups: &[&'static Group<T>],
+        header: fn(&mut T) -> &mut Header,
+    ) -> anyhow::Result<Option<Vec<T>>> {
+        let path = self.path.display();
+        if groups.iter().all(|g| self.entity(g.entity).is_none()) {
+            return Ok(None);
+        }
+        let mut out: Vec<T> = Vec::new();
+        let mut rows: &[i64] = &[];
+        for (gi, g) in groups.iter().enumerate() {
+            let e = self
+                .entity(g.entity)
+                .ok_or_else(|| anyhow::anyhow!("{path}: no {} data", g.entity))?;
+            if gi == 0 {
+                rows = &e.tick;
+                out = (0..e.len())
+                    .map(|i| {
+                        let mut m = T::default();
+                        let h = header(&mut m);
+                        h.tick = e.tick[i] as u64;
+                        h.sim_time_ns = e.sim_time_ns[i] as u64;
+                        m
+                    })
+                    .collect();
+            } else {
+                anyhow::ensure!(
+                    e.tick == rows,
+                    "{path}: {}: {} rows, not on the rows of {} ({})",
+                    g.entity,
+                    e.len(),
+                    groups[0].entity,
+                    out.len()
+                );
+            }
+            for s in g.signals {
+                let (_, v) = e.series(s.series).ok_or_else(|| {
+                    anyhow::anyhow!("{path}: {}: series {} missing", g.entity, s.series)
+                })?;
+                anyhow::ensure!(
+                    v.len() == out.len(),
+                    "{path}: {}/{}: {} rows, expected {}",
+                    g.entity,
+                    s.series,
+                    v.len(),
+                    out.len()
+                );
+                for (m, &x) in out.iter_mut().zip(v) {
+                    (s.set)(m, x);
+                }
+            }
+        }
+        Ok(Some(out))
     }
 }
 

@@ -1,7 +1,7 @@
 //! Writing the run's `trace.rrd`: every bus signal on a `sim_time` timeline.
 //!
 //! Layout of the file (what [`crate::rrd::read_trace`] and the `rerun` CLI see):
-//! - one entity per signal group ([`groups`]), each holding *several* scalar
+//! - one entity per signal group of the schema ([`hil_bus::signals`]), each holding *several* scalar
 //!   series: one `Scalars` column whose row is `[value of series 0, series 1, …]`;
 //! - series names, with their unit, logged once per entity as a static
 //!   `SeriesLines` (or `SeriesPoints` for the overrun markers), e.g.
@@ -28,9 +28,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use hil_bus::msg::{
-    ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState, ProcessKind,
-    Sensors, TimingReport,
+    ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
+    TimingReport,
 };
+use hil_bus::signals::{self, AnyGroup, Group, MAX_SIGNALS};
 use rerun::blueprint::{Blueprint, ContainerLike, Grid, Tabs, TimeSeriesView};
 use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
 
@@ -43,189 +44,22 @@ pub const TICK: &str = "tick";
 /// Rows buffered per entity before a block is sent: 250 ms of 1 kHz data.
 pub const DEFAULT_BLOCK_ROWS: usize = 250;
 
-/// A signal group: one entity and the names of its series, in column order.
-///
-/// Names end with their unit in brackets; `[-]` is dimensionless, `[0/1]` a flag.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Group {
-    /// Entity path, e.g. `/vehicle`.
-    pub path: &'static str,
-    /// Series names with units, one per value column.
-    pub series: &'static [&'static str],
+pub use hil_bus::signals::strip_unit;
+
+/// Entity of a process's timing statistics, e.g. `/timing/plant`.
+pub fn timing_entity(process: ProcessKind) -> String {
+    signals::timing_entity(process.name())
 }
 
-impl Group {
-    /// Index of a series by its full name or by its name without the unit.
-    pub fn index_of(&self, name: &str) -> Option<usize> {
-        self.series
-            .iter()
-            .position(|s| *s == name || strip_unit(s) == name)
-    }
-}
-
-/// `"vehicle_accel [m/s²]"` → `"vehicle_accel"`.
-pub fn strip_unit(series_name: &str) -> &str {
-    series_name
-        .split_once(" [")
-        .map_or(series_name, |(bare, _)| bare)
-}
-
-/// The fixed signal groups. Timing groups are per process: see
-/// [`timing_entity`] and [`overrun_entity`].
-pub mod groups {
-    use super::Group;
-
-    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
-    pub const ENGINE: Group = Group {
-        path: "/engine",
-        series: &["engine_torque [Nm]", "engine_speed [rad/s]"],
-    };
-    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
-    pub const CLUTCH: Group = Group {
-        path: "/clutch",
-        series: &[
-            "clutch_disc_speed [rad/s]",
-            "clutch_slip_speed [rad/s]",
-            "clutch_friction_torque [Nm]",
-            "clutch_capacity [Nm]",
-            "clamp_force [N]",
-            "clutch_stuck [0/1]",
-            "clutch_work [J]",
-            "clutch_slip_angle [rad]",
-        ],
-    };
-    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
-    pub const DRIVELINE: Group = Group {
-        path: "/driveline",
-        series: &[
-            "damper_twist [rad]",
-            "damper_torque [Nm]",
-            "transmission_speed [rad/s]",
-            "shaft_twist [rad]",
-            "shaft_torque [Nm]",
-            "backlash_contact [0/1]",
-        ],
-    };
-    /// From [`PlantState`](hil_bus::msg::PlantState), 1 kHz.
-    pub const VEHICLE: Group = Group {
-        path: "/vehicle",
-        series: &[
-            "wheel_speed [rad/s]",
-            "tire_slip [-]",
-            "tire_force [N]",
-            "vehicle_speed [m/s]",
-            "vehicle_accel [m/s²]",
-            "vehicle_position [m]",
-        ],
-    };
-    /// From [`Sensors`](hil_bus::msg::Sensors), 1 kHz: what the ECU sees.
-    pub const SENSORS: Group = Group {
-        path: "/sensors",
-        series: &[
-            "engine_speed [rad/s]",
-            "wheel_speed [rad/s]",
-            "vehicle_speed [m/s]",
-            "engine_torque_demand [Nm]",
-            "engine_torque [Nm]",
-            "road_gradient [rad]",
-            "gear [-]",
-        ],
-    };
-    /// From [`ActuatorState`](hil_bus::msg::ActuatorState), 1 kHz.
-    pub const ACTUATOR: Group = Group {
-        path: "/actuator",
-        series: &[
-            "clamp_force [N]",
-            "clamp_force_cmd [N]",
-            "command_age [s]",
-            "failsafe [0/1]",
-        ],
-    };
-    /// From [`ControllerState`](hil_bus::msg::ControllerState), 100 Hz.
-    pub const CONTROLLER: Group = Group {
-        path: "/controller",
-        series: &[
-            "desired_accel [m/s²]",
-            "measured_accel [m/s²]",
-            "gain [Nm/(rad/s²)]",
-            "clutch_torque_limit [Nm]",
-            "clamp_force_cmd [N]",
-            "engine_torque_limit [Nm]",
-            "mode [0 idle, 1 active, 2 hand-back, 3 hand-back timed out]",
-            "sensor_tick [-]",
-            "repeated_samples [-]",
-            "late_samples [-]",
-        ],
-    };
-    /// From [`ClutchCommand`](hil_bus::msg::ClutchCommand), 100 Hz: what the
-    /// controller actually sent on the bus.
-    pub const COMMAND: Group = Group {
-        path: "/command",
-        series: &[
-            "clamp_force_cmd [N]",
-            "engine_torque_limit [Nm]",
-            "engine_limit_active [0/1]",
-        ],
-    };
-    /// From [`TimingReport`](hil_bus::msg::TimingReport), about 1 Hz per
-    /// process; the path is a prefix, see [`super::timing_entity`].
-    pub const TIMING: Group = Group {
-        path: "/timing",
-        series: &[
-            "cycles [-]",
-            "deadline_misses [-]",
-            "max_consecutive_misses [-]",
-            "rejected_messages [-]",
-            "cycle_allocations [-]",
-            "wake_late_min [µs]",
-            "wake_late_p50 [µs]",
-            "wake_late_p99 [µs]",
-            "wake_late_p999 [µs]",
-            "wake_late_max [µs]",
-            "exec_min [µs]",
-            "exec_p50 [µs]",
-            "exec_p99 [µs]",
-            "exec_p999 [µs]",
-            "exec_max [µs]",
-            "period_jitter_min [µs]",
-            "period_jitter_p50 [µs]",
-            "period_jitter_p99 [µs]",
-            "period_jitter_p999 [µs]",
-            "period_jitter_max [µs]",
-            "e2e_latency_min [µs]",
-            "e2e_latency_p50 [µs]",
-            "e2e_latency_p99 [µs]",
-            "e2e_latency_p999 [µs]",
-            "e2e_latency_max [µs]",
-        ],
-    };
-    /// One point (value 1) per deadline-miss cycle of a process; the path is
-    /// a prefix, see [`super::overrun_entity`].
-    pub const OVERRUNS: Group = Group {
-        path: "/timing/overruns",
-        series: &["deadline_miss [1]"],
-    };
-
-    /// The groups with a fixed entity path, in the order they are documented.
-    pub const FIXED: [Group; 8] = [
-        ENGINE, CLUTCH, DRIVELINE, VEHICLE, SENSORS, ACTUATOR, CONTROLLER, COMMAND,
-    ];
+/// Entity of a process's deadline-miss markers, e.g. `/timing/overruns/plant`.
+pub fn overrun_entity(process: ProcessKind) -> String {
+    signals::overrun_entity(process.name())
 }
 
 /// Name used in entity paths for the process of a [`TimingReport`].
 fn process_name(process: u32) -> String {
     ProcessKind::from_u32(process)
         .map_or_else(|| format!("process{process}"), |p| p.name().to_owned())
-}
-
-/// Entity of a process's timing statistics, e.g. `/timing/plant`.
-pub fn timing_entity(process: ProcessKind) -> String {
-    format!("{}/{}", groups::TIMING.path, process.name())
-}
-
-/// Entity of a process's deadline-miss markers, e.g. `/timing/overruns/plant`.
-pub fn overrun_entity(process: ProcessKind) -> String {
-    format!("{}/{}", groups::OVERRUNS.path, process.name())
 }
 
 /// Options of a [`TraceWriter`].
@@ -271,7 +105,7 @@ enum Style {
 /// Column buffers of one entity, allocated once for `capacity` rows.
 struct Block {
     entity: EntityPath,
-    names: &'static [&'static str],
+    names: Vec<&'static str>,
     style: Style,
     capacity: usize,
     sim_time_ns: Vec<i64>,
@@ -286,10 +120,11 @@ struct Block {
 impl Block {
     fn new(
         entity: impl Into<EntityPath>,
-        names: &'static [&'static str],
+        names: Vec<&'static str>,
         style: Style,
         capacity: usize,
     ) -> Self {
+        let width = names.len();
         Self {
             entity: entity.into(),
             names,
@@ -297,13 +132,26 @@ impl Block {
             capacity,
             sim_time_ns: Vec::with_capacity(capacity),
             tick: Vec::with_capacity(capacity),
-            values: Vec::with_capacity(capacity * names.len()),
+            values: Vec::with_capacity(capacity * width),
             names_logged: false,
         }
     }
 
     fn push(&mut self, rec: &RecordingStream, header: &Header, row: &[f64]) -> anyhow::Result<()> {
         self.push_at(rec, header.tick, header.sim_time_ns, row)
+    }
+
+    /// Appends the signals of `msg` as laid out by `group`.
+    fn push_msg<T>(
+        &mut self,
+        rec: &RecordingStream,
+        group: &Group<T>,
+        header: &Header,
+        msg: &T,
+    ) -> anyhow::Result<()> {
+        let mut row = [0.0; MAX_SIGNALS];
+        let cells = group.fill(msg, &mut row);
+        self.push(rec, header, cells)
     }
 
     fn push_at(
@@ -379,10 +227,8 @@ impl Block {
 pub struct TraceWriter {
     path: PathBuf,
     block_rows: usize,
-    engine: Block,
-    clutch: Block,
-    driveline: Block,
-    vehicle: Block,
+    /// One per entity of [`signals::PLANT`], in that order.
+    plant: Vec<Block>,
     sensors: Block,
     actuator: Block,
     controller: Block,
@@ -428,18 +274,15 @@ impl TraceWriter {
         rec.set_log_tick_enabled(false);
 
         let n = options.block_rows;
-        let block = |g: Group| Block::new(g.path, g.series, Style::Lines, n);
+        let block = |g: &dyn AnyGroup| Block::new(g.entity(), g.series_names(), Style::Lines, n);
         Ok(Self {
             path,
             block_rows: n,
-            engine: block(groups::ENGINE),
-            clutch: block(groups::CLUTCH),
-            driveline: block(groups::DRIVELINE),
-            vehicle: block(groups::VEHICLE),
-            sensors: block(groups::SENSORS),
-            actuator: block(groups::ACTUATOR),
-            controller: block(groups::CONTROLLER),
-            command: block(groups::COMMAND),
+            plant: signals::PLANT.iter().map(|g| block(*g)).collect(),
+            sensors: block(&signals::SENSORS),
+            actuator: block(&signals::ACTUATOR),
+            controller: block(&signals::CONTROLLER),
+            command: block(&signals::COMMAND),
             timing: Vec::new(),
             overruns: Vec::new(),
             counts: SampleCounts::default(),
@@ -463,122 +306,44 @@ impl TraceWriter {
         self.counts
     }
 
-    /// Logs the plant truth into `/engine`, `/clutch`, `/driveline`, `/vehicle`.
+    /// Logs the plant truth into `/vehicle`, `/engine`, `/clutch`,
+    /// `/driveline` and `/plant` ([`signals::PLANT`]).
     pub fn plant_state(&mut self, s: &PlantState) -> anyhow::Result<()> {
-        let h = &s.header;
-        let rec = &self.rec;
-        self.engine
-            .push(rec, h, &[s.engine_torque_nm, s.engine_speed_rad_s])?;
-        self.clutch.push(
-            rec,
-            h,
-            &[
-                s.clutch_disc_speed_rad_s,
-                s.clutch_slip_speed_rad_s,
-                s.clutch_friction_torque_nm,
-                s.clutch_capacity_nm,
-                s.clamp_force_n,
-                f64::from(s.clutch_stuck),
-                s.clutch_work_j,
-                s.clutch_slip_angle_rad,
-            ],
-        )?;
-        self.driveline.push(
-            rec,
-            h,
-            &[
-                s.damper_twist_rad,
-                s.damper_torque_nm,
-                s.transmission_speed_rad_s,
-                s.shaft_twist_rad,
-                s.shaft_torque_nm,
-                f64::from(s.backlash_contact),
-            ],
-        )?;
-        self.vehicle.push(
-            rec,
-            h,
-            &[
-                s.wheel_speed_rad_s,
-                s.tire_slip,
-                s.tire_force_n,
-                s.vehicle_speed_mps,
-                s.vehicle_accel_mps2,
-                s.vehicle_position_m,
-            ],
-        )?;
+        for (block, group) in self.plant.iter_mut().zip(signals::PLANT) {
+            block.push_msg(&self.rec, group, &s.header, s)?;
+        }
         self.counts.plant += 1;
         Ok(())
     }
 
     /// Logs what the ECU sees into `/sensors`.
     pub fn sensors(&mut self, s: &Sensors) -> anyhow::Result<()> {
-        self.sensors.push(
-            &self.rec,
-            &s.header,
-            &[
-                s.engine_speed_rad_s,
-                s.wheel_speed_rad_s,
-                s.vehicle_speed_mps,
-                s.engine_torque_demand_nm,
-                s.engine_torque_nm,
-                s.road_gradient_rad,
-                f64::from(s.gear),
-            ],
-        )?;
+        self.sensors
+            .push_msg(&self.rec, &signals::SENSORS, &s.header, s)?;
         self.counts.sensors += 1;
         Ok(())
     }
 
     /// Logs the actuator state into `/actuator`.
     pub fn actuator(&mut self, s: &ActuatorState) -> anyhow::Result<()> {
-        self.actuator.push(
-            &self.rec,
-            &s.header,
-            &[
-                s.clamp_force_n,
-                s.clamp_force_cmd_n,
-                s.command_age_s,
-                f64::from(s.failsafe),
-            ],
-        )?;
+        self.actuator
+            .push_msg(&self.rec, &signals::ACTUATOR, &s.header, s)?;
         self.counts.actuator += 1;
         Ok(())
     }
 
     /// Logs the controller internals into `/controller`.
     pub fn controller(&mut self, s: &ControllerState) -> anyhow::Result<()> {
-        self.controller.push(
-            &self.rec,
-            &s.header,
-            &[
-                s.desired_accel_mps2,
-                s.measured_accel_mps2,
-                s.gain,
-                s.clutch_torque_limit_nm,
-                s.clamp_force_cmd_n,
-                s.engine_torque_limit_nm,
-                f64::from(s.mode),
-                s.sensor_tick as f64,
-                f64::from(s.repeated_samples),
-                f64::from(s.late_samples),
-            ],
-        )?;
+        self.controller
+            .push_msg(&self.rec, &signals::CONTROLLER, &s.header, s)?;
         self.counts.controller += 1;
         Ok(())
     }
 
     /// Logs the command the controller sent into `/command`.
     pub fn command(&mut self, c: &ClutchCommand) -> anyhow::Result<()> {
-        self.command.push(
-            &self.rec,
-            &c.header,
-            &[
-                c.clamp_force_cmd_n,
-                c.engine_torque_limit_nm,
-                f64::from(c.engine_limit_active),
-            ],
-        )?;
+        self.command
+            .push_msg(&self.rec, &signals::COMMAND, &c.header, c)?;
         self.counts.command += 1;
         Ok(())
     }
@@ -590,32 +355,18 @@ impl TraceWriter {
         let idx = match self.timing.iter().position(|(p, _)| *p == r.process) {
             Some(i) => i,
             None => {
-                let entity = format!("{}/{}", groups::TIMING.path, process_name(r.process));
+                let entity = signals::timing_entity(&process_name(r.process));
+                let names = signals::TIMING.series_names();
                 self.timing.push((
                     r.process,
-                    Block::new(entity, groups::TIMING.series, Style::Lines, self.block_rows),
+                    Block::new(entity, names, Style::Lines, self.block_rows),
                 ));
                 self.timing.len() - 1
             }
         };
-        let mut row = [0.0; 25];
-        row[..5].copy_from_slice(&[
-            r.cycles as f64,
-            r.deadline_misses as f64,
-            r.max_consecutive_misses as f64,
-            r.rejected_messages as f64,
-            r.cycle_allocations as f64,
-        ]);
-        let hists = [
-            &r.wake_late_us,
-            &r.exec_us,
-            &r.period_jitter_us,
-            &r.e2e_latency_us,
-        ];
-        for (k, p) in hists.into_iter().enumerate() {
-            row[5 + 5 * k..10 + 5 * k].copy_from_slice(&percentile_row(p));
-        }
-        self.timing[idx].1.push(&self.rec, &r.header, &row)?;
+        self.timing[idx]
+            .1
+            .push_msg(&self.rec, &signals::TIMING, &r.header, r)?;
         self.counts.timing += 1;
         Ok(())
     }
@@ -633,7 +384,7 @@ impl TraceWriter {
             None => {
                 let block = Block::new(
                     overrun_entity(process),
-                    groups::OVERRUNS.series,
+                    vec![signals::OVERRUN_MARKER],
                     Style::Points,
                     self.block_rows,
                 );
@@ -649,19 +400,16 @@ impl TraceWriter {
     }
 
     fn blocks_mut(&mut self) -> impl Iterator<Item = &mut Block> {
-        [
-            &mut self.engine,
-            &mut self.clutch,
-            &mut self.driveline,
-            &mut self.vehicle,
-            &mut self.sensors,
-            &mut self.actuator,
-            &mut self.controller,
-            &mut self.command,
-        ]
-        .into_iter()
-        .chain(self.timing.iter_mut().map(|(_, b)| b))
-        .chain(self.overruns.iter_mut().map(|(_, b)| b))
+        self.plant
+            .iter_mut()
+            .chain([
+                &mut self.sensors,
+                &mut self.actuator,
+                &mut self.controller,
+                &mut self.command,
+            ])
+            .chain(self.timing.iter_mut().map(|(_, b)| b))
+            .chain(self.overruns.iter_mut().map(|(_, b)| b))
     }
 
     fn send_all(&mut self) -> anyhow::Result<()> {
@@ -711,14 +459,10 @@ impl Drop for TraceWriter {
     }
 }
 
-fn percentile_row(p: &Percentiles) -> [f64; 5] {
-    [p.min, p.p50, p.p99, p.p999, p.max]
-}
-
 /// Visibility mask selecting `wanted` (names with or without unit) of `group`.
-fn only(group: Group, wanted: &[&str]) -> SeriesLines {
+fn only(group: &dyn AnyGroup, wanted: &[&str]) -> SeriesLines {
     let mask: Vec<bool> = group
-        .series
+        .series_names()
         .iter()
         .map(|s| wanted.iter().any(|w| *w == *s || *w == strip_unit(s)))
         .collect();
@@ -726,18 +470,18 @@ fn only(group: Group, wanted: &[&str]) -> SeriesLines {
         mask.iter().filter(|v| **v).count(),
         wanted.len(),
         "unknown series in {wanted:?} of {}",
-        group.path
+        group.entity()
     );
     SeriesLines::new().with_visible_series(mask)
 }
 
 /// One time-series view showing the `wanted` series of each listed group.
-fn figure(name: &str, parts: &[(Group, &[&str])]) -> ContainerLike {
+fn figure(name: &str, parts: &[(&dyn AnyGroup, &[&str])]) -> ContainerLike {
     let mut view = TimeSeriesView::new(name)
         .with_origin("/")
-        .with_contents(parts.iter().map(|(g, _)| g.path.to_owned()));
+        .with_contents(parts.iter().map(|(g, _)| g.entity().to_owned()));
     for (group, wanted) in parts {
-        view = view.with_override(group.path, &only(*group, wanted));
+        view = view.with_override(group.entity(), &only(*group, wanted));
     }
     view.into()
 }
@@ -747,57 +491,57 @@ fn figure(name: &str, parts: &[(Group, &[&str])]) -> ContainerLike {
 /// in one tab; every signal group in its own plot in a second; timing in a
 /// third.
 pub fn default_blueprint() -> Blueprint {
-    use groups::*;
+    use signals::{ACTUATOR, CLUTCH, CONTROLLER, ENGINE, VEHICLE};
     let paper = Grid::new([
         figure(
             "Vehicle acceleration [m/s²]",
             &[
-                (VEHICLE, &["vehicle_accel"]),
-                (CONTROLLER, &["desired_accel", "measured_accel"]),
+                (&VEHICLE, &["vehicle_accel"]),
+                (&CONTROLLER, &["desired_accel", "measured_accel"]),
             ],
         ),
         figure(
             "Clutch torque [Nm]",
             &[
-                (CLUTCH, &["clutch_friction_torque", "clutch_capacity"]),
-                (CONTROLLER, &["clutch_torque_limit"]),
-                (ENGINE, &["engine_torque"]),
+                (&CLUTCH, &["clutch_friction_torque", "clutch_capacity"]),
+                (&CONTROLLER, &["clutch_torque_limit"]),
+                (&ENGINE, &["engine_torque"]),
             ],
         ),
         figure(
             "Clutch wear: friction work [J]",
-            &[(CLUTCH, &["clutch_work"])],
+            &[(&CLUTCH, &["clutch_work"])],
         ),
         figure(
             "Clutch wear: slip angle [rad]",
-            &[(CLUTCH, &["clutch_slip_angle"])],
+            &[(&CLUTCH, &["clutch_slip_angle"])],
         ),
         figure(
             "Clamp force [N]",
             &[
-                (ACTUATOR, &["clamp_force", "clamp_force_cmd"]),
-                (CLUTCH, &["clamp_force"]),
+                (&ACTUATOR, &["clamp_force", "clamp_force_cmd"]),
+                (&CLUTCH, &["clamp_force"]),
             ],
         ),
         figure(
             "Clutch slip speed [rad/s]",
-            &[(CLUTCH, &["clutch_slip_speed"])],
+            &[(&CLUTCH, &["clutch_slip_speed"])],
         ),
     ])
     .with_grid_columns(2)
     .with_name("Paper figures");
 
-    let signals = Grid::new(groups::FIXED.iter().map(|g| {
-        TimeSeriesView::new(g.path.trim_start_matches('/'))
-            .with_origin(g.path)
+    let all = Grid::new(signals::fixed_groups().iter().map(|g| {
+        TimeSeriesView::new(g.entity().trim_start_matches('/'))
+            .with_origin(g.entity())
             .into()
     }))
     .with_grid_columns(2)
     .with_name("All signals");
 
-    let timing = TimeSeriesView::new("Timing").with_origin(groups::TIMING.path);
+    let timing = TimeSeriesView::new("Timing").with_origin(signals::TIMING.entity);
 
-    Blueprint::new(Tabs::new([paper.into(), signals.into(), timing.into()]))
+    Blueprint::new(Tabs::new([paper.into(), all.into(), timing.into()]))
 }
 
 #[cfg(test)]
@@ -805,42 +549,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn series_are_found_with_or_without_unit() {
-        assert_eq!(strip_unit("vehicle_accel [m/s²]"), "vehicle_accel");
-        assert_eq!(strip_unit("no_unit"), "no_unit");
-        assert_eq!(groups::VEHICLE.index_of("vehicle_accel"), Some(4));
-        assert_eq!(groups::VEHICLE.index_of("vehicle_accel [m/s²]"), Some(4));
-        assert_eq!(groups::VEHICLE.index_of("accel"), None);
-    }
-
-    #[test]
-    fn every_series_name_has_a_unit_and_is_unique_in_its_group() {
-        let all = groups::FIXED
-            .iter()
-            .chain([&groups::TIMING, &groups::OVERRUNS]);
-        for g in all {
-            for (i, s) in g.series.iter().enumerate() {
-                assert!(
-                    s.ends_with(']') && s.contains(" ["),
-                    "{}: {s} has no unit",
-                    g.path
-                );
-                assert_eq!(
-                    g.index_of(strip_unit(s)),
-                    Some(i),
-                    "{}: {s} not unique",
-                    g.path
-                );
-            }
-        }
-    }
-
-    #[test]
     fn blueprint_masks_select_the_named_series() {
         // `only` must produce one flag per series, set exactly for the wanted ones.
-        let lines = only(groups::CLUTCH, &["clutch_work", "clutch_slip_angle [rad]"]);
+        let lines = only(
+            &signals::CLUTCH,
+            &["clutch_work", "clutch_slip_angle [rad]"],
+        );
         let batch = lines.visible_series.expect("mask set");
-        assert_eq!(batch.array.len(), groups::CLUTCH.series.len());
+        assert_eq!(batch.array.len(), signals::CLUTCH.signals.len());
         let _ = default_blueprint(); // builds without panicking (debug-asserts the names)
     }
 }

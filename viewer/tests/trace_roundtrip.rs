@@ -10,16 +10,17 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use common::*;
-use viewer::trace::groups;
+use hil_bus::signals::{self, AnyGroup as _};
 use viewer::{read_trace, summary, TraceOptions, TraceWriter};
 
-const EXPECTED_ENTITIES: [&str; 12] = [
+const EXPECTED_ENTITIES: [&str; 13] = [
     "/actuator",
     "/clutch",
     "/command",
     "/controller",
     "/driveline",
     "/engine",
+    "/plant",
     "/sensors",
     "/timing/actuator",
     "/timing/controller",
@@ -54,22 +55,22 @@ fn finished_trace_reads_back_exactly() {
     assert_eq!(trace.application_id.as_deref(), Some("clutch-hil"));
     assert_eq!(trace.recording_id.as_deref(), Some("test-session-42"));
 
-    // Series names (with units) exactly as documented in `groups`.
-    for g in groups::FIXED {
+    // Series names (with units) exactly as the schema has them.
+    for g in signals::fixed_groups() {
         assert_eq!(
-            trace.entity(g.path).unwrap().series_names,
-            g.series,
+            trace.entity(g.entity()).unwrap().series_names,
+            g.series_names(),
             "{}",
-            g.path
+            g.entity()
         );
     }
     assert_eq!(
         trace.entity("/timing/plant").unwrap().series_names,
-        groups::TIMING.series
+        signals::TIMING.series_names()
     );
     assert_eq!(
         trace.entity("/timing/overruns/plant").unwrap().series_names,
-        groups::OVERRUNS.series
+        [signals::OVERRUN_MARKER]
     );
 
     // One sample per plant tick in every 1 kHz group; ticks 0..2000.
@@ -78,6 +79,7 @@ fn finished_trace_reads_back_exactly() {
         "/clutch",
         "/driveline",
         "/vehicle",
+        "/plant",
         "/sensors",
         "/actuator",
     ] {
@@ -99,7 +101,7 @@ fn finished_trace_reads_back_exactly() {
 
     let s = summary(&trace);
     assert_eq!(s.entities.len(), EXPECTED_ENTITIES.len());
-    assert_eq!(s.total_samples, 6 * 2000 + 2 * 200 + 3 * 2 + 2);
+    assert_eq!(s.total_samples, 7 * 2000 + 2 * 200 + 3 * 2 + 2);
     assert_eq!((s.first_ns, s.last_ns), (Some(0), Some(1_999_000_000)));
     assert!((s.span_s() - 1.999).abs() < 1e-12);
     let text = s.to_string();

@@ -10,6 +10,7 @@ use hil_bus::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState, ProcessKind,
     Sensors, TimingReport,
 };
+use hil_bus::signals;
 use viewer::trace::{SampleCounts, TraceWriter};
 
 /// Plant period [ns].
@@ -192,158 +193,84 @@ pub fn write_finished(path: &Path, ticks: u64) -> SampleCounts {
     w.finish().unwrap()
 }
 
-/// The series the test checks, each with how to compute it from tick `k`:
-/// `(entity, series name without unit, ticks per sample, value at tick k)`.
-pub type Expect = (&'static str, &'static str, u64, fn(u64) -> f64);
+/// One series the test checks and how to compute it from tick `k`.
+pub struct Expect {
+    pub entity: String,
+    /// Series name without unit.
+    pub name: &'static str,
+    /// Ticks per sample.
+    pub every: u64,
+    pub value: Box<dyn Fn(u64) -> f64>,
+}
 
+fn group<T: 'static>(
+    out: &mut Vec<Expect>,
+    entity: &str,
+    g: &'static signals::Group<T>,
+    every: u64,
+    msg: impl Fn(u64) -> T + Copy + 'static,
+) {
+    for s in g.signals {
+        out.push(Expect {
+            entity: entity.to_owned(),
+            name: s.name,
+            every,
+            value: Box::new(move |k| (s.get)(&msg(k))),
+        });
+    }
+}
+
+/// Every signal of the schema ([`hil_bus::signals`]), computed from the
+/// synthetic message of tick `k`.
 pub fn expectations() -> Vec<Expect> {
-    vec![
-        ("/engine", "engine_torque", 1, |k| plant(k).engine_torque_nm),
-        ("/engine", "engine_speed", 1, |k| {
-            plant(k).engine_speed_rad_s
-        }),
-        ("/clutch", "clutch_disc_speed", 1, |k| {
-            plant(k).clutch_disc_speed_rad_s
-        }),
-        ("/clutch", "clutch_slip_speed", 1, |k| {
-            plant(k).clutch_slip_speed_rad_s
-        }),
-        ("/clutch", "clutch_friction_torque", 1, |k| {
-            plant(k).clutch_friction_torque_nm
-        }),
-        ("/clutch", "clutch_capacity", 1, |k| {
-            plant(k).clutch_capacity_nm
-        }),
-        ("/clutch", "clamp_force", 1, |k| plant(k).clamp_force_n),
-        ("/clutch", "clutch_stuck", 1, |k| {
-            f64::from(plant(k).clutch_stuck)
-        }),
-        ("/clutch", "clutch_work", 1, |k| plant(k).clutch_work_j),
-        ("/clutch", "clutch_slip_angle", 1, |k| {
-            plant(k).clutch_slip_angle_rad
-        }),
-        ("/driveline", "damper_twist", 1, |k| {
-            plant(k).damper_twist_rad
-        }),
-        ("/driveline", "damper_torque", 1, |k| {
-            plant(k).damper_torque_nm
-        }),
-        ("/driveline", "transmission_speed", 1, |k| {
-            plant(k).transmission_speed_rad_s
-        }),
-        ("/driveline", "shaft_twist", 1, |k| plant(k).shaft_twist_rad),
-        ("/driveline", "shaft_torque", 1, |k| {
-            plant(k).shaft_torque_nm
-        }),
-        ("/driveline", "backlash_contact", 1, |k| {
-            f64::from(plant(k).backlash_contact)
-        }),
-        ("/vehicle", "wheel_speed", 1, |k| plant(k).wheel_speed_rad_s),
-        ("/vehicle", "tire_slip", 1, |k| plant(k).tire_slip),
-        ("/vehicle", "tire_force", 1, |k| plant(k).tire_force_n),
-        ("/vehicle", "vehicle_speed", 1, |k| {
-            plant(k).vehicle_speed_mps
-        }),
-        ("/vehicle", "vehicle_accel", 1, |k| {
-            plant(k).vehicle_accel_mps2
-        }),
-        ("/vehicle", "vehicle_position", 1, |k| {
-            plant(k).vehicle_position_m
-        }),
-        ("/sensors", "engine_speed", 1, |k| {
-            sensors(k).engine_speed_rad_s
-        }),
-        ("/sensors", "wheel_speed", 1, |k| {
-            sensors(k).wheel_speed_rad_s
-        }),
-        ("/sensors", "engine_torque_demand", 1, |k| {
-            sensors(k).engine_torque_demand_nm
-        }),
-        ("/sensors", "engine_torque", 1, |k| {
-            sensors(k).engine_torque_nm
-        }),
-        ("/sensors", "road_gradient", 1, |k| {
-            sensors(k).road_gradient_rad
-        }),
-        ("/sensors", "gear", 1, |k| f64::from(sensors(k).gear)),
-        ("/actuator", "clamp_force", 1, |k| actuator(k).clamp_force_n),
-        ("/actuator", "clamp_force_cmd", 1, |k| {
-            actuator(k).clamp_force_cmd_n
-        }),
-        ("/actuator", "command_age", 1, |k| actuator(k).command_age_s),
-        ("/actuator", "failsafe", 1, |k| {
-            f64::from(actuator(k).failsafe)
-        }),
-        ("/controller", "desired_accel", CONTROLLER_EVERY, |k| {
-            controller(k).desired_accel_mps2
-        }),
-        ("/controller", "measured_accel", CONTROLLER_EVERY, |k| {
-            controller(k).measured_accel_mps2
-        }),
-        ("/controller", "gain", CONTROLLER_EVERY, |k| {
-            controller(k).gain
-        }),
-        (
-            "/controller",
-            "clutch_torque_limit",
-            CONTROLLER_EVERY,
-            |k| controller(k).clutch_torque_limit_nm,
-        ),
-        ("/controller", "clamp_force_cmd", CONTROLLER_EVERY, |k| {
-            controller(k).clamp_force_cmd_n
-        }),
-        (
-            "/controller",
-            "engine_torque_limit",
-            CONTROLLER_EVERY,
-            |k| controller(k).engine_torque_limit_nm,
-        ),
-        ("/controller", "mode", CONTROLLER_EVERY, |k| {
-            f64::from(controller(k).mode)
-        }),
-        ("/command", "clamp_force_cmd", CONTROLLER_EVERY, |k| {
-            command(k).clamp_force_cmd_n
-        }),
-        ("/command", "engine_torque_limit", CONTROLLER_EVERY, |k| {
-            command(k).engine_torque_limit_nm
-        }),
-        ("/command", "engine_limit_active", CONTROLLER_EVERY, |k| {
-            f64::from(command(k).engine_limit_active)
-        }),
-        ("/timing/actuator", "cycles", TIMING_EVERY, |k| {
-            timing(k, ProcessKind::Actuator).cycles as f64
-        }),
-        ("/timing/actuator", "deadline_misses", TIMING_EVERY, |k| {
-            timing(k, ProcessKind::Actuator).deadline_misses as f64
-        }),
-        ("/timing/actuator", "rejected_messages", TIMING_EVERY, |k| {
-            timing(k, ProcessKind::Actuator).rejected_messages as f64
-        }),
-        ("/timing/actuator", "wake_late_p99", TIMING_EVERY, |k| {
-            timing(k, ProcessKind::Actuator).wake_late_us.p99
-        }),
-        ("/timing/actuator", "exec_max", TIMING_EVERY, |k| {
-            timing(k, ProcessKind::Actuator).exec_us.max
-        }),
-        ("/timing/actuator", "period_jitter_min", TIMING_EVERY, |k| {
-            timing(k, ProcessKind::Actuator).period_jitter_us.min
-        }),
-        ("/timing/actuator", "e2e_latency_p999", TIMING_EVERY, |k| {
-            timing(k, ProcessKind::Actuator).e2e_latency_us.p999
-        }),
-        (
-            "/timing/controller",
-            "max_consecutive_misses",
+    let mut out = Vec::new();
+    for g in signals::PLANT {
+        group(&mut out, g.entity, g, 1, plant);
+    }
+    group(&mut out, "/sensors", &signals::SENSORS, 1, sensors);
+    group(&mut out, "/actuator", &signals::ACTUATOR, 1, actuator);
+    group(
+        &mut out,
+        "/controller",
+        &signals::CONTROLLER,
+        CONTROLLER_EVERY,
+        controller,
+    );
+    group(
+        &mut out,
+        "/command",
+        &signals::COMMAND,
+        CONTROLLER_EVERY,
+        command,
+    );
+    for p in [
+        ProcessKind::Plant,
+        ProcessKind::Actuator,
+        ProcessKind::Controller,
+    ] {
+        let entity = signals::timing_entity(p.name());
+        group(
+            &mut out,
+            &entity,
+            &signals::TIMING,
             TIMING_EVERY,
-            |k| timing(k, ProcessKind::Controller).max_consecutive_misses as f64,
-        ),
-    ]
+            move |k| timing(k, p),
+        );
+    }
+    out
 }
 
 /// Asserts that `trace` holds exactly ticks `0..ticks` of the synthetic run,
 /// bit for bit.
 pub fn assert_holds_ticks(trace: &viewer::Trace, ticks: u64) {
-    for (entity, name, every, f) in expectations() {
+    for Expect {
+        entity,
+        name,
+        every,
+        value: f,
+    } in expectations()
+    {
+        let entity = entity.as_str();
         let (t, values) = trace.series(entity, name).unwrap_or_else(|| {
             panic!(
                 "{entity}: {name} missing; entities: {:?}",
