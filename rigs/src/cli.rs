@@ -1,5 +1,5 @@
 //! The `rig` subcommands. Each returns an exit code or an error; bad input
-//! is a [`BadInput`] (exit 2), everything else a failed run (exit 1).
+//! is a [`crate::error::BadInput`] (exit 2), everything else a failed run (exit 1).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -9,48 +9,13 @@ use clap::Args;
 use controller_rt::ControllerKind;
 use plant_rt::{DrivelineParams, SimplifiedModel};
 
-use crate::inprocess::{self, RunTrace};
+use crate::error::bad;
+use crate::inprocess;
 use crate::metrics::Analysis;
-use crate::spec::{self, RunSpec, SpecError};
+use crate::spec::{self, Mode, RunSpec};
 use crate::summary::{Summary, TraceInfo};
-
-/// Bad input: one line, exit code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
-
-pub fn bad(msg: impl Into<String>) -> anyhow::Error {
-    anyhow::Error::new(BadInput(msg.into()))
-}
-
-pub fn exit_code_for(e: &anyhow::Error) -> ExitCode {
-    if e.downcast_ref::<BadInput>().is_some() || e.downcast_ref::<SpecError>().is_some() {
-        ExitCode::from(2)
-    } else {
-        ExitCode::from(1)
-    }
-}
-
-pub fn one_line_error(e: &anyhow::Error) -> String {
-    plant_rt::params::one_line(&format!("{e:#}"))
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Mode {
-    Realtime,
-    Lockstep,
-    Inprocess,
-}
-
-impl Mode {
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Realtime => "realtime",
-            Mode::Lockstep => "lockstep",
-            Mode::Inprocess => "inprocess",
-        }
-    }
-}
+use crate::trace::{write_rrd, RunTrace};
+use crate::ui::timestamp;
 
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
@@ -193,26 +158,6 @@ pub struct ResolveArgs {
     pub sets: Vec<String>,
 }
 
-/// UTC timestamp for folder names, e.g. 20261214-161603.
-pub fn timestamp() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0) as i64;
-    let mut tm: libc::tm = unsafe { std::mem::zeroed() };
-    let t = secs as libc::time_t;
-    unsafe { libc::gmtime_r(&t, &mut tm) };
-    format!(
-        "{:04}{:02}{:02}-{:02}{:02}{:02}",
-        tm.tm_year + 1900,
-        tm.tm_mon + 1,
-        tm.tm_mday,
-        tm.tm_hour,
-        tm.tm_min,
-        tm.tm_sec
-    )
-}
-
 fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
     let dir = match out {
         Some(d) => d.clone(),
@@ -221,27 +166,6 @@ fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(&dir)
         .map_err(|e| bad(format!("--out {}: cannot create: {e}", dir.display())))?;
     Ok(dir)
-}
-
-/// Write the in-memory trace of an inprocess run to `.rrd`.
-pub fn write_rrd(trace: &RunTrace, path: &Path, recording_id: &str) -> anyhow::Result<u64> {
-    let mut w = viewer::trace::TraceWriter::create(path, recording_id)?;
-    let (mut c, mut m) = (0, 0);
-    for (k, p) in trace.plant.iter().enumerate() {
-        w.plant_state(p)?;
-        w.sensors(&trace.sensors[k])?;
-        w.actuator(&trace.actuator[k])?;
-        while c < trace.controller.len() && trace.controller[c].header.tick <= p.header.tick {
-            w.controller(&trace.controller[c])?;
-            c += 1;
-        }
-        // Commands include the hold commands sent before the first sample.
-        while m < trace.commands.len() && trace.commands[m].header.tick <= p.header.tick {
-            w.command(&trace.commands[m])?;
-            m += 1;
-        }
-    }
-    Ok(w.finish()?.plant)
 }
 
 /// One in-process run with its metrics and warnings.
@@ -296,7 +220,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     if a.csv || a.plots {
         let trace = match trace {
             Some(t) => t,
-            None => crate::orchestrate::trace_from_rrd(&dir.join("trace.rrd"))?,
+            None => crate::trace::trace_from_rrd(&dir.join("trace.rrd"))?,
         };
         if a.csv {
             crate::export::write_csv(&trace, &dir)?;
@@ -472,7 +396,7 @@ fn run_many(
                 };
                 let summary = crate::orchestrate::run(s, mode, &sub, &args)?;
                 summary.write(&sub.join("summary.json"))?;
-                let trace = crate::orchestrate::trace_from_rrd(&sub.join("trace.rrd"))?;
+                let trace = crate::trace::trace_from_rrd(&sub.join("trace.rrd"))?;
                 Ok((
                     trace,
                     Analysis {

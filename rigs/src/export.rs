@@ -31,7 +31,7 @@ use hil_bus::signals::{self, Group, Kind, Signal};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::inprocess::RunTrace;
+use crate::trace::RunTrace;
 
 // ---------------------------------------------------------------------------
 // CSV

@@ -21,7 +21,7 @@ use hil_bus::services::{self, topic, Bus, Topic, TopicSubscriber};
 use iceoryx2::service::port_factory::PortFactory as _;
 use serde::{Deserialize, Serialize};
 
-use crate::cli::bad;
+use crate::error::bad;
 
 /// A process role an external program can take over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

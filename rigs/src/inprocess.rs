@@ -7,71 +7,11 @@
 
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
-use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
 use hil_bus::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound, Task};
 use plant_rt::PlantTask;
 
-use crate::metrics::{self, Analysis, EcuSample, Metrics, Signals};
 use crate::spec::RunSpec;
-
-/// Everything one run produced, one entry per sample.
-#[derive(Debug, Clone, Default)]
-pub struct RunTrace {
-    pub sensors: Vec<Sensors>,
-    pub plant: Vec<PlantState>,
-    pub actuator: Vec<ActuatorState>,
-    pub controller: Vec<ControllerState>,
-    pub commands: Vec<ClutchCommand>,
-}
-
-impl RunTrace {
-    /// The metric inputs. `rev_limit_rad_s`: the speed the engine's fuel
-    /// cut starts at, for the rev-limiter warning.
-    pub fn signals(&self, dt_s: f64, rev_limit_rad_s: Option<f64>) -> Signals {
-        Signals {
-            dt_s,
-            vehicle_accel_mps2: self.plant.iter().map(|p| p.vehicle_accel_mps2).collect(),
-            engine_torque_demand_nm: self
-                .sensors
-                .iter()
-                .map(|s| s.engine_torque_demand_nm)
-                .collect(),
-            clutch_work_j: self.plant.iter().map(|p| p.clutch_work_j).collect(),
-            clutch_slip_angle_rad: self.plant.iter().map(|p| p.clutch_slip_angle_rad).collect(),
-            clutch_slip_speed_rad_s: self
-                .plant
-                .iter()
-                .map(|p| p.clutch_slip_speed_rad_s)
-                .collect(),
-            engine_speed_rad_s: self.plant.iter().map(|p| p.engine_speed_rad_s).collect(),
-            clutch_stuck: self.plant.iter().map(|p| p.clutch_stuck != 0).collect(),
-            actuator_failsafe: self.actuator.iter().map(|a| a.failsafe != 0).collect(),
-            ecu: self
-                .controller
-                .iter()
-                .map(|c| EcuSample {
-                    tick: c.header.tick,
-                    mode: c.mode,
-                    clamp_force_cmd_n: c.clamp_force_cmd_n,
-                    repeated_samples: c.repeated_samples,
-                    late_samples: c.late_samples,
-                })
-                .collect(),
-            rev_limit_rad_s,
-        }
-    }
-
-    pub fn metrics(&self, dt_s: f64) -> Metrics {
-        metrics::compute(&self.signals(dt_s, None))
-    }
-
-    /// Metrics and warnings, with the run's parameters.
-    pub fn analyse(&self, spec: &RunSpec) -> Analysis {
-        let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
-            .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
-        metrics::analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
-    }
-}
+use crate::trace::RunTrace;
 
 /// Run the scenario in one thread. Deterministic: the same spec gives the
 /// same trace, bit for bit.

@@ -79,8 +79,8 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", cli::one_line_error(&e));
-            cli::exit_code_for(&e)
+            eprintln!("error: {}", rigs::error::one_line_error(&e));
+            rigs::error::exit_code_for(&e)
         }
     }
 }

@@ -21,24 +21,16 @@ use hil_bus::services::{self, topic, Bus};
 use hil_bus::timing::TimingSummary;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::service::port_factory::PortFactory as _;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
-use crate::cli::{bad, Mode, RunArgs};
-use crate::inprocess::RunTrace;
+use crate::cli::RunArgs;
+use crate::error::bad;
+use crate::spec::Mode;
+use crate::ui::progress_bar;
 use crate::spec::RunSpec;
 use crate::summary::{Fault, Summary, TimingBlock, TraceInfo};
 
 pub const PROCESSES: [&str; 4] = ["plant-rt", "actuator-model", "controller-rt", "viewer"];
-
-pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
-    let pb = ProgressBar::new(len);
-    pb.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    pb.set_prefix(what.to_string());
-    pb
-}
 
 /// The directory holding the rig's sibling binaries.
 pub fn sibling(name: &str) -> anyhow::Result<PathBuf> {
@@ -625,7 +617,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     };
     match viewer::rrd::read_trace(dir.join("trace.rrd")) {
         Ok(t) => {
-            if let Ok(a) = crate::report::metrics_from_trace(&t, spec) {
+            if let Ok(a) = crate::metrics::of_recording(&t, spec) {
                 s.metrics = a.metrics;
                 s.warnings = a.warnings;
             }
@@ -825,39 +817,6 @@ fn halt_detail(dir: &Path, process: &str) -> String {
         Ok(_) => "overrun policy halted the run".into(),
         Err(e) => format!("overrun policy halted the run (status unreadable: {e})"),
     }
-}
-
-/// Rebuild the in-memory trace from a recording (for CSV/plots of IPC runs).
-pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
-    trace_from_loaded(&viewer::rrd::read_trace(path)?)
-}
-
-/// Rebuild the in-memory trace from a loaded recording, through the signal
-/// schema ([`hil_bus::signals`]): each entity on its own rows (the ECU's
-/// `/command` has rows of its own: hold commands precede the first
-/// `/controller` sample); a missing series is an error, never 0.
-pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
-    use hil_bus::signals;
-    let need = |what: &str| anyhow::anyhow!("{}: no {what} data", t.path.display());
-    let plant_entities: Vec<&str> = signals::PLANT.iter().map(|g| g.entity).collect();
-    Ok(RunTrace {
-        plant: t
-            .messages(&signals::PLANT, |m| &mut m.header)?
-            .ok_or_else(|| need(&plant_entities.join(", ")))?,
-        sensors: t
-            .messages(&[&signals::SENSORS], |m| &mut m.header)?
-            .ok_or_else(|| need("/sensors"))?,
-        actuator: t
-            .messages(&[&signals::ACTUATOR], |m| &mut m.header)?
-            .ok_or_else(|| need("/actuator"))?,
-        // The ECU may have sent nothing (killed at once): then neither entity exists.
-        controller: t
-            .messages(&[&signals::CONTROLLER], |m| &mut m.header)?
-            .unwrap_or_default(),
-        commands: t
-            .messages(&[&signals::COMMAND], |m| &mut m.header)?
-            .unwrap_or_default(),
-    })
 }
 
 /// `summary.trace.topics`: per topic, the sender's own count of messages

@@ -6,7 +6,9 @@ use std::process::ExitCode;
 use serde_json::json;
 
 use crate::claims::Claim;
-use crate::cli::{bad, BenchArgs, InspectArgs, Mode};
+use crate::cli::{BenchArgs, InspectArgs};
+use crate::error::bad;
+use crate::spec::Mode;
 use crate::metrics::{Analysis, Metrics};
 
 fn f(v: Option<f64>, prec: usize) -> String {
@@ -117,16 +119,6 @@ pub fn sweep_markdown(
     s
 }
 
-/// Metrics and warnings recomputed from a recording (same code as the
-/// live run), with the run's parameters (for the engine's rev limit).
-pub fn metrics_from_trace(
-    t: &viewer::rrd::Trace,
-    spec: &crate::spec::RunSpec,
-) -> anyhow::Result<Analysis> {
-    let trace = crate::orchestrate::trace_from_loaded(t)?;
-    Ok(trace.analyse(spec))
-}
-
 /// The run spec beside a recording (`run.json` in its folder), or the
 /// built-in tip-in's defaults for a bare `.rrd`.
 pub fn spec_beside(trace: &std::path::Path) -> crate::spec::RunSpec {
@@ -148,7 +140,7 @@ pub fn inspect(a: &InspectArgs) -> anyhow::Result<ExitCode> {
     let t = viewer::rrd::read_trace(&a.trace)
         .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
     let summary = viewer::rrd::summary(&t);
-    let analysis = metrics_from_trace(&t, &spec_beside(&a.trace)).ok();
+    let analysis = crate::metrics::of_recording(&t, &spec_beside(&a.trace)).ok();
     let metrics = analysis.as_ref().map(|a| &a.metrics);
     let warnings = analysis.as_ref().map(|a| &a.warnings);
     if let Some(other) = &a.diff {
@@ -286,10 +278,10 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe()?;
     let dir = match &a.out {
         Some(d) => d.clone(),
-        None => std::path::PathBuf::from("runs").join(format!("bench-{}", crate::cli::timestamp())),
+        None => std::path::PathBuf::from("runs").join(format!("bench-{}", crate::ui::timestamp())),
     };
     std::fs::create_dir_all(&dir)?;
-    let progress = crate::orchestrate::progress_bar(7, "bench");
+    let progress = crate::ui::progress_bar(7, "bench");
     progress.set_message("bare loop");
     let bare = bench::bare_loop(a.seconds, &knobs);
     progress.inc(1);
@@ -315,7 +307,7 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
         Ok(Some(c)) => report.cyclictest = Some(c),
         Ok(None) => report.cyclictest_note = Some("not installed: Debian package rt-tests".into()),
         Err(e) => {
-            report.cyclictest_note = Some(format!("failed: {}", crate::cli::one_line_error(&e)))
+            report.cyclictest_note = Some(format!("failed: {}", crate::error::one_line_error(&e)))
         }
     }
 

@@ -14,6 +14,26 @@ use plant_rt::params::{
 use plant_rt::DriveScenario;
 use serde::{Deserialize, Serialize};
 
+/// How a run executes: the real processes on the wall clock (`realtime`),
+/// the real processes stepped tick by tick (`lockstep`), or the same tasks
+/// in one thread (`inprocess`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+    Inprocess,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+            Mode::Inprocess => "inprocess",
+        }
+    }
+}
+
 /// The built-in scenarios, by name.
 pub const BUILTIN: [(&str, &str); 4] = [
     ("tip-in", include_str!("../scenarios/tip-in.toml")),

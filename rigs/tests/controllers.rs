@@ -478,7 +478,7 @@ fn hand_back_causes_no_second_shunt() {
     let spec = RunSpec::resolve("tip-in", Some("none"), &[]).unwrap();
     let none = rigs::inprocess::run(&spec, 1).unwrap();
     let fin = |a: &[f64]| a[a.len() - 500..].iter().sum::<f64>() / 500.0;
-    let accel = |t: &rigs::inprocess::RunTrace| {
+    let accel = |t: &rigs::trace::RunTrace| {
         t.plant
             .iter()
             .map(|p| p.vehicle_accel_mps2)

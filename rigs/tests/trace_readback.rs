@@ -27,8 +27,8 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
 
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("trace.rrd");
-    rigs::cli::write_rrd(&written, &path, "readback").unwrap();
-    let read = rigs::orchestrate::trace_from_rrd(&path).unwrap();
+    rigs::trace::write_rrd(&written, &path, "readback").unwrap();
+    let read = rigs::trace::trace_from_rrd(&path).unwrap();
 
     assert_eq!(read.plant.len(), written.plant.len());
     assert_eq!(read.sensors.len(), written.sensors.len());
@@ -90,7 +90,7 @@ fn a_recording_without_plant_data_is_an_error_naming_the_file() {
         .unwrap()
         .finish()
         .unwrap();
-    let err = rigs::orchestrate::trace_from_rrd(&path)
+    let err = rigs::trace::trace_from_rrd(&path)
         .unwrap_err()
         .to_string();
     assert!(

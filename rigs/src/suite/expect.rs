@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::schema::{summary_shape, Shape};
-use crate::cli::Mode;
+use crate::spec::Mode;
 use crate::spec::SpecError;
 
 /// The outcomes a run can have (see `Summary::outcome`).

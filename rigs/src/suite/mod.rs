@@ -20,7 +20,8 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand};
 
-use crate::cli::{bad, Mode};
+use crate::error::bad;
+use crate::spec::Mode;
 use partition::Partition;
 use report::{Counts, Status, SuiteReport, TestResult, FORMAT};
 use runner::{RunConfig, TestCase};
@@ -130,7 +131,7 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         retries: a.retries,
         out: match &a.out {
             Some(d) => d.clone(),
-            None => PathBuf::from("runs").join(format!("test-{}", crate::cli::timestamp())),
+            None => PathBuf::from("runs").join(format!("test-{}", crate::ui::timestamp())),
         },
         update_golden: a.update_golden,
     };
@@ -223,7 +224,7 @@ fn check_writable(p: &Path) -> anyhow::Result<()> {
 /// by one, alone. A live progress line on a terminal; one line per finished
 /// test always.
 fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<TestResult> {
-    let pb = crate::orchestrate::progress_bar(cases.len() as u64, "rig test");
+    let pb = crate::ui::progress_bar(cases.len() as u64, "rig test");
     let (parallel, serial): (Vec<&TestCase>, Vec<&TestCase>) =
         cases.iter().partition(|c| c.mode(cfg) != Mode::Realtime);
     let (tx, rx) = crossbeam_channel::unbounded::<TestResult>();
@@ -310,7 +311,7 @@ fn interrupted(case: &TestCase, cfg: &RunConfig) -> TestResult {
 
 /// ISO 8601 UTC, e.g. 2026-12-15T01:02:03Z.
 fn utc_now() -> String {
-    let t = crate::cli::timestamp(); // 20261215-010203
+    let t = crate::ui::timestamp(); // 20261215-010203
     if t.len() == 15 {
         format!(
             "{}-{}-{}T{}:{}:{}Z",

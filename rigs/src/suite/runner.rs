@@ -14,7 +14,8 @@ use serde_json::Value;
 
 use super::expect::{Check, CheckStatus, Expectations, TestOptions};
 use super::report::{Attempt, Status, TestResult};
-use crate::cli::{Mode, RunArgs};
+use crate::cli::RunArgs;
+use crate::spec::Mode;
 use crate::spec::{RunSpec, SpecError};
 
 /// One scenario file with expectations, validated.
@@ -290,7 +291,7 @@ fn run_once(
     // The exit code only says whether the outcome was "completed"; the
     // expectations decide (a test may expect "halted").
     if let Err(e) = crate::cli::run(args) {
-        return error(crate::cli::one_line_error(&e));
+        return error(crate::error::one_line_error(&e));
     }
     let summary: Value = match std::fs::read_to_string(dir.join("summary.json"))
         .map_err(|e| e.to_string())

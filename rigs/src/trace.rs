@@ -1,0 +1,70 @@
+//! A run's signals in memory ([`RunTrace`]) and in its `trace.rrd`: writing
+//! an in-process run, reading any run back through the signal schema.
+
+use std::path::Path;
+
+use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
+
+/// Everything one run produced, one entry per sample.
+#[derive(Debug, Clone, Default)]
+pub struct RunTrace {
+    pub sensors: Vec<Sensors>,
+    pub plant: Vec<PlantState>,
+    pub actuator: Vec<ActuatorState>,
+    pub controller: Vec<ControllerState>,
+    pub commands: Vec<ClutchCommand>,
+}
+
+/// Write the in-memory trace of an inprocess run to `.rrd`.
+pub fn write_rrd(trace: &RunTrace, path: &Path, recording_id: &str) -> anyhow::Result<u64> {
+    let mut w = viewer::trace::TraceWriter::create(path, recording_id)?;
+    let (mut c, mut m) = (0, 0);
+    for (k, p) in trace.plant.iter().enumerate() {
+        w.plant_state(p)?;
+        w.sensors(&trace.sensors[k])?;
+        w.actuator(&trace.actuator[k])?;
+        while c < trace.controller.len() && trace.controller[c].header.tick <= p.header.tick {
+            w.controller(&trace.controller[c])?;
+            c += 1;
+        }
+        // Commands include the hold commands sent before the first sample.
+        while m < trace.commands.len() && trace.commands[m].header.tick <= p.header.tick {
+            w.command(&trace.commands[m])?;
+            m += 1;
+        }
+    }
+    Ok(w.finish()?.plant)
+}
+
+/// Rebuild the in-memory trace from a recording (for CSV/plots of IPC runs).
+pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
+    trace_from_loaded(&viewer::rrd::read_trace(path)?)
+}
+
+/// Rebuild the in-memory trace from a loaded recording, through the signal
+/// schema ([`hil_bus::signals`]): each entity on its own rows (the ECU's
+/// `/command` has rows of its own: hold commands precede the first
+/// `/controller` sample); a missing series is an error, never 0.
+pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
+    use hil_bus::signals;
+    let need = |what: &str| anyhow::anyhow!("{}: no {what} data", t.path.display());
+    let plant_entities: Vec<&str> = signals::PLANT.iter().map(|g| g.entity).collect();
+    Ok(RunTrace {
+        plant: t
+            .messages(&signals::PLANT, |m| &mut m.header)?
+            .ok_or_else(|| need(&plant_entities.join(", ")))?,
+        sensors: t
+            .messages(&[&signals::SENSORS], |m| &mut m.header)?
+            .ok_or_else(|| need("/sensors"))?,
+        actuator: t
+            .messages(&[&signals::ACTUATOR], |m| &mut m.header)?
+            .ok_or_else(|| need("/actuator"))?,
+        // The ECU may have sent nothing (killed at once): then neither entity exists.
+        controller: t
+            .messages(&[&signals::CONTROLLER], |m| &mut m.header)?
+            .unwrap_or_default(),
+        commands: t
+            .messages(&[&signals::COMMAND], |m| &mut m.header)?
+            .unwrap_or_default(),
+    })
+}
