@@ -179,6 +179,10 @@ pub struct ProcessTimingSpec {
     /// Offset of the loop's deadlines: `start + k·period + phase` [µs], < period.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub phase_us: Option<u64>,
+    /// This loop's overrun policy (default: `[timing] overrun`), e.g. only
+    /// the plant may halt the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overrun: Option<OverrunPolicy>,
 }
 
 /// The resolved timing of one process: what it requests from the OS and the
@@ -323,6 +327,11 @@ impl TimingSpec {
         }
     }
 
+    /// The overrun policy of one loop: its own `overrun`, else `[timing]`'s.
+    pub fn overrun_for(&self, p: TimedProcess) -> OverrunPolicy {
+        self.section(p).overrun.unwrap_or(self.overrun)
+    }
+
     /// Every process's resolved timing, keyed by name (`summary.rt.requested`).
     pub fn requested(&self) -> std::collections::BTreeMap<&'static str, ProcessTiming> {
         TimedProcess::ALL
@@ -393,6 +402,12 @@ impl TimingSpec {
                         "not applied to the logger; only cpus and timer_slack_ns apply to it",
                     );
                 }
+                if own.overrun.is_some() {
+                    return refuse(
+                        "overrun",
+                        "the logger has no periodic loop; only cpus and timer_slack_ns apply to it",
+                    );
+                }
                 continue;
             }
             let period_ns = if p == TimedProcess::Controller {
@@ -421,6 +436,17 @@ mod tests {
         let t: TimingSpec = toml::from_str(text).map_err(|e| e.to_string())?;
         t.validate()?;
         Ok(t)
+    }
+
+    #[test]
+    fn a_loop_can_have_its_own_overrun_policy() {
+        let t = parse("overrun = \"tolerate 3\"\n[plant]\noverrun = \"halt\"").unwrap();
+        assert_eq!(t.overrun_for(TimedProcess::Plant), OverrunPolicy::Halt);
+        for p in [TimedProcess::Actuator, TimedProcess::Controller] {
+            assert_eq!(t.overrun_for(p), OverrunPolicy::Tolerate(3), "{p:?}");
+        }
+        let e = parse("[viewer]\noverrun = \"halt\"").unwrap_err();
+        assert!(e.starts_with("timing.viewer.overrun:"), "{e}");
     }
 
     #[test]

@@ -10,6 +10,7 @@
 //!   service names and their fixed settings (one builder per kind, so every
 //!   process opens them identically), the lockstep event services, stale
 //!   resource clean-up, and the [`services::Bus`] helper (node + ports).
+//! - [`files`]: atomic writes of the run's result files; errors name the file.
 //! - [`shutdown`]: SIGINT/SIGTERM → an atomic flag the loops poll.
 //! - [`rt`]: CLOCK_MONOTONIC time, absolute-deadline sleeps with an optional
 //!   spin tail, the [`rt::PeriodicTimer`] (with an injectable [`rt::Clock`]),
@@ -33,6 +34,7 @@
 
 pub mod alloc_count;
 pub mod config;
+pub mod files;
 pub mod link;
 pub mod msg;
 pub mod process;

@@ -148,26 +148,27 @@ impl ProcessArgs {
 
     /// Write this process's [`ProcessStatus`] next to the run spec (atomically:
     /// a temporary file renamed into place). Called once, after the loop.
-    pub fn write_status(&self, process: &str, status: &ProcessStatus) -> Result<(), String> {
-        let dir = self
-            .spec
-            .parent()
-            .ok_or_else(|| format!("{}: no parent folder", self.spec.display()))?;
+    pub fn write_status(
+        &self,
+        process: &str,
+        status: &ProcessStatus,
+    ) -> Result<(), crate::files::FileError> {
+        let dir = self.spec.parent().unwrap_or(std::path::Path::new("."));
         let path = ProcessStatus::path(dir, process);
-        let tmp = path.with_extension("json.tmp");
-        let text =
-            serde_json::to_string_pretty(status).map_err(|e| format!("{}: {e}", path.display()))?;
-        std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).map_err(|e| format!("{}: {e}", path.display()))
+        // A struct of strings and numbers: serialising it cannot fail.
+        let text = serde_json::to_string_pretty(status).expect("ProcessStatus serialises");
+        crate::files::write_atomic(&path, text.as_bytes())
     }
 
     /// Record what the OS granted next to the run spec (`rt-<process>.json`),
     /// for the rig's summary (requested vs obtained). Called once, before the loop.
+    /// A failure is a warning on stderr: the run goes on without the record.
     pub fn write_rt_obtained(&self, process: &str, obtained: &RtObtained) {
-        if let Some(dir) = self.spec.parent() {
-            if let Ok(text) = serde_json::to_string_pretty(obtained) {
-                let _ = std::fs::write(dir.join(format!("rt-{process}.json")), text);
-            }
+        let dir = self.spec.parent().unwrap_or(std::path::Path::new("."));
+        let path = dir.join(format!("rt-{process}.json"));
+        let text = serde_json::to_string_pretty(obtained).expect("RtObtained serialises");
+        if let Err(e) = crate::files::write_atomic(&path, text.as_bytes()) {
+            eprintln!("{process}: warning: {e}");
         }
     }
 }
@@ -356,8 +357,10 @@ impl RtLoop {
             wake_log,
             wake_log_path: None,
             timer,
-            stats: LoopStats::new(period_ns)
-                .with_overrun_policy(timing.overrun, timing.grace_cycles),
+            stats: LoopStats::new(period_ns).with_overrun_policy(
+                timing.overrun_for(TimedProcess::from(kind)),
+                timing.grace_cycles,
+            ),
             kind,
             session,
             report_pub,

@@ -157,7 +157,8 @@ where
         Ok(Finish::OverrunHalt { cycle, tick }) => {
             format!(
                 "overrun policy \"{}\" halted the run at cycle {cycle} (tick {tick})",
-                cfg.timing.overrun
+                cfg.timing
+                    .overrun_for(crate::config::TimedProcess::from(P::KIND))
             )
         }
         Err(e) => e.clone(),

@@ -1035,13 +1035,14 @@ mod tests {
         );
     }
 
-    /// Child half of `cleanup_removes_dead_nodes`: does nothing unless started
-    /// by that test with the env var; then creates a node and SIGKILLs itself.
+    /// Helper process, not a test: the child half of
+    /// `cleanup_removes_dead_nodes`. Creates a node and SIGKILLs itself.
     #[test]
+    #[ignore = "helper process started by cleanup_removes_dead_nodes"]
     fn child_process_helper() {
-        let Ok(id) = std::env::var("HIL_BUS_TEST_DEAD_CHILD") else {
-            return;
-        };
+        let id = std::env::var("HIL_BUS_TEST_DEAD_CHILD").expect(
+            "child_process_helper is started by cleanup_removes_dead_nodes, which sets HIL_BUS_TEST_DEAD_CHILD",
+        );
         let bus = Bus::open(&id, "doomed").unwrap();
         let _p = bus.publisher::<topic::PlantSensors>().unwrap();
         // SAFETY: killing ourselves; nothing after this runs.
@@ -1055,6 +1056,7 @@ mod tests {
         let status = std::process::Command::new(std::env::current_exe().unwrap())
             .args([
                 "services::tests::child_process_helper",
+                "--ignored",
                 "--exact",
                 "--test-threads=1",
                 "--nocapture",

@@ -25,7 +25,10 @@ pub fn install() -> std::io::Result<()> {
         let mut sa: libc::sigaction = unsafe { std::mem::zeroed() };
         sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
         sa.sa_flags = libc::SA_RESTART;
+        // SAFETY: `sa.sa_mask` is a valid, writable sigset_t.
         unsafe { libc::sigemptyset(&mut sa.sa_mask) };
+        // SAFETY: `sa` is fully initialised and its handler only touches
+        // atomics (async-signal-safe); a null old-action pointer is allowed.
         if unsafe { libc::sigaction(sig, &sa, std::ptr::null_mut()) } != 0 {
             return Err(std::io::Error::last_os_error());
         }

@@ -812,9 +812,9 @@ struct PongChild {
 impl PongChild {
     fn spawn(mut cmd: Command) -> std::io::Result<Self> {
         use std::os::unix::process::CommandExt as _;
-        cmd.stdin(Stdio::null()).stdout(Stdio::null()); // stderr as the caller set it (default: inherited)
-                                                        // SAFETY: getpid is async-signal-safe.
-        let parent = unsafe { libc::getpid() };
+        // stderr as the caller set it (default: inherited).
+        cmd.stdin(Stdio::null()).stdout(Stdio::null());
+        let parent = std::process::id() as libc::pid_t;
         // SAFETY: the closure runs between fork and exec and calls only
         // async-signal-safe functions (prctl, getppid, _exit).
         unsafe {
@@ -913,9 +913,8 @@ pub fn pong_main_with(
             eprintln!("bench pong: warning: {w}");
         }
     }
-    // SAFETY: plain syscall.
-    let parent = unsafe { libc::getppid() };
-    let parent_gone = || unsafe { libc::getppid() } != parent;
+    let parent = std::os::unix::process::parent_id();
+    let parent_gone = || std::os::unix::process::parent_id() != parent;
     let cfg = instance_config(instance_id)?;
     cleanup_stale(&cfg).context("cleaning stale bench resources")?;
     let bus = Bus::open(instance_id, "bench-pong")?;

@@ -195,22 +195,7 @@ pub struct ResolveArgs {
 
 /// UTC timestamp for folder names, e.g. 20261214-161603.
 pub fn timestamp() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0) as i64;
-    let mut tm: libc::tm = unsafe { std::mem::zeroed() };
-    let t = secs as libc::time_t;
-    unsafe { libc::gmtime_r(&t, &mut tm) };
-    format!(
-        "{:04}{:02}{:02}-{:02}{:02}{:02}",
-        tm.tm_year + 1900,
-        tm.tm_mon + 1,
-        tm.tm_mday,
-        tm.tm_hour,
-        tm.tm_min,
-        tm.tm_sec
-    )
+    crate::utc::now_timestamp()
 }
 
 fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {

@@ -243,10 +243,10 @@ pub fn connect_info(
 /// also under `--quiet`: someone has to start the external process).
 pub fn announce(dir: &Path, info: &ConnectInfo, quiet: bool) -> anyhow::Result<PathBuf> {
     let path = dir.join("connect.json");
-    let tmp = dir.join("connect.json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(info)? + "\n")
-        .map_err(|e| anyhow::anyhow!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, &path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    hil_bus::files::write_atomic(
+        &path,
+        (serde_json::to_string_pretty(info)? + "\n").as_bytes(),
+    )?;
     let who = info.external.join(" and ");
     if quiet {
         eprintln!(

@@ -18,3 +18,4 @@ pub mod report;
 pub mod spec;
 pub mod suite;
 pub mod summary;
+pub mod utc;

@@ -48,6 +48,8 @@ enum Cmd {
 
 fn main() -> ExitCode {
     // Like any Unix filter: `rig inspect … | head` ends quietly on a closed pipe.
+    // SAFETY: called first in main, before any thread exists; SIG_DFL
+    // installs no handler of ours.
     unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let args = match Args::try_parse() {
         Ok(a) => a,

@@ -100,12 +100,18 @@ pub fn lock_instance(requested: Option<&str>) -> anyhow::Result<InstanceLock> {
     let try_lock = |id: &str| -> anyhow::Result<Option<InstanceLock>> {
         let path = dir.join(format!("{id}.lock"));
         let f = File::create(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        use std::os::fd::AsRawFd;
-        let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-        Ok((r == 0).then(|| InstanceLock {
-            id: id.to_string(),
-            _file: f,
-        }))
+        // An exclusive advisory lock (flock), released when the file closes,
+        // also when the rig is killed.
+        match f.try_lock() {
+            Ok(()) => Ok(Some(InstanceLock {
+                id: id.to_string(),
+                _file: f,
+            })),
+            Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+            Err(std::fs::TryLockError::Error(e)) => {
+                Err(anyhow::anyhow!("{}: cannot lock: {e}", path.display()))
+            }
+        }
     };
     if let Some(id) = requested {
         services::validate_instance_id(id).map_err(|e| bad(format!("--instance: {e}")))?;
@@ -157,6 +163,8 @@ impl Proc {
             .stdout(log.try_clone()?)
             .stderr(log);
         // Children die with the rig (SIGTERM lets them flush).
+        // SAFETY: the closure runs between fork and exec and only calls
+        // prctl, which is async-signal-safe; it allocates nothing.
         unsafe {
             cmd.pre_exec(|| {
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
@@ -187,6 +195,8 @@ impl Proc {
 
     fn signal(&self, sig: i32) {
         if let Some(c) = &self.child {
+            // SAFETY: kill takes only a pid and a signal number. The child is
+            // not reaped yet (`child` is Some), so its pid cannot be reused.
             unsafe { libc::kill(c.id() as i32, sig) };
         }
     }

@@ -109,11 +109,11 @@ impl Summary {
         }
     }
 
-    /// Write atomically (temp file + rename) so a reader never sees half a file.
+    /// Write atomically (temp file + rename) so a reader never sees half a
+    /// file; a failure (a full disk) names the file and leaves no temp file.
     pub fn write(&self, path: &std::path::Path) -> anyhow::Result<()> {
-        let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self)? + "\n")?;
-        std::fs::rename(&tmp, path)?;
+        let text = serde_json::to_string_pretty(self)? + "\n";
+        hil_bus::files::write_atomic(path, text.as_bytes())?;
         Ok(())
     }
 }

@@ -48,12 +48,14 @@ impl Drop for TestId {
     }
 }
 
-/// Child entry: does nothing unless started with `CLUTCH_HIL_PONG`.
+/// Helper process, not a test: the pong child of the round-trip tests
+/// ([`pong_cmd`] starts this binary with `--ignored --exact pong_child_entry`).
 #[test]
+#[ignore = "helper process started by the round-trip tests"]
 fn pong_child_entry() {
-    let Ok(mode) = std::env::var(ENV_MODE) else {
-        return;
-    };
+    let mode = std::env::var(ENV_MODE).unwrap_or_else(|_| {
+        panic!("pong_child_entry is the pong process of the round-trip tests; they set {ENV_MODE}")
+    });
     let mode: RoundTripMode = mode.parse().unwrap();
     let id = std::env::var(ENV_INSTANCE).unwrap();
     let idle = std::env::var(ENV_IDLE_MS)
@@ -73,6 +75,7 @@ fn pong_child_entry() {
 fn pong_cmd(id: &str, mode: RoundTripMode) -> Command {
     let mut cmd = Command::new(std::env::current_exe().unwrap());
     cmd.args([
+        "--ignored",
         "--exact",
         "pong_child_entry",
         "--nocapture",
@@ -205,13 +208,15 @@ fn pong_gives_up_when_nobody_connects() {
     assert!(t0.elapsed() < Duration::from_secs(10));
 }
 
-/// Fake-parent entry: starts a long round trip in a thread and, once the
-/// pong child is connected and pinged, `_exit`s (like a crash).
+/// Helper process, not a test: the parent that crashes, for
+/// `pong_dies_with_its_parent`. Starts a long round trip in a thread and,
+/// once the pong child is connected and pinged, `_exit`s (like a crash).
 #[test]
+#[ignore = "helper process started by pong_dies_with_its_parent"]
 fn fake_parent_entry() {
-    let Ok(id) = std::env::var(ENV_FAKE_PARENT) else {
-        return;
-    };
+    let id = std::env::var(ENV_FAKE_PARENT).unwrap_or_else(|_| {
+        panic!("fake_parent_entry is a helper of pong_dies_with_its_parent, which sets {ENV_FAKE_PARENT}")
+    });
     let pong_id = id.clone();
     std::thread::spawn(move || {
         let _ = bench::ipc_roundtrip_with(
@@ -243,13 +248,12 @@ fn pong_dies_with_its_parent() {
     let _g = ipc_lock();
     let id = TestId::new("orphan");
     // Orphans are re-parented to us, so we can reap the pong and see how it died.
-    // SAFETY: plain prctl on this process.
-    assert_eq!(
-        unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) },
-        0
-    );
+    // SAFETY: PR_SET_CHILD_SUBREAPER takes a value, no pointer.
+    let rc = unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) };
+    assert_eq!(rc, 0);
     let status = Command::new(std::env::current_exe().unwrap())
         .args([
+            "--ignored",
             "--exact",
             "fake_parent_entry",
             "--nocapture",
@@ -458,6 +462,7 @@ fn report_json_shape_and_table() {
 fn children_cpu_s() -> f64 {
     // SAFETY: zeroed rusage is valid; getrusage fills it.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: `ru` is a valid, writable rusage for getrusage to fill.
     unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru) };
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     tv(ru.ru_utime) + tv(ru.ru_stime)

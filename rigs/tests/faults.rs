@@ -476,6 +476,7 @@ fn kill_everything_then_rerun_same_instance() {
     ] {
         assert!(names.contains(&p), "{p} not running after 3 s: {members:?}");
     }
+    // SAFETY: kill takes only ids; the group is the rig's, started above.
     assert_eq!(unsafe { libc::kill(-pgid, libc::SIGKILL) }, 0);
     let _ = child.wait();
     let t0 = Instant::now();
@@ -543,44 +544,18 @@ const SLOW: [&str; 6] = [
     "timing.slow_cycle_us=5000",
 ];
 
-/// A halt that is not the policy judging the slowed plant cycle (tick 1500):
-/// another process halted (on 2 busy cores the actuator can be starved
-/// while the plant spins), or the plant halted on a natural stall elsewhere.
-fn halted_by_the_machine(s: &Summary) -> Option<String> {
-    s.faults
-        .iter()
-        .find(|f| {
-            f.kind == "overrun-halt" && (f.process != "plant" || !f.detail.contains("(tick 1500)"))
-        })
-        .map(|f| format!("{f:?}"))
-}
-
-/// The run, repeated (at most 3 times) while the machine, not the slowed
-/// cycle, made it halt; the verdict is on a run the slowed cycle decided.
+/// One realtime run with the plant's cycle 1500 slowed by 5 ms and `policy`
+/// as the *plant's* overrun policy. The actuator and the ECU keep the default
+/// `ignore`, so only the injected cycle can decide: no retry is needed when a
+/// busy machine starves another process.
 fn overrun_run(tmp: &Path, tag: &str, policy: &str, extra: &[&str]) -> Run {
-    let pol = format!("timing.overrun={policy}");
+    let pol = format!("timing.plant.overrun={policy}");
     let mut args = vec!["tip-in"];
     args.extend_from_slice(&SLOW);
-    args.extend_from_slice(&["--set", &pol]);
+    args.extend_from_slice(&["--set", "timing.overrun=ignore", "--set", &pol]);
     args.extend_from_slice(extra);
-    for attempt in 0..3 {
-        let tag = format!("{tag}{attempt}");
-        let inst = Instance::new(&tag);
-        let run = run_rig(tmp, &tag, &inst, &args);
-        match std::fs::read_to_string(run.dir.join("summary.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<Summary>(&t).ok())
-        {
-            Some(s) if attempt < 2 => match halted_by_the_machine(&s) {
-                Some(why) => {
-                    eprintln!("[{tag}] halted by the machine, not the slowed cycle ({why}); again")
-                }
-                None => return run,
-            },
-            _ => return run,
-        }
-    }
-    unreachable!()
+    let inst = Instance::new(tag);
+    run_rig(tmp, tag, &inst, &args)
 }
 
 #[test]
@@ -1390,6 +1365,7 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
         .unwrap();
     let pgid = child.id() as i32;
     std::thread::sleep(Duration::from_secs(3));
+    // SAFETY: kill takes only ids; the group is the rig's, started above.
     assert_eq!(unsafe { libc::kill(-pgid, libc::SIGINT) }, 0);
     let t0 = Instant::now();
     let status = loop {

@@ -211,17 +211,59 @@ fn sensor_floats(s: &Sensors) -> [f64; 6] {
     ]
 }
 
-/// A message as its raw bytes (all payloads are plain `#[repr(C)]` u64/f64/u32).
-fn to_bytes<T: Copy>(v: &T) -> Vec<u8> {
+/// Plain old data: the only types the fuzz tests turn into bytes and back.
+mod pod {
+    use hil_bus::msg::{ActuatorState, ClutchCommand, PlantState, Sensors};
+
+    mod sealed {
+        pub trait Sealed {}
+    }
+
+    /// A `#[repr(C)]` type made only of `u32`, `u64` and `f64` fields (nested
+    /// structs included) with no padding bytes: every byte of a value is
+    /// initialised, and every bit pattern is a valid value.
+    ///
+    /// # Safety
+    /// Only implement for types with exactly that layout; the size checks next
+    /// to each impl pin "no padding" (size = sum of the field sizes).
+    pub unsafe trait Pod: Copy + sealed::Sealed {}
+
+    macro_rules! pod {
+        ($($t:ty = $size:expr;)*) => {$(
+            impl sealed::Sealed for $t {}
+            // SAFETY: `$t` is `#[repr(C)]` with only u32/u64/f64 fields (see
+            // bus/src/msg.rs) and the assertion below shows it has no padding.
+            unsafe impl Pod for $t {}
+            const _: () = assert!(std::mem::size_of::<$t>() == $size, "padding in a Pod type");
+        )*};
+    }
+
+    /// The header: 2 × u32 + 5 × u64.
+    const HEADER: usize = 2 * 4 + 5 * 8;
+    pod! {
+        Sensors = HEADER + 6 * 8 + 2 * 4;
+        ClutchCommand = HEADER + 2 * 8 + 2 * 4;
+        ActuatorState = HEADER + 4 * 8 + 2 * 4;
+        PlantState = HEADER + 20 * 8 + 4 * 4;
+    }
+}
+use pod::Pod;
+
+/// A message as its raw bytes.
+fn to_bytes<T: Pod>(v: &T) -> Vec<u8> {
     let mut b = vec![0u8; std::mem::size_of::<T>()];
+    // SAFETY: `T: Pod` has no padding, so all `size_of::<T>()` bytes of `*v`
+    // are initialised; `b` has exactly that length and does not overlap `v`.
     unsafe { std::ptr::copy_nonoverlapping(v as *const T as *const u8, b.as_mut_ptr(), b.len()) };
     b
 }
 
 /// A message from raw bytes, as a subscriber would see garbage in shared
-/// memory. Sound: every bit pattern is a valid u64, f64 or u32.
-fn from_bytes<T: Copy>(b: &[u8]) -> T {
+/// memory.
+fn from_bytes<T: Pod>(b: &[u8]) -> T {
     assert_eq!(b.len(), std::mem::size_of::<T>());
+    // SAFETY: `b` holds `size_of::<T>()` initialised bytes (checked above),
+    // read unaligned; every bit pattern is a valid `T: Pod`.
     unsafe { std::ptr::read_unaligned(b.as_ptr() as *const T) }
 }
 
@@ -313,7 +355,7 @@ proptest! {
         force_session in any::<bool>(),
         force_abi in any::<bool>(),
     ) {
-        fn as_msg<T: Copy + Validate>(bytes: &[u8], probe: u64, force: bool, force_abi: bool, floats: impl Fn(&T) -> Vec<f64>, hdr: impl Fn(&mut T) -> &mut Header) -> Result<(), TestCaseError> {
+        fn as_msg<T: Pod + Validate>(bytes: &[u8], probe: u64, force: bool, force_abi: bool, floats: impl Fn(&T) -> Vec<f64>, hdr: impl Fn(&mut T) -> &mut Header) -> Result<(), TestCaseError> {
             let mut m: T = from_bytes(&bytes[..std::mem::size_of::<T>()]);
             if force { hdr(&mut m).session_id = probe; }
             if force_abi { hdr(&mut m).abi_version = ABI_VERSION; }
@@ -429,7 +471,7 @@ fn steps() -> impl Strategy<Value = Vec<Step>> {
 }
 
 /// Drive a link with random messages and check its bookkeeping.
-fn drive_link<T: Corruptible + std::fmt::Debug, const CAP: usize>(
+fn drive_link<T: Corruptible + Pod + std::fmt::Debug, const CAP: usize>(
     faults: &LinkFaults,
     period_s: f64,
     start: u64,

@@ -108,10 +108,12 @@ fn show(o: &Output) -> String {
 
 #[test]
 fn root_and_another_user_run_rigs_side_by_side() {
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("users.rs: not root, cannot create a second user: nothing checked");
-        return;
-    }
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let euid = unsafe { libc::geteuid() };
+    assert_eq!(
+        euid, 0,
+        "this test creates a second user (useradd) and must run as root, as .ci/run does"
+    );
     require_binaries();
     let (uid, gid) = ensure_user();
     // The binaries where the other user can run them (the target dir may be under /root).

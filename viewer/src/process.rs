@@ -816,12 +816,7 @@ pub fn write_status(path: &Path, status: &Status) -> anyhow::Result<()> {
     }
     let mut json = serde_json::to_string_pretty(status).context("serialising the viewer status")?;
     json.push('\n');
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, json).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    hil_bus::files::write_atomic(path, json.as_bytes())?;
     Ok(())
 }
 

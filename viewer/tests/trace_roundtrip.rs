@@ -167,6 +167,24 @@ fn no_blueprint_and_small_blocks() {
     assert_holds_ticks(&trace, 500);
 }
 
+/// Helper process, not a test: the writer that
+/// `killed_writer_leaves_everything_up_to_the_last_flush` kills.
+#[test]
+#[ignore = "helper process started by killed_writer_leaves_everything_up_to_the_last_flush"]
+fn killed_writer_helper() {
+    let path = std::env::var(CHILD_ENV).unwrap_or_else(|_| {
+        panic!("killed_writer_helper is a helper process; its test sets {CHILD_ENV}")
+    });
+    let mut w = TraceWriter::create(&path, "killed").unwrap();
+    feed(&mut w, 0..1000, Some(500));
+    feed(&mut w, 1000..1100, None); // not flushed: lost by the kill
+    println!("{FLUSHED_MARKER}");
+    // Never returns, so `w` is never dropped: only the kill ends it.
+    loop {
+        std::thread::sleep(Duration::from_secs(1));
+    }
+}
+
 /// Env var that turns the test binary into the writer that gets killed.
 const CHILD_ENV: &str = "VIEWER_TEST_KILLED_WRITER_PATH";
 /// What the child prints once it has flushed.
@@ -178,23 +196,13 @@ const FLUSHED_MARKER: &str = "VIEWER-TEST-CHILD-FLUSHED";
 /// killed with SIGKILL.
 #[test]
 fn killed_writer_leaves_everything_up_to_the_last_flush() {
-    if let Ok(path) = std::env::var(CHILD_ENV) {
-        let mut w = TraceWriter::create(&path, "killed").unwrap();
-        feed(&mut w, 0..1000, Some(500));
-        feed(&mut w, 1000..1100, None); // not flushed: lost by the kill
-        println!("{FLUSHED_MARKER}");
-        // Never returns, so `w` is never dropped: only the kill ends it.
-        loop {
-            std::thread::sleep(Duration::from_secs(1));
-        }
-    }
-
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("trace.rrd");
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
+            "--ignored",
             "--exact",
-            "killed_writer_leaves_everything_up_to_the_last_flush",
+            "killed_writer_helper",
             "--nocapture",
             "--test-threads=1",
         ])
