@@ -1,7 +1,7 @@
 //! One 100 Hz ECU step of each controller during an active transient.
 use controller_rt::{ControllerKind, ControllerParams, Ecu, EcuInputs};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use plant_rt::DrivelineParams;
+use driveline::DrivelineParams;
 
 fn bench(c: &mut Criterion) {
     let plant = DrivelineParams::default();

@@ -1,8 +1,8 @@
 //! The controllers and the shared ECU logic around them.
 
-use plant_rt::engine;
-use plant_rt::params::{DrivelineParams, Switch};
-use plant_rt::SimplifiedModel;
+use driveline::engine;
+use driveline::params::{DrivelineParams, Switch};
+use driveline::SimplifiedModel;
 use serde::{Deserialize, Serialize};
 
 /// Default ECU sample time [ms] (paper §3.7: the VW ECU runs at 0.01 s).
@@ -463,7 +463,7 @@ struct Calibration {
     /// Damped shuffle frequency of the simplified model [rad/s].
     shuffle_wd_rad_s: f64,
     /// The engine map (full-load curve), as an engine ECU knows it.
-    engine: plant_rt::params::EngineParams,
+    engine: driveline::params::EngineParams,
 }
 
 /// The last sensor sample the estimators used.

@@ -23,9 +23,9 @@ pub use controllers::{
 /// The ECU as a task speaking the bus's message types.
 pub mod task {
     use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};
+    use driveline::DrivelineParams;
     use hil_bus::msg::{ClutchCommand, ControllerState, ProcessKind, Sensors};
     use hil_bus::schedule::{ControllerIn, ControllerOut, Task};
-    use plant_rt::DrivelineParams;
 
     pub struct ControllerTask {
         ecu: Ecu,

@@ -8,10 +8,10 @@
 
 use controller_rt::task::ControllerTask;
 use controller_rt::ControllerParams;
+use driveline::{DriveScenario, DrivelineParams};
 use hil_bus::alloc_count::CountingAllocator;
 use hil_bus::process::{exit_with, ExitCode, ProcessArgs, TaskPeriod};
 use hil_bus::runner::{run_process, ControllerPorts};
-use plant_rt::{DriveScenario, DrivelineParams};
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;

@@ -1,15 +1,15 @@
 //! plant-rt (library): the nonlinear dry-clutch driveline of the paper's
-//! section 2, its parameters, its initial equilibrium and the simplified
-//! linear model of section 2.6. Pure: no I/O, no IPC, no clocks.
+//! section 2 and its initial equilibrium, on the parameters, engine map and
+//! linear model of the `driveline` crate (re-exported). Pure: no I/O, no
+//! IPC, no clocks (the `task` module speaks bus messages).
 //!
 //! The `plant-rt` binary (src/main.rs) is the thin 1 kHz process around it.
 
-pub mod engine;
 pub mod equilibrium;
-pub mod linear;
 pub mod model;
-pub mod params;
-pub mod scenario;
+// The shared vehicle description lives in the `driveline` crate (the ECU
+// uses it without the plant); re-exported so `plant_rt::params` etc. work.
+pub use driveline::{engine, linear, params, scenario};
 
 pub use equilibrium::{driveline_at, Equilibrium, OperatingPoint};
 pub use linear::SimplifiedModel;

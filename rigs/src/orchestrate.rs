@@ -455,9 +455,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     loop {
         std::thread::sleep(Duration::from_millis(10));
         let _ = control_pub.update_connections();
-        while let Ok(Some(s)) = progress_sub.receive() {
-            sim_tick = s.payload().header.tick;
-        }
+        drain_progress(&progress_sub, session, &mut sim_tick);
         drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
         pb.set_position(sim_tick.min(total_ticks));
         let t_s = sim_tick as f64 * spec.params.sim.tick_s;
@@ -509,7 +507,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
                 if p.name == "plant-rt" {
                     plant_exit = Some(st);
                 } else if st.code() == Some(0)
-                    && plant_finished(&progress_sub, &mut sim_tick, total_ticks)
+                    && plant_finished(&progress_sub, session, &mut sim_tick, total_ticks)
                 {
                     // Lockstep: the actuator and the controller exit 0 when
                     // the plant signals the end after its last tick. That is
@@ -762,13 +760,27 @@ fn parse_kill(s: Option<&str>) -> anyhow::Result<Option<(String, f64)>> {
 /// the end, so a process that exited on that signal is seen after it.
 fn plant_finished(
     sub: &services::TopicSubscriber<hil_bus::msg::PlantState>,
+    session: u64,
     sim_tick: &mut u64,
     total_ticks: u64,
 ) -> bool {
-    while let Ok(Some(s)) = sub.receive() {
-        *sim_tick = s.payload().header.tick;
-    }
+    drain_progress(sub, session, sim_tick);
     *sim_tick + 1 >= total_ticks
+}
+
+/// The plant's newest tick, from its state messages of *this* session
+/// (validated like every receive: another run's or a corrupt sample never
+/// moves the progress or ends the run).
+fn drain_progress(
+    sub: &services::TopicSubscriber<hil_bus::msg::PlantState>,
+    session: u64,
+    sim_tick: &mut u64,
+) {
+    if let Ok(d) = services::drain_latest(sub, session) {
+        if let Some(s) = d.latest {
+            *sim_tick = s.header.tick;
+        }
+    }
 }
 
 fn drain_reports(

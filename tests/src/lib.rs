@@ -119,6 +119,8 @@ pub struct RigRun {
     pub controller: Option<String>,
     pub sets: Vec<String>,
     pub extra: Vec<String>,
+    /// `--out` (default: `<tmp>/run`).
+    pub out: Option<PathBuf>,
 }
 
 impl RigRun {
@@ -129,7 +131,14 @@ impl RigRun {
             controller: None,
             sets: vec![],
             extra: vec![],
+            out: None,
         }
+    }
+
+    /// Write the run into `dir` instead of `<tmp>/run`.
+    pub fn out_dir(mut self, dir: &Path) -> Self {
+        self.out = Some(dir.to_path_buf());
+        self
     }
 
     pub fn controller(mut self, c: &str) -> Self {
@@ -157,7 +166,7 @@ impl RigRun {
             .prefix("clutch-hil-e2e-")
             .tempdir()
             .expect("tempdir");
-        let out = tmp.path().join("run");
+        let out = self.out.clone().unwrap_or_else(|| tmp.path().join("run"));
         let instance = InstanceId::new();
         let mut args: Vec<String> = vec![
             "run".into(),
@@ -411,4 +420,11 @@ pub fn run_binary(path: &Path, args: &[&str], timeout: Duration) -> (ExitStatus,
     };
     let read = |f: &str| std::fs::read_to_string(tmp.path().join(f)).unwrap_or_default();
     (status, read("stdout"), read("stderr"))
+}
+
+/// Whether this process runs as root (mounting a file system, creating a
+/// user). Tests that need it fail with a message instead of passing idly.
+pub fn is_root() -> bool {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() == 0 }
 }

@@ -108,10 +108,8 @@ fn show(o: &Output) -> String {
 
 #[test]
 fn root_and_another_user_run_rigs_side_by_side() {
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    let euid = unsafe { libc::geteuid() };
-    assert_eq!(
-        euid, 0,
+    assert!(
+        clutch_hil_tests::is_root(),
         "this test creates a second user (useradd) and must run as root, as .ci/run does"
     );
     require_binaries();
