@@ -21,3 +21,4 @@ pub mod suite;
 pub mod summary;
 pub mod trace;
 pub mod ui;
+pub mod utc;

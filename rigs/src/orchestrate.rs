@@ -92,12 +92,18 @@ pub fn lock_instance(requested: Option<&str>) -> anyhow::Result<InstanceLock> {
     let try_lock = |id: &str| -> anyhow::Result<Option<InstanceLock>> {
         let path = dir.join(format!("{id}.lock"));
         let f = File::create(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        use std::os::fd::AsRawFd;
-        let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-        Ok((r == 0).then(|| InstanceLock {
-            id: id.to_string(),
-            _file: f,
-        }))
+        // An exclusive advisory lock (flock), released when the file closes,
+        // also when the rig is killed.
+        match f.try_lock() {
+            Ok(()) => Ok(Some(InstanceLock {
+                id: id.to_string(),
+                _file: f,
+            })),
+            Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+            Err(std::fs::TryLockError::Error(e)) => {
+                Err(anyhow::anyhow!("{}: cannot lock: {e}", path.display()))
+            }
+        }
     };
     if let Some(id) = requested {
         services::validate_instance_id(id).map_err(|e| bad(format!("--instance: {e}")))?;
@@ -149,6 +155,8 @@ impl Proc {
             .stdout(log.try_clone()?)
             .stderr(log);
         // Children die with the rig (SIGTERM lets them flush).
+        // SAFETY: the closure runs between fork and exec and only calls
+        // prctl, which is async-signal-safe; it allocates nothing.
         unsafe {
             cmd.pre_exec(|| {
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
@@ -179,6 +187,8 @@ impl Proc {
 
     fn signal(&self, sig: i32) {
         if let Some(c) = &self.child {
+            // SAFETY: kill takes only a pid and a signal number. The child is
+            // not reaped yet (`child` is Some), so its pid cannot be reused.
             unsafe { libc::kill(c.id() as i32, sig) };
         }
     }
@@ -437,9 +447,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
     loop {
         std::thread::sleep(Duration::from_millis(10));
         let _ = control_pub.update_connections();
-        while let Ok(Some(s)) = progress_sub.receive() {
-            sim_tick = s.payload().header.tick;
-        }
+        drain_progress(&progress_sub, session, &mut sim_tick);
         drain_reports(&timing_sub, session, &mut reports, &mut rejected_reports);
         pb.set_position(sim_tick.min(total_ticks));
         let t_s = sim_tick as f64 * spec.params.sim.tick_s;
@@ -491,7 +499,7 @@ pub fn run(spec: &RunSpec, mode: Mode, dir: &Path, a: &RunArgs) -> anyhow::Resul
                 if p.name == "plant-rt" {
                     plant_exit = Some(st);
                 } else if st.code() == Some(0)
-                    && plant_finished(&progress_sub, &mut sim_tick, total_ticks)
+                    && plant_finished(&progress_sub, session, &mut sim_tick, total_ticks)
                 {
                     // Lockstep: the actuator and the controller exit 0 when
                     // the plant signals the end after its last tick. That is
@@ -744,13 +752,27 @@ fn parse_kill(s: Option<&str>) -> anyhow::Result<Option<(String, f64)>> {
 /// the end, so a process that exited on that signal is seen after it.
 fn plant_finished(
     sub: &services::TopicSubscriber<hil_bus::msg::PlantState>,
+    session: u64,
     sim_tick: &mut u64,
     total_ticks: u64,
 ) -> bool {
-    while let Ok(Some(s)) = sub.receive() {
-        *sim_tick = s.payload().header.tick;
-    }
+    drain_progress(sub, session, sim_tick);
     *sim_tick + 1 >= total_ticks
+}
+
+/// The plant's newest tick, from its state messages of *this* session
+/// (validated like every receive: another run's or a corrupt sample never
+/// moves the progress or ends the run).
+fn drain_progress(
+    sub: &services::TopicSubscriber<hil_bus::msg::PlantState>,
+    session: u64,
+    sim_tick: &mut u64,
+) {
+    if let Ok(d) = services::drain_latest(sub, session) {
+        if let Some(s) = d.latest {
+            *sim_tick = s.header.tick;
+        }
+    }
 }
 
 fn drain_reports(
