@@ -12,8 +12,9 @@ use plant_rt::{DrivelineParams, SimplifiedModel};
 use crate::error::bad;
 use crate::inprocess;
 use crate::metrics::Analysis;
+use crate::orchestrate::RunOptions;
 use crate::spec::{self, Mode, RunSpec};
-use crate::summary::{Summary, TraceInfo};
+use crate::summary::{Outcome, Summary, TraceInfo};
 use crate::trace::{write_rrd, RunTrace};
 use crate::ui::timestamp;
 
@@ -66,6 +67,24 @@ pub struct RunArgs {
         allow_negative_numbers = true
     )]
     pub connect_timeout: f64,
+}
+
+impl RunArgs {
+    /// The validated options of a realtime/lockstep run (bad input is
+    /// rejected here, before anything runs, in every mode).
+    pub fn options(&self) -> anyhow::Result<RunOptions> {
+        RunOptions {
+            mode: self.mode,
+            instance: self.instance.clone(),
+            on_death: self.on_death.parse()?,
+            kill: self.kill.as_deref().map(str::parse).transpose()?,
+            restart_after_s: self.restart_after,
+            quiet: self.quiet,
+            external: crate::external::parse(&self.external, self.connect_timeout)?,
+            connect_timeout_s: self.connect_timeout,
+        }
+        .validated()
+    }
 }
 
 #[derive(Args, Debug, Clone)]
@@ -177,17 +196,7 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let spec = RunSpec::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
-    if a.mode == Mode::Inprocess && (a.kill.is_some() || a.restart_after.is_some()) {
-        return Err(bad("--kill/--restart-after: need --mode realtime or lockstep (inprocess runs no processes)"));
-    }
-    if a.mode == Mode::Inprocess && !a.external.is_empty() {
-        return Err(bad(
-            "--external: needs --mode realtime or lockstep (inprocess runs no processes)",
-        ));
-    }
-    if a.restart_after.is_some() && a.kill.is_none() {
-        return Err(bad("--restart-after: needs --kill PROCESS@T_S"));
-    }
+    let opts = a.options()?;
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
     let started = Instant::now();
@@ -212,7 +221,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             (s, Some(trace))
         }
         Mode::Realtime | Mode::Lockstep => {
-            let outcome = crate::orchestrate::run(&spec, a.mode, &dir, &a)?;
+            let outcome = crate::orchestrate::run(&spec, &dir, &opts)?;
             (outcome, None)
         }
     };
@@ -243,7 +252,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     if !a.quiet {
         print_human(&summary, &dir);
     }
-    Ok(if summary.outcome == "completed" {
+    Ok(if summary.outcome == Outcome::Completed {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
@@ -378,23 +387,11 @@ fn run_many(
             .map(|(i, s)| {
                 let sub = dir.join(format!("{:02}-{}", i, s.controller));
                 std::fs::create_dir_all(&sub)?;
-                let args = RunArgs {
-                    scenario: s.scenario.clone(),
-                    controller: None,
-                    mode,
-                    out: Some(sub.clone()),
-                    sets: vec![],
-                    csv: false,
-                    plots: false,
-                    instance: None,
-                    on_death: "continue".into(),
-                    kill: None,
-                    restart_after: None,
+                let opts = RunOptions {
                     quiet: true,
-                    external: vec![],
-                    connect_timeout: 30.0,
+                    ..RunOptions::new(mode)
                 };
-                let summary = crate::orchestrate::run(s, mode, &sub, &args)?;
+                let summary = crate::orchestrate::run(s, &sub, &opts)?;
                 summary.write(&sub.join("summary.json"))?;
                 let trace = crate::trace::trace_from_rrd(&sub.join("trace.rrd"))?;
                 Ok((

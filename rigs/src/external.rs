@@ -22,6 +22,7 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use serde::{Deserialize, Serialize};
 
 use crate::error::bad;
+use crate::summary::{FaultKind, Process};
 
 /// A process role an external program can take over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -335,7 +336,7 @@ struct Watch<T: Stamped> {
 
 impl<T: Stamped> Watch<T> {
     /// Drains the subscriber; returns a fault (kind, detail) when a silence starts or ends.
-    fn poll(&mut self, session: u64, now: Instant) -> Option<(&'static str, String)> {
+    fn poll(&mut self, session: u64, now: Instant) -> Option<(FaultKind, String)> {
         while let Ok(Some(s)) = self.sub.receive() {
             let v = *s.payload();
             self.report.received += 1;
@@ -360,7 +361,7 @@ impl<T: Stamped> Watch<T> {
             Some(last) if !self.silent && now - last > SILENCE => {
                 self.silent = true;
                 Some((
-                    "external-silent",
+                    FaultKind::ExternalSilent,
                     format!(
                         "no valid message on {} for {} ms",
                         self.report.topic,
@@ -370,7 +371,10 @@ impl<T: Stamped> Watch<T> {
             }
             Some(last) if self.silent && now - last < SILENCE => {
                 self.silent = false;
-                Some(("external-resumed", format!("{} again", self.report.topic)))
+                Some((
+                    FaultKind::ExternalResumed,
+                    format!("{} again", self.report.topic),
+                ))
             }
             _ => None,
         }
@@ -473,7 +477,7 @@ impl Observer {
     }
 
     /// Drain everything new; returns faults (process, kind, detail) to record.
-    pub fn poll(&mut self) -> Vec<(String, &'static str, String)> {
+    pub fn poll(&mut self) -> Vec<(Process, FaultKind, String)> {
         let now = Instant::now();
         let mut out = Vec::new();
         for w in &mut self.watches {
@@ -482,7 +486,8 @@ impl Observer {
                 AnyWatch::Actuator(w) => (w.report.process.clone(), w.poll(self.session, now)),
             };
             if let Some((kind, detail)) = f {
-                out.push((name, kind, detail));
+                let process = Process::parse(&name).unwrap_or(Process::Rig);
+                out.push((process, kind, detail));
             }
         }
         out

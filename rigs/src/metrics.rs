@@ -515,6 +515,68 @@ pub fn warnings(s: &Signals, m: &Metrics) -> Vec<Warning> {
     out
 }
 
+// ---------------------------------------------------------------------------
+// From a run's trace
+// ---------------------------------------------------------------------------
+
+impl RunTrace {
+    /// The metric inputs. `rev_limit_rad_s`: the speed the engine's fuel
+    /// cut starts at, for the rev-limiter warning.
+    pub fn signals(&self, dt_s: f64, rev_limit_rad_s: Option<f64>) -> Signals {
+        Signals {
+            dt_s,
+            vehicle_accel_mps2: self.plant.iter().map(|p| p.vehicle_accel_mps2).collect(),
+            engine_torque_demand_nm: self
+                .sensors
+                .iter()
+                .map(|s| s.engine_torque_demand_nm)
+                .collect(),
+            clutch_work_j: self.plant.iter().map(|p| p.clutch_work_j).collect(),
+            clutch_slip_angle_rad: self.plant.iter().map(|p| p.clutch_slip_angle_rad).collect(),
+            clutch_slip_speed_rad_s: self
+                .plant
+                .iter()
+                .map(|p| p.clutch_slip_speed_rad_s)
+                .collect(),
+            engine_speed_rad_s: self.plant.iter().map(|p| p.engine_speed_rad_s).collect(),
+            clutch_stuck: self.plant.iter().map(|p| p.clutch_stuck != 0).collect(),
+            actuator_failsafe: self.actuator.iter().map(|a| a.failsafe != 0).collect(),
+            ecu: self
+                .controller
+                .iter()
+                .map(|c| EcuSample {
+                    tick: c.header.tick,
+                    mode: c.mode,
+                    clamp_force_cmd_n: c.clamp_force_cmd_n,
+                    repeated_samples: c.repeated_samples,
+                    late_samples: c.late_samples,
+                })
+                .collect(),
+            rev_limit_rad_s,
+        }
+    }
+
+    pub fn metrics(&self, dt_s: f64) -> Metrics {
+        compute(&self.signals(dt_s, None))
+    }
+
+    /// Metrics and warnings, with the run's parameters.
+    pub fn analyse(&self, spec: &RunSpec) -> Analysis {
+        let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
+            .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
+        analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
+    }
+}
+
+/// Metrics and warnings recomputed from a recording (same code as the
+/// live run), with the run's parameters (for the engine's rev limit).
+pub fn of_recording(
+    t: &viewer::rrd::Trace,
+    spec: &crate::spec::RunSpec,
+) -> anyhow::Result<Analysis> {
+    Ok(crate::trace::trace_from_loaded(t)?.analyse(spec))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -589,66 +651,4 @@ mod tests {
         assert_eq!(m.accel_p2p_first_mps2, Some(0.0));
         assert!(m.accel_overshoot_pct.unwrap() < 0.5);
     }
-}
-
-// ---------------------------------------------------------------------------
-// From a run's trace
-// ---------------------------------------------------------------------------
-
-impl RunTrace {
-    /// The metric inputs. `rev_limit_rad_s`: the speed the engine's fuel
-    /// cut starts at, for the rev-limiter warning.
-    pub fn signals(&self, dt_s: f64, rev_limit_rad_s: Option<f64>) -> Signals {
-        Signals {
-            dt_s,
-            vehicle_accel_mps2: self.plant.iter().map(|p| p.vehicle_accel_mps2).collect(),
-            engine_torque_demand_nm: self
-                .sensors
-                .iter()
-                .map(|s| s.engine_torque_demand_nm)
-                .collect(),
-            clutch_work_j: self.plant.iter().map(|p| p.clutch_work_j).collect(),
-            clutch_slip_angle_rad: self.plant.iter().map(|p| p.clutch_slip_angle_rad).collect(),
-            clutch_slip_speed_rad_s: self
-                .plant
-                .iter()
-                .map(|p| p.clutch_slip_speed_rad_s)
-                .collect(),
-            engine_speed_rad_s: self.plant.iter().map(|p| p.engine_speed_rad_s).collect(),
-            clutch_stuck: self.plant.iter().map(|p| p.clutch_stuck != 0).collect(),
-            actuator_failsafe: self.actuator.iter().map(|a| a.failsafe != 0).collect(),
-            ecu: self
-                .controller
-                .iter()
-                .map(|c| EcuSample {
-                    tick: c.header.tick,
-                    mode: c.mode,
-                    clamp_force_cmd_n: c.clamp_force_cmd_n,
-                    repeated_samples: c.repeated_samples,
-                    late_samples: c.late_samples,
-                })
-                .collect(),
-            rev_limit_rad_s,
-        }
-    }
-
-    pub fn metrics(&self, dt_s: f64) -> Metrics {
-        compute(&self.signals(dt_s, None))
-    }
-
-    /// Metrics and warnings, with the run's parameters.
-    pub fn analyse(&self, spec: &RunSpec) -> Analysis {
-        let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
-            .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
-        analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
-    }
-}
-
-/// Metrics and warnings recomputed from a recording (same code as the
-/// live run), with the run's parameters (for the engine's rev limit).
-pub fn of_recording(
-    t: &viewer::rrd::Trace,
-    spec: &crate::spec::RunSpec,
-) -> anyhow::Result<Analysis> {
-    Ok(crate::trace::trace_from_loaded(t)?.analyse(spec))
 }

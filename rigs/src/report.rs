@@ -8,8 +8,8 @@ use serde_json::json;
 use crate::claims::Claim;
 use crate::cli::{BenchArgs, InspectArgs};
 use crate::error::bad;
-use crate::spec::Mode;
 use crate::metrics::{Analysis, Metrics};
+use crate::spec::Mode;
 
 fn f(v: Option<f64>, prec: usize) -> String {
     v.map_or("–".into(), |x| format!("{x:.prec$}"))
@@ -312,24 +312,12 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
     }
 
     progress.set_message("full rig, realtime");
-    let rt_args = crate::cli::RunArgs {
-        scenario: "tip-in".into(),
-        controller: None,
-        mode: Mode::Realtime,
-        out: Some(dir.join("realtime")),
-        sets: sets.clone(),
-        csv: false,
-        plots: false,
-        instance: None,
-        on_death: "continue".into(),
-        kill: None,
-        restart_after: None,
+    let rt_opts = crate::orchestrate::RunOptions {
         quiet: true,
-        external: vec![],
-        connect_timeout: 30.0,
+        ..crate::orchestrate::RunOptions::new(Mode::Realtime)
     };
     std::fs::create_dir_all(dir.join("realtime"))?;
-    let rt = crate::orchestrate::run(&spec, Mode::Realtime, &dir.join("realtime"), &rt_args)?;
+    let rt = crate::orchestrate::run(&spec, &dir.join("realtime"), &rt_opts)?;
     rt.write(&dir.join("realtime").join("summary.json"))?;
     report.rig_realtime = Some(serde_json::to_value(&rt.timing)?);
     report.rig_realtime_rt = Some(rt.rt.clone());
@@ -360,14 +348,13 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<ExitCode> {
                     name: &str,
                     sets: &[String]|
      -> anyhow::Result<bench::LockstepBench> {
-        let ls_args = crate::cli::RunArgs {
+        let _ = sets; // already in `spec`
+        let ls_opts = crate::orchestrate::RunOptions {
             mode: Mode::Lockstep,
-            out: Some(dir.join(name)),
-            sets: sets.to_vec(),
-            ..rt_args.clone()
+            ..rt_opts.clone()
         };
         std::fs::create_dir_all(dir.join(name))?;
-        let ls = crate::orchestrate::run(spec, Mode::Lockstep, &dir.join(name), &ls_args)?;
+        let ls = crate::orchestrate::run(spec, &dir.join(name), &ls_opts)?;
         ls.write(&dir.join(name).join("summary.json"))?;
         let ticks = ls
             .timing

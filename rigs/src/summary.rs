@@ -45,13 +45,189 @@ pub struct TopicTrace {
     pub dropped: u64,
 }
 
+/// How a run ended (`summary.json` `outcome`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// The scenario ran to its end.
+    Completed,
+    /// A loop halted on its overrun policy.
+    Halted,
+    /// A process died (with `--on-death halt`) or the plant failed.
+    Failed,
+    /// Ctrl-C / SIGTERM.
+    Interrupted,
+}
+
+impl Outcome {
+    pub const ALL: [Outcome; 4] = [
+        Outcome::Completed,
+        Outcome::Halted,
+        Outcome::Failed,
+        Outcome::Interrupted,
+    ];
+    /// The name in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::Halted => "halted",
+            Outcome::Failed => "failed",
+            Outcome::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// `summary.outcome == "completed"` reads as the JSON does.
+impl PartialEq<&str> for Outcome {
+    fn eq(&self, other: &&str) -> bool {
+        self.name() == *other
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A process of the rig, as named in faults and files (`status-<p>.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Process {
+    Plant,
+    Actuator,
+    Controller,
+    Viewer,
+    /// The orchestrator itself.
+    Rig,
+}
+
+impl Process {
+    /// The processes the rig spawns, in spawn order.
+    pub const SPAWNED: [Process; 4] = [
+        Process::Viewer,
+        Process::Actuator,
+        Process::Controller,
+        Process::Plant,
+    ];
+    /// Short name (faults, status files, `--kill`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Process::Plant => "plant",
+            Process::Actuator => "actuator",
+            Process::Controller => "controller",
+            Process::Viewer => "viewer",
+            Process::Rig => "rig",
+        }
+    }
+    /// The binary the rig spawns for it.
+    pub fn binary(self) -> &'static str {
+        match self {
+            Process::Plant => "plant-rt",
+            Process::Actuator => "actuator-model",
+            Process::Controller => "controller-rt",
+            Process::Viewer => "viewer",
+            Process::Rig => "rig",
+        }
+    }
+    /// By short or binary name.
+    pub fn parse(s: &str) -> Option<Process> {
+        [
+            Process::Plant,
+            Process::Actuator,
+            Process::Controller,
+            Process::Viewer,
+            Process::Rig,
+        ]
+        .into_iter()
+        .find(|p| p.name() == s || p.binary() == s)
+    }
+}
+
+/// `summary.outcome == "completed"` reads as the JSON does.
+impl PartialEq<&str> for Process {
+    fn eq(&self, other: &&str) -> bool {
+        self.name() == *other
+    }
+}
+
+impl std::fmt::Display for Process {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What went wrong (`summary.json` `faults[].kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultKind {
+    /// A process exited on its own (or by a signal nobody injected).
+    Died,
+    /// SIGKILL injected by `--kill`.
+    Killed,
+    /// Started again by `--restart-after`.
+    Restarted,
+    /// A loop stopped on its overrun policy (exit code 3).
+    OverrunHalt,
+    /// The actuator's watchdog took over (no command within the timeout).
+    Failsafe,
+    /// The logger's file could not be read back.
+    TraceUnreadable,
+    /// Ctrl-C.
+    Interrupted,
+    /// An external process stopped sending.
+    ExternalSilent,
+    /// It sends again.
+    ExternalResumed,
+}
+
+impl FaultKind {
+    pub const ALL: [FaultKind; 9] = [
+        FaultKind::Died,
+        FaultKind::Killed,
+        FaultKind::Restarted,
+        FaultKind::OverrunHalt,
+        FaultKind::Failsafe,
+        FaultKind::TraceUnreadable,
+        FaultKind::Interrupted,
+        FaultKind::ExternalSilent,
+        FaultKind::ExternalResumed,
+    ];
+    /// The name in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultKind::Died => "died",
+            FaultKind::Killed => "killed",
+            FaultKind::Restarted => "restarted",
+            FaultKind::OverrunHalt => "overrun-halt",
+            FaultKind::Failsafe => "failsafe",
+            FaultKind::TraceUnreadable => "trace-unreadable",
+            FaultKind::Interrupted => "interrupted",
+            FaultKind::ExternalSilent => "external-silent",
+            FaultKind::ExternalResumed => "external-resumed",
+        }
+    }
+}
+
+/// `summary.outcome == "completed"` reads as the JSON does.
+impl PartialEq<&str> for FaultKind {
+    fn eq(&self, other: &&str) -> bool {
+        self.name() == *other
+    }
+}
+
+impl std::fmt::Display for FaultKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fault {
     /// Simulated time at which it was noticed [s].
     pub t_s: f64,
-    pub process: String,
-    /// "died", "overrun-halt", "failsafe", "rejected-messages", ...
-    pub kind: String,
+    pub process: Process,
+    pub kind: FaultKind,
     #[serde(default)]
     pub detail: String,
 }
@@ -62,8 +238,7 @@ pub struct Summary {
     pub controller: String,
     pub mode: String,
     pub duration_s: f64,
-    /// "completed", "halted", "failed", "interrupted".
-    pub outcome: String,
+    pub outcome: Outcome,
     pub metrics: Metrics,
     /// What a user should look at (never locked up, ended slipping, limit
     /// cycle, fail-safe, hand-back timeout, rev limiter).
@@ -95,7 +270,7 @@ impl Summary {
             controller: spec.controller.clone(),
             mode: mode.to_string(),
             duration_s: spec.drive.duration_s,
-            outcome: "completed".into(),
+            outcome: Outcome::Completed,
             metrics: Metrics::default(),
             warnings: Vec::new(),
             timing: None,
@@ -115,5 +290,24 @@ impl Summary {
         let text = serde_json::to_string_pretty(self)? + "\n";
         hil_bus::files::write_atomic(path, text.as_bytes())?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn enum_names_are_their_json_strings() {
+        for o in Outcome::ALL {
+            assert_eq!(serde_json::to_value(o).unwrap(), o.name());
+        }
+        for k in FaultKind::ALL {
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+        }
+        for p in Process::SPAWNED.into_iter().chain([Process::Rig]) {
+            assert_eq!(serde_json::to_value(p).unwrap(), p.name());
+            assert_eq!(Process::parse(p.binary()), Some(p));
+        }
     }
 }

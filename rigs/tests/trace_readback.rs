@@ -90,9 +90,7 @@ fn a_recording_without_plant_data_is_an_error_naming_the_file() {
         .unwrap()
         .finish()
         .unwrap();
-    let err = rigs::trace::trace_from_rrd(&path)
-        .unwrap_err()
-        .to_string();
+    let err = rigs::trace::trace_from_rrd(&path).unwrap_err().to_string();
     assert!(
         err.contains("empty.rrd") && err.contains("/vehicle"),
         "{err}"

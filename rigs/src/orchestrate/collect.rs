@@ -1,0 +1,184 @@
+//! Phase 3: the summary — timing from the final reports, the trace's counts
+//! from the logger's status, metrics and warnings recomputed from the
+//! recording, RT knobs requested vs obtained from the processes' files.
+
+use std::path::Path;
+
+use hil_bus::msg::ProcessKind;
+use hil_bus::process::ProcessStatus;
+use hil_bus::timing::TimingSummary;
+
+use super::{Rig, Watched};
+use crate::spec::RunSpec;
+use crate::summary::{Fault, FaultKind, Process, Summary, TimingBlock, TraceInfo};
+
+/// Assembles `summary.json` of a run that has been stopped.
+pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summary {
+    let mut s = Summary::new(spec, rig.mode);
+    s.outcome = w.outcome;
+    s.wall_s = rig.wall0.elapsed().as_secs_f64();
+    s.rt = rt_block(&rig, spec, dir);
+    let reports = &rig.reports;
+    // The plant loop runs from the common start time to its final report.
+    s.loop_wall_s = reports
+        .get(&(ProcessKind::Plant as u32))
+        .filter(|r| r.is_final == 1 && r.header.sent_ns > rig.start_mono_ns)
+        .map(|r| (r.header.sent_ns - rig.start_mono_ns) as f64 * 1e-9)
+        .or(w.loop_wall_s);
+    s.external = rig.observer.finish(|k| reports.contains_key(&(k as u32)));
+    let report_of = |k: ProcessKind| reports.get(&(k as u32)).map(TimingSummary::from);
+    let plant = report_of(ProcessKind::Plant);
+    s.timing = Some(TimingBlock {
+        e2e_latency_us: plant.and_then(|p| p.e2e_latency_us),
+        plant,
+        actuator: report_of(ProcessKind::Actuator),
+        controller: report_of(ProcessKind::Controller),
+    });
+    trace_and_metrics(&mut s, spec, dir);
+    s.faults.extend(w.faults);
+    s.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    if w.interrupted {
+        s.faults.push(Fault {
+            t_s: w.sim_tick as f64 * spec.params.sim.tick_s,
+            process: Process::Rig,
+            kind: FaultKind::Interrupted,
+            detail: "Ctrl-C".into(),
+        });
+    }
+    drop(rig.lock);
+    s
+}
+
+/// The trace, its counts and the metrics recomputed from it.
+fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
+    let status: serde_json::Value = std::fs::read_to_string(dir.join("viewer.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    let topics = trace_topics(dir, &status);
+    s.trace = TraceInfo {
+        path: "trace.rrd".into(),
+        samples: status.get("samples").and_then(|v| v.as_u64()).unwrap_or(0),
+        dropped: topics.values().map(|t| t.dropped).sum(),
+        topics,
+    };
+    match viewer::rrd::read_trace(dir.join("trace.rrd")) {
+        Ok(t) => {
+            if let Ok(a) = crate::metrics::of_recording(&t, spec) {
+                s.metrics = a.metrics;
+                s.warnings = a.warnings;
+            }
+            if let Some((time, fs)) = t.series("/actuator", "failsafe") {
+                // Every fail-safe episode, not just the first: an early one
+                // (a stalled controller) must not hide the one a death causes.
+                for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
+                    s.faults.push(Fault {
+                        t_s: time[i] as f64 * 1e-9,
+                        process: Process::Actuator,
+                        kind: FaultKind::Failsafe,
+                        detail: "watchdog: no command within the timeout".into(),
+                    });
+                }
+            }
+        }
+        Err(e) => s.faults.push(Fault {
+            t_s: 0.0,
+            process: Process::Viewer,
+            kind: FaultKind::TraceUnreadable,
+            detail: plant_rt::params::one_line(&format!("{e:#}")),
+        }),
+    }
+}
+
+/// `summary.rt`: knobs requested vs obtained per process and every warning
+/// the processes wrote (the OS refusing an RT knob: `rt-<p>.json`; a peer
+/// that stopped answering: `status-<p>.json`), never parsed from their logs.
+fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
+    let mut obtained: serde_json::Map<String, serde_json::Value> =
+        ["plant", "actuator", "controller"]
+            .iter()
+            .filter_map(|p| {
+                let text = std::fs::read_to_string(dir.join(format!("rt-{p}.json"))).ok()?;
+                Some((p.to_string(), serde_json::from_str(&text).ok()?))
+            })
+            .collect();
+    let mut warnings: Vec<String> = Vec::new();
+    for p in ["plant", "actuator", "controller"] {
+        if let Some(ws) = obtained
+            .get(p)
+            .and_then(|o| o.get("warnings"))
+            .and_then(|w| w.as_array())
+        {
+            warnings.extend(
+                ws.iter()
+                    .filter_map(|w| w.as_str())
+                    .map(|w| format!("{p}: warning: {w}")),
+            );
+        }
+        match ProcessStatus::read(dir, p) {
+            Ok(Some(st)) => {
+                warnings.extend(st.warnings.iter().map(|w| format!("{p}: warning: {w}")))
+            }
+            Ok(None) => {}
+            Err(e) => warnings.push(format!("{p}: warning: unreadable status: {e}")),
+        }
+    }
+    if let Some(v) = rig
+        .viewer_obtained
+        .as_ref()
+        .and_then(|v| serde_json::to_value(v).ok())
+    {
+        obtained.insert("viewer".into(), v);
+    }
+    let dma = match &rig.dma_latency {
+        None => serde_json::json!(null),
+        Some(Ok(g)) => serde_json::json!({ "requested": g.latency_us, "held": true }),
+        Some(Err(e)) => {
+            warnings.push(format!("rig: warning: {e}"));
+            serde_json::json!({ "requested": spec.timing.cpu_dma_latency(), "held": false })
+        }
+    };
+    serde_json::json!({
+        "requested": spec.timing.requested(), "obtained": obtained, "lockstep_wait": spec.timing.lockstep_wait.name(),
+        "cpu_dma_latency_us": dma, "warnings": warnings, "instance": rig.instance,
+    })
+}
+
+/// `summary.trace.topics`: per topic, the sender's own count of messages
+/// sent (`status-<process>.json`; a killed sender wrote none, then the
+/// numbering the logger saw, `viewer.json` `topics.*.sent_seen`), what the
+/// logger wrote, and the difference.
+fn trace_topics(
+    dir: &std::path::Path,
+    viewer_status: &serde_json::Value,
+) -> std::collections::BTreeMap<String, crate::summary::TopicTrace> {
+    let mut sender_counts = std::collections::BTreeMap::<String, u64>::new();
+    for p in ["plant", "actuator", "controller"] {
+        if let Ok(Some(st)) = ProcessStatus::read(dir, p) {
+            sender_counts.extend(st.sent);
+        }
+    }
+    let mut out = std::collections::BTreeMap::new();
+    let Some(topics) = viewer_status.get("topics").and_then(|t| t.as_object()) else {
+        return out;
+    };
+    for (name, t) in topics {
+        let field = |k: &str| t.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
+        let logged = field("logged");
+        let restarts = field("restarts");
+        // A restarted sender's status file holds only its last life's count.
+        let sent = match sender_counts.get(name) {
+            Some(&n) if restarts == 0 => n.max(field("sent_seen")),
+            _ => field("sent_seen"),
+        };
+        out.insert(
+            name.clone(),
+            crate::summary::TopicTrace {
+                sent,
+                logged,
+                dropped: sent.saturating_sub(logged),
+            },
+        );
+    }
+    out
+}

@@ -1,0 +1,256 @@
+//! Phase 1: from nothing to the common start time — the instance slot, a
+//! clean namespace, the children, every port connected, the start message.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use hil_bus::msg::RigControl;
+use hil_bus::process::ProcessStatus;
+use hil_bus::rt::now_ns;
+use hil_bus::services::{self, topic, Bus};
+use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::service::port_factory::PortFactory as _;
+
+use super::procs::{describe, lock_instance, Proc};
+use super::{Rig, RunOptions};
+use crate::error::bad;
+use crate::external;
+use crate::spec::RunSpec;
+use crate::summary::Process;
+
+/// How far ahead of "now" the common start time is set: every loop must
+/// have read it before its tick 0.
+const START_LEAD_NS: u64 = 300_000_000;
+
+/// Spawns the processes, waits for their ports and publishes the start.
+pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Result<Rig> {
+    let _ = hil_bus::shutdown::install();
+    let lock = lock_instance(opts.instance.as_deref())?;
+    let instance = lock.id.clone();
+    let controller_every_ticks = spec
+        .controller_params
+        .period_ticks(spec.params.sim.tick_s)
+        .map_err(bad)?;
+    let ext = &opts.external;
+    let cfg = services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _ = services::cleanup_stale(&cfg);
+    // Held for the whole run (PM QoS: idle CPUs wake fast); see hil_bus::rt.
+    let dma_latency = spec
+        .timing
+        .cpu_dma_latency()
+        .map(hil_bus::rt::request_cpu_dma_latency);
+    let spec_path = dir.join("run.json");
+    std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
+    // Status files of an earlier run in the same folder must not be read as this run's.
+    for p in ["plant", "actuator", "controller"] {
+        let _ = std::fs::remove_file(ProcessStatus::path(dir, p));
+    }
+    let session = (now_ns() ^ ((std::process::id() as u64) << 32)) | 1;
+    let mode = opts.mode.name();
+    let loop_args = || {
+        vec![
+            "--instance".to_string(),
+            instance.clone(),
+            "--session".into(),
+            session.to_string(),
+            "--mode".into(),
+            mode.into(),
+            "--spec".into(),
+            spec_path.display().to_string(),
+        ]
+    };
+    let bus = Bus::open(&instance, "rig").map_err(|e| anyhow::anyhow!("{e}"))?;
+    let control_pub = bus
+        .publisher::<topic::RigControl>()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let timing_sub = bus
+        .subscriber::<topic::TimingReport>()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let progress_sub = bus
+        .subscriber::<topic::PlantState>()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // Announce the session before anyone starts (start time 0 = not yet):
+    // an external process learns it here (history 1).
+    let _ = control_pub.send_copy(RigControl::new(session, 0, false));
+    let observer = external::Observer::new(&bus, session, ext)?;
+    let connect_json = if ext.is_empty() {
+        None
+    } else {
+        let info = external::connect_info(
+            &cfg,
+            &instance,
+            session,
+            mode,
+            &spec_path,
+            ext,
+            opts.connect_timeout_s,
+            controller_every_ticks * (spec.params.sim.tick_s * 1e9).round() as u64,
+        );
+        Some(external::announce(dir, &info, opts.quiet)?)
+    };
+
+    let viewer_args = vec![
+        "--instance".into(),
+        instance.clone(),
+        "--session".into(),
+        session.to_string(),
+        "--mode".into(),
+        mode.into(),
+        "--out".into(),
+        dir.join("trace.rrd").display().to_string(),
+        "--status".into(),
+        dir.join("viewer.json").display().to_string(),
+        "--controller-every-ticks".into(),
+        controller_every_ticks.to_string(),
+    ];
+    let mut procs: Vec<Proc> = Vec::new();
+    for p in Process::SPAWNED {
+        if external::spawns(p.binary(), ext) {
+            let args = if p == Process::Viewer {
+                viewer_args.clone()
+            } else {
+                loop_args()
+            };
+            procs.push(Proc::spawn(p, args, dir)?);
+        }
+    }
+    // The logger runs no loop of ours: its knobs (cpus, timer slack) are applied from here.
+    let viewer_obtained = procs
+        .iter()
+        .find(|p| p.process == Process::Viewer)
+        .and_then(|p| p.child.as_ref())
+        .map(|c| {
+            hil_bus::rt::apply_to_process(
+                c.id(),
+                &spec
+                    .timing
+                    .for_process(hil_bus::config::TimedProcess::Viewer)
+                    .knobs,
+            )
+        });
+    let wall0 = Instant::now();
+
+    // Every port connected before the start: sensors (actuator, controller,
+    // viewer, ...), plant state (viewer, rig), control (all four).
+    // External processes (if any) must have their ports too, within --connect-timeout.
+    let sensor_subs = external::expected_sensor_subscribers(ext);
+    let ready_timeout = if ext.is_empty() {
+        Duration::from_secs(30)
+    } else {
+        Duration::from_secs_f64(opts.connect_timeout_s)
+    };
+    let subscribers = |count: Option<usize>| count.unwrap_or(0);
+    let ready = wait_until(ready_timeout, &mut procs, || {
+        let sensors = subscribers(
+            bus.topic::<topic::PlantSensors>()
+                .ok()
+                .map(|t| t.dynamic_config().number_of_subscribers()),
+        );
+        let state = subscribers(
+            bus.topic::<topic::PlantState>()
+                .ok()
+                .map(|t| t.dynamic_config().number_of_subscribers()),
+        );
+        let control = subscribers(
+            bus.topic::<topic::RigControl>()
+                .ok()
+                .map(|t| t.dynamic_config().number_of_subscribers()),
+        );
+        let actuator = subscribers(
+            bus.topic::<topic::ActuatorState>()
+                .ok()
+                .map(|t| t.dynamic_config().number_of_subscribers()),
+        );
+        let _ = control_pub.update_connections();
+        sensors >= sensor_subs
+            && state >= 2
+            && control >= 4
+            && actuator >= 2
+            && external::connected(&bus, ext)
+    });
+    if let Err(e) = ready {
+        for p in procs.iter_mut() {
+            p.signal(libc::SIGTERM);
+            p.finish(Duration::from_millis(500));
+        }
+        if let (Some(path), true) = (&connect_json, e.starts_with("ports not connected")) {
+            return Err(external::not_connected_error(
+                ext,
+                opts.connect_timeout_s,
+                path,
+            ));
+        }
+        let logs: String = procs
+            .iter()
+            .map(|p| p.log_text())
+            .filter(|l| !l.trim().is_empty())
+            .collect::<Vec<_>>()
+            .join(" | ");
+        anyhow::bail!(
+            "the rig did not come up: {e}{}",
+            if logs.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", plant_rt::params::one_line(&logs))
+            }
+        );
+    }
+    let mut observer = observer;
+    observer.mark_connected(wall0.elapsed());
+    let start_mono_ns = now_ns() + START_LEAD_NS;
+    let _ = control_pub.send_copy(RigControl::new(session, start_mono_ns, false));
+    Ok(Rig {
+        lock,
+        cfg,
+        instance,
+        session,
+        mode,
+        _bus: bus,
+        control_pub,
+        timing_sub,
+        progress_sub,
+        observer,
+        procs,
+        dma_latency,
+        viewer_obtained,
+        wall0,
+        start_mono_ns,
+        reports: BTreeMap::new(),
+        rejected_reports: 0,
+    })
+}
+
+/// Polls `ready` until it holds; fails when a child exits, on Ctrl-C or after `timeout`.
+fn wait_until(
+    timeout: Duration,
+    procs: &mut [Proc],
+    mut ready: impl FnMut() -> bool,
+) -> Result<(), String> {
+    let t0 = Instant::now();
+    loop {
+        if ready() {
+            return Ok(());
+        }
+        for p in procs.iter_mut() {
+            if let Some(st) = p.poll() {
+                return Err(format!(
+                    "{} exited during start-up ({})",
+                    p.name,
+                    describe(&st)
+                ));
+            }
+        }
+        if hil_bus::shutdown::requested() {
+            return Err("interrupted".into());
+        }
+        if t0.elapsed() > timeout {
+            return Err(format!(
+                "ports not connected within {} s",
+                timeout.as_secs()
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
