@@ -22,7 +22,7 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use serde::{Deserialize, Serialize};
 
 use crate::error::bad;
-use crate::summary::{FaultKind, Process};
+use crate::summary::{ExternalReport, FaultKind, Process};
 
 /// A process role an external program can take over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -279,32 +279,6 @@ pub fn announce(dir: &Path, info: &ConnectInfo, quiet: bool) -> anyhow::Result<P
         eprintln!("  everything above, machine-readable: {}", path.display());
     }
     Ok(path)
-}
-
-/// What the rig saw of one external process (`summary.json` → `external`).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct ExternalReport {
-    pub process: String,
-    /// The topic watched (the external process's output).
-    pub topic: String,
-    /// Wall time from the rig's start to the external ports being there [s].
-    pub connected_after_s: Option<f64>,
-    /// Messages received on `topic` during the run.
-    pub received: u64,
-    pub accepted: u64,
-    pub rejected: u64,
-    pub rejected_abi_version: u64,
-    pub rejected_session: u64,
-    pub rejected_invalid: u64,
-    /// The first reason of each kind, as printed.
-    pub reject_reasons: Vec<String>,
-    /// Its own reported sample age: `sent_ns − plant_stamp_ns` of the
-    /// accepted messages (sensor sample published → its message sent) [µs].
-    pub sample_age_us: Option<Percentiles>,
-    /// Longest wall-clock gap between accepted messages, as the rig polls them [ms].
-    pub max_gap_ms: Option<f64>,
-    /// Whether it published a timing report (then it is in `timing`).
-    pub timing_report: bool,
 }
 
 /// A silence longer than this after the first message is recorded as a

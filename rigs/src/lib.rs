@@ -10,6 +10,7 @@ pub mod bench_figures;
 pub mod claims;
 pub mod cli;
 pub mod error;
+pub mod expect;
 pub mod export;
 pub mod external;
 pub mod inprocess;

@@ -107,11 +107,21 @@ struct ScenarioFile {
     links: Links,
     #[serde(default)]
     timing: TimingSpec,
-    /// `rig test`: expectations and how to run the test (see `suite::expect`).
+    /// `rig test`: expectations and how to run the test (see `crate::expect`).
     #[serde(default)]
     expect: Option<toml::Table>,
     #[serde(default)]
     test: Option<toml::Table>,
+}
+
+/// The `[expect]` and `[test]` tables of a scenario file, as written
+/// (checked by [`crate::expect::parse_tables`]).
+#[derive(Debug, Clone, Default)]
+pub struct ScenarioTables {
+    /// The file they came from (for error messages).
+    pub file: String,
+    pub expect: Option<toml::Table>,
+    pub test: Option<toml::Table>,
 }
 
 impl RunSpec {
@@ -122,12 +132,23 @@ impl RunSpec {
     }
 
     /// Resolve a scenario (built-in name or path) with overrides; an explicit
-    /// `controller` replaces the scenario's.
+    /// `controller` replaces the scenario's. Its `[expect]`/`[test]` tables
+    /// are not checked here: commands that run a scenario use
+    /// [`crate::expect::resolve`].
     pub fn resolve(
         scenario: &str,
         controller: Option<&str>,
         sets: &[String],
     ) -> Result<RunSpec, SpecError> {
+        Self::resolve_with_tables(scenario, controller, sets).map(|(spec, _)| spec)
+    }
+
+    /// [`RunSpec::resolve`], also returning the file's test tables.
+    pub fn resolve_with_tables(
+        scenario: &str,
+        controller: Option<&str>,
+        sets: &[String],
+    ) -> Result<(RunSpec, ScenarioTables), SpecError> {
         let (file, text, source) = match BUILTIN.iter().find(|(n, _)| *n == scenario) {
             Some((name, text)) => (
                 format!("{name} (built-in)"),
@@ -181,7 +202,11 @@ impl RunSpec {
             })?;
         }
         let f: ScenarioFile = deserialize_named(doc).map_err(|e| err(&e.key, e.reason))?;
-        crate::suite::runner::parse_tables(&file, f.expect.as_ref(), f.test.as_ref(), false)?;
+        let tables = ScenarioTables {
+            file: file.clone(),
+            expect: f.expect.clone(),
+            test: f.test.clone(),
+        };
         f.drive
             .validate()
             .map_err(|e| err(&format!("drive.{}", e.key), e.reason))?;
@@ -256,7 +281,7 @@ impl RunSpec {
         })?;
         controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear)
             .map_err(|e| split_err(&file, &e))?;
-        Ok(RunSpec {
+        let spec = RunSpec {
             scenario: f.name.unwrap_or_else(|| {
                 Path::new(scenario)
                     .file_stem()
@@ -272,7 +297,8 @@ impl RunSpec {
             links: f.links,
             timing: f.timing,
             overrides: sets.to_vec(),
-        })
+        };
+        Ok((spec, tables))
     }
 }
 

@@ -222,6 +222,32 @@ impl std::fmt::Display for FaultKind {
     }
 }
 
+/// What the rig saw of one external process (`summary.json` → `external`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ExternalReport {
+    pub process: String,
+    /// The topic watched (the external process's output).
+    pub topic: String,
+    /// Wall time from the rig's start to the external ports being there [s].
+    pub connected_after_s: Option<f64>,
+    /// Messages received on `topic` during the run.
+    pub received: u64,
+    pub accepted: u64,
+    pub rejected: u64,
+    pub rejected_abi_version: u64,
+    pub rejected_session: u64,
+    pub rejected_invalid: u64,
+    /// The first reason of each kind, as printed.
+    pub reject_reasons: Vec<String>,
+    /// Its own reported sample age: `sent_ns − plant_stamp_ns` of the
+    /// accepted messages (sensor sample published → its message sent) [µs].
+    pub sample_age_us: Option<Percentiles>,
+    /// Longest wall-clock gap between accepted messages, as the rig polls them [ms].
+    pub max_gap_ms: Option<f64>,
+    /// Whether it published a timing report (then it is in `timing`).
+    pub timing_report: bool,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fault {
     /// Simulated time at which it was noticed [s].
@@ -258,7 +284,7 @@ pub struct Summary {
     pub rt: serde_json::Value,
     /// What the rig saw of each external process (`rig run --external`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub external: Vec<crate::external::ExternalReport>,
+    pub external: Vec<ExternalReport>,
     /// Every parameter used (the resolved run spec).
     pub parameters: RunSpec,
 }

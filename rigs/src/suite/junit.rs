@@ -451,7 +451,7 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::suite::expect::{Check, CheckStatus};
+    use crate::expect::{Check, CheckStatus};
 
     fn result(id: &str, status: Status, failures: &[&str]) -> TestResult {
         TestResult {

@@ -1,17 +1,15 @@
 //! HIL test suites: `[expect]` in scenario files, `rig test`, JSON and
 //! JUnit reports, partitions for CI, `rig test merge`.
 //!
-//! - [`expect`]: the `[expect]` and `[test]` tables, checked against summary.json
-//! - [`schema`]: the keys of summary.json, traced from the `Summary` type
+//! - `crate::expect`: the `[expect]` and `[test]` tables (parsed when a
+//!   scenario is resolved), checked against summary.json
 //! - [`runner`]: collecting, running (through `rig run`'s code path), retries
 //! - [`report`], [`junit`]: the reports; [`partition`]: `--partition K/N`
 
-pub mod expect;
 pub mod junit;
 pub mod partition;
 pub mod report;
 pub mod runner;
-pub mod schema;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

@@ -7,8 +7,8 @@ use std::fmt::Write as _;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use super::expect::{Check, CheckStatus};
 use super::partition::Partition;
+use crate::expect::{Check, CheckStatus};
 
 /// `format` of the JSON report.
 pub const FORMAT: &str = "clutch-hil rig test report v1";

@@ -12,11 +12,11 @@ use std::time::Instant;
 
 use serde_json::Value;
 
-use super::expect::{Check, CheckStatus, Expectations, TestOptions};
 use super::report::{Attempt, Status, TestResult};
 use crate::cli::RunArgs;
+use crate::expect::{parse_tables, Check, CheckStatus, Expectations, TestOptions};
 use crate::spec::Mode;
-use crate::spec::{RunSpec, SpecError};
+use crate::spec::SpecError;
 
 /// One scenario file with expectations, validated.
 #[derive(Debug, Clone)]
@@ -30,31 +30,6 @@ pub struct TestCase {
     pub controller: String,
     pub expect: Expectations,
     pub options: TestOptions,
-}
-
-/// The `[expect]` and `[test]` tables of a scenario file (parsed from its
-/// TOML), validated. Called by `RunSpec::resolve` for every scenario file,
-/// so `rig run` rejects a malformed `[expect]` as well.
-pub fn parse_tables(
-    file: &str,
-    expect: Option<&toml::Table>,
-    test: Option<&toml::Table>,
-    require_golden: bool,
-) -> Result<Option<(Expectations, TestOptions)>, SpecError> {
-    let dir = Path::new(file).parent().unwrap_or(Path::new("."));
-    let options = TestOptions::parse(file, test)?;
-    match expect {
-        Some(t) => Ok(Some((
-            Expectations::parse(file, dir, t, require_golden)?,
-            options,
-        ))),
-        None if test.is_some() => Err(SpecError {
-            file: file.into(),
-            key: "test".into(),
-            reason: "a [test] table needs an [expect] table".into(),
-        }),
-        None => Ok(None),
-    }
 }
 
 fn file_error(file: &Path, reason: String) -> SpecError {
@@ -140,7 +115,7 @@ pub fn load(
     require_golden: bool,
 ) -> Result<TestCase, SpecError> {
     let file = path.display().to_string();
-    let spec = RunSpec::resolve(&file, None, sets)?;
+    let spec = crate::expect::resolve(&file, None, sets)?;
     let text = std::fs::read_to_string(path).map_err(|e| file_error(path, e.to_string()))?;
     let doc: toml::Table = toml::from_str(&text)
         .map_err(|e| file_error(path, plant_rt::params::one_line(&e.to_string())))?;
@@ -325,7 +300,7 @@ fn run_once(
 
 /// The run's trace against a golden recording, signal by signal (as
 /// `rig inspect --diff`).
-fn check_golden(g: &super::expect::Golden, trace: &Path, update: bool) -> Check {
+fn check_golden(g: &crate::expect::Golden, trace: &Path, update: bool) -> Check {
     let expectation = format!(
         "trace.rrd == golden {} (rel_tol {:e}, abs_tol {:e})",
         g.shown, g.rel_tol, g.abs_tol

@@ -1,9 +1,13 @@
 //! The `rig` subcommands. Each returns an exit code or an error; bad input
 //! is a [`crate::error::BadInput`] (exit 2), everything else a failed run (exit 1).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
+
+mod bench;
+mod compare;
+mod inspect;
 
 use clap::Args;
 use controller_rt::ControllerKind;
@@ -177,7 +181,7 @@ pub struct ResolveArgs {
     pub sets: Vec<String>,
 }
 
-fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
+pub(crate) fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
     let dir = match out {
         Some(d) => d.clone(),
         None => PathBuf::from("runs").join(format!("{what}-{}", timestamp())),
@@ -195,7 +199,7 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let spec = RunSpec::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
     let opts = a.options()?;
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
@@ -250,278 +254,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if !a.quiet {
-        print_human(&summary, &dir);
+        crate::report::print_run_summary(&summary, &dir);
     }
     Ok(if summary.outcome == Outcome::Completed {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
     })
-}
-
-fn fmt_opt(v: Option<f64>, prec: usize) -> String {
-    v.map_or("-".into(), |x| format!("{x:.prec$}"))
-}
-
-fn print_human(s: &Summary, dir: &Path) {
-    let m = &s.metrics;
-    println!(
-        "{} / {} / {}: {} in {:.2} s wall",
-        s.scenario, s.controller, s.mode, s.outcome, s.wall_s
-    );
-    println!(
-        "  accel: first p2p {} m/s², overshoot {} %, max jerk {} m/s³, shuffle {} Hz, settling {} s, delay {} s",
-        fmt_opt(m.accel_p2p_first_mps2, 3), fmt_opt(m.accel_overshoot_pct, 1), fmt_opt(m.jerk_max_mps3, 1),
-        fmt_opt(m.shuffle_freq_hz, 2), fmt_opt(m.settling_time_s, 2), fmt_opt(m.response_delay_s, 3)
-    );
-    println!(
-        "  clutch wear: work {:.1} J, slip {:.2} rad, max slip {:.1} rad/s",
-        m.clutch_work_j, m.clutch_slip_rad, m.max_slip_speed_rad_s
-    );
-    if let Some(t) = &s.timing {
-        for (name, p) in [
-            ("plant", &t.plant),
-            ("actuator", &t.actuator),
-            ("controller", &t.controller),
-        ] {
-            if let Some(p) = p {
-                println!(
-                    "  {name:<10} cycles {:>6}  misses {:>3} (max run {})  wake-late p99 {:>7.1} µs max {:>8.1} µs  exec p99 {:>6.1} µs",
-                    p.cycles, p.deadline_misses, p.max_consecutive_misses, p.wake_late_us.p99, p.wake_late_us.max, p.exec_us.p99
-                );
-            }
-        }
-        if let Some(e) = &t.e2e_latency_us {
-            println!(
-                "  sensor→actuation latency p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs",
-                e.p50, e.p99, e.max
-            );
-        }
-    }
-    if let (Some(r), Some(l)) = (m.ecu_repeated_samples, m.ecu_late_samples) {
-        println!(
-            "  clutch: work active {} J / hand-back {} J, lock-up {} s after the event, final slip {} rad/s, engine flare {} rad/s; ECU samples repeated {r}, late {l}",
-            fmt_opt(m.clutch_work_active_j, 1), fmt_opt(m.clutch_work_handback_j, 1), fmt_opt(m.lockup_time_s, 2),
-            fmt_opt(m.final_slip_rad_s, 2), fmt_opt(m.engine_flare_rad_s, 1)
-        );
-    }
-    if s.warnings.is_empty() {
-        println!("  warnings: none");
-    }
-    for w in &s.warnings {
-        println!("  WARNING {}: {}", w.kind, w.detail);
-    }
-    println!(
-        "  trace: {} samples, {} dropped; faults: {}",
-        s.trace.samples,
-        s.trace.dropped,
-        s.faults.len()
-    );
-    for (name, t) in s.trace.topics.iter().filter(|(_, t)| t.dropped > 0) {
-        println!(
-            "    {name}: sent {}, logged {}, dropped {}",
-            t.sent, t.logged, t.dropped
-        );
-    }
-    for f in &s.faults {
-        println!("    t={:.3} s {} {} {}", f.t_s, f.process, f.kind, f.detail);
-    }
-    println!("  written to {}", dir.display());
-}
-
-fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
-    if list.is_empty() {
-        return Ok(ControllerKind::ALL
-            .iter()
-            .map(|k| k.name())
-            .chain(controller_rt::VARIANTS.iter().map(|v| v.name))
-            .map(str::to_string)
-            .collect());
-    }
-    for c in list {
-        if controller_rt::resolve_controller(c).is_none() {
-            return Err(bad(format!(
-                "--controllers: unknown controller \"{c}\" (known: {})",
-                spec::controller_names()
-            )));
-        }
-    }
-    Ok(list.to_vec())
-}
-
-/// Runs of several specs, in parallel over the cores for inprocess.
-fn run_many(
-    specs: &[RunSpec],
-    mode: Mode,
-    dir: &Path,
-) -> anyhow::Result<Vec<(RunTrace, Analysis)>> {
-    match mode {
-        Mode::Inprocess => {
-            let threads = std::thread::available_parallelism()
-                .map_or(1, |n| n.get())
-                .min(specs.len().max(1));
-            let mut results: Vec<Option<anyhow::Result<(RunTrace, Analysis)>>> =
-                (0..specs.len()).map(|_| None).collect();
-            std::thread::scope(|scope| {
-                let chunks: Vec<_> = results
-                    .chunks_mut(specs.len().div_ceil(threads))
-                    .enumerate()
-                    .collect();
-                let size = specs.len().div_ceil(threads);
-                for (ci, chunk) in chunks {
-                    scope.spawn(move || {
-                        for (j, slot) in chunk.iter_mut().enumerate() {
-                            *slot = Some(run_inprocess(&specs[ci * size + j]));
-                        }
-                    });
-                }
-            });
-            results
-                .into_iter()
-                .map(|r| r.expect("every slot ran"))
-                .collect()
-        }
-        Mode::Lockstep | Mode::Realtime => specs
-            .iter()
-            .enumerate()
-            .map(|(i, s)| {
-                let sub = dir.join(format!("{:02}-{}", i, s.controller));
-                std::fs::create_dir_all(&sub)?;
-                let opts = RunOptions {
-                    quiet: true,
-                    ..RunOptions::new(mode)
-                };
-                let summary = crate::orchestrate::run(s, &sub, &opts)?;
-                summary.write(&sub.join("summary.json"))?;
-                let trace = crate::trace::trace_from_rrd(&sub.join("trace.rrd"))?;
-                Ok((
-                    trace,
-                    Analysis {
-                        metrics: summary.metrics,
-                        warnings: summary.warnings,
-                    },
-                ))
-            })
-            .collect(),
-    }
-}
-
-pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
-    let names = controllers_for(&a.controllers)?;
-    let specs: Vec<RunSpec> = names
-        .iter()
-        .map(|c| RunSpec::resolve(&a.scenario, Some(c), &a.sets))
-        .collect::<Result<_, _>>()?;
-    let dir = out_dir(&a.out, &format!("compare-{}", specs[0].scenario))?;
-    let results = run_many(&specs, a.mode, &dir)?;
-    let rows: Vec<(String, &Analysis)> = names
-        .iter()
-        .cloned()
-        .zip(results.iter().map(|r| &r.1))
-        .collect();
-    let claims = crate::claims::evaluate(&a.scenario, &a.sets, &rows)?;
-    let mut table = crate::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
-    table += &crate::report::claims_markdown(&claims);
-    std::fs::write(dir.join("compare.md"), &table)?;
-    let json = crate::report::compare_json(&specs[0].scenario, a.mode.name(), &rows, &claims);
-    std::fs::write(
-        dir.join("compare.json"),
-        serde_json::to_string_pretty(&json)? + "\n",
-    )?;
-    let runs: Vec<(&str, &RunTrace)> = names
-        .iter()
-        .map(|s| s.as_str())
-        .zip(results.iter().map(|r| &r.0))
-        .collect();
-    crate::export::plot_run(
-        &dir.join("compare.png"),
-        &format!("{}: controllers compared", specs[0].scenario),
-        &runs,
-        &crate::export::PlotOptions::around_event(&results[0].0, 1.0, 3.0),
-    )?;
-    print!("{table}");
-    println!("written to {}", dir.display());
-    Ok(ExitCode::SUCCESS)
-}
-
-/// Parse KEY=FROM:TO:STEP into the key and the values.
-pub fn parse_sweep(param: &str) -> anyhow::Result<(String, Vec<f64>)> {
-    let err = |why: &str| {
-        bad(format!(
-            "--param {param}: {why} (expected KEY=FROM:TO:STEP)"
-        ))
-    };
-    let (key, range) = param.split_once('=').ok_or_else(|| err("missing '='"))?;
-    let parts: Vec<&str> = range.split(':').collect();
-    if parts.len() != 3 {
-        return Err(err("need three numbers"));
-    }
-    let nums: Vec<f64> = parts
-        .iter()
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| err("not a number"))?;
-    let (from, to, step) = (nums[0], nums[1], nums[2]);
-    if !(from.is_finite() && to.is_finite() && step.is_finite()) || step <= 0.0 || to < from {
-        return Err(err("need FROM <= TO and STEP > 0"));
-    }
-    let n = ((to - from) / step + 1e-9).floor() as usize + 1;
-    if n > 1000 {
-        return Err(err("more than 1000 points"));
-    }
-    Ok((
-        key.trim().to_string(),
-        (0..n).map(|i| from + i as f64 * step).collect(),
-    ))
-}
-
-pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
-    let (key, values) = parse_sweep(&a.param)?;
-    let specs: Vec<RunSpec> = values
-        .iter()
-        .map(|v| {
-            let mut sets = a.sets.clone();
-            sets.push(format!("{key}={v}"));
-            RunSpec::resolve(&a.scenario, Some(&a.controller), &sets)
-        })
-        .collect::<Result<_, _>>()?;
-    let dir = out_dir(
-        &a.out,
-        &format!("sweep-{}-{}", specs[0].scenario, a.controller),
-    )?;
-    let results = run_many(&specs, a.mode, &dir)?;
-    let points: Vec<(f64, &crate::metrics::Metrics)> = values
-        .iter()
-        .copied()
-        .zip(results.iter().map(|r| &r.1.metrics))
-        .collect();
-    let json = crate::report::sweep_json(
-        &specs[0].scenario,
-        &a.controller,
-        &key,
-        a.mode.name(),
-        &points,
-    );
-    std::fs::write(
-        dir.join("sweep.json"),
-        serde_json::to_string_pretty(&json)? + "\n",
-    )?;
-    let md = crate::report::sweep_markdown(&specs[0].scenario, &a.controller, &key, &points);
-    std::fs::write(dir.join("sweep.md"), &md)?;
-    let plot: Vec<(f64, f64, f64)> = points
-        .iter()
-        .map(|(v, m)| (*v, m.accel_overshoot_pct.unwrap_or(0.0), m.clutch_work_j))
-        .collect();
-    crate::export::plot_sweep(
-        &dir.join("sweep.png"),
-        &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller),
-        &key,
-        &plot,
-        ("first-peak overshoot [%]", "clutch friction work [J]"),
-    )?;
-    print!("{md}");
-    println!("written to {}", dir.display());
-    Ok(ExitCode::SUCCESS)
 }
 
 pub fn model(a: ModelArgs) -> anyhow::Result<ExitCode> {
@@ -573,7 +312,7 @@ pub fn model(a: ModelArgs) -> anyhow::Result<ExitCode> {
 pub fn list() -> anyhow::Result<ExitCode> {
     println!("Scenarios (built-in; or pass a path to a TOML file):");
     for (name, _) in spec::BUILTIN {
-        let s = RunSpec::resolve(name, None, &[])?;
+        let s = crate::expect::resolve(name, None, &[])?;
         println!("  {name:<16} {}", s.description);
     }
     println!("\nControllers (--controller):");
@@ -630,18 +369,14 @@ pub fn list() -> anyhow::Result<ExitCode> {
 }
 
 pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
-    let spec = RunSpec::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
     println!("{}", serde_json::to_string_pretty(&spec)?);
     Ok(ExitCode::SUCCESS)
 }
 
-pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
-    crate::report::inspect(&a)
-}
-
-pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
-    crate::report::bench(&a)
-}
+pub use bench::bench;
+pub use compare::{compare, parse_sweep, sweep};
+pub use inspect::inspect;
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
     let mode: crate::bench::RoundTripMode =

@@ -25,12 +25,56 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use super::schema::{summary_shape, Shape};
-use crate::spec::Mode;
-use crate::spec::SpecError;
+pub mod schema;
+
+use crate::spec::{Mode, RunSpec, SpecError};
+use schema::{summary_shape, Shape};
 
 /// The outcomes a run can have (see `Summary::outcome`).
 pub const OUTCOMES: [&str; 4] = ["completed", "halted", "failed", "interrupted"];
+
+/// The `[expect]` and `[test]` tables of a scenario file (parsed from its
+/// TOML), validated. [`resolve`] calls it for every scenario file, so
+/// `rig run` rejects a malformed `[expect]` as well.
+pub fn parse_tables(
+    file: &str,
+    expect: Option<&toml::Table>,
+    test: Option<&toml::Table>,
+    require_golden: bool,
+) -> Result<Option<(Expectations, TestOptions)>, SpecError> {
+    let dir = Path::new(file).parent().unwrap_or(Path::new("."));
+    let options = TestOptions::parse(file, test)?;
+    match expect {
+        Some(t) => Ok(Some((
+            Expectations::parse(file, dir, t, require_golden)?,
+            options,
+        ))),
+        None if test.is_some() => Err(SpecError {
+            file: file.into(),
+            key: "test".into(),
+            reason: "a [test] table needs an [expect] table".into(),
+        }),
+        None => Ok(None),
+    }
+}
+
+/// Resolves a scenario like [`RunSpec::resolve`] and validates its
+/// `[expect]` and `[test]` tables too: what every command that runs a
+/// scenario uses, so a malformed test table is bad input before anything runs.
+pub fn resolve(
+    scenario: &str,
+    controller: Option<&str>,
+    sets: &[String],
+) -> Result<RunSpec, SpecError> {
+    let (spec, tables) = RunSpec::resolve_with_tables(scenario, controller, sets)?;
+    parse_tables(
+        &tables.file,
+        tables.expect.as_ref(),
+        tables.test.as_ref(),
+        false,
+    )?;
+    Ok(spec)
+}
 
 /// A numeric bound.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

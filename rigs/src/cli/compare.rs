@@ -1,0 +1,208 @@
+//! `rig compare` and `rig sweep`: several runs of one scenario, tabulated.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use controller_rt::ControllerKind;
+
+use super::{out_dir, run_inprocess, CompareArgs, SweepArgs};
+use crate::error::bad;
+use crate::metrics::Analysis;
+use crate::orchestrate::RunOptions;
+use crate::spec::{self, Mode, RunSpec};
+use crate::trace::RunTrace;
+
+fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
+    if list.is_empty() {
+        return Ok(ControllerKind::ALL
+            .iter()
+            .map(|k| k.name())
+            .chain(controller_rt::VARIANTS.iter().map(|v| v.name))
+            .map(str::to_string)
+            .collect());
+    }
+    for c in list {
+        if controller_rt::resolve_controller(c).is_none() {
+            return Err(bad(format!(
+                "--controllers: unknown controller \"{c}\" (known: {})",
+                spec::controller_names()
+            )));
+        }
+    }
+    Ok(list.to_vec())
+}
+
+/// Runs of several specs, in parallel over the cores for inprocess.
+fn run_many(
+    specs: &[RunSpec],
+    mode: Mode,
+    dir: &Path,
+) -> anyhow::Result<Vec<(RunTrace, Analysis)>> {
+    match mode {
+        Mode::Inprocess => {
+            let threads = std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .min(specs.len().max(1));
+            let mut results: Vec<Option<anyhow::Result<(RunTrace, Analysis)>>> =
+                (0..specs.len()).map(|_| None).collect();
+            std::thread::scope(|scope| {
+                let chunks: Vec<_> = results
+                    .chunks_mut(specs.len().div_ceil(threads))
+                    .enumerate()
+                    .collect();
+                let size = specs.len().div_ceil(threads);
+                for (ci, chunk) in chunks {
+                    scope.spawn(move || {
+                        for (j, slot) in chunk.iter_mut().enumerate() {
+                            *slot = Some(run_inprocess(&specs[ci * size + j]));
+                        }
+                    });
+                }
+            });
+            results
+                .into_iter()
+                .map(|r| r.expect("every slot ran"))
+                .collect()
+        }
+        Mode::Lockstep | Mode::Realtime => specs
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let sub = dir.join(format!("{:02}-{}", i, s.controller));
+                std::fs::create_dir_all(&sub)?;
+                let opts = RunOptions {
+                    quiet: true,
+                    ..RunOptions::new(mode)
+                };
+                let summary = crate::orchestrate::run(s, &sub, &opts)?;
+                summary.write(&sub.join("summary.json"))?;
+                let trace = crate::trace::trace_from_rrd(&sub.join("trace.rrd"))?;
+                Ok((
+                    trace,
+                    Analysis {
+                        metrics: summary.metrics,
+                        warnings: summary.warnings,
+                    },
+                ))
+            })
+            .collect(),
+    }
+}
+
+pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
+    let names = controllers_for(&a.controllers)?;
+    let specs: Vec<RunSpec> = names
+        .iter()
+        .map(|c| crate::expect::resolve(&a.scenario, Some(c), &a.sets))
+        .collect::<Result<_, _>>()?;
+    let dir = out_dir(&a.out, &format!("compare-{}", specs[0].scenario))?;
+    let results = run_many(&specs, a.mode, &dir)?;
+    let rows: Vec<(String, &Analysis)> = names
+        .iter()
+        .cloned()
+        .zip(results.iter().map(|r| &r.1))
+        .collect();
+    let claims = crate::claims::evaluate(&a.scenario, &a.sets, &rows)?;
+    let mut table = crate::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
+    table += &crate::report::claims_markdown(&claims);
+    std::fs::write(dir.join("compare.md"), &table)?;
+    let json = crate::report::compare_json(&specs[0].scenario, a.mode.name(), &rows, &claims);
+    std::fs::write(
+        dir.join("compare.json"),
+        serde_json::to_string_pretty(&json)? + "\n",
+    )?;
+    let runs: Vec<(&str, &RunTrace)> = names
+        .iter()
+        .map(|s| s.as_str())
+        .zip(results.iter().map(|r| &r.0))
+        .collect();
+    crate::export::plot_run(
+        &dir.join("compare.png"),
+        &format!("{}: controllers compared", specs[0].scenario),
+        &runs,
+        &crate::export::PlotOptions::around_event(&results[0].0, 1.0, 3.0),
+    )?;
+    print!("{table}");
+    println!("written to {}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Parse KEY=FROM:TO:STEP into the key and the values.
+pub fn parse_sweep(param: &str) -> anyhow::Result<(String, Vec<f64>)> {
+    let err = |why: &str| {
+        bad(format!(
+            "--param {param}: {why} (expected KEY=FROM:TO:STEP)"
+        ))
+    };
+    let (key, range) = param.split_once('=').ok_or_else(|| err("missing '='"))?;
+    let parts: Vec<&str> = range.split(':').collect();
+    if parts.len() != 3 {
+        return Err(err("need three numbers"));
+    }
+    let nums: Vec<f64> = parts
+        .iter()
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| err("not a number"))?;
+    let (from, to, step) = (nums[0], nums[1], nums[2]);
+    if !(from.is_finite() && to.is_finite() && step.is_finite()) || step <= 0.0 || to < from {
+        return Err(err("need FROM <= TO and STEP > 0"));
+    }
+    let n = ((to - from) / step + 1e-9).floor() as usize + 1;
+    if n > 1000 {
+        return Err(err("more than 1000 points"));
+    }
+    Ok((
+        key.trim().to_string(),
+        (0..n).map(|i| from + i as f64 * step).collect(),
+    ))
+}
+
+pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
+    let (key, values) = parse_sweep(&a.param)?;
+    let specs: Vec<RunSpec> = values
+        .iter()
+        .map(|v| {
+            let mut sets = a.sets.clone();
+            sets.push(format!("{key}={v}"));
+            crate::expect::resolve(&a.scenario, Some(&a.controller), &sets)
+        })
+        .collect::<Result<_, _>>()?;
+    let dir = out_dir(
+        &a.out,
+        &format!("sweep-{}-{}", specs[0].scenario, a.controller),
+    )?;
+    let results = run_many(&specs, a.mode, &dir)?;
+    let points: Vec<(f64, &crate::metrics::Metrics)> = values
+        .iter()
+        .copied()
+        .zip(results.iter().map(|r| &r.1.metrics))
+        .collect();
+    let json = crate::report::sweep_json(
+        &specs[0].scenario,
+        &a.controller,
+        &key,
+        a.mode.name(),
+        &points,
+    );
+    std::fs::write(
+        dir.join("sweep.json"),
+        serde_json::to_string_pretty(&json)? + "\n",
+    )?;
+    let md = crate::report::sweep_markdown(&specs[0].scenario, &a.controller, &key, &points);
+    std::fs::write(dir.join("sweep.md"), &md)?;
+    let plot: Vec<(f64, f64, f64)> = points
+        .iter()
+        .map(|(v, m)| (*v, m.accel_overshoot_pct.unwrap_or(0.0), m.clutch_work_j))
+        .collect();
+    crate::export::plot_sweep(
+        &dir.join("sweep.png"),
+        &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller),
+        &key,
+        &plot,
+        ("first-peak overshoot [%]", "clutch friction work [J]"),
+    )?;
+    print!("{md}");
+    println!("written to {}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,92 @@
+//! `rig inspect`: a recording read back without a display; `--diff`.
+
+use std::process::ExitCode;
+
+use serde_json::json;
+
+use super::InspectArgs;
+use crate::error::bad;
+
+/// The run spec beside a recording (`run.json` in its folder), or the
+/// built-in tip-in's defaults for a bare `.rrd`.
+pub fn spec_beside(trace: &std::path::Path) -> crate::spec::RunSpec {
+    trace
+        .parent()
+        .map(|d| d.join("run.json"))
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_else(|| {
+            crate::spec::RunSpec::resolve("tip-in", None, &[])
+                .expect("the built-in tip-in resolves")
+        })
+}
+
+pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
+    if !a.trace.exists() {
+        return Err(bad(format!("{}: no such file", a.trace.display())));
+    }
+    let t = viewer::rrd::read_trace(&a.trace)
+        .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
+    let summary = viewer::rrd::summary(&t);
+    let analysis = crate::metrics::of_recording(&t, &spec_beside(&a.trace)).ok();
+    let metrics = analysis.as_ref().map(|a| &a.metrics);
+    let warnings = analysis.as_ref().map(|a| &a.warnings);
+    if let Some(other) = &a.diff {
+        let b = viewer::rrd::read_trace(other)
+            .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
+        let d = viewer::diff::diff(&t, &b, a.rel_tol, a.abs_tol);
+        if a.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(
+                    &json!({"equal": d.is_equal(), "report": d.to_string()})
+                )?
+            );
+        } else {
+            print!("{d}");
+            println!(
+                "{}",
+                if d.is_equal() {
+                    "recordings are equal within tolerance"
+                } else {
+                    "recordings DIFFER"
+                }
+            );
+        }
+        return Ok(if d.is_equal() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        });
+    }
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"summary": summary, "metrics": metrics, "warnings": warnings})
+            )?
+        );
+    } else {
+        print!("{summary}");
+        match &metrics {
+            Some(m) => {
+                println!("metrics (recomputed from the recording):");
+                let v = serde_json::to_value(m)?;
+                for (k, val) in v.as_object().into_iter().flatten() {
+                    println!("  {k:<24} {val}");
+                }
+            }
+            None => println!("metrics: not computable (missing plant or sensor series)"),
+        }
+        match warnings {
+            Some(w) if w.is_empty() => println!("warnings: none"),
+            Some(w) => {
+                for w in w {
+                    println!("WARNING {}: {}", w.kind, w.detail);
+                }
+            }
+            None => {}
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
