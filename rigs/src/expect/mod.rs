@@ -28,10 +28,8 @@ use serde_json::Value;
 pub mod schema;
 
 use crate::spec::{Mode, RunSpec, SpecError};
+use crate::summary::Outcome;
 use schema::{summary_shape, Shape};
-
-/// The outcomes a run can have (see `Summary::outcome`).
-pub const OUTCOMES: [&str; 4] = ["completed", "halted", "failed", "interrupted"];
 
 /// The `[expect]` and `[test]` tables of a scenario file (parsed from its
 /// TOML), validated. [`resolve`] calls it for every scenario file, so
@@ -387,10 +385,13 @@ impl Expectations {
                     let o = v
                         .as_str()
                         .ok_or_else(|| err(key, format!("expected a string, got {v}")))?;
-                    if !OUTCOMES.contains(&o) {
+                    if !Outcome::ALL.iter().any(|x| x.name() == o) {
                         return Err(err(
                             key,
-                            format!("expected one of {}, got \"{o}\"", OUTCOMES.join(", ")),
+                            format!(
+                                "expected one of {}, got \"{o}\"",
+                                Outcome::ALL.map(Outcome::name).join(", ")
+                            ),
                         ));
                     }
                     e.outcome = o.to_string();
