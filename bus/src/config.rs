@@ -142,9 +142,11 @@ pub enum LockstepWait {
     /// 70–110 µs on this VM, per tick).
     #[default]
     Event,
-    /// Poll the listener without blocking, yielding the CPU between polls
-    /// (`sched_yield`), so four processes on two cores still all make
-    /// progress. Same messages and order as `event`: bit-identical results.
+    /// The plant and the actuator poll each other's pub-sub data (shared
+    /// memory, no system call per tick), spinning briefly and then yielding
+    /// the CPU between polls (`sched_yield`), so four processes on two cores
+    /// still all make progress; the ECU still blocks (it is due on one tick
+    /// in ten). Same messages as `event`: bit-identical results.
     Spin,
 }
 

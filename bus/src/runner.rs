@@ -13,7 +13,7 @@ use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
 
 use crate::alloc_count;
-use crate::config::{Links, TimingSpec};
+use crate::config::{Links, LockstepWait, TimingSpec};
 use crate::msg::{
     ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
     Sensors, Validate,
@@ -36,6 +36,10 @@ use crate::timing::{IoCounters, OverrunAction};
 const START_TIMEOUT: Duration = Duration::from_secs(60);
 /// How long a lockstep follower waits for its next plant tick.
 const FOLLOWER_TICK_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long the lockstep plant waits for the actuator's state of a tick.
+const ACTUATOR_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long the lockstep plant waits for the ECU before going on without it.
+const CONTROLLER_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// What a runner needs besides the task: the run's timing and periods.
 #[derive(Debug, Clone)]
@@ -84,6 +88,8 @@ pub trait Ports: Sized {
     const KIND: ProcessKind;
     /// Lockstep: the event this process acknowledges a tick on (none for the leader).
     const DONE_EVENT: Option<EventSpec>;
+    /// Lockstep followers: the event the plant wakes this process with.
+    const TICK_EVENT: EventSpec = events::PLANT_TICK;
 
     fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String>;
     /// Connect to every peer now, outside the measured loop (the first
@@ -112,6 +118,11 @@ pub trait Ports: Sized {
     /// (the plant's clock), `None` before the first.
     fn newest_tick(&self) -> Option<u64> {
         None
+    }
+    /// Lockstep followers: how this process waits for its ticks, given
+    /// `[timing] lockstep_wait`. Default: as configured.
+    fn lockstep_wait(configured: LockstepWait) -> LockstepWait {
+        configured
     }
     /// Sensor-to-actuation latency these inputs complete [ns] (the plant's).
     fn e2e_latency_ns(&mut self, _inputs: &Self::Inputs, _now_ns: u64) -> Option<u64> {
@@ -312,6 +323,94 @@ pub fn wait_for_tick(
     }
 }
 
+/// Spin lockstep: polls before each further poll is followed by a
+/// `sched_yield`. A peer on the other core answers within a few µs, so a
+/// short spin catches it without a system call; beyond that, yielding lets a
+/// peer that shares this core run.
+const SPIN_POLLS_BEFORE_YIELD: u32 = 64;
+/// Spin lockstep: after this long without data the poller also drains its
+/// tick listener (the end of the run travels there) and checks for a stop.
+const SPIN_IDLE_CHECK_NS: u64 = 1_000_000;
+
+/// Spin lockstep, one poll step: spin first, then yield between polls; true
+/// (about every 64 polls) when it is time to look at the clock.
+#[inline]
+fn spin_backoff(polls: &mut u32) -> bool {
+    *polls = polls.wrapping_add(1);
+    if *polls <= SPIN_POLLS_BEFORE_YIELD {
+        std::hint::spin_loop();
+    } else {
+        // SAFETY: plain syscall without arguments; gives the core to
+        // another runnable task (a peer sharing it) and returns.
+        unsafe { libc::sched_yield() };
+    }
+    polls.is_multiple_of(64)
+}
+
+/// Spin lockstep follower: poll the pub-sub data (shared memory, no system
+/// call) until a sensor sample newer than the newest seen so far arrives.
+/// After [`SPIN_IDLE_CHECK_NS`] without one it also drains the tick listener
+/// for the end of the run and polls the rig's stop. Real-time safe.
+fn wait_for_new_sample<P: Ports>(
+    ports: &mut P,
+    listener: &EventListener,
+    timeout: Duration,
+    control: &mut Control,
+    io: &mut IoCounters,
+) -> TickWait {
+    let seen = ports.newest_tick();
+    let t0 = now_ns();
+    let mut polls = 0u32;
+    loop {
+        ports.receive(Arrival::Stamped, io);
+        if ports.newest_tick() != seen {
+            return TickWait::Tick;
+        }
+        if spin_backoff(&mut polls) {
+            let waited = now_ns().saturating_sub(t0);
+            if waited > SPIN_IDLE_CHECK_NS {
+                let mut end = false;
+                let _ = listener.try_wait(|a| end |= a.id.as_value() == EVENT_ID_STOP);
+                control.poll();
+                if end {
+                    return TickWait::End;
+                }
+                if control.stop_requested() || waited > timeout.as_nanos() as u64 {
+                    return TickWait::Stopped;
+                }
+            }
+        }
+    }
+}
+
+/// Spin lockstep plant: poll the actuator's state topic (shared memory, no
+/// system call) until the actuator's state of tick `k` has arrived. Real-time safe.
+fn wait_for_actuator_state(
+    ports: &mut PlantPorts,
+    k: u64,
+    timeout: Duration,
+    control: &mut Control,
+    io: &mut IoCounters,
+) -> TickWait {
+    let t0 = now_ns();
+    let mut polls = 0u32;
+    loop {
+        ports.receive(Arrival::Stamped, io);
+        if ports.newest_actuator_tick.is_some_and(|t| t >= k) {
+            return TickWait::Tick;
+        }
+        if spin_backoff(&mut polls) {
+            let waited = now_ns().saturating_sub(t0);
+            if waited > SPIN_IDLE_CHECK_NS {
+                control.poll();
+                if control.stop_requested() || waited > timeout.as_nanos() as u64 {
+                    return TickWait::Stopped;
+                }
+            }
+        }
+    }
+}
+
 /// Lockstep follower (actuator, ECU): step on every plant tick that is a
 /// multiple of the period, then acknowledge it.
 pub fn lockstep_follower<P, T>(
@@ -326,9 +425,8 @@ where
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
 {
     let done_event = P::DONE_EVENT.ok_or("lockstep: this process has no tick acknowledgement")?;
-    let tick_listener = bus
-        .listener(&events::PLANT_TICK)
-        .map_err(|e| e.to_string())?;
+    let wait = P::lockstep_wait(cfg.timing.lockstep_wait);
+    let tick_listener = bus.listener(&P::TICK_EVENT).map_err(|e| e.to_string())?;
     let done = bus.notifier(&done_event).map_err(|e| e.to_string())?;
     let period_ns = cfg.period_ticks * cfg.tick_ns();
     let mut stats = LockstepStats::new(bus, P::KIND, cfg.args.session, period_ns)?;
@@ -337,14 +435,22 @@ where
     let report_every = (1_000_000_000 / period_ns).max(1);
     let mut io = IoCounters::default();
     let mut last_step: Option<u64> = None;
-    while wait_for_tick(
-        &tick_listener,
-        None,
-        FOLLOWER_TICK_TIMEOUT,
-        control,
-        cfg.timing.lockstep_wait,
-    ) == TickWait::Tick
-    {
+    loop {
+        let got = match wait {
+            LockstepWait::Event => {
+                wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, control, wait)
+            }
+            LockstepWait::Spin => wait_for_new_sample(
+                ports,
+                &tick_listener,
+                FOLLOWER_TICK_TIMEOUT,
+                control,
+                &mut io,
+            ),
+        };
+        if got != TickWait::Tick {
+            break;
+        }
         // Everything up to the notified tick was published before the
         // notification; the newest sensor sample names that tick.
         ports.receive(Arrival::Stamped, &mut io);
@@ -400,6 +506,13 @@ where
         .notifier_builder()
         .create()
         .map_err(|e| e.to_string())?;
+    let controller_tick_svc = bus
+        .event(&events::CONTROLLER_TICK)
+        .map_err(|e| e.to_string())?;
+    let controller_tick_notifier = controller_tick_svc
+        .notifier_builder()
+        .create()
+        .map_err(|e| e.to_string())?;
     let actuator_done = bus
         .listener(&events::ACTUATOR_DONE)
         .map_err(|e| e.to_string())?;
@@ -413,12 +526,20 @@ where
         .map_err(|e| e.to_string())?;
     let mut stats = LockstepStats::new(bus, ProcessKind::Plant, cfg.args.session, cfg.tick_ns())?;
     let start = control.wait_for_start(START_TIMEOUT)?;
-    if !services::wait_for_listeners(&tick_svc, 2, Duration::from_secs(30)) {
+    // The actuator listens on plant_tick, the ECU on controller_tick (ours)
+    // or plant_tick (an external one following the bus ABI).
+    if !services::wait_for_listeners_total(
+        &[&tick_svc, &controller_tick_svc],
+        2,
+        Duration::from_secs(30),
+    ) {
         return Err("lockstep: actuator and controller did not connect".into());
     }
     ports.connect();
     // The first notify would otherwise connect to the listeners (allocating inside tick 0).
     let _ = tick_notifier.update_connections();
+    let _ = controller_tick_notifier.update_connections();
+    let wait = cfg.timing.lockstep_wait;
     let mut viewer = ViewerPacing::new(viewer_svc.dynamic_config().number_of_notifiers() > 0);
     let mut controller_alive = true;
     let mut io = IoCounters::default();
@@ -438,13 +559,23 @@ where
         let sensors = task.sample(k, now);
         ports.publish_sample(&sensors, &mut io);
         notify(&tick_notifier, tick_event_id(k), &mut io);
-        match wait_for_tick(
-            &actuator_done,
-            Some(k),
-            Duration::from_secs(10),
-            control,
-            cfg.timing.lockstep_wait,
-        ) {
+        let ecu_tick = k.is_multiple_of(cfg.controller_period_ticks);
+        if ecu_tick {
+            notify(&controller_tick_notifier, tick_event_id(k), &mut io);
+        }
+        let actuator = match wait {
+            LockstepWait::Event => wait_for_tick(
+                &actuator_done,
+                Some(k),
+                ACTUATOR_TIMEOUT,
+                control,
+                wait,
+            ),
+            LockstepWait::Spin => {
+                wait_for_actuator_state(ports, k, ACTUATOR_TIMEOUT, control, &mut io)
+            }
+        };
+        match actuator {
             TickWait::Tick => {}
             _ if control.stop_requested() => break,
             _ => {
@@ -454,13 +585,19 @@ where
             }
         }
         ports.receive(Arrival::Stamped, &mut io);
-        if controller_alive && k.is_multiple_of(cfg.controller_period_ticks) {
+        // The ECU's command of tick k is visible from tick k + 1 on, so the
+        // plant steps tick k while the ECU computes and waits for it only
+        // before the next tick's sensors (the actuator reads the command then).
+        let inputs = ports.inputs(k);
+        let out = task.step(k, &inputs, now);
+        ports.publish(&out, false, &mut io);
+        if controller_alive && ecu_tick {
             match wait_for_tick(
                 &controller_done,
                 Some(k),
-                Duration::from_secs(2),
+                CONTROLLER_TIMEOUT,
                 control,
-                cfg.timing.lockstep_wait,
+                wait,
             ) {
                 TickWait::Tick => {}
                 _ if control.stop_requested() => break,
@@ -472,9 +609,6 @@ where
                 }
             }
         }
-        let inputs = ports.inputs(k);
-        let out = task.step(k, &inputs, now);
-        ports.publish(&out, false, &mut io);
         io.rejected += std::mem::take(&mut control.rejected);
         stats.stats.add_io(&std::mem::take(&mut io));
         stats.end(k);
@@ -485,6 +619,7 @@ where
     }
     stats.publish_report(ports.header(), true);
     notify(&tick_notifier, EventId::new(EVENT_ID_STOP), &mut io);
+    notify(&controller_tick_notifier, EventId::new(EVENT_ID_STOP), &mut io);
     Ok(Finish::Done)
 }
 
@@ -509,8 +644,13 @@ impl ViewerPacing {
         if !self.alive {
             return false;
         }
+        // Acks are drained only where they are needed, once per
+        // VIEWER_ACK_EVERY_TICKS ticks (their counts accumulate in the event
+        // meanwhile), not with a system call on every tick.
         if k >= 2 * VIEWER_ACK_EVERY_TICKS && k.is_multiple_of(VIEWER_ACK_EVERY_TICKS) {
             let need = k / VIEWER_ACK_EVERY_TICKS - 1;
+            let acks = &mut self.acks;
+            let _ = viewer_done.try_wait(|a| *acks += ack_count(a.id.as_value(), a.count));
             let t0 = Instant::now();
             while self.acks < need {
                 let acks = &mut self.acks;
@@ -523,9 +663,6 @@ impl ViewerPacing {
                     return true;
                 }
             }
-        } else {
-            let acks = &mut self.acks;
-            let _ = viewer_done.try_wait(|a| *acks += ack_count(a.id.as_value(), a.count));
         }
         false
     }
@@ -612,6 +749,8 @@ pub struct PlantPorts {
     header: Header,
     sample_tick: u64,
     last_command_stamp_ns: u64,
+    /// Tick of the newest actuator state received (before its link's faults).
+    newest_actuator_tick: Option<u64>,
 }
 
 impl Ports for PlantPorts {
@@ -640,6 +779,7 @@ impl Ports for PlantPorts {
             },
             sample_tick: 0,
             last_command_stamp_ns: 0,
+            newest_actuator_tick: None,
         })
     }
     fn connect(&mut self) {
@@ -649,8 +789,9 @@ impl Ports for PlantPorts {
         let _ = self.command_sub.update_connections();
     }
     fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
-        let inbound = &mut self.inbound;
+        let (inbound, newest) = (&mut self.inbound, &mut self.newest_actuator_tick);
         drain(&self.actuator_sub, self.session, io, |a| {
+            *newest = Some(a.header.tick);
             inbound.actuator.accept(arrival, a)
         });
         drain(&self.command_sub, self.session, io, |c| {
@@ -795,6 +936,7 @@ impl Ports for ControllerPorts {
     type Outputs = ControllerOut;
     const KIND: ProcessKind = ProcessKind::Controller;
     const DONE_EVENT: Option<EventSpec> = Some(events::CONTROLLER_DONE);
+    const TICK_EVENT: EventSpec = events::CONTROLLER_TICK;
 
     fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
         let e = |e: services::BusError| e.to_string();
@@ -835,6 +977,12 @@ impl Ports for ControllerPorts {
     }
     fn task_tick(&self, wall_tick: u64) -> u64 {
         self.step_tick.unwrap_or(wall_tick)
+    }
+    /// The ECU blocks on `controller_tick` in both modes: it is due on one
+    /// tick in ten, and spinning through the other nine would take a core
+    /// from the plant and the actuator (two cores here).
+    fn lockstep_wait(_configured: LockstepWait) -> LockstepWait {
+        LockstepWait::Event
     }
     fn publish_sample(&mut self, _: &(), _: &mut IoCounters) {}
     fn newest_tick(&self) -> Option<u64> {

@@ -48,7 +48,8 @@
 //! # Lockstep handshake (event services)
 //! | event | notifier → listener | meaning |
 //! |---|---|---|
-//! | `lockstep/plant_tick` | plant → actuator, controller, viewer | sensors of tick k published |
+//! | `lockstep/plant_tick` | plant → actuator (and an external ECU) | sensors of tick k published, every tick |
+//! | `lockstep/controller_tick` | plant → the ECU | sensors of tick k published, k a multiple of the ECU's period |
 //! | `lockstep/actuator_done` | actuator → plant | actuator state for tick k published |
 //! | `lockstep/controller_done` | controller → plant | command for tick k published (every 10th tick) |
 //! | `lockstep/viewer_done` | viewer → plant | flow control so the logger loses nothing (below) |
@@ -61,8 +62,15 @@
 //! see each id once with a count) and then reads the pub-sub data.
 //!
 //! A notification only reaches listeners connected at that moment: at start
-//! the plant waits with [`wait_for_listeners`] until the expected listeners
-//! are there.
+//! the plant waits with [`wait_for_listeners_total`] until the expected
+//! listeners are there (the actuator on `plant_tick`, the ECU on either).
+//!
+//! With `lockstep_wait = "spin"` the plant and the actuator follow each
+//! other's pub-sub data (`plant/sensors`, `actuator/state` in shared memory,
+//! no system call) instead of draining `plant_tick` / `actuator_done` on every
+//! tick; the events are still notified (a notification nobody drained yet
+//! costs the notifier one atomic, no system call), and `plant_tick` still
+//! carries the end of the run. The ECU always blocks on `controller_tick`.
 //!
 //! Viewer flow control (lockstep only; realtime never waits for the viewer):
 //! the viewer notifies `lockstep/viewer_done` once each time it has logged a
@@ -441,6 +449,15 @@ pub mod events {
         max_listeners: 8,
         max_nodes: MAX_NODES,
     };
+    /// Plant → the ECU: sensors of one of the ECU's ticks (k a multiple of
+    /// its period) are published. The ECU is woken only when it has work,
+    /// not on the nine ticks in ten it skips.
+    pub const CONTROLLER_TICK: EventSpec = EventSpec {
+        name: "lockstep/controller_tick",
+        max_notifiers: 4,
+        max_listeners: 8,
+        max_nodes: MAX_NODES,
+    };
     /// Actuator → plant: actuator state of tick k is published.
     pub const ACTUATOR_DONE: EventSpec = EventSpec {
         name: "lockstep/actuator_done",
@@ -463,7 +480,13 @@ pub mod events {
         max_nodes: MAX_NODES,
     };
 
-    pub const ALL: [EventSpec; 4] = [PLANT_TICK, ACTUATOR_DONE, CONTROLLER_DONE, VIEWER_DONE];
+    pub const ALL: [EventSpec; 5] = [
+        PLANT_TICK,
+        CONTROLLER_TICK,
+        ACTUATOR_DONE,
+        CONTROLLER_DONE,
+        VIEWER_DONE,
+    ];
 }
 
 /// Opens (or creates) an event service with its fixed settings.
@@ -625,6 +648,17 @@ where
 /// timeout passes. Returns whether they are there. For start-up only.
 pub fn wait_for_listeners(svc: &EventService, n: usize, timeout: Duration) -> bool {
     wait_until(timeout, || svc.dynamic_config().number_of_listeners() >= n)
+}
+
+/// Polls (1 ms) until the event services have at least `n` listeners
+/// together (a follower listens on one of them). For start-up only.
+pub fn wait_for_listeners_total(svcs: &[&EventService], n: usize, timeout: Duration) -> bool {
+    wait_until(timeout, || {
+        svcs.iter()
+            .map(|s| s.dynamic_config().number_of_listeners())
+            .sum::<usize>()
+            >= n
+    })
 }
 
 /// Polls (1 ms) until the topic has at least `n` subscribers, or the timeout passes.
