@@ -323,34 +323,70 @@ pub fn wait_for_tick(
     }
 }
 
-/// Spin lockstep: polls before each further poll is followed by a
-/// `sched_yield`. A peer on the other core answers within a few µs, so a
-/// short spin catches it without a system call; beyond that, yielding lets a
-/// peer that shares this core run.
-const SPIN_POLLS_BEFORE_YIELD: u32 = 64;
-/// Spin lockstep: after this long without data the poller also drains its
-/// tick listener (the end of the run travels there) and checks for a stop.
-const SPIN_IDLE_CHECK_NS: u64 = 1_000_000;
+/// Spin lockstep: the poller checks the data, then `sched_yield`s, and
+/// checks again; it never sleeps in the first [`SPIN_BEFORE_BLOCK_NS`]. A
+/// peer running on the other core answers within a few µs and is seen at
+/// the next poll; a peer that shares this core (or waits behind another
+/// busy task) gets the core by the yield. Measured on this 2-vCPU VM under
+/// a load of 2 (10 s tip-in, loop wall time, 4 runs each): yielding after 0
+/// / 4 / 16 / 32 / 256 pure spins took 0.087–0.098 / 0.10–0.15 / 0.10–0.14 /
+/// 0.20–0.21 / 0.10–0.95 s, and blocking in the listener after a 5–200 µs
+/// spin 0.34–4.2 s (a woken task waits up to a time slice for a busy core).
+const SPIN_BEFORE_BLOCK_NS: u64 = 1_000_000;
+/// Spin lockstep: after [`SPIN_BEFORE_BLOCK_NS`] without data the poller
+/// blocks in its listener in slices of this (the peer notifies it after
+/// publishing; the end of the run travels there too) and checks for a stop.
+const SPIN_BLOCK_SLICE: Duration = Duration::from_millis(1);
 
-/// Spin lockstep, one poll step: spin first, then yield between polls; true
-/// (about every 64 polls) when it is time to look at the clock.
-#[inline]
-fn spin_backoff(polls: &mut u32) -> bool {
-    *polls = polls.wrapping_add(1);
-    if *polls <= SPIN_POLLS_BEFORE_YIELD {
-        std::hint::spin_loop();
-    } else {
+/// Spin lockstep: wait until `arrived` (a poll of the pub-sub data, no
+/// system call) is true: yield between polls, and after
+/// [`SPIN_BEFORE_BLOCK_NS`] block in `listener`, polling again after each
+/// wake-up. Drain, poll, block in that order, so a notification cannot be
+/// lost between the poll and the wait. `on_event` sees every event id
+/// drained; it returns true to stop waiting (the end of the run). Real-time safe.
+fn spin_then_block(
+    listener: &EventListener,
+    timeout: Duration,
+    control: &mut Control,
+    mut arrived: impl FnMut() -> bool,
+    mut on_event: impl FnMut(EventId) -> bool,
+) -> TickWait {
+    let t0 = now_ns();
+    let mut polls = 0u32;
+    loop {
+        if arrived() {
+            return TickWait::Tick;
+        }
+        polls = polls.wrapping_add(1);
         // SAFETY: plain syscall without arguments; gives the core to
         // another runnable task (a peer sharing it) and returns.
         unsafe { libc::sched_yield() };
+        if !polls.is_multiple_of(64) || now_ns().saturating_sub(t0) < SPIN_BEFORE_BLOCK_NS {
+            continue;
+        }
+        // Blocking phase: drain, poll, block.
+        let mut end = false;
+        let _ = listener.try_wait(|a| end |= on_event(a.id));
+        if arrived() {
+            return TickWait::Tick;
+        }
+        if end {
+            return TickWait::End;
+        }
+        let _ = listener.timed_wait(|a| end |= on_event(a.id), SPIN_BLOCK_SLICE);
+        if end && !arrived() {
+            return TickWait::End;
+        }
+        control.poll();
+        if control.stop_requested() || now_ns().saturating_sub(t0) > timeout.as_nanos() as u64 {
+            return TickWait::Stopped;
+        }
     }
-    polls.is_multiple_of(64)
 }
 
-/// Spin lockstep follower: poll the pub-sub data (shared memory, no system
-/// call) until a sensor sample newer than the newest seen so far arrives.
-/// After [`SPIN_IDLE_CHECK_NS`] without one it also drains the tick listener
-/// for the end of the run and polls the rig's stop. Real-time safe.
+/// Spin lockstep follower: wait until a sensor sample newer than the newest
+/// seen so far has arrived (polling the follower's subscribers), or the end of
+/// the run on the tick listener. Real-time safe.
 fn wait_for_new_sample<P: Ports>(
     ports: &mut P,
     listener: &EventListener,
@@ -359,56 +395,39 @@ fn wait_for_new_sample<P: Ports>(
     io: &mut IoCounters,
 ) -> TickWait {
     let seen = ports.newest_tick();
-    let t0 = now_ns();
-    let mut polls = 0u32;
-    loop {
-        ports.receive(Arrival::Stamped, io);
-        if ports.newest_tick() != seen {
-            return TickWait::Tick;
-        }
-        if spin_backoff(&mut polls) {
-            let waited = now_ns().saturating_sub(t0);
-            if waited > SPIN_IDLE_CHECK_NS {
-                let mut end = false;
-                let _ = listener.try_wait(|a| end |= a.id.as_value() == EVENT_ID_STOP);
-                control.poll();
-                if end {
-                    return TickWait::End;
-                }
-                if control.stop_requested() || waited > timeout.as_nanos() as u64 {
-                    return TickWait::Stopped;
-                }
-            }
-        }
-    }
+    spin_then_block(
+        listener,
+        timeout,
+        control,
+        || {
+            ports.receive(Arrival::Stamped, io);
+            ports.newest_tick() != seen
+        },
+        |id| id.as_value() == EVENT_ID_STOP,
+    )
 }
 
-/// Spin lockstep plant: poll the actuator's state topic (shared memory, no
-/// system call) until the actuator's state of tick `k` has arrived. Real-time safe.
+/// Spin lockstep plant: wait until the actuator's state of tick `k` has
+/// arrived (polling the plant's subscribers; `actuator_done` wakes it once
+/// it blocks). Real-time safe.
 fn wait_for_actuator_state(
     ports: &mut PlantPorts,
+    actuator_done: &EventListener,
     k: u64,
     timeout: Duration,
     control: &mut Control,
     io: &mut IoCounters,
 ) -> TickWait {
-    let t0 = now_ns();
-    let mut polls = 0u32;
-    loop {
-        ports.receive(Arrival::Stamped, io);
-        if ports.newest_actuator_tick.is_some_and(|t| t >= k) {
-            return TickWait::Tick;
-        }
-        if spin_backoff(&mut polls) {
-            let waited = now_ns().saturating_sub(t0);
-            if waited > SPIN_IDLE_CHECK_NS {
-                control.poll();
-                if control.stop_requested() || waited > timeout.as_nanos() as u64 {
-                    return TickWait::Stopped;
-                }
-            }
-        }
-    }
+    spin_then_block(
+        actuator_done,
+        timeout,
+        control,
+        || {
+            ports.receive(Arrival::Stamped, io);
+            ports.newest_actuator_tick.is_some_and(|t| t >= k)
+        },
+        |_| false,
+    )
 }
 
 /// Lockstep follower (actuator, ECU): step on every plant tick that is a
@@ -564,16 +583,17 @@ where
             notify(&controller_tick_notifier, tick_event_id(k), &mut io);
         }
         let actuator = match wait {
-            LockstepWait::Event => wait_for_tick(
+            LockstepWait::Event => {
+                wait_for_tick(&actuator_done, Some(k), ACTUATOR_TIMEOUT, control, wait)
+            }
+            LockstepWait::Spin => wait_for_actuator_state(
+                ports,
                 &actuator_done,
-                Some(k),
+                k,
                 ACTUATOR_TIMEOUT,
                 control,
-                wait,
+                &mut io,
             ),
-            LockstepWait::Spin => {
-                wait_for_actuator_state(ports, k, ACTUATOR_TIMEOUT, control, &mut io)
-            }
         };
         match actuator {
             TickWait::Tick => {}
@@ -592,13 +612,7 @@ where
         let out = task.step(k, &inputs, now);
         ports.publish(&out, false, &mut io);
         if controller_alive && ecu_tick {
-            match wait_for_tick(
-                &controller_done,
-                Some(k),
-                CONTROLLER_TIMEOUT,
-                control,
-                wait,
-            ) {
+            match wait_for_tick(&controller_done, Some(k), CONTROLLER_TIMEOUT, control, wait) {
                 TickWait::Tick => {}
                 _ if control.stop_requested() => break,
                 _ => {
@@ -619,7 +633,11 @@ where
     }
     stats.publish_report(ports.header(), true);
     notify(&tick_notifier, EventId::new(EVENT_ID_STOP), &mut io);
-    notify(&controller_tick_notifier, EventId::new(EVENT_ID_STOP), &mut io);
+    notify(
+        &controller_tick_notifier,
+        EventId::new(EVENT_ID_STOP),
+        &mut io,
+    );
     Ok(Finish::Done)
 }
 

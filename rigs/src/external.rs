@@ -227,8 +227,14 @@ pub fn connect_info(
             service::<topic::RigControl>(),
         ],
         events: [
-            (events::PLANT_TICK, "plant -> actuator (every tick), external controller"),
-            (events::CONTROLLER_TICK, "plant -> controller (its ticks only)"),
+            (
+                events::PLANT_TICK,
+                "plant -> actuator (every tick), external controller",
+            ),
+            (
+                events::CONTROLLER_TICK,
+                "plant -> controller (its ticks only)",
+            ),
             (events::ACTUATOR_DONE, "actuator -> plant"),
             (events::CONTROLLER_DONE, "controller -> plant"),
             (events::VIEWER_DONE, "viewer -> plant"),

@@ -18,16 +18,39 @@ fn plant_side() -> Vec<&'static str> {
 
 #[test]
 fn spin_lockstep_is_bit_identical_to_inprocess() {
+    assert_spin_lockstep_equals_inprocess(&[]);
+}
+
+/// Spin followers read the data as soon as it is in shared memory (not at
+/// the tick event): delayed, jittered and dropped messages and an ECU on
+/// another period must still land on the same ticks as in-process.
+#[test]
+fn spin_lockstep_with_link_faults_and_a_5_ms_ecu_is_bit_identical_to_inprocess() {
+    assert_spin_lockstep_equals_inprocess(&[
+        "controller.period_ms=5",
+        "links.sensors_controller.delay_ms=2",
+        "links.sensors_controller.jitter_ms=2",
+        "links.controller_actuator.delay_ms=1",
+        "links.controller_actuator.drop_prob=0.1",
+        "links.actuator_plant.jitter_ms=1",
+    ]);
+}
+
+fn assert_spin_lockstep_equals_inprocess(sets: &[&str]) {
     let short = "drive.duration_s=7";
-    let ls = RigRun::new("tip-in", "lockstep")
+    let mut ls = RigRun::new("tip-in", "lockstep")
         .controller("gain-scheduled")
         .set(short)
-        .set("timing.lockstep_wait=\"spin\"")
-        .spawn();
-    let ip = RigRun::new("tip-in", "inprocess")
+        .set("timing.lockstep_wait=\"spin\"");
+    let mut ip = RigRun::new("tip-in", "inprocess")
         .controller("gain-scheduled")
-        .set(short)
-        .run();
+        .set(short);
+    for s in sets {
+        ls = ls.set(s);
+        ip = ip.set(s);
+    }
+    let ls = ls.spawn();
+    let ip = ip.run();
     let ls = ls.wait();
     ls.assert_completed();
     ip.assert_completed();
@@ -78,7 +101,7 @@ fn spin_lockstep_is_bit_identical_to_inprocess() {
         assert_eq!(ls.metrics()[k], ip.metrics()[k], "metric {k}");
     }
     println!(
-        "spin lockstep vs inprocess: {compared} values bit-identical; loop wall {} s",
+        "spin lockstep vs inprocess {sets:?}: {compared} values bit-identical; loop wall {} s",
         s["loop_wall_s"]
     );
 }
