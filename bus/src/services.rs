@@ -489,6 +489,53 @@ pub mod events {
     ];
 }
 
+/// The services of `rig bench`'s IPC round trip (ping-pong of a
+/// [`msg::Sensors`](crate::msg::Sensors) payload between the rig and a child
+/// process), built here like every other service. Each is a topic and an
+/// event service of the same name (allowed by iceoryx2).
+pub mod bench {
+    use super::{EventSpec, Topic, TopicSpec};
+    use crate::msg;
+
+    /// One sample in flight at a time; history 0, so a late subscriber never
+    /// sees an old ping. Room for a not-yet-cleaned dead peer.
+    const fn bench_topic(name: &'static str) -> TopicSpec {
+        TopicSpec {
+            name,
+            history_size: 0,
+            subscriber_max_buffer_size: 16,
+            max_publishers: 2,
+            max_subscribers: 2,
+            max_nodes: 8,
+        }
+    }
+    const fn bench_event(name: &'static str) -> EventSpec {
+        EventSpec {
+            name,
+            max_notifiers: 2,
+            max_listeners: 2,
+            max_nodes: 8,
+        }
+    }
+
+    /// `bench/ping`: the measuring side → the pong child.
+    pub struct Ping;
+    impl Topic for Ping {
+        type Payload = msg::Sensors;
+        const SPEC: TopicSpec = bench_topic("bench/ping");
+    }
+    /// `bench/pong`: the pong child → the measuring side (the echo).
+    pub struct Pong;
+    impl Topic for Pong {
+        type Payload = msg::Sensors;
+        const SPEC: TopicSpec = bench_topic("bench/pong");
+    }
+    /// Event of `bench/ping` (event-driven round trips).
+    pub const PING_EVENT: EventSpec = bench_event("bench/ping");
+    /// Event of `bench/pong`.
+    pub const PONG_EVENT: EventSpec = bench_event("bench/pong");
+}
+
 /// Opens (or creates) an event service with its fixed settings.
 pub fn open_event(node: &IpcNode, spec: &EventSpec) -> Result<EventService, BusError> {
     node.service_builder(&service_name(spec.name)?)

@@ -1,0 +1,178 @@
+//! The bare loop: the OS floor of a 1 kHz absolute-deadline loop, and the
+//! 1 µs histograms (the way cyclictest reports them) the bench keeps.
+
+use hdrhistogram::Histogram;
+use hil_bus::msg::Percentiles;
+use hil_bus::rt::{self, now_ns, PeriodicTimer, RtKnobs, RtObtained, WakeLog};
+use hil_bus::services;
+use hil_bus::shutdown;
+use hil_bus::timing::{percentiles_us, LoopStats};
+use serde::Serialize;
+
+/// Period of the bare loop: 1 kHz, like the plant and actuator loops [ns].
+pub const BARE_LOOP_PERIOD_NS: u64 = services::PLANT_PERIOD_NS;
+
+/// Result of [`bare_loop`].
+///
+/// ```json
+/// {"cycles":10000,"deadline_misses":0,"max_consecutive_misses":0,
+///  "wake_late_us":{"min":..,"p50":..,"p99":..,"p999":..,"max":..},
+///  "rt":{"sched_policy":"SCHED_FIFO","rt_priority":80,...,"warnings":[]}}
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BareLoopResult {
+    /// Cycles executed. `cycles + deadline_misses` = the deadlines in the
+    /// measured span (`round(seconds · 1000)`), since every skipped release
+    /// counts as one miss (unless ended early by a shutdown request).
+    pub cycles: u64,
+    /// Deadlines missed (a wake more than one period late skips releases; see
+    /// [`PeriodicTimer`]).
+    pub deadline_misses: u64,
+    /// Longest run of consecutive missed deadlines.
+    pub max_consecutive_misses: u64,
+    /// Wake-up lateness `now − deadline` (as cyclictest) [µs].
+    pub wake_late_us: Percentiles,
+    /// What the OS granted the measuring thread (priority, affinity, mlockall,
+    /// timer slack, spin tail) and one warning per refused request.
+    pub rt: RtObtained,
+    /// Wake-up lateness in 1 µs buckets (`[[µs, count], ..]`, non-empty only).
+    pub histogram_us: HistogramUs,
+    /// Every cycle's lateness, for the timeline figure (not in the JSON).
+    #[serde(skip)]
+    pub wake_log: WakeLog,
+}
+
+/// Runs a cyclictest-like periodic loop at 1 kHz for `seconds` and measures
+/// its wake-up lateness and deadline misses.
+///
+/// The loop runs in a thread of its own, which applies `knobs` with
+/// [`rt::apply`] first (SCHED_FIFO priority, affinity and timer slack are per
+/// thread, so the caller's thread is left as it was; `mlockall` is per
+/// process and stays in effect). Deadlines are absolute
+/// (`start + k · 1 ms`, [`PeriodicTimer`]); with `knobs.spin_us > 0` the last
+/// `spin_us` before each deadline are busy-waited. The cycle does no work, so
+/// a cycle misses only when it wakes more than one period late.
+///
+/// Ends early (with what it measured so far) when a shutdown was requested
+/// ([`hil_bus::shutdown`], Ctrl-C). `seconds <= 0` (or NaN) measures nothing.
+pub fn bare_loop(seconds: f64, knobs: &RtKnobs) -> BareLoopResult {
+    let deadlines = seconds_to_cycles(seconds);
+    let thread_knobs = knobs.clone();
+    let spawned = std::thread::Builder::new()
+        .name("bench-bare-loop".into())
+        .spawn(move || run_bare_loop(deadlines, &thread_knobs));
+    match spawned {
+        Ok(handle) => handle
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+        // Could not start a thread (resource limits): measure on this one.
+        Err(_) => run_bare_loop(deadlines, knobs),
+    }
+}
+
+pub(crate) fn seconds_to_cycles(seconds: f64) -> u64 {
+    if seconds.is_finite() && seconds > 0.0 {
+        (seconds * 1e9 / BARE_LOOP_PERIOD_NS as f64).round() as u64
+    } else {
+        0
+    }
+}
+
+fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
+    let mut wake_log = WakeLog::with_capacity(deadlines.min(rt::WAKE_LOG_CAPACITY as u64) as usize);
+    let rt = rt::apply(knobs);
+    let mut stats = LoopStats::new(BARE_LOOP_PERIOD_NS);
+    if deadlines > 0 {
+        // First deadline one period ahead: the set-up above is not measured.
+        let mut timer = PeriodicTimer::new(now_ns() + BARE_LOOP_PERIOD_NS, BARE_LOOP_PERIOD_NS);
+        timer.set_spin_ns(knobs.spin_ns());
+        loop {
+            timer.wait_next();
+            let Some(mut t) = timer.end_cycle() else {
+                break;
+            };
+            // Releases skipped past the end of the span are not this loop's
+            // misses (a very late last wake would otherwise overshoot).
+            t.missed_deadlines = t.missed_deadlines.min(deadlines - (t.cycle + 1));
+            stats.on_cycle_end(&t);
+            wake_log.record(&t);
+            // Deadlines 0..=t.cycle are done, and the skipped ones after it.
+            if t.cycle + 1 + t.missed_deadlines >= deadlines || shutdown::requested() {
+                break;
+            }
+        }
+    }
+    BareLoopResult {
+        cycles: stats.cycles(),
+        deadline_misses: stats.deadline_misses(),
+        max_consecutive_misses: stats.max_consecutive_misses(),
+        wake_late_us: percentiles_us(stats.wake_late_hist()),
+        rt,
+        histogram_us: histogram_from_hdr(stats.wake_late_hist()),
+        wake_log,
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Histograms in 1 µs buckets (the way cyclictest reports them)
+// ---------------------------------------------------------------------------
+
+/// A latency histogram in 1 µs buckets: `[[lower edge µs, count], ..]`,
+/// ascending, non-empty buckets only (bucket `b` holds `b ≤ x < b + 1` µs).
+pub type HistogramUs = Vec<[u64; 2]>;
+
+/// 1 µs buckets of a ns HDR histogram (each recorded value goes to the
+/// bucket of its HDR-equivalent value).
+pub fn histogram_from_hdr(h: &Histogram<u64>) -> HistogramUs {
+    let mut buckets = std::collections::BTreeMap::<u64, u64>::new();
+    for v in h.iter_recorded() {
+        *buckets.entry(v.value_iterated_to() / 1000).or_default() += v.count_at_value();
+    }
+    buckets.into_iter().map(|(b, n)| [b, n]).collect()
+}
+
+/// 1 µs buckets of values in µs (negative and NaN go to bucket 0).
+pub fn histogram_from_us(values: impl IntoIterator<Item = f64>) -> HistogramUs {
+    let mut buckets = std::collections::BTreeMap::<u64, u64>::new();
+    for v in values {
+        let b = if v.is_finite() && v > 0.0 {
+            v.floor() as u64
+        } else {
+            0
+        };
+        *buckets.entry(b).or_default() += 1;
+    }
+    buckets.into_iter().map(|(b, n)| [b, n]).collect()
+}
+
+/// min/p50/p99/p99.9/max of a 1 µs histogram (lower bucket edges, as
+/// cyclictest's own histogram), `overflow` samples above the last bucket
+/// counted at `overflow_at_us`.
+pub fn histogram_percentiles(h: &HistogramUs, overflow: u64, overflow_at_us: f64) -> Percentiles {
+    let total: u64 = h.iter().map(|b| b[1]).sum::<u64>() + overflow;
+    if total == 0 {
+        return Percentiles::default();
+    }
+    let at = |q: f64| {
+        let rank = ((q * total as f64).ceil() as u64).clamp(1, total);
+        let mut seen = 0;
+        for b in h {
+            seen += b[1];
+            if seen >= rank {
+                return b[0] as f64;
+            }
+        }
+        overflow_at_us
+    };
+    Percentiles {
+        min: h.first().map_or(overflow_at_us, |b| b[0] as f64),
+        p50: at(0.5),
+        p99: at(0.99),
+        p999: at(0.999),
+        max: if overflow > 0 {
+            overflow_at_us
+        } else {
+            h.last().map_or(0.0, |b| b[0] as f64)
+        },
+    }
+}
