@@ -395,16 +395,27 @@ fn wait_for_new_sample<P: Ports>(
     io: &mut IoCounters,
 ) -> TickWait {
     let seen = ports.newest_tick();
-    spin_then_block(
+    let mut polled = IoCounters::default();
+    let got = spin_then_block(
         listener,
         timeout,
         control,
         || {
-            ports.receive(Arrival::Stamped, io);
+            ports.receive(Arrival::Stamped, &mut polled);
             ports.newest_tick() != seen
         },
         |id| id.as_value() == EVENT_ID_STOP,
-    )
+    );
+    add_polled_io(io, &polled);
+    got
+}
+
+/// A spin wait's receive counters into the tick's: every rejected message
+/// was drained once and counts once; a receive that fails on every poll is
+/// one failure of this tick, not one per poll.
+fn add_polled_io(io: &mut IoCounters, polled: &IoCounters) {
+    io.rejected += polled.rejected;
+    io.receive_failures += polled.receive_failures.min(1);
 }
 
 /// Spin lockstep plant: wait until the actuator's state of tick `k` has
@@ -418,16 +429,19 @@ fn wait_for_actuator_state(
     control: &mut Control,
     io: &mut IoCounters,
 ) -> TickWait {
-    spin_then_block(
+    let mut polled = IoCounters::default();
+    let got = spin_then_block(
         actuator_done,
         timeout,
         control,
         || {
-            ports.receive(Arrival::Stamped, io);
+            ports.receive(Arrival::Stamped, &mut polled);
             ports.newest_actuator_tick.is_some_and(|t| t >= k)
         },
         |_| false,
-    )
+    );
+    add_polled_io(io, &polled);
+    got
 }
 
 /// Lockstep follower (actuator, ECU): step on every plant tick that is a
