@@ -13,7 +13,7 @@ use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
 
 use crate::alloc_count;
-use crate::config::{Links, TimingSpec};
+use crate::config::{Links, LockstepWait, TimingSpec};
 use crate::msg::{
     ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
     Sensors, Validate,
@@ -36,6 +36,10 @@ use crate::timing::{IoCounters, OverrunAction};
 const START_TIMEOUT: Duration = Duration::from_secs(60);
 /// How long a lockstep follower waits for its next plant tick.
 const FOLLOWER_TICK_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long the lockstep plant waits for the actuator's state of a tick.
+const ACTUATOR_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long the lockstep plant waits for the ECU before going on without it.
+const CONTROLLER_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// What a runner needs besides the task: the run's timing and periods.
 #[derive(Debug, Clone)]
@@ -84,6 +88,8 @@ pub trait Ports: Sized {
     const KIND: ProcessKind;
     /// Lockstep: the event this process acknowledges a tick on (none for the leader).
     const DONE_EVENT: Option<EventSpec>;
+    /// Lockstep followers: the event the plant wakes this process with.
+    const TICK_EVENT: EventSpec = events::PLANT_TICK;
 
     fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String>;
     /// Connect to every peer now, outside the measured loop (the first
@@ -112,6 +118,11 @@ pub trait Ports: Sized {
     /// (the plant's clock), `None` before the first.
     fn newest_tick(&self) -> Option<u64> {
         None
+    }
+    /// Lockstep followers: how this process waits for its ticks, given
+    /// `[timing] lockstep_wait`. Default: as configured.
+    fn lockstep_wait(configured: LockstepWait) -> LockstepWait {
+        configured
     }
     /// Sensor-to-actuation latency these inputs complete [ns] (the plant's).
     fn e2e_latency_ns(&mut self, _inputs: &Self::Inputs, _now_ns: u64) -> Option<u64> {
@@ -312,6 +323,127 @@ pub fn wait_for_tick(
     }
 }
 
+/// Spin lockstep: the poller checks the data, then `sched_yield`s, and
+/// checks again; it never sleeps in the first [`SPIN_BEFORE_BLOCK_NS`]. A
+/// peer running on the other core answers within a few µs and is seen at
+/// the next poll; a peer that shares this core (or waits behind another
+/// busy task) gets the core by the yield. Measured on this 2-vCPU VM under
+/// a load of 2 (10 s tip-in, loop wall time, 4 runs each): yielding after 0
+/// / 4 / 16 / 32 / 256 pure spins took 0.087–0.098 / 0.10–0.15 / 0.10–0.14 /
+/// 0.20–0.21 / 0.10–0.95 s, and blocking in the listener after a 5–200 µs
+/// spin 0.34–4.2 s (a woken task waits up to a time slice for a busy core).
+const SPIN_BEFORE_BLOCK_NS: u64 = 1_000_000;
+/// Spin lockstep: after [`SPIN_BEFORE_BLOCK_NS`] without data the poller
+/// blocks in its listener in slices of this (the peer notifies it after
+/// publishing; the end of the run travels there too) and checks for a stop.
+const SPIN_BLOCK_SLICE: Duration = Duration::from_millis(1);
+
+/// Spin lockstep: wait until `arrived` (a poll of the pub-sub data, no
+/// system call) is true: yield between polls, and after
+/// [`SPIN_BEFORE_BLOCK_NS`] block in `listener`, polling again after each
+/// wake-up. Drain, poll, block in that order, so a notification cannot be
+/// lost between the poll and the wait. `on_event` sees every event id
+/// drained; it returns true to stop waiting (the end of the run). Real-time safe.
+fn spin_then_block(
+    listener: &EventListener,
+    timeout: Duration,
+    control: &mut Control,
+    mut arrived: impl FnMut() -> bool,
+    mut on_event: impl FnMut(EventId) -> bool,
+) -> TickWait {
+    let t0 = now_ns();
+    let mut polls = 0u32;
+    loop {
+        if arrived() {
+            return TickWait::Tick;
+        }
+        polls = polls.wrapping_add(1);
+        // SAFETY: plain syscall without arguments; gives the core to
+        // another runnable task (a peer sharing it) and returns.
+        unsafe { libc::sched_yield() };
+        if !polls.is_multiple_of(64) || now_ns().saturating_sub(t0) < SPIN_BEFORE_BLOCK_NS {
+            continue;
+        }
+        // Blocking phase: drain, poll, block.
+        let mut end = false;
+        let _ = listener.try_wait(|a| end |= on_event(a.id));
+        if arrived() {
+            return TickWait::Tick;
+        }
+        if end {
+            return TickWait::End;
+        }
+        let _ = listener.timed_wait(|a| end |= on_event(a.id), SPIN_BLOCK_SLICE);
+        if end && !arrived() {
+            return TickWait::End;
+        }
+        control.poll();
+        if control.stop_requested() || now_ns().saturating_sub(t0) > timeout.as_nanos() as u64 {
+            return TickWait::Stopped;
+        }
+    }
+}
+
+/// Spin lockstep follower: wait until a sensor sample newer than the newest
+/// seen so far has arrived (polling the follower's subscribers), or the end of
+/// the run on the tick listener. Real-time safe.
+fn wait_for_new_sample<P: Ports>(
+    ports: &mut P,
+    listener: &EventListener,
+    timeout: Duration,
+    control: &mut Control,
+    io: &mut IoCounters,
+) -> TickWait {
+    let seen = ports.newest_tick();
+    let mut polled = IoCounters::default();
+    let got = spin_then_block(
+        listener,
+        timeout,
+        control,
+        || {
+            ports.receive(Arrival::Stamped, &mut polled);
+            ports.newest_tick() != seen
+        },
+        |id| id.as_value() == EVENT_ID_STOP,
+    );
+    add_polled_io(io, &polled);
+    got
+}
+
+/// A spin wait's receive counters into the tick's: every rejected message
+/// was drained once and counts once; a receive that fails on every poll is
+/// one failure of this tick, not one per poll.
+fn add_polled_io(io: &mut IoCounters, polled: &IoCounters) {
+    io.rejected += polled.rejected;
+    io.receive_failures += polled.receive_failures.min(1);
+}
+
+/// Spin lockstep plant: wait until the actuator's state of tick `k` has
+/// arrived (polling the plant's subscribers; `actuator_done` wakes it once
+/// it blocks). Real-time safe.
+fn wait_for_actuator_state(
+    ports: &mut PlantPorts,
+    actuator_done: &EventListener,
+    k: u64,
+    timeout: Duration,
+    control: &mut Control,
+    io: &mut IoCounters,
+) -> TickWait {
+    let mut polled = IoCounters::default();
+    let got = spin_then_block(
+        actuator_done,
+        timeout,
+        control,
+        || {
+            ports.receive(Arrival::Stamped, &mut polled);
+            ports.newest_actuator_tick.is_some_and(|t| t >= k)
+        },
+        |_| false,
+    );
+    add_polled_io(io, &polled);
+    got
+}
+
 /// Lockstep follower (actuator, ECU): step on every plant tick that is a
 /// multiple of the period, then acknowledge it.
 pub fn lockstep_follower<P, T>(
@@ -326,9 +458,8 @@ where
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
 {
     let done_event = P::DONE_EVENT.ok_or("lockstep: this process has no tick acknowledgement")?;
-    let tick_listener = bus
-        .listener(&events::PLANT_TICK)
-        .map_err(|e| e.to_string())?;
+    let wait = P::lockstep_wait(cfg.timing.lockstep_wait);
+    let tick_listener = bus.listener(&P::TICK_EVENT).map_err(|e| e.to_string())?;
     let done = bus.notifier(&done_event).map_err(|e| e.to_string())?;
     let period_ns = cfg.period_ticks * cfg.tick_ns();
     let mut stats = LockstepStats::new(bus, P::KIND, cfg.args.session, period_ns)?;
@@ -337,14 +468,22 @@ where
     let report_every = (1_000_000_000 / period_ns).max(1);
     let mut io = IoCounters::default();
     let mut last_step: Option<u64> = None;
-    while wait_for_tick(
-        &tick_listener,
-        None,
-        FOLLOWER_TICK_TIMEOUT,
-        control,
-        cfg.timing.lockstep_wait,
-    ) == TickWait::Tick
-    {
+    loop {
+        let got = match wait {
+            LockstepWait::Event => {
+                wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, control, wait)
+            }
+            LockstepWait::Spin => wait_for_new_sample(
+                ports,
+                &tick_listener,
+                FOLLOWER_TICK_TIMEOUT,
+                control,
+                &mut io,
+            ),
+        };
+        if got != TickWait::Tick {
+            break;
+        }
         // Everything up to the notified tick was published before the
         // notification; the newest sensor sample names that tick.
         ports.receive(Arrival::Stamped, &mut io);
@@ -400,6 +539,13 @@ where
         .notifier_builder()
         .create()
         .map_err(|e| e.to_string())?;
+    let controller_tick_svc = bus
+        .event(&events::CONTROLLER_TICK)
+        .map_err(|e| e.to_string())?;
+    let controller_tick_notifier = controller_tick_svc
+        .notifier_builder()
+        .create()
+        .map_err(|e| e.to_string())?;
     let actuator_done = bus
         .listener(&events::ACTUATOR_DONE)
         .map_err(|e| e.to_string())?;
@@ -413,12 +559,20 @@ where
         .map_err(|e| e.to_string())?;
     let mut stats = LockstepStats::new(bus, ProcessKind::Plant, cfg.args.session, cfg.tick_ns())?;
     let start = control.wait_for_start(START_TIMEOUT)?;
-    if !services::wait_for_listeners(&tick_svc, 2, Duration::from_secs(30)) {
+    // The actuator listens on plant_tick, the ECU on controller_tick (ours)
+    // or plant_tick (an external one following the bus ABI).
+    if !services::wait_for_listeners_total(
+        &[&tick_svc, &controller_tick_svc],
+        2,
+        Duration::from_secs(30),
+    ) {
         return Err("lockstep: actuator and controller did not connect".into());
     }
     ports.connect();
     // The first notify would otherwise connect to the listeners (allocating inside tick 0).
     let _ = tick_notifier.update_connections();
+    let _ = controller_tick_notifier.update_connections();
+    let wait = cfg.timing.lockstep_wait;
     let mut viewer = ViewerPacing::new(viewer_svc.dynamic_config().number_of_notifiers() > 0);
     let mut controller_alive = true;
     let mut io = IoCounters::default();
@@ -438,13 +592,24 @@ where
         let sensors = task.sample(k, now);
         ports.publish_sample(&sensors, &mut io);
         notify(&tick_notifier, tick_event_id(k), &mut io);
-        match wait_for_tick(
-            &actuator_done,
-            Some(k),
-            Duration::from_secs(10),
-            control,
-            cfg.timing.lockstep_wait,
-        ) {
+        let ecu_tick = k.is_multiple_of(cfg.controller_period_ticks);
+        if ecu_tick {
+            notify(&controller_tick_notifier, tick_event_id(k), &mut io);
+        }
+        let actuator = match wait {
+            LockstepWait::Event => {
+                wait_for_tick(&actuator_done, Some(k), ACTUATOR_TIMEOUT, control, wait)
+            }
+            LockstepWait::Spin => wait_for_actuator_state(
+                ports,
+                &actuator_done,
+                k,
+                ACTUATOR_TIMEOUT,
+                control,
+                &mut io,
+            ),
+        };
+        match actuator {
             TickWait::Tick => {}
             _ if control.stop_requested() => break,
             _ => {
@@ -454,14 +619,14 @@ where
             }
         }
         ports.receive(Arrival::Stamped, &mut io);
-        if controller_alive && k.is_multiple_of(cfg.controller_period_ticks) {
-            match wait_for_tick(
-                &controller_done,
-                Some(k),
-                Duration::from_secs(2),
-                control,
-                cfg.timing.lockstep_wait,
-            ) {
+        // The ECU's command of tick k is visible from tick k + 1 on, so the
+        // plant steps tick k while the ECU computes and waits for it only
+        // before the next tick's sensors (the actuator reads the command then).
+        let inputs = ports.inputs(k);
+        let out = task.step(k, &inputs, now);
+        ports.publish(&out, false, &mut io);
+        if controller_alive && ecu_tick {
+            match wait_for_tick(&controller_done, Some(k), CONTROLLER_TIMEOUT, control, wait) {
                 TickWait::Tick => {}
                 _ if control.stop_requested() => break,
                 _ => {
@@ -472,9 +637,6 @@ where
                 }
             }
         }
-        let inputs = ports.inputs(k);
-        let out = task.step(k, &inputs, now);
-        ports.publish(&out, false, &mut io);
         io.rejected += std::mem::take(&mut control.rejected);
         stats.stats.add_io(&std::mem::take(&mut io));
         stats.end(k);
@@ -485,6 +647,11 @@ where
     }
     stats.publish_report(ports.header(), true);
     notify(&tick_notifier, EventId::new(EVENT_ID_STOP), &mut io);
+    notify(
+        &controller_tick_notifier,
+        EventId::new(EVENT_ID_STOP),
+        &mut io,
+    );
     Ok(Finish::Done)
 }
 
@@ -509,8 +676,13 @@ impl ViewerPacing {
         if !self.alive {
             return false;
         }
+        // Acks are drained only where they are needed, once per
+        // VIEWER_ACK_EVERY_TICKS ticks (their counts accumulate in the event
+        // meanwhile), not with a system call on every tick.
         if k >= 2 * VIEWER_ACK_EVERY_TICKS && k.is_multiple_of(VIEWER_ACK_EVERY_TICKS) {
             let need = k / VIEWER_ACK_EVERY_TICKS - 1;
+            let acks = &mut self.acks;
+            let _ = viewer_done.try_wait(|a| *acks += ack_count(a.id.as_value(), a.count));
             let t0 = Instant::now();
             while self.acks < need {
                 let acks = &mut self.acks;
@@ -523,9 +695,6 @@ impl ViewerPacing {
                     return true;
                 }
             }
-        } else {
-            let acks = &mut self.acks;
-            let _ = viewer_done.try_wait(|a| *acks += ack_count(a.id.as_value(), a.count));
         }
         false
     }
@@ -612,6 +781,8 @@ pub struct PlantPorts {
     header: Header,
     sample_tick: u64,
     last_command_stamp_ns: u64,
+    /// Tick of the newest actuator state received (before its link's faults).
+    newest_actuator_tick: Option<u64>,
 }
 
 impl Ports for PlantPorts {
@@ -640,6 +811,7 @@ impl Ports for PlantPorts {
             },
             sample_tick: 0,
             last_command_stamp_ns: 0,
+            newest_actuator_tick: None,
         })
     }
     fn connect(&mut self) {
@@ -649,8 +821,9 @@ impl Ports for PlantPorts {
         let _ = self.command_sub.update_connections();
     }
     fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
-        let inbound = &mut self.inbound;
+        let (inbound, newest) = (&mut self.inbound, &mut self.newest_actuator_tick);
         drain(&self.actuator_sub, self.session, io, |a| {
+            *newest = Some(a.header.tick);
             inbound.actuator.accept(arrival, a)
         });
         drain(&self.command_sub, self.session, io, |c| {
@@ -795,6 +968,7 @@ impl Ports for ControllerPorts {
     type Outputs = ControllerOut;
     const KIND: ProcessKind = ProcessKind::Controller;
     const DONE_EVENT: Option<EventSpec> = Some(events::CONTROLLER_DONE);
+    const TICK_EVENT: EventSpec = events::CONTROLLER_TICK;
 
     fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
         let e = |e: services::BusError| e.to_string();
@@ -835,6 +1009,12 @@ impl Ports for ControllerPorts {
     }
     fn task_tick(&self, wall_tick: u64) -> u64 {
         self.step_tick.unwrap_or(wall_tick)
+    }
+    /// The ECU blocks on `controller_tick` in both modes: it is due on one
+    /// tick in ten, and spinning through the other nine would take a core
+    /// from the plant and the actuator (two cores here).
+    fn lockstep_wait(_configured: LockstepWait) -> LockstepWait {
+        LockstepWait::Event
     }
     fn publish_sample(&mut self, _: &(), _: &mut IoCounters) {}
     fn newest_tick(&self) -> Option<u64> {
