@@ -390,13 +390,15 @@ mod tests {
 /// actuator-model process and the rig's in-process loop alike).
 pub mod task {
     use super::{ActuatorParams, ClutchActuator};
-    use hil_bus::msg::{ActuatorState, ClutchCommand, Header, ProcessKind};
+    use hil_bus::msg::{ActuatorState, ClutchCommand, Consumed, Header, ProcessKind};
     use hil_bus::schedule::{ActuatorIn, Task};
 
     pub struct ActuatorTask {
         actuator: ClutchActuator,
         tick_ns: u64,
         command_stamp_ns: u64,
+        /// The command in effect (consumption map).
+        command_used: Consumed,
     }
 
     impl ActuatorTask {
@@ -409,6 +411,7 @@ pub mod task {
                 )?,
                 tick_ns: (params.tick_s * 1e9).round() as u64,
                 command_stamp_ns: 0,
+                command_used: Consumed::default(),
             })
         }
 
@@ -417,20 +420,39 @@ pub mod task {
             self.actuator
                 .command(cmd.clamp_force_cmd_n, (tick * self.tick_ns) as f64 * 1e-9);
             self.command_stamp_ns = cmd.header.plant_stamp_ns;
+            self.command_used = Consumed::of(&cmd.header);
         }
 
-        /// Step for plant tick `tick`; `header` is that tick's sensor header
-        /// (so the force carries the plant stamp it answers).
-        pub fn step_at(&mut self, tick: u64, header: Header) -> ActuatorState {
-            let out = self.actuator.step((tick * self.tick_ns) as f64 * 1e-9);
+        /// Step at the actuator's own tick `tick` (in plant ticks), stamped
+        /// `sent_ns`; `sensors` is the newest sensor header seen (the force
+        /// carries the plant stamp it answers and names that sample in
+        /// `sensors_used`; `None` before the first).
+        pub fn step_at(
+            &mut self,
+            tick: u64,
+            sensors: Option<&Header>,
+            session_id: u64,
+            sent_ns: u64,
+        ) -> ActuatorState {
+            let sim_time_ns = tick * self.tick_ns;
+            let out = self.actuator.step(sim_time_ns as f64 * 1e-9);
             ActuatorState {
-                header,
+                header: Header {
+                    session_id,
+                    tick,
+                    sim_time_ns,
+                    plant_stamp_ns: sensors.map_or(0, |h| h.plant_stamp_ns),
+                    sent_ns,
+                    ..Default::default()
+                },
                 clamp_force_n: out.clamp_force_n,
                 clamp_force_cmd_n: out.clamp_force_cmd_n,
                 command_age_s: out.command_age_s,
                 command_stamp_ns: self.command_stamp_ns,
                 failsafe: out.failsafe as u32,
                 overrun: 0,
+                sensors_used: sensors.map(Consumed::of).unwrap_or_default(),
+                command_used: self.command_used,
             }
         }
     }
@@ -443,11 +465,14 @@ pub mod task {
 
         fn sample(&mut self, _tick: u64, _stamp_ns: u64) {}
 
-        fn step(&mut self, tick: u64, inputs: &ActuatorIn, _stamp_ns: u64) -> ActuatorState {
+        /// Steps at its own tick `tick` (not the plant tick of the sensor
+        /// sample it saw: in realtime the two differ).
+        fn step(&mut self, tick: u64, inputs: &ActuatorIn, stamp_ns: u64) -> ActuatorState {
             if let Some(d) = inputs.command {
                 self.on_command(&d.value, tick);
             }
-            self.step_at(tick, inputs.sensors)
+            let sensors = (inputs.sensors_seen).then_some(&inputs.sensors);
+            self.step_at(tick, sensors, inputs.sensors.session_id, stamp_ns)
         }
     }
 }

@@ -23,7 +23,7 @@ extern "C" {
 #endif
 
 /* Bump on any change of layout, units or meaning; receivers reject others. */
-#define CLUTCH_HIL_ABI_VERSION 1u
+#define CLUTCH_HIL_ABI_VERSION 2u
 
 #define CLUTCH_HIL_TYPE_NAME_HEADER "clutch_hil::Header"
 #define CLUTCH_HIL_TYPE_NAME_SENSORS "clutch_hil::Sensors"
@@ -48,11 +48,19 @@ typedef struct clutch_hil_header {
     uint32_t abi_version;    /* CLUTCH_HIL_ABI_VERSION */
     uint32_t seq;            /* sender's own message count on this topic (0, 1, 2, ...); 0 allowed */
     uint64_t session_id;     /* the rig session (from rig/control); others are rejected */
-    uint64_t tick;           /* plant tick (1 ms) of the sample this message derives from */
+    uint64_t tick;           /* the sender's tick [1 ms plant ticks]: plant its own count, actuator its own cycle x period, ECU the sensor tick it answered */
     uint64_t sim_time_ns;    /* simulated time of that sample [ns] */
     uint64_t plant_stamp_ns; /* CLOCK_MONOTONIC when the plant published that sample [ns] */
     uint64_t sent_ns;        /* CLOCK_MONOTONIC when this message was published [ns] */
 } clutch_hil_header;
+
+/* One entry of the consumption map: the producer sample a step used, by its
+ * header's seq and tick. An external sender may leave it all 0 (valid = 0). */
+typedef struct clutch_hil_consumed {
+    uint64_t tick;  /* the producer sample's header.tick */
+    uint32_t seq;   /* the producer sample's header.seq */
+    uint32_t valid; /* 1: a sample is in use; 0: none (tick, seq 0) */
+} clutch_hil_consumed;
 
 /* plant/sensors, 1 kHz: what an ECU can see. */
 typedef struct clutch_hil_sensors {
@@ -94,6 +102,8 @@ typedef struct clutch_hil_plant_state {
     uint32_t backlash_contact; /* 1 while the backlash is in contact */
     uint32_t overrun;          /* 1 if the previous plant cycle missed its deadline */
     uint32_t _pad;
+    clutch_hil_consumed actuator_used; /* actuator sample whose clamp force applies over this tick */
+    clutch_hil_consumed command_used;  /* ECU command whose engine-torque limit applies */
 } clutch_hil_plant_state;
 
 /* controller/command, every ECU period (10 ms default): the ECU's output. */
@@ -103,6 +113,7 @@ typedef struct clutch_hil_clutch_command {
     double engine_torque_limit_nm; /* only applied when engine_limit_active == 1 */
     uint32_t engine_limit_active;  /* 0 or 1 */
     uint32_t _pad;
+    clutch_hil_consumed sensors_used; /* the sensor sample this step used (valid 0: hold command) */
 } clutch_hil_clutch_command;
 
 /* controller/state, every ECU period: controller internals, for logging. */
@@ -130,6 +141,8 @@ typedef struct clutch_hil_actuator_state {
     uint64_t command_stamp_ns; /* plant stamp behind the command in effect [ns] (0: none) */
     uint32_t failsafe;         /* 1 while in watchdog fail-safe */
     uint32_t overrun;
+    clutch_hil_consumed sensors_used; /* newest sensor sample seen at this step */
+    clutch_hil_consumed command_used; /* ECU command in effect at this step */
 } clutch_hil_actuator_state;
 
 /* min/p50/p99/p99.9/max of one histogram [us]. */

@@ -25,7 +25,7 @@ use iceoryx2::prelude::*;
 /// Version of the bus ABI: bump on any change of a payload's layout, units or
 /// meaning. Every payload carries it (first field of [`Header`],
 /// [`RigControl::abi_version`]); receivers reject other versions.
-pub const ABI_VERSION: u32 = 1;
+pub const ABI_VERSION: u32 = 2;
 
 /// The iceoryx2 type name of every payload, as an external peer must declare it.
 pub const TYPE_NAMES: [(&str, &str); 8] = [
@@ -54,7 +54,11 @@ pub struct Header {
     pub seq: u32,
     /// Rig session id; messages from another session are rejected.
     pub session_id: u64,
-    /// Plant tick (1 ms) of the sample this message derives from.
+    /// The sender's tick (in plant ticks, 1 ms): the plant's own tick count;
+    /// the actuator's own tick (its cycle × period: in realtime the wall
+    /// tick, which may run ahead of a lagging plant); the ECU's: the tick of
+    /// the sensor sample it answered. Which input sample a step used is in
+    /// its [`Consumed`] fields.
     pub tick: u64,
     /// Simulated time of that sample [ns] (= tick * plant period).
     pub sim_time_ns: u64,
@@ -85,6 +89,40 @@ pub struct Sensors {
     /// Engaged gear (1..=5).
     pub gear: u32,
     pub _pad: u32,
+}
+
+/// One entry of the consumption map: the producer sample a step used, named
+/// by that sample's header `seq` and `tick`. The pair names a sample even
+/// across a producer restart (a restarted sender numbers from 0 again, but at
+/// later ticks). Written by the consuming task from its typed inputs, so every
+/// mode records it; `rig replay` feeds each step exactly these samples again.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("clutch_hil::Consumed")]
+#[repr(C)]
+pub struct Consumed {
+    /// The producer sample's `header.tick`.
+    pub tick: u64,
+    /// The producer sample's `header.seq`.
+    pub seq: u32,
+    /// 1: a sample is in use; 0: none yet (then `tick` and `seq` are 0).
+    pub valid: u32,
+}
+
+impl Consumed {
+    /// The sample with this header.
+    #[inline]
+    pub fn of(h: &Header) -> Self {
+        Consumed {
+            tick: h.tick,
+            seq: h.seq,
+            valid: 1,
+        }
+    }
+    /// `Some((seq, tick))` when a sample is in use.
+    #[inline]
+    pub fn key(&self) -> Option<(u32, u64)> {
+        (self.valid == 1).then_some((self.seq, self.tick))
+    }
 }
 
 /// Full plant state (truth), published each tick for logging only.
@@ -120,6 +158,10 @@ pub struct PlantState {
     /// 1 if the plant's previous cycle missed its deadline (marked in the trace).
     pub overrun: u32,
     pub _pad: u32,
+    /// The actuator sample whose clamp force applies over this tick.
+    pub actuator_used: Consumed,
+    /// The ECU command whose engine-torque limit applies over this tick.
+    pub command_used: Consumed,
 }
 
 /// The controller's command: clamp force to the actuator, and (for the
@@ -135,6 +177,8 @@ pub struct ClutchCommand {
     pub engine_torque_limit_nm: f64,
     pub engine_limit_active: u32,
     pub _pad: u32,
+    /// The sensor sample this step used (`valid` 0 for a hold command).
+    pub sensors_used: Consumed,
 }
 
 /// Controller internals, for logging.
@@ -187,6 +231,10 @@ pub struct ActuatorState {
     pub failsafe: u32,
     /// 1 if the actuator's previous cycle missed its deadline.
     pub overrun: u32,
+    /// The newest sensor sample seen at this step (the plant tick it answers).
+    pub sensors_used: Consumed,
+    /// The ECU command in effect at this step.
+    pub command_used: Consumed,
 }
 
 /// min/p50/p99/p99.9/max of one HDR histogram, in microseconds.
@@ -572,6 +620,8 @@ impl Validate for PlantState {
         }
         flag("clutch_stuck", self.clutch_stuck)?;
         flag("backlash_contact", self.backlash_contact)?;
+        flag("actuator_used.valid", self.actuator_used.valid)?;
+        flag("command_used.valid", self.command_used.valid)?;
         Ok(())
     }
 }
@@ -592,6 +642,7 @@ impl Validate for ClutchCommand {
             MAX_ABS_TORQUE_NM,
         )?;
         flag("engine_limit_active", self.engine_limit_active)?;
+        flag("sensors_used.valid", self.sensors_used.valid)?;
         Ok(())
     }
 }
@@ -642,6 +693,8 @@ impl Validate for ActuatorState {
         )?;
         within("command_age_s", self.command_age_s, 0.0, MAX_COMMAND_AGE_S)?;
         flag("failsafe", self.failsafe)?;
+        flag("sensors_used.valid", self.sensors_used.valid)?;
+        flag("command_used.valid", self.command_used.valid)?;
         Ok(())
     }
 }

@@ -254,12 +254,15 @@ where
         ports.publish_sample(&sample, &mut io);
         ports.receive(Arrival::Drained { wall_tick: k }, &mut io);
         let inputs = ports.inputs(k);
-        if let Some(latency) = ports.e2e_latency_ns(&inputs, now_ns()) {
+        // The step's stamp is when its inputs were taken: the "use" time the
+        // link ages (`timing.links`) measure the consumed samples against.
+        let used_ns = now_ns();
+        if let Some(latency) = ports.e2e_latency_ns(&inputs, used_ns) {
             lp.stats_mut().record_e2e_latency_ns(latency);
         }
         let tick = ports.task_tick(k);
         cfg.slow_cycle_hook(P::KIND, tick);
-        let out = task.step(tick, &inputs, now);
+        let out = task.step(tick, &inputs, used_ns);
         ports.publish(&out, lp.last_missed(), &mut io);
         io.rejected += std::mem::take(&mut control.rejected);
         lp.stats_mut().add_io(&std::mem::take(&mut io));
@@ -921,7 +924,7 @@ impl Ports for ActuatorPorts {
     fn receive(&mut self, arrival: Arrival, io: &mut IoCounters) {
         let (inbound, newest) = (&mut self.inbound, &mut self.newest_tick);
         drain(&self.sensors_sub, self.session, io, |s| {
-            inbound.sensors = s.header;
+            inbound.see_sensors(s.header);
             *newest = Some(s.header.tick);
         });
         drain(&self.command_sub, self.session, io, |c| {

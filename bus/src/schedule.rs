@@ -80,8 +80,11 @@ pub struct PlantOut {
 pub struct ActuatorIn {
     /// Newest command delivered at this tick.
     pub command: Option<Delivery<ClutchCommand>>,
-    /// Header of this tick's sensor sample (the force answers it).
+    /// Header of the newest sensor sample seen (the force answers it); the
+    /// session id only while `sensors_seen` is false.
     pub sensors: Header,
+    /// A sensor sample has been seen.
+    pub sensors_seen: bool,
 }
 
 /// Typed inputs of one ECU step.
@@ -218,8 +221,9 @@ impl PlantInbound {
 #[derive(Debug, Clone)]
 pub struct ActuatorInbound {
     pub command: Inbound<ClutchCommand, COMMAND_LINK_CAPACITY>,
-    /// Header of the newest sensor sample seen.
+    /// Header of the newest sensor sample seen (set by [`Self::see_sensors`]).
     pub sensors: Header,
+    pub sensors_seen: bool,
 }
 
 impl ActuatorInbound {
@@ -234,13 +238,22 @@ impl ActuatorInbound {
                 session_id,
                 ..Default::default()
             },
+            sensors_seen: false,
         })
+    }
+    /// A sensor sample was seen (its header names the plant tick the next
+    /// step answers). Real-time safe.
+    #[inline]
+    pub fn see_sensors(&mut self, header: Header) {
+        self.sensors = header;
+        self.sensors_seen = true;
     }
     #[inline]
     pub fn inputs(&mut self, tick: u64) -> ActuatorIn {
         ActuatorIn {
             command: self.command.receive(tick),
             sensors: self.sensors,
+            sensors_seen: self.sensors_seen,
         }
     }
 }

@@ -96,7 +96,9 @@ fn rust_layouts() -> BTreeMap<String, Layout> {
                 clutch_stuck,
                 backlash_contact,
                 overrun,
-                _pad
+                _pad,
+                actuator_used,
+                command_used
             ]
         ),
         rust_layout!(
@@ -107,7 +109,8 @@ fn rust_layouts() -> BTreeMap<String, Layout> {
                 clamp_force_cmd_n,
                 engine_torque_limit_nm,
                 engine_limit_active,
-                _pad
+                _pad,
+                sensors_used
             ]
         ),
         rust_layout!(
@@ -138,9 +141,12 @@ fn rust_layouts() -> BTreeMap<String, Layout> {
                 command_age_s,
                 command_stamp_ns,
                 failsafe,
-                overrun
+                overrun,
+                sensors_used,
+                command_used
             ]
         ),
+        rust_layout!(Consumed, "clutch_hil_consumed", [tick, seq, valid]),
         rust_layout!(
             Percentiles,
             "clutch_hil_percentiles",

@@ -24,7 +24,7 @@ pub use controllers::{
 pub mod task {
     use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};
     use driveline::DrivelineParams;
-    use hil_bus::msg::{ClutchCommand, ControllerState, ProcessKind, Sensors};
+    use hil_bus::msg::{ClutchCommand, Consumed, ControllerState, ProcessKind, Sensors};
     use hil_bus::schedule::{ControllerIn, ControllerOut, Task};
 
     pub struct ControllerTask {
@@ -64,6 +64,7 @@ pub mod task {
                 engine_torque_limit_nm: 0.0,
                 engine_limit_active: 0,
                 _pad: 0,
+                sensors_used: Consumed::default(),
             }
         }
 
@@ -92,6 +93,7 @@ pub mod task {
                     engine_torque_limit_nm: limit.unwrap_or(0.0),
                     engine_limit_active: limit.is_some() as u32,
                     _pad: 0,
+                    sensors_used: Consumed::of(&sensors.header),
                 },
                 ControllerState {
                     header,

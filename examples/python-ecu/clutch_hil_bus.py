@@ -13,7 +13,7 @@ differ from the service's.
 
 import ctypes
 
-ABI_VERSION = 1
+ABI_VERSION = 2
 
 TICK_EVENT_ID_MODULUS = 250
 EVENT_ID_STOP = 251
@@ -44,6 +44,16 @@ class Header(_Payload):
     ]
 
 
+class Consumed(_Payload):
+    """The producer sample a step used (consumption map); valid 0: none."""
+    _type_name = "clutch_hil::Consumed"
+    _fields_ = [
+        ("tick", ctypes.c_uint64),
+        ("seq", ctypes.c_uint32),
+        ("valid", ctypes.c_uint32),
+    ]
+
+
 class Sensors(_Payload):
     _type_name = "clutch_hil::Sensors"
     _fields_ = [
@@ -67,6 +77,7 @@ class ClutchCommand(_Payload):
         ("engine_torque_limit_nm", ctypes.c_double),
         ("engine_limit_active", ctypes.c_uint32),
         ("_pad", ctypes.c_uint32),
+        ("sensors_used", Consumed),
     ]
 
 

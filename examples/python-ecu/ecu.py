@@ -264,7 +264,8 @@ def main():
         h.abi_version = args.abi_version
         h.session_id = session
         h.sent_ns = now_ns()
-        command_pub.send_copy(bus.ClutchCommand(header=h, clamp_force_cmd_n=clamp))
+        used = bus.Consumed(tick=s.header.tick, seq=s.header.seq, valid=1)
+        command_pub.send_copy(bus.ClutchCommand(header=h, clamp_force_cmd_n=clamp, sensors_used=used))
         state_pub.send_copy(bus.ControllerState(
             header=h, desired_accel_mps2=ecu.desired * cal.wheel_radius_m,
             measured_accel_mps2=ecu.wheel_accel * cal.wheel_radius_m, gain=ecu.gain if ecu.mode == ecu.ACTIVE else 0.0,

@@ -3,7 +3,7 @@
 //! process and by the rig's in-process loop, so both step identically.
 //! No I/O and no clocks here: timestamps are passed in.
 
-use hil_bus::msg::{Header, PlantState, ProcessKind, Sensors};
+use hil_bus::msg::{Consumed, Header, PlantState, ProcessKind, Sensors};
 use hil_bus::schedule::{PlantIn, PlantOut, Task};
 
 use crate::engine::{self, EngineLimit};
@@ -33,6 +33,9 @@ pub struct PlantTask {
     total_ticks: u64,
     clamp_force_n: f64,
     engine_limit_nm: Option<f64>,
+    /// The actuator sample and ECU command in effect (consumption map).
+    actuator_used: Consumed,
+    command_used: Consumed,
 }
 
 impl PlantTask {
@@ -85,6 +88,8 @@ impl PlantTask {
             tick_ns,
             clamp_force_n: clamp,
             engine_limit_nm: None,
+            actuator_used: Consumed::default(),
+            command_used: Consumed::default(),
         })
     }
 
@@ -203,6 +208,8 @@ impl PlantTask {
             backlash_contact: o.backlash_contact as u32,
             overrun: 0,
             _pad: 0,
+            actuator_used: self.actuator_used,
+            command_used: self.command_used,
         }
     }
 
@@ -235,9 +242,11 @@ impl Task for PlantTask {
     fn step(&mut self, _tick: u64, inputs: &PlantIn, stamp_ns: u64) -> PlantOut {
         if let Some(d) = inputs.actuator {
             self.set_clamp_force(d.value.clamp_force_n);
+            self.actuator_used = Consumed::of(&d.value.header);
         }
         if let Some(d) = inputs.command {
             let c = d.value;
+            self.command_used = Consumed::of(&c.header);
             self.set_engine_limit((c.engine_limit_active == 1).then_some(c.engine_torque_limit_nm));
         }
         let state = self.state(stamp_ns);

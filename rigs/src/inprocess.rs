@@ -7,6 +7,7 @@
 
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
+use hil_bus::msg::HasHeader;
 use hil_bus::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound, Task};
 use plant_rt::PlantTask;
 
@@ -47,24 +48,54 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
     // In-memory transport: every message is "received" when it is sent, with
     // its own tick (the visibility rule then applies the link's lag).
     let at = Arrival::Stamped;
+    // Every topic numbered as the processes' publishers number it, so the
+    // consumption map (`Consumed`) is the one a lockstep run records.
+    let mut seq = Numbering::default();
     while !plant.done() {
         let k = plant.tick();
-        let sensors = plant.sample(k, 0);
-        actuator_in.sensors = sensors.header;
-        let act = actuator.step(k, &actuator_in.inputs(k), 0);
+        let sensors = seq.sensors.number(plant.sample(k, 0));
+        actuator_in.see_sensors(sensors.header);
+        let act = seq.actuator.number(actuator.step(k, &actuator_in.inputs(k), 0));
         plant_in.actuator.accept(at, act);
         controller_in.accept(at, sensors);
         if k % controller_every == 0 {
             let out = controller.step(k, &controller_in.inputs(k), 0);
-            actuator_in.command.accept(at, out.command);
-            plant_in.command.accept(at, out.command);
-            trace.controller.extend(out.state);
-            trace.commands.push(out.command);
+            let command = seq.command.number(out.command);
+            actuator_in.command.accept(at, command);
+            plant_in.command.accept(at, command);
+            trace
+                .controller
+                .extend(out.state.map(|s| seq.controller.number(s)));
+            trace.commands.push(command);
         }
         let out = plant.step(k, &plant_in.inputs(k), 0);
         trace.sensors.push(sensors);
         trace.actuator.push(act);
-        trace.plant.push(out.state);
+        trace.plant.push(seq.plant.number(out.state));
     }
     Ok(trace)
+}
+
+/// A sender's own count on one topic (what `runner::CountedPublisher`
+/// writes into `header.seq`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Seq(u64);
+
+impl Seq {
+    /// `v` with the next number in its header.
+    pub fn number<T: HasHeader>(&mut self, mut v: T) -> T {
+        v.header_mut().seq = self.0 as u32;
+        self.0 += 1;
+        v
+    }
+}
+
+/// One [`Seq`] per topic.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Numbering {
+    pub sensors: Seq,
+    pub plant: Seq,
+    pub actuator: Seq,
+    pub command: Seq,
+    pub controller: Seq,
 }

@@ -112,6 +112,7 @@ fn command(
                 engine_torque_limit_nm,
                 engine_limit_active,
                 _pad,
+                ..Default::default()
             }
         },
     )
@@ -140,6 +141,7 @@ fn actuator(
             command_stamp_ns,
             failsafe,
             overrun,
+            ..Default::default()
         },
     )
 }
@@ -172,6 +174,7 @@ fn plant_from(header: Header, v: &[f64], u: [u32; 4]) -> PlantState {
         backlash_contact: u[1],
         overrun: u[2],
         _pad: u[3],
+        ..Default::default()
     }
 }
 

@@ -83,6 +83,7 @@ fn main() -> anyhow::Result<()> {
             backlash_contact: 1,
             overrun: 0,
             _pad: 0,
+            ..Default::default()
         })?;
         w.sensors(&Sensors {
             header,
@@ -103,6 +104,7 @@ fn main() -> anyhow::Result<()> {
             command_stamp_ns: 0,
             failsafe: 0,
             overrun: 0,
+            ..Default::default()
         })?;
         if k % 10 == 0 {
             w.controller(&ControllerState {
@@ -125,6 +127,7 @@ fn main() -> anyhow::Result<()> {
                 engine_torque_limit_nm: 0.0,
                 engine_limit_active: 0,
                 _pad: 0,
+                ..Default::default()
             })?;
         }
         if k % 1000 == 999 {

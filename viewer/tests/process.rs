@@ -89,6 +89,7 @@ fn plant(k: u64) -> PlantState {
         backlash_contact: ((k / 37) % 2) as u32,
         overrun: u32::from(plant_overrun(k)),
         _pad: 0,
+        ..Default::default()
     }
 }
 
@@ -115,6 +116,7 @@ fn actuator(k: u64) -> ActuatorState {
         command_stamp_ns: 1_000_000_000 + k * PERIOD_NS,
         failsafe: u32::from(k % 700 < 5),
         overrun: 0,
+        ..Default::default()
     }
 }
 
@@ -142,6 +144,7 @@ fn command(k: u64) -> ClutchCommand {
         engine_torque_limit_nm: u(k, 37),
         engine_limit_active: ((k / 20) % 2) as u32,
         _pad: 0,
+        ..Default::default()
     }
 }
 

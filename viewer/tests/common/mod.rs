@@ -64,6 +64,7 @@ pub fn plant(k: u64) -> PlantState {
         backlash_contact: ((k / 37) % 2) as u32,
         overrun: u32::from(is_overrun(k)),
         _pad: 0,
+        ..Default::default()
     }
 }
 
@@ -90,6 +91,7 @@ pub fn actuator(k: u64) -> ActuatorState {
         command_stamp_ns: 1_000_000_000 + k * PERIOD_NS,
         failsafe: u32::from(k % 700 < 5),
         overrun: 0,
+        ..Default::default()
     }
 }
 
@@ -117,6 +119,7 @@ pub fn command(k: u64) -> ClutchCommand {
         engine_torque_limit_nm: v(k, 37),
         engine_limit_active: ((k / 20) % 2) as u32,
         _pad: 0,
+        ..Default::default()
     }
 }
 
