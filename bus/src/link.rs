@@ -445,6 +445,82 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
     }
 }
 
+/// What a [`Link`] does to the *values* of the messages it carries, without
+/// their timing: the same drop and noise draws, in the same order, and the
+/// same freeze (`rig replay`: which message arrived when is in the recorded
+/// consumption map; what it looked like is recomputed here). Feed it every
+/// message the receiver's link was sent, in send order ([`Self::pass`]), and
+/// tell it each receiver step ([`Self::at_step`], then [`Self::deliver`]).
+#[derive(Debug, Clone)]
+pub struct LinkValues<T: Corruptible> {
+    drop_prob: f64,
+    stuck_from_tick: Option<u64>,
+    offset: f64,
+    noise_std: f64,
+    corrupting: bool,
+    drop_rng: ChaCha8Rng,
+    noise_rng: ChaCha8Rng,
+    held: Option<T>,
+    frozen: Option<T>,
+    stuck: bool,
+}
+
+impl<T: Corruptible> LinkValues<T> {
+    /// The value transform of `Link::new(faults, tick_period_s)`.
+    pub fn new(faults: &LinkFaults, tick_period_s: f64) -> Result<Self, String> {
+        // The same checks and streams as the link itself.
+        let link: Link<T, 1> = Link::new(&LinkFaults { delay_ms: None, jitter_ms: None, ..faults.clone() }, tick_period_s)?;
+        Ok(LinkValues {
+            drop_prob: link.drop_prob,
+            stuck_from_tick: link.stuck_from_tick,
+            offset: link.offset,
+            noise_std: link.noise_std,
+            corrupting: link.corrupting,
+            drop_rng: link.drop_rng,
+            noise_rng: link.noise_rng,
+            held: None,
+            frozen: None,
+            stuck: false,
+        })
+    }
+    /// The next message sent into the link: `None` if the link drops it,
+    /// else its value as corrupted on the way (as [`Link::send`]).
+    pub fn pass(&mut self, mut value: T) -> Option<T> {
+        let u: f64 = self.drop_rng.gen();
+        if u < self.drop_prob {
+            return None;
+        }
+        if self.corrupting {
+            let noise = if self.noise_std > 0.0 {
+                let z: f64 = StandardNormal.sample(&mut self.noise_rng);
+                z * self.noise_std
+            } else {
+                0.0
+            };
+            value.corrupt(self.offset, noise);
+        }
+        Some(value)
+    }
+    /// A receiver step at `tick` (as [`Link::receive`] freezes what it holds).
+    pub fn at_step(&mut self, tick: u64) {
+        self.stuck = self.stuck_from_tick.is_some_and(|s| tick >= s);
+        if self.stuck && self.frozen.is_none() {
+            self.frozen = self.held;
+        }
+    }
+    /// A passed value handed to the receiver at this step: frozen if stuck.
+    pub fn deliver(&mut self, mut value: T) -> T {
+        if self.stuck {
+            match &self.frozen {
+                Some(f) => value.freeze_to(f),
+                None => self.frozen = Some(value),
+            }
+        }
+        self.held = Some(value);
+        value
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

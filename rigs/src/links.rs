@@ -1,0 +1,236 @@
+//! Per-link sample ages, computed from the recording: the consumption map
+//! (`Consumed` in every consumer's messages) names the producer sample each
+//! step used, and both samples carry their sender's own clock (`sent_ns`).
+//! Same code in every mode (`summary.timing.links`, `rig inspect`).
+//!
+//! - **age** of the consumed sample at use: consumer stamp − producer stamp
+//!   (CLOCK_MONOTONIC; in-process runs stamp nothing, then the simulated
+//!   times are used: the age the tick schedule gives the sample);
+//! - **reused**: steps that used a sample again where the rates say a new one
+//!   was due (a consumer faster than its producer, the actuator on 100 Hz
+//!   commands, holds each one for its period: those steps are not counted);
+//! - **skipped**: producer samples no step used where the rates say one
+//!   should have (the ECU on 1 kHz sensors uses every 10th by design).
+
+use std::collections::{BTreeMap, HashMap};
+
+use hil_bus::msg::{Consumed, Header};
+use serde::{Deserialize, Serialize};
+
+use crate::inprocess::RunTrace;
+
+/// The links whose ages are reported, by their `[faults.<link>]` names.
+pub const LINKS: [&str; 3] = ["sensors_controller", "controller_actuator", "actuator_plant"];
+
+/// p50/p99/max of the sample ages on one link [µs].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct AgeStats {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+/// `summary.timing.links.<link>`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkAges {
+    /// Age of the consumed sample when the step took it [µs] (none: no use).
+    pub age_us: Option<AgeStats>,
+    /// Steps that used a sample of this link.
+    pub uses: u64,
+    /// Steps that used the previous sample again although a new one was due.
+    pub reused: u64,
+    /// Producer samples that no step used although the rates say one should.
+    pub skipped: u64,
+    /// Consumed samples the recording does not hold (lost before logging).
+    #[serde(default)]
+    pub unknown: u64,
+}
+
+/// The value at quantile `q` of sorted `v` (nearest rank).
+fn quantile(v: &[f64], q: f64) -> f64 {
+    let i = ((v.len() as f64 * q).ceil() as usize).clamp(1, v.len()) - 1;
+    v[i]
+}
+
+/// Ages, reuses and skips of one link. `produced`: the producer's headers in
+/// the order it sent them; `uses`: per consumer step, its header and the
+/// sample it used; `samples_per_step`: producer samples per consumer step
+/// (consumer period / producer period).
+pub fn link_ages(produced: &[Header], uses: &[(Header, Consumed)], samples_per_step: f64) -> LinkAges {
+    let index: HashMap<(u32, u64), (usize, &Header)> = produced
+        .iter()
+        .enumerate()
+        .map(|(i, h)| ((h.seq, h.tick), (i, h)))
+        .collect();
+    let mut out = LinkAges::default();
+    let mut ages = Vec::with_capacity(uses.len());
+    let mut prev: Option<usize> = None;
+    // Steps the current sample has been held (consumer faster than producer).
+    let mut held = 0u64;
+    let hold_for = (1.0 / samples_per_step).round().max(1.0) as u64;
+    let per_step = samples_per_step.round().max(1.0) as usize;
+    for (consumer, used) in uses {
+        let Some(key) = used.key() else { continue };
+        out.uses += 1;
+        let Some(&(i, producer)) = index.get(&key) else {
+            out.unknown += 1;
+            continue;
+        };
+        let age_ns = if consumer.sent_ns > 0 && producer.sent_ns > 0 {
+            consumer.sent_ns.saturating_sub(producer.sent_ns)
+        } else {
+            consumer.sim_time_ns.saturating_sub(producer.sim_time_ns)
+        };
+        ages.push(age_ns as f64 * 1e-3);
+        if let Some(p) = prev {
+            let new = i.saturating_sub(p);
+            if new == 0 {
+                held += 1;
+                if samples_per_step >= 1.0 || held >= hold_for {
+                    out.reused += 1;
+                }
+            } else {
+                held = 0;
+                let due = if samples_per_step >= 1.0 { per_step } else { 1 };
+                out.skipped += new.saturating_sub(due) as u64;
+            }
+        }
+        prev = Some(i);
+    }
+    if !ages.is_empty() {
+        ages.sort_by(f64::total_cmp);
+        out.age_us = Some(AgeStats {
+            p50: quantile(&ages, 0.5),
+            p99: quantile(&ages, 0.99),
+            max: ages[ages.len() - 1],
+        });
+    }
+    out
+}
+
+/// Every link of [`LINKS`] from one run's trace. `controller_period_ticks`:
+/// the ECU's period in plant ticks (the plant and the actuator step every tick).
+pub fn from_trace(trace: &RunTrace, controller_period_ticks: u64) -> BTreeMap<String, LinkAges> {
+    let period = controller_period_ticks.max(1) as f64;
+    let headers = |v: &[Header]| v.to_vec();
+    let sensors: Vec<Header> = trace.sensors.iter().map(|s| s.header).collect();
+    let commands: Vec<Header> = trace.commands.iter().map(|c| c.header).collect();
+    let actuator: Vec<Header> = trace.actuator.iter().map(|a| a.header).collect();
+    let ecu_uses: Vec<(Header, Consumed)> = trace
+        .commands
+        .iter()
+        .map(|c| (c.header, c.sensors_used))
+        .collect();
+    let actuator_uses: Vec<(Header, Consumed)> = trace
+        .actuator
+        .iter()
+        .map(|a| (a.header, a.command_used))
+        .collect();
+    let plant_uses: Vec<(Header, Consumed)> = trace
+        .plant
+        .iter()
+        .map(|p| (p.header, p.actuator_used))
+        .collect();
+    BTreeMap::from([
+        (
+            LINKS[0].to_string(),
+            link_ages(&headers(&sensors), &ecu_uses, period),
+        ),
+        (
+            LINKS[1].to_string(),
+            link_ages(&commands, &actuator_uses, 1.0 / period),
+        ),
+        (LINKS[2].to_string(), link_ages(&actuator, &plant_uses, 1.0)),
+    ])
+}
+
+/// One line per link for the printed summary and `rig inspect`.
+pub fn describe(links: &BTreeMap<String, LinkAges>) -> Vec<String> {
+    links
+        .iter()
+        .map(|(name, l)| match l.age_us {
+            Some(a) => format!(
+                "{name}: age p50 {:.0} / p99 {:.0} / max {:.0} us, {} uses, {} reused, {} skipped{}",
+                a.p50,
+                a.p99,
+                a.max,
+                l.uses,
+                l.reused,
+                l.skipped,
+                if l.unknown > 0 {
+                    format!(", {} not in the recording", l.unknown)
+                } else {
+                    String::new()
+                }
+            ),
+            None => format!("{name}: no sample used"),
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn h(seq: u32, tick: u64, sent_ns: u64) -> Header {
+        Header {
+            seq,
+            tick,
+            sim_time_ns: tick * 1_000_000,
+            sent_ns,
+            ..Default::default()
+        }
+    }
+    fn used(p: &Header) -> Consumed {
+        Consumed::of(p)
+    }
+
+    #[test]
+    fn ages_reuses_and_skips_of_a_one_to_one_link() {
+        // Producer every 1 ms; the consumer uses 0, 1, 1 (reused), 3 (2 skipped), 4.
+        let prod: Vec<Header> = (0..5).map(|k| h(k as u32, k, 1_000_000 * (k + 1))).collect();
+        let take = [0usize, 1, 1, 3, 4];
+        let uses: Vec<(Header, Consumed)> = take
+            .iter()
+            .enumerate()
+            .map(|(step, &i)| (h(step as u32, step as u64, 1_000_000 * (step as u64 + 1) + 300_000), used(&prod[i])))
+            .collect();
+        let l = link_ages(&prod, &uses, 1.0);
+        assert_eq!((l.uses, l.reused, l.skipped, l.unknown), (5, 1, 1, 0));
+        let a = l.age_us.unwrap();
+        // Ages: 300, 300, 1300, 300 (step 3 used sample 3 sent at 4 ms, used at 4.3 ms), 300.
+        assert_eq!((a.p50, a.max), (300.0, 1300.0));
+    }
+
+    #[test]
+    fn a_decimating_consumer_is_not_skipping_and_a_holding_one_is_not_reusing() {
+        // ECU on 1 kHz sensors: every 10th used, once 11 apart (1 skipped).
+        let sensors: Vec<Header> = (0..40).map(|k| h(k as u32, k, 0)).collect();
+        let uses: Vec<(Header, Consumed)> = [0usize, 10, 21, 30]
+            .iter()
+            .map(|&i| (h(0, i as u64, 0), used(&sensors[i])))
+            .collect();
+        let l = link_ages(&sensors, &uses, 10.0);
+        assert_eq!((l.reused, l.skipped), (0, 1));
+        assert_eq!(l.age_us.unwrap().max, 0.0, "in-process: simulated age 0");
+        // Actuator on 100 Hz commands: each held 10 steps, one held 11 (1 reused).
+        let cmds: Vec<Header> = (0..3).map(|j| h(j as u32, 10 * j, 0)).collect();
+        let mut uses = Vec::new();
+        for k in 1..32u64 {
+            let j = if k <= 10 { 0 } else if k <= 21 { 1 } else { 2 };
+            uses.push((h(k as u32, k, 0), used(&cmds[j])));
+        }
+        let l = link_ages(&cmds, &uses, 0.1);
+        assert_eq!((l.uses, l.reused, l.skipped), (31, 1, 0));
+        assert_eq!(l.age_us.unwrap().max, 11_000.0, "held 11 ticks");
+    }
+
+    #[test]
+    fn samples_missing_from_the_recording_are_counted_not_guessed() {
+        let prod = [h(0, 0, 5)];
+        let ghost = h(7, 7, 5);
+        let l = link_ages(&prod, &[(h(0, 8, 9), used(&ghost))], 1.0);
+        assert_eq!((l.uses, l.unknown), (1, 1));
+        assert_eq!(l.age_us, None);
+    }
+}

@@ -1,0 +1,595 @@
+//! `rig replay RUN_DIR`: re-execute a recorded run deterministically, in one
+//! thread, with the same tasks (plant, actuator, ECU) the processes ran.
+//!
+//! What a realtime run leaves undetermined is *which* producer sample each
+//! step saw; the recording says it (the consumption map: `Consumed` fields in
+//! `PlantState`, `ActuatorState`, `ClutchCommand`), and each step's own tick
+//! and stamp are in its message header. Replay runs every recorded step in a
+//! causal order (a step runs once every sample it consumed has been replayed)
+//! and hands it exactly those samples, as its link delivered them: the
+//! link's value faults (drops, offset, noise, freeze) are recomputed with the
+//! same random streams over the same message sequence ([`LinkValues`]);
+//! delay and jitter need nothing, the map already says what arrived when. The
+//! producers' outputs are the *replayed* ones, so a changed controller
+//! parameter (`--set`) propagates through the loop (then it is no longer a
+//! bit-exact replay, and says so).
+//!
+//! A process restarted by `--kill … --restart-after` starts a new epoch (its
+//! `seq` starts again at 0): a fresh task, as the new process had. Its input
+//! links start fresh too; the recording does not say which message its new
+//! link saw first, so noise or drops on such a link are not bit-exact (said).
+
+use std::collections::{HashMap, HashSet};
+use std::ops::Range;
+
+use actuator_model::task::ActuatorTask;
+use controller_rt::task::ControllerTask;
+use hil_bus::link::{Corruptible, Delivery, LinkFaults, LinkValues};
+use hil_bus::msg::{
+    ActuatorState, ClutchCommand, Consumed, HasHeader, Header, Sensors,
+};
+use hil_bus::schedule::{ActuatorIn, ControllerIn, PlantIn, Task};
+use plant_rt::PlantTask;
+
+use crate::inprocess::{RunTrace, Seq};
+use crate::spec::RunSpec;
+
+/// What a replay produced and what the user must know about it.
+#[derive(Debug, Clone, Default)]
+pub struct Replayed {
+    pub trace: RunTrace,
+    /// Every recorded step was replayed.
+    pub complete: bool,
+    /// Last plant tick replayed.
+    pub last_tick: Option<u64>,
+    /// Steps recorded but not replayable (their inputs are not in the
+    /// recording: an interrupted run's last, incomplete ticks).
+    pub not_replayed: usize,
+    /// Reasons the replay is not guaranteed bit-exact (empty: it is).
+    pub not_exact: Vec<String>,
+}
+
+/// A recording that cannot be replayed (bad input: exit 2).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BadRecording(pub String);
+
+impl std::fmt::Display for BadRecording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for BadRecording {}
+
+fn bad(msg: impl Into<String>) -> BadRecording {
+    BadRecording(msg.into())
+}
+
+/// `v` in send order: by the sender's clock, then its count (an unstamped,
+/// in-process recording is already in send order).
+fn in_send_order<T: HasHeader + Copy>(v: &[T]) -> Vec<T> {
+    let mut v = v.to_vec();
+    if v.iter().all(|m| m.header().sent_ns > 0) {
+        v.sort_by_key(|m| (m.header().sent_ns, m.header().seq));
+    }
+    v
+}
+
+/// The sender's lives: a new one starts where `seq` steps back (a restart).
+/// Inside one life `seq` must count up by one: a gap is a lost sample.
+fn epochs<T: HasHeader>(topic: &str, v: &[T]) -> Result<Vec<Range<usize>>, BadRecording> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 0..v.len() {
+        let seq = v[i].header().seq;
+        if i > start && seq <= v[i - 1].header().seq {
+            out.push(start..i);
+            start = i;
+        }
+        let expected = (i - start) as u32;
+        if seq != expected {
+            return Err(bad(format!(
+                "{topic}: sample seq {seq} where {expected} was due: the recording lost samples (see summary.trace.topics), it cannot be replayed"
+            )));
+        }
+    }
+    if !v.is_empty() {
+        out.push(start..v.len());
+    }
+    Ok(out)
+}
+
+/// One receiving link of a consumer life: the value transform and where it
+/// is in the producer's message sequence.
+struct InLink<T: Corruptible> {
+    values: LinkValues<T>,
+    /// Next producer message to pass through the link.
+    cursor: usize,
+    /// Consumed sample of the previous step: (producer index, delivered value).
+    held: Option<(usize, T)>,
+    /// This life did not see the producer's first message (restarted).
+    restarted: bool,
+}
+
+impl<T: Corruptible> InLink<T> {
+    fn new(faults: &LinkFaults, tick_s: f64, cursor: usize) -> Result<Self, BadRecording> {
+        Ok(InLink {
+            values: LinkValues::new(faults, tick_s).map_err(bad)?,
+            cursor,
+            held: None,
+            restarted: cursor > 0,
+        })
+    }
+
+    /// The receiver steps at `tick` using producer sample `idx` (`None`: none
+    /// yet). Returns the delivered value and whether it is new at this step.
+    fn step(
+        &mut self,
+        link: &str,
+        produced: &[T],
+        idx: Option<usize>,
+        tick: u64,
+    ) -> Result<Option<(T, bool)>, BadRecording> {
+        self.values.at_step(tick);
+        let Some(idx) = idx else { return Ok(None) };
+        if let Some((i, v)) = self.held {
+            if i == idx {
+                return Ok(Some((v, false)));
+            }
+            if idx < i {
+                return Err(bad(format!(
+                    "{link}: a step used producer sample #{idx} after #{i}: the consumption map is not in send order"
+                )));
+            }
+        }
+        let mut got = None;
+        while self.cursor <= idx {
+            got = self.values.pass(produced[self.cursor]);
+            self.cursor += 1;
+        }
+        let v = match got {
+            Some(v) => v,
+            // A restarted life's link saw an unknown first message: its
+            // drop pattern is not the recorded one (said in `not_exact`).
+            None if self.restarted => produced[idx],
+            None => {
+                return Err(bad(format!(
+                    "{link}: a step used producer sample #{idx}, which this link drops: the recording does not match its [faults.{link}]"
+                )))
+            }
+        };
+        let v = self.values.deliver(v);
+        self.held = Some((idx, v));
+        Ok(Some((v, true)))
+    }
+}
+
+fn delivery<T>(value: T, tick: u64) -> Delivery<T> {
+    Delivery {
+        value,
+        send_tick: tick,
+        arrival_tick: tick,
+    }
+}
+
+/// Replay `rec` (a recording of a run of `spec`). `--set` changes are
+/// already in `spec`; `exact_spec` says whether it is the recorded one.
+pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replayed, BadRecording> {
+    let tick_s = spec.params.sim.tick_s;
+    let links = &spec.links;
+    let mut not_exact = Vec::new();
+    if !exact_spec {
+        not_exact.push("parameters changed with --set: this is a what-if, not a bit-exact replay".into());
+    }
+    let plant_rec = in_send_order(&rec.plant);
+    let sensors_rec = in_send_order(&rec.sensors);
+    let act_rec = in_send_order(&rec.actuator);
+    let cmd_rec = in_send_order(&rec.commands);
+    if plant_rec.is_empty() {
+        return Err(bad("plant/state: no samples in the recording"));
+    }
+    let plant_lives = epochs("plant/state", &plant_rec)?;
+    if plant_lives.len() > 1 {
+        return Err(bad("plant/state: the plant restarted; only the actuator and the controller can be replayed across a restart"));
+    }
+    epochs("plant/sensors", &sensors_rec)?;
+    if sensors_rec.len() < plant_rec.len() {
+        return Err(bad(format!(
+            "plant/sensors: {} samples for {} plant ticks: the recording lost sensor samples",
+            sensors_rec.len(),
+            plant_rec.len()
+        )));
+    }
+    let act_lives = epochs("actuator/state", &act_rec)?;
+    let cmd_lives = epochs("controller/command", &cmd_rec)?;
+    if !rec.controller.is_empty() && cmd_rec.iter().all(|c| c.sensors_used.valid == 0) {
+        return Err(bad("controller/command: no command names the sensor sample it used (an external ECU?): the run cannot be replayed"));
+    }
+    // Recorded ECU internals, by their step (command and state share the header).
+    let ctl_steps: HashSet<(u64, u64)> = rec
+        .controller
+        .iter()
+        .map(|c| (c.header.tick, c.header.sent_ns))
+        .collect();
+    let ctl_overrun: HashMap<(u64, u64), u32> = rec
+        .controller
+        .iter()
+        .map(|c| ((c.header.tick, c.header.sent_ns), c.overrun))
+        .collect();
+    for (life, name, faults) in [
+        (act_lives.len(), "controller_actuator", &links.controller_actuator),
+        (cmd_lives.len(), "sensors_controller", &links.sensors_controller),
+    ] {
+        if life > 1 && (faults.noise_std.unwrap_or(0.0) > 0.0 || faults.drop_prob.unwrap_or(0.0) > 0.0) {
+            not_exact.push(format!(
+                "[faults.{name}] drops or noise on the input of a restarted process: its new link's first message is not recorded"
+            ));
+        }
+    }
+    for (name, faults) in [
+        ("sensors_controller", &links.sensors_controller),
+        ("actuator_plant", &links.actuator_plant),
+        ("controller_plant", &links.controller_plant),
+    ] {
+        if faults.stuck_from_s.is_some() && plant_rec.iter().any(|p| p.header.sent_ns > 0) {
+            not_exact.push(format!(
+                "[faults.{name}] stuck_from_s: the receiver's wall tick is not recorded, the freeze is replayed at its step tick"
+            ));
+        }
+    }
+
+    let session = plant_rec[0].header.session_id;
+    let mut out = RunTrace::default();
+    let mut sensors_at: HashMap<(u32, u64), usize> = HashMap::new();
+    let mut act_at: HashMap<(u32, u64), usize> = HashMap::new();
+    let mut cmd_at: HashMap<(u32, u64), usize> = HashMap::new();
+    let find = |m: &HashMap<(u32, u64), usize>, c: &Consumed| -> Result<Option<usize>, ()> {
+        match c.key() {
+            None => Ok(None),
+            Some(k) => m.get(&k).copied().map(Some).ok_or(()),
+        }
+    };
+
+    // The plant.
+    let mut plant = PlantTask::new(&spec.params, &spec.drive, session).map_err(|e| bad(e.to_string()))?;
+    let mut plant_seq = (Seq::default(), Seq::default());
+    let mut plant_act = InLink::<ActuatorState>::new(&links.actuator_plant, tick_s, 0)?;
+    let mut plant_cmd = InLink::<ClutchCommand>::new(&links.controller_plant, tick_s, 0)?;
+    let (mut sampled, mut stepped) = (0usize, 0usize);
+
+    // The actuator: one task per life.
+    let new_actuator = || {
+        ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n).map_err(bad)
+    };
+    let mut act_life = 0usize;
+    let mut act_next = 0usize;
+    let mut actuator = new_actuator()?;
+    let mut act_seq = Seq::default();
+    let mut act_cmd = InLink::<ClutchCommand>::new(&links.controller_actuator, tick_s, 0)?;
+
+    // The ECU: one task per life.
+    let new_controller = || {
+        ControllerTask::new(spec.kind(), &spec.controller_params, &spec.params, spec.drive.gear)
+            .map_err(bad)
+    };
+    let mut ctl_life = 0usize;
+    let mut ctl_next = 0usize;
+    let mut controller = new_controller()?;
+    let mut ctl_seq = (Seq::default(), Seq::default());
+    let mut ctl_sensors = InLink::<Sensors>::new(&links.sensors_controller, tick_s, 0)?;
+
+    loop {
+        let mut progress = false;
+        // Plant: sample tick p (before its inputs), then step it.
+        if sampled == stepped && sampled < plant_rec.len() {
+            let k = plant.tick();
+            let s = plant.sample(k, sensors_rec[sampled].header.sent_ns);
+            let s = plant_seq.0.number(s);
+            sensors_at.insert((s.header.seq, s.header.tick), out.sensors.len());
+            out.sensors.push(s);
+            sampled += 1;
+            progress = true;
+        }
+        if stepped < sampled {
+            let r = &plant_rec[stepped];
+            if let (Ok(a), Ok(c)) = (find(&act_at, &r.actuator_used), find(&cmd_at, &r.command_used)) {
+                let k = plant.tick();
+                let a = plant_act.step("actuator_plant", &out.actuator, a, k)?;
+                let c = plant_cmd.step("controller_plant", &out.commands, c, k)?;
+                let inputs = PlantIn {
+                    actuator: a.filter(|(_, new)| *new).map(|(v, _)| delivery(v, k)),
+                    command: c.filter(|(_, new)| *new).map(|(v, _)| delivery(v, k)),
+                };
+                let mut state = plant.step(k, &inputs, r.header.sent_ns).state;
+                state.overrun = r.overrun;
+                out.plant.push(plant_seq.1.number(state));
+                stepped += 1;
+                progress = true;
+            }
+        }
+        // Actuator steps whose inputs exist.
+        while act_life < act_lives.len() {
+            let life = &act_lives[act_life];
+            if act_next == life.end {
+                act_life += 1;
+                if act_life < act_lives.len() {
+                    actuator = new_actuator()?;
+                    act_seq = Seq::default();
+                    act_next = act_lives[act_life].start;
+                    let first = act_rec[act_next].command_used.key().and_then(|k| cmd_at.get(&k).copied()).unwrap_or(0);
+                    act_cmd = InLink::new(&links.controller_actuator, tick_s, first)?;
+                }
+                continue;
+            }
+            let r = &act_rec[act_next];
+            let (Ok(c), Ok(s)) = (find(&cmd_at, &r.command_used), find(&sensors_at, &r.sensors_used)) else {
+                break;
+            };
+            let k = r.header.tick;
+            let c = act_cmd.step("controller_actuator", &out.commands, c, k)?;
+            let inputs = ActuatorIn {
+                command: c.filter(|(_, new)| *new).map(|(v, _)| delivery(v, k)),
+                sensors: s.map_or(
+                    Header {
+                        session_id: session,
+                        ..Default::default()
+                    },
+                    |i| out.sensors[i].header,
+                ),
+                sensors_seen: s.is_some(),
+            };
+            let mut state = actuator.step(k, &inputs, r.header.sent_ns);
+            state.overrun = r.overrun;
+            let state = act_seq.number(state);
+            act_at.insert((state.header.seq, state.header.tick), out.actuator.len());
+            out.actuator.push(state);
+            act_next += 1;
+            progress = true;
+        }
+        // ECU steps whose inputs exist.
+        while ctl_life < cmd_lives.len() {
+            let life = &cmd_lives[ctl_life];
+            if ctl_next == life.end {
+                ctl_life += 1;
+                if ctl_life < cmd_lives.len() {
+                    controller = new_controller()?;
+                    ctl_seq = (Seq::default(), Seq::default());
+                    ctl_next = cmd_lives[ctl_life].start;
+                    let first = cmd_rec[ctl_next].sensors_used.key().and_then(|k| sensors_at.get(&k).copied()).unwrap_or(0);
+                    ctl_sensors = InLink::new(&links.sensors_controller, tick_s, first)?;
+                }
+                continue;
+            }
+            let r = &cmd_rec[ctl_next];
+            let Ok(s) = find(&sensors_at, &r.sensors_used) else {
+                break;
+            };
+            let k = r.header.tick;
+            let s = ctl_sensors.step("sensors_controller", &out.sensors, s, k)?;
+            let inputs = ControllerIn {
+                sensors: s.map(|(v, _)| delivery(v, k)),
+                now: r.header,
+            };
+            let step = controller.step(k, &inputs, r.header.sent_ns);
+            let command = ctl_seq.0.number(step.command);
+            cmd_at.insert((command.header.seq, command.header.tick), out.commands.len());
+            out.commands.push(command);
+            let key = (r.header.tick, r.header.sent_ns);
+            if let Some(mut state) = step.state.filter(|_| ctl_steps.contains(&key)) {
+                state.overrun = ctl_overrun.get(&key).copied().unwrap_or(0);
+                out.controller.push(ctl_seq.1.number(state));
+            }
+            ctl_next += 1;
+            progress = true;
+        }
+        if !progress {
+            break;
+        }
+    }
+    let not_replayed = (plant_rec.len() - stepped)
+        + act_lives.iter().map(|l| l.len()).sum::<usize>()
+        - out.actuator.len()
+        + (cmd_rec.len() - out.commands.len());
+    Ok(Replayed {
+        last_tick: out.plant.last().map(|p| p.header.tick),
+        complete: not_replayed == 0,
+        not_replayed,
+        trace: out,
+        not_exact,
+    })
+}
+
+/// Write a replayed trace as the logger writes a recorded one.
+pub fn write_trace(trace: &RunTrace, path: &std::path::Path, recording_id: &str) -> anyhow::Result<u64> {
+    use hil_bus::msg::ProcessKind;
+    let mut w = viewer::trace::TraceWriter::create(path, recording_id)?;
+    for p in &trace.plant {
+        w.plant_state(p)?;
+        if p.overrun == 1 {
+            w.mark_overrun(ProcessKind::Plant, p.header.tick, p.header.sim_time_ns)?;
+        }
+    }
+    for s in &trace.sensors {
+        w.sensors(s)?;
+    }
+    for a in &trace.actuator {
+        w.actuator(a)?;
+        if a.overrun == 1 {
+            w.mark_overrun(ProcessKind::Actuator, a.header.tick, a.header.sim_time_ns)?;
+        }
+    }
+    for c in &trace.commands {
+        w.command(c)?;
+    }
+    for c in &trace.controller {
+        w.controller(c)?;
+        if c.overrun == 1 {
+            w.mark_overrun(ProcessKind::Controller, c.header.tick, c.header.sim_time_ns)?;
+        }
+    }
+    Ok(w.finish()?.plant)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> RunSpec {
+        RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap()
+    }
+
+    /// A realtime-like run in one thread: every message reaches each
+    /// receiver 0–2 wall ticks late (drained then, as the realtime runner
+    /// does), the plant skips cycles (its tick lags the wall clock), the ECU
+    /// steps on whatever sensor sample it holds, the actuator on its own
+    /// tick. What it recorded is all a replay gets.
+    fn jittery_run(spec: &RunSpec, seed: u64) -> RunTrace {
+        use hil_bus::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound};
+        let mut x = seed | 1;
+        let mut rnd = move |n: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x % n
+        };
+        let tick_s = spec.params.sim.tick_s;
+        let l = &spec.links;
+        let mut plant = PlantTask::new(&spec.params, &spec.drive, 7).unwrap();
+        let mut actuator =
+            ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n).unwrap();
+        let mut controller = ControllerTask::new(
+            spec.kind(),
+            &spec.controller_params,
+            &spec.params,
+            spec.drive.gear,
+        )
+        .unwrap();
+        let period = controller.period_ticks();
+        let mut p_in = PlantInbound::new(&l.actuator_plant, &l.controller_plant, tick_s).unwrap();
+        let mut a_in = ActuatorInbound::new(&l.controller_actuator, tick_s, 7).unwrap();
+        let mut c_in = ControllerInbound::new(&l.sensors_controller, tick_s, 7).unwrap();
+        let mut seq = crate::inprocess::Numbering::default();
+        let mut out = RunTrace::default();
+        // (visible from wall tick, message) per receiver.
+        let (mut to_act_s, mut to_ctl_s) = (Vec::<(u64, Sensors)>::new(), Vec::<(u64, Sensors)>::new());
+        let (mut to_act_c, mut to_plant_c) = (Vec::<(u64, ClutchCommand)>::new(), Vec::<(u64, ClutchCommand)>::new());
+        let mut to_plant_a = Vec::<(u64, ActuatorState)>::new();
+        // A bus keeps the send order: a message is never visible before an earlier one.
+        fn put<T>(q: &mut Vec<(u64, T)>, at: u64, m: T) {
+            let at = q.last().map_or(at, |(t, _)| at.max(*t));
+            q.push((at, m));
+        }
+        fn due<T: Copy>(q: &mut Vec<(u64, T)>, k: u64) -> Vec<T> {
+            let (now, later): (Vec<_>, Vec<_>) = q.iter().partition(|(t, _)| *t <= k);
+            *q = later;
+            now.into_iter().map(|(_, m)| m).collect()
+        }
+        let stamp = |k: u64, phase: u64| 1_000_000_000 + k * 1_000_000 + phase;
+        let mut k = 0u64;
+        while !plant.done() {
+            let wall = Arrival::Drained { wall_tick: k };
+            let plant_runs = rnd(50) != 0;
+            let sample = plant_runs.then(|| {
+                let s = seq.sensors.number(plant.sample(plant.tick(), stamp(k, 10)));
+                out.sensors.push(s);
+                put(&mut to_act_s, k + rnd(2), s);
+                put(&mut to_ctl_s, k + rnd(3), s);
+                s
+            });
+            if k % period == 0 {
+                for s in due(&mut to_ctl_s, k) {
+                    c_in.accept(wall, s);
+                }
+                let inputs = c_in.inputs(k);
+                let tick = inputs.sensors.map_or(k, |d| d.value.header.tick);
+                let o = controller.step(tick, &inputs, stamp(k, 300));
+                let c = seq.command.number(o.command);
+                out.commands.push(c);
+                out.controller.extend(o.state.map(|s| seq.controller.number(s)));
+                put(&mut to_act_c, k + 1 + rnd(3), c);
+                put(&mut to_plant_c, k + 1 + rnd(2), c);
+            }
+            for s in due(&mut to_act_s, k) {
+                a_in.see_sensors(s.header);
+            }
+            for c in due(&mut to_act_c, k) {
+                a_in.command.accept(wall, c);
+            }
+            let a = seq.actuator.number(actuator.step(k, &a_in.inputs(k), stamp(k, 600)));
+            out.actuator.push(a);
+            put(&mut to_plant_a, k + 1 + rnd(2), a);
+            if let Some(s) = sample {
+                for a in due(&mut to_plant_a, k) {
+                    p_in.actuator.accept(wall, a);
+                }
+                for c in due(&mut to_plant_c, k) {
+                    p_in.command.accept(wall, c);
+                }
+                let st = plant.step(s.header.tick, &p_in.inputs(k), stamp(k, 20)).state;
+                out.plant.push(seq.plant.number(st));
+            }
+            k += 1;
+        }
+        out
+    }
+
+    fn assert_same(a: &RunTrace, b: &RunTrace) {
+        assert_eq!(a.plant.len(), b.plant.len());
+        for (x, y) in a.plant.iter().zip(&b.plant) {
+            assert_eq!(x, y, "plant tick {}", x.header.tick);
+        }
+        assert_eq!(a.sensors, b.sensors);
+        assert_eq!(a.actuator, b.actuator);
+        assert_eq!(a.commands, b.commands);
+        assert_eq!(a.controller, b.controller);
+    }
+
+    #[test]
+    fn a_jittery_run_with_link_faults_replays_bit_for_bit() {
+        let mut spec = spec();
+        spec.drive.duration_s = 3.0;
+        let f = |delay, jitter, drop, noise| LinkFaults {
+            delay_ms: Some(delay),
+            jitter_ms: Some(jitter),
+            drop_prob: Some(drop),
+            noise_std: Some(noise),
+            seed: Some(3),
+            ..Default::default()
+        };
+        spec.links.sensors_controller = f(1.0, 3.0, 0.05, 0.2);
+        spec.links.controller_actuator = f(2.0, 5.0, 0.1, 50.0);
+        spec.links.actuator_plant = f(0.0, 2.0, 0.02, 10.0);
+        for seed in [1, 2, 3] {
+            let rec = jittery_run(&spec, seed);
+            let r = replay(&spec, &rec, true).unwrap();
+            assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
+            assert_same(&r.trace, &rec);
+            // The faults really changed the run.
+            assert_ne!(rec.plant, crate::inprocess::run(&spec, 7).unwrap().plant);
+        }
+    }
+
+    #[test]
+    fn a_changed_parameter_is_a_what_if_and_says_so() {
+        let spec = spec();
+        let rec = jittery_run(&spec, 5);
+        let mut other = spec.clone();
+        other.controller_params = RunSpec::resolve("tip-in", Some("gain-scheduled"), &["controller.gain=300".into()]).unwrap().controller_params;
+        let r = replay(&other, &rec, false).unwrap();
+        assert!(r.complete);
+        assert!(r.not_exact[0].contains("--set"));
+        assert_ne!(r.trace.commands, rec.commands, "the new gain acted");
+    }
+
+    #[test]
+    fn an_in_process_run_replays_bit_for_bit() {
+        let spec = spec();
+        let rec = crate::inprocess::run(&spec, 1).unwrap();
+        let r = replay(&spec, &rec, true).unwrap();
+        assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
+        assert_eq!(r.trace.plant, rec.plant);
+        assert_eq!(r.trace.sensors, rec.sensors);
+        assert_eq!(r.trace.actuator, rec.actuator);
+        assert_eq!(r.trace.commands, rec.commands);
+        assert_eq!(r.trace.controller, rec.controller);
+    }
+}
