@@ -18,6 +18,22 @@ use crate::msg::{
     ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors, TimingReport,
 };
 
+/// A count in a nested field (`header.seq`, `sensors_used.tick`); the name
+/// is the path with `_` for `.` (`header.` left out).
+macro_rules! count_at {
+    ($($field:ident).+ : $ty:ty, $name:literal, $unit:literal) => {
+        Signal {
+            name: $name,
+            unit: $unit,
+            series: concat!($name, " [", $unit, "]"),
+            field: stringify!($($field).+),
+            kind: Kind::Count,
+            get: |m| m.$($field).+ as f64,
+            set: |m, v| m.$($field).+ = v as $ty,
+        }
+    };
+}
+
 /// How a signal's value is stored in its message (all are logged as f64,
 /// exact for every integer below 2^53).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -323,6 +339,85 @@ pub fn overrun_entity(process_name: &str) -> String {
     format!("{OVERRUNS_ENTITY}/{process_name}")
 }
 
+/// Bus bookkeeping, logged beside the signals under `/bus/…`: each
+/// sample's sender count (`seq`) and own clock (`sent`, CLOCK_MONOTONIC
+/// [ns]; exact as f64 while the machine's uptime is below 104 days), and the
+/// consumption map (which producer sample a step used: `*_used_seq`,
+/// `*_used_tick`, `*_used_valid`). Not signals of the run: an in-process run
+/// stamps no clock. `rig replay` reads them back; the link ages come from them.
+pub const PLANT_BUS: Group<PlantState> = Group {
+    entity: "/bus/plant",
+    signals: &[
+        count_at!(header.seq: u32, "seq", "-"),
+        count_at!(header.sent_ns: u64, "sent", "ns"),
+        count_at!(actuator_used.seq: u32, "actuator_used_seq", "-"),
+        count_at!(actuator_used.tick: u64, "actuator_used_tick", "-"),
+        count_at!(actuator_used.valid: u32, "actuator_used_valid", "0/1"),
+        count_at!(command_used.seq: u32, "command_used_seq", "-"),
+        count_at!(command_used.tick: u64, "command_used_tick", "-"),
+        count_at!(command_used.valid: u32, "command_used_valid", "0/1"),
+    ],
+};
+
+/// [`Sensors`] bookkeeping (see [`PLANT_BUS`]).
+pub const SENSORS_BUS: Group<Sensors> = Group {
+    entity: "/bus/sensors",
+    signals: &[
+        count_at!(header.seq: u32, "seq", "-"),
+        count_at!(header.sent_ns: u64, "sent", "ns"),
+    ],
+};
+
+/// [`ActuatorState`] bookkeeping (see [`PLANT_BUS`]).
+pub const ACTUATOR_BUS: Group<ActuatorState> = Group {
+    entity: "/bus/actuator",
+    signals: &[
+        count_at!(header.seq: u32, "seq", "-"),
+        count_at!(header.sent_ns: u64, "sent", "ns"),
+        count_at!(sensors_used.seq: u32, "sensors_used_seq", "-"),
+        count_at!(sensors_used.tick: u64, "sensors_used_tick", "-"),
+        count_at!(sensors_used.valid: u32, "sensors_used_valid", "0/1"),
+        count_at!(command_used.seq: u32, "command_used_seq", "-"),
+        count_at!(command_used.tick: u64, "command_used_tick", "-"),
+        count_at!(command_used.valid: u32, "command_used_valid", "0/1"),
+    ],
+};
+
+/// [`ClutchCommand`] bookkeeping (see [`PLANT_BUS`]).
+pub const COMMAND_BUS: Group<ClutchCommand> = Group {
+    entity: "/bus/command",
+    signals: &[
+        count_at!(header.seq: u32, "seq", "-"),
+        count_at!(header.sent_ns: u64, "sent", "ns"),
+        count_at!(sensors_used.seq: u32, "sensors_used_seq", "-"),
+        count_at!(sensors_used.tick: u64, "sensors_used_tick", "-"),
+        count_at!(sensors_used.valid: u32, "sensors_used_valid", "0/1"),
+    ],
+};
+
+/// [`ControllerState`] bookkeeping (see [`PLANT_BUS`]).
+pub const CONTROLLER_BUS: Group<ControllerState> = Group {
+    entity: "/bus/controller",
+    signals: &[
+        count_at!(header.seq: u32, "seq", "-"),
+        count_at!(header.sent_ns: u64, "sent", "ns"),
+    ],
+};
+
+/// Prefix of the bookkeeping entities.
+pub const BUS_ENTITY: &str = "/bus";
+
+/// The bookkeeping groups, in documentation order.
+pub fn bus_groups() -> [&'static dyn AnyGroup; 5] {
+    [
+        &PLANT_BUS,
+        &SENSORS_BUS,
+        &ACTUATOR_BUS,
+        &COMMAND_BUS,
+        &CONTROLLER_BUS,
+    ]
+}
+
 /// Every group with a fixed entity path, in documentation order.
 pub fn fixed_groups() -> [&'static dyn AnyGroup; 9] {
     [
@@ -381,7 +476,15 @@ mod tests {
     fn check_names<T>(g: &Group<T>) {
         for s in g.signals {
             let field = s.field.replace(' ', "");
+            let nested = field.trim_start_matches("header.").replace('.', "_");
             let ok = match field.split_once('.') {
+                _ if nested == s.name
+                    || nested
+                        .strip_prefix(s.name)
+                        .is_some_and(|rest| rest.starts_with('_')) =>
+                {
+                    true
+                }
                 Some((hist, pct)) => s.name == format!("{}_{pct}", hist.trim_end_matches("_us")),
                 None => {
                     field == s.name
@@ -408,6 +511,11 @@ mod tests {
         check_names(&CONTROLLER);
         check_names(&COMMAND);
         check_names(&TIMING);
+        check_names(&PLANT_BUS);
+        check_names(&SENSORS_BUS);
+        check_names(&ACTUATOR_BUS);
+        check_names(&COMMAND_BUS);
+        check_names(&CONTROLLER_BUS);
     }
 
     #[test]
@@ -420,6 +528,11 @@ mod tests {
         check_group(&CONTROLLER);
         check_group(&COMMAND);
         check_group(&TIMING);
+        check_group(&PLANT_BUS);
+        check_group(&SENSORS_BUS);
+        check_group(&ACTUATOR_BUS);
+        check_group(&COMMAND_BUS);
+        check_group(&CONTROLLER_BUS);
     }
 
     #[test]

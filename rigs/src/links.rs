@@ -35,6 +35,9 @@ pub struct AgeStats {
 pub struct LinkAges {
     /// Age of the consumed sample when the step took it [µs] (none: no use).
     pub age_us: Option<AgeStats>,
+    /// The same, only at each sample's first use (how late it arrived; a
+    /// held sample's age grows with the hold).
+    pub fresh_age_us: Option<AgeStats>,
     /// Steps that used a sample of this link.
     pub uses: u64,
     /// Steps that used the previous sample again although a new one was due.
@@ -44,6 +47,35 @@ pub struct LinkAges {
     /// Consumed samples the recording does not hold (lost before logging).
     #[serde(default)]
     pub unknown: u64,
+}
+
+/// `summary.timing.links`: one entry per link of [`LINKS`] (a struct, so
+/// `[expect]` bounds can name `timing.links.<link>.age_us.p99`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinksBlock {
+    pub sensors_controller: Option<LinkAges>,
+    pub controller_actuator: Option<LinkAges>,
+    pub actuator_plant: Option<LinkAges>,
+}
+
+impl LinksBlock {
+    pub fn from_map(mut m: BTreeMap<String, LinkAges>) -> Self {
+        LinksBlock {
+            sensors_controller: m.remove(LINKS[0]),
+            controller_actuator: m.remove(LINKS[1]),
+            actuator_plant: m.remove(LINKS[2]),
+        }
+    }
+    pub fn to_map(&self) -> BTreeMap<String, LinkAges> {
+        [
+            (LINKS[0], &self.sensors_controller),
+            (LINKS[1], &self.controller_actuator),
+            (LINKS[2], &self.actuator_plant),
+        ]
+        .into_iter()
+        .filter_map(|(k, v)| v.clone().map(|v| (k.to_string(), v)))
+        .collect()
+    }
 }
 
 /// The value at quantile `q` of sorted `v` (nearest rank).
@@ -64,6 +96,7 @@ pub fn link_ages(produced: &[Header], uses: &[(Header, Consumed)], samples_per_s
         .collect();
     let mut out = LinkAges::default();
     let mut ages = Vec::with_capacity(uses.len());
+    let mut fresh = Vec::with_capacity(uses.len());
     let mut prev: Option<usize> = None;
     // Steps the current sample has been held (consumer faster than producer).
     let mut held = 0u64;
@@ -82,6 +115,9 @@ pub fn link_ages(produced: &[Header], uses: &[(Header, Consumed)], samples_per_s
             consumer.sim_time_ns.saturating_sub(producer.sim_time_ns)
         };
         ages.push(age_ns as f64 * 1e-3);
+        if prev != Some(i) {
+            fresh.push(age_ns as f64 * 1e-3);
+        }
         if let Some(p) = prev {
             let new = i.saturating_sub(p);
             if new == 0 {
@@ -97,13 +133,59 @@ pub fn link_ages(produced: &[Header], uses: &[(Header, Consumed)], samples_per_s
         }
         prev = Some(i);
     }
-    if !ages.is_empty() {
-        ages.sort_by(f64::total_cmp);
-        out.age_us = Some(AgeStats {
-            p50: quantile(&ages, 0.5),
-            p99: quantile(&ages, 0.99),
-            max: ages[ages.len() - 1],
-        });
+    out.age_us = stats(ages);
+    out.fresh_age_us = stats(fresh);
+    out
+}
+
+fn stats(mut v: Vec<f64>) -> Option<AgeStats> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(AgeStats {
+        p50: quantile(&v, 0.5),
+        p99: quantile(&v, 0.99),
+        max: v[v.len() - 1],
+    })
+}
+
+/// What the tick schedule already gives each link in the event modes [µs]:
+/// a command is visible one tick after it was issued, sensors and actuator
+/// states in their own tick.
+fn schedule_age_us(link: &str, tick_us: f64) -> f64 {
+    if link == "controller_actuator" {
+        tick_us
+    } else {
+        0.0
+    }
+}
+
+/// `rig replay --profile`: the measured fresh-sample ages as `[links.*]`
+/// faults an in-process or lockstep run can use (`rig run --mode inprocess
+/// <scenario with this section>`): per link a fixed `delay_ms` (the median
+/// age beyond what the tick schedule already gives) and a uniform
+/// `jitter_ms` up to the p99. The links work in whole ticks, so ages below
+/// half a tick round to none: said in the file.
+pub fn profile_toml(links: &BTreeMap<String, LinkAges>, tick_s: f64, source: &str) -> String {
+    let tick_us = tick_s * 1e6;
+    let mut out = format!(
+        "# Link profile measured in {source} (rig replay --profile).\n\
+         # Per link: delay_ms = median sample age at first use beyond the tick schedule's own,\n\
+         # jitter_ms = p99 - median (uniform). Links delay in whole {:.0} us ticks: ages under half\n\
+         # a tick round to none. Paste into a scenario (or pass as --set links.<link>.<key>=...).\n",
+        tick_us
+    );
+    for (name, l) in links {
+        let Some(a) = l.fresh_age_us else { continue };
+        let base = schedule_age_us(name, tick_us);
+        let delay_ms = ((a.p50 - base).max(0.0) * 1e-3 * 1e3).round() / 1e3;
+        let jitter_ms = (((a.p99 - a.p50).max(0.0)) * 1e-3 * 1e3).round() / 1e3;
+        out += &format!(
+            "\n# {name}: fresh age p50 {:.0} / p99 {:.0} / max {:.0} us over {} uses; {} reused, {} skipped\n\
+             [links.{name}]\ndelay_ms = {delay_ms}\njitter_ms = {jitter_ms}\njitter_dist = \"uniform\"\n",
+            a.p50, a.p99, a.max, l.uses, l.reused, l.skipped
+        );
     }
     out
 }

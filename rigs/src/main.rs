@@ -31,6 +31,8 @@ enum Cmd {
     Bench(cli::BenchArgs),
     /// Inspect a recorded trace.rrd without a display.
     Inspect(cli::InspectArgs),
+    /// Re-execute a recorded run deterministically from its consumption map.
+    Replay(rigs::replay::ReplayArgs),
     /// List scenarios, controllers and parameters.
     List,
     /// Print the resolved run spec (JSON) the processes read with --spec.
@@ -73,6 +75,7 @@ fn main() -> ExitCode {
         Cmd::Model(a) => cli::model(a),
         Cmd::Bench(a) => cli::bench(a),
         Cmd::Inspect(a) => cli::inspect(a),
+        Cmd::Replay(a) => rigs::replay::cmd(a),
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),
         Cmd::Test(a) => rigs::suite::test(a),

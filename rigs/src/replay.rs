@@ -593,3 +593,223 @@ mod tests {
         assert_eq!(r.trace.controller, rec.controller);
     }
 }
+
+// ---------------------------------------------------------------------------
+// Reading a recording, and the `rig replay` command
+// ---------------------------------------------------------------------------
+
+/// Copies the bus bookkeeping of `group` (seq, stamps, consumption map) from
+/// the recording into `msgs` (already read from the signal groups, on the
+/// same rows). `Ok(false)` when the recording has no bookkeeping (older runs).
+fn merge_bus<T: Default + HasHeader>(
+    t: &viewer::rrd::Trace,
+    group: &'static hil_bus::signals::Group<T>,
+    msgs: &mut [T],
+    copy: fn(&mut T, &T),
+) -> anyhow::Result<bool> {
+    fn hdr<T: HasHeader>(m: &mut T) -> &mut Header {
+        m.header_mut()
+    }
+    let Some(bus) = t.messages(&[group], hdr::<T>)? else {
+        return Ok(false);
+    };
+    anyhow::ensure!(
+        bus.len() == msgs.len()
+            && bus
+                .iter()
+                .zip(msgs.iter())
+                .all(|(b, m)| b.header().tick == m.header().tick),
+        "{}: {}: {} rows, not on the rows of its signals ({})",
+        t.path.display(),
+        group.entity,
+        bus.len(),
+        msgs.len()
+    );
+    for (m, b) in msgs.iter_mut().zip(&bus) {
+        let h = *b.header();
+        m.header_mut().seq = h.seq;
+        m.header_mut().sent_ns = h.sent_ns;
+        copy(m, b);
+    }
+    Ok(true)
+}
+
+/// The recorded messages of a `trace.rrd`, with their bus bookkeeping.
+/// `Ok((trace, false))` when the recording predates the bookkeeping.
+pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)> {
+    use hil_bus::signals;
+    let mut rec = crate::orchestrate::trace_from_loaded(t)?;
+    let mut all = true;
+    all &= merge_bus(t, &signals::PLANT_BUS, &mut rec.plant, |m, b| {
+        m.actuator_used = b.actuator_used;
+        m.command_used = b.command_used;
+    })?;
+    all &= merge_bus(t, &signals::SENSORS_BUS, &mut rec.sensors, |_, _| {})?;
+    all &= merge_bus(t, &signals::ACTUATOR_BUS, &mut rec.actuator, |m, b| {
+        m.sensors_used = b.sensors_used;
+        m.command_used = b.command_used;
+    })?;
+    // A controller that sent nothing has neither entity.
+    if !rec.commands.is_empty() {
+        all &= merge_bus(t, &signals::COMMAND_BUS, &mut rec.commands, |m, b| {
+            m.sensors_used = b.sensors_used;
+        })?;
+    }
+    if !rec.controller.is_empty() {
+        all &= merge_bus(t, &signals::CONTROLLER_BUS, &mut rec.controller, |_, _| {})?;
+    }
+    Ok((rec, all))
+}
+
+/// `rig replay RUN_DIR [--out DIR] [--set controller.KEY=VALUE] [--profile]`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ReplayArgs {
+    /// The recorded run's folder (run.json, trace.rrd, summary.json).
+    pub run_dir: std::path::PathBuf,
+    /// Output folder (default: RUN_DIR/replay).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// Change a controller parameter (controller.KEY=VALUE, repeatable): a
+    /// what-if on the recorded schedule, no longer bit-exact.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Also write the measured link ages as a `[links.*]` scenario section
+    /// (OUT/links-profile.toml).
+    #[arg(long)]
+    pub profile: bool,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn bad_input(msg: impl Into<String>) -> anyhow::Error {
+    crate::cli::bad(msg)
+}
+
+/// The recorded spec, with `--set` controller changes applied.
+fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(RunSpec, bool)> {
+    let path = run_dir.join("run.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
+    let spec: RunSpec = serde_json::from_str(&text)
+        .map_err(|e| bad_input(format!("{}: not a run spec: {e}", path.display())))?;
+    if sets.is_empty() {
+        return Ok((spec, true));
+    }
+    for s in sets {
+        let key = s.split_once('=').map_or(s.as_str(), |(k, _)| k);
+        if !key.starts_with("controller.") || key == "controller.name" || key == "controller.period_ms" {
+            return Err(bad_input(format!(
+                "--set {s}: replay can change controller parameters only (not its name or period): the recording fixes the rest"
+            )));
+        }
+    }
+    let scenario = if spec.source == "built-in" { spec.scenario.clone() } else { spec.source.clone() };
+    let mut all = spec.overrides.clone();
+    all.extend(sets.iter().cloned());
+    let changed = RunSpec::resolve(&scenario, Some(&spec.controller), &all)?;
+    let mut out = spec;
+    out.controller_params = changed.controller_params;
+    out.overrides = all;
+    Ok((out, false))
+}
+
+/// `rig replay`.
+pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
+    let dir = &a.run_dir;
+    if !dir.is_dir() {
+        return Err(bad_input(format!("{}: no such run folder", dir.display())));
+    }
+    let (spec, exact) = replay_spec(dir, &a.sets)?;
+    let rrd = dir.join("trace.rrd");
+    if !rrd.exists() {
+        return Err(bad_input(format!("{}: no such file", rrd.display())));
+    }
+    let t = viewer::rrd::read_trace(&rrd)
+        .map_err(|e| bad_input(format!("{}: not a readable .rrd: {e:#}", rrd.display())))?;
+    if let Some(why) = &t.stopped_early {
+        return Err(bad_input(format!("{}: truncated or corrupt ({why}): cannot replay", rrd.display())));
+    }
+    let (rec, bookkept) = load_recording(&t)
+        .map_err(|e| bad_input(format!("{}: {}", rrd.display(), crate::cli::one_line_error(&e))))?;
+    if !bookkept {
+        return Err(bad_input(format!(
+            "{}: no consumption map (/bus/*): recorded before bus ABI 2, cannot replay",
+            rrd.display()
+        )));
+    }
+    let interrupted = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        .and_then(|v| v.get("outcome").and_then(|o| o.as_str()).map(str::to_owned))
+        .is_some_and(|o| o != "completed");
+    let r = replay(&spec, &rec, exact).map_err(|e| bad_input(format!("{}: {e}", rrd.display())))?;
+    // An interrupted run (outcome, or a file without its footer: the logger
+    // was stopped) replays up to its last complete tick; a finished run
+    // whose steps cannot all be replayed has lost part of its record.
+    if !r.complete && !interrupted && t.has_footer {
+        return Err(bad_input(format!(
+            "{}: {} recorded steps need samples the recording does not hold: it is incomplete",
+            rrd.display(),
+            r.not_replayed
+        )));
+    }
+    let out = a.out.clone().unwrap_or_else(|| dir.join("replay"));
+    std::fs::create_dir_all(&out)
+        .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", out.display())))?;
+    let id = format!("replay-{}-{}", spec.scenario, spec.controller);
+    write_trace(&r.trace, &out.join("trace.rrd"), &id)?;
+    let controller_period = spec
+        .controller_params
+        .period_ticks(spec.params.sim.tick_s)
+        .map_err(bad_input)?;
+    let recorded_links = crate::links::from_trace(&rec, controller_period);
+    let report = serde_json::json!({
+        "recording": dir.display().to_string(),
+        "bit_exact": r.not_exact.is_empty(),
+        "not_exact": r.not_exact,
+        "complete": r.complete,
+        "last_tick": r.last_tick,
+        "not_replayed_steps": r.not_replayed,
+        "steps": {
+            "plant": r.trace.plant.len(), "actuator": r.trace.actuator.len(),
+            "controller": r.trace.commands.len(),
+        },
+        "links": recorded_links,
+    });
+    std::fs::write(out.join("replay.json"), serde_json::to_string_pretty(&report)? + "\n")?;
+    if a.profile {
+        let text = crate::links::profile_toml(&recorded_links, spec.params.sim.tick_s, &dir.display().to_string());
+        std::fs::write(out.join("links-profile.toml"), text)?;
+    }
+    if !a.quiet {
+        println!(
+            "replayed {} plant ticks, {} actuator and {} controller steps of {} -> {}",
+            r.trace.plant.len(),
+            r.trace.actuator.len(),
+            r.trace.commands.len(),
+            dir.display(),
+            out.join("trace.rrd").display()
+        );
+        if !r.complete {
+            println!(
+                "the recording ends early (interrupted run): replayed up to plant tick {}, the last complete tick; {} recorded steps after it not replayed",
+                r.last_tick.map_or("-".into(), |t| t.to_string()),
+                r.not_replayed
+            );
+        }
+        if r.not_exact.is_empty() {
+            println!("bit-exact: `rig inspect {} --diff {}` compares them", rrd.display(), out.join("trace.rrd").display());
+        } else {
+            for w in &r.not_exact {
+                println!("NOT bit-exact: {w}");
+            }
+        }
+        for l in crate::links::describe(&recorded_links) {
+            println!("  {l}");
+        }
+        if a.profile {
+            println!("link profile: {}", out.join("links-profile.toml").display());
+        }
+    }
+    Ok(std::process::ExitCode::SUCCESS)
+}

@@ -157,6 +157,9 @@ pub fn print_run_summary(s: &Summary, dir: &Path) {
                 e.p50, e.p99, e.max
             );
         }
+        for l in crate::links::describe(&t.links.to_map()) {
+            println!("  link {l}");
+        }
     }
     if let (Some(r), Some(l)) = (m.ecu_repeated_samples, m.ecu_late_samples) {
         println!(

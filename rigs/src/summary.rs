@@ -14,6 +14,10 @@ pub struct TimingBlock {
     pub controller: Option<TimingSummary>,
     /// Plant sample → clamp force applied by the plant [µs].
     pub e2e_latency_us: Option<Percentiles>,
+    /// Per link: age of the consumed sample at use, reused and skipped
+    /// samples, from the recording's consumption map (every mode).
+    #[serde(default)]
+    pub links: crate::links::LinksBlock,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -270,7 +274,7 @@ pub struct Summary {
     /// cycle, fail-safe, hand-back timeout, rev limiter).
     #[serde(default)]
     pub warnings: Vec<Warning>,
-    /// Per-process timing; null in inprocess mode (no real-time loops).
+    /// Per-process timing (in-process: only `links`, no real-time loops).
     pub timing: Option<TimingBlock>,
     pub trace: TraceInfo,
     pub faults: Vec<Fault>,

@@ -61,6 +61,9 @@ pub struct DiffReport {
     pub missing_in_a: Vec<String>,
     /// Every series present in both, in entity then column order.
     pub series: Vec<SeriesDiff>,
+    /// Timing entities only one side has at all (see [`diff`]).
+    #[serde(default)]
+    pub not_compared: Vec<String>,
 }
 
 impl DiffReport {
@@ -85,8 +88,19 @@ pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
         missing_in_b: Vec::new(),
         missing_in_a: Vec::new(),
         series: Vec::new(),
+        not_compared: Vec::new(),
     };
+    // A run's timing measurements (`/timing/…`: reports, deadline-miss
+    // markers) exist only where real loops ran: when one side has none at
+    // all they are listed as not compared, not as a difference (a replay or
+    // an in-process run against a realtime recording).
+    let timing = |t: &Trace| t.entities.keys().any(|k| is_timing(k));
+    let skip_timing = timing(a) != timing(b);
     for (path, ea) in &a.entities {
+        if skip_timing && is_timing(path) {
+            report.not_compared.push(path.clone());
+            continue;
+        }
         let eb = b.entities.get(path);
         for (col, name) in ea.series_names.iter().enumerate() {
             match eb.and_then(|eb| {
@@ -103,6 +117,10 @@ pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
         }
     }
     for (path, eb) in &b.entities {
+        if skip_timing && is_timing(path) {
+            report.not_compared.push(path.clone());
+            continue;
+        }
         let ea = a.entities.get(path);
         for name in &eb.series_names {
             if !ea.is_some_and(|ea| ea.series_names.contains(name)) {
@@ -111,6 +129,12 @@ pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
         }
     }
     report
+}
+
+/// Timing measurements of the loops, not signals of the run.
+fn is_timing(entity: &str) -> bool {
+    entity == hil_bus::signals::TIMING.entity
+        || entity.starts_with(&format!("{}/", hil_bus::signals::TIMING.entity))
 }
 
 /// |a − b| with NaN == NaN; infinite when only one side is NaN.
@@ -201,6 +225,13 @@ impl fmt::Display for DiffReport {
             self.missing_in_b.len(),
             self.missing_in_a.len(),
         )?;
+        if !self.not_compared.is_empty() {
+            writeln!(
+                f,
+                "  not compared (timing measurements on one side only): {}",
+                self.not_compared.join(", ")
+            )?;
+        }
         for s in self.differing() {
             write!(
                 f,

@@ -480,6 +480,8 @@ struct Round {
     largest: usize,
     /// A stop for this session was received.
     stop: bool,
+    /// The rig's common start, if a start message came (0: none).
+    start_mono_ns: u64,
 }
 
 struct Viewer {
@@ -571,13 +573,18 @@ impl Viewer {
             taken += 1;
             cs.received += 1;
             match c.validate(s) {
-                Ok(()) => r.stop |= c.stop == 1,
+                Ok(()) => {
+                    r.stop |= c.stop == 1;
+                    r.start_mono_ns = r.start_mono_ns.max(c.start_mono_ns);
+                }
                 Err(reason) => {
                     cs.rejected += 1;
                     cs.last_reject = Some(reason);
                 }
             }
         }
+        // Blocks are sent later (full, or on flush): their clock rows count from it.
+        self.writer.set_clock_origin(r.start_mono_ns);
         Ok(r)
     }
 

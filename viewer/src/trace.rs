@@ -12,6 +12,16 @@
 //!   sequence. Both come from the message [`Header`], never from a clock, so a
 //!   lockstep run and the in-process run of the same scenario write the same
 //!   data. The SDK's wall-clock `log_time` timeline is disabled.
+//! - per process, two more timelines on that process's rows (plant: the
+//!   plant entities and `/sensors`; actuator; controller: `/command`,
+//!   `/controller`): `<process>_cycle`, its own count of the messages it sent
+//!   on that topic (`header.seq`; a step back is a restart), and
+//!   `<process>_clock`, its own CLOCK_MONOTONIC stamp (`header.sent_ns`)
+//!   since the rig's common start ([`TraceWriter::set_clock_origin`]; absent
+//!   when no origin is known, e.g. in-process). A realtime actuator runs on
+//!   its own tick, so nothing collides on any timeline.
+//! - the bus bookkeeping (`seq`, `sent`, the consumption map) under `/bus/…`
+//!   ([`signals::bus_groups`]), on the same rows as the signals.
 //!
 //! Why columns in blocks: one `send_columns` call makes one chunk, so rows are
 //! buffered per group in buffers allocated once up front and sent every
@@ -95,6 +105,12 @@ pub struct SampleCounts {
     pub overruns: u64,
 }
 
+/// The per-process timelines of a block: `(cycle, clock)` names.
+type Own = Option<(&'static str, &'static str)>;
+const PLANT_OWN: Own = Some(("plant_cycle", "plant_clock"));
+const ACTUATOR_OWN: Own = Some(("actuator_cycle", "actuator_clock"));
+const CONTROLLER_OWN: Own = Some(("controller_cycle", "controller_clock"));
+
 /// How the series of a block are drawn by default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Style {
@@ -110,6 +126,10 @@ struct Block {
     capacity: usize,
     sim_time_ns: Vec<i64>,
     tick: Vec<i64>,
+    /// The sender's own timelines (see the module docs), if any.
+    own: Own,
+    cycle: Vec<i64>,
+    sent_ns: Vec<u64>,
     /// Row-major: `names.len()` values per row.
     values: Vec<f64>,
     /// Static names logged yet? (Done on the first row, so groups that never
@@ -132,13 +152,45 @@ impl Block {
             capacity,
             sim_time_ns: Vec::with_capacity(capacity),
             tick: Vec::with_capacity(capacity),
+            own: None,
+            cycle: Vec::new(),
+            sent_ns: Vec::new(),
             values: Vec::with_capacity(capacity * width),
             names_logged: false,
         }
     }
 
-    fn push(&mut self, rec: &RecordingStream, header: &Header, row: &[f64]) -> anyhow::Result<()> {
-        self.push_at(rec, header.tick, header.sim_time_ns, row)
+    /// This block's rows also go on the sender's own timelines.
+    fn owned_by(mut self, own: Own) -> Self {
+        self.own = own;
+        self.cycle = Vec::with_capacity(self.capacity);
+        self.sent_ns = Vec::with_capacity(self.capacity);
+        self
+    }
+
+    fn push(
+        &mut self,
+        rec: &RecordingStream,
+        header: &Header,
+        row: &[f64],
+        origin_ns: Option<u64>,
+    ) -> anyhow::Result<()> {
+        self.push_cycle(rec, header, i64::from(header.seq), row, origin_ns)
+    }
+
+    fn push_cycle(
+        &mut self,
+        rec: &RecordingStream,
+        header: &Header,
+        cycle: i64,
+        row: &[f64],
+        origin_ns: Option<u64>,
+    ) -> anyhow::Result<()> {
+        if self.own.is_some() {
+            self.cycle.push(cycle);
+            self.sent_ns.push(header.sent_ns);
+        }
+        self.push_at(rec, header.tick, header.sim_time_ns, row, origin_ns)
     }
 
     /// Appends the signals of `msg` as laid out by `group`.
@@ -148,10 +200,11 @@ impl Block {
         group: &Group<T>,
         header: &Header,
         msg: &T,
+        origin_ns: Option<u64>,
     ) -> anyhow::Result<()> {
         let mut row = [0.0; MAX_SIGNALS];
         let cells = group.fill(msg, &mut row);
-        self.push(rec, header, cells)
+        self.push(rec, header, cells, origin_ns)
     }
 
     fn push_at(
@@ -160,6 +213,7 @@ impl Block {
         tick: u64,
         sim_time_ns: u64,
         row: &[f64],
+        origin_ns: Option<u64>,
     ) -> anyhow::Result<()> {
         debug_assert_eq!(row.len(), self.names.len(), "row width of {}", self.entity);
         if !self.names_logged {
@@ -171,7 +225,7 @@ impl Block {
         self.tick.push(i64::try_from(tick).unwrap_or(i64::MAX));
         self.values.extend_from_slice(row);
         if self.sim_time_ns.len() >= self.capacity {
-            self.send(rec)?;
+            self.send(rec, origin_ns)?;
         }
         Ok(())
     }
@@ -196,7 +250,8 @@ impl Block {
 
     /// Sends the buffered rows as one chunk and empties the buffers (keeping
     /// their allocation).
-    fn send(&mut self, rec: &RecordingStream) -> anyhow::Result<()> {
+    /// `origin_ns`: the common start, for the `<process>_clock` timeline.
+    fn send(&mut self, rec: &RecordingStream, origin_ns: Option<u64>) -> anyhow::Result<()> {
         let rows = self.sim_time_ns.len();
         if rows == 0 {
             return Ok(());
@@ -205,17 +260,32 @@ impl Block {
         let columns = Scalars::new(self.values.iter().copied())
             .columns(std::iter::repeat_n(width, rows))
             .with_context(|| format!("serialising a block of {}", self.entity))?;
-        rec.send_columns(
-            self.entity.clone(),
-            [
-                rerun::TimeColumn::new_duration_nanos(SIM_TIME, self.sim_time_ns.iter().copied()),
-                rerun::TimeColumn::new_sequence(TICK, self.tick.iter().copied()),
-            ],
-            columns,
-        )
-        .with_context(|| format!("sending a block of {}", self.entity))?;
+        let mut timelines = vec![
+            rerun::TimeColumn::new_duration_nanos(SIM_TIME, self.sim_time_ns.iter().copied()),
+            rerun::TimeColumn::new_sequence(TICK, self.tick.iter().copied()),
+        ];
+        if let Some((cycle, clock)) = self.own {
+            timelines.push(rerun::TimeColumn::new_sequence(
+                cycle,
+                self.cycle.iter().copied(),
+            ));
+            // Only stamped rows after the start are on the clock (a row
+            // before it would land at a meaningless negative time).
+            if let Some(o) = origin_ns.filter(|&o| self.sent_ns.iter().all(|&t| t >= o && t > 0)) {
+                timelines.push(rerun::TimeColumn::new_duration_nanos(
+                    clock,
+                    self.sent_ns
+                        .iter()
+                        .map(|&t| i64::try_from(t - o).unwrap_or(i64::MAX)),
+                ));
+            }
+        }
+        rec.send_columns(self.entity.clone(), timelines, columns)
+            .with_context(|| format!("sending a block of {}", self.entity))?;
         self.sim_time_ns.clear();
         self.tick.clear();
+        self.cycle.clear();
+        self.sent_ns.clear();
         self.values.clear();
         Ok(())
     }
@@ -233,6 +303,13 @@ pub struct TraceWriter {
     actuator: Block,
     controller: Block,
     command: Block,
+    /// The bus bookkeeping ([`signals::bus_groups`]), in that order.
+    bus: [Block; 5],
+    /// `(sent_ns, seq)` of the commands whose `/controller` row is still to
+    /// come: a controller state goes on `controller_cycle` at its command's seq.
+    pending_cycles: std::collections::VecDeque<(u64, u32)>,
+    /// The rig's common start [CLOCK_MONOTONIC ns] (`<process>_clock` origin).
+    clock_origin_ns: Option<u64>,
     /// Per process, created on its first report (low rate).
     timing: Vec<(u32, Block)>,
     overruns: Vec<(ProcessKind, Block)>,
@@ -274,20 +351,39 @@ impl TraceWriter {
         rec.set_log_tick_enabled(false);
 
         let n = options.block_rows;
-        let block = |g: &dyn AnyGroup| Block::new(g.entity(), g.series_names(), Style::Lines, n);
+        let block = |g: &dyn AnyGroup, own: Own| {
+            Block::new(g.entity(), g.series_names(), Style::Lines, n).owned_by(own)
+        };
         Ok(Self {
             path,
             block_rows: n,
-            plant: signals::PLANT.iter().map(|g| block(*g)).collect(),
-            sensors: block(&signals::SENSORS),
-            actuator: block(&signals::ACTUATOR),
-            controller: block(&signals::CONTROLLER),
-            command: block(&signals::COMMAND),
+            plant: signals::PLANT.iter().map(|g| block(*g, PLANT_OWN)).collect(),
+            sensors: block(&signals::SENSORS, PLANT_OWN),
+            actuator: block(&signals::ACTUATOR, ACTUATOR_OWN),
+            controller: block(&signals::CONTROLLER, CONTROLLER_OWN),
+            command: block(&signals::COMMAND, CONTROLLER_OWN),
+            bus: [
+                block(&signals::PLANT_BUS, PLANT_OWN),
+                block(&signals::SENSORS_BUS, PLANT_OWN),
+                block(&signals::ACTUATOR_BUS, ACTUATOR_OWN),
+                block(&signals::COMMAND_BUS, CONTROLLER_OWN),
+                block(&signals::CONTROLLER_BUS, CONTROLLER_OWN),
+            ],
+            pending_cycles: std::collections::VecDeque::new(),
+            clock_origin_ns: None,
             timing: Vec::new(),
             overruns: Vec::new(),
             counts: SampleCounts::default(),
             rec,
         })
+    }
+
+    /// The rig's common start (`RigControl.start_mono_ns`): from now on the
+    /// `<process>_clock` timelines count from it.
+    pub fn set_clock_origin(&mut self, start_mono_ns: u64) {
+        if start_mono_ns > 0 {
+            self.clock_origin_ns = Some(start_mono_ns);
+        }
     }
 
     /// Path of the file being written.
@@ -309,41 +405,71 @@ impl TraceWriter {
     /// Logs the plant truth into `/vehicle`, `/engine`, `/clutch`,
     /// `/driveline` and `/plant` ([`signals::PLANT`]).
     pub fn plant_state(&mut self, s: &PlantState) -> anyhow::Result<()> {
+        let o = self.clock_origin_ns;
         for (block, group) in self.plant.iter_mut().zip(signals::PLANT) {
-            block.push_msg(&self.rec, group, &s.header, s)?;
+            block.push_msg(&self.rec, group, &s.header, s, o)?;
         }
+        self.bus[0].push_msg(&self.rec, &signals::PLANT_BUS, &s.header, s, o)?;
         self.counts.plant += 1;
         Ok(())
     }
 
     /// Logs what the ECU sees into `/sensors`.
     pub fn sensors(&mut self, s: &Sensors) -> anyhow::Result<()> {
+        let o = self.clock_origin_ns;
         self.sensors
-            .push_msg(&self.rec, &signals::SENSORS, &s.header, s)?;
+            .push_msg(&self.rec, &signals::SENSORS, &s.header, s, o)?;
+        self.bus[1].push_msg(&self.rec, &signals::SENSORS_BUS, &s.header, s, o)?;
         self.counts.sensors += 1;
         Ok(())
     }
 
     /// Logs the actuator state into `/actuator`.
     pub fn actuator(&mut self, s: &ActuatorState) -> anyhow::Result<()> {
+        let o = self.clock_origin_ns;
         self.actuator
-            .push_msg(&self.rec, &signals::ACTUATOR, &s.header, s)?;
+            .push_msg(&self.rec, &signals::ACTUATOR, &s.header, s, o)?;
+        self.bus[2].push_msg(&self.rec, &signals::ACTUATOR_BUS, &s.header, s, o)?;
         self.counts.actuator += 1;
         Ok(())
     }
 
     /// Logs the controller internals into `/controller`.
     pub fn controller(&mut self, s: &ControllerState) -> anyhow::Result<()> {
+        let o = self.clock_origin_ns;
+        // Its step's number is the command's seq (holds send no state).
+        while self
+            .pending_cycles
+            .front()
+            .is_some_and(|&(t, _)| t < s.header.sent_ns)
+        {
+            self.pending_cycles.pop_front();
+        }
+        let cycle = match self.pending_cycles.front() {
+            Some(&(t, seq)) if t == s.header.sent_ns && t > 0 => i64::from(seq),
+            _ => i64::from(s.header.seq),
+        };
+        let mut row = [0.0; MAX_SIGNALS];
+        let cells = signals::CONTROLLER.fill(s, &mut row);
         self.controller
-            .push_msg(&self.rec, &signals::CONTROLLER, &s.header, s)?;
+            .push_cycle(&self.rec, &s.header, cycle, cells, o)?;
+        let cells = signals::CONTROLLER_BUS.fill(s, &mut row);
+        self.bus[4].push_cycle(&self.rec, &s.header, cycle, cells, o)?;
         self.counts.controller += 1;
         Ok(())
     }
 
     /// Logs the command the controller sent into `/command`.
     pub fn command(&mut self, c: &ClutchCommand) -> anyhow::Result<()> {
+        let o = self.clock_origin_ns;
         self.command
-            .push_msg(&self.rec, &signals::COMMAND, &c.header, c)?;
+            .push_msg(&self.rec, &signals::COMMAND, &c.header, c, o)?;
+        self.bus[3].push_msg(&self.rec, &signals::COMMAND_BUS, &c.header, c, o)?;
+        // Bounded: a stale entry goes as soon as a later state comes.
+        if self.pending_cycles.len() >= 4096 {
+            self.pending_cycles.pop_front();
+        }
+        self.pending_cycles.push_back((c.header.sent_ns, c.header.seq));
         self.counts.command += 1;
         Ok(())
     }
@@ -366,7 +492,7 @@ impl TraceWriter {
         };
         self.timing[idx]
             .1
-            .push_msg(&self.rec, &signals::TIMING, &r.header, r)?;
+            .push_msg(&self.rec, &signals::TIMING, &r.header, r, None)?;
         self.counts.timing += 1;
         Ok(())
     }
@@ -394,7 +520,7 @@ impl TraceWriter {
         };
         self.overruns[idx]
             .1
-            .push_at(&self.rec, tick, sim_time_ns, &[1.0])?;
+            .push_at(&self.rec, tick, sim_time_ns, &[1.0], None)?;
         self.counts.overruns += 1;
         Ok(())
     }
@@ -408,14 +534,16 @@ impl TraceWriter {
                 &mut self.controller,
                 &mut self.command,
             ])
+            .chain(self.bus.iter_mut())
             .chain(self.timing.iter_mut().map(|(_, b)| b))
             .chain(self.overruns.iter_mut().map(|(_, b)| b))
     }
 
     fn send_all(&mut self) -> anyhow::Result<()> {
         let rec = self.rec.clone();
+        let origin = self.clock_origin_ns;
         for block in self.blocks_mut() {
-            block.send(&rec)?;
+            block.send(&rec, origin)?;
         }
         Ok(())
     }

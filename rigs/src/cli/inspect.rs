@@ -59,11 +59,23 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
             ExitCode::from(1)
         });
     }
+    // Link ages from the consumption map (recordings of bus ABI 2 on).
+    let links = match crate::replay::load_recording(&t) {
+        Ok((rec, true)) => {
+            let spec = spec_beside(&a.trace);
+            let period = spec
+                .controller_params
+                .period_ticks(spec.params.sim.tick_s)
+                .unwrap_or(10);
+            Some(crate::links::from_trace(&rec, period))
+        }
+        _ => None,
+    };
     if a.json {
         println!(
             "{}",
             serde_json::to_string_pretty(
-                &json!({"summary": summary, "metrics": metrics, "warnings": warnings})
+                &json!({"summary": summary, "metrics": metrics, "warnings": warnings, "links": links})
             )?
         );
     } else {
@@ -77,6 +89,12 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
                 }
             }
             None => println!("metrics: not computable (missing plant or sensor series)"),
+        }
+        if let Some(links) = &links {
+            println!("links (age of the consumed sample at use, from the consumption map):");
+            for l in crate::links::describe(links) {
+                println!("  {l}");
+            }
         }
         match warnings {
             Some(w) if w.is_empty() => println!("warnings: none"),

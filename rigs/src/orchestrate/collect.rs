@@ -33,6 +33,7 @@ pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summa
         plant,
         actuator: report_of(ProcessKind::Actuator),
         controller: report_of(ProcessKind::Controller),
+        links: Default::default(),
     });
     trace_and_metrics(&mut s, spec, dir);
     s.faults.extend(w.faults);
@@ -67,6 +68,15 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
             if let Ok(a) = crate::metrics::of_recording(&t, spec) {
                 s.metrics = a.metrics;
                 s.warnings = a.warnings;
+            }
+            // Link ages from the consumption map and the senders' own clocks.
+            if let (Ok((rec, true)), Some(timing), Ok(every)) = (
+                crate::replay::load_recording(&t),
+                s.timing.as_mut(),
+                spec.controller_params.period_ticks(spec.params.sim.tick_s),
+            ) {
+                timing.links =
+                    crate::links::LinksBlock::from_map(crate::links::from_trace(&rec, every));
             }
             if let Some((time, fs)) = t.series("/actuator", "failsafe") {
                 // Every fail-safe episode, not just the first: an early one
