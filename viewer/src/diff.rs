@@ -90,14 +90,13 @@ pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
         series: Vec::new(),
         not_compared: Vec::new(),
     };
-    // A run's timing measurements (`/timing/…`: reports, deadline-miss
-    // markers) exist only where real loops ran: when one side has none at
-    // all they are listed as not compared, not as a difference (a replay or
-    // an in-process run against a realtime recording).
-    let timing = |t: &Trace| t.entities.keys().any(|k| is_timing(k));
-    let skip_timing = timing(a) != timing(b);
+    // A run's timing reports (`/timing/<process>`) exist only where real
+    // loops ran: an entity of them that only one side has is listed as not
+    // compared, not as a difference (a replay or an in-process run against a
+    // realtime recording). Deadline-miss markers come from the messages'
+    // flags and are compared like signals.
     for (path, ea) in &a.entities {
-        if skip_timing && is_timing(path) {
+        if is_timing(path) && !b.entities.contains_key(path) {
             report.not_compared.push(path.clone());
             continue;
         }
@@ -117,7 +116,7 @@ pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
         }
     }
     for (path, eb) in &b.entities {
-        if skip_timing && is_timing(path) {
+        if is_timing(path) && !a.entities.contains_key(path) {
             report.not_compared.push(path.clone());
             continue;
         }
