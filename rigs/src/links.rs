@@ -17,7 +17,7 @@ use std::collections::{BTreeMap, HashMap};
 use hil_bus::msg::{Consumed, Header};
 use serde::{Deserialize, Serialize};
 
-use crate::inprocess::RunTrace;
+use crate::trace::RunTrace;
 
 /// The links whose ages are reported, by their `[faults.<link>]` names.
 pub const LINKS: [&str; 3] = ["sensors_controller", "controller_actuator", "actuator_plant"];

@@ -31,7 +31,8 @@ use hil_bus::msg::{
 use hil_bus::schedule::{ActuatorIn, ControllerIn, PlantIn, Task};
 use plant_rt::PlantTask;
 
-use crate::inprocess::{RunTrace, Seq};
+use crate::inprocess::Seq;
+use crate::trace::RunTrace;
 use crate::spec::RunSpec;
 
 /// What a replay produced and what the user must know about it.
@@ -638,7 +639,7 @@ fn merge_bus<T: Default + HasHeader>(
 /// `Ok((trace, false))` when the recording predates the bookkeeping.
 pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)> {
     use hil_bus::signals;
-    let mut rec = crate::orchestrate::trace_from_loaded(t)?;
+    let mut rec = crate::trace::trace_from_loaded(t)?;
     let mut all = true;
     all &= merge_bus(t, &signals::PLANT_BUS, &mut rec.plant, |m, b| {
         m.actuator_used = b.actuator_used;
@@ -682,7 +683,7 @@ pub struct ReplayArgs {
 }
 
 fn bad_input(msg: impl Into<String>) -> anyhow::Error {
-    crate::cli::bad(msg)
+    crate::error::bad(msg)
 }
 
 /// The recorded spec, with `--set` controller changes applied.
@@ -730,7 +731,7 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
         return Err(bad_input(format!("{}: truncated or corrupt ({why}): cannot replay", rrd.display())));
     }
     let (rec, bookkept) = load_recording(&t)
-        .map_err(|e| bad_input(format!("{}: {}", rrd.display(), crate::cli::one_line_error(&e))))?;
+        .map_err(|e| bad_input(format!("{}: {}", rrd.display(), crate::error::one_line_error(&e))))?;
     if !bookkept {
         return Err(bad_input(format!(
             "{}: no consumption map (/bus/*): recorded before bus ABI 2, cannot replay",

@@ -243,11 +243,13 @@ mod pod {
 
     /// The header: 2 × u32 + 5 × u64.
     const HEADER: usize = 2 * 4 + 5 * 8;
+    /// A consumption-map entry (`Consumed`): u64 + 2 × u32.
+    const CONSUMED: usize = 8 + 2 * 4;
     pod! {
         Sensors = HEADER + 6 * 8 + 2 * 4;
-        ClutchCommand = HEADER + 2 * 8 + 2 * 4;
-        ActuatorState = HEADER + 4 * 8 + 2 * 4;
-        PlantState = HEADER + 20 * 8 + 4 * 4;
+        ClutchCommand = HEADER + 2 * 8 + 2 * 4 + CONSUMED;
+        ActuatorState = HEADER + 4 * 8 + 2 * 4 + 2 * CONSUMED;
+        PlantState = HEADER + 20 * 8 + 4 * 4 + 2 * CONSUMED;
     }
 }
 use pod::Pod;
