@@ -139,7 +139,8 @@ class RigControl(_Payload):
 SIZES = {
     Header: 48,
     Sensors: 104,
-    ClutchCommand: 72,
+    Consumed: 16,
+    ClutchCommand: 88,
     ControllerState: 120,
     TimingReport: 272,
     RigControl: 24,

@@ -400,9 +400,21 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
 }
 
 /// Write a replayed trace as the logger writes a recorded one.
-pub fn write_trace(trace: &RunTrace, path: &std::path::Path, recording_id: &str) -> anyhow::Result<u64> {
+pub fn write_trace(
+    trace: &RunTrace,
+    path: &std::path::Path,
+    recording_id: &str,
+    name: &str,
+) -> anyhow::Result<u64> {
     use hil_bus::msg::ProcessKind;
-    let mut w = viewer::trace::TraceWriter::create(path, recording_id)?;
+    let mut w = viewer::trace::TraceWriter::with_options(
+        path,
+        recording_id,
+        viewer::trace::TraceOptions {
+            recording_name: Some(name.to_string()),
+            ..Default::default()
+        },
+    )?;
     for p in &trace.plant {
         w.plant_state(p)?;
         if p.overrun == 1 {
@@ -758,7 +770,13 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
     std::fs::create_dir_all(&out)
         .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", out.display())))?;
     let id = format!("replay-{}-{}", spec.scenario, spec.controller);
-    write_trace(&r.trace, &out.join("trace.rrd"), &id)?;
+    let name = viewer::trace::recording_name(
+        &spec.scenario,
+        &spec.controller,
+        if exact { "replay" } else { "replay (what-if)" },
+        &crate::ui::timestamp(),
+    );
+    write_trace(&r.trace, &out.join("trace.rrd"), &id, &name)?;
     let controller_period = spec
         .controller_params
         .period_ticks(spec.params.sim.tick_s)

@@ -17,7 +17,16 @@ pub struct RunTrace {
 
 /// Write the in-memory trace of an inprocess run to `.rrd`.
 pub fn write_rrd(trace: &RunTrace, path: &Path, recording_id: &str) -> anyhow::Result<u64> {
-    let mut w = viewer::trace::TraceWriter::create(path, recording_id)?;
+    // Named like a realtime run's (scenario-controller / mode / time).
+    let name = format!("{recording_id} / inprocess / {}", crate::ui::timestamp());
+    let mut w = viewer::trace::TraceWriter::with_options(
+        path,
+        recording_id,
+        viewer::trace::TraceOptions {
+            recording_name: Some(name),
+            ..Default::default()
+        },
+    )?;
     let (mut c, mut m) = (0, 0);
     for (k, p) in trace.plant.iter().enumerate() {
         w.plant_state(p)?;

@@ -690,7 +690,8 @@ fn cmd_series(t: &Trace) -> Vec<f64> {
 fn signals(t: &Trace) -> BTreeMap<String, (Vec<i64>, Vec<i64>, Vec<Vec<u64>>)> {
     t.entities
         .iter()
-        .filter(|(p, _)| !p.starts_with("/timing"))
+        // Timing and the bus bookkeeping (own clocks) are not signals.
+        .filter(|(p, _)| !p.starts_with("/timing") && !p.starts_with("/bus"))
         .map(|(p, e)| {
             (
                 p.clone(),

@@ -40,6 +40,9 @@ struct Cli {
     /// Rerun recording id (default: the session id).
     #[arg(long)]
     recording_id: Option<String>,
+    /// Rerun recording name, e.g. "tip-in / gain-scheduled / realtime / 20261215-041500".
+    #[arg(long)]
+    recording_name: Option<String>,
     /// End the run when no data arrived for this long after data had started [s].
     #[arg(long, default_value_t = 5.0, value_parser = positive_seconds)]
     idle_timeout_s: f64,
@@ -66,6 +69,7 @@ fn main() -> ExitCode {
     let mut opts = Options::new(cli.instance, cli.session, cli.out, cli.mode);
     opts.status = cli.status;
     opts.recording_id = cli.recording_id;
+    opts.recording_name = cli.recording_name;
     opts.idle_timeout = Duration::from_secs_f64(cli.idle_timeout_s);
     opts.controller_every_ticks = cli.controller_every_ticks;
     match process::run(&opts) {

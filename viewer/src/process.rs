@@ -57,6 +57,8 @@ pub struct Options {
     pub status: Option<PathBuf>,
     /// Rerun recording id; default: the session id in decimal.
     pub recording_id: Option<String>,
+    /// Rerun recording name (see `trace::recording_name`).
+    pub recording_name: Option<String>,
     /// End when no data arrived for this long after data had started. Default 5 s.
     pub idle_timeout: Duration,
     /// Sleep between drains when there was little to do. Default 0.5 ms.
@@ -86,6 +88,7 @@ impl Options {
             mode,
             status: None,
             recording_id: None,
+            recording_name: None,
             idle_timeout: Duration::from_secs(5),
             poll: Duration::from_micros(500),
             flush_every: Duration::from_secs(1),
@@ -621,7 +624,14 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         .recording_id
         .clone()
         .unwrap_or_else(|| opts.session.to_string());
-    let writer = TraceWriter::create(&opts.out, &recording_id)?;
+    let writer = TraceWriter::with_options(
+        &opts.out,
+        &recording_id,
+        crate::trace::TraceOptions {
+            recording_name: opts.recording_name.clone(),
+            ..Default::default()
+        },
+    )?;
 
     // Notifier before the subscribers, plant/state subscriber last (module docs).
     let acks = match opts.mode {

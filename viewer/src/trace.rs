@@ -79,6 +79,14 @@ pub struct TraceOptions {
     pub block_rows: usize,
     /// Embed [`default_blueprint`] (paper-figure layout) in the file.
     pub blueprint: bool,
+    /// The name the Rerun viewer shows (`scenario / controller / mode /
+    /// time`, see [`recording_name`]); none: Rerun shows `<unknown>`.
+    pub recording_name: Option<String>,
+}
+
+/// The name of a run's recording: `scenario / controller / mode / time`.
+pub fn recording_name(scenario: &str, controller: &str, mode: &str, time: &str) -> String {
+    format!("{scenario} / {controller} / {mode} / {time}")
 }
 
 impl Default for TraceOptions {
@@ -86,6 +94,7 @@ impl Default for TraceOptions {
         Self {
             block_rows: DEFAULT_BLOCK_ROWS,
             blueprint: true,
+            recording_name: None,
         }
     }
 }
@@ -342,6 +351,9 @@ impl TraceWriter {
             .enabled(true);
         if options.blueprint {
             builder = builder.with_default_blueprint(default_blueprint());
+        }
+        if let Some(name) = &options.recording_name {
+            builder = builder.recording_name(name.clone());
         }
         let rec = builder
             .save(&path)
@@ -669,7 +681,13 @@ pub fn default_blueprint() -> Blueprint {
 
     let timing = TimeSeriesView::new("Timing").with_origin(signals::TIMING.entity);
 
-    Blueprint::new(Tabs::new([paper.into(), all.into(), timing.into()]))
+    // Open on `sim_time` (not `tick` or a process's own timeline) and
+    // following: the cursor at the end, so the whole run is in view.
+    Blueprint::new(Tabs::new([paper.into(), all.into(), timing.into()])).with_time_panel(
+        rerun::blueprint::TimePanel::new()
+            .with_timeline(SIM_TIME)
+            .with_play_state(rerun::blueprint::components::PlayState::Following),
+    )
 }
 
 #[cfg(test)]

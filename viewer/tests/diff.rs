@@ -68,10 +68,13 @@ fn identical_traces_are_equal_and_differences_are_located() {
         "{:?}",
         d.missing_in_b
     );
-    assert!(d
-        .missing_in_b
-        .iter()
-        .any(|m| m.starts_with("/timing/plant: ")));
+    // Timing reports only one side has are not compared (not a difference).
+    assert!(
+        d.not_compared.iter().any(|m| m == "/timing/plant"),
+        "{:?}",
+        d.not_compared
+    );
+    assert!(!d.missing_in_b.iter().any(|m| m.starts_with("/timing/plant: ")));
     assert!(d.missing_in_a.is_empty());
 
     let text = d.to_string();

@@ -157,6 +157,7 @@ fn no_blueprint_and_small_blocks() {
     let options = TraceOptions {
         block_rows: 7,
         blueprint: false,
+        ..Default::default()
     };
     let mut w = TraceWriter::with_options(&path, "small-blocks", options).unwrap();
     feed(&mut w, 0..500, Some(123));

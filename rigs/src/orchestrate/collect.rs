@@ -79,11 +79,20 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                     crate::links::LinksBlock::from_map(crate::links::from_trace(&rec, every));
             }
             if let Some((time, fs)) = t.series("/actuator", "failsafe") {
+                // On the plant's clock, like every other fault: the actuator
+                // runs on its own tick, so its sample says which plant tick
+                // it answered (`sensors_used_tick`, the consumption map).
+                let plant_tick = t
+                    .series("/bus/actuator", "sensors_used_tick")
+                    .filter(|(_, v)| v.len() == fs.len())
+                    .map(|(_, v)| v);
                 // Every fail-safe episode, not just the first: an early one
                 // (a stalled controller) must not hide the one a death causes.
                 for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
                     s.faults.push(Fault {
-                        t_s: time[i] as f64 * 1e-9,
+                        t_s: plant_tick.map_or(time[i] as f64 * 1e-9, |v| {
+                            v[i] * spec.params.sim.tick_s
+                        }),
                         process: Process::Actuator,
                         kind: FaultKind::Failsafe,
                         detail: "watchdog: no command within the timeout".into(),

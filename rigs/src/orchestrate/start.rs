@@ -104,6 +104,13 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         dir.join("viewer.json").display().to_string(),
         "--controller-every-ticks".into(),
         controller_every_ticks.to_string(),
+        "--recording-name".into(),
+        viewer::trace::recording_name(
+            &spec.scenario,
+            &spec.controller,
+            mode,
+            &crate::ui::timestamp(),
+        ),
     ];
     let mut procs: Vec<Proc> = Vec::new();
     for p in Process::SPAWNED {
