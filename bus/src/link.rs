@@ -483,6 +483,11 @@ impl<T: Corruptible> LinkValues<T> {
             stuck: false,
         })
     }
+    /// True when the link changes values (offset or noise): then what a
+    /// message looked like depends on every message the link was sent.
+    pub fn corrupts(&self) -> bool {
+        self.corrupting
+    }
     /// The next message sent into the link: `None` if the link drops it,
     /// else its value as corrupted on the way (as [`Link::send`]).
     pub fn pass(&mut self, mut value: T) -> Option<T> {
@@ -538,6 +543,38 @@ mod tests {
                 link.receive(t)
             })
             .collect()
+    }
+
+    #[test]
+    fn link_values_recompute_what_the_link_delivered() {
+        // Drops, offset, noise, jitter and a freeze: every delivered value is
+        // the one the value transform gives for that message in send order.
+        let faults = LinkFaults {
+            delay_ms: Some(1.0),
+            jitter_ms: Some(4.0),
+            drop_prob: Some(0.2),
+            offset: Some(0.5),
+            noise_std: Some(2.0),
+            stuck_from_s: Some(0.3),
+            seed: Some(9),
+            ..Default::default()
+        };
+        let mut link: Link<f64, 16> = Link::new(&faults, DT).unwrap();
+        let mut values: LinkValues<f64> = LinkValues::new(&faults, DT).unwrap();
+        let mut passed: Vec<Option<f64>> = Vec::new();
+        let mut delivered = 0;
+        for t in 0..500u64 {
+            link.send(t, t as f64);
+            passed.push(values.pass(t as f64));
+            values.at_step(t);
+            if let Some(d) = link.receive(t) {
+                let sent = d.send_tick as usize;
+                let v = values.deliver(passed[sent].expect("a delivered message was not dropped"));
+                assert_eq!(v.to_bits(), d.value.to_bits(), "tick {t}");
+                delivered += 1;
+            }
+        }
+        assert!(delivered > 100 && link.stats().dropped > 50);
     }
 
     #[test]

@@ -17,7 +17,9 @@
 //! A process restarted by `--kill … --restart-after` starts a new epoch (its
 //! `seq` starts again at 0): a fresh task, as the new process had. Its input
 //! links start fresh too; the recording does not say which message its new
-//! link saw first, so noise or drops on such a link are not bit-exact (said).
+//! link saw first, so noise on such a link is not bit-exact (said). Noise is
+//! exact when the receiver's link saw every message the recording holds (a
+//! sample lost on the bus before the link would shift its random draws).
 
 use std::collections::{HashMap, HashSet};
 use std::ops::Range;
@@ -149,12 +151,13 @@ impl<T: Corruptible> InLink<T> {
         }
         let v = match got {
             Some(v) => v,
-            // A restarted life's link saw an unknown first message: its
-            // drop pattern is not the recorded one (said in `not_exact`).
-            None if self.restarted => produced[idx],
+            // A link that changes no value needs no exact draw sequence; a
+            // restarted life's link saw an unknown first message (its drop
+            // pattern is not the recorded one: said in `not_exact`).
+            None if self.restarted || !self.values.corrupts() => produced[idx],
             None => {
                 return Err(bad(format!(
-                    "{link}: a step used producer sample #{idx}, which this link drops: the recording does not match its [faults.{link}]"
+                    "{link}: a step used producer sample #{idx}, which this link drops: the link saw other messages than the recording holds (a sample lost on the bus?) or [links.{link}] differs"
                 )))
             }
         };
@@ -220,9 +223,9 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
         (act_lives.len(), "controller_actuator", &links.controller_actuator),
         (cmd_lives.len(), "sensors_controller", &links.sensors_controller),
     ] {
-        if life > 1 && (faults.noise_std.unwrap_or(0.0) > 0.0 || faults.drop_prob.unwrap_or(0.0) > 0.0) {
+        if life > 1 && faults.noise_std.unwrap_or(0.0) > 0.0 {
             not_exact.push(format!(
-                "[faults.{name}] drops or noise on the input of a restarted process: its new link's first message is not recorded"
+                "[links.{name}] noise on the input of a restarted process: which message its new link saw first is not recorded"
             ));
         }
     }
@@ -233,7 +236,7 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     ] {
         if faults.stuck_from_s.is_some() && plant_rec.iter().any(|p| p.header.sent_ns > 0) {
             not_exact.push(format!(
-                "[faults.{name}] stuck_from_s: the receiver's wall tick is not recorded, the freeze is replayed at its step tick"
+                "[links.{name}] stuck_from_s: the receiver's wall tick is not recorded, the freeze is replayed at its step tick"
             ));
         }
     }
@@ -750,11 +753,29 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
             rrd.display()
         )));
     }
-    let interrupted = std::fs::read_to_string(dir.join("summary.json"))
+    let summary: Option<serde_json::Value> = std::fs::read_to_string(dir.join("summary.json"))
         .ok()
-        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
-        .and_then(|v| v.get("outcome").and_then(|o| o.as_str()).map(str::to_owned))
-        .is_some_and(|o| o != "completed");
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let outcome = summary
+        .as_ref()
+        .and_then(|v| v.get("outcome").and_then(|o| o.as_str()).map(str::to_owned));
+    let interrupted = outcome.as_deref().is_some_and(|o| o != "completed");
+    // A run that completed left a whole file (footer) with every plant row
+    // its summary counts: anything less is a damaged copy, not a short run.
+    if outcome.as_deref() == Some("completed") {
+        let samples = summary
+            .as_ref()
+            .and_then(|v| v["trace"]["samples"].as_u64());
+        if !t.has_footer || samples.is_some_and(|n| n != rec.plant.len() as u64) {
+            return Err(bad_input(format!(
+                "{}: truncated: {} plant rows{}, the run's summary.json says {} (completed)",
+                rrd.display(),
+                rec.plant.len(),
+                if t.has_footer { "" } else { " and no footer" },
+                samples.map_or("-".into(), |n| n.to_string())
+            )));
+        }
+    }
     let r = replay(&spec, &rec, exact).map_err(|e| bad_input(format!("{}: {e}", rrd.display())))?;
     // An interrupted run (outcome, or a file without its footer: the logger
     // was stopped) replays up to its last complete tick; a finished run

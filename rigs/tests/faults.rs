@@ -227,7 +227,11 @@ fn check_failsafe_after_kill(run: &Run) -> (f64, f64) {
 
     let t = run.trace();
     let (time, force) = series(&t, "/actuator", "clamp_force");
-    let (ftime, failsafe) = series(&t, "/actuator", "failsafe");
+    let (_, failsafe) = series(&t, "/actuator", "failsafe");
+    // The actuator runs on its own tick; the summary puts its fail-safe on
+    // the plant's clock: the plant tick its row answered (consumption map).
+    let (_, answered) = series(&t, "/bus/actuator", "sensors_used_tick");
+    let ftime: Vec<f64> = answered.iter().map(|k| k * 1e-3).collect();
     // The trace covers the whole 10 s run, and the kill did not stop the logger.
     assert!(
         last_time(&t, "/vehicle") >= 9.99,
@@ -369,7 +373,10 @@ fn killed_controller_restarted_reattaches_and_actuator_leaves_failsafe() {
     // loaded machine the restarted controller, an ordinary process, can
     // stall for longer than the 30 ms watchdog; the actuator then rightly
     // fails safe again for a moment. It must be the exception.)
-    let (ftime, failsafe) = series(&t, "/actuator", "failsafe");
+    let (_, failsafe) = series(&t, "/actuator", "failsafe");
+    // On the plant's clock, as the summary's fault times (see above).
+    let (_, answered) = series(&t, "/bus/actuator", "sensors_used_tick");
+    let ftime: Vec<f64> = answered.iter().map(|k| k * 1e-3).collect();
     let on = (0..failsafe.len())
         .find(|&i| ftime[i] >= fs_t && failsafe[i] > 0.5)
         .unwrap();

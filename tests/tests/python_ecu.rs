@@ -208,7 +208,7 @@ fn an_ecu_of_another_session_or_abi_version_is_refused_and_counted() {
             "--abi-version",
             "9",
             "rejected_abi_version",
-            "bus ABI version 9, this rig speaks 1",
+            "bus ABI version 9, this rig speaks 2",
         ),
     ] {
         let mut rig = external_rig(&[]).set("drive.duration_s=2").spawn();

@@ -46,12 +46,14 @@ fn links_of(s: &Value, link: &str) -> Value {
     s["timing"]["links"][link].clone()
 }
 
+/// Delay, jitter and drops (noise is exact only when the receiver drained
+/// every message, which a loaded machine does not promise: the in-process
+/// tests of `rigs::replay` cover it).
 #[test]
 fn a_realtime_tip_in_with_link_jitter_and_drops_replays_bit_for_bit() {
     let run = RigRun::new("tip-in", "realtime")
         .set(SHORT)
         .set("links.sensors_controller.jitter_ms=3")
-        .set("links.sensors_controller.noise_std=0.05")
         .set("links.controller_actuator.delay_ms=2")
         .set("links.controller_actuator.jitter_ms=4")
         .set("links.controller_actuator.drop_prob=0.1")

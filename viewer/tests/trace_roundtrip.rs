@@ -13,8 +13,13 @@ use common::*;
 use hil_bus::signals::{self, AnyGroup as _};
 use viewer::{read_trace, summary, TraceOptions, TraceWriter};
 
-const EXPECTED_ENTITIES: [&str; 13] = [
+const EXPECTED_ENTITIES: [&str; 18] = [
     "/actuator",
+    "/bus/actuator",
+    "/bus/command",
+    "/bus/controller",
+    "/bus/plant",
+    "/bus/sensors",
     "/clutch",
     "/command",
     "/controller",
@@ -101,7 +106,9 @@ fn finished_trace_reads_back_exactly() {
 
     let s = summary(&trace);
     assert_eq!(s.entities.len(), EXPECTED_ENTITIES.len());
-    assert_eq!(s.total_samples, 7 * 2000 + 2 * 200 + 3 * 2 + 2);
+    // Signals: 7 entities at 1 kHz, 2 at 100 Hz; the bus bookkeeping on the
+    // same rows (3 at 1 kHz, 2 at 100 Hz); timing reports; overrun markers.
+    assert_eq!(s.total_samples, 7 * 2000 + 2 * 200 + 3 * 2000 + 2 * 200 + 3 * 2 + 2);
     assert_eq!((s.first_ns, s.last_ns), (Some(0), Some(1_999_000_000)));
     assert!((s.span_s() - 1.999).abs() < 1e-12);
     let text = s.to_string();

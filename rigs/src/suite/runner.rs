@@ -348,8 +348,10 @@ fn check_golden(g: &crate::expect::Golden, trace: &Path, update: bool) -> Check 
         }
     };
     let mut d = viewer::diff::diff(&a, &b, g.rel_tol, g.abs_tol);
-    // The loops' timing reports (realtime and lockstep only) are not signals.
-    let signal = |entity: &str| !entity.starts_with("/timing");
+    // The loops' timing reports (realtime and lockstep only) and the bus
+    // bookkeeping (`/bus/*`: the senders' own clocks, unstamped in-process)
+    // are not signals.
+    let signal = |entity: &str| !entity.starts_with("/timing") && !entity.starts_with("/bus");
     d.series.retain(|s| signal(&s.entity));
     d.missing_in_a.retain(|m| signal(m));
     d.missing_in_b.retain(|m| signal(m));
