@@ -226,12 +226,13 @@ fn check_failsafe_after_kill(run: &Run) -> (f64, f64) {
     );
 
     let t = run.trace();
-    let (time, force) = series(&t, "/actuator", "clamp_force");
+    let (_, force) = series(&t, "/actuator", "clamp_force");
     let (_, failsafe) = series(&t, "/actuator", "failsafe");
     // The actuator runs on its own tick; the summary puts its fail-safe on
     // the plant's clock: the plant tick its row answered (consumption map).
     let (_, answered) = series(&t, "/bus/actuator", "sensors_used_tick");
     let ftime: Vec<f64> = answered.iter().map(|k| k * 1e-3).collect();
+    let time = ftime.clone();
     // The trace covers the whole 10 s run, and the kill did not stop the logger.
     assert!(
         last_time(&t, "/vehicle") >= 9.99,
@@ -306,8 +307,11 @@ fn killed_controller_fails_safe_and_run_completes() {
     assert!(tm.actuator.is_some());
     // Without a controller the actuator stays in fail-safe, fully engaged.
     let t = run.trace();
-    let (time, force) = series(&t, "/actuator", "clamp_force");
+    let (_, force) = series(&t, "/actuator", "clamp_force");
     let (_, failsafe) = series(&t, "/actuator", "failsafe");
+    // On the plant's clock, like kill_t (see check_failsafe_after_kill).
+    let (_, answered) = series(&t, "/bus/actuator", "sensors_used_tick");
+    let time: Vec<f64> = answered.iter().map(|k| k * 1e-3).collect();
     let i = (0..time.len())
         .find(|&i| time[i] > kill_t && force[i] >= 0.98 * N0)
         .unwrap();
