@@ -13,9 +13,9 @@ const LAYERS: &[&[&str]] = &[
     &["ui"],
     &["spec"],
     &["error", "trace"],
-    &["metrics"],
+    &["metrics", "links"],
     &["summary"],
-    &["expect", "claims", "inprocess", "external"],
+    &["expect", "claims", "inprocess", "external", "replay"],
     &["orchestrate", "export"],
     &["bench", "bench_figures", "report"],
     &["cli"],
@@ -25,6 +25,7 @@ const LAYERS: &[&[&str]] = &[
 /// Allowed uses inside one layer (user → used).
 const SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("claims", "inprocess"),
+    ("replay", "inprocess"),
     ("bench_figures", "bench"),
     ("report", "claims"),
 ];
