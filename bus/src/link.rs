@@ -469,7 +469,14 @@ impl<T: Corruptible> LinkValues<T> {
     /// The value transform of `Link::new(faults, tick_period_s)`.
     pub fn new(faults: &LinkFaults, tick_period_s: f64) -> Result<Self, String> {
         // The same checks and streams as the link itself.
-        let link: Link<T, 1> = Link::new(&LinkFaults { delay_ms: None, jitter_ms: None, ..faults.clone() }, tick_period_s)?;
+        let link: Link<T, 1> = Link::new(
+            &LinkFaults {
+                delay_ms: None,
+                jitter_ms: None,
+                ..faults.clone()
+            },
+            tick_period_s,
+        )?;
         Ok(LinkValues {
             drop_prob: link.drop_prob,
             stuck_from_tick: link.stuck_from_tick,

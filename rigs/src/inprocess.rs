@@ -55,7 +55,9 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
         let k = plant.tick();
         let sensors = seq.sensors.number(plant.sample(k, 0));
         actuator_in.see_sensors(sensors.header);
-        let act = seq.actuator.number(actuator.step(k, &actuator_in.inputs(k), 0));
+        let act = seq
+            .actuator
+            .number(actuator.step(k, &actuator_in.inputs(k), 0));
         plant_in.actuator.accept(at, act);
         controller_in.accept(at, sensors);
         if k % controller_every == 0 {

@@ -20,7 +20,11 @@ use serde::{Deserialize, Serialize};
 use crate::trace::RunTrace;
 
 /// The links whose ages are reported, by their `[faults.<link>]` names.
-pub const LINKS: [&str; 3] = ["sensors_controller", "controller_actuator", "actuator_plant"];
+pub const LINKS: [&str; 3] = [
+    "sensors_controller",
+    "controller_actuator",
+    "actuator_plant",
+];
 
 /// p50/p99/max of the sample ages on one link [µs].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -88,7 +92,11 @@ fn quantile(v: &[f64], q: f64) -> f64 {
 /// the order it sent them; `uses`: per consumer step, its header and the
 /// sample it used; `samples_per_step`: producer samples per consumer step
 /// (consumer period / producer period).
-pub fn link_ages(produced: &[Header], uses: &[(Header, Consumed)], samples_per_step: f64) -> LinkAges {
+pub fn link_ages(
+    produced: &[Header],
+    uses: &[(Header, Consumed)],
+    samples_per_step: f64,
+) -> LinkAges {
     let index: HashMap<(u32, u64), (usize, &Header)> = produced
         .iter()
         .enumerate()
@@ -270,12 +278,23 @@ mod tests {
     #[test]
     fn ages_reuses_and_skips_of_a_one_to_one_link() {
         // Producer every 1 ms; the consumer uses 0, 1, 1 (reused), 3 (2 skipped), 4.
-        let prod: Vec<Header> = (0..5).map(|k| h(k as u32, k, 1_000_000 * (k + 1))).collect();
+        let prod: Vec<Header> = (0..5)
+            .map(|k| h(k as u32, k, 1_000_000 * (k + 1)))
+            .collect();
         let take = [0usize, 1, 1, 3, 4];
         let uses: Vec<(Header, Consumed)> = take
             .iter()
             .enumerate()
-            .map(|(step, &i)| (h(step as u32, step as u64, 1_000_000 * (step as u64 + 1) + 300_000), used(&prod[i])))
+            .map(|(step, &i)| {
+                (
+                    h(
+                        step as u32,
+                        step as u64,
+                        1_000_000 * (step as u64 + 1) + 300_000,
+                    ),
+                    used(&prod[i]),
+                )
+            })
             .collect();
         let l = link_ages(&prod, &uses, 1.0);
         assert_eq!((l.uses, l.reused, l.skipped, l.unknown), (5, 1, 1, 0));
@@ -299,7 +318,13 @@ mod tests {
         let cmds: Vec<Header> = (0..3).map(|j| h(j as u32, 10 * j, 0)).collect();
         let mut uses = Vec::new();
         for k in 1..32u64 {
-            let j = if k <= 10 { 0 } else if k <= 21 { 1 } else { 2 };
+            let j = if k <= 10 {
+                0
+            } else if k <= 21 {
+                1
+            } else {
+                2
+            };
             uses.push((h(k as u32, k, 0), used(&cmds[j])));
         }
         let l = link_ages(&cmds, &uses, 0.1);

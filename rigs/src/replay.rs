@@ -27,15 +27,13 @@ use std::ops::Range;
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
 use hil_bus::link::{Corruptible, Delivery, LinkFaults, LinkValues};
-use hil_bus::msg::{
-    ActuatorState, ClutchCommand, Consumed, HasHeader, Header, Sensors,
-};
+use hil_bus::msg::{ActuatorState, ClutchCommand, Consumed, HasHeader, Header, Sensors};
 use hil_bus::schedule::{ActuatorIn, ControllerIn, PlantIn, Task};
 use plant_rt::PlantTask;
 
 use crate::inprocess::Seq;
-use crate::trace::RunTrace;
 use crate::spec::RunSpec;
+use crate::trace::RunTrace;
 
 /// What a replay produced and what the user must know about it.
 #[derive(Debug, Clone, Default)]
@@ -182,7 +180,9 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     let links = &spec.links;
     let mut not_exact = Vec::new();
     if !exact_spec {
-        not_exact.push("parameters changed with --set: this is a what-if, not a bit-exact replay".into());
+        not_exact.push(
+            "parameters changed with --set: this is a what-if, not a bit-exact replay".into(),
+        );
     }
     let plant_rec = in_send_order(&rec.plant);
     let sensors_rec = in_send_order(&rec.sensors);
@@ -220,8 +220,16 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
         .map(|c| ((c.header.tick, c.header.sent_ns), c.overrun))
         .collect();
     for (life, name, faults) in [
-        (act_lives.len(), "controller_actuator", &links.controller_actuator),
-        (cmd_lives.len(), "sensors_controller", &links.sensors_controller),
+        (
+            act_lives.len(),
+            "controller_actuator",
+            &links.controller_actuator,
+        ),
+        (
+            cmd_lives.len(),
+            "sensors_controller",
+            &links.sensors_controller,
+        ),
     ] {
         if life > 1 && faults.noise_std.unwrap_or(0.0) > 0.0 {
             not_exact.push(format!(
@@ -254,16 +262,16 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     };
 
     // The plant.
-    let mut plant = PlantTask::new(&spec.params, &spec.drive, session).map_err(|e| bad(e.to_string()))?;
+    let mut plant =
+        PlantTask::new(&spec.params, &spec.drive, session).map_err(|e| bad(e.to_string()))?;
     let mut plant_seq = (Seq::default(), Seq::default());
     let mut plant_act = InLink::<ActuatorState>::new(&links.actuator_plant, tick_s, 0)?;
     let mut plant_cmd = InLink::<ClutchCommand>::new(&links.controller_plant, tick_s, 0)?;
     let (mut sampled, mut stepped) = (0usize, 0usize);
 
     // The actuator: one task per life.
-    let new_actuator = || {
-        ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n).map_err(bad)
-    };
+    let new_actuator =
+        || ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n).map_err(bad);
     let mut act_life = 0usize;
     let mut act_next = 0usize;
     let mut actuator = new_actuator()?;
@@ -272,8 +280,13 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
 
     // The ECU: one task per life.
     let new_controller = || {
-        ControllerTask::new(spec.kind(), &spec.controller_params, &spec.params, spec.drive.gear)
-            .map_err(bad)
+        ControllerTask::new(
+            spec.kind(),
+            &spec.controller_params,
+            &spec.params,
+            spec.drive.gear,
+        )
+        .map_err(bad)
     };
     let mut ctl_life = 0usize;
     let mut ctl_next = 0usize;
@@ -295,7 +308,10 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
         }
         if stepped < sampled {
             let r = &plant_rec[stepped];
-            if let (Ok(a), Ok(c)) = (find(&act_at, &r.actuator_used), find(&cmd_at, &r.command_used)) {
+            if let (Ok(a), Ok(c)) = (
+                find(&act_at, &r.actuator_used),
+                find(&cmd_at, &r.command_used),
+            ) {
                 let k = plant.tick();
                 let a = plant_act.step("actuator_plant", &out.actuator, a, k)?;
                 let c = plant_cmd.step("controller_plant", &out.commands, c, k)?;
@@ -319,13 +335,20 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
                     actuator = new_actuator()?;
                     act_seq = Seq::default();
                     act_next = act_lives[act_life].start;
-                    let first = act_rec[act_next].command_used.key().and_then(|k| cmd_at.get(&k).copied()).unwrap_or(0);
+                    let first = act_rec[act_next]
+                        .command_used
+                        .key()
+                        .and_then(|k| cmd_at.get(&k).copied())
+                        .unwrap_or(0);
                     act_cmd = InLink::new(&links.controller_actuator, tick_s, first)?;
                 }
                 continue;
             }
             let r = &act_rec[act_next];
-            let (Ok(c), Ok(s)) = (find(&cmd_at, &r.command_used), find(&sensors_at, &r.sensors_used)) else {
+            let (Ok(c), Ok(s)) = (
+                find(&cmd_at, &r.command_used),
+                find(&sensors_at, &r.sensors_used),
+            ) else {
                 break;
             };
             let k = r.header.tick;
@@ -358,7 +381,11 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
                     controller = new_controller()?;
                     ctl_seq = (Seq::default(), Seq::default());
                     ctl_next = cmd_lives[ctl_life].start;
-                    let first = cmd_rec[ctl_next].sensors_used.key().and_then(|k| sensors_at.get(&k).copied()).unwrap_or(0);
+                    let first = cmd_rec[ctl_next]
+                        .sensors_used
+                        .key()
+                        .and_then(|k| sensors_at.get(&k).copied())
+                        .unwrap_or(0);
                     ctl_sensors = InLink::new(&links.sensors_controller, tick_s, first)?;
                 }
                 continue;
@@ -375,7 +402,10 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
             };
             let step = controller.step(k, &inputs, r.header.sent_ns);
             let command = ctl_seq.0.number(step.command);
-            cmd_at.insert((command.header.seq, command.header.tick), out.commands.len());
+            cmd_at.insert(
+                (command.header.seq, command.header.tick),
+                out.commands.len(),
+            );
             out.commands.push(command);
             let key = (r.header.tick, r.header.sent_ns);
             if let Some(mut state) = step.state.filter(|_| ctl_steps.contains(&key)) {
@@ -486,8 +516,12 @@ mod tests {
         let mut seq = crate::inprocess::Numbering::default();
         let mut out = RunTrace::default();
         // (visible from wall tick, message) per receiver.
-        let (mut to_act_s, mut to_ctl_s) = (Vec::<(u64, Sensors)>::new(), Vec::<(u64, Sensors)>::new());
-        let (mut to_act_c, mut to_plant_c) = (Vec::<(u64, ClutchCommand)>::new(), Vec::<(u64, ClutchCommand)>::new());
+        let (mut to_act_s, mut to_ctl_s) =
+            (Vec::<(u64, Sensors)>::new(), Vec::<(u64, Sensors)>::new());
+        let (mut to_act_c, mut to_plant_c) = (
+            Vec::<(u64, ClutchCommand)>::new(),
+            Vec::<(u64, ClutchCommand)>::new(),
+        );
         let mut to_plant_a = Vec::<(u64, ActuatorState)>::new();
         // A bus keeps the send order: a message is never visible before an earlier one.
         fn put<T>(q: &mut Vec<(u64, T)>, at: u64, m: T) {
@@ -511,7 +545,7 @@ mod tests {
                 put(&mut to_ctl_s, k + rnd(3), s);
                 s
             });
-            if k % period == 0 {
+            if k.is_multiple_of(period) {
                 for s in due(&mut to_ctl_s, k) {
                     c_in.accept(wall, s);
                 }
@@ -520,7 +554,8 @@ mod tests {
                 let o = controller.step(tick, &inputs, stamp(k, 300));
                 let c = seq.command.number(o.command);
                 out.commands.push(c);
-                out.controller.extend(o.state.map(|s| seq.controller.number(s)));
+                out.controller
+                    .extend(o.state.map(|s| seq.controller.number(s)));
                 put(&mut to_act_c, k + 1 + rnd(3), c);
                 put(&mut to_plant_c, k + 1 + rnd(2), c);
             }
@@ -530,7 +565,9 @@ mod tests {
             for c in due(&mut to_act_c, k) {
                 a_in.command.accept(wall, c);
             }
-            let a = seq.actuator.number(actuator.step(k, &a_in.inputs(k), stamp(k, 600)));
+            let a = seq
+                .actuator
+                .number(actuator.step(k, &a_in.inputs(k), stamp(k, 600)));
             out.actuator.push(a);
             put(&mut to_plant_a, k + 1 + rnd(2), a);
             if let Some(s) = sample {
@@ -540,7 +577,9 @@ mod tests {
                 for c in due(&mut to_plant_c, k) {
                     p_in.command.accept(wall, c);
                 }
-                let st = plant.step(s.header.tick, &p_in.inputs(k), stamp(k, 20)).state;
+                let st = plant
+                    .step(s.header.tick, &p_in.inputs(k), stamp(k, 20))
+                    .state;
                 out.plant.push(seq.plant.number(st));
             }
             k += 1;
@@ -589,7 +628,13 @@ mod tests {
         let spec = spec();
         let rec = jittery_run(&spec, 5);
         let mut other = spec.clone();
-        other.controller_params = RunSpec::resolve("tip-in", Some("gain-scheduled"), &["controller.gain=300".into()]).unwrap().controller_params;
+        other.controller_params = RunSpec::resolve(
+            "tip-in",
+            Some("gain-scheduled"),
+            &["controller.gain=300".into()],
+        )
+        .unwrap()
+        .controller_params;
         let r = replay(&other, &rec, false).unwrap();
         assert!(r.complete);
         assert!(r.not_exact[0].contains("--set"));
@@ -713,13 +758,20 @@ fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(Ru
     }
     for s in sets {
         let key = s.split_once('=').map_or(s.as_str(), |(k, _)| k);
-        if !key.starts_with("controller.") || key == "controller.name" || key == "controller.period_ms" {
+        if !key.starts_with("controller.")
+            || key == "controller.name"
+            || key == "controller.period_ms"
+        {
             return Err(bad_input(format!(
                 "--set {s}: replay can change controller parameters only (not its name or period): the recording fixes the rest"
             )));
         }
     }
-    let scenario = if spec.source == "built-in" { spec.scenario.clone() } else { spec.source.clone() };
+    let scenario = if spec.source == "built-in" {
+        spec.scenario.clone()
+    } else {
+        spec.source.clone()
+    };
     let mut all = spec.overrides.clone();
     all.extend(sets.iter().cloned());
     let changed = RunSpec::resolve(&scenario, Some(&spec.controller), &all)?;
@@ -743,10 +795,18 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
     let t = viewer::rrd::read_trace(&rrd)
         .map_err(|e| bad_input(format!("{}: not a readable .rrd: {e:#}", rrd.display())))?;
     if let Some(why) = &t.stopped_early {
-        return Err(bad_input(format!("{}: truncated or corrupt ({why}): cannot replay", rrd.display())));
+        return Err(bad_input(format!(
+            "{}: truncated or corrupt ({why}): cannot replay",
+            rrd.display()
+        )));
     }
-    let (rec, bookkept) = load_recording(&t)
-        .map_err(|e| bad_input(format!("{}: {}", rrd.display(), crate::error::one_line_error(&e))))?;
+    let (rec, bookkept) = load_recording(&t).map_err(|e| {
+        bad_input(format!(
+            "{}: {}",
+            rrd.display(),
+            crate::error::one_line_error(&e)
+        ))
+    })?;
     if !bookkept {
         return Err(bad_input(format!(
             "{}: no consumption map (/bus/*): recorded before bus ABI 2, cannot replay",
@@ -816,9 +876,16 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
         },
         "links": recorded_links,
     });
-    std::fs::write(out.join("replay.json"), serde_json::to_string_pretty(&report)? + "\n")?;
+    std::fs::write(
+        out.join("replay.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
     if a.profile {
-        let text = crate::links::profile_toml(&recorded_links, spec.params.sim.tick_s, &dir.display().to_string());
+        let text = crate::links::profile_toml(
+            &recorded_links,
+            spec.params.sim.tick_s,
+            &dir.display().to_string(),
+        );
         std::fs::write(out.join("links-profile.toml"), text)?;
     }
     if !a.quiet {
@@ -838,7 +905,11 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
             );
         }
         if r.not_exact.is_empty() {
-            println!("bit-exact: `rig inspect {} --diff {}` compares them", rrd.display(), out.join("trace.rrd").display());
+            println!(
+                "bit-exact: `rig inspect {} --diff {}` compares them",
+                rrd.display(),
+                out.join("trace.rrd").display()
+            );
         } else {
             for w in &r.not_exact {
                 println!("NOT bit-exact: {w}");

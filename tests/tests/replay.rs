@@ -33,8 +33,14 @@ fn replay_and_diff(run: &RigOutput) -> Value {
         "--diff",
         &out.join("trace.rrd").display().to_string(),
     ]);
-    assert_eq!(code, 0, "the replay differs from the recording:\n{diff}\n{stderr}");
-    assert!(diff.contains(" 0 differ, 0 only in A, 0 only in B"), "{diff}");
+    assert_eq!(
+        code, 0,
+        "the replay differs from the recording:\n{diff}\n{stderr}"
+    );
+    assert!(
+        diff.contains(" 0 differ, 0 only in A, 0 only in B"),
+        "{diff}"
+    );
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap();
     assert_eq!(report["bit_exact"], true, "{report}");
@@ -64,7 +70,11 @@ fn a_realtime_tip_in_with_link_jitter_and_drops_replays_bit_for_bit() {
     let s = run.summary();
     // The consumption map is in the recording: every link was used, and the
     // delayed command link holds each sample longer than the ECU period.
-    for link in ["sensors_controller", "controller_actuator", "actuator_plant"] {
+    for link in [
+        "sensors_controller",
+        "controller_actuator",
+        "actuator_plant",
+    ] {
         let l = links_of(s, link);
         assert!(l["uses"].as_u64().unwrap_or(0) > 0, "{link}: {l}");
         assert!(l["age_us"]["p50"].is_number(), "{link}: {l}");
@@ -102,7 +112,9 @@ fn a_realtime_run_with_a_killed_and_restarted_controller_replays_bit_for_bit() {
 
 /// A small in-process run: a valid recording to damage.
 fn recording() -> RigOutput {
-    let run = RigRun::new("tip-in", "inprocess").set("drive.duration_s=1").run();
+    let run = RigRun::new("tip-in", "inprocess")
+        .set("drive.duration_s=1")
+        .run();
     run.assert_completed();
     run
 }
@@ -129,7 +141,10 @@ fn an_in_process_recording_replays_and_damaged_ones_are_refused_with_one_line() 
         std::fs::copy(run.out.join("run.json"), dir.join("run.json")).unwrap();
         std::fs::copy(run.out.join("summary.json"), dir.join("summary.json")).unwrap();
         std::fs::write(dir.join("trace.rrd"), &trace[..cut]).unwrap();
-        assert_refused(&dir, &format!("trace.rrd cut at {cut} of {} bytes", trace.len()));
+        assert_refused(
+            &dir,
+            &format!("trace.rrd cut at {cut} of {} bytes", trace.len()),
+        );
     }
 
     // A recording without an actuator topic.

@@ -369,7 +369,10 @@ impl TraceWriter {
         Ok(Self {
             path,
             block_rows: n,
-            plant: signals::PLANT.iter().map(|g| block(*g, PLANT_OWN)).collect(),
+            plant: signals::PLANT
+                .iter()
+                .map(|g| block(*g, PLANT_OWN))
+                .collect(),
             sensors: block(&signals::SENSORS, PLANT_OWN),
             actuator: block(&signals::ACTUATOR, ACTUATOR_OWN),
             controller: block(&signals::CONTROLLER, CONTROLLER_OWN),
@@ -481,7 +484,8 @@ impl TraceWriter {
         if self.pending_cycles.len() >= 4096 {
             self.pending_cycles.pop_front();
         }
-        self.pending_cycles.push_back((c.header.sent_ns, c.header.seq));
+        self.pending_cycles
+            .push_back((c.header.sent_ns, c.header.seq));
         self.counts.command += 1;
         Ok(())
     }

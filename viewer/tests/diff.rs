@@ -74,7 +74,10 @@ fn identical_traces_are_equal_and_differences_are_located() {
         "{:?}",
         d.not_compared
     );
-    assert!(!d.missing_in_b.iter().any(|m| m.starts_with("/timing/plant: ")));
+    assert!(!d
+        .missing_in_b
+        .iter()
+        .any(|m| m.starts_with("/timing/plant: ")));
     assert!(d.missing_in_a.is_empty());
 
     let text = d.to_string();

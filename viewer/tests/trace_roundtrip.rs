@@ -108,7 +108,10 @@ fn finished_trace_reads_back_exactly() {
     assert_eq!(s.entities.len(), EXPECTED_ENTITIES.len());
     // Signals: 7 entities at 1 kHz, 2 at 100 Hz; the bus bookkeeping on the
     // same rows (3 at 1 kHz, 2 at 100 Hz); timing reports; overrun markers.
-    assert_eq!(s.total_samples, 7 * 2000 + 2 * 200 + 3 * 2000 + 2 * 200 + 3 * 2 + 2);
+    assert_eq!(
+        s.total_samples,
+        7 * 2000 + 2 * 200 + 3 * 2000 + 2 * 200 + 3 * 2 + 2
+    );
     assert_eq!((s.first_ns, s.last_ns), (Some(0), Some(1_999_000_000)));
     assert!((s.span_s() - 1.999).abs() < 1e-12);
     let text = s.to_string();

@@ -90,9 +90,8 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                 // (a stalled controller) must not hide the one a death causes.
                 for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
                     s.faults.push(Fault {
-                        t_s: plant_tick.map_or(time[i] as f64 * 1e-9, |v| {
-                            v[i] * spec.params.sim.tick_s
-                        }),
+                        t_s: plant_tick
+                            .map_or(time[i] as f64 * 1e-9, |v| v[i] * spec.params.sim.tick_s),
                         process: Process::Actuator,
                         kind: FaultKind::Failsafe,
                         detail: "watchdog: no command within the timeout".into(),
