@@ -445,6 +445,94 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
     }
 }
 
+/// What a [`Link`] does to the *values* of the messages it carries, without
+/// their timing: the same drop and noise draws, in the same order, and the
+/// same freeze (`rig replay`: which message arrived when is in the recorded
+/// consumption map; what it looked like is recomputed here). Feed it every
+/// message the receiver's link was sent, in send order ([`Self::pass`]), and
+/// tell it each receiver step ([`Self::at_step`], then [`Self::deliver`]).
+#[derive(Debug, Clone)]
+pub struct LinkValues<T: Corruptible> {
+    drop_prob: f64,
+    stuck_from_tick: Option<u64>,
+    offset: f64,
+    noise_std: f64,
+    corrupting: bool,
+    drop_rng: ChaCha8Rng,
+    noise_rng: ChaCha8Rng,
+    held: Option<T>,
+    frozen: Option<T>,
+    stuck: bool,
+}
+
+impl<T: Corruptible> LinkValues<T> {
+    /// The value transform of `Link::new(faults, tick_period_s)`.
+    pub fn new(faults: &LinkFaults, tick_period_s: f64) -> Result<Self, String> {
+        // The same checks and streams as the link itself.
+        let link: Link<T, 1> = Link::new(
+            &LinkFaults {
+                delay_ms: None,
+                jitter_ms: None,
+                ..faults.clone()
+            },
+            tick_period_s,
+        )?;
+        Ok(LinkValues {
+            drop_prob: link.drop_prob,
+            stuck_from_tick: link.stuck_from_tick,
+            offset: link.offset,
+            noise_std: link.noise_std,
+            corrupting: link.corrupting,
+            drop_rng: link.drop_rng,
+            noise_rng: link.noise_rng,
+            held: None,
+            frozen: None,
+            stuck: false,
+        })
+    }
+    /// True when the link changes values (offset or noise): then what a
+    /// message looked like depends on every message the link was sent.
+    pub fn corrupts(&self) -> bool {
+        self.corrupting
+    }
+    /// The next message sent into the link: `None` if the link drops it,
+    /// else its value as corrupted on the way (as [`Link::send`]).
+    pub fn pass(&mut self, mut value: T) -> Option<T> {
+        let u: f64 = self.drop_rng.gen();
+        if u < self.drop_prob {
+            return None;
+        }
+        if self.corrupting {
+            let noise = if self.noise_std > 0.0 {
+                let z: f64 = StandardNormal.sample(&mut self.noise_rng);
+                z * self.noise_std
+            } else {
+                0.0
+            };
+            value.corrupt(self.offset, noise);
+        }
+        Some(value)
+    }
+    /// A receiver step at `tick` (as [`Link::receive`] freezes what it holds).
+    pub fn at_step(&mut self, tick: u64) {
+        self.stuck = self.stuck_from_tick.is_some_and(|s| tick >= s);
+        if self.stuck && self.frozen.is_none() {
+            self.frozen = self.held;
+        }
+    }
+    /// A passed value handed to the receiver at this step: frozen if stuck.
+    pub fn deliver(&mut self, mut value: T) -> T {
+        if self.stuck {
+            match &self.frozen {
+                Some(f) => value.freeze_to(f),
+                None => self.frozen = Some(value),
+            }
+        }
+        self.held = Some(value);
+        value
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,6 +550,38 @@ mod tests {
                 link.receive(t)
             })
             .collect()
+    }
+
+    #[test]
+    fn link_values_recompute_what_the_link_delivered() {
+        // Drops, offset, noise, jitter and a freeze: every delivered value is
+        // the one the value transform gives for that message in send order.
+        let faults = LinkFaults {
+            delay_ms: Some(1.0),
+            jitter_ms: Some(4.0),
+            drop_prob: Some(0.2),
+            offset: Some(0.5),
+            noise_std: Some(2.0),
+            stuck_from_s: Some(0.3),
+            seed: Some(9),
+            ..Default::default()
+        };
+        let mut link: Link<f64, 16> = Link::new(&faults, DT).unwrap();
+        let mut values: LinkValues<f64> = LinkValues::new(&faults, DT).unwrap();
+        let mut passed: Vec<Option<f64>> = Vec::new();
+        let mut delivered = 0;
+        for t in 0..500u64 {
+            link.send(t, t as f64);
+            passed.push(values.pass(t as f64));
+            values.at_step(t);
+            if let Some(d) = link.receive(t) {
+                let sent = d.send_tick as usize;
+                let v = values.deliver(passed[sent].expect("a delivered message was not dropped"));
+                assert_eq!(v.to_bits(), d.value.to_bits(), "tick {t}");
+                delivered += 1;
+            }
+        }
+        assert!(delivered > 100 && link.stats().dropped > 50);
     }
 
     #[test]

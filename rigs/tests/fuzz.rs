@@ -112,6 +112,7 @@ fn command(
                 engine_torque_limit_nm,
                 engine_limit_active,
                 _pad,
+                ..Default::default()
             }
         },
     )
@@ -140,6 +141,7 @@ fn actuator(
             command_stamp_ns,
             failsafe,
             overrun,
+            ..Default::default()
         },
     )
 }
@@ -172,6 +174,7 @@ fn plant_from(header: Header, v: &[f64], u: [u32; 4]) -> PlantState {
         backlash_contact: u[1],
         overrun: u[2],
         _pad: u[3],
+        ..Default::default()
     }
 }
 
@@ -240,11 +243,13 @@ mod pod {
 
     /// The header: 2 × u32 + 5 × u64.
     const HEADER: usize = 2 * 4 + 5 * 8;
+    /// A consumption-map entry (`Consumed`): u64 + 2 × u32.
+    const CONSUMED: usize = 8 + 2 * 4;
     pod! {
         Sensors = HEADER + 6 * 8 + 2 * 4;
-        ClutchCommand = HEADER + 2 * 8 + 2 * 4;
-        ActuatorState = HEADER + 4 * 8 + 2 * 4;
-        PlantState = HEADER + 20 * 8 + 4 * 4;
+        ClutchCommand = HEADER + 2 * 8 + 2 * 4 + CONSUMED;
+        ActuatorState = HEADER + 4 * 8 + 2 * 4 + 2 * CONSUMED;
+        PlantState = HEADER + 20 * 8 + 4 * 4 + 2 * CONSUMED;
     }
 }
 use pod::Pod;
