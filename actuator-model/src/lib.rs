@@ -9,6 +9,7 @@
 //!
 //! Pure: no I/O, no clocks (time is passed in), no allocation after `new`.
 
+use hil_bus::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Band within which a stroke counts as complete.
@@ -49,13 +50,14 @@ pub const MAX_DEAD_TICKS: usize = 1000;
 
 impl ActuatorParams {
     /// Reject impossible values, naming the key (`actuator.<field>`).
-    pub fn validate(&self, nominal_clamp_force_n: f64) -> Result<(), String> {
+    pub fn validate(&self, nominal_clamp_force_n: f64) -> Result<(), FieldError> {
         let pos = |k: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!(
-                    "actuator.{k}: must be a finite number > 0, got {v}"
+                Err(FieldError::new(
+                    format!("actuator.{k}"),
+                    format!("must be a finite number > 0, got {v}"),
                 ))
             }
         };
@@ -65,27 +67,38 @@ impl ActuatorParams {
         pos("watchdog_timeout_s", self.watchdog_timeout_s)?;
         pos("tick_s", self.tick_s)?;
         if !(self.dead_time_s.is_finite() && self.dead_time_s >= 0.0) {
-            return Err(format!(
-                "actuator.dead_time_s: must be >= 0, got {}",
-                self.dead_time_s
+            return Err(FieldError::new(
+                "actuator.dead_time_s",
+                format!("must be >= 0, got {}", self.dead_time_s),
             ));
         }
         if self.dead_time_s / self.tick_s > MAX_DEAD_TICKS as f64 {
-            return Err(format!(
-                "actuator.dead_time_s: at most {} s, got {}",
-                MAX_DEAD_TICKS as f64 * self.tick_s,
-                self.dead_time_s
+            return Err(FieldError::new(
+                "actuator.dead_time_s",
+                format!(
+                    "at most {} s, got {}",
+                    MAX_DEAD_TICKS as f64 * self.tick_s,
+                    self.dead_time_s
+                ),
             ));
         }
         if self.lag_time_constant_s * 4.0 >= self.stroke_time_s {
-            return Err(format!(
-                "actuator.lag_time_constant_s: must be under a quarter of stroke_time_s ({} s), got {}",
-                self.stroke_time_s, self.lag_time_constant_s));
+            return Err(FieldError::new(
+                "actuator.lag_time_constant_s",
+                format!(
+                    "must be under a quarter of stroke_time_s ({} s), got {}",
+                    self.stroke_time_s, self.lag_time_constant_s
+                ),
+            ));
         }
         if self.max_clamp_force_n < nominal_clamp_force_n {
-            return Err(format!(
-                "actuator.max_clamp_force_n: must be >= the nominal clamp force {nominal_clamp_force_n} N, got {}",
-                self.max_clamp_force_n));
+            return Err(FieldError::new(
+                "actuator.max_clamp_force_n",
+                format!(
+                    "must be >= the nominal clamp force {nominal_clamp_force_n} N, got {}",
+                    self.max_clamp_force_n
+                ),
+            ));
         }
         Ok(())
     }
@@ -164,7 +177,7 @@ impl ClutchActuator {
         params: &ActuatorParams,
         nominal_clamp_force_n: f64,
         initial_force_n: f64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, FieldError> {
         params.validate(nominal_clamp_force_n)?;
         let dead_ticks = (params.dead_time_s / params.tick_s).round() as usize;
         let init = initial_force_n.clamp(0.0, params.max_clamp_force_n);
@@ -374,6 +387,7 @@ mod tests {
         assert!(p
             .validate(4000.0)
             .unwrap_err()
+            .key
             .starts_with("actuator.stroke_time_s"));
         let p = ActuatorParams {
             max_clamp_force_n: 100.0,
@@ -382,6 +396,7 @@ mod tests {
         assert!(p
             .validate(4000.0)
             .unwrap_err()
+            .key
             .starts_with("actuator.max_clamp_force_n"));
     }
 }
@@ -400,7 +415,10 @@ pub mod task {
     }
 
     impl ActuatorTask {
-        pub fn new(params: &ActuatorParams, nominal_clamp_force_n: f64) -> Result<Self, String> {
+        pub fn new(
+            params: &ActuatorParams,
+            nominal_clamp_force_n: f64,
+        ) -> Result<Self, hil_bus::error::FieldError> {
             Ok(ActuatorTask {
                 actuator: ClutchActuator::new(
                     params,

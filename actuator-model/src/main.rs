@@ -37,8 +37,8 @@ fn main() {
     let spec = args.load_spec().unwrap_or_else(|e| bad(e));
     let params: ActuatorParams = args.section(&spec, "actuator").unwrap_or_else(|e| bad(e));
     let plant: ParamsView = args.section(&spec, "params").unwrap_or_else(|e| bad(e));
-    let task =
-        ActuatorTask::new(&params, plant.clutch.nominal_clamp_force_n).unwrap_or_else(|e| bad(e));
+    let task = ActuatorTask::new(&params, plant.clutch.nominal_clamp_force_n)
+        .unwrap_or_else(|e| bad(e.to_string()));
     let cfg = args
         .run_config(&spec, plant.sim.tick_s, TaskPeriod::EveryTick)
         .unwrap_or_else(|e| bad(e));

@@ -29,6 +29,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::FieldError;
 use crate::link::LinkFaults;
 use crate::msg::ProcessKind;
 use crate::rt::RtKnobs;
@@ -50,9 +51,10 @@ pub struct Links {
 }
 
 impl Links {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         for (name, l) in self.iter() {
-            l.validate().map_err(|e| format!("links.{name}.{e}"))?;
+            l.validate()
+                .map_err(|e| e.under(&format!("links.{name}")))?;
         }
         Ok(())
     }
@@ -342,7 +344,7 @@ impl TimingSpec {
 
     /// Checks everything with the default periods (plant and actuator 1 ms,
     /// controller 10 ms); see [`validate_with_periods`](Self::validate_with_periods).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.validate_with_periods(PLANT_PERIOD_NS, CONTROLLER_PERIOD_NS)
     }
 
@@ -353,17 +355,20 @@ impl TimingSpec {
         &self,
         plant_period_ns: u64,
         controller_period_ns: u64,
-    ) -> Result<(), String> {
-        self.knobs().validate().map_err(|e| format!("timing.{e}"))?;
+    ) -> Result<(), FieldError> {
+        self.knobs().validate().map_err(|e| e.under("timing"))?;
         if self.slow_cycle_us > 1_000_000 {
-            return Err(format!(
-                "timing.slow_cycle_us: at most 1000000, got {}",
-                self.slow_cycle_us
+            return Err(FieldError::new(
+                "timing.slow_cycle_us",
+                format!("at most 1000000, got {}", self.slow_cycle_us),
             ));
         }
         if let Some(v) = self.cpu_dma_latency_us {
             if !(-1..=1_000_000).contains(&v) {
-                return Err(format!("timing.cpu_dma_latency_us: must be -1 (never request) or 0..=1000000 µs, got {v}"));
+                return Err(FieldError::new(
+                    "timing.cpu_dma_latency_us",
+                    format!("must be -1 (never request) or 0..=1000000 µs, got {v}"),
+                ));
             }
         }
         for p in TimedProcess::ALL {
@@ -378,9 +383,11 @@ impl TimingSpec {
             };
             as_knobs
                 .validate()
-                .map_err(|e| format!("timing.{name}.{e}"))?;
+                .map_err(|e| e.under(&format!("timing.{name}")))?;
             if p == TimedProcess::Viewer {
-                let refuse = |field: &str, why: &str| Err(format!("timing.viewer.{field}: {why}"));
+                let refuse = |field: &str, why: &str| {
+                    Err(FieldError::new(format!("timing.viewer.{field}"), why))
+                };
                 if own.rt_priority.is_some() {
                     return refuse("rt_priority", "the logger never runs real-time (it would compete with the 1 kHz loops); only cpus and timer_slack_ns apply to it");
                 }
@@ -417,9 +424,12 @@ impl TimingSpec {
             };
             if let Some(ph) = own.phase_us {
                 if ph.saturating_mul(1000) >= period_ns {
-                    return Err(format!(
-                        "timing.{name}.phase_us: must be less than the {name}'s period ({} µs), got {ph}",
-                        period_ns / 1000
+                    return Err(FieldError::new(
+                        format!("timing.{name}.phase_us"),
+                        format!(
+                            "must be less than the {name}'s period ({} µs), got {ph}",
+                            period_ns / 1000
+                        ),
                     ));
                 }
             }
@@ -434,7 +444,7 @@ mod tests {
 
     fn parse(text: &str) -> Result<TimingSpec, String> {
         let t: TimingSpec = toml::from_str(text).map_err(|e| e.to_string())?;
-        t.validate()?;
+        t.validate().map_err(|e| e.to_string())?;
         Ok(t)
     }
 
@@ -599,6 +609,7 @@ mod tests {
         assert!(t
             .validate_with_periods(PLANT_PERIOD_NS, 1_000_000)
             .unwrap_err()
+            .key
             .starts_with("timing.controller.phase_us"));
     }
 }

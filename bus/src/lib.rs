@@ -10,6 +10,7 @@
 //!   service names and their fixed settings (one builder per kind, so every
 //!   process opens them identically), the lockstep event services, stale
 //!   resource clean-up, and the [`services::Bus`] helper (node + ports).
+//! - [`error`]: [`error::FieldError`], the typed "key: reason" of every validation.
 //! - [`files`]: atomic writes of the run's result files; errors name the file.
 //! - [`shutdown`]: SIGINT/SIGTERM → an atomic flag the loops poll.
 //! - [`rt`]: CLOCK_MONOTONIC time, absolute-deadline sleeps with an optional
@@ -34,6 +35,7 @@
 
 pub mod alloc_count;
 pub mod config;
+pub mod error;
 pub mod files;
 pub mod link;
 pub mod msg;

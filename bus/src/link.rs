@@ -36,6 +36,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Exp1, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::error::FieldError;
 use crate::msg::{ActuatorState, ClutchCommand, Sensors};
 
 /// Distribution of the extra per-message delay.
@@ -71,9 +72,16 @@ pub struct LinkFaults {
     pub seed: Option<u64>,
 }
 
-fn check(field: &str, v: Option<f64>, ok: impl Fn(f64) -> bool, rule: &str) -> Result<(), String> {
+fn check(
+    field: &str,
+    v: Option<f64>,
+    ok: impl Fn(f64) -> bool,
+    rule: &str,
+) -> Result<(), FieldError> {
     match v {
-        Some(x) if !x.is_finite() || !ok(x) => Err(format!("{field}: {rule}, got {x}")),
+        Some(x) if !x.is_finite() || !ok(x) => {
+            Err(FieldError::new(field, format!("{rule}, got {x}")))
+        }
         _ => Ok(()),
     }
 }
@@ -81,7 +89,7 @@ fn check(field: &str, v: Option<f64>, ok: impl Fn(f64) -> bool, rule: &str) -> R
 impl LinkFaults {
     /// Checks every value; the error names the field, e.g.
     /// `"drop_prob: must be in [0, 1], got 1.5"`.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         check(
             "delay_ms",
             self.delay_ms,
@@ -258,15 +266,16 @@ fn ceil_tolerant(x: f64) -> f64 {
 impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
     /// Builds the link for a receiver ticking every `tick_period_s`.
     /// Errors name the field (same wording as [`LinkFaults::validate`]).
-    pub fn new(faults: &LinkFaults, tick_period_s: f64) -> Result<Self, String> {
+    pub fn new(faults: &LinkFaults, tick_period_s: f64) -> Result<Self, FieldError> {
         faults.validate()?;
         if !(tick_period_s.is_finite() && tick_period_s > 0.0) {
-            return Err(format!(
-                "tick period: must be a finite number > 0 s, got {tick_period_s}"
+            return Err(FieldError::new(
+                "tick period",
+                format!("must be a finite number > 0 s, got {tick_period_s}"),
             ));
         }
         if CAP == 0 {
-            return Err("link capacity: must be at least 1".into());
+            return Err(FieldError::new("link capacity", "must be at least 1"));
         }
         let period_ms = tick_period_s * 1000.0;
         let delay_ticks = faults.delay_ms.unwrap_or(0.0) / period_ms;
@@ -274,18 +283,24 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
         let jitter_dist = faults.jitter_dist.unwrap_or_default();
         let max_ticks = (CAP - 1) as f64;
         if delay_ticks.round() > max_ticks {
-            return Err(format!(
-                "delay_ms: {} ms is {} ticks, more than this link holds ({} ticks)",
-                faults.delay_ms.unwrap_or(0.0),
-                delay_ticks.round(),
-                CAP - 1
+            return Err(FieldError::new(
+                "delay_ms",
+                format!(
+                    "{} ms is {} ticks, more than this link holds ({} ticks)",
+                    faults.delay_ms.unwrap_or(0.0),
+                    delay_ticks.round(),
+                    CAP - 1
+                ),
             ));
         }
         if jitter_dist == JitterDist::Uniform && (delay_ticks + jitter_ticks).round() > max_ticks {
-            return Err(format!(
-                "jitter_ms: delay + jitter = {} ms is more than this link holds ({} ticks)",
-                faults.delay_ms.unwrap_or(0.0) + faults.jitter_ms.unwrap_or(0.0),
-                CAP - 1
+            return Err(FieldError::new(
+                "jitter_ms",
+                format!(
+                    "delay + jitter = {} ms is more than this link holds ({} ticks)",
+                    faults.delay_ms.unwrap_or(0.0) + faults.jitter_ms.unwrap_or(0.0),
+                    CAP - 1
+                ),
             ));
         }
         let seed = faults.seed.unwrap_or(0);
@@ -728,28 +743,28 @@ mod tests {
         }
         .validate()
         .unwrap_err();
-        assert_eq!(e, "drop_prob: must be in [0, 1], got 1.5");
+        assert_eq!(e.to_string(), "drop_prob: must be in [0, 1], got 1.5");
         let e = LinkFaults {
             delay_ms: Some(-1.0),
             ..Default::default()
         }
         .validate()
         .unwrap_err();
-        assert!(e.starts_with("delay_ms:"), "{e}");
+        assert_eq!(e.key, "delay_ms", "{e}");
         let e = LinkFaults {
             noise_std: Some(f64::NAN),
             ..Default::default()
         }
         .validate()
         .unwrap_err();
-        assert!(e.starts_with("noise_std:"), "{e}");
+        assert_eq!(e.key, "noise_std", "{e}");
         let e = LinkFaults {
             offset: Some(f64::INFINITY),
             ..Default::default()
         }
         .validate()
         .unwrap_err();
-        assert!(e.starts_with("offset:"), "{e}");
+        assert_eq!(e.key, "offset", "{e}");
         assert!(LinkFaults::default().validate().is_ok());
         assert!(LinkFaults::default().is_noop());
         // capacity too small for the delay
@@ -761,7 +776,7 @@ mod tests {
             DT,
         )
         .unwrap_err();
-        assert!(e.starts_with("delay_ms:"), "{e}");
+        assert_eq!(e.key, "delay_ms", "{e}");
         let e = Link::<f64, 4>::new(
             &LinkFaults {
                 jitter_ms: Some(10.0),
@@ -770,7 +785,7 @@ mod tests {
             DT,
         )
         .unwrap_err();
-        assert!(e.starts_with("jitter_ms:"), "{e}");
+        assert_eq!(e.key, "jitter_ms", "{e}");
         assert!(Link::<f64, 4>::new(&LinkFaults::default(), 0.0).is_err());
     }
 

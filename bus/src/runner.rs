@@ -633,7 +633,8 @@ impl Ports for PlantPorts {
                 &cfg.links.actuator_plant,
                 &cfg.links.controller_plant,
                 cfg.tick_s,
-            )?,
+            )
+            .map_err(|e| e.to_string())?,
             header: Header {
                 session_id: cfg.args.session,
                 ..Default::default()
@@ -732,7 +733,8 @@ impl Ports for ActuatorPorts {
                 &cfg.links.controller_actuator,
                 cfg.tick_s,
                 cfg.args.session,
-            )?,
+            )
+            .map_err(|e| e.to_string())?,
             header: Header {
                 session_id: cfg.args.session,
                 ..Default::default()
@@ -807,7 +809,8 @@ impl Ports for ControllerPorts {
                 &cfg.links.sensors_controller,
                 cfg.tick_s,
                 cfg.args.session,
-            )?,
+            )
+            .map_err(|e| e.to_string())?,
             header: Header {
                 session_id: cfg.args.session,
                 ..Default::default()

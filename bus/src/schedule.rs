@@ -24,6 +24,7 @@
 //! the producer sample (header tick) it came from, so it can be recorded and
 //! fed back without the bus.
 
+use crate::error::FieldError;
 use std::fmt::Debug;
 
 use crate::link::{
@@ -157,7 +158,7 @@ pub struct Inbound<T: Corruptible + Stamped, const CAP: usize> {
 }
 
 impl<T: Corruptible + Stamped, const CAP: usize> Inbound<T, CAP> {
-    pub fn new(faults: &LinkFaults, tick_s: f64, lag_ticks: u64) -> Result<Self, String> {
+    pub fn new(faults: &LinkFaults, tick_s: f64, lag_ticks: u64) -> Result<Self, FieldError> {
         Ok(Inbound {
             link: Link::new(faults, tick_s)?,
             lag_ticks,
@@ -199,10 +200,12 @@ impl PlantInbound {
         actuator_plant: &LinkFaults,
         controller_plant: &LinkFaults,
         tick_s: f64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, FieldError> {
         Ok(PlantInbound {
-            actuator: Inbound::new(actuator_plant, tick_s, ACTUATOR_LAG_TICKS)?,
-            command: Inbound::new(controller_plant, tick_s, COMMAND_LAG_TICKS)?,
+            actuator: Inbound::new(actuator_plant, tick_s, ACTUATOR_LAG_TICKS)
+                .map_err(|e| e.under("links.actuator_plant"))?,
+            command: Inbound::new(controller_plant, tick_s, COMMAND_LAG_TICKS)
+                .map_err(|e| e.under("links.controller_plant"))?,
         })
     }
     #[inline]
@@ -227,9 +230,10 @@ impl ActuatorInbound {
         controller_actuator: &LinkFaults,
         tick_s: f64,
         session_id: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, FieldError> {
         Ok(ActuatorInbound {
-            command: Inbound::new(controller_actuator, tick_s, COMMAND_LAG_TICKS)?,
+            command: Inbound::new(controller_actuator, tick_s, COMMAND_LAG_TICKS)
+                .map_err(|e| e.under("links.controller_actuator"))?,
             sensors: Header {
                 session_id,
                 ..Default::default()
@@ -258,9 +262,10 @@ impl ControllerInbound {
         sensors_controller: &LinkFaults,
         tick_s: f64,
         session_id: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, FieldError> {
         Ok(ControllerInbound {
-            sensors: Inbound::new(sensors_controller, tick_s, SENSOR_LAG_TICKS)?,
+            sensors: Inbound::new(sensors_controller, tick_s, SENSOR_LAG_TICKS)
+                .map_err(|e| e.under("links.sensors_controller"))?,
             now: Header {
                 session_id,
                 ..Default::default()

@@ -3,6 +3,7 @@
 use driveline::engine;
 use driveline::params::{DrivelineParams, Switch};
 use driveline::SimplifiedModel;
+use hil_bus::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Default ECU sample time [ms] (paper §3.7: the VW ECU runs at 0.01 s).
@@ -269,7 +270,7 @@ impl Default for ControllerParams {
 
 impl ControllerParams {
     /// Reject impossible values, naming the key (`controller.<field>`).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let fields: [(&str, f64, bool); 23] = [
             ("period_ms", self.period_ms, false),
             ("gain", self.gain, false),
@@ -303,21 +304,25 @@ impl ControllerParams {
             let ok = v.is_finite() && if zero_ok { v >= 0.0 } else { v > 0.0 };
             if !ok {
                 let want = if zero_ok { ">= 0" } else { "> 0" };
-                return Err(format!(
-                    "controller.{k}: must be a finite number {want}, got {v}"
+                return Err(FieldError::new(
+                    format!("controller.{k}"),
+                    format!("must be a finite number {want}, got {v}"),
                 ));
             }
         }
         if self.period_ms > 100.0 {
-            return Err(format!(
-                "controller.period_ms: must be <= 100 ms, got {}",
-                self.period_ms
+            return Err(FieldError::new(
+                "controller.period_ms",
+                format!("must be <= 100 ms, got {}", self.period_ms),
             ));
         }
         if self.max_active_s < self.min_active_s {
-            return Err(format!(
-                "controller.max_active_s: must be >= min_active_s ({}), got {}",
-                self.min_active_s, self.max_active_s
+            return Err(FieldError::new(
+                "controller.max_active_s",
+                format!(
+                    "must be >= min_active_s ({}), got {}",
+                    self.min_active_s, self.max_active_s
+                ),
             ));
         }
         Ok(())
@@ -329,13 +334,16 @@ impl ControllerParams {
     }
 
     /// ECU period in plant ticks, or why it is not a whole number of them.
-    pub fn period_ticks(&self, tick_s: f64) -> Result<u64, String> {
+    pub fn period_ticks(&self, tick_s: f64) -> Result<u64, FieldError> {
         let ticks = self.period_s() / tick_s;
         if (ticks - ticks.round()).abs() > 1e-6 || ticks.round() < 1.0 {
-            return Err(format!(
-                "controller.period_ms: must be a whole number of plant ticks ({} ms), got {} ms",
-                tick_s * 1e3,
-                self.period_ms
+            return Err(FieldError::new(
+                "controller.period_ms",
+                format!(
+                    "must be a whole number of plant ticks ({} ms), got {} ms",
+                    tick_s * 1e3,
+                    self.period_ms
+                ),
             ));
         }
         Ok(ticks.round() as u64)
@@ -514,10 +522,11 @@ impl Ecu {
         p: &ControllerParams,
         plant: &DrivelineParams,
         gear: u32,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, FieldError> {
         p.validate()?;
         p.period_ticks(plant.sim.tick_s)?;
-        let model = SimplifiedModel::new(plant, gear).map_err(|e| e.to_string())?;
+        let model =
+            SimplifiedModel::new(plant, gear).map_err(|e| FieldError::new(e.key, e.reason))?;
         let (wn, zeta) = model.shuffle_mode();
         let wd = wn * (1.0 - zeta * zeta).max(1e-6).sqrt();
         let mu = match p.eq36_mu {
@@ -556,10 +565,13 @@ impl Ecu {
         let half_period = std::f64::consts::PI / shaper_wd;
         let delay = (half_period / p.period_s()).round() as usize;
         if delay + 1 >= SHAPER_HISTORY {
-            return Err(format!(
-                "controller.period_ms: the shaper's half period {half_period:.3} s needs {delay} samples at {} ms (at most {})",
-                p.period_ms,
-                SHAPER_HISTORY - 2
+            return Err(FieldError::new(
+                "controller.period_ms",
+                format!(
+                    "the shaper's half period {half_period:.3} s needs {delay} samples at {} ms (at most {})",
+                    p.period_ms,
+                    SHAPER_HISTORY - 2
+                ),
             ));
         }
         Ok(Ecu {

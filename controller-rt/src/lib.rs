@@ -41,7 +41,7 @@ pub mod task {
             p: &ControllerParams,
             plant: &DrivelineParams,
             gear: u32,
-        ) -> Result<Self, String> {
+        ) -> Result<Self, hil_bus::error::FieldError> {
             let period_ticks = p.period_ticks(plant.sim.tick_s)?;
             Ok(ControllerTask {
                 ecu: Ecu::new(kind, p, plant, gear)?,

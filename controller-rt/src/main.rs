@@ -32,7 +32,8 @@ fn main() {
         .unwrap_or_else(|e| bad(e));
     let params: DrivelineParams = args.section(&spec, "params").unwrap_or_else(|e| bad(e));
     let drive: DriveScenario = args.section(&spec, "drive").unwrap_or_else(|e| bad(e));
-    let task = ControllerTask::new(kind, &cp, &params, drive.gear).unwrap_or_else(|e| bad(e));
+    let task =
+        ControllerTask::new(kind, &cp, &params, drive.gear).unwrap_or_else(|e| bad(e.to_string()));
     let cfg = args
         .run_config(&spec, params.sim.tick_s, TaskPeriod::Controller)
         .unwrap_or_else(|e| bad(e));

@@ -3,6 +3,7 @@
 //!
 //! Every error names the file, the key and the reason, on one line.
 
+use hil_bus::error::FieldError;
 use std::path::Path;
 
 use actuator_model::ActuatorParams;
@@ -251,17 +252,17 @@ impl RunSpec {
             .map_err(|e| err(&format!("controller.{}", e.key), e.reason))?;
         controller_params
             .validate()
-            .map_err(|e| split_err(&file, &e))?;
+            .map_err(|e| field_err(&file, e))?;
         f.actuator
             .validate(params.clutch.nominal_clamp_force_n)
-            .map_err(|e| split_err(&file, &e))?;
-        f.links.validate().map_err(|e| split_err(&file, &e))?;
+            .map_err(|e| field_err(&file, e))?;
+        f.links.validate().map_err(|e| field_err(&file, e))?;
         // A phase must fit in its loop's period (the ECU's is `controller.period_ms`).
         let plant_period_ns = (params.sim.tick_s * 1e9).round() as u64;
         let controller_period_ns = (controller_params.period_ms * 1e6).round() as u64;
         f.timing
             .validate_with_periods(plant_period_ns, controller_period_ns)
-            .map_err(|e| split_err(&file, &e))?;
+            .map_err(|e| field_err(&file, e))?;
         if (f.actuator.tick_s - params.sim.tick_s).abs() > 1e-12 {
             return Err(err(
                 "actuator.tick_s",
@@ -269,7 +270,7 @@ impl RunSpec {
             ));
         }
         // Delays must fit the links' in-flight buffers (same sizes in every mode).
-        check_links(&f.links, params.sim.tick_s).map_err(|e| split_err(&file, &e))?;
+        check_links(&f.links, params.sim.tick_s).map_err(|e| field_err(&file, e))?;
         // The initial operating point must exist (e.g. a cruise speed).
         plant_rt::PlantTask::new(&params, &f.drive, 0).map_err(|e| {
             let key = e
@@ -280,7 +281,7 @@ impl RunSpec {
             err(&key, e.reason)
         })?;
         controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear)
-            .map_err(|e| split_err(&file, &e))?;
+            .map_err(|e| field_err(&file, e))?;
         let spec = RunSpec {
             scenario: f.name.unwrap_or_else(|| {
                 Path::new(scenario)
@@ -304,10 +305,10 @@ impl RunSpec {
 
 /// Builds every link as the loops do, so a delay longer than a link holds is
 /// bad input up front, not a process failing at start-up.
-fn check_links(links: &Links, tick_s: f64) -> Result<(), String> {
+fn check_links(links: &Links, tick_s: f64) -> Result<(), FieldError> {
     use hil_bus::link::{ActuatorLink, CommandLink, SensorLink};
-    fn named(name: &'static str) -> impl Fn(String) -> String {
-        move |e| format!("links.{name}.{e}")
+    fn named(name: &'static str) -> impl Fn(FieldError) -> FieldError {
+        move |e| e.under(&format!("links.{name}"))
     }
     SensorLink::new(&links.sensors_controller, tick_s).map_err(named("sensors_controller"))?;
     CommandLink::new(&links.controller_actuator, tick_s).map_err(named("controller_actuator"))?;
@@ -316,13 +317,12 @@ fn check_links(links: &Links, tick_s: f64) -> Result<(), String> {
     Ok(())
 }
 
-/// "key: reason" messages from the component validators → SpecError.
-fn split_err(file: &str, msg: &str) -> SpecError {
-    let (key, reason) = msg.split_once(": ").unwrap_or(("(value)", msg));
+/// A typed validation error of the bus's run-spec sections → SpecError.
+fn field_err(file: &str, e: FieldError) -> SpecError {
     SpecError {
         file: file.to_string(),
-        key: key.to_string(),
-        reason: reason.to_string(),
+        key: e.key,
+        reason: e.reason,
     }
 }
 

@@ -483,7 +483,9 @@ fn drive_link<T: Corruptible + Pod + std::fmt::Debug, const CAP: usize>(
         Err(e) => {
             // Refused, with a reason naming a field or the period; never for a valid config
             // whose delays fit.
-            prop_assert!(!e.is_empty() && !e.contains('\n'));
+            prop_assert!(
+                !e.key.is_empty() && !e.reason.is_empty() && !e.to_string().contains('\n')
+            );
             return Ok(());
         }
     };

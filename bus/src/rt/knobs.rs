@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::FieldError;
+
 /// Requested OS real-time settings, from the scenario's timing section or flags.
 /// Every field is optional; the default asks for nothing special.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -31,34 +33,38 @@ impl RtKnobs {
     }
 
     /// Checks the values before anything is applied; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         if let Some(p) = self.rt_priority {
             if !(1..=99).contains(&p) {
-                return Err(format!("rt_priority: must be in 1..=99, got {p}"));
+                return Err(FieldError::new(
+                    "rt_priority",
+                    format!("must be in 1..=99, got {p}"),
+                ));
             }
         }
         if let Some(cpus) = &self.cpus {
             if cpus.is_empty() {
-                return Err("cpus: must list at least one CPU".into());
+                return Err(FieldError::new("cpus", "must list at least one CPU"));
             }
-            if let Some(c) = cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
-                return Err(format!(
-                    "cpus: CPU index {c} is out of range (< {})",
-                    libc::CPU_SETSIZE
+            if let Some(c) = cpus.iter().find(|&&c| c >= CpuSet::CAPACITY) {
+                return Err(FieldError::new(
+                    "cpus",
+                    format!("CPU index {c} is out of range (< {})", CpuSet::CAPACITY),
                 ));
             }
         }
         if let Some(s) = self.timer_slack_ns {
             if s == 0 || s > 1_000_000_000 {
-                return Err(format!(
-                    "timer_slack_ns: must be in 1..=1000000000, got {s}"
+                return Err(FieldError::new(
+                    "timer_slack_ns",
+                    format!("must be in 1..=1000000000, got {s}"),
                 ));
             }
         }
         if self.spin_us > 100_000 {
-            return Err(format!(
-                "spin_us: must be at most 100000 (0.1 s), got {}",
-                self.spin_us
+            return Err(FieldError::new(
+                "spin_us",
+                format!("must be at most 100000 (0.1 s), got {}", self.spin_us),
             ));
         }
         Ok(())
@@ -423,28 +429,28 @@ mod tests {
         }
         .validate()
         .unwrap_err();
-        assert!(e.starts_with("rt_priority:"), "{e}");
+        assert_eq!(e.key, "rt_priority", "{e}");
         let e = RtKnobs {
             cpus: Some(vec![]),
             ..Default::default()
         }
         .validate()
         .unwrap_err();
-        assert!(e.starts_with("cpus:"), "{e}");
+        assert_eq!(e.key, "cpus", "{e}");
         let e = RtKnobs {
             timer_slack_ns: Some(0),
             ..Default::default()
         }
         .validate()
         .unwrap_err();
-        assert!(e.starts_with("timer_slack_ns:"), "{e}");
+        assert_eq!(e.key, "timer_slack_ns", "{e}");
         let e = RtKnobs {
             spin_us: 1_000_000,
             ..Default::default()
         }
         .validate()
         .unwrap_err();
-        assert!(e.starts_with("spin_us:"), "{e}");
+        assert_eq!(e.key, "spin_us", "{e}");
     }
 
     #[test]

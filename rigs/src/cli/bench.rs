@@ -32,7 +32,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     };
     knobs
         .validate()
-        .map_err(|e| bad(format!("--{}", e.replace('_', "-"))))?;
+        .map_err(|e| bad(format!("--{}: {}", e.key.replace('_', "-"), e.reason)))?;
     // The full rig, realtime, for `seconds` of the tip-in (event at 6 s),
     // then lockstep (event and spin waits): the same knobs as the floor, as
     // `[timing]`, so every loop gets the default layout derived from them

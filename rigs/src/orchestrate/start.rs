@@ -31,7 +31,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     let controller_every_ticks = spec
         .controller_params
         .period_ticks(spec.params.sim.tick_s)
-        .map_err(bad)?;
+        .map_err(|e| bad(e.to_string()))?;
     let ext = &opts.external;
     let cfg = services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = services::cleanup_stale(&cfg);

@@ -1,0 +1,43 @@
+//! The typed error of every validation in this crate (and of the ECU's and
+//! the actuator's parameters): a dotted key and why its value is refused.
+//! The rig turns it into its one-line bad-input message (`file: key: reason`)
+//! without parsing text.
+
+/// A refused value: `key` names it (dotted, e.g. `links.sensors_controller.delay_ms`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {reason}")]
+pub struct FieldError {
+    pub key: String,
+    pub reason: String,
+}
+
+impl FieldError {
+    pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
+        FieldError {
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The same error one table further out: `prefix.key`.
+    pub fn under(mut self, prefix: &str) -> Self {
+        self.key = format!("{prefix}.{}", self.key);
+        self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FieldError;
+
+    #[test]
+    fn names_the_key_and_nests() {
+        let e =
+            FieldError::new("delay_ms", "must be >= 0, got -1").under("links.sensors_controller");
+        assert_eq!(e.key, "links.sensors_controller.delay_ms");
+        assert_eq!(
+            e.to_string(),
+            "links.sensors_controller.delay_ms: must be >= 0, got -1"
+        );
+    }
+}
