@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::FieldError;
+use crate::files::FileError;
 
 /// Requested OS real-time settings, from the scenario's timing section or flags.
 /// Every field is optional; the default asks for nothing special.
@@ -319,19 +320,24 @@ pub struct CpuDmaLatency {
     pub latency_us: i32,
 }
 
+/// The PM QoS request (`timing.cpu_dma_latency_us`) was refused.
+#[derive(Debug, thiserror::Error)]
+#[error("cpu_dma_latency_us: {0}")]
+pub struct CpuDmaLatencyError(pub FileError);
+
 /// Requests a CPU wake-up latency limit of `latency_us` (0 = never sleep
 /// deeper than polling) for as long as the returned guard lives. Needs root
 /// (the file is mode 600). Not real-time safe; call before the loops.
-pub fn request_cpu_dma_latency(latency_us: i32) -> Result<CpuDmaLatency, String> {
+pub fn request_cpu_dma_latency(latency_us: i32) -> Result<CpuDmaLatency, CpuDmaLatencyError> {
     use std::io::Write as _;
-    let path = "/dev/cpu_dma_latency";
+    let path = std::path::Path::new("/dev/cpu_dma_latency");
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .open(path)
-        .map_err(|e| format!("cpu_dma_latency_us: {path}: {e}"))?;
+        .map_err(|e| CpuDmaLatencyError(FileError::new(path, "open", e)))?;
     // The kernel takes a binary s32 (or a hex string); binary is unambiguous.
     f.write_all(&latency_us.to_ne_bytes())
-        .map_err(|e| format!("cpu_dma_latency_us: writing {path}: {e}"))?;
+        .map_err(|e| CpuDmaLatencyError(FileError::new(path, "write", e)))?;
     Ok(CpuDmaLatency {
         _file: f,
         latency_us,
