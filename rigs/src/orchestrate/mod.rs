@@ -61,7 +61,7 @@ struct Rig {
     observer: crate::external::Observer,
     procs: Vec<procs::Proc>,
     /// PM QoS request held for the run (see `hil_bus::rt`).
-    dma_latency: Option<Result<hil_bus::rt::CpuDmaLatency, String>>,
+    dma_latency: Option<Result<hil_bus::rt::CpuDmaLatency, hil_bus::rt::CpuDmaLatencyError>>,
     viewer_obtained: Option<hil_bus::rt::RtObtained>,
     /// When the ports were connected.
     wall0: Instant,
