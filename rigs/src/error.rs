@@ -22,8 +22,8 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 pub struct BadInput(pub String);
 
 /// A [`BadInput`] as an `anyhow::Error`.
-pub fn bad(msg: impl Into<String>) -> anyhow::Error {
-    anyhow::Error::new(BadInput(msg.into()))
+pub fn bad(msg: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::Error::new(BadInput(msg.to_string()))
 }
 
 /// 2 for bad input, 1 for everything else.

@@ -61,8 +61,8 @@ impl std::fmt::Display for BadRecording {
 }
 impl std::error::Error for BadRecording {}
 
-fn bad(msg: impl Into<String>) -> BadRecording {
-    BadRecording(msg.into())
+fn bad(msg: impl std::fmt::Display) -> BadRecording {
+    BadRecording(msg.to_string())
 }
 
 /// `v` in send order: by the sender's clock, then its count (an unstamped,
@@ -742,7 +742,7 @@ pub struct ReplayArgs {
     pub quiet: bool,
 }
 
-fn bad_input(msg: impl Into<String>) -> anyhow::Error {
+fn bad_input(msg: impl std::fmt::Display) -> anyhow::Error {
     crate::error::bad(msg)
 }
 
