@@ -181,9 +181,13 @@ fn killing_the_python_ecu_mid_run_makes_the_actuator_fail_safe() {
         .iter()
         .find(|(p, k, _)| p == "controller" && k == "external-silent")
         .unwrap_or_else(|| panic!("no external-silent\n{ctx}"));
+    // The fail-safe the kill caused: the episode nearest the silence (a
+    // Python ECU stalled once at start-up on a loaded machine, and the rig
+    // rightly reported that episode too).
     let failsafe = f
         .iter()
-        .find(|(p, k, _)| p == "actuator" && k == "failsafe")
+        .filter(|(p, k, _)| p == "actuator" && k == "failsafe")
+        .min_by(|a, b| (a.2 - silent.2).abs().total_cmp(&(b.2 - silent.2).abs()))
         .unwrap_or_else(|| panic!("no failsafe\n{ctx}"));
     assert!(
         failsafe.2 > 2.0 && failsafe.2 < 9.0,
