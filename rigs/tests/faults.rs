@@ -1430,4 +1430,98 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
     );
     assert!(samples > 500 && samples < 10_000, "{samples}");
     assert_eq!(samples as u64, s.trace.samples);
+
+    // The interrupted run replays (up to its last complete tick: after a
+    // clean Ctrl-C every recorded tick is complete) and every replayed row
+    // equals the recorded one bit for bit.
+    let replay_dir = run.dir.join("replay");
+    let out = rig()
+        .args([
+            "replay",
+            run.dir.to_str().unwrap(),
+            "--out",
+            replay_dir.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains(&format!("replayed {samples} plant ticks")),
+        "{stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(replay_dir.join("replay.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["bit_exact"], true, "{report}");
+    let replayed = viewer::rrd::read_trace(replay_dir.join("trace.rrd")).unwrap();
+    let mut compared = 0usize;
+    for entity in ["/vehicle", "/clutch", "/actuator", "/controller"] {
+        let (a, b) = (t.entity(entity).unwrap(), replayed.entity(entity).unwrap());
+        assert!(
+            !b.is_empty() && b.len() <= a.len(),
+            "{entity}: {} replayed rows of {}",
+            b.len(),
+            a.len()
+        );
+        assert_eq!(a.series_names, b.series_names, "{entity}");
+        for (i, &tick) in b.tick.iter().enumerate() {
+            let j = a.tick.iter().position(|&k| k == tick).unwrap();
+            for (ca, cb) in a.values.iter().zip(&b.values) {
+                assert_eq!(ca[j].to_bits(), cb[i].to_bits(), "{entity} tick {tick}");
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 10_000, "{compared} values compared");
+
+    // The same run with its recording cut (a logger stopped mid-write: no
+    // footer, the last ticks incomplete) replays up to its last complete
+    // tick and says so; what it replays still equals the recording.
+    let cut_dir = tmp.path().join("cut");
+    std::fs::create_dir_all(&cut_dir).unwrap();
+    for f in ["run.json", "summary.json", "viewer.json"] {
+        std::fs::copy(run.dir.join(f), cut_dir.join(f)).unwrap();
+    }
+    let bytes = std::fs::read(run.dir.join("trace.rrd")).unwrap();
+    std::fs::write(cut_dir.join("trace.rrd"), &bytes[..bytes.len() * 7 / 10]).unwrap();
+    let cut_replay = cut_dir.join("replay");
+    let out = rig()
+        .args([
+            "replay",
+            cut_dir.to_str().unwrap(),
+            "--out",
+            cut_replay.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("interrupted run"), "{stdout}");
+    let cut = viewer::rrd::read_trace(cut_replay.join("trace.rrd")).unwrap();
+    let (a, b) = (
+        t.entity("/vehicle").unwrap(),
+        cut.entity("/vehicle").unwrap(),
+    );
+    assert!(
+        b.len() > 100 && b.len() < a.len(),
+        "{} of {} ticks",
+        b.len(),
+        a.len()
+    );
+    for (ca, cb) in a.values.iter().zip(&b.values) {
+        for i in 0..b.len() {
+            assert_eq!(ca[i].to_bits(), cb[i].to_bits(), "/vehicle row {i}");
+        }
+    }
 }

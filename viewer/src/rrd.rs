@@ -109,7 +109,8 @@ impl Trace {
     /// with the header's tick and simulated time from the rows' timelines.
     ///
     /// Every entity is read on its own rows; the groups of one message must
-    /// have the same rows. Fails (naming the file, entity and series) when
+    /// have the same rows (in a file without footer: the same first rows,
+    /// and the message ends where the shortest group ends). Fails (naming the file, entity and series) when
     /// an entity or series is missing or a column has another length: a
     /// missing signal never silently becomes 0. Returns `Ok(None)` when none
     /// of the entities exists (the process sent nothing).
@@ -122,44 +123,53 @@ impl Trace {
         if groups.iter().all(|g| self.entity(g.entity).is_none()) {
             return Ok(None);
         }
-        let mut out: Vec<T> = Vec::new();
-        let mut rows: &[i64] = &[];
-        for (gi, g) in groups.iter().enumerate() {
+        let mut entities = Vec::with_capacity(groups.len());
+        for g in groups {
             let e = self
                 .entity(g.entity)
                 .ok_or_else(|| anyhow::anyhow!("{path}: no {} data", g.entity))?;
-            if gi == 0 {
-                rows = &e.tick;
-                out = (0..e.len())
-                    .map(|i| {
-                        let mut m = T::default();
-                        let h = header(&mut m);
-                        h.tick = e.tick[i] as u64;
-                        h.sim_time_ns = e.sim_time_ns[i] as u64;
-                        m
-                    })
-                    .collect();
-            } else {
-                anyhow::ensure!(
-                    e.tick == rows,
-                    "{path}: {}: {} rows, not on the rows of {} ({})",
-                    g.entity,
-                    e.len(),
-                    groups[0].entity,
-                    out.len()
-                );
-            }
+            entities.push(e);
+        }
+        // The rows every group has. A file without footer (a logger stopped
+        // mid-write) ends each entity after its last flushed block, so the
+        // groups of one message may stop at different rows: then the common
+        // prefix is the message's. A finished file must agree exactly.
+        let rows: &[i64] = &entities[0].tick;
+        let mut n = rows.len();
+        for (g, e) in groups.iter().zip(&entities).skip(1) {
+            let common = n.min(e.len());
+            let agree = e.tick[..common] == rows[..common];
+            anyhow::ensure!(
+                agree && (e.len() == n || !self.has_footer),
+                "{path}: {}: {} rows, not on the rows of {} ({})",
+                g.entity,
+                e.len(),
+                groups[0].entity,
+                rows.len()
+            );
+            n = common;
+        }
+        let first = entities[0];
+        let mut out: Vec<T> = (0..n)
+            .map(|i| {
+                let mut m = T::default();
+                let h = header(&mut m);
+                h.tick = first.tick[i] as u64;
+                h.sim_time_ns = first.sim_time_ns[i] as u64;
+                m
+            })
+            .collect();
+        for (g, e) in groups.iter().zip(&entities) {
             for s in g.signals {
                 let (_, v) = e.series(s.series).ok_or_else(|| {
                     anyhow::anyhow!("{path}: {}: series {} missing", g.entity, s.series)
                 })?;
                 anyhow::ensure!(
-                    v.len() == out.len(),
-                    "{path}: {}/{}: {} rows, expected {}",
+                    v.len() >= n,
+                    "{path}: {}/{}: {} rows, expected {n}",
                     g.entity,
                     s.series,
-                    v.len(),
-                    out.len()
+                    v.len()
                 );
                 for (m, &x) in out.iter_mut().zip(v) {
                     (s.set)(m, x);
