@@ -73,19 +73,15 @@ impl Role {
     }
 }
 
-/// Parses and checks `--external` / `--connect-timeout`.
-pub fn parse(external: &[String], connect_timeout_s: f64) -> anyhow::Result<Vec<Role>> {
+/// Parses `--external` (duplicates collapse); `--connect-timeout` is checked
+/// with the other run options (`orchestrate::RunOptions::validated`).
+pub fn parse(external: &[String]) -> anyhow::Result<Vec<Role>> {
     let mut roles = Vec::new();
     for e in external {
         let r = Role::parse(e)?;
         if !roles.contains(&r) {
             roles.push(r);
         }
-    }
-    if !(connect_timeout_s.is_finite() && connect_timeout_s > 0.0) {
-        return Err(bad(format!(
-            "--connect-timeout: must be a finite number of seconds > 0, got {connect_timeout_s}"
-        )));
     }
     Ok(roles)
 }
@@ -500,16 +496,14 @@ mod tests {
 
     #[test]
     fn roles_parse_and_decide_what_is_spawned() {
-        let roles = parse(&["controller".into(), "ecu".into()], 5.0).unwrap();
+        let roles = parse(&["controller".into(), "ecu".into()]).unwrap();
         assert_eq!(roles, vec![Role::Controller]);
         assert!(!spawns("controller-rt", &roles));
         assert!(spawns("actuator-model", &roles));
         assert!(spawns("plant-rt", &roles));
         assert_eq!(expected_sensor_subscribers(&roles), 3);
         assert_eq!(expected_sensor_subscribers(&[Role::Actuator]), 2);
-        let e = parse(&["plant".into()], 5.0).unwrap_err();
+        let e = parse(&["plant".into()]).unwrap_err();
         assert!(e.to_string().starts_with("--external plant:"), "{e}");
-        assert!(parse(&[], 0.0).is_err());
-        assert!(parse(&[], f64::NAN).is_err());
     }
 }

@@ -1459,26 +1459,22 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
         serde_json::from_str(&std::fs::read_to_string(replay_dir.join("replay.json")).unwrap())
             .unwrap();
     assert_eq!(report["bit_exact"], true, "{report}");
-    let replayed = viewer::rrd::read_trace(replay_dir.join("trace.rrd")).unwrap();
-    let mut compared = 0usize;
-    for entity in ["/vehicle", "/clutch", "/actuator", "/controller"] {
-        let (a, b) = (t.entity(entity).unwrap(), replayed.entity(entity).unwrap());
-        assert!(
-            !b.is_empty() && b.len() <= a.len(),
-            "{entity}: {} replayed rows of {}",
-            b.len(),
-            a.len()
-        );
-        assert_eq!(a.series_names, b.series_names, "{entity}");
-        for (i, &tick) in b.tick.iter().enumerate() {
-            let j = a.tick.iter().position(|&k| k == tick).unwrap();
-            for (ca, cb) in a.values.iter().zip(&b.values) {
-                assert_eq!(ca[j].to_bits(), cb[i].to_bits(), "{entity} tick {tick}");
-                compared += 1;
-            }
-        }
-    }
-    assert!(compared > 10_000, "{compared} values compared");
+    // The criterion: `rig inspect A --diff B` exits 0.
+    let diff = rig()
+        .args([
+            "inspect",
+            run.dir.join("trace.rrd").to_str().unwrap(),
+            "--diff",
+            replay_dir.join("trace.rrd").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        diff.status.code(),
+        Some(0),
+        "the replay of the interrupted run differs:\n{}",
+        String::from_utf8_lossy(&diff.stdout)
+    );
 
     // The same run with its recording cut (a logger stopped mid-write: no
     // footer, the last ticks incomplete) replays up to its last complete

@@ -84,7 +84,7 @@ impl RunArgs {
             kill: self.kill.as_deref().map(str::parse).transpose()?,
             restart_after_s: self.restart_after,
             quiet: self.quiet,
-            external: crate::external::parse(&self.external, self.connect_timeout)?,
+            external: crate::external::parse(&self.external)?,
             connect_timeout_s: self.connect_timeout,
         }
         .validated()
@@ -345,31 +345,19 @@ pub fn list() -> anyhow::Result<ExitCode> {
         );
     }
     println!("\nParameters (--set KEY=VALUE; driveline keys with or without the params. prefix):");
-    println!(
-        "{}",
-        plant_rt::params::DEFAULT_PARAMS_TOML
-            .lines()
+    // Every line indented by two spaces (blank lines of the defaults dropped).
+    let indented = |text: &str| {
+        text.lines()
             .filter(|l| !l.trim().is_empty())
             .map(|l| format!("  {l}"))
             .collect::<Vec<_>>()
             .join("\n")
-    );
+    };
+    println!("{}", indented(plant_rt::params::DEFAULT_PARAMS_TOML));
     let c = toml::to_string(&controller_rt::ControllerParams::default())?;
-    println!(
-        "\n  [controller]   # plus name = \"...\"\n{}",
-        c.lines()
-            .map(|l| format!("  {l}"))
-            .collect::<Vec<_>>()
-            .join("\n")
-    );
+    println!("\n  [controller]   # plus name = \"...\"\n{}", indented(&c));
     let act = toml::to_string(&actuator_model::ActuatorParams::default())?;
-    println!(
-        "\n  [actuator]\n{}",
-        act.lines()
-            .map(|l| format!("  {l}"))
-            .collect::<Vec<_>>()
-            .join("\n")
-    );
+    println!("\n  [actuator]\n{}", indented(&act));
     println!(
         "\n  [links.<sensors_controller|controller_actuator|actuator_plant|controller_plant>]"
     );

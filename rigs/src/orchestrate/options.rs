@@ -179,5 +179,14 @@ mod tests {
         o.restart_after_s = Some(0.5);
         assert!(o.validated().is_ok());
         assert!("sometimes".parse::<OnDeath>().is_err());
+        for t in [0.0, -1.0, f64::NAN] {
+            let mut o = RunOptions::new(Mode::Realtime);
+            o.connect_timeout_s = t;
+            assert!(o
+                .validated()
+                .unwrap_err()
+                .to_string()
+                .contains("--connect-timeout"));
+        }
     }
 }

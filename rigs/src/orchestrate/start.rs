@@ -148,28 +148,11 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     } else {
         Duration::from_secs_f64(opts.connect_timeout_s)
     };
-    let subscribers = |count: Option<usize>| count.unwrap_or(0);
     let ready = wait_until(ready_timeout, &mut procs, || {
-        let sensors = subscribers(
-            bus.topic::<topic::PlantSensors>()
-                .ok()
-                .map(|t| t.dynamic_config().number_of_subscribers()),
-        );
-        let state = subscribers(
-            bus.topic::<topic::PlantState>()
-                .ok()
-                .map(|t| t.dynamic_config().number_of_subscribers()),
-        );
-        let control = subscribers(
-            bus.topic::<topic::RigControl>()
-                .ok()
-                .map(|t| t.dynamic_config().number_of_subscribers()),
-        );
-        let actuator = subscribers(
-            bus.topic::<topic::ActuatorState>()
-                .ok()
-                .map(|t| t.dynamic_config().number_of_subscribers()),
-        );
+        let sensors = subscribers_of::<topic::PlantSensors>(&bus);
+        let state = subscribers_of::<topic::PlantState>(&bus);
+        let control = subscribers_of::<topic::RigControl>(&bus);
+        let actuator = subscribers_of::<topic::ActuatorState>(&bus);
         let _ = control_pub.update_connections();
         sensors >= sensor_subs
             && state >= 2
@@ -227,6 +210,13 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         reports: BTreeMap::new(),
         rejected_reports: 0,
     })
+}
+
+/// Subscribers now connected to topic `T` (0 while it does not exist).
+fn subscribers_of<T: services::Topic>(bus: &Bus) -> usize {
+    bus.topic::<T>()
+        .map(|t| t.dynamic_config().number_of_subscribers())
+        .unwrap_or(0)
 }
 
 /// Polls `ready` until it holds; fails when a child exits, on Ctrl-C or after `timeout`.
