@@ -665,15 +665,23 @@ mod tests {
 fn merge_bus<T: Default + HasHeader>(
     t: &viewer::rrd::Trace,
     group: &'static hil_bus::signals::Group<T>,
-    msgs: &mut [T],
+    msgs: &mut Vec<T>,
     copy: fn(&mut T, &T),
 ) -> anyhow::Result<bool> {
     fn hdr<T: HasHeader>(m: &mut T) -> &mut Header {
         m.header_mut()
     }
-    let Some(bus) = t.messages(&[group], hdr::<T>)? else {
+    let Some(mut bus) = t.messages(&[group], hdr::<T>)? else {
         return Ok(false);
     };
+    if !t.has_footer {
+        // A writer stopped mid-run flushed the bookkeeping and the signals
+        // of the same message separately: the message ends where the
+        // shorter of the two ends.
+        let n = bus.len().min(msgs.len());
+        bus.truncate(n);
+        msgs.truncate(n);
+    }
     anyhow::ensure!(
         bus.len() == msgs.len()
             && bus
@@ -710,6 +718,11 @@ pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)
         m.sensors_used = b.sensors_used;
         m.command_used = b.command_used;
     })?;
+    // The plant publishes its state and its sensors every tick; a file cut
+    // mid-write may hold fewer of the latter: the run's record ends there.
+    if !t.has_footer && rec.sensors.len() < rec.plant.len() {
+        rec.plant.truncate(rec.sensors.len());
+    }
     // A controller that sent nothing has neither entity.
     if !rec.commands.is_empty() {
         all &= merge_bus(t, &signals::COMMAND_BUS, &mut rec.commands, |m, b| {
@@ -858,6 +871,39 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
         &crate::ui::timestamp(),
     );
     write_trace(&r.trace, &out.join("trace.rrd"), &id, &name)?;
+    // The replay checks itself as `rig inspect A --diff B` would: a bit-exact
+    // replay that differs from its recording is a bug (or a bus that lost a
+    // message the recording cannot show), never a silent success.
+    let written = viewer::rrd::read_trace(out.join("trace.rrd"))?;
+    let check = viewer::diff(&t, &written, 0.0, 0.0);
+    let differing: Vec<String> = check
+        .differing()
+        // A file without footer is compared on the rows both hold: its last
+        // messages may lack their bus bookkeeping (cut between the two).
+        .filter(|d| (r.complete && t.has_footer) || d.out_of_tolerance > 0)
+        .map(|d| match &d.worst {
+            Some(w) => format!(
+                "{}: {} differs at sim_time {:.3} s ({} recorded, {} replayed)",
+                d.entity,
+                d.series,
+                w.sim_time_ns as f64 * 1e-9,
+                w.a,
+                w.b
+            ),
+            None => format!(
+                "{}: {}: {} rows recorded, {} replayed",
+                d.entity, d.series, d.len_a, d.len_b
+            ),
+        })
+        .chain(
+            check
+                .missing_in_a
+                .iter()
+                .chain(&check.missing_in_b)
+                .cloned(),
+        )
+        .collect();
+    let verified = differing.is_empty();
     let controller_period = spec
         .controller_params
         .period_ticks(spec.params.sim.tick_s)
@@ -865,8 +911,10 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
     let recorded_links = crate::links::from_trace(&rec, controller_period);
     let report = serde_json::json!({
         "recording": dir.display().to_string(),
-        "bit_exact": r.not_exact.is_empty(),
+        "bit_exact": r.not_exact.is_empty() && verified,
         "not_exact": r.not_exact,
+        "equals_recording": verified,
+        "differences": differing,
         "complete": r.complete,
         "last_tick": r.last_tick,
         "not_replayed_steps": r.not_replayed,
@@ -903,10 +951,24 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
                 r.last_tick.map_or("-".into(), |t| t.to_string()),
                 r.not_replayed
             );
-        }
-        if r.not_exact.is_empty() {
+        } else if !t.has_footer {
             println!(
-                "bit-exact: `rig inspect {} --diff {}` compares them",
+                "the recording has no footer (its logger stopped mid-write: an interrupted run): every plant tick replayed; rows without their bus bookkeeping are not"
+            );
+        }
+        if exact && !verified {
+            println!(
+                "the replay DIFFERS from the recording ({} series; `rig inspect {} --diff {}` shows them):",
+                differing.len(),
+                rrd.display(),
+                out.join("trace.rrd").display()
+            );
+            for d in differing.iter().take(5) {
+                println!("  {d}");
+            }
+        } else if r.not_exact.is_empty() {
+            println!(
+                "bit-exact: every recorded signal replayed equal (checked as `rig inspect {} --diff {}`)",
                 rrd.display(),
                 out.join("trace.rrd").display()
             );
@@ -921,6 +983,10 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
         if a.profile {
             println!("link profile: {}", out.join("links-profile.toml").display());
         }
+    }
+    // A what-if is meant to differ; a replay of the recorded spec is not.
+    if exact && !verified {
+        return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
     }
     Ok(std::process::ExitCode::SUCCESS)
 }

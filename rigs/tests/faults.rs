@@ -1478,46 +1478,65 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
 
     // The same run with its recording cut (a logger stopped mid-write: no
     // footer, the last ticks incomplete) replays up to its last complete
-    // tick and says so; what it replays still equals the recording.
-    let cut_dir = tmp.path().join("cut");
-    std::fs::create_dir_all(&cut_dir).unwrap();
-    for f in ["run.json", "summary.json", "viewer.json"] {
-        std::fs::copy(run.dir.join(f), cut_dir.join(f)).unwrap();
-    }
+    // tick and says so; what it replays still equals the recording. Several
+    // cut points: where a cut falls decides which entity ends first (CI once
+    // cut between a message's signals and its bus bookkeeping).
     let bytes = std::fs::read(run.dir.join("trace.rrd")).unwrap();
-    std::fs::write(cut_dir.join("trace.rrd"), &bytes[..bytes.len() * 7 / 10]).unwrap();
-    let cut_replay = cut_dir.join("replay");
-    let out = rig()
-        .args([
-            "replay",
-            cut_dir.to_str().unwrap(),
-            "--out",
-            cut_replay.to_str().unwrap(),
-        ])
-        .output()
+    for tenths in [4, 5, 6, 7, 8, 9] {
+        let cut_dir = tmp.path().join(format!("cut-{tenths}"));
+        std::fs::create_dir_all(&cut_dir).unwrap();
+        for f in ["run.json", "summary.json", "viewer.json"] {
+            std::fs::copy(run.dir.join(f), cut_dir.join(f)).unwrap();
+        }
+        std::fs::write(
+            cut_dir.join("trace.rrd"),
+            &bytes[..bytes.len() * tenths / 10],
+        )
         .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(stdout.contains("interrupted run"), "{stdout}");
-    let cut = viewer::rrd::read_trace(cut_replay.join("trace.rrd")).unwrap();
-    let (a, b) = (
-        t.entity("/vehicle").unwrap(),
-        cut.entity("/vehicle").unwrap(),
-    );
-    assert!(
-        b.len() > 100 && b.len() < a.len(),
-        "{} of {} ticks",
-        b.len(),
-        a.len()
-    );
-    for (ca, cb) in a.values.iter().zip(&b.values) {
-        for i in 0..b.len() {
-            assert_eq!(ca[i].to_bits(), cb[i].to_bits(), "/vehicle row {i}");
+        let cut_replay = cut_dir.join("replay");
+        let out = rig()
+            .args([
+                "replay",
+                cut_dir.to_str().unwrap(),
+                "--out",
+                cut_replay.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "cut at {tenths}/10: {stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(stdout.contains("interrupted run"), "{stdout}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(cut_replay.join("replay.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            report["equals_recording"], true,
+            "cut at {tenths}/10: {report}"
+        );
+        let cut = viewer::rrd::read_trace(cut_replay.join("trace.rrd")).unwrap();
+        let (a, b) = (
+            t.entity("/vehicle").unwrap(),
+            cut.entity("/vehicle").unwrap(),
+        );
+        assert!(
+            b.len() > 100 && b.len() < a.len(),
+            "cut at {tenths}/10: {} of {} ticks",
+            b.len(),
+            a.len()
+        );
+        for (ca, cb) in a.values.iter().zip(&b.values) {
+            for i in 0..b.len() {
+                assert_eq!(
+                    ca[i].to_bits(),
+                    cb[i].to_bits(),
+                    "cut at {tenths}/10: /vehicle row {i}"
+                );
+            }
         }
     }
 }

@@ -464,6 +464,24 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
         let trace = read(run);
         let v = trace.entity("/vehicle").expect("/vehicle in trace.rrd");
         assert_eq!(v.len(), 10_000, "{what}: /vehicle rows in trace.rrd");
+        // Listed by name in the viewer (not `<unknown>`), opening on
+        // `sim_time` with the whole run in view.
+        let name = trace.recording_name.as_deref().unwrap_or_default();
+        let prefix = format!(
+            "tip-in / {} / realtime / ",
+            s["controller"].as_str().unwrap()
+        );
+        assert!(name.starts_with(&prefix), "{what}: recording name {name:?}");
+        assert_eq!(
+            trace.blueprint_timeline.as_deref(),
+            Some("sim_time"),
+            "{what}"
+        );
+        assert_eq!(
+            trace.blueprint_play_state.as_deref(),
+            Some("Following"),
+            "{what}"
+        );
         assert!(
             v.tick.iter().enumerate().all(|(i, &k)| k == i as i64),
             "{what}: /vehicle ticks are not 0..10000"

@@ -20,7 +20,7 @@ use anyhow::Context as _;
 use rerun::external::arrow::array::{Array as _, AsArray as _, ListArray};
 use rerun::external::arrow::datatypes::Float64Type;
 use rerun::log::{Chunk, LogMsg};
-use rerun::{Scalars, SeriesLines, SeriesPoints, StoreKind, TimelineName};
+use rerun::{RecordingInfo, Scalars, SeriesLines, SeriesPoints, StoreKind, TimelineName};
 
 use hil_bus::msg::Header;
 use hil_bus::signals::Group;
@@ -87,6 +87,14 @@ pub struct Trace {
     pub chunks: usize,
     /// Chunks of the blueprint store (layout), not data.
     pub blueprint_chunks: usize,
+    /// The recording's name (`RecordingInfo:name` in `/__properties`): what
+    /// the Rerun viewer shows in its recordings list (`<unknown>` if none).
+    pub recording_name: Option<String>,
+    /// Timeline the blueprint's time panel opens on (`sim_time` for ours).
+    pub blueprint_timeline: Option<String>,
+    /// The blueprint's play state (`Following`: the cursor at the end, the
+    /// whole run in view; `Playing` starts from the first sample).
+    pub blueprint_play_state: Option<String>,
     /// Recording chunks whose shape is not a clutch-hil series block.
     pub skipped_chunks: usize,
 }
@@ -230,11 +238,6 @@ pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
                 trace.recording_id = Some(info.info.store_id.recording_id().to_string());
             }
             LogMsg::ArrowMsg(store_id, arrow_msg) => {
-                if store_id.kind() != StoreKind::Recording {
-                    trace.blueprint_chunks += 1;
-                    continue;
-                }
-                trace.chunks += 1;
                 let chunk = match Chunk::from_arrow_msg(&arrow_msg) {
                     Ok(chunk) => chunk,
                     Err(err) => {
@@ -243,6 +246,19 @@ pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
                         break;
                     }
                 };
+                if store_id.kind() != StoreKind::Recording {
+                    trace.blueprint_chunks += 1;
+                    read_time_panel(&mut trace, &chunk);
+                    continue;
+                }
+                trace.chunks += 1;
+                if chunk.entity_path() == &rerun::EntityPath::properties() {
+                    let name = RecordingInfo::descriptor_name().component;
+                    if let Some(name) = last_value::<rerun::components::Name>(&chunk, name) {
+                        trace.recording_name = Some(name.to_string());
+                    }
+                    continue;
+                }
                 let acc = accs.entry(chunk.entity_path().to_string()).or_default();
                 if !add_chunk(acc, &chunk, &sim_time, &tick) {
                     trace.skipped_chunks += 1;
@@ -281,6 +297,28 @@ pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
         .map(|(path, acc)| (path, finish_entity(acc)))
         .collect();
     Ok(trace)
+}
+
+/// The last value of `component` in `chunk`, deserialized as `C`.
+fn last_value<C: rerun::Loggable>(
+    chunk: &Chunk,
+    component: rerun::ComponentIdentifier,
+) -> Option<C> {
+    let list = chunk.components().get_array(component)?;
+    let last = list.len().checked_sub(1)?;
+    C::from_arrow(&*list.value(last)).ok()?.pop()
+}
+
+/// The time panel's timeline and play state, from a blueprint chunk.
+fn read_time_panel(trace: &mut Trace, chunk: &Chunk) {
+    use rerun::blueprint::components::{PlayState, TimelineName as Timeline};
+    use rerun::external::re_sdk_types::blueprint::archetypes::TimePanelBlueprint as Panel;
+    if let Some(t) = last_value::<Timeline>(chunk, Panel::descriptor_timeline().component) {
+        trace.blueprint_timeline = Some(t.as_str().to_owned());
+    }
+    if let Some(p) = last_value::<PlayState>(chunk, Panel::descriptor_play_state().component) {
+        trace.blueprint_play_state = Some(format!("{p:?}"));
+    }
 }
 
 /// Folds one chunk into the accumulator; false if the chunk was not understood.
@@ -356,16 +394,23 @@ fn finish_entity(acc: Acc) -> EntityTrace {
     if !(1..rows).all(|i| key(i - 1) <= key(i)) {
         order.sort_by_key(|&i| key(i));
     }
-    let mut values = vec![Vec::with_capacity(rows); width];
-    for &i in &order {
-        for (c, column) in values.iter_mut().enumerate() {
-            column.push(acc.values[i * width + c]);
-        }
-    }
     let mut series_names = acc.names.unwrap_or_default();
     // Unnamed (or short-named) columns get their index as name.
     for c in series_names.len()..width {
         series_names.push(c.to_string());
+    }
+    // One column per name, always: an entity whose names were written but
+    // none of its rows (a file cut early) has empty columns, and names
+    // without a value (a malformed file) read as NaN.
+    let mut values = vec![Vec::with_capacity(rows); series_names.len()];
+    for &i in &order {
+        for (c, column) in values.iter_mut().enumerate() {
+            column.push(if c < width {
+                acc.values[i * width + c]
+            } else {
+                f64::NAN
+            });
+        }
     }
     EntityTrace {
         series_names,
@@ -393,6 +438,11 @@ pub struct EntitySummary {
 pub struct Summary {
     pub path: PathBuf,
     pub recording_id: Option<String>,
+    /// Name shown in the viewer's recordings list.
+    pub recording_name: Option<String>,
+    /// Timeline and play state the embedded blueprint opens on.
+    pub blueprint_timeline: Option<String>,
+    pub blueprint_play_state: Option<String>,
     pub entities: Vec<EntitySummary>,
     /// Rows over all entities.
     pub total_samples: usize,
@@ -432,6 +482,9 @@ pub fn summary(trace: &Trace) -> Summary {
     Summary {
         path: trace.path.clone(),
         recording_id: trace.recording_id.clone(),
+        recording_name: trace.recording_name.clone(),
+        blueprint_timeline: trace.blueprint_timeline.clone(),
+        blueprint_play_state: trace.blueprint_play_state.clone(),
         total_samples: entities.iter().map(|e| e.samples).sum(),
         first_ns: entities.iter().filter_map(|e| e.first_ns).min(),
         last_ns: entities.iter().filter_map(|e| e.last_ns).max(),
@@ -451,6 +504,16 @@ impl fmt::Display for Summary {
         writeln!(f, "{}", self.path.display())?;
         if let Some(id) = &self.recording_id {
             writeln!(f, "  recording: {id}")?;
+        }
+        if let Some(name) = &self.recording_name {
+            writeln!(f, "  name: {name}")?;
+        }
+        if let Some(timeline) = &self.blueprint_timeline {
+            writeln!(
+                f,
+                "  opens on: {timeline} ({})",
+                self.blueprint_play_state.as_deref().unwrap_or("-")
+            )?;
         }
         writeln!(
             f,

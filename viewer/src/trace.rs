@@ -353,7 +353,9 @@ impl TraceWriter {
             builder = builder.with_default_blueprint(default_blueprint());
         }
         if let Some(name) = &options.recording_name {
-            builder = builder.recording_name(name.clone());
+            // An explicit recording id turns the properties chunk off in the
+            // SDK (the viewer then lists the run as `<unknown>`): back on.
+            builder = builder.recording_name(name.clone()).send_properties(true);
         }
         let rec = builder
             .save(&path)

@@ -62,6 +62,39 @@ fn rerun_cli_verifies_and_reads_our_files() {
         "rrd stats printed nothing"
     );
 
+    // Rerun's own reader sees the recording's name (what its viewer lists
+    // instead of `<unknown>`) and the time panel opening on `sim_time`.
+    let named = dir.path().join("named.rrd");
+    let name = viewer::trace::recording_name("tip-in", "gain-scheduled", "realtime", "now");
+    let options = viewer::TraceOptions {
+        recording_name: Some(name.clone()),
+        ..Default::default()
+    };
+    let mut w = TraceWriter::with_options(&named, "named", options).unwrap();
+    feed(&mut w, 0..100, None);
+    w.finish().unwrap();
+    let print = rerun(&cli, &["rrd", "print"], &named);
+    assert!(print.status.success(), "rrd print:\n{}", show(&print));
+    let text = String::from_utf8_lossy(&print.stdout);
+    assert!(
+        text.lines()
+            .any(|l| l.contains("/__properties") && l.contains("RecordingInfo:name")),
+        "no RecordingInfo:name in /__properties:\n{text}"
+    );
+    let print = rerun(&cli, &["rrd", "print", "-vvv"], &named);
+    assert!(print.status.success(), "rrd print -vvv:\n{}", show(&print));
+    let text = String::from_utf8_lossy(&print.stdout);
+    assert!(
+        text.contains(&format!("[{name}]")),
+        "the name is not in the file's data"
+    );
+    assert!(
+        text.lines()
+            .any(|l| l.contains("TimePanelBlueprint:timeline"))
+            && text.contains("[sim_time]"),
+        "time panel not on sim_time"
+    );
+
     // Flushed but never finished: no footer, still readable by linear scan.
     let unfinished = dir.path().join("unfinished.rrd");
     let mut w = TraceWriter::create(&unfinished, "unfinished").unwrap();

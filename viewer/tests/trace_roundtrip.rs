@@ -158,6 +158,34 @@ fn flush_makes_buffered_rows_durable_and_blocks_are_sent_when_full() {
     assert_holds_ticks(&read_trace(&path).unwrap(), 300);
 }
 
+/// A named recording with the default blueprint: the viewer lists it by
+/// its name (not `<unknown>`) and opens it on `sim_time`, following, so the
+/// whole run is in view rather than an empty plot at tick 0.
+#[test]
+fn recording_is_named_and_opens_on_sim_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("trace.rrd");
+    let name = viewer::trace::recording_name("tip-in", "paper-pi", "realtime", "2026-12-15 06:00");
+    let options = TraceOptions {
+        recording_name: Some(name.clone()),
+        ..Default::default()
+    };
+    let mut w = TraceWriter::with_options(&path, "named", options).unwrap();
+    feed(&mut w, 0..100, None);
+    w.finish().unwrap();
+    let trace = read_trace(&path).unwrap();
+    assert_eq!(trace.recording_name.as_deref(), Some(name.as_str()));
+    assert_eq!(name, "tip-in / paper-pi / realtime / 2026-12-15 06:00");
+    assert_eq!(trace.blueprint_timeline.as_deref(), Some("sim_time"));
+    assert_eq!(trace.blueprint_play_state.as_deref(), Some("Following"));
+    // The properties chunk is not a signal entity.
+    assert_eq!(trace.skipped_chunks, 0);
+    assert!(!trace.entities.keys().any(|e| e.contains("__properties")));
+    let shown = summary(&trace).to_string();
+    assert!(shown.contains(&format!("name: {name}")), "{shown}");
+    assert!(shown.contains("opens on: sim_time (Following)"), "{shown}");
+}
+
 /// Without the blueprint the file holds the recording only; a small block
 /// size gives many chunks, which are concatenated in order.
 #[test]
@@ -174,6 +202,8 @@ fn no_blueprint_and_small_blocks() {
     w.finish().unwrap();
     let trace = read_trace(&path).unwrap();
     assert_eq!(trace.blueprint_chunks, 0);
+    assert_eq!(trace.blueprint_timeline, None);
+    assert_eq!(trace.recording_name, None, "unnamed unless asked");
     assert!(trace.chunks > 500 / 7 * 6, "{} chunks", trace.chunks);
     assert_holds_ticks(&trace, 500);
 }
@@ -249,4 +279,37 @@ fn killed_writer_leaves_everything_up_to_the_last_flush() {
     assert_eq!(trace.stopped_early, None);
     assert_holds_ticks(&trace, 1000);
     assert_eq!(summary(&trace).last_ns, Some(999_000_000));
+}
+
+/// A file cut anywhere (a logger killed mid-write) reads back as far as it
+/// goes, with one column per series name on every entity, and compares
+/// against the whole file without panicking: only rows it lacks differ.
+#[test]
+fn a_file_cut_anywhere_reads_and_diffs() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("trace.rrd");
+    write_finished(&path, 2000);
+    let whole = read_trace(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let cut_path = dir.path().join("cut.rrd");
+    for k in 1..40 {
+        std::fs::write(&cut_path, &bytes[..bytes.len() * k / 40]).unwrap();
+        let Ok(cut) = read_trace(&cut_path) else {
+            continue; // cut inside the stream header: not an .rrd at all
+        };
+        for (name, e) in &cut.entities {
+            assert_eq!(e.values.len(), e.series_names.len(), "cut {k}/40: {name}");
+            assert!(
+                e.values.iter().all(|c| c.len() == e.len()),
+                "cut {k}/40: {name}"
+            );
+        }
+        let d = viewer::diff(&whole, &cut, 0.0, 0.0);
+        assert!(
+            d.series
+                .iter()
+                .all(|s| s.out_of_tolerance == 0 && s.only_in_b == 0),
+            "cut {k}/40: {d}"
+        );
+    }
 }
