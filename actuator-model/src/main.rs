@@ -7,8 +7,9 @@
 use actuator_model::task::ActuatorTask;
 use actuator_model::ActuatorParams;
 use hil_bus::alloc_count::CountingAllocator;
-use hil_bus::process::{exit_with, ExitCode, ProcessArgs, TaskPeriod};
-use hil_bus::runner::{run_process, ActuatorPorts};
+use hil_bus::error::ProcessError;
+use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
+use hil_bus::runner::{run_process, ActuatorPorts, RunConfig};
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
@@ -32,15 +33,18 @@ struct SimView {
 
 fn main() {
     let _ = hil_bus::shutdown::install();
-    let bad = |e: String| -> ! { exit_with(NAME, ExitCode::BadInput as i32, &e) };
-    let args = ProcessArgs::parse().unwrap_or_else(|e| bad(e));
-    let spec = args.load_spec().unwrap_or_else(|e| bad(e));
-    let params: ActuatorParams = args.section(&spec, "actuator").unwrap_or_else(|e| bad(e));
-    let plant: ParamsView = args.section(&spec, "params").unwrap_or_else(|e| bad(e));
-    let task = ActuatorTask::new(&params, plant.clutch.nominal_clamp_force_n)
-        .unwrap_or_else(|e| bad(e.to_string()));
-    let cfg = args
-        .run_config(&spec, plant.sim.tick_s, TaskPeriod::EveryTick)
-        .unwrap_or_else(|e| bad(e));
+    let (task, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
     run_process::<ActuatorPorts, _>(NAME, "actuator", task, cfg)
+}
+
+/// The task and its runner configuration, from the arguments and run spec.
+fn build() -> Result<(ActuatorTask, RunConfig), ProcessError> {
+    let args = ProcessArgs::parse()?;
+    let spec = args.load_spec()?;
+    let params: ActuatorParams = args.section(&spec, "actuator")?;
+    let plant: ParamsView = args.section(&spec, "params")?;
+    let task = ActuatorTask::new(&params, plant.clutch.nominal_clamp_force_n)
+        .map_err(|e| args.spec_error(e))?;
+    let cfg = args.run_config(&spec, plant.sim.tick_s, TaskPeriod::EveryTick)?;
+    Ok((task, cfg))
 }

@@ -66,6 +66,30 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), FileError> {
     })
 }
 
+/// A file of the run that could not be read back.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{}: cannot read: {io}", path.display())]
+    Io { path: PathBuf, io: std::io::Error },
+    #[error("{}: not valid: {reason}", path.display())]
+    Parse { path: PathBuf, reason: String },
+}
+
+impl ReadError {
+    pub fn io(path: &Path, io: std::io::Error) -> Self {
+        ReadError::Io {
+            path: path.to_path_buf(),
+            io,
+        }
+    }
+    pub fn parse(path: &Path, reason: impl std::fmt::Display) -> Self {
+        ReadError::Parse {
+            path: path.to_path_buf(),
+            reason: reason.to_string(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use crate::alloc_count;
 use crate::config::{LockstepWait, TimedProcess, TimingSpec};
+use crate::error::{FieldError, ProcessError};
 use crate::msg::{Header, ProcessKind, RigControl, TimingReport, Validate};
 use crate::rt::{self, PeriodicTimer, RtObtained, WakeLog};
 use crate::services::{topic, Bus, TopicPublisher, TopicSubscriber};
@@ -33,44 +34,59 @@ pub struct ProcessArgs {
 pub const USAGE: &str = "--instance ID --session N --mode realtime|lockstep --spec RUN.json";
 
 impl ProcessArgs {
-    /// Parse `std::env::args()`; `Err` carries a one-line message.
-    pub fn parse() -> Result<Self, String> {
-        let mut args = std::env::args().skip(1);
+    /// Parse `std::env::args()`.
+    pub fn parse() -> Result<Self, ProcessError> {
+        Self::parse_from(std::env::args().skip(1))
+    }
+
+    /// Parse these arguments (without the program name).
+    pub fn parse_from(args: impl IntoIterator<Item = String>) -> Result<Self, ProcessError> {
+        let mut args = args.into_iter();
         let (mut instance, mut session, mut mode, mut spec) = (None, None, None, None);
+        let required = |flag: &str| ProcessError::usage(flag, "required");
         while let Some(a) = args.next() {
-            let mut val = |name: &str| args.next().ok_or_else(|| format!("{name}: missing value"));
+            let mut val = |flag: &str| {
+                args.next()
+                    .ok_or_else(|| ProcessError::usage(flag, "missing value"))
+            };
             match a.as_str() {
                 "--instance" => instance = Some(val("--instance")?),
                 "--session" => {
                     let v = val("--session")?;
-                    session = Some(
-                        v.parse::<u64>()
-                            .map_err(|_| format!("--session: not a number: {v}"))?,
-                    );
+                    session = Some(v.parse::<u64>().map_err(|_| {
+                        ProcessError::usage("--session", format!("not a number: {v}"))
+                    })?);
                 }
                 "--mode" => {
                     mode = Some(match val("--mode")?.as_str() {
                         "realtime" => RunMode::Realtime,
                         "lockstep" => RunMode::Lockstep,
                         other => {
-                            return Err(format!(
-                                "--mode: expected realtime or lockstep, got {other}"
+                            return Err(ProcessError::usage(
+                                "--mode",
+                                format!("expected realtime or lockstep, got {other}"),
                             ))
                         }
                     })
                 }
                 "--spec" => spec = Some(PathBuf::from(val("--spec")?)),
-                "-h" | "--help" => return Err(format!("usage: {USAGE}")),
-                other => return Err(format!("unexpected argument {other} (usage: {USAGE})")),
+                "-h" | "--help" => return Err(ProcessError::usage("usage", USAGE)),
+                other => {
+                    return Err(ProcessError::usage(
+                        other,
+                        format!("unexpected argument (usage: {USAGE})"),
+                    ))
+                }
             }
         }
-        let instance = instance.ok_or("--instance: required")?;
-        crate::services::validate_instance_id(&instance).map_err(|e| format!("--instance: {e}"))?;
+        let instance = instance.ok_or_else(|| required("--instance"))?;
+        crate::services::validate_instance_id(&instance)
+            .map_err(|e| ProcessError::usage("--instance", e.to_string()))?;
         Ok(ProcessArgs {
             instance,
-            session: session.ok_or("--session: required")?,
+            session: session.ok_or_else(|| required("--session"))?,
             mode: mode.unwrap_or(RunMode::Realtime),
-            spec: spec.ok_or("--spec: required")?,
+            spec: spec.ok_or_else(|| required("--spec"))?,
         })
     }
 
@@ -79,18 +95,23 @@ impl ProcessArgs {
         &self,
         spec: &serde_json::Value,
         key: &str,
-    ) -> Result<T, String> {
+    ) -> Result<T, ProcessError> {
         let v = spec
             .get(key)
-            .ok_or_else(|| format!("{}: {key}: missing", self.spec.display()))?;
+            .ok_or_else(|| self.spec_error(FieldError::new(key, "missing")))?;
         serde_json::from_value(v.clone())
-            .map_err(|e| format!("{}: {key}: {e}", self.spec.display()))
+            .map_err(|e| self.spec_error(FieldError::new(key, e.to_string())))
     }
 
-    pub fn load_spec(&self) -> Result<serde_json::Value, String> {
-        let text = std::fs::read_to_string(&self.spec)
-            .map_err(|e| format!("{}: {e}", self.spec.display()))?;
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", self.spec.display()))
+    /// The run spec (`--spec`), parsed.
+    pub fn load_spec(&self) -> Result<serde_json::Value, ProcessError> {
+        let text = std::fs::read_to_string(&self.spec).map_err(|e| self.spec_error(e))?;
+        serde_json::from_str(&text).map_err(|e| self.spec_error(e))
+    }
+
+    /// An error in this process's run spec file (bad input).
+    pub fn spec_error(&self, reason: impl std::fmt::Display) -> ProcessError {
+        ProcessError::spec(&self.spec, reason)
     }
 }
 
@@ -106,12 +127,18 @@ pub enum TaskPeriod {
 /// The ECU period in plant ticks: `controller_params.period_ms` of the run
 /// spec if present, else [`crate::services::CONTROLLER_PERIOD_NS`]. Must be a
 /// whole number (≥ 1) of plant ticks.
-pub fn controller_period_ticks(period_ms: Option<f64>, tick_s: f64) -> Result<u64, String> {
+pub fn controller_period_ticks(period_ms: Option<f64>, tick_s: f64) -> Result<u64, FieldError> {
     let period_ms = period_ms.unwrap_or(crate::services::CONTROLLER_PERIOD_NS as f64 * 1e-6);
     let ticks = period_ms * 1e-3 / tick_s;
     let whole = ticks.round();
     if !(ticks.is_finite() && whole >= 1.0 && (ticks - whole).abs() < 1e-9) {
-        return Err(format!("controller_params.period_ms: must be a whole number of plant ticks ({} ms), got {period_ms}", tick_s * 1e3));
+        return Err(FieldError::new(
+            "controller_params.period_ms",
+            format!(
+                "must be a whole number of plant ticks ({} ms), got {period_ms}",
+                tick_s * 1e3
+            ),
+        ));
     }
     Ok(whole as u64)
 }
@@ -124,15 +151,15 @@ impl ProcessArgs {
         spec: &serde_json::Value,
         tick_s: f64,
         period: TaskPeriod,
-    ) -> Result<crate::runner::RunConfig, String> {
+    ) -> Result<crate::runner::RunConfig, ProcessError> {
         let links: crate::config::Links = self.section(spec, "links")?;
         let timing: TimingSpec = self.section(spec, "timing")?;
         let period_ms = spec
             .get("controller_params")
             .and_then(|c| c.get("period_ms"))
             .and_then(|v| v.as_f64());
-        let controller_period_ticks = controller_period_ticks(period_ms, tick_s)
-            .map_err(|e| format!("{}: {e}", self.spec.display()))?;
+        let controller_period_ticks =
+            controller_period_ticks(period_ms, tick_s).map_err(|e| self.spec_error(e))?;
         Ok(crate::runner::RunConfig {
             args: self.clone(),
             links,
@@ -219,14 +246,17 @@ impl ProcessStatus {
         run_dir.join(format!("status-{process}.json"))
     }
     /// Read a process's status; `Ok(None)` when it wrote none (it was killed).
-    pub fn read(run_dir: &std::path::Path, process: &str) -> Result<Option<Self>, String> {
+    pub fn read(
+        run_dir: &std::path::Path,
+        process: &str,
+    ) -> Result<Option<Self>, crate::files::ReadError> {
         let path = Self::path(run_dir, process);
         match std::fs::read_to_string(&path) {
             Ok(text) => serde_json::from_str(&text)
                 .map(Some)
-                .map_err(|e| format!("{}: {e}", path.display())),
+                .map_err(|e| crate::files::ReadError::parse(&path, e)),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(format!("{}: {e}", path.display())),
+            Err(e) => Err(crate::files::ReadError::io(&path, e)),
         }
     }
 }
@@ -235,6 +265,16 @@ impl ProcessStatus {
 pub fn exit_with(process: &str, code: i32, msg: &str) -> ! {
     eprintln!("{process}: {msg}");
     std::process::exit(code)
+}
+
+/// Print the error on one line and exit with its code (2 for bad input).
+pub fn exit_on(process: &str, e: &ProcessError) -> ! {
+    let code = if e.is_bad_input() {
+        ExitCode::BadInput
+    } else {
+        ExitCode::Failure
+    };
+    exit_with(process, code as i32, &e.to_string())
 }
 
 /// Watches `rig/control` for the start time and the stop request.
@@ -247,10 +287,8 @@ pub struct Control {
 }
 
 impl Control {
-    pub fn new(bus: &Bus, session: u64) -> Result<Self, String> {
-        let sub = bus
-            .subscriber::<topic::RigControl>()
-            .map_err(|e| e.to_string())?;
+    pub fn new(bus: &Bus, session: u64) -> Result<Self, ProcessError> {
+        let sub = bus.subscriber::<topic::RigControl>()?;
         Ok(Control {
             sub,
             session,
@@ -278,7 +316,7 @@ impl Control {
     }
 
     /// Wait (polling every 1 ms) for the rig's start time.
-    pub fn wait_for_start(&mut self, timeout: Duration) -> Result<u64, String> {
+    pub fn wait_for_start(&mut self, timeout: Duration) -> Result<u64, ProcessError> {
         let t0 = Instant::now();
         loop {
             self.poll();
@@ -286,13 +324,10 @@ impl Control {
                 return Ok(s);
             }
             if self.stop || crate::shutdown::requested() {
-                return Err("stopped before start".into());
+                return Err(ProcessError::StoppedBeforeStart);
             }
             if t0.elapsed() > timeout {
-                return Err(format!(
-                    "no start from the rig within {:.0} s",
-                    timeout.as_secs_f64()
-                ));
+                return Err(ProcessError::NoStart(timeout.as_secs_f64()));
             }
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -335,10 +370,8 @@ impl RtLoop {
         start_ns: u64,
         period_ns: u64,
         timing: &TimingSpec,
-    ) -> Result<Self, String> {
-        let report_pub = bus
-            .publisher::<topic::TimingReport>()
-            .map_err(|e| e.to_string())?;
+    ) -> Result<Self, ProcessError> {
+        let report_pub = bus.publisher::<topic::TimingReport>()?;
         let mine = timing.for_process(TimedProcess::from(kind));
         let wake_log = if timing.wake_log {
             WakeLog::with_capacity(rt::WAKE_LOG_CAPACITY)
@@ -465,14 +498,17 @@ pub struct LockstepStats {
 }
 
 impl LockstepStats {
-    pub fn new(bus: &Bus, kind: ProcessKind, session: u64, period_ns: u64) -> Result<Self, String> {
+    pub fn new(
+        bus: &Bus,
+        kind: ProcessKind,
+        session: u64,
+        period_ns: u64,
+    ) -> Result<Self, ProcessError> {
         Ok(LockstepStats {
             stats: LoopStats::new(period_ns),
             kind,
             session,
-            report_pub: bus
-                .publisher::<topic::TimingReport>()
-                .map_err(|e| e.to_string())?,
+            report_pub: bus.publisher::<topic::TimingReport>()?,
             t0: 0,
             allocs_before: 0,
             reports_sent: 0,
@@ -557,3 +593,77 @@ pub fn lockstep_wait_slice(
 /// peer on the other core answers within a few µs, so a short spin catches
 /// it without a syscall; beyond that, yielding lets a peer on the same core run.
 const SPIN_POLLS_BEFORE_YIELD: u32 = 32;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<ProcessArgs, ProcessError> {
+        ProcessArgs::parse_from(args.iter().map(|s| s.to_string()))
+    }
+
+    fn usage_flag(e: ProcessError) -> String {
+        match e {
+            ProcessError::Usage { flag, .. } => flag,
+            other => panic!("not a usage error: {other}"),
+        }
+    }
+
+    #[test]
+    fn arguments_parse_and_errors_name_the_flag() {
+        let a = parse(&[
+            "--instance",
+            "r1",
+            "--session",
+            "7",
+            "--spec",
+            "/x/run.json",
+        ])
+        .unwrap();
+        assert_eq!((a.instance.as_str(), a.session), ("r1", 7));
+        assert_eq!(a.mode, RunMode::Realtime, "realtime by default");
+        assert_eq!(usage_flag(parse(&[]).unwrap_err()), "--instance");
+        assert_eq!(
+            usage_flag(parse(&["--instance", "r1", "--spec", "s"]).unwrap_err()),
+            "--session"
+        );
+        let e = parse(&["--instance", "r1", "--session", "one"]).unwrap_err();
+        assert_eq!(e.to_string(), "--session: not a number: one");
+        assert!(e.is_bad_input());
+        assert_eq!(
+            usage_flag(parse(&["--mode", "fast"]).unwrap_err()),
+            "--mode"
+        );
+        assert_eq!(usage_flag(parse(&["--session"]).unwrap_err()), "--session");
+        assert_eq!(usage_flag(parse(&["--bogus"]).unwrap_err()), "--bogus");
+        assert_eq!(
+            usage_flag(parse(&["--instance", "not an id"]).unwrap_err()),
+            "--instance"
+        );
+    }
+
+    #[test]
+    fn spec_errors_name_the_file_and_the_key() {
+        let a = parse(&[
+            "--instance",
+            "r1",
+            "--session",
+            "1",
+            "--spec",
+            "/no/run.json",
+        ])
+        .unwrap();
+        let e = a.load_spec().unwrap_err();
+        assert!(e.is_bad_input());
+        assert!(e.to_string().starts_with("/no/run.json: "), "{e}");
+        let spec = serde_json::json!({ "params": { "sim": 3 } });
+        let e = a.section::<u64>(&spec, "drive").unwrap_err();
+        assert_eq!(e.to_string(), "/no/run.json: drive: missing");
+        let e = a.section::<u64>(&spec, "params").unwrap_err();
+        assert!(e.to_string().starts_with("/no/run.json: params: "), "{e}");
+        let e = controller_period_ticks(Some(2.5), 0.001).unwrap_err();
+        assert_eq!(e.key, "controller_params.period_ms");
+        assert_eq!(controller_period_ticks(Some(5.0), 0.001), Ok(5));
+        assert_eq!(controller_period_ticks(None, 0.001), Ok(10));
+    }
+}

@@ -14,6 +14,7 @@ use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
 
 use crate::alloc_count;
 use crate::config::{Links, LockstepWait, TimingSpec};
+use crate::error::ProcessError;
 use crate::msg::{
     ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
     Sensors, Validate,
@@ -91,7 +92,7 @@ pub trait Ports: Sized {
     /// Lockstep followers: the event the plant wakes this process with.
     const TICK_EVENT: EventSpec = events::PLANT_TICK;
 
-    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String>;
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, ProcessError>;
     /// Connect to every peer now, outside the measured loop (the first
     /// receive/send would otherwise open shared memory inside cycle 0).
     fn connect(&mut self);
@@ -136,7 +137,7 @@ pub trait Ports: Sized {
         cfg: &RunConfig,
         control: &mut Control,
         warnings: &mut Vec<String>,
-    ) -> Result<Finish, String>
+    ) -> Result<Finish, ProcessError>
     where
         T: Task<Sample = Self::Sample, Inputs = Self::Inputs, Outputs = Self::Outputs>,
     {
@@ -172,7 +173,7 @@ where
                     .overrun_for(crate::config::TimedProcess::from(P::KIND))
             )
         }
-        Err(e) => e.clone(),
+        Err(e) => e.to_string(),
     };
     for w in &warnings {
         eprintln!("{name}: warning: {w}");
@@ -200,12 +201,12 @@ fn run_ports<P, T>(
     cfg: &RunConfig,
     warnings: &mut Vec<String>,
     sent: &mut Vec<(&'static str, u64)>,
-) -> Result<Finish, String>
+) -> Result<Finish, ProcessError>
 where
     P: Ports,
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
 {
-    let bus = Bus::open(&cfg.args.instance, node_name).map_err(|e| e.to_string())?;
+    let bus = Bus::open(&cfg.args.instance, node_name)?;
     let mut ports = P::open(&bus, cfg)?;
     let mut control = Control::new(&bus, cfg.args.session)?;
     let finish = match cfg.args.mode {
@@ -224,7 +225,7 @@ pub fn realtime<P, T>(
     task: &mut T,
     cfg: &RunConfig,
     control: &mut Control,
-) -> Result<Finish, String>
+) -> Result<Finish, ProcessError>
 where
     P: Ports,
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
@@ -455,15 +456,16 @@ pub fn lockstep_follower<P, T>(
     task: &mut T,
     cfg: &RunConfig,
     control: &mut Control,
-) -> Result<Finish, String>
+) -> Result<Finish, ProcessError>
 where
     P: Ports,
     T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
 {
-    let done_event = P::DONE_EVENT.ok_or("lockstep: this process has no tick acknowledgement")?;
+    let done_event = P::DONE_EVENT
+        .ok_or_else(|| ProcessError::Lockstep("this process has no tick acknowledgement".into()))?;
     let wait = P::lockstep_wait(cfg.timing.lockstep_wait);
-    let tick_listener = bus.listener(&P::TICK_EVENT).map_err(|e| e.to_string())?;
-    let done = bus.notifier(&done_event).map_err(|e| e.to_string())?;
+    let tick_listener = bus.listener(&P::TICK_EVENT)?;
+    let done = bus.notifier(&done_event)?;
     let period_ns = cfg.period_ticks * cfg.tick_ns();
     let mut stats = LockstepStats::new(bus, P::KIND, cfg.args.session, period_ns)?;
     control.wait_for_start(START_TIMEOUT)?;
@@ -533,33 +535,27 @@ pub fn lockstep_leader<T>(
     cfg: &RunConfig,
     control: &mut Control,
     warnings: &mut Vec<String>,
-) -> Result<Finish, String>
+) -> Result<Finish, ProcessError>
 where
     T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
 {
-    let tick_svc = bus.event(&events::PLANT_TICK).map_err(|e| e.to_string())?;
+    let tick_svc = bus.event(&events::PLANT_TICK)?;
     let tick_notifier = tick_svc
         .notifier_builder()
         .create()
-        .map_err(|e| e.to_string())?;
-    let controller_tick_svc = bus
-        .event(&events::CONTROLLER_TICK)
-        .map_err(|e| e.to_string())?;
+        .map_err(services::ice(events::PLANT_TICK.name))?;
+    let controller_tick_svc = bus.event(&events::CONTROLLER_TICK)?;
     let controller_tick_notifier = controller_tick_svc
         .notifier_builder()
         .create()
-        .map_err(|e| e.to_string())?;
-    let actuator_done = bus
-        .listener(&events::ACTUATOR_DONE)
-        .map_err(|e| e.to_string())?;
-    let controller_done = bus
-        .listener(&events::CONTROLLER_DONE)
-        .map_err(|e| e.to_string())?;
-    let viewer_svc = bus.event(&events::VIEWER_DONE).map_err(|e| e.to_string())?;
+        .map_err(services::ice(events::CONTROLLER_TICK.name))?;
+    let actuator_done = bus.listener(&events::ACTUATOR_DONE)?;
+    let controller_done = bus.listener(&events::CONTROLLER_DONE)?;
+    let viewer_svc = bus.event(&events::VIEWER_DONE)?;
     let viewer_done = viewer_svc
         .listener_builder()
         .create()
-        .map_err(|e| e.to_string())?;
+        .map_err(services::ice(events::VIEWER_DONE.name))?;
     let mut stats = LockstepStats::new(bus, ProcessKind::Plant, cfg.args.session, cfg.tick_ns())?;
     let start = control.wait_for_start(START_TIMEOUT)?;
     // The actuator listens on plant_tick, the ECU on controller_tick (ours)
@@ -569,7 +565,9 @@ where
         2,
         Duration::from_secs(30),
     ) {
-        return Err("lockstep: actuator and controller did not connect".into());
+        return Err(ProcessError::Lockstep(
+            "actuator and controller did not connect".into(),
+        ));
     }
     ports.connect();
     // The first notify would otherwise connect to the listeners (allocating inside tick 0).
@@ -616,9 +614,9 @@ where
             TickWait::Tick => {}
             _ if control.stop_requested() => break,
             _ => {
-                return Err(format!(
-                    "lockstep: the actuator did not answer tick {k} within 10 s"
-                ))
+                return Err(ProcessError::Lockstep(format!(
+                    "the actuator did not answer tick {k} within 10 s"
+                )))
             }
         }
         ports.receive(Arrival::Stamped, &mut io);
@@ -714,9 +712,9 @@ pub struct CountedPublisher<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> 
 }
 
 impl<T: std::fmt::Debug + Copy + ZeroCopySend + HasHeader + 'static> CountedPublisher<T> {
-    pub fn new<Tp: services::Topic<Payload = T>>(bus: &Bus) -> Result<Self, String> {
+    pub fn new<Tp: services::Topic<Payload = T>>(bus: &Bus) -> Result<Self, ProcessError> {
         Ok(CountedPublisher {
-            publisher: bus.publisher::<Tp>().map_err(|e| e.to_string())?,
+            publisher: bus.publisher::<Tp>()?,
             topic: Tp::SPEC.name,
             sent: 0,
         })
@@ -795,20 +793,19 @@ impl Ports for PlantPorts {
     const KIND: ProcessKind = ProcessKind::Plant;
     const DONE_EVENT: Option<EventSpec> = None;
 
-    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
-        let e = |e: services::BusError| e.to_string();
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, ProcessError> {
         Ok(PlantPorts {
             session: cfg.args.session,
             sensors_pub: CountedPublisher::new::<topic::PlantSensors>(bus)?,
             state_pub: CountedPublisher::new::<topic::PlantState>(bus)?,
-            actuator_sub: bus.subscriber::<topic::ActuatorState>().map_err(e)?,
-            command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
+            actuator_sub: bus.subscriber::<topic::ActuatorState>()?,
+            command_sub: bus.subscriber::<topic::ControllerCommand>()?,
             inbound: PlantInbound::new(
                 &cfg.links.actuator_plant,
                 &cfg.links.controller_plant,
                 cfg.tick_s,
             )
-            .map_err(|e| e.to_string())?,
+            .map_err(|e| cfg.args.spec_error(e))?,
             header: Header {
                 session_id: cfg.args.session,
                 ..Default::default()
@@ -872,7 +869,7 @@ impl Ports for PlantPorts {
         cfg: &RunConfig,
         control: &mut Control,
         warnings: &mut Vec<String>,
-    ) -> Result<Finish, String>
+    ) -> Result<Finish, ProcessError>
     where
         T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
     {
@@ -898,19 +895,18 @@ impl Ports for ActuatorPorts {
     const KIND: ProcessKind = ProcessKind::Actuator;
     const DONE_EVENT: Option<EventSpec> = Some(events::ACTUATOR_DONE);
 
-    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
-        let e = |e: services::BusError| e.to_string();
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, ProcessError> {
         Ok(ActuatorPorts {
             session: cfg.args.session,
             state_pub: CountedPublisher::new::<topic::ActuatorState>(bus)?,
-            sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
-            command_sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
+            sensors_sub: bus.subscriber::<topic::PlantSensors>()?,
+            command_sub: bus.subscriber::<topic::ControllerCommand>()?,
             inbound: ActuatorInbound::new(
                 &cfg.links.controller_actuator,
                 cfg.tick_s,
                 cfg.args.session,
             )
-            .map_err(|e| e.to_string())?,
+            .map_err(|e| cfg.args.spec_error(e))?,
             header: Header {
                 session_id: cfg.args.session,
                 ..Default::default()
@@ -975,19 +971,18 @@ impl Ports for ControllerPorts {
     const DONE_EVENT: Option<EventSpec> = Some(events::CONTROLLER_DONE);
     const TICK_EVENT: EventSpec = events::CONTROLLER_TICK;
 
-    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, String> {
-        let e = |e: services::BusError| e.to_string();
+    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, ProcessError> {
         Ok(ControllerPorts {
             session: cfg.args.session,
             command_pub: CountedPublisher::new::<topic::ControllerCommand>(bus)?,
             state_pub: CountedPublisher::new::<topic::ControllerState>(bus)?,
-            sensors_sub: bus.subscriber::<topic::PlantSensors>().map_err(e)?,
+            sensors_sub: bus.subscriber::<topic::PlantSensors>()?,
             inbound: ControllerInbound::new(
                 &cfg.links.sensors_controller,
                 cfg.tick_s,
                 cfg.args.session,
             )
-            .map_err(|e| e.to_string())?,
+            .map_err(|e| cfg.args.spec_error(e))?,
             header: Header {
                 session_id: cfg.args.session,
                 ..Default::default()

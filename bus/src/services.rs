@@ -114,7 +114,7 @@ pub enum BusError {
     RuntimeDir { path: String, reason: String },
 }
 
-fn ice<E: Debug>(context: impl Into<String>) -> impl FnOnce(E) -> BusError {
+pub(crate) fn ice<E: Debug>(context: impl Into<String>) -> impl FnOnce(E) -> BusError {
     move |e| BusError::Iceoryx {
         context: context.into(),
         message: format!("{e:?}"),

@@ -10,8 +10,9 @@ use controller_rt::task::ControllerTask;
 use controller_rt::ControllerParams;
 use driveline::{DriveScenario, DrivelineParams};
 use hil_bus::alloc_count::CountingAllocator;
-use hil_bus::process::{exit_with, ExitCode, ProcessArgs, TaskPeriod};
-use hil_bus::runner::{run_process, ControllerPorts};
+use hil_bus::error::ProcessError;
+use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
+use hil_bus::runner::{run_process, ControllerPorts, RunConfig};
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
@@ -20,23 +21,7 @@ const NAME: &str = "controller-rt";
 
 fn main() {
     let _ = hil_bus::shutdown::install();
-    let bad = |e: String| -> ! { exit_with(NAME, ExitCode::BadInput as i32, &e) };
-    let args = ProcessArgs::parse().unwrap_or_else(|e| bad(e));
-    let spec = args.load_spec().unwrap_or_else(|e| bad(e));
-    let name: String = args.section(&spec, "controller").unwrap_or_else(|e| bad(e));
-    let kind = controller_rt::resolve_controller(&name)
-        .map(|(k, _)| k)
-        .unwrap_or_else(|| bad(format!("controller: unknown \"{name}\"")));
-    let cp: ControllerParams = args
-        .section(&spec, "controller_params")
-        .unwrap_or_else(|e| bad(e));
-    let params: DrivelineParams = args.section(&spec, "params").unwrap_or_else(|e| bad(e));
-    let drive: DriveScenario = args.section(&spec, "drive").unwrap_or_else(|e| bad(e));
-    let task =
-        ControllerTask::new(kind, &cp, &params, drive.gear).unwrap_or_else(|e| bad(e.to_string()));
-    let cfg = args
-        .run_config(&spec, params.sim.tick_s, TaskPeriod::Controller)
-        .unwrap_or_else(|e| bad(e));
+    let (task, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
     // A restarted ECU must not collide with the old node's name.
     run_process::<ControllerPorts, _>(
         NAME,
@@ -44,4 +29,21 @@ fn main() {
         task,
         cfg,
     )
+}
+
+/// The task and its runner configuration, from the arguments and run spec.
+fn build() -> Result<(ControllerTask, RunConfig), ProcessError> {
+    let args = ProcessArgs::parse()?;
+    let spec = args.load_spec()?;
+    let name: String = args.section(&spec, "controller")?;
+    let kind = controller_rt::resolve_controller(&name)
+        .map(|(k, _)| k)
+        .ok_or_else(|| args.spec_error(format!("controller: unknown \"{name}\"")))?;
+    let cp: ControllerParams = args.section(&spec, "controller_params")?;
+    let params: DrivelineParams = args.section(&spec, "params")?;
+    let drive: DriveScenario = args.section(&spec, "drive")?;
+    let task =
+        ControllerTask::new(kind, &cp, &params, drive.gear).map_err(|e| args.spec_error(e))?;
+    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::Controller)?;
+    Ok((task, cfg))
 }

@@ -6,8 +6,9 @@
 //! Usage: plant-rt --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
 use hil_bus::alloc_count::CountingAllocator;
-use hil_bus::process::{exit_with, ExitCode, ProcessArgs, TaskPeriod};
-use hil_bus::runner::{run_process, PlantPorts};
+use hil_bus::error::ProcessError;
+use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
+use hil_bus::runner::{run_process, PlantPorts, RunConfig};
 use plant_rt::{DriveScenario, DrivelineParams, PlantTask};
 
 #[global_allocator]
@@ -17,15 +18,18 @@ const NAME: &str = "plant-rt";
 
 fn main() {
     let _ = hil_bus::shutdown::install();
-    let bad = |e: String| -> ! { exit_with(NAME, ExitCode::BadInput as i32, &e) };
-    let args = ProcessArgs::parse().unwrap_or_else(|e| bad(e));
-    let spec = args.load_spec().unwrap_or_else(|e| bad(e));
-    let params: DrivelineParams = args.section(&spec, "params").unwrap_or_else(|e| bad(e));
-    let drive: DriveScenario = args.section(&spec, "drive").unwrap_or_else(|e| bad(e));
-    let task = PlantTask::new(&params, &drive, args.session)
-        .unwrap_or_else(|e| bad(format!("params: {e}")));
-    let cfg = args
-        .run_config(&spec, params.sim.tick_s, TaskPeriod::EveryTick)
-        .unwrap_or_else(|e| bad(e));
+    let (task, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
     run_process::<PlantPorts, _>(NAME, "plant", task, cfg)
+}
+
+/// The task and its runner configuration, from the arguments and run spec.
+fn build() -> Result<(PlantTask, RunConfig), ProcessError> {
+    let args = ProcessArgs::parse()?;
+    let spec = args.load_spec()?;
+    let params: DrivelineParams = args.section(&spec, "params")?;
+    let drive: DriveScenario = args.section(&spec, "drive")?;
+    let task = PlantTask::new(&params, &drive, args.session)
+        .map_err(|e| args.spec_error(format!("params: {e}")))?;
+    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::EveryTick)?;
+    Ok((task, cfg))
 }
