@@ -480,7 +480,10 @@ impl Drop for RtLoop {
                 "phase_ns": self.timer.phase_ns(),
                 "log": &self.wake_log,
             });
-            let _ = std::fs::write(path, doc.to_string());
+            // After the loop: the run is over, a lost wake log is a warning.
+            if let Err(e) = crate::files::write_atomic(&path, doc.to_string().as_bytes()) {
+                eprintln!("{}: warning: {e}", self.kind.name());
+            }
         }
     }
 }
