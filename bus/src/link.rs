@@ -26,7 +26,13 @@
 //!
 //! Determinism: drops, jitter and noise each draw from their own ChaCha8
 //! stream of the same `seed`, so e.g. enabling noise does not change which
-//! messages are dropped. With no fault configured the link is an exact
+//! messages are dropped. The drop and noise draws of a message are taken at
+//! a position of their stream given by the message itself ([`draw_key`]:
+//! its producer tick and sequence number), not by how many messages the
+//! receiver saw before it: a receiver that missed messages (started late,
+//! restarted, or a bus that lost one) still drops and corrupts each message
+//! exactly as any other run, and `rig replay` recomputes them from the
+//! recorded headers alone. With no fault configured the link is an exact
 //! pass-through (bit-identical values, zero delay).
 //!
 //! Allocation: none after [`Link::new`] (fixed array of `CAP` in-flight slots).
@@ -38,6 +44,61 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::FieldError;
 use crate::msg::{ActuatorState, ClutchCommand, Sensors};
+
+/// Where the per-message draws of a message sit in their streams: a mix of
+/// the producer's tick and its sequence number (unique per message of a
+/// producer, also across a restart, whose sequence starts again at 0 but
+/// whose ticks are new).
+pub fn draw_key(tick: u64, seq: u32) -> u64 {
+    // splitmix64 finaliser: neighbouring (tick, seq) land far apart.
+    let mut z = tick
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(u64::from(seq))
+        .wrapping_add(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Moves `rng` to the block of message `key`: 64 words per message, more
+/// than a drop (1) or a Gaussian sample (2 in the common case) takes; a
+/// rare longer rejection run overlaps the next block, deterministically.
+fn seek(rng: &mut ChaCha8Rng, key: u64) {
+    rng.set_word_pos(u128::from(key >> 6) << 6);
+}
+
+/// The drop and corruption of the message with draw key `key` (shared by
+/// [`Link`] and [`LinkValues`], so both give the same answer).
+#[allow(clippy::too_many_arguments)]
+fn pass_keyed<T: Corruptible>(
+    drop_rng: &mut ChaCha8Rng,
+    noise_rng: &mut ChaCha8Rng,
+    drop_prob: f64,
+    offset: f64,
+    noise_std: f64,
+    corrupting: bool,
+    key: u64,
+    mut value: T,
+) -> Option<T> {
+    if drop_prob > 0.0 {
+        seek(drop_rng, key);
+        let u: f64 = drop_rng.gen();
+        if u < drop_prob {
+            return None;
+        }
+    }
+    if corrupting {
+        let noise = if noise_std > 0.0 {
+            seek(noise_rng, key);
+            let z: f64 = StandardNormal.sample(noise_rng);
+            z * noise_std
+        } else {
+            0.0
+        };
+        value.corrupt(offset, noise);
+    }
+    Some(value)
+}
 
 /// Distribution of the extra per-message delay.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -358,25 +419,30 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
         }
     }
 
-    /// The sender emits `value` at `send_tick`. Real-time safe.
-    pub fn send(&mut self, send_tick: u64, mut value: T) {
+    /// The sender emits `value` at `send_tick`, the `n`-th message into this
+    /// link (its draw key: `draw_key(send_tick, n)`). Real-time safe.
+    pub fn send(&mut self, send_tick: u64, value: T) {
+        let key = draw_key(send_tick, self.stats.sent as u32);
+        self.send_keyed(send_tick, key, value);
+    }
+
+    /// The sender emits `value` at `send_tick`; its drop and noise draws are
+    /// those of `key` (see [`draw_key`]). Real-time safe.
+    pub fn send_keyed(&mut self, send_tick: u64, key: u64, value: T) {
         self.stats.sent += 1;
-        // Always draw, so the drop pattern depends on the seed and the message
-        // count only.
-        let u: f64 = self.drop_rng.gen();
-        if u < self.drop_prob {
+        let Some(value) = pass_keyed(
+            &mut self.drop_rng,
+            &mut self.noise_rng,
+            self.drop_prob,
+            self.offset,
+            self.noise_std,
+            self.corrupting,
+            key,
+            value,
+        ) else {
             self.stats.dropped += 1;
             return;
-        }
-        if self.corrupting {
-            let noise = if self.noise_std > 0.0 {
-                let z: f64 = StandardNormal.sample(&mut self.noise_rng);
-                z * self.noise_std
-            } else {
-                0.0
-            };
-            value.corrupt(self.offset, noise);
-        }
+        };
         let arrival_tick = send_tick + self.draw_delay_ticks();
         match self.slots.iter_mut().find(|s| s.is_none()) {
             Some(slot) => {
@@ -461,11 +527,11 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
 }
 
 /// What a [`Link`] does to the *values* of the messages it carries, without
-/// their timing: the same drop and noise draws, in the same order, and the
-/// same freeze (`rig replay`: which message arrived when is in the recorded
-/// consumption map; what it looked like is recomputed here). Feed it every
-/// message the receiver's link was sent, in send order ([`Self::pass`]), and
-/// tell it each receiver step ([`Self::at_step`], then [`Self::deliver`]).
+/// their timing: the same drop and noise draws (by draw key) and the same
+/// freeze (`rig replay`: which message arrived when is in the recorded
+/// consumption map; what it looked like is recomputed here). Ask it about
+/// the messages the receiver used ([`Self::pass`]), and tell it each
+/// receiver step ([`Self::at_step`], then [`Self::deliver`]).
 #[derive(Debug, Clone)]
 pub struct LinkValues<T: Corruptible> {
     drop_prob: f64,
@@ -505,28 +571,23 @@ impl<T: Corruptible> LinkValues<T> {
             stuck: false,
         })
     }
-    /// True when the link changes values (offset or noise): then what a
-    /// message looked like depends on every message the link was sent.
+    /// True when the link changes values (offset or noise).
     pub fn corrupts(&self) -> bool {
         self.corrupting
     }
-    /// The next message sent into the link: `None` if the link drops it,
-    /// else its value as corrupted on the way (as [`Link::send`]).
-    pub fn pass(&mut self, mut value: T) -> Option<T> {
-        let u: f64 = self.drop_rng.gen();
-        if u < self.drop_prob {
-            return None;
-        }
-        if self.corrupting {
-            let noise = if self.noise_std > 0.0 {
-                let z: f64 = StandardNormal.sample(&mut self.noise_rng);
-                z * self.noise_std
-            } else {
-                0.0
-            };
-            value.corrupt(self.offset, noise);
-        }
-        Some(value)
+    /// The message of draw key `key` ([`draw_key`]): `None` if the link drops
+    /// it, else its value as corrupted on the way (as [`Link::send_keyed`]).
+    pub fn pass(&mut self, key: u64, value: T) -> Option<T> {
+        pass_keyed(
+            &mut self.drop_rng,
+            &mut self.noise_rng,
+            self.drop_prob,
+            self.offset,
+            self.noise_std,
+            self.corrupting,
+            key,
+            value,
+        )
     }
     /// A receiver step at `tick` (as [`Link::receive`] freezes what it holds).
     pub fn at_step(&mut self, tick: u64) {
@@ -567,6 +628,46 @@ mod tests {
             .collect()
     }
 
+    /// What a message looks like after the link (dropped or not, its noise)
+    /// depends on the message, not on which others the receiver saw: a
+    /// receiver that started late and missed every third message gets, for
+    /// each message it did see, exactly what a receiver of all of them got.
+    #[test]
+    fn draws_depend_on_the_message_not_on_what_else_arrived() {
+        let faults = LinkFaults {
+            drop_prob: Some(0.3),
+            noise_std: Some(1.0),
+            offset: Some(0.25),
+            seed: Some(4),
+            ..Default::default()
+        };
+        let mut all: Link<f64, 4> = Link::new(&faults, DT).unwrap();
+        let mut some: Link<f64, 4> = Link::new(&faults, DT).unwrap();
+        let (mut compared, mut dropped) = (0, 0);
+        for t in 0..2000u64 {
+            let key = draw_key(t, t as u32);
+            all.send_keyed(t, key, 0.0);
+            let a = all.receive(t);
+            if t >= 100 && t % 3 != 0 {
+                some.send_keyed(t, key, 0.0);
+                let b = some.receive(t);
+                assert_eq!(
+                    a.map(|d| d.value.to_bits()),
+                    b.map(|d| d.value.to_bits()),
+                    "t {t}"
+                );
+                compared += 1;
+                dropped += usize::from(b.is_none());
+            }
+        }
+        assert!(compared > 1000 && dropped > 200, "{compared} {dropped}");
+        // Distinct messages get distinct draws (no collapsed key).
+        let keys: std::collections::HashSet<u64> = (0..10_000u64)
+            .map(|t| draw_key(t, (t % 7) as u32))
+            .collect();
+        assert_eq!(keys.len(), 10_000);
+    }
+
     #[test]
     fn link_values_recompute_what_the_link_delivered() {
         // Drops, offset, noise, jitter and a freeze: every delivered value is
@@ -587,7 +688,7 @@ mod tests {
         let mut delivered = 0;
         for t in 0..500u64 {
             link.send(t, t as f64);
-            passed.push(values.pass(t as f64));
+            passed.push(values.pass(draw_key(t, t as u32), t as f64));
             values.at_step(t);
             if let Some(d) = link.receive(t) {
                 let sent = d.send_tick as usize;

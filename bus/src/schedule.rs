@@ -174,7 +174,9 @@ impl<T: Corruptible + Stamped, const CAP: usize> Inbound<T, CAP> {
             Arrival::Stamped => msg.header().tick + self.lag_ticks,
             Arrival::Drained { wall_tick } => wall_tick,
         };
-        self.link.send(send_tick, msg);
+        let h = msg.header();
+        let key = crate::link::draw_key(h.tick, h.seq);
+        self.link.send_keyed(send_tick, key, msg);
     }
     /// What is new at tick `tick`. Real-time safe.
     #[inline]

@@ -8,25 +8,25 @@
 //! causal order (a step runs once every sample it consumed has been replayed)
 //! and hands it exactly those samples, as its link delivered them: the
 //! link's value faults (drops, offset, noise, freeze) are recomputed with the
-//! same random streams over the same message sequence ([`LinkValues`]);
-//! delay and jitter need nothing, the map already says what arrived when. The
+//! same random draws, which depend on each message's own header only
+//! ([`LinkValues`], [`draw_key`]); delay and jitter need nothing, the map
+//! already says what arrived when. The
 //! producers' outputs are the *replayed* ones, so a changed controller
 //! parameter (`--set`) propagates through the loop (then it is no longer a
 //! bit-exact replay, and says so).
 //!
 //! A process restarted by `--kill … --restart-after` starts a new epoch (its
-//! `seq` starts again at 0): a fresh task, as the new process had. Its input
-//! links start fresh too; the recording does not say which message its new
-//! link saw first, so noise on such a link is not bit-exact (said). Noise is
-//! exact when the receiver's link saw every message the recording holds (a
-//! sample lost on the bus before the link would shift its random draws).
+//! `seq` starts again at 0): a fresh task and fresh input links, as the new
+//! process had. Because a message's drop and noise draws are keyed by its
+//! producer tick and seq, neither a restart nor a message the receiver never
+//! saw changes what the others looked like: noise replays exactly too.
 
 use std::collections::{HashMap, HashSet};
 use std::ops::Range;
 
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
-use hil_bus::link::{Corruptible, Delivery, LinkFaults, LinkValues};
+use hil_bus::link::{draw_key, Corruptible, Delivery, LinkFaults, LinkValues};
 use hil_bus::msg::{ActuatorState, ClutchCommand, Consumed, HasHeader, Header, Sensors};
 use hil_bus::schedule::{ActuatorIn, ControllerIn, PlantIn, Task};
 use plant_rt::PlantTask;
@@ -99,25 +99,19 @@ fn epochs<T: HasHeader>(topic: &str, v: &[T]) -> Result<Vec<Range<usize>>, BadRe
     Ok(out)
 }
 
-/// One receiving link of a consumer life: the value transform and where it
-/// is in the producer's message sequence.
+/// One receiving link of a consumer life: the value transform and what the
+/// receiver held at its previous step.
 struct InLink<T: Corruptible> {
     values: LinkValues<T>,
-    /// Next producer message to pass through the link.
-    cursor: usize,
     /// Consumed sample of the previous step: (producer index, delivered value).
     held: Option<(usize, T)>,
-    /// This life did not see the producer's first message (restarted).
-    restarted: bool,
 }
 
-impl<T: Corruptible> InLink<T> {
-    fn new(faults: &LinkFaults, tick_s: f64, cursor: usize) -> Result<Self, BadRecording> {
+impl<T: Corruptible + HasHeader> InLink<T> {
+    fn new(faults: &LinkFaults, tick_s: f64) -> Result<Self, BadRecording> {
         Ok(InLink {
             values: LinkValues::new(faults, tick_s).map_err(bad)?,
-            cursor,
             held: None,
-            restarted: cursor > 0,
         })
     }
 
@@ -142,22 +136,14 @@ impl<T: Corruptible> InLink<T> {
                 )));
             }
         }
-        let mut got = None;
-        while self.cursor <= idx {
-            got = self.values.pass(produced[self.cursor]);
-            self.cursor += 1;
-        }
-        let v = match got {
-            Some(v) => v,
-            // A link that changes no value needs no exact draw sequence; a
-            // restarted life's link saw an unknown first message (its drop
-            // pattern is not the recorded one: said in `not_exact`).
-            None if self.restarted || !self.values.corrupts() => produced[idx],
-            None => {
-                return Err(bad(format!(
-                    "{link}: a step used producer sample #{idx}, which this link drops: the link saw other messages than the recording holds (a sample lost on the bus?) or [links.{link}] differs"
-                )))
-            }
+        // The link's draws for a message depend on the message alone
+        // (`draw_key`), not on which messages the receiver saw before it.
+        let m = produced[idx];
+        let key = draw_key(m.header().tick, m.header().seq);
+        let Some(v) = self.values.pass(key, m) else {
+            return Err(bad(format!(
+                "{link}: a step used producer sample #{idx}, which this link drops: [links.{link}] differs from the run's, or the recording is not of this run"
+            )));
         };
         let v = self.values.deliver(v);
         self.held = Some((idx, v));
@@ -219,24 +205,6 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
         .iter()
         .map(|c| ((c.header.tick, c.header.sent_ns), c.overrun))
         .collect();
-    for (life, name, faults) in [
-        (
-            act_lives.len(),
-            "controller_actuator",
-            &links.controller_actuator,
-        ),
-        (
-            cmd_lives.len(),
-            "sensors_controller",
-            &links.sensors_controller,
-        ),
-    ] {
-        if life > 1 && faults.noise_std.unwrap_or(0.0) > 0.0 {
-            not_exact.push(format!(
-                "[links.{name}] noise on the input of a restarted process: which message its new link saw first is not recorded"
-            ));
-        }
-    }
     for (name, faults) in [
         ("sensors_controller", &links.sensors_controller),
         ("actuator_plant", &links.actuator_plant),
@@ -265,8 +233,8 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     let mut plant =
         PlantTask::new(&spec.params, &spec.drive, session).map_err(|e| bad(e.to_string()))?;
     let mut plant_seq = (Seq::default(), Seq::default());
-    let mut plant_act = InLink::<ActuatorState>::new(&links.actuator_plant, tick_s, 0)?;
-    let mut plant_cmd = InLink::<ClutchCommand>::new(&links.controller_plant, tick_s, 0)?;
+    let mut plant_act = InLink::<ActuatorState>::new(&links.actuator_plant, tick_s)?;
+    let mut plant_cmd = InLink::<ClutchCommand>::new(&links.controller_plant, tick_s)?;
     let (mut sampled, mut stepped) = (0usize, 0usize);
 
     // The actuator: one task per life.
@@ -276,7 +244,7 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     let mut act_next = 0usize;
     let mut actuator = new_actuator()?;
     let mut act_seq = Seq::default();
-    let mut act_cmd = InLink::<ClutchCommand>::new(&links.controller_actuator, tick_s, 0)?;
+    let mut act_cmd = InLink::<ClutchCommand>::new(&links.controller_actuator, tick_s)?;
 
     // The ECU: one task per life.
     let new_controller = || {
@@ -292,7 +260,7 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     let mut ctl_next = 0usize;
     let mut controller = new_controller()?;
     let mut ctl_seq = (Seq::default(), Seq::default());
-    let mut ctl_sensors = InLink::<Sensors>::new(&links.sensors_controller, tick_s, 0)?;
+    let mut ctl_sensors = InLink::<Sensors>::new(&links.sensors_controller, tick_s)?;
 
     loop {
         let mut progress = false;
@@ -335,12 +303,7 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
                     actuator = new_actuator()?;
                     act_seq = Seq::default();
                     act_next = act_lives[act_life].start;
-                    let first = act_rec[act_next]
-                        .command_used
-                        .key()
-                        .and_then(|k| cmd_at.get(&k).copied())
-                        .unwrap_or(0);
-                    act_cmd = InLink::new(&links.controller_actuator, tick_s, first)?;
+                    act_cmd = InLink::new(&links.controller_actuator, tick_s)?;
                 }
                 continue;
             }
@@ -381,12 +344,7 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
                     controller = new_controller()?;
                     ctl_seq = (Seq::default(), Seq::default());
                     ctl_next = cmd_lives[ctl_life].start;
-                    let first = cmd_rec[ctl_next]
-                        .sensors_used
-                        .key()
-                        .and_then(|k| sensors_at.get(&k).copied())
-                        .unwrap_or(0);
-                    ctl_sensors = InLink::new(&links.sensors_controller, tick_s, first)?;
+                    ctl_sensors = InLink::new(&links.sensors_controller, tick_s)?;
                 }
                 continue;
             }

@@ -52,14 +52,15 @@ fn links_of(s: &Value, link: &str) -> Value {
     s["timing"]["links"][link].clone()
 }
 
-/// Delay, jitter and drops (noise is exact only when the receiver drained
-/// every message, which a loaded machine does not promise: the in-process
-/// tests of `rigs::replay` cover it).
+/// Delay, jitter, drops and noise on every link.
 #[test]
 fn a_realtime_tip_in_with_link_jitter_and_drops_replays_bit_for_bit() {
     let run = RigRun::new("tip-in", "realtime")
         .set(SHORT)
         .set("links.sensors_controller.jitter_ms=3")
+        .set("links.sensors_controller.noise_std=0.05")
+        .set("links.controller_actuator.noise_std=20")
+        .set("links.actuator_plant.noise_std=5")
         .set("links.controller_actuator.delay_ms=2")
         .set("links.controller_actuator.jitter_ms=4")
         .set("links.controller_actuator.drop_prob=0.1")
@@ -93,6 +94,10 @@ fn a_realtime_run_with_a_killed_and_restarted_controller_replays_bit_for_bit() {
     let run = RigRun::new("tip-in", "realtime")
         .set(SHORT)
         .set("links.controller_actuator.delay_ms=3")
+        // Noise into and out of the restarted ECU: its new links draw for
+        // each message what the old ones would have.
+        .set("links.sensors_controller.noise_std=0.05")
+        .set("links.controller_actuator.noise_std=20")
         .arg("--kill")
         .arg("controller@6.1")
         .arg("--restart-after")
