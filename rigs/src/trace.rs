@@ -15,10 +15,15 @@ pub struct RunTrace {
     pub commands: Vec<ClutchCommand>,
 }
 
-/// Write the in-memory trace of an inprocess run to `.rrd`.
-pub fn write_rrd(trace: &RunTrace, path: &Path, recording_id: &str) -> anyhow::Result<u64> {
-    // Named like a realtime run's (scenario-controller / mode / time).
-    let name = format!("{recording_id} / inprocess / {}", crate::ui::timestamp());
+/// Write the in-memory trace of an inprocess run to `.rrd`, named `name`
+/// in the viewer ([`viewer::trace::recording_name`]).
+pub fn write_rrd(
+    trace: &RunTrace,
+    path: &Path,
+    recording_id: &str,
+    name: &str,
+) -> anyhow::Result<u64> {
+    let name = name.to_owned();
     let mut w = viewer::trace::TraceWriter::with_options(
         path,
         recording_id,

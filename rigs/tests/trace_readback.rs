@@ -27,7 +27,13 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
 
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("trace.rrd");
-    rigs::trace::write_rrd(&written, &path, "readback").unwrap();
+    rigs::trace::write_rrd(
+        &written,
+        &path,
+        "readback",
+        "tip-in / none / inprocess / now",
+    )
+    .unwrap();
     let read = rigs::trace::trace_from_rrd(&path).unwrap();
 
     assert_eq!(read.plant.len(), written.plant.len());

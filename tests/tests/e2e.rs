@@ -261,7 +261,16 @@ fn lockstep_equals_inprocess_bit_for_bit() {
             SHORT_TICKS,
             "{what}: inprocess trace samples"
         );
-        assert_bit_identical(&what, &read(&ls), &read(&ip), &context(&ls));
+        let (ls_trace, ip_trace) = (read(&ls), read(&ip));
+        // Both named the same way in the viewer's recordings list.
+        for (t, mode) in [(&ls_trace, "lockstep"), (&ip_trace, "inprocess")] {
+            let name = t.recording_name.as_deref().unwrap_or_default();
+            assert!(
+                name.starts_with(&format!("tip-in / {controller} / {mode} / ")),
+                "{what}: recording name {name:?}"
+            );
+        }
+        assert_bit_identical(&what, &ls_trace, &ip_trace, &context(&ls));
         assert_same_metrics(&what, &ls, &ip);
         println!(
             "{what}: accel_p2p_first {} m/s², clutch_work {} J",

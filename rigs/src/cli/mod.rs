@@ -224,6 +224,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
                 &trace,
                 &dir.join("trace.rrd"),
                 &format!("{}-{}", spec.scenario, spec.controller),
+                // Named like a realtime run's: scenario / controller / mode / time.
+                &viewer::trace::recording_name(
+                    &spec.scenario,
+                    &spec.controller,
+                    "inprocess",
+                    &crate::ui::timestamp(),
+                ),
             )?;
             s.trace = TraceInfo {
                 path: "trace.rrd".into(),
