@@ -300,7 +300,17 @@ impl Control {
 
     /// Drain control messages. Real-time safe (receive does not allocate).
     pub fn poll(&mut self) {
-        while let Ok(Some(sample)) = self.sub.receive() {
+        loop {
+            let sample = match self.sub.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                // Counted with the rejected control messages (the loop's
+                // `rejected_messages`); the next poll tries again.
+                Err(_) => {
+                    self.rejected += 1;
+                    break;
+                }
+            };
             let c = *sample.payload();
             if c.validate(self.session).is_err() {
                 self.rejected += 1;

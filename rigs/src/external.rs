@@ -49,9 +49,13 @@ impl Role {
         }
     }
     pub fn name(self) -> &'static str {
+        self.process_kind().name()
+    }
+    /// The rig process this role replaces.
+    pub fn process_kind(self) -> Process {
         match self {
-            Role::Controller => "controller",
-            Role::Actuator => "actuator",
+            Role::Controller => Process::Controller,
+            Role::Actuator => Process::Actuator,
         }
     }
     /// The topic the external process publishes (what the rig waits for).
@@ -314,7 +318,26 @@ struct Watch<T: Stamped> {
 impl<T: Stamped> Watch<T> {
     /// Drains the subscriber; returns a fault (kind, detail) when a silence starts or ends.
     fn poll(&mut self, session: u64, now: Instant) -> Option<(FaultKind, String)> {
-        while let Ok(Some(s)) = self.sub.receive() {
+        loop {
+            let s = match self.sub.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => {
+                    // Counted as a rejected message, its reason kept once.
+                    self.report.rejected += 1;
+                    if self
+                        .report
+                        .reject_reasons
+                        .iter()
+                        .all(|r| !r.starts_with("receive"))
+                    {
+                        self.report
+                            .reject_reasons
+                            .push(format!("receive failed on {}: {e:?}", self.report.topic));
+                    }
+                    break;
+                }
+            };
             let v = *s.payload();
             self.report.received += 1;
             match v.validate(session) {
@@ -418,7 +441,7 @@ impl Observer {
         let mut watches = Vec::new();
         for r in external {
             let report = ExternalReport {
-                process: r.name().into(),
+                process: r.process_kind(),
                 topic: r.output().into(),
                 ..Default::default()
             };
@@ -458,12 +481,11 @@ impl Observer {
         let now = Instant::now();
         let mut out = Vec::new();
         for w in &mut self.watches {
-            let (name, f) = match w {
-                AnyWatch::Command(w) => (w.report.process.clone(), w.poll(self.session, now)),
-                AnyWatch::Actuator(w) => (w.report.process.clone(), w.poll(self.session, now)),
+            let (process, f) = match w {
+                AnyWatch::Command(w) => (w.report.process, w.poll(self.session, now)),
+                AnyWatch::Actuator(w) => (w.report.process, w.poll(self.session, now)),
             };
             if let Some((kind, detail)) = f {
-                let process = Process::parse(&name).unwrap_or(Process::Rig);
                 out.push((process, kind, detail));
             }
         }

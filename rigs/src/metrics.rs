@@ -54,7 +54,7 @@ pub struct EcuSample {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Warning {
     /// "never-locked-up", "ended-slipping", "limit-cycle", "failsafe",
-    /// "handback-timeout", "rev-limiter".
+    /// "handback-timeout", "rev-limiter", "trace-incomplete".
     pub kind: String,
     pub detail: String,
 }
@@ -67,13 +67,17 @@ pub mod warning {
     pub const FAILSAFE: &str = "failsafe";
     pub const HANDBACK_TIMEOUT: &str = "handback-timeout";
     pub const REV_LIMITER: &str = "rev-limiter";
-    pub const ALL: [&str; 6] = [
+    /// The rig could not establish the trace's counts or link ages (the
+    /// logger wrote no status, or the recording lacks its consumption map).
+    pub const TRACE_INCOMPLETE: &str = "trace-incomplete";
+    pub const ALL: [&str; 7] = [
         NEVER_LOCKED_UP,
         ENDED_SLIPPING,
         LIMIT_CYCLE,
         FAILSAFE,
         HANDBACK_TIMEOUT,
         REV_LIMITER,
+        TRACE_INCOMPLETE,
     ];
 }
 

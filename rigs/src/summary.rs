@@ -95,7 +95,7 @@ impl std::fmt::Display for Outcome {
 }
 
 /// A process of the rig, as named in faults and files (`status-<p>.json`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Process {
     Plant,
@@ -103,6 +103,7 @@ pub enum Process {
     Controller,
     Viewer,
     /// The orchestrator itself.
+    #[default]
     Rig,
 }
 
@@ -229,7 +230,7 @@ impl std::fmt::Display for FaultKind {
 /// What the rig saw of one external process (`summary.json` → `external`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ExternalReport {
-    pub process: String,
+    pub process: Process,
     /// The topic watched (the external process's output).
     pub topic: String,
     /// Wall time from the rig's start to the external ports being there [s].

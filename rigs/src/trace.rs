@@ -63,6 +63,15 @@ pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
     use hil_bus::signals;
     let need = |what: &str| anyhow::anyhow!("{}: no {what} data", t.path.display());
     let plant_entities: Vec<&str> = signals::PLANT.iter().map(|g| g.entity).collect();
+    let controller = t.messages(&[&signals::CONTROLLER], |m| &mut m.header)?;
+    let commands = t.messages(&[&signals::COMMAND], |m| &mut m.header)?;
+    // An ECU that sent nothing (killed at once) leaves neither entity; one
+    // without the other is a damaged recording.
+    match (&controller, &commands) {
+        (Some(_), None) => return Err(need(signals::COMMAND.entity)),
+        (None, Some(_)) => return Err(need(signals::CONTROLLER.entity)),
+        _ => {}
+    }
     Ok(RunTrace {
         plant: t
             .messages(&signals::PLANT, |m| &mut m.header)?
@@ -73,12 +82,7 @@ pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
         actuator: t
             .messages(&[&signals::ACTUATOR], |m| &mut m.header)?
             .ok_or_else(|| need("/actuator"))?,
-        // The ECU may have sent nothing (killed at once): then neither entity exists.
-        controller: t
-            .messages(&[&signals::CONTROLLER], |m| &mut m.header)?
-            .unwrap_or_default(),
-        commands: t
-            .messages(&[&signals::COMMAND], |m| &mut m.header)?
-            .unwrap_or_default(),
+        controller: controller.unwrap_or_default(),
+        commands: commands.unwrap_or_default(),
     })
 }

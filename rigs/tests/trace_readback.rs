@@ -102,3 +102,43 @@ fn a_recording_without_plant_data_is_an_error_naming_the_file() {
         "{err}"
     );
 }
+
+/// ECU internals without the commands they go with (or the other way round)
+/// is a damaged recording: an error naming the missing entity, not an empty
+/// column.
+#[test]
+fn controller_states_without_commands_are_an_error_naming_the_entity() {
+    use hil_bus::msg::{ActuatorState, ControllerState, PlantState, Sensors};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("half.rrd");
+    let mut w = viewer::trace::TraceWriter::create(&path, "half").unwrap();
+    for k in 0..20u64 {
+        let mut p = PlantState::default();
+        p.header.tick = k;
+        p.header.sim_time_ns = k * 1_000_000;
+        let s = Sensors {
+            header: p.header,
+            ..Default::default()
+        };
+        let a = ActuatorState {
+            header: p.header,
+            ..Default::default()
+        };
+        w.plant_state(&p).unwrap();
+        w.sensors(&s).unwrap();
+        w.actuator(&a).unwrap();
+        if k % 10 == 0 {
+            let c = ControllerState {
+                header: p.header,
+                ..Default::default()
+            };
+            w.controller(&c).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    let err = rigs::trace::trace_from_rrd(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("half.rrd") && err.contains("/command"),
+        "{err}"
+    );
+}

@@ -52,10 +52,24 @@ pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summa
 
 /// The trace, its counts and the metrics recomputed from it.
 fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
-    let status: serde_json::Value = std::fs::read_to_string(dir.join("viewer.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default();
+    let status_path = dir.join("viewer.json");
+    let mut problems: Vec<String> = Vec::new();
+    let status: serde_json::Value = match std::fs::read_to_string(&status_path) {
+        Ok(t) => serde_json::from_str(&t).unwrap_or_else(|e| {
+            problems.push(format!(
+                "{}: not valid: {e}: the trace counts (summary.trace) are unknown",
+                status_path.display()
+            ));
+            serde_json::Value::Null
+        }),
+        Err(e) => {
+            problems.push(format!(
+                "{}: {e}: the logger wrote no status, the trace counts (summary.trace) are unknown",
+                status_path.display()
+            ));
+            serde_json::Value::Null
+        }
+    };
     let topics = trace_topics(dir, &status);
     s.trace = TraceInfo {
         path: "trace.rrd".into(),
@@ -70,13 +84,24 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                 s.warnings = a.warnings;
             }
             // Link ages from the consumption map and the senders' own clocks.
-            if let (Ok((rec, true)), Some(timing), Ok(every)) = (
-                crate::replay::load_recording(&t),
+            if let (Some(timing), Ok(every)) = (
                 s.timing.as_mut(),
                 spec.controller_params.period_ticks(spec.params.sim.tick_s),
             ) {
-                timing.links =
-                    crate::links::LinksBlock::from_map(crate::links::from_trace(&rec, every));
+                match crate::replay::load_recording(&t) {
+                    Ok((rec, true)) => {
+                        timing.links = crate::links::LinksBlock::from_map(
+                            crate::links::from_trace(&rec, every),
+                        )
+                    }
+                    Ok((_, false)) => problems.push(
+                        "the recording has no consumption map (/bus/*): no link ages (summary.timing.links)".into(),
+                    ),
+                    Err(e) => problems.push(format!(
+                        "link ages (summary.timing.links) not measured: {}",
+                        plant_rt::params::one_line(&format!("{e:#}"))
+                    )),
+                }
             }
             if let Some((time, fs)) = t.series("/actuator", "failsafe") {
                 // On the plant's clock, like every other fault: the actuator
@@ -106,6 +131,11 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
             detail: plant_rt::params::one_line(&format!("{e:#}")),
         }),
     }
+    s.warnings
+        .extend(problems.into_iter().map(|detail| crate::metrics::Warning {
+            kind: crate::metrics::warning::TRACE_INCOMPLETE.into(),
+            detail,
+        }));
 }
 
 /// `summary.rt`: knobs requested vs obtained per process and every warning
@@ -148,6 +178,11 @@ fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
     {
         obtained.insert("viewer".into(), v);
     }
+    warnings.extend(
+        rig.control_failures
+            .iter()
+            .map(|e| format!("rig: warning: {e}")),
+    );
     let dma = match &rig.dma_latency {
         None => serde_json::json!(null),
         Some(Ok(g)) => serde_json::json!({ "requested": g.latency_us, "held": true }),

@@ -69,6 +69,8 @@ struct Rig {
     /// Timing reports of this session, the newest per process.
     reports: BTreeMap<u32, TimingReport>,
     rejected_reports: u64,
+    /// Control messages (stop) the rig could not send.
+    control_failures: Vec<String>,
 }
 
 /// What [`watch::watch`] saw.

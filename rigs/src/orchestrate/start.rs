@@ -73,7 +73,9 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     // Announce the session before anyone starts (start time 0 = not yet):
     // an external process learns it here (history 1).
-    let _ = control_pub.send_copy(RigControl::new(session, 0, false));
+    control_pub
+        .send_copy(RigControl::new(session, 0, false))
+        .map_err(|e| anyhow::anyhow!("rig/control: cannot announce the session: {e:?}"))?;
     let observer = external::Observer::new(&bus, session, ext)?;
     let connect_json = if ext.is_empty() {
         None
@@ -165,7 +167,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             p.signal(libc::SIGTERM);
             p.finish(Duration::from_millis(500));
         }
-        if let (Some(path), true) = (&connect_json, e.starts_with("ports not connected")) {
+        if let (Some(path), true) = (&connect_json, matches!(e, NotReady::Timeout(_))) {
             return Err(external::not_connected_error(
                 ext,
                 opts.connect_timeout_s,
@@ -190,7 +192,14 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     let mut observer = observer;
     observer.mark_connected(wall0.elapsed());
     let start_mono_ns = now_ns() + START_LEAD_NS;
-    let _ = control_pub.send_copy(RigControl::new(session, start_mono_ns, false));
+    if let Err(e) = control_pub.send_copy(RigControl::new(session, start_mono_ns, false)) {
+        // Without the start time the loops would only time out: stop them now.
+        for p in procs.iter_mut() {
+            p.signal(libc::SIGTERM);
+            p.finish(Duration::from_millis(500));
+        }
+        anyhow::bail!("rig/control: cannot send the start time: {e:?}");
+    }
     Ok(Rig {
         lock,
         cfg,
@@ -209,6 +218,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         start_mono_ns,
         reports: BTreeMap::new(),
         rejected_reports: 0,
+        control_failures: Vec::new(),
     })
 }
 
@@ -224,7 +234,7 @@ fn wait_until(
     timeout: Duration,
     procs: &mut [Proc],
     mut ready: impl FnMut() -> bool,
-) -> Result<(), String> {
+) -> Result<(), NotReady> {
     let t0 = Instant::now();
     loop {
         if ready() {
@@ -232,22 +242,29 @@ fn wait_until(
         }
         for p in procs.iter_mut() {
             if let Some(st) = p.poll() {
-                return Err(format!(
-                    "{} exited during start-up ({})",
-                    p.name,
-                    describe(&st)
-                ));
+                return Err(NotReady::Exited {
+                    process: p.name.to_string(),
+                    how: describe(&st),
+                });
             }
         }
         if hil_bus::shutdown::requested() {
-            return Err("interrupted".into());
+            return Err(NotReady::Interrupted);
         }
         if t0.elapsed() > timeout {
-            return Err(format!(
-                "ports not connected within {} s",
-                timeout.as_secs()
-            ));
+            return Err(NotReady::Timeout(timeout.as_secs()));
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+}
+
+/// Why the rig did not come up.
+#[derive(Debug, thiserror::Error)]
+enum NotReady {
+    #[error("{process} exited during start-up ({how})")]
+    Exited { process: String, how: String },
+    #[error("interrupted")]
+    Interrupted,
+    #[error("ports not connected within {0} s")]
+    Timeout(u64),
 }

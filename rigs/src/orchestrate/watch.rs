@@ -167,7 +167,12 @@ pub(super) fn watch(
 /// logger (it drains what is left) and cleans the namespace.
 pub(super) fn stop(rig: &mut Rig) {
     let stop = RigControl::new(rig.session, rig.start_mono_ns, true);
-    let _ = rig.control_pub.send_copy(stop);
+    // A lost stop is not fatal: `finish` ends what does not stop by itself
+    // (SIGTERM, then SIGKILL). It is counted in `summary.rt.warnings`.
+    if let Err(e) = rig.control_pub.send_copy(stop) {
+        rig.control_failures
+            .push(format!("rig/control: stop not sent: {e:?}"));
+    }
     for p in rig
         .procs
         .iter_mut()
@@ -192,7 +197,11 @@ pub(super) fn stop(rig: &mut Rig) {
         &mut rig.reports,
         &mut rig.rejected_reports,
     );
-    let _ = rig.control_pub.send_copy(stop);
+    if let Err(e) = rig.control_pub.send_copy(stop) {
+        rig.control_failures.push(format!(
+            "rig/control: stop (for the logger) not sent: {e:?}"
+        ));
+    }
     if let Some(v) = rig.procs.iter_mut().find(|p| p.process == Process::Viewer) {
         v.finish(Duration::from_secs(15));
     }
@@ -233,7 +242,16 @@ pub(super) fn drain_reports(
     out: &mut BTreeMap<u32, TimingReport>,
     rejected: &mut u64,
 ) {
-    while let Ok(Some(s)) = sub.receive() {
+    loop {
+        let s = match sub.receive() {
+            Ok(Some(s)) => s,
+            Ok(None) => break,
+            // A receive error is counted with the rejected reports.
+            Err(_) => {
+                *rejected += 1;
+                break;
+            }
+        };
         let r = *s.payload();
         if r.validate(session).is_err() {
             *rejected += 1;
