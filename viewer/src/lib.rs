@@ -13,10 +13,12 @@
 //! Only this crate depends on Rerun; the real-time processes never do.
 
 pub mod diff;
+pub mod error;
 pub mod process;
 pub mod rrd;
 pub mod trace;
 
 pub use diff::{diff, DiffReport, SeriesDiff};
+pub use error::{ReadError, TraceError};
 pub use rrd::{read_trace, summary, EntityTrace, Summary, Trace};
 pub use trace::{default_blueprint, SampleCounts, TraceOptions, TraceWriter};

@@ -682,7 +682,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
                 plant: samples,
                 ..SampleCounts::default()
             },
-            Some(fe),
+            Some(anyhow::Error::new(fe)),
         ),
         (Err(fe), Some(e)) => (
             SampleCounts {

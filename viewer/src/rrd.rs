@@ -16,7 +16,6 @@ use std::fmt;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
 use rerun::external::arrow::array::{Array as _, AsArray as _, ListArray};
 use rerun::external::arrow::datatypes::Float64Type;
 use rerun::log::{Chunk, LogMsg};
@@ -25,6 +24,7 @@ use rerun::{RecordingInfo, Scalars, SeriesLines, SeriesPoints, StoreKind, Timeli
 use hil_bus::msg::Header;
 use hil_bus::signals::Group;
 
+use crate::error::ReadError;
 use crate::trace::{strip_unit, SIM_TIME, TICK};
 
 /// The signals of one entity, sorted by (`sim_time`, `tick`), concatenated
@@ -126,8 +126,11 @@ impl Trace {
         &self,
         groups: &[&'static Group<T>],
         header: fn(&mut T) -> &mut Header,
-    ) -> anyhow::Result<Option<Vec<T>>> {
-        let path = self.path.display();
+    ) -> Result<Option<Vec<T>>, ReadError> {
+        let schema = |reason: String| ReadError::Schema {
+            path: self.path.clone(),
+            reason,
+        };
         if groups.iter().all(|g| self.entity(g.entity).is_none()) {
             return Ok(None);
         }
@@ -135,7 +138,7 @@ impl Trace {
         for g in groups {
             let e = self
                 .entity(g.entity)
-                .ok_or_else(|| anyhow::anyhow!("{path}: no {} data", g.entity))?;
+                .ok_or_else(|| schema(format!("no {} data", g.entity)))?;
             entities.push(e);
         }
         // The rows every group has. A file without footer (a logger stopped
@@ -147,14 +150,15 @@ impl Trace {
         for (g, e) in groups.iter().zip(&entities).skip(1) {
             let common = n.min(e.len());
             let agree = e.tick[..common] == rows[..common];
-            anyhow::ensure!(
-                agree && (e.len() == n || !self.has_footer),
-                "{path}: {}: {} rows, not on the rows of {} ({})",
-                g.entity,
-                e.len(),
-                groups[0].entity,
-                rows.len()
-            );
+            if !(agree && (e.len() == n || !self.has_footer)) {
+                return Err(schema(format!(
+                    "{}: {} rows, not on the rows of {} ({})",
+                    g.entity,
+                    e.len(),
+                    groups[0].entity,
+                    rows.len()
+                )));
+            }
             n = common;
         }
         let first = entities[0];
@@ -169,16 +173,17 @@ impl Trace {
             .collect();
         for (g, e) in groups.iter().zip(&entities) {
             for s in g.signals {
-                let (_, v) = e.series(s.series).ok_or_else(|| {
-                    anyhow::anyhow!("{path}: {}: series {} missing", g.entity, s.series)
-                })?;
-                anyhow::ensure!(
-                    v.len() >= n,
-                    "{path}: {}/{}: {} rows, expected {n}",
-                    g.entity,
-                    s.series,
-                    v.len()
-                );
+                let (_, v) = e
+                    .series(s.series)
+                    .ok_or_else(|| schema(format!("{}: series {} missing", g.entity, s.series)))?;
+                if v.len() < n {
+                    return Err(schema(format!(
+                        "{}/{}: {} rows, expected {n}",
+                        g.entity,
+                        s.series,
+                        v.len()
+                    )));
+                }
                 for (m, &x) in out.iter_mut().zip(v) {
                     (s.set)(m, x);
                 }
@@ -205,9 +210,13 @@ struct Acc {
 /// Fails only if the file cannot be opened or does not start like an RRD
 /// stream; a corrupt message further on ends the scan and is reported in
 /// [`Trace::stopped_early`].
-pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
+pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
     let path = path.as_ref();
-    let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let open = |source| ReadError::Open {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(open)?;
     let mut decoder =
         re_log_encoding::DecoderApp::decode_lazy(BufReader::with_capacity(1 << 20, file));
 
@@ -223,8 +232,10 @@ pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
         let msg = match msg {
             Ok(msg) => msg,
             Err(err) if messages == 0 => {
-                return Err(err)
-                    .with_context(|| format!("{} is not a readable .rrd file", path.display()));
+                return Err(ReadError::NotRrd {
+                    path: path.to_path_buf(),
+                    reason: err.to_string(),
+                });
             }
             Err(err) => {
                 trace.stopped_early = Some(format!("after {messages} messages: {err}"));
@@ -275,17 +286,17 @@ pub fn read_trace(path: impl AsRef<Path>) -> anyhow::Result<Trace> {
         let mut head = Vec::with_capacity(4);
         std::fs::File::open(path)
             .and_then(|f| f.take(4).read_to_end(&mut head))
-            .with_context(|| format!("reading {}", path.display()))?;
+            .map_err(open)?;
         if head[..] != re_log_encoding::RRD_FOURCC[..] {
-            anyhow::bail!(
-                "{} is not a readable .rrd file: {}",
-                path.display(),
-                if head.is_empty() {
+            return Err(ReadError::NotRrd {
+                path: path.to_path_buf(),
+                reason: if head.is_empty() {
                     "empty file"
                 } else {
                     "no RRD stream header"
                 }
-            );
+                .into(),
+            });
         }
     }
     // Footers are parsed as they are met; one present means a clean finish.

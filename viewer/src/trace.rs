@@ -36,7 +36,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
+use crate::error::TraceError;
 use hil_bus::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
     TimingReport,
@@ -183,7 +183,7 @@ impl Block {
         header: &Header,
         row: &[f64],
         origin_ns: Option<u64>,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), TraceError> {
         self.push_cycle(rec, header, i64::from(header.seq), row, origin_ns)
     }
 
@@ -194,7 +194,7 @@ impl Block {
         cycle: i64,
         row: &[f64],
         origin_ns: Option<u64>,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), TraceError> {
         if self.own.is_some() {
             self.cycle.push(cycle);
             self.sent_ns.push(header.sent_ns);
@@ -210,7 +210,7 @@ impl Block {
         header: &Header,
         msg: &T,
         origin_ns: Option<u64>,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), TraceError> {
         let mut row = [0.0; MAX_SIGNALS];
         let cells = group.fill(msg, &mut row);
         self.push(rec, header, cells, origin_ns)
@@ -223,7 +223,7 @@ impl Block {
         sim_time_ns: u64,
         row: &[f64],
         origin_ns: Option<u64>,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), TraceError> {
         debug_assert_eq!(row.len(), self.names.len(), "row width of {}", self.entity);
         if !self.names_logged {
             self.log_names(rec)?;
@@ -239,7 +239,7 @@ impl Block {
         Ok(())
     }
 
-    fn log_names(&mut self, rec: &RecordingStream) -> anyhow::Result<()> {
+    fn log_names(&mut self, rec: &RecordingStream) -> Result<(), TraceError> {
         match self.style {
             Style::Lines => rec.log_static(
                 self.entity.clone(),
@@ -252,7 +252,11 @@ impl Block {
                     .with_markers([rerun::components::MarkerShape::Cross]),
             ),
         }
-        .with_context(|| format!("logging series names of {}", self.entity))?;
+        .map_err(|e| TraceError::Log {
+            what: "series names",
+            entity: self.entity.to_string(),
+            reason: e.to_string(),
+        })?;
         self.names_logged = true;
         Ok(())
     }
@@ -260,7 +264,7 @@ impl Block {
     /// Sends the buffered rows as one chunk and empties the buffers (keeping
     /// their allocation).
     /// `origin_ns`: the common start, for the `<process>_clock` timeline.
-    fn send(&mut self, rec: &RecordingStream, origin_ns: Option<u64>) -> anyhow::Result<()> {
+    fn send(&mut self, rec: &RecordingStream, origin_ns: Option<u64>) -> Result<(), TraceError> {
         let rows = self.sim_time_ns.len();
         if rows == 0 {
             return Ok(());
@@ -268,7 +272,11 @@ impl Block {
         let width = self.names.len();
         let columns = Scalars::new(self.values.iter().copied())
             .columns(std::iter::repeat_n(width, rows))
-            .with_context(|| format!("serialising a block of {}", self.entity))?;
+            .map_err(|e| TraceError::Log {
+                what: "serialising a block",
+                entity: self.entity.to_string(),
+                reason: e.to_string(),
+            })?;
         let mut timelines = vec![
             rerun::TimeColumn::new_duration_nanos(SIM_TIME, self.sim_time_ns.iter().copied()),
             rerun::TimeColumn::new_sequence(TICK, self.tick.iter().copied()),
@@ -290,7 +298,11 @@ impl Block {
             }
         }
         rec.send_columns(self.entity.clone(), timelines, columns)
-            .with_context(|| format!("sending a block of {}", self.entity))?;
+            .map_err(|e| TraceError::Log {
+                what: "sending a block",
+                entity: self.entity.to_string(),
+                reason: e.to_string(),
+            })?;
         self.sim_time_ns.clear();
         self.tick.clear();
         self.cycle.clear();
@@ -333,7 +345,7 @@ impl TraceWriter {
     ///
     /// `recording_id` names the run (use the rig session id), so that several
     /// files of one run can be merged by the Rerun viewer.
-    pub fn create(path: impl AsRef<Path>, recording_id: &str) -> anyhow::Result<Self> {
+    pub fn create(path: impl AsRef<Path>, recording_id: &str) -> Result<Self, TraceError> {
         Self::with_options(path, recording_id, TraceOptions::default())
     }
 
@@ -342,9 +354,11 @@ impl TraceWriter {
         path: impl AsRef<Path>,
         recording_id: &str,
         options: TraceOptions,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, TraceError> {
         let path = path.as_ref().to_path_buf();
-        anyhow::ensure!(options.block_rows > 0, "block_rows must be at least 1");
+        if options.block_rows == 0 {
+            return Err(TraceError::Options("block_rows must be at least 1"));
+        }
         let mut builder = RecordingStreamBuilder::new(APP_ID)
             .recording_id(recording_id)
             // The logger's whole job is the file: ignore a `RERUN=off` in the environment.
@@ -357,9 +371,10 @@ impl TraceWriter {
             // SDK (the viewer then lists the run as `<unknown>`): back on.
             builder = builder.recording_name(name.clone()).send_properties(true);
         }
-        let rec = builder
-            .save(&path)
-            .with_context(|| format!("creating trace file {}", path.display()))?;
+        let rec = builder.save(&path).map_err(|e| TraceError::Create {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
         // `log_static` would otherwise stamp wall-clock time; traces must be reproducible.
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
@@ -421,7 +436,7 @@ impl TraceWriter {
 
     /// Logs the plant truth into `/vehicle`, `/engine`, `/clutch`,
     /// `/driveline` and `/plant` ([`signals::PLANT`]).
-    pub fn plant_state(&mut self, s: &PlantState) -> anyhow::Result<()> {
+    pub fn plant_state(&mut self, s: &PlantState) -> Result<(), TraceError> {
         let o = self.clock_origin_ns;
         for (block, group) in self.plant.iter_mut().zip(signals::PLANT) {
             block.push_msg(&self.rec, group, &s.header, s, o)?;
@@ -432,7 +447,7 @@ impl TraceWriter {
     }
 
     /// Logs what the ECU sees into `/sensors`.
-    pub fn sensors(&mut self, s: &Sensors) -> anyhow::Result<()> {
+    pub fn sensors(&mut self, s: &Sensors) -> Result<(), TraceError> {
         let o = self.clock_origin_ns;
         self.sensors
             .push_msg(&self.rec, &signals::SENSORS, &s.header, s, o)?;
@@ -442,7 +457,7 @@ impl TraceWriter {
     }
 
     /// Logs the actuator state into `/actuator`.
-    pub fn actuator(&mut self, s: &ActuatorState) -> anyhow::Result<()> {
+    pub fn actuator(&mut self, s: &ActuatorState) -> Result<(), TraceError> {
         let o = self.clock_origin_ns;
         self.actuator
             .push_msg(&self.rec, &signals::ACTUATOR, &s.header, s, o)?;
@@ -452,7 +467,7 @@ impl TraceWriter {
     }
 
     /// Logs the controller internals into `/controller`.
-    pub fn controller(&mut self, s: &ControllerState) -> anyhow::Result<()> {
+    pub fn controller(&mut self, s: &ControllerState) -> Result<(), TraceError> {
         let o = self.clock_origin_ns;
         // Its step's number is the command's seq (holds send no state).
         while self
@@ -477,7 +492,7 @@ impl TraceWriter {
     }
 
     /// Logs the command the controller sent into `/command`.
-    pub fn command(&mut self, c: &ClutchCommand) -> anyhow::Result<()> {
+    pub fn command(&mut self, c: &ClutchCommand) -> Result<(), TraceError> {
         let o = self.clock_origin_ns;
         self.command
             .push_msg(&self.rec, &signals::COMMAND, &c.header, c, o)?;
@@ -495,7 +510,7 @@ impl TraceWriter {
     /// Logs a process's timing statistics into `/timing/<process>`, at the
     /// tick and simulated time of its header. Counters are logged as f64
     /// (exact below 2^53).
-    pub fn timing(&mut self, r: &TimingReport) -> anyhow::Result<()> {
+    pub fn timing(&mut self, r: &TimingReport) -> Result<(), TraceError> {
         let idx = match self.timing.iter().position(|(p, _)| *p == r.process) {
             Some(i) => i,
             None => {
@@ -522,7 +537,7 @@ impl TraceWriter {
         process: ProcessKind,
         tick: u64,
         sim_time_ns: u64,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), TraceError> {
         let idx = match self.overruns.iter().position(|(p, _)| *p == process) {
             Some(i) => i,
             None => {
@@ -557,7 +572,7 @@ impl TraceWriter {
             .chain(self.overruns.iter_mut().map(|(_, b)| b))
     }
 
-    fn send_all(&mut self) -> anyhow::Result<()> {
+    fn send_all(&mut self) -> Result<(), TraceError> {
         let rec = self.rec.clone();
         let origin = self.clock_origin_ns;
         for block in self.blocks_mut() {
@@ -572,17 +587,18 @@ impl TraceWriter {
     /// compresses and writes what is pending: up to ~10 ms for a second of
     /// 1 kHz data on the development machine, so the caller's subscriber
     /// queues must hold that many samples (or flush from another thread).
-    pub fn flush(&mut self) -> anyhow::Result<()> {
+    pub fn flush(&mut self) -> Result<(), TraceError> {
         self.send_all()?;
-        self.rec
-            .flush_blocking()
-            .with_context(|| format!("flushing trace file {}", self.path.display()))
+        self.rec.flush_blocking().map_err(|e| TraceError::Flush {
+            path: self.path.clone(),
+            reason: e.to_string(),
+        })
     }
 
     /// Sends everything, writes the footer and closes the file; returns the
     /// final counts. (Dropping the writer does the same but cannot report
     /// errors.)
-    pub fn finish(mut self) -> anyhow::Result<SampleCounts> {
+    pub fn finish(mut self) -> Result<SampleCounts, TraceError> {
         self.flush()?;
         let counts = self.counts;
         // Drop of the last `RecordingStream` handle joins the SDK threads; the

@@ -313,3 +313,35 @@ fn a_file_cut_anywhere_reads_and_diffs() {
         );
     }
 }
+
+/// What is not a recording says so, typed and naming the file.
+#[test]
+fn files_that_are_not_recordings_are_typed_errors_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.rrd");
+    match read_trace(&missing) {
+        Err(viewer::ReadError::Open { path, .. }) => assert_eq!(path, missing),
+        other => panic!("{other:?}"),
+    }
+    for (name, bytes) in [("empty.rrd", &b""[..]), ("text.rrd", &b"hello, world"[..])] {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let e = read_trace(&path).unwrap_err();
+        assert!(
+            matches!(e, viewer::ReadError::NotRrd { .. }),
+            "{name}: {e:?}"
+        );
+        assert!(e.to_string().contains(name), "{e}");
+    }
+    let e = TraceWriter::with_options(
+        dir.path().join("x.rrd"),
+        "x",
+        TraceOptions {
+            block_rows: 0,
+            ..Default::default()
+        },
+    )
+    .err()
+    .expect("block_rows 0 is refused");
+    assert!(matches!(e, viewer::TraceError::Options(_)), "{e:?}");
+}
