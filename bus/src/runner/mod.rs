@@ -222,6 +222,6 @@ mod ports;
 mod realtime;
 
 pub use lockstep::{lockstep_follower, lockstep_leader, wait_for_tick, TickWait};
-pub use ports::{send, ActuatorPorts, ControllerPorts, CountedPublisher, PlantPorts};
 use ports::notify;
+pub use ports::{send, ActuatorPorts, ControllerPorts, CountedPublisher, PlantPorts};
 pub use realtime::realtime;

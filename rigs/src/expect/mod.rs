@@ -28,7 +28,7 @@ use serde_json::Value;
 pub mod schema;
 
 use crate::spec::{Mode, RunSpec, SpecError};
-use crate::summary::Outcome;
+use crate::summary::{FaultKind, Outcome};
 use schema::{summary_shape, Shape};
 
 /// The `[expect]` and `[test]` tables of a scenario file (parsed from its
@@ -216,11 +216,11 @@ pub struct Golden {
 /// The `[expect]` table of one scenario file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Expectations {
-    pub outcome: String,
+    pub outcome: Outcome,
     /// Fault kinds that must occur.
-    pub faults: Vec<String>,
+    pub faults: Vec<FaultKind>,
     /// Fault kinds that may occur.
-    pub allow_faults: Vec<String>,
+    pub allow_faults: Vec<FaultKind>,
     pub warnings: WarningRule,
     pub bounds: Vec<FigureBound>,
     pub golden: Option<Golden>,
@@ -365,7 +365,7 @@ impl Expectations {
                 .collect()
         };
         let mut e = Expectations {
-            outcome: "completed".into(),
+            outcome: Outcome::Completed,
             faults: vec![],
             allow_faults: vec![],
             warnings: WarningRule::NotChecked,
@@ -385,19 +385,43 @@ impl Expectations {
                     let o = v
                         .as_str()
                         .ok_or_else(|| err(key, format!("expected a string, got {v}")))?;
-                    if !Outcome::ALL.iter().any(|x| x.name() == o) {
-                        return Err(err(
-                            key,
-                            format!(
-                                "expected one of {}, got \"{o}\"",
-                                Outcome::ALL.map(Outcome::name).join(", ")
-                            ),
-                        ));
-                    }
-                    e.outcome = o.to_string();
+                    e.outcome = Outcome::ALL
+                        .into_iter()
+                        .find(|x| x.name() == o)
+                        .ok_or_else(|| {
+                            err(
+                                key,
+                                format!(
+                                    "expected one of {}, got \"{o}\"",
+                                    Outcome::ALL.map(Outcome::name).join(", ")
+                                ),
+                            )
+                        })?;
                 }
-                "faults" => e.faults = strings(key, v)?,
-                "allow_faults" => e.allow_faults = strings(key, v)?,
+                "faults" | "allow_faults" => {
+                    let kinds = strings(key, v)?
+                        .iter()
+                        .map(|k| {
+                            FaultKind::ALL
+                                .into_iter()
+                                .find(|x| x.name() == k)
+                                .ok_or_else(|| {
+                                    err(
+                                        key,
+                                        format!(
+                                            "unknown fault kind \"{k}\" (known: {})",
+                                            FaultKind::ALL.map(FaultKind::name).join(", ")
+                                        ),
+                                    )
+                                })
+                        })
+                        .collect::<Result<Vec<_>, _>>()?;
+                    if key == "faults" {
+                        e.faults = kinds;
+                    } else {
+                        e.allow_faults = kinds;
+                    }
+                }
                 "warnings" | "allow_warnings" => {
                     let kinds = strings(key, v)?;
                     if let Some(k) = kinds
@@ -435,7 +459,7 @@ impl Expectations {
         out.push(Check::new(
             format!("outcome == {}", self.outcome),
             Value::from(outcome),
-            outcome == self.outcome,
+            self.outcome == outcome,
             String::new(),
         ));
 
@@ -449,11 +473,12 @@ impl Expectations {
                 .collect()
         };
         let faults = kinds("faults");
-        let must: BTreeSet<String> = self.faults.iter().cloned().collect();
+        let must: BTreeSet<String> = self.faults.iter().map(|k| k.to_string()).collect();
+        let allowed: BTreeSet<String> = self.allow_faults.iter().map(|k| k.to_string()).collect();
         let missing: Vec<&String> = must.difference(&faults).collect();
         let unexpected: Vec<&String> = faults
             .iter()
-            .filter(|k| !must.contains(*k) && !self.allow_faults.contains(*k))
+            .filter(|k| !must.contains(*k) && !allowed.contains(*k))
             .collect();
         let mut why = Vec::new();
         if !missing.is_empty() {
@@ -464,12 +489,18 @@ impl Expectations {
         }
         let mut expectation = format!(
             "faults == [{}]",
-            list(&self.faults.iter().collect::<Vec<_>>())
+            list(&self.faults.iter().map(|k| k.name()).collect::<Vec<_>>())
         );
         if !self.allow_faults.is_empty() {
             expectation += &format!(
                 " (allowed: {})",
-                list(&self.allow_faults.iter().collect::<Vec<_>>())
+                list(
+                    &self
+                        .allow_faults
+                        .iter()
+                        .map(|k| k.name())
+                        .collect::<Vec<_>>()
+                )
             );
         }
         out.push(Check::new(
@@ -513,7 +544,13 @@ impl Expectations {
                 out.push(Check::new(
                     format!(
                         "warnings within [{}]",
-                        list(&allowed.iter().collect::<Vec<_>>())
+                        list(
+                            &self
+                                .allow_faults
+                                .iter()
+                                .map(|k| k.name())
+                                .collect::<Vec<_>>()
+                        )
                     ),
                     warning_list(),
                     extra.is_empty(),
@@ -929,6 +966,16 @@ mod tests {
             ),
             ("outcome = \"fine\"", "expect.outcome", "completed"),
             ("faults = \"failsafe\"", "expect.faults", "array of strings"),
+            (
+                "faults = [\"failsaf\"]",
+                "expect.faults",
+                "unknown fault kind \"failsaf\"",
+            ),
+            (
+                "allow_faults = [\"kill\"]",
+                "expect.allow_faults",
+                "known: died, killed",
+            ),
             (
                 "warnings = []\nallow_warnings = []",
                 "expect.allow_warnings",

@@ -14,7 +14,7 @@ use crate::summary::{Fault, FaultKind, Process, Summary, TimingBlock, TraceInfo}
 
 /// Assembles `summary.json` of a run that has been stopped.
 pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summary {
-    let mut s = Summary::new(spec, rig.mode);
+    let mut s = Summary::new(spec, rig.mode.name());
     s.outcome = w.outcome;
     s.wall_s = rig.wall0.elapsed().as_secs_f64();
     s.rt = rt_block(&rig, spec, dir);

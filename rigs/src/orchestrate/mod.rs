@@ -52,7 +52,7 @@ struct Rig {
     cfg: iceoryx2::config::Config,
     instance: String,
     session: u64,
-    mode: &'static str,
+    mode: crate::spec::Mode,
     /// The rig's node; its ports live as long as it.
     _bus: Bus,
     control_pub: TopicPublisher<hil_bus::msg::RigControl>,

@@ -205,7 +205,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         cfg,
         instance,
         session,
-        mode,
+        mode: opts.mode,
         _bus: bus,
         control_pub,
         timing_sub,

@@ -31,7 +31,10 @@ pub(super) fn watch(
     let pb = if opts.quiet {
         ProgressBar::hidden()
     } else {
-        progress_bar(total_ticks, &format!("{} {}", spec.scenario, rig.mode))
+        progress_bar(
+            total_ticks,
+            &format!("{} {}", spec.scenario, rig.mode.name()),
+        )
     };
     let mut faults: Vec<Fault> = Vec::new();
     let mut outcome = Outcome::Completed;
