@@ -1482,6 +1482,7 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
     // cut points: where a cut falls decides which entity ends first (CI once
     // cut between a message's signals and its bus bookkeeping).
     let bytes = std::fs::read(run.dir.join("trace.rrd")).unwrap();
+    let mut shortest = usize::MAX;
     for tenths in [4, 5, 6, 7, 8, 9] {
         let cut_dir = tmp.path().join(format!("cut-{tenths}"));
         std::fs::create_dir_all(&cut_dir).unwrap();
@@ -1523,12 +1524,15 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
             t.entity("/vehicle").unwrap(),
             cut.entity("/vehicle").unwrap(),
         );
+        // A late cut may fall in the footer or in other entities' last
+        // blocks: then every /vehicle row is still there.
         assert!(
-            b.len() > 100 && b.len() < a.len(),
+            !b.is_empty() && b.len() <= a.len(),
             "cut at {tenths}/10: {} of {} ticks",
             b.len(),
             a.len()
         );
+        shortest = shortest.min(b.len());
         for (ca, cb) in a.values.iter().zip(&b.values) {
             for i in 0..b.len() {
                 assert_eq!(
@@ -1539,4 +1543,8 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
             }
         }
     }
+    assert!(
+        shortest < t.entity("/vehicle").unwrap().len(),
+        "no cut shortened the recording"
+    );
 }
