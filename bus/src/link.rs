@@ -48,7 +48,8 @@ use crate::msg::{ActuatorState, ClutchCommand, Sensors};
 /// Where the per-message draws of a message sit in their streams: a mix of
 /// the producer's tick and its sequence number (unique per message of a
 /// producer, also across a restart, whose sequence starts again at 0 but
-/// whose ticks are new).
+/// whose ticks are new; an external sender that leaves `seq` at 0 still
+/// gets one key per tick).
 pub fn draw_key(tick: u64, seq: u32) -> u64 {
     // splitmix64 finaliser: neighbouring (tick, seq) land far apart.
     let mut z = tick
