@@ -68,37 +68,42 @@ fn seek(rng: &mut ChaCha8Rng, key: u64) {
     rng.set_word_pos(u128::from(key >> 6) << 6);
 }
 
-/// The drop and corruption of the message with draw key `key` (shared by
-/// [`Link`] and [`LinkValues`], so both give the same answer).
-#[allow(clippy::too_many_arguments)]
-fn pass_keyed<T: Corruptible>(
-    drop_rng: &mut ChaCha8Rng,
-    noise_rng: &mut ChaCha8Rng,
+/// What a link does to a message's value: drop it, or add offset and noise.
+/// Shared by [`Link`] and [`LinkValues`], so both give the same answer.
+#[derive(Debug, Clone)]
+struct ValueFaults {
     drop_prob: f64,
     offset: f64,
     noise_std: f64,
+    /// Offset or noise configured: values change on the way.
     corrupting: bool,
-    key: u64,
-    mut value: T,
-) -> Option<T> {
-    if drop_prob > 0.0 {
-        seek(drop_rng, key);
-        let u: f64 = drop_rng.gen();
-        if u < drop_prob {
-            return None;
+    drop_rng: ChaCha8Rng,
+    noise_rng: ChaCha8Rng,
+}
+
+impl ValueFaults {
+    /// The message of draw key `key`: `None` if dropped, else its value as
+    /// corrupted on the way.
+    fn pass<T: Corruptible>(&mut self, key: u64, mut value: T) -> Option<T> {
+        if self.drop_prob > 0.0 {
+            seek(&mut self.drop_rng, key);
+            let u: f64 = self.drop_rng.gen();
+            if u < self.drop_prob {
+                return None;
+            }
         }
+        if self.corrupting {
+            let noise = if self.noise_std > 0.0 {
+                seek(&mut self.noise_rng, key);
+                let z: f64 = StandardNormal.sample(&mut self.noise_rng);
+                z * self.noise_std
+            } else {
+                0.0
+            };
+            value.corrupt(self.offset, noise);
+        }
+        Some(value)
     }
-    if corrupting {
-        let noise = if noise_std > 0.0 {
-            seek(noise_rng, key);
-            let z: f64 = StandardNormal.sample(noise_rng);
-            z * noise_std
-        } else {
-            0.0
-        };
-        value.corrupt(offset, noise);
-    }
-    Some(value)
 }
 
 /// Distribution of the extra per-message delay.
@@ -299,14 +304,9 @@ pub struct Link<T: Corruptible, const CAP: usize> {
     delay_ticks: f64,
     jitter_ticks: f64,
     jitter_dist: JitterDist,
-    drop_prob: f64,
     stuck_from_tick: Option<u64>,
-    offset: f64,
-    noise_std: f64,
-    corrupting: bool,
-    drop_rng: ChaCha8Rng,
+    values: ValueFaults,
     jitter_rng: ChaCha8Rng,
-    noise_rng: ChaCha8Rng,
     slots: [Option<Slot<T>>; CAP],
     latest: Option<Delivery<T>>,
     latest_seq: u64,
@@ -377,16 +377,18 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
             delay_ticks,
             jitter_ticks,
             jitter_dist,
-            drop_prob: faults.drop_prob.unwrap_or(0.0),
             stuck_from_tick: faults
                 .stuck_from_s
                 .map(|s| ceil_tolerant(s / tick_period_s) as u64),
-            offset,
-            noise_std,
-            corrupting: offset != 0.0 || noise_std != 0.0,
-            drop_rng: stream(1),
+            values: ValueFaults {
+                drop_prob: faults.drop_prob.unwrap_or(0.0),
+                offset,
+                noise_std,
+                corrupting: offset != 0.0 || noise_std != 0.0,
+                drop_rng: stream(1),
+                noise_rng: stream(3),
+            },
             jitter_rng: stream(2),
-            noise_rng: stream(3),
             slots: [None; CAP],
             latest: None,
             latest_seq: 0,
@@ -431,16 +433,7 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
     /// those of `key` (see [`draw_key`]). Real-time safe.
     pub fn send_keyed(&mut self, send_tick: u64, key: u64, value: T) {
         self.stats.sent += 1;
-        let Some(value) = pass_keyed(
-            &mut self.drop_rng,
-            &mut self.noise_rng,
-            self.drop_prob,
-            self.offset,
-            self.noise_std,
-            self.corrupting,
-            key,
-            value,
-        ) else {
+        let Some(value) = self.values.pass(key, value) else {
             self.stats.dropped += 1;
             return;
         };
@@ -535,13 +528,8 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
 /// receiver step ([`Self::at_step`], then [`Self::deliver`]).
 #[derive(Debug, Clone)]
 pub struct LinkValues<T: Corruptible> {
-    drop_prob: f64,
     stuck_from_tick: Option<u64>,
-    offset: f64,
-    noise_std: f64,
-    corrupting: bool,
-    drop_rng: ChaCha8Rng,
-    noise_rng: ChaCha8Rng,
+    values: ValueFaults,
     held: Option<T>,
     frozen: Option<T>,
     stuck: bool,
@@ -560,35 +548,17 @@ impl<T: Corruptible> LinkValues<T> {
             tick_period_s,
         )?;
         Ok(LinkValues {
-            drop_prob: link.drop_prob,
             stuck_from_tick: link.stuck_from_tick,
-            offset: link.offset,
-            noise_std: link.noise_std,
-            corrupting: link.corrupting,
-            drop_rng: link.drop_rng,
-            noise_rng: link.noise_rng,
+            values: link.values,
             held: None,
             frozen: None,
             stuck: false,
         })
     }
-    /// True when the link changes values (offset or noise).
-    pub fn corrupts(&self) -> bool {
-        self.corrupting
-    }
     /// The message of draw key `key` ([`draw_key`]): `None` if the link drops
     /// it, else its value as corrupted on the way (as [`Link::send_keyed`]).
     pub fn pass(&mut self, key: u64, value: T) -> Option<T> {
-        pass_keyed(
-            &mut self.drop_rng,
-            &mut self.noise_rng,
-            self.drop_prob,
-            self.offset,
-            self.noise_std,
-            self.corrupting,
-            key,
-            value,
-        )
+        self.values.pass(key, value)
     }
     /// A receiver step at `tick` (as [`Link::receive`] freezes what it holds).
     pub fn at_step(&mut self, tick: u64) {

@@ -79,6 +79,10 @@ impl Outcome {
             Outcome::Interrupted => "interrupted",
         }
     }
+    /// By its name in `summary.json`.
+    pub fn parse(s: &str) -> Option<Outcome> {
+        Outcome::ALL.into_iter().find(|o| o.name() == s)
+    }
 }
 
 /// `summary.outcome == "completed"` reads as the JSON does.
@@ -211,6 +215,10 @@ impl FaultKind {
             FaultKind::ExternalSilent => "external-silent",
             FaultKind::ExternalResumed => "external-resumed",
         }
+    }
+    /// By its name in `summary.json`.
+    pub fn parse(s: &str) -> Option<FaultKind> {
+        FaultKind::ALL.into_iter().find(|k| k.name() == s)
     }
 }
 

@@ -385,35 +385,29 @@ impl Expectations {
                     let o = v
                         .as_str()
                         .ok_or_else(|| err(key, format!("expected a string, got {v}")))?;
-                    e.outcome = Outcome::ALL
-                        .into_iter()
-                        .find(|x| x.name() == o)
-                        .ok_or_else(|| {
-                            err(
-                                key,
-                                format!(
-                                    "expected one of {}, got \"{o}\"",
-                                    Outcome::ALL.map(Outcome::name).join(", ")
-                                ),
-                            )
-                        })?;
+                    e.outcome = Outcome::parse(o).ok_or_else(|| {
+                        err(
+                            key,
+                            format!(
+                                "expected one of {}, got \"{o}\"",
+                                Outcome::ALL.map(Outcome::name).join(", ")
+                            ),
+                        )
+                    })?;
                 }
                 "faults" | "allow_faults" => {
                     let kinds = strings(key, v)?
                         .iter()
                         .map(|k| {
-                            FaultKind::ALL
-                                .into_iter()
-                                .find(|x| x.name() == k)
-                                .ok_or_else(|| {
-                                    err(
-                                        key,
-                                        format!(
-                                            "unknown fault kind \"{k}\" (known: {})",
-                                            FaultKind::ALL.map(FaultKind::name).join(", ")
-                                        ),
-                                    )
-                                })
+                            FaultKind::parse(k).ok_or_else(|| {
+                                err(
+                                    key,
+                                    format!(
+                                        "unknown fault kind \"{k}\" (known: {})",
+                                        FaultKind::ALL.map(FaultKind::name).join(", ")
+                                    ),
+                                )
+                            })
                         })
                         .collect::<Result<Vec<_>, _>>()?;
                     if key == "faults" {
