@@ -407,3 +407,137 @@ fn docs_list_every_payload_with_its_size() {
         );
     }
 }
+
+/// `Header` → `clutch_hil_header`, `PlantState` → `clutch_hil_plant_state`.
+fn c_name_of(rust: &str) -> String {
+    let mut out = String::from("clutch_hil");
+    for ch in rust.chars() {
+        if ch.is_ascii_uppercase() {
+            out.push('_');
+        }
+        out.push(ch.to_ascii_lowercase());
+    }
+    out
+}
+
+/// The Python ctypes mirror (`examples/python-ecu/clutch_hil_bus.py`), as
+/// ctypes lays it out: every payload class with its size, alignment, type
+/// name and fields (name, offset, size), and the module's constants.
+fn python_mirror() -> serde_json::Value {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/python-ecu");
+    let script = r#"
+import ctypes, json, sys
+import clutch_hil_bus as b
+out = {"structs": {}, "consts": {}}
+for name in dir(b):
+    t = getattr(b, name)
+    if isinstance(t, type) and issubclass(t, b._Payload) and t is not b._Payload:
+        fields = [[f[0], getattr(t, f[0]).offset, getattr(t, f[0]).size] for f in t._fields_]
+        out["structs"][name] = {"size": ctypes.sizeof(t), "align": ctypes.alignment(t),
+                                "type_name": t.type_name(), "fields": fields}
+for c in ["ABI_VERSION", "TICK_EVENT_ID_MODULUS", "EVENT_ID_STOP", "PROCESS_PLANT", "PROCESS_ACTUATOR", "PROCESS_CONTROLLER"]:
+    out["consts"][c] = getattr(b, c)
+json.dump(out, sys.stdout)
+"#;
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let out = Command::new(&python)
+        .arg("-c")
+        .arg(script)
+        .current_dir(&dir)
+        .output()
+        .unwrap_or_else(|e| panic!("running `{python}`: {e} (python3 is needed; .ci/run has it)"));
+    assert!(
+        out.status.success(),
+        "{python} could not import {}/clutch_hil_bus.py:\n{}",
+        dir.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn python_mirror_matches_the_rust_types_field_by_field() {
+    let py = python_mirror();
+    let structs = py["structs"].as_object().unwrap();
+    let rust = rust_layouts();
+    let py_c_names: Vec<String> = structs.keys().map(|k| c_name_of(k)).collect();
+    let mut sorted = py_c_names.clone();
+    sorted.sort();
+    assert_eq!(
+        sorted,
+        rust.keys().cloned().collect::<Vec<_>>(),
+        "clutch_hil_bus.py declares exactly the Rust payloads (the C header's structs)"
+    );
+    for (name, p) in structs {
+        let r = &rust[&c_name_of(name)];
+        let fields: Vec<(String, usize, usize)> = p["fields"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| {
+                (
+                    f[0].as_str().unwrap().to_string(),
+                    f[1].as_u64().unwrap() as usize,
+                    f[2].as_u64().unwrap() as usize,
+                )
+            })
+            .collect();
+        assert_eq!(
+            (p["size"].as_u64().unwrap() as usize, p["align"].as_u64().unwrap() as usize),
+            (r.size, r.align),
+            "{name}: (size, alignment) Python vs Rust"
+        );
+        assert_eq!(fields, r.fields, "{name}: fields (name, offset, size) Python vs Rust");
+    }
+    for (rust_name, type_name) in TYPE_NAMES {
+        assert_eq!(
+            structs[rust_name]["type_name"], type_name,
+            "{rust_name}: iceoryx2 type name"
+        );
+    }
+    let c = &py["consts"];
+    assert_eq!(c["ABI_VERSION"], ABI_VERSION);
+    assert_eq!(c["TICK_EVENT_ID_MODULUS"], hil_bus::services::TICK_EVENT_ID_MODULUS);
+    assert_eq!(c["EVENT_ID_STOP"], hil_bus::services::EVENT_ID_STOP);
+    assert_eq!(c["PROCESS_PLANT"], msg::ProcessKind::Plant as u32);
+    assert_eq!(c["PROCESS_ACTUATOR"], msg::ProcessKind::Actuator as u32);
+    assert_eq!(c["PROCESS_CONTROLLER"], msg::ProcessKind::Controller as u32);
+}
+
+/// The C client library's header compiles (with the payload header) as
+/// strict C11 and declares every function the library exports.
+#[test]
+fn client_header_compiles_and_declares_the_library() {
+    let dir = std::env::temp_dir().join(format!("clutch-hil-client-h-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let include = header_path().parent().unwrap().to_path_buf();
+    let client_h = include.join("clutch_hil_client.h");
+    let src = dir.join("client_h.c");
+    std::fs::write(&src, "#include \"clutch_hil_client.h\"\nint main(void) { return clutch_hil_last_error == 0; }\n").unwrap();
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let out = Command::new(&cc)
+        .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fsyntax-only", "-I"])
+        .arg(&include)
+        .arg(&src)
+        .output()
+        .expect("running the C compiler");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lib = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("client/src/lib.rs")).unwrap();
+    let header = std::fs::read_to_string(&client_h).unwrap();
+    // `extern "C" fn NAME(` (the publish functions come from a macro: `$name`).
+    let exported: Vec<&str> = lib
+        .split("extern \"C\" fn ")
+        .skip(1)
+        .filter_map(|s| s.split('(').next())
+        .filter(|s| !s.starts_with('$'))
+        .collect();
+    assert!(exported.len() > 10, "{exported:?}");
+    for f in exported {
+        assert!(header.contains(&format!("{f}(")), "{}: {f} is exported but not declared", client_h.display());
+    }
+    for f in ["clutch_hil_publish_command", "clutch_hil_publish_state", "clutch_hil_publish_timing_report"] {
+        assert!(lib.contains(&format!("\n    {f},")), "{f}");
+        assert!(header.contains(&format!("{f}(")), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

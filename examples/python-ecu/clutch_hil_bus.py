@@ -2,13 +2,16 @@
 
 Mirrors bus/include/clutch_hil_bus.h (and bus/src/msg.rs): same field order,
 types and explicit padding, so ctypes lays the structs out exactly like the
-C compiler and Rust do (bus/tests/abi.rs checks C against Rust; the
-end-to-end test tests/tests/python_ecu.rs checks this file against the
-Rust sizes through iceoryx2's own type check and a real run).
+C compiler and Rust do. bus/tests/abi.rs checks every struct of this file
+field by field (name, offset, size, alignment, type name) against the Rust
+types the C header is checked against, and the constants; the end-to-end
+test tests/tests/python_ecu.rs runs it against a real rig.
 
-Each struct's `type_name()` is the stable iceoryx2 type name the rig uses;
-iceoryx2 refuses to connect a port whose payload name, size or alignment
-differ from the service's.
+Each struct's `type_name()` is the stable iceoryx2 type name the rig uses:
+the iceoryx2 Python package takes the payload's type name from this
+classmethod (ctypes structs have no name of their own), and iceoryx2 refuses
+to connect a port whose payload name, size or alignment differ from the
+service's.
 """
 
 import ctypes
@@ -69,6 +72,24 @@ class Sensors(_Payload):
     ]
 
 
+class PlantState(_Payload):
+    """plant/state, 1 kHz: full plant truth (for logging)."""
+    _type_name = "clutch_hil::PlantState"
+    _fields_ = [("header", Header)] + [(n, ctypes.c_double) for n in (
+        "engine_torque_nm", "engine_speed_rad_s", "clutch_disc_speed_rad_s", "clutch_slip_speed_rad_s",
+        "clutch_friction_torque_nm", "clutch_capacity_nm", "clamp_force_n", "damper_twist_rad",
+        "damper_torque_nm", "transmission_speed_rad_s", "shaft_twist_rad", "shaft_torque_nm",
+        "wheel_speed_rad_s", "tire_slip", "tire_force_n", "vehicle_speed_mps", "vehicle_accel_mps2",
+        "vehicle_position_m", "clutch_work_j", "clutch_slip_angle_rad")] + [
+        ("clutch_stuck", ctypes.c_uint32),
+        ("backlash_contact", ctypes.c_uint32),
+        ("overrun", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+        ("actuator_used", Consumed),
+        ("command_used", Consumed),
+    ]
+
+
 class ClutchCommand(_Payload):
     _type_name = "clutch_hil::ClutchCommand"
     _fields_ = [
@@ -96,6 +117,22 @@ class ControllerState(_Payload):
         ("sensor_tick", ctypes.c_uint64),
         ("repeated_samples", ctypes.c_uint32),
         ("late_samples", ctypes.c_uint32),
+    ]
+
+
+class ActuatorState(_Payload):
+    """actuator/state, 1 kHz: the plant applies clamp_force_n."""
+    _type_name = "clutch_hil::ActuatorState"
+    _fields_ = [
+        ("header", Header),
+        ("clamp_force_n", ctypes.c_double),
+        ("clamp_force_cmd_n", ctypes.c_double),
+        ("command_age_s", ctypes.c_double),
+        ("command_stamp_ns", ctypes.c_uint64),
+        ("failsafe", ctypes.c_uint32),
+        ("overrun", ctypes.c_uint32),
+        ("sensors_used", Consumed),
+        ("command_used", Consumed),
     ]
 
 
@@ -140,8 +177,11 @@ SIZES = {
     Header: 48,
     Sensors: 104,
     Consumed: 16,
+    PlantState: 256,
     ClutchCommand: 88,
     ControllerState: 120,
+    ActuatorState: 120,
+    Percentiles: 40,
     TimingReport: 272,
     RigControl: 24,
 }

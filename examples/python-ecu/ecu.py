@@ -255,27 +255,39 @@ def main():
     cycles = misses = max_run = run = rejected = 0
     exec_us, late_us = [], []
     last_header = bus.Header(abi_version=args.abi_version, session_id=session)
+    # header.seq is this sender's own count of messages per topic (docs/bus.md):
+    # the logger counts losses from it and `rig replay` names messages by it.
+    sent = {"command": 0, "state": 0, "report": 0}
+
+    def numbered(h, topic):
+        h = bus.Header.from_buffer_copy(h)
+        h.seq = sent[topic]
+        sent[topic] += 1
+        return h
 
     def publish_step(s):
         nonlocal last_header
         clamp = ecu.step(s)
-        h = bus.Header()
-        ctypes.memmove(ctypes.byref(h), ctypes.byref(s.header), ctypes.sizeof(h))
+        # The header of the sensor sample answered (tick, sim time, plant stamp),
+        # with this ECU's ABI version, session, count and send time.
+        h = bus.Header.from_buffer_copy(s.header)
         h.abi_version = args.abi_version
         h.session_id = session
         h.sent_ns = now_ns()
         used = bus.Consumed(tick=s.header.tick, seq=s.header.seq, valid=1)
-        command_pub.send_copy(bus.ClutchCommand(header=h, clamp_force_cmd_n=clamp, sensors_used=used))
+        command_pub.send_copy(bus.ClutchCommand(header=numbered(h, "command"), clamp_force_cmd_n=clamp,
+                                                sensors_used=used))
         state_pub.send_copy(bus.ControllerState(
-            header=h, desired_accel_mps2=ecu.desired * cal.wheel_radius_m,
+            header=numbered(h, "state"), desired_accel_mps2=ecu.desired * cal.wheel_radius_m,
             measured_accel_mps2=ecu.wheel_accel * cal.wheel_radius_m, gain=ecu.gain if ecu.mode == ecu.ACTIVE else 0.0,
             clutch_torque_limit_nm=max(ecu.torque_limit, 0.0), clamp_force_cmd_n=clamp, mode=ecu.mode,
             sensor_tick=s.header.tick))
         last_header = h
 
     def hold():
+        # Before the first sensor sample: the nominal force, tick 0, no sensors_used.
         h = bus.Header(abi_version=args.abi_version, session_id=session, sent_ns=now_ns())
-        command_pub.send_copy(bus.ClutchCommand(header=h, clamp_force_cmd_n=cal.nominal_n))
+        command_pub.send_copy(bus.ClutchCommand(header=numbered(h, "command"), clamp_force_cmd_n=cal.nominal_n))
 
     def valid(s):
         return (s.header.abi_version == bus.ABI_VERSION and s.header.session_id == rig_session
@@ -354,7 +366,7 @@ def main():
             else:
                 run = 0
 
-    report = bus.TimingReport(header=last_header, process=bus.PROCESS_CONTROLLER, is_final=1, cycles=cycles,
+    report = bus.TimingReport(header=numbered(last_header, "report"), process=bus.PROCESS_CONTROLLER, is_final=1, cycles=cycles,
                               deadline_misses=misses, max_consecutive_misses=max_run, rejected_messages=rejected,
                               wake_late_us=percentiles(late_us), exec_us=percentiles(exec_us))
     report.header.sent_ns = now_ns()

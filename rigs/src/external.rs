@@ -22,7 +22,7 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use serde::{Deserialize, Serialize};
 
 use crate::error::bad;
-use crate::summary::{ExternalReport, FaultKind, Process};
+use crate::summary::{ExternalNode, ExternalReport, FaultKind, Process};
 
 /// A process role an external program can take over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,6 +88,29 @@ pub fn parse(external: &[String]) -> anyhow::Result<Vec<Role>> {
         }
     }
     Ok(roles)
+}
+
+/// Names the run after its external processes: the controller becomes
+/// `external` (summary, run.json, recording name, run folder) and
+/// `spec.external` records what the rig knows of each before it connects.
+pub fn mark_spec(spec: &mut crate::spec::RunSpec, external: &[Role], connect_timeout_s: f64) {
+    let tick_ns = (spec.params.sim.tick_s * 1e9).round() as u64;
+    let ecu_ns = (spec.controller_params.period_ms * 1e6).round() as u64;
+    spec.external = external
+        .iter()
+        .map(|r| crate::spec::ExternalSpec {
+            role: r.name().into(),
+            abi_version: ABI_VERSION,
+            period_ns: match r {
+                Role::Controller => ecu_ns,
+                Role::Actuator => tick_ns,
+            },
+            connect_timeout_s,
+        })
+        .collect();
+    if external.contains(&Role::Controller) {
+        spec.controller = crate::spec::EXTERNAL_CONTROLLER.into();
+    }
 }
 
 /// Should the rig spawn this sibling process itself?
@@ -187,10 +210,41 @@ pub struct ConnectInfo {
     pub plant_period_ns: u64,
     pub controller_period_ns: u64,
     pub services: Vec<ServiceInfo>,
-    /// Lockstep event services: name → (notifier → listener).
-    pub events: Vec<(String, String)>,
+    /// The lockstep event services, with who notifies whom and their settings.
+    pub events: Vec<EventInfo>,
     pub event_id_stop: usize,
     pub tick_event_id_modulus: u64,
+}
+
+/// One lockstep event service as an external process must open it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EventInfo {
+    pub name: String,
+    /// Who notifies, who listens, when (a sentence).
+    pub notifier: String,
+    pub listener: String,
+    pub max_notifiers: usize,
+    pub max_listeners: usize,
+    pub max_nodes: usize,
+    pub event_id_max_value: usize,
+    pub notifier_created_event: usize,
+    pub notifier_dropped_event: usize,
+    pub notifier_dead_event: usize,
+}
+
+fn event_info(e: &services::EventSpec, notifier: &str, listener: &str) -> EventInfo {
+    EventInfo {
+        name: e.name.into(),
+        notifier: notifier.into(),
+        listener: listener.into(),
+        max_notifiers: e.max_notifiers,
+        max_listeners: e.max_listeners,
+        max_nodes: e.max_nodes,
+        event_id_max_value: services::EVENT_ID_MAX,
+        notifier_created_event: services::EVENT_ID_NOTIFIER_CREATED,
+        notifier_dropped_event: services::EVENT_ID_NOTIFIER_DROPPED,
+        notifier_dead_event: services::EVENT_ID_NOTIFIER_DEAD,
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -226,22 +280,33 @@ pub fn connect_info(
             service::<topic::TimingReport>(),
             service::<topic::RigControl>(),
         ],
-        events: [
-            (
-                events::PLANT_TICK,
-                "plant -> actuator (every tick), external controller",
+        events: vec![
+            event_info(
+                &events::PLANT_TICK,
+                "plant: after publishing the sensors of every tick k (id k % 250; 251 at the end)",
+                "actuator",
             ),
-            (
-                events::CONTROLLER_TICK,
-                "plant -> controller (its ticks only)",
+            event_info(
+                &events::CONTROLLER_TICK,
+                "plant: after publishing the sensors of every ECU tick k (k a multiple of the ECU period; id k % 250; 251 at the end)",
+                "controller (the rig's and an external one)",
             ),
-            (events::ACTUATOR_DONE, "actuator -> plant"),
-            (events::CONTROLLER_DONE, "controller -> plant"),
-            (events::VIEWER_DONE, "viewer -> plant"),
-        ]
-        .iter()
-        .map(|(e, who)| (e.name.to_string(), who.to_string()))
-        .collect(),
+            event_info(
+                &events::ACTUATOR_DONE,
+                "actuator: after publishing its state for tick k (id k % 250)",
+                "plant",
+            ),
+            event_info(
+                &events::CONTROLLER_DONE,
+                "controller: after publishing its command for ECU tick k (id k % 250)",
+                "plant",
+            ),
+            event_info(
+                &events::VIEWER_DONE,
+                "viewer: flow control, every 512 ticks",
+                "plant",
+            ),
+        ],
         event_id_stop: services::EVENT_ID_STOP,
         tick_event_id_modulus: services::TICK_EVENT_ID_MODULUS,
     }
@@ -311,8 +376,23 @@ struct Watch<T: Stamped> {
     sub: TopicSubscriber<T>,
     report: ExternalReport,
     ages_ns: Vec<u64>,
+    /// Plant ticks of the accepted messages, in arrival order (for the rate).
+    ticks: Vec<u64>,
     last_rx: Option<Instant>,
     silent: bool,
+}
+
+impl<T: Stamped> Watch<T> {
+    fn new(sub: TopicSubscriber<T>, report: ExternalReport) -> Self {
+        Watch {
+            sub,
+            report,
+            ages_ns: Vec::new(),
+            ticks: Vec::new(),
+            last_rx: None,
+            silent: false,
+        }
+    }
 }
 
 impl<T: Stamped> Watch<T> {
@@ -340,10 +420,14 @@ impl<T: Stamped> Watch<T> {
             };
             let v = *s.payload();
             self.report.received += 1;
+            if self.report.abi_version.is_none() {
+                self.report.abi_version = Some(v.header().abi_version);
+            }
             match v.validate(session) {
                 Ok(()) => {
                     self.report.accepted += 1;
                     let h = v.header();
+                    self.ticks.push(h.tick);
                     if h.sent_ns >= h.plant_stamp_ns && h.plant_stamp_ns > 0 {
                         self.ages_ns.push(h.sent_ns - h.plant_stamp_ns);
                     }
@@ -406,7 +490,25 @@ impl<T: Stamped> Watch<T> {
         }
     }
 
-    fn finish(mut self) -> ExternalReport {
+    fn finish(mut self, tick_s: f64, duration_s: f64) -> ExternalReport {
+        if let Some(&last) = self.ticks.last() {
+            self.report.last_accepted_t_s = Some(last as f64 * tick_s);
+            if duration_s > 0.0 {
+                self.report.rate_hz = Some(self.report.accepted as f64 / duration_s);
+            }
+            // The median step between the plant ticks it answered (hold
+            // commands before the first sample carry tick 0 and are skipped).
+            let mut steps: Vec<u64> = self
+                .ticks
+                .windows(2)
+                .filter(|w| w[0] > 0 && w[1] > w[0])
+                .map(|w| w[1] - w[0])
+                .collect();
+            if !steps.is_empty() {
+                steps.sort_unstable();
+                self.report.period_ms = Some(steps[steps.len() / 2] as f64 * tick_s * 1e3);
+            }
+        }
         if !self.ages_ns.is_empty() {
             self.ages_ns.sort_unstable();
             let q = |p: f64| {
@@ -447,32 +549,31 @@ impl Observer {
             };
             let e = |e: services::BusError| anyhow::anyhow!("{e}");
             watches.push(match r {
-                Role::Controller => AnyWatch::Command(Watch {
-                    sub: bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
+                Role::Controller => AnyWatch::Command(Watch::new(
+                    bus.subscriber::<topic::ControllerCommand>().map_err(e)?,
                     report,
-                    ages_ns: Vec::new(),
-                    last_rx: None,
-                    silent: false,
-                }),
-                Role::Actuator => AnyWatch::Actuator(Watch {
-                    sub: bus.subscriber::<topic::ActuatorState>().map_err(e)?,
+                )),
+                Role::Actuator => AnyWatch::Actuator(Watch::new(
+                    bus.subscriber::<topic::ActuatorState>().map_err(e)?,
                     report,
-                    ages_ns: Vec::new(),
-                    last_rx: None,
-                    silent: false,
-                }),
+                )),
             });
         }
         Ok(Observer { session, watches })
     }
 
-    /// The external ports are there: record when.
-    pub fn mark_connected(&mut self, after: Duration) {
+    /// The external ports are there: record when, and whose they are.
+    pub fn mark_connected(&mut self, bus: &Bus, after: Duration) {
         for w in &mut self.watches {
-            match w {
-                AnyWatch::Command(w) => w.report.connected_after_s = Some(after.as_secs_f64()),
-                AnyWatch::Actuator(w) => w.report.connected_after_s = Some(after.as_secs_f64()),
-            }
+            let report = match w {
+                AnyWatch::Command(w) => &mut w.report,
+                AnyWatch::Actuator(w) => &mut w.report,
+            };
+            report.connected_after_s = Some(after.as_secs_f64());
+            report.node = match report.process {
+                Process::Controller => publisher_node::<topic::ControllerCommand>(bus),
+                _ => publisher_node::<topic::ActuatorState>(bus),
+            };
         }
     }
 
@@ -492,24 +593,88 @@ impl Observer {
         out
     }
 
-    /// The reports; `has_timing(process)` tells whether it sent a timing report.
-    pub fn finish(self, has_timing: impl Fn(msg::ProcessKind) -> bool) -> Vec<ExternalReport> {
+    /// The reports; `has_timing(process)` tells whether it sent a timing
+    /// report; `tick_s` and `duration_s` (simulated) give its rates.
+    pub fn finish(
+        self,
+        has_timing: impl Fn(msg::ProcessKind) -> bool,
+        tick_s: f64,
+        duration_s: f64,
+    ) -> Vec<ExternalReport> {
         self.watches
             .into_iter()
             .map(|w| match w {
                 AnyWatch::Command(w) => {
-                    let mut r = w.finish();
+                    let mut r = w.finish(tick_s, duration_s);
                     r.timing_report = has_timing(msg::ProcessKind::Controller);
                     r
                 }
                 AnyWatch::Actuator(w) => {
-                    let mut r = w.finish();
+                    let mut r = w.finish(tick_s, duration_s);
                     r.timing_report = has_timing(msg::ProcessKind::Actuator);
                     r
                 }
             })
             .collect()
     }
+}
+
+/// The iceoryx2 node behind the (first) publisher on topic `T` that is not
+/// the rig's own: name, pid and executable from iceoryx2's node registry.
+fn publisher_node<T: Topic>(bus: &Bus) -> Option<ExternalNode> {
+    use iceoryx2::node::{NodeState, NodeView as _};
+    use iceoryx2::prelude::CallbackProgression;
+    let own = *bus.node().id();
+    let mut ids = Vec::new();
+    bus.topic::<T>().ok()?.dynamic_config().list_publishers(|p| {
+        if p.node_id != own {
+            ids.push(p.node_id);
+        }
+        CallbackProgression::Continue
+    });
+    let mut found = None;
+    let _ = iceoryx2::node::Node::<iceoryx2::service::ipc::Service>::list(bus.config(), |n| {
+        if let NodeState::Alive(v) = &n {
+            if ids.contains(v.id()) {
+                if let Some(d) = v.details() {
+                    found = Some(ExternalNode {
+                        name: d.name().as_str().to_string(),
+                        pid: d.process_id().value(),
+                        executable: d.executable().to_string(),
+                    });
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
+/// Why a run whose external processes connected is refused: one line per
+/// process none of whose messages was accepted, naming the counts.
+pub fn refusal(reports: &[ExternalReport]) -> Option<String> {
+    let lines: Vec<String> = reports
+        .iter()
+        .filter(|r| r.connected_after_s.is_some() && r.accepted == 0)
+        .map(|r| {
+            let first = r
+                .reject_reasons
+                .first()
+                .map_or(String::new(), |w| format!(" (first: {w})"));
+            format!(
+                "the external {} connected but none of its {} messages on {} was accepted: {} rejected ({} bus ABI version, {} session, {} invalid){first}",
+                r.process,
+                r.received,
+                r.topic,
+                r.rejected,
+                r.rejected_abi_version,
+                r.rejected_session,
+                r.rejected_invalid
+            )
+        })
+        .collect();
+    (!lines.is_empty()).then(|| lines.join("; "))
 }
 
 #[cfg(test)]

@@ -29,8 +29,11 @@ pub struct Signals {
     /// Empty where not recorded: the metrics that need them are then null.
     pub engine_speed_rad_s: Vec<f64>,
     pub clutch_stuck: Vec<bool>,
-    /// Actuator in fail-safe, per plant tick.
+    /// Actuator in fail-safe, per actuator step.
     pub actuator_failsafe: Vec<bool>,
+    /// The actuator's own tick of each of those steps (empty: the index);
+    /// the fail-safe warning's time, the same as the fault's and the trace flag's.
+    pub actuator_tick: Vec<u64>,
     /// The ECU's steps, in order.
     pub ecu: Vec<EcuSample>,
     /// The speed the engine's fuel cut starts at [rad/s], for the rev-limiter warning.
@@ -70,7 +73,12 @@ pub mod warning {
     /// The rig could not establish the trace's counts or link ages (the
     /// logger wrote no status, or the recording lacks its consumption map).
     pub const TRACE_INCOMPLETE: &str = "trace-incomplete";
-    pub const ALL: [&str; 7] = [
+    /// The ECU published no `controller/state` (an external ECU need not):
+    /// the figures that need its mode and sensing counts are null.
+    pub const ECU_STATE_MISSING: &str = "ecu-state-missing";
+    /// An external process stopped delivering before the end of the run.
+    pub const EXTERNAL_STOPPED: &str = "external-stopped";
+    pub const ALL: [&str; 9] = [
         NEVER_LOCKED_UP,
         ENDED_SLIPPING,
         LIMIT_CYCLE,
@@ -78,6 +86,8 @@ pub mod warning {
         HANDBACK_TIMEOUT,
         REV_LIMITER,
         TRACE_INCOMPLETE,
+        ECU_STATE_MISSING,
+        EXTERNAL_STOPPED,
     ];
 }
 
@@ -483,7 +493,8 @@ pub fn warnings(s: &Signals, m: &Metrics) -> Vec<Warning> {
         warn(warning::LIMIT_CYCLE, format!(
             "{stick_slip:.1} stick-slip transitions/s while active (limit {LIMIT_CYCLE_STICK_SLIP_PER_S}), residual oscillation {residual:.3} m/s² p2p (limit {LIMIT_CYCLE_P2P_MPS2})"));
     }
-    if let Some(k) = s.actuator_failsafe.iter().position(|&f| f) {
+    if let Some(i) = s.actuator_failsafe.iter().position(|&f| f) {
+        let k = s.actuator_tick.get(i).map_or(i, |&t| t as usize);
         let ticks = s.actuator_failsafe.iter().filter(|&&f| f).count();
         warn(
             warning::FAILSAFE,
@@ -545,6 +556,7 @@ impl RunTrace {
             engine_speed_rad_s: self.plant.iter().map(|p| p.engine_speed_rad_s).collect(),
             clutch_stuck: self.plant.iter().map(|p| p.clutch_stuck != 0).collect(),
             actuator_failsafe: self.actuator.iter().map(|a| a.failsafe != 0).collect(),
+            actuator_tick: self.actuator.iter().map(|a| a.header.tick).collect(),
             ecu: self
                 .controller
                 .iter()
@@ -568,9 +580,31 @@ impl RunTrace {
     pub fn analyse(&self, spec: &RunSpec) -> Analysis {
         let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
             .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
-        analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
+        let mut a = analyse(&self.signals(spec.params.sim.tick_s, rev_limit));
+        if self.controller.is_empty() && !self.commands.is_empty() {
+            a.warnings.push(Warning {
+                kind: warning::ECU_STATE_MISSING.into(),
+                detail: format!(
+                    "no controller/state in the recording (the ECU sent commands only): {} are null; the drivability and wear metrics come from the plant and actuator",
+                    ECU_STATE_METRICS.join(", ")
+                ),
+            });
+        }
+        a
     }
 }
+
+/// The metrics that need the ECU's own telemetry (`controller/state`: its
+/// mode and sensing counts); every other metric needs only what the plant
+/// and the actuator record.
+pub const ECU_STATE_METRICS: [&str; 6] = [
+    "clutch_work_active_j",
+    "clutch_work_handback_j",
+    "stick_slip_per_s",
+    "command_reversals_per_s",
+    "ecu_repeated_samples",
+    "ecu_late_samples",
+];
 
 /// Metrics and warnings recomputed from a recording (same code as the
 /// live run), with the run's parameters (for the engine's rev limit).

@@ -189,10 +189,31 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
             plant_rec.len()
         )));
     }
-    let act_lives = epochs("actuator/state", &act_rec)?;
-    let cmd_lives = epochs("controller/command", &cmd_rec)?;
-    if !rec.controller.is_empty() && cmd_rec.iter().all(|c| c.sensors_used.valid == 0) {
-        return Err(bad("controller/command: no command names the sensor sample it used (an external ECU?): the run cannot be replayed"));
+    // An external process is opaque: its recorded outputs are fed back as
+    // they were (nothing of it re-executes); the others re-execute on them.
+    let ctl_opaque = spec.has_external_controller();
+    let act_opaque = spec.external.iter().any(|e| e.role == "actuator");
+    let act_lives = if act_opaque {
+        Vec::new()
+    } else {
+        epochs("actuator/state", &act_rec)?
+    };
+    let cmd_lives = if ctl_opaque {
+        Vec::new()
+    } else {
+        epochs("controller/command", &cmd_rec)?
+    };
+    let replaces_external = !ctl_opaque && spec.external.iter().any(|e| e.role == "controller");
+    if replaces_external {
+        not_exact.push(format!(
+            "the recorded external controller is replaced by {}: what it would have done on the same sensor samples at the same times",
+            spec.controller
+        ));
+    }
+    if (!rec.controller.is_empty() || replaces_external)
+        && cmd_rec.iter().all(|c| c.sensors_used.valid == 0)
+    {
+        return Err(bad("controller/command: no command names the sensor sample it used (sensors_used, docs/bus.md): which sample each step saw is unknown, so no controller can be replayed on this schedule"));
     }
     // Recorded ECU internals, by their step (command and state share the header).
     let ctl_steps: HashSet<(u64, u64)> = rec
@@ -228,6 +249,13 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
             Some(k) => m.get(&k).copied().map(Some).ok_or(()),
         }
     };
+    if ctl_opaque {
+        opaque("controller/command", &cmd_rec, &mut cmd_at, &mut out.commands)?;
+        out.controller = rec.controller.clone();
+    }
+    if act_opaque {
+        opaque("actuator/state", &act_rec, &mut act_at, &mut out.actuator)?;
+    }
 
     // The plant.
     let mut plant =
@@ -258,7 +286,11 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     };
     let mut ctl_life = 0usize;
     let mut ctl_next = 0usize;
-    let mut controller = new_controller()?;
+    let mut controller = if ctl_opaque {
+        None
+    } else {
+        Some(new_controller()?)
+    };
     let mut ctl_seq = (Seq::default(), Seq::default());
     let mut ctl_sensors = InLink::<Sensors>::new(&links.sensors_controller, tick_s)?;
 
@@ -341,7 +373,7 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
             if ctl_next == life.end {
                 ctl_life += 1;
                 if ctl_life < cmd_lives.len() {
-                    controller = new_controller()?;
+                    controller = Some(new_controller()?);
                     ctl_seq = (Seq::default(), Seq::default());
                     ctl_next = cmd_lives[ctl_life].start;
                     ctl_sensors = InLink::new(&links.sensors_controller, tick_s)?;
@@ -357,6 +389,9 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
             let inputs = ControllerIn {
                 sensors: s.map(|(v, _)| delivery(v, k)),
                 now: r.header,
+            };
+            let Some(controller) = controller.as_mut() else {
+                break;
             };
             let step = controller.step(k, &inputs, r.header.sent_ns);
             let command = ctl_seq.0.number(step.command);
@@ -377,9 +412,12 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
             break;
         }
     }
-    let not_replayed = (plant_rec.len() - stepped)
-        + act_lives.iter().map(|l| l.len()).sum::<usize>()
-        - out.actuator.len()
+    let act_total = if act_opaque {
+        act_rec.len()
+    } else {
+        act_lives.iter().map(|l| l.len()).sum::<usize>()
+    };
+    let not_replayed = (plant_rec.len() - stepped) + act_total - out.actuator.len()
         + (cmd_rec.len() - out.commands.len());
     Ok(Replayed {
         last_tick: out.plant.last().map(|p| p.header.tick),
@@ -388,6 +426,28 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
         trace: out,
         not_exact,
     })
+}
+
+/// The recorded outputs of an external process, fed back unchanged (an
+/// opaque task). Each must be named uniquely by its header's (seq, tick),
+/// which is how its consumers' map names it.
+fn opaque<T: HasHeader + Copy>(
+    topic: &str,
+    rec: &[T],
+    at: &mut HashMap<(u32, u64), usize>,
+    out: &mut Vec<T>,
+) -> Result<(), BadRecording> {
+    for m in rec {
+        let key = (m.header().seq, m.header().tick);
+        if at.insert(key, out.len()).is_some() {
+            return Err(bad(format!(
+                "{topic}: two messages of the external process carry seq {} and tick {}: header.seq must be its own count of messages on the topic (docs/bus.md), else the consumption map cannot tell them apart; the run cannot be replayed",
+                key.0, key.1
+            )));
+        }
+        out.push(*m);
+    }
+    Ok(())
 }
 
 /// Write a replayed trace as the logger writes a recorded one.
@@ -599,6 +659,60 @@ mod tests {
         assert_ne!(r.trace.commands, rec.commands, "the new gain acted");
     }
 
+    /// `spec` as a run with an external ECU (what `rig run --external controller` records).
+    fn as_external(spec: &RunSpec) -> RunSpec {
+        let mut ext = spec.clone();
+        ext.controller = crate::spec::EXTERNAL_CONTROLLER.into();
+        ext.external = vec![crate::spec::ExternalSpec {
+            role: "controller".into(),
+            abi_version: hil_bus::msg::ABI_VERSION,
+            period_ns: 10_000_000,
+            connect_timeout_s: 30.0,
+        }];
+        ext
+    }
+
+    #[test]
+    fn an_external_controller_replays_as_recorded_and_can_be_replaced() {
+        let spec = spec();
+        let rec = jittery_run(&spec, 4);
+        let ext = as_external(&spec);
+        // Opaque: its recorded commands are fed back, plant and actuator re-execute.
+        let r = replay(&ext, &rec, true).unwrap();
+        assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
+        assert_same(&r.trace, &rec);
+        // Without its internals (an ECU that publishes commands only) too.
+        let mut bare = rec.clone();
+        bare.controller.clear();
+        let r = replay(&ext, &bare, true).unwrap();
+        assert!(r.complete);
+        assert_eq!(r.trace.plant, rec.plant);
+        // What it sent is what acts: other commands, another run.
+        let mut other = rec.clone();
+        for c in other.commands.iter_mut().filter(|c| c.header.tick > 6100) {
+            c.clamp_force_cmd_n = 1500.0;
+        }
+        let r = replay(&ext, &other, true).unwrap();
+        assert_eq!(r.trace.commands, other.commands);
+        assert_ne!(r.trace.plant, rec.plant, "the recorded commands act on the plant");
+        // Replaced by the built-in controller that really produced it, on the
+        // recorded schedule: the same run again, and said to be a what-if.
+        let mut replaced = ext.clone();
+        replaced.controller = spec.controller.clone();
+        let r = replay(&replaced, &rec, false).unwrap();
+        assert!(r.complete);
+        assert!(r.not_exact.iter().any(|w| w.contains("replaced by gain-scheduled")), "{:?}", r.not_exact);
+        assert_same(&r.trace, &rec);
+        // A sender whose seq does not count its messages cannot be replayed.
+        let mut uncounted = rec.clone();
+        for c in uncounted.commands.iter_mut() {
+            c.header.seq = 0;
+        }
+        uncounted.commands[1].header.tick = uncounted.commands[0].header.tick;
+        let e = replay(&ext, &uncounted, true).unwrap_err();
+        assert!(e.0.contains("header.seq must be its own count"), "{e}");
+    }
+
     #[test]
     fn an_in_process_run_replays_bit_for_bit() {
         let spec = spec();
@@ -701,8 +815,10 @@ pub struct ReplayArgs {
     /// Output folder (default: RUN_DIR/replay).
     #[arg(long)]
     pub out: Option<std::path::PathBuf>,
-    /// Change a controller parameter (controller.KEY=VALUE, repeatable): a
-    /// what-if on the recorded schedule, no longer bit-exact.
+    /// Change a controller parameter (controller.KEY=VALUE, repeatable) or
+    /// replace the controller (controller=NAME, e.g. a built-in one instead
+    /// of a recorded external ECU): a what-if on the recorded schedule, no
+    /// longer bit-exact.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Also write the measured link ages as a `[links.*]` scenario section
@@ -717,7 +833,10 @@ fn bad_input(msg: impl std::fmt::Display) -> anyhow::Error {
     crate::error::bad(msg)
 }
 
-/// The recorded spec, with `--set` controller changes applied.
+/// The recorded spec, with `--set` controller changes applied:
+/// `controller.KEY=VALUE` changes a parameter of the recorded controller;
+/// `controller=NAME` replaces the recorded controller (an external one
+/// included) by a built-in one on the recorded schedule.
 fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(RunSpec, bool)> {
     let path = run_dir.join("run.json");
     let text = std::fs::read_to_string(&path)
@@ -727,16 +846,37 @@ fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(Ru
     if sets.is_empty() {
         return Ok((spec, true));
     }
+    let mut replacement: Option<String> = None;
+    let mut params = Vec::new();
     for s in sets {
-        let key = s.split_once('=').map_or(s.as_str(), |(k, _)| k);
+        let (key, value) = s.split_once('=').unwrap_or((s.as_str(), ""));
+        if key == "controller" {
+            let name = value.trim().trim_matches('"').to_string();
+            if controller_rt::resolve_controller(&name).is_none() {
+                return Err(bad_input(format!(
+                    "--set {s}: unknown controller \"{name}\" (known: {})",
+                    crate::spec::controller_names()
+                )));
+            }
+            replacement = Some(name);
+            continue;
+        }
         if !key.starts_with("controller.")
             || key == "controller.name"
             || key == "controller.period_ms"
         {
             return Err(bad_input(format!(
-                "--set {s}: replay can change controller parameters only (not its name or period): the recording fixes the rest"
+                "--set {s}: replay can change the controller (controller=NAME) and its parameters (controller.KEY=VALUE) only, not its period: the recording fixes the rest"
             )));
         }
+        params.push(s.clone());
+    }
+    let name = replacement.clone().unwrap_or_else(|| spec.controller.clone());
+    if spec.has_external_controller() && replacement.is_none() {
+        return Err(bad_input(format!(
+            "--set {}: the recorded controller is external (its outputs replay as recorded): replace it with --set controller=NAME to change parameters",
+            params.join(" ")
+        )));
     }
     let scenario = if spec.source == "built-in" {
         spec.scenario.clone()
@@ -744,11 +884,19 @@ fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(Ru
         spec.source.clone()
     };
     let mut all = spec.overrides.clone();
-    all.extend(sets.iter().cloned());
-    let changed = RunSpec::resolve(&scenario, Some(&spec.controller), &all)?;
+    all.extend(params.iter().cloned());
+    let changed = RunSpec::resolve(&scenario, Some(&name), &all)?;
+    if changed.controller_params.period_ms != spec.controller_params.period_ms {
+        return Err(bad_input(format!(
+            "--set controller={name}: its period ({} ms) differs from the recorded schedule's ({} ms)",
+            changed.controller_params.period_ms, spec.controller_params.period_ms
+        )));
+    }
     let mut out = spec;
+    out.controller = name;
     out.controller_params = changed.controller_params;
     out.overrides = all;
+    out.overrides.extend(replacement.map(|n| format!("controller={n}")));
     Ok((out, false))
 }
 
@@ -790,10 +938,13 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
     let outcome = summary
         .as_ref()
         .and_then(|v| v.get("outcome").and_then(|o| o.as_str()).map(str::to_owned));
-    let interrupted = outcome.as_deref().is_some_and(|o| o != "completed");
+    // A refused run (an external process none of whose messages counted)
+    // still ran the whole scenario.
+    let ran_to_end = |o: &str| o == "completed" || o == "refused";
+    let interrupted = outcome.as_deref().is_some_and(|o| !ran_to_end(o));
     // A run that completed left a whole file (footer) with every plant row
     // its summary counts: anything less is a damaged copy, not a short run.
-    if outcome.as_deref() == Some("completed") {
+    if outcome.as_deref().is_some_and(ran_to_end) {
         let samples = summary
             .as_ref()
             .and_then(|v| v["trace"]["samples"].as_u64());

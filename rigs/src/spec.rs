@@ -89,6 +89,29 @@ pub struct RunSpec {
     pub timing: TimingSpec,
     /// The `--set` overrides applied, for the record.
     pub overrides: Vec<String>,
+    /// Processes attached from outside (`rig run --external`); with an
+    /// external controller, `controller` is [`EXTERNAL_CONTROLLER`] and
+    /// `controller_params` only give its period.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external: Vec<ExternalSpec>,
+}
+
+/// The controller name of a run whose ECU is an external process.
+pub const EXTERNAL_CONTROLLER: &str = "external";
+
+/// A process the rig does not spawn, as the rig knows it before it connects
+/// (what it learns of it afterwards is in `summary.json` `external`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExternalSpec {
+    /// `controller` or `actuator`.
+    pub role: String,
+    /// The bus ABI version it must speak.
+    pub abi_version: u32,
+    /// The period the rig expects of it [ns]: the ECU period for a
+    /// controller, the plant tick for an actuator.
+    pub period_ns: u64,
+    /// How long the rig waits for its ports [s].
+    pub connect_timeout_s: f64,
 }
 
 #[derive(Deserialize)]
@@ -126,10 +149,17 @@ pub struct ScenarioTables {
 }
 
 impl RunSpec {
+    /// The built-in controller (not for a run with an external ECU: see
+    /// [`RunSpec::has_external_controller`]).
     pub fn kind(&self) -> ControllerKind {
         controller_rt::resolve_controller(&self.controller)
-            .expect("validated at resolve time")
+            .expect("validated at resolve time (an external controller has no kind)")
             .0
+    }
+
+    /// Whether the run's ECU was an external process.
+    pub fn has_external_controller(&self) -> bool {
+        self.controller == EXTERNAL_CONTROLLER
     }
 
     /// Resolve a scenario (built-in name or path) with overrides; an explicit
@@ -298,6 +328,7 @@ impl RunSpec {
             links: f.links,
             timing: f.timing,
             overrides: sets.to_vec(),
+            external: Vec::new(),
         };
         Ok((spec, tables))
     }

@@ -61,14 +61,19 @@ pub enum Outcome {
     Failed,
     /// Ctrl-C / SIGTERM.
     Interrupted,
+    /// The scenario ran to its end, but an external process that connected
+    /// had none of its messages accepted (another bus ABI version, another
+    /// session, invalid values): the run measured the fail-safe, not it.
+    Refused,
 }
 
 impl Outcome {
-    pub const ALL: [Outcome; 4] = [
+    pub const ALL: [Outcome; 5] = [
         Outcome::Completed,
         Outcome::Halted,
         Outcome::Failed,
         Outcome::Interrupted,
+        Outcome::Refused,
     ];
     /// The name in `summary.json`.
     pub fn name(self) -> &'static str {
@@ -77,6 +82,7 @@ impl Outcome {
             Outcome::Halted => "halted",
             Outcome::Failed => "failed",
             Outcome::Interrupted => "interrupted",
+            Outcome::Refused => "refused",
         }
     }
     /// By its name in `summary.json`.
@@ -188,10 +194,12 @@ pub enum FaultKind {
     ExternalSilent,
     /// It sends again.
     ExternalResumed,
+    /// It connected, but none of its messages was accepted.
+    ExternalRefused,
 }
 
 impl FaultKind {
-    pub const ALL: [FaultKind; 9] = [
+    pub const ALL: [FaultKind; 10] = [
         FaultKind::Died,
         FaultKind::Killed,
         FaultKind::Restarted,
@@ -201,6 +209,7 @@ impl FaultKind {
         FaultKind::Interrupted,
         FaultKind::ExternalSilent,
         FaultKind::ExternalResumed,
+        FaultKind::ExternalRefused,
     ];
     /// The name in `summary.json`.
     pub fn name(self) -> &'static str {
@@ -214,6 +223,7 @@ impl FaultKind {
             FaultKind::Interrupted => "interrupted",
             FaultKind::ExternalSilent => "external-silent",
             FaultKind::ExternalResumed => "external-resumed",
+            FaultKind::ExternalRefused => "external-refused",
         }
     }
     /// By its name in `summary.json`.
@@ -259,6 +269,31 @@ pub struct ExternalReport {
     pub max_gap_ms: Option<f64>,
     /// Whether it published a timing report (then it is in `timing`).
     pub timing_report: bool,
+    /// Its iceoryx2 node (name, pid, executable), read from the service's
+    /// publisher list when it connected; `None` if it could not be found.
+    #[serde(default)]
+    pub node: Option<ExternalNode>,
+    /// The bus ABI version its first message claimed.
+    #[serde(default)]
+    pub abi_version: Option<u32>,
+    /// Accepted messages per second of simulated time [Hz] ...
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// ... and the median step between the plant ticks its accepted
+    /// messages carry [ms] (an ECU answering every sample it uses at 100 Hz: 10).
+    #[serde(default)]
+    pub period_ms: Option<f64>,
+    /// Simulated time of its last accepted message [s].
+    #[serde(default)]
+    pub last_accepted_t_s: Option<f64>,
+}
+
+/// An external process's iceoryx2 node, as the rig found it.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ExternalNode {
+    pub name: String,
+    pub pid: i32,
+    pub executable: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -278,6 +313,10 @@ pub struct Summary {
     pub mode: String,
     pub duration_s: f64,
     pub outcome: Outcome,
+    /// Why the outcome is not `completed`, on one line (what `rig run`
+    /// prints last); absent for a completed run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcome_reason: Option<String>,
     pub metrics: Metrics,
     /// What a user should look at (never locked up, ended slipping, limit
     /// cycle, fail-safe, hand-back timeout, rev limiter).
@@ -310,6 +349,7 @@ impl Summary {
             mode: mode.to_string(),
             duration_s: spec.drive.duration_s,
             outcome: Outcome::Completed,
+            outcome_reason: None,
             metrics: Metrics::default(),
             warnings: Vec::new(),
             timing: None,

@@ -58,19 +58,20 @@ pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
 /// Rebuild the in-memory trace from a loaded recording, through the signal
 /// schema ([`hil_bus::signals`]): each entity on its own rows (the ECU's
 /// `/command` has rows of its own: hold commands precede the first
-/// `/controller` sample); a missing series is an error, never 0.
+/// `/controller` sample, and an external ECU may send no `/controller` at
+/// all); a missing series is an error, never 0.
 pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
     use hil_bus::signals;
     let need = |what: &str| anyhow::anyhow!("{}: no {what} data", t.path.display());
     let plant_entities: Vec<&str> = signals::PLANT.iter().map(|g| g.entity).collect();
     let controller = t.messages(&[&signals::CONTROLLER], |m| &mut m.header)?;
     let commands = t.messages(&[&signals::COMMAND], |m| &mut m.header)?;
-    // An ECU that sent nothing (killed at once) leaves neither entity; one
-    // without the other is a damaged recording.
-    match (&controller, &commands) {
-        (Some(_), None) => return Err(need(signals::COMMAND.entity)),
-        (None, Some(_)) => return Err(need(signals::CONTROLLER.entity)),
-        _ => {}
+    // An ECU that sent nothing (killed at once) leaves neither entity; an
+    // external ECU need not publish its internals (`controller/state`), so
+    // commands alone are a whole recording (the metrics that need the ECU's
+    // state are then null and say so). State without commands is damaged.
+    if let (Some(_), None) = (&controller, &commands) {
+        return Err(need(signals::COMMAND.entity));
     }
     Ok(RunTrace {
         plant: t

@@ -28,7 +28,13 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     let t = viewer::rrd::read_trace(&a.trace)
         .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
     let summary = viewer::rrd::summary(&t);
-    let analysis = crate::metrics::of_recording(&t, &spec_beside(&a.trace)).ok();
+    let analysis = crate::metrics::of_recording(&t, &spec_beside(&a.trace));
+    // Why the metrics could not be computed, as the recording says it.
+    let not_computable = analysis
+        .as_ref()
+        .err()
+        .map(|e| crate::error::one_line_error(e));
+    let analysis = analysis.ok();
     let metrics = analysis.as_ref().map(|a| &a.metrics);
     let warnings = analysis.as_ref().map(|a| &a.warnings);
     if let Some(other) = &a.diff {
@@ -75,7 +81,7 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
         println!(
             "{}",
             serde_json::to_string_pretty(
-                &json!({"summary": summary, "metrics": metrics, "warnings": warnings, "links": links})
+                &json!({"summary": summary, "metrics": metrics, "warnings": warnings, "links": links, "metrics_error": not_computable})
             )?
         );
     } else {
@@ -88,7 +94,10 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
                     println!("  {k:<24} {val}");
                 }
             }
-            None => println!("metrics: not computable (missing plant or sensor series)"),
+            None => println!(
+                "metrics: not computable: {}",
+                not_computable.as_deref().unwrap_or("-")
+            ),
         }
         if let Some(links) = &links {
             println!("links (age of the consumed sample at use, from the consumption map):");

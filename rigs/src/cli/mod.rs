@@ -199,8 +199,11 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let mut spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
     let opts = a.options()?;
+    if !opts.external.is_empty() {
+        crate::external::mark_spec(&mut spec, &opts.external, opts.connect_timeout_s);
+    }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
     let started = Instant::now();
@@ -272,6 +275,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     }
     if !a.quiet {
         crate::report::print_run_summary(&summary, &dir);
+    }
+    // The reason of a run that did not complete, last, also under --quiet.
+    if let Some(reason) = &summary.outcome_reason {
+        eprintln!("rig: run {}: {reason}", summary.outcome);
     }
     Ok(if summary.outcome == Outcome::Completed {
         ExitCode::SUCCESS

@@ -25,7 +25,12 @@ pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summa
         .filter(|r| r.is_final == 1 && r.header.sent_ns > rig.start_mono_ns)
         .map(|r| (r.header.sent_ns - rig.start_mono_ns) as f64 * 1e-9)
         .or(w.loop_wall_s);
-    s.external = rig.observer.finish(|k| reports.contains_key(&(k as u32)));
+    let tick_s = spec.params.sim.tick_s;
+    s.external = rig.observer.finish(
+        |k| reports.contains_key(&(k as u32)),
+        tick_s,
+        (w.sim_tick + 1) as f64 * tick_s,
+    );
     let report_of = |k: ProcessKind| reports.get(&(k as u32)).map(TimingSummary::from);
     let plant = report_of(ProcessKind::Plant);
     s.timing = Some(TimingBlock {
@@ -37,6 +42,7 @@ pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summa
     });
     trace_and_metrics(&mut s, spec, dir);
     s.faults.extend(w.faults);
+    external_verdict(&mut s, w.sim_tick as f64 * tick_s);
     s.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     if w.interrupted {
         s.faults.push(Fault {
@@ -48,6 +54,58 @@ pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summa
     }
     drop(rig.lock);
     s
+}
+
+/// What the external processes did to the run's verdict: one that
+/// connected but had nothing accepted makes the run `refused` (a fault
+/// `external-refused`, the reason on one line); one that stopped delivering
+/// for good keeps its `external-silent` fault and gets an `external-stopped`
+/// warning (the metrics after that are of the fail-safe, not of it).
+fn external_verdict(s: &mut Summary, end_t_s: f64) {
+    if let Some(reason) = crate::external::refusal(&s.external) {
+        for r in s.external.iter().filter(|r| r.accepted == 0) {
+            s.faults.push(Fault {
+                t_s: end_t_s,
+                process: r.process,
+                kind: FaultKind::ExternalRefused,
+                detail: format!(
+                    "{} received, {} rejected, 0 accepted",
+                    r.received, r.rejected
+                ),
+            });
+        }
+        if s.outcome == crate::summary::Outcome::Completed {
+            s.outcome = crate::summary::Outcome::Refused;
+            s.outcome_reason = Some(reason);
+        }
+    }
+    for r in &s.external {
+        // The last silence that never ended.
+        let last = s
+            .faults
+            .iter()
+            .filter(|f| {
+                f.process == r.process
+                    && matches!(
+                        f.kind,
+                        FaultKind::ExternalSilent | FaultKind::ExternalResumed
+                    )
+            })
+            .max_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        if let Some(f) = last.filter(|f| f.kind == FaultKind::ExternalSilent && r.accepted > 0) {
+            let detail = format!(
+                "the external {} stopped delivering: silent from t = {:.3} s to the end (its last accepted message answered t = {}): metrics after that measure the fail-safe, not it",
+                r.process,
+                f.t_s,
+                r.last_accepted_t_s
+                    .map_or("-".into(), |t| format!("{t:.3} s"))
+            );
+            s.warnings.push(crate::metrics::Warning {
+                kind: crate::metrics::warning::EXTERNAL_STOPPED.into(),
+                detail,
+            });
+        }
+    }
 }
 
 /// The trace, its counts and the metrics recomputed from it.
@@ -104,9 +162,11 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                 }
             }
             if let Some((time, fs)) = t.series("/actuator", "failsafe") {
-                // On the plant's clock, like every other fault: the actuator
-                // runs on its own tick, so its sample says which plant tick
-                // it answered (`sensors_used_tick`, the consumption map).
+                // One time for the event, everywhere: the actuator's own
+                // tick of its first fail-safe step, which is where the trace
+                // shows the flag (`/actuator failsafe` on `sim_time`) and
+                // what the `failsafe` warning says. The plant tick it had
+                // seen then (`sensors_used_tick`) is in the detail.
                 let plant_tick = t
                     .series("/bus/actuator", "sensors_used_tick")
                     .filter(|(_, v)| v.len() == fs.len())
@@ -114,12 +174,17 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                 // Every fail-safe episode, not just the first: an early one
                 // (a stalled controller) must not hide the one a death causes.
                 for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
+                    let seen = plant_tick.map_or(String::new(), |v| {
+                        format!(
+                            " (the actuator had seen plant tick {} then)",
+                            v[i] as u64
+                        )
+                    });
                     s.faults.push(Fault {
-                        t_s: plant_tick
-                            .map_or(time[i] as f64 * 1e-9, |v| v[i] * spec.params.sim.tick_s),
+                        t_s: time[i] as f64 * 1e-9,
                         process: Process::Actuator,
                         kind: FaultKind::Failsafe,
-                        detail: "watchdog: no command within the timeout".into(),
+                        detail: format!("watchdog: no command within the timeout{seen}"),
                     });
                 }
             }

@@ -190,7 +190,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         );
     }
     let mut observer = observer;
-    observer.mark_connected(wall0.elapsed());
+    observer.mark_connected(&bus, wall0.elapsed());
     let start_mono_ns = now_ns() + START_LEAD_NS;
     if let Err(e) = control_pub.send_copy(RigControl::new(session, start_mono_ns, false)) {
         // Without the start time the loops would only time out: stop them now.
