@@ -431,7 +431,7 @@ import clutch_hil_bus as b
 out = {"structs": {}, "consts": {}}
 for name in dir(b):
     t = getattr(b, name)
-    if isinstance(t, type) and issubclass(t, b._Payload) and t is not b._Payload:
+    if not name.startswith("_") and isinstance(t, type) and issubclass(t, b._Payload):
         fields = [[f[0], getattr(t, f[0]).offset, getattr(t, f[0]).size] for f in t._fields_]
         out["structs"][name] = {"size": ctypes.sizeof(t), "align": ctypes.alignment(t),
                                 "type_name": t.type_name(), "fields": fields}
@@ -513,7 +513,7 @@ fn client_header_compiles_and_declares_the_library() {
     let include = header_path().parent().unwrap().to_path_buf();
     let client_h = include.join("clutch_hil_client.h");
     let src = dir.join("client_h.c");
-    std::fs::write(&src, "#include \"clutch_hil_client.h\"\nint main(void) { return clutch_hil_last_error == 0; }\n").unwrap();
+    std::fs::write(&src, "#include \"clutch_hil_client.h\"\nint main(void) { return clutch_hil_last_error()[0] != 0; }\n").unwrap();
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let out = Command::new(&cc)
         .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fsyntax-only", "-I"])

@@ -169,6 +169,7 @@ typedef struct {
     uint32_t abi_version;
     uint64_t session;
     int with_state;
+    uint64_t phase_ns; /* realtime: wake at start + k * period + phase (docs/bus.md, Timing) */
 } options;
 
 /* Answer sensor sample s: a command with its header (and optionally the state). */
@@ -238,7 +239,7 @@ static clutch_hil_percentiles percentiles(double *v, size_t n) {
 
 int main(int argc, char **argv) {
     const char *connect = NULL;
-    options o = {CLUTCH_HIL_ABI_VERSION, 0, 0};
+    options o = {CLUTCH_HIL_ABI_VERSION, 0, 0, 300000};
     ecu_state e;
     memset(&e, 0, sizeof e);
     e.gain = 600.0;
@@ -255,12 +256,14 @@ int main(int argc, char **argv) {
             o.abi_version = (uint32_t)strtoul(v, NULL, 10), i++;
         } else if (!strcmp(a, "--session") && v) {
             o.session = strtoull(v, NULL, 10), i++;
+        } else if (!strcmp(a, "--phase-us") && v) {
+            o.phase_ns = (uint64_t)(atof(v) * 1e3), i++;
         } else if (!strcmp(a, "--with-state")) {
             o.with_state = 1;
         } else {
             fprintf(stderr,
                     "usage: %s --connect CONNECT.json [--gain K] [--controller accel-feedback|none] [--with-state]"
-                    " [--abi-version N] [--session N]\n",
+                    " [--phase-us U] [--abi-version N] [--session N]\n",
                     argv[0]);
             return 2;
         }
@@ -338,7 +341,7 @@ int main(int argc, char **argv) {
         }
     } else {
         for (uint64_t k = 0;; k++) {
-            uint64_t deadline = start_ns + k * period_ns;
+            uint64_t deadline = start_ns + k * period_ns + o.phase_ns;
             clutch_hil_sleep_until_ns(deadline);
             uint64_t wake = clutch_hil_now_ns();
             if (n_late < MAX_CYCLES) {
@@ -366,7 +369,7 @@ int main(int argc, char **argv) {
             }
             cycles++;
             /* A cycle ending after the next deadline is a miss; overdue ones are skipped. */
-            uint64_t next = start_ns + (k + 1) * period_ns;
+            uint64_t next = start_ns + (k + 1) * period_ns + o.phase_ns;
             if (end > next) {
                 uint64_t overdue = (end - next) / period_ns + 1;
                 misses += overdue;

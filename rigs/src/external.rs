@@ -284,12 +284,12 @@ pub fn connect_info(
             event_info(
                 &events::PLANT_TICK,
                 "plant: after publishing the sensors of every tick k (id k % 250; 251 at the end)",
-                "actuator",
+                "actuator (and an ECU that wants every tick)",
             ),
             event_info(
                 &events::CONTROLLER_TICK,
                 "plant: after publishing the sensors of every ECU tick k (k a multiple of the ECU period; id k % 250; 251 at the end)",
-                "controller (the rig's and an external one)",
+                "the ECU, the rig's or an external one (the plant waits for two listeners on plant_tick and controller_tick together)",
             ),
             event_info(
                 &events::ACTUATOR_DONE,
@@ -692,5 +692,93 @@ mod tests {
         assert_eq!(expected_sensor_subscribers(&[Role::Actuator]), 2);
         let e = parse(&["plant".into()]).unwrap_err();
         assert!(e.to_string().starts_with("--external plant:"), "{e}");
+    }
+
+    /// The digits right after each occurrence of `pat` in `text`.
+    fn numbers_after(text: &str, pat: &str) -> Vec<u64> {
+        text.match_indices(pat)
+            .filter_map(|(i, _)| {
+                let rest = &text[i + pat.len()..];
+                let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+                digits.parse().ok()
+            })
+            .collect()
+    }
+
+    /// docs/bus.md is an interface: checked against the code where it can be.
+    #[test]
+    fn bus_md_documents_every_connect_json_key_the_abi_and_only_real_services() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/bus.md");
+        let doc = std::fs::read_to_string(&path).unwrap();
+        let info = connect_info(
+            &iceoryx2::config::Config::default(),
+            "rig0",
+            1,
+            "realtime",
+            Path::new("run.json"),
+            &[Role::Controller],
+            30.0,
+            services::CONTROLLER_PERIOD_NS,
+        );
+        let v = serde_json::to_value(&info).unwrap();
+        // Every key connect.json has, nested ones included.
+        let mut keys: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        keys.extend(v["services"][0].as_object().unwrap().keys().cloned());
+        keys.extend(v["events"][0].as_object().unwrap().keys().cloned());
+        for k in &keys {
+            assert!(
+                doc.contains(&format!("`{k}`")),
+                "{}: the connect.json key `{k}` is not documented",
+                path.display()
+            );
+        }
+        // The constants the table quotes.
+        for (key, value) in [
+            ("abi_version", u64::from(ABI_VERSION)),
+            ("event_id_stop", services::EVENT_ID_STOP as u64),
+            ("tick_event_id_modulus", services::TICK_EVENT_ID_MODULUS),
+        ] {
+            let row = doc
+                .lines()
+                .find(|l| l.starts_with(&format!("| `{key}` |")))
+                .unwrap_or_else(|| panic!("{}: no table row for `{key}`", path.display()));
+            assert!(row.contains(&format!("({value})")), "{row}: the code says {value}");
+        }
+        // Every ABI version the document says the rig speaks is the code's
+        // (the refusal example's "bus ABI version 9" is of a wrong peer).
+        let quoted: Vec<u64> = ["(ABI version ", "speaks ", "ABI ", "abi_version: u32` ("]
+            .iter()
+            .flat_map(|p| numbers_after(&doc, p))
+            .collect();
+        assert!(quoted.len() >= 4, "{quoted:?}");
+        for n in quoted {
+            assert_eq!(n, u64::from(ABI_VERSION), "{}: ABI version {n} quoted", path.display());
+        }
+        // Every service and event service named exists, and every one is named.
+        let names: Vec<&str> = v["services"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .chain(v["events"].as_array().unwrap())
+            .map(|s| s["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(names.len(), 7 + services::events::ALL.len());
+        let prefixes = ["plant/", "actuator/", "controller/", "timing/", "rig/", "lockstep/"];
+        let named: Vec<&str> = doc
+            .split('`')
+            .skip(1)
+            .step_by(2)
+            .filter(|t| {
+                prefixes.iter().any(|p| t.starts_with(p))
+                    && t.chars().all(|c| c.is_ascii_lowercase() || c == '_' || c == '/')
+                    && t.matches('/').count() == 1
+            })
+            .collect();
+        for n in &named {
+            assert!(names.contains(n), "{}: `{n}` is no service or event service of the bus", path.display());
+        }
+        for n in &names {
+            assert!(named.contains(n), "{}: the service `{n}` is not documented", path.display());
+        }
     }
 }

@@ -401,7 +401,12 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
             );
             out.commands.push(command);
             let key = (r.header.tick, r.header.sent_ns);
-            if let Some(mut state) = step.state.filter(|_| ctl_steps.contains(&key)) {
+            // A built-in ECU in an external one's place records all its
+            // internals (the external one may have sent none).
+            if let Some(mut state) = step
+                .state
+                .filter(|_| replaces_external || ctl_steps.contains(&key))
+            {
                 state.overrun = ctl_overrun.get(&key).copied().unwrap_or(0);
                 out.controller.push(ctl_seq.1.number(state));
             }
