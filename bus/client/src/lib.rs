@@ -116,7 +116,7 @@ fn service_settings<'a, T: ZeroCopySend>(
         .and_then(|a| a.iter().find(|s| s["name"] == name))
         .ok_or_else(|| cj(format!("{}: services: no \"{name}\"", file.display())))?;
     // SAFETY: type_name() only returns a &'static str.
-    let ours = unsafe { T::type_name() };
+    let ours = unsafe { <T as ZeroCopySend>::type_name() };
     let (size, align) = (std::mem::size_of::<T>(), std::mem::align_of::<T>());
     let theirs = (
         s["type_name"].as_str().unwrap_or(""),
@@ -169,6 +169,13 @@ fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| bus_err(&format!("opening {name}"))(&e))
+}
+
+fn publisher<T: std::fmt::Debug + ZeroCopySend>(
+    p: Result<Pub<T>, iceoryx2::port::publisher::PublisherCreateError>,
+    what: &str,
+) -> Result<Pub<T>, (c_int, String)> {
+    p.map_err(|e| bus_err(what)(&e))
 }
 
 fn event(
@@ -255,9 +262,6 @@ impl Client {
             (Some(tick), Some(done))
         } else {
             (None, None)
-        };
-        let publisher = |p: Result<_, _>, what: &str| -> Result<_, (c_int, String)> {
-            p.map_err(|e: iceoryx2::port::publisher::PublisherCreateError| bus_err(what)(&e))
         };
         let sensors = topic::<Sensors>(&node, &info, "plant/sensors", path)?
             .subscriber_builder()
