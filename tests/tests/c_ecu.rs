@@ -28,12 +28,18 @@ fn repo() -> PathBuf {
 fn c_ecu() -> &'static Path {
     static EXE: OnceLock<PathBuf> = OnceLock::new();
     EXE.get_or_init(|| {
-        let lib = bin_dir().join("libclutch_hil_client.a");
-        assert!(
-            lib.is_file(),
-            "{} not found: build it with `cargo build --release -p clutch-hil-client` (same target dir)",
-            lib.display()
-        );
+        // Built with this test as a dev-dependency (all its crate types, in
+        // deps/), or by `cargo build -p clutch-hil-client` (uplifted).
+        let lib = [bin_dir().join("deps"), bin_dir()]
+            .iter()
+            .map(|d| d.join("libclutch_hil_client.a"))
+            .find(|l| l.is_file())
+            .unwrap_or_else(|| {
+                panic!(
+                    "libclutch_hil_client.a not found in {}: build it with `cargo build --release -p clutch-hil-client` (same target dir)",
+                    bin_dir().display()
+                )
+            });
         let dir = std::env::temp_dir().join(format!("clutch-hil-c-ecu-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let exe = dir.join("ecu");

@@ -202,6 +202,21 @@ fn killing_the_python_ecu_mid_run_makes_the_actuator_fail_safe() {
     );
     let e = external(&out);
     assert!(e["accepted"].as_u64().unwrap() > 100, "{e}");
+    // The verdict says from when on the run measured the fail-safe.
+    let stopped = out.summary()["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|w| w["kind"] == "external-stopped")
+        .unwrap_or_else(|| panic!("no external-stopped warning\n{ctx}"))
+        .clone();
+    assert!(
+        stopped["detail"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("silent from t = {:.3} s", silent.2)),
+        "{stopped}\n{ctx}"
+    );
 }
 
 #[test]
@@ -218,11 +233,20 @@ fn an_ecu_of_another_session_or_abi_version_is_refused_and_counted() {
         let mut rig = external_rig(&[]).set("drive.duration_s=2").spawn();
         let (ecu, log) = start_ecu(&mut rig, &[flag, value]);
         let (out, ecu_log) = finish(ecu, &log, rig);
-        assert_completed(&out, &ecu_log);
         let e = external(&out);
         let ctx = format!(
             "{flag} {value}: {e}\nstderr: {}\npython: {ecu_log}",
             out.stderr
+        );
+        // Connected, nothing accepted: the run is refused (exit 1), the
+        // reason on the last line, naming the counts.
+        assert_eq!(out.status.code(), Some(1), "{ctx}");
+        assert_eq!(out.summary()["outcome"], "refused", "{ctx}");
+        let last = out.stderr.lines().last().unwrap_or("");
+        assert!(
+            last.starts_with("rig: run refused: the external controller connected but none of its")
+                && last.contains(&format!("{} rejected", e["rejected"])),
+            "{ctx}"
         );
         assert_eq!(e["accepted"], 0, "{ctx}");
         assert!(e[counter].as_u64().unwrap() > 100, "{ctx}");

@@ -1081,6 +1081,30 @@ mod tests {
         );
     }
 
+    /// A run whose external ECU was refused fails a default `[expect]`
+    /// (outcome and faults), and can be expected on purpose.
+    #[test]
+    fn a_refused_external_run_fails_the_default_expectations() {
+        let refused = serde_json::json!({
+            "outcome": "refused", "mode": "lockstep", "metrics": {},
+            "faults": [ {"kind": "failsafe"}, {"kind": "external-refused"} ],
+            "warnings": [],
+        });
+        let default = parse("accel_p2p_first_mps2 = \"< 9\"").unwrap();
+        let st = statuses(&default, &refused);
+        assert!(
+            st.contains(&("outcome == completed".into(), CheckStatus::Fail)),
+            "{st:?}"
+        );
+        assert!(st.iter().any(|(e, s)| e.starts_with("faults") && *s == CheckStatus::Fail), "{st:?}");
+        let expected = parse(
+            "outcome = \"refused\"\nfaults = [\"failsafe\", \"external-refused\"]\nwarnings = []",
+        )
+        .unwrap();
+        let st = statuses(&expected, &refused);
+        assert!(st.iter().all(|(_, s)| *s != CheckStatus::Fail), "{st:?}");
+    }
+
     #[test]
     fn test_options_validate() {
         let t = |s: &str| TestOptions::parse("t.toml", Some(&toml::from_str(s).unwrap()));
