@@ -255,7 +255,7 @@ fn an_ecu_of_another_session_or_abi_version_is_refused_and_counted() {
         let refused: Vec<&str> = out
             .stderr
             .lines()
-            .filter(|l| l.contains("refused controller/command"))
+            .filter(|l| l.starts_with("rig: refused controller/command"))
             .collect();
         assert_eq!(refused.len(), 1, "{ctx}");
         assert!(refused[0].contains(line), "{ctx}");
