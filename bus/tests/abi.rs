@@ -483,11 +483,17 @@ fn python_mirror_matches_the_rust_types_field_by_field() {
             })
             .collect();
         assert_eq!(
-            (p["size"].as_u64().unwrap() as usize, p["align"].as_u64().unwrap() as usize),
+            (
+                p["size"].as_u64().unwrap() as usize,
+                p["align"].as_u64().unwrap() as usize
+            ),
             (r.size, r.align),
             "{name}: (size, alignment) Python vs Rust"
         );
-        assert_eq!(fields, r.fields, "{name}: fields (name, offset, size) Python vs Rust");
+        assert_eq!(
+            fields, r.fields,
+            "{name}: fields (name, offset, size) Python vs Rust"
+        );
     }
     for (rust_name, type_name) in TYPE_NAMES {
         assert_eq!(
@@ -497,7 +503,10 @@ fn python_mirror_matches_the_rust_types_field_by_field() {
     }
     let c = &py["consts"];
     assert_eq!(c["ABI_VERSION"], ABI_VERSION);
-    assert_eq!(c["TICK_EVENT_ID_MODULUS"], hil_bus::services::TICK_EVENT_ID_MODULUS);
+    assert_eq!(
+        c["TICK_EVENT_ID_MODULUS"],
+        hil_bus::services::TICK_EVENT_ID_MODULUS
+    );
     assert_eq!(c["EVENT_ID_STOP"], hil_bus::services::EVENT_ID_STOP);
     assert_eq!(c["PROCESS_PLANT"], msg::ProcessKind::Plant as u32);
     assert_eq!(c["PROCESS_ACTUATOR"], msg::ProcessKind::Actuator as u32);
@@ -516,13 +525,27 @@ fn client_header_compiles_and_declares_the_library() {
     std::fs::write(&src, "#include \"clutch_hil_client.h\"\nint main(void) { return clutch_hil_last_error()[0] != 0; }\n").unwrap();
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let out = Command::new(&cc)
-        .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fsyntax-only", "-I"])
+        .args([
+            "-std=c11",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-fsyntax-only",
+            "-I",
+        ])
         .arg(&include)
         .arg(&src)
         .output()
         .expect("running the C compiler");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let lib = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("client/src/lib.rs")).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lib =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("client/src/lib.rs"))
+            .unwrap();
     let header = std::fs::read_to_string(&client_h).unwrap();
     // `extern "C" fn NAME(` (the publish functions come from a macro: `$name`).
     let exported: Vec<&str> = lib
@@ -533,9 +556,17 @@ fn client_header_compiles_and_declares_the_library() {
         .collect();
     assert!(exported.len() > 10, "{exported:?}");
     for f in exported {
-        assert!(header.contains(&format!("{f}(")), "{}: {f} is exported but not declared", client_h.display());
+        assert!(
+            header.contains(&format!("{f}(")),
+            "{}: {f} is exported but not declared",
+            client_h.display()
+        );
     }
-    for f in ["clutch_hil_publish_command", "clutch_hil_publish_state", "clutch_hil_publish_timing_report"] {
+    for f in [
+        "clutch_hil_publish_command",
+        "clutch_hil_publish_state",
+        "clutch_hil_publish_timing_report",
+    ] {
         assert!(lib.contains(&format!("\n    {f},")), "{f}");
         assert!(header.contains(&format!("{f}(")), "{f}");
     }

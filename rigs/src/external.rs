@@ -626,12 +626,15 @@ fn publisher_node<T: Topic>(bus: &Bus) -> Option<ExternalNode> {
     use iceoryx2::prelude::CallbackProgression;
     let own = *bus.node().id();
     let mut ids = Vec::new();
-    bus.topic::<T>().ok()?.dynamic_config().list_publishers(|p| {
-        if p.node_id != own {
-            ids.push(p.node_id);
-        }
-        CallbackProgression::Continue
-    });
+    bus.topic::<T>()
+        .ok()?
+        .dynamic_config()
+        .list_publishers(|p| {
+            if p.node_id != own {
+                ids.push(p.node_id);
+            }
+            CallbackProgression::Continue
+        });
     let mut found = None;
     let _ = iceoryx2::node::Node::<iceoryx2::service::ipc::Service>::list(bus.config(), |n| {
         if let NodeState::Alive(v) = &n {
@@ -658,6 +661,12 @@ pub fn refusal(reports: &[ExternalReport]) -> Option<String> {
         .iter()
         .filter(|r| r.connected_after_s.is_some() && r.accepted == 0)
         .map(|r| {
+            if r.received == 0 {
+                return format!(
+                    "the external {} connected but sent no message on {}",
+                    r.process, r.topic
+                );
+            }
             let first = r
                 .reject_reasons
                 .first()
@@ -692,6 +701,46 @@ mod tests {
         assert_eq!(expected_sensor_subscribers(&[Role::Actuator]), 2);
         let e = parse(&["plant".into()]).unwrap_err();
         assert!(e.to_string().starts_with("--external plant:"), "{e}");
+    }
+
+    #[test]
+    fn a_connected_process_with_nothing_accepted_is_a_refusal_naming_the_counts() {
+        let report = |received: u64, accepted: u64, abi: u64, session: u64| ExternalReport {
+            process: Process::Controller,
+            topic: "controller/command".into(),
+            connected_after_s: Some(0.5),
+            received,
+            accepted,
+            rejected: abi + session,
+            rejected_abi_version: abi,
+            rejected_session: session,
+            rejected_invalid: 0,
+            reject_reasons: Vec::new(),
+            sample_age_us: None,
+            max_gap_ms: None,
+            timing_report: false,
+            node: None,
+            abi_version: None,
+            rate_hz: None,
+            period_ms: None,
+            last_accepted_t_s: None,
+        };
+        assert_eq!(refusal(&[report(700, 700, 0, 0)]), None);
+        assert_eq!(
+            refusal(&[report(700, 1, 0, 699)]),
+            None,
+            "one accepted: not refused"
+        );
+        let line = refusal(&[report(200, 0, 200, 0)]).unwrap();
+        assert_eq!(line, "the external controller connected but none of its 200 messages on controller/command was accepted: 200 rejected (200 bus ABI version, 0 session, 0 invalid)");
+        assert_eq!(
+            refusal(&[report(0, 0, 0, 0)]).unwrap(),
+            "the external controller connected but sent no message on controller/command"
+        );
+        // Never connected: that is the connect timeout's error, not a refusal.
+        let mut absent = report(0, 0, 0, 0);
+        absent.connected_after_s = None;
+        assert_eq!(refusal(&[absent]), None);
     }
 
     /// The digits right after each occurrence of `pat` in `text`.
@@ -742,7 +791,10 @@ mod tests {
                 .lines()
                 .find(|l| l.starts_with(&format!("| `{key}` |")))
                 .unwrap_or_else(|| panic!("{}: no table row for `{key}`", path.display()));
-            assert!(row.contains(&format!("({value})")), "{row}: the code says {value}");
+            assert!(
+                row.contains(&format!("({value})")),
+                "{row}: the code says {value}"
+            );
         }
         // Every ABI version the document says the rig speaks is the code's
         // (the refusal example's "bus ABI version 9" is of a wrong peer).
@@ -752,7 +804,12 @@ mod tests {
             .collect();
         assert!(quoted.len() >= 4, "{quoted:?}");
         for n in quoted {
-            assert_eq!(n, u64::from(ABI_VERSION), "{}: ABI version {n} quoted", path.display());
+            assert_eq!(
+                n,
+                u64::from(ABI_VERSION),
+                "{}: ABI version {n} quoted",
+                path.display()
+            );
         }
         // Every service and event service named exists, and every one is named.
         let names: Vec<&str> = v["services"]
@@ -763,22 +820,38 @@ mod tests {
             .map(|s| s["name"].as_str().unwrap())
             .collect();
         assert_eq!(names.len(), 7 + services::events::ALL.len());
-        let prefixes = ["plant/", "actuator/", "controller/", "timing/", "rig/", "lockstep/"];
+        let prefixes = [
+            "plant/",
+            "actuator/",
+            "controller/",
+            "timing/",
+            "rig/",
+            "lockstep/",
+        ];
         let named: Vec<&str> = doc
             .split('`')
             .skip(1)
             .step_by(2)
             .filter(|t| {
                 prefixes.iter().any(|p| t.starts_with(p))
-                    && t.chars().all(|c| c.is_ascii_lowercase() || c == '_' || c == '/')
+                    && t.chars()
+                        .all(|c| c.is_ascii_lowercase() || c == '_' || c == '/')
                     && t.matches('/').count() == 1
             })
             .collect();
         for n in &named {
-            assert!(names.contains(n), "{}: `{n}` is no service or event service of the bus", path.display());
+            assert!(
+                names.contains(n),
+                "{}: `{n}` is no service or event service of the bus",
+                path.display()
+            );
         }
         for n in &names {
-            assert!(named.contains(n), "{}: the service `{n}` is not documented", path.display());
+            assert!(
+                named.contains(n),
+                "{}: the service `{n}` is not documented",
+                path.display()
+            );
         }
     }
 }

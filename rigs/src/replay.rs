@@ -250,7 +250,12 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
         }
     };
     if ctl_opaque {
-        opaque("controller/command", &cmd_rec, &mut cmd_at, &mut out.commands)?;
+        opaque(
+            "controller/command",
+            &cmd_rec,
+            &mut cmd_at,
+            &mut out.commands,
+        )?;
         out.controller = rec.controller.clone();
     }
     if act_opaque {
@@ -699,14 +704,23 @@ mod tests {
         }
         let r = replay(&ext, &other, true).unwrap();
         assert_eq!(r.trace.commands, other.commands);
-        assert_ne!(r.trace.plant, rec.plant, "the recorded commands act on the plant");
+        assert_ne!(
+            r.trace.plant, rec.plant,
+            "the recorded commands act on the plant"
+        );
         // Replaced by the built-in controller that really produced it, on the
         // recorded schedule: the same run again, and said to be a what-if.
         let mut replaced = ext.clone();
         replaced.controller = spec.controller.clone();
         let r = replay(&replaced, &rec, false).unwrap();
         assert!(r.complete);
-        assert!(r.not_exact.iter().any(|w| w.contains("replaced by gain-scheduled")), "{:?}", r.not_exact);
+        assert!(
+            r.not_exact
+                .iter()
+                .any(|w| w.contains("replaced by gain-scheduled")),
+            "{:?}",
+            r.not_exact
+        );
         assert_same(&r.trace, &rec);
         // A sender whose seq does not count its messages cannot be replayed.
         let mut uncounted = rec.clone();
@@ -876,7 +890,9 @@ fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(Ru
         }
         params.push(s.clone());
     }
-    let name = replacement.clone().unwrap_or_else(|| spec.controller.clone());
+    let name = replacement
+        .clone()
+        .unwrap_or_else(|| spec.controller.clone());
     if spec.has_external_controller() && replacement.is_none() {
         return Err(bad_input(format!(
             "--set {}: the recorded controller is external (its outputs replay as recorded): replace it with --set controller=NAME to change parameters",
@@ -901,7 +917,8 @@ fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(Ru
     out.controller = name;
     out.controller_params = changed.controller_params;
     out.overrides = all;
-    out.overrides.extend(replacement.map(|n| format!("controller={n}")));
+    out.overrides
+        .extend(replacement.map(|n| format!("controller={n}")));
     Ok((out, false))
 }
 

@@ -130,7 +130,11 @@ fn none_p2p(duration: &str) -> f64 {
 #[test]
 fn a_c_ecu_without_controller_state_runs_lockstep_is_named_and_replays_bit_exact() {
     let (out, ecu_log) = external_run("lockstep", &["drive.duration_s=7"], &[]);
-    let ctx = format!("c-ecu: {ecu_log}\nstderr: {}\nlogs:\n{}", out.stderr, logs_of(&out.out));
+    let ctx = format!(
+        "c-ecu: {ecu_log}\nstderr: {}\nlogs:\n{}",
+        out.stderr,
+        logs_of(&out.out)
+    );
     assert!(out.status.success(), "{ctx}");
     out.assert_completed();
     let s = out.summary();
@@ -139,10 +143,17 @@ fn a_c_ecu_without_controller_state_runs_lockstep_is_named_and_replays_bit_exact
     assert_eq!(e["accepted"], 700, "{e}\n{ctx}");
     assert_eq!(e["rejected"], 0, "{e}");
     assert_eq!(e["timing_report"], true, "{e}");
-    assert!(s["faults"].as_array().unwrap().is_empty(), "{}\n{ctx}", s["faults"]);
+    assert!(
+        s["faults"].as_array().unwrap().is_empty(),
+        "{}\n{ctx}",
+        s["faults"]
+    );
     // Named after what it is, with what the rig knows of it.
     assert_eq!(s["controller"], "external", "{}", s["controller"]);
-    assert!(e["node"]["name"].as_str().unwrap().starts_with("c-ecu-"), "{e}");
+    assert!(
+        e["node"]["name"].as_str().unwrap().starts_with("c-ecu-"),
+        "{e}"
+    );
     assert!(e["node"]["pid"].as_i64().unwrap() > 0, "{e}");
     assert_eq!(e["abi_version"], 2, "{e}");
     assert_eq!(e["period_ms"], 10.0, "{e}");
@@ -151,7 +162,11 @@ fn a_c_ecu_without_controller_state_runs_lockstep_is_named_and_replays_bit_exact
     let run_json: Value =
         serde_json::from_str(&std::fs::read_to_string(out.out.join("run.json")).unwrap()).unwrap();
     assert_eq!(run_json["controller"], "external");
-    assert_eq!(run_json["external"][0]["role"], "controller", "{}", run_json["external"]);
+    assert_eq!(
+        run_json["external"][0]["role"], "controller",
+        "{}",
+        run_json["external"]
+    );
     assert_eq!(run_json["external"][0]["period_ns"], 10_000_000u64);
     assert_eq!(s["parameters"]["controller"], "external");
 
@@ -177,7 +192,11 @@ fn a_c_ecu_without_controller_state_runs_lockstep_is_named_and_replays_bit_exact
         .iter()
         .find(|w| w["kind"] == "ecu-state-missing")
         .unwrap_or_else(|| panic!("no ecu-state-missing warning: {}", s["warnings"]));
-    for k in ["clutch_work_active_j", "stick_slip_per_s", "ecu_repeated_samples"] {
+    for k in [
+        "clutch_work_active_j",
+        "stick_slip_per_s",
+        "ecu_repeated_samples",
+    ] {
         assert!(m[k].is_null(), "{k}: {m}");
         assert!(missing["detail"].as_str().unwrap().contains(k), "{missing}");
     }
@@ -188,13 +207,19 @@ fn a_c_ecu_without_controller_state_runs_lockstep_is_named_and_replays_bit_exact
     );
     // It damps the shuffle (the same law as the Python example).
     let (c, base) = (p2p(s), none_p2p("drive.duration_s=7"));
-    assert!(c < 0.7 * base, "first shuffle p2p: C ECU {c:.3} vs none {base:.3}\n{ctx}");
+    assert!(
+        c < 0.7 * base,
+        "first shuffle p2p: C ECU {c:.3} vs none {base:.3}\n{ctx}"
+    );
     eprintln!("first shuffle p2p: C ECU {c:.3} m/s², none {base:.3} m/s²");
 
     // `rig inspect` computes the metrics from the recording too.
     let (code, text, err) = rig(&["inspect", &out.trace_path().display().to_string()]);
     assert_eq!(code, 0, "{err}");
-    assert!(text.contains("metrics (recomputed from the recording)"), "{text}");
+    assert!(
+        text.contains("metrics (recomputed from the recording)"),
+        "{text}"
+    );
 
     // Replay: the C ECU's recorded commands are the opaque controller's
     // outputs; plant and actuator re-execute; bit-exact.
@@ -203,10 +228,15 @@ fn a_c_ecu_without_controller_state_runs_lockstep_is_named_and_replays_bit_exact
     let (code, text, err) = rig(&["replay", &dir, "--out", &replay.display().to_string()]);
     assert_eq!(code, 0, "rig replay: {text}\n{err}");
     let report: Value =
-        serde_json::from_str(&std::fs::read_to_string(replay.join("replay.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(replay.join("replay.json")).unwrap())
+            .unwrap();
     assert_eq!(report["bit_exact"], true, "{report}");
     assert_eq!(report["complete"], true, "{report}");
-    assert_eq!(report["steps"]["controller"], 700 + hold_commands(&out), "{report}");
+    assert_eq!(
+        report["steps"]["controller"],
+        700 + hold_commands(&out),
+        "{report}"
+    );
     // What would our ECU have done against the same timing?
     let whatif = out.out.join("whatif");
     let (code, text, err) = rig(&[
@@ -217,12 +247,18 @@ fn a_c_ecu_without_controller_state_runs_lockstep_is_named_and_replays_bit_exact
         "--set",
         "controller=gain-scheduled",
     ]);
-    assert_eq!(code, 0, "rig replay --set controller=gain-scheduled: {text}\n{err}");
+    assert_eq!(
+        code, 0,
+        "rig replay --set controller=gain-scheduled: {text}\n{err}"
+    );
     let report: Value =
-        serde_json::from_str(&std::fs::read_to_string(whatif.join("replay.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(whatif.join("replay.json")).unwrap())
+            .unwrap();
     assert_eq!(report["bit_exact"], false, "{report}");
     assert!(
-        report["not_exact"].to_string().contains("replaced by gain-scheduled"),
+        report["not_exact"]
+            .to_string()
+            .contains("replaced by gain-scheduled"),
         "{report}"
     );
     assert_eq!(report["complete"], true, "{report}");
@@ -258,14 +294,20 @@ fn a_c_ecu_of_another_abi_version_makes_the_run_refused_in_lockstep() {
             && last.contains("200 rejected (200 bus ABI version, 0 session, 0 invalid)"),
         "{ctx}"
     );
-    assert_eq!(s["outcome_reason"].as_str().unwrap(), last.trim_start_matches("rig: run refused: "));
+    assert_eq!(
+        s["outcome_reason"].as_str().unwrap(),
+        last.trim_start_matches("rig: run refused: ")
+    );
     let kinds: Vec<&str> = s["faults"]
         .as_array()
         .unwrap()
         .iter()
         .map(|f| f["kind"].as_str().unwrap())
         .collect();
-    assert!(kinds.contains(&"external-refused") && kinds.contains(&"failsafe"), "{kinds:?}");
+    assert!(
+        kinds.contains(&"external-refused") && kinds.contains(&"failsafe"),
+        "{kinds:?}"
+    );
     // The fail-safe has one time: the fault's equals the warning's.
     let fault_t = s["faults"]
         .as_array()
@@ -293,7 +335,11 @@ fn a_c_ecu_of_another_abi_version_makes_the_run_refused_in_lockstep() {
 #[test]
 fn a_c_ecu_runs_the_realtime_tip_in() {
     let (out, ecu_log) = external_run("realtime", &[], &["--with-state"]);
-    let ctx = format!("c-ecu: {ecu_log}\nstderr: {}\nlogs:\n{}", out.stderr, logs_of(&out.out));
+    let ctx = format!(
+        "c-ecu: {ecu_log}\nstderr: {}\nlogs:\n{}",
+        out.stderr,
+        logs_of(&out.out)
+    );
     assert!(out.status.success(), "{ctx}");
     out.assert_completed();
     let s = out.summary();
@@ -308,14 +354,21 @@ fn a_c_ecu_runs_the_realtime_tip_in() {
         s["timing"]["controller"]
     );
     // With controller/state, the ECU-side figures are there.
-    assert!(s["metrics"]["clutch_work_active_j"].is_number(), "{}", s["metrics"]);
+    assert!(
+        s["metrics"]["clutch_work_active_j"].is_number(),
+        "{}",
+        s["metrics"]
+    );
     assert!(
         !s["warnings"].to_string().contains("ecu-state-missing"),
         "{}",
         s["warnings"]
     );
     let (c, base) = (p2p(s), none_p2p("drive.duration_s=10"));
-    assert!(c < 0.7 * base, "first shuffle p2p: C ECU {c:.3} vs none {base:.3}\n{ctx}");
+    assert!(
+        c < 0.7 * base,
+        "first shuffle p2p: C ECU {c:.3} vs none {base:.3}\n{ctx}"
+    );
     eprintln!("realtime: first shuffle p2p C ECU {c:.3} m/s², none {base:.3} m/s²");
 }
 
@@ -325,14 +378,28 @@ fn an_external_run_is_named_external() {
     let tmp = tempfile::tempdir().unwrap();
     let instance = clutch_hil_tests::InstanceId::new();
     let out = Command::new(bin("rig"))
-        .args(["run", "tip-in", "--external", "controller", "--connect-timeout", "1", "--quiet", "--instance"])
+        .args([
+            "run",
+            "tip-in",
+            "--external",
+            "controller",
+            "--connect-timeout",
+            "1",
+            "--quiet",
+            "--instance",
+        ])
         .arg(instance.as_str())
         .env_remove("CARGO")
         .env_remove("CARGO_MANIFEST_DIR")
         .current_dir(tmp.path())
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let runs: Vec<String> = std::fs::read_dir(tmp.path().join("runs"))
         .unwrap()
         .flatten()
@@ -343,9 +410,13 @@ fn an_external_run_is_named_external() {
         "{runs:?}"
     );
     let connect: Value = serde_json::from_str(
-        &std::fs::read_to_string(tmp.path().join("runs").join(&runs[0]).join("connect.json")).unwrap(),
+        &std::fs::read_to_string(tmp.path().join("runs").join(&runs[0]).join("connect.json"))
+            .unwrap(),
     )
     .unwrap();
-    assert_eq!(connect["events"][1]["name"], "lockstep/controller_tick", "{connect}");
+    assert_eq!(
+        connect["events"][1]["name"], "lockstep/controller_tick",
+        "{connect}"
+    );
     assert_eq!(connect["events"][1]["max_listeners"], 8, "{connect}");
 }

@@ -155,8 +155,10 @@ fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     info: &Value,
     name: &str,
     file: &Path,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, (c_int, String)>
-{
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    (c_int, String),
+> {
     let s = service_settings::<T>(info, name, file)?;
     let service_name = ServiceName::new(name).map_err(|e| bus_err(name)(&e))?;
     node.service_builder(&service_name)
@@ -212,7 +214,8 @@ fn event(
 impl Client {
     fn connect(path: &Path, node_name: &str) -> Result<Client, (c_int, String)> {
         let cj = |m: String| (CLUTCH_HIL_E_CONNECT_JSON, m);
-        let text = std::fs::read_to_string(path).map_err(|e| cj(format!("{}: {e}", path.display())))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| cj(format!("{}: {e}", path.display())))?;
         let info: Value =
             serde_json::from_str(&text).map_err(|e| cj(format!("{}: {e}", path.display())))?;
         let abi = as_u64(&info, "abi_version", path).map_err(cj)?;
@@ -343,7 +346,12 @@ impl Client {
         }
     }
 
-    fn stamp<T>(&mut self, topic: usize, msg: &mut T, header: fn(&mut T) -> &mut hil_bus::msg::Header) {
+    fn stamp<T>(
+        &mut self,
+        topic: usize,
+        msg: &mut T,
+        header: fn(&mut T) -> &mut hil_bus::msg::Header,
+    ) {
         let h = header(msg);
         h.seq = self.seq[topic];
         h.sent_ns = hil_bus::rt::now_ns();
@@ -392,7 +400,10 @@ pub unsafe extern "C" fn clutch_hil_connect(
     connect_json: *const c_char,
     node_name: *const c_char,
 ) -> *mut Client {
-    let (path, name) = match (cstr(connect_json, "connect_json"), cstr(node_name, "node_name")) {
+    let (path, name) = match (
+        cstr(connect_json, "connect_json"),
+        cstr(node_name, "node_name"),
+    ) {
         (Ok(p), Ok(n)) => (p, n),
         _ => return std::ptr::null_mut(),
     };
@@ -499,13 +510,25 @@ pub unsafe extern "C" fn clutch_hil_spec_number(
         v = match v {
             Value::Array(a) => match part.parse::<usize>().ok().and_then(|i| a.get(i)) {
                 Some(x) => x,
-                None => return set_error(CLUTCH_HIL_E_ARG, format!("run spec: {key}: no element {part}")),
+                None => {
+                    return set_error(
+                        CLUTCH_HIL_E_ARG,
+                        format!("run spec: {key}: no element {part}"),
+                    )
+                }
             },
             Value::Object(o) => match o.get(part) {
                 Some(x) => x,
-                None => return set_error(CLUTCH_HIL_E_ARG, format!("run spec: {key}: no key {part}")),
+                None => {
+                    return set_error(CLUTCH_HIL_E_ARG, format!("run spec: {key}: no key {part}"))
+                }
             },
-            _ => return set_error(CLUTCH_HIL_E_ARG, format!("run spec: {key}: {part} is inside a value")),
+            _ => {
+                return set_error(
+                    CLUTCH_HIL_E_ARG,
+                    format!("run spec: {key}: {part} is inside a value"),
+                )
+            }
         };
     }
     let n = match v {
@@ -553,7 +576,10 @@ pub unsafe extern "C" fn clutch_hil_wait_start(
                 return CLUTCH_HIL_OK;
             }
             if t0.elapsed().as_secs_f64() > timeout_s {
-                return set_error(CLUTCH_HIL_E_TIMEOUT, format!("no start from the rig within {timeout_s} s"));
+                return set_error(
+                    CLUTCH_HIL_E_TIMEOUT,
+                    format!("no start from the rig within {timeout_s} s"),
+                );
             }
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -596,7 +622,9 @@ pub unsafe extern "C" fn clutch_hil_receive_sensors(c: *mut Client, out: *mut Se
                 return 1;
             }
             Ok(None) => return 0,
-            Err(e) => return set_error(CLUTCH_HIL_E_BUS, format!("receiving plant/sensors: {e:?}")),
+            Err(e) => {
+                return set_error(CLUTCH_HIL_E_BUS, format!("receiving plant/sensors: {e:?}"))
+            }
         }
     })
 }
@@ -680,7 +708,10 @@ pub unsafe extern "C" fn clutch_hil_wait_tick(c: *mut Client, timeout_s: f64) ->
             Duration::from_secs_f64(timeout_s.max(0.0)),
         );
         if let Err(e) = r {
-            return set_error(CLUTCH_HIL_E_BUS, format!("waiting on lockstep/controller_tick: {e:?}"));
+            return set_error(
+                CLUTCH_HIL_E_BUS,
+                format!("waiting on lockstep/controller_tick: {e:?}"),
+            );
         }
         if let Err((code, m)) = c.poll_control() {
             return set_error(code, m);
@@ -706,7 +737,10 @@ pub unsafe extern "C" fn clutch_hil_notify_done(c: *mut Client, tick: u64) -> c_
         };
         match done.notify_with_custom_event_id(hil_bus::services::tick_event_id(tick)) {
             Ok(_) => CLUTCH_HIL_OK,
-            Err(e) => set_error(CLUTCH_HIL_E_SEND, format!("lockstep/controller_done: {e:?}")),
+            Err(e) => set_error(
+                CLUTCH_HIL_E_SEND,
+                format!("lockstep/controller_done: {e:?}"),
+            ),
         }
     })
 }

@@ -30,10 +30,7 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     let summary = viewer::rrd::summary(&t);
     let analysis = crate::metrics::of_recording(&t, &spec_beside(&a.trace));
     // Why the metrics could not be computed, as the recording says it.
-    let not_computable = analysis
-        .as_ref()
-        .err()
-        .map(|e| crate::error::one_line_error(e));
+    let not_computable = analysis.as_ref().err().map(crate::error::one_line_error);
     let analysis = analysis.ok();
     let metrics = analysis.as_ref().map(|a| &a.metrics);
     let warnings = analysis.as_ref().map(|a| &a.warnings);

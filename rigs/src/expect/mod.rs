@@ -1096,7 +1096,11 @@ mod tests {
             st.contains(&("outcome == completed".into(), CheckStatus::Fail)),
             "{st:?}"
         );
-        assert!(st.iter().any(|(e, s)| e.starts_with("faults") && *s == CheckStatus::Fail), "{st:?}");
+        assert!(
+            st.iter()
+                .any(|(e, s)| e.starts_with("faults") && *s == CheckStatus::Fail),
+            "{st:?}"
+        );
         let expected = parse(
             "outcome = \"refused\"\nfaults = [\"failsafe\", \"external-refused\"]\nwarnings = []",
         )

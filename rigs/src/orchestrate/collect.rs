@@ -175,10 +175,7 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                 // (a stalled controller) must not hide the one a death causes.
                 for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
                     let seen = plant_tick.map_or(String::new(), |v| {
-                        format!(
-                            " (the actuator had seen plant tick {} then)",
-                            v[i] as u64
-                        )
+                        format!(" (the actuator had seen plant tick {} then)", v[i] as u64)
                     });
                     s.faults.push(Fault {
                         t_s: time[i] as f64 * 1e-9,
