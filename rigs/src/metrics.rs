@@ -31,8 +31,9 @@ pub struct Signals {
     pub clutch_stuck: Vec<bool>,
     /// Actuator in fail-safe, per actuator step.
     pub actuator_failsafe: Vec<bool>,
-    /// The actuator's own tick of each of those steps (empty: the index);
-    /// the fail-safe warning's time, the same as the fault's and the trace flag's.
+    /// The plant tick each of those steps had seen (the consumption map;
+    /// its own tick before it saw any; empty: the index): the fail-safe
+    /// warning's time, on the plant's clock like the `failsafe` fault's.
     pub actuator_tick: Vec<u64>,
     /// The ECU's steps, in order.
     pub ecu: Vec<EcuSample>,
@@ -556,7 +557,17 @@ impl RunTrace {
             engine_speed_rad_s: self.plant.iter().map(|p| p.engine_speed_rad_s).collect(),
             clutch_stuck: self.plant.iter().map(|p| p.clutch_stuck != 0).collect(),
             actuator_failsafe: self.actuator.iter().map(|a| a.failsafe != 0).collect(),
-            actuator_tick: self.actuator.iter().map(|a| a.header.tick).collect(),
+            actuator_tick: self
+                .actuator
+                .iter()
+                .map(|a| {
+                    if a.sensors_used.valid != 0 {
+                        a.sensors_used.tick
+                    } else {
+                        a.header.tick
+                    }
+                })
+                .collect(),
             ecu: self
                 .controller
                 .iter()
