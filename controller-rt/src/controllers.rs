@@ -130,6 +130,44 @@ pub enum Eq36Friction {
     Slip,
 }
 
+/// Which ECU runs the control law: the rig's, with its additions, or the
+/// paper's as written (`controller.ecu`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EcuPhases {
+    /// The rig's ECU (default): three additions the paper does not have —
+    /// an activation window (`min_active_s` .. `max_active_s`, ended once
+    /// settled), a hand-back that closes the slip and ramps to N_0
+    /// (`handback_*`), and a clamp-force floor (`min_clamp_force_n`). A HIL
+    /// rig needs them: without a hand-back a clutch left slipping stays
+    /// slipping to the end of the run.
+    Rig,
+    /// §3.7 as written: once the tip-in is detected the controller stays
+    /// active to the end of the run; no window, no hand-back, no floor
+    /// (the clamp force only within 0 .. N_0).
+    Paper,
+}
+
+/// The rig's additions to the paper's ECU, as `rig list` and `rig paper`
+/// name them: (addition, the `[controller]` keys that set it, what it does).
+pub const RIG_ADDITIONS: [(&str, &str, &str); 3] = [
+    (
+        "activation window",
+        "min_active_s, max_active_s, settle_band, settle_hold_s",
+        "the law acts 0.4..2.5 s after the event and stops once |a - a_d| has settled (paper: active to the end)",
+    ),
+    (
+        "hand-back",
+        "handback_rate_n_per_s, handback_slip_rad_s, handback_margin_nm, handback_slip_gain_nm_per_rad_s, handback_timeout_s",
+        "after the window: close the slip by feedback on it, then ramp to N_0 (paper: none)",
+    ),
+    (
+        "clamp-force floor",
+        "min_clamp_force_n",
+        "no command below 500 N (paper: none)",
+    ),
+];
+
 /// Where the rule-based controller's band lies relative to the eq. 36 force.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -232,6 +270,9 @@ pub struct ControllerParams {
     /// Input / engine shaping: shaped frequency [Hz]; 0 = the simplified
     /// model's shuffle mode (as `pulse_freq_hz`).
     pub shaping_freq_hz: f64,
+    /// The rig's ECU with its additions (default) or the paper's as
+    /// written ([`EcuPhases`]).
+    pub ecu: EcuPhases,
 }
 
 impl Default for ControllerParams {
@@ -264,6 +305,7 @@ impl Default for ControllerParams {
             min_clamp_force_n: 500.0,
             shaping_trim_gain: 200.0,
             shaping_freq_hz: 0.0,
+            ecu: EcuPhases::Rig,
         }
     }
 }
@@ -645,10 +687,12 @@ impl Ecu {
 
     /// The clamp-force limits every command stays within [N].
     fn force_limits(&self) -> (f64, f64) {
-        (
-            self.p.min_clamp_force_n.min(self.cal.nominal_n),
-            self.cal.nominal_n,
-        )
+        let floor = match self.p.ecu {
+            EcuPhases::Rig => self.p.min_clamp_force_n.min(self.cal.nominal_n),
+            // The paper has no floor: the actuator's own range.
+            EcuPhases::Paper => 0.0,
+        };
+        (floor, self.cal.nominal_n)
     }
 
     /// Eq. 36: clamp force for a clutch-torque limit. The clutch holds |T|
@@ -768,7 +812,8 @@ impl Ecu {
         let mut gain = 0.0;
         let mut engine_limit = None;
         let active_for = t - self.t0;
-        if self.mode == EcuMode::Active {
+        // The paper's ECU stays active to the end: no window, no hand-back.
+        if self.mode == EcuMode::Active && self.p.ecu == EcuPhases::Rig {
             // End of transient: settled for long enough, or timed out.
             let band = (self.p.settle_band * (desired_wheel_accel * wheel_radius).abs()).max(0.05);
             if (error * wheel_radius).abs() < band {

@@ -17,7 +17,7 @@ pub mod controllers;
 
 pub use controllers::{
     resolve_controller, ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, EcuOutput,
-    Eq36Friction, RuleBand, Variant, VARIANTS,
+    EcuPhases, Eq36Friction, RuleBand, Variant, RIG_ADDITIONS, VARIANTS,
 };
 
 /// The ECU as a task speaking the bus's message types.

@@ -22,6 +22,8 @@ pub struct Claim {
     pub claim: String,
     /// Where it says it.
     pub source: String,
+    /// The metric (`summary.json` key) the verdict stands on.
+    pub metric: String,
     /// `Some(true)` reproduced, `Some(false)` not, `None` not evaluated.
     pub holds: Option<bool>,
     /// The numbers that decide it.
@@ -38,6 +40,7 @@ fn missing(claim: &str, source: &str, need: &str) -> Claim {
     Claim {
         claim: claim.into(),
         source: source.into(),
+        metric: String::new(),
         holds: None,
         evidence: format!("not evaluated: needs {need} in --controllers"),
     }
@@ -61,7 +64,8 @@ pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
 }
 
 /// The K trend of fig. 20 over [`K_SWEEP`] (linear controller, in-process,
-/// the comparison's scenario and `--set`s): (K, overshoot %, slip angle rad, work J).
+/// the comparison's scenario and `--set`s): (K, shunt overshoot % over the
+/// active phase (`shunt_overshoot_pct`), slip angle rad, work J).
 pub fn k_sweep(scenario: &str, sets: &[String]) -> anyhow::Result<Vec<(f64, f64, f64, f64)>> {
     K_SWEEP
         .iter()
@@ -72,12 +76,109 @@ pub fn k_sweep(scenario: &str, sets: &[String]) -> anyhow::Result<Vec<(f64, f64,
             let m = crate::inprocess::run(&spec, 1)?.analyse(&spec).metrics;
             Ok((
                 k,
-                m.accel_overshoot_pct.unwrap_or(0.0),
+                m.shunt_overshoot_pct.unwrap_or(0.0),
                 m.clutch_slip_rad,
                 m.clutch_work_j,
             ))
         })
         .collect()
+}
+
+/// First peak-to-peak reduction against `none` [%] (positive: less than `none`).
+pub fn p2p_reduction_pct(m: &Metrics, none: &Metrics) -> Option<f64> {
+    let (p, b) = (m.accel_p2p_first_mps2?, none.accel_p2p_first_mps2?);
+    (b > 0.0).then(|| 100.0 * (1.0 - p / b))
+}
+
+/// Settling time over `none`'s (below 1: settles sooner than `none`).
+pub fn settling_vs_none(m: &Metrics, none: &Metrics) -> Option<f64> {
+    let (t, b) = (m.settling_time_s?, none.settling_time_s?);
+    (b > 0.0).then(|| t / b)
+}
+
+/// Table 4 (§5), as the paper rates each controller: (controller,
+/// performance, clutch wear).
+pub const TABLE4: [(&str, &str, &str); 4] = [
+    ("rule-based", "Moderate", "Moderate"),
+    ("pulse", "Poor", "Very good"),
+    ("linear", "Good", "Poor"),
+    ("gain-scheduled", "Good", "Moderate"),
+];
+
+/// Rank of a Table 4 word (higher is better).
+fn rating_rank(word: &str) -> u8 {
+    match word {
+        "Poor" => 0,
+        "Moderate" => 1,
+        "Good" => 2,
+        _ => 3, // "Very good"
+    }
+}
+
+/// Whether the measured values (lower is better) put the controllers in the
+/// order of their Table 4 ratings: every controller rated better than
+/// another measures strictly lower; equal ratings are not compared.
+pub fn follows_ratings(rated: &[(&str, &str, f64)]) -> bool {
+    rated.iter().all(|(_, ra, va)| {
+        rated
+            .iter()
+            .all(|(_, rb, vb)| rating_rank(ra) <= rating_rank(rb) || va < vb)
+    })
+}
+
+/// The measured order, best (lowest) first: "pulse 49 < rule-based 145 < …".
+pub fn measured_order(vals: &[(&str, f64)], unit: &str, prec: usize) -> String {
+    let mut v = vals.to_vec();
+    v.sort_by(|a, b| a.1.total_cmp(&b.1));
+    v.iter()
+        .map(|(n, x)| format!("{n} {x:.prec$}{unit}"))
+        .collect::<Vec<_>>()
+        .join(" < ")
+}
+
+/// A Table 4 column, judged on one metric (lower is better): holds when the
+/// measured values follow the paper's ratings.
+fn table4_column(
+    rows: &[(String, &Analysis)],
+    column: usize,
+    metric: &str,
+    value: impl Fn(&Metrics) -> Option<f64>,
+    unit: &str,
+    prec: usize,
+) -> Claim {
+    let what = if column == 1 { "performance" } else { "clutch wear" };
+    let claim = format!(
+        "Table 4 '{}' column: {}",
+        if column == 1 { "Performance" } else { "Clutch wear" },
+        TABLE4
+            .iter()
+            .map(|r| format!("{} {}", r.0, if column == 1 { r.1 } else { r.2 }))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let mut rated = Vec::new();
+    for (name, perf, wear) in TABLE4 {
+        match find(rows, name).and_then(&value) {
+            Some(v) => rated.push((name, if column == 1 { perf } else { wear }, v)),
+            None => {
+                return Claim {
+                    metric: metric.into(),
+                    ..missing(&claim, "§5, Table 4", "rule-based, pulse, linear and gain-scheduled")
+                }
+            }
+        }
+    }
+    let vals: Vec<(&str, f64)> = rated.iter().map(|r| (r.0, r.2)).collect();
+    Claim {
+        claim,
+        source: "§5, Table 4".into(),
+        metric: metric.into(),
+        holds: Some(follows_ratings(&rated)),
+        evidence: format!(
+            "{what} by {metric}, measured (lower is better): {}",
+            measured_order(&vals, unit, prec)
+        ),
+    }
 }
 
 /// Evaluate every claim on the compared rows (and the K sweep).
@@ -92,9 +193,10 @@ pub fn evaluate(
         "every paper controller damps the shuffle (first p2p below `none`)",
         "§5, Figs. 14, 15, 19, 22",
     );
-    match find(rows, "none").and_then(|m| m.accel_p2p_first_mps2) {
-        Some(base) => {
-            let mut worst = Vec::new();
+    match find(rows, "none") {
+        Some(none) if none.accel_p2p_first_mps2.is_some() => {
+            let base = none.accel_p2p_first_mps2.unwrap_or(0.0);
+            let mut each = Vec::new();
             let mut all = true;
             for (name, a) in rows
                 .iter()
@@ -102,78 +204,140 @@ pub fn evaluate(
             {
                 let p = a.metrics.accel_p2p_first_mps2.unwrap_or(f64::INFINITY);
                 all &= p < base;
-                worst.push(format!("{name} {p:.3}"));
+                let red = p2p_reduction_pct(&a.metrics, none).unwrap_or(f64::NAN);
+                each.push(format!("{name} {p:.3} ({red:+.0} %)"));
             }
             out.push(Claim {
                 claim: c1.0.into(),
                 source: c1.1.into(),
+                metric: "accel_p2p_first_mps2".into(),
                 holds: Some(all),
-                evidence: format!("none {base:.3} m/s²; {}", worst.join(", ")),
+                evidence: format!(
+                    "none {base:.3} m/s²; {} (reduction against none)",
+                    each.join(", ")
+                ),
             });
         }
-        None => out.push(missing(c1.0, c1.1, "none")),
+        _ => out.push(Claim {
+            metric: "accel_p2p_first_mps2".into(),
+            ..missing(c1.0, c1.1, "none")
+        }),
     }
-    let three = (
+    // 2. Linear has the best acceleration response of the three (§5), on
+    // each of three metrics: the verdicts differ, so each is named.
+    let three = [
+        ("linear", find(rows, "linear")),
+        ("rule-based", find(rows, "rule-based")),
+        ("pulse", find(rows, "pulse")),
+    ];
+    let none = find(rows, "none");
+    type Getter = fn(&Metrics) -> Option<f64>;
+    let by: [(&str, &str, Getter, &str); 3] = [
+        (
+            "residual oscillation",
+            "residual_rms_mps2",
+            |m| m.residual_rms_mps2,
+            " m/s²",
+        ),
+        (
+            "first peak-to-peak",
+            "accel_p2p_first_mps2",
+            |m| m.accel_p2p_first_mps2,
+            " m/s²",
+        ),
+        ("settling", "settling_time_s", |m| m.settling_time_s, " s"),
+    ];
+    for (label, metric, get, unit) in by {
+        let claim = format!(
+            "linear has the best acceleration response of rule-based / pulse / linear (by {label})"
+        );
+        let vals: Option<Vec<(&str, f64)>> = three
+            .iter()
+            .map(|(n, m)| m.and_then(get).map(|v| (*n, v)))
+            .collect();
+        match vals {
+            Some(v) => {
+                let best = v.iter().all(|(_, x)| v[0].1 <= *x);
+                let baseline = none
+                    .and_then(get)
+                    .map_or(String::new(), |b| format!("; none {b:.3}{unit}"));
+                out.push(Claim {
+                    claim,
+                    source: "§5, Table 4 'Performance'".into(),
+                    metric: metric.into(),
+                    holds: Some(best),
+                    evidence: format!("{}{baseline}", measured_order(&v, unit, 3)),
+                });
+            }
+            None => out.push(Claim {
+                metric: metric.into(),
+                ..missing(&claim, "§5", "rule-based, pulse and linear")
+            }),
+        }
+    }
+    // 3. The whole of Table 4: both columns, in the paper's order.
+    out.push(table4_column(
+        rows,
+        1,
+        "residual_rms_mps2",
+        |m| m.residual_rms_mps2,
+        " m/s²",
+        3,
+    ));
+    out.push(table4_column(
+        rows,
+        2,
+        "clutch_work_j",
+        |m| Some(m.clutch_work_j),
+        " J",
+        0,
+    ));
+    // 4. Pulse: least wear of the three (§5).
+    let c3 = (
+        "pulse has the least clutch wear of rule-based / pulse / linear",
+        "§5",
+    );
+    match (
         find(rows, "rule-based"),
         find(rows, "pulse"),
         find(rows, "linear"),
-    );
-    // 2. Linear has the best acceleration response of the three.
-    let c2 = ("linear has the best acceleration response of rule-based / pulse / linear (shortest settling)", "§5, Table 4 'Performance'");
-    let c3 = (
-        "pulse has the least clutch wear of rule-based / pulse / linear",
-        "§5, Table 4 'Clutch wear'",
-    );
-    match three {
-        (Some(r), Some(p), Some(l)) => {
-            let st = |m: &Metrics| m.settling_time_s.unwrap_or(f64::INFINITY);
-            out.push(Claim {
-                claim: c2.0.into(),
-                source: c2.1.into(),
-                holds: Some(st(l) <= st(r) && st(l) <= st(p)),
-                evidence: format!(
-                    "settling: linear {:.2} s, rule-based {:.2} s, pulse {:.2} s; first p2p {:.3} / {:.3} / {:.3} m/s²",
-                    st(l), st(r), st(p),
-                    l.accel_p2p_first_mps2.unwrap_or(f64::NAN), r.accel_p2p_first_mps2.unwrap_or(f64::NAN), p.accel_p2p_first_mps2.unwrap_or(f64::NAN)
-                ),
-            });
-            out.push(Claim {
-                claim: c3.0.into(),
-                source: c3.1.into(),
-                holds: Some(p.clutch_work_j < r.clutch_work_j && p.clutch_work_j < l.clutch_work_j),
-                evidence: format!(
-                    "clutch work: pulse {:.0} J, rule-based {:.0} J, linear {:.0} J",
-                    p.clutch_work_j, r.clutch_work_j, l.clutch_work_j
-                ),
-            });
-        }
-        _ => {
-            out.push(missing(c2.0, c2.1, "rule-based, pulse and linear"));
-            out.push(missing(c3.0, c3.1, "rule-based, pulse and linear"));
-        }
+    ) {
+        (Some(r), Some(p), Some(l)) => out.push(Claim {
+            claim: c3.0.into(),
+            source: c3.1.into(),
+            metric: "clutch_work_j".into(),
+            holds: Some(p.clutch_work_j < r.clutch_work_j && p.clutch_work_j < l.clutch_work_j),
+            evidence: format!(
+                "clutch work: {}",
+                measured_order(
+                    &[
+                        ("pulse", p.clutch_work_j),
+                        ("rule-based", r.clutch_work_j),
+                        ("linear", l.clutch_work_j)
+                    ],
+                    " J",
+                    0
+                )
+            ),
+        }),
+        _ => out.push(Claim {
+            metric: "clutch_work_j".into(),
+            ..missing(c3.0, c3.1, "rule-based, pulse and linear")
+        }),
     }
-    // 4. Larger K: more overshoot, less slip (the trend over a sweep).
+    // 5. Larger K: more overshoot, less slip (the trend over a sweep).
     let c4 =
-        "larger K gives more overshoot and less clutch slip (trend over K = 200…1200, in-process)";
+        "larger K gives more overshoot (the shunt) and less clutch slip (trend over K = 200…1200, in-process)";
     if find(rows, "linear").is_some() {
         let pts = k_sweep(scenario, sets)?;
-        let ks: Vec<f64> = pts.iter().map(|p| p.0).collect();
-        let over: Vec<f64> = pts.iter().map(|p| p.1).collect();
-        let slip: Vec<f64> = pts.iter().map(|p| p.2).collect();
-        let (r_over, r_slip) = (spearman(&ks, &over), spearman(&ks, &slip));
-        out.push(Claim {
-            claim: c4.into(),
-            source: "§4.1, Fig. 20".into(),
-            holds: Some(r_over >= TREND_RHO && r_slip <= -TREND_RHO),
-            evidence: format!(
-                "Spearman rho(K, overshoot) = {r_over:.2}, rho(K, slip) = {r_slip:.2} (need >= {TREND_RHO} / <= -{TREND_RHO}); {}",
-                pts.iter().map(|p| format!("K={:.0}: {:.1} %, {:.2} rad", p.0, p.1, p.2)).collect::<Vec<_>>().join("; ")
-            ),
-        });
+        out.push(k_trend_claim(c4, &pts));
     } else {
-        out.push(missing(c4, "§4.1, Fig. 20", "linear"));
+        out.push(Claim {
+            metric: "shunt_overshoot_pct, clutch_slip_rad".into(),
+            ..missing(c4, "§4.1, Fig. 20", "linear")
+        });
     }
-    // 5. The gain schedule about halves the wear of K = 600.
+    // 6. The gain schedule about halves the wear of K = 600.
     let c5 = "the gain schedule (eq. 51) about halves the clutch wear of constant K = 600";
     match (find(rows, "gain-scheduled"), find(rows, "linear")) {
         (Some(g), Some(l)) => {
@@ -181,6 +345,7 @@ pub fn evaluate(
             out.push(Claim {
                 claim: c5.into(),
                 source: "§5 (Fig. 19c vs 22d)".into(),
+                metric: "clutch_work_j".into(),
                 holds: Some(ratio >= HALVES_RANGE.0 && ratio <= HALVES_RANGE.1),
                 evidence: format!(
                     "clutch work {:.0} J vs {:.0} J: ratio {ratio:.2} (\"about half\": {:.2}–{:.2})",
@@ -188,9 +353,34 @@ pub fn evaluate(
                 ),
             });
         }
-        _ => out.push(missing(c5, "§5", "gain-scheduled and linear")),
+        _ => out.push(Claim {
+            metric: "clutch_work_j".into(),
+            ..missing(c5, "§5", "gain-scheduled and linear")
+        }),
     }
     Ok(out)
+}
+
+/// The fig. 20 trend on a K sweep: Spearman's ρ of K against the shunt
+/// (`shunt_overshoot_pct`) and against the slip angle.
+pub fn k_trend_claim(claim: &str, pts: &[(f64, f64, f64, f64)]) -> Claim {
+    let ks: Vec<f64> = pts.iter().map(|p| p.0).collect();
+    let over: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    let slip: Vec<f64> = pts.iter().map(|p| p.2).collect();
+    let (r_over, r_slip) = (spearman(&ks, &over), spearman(&ks, &slip));
+    Claim {
+        claim: claim.into(),
+        source: "§4.1, Fig. 20".into(),
+        metric: "shunt_overshoot_pct, clutch_slip_rad (Spearman rho over K)".into(),
+        holds: Some(r_over >= TREND_RHO && r_slip <= -TREND_RHO),
+        evidence: format!(
+            "rho(K, shunt) = {r_over:.2}, rho(K, slip) = {r_slip:.2} (need >= {TREND_RHO} / <= -{TREND_RHO}); {}",
+            pts.iter()
+                .map(|p| format!("K={:.0}: {:.1} %, {:.2} rad", p.0, p.1, p.2))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    }
 }
 
 #[cfg(test)]
@@ -203,5 +393,24 @@ mod tests {
         assert_eq!(spearman(&x, &[1.0, 5.0, 7.0, 9.0]), 1.0);
         assert_eq!(spearman(&x, &[9.0, 7.0, 5.0, 1.0]), -1.0);
         assert!(spearman(&x, &[1.0, 9.0, 2.0, 8.0]).abs() < 0.5);
+    }
+
+    #[test]
+    fn table4_order_compares_only_different_ratings() {
+        // Wear column: pulse Very good < rule-based, gain-scheduled Moderate < linear Poor.
+        let ok = [
+            ("rule-based", "Moderate", 145.0),
+            ("pulse", "Very good", 49.0),
+            ("linear", "Poor", 291.0),
+            ("gain-scheduled", "Moderate", 120.0),
+        ];
+        assert!(follows_ratings(&ok));
+        let mut bad = ok;
+        bad[1].2 = 6686.0;
+        assert!(!follows_ratings(&bad));
+        assert_eq!(
+            measured_order(&[("a", 2.0), ("b", 1.0)], " J", 0),
+            "b 1 J < a 2 J"
+        );
     }
 }

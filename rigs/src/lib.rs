@@ -17,6 +17,7 @@ pub mod inprocess;
 pub mod links;
 pub mod metrics;
 pub mod orchestrate;
+pub mod paper;
 pub mod replay;
 pub mod report;
 pub mod spec;

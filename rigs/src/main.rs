@@ -25,6 +25,8 @@ enum Cmd {
     Compare(cli::CompareArgs),
     /// Sweep one parameter (paper fig. 20).
     Sweep(cli::SweepArgs),
+    /// The paper's section 4 reproduced: Table 4 side by side, figures, every claim with its metric, the studies.
+    Paper(rigs::paper::PaperArgs),
     /// The simplified model of section 2.6: eq. 37-41 and the shuffle mode.
     Model(cli::ModelArgs),
     /// Timing benchmark: bare loop, iceoryx2 round trip, full rig realtime and lockstep.
@@ -72,6 +74,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cli::run(a),
         Cmd::Compare(a) => cli::compare(a),
         Cmd::Sweep(a) => cli::sweep(a),
+        Cmd::Paper(a) => rigs::paper::cmd(a),
         Cmd::Model(a) => cli::model(a),
         Cmd::Bench(a) => cli::bench(a),
         Cmd::Inspect(a) => cli::inspect(a),

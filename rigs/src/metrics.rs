@@ -11,6 +11,9 @@ use serde::{Deserialize, Serialize};
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;
 
+mod judged;
+pub use judged::{BUMP_AFTER_S, RESIDUAL_WINDOW_S, SHUFFLE_BAND};
+
 /// Low-pass corner for the acceleration metrics [Hz].
 pub const ACCEL_FILTER_HZ: f64 = 15.0;
 
@@ -35,6 +38,9 @@ pub struct Signals {
     pub ecu: Vec<EcuSample>,
     /// The speed the engine's fuel cut starts at [rad/s], for the rev-limiter warning.
     pub rev_limit_rad_s: Option<f64>,
+    /// The locked driveline's shuffle mode [Hz] (the simplified model of
+    /// §2.6): an oscillation far from it is not reported as the shuffle.
+    pub shuffle_model_hz: Option<f64>,
 }
 
 /// One ECU step as recorded (`/controller`).
@@ -154,6 +160,20 @@ pub struct Metrics {
     /// ECU sensing: sensor samples seen twice (held) and late (a sample missed).
     pub ecu_repeated_samples: Option<u64>,
     pub ecu_late_samples: Option<u64>,
+    /// The shunt: peak above the final acceleration while the controller
+    /// acts (event → start of the hand-back, or the end of the run without
+    /// one), % of the step. Unlike `accel_overshoot_pct`, never the
+    /// hand-back's lock-up bump.
+    #[serde(default)]
+    pub shunt_overshoot_pct: Option<f64>,
+    /// Peak above the final acceleration from the hand-back's start to
+    /// 0.5 s after it ends, % of the step; null without a hand-back.
+    #[serde(default)]
+    pub handback_bump_pct: Option<f64>,
+    /// RMS of (a − a_final) over 0.3–2 s after the event [m/s²]: the
+    /// oscillation left after the first shunt.
+    #[serde(default)]
+    pub residual_rms_mps2: Option<f64>,
 }
 
 /// 2nd-order Butterworth low-pass, forward then backward.
@@ -197,6 +217,7 @@ fn mean(x: &[f64]) -> f64 {
 pub fn compute(s: &Signals) -> Metrics {
     let mut m = acceleration_metrics(s);
     clutch_and_ecu(s, &mut m);
+    judged::judged(s, &mut m);
     m
 }
 
@@ -557,6 +578,7 @@ impl RunTrace {
                 })
                 .collect(),
             rev_limit_rad_s,
+            shuffle_model_hz: None,
         }
     }
 
@@ -568,8 +590,17 @@ impl RunTrace {
     pub fn analyse(&self, spec: &RunSpec) -> Analysis {
         let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
             .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
-        analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
+        let mut s = self.signals(spec.params.sim.tick_s, rev_limit);
+        s.shuffle_model_hz = shuffle_model_hz(spec);
+        analyse(&s)
     }
+}
+
+/// The shuffle mode of the run's driveline in its gear (simplified model, §2.6) [Hz].
+pub fn shuffle_model_hz(spec: &RunSpec) -> Option<f64> {
+    plant_rt::SimplifiedModel::new(&spec.params, spec.drive.gear)
+        .ok()
+        .map(|m| m.shuffle_freq_hz())
 }
 
 /// Metrics and warnings recomputed from a recording (same code as the
@@ -586,7 +617,7 @@ mod tests {
     use super::*;
 
     /// A second-order step response with known frequency and damping.
-    fn synthetic(freq_hz: f64, zeta: f64) -> Signals {
+    pub(super) fn synthetic(freq_hz: f64, zeta: f64) -> Signals {
         let dt = 1e-3;
         let wn = 2.0 * std::f64::consts::PI * freq_hz / (1.0 - zeta * zeta).sqrt();
         let wd = wn * (1.0 - zeta * zeta).sqrt();

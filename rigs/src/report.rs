@@ -18,11 +18,20 @@ fn f(v: Option<f64>, prec: usize) -> String {
 pub fn compare_markdown(scenario: &str, mode: &str, rows: &[(String, &Analysis)]) -> String {
     let mut s = format!("# {scenario}: controllers compared ({mode})\n\n");
     s += "Acceleration metrics on the 15 Hz low-pass-filtered vehicle acceleration; wear over the whole run \
-          (work split into the active phase and the hand-back); lock-up: event → clutch stuck for good.\n\n";
-    s += "| controller | first p2p [m/s²] | overshoot [%] | max jerk [m/s³] | shuffle [Hz] | settling [s] | to 90 % [s] | clutch work [J] | active / hand-back [J] | slip angle [rad] | max slip [rad/s] | lock-up [s] | final slip [rad/s] | warnings |\n";
-    s += "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+          (work split into the active phase and the hand-back); lock-up: event → clutch stuck for good. \
+          shunt: peak over the controller's active phase (`shunt_overshoot_pct`, not the hand-back's bump); \
+          first-peak overshoot: the first extremum, whichever phase it falls in (`accel_overshoot_pct`); \
+          residual RMS: (a − a_final) over 0.3–2 s after the event; vs none: first p2p reduction [%] and settling over none's.\n\n";
+    s += "| controller | first p2p [m/s²] | p2p vs none [%] | shunt [%] | first-peak overshoot [%] | residual RMS [m/s²] | max jerk [m/s³] | shuffle [Hz] | settling [s] | settling / none | to 90 % [s] | clutch work [J] | active / hand-back [J] | slip angle [rad] | max slip [rad/s] | lock-up [s] | final slip [rad/s] | warnings |\n";
+    s += "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+    let none = rows
+        .iter()
+        .find(|(n, _)| n == "none")
+        .map(|(_, a)| &a.metrics);
     for (name, a) in rows {
         let m = &a.metrics;
+        let red = none.and_then(|b| crate::claims::p2p_reduction_pct(m, b));
+        let rel = none.and_then(|b| crate::claims::settling_vs_none(m, b));
         let warnings = if a.warnings.is_empty() {
             "–".to_string()
         } else {
@@ -33,9 +42,10 @@ pub fn compare_markdown(scenario: &str, mode: &str, rows: &[(String, &Analysis)]
                 .join(", ")
         };
         s += &format!(
-            "| {name} | {} | {} | {} | {} | {} | {} | {:.1} | {} / {} | {:.2} | {:.1} | {} | {} | {warnings} |\n",
-            f(m.accel_p2p_first_mps2, 3), f(m.accel_overshoot_pct, 1), f(m.jerk_max_mps3, 1), f(m.shuffle_freq_hz, 2),
-            f(m.settling_time_s, 2), f(m.time_to_90pct_s, 3), m.clutch_work_j, f(m.clutch_work_active_j, 0), f(m.clutch_work_handback_j, 0),
+            "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {} / {} | {:.2} | {:.1} | {} | {} | {warnings} |\n",
+            f(m.accel_p2p_first_mps2, 3), f(red, 0), f(m.shunt_overshoot_pct, 1), f(m.accel_overshoot_pct, 1),
+            f(m.residual_rms_mps2, 3), f(m.jerk_max_mps3, 1), f(m.shuffle_freq_hz, 2),
+            f(m.settling_time_s, 2), f(rel, 2), f(m.time_to_90pct_s, 3), m.clutch_work_j, f(m.clutch_work_active_j, 0), f(m.clutch_work_handback_j, 0),
             m.clutch_slip_rad, m.max_slip_speed_rad_s, f(m.lockup_time_s, 2), f(m.final_slip_rad_s, 2)
         );
     }
@@ -63,7 +73,10 @@ pub fn claims_markdown(claims: &[Claim]) -> String {
             Some(false) => "✗",
             None => "–",
         };
-        s += &format!("- {mark} {} ({}): {}\n", c.claim, c.source, c.evidence);
+        s += &format!(
+            "- {mark} {} ({}; metric `{}`): {}\n",
+            c.claim, c.source, c.metric, c.evidence
+        );
     }
     s
 }
@@ -77,7 +90,14 @@ pub fn compare_json(
     json!({
         "scenario": scenario,
         "mode": mode,
-        "controllers": rows.iter().map(|(n, a)| json!({"controller": n, "metrics": a.metrics, "warnings": a.warnings})).collect::<Vec<_>>(),
+        "controllers": rows.iter().map(|(n, a)| {
+            let none = rows.iter().find(|(n, _)| n == "none").map(|(_, a)| &a.metrics);
+            json!({"controller": n, "metrics": a.metrics, "warnings": a.warnings,
+                   "vs_none": {
+                       "p2p_reduction_pct": none.and_then(|b| crate::claims::p2p_reduction_pct(&a.metrics, b)),
+                       "settling_ratio": none.and_then(|b| crate::claims::settling_vs_none(&a.metrics, b)),
+                   }})
+        }).collect::<Vec<_>>(),
         "claims": claims,
     })
 }
@@ -102,13 +122,15 @@ pub fn sweep_markdown(
     points: &[(f64, &Metrics)],
 ) -> String {
     let mut s = format!("# {scenario} / {controller}: sweep of {key}\n\n");
-    s += &format!("| {key} | first p2p [m/s²] | overshoot [%] | settling [s] | clutch work [J] | slip angle [rad] | max slip [rad/s] |\n");
-    s += "|---:|---:|---:|---:|---:|---:|---:|\n";
+    s += &format!("| {key} | first p2p [m/s²] | shunt [%] | first-peak overshoot [%] | residual RMS [m/s²] | settling [s] | clutch work [J] | slip angle [rad] | max slip [rad/s] |\n");
+    s += "|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     for (v, m) in points {
         s += &format!(
-            "| {v} | {} | {} | {} | {:.1} | {:.2} | {:.1} |\n",
+            "| {v} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.1} |\n",
             f(m.accel_p2p_first_mps2, 3),
+            f(m.shunt_overshoot_pct, 1),
             f(m.accel_overshoot_pct, 1),
+            f(m.residual_rms_mps2, 3),
             f(m.settling_time_s, 2),
             m.clutch_work_j,
             m.clutch_slip_rad,
@@ -130,8 +152,9 @@ pub fn print_run_summary(s: &Summary, dir: &Path) {
         s.scenario, s.controller, s.mode, s.outcome, s.wall_s
     );
     println!(
-        "  accel: first p2p {} m/s², overshoot {} %, max jerk {} m/s³, shuffle {} Hz, settling {} s, delay {} s",
-        fmt_opt(m.accel_p2p_first_mps2, 3), fmt_opt(m.accel_overshoot_pct, 1), fmt_opt(m.jerk_max_mps3, 1),
+        "  accel: first p2p {} m/s², shunt {} % (first peak {} %), residual RMS {} m/s², max jerk {} m/s³, shuffle {} Hz, settling {} s, delay {} s",
+        fmt_opt(m.accel_p2p_first_mps2, 3), fmt_opt(m.shunt_overshoot_pct, 1), fmt_opt(m.accel_overshoot_pct, 1),
+        fmt_opt(m.residual_rms_mps2, 3), fmt_opt(m.jerk_max_mps3, 1),
         fmt_opt(m.shuffle_freq_hz, 2), fmt_opt(m.settling_time_s, 2), fmt_opt(m.response_delay_s, 3)
     );
     println!(

@@ -19,7 +19,7 @@ const LAYERS: &[&[&str]] = &[
     &["orchestrate", "export"],
     &["bench", "bench_figures", "report"],
     &["cli"],
-    &["suite"],
+    &["suite", "paper"],
 ];
 
 /// Allowed uses inside one layer (user → used).

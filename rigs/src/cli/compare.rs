@@ -33,7 +33,7 @@ fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
 }
 
 /// Runs of several specs, in parallel over the cores for inprocess.
-fn run_many(
+pub(crate) fn run_many(
     specs: &[RunSpec],
     mode: Mode,
     dir: &Path,
@@ -193,14 +193,14 @@ pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
     std::fs::write(dir.join("sweep.md"), &md)?;
     let plot: Vec<(f64, f64, f64)> = points
         .iter()
-        .map(|(v, m)| (*v, m.accel_overshoot_pct.unwrap_or(0.0), m.clutch_work_j))
+        .map(|(v, m)| (*v, m.shunt_overshoot_pct.unwrap_or(0.0), m.clutch_work_j))
         .collect();
     crate::export::plot_sweep(
         &dir.join("sweep.png"),
         &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller),
         &key,
         &plot,
-        ("first-peak overshoot [%]", "clutch friction work [J]"),
+        ("shunt overshoot, active phase [%]", "clutch friction work [J]"),
     )?;
     print!("{md}");
     println!("written to {}", dir.display());

@@ -351,6 +351,10 @@ pub fn list() -> anyhow::Result<ExitCode> {
             v.kind.name()
         );
     }
+    println!("\nRig additions (not in the paper; the default ECU has them, `controller.ecu = \"paper\"` removes all three):");
+    for (name, keys, what) in controller_rt::RIG_ADDITIONS {
+        println!("  {name:<24} {what} [{keys}]");
+    }
     println!("\nParameters (--set KEY=VALUE; driveline keys with or without the params. prefix):");
     // Every line indented by two spaces (blank lines of the defaults dropped).
     let indented = |text: &str| {
@@ -381,6 +385,7 @@ pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
 
 pub use bench::bench;
 pub use compare::{compare, parse_sweep, sweep};
+pub(crate) use compare::run_many;
 pub use inspect::inspect;
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
