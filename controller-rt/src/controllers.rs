@@ -1099,6 +1099,39 @@ mod tests {
         }
     }
 
+    /// `controller.ecu = "paper"`: once the tip-in is detected the law acts
+    /// to the end (no window, no hand-back) and nothing holds the clamp
+    /// force above 0; the rig's ECU hands back within its window.
+    #[test]
+    fn the_papers_ecu_stays_active_to_the_end_without_a_floor() {
+        let run = |ecu: EcuPhases| {
+            let p = ControllerParams {
+                pulse_amplitude_n: 5000.0,
+                ecu,
+                ..Default::default()
+            };
+            let mut e = Ecu::new(ControllerKind::Pulse, &p, &DrivelineParams::default(), 2).unwrap();
+            let mut modes = Vec::new();
+            let mut lowest = f64::INFINITY;
+            for k in 0..600 {
+                let t = k as f64 * 0.01;
+                let mut inp = at(t, t, 0.0);
+                inp.engine_torque_demand_nm = 10.0 + 80.0 * ((t - 0.5) / 0.1).clamp(0.0, 1.0);
+                let out = e.step(&inp);
+                modes.push(out.mode);
+                lowest = lowest.min(out.clamp_force_cmd_n);
+            }
+            (modes, lowest)
+        };
+        let (modes, lowest) = run(EcuPhases::Paper);
+        let first = modes.iter().position(|m| *m == EcuMode::Active).unwrap();
+        assert!(modes[first..].iter().all(|m| *m == EcuMode::Active));
+        assert_eq!(lowest, 0.0, "the paper has no clamp-force floor");
+        let (modes, lowest) = run(EcuPhases::Rig);
+        assert!(modes.contains(&EcuMode::HandBack), "the rig's ECU hands back");
+        assert_eq!(lowest, 500.0, "the rig's floor");
+    }
+
     #[test]
     fn eq36_holds_the_torque_magnitude_in_overrun() {
         let e = ecu();

@@ -268,16 +268,30 @@ fn additions(p: &Paper) -> String {
     for (name, keys, what) in controller_rt::RIG_ADDITIONS {
         s += &format!("- **{name}** (`{keys}`): {what}\n");
     }
-    s += "\n| controller | rig ECU [J] | in the hand-back [J] (share) | rig ECU without the floor [J] | paper ECU [J] | paper ECU: slip at the end [rad/s] | rig ECU: lock-up [s] |\n|---|---:|---:|---:|---:|---:|---:|\n";
+    s += "\nEach addition's share of each controller's wear (`clutch_work_j`, split by the ECU's recorded mode into `clutch_work_active_j` and `clutch_work_handback_j`): the **hand-back**'s is the work done while it closes the slip; the **floor**'s is the rig's wear less the rig's wear with `min_clamp_force_n = 0`; the **activation window**'s is what the paper's ECU, active to the end, does after the time the rig's window ends (the wear the window replaces by the hand-back).\n\n";
+    s += "| controller | rig ECU [J] | window: law acts [s] | in the window [J] | hand-back [J] (share) | floor: rig − rig without it [J] (share) | paper ECU [J] | paper ECU after the window [J] (share) | paper ECU: slip at the end [rad/s] | rig ECU: lock-up [s] |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    let pct = |part: f64, whole: f64| {
+        if whole.abs() > 1e-9 {
+            format!("{:.0} %", 100.0 * part / whole)
+        } else {
+            "–".into()
+        }
+    };
     for a in &p.additions {
+        let floor = a.rig_j - a.rig_no_floor_j;
         s += &format!(
-            "| {} | {:.0} | {:.0} ({:.0} %) | {:.0} | {:.0} | {} | {} |\n",
+            "| {} | {:.0} | {} | {:.0} | {:.0} ({}) | {:+.0} ({}) | {:.0} | {} | {} | {} |\n",
             a.controller,
             a.rig_j,
+            f(a.window_s, 2),
+            a.window_j,
             a.handback_j,
-            100.0 * a.handback_j / a.rig_j.max(1e-9),
-            a.rig_no_floor_j,
+            pct(a.handback_j, a.rig_j),
+            floor,
+            pct(floor, a.rig_j),
             a.paper_j,
+            a.paper_after_window_j
+                .map_or("–".into(), |w| format!("{w:.0} ({})", pct(w, a.paper_j))),
             f(a.paper_final_slip_rad_s, 1),
             f(a.rig_lockup_s, 2)
         );

@@ -134,12 +134,9 @@ pub fn measure(base: &Base, mode: Mode, dir: &std::path::Path) -> anyhow::Result
 /// (figs. 14, 15, 19, 22), the K sweep (fig. 20) and its trend.
 fn figures(p: &mut Paper, dir: &std::path::Path) -> anyhow::Result<()> {
     let (paper, rig) = (&p.table4[0], &p.table4[1]);
-    let trace = |t: &Table4Runs, c: &str| {
-        t.rows
-            .iter()
-            .find(|(n, _, _)| n == c)
-            .map(|(_, tr, _)| tr)
-    };
+    fn trace<'a>(t: &'a Table4Runs, c: &str) -> Option<&'a RunTrace> {
+        t.run(c).map(|(tr, _)| tr)
+    }
     let Some(none) = trace(paper, "none") else {
         return Ok(());
     };

@@ -48,7 +48,11 @@ impl Base {
         s
     }
     pub fn spec(&self, controller: &str, ecu: EcuChoice, extra: &[String]) -> anyhow::Result<RunSpec> {
-        crate::expect::resolve(&self.scenario, Some(controller), &self.sets(ecu, extra))
+        Ok(crate::expect::resolve(
+            &self.scenario,
+            Some(controller),
+            &self.sets(ecu, extra),
+        )?)
     }
 }
 
@@ -98,25 +102,57 @@ impl Table4Runs {
         self.rows.iter().map(|(n, _, a)| (n.clone(), a)).collect()
     }
     pub fn metrics(&self, controller: &str) -> Option<&Metrics> {
+        self.run(controller).map(|(_, m)| m)
+    }
+    /// A controller's trace and metrics.
+    pub fn run(&self, controller: &str) -> Option<(&RunTrace, &Metrics)> {
         self.rows
             .iter()
             .find(|(n, _, _)| n == controller)
-            .map(|(_, _, a)| &a.metrics)
+            .map(|(_, t, a)| (t, &a.metrics))
     }
 }
 
 /// The study of the rig's additions: per paper controller, its wear with
-/// the rig's ECU, the hand-back's share of it, without the floor, and with
-/// the paper's ECU.
+/// the rig's ECU split by phase (the activation window, the hand-back),
+/// without the floor, and with the paper's ECU — whole and after the time
+/// the rig's window ends (what the window cuts off).
 #[derive(Debug, Clone)]
 pub struct AdditionsRow {
     pub controller: String,
     pub rig_j: f64,
+    /// Rig ECU: work while the law acts (inside the activation window) [J].
+    pub window_j: f64,
+    /// Rig ECU: work in the hand-back [J].
     pub handback_j: f64,
+    /// Rig ECU with `min_clamp_force_n = 0` [J].
     pub rig_no_floor_j: f64,
     pub paper_j: f64,
+    /// Paper ECU: work after the rig's window ends (event + `window_s`) [J].
+    pub paper_after_window_j: Option<f64>,
+    /// Rig ECU: how long the law acted before the hand-back [s].
+    pub window_s: Option<f64>,
     pub paper_final_slip_rad_s: Option<f64>,
     pub rig_lockup_s: Option<f64>,
+}
+
+/// The first ECU step in one of `modes`: its plant tick.
+fn first_tick_in(trace: &RunTrace, modes: &[u32]) -> Option<u64> {
+    trace
+        .controller
+        .iter()
+        .find(|c| modes.contains(&c.mode))
+        .map(|c| c.header.tick)
+}
+
+/// The plant's cumulative clutch work at `tick` [J].
+fn work_at(trace: &RunTrace, tick: u64) -> Option<f64> {
+    trace
+        .plant
+        .iter()
+        .take_while(|p| p.header.tick <= tick)
+        .last()
+        .map(|p| p.clutch_work_j)
 }
 
 pub fn additions(base: &Base, paper: &Table4Runs, rig: &Table4Runs) -> anyhow::Result<Vec<AdditionsRow>> {
@@ -124,18 +160,30 @@ pub fn additions(base: &Base, paper: &Table4Runs, rig: &Table4Runs) -> anyhow::R
         .iter()
         .map(|c| base.spec(c, EcuChoice::Rig, &["controller.min_clamp_force_n=0".into()]))
         .collect::<Result<_, _>>()?;
+    let tick_s = specs.first().map_or(1e-3, |s| s.params.sim.tick_s);
     let no_floor = analyse_many(&specs)?;
     Ok(PAPER_CONTROLLERS
         .iter()
         .zip(no_floor)
         .filter_map(|(c, nf)| {
-            let (r, p) = (rig.metrics(c)?, paper.metrics(c)?);
+            let (rt, r) = rig.run(c)?;
+            let (pt, p) = paper.run(c)?;
+            let active = first_tick_in(rt, &[1]);
+            let handback = first_tick_in(rt, &[2, 3]);
+            let paper_after_window_j = handback
+                .and_then(|hb| work_at(pt, hb))
+                .map(|w| p.clutch_work_j - w);
             Some(AdditionsRow {
                 controller: c.to_string(),
                 rig_j: r.clutch_work_j,
+                window_j: r.clutch_work_active_j.unwrap_or(0.0),
                 handback_j: r.clutch_work_handback_j.unwrap_or(0.0),
                 rig_no_floor_j: nf.metrics.clutch_work_j,
                 paper_j: p.clutch_work_j,
+                paper_after_window_j,
+                window_s: active
+                    .zip(handback)
+                    .map(|(a, hb)| hb.saturating_sub(a) as f64 * tick_s),
                 paper_final_slip_rad_s: p.final_slip_rad_s,
                 rig_lockup_s: r.lockup_time_s,
             })
