@@ -13,7 +13,7 @@ pub use driveline::{engine, linear, params, scenario};
 
 pub use equilibrium::{driveline_at, Equilibrium, OperatingPoint};
 pub use linear::SimplifiedModel;
-pub use model::{Driveline, DrivelineState, PlantInputs, PlantOutputs};
+pub use model::{sliding_mu, Driveline, DrivelineState, PlantInputs, PlantOutputs};
 pub use params::{DrivelineParams, ParamError};
 pub use scenario::{DriveScenario, TorqueProfile};
 pub mod task;

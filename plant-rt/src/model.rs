@@ -566,9 +566,7 @@ impl Driveline {
             let z0 = r.stick_deflection;
             let sliding = (z >= z0 && slip > 0.0) || (z <= -z0 && slip < 0.0);
             if sliding {
-                let mu = r.mu_slip
-                    + (r.mu_stick - r.mu_slip) * (-3.0 * slip.abs() / r.stribeck_speed).exp()
-                    + r.mu_viscous * slip.abs();
+                let mu = sliding_mu(r.mu_slip, r.mu_stick, r.stribeck_speed, r.mu_viscous, slip);
                 friction_torque = mu * clamp * r.friction_arm_m * slip.signum();
                 dx[BRISTLE] = 0.0;
                 stuck = false;
@@ -650,6 +648,16 @@ fn pacejka_with_slope(r: &Resolved, kappa: f64) -> (f64, f64) {
         r.tire_peak_n * sin,
         r.tire_peak_n * cos * r.tire_c / (1.0 + phi * phi) * dphi,
     )
+}
+
+/// The friction coefficient of a sliding clutch at slip speed `slip_rad_s`
+/// (eq. 3: Stribeck + viscous): μ_stick at breakaway, falling towards
+/// μ_slip, plus the viscous part.
+#[inline]
+pub fn sliding_mu(mu_slip: f64, mu_stick: f64, stribeck_speed_rad_s: f64, mu_viscous_s_per_rad: f64, slip_rad_s: f64) -> f64 {
+    mu_slip
+        + (mu_stick - mu_slip) * (-3.0 * slip_rad_s.abs() / stribeck_speed_rad_s).exp()
+        + mu_viscous_s_per_rad * slip_rad_s.abs()
 }
 
 /// Two-stage damper spring torque T_ck(θ_c), eq. 5, odd-symmetric, with a

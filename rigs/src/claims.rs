@@ -64,24 +64,22 @@ pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
 }
 
 /// The K trend of fig. 20 over [`K_SWEEP`] (linear controller, in-process,
-/// the comparison's scenario and `--set`s): (K, shunt overshoot % over the
-/// active phase (`shunt_overshoot_pct`), slip angle rad, work J).
-pub fn k_sweep(scenario: &str, sets: &[String]) -> anyhow::Result<Vec<(f64, f64, f64, f64)>> {
-    K_SWEEP
+/// the comparison's scenario and `--set`s): each K with its metrics.
+pub fn k_sweep(scenario: &str, sets: &[String]) -> anyhow::Result<Vec<(f64, Metrics)>> {
+    let specs: Vec<RunSpec> = K_SWEEP
         .iter()
         .map(|&k| {
             let mut s = sets.to_vec();
             s.push(format!("controller.gain={k}"));
-            let spec = RunSpec::resolve(scenario, Some("linear"), &s)?;
-            let m = crate::inprocess::run(&spec, 1)?.analyse(&spec).metrics;
-            Ok((
-                k,
-                m.shunt_overshoot_pct.unwrap_or(0.0),
-                m.clutch_slip_rad,
-                m.clutch_work_j,
-            ))
+            RunSpec::resolve(scenario, Some("linear"), &s)
         })
-        .collect()
+        .collect::<Result<_, _>>()?;
+    let runs = crate::inprocess::analyse_many(&specs)?;
+    Ok(K_SWEEP
+        .iter()
+        .copied()
+        .zip(runs.into_iter().map(|a| a.metrics))
+        .collect())
 }
 
 /// First peak-to-peak reduction against `none` [%] (positive: less than `none`).
@@ -361,22 +359,59 @@ pub fn evaluate(
     Ok(out)
 }
 
+/// Spearman's ρ of K against the fig. 20 quantities over a K sweep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KTrend {
+    /// ρ(K, `shunt_overshoot_pct`).
+    pub shunt: f64,
+    /// ρ(K, `clutch_slip_rad`).
+    pub slip: f64,
+    /// ρ(K, `accel_overshoot_pct`): the first peak, whichever phase it is in.
+    pub first_peak: f64,
+}
+
+impl KTrend {
+    pub fn of(pts: &[(f64, Metrics)]) -> Self {
+        let ks: Vec<f64> = pts.iter().map(|p| p.0).collect();
+        let rho = |get: fn(&Metrics) -> f64| {
+            let v: Vec<f64> = pts.iter().map(|p| get(&p.1)).collect();
+            spearman(&ks, &v)
+        };
+        KTrend {
+            shunt: rho(|m| m.shunt_overshoot_pct.unwrap_or(0.0)),
+            slip: rho(|m| m.clutch_slip_rad),
+            first_peak: rho(|m| m.accel_overshoot_pct.unwrap_or(0.0)),
+        }
+    }
+}
+
 /// The fig. 20 trend on a K sweep: Spearman's ρ of K against the shunt
-/// (`shunt_overshoot_pct`) and against the slip angle.
-pub fn k_trend_claim(claim: &str, pts: &[(f64, f64, f64, f64)]) -> Claim {
-    let ks: Vec<f64> = pts.iter().map(|p| p.0).collect();
-    let over: Vec<f64> = pts.iter().map(|p| p.1).collect();
-    let slip: Vec<f64> = pts.iter().map(|p| p.2).collect();
-    let (r_over, r_slip) = (spearman(&ks, &over), spearman(&ks, &slip));
+/// (`shunt_overshoot_pct`) and against the slip angle; the evidence also
+/// gives ρ on the first-peak overshoot (`accel_overshoot_pct`), which a
+/// late lock-up's bump can take for the shunt.
+pub fn k_trend_claim(claim: &str, pts: &[(f64, Metrics)]) -> Claim {
+    let first_peak: Vec<f64> = pts
+        .iter()
+        .map(|p| p.1.accel_overshoot_pct.unwrap_or(0.0))
+        .collect();
+    let r = KTrend::of(pts);
+    let (r_shunt, r_slip) = (r.shunt, r.slip);
     Claim {
         claim: claim.into(),
         source: "§4.1, Fig. 20".into(),
         metric: "shunt_overshoot_pct, clutch_slip_rad (Spearman rho over K)".into(),
-        holds: Some(r_over >= TREND_RHO && r_slip <= -TREND_RHO),
+        holds: Some(r_shunt >= TREND_RHO && r_slip <= -TREND_RHO),
         evidence: format!(
-            "rho(K, shunt) = {r_over:.2}, rho(K, slip) = {r_slip:.2} (need >= {TREND_RHO} / <= -{TREND_RHO}); {}",
+            "rho(K, shunt) = {r_shunt:.2}, rho(K, slip) = {r_slip:.2} (need >= {TREND_RHO} / <= -{TREND_RHO}); on the first-peak overshoot (accel_overshoot_pct) rho = {:.2}; {}",
+            r.first_peak,
             pts.iter()
-                .map(|p| format!("K={:.0}: {:.1} %, {:.2} rad", p.0, p.1, p.2))
+                .zip(&first_peak)
+                .map(|(p, fp)| format!(
+                    "K={:.0}: shunt {:.1} % (first peak {fp:.1} %), slip {:.2} rad",
+                    p.0,
+                    p.1.shunt_overshoot_pct.unwrap_or(0.0),
+                    p.1.clutch_slip_rad
+                ))
                 .collect::<Vec<_>>()
                 .join("; ")
         ),

@@ -101,3 +101,35 @@ pub struct Numbering {
     pub command: Seq,
     pub controller: Seq,
 }
+
+/// Metrics and warnings of many in-process runs, spread over the cores
+/// (each run is deterministic, so the order they run in does not matter);
+/// in the order of `specs`.
+pub fn analyse_many(specs: &[RunSpec]) -> anyhow::Result<Vec<crate::metrics::Analysis>> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(specs.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut done: Vec<(usize, anyhow::Result<crate::metrics::Analysis>)> =
+        std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..threads)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut out = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(spec) = specs.get(i) else { break };
+                            out.push((i, run(spec, 1).map(|t| t.analyse(spec))));
+                        }
+                        out
+                    })
+                })
+                .collect();
+            workers
+                .into_iter()
+                .flat_map(|w| w.join().expect("a run panicked"))
+                .collect()
+        });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}

@@ -49,9 +49,13 @@ pub struct Paper {
     pub additions: Vec<studies::AdditionsRow>,
     pub mu_k: Vec<studies::MuKRow>,
     pub speeds: Vec<studies::SpeedRow>,
-    pub stability: studies::Stability,
+    /// The chatter sweep on eq. 36's μ_stick, then μ_slip.
+    pub stability: Vec<studies::Stability>,
+    /// §3.6's "stable for any K" on those sweeps.
+    pub stability_claim: crate::claims::Claim,
     pub schedule: Vec<studies::ScheduleRow>,
-    pub pulse: Option<studies::PulseWhy>,
+    /// Why pulse wears, per ECU.
+    pub pulse: Vec<studies::PulseWhy>,
     pub simplified: Vec<simplified::SlipRun>,
     /// The K sweep of fig. 20 on the paper's ECU: (K, trace, analysis).
     pub k_sweep: Vec<(f64, RunTrace, crate::metrics::Analysis)>,
@@ -108,15 +112,24 @@ pub fn measure(base: &Base, mode: Mode, dir: &std::path::Path) -> anyhow::Result
         .map(|k| base.spec("linear", EcuChoice::Paper, &[format!("controller.gain={k}")]))
         .collect::<Result<_, _>>()?;
     let k_runs = crate::cli::run_many(&k_specs, Mode::Inprocess, dir)?;
+    let stability: Vec<studies::Stability> = ["stick", "slip"]
+        .into_iter()
+        .map(|mu| studies::stability(base, EcuChoice::Paper, mu))
+        .collect::<anyhow::Result<_>>()?;
     Ok(Paper {
+        stability_claim: studies::stability_claim(&stability),
+        stability,
         scenario: base.scenario.clone(),
         mode,
         additions,
         mu_k: studies::mu_k(base)?,
         speeds: studies::speeds(base)?,
-        stability: studies::stability(base, EcuChoice::Paper)?,
         schedule: studies::schedule_readings(base, EcuChoice::Paper, event_s)?,
-        pulse: studies::pulse_why(base, rig)?,
+        pulse: [paper, rig]
+            .into_iter()
+            .map(|t| studies::pulse_why(base, t))
+            .filter_map(Result::transpose)
+            .collect::<anyhow::Result<_>>()?,
         simplified: simplified::study()?,
         k_sweep: crate::claims::K_SWEEP
             .iter()
@@ -183,7 +196,7 @@ fn figures(p: &mut Paper, dir: &std::path::Path) -> anyhow::Result<()> {
     )?;
     out.push((
         "fig20-k-sweep.png".into(),
-        "linear at K = 200…1200 on the paper's ECU (paper fig. 20: (a) acceleration, (c) wear)".into(),
+        "linear at K = 200…1200 on the paper's ECU (paper fig. 20: (a) acceleration, (b) abrasion; here the four panels)".into(),
     ));
     let pts: Vec<(f64, f64, f64)> = p
         .k_sweep

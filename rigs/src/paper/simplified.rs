@@ -2,12 +2,13 @@
 //! rig's ECU (the real I-type law, [`controller_rt::Ecu`]) against eq. 44's
 //! rigid driveline (I_c·θ̈_w = n·T_c − T_t) behind a slipping clutch with
 //! the engine inertia on the other side (eq. 6: I_f·ω̇_e = T_f − T_c), an
-//! ideal actuator and the clutch passing exactly the ECU's torque limit
-//! (eq. 36 with the plant's μ). Once a = a_d the clutch passes T_c* =
-//! (I_c·a_d + T_t)/n whatever K is, so the slip rate
+//! ideal actuator and a Coulomb clutch that passes exactly the ECU's torque
+//! limit while it slides (eq. 36 with the plant's μ_stick). Once a = a_d the
+//! clutch passes T_c* = (I_c·a_d + T_t)/n whatever K is, so the slip rate
 //! ṡ = (T_f − T_c*)/I_f − n·a_d has no K in it — and with eq. 41's a_d (the
-//! locked driveline's acceleration) it is zero: the law neither closes nor
-//! opens the slip the transient left, and a gain schedule has nothing to act on.
+//! stuck driveline's acceleration) it is zero: the law neither closes nor
+//! opens the slip the transient left, and a gain schedule that raises K
+//! after the transient has nothing to act on.
 
 use controller_rt::{ControllerKind, ControllerParams, EcuInputs, EcuPhases};
 use plant_rt::params::{DrivelineParams, Switch};
@@ -34,12 +35,15 @@ pub struct SlipRun {
     pub clutch_work_j: f64,
 }
 
-/// Tip-in 10 → 90 Nm at 0.5 s (800 Nm/s), 2nd gear, from 11 m/s with the
-/// engine 50 rad/s above the disc (slipping from the start), 3 s; the
-/// paper's ECU (active to the end), road load off.
+/// Tip-in 10 → 90 Nm at 0.5 s (800 Nm/s ramp, fig. 13), 2nd gear, from a
+/// steady 11 m/s with the clutch stuck, 3 s; the paper's ECU (active to
+/// the end), road load and engine envelope off (eq. 44 with T_t = 0). The
+/// clutch is Coulomb with μ_stick on both sides of zero slip, so it passes
+/// exactly the ECU's eq. 36 torque limit while it slides.
 pub fn run(kind: ControllerKind, gain: f64) -> anyhow::Result<SlipRun> {
     let mut p = DrivelineParams::default();
     p.model.resistance = Switch::Off;
+    p.engine.envelope = Switch::Off;
     let gear = 2;
     let model = SimplifiedModel::new(&p, gear).map_err(|e| anyhow::anyhow!("{}", e.reason))?;
     let cp = ControllerParams {
@@ -55,9 +59,13 @@ pub fn run(kind: ControllerKind, gain: f64) -> anyhow::Result<SlipRun> {
         p.engine.flywheel_inertia_kg_m2,
         p.wheel.radius_m,
     );
+    // The stuck driveline's acceleration per engine torque: eq. 41's gain.
+    let locked_gain = model.dc_gain_engine();
     let torque_per_n = p.clutch.mu_stick * p.clutch_torque_per_mu_n();
     let every = (cp.period_s() / TICK_S).round() as usize;
-    let (mut w_w, mut w_e) = (11.0 / r, 11.0 / r * n + 50.0);
+    let mut w_w = 11.0 / r;
+    let mut w_e = n * w_w;
+    let mut stuck = true;
     let (mut clamp, mut work) = (p.clutch.nominal_clamp_force_n, 0.0);
     let (mut t_f, mut desired) = (0.0, 0.0);
     let ticks = (3.0 / TICK_S) as usize;
@@ -85,18 +93,37 @@ pub fn run(kind: ControllerKind, gain: f64) -> anyhow::Result<SlipRun> {
         if k == rate_from {
             slip_from = w_e - n * w_w;
         }
-        // Slipping: the clutch passes its capacity (piecewise-constant
-        // torques over a tick: Euler is exact).
-        let t_c = clamp * torque_per_n;
-        let a_w = n * t_c / i_c;
-        let a_e = (t_f - t_c) / i_f;
-        work += t_c * (w_e - n * w_w).abs() * TICK_S;
+        let capacity = clamp * torque_per_n;
+        // Stuck: the torque the clutch must carry for the whole driveline
+        // to turn together; it breaks away when that exceeds the capacity.
+        let carried = i_c * locked_gain * t_f / n;
+        if stuck && carried.abs() > capacity {
+            stuck = false;
+        }
+        // Piecewise-constant torques over a tick: Euler is exact.
+        let (a_w, a_e) = if stuck {
+            let a_w = locked_gain * t_f;
+            (a_w, n * a_w)
+        } else {
+            let slip = w_e - n * w_w;
+            let t_c = capacity * if slip != 0.0 { slip.signum() } else { t_f.signum() };
+            work += (t_c * slip).abs() * TICK_S;
+            (n * t_c / i_c, (t_f - t_c) / i_f)
+        };
+        let slip_before = w_e - n * w_w;
         w_w += a_w * TICK_S;
         w_e += a_e * TICK_S;
+        if !stuck && slip_before != 0.0 && (w_e - n * w_w) * slip_before <= 0.0 {
+            // The slip closed within the tick: stick, momentum conserved.
+            w_w = (i_c * w_w + n * i_f * w_e) / (i_c + n * n * i_f);
+            w_e = n * w_w;
+            stuck = true;
+        }
         accel = a_w * r;
     }
     let slip = w_e - n * w_w;
-    let a_d = model.dc_gain_engine() * t_f;
+    let a_d = locked_gain * t_f;
+    // Eq. 44 with T_t = 0 at a = a_d: the clutch passes T_c* = I_c·a_d/n.
     let t_c_star = i_c * a_d / n;
     Ok(SlipRun {
         gain,
@@ -145,7 +172,14 @@ mod tests {
                 w[1]
             );
         }
-        // The transient sets the slip left over, and so the wear: K does matter there.
-        assert!(runs[0].final_slip_rad_s != runs[2].final_slip_rad_s);
+        // The transient sets the slip left over, and so the wear: a larger
+        // constant K leaves less ...
+        assert!(runs[0].final_slip_rad_s > 2.0 * runs[1].final_slip_rad_s);
+        assert!(runs[1].final_slip_rad_s > 2.0 * runs[2].final_slip_rad_s);
+        // ... but eq. 51 raises K only after the transient: the same slip
+        // and the same wear as constant K = 600.
+        let (lin, sched) = (&runs[1], &runs[3]);
+        assert!((sched.final_slip_rad_s / lin.final_slip_rad_s - 1.0).abs() < 1e-3);
+        assert!((sched.clutch_work_j / lin.clutch_work_j - 1.0).abs() < 1e-3);
     }
 }

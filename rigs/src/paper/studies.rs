@@ -56,31 +56,7 @@ impl Base {
     }
 }
 
-/// In-process runs of `specs`, spread over the cores; metrics only.
-pub fn analyse_many(specs: &[RunSpec]) -> anyhow::Result<Vec<Analysis>> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(specs.len().max(1));
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut results: Vec<Option<anyhow::Result<Analysis>>> = (0..specs.len()).map(|_| None).collect();
-    let slots = std::sync::Mutex::new(&mut results);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= specs.len() {
-                    break;
-                }
-                let r = crate::inprocess::run(&specs[i], 1).map(|t| t.analyse(&specs[i]));
-                slots.lock().expect("no panics while holding it")[i] = Some(r);
-            });
-        }
-    });
-    results
-        .into_iter()
-        .map(|r| r.expect("every spec ran"))
-        .collect()
-}
+pub use crate::inprocess::analyse_many;
 
 /// The five controllers of Table 4's figures: `none` first.
 pub fn table4_controllers() -> Vec<String> {
@@ -296,9 +272,25 @@ pub struct SpeedRow {
     /// The speed the run started at (the scenario's own when `speed_mps` is None).
     pub started_mps: f64,
     pub k_trend: Claim,
+    pub rho: claims::KTrend,
     pub performance_holds: bool,
     pub wear_holds: bool,
     pub damps_all: bool,
+}
+
+/// The vehicle speed a run starts at [m/s] (the scenario's cruise
+/// equilibrium when it gives none).
+pub fn start_speed_mps(spec: &RunSpec) -> anyhow::Result<f64> {
+    let d = &spec.drive;
+    let op = plant_rt::OperatingPoint {
+        gear: d.gear,
+        engine_torque_nm: d.engine_torque.initial(),
+        vehicle_speed_mps: d.initial_speed_mps,
+        road_gradient_rad: d.road_gradient_rad,
+        clamp_force_n: spec.params.clutch.nominal_clamp_force_n,
+    };
+    let (_, eq) = plant_rt::driveline_at(&spec.params, &op).map_err(|e| anyhow::anyhow!("{}", e.reason))?;
+    Ok(eq.state.vehicle_speed_mps())
 }
 
 pub fn speeds(base: &Base) -> anyhow::Result<Vec<SpeedRow>> {
@@ -332,23 +324,18 @@ pub fn speeds(base: &Base) -> anyhow::Result<Vec<SpeedRow>> {
             .map(|(i, c)| (c, a[at + i].metrics.clone()))
             .collect();
         let (performance_holds, wear_holds, damps_all) = table4_verdicts(&rows);
-        let pts: Vec<(f64, f64, f64, f64)> = claims::K_SWEEP
+        let pts: Vec<(f64, Metrics)> = claims::K_SWEEP
             .iter()
             .enumerate()
-            .map(|(j, &k)| {
-                let m = &a[at + n4 + j].metrics;
-                (k, m.shunt_overshoot_pct.unwrap_or(0.0), m.clutch_slip_rad, m.clutch_work_j)
-            })
+            .map(|(j, &k)| (k, a[at + n4 + j].metrics.clone()))
             .collect();
-        let started_mps = specs[at]
-            .drive
-            .initial_speed_mps
-            .unwrap_or(f64::NAN);
+        let started_mps = start_speed_mps(&specs[at])?;
         out.push(SpeedRow {
             ecu,
             speed_mps: v,
             started_mps,
             k_trend: claims::k_trend_claim("K trend", &pts),
+            rho: claims::KTrend::of(&pts),
             performance_holds,
             wear_holds,
             damps_all,
@@ -368,6 +355,8 @@ pub const CHATTER_STICK_SLIP_PER_S: f64 = crate::metrics::LIMIT_CYCLE_STICK_SLIP
 /// The sampled loop of the I-type law and where it chatters.
 #[derive(Debug, Clone)]
 pub struct Stability {
+    /// Eq. 36's μ of the sweep ("stick" or "slip").
+    pub mu: &'static str,
     /// Sampled loop gain K·n·T/I_c per unit K [1/K].
     pub loop_gain_per_k: f64,
     /// n, I_c [kg·m²], T [s].
@@ -392,17 +381,19 @@ impl Stability {
     }
 }
 
-pub fn stability(base: &Base, ecu: EcuChoice) -> anyhow::Result<Stability> {
-    let spec = base.spec("linear", ecu, &[])?;
+pub fn stability(base: &Base, ecu: EcuChoice, mu: &'static str) -> anyhow::Result<Stability> {
+    let m = format!("controller.eq36_mu={mu}");
+    let spec = base.spec("linear", ecu, std::slice::from_ref(&m))?;
     let model = plant_rt::SimplifiedModel::new(&spec.params, spec.drive.gear)
         .map_err(|e| anyhow::anyhow!("{}", e.reason))?;
     let period_s = spec.controller_params.period_s();
     let specs: Vec<RunSpec> = CHATTER_GAINS
         .iter()
-        .map(|k| base.spec("linear", ecu, &[format!("controller.gain={k}")]))
+        .map(|k| base.spec("linear", ecu, &[m.clone(), format!("controller.gain={k}")]))
         .collect::<Result<_, _>>()?;
     let a = analyse_many(&specs)?;
     Ok(Stability {
+        mu,
         loop_gain_per_k: model.ratio * period_s / model.lumped_inertia_kg_m2,
         ratio: model.ratio,
         lumped_inertia: model.lumped_inertia_kg_m2,
@@ -464,29 +455,37 @@ pub fn schedule_readings(base: &Base, ecu: EcuChoice, event_s: f64) -> anyhow::R
         .collect())
 }
 
-/// Why pulse wears: N′ = 0 (pulse off) and the slip speed over the active phase.
+/// Why pulse wears, on one ECU: N′ = 0 (pulse off) and the slip speed over
+/// the active phase, against the friction eq. 36 assumes.
 #[derive(Debug, Clone)]
 pub struct PulseWhy {
-    /// Pulse as written, rig ECU [J].
+    pub ecu: EcuChoice,
+    /// Pulse as written [J].
     pub pulse_j: f64,
-    /// Pulse with N′ = 0 (N = N_ave only), rig ECU [J].
+    /// Pulse with N′ = 0 (N = N_ave only) [J].
     pub no_pulse_j: f64,
-    /// Slip speed 0.1 s after the activation and at the end of the active phase [rad/s].
-    pub slip_start_rad_s: f64,
+    /// Slip speed 0.5 s after the activation and at the end of the active
+    /// phase (the end of the run on the paper's ECU) [rad/s].
+    pub slip_early_rad_s: f64,
     pub slip_end_rad_s: f64,
     /// μ(ω) the plant's clutch slides at, at the end of the active phase,
     /// over eq. 36's μ_stick.
     pub mu_ratio_end: f64,
     pub mu_stick: f64,
+    /// Lock-up after the event (None: slipping at the end) [s].
+    pub lockup_s: Option<f64>,
 }
 
-pub fn pulse_why(base: &Base, rig: &Table4Runs) -> anyhow::Result<Option<PulseWhy>> {
-    let Some((_, trace, a)) = rig.rows.iter().find(|(n, _, _)| n == "pulse") else {
+/// After the activation, the slip is read this late as "early" [s].
+pub const PULSE_EARLY_S: f64 = 0.5;
+
+pub fn pulse_why(base: &Base, t: &Table4Runs) -> anyhow::Result<Option<PulseWhy>> {
+    let Some((trace, m)) = t.run("pulse") else {
         return Ok(None);
     };
-    let spec = base.spec("pulse", EcuChoice::Rig, &["controller.pulse_amplitude_n=0".into()])?;
+    let spec = base.spec("pulse", t.ecu, &["controller.pulse_amplitude_n=0".into()])?;
     let off = analyse_many(std::slice::from_ref(&spec))?;
-    // Active phase from the ECU's recorded modes.
+    // The active phase from the ECU's recorded modes.
     let active: Vec<u64> = trace
         .controller
         .iter()
@@ -500,22 +499,65 @@ pub fn pulse_why(base: &Base, rig: &Table4Runs) -> anyhow::Result<Option<PulseWh
     let slip_at = |tick: u64| {
         trace
             .plant
-            .get(tick as usize)
+            .iter()
+            .find(|p| p.header.tick >= tick)
             .map_or(f64::NAN, |p| p.clutch_slip_speed_rad_s)
     };
     let slip_end = slip_at(last);
     let c = &spec.params.clutch;
-    // The plant's sliding friction (Stribeck + viscous, model.rs).
-    let w = slip_end.abs();
-    let mu_end = c.mu_slip
-        + (c.mu_stick - c.mu_slip) * (-3.0 * w / c.stribeck_speed_rad_s).exp()
-        + c.mu_viscous_s_per_rad * w;
+    let mu_end = plant_rt::sliding_mu(
+        c.mu_slip,
+        c.mu_stick,
+        c.stribeck_speed_rad_s,
+        c.mu_viscous_s_per_rad,
+        slip_end,
+    );
     Ok(Some(PulseWhy {
-        pulse_j: a.metrics.clutch_work_j,
+        ecu: t.ecu,
+        pulse_j: m.clutch_work_j,
         no_pulse_j: off[0].metrics.clutch_work_j,
-        slip_start_rad_s: slip_at(first + (0.1 / tick_s) as u64),
+        slip_early_rad_s: slip_at(first + (PULSE_EARLY_S / tick_s) as u64),
         slip_end_rad_s: slip_end,
         mu_ratio_end: mu_end / c.mu_stick,
         mu_stick: c.mu_stick,
+        lockup_s: m.lockup_time_s,
     }))
+}
+
+/// §3.6's "stable for any K > 0" (eq. 50), judged on the chatter sweeps:
+/// holds when no swept K chatters.
+pub fn stability_claim(sweeps: &[Stability]) -> Claim {
+    let each: Vec<String> = sweeps
+        .iter()
+        .map(|st| {
+            format!(
+                "eq. 36 on μ_{}: {}",
+                st.mu,
+                st.chatter_onset().map_or(
+                    format!(
+                        "no chatter up to K = {:.0}",
+                        st.sweep.last().map_or(f64::NAN, |p| p.0)
+                    ),
+                    |k| format!("chatters from K = {k:.0}")
+                )
+            )
+        })
+        .collect();
+    let st = sweeps.first();
+    Claim {
+        claim: "the I-type loop is stable for any K > 0".into(),
+        source: "§3.6, eq. 50".into(),
+        metric: "stick_slip_per_s (chatter above the limit-cycle level), against the sampled loop gain K·n·T/I_c".into(),
+        holds: Some(sweeps.iter().all(|s| s.chatter_onset().is_none())),
+        evidence: format!(
+            "linear on the paper's ECU, K = {}; {}. Eq. 50 holds in continuous time; sampled every T = {} s the loop e[k+1] = (1 − K·n·T/I_c)·e[k] (n = {}, I_c = {} kg·m²) has the gain {} at K = 600 and is unstable beyond 2, at K = {}",
+            CHATTER_GAINS.map(|k| format!("{k:.0}")).join(", "),
+            each.join("; "),
+            st.map_or("–".into(), |s| format!("{:.3}", s.period_s)),
+            st.map_or("–".into(), |s| format!("{:.2}", s.ratio)),
+            st.map_or("–".into(), |s| format!("{:.1}", s.lumped_inertia)),
+            st.map_or("–".into(), |s| format!("{:.2}", 600.0 * s.loop_gain_per_k)),
+            st.map_or("–".into(), |s| format!("{:.0}", s.bound_k())),
+        ),
+    }
 }
