@@ -499,44 +499,55 @@ fn schedule(p: &Paper) -> String {
     s + "\n"
 }
 
-/// Where the mode's Table 4 differs from in-process.
+/// Where the mode's Table 4 differs from in-process: every figure the
+/// verdicts stand on, side by side, and the verdicts that change.
 fn differences(p: &Paper) -> String {
     let Some(ip) = &p.table4_inprocess else {
         return String::new();
     };
+    let mode = p.mode.name();
     let mut s = format!(
-        "## {} against in-process\n\nTable 4 ran on the real processes ({}); the studies are in-process. Figures above are from the {} runs.\n\n",
-        p.mode.name(),
-        p.mode.name(),
-        p.mode.name()
+        "## {mode} against in-process\n\nTable 4 ran on the real processes ({mode}) and in-process; the studies are in-process only. The figures above are from the {mode} runs. Each cell: in-process → {mode}.\n\n"
     );
-    s += "| ECU | controller | metric | in-process | this mode | difference |\n|---|---|---|---:|---:|---:|\n";
     type Get = fn(&Metrics) -> Option<f64>;
-    let metrics: [(&str, Get); 5] = [
-        ("accel_p2p_first_mps2", |m| m.accel_p2p_first_mps2),
-        ("shunt_overshoot_pct", |m| m.shunt_overshoot_pct),
-        ("residual_rms_mps2", |m| m.residual_rms_mps2),
-        ("settling_time_s", |m| m.settling_time_s),
-        ("clutch_work_j", |m| Some(m.clutch_work_j)),
+    let metrics: [(&str, Get, usize); 5] = [
+        ("accel_p2p_first_mps2", |m| m.accel_p2p_first_mps2, 3),
+        ("shunt_overshoot_pct", |m| m.shunt_overshoot_pct, 1),
+        ("residual_rms_mps2", |m| m.residual_rms_mps2, 3),
+        ("settling_time_s", |m| m.settling_time_s, 2),
+        ("clutch_work_j", |m| Some(m.clutch_work_j), 0),
     ];
+    s += "| ECU | controller |";
+    for (key, _, _) in metrics {
+        s += &format!(" `{key}` |");
+    }
+    s += "\n|---|---|";
+    s += &"---:|".repeat(metrics.len());
+    s += "\n";
+    let (mut compared, mut differ) = (0, 0);
     for (t, r) in p.table4.iter().zip(ip) {
         for (name, _, a) in &t.rows {
             let Some(b) = r.metrics(name) else { continue };
-            for (key, get) in metrics {
+            s += &format!("| {} | {name} |", t.ecu.name());
+            for (_, get, prec) in metrics {
                 let (x, y) = (get(b), get(&a.metrics));
-                let diff = match (x, y) {
-                    (Some(x), Some(y)) => format!("{:+.3}", y - x),
-                    _ => "–".into(),
+                compared += 1;
+                let same = match (x, y) {
+                    (Some(x), Some(y)) => (x - y).abs() <= 1e-9 * x.abs().max(1.0),
+                    (None, None) => true,
+                    _ => false,
                 };
-                s += &format!(
-                    "| {} | {name} | `{key}` | {} | {} | {diff} |\n",
-                    t.ecu.name(),
-                    f(x, 3),
-                    f(y, 3)
-                );
+                if same {
+                    s += &format!(" {} (same) |", f(x, prec));
+                } else {
+                    differ += 1;
+                    s += &format!(" {} → **{}** |", f(x, prec), f(y, prec));
+                }
             }
+            s += "\n";
         }
     }
+    s += &format!("\n{differ} of {compared} figures differ from in-process.\n");
     let flipped: Vec<String> = p
         .table4
         .iter()
@@ -548,11 +559,10 @@ fn differences(p: &Paper) -> String {
                 .filter(|(a, b)| a.holds != b.holds)
                 .map(move |(a, b)| {
                     format!(
-                        "- {}: {} — in-process {}, {} {}\n",
+                        "- {}: {} — in-process {}, {mode} {}\n",
                         t.ecu.name(),
                         a.claim,
                         mark(b.holds),
-                        p.mode.name(),
                         mark(a.holds)
                     )
                 })
