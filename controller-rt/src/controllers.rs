@@ -1110,7 +1110,8 @@ mod tests {
                 ecu,
                 ..Default::default()
             };
-            let mut e = Ecu::new(ControllerKind::Pulse, &p, &DrivelineParams::default(), 2).unwrap();
+            let mut e =
+                Ecu::new(ControllerKind::Pulse, &p, &DrivelineParams::default(), 2).unwrap();
             let mut modes = Vec::new();
             let mut lowest = f64::INFINITY;
             for k in 0..600 {
@@ -1128,7 +1129,10 @@ mod tests {
         assert!(modes[first..].iter().all(|m| *m == EcuMode::Active));
         assert_eq!(lowest, 0.0, "the paper has no clamp-force floor");
         let (modes, lowest) = run(EcuPhases::Rig);
-        assert!(modes.contains(&EcuMode::HandBack), "the rig's ECU hands back");
+        assert!(
+            modes.contains(&EcuMode::HandBack),
+            "the rig's ECU hands back"
+        );
         assert_eq!(lowest, 500.0, "the rig's floor");
     }
 

@@ -654,7 +654,13 @@ fn pacejka_with_slope(r: &Resolved, kappa: f64) -> (f64, f64) {
 /// (eq. 3: Stribeck + viscous): μ_stick at breakaway, falling towards
 /// μ_slip, plus the viscous part.
 #[inline]
-pub fn sliding_mu(mu_slip: f64, mu_stick: f64, stribeck_speed_rad_s: f64, mu_viscous_s_per_rad: f64, slip_rad_s: f64) -> f64 {
+pub fn sliding_mu(
+    mu_slip: f64,
+    mu_stick: f64,
+    stribeck_speed_rad_s: f64,
+    mu_viscous_s_per_rad: f64,
+    slip_rad_s: f64,
+) -> f64 {
     mu_slip
         + (mu_stick - mu_slip) * (-3.0 * slip_rad_s.abs() / stribeck_speed_rad_s).exp()
         + mu_viscous_s_per_rad * slip_rad_s.abs()

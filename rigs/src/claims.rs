@@ -144,10 +144,18 @@ fn table4_column(
     unit: &str,
     prec: usize,
 ) -> Claim {
-    let what = if column == 1 { "performance" } else { "clutch wear" };
+    let what = if column == 1 {
+        "performance"
+    } else {
+        "clutch wear"
+    };
     let claim = format!(
         "Table 4 '{}' column: {}",
-        if column == 1 { "Performance" } else { "Clutch wear" },
+        if column == 1 {
+            "Performance"
+        } else {
+            "Clutch wear"
+        },
         TABLE4
             .iter()
             .map(|r| format!("{} {}", r.0, if column == 1 { r.1 } else { r.2 }))
@@ -161,7 +169,11 @@ fn table4_column(
             None => {
                 return Claim {
                     metric: metric.into(),
-                    ..missing(&claim, "§5, Table 4", "rule-based, pulse, linear and gain-scheduled")
+                    ..missing(
+                        &claim,
+                        "§5, Table 4",
+                        "rule-based, pulse, linear and gain-scheduled",
+                    )
                 }
             }
         }

@@ -79,12 +79,36 @@ fn paper_claims_as_measured() {
             .unwrap()
             .holds
     };
+    for c in &claims {
+        assert!(!c.metric.is_empty(), "{}: no metric", c.claim);
+    }
     assert_eq!(verdict("damps the shuffle"), Some(true));
-    assert_eq!(verdict("best acceleration response"), Some(true));
+    assert_eq!(verdict("(by residual oscillation)"), Some(true));
+    assert_eq!(
+        verdict("(by first peak-to-peak)"),
+        Some(false),
+        "at K = 600 the I-type lets the first shunt through"
+    );
+    assert_eq!(
+        verdict("(by settling)"),
+        Some(true),
+        "but none settles sooner still: settling times the lock-up"
+    );
+    assert_eq!(verdict("'Performance' column"), Some(true));
+    assert_eq!(
+        verdict("'Clutch wear' column"),
+        Some(false),
+        "eq. 36 on mu_stick: rule-based and pulse keep slipping"
+    );
     assert_eq!(
         verdict("least clutch wear"),
         Some(false),
         "pulse (eq. 43 as written) slips through the whole active phase"
+    );
+    assert_eq!(
+        verdict("larger K"),
+        Some(true),
+        "judged on the shunt over the active phase, not the hand-back's bump"
     );
     assert_eq!(
         verdict("about halves"),
@@ -94,32 +118,45 @@ fn paper_claims_as_measured() {
 }
 
 /// Fig. 20 over the whole sweep, not two end points: with the I-type as
-/// written, clutch slip falls monotonically as K rises; the overshoot is in
-/// two regimes — every K ≥ 800 overshoots more than every K ≤ 600 (there
-/// it saturates near `none`'s 45 %: the clutch barely slips) — but is not
-/// monotone below (K = 200 re-locks late with its own lock-up bump), so
-/// the claim's strict rank test narrowly fails (documented).
+/// written, clutch slip falls monotonically as K rises; the shunt over the
+/// active phase is in two regimes — every K ≥ 800 overshoots more than
+/// every K ≤ 600 (there it saturates near `none`'s 45 %: the clutch barely
+/// slips). The first-peak overshoot at K = 200 and 400 is the hand-back's
+/// lock-up bump instead, which the shunt leaves out.
 #[test]
 fn larger_gain_gives_less_slip_and_more_overshoot_over_the_sweep() {
     let pts = rigs::claims::k_sweep("tip-in", &[]).unwrap();
-    for (k, over, slip, work) in &pts {
-        println!("K={k:>6.0}: overshoot {over:5.1} %, slip {slip:6.2} rad, work {work:7.1} J");
+    for (k, m) in &pts {
+        println!(
+            "K={k:>6.0}: shunt {:5.1} % (first peak {:5.1} %), slip {:6.2} rad, work {:7.1} J",
+            m.shunt_overshoot_pct.unwrap(),
+            m.accel_overshoot_pct.unwrap(),
+            m.clutch_slip_rad,
+            m.clutch_work_j
+        );
     }
     for w in pts.windows(2) {
         assert!(
-            w[1].2 < w[0].2,
-            "slip must fall with K: {:?} -> {:?}",
-            w[0],
-            w[1]
+            w[1].1.clutch_slip_rad < w[0].1.clutch_slip_rad,
+            "slip must fall with K: K = {} -> {}",
+            w[0].0,
+            w[1].0
         );
     }
-    let over: Vec<f64> = pts.iter().map(|p| p.1).collect();
-    let low = over[..3].iter().cloned().fold(f64::MIN, f64::max);
-    let high = over[3..].iter().cloned().fold(f64::MAX, f64::min);
+    let shunt: Vec<f64> = pts
+        .iter()
+        .map(|p| p.1.shunt_overshoot_pct.unwrap())
+        .collect();
+    let low = shunt[..3].iter().cloned().fold(f64::MIN, f64::max);
+    let high = shunt[3..].iter().cloned().fold(f64::MAX, f64::min);
     assert!(
         high > low + 5.0,
-        "K >= 800 must overshoot more than K <= 600: {over:?}"
+        "K >= 800 must overshoot more than K <= 600: {shunt:?}"
     );
+    // K = 200: the first peak is the lock-up bump, well above the shunt.
+    let k200 = &pts[0].1;
+    assert!(k200.accel_overshoot_pct.unwrap() > k200.shunt_overshoot_pct.unwrap() + 5.0);
+    assert!(k200.handback_bump_pct.unwrap() > k200.shunt_overshoot_pct.unwrap());
 }
 
 /// Issue 10: with 1–2 ms of sensor-link delay and jitter (what realtime

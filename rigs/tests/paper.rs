@@ -40,7 +40,10 @@ fn rig_paper_writes_the_report_with_table_claims_and_figures() {
         "fig20-k-sweep.png",
         "fig20-trend.png",
     ] {
-        assert!(md.contains(&format!("]({fig})")), "paper.md does not show {fig}");
+        assert!(
+            md.contains(&format!("]({fig})")),
+            "paper.md does not show {fig}"
+        );
         let len = std::fs::metadata(out.join(fig)).unwrap().len();
         assert!(len > 10_000, "{fig}: {len} bytes");
     }
@@ -65,7 +68,9 @@ fn rig_paper_writes_the_report_with_table_claims_and_figures() {
     for &i in &verdicts {
         if lines[i].starts_with("- ✗ **") {
             assert!(
-                lines.get(i + 1).is_some_and(|l| l.starts_with("  - why (measured): ")),
+                lines
+                    .get(i + 1)
+                    .is_some_and(|l| l.starts_with("  - why (measured): ")),
                 "a ✗ without its measured reason: {}",
                 lines[i]
             );
@@ -104,7 +109,10 @@ fn rig_paper_writes_the_report_with_table_claims_and_figures() {
         }
         assert_eq!(t["controllers"].as_array().unwrap().len(), 5);
     }
-    assert!(json["table4_inprocess"].is_null(), "in-process: one table set");
+    assert!(
+        json["table4_inprocess"].is_null(),
+        "in-process: one table set"
+    );
     assert_eq!(json["speeds"].as_array().unwrap().len(), 8);
     assert_eq!(json["mu_k"].as_array().unwrap().len(), 16);
     assert_eq!(json["stability"].as_array().unwrap().len(), 2);
@@ -131,7 +139,10 @@ fn rig_paper_in_lockstep_shows_where_it_differs_from_inprocess() {
     assert!(run.status.success());
     let md = std::fs::read_to_string(out.join("paper.md")).unwrap();
     assert!(md.contains("## lockstep against in-process"), "{md}");
-    assert!(md.contains("0 of 50 figures differ from in-process."), "{md}");
+    assert!(
+        md.contains("0 of 50 figures differ from in-process."),
+        "{md}"
+    );
     assert!(md.contains("Verdicts that differ from in-process: none."));
     // Each run kept its folder with a summary.
     for ecu in ["runs-paper-ecu", "runs-rig-ecu"] {

@@ -200,7 +200,10 @@ pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
         &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller),
         &key,
         &plot,
-        ("shunt overshoot, active phase [%]", "clutch friction work [J]"),
+        (
+            "shunt overshoot, active phase [%]",
+            "clutch friction work [J]",
+        ),
     )?;
     print!("{md}");
     println!("written to {}", dir.display());

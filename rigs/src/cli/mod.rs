@@ -384,8 +384,8 @@ pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
 }
 
 pub use bench::bench;
-pub use compare::{compare, parse_sweep, sweep};
 pub(crate) use compare::run_many;
+pub use compare::{compare, parse_sweep, sweep};
 pub use inspect::inspect;
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {

@@ -121,9 +121,10 @@ fn note(p: &Paper, t: &Table4Runs, c: &Claim) -> Option<(&'static str, String)> 
     if cl.contains("(by settling)") {
         let none = m("none").and_then(|x| x.settling_time_s)?;
         let controllers = ["rule-based", "pulse", "linear"];
-        let beats_all = controllers
-            .iter()
-            .all(|n| m(n).and_then(|x| x.settling_time_s).is_none_or(|s| s > none));
+        let beats_all = controllers.iter().all(|n| {
+            m(n).and_then(|x| x.settling_time_s)
+                .is_none_or(|s| s > none)
+        });
         if !failed && !beats_all {
             return None;
         }
@@ -237,7 +238,11 @@ fn note(p: &Paper, t: &Table4Runs, c: &Claim) -> Option<(&'static str, String)> 
             })
             .collect();
         return Some((
-            if failed { "why (measured)" } else { "but (measured)" },
+            if failed {
+                "why (measured)"
+            } else {
+                "but (measured)"
+            },
             format!(
                 "the trend depends on the initial speed, which the paper does not give: {}",
                 rhos.join("; ")
@@ -248,7 +253,14 @@ fn note(p: &Paper, t: &Table4Runs, c: &Claim) -> Option<(&'static str, String)> 
         let sim = &p.simplified;
         let rates = sim
             .iter()
-            .map(|r| format!("{} K = {:.0}: {:.1e}", r.kind.name(), r.gain, r.slip_rate_rad_s2))
+            .map(|r| {
+                format!(
+                    "{} K = {:.0}: {:.1e}",
+                    r.kind.name(),
+                    r.gain,
+                    r.slip_rate_rad_s2
+                )
+            })
             .collect::<Vec<_>>()
             .join(", ");
         let pair = sim
@@ -282,7 +294,8 @@ fn note(p: &Paper, t: &Table4Runs, c: &Claim) -> Option<(&'static str, String)> 
                 format!(
                     "μ_{} {}",
                     st.mu,
-                    st.chatter_onset().map_or("none swept".into(), |k| format!("K = {k:.0}"))
+                    st.chatter_onset()
+                        .map_or("none swept".into(), |k| format!("K = {k:.0}"))
                 )
             })
             .collect();
@@ -323,7 +336,12 @@ fn claims(p: &Paper) -> String {
     }
     let c = &p.stability_claim;
     s += &format!("### {} ({}; metric `{}`)\n\n", c.claim, c.source, c.metric);
-    s += &format!("- {} **{}**: {}\n", mark(c.holds), EcuChoice::Paper.name(), c.evidence);
+    s += &format!(
+        "- {} **{}**: {}\n",
+        mark(c.holds),
+        EcuChoice::Paper.name(),
+        c.evidence
+    );
     if let Some((label, text)) = note(p, paper, c) {
         s += &format!("  - {label}: {text}\n");
     }
@@ -331,7 +349,8 @@ fn claims(p: &Paper) -> String {
 }
 
 fn additions(p: &Paper) -> String {
-    let mut s = String::from("### The rig's additions and their share of each controller's wear\n\n");
+    let mut s =
+        String::from("### The rig's additions and their share of each controller's wear\n\n");
     s += "The rig's ECU adds (`rig list`, \"rig additions\"); `controller.ecu = \"paper\"` removes all three:\n\n";
     for (name, keys, what) in controller_rt::RIG_ADDITIONS {
         s += &format!("- **{name}** (`{keys}`): {what}\n");
@@ -373,8 +392,16 @@ fn mu_k(p: &Paper) -> String {
     s += "| ECU | eq. 36 μ | K | wear: pulse / rule-based / gain-scheduled / linear [J] | wear column | residual RMS: linear / gain-sch. / rule-based / pulse [m/s²] | performance column | first p2p: none / rule / pulse / linear / g-s [m/s²] | all damp |\n|---|---|---:|---|:-:|---|:-:|---|:-:|\n";
     for r in &p.mu_k {
         let w = |c: &str| r.get(c).map_or(f64::NAN, |m| m.clutch_work_j);
-        let q = |c: &str| r.get(c).and_then(|m| m.residual_rms_mps2).unwrap_or(f64::NAN);
-        let pp = |c: &str| r.get(c).and_then(|m| m.accel_p2p_first_mps2).unwrap_or(f64::NAN);
+        let q = |c: &str| {
+            r.get(c)
+                .and_then(|m| m.residual_rms_mps2)
+                .unwrap_or(f64::NAN)
+        };
+        let pp = |c: &str| {
+            r.get(c)
+                .and_then(|m| m.accel_p2p_first_mps2)
+                .unwrap_or(f64::NAN)
+        };
         s += &format!(
             "| {} | {} | {:.0} | {:.0} / {:.0} / {:.0} / {:.0} | {} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {:.3} / {:.3} / {:.3} / {:.3} / {:.3} | {} |\n",
             r.ecu.name(), r.mu, r.gain,
@@ -429,7 +456,8 @@ fn speeds(p: &Paper) -> String {
 }
 
 fn stability(p: &Paper) -> String {
-    let mut s = String::from("### Sampled stability bound and measured chatter (linear, paper ECU)\n\n");
+    let mut s =
+        String::from("### Sampled stability bound and measured chatter (linear, paper ECU)\n\n");
     let Some(st0) = p.stability.first() else {
         return s;
     };

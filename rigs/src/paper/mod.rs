@@ -64,7 +64,12 @@ pub struct Paper {
 }
 
 /// Table 4 on one ECU in `mode` (runs under `dir` for real processes).
-fn table4(base: &Base, ecu: EcuChoice, mode: Mode, dir: &std::path::Path) -> anyhow::Result<Table4Runs> {
+fn table4(
+    base: &Base,
+    ecu: EcuChoice,
+    mode: Mode,
+    dir: &std::path::Path,
+) -> anyhow::Result<Table4Runs> {
     let names = studies::table4_controllers();
     let specs: Vec<crate::spec::RunSpec> = names
         .iter()
@@ -109,7 +114,13 @@ pub fn measure(base: &Base, mode: Mode, dir: &std::path::Path) -> anyhow::Result
         .unwrap_or(6.0);
     let k_specs: Vec<crate::spec::RunSpec> = crate::claims::K_SWEEP
         .iter()
-        .map(|k| base.spec("linear", EcuChoice::Paper, &[format!("controller.gain={k}")]))
+        .map(|k| {
+            base.spec(
+                "linear",
+                EcuChoice::Paper,
+                &[format!("controller.gain={k}")],
+            )
+        })
         .collect::<Result<_, _>>()?;
     let k_runs = crate::cli::run_many(&k_specs, Mode::Inprocess, dir)?;
     let stability: Vec<studies::Stability> = ["stick", "slip"]
@@ -170,7 +181,11 @@ fn figures(p: &mut Paper, dir: &std::path::Path) -> anyhow::Result<()> {
         let l_rig = format!("{c} (rig ECU)");
         crate::export::plot_run(
             &dir.join(&file),
-            &format!("{}: {c} vs none ({mode}; paper {})", p.scenario, fig.replace("fig", "fig. ")),
+            &format!(
+                "{}: {c} vs none ({mode}; paper {})",
+                p.scenario,
+                fig.replace("fig", "fig. ")
+            ),
             &[("none", none), (l_paper.as_str(), a), (l_rig.as_str(), b)],
             &window,
         )?;
@@ -182,7 +197,11 @@ fn figures(p: &mut Paper, dir: &std::path::Path) -> anyhow::Result<()> {
             ),
         ));
     }
-    let labels: Vec<String> = p.k_sweep.iter().map(|(k, _, _)| format!("K = {k:.0}")).collect();
+    let labels: Vec<String> = p
+        .k_sweep
+        .iter()
+        .map(|(k, _, _)| format!("K = {k:.0}"))
+        .collect();
     let runs: Vec<(&str, &RunTrace)> = labels
         .iter()
         .map(String::as_str)
@@ -190,7 +209,10 @@ fn figures(p: &mut Paper, dir: &std::path::Path) -> anyhow::Result<()> {
         .collect();
     crate::export::plot_run(
         &dir.join("fig20-k-sweep.png"),
-        &format!("{}: linear, K = 200…1200, paper ECU (in-process; paper fig. 20)", p.scenario),
+        &format!(
+            "{}: linear, K = 200…1200, paper ECU (in-process; paper fig. 20)",
+            p.scenario
+        ),
         &runs,
         &window,
     )?;
@@ -201,14 +223,23 @@ fn figures(p: &mut Paper, dir: &std::path::Path) -> anyhow::Result<()> {
     let pts: Vec<(f64, f64, f64)> = p
         .k_sweep
         .iter()
-        .map(|(k, _, a)| (*k, a.metrics.shunt_overshoot_pct.unwrap_or(f64::NAN), a.metrics.clutch_work_j))
+        .map(|(k, _, a)| {
+            (
+                *k,
+                a.metrics.shunt_overshoot_pct.unwrap_or(f64::NAN),
+                a.metrics.clutch_work_j,
+            )
+        })
         .collect();
     crate::export::plot_sweep(
         &dir.join("fig20-trend.png"),
         &format!("{}: the fig. 20 trend, paper ECU", p.scenario),
         "K",
         &pts,
-        ("shunt overshoot, active phase [%]", "clutch friction work [J]"),
+        (
+            "shunt overshoot, active phase [%]",
+            "clutch friction work [J]",
+        ),
     )?;
     out.push((
         "fig20-trend.png".into(),

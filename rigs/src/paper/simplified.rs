@@ -106,7 +106,12 @@ pub fn run(kind: ControllerKind, gain: f64) -> anyhow::Result<SlipRun> {
             (a_w, n * a_w)
         } else {
             let slip = w_e - n * w_w;
-            let t_c = capacity * if slip != 0.0 { slip.signum() } else { t_f.signum() };
+            let t_c = capacity
+                * if slip != 0.0 {
+                    slip.signum()
+                } else {
+                    t_f.signum()
+                };
             work += (t_c * slip).abs() * TICK_S;
             (n * t_c / i_c, (t_f - t_c) / i_f)
         };

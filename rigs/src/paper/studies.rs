@@ -47,7 +47,12 @@ impl Base {
         s.extend(extra.iter().cloned());
         s
     }
-    pub fn spec(&self, controller: &str, ecu: EcuChoice, extra: &[String]) -> anyhow::Result<RunSpec> {
+    pub fn spec(
+        &self,
+        controller: &str,
+        ecu: EcuChoice,
+        extra: &[String],
+    ) -> anyhow::Result<RunSpec> {
         Ok(crate::expect::resolve(
             &self.scenario,
             Some(controller),
@@ -131,10 +136,20 @@ fn work_at(trace: &RunTrace, tick: u64) -> Option<f64> {
         .map(|p| p.clutch_work_j)
 }
 
-pub fn additions(base: &Base, paper: &Table4Runs, rig: &Table4Runs) -> anyhow::Result<Vec<AdditionsRow>> {
+pub fn additions(
+    base: &Base,
+    paper: &Table4Runs,
+    rig: &Table4Runs,
+) -> anyhow::Result<Vec<AdditionsRow>> {
     let specs: Vec<RunSpec> = PAPER_CONTROLLERS
         .iter()
-        .map(|c| base.spec(c, EcuChoice::Rig, &["controller.min_clamp_force_n=0".into()]))
+        .map(|c| {
+            base.spec(
+                c,
+                EcuChoice::Rig,
+                &["controller.min_clamp_force_n=0".into()],
+            )
+        })
         .collect::<Result<_, _>>()?;
     let tick_s = specs.first().map_or(1e-3, |s| s.params.sim.tick_s);
     let no_floor = analyse_many(&specs)?;
@@ -229,7 +244,11 @@ pub fn mu_k(base: &Base) -> anyhow::Result<Vec<MuKRow>> {
                 specs.push(base.spec(c, ecu, std::slice::from_ref(&m))?);
             }
             for k in MU_K_GAINS {
-                specs.push(base.spec("linear", ecu, &[m.clone(), format!("controller.gain={k}")])?);
+                specs.push(base.spec(
+                    "linear",
+                    ecu,
+                    &[m.clone(), format!("controller.gain={k}")],
+                )?);
             }
             cells.push((ecu, mu, at));
         }
@@ -289,7 +308,8 @@ pub fn start_speed_mps(spec: &RunSpec) -> anyhow::Result<f64> {
         road_gradient_rad: d.road_gradient_rad,
         clamp_force_n: spec.params.clutch.nominal_clamp_force_n,
     };
-    let (_, eq) = plant_rt::driveline_at(&spec.params, &op).map_err(|e| anyhow::anyhow!("{}", e.reason))?;
+    let (_, eq) =
+        plant_rt::driveline_at(&spec.params, &op).map_err(|e| anyhow::anyhow!("{}", e.reason))?;
     Ok(eq.state.vehicle_speed_mps())
 }
 
@@ -424,20 +444,39 @@ pub struct ScheduleRow {
     pub metrics: Metrics,
 }
 
-pub fn schedule_readings(base: &Base, ecu: EcuChoice, event_s: f64) -> anyhow::Result<Vec<ScheduleRow>> {
+pub fn schedule_readings(
+    base: &Base,
+    ecu: EcuChoice,
+    event_s: f64,
+) -> anyhow::Result<Vec<ScheduleRow>> {
     // t as absolute time: K = 600 + 600 (t − 0.3) from the activation on,
     // i.e. K(0) = 600 + 600 (t_event − 0.3) and no hold.
     let k_abs = 600.0 + 600.0 * (event_s - 0.3);
     let readings: Vec<(String, Vec<String>, &str)> = vec![
         ("constant K = 600 (linear)".into(), vec![], "linear"),
-        ("eq. 51, t from the activation (the rig's reading)".into(), vec![], "gain-scheduled"),
         (
-            format!("eq. 51, t as absolute time (K from {k_abs:.0})"),
-            vec![format!("controller.gain={k_abs}"), "controller.schedule_hold_s=0".into()],
+            "eq. 51, t from the activation (the rig's reading)".into(),
+            vec![],
             "gain-scheduled",
         ),
-        ("eq. 51, slope × 10".into(), vec!["controller.schedule_slope_per_s=6000".into()], "gain-scheduled"),
-        ("eq. 51, slope × 100".into(), vec!["controller.schedule_slope_per_s=60000".into()], "gain-scheduled"),
+        (
+            format!("eq. 51, t as absolute time (K from {k_abs:.0})"),
+            vec![
+                format!("controller.gain={k_abs}"),
+                "controller.schedule_hold_s=0".into(),
+            ],
+            "gain-scheduled",
+        ),
+        (
+            "eq. 51, slope × 10".into(),
+            vec!["controller.schedule_slope_per_s=6000".into()],
+            "gain-scheduled",
+        ),
+        (
+            "eq. 51, slope × 100".into(),
+            vec!["controller.schedule_slope_per_s=60000".into()],
+            "gain-scheduled",
+        ),
     ];
     let specs: Vec<RunSpec> = readings
         .iter()
