@@ -161,6 +161,18 @@ impl LockstepWait {
     }
 }
 
+/// Whether a realtime run takes the RT layout by default where the user is
+/// permitted it (`[timing] rt`; the rig decides, see `rigs::rt_permission`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RtDefault {
+    /// SCHED_FIFO (rate-monotonic below 80) and mlockall where permitted.
+    #[default]
+    Auto,
+    /// Never unless `rt_priority` is set (as `rig run --no-rt`).
+    Off,
+}
+
 /// One process's overrides (`[timing.plant]`, ...): every field left out
 /// falls back to `[timing]` or the default layout ([`TimingSpec::for_process`]).
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -235,6 +247,9 @@ pub struct TimingSpec {
     /// Realtime loops record every cycle's wake-up lateness
     /// (`wake-<process>.json` next to `run.json`, for `rig bench`'s timeline).
     pub wake_log: bool,
+    /// Realtime runs without `rt_priority`: the RT layout where permitted
+    /// ("auto") or not ("off").
+    pub rt: RtDefault,
     /// Test hook: the plant's cycle `slow_cycle` busy-waits `slow_cycle_us`
     /// (to prove the overrun policy fires). 0 = off.
     pub slow_cycle: u64,
@@ -258,6 +273,7 @@ impl Default for TimingSpec {
             lockstep_wait: LockstepWait::Event,
             cpu_dma_latency_us: None,
             wake_log: false,
+            rt: RtDefault::Auto,
             slow_cycle: 0,
             slow_cycle_us: 0,
             plant: ProcessTimingSpec::default(),

@@ -33,6 +33,8 @@ enum Cmd {
     Inspect(cli::InspectArgs),
     /// Re-execute a recorded run deterministically from its consumption map.
     Replay(rigs::replay::ReplayArgs),
+    /// Export a recording (run folder or .rrd) for measurement tools: ASAM MDF 4.
+    Export(cli::ExportArgs),
     /// List scenarios, controllers and parameters.
     List,
     /// Print the resolved run spec (JSON) the processes read with --spec.
@@ -76,6 +78,7 @@ fn main() -> ExitCode {
         Cmd::Bench(a) => cli::bench(a),
         Cmd::Inspect(a) => cli::inspect(a),
         Cmd::Replay(a) => rigs::replay::cmd(a),
+        Cmd::Export(a) => cli::export(a),
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),
         Cmd::Test(a) => rigs::suite::test(a),

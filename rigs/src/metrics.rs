@@ -54,7 +54,7 @@ pub struct EcuSample {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Warning {
     /// "never-locked-up", "ended-slipping", "limit-cycle", "failsafe",
-    /// "handback-timeout", "rev-limiter", "trace-incomplete".
+    /// "handback-timeout", "rev-limiter", "trace-incomplete", "engine-envelope".
     pub kind: String,
     pub detail: String,
 }
@@ -70,7 +70,10 @@ pub mod warning {
     /// The rig could not establish the trace's counts or link ages (the
     /// logger wrote no status, or the recording lacks its consumption map).
     pub const TRACE_INCOMPLETE: &str = "trace-incomplete";
-    pub const ALL: [&str; 7] = [
+    /// The engine's envelope capped the scenario's torque demand
+    /// (`crate::envelope`): demanded vs delivered, for how long.
+    pub const ENGINE_ENVELOPE: &str = "engine-envelope";
+    pub const ALL: [&str; 8] = [
         NEVER_LOCKED_UP,
         ENDED_SLIPPING,
         LIMIT_CYCLE,
@@ -78,6 +81,7 @@ pub mod warning {
         HANDBACK_TIMEOUT,
         REV_LIMITER,
         TRACE_INCOMPLETE,
+        ENGINE_ENVELOPE,
     ];
 }
 
@@ -568,7 +572,33 @@ impl RunTrace {
     pub fn analyse(&self, spec: &RunSpec) -> Analysis {
         let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
             .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
-        analyse(&self.signals(spec.params.sim.tick_s, rev_limit))
+        let mut a = analyse(&self.signals(spec.params.sim.tick_s, rev_limit));
+        a.warnings.extend(self.envelope_warning(spec));
+        a
+    }
+
+    /// An `engine-envelope` warning where the engine could not deliver the
+    /// scenario's demand (one line per limit that capped it).
+    pub fn envelope_warning(&self, spec: &RunSpec) -> Option<Warning> {
+        let n = self.sensors.len().min(self.plant.len());
+        let demand: Vec<f64> = self.sensors[..n]
+            .iter()
+            .map(|s| s.engine_torque_demand_nm)
+            .collect();
+        let speed: Vec<f64> = self.plant[..n].iter().map(|p| p.engine_speed_rad_s).collect();
+        let capped =
+            crate::envelope::capped(&spec.params.engine, &demand, &speed, spec.params.sim.tick_s);
+        (!capped.is_empty()).then(|| Warning {
+            kind: warning::ENGINE_ENVELOPE.to_string(),
+            detail: format!(
+                "the engine could not deliver the demand: {}",
+                capped
+                    .iter()
+                    .map(crate::envelope::Capped::describe)
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+        })
     }
 }
 

@@ -942,6 +942,23 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
             println!("link profile: {}", out.join("links-profile.toml").display());
         }
     }
+    // A what-if answers with metrics side by side and the scenario's [expect].
+    if !exact {
+        let (recorded_spec, _) = replay_spec(dir, &[])?;
+        let answer = crate::whatif::answer(&crate::whatif::WhatIf {
+            run_dir: dir,
+            out: &out,
+            sets: &a.sets,
+            recorded_spec: &recorded_spec,
+            spec: &spec,
+            recording: &rec,
+            replayed: &r.trace,
+            quiet: a.quiet,
+        })?;
+        if !answer.holds() {
+            return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
+        }
+    }
     // A what-if is meant to differ; a replay of the recorded spec is not.
     if exact && !verified {
         return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));

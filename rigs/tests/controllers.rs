@@ -197,7 +197,8 @@ fn every_controller_ends_locked_up() {
 }
 
 /// A demand above full load: the engine delivers its full-load torque, which
-/// the clamped clutch holds — no runaway (before: 21 000 rpm at 260 Nm).
+/// the clamped clutch holds — no runaway (before: 21 000 rpm at 260 Nm) —
+/// and the summary says the demand was capped (demanded vs delivered, how long).
 #[test]
 fn a_demand_above_full_load_is_capped_by_the_engine() {
     for name in ["none", "gain-scheduled"] {
@@ -226,7 +227,24 @@ fn a_demand_above_full_load_is_capped_by_the_engine() {
             "more than full load delivered: {max_torque}"
         );
         assert!(peak_rpm < spec.params.engine.rev_limit_rpm);
-        assert!(a.warnings.is_empty(), "{:?}", a.warnings);
+        assert_eq!(a.warnings.len(), 1, "{:?}", a.warnings);
+        let w = &a.warnings[0];
+        assert_eq!(w.kind, "engine-envelope");
+        assert!(w.detail.contains("full-load: 260 Nm demanded"), "{}", w.detail);
+        // Capped from shortly after the step at 6 s to the end of the run (10 s).
+        let capped = rigs::envelope::capped(
+            &spec.params.engine,
+            &t.sensors.iter().map(|s| s.engine_torque_demand_nm).collect::<Vec<_>>(),
+            &t.plant.iter().map(|p| p.engine_speed_rad_s).collect::<Vec<_>>(),
+            spec.params.sim.tick_s,
+        );
+        assert_eq!(capped.len(), 1);
+        assert!(capped[0].from_s > 6.0 && capped[0].from_s < 6.1, "{capped:?}");
+        assert!(capped[0].duration_s > 3.8, "{capped:?}");
+        assert!(
+            capped[0].delivered_nm <= 148.0 + 1e-9 && capped[0].delivered_nm > 100.0,
+            "{capped:?}"
+        );
         assert!(a.metrics.final_slip_rad_s.unwrap() < 1.0);
     }
 }
@@ -253,6 +271,8 @@ fn a_clutch_that_cannot_hold_the_engine_is_reported() {
             "{name}: {kinds:?}"
         );
         assert!(kinds.contains(&"rev-limiter"), "{name}: {kinds:?}");
+        // 200 Nm is above full load at every speed, and said.
+        assert!(kinds.contains(&"engine-envelope"), "{name}: {kinds:?}");
         assert_eq!(a.metrics.lockup_time_s, None);
         assert!(a.metrics.engine_flare_rad_s.unwrap() > 100.0);
     }

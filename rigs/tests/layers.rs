@@ -13,11 +13,12 @@ const LAYERS: &[&[&str]] = &[
     &["ui"],
     &["spec"],
     &["error", "trace"],
+    &["envelope"],
     &["metrics", "links"],
     &["summary"],
-    &["expect", "claims", "inprocess", "external", "replay"],
+    &["expect", "claims", "inprocess", "external", "replay", "whatif"],
     &["orchestrate", "export"],
-    &["bench", "bench_figures", "report"],
+    &["bench", "bench_figures", "report", "rt_permission"],
     &["cli"],
     &["suite"],
 ];
@@ -26,6 +27,8 @@ const LAYERS: &[&[&str]] = &[
 const SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("claims", "inprocess"),
     ("replay", "inprocess"),
+    ("replay", "whatif"),
+    ("whatif", "expect"),
     ("bench_figures", "bench"),
     ("report", "claims"),
 ];

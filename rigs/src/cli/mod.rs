@@ -71,6 +71,13 @@ pub struct RunArgs {
         allow_negative_numbers = true
     )]
     pub connect_timeout: f64,
+    /// Realtime: do not request the RT layout (SCHED_FIFO, mlockall) even
+    /// where it is permitted (as `[timing] rt = "off"`).
+    #[arg(long)]
+    pub no_rt: bool,
+    /// Also write the recording as ASAM MDF 4 (`trace.mf4`; see `rig export`).
+    #[arg(long)]
+    pub mdf4: bool,
 }
 
 impl RunArgs {
@@ -199,8 +206,22 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let mut spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
     let opts = a.options()?;
+    // RT priority by default where permitted (realtime only: the other modes
+    // do not depend on timing).
+    let rt_default = (a.mode == Mode::Realtime).then(|| {
+        let bins: Vec<PathBuf> = crate::rt_permission::LOOP_BINARIES
+            .iter()
+            .filter_map(|b| crate::orchestrate::sibling(b).ok())
+            .collect();
+        crate::rt_permission::apply(&mut spec, a.no_rt, &crate::rt_permission::probe(&bins))
+    });
+    if let Some(line) = rt_default.as_ref().and_then(|d| d.refused.as_ref()) {
+        if !a.quiet {
+            eprintln!("{line}");
+        }
+    }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
     let started = Instant::now();
@@ -242,11 +263,17 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             (s, Some(trace))
         }
         Mode::Realtime | Mode::Lockstep => {
-            let outcome = crate::orchestrate::run(&spec, &dir, &opts)?;
+            let mut outcome = crate::orchestrate::run(&spec, &dir, &opts)?;
+            if let (Some(d), Some(rt)) = (&rt_default, outcome.rt.as_object_mut()) {
+                rt.insert("default".into(), serde_json::to_value(d)?);
+            }
             (outcome, None)
         }
     };
     summary.write(&dir.join("summary.json"))?;
+    if a.mdf4 {
+        crate::export::mdf4::export_run(&dir, &dir.join("trace.mf4"))?;
+    }
     if a.csv || a.plots {
         let trace = match trace {
             Some(t) => t,
@@ -370,6 +397,38 @@ pub fn list() -> anyhow::Result<ExitCode> {
     );
     println!("  delay_ms, jitter_ms, jitter_dist (uniform|normal|exponential), drop_prob, stuck_from_s, offset, noise_std, seed");
     println!("\n  [timing]\n  rt_priority, cpus, mlockall, timer_slack_ns, spin_us, overrun (ignore | \"tolerate N\" | halt), grace_cycles");
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ExportArgs {
+    /// A run folder (its trace.rrd, with run.json's parameters in the header) or any .rrd.
+    pub input: PathBuf,
+    /// Write ASAM MDF 4 (.mf4) for asammdf, CANape, INCA, MATLAB.
+    #[arg(long)]
+    pub mdf4: bool,
+    /// Output file (default: RUN_DIR/trace.mf4, or the .rrd with .mf4).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `rig export RUN_DIR|TRACE.rrd --mdf4 [--out FILE]`.
+pub fn export(a: ExportArgs) -> anyhow::Result<ExitCode> {
+    if !a.mdf4 {
+        return Err(bad("rig export: say which format: --mdf4"));
+    }
+    if !a.input.exists() {
+        return Err(bad(format!("{}: no such run folder or .rrd", a.input.display())));
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        if a.input.is_dir() {
+            a.input.join("trace.mf4")
+        } else {
+            a.input.with_extension("mf4")
+        }
+    });
+    let groups = crate::export::mdf4::export_run(&a.input, &out)?;
+    println!("{}: {} channel groups ({})", out.display(), groups.len(), groups.join(", "));
     Ok(ExitCode::SUCCESS)
 }
 

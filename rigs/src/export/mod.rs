@@ -15,11 +15,15 @@
 //! - [`plot_sweep`]: two panels against a swept parameter (fig. 20:
 //!   acceleration overshoot and clutch work vs controller gain).
 //!
+//! - [`mdf4::write_mdf4`]: the recording as ASAM MDF 4 (`trace.mf4`), one
+//!   channel group per process and rate (see [`mdf4`]).
+//!
 //! Figures use plotters' bitmap backend with ab_glyph text; the font is read
 //! once at run time from the system (see [`ensure_font`]).
 
 mod csv;
 mod font;
+pub mod mdf4;
 mod plot;
 #[cfg(test)]
 mod tests;

@@ -262,6 +262,8 @@ fn run_once(
         quiet: true,
         external: vec![],
         connect_timeout: 30.0,
+        no_rt: false,
+        mdf4: false,
     };
     // The exit code only says whether the outcome was "completed"; the
     // expectations decide (a test may expect "halted").
