@@ -1,9 +1,11 @@
 """Dump an MDF 4 file as asammdf reads it, as JSON on stdout, for
 tests/tests/mdf4.rs: the header comment, and per channel group its name,
-comment and channels (name, unit, comment, master flag, raw samples, and the
+comment and channels (name, unit, comment, master flag, raw samples as
+IEEE-754 bit patterns, and the
 value-to-text pairs its conversion gives for the raw values it holds)."""
 
 import json
+import struct
 import sys
 
 from asammdf import MDF
@@ -26,7 +28,11 @@ def main(path):
                 "unit": ch.unit,
                 "comment": ch.comment,
                 "master": ch.channel_type == 2,
-                "samples": [float(x) for x in raw.samples],
+                # IEEE-754 bit patterns: exact through JSON whatever the
+                # reader's float parsing does.
+                "samples": [
+                    struct.unpack("<Q", struct.pack("<d", float(x)))[0] for x in raw.samples
+                ],
                 "texts": None,
             }
             if ch.conversion is not None:

@@ -52,11 +52,12 @@ fn channel<'a>(g: &'a Value, name: &str) -> &'a Value {
         .unwrap_or_else(|| panic!("{}: no channel {name}", g["name"]))
 }
 
+/// A dump's samples (IEEE-754 bit patterns, exact through JSON) as f64.
 fn floats(v: &Value) -> Vec<f64> {
     v.as_array()
         .unwrap()
         .iter()
-        .map(|x| x.as_f64().unwrap())
+        .map(|x| f64::from_bits(x.as_u64().unwrap()))
         .collect()
 }
 
