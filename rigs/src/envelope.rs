@@ -101,7 +101,9 @@ mod tests {
     fn a_demand_above_full_load_is_capped_for_as_long_as_it_lasts() {
         let e = engine();
         let w = 2500.0 * std::f64::consts::PI / 30.0; // 138 Nm full load
-        let demand: Vec<f64> = (0..1000).map(|k| if k < 400 { 50.0 } else { 260.0 }).collect();
+        let demand: Vec<f64> = (0..1000)
+            .map(|k| if k < 400 { 50.0 } else { 260.0 })
+            .collect();
         let speed = vec![w; 1000];
         let c = capped(&e, &demand, &speed, 1e-3);
         assert_eq!(c.len(), 1, "{c:?}");
@@ -123,6 +125,16 @@ mod tests {
         assert!(capped(&e, &[-40.0; 100], &speed, 1e-3).is_empty());
         e.envelope = Switch::Off;
         assert!(capped(&e, &[260.0; 100], &speed, 1e-3).is_empty());
+    }
+
+    #[test]
+    fn rig_list_says_a_capped_demand_is_warned_beside_envelope() {
+        // `rig list` prints the defaults file, comments included.
+        let line = plant_rt::params::DEFAULT_PARAMS_TOML
+            .lines()
+            .find(|l| l.starts_with("envelope"))
+            .unwrap();
+        assert!(line.contains("engine-envelope"), "{line}");
     }
 
     #[test]

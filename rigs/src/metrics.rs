@@ -585,7 +585,10 @@ impl RunTrace {
             .iter()
             .map(|s| s.engine_torque_demand_nm)
             .collect();
-        let speed: Vec<f64> = self.plant[..n].iter().map(|p| p.engine_speed_rad_s).collect();
+        let speed: Vec<f64> = self.plant[..n]
+            .iter()
+            .map(|p| p.engine_speed_rad_s)
+            .collect();
         let capped =
             crate::envelope::capped(&spec.params.engine, &demand, &speed, spec.params.sim.tick_s);
         (!capped.is_empty()).then(|| Warning {

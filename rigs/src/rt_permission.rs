@@ -122,7 +122,10 @@ pub fn probe(loop_binaries: &[std::path::PathBuf]) -> Permission {
     };
     let rtprio = soft_limit(libc::RLIMIT_RTPRIO);
     let (max_priority, priority_because) = if has(own, CAP_SYS_NICE) {
-        (Some(99), if root { "root" } else { "CAP_SYS_NICE" }.to_string())
+        (
+            Some(99),
+            if root { "root" } else { "CAP_SYS_NICE" }.to_string(),
+        )
     } else if has(files, CAP_SYS_NICE) {
         (Some(99), "file capabilities (cap_sys_nice)".to_string())
     } else if rtprio > 0 {
@@ -208,7 +211,12 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> Decision {
             rt: "off",
             rt_priority: None,
             mlockall: t.mlockall,
-            because: if no_rt { "--no-rt" } else { "timing.rt = \"off\"" }.into(),
+            because: if no_rt {
+                "--no-rt"
+            } else {
+                "timing.rt = \"off\""
+            }
+            .into(),
             refused: None,
         };
     }
@@ -262,9 +270,19 @@ mod tests {
     fn permitted(max: Option<i32>, mlock: bool) -> Permission {
         Permission {
             max_priority: max,
-            priority_because: if max.is_some() { "RLIMIT_RTPRIO 50" } else { "not root" }.into(),
+            priority_because: if max.is_some() {
+                "RLIMIT_RTPRIO 50"
+            } else {
+                "not root"
+            }
+            .into(),
             mlock,
-            mlock_because: if mlock { "CAP_IPC_LOCK" } else { "RLIMIT_MEMLOCK 8192 KiB" }.into(),
+            mlock_because: if mlock {
+                "CAP_IPC_LOCK"
+            } else {
+                "RLIMIT_MEMLOCK 8192 KiB"
+            }
+            .into(),
             cpu_dma_latency: false,
         }
     }
@@ -273,7 +291,10 @@ mod tests {
     fn permitted_runs_get_the_rate_monotonic_layout_capped_at_the_limit() {
         let mut s = spec();
         let d = apply(&mut s, false, &permitted(Some(99), true));
-        assert_eq!((d.rt, d.rt_priority, d.refused.clone()), ("granted", Some(80), None));
+        assert_eq!(
+            (d.rt, d.rt_priority, d.refused.clone()),
+            ("granted", Some(80), None)
+        );
         assert!(s.timing.mlockall);
         assert_eq!(s.timing.cpu_dma_latency_us, Some(-1));
         let mut s = spec();
@@ -296,7 +317,10 @@ mod tests {
         let d = apply(&mut s, false, &permitted(None, false));
         assert_eq!(d.rt, "refused");
         let line = d.refused.unwrap();
-        assert!(line.contains("limits.d") && line.contains("setcap"), "{line}");
+        assert!(
+            line.contains("limits.d") && line.contains("setcap"),
+            "{line}"
+        );
         assert_eq!(line.lines().count(), 1);
         assert_eq!(s, before);
         let d = apply(&mut s, true, &permitted(Some(99), true));

@@ -149,7 +149,11 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
         topics: Default::default(),
     };
     if let Some(r) = &recorded {
-        if let Some(o) = r.get("outcome").and_then(Value::as_str).and_then(Outcome::parse) {
+        if let Some(o) = r
+            .get("outcome")
+            .and_then(Value::as_str)
+            .and_then(Outcome::parse)
+        {
             s.outcome = o;
         }
         if let Some(f) = r
@@ -192,7 +196,10 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
             if v.is_empty() {
                 "none".to_string()
             } else {
-                v.iter().map(|w| w.kind.as_str()).collect::<Vec<_>>().join(", ")
+                v.iter()
+                    .map(|w| w.kind.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             }
         };
         println!(
@@ -208,10 +215,7 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
                 println!("  {} {}", c.status.label(), c.describe());
             }
         }
-        println!(
-            "what-if summary: {}",
-            w.out.join("summary.json").display()
-        );
+        println!("what-if summary: {}", w.out.join("summary.json").display());
     }
     Ok(a)
 }

@@ -230,16 +230,29 @@ fn a_demand_above_full_load_is_capped_by_the_engine() {
         assert_eq!(a.warnings.len(), 1, "{:?}", a.warnings);
         let w = &a.warnings[0];
         assert_eq!(w.kind, "engine-envelope");
-        assert!(w.detail.contains("full-load: 260 Nm demanded"), "{}", w.detail);
+        assert!(
+            w.detail.contains("full-load: 260 Nm demanded"),
+            "{}",
+            w.detail
+        );
         // Capped from shortly after the step at 6 s to the end of the run (10 s).
         let capped = rigs::envelope::capped(
             &spec.params.engine,
-            &t.sensors.iter().map(|s| s.engine_torque_demand_nm).collect::<Vec<_>>(),
-            &t.plant.iter().map(|p| p.engine_speed_rad_s).collect::<Vec<_>>(),
+            &t.sensors
+                .iter()
+                .map(|s| s.engine_torque_demand_nm)
+                .collect::<Vec<_>>(),
+            &t.plant
+                .iter()
+                .map(|p| p.engine_speed_rad_s)
+                .collect::<Vec<_>>(),
             spec.params.sim.tick_s,
         );
         assert_eq!(capped.len(), 1);
-        assert!(capped[0].from_s > 6.0 && capped[0].from_s < 6.1, "{capped:?}");
+        assert!(
+            capped[0].from_s > 6.0 && capped[0].from_s < 6.1,
+            "{capped:?}"
+        );
         assert!(capped[0].duration_s > 3.8, "{capped:?}");
         assert!(
             capped[0].delivered_nm <= 148.0 + 1e-9 && capped[0].delivered_nm > 100.0,

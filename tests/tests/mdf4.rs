@@ -77,7 +77,10 @@ fn assert_equals_recording(dump: &Value, rrd: &viewer::rrd::Trace) -> usize {
         let mut entity_times: Option<Vec<f64>> = None;
         for c in &chans[1..] {
             let name = c["name"].as_str().unwrap();
-            assert!(!c["comment"].as_str().unwrap().is_empty(), "{name}: no comment");
+            assert!(
+                !c["comment"].as_str().unwrap().is_empty(),
+                "{name}: no comment"
+            );
             if name.ends_with("_clock") {
                 continue;
             }
@@ -125,7 +128,11 @@ fn a_run_exported_as_mdf4_reads_back_in_asammdf_sample_for_sample() {
     let mf4 = run.out.join("trace.mf4");
     let rrd = viewer::rrd::read_trace(run.trace_path()).unwrap();
     let dump = read_back(&mf4);
-    assert!(dump["version"].as_str().unwrap().starts_with("4."), "{}", dump["version"]);
+    assert!(
+        dump["version"].as_str().unwrap().starts_with("4."),
+        "{}",
+        dump["version"]
+    );
     let names: Vec<&str> = dump["groups"]
         .as_array()
         .unwrap()
@@ -164,10 +171,17 @@ fn a_run_exported_as_mdf4_reads_back_in_asammdf_sample_for_sample() {
         let c = floats(&channel(group(&dump, g), clock)["samples"]);
         assert_eq!(c[0], if clock == "plant_clock" { 0.0 } else { c[0] });
         assert!(c.windows(2).all(|w| w[1] >= w[0]), "{clock} goes back");
-        assert!(c[c.len() - 1] > 0.0 && c[c.len() - 1] < 60.0, "{clock}: {}", c[c.len() - 1]);
+        assert!(
+            c[c.len() - 1] > 0.0 && c[c.len() - 1] < 60.0,
+            "{clock}: {}",
+            c[c.len() - 1]
+        );
     }
     // Value-to-text: the ECU's mode (it goes active at the tip-in) and a flag.
-    let mode = &channel(group(&dump, "controller 100 Hz ECU internals"), "controller.mode")["texts"];
+    let mode = &channel(
+        group(&dump, "controller 100 Hz ECU internals"),
+        "controller.mode",
+    )["texts"];
     assert_eq!(mode["0.0"], "0 idle", "{mode}");
     assert_eq!(mode["1.0"], "1 active", "{mode}");
     let stuck = &channel(group(&dump, "plant 1 kHz"), "clutch.clutch_stuck")["texts"];
@@ -180,7 +194,10 @@ fn a_run_exported_as_mdf4_reads_back_in_asammdf_sample_for_sample() {
     assert!(header.contains(&name), "{header}");
     assert!(header.contains("name=\"scenario\">tip-in<"), "{header}");
     assert!(header.contains("name=\"mode\">lockstep<"), "{header}");
-    assert!(header.contains("nominal_clamp_force_n"), "parameters: {header}");
+    assert!(
+        header.contains("nominal_clamp_force_n"),
+        "parameters: {header}"
+    );
 
     // The same recording from the bare .rrd, to a file of the user's choosing.
     let out = run.tmp.path().join("again.mf4");

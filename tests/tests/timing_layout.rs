@@ -134,6 +134,18 @@ fn realtime_run_records_the_layout_per_process() {
         "the rig pins the logger: {rt}"
     );
     assert_eq!(rt["obtained"]["viewer"]["sched_policy"], "SCHED_OTHER");
+    // RT priority by default where permitted (root here, as in CI): the
+    // rate-monotonic SCHED_FIFO layout and mlockall, granted per process.
+    if clutch_hil_tests::is_root() {
+        assert_eq!(rt["default"]["rt"], "granted", "{rt}");
+        assert_eq!(rt["default"]["rt_priority"], 80, "{rt}");
+        for (p, prio) in [("plant", 80), ("actuator", 79), ("controller", 70)] {
+            let got = &rt["obtained"][p];
+            assert_eq!(got["sched_policy"], "SCHED_FIFO", "obtained.{p}: {rt}");
+            assert_eq!(got["rt_priority"], prio, "obtained.{p}: {rt}");
+            assert_eq!(got["mlockall"], true, "obtained.{p}: {rt}");
+        }
+    }
     // the wake logs: one entry per executed cycle, as many as the summary counts
     for (p, period_ns, phase_ns) in [
         ("plant", 1_000_000, 0),
@@ -208,5 +220,26 @@ fn bad_timing_sections_are_one_line_exit_2_before_anything_runs() {
             !std::path::Path::new(out).join("summary.json").exists(),
             "--set {set}: something ran"
         );
+    }
+}
+
+/// `--no-rt`: the RT layout is not requested even where permitted, and the
+/// summary says why.
+#[test]
+fn no_rt_runs_without_rt_priority() {
+    let run = RigRun::new("tip-in", "realtime")
+        .set("drive.duration_s=1")
+        .arg("--no-rt")
+        .run();
+    run.assert_completed();
+    let rt = &run.summary()["rt"];
+    assert_eq!(rt["default"]["rt"], "off", "{rt}");
+    assert_eq!(rt["default"]["because"], "--no-rt", "{rt}");
+    for p in ["plant", "actuator", "controller"] {
+        assert_eq!(
+            rt["obtained"][p]["sched_policy"], "SCHED_OTHER",
+            "{p}: {rt}"
+        );
+        assert!(rt["requested"][p]["rt_priority"].is_null(), "{p}: {rt}");
     }
 }

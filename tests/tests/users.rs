@@ -181,6 +181,37 @@ fn root_and_another_user_run_rigs_side_by_side() {
     );
     assert!(user_dir.join("iox2").is_dir() && user_dir.join("locks/rig0.lock").is_file());
 
+    // A realtime run of a user without RT permission (no CAP_SYS_NICE,
+    // RLIMIT_RTPRIO 0) runs as before, correctly, and says in one line what
+    // was refused and how to allow it.
+    let rt_out = tmp.path().join("user-rt-run");
+    std::fs::create_dir(&rt_out).unwrap();
+    std::os::unix::fs::chown(&rt_out, Some(uid), Some(gid)).unwrap();
+    let mut rt_args = run_args(&rt_out);
+    rt_args[3] = "realtime".into();
+    // Not --quiet: the refusal is printed unless the user asked for silence.
+    rt_args.retain(|a| a != "--quiet");
+    let o = rig(&bins, Some((uid, gid)), &rt_args, None)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{USER} realtime: {}", show(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let refused: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains("SCHED_FIFO not permitted"))
+        .collect();
+    assert_eq!(refused.len(), 1, "{err}");
+    assert!(
+        refused[0].contains("limits.d") && refused[0].contains("setcap"),
+        "{err}"
+    );
+    assert_eq!(outcome(&rt_out).0, "completed");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rt_out.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["rt"]["default"]["rt"], "refused", "{}", s["rt"]);
+    assert_eq!(s["rt"]["obtained"]["plant"]["sched_policy"], "SCHED_OTHER");
+
     // A runtime directory that is not the user's (here: root's, planted in
     // the user's TMPDIR) is refused with one line naming it.
     let planted_tmp = tmp.path().join("planted");

@@ -54,8 +54,14 @@ fn a_what_if_on_a_realtime_recording_prints_both_sides_and_writes_its_summary() 
     let (code, stdout, stderr, out) = what_if(&run.out);
     println!("{stdout}");
     assert_eq!(code, 0, "{stdout}\n{stderr}");
-    assert!(stdout.contains("metric") && stdout.contains("what-if"), "{stdout}");
-    assert!(stdout.contains("[expect]: the scenario has none"), "{stdout}");
+    assert!(
+        stdout.contains("metric") && stdout.contains("what-if"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("[expect]: the scenario has none"),
+        "{stdout}"
+    );
 
     let recorded = run.summary();
     let s = json(&out.join("summary.json"));
@@ -66,7 +72,11 @@ fn a_what_if_on_a_realtime_recording_prints_both_sides_and_writes_its_summary() 
     assert_eq!(s["parameters"]["controller_params"]["gain"], 300.0, "{s}");
     assert_eq!(s["outcome"], recorded["outcome"]);
     // The recorded side is the run's own summary (same code, same signals).
-    for m in ["clutch_work_j", "accel_p2p_first_mps2", "max_slip_speed_rad_s"] {
+    for m in [
+        "clutch_work_j",
+        "accel_p2p_first_mps2",
+        "max_slip_speed_rad_s",
+    ] {
         let a = recorded["metrics"][m].as_f64().unwrap();
         let r = &report["metrics"][m];
         assert!(
@@ -77,7 +87,10 @@ fn a_what_if_on_a_realtime_recording_prints_both_sides_and_writes_its_summary() 
     }
     // A lower gain lets the clutch slip longer: more work, and said in %.
     let w = &report["metrics"]["clutch_work_j"];
-    let (a, b) = (w["recorded"].as_f64().unwrap(), w["what_if"].as_f64().unwrap());
+    let (a, b) = (
+        w["recorded"].as_f64().unwrap(),
+        w["what_if"].as_f64().unwrap(),
+    );
     assert!(b > a * 1.5, "{w}");
     let pct = w["change_pct"].as_f64().unwrap();
     assert!((pct - 100.0 * (b - a) / a).abs() < 1e-9, "{w}");
@@ -86,7 +99,10 @@ fn a_what_if_on_a_realtime_recording_prints_both_sides_and_writes_its_summary() 
     assert_eq!(cells[2], format!("{pct:+.1}"), "{cells:?}");
     // The what-if's summary carries the replayed schedule's link ages.
     assert!(
-        s["timing"]["links"]["sensors_controller"]["uses"].as_u64().unwrap() > 0,
+        s["timing"]["links"]["sensors_controller"]["uses"]
+            .as_u64()
+            .unwrap()
+            > 0,
         "{s}"
     );
 }
@@ -107,10 +123,7 @@ fn a_what_if_is_checked_against_the_scenarios_expect() {
         stdout.contains("FAIL metrics.clutch_work_j < 400: measured"),
         "{stdout}"
     );
-    assert!(
-        stdout.contains("PASS outcome == completed"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("PASS outcome == completed"), "{stdout}");
     // Timing bounds do not apply to a what-if (no real-time loops).
     assert!(
         stdout.contains("SKIP timing.plant.deadline_misses <= 10"),
@@ -124,7 +137,10 @@ fn a_what_if_is_checked_against_the_scenarios_expect() {
         .filter(|c| c["status"] == "fail")
         .map(|c| c["expectation"].as_str().unwrap())
         .collect();
-    assert!(failed.contains(&"metrics.clutch_work_j < 400"), "{failed:?}");
+    assert!(
+        failed.contains(&"metrics.clutch_work_j < 400"),
+        "{failed:?}"
+    );
     assert!(out.join("summary.json").exists());
 
     // The recording replayed as recorded is not a what-if: no table, exit 0.

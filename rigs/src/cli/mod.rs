@@ -418,7 +418,10 @@ pub fn export(a: ExportArgs) -> anyhow::Result<ExitCode> {
         return Err(bad("rig export: say which format: --mdf4"));
     }
     if !a.input.exists() {
-        return Err(bad(format!("{}: no such run folder or .rrd", a.input.display())));
+        return Err(bad(format!(
+            "{}: no such run folder or .rrd",
+            a.input.display()
+        )));
     }
     let out = a.out.clone().unwrap_or_else(|| {
         if a.input.is_dir() {
@@ -428,7 +431,12 @@ pub fn export(a: ExportArgs) -> anyhow::Result<ExitCode> {
         }
     });
     let groups = crate::export::mdf4::export_run(&a.input, &out)?;
-    println!("{}: {} channel groups ({})", out.display(), groups.len(), groups.join(", "));
+    println!(
+        "{}: {} channel groups ({})",
+        out.display(),
+        groups.len(),
+        groups.join(", ")
+    );
     Ok(ExitCode::SUCCESS)
 }
 

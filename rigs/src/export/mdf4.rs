@@ -176,7 +176,10 @@ fn header_xml(h: &Header) -> String {
     if let Some(m) = &h.mode {
         props.push(("mode".into(), m.clone()));
     }
-    let mut s = format!("<HDcomment><TX>{}</TX><common_properties>", xml(&h.recording_name));
+    let mut s = format!(
+        "<HDcomment><TX>{}</TX><common_properties>",
+        xml(&h.recording_name)
+    );
     for (k, v) in props {
         s += &format!("<e name=\"{}\">{}</e>", xml(&k), xml(&v));
     }
@@ -253,7 +256,11 @@ pub fn layout_of(t: &viewer::rrd::Trace) -> Vec<ChannelGroupSpec> {
 /// Writes `t` as MDF 4 to `out`. Returns the channel groups written (a group
 /// whose entities the recording lacks, e.g. a controller that never sent, is
 /// left out).
-pub fn write_mdf4(t: &viewer::rrd::Trace, header: &Header, out: &Path) -> anyhow::Result<Vec<String>> {
+pub fn write_mdf4(
+    t: &viewer::rrd::Trace,
+    header: &Header,
+    out: &Path,
+) -> anyhow::Result<Vec<String>> {
     let origin_ns = t
         .series(signals::PLANT_BUS.entity, "sent [ns]")
         .and_then(|(_, v)| v.first().copied())
@@ -261,9 +268,12 @@ pub fn write_mdf4(t: &viewer::rrd::Trace, header: &Header, out: &Path) -> anyhow
     let path = out.to_str().context("MDF4 output path is not UTF-8")?;
     let mut w = MdfWriter::new(path).map_err(mdf)?;
     w.init_mdf_file().map_err(mdf)?;
-    let md = MetadataBlock::new(&header_xml(header)).to_bytes().map_err(mdf)?;
+    let md = MetadataBlock::new(&header_xml(header))
+        .to_bytes()
+        .map_err(mdf)?;
     w.write_block_with_id(&md, "md_header").map_err(mdf)?;
-    w.update_block_link("hd_block", 64, "md_header").map_err(mdf)?;
+    w.update_block_link("hd_block", 64, "md_header")
+        .map_err(mdf)?;
     let fh = FileHistoryBlock::now().to_bytes().map_err(mdf)?;
     w.write_block_with_id(&fh, "fh_0").map_err(mdf)?;
     w.update_block_link("hd_block", 32, "fh_0").map_err(mdf)?;
@@ -282,7 +292,9 @@ pub fn write_mdf4(t: &viewer::rrd::Trace, header: &Header, out: &Path) -> anyhow
         if !present {
             continue;
         }
-        let Some(r) = rows(t, &g, origin_ns)? else { continue };
+        let Some(r) = rows(t, &g, origin_ns)? else {
+            continue;
+        };
         let cg = w.add_channel_group(None, |_| {}).map_err(mdf)?;
         w.set_channel_group_name(&cg, &g.name).map_err(mdf)?;
         w.set_channel_group_comment(&cg, &g.comment).map_err(mdf)?;
@@ -291,24 +303,32 @@ pub fn write_mdf4(t: &viewer::rrd::Trace, header: &Header, out: &Path) -> anyhow
             ch.data_type = DataType::FloatLE;
             ch.bit_count = 64;
         };
-        let master = w.add_channel(&cg, None, |ch| f64_channel(ch, "sim_time")).map_err(mdf)?;
+        let master = w
+            .add_channel(&cg, None, |ch| f64_channel(ch, "sim_time"))
+            .map_err(mdf)?;
         w.set_time_channel(&master).map_err(mdf)?;
         w.set_channel_unit(&master, "s").map_err(mdf)?;
         w.set_channel_comment(&master, "simulated time of each sample (its header's sim_time_ns), the recording's sim_time timeline").map_err(mdf)?;
         let mut prev = master;
         if r.clock_s.is_some() {
-            let cn = w.add_channel(&cg, Some(&prev), |ch| f64_channel(ch, g.clock_name)).map_err(mdf)?;
+            let cn = w
+                .add_channel(&cg, Some(&prev), |ch| f64_channel(ch, g.clock_name))
+                .map_err(mdf)?;
             w.set_channel_unit(&cn, "s").map_err(mdf)?;
             w.set_channel_comment(&cn, "the sending process's own CLOCK_MONOTONIC stamp of each sample (header.sent_ns), since the plant's first sample").map_err(mdf)?;
             prev = cn;
         }
         for c in &g.channels {
-            let cn = w.add_channel(&cg, Some(&prev), |ch| f64_channel(ch, &c.name)).map_err(mdf)?;
+            let cn = w
+                .add_channel(&cg, Some(&prev), |ch| f64_channel(ch, &c.name))
+                .map_err(mdf)?;
             w.set_channel_unit(&cn, c.unit).map_err(mdf)?;
             w.set_channel_comment(&cn, &c.comment).map_err(mdf)?;
             if !c.texts.is_empty() {
-                let pairs: Vec<(i64, &str)> = c.texts.iter().map(|(v, s)| (*v, s.as_str())).collect();
-                w.add_value_to_text_conversion(&pairs, "", Some(&cn)).map_err(mdf)?;
+                let pairs: Vec<(i64, &str)> =
+                    c.texts.iter().map(|(v, s)| (*v, s.as_str())).collect();
+                w.add_value_to_text_conversion(&pairs, "", Some(&cn))
+                    .map_err(mdf)?;
             }
             prev = cn;
         }
@@ -367,24 +387,42 @@ mod tests {
     #[test]
     fn the_layout_covers_every_schema_signal_once_per_entity() {
         let l = layout(&["plant", "actuator", "controller"]);
-        let names: Vec<&str> = l.iter().flat_map(|g| g.channels.iter().map(|c| c.name.as_str())).collect();
+        let names: Vec<&str> = l
+            .iter()
+            .flat_map(|g| g.channels.iter().map(|c| c.name.as_str()))
+            .collect();
         let mut unique = names.clone();
         unique.sort_unstable();
         unique.dedup();
         assert_eq!(names.len(), unique.len(), "duplicate channel names");
-        let expected: usize = signals::PLANT.iter().map(|g| g.signals.len()).sum::<usize>()
+        let expected: usize = signals::PLANT
+            .iter()
+            .map(|g| g.signals.len())
+            .sum::<usize>()
             + signals::SENSORS.signals.len()
             + signals::ACTUATOR.signals.len()
             + signals::CONTROLLER.signals.len()
             + signals::COMMAND.signals.len()
             + 3 * signals::TIMING.signals.len();
         assert_eq!(names.len(), expected);
-        let mode = l[2].channels.iter().find(|c| c.name == "controller.mode").unwrap();
+        let mode = l[2]
+            .channels
+            .iter()
+            .find(|c| c.name == "controller.mode")
+            .unwrap();
         assert_eq!(mode.texts[1], (1, "1 active".to_string()));
         assert_eq!(mode.texts.len(), 4);
-        let stuck = l[0].channels.iter().find(|c| c.name == "clutch.clutch_stuck").unwrap();
+        let stuck = l[0]
+            .channels
+            .iter()
+            .find(|c| c.name == "clutch.clutch_stuck")
+            .unwrap();
         assert_eq!(stuck.texts.len(), 2);
-        let accel = l[0].channels.iter().find(|c| c.name == "vehicle.vehicle_accel").unwrap();
+        let accel = l[0]
+            .channels
+            .iter()
+            .find(|c| c.name == "vehicle.vehicle_accel")
+            .unwrap();
         assert_eq!((accel.unit, accel.texts.len()), ("m/s²", 0));
     }
 
