@@ -3,7 +3,8 @@
 //! `mdfRead`). Written with the `mdf4-rs` crate.
 //!
 //! Layout:
-//! - one data group with one channel group per process and rate: `plant
+//! - one channel group (each in its own data group, as sorted MDF files
+//!   have it) per process and rate: `plant
 //!   1 kHz` (`/engine`, `/clutch`, `/driveline`, `/vehicle`, `/plant`,
 //!   `/sensors`), `actuator 1 kHz`, `controller 100 Hz ECU internals`
 //!   (`/controller`), `controller 100 Hz command` (`/command`: the hold
