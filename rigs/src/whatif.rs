@@ -55,7 +55,7 @@ impl Row {
     }
 }
 
-/// Every metric of both runs, by name (as `summary.json` lists them).
+/// Every metric of both runs, in alphabetical order of name.
 pub fn rows(recorded: &crate::metrics::Metrics, what_if: &crate::metrics::Metrics) -> Vec<Row> {
     let (a, b) = (json!(recorded), json!(what_if));
     let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else {
