@@ -13,11 +13,19 @@ const LAYERS: &[&[&str]] = &[
     &["ui"],
     &["spec"],
     &["error", "trace"],
+    &["envelope"],
     &["metrics", "links"],
     &["summary"],
-    &["expect", "claims", "inprocess", "external", "replay"],
+    &[
+        "expect",
+        "claims",
+        "inprocess",
+        "external",
+        "replay",
+        "whatif",
+    ],
     &["orchestrate", "export"],
-    &["bench", "bench_figures", "report"],
+    &["bench", "bench_figures", "report", "rt_permission"],
     &["cli"],
     &["suite", "paper"],
 ];
@@ -26,6 +34,8 @@ const LAYERS: &[&[&str]] = &[
 const SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("claims", "inprocess"),
     ("replay", "inprocess"),
+    ("replay", "whatif"),
+    ("whatif", "expect"),
     ("bench_figures", "bench"),
     ("report", "claims"),
 ];
