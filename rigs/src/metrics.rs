@@ -11,6 +11,9 @@ use serde::{Deserialize, Serialize};
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;
 
+mod judged;
+pub use judged::{BUMP_AFTER_S, RESIDUAL_WINDOW_S, SHUFFLE_BAND};
+
 /// Low-pass corner for the acceleration metrics [Hz].
 pub const ACCEL_FILTER_HZ: f64 = 15.0;
 
@@ -39,6 +42,9 @@ pub struct Signals {
     pub ecu: Vec<EcuSample>,
     /// The speed the engine's fuel cut starts at [rad/s], for the rev-limiter warning.
     pub rev_limit_rad_s: Option<f64>,
+    /// The locked driveline's shuffle mode [Hz] (the simplified model of
+    /// §2.6): an oscillation far from it is not reported as the shuffle.
+    pub shuffle_model_hz: Option<f64>,
 }
 
 /// One ECU step as recorded (`/controller`).
@@ -58,7 +64,7 @@ pub struct EcuSample {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Warning {
     /// "never-locked-up", "ended-slipping", "limit-cycle", "failsafe",
-    /// "handback-timeout", "rev-limiter", "trace-incomplete".
+    /// "handback-timeout", "rev-limiter", "trace-incomplete", "engine-envelope".
     pub kind: String,
     pub detail: String,
 }
@@ -74,12 +80,15 @@ pub mod warning {
     /// The rig could not establish the trace's counts or link ages (the
     /// logger wrote no status, or the recording lacks its consumption map).
     pub const TRACE_INCOMPLETE: &str = "trace-incomplete";
+    /// The engine's envelope capped the scenario's torque demand
+    /// (`crate::envelope`): demanded vs delivered, for how long.
+    pub const ENGINE_ENVELOPE: &str = "engine-envelope";
     /// The ECU published no `controller/state` (an external ECU need not):
     /// the figures that need its mode and sensing counts are null.
     pub const ECU_STATE_MISSING: &str = "ecu-state-missing";
     /// An external process stopped delivering before the end of the run.
     pub const EXTERNAL_STOPPED: &str = "external-stopped";
-    pub const ALL: [&str; 9] = [
+    pub const ALL: [&str; 10] = [
         NEVER_LOCKED_UP,
         ENDED_SLIPPING,
         LIMIT_CYCLE,
@@ -87,6 +96,7 @@ pub mod warning {
         HANDBACK_TIMEOUT,
         REV_LIMITER,
         TRACE_INCOMPLETE,
+        ENGINE_ENVELOPE,
         ECU_STATE_MISSING,
         EXTERNAL_STOPPED,
     ];
@@ -165,6 +175,20 @@ pub struct Metrics {
     /// ECU sensing: sensor samples seen twice (held) and late (a sample missed).
     pub ecu_repeated_samples: Option<u64>,
     pub ecu_late_samples: Option<u64>,
+    /// The shunt: peak above the final acceleration while the controller
+    /// acts (event → start of the hand-back, or the end of the run without
+    /// one), % of the step. Unlike `accel_overshoot_pct`, never the
+    /// hand-back's lock-up bump.
+    #[serde(default)]
+    pub shunt_overshoot_pct: Option<f64>,
+    /// Peak above the final acceleration from the hand-back's start to
+    /// 0.5 s after it ends, % of the step; null without a hand-back.
+    #[serde(default)]
+    pub handback_bump_pct: Option<f64>,
+    /// RMS of (a − a_final) over 0.3–2 s after the event [m/s²]: the
+    /// oscillation left after the first shunt.
+    #[serde(default)]
+    pub residual_rms_mps2: Option<f64>,
 }
 
 /// 2nd-order Butterworth low-pass, forward then backward.
@@ -208,6 +232,7 @@ fn mean(x: &[f64]) -> f64 {
 pub fn compute(s: &Signals) -> Metrics {
     let mut m = acceleration_metrics(s);
     clutch_and_ecu(s, &mut m);
+    judged::judged(s, &mut m);
     m
 }
 
@@ -580,6 +605,7 @@ impl RunTrace {
                 })
                 .collect(),
             rev_limit_rad_s,
+            shuffle_model_hz: None,
         }
     }
 
@@ -591,7 +617,10 @@ impl RunTrace {
     pub fn analyse(&self, spec: &RunSpec) -> Analysis {
         let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
             .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
-        let mut a = analyse(&self.signals(spec.params.sim.tick_s, rev_limit));
+        let mut s = self.signals(spec.params.sim.tick_s, rev_limit);
+        s.shuffle_model_hz = shuffle_model_hz(spec);
+        let mut a = analyse(&s);
+        a.warnings.extend(self.envelope_warning(spec));
         if self.controller.is_empty() && !self.commands.is_empty() {
             a.warnings.push(Warning {
                 kind: warning::ECU_STATE_MISSING.into(),
@@ -603,6 +632,40 @@ impl RunTrace {
         }
         a
     }
+
+    /// An `engine-envelope` warning where the engine could not deliver the
+    /// scenario's demand (one line per limit that capped it).
+    pub fn envelope_warning(&self, spec: &RunSpec) -> Option<Warning> {
+        let n = self.sensors.len().min(self.plant.len());
+        let demand: Vec<f64> = self.sensors[..n]
+            .iter()
+            .map(|s| s.engine_torque_demand_nm)
+            .collect();
+        let speed: Vec<f64> = self.plant[..n]
+            .iter()
+            .map(|p| p.engine_speed_rad_s)
+            .collect();
+        let capped =
+            crate::envelope::capped(&spec.params.engine, &demand, &speed, spec.params.sim.tick_s);
+        (!capped.is_empty()).then(|| Warning {
+            kind: warning::ENGINE_ENVELOPE.to_string(),
+            detail: format!(
+                "the engine could not deliver the demand: {}",
+                capped
+                    .iter()
+                    .map(crate::envelope::Capped::describe)
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+        })
+    }
+}
+
+/// The shuffle mode of the run's driveline in its gear (simplified model, §2.6) [Hz].
+pub fn shuffle_model_hz(spec: &RunSpec) -> Option<f64> {
+    plant_rt::SimplifiedModel::new(&spec.params, spec.drive.gear)
+        .ok()
+        .map(|m| m.shuffle_freq_hz())
 }
 
 /// The metrics that need the ECU's own telemetry (`controller/state`: its
@@ -631,7 +694,7 @@ mod tests {
     use super::*;
 
     /// A second-order step response with known frequency and damping.
-    fn synthetic(freq_hz: f64, zeta: f64) -> Signals {
+    pub(super) fn synthetic(freq_hz: f64, zeta: f64) -> Signals {
         let dt = 1e-3;
         let wn = 2.0 * std::f64::consts::PI * freq_hz / (1.0 - zeta * zeta).sqrt();
         let wd = wn * (1.0 - zeta * zeta).sqrt();
