@@ -19,6 +19,7 @@ pub mod metrics;
 pub mod orchestrate;
 pub mod replay;
 pub mod report;
+pub mod search;
 pub mod spec;
 pub mod suite;
 pub mod summary;

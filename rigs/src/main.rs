@@ -39,6 +39,8 @@ enum Cmd {
     Resolve(cli::ResolveArgs),
     /// Run the scenarios that have expectations ([expect]) as a test suite; `rig test merge` joins reports.
     Test(rigs::suite::TestArgs),
+    /// Falsify a scenario's [expect] over link faults and parameters, shrink the failure, keep it as a regression case; --boundary: the tolerance boundary.
+    Search(rigs::search::SearchArgs),
     #[command(name = "__bench-pong", hide = true)]
     BenchPong {
         #[arg(long)]
@@ -79,6 +81,7 @@ fn main() -> ExitCode {
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),
         Cmd::Test(a) => rigs::suite::test(a),
+        Cmd::Search(a) => rigs::search::cmd(a),
         Cmd::BenchPong { instance, mode } => cli::bench_pong(&instance, &mode),
     };
     match result {

@@ -113,6 +113,9 @@ struct ScenarioFile {
     expect: Option<toml::Table>,
     #[serde(default)]
     test: Option<toml::Table>,
+    /// `rig search`: the perturbations to search over (see `crate::search`).
+    #[serde(default)]
+    search: Option<toml::Table>,
 }
 
 /// The `[expect]` and `[test]` tables of a scenario file, as written
@@ -123,6 +126,7 @@ pub struct ScenarioTables {
     pub file: String,
     pub expect: Option<toml::Table>,
     pub test: Option<toml::Table>,
+    pub search: Option<toml::Table>,
 }
 
 impl RunSpec {
@@ -150,49 +154,13 @@ impl RunSpec {
         controller: Option<&str>,
         sets: &[String],
     ) -> Result<(RunSpec, ScenarioTables), SpecError> {
-        let (file, text, source) = match BUILTIN.iter().find(|(n, _)| *n == scenario) {
-            Some((name, text)) => (
-                format!("{name} (built-in)"),
-                text.to_string(),
-                "built-in".to_string(),
-            ),
-            None => {
-                let path = Path::new(scenario);
-                let text = std::fs::read_to_string(path).map_err(|e| SpecError {
-                    file: scenario.to_string(),
-                    key: "(file)".into(),
-                    reason: if path.exists() {
-                        one_line(&e.to_string())
-                    } else {
-                        format!(
-                            "no such file, and not a built-in scenario ({})",
-                            builtin_names()
-                        )
-                    },
-                })?;
-                (scenario.to_string(), text, scenario.to_string())
-            }
-        };
+        let (file, mut doc, source) = scenario_document(scenario)?;
         let err = |key: &str, reason: String| SpecError {
             file: file.clone(),
             key: key.to_string(),
             reason,
         };
-        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| {
-            let pe = toml_error(&text, &e);
-            err(&pe.key, pe.reason)
-        })?;
-        for set in sets {
-            let mapped = match set.split_once('.') {
-                Some((first, _)) if DRIVELINE_SECTIONS.contains(&first) => format!("params.{set}"),
-                _ => set.clone(),
-            };
-            apply_override(&mut doc, &mapped).map_err(|e| SpecError {
-                file: "--set".into(),
-                key: e.key,
-                reason: e.reason,
-            })?;
-        }
+        apply_sets(&mut doc, sets)?;
         if let Some(c) = controller {
             apply_override(&mut doc, &format!("controller.name=\"{c}\"")).map_err(|e| {
                 SpecError {
@@ -207,6 +175,7 @@ impl RunSpec {
             file: file.clone(),
             expect: f.expect.clone(),
             test: f.test.clone(),
+            search: f.search.clone(),
         };
         f.drive
             .validate()
@@ -301,6 +270,72 @@ impl RunSpec {
         };
         Ok((spec, tables))
     }
+}
+
+/// A scenario's TOML document as written (built-in name or path), with the
+/// name error messages use and its source ("built-in" or the path).
+pub fn scenario_document(scenario: &str) -> Result<(String, toml::Value, String), SpecError> {
+        let (file, text, source) = match BUILTIN.iter().find(|(n, _)| *n == scenario) {
+        Some((name, text)) => (
+            format!("{name} (built-in)"),
+            text.to_string(),
+            "built-in".to_string(),
+        ),
+        None => {
+            let path = Path::new(scenario);
+            let text = std::fs::read_to_string(path).map_err(|e| SpecError {
+                file: scenario.to_string(),
+                key: "(file)".into(),
+                reason: if path.exists() {
+                    one_line(&e.to_string())
+                } else {
+                    format!(
+                        "no such file, and not a built-in scenario ({})",
+                        builtin_names()
+                    )
+                },
+            })?;
+            (scenario.to_string(), text, scenario.to_string())
+        }
+    };
+    let err = |key: &str, reason: String| SpecError {
+        file: file.clone(),
+        key: key.to_string(),
+        reason,
+    };
+    let doc: toml::Value = toml::from_str(&text).map_err(|e| {
+        let pe = toml_error(&text, &e);
+        err(&pe.key, pe.reason)
+    })?;
+    Ok((file, doc, source))
+}
+
+/// Where a `--set` key's value lives in the resolved [`RunSpec`]'s JSON
+/// (`run.json`): `controller.gain` → `controller_params.gain`,
+/// `clutch.mu_slip` → `params.clutch.mu_slip`, the rest as written.
+pub fn spec_path(key: &str) -> String {
+    match key.split_once('.') {
+        Some(("controller", rest)) => format!("controller_params.{rest}"),
+        Some((first, _)) if DRIVELINE_SECTIONS.contains(&first) => format!("params.{key}"),
+        _ => key.to_string(),
+    }
+}
+
+/// Applies `--set KEY=VALUE` overrides to a scenario document (driveline keys
+/// may omit the `params.` prefix), as [`RunSpec::resolve`] does.
+pub fn apply_sets(doc: &mut toml::Value, sets: &[String]) -> Result<(), SpecError> {
+    for set in sets {
+        let mapped = match set.split_once('.') {
+            Some((first, _)) if DRIVELINE_SECTIONS.contains(&first) => format!("params.{set}"),
+            _ => set.clone(),
+        };
+        apply_override(doc, &mapped).map_err(|e| SpecError {
+            file: "--set".into(),
+            key: e.key,
+            reason: e.reason,
+        })?;
+    }
+    Ok(())
 }
 
 /// Builds every link as the loops do, so a delay longer than a link holds is

@@ -325,6 +325,30 @@ impl Summary {
 
     /// Write atomically (temp file + rename) so a reader never sees half a
     /// file; a failure (a full disk) names the file and leaves no temp file.
+    /// The summary of an in-process run (no files, no wall time): its
+    /// metrics and warnings, and the link ages the schedule gives (no
+    /// real-time loops, so no other timing).
+    pub fn of_inprocess(
+        spec: &RunSpec,
+        trace: &crate::trace::RunTrace,
+        analysis: crate::metrics::Analysis,
+    ) -> Result<Summary, hil_bus::error::FieldError> {
+        let mut s = Summary::new(spec, "inprocess");
+        s.metrics = analysis.metrics;
+        s.warnings = analysis.warnings;
+        let ecu_period_ticks = spec
+            .controller_params
+            .period_ticks(spec.params.sim.tick_s)?;
+        s.timing = Some(TimingBlock {
+            links: crate::links::LinksBlock::from_map(crate::links::from_trace(
+                trace,
+                ecu_period_ticks,
+            )),
+            ..Default::default()
+        });
+        Ok(s)
+    }
+
     pub fn write(&self, path: &std::path::Path) -> anyhow::Result<()> {
         let text = serde_json::to_string_pretty(self)? + "\n";
         hil_bus::files::write_atomic(path, text.as_bytes())?;

@@ -20,6 +20,7 @@ const LAYERS: &[&[&str]] = &[
     &["bench", "bench_figures", "report"],
     &["cli"],
     &["suite"],
+    &["search"],
 ];
 
 /// Allowed uses inside one layer (user → used).

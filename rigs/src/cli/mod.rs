@@ -207,19 +207,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let (summary, trace) = match a.mode {
         Mode::Inprocess => {
             let (trace, analysis) = run_inprocess(&spec)?;
-            let mut s = Summary::new(&spec, "inprocess");
-            s.metrics = analysis.metrics;
-            s.warnings = analysis.warnings;
-            // No real-time loops: only the link ages the schedule gives.
-            s.timing = Some(crate::summary::TimingBlock {
-                links: crate::links::LinksBlock::from_map(crate::links::from_trace(
-                    &trace,
-                    spec.controller_params
-                        .period_ticks(spec.params.sim.tick_s)
-                        .map_err(bad)?,
-                )),
-                ..Default::default()
-            });
+            let mut s = Summary::of_inprocess(&spec, &trace, analysis).map_err(bad)?;
             let samples = write_rrd(
                 &trace,
                 &dir.join("trace.rrd"),

@@ -167,6 +167,43 @@ impl Bound {
             Bound::Approx { value, tol } => (x - value).abs() <= tol,
         }
     }
+
+    /// Robustness of `x` against this bound, in the figure's unit: how far
+    /// inside (> 0) or outside (< 0) of it `x` lies. A strict bound met with
+    /// equality and an equality missed are negative; `==` met is 0 and `!=`
+    /// met is the distance. The sign says what [`Bound::holds`] says except
+    /// at a strict bound's edge (0 there, and failing).
+    pub fn margin(&self, x: f64) -> f64 {
+        match *self {
+            Bound::Lt { value } | Bound::Le { value } => value - x,
+            Bound::Gt { value } | Bound::Ge { value } => x - value,
+            Bound::Eq { value } => -(x - value).abs(),
+            Bound::Ne { value } => (x - value).abs(),
+            Bound::Range { low, high } => (x - low).min(high - x),
+            Bound::Approx { value, tol } => tol - (x - value).abs(),
+        }
+    }
+
+    /// The scale margins of this bound are compared at (so a margin of 0.1
+    /// m/s² and one of 3 deadline misses can be ranked): the bound's own
+    /// size, or 1 for a bound at 0.
+    pub fn scale(&self) -> f64 {
+        let s = match *self {
+            Bound::Lt { value }
+            | Bound::Le { value }
+            | Bound::Gt { value }
+            | Bound::Ge { value }
+            | Bound::Eq { value }
+            | Bound::Ne { value } => value.abs(),
+            Bound::Range { low, high } => 0.5 * (high - low),
+            Bound::Approx { value, tol } => tol.max(value.abs() * 1e-3),
+        };
+        if s > 0.0 && s.is_finite() {
+            s
+        } else {
+            1.0
+        }
+    }
 }
 
 impl fmt::Display for Bound {
@@ -859,6 +896,28 @@ mod tests {
     fn parse(text: &str) -> Result<Expectations, SpecError> {
         let t: toml::Table = toml::from_str(text).unwrap();
         Expectations::parse("t.toml", Path::new("."), &t, true)
+    }
+
+    #[test]
+    fn margins_are_signed_distances_to_the_bound() {
+        let m = |b: &str, x: f64| Bound::parse(b).unwrap().margin(x);
+        assert_eq!(m("< 0.2", 0.15), 0.2 - 0.15);
+        assert_eq!(m("< 0.2", 0.3), 0.2 - 0.3);
+        assert_eq!(m(">= 5", 7.0), 2.0);
+        assert_eq!(m("1..3", 1.5), 0.5);
+        assert_eq!(m("1..3", 3.5), -0.5);
+        assert_eq!(m("2 +- 0.5", 2.25), 0.25);
+        assert_eq!(m("== 4", 4.0), 0.0);
+        assert_eq!(m("== 4", 5.0), -1.0);
+        assert_eq!(m("!= 4", 5.0), 1.0);
+        // The sign agrees with `holds` away from the edges.
+        for (b, x) in [("< 0.2", 0.1), ("< 0.2", 0.25), ("1..3", 0.0), ("2 +- 0.5", 3.0)] {
+            let bound = Bound::parse(b).unwrap();
+            assert_eq!(bound.margin(x) > 0.0, bound.holds(x), "{b} at {x}");
+        }
+        assert_eq!(Bound::parse("<= 10").unwrap().scale(), 10.0);
+        assert_eq!(Bound::parse("<= 0").unwrap().scale(), 1.0);
+        assert_eq!(Bound::parse("1..3").unwrap().scale(), 1.0);
     }
 
     #[test]

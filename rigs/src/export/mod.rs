@@ -14,16 +14,20 @@
 //!   colour ("with vs without controller").
 //! - [`plot_sweep`]: two panels against a swept parameter (fig. 20:
 //!   acceleration overshoot and clutch work vs controller gain).
+//! - [`plot_map`]: the pass/fail map of a tolerance boundary (`rig search
+//!   --boundary`).
 //!
 //! Figures use plotters' bitmap backend with ab_glyph text; the font is read
 //! once at run time from the system (see [`ensure_font`]).
 
 mod csv;
 mod font;
+mod map;
 mod plot;
 #[cfg(test)]
 mod tests;
 
 pub use csv::{controller_csv_header, plant_csv_header, write_csv, CONTROLLER_CSV, PLANT_CSV};
 pub use font::{ensure_font, DEFAULT_FONT, FONT_ENV};
+pub use map::{plot_map, MapCell, MAP_FIGURE_PX};
 pub use plot::{event_time_s, plot_run, plot_sweep, PlotOptions, RUN_FIGURE_PX, SWEEP_FIGURE_PX};

@@ -1,0 +1,407 @@
+//! `rig search`: falsify a scenario's `[expect]` over a space of timing and
+//! fault perturbations, shrink the failure to the smallest case, keep it as
+//! a regression scenario, and confirm it on the real processes.
+//!
+//! - [`space`]: the knobs (`[search]` table or the default link-fault space)
+//! - [`eval`]: one candidate, run in process and judged with its margin
+//! - [`explore`]: sampling, then margin-guided mutation; partitions
+//! - [`shrink`]: fewest knobs, then smallest magnitudes
+//! - [`boundary`]: `--boundary A[,B]`, bisection and the pass/fail map
+//! - [`regress`]: the regression scenario file
+//! - [`report`]: `search.json`, the table, `rig search merge`
+
+pub mod boundary;
+pub mod eval;
+pub mod explore;
+pub mod regress;
+pub mod report;
+pub mod shrink;
+pub mod space;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use serde_json::Value;
+
+use crate::error::bad;
+use crate::spec::{Mode, RunSpec};
+use crate::suite::partition::Partition;
+use crate::suite::report::Status;
+use crate::suite::runner::{self, RunConfig};
+use eval::Target;
+use explore::{Budget, Point};
+use report::{Confirmation, SearchReport};
+
+/// Default budget when neither `--budget` nor `[search] budget` gives one.
+pub const DEFAULT_BUDGET: usize = 200;
+
+#[derive(Args, Debug, Clone)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct SearchArgs {
+    #[command(subcommand)]
+    pub cmd: Option<SearchCmd>,
+    /// Scenario file with an [expect] table (and optionally [search]).
+    #[arg(required = true)]
+    pub scenario: Option<String>,
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Override a parameter of every candidate: KEY=VALUE (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Candidates to run (default: [search] budget, else 200).
+    #[arg(long, value_name = "N")]
+    pub budget: Option<usize>,
+    /// Stop after this much wall time [s] (then not deterministic: how many ran depends on the machine).
+    #[arg(long, value_name = "S")]
+    pub time: Option<f64>,
+    /// Seed of the search (default: [search] seed, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Threads (default: one per core).
+    #[arg(long, short = 'j')]
+    pub jobs: Option<usize>,
+    /// Output folder (default: runs/search-<scenario>-<UTC time>/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Instead of falsifying: the tolerance boundary of one or two knobs (KEY[,KEY]).
+    #[arg(long, value_name = "KNOB[,KNOB]", value_delimiter = ',')]
+    pub boundary: Vec<String>,
+    /// Re-run the smallest failing case (and boundary points) on the real processes:
+    /// lockstep (default), realtime[:N], or none.
+    #[arg(long, default_value = "lockstep")]
+    pub confirm: String,
+    /// Run slice K of N (see `rig search merge`).
+    #[arg(long, value_name = "K/N")]
+    pub partition: Option<Partition>,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Subcommand, Debug, Clone)]
+pub enum SearchCmd {
+    /// Join the search.json of several partitions into one report.
+    Merge(report::MergeArgs),
+}
+
+/// `--confirm`: where and how often.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConfirmPlan {
+    pub mode: Option<Mode>,
+    pub runs: usize,
+}
+
+impl std::str::FromStr for ConfirmPlan {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (mode, n) = match s.split_once(':') {
+            Some((m, n)) => (
+                m,
+                n.parse::<usize>()
+                    .ok()
+                    .filter(|n| *n >= 1)
+                    .ok_or_else(|| format!("--confirm {s}: N must be a whole number >= 1"))?,
+            ),
+            None => (s, 1),
+        };
+        let mode = match mode {
+            "none" => None,
+            "lockstep" => Some(Mode::Lockstep),
+            "realtime" => Some(Mode::Realtime),
+            other => {
+                return Err(format!(
+                    "--confirm: expected lockstep, realtime[:N] or none, got \"{other}\""
+                ))
+            }
+        };
+        Ok(ConfirmPlan { mode, runs: n })
+    }
+}
+
+/// `rig search`.
+pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
+    if let Some(SearchCmd::Merge(m)) = a.cmd {
+        return report::merge(m);
+    }
+    let scenario = a.scenario.clone().expect("required by clap");
+    if a.jobs == Some(0) {
+        return Err(bad("--jobs: must be at least 1"));
+    }
+    if a.budget == Some(0) {
+        return Err(bad("--budget: must be at least 1"));
+    }
+    if let Some(t) = a.time {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(bad(format!("--time: must be a positive number of seconds, got {t}")));
+        }
+    }
+    let confirm: ConfirmPlan = a.confirm.parse().map_err(bad)?;
+    // Everything is read and checked before anything runs.
+    let (target, space) = load(&scenario, a.controller.as_deref(), &a.sets)?;
+    let seed = a.seed.unwrap_or(space.seed);
+    let partition = a.partition.unwrap_or(Partition { k: 1, n: 1 });
+    let axes: Vec<usize> = a
+        .boundary
+        .iter()
+        .map(|k| {
+            space.knobs.iter().position(|x| &x.key == k).ok_or_else(|| {
+                bad(format!(
+                    "--boundary {k}: not a knob of the search space (knobs: {})",
+                    space
+                        .knobs
+                        .iter()
+                        .map(|x| x.key.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    if axes.len() > 2 {
+        return Err(bad("--boundary: one or two knobs"));
+    }
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let dir = crate::cli::out_dir(
+        &a.out,
+        &format!("search-{}", Path::new(&scenario).file_stem().map_or(scenario.clone(), |s| s.to_string_lossy().into_owned())),
+    )?;
+    let _ = hil_bus::shutdown::install();
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    let started = Instant::now();
+    let nominal = target.evaluate(&[]);
+    if let Some(e) = &nominal.error {
+        anyhow::bail!("the scenario itself does not run: {e}");
+    }
+    let mut rep = SearchReport::new(&target, &space, seed, partition, &command, nominal.clone());
+
+    if !axes.is_empty() {
+        let b = boundary::study(&target, &space.knobs, &axes, jobs).map_err(bad)?;
+        if confirm.mode.is_some() {
+            for edge in &b.edges {
+                for (what, x) in [("last pass", edge.last_pass), ("first fail", edge.first_fail)] {
+                    let Some(x) = x else { continue };
+                    let mut p = Point::default().with(axes[axes.len() - 1], Some(space::KnobValue::Float(x)));
+                    if let (Some(at), 2) = (edge.at, axes.len()) {
+                        p = p.with(axes[0], Some(space::KnobValue::Float(at)));
+                    }
+                    let name = format!("boundary-{}", rep.confirmations.len());
+                    rep.confirmations.push(confirm_case(
+                        &target, &space, &p, &dir, &name, what, confirm, &command,
+                    )?);
+                }
+            }
+        }
+        report::plot_boundary(&dir.join("boundary.png"), &target, &b)?;
+        rep.boundary = Some(b);
+        rep.wall_s = started.elapsed().as_secs_f64();
+        rep.write(&dir.join("search.json"))?;
+        if !a.quiet {
+            report::print(&rep, &dir);
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+
+    let budget = Budget {
+        candidates: a.budget.or(space.budget).unwrap_or(DEFAULT_BUDGET),
+        time_s: a.time,
+    };
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        crate::ui::progress_bar(budget.candidates.div_ceil(partition.n) as u64, "search")
+    };
+    let (tried, timed_out) = explore::search(
+        &target,
+        &space.knobs,
+        seed,
+        budget,
+        partition,
+        jobs,
+        &|n| bar.set_position(n as u64),
+    );
+    bar.finish_and_clear();
+    rep.budget = budget.candidates;
+    rep.timed_out = timed_out;
+    rep.search_s = started.elapsed().as_secs_f64();
+    if nominal.fails {
+        rep.note = Some("the scenario fails without any perturbation: nothing to shrink".into());
+    } else if let Some(worst) = explore::worst_failure(&tried) {
+        let s = shrink::shrink(&target, &space.knobs, &worst.point, &worst.eval);
+        let sets = s.point.sets(&space.knobs);
+        let all_sets: Vec<String> = target.base_sets.iter().chain(&sets).cloned().collect();
+        let text = regress::case_toml(
+            &target.scenario,
+            target.controller.as_deref(),
+            &all_sets,
+            &regress::Provenance {
+                command: &command,
+                values: &sets,
+                failures: &s.eval.failures,
+            },
+        )?;
+        let case_path = dir.join("case.toml");
+        regress::write(&case_path, &text)?;
+        rep.case_file = Some(case_path.display().to_string());
+        rep.case_metrics = target.metrics(&sets).ok();
+        if let Some(mode) = confirm.mode {
+            for i in 0..confirm.runs {
+                let c = run_case(&case_path, &dir.join(format!("confirm-{}-{i}", mode.name())), mode)?;
+                rep.confirmations.push(c.with_inprocess(&rep.case_metrics, "smallest failing case"));
+            }
+        }
+        rep.shrunk = Some(s);
+    }
+    rep.tried = tried;
+    rep.wall_s = started.elapsed().as_secs_f64();
+    rep.write(&dir.join("search.json"))?;
+    if !a.quiet {
+        report::print(&rep, &dir);
+    }
+    Ok(if rep.falsified() {
+        ExitCode::from(crate::error::EXIT_FAILED)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// The target and space of a scenario, every knob checked at both ends of
+/// its range (an unknown key or a value the rig rejects is bad input).
+pub fn load(
+    scenario: &str,
+    controller: Option<&str>,
+    sets: &[String],
+) -> anyhow::Result<(Target, space::Space)> {
+    let (spec, tables) = RunSpec::resolve_with_tables(scenario, controller, sets)?;
+    let Some((expect, options)) = crate::expect::parse_tables(
+        &tables.file,
+        tables.expect.as_ref(),
+        tables.test.as_ref(),
+        false,
+    )?
+    else {
+        return Err(bad(format!(
+            "{}: expect: no [expect] table: nothing for rig search to falsify",
+            tables.file
+        )));
+    };
+    if options.kill.is_some() {
+        return Err(bad(format!(
+            "{}: test.kill: rig search runs candidates in process, where no process can be killed",
+            tables.file
+        )));
+    }
+    let spec_json = serde_json::to_value(&spec)?;
+    let scenario_value = |key: &str| -> Option<toml::Value> {
+        match crate::expect::lookup(&spec_json, &crate::spec::spec_path(key))? {
+            Value::Number(n) if n.is_i64() => n.as_i64().map(toml::Value::Integer),
+            Value::Number(n) => n.as_f64().map(toml::Value::Float),
+            Value::String(s) => Some(toml::Value::String(s.clone())),
+            _ => None,
+        }
+    };
+    let space = space::parse(&tables.file, tables.search.as_ref(), &scenario_value)?;
+    let target = Target {
+        scenario: scenario.to_string(),
+        controller: controller.map(String::from),
+        base_sets: sets.to_vec(),
+        expect,
+    };
+    for k in &space.knobs {
+        for v in k.extremes() {
+            target.spec(&[k.assignment(&v)]).map_err(|e| {
+                bad(format!(
+                    "{}: search.{}: {} (at {})",
+                    tables.file,
+                    k.key,
+                    e.reason,
+                    k.assignment(&v)
+                ))
+            })?;
+        }
+    }
+    Ok((target, space))
+}
+
+/// One confirmation run of a scenario file through `rig test`'s runner.
+fn run_case(path: &Path, out: &Path, mode: Mode) -> anyhow::Result<Confirmation> {
+    let case = runner::load(path, 0, &[], false)?;
+    let cfg = RunConfig {
+        mode_override: Some(mode),
+        sets: vec![],
+        retries: 0,
+        out: out.to_path_buf(),
+        update_golden: false,
+    };
+    let r = runner::run_test(&case, &cfg);
+    Ok(Confirmation {
+        what: String::new(),
+        case_file: path.display().to_string(),
+        mode: mode.name().into(),
+        status: r.status,
+        failed: matches!(r.status, Status::Fail),
+        failures: r.failures,
+        run_dir: r.run_dir,
+        metrics_equal_inprocess: None,
+        metrics: r.metrics,
+    })
+}
+
+/// Writes a boundary point as a case file and confirms it `plan.runs` times
+/// (aggregated: how many of the runs failed).
+#[allow(clippy::too_many_arguments)]
+fn confirm_case(
+    target: &Target,
+    space: &space::Space,
+    p: &Point,
+    dir: &Path,
+    name: &str,
+    what: &str,
+    plan: ConfirmPlan,
+    command: &str,
+) -> anyhow::Result<Confirmation> {
+    let sets = p.sets(&space.knobs);
+    let all: Vec<String> = target.base_sets.iter().chain(&sets).cloned().collect();
+    let ev = target.evaluate(&sets);
+    let text = regress::case_toml(
+        &target.scenario,
+        target.controller.as_deref(),
+        &all,
+        &regress::Provenance {
+            command,
+            values: &sets,
+            failures: &ev.failures,
+        },
+    )?;
+    let path = dir.join(format!("{name}.toml"));
+    regress::write(&path, &text)?;
+    let mode = plan.mode.expect("called with a mode");
+    let inprocess = target.metrics(&sets).ok();
+    let mut runs = Vec::new();
+    for i in 0..plan.runs {
+        runs.push(run_case(&path, &dir.join(format!("{name}-{}-{i}", mode.name())), mode)?);
+    }
+    let failed = runs.iter().filter(|r| r.failed).count();
+    let mut c = runs
+        .pop()
+        .expect("at least one run")
+        .with_inprocess(&inprocess, what);
+    c.what = format!("{what} ({}): failed {failed} of {}", sets.join(" "), plan.runs);
+    Ok(c)
+}
+
+impl Target {
+    /// `metrics` of a candidate's in-process summary.json.
+    pub fn metrics(&self, sets: &[String]) -> anyhow::Result<Value> {
+        let spec = self.spec(sets)?;
+        let (trace, analysis) = crate::cli::run_inprocess(&spec)?;
+        let s = crate::summary::Summary::of_inprocess(&spec, &trace, analysis)
+            .map_err(anyhow::Error::msg)?;
+        Ok(serde_json::to_value(&s)?
+            .get("metrics")
+            .cloned()
+            .unwrap_or(Value::Null))
+    }
+}
