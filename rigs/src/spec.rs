@@ -275,7 +275,7 @@ impl RunSpec {
 /// A scenario's TOML document as written (built-in name or path), with the
 /// name error messages use and its source ("built-in" or the path).
 pub fn scenario_document(scenario: &str) -> Result<(String, toml::Value, String), SpecError> {
-        let (file, text, source) = match BUILTIN.iter().find(|(n, _)| *n == scenario) {
+    let (file, text, source) = match BUILTIN.iter().find(|(n, _)| *n == scenario) {
         Some((name, text)) => (
             format!("{name} (built-in)"),
             text.to_string(),

@@ -911,7 +911,12 @@ mod tests {
         assert_eq!(m("== 4", 5.0), -1.0);
         assert_eq!(m("!= 4", 5.0), 1.0);
         // The sign agrees with `holds` away from the edges.
-        for (b, x) in [("< 0.2", 0.1), ("< 0.2", 0.25), ("1..3", 0.0), ("2 +- 0.5", 3.0)] {
+        for (b, x) in [
+            ("< 0.2", 0.1),
+            ("< 0.2", 0.25),
+            ("1..3", 0.0),
+            ("2 +- 0.5", 3.0),
+        ] {
             let bound = Bound::parse(b).unwrap();
             assert_eq!(bound.margin(x) > 0.0, bound.holds(x), "{b} at {x}");
         }

@@ -56,7 +56,10 @@ pub fn plot_map(
             .draw()
             .map_err(plot_err)?;
         chart
-            .draw_series(LineSeries::new([(x0, 0.0), (x1, 0.0)], BLACK.stroke_width(1)))
+            .draw_series(LineSeries::new(
+                [(x0, 0.0), (x1, 0.0)],
+                BLACK.stroke_width(1),
+            ))
             .map_err(plot_err)?;
         chart
             .draw_series(LineSeries::new(
@@ -66,7 +69,11 @@ pub fn plot_map(
             .map_err(plot_err)?;
         chart
             .draw_series(cells.iter().map(|c| {
-                Circle::new((c.0, c.2), 5, if c.3 { FAIL.filled() } else { PASS.filled() })
+                Circle::new(
+                    (c.0, c.2),
+                    5,
+                    if c.3 { FAIL.filled() } else { PASS.filled() },
+                )
             }))
             .map_err(plot_err)?;
         for (x, _) in boundary.iter().filter(|b| b.0.is_finite()) {

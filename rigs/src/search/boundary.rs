@@ -69,7 +69,14 @@ fn grid(k: &Knob, n: usize) -> Result<Vec<f64>, String> {
         lo
     };
     let mut v: Vec<f64> = (0..n)
-        .map(|i| quantise(nominal + (far - nominal) * i as f64 / (n - 1) as f64, lo, hi, step))
+        .map(|i| {
+            quantise(
+                nominal + (far - nominal) * i as f64 / (n - 1) as f64,
+                lo,
+                hi,
+                step,
+            )
+        })
         .collect();
     v.dedup();
     Ok(v)
@@ -144,7 +151,12 @@ fn bisect(
 }
 
 /// The study of `axes` (one or two knob indices).
-pub fn study(target: &Target, knobs: &[Knob], axes: &[usize], jobs: usize) -> Result<Boundary, String> {
+pub fn study(
+    target: &Target,
+    knobs: &[Knob],
+    axes: &[usize],
+    jobs: usize,
+) -> Result<Boundary, String> {
     for a in axes {
         float_range(&knobs[*a])?;
     }

@@ -174,7 +174,10 @@ mod tests {
 
     #[test]
     fn a_strict_bound_met_with_equality_fails_below_zero() {
-        let ev = judge(&expect("accel_p2p_first_mps2 = \"< 0.2\""), &summary(0.2, Some(1.0)));
+        let ev = judge(
+            &expect("accel_p2p_first_mps2 = \"< 0.2\""),
+            &summary(0.2, Some(1.0)),
+        );
         assert!(ev.fails);
         assert!(ev.margin < 0.0);
     }

@@ -125,7 +125,9 @@ fn uniform(knob: &Knob, rng: &mut ChaCha8Rng) -> KnobValue {
             KnobValue::Float(quantise(lo + rng.gen::<f64>() * (hi - lo), *lo, *hi, *step))
         }
         Domain::Int { lo, hi } => KnobValue::Int(rng.gen_range(*lo..=*hi)),
-        Domain::Choice { values } => KnobValue::Text(values[rng.gen_range(0..values.len())].clone()),
+        Domain::Choice { values } => {
+            KnobValue::Text(values[rng.gen_range(0..values.len())].clone())
+        }
     }
 }
 
@@ -184,7 +186,12 @@ pub fn mutate(knobs: &[Knob], parent: &Point, seed: u64, index: usize, sigma: f6
 }
 
 /// Evaluates `points` on `jobs` threads; results in the order of `points`.
-pub fn evaluate_all(target: &Target, knobs: &[Knob], points: &[Point], jobs: usize) -> Vec<Evaluation> {
+pub fn evaluate_all(
+    target: &Target,
+    knobs: &[Knob],
+    points: &[Point],
+    jobs: usize,
+) -> Vec<Evaluation> {
     let next = AtomicUsize::new(0);
     let mut out: Vec<Option<Evaluation>> = vec![None; points.len()];
     std::thread::scope(|s| {
@@ -209,13 +216,21 @@ pub fn evaluate_all(target: &Target, knobs: &[Knob], points: &[Point], jobs: usi
             }
         }
     });
-    out.into_iter().map(|e| e.expect("every point evaluated")).collect()
+    out.into_iter()
+        .map(|e| e.expect("every point evaluated"))
+        .collect()
 }
 
 /// Orders candidates by how close they came to failing (smallest margin
 /// first; errors last; ties by index).
 fn by_margin(a: &Tried, b: &Tried) -> std::cmp::Ordering {
-    let key = |t: &Tried| if t.eval.margin.is_nan() { f64::INFINITY } else { t.eval.margin };
+    let key = |t: &Tried| {
+        if t.eval.margin.is_nan() {
+            f64::INFINITY
+        } else {
+            t.eval.margin
+        }
+    };
     key(a).total_cmp(&key(b)).then(a.index.cmp(&b.index))
 }
 
@@ -230,7 +245,11 @@ pub fn search(
     on_batch: &dyn Fn(usize),
 ) -> (Vec<Tried>, bool) {
     let started = Instant::now();
-    let out_of_time = || budget.time_s.is_some_and(|t| started.elapsed().as_secs_f64() >= t);
+    let out_of_time = || {
+        budget
+            .time_s
+            .is_some_and(|t| started.elapsed().as_secs_f64() >= t)
+    };
     let sampling = budget.candidates.div_ceil(2).max(1);
     let guided_total = budget.candidates - sampling.min(budget.candidates);
     let mut tried: Vec<Tried> = Vec::new();
@@ -239,7 +258,12 @@ pub fn search(
         let evals = evaluate_all(target, knobs, &points, jobs);
         for ((index, point), eval) in idx.into_iter().zip(points).zip(evals) {
             let cost = point.cost(knobs);
-            tried.push(Tried { index, point, eval, cost });
+            tried.push(Tried {
+                index,
+                point,
+                eval,
+                cost,
+            });
         }
     };
     // Phase 1, in chunks so --time can stop it.
@@ -264,7 +288,11 @@ pub fn search(
         }
         let mut ranked: Vec<&Tried> = tried.iter().filter(|t| t.eval.error.is_none()).collect();
         ranked.sort_by(|a, b| by_margin(a, b));
-        let elites: Vec<Point> = ranked.iter().take(ELITES).map(|t| t.point.clone()).collect();
+        let elites: Vec<Point> = ranked
+            .iter()
+            .take(ELITES)
+            .map(|t| t.point.clone())
+            .collect();
         let n = BATCH.min(share - done);
         let progress = done as f64 / share.max(1) as f64;
         let sigma = 0.15 * (1.0 - progress) + 0.02;
@@ -326,7 +354,10 @@ mod tests {
     #[test]
     fn sampling_perturbs_a_few_knobs_at_a_time() {
         let k = knobs();
-        let mean = (0..400).map(|i| sample(&k, 5, i).values.len()).sum::<usize>() as f64 / 400.0;
+        let mean = (0..400)
+            .map(|i| sample(&k, 5, i).values.len())
+            .sum::<usize>() as f64
+            / 400.0;
         assert!((2.0..4.0).contains(&mean), "{mean}");
     }
 

@@ -133,7 +133,9 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(t) = a.time {
         if !(t.is_finite() && t > 0.0) {
-            return Err(bad(format!("--time: must be a positive number of seconds, got {t}")));
+            return Err(bad(format!(
+                "--time: must be a positive number of seconds, got {t}"
+            )));
         }
     }
     let confirm: ConfirmPlan = a.confirm.parse().map_err(bad)?;
@@ -166,7 +168,12 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let dir = crate::cli::out_dir(
         &a.out,
-        &format!("search-{}", Path::new(&scenario).file_stem().map_or(scenario.clone(), |s| s.to_string_lossy().into_owned())),
+        &format!(
+            "search-{}",
+            Path::new(&scenario)
+                .file_stem()
+                .map_or(scenario.clone(), |s| s.to_string_lossy().into_owned())
+        ),
     )?;
     let _ = hil_bus::shutdown::install();
     let command = std::env::args().collect::<Vec<_>>().join(" ");
@@ -181,9 +188,13 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
         let b = boundary::study(&target, &space.knobs, &axes, jobs).map_err(bad)?;
         if confirm.mode.is_some() {
             for edge in &b.edges {
-                for (what, x) in [("last pass", edge.last_pass), ("first fail", edge.first_fail)] {
+                for (what, x) in [
+                    ("last pass", edge.last_pass),
+                    ("first fail", edge.first_fail),
+                ] {
                     let Some(x) = x else { continue };
-                    let mut p = Point::default().with(axes[axes.len() - 1], Some(space::KnobValue::Float(x)));
+                    let mut p = Point::default()
+                        .with(axes[axes.len() - 1], Some(space::KnobValue::Float(x)));
                     if let (Some(at), 2) = (edge.at, axes.len()) {
                         p = p.with(axes[0], Some(space::KnobValue::Float(at)));
                     }
@@ -213,15 +224,10 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     } else {
         crate::ui::progress_bar(budget.candidates.div_ceil(partition.n) as u64, "search")
     };
-    let (tried, timed_out) = explore::search(
-        &target,
-        &space.knobs,
-        seed,
-        budget,
-        partition,
-        jobs,
-        &|n| bar.set_position(n as u64),
-    );
+    let (tried, timed_out) =
+        explore::search(&target, &space.knobs, seed, budget, partition, jobs, &|n| {
+            bar.set_position(n as u64)
+        });
     bar.finish_and_clear();
     rep.budget = budget.candidates;
     rep.timed_out = timed_out;
@@ -248,8 +254,13 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
         rep.case_metrics = target.metrics(&sets).ok();
         if let Some(mode) = confirm.mode {
             for i in 0..confirm.runs {
-                let c = run_case(&case_path, &dir.join(format!("confirm-{}-{i}", mode.name())), mode)?;
-                rep.confirmations.push(c.with_inprocess(&rep.case_metrics, "smallest failing case"));
+                let c = run_case(
+                    &case_path,
+                    &dir.join(format!("confirm-{}-{i}", mode.name())),
+                    mode,
+                )?;
+                rep.confirmations
+                    .push(c.with_inprocess(&rep.case_metrics, "smallest failing case"));
             }
         }
         rep.shrunk = Some(s);
@@ -381,14 +392,22 @@ fn confirm_case(
     let inprocess = target.metrics(&sets).ok();
     let mut runs = Vec::new();
     for i in 0..plan.runs {
-        runs.push(run_case(&path, &dir.join(format!("{name}-{}-{i}", mode.name())), mode)?);
+        runs.push(run_case(
+            &path,
+            &dir.join(format!("{name}-{}-{i}", mode.name())),
+            mode,
+        )?);
     }
     let failed = runs.iter().filter(|r| r.failed).count();
     let mut c = runs
         .pop()
         .expect("at least one run")
         .with_inprocess(&inprocess, what);
-    c.what = format!("{what} ({}): failed {failed} of {}", sets.join(" "), plan.runs);
+    c.what = format!(
+        "{what} ({}): failed {failed} of {}",
+        sets.join(" "),
+        plan.runs
+    );
     Ok(c)
 }
 

@@ -68,7 +68,8 @@ pub fn case_toml(
         head += &format!("# fails: {f}\n");
     }
     if dropped_golden {
-        head += "# (the searched file's golden comparison is left out: its path was relative to it)\n";
+        head +=
+            "# (the searched file's golden comparison is left out: its path was relative to it)\n";
     }
     head += "# `rig test` on this file reproduces the failure in lockstep.\n\n";
     Ok(head + &body)

@@ -143,10 +143,9 @@ pub fn print(r: &SearchReport, dir: &Path) {
             b.runs
         );
         for e in &b.edges {
-            let at = e
-                .at
-                .map(|a| format!("{} = {a}: ", b.knobs[0]))
-                .unwrap_or_default();
+            let at =
+                e.at.map(|a| format!("{} = {a}: ", b.knobs[0]))
+                    .unwrap_or_default();
             let axis = b.knobs.last().map_or("", String::as_str);
             match (e.last_pass, e.first_fail) {
                 (Some(p), Some(f)) => println!("  {at}{axis}: holds up to {p}, fails from {f}"),
@@ -188,7 +187,10 @@ pub fn print(r: &SearchReport, dir: &Path) {
                     println!("    fails: {f}");
                 }
                 for (k, v) in &s.passing_neighbours {
-                    println!("    passes at {k} = {}", serde_json::to_string(v).unwrap_or_default());
+                    println!(
+                        "    passes at {k} = {}",
+                        serde_json::to_string(v).unwrap_or_default()
+                    );
                 }
             }
             None if failing == 0 => println!("  no candidate failed: the expectations held"),
@@ -235,7 +237,10 @@ pub fn plot_boundary(path: &Path, target: &Target, b: &Boundary) -> anyhow::Resu
     let title = format!(
         "{}: tolerance boundary ({})",
         target.scenario,
-        target.controller.as_deref().unwrap_or("scenario's controller")
+        target
+            .controller
+            .as_deref()
+            .unwrap_or("scenario's controller")
     );
     let labels = match b.knobs.as_slice() {
         [a] => (a.as_str(), "robustness margin (of each bound's scale)"),
@@ -281,7 +286,10 @@ pub fn merge_reports(parts: &[(String, SearchReport)]) -> anyhow::Result<SearchR
         }
         if name != first_name {
             if out.merged_partitions.contains(&p.partition) {
-                return Err(bad(format!("{name}: partition {} given twice", p.partition)));
+                return Err(bad(format!(
+                    "{name}: partition {} given twice",
+                    p.partition
+                )));
             }
             out.merged_partitions.push(p.partition);
         }

@@ -26,7 +26,7 @@ pub struct Shrunk {
 /// Shrinks `start` (which fails) as far as it still fails.
 pub fn shrink(target: &Target, knobs: &[Knob], start: &Point, start_eval: &Evaluation) -> Shrunk {
     let mut runs = 0;
-    let mut fails = |p: &Point, runs: &mut usize| -> Option<Evaluation> {
+    let fails = |p: &Point, runs: &mut usize| -> Option<Evaluation> {
         *runs += 1;
         let e = target.evaluate(&p.sets(knobs));
         e.fails.then_some(e)
@@ -52,8 +52,11 @@ pub fn shrink(target: &Target, knobs: &[Knob], start: &Point, start_eval: &Evalu
         let floats: Vec<usize> = point.values.iter().map(|(i, _)| *i).collect();
         for i in floats {
             let k = &knobs[i];
-            let (Domain::Float { lo, hi, step }, Some(KnobValue::Float(bad)), KnobValue::Float(good)) =
-                (&k.domain, point.get(i).cloned(), &k.nominal)
+            let (
+                Domain::Float { lo, hi, step },
+                Some(KnobValue::Float(bad)),
+                KnobValue::Float(good),
+            ) = (&k.domain, point.get(i).cloned(), &k.nominal)
             else {
                 // A seed or choice: try the nominal value once.
                 if !k.is_nominal(point.get(i).expect("in the point")) {

@@ -201,7 +201,9 @@ fn parse_domain(key: &str, v: &toml::Value) -> Result<Domain, String> {
     }
     if key.ends_with(".seed") {
         if lo.fract() != 0.0 || hi.fract() != 0.0 || lo < 0.0 {
-            return Err(format!("a seed range is whole numbers >= 0, got \"{text}\""));
+            return Err(format!(
+                "a seed range is whole numbers >= 0, got \"{text}\""
+            ));
         }
         return Ok(Domain::Int {
             lo: lo as i64,
@@ -342,7 +344,8 @@ mod tests {
             Domain::Int { lo: 0, hi: 100 }
         );
         assert_eq!(
-            by("links.sensors_controller.jitter_dist").assignment(&KnobValue::Text("normal".into())),
+            by("links.sensors_controller.jitter_dist")
+                .assignment(&KnobValue::Text("normal".into())),
             "links.sensors_controller.jitter_dist=\"normal\""
         );
     }
@@ -359,13 +362,37 @@ mod tests {
     #[test]
     fn bad_knobs_name_the_key_and_the_reason() {
         for (text, key, reason) in [
-            ("\"controller.gain\" = \"900..300\"", "search.controller.gain", "empty range"),
-            ("\"controller.gain\" = 3", "search.controller.gain", "expected \"lo..hi\""),
-            ("\"controller.gain\" = \"a..3\"", "search.controller.gain", "not a finite number"),
-            ("\"links.x.seed\" = \"0.5..3\"", "search.links.x.seed", "whole numbers"),
-            ("\"controller.gain\" = []", "search.controller.gain", "empty list"),
+            (
+                "\"controller.gain\" = \"900..300\"",
+                "search.controller.gain",
+                "empty range",
+            ),
+            (
+                "\"controller.gain\" = 3",
+                "search.controller.gain",
+                "expected \"lo..hi\"",
+            ),
+            (
+                "\"controller.gain\" = \"a..3\"",
+                "search.controller.gain",
+                "not a finite number",
+            ),
+            (
+                "\"links.x.seed\" = \"0.5..3\"",
+                "search.links.x.seed",
+                "whole numbers",
+            ),
+            (
+                "\"controller.gain\" = []",
+                "search.controller.gain",
+                "empty list",
+            ),
             ("budget = 0", "search.budget", ">= 1"),
-            ("\"controller.gain\" = \"0..1 step 2\"", "search.controller.gain", "step"),
+            (
+                "\"controller.gain\" = \"0..1 step 2\"",
+                "search.controller.gain",
+                "step",
+            ),
         ] {
             let e = space(text).unwrap_err();
             assert_eq!(e.key, key, "{text}");
