@@ -66,7 +66,9 @@ fn a_planted_delay_failure_is_found_and_shrunk_to_its_boundary() {
         .find(|(_, p)| **p > limit)
         .map(|(d, _)| *d)
         .expect("some delay in 0-20 ms worsens the first peak-to-peak");
-    println!("p2p by delay: {p2p:?}\nplanted bound <= {limit}: first failing delay {first_fail} ms");
+    println!(
+        "p2p by delay: {p2p:?}\nplanted bound <= {limit}: first failing delay {first_fail} ms"
+    );
 
     let file = scenario(dir.path(), &format!("<= {limit:?}"));
     let (target, space) = load(&file, None, &[]).unwrap();

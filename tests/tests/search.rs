@@ -101,12 +101,7 @@ fn a_found_failure_becomes_a_regression_case_that_fails_and_replays_bit_for_bit(
     // The lockstep confirmation run replays bit for bit.
     let run_dir = c["run_dir"].as_str().unwrap();
     let replay = dir.path().join("replay");
-    let (code, stdout, stderr) = rig(&[
-        "replay",
-        run_dir,
-        "--out",
-        &replay.display().to_string(),
-    ]);
+    let (code, stdout, stderr) = rig(&["replay", run_dir, "--out", &replay.display().to_string()]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     let r = json(&replay.join("replay.json"));
     assert_eq!(r["bit_exact"], true, "{r}");
@@ -140,7 +135,10 @@ fn a_boundary_study_writes_the_map_and_the_numbers() {
     let last_pass = |e: &Value| e["last_pass"].as_f64().unwrap_or(-1.0);
     assert!(last_pass(&edges[0]) >= last_pass(&edges[10]), "{edges:?}");
     assert!(edges[10]["first_fail"].is_number(), "{edges:?}");
-    assert!(stdout.contains("holds up to") || stdout.contains("fails"), "{stdout}");
+    assert!(
+        stdout.contains("holds up to") || stdout.contains("fails"),
+        "{stdout}"
+    );
 }
 
 #[test]
@@ -155,7 +153,10 @@ fn bad_search_input_is_one_line_and_exit_2() {
     let (code, stdout, stderr) = rig(&["search", &path.display().to_string()]);
     assert_eq!(code, 2, "{stdout}\n{stderr}");
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
-    assert!(stderr.contains("bad.toml") && stderr.contains("links.nowhere"), "{stderr}");
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("links.nowhere"),
+        "{stderr}"
+    );
     let (code, _, stderr) = rig(&[
         "search",
         &scenario(dir.path()),

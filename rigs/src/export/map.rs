@@ -1,7 +1,8 @@
 //! The pass/fail map of a tolerance boundary (`rig search --boundary`):
 //! 1-D, the robustness margin against the knob, failures in red, the
 //! boundary as a vertical line; 2-D, one cell per grid point (green passes,
-//! shaded by margin; red failures) and the bisected boundary as a line.
+//! shaded by margin; red failures), the bisected boundary along the second
+//! knob as a cross per column and along the first as a dashed line.
 
 use std::path::Path;
 
@@ -21,13 +22,14 @@ const FAIL: RGBColor = RGBColor(200, 40, 40);
 pub type MapCell = (f64, Option<f64>, f64, bool);
 
 /// Draws the map. `boundary`: (x, last passing y) for 2-D; (last passing
-/// x, NaN) for 1-D.
+/// x, NaN) for 1-D. `x_edge` (2-D): the last passing x with y at nominal.
 pub fn plot_map(
     path: &Path,
     title: &str,
     labels: (&str, &str),
     cells: &[MapCell],
     boundary: &[(f64, f64)],
+    x_edge: Option<f64>,
 ) -> anyhow::Result<()> {
     if cells.is_empty() {
         bail!("plot_map: no cells");
@@ -143,14 +145,46 @@ pub fn plot_map(
                 Rectangle::new([(c.0 - hx, y - hy), (c.0 + hx, y + hy)], colour.filled())
             }))
             .map_err(plot_err)?;
+        // The legend of the cells, then the bisected boundaries.
+        for (label, colour) in [
+            ("passes (deeper: larger margin)", PASS.mix(0.7)),
+            ("fails", FAIL.mix(0.85)),
+        ] {
+            chart
+                .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+                .map_err(plot_err)?
+                .label(label)
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 6), (x + 18, y + 6)], colour.filled())
+                });
+        }
         chart
-            .draw_series(LineSeries::new(
-                boundary.iter().copied().filter(|b| b.1.is_finite()),
-                BLUE.stroke_width(3),
-            ))
+            .draw_series(
+                boundary
+                    .iter()
+                    .filter(|b| b.0.is_finite() && b.1.is_finite())
+                    .map(|b| Cross::new(*b, 7, BLUE.stroke_width(3))),
+            )
             .map_err(plot_err)?
-            .label("boundary (last pass, bisected)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLUE));
+            .label(format!("last pass along {} (bisected)", labels.1))
+            .legend(|(x, y)| Cross::new((x + 9, y), 6, BLUE.stroke_width(3)));
+        if let Some(x) = x_edge.filter(|x| x.is_finite()) {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(x, y0 - hy), (x, y1 + hy)],
+                    8,
+                    5,
+                    BLACK.stroke_width(2),
+                ))
+                .map_err(plot_err)?
+                .label(format!(
+                    "last pass along {} (bisected, the other at nominal)",
+                    labels.0
+                ))
+                .legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2))
+                });
+        }
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)

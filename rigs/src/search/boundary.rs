@@ -11,7 +11,7 @@ use super::eval::Target;
 use super::explore::{evaluate_all, quantise, Point};
 use super::space::{Domain, Knob, KnobValue};
 
-/// Grid points per axis of the map.
+/// Grid points per axis of the map (default; `--grid` sets it).
 pub const GRID_1D: usize = 41;
 pub const GRID_2D: usize = 11;
 
@@ -24,6 +24,8 @@ pub struct Cell {
     pub y: Option<f64>,
     pub margin: f64,
     pub fails: bool,
+    /// The expectation the margin stands on.
+    pub decided_by: String,
 }
 
 /// Along one axis (for 2-D maps: at one value of the first knob).
@@ -45,6 +47,10 @@ pub struct Boundary {
     pub knobs: Vec<String>,
     pub cells: Vec<Cell>,
     pub edges: Vec<Edge>,
+    /// 2-D only: the first knob bisected with the second at its nominal
+    /// value (finer than the grid of the first knob).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub along_first: Option<Edge>,
     /// Grid values that pass beyond a failing one along the bisected axis.
     pub non_monotone: usize,
     pub runs: usize,
@@ -155,15 +161,17 @@ pub fn study(
     target: &Target,
     knobs: &[Knob],
     axes: &[usize],
+    grid_points: Option<usize>,
     jobs: usize,
 ) -> Result<Boundary, String> {
     for a in axes {
         float_range(&knobs[*a])?;
     }
     let mut runs = 0;
+    let mut along_first = None;
     let (cells, edges, non_monotone) = match *axes {
         [a] => {
-            let xs = grid(&knobs[a], GRID_1D)?;
+            let xs = grid(&knobs[a], grid_points.unwrap_or(GRID_1D))?;
             let points: Vec<Point> = xs
                 .iter()
                 .map(|x| Point::default().with(a, Some(KnobValue::Float(*x))))
@@ -178,6 +186,7 @@ pub fn study(
                     y: None,
                     margin: ev.margin,
                     fails: ev.fails,
+                    decided_by: ev.decided_by.clone(),
                 })
                 .collect();
             let edges = bisect(target, knobs, a, &[Point::default()], jobs, &mut runs);
@@ -185,8 +194,9 @@ pub fn study(
             (cells, edges, nm)
         }
         [a, b] => {
-            let xs = grid(&knobs[a], GRID_2D)?;
-            let ys = grid(&knobs[b], GRID_2D)?;
+            let n = grid_points.unwrap_or(GRID_2D);
+            let xs = grid(&knobs[a], n)?;
+            let ys = grid(&knobs[b], n)?;
             let points: Vec<Point> = xs
                 .iter()
                 .flat_map(|x| {
@@ -207,6 +217,7 @@ pub fn study(
                     y: Some(float_of(p.get(b))),
                     margin: ev.margin,
                     fails: ev.fails,
+                    decided_by: ev.decided_by.clone(),
                 })
                 .collect();
             let bases: Vec<Point> = xs
@@ -217,6 +228,7 @@ pub fn study(
             for (edge, x) in edges.iter_mut().zip(&xs) {
                 edge.at = Some(*x);
             }
+            along_first = bisect(target, knobs, a, &[Point::default()], jobs, &mut runs).pop();
             let nm = cells
                 .chunks(ys.len())
                 .map(|col| non_monotone(&col.iter().map(|c| c.fails).collect::<Vec<_>>()))
@@ -229,6 +241,7 @@ pub fn study(
         knobs: axes.iter().map(|a| knobs[*a].key.clone()).collect(),
         cells,
         edges,
+        along_first,
         non_monotone,
         runs,
     })

@@ -72,11 +72,18 @@ impl Target {
             Ok(s) => s,
             Err(e) => return failed(crate::error::one_line_error(&e)),
         };
-        match serde_json::to_value(&summary) {
+        match as_written(&summary) {
             Ok(v) => judge(&self.expect, &v),
             Err(e) => failed(e.to_string()),
         }
     }
+}
+
+/// `summary` as `rig test` reads it back from summary.json: through the
+/// text, so a figure parsed one ulp off is judged (and compared with a
+/// lockstep confirmation) exactly as a real run's summary.json is.
+pub fn as_written<T: Serialize>(summary: &T) -> serde_json::Result<Value> {
+    serde_json::from_str(&serde_json::to_string(summary)?)
 }
 
 /// The evaluation of a summary.json against expectations.

@@ -68,6 +68,9 @@ pub struct SearchArgs {
     /// Instead of falsifying: the tolerance boundary of one or two knobs (KEY[,KEY]).
     #[arg(long, value_name = "KNOB[,KNOB]", value_delimiter = ',')]
     pub boundary: Vec<String>,
+    /// Grid points per knob of the boundary map (default 41 for one knob, 11 for two).
+    #[arg(long, value_name = "N", requires = "boundary")]
+    pub grid: Option<usize>,
     /// Re-run the smallest failing case (and boundary points) on the real processes:
     /// lockstep (default), realtime[:N], or none.
     #[arg(long, default_value = "lockstep")]
@@ -138,6 +141,9 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
             )));
         }
     }
+    if a.grid.is_some_and(|n| n < 2) {
+        return Err(bad("--grid: at least 2 points per knob"));
+    }
     let confirm: ConfirmPlan = a.confirm.parse().map_err(bad)?;
     // Everything is read and checked before anything runs.
     let (target, space) = load(&scenario, a.controller.as_deref(), &a.sets)?;
@@ -185,7 +191,7 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     let mut rep = SearchReport::new(&target, &space, seed, partition, &command, nominal.clone());
 
     if !axes.is_empty() {
-        let b = boundary::study(&target, &space.knobs, &axes, jobs).map_err(bad)?;
+        let b = boundary::study(&target, &space.knobs, &axes, a.grid, jobs).map_err(bad)?;
         if confirm.mode.is_some() {
             for edge in &b.edges {
                 for (what, x) in [
@@ -412,13 +418,13 @@ fn confirm_case(
 }
 
 impl Target {
-    /// `metrics` of a candidate's in-process summary.json.
+    /// `metrics` of a candidate's in-process summary.json, as written.
     pub fn metrics(&self, sets: &[String]) -> anyhow::Result<Value> {
         let spec = self.spec(sets)?;
         let (trace, analysis) = crate::cli::run_inprocess(&spec)?;
         let s = crate::summary::Summary::of_inprocess(&spec, &trace, analysis)
             .map_err(anyhow::Error::msg)?;
-        Ok(serde_json::to_value(&s)?
+        Ok(eval::as_written(&s)?
             .get("metrics")
             .cloned()
             .unwrap_or(Value::Null))

@@ -52,7 +52,8 @@ pub fn case_toml(
         let name = format!("{name}-search-case");
         table.insert("name".into(), toml::Value::String(name));
     }
-    let body = toml::to_string_pretty(&doc).map_err(|e| SpecError {
+    // Not `to_string_pretty`: it spreads `[[6.0, 10.0], ...]` over lines.
+    let body = toml::to_string(&doc).map_err(|e| SpecError {
         file,
         key: "(file)".into(),
         reason: e.to_string(),

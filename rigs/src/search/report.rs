@@ -153,6 +153,18 @@ pub fn print(r: &SearchReport, dir: &Path) {
                 (None, _) => println!("  {at}{axis}: fails already at its nominal value"),
             }
         }
+        if let Some(e) = &b.along_first {
+            let (a, other) = (&b.knobs[0], &b.knobs[1]);
+            match (e.last_pass, e.first_fail) {
+                (Some(p), Some(f)) => {
+                    println!("  {a} ({other} at nominal): holds up to {p}, fails from {f}")
+                }
+                (Some(p), None) => {
+                    println!("  {a} ({other} at nominal): holds over the whole range (to {p})")
+                }
+                (None, _) => println!("  {a}: fails already at its nominal value"),
+            }
+        }
         if b.non_monotone > 0 {
             println!(
                 "  not monotone: {} grid points pass beyond a failing one (see boundary.png)",
@@ -234,9 +246,13 @@ pub fn plot_boundary(path: &Path, target: &Target, b: &Boundary) -> anyhow::Resu
             None => (e.last_pass.unwrap_or(f64::NAN), f64::NAN),
         })
         .collect();
+    let stem = Path::new(&target.scenario)
+        .file_stem()
+        .map_or(target.scenario.clone(), |s| {
+            s.to_string_lossy().into_owned()
+        });
     let title = format!(
-        "{}: tolerance boundary ({})",
-        target.scenario,
+        "{stem}: tolerance boundary ({})",
         target
             .controller
             .as_deref()
@@ -247,7 +263,8 @@ pub fn plot_boundary(path: &Path, target: &Target, b: &Boundary) -> anyhow::Resu
         [a, c] => (a.as_str(), c.as_str()),
         _ => ("", ""),
     };
-    crate::export::plot_map(path, &title, labels, &cells, &edge)
+    let x_edge = b.along_first.as_ref().and_then(|e| e.last_pass);
+    crate::export::plot_map(path, &title, labels, &cells, &edge, x_edge)
 }
 
 #[derive(Args, Debug, Clone)]
@@ -266,7 +283,7 @@ pub struct MergeArgs {
 pub fn merge_reports(parts: &[(String, SearchReport)]) -> anyhow::Result<SearchReport> {
     let (first_name, first) = parts.first().ok_or_else(|| bad("no reports to merge"))?;
     let mut out = first.clone();
-    out.merged_partitions = vec![first.partition];
+    out.merged_partitions = vec![];
     out.tried.clear();
     out.confirmations.clear();
     out.shrunk = None;
@@ -284,15 +301,13 @@ pub fn merge_reports(parts: &[(String, SearchReport)]) -> anyhow::Result<SearchR
                 "{name}: not a slice of the same search as {first_name} (scenario, seed, budget, knobs and N must match)"
             )));
         }
-        if name != first_name {
-            if out.merged_partitions.contains(&p.partition) {
-                return Err(bad(format!(
-                    "{name}: partition {} given twice",
-                    p.partition
-                )));
-            }
-            out.merged_partitions.push(p.partition);
+        if out.merged_partitions.contains(&p.partition) {
+            return Err(bad(format!(
+                "{name}: partition {} given twice",
+                p.partition
+            )));
         }
+        out.merged_partitions.push(p.partition);
         out.tried.extend(p.tried.iter().cloned());
         out.confirmations.extend(p.confirmations.iter().cloned());
         out.timed_out |= p.timed_out;
