@@ -122,7 +122,11 @@ pub fn plot_map(
             .margin(16)
             .x_label_area_size(52)
             .y_label_area_size(84)
-            .build_cartesian_2d(x0 - hx..x1 + hx, y0 - hy..y1 + hy)
+            // A band above the cells for the legend, so it hides none of them.
+            .build_cartesian_2d(
+                x0 - hx..x1 + hx,
+                y0 - hy..y1 + hy + 0.3 * (y1 - y0 + 2.0 * hy),
+            )
             .map_err(plot_err)?;
         chart
             .configure_mesh()

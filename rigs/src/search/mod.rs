@@ -182,7 +182,11 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
         ),
     )?;
     let _ = hil_bus::shutdown::install();
-    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    // As a user types it (not the binary's absolute path).
+    let command = std::iter::once("rig".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
     let started = Instant::now();
     let nominal = target.evaluate(&[]);
     if let Some(e) = &nominal.error {
@@ -265,8 +269,9 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
                     &dir.join(format!("confirm-{}-{i}", mode.name())),
                     mode,
                 )?;
+                let what = format!("smallest failing case, run {} of {}", i + 1, confirm.runs);
                 rep.confirmations
-                    .push(c.with_inprocess(&rep.case_metrics, "smallest failing case"));
+                    .push(c.with_inprocess(&rep.case_metrics, &what));
             }
         }
         rep.shrunk = Some(s);
