@@ -22,6 +22,7 @@ pub mod paper;
 pub mod replay;
 pub mod report;
 pub mod rt_permission;
+pub mod search;
 pub mod spec;
 pub mod suite;
 pub mod summary;
