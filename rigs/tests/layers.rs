@@ -28,6 +28,7 @@ const LAYERS: &[&[&str]] = &[
     &["bench", "bench_figures", "report", "rt_permission"],
     &["cli"],
     &["suite", "paper"],
+    &["search"],
 ];
 
 /// Allowed uses inside one layer (user → used).
