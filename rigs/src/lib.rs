@@ -9,6 +9,7 @@ pub mod bench;
 pub mod bench_figures;
 pub mod claims;
 pub mod cli;
+pub mod assess;
 pub mod error;
 pub mod expect;
 pub mod export;

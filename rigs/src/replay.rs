@@ -942,9 +942,43 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
             println!("link profile: {}", out.join("links-profile.toml").display());
         }
     }
+    assess_replay(&spec, &written, &out, a.quiet);
     // A what-if is meant to differ; a replay of the recorded spec is not.
     if exact && !verified {
         return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
     }
     Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// The recorded scenario's signal assessments and baseline, judged on the
+/// replay's trace (`OUT/assess.json`): a what-if replay is judged by the
+/// same requirements as the run. Timing is not judged (a replay runs in
+/// one thread).
+fn assess_replay(spec: &RunSpec, written: &viewer::rrd::Trace, out: &std::path::Path, quiet: bool) {
+    if spec.source == "built-in" {
+        return;
+    }
+    let Ok((_, Some((expect, test)))) = crate::expect::resolve_tables(&spec.source, None, &[]) else {
+        return;
+    };
+    let mut asked = expect.asked(&test);
+    asked.timing = None;
+    let v = crate::assess::run::judge_trace(
+        written,
+        spec,
+        None,
+        None,
+        &asked,
+        Some(&out.join(crate::assess::run::OVERLAY)),
+    );
+    if v.is_empty() {
+        return;
+    }
+    let _ = std::fs::write(
+        out.join(crate::assess::run::FILE),
+        serde_json::to_string_pretty(&v).unwrap_or_default() + "\n",
+    );
+    if !quiet {
+        crate::expect::assessed::print(&v);
+    }
 }

@@ -14,7 +14,7 @@ const LAYERS: &[&[&str]] = &[
     &["spec"],
     &["error", "trace"],
     &["metrics", "links"],
-    &["summary"],
+    &["summary", "assess"],
     &["expect", "claims", "inprocess", "external", "replay"],
     &["orchestrate", "export"],
     &["bench", "bench_figures", "report"],

@@ -6,6 +6,7 @@
 //! - [`rrd`]: [`read_trace`] reads such a file back into plain columns
 //!   (also a file whose writer was killed), [`summary`] for `rig inspect`.
 //! - [`diff`]: [`diff()`] compares two traces signal by signal.
+//! - [`overlay`]: the `compare.rrd` of a baseline comparison (both runs and the tolerance bands).
 //! - [`process`]: the `viewer` process (binary `viewer`): subscribes to a rig
 //!   instance, logs everything with a [`TraceWriter`], counts drops and
 //!   rejects, runs the lockstep flow control, writes a status JSON.
@@ -13,6 +14,7 @@
 //! Only this crate depends on Rerun; the real-time processes never do.
 
 pub mod diff;
+pub mod overlay;
 pub mod error;
 pub mod process;
 pub mod rrd;

@@ -31,6 +31,15 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     let analysis = crate::metrics::of_recording(&t, &spec_beside(&a.trace)).ok();
     let metrics = analysis.as_ref().map(|a| &a.metrics);
     let warnings = analysis.as_ref().map(|a| &a.warnings);
+    if let Some(scenario) = &a.assess {
+        return super::inspect_assess::assess(&a, &t, scenario);
+    }
+    if a.diff.is_some() && (a.lead_ms.is_some() || a.lag_ms.is_some() || a.out.is_some()) {
+        return super::inspect_assess::tolerance_diff(&a, &t);
+    }
+    if a.out.is_some() || a.lead_ms.is_some() || a.lag_ms.is_some() {
+        return Err(bad("--lead-ms, --lag-ms and --out need --diff BASELINE.rrd"));
+    }
     if let Some(other) = &a.diff {
         let b = viewer::rrd::read_trace(other)
             .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;

@@ -8,6 +8,7 @@ use std::time::Instant;
 mod bench;
 mod compare;
 mod inspect;
+mod inspect_assess;
 
 use clap::Args;
 use controller_rt::ControllerKind;
@@ -168,6 +169,22 @@ pub struct InspectArgs {
     /// Absolute tolerance for --diff.
     #[arg(long, default_value_t = 0.0)]
     pub abs_tol: f64,
+    /// With --diff: OTHER is a baseline the trace may lead by this much
+    /// (Simulink Test baseline criteria; with --lag-ms or --out: a tolerance
+    /// comparison of every signal, not an exact diff).
+    #[arg(long, value_name = "MS")]
+    pub lead_ms: Option<f64>,
+    /// With --diff: the trace may lag the baseline by this much.
+    #[arg(long, value_name = "MS")]
+    pub lag_ms: Option<f64>,
+    /// With --diff: write the overlay recording (both runs and the
+    /// tolerance band per signal) here, e.g. compare.rrd.
+    #[arg(long, value_name = "PATH")]
+    pub out: Option<PathBuf>,
+    /// Judge the recording by a scenario file's signal assessments and
+    /// baseline ([[expect.signal]], [expect.baseline]); exit 1 unless all pass.
+    #[arg(long, value_name = "SCENARIO")]
+    pub assess: Option<String>,
     #[arg(long)]
     pub json: bool,
 }
@@ -199,7 +216,8 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let (spec, tables) =
+        crate::expect::resolve_tables(&a.scenario, a.controller.as_deref(), &a.sets)?;
     let opts = a.options()?;
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
@@ -272,6 +290,20 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     }
     if !a.quiet {
         crate::report::print_run_summary(&summary, &dir);
+    }
+    if let Some((expect, test)) = &tables {
+        // A scenario with expectations: its signal assessments, baseline and
+        // timing validity, judged on what the run recorded (assess.json).
+        let verdicts = crate::assess::run::judge_run(
+            &dir,
+            &spec,
+            a.mode,
+            &serde_json::to_value(&summary)?,
+            &expect.asked(test),
+        );
+        if !a.quiet {
+            crate::expect::assessed::print(&verdicts);
+        }
     }
     Ok(if summary.outcome == Outcome::Completed {
         ExitCode::SUCCESS

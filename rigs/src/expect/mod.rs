@@ -25,8 +25,12 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+pub mod assessed;
 pub mod schema;
 
+use crate::assess::baseline::Baseline;
+use crate::assess::validity::TimingBudget;
+use crate::assess::Assessment;
 use crate::spec::{Mode, RunSpec, SpecError};
 use crate::summary::{FaultKind, Outcome};
 use schema::{summary_shape, Shape};
@@ -64,14 +68,27 @@ pub fn resolve(
     controller: Option<&str>,
     sets: &[String],
 ) -> Result<RunSpec, SpecError> {
+    resolve_tables(scenario, controller, sets).map(|(spec, _)| spec)
+}
+
+/// [`resolve`], also returning the validated `[expect]` and `[test]` tables.
+pub fn resolve_tables(
+    scenario: &str,
+    controller: Option<&str>,
+    sets: &[String],
+) -> Result<(RunSpec, Option<(Expectations, TestOptions)>), SpecError> {
     let (spec, tables) = RunSpec::resolve_with_tables(scenario, controller, sets)?;
-    parse_tables(
+    let parsed = parse_tables(
         &tables.file,
         tables.expect.as_ref(),
         tables.test.as_ref(),
         false,
     )?;
-    Ok(spec)
+    if let Some((e, _)) = &parsed {
+        // Windows against the scenario as resolved (its duration, its torque step).
+        crate::assess::check_windows(&tables.file, &e.signals, &spec)?;
+    }
+    Ok((spec, parsed))
 }
 
 /// A numeric bound.
@@ -224,6 +241,10 @@ pub struct Expectations {
     pub warnings: WarningRule,
     pub bounds: Vec<FigureBound>,
     pub golden: Option<Golden>,
+    /// `[[expect.signal]]`: assessments over time ([`crate::assess`]).
+    pub signals: Vec<Assessment>,
+    /// `[expect.baseline]`: a recording with engineering tolerances.
+    pub baseline: Option<Baseline>,
 }
 
 /// The `[test]` table: how `rig test` runs the scenario.
@@ -241,6 +262,10 @@ pub struct TestOptions {
     /// continue (default) or halt.
     #[serde(default)]
     pub on_death: Option<String>,
+    /// `[test.timing]`: the timing a realtime run must keep to be valid
+    /// (absent: the defaults from the rates, [`crate::assess::validity`]).
+    #[serde(default)]
+    pub timing: Option<TimingBudget>,
 }
 
 impl TestOptions {
@@ -297,6 +322,9 @@ impl TestOptions {
                     format!("must be a finite number of seconds >= 0, got {r}"),
                 ));
             }
+        }
+        if let Some(b) = &o.timing {
+            b.validate(file)?;
         }
         if let Some(d) = &o.on_death {
             if !matches!(d.as_str(), "continue" | "halt") {
@@ -371,6 +399,8 @@ impl Expectations {
             warnings: WarningRule::NotChecked,
             bounds: vec![],
             golden: None,
+            signals: vec![],
+            baseline: None,
         };
         if table.contains_key("warnings") && table.contains_key("allow_warnings") {
             return Err(err(
@@ -437,6 +467,8 @@ impl Expectations {
                     };
                 }
                 "golden" => e.golden = Some(parse_golden(file, dir, v, require_golden)?),
+                "signal" => e.signals = crate::assess::parse_list(file, v)?,
+                "baseline" => e.baseline = Some(Baseline::parse(file, dir, v, require_golden)?),
                 _ => collect_bounds(file, key, v, &mut e.bounds)?,
             }
         }
@@ -703,6 +735,18 @@ fn parse_golden(
     })
 }
 
+impl Expectations {
+    /// What the assessments of [`crate::assess`] are asked to judge: the
+    /// signal assessments, the baseline and, for a test, its timing budget.
+    pub fn asked(&self, options: &TestOptions) -> crate::assess::run::Asked {
+        crate::assess::run::Asked {
+            signals: self.signals.clone(),
+            baseline: self.baseline.clone(),
+            timing: Some(options.timing.clone().unwrap_or_default()),
+        }
+    }
+}
+
 /// A bound (or a table of them, `[expect.timing.plant]`) under `key`.
 fn collect_bounds(
     file: &str,
@@ -803,6 +847,10 @@ pub enum CheckStatus {
     Fail,
     /// Not applicable to this run (timing in inprocess mode).
     Skip,
+    /// The run did not reach what decides it (cut short, killed, Ctrl-C).
+    Inconclusive,
+    /// The run's own timing broke the test's assumptions (`[test.timing]`).
+    Invalid,
 }
 
 /// One expectation checked against one run.
@@ -824,6 +872,8 @@ impl CheckStatus {
             CheckStatus::Pass => "PASS",
             CheckStatus::Fail => "FAIL",
             CheckStatus::Skip => "SKIP",
+            CheckStatus::Inconclusive => "INCONCLUSIVE",
+            CheckStatus::Invalid => "INVALID",
         }
     }
 }

@@ -68,13 +68,37 @@ fn metric_text(v: &Value) -> String {
     }
 }
 
+/// The `type` of a test's `<error>`/`<failure>` (and of its earlier tries).
+fn error_type(s: Status) -> &'static str {
+    match s {
+        Status::Error => "run",
+        Status::Invalid => "invalid",
+        Status::Inconclusive => "inconclusive",
+        _ => "expectation",
+    }
+}
+
+/// The status an `<error>` (or a retry's) `type` stands for.
+fn status_of_type(t: Option<&str>, default: Status) -> Status {
+    match t {
+        Some("run") => Status::Error,
+        Some("invalid") => Status::Invalid,
+        Some("inconclusive") => Status::Inconclusive,
+        _ => default,
+    }
+}
+
 /// The report as JUnit XML.
 pub fn write(r: &SuiteReport) -> String {
     let c = &r.counts;
     let mut s = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     let suite_attrs = format!(
         "name=\"rig test\" tests=\"{}\" failures=\"{}\" errors=\"{}\" skipped=\"{}\" time=\"{:.3}\"",
-        c.total, c.failed, c.errors, c.skipped, r.duration_s
+        c.total,
+        c.failed,
+        c.errors + c.invalid + c.inconclusive,
+        c.skipped,
+        r.duration_s
     );
     let _ = writeln!(s, "<testsuites {suite_attrs}>");
     let _ = writeln!(
@@ -136,11 +160,14 @@ pub fn write(r: &SuiteReport) -> String {
                     escape_text(&body)
                 );
             }
-            Status::Error => {
+            Status::Error | Status::Invalid | Status::Inconclusive => {
+                // INVALID and INCONCLUSIVE are errors (no verdict), told
+                // apart by their type.
                 let _ = writeln!(
                     s,
-                    "      <error message=\"{}\" type=\"run\">{}</error>",
+                    "      <error message=\"{}\" type=\"{}\">{}</error>",
                     escape(&message),
+                    error_type(t.status),
                     escape_text(&body)
                 );
             }
@@ -166,11 +193,7 @@ pub fn write(r: &SuiteReport) -> String {
                 s,
                 "      <{tag} message=\"{}\" type=\"{}\" time=\"{:.3}\">",
                 escape(&a.failures.join("; ")),
-                if a.status == Status::Error {
-                    "run"
-                } else {
-                    "expectation"
-                },
+                error_type(a.status),
                 a.duration_s
             );
             let _ = write!(
@@ -321,7 +344,10 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                         if let Some(t) = &mut case {
                             t.status = match tag.as_str() {
                                 "failure" => Status::Fail,
-                                "error" => Status::Error,
+                                "error" => status_of_type(
+                                    attr(e, "type")?.as_deref(),
+                                    Status::Error,
+                                ),
                                 _ => Status::Skip,
                             };
                             if tag == "skipped" {
@@ -342,11 +368,7 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                                 t.status = Status::Flaky;
                             }
                         }
-                        let status = if attr(e, "type")?.as_deref() == Some("run") {
-                            Status::Error
-                        } else {
-                            Status::Fail
-                        };
+                        let status = status_of_type(attr(e, "type")?.as_deref(), Status::Fail);
                         let failures = attr(e, "message")?
                             .map(|m| m.split("; ").map(String::from).collect())
                             .unwrap_or_default();

@@ -24,6 +24,12 @@ pub enum Status {
     Error,
     /// Not run (e.g. a fault-injection test forced to inprocess).
     Skip,
+    /// A realtime run whose own timing broke the test's assumptions
+    /// (`[test.timing]`): neither pass nor fail; retried by `--retries`.
+    Invalid,
+    /// The run did not reach what decides a signal assessment or the
+    /// baseline (cut short, killed, Ctrl-C): never a pass.
+    Inconclusive,
 }
 
 impl Status {
@@ -34,11 +40,16 @@ impl Status {
             Status::Fail => "FAIL",
             Status::Error => "ERROR",
             Status::Skip => "SKIP",
+            Status::Invalid => "INVALID",
+            Status::Inconclusive => "INCONCLUSIVE",
         }
     }
 
     pub fn is_bad(self) -> bool {
-        matches!(self, Status::Fail | Status::Error)
+        matches!(
+            self,
+            Status::Fail | Status::Error | Status::Invalid | Status::Inconclusive
+        )
     }
 }
 
@@ -91,6 +102,10 @@ pub struct Counts {
     pub failed: usize,
     pub errors: usize,
     pub skipped: usize,
+    #[serde(default)]
+    pub invalid: usize,
+    #[serde(default)]
+    pub inconclusive: usize,
 }
 
 impl Counts {
@@ -103,6 +118,8 @@ impl Counts {
             failed: n(Status::Fail),
             errors: n(Status::Error),
             skipped: n(Status::Skip),
+            invalid: n(Status::Invalid),
+            inconclusive: n(Status::Inconclusive),
         }
     }
 }
@@ -134,12 +151,20 @@ impl SuiteReport {
         !self.tests.iter().any(|t| t.status.is_bad())
     }
 
-    /// "12 tests: 10 passed, 1 flaky, 1 failed, 0 errors, 0 skipped in 3.4 s".
+    /// "12 tests: 10 passed, 1 flaky, 1 failed, 0 errors, 0 skipped, 0 invalid, 0 inconclusive in 3.4 s".
     pub fn totals_line(&self) -> String {
         let c = &self.counts;
         format!(
-            "{} tests: {} passed, {} flaky, {} failed, {} errors, {} skipped in {:.1} s",
-            c.total, c.passed, c.flaky, c.failed, c.errors, c.skipped, self.duration_s
+            "{} tests: {} passed, {} flaky, {} failed, {} errors, {} skipped, {} invalid, {} inconclusive in {:.1} s",
+            c.total,
+            c.passed,
+            c.flaky,
+            c.failed,
+            c.errors,
+            c.skipped,
+            c.invalid,
+            c.inconclusive,
+            self.duration_s
         )
     }
 
@@ -213,12 +238,34 @@ impl SuiteReport {
 }
 
 impl TestResult {
-    /// The failed checks of a finished run, as lines.
+    /// The failed (invalid, inconclusive) checks of a finished run, as
+    /// lines; the invalid ones first (they void the others).
     pub fn failure_lines(checks: &[Check]) -> Vec<String> {
-        checks
+        let mut lines: Vec<String> = checks
             .iter()
-            .filter(|c| c.status == CheckStatus::Fail)
-            .map(Check::describe)
-            .collect()
+            .filter(|c| c.status == CheckStatus::Invalid)
+            .map(|c| format!("INVALID {}", c.describe()))
+            .collect();
+        lines.extend(checks.iter().filter_map(|c| match c.status {
+            CheckStatus::Fail => Some(c.describe()),
+            CheckStatus::Inconclusive => Some(format!("INCONCLUSIVE {}", c.describe())),
+            _ => None,
+        }));
+        lines
+    }
+
+    /// A finished run's status from its checks: INVALID voids the rest,
+    /// then FAIL, then INCONCLUSIVE, else PASS.
+    pub fn status_of(checks: &[Check]) -> Status {
+        let any = |s: CheckStatus| checks.iter().any(|c| c.status == s);
+        if any(CheckStatus::Invalid) {
+            Status::Invalid
+        } else if any(CheckStatus::Fail) {
+            Status::Fail
+        } else if any(CheckStatus::Inconclusive) {
+            Status::Inconclusive
+        } else {
+            Status::Pass
+        }
     }
 }

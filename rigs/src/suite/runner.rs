@@ -284,18 +284,44 @@ fn run_once(
     if let Some(g) = &case.expect.golden {
         checks.push(check_golden(g, &dir.join("trace.rrd"), cfg.update_golden));
     }
+    // Signal assessments, baseline and timing validity: what the run
+    // itself judged (`rig run` writes assess.json, crate::assess).
+    match assessed_checks(case, cfg, dir) {
+        Ok(more) => checks.extend(more),
+        Err(e) => return error(e),
+    }
     let failures = TestResult::failure_lines(&checks);
-    let status = if failures.is_empty() {
-        Status::Pass
-    } else {
-        Status::Fail
-    };
+    let status = TestResult::status_of(&checks);
     (
         status,
         failures,
         checks,
         summary.get("metrics").cloned().unwrap_or(Value::Null),
     )
+}
+
+/// The checks of the run's `assess.json`; with `--update-golden` the
+/// baseline is rewritten from the run instead of compared.
+fn assessed_checks(case: &TestCase, cfg: &RunConfig, dir: &Path) -> Result<Vec<Check>, String> {
+    use crate::expect::assessed::AssessmentChecks as _;
+    let path = dir.join(crate::assess::run::FILE);
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut a: crate::assess::run::RunAssessment = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
+    let mut extra = Vec::new();
+    if let (true, Some(b)) = (cfg.update_golden, &case.expect.baseline) {
+        a.baseline = None;
+        let golden = crate::expect::Golden {
+            shown: b.shown.clone(),
+            path: b.path.clone(),
+            rel_tol: 0.0,
+            abs_tol: 0.0,
+        };
+        extra.push(check_golden(&golden, &dir.join("trace.rrd"), true));
+    }
+    let mut checks = a.checks();
+    checks.extend(extra);
+    Ok(checks)
 }
 
 /// The run's trace against a golden recording, signal by signal (as

@@ -1,0 +1,373 @@
+//! Baselines with engineering tolerances (Simulink Test's baseline
+//! criteria): per signal an absolute and a relative value tolerance and a
+//! leading and a lagging time tolerance.
+//!
+//! The band at a run sample t is formed by the baseline shifted over
+//! [−lead, +lag] and widened by the value tolerance:
+//! `upper(t) = max { b(τ) + tol(τ) : τ ∈ [t − lag, t + lead] }`,
+//! `lower(t) = min { b(τ) − tol(τ) : … }`, `tol(τ) = max(abs, rel·|b(τ)|)`,
+//! over the baseline samples in force in that interval (zero-order hold). A
+//! run that lags the baseline by d ≤ lag (or leads by d ≤ lead) lies in
+//! the band; the margin is `min(upper − x, x − lower)` (≥ 0 inside), in
+//! the signal's unit.
+//!
+//! ```toml
+//! [expect.baseline]
+//! path = "golden/tip-in-lockstep.rrd"    # relative to the scenario file
+//! lead = "2 ms"                          # defaults for every signal
+//! lag = "2 ms"
+//! signals.vehicle_accel = { abs = "0.05 m/s²", rel = 0.05 }
+//! signals."/actuator/clamp_force" = { abs = "50 N", lag = "5 ms" }
+//! ```
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::expr::{lookup, SignalRef};
+use super::recorded::Samples;
+use super::units;
+use crate::spec::SpecError;
+
+/// Tolerances of one compared signal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerance {
+    pub signal: SignalRef,
+    /// In the signal's unit.
+    pub abs: f64,
+    pub rel: f64,
+    pub lead_s: f64,
+    pub lag_s: f64,
+}
+
+/// `[expect.baseline]`, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Baseline {
+    /// As written (relative to the scenario file's folder).
+    pub shown: String,
+    pub path: PathBuf,
+    pub signals: Vec<Tolerance>,
+}
+
+/// Tolerance defaults given on the baseline table itself.
+#[derive(Default, Clone, Copy)]
+struct Defaults {
+    rel: f64,
+    lead_s: f64,
+    lag_s: f64,
+}
+
+impl Baseline {
+    pub fn parse(
+        file: &str,
+        dir: &Path,
+        v: &toml::Value,
+        require: bool,
+    ) -> Result<Baseline, SpecError> {
+        let err = |key: &str, reason: String| SpecError {
+            file: file.to_string(),
+            key: format!("expect.baseline{key}"),
+            reason,
+        };
+        let t = v.as_table().ok_or_else(|| {
+            err(
+                "",
+                "expected a table: { path, lead, lag, signals.<name> = { abs, rel, lead, lag } }"
+                    .into(),
+            )
+        })?;
+        for k in t.keys() {
+            if !matches!(k.as_str(), "path" | "lead" | "lag" | "rel" | "signals") {
+                return Err(err(
+                    &format!(".{k}"),
+                    "unknown key (known: path, lead, lag, rel, signals)".into(),
+                ));
+            }
+        }
+        let shown = t
+            .get("path")
+            .and_then(|p| p.as_str())
+            .ok_or_else(|| err(".path", "missing: the baseline recording (.rrd)".into()))?
+            .to_string();
+        let path = dir.join(&shown);
+        if require && !path.is_file() {
+            return Err(err(
+                ".path",
+                format!(
+                    "{}: no such file (rig test --update-golden writes it)",
+                    path.display()
+                ),
+            ));
+        }
+        let duration = |t: &toml::Table, k: &str, prefix: &str| -> Result<Option<f64>, SpecError> {
+            match t.get(k) {
+                None => Ok(None),
+                Some(toml::Value::String(s)) => {
+                    let d = units::seconds(s).map_err(|e| err(&format!("{prefix}.{k}"), e))?;
+                    if d < 0.0 {
+                        return Err(err(&format!("{prefix}.{k}"), format!("\"{s}\": must be >= 0")));
+                    }
+                    Ok(Some(d))
+                }
+                Some(other) => Err(err(
+                    &format!("{prefix}.{k}"),
+                    format!("expected a duration such as \"2 ms\", got {other}"),
+                )),
+            }
+        };
+        let rel = |t: &toml::Table, prefix: &str| -> Result<Option<f64>, SpecError> {
+            match t.get("rel") {
+                None => Ok(None),
+                Some(x) => {
+                    let r = x
+                        .as_float()
+                        .or_else(|| x.as_integer().map(|i| i as f64))
+                        .filter(|r| r.is_finite() && *r >= 0.0)
+                        .ok_or_else(|| {
+                            err(
+                                &format!("{prefix}.rel"),
+                                format!("expected a fraction >= 0 (0.05 = 5 %), got {x}"),
+                            )
+                        })?;
+                    Ok(Some(r))
+                }
+            }
+        };
+        let defaults = Defaults {
+            rel: rel(t, "")?.unwrap_or(0.0),
+            lead_s: duration(t, "lead", "")?.unwrap_or(0.0),
+            lag_s: duration(t, "lag", "")?.unwrap_or(0.0),
+        };
+        let list = t
+            .get("signals")
+            .and_then(|s| s.as_table())
+            .filter(|s| !s.is_empty())
+            .ok_or_else(|| {
+                err(
+                    ".signals",
+                    "missing: the compared signals, e.g. signals.vehicle_accel = { abs = \"0.05 m/s²\" }"
+                        .into(),
+                )
+            })?;
+        let mut signals = Vec::new();
+        for (name, spec) in list {
+            let prefix = format!(".signals.{name}");
+            let signal = lookup(name).map_err(|e| err(&prefix, e))?;
+            let st = spec.as_table().ok_or_else(|| {
+                err(
+                    &prefix,
+                    format!("expected {{ abs = \"… {}\", rel, lead, lag }}", signal.unit),
+                )
+            })?;
+            if let Some(k) = st
+                .keys()
+                .find(|k| !matches!(k.as_str(), "abs" | "rel" | "lead" | "lag"))
+            {
+                return Err(err(
+                    &format!("{prefix}.{k}"),
+                    "unknown key (known: abs, rel, lead, lag)".into(),
+                ));
+            }
+            let abs = match st.get("abs") {
+                None => 0.0,
+                Some(toml::Value::String(s)) => units::value_in(s, signal.unit)
+                    .map_err(|e| err(&format!("{prefix}.abs"), e))?,
+                Some(other) if !units::has_dimension(signal.unit) => other
+                    .as_float()
+                    .or_else(|| other.as_integer().map(|i| i as f64))
+                    .ok_or_else(|| err(&format!("{prefix}.abs"), format!("expected a number, got {other}")))?,
+                Some(other) => {
+                    return Err(err(
+                        &format!("{prefix}.abs"),
+                        format!(
+                            "{other} has no unit; {signal} is in {}: write e.g. abs = \"{other} {}\"",
+                            signal.unit, signal.unit
+                        ),
+                    ))
+                }
+            };
+            if !(abs.is_finite() && abs >= 0.0) {
+                return Err(err(&format!("{prefix}.abs"), "must be >= 0".into()));
+            }
+            signals.push(Tolerance {
+                signal,
+                abs,
+                rel: rel(st, &prefix)?.unwrap_or(defaults.rel),
+                lead_s: duration(st, "lead", &prefix)?.unwrap_or(defaults.lead_s),
+                lag_s: duration(st, "lag", &prefix)?.unwrap_or(defaults.lag_s),
+            });
+        }
+        Ok(Baseline {
+            shown,
+            path,
+            signals,
+        })
+    }
+}
+
+/// One signal of a run against its baseline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SignalComparison {
+    /// `entity/name`.
+    pub signal: String,
+    pub unit: String,
+    pub abs: f64,
+    pub rel: f64,
+    pub lead_s: f64,
+    pub lag_s: f64,
+    /// Run samples compared (with baseline samples in their interval).
+    pub compared: usize,
+    /// Run samples outside the baseline's time span.
+    pub not_compared: usize,
+    /// Run samples outside the band.
+    pub violations: usize,
+    /// Smallest margin over the compared samples (≥ 0: inside the band).
+    pub margin: Option<f64>,
+    /// Where the smallest margin is [s].
+    pub worst_s: Option<f64>,
+    pub first_violation_s: Option<f64>,
+    /// Run and baseline value at the first violation.
+    pub first_violation: Option<[f64; 2]>,
+    pub pass: bool,
+    /// The band at the run's samples (`NaN` where not compared); not
+    /// serialised, for the overlay recording.
+    #[serde(skip)]
+    pub band: Band,
+}
+
+/// The tolerance band at a run's sample times.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Band {
+    pub t_s: Vec<f64>,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+}
+
+/// Compares `run` with `baseline` under `tol` (both in the signal's unit).
+pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComparison {
+    let b = baseline;
+    let width = |v: f64| tol.abs.max(tol.rel * v.abs());
+    let hi: Vec<f64> = b.v.iter().map(|&v| v + width(v)).collect();
+    let lo: Vec<f64> = b.v.iter().map(|&v| v - width(v)).collect();
+    let n = b.t_s.len();
+    let eps = 1e-12;
+    let (mut max_q, mut min_q) = (VecDeque::<usize>::new(), VecDeque::<usize>::new());
+    let mut end = 0; // exclusive: baseline samples with τ <= t + lead
+    let mut out = SignalComparison {
+        signal: tol.signal.to_string(),
+        unit: tol.signal.unit.to_string(),
+        abs: tol.abs,
+        rel: tol.rel,
+        lead_s: tol.lead_s,
+        lag_s: tol.lag_s,
+        compared: 0,
+        not_compared: 0,
+        violations: 0,
+        margin: None,
+        worst_s: None,
+        first_violation_s: None,
+        first_violation: None,
+        pass: false,
+        band: Band {
+            t_s: run.t_s.clone(),
+            lower: Vec::with_capacity(run.t_s.len()),
+            upper: Vec::with_capacity(run.t_s.len()),
+        },
+    };
+    let (first_b, last_b) = match (b.t_s.first(), b.t_s.last()) {
+        (Some(&f), Some(&l)) => (f, l),
+        _ => {
+            out.not_compared = run.t_s.len();
+            out.band.lower = vec![f64::NAN; run.t_s.len()];
+            out.band.upper = vec![f64::NAN; run.t_s.len()];
+            return out;
+        }
+    };
+    for (&t, &x) in run.t_s.iter().zip(&run.v) {
+        let (from, to) = (t - tol.lag_s, t + tol.lead_s);
+        if to < first_b - eps || from > last_b + b.interval_s() + eps {
+            out.not_compared += 1;
+            out.band.lower.push(f64::NAN);
+            out.band.upper.push(f64::NAN);
+            continue;
+        }
+        while end < n && b.t_s[end] <= to + eps {
+            while max_q.back().is_some_and(|&k| hi[k] <= hi[end]) {
+                max_q.pop_back();
+            }
+            max_q.push_back(end);
+            while min_q.back().is_some_and(|&k| lo[k] >= lo[end]) {
+                min_q.pop_back();
+            }
+            min_q.push_back(end);
+            end += 1;
+        }
+        // The first sample in force in the interval: the newest at or before `from`.
+        let start = b.t_s.partition_point(|&x| x <= from + eps).saturating_sub(1);
+        while max_q.front().is_some_and(|&k| k < start) {
+            max_q.pop_front();
+        }
+        while min_q.front().is_some_and(|&k| k < start) {
+            min_q.pop_front();
+        }
+        let (Some(&kh), Some(&kl)) = (max_q.front(), min_q.front()) else {
+            out.not_compared += 1;
+            out.band.lower.push(f64::NAN);
+            out.band.upper.push(f64::NAN);
+            continue;
+        };
+        let (upper, lower) = (hi[kh], lo[kl]);
+        out.band.lower.push(lower);
+        out.band.upper.push(upper);
+        out.compared += 1;
+        let margin = if x.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            (upper - x).min(x - lower)
+        };
+        if out.margin.is_none_or(|m| margin < m) {
+            out.margin = Some(margin);
+            out.worst_s = Some(t);
+        }
+        if margin < 0.0 {
+            out.violations += 1;
+            if out.first_violation_s.is_none() {
+                out.first_violation_s = Some(t);
+                let bi = b.at(t).unwrap_or(0);
+                out.first_violation = Some([x, b.v[bi]]);
+            }
+        }
+    }
+    out.pass = out.violations == 0 && out.compared > 0;
+    out
+}
+
+impl SignalComparison {
+    /// One line: `vehicle/vehicle_accel: margin +0.012 m/s² at 6.41 s (lead 2 ms, lag 2 ms, abs 0.05)`.
+    pub fn describe(&self) -> String {
+        let mut s = format!(
+            "{}: {} (abs {} {}, rel {}, lead {} ms, lag {} ms)",
+            self.signal,
+            match (self.margin, self.worst_s) {
+                (Some(m), Some(t)) => format!("margin {m:+.4} {} at {t:.3} s", self.unit),
+                _ => "nothing compared".into(),
+            },
+            self.abs,
+            self.unit,
+            self.rel,
+            self.lead_s * 1e3,
+            self.lag_s * 1e3,
+        );
+        if let (Some(t), Some([x, b])) = (self.first_violation_s, self.first_violation) {
+            s += &format!(
+                "; {} samples outside the band, first at {t:.3} s (run {x:.4}, baseline {b:.4})",
+                self.violations
+            );
+        }
+        if self.not_compared > 0 {
+            s += &format!("; {} run samples outside the baseline's span", self.not_compared);
+        }
+        s
+    }
+}

@@ -1,0 +1,210 @@
+//! The timing-validity verdict of a realtime test: did the run's own timing
+//! stay within what the test assumes (`[test.timing]`)? A run that broke it
+//! is INVALID — its signals were not produced under the test's conditions,
+//! so neither PASS nor FAIL means anything.
+//!
+//! ```toml
+//! [test.timing]                  # every key optional; defaults from the rates
+//! max_miss_ratio = 0.001         # deadline misses / cycles, each loop (0.1 %: 10 per 10 s at 1 kHz)
+//! max_link_age_ms = 2.0          # age of a sample at its first use, each link
+//! max_wake_late_us = 200.0       # p99 wake-up lateness, each loop
+//! require_rt_priority = false    # SCHED_FIFO granted to every loop
+//! ```
+//!
+//! Defaults: misses 0.1 % of each loop's cycles; link age: the link's
+//! configured delay + jitter + the faster of its two periods + one plant
+//! tick (the schedule's worst case plus a tick of slack); wake-up lateness
+//! p99: 20 % of each loop's period (200 µs at 1 kHz, 2 ms for the 100 Hz
+//! ECU). Lockstep and in-process runs are valid by construction: every step
+//! waits for its inputs, so timing cannot change the signals.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::spec::{Mode, RunSpec, SpecError};
+
+/// `[test.timing]`, as written (`None`: the default from the rates).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimingBudget {
+    #[serde(default)]
+    pub max_miss_ratio: Option<f64>,
+    #[serde(default)]
+    pub max_link_age_ms: Option<f64>,
+    #[serde(default)]
+    pub max_wake_late_us: Option<f64>,
+    #[serde(default)]
+    pub require_rt_priority: bool,
+}
+
+/// Default deadline-miss budget: a fraction of each loop's cycles.
+pub const DEFAULT_MISS_RATIO: f64 = 1e-3;
+/// Default p99 wake-up lateness budget: this fraction of the loop's period.
+pub const DEFAULT_WAKE_FRACTION: f64 = 0.2;
+
+impl TimingBudget {
+    /// Ranges (the keys themselves are checked by serde, as `[test]`'s).
+    pub fn validate(&self, file: &str) -> Result<(), SpecError> {
+        let err = |key: &str, reason: String| SpecError {
+            file: file.to_string(),
+            key: format!("test.timing.{key}"),
+            reason,
+        };
+        let b = self;
+        for (k, x) in [
+            ("max_miss_ratio", b.max_miss_ratio),
+            ("max_link_age_ms", b.max_link_age_ms),
+            ("max_wake_late_us", b.max_wake_late_us),
+        ] {
+            if let Some(x) = x {
+                if !(x.is_finite() && x >= 0.0) {
+                    return Err(err(k, format!("must be a finite number >= 0, got {x}")));
+                }
+            }
+        }
+        if b.max_miss_ratio.is_some_and(|r| r > 1.0) {
+            return Err(err(
+                "max_miss_ratio",
+                "a fraction of the cycles: 0 .. 1 (0.001 = 0.1 %)".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Validity {
+    Valid,
+    Invalid,
+    /// Lockstep and in-process: no timing can change the signals.
+    ValidByConstruction,
+}
+
+/// The timing-validity verdict of one run, with what was checked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimingVerdict {
+    pub validity: Validity,
+    /// Why INVALID (one line per broken assumption).
+    pub reasons: Vec<String>,
+    /// Every assumption checked, with the measured value.
+    pub checked: Vec<String>,
+}
+
+const LOOPS: [&str; 3] = ["plant", "actuator", "controller"];
+
+/// The loops' periods and the links' default age budgets of `spec` [s].
+fn periods(spec: &RunSpec) -> (f64, f64) {
+    let tick = spec.params.sim.tick_s;
+    let ecu = spec
+        .controller_params
+        .period_ticks(tick)
+        .map_or(10.0 * tick, |n| n as f64 * tick);
+    (tick, ecu)
+}
+
+fn period_of(spec: &RunSpec, process: &str) -> f64 {
+    let (tick, ecu) = periods(spec);
+    if process == "controller" {
+        ecu
+    } else {
+        tick
+    }
+}
+
+/// Default age budget of a link [ms].
+pub fn default_link_age_ms(spec: &RunSpec, link: &str) -> f64 {
+    let (tick, ecu) = periods(spec);
+    let (faults, producer, consumer) = match link {
+        "sensors_controller" => (&spec.links.sensors_controller, tick, ecu),
+        "controller_actuator" => (&spec.links.controller_actuator, ecu, tick),
+        _ => (&spec.links.actuator_plant, tick, tick),
+    };
+    faults.delay_ms.unwrap_or(0.0)
+        + faults.jitter_ms.unwrap_or(0.0)
+        + 1e3 * (producer.min(consumer) + tick)
+}
+
+/// Judges a finished run (`summary` is its summary.json) against `budget`.
+pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value) -> TimingVerdict {
+    if mode != Mode::Realtime {
+        return TimingVerdict {
+            validity: Validity::ValidByConstruction,
+            reasons: vec![],
+            checked: vec![format!(
+                "{}: every step waits for its inputs, timing cannot change the signals",
+                mode.name()
+            )],
+        };
+    }
+    let (mut reasons, mut checked) = (Vec::new(), Vec::new());
+    let timing = &summary["timing"];
+    for p in LOOPS {
+        let t = &timing[p];
+        if t.is_null() {
+            checked.push(format!("{p}: no timing report (external or not run): not checked"));
+            continue;
+        }
+        let cycles = t["cycles"].as_f64().unwrap_or(0.0);
+        let misses = t["deadline_misses"].as_f64().unwrap_or(0.0);
+        let ratio = budget.max_miss_ratio.unwrap_or(DEFAULT_MISS_RATIO);
+        let allowed = (ratio * cycles).floor();
+        let line = format!(
+            "{p}: {misses} deadline misses in {cycles} cycles (budget {allowed}: {} % of the cycles)",
+            ratio * 100.0
+        );
+        if misses > allowed {
+            reasons.push(line.clone());
+        }
+        checked.push(line);
+        let late = t["wake_late_us"]["p99"].as_f64();
+        let wake_budget = budget
+            .max_wake_late_us
+            .unwrap_or(DEFAULT_WAKE_FRACTION * period_of(spec, p) * 1e6);
+        if let Some(late) = late {
+            let line = format!(
+                "{p}: wake-up lateness p99 {late:.0} µs (budget {wake_budget:.0} µs)"
+            );
+            if late > wake_budget {
+                reasons.push(line.clone());
+            }
+            checked.push(line);
+        }
+        if budget.require_rt_priority {
+            let policy = summary["rt"]["obtained"][p]["sched_policy"]
+                .as_str()
+                .unwrap_or("unknown");
+            let line = format!("{p}: scheduling {policy} (SCHED_FIFO required)");
+            if policy != "SCHED_FIFO" {
+                reasons.push(line.clone());
+            }
+            checked.push(line);
+        }
+    }
+    for link in crate::links::LINKS {
+        let Some(age) = timing["links"][link]["fresh_age_us"]["max"].as_f64() else {
+            continue;
+        };
+        let limit = budget
+            .max_link_age_ms
+            .unwrap_or_else(|| default_link_age_ms(spec, link));
+        let line = format!(
+            "link {link}: sample age at first use max {:.2} ms (budget {limit:.2} ms)",
+            age * 1e-3
+        );
+        if age * 1e-3 > limit {
+            reasons.push(line.clone());
+        }
+        checked.push(line);
+    }
+    TimingVerdict {
+        validity: if reasons.is_empty() {
+            Validity::Valid
+        } else {
+            Validity::Invalid
+        },
+        reasons,
+        checked,
+    }
+}
