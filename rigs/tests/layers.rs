@@ -26,6 +26,7 @@ const LAYERS: &[&[&str]] = &[
 const SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("claims", "inprocess"),
     ("replay", "inprocess"),
+    ("replay", "expect"),
     ("bench_figures", "bench"),
     ("report", "claims"),
 ];

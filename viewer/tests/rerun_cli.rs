@@ -110,3 +110,33 @@ fn rerun_cli_verifies_and_reads_our_files() {
     );
     assert!(!viewer::read_trace(&unfinished).unwrap().has_footer);
 }
+
+/// The overlay recording of a baseline comparison (`compare.rrd`: both
+/// runs, a band, its blueprint) passes `rerun rrd verify`.
+#[test]
+fn rerun_cli_verifies_the_overlay_recording() {
+    let cli = rerun_cli();
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.rrd"), dir.path().join("b.rrd"));
+    write_finished(&a, 500);
+    write_finished(&b, 500);
+    let (ta, tb) = (
+        viewer::read_trace(&a).unwrap(),
+        viewer::read_trace(&b).unwrap(),
+    );
+    let e = ta.entity("/vehicle").unwrap();
+    let col = e.index_of("vehicle_accel").unwrap();
+    let band = viewer::overlay::ComparedSignal {
+        entity: "/vehicle",
+        series: e.series_names[col].clone(),
+        sim_time_ns: e.sim_time_ns.clone(),
+        tick: e.tick.clone(),
+        lower: e.values[col].iter().map(|v| v - 0.1).collect(),
+        upper: e.values[col].iter().map(|v| v + 0.1).collect(),
+        violations: vec![],
+    };
+    let out = dir.path().join("compare.rrd");
+    viewer::overlay::write_overlay(&out, "a vs b", &ta, &tb, &[band]).unwrap();
+    let verify = rerun(&cli, &["rrd", "verify"], &out);
+    assert!(verify.status.success(), "rrd verify:\n{}", show(&verify));
+}

@@ -224,6 +224,11 @@ pub struct SignalComparison {
     pub violations: usize,
     /// Smallest margin over the compared samples (≥ 0: inside the band).
     pub margin: Option<f64>,
+    /// A natural size of the tolerance in the signal's unit, to normalise
+    /// `margin` by: max(abs, rel · peak |baseline|), else the peak
+    /// |baseline|, else 1.
+    #[serde(default)]
+    pub scale: f64,
     /// Where the smallest margin is [s].
     pub worst_s: Option<f64>,
     pub first_violation_s: Option<f64>,
@@ -265,6 +270,17 @@ pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComp
         not_compared: 0,
         violations: 0,
         margin: None,
+        scale: {
+            let peak = b.v.iter().filter(|v| v.is_finite()).fold(0.0, |a: f64, v| a.max(v.abs()));
+            let tol = tol.abs.max(tol.rel * peak);
+            if tol > 0.0 {
+                tol
+            } else if peak > 0.0 {
+                peak
+            } else {
+                1.0
+            }
+        },
         worst_s: None,
         first_violation_s: None,
         first_violation: None,
@@ -344,6 +360,14 @@ pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComp
 }
 
 impl SignalComparison {
+    /// The signed margin (> 0 inside the band) and its scale.
+    pub fn robustness(&self) -> Option<super::Robustness> {
+        Some(super::Robustness {
+            margin: self.margin?,
+            scale: if self.scale > 0.0 { self.scale } else { 1.0 },
+        })
+    }
+
     /// One line: `vehicle/vehicle_accel: margin +0.012 m/s² at 6.41 s (lead 2 ms, lag 2 ms, abs 0.05)`.
     pub fn describe(&self) -> String {
         let mut s = format!(
@@ -369,5 +393,91 @@ impl SignalComparison {
             s += &format!("; {} run samples outside the baseline's span", self.not_compared);
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 5 Hz sine of amplitude 1 sampled at 1 kHz for 2 s, delayed by
+    /// `shift` ticks (negative: ahead), held at the ends.
+    fn sine(shift: i64) -> Samples {
+        let n = 2000i64;
+        let b = |k: i64| (2.0 * std::f64::consts::PI * 5.0 * k.clamp(0, n - 1) as f64 * 1e-3).sin();
+        Samples {
+            t_s: (0..n).map(|k| k as f64 * 1e-3).collect(),
+            v: (0..n).map(|k| b(k - shift)).collect(),
+        }
+    }
+
+    fn tol(lead_ms: f64, lag_ms: f64) -> Tolerance {
+        Tolerance {
+            signal: lookup("vehicle_accel").unwrap(),
+            abs: 1e-9,
+            rel: 0.0,
+            lead_s: lead_ms * 1e-3,
+            lag_s: lag_ms * 1e-3,
+        }
+    }
+
+    #[test]
+    fn lead_and_lag_tolerate_a_shift_up_to_their_size() {
+        let base = sine(0);
+        // A copy one tick late (lag) or early (lead): inside a 2 ms tolerance.
+        for shift in [1, 2, -1, -2] {
+            let c = compare(&sine(shift), &base, &tol(2.0, 2.0));
+            assert!(c.pass, "shift {shift}: {}", c.describe());
+            assert!(c.margin.unwrap() >= 0.0 && c.compared == 2000);
+        }
+        // Three ticks is more than the tolerance: rejected, with the first
+        // violation and a margin of the size of the excess (slope 2π·5/s
+        // times ~1 ms at the zero crossings).
+        let c = compare(&sine(3), &base, &tol(2.0, 2.0));
+        assert!(!c.pass && c.violations > 0, "{}", c.describe());
+        let m = c.margin.unwrap();
+        let slope = 2.0 * std::f64::consts::PI * 5.0;
+        assert!(m < 0.0 && m > -1.5e-3 * slope, "{m}");
+        assert!(c.first_violation_s.unwrap() < 0.1, "{}", c.describe());
+        // Lead and lag are separate: a late copy needs lag, not lead.
+        assert!(!compare(&sine(1), &base, &tol(2.0, 0.0)).pass);
+        assert!(compare(&sine(-1), &base, &tol(2.0, 0.0)).pass);
+        // Without a time tolerance a one-tick shift is a value difference.
+        assert!(!compare(&sine(1), &base, &tol(0.0, 0.0)).pass);
+        let mut value = tol(0.0, 0.0);
+        value.abs = 0.04;
+        assert!(compare(&sine(1), &base, &value).pass);
+    }
+
+    #[test]
+    fn the_baseline_table_parses_with_units_and_defaults() {
+        let v: toml::Value = toml::from_str(
+            "path = \"golden/x.rrd\"\nlead = \"2 ms\"\nlag = \"3 ms\"\n\
+             signals.vehicle_accel = { abs = \"0.05 m/s²\", rel = 0.05 }\n\
+             signals.\"/actuator/clamp_force\" = { abs = \"0.1 kN\", lag = \"5 ms\" }\n",
+        )
+        .unwrap();
+        let b = Baseline::parse("t.toml", Path::new("d"), &v, false).unwrap();
+        assert_eq!(b.path, Path::new("d/golden/x.rrd"));
+        let f = b.signals.iter().find(|t| t.signal.entity == "/actuator").unwrap();
+        assert!((f.abs - 100.0).abs() < 1e-9 && (f.lag_s - 5e-3).abs() < 1e-12);
+        assert!((f.lead_s - 2e-3).abs() < 1e-12);
+        let a = b.signals.iter().find(|t| t.signal.name == "vehicle_accel").unwrap();
+        assert_eq!((a.abs, a.rel), (0.05, 0.05));
+        let bad = |text: &str| {
+            let v: toml::Value = toml::from_str(text).unwrap();
+            Baseline::parse("t.toml", Path::new("."), &v, false)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = bad("path = \"x.rrd\"\nsignals.vehicle_accel = { abs = 0.05 }");
+        assert!(e.contains("expect.baseline.signals.vehicle_accel.abs") && e.contains("no unit"), "{e}");
+        let e = bad("path = \"x.rrd\"\nsignals.vehicle_acel = { abs = \"1 m/s²\" }");
+        assert!(e.contains("unknown signal"), "{e}");
+        let e = bad("path = \"x.rrd\"\nlag = 2\nsignals.vehicle_accel = {}");
+        assert!(e.contains("expect.baseline.lag"), "{e}");
+        let v: toml::Value = toml::from_str("path = \"nope.rrd\"\nsignals.vehicle_accel = {}").unwrap();
+        let e = Baseline::parse("t.toml", Path::new("."), &v, true).unwrap_err().to_string();
+        assert!(e.contains("no such file"), "{e}");
     }
 }

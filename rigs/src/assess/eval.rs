@@ -52,6 +52,12 @@ pub struct Outcome {
     pub margin: Option<f64>,
     /// The unit of `margin` (the schema's unit of the assessed signal).
     pub unit: String,
+    /// A natural size of the bound in `unit`, to normalise `margin` by
+    /// ([`Outcome::robustness`]): the bound's |value| (half the width of a
+    /// range), else the assessed quantity's peak |value| in the recording,
+    /// else 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
     /// Where it was decided [s]: the worst sample, the first sample that
     /// satisfied an `eventually`, or the failed response's deadline.
     pub at_s: Option<f64>,
@@ -65,7 +71,34 @@ pub struct Outcome {
     pub reason: String,
 }
 
+/// A check's signed robustness margin: `margin` > 0 passes by that much,
+/// < 0 fails by that much, in the check's unit; `scale` is a natural size
+/// of its bound in the same unit (> 0), so `margin / scale` compares checks
+/// of different units (what a falsifying search minimises).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Robustness {
+    pub margin: f64,
+    pub scale: f64,
+}
+
+impl Robustness {
+    /// `margin / scale`: dimensionless, same sign as the margin.
+    pub fn normalised(&self) -> f64 {
+        self.margin / self.scale
+    }
+}
+
 impl Outcome {
+    /// The signed margin and its scale; `None` when nothing was evaluated
+    /// (no samples in the window, no trigger decided).
+    pub fn robustness(&self) -> Option<Robustness> {
+        let margin = self.margin?;
+        Some(Robustness {
+            margin,
+            scale: self.scale.filter(|s| *s > 0.0 && s.is_finite()).unwrap_or(1.0),
+        })
+    }
+
     /// `margin -0.031 m/s² at 6.412 s`.
     pub fn describe(&self) -> String {
         let mut s = match self.margin {
@@ -101,6 +134,8 @@ struct CondSeries {
     holds: Vec<bool>,
     /// How far the recording holds every signal it reads [s].
     reach: f64,
+    /// The largest |quantity| in the recording (a fallback scale).
+    peak: f64,
 }
 
 impl CondSeries {
@@ -108,8 +143,12 @@ impl CondSeries {
         self.t.partition_point(|&x| x <= t + 1e-12).checked_sub(1)
     }
 
-    /// Indices of the samples in force during [from, to].
+    /// Indices of the samples in force during [from, to] (none when the
+    /// recording ends before `from`: its last sample is not held beyond it).
     fn window(&self, from: f64, to: f64) -> std::ops::Range<usize> {
+        if from >= self.reach {
+            return 0..0;
+        }
         let start = self
             .at(from)
             .unwrap_or_else(|| self.t.partition_point(|&x| x < from));
@@ -130,6 +169,7 @@ fn series(rec: &Recorded, c: &Condition) -> Result<CondSeries, String> {
     let mut x = main.v.clone();
     match q.minus {
         None => {}
+        Some(Reference::Value(c)) => x.iter_mut().for_each(|v| *v -= c),
         Some(Reference::Final) => {
             if !rec.complete() {
                 return Err(format!(
@@ -162,6 +202,7 @@ fn series(rec: &Recorded, c: &Condition) -> Result<CondSeries, String> {
         x.iter_mut().for_each(|v| *v = v.abs());
     }
     Ok(CondSeries {
+        peak: x.iter().filter(|v| v.is_finite()).fold(0.0, |a: f64, v| a.max(v.abs())),
         t: main.t_s.clone(),
         margin: x.iter().map(|&v| c.op.margin(v)).collect(),
         holds: x.iter().map(|&v| c.op.holds(v)).collect(),
@@ -186,6 +227,7 @@ pub fn evaluate_one(rec: &Recorded, a: &Assessment) -> Outcome {
         verdict: Verdict::Inconclusive,
         margin: None,
         unit: a.unit().to_string(),
+        scale: None,
         at_s: None,
         window_s: None,
         triggers: None,
@@ -204,17 +246,34 @@ pub fn evaluate_one(rec: &Recorded, a: &Assessment) -> Outcome {
         out.reason = format!("empty window: {from:.3} s .. {to:.3} s");
         return out;
     }
+    let scale = |c: &Condition, s: &CondSeries| {
+        Some(if c.op.scale() > 0.0 {
+            c.op.scale()
+        } else if s.peak > 0.0 {
+            s.peak
+        } else {
+            1.0
+        })
+    };
     let result = match &a.rule {
-        Kind::Always(c) => series(rec, c).map(|s| always(&s, from, to, false, &mut out)),
-        Kind::Never(c) => series(rec, c).map(|s| always(&s, from, to, true, &mut out)),
-        Kind::Eventually(c) => series(rec, c).map(|s| eventually(&s, from, to, &mut out)),
+        Kind::Always(c) | Kind::Never(c) | Kind::Eventually(c) => series(rec, c).map(|s| {
+            out.scale = scale(c, &s);
+            match &a.rule {
+                Kind::Always(_) => always(&s, from, to, false, &mut out),
+                Kind::Never(_) => always(&s, from, to, true, &mut out),
+                _ => eventually(&s, from, to, &mut out),
+            }
+        }),
         Kind::Response {
             when,
             then,
             within_s,
             hold_s,
         } => series(rec, when).and_then(|w| {
-            series(rec, then).map(|r| response(&w, &r, *within_s, *hold_s, from, to, &mut out))
+            series(rec, then).map(|r| {
+                out.scale = scale(then, &r);
+                response(&w, &r, *within_s, *hold_s, from, to, &mut out)
+            })
         }),
     };
     if let Err(why) = result {

@@ -5,7 +5,7 @@
 //! signal     vehicle_accel | vehicle/vehicle_accel | /vehicle/vehicle_accel   (entity needed when a name is in two groups)
 //! condition  LHS OP VALUE UNIT      OP: < <= > >= == !=
 //!            LHS in LO..HI UNIT
-//! LHS        SIGNAL | |SIGNAL| | SIGNAL - REF | |SIGNAL - REF|      REF: a signal (same unit) or `final`
+//! LHS        SIGNAL | |SIGNAL| | SIGNAL - REF | |SIGNAL - REF|      REF: a signal (same unit), a value with its unit, or `final`
 //! time       DURATION | ANCHOR | ANCHOR + DURATION | ANCHOR - DURATION
 //!            ANCHOR: start, end, event (the torque step), activation (the ECU leaves idle), lockup (stuck for good)
 //! ```
@@ -102,6 +102,8 @@ pub enum Reference {
     Signal(SignalRef),
     /// The mean of the signal itself over the last 0.5 s of the run.
     Final,
+    /// A constant, in the signal's unit (`|vehicle_accel - 1.5 m/s²|`).
+    Value(f64),
 }
 
 /// The quantity a condition bounds.
@@ -146,6 +148,15 @@ impl Op {
             Op::Eq(c) => x == c,
             Op::Ne(c) => x != c,
             Op::In(lo, hi) => (lo..=hi).contains(&x),
+        }
+    }
+
+    /// The bound's own size, a natural scale for its margin: |c|, or half
+    /// the width of a range (0 for a bound at 0 or an empty range).
+    pub fn scale(&self) -> f64 {
+        match *self {
+            Op::Lt(c) | Op::Le(c) | Op::Gt(c) | Op::Ge(c) | Op::Eq(c) | Op::Ne(c) => c.abs(),
+            Op::In(lo, hi) => 0.5 * (hi - lo),
         }
     }
 
@@ -243,6 +254,11 @@ fn parse_quantity(lhs: &str) -> Result<Quantity, String> {
     let minus = match minus {
         None => None,
         Some("final") => Some(Reference::Final),
+        Some(r) if r.starts_with(|c: char| c.is_ascii_digit() || c == '.' || c == '-' || c == '+') => {
+            Some(Reference::Value(
+                units::value_in(r, signal.unit).map_err(|e| format!("in \"{lhs}\": {e}"))?,
+            ))
+        }
         Some(r) => {
             let other = lookup(r)?;
             if other.unit != signal.unit {

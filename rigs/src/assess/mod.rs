@@ -34,7 +34,7 @@ pub mod run;
 pub mod units;
 pub mod validity;
 
-pub use eval::{evaluate, Outcome, Verdict};
+pub use eval::{evaluate, Outcome, Robustness, Verdict};
 pub use expr::{Condition, SignalRef, TimeRef};
 pub use recorded::{Recorded, Samples};
 

@@ -75,6 +75,45 @@ impl Recorded {
         }
     }
 
+    /// The same signals straight from an in-memory run (an in-process
+    /// run, no `.rrd` written): what a search over many runs evaluates.
+    /// Each sample on its header's `sim_time_ns`, as the trace writer logs it.
+    pub fn from_run(run: &crate::trace::RunTrace, duration_s: f64) -> Recorded {
+        use hil_bus::signals;
+        let mut r = Recorded {
+            signals: BTreeMap::new(),
+            duration_s,
+        };
+        for g in signals::PLANT {
+            r.add_group(g, &run.plant);
+        }
+        r.add_group(&signals::SENSORS, &run.sensors);
+        r.add_group(&signals::ACTUATOR, &run.actuator);
+        r.add_group(&signals::CONTROLLER, &run.controller);
+        r.add_group(&signals::COMMAND, &run.commands);
+        r
+    }
+
+    fn add_group<T: hil_bus::msg::HasHeader>(&mut self, g: &hil_bus::signals::Group<T>, msgs: &[T]) {
+        if msgs.is_empty() {
+            return;
+        }
+        let t_s: Vec<f64> = msgs
+            .iter()
+            .map(|m| m.header().sim_time_ns as f64 * 1e-9)
+            .collect();
+        for s in g.signals {
+            self.insert(
+                g.entity,
+                s.name,
+                Samples {
+                    t_s: t_s.clone(),
+                    v: msgs.iter().map(|m| (s.get)(m)).collect(),
+                },
+            );
+        }
+    }
+
     pub fn insert(&mut self, entity: &str, name: &str, samples: Samples) {
         self.signals.insert(key(entity, name), samples);
     }

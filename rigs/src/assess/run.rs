@@ -10,7 +10,7 @@ use serde_json::Value;
 
 use super::baseline::{compare, Baseline, SignalComparison, Tolerance};
 use super::validity::{judge, TimingBudget, TimingVerdict};
-use super::{evaluate, Assessment, Outcome, Recorded, Verdict};
+use super::{evaluate, Assessment, Outcome, Recorded, Robustness, Verdict};
 use crate::spec::{Mode, RunSpec};
 
 /// File name of the verdicts in a run folder.
@@ -42,9 +42,67 @@ pub struct RunAssessment {
     pub timing: Option<TimingVerdict>,
 }
 
+/// One check's signed robustness margin, named as the check is reported.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Margin {
+    /// The check, e.g. `never /actuator/clamp_force < 500 N`,
+    /// `/vehicle/vehicle_accel within baseline golden/x.rrd`, `timing: plant: deadline misses`.
+    pub check: String,
+    /// The unit of `robustness.margin` and `.scale`.
+    pub unit: String,
+    pub robustness: Robustness,
+}
+
 impl RunAssessment {
     pub fn is_empty(&self) -> bool {
         self.signals.is_empty() && self.baseline.is_none() && self.timing.is_none()
+    }
+
+    /// Every check's signed margin (> 0: passes by that much; < 0: fails
+    /// by that much), each with its natural scale, so `margin / scale`
+    /// ranks checks of different units: signal assessments, baseline
+    /// signals, timing assumptions. Checks with nothing evaluated are left
+    /// out.
+    pub fn margins(&self) -> Vec<Margin> {
+        let mut out: Vec<Margin> = self
+            .signals
+            .iter()
+            .filter_map(|o| {
+                Some(Margin {
+                    check: o.assessment.clone(),
+                    unit: o.unit.clone(),
+                    robustness: o.robustness()?,
+                })
+            })
+            .collect();
+        if let Some(b) = &self.baseline {
+            out.extend(b.signals.iter().filter_map(|s| {
+                Some(Margin {
+                    check: format!("{} within baseline {}", s.signal, b.baseline),
+                    unit: s.unit.clone(),
+                    robustness: s.robustness()?,
+                })
+            }));
+        }
+        if let Some(t) = &self.timing {
+            out.extend(t.checked.iter().filter_map(|c| {
+                Some(Margin {
+                    check: format!("timing: {}", c.check),
+                    unit: c.unit.clone(),
+                    robustness: c.robustness()?,
+                })
+            }));
+        }
+        out
+    }
+
+    /// The smallest normalised margin over every check (what a search
+    /// minimises); `None` when no check has one.
+    pub fn worst_normalised(&self) -> Option<f64> {
+        self.margins()
+            .iter()
+            .map(|m| m.robustness.normalised())
+            .min_by(f64::total_cmp)
     }
 }
 

@@ -82,6 +82,38 @@ pub enum Validity {
     ValidByConstruction,
 }
 
+/// One timing assumption, checked: `measured` against the `budget` it may
+/// not exceed (`measured`/`budget` absent for a yes/no assumption).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimingCheck {
+    /// What was checked, e.g. `plant: deadline misses`.
+    pub check: String,
+    pub measured: Option<f64>,
+    pub budget: Option<f64>,
+    /// Unit of `measured` and `budget`.
+    pub unit: String,
+    pub ok: bool,
+    /// The measurement in words, e.g. `14 in 10000 cycles (budget 10: 0.1 % of the cycles)`.
+    pub detail: String,
+}
+
+impl TimingCheck {
+    /// `plant: deadline misses 14 in 10000 cycles (budget 10: 0.1 % of the cycles)`.
+    pub fn describe(&self) -> String {
+        format!("{} {}", self.check, self.detail)
+    }
+
+    /// Signed margin: the budget left (> 0) or overrun (< 0), in `unit`,
+    /// with the budget as its scale (1 for a zero budget).
+    pub fn robustness(&self) -> Option<super::Robustness> {
+        let (m, b) = (self.measured?, self.budget?);
+        Some(super::Robustness {
+            margin: b - m,
+            scale: if b > 0.0 { b } else { 1.0 },
+        })
+    }
+}
+
 /// The timing-validity verdict of one run, with what was checked.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TimingVerdict {
@@ -89,7 +121,10 @@ pub struct TimingVerdict {
     /// Why INVALID (one line per broken assumption).
     pub reasons: Vec<String>,
     /// Every assumption checked, with the measured value.
-    pub checked: Vec<String>,
+    pub checked: Vec<TimingCheck>,
+    /// Why nothing was checked (lockstep, in-process), or what was not.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
 }
 
 const LOOPS: [&str; 3] = ["plant", "actuator", "controller"];
@@ -132,54 +167,56 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         return TimingVerdict {
             validity: Validity::ValidByConstruction,
             reasons: vec![],
-            checked: vec![format!(
-                "{}: every step waits for its inputs, timing cannot change the signals",
+            checked: vec![],
+            notes: vec![format!(
+                "{}: valid by construction (every step waits for its inputs, timing cannot change the signals)",
                 mode.name()
             )],
         };
     }
-    let (mut reasons, mut checked) = (Vec::new(), Vec::new());
+    let (mut checked, mut notes) = (Vec::new(), Vec::new());
+    let mut check = |check: String, measured: f64, budget: f64, unit: &str, detail: String| {
+        checked.push(TimingCheck {
+            check,
+            measured: Some(measured),
+            budget: Some(budget),
+            unit: unit.into(),
+            ok: measured <= budget,
+            detail,
+        })
+    };
     let timing = &summary["timing"];
     for p in LOOPS {
         let t = &timing[p];
         if t.is_null() {
-            checked.push(format!("{p}: no timing report (external or not run): not checked"));
+            notes.push(format!("{p}: no timing report (external or not run): not checked"));
             continue;
         }
         let cycles = t["cycles"].as_f64().unwrap_or(0.0);
         let misses = t["deadline_misses"].as_f64().unwrap_or(0.0);
         let ratio = budget.max_miss_ratio.unwrap_or(DEFAULT_MISS_RATIO);
         let allowed = (ratio * cycles).floor();
-        let line = format!(
-            "{p}: {misses} deadline misses in {cycles} cycles (budget {allowed}: {} % of the cycles)",
-            ratio * 100.0
+        check(
+            format!("{p}: deadline misses"),
+            misses,
+            allowed,
+            "misses",
+            format!(
+                "{misses} in {cycles} cycles (budget {allowed}: {} % of the cycles)",
+                ratio * 100.0
+            ),
         );
-        if misses > allowed {
-            reasons.push(line.clone());
-        }
-        checked.push(line);
-        let late = t["wake_late_us"]["p99"].as_f64();
-        let wake_budget = budget
-            .max_wake_late_us
-            .unwrap_or(DEFAULT_WAKE_FRACTION * period_of(spec, p) * 1e6);
-        if let Some(late) = late {
-            let line = format!(
-                "{p}: wake-up lateness p99 {late:.0} µs (budget {wake_budget:.0} µs)"
+        if let Some(late) = t["wake_late_us"]["p99"].as_f64() {
+            let wake_budget = budget
+                .max_wake_late_us
+                .unwrap_or(DEFAULT_WAKE_FRACTION * period_of(spec, p) * 1e6);
+            check(
+                format!("{p}: wake-up lateness p99"),
+                late,
+                wake_budget,
+                "µs",
+                format!("{late:.0} µs (budget {wake_budget:.0} µs)"),
             );
-            if late > wake_budget {
-                reasons.push(line.clone());
-            }
-            checked.push(line);
-        }
-        if budget.require_rt_priority {
-            let policy = summary["rt"]["obtained"][p]["sched_policy"]
-                .as_str()
-                .unwrap_or("unknown");
-            let line = format!("{p}: scheduling {policy} (SCHED_FIFO required)");
-            if policy != "SCHED_FIFO" {
-                reasons.push(line.clone());
-            }
-            checked.push(line);
         }
     }
     for link in crate::links::LINKS {
@@ -189,15 +226,34 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         let limit = budget
             .max_link_age_ms
             .unwrap_or_else(|| default_link_age_ms(spec, link));
-        let line = format!(
-            "link {link}: sample age at first use max {:.2} ms (budget {limit:.2} ms)",
-            age * 1e-3
+        check(
+            format!("link {link}: sample age at first use, max"),
+            age * 1e-3,
+            limit,
+            "ms",
+            format!("{:.2} ms (budget {limit:.2} ms)", age * 1e-3),
         );
-        if age * 1e-3 > limit {
-            reasons.push(line.clone());
-        }
-        checked.push(line);
     }
+    if budget.require_rt_priority {
+        for p in LOOPS {
+            let policy = summary["rt"]["obtained"][p]["sched_policy"]
+                .as_str()
+                .unwrap_or("unknown");
+            checked.push(TimingCheck {
+                check: format!("{p}: scheduling"),
+                measured: None,
+                budget: None,
+                unit: String::new(),
+                ok: policy == "SCHED_FIFO",
+                detail: format!("{policy} (SCHED_FIFO required: require_rt_priority)"),
+            });
+        }
+    }
+    let reasons: Vec<String> = checked
+        .iter()
+        .filter(|c| !c.ok)
+        .map(TimingCheck::describe)
+        .collect();
     TimingVerdict {
         validity: if reasons.is_empty() {
             Validity::Valid
@@ -206,5 +262,6 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         },
         reasons,
         checked,
+        notes,
     }
 }

@@ -25,7 +25,15 @@ impl AssessmentChecks for RunAssessment {
         if let Some(t) = &self.timing {
             let (status, message) = match t.validity {
                 Validity::Invalid => (CheckStatus::Invalid, t.reasons.join("; ")),
-                _ => (CheckStatus::Pass, t.checked.join("; ")),
+                _ => (
+                    CheckStatus::Pass,
+                    t.checked
+                        .iter()
+                        .map(|c| c.describe())
+                        .chain(t.notes.iter().cloned())
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                ),
             };
             out.push(Check {
                 expectation: "timing valid ([test.timing])".into(),
