@@ -47,10 +47,11 @@ pub struct ComparedSignal<'a> {
     pub violations: Vec<(i64, i64, f64)>,
 }
 
-fn log_err(what: &'static str, entity: &str) -> impl Fn(rerun::RecordingStreamError) -> TraceError + '_ {
+fn log_err<E: std::fmt::Display>(what: &'static str, entity: &str) -> impl FnOnce(E) -> TraceError {
+    let entity = entity.to_string();
     move |e| TraceError::Log {
         what,
-        entity: entity.to_string(),
+        entity,
         reason: e.to_string(),
     }
 }

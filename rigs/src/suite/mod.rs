@@ -506,7 +506,9 @@ mod tests {
                 flaky: 1,
                 failed: 1,
                 errors: 0,
-                skipped: 0
+                skipped: 0,
+                invalid: 0,
+                inconclusive: 0,
             }
         );
         assert_eq!(
