@@ -15,7 +15,6 @@
 //! is a FAIL even in a run cut short, but a window (or a response) the run
 //! did not reach is INCONCLUSIVE, never a PASS.
 
-use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
@@ -116,6 +115,7 @@ impl Outcome {
 }
 
 fn fmt_num(x: f64) -> String {
+    let x = if x == 0.0 { 0.0 } else { x }; // no "-0"
     if x.is_infinite() {
         return if x > 0.0 { "+inf".into() } else { "-inf".into() };
     }
@@ -271,7 +271,7 @@ pub fn evaluate_one(rec: &Recorded, a: &Assessment) -> Outcome {
             hold_s,
         } => series(rec, when).and_then(|w| {
             series(rec, then).map(|r| {
-                out.scale = scale(then, &r);
+                out.scale = Some(if *within_s > 0.0 { *within_s } else { 1.0 });
                 response(&w, &r, *within_s, *hold_s, from, to, &mut out)
             })
         }),
@@ -338,34 +338,30 @@ fn eventually(s: &CondSeries, from: f64, to: f64, out: &mut Outcome) {
     };
 }
 
-/// Per sample j of `r`: the smallest margin and whether every sample holds
-/// over [t_j, t_j + hold] (samples j ..= the one in force at t_j + hold).
-fn hold_windows(r: &CondSeries, hold: f64) -> (Vec<f64>, Vec<bool>) {
+/// Per sample j of `r`: whether every sample holds over [t_j, t_j + hold]
+/// (samples j ..= the one in force at t_j + hold).
+fn hold_windows(r: &CondSeries, hold: f64) -> Vec<bool> {
     let n = r.t.len();
     let mut bad_prefix = vec![0usize; n + 1];
     for i in 0..n {
         bad_prefix[i + 1] = bad_prefix[i] + usize::from(!r.holds[i]);
     }
-    let (mut min, mut ok) = (vec![0.0; n], vec![false; n]);
-    let mut dq: VecDeque<usize> = VecDeque::new();
     let mut end = 0; // exclusive
-    for j in 0..n {
-        while end < n && r.t[end] <= r.t[j] + hold + 1e-12 {
-            while dq.back().is_some_and(|&b| r.margin[b] >= r.margin[end]) {
-                dq.pop_back();
+    (0..n)
+        .map(|j| {
+            while end < n && r.t[end] <= r.t[j] + hold + 1e-12 {
+                end += 1;
             }
-            dq.push_back(end);
-            end += 1;
-        }
-        while dq.front().is_some_and(|&f| f < j) {
-            dq.pop_front();
-        }
-        min[j] = dq.front().map_or(f64::NEG_INFINITY, |&f| r.margin[f]);
-        ok[j] = bad_prefix[end] - bad_prefix[j] == 0;
-    }
-    (min, ok)
+            bad_prefix[end] - bad_prefix[j] == 0
+        })
+        .collect()
 }
 
+/// Trigger–response. The margin is in seconds, on the delay bound: for
+/// each trigger, `within` minus the time the response took to start
+/// holding (for `hold`); a response that came late, or not before the
+/// recording ended, is negative by how late it was (at least). The
+/// assessment's margin is the worst trigger's.
 fn response(
     w: &CondSeries,
     r: &CondSeries,
@@ -382,62 +378,52 @@ fn response(
         .map(|i| w.t[i].max(from))
         .collect();
     out.triggers = Some(triggers.len());
-    let (min, ok) = hold_windows(r, hold);
-    // Decided triggers: (margin, time it was decided, failed?).
+    let ok = hold_windows(r, hold);
+    let decided_by = |s: f64| s + hold <= r.reach + 1e-9;
+    // Per decided trigger: (margin [s], time it was decided, failed?).
     let mut decided: Vec<(f64, f64, bool)> = Vec::new();
     let mut undecided = None;
     for &tk in &triggers {
-        let mut best: Option<f64> = None;
-        let mut satisfied = false;
-        let mut open = tk + within + hold > r.reach + 1e-9;
-        // The response sample in force at the trigger, held from tk on.
+        // The earliest time s >= tk from which the response holds for `hold`:
+        // the sample in force at the trigger (from tk on), then each later one.
+        let mut start = None;
         if let Some(j0) = r.at(tk).filter(|&j| r.t[j] < tk) {
             let last = r.at(tk + hold).unwrap_or(j0);
-            let m = r.margin[j0..=last]
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min);
-            if tk + hold <= r.reach + 1e-9 {
-                best = Some(m);
-                satisfied |= r.holds[j0..=last].iter().all(|&h| h);
-            } else {
-                open = true;
+            if r.holds[j0..=last].iter().all(|&h| h) && decided_by(tk) {
+                start = Some(tk);
             }
         }
-        let start = r.t.partition_point(|&x| x < tk - 1e-12);
-        let end = r.t.partition_point(|&x| x <= tk + within + 1e-12);
-        for j in start..end {
-            if r.t[j] + hold > r.reach + 1e-9 {
-                open = true;
-                continue;
-            }
-            best = Some(best.map_or(min[j], |b: f64| b.max(min[j])));
-            satisfied |= ok[j];
+        if start.is_none() {
+            let first = r.t.partition_point(|&x| x < tk - 1e-12);
+            start = (first..r.t.len())
+                .take_while(|&j| decided_by(r.t[j]))
+                .find(|&j| ok[j])
+                .map(|j| r.t[j]);
         }
-        match (satisfied, open) {
-            (true, _) => decided.push((best.unwrap_or(0.0), tk, false)),
-            (false, false) => decided.push((best.unwrap_or(f64::NEG_INFINITY), tk + within, true)),
-            (false, true) => {
+        match start {
+            Some(s) => {
+                let m = within - (s - tk);
+                decided.push((m, if m >= 0.0 { s } else { tk + within }, m < 0.0));
+            }
+            // Not seen, and the recording reached past the deadline: late by
+            // at least the time it had.
+            None if decided_by(tk + within) => {
+                let m = within - ((r.reach - hold) - tk);
+                decided.push((m.min(0.0), tk + within, true));
+            }
+            None => {
                 undecided.get_or_insert(tk);
             }
         }
     }
-    let worst = decided
-        .iter()
-        .copied()
-        .min_by(|a, b| a.0.total_cmp(&b.0));
+    let worst = decided.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
     out.margin = worst.map(|w| w.0);
     out.at_s = worst.map(|w| w.1);
-    if let Some(&(m, at, _)) = decided
-        .iter()
-        .filter(|d| d.2)
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-    {
-        out.margin = Some(m);
-        out.at_s = Some(at);
-        let n = decided.iter().filter(|d| d.2).count();
+    let failed = decided.iter().filter(|d| d.2).count();
+    if failed > 0 {
+        let (_, at, _) = worst.unwrap_or_default();
         out.reason = format!(
-            "{n} of {} triggers without the response in time (worst: trigger at {:.3} s)",
+            "{failed} of {} triggers without the response in time (worst: trigger at {:.3} s)",
             triggers.len(),
             at - within
         );

@@ -69,11 +69,12 @@ pub struct Assessment {
 }
 
 impl Assessment {
-    /// The unit of the margin: the assessed (or response) signal's.
+    /// The unit of the margin: the assessed signal's; seconds for a
+    /// trigger–response (its bound is the delay).
     pub fn unit(&self) -> &'static str {
         match &self.rule {
             Rule::Always(c) | Rule::Never(c) | Rule::Eventually(c) => c.quantity.signal.unit,
-            Rule::Response { then, .. } => then.quantity.signal.unit,
+            Rule::Response { .. } => "s",
         }
     }
 

@@ -159,23 +159,31 @@ fn trigger_response_passes_fails_and_is_inconclusive() {
     let o = eval(&run(10.0), ok);
     assert_eq!(o.verdict, Verdict::Pass, "{o:?}");
     assert_eq!(o.triggers, Some(1));
-    assert!(close(o.margin, 0.0, 1e-9), "{o:?}");
-    // Within 0.5 s it is still slipping: fails at the trigger's deadline.
+    // The margin is on the delay, in seconds: stuck at 2.8 s, 0.8 s after
+    // the trigger, 0.7 s before the deadline.
+    assert_eq!(o.unit, "s");
+    assert!(close(o.margin, 0.7, 1e-9), "{o:?}");
+    assert!(close(o.at_s, 2.8, 2e-3), "{o:?}");
+    assert!(close(o.robustness().map(|r| r.normalised()), 0.7 / 1.5, 1e-9));
+    // Within 0.5 s it is still slipping: 0.3 s late, decided at the deadline.
     let o = eval(&run(10.0), &ok.replace("1.5 s", "0.5 s"));
     assert_eq!(o.verdict, Verdict::Fail, "{o:?}");
-    assert!(close(o.margin, -1.0, 1e-9), "{o:?}");
+    assert!(close(o.margin, -0.3, 1e-9), "{o:?}");
     assert!(close(o.at_s, 2.5, 1e-9), "{o:?}");
     // Cut at 2.5 s: the response was not yet due.
     let o = eval(&run(2.5), ok);
     assert_eq!(o.verdict, Verdict::Inconclusive, "{o:?}");
-    // A response on a value: the slip must come back below 0.5 rad/s;
-    // margin in rad/s.
+    // Cut at 2.7 s with a 0.5 s deadline: late by at least 0.2 s, a fail.
+    let o = eval(&run(2.7), &ok.replace("1.5 s", "0.5 s").replace("1 s", "0 s"));
+    assert_eq!(o.verdict, Verdict::Fail, "{o:?}");
+    assert!(close(o.margin, -0.2, 1e-9), "{o:?}");
+    // A response on a value: the slip back below 0.5 rad/s within 1 s.
     let o = eval(
         &run(10.0),
         "when = \"clutch_slip_speed > 1 rad/s\"\nthen = \"clutch_slip_speed < 0.5 rad/s\"\nwithin = \"1 s\"",
     );
-    assert_eq!((o.verdict, o.unit.as_str()), (Verdict::Pass, "rad/s"));
-    assert!(close(o.margin, 0.5, 1e-9), "{o:?}");
+    assert_eq!(o.verdict, Verdict::Pass, "{o:?}");
+    assert!(close(o.margin, 0.2, 1e-9), "{o:?}");
     // Never triggered: vacuously true, said so.
     let o = eval(
         &run(10.0),
