@@ -156,6 +156,8 @@ fn shipped_suite_passes_in_its_ci_modes() {
     let (st, stdout, stderr) = rig(&[
         "test",
         &s(&shipped_suite()),
+        "--retries",
+        "1",
         "--junit",
         &s(&xml),
         "--json",
@@ -163,45 +165,62 @@ fn shipped_suite_passes_in_its_ci_modes() {
         "--out",
         &s(&out),
     ]);
-    assert!(st.success(), "rig test rigs/hil: {st}\n{stdout}\n{stderr}");
     let files: Vec<PathBuf> = std::fs::read_dir(shipped_suite())
         .unwrap()
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
-    assert!(files.len() >= 9, "{files:?}");
+    assert!(files.len() >= 12, "{files:?}");
     let r = json(&rep);
     assert_eq!(r["counts"]["total"], files.len(), "{r:#}");
-    assert_eq!(r["counts"]["passed"], files.len(), "{stdout}");
-    let modes: Vec<&str> = r["tests"]
-        .as_array()
-        .unwrap()
+    // The realtime tests carry a timing budget: on a loaded machine (CI)
+    // they may be INVALID, which says the machine did not give the timing
+    // the test assumes; they must never FAIL or be INCONCLUSIVE. Every
+    // other test passes.
+    let tests = r["tests"].as_array().unwrap();
+    let realtime: Vec<&str> = tests
         .iter()
-        .map(|t| t["mode"].as_str().unwrap())
+        .filter(|t| t["mode"] == "realtime")
+        .map(|t| t["status"].as_str().unwrap())
         .collect();
+    assert_eq!(realtime.len(), 2, "{r:#}");
+    assert!(
+        realtime
+            .iter()
+            .all(|s| matches!(*s, "pass" | "flaky" | "invalid")),
+        "{stdout}"
+    );
+    let invalid = realtime.iter().filter(|s| **s == "invalid").count();
+    assert_eq!(st.success(), invalid == 0, "rig test rigs/hil: {st}\n{stdout}\n{stderr}");
+    for t in tests.iter().filter(|t| t["mode"] != "realtime") {
+        assert_eq!(t["status"], "pass", "{t:#}");
+    }
+    let modes: Vec<&str> = tests.iter().map(|t| t["mode"].as_str().unwrap()).collect();
     assert!(
         modes.contains(&"inprocess") && modes.contains(&"lockstep"),
         "{modes:?}"
     );
     assert!(
-        stdout.contains(&format!(
-            "{} tests: {} passed, 0 flaky, 0 failed, 0 errors, 0 skipped",
-            files.len(),
-            files.len()
-        )),
+        stdout.contains(&format!("{} tests: ", files.len())) && stdout.contains(" 0 failed, 0 errors, 0 skipped,"),
         "{stdout}"
     );
 
     let (suite, cases) = junit(&xml);
     assert_eq!(suite["tests"], files.len().to_string());
-    assert_eq!(
-        (suite["failures"].as_str(), suite["errors"].as_str()),
-        ("0", "0")
-    );
+    assert_eq!(suite["failures"].as_str(), Some("0"));
+    assert_eq!(suite["errors"], invalid.to_string());
     assert_eq!(cases.len(), files.len());
     for c in &cases {
-        assert!(c.outcomes.is_empty(), "{c:?}");
+        // An INVALID realtime test is an <error type="invalid"> naming the broken budget.
+        assert!(
+            c.outcomes.is_empty()
+                || c.outcomes.iter().all(|(k, m)| {
+                    matches!(k.as_str(), "error" | "flakyFailure" | "rerunFailure")
+                        && m.contains("INVALID")
+                }),
+            "{c:?}"
+        );
         assert!(
             c.attrs["file"].ends_with(".toml") && c.attrs["time"].parse::<f64>().is_ok(),
             "{c:?}"
