@@ -253,24 +253,46 @@ fn lead_lag_tolerance_and_overlay() {
         let v: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}\n{stderr}"));
         (st, v, out)
     };
-    let (st, v, out) = diff(&late1, "compare1.rrd");
-    assert!(st.success(), "{v:#}");
-    assert_eq!(v["verdict"], "pass", "{v:#}");
+    let signal = |v: &Value, name: &str| -> Value {
+        v["signals"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["signal"] == name)
+            .unwrap_or_else(|| panic!("no {name}: {v:#}"))
+            .clone()
+    };
+    // Every signal of the 1 kHz loops one tick late is inside the band.
+    // The ECU's own signals (/controller, /command) are not shifted: it
+    // samples on its fixed 10 ms grid, so it saw other plant samples.
+    let (_, v, out) = diff(&late1, "compare1.rrd");
+    for s in v["signals"].as_array().unwrap() {
+        let name = s["signal"].as_str().unwrap();
+        if !(name.starts_with("/controller/") || name.starts_with("/command/")) {
+            assert_eq!(s["pass"], true, "{s:#}");
+        }
+    }
+    for name in ["/vehicle/vehicle_accel", "/clutch/clutch_slip_speed", "/actuator/clamp_force"] {
+        let s = signal(&v, name);
+        assert!(s["margin"].as_f64().unwrap() >= 0.0 && s["compared"] == 3000, "{s:#}");
+    }
+    // Five ticks late is more than the 2 ms lag: rejected, with the first
+    // violation and a negative margin.
     let (st, v, _) = diff(&late5, "compare5.rrd");
     assert_eq!(st.code(), Some(1), "{v:#}");
     assert_eq!(v["verdict"], "fail");
-    let accel = v["signals"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["signal"] == "/vehicle/vehicle_accel")
-        .unwrap();
+    let accel = signal(&v, "/vehicle/vehicle_accel");
+    assert_eq!(accel["pass"], false, "{accel:#}");
     assert!(accel["margin"].as_f64().unwrap() < 0.0, "{accel:#}");
     let first = accel["first_violation_s"].as_f64().unwrap();
     assert!((1.0..1.5).contains(&first), "{accel:#}");
     // Without the lag tolerance, one tick late fails too.
-    let (st, _, _) = rig(&["inspect", &s(&late1), "--diff", &s(&base), "--lag-ms", "0", "--abs-tol", "1e-6"]);
+    let (st, stdout, _) = rig(&[
+        "inspect", &s(&late1), "--diff", &s(&base), "--lag-ms", "0", "--abs-tol", "1e-6", "--json",
+    ]);
     assert_eq!(st.code(), Some(1));
+    let v: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(signal(&v, "/vehicle/vehicle_accel")["pass"], false);
 
     // The overlay: both runs and the bands, read back with Rerun's decoder.
     let o = viewer::read_trace(&out).unwrap();
