@@ -5,11 +5,11 @@
 //! Knows processes and files; the equations live in plant-rt, the control
 //! laws in controller-rt.
 
+pub mod assess;
 pub mod bench;
 pub mod bench_figures;
 pub mod claims;
 pub mod cli;
-pub mod assess;
 pub mod error;
 pub mod expect;
 pub mod export;

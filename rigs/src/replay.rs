@@ -958,7 +958,8 @@ fn assess_replay(spec: &RunSpec, written: &viewer::rrd::Trace, out: &std::path::
     if spec.source == "built-in" {
         return;
     }
-    let Ok((_, Some((expect, test)))) = crate::expect::resolve_tables(&spec.source, None, &[]) else {
+    let Ok((_, Some((expect, test)))) = crate::expect::resolve_tables(&spec.source, None, &[])
+    else {
         return;
     };
     let mut asked = expect.asked(&test);

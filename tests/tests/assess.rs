@@ -91,14 +91,20 @@ fn one_evaluation_everywhere() {
     // The margin in newtons, below zero: the controller opens the clutch.
     let m = floor["measured"].as_f64().unwrap();
     assert!(m < 0.0, "{floor:#}");
-    assert!(floor["message"].as_str().unwrap().contains(" N at "), "{floor:#}");
+    assert!(
+        floor["message"].as_str().unwrap().contains(" N at "),
+        "{floor:#}"
+    );
     let rev = by_name(&t["checks"], "rev limit");
     assert_eq!(rev["status"], "pass");
     // In process: valid by construction, and said so.
     let timing = by_name(&t["checks"], "timing valid");
     assert_eq!(timing["status"], "pass");
     assert!(
-        timing["message"].as_str().unwrap().contains("valid by construction"),
+        timing["message"]
+            .as_str()
+            .unwrap()
+            .contains("valid by construction"),
         "{timing:#}"
     );
     assert!(stdout.contains("clamp force floor"), "{stdout}");
@@ -114,7 +120,10 @@ fn one_evaluation_everywhere() {
             .find(|o| o["assessment"].as_str().unwrap().starts_with(name))
             .unwrap()
             .clone();
-        (o["verdict"].as_str().unwrap().to_string(), o["margin"].as_f64().unwrap())
+        (
+            o["verdict"].as_str().unwrap().to_string(),
+            o["margin"].as_f64().unwrap(),
+        )
     };
     assert_eq!(margin(&a, "clamp force floor"), ("fail".into(), m));
 
@@ -250,7 +259,8 @@ fn lead_lag_tolerance_and_overlay() {
             &s(&out),
             "--json",
         ]);
-        let v: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}\n{stderr}"));
+        let v: Value =
+            serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}\n{stderr}"));
         (st, v, out)
     };
     let signal = |v: &Value, name: &str| -> Value {
@@ -272,9 +282,16 @@ fn lead_lag_tolerance_and_overlay() {
             assert_eq!(s["pass"], true, "{s:#}");
         }
     }
-    for name in ["/vehicle/vehicle_accel", "/clutch/clutch_slip_speed", "/actuator/clamp_force"] {
+    for name in [
+        "/vehicle/vehicle_accel",
+        "/clutch/clutch_slip_speed",
+        "/actuator/clamp_force",
+    ] {
         let s = signal(&v, name);
-        assert!(s["margin"].as_f64().unwrap() >= 0.0 && s["compared"] == 3000, "{s:#}");
+        assert!(
+            s["margin"].as_f64().unwrap() >= 0.0 && s["compared"] == 3000,
+            "{s:#}"
+        );
     }
     // Five ticks late is more than the 2 ms lag: rejected, with the first
     // violation and a negative margin.
@@ -288,7 +305,15 @@ fn lead_lag_tolerance_and_overlay() {
     assert!((1.0..1.5).contains(&first), "{accel:#}");
     // Without the lag tolerance, one tick late fails too.
     let (st, stdout, _) = rig(&[
-        "inspect", &s(&late1), "--diff", &s(&base), "--lag-ms", "0", "--abs-tol", "1e-6", "--json",
+        "inspect",
+        &s(&late1),
+        "--diff",
+        &s(&base),
+        "--lag-ms",
+        "0",
+        "--abs-tol",
+        "1e-6",
+        "--json",
     ]);
     assert_eq!(st.code(), Some(1));
     let v: Value = serde_json::from_str(&stdout).unwrap();
@@ -297,7 +322,10 @@ fn lead_lag_tolerance_and_overlay() {
     // The overlay: both runs and the bands, read back with Rerun's decoder.
     let o = viewer::read_trace(&out).unwrap();
     assert!(o.blueprint_chunks > 0);
-    let (r, b) = (o.entity("/run/vehicle").unwrap(), o.entity("/baseline/vehicle").unwrap());
+    let (r, b) = (
+        o.entity("/run/vehicle").unwrap(),
+        o.entity("/baseline/vehicle").unwrap(),
+    );
     assert_eq!((r.len(), b.len()), (3000, 3000));
     assert!(o.entity("/band/vehicle/vehicle_accel").is_some());
     assert!(o.entity("/band/actuator/clamp_force").is_some());

@@ -192,7 +192,11 @@ fn shipped_suite_passes_in_its_ci_modes() {
         "{stdout}"
     );
     let invalid = realtime.iter().filter(|s| **s == "invalid").count();
-    assert_eq!(st.success(), invalid == 0, "rig test rigs/hil: {st}\n{stdout}\n{stderr}");
+    assert_eq!(
+        st.success(),
+        invalid == 0,
+        "rig test rigs/hil: {st}\n{stdout}\n{stderr}"
+    );
     for t in tests.iter().filter(|t| t["mode"] != "realtime") {
         assert_eq!(t["status"], "pass", "{t:#}");
     }
@@ -202,13 +206,14 @@ fn shipped_suite_passes_in_its_ci_modes() {
         "{modes:?}"
     );
     assert!(
-        stdout.contains(&format!("{} tests: ", files.len())) && stdout.contains(" 0 failed, 0 errors, 0 skipped,"),
+        stdout.contains(&format!("{} tests: ", files.len()))
+            && stdout.contains(" 0 failed, 0 errors, 0 skipped,"),
         "{stdout}"
     );
 
     let (suite, cases) = junit(&xml);
     assert_eq!(suite["tests"], files.len().to_string());
-    assert_eq!(suite["failures"].as_str(), Some("0"));
+    assert_eq!(suite["failures"], "0");
     assert_eq!(suite["errors"], invalid.to_string());
     assert_eq!(cases.len(), files.len());
     for c in &cases {
@@ -230,10 +235,13 @@ fn shipped_suite_passes_in_its_ci_modes() {
             c.properties.contains_key("metrics.accel_p2p_first_mps2"),
             "{c:?}"
         );
+        // The last one named (a retried test's tries each name theirs).
         let dir = c
             .system_out
-            .lines()
-            .find_map(|l| l.strip_prefix("run folder: "))
+            .rsplit("run folder: ")
+            .next()
+            .filter(|_| c.system_out.contains("run folder: "))
+            .and_then(|r| r.lines().next())
             .expect("run folder in system-out");
         assert!(
             Path::new(dir).join("summary.json").is_file()

@@ -14,8 +14,8 @@
 //! Only this crate depends on Rerun; the real-time processes never do.
 
 pub mod diff;
-pub mod overlay;
 pub mod error;
+pub mod overlay;
 pub mod process;
 pub mod rrd;
 pub mod trace;

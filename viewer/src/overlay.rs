@@ -194,30 +194,44 @@ fn blueprint(run: &Trace, baseline: &Trace, compared: &[ComparedSignal<'_>]) -> 
             .unwrap_or_default()
     };
     let views = compared.iter().map(|c| {
-        let (r, b) = (format!("{RUN}{}", c.entity), format!("{BASELINE}{}", c.entity));
+        let (r, b) = (
+            format!("{RUN}{}", c.entity),
+            format!("{BASELINE}{}", c.entity),
+        );
         let (band, viol) = (
             signal_entity(BAND, c.entity, &c.series),
             signal_entity(VIOLATION, c.entity, &c.series),
         );
-        TimeSeriesView::new(format!("{}{}: run vs baseline", c.entity, "/".to_owned() + &c.series))
-            .with_origin("/")
-            .with_contents([r.clone(), b.clone(), band, viol])
-            .with_override(
-                r,
-                &one_series(&names(run, c.entity), &c.series, "run", Color::from_rgb(40, 110, 230)),
-            )
-            .with_override(
-                b,
-                &one_series(
-                    &names(baseline, c.entity),
-                    &c.series,
-                    "baseline",
-                    Color::from_rgb(140, 140, 140),
-                ),
-            )
-            .into()
+        TimeSeriesView::new(format!(
+            "{}{}: run vs baseline",
+            c.entity,
+            "/".to_owned() + &c.series
+        ))
+        .with_origin("/")
+        .with_contents([r.clone(), b.clone(), band, viol])
+        .with_override(
+            r,
+            &one_series(
+                &names(run, c.entity),
+                &c.series,
+                "run",
+                Color::from_rgb(40, 110, 230),
+            ),
+        )
+        .with_override(
+            b,
+            &one_series(
+                &names(baseline, c.entity),
+                &c.series,
+                "baseline",
+                Color::from_rgb(140, 140, 140),
+            ),
+        )
+        .into()
     });
-    let compared_tab = Grid::new(views).with_grid_columns(2).with_name("Run vs baseline");
+    let compared_tab = Grid::new(views)
+        .with_grid_columns(2)
+        .with_name("Run vs baseline");
     let groups = |prefix: &str, t: &Trace, tab: &str| {
         Grid::new(
             t.entities

@@ -14,7 +14,10 @@ fn overlay_holds_both_runs_and_the_band() {
     let (a, b) = (dir.path().join("a.rrd"), dir.path().join("b.rrd"));
     write_finished(&a, 1500);
     write_finished(&b, 1200);
-    let (ta, tb) = (viewer::read_trace(&a).unwrap(), viewer::read_trace(&b).unwrap());
+    let (ta, tb) = (
+        viewer::read_trace(&a).unwrap(),
+        viewer::read_trace(&b).unwrap(),
+    );
     let e = ta.entity("/vehicle").unwrap();
     let col = e.index_of("vehicle_accel").unwrap();
     let n = e.len();
@@ -31,7 +34,11 @@ fn overlay_holds_both_runs_and_the_band() {
     write_overlay(&out, "a vs b", &ta, &tb, &[compared]).unwrap();
 
     let o = viewer::read_trace(&out).unwrap();
-    assert!(o.has_footer && o.blueprint_chunks > 0, "{:?}", o.blueprint_chunks);
+    assert!(
+        o.has_footer && o.blueprint_chunks > 0,
+        "{:?}",
+        o.blueprint_chunks
+    );
     assert_eq!(o.blueprint_timeline.as_deref(), Some("sim_time"));
     assert_eq!(o.recording_name.as_deref(), Some("a vs b"));
     // Both runs, every signal group, sample for sample.
@@ -52,13 +59,18 @@ fn overlay_holds_both_runs_and_the_band() {
     assert_eq!(o.entity("/run/vehicle").unwrap().len(), 1500);
     assert_eq!(o.entity("/baseline/vehicle").unwrap().len(), 1200);
     // Timing reports and bus bookkeeping are not copied.
-    assert!(o.entities.keys().all(|k| !k.contains("/timing") && !k.contains("/bus")));
+    assert!(o
+        .entities
+        .keys()
+        .all(|k| !k.contains("/timing") && !k.contains("/bus")));
     // The band of the compared signal, and the one violation.
     let band = o.entity(&format!("{BAND}/vehicle/vehicle_accel")).unwrap();
     assert_eq!(band.series_names, ["lower", "upper"]);
     assert_eq!(band.len(), n);
     assert!((band.values[1][3] - band.values[0][3] - 1.0).abs() < 1e-12);
-    let viol = o.entity(&format!("{VIOLATION}/vehicle/vehicle_accel")).unwrap();
+    let viol = o
+        .entity(&format!("{VIOLATION}/vehicle/vehicle_accel"))
+        .unwrap();
     assert_eq!(viol.len(), 1);
     assert_eq!(viol.values[0][0], e.values[col][7]);
 }

@@ -106,7 +106,10 @@ impl Baseline {
                 Some(toml::Value::String(s)) => {
                     let d = units::seconds(s).map_err(|e| err(&format!("{prefix}.{k}"), e))?;
                     if d < 0.0 {
-                        return Err(err(&format!("{prefix}.{k}"), format!("\"{s}\": must be >= 0")));
+                        return Err(err(
+                            &format!("{prefix}.{k}"),
+                            format!("\"{s}\": must be >= 0"),
+                        ));
                     }
                     Ok(Some(d))
                 }
@@ -171,21 +174,25 @@ impl Baseline {
             }
             let abs = match st.get("abs") {
                 None => 0.0,
-                Some(toml::Value::String(s)) => units::value_in(s, signal.unit)
-                    .map_err(|e| err(&format!("{prefix}.abs"), e))?,
+                Some(toml::Value::String(s)) => {
+                    units::value_in(s, signal.unit).map_err(|e| err(&format!("{prefix}.abs"), e))?
+                }
                 Some(other) if !units::has_dimension(signal.unit) => other
                     .as_float()
                     .or_else(|| other.as_integer().map(|i| i as f64))
-                    .ok_or_else(|| err(&format!("{prefix}.abs"), format!("expected a number, got {other}")))?,
-                Some(other) => {
-                    return Err(err(
-                        &format!("{prefix}.abs"),
-                        format!(
-                            "{other} has no unit; {signal} is in {}: write e.g. abs = \"{other} {}\"",
-                            signal.unit, signal.unit
-                        ),
-                    ))
-                }
+                    .ok_or_else(|| {
+                        err(
+                            &format!("{prefix}.abs"),
+                            format!("expected a number, got {other}"),
+                        )
+                    })?,
+                Some(other) => return Err(err(
+                    &format!("{prefix}.abs"),
+                    format!(
+                        "{other} has no unit; {signal} is in {}: write e.g. abs = \"{other} {}\"",
+                        signal.unit, signal.unit
+                    ),
+                )),
             };
             if !(abs.is_finite() && abs >= 0.0) {
                 return Err(err(&format!("{prefix}.abs"), "must be >= 0".into()));
@@ -271,7 +278,10 @@ pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComp
         violations: 0,
         margin: None,
         scale: {
-            let peak = b.v.iter().filter(|v| v.is_finite()).fold(0.0, |a: f64, v| a.max(v.abs()));
+            let peak =
+                b.v.iter()
+                    .filter(|v| v.is_finite())
+                    .fold(0.0, |a: f64, v| a.max(v.abs()));
             let tol = tol.abs.max(tol.rel * peak);
             if tol > 0.0 {
                 tol
@@ -320,7 +330,10 @@ pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComp
             end += 1;
         }
         // The first sample in force in the interval: the newest at or before `from`.
-        let start = b.t_s.partition_point(|&x| x <= from + eps).saturating_sub(1);
+        let start = b
+            .t_s
+            .partition_point(|&x| x <= from + eps)
+            .saturating_sub(1);
         while max_q.front().is_some_and(|&k| k < start) {
             max_q.pop_front();
         }
@@ -390,7 +403,10 @@ impl SignalComparison {
             );
         }
         if self.not_compared > 0 {
-            s += &format!("; {} run samples outside the baseline's span", self.not_compared);
+            s += &format!(
+                "; {} run samples outside the baseline's span",
+                self.not_compared
+            );
         }
         s
     }
@@ -459,10 +475,18 @@ mod tests {
         .unwrap();
         let b = Baseline::parse("t.toml", Path::new("d"), &v, false).unwrap();
         assert_eq!(b.path, Path::new("d/golden/x.rrd"));
-        let f = b.signals.iter().find(|t| t.signal.entity == "/actuator").unwrap();
+        let f = b
+            .signals
+            .iter()
+            .find(|t| t.signal.entity == "/actuator")
+            .unwrap();
         assert!((f.abs - 100.0).abs() < 1e-9 && (f.lag_s - 5e-3).abs() < 1e-12);
         assert!((f.lead_s - 2e-3).abs() < 1e-12);
-        let a = b.signals.iter().find(|t| t.signal.name == "vehicle_accel").unwrap();
+        let a = b
+            .signals
+            .iter()
+            .find(|t| t.signal.name == "vehicle_accel")
+            .unwrap();
         assert_eq!((a.abs, a.rel), (0.05, 0.05));
         let bad = |text: &str| {
             let v: toml::Value = toml::from_str(text).unwrap();
@@ -471,13 +495,19 @@ mod tests {
                 .to_string()
         };
         let e = bad("path = \"x.rrd\"\nsignals.vehicle_accel = { abs = 0.05 }");
-        assert!(e.contains("expect.baseline.signals.vehicle_accel.abs") && e.contains("no unit"), "{e}");
+        assert!(
+            e.contains("expect.baseline.signals.vehicle_accel.abs") && e.contains("no unit"),
+            "{e}"
+        );
         let e = bad("path = \"x.rrd\"\nsignals.vehicle_acel = { abs = \"1 m/s²\" }");
         assert!(e.contains("unknown signal"), "{e}");
         let e = bad("path = \"x.rrd\"\nlag = 2\nsignals.vehicle_accel = {}");
         assert!(e.contains("expect.baseline.lag"), "{e}");
-        let v: toml::Value = toml::from_str("path = \"nope.rrd\"\nsignals.vehicle_accel = {}").unwrap();
-        let e = Baseline::parse("t.toml", Path::new("."), &v, true).unwrap_err().to_string();
+        let v: toml::Value =
+            toml::from_str("path = \"nope.rrd\"\nsignals.vehicle_accel = {}").unwrap();
+        let e = Baseline::parse("t.toml", Path::new("."), &v, true)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no such file"), "{e}");
     }
 }

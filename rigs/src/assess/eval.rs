@@ -15,7 +15,6 @@
 //! is a FAIL even in a run cut short, but a window (or a response) the run
 //! did not reach is INCONCLUSIVE, never a PASS.
 
-
 use serde::{Deserialize, Serialize};
 
 use super::expr::{Condition, Reference, TimeRef};
@@ -94,7 +93,10 @@ impl Outcome {
         let margin = self.margin?;
         Some(Robustness {
             margin,
-            scale: self.scale.filter(|s| *s > 0.0 && s.is_finite()).unwrap_or(1.0),
+            scale: self
+                .scale
+                .filter(|s| *s > 0.0 && s.is_finite())
+                .unwrap_or(1.0),
         })
     }
 
@@ -117,7 +119,11 @@ impl Outcome {
 fn fmt_num(x: f64) -> String {
     let x = if x == 0.0 { 0.0 } else { x }; // no "-0"
     if x.is_infinite() {
-        return if x > 0.0 { "+inf".into() } else { "-inf".into() };
+        return if x > 0.0 {
+            "+inf".into()
+        } else {
+            "-inf".into()
+        };
     }
     let a = x.abs();
     if a != 0.0 && !(1e-3..1e6).contains(&a) {
@@ -202,7 +208,10 @@ fn series(rec: &Recorded, c: &Condition) -> Result<CondSeries, String> {
         x.iter_mut().for_each(|v| *v = v.abs());
     }
     Ok(CondSeries {
-        peak: x.iter().filter(|v| v.is_finite()).fold(0.0, |a: f64, v| a.max(v.abs())),
+        peak: x
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold(0.0, |a: f64, v| a.max(v.abs())),
         t: main.t_s.clone(),
         margin: x.iter().map(|&v| c.op.margin(v)).collect(),
         holds: x.iter().map(|&v| c.op.holds(v)).collect(),

@@ -254,7 +254,9 @@ fn parse_quantity(lhs: &str) -> Result<Quantity, String> {
     let minus = match minus {
         None => None,
         Some("final") => Some(Reference::Final),
-        Some(r) if r.starts_with(|c: char| c.is_ascii_digit() || c == '.' || c == '-' || c == '+') => {
+        Some(r)
+            if r.starts_with(|c: char| c.is_ascii_digit() || c == '.' || c == '-' || c == '+') =>
+        {
             Some(Reference::Value(
                 units::value_in(r, signal.unit).map_err(|e| format!("in \"{lhs}\": {e}"))?,
             ))
@@ -270,11 +272,7 @@ fn parse_quantity(lhs: &str) -> Result<Quantity, String> {
             Some(Reference::Signal(other))
         }
     };
-    Ok(Quantity {
-        signal,
-        minus,
-        abs,
-    })
+    Ok(Quantity { signal, minus, abs })
 }
 
 /// A named instant of a run, found in its recorded signals.

@@ -101,7 +101,11 @@ impl fmt::Display for Assessment {
                 within_s,
                 hold_s,
             } => {
-                write!(f, "when {} then {} within {within_s} s", when.text, then.text)?;
+                write!(
+                    f,
+                    "when {} then {} within {within_s} s",
+                    when.text, then.text
+                )?;
                 if *hold_s > 0.0 {
                     write!(f, " for {hold_s} s")?;
                 }
@@ -168,10 +172,7 @@ fn parse_one(file: &str, i: usize, t: &toml::Table) -> Result<Assessment, SpecEr
         reason,
     };
     if let Some(k) = t.keys().find(|k| !KEYS.contains(&k.as_str())) {
-        return Err(err(
-            k,
-            format!("unknown key (known: {})", KEYS.join(", ")),
-        ));
+        return Err(err(k, format!("unknown key (known: {})", KEYS.join(", "))));
     }
     let text = |k: &str| -> Result<Option<&str>, SpecError> {
         match t.get(k) {
@@ -317,7 +318,10 @@ pub fn check_windows(file: &str, list: &[Assessment], spec: &RunSpec) -> Result<
         if fe && te && from >= to {
             return Err(err(
                 "to",
-                format!("empty window: from {} ({from:.3} s) is not before to {} ({to:.3} s)", a.from, a.to),
+                format!(
+                    "empty window: from {} ({from:.3} s) is not before to {} ({to:.3} s)",
+                    a.from, a.to
+                ),
             ));
         }
     }

@@ -94,7 +94,11 @@ impl Recorded {
         r
     }
 
-    fn add_group<T: hil_bus::msg::HasHeader>(&mut self, g: &hil_bus::signals::Group<T>, msgs: &[T]) {
+    fn add_group<T: hil_bus::msg::HasHeader>(
+        &mut self,
+        g: &hil_bus::signals::Group<T>,
+        msgs: &[T],
+    ) {
         if msgs.is_empty() {
             return;
         }
@@ -176,10 +180,12 @@ impl Recorded {
                     return Err("the clutch was slipping at the end of the run".into());
                 }
                 let from = stuck.t_s.partition_point(|&t| t < event);
-                Ok(match (from..stuck.v.len()).rev().find(|&i| stuck.v[i] != 1.0) {
-                    Some(i) => stuck.t_s[(i + 1).min(stuck.v.len() - 1)],
-                    None => event,
-                })
+                Ok(
+                    match (from..stuck.v.len()).rev().find(|&i| stuck.v[i] != 1.0) {
+                        Some(i) => stuck.t_s[(i + 1).min(stuck.v.len() - 1)],
+                        None => event,
+                    },
+                )
             }
         }
     }

@@ -300,10 +300,7 @@ pub fn judge_run(
                     signals: vec![],
                     overlay: None,
                 }),
-                timing: asked
-                    .timing
-                    .as_ref()
-                    .map(|b| judge(b, spec, mode, summary)),
+                timing: asked.timing.as_ref().map(|b| judge(b, spec, mode, summary)),
             };
             for o in &mut a.signals {
                 o.reason = format!("no recording: {e}");

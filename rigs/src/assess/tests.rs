@@ -35,7 +35,8 @@ fn run(until_s: f64) -> Recorded {
             if t < 2.0 {
                 0.2
             } else {
-                1.5 - (-(t - 2.0) * 1.5).exp() * (2.0 * std::f64::consts::PI * 4.0 * (t - 2.0)).cos()
+                1.5 - (-(t - 2.0) * 1.5).exp()
+                    * (2.0 * std::f64::consts::PI * 4.0 * (t - 2.0)).cos()
             }
         }),
     );
@@ -52,7 +53,13 @@ fn run(until_s: f64) -> Recorded {
     r.insert(
         "/actuator",
         "clamp_force",
-        samples(until_s, |t| if (5.0..5.1).contains(&t) { 400.0 } else { 2000.0 }),
+        samples(until_s, |t| {
+            if (5.0..5.1).contains(&t) {
+                400.0
+            } else {
+                2000.0
+            }
+        }),
     );
     r
 }
@@ -76,7 +83,8 @@ fn eval(rec: &Recorded, text: &str) -> Outcome {
 fn bounds_over_a_window_pass_fail_and_are_inconclusive() {
     // The ringing decays as exp(-1.5 (t - 2)): from event + 2 s on it is
     // below exp(-3) = 0.0498, so |a - 1.5| < 0.1 holds with margin ≈ 0.05.
-    let damped = "always = \"|vehicle_accel - 1.5 m/s²| < 0.1 m/s²\"\nfrom = \"event + 2 s\"\nto = \"end\"";
+    let damped =
+        "always = \"|vehicle_accel - 1.5 m/s²| < 0.1 m/s²\"\nfrom = \"event + 2 s\"\nto = \"end\"";
     let o = eval(&run(10.0), damped);
     assert_eq!(o.verdict, Verdict::Pass, "{o:?}");
     // The worst sample is the first one of the window (2.0 + 2.0 s), where
@@ -102,7 +110,10 @@ fn bounds_over_a_window_pass_fail_and_are_inconclusive() {
     assert_eq!(eval(&run(6.0), early).verdict, Verdict::Fail);
     // A window it never entered is inconclusive too.
     let late = "always = \"clamp_force > 500 N\"\nfrom = \"7 s\"\nto = \"8 s\"";
-    let o = eval(&run(6.0), &late.replace("clamp_force", "/actuator/clamp_force"));
+    let o = eval(
+        &run(6.0),
+        &late.replace("clamp_force", "/actuator/clamp_force"),
+    );
     assert_eq!(o.verdict, Verdict::Inconclusive, "{o:?}");
 }
 
@@ -139,7 +150,10 @@ fn never_and_eventually() {
         Verdict::Inconclusive
     );
 
-    let o = eval(&run(10.0), "eventually = \"clutch_stuck == 0\"\nfrom = \"event\"");
+    let o = eval(
+        &run(10.0),
+        "eventually = \"clutch_stuck == 0\"\nfrom = \"event\"",
+    );
     assert_eq!(o.verdict, Verdict::Pass, "{o:?}");
     assert!(close(o.at_s, 2.0, 2e-3), "{o:?}");
     // Never satisfied: by how far it stayed away, where it came closest.
@@ -164,7 +178,11 @@ fn trigger_response_passes_fails_and_is_inconclusive() {
     assert_eq!(o.unit, "s");
     assert!(close(o.margin, 0.7, 1e-9), "{o:?}");
     assert!(close(o.at_s, 2.8, 2e-3), "{o:?}");
-    assert!(close(o.robustness().map(|r| r.normalised()), 0.7 / 1.5, 1e-9));
+    assert!(close(
+        o.robustness().map(|r| r.normalised()),
+        0.7 / 1.5,
+        1e-9
+    ));
     // Within 0.5 s it is still slipping: 0.3 s late, decided at the deadline.
     let o = eval(&run(10.0), &ok.replace("1.5 s", "0.5 s"));
     assert_eq!(o.verdict, Verdict::Fail, "{o:?}");
@@ -174,7 +192,10 @@ fn trigger_response_passes_fails_and_is_inconclusive() {
     let o = eval(&run(2.5), ok);
     assert_eq!(o.verdict, Verdict::Inconclusive, "{o:?}");
     // Cut at 2.7 s with a 0.5 s deadline: late by at least 0.2 s, a fail.
-    let o = eval(&run(2.7), &ok.replace("1.5 s", "0.5 s").replace("1 s", "0 s"));
+    let o = eval(
+        &run(2.7),
+        &ok.replace("1.5 s", "0.5 s").replace("1 s", "0 s"),
+    );
     assert_eq!(o.verdict, Verdict::Fail, "{o:?}");
     assert!(close(o.margin, -0.2, 1e-9), "{o:?}");
     // A response on a value: the slip back below 0.5 rad/s within 1 s.
@@ -218,21 +239,32 @@ fn windows_relative_to_events() {
 fn robustness_is_signed_and_scaled() {
     let o = eval(&run(10.0), "never = \"/actuator/clamp_force < 500 N\"");
     let r = o.robustness().unwrap();
-    assert!(close(Some(r.margin), -100.0, 1e-9) && r.scale == 500.0, "{r:?}");
+    assert!(
+        close(Some(r.margin), -100.0, 1e-9) && r.scale == 500.0,
+        "{r:?}"
+    );
     assert!(close(Some(r.normalised()), -0.2, 1e-12));
     let o = eval(&run(10.0), "always = \"/actuator/clamp_force in 0..4 kN\"");
     let r = o.robustness().unwrap();
-    assert!(close(Some(r.margin), 400.0, 1e-9) && r.scale == 2000.0, "{r:?}");
+    assert!(
+        close(Some(r.margin), 400.0, 1e-9) && r.scale == 2000.0,
+        "{r:?}"
+    );
 }
 
 #[test]
 fn bad_assessments_are_refused_with_the_key() {
     let err = |text: &str| {
         let v: toml::Value = toml::from_str(&format!("[[expect.signal]]\n{text}")).unwrap();
-        parse_list("t.toml", &v["expect"]["signal"]).unwrap_err().to_string()
+        parse_list("t.toml", &v["expect"]["signal"])
+            .unwrap_err()
+            .to_string()
     };
     let e = err("always = \"vehicle_acel < 1 m/s²\"");
-    assert!(e.starts_with("t.toml: expect.signal[0].always: unknown signal"), "{e}");
+    assert!(
+        e.starts_with("t.toml: expect.signal[0].always: unknown signal"),
+        "{e}"
+    );
     let e = err("never = \"/engine/engine_speed > 6300\"");
     assert!(e.contains("no unit"), "{e}");
     let e = err("always = \"clutch_stuck == 1\"\nwithin = \"1 s\"");
@@ -251,7 +283,10 @@ fn bad_assessments_are_refused_with_the_key() {
     };
     let a = list("always = \"clutch_stuck == 1\"\nfrom = \"event + 5 s\"");
     let e = check_windows("t.toml", &a, &spec).unwrap_err().to_string();
-    assert!(e.contains("expect.signal[0].from") && e.contains("outside the run"), "{e}");
+    assert!(
+        e.contains("expect.signal[0].from") && e.contains("outside the run"),
+        "{e}"
+    );
     let a = list("always = \"clutch_stuck == 1\"\nfrom = \"8 s\"\nto = \"7 s\"");
     assert!(check_windows("t.toml", &a, &spec).is_err());
     let a = list("always = \"clutch_stuck == 1\"\nfrom = \"event + 0.5 s\"\nto = \"end\"");

@@ -189,7 +189,9 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
     for p in LOOPS {
         let t = &timing[p];
         if t.is_null() {
-            notes.push(format!("{p}: no timing report (external or not run): not checked"));
+            notes.push(format!(
+                "{p}: no timing report (external or not run): not checked"
+            ));
             continue;
         }
         let cycles = t["cycles"].as_f64().unwrap_or(0.0);

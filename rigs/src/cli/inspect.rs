@@ -38,7 +38,9 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
         return super::inspect_assess::tolerance_diff(&a, &t);
     }
     if a.out.is_some() || a.lead_ms.is_some() || a.lag_ms.is_some() {
-        return Err(bad("--lead-ms, --lag-ms and --out need --diff BASELINE.rrd"));
+        return Err(bad(
+            "--lead-ms, --lag-ms and --out need --diff BASELINE.rrd",
+        ));
     }
     if let Some(other) = &a.diff {
         let b = viewer::rrd::read_trace(other)

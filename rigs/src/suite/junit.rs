@@ -344,10 +344,9 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                         if let Some(t) = &mut case {
                             t.status = match tag.as_str() {
                                 "failure" => Status::Fail,
-                                "error" => status_of_type(
-                                    attr(e, "type")?.as_deref(),
-                                    Status::Error,
-                                ),
+                                "error" => {
+                                    status_of_type(attr(e, "type")?.as_deref(), Status::Error)
+                                }
                                 _ => Status::Skip,
                             };
                             if tag == "skipped" {

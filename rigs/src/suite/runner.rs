@@ -306,8 +306,8 @@ fn assessed_checks(case: &TestCase, cfg: &RunConfig, dir: &Path) -> Result<Vec<C
     use crate::expect::assessed::AssessmentChecks as _;
     let path = dir.join(crate::assess::run::FILE);
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut a: crate::assess::run::RunAssessment = serde_json::from_str(&text)
-        .map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
+    let mut a: crate::assess::run::RunAssessment =
+        serde_json::from_str(&text).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
     let mut extra = Vec::new();
     if let (true, Some(b)) = (cfg.update_golden, &case.expect.baseline) {
         a.baseline = None;
