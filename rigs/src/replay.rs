@@ -942,7 +942,7 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
             println!("link profile: {}", out.join("links-profile.toml").display());
         }
     }
-    assess_replay(&spec, &written, &out, a.quiet);
+    assess_replay(&spec, &written, &out, a.quiet)?;
     // A what-if is meant to differ; a replay of the recorded spec is not.
     if exact && !verified {
         return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
@@ -954,13 +954,19 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
 /// replay's trace (`OUT/assess.json`): a what-if replay is judged by the
 /// same requirements as the run. Timing is not judged (a replay runs in
 /// one thread).
-fn assess_replay(spec: &RunSpec, written: &viewer::rrd::Trace, out: &std::path::Path, quiet: bool) {
+fn assess_replay(
+    spec: &RunSpec,
+    written: &viewer::rrd::Trace,
+    out: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<()> {
     if spec.source == "built-in" {
-        return;
+        return Ok(());
     }
+    // The scenario file as it is now (it may have moved: then nothing to judge).
     let Ok((_, Some((expect, test)))) = crate::expect::resolve_tables(&spec.source, None, &[])
     else {
-        return;
+        return Ok(());
     };
     let mut asked = expect.asked(&test);
     asked.timing = None;
@@ -972,14 +978,9 @@ fn assess_replay(spec: &RunSpec, written: &viewer::rrd::Trace, out: &std::path::
         &asked,
         Some(&out.join(crate::assess::run::OVERLAY)),
     );
-    if v.is_empty() {
-        return;
-    }
-    let _ = std::fs::write(
-        out.join(crate::assess::run::FILE),
-        serde_json::to_string_pretty(&v).unwrap_or_default() + "\n",
-    );
+    crate::assess::run::write(out, &v)?;
     if !quiet {
         crate::expect::assessed::print(&v);
     }
+    Ok(())
 }

@@ -319,7 +319,7 @@ impl fmt::Display for TimeRef {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match (self.anchor, self.offset_s) {
             (Anchor::Start, o) => write!(f, "{o} s"),
-            (a, o) if o == 0.0 => write!(f, "{}", a.name()),
+            (a, 0.0) => write!(f, "{}", a.name()),
             (a, o) if o < 0.0 => write!(f, "{} - {} s", a.name(), -o),
             (a, o) => write!(f, "{} + {o} s", a.name()),
         }

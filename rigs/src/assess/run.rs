@@ -267,14 +267,15 @@ pub fn judge_trace(
 }
 
 /// Judges the run in `dir` (its trace.rrd; summary.json for the timing),
-/// writes `dir/assess.json` (and `dir/compare.rrd` with a baseline).
+/// writes `dir/assess.json` (and `dir/compare.rrd` with a baseline); an
+/// error names the file it could not write.
 pub fn judge_run(
     dir: &Path,
     spec: &RunSpec,
     mode: Mode,
     summary: &Value,
     asked: &Asked,
-) -> RunAssessment {
+) -> Result<RunAssessment, hil_bus::files::FileError> {
     let trace_path = dir.join("trace.rrd");
     let out = match read(&trace_path) {
         Ok(t) => judge_trace(
@@ -308,11 +309,16 @@ pub fn judge_run(
             a
         }
     };
-    if !out.is_empty() {
-        let _ = std::fs::write(
-            dir.join(FILE),
-            serde_json::to_string_pretty(&out).unwrap_or_default() + "\n",
-        );
+    write(dir, &out)?;
+    Ok(out)
+}
+
+/// Writes `dir/assess.json` (atomically, as every result file), unless
+/// there is nothing in it.
+pub fn write(dir: &Path, a: &RunAssessment) -> Result<(), hil_bus::files::FileError> {
+    if a.is_empty() {
+        return Ok(());
     }
-    out
+    let text = serde_json::to_string_pretty(a).unwrap_or_default() + "\n";
+    hil_bus::files::write_atomic(&dir.join(FILE), text.as_bytes())
 }

@@ -300,7 +300,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             a.mode,
             &serde_json::to_value(&summary)?,
             &expect.asked(test),
-        );
+        )?;
         if !a.quiet {
             crate::expect::assessed::print(&verdicts);
         }
