@@ -186,13 +186,15 @@ impl Baseline {
                             format!("expected a number, got {other}"),
                         )
                     })?,
-                Some(other) => return Err(err(
-                    &format!("{prefix}.abs"),
-                    format!(
+                Some(other) => {
+                    return Err(err(
+                        &format!("{prefix}.abs"),
+                        format!(
                         "{other} has no unit; {signal} is in {}: write e.g. abs = \"{other} {}\"",
                         signal.unit, signal.unit
                     ),
-                )),
+                    ))
+                }
             };
             if !(abs.is_finite() && abs >= 0.0) {
                 return Err(err(&format!("{prefix}.abs"), "must be >= 0".into()));
