@@ -13,13 +13,22 @@ const LAYERS: &[&[&str]] = &[
     &["ui"],
     &["spec"],
     &["error", "trace"],
+    &["envelope"],
     &["metrics", "links"],
     &["summary", "assess"],
-    &["expect", "claims", "inprocess", "external", "replay"],
+    &[
+        "expect",
+        "claims",
+        "inprocess",
+        "external",
+        "replay",
+        "whatif",
+    ],
     &["orchestrate", "export"],
-    &["bench", "bench_figures", "report"],
+    &["bench", "bench_figures", "report", "rt_permission"],
     &["cli"],
-    &["suite"],
+    &["suite", "paper"],
+    &["search"],
 ];
 
 /// Allowed uses inside one layer (user → used).
@@ -27,6 +36,8 @@ const SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("claims", "inprocess"),
     ("replay", "inprocess"),
     ("replay", "expect"),
+    ("replay", "whatif"),
+    ("whatif", "expect"),
     ("bench_figures", "bench"),
     ("report", "claims"),
 ];

@@ -72,6 +72,13 @@ pub struct RunArgs {
         allow_negative_numbers = true
     )]
     pub connect_timeout: f64,
+    /// Realtime: do not request the RT layout (SCHED_FIFO, mlockall) even
+    /// where it is permitted (as `[timing] rt = "off"`).
+    #[arg(long)]
+    pub no_rt: bool,
+    /// Also write the recording as ASAM MDF 4 (`trace.mf4`; see `rig export`).
+    #[arg(long)]
+    pub mdf4: bool,
 }
 
 impl RunArgs {
@@ -216,28 +223,30 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let (spec, tables) =
+    let (mut spec, tables) =
         crate::expect::resolve_tables(&a.scenario, a.controller.as_deref(), &a.sets)?;
     let opts = a.options()?;
+    // RT priority by default where permitted (realtime only: the other modes
+    // do not depend on timing).
+    let rt_default = (a.mode == Mode::Realtime).then(|| {
+        let bins: Vec<PathBuf> = crate::rt_permission::LOOP_BINARIES
+            .iter()
+            .filter_map(|b| crate::orchestrate::sibling(b).ok())
+            .collect();
+        crate::rt_permission::apply(&mut spec, a.no_rt, &crate::rt_permission::probe(&bins))
+    });
+    if let Some(line) = rt_default.as_ref().and_then(|d| d.refused.as_ref()) {
+        if !a.quiet {
+            eprintln!("{line}");
+        }
+    }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
     let started = Instant::now();
     let (summary, trace) = match a.mode {
         Mode::Inprocess => {
             let (trace, analysis) = run_inprocess(&spec)?;
-            let mut s = Summary::new(&spec, "inprocess");
-            s.metrics = analysis.metrics;
-            s.warnings = analysis.warnings;
-            // No real-time loops: only the link ages the schedule gives.
-            s.timing = Some(crate::summary::TimingBlock {
-                links: crate::links::LinksBlock::from_map(crate::links::from_trace(
-                    &trace,
-                    spec.controller_params
-                        .period_ticks(spec.params.sim.tick_s)
-                        .map_err(bad)?,
-                )),
-                ..Default::default()
-            });
+            let mut s = Summary::of_inprocess(&spec, &trace, analysis).map_err(bad)?;
             let samples = write_rrd(
                 &trace,
                 &dir.join("trace.rrd"),
@@ -260,11 +269,17 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             (s, Some(trace))
         }
         Mode::Realtime | Mode::Lockstep => {
-            let outcome = crate::orchestrate::run(&spec, &dir, &opts)?;
+            let mut outcome = crate::orchestrate::run(&spec, &dir, &opts)?;
+            if let (Some(d), Some(rt)) = (&rt_default, outcome.rt.as_object_mut()) {
+                rt.insert("default".into(), serde_json::to_value(d)?);
+            }
             (outcome, None)
         }
     };
     summary.write(&dir.join("summary.json"))?;
+    if a.mdf4 {
+        crate::export::mdf4::export_run(&dir, &dir.join("trace.mf4"))?;
+    }
     if a.csv || a.plots {
         let trace = match trace {
             Some(t) => t,
@@ -383,6 +398,10 @@ pub fn list() -> anyhow::Result<ExitCode> {
             v.kind.name()
         );
     }
+    println!("\nRig additions (not in the paper; the default ECU has them, `controller.ecu = \"paper\"` removes all three):");
+    for (name, keys, what) in controller_rt::RIG_ADDITIONS {
+        println!("  {name:<24} {what} [{keys}]");
+    }
     println!("\nParameters (--set KEY=VALUE; driveline keys with or without the params. prefix):");
     // Every line indented by two spaces (blank lines of the defaults dropped).
     let indented = |text: &str| {
@@ -405,6 +424,46 @@ pub fn list() -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+#[derive(Args, Debug, Clone)]
+pub struct ExportArgs {
+    /// A run folder (its trace.rrd, with run.json's parameters in the header) or any .rrd.
+    pub input: PathBuf,
+    /// Write ASAM MDF 4 (.mf4) for asammdf, CANape, INCA, MATLAB.
+    #[arg(long)]
+    pub mdf4: bool,
+    /// Output file (default: RUN_DIR/trace.mf4, or the .rrd with .mf4).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `rig export RUN_DIR|TRACE.rrd --mdf4 [--out FILE]`.
+pub fn export(a: ExportArgs) -> anyhow::Result<ExitCode> {
+    if !a.mdf4 {
+        return Err(bad("rig export: say which format: --mdf4"));
+    }
+    if !a.input.exists() {
+        return Err(bad(format!(
+            "{}: no such run folder or .rrd",
+            a.input.display()
+        )));
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        if a.input.is_dir() {
+            a.input.join("trace.mf4")
+        } else {
+            a.input.with_extension("mf4")
+        }
+    });
+    let groups = crate::export::mdf4::export_run(&a.input, &out)?;
+    println!(
+        "{}: {} channel groups ({})",
+        out.display(),
+        groups.len(),
+        groups.join(", ")
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
     let spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
     println!("{}", serde_json::to_string_pretty(&spec)?);
@@ -412,6 +471,7 @@ pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
 }
 
 pub use bench::bench;
+pub(crate) use compare::run_many;
 pub use compare::{compare, parse_sweep, sweep};
 pub use inspect::inspect;
 
