@@ -87,7 +87,7 @@ fn a_found_failure_becomes_a_regression_case_that_fails_and_replays_bit_for_bit(
     let case = out.join("case.toml");
     let text = std::fs::read_to_string(&case).unwrap();
     assert!(
-        text.contains("[search]") == false && text.contains(DELAY.rsplit('.').next().unwrap()),
+        !text.contains("[search]") && text.contains(DELAY.rsplit('.').next().unwrap()),
         "{text}"
     );
     let (code, stdout, stderr) = rig(&[

@@ -298,7 +298,7 @@ mod tests {
     fn space(text: &str) -> Result<Space, SpecError> {
         let t: toml::Table = toml::from_str(text).unwrap();
         parse("s.toml", Some(&t), &|k: &str| {
-            (k == "controller.gain").then(|| toml::Value::Float(600.0))
+            (k == "controller.gain").then_some(toml::Value::Float(600.0))
         })
     }
 
