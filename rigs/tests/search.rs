@@ -190,3 +190,74 @@ fn a_knob_the_rig_rejects_is_bad_input_before_anything_runs() {
         .iter()
         .all(|k| matches!(k.domain, Domain::Float { .. })));
 }
+
+/// `[[expect.signal]]` assessments take part: the candidate's margin is the
+/// assessment's own normalised robustness (margin / its bound's scale), and
+/// a failure of the assessment alone is found and shrunk.
+#[test]
+fn signal_assessments_are_searched_with_their_own_margins() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("damped.toml");
+    std::fs::write(
+        &path,
+        format!(
+            r#"
+[drive]
+gear = 2
+duration_s = 10.0
+engine_torque = [[6.0, 10.0], [6.1, 90.0]]
+[controller]
+name = "gain-scheduled"
+[expect]
+faults = []
+[[expect.signal]]
+name = "damped"
+always = "|vehicle_accel - final| < 0.1 m/s²"
+from = "event + 1.2 s"
+to = "end"
+[search]
+seed = 2
+"{DELAY}" = "0..40 step 1"
+"#
+        ),
+    )
+    .unwrap();
+    let file = path.display().to_string();
+    let (target, space) = load(&file, None, &[]).unwrap();
+    let nominal = target.evaluate(&[]);
+    let spec = target.spec(&[]).unwrap();
+    let (trace, _) = rigs::cli::run_inprocess(&spec).unwrap();
+    let rec = rigs::assess::Recorded::from_run(&trace, spec.drive.duration_s);
+    let outcome = &rigs::assess::evaluate(&rec, &target.expect.signals)[0];
+    let own = outcome.robustness().unwrap().normalised();
+    assert!(own > 0.0 && !nominal.fails, "{outcome:?}");
+    assert_eq!(nominal.margin, own);
+    assert!(
+        nominal.decided_by.starts_with("damped: always"),
+        "{nominal:?}"
+    );
+
+    let (tried, _) = explore::search(
+        &target,
+        &space.knobs,
+        space.seed,
+        Budget {
+            candidates: 16,
+            time_s: None,
+        },
+        Partition { k: 1, n: 1 },
+        2,
+        &|_| {},
+    );
+    let worst = explore::worst_failure(&tried).expect("enough command delay breaks the damping");
+    let s = shrink::shrink(&target, &space.knobs, &worst.point, &worst.eval);
+    let Some(KnobValue::Float(found)) = s.point.get(0) else {
+        panic!("{:?}", s.point)
+    };
+    assert!(s.eval.failures[0].starts_with("damped"), "{:?}", s.eval);
+    assert!(
+        !target
+            .evaluate(&[format!("{DELAY}={:?}", found - 1.0)])
+            .fails
+    );
+}

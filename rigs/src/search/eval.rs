@@ -7,6 +7,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use crate::assess::{Outcome, Recorded, Verdict};
 use crate::expect::{lookup, CheckStatus, Expectations};
 use crate::spec::RunSpec;
 use crate::summary::Summary;
@@ -66,17 +67,61 @@ impl Target {
             Ok(s) => s,
             Err(e) => return failed(e.to_string()),
         };
-        let summary = match crate::cli::run_inprocess(&spec).and_then(|(trace, analysis)| {
-            Summary::of_inprocess(&spec, &trace, analysis).map_err(anyhow::Error::msg)
-        }) {
-            Ok(s) => s,
-            Err(e) => return failed(crate::error::one_line_error(&e)),
-        };
+        let (summary, signals) =
+            match crate::cli::run_inprocess(&spec).and_then(|(trace, analysis)| {
+                // `[[expect.signal]]` on the run's own signals, as `rig test` does.
+                let signals = if self.expect.signals.is_empty() {
+                    vec![]
+                } else {
+                    let rec = Recorded::from_run(&trace, spec.drive.duration_s);
+                    crate::assess::evaluate(&rec, &self.expect.signals)
+                };
+                let summary =
+                    Summary::of_inprocess(&spec, &trace, analysis).map_err(anyhow::Error::msg)?;
+                Ok((summary, signals))
+            }) {
+                Ok(s) => s,
+                Err(e) => return failed(crate::error::one_line_error(&e)),
+            };
         match as_written(&summary) {
-            Ok(v) => judge(&self.expect, &v),
+            Ok(v) => with_signals(judge(&self.expect, &v), &signals),
             Err(e) => failed(e.to_string()),
         }
     }
+}
+
+/// Adds the signal assessments' verdicts and normalised margins
+/// ([`crate::assess::Outcome::robustness`]) to a summary's evaluation. An
+/// inconclusive assessment (the run never reached its window) fails, as in
+/// `rig test`, with the boolean margin.
+pub fn with_signals(mut ev: Evaluation, outcomes: &[Outcome]) -> Evaluation {
+    for o in outcomes {
+        let fails = o.verdict != Verdict::Pass;
+        let m = match o.robustness() {
+            Some(r) if o.verdict != Verdict::Inconclusive => r.normalised(),
+            _ if fails => -BOOLEAN_MARGIN,
+            _ => BOOLEAN_MARGIN,
+        };
+        let m = if fails {
+            m.min(-f64::MIN_POSITIVE)
+        } else {
+            m.max(0.0)
+        };
+        if fails {
+            ev.failures.push(format!(
+                "{}: {:?}, {}",
+                o.assessment,
+                o.verdict,
+                o.describe()
+            ));
+            ev.fails = true;
+        }
+        if m < ev.margin {
+            ev.margin = m;
+            ev.decided_by = o.assessment.clone();
+        }
+    }
+    ev
 }
 
 /// `summary` as `rig test` reads it back from summary.json: through the

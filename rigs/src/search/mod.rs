@@ -309,6 +309,12 @@ pub fn load(
             tables.file
         )));
     };
+    if expect.baseline.is_some() {
+        return Err(bad(format!(
+            "{}: expect.baseline: rig search does not compare candidates with a baseline recording; search a copy of the file without it",
+            tables.file
+        )));
+    }
     if options.kill.is_some() {
         return Err(bad(format!(
             "{}: test.kill: rig search runs candidates in process, where no process can be killed",
