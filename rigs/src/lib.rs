@@ -5,6 +5,7 @@
 //! Knows processes and files; the equations live in plant-rt, the control
 //! laws in controller-rt.
 
+pub mod assess;
 pub mod bench;
 pub mod bench_figures;
 pub mod claims;

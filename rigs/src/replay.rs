@@ -1115,6 +1115,7 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
             println!("link profile: {}", out.join("links-profile.toml").display());
         }
     }
+    assess_replay(&spec, &written, &out, a.quiet)?;
     // A what-if answers with metrics side by side and the scenario's [expect].
     if !exact {
         let (recorded_spec, _) = replay_spec(dir, &[])?;
@@ -1137,4 +1138,39 @@ pub fn cmd(a: ReplayArgs) -> anyhow::Result<std::process::ExitCode> {
         return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
     }
     Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// The recorded scenario's signal assessments and baseline, judged on the
+/// replay's trace (`OUT/assess.json`): a what-if replay is judged by the
+/// same requirements as the run. Timing is not judged (a replay runs in
+/// one thread).
+fn assess_replay(
+    spec: &RunSpec,
+    written: &viewer::rrd::Trace,
+    out: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    if spec.source == "built-in" {
+        return Ok(());
+    }
+    // The scenario file as it is now (it may have moved: then nothing to judge).
+    let Ok((_, Some((expect, test)))) = crate::expect::resolve_tables(&spec.source, None, &[])
+    else {
+        return Ok(());
+    };
+    let mut asked = expect.asked(&test);
+    asked.timing = None;
+    let v = crate::assess::run::judge_trace(
+        written,
+        spec,
+        None,
+        None,
+        &asked,
+        Some(&out.join(crate::assess::run::OVERLAY)),
+    );
+    crate::assess::run::write(out, &v)?;
+    if !quiet {
+        crate::expect::assessed::print(&v);
+    }
+    Ok(())
 }

@@ -15,7 +15,7 @@ const LAYERS: &[&[&str]] = &[
     &["error", "trace"],
     &["envelope"],
     &["metrics", "links"],
-    &["summary"],
+    &["summary", "assess"],
     &[
         "expect",
         "claims",
@@ -35,6 +35,7 @@ const LAYERS: &[&[&str]] = &[
 const SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("claims", "inprocess"),
     ("replay", "inprocess"),
+    ("replay", "expect"),
     ("replay", "whatif"),
     ("whatif", "expect"),
     ("bench_figures", "bench"),
