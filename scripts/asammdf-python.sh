@@ -21,38 +21,6 @@ readonly ASAMMDF_VERSION="8.8.28"
 
 script_dir="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo_root="$(cd "$script_dir/.." && pwd)"
-venv="${ASAMMDF_PY_VENV:-$repo_root/.venv-asammdf}"
-python_bin="$venv/bin/python"
-stamp="$venv/.asammdf-version"
-
-is_installed() {
-    [[ -x "$python_bin" && -f "$stamp" && "$(cat "$stamp")" == "$ASAMMDF_VERSION" ]]
-}
-
-install() {
-    local python="${PYTHON:-python3}"
-    command -v "$python" >/dev/null 2>&1 || {
-        echo "asammdf-python.sh: '$python' not found; install Python 3 (with venv and pip)" >&2
-        exit 1
-    }
-    echo "asammdf-python.sh: installing asammdf==$ASAMMDF_VERSION into $venv ..." >&2
-    rm -rf "$venv"
-    "$python" -m venv "$venv" >&2
-    printf '*\n' >"$venv/.gitignore"
-    "$python_bin" -m pip install --disable-pip-version-check --no-input --quiet "asammdf==$ASAMMDF_VERSION" >&2
-    "$python_bin" -c "import asammdf" >&2
-    printf '%s' "$ASAMMDF_VERSION" >"$stamp"
-}
-
-if ! is_installed; then
-    exec 9<"${BASH_SOURCE[0]}"
-    flock 9
-    is_installed || install
-    exec 9<&-
-fi
-
-if [[ $# -eq 0 ]]; then
-    printf '%s\n' "$python_bin"
-else
-    exec "$python_bin" "$@"
-fi
+# shellcheck source=lib/pinned-python.sh
+source "$script_dir/lib/pinned-python.sh"
+pinned_python asammdf-python.sh asammdf "$ASAMMDF_VERSION" asammdf "${ASAMMDF_PY_VENV:-$repo_root/.venv-asammdf}" "$@"
