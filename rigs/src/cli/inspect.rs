@@ -7,18 +7,34 @@ use serde_json::json;
 use super::InspectArgs;
 use crate::error::bad;
 
-/// The run spec beside a recording (`run.json` in its folder), or the
-/// built-in tip-in's defaults for a bare `.rrd`.
-pub fn spec_beside(trace: &std::path::Path) -> crate::spec::RunSpec {
-    trace
+/// The run spec beside a recording (`run.json` in its folder), or — for a
+/// bare `.rrd` with no `run.json` beside it — the built-in tip-in's
+/// defaults, with a note saying so. A `run.json` that is there but cannot
+/// be read or parsed is bad input (one line naming it), never replaced by
+/// defaults: the metrics would be computed with another run's parameters.
+pub fn spec_beside(
+    trace: &std::path::Path,
+) -> anyhow::Result<(crate::spec::RunSpec, Option<String>)> {
+    let path = trace
         .parent()
         .map(|d| d.join("run.json"))
-        .and_then(|p| std::fs::read_to_string(p).ok())
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_else(|| {
-            crate::spec::RunSpec::resolve("tip-in", None, &[])
-                .expect("the built-in tip-in resolves")
-        })
+        .filter(|p| p.exists());
+    let Some(path) = path else {
+        let spec =
+            crate::spec::RunSpec::resolve("tip-in", None, &[]).map_err(|e| bad(e.to_string()))?;
+        return Ok((
+            spec,
+            Some(format!(
+                "no run.json beside {}: the metrics use the built-in tip-in's parameters",
+                trace.display()
+            )),
+        ));
+    };
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| bad(format!("{}: cannot read: {e}", path.display())))?;
+    let spec = serde_json::from_str(&text)
+        .map_err(|e| bad(format!("{}: not a run spec: {e}", path.display())))?;
+    Ok((spec, None))
 }
 
 pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
@@ -28,7 +44,11 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     let t = viewer::rrd::read_trace(&a.trace)
         .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
     let summary = viewer::rrd::summary(&t);
-    let analysis = crate::metrics::of_recording(&t, &spec_beside(&a.trace));
+    let (spec, defaults_note) = spec_beside(&a.trace)?;
+    if let Some(note) = &defaults_note {
+        eprintln!("rig inspect: {note}");
+    }
+    let analysis = crate::metrics::of_recording(&t, &spec);
     // Why the metrics could not be computed, as the recording says it.
     let not_computable = analysis.as_ref().err().map(crate::error::one_line_error);
     let analysis = analysis.ok();
@@ -76,7 +96,6 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     // Link ages from the consumption map (recordings of bus ABI 2 on).
     let links = match crate::replay::load_recording(&t) {
         Ok((rec, true)) => {
-            let spec = spec_beside(&a.trace);
             let period = spec
                 .controller_params
                 .period_ticks(spec.params.sim.tick_s)
