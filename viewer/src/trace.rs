@@ -628,12 +628,6 @@ fn only(group: &dyn AnyGroup, wanted: &[&str]) -> SeriesLines {
         .iter()
         .map(|s| wanted.iter().any(|w| *w == *s || *w == strip_unit(s)))
         .collect();
-    debug_assert_eq!(
-        mask.iter().filter(|v| **v).count(),
-        wanted.len(),
-        "unknown series in {wanted:?} of {}",
-        group.entity()
-    );
     SeriesLines::new().with_visible_series(mask)
 }
 
@@ -648,48 +642,62 @@ fn figure(name: &str, parts: &[(&dyn AnyGroup, &[&str])]) -> ContainerLike {
     view.into()
 }
 
-/// The default layout, after the paper's figures: vehicle acceleration,
-/// clutch torque, clutch wear (friction work and slip angle) and clamp force
-/// in one tab; every signal group in its own plot in a second; timing in a
-/// third.
-pub fn default_blueprint() -> Blueprint {
+/// The paper-layout figures: (title with its unit, the series of each
+/// group it shows). Written once for the blueprint and for the test that
+/// checks every name against the signal schema and every title's unit
+/// against its series' units (in release too).
+type FigureParts = Vec<(&'static dyn AnyGroup, &'static [&'static str])>;
+
+fn paper_figures() -> Vec<(&'static str, FigureParts)> {
     use signals::{ACTUATOR, CLUTCH, CONTROLLER, ENGINE, VEHICLE};
-    let paper = Grid::new([
-        figure(
+    vec![
+        (
             "Vehicle acceleration [m/s²]",
-            &[
+            vec![
                 (&VEHICLE, &["vehicle_accel"]),
                 (&CONTROLLER, &["desired_accel", "measured_accel"]),
             ],
         ),
-        figure(
+        (
             "Clutch torque [Nm]",
-            &[
+            vec![
                 (&CLUTCH, &["clutch_friction_torque", "clutch_capacity"]),
                 (&CONTROLLER, &["clutch_torque_limit"]),
                 (&ENGINE, &["engine_torque"]),
             ],
         ),
-        figure(
+        (
             "Clutch wear: friction work [J]",
-            &[(&CLUTCH, &["clutch_work"])],
+            vec![(&CLUTCH, &["clutch_work"])],
         ),
-        figure(
+        (
             "Clutch wear: slip angle [rad]",
-            &[(&CLUTCH, &["clutch_slip_angle"])],
+            vec![(&CLUTCH, &["clutch_slip_angle"])],
         ),
-        figure(
+        (
             "Clamp force [N]",
-            &[
+            vec![
                 (&ACTUATOR, &["clamp_force", "clamp_force_cmd"]),
                 (&CLUTCH, &["clamp_force"]),
             ],
         ),
-        figure(
+        (
             "Clutch slip speed [rad/s]",
-            &[(&CLUTCH, &["clutch_slip_speed"])],
+            vec![(&CLUTCH, &["clutch_slip_speed"])],
         ),
-    ])
+    ]
+}
+
+/// The default layout, after the paper's figures: vehicle acceleration,
+/// clutch torque, clutch wear (friction work and slip angle) and clamp force
+/// in one tab; every signal group in its own plot in a second; timing in a
+/// third.
+pub fn default_blueprint() -> Blueprint {
+    let paper = Grid::new(
+        paper_figures()
+            .iter()
+            .map(|(title, parts)| figure(title, parts)),
+    )
     .with_grid_columns(2)
     .with_name("Paper figures");
 
@@ -725,6 +733,38 @@ mod tests {
         );
         let batch = lines.visible_series.expect("mask set");
         assert_eq!(batch.array.len(), signals::CLUTCH.signals.len());
-        let _ = default_blueprint(); // builds without panicking (debug-asserts the names)
+        let _ = default_blueprint();
+    }
+
+    #[test]
+    fn the_paper_figures_name_schema_series_in_their_titles_unit() {
+        for (title, parts) in paper_figures() {
+            let unit = title
+                .rsplit_once(" [")
+                .and_then(|(_, u)| u.strip_suffix(']'))
+                .unwrap_or_else(|| panic!("{title}: no [unit] in the title"));
+            for (group, wanted) in parts {
+                let series = group.series_names();
+                for w in wanted {
+                    let hits: Vec<&str> = series
+                        .iter()
+                        .copied()
+                        .filter(|s| *s == *w || strip_unit(s) == *w)
+                        .collect();
+                    assert_eq!(
+                        hits.len(),
+                        1,
+                        "{title}: {w} in {}: {series:?}",
+                        group.entity()
+                    );
+                    assert_eq!(
+                        hits[0],
+                        format!("{w} [{unit}]"),
+                        "{title}: the unit of {w} in {}",
+                        group.entity()
+                    );
+                }
+            }
+        }
     }
 }
