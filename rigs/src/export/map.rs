@@ -7,6 +7,7 @@
 use std::path::Path;
 
 use anyhow::bail;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::font::{ensure_font, FAMILY};
@@ -17,6 +18,22 @@ pub const MAP_FIGURE_PX: (u32, u32) = (1000, 760);
 
 const PASS: RGBColor = RGBColor(46, 139, 87);
 const FAIL: RGBColor = RGBColor(200, 40, 40);
+
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The series labels, upper right, on a white box.
+fn legend<'a>(chart: &mut Chart<'a, 'a>) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FAMILY, 15))
+        .draw()
+        .map_err(plot_err)?;
+    Ok(())
+}
 
 /// One grid point: (x, y or None for 1-D, margin, fails).
 pub type MapCell = (f64, Option<f64>, f64, bool);
@@ -90,14 +107,7 @@ pub fn plot_map(
                 .label(format!("last pass {x:.3}"))
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLUE));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FAMILY, 15))
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart)?;
     } else {
         let ys: Vec<f64> = cells.iter().filter_map(|c| c.1).collect();
         let (y0, y1) = padded_range(ys.iter().copied());
@@ -189,14 +199,7 @@ pub fn plot_map(
                     PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FAMILY, 15))
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart)?;
     }
     root.present().map_err(plot_err)?;
     Ok(())

@@ -102,11 +102,7 @@ pub fn with_signals(mut ev: Evaluation, outcomes: &[Outcome]) -> Evaluation {
             _ if fails => -BOOLEAN_MARGIN,
             _ => BOOLEAN_MARGIN,
         };
-        let m = if fails {
-            m.min(-f64::MIN_POSITIVE)
-        } else {
-            m.max(0.0)
-        };
+        let m = signed(m, fails);
         if fails {
             ev.failures.push(format!(
                 "{}: {:?}, {}",
@@ -131,6 +127,16 @@ pub fn as_written<T: Serialize>(summary: &T) -> serde_json::Result<Value> {
     serde_json::from_str(&serde_json::to_string(summary)?)
 }
 
+/// A margin with the verdict's sign: a failed check is below 0 even where
+/// its figure sits exactly on a strict bound (margin 0), a passed one >= 0.
+fn signed(m: f64, fails: bool) -> f64 {
+    if fails {
+        m.min(-f64::MIN_POSITIVE)
+    } else {
+        m.max(0.0)
+    }
+}
+
 /// The evaluation of a summary.json against expectations.
 pub fn judge(expect: &Expectations, summary: &Value) -> Evaluation {
     let checks = expect.check(summary);
@@ -151,12 +157,7 @@ pub fn judge(expect: &Expectations, summary: &Value) -> Evaluation {
             _ if c.status == CheckStatus::Pass => BOOLEAN_MARGIN,
             _ => -BOOLEAN_MARGIN,
         };
-        // A strict bound met with equality has margin 0 and fails: below 0.
-        let m = if c.status == CheckStatus::Fail {
-            m.min(-f64::MIN_POSITIVE)
-        } else {
-            m.max(0.0)
-        };
+        let m = signed(m, c.status == CheckStatus::Fail);
         if c.status == CheckStatus::Fail {
             failures.push(c.describe());
         }
