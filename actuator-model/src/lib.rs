@@ -9,7 +9,7 @@
 //!
 //! Pure: no I/O, no clocks (time is passed in), no allocation after `new`.
 
-use hil_bus::error::FieldError;
+use hil_core::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Band within which a stroke counts as complete.
@@ -405,8 +405,8 @@ mod tests {
 /// actuator-model process and the rig's in-process loop alike).
 pub mod task {
     use super::{ActuatorParams, ClutchActuator};
-    use hil_bus::msg::{ActuatorState, ClutchCommand, Consumed, Header, ProcessKind};
-    use hil_bus::schedule::{ActuatorIn, Task};
+    use hil_core::msg::{ActuatorState, ClutchCommand, Consumed, Header, ProcessKind};
+    use hil_core::schedule::{ActuatorIn, Task};
 
     pub struct ActuatorTask {
         actuator: ClutchActuator,
@@ -420,7 +420,7 @@ pub mod task {
         pub fn new(
             params: &ActuatorParams,
             nominal_clamp_force_n: f64,
-        ) -> Result<Self, hil_bus::error::FieldError> {
+        ) -> Result<Self, hil_core::error::FieldError> {
             Ok(ActuatorTask {
                 actuator: ClutchActuator::new(
                     params,

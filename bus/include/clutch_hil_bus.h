@@ -1,6 +1,6 @@
 /*
  * clutch_hil_bus.h - the clutch-hil bus ABI for C and C++ peers (an external
- * ECU or actuator). Written by hand from bus/src/msg.rs and checked against it
+ * ECU or actuator). Written by hand from bus/core/src/msg.rs and checked against it
  * field by field (size, alignment, every offset) by bus/tests/abi.rs, which
  * compiles this header with the system C compiler.
  *

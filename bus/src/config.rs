@@ -29,12 +29,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::FieldError;
-use crate::link::LinkFaults;
-use crate::msg::ProcessKind;
 use crate::rt::RtKnobs;
 use crate::services::{CONTROLLER_PERIOD_NS, PLANT_PERIOD_NS};
 use crate::timing::OverrunPolicy;
+use hil_core::error::FieldError;
+use hil_core::link::LinkFaults;
+use hil_core::msg::ProcessKind;
 
 /// Fault injection per link, named by sender → receiver.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

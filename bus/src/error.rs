@@ -1,30 +1,4 @@
-//! The typed error of every validation in this crate (and of the ECU's and
-//! the actuator's parameters): a dotted key and why its value is refused.
-//! The rig turns it into its one-line bad-input message (`file: key: reason`)
-//! without parsing text.
-
-/// A refused value: `key` names it (dotted, e.g. `links.sensors_controller.delay_ms`).
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{key}: {reason}")]
-pub struct FieldError {
-    pub key: String,
-    pub reason: String,
-}
-
-impl FieldError {
-    pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
-        FieldError {
-            key: key.into(),
-            reason: reason.into(),
-        }
-    }
-
-    /// The same error one table further out: `prefix.key`.
-    pub fn under(mut self, prefix: &str) -> Self {
-        self.key = format!("{prefix}.{}", self.key);
-        self
-    }
-}
+//! The errors of the transport side: why a loop process could not run.
 
 /// Why a loop process (plant, actuator, ECU) could not run or stopped
 /// failing: what its runner writes to `status-<process>.json` and maps to its
@@ -82,7 +56,8 @@ impl ProcessError {
 
 #[cfg(test)]
 mod tests {
-    use super::{FieldError, ProcessError};
+    use super::ProcessError;
+    use hil_core::error::FieldError;
 
     #[test]
     fn process_errors_say_what_and_where() {

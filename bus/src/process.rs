@@ -6,12 +6,13 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use crate::alloc_count;
 use crate::config::{LockstepWait, TimedProcess, TimingSpec};
-use crate::error::{FieldError, ProcessError};
-use crate::msg::{Header, ProcessKind, RigControl, TimingReport, Validate};
+use crate::error::ProcessError;
 use crate::rt::{self, PeriodicTimer, RtObtained, WakeLog};
 use crate::services::{topic, Bus, TopicPublisher, TopicSubscriber};
+use hil_core::alloc_count;
+use hil_core::error::FieldError;
+use hil_core::msg::{Header, ProcessKind, RigControl, TimingReport, Validate};
 
 use crate::timing::{LoopStats, OverrunAction};
 

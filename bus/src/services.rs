@@ -26,13 +26,13 @@
 //!
 //! | service | payload | rate | publishers → subscribers |
 //! |---|---|---|---|
-//! | `plant/sensors` | [`msg::Sensors`](crate::msg::Sensors) | 1 kHz | plant → actuator, controller, viewer |
-//! | `plant/state` | [`msg::PlantState`](crate::msg::PlantState) | 1 kHz | plant → viewer, rig |
-//! | `actuator/state` | [`msg::ActuatorState`](crate::msg::ActuatorState) | 1 kHz | actuator → plant, viewer |
-//! | `controller/command` | [`msg::ClutchCommand`](crate::msg::ClutchCommand) | 100 Hz | controller → actuator, plant (engine limit), viewer |
-//! | `controller/state` | [`msg::ControllerState`](crate::msg::ControllerState) | 100 Hz | controller → viewer |
-//! | `timing/report` | [`msg::TimingReport`](crate::msg::TimingReport) | ~1 Hz | plant, actuator, controller → rig, viewer |
-//! | `rig/control` | [`msg::RigControl`](crate::msg::RigControl) | on change | rig → everyone |
+//! | `plant/sensors` | [`msg::Sensors`](hil_core::msg::Sensors) | 1 kHz | plant → actuator, controller, viewer |
+//! | `plant/state` | [`msg::PlantState`](hil_core::msg::PlantState) | 1 kHz | plant → viewer, rig |
+//! | `actuator/state` | [`msg::ActuatorState`](hil_core::msg::ActuatorState) | 1 kHz | actuator → plant, viewer |
+//! | `controller/command` | [`msg::ClutchCommand`](hil_core::msg::ClutchCommand) | 100 Hz | controller → actuator, plant (engine limit), viewer |
+//! | `controller/state` | [`msg::ControllerState`](hil_core::msg::ControllerState) | 100 Hz | controller → viewer |
+//! | `timing/report` | [`msg::TimingReport`](hil_core::msg::TimingReport) | ~1 Hz | plant, actuator, controller → rig, viewer |
+//! | `rig/control` | [`msg::RigControl`](hil_core::msg::RigControl) | on change | rig → everyone |
 //!
 //! Settings common to all topics: history 1 (a late or restarted subscriber
 //! gets the latest value at once), safe overflow on (a full subscriber buffer
@@ -94,7 +94,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::msg::{RejectReason, Validate};
+use hil_core::msg::{RejectReason, Validate};
 
 /// Errors of bus set-up (never produced on the real-time path except by the
 /// drain helpers' receive failures).
@@ -338,7 +338,7 @@ const fn spec(name: &'static str, buffer: usize, max_publishers: usize) -> Topic
 /// The topics, one type each: `bus.publisher::<topic::PlantSensors>()`.
 pub mod topic {
     use super::{spec, Topic, TopicSpec, BUFFER_100HZ, BUFFER_1KHZ};
-    use crate::msg;
+    use hil_core::msg;
 
     /// `plant/sensors`: what an ECU can see, 1 kHz.
     pub struct PlantSensors;
@@ -490,12 +490,12 @@ pub mod events {
 }
 
 /// The services of `rig bench`'s IPC round trip (ping-pong of a
-/// [`msg::Sensors`](crate::msg::Sensors) payload between the rig and a child
+/// [`msg::Sensors`](hil_core::msg::Sensors) payload between the rig and a child
 /// process), built here like every other service. Each is a topic and an
 /// event service of the same name (allowed by iceoryx2).
 pub mod bench {
     use super::{EventSpec, Topic, TopicSpec};
-    use crate::msg;
+    use hil_core::msg;
 
     /// One sample in flight at a time; history 0, so a late subscriber never
     /// sees an old ping. Room for a not-yet-cleaned dead peer.
@@ -810,7 +810,7 @@ pub fn cleanup_stale(cfg: &Config) -> Result<CleanupReport, BusError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::msg::{self, ActuatorState, Header, Sensors};
+    use hil_core::msg::{self, ActuatorState, Header, Sensors};
     use iceoryx2::port::update_connections::UpdateConnections as _;
 
     /// An instance id unique per test process and tag, so parallel and
@@ -1074,9 +1074,9 @@ mod tests {
         let mut allocs_steady = 0u64;
         let mut allocs_in_send = 0u64;
         for k in 0..TICKS {
-            let a0 = crate::alloc_count::thread_allocations();
-            let x0 = crate::alloc_count::thread_excluded_allocations();
-            crate::alloc_count::excluded(|| sensors_pub.send_copy(sensors(SESSION, k))).unwrap();
+            let a0 = hil_core::alloc_count::thread_allocations();
+            let x0 = hil_core::alloc_count::thread_excluded_allocations();
+            hil_core::alloc_count::excluded(|| sensors_pub.send_copy(sensors(SESSION, k))).unwrap();
             tick.notify_with_custom_event_id(tick_event_id(k)).unwrap();
             let mut got_done = false;
             let t0 = Instant::now();
@@ -1097,8 +1097,8 @@ mod tests {
             assert_eq!(reply.header.tick, k, "answer belongs to this tick");
             assert_eq!(reply.clamp_force_n, k as f64);
             if k >= 10 {
-                allocs_steady += crate::alloc_count::thread_allocations() - a0;
-                allocs_in_send += crate::alloc_count::thread_excluded_allocations() - x0;
+                allocs_steady += hil_core::alloc_count::thread_allocations() - a0;
+                allocs_in_send += hil_core::alloc_count::thread_excluded_allocations() - x0;
             }
         }
         tick.notify_with_custom_event_id(EventId::new(EVENT_ID_STOP))

@@ -23,8 +23,8 @@ use std::str::FromStr;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
-use crate::msg::{Header, Percentiles, ProcessKind, TimingReport};
 use crate::rt::CycleTiming;
+use hil_core::msg::{Header, Percentiles, ProcessKind, TimingReport};
 
 /// Largest value a histogram tracks [ns]; larger values are recorded as this.
 pub const HIST_MAX_NS: u64 = 10_000_000_000;
@@ -282,7 +282,7 @@ impl LoopStats {
         self.receive_failures
     }
 
-    /// Counts messages rejected by [`crate::msg::Validate`]. Real-time safe.
+    /// Counts messages rejected by [`hil_core::msg::Validate`]. Real-time safe.
     #[inline]
     pub fn add_rejected(&mut self, n: u64) {
         self.rejected_messages += n;
@@ -378,8 +378,8 @@ impl From<&TimingReport> for TimingSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::alloc_count::thread_allocations;
     use crate::rt::{Clock, MockClock, PeriodicTimer};
+    use hil_core::alloc_count::thread_allocations;
 
     const P: u64 = 1_000_000;
 

@@ -1,7 +1,7 @@
 //! The C header `bus/include/clutch_hil_bus.h` is the bus ABI for C/C++
 //! peers. This test compiles it with the system C compiler and compares, for
 //! every payload, the size, the alignment and every field's name, order,
-//! offset and size with the Rust types of `hil_bus::msg`; it also checks the
+//! offset and size with the Rust types of `hil_core::msg`; it also checks the
 //! ABI version and the iceoryx2 type names the header declares.
 
 use std::collections::BTreeMap;
@@ -9,7 +9,7 @@ use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use hil_bus::msg::{self, ABI_VERSION, TYPE_NAMES};
+use hil_core::msg::{self, ABI_VERSION, TYPE_NAMES};
 
 #[derive(Debug, Clone, PartialEq)]
 struct Layout {

@@ -3,7 +3,7 @@
 use driveline::engine;
 use driveline::params::{DrivelineParams, Switch};
 use driveline::SimplifiedModel;
-use hil_bus::error::FieldError;
+use hil_core::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Default ECU sample time [ms] (paper §3.7: the VW ECU runs at 0.01 s).
@@ -39,7 +39,7 @@ pub struct EcuInputs {
 
 impl EcuInputs {
     /// The inputs of an ECU step at `ecu_time_s` on the sensor sample `s`.
-    pub fn from_sensors(s: &hil_bus::msg::Sensors, ecu_time_s: f64) -> Self {
+    pub fn from_sensors(s: &hil_core::msg::Sensors, ecu_time_s: f64) -> Self {
         EcuInputs {
             ecu_time_s,
             sample_time_s: s.header.sim_time_ns as f64 * 1e-9,

@@ -24,8 +24,8 @@ pub use controllers::{
 pub mod task {
     use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};
     use driveline::DrivelineParams;
-    use hil_bus::msg::{ClutchCommand, Consumed, ControllerState, ProcessKind, Sensors};
-    use hil_bus::schedule::{ControllerIn, ControllerOut, Task};
+    use hil_core::msg::{ClutchCommand, Consumed, ControllerState, ProcessKind, Sensors};
+    use hil_core::schedule::{ControllerIn, ControllerOut, Task};
 
     pub struct ControllerTask {
         ecu: Ecu,
@@ -41,7 +41,7 @@ pub mod task {
             p: &ControllerParams,
             plant: &DrivelineParams,
             gear: u32,
-        ) -> Result<Self, hil_bus::error::FieldError> {
+        ) -> Result<Self, hil_core::error::FieldError> {
             let period_ticks = p.period_ticks(plant.sim.tick_s)?;
             Ok(ControllerTask {
                 ecu: Ecu::new(kind, p, plant, gear)?,
@@ -57,7 +57,7 @@ pub mod task {
 
         /// The command while no sensor sample has arrived yet: hold N_0
         /// (keeps the actuator's watchdog fed; nothing to control yet).
-        pub fn hold(&self, header: hil_bus::msg::Header) -> ClutchCommand {
+        pub fn hold(&self, header: hil_core::msg::Header) -> ClutchCommand {
             ClutchCommand {
                 header,
                 clamp_force_cmd_n: self.ecu.nominal_clamp_force_n(),
@@ -133,7 +133,7 @@ pub mod task {
                     }
                 }
                 None => ControllerOut {
-                    command: self.hold(hil_bus::msg::Header {
+                    command: self.hold(hil_core::msg::Header {
                         sent_ns: stamp_ns,
                         ..inputs.now
                     }),

@@ -3,7 +3,7 @@
 //! linear model of the `driveline` crate (re-exported). Pure: no I/O, no
 //! IPC, no clocks (the `task` module speaks bus messages).
 //!
-//! The `plant-rt` binary (src/main.rs) is the thin 1 kHz process around it.
+//! The `plant-rt` binary (`plant-rt/process`) is the thin 1 kHz process around it.
 
 pub mod equilibrium;
 pub mod model;

@@ -3,8 +3,8 @@
 //! process and by the rig's in-process loop, so both step identically.
 //! No I/O and no clocks here: timestamps are passed in.
 
-use hil_bus::msg::{Consumed, Header, PlantState, ProcessKind, Sensors};
-use hil_bus::schedule::{PlantIn, PlantOut, Task};
+use hil_core::msg::{Consumed, Header, PlantState, ProcessKind, Sensors};
+use hil_core::schedule::{PlantIn, PlantOut, Task};
 
 use crate::engine::{self, EngineLimit};
 use crate::equilibrium::{driveline_at, OperatingPoint};

@@ -14,10 +14,10 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use hil_bus::msg::{
+use hil_bus::services::{self, topic, Bus, Topic, TopicSubscriber};
+use hil_core::msg::{
     self, ActuatorState, ClutchCommand, Header, Percentiles, RejectReason, Validate, ABI_VERSION,
 };
-use hil_bus::services::{self, topic, Bus, Topic, TopicSubscriber};
 use iceoryx2::service::port_factory::PortFactory as _;
 use serde::{Deserialize, Serialize};
 

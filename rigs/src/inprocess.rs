@@ -1,14 +1,14 @@
 //! Mode `inprocess`: plant (1 kHz), actuator (1 kHz) and controller (every
 //! `controller_period_ticks`, 100 Hz by default) stepped in one thread with
 //! no IPC. The tasks, their typed inputs and the links (with the visibility
-//! rule) are the ones the processes use (`hil_bus::schedule`); only the
+//! rule) are the ones the processes use (`hil_core::schedule`); only the
 //! transport differs, so a lockstep run over iceoryx2 gives bit-identical
-//! signals. The tick order is documented in `hil_bus::schedule`.
+//! signals. The tick order is documented in `hil_core::schedule`.
 
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
-use hil_bus::msg::HasHeader;
-use hil_bus::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound, Task};
+use hil_core::msg::HasHeader;
+use hil_core::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound, Task};
 use plant_rt::PlantTask;
 
 use crate::spec::RunSpec;

@@ -14,7 +14,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use hil_bus::msg::{Consumed, Header};
+use hil_core::msg::{Consumed, Header};
 use serde::{Deserialize, Serialize};
 
 use crate::trace::RunTrace;

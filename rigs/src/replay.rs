@@ -26,9 +26,9 @@ use std::ops::Range;
 
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
-use hil_bus::link::{draw_key, Corruptible, Delivery, LinkFaults, LinkValues};
-use hil_bus::msg::{ActuatorState, ClutchCommand, Consumed, HasHeader, Header, Sensors};
-use hil_bus::schedule::{ActuatorIn, ControllerIn, PlantIn, Task};
+use hil_core::link::{draw_key, Corruptible, Delivery, LinkFaults, LinkValues};
+use hil_core::msg::{ActuatorState, ClutchCommand, Consumed, HasHeader, Header, Sensors};
+use hil_core::schedule::{ActuatorIn, ControllerIn, PlantIn, Task};
 use plant_rt::PlantTask;
 
 use crate::inprocess::Seq;
@@ -467,7 +467,7 @@ pub fn write_trace(
     recording_id: &str,
     name: &str,
 ) -> anyhow::Result<u64> {
-    use hil_bus::msg::ProcessKind;
+    use hil_core::msg::ProcessKind;
     let mut w = viewer::trace::TraceWriter::with_options(
         path,
         recording_id,
@@ -517,7 +517,7 @@ mod tests {
     /// steps on whatever sensor sample it holds, the actuator on its own
     /// tick. What it recorded is all a replay gets.
     fn jittery_run(spec: &RunSpec, seed: u64) -> RunTrace {
-        use hil_bus::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound};
+        use hil_core::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound};
         let mut x = seed | 1;
         let mut rnd = move |n: u64| {
             x ^= x << 13;
@@ -675,7 +675,7 @@ mod tests {
         ext.controller = crate::spec::EXTERNAL_CONTROLLER.into();
         ext.external = vec![crate::spec::ExternalSpec {
             role: "controller".into(),
-            abi_version: hil_bus::msg::ABI_VERSION,
+            abi_version: hil_core::msg::ABI_VERSION,
             period_ns: 10_000_000,
             connect_timeout_s: 30.0,
         }];
@@ -755,7 +755,7 @@ mod tests {
 /// same rows). `Ok(false)` when the recording has no bookkeeping (older runs).
 fn merge_bus<T: Default + HasHeader>(
     t: &viewer::rrd::Trace,
-    group: &'static hil_bus::signals::Group<T>,
+    group: &'static hil_core::signals::Group<T>,
     msgs: &mut Vec<T>,
     copy: fn(&mut T, &T),
 ) -> anyhow::Result<bool> {
@@ -797,7 +797,7 @@ fn merge_bus<T: Default + HasHeader>(
 /// The recorded messages of a `trace.rrd`, with their bus bookkeeping.
 /// `Ok((trace, false))` when the recording predates the bookkeeping.
 pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)> {
-    use hil_bus::signals;
+    use hil_core::signals;
     let mut rec = crate::trace::trace_from_loaded(t)?;
     let mut all = true;
     all &= merge_bus(t, &signals::PLANT_BUS, &mut rec.plant, |m, b| {

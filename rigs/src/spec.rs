@@ -3,7 +3,7 @@
 //!
 //! Every error names the file, the key and the reason, on one line.
 
-use hil_bus::error::FieldError;
+use hil_core::error::FieldError;
 use std::path::Path;
 
 use actuator_model::ActuatorParams;
@@ -372,7 +372,7 @@ pub fn apply_sets(doc: &mut toml::Value, sets: &[String]) -> Result<(), SpecErro
 /// Builds every link as the loops do, so a delay longer than a link holds is
 /// bad input up front, not a process failing at start-up.
 fn check_links(links: &Links, tick_s: f64) -> Result<(), FieldError> {
-    use hil_bus::link::{ActuatorLink, CommandLink, SensorLink};
+    use hil_core::link::{ActuatorLink, CommandLink, SensorLink};
     fn named(name: &'static str) -> impl Fn(FieldError) -> FieldError {
         move |e| e.under(&format!("links.{name}"))
     }

@@ -1,7 +1,7 @@
 //! `summary.json`: the record of one run (keys documented in the README).
 
-use hil_bus::msg::Percentiles;
 use hil_bus::timing::TimingSummary;
+use hil_core::msg::Percentiles;
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::{Metrics, Warning};
@@ -372,7 +372,7 @@ impl Summary {
         spec: &RunSpec,
         trace: &crate::trace::RunTrace,
         analysis: crate::metrics::Analysis,
-    ) -> Result<Summary, hil_bus::error::FieldError> {
+    ) -> Result<Summary, hil_core::error::FieldError> {
         let mut s = Summary::new(spec, "inprocess");
         s.metrics = analysis.metrics;
         s.warnings = analysis.warnings;

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
+use hil_core::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
 
 /// Everything one run produced, one entry per sample.
 #[derive(Debug, Clone, Default)]
@@ -56,12 +56,12 @@ pub fn trace_from_rrd(path: &Path) -> anyhow::Result<RunTrace> {
 }
 
 /// Rebuild the in-memory trace from a loaded recording, through the signal
-/// schema ([`hil_bus::signals`]): each entity on its own rows (the ECU's
+/// schema ([`hil_core::signals`]): each entity on its own rows (the ECU's
 /// `/command` has rows of its own: hold commands precede the first
 /// `/controller` sample, and an external ECU may send no `/controller` at
 /// all); a missing series is an error, never 0.
 pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
-    use hil_bus::signals;
+    use hil_core::signals;
     let need = |what: &str| anyhow::anyhow!("{}: no {what} data", t.path.display());
     let plant_entities: Vec<&str> = signals::PLANT.iter().map(|g| g.entity).collect();
     let controller = t.messages(&[&signals::CONTROLLER], |m| &mut m.header)?;

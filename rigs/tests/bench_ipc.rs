@@ -8,9 +8,9 @@ use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use hil_bus::msg::Percentiles;
 use hil_bus::rt::RtKnobs;
 use hil_bus::services::{instance_config, instance_prefix, list_nodes, NodeLiveness};
+use hil_core::msg::Percentiles;
 use rigs::bench::{self, BenchReport, LockstepBench, RoundTripMode, RoundTrips};
 
 const ENV_MODE: &str = "CLUTCH_HIL_PONG";

@@ -12,8 +12,8 @@
 
 use std::sync::OnceLock;
 
-use hil_bus::link::{Corruptible, JitterDist, Link, LinkFaults};
-use hil_bus::msg::{
+use hil_core::link::{Corruptible, JitterDist, Link, LinkFaults};
+use hil_core::msg::{
     ActuatorState, ClutchCommand, Header, PlantState, RejectReason, Sensors, Validate, ABI_VERSION,
 };
 use proptest::prelude::*;
@@ -216,7 +216,7 @@ fn sensor_floats(s: &Sensors) -> [f64; 6] {
 
 /// Plain old data: the only types the fuzz tests turn into bytes and back.
 mod pod {
-    use hil_bus::msg::{ActuatorState, ClutchCommand, PlantState, Sensors};
+    use hil_core::msg::{ActuatorState, ClutchCommand, PlantState, Sensors};
 
     mod sealed {
         pub trait Sealed {}
@@ -235,7 +235,7 @@ mod pod {
         ($($t:ty = $size:expr;)*) => {$(
             impl sealed::Sealed for $t {}
             // SAFETY: `$t` is `#[repr(C)]` with only u32/u64/f64 fields (see
-            // bus/src/msg.rs) and the assertion below shows it has no padding.
+            // bus/core/src/msg.rs) and the assertion below shows it has no padding.
             unsafe impl Pod for $t {}
             const _: () = assert!(std::mem::size_of::<$t>() == $size, "padding in a Pod type");
         )*};
@@ -771,7 +771,7 @@ fn edit_text(text: &mut String, e: &TextEdit) {
 /// What resolve accepts, every loop accepts: each link builds with the
 /// capacity the processes and the in-process loop give it.
 fn links_build(spec: &RunSpec) -> Result<(), TestCaseError> {
-    use hil_bus::link::{ActuatorLink, CommandLink, SensorLink};
+    use hil_core::link::{ActuatorLink, CommandLink, SensorLink};
     let (l, dt) = (&spec.links, spec.params.sim.tick_s);
     let r = [
         SensorLink::new(&l.sensors_controller, dt).err(),

@@ -8,7 +8,7 @@
 use rigs::search::load;
 
 #[global_allocator]
-static ALLOC: hil_bus::alloc_count::CountingAllocator = hil_bus::alloc_count::CountingAllocator;
+static ALLOC: hil_core::alloc_count::CountingAllocator = hil_core::alloc_count::CountingAllocator;
 
 fn allocations_of_one_candidate(duration_s: f64) -> u64 {
     let dir = tempfile::tempdir().unwrap();
@@ -25,9 +25,9 @@ fn allocations_of_one_candidate(duration_s: f64) -> u64 {
     let (target, _) = load(&path.display().to_string(), None, &[]).unwrap();
     let sets = ["links.controller_actuator.delay_ms=5.0".to_string()];
     target.evaluate(&sets); // warm-up: lazily initialised statics
-    let before = hil_bus::alloc_count::thread_allocations();
+    let before = hil_core::alloc_count::thread_allocations();
     let ev = target.evaluate(&sets);
-    let n = hil_bus::alloc_count::thread_allocations() - before;
+    let n = hil_core::alloc_count::thread_allocations() - before;
     assert!(ev.error.is_none(), "{ev:?}");
     n
 }

@@ -108,7 +108,7 @@ fn a_recording_without_plant_data_is_an_error_naming_the_file() {
 /// column.
 #[test]
 fn controller_states_without_commands_are_an_error_naming_the_entity() {
-    use hil_bus::msg::{ActuatorState, ControllerState, PlantState, Sensors};
+    use hil_core::msg::{ActuatorState, ControllerState, PlantState, Sensors};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("half.rrd");
     let mut w = viewer::trace::TraceWriter::create(&path, "half").unwrap();

@@ -12,7 +12,7 @@
 use std::time::Duration;
 
 use clutch_hil_tests::{bin, require_binaries, run_binary, RigOutput, RigRun};
-use hil_bus::signals;
+use hil_core::signals;
 use serde_json::Value;
 use viewer::rrd::{read_trace, Trace};
 

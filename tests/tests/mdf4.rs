@@ -151,15 +151,15 @@ fn a_run_exported_as_mdf4_reads_back_in_asammdf_sample_for_sample() {
         assert!(names.contains(&want), "{want} missing: {names:?}");
     }
     let compared = assert_equals_recording(&dump, &rrd);
-    let schema_signals: usize = hil_bus::signals::PLANT
+    let schema_signals: usize = hil_core::signals::PLANT
         .iter()
         .map(|g| g.signals.len())
         .sum::<usize>()
-        + hil_bus::signals::SENSORS.signals.len()
-        + hil_bus::signals::ACTUATOR.signals.len()
-        + hil_bus::signals::CONTROLLER.signals.len()
-        + hil_bus::signals::COMMAND.signals.len()
-        + 3 * hil_bus::signals::TIMING.signals.len();
+        + hil_core::signals::SENSORS.signals.len()
+        + hil_core::signals::ACTUATOR.signals.len()
+        + hil_core::signals::CONTROLLER.signals.len()
+        + hil_core::signals::COMMAND.signals.len()
+        + 3 * hil_core::signals::TIMING.signals.len();
     assert_eq!(compared, schema_signals, "every schema signal, once");
 
     // Each loop's own clock beside sim time: increasing, starting near 0.

@@ -160,7 +160,7 @@ fn an_in_process_recording_replays_and_damaged_ones_are_refused_with_one_line() 
         let full = viewer::rrd::read_trace(run.trace_path()).unwrap();
         let mut w = viewer::trace::TraceWriter::create(dir.join("trace.rrd"), "fuzz").unwrap();
         let plant = full
-            .messages(&hil_bus::signals::PLANT, |m| &mut m.header)
+            .messages(&hil_core::signals::PLANT, |m| &mut m.header)
             .unwrap()
             .unwrap();
         for p in &plant {

@@ -7,7 +7,7 @@
 use std::time::Duration;
 
 use clutch_hil_tests::{bin, require_binaries, run_binary, RigRun};
-use hil_bus::signals;
+use hil_core::signals;
 use viewer::rrd::read_trace;
 
 /// The 1 kHz and 100 Hz entities the plant, actuator and controller write

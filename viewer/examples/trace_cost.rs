@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use hil_bus::msg::{
+use hil_core::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
     TimingReport,
 };

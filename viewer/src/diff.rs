@@ -132,8 +132,8 @@ pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
 
 /// Timing measurements of the loops, not signals of the run.
 fn is_timing(entity: &str) -> bool {
-    entity == hil_bus::signals::TIMING.entity
-        || entity.starts_with(&format!("{}/", hil_bus::signals::TIMING.entity))
+    entity == hil_core::signals::TIMING.entity
+        || entity.starts_with(&format!("{}/", hil_core::signals::TIMING.entity))
 }
 
 /// |a − b| with NaN == NaN; infinite when only one side is NaN.

@@ -98,7 +98,7 @@ fn copy_entity(rec: &RecordingStream, path: &str, e: &EntityTrace) -> Result<(),
 
 /// Whether a recording's entity is a signal group (not timing, not bus bookkeeping).
 fn is_signal_group(path: &str) -> bool {
-    hil_bus::signals::fixed_groups()
+    hil_core::signals::fixed_groups()
         .iter()
         .any(|g| g.entity() == path)
 }

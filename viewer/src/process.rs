@@ -26,12 +26,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use hil_bus::msg::{self, ProcessKind, RejectReason, TimingReport, Validate};
 use hil_bus::services::{
     events, tick_event_id, topic, Bus, EventNotifier, Topic, TopicSubscriber,
     CONTROLLER_EVERY_TICKS, VIEWER_ACK_EVERY_TICKS,
 };
 use hil_bus::shutdown;
+use hil_core::msg::{self, ProcessKind, RejectReason, TimingReport, Validate};
 
 use crate::trace::{SampleCounts, TraceWriter};
 
@@ -274,7 +274,7 @@ impl AckCounter {
 // Per-topic receiving
 // ---------------------------------------------------------------------------
 
-pub use hil_bus::msg::HasHeader;
+pub use hil_core::msg::HasHeader;
 
 /// Most samples taken from one subscriber per drain; the rest wait for the
 /// next round (a publisher can never keep the loop in one drain forever).

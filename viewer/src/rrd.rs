@@ -21,8 +21,8 @@ use rerun::external::arrow::datatypes::Float64Type;
 use rerun::log::{Chunk, LogMsg};
 use rerun::{RecordingInfo, Scalars, SeriesLines, SeriesPoints, StoreKind, TimelineName};
 
-use hil_bus::msg::Header;
-use hil_bus::signals::Group;
+use hil_core::msg::Header;
+use hil_core::signals::Group;
 
 use crate::error::ReadError;
 use crate::trace::{strip_unit, SIM_TIME, TICK};
@@ -113,7 +113,7 @@ impl Trace {
 
 impl Trace {
     /// Rebuilds the messages of type `T` logged under `groups` (a message
-    /// table of [`hil_bus::signals`]), one per row of the groups' entities,
+    /// table of [`hil_core::signals`]), one per row of the groups' entities,
     /// with the header's tick and simulated time from the rows' timelines.
     ///
     /// Every entity is read on its own rows; the groups of one message must

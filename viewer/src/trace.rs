@@ -1,7 +1,7 @@
 //! Writing the run's `trace.rrd`: every bus signal on a `sim_time` timeline.
 //!
 //! Layout of the file (what [`crate::rrd::read_trace`] and the `rerun` CLI see):
-//! - one entity per signal group of the schema ([`hil_bus::signals`]), each holding *several* scalar
+//! - one entity per signal group of the schema ([`hil_core::signals`]), each holding *several* scalar
 //!   series: one `Scalars` column whose row is `[value of series 0, series 1, …]`;
 //! - series names, with their unit, logged once per entity as a static
 //!   `SeriesLines` (or `SeriesPoints` for the overrun markers), e.g.
@@ -37,11 +37,11 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::TraceError;
-use hil_bus::msg::{
+use hil_core::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
     TimingReport,
 };
-use hil_bus::signals::{self, AnyGroup, Group, MAX_SIGNALS};
+use hil_core::signals::{self, AnyGroup, Group, MAX_SIGNALS};
 use rerun::blueprint::{Blueprint, ContainerLike, Grid, Tabs, TimeSeriesView};
 use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
 
@@ -54,7 +54,7 @@ pub const TICK: &str = "tick";
 /// Rows buffered per entity before a block is sent: 250 ms of 1 kHz data.
 pub const DEFAULT_BLOCK_ROWS: usize = 250;
 
-pub use hil_bus::signals::strip_unit;
+pub use hil_core::signals::strip_unit;
 
 /// Entity of a process's timing statistics, e.g. `/timing/plant`.
 pub fn timing_entity(process: ProcessKind) -> String {

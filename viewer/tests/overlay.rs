@@ -44,7 +44,7 @@ fn overlay_holds_both_runs_and_the_band() {
     // Both runs, every signal group, sample for sample.
     for (prefix, t) in [(RUN, &ta), (BASELINE, &tb)] {
         for (entity, src) in t.entities.iter().filter(|(p, _)| {
-            hil_bus::signals::fixed_groups()
+            hil_core::signals::fixed_groups()
                 .iter()
                 .any(|g| g.entity() == p.as_str())
         }) {

@@ -7,13 +7,13 @@ use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use hil_bus::msg::{
-    self, ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState,
-    ProcessKind, Sensors, TimingReport,
-};
 use hil_bus::services::{
     self, events, topic, Bus, EventListener, EVENT_ID_STOP, TICK_EVENT_ID_MODULUS,
     VIEWER_ACK_EVERY_TICKS,
+};
+use hil_core::msg::{
+    self, ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState,
+    ProcessKind, Sensors, TimingReport,
 };
 use iceoryx2::service::port_factory::PortFactory as _; // dynamic_config()
 use viewer::{read_trace, TraceWriter};

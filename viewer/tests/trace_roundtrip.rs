@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use common::*;
-use hil_bus::signals::{self, AnyGroup as _};
+use hil_core::signals::{self, AnyGroup as _};
 use viewer::{read_trace, summary, TraceOptions, TraceWriter};
 
 const EXPECTED_ENTITIES: [&str; 18] = [

@@ -6,7 +6,7 @@
 //! It attaches exactly as docs/bus.md says an outside process must: the
 //! iceoryx2 root path, prefix, session and every service's settings come
 //! from the run's `connect.json`, the payload types (and so their iceoryx2
-//! type names, sizes and alignments) from `hil_bus::msg`, which the C header
+//! type names, sizes and alignments) from `hil_core::msg`, which the C header
 //! mirrors field by field (`bus/tests/abi.rs`). What the library adds to a
 //! message is only its bookkeeping: `header.seq` (its own count per topic)
 //! and `header.sent_ns` (CLOCK_MONOTONIC at send); everything else is the
@@ -22,7 +22,7 @@ use std::ffi::{c_char, c_int, CStr, CString};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use hil_bus::msg::{
+use hil_core::msg::{
     ClutchCommand, ControllerState, RigControl, Sensors, TimingReport, Validate, ABI_VERSION,
 };
 use iceoryx2::port::listener::Listener;
@@ -350,7 +350,7 @@ impl Client {
         &mut self,
         topic: usize,
         msg: &mut T,
-        header: fn(&mut T) -> &mut hil_bus::msg::Header,
+        header: fn(&mut T) -> &mut hil_core::msg::Header,
     ) {
         let h = header(msg);
         h.seq = self.seq[topic];

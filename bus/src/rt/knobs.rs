@@ -4,8 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::FieldError;
 use crate::files::FileError;
+use hil_core::error::FieldError;
 
 /// Requested OS real-time settings, from the scenario's timing section or flags.
 /// Every field is optional; the default asks for nothing special.

@@ -293,8 +293,8 @@ impl WakeLog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::alloc_count::thread_allocations;
     use crate::rt::clock::MockClock;
+    use hil_core::alloc_count::thread_allocations;
 
     const P: u64 = 1_000_000; // 1 ms
 

@@ -1,7 +1,7 @@
 //! The runners: drive any [`Task`] over iceoryx2, in realtime (absolute
 //! deadlines, newest-message links, statistics, overrun policy) or lockstep
 //! (plant tick events). The tick schedule and the visibility rule live in
-//! [`crate::schedule`]; this module only moves messages between the bus and
+//! [`hil_core::schedule`]; this module only moves messages between the bus and
 //! the task's typed inputs and outputs ([`Ports`]).
 //!
 //! A process `main` parses its arguments, builds its task and calls
@@ -12,26 +12,26 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
 
-use crate::alloc_count;
 use crate::config::{Links, LockstepWait, TimingSpec};
 use crate::error::ProcessError;
-use crate::msg::{
-    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
-    Sensors, Validate,
-};
 use crate::process::{
     Control, ExitCode, LockstepStats, ProcessArgs, ProcessOutcome, ProcessStatus, RtLoop, RunMode,
 };
 use crate::rt::now_ns;
-use crate::schedule::{
-    ActuatorIn, ActuatorInbound, Arrival, ControllerIn, ControllerInbound, ControllerOut, PlantIn,
-    PlantInbound, PlantOut, Task,
-};
 use crate::services::{
     self, drain_each, events, tick_event_id, topic, Bus, EventListener, EventNotifier, EventSpec,
     TopicPublisher, TopicSubscriber, EVENT_ID_STOP, VIEWER_ACK_EVERY_TICKS,
 };
 use crate::timing::{IoCounters, OverrunAction};
+use hil_core::alloc_count;
+use hil_core::msg::{
+    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
+    Sensors, Validate,
+};
+use hil_core::schedule::{
+    ActuatorIn, ActuatorInbound, Arrival, ControllerIn, ControllerInbound, ControllerOut, PlantIn,
+    PlantInbound, PlantOut, Task,
+};
 
 /// How long a process waits for the rig's start time.
 const START_TIMEOUT: Duration = Duration::from_secs(60);

@@ -12,7 +12,7 @@
 
 use std::fmt;
 
-use hil_bus::signals;
+use hil_core::signals;
 
 use super::units;
 
@@ -76,7 +76,7 @@ pub fn lookup(text: &str) -> Result<SignalRef, String> {
                 .take(4)
                 .collect::<Vec<_>>();
             Err(format!(
-                "unknown signal \"{t}\" (not in the signal schema, bus/src/signals.rs){}",
+                "unknown signal \"{t}\" (not in the signal schema, bus/core/src/signals.rs){}",
                 if near.is_empty() {
                     String::new()
                 } else {

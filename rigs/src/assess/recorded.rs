@@ -79,7 +79,7 @@ impl Recorded {
     /// run, no `.rrd` written): what a search over many runs evaluates.
     /// Each sample on its header's `sim_time_ns`, as the trace writer logs it.
     pub fn from_run(run: &crate::trace::RunTrace, duration_s: f64) -> Recorded {
-        use hil_bus::signals;
+        use hil_core::signals;
         let mut r = Recorded {
             signals: BTreeMap::new(),
             duration_s,
@@ -94,9 +94,9 @@ impl Recorded {
         r
     }
 
-    fn add_group<T: hil_bus::msg::HasHeader>(
+    fn add_group<T: hil_core::msg::HasHeader>(
         &mut self,
-        g: &hil_bus::signals::Group<T>,
+        g: &hil_core::signals::Group<T>,
         msgs: &[T],
     ) {
         if msgs.is_empty() {

@@ -1,6 +1,6 @@
 //! Units in assessments: a value written with a unit (`"0.1 m/s²"`,
 //! `"6300 rpm"`, `"300 ms"`) becomes a number in the signal's own unit (the
-//! schema's, `bus/src/signals.rs`), or is refused when the units do not fit.
+//! schema's, `bus/core/src/signals.rs`), or is refused when the units do not fit.
 
 /// `(written, schema unit, factor)`: a value in `written` times `factor` is
 /// in the schema unit. The schema's own spelling (factor 1) is always accepted.

@@ -2,11 +2,11 @@
 //! 1 µs histograms (the way cyclictest reports them) the bench keeps.
 
 use hdrhistogram::Histogram;
-use hil_bus::msg::Percentiles;
 use hil_bus::rt::{self, now_ns, PeriodicTimer, RtKnobs, RtObtained, WakeLog};
 use hil_bus::services;
 use hil_bus::shutdown;
 use hil_bus::timing::{percentiles_us, LoopStats};
+use hil_core::msg::Percentiles;
 use serde::Serialize;
 
 /// Period of the bare loop: 1 kHz, like the plant and actuator loops [ns].

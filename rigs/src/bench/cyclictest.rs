@@ -4,8 +4,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 
 use anyhow::{anyhow, bail, Context as _};
-use hil_bus::msg::Percentiles;
 use hil_bus::rt::RtKnobs;
+use hil_core::msg::Percentiles;
 use serde::Serialize;
 
 use super::bare_loop::{

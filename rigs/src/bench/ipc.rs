@@ -7,7 +7,6 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context as _};
 use hdrhistogram::Histogram;
-use hil_bus::msg::{Header, Percentiles, Sensors};
 use hil_bus::rt::{self, now_ns, RtKnobs, RtObtained};
 use hil_bus::services::bench::{Ping, Pong, PING_EVENT, PONG_EVENT};
 use hil_bus::services::{
@@ -15,6 +14,7 @@ use hil_bus::services::{
 };
 use hil_bus::shutdown;
 use hil_bus::timing::{percentiles_us, HIST_MAX_NS};
+use hil_core::msg::{Header, Percentiles, Sensors};
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::PortFactory as _;
 use serde::{Deserialize, Serialize};

@@ -7,7 +7,7 @@
 //!   lateness is the floor any 1 kHz loop of the rig can reach here; and
 //!   the 1 µs histograms every latency of the bench is kept in.
 //! - [`cyclictest`](mod@cyclictest): the real `cyclictest` (rt-tests) at the same knobs, when installed.
-//! - [`ipc`]: ping-pong of a [`Sensors`](hil_bus::msg::Sensors) payload (the real 1 kHz
+//! - [`ipc`]: ping-pong of a [`Sensors`](hil_core::msg::Sensors) payload (the real 1 kHz
 //!   message size) between this process and a child process over the
 //!   iceoryx2 services of [`hil_bus::services::bench`], either event-driven
 //!   (notify + blocking listener wait, as the lockstep handshake does) or

@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use hil_bus::msg::Percentiles;
+use hil_core::msg::Percentiles;
 use serde::{Deserialize, Serialize};
 
 use super::bare_loop::{BareLoopResult, HistogramUs, BARE_LOOP_PERIOD_NS};

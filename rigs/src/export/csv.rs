@@ -5,9 +5,9 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
-use hil_bus::schedule::Stamped;
-use hil_bus::signals::{self, Group, Kind, Signal};
+use hil_core::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
+use hil_core::schedule::Stamped;
+use hil_core::signals::{self, Group, Kind, Signal};
 
 use crate::trace::RunTrace;
 

@@ -14,7 +14,7 @@
 //!   time) and, where the recording has the sender's stamps (realtime and
 //!   lockstep), `<process>_clock` [s]: that process's CLOCK_MONOTONIC stamp
 //!   of each sample since the plant's first sample;
-//! - every signal of the schema (`hil_bus::signals`) as a 64-bit float
+//! - every signal of the schema (`hil_core::signals`) as a 64-bit float
 //!   channel named `<entity>.<signal>` (e.g. `vehicle.vehicle_accel`; the
 //!   entity keeps the plant truth and the ECU's sensors apart), with its unit
 //!   and a comment naming the message field; flags and the controller mode
@@ -28,7 +28,7 @@
 use std::path::Path;
 
 use anyhow::Context;
-use hil_bus::signals::{self, Group, Kind};
+use hil_core::signals::{self, Group, Kind};
 use mdf4_rs::blocks::{FileHistoryBlock, MetadataBlock};
 use mdf4_rs::{DataType, DecodedValue, MdfWriter};
 

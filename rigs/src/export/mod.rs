@@ -4,7 +4,7 @@
 //! - [`write_csv`]: one CSV per rate group, `plant_1khz.csv` (plant truth,
 //!   sensors and actuator, one row per 1 ms tick) and `controller_100hz.csv`
 //!   (controller internals and the command it issued, one row per 10 ms).
-//!   Columns are the signal schema's ([`hil_bus::signals`]), named with their
+//!   Columns are the signal schema's ([`hil_core::signals`]), named with their
 //!   units (`vehicle_accel [m/s²]`); values are
 //!   written with Rust's shortest round-trip formatting, so parsing a cell
 //!   gives back the exact f64.

@@ -4,8 +4,8 @@ use std::fmt;
 use std::path::Path;
 
 use anyhow::{anyhow, bail, Context};
-use hil_bus::msg::{Header, PlantState};
-use hil_bus::signals::{self, Group, Signal};
+use hil_core::msg::{Header, PlantState};
+use hil_core::signals::{self, Group, Signal};
 use plotters::prelude::*;
 
 use super::font::{ensure_font, FAMILY};

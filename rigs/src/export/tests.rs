@@ -1,7 +1,7 @@
 use std::path::Path;
 
-use hil_bus::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
-use hil_bus::signals;
+use hil_core::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
+use hil_core::signals;
 
 use super::csv::*;
 use super::font::*;

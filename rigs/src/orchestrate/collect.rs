@@ -4,9 +4,9 @@
 
 use std::path::Path;
 
-use hil_bus::msg::ProcessKind;
 use hil_bus::process::ProcessStatus;
 use hil_bus::timing::TimingSummary;
+use hil_core::msg::ProcessKind;
 
 use super::{Rig, Watched};
 use crate::spec::RunSpec;

@@ -21,8 +21,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use hil_bus::msg::TimingReport;
 use hil_bus::services::{Bus, TopicPublisher, TopicSubscriber};
+use hil_core::msg::TimingReport;
 
 pub use options::{Kill, OnDeath, RunOptions};
 pub use procs::{lock_instance, sibling, InstanceLock};
@@ -55,9 +55,9 @@ struct Rig {
     mode: crate::spec::Mode,
     /// The rig's node; its ports live as long as it.
     _bus: Bus,
-    control_pub: TopicPublisher<hil_bus::msg::RigControl>,
+    control_pub: TopicPublisher<hil_core::msg::RigControl>,
     timing_sub: TopicSubscriber<TimingReport>,
-    progress_sub: TopicSubscriber<hil_bus::msg::PlantState>,
+    progress_sub: TopicSubscriber<hil_core::msg::PlantState>,
     observer: crate::external::Observer,
     procs: Vec<procs::Proc>,
     /// PM QoS request held for the run (see `hil_bus::rt`).

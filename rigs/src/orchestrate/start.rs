@@ -5,10 +5,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use hil_bus::msg::RigControl;
 use hil_bus::process::ProcessStatus;
 use hil_bus::rt::now_ns;
 use hil_bus::services::{self, topic, Bus};
+use hil_core::msg::RigControl;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::service::port_factory::PortFactory as _;
 

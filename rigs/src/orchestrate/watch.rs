@@ -7,9 +7,9 @@ use std::os::unix::process::ExitStatusExt as _;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use hil_bus::msg::{RigControl, TimingReport, Validate};
 use hil_bus::process::ProcessStatus;
 use hil_bus::services;
+use hil_core::msg::{RigControl, TimingReport, Validate};
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use indicatif::ProgressBar;
 
@@ -215,7 +215,7 @@ pub(super) fn stop(rig: &mut Rig) {
 /// first: the plant publishes the state of its last tick before it signals
 /// the end, so a process that exited on that signal is seen after it.
 pub(super) fn plant_finished(
-    sub: &services::TopicSubscriber<hil_bus::msg::PlantState>,
+    sub: &services::TopicSubscriber<hil_core::msg::PlantState>,
     session: u64,
     sim_tick: &mut u64,
     total_ticks: u64,
@@ -228,7 +228,7 @@ pub(super) fn plant_finished(
 /// (validated like every receive: another run's or a corrupt sample never
 /// moves the progress or ends the run).
 pub(super) fn drain_progress(
-    sub: &services::TopicSubscriber<hil_bus::msg::PlantState>,
+    sub: &services::TopicSubscriber<hil_core::msg::PlantState>,
     session: u64,
     sim_tick: &mut u64,
 ) {

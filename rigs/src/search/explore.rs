@@ -116,7 +116,7 @@ pub struct Budget {
 
 /// The RNG of candidate `index` of a search with `seed`.
 fn rng_of(seed: u64, index: usize) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(hil_bus::link::draw_key(seed, index as u32) ^ index as u64)
+    ChaCha8Rng::seed_from_u64(hil_core::link::draw_key(seed, index as u32) ^ index as u64)
 }
 
 fn uniform(knob: &Knob, rng: &mut ChaCha8Rng) -> KnobValue {

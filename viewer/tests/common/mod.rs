@@ -6,11 +6,11 @@
 
 use std::path::Path;
 
-use hil_bus::msg::{
+use hil_core::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState, ProcessKind,
     Sensors, TimingReport,
 };
-use hil_bus::signals;
+use hil_core::signals;
 use viewer::trace::{SampleCounts, TraceWriter};
 
 /// Plant period [ns].
@@ -223,7 +223,7 @@ fn group<T: 'static>(
     }
 }
 
-/// Every signal of the schema ([`hil_bus::signals`]), computed from the
+/// Every signal of the schema ([`hil_core::signals`]), computed from the
 /// synthetic message of tick `k`.
 pub fn expectations() -> Vec<Expect> {
     let mut out = Vec::new();

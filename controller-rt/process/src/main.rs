@@ -9,10 +9,10 @@
 use controller_rt::task::ControllerTask;
 use controller_rt::ControllerParams;
 use driveline::{DriveScenario, DrivelineParams};
-use hil_bus::alloc_count::CountingAllocator;
 use hil_bus::error::ProcessError;
 use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
 use hil_bus::runner::{run_process, ControllerPorts, RunConfig};
+use hil_core::alloc_count::CountingAllocator;
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;

@@ -6,10 +6,10 @@
 
 use actuator_model::task::ActuatorTask;
 use actuator_model::ActuatorParams;
-use hil_bus::alloc_count::CountingAllocator;
 use hil_bus::error::ProcessError;
 use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
 use hil_bus::runner::{run_process, ActuatorPorts, RunConfig};
+use hil_core::alloc_count::CountingAllocator;
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;

@@ -20,7 +20,8 @@
 //! [`RigControl`]) catches the rest: a message of another ABI version is
 //! rejected ([`RejectReason::AbiVersion`]) and counted, never used.
 
-use iceoryx2::prelude::*;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of the bus ABI: bump on any change of a payload's layout, units or
 /// meaning. Every payload carries it (first field of [`Header`],
@@ -1105,7 +1106,7 @@ mod tests {
 
     #[test]
     fn type_names_are_explicit_and_stable() {
-        use iceoryx2::prelude::ZeroCopySend;
+        use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
         // SAFETY: type_name() only returns a &'static str.
         let got = unsafe {
             [

@@ -3,13 +3,13 @@
 //! Install it once per binary:
 //! ```ignore
 //! #[global_allocator]
-//! static ALLOC: hil_bus::alloc_count::CountingAllocator = hil_bus::alloc_count::CountingAllocator;
+//! static ALLOC: hil_core::alloc_count::CountingAllocator = hil_core::alloc_count::CountingAllocator;
 //! ```
 //! and bracket each steady-state cycle:
 //! ```ignore
-//! let before = hil_bus::alloc_count::thread_allocations();
+//! let before = hil_core::alloc_count::thread_allocations();
 //! /* ... one cycle ... */
-//! stats.add_cycle_allocations(hil_bus::alloc_count::thread_allocations() - before);
+//! stats.add_cycle_allocations(hil_core::alloc_count::thread_allocations() - before);
 //! ```
 //! Prefer [`thread_allocations`] inside a loop: other threads of the process
 //! (a logger, a progress bar) may legitimately allocate while the loop runs and

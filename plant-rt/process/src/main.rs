@@ -5,10 +5,10 @@
 //!
 //! Usage: plant-rt --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
-use hil_bus::alloc_count::CountingAllocator;
 use hil_bus::error::ProcessError;
 use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
 use hil_bus::runner::{run_process, PlantPorts, RunConfig};
+use hil_core::alloc_count::CountingAllocator;
 use plant_rt::{DriveScenario, DrivelineParams, PlantTask};
 
 #[global_allocator]
