@@ -8,74 +8,106 @@
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
 use hil_core::msg::HasHeader;
-use hil_core::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound, Task};
+use hil_core::schedule::Arrival;
+use hil_core::system::{Message, System, Transport};
+use hil_core::topology::Topology;
 use plant_rt::PlantTask;
 
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;
 
-/// Run the scenario in one thread. Deterministic: the same spec gives the
-/// same trace, bit for bit.
-pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
-    let mut plant = PlantTask::new(&spec.params, &spec.drive, session_id)?;
-    let mut actuator = ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n)
+/// The three tasks of a run, built from its spec.
+pub type RunSystem = System<PlantTask, ActuatorTask, ControllerTask>;
+
+/// The system of `spec` with every task in this process, on `topology`
+/// (`None`: the standard links with the spec's ECU period).
+pub fn system(
+    spec: &RunSpec,
+    session_id: u64,
+    topology: Option<Topology>,
+) -> anyhow::Result<RunSystem> {
+    let plant = PlantTask::new(&spec.params, &spec.drive, session_id)?;
+    let actuator = ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n)
         .map_err(anyhow::Error::msg)?;
-    let mut controller = ControllerTask::new(
+    let controller = ControllerTask::new(
         spec.kind(),
         &spec.controller_params,
         &spec.params,
         spec.drive.gear,
     )
     .map_err(anyhow::Error::msg)?;
-    let tick_s = spec.params.sim.tick_s;
-    let links = &spec.links;
-    let mut plant_in = PlantInbound::new(&links.actuator_plant, &links.controller_plant, tick_s)
-        .map_err(anyhow::Error::msg)?;
-    let mut actuator_in = ActuatorInbound::new(&links.controller_actuator, tick_s, session_id)
-        .map_err(anyhow::Error::msg)?;
-    let mut controller_in = ControllerInbound::new(&links.sensors_controller, tick_s, session_id)
-        .map_err(anyhow::Error::msg)?;
-    let controller_every = controller.period_ticks();
+    let topology = topology.unwrap_or_else(|| Topology::standard(controller.period_ticks()));
+    System::new(
+        topology,
+        &spec.links,
+        spec.params.sim.tick_s,
+        session_id,
+        Some(plant),
+        Some(actuator),
+        Some(controller),
+    )
+    .map_err(anyhow::Error::msg)
+}
 
-    let ticks = plant.total_ticks() as usize;
-    let mut trace = RunTrace {
-        sensors: Vec::with_capacity(ticks),
-        plant: Vec::with_capacity(ticks),
-        actuator: Vec::with_capacity(ticks),
-        controller: Vec::with_capacity(ticks / controller_every as usize + 1),
-        commands: Vec::with_capacity(ticks / controller_every as usize + 1),
+/// Run the scenario in one thread. Deterministic: the same spec gives the
+/// same trace, bit for bit.
+pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
+    run_on(spec, session_id, None)
+}
+
+/// [`run`] on another topology (a test's changed link lags).
+pub fn run_on(
+    spec: &RunSpec,
+    session_id: u64,
+    topology: Option<Topology>,
+) -> anyhow::Result<RunTrace> {
+    let mut system = system(spec, session_id, topology)?;
+    let ticks = system.plant.as_ref().map_or(0, |p| p.total_ticks()) as usize;
+    let per_ecu = system.topology().controller_period_ticks as usize;
+    let mut memory = InMemory {
+        trace: RunTrace {
+            sensors: Vec::with_capacity(ticks),
+            plant: Vec::with_capacity(ticks),
+            actuator: Vec::with_capacity(ticks),
+            controller: Vec::with_capacity(ticks / per_ecu + 1),
+            commands: Vec::with_capacity(ticks / per_ecu + 1),
+        },
+        seq: Numbering::default(),
     };
-    // In-memory transport: every message is "received" when it is sent, with
-    // its own tick (the visibility rule then applies the link's lag).
-    let at = Arrival::Stamped;
-    // Every topic numbered as the processes' publishers number it, so the
-    // consumption map (`Consumed`) is the one a lockstep run records.
-    let mut seq = Numbering::default();
-    while !plant.done() {
-        let k = plant.tick();
-        let sensors = seq.sensors.number(plant.sample(k, 0));
-        actuator_in.see_sensors(sensors.header);
-        let act = seq
-            .actuator
-            .number(actuator.step(k, &actuator_in.inputs(k), 0));
-        plant_in.actuator.accept(at, act);
-        controller_in.accept(at, sensors);
-        if k % controller_every == 0 {
-            let out = controller.step(k, &controller_in.inputs(k), 0);
-            let command = seq.command.number(out.command);
-            actuator_in.command.accept(at, command);
-            plant_in.command.accept(at, command);
-            trace
-                .controller
-                .extend(out.state.map(|s| seq.controller.number(s)));
-            trace.commands.push(command);
-        }
-        let out = plant.step(k, &plant_in.inputs(k), 0);
-        trace.sensors.push(sensors);
-        trace.actuator.push(act);
-        trace.plant.push(seq.plant.number(out.state));
+    let mut k = 0;
+    while !system.done() {
+        system.step_tick(k, &mut memory);
+        k += 1;
     }
-    Ok(trace)
+    Ok(memory.trace)
+}
+
+/// The in-memory transport: every message is "received" when it is sent,
+/// with its own tick (the visibility rule then applies the link's lag), and
+/// recorded. Every topic is numbered as the processes' publishers number
+/// it, so the consumption map (`Consumed`) is the one a lockstep run records.
+struct InMemory {
+    trace: RunTrace,
+    seq: Numbering,
+}
+
+impl Transport for InMemory {
+    fn arrival(&self, _k: u64) -> Arrival {
+        Arrival::Stamped
+    }
+    fn stamp_ns(&mut self) -> u64 {
+        0
+    }
+    fn publish(&mut self, msg: &mut Message) {
+        let (seq, t) = (&mut self.seq, &mut self.trace);
+        match msg {
+            Message::Sensors(m) => t.sensors.push(seq.sensors.number_in_place(m)),
+            Message::PlantState(m) => t.plant.push(seq.plant.number_in_place(m)),
+            Message::ActuatorState(m) => t.actuator.push(seq.actuator.number_in_place(m)),
+            Message::Command(m) => t.commands.push(seq.command.number_in_place(m)),
+            Message::ControllerState(m) => t.controller.push(seq.controller.number_in_place(m)),
+        }
+    }
 }
 
 /// A sender's own count on one topic (what `runner::CountedPublisher`
@@ -89,6 +121,11 @@ impl Seq {
         v.header_mut().seq = self.0 as u32;
         self.0 += 1;
         v
+    }
+    /// Number `v` where it is; a copy of it numbered.
+    pub fn number_in_place<T: HasHeader + Copy>(&mut self, v: &mut T) -> T {
+        *v = self.number(*v);
+        *v
     }
 }
 

@@ -538,9 +538,10 @@ mod tests {
         )
         .unwrap();
         let period = controller.period_ticks();
-        let mut p_in = PlantInbound::new(&l.actuator_plant, &l.controller_plant, tick_s).unwrap();
-        let mut a_in = ActuatorInbound::new(&l.controller_actuator, tick_s, 7).unwrap();
-        let mut c_in = ControllerInbound::new(&l.sensors_controller, tick_s, 7).unwrap();
+        let topo = hil_core::topology::Topology::standard(period);
+        let mut p_in = PlantInbound::new(&topo, l, tick_s).unwrap();
+        let mut a_in = ActuatorInbound::new(&topo, l, tick_s, 7).unwrap();
+        let mut c_in = ControllerInbound::new(&topo, l, tick_s, 7).unwrap();
         let mut seq = crate::inprocess::Numbering::default();
         let mut out = RunTrace::default();
         // (visible from wall tick, message) per receiver.

@@ -9,6 +9,11 @@
 //!   accessors; the trace writer, CSV, `.rrd` read-back and plots read it.
 //! - [`schedule`]: the [`schedule::Task`] trait, each task's typed inputs,
 //!   the visibility rule of every link.
+//! - [`topology`]: the tasks, topics and links of the system, their lags
+//!   and fault sections; the tick order compiled from the zero-lag links.
+//! - [`system`]: the tasks of one process and their inbound links, stepped
+//!   by one `step_tick` over a [`system::Transport`] (in-process, lockstep,
+//!   realtime are transports).
 //! - [`link`]: deterministic per-link fault injection (delay, jitter, drops,
 //!   stuck value, offset, noise) in ticks, allocation-free after construction.
 //! - [`error`]: [`error::FieldError`], the typed "key: reason" of every validation.
@@ -24,6 +29,8 @@ pub mod link;
 pub mod msg;
 pub mod schedule;
 pub mod signals;
+pub mod system;
+pub mod topology;
 
 // The unit-test binary counts its own allocations so tests can assert that the
 // real-time-path functions allocate nothing.

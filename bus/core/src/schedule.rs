@@ -1,7 +1,9 @@
 //! The tick schedule, written once: the task trait, the typed inputs each
 //! task consumes per step, and the visibility rule of every link.
 //!
-//! Tick k (t_k = k · plant tick), in this order:
+//! The order of one tick is compiled from the topology's zero-lag links
+//! ([`crate::topology::Topology::schedule`]); with the standard links, tick
+//! k (t_k = k · plant tick) runs:
 //! 1. the plant samples its sensors S_k ([`Task::sample`]);
 //! 2. the actuator takes the commands visible at k and steps → A_k;
 //! 3. the plant takes A_k's clamp force and any engine-torque limit visible
@@ -9,15 +11,15 @@
 //! 4. if k is a multiple of the controller period (in ticks) the controller
 //!    steps on the newest sensor sample visible at k → C_k.
 //!
-//! Visibility ([`Arrival`], [`Inbound`]): a message produced at tick j by a
-//! task that runs *before* its receiver in this order is visible from tick j
-//! (plus the link's delay); one produced by a task that runs *after* it —
-//! every controller command — from tick j + 1 (plus delay). In realtime mode
-//! the receiver's own tick when the message was drained takes the place of
-//! j (+ 1): the wall clock already ordered it.
+//! Visibility ([`Arrival`], [`Inbound`]): a message produced at tick j is
+//! visible from tick j + the link's lag (topology: 0 for a producer that
+//! runs before its receiver within the tick, 1 for every controller
+//! command) + the link's delay. In realtime mode the receiver's own tick
+//! when the message was drained takes the place of j + lag: the wall clock
+//! already ordered it.
 //!
 //! Every mode (in-process, lockstep, realtime) drives the same [`Task`]s
-//! through these types; `hil_bus::runner` holds the IPC runners.
+//! through these types and one [`crate::system::System::step_tick`].
 //!
 //! Replay: everything a task consumes in one step is its `Inputs` value
 //! ([`PlantIn`], [`ActuatorIn`], [`ControllerIn`]) — plain `Copy` data naming
@@ -28,12 +30,13 @@ use crate::error::FieldError;
 use std::fmt::Debug;
 
 use crate::link::{
-    Corruptible, Delivery, Link, LinkFaults, LinkStats, ACTUATOR_LINK_CAPACITY,
+    Corruptible, Delivery, Link, LinkFaults, LinkStats, Links, ACTUATOR_LINK_CAPACITY,
     COMMAND_LINK_CAPACITY, SENSOR_LINK_CAPACITY,
 };
 use crate::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
 };
+use crate::topology::{LinkId, Topology};
 
 /// One periodic task (plant, actuator, ECU): what every runner drives.
 /// Implementations do no I/O and read no clock; stamps come in as arguments.
@@ -136,12 +139,6 @@ impl Stamped for ActuatorState {
     }
 }
 
-/// Lag of a link in ticks: 0 when the producer runs before the receiver
-/// within a tick, 1 when after (see the module docs).
-pub const SENSOR_LAG_TICKS: u64 = 0;
-pub const ACTUATOR_LAG_TICKS: u64 = 0;
-pub const COMMAND_LAG_TICKS: u64 = 1;
-
 /// When a received message was sent, as the receiver's link sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Arrival {
@@ -200,17 +197,24 @@ pub struct PlantInbound {
     pub command: Inbound<ClutchCommand, COMMAND_LINK_CAPACITY>,
 }
 
+/// The inbound end of topology link `id`: its faults and its lag. Errors
+/// name the `links.<section>` key.
+fn inbound<T: Corruptible + Stamped, const CAP: usize>(
+    topology: &Topology,
+    links: &Links,
+    tick_s: f64,
+    id: LinkId,
+) -> Result<Inbound<T, CAP>, FieldError> {
+    let l = topology.link(id);
+    Inbound::new(&l.faults_in(links), tick_s, l.lag_ticks)
+        .map_err(|e| e.under(&format!("links.{}", l.faults.unwrap_or("?"))))
+}
+
 impl PlantInbound {
-    pub fn new(
-        actuator_plant: &LinkFaults,
-        controller_plant: &LinkFaults,
-        tick_s: f64,
-    ) -> Result<Self, FieldError> {
+    pub fn new(topology: &Topology, links: &Links, tick_s: f64) -> Result<Self, FieldError> {
         Ok(PlantInbound {
-            actuator: Inbound::new(actuator_plant, tick_s, ACTUATOR_LAG_TICKS)
-                .map_err(|e| e.under("links.actuator_plant"))?,
-            command: Inbound::new(controller_plant, tick_s, COMMAND_LAG_TICKS)
-                .map_err(|e| e.under("links.controller_plant"))?,
+            actuator: inbound(topology, links, tick_s, LinkId::ActuatorPlant)?,
+            command: inbound(topology, links, tick_s, LinkId::ControllerPlant)?,
         })
     }
     #[inline]
@@ -233,13 +237,13 @@ pub struct ActuatorInbound {
 
 impl ActuatorInbound {
     pub fn new(
-        controller_actuator: &LinkFaults,
+        topology: &Topology,
+        links: &Links,
         tick_s: f64,
         session_id: u64,
     ) -> Result<Self, FieldError> {
         Ok(ActuatorInbound {
-            command: Inbound::new(controller_actuator, tick_s, COMMAND_LAG_TICKS)
-                .map_err(|e| e.under("links.controller_actuator"))?,
+            command: inbound(topology, links, tick_s, LinkId::ControllerActuator)?,
             sensors: Header {
                 session_id,
                 ..Default::default()
@@ -274,13 +278,13 @@ pub struct ControllerInbound {
 
 impl ControllerInbound {
     pub fn new(
-        sensors_controller: &LinkFaults,
+        topology: &Topology,
+        links: &Links,
         tick_s: f64,
         session_id: u64,
     ) -> Result<Self, FieldError> {
         Ok(ControllerInbound {
-            sensors: Inbound::new(sensors_controller, tick_s, SENSOR_LAG_TICKS)
-                .map_err(|e| e.under("links.sensors_controller"))?,
+            sensors: inbound(topology, links, tick_s, LinkId::SensorsController)?,
             now: Header {
                 session_id,
                 ..Default::default()
@@ -306,6 +310,11 @@ mod tests {
     use super::*;
     use crate::alloc_count::thread_allocations;
 
+    const STD: Topology = Topology {
+        links: crate::topology::STANDARD_LINKS,
+        controller_period_ticks: 10,
+    };
+
     fn cmd(tick: u64, force: f64) -> ClutchCommand {
         ClutchCommand {
             header: Header {
@@ -319,7 +328,7 @@ mod tests {
 
     #[test]
     fn a_command_issued_at_tick_k_is_visible_from_k_plus_1_in_event_modes() {
-        let mut a = ActuatorInbound::new(&LinkFaults::default(), 0.001, 1).unwrap();
+        let mut a = ActuatorInbound::new(&STD, &Links::default(), 0.001, 1).unwrap();
         a.command.accept(Arrival::Stamped, cmd(10, 5.0));
         assert_eq!(a.inputs(10).command, None, "not at the tick it was issued");
         let d = a.inputs(11).command.expect("visible one tick later");
@@ -332,11 +341,14 @@ mod tests {
 
     #[test]
     fn delay_adds_to_the_lag_and_realtime_uses_the_drain_tick() {
-        let faults = LinkFaults {
-            delay_ms: Some(3.0),
+        let links = Links {
+            controller_plant: LinkFaults {
+                delay_ms: Some(3.0),
+                ..Default::default()
+            },
             ..Default::default()
         };
-        let mut p = PlantInbound::new(&LinkFaults::default(), &faults, 0.001).unwrap();
+        let mut p = PlantInbound::new(&STD, &links, 0.001).unwrap();
         p.command.accept(Arrival::Stamped, cmd(10, 1.0));
         assert!((11..14).all(|k| p.inputs(k).command.is_none()));
         assert_eq!(p.inputs(14).command.map(|d| d.send_tick), Some(11));
@@ -352,7 +364,7 @@ mod tests {
 
     #[test]
     fn sensors_and_actuator_states_are_visible_in_their_own_tick() {
-        let mut c = ControllerInbound::new(&LinkFaults::default(), 0.001, 1).unwrap();
+        let mut c = ControllerInbound::new(&STD, &Links::default(), 0.001, 1).unwrap();
         assert_eq!(c.inputs(0).sensors, None, "nothing yet: the ECU holds");
         let s = Sensors {
             header: Header {
@@ -368,8 +380,7 @@ mod tests {
         assert_eq!(c.inputs(20).sensors, Some(d), "the newest sample is kept");
         assert_eq!(c.now.tick, 10);
 
-        let mut p =
-            PlantInbound::new(&LinkFaults::default(), &LinkFaults::default(), 0.001).unwrap();
+        let mut p = PlantInbound::new(&STD, &Links::default(), 0.001).unwrap();
         let a = ActuatorState {
             header: Header {
                 tick: 4,
@@ -387,8 +398,7 @@ mod tests {
 
     #[test]
     fn inbound_links_are_allocation_free_after_construction() {
-        let mut p =
-            PlantInbound::new(&LinkFaults::default(), &LinkFaults::default(), 0.001).unwrap();
+        let mut p = PlantInbound::new(&STD, &Links::default(), 0.001).unwrap();
         let before = thread_allocations();
         for k in 0..1000 {
             p.command.accept(Arrival::Stamped, cmd(k, k as f64));

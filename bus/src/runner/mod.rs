@@ -60,6 +60,10 @@ impl RunConfig {
     pub fn tick_ns(&self) -> u64 {
         (self.tick_s * 1e9).round() as u64
     }
+    /// The run's topology: the standard links at the run's ECU period.
+    pub fn topology(&self) -> hil_core::topology::Topology {
+        hil_core::topology::Topology::standard(self.controller_period_ticks)
+    }
     /// Test hook for the overrun policy: the plant busy-waits in one chosen cycle.
     fn slow_cycle_hook(&self, kind: ProcessKind, tick: u64) {
         let t = &self.timing;

@@ -102,12 +102,8 @@ impl Ports for PlantPorts {
             state_pub: CountedPublisher::new::<topic::PlantState>(bus)?,
             actuator_sub: bus.subscriber::<topic::ActuatorState>()?,
             command_sub: bus.subscriber::<topic::ControllerCommand>()?,
-            inbound: PlantInbound::new(
-                &cfg.links.actuator_plant,
-                &cfg.links.controller_plant,
-                cfg.tick_s,
-            )
-            .map_err(|e| cfg.args.spec_error(e))?,
+            inbound: PlantInbound::new(&cfg.topology(), &cfg.links, cfg.tick_s)
+                .map_err(|e| cfg.args.spec_error(e))?,
             header: Header {
                 session_id: cfg.args.session,
                 ..Default::default()
@@ -204,7 +200,8 @@ impl Ports for ActuatorPorts {
             sensors_sub: bus.subscriber::<topic::PlantSensors>()?,
             command_sub: bus.subscriber::<topic::ControllerCommand>()?,
             inbound: ActuatorInbound::new(
-                &cfg.links.controller_actuator,
+                &cfg.topology(),
+                &cfg.links,
                 cfg.tick_s,
                 cfg.args.session,
             )
@@ -280,7 +277,8 @@ impl Ports for ControllerPorts {
             state_pub: CountedPublisher::new::<topic::ControllerState>(bus)?,
             sensors_sub: bus.subscriber::<topic::PlantSensors>()?,
             inbound: ControllerInbound::new(
-                &cfg.links.sensors_controller,
+                &cfg.topology(),
+                &cfg.links,
                 cfg.tick_s,
                 cfg.args.session,
             )
