@@ -1,20 +1,18 @@
 //! What the three loop processes share, so their `main`s stay thin:
 //! command-line arguments, the resolved run spec, the start handshake with
-//! the rig, and the realtime loop wrapper (absolute deadlines, statistics,
-//! allocation counting, periodic timing reports, overrun policy).
+//! the rig, exit codes and the status file. The loops themselves are
+//! `crate::runner`.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use crate::config::{LockstepWait, TimedProcess, TimingSpec};
+use crate::config::TimingSpec;
 use crate::error::ProcessError;
-use crate::rt::{self, PeriodicTimer, RtObtained, WakeLog};
-use crate::services::{topic, Bus, TopicPublisher, TopicSubscriber};
-use hil_core::alloc_count;
+use crate::rt::RtObtained;
+use crate::services::{topic, Bus, TopicSubscriber};
 use hil_core::error::FieldError;
-use hil_core::msg::{Header, ProcessKind, RigControl, TimingReport, Validate};
-
-use crate::timing::{LoopStats, OverrunAction};
+use hil_core::msg::{RigControl, Validate};
+use hil_core::topology::TaskId;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RunMode {
@@ -116,15 +114,6 @@ impl ProcessArgs {
     }
 }
 
-/// Which period a process's task runs at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TaskPeriod {
-    /// Every plant tick (plant, actuator).
-    EveryTick,
-    /// The ECU period (`controller_params.period_ms`).
-    Controller,
-}
-
 /// The ECU period in plant ticks: `controller_params.period_ms` of the run
 /// spec if present, else [`crate::services::CONTROLLER_PERIOD_NS`]. Must be a
 /// whole number (≥ 1) of plant ticks.
@@ -146,12 +135,12 @@ pub fn controller_period_ticks(period_ms: Option<f64>, tick_s: f64) -> Result<u6
 
 impl ProcessArgs {
     /// Everything a runner needs from the run spec (`links`, `timing`, the
-    /// ECU period) for a task running at `period`.
+    /// ECU period) for the process running `task`.
     pub fn run_config(
         &self,
         spec: &serde_json::Value,
         tick_s: f64,
-        period: TaskPeriod,
+        task: TaskId,
     ) -> Result<crate::runner::RunConfig, ProcessError> {
         let links: crate::config::Links = self.section(spec, "links")?;
         let timing: TimingSpec = self.section(spec, "timing")?;
@@ -163,12 +152,14 @@ impl ProcessArgs {
             controller_period_ticks(period_ms, tick_s).map_err(|e| self.spec_error(e))?;
         Ok(crate::runner::RunConfig {
             args: self.clone(),
+            task,
+            kind: task.kind(),
             links,
             timing,
             tick_s,
-            period_ticks: match period {
-                TaskPeriod::EveryTick => 1,
-                TaskPeriod::Controller => controller_period_ticks,
+            period_ticks: match task {
+                TaskId::Controller => controller_period_ticks,
+                TaskId::Plant | TaskId::Actuator => 1,
             },
             controller_period_ticks,
         })
@@ -348,265 +339,6 @@ impl Control {
         self.stop || crate::shutdown::requested()
     }
 }
-
-/// The realtime loop of one process: absolute deadlines from the rig's start
-/// time, statistics, allocation counting and periodic timing reports.
-pub struct RtLoop {
-    timer: PeriodicTimer,
-    stats: LoopStats,
-    kind: ProcessKind,
-    session: u64,
-    report_pub: TopicPublisher<TimingReport>,
-    report_every: u64,
-    allocs_before: u64,
-    last_missed: bool,
-    /// Timing reports sent so far (the next report's `header.seq`).
-    reports_sent: u64,
-    pub obtained: RtObtained,
-    /// Per-cycle lateness (`[timing] wake_log`); empty otherwise.
-    wake_log: WakeLog,
-    /// Where the wake log goes when the loop is dropped (see [`RtLoop::record_to`]).
-    wake_log_path: Option<PathBuf>,
-}
-
-impl RtLoop {
-    /// Applies this process's real-time knobs ([`TimingSpec::for_process`]:
-    /// its own `[timing.<process>]`, else `[timing]`, else the default
-    /// layout) to the calling thread (warnings on stderr); the deadlines are
-    /// `start + k·period + phase`.
-    pub fn new(
-        bus: &Bus,
-        kind: ProcessKind,
-        session: u64,
-        start_ns: u64,
-        period_ns: u64,
-        timing: &TimingSpec,
-    ) -> Result<Self, ProcessError> {
-        let report_pub = bus.publisher::<topic::TimingReport>()?;
-        let mine = timing.for_process(TimedProcess::from(kind));
-        let wake_log = if timing.wake_log {
-            WakeLog::with_capacity(rt::WAKE_LOG_CAPACITY)
-        } else {
-            WakeLog::default()
-        };
-        // After the wake log's allocation, so mlockall locks it too.
-        let obtained = rt::apply(&mine.knobs);
-        for w in &obtained.warnings {
-            eprintln!("{}: warning: {w}", kind.name());
-        }
-        let mut timer = PeriodicTimer::new(start_ns, period_ns);
-        timer.set_spin_ns(mine.knobs.spin_ns());
-        timer.set_phase_ns(mine.phase_ns());
-        Ok(RtLoop {
-            wake_log,
-            wake_log_path: None,
-            timer,
-            stats: LoopStats::new(period_ns).with_overrun_policy(
-                timing.overrun_for(TimedProcess::from(kind)),
-                timing.grace_cycles,
-            ),
-            kind,
-            session,
-            report_pub,
-            report_every: (1_000_000_000 / period_ns).max(1),
-            allocs_before: 0,
-            last_missed: false,
-            reports_sent: 0,
-            obtained,
-        })
-    }
-
-    /// Sleep until the next deadline; returns the cycle index.
-    #[inline]
-    pub fn begin(&mut self) -> u64 {
-        self.timer.wait_next();
-        self.allocs_before = alloc_count::thread_allocations();
-        self.timer.cycle()
-    }
-
-    /// Did the previous cycle miss its deadline (for the trace marker)?
-    pub fn last_missed(&self) -> bool {
-        self.last_missed
-    }
-
-    pub fn stats_mut(&mut self) -> &mut LoopStats {
-        &mut self.stats
-    }
-
-    /// Close the cycle: count allocations made by our code in it, record the
-    /// timing, publish a report about once per second, apply the policy.
-    #[inline]
-    pub fn end(&mut self, header: Header) -> OverrunAction {
-        let allocs = alloc_count::thread_allocations().wrapping_sub(self.allocs_before);
-        self.stats.add_cycle_allocations(allocs);
-        let action = match self.timer.end_cycle() {
-            Some(t) => {
-                self.wake_log.record(&t);
-                self.last_missed = t.missed();
-                self.stats.on_cycle_end(&t)
-            }
-            None => OverrunAction::Continue,
-        };
-        if self.stats.cycles().is_multiple_of(self.report_every) {
-            self.publish_report(header, false);
-        }
-        action
-    }
-
-    /// Writes what the OS granted (`rt-<process>.json`, as
-    /// [`ProcessArgs::write_rt_obtained`]) and, with `[timing] wake_log`,
-    /// arranges for the per-cycle wake log to be written to
-    /// `wake-<process>.json` next to the run spec when the loop ends (on
-    /// every path out of it, since it happens on drop).
-    pub fn record_to(&mut self, args: &ProcessArgs, process: &str) {
-        args.write_rt_obtained(process, &self.obtained);
-        if self.wake_log.cycle.capacity() > 0 {
-            self.wake_log_path = args
-                .spec
-                .parent()
-                .map(|d| d.join(format!("wake-{process}.json")));
-        }
-    }
-
-    /// Publish a timing report (the iceoryx2 send's own allocation is
-    /// excluded: it is inside iceoryx2 0.10, see bus::alloc_count).
-    pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
-        header.session_id = self.session;
-        header.sent_ns = rt::now_ns();
-        header.seq = self.reports_sent as u32;
-        let r = self.stats.report(header, self.kind, is_final);
-        // A failed report is not counted as sent (no gap in `seq`); the
-        // cycle counters still go out in the next one.
-        if alloc_count::excluded(|| self.report_pub.send_copy(r)).is_ok() {
-            self.reports_sent += 1;
-        }
-    }
-}
-
-impl Drop for RtLoop {
-    fn drop(&mut self) {
-        if let Some(path) = self.wake_log_path.take() {
-            let doc = serde_json::json!({
-                "period_ns": self.timer.period_ns(),
-                "phase_ns": self.timer.phase_ns(),
-                "log": &self.wake_log,
-            });
-            // After the loop: the run is over, a lost wake log is a warning.
-            if let Err(e) = crate::files::write_atomic(&path, doc.to_string().as_bytes()) {
-                eprintln!("{}: warning: {e}", self.kind.name());
-            }
-        }
-    }
-}
-
-/// Lockstep statistics: per-tick execution cost, no deadlines.
-pub struct LockstepStats {
-    pub stats: LoopStats,
-    kind: ProcessKind,
-    session: u64,
-    report_pub: TopicPublisher<TimingReport>,
-    t0: u64,
-    allocs_before: u64,
-    /// Timing reports sent so far (the next report's `header.seq`).
-    reports_sent: u64,
-}
-
-impl LockstepStats {
-    pub fn new(
-        bus: &Bus,
-        kind: ProcessKind,
-        session: u64,
-        period_ns: u64,
-    ) -> Result<Self, ProcessError> {
-        Ok(LockstepStats {
-            stats: LoopStats::new(period_ns),
-            kind,
-            session,
-            report_pub: bus.publisher::<topic::TimingReport>()?,
-            t0: 0,
-            allocs_before: 0,
-            reports_sent: 0,
-        })
-    }
-    #[inline]
-    pub fn begin(&mut self) {
-        self.t0 = rt::now_ns();
-        self.allocs_before = alloc_count::thread_allocations();
-    }
-    /// Record one tick's cost as its execution time.
-    #[inline]
-    pub fn end(&mut self, cycle: u64) {
-        let allocs = alloc_count::thread_allocations().wrapping_sub(self.allocs_before);
-        self.stats.add_cycle_allocations(allocs);
-        let end = rt::now_ns();
-        let t = rt::CycleTiming {
-            cycle,
-            deadline_ns: self.t0,
-            wake_ns: self.t0,
-            end_ns: end,
-            missed_deadlines: 0,
-        };
-        self.stats.on_cycle_end(&t);
-    }
-    pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
-        header.session_id = self.session;
-        header.sent_ns = rt::now_ns();
-        header.seq = self.reports_sent as u32;
-        let r = self.stats.report(header, self.kind, is_final);
-        // A failed report is not counted as sent (no gap in `seq`); the
-        // cycle counters still go out in the next one.
-        if alloc_count::excluded(|| self.report_pub.send_copy(r)).is_ok() {
-            self.reports_sent += 1;
-        }
-    }
-}
-
-/// One wait of a lockstep process for events on `listener`, by the chosen
-/// strategy ([`LockstepWait`]). `on_event` sees every pending event id once
-/// (events coalesce). Returns after events arrived or after a slice of
-/// waiting (event: blocks up to 50 ms; spin: polls without blocking for up to
-/// ~1 ms, spinning briefly and then yielding the CPU between polls, so the
-/// processes it waits for can run on the same core). The caller loops,
-/// checking stop/timeout between slices. Real-time safe (no allocation).
-pub fn lockstep_wait_slice(
-    listener: &crate::services::EventListener,
-    wait: LockstepWait,
-    mut on_event: impl FnMut(iceoryx2::prelude::EventId) -> bool,
-) -> bool {
-    match wait {
-        LockstepWait::Event => {
-            let mut done = false;
-            let _ = listener.timed_wait(|a| done |= on_event(a.id), Duration::from_millis(50));
-            done
-        }
-        LockstepWait::Spin => {
-            let t0 = rt::now_ns();
-            let mut polls = 0u32;
-            loop {
-                let mut done = false;
-                let _ = listener.try_wait(|a| done |= on_event(a.id));
-                if done {
-                    return true;
-                }
-                polls = polls.wrapping_add(1);
-                if polls <= SPIN_POLLS_BEFORE_YIELD {
-                    std::hint::spin_loop();
-                } else {
-                    // SAFETY: plain syscall; gives the core to another runnable task.
-                    unsafe { libc::sched_yield() };
-                    if polls.is_multiple_of(64) && rt::now_ns() - t0 > 1_000_000 {
-                        return false;
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// Spin lockstep: polls before each poll is followed by a `sched_yield`. A
-/// peer on the other core answers within a few µs, so a short spin catches
-/// it without a syscall; beyond that, yielding lets a peer on the same core run.
-const SPIN_POLLS_BEFORE_YIELD: u32 = 32;
 
 #[cfg(test)]
 mod tests {

@@ -7,9 +7,11 @@
 use actuator_model::task::ActuatorTask;
 use actuator_model::ActuatorParams;
 use hil_bus::error::ProcessError;
-use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
-use hil_bus::runner::{run_process, ActuatorPorts, RunConfig};
+use hil_bus::process::{exit_on, ProcessArgs};
+use hil_bus::runner::{run_process, RunConfig};
 use hil_core::alloc_count::CountingAllocator;
+use hil_core::system::ActuatorProcess;
+use hil_core::topology::TaskId;
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
@@ -33,18 +35,19 @@ struct SimView {
 
 fn main() {
     let _ = hil_bus::shutdown::install();
-    let (task, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
-    run_process::<ActuatorPorts, _>(NAME, "actuator", task, cfg)
+    let (system, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
+    run_process(NAME, "actuator", system, cfg)
 }
 
-/// The task and its runner configuration, from the arguments and run spec.
-fn build() -> Result<(ActuatorTask, RunConfig), ProcessError> {
+/// The process's system (its task) and runner configuration, from the
+/// arguments and run spec.
+fn build() -> Result<(ActuatorProcess<ActuatorTask>, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
     let spec = args.load_spec()?;
     let params: ActuatorParams = args.section(&spec, "actuator")?;
     let plant: ParamsView = args.section(&spec, "params")?;
     let task = ActuatorTask::new(&params, plant.clutch.nominal_clamp_force_n)
         .map_err(|e| args.spec_error(e))?;
-    let cfg = args.run_config(&spec, plant.sim.tick_s, TaskPeriod::EveryTick)?;
-    Ok((task, cfg))
+    let cfg = args.run_config(&spec, plant.sim.tick_s, TaskId::Actuator)?;
+    Ok((cfg.system(None, Some(task), None)?, cfg))
 }

@@ -94,8 +94,9 @@ pub trait Transport {
     fn publish(&mut self, msg: &mut Message);
     /// A local stage of tick `k` has published everything it publishes.
     fn stage_done(&mut self, _stage: Stage, _k: u64) {}
-    /// Wait until the remote `stage` of tick `k` has published (lockstep).
-    fn wait_for(&mut self, _stage: Stage, _k: u64) -> Wait {
+    /// Wait until the remote `stage` of tick `k` has published (lockstep);
+    /// whatever arrives meanwhile goes to `sink`.
+    fn wait_for(&mut self, _stage: Stage, _k: u64, _sink: &mut dyn FnMut(Message)) -> Wait {
         Wait::Ready
     }
     /// Hand every message that reached this process since the last call to `sink`.
@@ -241,7 +242,7 @@ where
                     let j = self.stage_index(p);
                     if !self.is_local(p.task()) && !awaited[j] {
                         awaited[j] = true;
-                        self.await_stage(p, k, t, &mut report)?;
+                        self.await_stage(p, k, arrival, t, &mut report)?;
                     }
                 }
                 t.receive(&mut |m| self.accept(arrival, m));
@@ -253,7 +254,7 @@ where
         if self.leads() {
             for (j, stage) in self.schedule.stages.into_iter().enumerate() {
                 if !awaited[j] && !self.is_local(stage.task()) {
-                    self.await_stage(stage, k, t, &mut report)?;
+                    self.await_stage(stage, k, arrival, t, &mut report)?;
                 }
             }
         }
@@ -272,6 +273,7 @@ where
         &mut self,
         stage: Stage,
         k: u64,
+        arrival: Arrival,
         t: &mut T,
         report: &mut TickReport,
     ) -> Option<()> {
@@ -279,7 +281,7 @@ where
         if self.gone[task.index()] || !self.topology.due(task, k) {
             return Some(());
         }
-        match t.wait_for(stage, k) {
+        match t.wait_for(stage, k, &mut |m| self.accept(arrival, m)) {
             Wait::Ready => Some(()),
             Wait::Stop => None,
             Wait::Gone => {
@@ -367,5 +369,191 @@ where
         }
         self.last_command_stamp_ns = stamp;
         Some(now_ns.saturating_sub(stamp))
+    }
+}
+
+/// Stand-ins for the tasks another process runs: a [`System`] of one
+/// process holds `None` of them, so none is ever constructed or stepped.
+pub mod remote {
+    use super::*;
+    use crate::msg::ProcessKind;
+
+    macro_rules! remote_task {
+        ($name:ident, $kind:ident, $sample:ty, $inputs:ty, $outputs:ty) => {
+            #[doc = concat!("The ", stringify!($kind), " task when it runs in another process.")]
+            #[derive(Debug)]
+            pub enum $name {}
+            impl Task for $name {
+                type Sample = $sample;
+                type Inputs = $inputs;
+                type Outputs = $outputs;
+                const KIND: ProcessKind = ProcessKind::$kind;
+                fn sample(&mut self, _: u64, _: u64) -> $sample {
+                    match *self {}
+                }
+                fn step(&mut self, _: u64, _: &$inputs, _: u64) -> $outputs {
+                    match *self {}
+                }
+            }
+        };
+    }
+    remote_task!(Plant, Plant, Sensors, PlantIn, PlantOut);
+    remote_task!(Actuator, Actuator, (), ActuatorIn, ActuatorState);
+    remote_task!(Controller, Controller, (), ControllerIn, ControllerOut);
+}
+
+/// The system of a process that runs only the plant.
+pub type PlantProcess<P> = System<P, remote::Actuator, remote::Controller>;
+/// The system of a process that runs only the actuator.
+pub type ActuatorProcess<A> = System<remote::Plant, A, remote::Controller>;
+/// The system of a process that runs only the ECU.
+pub type ControllerProcess<C> = System<remote::Plant, remote::Actuator, C>;
+
+impl<P, A, C> System<P, A, C>
+where
+    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+{
+    /// The one task this process runs (a process runs exactly one).
+    pub fn local_task(&self) -> Option<TaskId> {
+        let mut local = TaskId::ALL.into_iter().filter(|t| self.is_local(*t));
+        match (local.next(), local.next()) {
+            (Some(t), None) => Some(t),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::LinkFaults;
+
+    /// A plant whose state is its tick and the inputs it saw.
+    struct Counter {
+        tick: u64,
+        end: u64,
+        seen_command: Vec<Option<u64>>,
+    }
+    impl Task for Counter {
+        type Sample = Sensors;
+        type Inputs = PlantIn;
+        type Outputs = PlantOut;
+        const KIND: crate::msg::ProcessKind = crate::msg::ProcessKind::Plant;
+        fn sample(&mut self, _: u64, stamp_ns: u64) -> Sensors {
+            let mut s = Sensors::default();
+            s.header.tick = self.tick;
+            s.header.sent_ns = stamp_ns;
+            s
+        }
+        fn step(&mut self, tick: u64, inputs: &PlantIn, _: u64) -> PlantOut {
+            self.seen_command
+                .push(inputs.command.map(|d| d.value.header.tick));
+            let mut out = PlantOut::default();
+            out.state.header.tick = tick;
+            self.tick += 1;
+            out
+        }
+        fn done(&self) -> bool {
+            self.tick >= self.end
+        }
+    }
+    /// An ECU answering every sample it holds with a command of its tick.
+    struct Echo;
+    impl Task for Echo {
+        type Sample = ();
+        type Inputs = ControllerIn;
+        type Outputs = ControllerOut;
+        const KIND: crate::msg::ProcessKind = crate::msg::ProcessKind::Controller;
+        fn sample(&mut self, _: u64, _: u64) {}
+        fn step(&mut self, tick: u64, _: &ControllerIn, _: u64) -> ControllerOut {
+            let mut out = ControllerOut::default();
+            out.command.header.tick = tick;
+            out
+        }
+    }
+    struct Recorder(Vec<(Topic, u64)>);
+    impl Transport for Recorder {
+        fn arrival(&self, _: u64) -> Arrival {
+            Arrival::Stamped
+        }
+        fn stamp_ns(&mut self) -> u64 {
+            0
+        }
+        fn publish(&mut self, msg: &mut Message) {
+            self.0.push((msg.topic(), msg.header().tick));
+        }
+    }
+
+    fn run(topology: Topology) -> (Vec<Option<u64>>, Vec<(Topic, u64)>) {
+        let plant = Counter {
+            tick: 0,
+            end: 25,
+            seen_command: Vec::new(),
+        };
+        let mut s = System::new(
+            topology,
+            &Links::default(),
+            0.001,
+            1,
+            Some(plant),
+            None::<remote::Actuator>,
+            Some(Echo),
+        )
+        .unwrap();
+        let mut t = Recorder(Vec::new());
+        let mut k = 0;
+        while !s.done() {
+            s.step_tick(k, &mut t).unwrap();
+            k += 1;
+        }
+        (s.plant.unwrap().seen_command, t.0)
+    }
+
+    #[test]
+    fn the_lag_of_a_link_is_the_topologys() {
+        // Standard: the command of tick 10 reaches the plant at tick 11.
+        let (seen, published) = run(Topology::standard(10));
+        assert_eq!(seen[10], None);
+        assert_eq!(seen[11], Some(10));
+        // Published in the documented order within a tick.
+        let tick10: Vec<_> = published.iter().filter(|(_, k)| *k == 10).collect();
+        assert_eq!(
+            tick10.iter().map(|(t, _)| *t).collect::<Vec<_>>(),
+            [Topic::Sensors, Topic::PlantState, Topic::Command]
+        );
+        // Zero lag: the ECU runs first and the plant sees it in the same tick.
+        let (seen, published) = run(Topology::standard(10).with_lag(LinkId::ControllerPlant, 0));
+        assert_eq!(seen[10], Some(10));
+        assert_eq!(seen[11], None);
+        let tick10: Vec<_> = published.iter().filter(|(_, k)| *k == 10).collect();
+        assert_eq!(
+            tick10.iter().map(|(t, _)| *t).collect::<Vec<_>>(),
+            [Topic::Sensors, Topic::Command, Topic::PlantState]
+        );
+    }
+
+    #[test]
+    fn a_link_fault_section_is_named_in_its_error() {
+        let links = Links {
+            controller_plant: LinkFaults {
+                delay_ms: Some(-1.0),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let e = System::new(
+            Topology::standard(10),
+            &links,
+            0.001,
+            1,
+            None::<remote::Plant>,
+            None::<remote::Actuator>,
+            Some(Echo),
+        )
+        .err()
+        .unwrap();
+        assert!(e.key.starts_with("links.controller_plant"), "{e}");
     }
 }

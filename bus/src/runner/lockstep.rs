@@ -2,6 +2,7 @@
 //! ECU follow; waiting by events or by spinning (`[timing] lockstep_wait`).
 
 use super::*;
+use crate::rt;
 
 /// Outcome of waiting for a plant tick event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -16,7 +17,7 @@ pub enum TickWait {
 /// Wait until `listener` delivers the event of plant tick `tick` (`None`:
 /// any plant tick). Other ids and iceoryx2's own notifier events are
 /// ignored; events coalesce, so everything pending is drained. Real-time safe.
-/// How it waits is `[timing] lockstep_wait` ([`crate::process::lockstep_wait_slice`]).
+/// How it waits is `[timing] lockstep_wait` ([`lockstep_wait_slice`]).
 pub fn wait_for_tick(
     listener: &EventListener,
     tick: Option<u64>,
@@ -29,7 +30,7 @@ pub fn wait_for_tick(
         let (mut got, mut end) = (false, false);
         // A failed wait (e.g. interrupted by a signal) is retried below; the
         // shutdown flag and the timeout end the loop.
-        crate::process::lockstep_wait_slice(listener, wait, |id| {
+        lockstep_wait_slice(listener, wait, |id| {
             got |= match tick {
                 Some(t) => services::is_tick_event(id, t),
                 None => id.as_value() < EVENT_ID_STOP,
@@ -111,32 +112,6 @@ fn spin_then_block(
     }
 }
 
-/// Spin lockstep follower: wait until a sensor sample newer than the newest
-/// seen so far has arrived (polling the follower's subscribers), or the end of
-/// the run on the tick listener. Real-time safe.
-fn wait_for_new_sample<P: Ports>(
-    ports: &mut P,
-    listener: &EventListener,
-    timeout: Duration,
-    control: &mut Control,
-    io: &mut IoCounters,
-) -> TickWait {
-    let seen = ports.newest_tick();
-    let mut polled = IoCounters::default();
-    let got = spin_then_block(
-        listener,
-        timeout,
-        control,
-        || {
-            ports.receive(Arrival::Stamped, &mut polled);
-            ports.newest_tick() != seen
-        },
-        |id| id.as_value() == EVENT_ID_STOP,
-    );
-    add_polled_io(io, &polled);
-    got
-}
-
 /// A spin wait's receive counters into the tick's: every rejected message
 /// was drained once and counts once; a receive that fails on every poll is
 /// one failure of this tick, not one per poll.
@@ -145,237 +120,384 @@ fn add_polled_io(io: &mut IoCounters, polled: &IoCounters) {
     io.receive_failures += polled.receive_failures.min(1);
 }
 
-/// Spin lockstep plant: wait until the actuator's state of tick `k` has
-/// arrived (polling the plant's subscribers; `actuator_done` wakes it once
-/// it blocks). Real-time safe.
-fn wait_for_actuator_state(
-    ports: &mut PlantPorts,
-    actuator_done: &EventListener,
-    k: u64,
-    timeout: Duration,
+/// The lockstep event a stage's end is announced on, if any: the plant's
+/// sample (the tick starts), the actuator's and the ECU's steps.
+fn stage_event(stage: Stage) -> Option<EventSpec> {
+    match stage {
+        Stage::Sample(TaskId::Plant) => Some(events::PLANT_TICK),
+        Stage::Step(TaskId::Actuator) => Some(events::ACTUATOR_DONE),
+        Stage::Step(TaskId::Controller) => Some(events::CONTROLLER_DONE),
+        _ => None,
+    }
+}
+
+/// The event a follower is woken for its tick on: the ECU on
+/// `controller_tick` (only the ticks it is due), everyone else on `plant_tick`.
+fn tick_event(task: TaskId) -> EventSpec {
+    match task {
+        TaskId::Controller => events::CONTROLLER_TICK,
+        _ => events::PLANT_TICK,
+    }
+}
+
+/// How long the lockstep leader waits for a peer's stage of one tick, and
+/// whether a silent peer fails the run (`None`) or is left behind.
+fn peer_timeout(task: TaskId) -> (Duration, bool) {
+    match task {
+        TaskId::Controller => (CONTROLLER_TIMEOUT, true),
+        _ => (ACTUATOR_TIMEOUT, false),
+    }
+}
+
+/// The lockstep transport of one process: events (or spinning on the data)
+/// order the stages of each tick across the processes.
+struct Lockstep<'a> {
+    ep: &'a mut Endpoints,
+    control: &'a mut Control,
+    io: IoCounters,
+    wait: LockstepWait,
+    topology: Topology,
+    /// Notifier per stage of [`hil_core::topology::STAGES`] this process runs.
+    done: [Option<EventNotifier>; 4],
+    /// The leader: the ECU's wake-up on the ticks it is due.
+    controller_wake: Option<EventNotifier>,
+    /// Listener per remote stage this process waits for.
+    listen: [Option<EventListener>; 4],
+    /// Why the run cannot go on (a peer that must answer did not).
+    failure: Option<String>,
+    warnings: Vec<String>,
+}
+
+fn stage_slot(s: Stage) -> usize {
+    STAGES.iter().position(|x| *x == s).unwrap_or(0)
+}
+
+impl<'a> Lockstep<'a> {
+    fn open<P, A, C>(
+        bus: &Bus,
+        system: &System<P, A, C>,
+        ep: &'a mut Endpoints,
+        control: &'a mut Control,
+        wait: LockstepWait,
+    ) -> Result<Self, ProcessError>
+    where
+        P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+        A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+        C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    {
+        let topology = *system.topology();
+        let mut done: [Option<EventNotifier>; 4] = Default::default();
+        let mut listen: [Option<EventListener>; 4] = Default::default();
+        for s in system.schedule().stages {
+            let Some(ev) = stage_event(s) else { continue };
+            if system.is_local(s.task()) {
+                done[stage_slot(s)] = Some(bus.notifier(&ev)?);
+            } else if s != Stage::Sample(TaskId::Plant) {
+                // The leader waits for every peer; a follower for the peers
+                // it reads at lag 0 (the tick start comes by `tick_event`).
+                let read = system.schedule().stages.iter().any(|l| {
+                    system.is_local(l.task()) && topology.zero_lag_producers(*l).any(|p| p == s)
+                });
+                if system.leads() || read {
+                    listen[stage_slot(s)] = Some(bus.listener(&ev)?);
+                }
+            }
+        }
+        let controller_wake = if system.leads() && !system.is_local(TaskId::Controller) {
+            Some(bus.notifier(&events::CONTROLLER_TICK)?)
+        } else {
+            None
+        };
+        Ok(Lockstep {
+            ep,
+            control,
+            io: IoCounters::default(),
+            wait,
+            topology,
+            done,
+            controller_wake,
+            listen,
+            failure: None,
+            warnings: Vec::new(),
+        })
+    }
+
+    fn connect(&mut self) {
+        for n in self.done.iter().flatten().chain(&self.controller_wake) {
+            let _ = n.update_connections();
+        }
+    }
+
+    /// The end of the run, to every follower.
+    fn notify_end(&mut self) {
+        let stop = EventId::new(EVENT_ID_STOP);
+        if let Some(n) = &self.done[stage_slot(Stage::Sample(TaskId::Plant))] {
+            notify(n, stop, &mut self.io);
+        }
+        if let Some(n) = &self.controller_wake {
+            notify(n, stop, &mut self.io);
+        }
+    }
+}
+
+impl Transport for Lockstep<'_> {
+    fn arrival(&self, _k: u64) -> Arrival {
+        Arrival::Stamped
+    }
+    fn stamp_ns(&mut self) -> u64 {
+        now_ns()
+    }
+    fn publish(&mut self, msg: &mut Message) {
+        self.ep.publish(msg, false, &mut self.io);
+    }
+    fn stage_done(&mut self, stage: Stage, k: u64) {
+        if let Some(n) = &self.done[stage_slot(stage)] {
+            notify(n, tick_event_id(k), &mut self.io);
+        }
+        if stage == Stage::Sample(TaskId::Plant) && self.topology.due(TaskId::Controller, k) {
+            if let Some(n) = &self.controller_wake {
+                notify(n, tick_event_id(k), &mut self.io);
+            }
+        }
+    }
+    fn wait_for(&mut self, stage: Stage, k: u64, sink: &mut dyn FnMut(Message)) -> Wait {
+        let task = stage.task();
+        let (timeout, may_leave) = peer_timeout(task);
+        let got = match (&self.listen[stage_slot(stage)], stage) {
+            // A follower's tick start: it took the tick from the data already.
+            (_, Stage::Sample(_)) => TickWait::Tick,
+            (None, _) => TickWait::Tick,
+            // Spin: poll the actuator's data (the command must have reached
+            // every subscriber, so the ECU is always waited for by event).
+            (Some(l), Stage::Step(TaskId::Actuator)) if self.wait == LockstepWait::Spin => {
+                let (ep, control) = (&mut *self.ep, &mut *self.control);
+                let mut polled = IoCounters::default();
+                let got = spin_then_block(
+                    l,
+                    timeout,
+                    control,
+                    || {
+                        ep.receive(&mut polled, sink);
+                        ep.newest(Topic::ActuatorState).is_some_and(|t| t >= k)
+                    },
+                    |_| false,
+                );
+                add_polled_io(&mut self.io, &polled);
+                got
+            }
+            (Some(l), _) => wait_for_tick(l, Some(k), timeout, self.control, self.wait),
+        };
+        match got {
+            TickWait::Tick => Wait::Ready,
+            _ if self.control.stop_requested() => Wait::Stop,
+            _ if may_leave => {
+                self.warnings.push(format!(
+                    "the {} did not answer tick {k}; continuing without waiting for it",
+                    task.kind().name()
+                ));
+                Wait::Gone
+            }
+            _ => {
+                self.failure = Some(format!(
+                    "the {} did not answer tick {k} within {} s",
+                    task.kind().name(),
+                    timeout.as_secs()
+                ));
+                Wait::Stop
+            }
+        }
+    }
+    fn receive(&mut self, sink: &mut dyn FnMut(Message)) {
+        self.ep.receive(&mut self.io, sink);
+    }
+}
+
+/// Lockstep, either role: the process whose task runs the tick's first
+/// stage leads (steps every tick, announces it, waits for every peer due);
+/// the others follow (wake on the leader's tick, step when due, announce).
+pub fn lockstep<P, A, C>(
+    system: &mut System<P, A, C>,
+    ep: &mut Endpoints,
+    bus: &Bus,
+    cfg: &RunConfig,
     control: &mut Control,
-    io: &mut IoCounters,
-) -> TickWait {
-    let mut polled = IoCounters::default();
-    let got = spin_then_block(
-        actuator_done,
-        timeout,
-        control,
-        || {
-            ports.receive(Arrival::Stamped, &mut polled);
-            ports.newest_actuator_tick.is_some_and(|t| t >= k)
-        },
-        |_| false,
-    );
-    add_polled_io(io, &polled);
-    got
+    warnings: &mut Vec<String>,
+) -> Result<Finish, ProcessError>
+where
+    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+{
+    if system.leads() {
+        lockstep_leader(system, ep, bus, cfg, control, warnings)
+    } else {
+        lockstep_follower(system, ep, bus, cfg, control, warnings)
+    }
+}
+
+fn lockstep_leader<P, A, C>(
+    system: &mut System<P, A, C>,
+    ep: &mut Endpoints,
+    bus: &Bus,
+    cfg: &RunConfig,
+    control: &mut Control,
+    warnings: &mut Vec<String>,
+) -> Result<Finish, ProcessError>
+where
+    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+{
+    let viewer_svc = bus.event(&events::VIEWER_DONE)?;
+    let viewer_done = viewer_svc
+        .listener_builder()
+        .create()
+        .map_err(services::ice(events::VIEWER_DONE.name))?;
+    let mut stats = LockstepStats::new(bus, cfg.kind, cfg.args.session, cfg.tick_ns())?;
+    let start = control.wait_for_start(START_TIMEOUT)?;
+    // Every follower listens on one tick event (the actuator on plant_tick,
+    // the ECU on controller_tick, or plant_tick for an external one).
+    let followers = TaskId::ALL
+        .into_iter()
+        .filter(|t| !system.is_local(*t))
+        .count();
+    let tick_svc = bus.event(&events::PLANT_TICK)?;
+    let controller_tick_svc = bus.event(&events::CONTROLLER_TICK)?;
+    if !services::wait_for_listeners_total(
+        &[&tick_svc, &controller_tick_svc],
+        followers,
+        Duration::from_secs(30),
+    ) {
+        return Err(ProcessError::Lockstep(format!(
+            "{followers} followers (actuator and controller) did not connect"
+        )));
+    }
+    let mut viewer = ViewerPacing::new(viewer_svc.dynamic_config().number_of_notifiers() > 0);
+    let wait = cfg.timing.lockstep_wait;
+    let mut t = Lockstep::open(bus, system, ep, control, wait)?;
+    t.ep.connect();
+    // The first notify would otherwise connect to the listeners (allocating inside tick 0).
+    t.connect();
+    // Start at the common start time, so the rig can time the loop.
+    crate::rt::sleep_until_ns(start);
+    let mut k = 0u64;
+    while !system.done() {
+        stats.begin();
+        t.control.poll();
+        if t.control.stop_requested() {
+            break;
+        }
+        if viewer.pace(&viewer_done, k) {
+            warnings.push("the viewer stopped acknowledging; no longer waiting for it".into());
+        }
+        if system.step_tick(k, &mut t).is_none() {
+            break;
+        }
+        t.io.rejected += std::mem::take(&mut t.control.rejected);
+        stats.stats.add_io(&std::mem::take(&mut t.io));
+        stats.end(k);
+        if k % 1000 == 999 {
+            stats.publish_report(t.ep.header(), false);
+        }
+        k += 1;
+    }
+    warnings.append(&mut t.warnings);
+    if let Some(f) = t.failure.take() {
+        return Err(ProcessError::Lockstep(f));
+    }
+    stats.publish_report(t.ep.header(), true);
+    t.notify_end();
+    Ok(Finish::Done)
 }
 
 /// Lockstep follower (actuator, ECU): step on every plant tick that is a
-/// multiple of the period, then acknowledge it.
-pub fn lockstep_follower<P, T>(
-    ports: &mut P,
+/// multiple of the period, then announce it.
+fn lockstep_follower<P, A, C>(
+    system: &mut System<P, A, C>,
+    ep: &mut Endpoints,
     bus: &Bus,
-    task: &mut T,
     cfg: &RunConfig,
     control: &mut Control,
+    warnings: &mut Vec<String>,
 ) -> Result<Finish, ProcessError>
 where
-    P: Ports,
-    T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
+    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
 {
-    let done_event = P::DONE_EVENT
-        .ok_or_else(|| ProcessError::Lockstep("this process has no tick acknowledgement".into()))?;
-    let wait = P::lockstep_wait(cfg.timing.lockstep_wait);
-    let tick_listener = bus.listener(&P::TICK_EVENT)?;
-    let done = bus.notifier(&done_event)?;
-    let period_ns = cfg.period_ticks * cfg.tick_ns();
-    let mut stats = LockstepStats::new(bus, P::KIND, cfg.args.session, period_ns)?;
+    let task = cfg.task;
+    let period_ticks = system.topology().period_ticks(task);
+    // The ECU blocks on controller_tick in both modes: it is due on one
+    // tick in ten, and spinning through the other nine would take a core
+    // from the plant and the actuator (two cores here).
+    let wait = match task {
+        TaskId::Controller => LockstepWait::Event,
+        _ => cfg.timing.lockstep_wait,
+    };
+    let tick_listener = bus.listener(&tick_event(task))?;
+    let period_ns = period_ticks * cfg.tick_ns();
+    let mut stats = LockstepStats::new(bus, cfg.kind, cfg.args.session, period_ns)?;
     control.wait_for_start(START_TIMEOUT)?;
-    ports.connect();
+    let mut t = Lockstep::open(bus, system, ep, control, wait)?;
+    t.ep.connect();
     let report_every = (1_000_000_000 / period_ns).max(1);
-    let mut io = IoCounters::default();
     let mut last_step: Option<u64> = None;
     loop {
+        let seen = t.ep.newest(Topic::Sensors);
         let got = match wait {
             LockstepWait::Event => {
-                wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, control, wait)
+                wait_for_tick(&tick_listener, None, FOLLOWER_TICK_TIMEOUT, t.control, wait)
             }
-            LockstepWait::Spin => wait_for_new_sample(
-                ports,
-                &tick_listener,
-                FOLLOWER_TICK_TIMEOUT,
-                control,
-                &mut io,
-            ),
+            LockstepWait::Spin => {
+                let (ep, control) = (&mut *t.ep, &mut *t.control);
+                let mut polled = IoCounters::default();
+                let got = spin_then_block(
+                    &tick_listener,
+                    FOLLOWER_TICK_TIMEOUT,
+                    control,
+                    || {
+                        ep.receive(&mut polled, &mut |m| system.accept(Arrival::Stamped, m));
+                        ep.newest(Topic::Sensors) != seen
+                    },
+                    |id| id.as_value() == EVENT_ID_STOP,
+                );
+                add_polled_io(&mut t.io, &polled);
+                got
+            }
         };
         if got != TickWait::Tick {
             break;
         }
         // Everything up to the notified tick was published before the
         // notification; the newest sensor sample names that tick.
-        ports.receive(Arrival::Stamped, &mut io);
-        let Some(newest) = ports.newest_tick() else {
+        t.receive(&mut |m| system.accept(Arrival::Stamped, m));
+        let Some(newest) = t.ep.newest(Topic::Sensors) else {
             continue;
         };
         // Step on the newest due tick; a follower that fell behind (the plant
         // stopped waiting for it) skips the overdue steps, never bursts.
-        let k = newest - newest % cfg.period_ticks;
+        let k = newest - newest % period_ticks;
         if last_step.is_some_and(|l| k <= l) {
             continue;
         }
         last_step = Some(k);
-        // The plant's listener exists once it ticks: connect outside the
+        // The leader's listener exists once it ticks: connect outside the
         // measured step, not in its first notify.
-        let _ = done.update_connections();
+        t.connect();
         stats.begin();
-        let now = now_ns();
-        let sample = task.sample(k, now);
-        ports.publish_sample(&sample, &mut io);
-        let inputs = ports.inputs(k);
-        let out = task.step(k, &inputs, now);
-        ports.publish(&out, false, &mut io);
-        notify(&done, tick_event_id(k), &mut io);
-        io.rejected += std::mem::take(&mut control.rejected);
-        stats.stats.add_io(&std::mem::take(&mut io));
-        let step = k / cfg.period_ticks;
-        stats.end(step);
-        if step % report_every == report_every - 1 {
-            stats.publish_report(ports.header(), false);
-        }
-    }
-    stats.publish_report(ports.header(), true);
-    Ok(Finish::Done)
-}
-
-/// Lockstep leader (the plant): publishes its sensors, notifies the tick,
-/// waits for the actuator (every tick), the ECU (every period) and — for
-/// flow control — the viewer, then steps.
-pub fn lockstep_leader<T>(
-    ports: &mut PlantPorts,
-    bus: &Bus,
-    task: &mut T,
-    cfg: &RunConfig,
-    control: &mut Control,
-    warnings: &mut Vec<String>,
-) -> Result<Finish, ProcessError>
-where
-    T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-{
-    let tick_svc = bus.event(&events::PLANT_TICK)?;
-    let tick_notifier = tick_svc
-        .notifier_builder()
-        .create()
-        .map_err(services::ice(events::PLANT_TICK.name))?;
-    let controller_tick_svc = bus.event(&events::CONTROLLER_TICK)?;
-    let controller_tick_notifier = controller_tick_svc
-        .notifier_builder()
-        .create()
-        .map_err(services::ice(events::CONTROLLER_TICK.name))?;
-    let actuator_done = bus.listener(&events::ACTUATOR_DONE)?;
-    let controller_done = bus.listener(&events::CONTROLLER_DONE)?;
-    let viewer_svc = bus.event(&events::VIEWER_DONE)?;
-    let viewer_done = viewer_svc
-        .listener_builder()
-        .create()
-        .map_err(services::ice(events::VIEWER_DONE.name))?;
-    let mut stats = LockstepStats::new(bus, ProcessKind::Plant, cfg.args.session, cfg.tick_ns())?;
-    let start = control.wait_for_start(START_TIMEOUT)?;
-    // The actuator listens on plant_tick, the ECU on controller_tick (ours)
-    // or plant_tick (an external one following the bus ABI).
-    if !services::wait_for_listeners_total(
-        &[&tick_svc, &controller_tick_svc],
-        2,
-        Duration::from_secs(30),
-    ) {
-        return Err(ProcessError::Lockstep(
-            "actuator and controller did not connect".into(),
-        ));
-    }
-    ports.connect();
-    // The first notify would otherwise connect to the listeners (allocating inside tick 0).
-    let _ = tick_notifier.update_connections();
-    let _ = controller_tick_notifier.update_connections();
-    let wait = cfg.timing.lockstep_wait;
-    let mut viewer = ViewerPacing::new(viewer_svc.dynamic_config().number_of_notifiers() > 0);
-    let mut controller_alive = true;
-    let mut io = IoCounters::default();
-    // Start at the common start time, so the rig can time the loop.
-    crate::rt::sleep_until_ns(start);
-    let mut k = 0u64;
-    while !task.done() {
-        stats.begin();
-        control.poll();
-        if control.stop_requested() {
+        if system.step_tick(k, &mut t).is_none() {
             break;
         }
-        if viewer.pace(&viewer_done, k) {
-            warnings.push("the viewer stopped acknowledging; no longer waiting for it".into());
+        t.io.rejected += std::mem::take(&mut t.control.rejected);
+        stats.stats.add_io(&std::mem::take(&mut t.io));
+        let step = k / period_ticks;
+        stats.end(step);
+        if step % report_every == report_every - 1 {
+            stats.publish_report(t.ep.header(), false);
         }
-        let now = now_ns();
-        let sensors = task.sample(k, now);
-        ports.publish_sample(&sensors, &mut io);
-        notify(&tick_notifier, tick_event_id(k), &mut io);
-        let ecu_tick = k.is_multiple_of(cfg.controller_period_ticks);
-        if ecu_tick {
-            notify(&controller_tick_notifier, tick_event_id(k), &mut io);
-        }
-        let actuator = match wait {
-            LockstepWait::Event => {
-                wait_for_tick(&actuator_done, Some(k), ACTUATOR_TIMEOUT, control, wait)
-            }
-            LockstepWait::Spin => wait_for_actuator_state(
-                ports,
-                &actuator_done,
-                k,
-                ACTUATOR_TIMEOUT,
-                control,
-                &mut io,
-            ),
-        };
-        match actuator {
-            TickWait::Tick => {}
-            _ if control.stop_requested() => break,
-            _ => {
-                return Err(ProcessError::Lockstep(format!(
-                    "the actuator did not answer tick {k} within 10 s"
-                )))
-            }
-        }
-        ports.receive(Arrival::Stamped, &mut io);
-        // The ECU's command of tick k is visible from tick k + 1 on, so the
-        // plant steps tick k while the ECU computes and waits for it only
-        // before the next tick's sensors (the actuator reads the command then).
-        let inputs = ports.inputs(k);
-        let out = task.step(k, &inputs, now);
-        ports.publish(&out, false, &mut io);
-        if controller_alive && ecu_tick {
-            match wait_for_tick(&controller_done, Some(k), CONTROLLER_TIMEOUT, control, wait) {
-                TickWait::Tick => {}
-                _ if control.stop_requested() => break,
-                _ => {
-                    warnings.push(format!(
-                        "the controller did not answer tick {k}; continuing without waiting for it"
-                    ));
-                    controller_alive = false;
-                }
-            }
-        }
-        io.rejected += std::mem::take(&mut control.rejected);
-        stats.stats.add_io(&std::mem::take(&mut io));
-        stats.end(k);
-        if k % 1000 == 999 {
-            stats.publish_report(ports.header(), false);
-        }
-        k += 1;
     }
-    stats.publish_report(ports.header(), true);
-    notify(&tick_notifier, EventId::new(EVENT_ID_STOP), &mut io);
-    notify(
-        &controller_tick_notifier,
-        EventId::new(EVENT_ID_STOP),
-        &mut io,
-    );
+    warnings.append(&mut t.warnings);
+    stats.publish_report(t.ep.header(), true);
     Ok(Finish::Done)
 }
 
@@ -423,3 +545,50 @@ impl ViewerPacing {
         false
     }
 }
+
+/// One wait of a lockstep process for events on `listener`, by the chosen
+/// strategy ([`LockstepWait`]). `on_event` sees every pending event id once
+/// (events coalesce). Returns after events arrived or after a slice of
+/// waiting (event: blocks up to 50 ms; spin: polls without blocking for up to
+/// ~1 ms, spinning briefly and then yielding the CPU between polls, so the
+/// processes it waits for can run on the same core). The caller loops,
+/// checking stop/timeout between slices. Real-time safe (no allocation).
+pub fn lockstep_wait_slice(
+    listener: &EventListener,
+    wait: LockstepWait,
+    mut on_event: impl FnMut(EventId) -> bool,
+) -> bool {
+    match wait {
+        LockstepWait::Event => {
+            let mut done = false;
+            let _ = listener.timed_wait(|a| done |= on_event(a.id), Duration::from_millis(50));
+            done
+        }
+        LockstepWait::Spin => {
+            let t0 = rt::now_ns();
+            let mut polls = 0u32;
+            loop {
+                let mut done = false;
+                let _ = listener.try_wait(|a| done |= on_event(a.id));
+                if done {
+                    return true;
+                }
+                polls = polls.wrapping_add(1);
+                if polls <= SPIN_POLLS_BEFORE_YIELD {
+                    std::hint::spin_loop();
+                } else {
+                    // SAFETY: plain syscall; gives the core to another runnable task.
+                    unsafe { libc::sched_yield() };
+                    if polls.is_multiple_of(64) && rt::now_ns() - t0 > 1_000_000 {
+                        return false;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Spin lockstep: polls before each poll is followed by a `sched_yield`. A
+/// peer on the other core answers within a few µs, so a short spin catches
+/// it without a syscall; beyond that, yielding lets a peer on the same core run.
+const SPIN_POLLS_BEFORE_YIELD: u32 = 32;

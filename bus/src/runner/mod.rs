@@ -4,8 +4,9 @@
 //! [`hil_core::schedule`]; this module only moves messages between the bus and
 //! the task's typed inputs and outputs ([`Ports`]).
 //!
-//! A process `main` parses its arguments, builds its task and calls
-//! [`run_process`].
+//! Every mode drives the same [`System::step_tick`]; realtime and lockstep
+//! are transports over the process's [`Endpoints`]. A process `main` parses
+//! its arguments, builds its task's system and calls [`run_process`].
 
 use std::time::{Duration, Instant};
 
@@ -14,9 +15,7 @@ use iceoryx2::prelude::{EventId, PortFactory as _, ZeroCopySend};
 
 use crate::config::{Links, LockstepWait, TimingSpec};
 use crate::error::ProcessError;
-use crate::process::{
-    Control, ExitCode, LockstepStats, ProcessArgs, ProcessOutcome, ProcessStatus, RtLoop, RunMode,
-};
+use crate::process::{Control, ExitCode, ProcessArgs, ProcessOutcome, ProcessStatus, RunMode};
 use crate::rt::now_ns;
 use crate::services::{
     self, drain_each, events, tick_event_id, topic, Bus, EventListener, EventNotifier, EventSpec,
@@ -29,9 +28,10 @@ use hil_core::msg::{
     Sensors, Validate,
 };
 use hil_core::schedule::{
-    ActuatorIn, ActuatorInbound, Arrival, ControllerIn, ControllerInbound, ControllerOut, PlantIn,
-    PlantInbound, PlantOut, Task,
+    ActuatorIn, Arrival, ControllerIn, ControllerOut, PlantIn, PlantOut, Task,
 };
+use hil_core::system::{Message, System, Transport, Wait};
+use hil_core::topology::{Stage, TaskId, Topic, Topology, STAGES};
 
 /// How long a process waits for the rig's start time.
 const START_TIMEOUT: Duration = Duration::from_secs(60);
@@ -42,10 +42,13 @@ const ACTUATOR_TIMEOUT: Duration = Duration::from_secs(10);
 /// How long the lockstep plant waits for the ECU before going on without it.
 const CONTROLLER_TIMEOUT: Duration = Duration::from_secs(2);
 
-/// What a runner needs besides the task: the run's timing and periods.
+/// What a runner needs besides the system: the run's timing and periods.
 #[derive(Debug, Clone)]
 pub struct RunConfig {
     pub args: ProcessArgs,
+    /// The task this process runs.
+    pub task: TaskId,
+    pub kind: ProcessKind,
     pub links: Links,
     pub timing: TimingSpec,
     /// Plant tick [s] (every period below is in these ticks).
@@ -61,8 +64,31 @@ impl RunConfig {
         (self.tick_s * 1e9).round() as u64
     }
     /// The run's topology: the standard links at the run's ECU period.
-    pub fn topology(&self) -> hil_core::topology::Topology {
-        hil_core::topology::Topology::standard(self.controller_period_ticks)
+    pub fn topology(&self) -> Topology {
+        Topology::standard(self.controller_period_ticks)
+    }
+    /// This process's system: its task (the others `None`) and its links.
+    pub fn system<P, A, C>(
+        &self,
+        plant: Option<P>,
+        actuator: Option<A>,
+        controller: Option<C>,
+    ) -> Result<System<P, A, C>, ProcessError>
+    where
+        P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+        A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+        C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    {
+        System::new(
+            self.topology(),
+            &self.links,
+            self.tick_s,
+            self.args.session,
+            plant,
+            actuator,
+            controller,
+        )
+        .map_err(|e| self.args.spec_error(e))
     }
     /// Test hook for the overrun policy: the plant busy-waits in one chosen cycle.
     fn slow_cycle_hook(&self, kind: ProcessKind, tick: u64) {
@@ -85,84 +111,25 @@ pub enum Finish {
     OverrunHalt { cycle: u64, tick: u64 },
 }
 
-/// The bus side of one task: its publishers, subscribers and inbound links.
-pub trait Ports: Sized {
-    type Sample: Copy;
-    type Inputs: Copy;
-    type Outputs: Copy;
-    const KIND: ProcessKind;
-    /// Lockstep: the event this process acknowledges a tick on (none for the leader).
-    const DONE_EVENT: Option<EventSpec>;
-    /// Lockstep followers: the event the plant wakes this process with.
-    const TICK_EVENT: EventSpec = events::PLANT_TICK;
-
-    fn open(bus: &Bus, cfg: &RunConfig) -> Result<Self, ProcessError>;
-    /// Connect to every peer now, outside the measured loop (the first
-    /// receive/send would otherwise open shared memory inside cycle 0).
-    fn connect(&mut self);
-    /// Drain every subscriber into its inbound link. Real-time safe.
-    fn receive(&mut self, arrival: Arrival, io: &mut IoCounters);
-    /// The inputs visible at `tick`. Real-time safe.
-    fn inputs(&mut self, tick: u64) -> Self::Inputs;
-    fn publish_sample(&mut self, sample: &Self::Sample, io: &mut IoCounters);
-    /// `missed`: the previous cycle missed its deadline (trace marker).
-    fn publish(&mut self, out: &Self::Outputs, missed: bool, io: &mut IoCounters);
-    /// Header of the newest message published (stamps timing reports).
-    fn header(&self) -> Header;
-    /// Messages sent so far per data topic (the sender's own count).
-    fn sent(&self) -> Vec<(&'static str, u64)>;
-    /// Realtime: the tick (in the plant's time base) the task steps at, once
-    /// its inputs are taken. The plant counts its own ticks (after a skipped
-    /// cycle it lags the wall clock); the ECU stamps its step with the tick
-    /// of the sample it answers, so its outputs line up with the plant's
-    /// time even when the plant lags. Default: the wall tick.
-    fn task_tick(&self, wall_tick: u64) -> u64 {
-        wall_tick
-    }
-    /// Lockstep followers: the tick of the newest sensor sample received
-    /// (the plant's clock), `None` before the first.
-    fn newest_tick(&self) -> Option<u64> {
-        None
-    }
-    /// Lockstep followers: how this process waits for its ticks, given
-    /// `[timing] lockstep_wait`. Default: as configured.
-    fn lockstep_wait(configured: LockstepWait) -> LockstepWait {
-        configured
-    }
-    /// Sensor-to-actuation latency these inputs complete [ns] (the plant's).
-    fn e2e_latency_ns(&mut self, _inputs: &Self::Inputs, _now_ns: u64) -> Option<u64> {
-        None
-    }
-    /// Lockstep role: followers wait for plant ticks; the plant overrides this.
-    fn run_lockstep<T>(
-        &mut self,
-        bus: &Bus,
-        task: &mut T,
-        cfg: &RunConfig,
-        control: &mut Control,
-        warnings: &mut Vec<String>,
-    ) -> Result<Finish, ProcessError>
-    where
-        T: Task<Sample = Self::Sample, Inputs = Self::Inputs, Outputs = Self::Outputs>,
-    {
-        let _ = warnings;
-        lockstep_follower(self, bus, task, cfg, control)
-    }
-}
-
-/// Run a process: open the bus and ports, run the task in the requested
-/// mode, write `status-<process>.json` next to the run spec (how it ended,
-/// warnings: the rig reads this, not the log) and exit with the documented
-/// code ([`ExitCode`]). Never returns.
-pub fn run_process<P, T>(name: &str, node_name: &str, task: T, cfg: RunConfig) -> !
+/// Run a process: open the bus and the endpoints its task needs, run the
+/// system in the requested mode, write `status-<process>.json` next to the
+/// run spec (how it ended, warnings: the rig reads this, not the log) and
+/// exit with the documented code ([`ExitCode`]). Never returns.
+pub fn run_process<P, A, C>(
+    name: &str,
+    node_name: &str,
+    system: System<P, A, C>,
+    cfg: RunConfig,
+) -> !
 where
-    P: Ports,
-    T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
+    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
 {
-    let mut task = task;
+    let mut system = system;
     let mut warnings = Vec::new();
     let mut sent = Vec::new();
-    let result = run_ports::<P, T>(node_name, &mut task, &cfg, &mut warnings, &mut sent);
+    let result = run_system(node_name, &mut system, &cfg, &mut warnings, &mut sent);
     let (status, code) = match &result {
         Ok(Finish::Done) => (ProcessOutcome::Done, ExitCode::Ok),
         Ok(Finish::OverrunHalt { .. }) => (ProcessOutcome::OverrunHalt, ExitCode::OverrunHalt),
@@ -174,7 +141,7 @@ where
             format!(
                 "overrun policy \"{}\" halted the run at cycle {cycle} (tick {tick})",
                 cfg.timing
-                    .overrun_for(crate::config::TimedProcess::from(P::KIND))
+                    .overrun_for(crate::config::TimedProcess::from(cfg.kind))
             )
         }
         Err(e) => e.to_string(),
@@ -183,7 +150,7 @@ where
         eprintln!("{name}: warning: {w}");
     }
     if let Err(e) = cfg.args.write_status(
-        P::KIND.name(),
+        cfg.kind.name(),
         &ProcessStatus {
             outcome: status,
             detail: detail.clone(),
@@ -199,33 +166,36 @@ where
     std::process::exit(code as i32)
 }
 
-fn run_ports<P, T>(
+fn run_system<P, A, C>(
     node_name: &str,
-    task: &mut T,
+    system: &mut System<P, A, C>,
     cfg: &RunConfig,
     warnings: &mut Vec<String>,
     sent: &mut Vec<(&'static str, u64)>,
 ) -> Result<Finish, ProcessError>
 where
-    P: Ports,
-    T: Task<Sample = P::Sample, Inputs = P::Inputs, Outputs = P::Outputs>,
+    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
+    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
+    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
 {
     let bus = Bus::open(&cfg.args.instance, node_name)?;
-    let mut ports = P::open(&bus, cfg)?;
+    let mut ep = Endpoints::open(&bus, system.topology(), cfg.task, cfg.args.session)?;
     let mut control = Control::new(&bus, cfg.args.session)?;
     let finish = match cfg.args.mode {
-        RunMode::Realtime => realtime(&mut ports, &bus, task, cfg, &mut control),
-        RunMode::Lockstep => ports.run_lockstep(&bus, task, cfg, &mut control, warnings),
+        RunMode::Realtime => realtime(system, &mut ep, &bus, cfg, &mut control),
+        RunMode::Lockstep => lockstep(system, &mut ep, &bus, cfg, &mut control, warnings),
     };
-    *sent = ports.sent();
+    *sent = ep.sent();
     finish
 }
 
+mod endpoints;
 mod lockstep;
-mod ports;
+mod loops;
 mod realtime;
 
-pub use lockstep::{lockstep_follower, lockstep_leader, wait_for_tick, TickWait};
-use ports::notify;
-pub use ports::{send, ActuatorPorts, ControllerPorts, CountedPublisher, PlantPorts};
+use endpoints::notify;
+pub use endpoints::{send, CountedPublisher, Endpoints};
+pub use lockstep::{lockstep, wait_for_tick, TickWait};
+pub use loops::{LockstepStats, RtLoop};
 pub use realtime::realtime;

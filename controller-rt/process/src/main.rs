@@ -10,9 +10,11 @@ use controller_rt::task::ControllerTask;
 use controller_rt::ControllerParams;
 use driveline::{DriveScenario, DrivelineParams};
 use hil_bus::error::ProcessError;
-use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
-use hil_bus::runner::{run_process, ControllerPorts, RunConfig};
+use hil_bus::process::{exit_on, ProcessArgs};
+use hil_bus::runner::{run_process, RunConfig};
 use hil_core::alloc_count::CountingAllocator;
+use hil_core::system::ControllerProcess;
+use hil_core::topology::TaskId;
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
@@ -21,18 +23,19 @@ const NAME: &str = "controller-rt";
 
 fn main() {
     let _ = hil_bus::shutdown::install();
-    let (task, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
+    let (system, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
     // A restarted ECU must not collide with the old node's name.
-    run_process::<ControllerPorts, _>(
+    run_process(
         NAME,
         &format!("controller-{}", std::process::id()),
-        task,
+        system,
         cfg,
     )
 }
 
-/// The task and its runner configuration, from the arguments and run spec.
-fn build() -> Result<(ControllerTask, RunConfig), ProcessError> {
+/// The process's system (its task) and runner configuration, from the
+/// arguments and run spec.
+fn build() -> Result<(ControllerProcess<ControllerTask>, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
     let spec = args.load_spec()?;
     let name: String = args.section(&spec, "controller")?;
@@ -44,6 +47,6 @@ fn build() -> Result<(ControllerTask, RunConfig), ProcessError> {
     let drive: DriveScenario = args.section(&spec, "drive")?;
     let task =
         ControllerTask::new(kind, &cp, &params, drive.gear).map_err(|e| args.spec_error(e))?;
-    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::Controller)?;
-    Ok((task, cfg))
+    let cfg = args.run_config(&spec, params.sim.tick_s, TaskId::Controller)?;
+    Ok((cfg.system(None, None, Some(task))?, cfg))
 }

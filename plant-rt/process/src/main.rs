@@ -6,9 +6,11 @@
 //! Usage: plant-rt --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
 use hil_bus::error::ProcessError;
-use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
-use hil_bus::runner::{run_process, PlantPorts, RunConfig};
+use hil_bus::process::{exit_on, ProcessArgs};
+use hil_bus::runner::{run_process, RunConfig};
 use hil_core::alloc_count::CountingAllocator;
+use hil_core::system::PlantProcess;
+use hil_core::topology::TaskId;
 use plant_rt::{DriveScenario, DrivelineParams, PlantTask};
 
 #[global_allocator]
@@ -18,18 +20,19 @@ const NAME: &str = "plant-rt";
 
 fn main() {
     let _ = hil_bus::shutdown::install();
-    let (task, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
-    run_process::<PlantPorts, _>(NAME, "plant", task, cfg)
+    let (system, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
+    run_process(NAME, "plant", system, cfg)
 }
 
-/// The task and its runner configuration, from the arguments and run spec.
-fn build() -> Result<(PlantTask, RunConfig), ProcessError> {
+/// The process's system (its task) and runner configuration, from the
+/// arguments and run spec.
+fn build() -> Result<(PlantProcess<PlantTask>, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
     let spec = args.load_spec()?;
     let params: DrivelineParams = args.section(&spec, "params")?;
     let drive: DriveScenario = args.section(&spec, "drive")?;
     let task = PlantTask::new(&params, &drive, args.session)
         .map_err(|e| args.spec_error(format!("params: {e}")))?;
-    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::EveryTick)?;
-    Ok((task, cfg))
+    let cfg = args.run_config(&spec, params.sim.tick_s, TaskId::Plant)?;
+    Ok((cfg.system(Some(task), None, None)?, cfg))
 }
