@@ -129,6 +129,8 @@ pub struct System<P, A, C> {
     gone: [bool; 3],
     /// The tick the plant steps at (its own count: its last sample's).
     plant_tick: u64,
+    /// Plant samples taken (the plant's next tick: it counts from 0).
+    plant_samples: u64,
     last_command_stamp_ns: u64,
 }
 
@@ -161,8 +163,15 @@ where
             controller,
             gone: [false; 3],
             plant_tick: 0,
+            plant_samples: 0,
             last_command_stamp_ns: 0,
         })
+    }
+
+    /// The plant's own tick at its next step (it lags the wall clock in
+    /// realtime after a skipped cycle).
+    pub fn next_plant_tick(&self) -> u64 {
+        self.plant_samples
     }
 
     pub fn topology(&self) -> &Topology {
@@ -307,6 +316,7 @@ where
                 };
                 let s = plant.sample(k, t.stamp_ns());
                 self.plant_tick = s.header.tick;
+                self.plant_samples += 1;
                 self.publish(arrival, t, Message::Sensors(s));
             }
             Stage::Sample(_) => {}

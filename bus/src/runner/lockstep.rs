@@ -354,7 +354,11 @@ where
         .create()
         .map_err(services::ice(events::VIEWER_DONE.name))?;
     let mut stats = LockstepStats::new(bus, cfg.kind, cfg.args.session, cfg.tick_ns())?;
-    let start = control.wait_for_start(START_TIMEOUT)?;
+    // Every event service is opened (created, with our settings) before the
+    // start: an external peer opens them as we made them.
+    let wait = cfg.timing.lockstep_wait;
+    let mut t = Lockstep::open(bus, system, ep, control, wait)?;
+    let start = t.control.wait_for_start(START_TIMEOUT)?;
     // Every follower listens on one tick event (the actuator on plant_tick,
     // the ECU on controller_tick, or plant_tick for an external one).
     let followers = TaskId::ALL
@@ -373,8 +377,6 @@ where
         )));
     }
     let mut viewer = ViewerPacing::new(viewer_svc.dynamic_config().number_of_notifiers() > 0);
-    let wait = cfg.timing.lockstep_wait;
-    let mut t = Lockstep::open(bus, system, ep, control, wait)?;
     t.ep.connect();
     // The first notify would otherwise connect to the listeners (allocating inside tick 0).
     t.connect();
@@ -437,8 +439,8 @@ where
     let tick_listener = bus.listener(&tick_event(task))?;
     let period_ns = period_ticks * cfg.tick_ns();
     let mut stats = LockstepStats::new(bus, cfg.kind, cfg.args.session, period_ns)?;
-    control.wait_for_start(START_TIMEOUT)?;
     let mut t = Lockstep::open(bus, system, ep, control, wait)?;
+    t.control.wait_for_start(START_TIMEOUT)?;
     t.ep.connect();
     let report_every = (1_000_000_000 / period_ns).max(1);
     let mut last_step: Option<u64> = None;

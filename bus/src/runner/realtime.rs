@@ -57,7 +57,7 @@ where
         if control.stop_requested() {
             break;
         }
-        cfg.slow_cycle_hook(kind, k);
+        cfg.slow_cycle_hook(kind, system.next_plant_tick());
         let mut rt = Realtime {
             ep,
             io: IoCounters::default(),
