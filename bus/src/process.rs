@@ -154,6 +154,7 @@ impl ProcessArgs {
             args: self.clone(),
             task,
             kind: task.kind(),
+            topology: hil_core::topology::Topology::standard(controller_period_ticks),
             links,
             timing,
             tick_s,

@@ -48,6 +48,9 @@ pub struct RunConfig {
     pub args: ProcessArgs,
     /// The task this process runs.
     pub task: TaskId,
+    /// The system's tasks, links and periods (the run spec's: the standard
+    /// links at its ECU period).
+    pub topology: Topology,
     pub kind: ProcessKind,
     pub links: Links,
     pub timing: TimingSpec,
@@ -63,10 +66,6 @@ impl RunConfig {
     pub fn tick_ns(&self) -> u64 {
         (self.tick_s * 1e9).round() as u64
     }
-    /// The run's topology: the standard links at the run's ECU period.
-    pub fn topology(&self) -> Topology {
-        Topology::standard(self.controller_period_ticks)
-    }
     /// This process's system: its task (the others `None`) and its links.
     pub fn system<P, A, C>(
         &self,
@@ -80,7 +79,7 @@ impl RunConfig {
         C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
     {
         System::new(
-            self.topology(),
+            self.topology,
             &self.links,
             self.tick_s,
             self.args.session,
