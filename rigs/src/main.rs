@@ -34,7 +34,7 @@ enum Cmd {
     /// Inspect a recorded trace.rrd without a display.
     Inspect(cli::InspectArgs),
     /// Re-execute a recorded run deterministically from its consumption map.
-    Replay(rigs::replay::ReplayArgs),
+    Replay(cli::ReplayArgs),
     /// Export a recording (run folder or .rrd) for measurement tools: ASAM MDF 4.
     Export(cli::ExportArgs),
     /// List scenarios, controllers and parameters.
@@ -82,7 +82,7 @@ fn main() -> ExitCode {
         Cmd::Model(a) => cli::model(a),
         Cmd::Bench(a) => cli::bench(a),
         Cmd::Inspect(a) => cli::inspect(a),
-        Cmd::Replay(a) => rigs::replay::cmd(a),
+        Cmd::Replay(a) => cli::replay(a),
         Cmd::Export(a) => cli::export(a),
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),

@@ -9,6 +9,7 @@ mod bench;
 mod compare;
 mod inspect;
 mod inspect_assess;
+mod replay;
 
 use clap::Args;
 use controller_rt::ControllerKind;
@@ -481,6 +482,7 @@ pub use bench::bench;
 pub(crate) use compare::run_many;
 pub use compare::{compare, parse_sweep, sweep};
 pub use inspect::inspect;
+pub use replay::{replay, ReplayArgs};
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
     let mode: crate::bench::RoundTripMode =

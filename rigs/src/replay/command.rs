@@ -1,0 +1,279 @@
+//! `rig replay`: load the recording, re-execute it, write the replayed
+//! trace, check it against the recording, report (replay.json), judge it
+//! by the scenario's requirements, answer a what-if.
+
+use std::path::PathBuf;
+
+use super::core::replay;
+use super::loader::load_recording;
+use super::recorded_spec::replay_spec;
+use super::trace_writer::write_trace;
+use crate::error::bad as bad_input;
+use crate::spec::RunSpec;
+
+/// What `rig replay` was asked (the command line's flags, [`crate::cli`]).
+#[derive(Debug, Clone)]
+pub struct ReplayRequest {
+    /// The recorded run's folder (run.json, trace.rrd, summary.json).
+    pub run_dir: PathBuf,
+    /// Output folder (`None`: RUN_DIR/replay).
+    pub out: Option<PathBuf>,
+    /// `controller.KEY=VALUE` / `controller=NAME` changes (a what-if).
+    pub sets: Vec<String>,
+    /// Also write the measured link ages as a `[links.*]` section.
+    pub profile: bool,
+    pub quiet: bool,
+}
+
+/// `rig replay`.
+pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
+    let dir = &a.run_dir;
+    if !dir.is_dir() {
+        return Err(bad_input(format!("{}: no such run folder", dir.display())));
+    }
+    let (spec, exact) = replay_spec(dir, &a.sets)?;
+    let rrd = dir.join("trace.rrd");
+    if !rrd.exists() {
+        return Err(bad_input(format!("{}: no such file", rrd.display())));
+    }
+    let t = viewer::rrd::read_trace(&rrd)
+        .map_err(|e| bad_input(format!("{}: not a readable .rrd: {e:#}", rrd.display())))?;
+    if let Some(why) = &t.stopped_early {
+        return Err(bad_input(format!(
+            "{}: truncated or corrupt ({why}): cannot replay",
+            rrd.display()
+        )));
+    }
+    let (rec, bookkept) = load_recording(&t).map_err(|e| {
+        bad_input(format!(
+            "{}: {}",
+            rrd.display(),
+            crate::error::one_line_error(&e)
+        ))
+    })?;
+    if !bookkept {
+        return Err(bad_input(format!(
+            "{}: no consumption map (/bus/*): recorded before bus ABI 2, cannot replay",
+            rrd.display()
+        )));
+    }
+    let summary: Option<serde_json::Value> = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let outcome = summary
+        .as_ref()
+        .and_then(|v| v.get("outcome").and_then(|o| o.as_str()).map(str::to_owned));
+    // A refused run (an external process none of whose messages counted)
+    // still ran the whole scenario.
+    let ran_to_end = |o: &str| o == "completed" || o == "refused";
+    let interrupted = outcome.as_deref().is_some_and(|o| !ran_to_end(o));
+    // A run that completed left a whole file (footer) with every plant row
+    // its summary counts: anything less is a damaged copy, not a short run.
+    if outcome.as_deref().is_some_and(ran_to_end) {
+        let samples = summary
+            .as_ref()
+            .and_then(|v| v["trace"]["samples"].as_u64());
+        if !t.has_footer || samples.is_some_and(|n| n != rec.plant.len() as u64) {
+            return Err(bad_input(format!(
+                "{}: truncated: {} plant rows{}, the run's summary.json says {} (completed)",
+                rrd.display(),
+                rec.plant.len(),
+                if t.has_footer { "" } else { " and no footer" },
+                samples.map_or("-".into(), |n| n.to_string())
+            )));
+        }
+    }
+    let r = replay(&spec, &rec, exact).map_err(|e| bad_input(format!("{}: {e}", rrd.display())))?;
+    // An interrupted run (outcome, or a file without its footer: the logger
+    // was stopped) replays up to its last complete tick; a finished run
+    // whose steps cannot all be replayed has lost part of its record.
+    if !r.complete && !interrupted && t.has_footer {
+        return Err(bad_input(format!(
+            "{}: {} recorded steps need samples the recording does not hold: it is incomplete",
+            rrd.display(),
+            r.not_replayed
+        )));
+    }
+    let out = a.out.clone().unwrap_or_else(|| dir.join("replay"));
+    std::fs::create_dir_all(&out)
+        .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", out.display())))?;
+    let id = format!("replay-{}-{}", spec.scenario, spec.controller);
+    let name = viewer::trace::recording_name(
+        &spec.scenario,
+        &spec.controller,
+        if exact { "replay" } else { "replay (what-if)" },
+        &crate::ui::timestamp(),
+    );
+    write_trace(&r.trace, &out.join("trace.rrd"), &id, &name)?;
+    // The replay checks itself as `rig inspect A --diff B` would: a bit-exact
+    // replay that differs from its recording is a bug (or a bus that lost a
+    // message the recording cannot show), never a silent success.
+    let written = viewer::rrd::read_trace(out.join("trace.rrd"))?;
+    let check = viewer::diff(&t, &written, 0.0, 0.0);
+    let differing: Vec<String> = check
+        .differing()
+        // A file without footer is compared on the rows both hold: its last
+        // messages may lack their bus bookkeeping (cut between the two).
+        .filter(|d| (r.complete && t.has_footer) || d.out_of_tolerance > 0)
+        .map(|d| match &d.worst {
+            Some(w) => format!(
+                "{}: {} differs at sim_time {:.3} s ({} recorded, {} replayed)",
+                d.entity,
+                d.series,
+                w.sim_time_ns as f64 * 1e-9,
+                w.a,
+                w.b
+            ),
+            None => format!(
+                "{}: {}: {} rows recorded, {} replayed",
+                d.entity, d.series, d.len_a, d.len_b
+            ),
+        })
+        .chain(
+            check
+                .missing_in_a
+                .iter()
+                .chain(&check.missing_in_b)
+                .cloned(),
+        )
+        .collect();
+    let verified = differing.is_empty();
+    let controller_period = spec
+        .controller_params
+        .period_ticks(spec.params.sim.tick_s)
+        .map_err(bad_input)?;
+    let recorded_links = crate::links::from_trace(&rec, controller_period);
+    let report = serde_json::json!({
+        "recording": dir.display().to_string(),
+        "bit_exact": r.not_exact.is_empty() && verified,
+        "not_exact": r.not_exact,
+        "equals_recording": verified,
+        "differences": differing,
+        "complete": r.complete,
+        "last_tick": r.last_tick,
+        "not_replayed_steps": r.not_replayed,
+        "steps": {
+            "plant": r.trace.plant.len(), "actuator": r.trace.actuator.len(),
+            "controller": r.trace.commands.len(),
+        },
+        "links": recorded_links,
+    });
+    std::fs::write(
+        out.join("replay.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    if a.profile {
+        let text = crate::links::profile_toml(
+            &recorded_links,
+            spec.params.sim.tick_s,
+            &dir.display().to_string(),
+        );
+        std::fs::write(out.join("links-profile.toml"), text)?;
+    }
+    if !a.quiet {
+        println!(
+            "replayed {} plant ticks, {} actuator and {} controller steps of {} -> {}",
+            r.trace.plant.len(),
+            r.trace.actuator.len(),
+            r.trace.commands.len(),
+            dir.display(),
+            out.join("trace.rrd").display()
+        );
+        if !r.complete {
+            println!(
+                "the recording ends early (interrupted run): replayed up to plant tick {}, the last complete tick; {} recorded steps after it not replayed",
+                r.last_tick.map_or("-".into(), |t| t.to_string()),
+                r.not_replayed
+            );
+        } else if !t.has_footer {
+            println!(
+                "the recording has no footer (its logger stopped mid-write: an interrupted run): every plant tick replayed; rows without their bus bookkeeping are not"
+            );
+        }
+        if exact && !verified {
+            println!(
+                "the replay DIFFERS from the recording ({} series; `rig inspect {} --diff {}` shows them):",
+                differing.len(),
+                rrd.display(),
+                out.join("trace.rrd").display()
+            );
+            for d in differing.iter().take(5) {
+                println!("  {d}");
+            }
+        } else if r.not_exact.is_empty() {
+            println!(
+                "bit-exact: every recorded signal replayed equal (checked as `rig inspect {} --diff {}`)",
+                rrd.display(),
+                out.join("trace.rrd").display()
+            );
+        } else {
+            for w in &r.not_exact {
+                println!("NOT bit-exact: {w}");
+            }
+        }
+        for l in crate::links::describe(&recorded_links) {
+            println!("  {l}");
+        }
+        if a.profile {
+            println!("link profile: {}", out.join("links-profile.toml").display());
+        }
+    }
+    assess_replay(&spec, &written, &out, a.quiet)?;
+    // A what-if answers with metrics side by side and the scenario's [expect].
+    if !exact {
+        let (recorded_spec, _) = replay_spec(dir, &[])?;
+        let answer = crate::whatif::answer(&crate::whatif::WhatIf {
+            run_dir: dir,
+            out: &out,
+            sets: &a.sets,
+            recorded_spec: &recorded_spec,
+            spec: &spec,
+            recording: &rec,
+            replayed: &r.trace,
+            quiet: a.quiet,
+        })?;
+        if !answer.holds() {
+            return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
+        }
+    }
+    // A what-if is meant to differ; a replay of the recorded spec is not.
+    if exact && !verified {
+        return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
+    }
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// The recorded scenario's signal assessments and baseline, judged on the
+/// replay's trace (`OUT/assess.json`): a what-if replay is judged by the
+/// same requirements as the run. Timing is not judged (a replay runs in
+/// one thread).
+fn assess_replay(
+    spec: &RunSpec,
+    written: &viewer::rrd::Trace,
+    out: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    if spec.source == "built-in" {
+        return Ok(());
+    }
+    // The scenario file as it is now (it may have moved: then nothing to judge).
+    let Ok((_, Some((expect, test)))) = crate::expect::resolve_tables(&spec.source, None, &[])
+    else {
+        return Ok(());
+    };
+    let mut asked = expect.asked(&test);
+    asked.timing = None;
+    let v = crate::assess::run::judge_trace(
+        written,
+        spec,
+        None,
+        None,
+        &asked,
+        Some(&out.join(crate::assess::run::OVERLAY)),
+    );
+    crate::assess::run::write(out, &v)?;
+    if !quiet {
+        crate::expect::assessed::print(&v);
+    }
+    Ok(())
+}
