@@ -42,6 +42,12 @@ const SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("report", "claims"),
 ];
 
+/// Files below `cli` that still name clap, each with the reason; the test
+/// fails when one no longer does (drop it here then).
+/// `spec::Mode` derives `clap::ValueEnum` until issue 22's one run-mode
+/// enum replaces it.
+const CLAP_BELOW_CLI_PENDING: &[&str] = &["spec.rs"];
+
 fn module_of(rel: &Path) -> String {
     let first = rel
         .components()
@@ -83,6 +89,23 @@ fn uses(text: &str) -> Vec<String> {
         }
     }
     out
+}
+
+/// The code of a file without its `//` comments.
+fn code_of(text: &str) -> String {
+    text.lines()
+        .map(|l| l.split_once("//").map_or(l, |(code, _)| code))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Whether `code` names `clap` (as a path or in `use`), as a whole word.
+fn names_clap(code: &str) -> bool {
+    let word = |c: char| c.is_alphanumeric() || c == '_';
+    code.match_indices("clap").any(|(i, _)| {
+        !code[..i].chars().next_back().is_some_and(word)
+            && !code[i + 4..].chars().next().is_some_and(word)
+    })
 }
 
 fn rs_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
@@ -155,4 +178,57 @@ fn the_scan_sees_both_use_forms() {
         "use crate::{spec::Mode, error};\nlet x = crate::trace::write_rrd;\n// crate::cli::run\n",
     );
     assert_eq!(found, ["spec", "error", "trace"]);
+}
+
+/// ARCHITECTURE.md: "nothing below `cli` sees a clap type". The command
+/// line is parsed in `cli` (and the commands above it) and handed down as
+/// plain types.
+#[test]
+fn nothing_below_cli_sees_a_clap_type() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let cli = LAYERS.iter().position(|l| l.contains(&"cli")).unwrap();
+    let below: Vec<&str> = LAYERS[..cli]
+        .iter()
+        .flat_map(|l| l.iter().copied())
+        .collect();
+    let mut files = Vec::new();
+    rs_files(&src, &mut files);
+    let mut problems = Vec::new();
+    let mut scanned = 0;
+    for f in files {
+        let rel = f.strip_prefix(&src).unwrap();
+        if !below.contains(&module_of(rel).as_str()) {
+            continue;
+        }
+        scanned += 1;
+        let shown = rel.display().to_string();
+        let clap = names_clap(&code_of(&std::fs::read_to_string(&f).unwrap()));
+        let pending = CLAP_BELOW_CLI_PENDING.contains(&shown.as_str());
+        if clap && !pending {
+            problems.push(format!(
+                "{shown}: names clap below cli (move the clap type to rigs/src/cli/)"
+            ));
+        }
+        if pending && !clap {
+            problems.push(format!(
+                "{shown}: no longer names clap: drop it from CLAP_BELOW_CLI_PENDING"
+            ));
+        }
+    }
+    assert!(
+        scanned > 50,
+        "only {scanned} files below cli: is the scan broken?"
+    );
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+#[test]
+fn the_clap_scan_sees_paths_and_uses_but_not_comments_or_words() {
+    assert!(names_clap(&code_of("#[derive(clap::Args)]\nstruct A;")));
+    assert!(names_clap(&code_of("use clap::{Args, Subcommand};")));
+    assert!(!names_clap(&code_of("// clap's own message\nlet x = 1;")));
+    assert!(!names_clap(&code_of(
+        "let one_line_clap_error = 1; // clap"
+    )));
+    assert!(!names_clap(&code_of("let clapper = 2;")));
 }

@@ -27,6 +27,7 @@ use serde_json::Value;
 
 use crate::error::bad;
 use crate::spec::{Mode, RunSpec};
+use crate::suite::collect;
 use crate::suite::partition::Partition;
 use crate::suite::report::Status;
 use crate::suite::runner::{self, RunConfig};
@@ -355,7 +356,7 @@ pub fn load(
 
 /// One confirmation run of a scenario file through `rig test`'s runner.
 fn run_case(path: &Path, out: &Path, mode: Mode) -> anyhow::Result<Confirmation> {
-    let case = runner::load(path, 0, &[], false)?;
+    let case = collect::load(path, 0, &[], false)?;
     let cfg = RunConfig {
         mode_override: Some(mode),
         sets: vec![],

@@ -1,141 +1,18 @@
-//! `rig test`: collect the scenario files that have expectations, run each
-//! through the same path as `rig run` ([`crate::cli::run`]), check its
-//! `summary.json` (and trace, for a golden), and report.
-//!
-//! Scheduling: in-process and lockstep tests run in parallel (`--jobs`), as
-//! their results do not depend on machine load; then the realtime tests run
-//! one at a time with nothing else running, because they measure deadlines
-//! and must not share cores.
+//! `rig test`: run one collected test through the same path as `rig run`
+//! ([`crate::cli::run`]), with its retries, then check its `summary.json`,
+//! its trace (a golden) and its `assess.json`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde_json::Value;
 
+use super::collect::TestCase;
+use super::golden::check_golden;
 use super::report::{Attempt, Status, TestResult};
 use crate::cli::RunArgs;
-use crate::expect::{parse_tables, Check, CheckStatus, Expectations, TestOptions};
+use crate::expect::Check;
 use crate::spec::Mode;
-use crate::spec::SpecError;
-
-/// One scenario file with expectations, validated.
-#[derive(Debug, Clone)]
-pub struct TestCase {
-    /// The path as collected (the test's name in every report).
-    pub id: String,
-    pub path: PathBuf,
-    /// Position in the sorted suite.
-    pub index: usize,
-    pub scenario: String,
-    pub controller: String,
-    pub expect: Expectations,
-    pub options: TestOptions,
-}
-
-fn file_error(file: &Path, reason: String) -> SpecError {
-    SpecError {
-        file: file.display().to_string(),
-        key: "(file)".into(),
-        reason,
-    }
-}
-
-/// Whether a TOML file has an `[expect]` table (unreadable or invalid TOML
-/// is an error: the suite must not silently lose a test).
-fn has_expectations(path: &Path) -> Result<bool, SpecError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| file_error(path, plant_rt::params::one_line(&e.to_string())))?;
-    let doc: toml::Table = toml::from_str(&text).map_err(|e| {
-        let pe = plant_rt::params::toml_error(&text, &e);
-        SpecError {
-            file: path.display().to_string(),
-            key: pe.key,
-            reason: pe.reason,
-        }
-    })?;
-    Ok(doc.contains_key("expect"))
-}
-
-/// Every scenario file with expectations under `paths` (files, or folders
-/// searched recursively for `*.toml`), sorted, without duplicates. A file
-/// named explicitly must have an `[expect]` table.
-pub fn collect(paths: &[PathBuf]) -> Result<Vec<PathBuf>, SpecError> {
-    let mut found = Vec::new();
-    for p in paths {
-        if p.is_dir() {
-            let mut stack = vec![p.clone()];
-            while let Some(dir) = stack.pop() {
-                let rd = std::fs::read_dir(&dir)
-                    .map_err(|e| file_error(&dir, plant_rt::params::one_line(&e.to_string())))?;
-                for entry in rd.flatten() {
-                    let path = entry.path();
-                    let hidden = entry.file_name().to_string_lossy().starts_with('.');
-                    if hidden {
-                        continue;
-                    }
-                    if path.is_dir() {
-                        stack.push(path);
-                    } else if path.extension().is_some_and(|x| x == "toml")
-                        && has_expectations(&path)?
-                    {
-                        found.push(path);
-                    }
-                }
-            }
-        } else if p.is_file() {
-            if !has_expectations(p)? {
-                return Err(SpecError {
-                    file: p.display().to_string(),
-                    key: "expect".into(),
-                    reason: "no [expect] table: rig test runs scenarios with expectations".into(),
-                });
-            }
-            found.push(p.clone());
-        } else {
-            return Err(file_error(p, "no such file or folder".into()));
-        }
-    }
-    let mut ids: Vec<(String, PathBuf)> = found.into_iter().map(|p| (id_of(&p), p)).collect();
-    ids.sort();
-    ids.dedup_by(|a, b| a.0 == b.0);
-    Ok(ids.into_iter().map(|(_, p)| p).collect())
-}
-
-/// The test's name: its path without a leading `./`.
-pub fn id_of(p: &Path) -> String {
-    let s = p.display().to_string();
-    s.strip_prefix("./").map(String::from).unwrap_or(s)
-}
-
-/// Resolve (validate) a scenario file and read its expectations.
-pub fn load(
-    path: &Path,
-    index: usize,
-    sets: &[String],
-    require_golden: bool,
-) -> Result<TestCase, SpecError> {
-    let file = path.display().to_string();
-    let spec = crate::expect::resolve(&file, None, sets)?;
-    let text = std::fs::read_to_string(path).map_err(|e| file_error(path, e.to_string()))?;
-    let doc: toml::Table = toml::from_str(&text)
-        .map_err(|e| file_error(path, plant_rt::params::one_line(&e.to_string())))?;
-    let table = |k: &str| doc.get(k).and_then(|v| v.as_table());
-    let (expect, options) = parse_tables(&file, table("expect"), table("test"), require_golden)?
-        .ok_or_else(|| SpecError {
-            file: file.clone(),
-            key: "expect".into(),
-            reason: "no [expect] table".into(),
-        })?;
-    Ok(TestCase {
-        id: id_of(path),
-        path: path.to_path_buf(),
-        index,
-        scenario: spec.scenario,
-        controller: spec.controller,
-        expect,
-        options,
-    })
-}
 
 /// What one test run needs besides its case.
 #[derive(Debug, Clone)]
@@ -324,102 +201,6 @@ fn assessed_checks(case: &TestCase, cfg: &RunConfig, dir: &Path) -> Result<Vec<C
     let mut checks = a.checks();
     checks.extend(extra);
     Ok(checks)
-}
-
-/// The run's trace against a golden recording, signal by signal (as
-/// `rig inspect --diff`).
-fn check_golden(g: &crate::expect::Golden, trace: &Path, update: bool) -> Check {
-    let expectation = format!(
-        "trace.rrd == golden {} (rel_tol {:e}, abs_tol {:e})",
-        g.shown, g.rel_tol, g.abs_tol
-    );
-    if update {
-        if let Some(parent) = g.path.parent() {
-            let _ = std::fs::create_dir_all(parent);
-        }
-        return match std::fs::copy(trace, &g.path) {
-            Ok(_) => Check {
-                expectation,
-                measured: Value::from("updated"),
-                status: CheckStatus::Pass,
-                message: format!(
-                    "golden {} rewritten from this run (--update-golden)",
-                    g.path.display()
-                ),
-            },
-            Err(e) => Check::new(
-                expectation,
-                Value::Null,
-                false,
-                format!("--update-golden: cannot write {}: {e}", g.path.display()),
-            ),
-        };
-    }
-    let read = |p: &Path| {
-        viewer::rrd::read_trace(p).map_err(|e| {
-            format!(
-                "{}: {}",
-                p.display(),
-                plant_rt::params::one_line(&format!("{e:#}"))
-            )
-        })
-    };
-    let (a, b) = match (read(trace), read(&g.path)) {
-        (Ok(a), Ok(b)) => (a, b),
-        (Err(e), _) | (_, Err(e)) => {
-            return Check::new(
-                expectation,
-                Value::Null,
-                false,
-                format!("cannot compare: {e}"),
-            )
-        }
-    };
-    let mut d = viewer::diff::diff(&a, &b, g.rel_tol, g.abs_tol);
-    // The loops' timing reports (realtime and lockstep only) and the bus
-    // bookkeeping (`/bus/*`: the senders' own clocks, unstamped in-process)
-    // are not signals.
-    let signal = |entity: &str| !entity.starts_with("/timing") && !entity.starts_with("/bus");
-    d.series.retain(|s| signal(&s.entity));
-    d.missing_in_a.retain(|m| signal(m));
-    d.missing_in_b.retain(|m| signal(m));
-    let differing: Vec<&viewer::diff::SeriesDiff> = d.differing().collect();
-    let measured = Value::from(format!(
-        "{} of {} series differ",
-        differing.len(),
-        d.series.len()
-    ));
-    if d.is_equal() {
-        return Check::new(expectation, measured, true, String::new());
-    }
-    let mut why: Vec<String> = differing
-        .iter()
-        .take(3)
-        .map(|s| match s.worst {
-            Some(w) if s.out_of_tolerance > 0 => format!(
-                "{}/{}: max |Δ| {:e} at {:.3} s",
-                s.entity,
-                s.series,
-                s.max_abs_diff,
-                w.sim_time_ns as f64 * 1e-9
-            ),
-            _ => format!(
-                "{}/{}: {} vs {} samples",
-                s.entity, s.series, s.len_a, s.len_b
-            ),
-        })
-        .collect();
-    if differing.len() > 3 {
-        why.push(format!("{} more", differing.len() - 3));
-    }
-    if !d.missing_in_a.is_empty() || !d.missing_in_b.is_empty() {
-        why.push(format!(
-            "{} series only in the run, {} only in the golden",
-            d.missing_in_b.len(),
-            d.missing_in_a.len()
-        ));
-    }
-    Check::new(expectation, measured, false, why.join("; "))
 }
 
 #[cfg(test)]
