@@ -409,6 +409,33 @@ pub fn controller_names() -> String {
         .join(", ")
 }
 
+/// The run spec's file in a run folder. Written once per run, atomically
+/// (`rig run` in-process; the orchestrator for the processes, which read it
+/// with `--spec`), and read back through [`RunSpec`].
+pub const RUN_JSON: &str = "run.json";
+
+impl RunSpec {
+    /// Writes `DIR/run.json` atomically ([`hil_bus::files::write_atomic`]).
+    pub fn write_run_json(
+        &self,
+        dir: &Path,
+    ) -> Result<std::path::PathBuf, hil_bus::files::FileError> {
+        let path = dir.join(RUN_JSON);
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| hil_bus::files::FileError::new(&path, "serialise", e.into()))?;
+        hil_bus::files::write_atomic(&path, text.as_bytes())?;
+        Ok(path)
+    }
+
+    /// Reads a `run.json` back; the error names the file.
+    pub fn read_run_json(path: &Path) -> Result<RunSpec, hil_bus::files::ReadError> {
+        use hil_bus::files::ReadError;
+        let text = std::fs::read_to_string(path).map_err(|e| ReadError::io(path, e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| ReadError::parse(path, format!("not a run spec: {e}")))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -394,6 +394,32 @@ impl Summary {
         hil_bus::files::write_atomic(path, text.as_bytes())?;
         Ok(())
     }
+
+    /// Reads back what [`Summary::write`] wrote; the error names the file
+    /// (a missing one is [`ReadError::Io`](hil_bus::files::ReadError::Io)
+    /// with `NotFound`: see [`Summary::read_if_there`]).
+    pub fn read(path: &std::path::Path) -> Result<Summary, hil_bus::files::ReadError> {
+        use hil_bus::files::ReadError;
+        let text = std::fs::read_to_string(path).map_err(|e| ReadError::io(path, e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| ReadError::parse(path, format!("not a run summary: {e}")))
+    }
+
+    /// [`Summary::read`], `Ok(None)` when there is no such file (a run that
+    /// was stopped before it wrote one, a bare recording).
+    pub fn read_if_there(
+        path: &std::path::Path,
+    ) -> Result<Option<Summary>, hil_bus::files::ReadError> {
+        match Summary::read(path) {
+            Ok(s) => Ok(Some(s)),
+            Err(hil_bus::files::ReadError::Io { io, .. })
+                if io.kind() == std::io::ErrorKind::NotFound =>
+            {
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@ use serde_json::{json, Value};
 
 use crate::expect::{Check, CheckStatus};
 use crate::spec::RunSpec;
-use crate::summary::{Fault, Outcome, Summary, TimingBlock, TraceInfo};
+use crate::summary::{Summary, TimingBlock, TraceInfo};
 use crate::trace::RunTrace;
 
 /// What the caller needs from [`answer`].
@@ -101,10 +101,11 @@ pub fn table(rows: &[Row]) -> String {
     out
 }
 
-/// The recorded run's `summary.json`, if readable.
-fn recorded_summary(run_dir: &Path) -> Option<Value> {
-    let text = std::fs::read_to_string(run_dir.join("summary.json")).ok()?;
-    serde_json::from_str(&text).ok()
+/// The recorded run's `summary.json` (`None`: the run wrote none); a
+/// damaged one is bad input naming it.
+fn recorded_summary(run_dir: &Path) -> anyhow::Result<Option<Summary>> {
+    Summary::read_if_there(&run_dir.join("summary.json"))
+        .map_err(|e| crate::error::bad(e.to_string()))
 }
 
 /// Everything [`answer`] works from.
@@ -128,7 +129,7 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
     let after = w.replayed.analyse(w.spec);
     let rows = rows(&before.metrics, &after.metrics);
 
-    let recorded = recorded_summary(w.run_dir);
+    let recorded = recorded_summary(w.run_dir)?;
     let mut s = Summary::new(w.spec, "inprocess");
     s.metrics = after.metrics.clone();
     s.warnings = after.warnings.clone();
@@ -149,24 +150,13 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
         topics: Default::default(),
     };
     if let Some(r) = &recorded {
-        if let Some(o) = r
-            .get("outcome")
-            .and_then(Value::as_str)
-            .and_then(Outcome::parse)
-        {
-            s.outcome = o;
-        }
-        if let Some(f) = r
-            .get("faults")
-            .and_then(|f| serde_json::from_value::<Vec<Fault>>(f.clone()).ok())
-        {
-            s.faults = f;
-        }
+        s.outcome = r.outcome;
+        s.faults = r.faults.clone();
     }
     let mut doc = serde_json::to_value(&s)?;
     doc["what_if"] = json!({
         "recording": w.run_dir.display().to_string(),
-        "recorded_mode": recorded.as_ref().and_then(|r| r.get("mode").cloned()),
+        "recorded_mode": recorded.as_ref().map(|r| r.mode.clone()),
         "sets": w.sets,
     });
     hil_bus::files::write_atomic(

@@ -36,7 +36,9 @@ use hil_core::msg::{self, ProcessKind, RejectReason, TimingReport, Validate};
 use crate::trace::{SampleCounts, TraceWriter};
 
 /// How the rig runs; only lockstep changes what the viewer does (flow control).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     Realtime,
@@ -217,7 +219,7 @@ impl SeqCount {
 }
 
 /// Per-topic accounting of `viewer.json` (`topics.<topic>`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TopicCount {
     /// Numbered by the sender(s) up to the newest sample seen (`header.seq`).
     pub sent_seen: u64,
@@ -406,7 +408,7 @@ where
 }
 
 /// Why the run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EndReason {
     /// `rig/control` stop for this session.
@@ -426,7 +428,8 @@ pub enum EndReason {
 /// Topic maps are keyed by service name (`plant/state`, `plant/sensors`,
 /// `actuator/state`, `controller/command`, `controller/state`,
 /// `timing/report`, `rig/control`).
-#[derive(Debug, Clone, serde::Serialize)]
+/// Written by [`write_status`], read back (by the rig) with [`read_status`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Status {
     /// Plant-state rows written (one per plant tick) — `trace.samples`.
     pub samples: u64,
@@ -436,18 +439,18 @@ pub struct Status {
     pub counts: SampleCounts,
     /// Samples lost per data topic: numbered by the sender (`header.seq`)
     /// but never logged (= `topics.<topic>.dropped`).
-    pub dropped_by_topic: BTreeMap<&'static str, u64>,
+    pub dropped_by_topic: BTreeMap<String, u64>,
     /// Per data topic: sent (as numbered by the sender, up to the newest
     /// sample seen), logged, dropped, sender restarts.
-    pub topics: BTreeMap<&'static str, TopicCount>,
+    pub topics: BTreeMap<String, TopicCount>,
     /// Samples rejected by validation (wrong session, NaN/Inf, out of range).
-    pub rejected_by_topic: BTreeMap<&'static str, u64>,
+    pub rejected_by_topic: BTreeMap<String, u64>,
     /// Samples received (valid or not).
-    pub received_by_topic: BTreeMap<&'static str, u64>,
+    pub received_by_topic: BTreeMap<String, u64>,
     /// Samples whose tick was not newer than the newest seen (logged anyway).
-    pub late_by_topic: BTreeMap<&'static str, u64>,
+    pub late_by_topic: BTreeMap<String, u64>,
     /// Reason of the last rejection, for topics that had any.
-    pub last_reject_by_topic: BTreeMap<&'static str, String>,
+    pub last_reject_by_topic: BTreeMap<String, String>,
     /// First and last plant tick received (`null` without plant data).
     pub first_tick: Option<u64>,
     pub last_tick: Option<u64>,
@@ -808,18 +811,24 @@ fn build_status(
         error: error.map(|e| format!("{e:#}")),
     };
     for (name, s) in stats {
-        status.rejected_by_topic.insert(name, s.rejected);
-        status.received_by_topic.insert(name, s.received);
+        status
+            .rejected_by_topic
+            .insert(name.to_string(), s.rejected);
+        status
+            .received_by_topic
+            .insert(name.to_string(), s.received);
         if let Some(g) = s.gaps {
-            status.late_by_topic.insert(name, g.late());
+            status.late_by_topic.insert(name.to_string(), g.late());
         }
         if *name != topic::RigControl::SPEC.name {
             let c = s.count();
-            status.dropped_by_topic.insert(name, c.dropped);
-            status.topics.insert(name, c);
+            status.dropped_by_topic.insert(name.to_string(), c.dropped);
+            status.topics.insert(name.to_string(), c);
         }
         if let Some(r) = s.last_reject {
-            status.last_reject_by_topic.insert(name, r.to_string());
+            status
+                .last_reject_by_topic
+                .insert(name.to_string(), r.to_string());
         }
     }
     status
@@ -835,6 +844,14 @@ pub fn write_status(path: &Path, status: &Status) -> anyhow::Result<()> {
     json.push('\n');
     hil_bus::files::write_atomic(path, json.as_bytes())?;
     Ok(())
+}
+
+/// Reads back what [`write_status`] wrote; the error names the file (a
+/// missing file is [`ReadError::Io`] with `NotFound`).
+pub fn read_status(path: &Path) -> Result<Status, hil_bus::files::ReadError> {
+    use hil_bus::files::ReadError;
+    let text = std::fs::read_to_string(path).map_err(|e| ReadError::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| ReadError::parse(path, e))
 }
 
 #[cfg(test)]

@@ -30,10 +30,7 @@ pub fn spec_beside(
             )),
         ));
     };
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| bad(format!("{}: cannot read: {e}", path.display())))?;
-    let spec = serde_json::from_str(&text)
-        .map_err(|e| bad(format!("{}: not a run spec: {e}", path.display())))?;
+    let spec = crate::spec::RunSpec::read_run_json(&path).map_err(|e| bad(e.to_string()))?;
     Ok((spec, None))
 }
 

@@ -30,16 +30,15 @@ pub fn assess(a: &InspectArgs, t: &viewer::rrd::Trace, scenario: &str) -> anyhow
     };
     let mut asked = expect.asked(&test);
     // The recording's own summary.json, when beside it, gives the timing verdict.
-    let summary: Option<serde_json::Value> = a
-        .trace
-        .parent()
-        .map(|d| d.join("summary.json"))
-        .and_then(|p| std::fs::read_to_string(p).ok())
-        .and_then(|s| serde_json::from_str(&s).ok());
+    // None beside a bare recording; a damaged one is bad input naming it.
+    let summary = match a.trace.parent().map(|d| d.join("summary.json")) {
+        Some(p) => crate::summary::Summary::read_if_there(&p).map_err(|e| bad(e.to_string()))?,
+        None => None,
+    };
     let mode = summary
         .as_ref()
-        .and_then(|s| s["mode"].as_str())
-        .and_then(crate::expect::parse_mode);
+        .and_then(|s| crate::expect::parse_mode(&s.mode));
+    let summary = summary.map(|s| serde_json::to_value(&s)).transpose()?;
     if mode.is_none() {
         asked.timing = None;
     }

@@ -245,10 +245,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
-    std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
     let started = Instant::now();
     let (summary, trace) = match a.mode {
         Mode::Inprocess => {
+            // The processes' runs write it in `orchestrate` (they read it).
+            spec.write_run_json(&dir)?;
             let (trace, analysis) = run_inprocess(&spec)?;
             let mut s = Summary::of_inprocess(&spec, &trace, analysis).map_err(bad)?;
             let samples = write_rrd(

@@ -361,22 +361,30 @@ pub fn export_run(input: &Path, out: &Path) -> anyhow::Result<Vec<String>> {
     };
     let t = viewer::rrd::read_trace(&rrd)
         .map_err(|e| crate::error::bad(format!("{}: not a readable .rrd: {e}", rrd.display())))?;
-    let read_json = |name: &str| -> Option<serde_json::Value> {
-        let text = std::fs::read_to_string(dir?.join(name)).ok()?;
-        serde_json::from_str(&text).ok()
+    // run.json and summary.json belong to this recording only when they sit
+    // beside it; there, they are read through their types (a damaged one is
+    // bad input naming it, a missing one is simply not in the header).
+    let beside = dir.filter(|_| rrd.file_name().is_some_and(|f| f == "trace.rrd"));
+    let run_spec = match beside.map(|d| d.join(crate::spec::RUN_JSON)) {
+        Some(p) if p.exists() => {
+            let spec = crate::spec::RunSpec::read_run_json(&p)
+                .map_err(|e| crate::error::bad(e.to_string()))?;
+            Some(serde_json::to_value(&spec)?)
+        }
+        _ => None,
     };
-    // run.json belongs to this recording only when it sits beside it.
-    let beside = rrd.file_name().is_some_and(|f| f == "trace.rrd");
+    let summary = match beside {
+        Some(d) => crate::summary::Summary::read_if_there(&d.join("summary.json"))
+            .map_err(|e| crate::error::bad(e.to_string()))?,
+        None => None,
+    };
     let header = Header {
         recording_name: t
             .recording_name
             .clone()
             .unwrap_or_else(|| rrd.display().to_string()),
-        run_spec: beside.then(|| read_json("run.json")).flatten(),
-        mode: beside
-            .then(|| read_json("summary.json"))
-            .flatten()
-            .and_then(|s| s.get("mode").and_then(|m| m.as_str()).map(String::from)),
+        run_spec,
+        mode: summary.map(|s| s.mode),
     };
     write_mdf4(&t, &header, out)
 }

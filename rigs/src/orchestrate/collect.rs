@@ -112,26 +112,28 @@ fn external_verdict(s: &mut Summary, end_t_s: f64) {
 fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
     let status_path = dir.join("viewer.json");
     let mut problems: Vec<String> = Vec::new();
-    let status: serde_json::Value = match std::fs::read_to_string(&status_path) {
-        Ok(t) => serde_json::from_str(&t).unwrap_or_else(|e| {
-            problems.push(format!(
-                "{}: not valid: {e}: the trace counts (summary.trace) are unknown",
-                status_path.display()
-            ));
-            serde_json::Value::Null
-        }),
+    // Read through the type the logger wrote it with: a missing or damaged
+    // file is a `trace-incomplete` warning naming it, never counts of 0.
+    let status = match viewer::process::read_status(&status_path) {
+        Ok(st) => Some(st),
         Err(e) => {
+            let why = match &e {
+                hil_bus::files::ReadError::Io { .. } => "the logger wrote no status",
+                hil_bus::files::ReadError::Parse { .. } => "the logger's status is damaged",
+            };
             problems.push(format!(
-                "{}: {e}: the logger wrote no status, the trace counts (summary.trace) are unknown",
-                status_path.display()
+                "{e}: {why}, the trace counts (summary.trace) are unknown"
             ));
-            serde_json::Value::Null
+            None
         }
     };
-    let topics = trace_topics(dir, &status);
+    let topics = status
+        .as_ref()
+        .map(|st| trace_topics(dir, st))
+        .unwrap_or_default();
     s.trace = TraceInfo {
         path: "trace.rrd".into(),
-        samples: status.get("samples").and_then(|v| v.as_u64()).unwrap_or(0),
+        samples: status.as_ref().map_or(0, |st| st.samples),
         dropped: topics.values().map(|t| t.dropped).sum(),
         topics,
     };
@@ -275,7 +277,7 @@ fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
 /// logger wrote, and the difference.
 fn trace_topics(
     dir: &std::path::Path,
-    viewer_status: &serde_json::Value,
+    viewer_status: &viewer::process::Status,
 ) -> std::collections::BTreeMap<String, crate::summary::TopicTrace> {
     let mut sender_counts = std::collections::BTreeMap::<String, u64>::new();
     for p in ["plant", "actuator", "controller"] {
@@ -284,24 +286,18 @@ fn trace_topics(
         }
     }
     let mut out = std::collections::BTreeMap::new();
-    let Some(topics) = viewer_status.get("topics").and_then(|t| t.as_object()) else {
-        return out;
-    };
-    for (name, t) in topics {
-        let field = |k: &str| t.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
-        let logged = field("logged");
-        let restarts = field("restarts");
+    for (name, t) in &viewer_status.topics {
         // A restarted sender's status file holds only its last life's count.
         let sent = match sender_counts.get(name) {
-            Some(&n) if restarts == 0 => n.max(field("sent_seen")),
-            _ => field("sent_seen"),
+            Some(&n) if t.restarts == 0 => n.max(t.sent_seen),
+            _ => t.sent_seen,
         };
         out.insert(
             name.clone(),
             crate::summary::TopicTrace {
                 sent,
-                logged,
-                dropped: sent.saturating_sub(logged),
+                logged: t.logged,
+                dropped: sent.saturating_sub(t.logged),
             },
         );
     }

@@ -40,9 +40,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         .timing
         .cpu_dma_latency()
         .map(hil_bus::rt::request_cpu_dma_latency);
-    let spec_path = dir.join("run.json");
-    std::fs::write(&spec_path, serde_json::to_string_pretty(spec)?)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
+    let spec_path = spec.write_run_json(dir)?;
     // Status files of an earlier run in the same folder must not be read as this run's.
     for p in ["plant", "actuator", "controller"] {
         let _ = std::fs::remove_file(ProcessStatus::path(dir, p));

@@ -10,6 +10,7 @@ use super::recorded_spec::replay_spec;
 use super::trace_writer::write_trace;
 use crate::error::bad as bad_input;
 use crate::spec::RunSpec;
+use crate::summary::{Outcome, Summary};
 
 /// What `rig replay` was asked (the command line's flags, [`crate::cli`]).
 #[derive(Debug, Clone)]
@@ -57,22 +58,19 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
             rrd.display()
         )));
     }
-    let summary: Option<serde_json::Value> = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok());
-    let outcome = summary
-        .as_ref()
-        .and_then(|v| v.get("outcome").and_then(|o| o.as_str()).map(str::to_owned));
+    // The run's own summary (none: a run stopped before it wrote one); a
+    // damaged one is bad input, not an unknown outcome.
+    let summary =
+        Summary::read_if_there(&dir.join("summary.json")).map_err(|e| bad_input(e.to_string()))?;
+    let outcome = summary.as_ref().map(|s| s.outcome);
     // A refused run (an external process none of whose messages counted)
     // still ran the whole scenario.
-    let ran_to_end = |o: &str| o == "completed" || o == "refused";
-    let interrupted = outcome.as_deref().is_some_and(|o| !ran_to_end(o));
+    let ran_to_end = |o: Outcome| matches!(o, Outcome::Completed | Outcome::Refused);
+    let interrupted = outcome.is_some_and(|o| !ran_to_end(o));
     // A run that completed left a whole file (footer) with every plant row
     // its summary counts: anything less is a damaged copy, not a short run.
-    if outcome.as_deref().is_some_and(ran_to_end) {
-        let samples = summary
-            .as_ref()
-            .and_then(|v| v["trace"]["samples"].as_u64());
+    if outcome.is_some_and(ran_to_end) {
+        let samples = summary.as_ref().map(|s| s.trace.samples);
         if !t.has_footer || samples.is_some_and(|n| n != rec.plant.len() as u64) {
             return Err(bad_input(format!(
                 "{}: truncated: {} plant rows{}, the run's summary.json says {} (completed)",

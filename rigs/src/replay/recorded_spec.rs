@@ -12,11 +12,8 @@ pub(super) fn replay_spec(
     run_dir: &std::path::Path,
     sets: &[String],
 ) -> anyhow::Result<(RunSpec, bool)> {
-    let path = run_dir.join("run.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
-    let spec: RunSpec = serde_json::from_str(&text)
-        .map_err(|e| bad_input(format!("{}: not a run spec: {e}", path.display())))?;
+    let spec = RunSpec::read_run_json(&run_dir.join(crate::spec::RUN_JSON))
+        .map_err(|e| bad_input(e.to_string()))?;
     if sets.is_empty() {
         return Ok((spec, true));
     }

@@ -147,18 +147,17 @@ fn run_once(
     if let Err(e) = crate::cli::run(args) {
         return error(crate::error::one_line_error(&e));
     }
-    let summary: Value = match std::fs::read_to_string(dir.join("summary.json"))
-        .map_err(|e| e.to_string())
-        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
-    {
-        Ok(v) => v,
-        Err(e) => {
-            return error(format!(
-                "{}: unreadable: {e}",
-                dir.join("summary.json").display()
-            ))
-        }
+    // Through the type that wrote it; the checks then address its figures
+    // by their dotted paths in the same document.
+    let summary = match crate::summary::Summary::read(&dir.join("summary.json")) {
+        Ok(s) => s,
+        Err(e) => return error(e.to_string()),
     };
+    let summary = match serde_json::to_value(&summary) {
+        Ok(v) => v,
+        Err(e) => return error(format!("{}: {e}", dir.join("summary.json").display())),
+    };
+    let metrics = summary["metrics"].clone();
     let mut checks = case.expect.check(&summary);
     if let Some(g) = &case.expect.golden {
         checks.push(check_golden(g, &dir.join("trace.rrd"), cfg.update_golden));
@@ -171,12 +170,7 @@ fn run_once(
     }
     let failures = TestResult::failure_lines(&checks);
     let status = TestResult::status_of(&checks);
-    (
-        status,
-        failures,
-        checks,
-        summary.get("metrics").cloned().unwrap_or(Value::Null),
-    )
+    (status, failures, checks, metrics)
 }
 
 /// The checks of the run's `assess.json`; with `--update-golden` the
