@@ -9,6 +9,7 @@ mod bench;
 mod compare;
 mod inspect;
 mod inspect_assess;
+mod replay;
 
 use clap::Args;
 use controller_rt::ControllerKind;
@@ -244,10 +245,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
-    std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&spec)?)?;
     let started = Instant::now();
     let (summary, trace) = match a.mode {
         Mode::Inprocess => {
+            // The processes' runs write it in `orchestrate` (they read it).
+            spec.write_run_json(&dir)?;
             let (trace, analysis) = run_inprocess(&spec)?;
             let mut s = Summary::of_inprocess(&spec, &trace, analysis).map_err(bad)?;
             let samples = write_rrd(
@@ -481,6 +483,7 @@ pub use bench::bench;
 pub(crate) use compare::run_many;
 pub use compare::{compare, parse_sweep, sweep};
 pub use inspect::inspect;
+pub use replay::{replay, ReplayArgs};
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
     let mode: crate::bench::RoundTripMode =
