@@ -12,13 +12,20 @@
 //!
 //! Pure: no I/O, no clocks (time comes in with the inputs), no allocation in
 //! [`Ecu::step`].
+//!
+//! The control laws are one type each behind [`laws::Law`], found by name
+//! in [`laws::REGISTRY`]; the ECU around them (`ecu`) is the same for all.
 
-pub mod controllers;
+pub mod ecu;
+pub mod laws;
+pub mod params;
+pub mod shaper;
+pub mod variants;
 
-pub use controllers::{
-    resolve_controller, ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, EcuOutput,
-    EcuPhases, Eq36Friction, RuleBand, Variant, RIG_ADDITIONS, VARIANTS,
-};
+pub use ecu::{Calibration, Ecu, EcuInputs, EcuMode, EcuOutput};
+pub use laws::ControllerKind;
+pub use params::{ControllerParams, EcuPhases, Eq36Friction, RuleBand, RIG_ADDITIONS};
+pub use variants::{resolve_controller, Variant, VARIANTS};
 
 /// The ECU as a task speaking the bus's message types.
 pub mod task {
