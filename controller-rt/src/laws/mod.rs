@@ -84,8 +84,11 @@ pub struct Registered {
     pub describe: &'static str,
     /// Builds the law from the calibration and the `[controller]` options,
     /// once, when the ECU starts (or names the option it cannot take).
-    pub build: fn(&Calibration, &ControllerParams) -> Result<Box<dyn Law>, FieldError>,
+    pub build: BuildLaw,
 }
+
+/// A law's constructor: from the calibration and the `[controller]` options.
+pub type BuildLaw = fn(&Calibration, &ControllerParams) -> Result<Box<dyn Law>, FieldError>;
 
 /// Declares each law's module and lists it in [`REGISTRY`], in order.
 macro_rules! laws {
@@ -259,5 +262,84 @@ mod tests {
         assert_eq!(ControllerKind::parse("nope"), None);
         assert_eq!(ControllerKind::GainScheduled.name(), "gain-scheduled");
         assert_eq!(format!("{:?}", ControllerKind::RuleBased), "rule-based");
+    }
+
+    /// The diff of ARCHITECTURE.md's "How to add a controller" is what the
+    /// tree holds: its new file is `feed_forward.rs` line for line, its
+    /// registration line is in `laws!` — and that law, registered by that
+    /// line alone, is found by name and runs: on a tip-in it commands what
+    /// eq. 43 without the pulse commands (pulse with N′ = 0), bit for bit.
+    #[test]
+    fn the_architecture_example_is_this_tree_and_runs() {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+        let doc = std::fs::read_to_string(format!("{root}/ARCHITECTURE.md")).unwrap();
+        let section = &doc[doc
+            .find("### How to add a controller")
+            .expect("the section")..];
+        let diff = &section[section.find("```diff\n").expect("a diff block") + 8..];
+        let diff = &diff[..diff.find("```").unwrap()];
+        let files: Vec<&str> = diff.split("--- ").skip(1).collect();
+        assert_eq!(files.len(), 2, "a new file and the registry line");
+
+        // The new file, line for line.
+        let (head, body) = files[0].split_once("@@ -0,0 +1,").unwrap();
+        assert!(
+            head.contains("+++ b/controller-rt/src/laws/feed_forward.rs"),
+            "{head}"
+        );
+        let (count, body) = body.split_once(" @@\n").unwrap();
+        let added: Vec<&str> = body.lines().map(|l| l.strip_prefix('+').unwrap()).collect();
+        let file = include_str!("feed_forward.rs");
+        assert_eq!(added.join("\n") + "\n", file, "ARCHITECTURE.md's new file");
+        assert_eq!(count.parse::<usize>().unwrap(), file.lines().count());
+
+        // The registration line, inside `laws!` next to its context.
+        let (head, hunk) = files[1].split_once("@@ laws! {\n").unwrap();
+        assert!(
+            head.contains("+++ b/controller-rt/src/laws/mod.rs"),
+            "{head}"
+        );
+        let src = include_str!("mod.rs");
+        let block = &src[src.find("\nlaws! {\n").unwrap()..];
+        let block = &block[..block.find("\n}\n").unwrap() + 3];
+        let block_lines: Vec<&str> = block.lines().collect();
+        let mut plus = 0;
+        for line in hunk.lines() {
+            let (mark, text) = line.split_at(1);
+            assert!(mark == " " || mark == "+", "{line:?}");
+            plus += (mark == "+") as usize;
+            assert!(block_lines.contains(&text), "{text:?} not in laws!");
+        }
+        assert_eq!(plus, 1, "one registration line");
+
+        // Registered by that line: found by name, listed, and it runs.
+        let kind = ControllerKind::parse(feed_forward::LAW.name).unwrap();
+        assert!(ControllerKind::ALL.contains(&kind));
+        let plant = driveline::DrivelineParams::default();
+        let mut example = crate::Ecu::new(kind, &ControllerParams::default(), &plant, 2).unwrap();
+        let no_pulse = ControllerParams {
+            pulse_amplitude_n: 0.0,
+            ..Default::default()
+        };
+        let mut pulse = crate::Ecu::new(ControllerKind::Pulse, &no_pulse, &plant, 2).unwrap();
+        let mut active = 0;
+        for k in 0..400 {
+            let t = k as f64 * 0.01;
+            let demand = 10.0 + 80.0 * ((t - 0.5) / 0.1).clamp(0.0, 1.0);
+            let inp = EcuInputs {
+                ecu_time_s: t,
+                sample_time_s: t,
+                engine_speed_rad_s: 250.0,
+                wheel_speed_rad_s: 31.25,
+                vehicle_speed_mps: 10.0 + 0.5 * (t - 0.5).max(0.0),
+                engine_torque_demand_nm: demand,
+                engine_torque_nm: demand,
+                road_gradient_rad: 0.0,
+            };
+            let out = example.step(&inp);
+            assert_eq!(out, pulse.step(&inp), "at {t} s");
+            active += (out.mode == crate::EcuMode::Active) as usize;
+        }
+        assert!(active > 40, "active for {active} steps");
     }
 }
