@@ -9,7 +9,7 @@
 //! clamp-force limits ([`Calibration::clamp_for_torque`]).
 //!
 //! Adding a law: a file here with a `pub const LAW: Registered` and one line
-//! in [`laws!`] below (ARCHITECTURE.md, "How to add a controller").
+//! in `laws!` below (ARCHITECTURE.md, "How to add a controller").
 
 use crate::ecu::{Calibration, EcuInputs};
 use crate::params::ControllerParams;
