@@ -1,7 +1,7 @@
 //! The ECU's parameters (`[controller]` of a scenario): every value the
 //! paper leaves open with how it was chosen, every deviation an option.
 
-use hil_bus::error::FieldError;
+use hil_core::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Default ECU sample time [ms] (paper §3.7: the VW ECU runs at 0.01 s).

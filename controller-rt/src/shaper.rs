@@ -3,7 +3,7 @@
 //! lightly damped mode. The ECU feeds it every step; the shaping laws read it.
 
 use crate::params::ControllerParams;
-use hil_bus::error::FieldError;
+use hil_core::error::FieldError;
 use std::f64::consts::PI;
 
 /// Capacity of the demand history [ECU steps] (fixed: no allocation per step).

@@ -7,11 +7,11 @@ use controller_rt::{ControllerKind, ControllerParams, Ecu, EcuInputs, EcuMode, E
 use driveline::DrivelineParams;
 
 #[global_allocator]
-static ALLOC: hil_bus::alloc_count::CountingAllocator = hil_bus::alloc_count::CountingAllocator;
+static ALLOC: hil_core::alloc_count::CountingAllocator = hil_core::alloc_count::CountingAllocator;
 
 #[test]
 fn no_law_allocates_per_step() {
-    assert!(hil_bus::alloc_count::is_installed());
+    assert!(hil_core::alloc_count::is_installed());
     let plant = DrivelineParams::default();
     for ecu in [EcuPhases::Rig, EcuPhases::Paper] {
         let p = ControllerParams {
@@ -21,7 +21,7 @@ fn no_law_allocates_per_step() {
         for kind in ControllerKind::ALL {
             let mut e = Ecu::new(kind, &p, &plant, 2).unwrap();
             let mut modes = [false; 4];
-            let before = hil_bus::alloc_count::thread_allocations();
+            let before = hil_core::alloc_count::thread_allocations();
             for k in 0..1200 {
                 let t = k as f64 * 0.01;
                 // Tip-in at 1 s, tip-out at 7 s (800 Nm/s).
@@ -39,7 +39,7 @@ fn no_law_allocates_per_step() {
                 });
                 modes[out.mode as usize] = true;
             }
-            let n = hil_bus::alloc_count::thread_allocations() - before;
+            let n = hil_core::alloc_count::thread_allocations() - before;
             assert_eq!(
                 n, 0,
                 "{kind:?} ({ecu:?} ECU): {n} allocations in 1200 steps"

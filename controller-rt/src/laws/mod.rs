@@ -14,7 +14,7 @@
 use crate::ecu::{Calibration, EcuInputs};
 use crate::params::ControllerParams;
 use crate::shaper::ZvShaper;
-use hil_bus::error::FieldError;
+use hil_core::error::FieldError;
 
 /// What the ECU knows at this step, handed to the law.
 #[derive(Debug, Clone, Copy)]
