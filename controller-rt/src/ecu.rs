@@ -4,7 +4,7 @@
 //! clamp-force limits. The law itself (`crate::laws`) only decides the
 //! command while active.
 
-use crate::laws::{Actuation, ControllerKind, Law, Step};
+use crate::laws::{Actuation, ControllerKind, Law, LawOutput, Step};
 use crate::params::{ControllerParams, EcuPhases, Eq36Friction};
 use crate::shaper::ZvShaper;
 use driveline::engine;
@@ -407,7 +407,7 @@ impl Ecu {
                 self.handback_since = t;
             }
         }
-        let mut report = crate::laws::LawOutput::default();
+        let mut report = LawOutput::default();
         match self.mode {
             EcuMode::Idle => {
                 self.cmd.clamp_force_n = nominal;
