@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use hil_bus::services::{self, topic, Bus, Topic, TopicSubscriber};
 use hil_core::msg::{
-    self, ActuatorState, ClutchCommand, Header, Percentiles, RejectReason, Validate, ABI_VERSION,
+    self, ActuatorState, ClutchCommand, HasHeader, Percentiles, RejectReason, Validate, ABI_VERSION,
 };
 use iceoryx2::service::port_factory::PortFactory as _;
 use serde::{Deserialize, Serialize};
@@ -358,21 +358,15 @@ pub fn announce(dir: &Path, info: &ConnectInfo, quiet: bool) -> anyhow::Result<P
 /// controller periods) reacts on its own, earlier.
 pub const SILENCE: Duration = Duration::from_millis(100);
 
-trait Stamped: Copy + Validate + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static {
-    fn header(&self) -> &Header;
+/// What an external process publishes and the rig watches.
+trait Watched:
+    Copy + HasHeader + Validate + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static
+{
 }
-impl Stamped for ClutchCommand {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
-impl Stamped for ActuatorState {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
+impl Watched for ClutchCommand {}
+impl Watched for ActuatorState {}
 
-struct Watch<T: Stamped> {
+struct Watch<T: Watched> {
     sub: TopicSubscriber<T>,
     report: ExternalReport,
     ages_ns: Vec<u64>,
@@ -382,7 +376,7 @@ struct Watch<T: Stamped> {
     silent: bool,
 }
 
-impl<T: Stamped> Watch<T> {
+impl<T: Watched> Watch<T> {
     fn new(sub: TopicSubscriber<T>, report: ExternalReport) -> Self {
         Watch {
             sub,
@@ -395,7 +389,7 @@ impl<T: Stamped> Watch<T> {
     }
 }
 
-impl<T: Stamped> Watch<T> {
+impl<T: Watched> Watch<T> {
     /// Drains the subscriber; returns a fault (kind, detail) when a silence starts or ends.
     fn poll(&mut self, session: u64, now: Instant) -> Option<(FaultKind, String)> {
         loop {

@@ -34,7 +34,8 @@ use crate::link::{
     COMMAND_LINK_CAPACITY, SENSOR_LINK_CAPACITY,
 };
 use crate::msg::{
-    ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
+    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
+    Sensors,
 };
 use crate::topology::{LinkId, Topology};
 
@@ -109,36 +110,6 @@ pub struct ControllerOut {
     pub state: Option<ControllerState>,
 }
 
-/// Messages that carry the producer's tick.
-pub trait Stamped: Copy {
-    fn header(&self) -> &Header;
-}
-impl Stamped for PlantState {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
-impl Stamped for ControllerState {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
-impl Stamped for Sensors {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
-impl Stamped for ClutchCommand {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
-impl Stamped for ActuatorState {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
-
 /// When a received message was sent, as the receiver's link sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Arrival {
@@ -152,12 +123,12 @@ pub enum Arrival {
 /// One receiving end: the fault-injecting link plus its lag. The only place
 /// the visibility rule is applied.
 #[derive(Debug, Clone)]
-pub struct Inbound<T: Corruptible + Stamped, const CAP: usize> {
+pub struct Inbound<T: Corruptible + HasHeader + Copy, const CAP: usize> {
     link: Link<T, CAP>,
     lag_ticks: u64,
 }
 
-impl<T: Corruptible + Stamped, const CAP: usize> Inbound<T, CAP> {
+impl<T: Corruptible + HasHeader + Copy, const CAP: usize> Inbound<T, CAP> {
     pub fn new(faults: &LinkFaults, tick_s: f64, lag_ticks: u64) -> Result<Self, FieldError> {
         Ok(Inbound {
             link: Link::new(faults, tick_s)?,
@@ -199,7 +170,7 @@ pub struct PlantInbound {
 
 /// The inbound end of topology link `id`: its faults and its lag. Errors
 /// name the `links.<section>` key.
-fn inbound<T: Corruptible + Stamped, const CAP: usize>(
+fn inbound<T: Corruptible + HasHeader + Copy, const CAP: usize>(
     topology: &Topology,
     links: &Links,
     tick_s: f64,

@@ -5,8 +5,8 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use hil_core::msg::HasHeader;
 use hil_core::msg::{ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors};
-use hil_core::schedule::Stamped;
 use hil_core::signals::{self, Group, Kind, Signal};
 
 use crate::trace::RunTrace;
@@ -52,7 +52,7 @@ pub(super) trait GroupPart {
     fn write_cells(&self, i: Option<usize>, out: &mut dyn Write) -> std::io::Result<()>;
 }
 
-impl<T: Stamped + 'static> GroupPart for Part<'_, T> {
+impl<T: HasHeader + Copy + 'static> GroupPart for Part<'_, T> {
     fn len(&self) -> usize {
         self.items.len()
     }
