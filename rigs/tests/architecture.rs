@@ -1,0 +1,116 @@
+//! ARCHITECTURE.md is read by people who cannot read the code: every file
+//! or folder it names exists, every `Type::function` its how-to sections
+//! name is defined, and the crate layering it states holds.
+
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn doc() -> String {
+    std::fs::read_to_string(root().join("ARCHITECTURE.md")).unwrap()
+}
+
+/// The `…` spans of `text`.
+fn code_spans(text: &str) -> Vec<&str> {
+    text.split('`').skip(1).step_by(2).collect()
+}
+
+const TOP: [&str; 10] = [
+    "bus/",
+    "plant-rt/",
+    "actuator-model/",
+    "controller-rt/",
+    "viewer/",
+    "rigs/",
+    "tests/",
+    "docs/",
+    "examples/",
+    "scripts/",
+];
+
+#[test]
+fn every_path_it_names_exists() {
+    let doc = doc();
+    let missing: Vec<&str> = code_spans(&doc)
+        .into_iter()
+        .filter(|s| TOP.iter().any(|t| s.starts_with(t)) && !s.contains(' '))
+        .filter(|s| !root().join(s).exists())
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "ARCHITECTURE.md names missing paths: {missing:?}"
+    );
+}
+
+fn sources(dir: &Path, out: &mut String) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if p.is_dir() && name != "target" && !name.starts_with('.') {
+            sources(&p, out);
+        } else if name.ends_with(".rs") {
+            out.push_str(&std::fs::read_to_string(&p).unwrap());
+        }
+    }
+}
+
+#[test]
+fn every_function_the_how_to_sections_name_is_defined() {
+    let doc = doc();
+    let how_to = &doc[doc.find("## How to add").expect("a how-to section")..];
+    let mut src = String::new();
+    for d in [
+        "bus",
+        "plant-rt",
+        "actuator-model",
+        "controller-rt",
+        "rigs",
+        "viewer",
+    ] {
+        sources(&root().join(d), &mut src);
+    }
+    let mut checked = 0;
+    for span in code_spans(how_to) {
+        let Some((ty, f)) = span.split_once("::") else {
+            continue;
+        };
+        if !ty.chars().next().is_some_and(|c| c.is_ascii_uppercase())
+            || !f.chars().all(|c| c.is_ascii_lowercase() || c == '_')
+            || f.is_empty()
+        {
+            continue;
+        }
+        checked += 1;
+        assert!(
+            src.contains(&format!("fn {f}(")) || src.contains(&format!("fn {f}<")),
+            "ARCHITECTURE.md names `{span}`, but no `fn {f}` exists"
+        );
+    }
+    assert!(checked >= 4, "only {checked} functions checked");
+}
+
+/// The model crates and the ECU library build without the transport.
+#[test]
+fn the_model_crates_do_not_depend_on_the_transport() {
+    for krate in [
+        "bus/core",
+        "plant-rt/driveline",
+        "plant-rt",
+        "actuator-model",
+        "controller-rt",
+    ] {
+        let manifest = std::fs::read_to_string(root().join(krate).join("Cargo.toml")).unwrap();
+        let deps = manifest
+            .split("\n[")
+            .filter(|sec| sec.starts_with("dependencies]"))
+            .collect::<String>();
+        for forbidden in ["hil-bus", "iceoryx2 ", "iceoryx2.", "iceoryx2 =", "rerun"] {
+            assert!(
+                !deps.lines().any(|l| l.trim_start().starts_with(forbidden)),
+                "{krate} depends on {forbidden}: {deps}"
+            );
+        }
+    }
+}
