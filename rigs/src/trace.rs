@@ -15,6 +15,21 @@ pub struct RunTrace {
     pub commands: Vec<ClutchCommand>,
 }
 
+impl RunTrace {
+    /// Every message, topic by topic (the order the logger writes a batch
+    /// in: plant state, sensors, actuator, command, controller).
+    pub fn messages(&self) -> impl Iterator<Item = hil_core::system::Message> + '_ {
+        use hil_core::system::Message;
+        self.plant
+            .iter()
+            .map(|m| Message::PlantState(*m))
+            .chain(self.sensors.iter().map(|m| Message::Sensors(*m)))
+            .chain(self.actuator.iter().map(|m| Message::ActuatorState(*m)))
+            .chain(self.commands.iter().map(|m| Message::Command(*m)))
+            .chain(self.controller.iter().map(|m| Message::ControllerState(*m)))
+    }
+}
+
 /// Write the in-memory trace of an inprocess run to `.rrd`, named `name`
 /// in the viewer ([`viewer::trace::recording_name`]).
 pub fn write_rrd(
@@ -32,18 +47,19 @@ pub fn write_rrd(
             ..Default::default()
         },
     )?;
+    use hil_core::system::Message;
     let (mut c, mut m) = (0, 0);
     for (k, p) in trace.plant.iter().enumerate() {
-        w.plant_state(p)?;
-        w.sensors(&trace.sensors[k])?;
-        w.actuator(&trace.actuator[k])?;
+        w.message(&Message::PlantState(*p))?;
+        w.message(&Message::Sensors(trace.sensors[k]))?;
+        w.message(&Message::ActuatorState(trace.actuator[k]))?;
         while c < trace.controller.len() && trace.controller[c].header.tick <= p.header.tick {
-            w.controller(&trace.controller[c])?;
+            w.message(&Message::ControllerState(trace.controller[c]))?;
             c += 1;
         }
         // Commands include the hold commands sent before the first sample.
         while m < trace.commands.len() && trace.commands[m].header.tick <= p.header.tick {
-            w.command(&trace.commands[m])?;
+            w.message(&Message::Command(trace.commands[m]))?;
             m += 1;
         }
     }

@@ -31,7 +31,7 @@ use hil_bus::services::{
     CONTROLLER_EVERY_TICKS, VIEWER_ACK_EVERY_TICKS,
 };
 use hil_bus::shutdown;
-use hil_core::msg::{self, ProcessKind, RejectReason, TimingReport, Validate};
+use hil_core::msg::{self, RejectReason, TimingReport, Validate};
 
 use crate::trace::{SampleCounts, TraceWriter};
 
@@ -517,29 +517,21 @@ impl Viewer {
         }
 
         let w = &mut self.writer;
+        use hil_core::system::Message;
         for p in &st.plant.batch {
-            w.plant_state(p)?;
-            if p.overrun == 1 {
-                w.mark_overrun(ProcessKind::Plant, p.header.tick, p.header.sim_time_ns)?;
-            }
+            w.message(&Message::PlantState(*p))?;
         }
         for v in &st.sensors.batch {
-            w.sensors(v)?;
+            w.message(&Message::Sensors(*v))?;
         }
         for a in &st.actuator.batch {
-            w.actuator(a)?;
-            if a.overrun == 1 {
-                w.mark_overrun(ProcessKind::Actuator, a.header.tick, a.header.sim_time_ns)?;
-            }
+            w.message(&Message::ActuatorState(*a))?;
         }
         for c in &st.command.batch {
-            w.command(c)?;
+            w.message(&Message::Command(*c))?;
         }
         for c in &st.controller.batch {
-            w.controller(c)?;
-            if c.overrun == 1 {
-                w.mark_overrun(ProcessKind::Controller, c.header.tick, c.header.sim_time_ns)?;
-            }
+            w.message(&Message::ControllerState(*c))?;
         }
         for t in &st.timing.batch {
             w.timing(t)?;

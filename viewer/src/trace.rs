@@ -768,3 +768,41 @@ mod tests {
         }
     }
 }
+
+/// The one message → trace mapping: every writer of a trace (the logger,
+/// `rig run --mode inprocess`, `rig replay`) goes through it.
+impl TraceWriter {
+    /// Log `msg` on its entity; a message whose producer missed the previous
+    /// deadline (`overrun = 1`) also gets its overrun marker.
+    pub fn message(&mut self, msg: &hil_core::system::Message) -> Result<(), TraceError> {
+        use hil_core::system::Message;
+        let overrun =
+            |o: u32, h: &hil_core::msg::Header, p| (o == 1).then_some((p, h.tick, h.sim_time_ns));
+        let mark = match msg {
+            Message::PlantState(p) => {
+                self.plant_state(p)?;
+                overrun(p.overrun, &p.header, ProcessKind::Plant)
+            }
+            Message::Sensors(s) => {
+                self.sensors(s)?;
+                None
+            }
+            Message::ActuatorState(a) => {
+                self.actuator(a)?;
+                overrun(a.overrun, &a.header, ProcessKind::Actuator)
+            }
+            Message::Command(c) => {
+                self.command(c)?;
+                None
+            }
+            Message::ControllerState(c) => {
+                self.controller(c)?;
+                overrun(c.overrun, &c.header, ProcessKind::Controller)
+            }
+        };
+        if let Some((process, tick, sim_time_ns)) = mark {
+            self.mark_overrun(process, tick, sim_time_ns)?;
+        }
+        Ok(())
+    }
+}
