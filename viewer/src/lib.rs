@@ -5,6 +5,9 @@
 //!   `tick` timelines, named series with units, flushed for crash safety).
 //! - [`rrd`]: [`read_trace`] reads such a file back into plain columns
 //!   (also a file whose writer was killed), [`summary`] for `rig inspect`.
+//! - [`blueprint`]: the layout the Rerun viewer opens a recording with (the
+//!   paper figures on the run's event, legends of just what they plot).
+//! - [`event`]: the driver's event of a run and the window around it.
 //! - [`diff`]: [`diff()`] compares two traces signal by signal.
 //! - [`overlay`]: the `compare.rrd` of a baseline comparison (both runs and the tolerance bands).
 //! - [`process`]: the `viewer` process (binary `viewer`): subscribes to a rig
@@ -13,8 +16,10 @@
 //!
 //! Only this crate depends on Rerun; the real-time processes never do.
 
+pub mod blueprint;
 pub mod diff;
 pub mod error;
+pub mod event;
 pub mod overlay;
 pub mod process;
 pub mod rrd;

@@ -270,7 +270,12 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
                     }
                     continue;
                 }
-                let acc = accs.entry(chunk.entity_path().to_string()).or_default();
+                let path = chunk.entity_path().to_string();
+                // The paper figures' copies (`crate::blueprint`) repeat signals read here.
+                if path.starts_with(crate::blueprint::FIGURES) {
+                    continue;
+                }
+                let acc = accs.entry(path).or_default();
                 if !add_chunk(acc, &chunk, &sim_time, &tick) {
                     trace.skipped_chunks += 1;
                 }

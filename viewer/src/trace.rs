@@ -22,6 +22,11 @@
 //!   its own tick, so nothing collides on any timeline.
 //! - the bus bookkeeping (`seq`, `sent`, the consumption map) under `/bus/…`
 //!   ([`signals::bus_groups`]), on the same rows as the signals.
+//! - with the blueprint on: copies of the series each paper figure plots,
+//!   `/figures/<figure>/<group>` on `sim_time` and `tick` (why:
+//!   [`crate::blueprint`]; [`crate::read_trace`] leaves them out), and the
+//!   blueprint itself, sent twice: at the start, and by
+//!   [`TraceWriter::finish`] with the figures opening on the run's event.
 //!
 //! Why columns in blocks: one `send_columns` call makes one chunk, so rows are
 //! buffered per group in buffers allocated once up front and sent every
@@ -41,8 +46,10 @@ use hil_bus::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
     TimingReport,
 };
+use crate::blueprint::{self, Span};
+use crate::event::{event_window_ns, EventDetector};
 use hil_bus::signals::{self, AnyGroup, Group, MAX_SIGNALS};
-use rerun::blueprint::{Blueprint, ContainerLike, Grid, Tabs, TimeSeriesView};
+use rerun::components::Color;
 use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
 
 /// Rerun application id of every clutch-hil recording.
@@ -130,7 +137,9 @@ enum Style {
 /// Column buffers of one entity, allocated once for `capacity` rows.
 struct Block {
     entity: EntityPath,
-    names: Vec<&'static str>,
+    names: Vec<String>,
+    /// Explicit series colours (the paper figures' copies), else Rerun's.
+    colors: Option<Vec<Color>>,
     style: Style,
     capacity: usize,
     sim_time_ns: Vec<i64>,
@@ -147,16 +156,18 @@ struct Block {
 }
 
 impl Block {
-    fn new(
+    fn new<S: Into<String>>(
         entity: impl Into<EntityPath>,
-        names: Vec<&'static str>,
+        names: Vec<S>,
         style: Style,
         capacity: usize,
     ) -> Self {
+        let names: Vec<String> = names.into_iter().map(Into::into).collect();
         let width = names.len();
         Self {
             entity: entity.into(),
             names,
+            colors: None,
             style,
             capacity,
             sim_time_ns: Vec::with_capacity(capacity),
@@ -241,14 +252,17 @@ impl Block {
 
     fn log_names(&mut self, rec: &RecordingStream) -> Result<(), TraceError> {
         match self.style {
-            Style::Lines => rec.log_static(
-                self.entity.clone(),
-                &SeriesLines::new().with_names(self.names.iter().copied()),
-            ),
+            Style::Lines => {
+                let mut lines = SeriesLines::new().with_names(self.names.iter().cloned());
+                if let Some(c) = &self.colors {
+                    lines = lines.with_colors(c.iter().copied());
+                }
+                rec.log_static(self.entity.clone(), &lines)
+            }
             Style::Points => rec.log_static(
                 self.entity.clone(),
                 &rerun::SeriesPoints::new()
-                    .with_names(self.names.iter().copied())
+                    .with_names(self.names.iter().cloned())
                     .with_markers([rerun::components::MarkerShape::Cross]),
             ),
         }
@@ -312,6 +326,107 @@ impl Block {
     }
 }
 
+/// The copy of one part of a paper figure ([`crate::blueprint`]): some
+/// columns of a signal group, at its rows.
+struct FigurePart {
+    /// Entity of the source group, e.g. `/clutch`.
+    source: &'static str,
+    columns: Vec<usize>,
+    /// Index of its figure in [`blueprint::paper_figures`].
+    figure: usize,
+    block: Block,
+}
+
+/// Width of an [`Extent`] bin at first [ns], and the most bins it keeps
+/// (then it halves its resolution): bounded memory for any run length.
+const EXTENT_BIN_NS: i64 = 20_000_000;
+const EXTENT_MAX_BINS: usize = 4096;
+
+/// The range of a figure's values over time, in bins: where its legend
+/// can go without covering a curve ([`blueprint::place`]).
+struct Extent {
+    bin_ns: i64,
+    bins: Vec<(f64, f64)>,
+}
+
+impl Extent {
+    fn new() -> Self {
+        Self {
+            bin_ns: EXTENT_BIN_NS,
+            bins: Vec::new(),
+        }
+    }
+
+    fn add(&mut self, t_ns: i64, v: f64) {
+        if !v.is_finite() || t_ns < 0 {
+            return;
+        }
+        while (t_ns / self.bin_ns) as usize >= EXTENT_MAX_BINS && self.bin_ns < i64::MAX / 4 {
+            self.bins = self
+                .bins
+                .chunks(2)
+                .map(|c| c.iter().fold(EMPTY_BIN, |a, b| (a.0.min(b.0), a.1.max(b.1))))
+                .collect();
+            self.bin_ns *= 2;
+        }
+        let i = ((t_ns / self.bin_ns) as usize).min(EXTENT_MAX_BINS - 1);
+        if self.bins.len() <= i {
+            self.bins.resize(i + 1, EMPTY_BIN);
+        }
+        let b = &mut self.bins[i];
+        *b = (b.0.min(v), b.1.max(v));
+    }
+
+    fn spans(&self) -> Vec<Span> {
+        (0_i64..)
+            .zip(&self.bins)
+            .filter(|(_, b)| b.0 <= b.1)
+            .map(|(i, b)| Span {
+                t0_ns: i * self.bin_ns,
+                t1_ns: (i + 1) * self.bin_ns,
+                lo: b.0,
+                hi: b.1,
+            })
+            .collect()
+    }
+}
+
+const EMPTY_BIN: (f64, f64) = (f64::INFINITY, f64::NEG_INFINITY);
+
+/// Copies `cells` (a row of the group at `source`) into the figure parts
+/// that plot some of its columns.
+fn copy_to_figures(
+    rec: &RecordingStream,
+    parts: &mut [FigurePart],
+    extents: &mut [Extent],
+    source: &str,
+    header: &Header,
+    cells: &[f64],
+) -> Result<(), TraceError> {
+    let t = i64::try_from(header.sim_time_ns).unwrap_or(i64::MAX);
+    for part in parts.iter_mut().filter(|p| p.source == source) {
+        let mut row = [0.0; MAX_SIGNALS];
+        for (cell, &c) in row.iter_mut().zip(&part.columns) {
+            *cell = cells[c];
+            extents[part.figure].add(t, *cell);
+        }
+        let width = part.columns.len();
+        part.block
+            .push_at(rec, header.tick, header.sim_time_ns, &row[..width], None)?;
+    }
+    Ok(())
+}
+
+/// Distinct line colours of a figure's series (matplotlib's "tab10").
+const FIGURE_COLOURS: [(u8, u8, u8); 6] = [
+    (31, 119, 180),
+    (214, 39, 40),
+    (44, 160, 44),
+    (255, 127, 14),
+    (148, 103, 189),
+    (140, 86, 75),
+];
+
 /// Writes a clutch-hil trace to an `.rrd` file. See the [module docs](self).
 ///
 /// Methods take `&mut self`: one writer, fed by the viewer's receive loop.
@@ -334,6 +449,13 @@ pub struct TraceWriter {
     /// Per process, created on its first report (low rate).
     timing: Vec<(u32, Block)>,
     overruns: Vec<(ProcessKind, Block)>,
+    /// The paper figures' copies of their series and their extents
+    /// (empty without a blueprint).
+    figure_parts: Vec<FigurePart>,
+    extents: Vec<Extent>,
+    /// The driver's event, for the window the figures open on.
+    event: EventDetector,
+    blueprint: bool,
     counts: SampleCounts,
     /// Dropped last (fields drop in declaration order), after the blocks were
     /// sent by `Drop`; dropping it writes the footer.
@@ -363,9 +485,6 @@ impl TraceWriter {
             .recording_id(recording_id)
             // The logger's whole job is the file: ignore a `RERUN=off` in the environment.
             .enabled(true);
-        if options.blueprint {
-            builder = builder.with_default_blueprint(default_blueprint());
-        }
         if let Some(name) = &options.recording_name {
             // An explicit recording id turns the properties chunk off in the
             // SDK (the viewer then lists the run as `<unknown>`): back on.
@@ -378,8 +497,38 @@ impl TraceWriter {
         // `log_static` would otherwise stamp wall-clock time; traces must be reproducible.
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
+        if options.blueprint {
+            // The layout before the event is known; `finish` sends the final one.
+            blueprint::send(&rec, &blueprint::trace_layout(None))?;
+        }
 
         let n = options.block_rows;
+        let mut figure_parts = Vec::new();
+        let mut extents = Vec::new();
+        if options.blueprint {
+            for (i, fig) in blueprint::paper_figures().iter().enumerate() {
+                extents.push(Extent::new());
+                let mut colour = FIGURE_COLOURS.iter().cycle();
+                for (((group, _), columns), labels) in
+                    fig.parts.iter().zip(fig.columns()).zip(fig.labels())
+                {
+                    let mut block = Block::new(fig.entity(*group), labels, Style::Lines, n);
+                    block.colors = Some(
+                        columns
+                            .iter()
+                            .zip(&mut colour)
+                            .map(|(_, &(r, g, b))| Color::from_rgb(r, g, b))
+                            .collect(),
+                    );
+                    figure_parts.push(FigurePart {
+                        source: group.entity(),
+                        columns,
+                        figure: i,
+                        block,
+                    });
+                }
+            }
+        }
         let block = |g: &dyn AnyGroup, own: Own| {
             Block::new(g.entity(), g.series_names(), Style::Lines, n).owned_by(own)
         };
@@ -405,6 +554,10 @@ impl TraceWriter {
             clock_origin_ns: None,
             timing: Vec::new(),
             overruns: Vec::new(),
+            figure_parts,
+            extents,
+            event: EventDetector::new(),
+            blueprint: options.blueprint,
             counts: SampleCounts::default(),
             rec,
         })
@@ -438,8 +591,18 @@ impl TraceWriter {
     /// `/driveline` and `/plant` ([`signals::PLANT`]).
     pub fn plant_state(&mut self, s: &PlantState) -> Result<(), TraceError> {
         let o = self.clock_origin_ns;
+        let mut row = [0.0; MAX_SIGNALS];
         for (block, group) in self.plant.iter_mut().zip(signals::PLANT) {
-            block.push_msg(&self.rec, group, &s.header, s, o)?;
+            let cells = group.fill(s, &mut row);
+            block.push(&self.rec, &s.header, cells, o)?;
+            copy_to_figures(
+                &self.rec,
+                &mut self.figure_parts,
+                &mut self.extents,
+                group.entity,
+                &s.header,
+                cells,
+            )?;
         }
         self.bus[0].push_msg(&self.rec, &signals::PLANT_BUS, &s.header, s, o)?;
         self.counts.plant += 1;
@@ -451,6 +614,10 @@ impl TraceWriter {
         let o = self.clock_origin_ns;
         self.sensors
             .push_msg(&self.rec, &signals::SENSORS, &s.header, s, o)?;
+        self.event.push(
+            i64::try_from(s.header.sim_time_ns).unwrap_or(i64::MAX),
+            s.engine_torque_demand_nm,
+        );
         self.bus[1].push_msg(&self.rec, &signals::SENSORS_BUS, &s.header, s, o)?;
         self.counts.sensors += 1;
         Ok(())
@@ -459,8 +626,17 @@ impl TraceWriter {
     /// Logs the actuator state into `/actuator`.
     pub fn actuator(&mut self, s: &ActuatorState) -> Result<(), TraceError> {
         let o = self.clock_origin_ns;
-        self.actuator
-            .push_msg(&self.rec, &signals::ACTUATOR, &s.header, s, o)?;
+        let mut row = [0.0; MAX_SIGNALS];
+        let cells = signals::ACTUATOR.fill(s, &mut row);
+        self.actuator.push(&self.rec, &s.header, cells, o)?;
+        copy_to_figures(
+            &self.rec,
+            &mut self.figure_parts,
+            &mut self.extents,
+            signals::ACTUATOR.entity,
+            &s.header,
+            cells,
+        )?;
         self.bus[2].push_msg(&self.rec, &signals::ACTUATOR_BUS, &s.header, s, o)?;
         self.counts.actuator += 1;
         Ok(())
@@ -485,6 +661,14 @@ impl TraceWriter {
         let cells = signals::CONTROLLER.fill(s, &mut row);
         self.controller
             .push_cycle(&self.rec, &s.header, cycle, cells, o)?;
+        copy_to_figures(
+            &self.rec,
+            &mut self.figure_parts,
+            &mut self.extents,
+            signals::CONTROLLER.entity,
+            &s.header,
+            cells,
+        )?;
         let cells = signals::CONTROLLER_BUS.fill(s, &mut row);
         self.bus[4].push_cycle(&self.rec, &s.header, cycle, cells, o)?;
         self.counts.controller += 1;
@@ -570,6 +754,24 @@ impl TraceWriter {
             .chain(self.bus.iter_mut())
             .chain(self.timing.iter_mut().map(|(_, b)| b))
             .chain(self.overruns.iter_mut().map(|(_, b)| b))
+            .chain(self.figure_parts.iter_mut().map(|p| &mut p.block))
+    }
+
+    /// Where each paper figure opens: on the window around the driver's
+    /// event ([`crate::event`]) if the run has one, else the whole run; the
+    /// legend where it covers no curve of the figure.
+    pub fn placements(&self) -> Vec<blueprint::Placement> {
+        let window = self.event.event_ns().map(event_window_ns);
+        blueprint::paper_figures()
+            .iter()
+            .zip(&self.extents)
+            .map(|(fig, e)| blueprint::place(&e.spans(), window, &fig.labels().concat()))
+            .collect()
+    }
+
+    /// Time of the driver's event so far [ns] ([`crate::event`]).
+    pub fn event_ns(&self) -> Option<i64> {
+        self.event.event_ns()
     }
 
     fn send_all(&mut self) -> Result<(), TraceError> {
@@ -599,6 +801,10 @@ impl TraceWriter {
     /// final counts. (Dropping the writer does the same but cannot report
     /// errors.)
     pub fn finish(mut self) -> Result<SampleCounts, TraceError> {
+        if self.blueprint {
+            let placements = self.placements();
+            blueprint::send(&self.rec, &blueprint::trace_layout(Some(&placements)))?;
+        }
         self.flush()?;
         let counts = self.counts;
         // Drop of the last `RecordingStream` handle joins the SDK threads; the
@@ -621,150 +827,9 @@ impl Drop for TraceWriter {
     }
 }
 
-/// Visibility mask selecting `wanted` (names with or without unit) of `group`.
-fn only(group: &dyn AnyGroup, wanted: &[&str]) -> SeriesLines {
-    let mask: Vec<bool> = group
-        .series_names()
-        .iter()
-        .map(|s| wanted.iter().any(|w| *w == *s || *w == strip_unit(s)))
-        .collect();
-    SeriesLines::new().with_visible_series(mask)
+/// The default layout (see [`crate::blueprint::trace_layout`]): the paper
+/// figures, every signal group, timing; before the run's event is known.
+pub fn default_blueprint() -> rerun::blueprint::Blueprint {
+    blueprint::trace_layout(None).blueprint
 }
 
-/// One time-series view showing the `wanted` series of each listed group.
-fn figure(name: &str, parts: &[(&dyn AnyGroup, &[&str])]) -> ContainerLike {
-    let mut view = TimeSeriesView::new(name)
-        .with_origin("/")
-        .with_contents(parts.iter().map(|(g, _)| g.entity().to_owned()));
-    for (group, wanted) in parts {
-        view = view.with_override(group.entity(), &only(*group, wanted));
-    }
-    view.into()
-}
-
-/// The paper-layout figures: (title with its unit, the series of each
-/// group it shows). Written once for the blueprint and for the test that
-/// checks every name against the signal schema and every title's unit
-/// against its series' units (in release too).
-type FigureParts = Vec<(&'static dyn AnyGroup, &'static [&'static str])>;
-
-fn paper_figures() -> Vec<(&'static str, FigureParts)> {
-    use signals::{ACTUATOR, CLUTCH, CONTROLLER, ENGINE, VEHICLE};
-    vec![
-        (
-            "Vehicle acceleration [m/s²]",
-            vec![
-                (&VEHICLE, &["vehicle_accel"]),
-                (&CONTROLLER, &["desired_accel", "measured_accel"]),
-            ],
-        ),
-        (
-            "Clutch torque [Nm]",
-            vec![
-                (&CLUTCH, &["clutch_friction_torque", "clutch_capacity"]),
-                (&CONTROLLER, &["clutch_torque_limit"]),
-                (&ENGINE, &["engine_torque"]),
-            ],
-        ),
-        (
-            "Clutch wear: friction work [J]",
-            vec![(&CLUTCH, &["clutch_work"])],
-        ),
-        (
-            "Clutch wear: slip angle [rad]",
-            vec![(&CLUTCH, &["clutch_slip_angle"])],
-        ),
-        (
-            "Clamp force [N]",
-            vec![
-                (&ACTUATOR, &["clamp_force", "clamp_force_cmd"]),
-                (&CLUTCH, &["clamp_force"]),
-            ],
-        ),
-        (
-            "Clutch slip speed [rad/s]",
-            vec![(&CLUTCH, &["clutch_slip_speed"])],
-        ),
-    ]
-}
-
-/// The default layout, after the paper's figures: vehicle acceleration,
-/// clutch torque, clutch wear (friction work and slip angle) and clamp force
-/// in one tab; every signal group in its own plot in a second; timing in a
-/// third.
-pub fn default_blueprint() -> Blueprint {
-    let paper = Grid::new(
-        paper_figures()
-            .iter()
-            .map(|(title, parts)| figure(title, parts)),
-    )
-    .with_grid_columns(2)
-    .with_name("Paper figures");
-
-    let all = Grid::new(signals::fixed_groups().iter().map(|g| {
-        TimeSeriesView::new(g.entity().trim_start_matches('/'))
-            .with_origin(g.entity())
-            .into()
-    }))
-    .with_grid_columns(2)
-    .with_name("All signals");
-
-    let timing = TimeSeriesView::new("Timing").with_origin(signals::TIMING.entity);
-
-    // Open on `sim_time` (not `tick` or a process's own timeline) and
-    // following: the cursor at the end, so the whole run is in view.
-    Blueprint::new(Tabs::new([paper.into(), all.into(), timing.into()])).with_time_panel(
-        rerun::blueprint::TimePanel::new()
-            .with_timeline(SIM_TIME)
-            .with_play_state(rerun::blueprint::components::PlayState::Following),
-    )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn blueprint_masks_select_the_named_series() {
-        // `only` must produce one flag per series, set exactly for the wanted ones.
-        let lines = only(
-            &signals::CLUTCH,
-            &["clutch_work", "clutch_slip_angle [rad]"],
-        );
-        let batch = lines.visible_series.expect("mask set");
-        assert_eq!(batch.array.len(), signals::CLUTCH.signals.len());
-        let _ = default_blueprint();
-    }
-
-    #[test]
-    fn the_paper_figures_name_schema_series_in_their_titles_unit() {
-        for (title, parts) in paper_figures() {
-            let unit = title
-                .rsplit_once(" [")
-                .and_then(|(_, u)| u.strip_suffix(']'))
-                .unwrap_or_else(|| panic!("{title}: no [unit] in the title"));
-            for (group, wanted) in parts {
-                let series = group.series_names();
-                for w in wanted {
-                    let hits: Vec<&str> = series
-                        .iter()
-                        .copied()
-                        .filter(|s| *s == *w || strip_unit(s) == *w)
-                        .collect();
-                    assert_eq!(
-                        hits.len(),
-                        1,
-                        "{title}: {w} in {}: {series:?}",
-                        group.entity()
-                    );
-                    assert_eq!(
-                        hits[0],
-                        format!("{w} [{unit}]"),
-                        "{title}: the unit of {w} in {}",
-                        group.entity()
-                    );
-                }
-            }
-        }
-    }
-}
