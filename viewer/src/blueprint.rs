@@ -207,11 +207,15 @@ const ENTRY_POINTS: f64 = 20.0;
 const CHAR_POINTS: f64 = 7.5;
 const FRAME_POINTS: f64 = 36.0;
 
-/// Legend size as fractions `(width, height)` of a [`PANEL_POINTS`] plot.
+/// Room kept free around the legend [points].
+const MARGIN_POINTS: f64 = 12.0;
+
+/// Legend size (with [`MARGIN_POINTS`] around it) as fractions
+/// `(width, height)` of a [`PANEL_POINTS`] plot.
 pub fn legend_fraction(labels: &[String]) -> (f64, f64) {
     let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
-    let w = (chars as f64 * CHAR_POINTS + FRAME_POINTS) / PANEL_POINTS.0;
-    let h = (labels.len() as f64 * ENTRY_POINTS + 12.0) / PANEL_POINTS.1;
+    let w = (chars as f64 * CHAR_POINTS + FRAME_POINTS + MARGIN_POINTS) / PANEL_POINTS.0;
+    let h = (labels.len() as f64 * ENTRY_POINTS + 12.0 + MARGIN_POINTS) / PANEL_POINTS.1;
     (w.min(0.9), h.min(0.9))
 }
 
