@@ -8,13 +8,20 @@
 //! each recording as in `trace.rrd` (same series names, so
 //! [`crate::rrd::read_trace`] reads them back); `/band/<group>/<signal>`
 //! holds `[lower, upper]` at the run's samples; `/violation/<group>/<signal>`
-//! the run's samples outside the band (points). The first tab shows, per
-//! compared signal, run (blue), baseline (grey), band (orange) and
-//! violations (red); the others each run's groups.
+//! the run's samples outside the band (points); `/figures/run/<group>/<signal>`
+//! and `/figures/baseline/<group>/<signal>` copies of each compared signal
+//! alone (so a panel's legend lists just what it plots, see
+//! [`crate::blueprint`]; [`crate::rrd::read_trace`] leaves them out). The
+//! first tab shows, for the signals that left their band (else the paper's
+//! key signals), at most six, run (blue), baseline (grey), band (orange) and
+//! violations (red), opening on the run's event ([`crate::event`]) with the
+//! legend where it covers no curve; the second every compared signal so;
+//! the others each run's groups.
 
 use std::path::Path;
 
 use rerun::blueprint::{Blueprint, Grid, Tabs, TimeSeriesView};
+use crate::blueprint::{self as bp, Layout, Placement, Span, FIGURES};
 use rerun::components::Color;
 use rerun::{RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines, SeriesPoints};
 
@@ -30,6 +37,15 @@ pub const BASELINE: &str = "/baseline";
 pub const BAND: &str = "/band";
 /// Prefix of the violation markers.
 pub const VIOLATION: &str = "/violation";
+/// Prefix of the compared signals' copies of the run and the baseline.
+pub const RUN_SIGNAL: &str = "/figures/run";
+pub const BASELINE_SIGNAL: &str = "/figures/baseline";
+
+/// Series names of a band entity.
+pub const BAND_NAMES: [&str; 2] = ["band: lower", "band: upper"];
+
+const RUN_COLOUR: (u8, u8, u8) = (40, 110, 230);
+const BASELINE_COLOUR: (u8, u8, u8) = (140, 140, 140);
 
 /// One compared signal: where it is and its band at the run's samples.
 #[derive(Debug, Clone)]
@@ -122,7 +138,6 @@ pub fn write_overlay(
         .enabled(true)
         .recording_name(name)
         .send_properties(true)
-        .with_default_blueprint(blueprint(run, baseline, compared))
         .save(path)
         .map_err(|e| TraceError::Create {
             path: path.to_path_buf(),
@@ -130,17 +145,36 @@ pub fn write_overlay(
         })?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
+    bp::send(&rec, &layout(run, baseline, compared))?;
     for (prefix, t) in [(RUN, run), (BASELINE, baseline)] {
         for (entity, e) in t.entities.iter().filter(|(p, _)| is_signal_group(p)) {
             copy_entity(&rec, &format!("{prefix}{entity}"), e)?;
         }
     }
     for c in compared {
+        for (prefix, t, label, (r, g, b)) in [
+            (RUN_SIGNAL, run, "run", RUN_COLOUR),
+            (BASELINE_SIGNAL, baseline, "baseline", BASELINE_COLOUR),
+        ] {
+            let Some((times, values)) = t.series(c.entity, &c.series) else {
+                continue;
+            };
+            let copy = signal_entity(prefix, c.entity, &c.series);
+            rec.log_static(
+                copy.as_str(),
+                &SeriesLines::new()
+                    .with_names([format!("{label}: {}", c.series)])
+                    .with_colors([Color::from_rgb(r, g, b)]),
+            )
+            .map_err(log_err("series names", &copy))?;
+            let ticks = t.entity(c.entity).map_or(&[][..], |e| &e.tick[..]);
+            send(&rec, &copy, times, ticks, values.to_vec(), 1)?;
+        }
         let band = signal_entity(BAND, c.entity, &c.series);
         rec.log_static(
             band.as_str(),
             &SeriesLines::new()
-                .with_names(["lower", "upper"])
+                .with_names(BAND_NAMES)
                 .with_colors([Color::from_rgb(255, 160, 40); 2]),
         )
         .map_err(log_err("series names", &band))?;
@@ -178,60 +212,98 @@ pub fn write_overlay(
     Ok(())
 }
 
-/// Mask and colour selecting `series` of an entity with `names`, renamed
-/// `label: series`.
-fn one_series(names: &[String], series: &str, label: &str, color: Color) -> SeriesLines {
-    SeriesLines::new()
-        .with_visible_series(names.iter().map(|n| n == series))
-        .with_names(names.iter().map(|n| format!("{label}: {n}")))
-        .with_colors(std::iter::repeat_n(color, names.len()))
+/// The run's event ([`crate::event`]) from its `/sensors` demand.
+fn event_ns(run: &Trace) -> Option<i64> {
+    let (t, v) = run.series(hil_bus::signals::SENSORS.entity, "engine_torque_demand")?;
+    crate::event::event_time_ns(t.iter().copied().zip(v.iter().copied()))
 }
 
-fn blueprint(run: &Trace, baseline: &Trace, compared: &[ComparedSignal<'_>]) -> Blueprint {
-    let names = |t: &Trace, e: &str| {
-        t.entity(e)
-            .map(|e| e.series_names.clone())
-            .unwrap_or_default()
+fn points<'a>(t: &'a [i64], v: &'a [f64]) -> impl Iterator<Item = Span> + 'a {
+    t.iter().zip(v).map(|(&t, &v)| Span {
+        t0_ns: t,
+        t1_ns: t,
+        lo: v,
+        hi: v,
+    })
+}
+
+/// What the panel of `c` plots: its entities (those with data) and their
+/// legend labels, and where it opens.
+fn compared_panel(
+    run: &Trace,
+    baseline: &Trace,
+    c: &ComparedSignal<'_>,
+    window: Option<(i64, i64)>,
+) -> (Vec<String>, Placement) {
+    let mut contents = Vec::new();
+    let mut labels = Vec::new();
+    let mut spans: Vec<Span> = Vec::new();
+    for (prefix, t, label) in [(RUN_SIGNAL, run, "run"), (BASELINE_SIGNAL, baseline, "baseline")] {
+        if let Some((times, values)) = t.series(c.entity, &c.series) {
+            contents.push(signal_entity(prefix, c.entity, &c.series));
+            labels.push(format!("{label}: {}", c.series));
+            spans.extend(points(times, values));
+        }
+    }
+    if !c.sim_time_ns.is_empty() {
+        contents.push(signal_entity(BAND, c.entity, &c.series));
+        labels.extend(BAND_NAMES.map(String::from));
+        spans.extend(points(&c.sim_time_ns, &c.lower));
+        spans.extend(points(&c.sim_time_ns, &c.upper));
+    }
+    if !c.violations.is_empty() {
+        contents.push(signal_entity(VIOLATION, c.entity, &c.series));
+        labels.push("outside the band".to_owned());
+    }
+    (contents, bp::place(&spans, window, &labels))
+}
+
+/// Signals the first tab shows when no more than [`FIRST_TAB_PANELS`]
+/// signals left their band: those of the paper's figures.
+const KEY_SIGNALS: [(&str, &str); 6] = [
+    ("/vehicle", "vehicle_accel"),
+    ("/clutch", "clutch_friction_torque"),
+    ("/clutch", "clutch_work"),
+    ("/clutch", "clamp_force"),
+    ("/clutch", "clutch_slip_speed"),
+    ("/engine", "engine_speed"),
+];
+/// Panels of the first tab (a 2×3 grid stays readable).
+const FIRST_TAB_PANELS: usize = 6;
+
+fn layout(run: &Trace, baseline: &Trace, compared: &[ComparedSignal<'_>]) -> Layout {
+    let window = event_ns(run).map(crate::event::event_window_ns);
+    let mut properties = Vec::new();
+    let mut panel = |c: &ComparedSignal<'_>| {
+        let (contents, placement) = compared_panel(run, baseline, c, window);
+        let view = TimeSeriesView::new(format!("{}/{}: run vs baseline", c.entity, c.series))
+            .with_origin(FIGURES)
+            .with_contents(contents);
+        let (view, path) = bp::view_with_path(view);
+        properties.extend(bp::view_properties(&path, &placement));
+        view
     };
-    let views = compared.iter().map(|c| {
-        let (r, b) = (
-            format!("{RUN}{}", c.entity),
-            format!("{BASELINE}{}", c.entity),
-        );
-        let (band, viol) = (
-            signal_entity(BAND, c.entity, &c.series),
-            signal_entity(VIOLATION, c.entity, &c.series),
-        );
-        TimeSeriesView::new(format!(
-            "{}{}: run vs baseline",
-            c.entity,
-            "/".to_owned() + &c.series
-        ))
-        .with_origin("/")
-        .with_contents([r.clone(), b.clone(), band, viol])
-        .with_override(
-            r,
-            &one_series(
-                &names(run, c.entity),
-                &c.series,
-                "run",
-                Color::from_rgb(40, 110, 230),
-            ),
-        )
-        .with_override(
-            b,
-            &one_series(
-                &names(baseline, c.entity),
-                &c.series,
-                "baseline",
-                Color::from_rgb(140, 140, 140),
-            ),
-        )
-        .into()
+    // First the signals outside their band, then the paper's.
+    let is_key = |c: &ComparedSignal<'_>, (e, s): &(&str, &str)| {
+        c.entity == *e && crate::trace::strip_unit(&c.series) == *s
+    };
+    let key = KEY_SIGNALS.iter().filter_map(|k| {
+        compared
+            .iter()
+            .find(|c| c.violations.is_empty() && is_key(c, k))
     });
-    let compared_tab = Grid::new(views)
+    let first: Vec<&ComparedSignal<'_>> = compared
+        .iter()
+        .filter(|c| !c.violations.is_empty())
+        .chain(key)
+        .take(FIRST_TAB_PANELS)
+        .collect();
+    let first_tab = Grid::new(first.into_iter().map(&mut panel).collect::<Vec<_>>())
         .with_grid_columns(2)
         .with_name("Run vs baseline");
+    let all_tab = Grid::new(compared.iter().map(&mut panel).collect::<Vec<_>>())
+        .with_grid_columns(3)
+        .with_name("All compared signals");
     let groups = |prefix: &str, t: &Trace, tab: &str| {
         Grid::new(
             t.entities
@@ -247,14 +319,14 @@ fn blueprint(run: &Trace, baseline: &Trace, compared: &[ComparedSignal<'_>]) -> 
         .with_grid_columns(2)
         .with_name(tab)
     };
-    Blueprint::new(Tabs::new([
-        compared_tab.into(),
-        groups(RUN, run, "run").into(),
-        groups(BASELINE, baseline, "baseline").into(),
-    ]))
-    .with_time_panel(
-        rerun::blueprint::TimePanel::new()
-            .with_timeline(SIM_TIME)
-            .with_play_state(rerun::blueprint::components::PlayState::Following),
-    )
+    Layout {
+        blueprint: Blueprint::new(Tabs::new([
+            first_tab.into(),
+            all_tab.into(),
+            groups(RUN, run, "run").into(),
+            groups(BASELINE, baseline, "baseline").into(),
+        ]))
+        .with_time_panel(bp::time_panel()),
+        properties,
+    }
 }

@@ -65,7 +65,7 @@ fn overlay_holds_both_runs_and_the_band() {
         .all(|k| !k.contains("/timing") && !k.contains("/bus")));
     // The band of the compared signal, and the one violation.
     let band = o.entity(&format!("{BAND}/vehicle/vehicle_accel")).unwrap();
-    assert_eq!(band.series_names, ["lower", "upper"]);
+    assert_eq!(band.series_names, viewer::overlay::BAND_NAMES);
     assert_eq!(band.len(), n);
     assert!((band.values[1][3] - band.values[0][3] - 1.0).abs() < 1e-12);
     let viol = o
