@@ -8,6 +8,7 @@
 //! - [`blueprint`]: the layout the Rerun viewer opens a recording with (the
 //!   paper figures on the run's event, legends of just what they plot).
 //! - [`event`]: the driver's event of a run and the window around it.
+//! - [`layout`]: reading the layout a recording opens with back.
 //! - [`diff`]: [`diff()`] compares two traces signal by signal.
 //! - [`overlay`]: the `compare.rrd` of a baseline comparison (both runs and the tolerance bands).
 //! - [`process`]: the `viewer` process (binary `viewer`): subscribes to a rig
@@ -20,6 +21,7 @@ pub mod blueprint;
 pub mod diff;
 pub mod error;
 pub mod event;
+pub mod layout;
 pub mod overlay;
 pub mod process;
 pub mod rrd;
@@ -27,5 +29,5 @@ pub mod trace;
 
 pub use diff::{diff, DiffReport, SeriesDiff};
 pub use error::{ReadError, TraceError};
-pub use rrd::{read_trace, summary, EntityTrace, Summary, Trace};
+pub use rrd::{read_figures, read_trace, summary, EntityTrace, Summary, Trace};
 pub use trace::{default_blueprint, SampleCounts, TraceOptions, TraceWriter};

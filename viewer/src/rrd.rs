@@ -211,7 +211,17 @@ struct Acc {
 /// stream; a corrupt message further on ends the scan and is reported in
 /// [`Trace::stopped_early`].
 pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
-    let path = path.as_ref();
+    read(path.as_ref(), false)
+}
+
+/// Reads only the paper figures' copies of their series
+/// (`/figures/…`, see [`crate::blueprint`]) of the `.rrd` at `path`.
+pub fn read_figures(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
+    read(path.as_ref(), true)
+}
+
+/// `figures`: the `/figures/…` entities only, else all others.
+fn read(path: &Path, figures: bool) -> Result<Trace, ReadError> {
     let open = |source| ReadError::Open {
         path: path.to_path_buf(),
         source,
@@ -272,7 +282,7 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
                 }
                 let path = chunk.entity_path().to_string();
                 // The paper figures' copies (`crate::blueprint`) repeat signals read here.
-                if path.starts_with(crate::blueprint::FIGURES) {
+                if path.starts_with(crate::blueprint::FIGURES) != figures {
                     continue;
                 }
                 let acc = accs.entry(path).or_default();

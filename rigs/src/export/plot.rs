@@ -33,8 +33,9 @@ impl PlotOptions {
 
     /// A window from `before_s` before to `after_s` after the driver's
     /// event: the first sample at which the engine-torque demand has moved
-    /// by 5 % of its largest excursion from its initial value. Whole run if
-    /// the demand never moves.
+    /// by 5 % of its largest excursion from its initial value
+    /// ([`viewer::event`], the same as the Rerun figures). Whole run if the
+    /// demand never moves.
     pub fn around_event(trace: &RunTrace, before_s: f64, after_s: f64) -> Self {
         match event_time_s(trace) {
             Some(t) => Self {
@@ -46,23 +47,17 @@ impl PlotOptions {
     }
 }
 
-/// Time of the driver's event (see [`PlotOptions::around_event`]) [s].
+/// Time of the driver's event (see [`PlotOptions::around_event`]) [s]:
+/// the rule of the viewer's figures, [`viewer::event`], on the demand the
+/// ECU saw.
 pub fn event_time_s(trace: &RunTrace) -> Option<f64> {
-    let first = trace.sensors.first()?.engine_torque_demand_nm;
-    let span = trace
-        .sensors
-        .iter()
-        .map(|s| (s.engine_torque_demand_nm - first).abs())
-        .filter(|d| d.is_finite())
-        .fold(0.0, f64::max);
-    if span <= 1e-9 {
-        return None;
-    }
-    trace
-        .sensors
-        .iter()
-        .find(|s| (s.engine_torque_demand_nm - first).abs() >= 0.05 * span)
-        .map(|s| time_s(&s.header))
+    let samples = trace.sensors.iter().map(|s| {
+        (
+            i64::try_from(s.header.sim_time_ns).unwrap_or(i64::MAX),
+            s.engine_torque_demand_nm,
+        )
+    });
+    viewer::event::event_time_ns(samples).map(|t| t as f64 / 1e9)
 }
 
 pub(super) fn time_s(h: &Header) -> f64 {
