@@ -141,18 +141,27 @@ fn the_real_viewer_draws_the_paper_figures() {
     let channels = info.line_size / info.width as usize;
     assert!(channels >= 3, "{:?}", info.color_type);
     // Pixels near each of the first three figure colours (blue, red, green:
-    // every panel's first series, and the three-series panels).
-    let colours = [(31, 119, 180), (214, 39, 40), (44, 160, 44)];
+    // the first series of every panel, and the second and third of the
+    // three- and four-series panels). Measured: about 400 each in this
+    // layout; 0 red and green in Rerun's own layout of the same data (its
+    // automatic colours), whose selection highlight is near the blue, so
+    // the blue is matched more tightly.
+    let colours = [((31, 119, 180), 30), ((214, 39, 40), 60), ((44, 160, 44), 60)];
     let mut counts = [0usize; 3];
     for px in buf[..info.buffer_size()].chunks(channels) {
-        for (c, n) in colours.iter().zip(counts.iter_mut()) {
-            let d = (i32::from(px[0]) - c.0).abs() + (i32::from(px[1]) - c.1).abs() + (i32::from(px[2]) - c.2).abs();
-            if d <= 30 {
+        for ((c, tol), n) in colours.iter().zip(counts.iter_mut()) {
+            let d = (i32::from(px[0]) - c.0).abs()
+                + (i32::from(px[1]) - c.1).abs()
+                + (i32::from(px[2]) - c.2).abs();
+            if d <= *tol {
                 *n += 1;
             }
         }
     }
-    for (c, n) in colours.iter().zip(counts) {
-        assert!(n >= 2000, "colour {c:?}: {n} pixels (the paper figures are not drawn)");
+    for ((c, _), n) in colours.iter().zip(counts) {
+        assert!(
+            n >= 150,
+            "colour {c:?}: {n} pixels (the paper figures are not drawn)"
+        );
     }
 }
