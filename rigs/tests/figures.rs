@@ -62,8 +62,12 @@ fn paper_figures_open_on_the_event_with_legends_of_what_they_plot() {
             .unwrap_or_else(|| panic!("no panel {title}"));
         assert_eq!(view.class, "TimeSeries");
         assert_eq!(view.window_ns, Some(window), "{title}: window");
-        let (y0, y1) = view.y_range.unwrap_or_else(|| panic!("{title}: no y range"));
-        let corner = view.corner.unwrap_or_else(|| panic!("{title}: no legend corner"));
+        let (y0, y1) = view
+            .y_range
+            .unwrap_or_else(|| panic!("{title}: no y range"));
+        let corner = view
+            .corner
+            .unwrap_or_else(|| panic!("{title}: no legend corner"));
 
         // The panel shows exactly the figure's copies, one per group part.
         let expected: Vec<String> = fig.parts.iter().map(|(g, _)| fig.entity(*g)).collect();
@@ -71,28 +75,52 @@ fn paper_figures_open_on_the_event_with_legends_of_what_they_plot() {
 
         let mut labels = Vec::new();
         let mut spans = Vec::new();
-        for (((group, _), columns), names) in fig.parts.iter().zip(fig.columns()).zip(fig.labels()) {
+        for (((group, _), columns), names) in fig.parts.iter().zip(fig.columns()).zip(fig.labels())
+        {
             let copy = copies
                 .entity(&fig.entity(*group))
                 .unwrap_or_else(|| panic!("{title}: no {}", fig.entity(*group)));
             // Its legend: the entity's series, one per plotted column.
-            assert_eq!(copy.series_names, names, "{title}: legend of {}", group.entity());
+            assert_eq!(
+                copy.series_names,
+                names,
+                "{title}: legend of {}",
+                group.entity()
+            );
             assert_eq!(copy.values.len(), columns.len());
             let source = trace.entity(group.entity()).unwrap();
             for ((name, col), values) in names.iter().zip(&columns).zip(&copy.values) {
                 let series = &source.series_names[*col];
                 // The label is the schema's series name (a group prefix aside) …
-                assert!(name.ends_with(series.as_str()), "{title}: {name} vs {series}");
+                assert!(
+                    name.ends_with(series.as_str()),
+                    "{title}: {name} vs {series}"
+                );
                 assert!(group.series_names().contains(&series.as_str()));
                 // … in the title's unit …
-                assert_eq!(blueprint::unit_of(series), Some(fig.unit()), "{title}: {series}");
+                assert_eq!(
+                    blueprint::unit_of(series),
+                    Some(fig.unit()),
+                    "{title}: {series}"
+                );
                 // … and its curve is that signal, sample for sample.
-                assert_eq!(copy.sim_time_ns, source.sim_time_ns, "{title}: {series} times");
+                assert_eq!(
+                    copy.sim_time_ns, source.sim_time_ns,
+                    "{title}: {series} times"
+                );
                 assert_eq!(values, &source.values[*col], "{title}: {series} values");
                 for (&t, &v) in copy.sim_time_ns.iter().zip(values) {
                     if t >= window.0 && t <= window.1 {
-                        assert!(v >= y0 && v <= y1, "{title}: {series} = {v} at {t} ns outside {y0}..{y1}");
-                        spans.push(Span { t0_ns: t, t1_ns: t, lo: v, hi: v });
+                        assert!(
+                            v >= y0 && v <= y1,
+                            "{title}: {series} = {v} at {t} ns outside {y0}..{y1}"
+                        );
+                        spans.push(Span {
+                            t0_ns: t,
+                            t1_ns: t,
+                            lo: v,
+                            hi: v,
+                        });
                     }
                 }
             }
@@ -146,7 +174,11 @@ fn the_real_viewer_draws_the_paper_figures() {
     // layout; 0 red and green in Rerun's own layout of the same data (its
     // automatic colours), whose selection highlight is near the blue, so
     // the blue is matched more tightly.
-    let colours = [((31, 119, 180), 30), ((214, 39, 40), 60), ((44, 160, 44), 60)];
+    let colours = [
+        ((31, 119, 180), 30),
+        ((214, 39, 40), 60),
+        ((44, 160, 44), 60),
+    ];
     let mut counts = [0usize; 3];
     for px in buf[..info.buffer_size()].chunks(channels) {
         for ((c, tol), n) in colours.iter().zip(counts.iter_mut()) {

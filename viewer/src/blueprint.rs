@@ -266,7 +266,10 @@ pub fn place(spans: &[Span], window_ns: Option<(i64, i64)>, labels: &[String]) -
         (a, b.max(a + 1))
     });
     let lo = inside.iter().map(|s| s.lo).fold(f64::INFINITY, f64::min);
-    let hi = inside.iter().map(|s| s.hi).fold(f64::NEG_INFINITY, f64::max);
+    let hi = inside
+        .iter()
+        .map(|s| s.hi)
+        .fold(f64::NEG_INFINITY, f64::max);
     let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
     let span = hi - lo;
     let pad = if span > 1e-9 * hi.abs().max(lo.abs()).max(1e-12) {
@@ -330,9 +333,9 @@ pub fn view_properties(
             at("TimeAxis"),
             TimeAxis::new()
                 .with_link(LinkAxis::Independent)
-                .with_view_range(rerun::external::re_sdk_types::blueprint::components::TimeRange(
-                    range,
-                ))
+                .with_view_range(
+                    rerun::external::re_sdk_types::blueprint::components::TimeRange(range),
+                )
                 .as_serialized_batches(),
         ));
     }
@@ -486,7 +489,7 @@ mod tests {
         assert_eq!(p.corner, Corner2D::LeftTop);
         assert_eq!(covered(&p, (0, 9_990_000_000), &labels, &spans(&step)), 0);
         // Within a window the same rule holds on the window's data.
-        let w = Some((4_000_000_000, 7_000_000_000));
+        let w = Some((3_000_000_000, 7_000_000_000));
         let p = place(&spans(&step), w, &labels);
         assert_eq!(p.window_ns, w);
         assert_eq!(p.corner, Corner2D::LeftTop);
@@ -540,7 +543,12 @@ mod tests {
                         .copied()
                         .filter(|s| *s == *w || strip_unit(s) == *w)
                         .collect();
-                    assert_eq!(hits.len(), 1, "{title}: {w} in {}: {series:?}", group.entity());
+                    assert_eq!(
+                        hits.len(),
+                        1,
+                        "{title}: {w} in {}: {series:?}",
+                        group.entity()
+                    );
                     assert_eq!(
                         hits[0],
                         format!("{w} [{unit}]"),

@@ -86,7 +86,9 @@ mod tests {
 
     #[test]
     fn the_event_is_where_the_demand_passes_five_percent_of_its_excursion() {
-        let samples: Vec<(i64, f64)> = (0..10_000).map(|k| (k * 1_000_000, ramp(k * 1_000_000))).collect();
+        let samples: Vec<(i64, f64)> = (0..10_000)
+            .map(|k| (k * 1_000_000, ramp(k * 1_000_000)))
+            .collect();
         // 5 % of 100 Nm = 5 Nm, reached 25 ms into the ramp.
         assert_eq!(event_time_ns(samples.iter().copied()), Some(6_025_000_000));
         // The same as the first sample past the threshold, found the slow way.

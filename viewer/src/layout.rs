@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::io::BufReader;
 use std::path::Path;
 
+use rerun::external::arrow::array::Array as _;
 use rerun::external::re_sdk_types::blueprint::archetypes::{
     ContainerBlueprint, PlotLegend, ScalarAxis, TimeAxis, ViewBlueprint, ViewContents,
 };
@@ -14,7 +15,6 @@ use rerun::external::re_sdk_types::blueprint::components::{
     Corner2D, IncludedContent, QueryExpression, TimeRange, ViewClass,
 };
 use rerun::external::re_sdk_types::datatypes::TimeRangeBoundary;
-use rerun::external::arrow::array::Array as _;
 use rerun::log::{Chunk, LogMsg};
 use rerun::{ComponentIdentifier, Loggable, StoreKind};
 
@@ -93,20 +93,26 @@ pub fn read_layout(path: impl AsRef<Path>) -> Result<Vec<ViewLayout>, ReadError>
     // Which container holds each child.
     let mut parent = BTreeMap::new();
     for chunks in entities.values() {
-        let Some(kids) = last::<IncludedContent>(chunks, ContainerBlueprint::descriptor_contents().component) else {
+        let Some(kids) =
+            last::<IncludedContent>(chunks, ContainerBlueprint::descriptor_contents().component)
+        else {
             continue;
         };
-        let name = name_of(chunks, ContainerBlueprint::descriptor_display_name().component);
+        let name = name_of(
+            chunks,
+            ContainerBlueprint::descriptor_display_name().component,
+        );
         for kid in kids {
             parent.insert(kid.0.to_string(), name.clone());
         }
     }
     let mut views = Vec::new();
     for (entity, chunks) in &entities {
-        let Some(class) =
-            last::<ViewClass>(chunks, ViewBlueprint::descriptor_class_identifier().component)
-                .and_then(|v| v.into_iter().next())
-        else {
+        let Some(class) = last::<ViewClass>(
+            chunks,
+            ViewBlueprint::descriptor_class_identifier().component,
+        )
+        .and_then(|v| v.into_iter().next()) else {
             continue;
         };
         let prop = |name: &str| {
@@ -114,22 +120,34 @@ pub fn read_layout(path: impl AsRef<Path>) -> Result<Vec<ViewLayout>, ReadError>
                 .get(&format!("{entity}/{name}"))
                 .map_or(&[][..], |c| &c[..])
         };
-        let contents = last::<QueryExpression>(prop("ViewContents"), ViewContents::descriptor_query().component)
-            .unwrap_or_default()
-            .into_iter()
-            .map(|q| q.to_string())
-            .collect();
-        let window_ns = last::<TimeRange>(prop("TimeAxis"), TimeAxis::descriptor_view_range().component)
-            .and_then(|v| v.into_iter().next())
-            .and_then(|r| match (r.0.start, r.0.end) {
-                (TimeRangeBoundary::Absolute(a), TimeRangeBoundary::Absolute(b)) => Some((a.0, b.0)),
-                _ => None,
-            });
-        let y_range = last::<rerun::components::Range1D>(prop("ScalarAxis"), ScalarAxis::descriptor_range().component)
-            .and_then(|v| v.into_iter().next())
-            .map(|r| (r.start(), r.end()));
-        let corner = last::<Corner2D>(prop("PlotLegend"), PlotLegend::descriptor_corner().component)
-            .and_then(|v| v.into_iter().next());
+        let contents = last::<QueryExpression>(
+            prop("ViewContents"),
+            ViewContents::descriptor_query().component,
+        )
+        .unwrap_or_default()
+        .into_iter()
+        .map(|q| q.to_string())
+        .collect();
+        let window_ns = last::<TimeRange>(
+            prop("TimeAxis"),
+            TimeAxis::descriptor_view_range().component,
+        )
+        .and_then(|v| v.into_iter().next())
+        .and_then(|r| match (r.0.start, r.0.end) {
+            (TimeRangeBoundary::Absolute(a), TimeRangeBoundary::Absolute(b)) => Some((a.0, b.0)),
+            _ => None,
+        });
+        let y_range = last::<rerun::components::Range1D>(
+            prop("ScalarAxis"),
+            ScalarAxis::descriptor_range().component,
+        )
+        .and_then(|v| v.into_iter().next())
+        .map(|r| (r.start(), r.end()));
+        let corner = last::<Corner2D>(
+            prop("PlotLegend"),
+            PlotLegend::descriptor_corner().component,
+        )
+        .and_then(|v| v.into_iter().next());
         let path = entity.trim_start_matches('/').to_owned();
         views.push(ViewLayout {
             container: parent
@@ -137,7 +155,8 @@ pub fn read_layout(path: impl AsRef<Path>) -> Result<Vec<ViewLayout>, ReadError>
                 .or_else(|| parent.get(entity))
                 .cloned()
                 .flatten(),
-            name: name_of(chunks, ViewBlueprint::descriptor_display_name().component).unwrap_or_default(),
+            name: name_of(chunks, ViewBlueprint::descriptor_display_name().component)
+                .unwrap_or_default(),
             class: class.0.to_string(),
             contents,
             window_ns,

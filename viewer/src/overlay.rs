@@ -20,8 +20,8 @@
 
 use std::path::Path;
 
-use rerun::blueprint::{Blueprint, Grid, Tabs, TimeSeriesView};
 use crate::blueprint::{self as bp, Layout, Placement, Span, FIGURES};
+use rerun::blueprint::{Blueprint, Grid, Tabs, TimeSeriesView};
 use rerun::components::Color;
 use rerun::{RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines, SeriesPoints};
 
@@ -238,7 +238,10 @@ fn compared_panel(
     let mut contents = Vec::new();
     let mut labels = Vec::new();
     let mut spans: Vec<Span> = Vec::new();
-    for (prefix, t, label) in [(RUN_SIGNAL, run, "run"), (BASELINE_SIGNAL, baseline, "baseline")] {
+    for (prefix, t, label) in [
+        (RUN_SIGNAL, run, "run"),
+        (BASELINE_SIGNAL, baseline, "baseline"),
+    ] {
         if let Some((times, values)) = t.series(c.entity, &c.series) {
             contents.push(signal_entity(prefix, c.entity, &c.series));
             labels.push(format!("{label}: {}", c.series));

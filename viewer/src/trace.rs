@@ -41,13 +41,13 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::blueprint::{self, Span};
 use crate::error::TraceError;
+use crate::event::{event_window_ns, EventDetector};
 use hil_bus::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
     TimingReport,
 };
-use crate::blueprint::{self, Span};
-use crate::event::{event_window_ns, EventDetector};
 use hil_bus::signals::{self, AnyGroup, Group, MAX_SIGNALS};
 use rerun::components::Color;
 use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
@@ -365,7 +365,10 @@ impl Extent {
             self.bins = self
                 .bins
                 .chunks(2)
-                .map(|c| c.iter().fold(EMPTY_BIN, |a, b| (a.0.min(b.0), a.1.max(b.1))))
+                .map(|c| {
+                    c.iter()
+                        .fold(EMPTY_BIN, |a, b| (a.0.min(b.0), a.1.max(b.1)))
+                })
                 .collect();
             self.bin_ns *= 2;
         }
@@ -832,4 +835,3 @@ impl Drop for TraceWriter {
 pub fn default_blueprint() -> rerun::blueprint::Blueprint {
     blueprint::trace_layout(None).blueprint
 }
-
