@@ -27,7 +27,7 @@ use rerun::external::re_sdk_types::datatypes::{TimeInt, TimeRange, TimeRangeBoun
 use rerun::log::LogMsg;
 use rerun::{AsComponents, EntityPath, RecordingStream, RecordingStreamBuilder, StoreKind};
 
-use hil_bus::signals::{self, strip_unit, AnyGroup};
+use hil_core::signals::{self, strip_unit, AnyGroup};
 
 use crate::error::TraceError;
 use crate::trace::{APP_ID, SIM_TIME};

@@ -114,7 +114,7 @@ fn copy_entity(rec: &RecordingStream, path: &str, e: &EntityTrace) -> Result<(),
 
 /// Whether a recording's entity is a signal group (not timing, not bus bookkeeping).
 fn is_signal_group(path: &str) -> bool {
-    hil_bus::signals::fixed_groups()
+    hil_core::signals::fixed_groups()
         .iter()
         .any(|g| g.entity() == path)
 }
@@ -214,7 +214,7 @@ pub fn write_overlay(
 
 /// The run's event ([`crate::event`]) from its `/sensors` demand.
 fn event_ns(run: &Trace) -> Option<i64> {
-    let (t, v) = run.series(hil_bus::signals::SENSORS.entity, "engine_torque_demand")?;
+    let (t, v) = run.series(hil_core::signals::SENSORS.entity, "engine_torque_demand")?;
     crate::event::event_time_ns(t.iter().copied().zip(v.iter().copied()))
 }
 
