@@ -476,4 +476,28 @@ mod tests {
         .unwrap_err();
         assert_eq!(e.key, "links.controller_actuator.drop_prob", "{e}");
     }
+
+    /// run.json is written atomically (nothing half-written, no temporary
+    /// left) and read back as the same spec; a damaged one names the file.
+    #[test]
+    fn run_json_round_trips_and_a_damaged_one_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let spec = RunSpec::resolve(
+            "tip-in",
+            Some("gain-scheduled"),
+            &["controller.gain=300".into()],
+        )
+        .unwrap();
+        let path = spec.write_run_json(dir.path()).unwrap();
+        assert_eq!(path, dir.path().join(RUN_JSON));
+        assert!(!hil_bus::files::temp_path(&path).exists());
+        let back = RunSpec::read_run_json(&path).unwrap();
+        assert_eq!(
+            serde_json::to_value(&back).unwrap(),
+            serde_json::to_value(&spec).unwrap()
+        );
+        std::fs::write(&path, "{\"scenario\": 3}").unwrap();
+        let e = RunSpec::read_run_json(&path).unwrap_err().to_string();
+        assert!(e.contains("run.json: not valid: not a run spec"), "{e}");
+    }
 }

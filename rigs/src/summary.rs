@@ -426,6 +426,28 @@ impl Summary {
 mod tests {
     use super::*;
 
+    /// summary.json is read back through [`Summary`]: what it wrote, or
+    /// `None` for no file, or an error naming a damaged one.
+    #[test]
+    fn summary_json_reads_back_through_its_type() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("summary.json");
+        assert_eq!(Summary::read_if_there(&path).unwrap(), None);
+        let e = Summary::read(&path).unwrap_err().to_string();
+        assert!(e.contains("summary.json: cannot read"), "{e}");
+        let spec = RunSpec::resolve("tip-in", None, &[]).unwrap();
+        let mut s = Summary::new(&spec, "lockstep");
+        s.outcome = Outcome::Halted;
+        s.write(&path).unwrap();
+        assert_eq!(Summary::read(&path).unwrap(), s);
+        std::fs::write(&path, "{\"outcome\": \"completed\"").unwrap();
+        let e = Summary::read_if_there(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("summary.json: not valid: not a run summary"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn enum_names_are_their_json_strings() {
         for o in Outcome::ALL {

@@ -152,6 +152,19 @@ fn an_in_process_recording_replays_and_damaged_ones_are_refused_with_one_line() 
         );
     }
 
+    // A damaged summary.json is bad input naming it (not an unknown outcome).
+    let dir = run.tmp.path().join("bad-summary");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(run.out.join("run.json"), dir.join("run.json")).unwrap();
+    std::fs::copy(run.trace_path(), dir.join("trace.rrd")).unwrap();
+    std::fs::write(dir.join("summary.json"), "{\"outcome\": 3}").unwrap();
+    assert_refused(&dir, "bad summary.json");
+    let (_, _, err) = rig(&["replay", &dir.display().to_string(), "--quiet"]);
+    assert!(
+        err.contains("summary.json") && err.contains("not a run summary"),
+        "{err}"
+    );
+
     // A recording without an actuator topic.
     let dir = run.tmp.path().join("no-actuator");
     std::fs::create_dir_all(&dir).unwrap();

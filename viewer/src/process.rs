@@ -858,6 +858,40 @@ pub fn read_status(path: &Path) -> Result<Status, hil_bus::files::ReadError> {
 mod tests {
     use super::*;
 
+    /// viewer.json reads back through [`Status`] as it was written (the
+    /// rig's `summary.trace` counts come from it).
+    #[test]
+    fn the_status_reads_back_as_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("viewer.json");
+        let mut plant = TopicStats::new(Some(1));
+        for seq in [0, 1, 3] {
+            plant.seq[0].observe(seq);
+        }
+        plant.received = 3;
+        let stats = [(topic::PlantState::SPEC.name, plant)];
+        let opts = Options::new("rig0", 7, dir.path().join("trace.rrd"), Mode::Lockstep);
+        let status = build_status(
+            &opts,
+            &stats,
+            SampleCounts::default(),
+            2,
+            EndReason::Stop,
+            Duration::from_millis(1500),
+            None,
+        );
+        write_status(&path, &status).unwrap();
+        let back = read_status(&path).unwrap();
+        assert_eq!(back, status);
+        assert_eq!(back.topics[topic::PlantState::SPEC.name].dropped, 1);
+        std::fs::write(&path, "{\"samples\": -1}").unwrap();
+        let e = read_status(&path).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}: not valid", path.display())),
+            "{e}"
+        );
+    }
+
     #[test]
     fn gaps_count_missing_ticks_including_the_start() {
         let mut g = TickGaps::new(1);

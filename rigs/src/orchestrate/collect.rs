@@ -303,3 +303,47 @@ fn trace_topics(
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::warning::TRACE_INCOMPLETE;
+
+    fn incomplete(s: &Summary) -> Vec<&str> {
+        s.warnings
+            .iter()
+            .filter(|w| w.kind == TRACE_INCOMPLETE)
+            .map(|w| w.detail.as_str())
+            .collect()
+    }
+
+    /// A missing or damaged viewer.json is a `trace-incomplete` warning
+    /// naming it, never silently counts of 0.
+    #[test]
+    fn a_missing_or_damaged_viewer_json_is_a_warning_naming_it() {
+        let spec = RunSpec::resolve("tip-in", None, &[]).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("viewer.json");
+        let mut s = Summary::new(&spec, "lockstep");
+        trace_and_metrics(&mut s, &spec, dir.path());
+        let w = incomplete(&s);
+        assert!(
+            w.iter().any(
+                |d| d.starts_with(&format!("{}: cannot read", path.display()))
+                    && d.contains("the logger wrote no status")
+            ),
+            "{w:?}"
+        );
+        std::fs::write(&path, "{\"samples\": 12, \"topics\": ").unwrap();
+        let mut s = Summary::new(&spec, "lockstep");
+        trace_and_metrics(&mut s, &spec, dir.path());
+        let w = incomplete(&s);
+        assert!(
+            w.iter()
+                .any(|d| d.starts_with(&format!("{}: not valid", path.display()))
+                    && d.contains("summary.trace")),
+            "{w:?}"
+        );
+        assert_eq!(s.trace.samples, 0);
+    }
+}
