@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use hil_bus::rt::RtKnobs;
-use hil_bus::services::{instance_config, instance_prefix, list_nodes, NodeLiveness};
+use hil_bus::services::{instance_config, list_nodes, NodeLiveness};
 use hil_core::msg::Percentiles;
 use rigs::bench::{self, BenchReport, LockstepBench, RoundTripMode, RoundTrips};
 
@@ -26,27 +26,8 @@ fn ipc_lock() -> std::sync::MutexGuard<'static, ()> {
     IPC.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A unique instance id; removes the instance's /dev/shm files when dropped.
-struct TestId(String);
-
-impl TestId {
-    fn new(tag: &str) -> Self {
-        Self(format!("tb{}-{tag}", std::process::id()))
-    }
-}
-
-impl Drop for TestId {
-    fn drop(&mut self) {
-        let prefix = instance_prefix(&self.0);
-        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-            for e in dir.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-    }
-}
+/// The one instance guard of the workspace's tests (`tests/src/lib.rs`).
+type TestId = clutch_hil_tests::InstanceId;
 
 /// Helper process, not a test: the pong child of the round-trip tests
 /// ([`pong_cmd`] starts this binary with `--ignored --exact pong_child_entry`).
@@ -102,9 +83,14 @@ fn reaped(pid: u32) -> bool {
 }
 
 fn check_round_trip(mode: RoundTripMode, count: u64) -> bench::RoundTripResult {
-    let id = TestId::new(mode.as_str());
-    let r = bench::ipc_roundtrip_with(RoundTrips::Count(count), mode, &id.0, pong_cmd(&id.0, mode))
-        .unwrap();
+    let id = TestId::tagged(mode.as_str());
+    let r = bench::ipc_roundtrip_with(
+        RoundTrips::Count(count),
+        mode,
+        id.as_str(),
+        pong_cmd(id.as_str(), mode),
+    )
+    .unwrap();
     assert_eq!(r.mode, mode);
     assert_eq!(
         r.round_trips, count,
@@ -121,7 +107,7 @@ fn check_round_trip(mode: RoundTripMode, count: u64) -> bench::RoundTripResult {
     );
     assert!(reaped(r.pong_pid), "child {} not reaped", r.pong_pid);
     // Nothing of the instance is left alive.
-    let nodes = list_nodes(&instance_config(&id.0).unwrap()).unwrap();
+    let nodes = list_nodes(&instance_config(id.as_str()).unwrap()).unwrap();
     assert!(
         nodes.iter().all(|n| n.liveness != NodeLiveness::Alive),
         "{nodes:?}"
@@ -159,13 +145,13 @@ fn spin_round_trips_complete() {
 #[test]
 fn round_trips_for_a_duration() {
     let _g = ipc_lock();
-    let id = TestId::new("secs");
+    let id = TestId::tagged("secs");
     let t0 = Instant::now();
     let r = bench::ipc_roundtrip_with(
         RoundTrips::Seconds(0.2),
         RoundTripMode::Event,
-        &id.0,
-        pong_cmd(&id.0, RoundTripMode::Event),
+        id.as_str(),
+        pong_cmd(id.as_str(), RoundTripMode::Event),
     )
     .unwrap();
     assert!(r.round_trips > 0);
@@ -177,14 +163,19 @@ fn round_trips_for_a_duration() {
 #[test]
 fn a_pong_that_cannot_start_is_an_error_not_a_hang() {
     let _g = ipc_lock();
-    let id = TestId::new("nostart");
+    let id = TestId::tagged("nostart");
     // The child exits at once: wrong mode string makes pong_child_entry panic.
-    let mut cmd = pong_cmd(&id.0, RoundTripMode::Event);
+    let mut cmd = pong_cmd(id.as_str(), RoundTripMode::Event);
     cmd.env(ENV_MODE, "bogus")
         .stderr(std::process::Stdio::null());
     let t0 = Instant::now();
-    let e = bench::ipc_roundtrip_with(RoundTrips::Count(10), RoundTripMode::Event, &id.0, cmd)
-        .unwrap_err();
+    let e = bench::ipc_roundtrip_with(
+        RoundTrips::Count(10),
+        RoundTripMode::Event,
+        id.as_str(),
+        cmd,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("exited early"), "{e:#}");
     assert!(t0.elapsed() < Duration::from_secs(10));
 }
@@ -192,9 +183,9 @@ fn a_pong_that_cannot_start_is_an_error_not_a_hang() {
 #[test]
 fn pong_gives_up_when_nobody_connects() {
     let _g = ipc_lock();
-    let id = TestId::new("idle");
+    let id = TestId::tagged("idle");
     let t0 = Instant::now();
-    let status = pong_cmd(&id.0, RoundTripMode::Spin)
+    let status = pong_cmd(id.as_str(), RoundTripMode::Spin)
         .env(ENV_IDLE_MS, "300")
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
@@ -246,7 +237,7 @@ fn fake_parent_entry() {
 #[test]
 fn pong_dies_with_its_parent() {
     let _g = ipc_lock();
-    let id = TestId::new("orphan");
+    let id = TestId::tagged("orphan");
     // Orphans are re-parented to us, so we can reap the pong and see how it died.
     // SAFETY: PR_SET_CHILD_SUBREAPER takes a value, no pointer.
     let rc = unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) };
@@ -259,7 +250,7 @@ fn pong_dies_with_its_parent() {
             "--nocapture",
             "--test-threads=1",
         ])
-        .env(ENV_FAKE_PARENT, &id.0)
+        .env(ENV_FAKE_PARENT, id.as_str())
         .stdout(std::process::Stdio::null())
         .status()
         .unwrap();
@@ -268,7 +259,7 @@ fn pong_dies_with_its_parent() {
         "fake parent: the pong never came up ({status})"
     );
     // The pong's node (alive as a zombie, or dead) names its pid.
-    let cfg = instance_config(&id.0).unwrap();
+    let cfg = instance_config(id.as_str()).unwrap();
     let pong_pid = list_nodes(&cfg)
         .unwrap()
         .into_iter()
@@ -485,11 +476,15 @@ fn measure_on_this_machine() {
     let bare = bench::bare_loop(2.0, &knobs);
     let mut rts = Vec::new();
     for mode in [RoundTripMode::Event, RoundTripMode::Spin] {
-        let id = TestId::new(mode.as_str());
+        let id = TestId::tagged(mode.as_str());
         let (cpu0, t0) = (children_cpu_s(), Instant::now());
-        let r =
-            bench::ipc_roundtrip_with(RoundTrips::Seconds(2.0), mode, &id.0, pong_cmd(&id.0, mode))
-                .unwrap();
+        let r = bench::ipc_roundtrip_with(
+            RoundTrips::Seconds(2.0),
+            mode,
+            id.as_str(),
+            pong_cmd(id.as_str(), mode),
+        )
+        .unwrap();
         eprintln!(
             "{mode}: pong child CPU {:.2} s over {:.2} s wall",
             children_cpu_s() - cpu0,

@@ -31,44 +31,9 @@ fn rig_lock() -> std::sync::MutexGuard<'static, ()> {
     RIG.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A unique instance id; removes the instance's /dev/shm files and lock file when dropped.
-struct Instance(String);
-
-impl Instance {
-    fn new(tag: &str) -> Self {
-        let id = format!("ft{}-{tag}", std::process::id());
-        assert!(id.len() <= 32, "instance id too long: {id}");
-        Instance(id)
-    }
-    fn shm_files(&self) -> Vec<String> {
-        let prefix = hil_bus::services::instance_prefix(&self.0);
-        let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
-            .map(|d| {
-                d.flatten()
-                    .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .filter(|n| n.starts_with(&prefix))
-                    .collect()
-            })
-            .unwrap_or_default();
-        v.sort();
-        v
-    }
-}
-
-impl Drop for Instance {
-    fn drop(&mut self) {
-        for f in self.shm_files() {
-            let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
-        }
-        // The rig's instance lock file (see orchestrate::lock_instance).
-        let _ = std::fs::remove_file(
-            hil_bus::services::runtime_dir()
-                .unwrap()
-                .join("locks")
-                .join(format!("{}.lock", self.0)),
-        );
-    }
-}
+/// The one instance guard of the workspace's tests (`tests/src/lib.rs`):
+/// unique per test process and tag, cleaned up when dropped.
+type Instance = clutch_hil_tests::InstanceId;
 
 fn rig() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_rig"));
@@ -111,7 +76,7 @@ fn run_rig(tmp: &Path, tag: &str, inst: &Instance, args: &[&str]) -> Run {
             "--out",
             dir.to_str().unwrap(),
             "--instance",
-            &inst.0,
+            inst.as_str(),
             "--quiet",
         ])
         .output()
@@ -285,7 +250,7 @@ fn check_failsafe_after_kill(run: &Run) -> (f64, f64) {
 fn killed_controller_fails_safe_and_run_completes() {
     let _g = rig_lock();
     let tmp = tempfile::tempdir().unwrap();
-    let inst = Instance::new("kill");
+    let inst = Instance::tagged("kill");
     let run = run_rig(
         tmp.path(),
         "kill",
@@ -336,7 +301,7 @@ fn killed_controller_fails_safe_and_run_completes() {
 fn killed_controller_restarted_reattaches_and_actuator_leaves_failsafe() {
     let _g = rig_lock();
     let tmp = tempfile::tempdir().unwrap();
-    let inst = Instance::new("restart");
+    let inst = Instance::tagged("restart");
     let run = run_rig(
         tmp.path(),
         "restart",
@@ -457,7 +422,7 @@ fn kill_everything_then_rerun_same_instance() {
     use std::os::unix::process::CommandExt;
     let _g = rig_lock();
     let tmp = tempfile::tempdir().unwrap();
-    let inst = Instance::new("stale");
+    let inst = Instance::tagged("stale");
     let first = tmp.path().join("killed");
     let mut child = rig()
         .args([
@@ -466,7 +431,7 @@ fn kill_everything_then_rerun_same_instance() {
             "--out",
             first.to_str().unwrap(),
             "--instance",
-            &inst.0,
+            inst.as_str(),
             "--quiet",
         ])
         .stdout(Stdio::null())
@@ -565,7 +530,7 @@ fn overrun_run(tmp: &Path, tag: &str, policy: &str, extra: &[&str]) -> Run {
     args.extend_from_slice(&SLOW);
     args.extend_from_slice(&["--set", "timing.overrun=ignore", "--set", &pol]);
     args.extend_from_slice(extra);
-    let inst = Instance::new(tag);
+    let inst = Instance::tagged(tag);
     run_rig(tmp, tag, &inst, &args)
 }
 
@@ -675,7 +640,7 @@ fn overrun_policy_halt_fires_on_a_slowed_cycle() {
 // ---------------------------------------------------------------------------
 
 fn lockstep(tmp: &Path, tag: &str, sets: &[&str], extra: &[&str]) -> Trace {
-    let inst = Instance::new(tag);
+    let inst = Instance::tagged(tag);
     let mut args = vec![
         "tip-in",
         "--mode",
@@ -926,7 +891,7 @@ fn lockstep_run_ends_without_spurious_deaths() {
     let _g = rig_lock();
     let tmp = tempfile::tempdir().unwrap();
     for i in 0..3 {
-        let inst = Instance::new(&format!("clean{i}"));
+        let inst = Instance::tagged(&format!("clean{i}"));
         let run = run_rig(
             tmp.path(),
             &format!("clean{i}"),
@@ -954,7 +919,7 @@ fn lockstep_run_ends_without_spurious_deaths() {
 fn killed_plant_is_reported_and_fails_the_run() {
     let _g = rig_lock();
     let tmp = tempfile::tempdir().unwrap();
-    let inst = Instance::new("kplant");
+    let inst = Instance::tagged("kplant");
     let run = run_rig(
         tmp.path(),
         "kplant",
@@ -1008,8 +973,8 @@ fn bad_inputs_exit_2_with_a_message_naming_the_field() {
     std::fs::write(p("short.rrd"), b"hello\0\xff").unwrap();
     std::fs::write(p("empty.rrd"), b"").unwrap();
     let out = p("out");
-    let inst = Instance::new("bad");
-    let id = inst.0.as_str();
+    let inst = Instance::tagged("bad");
+    let id = inst.as_str();
 
     let run = |extra: &[&str]| -> Vec<String> {
         ["run", "tip-in", "--mode", "inprocess", "--out", &out]
@@ -1368,7 +1333,7 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
     use std::os::unix::process::CommandExt;
     let _g = rig_lock();
     let tmp = tempfile::tempdir().unwrap();
-    let inst = Instance::new("ctrlc");
+    let inst = Instance::tagged("ctrlc");
     let dir = tmp.path().join("interrupted");
     let mut child = rig()
         .args([
@@ -1377,7 +1342,7 @@ fn ctrl_c_stops_everything_and_keeps_trace_and_summary() {
             "--out",
             dir.to_str().unwrap(),
             "--instance",
-            &inst.0,
+            inst.as_str(),
             "--quiet",
         ])
         .stdout(Stdio::null())

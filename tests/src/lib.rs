@@ -1,6 +1,8 @@
 //! Helpers of the end-to-end tests (`tests/e2e.rs`): find the release
 //! binaries, run `rig` in a temporary folder with a unique iceoryx2 instance
 //! id, and read what it leaves behind (`summary.json`, `trace.rrd`, logs).
+//! The one test harness of the workspace: `rigs/tests` and `viewer/tests`
+//! use its instance guard ([`InstanceId`]) too (a dev-dependency).
 //!
 //! The binaries are not built by `cargo test -p clutch-hil-tests`; build them
 //! first with `cargo build --release --workspace --bins`. The test executable
@@ -60,11 +62,11 @@ pub fn require_binaries() {
     }
 }
 
-/// A unique iceoryx2 instance id (`e2e<pid>n<k>`), so tests of one process
-/// and concurrent test processes never share a namespace. Dropping it removes
-/// what iceoryx2 and the rig leave behind per instance id (the tiny
-/// `global_mgmt` segment in /dev/shm, the rig's lock file) — only after the
-/// rig using it has exited.
+/// A unique iceoryx2 instance id (`e2e<pid>n<k>`, or `t<pid>-<tag>`), so
+/// tests of one process and concurrent test processes never share a
+/// namespace. Dropping it removes what iceoryx2 and the rig leave behind per
+/// instance id (dead nodes, the instance's files in /dev/shm, the rig's lock
+/// file) — only after the rig using it has exited.
 #[derive(Debug)]
 pub struct InstanceId(String);
 
@@ -75,8 +77,30 @@ impl InstanceId {
         InstanceId(format!("e2e{}n{n}", std::process::id()))
     }
 
+    /// `t<pid>-<tag>`: named after the test, unique per test process.
+    pub fn tagged(tag: &str) -> InstanceId {
+        let id = format!("t{}-{tag}", std::process::id());
+        assert!(id.len() <= 32, "instance id too long: {id}");
+        InstanceId(id)
+    }
+
     pub fn as_str(&self) -> &str {
         &self.0
+    }
+
+    /// The instance's files in /dev/shm now, sorted.
+    pub fn shm_files(&self) -> Vec<String> {
+        let prefix = hil_bus::services::instance_prefix(&self.0);
+        let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&prefix))
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        v
     }
 }
 
@@ -94,15 +118,16 @@ impl std::fmt::Display for InstanceId {
 
 impl Drop for InstanceId {
     fn drop(&mut self) {
-        let prefix = hil_bus::services::instance_prefix(&self.0);
-        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-            for e in dir.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
+        if let Ok(cfg) = hil_bus::services::instance_config(&self.0) {
+            let _ = hil_bus::services::cleanup_stale(&cfg);
         }
-        let _ = std::fs::remove_file(runtime_dir().join("locks").join(format!("{}.lock", self.0)));
+        for f in self.shm_files() {
+            let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
+        }
+        // The rig's instance lock file (see rigs' orchestrate::lock_instance).
+        if let Ok(dir) = hil_bus::services::runtime_dir() {
+            let _ = std::fs::remove_file(dir.join("locks").join(format!("{}.lock", self.0)));
+        }
     }
 }
 
@@ -420,6 +445,18 @@ pub fn run_binary(path: &Path, args: &[&str], timeout: Duration) -> (ExitStatus,
     };
     let read = |f: &str| std::fs::read_to_string(tmp.path().join(f)).unwrap_or_default();
     (status, read("stdout"), read("stderr"))
+}
+
+/// `rig ARGS…` to completion (killed after [`RIG_TIMEOUT`]): (exit code,
+/// stdout, stderr); -1 when killed by a signal.
+pub fn rig(args: &[&str]) -> (i32, String, String) {
+    rig_within(args, RIG_TIMEOUT)
+}
+
+/// [`rig`] with another timeout.
+pub fn rig_within(args: &[&str], timeout: Duration) -> (i32, String, String) {
+    let (st, out, err) = run_binary(&bin("rig"), args, timeout);
+    (st.code().unwrap_or(-1), out, err)
 }
 
 /// Whether this process runs as root (mounting a file system, creating a

@@ -17,7 +17,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use clutch_hil_tests::{bin, bin_dir, logs_of, run_binary, RigOutput, RigRun, RunningRig};
+use clutch_hil_tests::{bin, bin_dir, logs_of, rig, RigOutput, RigRun, RunningRig};
 use serde_json::Value;
 
 fn repo() -> PathBuf {
@@ -105,11 +105,6 @@ fn external_run(mode: &str, sets: &[&str], ecu_args: &[&str]) -> (RigOutput, Str
     let mut rig = r.spawn();
     let (ecu, log) = start_ecu(&mut rig, ecu_args);
     finish(ecu, &log, rig)
-}
-
-fn rig(args: &[&str]) -> (i32, String, String) {
-    let (st, out, err) = run_binary(&bin("rig"), args, Duration::from_secs(300));
-    (st.code().unwrap_or(-1), out, err)
 }
 
 fn p2p(s: &Value) -> f64 {

@@ -7,18 +7,12 @@
 //! the replay follows the recorded consumption map, so the diff is empty.
 
 use std::path::Path;
-use std::time::Duration;
 
-use clutch_hil_tests::{bin, run_binary, RigOutput, RigRun};
+use clutch_hil_tests::{rig, RigOutput, RigRun};
 use serde_json::Value;
 
 /// Tip-in to 1 s after the event (6 s).
 const SHORT: &str = "drive.duration_s=7";
-
-fn rig(args: &[&str]) -> (i32, String, String) {
-    let (st, out, err) = run_binary(&bin("rig"), args, Duration::from_secs(300));
-    (st.code().unwrap_or(-1), out, err)
-}
 
 /// `rig replay RUN --out RUN/replay`, then `rig inspect` of both traces with
 /// `--diff`: both must exit 0. Returns replay.json.

@@ -10,14 +10,14 @@
 use std::path::Path;
 use std::time::Duration;
 
-use clutch_hil_tests::{bin, run_binary};
+use clutch_hil_tests::rig_within;
 use serde_json::Value;
 
 const DELAY: &str = "links.controller_actuator.delay_ms";
 
+/// `rig search` explores many runs: a longer timeout than one run.
 fn rig(args: &[&str]) -> (i32, String, String) {
-    let (st, out, err) = run_binary(&bin("rig"), args, Duration::from_secs(600));
-    (st.code().unwrap_or(-1), out, err)
+    rig_within(args, Duration::from_secs(600))
 }
 
 /// A 7.5 s tip-in with the linear controller that holds its first

@@ -5,15 +5,9 @@
 //! in-process recording of a shipped suite scenario with `[expect]`.
 
 use std::path::Path;
-use std::time::Duration;
 
-use clutch_hil_tests::{bin, run_binary, RigRun};
+use clutch_hil_tests::{rig, RigRun};
 use serde_json::Value;
-
-fn rig(args: &[&str]) -> (i32, String, String) {
-    let (st, out, err) = run_binary(&bin("rig"), args, Duration::from_secs(300));
-    (st.code().unwrap_or(-1), out, err)
-}
 
 fn json(path: &Path) -> Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

@@ -210,31 +210,10 @@ fn write_reference(path: &Path, ticks: impl Iterator<Item = u64>) {
     w.finish().unwrap();
 }
 
-/// An instance id unique per test process and tag. Dropped last: cleans up
-/// dead nodes and removes the instance's files from /dev/shm.
-struct TestId(String);
-
-impl TestId {
-    fn new(tag: &str) -> Self {
-        Self(format!("v{}-{tag}", std::process::id()))
-    }
-}
-
-impl Drop for TestId {
-    fn drop(&mut self) {
-        if let Ok(cfg) = services::instance_config(&self.0) {
-            let _ = services::cleanup_stale(&cfg);
-        }
-        let prefix = services::instance_prefix(&self.0);
-        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-            for e in dir.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-    }
-}
+/// The one instance guard of the workspace's tests (`tests/src/lib.rs`):
+/// unique per test process and tag; dropped last, it cleans up dead nodes
+/// and the instance's files in /dev/shm.
+type TestId = clutch_hil_tests::InstanceId;
 
 /// The viewer child; killed (and reaped) if the test fails early.
 struct ViewerChild(Option<Child>);
@@ -414,9 +393,9 @@ fn read_status(dir: &Path) -> serde_json::Value {
 /// of the 100 Hz ones), bit for bit, with the plant overrun markers.
 #[test]
 fn lockstep_logs_everything_and_rejects_bad_samples() {
-    let id = TestId::new("ls");
+    let id = TestId::tagged("ls");
     let dir = tempfile::tempdir().unwrap();
-    let rig = FakeRig::new(&id.0);
+    let rig = FakeRig::new(id.as_str());
     let ack_svc = rig.bus.event(&events::VIEWER_DONE).unwrap();
     // the listener exists before the viewer's notifier does: no ack is missed
     let mut acks = AckListener {
@@ -425,7 +404,7 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
         ids: Vec::new(),
     };
 
-    let viewer = ViewerChild::spawn(&id.0, "lockstep", dir.path(), &[]);
+    let viewer = ViewerChild::spawn(id.as_str(), "lockstep", dir.path(), &[]);
     rig.wait_for_viewer();
     assert_eq!(
         ack_svc.dynamic_config().number_of_notifiers(),
@@ -607,12 +586,12 @@ fn lockstep_logs_everything_and_rejects_bad_samples() {
 /// purpose and reported as dropped, on every 1 kHz topic.
 #[test]
 fn realtime_reports_skipped_ticks_as_dropped() {
-    let id = TestId::new("rt");
+    let id = TestId::tagged("rt");
     let dir = tempfile::tempdir().unwrap();
-    let rig = FakeRig::new(&id.0);
+    let rig = FakeRig::new(id.as_str());
     let ack_svc = rig.bus.event(&events::VIEWER_DONE).unwrap();
 
-    let viewer = ViewerChild::spawn(&id.0, "realtime", dir.path(), &[]);
+    let viewer = ViewerChild::spawn(id.as_str(), "realtime", dir.path(), &[]);
     rig.wait_for_viewer();
     assert_eq!(
         ack_svc.dynamic_config().number_of_notifiers(),
@@ -683,12 +662,12 @@ fn realtime_reports_skipped_ticks_as_dropped() {
 /// data ends by itself after the idle timeout.
 #[test]
 fn sigterm_and_idle_end_the_run_cleanly() {
-    let id = TestId::new("end");
-    let rig = FakeRig::new(&id.0);
+    let id = TestId::tagged("end");
+    let rig = FakeRig::new(id.as_str());
 
     // SIGTERM
     let dir = tempfile::tempdir().unwrap();
-    let viewer = ViewerChild::spawn(&id.0, "realtime", dir.path(), &[]);
+    let viewer = ViewerChild::spawn(id.as_str(), "realtime", dir.path(), &[]);
     rig.wait_for_viewer();
     for k in 0..100 {
         rig.publish_tick(k);
@@ -711,10 +690,15 @@ fn sigterm_and_idle_end_the_run_cleanly() {
 
     // idle: data starts at tick 50 (ticks 0..50 count as lost), then stops.
     // A fresh instance: the publishers' history would hand tick 99 to a new viewer.
-    let id = TestId::new("idle");
-    let rig = FakeRig::new(&id.0);
+    let id = TestId::tagged("idle");
+    let rig = FakeRig::new(id.as_str());
     let dir = tempfile::tempdir().unwrap();
-    let viewer = ViewerChild::spawn(&id.0, "realtime", dir.path(), &["--idle-timeout-s", "0.5"]);
+    let viewer = ViewerChild::spawn(
+        id.as_str(),
+        "realtime",
+        dir.path(),
+        &["--idle-timeout-s", "0.5"],
+    );
     rig.wait_for_viewer();
     for k in 50..150 {
         rig.publish_tick(k);
@@ -770,10 +754,10 @@ fn cpu_seconds(pid: i32) -> f64 {
 #[test]
 #[ignore]
 fn cpu_use_at_1_khz() {
-    let id = TestId::new("cpu");
+    let id = TestId::tagged("cpu");
     let dir = tempfile::tempdir().unwrap();
-    let rig = FakeRig::new(&id.0);
-    let viewer = ViewerChild::spawn(&id.0, "realtime", dir.path(), &[]);
+    let rig = FakeRig::new(id.as_str());
+    let viewer = ViewerChild::spawn(id.as_str(), "realtime", dir.path(), &[]);
     rig.wait_for_viewer();
     let (secs, t0) = (5u64, Instant::now());
     let c0 = cpu_seconds(viewer.pid());
