@@ -7,18 +7,12 @@
 //! the replay follows the recorded consumption map, so the diff is empty.
 
 use std::path::Path;
-use std::time::Duration;
 
-use clutch_hil_tests::{bin, run_binary, RigOutput, RigRun};
+use clutch_hil_tests::{rig, RigOutput, RigRun};
 use serde_json::Value;
 
 /// Tip-in to 1 s after the event (6 s).
 const SHORT: &str = "drive.duration_s=7";
-
-fn rig(args: &[&str]) -> (i32, String, String) {
-    let (st, out, err) = run_binary(&bin("rig"), args, Duration::from_secs(300));
-    (st.code().unwrap_or(-1), out, err)
-}
 
 /// `rig replay RUN --out RUN/replay`, then `rig inspect` of both traces with
 /// `--diff`: both must exit 0. Returns replay.json.
@@ -151,6 +145,19 @@ fn an_in_process_recording_replays_and_damaged_ones_are_refused_with_one_line() 
             &format!("trace.rrd cut at {cut} of {} bytes", trace.len()),
         );
     }
+
+    // A damaged summary.json is bad input naming it (not an unknown outcome).
+    let dir = run.tmp.path().join("bad-summary");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(run.out.join("run.json"), dir.join("run.json")).unwrap();
+    std::fs::copy(run.trace_path(), dir.join("trace.rrd")).unwrap();
+    std::fs::write(dir.join("summary.json"), "{\"outcome\": 3}").unwrap();
+    assert_refused(&dir, "bad summary.json");
+    let (_, _, err) = rig(&["replay", &dir.display().to_string(), "--quiet"]);
+    assert!(
+        err.contains("summary.json") && err.contains("not a run summary"),
+        "{err}"
+    );
 
     // A recording without an actuator topic.
     let dir = run.tmp.path().join("no-actuator");
