@@ -9,6 +9,18 @@
 //!
 //! Pure: no I/O, no clocks (time is passed in), no allocation after `new`.
 
+/// `run.json` as the actuator process reads it: its own section, the
+/// driveline parameters (nominal clamp force, plant tick) and the ECU period
+/// (the tick schedule); `Timing` is the transport's timing section
+/// (`hil_bus::config::TimingSpec`).
+pub type ActuatorRun<Timing> = hil_core::run_file::RunFile<
+    hil_core::run_file::IgnoredAny,
+    driveline::DrivelineParams,
+    hil_core::run_file::EcuPeriod,
+    ActuatorParams,
+    Timing,
+>;
+
 use hil_core::error::FieldError;
 use serde::{Deserialize, Serialize};
 

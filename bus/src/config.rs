@@ -33,40 +33,9 @@ use crate::rt::RtKnobs;
 use crate::services::{CONTROLLER_PERIOD_NS, PLANT_PERIOD_NS};
 use crate::timing::OverrunPolicy;
 use hil_core::error::FieldError;
-use hil_core::link::LinkFaults;
+/// The run's links (moved to the pure crate: the tick schedule needs them).
+pub use hil_core::link::Links;
 use hil_core::msg::ProcessKind;
-
-/// Fault injection per link, named by sender → receiver.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Links {
-    /// plant sensors → controller.
-    pub sensors_controller: LinkFaults,
-    /// controller clamp-force command → actuator.
-    pub controller_actuator: LinkFaults,
-    /// actuator clamp force → plant.
-    pub actuator_plant: LinkFaults,
-    /// controller engine-torque limit → plant (engine-side baseline).
-    pub controller_plant: LinkFaults,
-}
-
-impl Links {
-    pub fn validate(&self) -> Result<(), FieldError> {
-        for (name, l) in self.iter() {
-            l.validate()
-                .map_err(|e| e.under(&format!("links.{name}")))?;
-        }
-        Ok(())
-    }
-    pub fn iter(&self) -> [(&'static str, &LinkFaults); 4] {
-        [
-            ("sensors_controller", &self.sensors_controller),
-            ("controller_actuator", &self.controller_actuator),
-            ("actuator_plant", &self.actuator_plant),
-            ("controller_plant", &self.controller_plant),
-        ]
-    }
-}
 
 /// The processes a timing section can name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

@@ -13,14 +13,11 @@ use crate::services::{topic, Bus, TopicPublisher, TopicSubscriber};
 use hil_core::alloc_count;
 use hil_core::error::FieldError;
 use hil_core::msg::{Header, ProcessKind, RigControl, TimingReport, Validate};
+use hil_core::run_file::{EcuSection, RunFile};
 
 use crate::timing::{LoopStats, OverrunAction};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RunMode {
-    Realtime,
-    Lockstep,
-}
+pub use hil_core::run_mode::RunMode;
 
 /// Arguments every loop process takes.
 #[derive(Debug, Clone)]
@@ -59,16 +56,19 @@ impl ProcessArgs {
                     })?);
                 }
                 "--mode" => {
-                    mode = Some(match val("--mode")?.as_str() {
-                        "realtime" => RunMode::Realtime,
-                        "lockstep" => RunMode::Lockstep,
-                        other => {
-                            return Err(ProcessError::usage(
-                                "--mode",
-                                format!("expected realtime or lockstep, got {other}"),
-                            ))
-                        }
-                    })
+                    let m: RunMode = val("--mode")?
+                        .parse()
+                        .map_err(|e| ProcessError::usage("--mode", e))?;
+                    if !m.runs_processes() {
+                        return Err(ProcessError::usage(
+                            "--mode",
+                            format!(
+                                "{m} runs no processes (a loop process runs in {})",
+                                RunMode::names(&RunMode::PROCESS)
+                            ),
+                        ));
+                    }
+                    mode = Some(m);
                 }
                 "--spec" => spec = Some(PathBuf::from(val("--spec")?)),
                 "-h" | "--help" => return Err(ProcessError::usage("usage", USAGE)),
@@ -91,23 +91,31 @@ impl ProcessArgs {
         })
     }
 
-    /// Read one section of the run spec, e.g. `"params"`.
-    pub fn section<T: serde::de::DeserializeOwned>(
-        &self,
-        spec: &serde_json::Value,
-        key: &str,
-    ) -> Result<T, ProcessError> {
-        let v = spec
-            .get(key)
-            .ok_or_else(|| self.spec_error(FieldError::new(key, "missing")))?;
-        serde_json::from_value(v.clone())
-            .map_err(|e| self.spec_error(FieldError::new(key, e.to_string())))
-    }
-
-    /// The run spec (`--spec`), parsed.
-    pub fn load_spec(&self) -> Result<serde_json::Value, ProcessError> {
+    /// The run spec (`--spec`) through a reader's typed view of it (a
+    /// [`hil_core::run_file::RunFile`] with the sections it needs). A key the
+    /// view needs but the file lacks, or a value of the wrong type, is bad
+    /// input naming the file and the key's path: `run.json: drive: missing`,
+    /// `run.json: params.sim.tick_s: invalid type: ...`.
+    pub fn load_run<R: serde::de::DeserializeOwned>(&self) -> Result<R, ProcessError> {
         let text = std::fs::read_to_string(&self.spec).map_err(|e| self.spec_error(e))?;
-        serde_json::from_str(&text).map_err(|e| self.spec_error(e))
+        // Parsed first (syntax errors carry line and column), then typed from
+        // the value (type errors carry the key's path, not a position).
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| self.spec_error(e))?;
+        serde_path_to_error::deserialize(value).map_err(|e| {
+            let path = e.path().to_string();
+            let reason = e.into_inner().to_string();
+            // "missing field `x`" names its struct's path: name the key itself.
+            let field_error = match reason
+                .strip_prefix("missing field `")
+                .and_then(|r| r.strip_suffix('`'))
+            {
+                Some(key) if path == "." => FieldError::new(key, "missing"),
+                Some(key) => FieldError::new(format!("{path}.{key}"), "missing"),
+                None => FieldError::new(path, reason),
+            };
+            self.spec_error(field_error)
+        })
     }
 
     /// An error in this process's run spec file (bad input).
@@ -125,46 +133,22 @@ pub enum TaskPeriod {
     Controller,
 }
 
-/// The ECU period in plant ticks: `controller_params.period_ms` of the run
-/// spec if present, else [`crate::services::CONTROLLER_PERIOD_NS`]. Must be a
-/// whole number (≥ 1) of plant ticks.
-pub fn controller_period_ticks(period_ms: Option<f64>, tick_s: f64) -> Result<u64, FieldError> {
-    let period_ms = period_ms.unwrap_or(crate::services::CONTROLLER_PERIOD_NS as f64 * 1e-6);
-    let ticks = period_ms * 1e-3 / tick_s;
-    let whole = ticks.round();
-    if !(ticks.is_finite() && whole >= 1.0 && (ticks - whole).abs() < 1e-9) {
-        return Err(FieldError::new(
-            "controller_params.period_ms",
-            format!(
-                "must be a whole number of plant ticks ({} ms), got {period_ms}",
-                tick_s * 1e3
-            ),
-        ));
-    }
-    Ok(whole as u64)
-}
-
 impl ProcessArgs {
     /// Everything a runner needs from the run spec (`links`, `timing`, the
-    /// ECU period) for a task running at `period`.
-    pub fn run_config(
+    /// ECU period) for a task running at `period` on plant ticks of `tick_s`.
+    pub fn run_config<D, P, E: EcuSection, A>(
         &self,
-        spec: &serde_json::Value,
+        run: RunFile<D, P, E, A, TimingSpec>,
         tick_s: f64,
         period: TaskPeriod,
     ) -> Result<crate::runner::RunConfig, ProcessError> {
-        let links: crate::config::Links = self.section(spec, "links")?;
-        let timing: TimingSpec = self.section(spec, "timing")?;
-        let period_ms = spec
-            .get("controller_params")
-            .and_then(|c| c.get("period_ms"))
-            .and_then(|v| v.as_f64());
-        let controller_period_ticks =
-            controller_period_ticks(period_ms, tick_s).map_err(|e| self.spec_error(e))?;
+        let controller_period_ticks = run
+            .ecu_period_ticks(tick_s)
+            .map_err(|e| self.spec_error(e))?;
         Ok(crate::runner::RunConfig {
             args: self.clone(),
-            links,
-            timing,
+            links: run.links,
+            timing: run.timing,
             tick_s,
             period_ticks: match period {
                 TaskPeriod::EveryTick => 1,
@@ -667,17 +651,49 @@ mod tests {
             "/no/run.json",
         ])
         .unwrap();
-        let e = a.load_spec().unwrap_err();
+        let e = a.load_run::<serde_json::Value>().unwrap_err();
         assert!(e.is_bad_input());
         assert!(e.to_string().starts_with("/no/run.json: "), "{e}");
-        let spec = serde_json::json!({ "params": { "sim": 3 } });
-        let e = a.section::<u64>(&spec, "drive").unwrap_err();
-        assert_eq!(e.to_string(), "/no/run.json: drive: missing");
-        let e = a.section::<u64>(&spec, "params").unwrap_err();
-        assert!(e.to_string().starts_with("/no/run.json: params: "), "{e}");
-        let e = controller_period_ticks(Some(2.5), 0.001).unwrap_err();
-        assert_eq!(e.key, "controller_params.period_ms");
-        assert_eq!(controller_period_ticks(Some(5.0), 0.001), Ok(5));
-        assert_eq!(controller_period_ticks(None, 0.001), Ok(10));
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct View {
+            drive: u64,
+            params: Sim,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Sim {
+            sim: Tick,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Tick {
+            tick_s: f64,
+        }
+        let dir = std::env::temp_dir().join(format!("hil-bus-spec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.json");
+        let with = |text: &str| {
+            std::fs::write(&path, text).unwrap();
+            let mut a = a.clone();
+            a.spec = path.clone();
+            a.load_run::<View>().unwrap_err().to_string()
+        };
+        let file = path.display();
+        assert_eq!(
+            with(r#"{"params": {"sim": {"tick_s": 0.001}}}"#),
+            format!("{file}: drive: missing")
+        );
+        assert_eq!(
+            with(r#"{"drive": 1, "params": {"sim": {}}}"#),
+            format!("{file}: params.sim.tick_s: missing")
+        );
+        let e = with(r#"{"drive": 1, "params": {"sim": {"tick_s": "x"}}}"#);
+        assert!(
+            e.starts_with(&format!("{file}: params.sim.tick_s: invalid type")),
+            "{e}"
+        );
+        assert!(!e.contains('\n'), "one line: {e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -375,20 +375,16 @@ impl ControllerParams {
         self.period_ms * 1e-3
     }
 
-    /// ECU period in plant ticks, or why it is not a whole number of them.
+    /// ECU period in plant ticks, or why it is not a whole number of them
+    /// ([`hil_core::run_file::ecu_period_ticks`], the one computation).
     pub fn period_ticks(&self, tick_s: f64) -> Result<u64, FieldError> {
-        let ticks = self.period_s() / tick_s;
-        if (ticks - ticks.round()).abs() > 1e-6 || ticks.round() < 1.0 {
-            return Err(FieldError::new(
-                "controller.period_ms",
-                format!(
-                    "must be a whole number of plant ticks ({} ms), got {} ms",
-                    tick_s * 1e3,
-                    self.period_ms
-                ),
-            ));
-        }
-        Ok(ticks.round() as u64)
+        hil_core::run_file::ecu_period_ticks(self.period_ms, tick_s)
+    }
+}
+
+impl hil_core::run_file::EcuSection for ControllerParams {
+    fn period_ms(&self) -> f64 {
+        self.period_ms
     }
 }
 

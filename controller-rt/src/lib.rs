@@ -20,6 +20,17 @@ pub use controllers::{
     EcuPhases, Eq36Friction, RuleBand, Variant, RIG_ADDITIONS, VARIANTS,
 };
 
+/// `run.json` as the ECU process reads it: the drive (gear), the driveline
+/// parameters (its calibration) and its own `controller_params`; `Timing` is
+/// the transport's timing section (`hil_bus::config::TimingSpec`).
+pub type ControllerRun<Timing> = hil_core::run_file::RunFile<
+    driveline::DriveScenario,
+    driveline::DrivelineParams,
+    ControllerParams,
+    hil_core::run_file::IgnoredAny,
+    Timing,
+>;
+
 /// The ECU as a task speaking the bus's message types.
 pub mod task {
     use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};

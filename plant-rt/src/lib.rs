@@ -18,3 +18,14 @@ pub use params::{DrivelineParams, ParamError};
 pub use scenario::{DriveScenario, TorqueProfile};
 pub mod task;
 pub use task::PlantTask;
+
+/// `run.json` as the plant process reads it: the drive, the driveline
+/// parameters and the ECU period (the tick schedule); `Timing` is the
+/// transport's timing section (`hil_bus::config::TimingSpec`).
+pub type PlantRun<Timing> = hil_core::run_file::RunFile<
+    DriveScenario,
+    DrivelineParams,
+    hil_core::run_file::EcuPeriod,
+    hil_core::run_file::IgnoredAny,
+    Timing,
+>;

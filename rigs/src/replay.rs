@@ -915,7 +915,7 @@ fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(Ru
     }
     let mut out = spec;
     out.controller = name;
-    out.controller_params = changed.controller_params;
+    out.controller_params = changed.0.controller_params;
     out.overrides = all;
     out.overrides
         .extend(replacement.map(|n| format!("controller={n}")));

@@ -8,32 +8,15 @@ use std::path::Path;
 
 use actuator_model::ActuatorParams;
 use controller_rt::{ControllerKind, ControllerParams};
-use hil_bus::config::{Links, TimingSpec};
+use hil_bus::config::TimingSpec;
+use hil_core::link::Links;
+pub use hil_core::run_file::{ExternalSpec, RunFile, EXTERNAL_CONTROLLER};
+pub use hil_core::run_mode::RunMode as Mode;
 use plant_rt::params::{
     apply_override, deserialize_named, merge, one_line, toml_error, DrivelineParams,
 };
 use plant_rt::DriveScenario;
 use serde::{Deserialize, Serialize};
-
-/// How a run executes: the real processes on the wall clock (`realtime`),
-/// the real processes stepped tick by tick (`lockstep`), or the same tasks
-/// in one thread (`inprocess`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Mode {
-    Realtime,
-    Lockstep,
-    Inprocess,
-}
-
-impl Mode {
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Realtime => "realtime",
-            Mode::Lockstep => "lockstep",
-            Mode::Inprocess => "inprocess",
-        }
-    }
-}
 
 /// The built-in scenarios, by name.
 pub const BUILTIN: [(&str, &str); 4] = [
@@ -72,46 +55,25 @@ pub struct SpecError {
     pub reason: String,
 }
 
-/// Everything one run needs, resolved and validated. Serialised to
-/// `run.json` for the processes, which each read the sections they need.
+/// Everything one run needs, resolved and validated: `run.json` with every
+/// section typed ([`RunFile`], the one home of its keys; the processes read
+/// the same type with the sections they need). Serialised to `run.json`
+/// exactly as the [`RunFile`] it wraps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunSpec {
-    pub scenario: String,
-    pub description: String,
-    /// Where the scenario came from ("built-in" or a path).
-    pub source: String,
-    pub drive: DriveScenario,
-    pub params: DrivelineParams,
-    pub controller: String,
-    pub controller_params: ControllerParams,
-    pub actuator: ActuatorParams,
-    pub links: Links,
-    pub timing: TimingSpec,
-    /// The `--set` overrides applied, for the record.
-    pub overrides: Vec<String>,
-    /// Processes attached from outside (`rig run --external`); with an
-    /// external controller, `controller` is [`EXTERNAL_CONTROLLER`] and
-    /// `controller_params` only give its period.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub external: Vec<ExternalSpec>,
+#[serde(transparent)]
+pub struct RunSpec(pub RunFile<DriveScenario, DrivelineParams, ControllerParams, ActuatorParams, TimingSpec>);
+
+impl std::ops::Deref for RunSpec {
+    type Target = RunFile<DriveScenario, DrivelineParams, ControllerParams, ActuatorParams, TimingSpec>;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
 }
 
-/// The controller name of a run whose ECU is an external process.
-pub const EXTERNAL_CONTROLLER: &str = "external";
-
-/// A process the rig does not spawn, as the rig knows it before it connects
-/// (what it learns of it afterwards is in `summary.json` `external`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExternalSpec {
-    /// `controller` or `actuator`.
-    pub role: String,
-    /// The bus ABI version it must speak.
-    pub abi_version: u32,
-    /// The period the rig expects of it [ns]: the ECU period for a
-    /// controller, the plant tick for an actuator.
-    pub period_ns: u64,
-    /// How long the rig waits for its ports [s].
-    pub connect_timeout_s: f64,
+impl std::ops::DerefMut for RunSpec {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
 }
 
 #[derive(Deserialize)]
@@ -159,11 +121,6 @@ impl RunSpec {
         controller_rt::resolve_controller(&self.controller)
             .expect("validated at resolve time (an external controller has no kind)")
             .0
-    }
-
-    /// Whether the run's ECU was an external process.
-    pub fn has_external_controller(&self) -> bool {
-        self.controller == EXTERNAL_CONTROLLER
     }
 
     /// Resolve a scenario (built-in name or path) with overrides; an explicit
@@ -258,7 +215,10 @@ impl RunSpec {
         f.links.validate().map_err(|e| field_err(&file, e))?;
         // A phase must fit in its loop's period (the ECU's is `controller.period_ms`).
         let plant_period_ns = (params.sim.tick_s * 1e9).round() as u64;
-        let controller_period_ns = (controller_params.period_ms * 1e6).round() as u64;
+        let controller_period_ns = controller_params
+            .period_ticks(params.sim.tick_s)
+            .map_err(|e| field_err(&file, e))?
+            * plant_period_ns;
         f.timing
             .validate_with_periods(plant_period_ns, controller_period_ns)
             .map_err(|e| field_err(&file, e))?;
@@ -281,7 +241,7 @@ impl RunSpec {
         })?;
         controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear)
             .map_err(|e| field_err(&file, e))?;
-        let spec = RunSpec {
+        let spec = RunSpec(RunFile {
             scenario: f.name.unwrap_or_else(|| {
                 Path::new(scenario)
                     .file_stem()
@@ -298,7 +258,7 @@ impl RunSpec {
             timing: f.timing,
             overrides: sets.to_vec(),
             external: Vec::new(),
-        };
+        });
         Ok((spec, tables))
     }
 }

@@ -15,6 +15,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use clap::builder::TypedValueParser as _;
 use clap::Parser;
 use viewer::process::{self, Mode, Options};
 
@@ -32,7 +33,8 @@ struct Cli {
     #[arg(long)]
     out: PathBuf,
     /// Rig mode; lockstep enables the flow control so nothing is lost.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(Mode::PROCESS.map(Mode::name))
+        .map(|s| s.parse::<Mode>().expect("one of Mode::PROCESS's names")))]
     mode: Mode,
     /// Write the end-of-run status JSON here (samples, drops, rejects).
     #[arg(long)]

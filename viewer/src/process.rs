@@ -36,12 +36,7 @@ use hil_core::msg::{self, ProcessKind, RejectReason, TimingReport, Validate};
 use crate::trace::{SampleCounts, TraceWriter};
 
 /// How the rig runs; only lockstep changes what the viewer does (flow control).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    Realtime,
-    Lockstep,
-}
+pub use hil_core::run_mode::RunMode as Mode;
 
 /// Everything [`run`] needs. [`Options::new`] sets the defaults.
 #[derive(Debug, Clone)]
@@ -639,7 +634,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
             bus.notifier(&events::VIEWER_DONE)?,
             AckCounter::new(VIEWER_ACK_EVERY_TICKS),
         )),
-        Mode::Realtime => None,
+        // The CLI refuses inprocess (no processes, no viewer process).
+        Mode::Realtime | Mode::Inprocess => None,
     };
     let control = bus.subscriber::<topic::RigControl>()?;
     let timing = Stream::new(&bus, None)?;

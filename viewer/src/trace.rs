@@ -41,16 +41,14 @@ use hil_core::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
     TimingReport,
 };
-use hil_core::signals::{self, AnyGroup, Group, MAX_SIGNALS};
+use hil_core::signals::{self, timeline, AnyGroup, Group, MAX_SIGNALS};
 use rerun::blueprint::{Blueprint, ContainerLike, Grid, Tabs, TimeSeriesView};
 use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
 
 /// Rerun application id of every clutch-hil recording.
 pub const APP_ID: &str = "clutch-hil";
-/// Name of the simulated-time timeline (a duration, integer nanoseconds).
-pub const SIM_TIME: &str = "sim_time";
-/// Name of the plant-tick timeline (a sequence).
-pub const TICK: &str = "tick";
+/// The simulated-time and plant-tick timelines (named in the schema).
+pub use hil_core::signals::timeline::{SIM_TIME, TICK};
 /// Rows buffered per entity before a block is sent: 250 ms of 1 kHz data.
 pub const DEFAULT_BLOCK_ROWS: usize = 250;
 
@@ -116,9 +114,12 @@ pub struct SampleCounts {
 
 /// The per-process timelines of a block: `(cycle, clock)` names.
 type Own = Option<(&'static str, &'static str)>;
-const PLANT_OWN: Own = Some(("plant_cycle", "plant_clock"));
-const ACTUATOR_OWN: Own = Some(("actuator_cycle", "actuator_clock"));
-const CONTROLLER_OWN: Own = Some(("controller_cycle", "controller_clock"));
+const fn own(p: ProcessKind) -> Own {
+    Some((timeline::cycle(p), timeline::clock(p)))
+}
+const PLANT_OWN: Own = own(ProcessKind::Plant);
+const ACTUATOR_OWN: Own = own(ProcessKind::Actuator);
+const CONTROLLER_OWN: Own = own(ProcessKind::Controller);
 
 /// How the series of a block are drawn by default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

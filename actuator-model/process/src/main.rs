@@ -5,7 +5,8 @@
 //! Usage: actuator-model --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
 use actuator_model::task::ActuatorTask;
-use actuator_model::ActuatorParams;
+use actuator_model::ActuatorRun;
+use hil_bus::config::TimingSpec;
 use hil_bus::error::ProcessError;
 use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
 use hil_bus::runner::{run_process, ActuatorPorts, RunConfig};
@@ -16,21 +17,6 @@ static ALLOC: CountingAllocator = CountingAllocator;
 
 const NAME: &str = "actuator-model";
 
-/// The two plant parameters the actuator needs (it does not link the plant).
-#[derive(serde::Deserialize)]
-struct ParamsView {
-    clutch: ClutchNominal,
-    sim: SimView,
-}
-#[derive(serde::Deserialize)]
-struct ClutchNominal {
-    nominal_clamp_force_n: f64,
-}
-#[derive(serde::Deserialize)]
-struct SimView {
-    tick_s: f64,
-}
-
 fn main() {
     let _ = hil_bus::shutdown::install();
     let (task, cfg) = build().unwrap_or_else(|e| exit_on(NAME, &e));
@@ -40,11 +26,10 @@ fn main() {
 /// The task and its runner configuration, from the arguments and run spec.
 fn build() -> Result<(ActuatorTask, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
-    let spec = args.load_spec()?;
-    let params: ActuatorParams = args.section(&spec, "actuator")?;
-    let plant: ParamsView = args.section(&spec, "params")?;
-    let task = ActuatorTask::new(&params, plant.clutch.nominal_clamp_force_n)
+    let run: ActuatorRun<TimingSpec> = args.load_run()?;
+    let task = ActuatorTask::new(&run.actuator, run.params.clutch.nominal_clamp_force_n)
         .map_err(|e| args.spec_error(e))?;
-    let cfg = args.run_config(&spec, plant.sim.tick_s, TaskPeriod::EveryTick)?;
+    let tick_s = run.params.sim.tick_s;
+    let cfg = args.run_config(run, tick_s, TaskPeriod::EveryTick)?;
     Ok((task, cfg))
 }

@@ -11,6 +11,10 @@
 //!   the visibility rule of every link.
 //! - [`link`]: deterministic per-link fault injection (delay, jitter, drops,
 //!   stuck value, offset, noise) in ticks, allocation-free after construction.
+//! - [`run_file`]: `run.json` typed once ([`run_file::RunFile`], generic over
+//!   the sections each reader needs) and the ECU period in plant ticks
+//!   ([`run_file::ecu_period_ticks`], its one computation).
+//! - [`run_mode`]: [`run_mode::RunMode`], the one run-mode type and parser.
 //! - [`error`]: [`error::FieldError`], the typed "key: reason" of every validation.
 //! - [`alloc_count`]: a counting global allocator to prove the steady-state
 //!   loops allocate nothing.
@@ -22,6 +26,8 @@ pub mod alloc_count;
 pub mod error;
 pub mod link;
 pub mod msg;
+pub mod run_file;
+pub mod run_mode;
 pub mod schedule;
 pub mod signals;
 

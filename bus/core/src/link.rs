@@ -580,6 +580,38 @@ impl<T: Corruptible> LinkValues<T> {
     }
 }
 
+/// Fault injection per link, named by sender → receiver.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Links {
+    /// plant sensors → controller.
+    pub sensors_controller: LinkFaults,
+    /// controller clamp-force command → actuator.
+    pub controller_actuator: LinkFaults,
+    /// actuator clamp force → plant.
+    pub actuator_plant: LinkFaults,
+    /// controller engine-torque limit → plant (engine-side baseline).
+    pub controller_plant: LinkFaults,
+}
+
+impl Links {
+    pub fn validate(&self) -> Result<(), FieldError> {
+        for (name, l) in self.iter() {
+            l.validate()
+                .map_err(|e| e.under(&format!("links.{name}")))?;
+        }
+        Ok(())
+    }
+    pub fn iter(&self) -> [(&'static str, &LinkFaults); 4] {
+        [
+            ("sensors_controller", &self.sensors_controller),
+            ("controller_actuator", &self.controller_actuator),
+            ("actuator_plant", &self.actuator_plant),
+            ("controller_plant", &self.controller_plant),
+        ]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -322,6 +322,54 @@ pub const TIMING: Group<TimingReport> = Group {
     ],
 };
 
+/// The timelines of a recording, named once: the trace writer writes them,
+/// the `.rrd` reader and the blueprint read them, the MDF4 export names its
+/// time channels after them.
+pub mod timeline {
+    use crate::msg::ProcessKind;
+
+    /// Simulated time of every row (a duration, integer ns: the header's `sim_time_ns`).
+    pub const SIM_TIME: &str = "sim_time";
+    /// Plant tick of every row (a sequence: the header's `tick`).
+    pub const TICK: &str = "tick";
+
+    /// A process's own count of the messages it sent on a topic (`header.seq`).
+    pub const fn cycle(process: ProcessKind) -> &'static str {
+        match process {
+            ProcessKind::Plant => "plant_cycle",
+            ProcessKind::Actuator => "actuator_cycle",
+            ProcessKind::Controller => "controller_cycle",
+        }
+    }
+
+    /// A process's own CLOCK_MONOTONIC stamp (`header.sent_ns`) since the
+    /// rig's common start.
+    pub const fn clock(process: ProcessKind) -> &'static str {
+        match process {
+            ProcessKind::Plant => "plant_clock",
+            ProcessKind::Actuator => "actuator_clock",
+            ProcessKind::Controller => "controller_clock",
+        }
+    }
+
+    /// Every timeline a recording can carry.
+    pub const ALL: [&str; 8] = [
+        SIM_TIME,
+        TICK,
+        cycle(ProcessKind::Plant),
+        clock(ProcessKind::Plant),
+        cycle(ProcessKind::Actuator),
+        clock(ProcessKind::Actuator),
+        cycle(ProcessKind::Controller),
+        clock(ProcessKind::Controller),
+    ];
+
+    /// Whether `name` is one of [`ALL`].
+    pub fn exists(name: &str) -> bool {
+        ALL.contains(&name)
+    }
+}
+
 /// Deadline-miss markers (value 1 per missed cycle) → `/timing/overruns/<process>`
 /// ([`overrun_entity`]). Not a message: the logger marks the cycles whose
 /// `overrun` flag is set.

@@ -212,6 +212,7 @@ where
     let finish = match cfg.args.mode {
         RunMode::Realtime => realtime(&mut ports, &bus, task, cfg, &mut control),
         RunMode::Lockstep => ports.run_lockstep(&bus, task, cfg, &mut control, warnings),
+        RunMode::Inprocess => unreachable!("ProcessArgs::parse_from refuses --mode inprocess"),
     };
     *sent = ports.sent();
     finish

@@ -7,8 +7,8 @@
 //! Usage: controller-rt --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
 use controller_rt::task::ControllerTask;
-use controller_rt::ControllerParams;
-use driveline::{DriveScenario, DrivelineParams};
+use controller_rt::ControllerRun;
+use hil_bus::config::TimingSpec;
 use hil_bus::error::ProcessError;
 use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
 use hil_bus::runner::{run_process, ControllerPorts, RunConfig};
@@ -34,16 +34,14 @@ fn main() {
 /// The task and its runner configuration, from the arguments and run spec.
 fn build() -> Result<(ControllerTask, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
-    let spec = args.load_spec()?;
-    let name: String = args.section(&spec, "controller")?;
-    let kind = controller_rt::resolve_controller(&name)
+    let run: ControllerRun<TimingSpec> = args.load_run()?;
+    let name = &run.controller;
+    let kind = controller_rt::resolve_controller(name)
         .map(|(k, _)| k)
         .ok_or_else(|| args.spec_error(format!("controller: unknown \"{name}\"")))?;
-    let cp: ControllerParams = args.section(&spec, "controller_params")?;
-    let params: DrivelineParams = args.section(&spec, "params")?;
-    let drive: DriveScenario = args.section(&spec, "drive")?;
-    let task =
-        ControllerTask::new(kind, &cp, &params, drive.gear).map_err(|e| args.spec_error(e))?;
-    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::Controller)?;
+    let task = ControllerTask::new(kind, &run.controller_params, &run.params, run.drive.gear)
+        .map_err(|e| args.spec_error(e))?;
+    let tick_s = run.params.sim.tick_s;
+    let cfg = args.run_config(run, tick_s, TaskPeriod::Controller)?;
     Ok((task, cfg))
 }

@@ -5,11 +5,12 @@
 //!
 //! Usage: plant-rt --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
+use hil_bus::config::TimingSpec;
 use hil_bus::error::ProcessError;
 use hil_bus::process::{exit_on, ProcessArgs, TaskPeriod};
 use hil_bus::runner::{run_process, PlantPorts, RunConfig};
 use hil_core::alloc_count::CountingAllocator;
-use plant_rt::{DriveScenario, DrivelineParams, PlantTask};
+use plant_rt::{PlantRun, PlantTask};
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
@@ -25,11 +26,10 @@ fn main() {
 /// The task and its runner configuration, from the arguments and run spec.
 fn build() -> Result<(PlantTask, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
-    let spec = args.load_spec()?;
-    let params: DrivelineParams = args.section(&spec, "params")?;
-    let drive: DriveScenario = args.section(&spec, "drive")?;
-    let task = PlantTask::new(&params, &drive, args.session)
+    let run: PlantRun<TimingSpec> = args.load_run()?;
+    let task = PlantTask::new(&run.params, &run.drive, args.session)
         .map_err(|e| args.spec_error(format!("params: {e}")))?;
-    let cfg = args.run_config(&spec, params.sim.tick_s, TaskPeriod::EveryTick)?;
+    let tick_s = run.params.sim.tick_s;
+    let cfg = args.run_config(run, tick_s, TaskPeriod::EveryTick)?;
     Ok((task, cfg))
 }

@@ -23,6 +23,14 @@ use crate::summary::{Outcome, Summary, TraceInfo};
 use crate::trace::{write_rrd, RunTrace};
 use crate::ui::timestamp;
 
+/// `--mode`: the run-mode names (listed by `--help`), parsed by [`Mode`]'s
+/// one parser (`FromStr`); the run-mode type itself knows no clap.
+pub fn mode_arg() -> impl clap::builder::TypedValueParser<Value = Mode> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(Mode::ALL.map(Mode::name))
+        .map(|s| s.parse::<Mode>().expect("one of Mode::ALL's names"))
+}
+
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
     /// Built-in scenario name or path to a scenario TOML file.
@@ -30,7 +38,7 @@ pub struct RunArgs {
     /// Controller (default: the scenario's, else gain-scheduled).
     #[arg(long)]
     pub controller: Option<String>,
-    #[arg(long, value_enum, default_value = "realtime")]
+    #[arg(long, value_parser = crate::cli::mode_arg(), default_value = "realtime")]
     pub mode: Mode,
     /// Output folder of this run (default: runs/<scenario>-<controller>-<time>/).
     #[arg(long)]
@@ -107,7 +115,7 @@ pub struct CompareArgs {
     pub controllers: Vec<String>,
     #[arg(long)]
     pub out: Option<PathBuf>,
-    #[arg(long, value_enum, default_value = "inprocess")]
+    #[arg(long, value_parser = crate::cli::mode_arg(), default_value = "inprocess")]
     pub mode: Mode,
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
@@ -123,7 +131,7 @@ pub struct SweepArgs {
     pub param: String,
     #[arg(long)]
     pub out: Option<PathBuf>,
-    #[arg(long, value_enum, default_value = "inprocess")]
+    #[arg(long, value_parser = crate::cli::mode_arg(), default_value = "inprocess")]
     pub mode: Mode,
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,

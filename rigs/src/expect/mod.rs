@@ -318,12 +318,7 @@ impl TestOptions {
         let o: TestOptions = plant_rt::params::deserialize_named(toml::Value::Table(table.clone()))
             .map_err(|e| err(&e.key, e.reason))?;
         if let Some(m) = &o.mode {
-            parse_mode(m).ok_or_else(|| {
-                err(
-                    "mode",
-                    format!("expected realtime, lockstep or inprocess, got \"{m}\""),
-                )
-            })?;
+            m.parse::<Mode>().map_err(|e| err("mode", e))?;
         }
         if let Some(k) = &o.kill {
             let ok = k.split_once('@').is_some_and(|(who, at)| {
@@ -391,13 +386,9 @@ impl TestOptions {
     }
 }
 
+/// A mode name (`[test] mode`, `summary.json` `mode`) by [`Mode`]'s one parser.
 pub fn parse_mode(s: &str) -> Option<Mode> {
-    match s {
-        "realtime" => Some(Mode::Realtime),
-        "lockstep" => Some(Mode::Lockstep),
-        "inprocess" => Some(Mode::Inprocess),
-        _ => None,
-    }
+    s.parse().ok()
 }
 
 impl Expectations {

@@ -28,7 +28,8 @@
 use std::path::Path;
 
 use anyhow::Context;
-use hil_core::signals::{self, Group, Kind};
+use hil_core::msg::ProcessKind;
+use hil_core::signals::{self, timeline, Group, Kind};
 use mdf4_rs::blocks::{FileHistoryBlock, MetadataBlock};
 use mdf4_rs::{DataType, DecodedValue, MdfWriter};
 
@@ -112,28 +113,28 @@ pub fn layout(timing_processes: &[&str]) -> Vec<ChannelGroupSpec> {
             name: "plant 1 kHz".into(),
             comment: "plant-rt: the driveline's state and the sensors it publishes, one sample per plant tick".into(),
             clock_entity: Some(signals::PLANT_BUS.entity),
-            clock_name: "plant_clock",
+            clock_name: timeline::clock(ProcessKind::Plant),
             channels: plant,
         },
         ChannelGroupSpec {
             name: "actuator 1 kHz".into(),
             comment: "actuator-model: clamp force and watchdog, one sample per actuator cycle (on its own tick)".into(),
             clock_entity: Some(signals::ACTUATOR_BUS.entity),
-            clock_name: "actuator_clock",
+            clock_name: timeline::clock(ProcessKind::Actuator),
             channels: channels_of(&signals::ACTUATOR, signals::ACTUATOR.entity, "actuator (ActuatorState)"),
         },
         ChannelGroupSpec {
             name: "controller 100 Hz ECU internals".into(),
             comment: "controller-rt: the ECU's internals, one sample per controller step".into(),
             clock_entity: Some(signals::CONTROLLER_BUS.entity),
-            clock_name: "controller_clock",
+            clock_name: timeline::clock(ProcessKind::Controller),
             channels: channels_of(&signals::CONTROLLER, signals::CONTROLLER.entity, "ECU internals (ControllerState)"),
         },
         ChannelGroupSpec {
             name: "controller 100 Hz command".into(),
             comment: "controller-rt: the command sent on the bus (hold commands before the first sensor sample included)".into(),
             clock_entity: Some(signals::COMMAND_BUS.entity),
-            clock_name: "controller_clock",
+            clock_name: timeline::clock(ProcessKind::Controller),
             channels: channels_of(&signals::COMMAND, signals::COMMAND.entity, "ECU command (ClutchCommand)"),
         },
     ];
@@ -305,7 +306,7 @@ pub fn write_mdf4(
             ch.bit_count = 64;
         };
         let master = w
-            .add_channel(&cg, None, |ch| f64_channel(ch, "sim_time"))
+            .add_channel(&cg, None, |ch| f64_channel(ch, timeline::SIM_TIME))
             .map_err(mdf)?;
         w.set_time_channel(&master).map_err(mdf)?;
         w.set_channel_unit(&master, "s").map_err(mdf)?;

@@ -28,7 +28,7 @@ pub struct PaperArgs {
     pub out: Option<PathBuf>,
     /// Mode of the Table 4 runs: inprocess (default), lockstep or realtime
     /// (then also in-process, and the differences are shown).
-    #[arg(long, value_enum, default_value = "inprocess")]
+    #[arg(long, value_parser = crate::cli::mode_arg(), default_value = "inprocess")]
     pub mode: Mode,
     /// Scenario (default: the paper's tip-in).
     #[arg(long, default_value = "tip-in")]

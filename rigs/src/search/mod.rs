@@ -108,13 +108,12 @@ impl std::str::FromStr for ConfirmPlan {
             ),
             None => (s, 1),
         };
-        let mode = match mode {
-            "none" => None,
-            "lockstep" => Some(Mode::Lockstep),
-            "realtime" => Some(Mode::Realtime),
-            other => {
+        let mode = match mode.parse::<Mode>() {
+            _ if mode == "none" => None,
+            Ok(m) if m.runs_processes() => Some(m),
+            _ => {
                 return Err(format!(
-                    "--confirm: expected lockstep, realtime[:N] or none, got \"{other}\""
+                    "--confirm: expected lockstep, realtime[:N] or none, got \"{mode}\""
                 ))
             }
         };

@@ -33,7 +33,7 @@ pub struct TestArgs {
     #[arg(required = true, value_name = "PATH")]
     pub paths: Vec<PathBuf>,
     /// Run every test in this mode instead of its own ([test] mode, default realtime).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = crate::cli::mode_arg())]
     pub mode: Option<Mode>,
     /// In-process and lockstep tests run in parallel on this many threads (default: one per core).
     #[arg(long, short = 'j')]

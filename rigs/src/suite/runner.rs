@@ -130,8 +130,8 @@ pub fn load(
         id: id_of(path),
         path: path.to_path_buf(),
         index,
-        scenario: spec.scenario,
-        controller: spec.controller,
+        scenario: spec.0.scenario,
+        controller: spec.0.controller,
         expect,
         options,
     })
