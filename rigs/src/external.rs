@@ -95,7 +95,11 @@ pub fn parse(external: &[String]) -> anyhow::Result<Vec<Role>> {
 /// `spec.external` records what the rig knows of each before it connects.
 pub fn mark_spec(spec: &mut crate::spec::RunSpec, external: &[Role], connect_timeout_s: f64) {
     let tick_ns = (spec.params.sim.tick_s * 1e9).round() as u64;
-    let ecu_ns = (spec.controller_params.period_ms * 1e6).round() as u64;
+    // Validated at resolve time: a whole number of plant ticks.
+    let ecu_ticks = spec
+        .ecu_period_ticks(spec.params.sim.tick_s)
+        .expect("the ECU period was validated when the spec was resolved");
+    let ecu_ns = ecu_ticks * tick_ns;
     spec.external = external
         .iter()
         .map(|r| crate::spec::ExternalSpec {

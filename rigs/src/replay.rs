@@ -662,6 +662,7 @@ mod tests {
             &["controller.gain=300".into()],
         )
         .unwrap()
+        .0
         .controller_params;
         let r = replay(&other, &rec, false).unwrap();
         assert!(r.complete);

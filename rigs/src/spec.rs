@@ -61,10 +61,13 @@ pub struct SpecError {
 /// exactly as the [`RunFile`] it wraps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
-pub struct RunSpec(pub RunFile<DriveScenario, DrivelineParams, ControllerParams, ActuatorParams, TimingSpec>);
+pub struct RunSpec(
+    pub RunFile<DriveScenario, DrivelineParams, ControllerParams, ActuatorParams, TimingSpec>,
+);
 
 impl std::ops::Deref for RunSpec {
-    type Target = RunFile<DriveScenario, DrivelineParams, ControllerParams, ActuatorParams, TimingSpec>;
+    type Target =
+        RunFile<DriveScenario, DrivelineParams, ControllerParams, ActuatorParams, TimingSpec>;
     fn deref(&self) -> &Self::Target {
         &self.0
     }
@@ -408,5 +411,36 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e.key, "links.controller_actuator.drop_prob", "{e}");
+    }
+
+    /// The rig's `run.json` is read back by each process's typed view of the
+    /// one schema ([`RunFile`]), with the values the rig resolved.
+    #[test]
+    fn every_process_reads_the_rigs_run_json_through_its_view() {
+        for (name, _) in BUILTIN {
+            let spec = RunSpec::resolve(name, None, &["controller.period_ms=5".into()]).unwrap();
+            let text = serde_json::to_string_pretty(&spec).unwrap();
+            let tick_s = spec.params.sim.tick_s;
+            let ecu_ticks = spec.ecu_period_ticks(tick_s).unwrap();
+            assert_eq!(ecu_ticks, 5);
+
+            let plant: plant_rt::PlantRun<TimingSpec> = serde_json::from_str(&text).unwrap();
+            assert_eq!((&plant.params, &plant.drive), (&spec.params, &spec.drive));
+            assert_eq!(plant.ecu_period_ticks(tick_s), Ok(ecu_ticks), "{name}");
+            assert_eq!((&plant.links, &plant.timing), (&spec.links, &spec.timing));
+
+            let act: actuator_model::ActuatorRun<TimingSpec> = serde_json::from_str(&text).unwrap();
+            assert_eq!((&act.actuator, &act.params), (&spec.actuator, &spec.params));
+            assert_eq!(act.ecu_period_ticks(tick_s), Ok(ecu_ticks), "{name}");
+
+            let ecu: controller_rt::ControllerRun<TimingSpec> =
+                serde_json::from_str(&text).unwrap();
+            assert_eq!(ecu.controller, spec.controller);
+            assert_eq!(ecu.controller_params, spec.controller_params);
+            assert_eq!(ecu.drive.gear, spec.drive.gear);
+
+            let back: RunSpec = serde_json::from_str(&text).unwrap();
+            assert_eq!(back, spec, "{name}: the rig reads its own run.json back");
+        }
     }
 }

@@ -483,7 +483,7 @@ fn realtime_tip_in_completes_with_plausible_statistics() {
         assert!(name.starts_with(&prefix), "{what}: recording name {name:?}");
         assert_eq!(
             trace.blueprint_timeline.as_deref(),
-            Some("sim_time"),
+            Some(signals::timeline::SIM_TIME),
             "{what}"
         );
         assert_eq!(
@@ -851,5 +851,73 @@ fn process_binaries_reject_bad_arguments() {
             "rig {args:?}: expected one line: {stderr:?}"
         );
         assert!(stderr.starts_with("error: "), "rig {args:?}: {stderr:?}");
+    }
+}
+
+/// The run spec is typed once (`hil_core::run_file::RunFile`): each process
+/// reads the rig's own `run.json` through its typed view, and a section it
+/// lacks — removed or misnamed — is bad input naming the file and the key,
+/// before anything runs (exit 2, one line).
+#[test]
+fn process_binaries_name_the_missing_key_of_the_rigs_run_json() {
+    require_binaries();
+    let tmp = tempfile::tempdir().unwrap();
+    let (st, stdout, stderr) =
+        run_binary(&bin("rig"), &["resolve", "tip-in"], Duration::from_secs(30));
+    assert!(st.success(), "rig resolve: {stderr}");
+    let spec: Value = serde_json::from_str(&stdout).unwrap();
+    let keys: Vec<String> = spec.as_object().unwrap().keys().cloned().collect();
+    assert!(keys.len() >= 12, "{keys:?}");
+    let id = clutch_hil_tests::InstanceId::new();
+    let expect_missing = |name: &str, doc: &Value, key: &str| {
+        let path = tmp
+            .path()
+            .join(format!("{name}-{}.json", key.replace('.', "-")));
+        std::fs::write(&path, doc.to_string()).unwrap();
+        let p = path.to_str().unwrap();
+        let args = [
+            "--instance",
+            id.as_str(),
+            "--session",
+            "1",
+            "--mode",
+            "lockstep",
+            "--spec",
+            p,
+        ];
+        assert_one_line_usage_error(name, &args);
+        let (_, _, stderr) = run_binary(&bin(name), &args, Duration::from_secs(30));
+        assert_eq!(
+            stderr.trim_end(),
+            format!("{name}: {p}: {key}: missing"),
+            "{name}"
+        );
+    };
+    for name in ["plant-rt", "actuator-model", "controller-rt"] {
+        for key in keys.iter().filter(|k| *k != "external") {
+            // Removed, and misnamed (the value under another key).
+            let mut doc = spec.clone();
+            let value = doc.as_object_mut().unwrap().remove(key).unwrap();
+            expect_missing(name, &doc, key);
+            doc[format!("{key}_renamed")] = value;
+            expect_missing(name, &doc, key);
+        }
+        // A nested key every process reads: the plant tick.
+        let mut doc = spec.clone();
+        doc["params"]["sim"]
+            .as_object_mut()
+            .unwrap()
+            .remove("tick_s");
+        expect_missing(name, &doc, "params.sim.tick_s");
+    }
+    // The ECU period, as the processes that are not the ECU read it (the ECU
+    // itself takes its documented default for every controller parameter).
+    for name in ["plant-rt", "actuator-model"] {
+        let mut doc = spec.clone();
+        doc["controller_params"]
+            .as_object_mut()
+            .unwrap()
+            .remove("period_ms");
+        expect_missing(name, &doc, "controller_params.period_ms");
     }
 }

@@ -69,7 +69,7 @@ fn assert_equals_recording(dump: &Value, rrd: &viewer::rrd::Trace) -> usize {
         let master = &chans[0];
         assert_eq!(
             (master["name"].as_str(), master["master"].as_bool()),
-            (Some("sim_time"), Some(true)),
+            (Some(hil_core::signals::timeline::SIM_TIME), Some(true)),
             "{}",
             g["name"]
         );

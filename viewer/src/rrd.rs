@@ -97,6 +97,9 @@ pub struct Trace {
     pub blueprint_play_state: Option<String>,
     /// Recording chunks whose shape is not a clutch-hil series block.
     pub skipped_chunks: usize,
+    /// Every timeline the recording's chunks carry (ours:
+    /// [`hil_core::signals::timeline::ALL`]).
+    pub timelines: std::collections::BTreeSet<String>,
 }
 
 impl Trace {
@@ -263,6 +266,11 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
                     continue;
                 }
                 trace.chunks += 1;
+                for name in chunk.timelines().keys() {
+                    if !trace.timelines.contains(name.as_str()) {
+                        trace.timelines.insert(name.to_string());
+                    }
+                }
                 if chunk.entity_path() == &rerun::EntityPath::properties() {
                     let name = RecordingInfo::descriptor_name().component;
                     if let Some(name) = last_value::<rerun::components::Name>(&chunk, name) {

@@ -39,7 +39,10 @@ fn overlay_holds_both_runs_and_the_band() {
         "{:?}",
         o.blueprint_chunks
     );
-    assert_eq!(o.blueprint_timeline.as_deref(), Some("sim_time"));
+    assert_eq!(
+        o.blueprint_timeline.as_deref(),
+        Some(hil_core::signals::timeline::SIM_TIME)
+    );
     assert_eq!(o.recording_name.as_deref(), Some("a vs b"));
     // Both runs, every signal group, sample for sample.
     for (prefix, t) in [(RUN, &ta), (BASELINE, &tb)] {

@@ -176,7 +176,10 @@ fn recording_is_named_and_opens_on_sim_time() {
     let trace = read_trace(&path).unwrap();
     assert_eq!(trace.recording_name.as_deref(), Some(name.as_str()));
     assert_eq!(name, "tip-in / paper-pi / realtime / 2026-12-15 06:00");
-    assert_eq!(trace.blueprint_timeline.as_deref(), Some("sim_time"));
+    assert_eq!(
+        trace.blueprint_timeline.as_deref(),
+        Some(signals::timeline::SIM_TIME)
+    );
     assert_eq!(trace.blueprint_play_state.as_deref(), Some("Following"));
     // The properties chunk is not a signal entity.
     assert_eq!(trace.skipped_chunks, 0);
@@ -344,4 +347,26 @@ fn files_that_are_not_recordings_are_typed_errors_naming_the_file() {
     .err()
     .expect("block_rows 0 is refused");
     assert!(matches!(e, viewer::TraceError::Options(_)), "{e:?}");
+}
+
+/// The timelines are named once, in the schema (`signals::timeline`): the
+/// file carries exactly those, the blueprint opens on one of them, and the
+/// names the reader and the MDF4 export use are among them.
+#[test]
+fn every_timeline_used_exists_in_the_schema() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("trace.rrd");
+    let mut w = TraceWriter::create(&path, "timelines").unwrap();
+    w.set_clock_origin(0);
+    feed(&mut w, 0..100, None);
+    w.finish().unwrap();
+    let trace = read_trace(&path).unwrap();
+    let written: BTreeSet<&str> = trace.timelines.iter().map(String::as_str).collect();
+    let schema: BTreeSet<&str> = signals::timeline::ALL.into_iter().collect();
+    assert_eq!(written, schema, "the file's timelines are the schema's");
+    let opens_on = trace.blueprint_timeline.as_deref().unwrap();
+    assert!(signals::timeline::exists(opens_on), "{opens_on}");
+    for used in [viewer::trace::SIM_TIME, viewer::trace::TICK] {
+        assert!(signals::timeline::exists(used), "{used}");
+    }
 }

@@ -120,8 +120,7 @@ pub const ECU_PERIOD_TOLERANCE_TICKS: f64 = 1e-6;
 pub fn ecu_period_ticks(period_ms: f64, tick_s: f64) -> Result<u64, FieldError> {
     let ticks = period_ms * 1e-3 / tick_s;
     let whole = ticks.round();
-    if !(ticks.is_finite() && whole >= 1.0 && (ticks - whole).abs() <= ECU_PERIOD_TOLERANCE_TICKS)
-    {
+    if !(ticks.is_finite() && whole >= 1.0 && (ticks - whole).abs() <= ECU_PERIOD_TOLERANCE_TICKS) {
         return Err(FieldError::new(
             ECU_PERIOD_KEY,
             format!(
@@ -147,10 +146,23 @@ mod tests {
         assert_eq!(ecu_period_ticks(10.0 + 0.9e-6, tick_s), Ok(10));
         assert_eq!(ecu_period_ticks(10.0 - 0.9e-6, tick_s), Ok(10));
         // Just beyond it: not a whole number of ticks.
-        for bad in [10.0 + 1.1e-6, 10.0 - 1.1e-6, 2.5, 0.4, 0.0, -10.0, f64::NAN, f64::INFINITY] {
+        for bad in [
+            10.0 + 1.1e-6,
+            10.0 - 1.1e-6,
+            2.5,
+            0.4,
+            0.0,
+            -10.0,
+            f64::NAN,
+            f64::INFINITY,
+        ] {
             let e = ecu_period_ticks(bad, tick_s).unwrap_err();
             assert_eq!(e.key, ECU_PERIOD_KEY, "{bad}");
-            assert!(e.reason.starts_with("must be a whole number of plant ticks (1 ms)"), "{e}");
+            assert!(
+                e.reason
+                    .starts_with("must be a whole number of plant ticks (1 ms)"),
+                "{e}"
+            );
         }
         // A period that rounds to a whole number of a fractional tick.
         assert_eq!(ecu_period_ticks(10.0, 0.0005), Ok(20));

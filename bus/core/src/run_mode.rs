@@ -60,12 +60,7 @@ impl std::str::FromStr for RunMode {
         RunMode::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "expected {}, got \"{s}\"",
-                    RunMode::names(&RunMode::ALL)
-                )
-            })
+            .ok_or_else(|| format!("expected {}, got \"{s}\"", RunMode::names(&RunMode::ALL)))
     }
 }
 
@@ -83,10 +78,7 @@ mod tests {
             assert_eq!(serde_json::from_str::<RunMode>(&json).unwrap(), m);
         }
         let e = "fast".parse::<RunMode>().unwrap_err();
-        assert_eq!(
-            e,
-            "expected realtime, lockstep or inprocess, got \"fast\""
-        );
+        assert_eq!(e, "expected realtime, lockstep or inprocess, got \"fast\"");
         assert_eq!(RunMode::names(&RunMode::PROCESS), "realtime or lockstep");
         assert!(RunMode::PROCESS.iter().all(|m| m.runs_processes()));
         assert!(!RunMode::Inprocess.runs_processes());
