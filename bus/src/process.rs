@@ -632,6 +632,22 @@ mod tests {
             usage_flag(parse(&["--mode", "fast"]).unwrap_err()),
             "--mode"
         );
+        let e = parse(&["--mode", "inprocess"]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "--mode: inprocess runs no processes (a loop process runs in realtime or lockstep)"
+        );
+        let a = parse(&[
+            "--instance",
+            "r1",
+            "--session",
+            "1",
+            "--mode",
+            "lockstep",
+            "--spec",
+            "s",
+        ]);
+        assert_eq!(a.unwrap().mode, RunMode::Lockstep);
         assert_eq!(usage_flag(parse(&["--session"]).unwrap_err()), "--session");
         assert_eq!(usage_flag(parse(&["--bogus"]).unwrap_err()), "--bogus");
         assert_eq!(

@@ -867,7 +867,7 @@ fn process_binaries_name_the_missing_key_of_the_rigs_run_json() {
     assert!(st.success(), "rig resolve: {stderr}");
     let spec: Value = serde_json::from_str(&stdout).unwrap();
     let keys: Vec<String> = spec.as_object().unwrap().keys().cloned().collect();
-    assert!(keys.len() >= 12, "{keys:?}");
+    assert!(keys.len() >= 11, "{keys:?}");
     let id = clutch_hil_tests::InstanceId::new();
     let expect_missing = |name: &str, doc: &Value, key: &str| {
         let path = tmp

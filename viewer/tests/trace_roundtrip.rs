@@ -357,7 +357,8 @@ fn every_timeline_used_exists_in_the_schema() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("trace.rrd");
     let mut w = TraceWriter::create(&path, "timelines").unwrap();
-    w.set_clock_origin(0);
+    // Before every sample's send stamp (common::plant etc.), so every row is on its clock.
+    w.set_clock_origin(1);
     feed(&mut w, 0..100, None);
     w.finish().unwrap();
     let trace = read_trace(&path).unwrap();
