@@ -1,6 +1,7 @@
-//! Run-configuration pieces every process reads from the resolved run spec
-//! (`run.json`, written by the rig): the per-link fault injection and the
-//! timing options. Each process deserialises only the sections it needs.
+//! Run-configuration pieces of the transport that every process reads from
+//! the resolved run spec (`run.json`, typed once as
+//! `hil_core::run_file::RunFile`): the timing options (the per-link fault
+//! injection, [`Links`], is pure and lives in `hil_core::link`).
 //!
 //! # Timing layout
 //!
