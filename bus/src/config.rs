@@ -34,9 +34,9 @@ use crate::rt::RtKnobs;
 use crate::services::{CONTROLLER_PERIOD_NS, PLANT_PERIOD_NS};
 use crate::timing::OverrunPolicy;
 use hil_core::error::FieldError;
-/// The run's links (moved to the pure crate: the tick schedule needs them).
-pub use hil_core::link::Links;
 use hil_core::msg::ProcessKind;
+
+pub use hil_core::link::Links;
 
 /// The processes a timing section can name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

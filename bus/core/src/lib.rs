@@ -9,6 +9,11 @@
 //!   accessors; the trace writer, CSV, `.rrd` read-back and plots read it.
 //! - [`schedule`]: the [`schedule::Task`] trait, each task's typed inputs,
 //!   the visibility rule of every link.
+//! - [`topology`]: the tasks, topics and links of the system, their lags
+//!   and fault sections; the tick order compiled from the zero-lag links.
+//! - [`system`]: the tasks of one process and their inbound links, stepped
+//!   by one `step_tick` over a [`system::Transport`] (in-process, lockstep,
+//!   realtime are transports).
 //! - [`link`]: deterministic per-link fault injection (delay, jitter, drops,
 //!   stuck value, offset, noise) in ticks, allocation-free after construction.
 //! - [`run_file`]: `run.json` typed once ([`run_file::RunFile`], generic over
@@ -30,6 +35,8 @@ pub mod run_file;
 pub mod run_mode;
 pub mod schedule;
 pub mod signals;
+pub mod system;
+pub mod topology;
 
 // The unit-test binary counts its own allocations so tests can assert that the
 // real-time-path functions allocate nothing.
