@@ -43,10 +43,9 @@ const SAME_LAYER_EDGES: &[(&str, &str)] = &[
 ];
 
 /// Files below `cli` that still name clap, each with the reason; the test
-/// fails when one no longer does (drop it here then).
-/// `spec::Mode` derives `clap::ValueEnum` until issue 22's one run-mode
-/// enum replaces it.
-const CLAP_BELOW_CLI_PENDING: &[&str] = &["spec.rs"];
+/// fails when one no longer does (drop it here then). None: the run mode is
+/// `hil_core::run_mode::RunMode`, parsed for clap by `cli::mode_arg`.
+const CLAP_BELOW_CLI_PENDING: &[&str] = &[];
 
 fn module_of(rel: &Path) -> String {
     let first = rel
