@@ -27,6 +27,17 @@ pub use laws::ControllerKind;
 pub use params::{ControllerParams, EcuPhases, Eq36Friction, RuleBand, RIG_ADDITIONS};
 pub use variants::{resolve_controller, Variant, VARIANTS};
 
+/// `run.json` as the ECU process reads it: the drive (gear), the driveline
+/// parameters (its calibration) and its own `controller_params`; `Timing` is
+/// the transport's timing section (`hil_bus::config::TimingSpec`).
+pub type ControllerRun<Timing> = hil_core::run_file::RunFile<
+    driveline::DriveScenario,
+    driveline::DrivelineParams,
+    ControllerParams,
+    hil_core::run_file::IgnoredAny,
+    Timing,
+>;
+
 /// The ECU as a task speaking the bus's message types.
 pub mod task {
     use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};

@@ -69,7 +69,7 @@ fn assert_equals_recording(dump: &Value, rrd: &viewer::rrd::Trace) -> usize {
         let master = &chans[0];
         assert_eq!(
             (master["name"].as_str(), master["master"].as_bool()),
-            (Some("sim_time"), Some(true)),
+            (Some(hil_core::signals::timeline::SIM_TIME), Some(true)),
             "{}",
             g["name"]
         );
@@ -81,8 +81,8 @@ fn assert_equals_recording(dump: &Value, rrd: &viewer::rrd::Trace) -> usize {
                 !c["comment"].as_str().unwrap().is_empty(),
                 "{name}: no comment"
             );
-            if name.ends_with("_clock") {
-                continue;
+            if hil_core::signals::timeline::exists(name) {
+                continue; // a process's own clock, not a signal
             }
             // `<entity>.<signal>`: the entity path with `.` for `/`.
             let (stem, signal) = name.rsplit_once('.').unwrap();
@@ -163,13 +163,23 @@ fn a_run_exported_as_mdf4_reads_back_in_asammdf_sample_for_sample() {
     assert_eq!(compared, schema_signals, "every schema signal, once");
 
     // Each loop's own clock beside sim time: increasing, starting near 0.
-    for (g, clock) in [
-        ("plant 1 kHz", "plant_clock"),
-        ("actuator 1 kHz", "actuator_clock"),
-        ("controller 100 Hz command", "controller_clock"),
+    use hil_core::msg::ProcessKind;
+    use hil_core::signals::timeline;
+    for (g, process) in [
+        ("plant 1 kHz", ProcessKind::Plant),
+        ("actuator 1 kHz", ProcessKind::Actuator),
+        ("controller 100 Hz command", ProcessKind::Controller),
     ] {
+        let clock = timeline::clock(process);
         let c = floats(&channel(group(&dump, g), clock)["samples"]);
-        assert_eq!(c[0], if clock == "plant_clock" { 0.0 } else { c[0] });
+        assert_eq!(
+            c[0],
+            if process == ProcessKind::Plant {
+                0.0
+            } else {
+                c[0]
+            }
+        );
         assert!(c.windows(2).all(|w| w[1] >= w[0]), "{clock} goes back");
         assert!(
             c[c.len() - 1] > 0.0 && c[c.len() - 1] < 60.0,

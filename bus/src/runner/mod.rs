@@ -183,6 +183,7 @@ where
     let finish = match cfg.args.mode {
         RunMode::Realtime => realtime(system, &mut ep, &bus, cfg, &mut control),
         RunMode::Lockstep => lockstep(system, &mut ep, &bus, cfg, &mut control, warnings),
+        RunMode::Inprocess => unreachable!("ProcessArgs::parse_from refuses --mode inprocess"),
     };
     *sent = ep.sent();
     finish

@@ -5,13 +5,14 @@
 //!
 //! Usage: plant-rt --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
+use hil_bus::config::TimingSpec;
 use hil_bus::error::ProcessError;
 use hil_bus::process::{exit_on, ProcessArgs};
 use hil_bus::runner::{run_process, RunConfig};
 use hil_core::alloc_count::CountingAllocator;
 use hil_core::system::PlantProcess;
 use hil_core::topology::TaskId;
-use plant_rt::{DriveScenario, DrivelineParams, PlantTask};
+use plant_rt::{PlantRun, PlantTask};
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
@@ -28,11 +29,10 @@ fn main() {
 /// arguments and run spec.
 fn build() -> Result<(PlantProcess<PlantTask>, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
-    let spec = args.load_spec()?;
-    let params: DrivelineParams = args.section(&spec, "params")?;
-    let drive: DriveScenario = args.section(&spec, "drive")?;
-    let task = PlantTask::new(&params, &drive, args.session)
+    let run: PlantRun<TimingSpec> = args.load_run()?;
+    let task = PlantTask::new(&run.params, &run.drive, args.session)
         .map_err(|e| args.spec_error(format!("params: {e}")))?;
-    let cfg = args.run_config(&spec, params.sim.tick_s, TaskId::Plant)?;
+    let tick_s = run.params.sim.tick_s;
+    let cfg = args.run_config(run, tick_s, TaskId::Plant)?;
     Ok((cfg.system(Some(task), None, None)?, cfg))
 }

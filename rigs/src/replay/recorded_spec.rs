@@ -67,7 +67,7 @@ pub(super) fn replay_spec(
     }
     let mut out = spec;
     out.controller = name;
-    out.controller_params = changed.controller_params;
+    out.controller_params = changed.0.controller_params;
     out.overrides = all;
     out.overrides
         .extend(replacement.map(|n| format!("controller={n}")));

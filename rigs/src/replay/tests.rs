@@ -168,6 +168,7 @@ fn a_changed_parameter_is_a_what_if_and_says_so() {
         &["controller.gain=300".into()],
     )
     .unwrap()
+    .0
     .controller_params;
     let r = replay(&other, &rec, false).unwrap();
     assert!(r.complete);
