@@ -127,6 +127,8 @@ pub struct System<P, A, C> {
     controller_in: ControllerInbound,
     /// Remote tasks no longer waited for.
     gone: [bool; 3],
+    /// Per topology link: its receiver runs here.
+    local_link: [bool; 5],
     /// The tick the plant steps at (its own count: its last sample's).
     plant_tick: u64,
     /// Plant samples taken (the plant's next tick: it counts from 0).
@@ -152,7 +154,9 @@ where
         actuator: Option<A>,
         controller: Option<C>,
     ) -> Result<Self, FieldError> {
+        let local = [plant.is_some(), actuator.is_some(), controller.is_some()];
         Ok(System {
+            local_link: topology.links.map(|l| local[l.to.index()]),
             schedule: topology.schedule()?,
             plant_in: PlantInbound::new(&topology, links, tick_s)?,
             actuator_in: ActuatorInbound::new(&topology, links, tick_s, session_id)?,
@@ -205,26 +209,28 @@ where
 
     /// A message reached this process: into every local link on its topic.
     /// Real-time safe.
-    pub fn accept(&mut self, arrival: Arrival, msg: Message) {
-        for l in self.topology.links {
-            if l.topic != msg.topic() || !self.is_local(l.to) {
+    pub fn accept(&mut self, arrival: Arrival, msg: &Message) {
+        let topic = msg.topic();
+        for i in 0..self.topology.links.len() {
+            let l = &self.topology.links[i];
+            if l.topic != topic || !self.local_link[i] {
                 continue;
             }
             match (l.id, msg) {
                 (LinkId::SensorsController, Message::Sensors(s)) => {
-                    self.controller_in.accept(arrival, s)
+                    self.controller_in.accept(arrival, *s)
                 }
                 (LinkId::SensorsActuator, Message::Sensors(s)) => {
                     self.actuator_in.see_sensors(s.header)
                 }
                 (LinkId::ActuatorPlant, Message::ActuatorState(a)) => {
-                    self.plant_in.actuator.accept(arrival, a)
+                    self.plant_in.actuator.accept(arrival, *a)
                 }
                 (LinkId::ControllerActuator, Message::Command(c)) => {
-                    self.actuator_in.command.accept(arrival, c)
+                    self.actuator_in.command.accept(arrival, *c)
                 }
                 (LinkId::ControllerPlant, Message::Command(c)) => {
-                    self.plant_in.command.accept(arrival, c)
+                    self.plant_in.command.accept(arrival, *c)
                 }
                 // A link whose topic has no receiving end of that type.
                 _ => {}
@@ -254,7 +260,7 @@ where
                         self.await_stage(p, k, arrival, t, &mut report)?;
                     }
                 }
-                t.receive(&mut |m| self.accept(arrival, m));
+                t.receive(&mut |m| self.accept(arrival, &m));
             }
             self.run_stage(stage, k, arrival, t, &mut report);
             t.stage_done(stage, k);
@@ -290,7 +296,7 @@ where
         if self.gone[task.index()] || !self.topology.due(task, k) {
             return Some(());
         }
-        match t.wait_for(stage, k, &mut |m| self.accept(arrival, m)) {
+        match t.wait_for(stage, k, &mut |m| self.accept(arrival, &m)) {
             Wait::Ready => Some(()),
             Wait::Stop => None,
             Wait::Gone => {
@@ -368,7 +374,7 @@ where
     /// Out through the transport (which numbers it), then into the local links.
     fn publish<T: Transport>(&mut self, arrival: Arrival, t: &mut T, mut msg: Message) {
         t.publish(&mut msg);
-        self.accept(arrival, msg);
+        self.accept(arrival, &msg);
     }
 
     /// Plant sample → the clamp force answering it applied: once per new command.

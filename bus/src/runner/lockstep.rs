@@ -458,7 +458,7 @@ where
                     FOLLOWER_TICK_TIMEOUT,
                     control,
                     || {
-                        ep.receive(&mut polled, &mut |m| system.accept(Arrival::Stamped, m));
+                        ep.receive(&mut polled, &mut |m| system.accept(Arrival::Stamped, &m));
                         ep.newest(Topic::Sensors) != seen
                     },
                     |id| id.as_value() == EVENT_ID_STOP,
@@ -472,7 +472,7 @@ where
         }
         // Everything up to the notified tick was published before the
         // notification; the newest sensor sample names that tick.
-        t.receive(&mut |m| system.accept(Arrival::Stamped, m));
+        t.receive(&mut |m| system.accept(Arrival::Stamped, &m));
         let Some(newest) = t.ep.newest(Topic::Sensors) else {
             continue;
         };
