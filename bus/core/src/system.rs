@@ -103,6 +103,20 @@ pub trait Transport {
     fn receive(&mut self, _sink: &mut dyn FnMut(Message)) {}
 }
 
+/// A task that fits the system's plant slot (what every driver's bounds
+/// say once, instead of restating the three associated types).
+pub trait PlantSlot: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut> {}
+impl<T: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>> PlantSlot for T {}
+/// A task that fits the actuator slot.
+pub trait ActuatorSlot: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState> {}
+impl<T: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>> ActuatorSlot for T {}
+/// A task that fits the ECU slot.
+pub trait ControllerSlot:
+    Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>
+{
+}
+impl<T: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>> ControllerSlot for T {}
+
 /// What one tick did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct TickReport {
@@ -138,9 +152,9 @@ pub struct System<P, A, C> {
 
 impl<P, A, C> System<P, A, C>
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     /// The system with the tasks given (`None`: that task runs in another
     /// process) and every inbound link from `links`' faults and the
@@ -427,9 +441,9 @@ pub type ControllerProcess<C> = System<remote::Plant, remote::Actuator, C>;
 
 impl<P, A, C> System<P, A, C>
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     /// The one task this process runs (a process runs exactly one).
     pub fn local_task(&self) -> Option<TaskId> {

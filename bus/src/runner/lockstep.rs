@@ -181,9 +181,9 @@ impl<'a> Lockstep<'a> {
         wait: LockstepWait,
     ) -> Result<Self, ProcessError>
     where
-        P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-        A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-        C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+        P: PlantSlot,
+        A: ActuatorSlot,
+        C: ControllerSlot,
     {
         let topology = *system.topology();
         let mut done: [Option<EventNotifier>; 4] = Default::default();
@@ -324,9 +324,9 @@ pub fn lockstep<P, A, C>(
     warnings: &mut Vec<String>,
 ) -> Result<Finish, ProcessError>
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     if system.leads() {
         lockstep_leader(system, ep, bus, cfg, control, warnings)
@@ -344,9 +344,9 @@ fn lockstep_leader<P, A, C>(
     warnings: &mut Vec<String>,
 ) -> Result<Finish, ProcessError>
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     let viewer_svc = bus.event(&events::VIEWER_DONE)?;
     let viewer_done = viewer_svc
@@ -423,9 +423,9 @@ fn lockstep_follower<P, A, C>(
     warnings: &mut Vec<String>,
 ) -> Result<Finish, ProcessError>
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     let task = cfg.task;
     let period_ticks = system.topology().period_ticks(task);

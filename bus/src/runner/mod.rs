@@ -27,10 +27,8 @@ use hil_core::msg::{
     ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
     Sensors, Validate,
 };
-use hil_core::schedule::{
-    ActuatorIn, Arrival, ControllerIn, ControllerOut, PlantIn, PlantOut, Task,
-};
-use hil_core::system::{Message, System, Transport, Wait};
+use hil_core::schedule::Arrival;
+use hil_core::system::{ActuatorSlot, ControllerSlot, Message, PlantSlot, System, Transport, Wait};
 use hil_core::topology::{Stage, TaskId, Topic, Topology, STAGES};
 
 /// How long a process waits for the rig's start time.
@@ -74,9 +72,9 @@ impl RunConfig {
         controller: Option<C>,
     ) -> Result<System<P, A, C>, ProcessError>
     where
-        P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-        A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-        C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+        P: PlantSlot,
+        A: ActuatorSlot,
+        C: ControllerSlot,
     {
         System::new(
             self.topology,
@@ -121,9 +119,9 @@ pub fn run_process<P, A, C>(
     cfg: RunConfig,
 ) -> !
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     let mut system = system;
     let mut warnings = Vec::new();
@@ -173,9 +171,9 @@ fn run_system<P, A, C>(
     sent: &mut Vec<(&'static str, u64)>,
 ) -> Result<Finish, ProcessError>
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     let bus = Bus::open(&cfg.args.instance, node_name)?;
     let mut ep = Endpoints::open(&bus, system.topology(), cfg.task, cfg.args.session)?;

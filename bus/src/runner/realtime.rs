@@ -39,9 +39,9 @@ pub fn realtime<P, A, C>(
     control: &mut Control,
 ) -> Result<Finish, ProcessError>
 where
-    P: Task<Sample = Sensors, Inputs = PlantIn, Outputs = PlantOut>,
-    A: Task<Sample = (), Inputs = ActuatorIn, Outputs = ActuatorState>,
-    C: Task<Sample = (), Inputs = ControllerIn, Outputs = ControllerOut>,
+    P: PlantSlot,
+    A: ActuatorSlot,
+    C: ControllerSlot,
 {
     let kind = cfg.kind;
     let period_ticks = system.topology().period_ticks(cfg.task);
