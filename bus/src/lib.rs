@@ -19,8 +19,9 @@
 //!   degrade to warnings instead of failing.
 //! - [`timing`]: preallocated HDR-histogram loop statistics, deadline-miss
 //!   bookkeeping, the overrun policy, and the `TimingReport` / summary.json shapes.
-//! - [`runner`]: the realtime and lockstep runners driving any task over
-//!   iceoryx2 ([`runner::Ports`] per process).
+//! - [`runner`]: the realtime and lockstep transports and loops driving a
+//!   process's `hil_core::system::System` over iceoryx2
+//!   ([`runner::Endpoints`]: its publishers and subscribers, from the topology).
 //!
 //! Real-time-path rule for everything here: functions documented as
 //! "real-time safe" neither allocate, lock, nor log.

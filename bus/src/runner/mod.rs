@@ -1,8 +1,8 @@
-//! The runners: drive any [`Task`] over iceoryx2, in realtime (absolute
-//! deadlines, newest-message links, statistics, overrun policy) or lockstep
-//! (plant tick events). The tick schedule and the visibility rule live in
-//! [`hil_core::schedule`]; this module only moves messages between the bus and
-//! the task's typed inputs and outputs ([`Ports`]).
+//! The runners: drive a process's [`System`] over iceoryx2, in realtime
+//! (absolute deadlines, newest-message links, statistics, overrun policy) or
+//! lockstep (tick events or spinning on the data). The tick order lives in
+//! [`hil_core::topology`], the visibility rule in [`hil_core::schedule`];
+//! this module only moves messages between the bus and the system.
 //!
 //! Every mode drives the same [`System::step_tick`]; realtime and lockstep
 //! are transports over the process's [`Endpoints`]. A process `main` parses
