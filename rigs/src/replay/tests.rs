@@ -2,12 +2,10 @@
 //! realtime-like run in one thread with link faults, an in-process run, a
 //! run with an external ECU; and a what-if that must not.
 
-use actuator_model::task::ActuatorTask;
-use controller_rt::task::ControllerTask;
 use hil_core::link::LinkFaults;
-use hil_core::msg::{ActuatorState, ClutchCommand, Sensors};
-use hil_core::schedule::Task;
-use plant_rt::PlantTask;
+use hil_core::schedule::Arrival;
+use hil_core::system::{Message, System, Transport};
+use hil_core::topology::{TaskId, Topology};
 
 use super::core::replay;
 use crate::spec::RunSpec;
@@ -17,108 +15,135 @@ fn spec() -> RunSpec {
     RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap()
 }
 
-/// A realtime-like run in one thread: every message reaches each
-/// receiver 0–2 wall ticks late (drained then, as the realtime runner
-/// does), the plant skips cycles (its tick lags the wall clock), the ECU
-/// steps on whatever sensor sample it holds, the actuator on its own
-/// tick. What it recorded is all a replay gets.
+/// A realtime-like bus in one thread: each message reaches each receiver
+/// 0–2 wall ticks late after its link's lag (drained then, as the realtime
+/// runner does), in send order per receiver; every message is recorded.
+struct JitteryBus {
+    topology: Topology,
+    rnd: Box<dyn FnMut(u64) -> u64>,
+    /// (receiver, visible from wall tick, message).
+    queue: Vec<(TaskId, u64, Message)>,
+    seq: crate::inprocess::Numbering,
+    out: RunTrace,
+}
+
+/// One process's side of the [`JitteryBus`] at wall tick `k`.
+struct Port<'a> {
+    bus: &'a mut JitteryBus,
+    me: TaskId,
+    k: u64,
+    /// The stage's phase within the tick (the realtime layout's phases).
+    phase_ns: u64,
+}
+
+impl Transport for Port<'_> {
+    fn arrival(&self, k: u64) -> Arrival {
+        Arrival::Drained { wall_tick: k }
+    }
+    fn stamp_ns(&mut self) -> u64 {
+        self.phase_ns += 10;
+        1_000_000_000 + self.k * 1_000_000 + self.phase_ns
+    }
+    fn publish(&mut self, msg: &mut Message) {
+        let b = &mut *self.bus;
+        let (seq, out) = (&mut b.seq, &mut b.out);
+        match msg {
+            Message::Sensors(m) => out.sensors.push(seq.sensors.number_in_place(m)),
+            Message::PlantState(m) => out.plant.push(seq.plant.number_in_place(m)),
+            Message::ActuatorState(m) => out.actuator.push(seq.actuator.number_in_place(m)),
+            Message::Command(m) => out.commands.push(seq.command.number_in_place(m)),
+            Message::ControllerState(m) => out.controller.push(seq.controller.number_in_place(m)),
+        }
+        for l in b.topology.links {
+            if l.topic != msg.topic() || l.to == self.me {
+                continue;
+            }
+            let at = self.k + l.lag_ticks + (b.rnd)(3);
+            // A bus keeps the send order: never visible before an earlier one.
+            let at = b
+                .queue
+                .iter()
+                .filter(|(to, _, _)| *to == l.to)
+                .map(|(_, t, _)| *t)
+                .fold(at, u64::max);
+            b.queue.push((l.to, at, *msg));
+        }
+    }
+    fn receive(&mut self, sink: &mut dyn FnMut(Message)) {
+        let (me, k) = (self.me, self.k);
+        self.bus.queue.retain(|(to, at, m)| {
+            let due = *to == me && *at <= k;
+            if due {
+                sink(*m);
+            }
+            !due
+        });
+    }
+}
+
+/// A realtime-like run in one thread: the three tasks as three processes
+/// (one `System` each) on the realtime layout's phases — plant, ECU,
+/// actuator — over the [`JitteryBus`]; the plant skips cycles (its tick
+/// lags the wall clock), the ECU steps on whatever sensor sample it holds,
+/// the actuator on its own tick. What it recorded is all a replay gets.
 fn jittery_run(spec: &RunSpec, seed: u64) -> RunTrace {
-    use hil_core::schedule::{ActuatorInbound, Arrival, ControllerInbound, PlantInbound};
     let mut x = seed | 1;
-    let mut rnd = move |n: u64| {
+    let rnd = move |n: u64| {
         x ^= x << 13;
         x ^= x >> 7;
         x ^= x << 17;
         x % n
     };
-    let tick_s = spec.params.sim.tick_s;
-    let l = &spec.links;
-    let mut plant = PlantTask::new(&spec.params, &spec.drive, 7).unwrap();
-    let mut actuator =
-        ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n).unwrap();
-    let mut controller = ControllerTask::new(
-        spec.kind(),
-        &spec.controller_params,
-        &spec.params,
-        spec.drive.gear,
-    )
-    .unwrap();
-    let period = controller.period_ticks();
-    let topo = hil_core::topology::Topology::standard(period);
-    let mut p_in = PlantInbound::new(&topo, l, tick_s).unwrap();
-    let mut a_in = ActuatorInbound::new(&topo, l, tick_s, 7).unwrap();
-    let mut c_in = ControllerInbound::new(&topo, l, tick_s, 7).unwrap();
-    let mut seq = crate::inprocess::Numbering::default();
-    let mut out = RunTrace::default();
-    // (visible from wall tick, message) per receiver.
-    let (mut to_act_s, mut to_ctl_s) = (Vec::<(u64, Sensors)>::new(), Vec::<(u64, Sensors)>::new());
-    let (mut to_act_c, mut to_plant_c) = (
-        Vec::<(u64, ClutchCommand)>::new(),
-        Vec::<(u64, ClutchCommand)>::new(),
-    );
-    let mut to_plant_a = Vec::<(u64, ActuatorState)>::new();
-    // A bus keeps the send order: a message is never visible before an earlier one.
-    fn put<T>(q: &mut Vec<(u64, T)>, at: u64, m: T) {
-        let at = q.last().map_or(at, |(t, _)| at.max(*t));
-        q.push((at, m));
-    }
-    fn due<T: Copy>(q: &mut Vec<(u64, T)>, k: u64) -> Vec<T> {
-        let (now, later): (Vec<_>, Vec<_>) = q.iter().partition(|(t, _)| *t <= k);
-        *q = later;
-        now.into_iter().map(|(_, m)| m).collect()
-    }
-    let stamp = |k: u64, phase: u64| 1_000_000_000 + k * 1_000_000 + phase;
+    let one = |task| {
+        let mut s = crate::inprocess::system(spec, 7, None).unwrap();
+        let topology = *s.topology();
+        let sys = System::new(
+            topology,
+            &spec.links,
+            spec.params.sim.tick_s,
+            7,
+            s.plant.take().filter(|_| task == TaskId::Plant),
+            s.actuator.take().filter(|_| task == TaskId::Actuator),
+            s.controller.take().filter(|_| task == TaskId::Controller),
+        )
+        .unwrap();
+        (topology, sys)
+    };
+    let (topology, mut plant) = one(TaskId::Plant);
+    let (_, mut actuator) = one(TaskId::Actuator);
+    let (_, mut controller) = one(TaskId::Controller);
+    let mut bus = JitteryBus {
+        topology,
+        rnd: Box::new(rnd),
+        queue: Vec::new(),
+        seq: Default::default(),
+        out: RunTrace::default(),
+    };
     let mut k = 0u64;
     while !plant.done() {
-        let wall = Arrival::Drained { wall_tick: k };
-        let plant_runs = rnd(50) != 0;
-        let sample = plant_runs.then(|| {
-            let s = seq.sensors.number(plant.sample(plant.tick(), stamp(k, 10)));
-            out.sensors.push(s);
-            put(&mut to_act_s, k + rnd(2), s);
-            put(&mut to_ctl_s, k + rnd(3), s);
-            s
-        });
-        if k.is_multiple_of(period) {
-            for s in due(&mut to_ctl_s, k) {
-                c_in.accept(wall, s);
+        let skip = (bus.rnd)(50) == 0;
+        fn port(bus: &mut JitteryBus, me: TaskId, k: u64, phase_ns: u64) -> Port<'_> {
+            Port {
+                bus,
+                me,
+                k,
+                phase_ns,
             }
-            let inputs = c_in.inputs(k);
-            let tick = inputs.sensors.map_or(k, |d| d.value.header.tick);
-            let o = controller.step(tick, &inputs, stamp(k, 300));
-            let c = seq.command.number(o.command);
-            out.commands.push(c);
-            out.controller
-                .extend(o.state.map(|s| seq.controller.number(s)));
-            put(&mut to_act_c, k + 1 + rnd(3), c);
-            put(&mut to_plant_c, k + 1 + rnd(2), c);
         }
-        for s in due(&mut to_act_s, k) {
-            a_in.see_sensors(s.header);
+        if !skip {
+            plant
+                .step_tick(k, &mut port(&mut bus, TaskId::Plant, k, 0))
+                .unwrap();
         }
-        for c in due(&mut to_act_c, k) {
-            a_in.command.accept(wall, c);
-        }
-        let a = seq
-            .actuator
-            .number(actuator.step(k, &a_in.inputs(k), stamp(k, 600)));
-        out.actuator.push(a);
-        put(&mut to_plant_a, k + 1 + rnd(2), a);
-        if let Some(s) = sample {
-            for a in due(&mut to_plant_a, k) {
-                p_in.actuator.accept(wall, a);
-            }
-            for c in due(&mut to_plant_c, k) {
-                p_in.command.accept(wall, c);
-            }
-            let st = plant
-                .step(s.header.tick, &p_in.inputs(k), stamp(k, 20))
-                .state;
-            out.plant.push(seq.plant.number(st));
-        }
+        controller
+            .step_tick(k, &mut port(&mut bus, TaskId::Controller, k, 300_000))
+            .unwrap();
+        actuator
+            .step_tick(k, &mut port(&mut bus, TaskId::Actuator, k, 600_000))
+            .unwrap();
         k += 1;
     }
-    out
+    bus.out
 }
 
 fn assert_same(a: &RunTrace, b: &RunTrace) {
