@@ -177,7 +177,7 @@ fn inbound<T: Corruptible + HasHeader + Copy, const CAP: usize>(
     id: LinkId,
 ) -> Result<Inbound<T, CAP>, FieldError> {
     let l = topology.link(id);
-    Inbound::new(&l.faults_in(links), tick_s, l.lag_ticks)
+    Inbound::new(&l.faults_in(links)?, tick_s, l.lag_ticks)
         .map_err(|e| e.under(&format!("links.{}", l.faults.unwrap_or("?"))))
 }
 

@@ -141,8 +141,6 @@ pub struct System<P, A, C> {
     controller_in: ControllerInbound,
     /// Remote tasks no longer waited for.
     gone: [bool; 3],
-    /// Per topology link: its receiver runs here.
-    local_link: [bool; 5],
     /// The tick the plant steps at (its own count: its last sample's).
     plant_tick: u64,
     /// Plant samples taken (the plant's next tick: it counts from 0).
@@ -168,9 +166,7 @@ where
         actuator: Option<A>,
         controller: Option<C>,
     ) -> Result<Self, FieldError> {
-        let local = [plant.is_some(), actuator.is_some(), controller.is_some()];
         Ok(System {
-            local_link: topology.links.map(|l| local[l.to.index()]),
             schedule: topology.schedule()?,
             plant_in: PlantInbound::new(&topology, links, tick_s)?,
             actuator_in: ActuatorInbound::new(&topology, links, tick_s, session_id)?,
@@ -227,7 +223,7 @@ where
         let topic = msg.topic();
         for i in 0..self.topology.links.len() {
             let l = &self.topology.links[i];
-            if l.topic != topic || !self.local_link[i] {
+            if l.topic != topic || !self.is_local(l.to) {
                 continue;
             }
             match (l.id, msg) {

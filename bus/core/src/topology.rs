@@ -126,17 +126,19 @@ pub struct LinkSpec {
 }
 
 impl LinkSpec {
-    /// This link's faults in the run spec's `[links]` (none for a header-only link).
-    pub fn faults_in(self, links: &Links) -> LinkFaults {
-        match self.faults {
-            None => LinkFaults::default(),
-            Some(name) => links
-                .iter()
-                .into_iter()
-                .find(|(n, _)| *n == name)
-                .map(|(_, f)| f.clone())
-                .unwrap_or_default(),
-        }
+    /// This link's faults in the run spec's `[links]` (none for a
+    /// header-only link); a section `Links` does not have is an error, never
+    /// a fault-free link.
+    pub fn faults_in(self, links: &Links) -> Result<LinkFaults, FieldError> {
+        let Some(name) = self.faults else {
+            return Ok(LinkFaults::default());
+        };
+        links
+            .iter()
+            .into_iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, f)| f.clone())
+            .ok_or_else(|| FieldError::new(format!("links.{name}"), "no such fault section"))
     }
 }
 
@@ -325,6 +327,16 @@ mod tests {
         let e = t.schedule().unwrap_err();
         assert_eq!(e.key, "links");
         assert!(e.reason.contains("cycle"), "{e}");
+    }
+
+    #[test]
+    fn a_fault_section_the_run_spec_lacks_is_an_error() {
+        let mut l = STANDARD_LINKS[0];
+        l.faults = Some("sensors_nowhere");
+        let e = l.faults_in(&Links::default()).unwrap_err();
+        assert_eq!(e.key, "links.sensors_nowhere");
+        l.faults = None;
+        assert_eq!(l.faults_in(&Links::default()), Ok(LinkFaults::default()));
     }
 
     #[test]

@@ -141,7 +141,7 @@ fn tick_event(task: TaskId) -> EventSpec {
 }
 
 /// How long the lockstep leader waits for a peer's stage of one tick, and
-/// whether a silent peer fails the run (`None`) or is left behind.
+/// whether a silent peer is left behind (`true`: the ECU) or fails the run.
 fn peer_timeout(task: TaskId) -> (Duration, bool) {
     match task {
         TaskId::Controller => (CONTROLLER_TIMEOUT, true),
