@@ -574,7 +574,14 @@ pub fn deserialize_named<T: serde::de::DeserializeOwned>(
 
 /// Turn a toml error into a key-naming one-liner.
 pub fn toml_error(text: &str, e: &toml::de::Error) -> ParamError {
-    let msg = one_line(e.message());
+    let mut msg = one_line(e.message());
+    // toml gives no message for some syntax errors (e.g. `key =` at the
+    // end of the file): say where, never an empty reason.
+    if msg.is_empty() {
+        let at = e.span().map_or(text.len(), |s| s.start).min(text.len());
+        let line = text[..at].matches('\n').count() + 1;
+        msg = format!("not valid TOML at line {line} (a key without a value?)");
+    }
     let key = e
         .span()
         .and_then(|span| key_at(text, span.start))
@@ -687,6 +694,15 @@ pub fn merge(base: &mut toml::Value, overlay: toml::Value) {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_toml_error_without_a_message_still_gives_a_reason() {
+        let text = "[timing]\ntimer_slack_ns =";
+        let e = toml::from_str::<toml::Value>(text).unwrap_err();
+        let p = super::toml_error(text, &e);
+        assert!(!p.reason.is_empty() && p.reason.contains("line 2"), "{p:?}");
+    }
+
     use super::*;
 
     #[test]
