@@ -114,3 +114,49 @@ fn the_model_crates_do_not_depend_on_the_transport() {
         }
     }
 }
+
+/// `cargo test --workspace` builds a package's binaries only for that
+/// package's own integration tests; the end-to-end tests spawn every binary
+/// from the target dir, so each binary needs one such test or CI tests a stale
+/// build (it did, once: the plant binary after it moved into its own package).
+#[test]
+fn every_binary_is_built_by_its_packages_tests() {
+    let workspace = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    let members = workspace
+        .lines()
+        .find(|l| l.starts_with("members"))
+        .unwrap()
+        .to_string();
+    let mut bins = 0;
+    for member in members.split('"').skip(1).step_by(2) {
+        let dir = root().join(member);
+        let manifest = std::fs::read_to_string(dir.join("Cargo.toml")).unwrap();
+        let package = manifest
+            .lines()
+            .find_map(|l| l.strip_prefix("name = \""))
+            .unwrap()
+            .trim_end_matches('"');
+        let mut names: Vec<&str> = manifest
+            .split("[[bin]]")
+            .skip(1)
+            .filter_map(|sec| sec.lines().find_map(|l| l.strip_prefix("name = \"")))
+            .map(|n| n.trim_end_matches('"'))
+            .collect();
+        if names.is_empty() && dir.join("src/main.rs").is_file() {
+            names.push(package);
+        }
+        let mut tests = String::new();
+        if dir.join("tests").is_dir() {
+            sources(&dir.join("tests"), &mut tests);
+        }
+        for name in names {
+            bins += 1;
+            assert!(
+                tests.contains(&format!("CARGO_BIN_EXE_{name}")),
+                "{member}: no integration test under {member}/tests/ runs the `{name}` binary \
+                 (env!(\"CARGO_BIN_EXE_{name}\")), so `cargo test --workspace` does not build it"
+            );
+        }
+    }
+    assert_eq!(bins, 5, "the rig has five binaries");
+}

@@ -1,33 +1,14 @@
-//! The `controller-rt` binary rejects bad arguments with one stderr line and exit
-//! code 2 (no panic). Also makes `cargo test --workspace` build the binary.
-
-use std::process::Command;
-
-fn run(args: &[&str]) -> (Option<i32>, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_controller-rt"))
-        .args(args)
-        .output()
-        .expect("running controller-rt");
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+//! Makes `cargo test --workspace` build the `controller-rt` binary that the
+//! end-to-end tests (tests/) spawn: cargo builds a package's binaries only for
+//! that package's own integration tests, and a stale binary left in the target
+//! dir would otherwise be tested instead. The argument checks themselves are
+//! tests/tests/e2e.rs `process_binaries_reject_bad_arguments`.
 
 #[test]
-fn bad_arguments_exit_2_with_one_line() {
-    for args in [&[][..], &["--mode", "bogus"][..], &["--no-such-flag"][..]] {
-        let (code, stderr) = run(args);
-        assert_eq!(code, Some(2), "{args:?}: stderr {stderr:?}");
-        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
-        assert_eq!(
-            stderr.trim_end().lines().count(),
-            1,
-            "{args:?}: expected one line: {stderr:?}"
-        );
-        assert!(
-            stderr.starts_with("controller-rt: "),
-            "{args:?}: {stderr:?}"
-        );
-    }
+fn the_binary_is_built_and_refuses_an_unknown_flag() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_controller-rt"))
+        .arg("--no-such-flag")
+        .output()
+        .expect("running controller-rt");
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
 }
