@@ -10,7 +10,7 @@ use controller_rt::task::ControllerTask;
 use hil_core::msg::HasHeader;
 use hil_core::schedule::Arrival;
 use hil_core::system::{Message, System, Transport};
-use hil_core::topology::Topology;
+use hil_core::topology::{TaskId, Topology};
 use plant_rt::PlantTask;
 
 use crate::spec::RunSpec;
@@ -26,25 +26,62 @@ pub fn system(
     session_id: u64,
     topology: Option<Topology>,
 ) -> anyhow::Result<RunSystem> {
-    let plant = PlantTask::new(&spec.params, &spec.drive, session_id)?;
-    let actuator = ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n)
-        .map_err(anyhow::Error::msg)?;
-    let controller = ControllerTask::new(
-        spec.kind(),
-        &spec.controller_params,
-        &spec.params,
-        spec.drive.gear,
-    )
-    .map_err(anyhow::Error::msg)?;
+    let controller = controller_task(spec)?;
     let topology = topology.unwrap_or_else(|| Topology::standard(controller.period_ticks()));
     System::new(
         topology,
         &spec.links,
         spec.params.sim.tick_s,
         session_id,
-        Some(plant),
-        Some(actuator),
+        Some(plant_task(spec, session_id)?),
+        Some(actuator_task(spec)?),
         Some(controller),
+    )
+    .map_err(anyhow::Error::msg)
+}
+
+/// The system of a process that runs only `task` of `spec`, on `topology`
+/// (the other slots empty: only its inbound links take messages).
+pub fn process_system(
+    spec: &RunSpec,
+    session_id: u64,
+    topology: Topology,
+    task: TaskId,
+) -> anyhow::Result<RunSystem> {
+    let only = |t: TaskId| task == t;
+    System::new(
+        topology,
+        &spec.links,
+        spec.params.sim.tick_s,
+        session_id,
+        only(TaskId::Plant)
+            .then(|| plant_task(spec, session_id))
+            .transpose()?,
+        only(TaskId::Actuator)
+            .then(|| actuator_task(spec))
+            .transpose()?,
+        only(TaskId::Controller)
+            .then(|| controller_task(spec))
+            .transpose()?,
+    )
+    .map_err(anyhow::Error::msg)
+}
+
+fn plant_task(spec: &RunSpec, session_id: u64) -> anyhow::Result<PlantTask> {
+    Ok(PlantTask::new(&spec.params, &spec.drive, session_id)?)
+}
+
+fn actuator_task(spec: &RunSpec) -> anyhow::Result<ActuatorTask> {
+    ActuatorTask::new(&spec.actuator, spec.params.clutch.nominal_clamp_force_n)
+        .map_err(anyhow::Error::msg)
+}
+
+fn controller_task(spec: &RunSpec) -> anyhow::Result<ControllerTask> {
+    ControllerTask::new(
+        spec.kind(),
+        &spec.controller_params,
+        &spec.params,
+        spec.drive.gear,
     )
     .map_err(anyhow::Error::msg)
 }
@@ -99,14 +136,8 @@ impl Transport for InMemory {
         0
     }
     fn publish(&mut self, msg: &mut Message) {
-        let (seq, t) = (&mut self.seq, &mut self.trace);
-        match msg {
-            Message::Sensors(m) => t.sensors.push(seq.sensors.number_in_place(m)),
-            Message::PlantState(m) => t.plant.push(seq.plant.number_in_place(m)),
-            Message::ActuatorState(m) => t.actuator.push(seq.actuator.number_in_place(m)),
-            Message::Command(m) => t.commands.push(seq.command.number_in_place(m)),
-            Message::ControllerState(m) => t.controller.push(seq.controller.number_in_place(m)),
-        }
+        self.seq.number(msg);
+        self.trace.push(*msg);
     }
 }
 
@@ -122,11 +153,6 @@ impl Seq {
         self.0 += 1;
         v
     }
-    /// Number `v` where it is; a copy of it numbered.
-    pub fn number_in_place<T: HasHeader + Copy>(&mut self, v: &mut T) -> T {
-        *v = self.number(*v);
-        *v
-    }
 }
 
 /// One [`Seq`] per topic.
@@ -137,6 +163,19 @@ pub struct Numbering {
     pub actuator: Seq,
     pub command: Seq,
     pub controller: Seq,
+}
+
+impl Numbering {
+    /// Number `msg` where it is, on its topic's count.
+    pub fn number(&mut self, msg: &mut Message) {
+        match msg {
+            Message::Sensors(m) => *m = self.sensors.number(*m),
+            Message::PlantState(m) => *m = self.plant.number(*m),
+            Message::ActuatorState(m) => *m = self.actuator.number(*m),
+            Message::Command(m) => *m = self.command.number(*m),
+            Message::ControllerState(m) => *m = self.controller.number(*m),
+        }
+    }
 }
 
 /// Metrics and warnings of many in-process runs, spread over the cores

@@ -16,6 +16,18 @@ pub struct RunTrace {
 }
 
 impl RunTrace {
+    /// Append `msg` to its topic's samples.
+    pub fn push(&mut self, msg: hil_core::system::Message) {
+        use hil_core::system::Message;
+        match msg {
+            Message::Sensors(m) => self.sensors.push(m),
+            Message::PlantState(m) => self.plant.push(m),
+            Message::ActuatorState(m) => self.actuator.push(m),
+            Message::Command(m) => self.commands.push(m),
+            Message::ControllerState(m) => self.controller.push(m),
+        }
+    }
+
     /// Every message, topic by topic (the order the logger writes a batch
     /// in: plant state, sensors, actuator, command, controller).
     pub fn messages(&self) -> impl Iterator<Item = hil_core::system::Message> + '_ {

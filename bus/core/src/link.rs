@@ -69,7 +69,6 @@ fn seek(rng: &mut ChaCha8Rng, key: u64) {
 }
 
 /// What a link does to a message's value: drop it, or add offset and noise.
-/// Shared by [`Link`] and [`LinkValues`], so both give the same answer.
 #[derive(Debug, Clone)]
 struct ValueFaults {
     drop_prob: f64,
@@ -189,6 +188,19 @@ impl LinkFaults {
             "must be a finite number >= 0",
         )?;
         Ok(())
+    }
+
+    /// The same link without its timing (no delay, no jitter): the same drop,
+    /// noise and freeze. `rig replay` feeds it, at each receiver step, the
+    /// message the recording says that step used: what arrived when is
+    /// recorded, what it looked like is recomputed.
+    pub fn untimed(&self) -> LinkFaults {
+        LinkFaults {
+            delay_ms: None,
+            jitter_ms: None,
+            jitter_dist: None,
+            ..self.clone()
+        }
     }
 
     /// True when the link is a perfect pass-through.
@@ -520,66 +532,6 @@ impl<T: Corruptible, const CAP: usize> Link<T, CAP> {
     }
 }
 
-/// What a [`Link`] does to the *values* of the messages it carries, without
-/// their timing: the same drop and noise draws (by draw key) and the same
-/// freeze (`rig replay`: which message arrived when is in the recorded
-/// consumption map; what it looked like is recomputed here). Ask it about
-/// the messages the receiver used ([`Self::pass`]), and tell it each
-/// receiver step ([`Self::at_step`], then [`Self::deliver`]).
-#[derive(Debug, Clone)]
-pub struct LinkValues<T: Corruptible> {
-    stuck_from_tick: Option<u64>,
-    values: ValueFaults,
-    held: Option<T>,
-    frozen: Option<T>,
-    stuck: bool,
-}
-
-impl<T: Corruptible> LinkValues<T> {
-    /// The value transform of `Link::new(faults, tick_period_s)`.
-    pub fn new(faults: &LinkFaults, tick_period_s: f64) -> Result<Self, FieldError> {
-        // The same checks and streams as the link itself.
-        let link: Link<T, 1> = Link::new(
-            &LinkFaults {
-                delay_ms: None,
-                jitter_ms: None,
-                ..faults.clone()
-            },
-            tick_period_s,
-        )?;
-        Ok(LinkValues {
-            stuck_from_tick: link.stuck_from_tick,
-            values: link.values,
-            held: None,
-            frozen: None,
-            stuck: false,
-        })
-    }
-    /// The message of draw key `key` ([`draw_key`]): `None` if the link drops
-    /// it, else its value as corrupted on the way (as [`Link::send_keyed`]).
-    pub fn pass(&mut self, key: u64, value: T) -> Option<T> {
-        self.values.pass(key, value)
-    }
-    /// A receiver step at `tick` (as [`Link::receive`] freezes what it holds).
-    pub fn at_step(&mut self, tick: u64) {
-        self.stuck = self.stuck_from_tick.is_some_and(|s| tick >= s);
-        if self.stuck && self.frozen.is_none() {
-            self.frozen = self.held;
-        }
-    }
-    /// A passed value handed to the receiver at this step: frozen if stuck.
-    pub fn deliver(&mut self, mut value: T) -> T {
-        if self.stuck {
-            match &self.frozen {
-                Some(f) => value.freeze_to(f),
-                None => self.frozen = Some(value),
-            }
-        }
-        self.held = Some(value);
-        value
-    }
-}
-
 /// Fault injection per link, named by sender → receiver.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -601,6 +553,15 @@ impl Links {
                 .map_err(|e| e.under(&format!("links.{name}")))?;
         }
         Ok(())
+    }
+    /// Every section without its timing ([`LinkFaults::untimed`]).
+    pub fn untimed(&self) -> Links {
+        Links {
+            sensors_controller: self.sensors_controller.untimed(),
+            controller_actuator: self.controller_actuator.untimed(),
+            actuator_plant: self.actuator_plant.untimed(),
+            controller_plant: self.controller_plant.untimed(),
+        }
     }
     pub fn iter(&self) -> [(&'static str, &LinkFaults); 4] {
         [
@@ -671,10 +632,11 @@ mod tests {
         assert_eq!(keys.len(), 10_000);
     }
 
+    /// `rig replay`: the untimed link, fed at each receiver step only the
+    /// message the timed one delivered then, delivers the same value —
+    /// drops, offset, noise and a freeze included.
     #[test]
-    fn link_values_recompute_what_the_link_delivered() {
-        // Drops, offset, noise, jitter and a freeze: every delivered value is
-        // the one the value transform gives for that message in send order.
+    fn an_untimed_link_fed_what_arrived_delivers_what_the_link_did() {
         let faults = LinkFaults {
             delay_ms: Some(1.0),
             jitter_ms: Some(4.0),
@@ -686,21 +648,25 @@ mod tests {
             ..Default::default()
         };
         let mut link: Link<f64, 16> = Link::new(&faults, DT).unwrap();
-        let mut values: LinkValues<f64> = LinkValues::new(&faults, DT).unwrap();
-        let mut passed: Vec<Option<f64>> = Vec::new();
+        let mut untimed: Link<f64, 16> = Link::new(&faults.untimed(), DT).unwrap();
         let mut delivered = 0;
         for t in 0..500u64 {
             link.send(t, t as f64);
-            passed.push(values.pass(draw_key(t, t as u32), t as f64));
-            values.at_step(t);
-            if let Some(d) = link.receive(t) {
-                let sent = d.send_tick as usize;
-                let v = values.deliver(passed[sent].expect("a delivered message was not dropped"));
-                assert_eq!(v.to_bits(), d.value.to_bits(), "tick {t}");
-                delivered += 1;
+            let d = link.receive(t);
+            if let Some(d) = d {
+                let sent = d.send_tick;
+                untimed.send_keyed(t, draw_key(sent, sent as u32), sent as f64);
             }
+            let u = untimed.receive(t);
+            assert_eq!(
+                d.map(|d| d.value.to_bits()),
+                u.map(|u| u.value.to_bits()),
+                "tick {t}"
+            );
+            delivered += usize::from(d.is_some());
         }
         assert!(delivered > 100 && link.stats().dropped > 50);
+        assert_eq!(untimed.stats().dropped, 0, "what arrived was not dropped");
     }
 
     #[test]

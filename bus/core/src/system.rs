@@ -441,6 +441,20 @@ where
     A: ActuatorSlot,
     C: ControllerSlot,
 {
+    /// What the plant's inbound links hold for a step at `k` (`rig replay`
+    /// steps each task itself, at its recorded tick). Real-time safe.
+    pub fn plant_inputs(&mut self, k: u64) -> PlantIn {
+        self.plant_in.inputs(k)
+    }
+    /// What the actuator's inbound links hold for a step at `k`.
+    pub fn actuator_inputs(&mut self, k: u64) -> ActuatorIn {
+        self.actuator_in.inputs(k)
+    }
+    /// What the ECU's inbound links hold for a step at `k`.
+    pub fn controller_inputs(&mut self, k: u64) -> ControllerIn {
+        self.controller_in.inputs(k)
+    }
+
     /// The one task this process runs (a process runs exactly one).
     pub fn local_task(&self) -> Option<TaskId> {
         let mut local = TaskId::ALL.into_iter().filter(|t| self.is_local(*t));

@@ -84,6 +84,11 @@ impl Topic {
         Topic::ControllerState,
     ];
 
+    /// Its position in [`Topic::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
     /// The stage that publishes it.
     pub fn producer(self) -> Stage {
         match self {
@@ -327,6 +332,13 @@ mod tests {
         let e = t.schedule().unwrap_err();
         assert_eq!(e.key, "links");
         assert!(e.reason.contains("cycle"), "{e}");
+    }
+
+    #[test]
+    fn a_topics_index_is_its_place_in_all() {
+        for (i, t) in Topic::ALL.into_iter().enumerate() {
+            assert_eq!(t.index(), i, "{t:?}");
+        }
     }
 
     #[test]

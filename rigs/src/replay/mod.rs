@@ -1,6 +1,11 @@
 //! `rig replay RUN_DIR`: re-execute a recorded run deterministically, in one
 //! thread, with the same tasks the processes ran. One concern a file:
-//! - [`core`]: the tick-by-tick re-execution of a recording;
+//! - [`core`]: the re-execution of a recording, every task in causal order;
+//! - [`task_replay`]: one task's recorded steps re-executed, life by life
+//!   (the same loop for every task);
+//! - [`tasks`]: what differs per task slot, written once per slot;
+//! - [`recorded`]: a recording's topics in send order, a sender's lives;
+//! - [`published`]: the replayed messages, found as the consumption map names them;
 //! - [`loader`]: reading a `trace.rrd` with its bus bookkeeping;
 //! - [`recorded_spec`]: the recorded run spec with `--set` changes;
 //! - [`trace_writer`]: writing the replayed trace;
@@ -9,7 +14,11 @@
 mod command;
 mod core;
 mod loader;
+mod published;
+mod recorded;
 mod recorded_spec;
+mod task_replay;
+mod tasks;
 #[cfg(test)]
 mod tests;
 mod trace_writer;

@@ -4,7 +4,7 @@
 
 use hil_core::link::LinkFaults;
 use hil_core::schedule::Arrival;
-use hil_core::system::{Message, System, Transport};
+use hil_core::system::{Message, Transport};
 use hil_core::topology::{TaskId, Topology};
 
 use super::core::replay;
@@ -46,14 +46,8 @@ impl Transport for Port<'_> {
     }
     fn publish(&mut self, msg: &mut Message) {
         let b = &mut *self.bus;
-        let (seq, out) = (&mut b.seq, &mut b.out);
-        match msg {
-            Message::Sensors(m) => out.sensors.push(seq.sensors.number_in_place(m)),
-            Message::PlantState(m) => out.plant.push(seq.plant.number_in_place(m)),
-            Message::ActuatorState(m) => out.actuator.push(seq.actuator.number_in_place(m)),
-            Message::Command(m) => out.commands.push(seq.command.number_in_place(m)),
-            Message::ControllerState(m) => out.controller.push(seq.controller.number_in_place(m)),
-        }
+        b.seq.number(msg);
+        b.out.push(*msg);
         for l in b.topology.links {
             if l.topic != msg.topic() || l.to == self.me {
                 continue;
@@ -94,24 +88,11 @@ fn jittery_run(spec: &RunSpec, seed: u64) -> RunTrace {
         x ^= x << 17;
         x % n
     };
-    let one = |task| {
-        let mut s = crate::inprocess::system(spec, 7, None).unwrap();
-        let topology = *s.topology();
-        let sys = System::new(
-            topology,
-            &spec.links,
-            spec.params.sim.tick_s,
-            7,
-            s.plant.take().filter(|_| task == TaskId::Plant),
-            s.actuator.take().filter(|_| task == TaskId::Actuator),
-            s.controller.take().filter(|_| task == TaskId::Controller),
-        )
-        .unwrap();
-        (topology, sys)
-    };
-    let (topology, mut plant) = one(TaskId::Plant);
-    let (_, mut actuator) = one(TaskId::Actuator);
-    let (_, mut controller) = one(TaskId::Controller);
+    let topology = *crate::inprocess::system(spec, 7, None).unwrap().topology();
+    let one = |task| crate::inprocess::process_system(spec, 7, topology, task).unwrap();
+    let mut plant = one(TaskId::Plant);
+    let mut actuator = one(TaskId::Actuator);
+    let mut controller = one(TaskId::Controller);
     let mut bus = JitteryBus {
         topology,
         rnd: Box::new(rnd),

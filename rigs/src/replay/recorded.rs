@@ -1,0 +1,68 @@
+//! Reading a recording as replay needs it: each topic in send order, a
+//! sender's lives, the topics' names.
+
+use std::ops::Range;
+
+use hil_bus::services::{topic, Topic as _};
+use hil_core::msg::Header;
+use hil_core::system::Message;
+use hil_core::topology::Topic;
+
+use super::core::{bad, BadRecording};
+use crate::trace::RunTrace;
+
+/// The bus name of `t` (what the user sees in `summary.trace.topics`).
+pub(super) fn topic_name(t: Topic) -> &'static str {
+    match t {
+        Topic::Sensors => topic::PlantSensors::SPEC.name,
+        Topic::PlantState => topic::PlantState::SPEC.name,
+        Topic::ActuatorState => topic::ActuatorState::SPEC.name,
+        Topic::Command => topic::ControllerCommand::SPEC.name,
+        Topic::ControllerState => topic::ControllerState::SPEC.name,
+    }
+}
+
+/// `v` in send order: by the sender's clock, then its count (an unstamped,
+/// in-process recording is already in send order).
+pub(super) fn in_send_order<T: Copy>(v: &[T], header: impl Fn(&T) -> &Header) -> Vec<T> {
+    let mut v = v.to_vec();
+    if v.iter().all(|m| header(m).sent_ns > 0) {
+        v.sort_by_key(|m| (header(m).sent_ns, header(m).seq));
+    }
+    v
+}
+
+/// The recorded messages of `t`, in send order.
+pub(super) fn messages(rec: &RunTrace, t: Topic) -> Vec<Message> {
+    let v: Vec<Message> = rec.messages().filter(|m| m.topic() == t).collect();
+    in_send_order(&v, Message::header)
+}
+
+/// The sender's lives: a new one starts where `seq` steps back (a restart).
+/// Inside one life `seq` must count up by one: a gap is a lost sample.
+pub(super) fn lives<T>(
+    t: Topic,
+    v: &[T],
+    header: impl Fn(&T) -> &Header,
+) -> Result<Vec<Range<usize>>, BadRecording> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 0..v.len() {
+        let seq = header(&v[i]).seq;
+        if i > start && seq <= header(&v[i - 1]).seq {
+            out.push(start..i);
+            start = i;
+        }
+        let expected = (i - start) as u32;
+        if seq != expected {
+            return Err(bad(format!(
+                "{}: sample seq {seq} where {expected} was due: the recording lost samples (see summary.trace.topics), it cannot be replayed",
+                topic_name(t)
+            )));
+        }
+    }
+    if !v.is_empty() {
+        out.push(start..v.len());
+    }
+    Ok(out)
+}
