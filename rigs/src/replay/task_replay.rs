@@ -263,14 +263,16 @@ impl<R: ReplayedTask> Replaying for TaskReplay<'_, R> {
                 Self::publish(numbering, out, m)
             });
             let Some(step) = stepped else { break };
-            // The step consumed what the recorded one did, else a sample
-            // the run delivered was lost on the way.
+            // The step consumed what the recorded one did, else its links
+            // are not the run's (one drops what the run's delivered).
             for l in &self.inbound {
                 let (got, want) = ((l.consumed)(&step), (l.consumed)(&recorded));
                 if got != want {
                     return Err(bad(format!(
-                        "{}: the step at tick {k} used {got:?} where the recording has {want:?}: this link drops a sample the run's delivered ([links] differs from the run's), or the recording is not of this run",
-                        link_name(&l.spec)
+                        "{}: the replayed step at tick {k} used {} where the recorded one used {}: the link's faults ([links]) differ from the run's, or the recording is not of this run",
+                        link_name(&l.spec),
+                        sample_name(got),
+                        sample_name(want)
                     )));
                 }
             }
@@ -291,6 +293,12 @@ impl<R: ReplayedTask> Replaying for TaskReplay<'_, R> {
 fn link_name(l: &LinkSpec) -> String {
     l.faults
         .map_or_else(|| format!("{:?}", l.id), |f| format!("links.{f}"))
+}
+
+fn sample_name(c: hil_core::msg::Consumed) -> String {
+    c.key().map_or("no sample".into(), |(seq, tick)| {
+        format!("sample seq {seq} tick {tick}")
+    })
 }
 
 /// A process running only `task`, as the run built it, with fresh inbound links.

@@ -1,6 +1,7 @@
 //! The replay core against runs it must reproduce bit for bit: a
-//! realtime-like run in one thread with link faults, an in-process run, a
-//! run with an external ECU; and a what-if that must not.
+//! realtime-like run in one thread with link faults, one with a restarted
+//! actuator and ECU, an in-process run, a run with an external ECU; and a
+//! what-if that must not.
 
 use hil_core::link::LinkFaults;
 use hil_core::schedule::Arrival;
@@ -81,6 +82,21 @@ impl Transport for Port<'_> {
 /// lags the wall clock), the ECU steps on whatever sensor sample it holds,
 /// the actuator on its own tick. What it recorded is all a replay gets.
 fn jittery_run(spec: &RunSpec, seed: u64) -> RunTrace {
+    jittery_run_with(spec, seed, &[])
+}
+
+/// A process killed at wall tick `killed` and started again, fresh, at
+/// `restarted` (`rig run --kill … --restart-after`).
+struct Restart {
+    task: TaskId,
+    killed: u64,
+    restarted: u64,
+}
+
+/// [`jittery_run`] with processes killed and restarted: a dead process
+/// steps not and receives nothing; the new one has a fresh task, fresh
+/// links and counts its messages from 0 again.
+fn jittery_run_with(spec: &RunSpec, seed: u64, restarts: &[Restart]) -> RunTrace {
     let mut x = seed | 1;
     let rnd = move |n: u64| {
         x ^= x << 13;
@@ -111,17 +127,43 @@ fn jittery_run(spec: &RunSpec, seed: u64) -> RunTrace {
                 phase_ns,
             }
         }
+        let mut alive = [true; 3];
+        for r in restarts {
+            if (r.killed..r.restarted).contains(&k) {
+                alive[r.task.index()] = false;
+                bus.queue.retain(|(to, _, _)| *to != r.task);
+            }
+            if k == r.restarted {
+                let fresh = one(r.task);
+                match r.task {
+                    TaskId::Plant => unreachable!("the plant is not restarted"),
+                    TaskId::Actuator => {
+                        actuator = fresh;
+                        bus.seq.actuator = Default::default();
+                    }
+                    TaskId::Controller => {
+                        controller = fresh;
+                        bus.seq.command = Default::default();
+                        bus.seq.controller = Default::default();
+                    }
+                }
+            }
+        }
         if !skip {
             plant
                 .step_tick(k, &mut port(&mut bus, TaskId::Plant, k, 0))
                 .unwrap();
         }
-        controller
-            .step_tick(k, &mut port(&mut bus, TaskId::Controller, k, 300_000))
-            .unwrap();
-        actuator
-            .step_tick(k, &mut port(&mut bus, TaskId::Actuator, k, 600_000))
-            .unwrap();
+        if alive[TaskId::Controller.index()] {
+            controller
+                .step_tick(k, &mut port(&mut bus, TaskId::Controller, k, 300_000))
+                .unwrap();
+        }
+        if alive[TaskId::Actuator.index()] {
+            actuator
+                .step_tick(k, &mut port(&mut bus, TaskId::Actuator, k, 600_000))
+                .unwrap();
+        }
         k += 1;
     }
     bus.out
@@ -161,6 +203,68 @@ fn a_jittery_run_with_link_faults_replays_bit_for_bit() {
         // The faults really changed the run.
         assert_ne!(rec.plant, crate::inprocess::run(&spec, 7).unwrap().plant);
     }
+}
+
+/// Both restartable processes restarted in one run: each new life gets a
+/// fresh task and fresh links (the new ECU holds N_0 until a sample
+/// passes its link; the new actuator starts from its initial state), and
+/// the plant steps on through both.
+#[test]
+fn a_run_with_a_restarted_actuator_and_ecu_replays_bit_for_bit() {
+    let mut spec = spec();
+    spec.drive.duration_s = 3.0;
+    spec.links.sensors_controller = LinkFaults {
+        delay_ms: Some(12.0),
+        noise_std: Some(0.2),
+        seed: Some(5),
+        ..Default::default()
+    };
+    spec.links.controller_actuator = LinkFaults {
+        drop_prob: Some(0.1),
+        noise_std: Some(50.0),
+        seed: Some(6),
+        ..Default::default()
+    };
+    let restarts = [
+        Restart {
+            task: TaskId::Actuator,
+            killed: 1200,
+            restarted: 1350,
+        },
+        Restart {
+            task: TaskId::Controller,
+            killed: 2000,
+            restarted: 2210,
+        },
+    ];
+    let rec = jittery_run_with(&spec, 9, &restarts);
+    // A life ends where the sender's seq steps back.
+    let restarts_of = |seqs: Vec<u32>| seqs.windows(2).filter(|w| w[1] <= w[0]).count();
+    assert_eq!(
+        restarts_of(rec.actuator.iter().map(|a| a.header.seq).collect()),
+        1
+    );
+    assert_eq!(
+        restarts_of(rec.commands.iter().map(|c| c.header.seq).collect()),
+        1
+    );
+    // The restarted ECU held N_0 first: its new link had no sample yet.
+    let second_life = 1 + rec
+        .commands
+        .windows(2)
+        .position(|w| w[1].header.seq <= w[0].header.seq)
+        .unwrap();
+    let held = rec.commands[second_life..]
+        .iter()
+        .take_while(|c| c.sensors_used.valid == 0)
+        .count();
+    assert!(
+        held > 0,
+        "the restarted ECU holds until a sample passes its link"
+    );
+    let r = replay(&spec, &rec, true).unwrap();
+    assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
+    assert_same(&r.trace, &rec);
 }
 
 #[test]
