@@ -1,7 +1,7 @@
 //! The replay core against runs it must reproduce bit for bit: a
 //! realtime-like run in one thread with link faults, one with a restarted
-//! actuator and ECU, an in-process run, a run with an external ECU; and a
-//! what-if that must not.
+//! actuator and ECU, an in-process run, runs with an external ECU or
+//! actuator; and a what-if that must not.
 
 use hil_core::link::LinkFaults;
 use hil_core::schedule::Arrival;
@@ -288,15 +288,39 @@ fn a_changed_parameter_is_a_what_if_and_says_so() {
 
 /// `spec` as a run with an external ECU (what `rig run --external controller` records).
 fn as_external(spec: &RunSpec) -> RunSpec {
-    let mut ext = spec.clone();
+    let mut ext = with_external(spec, "controller", 10_000_000);
     ext.controller = crate::spec::EXTERNAL_CONTROLLER.into();
+    ext
+}
+
+fn with_external(spec: &RunSpec, role: &str, period_ns: u64) -> RunSpec {
+    let mut ext = spec.clone();
     ext.external = vec![crate::spec::ExternalSpec {
-        role: "controller".into(),
+        role: role.into(),
         abi_version: hil_core::msg::ABI_VERSION,
-        period_ns: 10_000_000,
+        period_ns,
         connect_timeout_s: 30.0,
     }];
     ext
+}
+
+#[test]
+fn an_external_actuator_replays_as_recorded() {
+    let spec = spec();
+    let rec = jittery_run(&spec, 6);
+    let ext = with_external(&spec, "actuator", 1_000_000);
+    // Opaque: its recorded states are fed back, plant and ECU re-execute.
+    let r = replay(&ext, &rec, true).unwrap();
+    assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
+    assert_same(&r.trace, &rec);
+    // What it sent is what acts on the plant.
+    let mut other = rec.clone();
+    for a in other.actuator.iter_mut().filter(|a| a.header.tick > 6100) {
+        a.clamp_force_n = 0.0;
+    }
+    let r = replay(&ext, &other, true).unwrap();
+    assert_eq!(r.trace.actuator, other.actuator);
+    assert_ne!(r.trace.plant, rec.plant);
 }
 
 #[test]
