@@ -56,8 +56,13 @@ use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, Series
 pub const APP_ID: &str = "clutch-hil";
 /// The simulated-time and plant-tick timelines (named in the schema).
 pub use hil_core::signals::timeline::{SIM_TIME, TICK};
-/// Rows buffered per entity before a block is sent: 250 ms of 1 kHz data.
-pub const DEFAULT_BLOCK_ROWS: usize = 250;
+/// Rows buffered per entity before a block is sent: 1 s of 1 kHz data, the
+/// logger's flush period (so a block is never held longer than a flush
+/// would keep it). Most of the file writer's work is per chunk: 1000 rows
+/// took 40 % less of its CPU than 250 in a lockstep tip-in (PERFORMANCE.md,
+/// "Lockstep at the transport's limit"), and the viewer compacts chunks up
+/// to 4096 rows on load anyway.
+pub const DEFAULT_BLOCK_ROWS: usize = 1000;
 
 pub use hil_core::signals::strip_unit;
 
