@@ -5,9 +5,12 @@
 //! threads: ours, the SDK's batcher and the file writer/compressor) per
 //! second of trace, and the file size per minute.
 //!
+//! With BASELINE_ROWS, the same trace is also written with that many rows
+//! per block (the baseline), alternating three times with the default
+//! ([`viewer::trace::DEFAULT_BLOCK_ROWS`]), and the CPU ratio is printed.
+//!
 //! ```text
-//! CARGO_TARGET_DIR=/root/.cache/clutch-hil/target \
-//!     cargo run --release -p viewer --example trace_cost -- [SECONDS] [OUT.rrd]
+//! cargo run --release --workspace --example trace_cost -- [SECONDS] [OUT.rrd] [BASELINE_ROWS]
 //! ```
 
 use std::time::Instant;
@@ -16,6 +19,7 @@ use hil_core::msg::{
     ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
     TimingReport,
 };
+use viewer::trace::{TraceOptions, DEFAULT_BLOCK_ROWS};
 use viewer::TraceWriter;
 
 /// CPU time of the whole process [s] (CLOCK_PROCESS_CPUTIME_ID).
@@ -37,7 +41,36 @@ fn main() -> anyhow::Result<()> {
     let path = args
         .next()
         .map_or_else(|| dir.path().join("trace.rrd"), Into::into);
+    let baseline_rows: Option<usize> = args.next().map(|s| s.parse()).transpose()?;
+    let Some(baseline_rows) = baseline_rows else {
+        write(seconds, &path, DEFAULT_BLOCK_ROWS, true)?;
+        return Ok(());
+    };
+    let mut ratios = Vec::new();
+    for _ in 0..3 {
+        let base = write(seconds, &path, baseline_rows, false)?;
+        let new = write(seconds, &path, DEFAULT_BLOCK_ROWS, false)?;
+        println!(
+            "blocks of {baseline_rows} rows: CPU {base:.3} s; of {DEFAULT_BLOCK_ROWS}: {new:.3} s"
+        );
+        ratios.push(new / base);
+    }
+    ratios.sort_by(f64::total_cmp);
+    println!(
+        "CPU ratio {DEFAULT_BLOCK_ROWS} / {baseline_rows} rows per block: median {:.2} (min {:.2}, max {:.2})",
+        ratios[1], ratios[0], ratios[2]
+    );
+    Ok(())
+}
 
+/// Writes the synthetic trace with `block_rows` rows per block; returns the
+/// process CPU time it took [s].
+fn write(
+    seconds: u64,
+    path: &std::path::Path,
+    block_rows: usize,
+    report: bool,
+) -> anyhow::Result<f64> {
     // A smooth signal: realistic for compression (the real plant is smooth too).
     let sig = |k: u64, f: u32| {
         (k as f64 * 1e-3 * (1.0 + f64::from(f) * 0.37)).sin() * (1.0 + f64::from(f))
@@ -45,7 +78,14 @@ fn main() -> anyhow::Result<()> {
 
     let cpu0 = process_cpu_s();
     let wall0 = Instant::now();
-    let mut w = TraceWriter::create(&path, "trace-cost")?;
+    let mut w = TraceWriter::with_options(
+        path,
+        "trace-cost",
+        TraceOptions {
+            block_rows,
+            ..Default::default()
+        },
+    )?;
     let mut max_flush_s = 0.0_f64;
     for k in 0..seconds * 1000 {
         let header = Header {
@@ -150,8 +190,11 @@ fn main() -> anyhow::Result<()> {
     }
     let counts = w.finish()?;
     let (wall, cpu) = (wall0.elapsed().as_secs_f64(), process_cpu_s() - cpu0);
-    let bytes = std::fs::metadata(&path)?.len();
+    let bytes = std::fs::metadata(path)?.len();
     let s = seconds as f64;
+    if !report {
+        return Ok(cpu);
+    }
     println!(
         "trace: {} s, {} plant rows, {:?}",
         seconds, counts.plant, counts
@@ -168,5 +211,5 @@ fn main() -> anyhow::Result<()> {
         bytes,
         bytes as f64 / s * 60.0 / (1024.0 * 1024.0)
     );
-    Ok(())
+    Ok(cpu)
 }
