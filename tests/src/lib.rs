@@ -412,6 +412,21 @@ pub fn logs_of(dir: &Path) -> String {
     s
 }
 
+/// The test every process package has (`<package>/tests/cli.rs`): cargo
+/// builds a package's binaries only for that package's own integration
+/// tests, and the end-to-end tests here spawn them from the target dir, so
+/// without it `cargo test --workspace` would test a stale binary
+/// (`rigs/tests/architecture.rs` checks that each has one). `path`: the
+/// package's `env!("CARGO_BIN_EXE_<name>")`.
+pub fn assert_built_binary_refuses_an_unknown_flag(path: &str) {
+    let (st, _, stderr) = run_binary(
+        Path::new(path),
+        &["--no-such-flag"],
+        Duration::from_secs(30),
+    );
+    assert_eq!(st.code(), Some(2), "{path}: {st} (stderr: {stderr})");
+}
+
 /// Run a binary to completion with a timeout; returns (status, stdout, stderr).
 pub fn run_binary(path: &Path, args: &[&str], timeout: Duration) -> (ExitStatus, String, String) {
     let tmp = tempfile::tempdir().expect("tempdir");

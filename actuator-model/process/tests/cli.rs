@@ -1,14 +1,9 @@
-//! Makes `cargo test --workspace` build the `actuator-model` binary that the
-//! end-to-end tests (tests/) spawn: cargo builds a package's binaries only for
-//! that package's own integration tests, and a stale binary left in the target
-//! dir would otherwise be tested instead. The argument checks themselves are
-//! tests/tests/e2e.rs `process_binaries_reject_bad_arguments`.
+//! Makes `cargo test --workspace` build the `actuator-model` binary the end-to-end
+//! tests spawn (why: `clutch_hil_tests::assert_built_binary_refuses_an_unknown_flag`).
 
 #[test]
-fn the_binary_is_built_and_refuses_an_unknown_flag() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_actuator-model"))
-        .arg("--no-such-flag")
-        .output()
-        .expect("running actuator-model");
-    assert_eq!(out.status.code(), Some(2), "{out:?}");
+fn the_binary_is_built() {
+    clutch_hil_tests::assert_built_binary_refuses_an_unknown_flag(env!(
+        "CARGO_BIN_EXE_actuator-model"
+    ));
 }
