@@ -697,10 +697,16 @@ mod tests {
 
     #[test]
     fn a_toml_error_without_a_message_still_gives_a_reason() {
-        let text = "[timing]\ntimer_slack_ns =";
-        let e = toml::from_str::<toml::Value>(text).unwrap_err();
-        let p = super::toml_error(text, &e);
-        assert!(!p.reason.is_empty() && p.reason.contains("line 2"), "{p:?}");
+        for (text, line) in [("[timing]\ntimer_slack_ns =", 2), ("a=", 1), ("a =", 1)] {
+            let e = toml::from_str::<toml::Value>(text).unwrap_err();
+            let p = super::toml_error(text, &e);
+            assert!(
+                !p.reason.is_empty() && p.reason.contains(&format!("line {line}")),
+                "{text:?}: {p:?} (toml: {:?}, span {:?})",
+                e.message(),
+                e.span()
+            );
+        }
     }
 
     use super::*;
