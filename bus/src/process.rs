@@ -6,14 +6,11 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use crate::config::TimingSpec;
 use crate::error::ProcessError;
 use crate::rt::RtObtained;
 use crate::services::{topic, Bus, TopicSubscriber};
 use hil_core::error::FieldError;
 use hil_core::msg::{RigControl, Validate};
-use hil_core::run_file::{EcuSection, RunFile};
-use hil_core::topology::TaskId;
 
 pub use hil_core::run_mode::RunMode;
 
@@ -123,33 +120,6 @@ impl ProcessArgs {
 }
 
 impl ProcessArgs {
-    /// Everything a runner needs from the run spec (`links`, `timing`, the
-    /// ECU period) for the process running `task`, on plant ticks of `tick_s`.
-    pub fn run_config<D, P, E: EcuSection, A>(
-        &self,
-        run: RunFile<D, P, E, A, TimingSpec>,
-        tick_s: f64,
-        task: TaskId,
-    ) -> Result<crate::runner::RunConfig, ProcessError> {
-        let controller_period_ticks = run
-            .ecu_period_ticks(tick_s)
-            .map_err(|e| self.spec_error(e))?;
-        Ok(crate::runner::RunConfig {
-            args: self.clone(),
-            task,
-            kind: task.kind(),
-            topology: hil_core::topology::Topology::standard(controller_period_ticks),
-            links: run.links,
-            timing: run.timing,
-            tick_s,
-            period_ticks: match task {
-                TaskId::Controller => controller_period_ticks,
-                TaskId::Plant | TaskId::Actuator => 1,
-            },
-            controller_period_ticks,
-        })
-    }
-
     /// Write this process's [`ProcessStatus`] next to the run spec (atomically:
     /// a temporary file renamed into place). Called once, after the loop.
     pub fn write_status(

@@ -16,13 +16,17 @@
 //! The control laws are one type each behind [`laws::Law`], found by name
 //! in [`laws::REGISTRY`]; the ECU around them (`ecu`) is the same for all.
 
+pub mod calibration;
 pub mod ecu;
+pub mod inputs;
 pub mod laws;
 pub mod params;
 pub mod shaper;
 pub mod variants;
 
-pub use ecu::{Calibration, Ecu, EcuInputs, EcuMode, EcuOutput};
+pub use calibration::Calibration;
+pub use ecu::{Ecu, EcuMode, EcuOutput};
+pub use inputs::EcuInputs;
 pub use laws::ControllerKind;
 pub use params::{ControllerParams, EcuPhases, Eq36Friction, RuleBand, RIG_ADDITIONS};
 pub use variants::{resolve_controller, Variant, VARIANTS};

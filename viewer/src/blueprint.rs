@@ -30,7 +30,11 @@ use rerun::{AsComponents, EntityPath, RecordingStream, RecordingStreamBuilder, S
 use hil_core::signals::{self, strip_unit, AnyGroup};
 
 use crate::error::TraceError;
-use crate::trace::{APP_ID, SIM_TIME};
+use hil_core::signals::timeline::SIM_TIME;
+
+/// Rerun application id of every clutch-hil recording. Here because the
+/// viewer applies a blueprint to the recordings of its application id.
+pub const APP_ID: &str = "clutch-hil";
 
 /// Prefix of the paper figures' copies of their series.
 pub const FIGURES: &str = "/figures";

@@ -52,8 +52,7 @@ use hil_core::signals::{self, timeline, AnyGroup, Group, MAX_SIGNALS};
 use rerun::components::Color;
 use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
 
-/// Rerun application id of every clutch-hil recording.
-pub const APP_ID: &str = "clutch-hil";
+pub use crate::blueprint::APP_ID;
 /// The simulated-time and plant-tick timelines (named in the schema).
 pub use hil_core::signals::timeline::{SIM_TIME, TICK};
 /// Rows buffered per entity before a block is sent: 1 s of 1 kHz data, the

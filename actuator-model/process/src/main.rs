@@ -33,6 +33,6 @@ fn build() -> Result<(ActuatorProcess<ActuatorTask>, RunConfig), ProcessError> {
     let task = ActuatorTask::new(&run.actuator, run.params.clutch.nominal_clamp_force_n)
         .map_err(|e| args.spec_error(e))?;
     let tick_s = run.params.sim.tick_s;
-    let cfg = args.run_config(run, tick_s, TaskId::Actuator)?;
+    let cfg = RunConfig::new(&args, run, tick_s, TaskId::Actuator)?;
     Ok((cfg.system(None, Some(task), None)?, cfg))
 }

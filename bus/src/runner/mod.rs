@@ -27,6 +27,7 @@ use hil_core::msg::{
     ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
     Sensors, Validate,
 };
+use hil_core::run_file::{EcuSection, RunFile};
 use hil_core::schedule::Arrival;
 use hil_core::system::{ActuatorSlot, ControllerSlot, Message, PlantSlot, System, Transport, Wait};
 use hil_core::topology::{Stage, TaskId, Topic, Topology, STAGES};
@@ -61,6 +62,33 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
+    /// Everything a runner needs from the run spec (`links`, `timing`, the
+    /// ECU period) for the process running `task`, on plant ticks of `tick_s`.
+    pub fn new<D, P, E: EcuSection, A>(
+        args: &ProcessArgs,
+        run: RunFile<D, P, E, A, TimingSpec>,
+        tick_s: f64,
+        task: TaskId,
+    ) -> Result<RunConfig, ProcessError> {
+        let controller_period_ticks = run
+            .ecu_period_ticks(tick_s)
+            .map_err(|e| args.spec_error(e))?;
+        Ok(RunConfig {
+            args: args.clone(),
+            task,
+            kind: task.kind(),
+            topology: Topology::standard(controller_period_ticks),
+            links: run.links,
+            timing: run.timing,
+            tick_s,
+            period_ticks: match task {
+                TaskId::Controller => controller_period_ticks,
+                TaskId::Plant | TaskId::Actuator => 1,
+            },
+            controller_period_ticks,
+        })
+    }
+
     pub fn tick_ns(&self) -> u64 {
         (self.tick_s * 1e9).round() as u64
     }

@@ -45,6 +45,6 @@ fn build() -> Result<(ControllerProcess<ControllerTask>, RunConfig), ProcessErro
     let task = ControllerTask::new(kind, &run.controller_params, &run.params, run.drive.gear)
         .map_err(|e| args.spec_error(e))?;
     let tick_s = run.params.sim.tick_s;
-    let cfg = args.run_config(run, tick_s, TaskId::Controller)?;
+    let cfg = RunConfig::new(&args, run, tick_s, TaskId::Controller)?;
     Ok((cfg.system(None, None, Some(task))?, cfg))
 }

@@ -3,7 +3,7 @@
 //! ZV-shaped demand instead.
 
 use super::{Actuation, Law, LawOutput, Registered, Step};
-use crate::ecu::Calibration;
+use crate::calibration::Calibration;
 
 pub const LAW: Registered = Registered {
     name: "engine-shaping",

@@ -3,7 +3,7 @@
 //! without the pulse.
 
 use super::{Actuation, Law, LawOutput, Registered, Step};
-use crate::ecu::Calibration;
+use crate::calibration::Calibration;
 
 pub const LAW: Registered = Registered {
     name: "feed-forward",

@@ -4,7 +4,7 @@
 //! acceleration error.
 
 use super::{Actuation, Law, LawOutput, Registered, Step};
-use crate::ecu::Calibration;
+use crate::calibration::Calibration;
 use crate::params::ControllerParams;
 
 pub const LAW: Registered = Registered {

@@ -5,7 +5,7 @@
 //! with `gain-scheduled` (eq. 51), which varies K.
 
 use super::{Actuation, Law, LawOutput, Registered, Step};
-use crate::ecu::Calibration;
+use crate::calibration::Calibration;
 use crate::params::ControllerParams;
 
 pub const LAW: Registered = Registered {

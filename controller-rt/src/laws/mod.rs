@@ -11,7 +11,8 @@
 //! Adding a law: a file here with a `pub const LAW: Registered` and one line
 //! in `laws!` below (ARCHITECTURE.md, "How to add a controller").
 
-use crate::ecu::{Calibration, EcuInputs};
+use crate::calibration::Calibration;
+use crate::inputs::EcuInputs;
 use crate::params::ControllerParams;
 use crate::shaper::ZvShaper;
 use hil_core::error::FieldError;
@@ -196,7 +197,8 @@ const fn same_str(a: &str, b: &str) -> bool {
 #[cfg(test)]
 pub(crate) mod testing {
     use super::Step;
-    use crate::ecu::{Calibration, EcuInputs};
+    use crate::calibration::Calibration;
+    use crate::inputs::EcuInputs;
     use crate::params::ControllerParams;
     use crate::shaper::ZvShaper;
     use driveline::DrivelineParams;

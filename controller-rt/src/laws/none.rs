@@ -2,7 +2,7 @@
 //! measured against. It never activates, so the ECU stays idle.
 
 use super::{Actuation, Law, LawOutput, Registered, Step};
-use crate::ecu::Calibration;
+use crate::calibration::Calibration;
 
 pub const LAW: Registered = Registered {
     name: "none",
@@ -27,7 +27,8 @@ impl Law for NoControl {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ecu::{Ecu, EcuInputs, EcuMode};
+    use crate::ecu::{Ecu, EcuMode};
+    use crate::inputs::EcuInputs;
     use crate::laws::ControllerKind;
     use crate::params::ControllerParams;
     use driveline::DrivelineParams;

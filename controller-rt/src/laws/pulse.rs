@@ -3,7 +3,7 @@
 //! frequency unless `pulse_freq_hz` sets one.
 
 use super::{Actuation, Law, LawOutput, Registered, Step};
-use crate::ecu::Calibration;
+use crate::calibration::Calibration;
 use crate::params::ControllerParams;
 use std::f64::consts::PI;
 

@@ -3,7 +3,7 @@
 //! inside a band at the eq. 36 force for the desired acceleration.
 
 use super::{Actuation, Law, LawOutput, Registered, Step};
-use crate::ecu::Calibration;
+use crate::calibration::Calibration;
 use crate::params::{ControllerParams, RuleBand};
 
 pub const LAW: Registered = Registered {

@@ -33,6 +33,6 @@ fn build() -> Result<(PlantProcess<PlantTask>, RunConfig), ProcessError> {
     let task = PlantTask::new(&run.params, &run.drive, args.session)
         .map_err(|e| args.spec_error(format!("params: {e}")))?;
     let tick_s = run.params.sim.tick_s;
-    let cfg = args.run_config(run, tick_s, TaskId::Plant)?;
+    let cfg = RunConfig::new(&args, run, tick_s, TaskId::Plant)?;
     Ok((cfg.system(Some(task), None, None)?, cfg))
 }

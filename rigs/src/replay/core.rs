@@ -27,6 +27,7 @@
 
 use hil_core::topology::Topology;
 
+use super::error::{bad, BadRecording};
 use super::published::Published;
 use super::recorded::in_send_order;
 use super::task_replay::{replaying, Replaying, Run};
@@ -47,21 +48,6 @@ pub struct Replayed {
     pub not_replayed: usize,
     /// Reasons the replay is not guaranteed bit-exact (empty: it is).
     pub not_exact: Vec<String>,
-}
-
-/// A recording that cannot be replayed (bad input: exit 2).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct BadRecording(pub String);
-
-impl std::fmt::Display for BadRecording {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-impl std::error::Error for BadRecording {}
-
-pub(super) fn bad(msg: impl std::fmt::Display) -> BadRecording {
-    BadRecording(msg.to_string())
 }
 
 /// Replay `rec` (a recording of a run of `spec`). `--set` changes are

@@ -1,6 +1,7 @@
 //! `rig replay RUN_DIR`: re-execute a recorded run deterministically, in one
 //! thread, with the same tasks the processes ran. One concern a file:
 //! - [`core`]: the re-execution of a recording, every task in causal order;
+//! - [`error`]: a recording that cannot be replayed;
 //! - [`task_replay`]: one task's recorded steps re-executed, life by life
 //!   (the same loop for every task);
 //! - [`tasks`]: what differs per task slot, written once per slot;
@@ -13,6 +14,7 @@
 
 mod command;
 mod core;
+mod error;
 mod loader;
 mod published;
 mod recorded;
@@ -24,6 +26,7 @@ mod tests;
 mod trace_writer;
 
 pub use self::command::{cmd, ReplayRequest};
-pub use self::core::{replay, BadRecording, Replayed};
+pub use self::core::{replay, Replayed};
+pub use self::error::BadRecording;
 pub use self::loader::load_recording;
 pub use self::trace_writer::write_trace;

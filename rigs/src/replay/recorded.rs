@@ -8,7 +8,7 @@ use hil_core::msg::Header;
 use hil_core::system::Message;
 use hil_core::topology::Topic;
 
-use super::core::{bad, BadRecording};
+use super::error::{bad, BadRecording};
 use crate::trace::RunTrace;
 
 /// The bus name of `t` (what the user sees in `summary.trace.topics`).

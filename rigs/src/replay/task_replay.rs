@@ -11,7 +11,7 @@ use hil_core::schedule::Arrival;
 use hil_core::system::Message;
 use hil_core::topology::{LinkSpec, Stage, TaskId, Topic, Topology};
 
-use super::core::{bad, BadRecording};
+use super::error::{bad, BadRecording};
 use super::published::Published;
 use super::recorded::{self, in_send_order, messages, topic_name};
 use super::tasks::{ConsumedField, ReplayedTask};

@@ -11,7 +11,7 @@ use hil_core::schedule::{ControllerIn, Task};
 use hil_core::system::Message;
 use hil_core::topology::{LinkId, TaskId, Topic};
 
-use super::core::{bad, BadRecording};
+use super::error::{bad, BadRecording};
 use crate::inprocess::RunSystem;
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;

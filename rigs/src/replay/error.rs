@@ -1,0 +1,17 @@
+//! A recording that cannot be replayed: the one error of `rig replay`'s
+//! re-execution (bad input, exit 2), shared by every replay module.
+
+/// A recording that cannot be replayed (bad input: exit 2).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BadRecording(pub String);
+
+impl std::fmt::Display for BadRecording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for BadRecording {}
+
+pub(super) fn bad(msg: impl std::fmt::Display) -> BadRecording {
+    BadRecording(msg.to_string())
+}
