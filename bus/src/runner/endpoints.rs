@@ -77,10 +77,6 @@ where
     }
 }
 
-fn topic_index(t: Topic) -> usize {
-    Topic::ALL.iter().position(|x| *x == t).unwrap_or(0)
-}
-
 /// One process's publishers and subscribers.
 pub struct Endpoints {
     session: u64,
@@ -182,19 +178,19 @@ impl Endpoints {
         let (session, newest) = (self.session, &mut self.newest);
         if let Some(s) = &self.sensors_sub {
             drain(s, session, io, |m: Sensors| {
-                newest[topic_index(Topic::Sensors)] = Some(m.header.tick);
+                newest[Topic::Sensors.index()] = Some(m.header.tick);
                 sink(Message::Sensors(m))
             });
         }
         if let Some(s) = &self.actuator_sub {
             drain(s, session, io, |m: ActuatorState| {
-                newest[topic_index(Topic::ActuatorState)] = Some(m.header.tick);
+                newest[Topic::ActuatorState.index()] = Some(m.header.tick);
                 sink(Message::ActuatorState(m))
             });
         }
         if let Some(s) = &self.command_sub {
             drain(s, session, io, |m: ClutchCommand| {
-                newest[topic_index(Topic::Command)] = Some(m.header.tick);
+                newest[Topic::Command.index()] = Some(m.header.tick);
                 sink(Message::Command(m))
             });
         }
@@ -202,7 +198,7 @@ impl Endpoints {
 
     /// Tick of the newest message received on `topic`.
     pub fn newest(&self, topic: Topic) -> Option<u64> {
-        self.newest[topic_index(topic)]
+        self.newest[topic.index()]
     }
 
     /// Header of the newest message published (stamps timing reports).

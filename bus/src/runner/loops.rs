@@ -13,19 +13,51 @@ use crate::timing::{LoopStats, OverrunAction};
 use hil_core::alloc_count;
 use hil_core::msg::{Header, ProcessKind, TimingReport};
 
+/// The timing reports of one process's loop (`timing/report`), numbered by
+/// its own count so the logger sees a lost one as a gap in `seq`.
+struct Reports {
+    kind: ProcessKind,
+    session: u64,
+    publisher: TopicPublisher<TimingReport>,
+    /// Reports sent so far (the next report's `header.seq`).
+    sent: u64,
+}
+
+impl Reports {
+    fn new(bus: &Bus, kind: ProcessKind, session: u64) -> Result<Self, ProcessError> {
+        Ok(Reports {
+            kind,
+            session,
+            publisher: bus.publisher::<topic::TimingReport>()?,
+            sent: 0,
+        })
+    }
+
+    /// Publish `stats` as a report stamped with `header` (the iceoryx2
+    /// send's own allocation is excluded: it is inside iceoryx2 0.10, see
+    /// `hil_core::alloc_count`). Real-time safe.
+    fn publish(&mut self, stats: &LoopStats, mut header: Header, is_final: bool) {
+        header.session_id = self.session;
+        header.sent_ns = rt::now_ns();
+        header.seq = self.sent as u32;
+        let r = stats.report(header, self.kind, is_final);
+        // A failed report is not counted as sent (no gap in `seq`); the
+        // cycle counters still go out in the next one.
+        if alloc_count::excluded(|| self.publisher.send_copy(r)).is_ok() {
+            self.sent += 1;
+        }
+    }
+}
+
 /// The realtime loop of one process: absolute deadlines from the rig's start
 /// time, statistics, allocation counting and periodic timing reports.
 pub struct RtLoop {
     timer: PeriodicTimer,
     stats: LoopStats,
-    kind: ProcessKind,
-    session: u64,
-    report_pub: TopicPublisher<TimingReport>,
+    reports: Reports,
     report_every: u64,
     allocs_before: u64,
     last_missed: bool,
-    /// Timing reports sent so far (the next report's `header.seq`).
-    reports_sent: u64,
     pub obtained: RtObtained,
     /// Per-cycle lateness (`[timing] wake_log`); empty otherwise.
     wake_log: WakeLog,
@@ -46,7 +78,7 @@ impl RtLoop {
         period_ns: u64,
         timing: &TimingSpec,
     ) -> Result<Self, ProcessError> {
-        let report_pub = bus.publisher::<topic::TimingReport>()?;
+        let reports = Reports::new(bus, kind, session)?;
         let mine = timing.for_process(TimedProcess::from(kind));
         let wake_log = if timing.wake_log {
             WakeLog::with_capacity(rt::WAKE_LOG_CAPACITY)
@@ -69,13 +101,10 @@ impl RtLoop {
                 timing.overrun_for(TimedProcess::from(kind)),
                 timing.grace_cycles,
             ),
-            kind,
-            session,
-            report_pub,
+            reports,
             report_every: (1_000_000_000 / period_ns).max(1),
             allocs_before: 0,
             last_missed: false,
-            reports_sent: 0,
             obtained,
         })
     }
@@ -132,18 +161,9 @@ impl RtLoop {
         }
     }
 
-    /// Publish a timing report (the iceoryx2 send's own allocation is
-    /// excluded: it is inside iceoryx2 0.10, see bus::alloc_count).
-    pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
-        header.session_id = self.session;
-        header.sent_ns = rt::now_ns();
-        header.seq = self.reports_sent as u32;
-        let r = self.stats.report(header, self.kind, is_final);
-        // A failed report is not counted as sent (no gap in `seq`); the
-        // cycle counters still go out in the next one.
-        if alloc_count::excluded(|| self.report_pub.send_copy(r)).is_ok() {
-            self.reports_sent += 1;
-        }
+    /// Publish a timing report now (the loop sends one about once a second).
+    pub fn publish_report(&mut self, header: Header, is_final: bool) {
+        self.reports.publish(&self.stats, header, is_final);
     }
 }
 
@@ -157,7 +177,7 @@ impl Drop for RtLoop {
             });
             // After the loop: the run is over, a lost wake log is a warning.
             if let Err(e) = crate::files::write_atomic(&path, doc.to_string().as_bytes()) {
-                eprintln!("{}: warning: {e}", self.kind.name());
+                eprintln!("{}: warning: {e}", self.reports.kind.name());
             }
         }
     }
@@ -166,13 +186,9 @@ impl Drop for RtLoop {
 /// Lockstep statistics: per-tick execution cost, no deadlines.
 pub struct LockstepStats {
     pub stats: LoopStats,
-    kind: ProcessKind,
-    session: u64,
-    report_pub: TopicPublisher<TimingReport>,
+    reports: Reports,
     t0: u64,
     allocs_before: u64,
-    /// Timing reports sent so far (the next report's `header.seq`).
-    reports_sent: u64,
 }
 
 impl LockstepStats {
@@ -184,12 +200,9 @@ impl LockstepStats {
     ) -> Result<Self, ProcessError> {
         Ok(LockstepStats {
             stats: LoopStats::new(period_ns),
-            kind,
-            session,
-            report_pub: bus.publisher::<topic::TimingReport>()?,
+            reports: Reports::new(bus, kind, session)?,
             t0: 0,
             allocs_before: 0,
-            reports_sent: 0,
         })
     }
     #[inline]
@@ -212,15 +225,8 @@ impl LockstepStats {
         };
         self.stats.on_cycle_end(&t);
     }
-    pub fn publish_report(&mut self, mut header: Header, is_final: bool) {
-        header.session_id = self.session;
-        header.sent_ns = rt::now_ns();
-        header.seq = self.reports_sent as u32;
-        let r = self.stats.report(header, self.kind, is_final);
-        // A failed report is not counted as sent (no gap in `seq`); the
-        // cycle counters still go out in the next one.
-        if alloc_count::excluded(|| self.report_pub.send_copy(r)).is_ok() {
-            self.reports_sent += 1;
-        }
+    /// Publish a timing report now.
+    pub fn publish_report(&mut self, header: Header, is_final: bool) {
+        self.reports.publish(&self.stats, header, is_final);
     }
 }
