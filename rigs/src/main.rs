@@ -35,6 +35,8 @@ enum Cmd {
     Inspect(cli::InspectArgs),
     /// Re-execute a recorded run deterministically from its consumption map.
     Replay(cli::ReplayArgs),
+    /// The ECU host's side of a run whose rig is elsewhere (`rig run --remote-listen`): its bus here, bridged.
+    Remote(cli::RemoteArgs),
     /// Export a recording (run folder or .rrd) for measurement tools: ASAM MDF 4.
     Export(cli::ExportArgs),
     /// List scenarios, controllers and parameters.
@@ -83,6 +85,7 @@ fn main() -> ExitCode {
         Cmd::Bench(a) => cli::bench(a),
         Cmd::Inspect(a) => cli::inspect(a),
         Cmd::Replay(a) => cli::replay(a),
+        Cmd::Remote(a) => cli::remote(a),
         Cmd::Export(a) => cli::export(a),
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),

@@ -337,6 +337,11 @@ pub struct Summary {
     /// What the rig saw of each external process (`rig run --external`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub external: Vec<ExternalReport>,
+    /// The network bridge of a run whose ECU was on another host
+    /// (`rig run --remote-listen`): transport, the links that crossed it,
+    /// both hosts' counts and what was lost between them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remote: Option<hil_remote::rig_side::RemoteReport>,
     /// Every parameter used (the resolved run spec).
     pub parameters: RunSpec,
 }
@@ -359,6 +364,7 @@ impl Summary {
             loop_wall_s: None,
             rt: serde_json::Value::Null,
             external: Vec::new(),
+            remote: None,
             parameters: spec.clone(),
         }
     }

@@ -146,6 +146,8 @@ pub struct RigRun {
     pub extra: Vec<String>,
     /// `--out` (default: `<tmp>/run`).
     pub out: Option<PathBuf>,
+    /// A command the rig runs under (e.g. on a test host: [`TwoHosts::on_rig`]).
+    pub wrapper: Vec<String>,
 }
 
 impl RigRun {
@@ -157,7 +159,14 @@ impl RigRun {
             sets: vec![],
             extra: vec![],
             out: None,
+            wrapper: vec![],
         }
+    }
+
+    /// Run the rig under `prefix` (`prefix… rig run …`).
+    pub fn wrapped(mut self, prefix: Vec<String>) -> Self {
+        self.wrapper = prefix;
+        self
     }
 
     /// Write the run into `dir` instead of `<tmp>/run`.
@@ -215,7 +224,15 @@ impl RigRun {
         args.extend(self.extra.iter().cloned());
         let stdout = std::fs::File::create(tmp.path().join("rig.stdout")).expect("stdout file");
         let stderr = std::fs::File::create(tmp.path().join("rig.stderr")).expect("stderr file");
-        let child = Command::new(bin("rig"))
+        let mut cmd = match self.wrapper.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(bin("rig"));
+                c
+            }
+            None => Command::new(bin("rig")),
+        };
+        let child = cmd
             .args(&args)
             // Under `cargo test` these are set, and a rig that misses a
             // sibling binary would then start a nested cargo build: the
@@ -479,4 +496,160 @@ pub fn rig_within(args: &[&str], timeout: Duration) -> (i32, String, String) {
 pub fn is_root() -> bool {
     // SAFETY: geteuid has no preconditions and cannot fail.
     unsafe { libc::geteuid() == 0 }
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Two test "hosts" on this machine (`scripts/netns-ecu.sh`): a rig host and
+/// an ECU host, each its own network namespace, joined by a veth pair (rig
+/// [`TwoHosts::RIG_ADDR`], ECU 10.77.0.2); the ECU host also has its own
+/// mount namespace with a private /dev/shm and /tmp. Torn down on drop,
+/// also when the test fails. Needs root.
+pub struct TwoHosts {
+    pub name: String,
+}
+
+impl TwoHosts {
+    /// The rig host's address on the pair.
+    pub const RIG_ADDR: &'static str = "10.77.0.1";
+
+    /// Creates the pair, named `<tag><pid % 10^5>` (≤ 10 characters).
+    pub fn new(tag: &str) -> TwoHosts {
+        assert!(
+            is_root(),
+            "this test builds two hosts from network and mount namespaces: run it as root (CI does)"
+        );
+        let name = format!("{tag}{}", std::process::id() % 100_000);
+        assert!(name.len() <= 10, "host pair name too long: {name}");
+        let out = Command::new(Self::script())
+            .args(["up", &name])
+            .output()
+            .expect("running scripts/netns-ecu.sh");
+        assert!(
+            out.status.success(),
+            "scripts/netns-ecu.sh up {name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        TwoHosts { name }
+    }
+
+    pub fn script() -> PathBuf {
+        repo().join("scripts/netns-ecu.sh")
+    }
+
+    /// The prefix that runs a command on the rig host.
+    pub fn on_rig(&self) -> Vec<String> {
+        vec![
+            Self::script().display().to_string(),
+            "rig".into(),
+            self.name.clone(),
+        ]
+    }
+
+    /// A command on the ECU host.
+    pub fn on_ecu(&self, program: &Path) -> Command {
+        let mut c = Command::new(Self::script());
+        c.args(["ecu", &self.name]).arg(program);
+        c.env_remove("CARGO").env_remove("CARGO_MANIFEST_DIR");
+        c
+    }
+
+    /// `tcp/<rig address>:<port>`.
+    pub fn endpoint(&self, port: u16) -> String {
+        format!("tcp/{}:{port}", Self::RIG_ADDR)
+    }
+
+    /// Unplug (false) or replug (true) the cable at the rig host's end.
+    pub fn link(&self, up: bool) {
+        let st = Command::new(Self::script())
+            .args(["link", &self.name, if up { "up" } else { "down" }])
+            .status()
+            .expect("scripts/netns-ecu.sh link");
+        assert!(
+            st.success(),
+            "scripts/netns-ecu.sh link {} failed",
+            self.name
+        );
+    }
+
+    /// A folder the ECU host can write and the test can read (not under
+    /// /tmp, which is the ECU host's own): `target/<profile>/two-hosts/<name>-<what>`.
+    pub fn shared_dir(&self, what: &str) -> PathBuf {
+        let d = bin_dir()
+            .join("two-hosts")
+            .join(format!("{}-{what}", self.name));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("creating the shared folder");
+        d
+    }
+}
+
+impl Drop for TwoHosts {
+    fn drop(&mut self) {
+        let _ = Command::new(Self::script())
+            .args(["down", &self.name])
+            .status();
+    }
+}
+
+/// The C ECU of `examples/c-ecu/`, compiled once per test process against
+/// the workspace's `libclutch_hil_client.a` (a dev-dependency of the tests).
+pub fn c_ecu() -> &'static Path {
+    static EXE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    EXE.get_or_init(|| {
+        // Built with this test as a dev-dependency (all its crate types, in
+        // deps/), or by `cargo build -p clutch-hil-client` (uplifted).
+        let lib = [bin_dir().join("deps"), bin_dir()]
+            .iter()
+            .map(|d| d.join("libclutch_hil_client.a"))
+            .find(|l| l.is_file())
+            .unwrap_or_else(|| {
+                panic!(
+                    "libclutch_hil_client.a not found in {}: build it with `cargo build --release -p clutch-hil-client` (same target dir)",
+                    bin_dir().display()
+                )
+            });
+        // Not under /tmp: a test ECU host (TwoHosts) has its own /tmp.
+        let dir = bin_dir().join(format!("c-ecu-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let exe = dir.join("ecu");
+        let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+        // The same command as examples/c-ecu/build.sh.
+        let out = Command::new(&cc)
+            .args(["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I"])
+            .arg(repo().join("bus/include"))
+            .arg(repo().join("examples/c-ecu/ecu.c"))
+            .arg(&lib)
+            .args(["-lgcc_s", "-lutil", "-lrt", "-lpthread", "-lm", "-ldl", "-lc", "-o"])
+            .arg(&exe)
+            .output()
+            .unwrap_or_else(|e| panic!("running the C compiler `{cc}`: {e} (install gcc; .ci/run does)"));
+        assert!(
+            out.status.success(),
+            "{cc} failed on examples/c-ecu/ecu.c:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        exe
+    })
+}
+
+/// The venv's python with the iceoryx2 PyPI package
+/// (`scripts/iceoryx2-python.sh`, installed on first use).
+pub fn iceoryx2_python() -> &'static Path {
+    static PY: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PY.get_or_init(|| {
+        let out = Command::new("bash")
+            .arg(repo().join("scripts/iceoryx2-python.sh"))
+            .output()
+            .expect("running scripts/iceoryx2-python.sh");
+        assert!(
+            out.status.success(),
+            "scripts/iceoryx2-python.sh failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
+    })
 }

@@ -14,53 +14,13 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use clutch_hil_tests::{bin, bin_dir, logs_of, rig, RigOutput, RigRun, RunningRig};
+use clutch_hil_tests::{bin, logs_of, rig, RigOutput, RigRun, RunningRig};
 use serde_json::Value;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The C ECU, compiled once per test process.
 fn c_ecu() -> &'static Path {
-    static EXE: OnceLock<PathBuf> = OnceLock::new();
-    EXE.get_or_init(|| {
-        // Built with this test as a dev-dependency (all its crate types, in
-        // deps/), or by `cargo build -p clutch-hil-client` (uplifted).
-        let lib = [bin_dir().join("deps"), bin_dir()]
-            .iter()
-            .map(|d| d.join("libclutch_hil_client.a"))
-            .find(|l| l.is_file())
-            .unwrap_or_else(|| {
-                panic!(
-                    "libclutch_hil_client.a not found in {}: build it with `cargo build --release -p clutch-hil-client` (same target dir)",
-                    bin_dir().display()
-                )
-            });
-        let dir = std::env::temp_dir().join(format!("clutch-hil-c-ecu-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let exe = dir.join("ecu");
-        let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-        // The same command as examples/c-ecu/build.sh.
-        let out = Command::new(&cc)
-            .args(["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I"])
-            .arg(repo().join("bus/include"))
-            .arg(repo().join("examples/c-ecu/ecu.c"))
-            .arg(&lib)
-            .args(["-lgcc_s", "-lutil", "-lrt", "-lpthread", "-lm", "-ldl", "-lc", "-o"])
-            .arg(&exe)
-            .output()
-            .unwrap_or_else(|e| panic!("running the C compiler `{cc}`: {e} (install gcc; .ci/run does)"));
-        assert!(
-            out.status.success(),
-            "{cc} failed on examples/c-ecu/ecu.c:\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        exe
-    })
+    clutch_hil_tests::c_ecu()
 }
 
 /// Starts the C ECU against the run of `rig` once its connect.json exists.

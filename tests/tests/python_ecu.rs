@@ -10,7 +10,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use clutch_hil_tests::{logs_of, RigOutput, RigRun, RunningRig};
@@ -20,21 +19,8 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The venv's python with iceoryx2 (installed on first use).
 fn python() -> &'static Path {
-    static PY: OnceLock<PathBuf> = OnceLock::new();
-    PY.get_or_init(|| {
-        let out = Command::new("bash")
-            .arg(repo().join("scripts/iceoryx2-python.sh"))
-            .output()
-            .expect("running scripts/iceoryx2-python.sh");
-        assert!(
-            out.status.success(),
-            "scripts/iceoryx2-python.sh failed:\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
-    })
+    clutch_hil_tests::iceoryx2_python()
 }
 
 /// Starts the Python ECU against the run of `rig` once its connect.json exists.

@@ -41,7 +41,7 @@ pub const TYPE_NAMES: [(&str, &str); 8] = [
 ];
 
 /// Common header of every payload (except [`RigControl`]).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("clutch_hil::Header")]
 #[repr(C)]
 pub struct Header {
@@ -70,7 +70,9 @@ pub struct Header {
 }
 
 /// What an ECU can see: published by the plant each tick (1 kHz).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("clutch_hil::Sensors")]
 #[repr(C)]
 pub struct Sensors {
@@ -97,7 +99,9 @@ pub struct Sensors {
 /// across a producer restart (a restarted sender numbers from 0 again, but at
 /// later ticks). Written by the consuming task from its typed inputs, so every
 /// mode records it; `rig replay` feeds each step exactly these samples again.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("clutch_hil::Consumed")]
 #[repr(C)]
 pub struct Consumed {
@@ -127,7 +131,9 @@ impl Consumed {
 }
 
 /// Full plant state (truth), published each tick for logging only.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("clutch_hil::PlantState")]
 #[repr(C)]
 pub struct PlantState {
@@ -167,7 +173,9 @@ pub struct PlantState {
 
 /// The controller's command: clamp force to the actuator, and (for the
 /// engine-side baseline only) an engine-torque limit to the plant's engine.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("clutch_hil::ClutchCommand")]
 #[repr(C)]
 pub struct ClutchCommand {
@@ -183,7 +191,9 @@ pub struct ClutchCommand {
 }
 
 /// Controller internals, for logging.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("clutch_hil::ControllerState")]
 #[repr(C)]
 pub struct ControllerState {
@@ -214,7 +224,9 @@ pub struct ControllerState {
 }
 
 /// Actuator state, published each tick (1 kHz); the plant applies `clamp_force_n`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("clutch_hil::ActuatorState")]
 #[repr(C)]
 pub struct ActuatorState {
@@ -240,7 +252,16 @@ pub struct ActuatorState {
 
 /// min/p50/p99/p99.9/max of one HDR histogram, in microseconds.
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    bytemuck::Pod,
+    bytemuck::Zeroable,
+    serde::Serialize,
+    serde::Deserialize,
 )]
 #[type_name("clutch_hil::Percentiles")]
 #[repr(C)]
@@ -254,7 +275,9 @@ pub struct Percentiles {
 
 /// Timing statistics of one process loop, published about once per second
 /// and once more at the end of the run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("clutch_hil::TimingReport")]
 #[repr(C)]
 pub struct TimingReport {
@@ -286,7 +309,7 @@ pub struct TimingReport {
 /// Before the start the rig publishes it with `start_mono_ns = 0`: that
 /// announces the session id to processes that were not given it (an external
 /// ECU); history 1 hands it to late subscribers.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("clutch_hil::RigControl")]
 #[repr(C)]
 pub struct RigControl {

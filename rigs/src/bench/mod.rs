@@ -25,6 +25,7 @@ pub mod bare_loop;
 pub mod cyclictest;
 pub mod ipc;
 pub mod load;
+pub mod remote;
 pub mod report;
 
 pub use bare_loop::{

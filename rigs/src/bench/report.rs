@@ -117,6 +117,10 @@ pub struct BenchReport {
     pub rig_lockstep: Option<LockstepBench>,
     /// The same with `lockstep_wait = "spin"`.
     pub rig_lockstep_spin: Option<LockstepBench>,
+    /// `--remote`: the bridge's round trip to an ECU host, beside the
+    /// iceoryx2 ones (`null` without `--remote`).
+    #[serde(default)]
+    pub remote_roundtrip_us: Option<super::remote::RemoteRoundTrip>,
 }
 
 impl BenchReport {
@@ -136,6 +140,7 @@ impl BenchReport {
             histograms_us: Default::default(),
             rig_lockstep: None,
             rig_lockstep_spin: None,
+            remote_roundtrip_us: None,
         }
     }
 
@@ -223,6 +228,12 @@ impl BenchReport {
                 .zip(per_tick)
                 .and_then(|(s, e)| ratio(e, s.per_tick_us)),
             lockstep_spin_realtime_factor: spin.map(|l| l.realtime_factor),
+            remote_roundtrip_p50_to_event_p50: self
+                .remote_roundtrip_us
+                .as_ref()
+                .filter(|r| r.round_trips > 0)
+                .zip(event)
+                .and_then(|(r, e)| ratio(r.latency.p50, e.latency.p50)),
         }
     }
 }
@@ -258,6 +269,8 @@ pub struct BenchRatios {
     pub e2e_latency_p50_us: Option<f64>,
     /// Spin lockstep per tick / mean busy-polling round trip.
     pub lockstep_spin_per_tick_to_spin_roundtrip_mean: Option<f64>,
+    /// The bridge's round trip p50 over the network / the iceoryx2 event round trip p50.
+    pub remote_roundtrip_p50_to_event_p50: Option<f64>,
     /// Event lockstep per tick / spin lockstep per tick.
     pub lockstep_spin_speedup_over_event: Option<f64>,
     /// Spin lockstep: simulated / wall time (goal ≥ 50).
@@ -333,6 +346,15 @@ pub fn render_table(r: &BenchReport) -> String {
             p: rt.as_ref().filter(|x| x.round_trips > 0).map(|x| x.latency),
             mean: rt.as_ref().filter(|x| x.round_trips > 0).map(|x| x.mean),
             misses: None,
+        });
+    }
+    if let Some(x) = &r.remote_roundtrip_us {
+        rows.push(Row {
+            label: format!("bridge round trip over {} (zenoh)", x.endpoint),
+            n: Some(x.round_trips),
+            p: (x.round_trips > 0).then_some(x.latency),
+            mean: (x.round_trips > 0).then_some(x.mean),
+            misses: Some(x.pings.saturating_sub(x.round_trips)),
         });
     }
     match &r.rig_realtime {
@@ -511,6 +533,14 @@ pub fn render_table(r: &BenchReport) -> String {
         q.e2e_latency_p50_us,
         "≤ 1200",
     );
+    if r.remote_roundtrip_us.is_some() {
+        line(
+            &mut out,
+            "bridge round trip p50 / iceoryx2 event round trip p50",
+            q.remote_roundtrip_p50_to_event_p50,
+            "",
+        );
+    }
     line(
         &mut out,
         "rig lockstep per tick / event round trip mean",

@@ -33,6 +33,21 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     knobs
         .validate()
         .map_err(|e| bad(format!("--{}: {}", e.key.replace('_', "-"), e.reason)))?;
+    let remote: Option<hil_remote::Endpoint> = a
+        .remote
+        .as_deref()
+        .map(|ep| {
+            let e: hil_remote::Endpoint = ep.parse().map_err(|e| bad(format!("--remote {e}")))?;
+            e.check_listen().map_err(|e| bad(format!("--remote {e}")))?;
+            Ok::<_, anyhow::Error>(e)
+        })
+        .transpose()?;
+    if !(a.remote_timeout.is_finite() && a.remote_timeout > 0.0) {
+        return Err(bad(format!(
+            "--remote-timeout: must be a finite number of seconds > 0, got {}",
+            a.remote_timeout
+        )));
+    }
     // The full rig, realtime, for `seconds` of the tip-in (event at 6 s),
     // then lockstep (event and spin waits): the same knobs as the floor, as
     // `[timing]`, so every loop gets the default layout derived from them
@@ -106,7 +121,21 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     progress.set_message("iceoryx2 round trip (spin)");
     let spin = bench::ipc_roundtrip_rt(rt_seconds, RoundTripMode::Spin, &exe, &instance, &knobs)?;
     progress.inc(1);
+    let remote_rt = match remote {
+        Some(ep) => {
+            progress.set_message("bridge round trip (network)");
+            let r = bench::remote::remote_roundtrip(
+                ep,
+                a.seconds.min(10.0),
+                std::time::Duration::from_micros(50),
+                std::time::Duration::from_secs_f64(a.remote_timeout),
+            )?;
+            Some(r)
+        }
+        None => None,
+    };
     let mut report = bench::BenchReport::new(bare, Some(event), Some(spin));
+    report.remote_roundtrip_us = remote_rt;
     match cyclictest {
         Ok(Some(c)) => report.cyclictest = Some(c),
         Ok(None) => report.cyclictest_note = Some("not installed: Debian package rt-tests".into()),

@@ -9,6 +9,7 @@ mod bench;
 mod compare;
 mod inspect;
 mod inspect_assess;
+mod remote;
 mod replay;
 
 use clap::Args;
@@ -88,6 +89,22 @@ pub struct RunArgs {
     /// Also write the recording as ASAM MDF 4 (`trace.mf4`; see `rig export`).
     #[arg(long)]
     pub mdf4: bool,
+    /// Serve the ECU's services on this address for an ECU on another host
+    /// (`rig remote --connect` there; implies --external controller), e.g.
+    /// tcp/10.0.0.1:7447. Never every interface.
+    #[arg(long, value_name = "tcp/ADDR:PORT")]
+    pub remote_listen: Option<String>,
+    /// A zenoh config file (JSON5) for --remote-listen: TLS, authentication.
+    #[arg(long, value_name = "FILE", requires = "remote_listen")]
+    pub zenoh_config: Option<PathBuf>,
+    /// How often the realtime bridge looks at the bus for new sensors [µs].
+    #[arg(
+        long,
+        value_name = "US",
+        default_value_t = 50,
+        requires = "remote_listen"
+    )]
+    pub remote_poll_us: u64,
 }
 
 impl RunArgs {
@@ -101,10 +118,34 @@ impl RunArgs {
             kill: self.kill.as_deref().map(str::parse).transpose()?,
             restart_after_s: self.restart_after,
             quiet: self.quiet,
-            external: crate::external::parse(&self.external)?,
+            external: self.external_roles()?,
             connect_timeout_s: self.connect_timeout,
+            remote: self
+                .remote_listen
+                .as_deref()
+                .map(|ep| -> anyhow::Result<_> {
+                    Ok(crate::orchestrate::RemoteListen {
+                        endpoint: ep
+                            .parse()
+                            .map_err(|e| bad(format!("--remote-listen {e}")))?,
+                        zenoh_config: self.zenoh_config.clone(),
+                        // Set from the resolved spec by `run`.
+                        scenario_controller: String::new(),
+                        poll_us: self.remote_poll_us,
+                    })
+                })
+                .transpose()?,
         }
         .validated()
+    }
+
+    /// `--external`, plus the controller when it is served remotely.
+    fn external_roles(&self) -> anyhow::Result<Vec<crate::external::Role>> {
+        let mut roles = crate::external::parse(&self.external)?;
+        if self.remote_listen.is_some() && !roles.contains(&crate::external::Role::Controller) {
+            roles.push(crate::external::Role::Controller);
+        }
+        Ok(roles)
     }
 }
 
@@ -171,6 +212,13 @@ pub struct BenchArgs {
     /// Override a key of the rig runs (e.g. a layout: `timing.controller.phase_us=0`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Also measure the network bridge's round trip to an ECU host (which
+    /// runs `rig remote --connect … --echo`), served on this address.
+    #[arg(long, value_name = "tcp/ADDR:PORT")]
+    pub remote: Option<String>,
+    /// How long to wait for the ECU host's echo to attach [s].
+    #[arg(long, value_name = "S", default_value_t = 60.0, requires = "remote")]
+    pub remote_timeout: f64,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -234,7 +282,10 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let (mut spec, tables) =
         crate::expect::resolve_tables(&a.scenario, a.controller.as_deref(), &a.sets)?;
-    let opts = a.options()?;
+    let mut opts = a.options()?;
+    if let Some(r) = opts.remote.as_mut() {
+        r.scenario_controller = spec.controller.clone();
+    }
     if !opts.external.is_empty() {
         crate::external::mark_spec(&mut spec, &opts.external, opts.connect_timeout_s);
     }
@@ -491,6 +542,7 @@ pub use bench::bench;
 pub(crate) use compare::run_many;
 pub use compare::{compare, parse_sweep, sweep};
 pub use inspect::inspect;
+pub use remote::{remote, RemoteArgs};
 pub use replay::{replay, ReplayArgs};
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {

@@ -13,8 +13,13 @@ use crate::spec::RunSpec;
 use crate::summary::{Fault, FaultKind, Process, Summary, TimingBlock, TraceInfo};
 
 /// Assembles `summary.json` of a run that has been stopped.
-pub(super) fn collect(rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summary {
+pub(super) fn collect(mut rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summary {
     let mut s = Summary::new(spec, rig.mode.name());
+    // The ECU host sends its counts once its ECU has stopped.
+    s.remote = rig
+        .remote
+        .take()
+        .map(|b| b.finish(std::time::Duration::from_secs(3)));
     s.outcome = w.outcome;
     s.wall_s = rig.wall0.elapsed().as_secs_f64();
     s.rt = rt_block(&rig, spec, dir);

@@ -24,7 +24,8 @@ use std::time::Instant;
 use hil_bus::services::{Bus, TopicPublisher, TopicSubscriber};
 use hil_core::msg::TimingReport;
 
-pub use options::{Kill, OnDeath, RunOptions};
+pub use options::{Kill, OnDeath, RemoteListen, RunOptions};
+pub(crate) use procs::{describe, Proc};
 pub use procs::{lock_instance, sibling, InstanceLock};
 
 use crate::spec::RunSpec;
@@ -59,6 +60,8 @@ struct Rig {
     timing_sub: TopicSubscriber<TimingReport>,
     progress_sub: TopicSubscriber<hil_core::msg::PlantState>,
     observer: crate::external::Observer,
+    /// `--remote-listen`: the bridge serving the ECU's services.
+    remote: Option<hil_remote::rig_side::RigBridge>,
     procs: Vec<procs::Proc>,
     /// PM QoS request held for the run (see `hil_bus::rt`).
     dma_latency: Option<Result<hil_bus::rt::CpuDmaLatency, hil_bus::rt::CpuDmaLatencyError>>,

@@ -79,6 +79,22 @@ pub struct RunOptions {
     pub external: Vec<Role>,
     /// How long to wait for external processes' ports [s].
     pub connect_timeout_s: f64,
+    /// `--remote-listen`: the external controller's services, served to an
+    /// ECU on another host (`rig remote`).
+    pub remote: Option<RemoteListen>,
+}
+
+/// Where and how the rig serves its ECU's services across a network.
+#[derive(Debug, Clone)]
+pub struct RemoteListen {
+    pub endpoint: hil_remote::Endpoint,
+    /// A zenoh config file to start from (TLS, authentication).
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// The controller the scenario names (the run itself is `external`):
+    /// what `rig remote --ecu` runs by default.
+    pub scenario_controller: String,
+    /// How often the realtime bridge looks at the bus [µs].
+    pub poll_us: u64,
 }
 
 impl RunOptions {
@@ -93,6 +109,7 @@ impl RunOptions {
             quiet: false,
             external: Vec::new(),
             connect_timeout_s: 30.0,
+            remote: None,
         }
     }
 
@@ -122,6 +139,25 @@ impl RunOptions {
                 "--connect-timeout: must be a finite number of seconds > 0, got {}",
                 self.connect_timeout_s
             )));
+        }
+        if let Some(r) = &self.remote {
+            if self.mode == Mode::Inprocess {
+                return Err(bad(format!("--remote-listen: {needs_processes}")));
+            }
+            if !self.external.contains(&Role::Controller) {
+                return Err(bad(
+                    "--remote-listen: serves an external controller (add --external controller)",
+                ));
+            }
+            r.endpoint
+                .check_listen()
+                .map_err(|e| bad(format!("--remote-listen {e}")))?;
+            if !(10..=10_000).contains(&r.poll_us) {
+                return Err(bad(format!(
+                    "--remote-poll-us: must be 10..=10000, got {}",
+                    r.poll_us
+                )));
+            }
         }
         if let Some(k) = self
             .kill

@@ -102,18 +102,18 @@ pub fn lock_instance(requested: Option<&str>) -> anyhow::Result<InstanceLock> {
 }
 
 /// One child process the rig owns (spawn, poll, signal, restart, reap).
-pub(super) struct Proc {
-    pub(super) process: Process,
+pub(crate) struct Proc {
+    pub(crate) process: Process,
     /// Its binary (`plant-rt`, ...).
     pub(super) name: &'static str,
-    pub(super) child: Option<Child>,
-    pub(super) exit: Option<ExitStatus>,
+    pub(crate) child: Option<Child>,
+    pub(crate) exit: Option<ExitStatus>,
     args: Vec<String>,
     log: PathBuf,
 }
 
 impl Proc {
-    pub(super) fn spawn(process: Process, args: Vec<String>, dir: &Path) -> anyhow::Result<Proc> {
+    pub(crate) fn spawn(process: Process, args: Vec<String>, dir: &Path) -> anyhow::Result<Proc> {
         let name = process.binary();
         let log = dir.join(format!("{name}.log"));
         let mut p = Proc {
@@ -154,7 +154,7 @@ impl Proc {
     }
 
     /// Reap if it exited; returns the status the first time it is seen.
-    pub(super) fn poll(&mut self) -> Option<ExitStatus> {
+    pub(crate) fn poll(&mut self) -> Option<ExitStatus> {
         let child = self.child.as_mut()?;
         match child.try_wait() {
             Ok(Some(st)) => {
@@ -166,11 +166,11 @@ impl Proc {
         }
     }
 
-    pub(super) fn running(&self) -> bool {
+    pub(crate) fn running(&self) -> bool {
         self.child.is_some()
     }
 
-    pub(super) fn signal(&self, sig: i32) {
+    pub(crate) fn signal(&self, sig: i32) {
         if let Some(c) = &self.child {
             // SAFETY: kill takes only a pid and a signal number. The child is
             // not reaped yet (`child` is Some), so its pid cannot be reused.
@@ -179,7 +179,7 @@ impl Proc {
     }
 
     /// Wait up to `timeout`, then SIGTERM, then SIGKILL; always reaps.
-    pub(super) fn finish(&mut self, timeout: Duration) {
+    pub(crate) fn finish(&mut self, timeout: Duration) {
         let t0 = Instant::now();
         let mut termed = false;
         while self.running() {
@@ -201,12 +201,12 @@ impl Proc {
         }
     }
 
-    pub(super) fn log_text(&self) -> String {
+    pub(crate) fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
 }
 
-pub(super) fn describe(st: &ExitStatus) -> String {
+pub(crate) fn describe(st: &ExitStatus) -> String {
     match (st.code(), st.signal()) {
         (Some(c), _) => format!("exit code {c}"),
         (None, Some(s)) => format!(

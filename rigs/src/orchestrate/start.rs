@@ -90,6 +90,17 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         );
         Some(external::announce(dir, &info, opts.quiet)?)
     };
+    let remote = match &opts.remote {
+        None => None,
+        Some(r) => Some(serve_remote(
+            r,
+            &instance,
+            session,
+            opts,
+            &spec_path,
+            controller_every_ticks * (spec.params.sim.tick_s * 1e9).round() as u64,
+        )?),
+    };
 
     let viewer_args = vec![
         "--instance".into(),
@@ -209,6 +220,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         timing_sub,
         progress_sub,
         observer,
+        remote,
         procs,
         dma_latency,
         viewer_obtained,
@@ -218,6 +230,48 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         rejected_reports: 0,
         control_failures: Vec::new(),
     })
+}
+
+/// `--remote-listen`: serves the run's ECU services on the address (before
+/// anything is spawned: an address this host cannot listen on is bad input).
+fn serve_remote(
+    r: &super::RemoteListen,
+    instance: &str,
+    session: u64,
+    opts: &RunOptions,
+    spec_path: &Path,
+    controller_period_ns: u64,
+) -> anyhow::Result<hil_remote::rig_side::RigBridge> {
+    use hil_remote::rig_side::{RigBridge, RigServe};
+    let run_json = std::fs::read_to_string(spec_path)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
+    let bridge = RigBridge::serve(RigServe {
+        endpoint: r.endpoint,
+        zenoh_config: r.zenoh_config.clone(),
+        instance: instance.into(),
+        session,
+        lockstep: opts.mode == crate::spec::Mode::Lockstep,
+        welcome: hil_remote::hello::Welcome {
+            abi_version: hil_core::msg::ABI_VERSION,
+            session_id: session,
+            mode: opts.mode.name().into(),
+            run_json,
+            scenario_controller: r.scenario_controller.clone(),
+            plant_period_ns: services::PLANT_PERIOD_NS,
+            controller_period_ns,
+            connect_timeout_s: opts.connect_timeout_s,
+        },
+        poll: Duration::from_micros(r.poll_us),
+    })
+    .map_err(|e| bad(format!("--remote-listen {}: {e}", r.endpoint)))?;
+    // Also under --quiet: someone has to start the other side.
+    eprintln!(
+        "rig: serving the ECU's bus on {} ({}); on the ECU host run:\n  rig remote --connect {} --session {session} --out DIR [--ecu]",
+        r.endpoint,
+        hil_remote::TRANSPORT,
+        r.endpoint
+    );
+    Ok(bridge)
 }
 
 /// Subscribers now connected to topic `T` (0 while it does not exist).

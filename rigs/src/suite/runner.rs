@@ -141,6 +141,9 @@ fn run_once(
         connect_timeout: 30.0,
         no_rt: false,
         mdf4: false,
+        remote_listen: None,
+        zenoh_config: None,
+        remote_poll_us: 50,
     };
     // The exit code only says whether the outcome was "completed"; the
     // expectations decide (a test may expect "halted").

@@ -1,0 +1,504 @@
+//! The ECU host's bridge (`rig remote --connect tcp/ADDR:PORT`): presents
+//! the run's session id and ABI version, receives the run, offers the rig's
+//! services on this host's own iceoryx2 and forwards between them and the
+//! network. Every clock stamp is moved between the two hosts' clocks by the
+//! offset measured at connect ([`crate::hello::offset_of`]), so the ECU
+//! sees stamps on its clock and the rig sees the ECU's on the rig's.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::sync::{mpsc, Arc};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use hil_bus::services::{topic, Bus, EventListener, EventNotifier, TopicPublisher, EVENT_ID_STOP};
+use hil_core::msg::{RigControl, Sensors};
+use iceoryx2::prelude::EventId;
+use iceoryx2::service::port_factory::PortFactory as _;
+use zenoh::Wait as _;
+
+use crate::endpoint::Endpoint;
+use crate::hello::{self, Attach, ClockOffset, Hello, Welcome};
+use crate::rig_side::{push, send};
+use crate::stats::{Counters, SideStats};
+use crate::wire::{self, BatchWriter, Event, Item};
+use crate::{poll, zconfig, zerr, RemoteError};
+
+/// How `rig remote` reaches the rig.
+#[derive(Debug, Clone)]
+pub struct EcuConnect {
+    pub endpoint: Endpoint,
+    pub zenoh_config: Option<PathBuf>,
+    /// The run's session id (the rig prints it).
+    pub session: u64,
+    /// The bus ABI version presented (this build's; tests present another).
+    pub abi_version: u32,
+    /// Who is asking, for the rig's log.
+    pub peer: String,
+    /// How long to look for the rig.
+    pub timeout: Duration,
+}
+
+/// A rig that accepted this host.
+pub struct Connected {
+    zs: zenoh::Session,
+    endpoint: Endpoint,
+    session: u64,
+    welcome: Welcome,
+    clock: ClockOffset,
+}
+
+/// Looks for the rig until the timeout, presents the session, measures the clock.
+pub fn connect(c: &EcuConnect) -> Result<Connected, RemoteError> {
+    let zs = zconfig::open(
+        zconfig::Side::EcuHost,
+        &c.endpoint,
+        c.zenoh_config.as_deref(),
+    )?;
+    let deadline = Instant::now() + c.timeout;
+    let mut hello = Hello::new(c.session, c.peer.clone());
+    hello.abi_version = c.abi_version;
+    let body = serde_json::to_vec(&hello).expect("Hello serialises");
+    let bad = |reason: String| RemoteError::BadAnswer {
+        endpoint: c.endpoint.to_string(),
+        reason,
+    };
+    let welcome = 'found: loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            let _ = zs.close().wait();
+            return Err(RemoteError::NoRig {
+                endpoint: c.endpoint.to_string(),
+                timeout_s: c.timeout.as_secs_f64(),
+            });
+        }
+        let replies = zs
+            .get(hello::HELLO_KEY)
+            .payload(body.clone())
+            .timeout(left.min(Duration::from_secs(1)))
+            .wait()
+            .map_err(zerr)?;
+        // The first reply decides (there is one rig per address).
+        if let Ok(reply) = replies.recv() {
+            match reply.result() {
+                Ok(sample) => {
+                    let w: Welcome = serde_json::from_slice(&sample.payload().to_bytes())
+                        .map_err(|e| bad(e.to_string()))?;
+                    break 'found w;
+                }
+                Err(e) => {
+                    let reason = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
+                    let _ = zs.close().wait();
+                    return Err(RemoteError::Refused {
+                        endpoint: c.endpoint.to_string(),
+                        reason,
+                    });
+                }
+            }
+        }
+        // Nobody answered yet (the rig is not up, or the link not yet connected).
+        std::thread::sleep(Duration::from_millis(50).min(left));
+    };
+    let clock =
+        measure_clock(&zs, c.session).ok_or_else(|| bad("no answer to the clock query".into()))?;
+    Ok(Connected {
+        zs,
+        endpoint: c.endpoint,
+        session: c.session,
+        welcome,
+        clock,
+    })
+}
+
+/// Sixteen round trips on the rig's clock; the fastest one's estimate.
+fn measure_clock(zs: &zenoh::Session, session: u64) -> Option<ClockOffset> {
+    let key = hello::clock_key(session);
+    let mut samples = Vec::new();
+    for _ in 0..16 {
+        let t0 = hil_bus::rt::now_ns();
+        let Ok(replies) = zs.get(&key).timeout(Duration::from_secs(1)).wait() else {
+            continue;
+        };
+        if let Ok(reply) = replies.recv() {
+            let t2 = hil_bus::rt::now_ns();
+            if let Ok(s) = reply.result() {
+                if let Ok(b) = <[u8; 8]>::try_from(s.payload().to_bytes().as_ref()) {
+                    samples.push(hello::offset_of(t0, u64::from_le_bytes(b), t2));
+                }
+            }
+        }
+    }
+    hello::best(&samples)
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    stop: AtomicBool,
+    /// The rig ended the run (stop, or the lockstep end event, came down).
+    ended: AtomicBool,
+    attached: AtomicBool,
+    counters: Counters,
+}
+
+/// The running ECU-host bridge.
+pub struct EcuBridge {
+    zs: zenoh::Session,
+    shared: Arc<Shared>,
+    threads: Vec<JoinHandle<Result<(), RemoteError>>>,
+    session: u64,
+    clock: ClockOffset,
+    life: u32,
+    instance: String,
+}
+
+impl Connected {
+    pub fn welcome(&self) -> &Welcome {
+        &self.welcome
+    }
+    pub fn clock(&self) -> ClockOffset {
+        self.clock
+    }
+    pub fn endpoint(&self) -> Endpoint {
+        self.endpoint
+    }
+
+    /// Offers the rig's services on this host's instance `instance` and
+    /// starts forwarding; returns once the ports are there (so connect.json
+    /// can be written). `life` counts this host's bridge starts for the run.
+    pub fn serve(
+        self,
+        instance: &str,
+        poll: Duration,
+        life: u32,
+    ) -> Result<EcuBridge, RemoteError> {
+        let shared = Arc::new(Shared::default());
+        let lockstep = self.welcome.mode == "lockstep";
+        let mut threads = Vec::new();
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
+        for dir in [Dir::Down, Dir::Up] {
+            let (zs, sh, tx) = (self.zs.clone(), shared.clone(), ready_tx.clone());
+            let (inst, session, offset) =
+                (instance.to_string(), self.session, self.clock.offset_ns);
+            threads.push(
+                std::thread::Builder::new()
+                    .name(format!("remote-{dir:?}").to_lowercase())
+                    .spawn(move || {
+                        let r = match dir {
+                            Dir::Down => downlink(&zs, &sh, &inst, session, offset, &tx),
+                            Dir::Up => {
+                                uplink(&zs, &sh, &inst, session, offset, lockstep, poll, life, &tx)
+                            }
+                        };
+                        if let Err(e) = &r {
+                            let _ = tx.send(Err(e.to_string()));
+                        }
+                        sh.counters.add_thread_cpu();
+                        r
+                    })
+                    .expect("spawning a thread"),
+            );
+        }
+        drop(ready_tx);
+        for _ in 0..2 {
+            match ready_rx.recv() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => {
+                    shared.stop.store(true, Relaxed);
+                    return Err(RemoteError::Zenoh(e));
+                }
+                Err(_) => return Err(RemoteError::Zenoh("a bridge thread ended".into())),
+            }
+        }
+        Ok(EcuBridge {
+            zs: self.zs,
+            shared,
+            threads,
+            session: self.session,
+            clock: self.clock,
+            life,
+            instance: instance.to_string(),
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Dir {
+    Down,
+    Up,
+}
+
+impl EcuBridge {
+    /// Has the local ECU attached (and the rig been told)?
+    pub fn attached(&self) -> bool {
+        self.shared.attached.load(Relaxed)
+    }
+    /// Has the rig ended the run?
+    pub fn ended(&self) -> bool {
+        self.shared.ended.load(Relaxed)
+    }
+
+    /// Bridges until the run is over and the local ECU has stopped (its
+    /// last messages forwarded), `ecu_gone` says it exited, or a shutdown
+    /// is requested; then sends this side's counts to the rig and closes.
+    pub fn run(self, mut ecu_gone: impl FnMut() -> bool) -> Result<SideStats, RemoteError> {
+        let watch = Bus::open(&self.instance, "remote-ecu-watch")?;
+        let command = watch.topic::<topic::ControllerCommand>()?;
+        let mut ended_at: Option<Instant> = None;
+        let mut gone_at: Option<Instant> = None;
+        loop {
+            std::thread::sleep(Duration::from_millis(10));
+            if hil_bus::shutdown::requested() || self.threads.iter().any(|t| t.is_finished()) {
+                break;
+            }
+            if self.ended() && ended_at.is_none() {
+                ended_at = Some(Instant::now());
+            }
+            if let Some(t) = ended_at {
+                let ecu_stopped = command.dynamic_config().number_of_publishers() == 0;
+                if (ecu_stopped && t.elapsed() > Duration::from_millis(100))
+                    || t.elapsed() > Duration::from_secs(5)
+                {
+                    break;
+                }
+            }
+            if gone_at.is_none() && ecu_gone() {
+                gone_at = Some(Instant::now());
+            }
+            // What it sent last is forwarded within a few polls.
+            if gone_at.is_some_and(|t| t.elapsed() > Duration::from_millis(200)) {
+                break;
+            }
+        }
+        self.shared.stop.store(true, Relaxed);
+        let mut failure = None;
+        for t in self.threads {
+            if let Ok(Err(e)) = t.join() {
+                failure.get_or_insert(e);
+            }
+        }
+        let mut stats = self.shared.counters.snapshot();
+        stats.clock = Some(self.clock);
+        stats.bridge_life = self.life;
+        // The same session and key as the data: it arrives after all of it.
+        if let Ok(p) = self
+            .zs
+            .declare_publisher(hello::up_key(self.session))
+            .wait()
+        {
+            let mut b = BatchWriter::new(self.session);
+            b.push(&Item::Stats(
+                serde_json::to_vec(&stats).expect("SideStats serialises"),
+            ));
+            let _ = p.put(b.bytes()).wait();
+        }
+        // Give the last message time to leave before the session closes.
+        std::thread::sleep(Duration::from_millis(100));
+        let _ = self.zs.close().wait();
+        match failure {
+            Some(e) => Err(e),
+            None => Ok(stats),
+        }
+    }
+}
+
+/// The ECU host's bus ports for what comes down.
+struct DownPorts {
+    control: TopicPublisher<RigControl>,
+    sensors: TopicPublisher<Sensors>,
+    plant_tick: EventNotifier,
+    controller_tick: EventNotifier,
+}
+
+/// Network → ECU host bus.
+fn downlink(
+    zs: &zenoh::Session,
+    sh: &Shared,
+    instance: &str,
+    session: u64,
+    offset_ns: i64,
+    ready: &mpsc::Sender<Result<(), String>>,
+) -> Result<(), RemoteError> {
+    let bus = Bus::open(instance, "remote-ecu-down")?;
+    let p = DownPorts {
+        control: bus.publisher::<topic::RigControl>()?,
+        sensors: bus.publisher::<topic::PlantSensors>()?,
+        plant_tick: bus.notifier(&Event::PlantTick.spec())?,
+        controller_tick: bus.notifier(&Event::ControllerTick.spec())?,
+    };
+    // The session, for an ECU that learns it from rig/control (history 1),
+    // before the rig's own announcement can come down.
+    let _ = p.control.send_copy(RigControl::new(session, 0, false));
+    let sub = zs
+        .declare_subscriber(hello::down_key(session))
+        .wait()
+        .map_err(zerr)?;
+    let _ = ready.send(Ok(()));
+    while !sh.stop.load(Relaxed) {
+        let sample = match sub.recv_timeout(Duration::from_millis(20)) {
+            Ok(Some(s)) => s,
+            Ok(None) => continue,
+            Err(e) => return Err(zerr(e)),
+        };
+        sh.counters.batch_received();
+        let bytes = sample.payload().to_bytes();
+        let mut items = Vec::new();
+        if let Err(r) = wire::decode(&bytes, session, |i| items.push(i)) {
+            sh.counters.refused(r.to_string());
+            continue;
+        }
+        for mut item in items {
+            wire::shift_item(&mut item, offset_ns);
+            let ok = match &item {
+                Item::Control(c) => {
+                    if c.stop == 1 {
+                        sh.ended.store(true, Relaxed);
+                    }
+                    p.control.send_copy(*c).is_ok()
+                }
+                Item::Sensors(s) => p.sensors.send_copy(*s).is_ok(),
+                Item::Event(e, id) => {
+                    if *id as usize == EVENT_ID_STOP {
+                        sh.ended.store(true, Relaxed);
+                    }
+                    let n = match e {
+                        Event::PlantTick => &p.plant_tick,
+                        Event::ControllerTick => &p.controller_tick,
+                        Event::ControllerDone => continue,
+                    };
+                    n.notify_with_custom_event_id(EventId::new(*id as usize))
+                        .is_ok()
+                }
+                _ => false,
+            };
+            if ok {
+                sh.counters.delivered(&item);
+            } else {
+                sh.counters.publish_failed();
+            }
+        }
+    }
+    Ok(())
+}
+
+/// How long a lockstep ECU may take between its command port and its tick
+/// listener before it is taken to be one that polls without events.
+const LISTENER_GRACE: Duration = Duration::from_secs(1);
+
+/// ECU host bus → network: the ECU's outputs (attach first).
+#[allow(clippy::too_many_arguments)]
+fn uplink(
+    zs: &zenoh::Session,
+    sh: &Shared,
+    instance: &str,
+    session: u64,
+    offset_ns: i64,
+    lockstep: bool,
+    poll_every: Duration,
+    life: u32,
+    ready: &mpsc::Sender<Result<(), String>>,
+) -> Result<(), RemoteError> {
+    let bus = Bus::open(instance, "remote-ecu-up")?;
+    let command_svc = bus.topic::<topic::ControllerCommand>()?;
+    let command = command_svc
+        .subscriber_builder()
+        .create()
+        .map_err(zerr_dbg)?;
+    let state = bus.subscriber::<topic::ControllerState>()?;
+    let report = bus.subscriber::<topic::TimingReport>()?;
+    let plant_tick = bus.event(&Event::PlantTick.spec())?;
+    let controller_tick = bus.event(&Event::ControllerTick.spec())?;
+    let listeners: Vec<(Event, EventListener)> = if lockstep {
+        vec![(
+            Event::ControllerDone,
+            bus.listener(&Event::ControllerDone.spec())?,
+        )]
+    } else {
+        Vec::new()
+    };
+    let publisher = zs
+        .declare_publisher(hello::up_key(session))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(zerr)?;
+    let _ = ready.send(Ok(()));
+    // Attach: the ECU's command port, and in lockstep its tick listener.
+    let mut seen_publisher: Option<Instant> = None;
+    let attach = loop {
+        if sh.stop.load(Relaxed) {
+            return Ok(());
+        }
+        if command_svc.dynamic_config().number_of_publishers() > 0 {
+            let since = *seen_publisher.get_or_insert_with(Instant::now);
+            let a = Attach {
+                plant_tick_listeners: plant_tick.dynamic_config().number_of_listeners(),
+                controller_tick_listeners: controller_tick.dynamic_config().number_of_listeners(),
+                bridge_life: life,
+            };
+            let listens = a.plant_tick_listeners + a.controller_tick_listeners > 0;
+            if !lockstep || listens || since.elapsed() > LISTENER_GRACE {
+                break a;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    let mut batch = BatchWriter::new(session);
+    batch.push(&Item::Attach(
+        serde_json::to_vec(&attach).expect("Attach serialises"),
+    ));
+    send(&publisher, &batch, &sh.counters)?;
+    batch.clear();
+    sh.attached.store(true, Relaxed);
+    poll::tight_timer_slack();
+    let mut events: Vec<(Event, u16)> = Vec::with_capacity(64);
+    let mut told = attach;
+    let mut checked = Instant::now();
+    let up = |item: Item, batch: &mut BatchWriter| {
+        let mut item = item;
+        wire::shift_item(&mut item, -offset_ns);
+        push(batch, item, &sh.counters);
+    };
+    loop {
+        let stopping = sh.stop.load(Relaxed);
+        // A listener the ECU opened later (after the start) is told to the rig.
+        if lockstep && checked.elapsed() > Duration::from_millis(5) {
+            checked = Instant::now();
+            let now = Attach {
+                plant_tick_listeners: plant_tick.dynamic_config().number_of_listeners(),
+                controller_tick_listeners: controller_tick.dynamic_config().number_of_listeners(),
+                bridge_life: life,
+            };
+            if now != told {
+                batch.push(&Item::Attach(
+                    serde_json::to_vec(&now).expect("Attach serialises"),
+                ));
+                told = now;
+            }
+        }
+        poll::wait(&listeners, poll_every, &mut events);
+        while let Ok(Some(s)) = command.receive() {
+            up(Item::Command(*s.payload()), &mut batch);
+        }
+        while let Ok(Some(s)) = state.receive() {
+            up(Item::ControllerState(*s.payload()), &mut batch);
+        }
+        while let Ok(Some(s)) = report.receive() {
+            up(Item::TimingReport(*s.payload()), &mut batch);
+        }
+        for (e, id) in events.drain(..) {
+            up(Item::Event(e, id), &mut batch);
+        }
+        if !batch.is_empty() {
+            send(&publisher, &batch, &sh.counters)?;
+            batch.clear();
+        }
+        // One last drain after the stop, then out.
+        if stopping {
+            return Ok(());
+        }
+    }
+}
+
+fn zerr_dbg(e: impl std::fmt::Debug) -> RemoteError {
+    RemoteError::Zenoh(format!("{e:?}"))
+}
