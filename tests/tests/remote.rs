@@ -56,7 +56,9 @@ struct EcuHost {
 
 impl EcuHost {
     fn start(hosts: &TwoHosts, dir: &Path, session: &str, extra: &[&str]) -> EcuHost {
-        let log = dir.join("rig-remote.stderr");
+        static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let log = dir.join(format!("rig-remote-{n}.stderr"));
         let child = hosts
             .on_ecu(&bin("rig"))
             .args([
@@ -228,7 +230,24 @@ fn a_realtime_remote_ecu_closes_the_loop_and_its_run_replays_bit_exact() {
     let hosts = TwoHosts::new("rrt");
     let dir = hosts.shared_dir("ecu");
     let none = RigRun::new("tip-in", "inprocess").controller("none").run();
-    let mut rig = remote_rig(&hosts, "realtime", "60").spawn();
+    // The tip-in with a timing budget no link can keep (0.1 ms): `[test.timing]`
+    // judges the links that crossed the network like any other.
+    let tip_in =
+        std::fs::read_to_string(clutch_hil_tests::repo().join("rigs/scenarios/tip-in.toml"))
+            .unwrap();
+    let scenario = dir.join("tip-in-budget.toml");
+    std::fs::write(
+        &scenario,
+        format!("{tip_in}\n[test]\nmode = \"realtime\"\n\n[test.timing]\nmax_link_age_ms = 0.1\n\n[expect]\nfaults = []\n"),
+    )
+    .unwrap();
+    let mut rig = RigRun::new(scenario.to_str().unwrap(), "realtime")
+        .wrapped(hosts.on_rig())
+        .arg("--remote-listen")
+        .arg(&hosts.endpoint(PORT))
+        .arg("--connect-timeout")
+        .arg("60")
+        .spawn();
     let session = session_of(&mut rig);
     let ecu = EcuHost::start(&hosts, &dir, &session, &["--ecu"]);
     let out = rig.wait();
@@ -255,6 +274,16 @@ fn a_realtime_remote_ecu_closes_the_loop_and_its_run_replays_bit_exact() {
         let a = &s["timing"]["links"][l];
         assert!(a["age_us"]["p50"].as_f64().unwrap() > 0.0, "{l}: {a}");
     }
+    let assess: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.out.join("assess.json")).unwrap())
+            .unwrap();
+    let timing = &assess["timing"];
+    assert_eq!(timing["validity"], "invalid", "{timing}");
+    let reasons = timing["reasons"].to_string();
+    assert!(
+        reasons.contains("sensors_controller") && reasons.contains("controller_actuator"),
+        "{reasons}"
+    );
     // A realtime run with a remote ECU replays bit for bit.
     let run = out.out.display().to_string();
     let replay = out.out.join("replay");
@@ -316,6 +345,130 @@ fn the_cable_pulled_for_200_ms_fails_safe_is_recorded_and_the_ecu_comes_back() {
         "the same bridge: {}",
         s["remote"]
     );
+}
+
+#[test]
+fn a_killed_ecu_host_bridge_started_again_reattaches_and_the_run_completes() {
+    let _one = one_at_a_time();
+    let hosts = TwoHosts::new("rkl");
+    let dir = hosts.shared_dir("ecu");
+    let mut rig = remote_rig(&hosts, "realtime", "60").spawn();
+    let session = session_of(&mut rig);
+    let mut first = EcuHost::start(&hosts, &dir, &session, &["--ecu"]);
+    assert!(
+        first.wait_for("accepted session", Duration::from_secs(30)),
+        "{}",
+        first.log()
+    );
+    std::thread::sleep(Duration::from_secs(4));
+    // The ECU host's bridge dies (its controller-rt with it) …
+    let _ = first.child.kill();
+    let _ = first.child.wait();
+    std::thread::sleep(Duration::from_millis(500));
+    // … and is started again with the same arguments.
+    let mut second = EcuHost::start(&hosts, &dir, &session, &["--ecu"]);
+    assert!(
+        second.wait_for("bridge life 2", Duration::from_secs(30)),
+        "{}",
+        second.log()
+    );
+    let out = rig.wait();
+    let (st, log) = second.finish(Duration::from_secs(20));
+    let ctx = context(&out, &log, &dir);
+    assert!(out.status.success(), "{ctx}");
+    assert!(st.success(), "rig remote: {st}\n{ctx}");
+    out.assert_completed();
+    let s = out.summary();
+    let kinds: Vec<&str> = s["faults"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|f| f["kind"].as_str())
+        .collect();
+    assert!(kinds.contains(&"external-silent"), "{kinds:?}\n{ctx}");
+    assert!(kinds.contains(&"external-resumed"), "{kinds:?}\n{ctx}");
+    let r = &s["remote"];
+    assert_eq!(r["attaches"], 2, "{r}");
+    assert_eq!(r["ecu_host"]["bridge_life"], 2, "{r}");
+    // Its ECU ran to the end: the last command answered the last seconds.
+    let last = s["external"][0]["last_accepted_t_s"].as_f64().unwrap();
+    assert!(last > 9.5, "{}", s["external"]);
+    assert_eq!(s["trace"]["dropped"], 0, "{}", s["trace"]);
+}
+
+#[test]
+fn rig_bench_measures_the_bridge_round_trip_beside_the_shared_memory_one() {
+    let _one = one_at_a_time();
+    let hosts = TwoHosts::new("rbn");
+    let dir = hosts.shared_dir("ecu");
+    let bench_dir = hosts.shared_dir("bench");
+    let json = bench_dir.join("bench.json");
+    let mut bench = hosts
+        .on_rig()
+        .split_first()
+        .map(|(first, rest)| {
+            let mut c = std::process::Command::new(first);
+            c.args(rest);
+            c
+        })
+        .unwrap();
+    let bench_log = bench_dir.join("bench.stderr");
+    let mut bench = bench
+        .arg(bin("rig"))
+        .args(["bench", "--seconds", "1", "--remote", &hosts.endpoint(PORT)])
+        .arg("--json")
+        .arg(&json)
+        .arg("--out")
+        .arg(&bench_dir)
+        .env_remove("CARGO")
+        .env_remove("CARGO_MANIFEST_DIR")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&bench_log).unwrap())
+        .spawn()
+        .unwrap();
+    // The bench prints the session for the ECU host.
+    let t0 = Instant::now();
+    let session = loop {
+        let text = std::fs::read_to_string(&bench_log).unwrap_or_default();
+        if let Some(s) = text
+            .split("--session ")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+        {
+            break s.to_string();
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "{text}");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let echo = EcuHost::start(&hosts, &dir, &session, &["--echo"]);
+    let t0 = Instant::now();
+    let st = loop {
+        if let Some(st) = bench.try_wait().unwrap() {
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(240), "rig bench hangs");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let (est, log) = echo.finish(Duration::from_secs(20));
+    let bench_err = std::fs::read_to_string(&bench_log).unwrap_or_default();
+    assert!(st.success(), "rig bench: {bench_err}\nECU host: {log}");
+    assert!(est.success(), "rig remote --echo: {log}");
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let remote = &r["remote_roundtrip_us"];
+    // A second of pings, one per ms: (nearly) all answered, over the network.
+    assert!(remote["round_trips"].as_u64().unwrap() >= 900, "{remote}");
+    let p50 = remote["p50"].as_f64().unwrap();
+    let shm = r["ipc_roundtrip_us"]["event"]["p50"].as_f64().unwrap();
+    assert!(p50 > 0.0 && shm > 0.0, "{remote} / {shm}");
+    assert!(
+        r["ratios"]["remote_roundtrip_p50_to_event_p50"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert_eq!(remote["endpoint"], hosts.endpoint(PORT));
+    assert_eq!(remote["bridge"]["attaches"], 1, "{remote}");
 }
 
 #[test]

@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use hil_bus::services::{topic, Bus, EventListener, EventNotifier, TopicPublisher, EVENT_ID_STOP};
 use hil_core::msg::{RigControl, Sensors};
+use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::EventId;
 use iceoryx2::service::port_factory::PortFactory as _;
 use zenoh::Wait as _;
@@ -333,8 +334,17 @@ fn downlink(
         .wait()
         .map_err(zerr)?;
     let _ = ready.send(Ok(()));
+    let mut connected = Instant::now();
     while !sh.stop.load(Relaxed) {
-        let sample = match sub.recv_timeout(Duration::from_millis(20)) {
+        // iceoryx2 hands its history (the session, the start time) to a
+        // subscriber that came later only when the publisher looks: an ECU
+        // started after the start (a restarted one) must get it too.
+        if connected.elapsed() > Duration::from_millis(10) {
+            connected = Instant::now();
+            let _ = p.control.update_connections();
+            let _ = p.sensors.update_connections();
+        }
+        let sample = match sub.recv_timeout(Duration::from_millis(10)) {
             Ok(Some(s)) => s,
             Ok(None) => continue,
             Err(e) => return Err(zerr(e)),
@@ -422,6 +432,7 @@ fn uplink(
         .wait()
         .map_err(zerr)?;
     let _ = ready.send(Ok(()));
+    let bridge_id = hil_bus::rt::now_ns() ^ (u64::from(std::process::id()) << 40);
     // Attach: the ECU's command port, and in lockstep its tick listener.
     let mut seen_publisher: Option<Instant> = None;
     let attach = loop {
@@ -434,6 +445,7 @@ fn uplink(
                 plant_tick_listeners: plant_tick.dynamic_config().number_of_listeners(),
                 controller_tick_listeners: controller_tick.dynamic_config().number_of_listeners(),
                 bridge_life: life,
+                bridge_id,
             };
             let listens = a.plant_tick_listeners + a.controller_tick_listeners > 0;
             if !lockstep || listens || since.elapsed() > LISTENER_GRACE {
@@ -467,6 +479,7 @@ fn uplink(
                 plant_tick_listeners: plant_tick.dynamic_config().number_of_listeners(),
                 controller_tick_listeners: controller_tick.dynamic_config().number_of_listeners(),
                 bridge_life: life,
+                bridge_id,
             };
             if now != told {
                 batch.push(&Item::Attach(

@@ -88,6 +88,9 @@ pub struct Attach {
     pub controller_tick_listeners: usize,
     /// How many times the ECU host's bridge started (1, 2 after a restart, ...).
     pub bridge_life: u32,
+    /// This bridge process's own id (changes with every start, whatever `bridge_life` says).
+    #[serde(default)]
+    pub bridge_id: u64,
 }
 
 /// A clock offset estimate: `local − rig` [ns] and the round trip it came from.

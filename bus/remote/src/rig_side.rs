@@ -61,8 +61,9 @@ pub struct RemoteReport {
     pub rig: SideStats,
     /// The ECU host's counts (absent when it never sent them: killed, link down at the end).
     pub ecu_host: Option<SideStats>,
-    /// Per service: sent by one side minus delivered by the other (both
-    /// sides' counts known), i.e. what the network lost.
+    /// Per service: sent by one side minus delivered by the other, i.e.
+    /// what the network lost (both sides' counts known and one bridge life:
+    /// a restarted ECU-host bridge counts from 0, so then it is empty).
     pub lost: std::collections::BTreeMap<String, u64>,
     /// Bridge failures (a port that could not be opened, zenoh errors).
     pub failures: Vec<String>,
@@ -217,15 +218,19 @@ impl RigBridge {
         let _ = self.zs.close().wait();
         let rig = self.shared.counters.snapshot();
         let ecu_host = lock(&self.shared.remote).clone();
+        let attaches = self.shared.attaches.load(Relaxed);
+        // A restarted ECU-host bridge counts from 0: the two sides' counts
+        // are comparable for one life only.
         let lost = ecu_host
             .as_ref()
+            .filter(|_| attaches == 1)
             .map(|e| lost_between(&rig, e))
             .unwrap_or_default();
         RemoteReport {
             transport: format!("{TRANSPORT} {}", self.endpoint.scheme.name()),
             listen: self.endpoint.to_string(),
             links: REMOTE_LINKS.iter().map(|s| s.to_string()).collect(),
-            attaches: self.shared.attaches.load(Relaxed),
+            attaches,
             refused_peers: lock(&self.shared.refused_peers).clone(),
             rig,
             ecu_host,
@@ -285,12 +290,20 @@ fn downlink(zs: &zenoh::Session, sh: &Shared, cfg: &RigServe) -> Result<(), Remo
     poll::tight_timer_slack();
     let mut batch = BatchWriter::new(cfg.session);
     let mut events: Vec<(Event, u16)> = Vec::with_capacity(64);
+    let mut last_control: Option<hil_core::msg::RigControl> = None;
     while !sh.stop.load(Relaxed) {
         // An ECU may open its tick listener only after the start (the
         // Python example does): the ECU host says so, the rig side follows.
         if let Some(a) = *lock(&sh.attach) {
             if a != mirrored {
                 mirror_listeners(&bus, cfg.lockstep, &a, &mut listeners)?;
+                // A restarted ECU-host bridge has a new bus: it needs the
+                // start time again (a local ECU gets it from the history).
+                if a.bridge_id != mirrored.bridge_id {
+                    if let Some(c) = last_control {
+                        push(&mut batch, Item::Control(c), &sh.counters);
+                    }
+                }
                 mirrored = a;
             }
         }
@@ -298,6 +311,7 @@ fn downlink(zs: &zenoh::Session, sh: &Shared, cfg: &RigServe) -> Result<(), Remo
         // Data after the events seen: each event's sample was published
         // before it was notified, so it is in this batch or an earlier one.
         while let Ok(Some(s)) = control.receive() {
+            last_control = Some(*s.payload());
             push(&mut batch, Item::Control(*s.payload()), &sh.counters);
         }
         while let Ok(Some(s)) = sensors.receive() {
