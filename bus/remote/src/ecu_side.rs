@@ -174,6 +174,11 @@ impl Connected {
     ) -> Result<EcuBridge, RemoteError> {
         let shared = Arc::new(Shared::default());
         let lockstep = self.welcome.mode == "lockstep";
+        let w = &self.welcome;
+        let periods = (
+            w.plant_period_ns,
+            w.controller_period_ns / w.plant_period_ns.max(1),
+        );
         let mut threads = Vec::new();
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
         for dir in [Dir::Down, Dir::Up] {
@@ -186,9 +191,21 @@ impl Connected {
                     .spawn(move || {
                         let r = match dir {
                             Dir::Down => downlink(&zs, &sh, &inst, session, offset, &tx),
-                            Dir::Up => {
-                                uplink(&zs, &sh, &inst, session, offset, lockstep, poll, life, &tx)
-                            }
+                            Dir::Up => uplink(
+                                &zs,
+                                &sh,
+                                &inst,
+                                session,
+                                offset,
+                                Uplink {
+                                    lockstep,
+                                    poll,
+                                    life,
+                                    tick_ns: periods.0,
+                                    ecu_every_ticks: periods.1,
+                                },
+                                &tx,
+                            ),
                         };
                         if let Err(e) = &r {
                             let _ = tx.send(Err(e.to_string()));
@@ -394,19 +411,31 @@ fn downlink(
 /// listener before it is taken to be one that polls without events.
 const LISTENER_GRACE: Duration = Duration::from_secs(1);
 
+/// How the uplink runs: the run's mode and periods, how often it looks.
+struct Uplink {
+    lockstep: bool,
+    poll: Duration,
+    life: u32,
+    tick_ns: u64,
+    ecu_every_ticks: u64,
+}
+
 /// ECU host bus → network: the ECU's outputs (attach first).
-#[allow(clippy::too_many_arguments)]
 fn uplink(
     zs: &zenoh::Session,
     sh: &Shared,
     instance: &str,
     session: u64,
     offset_ns: i64,
-    lockstep: bool,
-    poll_every: Duration,
-    life: u32,
+    how: Uplink,
     ready: &mpsc::Sender<Result<(), String>>,
 ) -> Result<(), RemoteError> {
+    let Uplink {
+        lockstep,
+        poll: poll_every,
+        life,
+        ..
+    } = how;
     let bus = Bus::open(instance, "remote-ecu-up")?;
     let command_svc = bus.topic::<topic::ControllerCommand>()?;
     let command = command_svc
@@ -464,6 +493,8 @@ fn uplink(
     poll::tight_timer_slack();
     let mut events: Vec<(Event, u16)> = Vec::with_capacity(64);
     let mut told = attach;
+    // Realtime: on the ECU's schedule (a command every ECU period).
+    let mut pacer = poll::Pacer::new(how.tick_ns, how.ecu_every_ticks, poll_every, poll_every * 4);
     let mut checked = Instant::now();
     let up = |item: Item, batch: &mut BatchWriter| {
         let mut item = item;
@@ -488,8 +519,13 @@ fn uplink(
                 told = now;
             }
         }
-        poll::wait(&listeners, poll_every, &mut events);
+        if listeners.is_empty() {
+            pacer.wait();
+        } else {
+            poll::wait(&listeners, poll_every, &mut events);
+        }
         while let Ok(Some(s)) = command.receive() {
+            pacer.arrived(s.payload().header.tick, hil_bus::rt::now_ns());
             up(Item::Command(*s.payload()), &mut batch);
         }
         while let Ok(Some(s)) = state.receive() {

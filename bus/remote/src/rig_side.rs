@@ -215,8 +215,9 @@ impl RigBridge {
         for t in std::mem::take(&mut self.threads) {
             let _ = t.join();
         }
-        let _ = self.zs.close().wait();
+        // Before the close: the zenoh threads' CPU is read from them.
         let rig = self.shared.counters.snapshot();
+        let _ = self.zs.close().wait();
         let ecu_host = lock(&self.shared.remote).clone();
         let attaches = self.shared.attaches.load(Relaxed);
         // A restarted ECU-host bridge counts from 0: the two sides' counts
@@ -291,6 +292,8 @@ fn downlink(zs: &zenoh::Session, sh: &Shared, cfg: &RigServe) -> Result<(), Remo
     let mut batch = BatchWriter::new(cfg.session);
     let mut events: Vec<(Event, u16)> = Vec::with_capacity(64);
     let mut last_control: Option<hil_core::msg::RigControl> = None;
+    // Realtime: on the plant's schedule (a sample every tick).
+    let mut pacer = poll::Pacer::new(cfg.welcome.plant_period_ns, 1, cfg.poll, cfg.poll * 4);
     while !sh.stop.load(Relaxed) {
         // An ECU may open its tick listener only after the start (the
         // Python example does): the ECU host says so, the rig side follows.
@@ -307,7 +310,11 @@ fn downlink(zs: &zenoh::Session, sh: &Shared, cfg: &RigServe) -> Result<(), Remo
                 mirrored = a;
             }
         }
-        poll::wait(&listeners, cfg.poll, &mut events);
+        if listeners.is_empty() {
+            pacer.wait();
+        } else {
+            poll::wait(&listeners, cfg.poll, &mut events);
+        }
         // Data after the events seen: each event's sample was published
         // before it was notified, so it is in this batch or an earlier one.
         while let Ok(Some(s)) = control.receive() {
@@ -315,6 +322,7 @@ fn downlink(zs: &zenoh::Session, sh: &Shared, cfg: &RigServe) -> Result<(), Remo
             push(&mut batch, Item::Control(*s.payload()), &sh.counters);
         }
         while let Ok(Some(s)) = sensors.receive() {
+            pacer.arrived(s.payload().header.tick, hil_bus::rt::now_ns());
             push(&mut batch, Item::Sensors(*s.payload()), &sh.counters);
         }
         for (e, id) in events.drain(..) {

@@ -56,6 +56,10 @@ pub struct SideStats {
     pub publish_failures: u64,
     /// CPU time of this side's bridge threads [s].
     pub cpu_s: f64,
+    /// CPU time of this process's zenoh runtime threads (its TCP, its
+    /// tasks) [s]: the rest of what the bridge costs.
+    #[serde(default)]
+    pub zenoh_cpu_s: f64,
     /// ECU host only: its clock offset estimate (`local − rig`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clock: Option<ClockOffset>,
@@ -131,9 +135,43 @@ impl Counters {
                 .clone(),
             publish_failures: self.publish_failures.load(Relaxed),
             cpu_s: self.cpu_ns.load(Relaxed) as f64 * 1e-9,
+            zenoh_cpu_s: zenoh_threads_cpu_s(),
             clock: None,
             bridge_life: 0,
         }
+    }
+}
+
+/// CPU time of this process's zenoh runtime threads (zenoh names them
+/// `app-N`, `acc-N`, `tx-N`, `rx-N`, `net-N`) [s], from /proc (10 ms steps).
+pub fn zenoh_threads_cpu_s() -> f64 {
+    // SAFETY: sysconf takes a constant and only returns a number.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0.0;
+    };
+    let mut ticks = 0u64;
+    for t in tasks.flatten() {
+        let name = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        let zenoh = name.trim().split_once('-').is_some_and(|(rt, n)| {
+            ["app", "acc", "tx", "rx", "net"].contains(&rt) && n.parse::<u32>().is_ok()
+        });
+        if !zenoh {
+            continue;
+        }
+        // Fields 14 and 15 (utime, stime) after the parenthesised name.
+        let stat = std::fs::read_to_string(t.path().join("stat")).unwrap_or_default();
+        let Some((_, rest)) = stat.rsplit_once(')') else {
+            continue;
+        };
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let get = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+        ticks += get(11) + get(12);
+    }
+    if hz > 0 {
+        ticks as f64 / hz as f64
+    } else {
+        0.0
     }
 }
 

@@ -53,7 +53,8 @@ pub fn remote_roundtrip(
             run_json: "{}".into(),
             scenario_controller: String::new(),
             plant_period_ns: hil_bus::services::PLANT_PERIOD_NS,
-            controller_period_ns: hil_bus::services::CONTROLLER_PERIOD_NS,
+            // The echo answers every plant tick.
+            controller_period_ns: hil_bus::services::PLANT_PERIOD_NS,
             connect_timeout_s: attach_timeout.as_secs_f64(),
         },
         poll,
