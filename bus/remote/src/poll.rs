@@ -96,7 +96,16 @@ impl Pacer {
             self.every_ticks = self.every_ticks.min(tick - last);
         }
         let on_schedule = t0 + (tick - k0) * self.tick_ns;
-        self.phase_ns = self.phase_ns.min(t_ns as i64 - on_schedule as i64);
+        let rel = t_ns as i64 - on_schedule as i64;
+        // More than a period off the schedule: the origin was not on it (an
+        // ECU's hold commands before its first sample all carry tick 0).
+        let period = (self.every_ticks * self.tick_ns) as i64;
+        if newer && rel.abs() > period {
+            self.origin = Some((tick, t_ns));
+            self.phase_ns = 0;
+        } else {
+            self.phase_ns = self.phase_ns.min(rel);
+        }
         // An older sample (out of order) leaves the next one due as it was.
         if newer {
             self.last_tick = Some(tick);
@@ -183,6 +192,18 @@ mod tests {
         fast.arrived(5, 5 * MS + 100 * US);
         fast.arrived(6, 6 * MS + 100 * US);
         assert_eq!(fast.due_ns(), Some(7 * MS + 100 * US));
+        // Hold commands (tick 0, every 10 ms) before the first real one: the
+        // schedule is taken from the first sample that is on it.
+        let mut hold = Pacer::new(
+            MS,
+            10,
+            Duration::from_micros(20),
+            Duration::from_micros(200),
+        );
+        hold.arrived(0, 50 * MS + 300 * US);
+        hold.arrived(0, 60 * MS + 300 * US);
+        hold.arrived(120, 120 * MS + 330 * US);
+        assert_eq!(hold.due_ns(), Some(130 * MS + 330 * US));
         // The sender restarts numbering lower: a new origin.
         p.arrived(10, 900 * MS);
         assert_eq!(p.due_ns(), Some(910 * MS));
