@@ -160,6 +160,16 @@ fn the_real_viewer_draws_the_paper_figures() {
         "viewer-screenshot.sh failed:\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // Nothing the script started outlives it (the SDK's `rerun` wrapper
+    // once left its viewer binary running after every call).
+    let left: Vec<String> = std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+        .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
+        .filter(|c| c.contains(rrd.to_str().unwrap()) && c.contains("--headless"))
+        .collect();
+    assert!(left.is_empty(), "the viewer outlived the script: {left:?}");
 
     let decoder = png::Decoder::new(std::fs::File::open(&png_path).unwrap());
     let mut reader = decoder.read_info().unwrap();

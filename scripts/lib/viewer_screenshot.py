@@ -12,6 +12,7 @@ stops it.
 
 import hashlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -36,10 +37,13 @@ def main() -> int:
     log = open(os.path.join(work, "rerun.log"), "w")
     # A fresh HOME: no layout remembered from an earlier session.
     env = dict(os.environ, HOME=work, XDG_CONFIG_HOME=work, XDG_DATA_HOME=work, CI="1")
+    # Its own process group: `rerun` is the SDK's Python wrapper, which runs
+    # the real viewer binary as a child; ending the wrapper alone left that
+    # child running (400 MB, a port, CPU) after every screenshot.
     viewer = subprocess.Popen(
         [rerun_bin, "--headless", "--bind", "127.0.0.1", "--port", str(port),
          "--window-size", size, rrd],
-        stdout=log, stderr=subprocess.STDOUT, env=env,
+        stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
     )
     try:
         client = None
@@ -76,11 +80,38 @@ def main() -> int:
         sys.stderr.write(f"viewer-screenshot: {out} ({size}, still changing after {SETTLE_TRIES} s)\n")
         return 0
     finally:
-        viewer.terminate()
+        stop_group(viewer)
+
+
+def stop_group(viewer: subprocess.Popen) -> None:
+    """SIGTERM to the viewer's whole process group, SIGKILL after 10 s."""
+    def signal_group(sig):
         try:
-            viewer.wait(10)
-        except subprocess.TimeoutExpired:
-            viewer.kill()
+            os.killpg(viewer.pid, sig)
+        except ProcessLookupError:
+            pass
+    signal_group(signal.SIGTERM)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and group_alive(viewer.pid):
+        viewer.poll()
+        time.sleep(0.1)
+    signal_group(signal.SIGKILL)
+    viewer.wait()
+
+
+def group_alive(pgid: int) -> bool:
+    """Whether any process of the group is left (zombies do not count)."""
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            stat = open(f"/proc/{pid}/stat").read()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if fields[0] != "Z" and int(fields[2]) == pgid:
+            return True
+    return False
 
 
 if __name__ == "__main__":
