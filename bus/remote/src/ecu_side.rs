@@ -135,6 +135,8 @@ fn measure_clock(zs: &zenoh::Session, session: u64) -> Option<ClockOffset> {
 #[derive(Debug, Default)]
 struct Shared {
     stop: AtomicBool,
+    /// A thread of the bridge's path the OS refused SCHED_FIFO.
+    rt_refused: AtomicBool,
     /// The rig ended the run (stop, or the lockstep end event, came down).
     ended: AtomicBool,
     attached: AtomicBool,
@@ -144,6 +146,7 @@ struct Shared {
 /// The running ECU-host bridge.
 pub struct EcuBridge {
     zs: zenoh::Session,
+    rt_priority: Option<i32>,
     shared: Arc<Shared>,
     threads: Vec<JoinHandle<Result<(), RemoteError>>>,
     session: u64,
@@ -166,12 +169,15 @@ impl Connected {
     /// Offers the rig's services on this host's instance `instance` and
     /// starts forwarding; returns once the ports are there (so connect.json
     /// can be written). `life` counts this host's bridge starts for the run.
+    /// `rt_priority`: SCHED_FIFO for the bridge's path ([`crate::rtprio`]).
     pub fn serve(
         self,
         instance: &str,
         poll: Duration,
         life: u32,
+        rt_priority: Option<i32>,
     ) -> Result<EcuBridge, RemoteError> {
+        let refused = rt_priority.map_or(0, crate::rtprio::raise_path_of_zenoh);
         let shared = Arc::new(Shared::default());
         let lockstep = self.welcome.mode == "lockstep";
         let w = &self.welcome;
@@ -189,6 +195,11 @@ impl Connected {
                 std::thread::Builder::new()
                     .name(format!("remote-{dir:?}").to_lowercase())
                     .spawn(move || {
+                        let refused_here =
+                            rt_priority.is_some_and(|p| !crate::rtprio::set_fifo(0, p));
+                        if refused_here {
+                            sh.rt_refused.store(true, Relaxed);
+                        }
                         let r = match dir {
                             Dir::Down => downlink(&zs, &sh, &inst, session, offset, &tx),
                             Dir::Up => uplink(
@@ -227,8 +238,12 @@ impl Connected {
                 Err(_) => return Err(RemoteError::Zenoh("a bridge thread ended".into())),
             }
         }
+        if refused > 0 {
+            shared.rt_refused.store(true, Relaxed);
+        }
         Ok(EcuBridge {
             zs: self.zs,
+            rt_priority,
             shared,
             threads,
             session: self.session,
@@ -297,6 +312,9 @@ impl EcuBridge {
         let mut stats = self.shared.counters.snapshot();
         stats.clock = Some(self.clock);
         stats.bridge_life = self.life;
+        stats.rt_priority = self
+            .rt_priority
+            .filter(|_| !self.shared.rt_refused.load(Relaxed));
         // The same session and key as the data: it arrives after all of it.
         if let Ok(p) = self
             .zs

@@ -60,6 +60,10 @@ pub struct Welcome {
     pub plant_period_ns: u64,
     pub controller_period_ns: u64,
     pub connect_timeout_s: f64,
+    /// SCHED_FIFO priority for the ECU host's bridge path (realtime runs
+    /// whose loops run SCHED_FIFO; [`crate::rtprio`]), if any.
+    #[serde(default)]
+    pub bridge_rt_priority: Option<i32>,
 }
 
 /// Why the rig refused a hello, or `None`.

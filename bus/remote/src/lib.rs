@@ -18,6 +18,7 @@
 //! - [`ecu_side`]: `rig remote --connect` — presents the session, offers the
 //!   services on the ECU host's bus, maps stamps onto the rig's clock.
 //! - [`stats`]: what each side counted, so the two add up.
+//! - [`rtprio`]: SCHED_FIFO for the bridge's path, between actuator and ECU.
 //! - [`echo`]: the bridge's round trip for `rig bench --remote`.
 //!
 //! Timing: each direction is one thread that waits on its bus (a lockstep
@@ -31,6 +32,7 @@ pub mod endpoint;
 pub mod hello;
 mod poll;
 pub mod rig_side;
+pub mod rtprio;
 pub mod stats;
 pub mod wire;
 pub mod zconfig;

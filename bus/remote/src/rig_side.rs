@@ -38,6 +38,9 @@ pub struct RigServe {
     pub welcome: Welcome,
     /// How often the realtime downlink looks at the bus.
     pub poll: Duration,
+    /// SCHED_FIFO for the bridge's path ([`crate::rtprio`]), realtime runs
+    /// with RT loops.
+    pub rt_priority: Option<i32>,
 }
 
 /// The links whose samples cross the network.
@@ -72,6 +75,8 @@ pub struct RemoteReport {
 #[derive(Debug, Default)]
 struct Shared {
     stop: AtomicBool,
+    /// Threads of the bridge's path the OS refused SCHED_FIFO.
+    rt_refused: AtomicU64,
     attach: Mutex<Option<Attach>>,
     attaches: AtomicU64,
     refused_peers: Mutex<Vec<String>>,
@@ -85,6 +90,14 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 impl Shared {
+    /// SCHED_FIFO for the calling thread and zenoh's (again: zenoh starts
+    /// some of its threads only when a peer connects).
+    fn raise(&self, prio: Option<i32>) {
+        if let Some(p) = prio {
+            self.rt_refused
+                .fetch_add(crate::rtprio::raise_path(p) as u64, Relaxed);
+        }
+    }
     fn fail(&self, what: String) {
         eprintln!("rig: remote bridge: {what}");
         let mut f = lock(&self.failures);
@@ -100,6 +113,7 @@ pub struct RigBridge {
     shared: Arc<Shared>,
     threads: Vec<JoinHandle<()>>,
     endpoint: Endpoint,
+    rt_priority: Option<i32>,
     _queryables: Vec<zenoh::query::Queryable<()>>,
 }
 
@@ -164,6 +178,7 @@ impl RigBridge {
                 std::thread::Builder::new()
                     .name("remote-down".into())
                     .spawn(move || {
+                        sh.raise(cfg.rt_priority);
                         if let Err(e) = downlink(&zs, &sh, &cfg) {
                             sh.fail(format!("rig → ECU host: {e}"));
                         }
@@ -178,6 +193,7 @@ impl RigBridge {
                 std::thread::Builder::new()
                     .name("remote-up".into())
                     .spawn(move || {
+                        sh.raise(cfg.rt_priority);
                         if let Err(e) = uplink(&zs, &sh, &cfg) {
                             sh.fail(format!("ECU host → rig: {e}"));
                         }
@@ -191,6 +207,7 @@ impl RigBridge {
             shared,
             threads,
             endpoint: cfg.endpoint,
+            rt_priority: cfg.rt_priority,
             _queryables: vec![hello_q, clock_q],
         })
     }
@@ -216,7 +233,10 @@ impl RigBridge {
             let _ = t.join();
         }
         // Before the close: the zenoh threads' CPU is read from them.
-        let rig = self.shared.counters.snapshot();
+        let mut rig = self.shared.counters.snapshot();
+        rig.rt_priority = self
+            .rt_priority
+            .filter(|_| self.shared.rt_refused.load(Relaxed) == 0);
         let _ = self.zs.close().wait();
         let ecu_host = lock(&self.shared.remote).clone();
         let attaches = self.shared.attaches.load(Relaxed);
@@ -418,6 +438,8 @@ fn uplink(zs: &zenoh::Session, sh: &Shared, cfg: &RigServe) -> Result<(), Remote
                         continue;
                     };
                     if ports.is_none() {
+                        // The connection's zenoh threads exist now.
+                        sh.raise(cfg.rt_priority);
                         ports = Some(UpPorts {
                             command: bus.publisher::<topic::ControllerCommand>()?,
                             state: bus.publisher::<topic::ControllerState>()?,

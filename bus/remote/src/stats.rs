@@ -63,6 +63,10 @@ pub struct SideStats {
     /// ECU host only: its clock offset estimate (`local − rig`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clock: Option<ClockOffset>,
+    /// SCHED_FIFO priority of this side's bridge path (its threads and
+    /// zenoh's), when asked for and granted.
+    #[serde(default)]
+    pub rt_priority: Option<i32>,
     /// ECU host only: how many times its bridge started for this run.
     #[serde(default)]
     pub bridge_life: u32,
@@ -137,6 +141,7 @@ impl Counters {
             cpu_s: self.cpu_ns.load(Relaxed) as f64 * 1e-9,
             zenoh_cpu_s: zenoh_threads_cpu_s(),
             clock: None,
+            rt_priority: None,
             bridge_life: 0,
         }
     }
@@ -153,10 +158,7 @@ pub fn zenoh_threads_cpu_s() -> f64 {
     let mut ticks = 0u64;
     for t in tasks.flatten() {
         let name = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
-        let zenoh = name.trim().split_once('-').is_some_and(|(rt, n)| {
-            ["app", "acc", "tx", "rx", "net"].contains(&rt) && n.parse::<u32>().is_ok()
-        });
-        if !zenoh {
+        if !is_zenoh_thread(name.trim()) {
             continue;
         }
         // Fields 14 and 15 (utime, stime) after the parenthesised name.
@@ -173,6 +175,13 @@ pub fn zenoh_threads_cpu_s() -> f64 {
     } else {
         0.0
     }
+}
+
+/// Whether a thread of this name is one of zenoh's runtime threads.
+pub fn is_zenoh_thread(name: &str) -> bool {
+    name.split_once('-').is_some_and(|(rt, n)| {
+        ["app", "acc", "tx", "rx", "net"].contains(&rt) && n.parse::<u32>().is_ok()
+    })
 }
 
 /// CPU time the calling thread has used [ns].

@@ -35,6 +35,7 @@ pub fn remote_roundtrip(
     seconds: f64,
     poll: Duration,
     attach_timeout: Duration,
+    rt_priority: Option<i32>,
 ) -> anyhow::Result<RemoteRoundTrip> {
     let instance = format!("benchr{}", std::process::id());
     let cfg = hil_bus::services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -56,8 +57,10 @@ pub fn remote_roundtrip(
             // The echo answers every plant tick.
             controller_period_ns: hil_bus::services::PLANT_PERIOD_NS,
             connect_timeout_s: attach_timeout.as_secs_f64(),
+            bridge_rt_priority: rt_priority,
         },
         poll,
+        rt_priority,
     })
     .map_err(|e| crate::error::bad(format!("--remote {endpoint}: {e}")))?;
     eprintln!(

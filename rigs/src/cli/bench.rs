@@ -127,8 +127,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
             let r = bench::remote::remote_roundtrip(
                 ep,
                 a.seconds.min(10.0),
-                std::time::Duration::from_micros(50),
+                std::time::Duration::from_micros(20),
                 std::time::Duration::from_secs_f64(a.remote_timeout),
+                a.rt_priority.map(hil_remote::rtprio::bridge_priority),
             )?;
             Some(r)
         }

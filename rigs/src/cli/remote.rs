@@ -51,7 +51,7 @@ pub struct RemoteArgs {
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
     /// How often the realtime bridge looks at this host's bus for the ECU's output [µs].
-    #[arg(long, value_name = "US", default_value_t = 50)]
+    #[arg(long, value_name = "US", default_value_t = 20)]
     pub poll_us: u64,
     /// Present this bus ABI version instead of this build's (tests of the refusal).
     #[arg(long, hide = true)]
@@ -139,7 +139,7 @@ pub fn remote(a: RemoteArgs) -> anyhow::Result<ExitCode> {
     // The run as the rig resolved it, verbatim (controller "external").
     let run_json = a.out.join("run.json");
     hil_bus::files::write_atomic(&run_json, w.run_json.as_bytes())?;
-    let bridge = connected.serve(&lock.id, poll, life)?;
+    let bridge = connected.serve(&lock.id, poll, life, w.bridge_rt_priority)?;
     let info = external::connect_info(
         &cfg,
         &lock.id,

@@ -97,6 +97,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             &instance,
             session,
             opts,
+            spec,
             &spec_path,
             controller_every_ticks * (spec.params.sim.tick_s * 1e9).round() as u64,
         )?),
@@ -239,10 +240,18 @@ fn serve_remote(
     instance: &str,
     session: u64,
     opts: &RunOptions,
+    spec: &RunSpec,
     spec_path: &Path,
     controller_period_ns: u64,
 ) -> anyhow::Result<hil_remote::rig_side::RigBridge> {
     use hil_remote::rig_side::{RigBridge, RigServe};
+    // Realtime with SCHED_FIFO loops: the bridge's path between the
+    // actuator and the ECU (on both hosts).
+    let rt_priority = spec
+        .timing
+        .rt_priority
+        .filter(|_| opts.mode == crate::spec::Mode::Realtime)
+        .map(hil_remote::rtprio::bridge_priority);
     let run_json = std::fs::read_to_string(spec_path)
         .map_err(|e| anyhow::anyhow!("{}: {e}", spec_path.display()))?;
     let bridge = RigBridge::serve(RigServe {
@@ -260,8 +269,10 @@ fn serve_remote(
             plant_period_ns: services::PLANT_PERIOD_NS,
             controller_period_ns,
             connect_timeout_s: opts.connect_timeout_s,
+            bridge_rt_priority: rt_priority,
         },
         poll: Duration::from_micros(r.poll_us),
+        rt_priority,
     })
     .map_err(|e| bad(format!("--remote-listen {}: {e}", r.endpoint)))?;
     // Also under --quiet: someone has to start the other side.
