@@ -14,7 +14,7 @@
 //! example ECUs close the loop from the ECU host.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, ExitStatus, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use clutch_hil_tests::{bin, logs_of, RigOutput, RigRun, RunningRig, TwoHosts};
@@ -30,8 +30,8 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 }
 
 /// `rig run tip-in` on the rig host, serving the ECU's bus on the pair.
-fn remote_rig(hosts: &TwoHosts, mode: &str, timeout_s: &str) -> RigRun {
-    RigRun::new("tip-in", mode)
+fn remote_rig(hosts: &TwoHosts, scenario: &str, mode: &str, timeout_s: &str) -> RigRun {
+    RigRun::new(scenario, mode)
         .wrapped(hosts.on_rig())
         .arg("--remote-listen")
         .arg(&hosts.endpoint(PORT))
@@ -54,23 +54,23 @@ struct EcuHost {
     log: PathBuf,
 }
 
+/// `rig remote --connect <the rig host> --session S --out DIR
+/// --connect-timeout T` on the ECU host.
+fn rig_remote(hosts: &TwoHosts, dir: &Path, session: &str, timeout_s: &str) -> Command {
+    let mut c = hosts.on_ecu(&bin("rig"));
+    c.args(["remote", "--connect", &hosts.endpoint(PORT)])
+        .args(["--session", session, "--connect-timeout", timeout_s])
+        .arg("--out")
+        .arg(dir);
+    c
+}
+
 impl EcuHost {
     fn start(hosts: &TwoHosts, dir: &Path, session: &str, extra: &[&str]) -> EcuHost {
         static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
         let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let log = dir.join(format!("rig-remote-{n}.stderr"));
-        let child = hosts
-            .on_ecu(&bin("rig"))
-            .args([
-                "remote",
-                "--connect",
-                &hosts.endpoint(PORT),
-                "--session",
-                session,
-            ])
-            .arg("--out")
-            .arg(dir)
-            .args(["--connect-timeout", "30"])
+        let child = rig_remote(hosts, dir, session, "30")
             .args(extra)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -176,6 +176,52 @@ fn assert_ecu_bus_not_here() {
     );
 }
 
+/// A realtime tip-in on the rig host with the built-in ECU on the ECU host,
+/// attached: (the rig, the session, the ECU host).
+fn realtime_with_remote_ecu(
+    hosts: &TwoHosts,
+    scenario: &str,
+    dir: &Path,
+) -> (RunningRig, String, EcuHost) {
+    let mut rig = remote_rig(hosts, scenario, "realtime", "60").spawn();
+    let session = session_of(&mut rig);
+    let mut ecu = EcuHost::start(hosts, dir, &session, &["--ecu"]);
+    assert!(
+        ecu.wait_for("accepted session", Duration::from_secs(30)),
+        "{}",
+        ecu.log()
+    );
+    (rig, session, ecu)
+}
+
+/// Both sides ended well and the run completed; the failure context.
+fn both_completed(out: &RigOutput, ecu: EcuHost, dir: &Path) -> String {
+    let (st, log) = ecu.finish(Duration::from_secs(20));
+    let ctx = context(out, &log, dir);
+    assert!(out.status.success(), "{ctx}");
+    assert!(st.success(), "rig remote: {st}\n{ctx}");
+    out.assert_completed();
+    ctx
+}
+
+fn fault_kinds(s: &Value) -> Vec<String> {
+    s["faults"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|f| f["kind"].as_str().map(String::from))
+        .collect()
+}
+
+/// The ECU went silent and came back.
+fn assert_silent_and_back(s: &Value, ctx: &str) -> Vec<String> {
+    let kinds = fault_kinds(s);
+    for k in ["external-silent", "external-resumed"] {
+        assert!(kinds.iter().any(|x| x == k), "{k}: {kinds:?}\n{ctx}");
+    }
+    kinds
+}
+
 #[test]
 fn lockstep_across_two_hosts_gives_the_in_process_metrics_bit_for_bit() {
     let _one = one_at_a_time();
@@ -185,7 +231,7 @@ fn lockstep_across_two_hosts_gives_the_in_process_metrics_bit_for_bit() {
         .set("drive.duration_s=7")
         .run();
     inproc.assert_completed();
-    let mut rig = remote_rig(&hosts, "lockstep", "60")
+    let mut rig = remote_rig(&hosts, "tip-in", "lockstep", "60")
         .set("drive.duration_s=7")
         .spawn();
     let session = session_of(&mut rig);
@@ -241,26 +287,17 @@ fn a_realtime_remote_ecu_closes_the_loop_and_its_run_replays_bit_exact() {
         format!("{tip_in}\n[test]\nmode = \"realtime\"\n\n[test.timing]\nmax_link_age_ms = 0.1\n\n[expect]\nfaults = []\n"),
     )
     .unwrap();
-    let mut rig = RigRun::new(scenario.to_str().unwrap(), "realtime")
-        .wrapped(hosts.on_rig())
-        .arg("--remote-listen")
-        .arg(&hosts.endpoint(PORT))
-        .arg("--connect-timeout")
-        .arg("60")
-        .spawn();
-    let session = session_of(&mut rig);
-    let ecu = EcuHost::start(&hosts, &dir, &session, &["--ecu"]);
+    let (rig, _, ecu) = realtime_with_remote_ecu(&hosts, scenario.to_str().unwrap(), &dir);
     let out = rig.wait();
-    let (st, log) = ecu.finish(Duration::from_secs(20));
-    let ctx = context(&out, &log, &dir);
-    assert!(out.status.success(), "{ctx}");
-    assert!(st.success(), "rig remote: {st}\n{ctx}");
-    out.assert_completed();
+    let ctx = both_completed(&out, ecu, &dir);
     let s = out.summary();
     assert_named_remote(s, &hosts);
     assert_nothing_lost(s, &ctx);
-    let faults = s["faults"].to_string();
-    assert!(!faults.contains("external-silent"), "{faults}\n{ctx}");
+    let kinds = fault_kinds(s);
+    assert!(
+        !kinds.iter().any(|k| k == "external-silent"),
+        "{kinds:?}\n{ctx}"
+    );
     // The loop closed across the network: the shuffle is damped.
     let p2p = |v: &Value| v["metrics"]["accel_p2p_first_mps2"].as_f64().unwrap();
     assert!(
@@ -302,40 +339,19 @@ fn the_cable_pulled_for_200_ms_fails_safe_is_recorded_and_the_ecu_comes_back() {
     let _one = one_at_a_time();
     let hosts = TwoHosts::new("rdr");
     let dir = hosts.shared_dir("ecu");
-    let mut rig = remote_rig(&hosts, "realtime", "60").spawn();
-    let session = session_of(&mut rig);
-    let mut ecu = EcuHost::start(&hosts, &dir, &session, &["--ecu"]);
-    assert!(
-        ecu.wait_for("accepted session", Duration::from_secs(30)),
-        "{}",
-        ecu.log()
-    );
+    let (rig, _, ecu) = realtime_with_remote_ecu(&hosts, "tip-in", &dir);
     // The run starts within about a second of the attach; the tip-in at 6 s.
     std::thread::sleep(Duration::from_secs(4));
     hosts.link(false);
     std::thread::sleep(Duration::from_millis(200));
     hosts.link(true);
     let out = rig.wait();
-    let (st, log) = ecu.finish(Duration::from_secs(20));
-    let ctx = context(&out, &log, &dir);
-    assert!(out.status.success(), "{ctx}");
-    assert!(st.success(), "rig remote: {st}\n{ctx}");
-    out.assert_completed();
+    let ctx = both_completed(&out, ecu, &dir);
     let s = out.summary();
-    let kinds: Vec<&str> = s["faults"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|f| f["kind"].as_str())
-        .collect();
-    assert!(kinds.contains(&"external-silent"), "{kinds:?}\n{ctx}");
-    assert!(
-        kinds.contains(&"external-resumed"),
-        "the ECU came back: {kinds:?}\n{ctx}"
-    );
+    let kinds = assert_silent_and_back(s, &ctx);
     let warnings = s["warnings"].to_string();
     assert!(
-        kinds.contains(&"failsafe") || warnings.contains("failsafe"),
+        kinds.iter().any(|k| k == "failsafe") || warnings.contains("failsafe"),
         "the actuator fails safe within its watchdog: {kinds:?} {warnings}"
     );
     // TCP held what the cable did not carry: late, not lost.
@@ -352,14 +368,7 @@ fn a_killed_ecu_host_bridge_started_again_reattaches_and_the_run_completes() {
     let _one = one_at_a_time();
     let hosts = TwoHosts::new("rkl");
     let dir = hosts.shared_dir("ecu");
-    let mut rig = remote_rig(&hosts, "realtime", "60").spawn();
-    let session = session_of(&mut rig);
-    let mut first = EcuHost::start(&hosts, &dir, &session, &["--ecu"]);
-    assert!(
-        first.wait_for("accepted session", Duration::from_secs(30)),
-        "{}",
-        first.log()
-    );
+    let (rig, session, mut first) = realtime_with_remote_ecu(&hosts, "tip-in", &dir);
     std::thread::sleep(Duration::from_secs(4));
     // The ECU host's bridge dies (its controller-rt with it) …
     let _ = first.child.kill();
@@ -373,20 +382,9 @@ fn a_killed_ecu_host_bridge_started_again_reattaches_and_the_run_completes() {
         second.log()
     );
     let out = rig.wait();
-    let (st, log) = second.finish(Duration::from_secs(20));
-    let ctx = context(&out, &log, &dir);
-    assert!(out.status.success(), "{ctx}");
-    assert!(st.success(), "rig remote: {st}\n{ctx}");
-    out.assert_completed();
+    let ctx = both_completed(&out, second, &dir);
     let s = out.summary();
-    let kinds: Vec<&str> = s["faults"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|f| f["kind"].as_str())
-        .collect();
-    assert!(kinds.contains(&"external-silent"), "{kinds:?}\n{ctx}");
-    assert!(kinds.contains(&"external-resumed"), "{kinds:?}\n{ctx}");
+    assert_silent_and_back(s, &ctx);
     let r = &s["remote"];
     assert_eq!(r["attaches"], 2, "{r}");
     assert_eq!(r["ecu_host"]["bridge_life"], 2, "{r}");
@@ -478,20 +476,7 @@ fn a_peer_of_another_session_or_abi_is_refused_and_no_rig_is_one_line() {
     let dir = hosts.shared_dir("ecu");
     // Nothing listens yet: the address, within the timeout, exit 1.
     let t0 = Instant::now();
-    let out = hosts
-        .on_ecu(&bin("rig"))
-        .args([
-            "remote",
-            "--connect",
-            &hosts.endpoint(PORT),
-            "--session",
-            "1",
-        ])
-        .arg("--out")
-        .arg(&dir)
-        .args(["--connect-timeout", "1.5"])
-        .output()
-        .unwrap();
+    let out = rig_remote(&hosts, &dir, "1", "1.5").output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     let last = err.lines().last().unwrap_or_default();
@@ -504,24 +489,13 @@ fn a_peer_of_another_session_or_abi_is_refused_and_no_rig_is_one_line() {
     );
     assert!(t0.elapsed() < Duration::from_secs(10), "{:?}", t0.elapsed());
 
-    let mut rig = remote_rig(&hosts, "lockstep", "8")
+    let mut rig = remote_rig(&hosts, "tip-in", "lockstep", "8")
         .set("drive.duration_s=1")
         .spawn();
     let session = session_of(&mut rig);
     let wrong: u64 = session.parse::<u64>().unwrap() ^ 0x10;
     let refused = |extra: &[&str], session: &str| {
-        let o = hosts
-            .on_ecu(&bin("rig"))
-            .args([
-                "remote",
-                "--connect",
-                &hosts.endpoint(PORT),
-                "--session",
-                session,
-            ])
-            .arg("--out")
-            .arg(&dir)
-            .args(["--connect-timeout", "5"])
+        let o = rig_remote(&hosts, &dir, session, "5")
             .args(extra)
             .output()
             .unwrap();
@@ -569,7 +543,7 @@ fn example_ecu_closes_the_loop(tag: &str, program: &Path, args: &[&str]) {
     let _one = one_at_a_time();
     let hosts = TwoHosts::new(tag);
     let dir = hosts.shared_dir("ecu");
-    let mut rig = remote_rig(&hosts, "lockstep", "60")
+    let mut rig = remote_rig(&hosts, "tip-in", "lockstep", "60")
         .set("drive.duration_s=3")
         .spawn();
     let session = session_of(&mut rig);

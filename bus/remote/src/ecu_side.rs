@@ -18,9 +18,9 @@ use iceoryx2::prelude::EventId;
 use iceoryx2::service::port_factory::PortFactory as _;
 use zenoh::Wait as _;
 
+use crate::carry::{push, receive, send};
 use crate::endpoint::Endpoint;
 use crate::hello::{self, Attach, ClockOffset, Hello, Welcome};
-use crate::rig_side::{push, send};
 use crate::stats::{Counters, SideStats};
 use crate::wire::{self, BatchWriter, Event, Item};
 use crate::{poll, zconfig, zerr, RemoteError};
@@ -379,18 +379,9 @@ fn downlink(
             let _ = p.control.update_connections();
             let _ = p.sensors.update_connections();
         }
-        let sample = match sub.recv_timeout(Duration::from_millis(10)) {
-            Ok(Some(s)) => s,
-            Ok(None) => continue,
-            Err(e) => return Err(zerr(e)),
-        };
-        sh.counters.batch_received();
-        let bytes = sample.payload().to_bytes();
-        let mut items = Vec::new();
-        if let Err(r) = wire::decode(&bytes, session, |i| items.push(i)) {
-            sh.counters.refused(r.to_string());
+        let Some(items) = receive(&sub, session, Duration::from_millis(10), &sh.counters)? else {
             continue;
-        }
+        };
         for mut item in items {
             wire::shift_item(&mut item, offset_ns);
             let ok = match &item {

@@ -26,6 +26,7 @@
 //! its own) and one that blocks on zenoh. Nothing of this runs inside the
 //! rig's real-time loops.
 
+mod carry;
 pub mod echo;
 pub mod ecu_side;
 pub mod endpoint;

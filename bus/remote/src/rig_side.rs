@@ -19,10 +19,11 @@ use iceoryx2::prelude::EventId;
 use serde::{Deserialize, Serialize};
 use zenoh::Wait as _;
 
+use crate::carry::{push, receive, send};
 use crate::endpoint::Endpoint;
 use crate::hello::{self, Attach, Hello, Welcome};
 use crate::stats::{Counters, SideStats, NAMES};
-use crate::wire::{self, BatchWriter, Event, Item};
+use crate::wire::{BatchWriter, Event, Item};
 use crate::{poll, zconfig, zerr, RemoteError, TRANSPORT};
 
 /// What `rig run --remote-listen` serves.
@@ -383,23 +384,6 @@ fn mirror_listeners(
     Ok(())
 }
 
-/// Adds an item to the batch, counted as sent.
-pub(crate) fn push(batch: &mut BatchWriter, item: Item, counters: &Counters) {
-    counters.sent(&item);
-    batch.push(&item);
-}
-
-/// Sends a batch.
-pub(crate) fn send(
-    publisher: &zenoh::pubsub::Publisher<'_>,
-    batch: &BatchWriter,
-    counters: &Counters,
-) -> Result<(), RemoteError> {
-    publisher.put(batch.bytes()).wait().map_err(zerr)?;
-    counters.batch_sent();
-    Ok(())
-}
-
 /// The rig-bus ports of an attached ECU's outputs.
 struct UpPorts {
     command: TopicPublisher<ClutchCommand>,
@@ -417,18 +401,10 @@ fn uplink(zs: &zenoh::Session, sh: &Shared, cfg: &RigServe) -> Result<(), Remote
     let bus = Bus::open(&cfg.instance, "remote-rig-up")?;
     let mut ports: Option<UpPorts> = None;
     while !sh.stop.load(Relaxed) {
-        let sample = match sub.recv_timeout(Duration::from_millis(20)) {
-            Ok(Some(s)) => s,
-            Ok(None) => continue,
-            Err(e) => return Err(zerr(e)),
-        };
-        sh.counters.batch_received();
-        let bytes = sample.payload().to_bytes();
-        let mut items = Vec::new();
-        if let Err(r) = wire::decode(&bytes, cfg.session, |i| items.push(i)) {
-            sh.counters.refused(r.to_string());
+        let Some(items) = receive(&sub, cfg.session, Duration::from_millis(20), &sh.counters)?
+        else {
             continue;
-        }
+        };
         for item in items {
             match &item {
                 Item::Attach(json) => {
