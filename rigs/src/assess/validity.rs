@@ -129,6 +129,24 @@ pub struct TimingVerdict {
 
 const LOOPS: [&str; 3] = ["plant", "actuator", "controller"];
 
+/// `measured` and `budget` printed with the fewest decimals (at least
+/// `min`) that tell them apart when they differ, and that never print a
+/// non-zero budget as 0: a reader must see the violation ("max 2.01 ms
+/// (budget 2.00 ms)", not "2.00 ms (budget 2.00 ms)"; "budget 0.5 µs", not
+/// "budget 0 µs").
+fn shown_apart(measured: f64, budget: f64, min: usize) -> (String, String) {
+    for d in min..=6 {
+        let (m, b) = (format!("{measured:.d$}"), format!("{budget:.d$}"));
+        let budget_lost = budget != 0.0
+            && b.trim_matches(|c| c == '0' || c == '.' || c == '-')
+                .is_empty();
+        if (m != b || measured == budget) && !budget_lost {
+            return (m, b);
+        }
+    }
+    (measured.to_string(), budget.to_string())
+}
+
 /// The loops' periods and the links' default age budgets of `spec` [s].
 fn periods(spec: &RunSpec) -> (f64, f64) {
     let tick = spec.params.sim.tick_s;
@@ -217,7 +235,10 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
                 late,
                 wake_budget,
                 "µs",
-                format!("{late:.0} µs (budget {wake_budget:.0} µs)"),
+                {
+                    let (m, b) = shown_apart(late, wake_budget, 0);
+                    format!("{m} µs (budget {b} µs)")
+                },
             );
         }
     }
@@ -233,7 +254,10 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
             age * 1e-3,
             limit,
             "ms",
-            format!("{:.2} ms (budget {limit:.2} ms)", age * 1e-3),
+            {
+                let (m, b) = shown_apart(age * 1e-3, limit, 2);
+                format!("{m} ms (budget {b} ms)")
+            },
         );
     }
     if budget.require_rt_priority {
@@ -265,5 +289,25 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         reasons,
         checked,
         notes,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shown_apart;
+
+    #[test]
+    fn a_violation_is_printed_with_the_digits_that_show_it() {
+        let p = |m, b, d| {
+            let (m, b) = shown_apart(m, b, d);
+            format!("{m} / {b}")
+        };
+        assert_eq!(p(2.06, 2.0, 2), "2.06 / 2.00");
+        // The issue's case: a 2.004 ms sample against 2.00 ms.
+        assert_eq!(p(2.004, 2.0, 2), "2.004 / 2.000");
+        assert_eq!(p(0.4, 0.5, 0), "0.4 / 0.5", "never 'budget 0' for 0.5");
+        assert_eq!(p(87.5, 200.0, 0), "88 / 200");
+        assert_eq!(p(3.0, 3.0, 2), "3.00 / 3.00", "equal stays equal");
+        assert_eq!(p(0.0, 0.0, 0), "0 / 0");
     }
 }
