@@ -513,6 +513,9 @@ fn a_peer_of_another_session_or_abi_is_refused_and_no_rig_is_one_line() {
     let (code, err) = refused(&["--present-abi", "99"], &session);
     assert_eq!(code, Some(1), "{err}");
     assert!(err.contains("bus ABI version 99 refused"), "{err}");
+    // A right peer with no ECU behind it: the rig gives up, and the ECU
+    // host's bridge says so and ends instead of waiting forever.
+    let idle = EcuHost::start(&hosts, &dir, &session, &[]);
     // The rig said so too, and nothing attached.
     let out = rig.wait();
     assert_eq!(out.status.code(), Some(1), "{}", out.stderr);
@@ -536,6 +539,9 @@ fn a_peer_of_another_session_or_abi_is_refused_and_no_rig_is_one_line() {
         "{}",
         out.stderr
     );
+    let (st, log) = idle.finish(Duration::from_secs(20));
+    assert_eq!(st.code(), Some(1), "{log}");
+    assert!(log.contains("went away without ending the run"), "{log}");
 }
 
 /// Starts an example ECU on the ECU host once `rig remote` wrote connect.json.

@@ -41,8 +41,13 @@ pub struct EcuConnect {
 }
 
 /// A rig that accepted this host.
+/// The rig's liveliness token as the ECU host sees it (put: there; delete: gone).
+type RigAlive =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
 pub struct Connected {
     zs: zenoh::Session,
+    rig_alive: RigAlive,
     endpoint: Endpoint,
     session: u64,
     welcome: Welcome,
@@ -102,8 +107,15 @@ pub fn connect(c: &EcuConnect) -> Result<Connected, RemoteError> {
     };
     let clock =
         measure_clock(&zs, c.session).ok_or_else(|| bad("no answer to the clock query".into()))?;
+    let rig_alive = zs
+        .liveliness()
+        .declare_subscriber(hello::rig_alive_key(c.session))
+        .history(true)
+        .wait()
+        .map_err(zerr)?;
     Ok(Connected {
         zs,
+        rig_alive,
         endpoint: c.endpoint,
         session: c.session,
         welcome,
@@ -146,10 +158,12 @@ struct Shared {
 /// The running ECU-host bridge.
 pub struct EcuBridge {
     zs: zenoh::Session,
+    rig_alive: RigAlive,
     rt_priority: Option<i32>,
     shared: Arc<Shared>,
     threads: Vec<JoinHandle<Result<(), RemoteError>>>,
     session: u64,
+    endpoint: Endpoint,
     clock: ClockOffset,
     life: u32,
     instance: String,
@@ -243,10 +257,12 @@ impl Connected {
         }
         Ok(EcuBridge {
             zs: self.zs,
+            rig_alive: self.rig_alive,
             rt_priority,
             shared,
             threads,
             session: self.session,
+            endpoint: self.endpoint,
             clock: self.clock,
             life,
             instance: instance.to_string(),
@@ -278,9 +294,18 @@ impl EcuBridge {
         let command = watch.topic::<topic::ControllerCommand>()?;
         let mut ended_at: Option<Instant> = None;
         let mut gone_at: Option<Instant> = None;
+        let mut rig_gone = false;
         loop {
             std::thread::sleep(Duration::from_millis(10));
             if hil_bus::shutdown::requested() || self.threads.iter().any(|t| t.is_finished()) {
+                break;
+            }
+            while let Ok(Some(s)) = self.rig_alive.try_recv() {
+                rig_gone = s.kind() == zenoh::sample::SampleKind::Delete;
+            }
+            // The rig went away without ending the run (it gave up waiting
+            // for the ECU, or died): nothing more will come.
+            if rig_gone && !self.ended() {
                 break;
             }
             if self.ended() && ended_at.is_none() {
@@ -332,6 +357,9 @@ impl EcuBridge {
         let _ = self.zs.close().wait();
         match failure {
             Some(e) => Err(e),
+            None if rig_gone && !self.shared.ended.load(Relaxed) => Err(RemoteError::RigGone {
+                endpoint: self.endpoint.to_string(),
+            }),
             None => Ok(stats),
         }
     }

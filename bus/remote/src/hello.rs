@@ -17,6 +17,10 @@ pub const HELLO_KEY: &str = "clutch-hil/hello";
 pub fn clock_key(session: u64) -> String {
     format!("clutch-hil/{session}/clock")
 }
+/// The rig's liveliness token: there while the rig serves the run.
+pub fn rig_alive_key(session: u64) -> String {
+    format!("clutch-hil/{session}/rig")
+}
 /// Rig → ECU host: sensors, control, lockstep ticks.
 pub fn down_key(session: u64) -> String {
     format!("clutch-hil/{session}/down")

@@ -56,6 +56,8 @@ pub enum RemoteError {
     Refused { endpoint: String, reason: String },
     #[error("the rig at {endpoint} answered with something this rig remote cannot read: {reason}")]
     BadAnswer { endpoint: String, reason: String },
+    #[error("the rig at {endpoint} went away without ending the run (it gave up waiting for an ECU here, or it died)")]
+    RigGone { endpoint: String },
     #[error("{0}")]
     Bus(#[from] hil_bus::services::BusError),
     #[error("zenoh: {0}")]

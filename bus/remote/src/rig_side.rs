@@ -116,6 +116,7 @@ pub struct RigBridge {
     endpoint: Endpoint,
     rt_priority: Option<i32>,
     _queryables: Vec<zenoh::query::Queryable<()>>,
+    _alive: zenoh::liveliness::LivelinessToken,
 }
 
 impl RigBridge {
@@ -172,6 +173,13 @@ impl RigBridge {
             })
             .wait()
             .map_err(zerr)?;
+        // The ECU host learns from it when the rig is gone without a stop
+        // (it gave up waiting, or died).
+        let alive = zs
+            .liveliness()
+            .declare_token(hello::rig_alive_key(session))
+            .wait()
+            .map_err(zerr)?;
         let mut threads = Vec::new();
         {
             let (zs, sh, cfg) = (zs.clone(), shared.clone(), cfg.clone());
@@ -210,6 +218,7 @@ impl RigBridge {
             endpoint: cfg.endpoint,
             rt_priority: cfg.rt_priority,
             _queryables: vec![hello_q, clock_q],
+            _alive: alive,
         })
     }
 
