@@ -111,8 +111,12 @@ impl RemoteArgs {
     }
 }
 
-pub fn remote(a: RemoteArgs) -> anyhow::Result<ExitCode> {
+pub fn remote(mut a: RemoteArgs) -> anyhow::Result<ExitCode> {
     let (connect, poll) = a.validated()?;
+    // connect.json names run.json by path: absolute, so an ECU started
+    // from any folder finds it.
+    a.out =
+        std::path::absolute(&a.out).map_err(|e| bad(format!("--out {}: {e}", a.out.display())))?;
     let _ = hil_bus::shutdown::install();
     std::fs::create_dir_all(&a.out).map_err(|e| bad(format!("--out {}: {e}", a.out.display())))?;
     let lock = crate::orchestrate::lock_instance(Some(&a.instance))?;
