@@ -9,7 +9,7 @@
 use std::time::{Duration, Instant};
 
 use hil_bus::services::{topic, Bus};
-use hil_core::msg::{ClutchCommand, Consumed, Sensors, ABI_VERSION};
+use hil_core::msg::{ClutchCommand, Consumed, Sensors};
 
 use crate::RemoteError;
 
@@ -59,7 +59,6 @@ pub fn echo(
 pub fn ping(session: u64, k: u64) -> Sensors {
     let now = hil_bus::rt::now_ns();
     let mut s = Sensors::default();
-    s.header.abi_version = ABI_VERSION;
     s.header.session_id = session;
     s.header.seq = k as u32;
     s.header.tick = k;

@@ -151,7 +151,6 @@ struct Shared {
     rt_refused: AtomicBool,
     /// The rig ended the run (stop, or the lockstep end event, came down).
     ended: AtomicBool,
-    attached: AtomicBool,
     counters: Counters,
 }
 
@@ -277,12 +276,8 @@ enum Dir {
 }
 
 impl EcuBridge {
-    /// Has the local ECU attached (and the rig been told)?
-    pub fn attached(&self) -> bool {
-        self.shared.attached.load(Relaxed)
-    }
     /// Has the rig ended the run?
-    pub fn ended(&self) -> bool {
+    fn ended(&self) -> bool {
         self.shared.ended.load(Relaxed)
     }
 
@@ -526,7 +521,6 @@ fn uplink(
     ));
     send(&publisher, &batch, &sh.counters)?;
     batch.clear();
-    sh.attached.store(true, Relaxed);
     poll::tight_timer_slack();
     let mut events: Vec<(Event, u16)> = Vec::with_capacity(64);
     let mut told = attach;

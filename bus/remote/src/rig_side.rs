@@ -180,37 +180,27 @@ impl RigBridge {
             .declare_token(hello::rig_alive_key(session))
             .wait()
             .map_err(zerr)?;
-        let mut threads = Vec::new();
-        {
-            let (zs, sh, cfg) = (zs.clone(), shared.clone(), cfg.clone());
-            threads.push(
+        type Direction = fn(&zenoh::Session, &Shared, &RigServe) -> Result<(), RemoteError>;
+        let directions: [(&str, &str, Direction); 2] = [
+            ("remote-down", "rig → ECU host", downlink),
+            ("remote-up", "ECU host → rig", uplink),
+        ];
+        let threads = directions
+            .into_iter()
+            .map(|(name, what, run)| {
+                let (zs, sh, cfg) = (zs.clone(), shared.clone(), cfg.clone());
                 std::thread::Builder::new()
-                    .name("remote-down".into())
+                    .name(name.into())
                     .spawn(move || {
                         sh.raise(cfg.rt_priority);
-                        if let Err(e) = downlink(&zs, &sh, &cfg) {
-                            sh.fail(format!("rig → ECU host: {e}"));
+                        if let Err(e) = run(&zs, &sh, &cfg) {
+                            sh.fail(format!("{what}: {e}"));
                         }
                         sh.counters.add_thread_cpu();
                     })
-                    .expect("spawning a thread"),
-            );
-        }
-        {
-            let (zs, sh, cfg) = (zs.clone(), shared.clone(), cfg.clone());
-            threads.push(
-                std::thread::Builder::new()
-                    .name("remote-up".into())
-                    .spawn(move || {
-                        sh.raise(cfg.rt_priority);
-                        if let Err(e) = uplink(&zs, &sh, &cfg) {
-                            sh.fail(format!("ECU host → rig: {e}"));
-                        }
-                        sh.counters.add_thread_cpu();
-                    })
-                    .expect("spawning a thread"),
-            );
-        }
+                    .expect("spawning a thread")
+            })
+            .collect();
         Ok(RigBridge {
             zs,
             shared,

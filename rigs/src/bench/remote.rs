@@ -40,7 +40,7 @@ pub fn remote_roundtrip(
     let instance = format!("benchr{}", std::process::id());
     let cfg = hil_bus::services::instance_config(&instance).map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = hil_bus::services::cleanup_stale(&cfg);
-    let session = (hil_bus::rt::now_ns() ^ ((std::process::id() as u64) << 32)) | 1;
+    let session = crate::orchestrate::new_session_id();
     let bridge = RigBridge::serve(RigServe {
         endpoint,
         zenoh_config: None,

@@ -97,7 +97,7 @@ pub struct RunArgs {
     /// A zenoh config file (JSON5) for --remote-listen: TLS, authentication.
     #[arg(long, value_name = "FILE", requires = "remote_listen")]
     pub zenoh_config: Option<PathBuf>,
-    /// How often the realtime bridge looks at the bus for new sensors [µs].
+    /// How often, once a sensor sample is due, the realtime bridge looks for it [µs].
     #[arg(
         long,
         value_name = "US",

@@ -50,7 +50,7 @@ pub struct RemoteArgs {
     /// A zenoh config file (JSON5): TLS, authentication.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
-    /// How often the realtime bridge looks at this host's bus for the ECU's output [µs].
+    /// How often, once the ECU's output is due, the realtime bridge looks for it [µs].
     #[arg(long, value_name = "US", default_value_t = 20)]
     pub poll_us: u64,
     /// Present this bus ABI version instead of this build's (tests of the refusal).

@@ -27,6 +27,7 @@ use hil_core::msg::TimingReport;
 pub use options::{Kill, OnDeath, RemoteListen, RunOptions};
 pub(crate) use procs::{describe, Proc};
 pub use procs::{lock_instance, sibling, InstanceLock};
+pub use start::new_session_id;
 
 use crate::spec::RunSpec;
 use crate::summary::{Fault, Outcome, Summary};

@@ -45,7 +45,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     for p in ["plant", "actuator", "controller"] {
         let _ = std::fs::remove_file(ProcessStatus::path(dir, p));
     }
-    let session = (now_ns() ^ ((std::process::id() as u64) << 32)) | 1;
+    let session = new_session_id();
     let mode = opts.mode.name();
     let loop_args = || {
         vec![
@@ -231,6 +231,11 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         rejected_reports: 0,
         control_failures: Vec::new(),
     })
+}
+
+/// A fresh session id: odd, never 0, different for every run and process.
+pub fn new_session_id() -> u64 {
+    (now_ns() ^ ((std::process::id() as u64) << 32)) | 1
 }
 
 /// `--remote-listen`: serves the run's ECU services on the address (before

@@ -143,7 +143,7 @@ fn run_once(
         mdf4: false,
         remote_listen: None,
         zenoh_config: None,
-        remote_poll_us: 20,
+        remote_poll_us: 50,
     };
     // The exit code only says whether the outcome was "completed"; the
     // expectations decide (a test may expect "halted").
