@@ -7,6 +7,7 @@
 
 pub mod equilibrium;
 pub mod model;
+pub mod plant_model;
 // The shared vehicle description lives in the `driveline` crate (the ECU
 // uses it without the plant); re-exported so `plant_rt::params` etc. work.
 pub use driveline::{engine, linear, params, scenario};
@@ -17,7 +18,8 @@ pub use model::{sliding_mu, Driveline, DrivelineState, PlantInputs, PlantOutputs
 pub use params::{DrivelineParams, ParamError};
 pub use scenario::{DriveScenario, TorqueProfile};
 pub mod task;
-pub use task::PlantTask;
+pub use plant_model::{ModelFault, ModelInputs, ModelOutputs, NativeDriveline, PlantModel, Speeds};
+pub use task::{initial_point, PlantTask, SpeedSensors, SPEED_SENSOR_WINDOW};
 
 /// `run.json` as the plant process reads it: the drive, the driveline
 /// parameters and the ECU period (the tick schedule); `Timing` is the

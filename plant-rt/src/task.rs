@@ -8,8 +8,11 @@ use hil_core::schedule::{PlantIn, PlantOut, Task};
 
 use crate::engine::{self, EngineLimit};
 use crate::equilibrium::{driveline_at, OperatingPoint};
-use crate::model::{Driveline, PlantInputs};
+use crate::model::Driveline;
 use crate::params::{DrivelineParams, ParamError};
+use crate::plant_model::{
+    ModelFault, ModelInputs, ModelOutputs, NativeDriveline, PlantModel, Speeds,
+};
 use crate::scenario::DriveScenario;
 
 /// Speed sensors report the mean speed over this many ticks (10 ms), as a
@@ -18,27 +21,65 @@ use crate::scenario::DriveScenario;
 /// lightly damped modes near and above its 50 Hz Nyquist frequency.
 pub const SPEED_SENSOR_WINDOW: usize = 10;
 
-pub struct PlantTask {
-    driveline: Driveline,
-    /// Speeds of the last SPEED_SENSOR_WINDOW ticks (ring): wheel, engine.
-    wheel_speeds: [f64; SPEED_SENSOR_WINDOW],
-    engine_speeds: [f64; SPEED_SENSOR_WINDOW],
-    vehicle_speeds: [f64; SPEED_SENSOR_WINDOW],
+/// The speed sensors: each reports the mean of its speed over the last
+/// [`SPEED_SENSOR_WINDOW`] ticks (a ring indexed by tick).
+#[derive(Debug, Clone, Copy)]
+pub struct SpeedSensors {
+    engine: [f64; SPEED_SENSOR_WINDOW],
+    wheel: [f64; SPEED_SENSOR_WINDOW],
+    vehicle: [f64; SPEED_SENSOR_WINDOW],
+}
+
+impl SpeedSensors {
+    /// Sensors that have seen `v` for a whole window (a steady start).
+    pub fn new(v: Speeds) -> Self {
+        SpeedSensors {
+            engine: [v.engine_rad_s; SPEED_SENSOR_WINDOW],
+            wheel: [v.wheel_rad_s; SPEED_SENSOR_WINDOW],
+            vehicle: [v.vehicle_mps; SPEED_SENSOR_WINDOW],
+        }
+    }
+    /// The speeds at the start of tick `tick`.
+    pub fn record(&mut self, tick: u64, v: Speeds) {
+        let slot = (tick as usize) % SPEED_SENSOR_WINDOW;
+        self.engine[slot] = v.engine_rad_s;
+        self.wheel[slot] = v.wheel_rad_s;
+        self.vehicle[slot] = v.vehicle_mps;
+    }
+    /// What the sensors report now.
+    pub fn mean(&self) -> Speeds {
+        let mean =
+            |v: &[f64; SPEED_SENSOR_WINDOW]| v.iter().sum::<f64>() / SPEED_SENSOR_WINDOW as f64;
+        Speeds {
+            engine_rad_s: mean(&self.engine),
+            wheel_rad_s: mean(&self.wheel),
+            vehicle_mps: mean(&self.vehicle),
+        }
+    }
+}
+
+pub struct PlantTask<M: PlantModel = NativeDriveline> {
+    model: M,
+    speed_sensors: SpeedSensors,
     scenario: DriveScenario,
-    /// The engine's torque envelope (full load, motoring, rev limiter, idle).
-    engine: crate::params::EngineParams,
     session_id: u64,
     tick: u64,
     tick_ns: u64,
+    tick_s: f64,
     total_ticks: u64,
     clamp_force_n: f64,
     engine_limit_nm: Option<f64>,
+    /// The model's outputs at the current tick for the inputs in effect
+    /// (computed once per tick and input change: an FMU call is not free).
+    now: Option<(ModelInputs, ModelOutputs)>,
+    /// Why the model stopped, if it did (the run ends at that tick).
+    fault: Option<ModelFault>,
     /// The actuator sample and ECU command in effect (consumption map).
     actuator_used: Consumed,
     command_used: Consumed,
 }
 
-impl PlantTask {
+impl PlantTask<NativeDriveline> {
     /// Start in the scenario's initial equilibrium, clutch at N_0.
     pub fn new(
         params: &DrivelineParams,
@@ -46,14 +87,7 @@ impl PlantTask {
         session_id: u64,
     ) -> Result<Self, ParamError> {
         scenario.validate()?;
-        let clamp = params.clutch.nominal_clamp_force_n;
-        let op = OperatingPoint {
-            gear: scenario.gear,
-            engine_torque_nm: scenario.engine_torque.initial(),
-            vehicle_speed_mps: scenario.initial_speed_mps,
-            road_gradient_rad: scenario.road_gradient_rad,
-            clamp_force_n: clamp,
-        };
+        let op = initial_point(params, scenario);
         let (driveline, _) = driveline_at(params, &op)?;
         // The start is an equilibrium only if the engine can deliver the
         // initial torque at the initial speed.
@@ -71,26 +105,55 @@ impl PlantTask {
                 ),
             ));
         }
-        let tick_ns = (params.sim.tick_s * 1e9).round() as u64;
-        let w = driveline.state().wheel_speed_rad_s();
-        let e = driveline.state().engine_speed_rad_s();
-        let v = driveline.state().vehicle_speed_mps();
-        Ok(PlantTask {
+        let model = NativeDriveline {
             driveline,
-            wheel_speeds: [w; SPEED_SENSOR_WINDOW],
-            engine_speeds: [e; SPEED_SENSOR_WINDOW],
-            vehicle_speeds: [v; SPEED_SENSOR_WINDOW],
+            engine: params.engine.clone(),
+        };
+        Ok(Self::with_model(model, params, scenario, session_id))
+    }
+
+    pub fn driveline(&self) -> &Driveline {
+        &self.model.driveline
+    }
+}
+
+/// The operating point a scenario starts from: its gear, initial torque,
+/// speed and gradient, the clutch at its nominal clamp force N_0.
+pub fn initial_point(params: &DrivelineParams, scenario: &DriveScenario) -> OperatingPoint {
+    OperatingPoint {
+        gear: scenario.gear,
+        engine_torque_nm: scenario.engine_torque.initial(),
+        vehicle_speed_mps: scenario.initial_speed_mps,
+        road_gradient_rad: scenario.road_gradient_rad,
+        clamp_force_n: params.clutch.nominal_clamp_force_n,
+    }
+}
+
+impl<M: PlantModel> PlantTask<M> {
+    /// The task around `model`, which must already be in the scenario's
+    /// initial state ([`initial_point`]).
+    pub fn with_model(
+        mut model: M,
+        params: &DrivelineParams,
+        scenario: &DriveScenario,
+        session_id: u64,
+    ) -> Self {
+        PlantTask {
+            speed_sensors: SpeedSensors::new(model.speeds()),
+            model,
             total_ticks: (scenario.duration_s / params.sim.tick_s).round() as u64,
             scenario: scenario.clone(),
-            engine: params.engine.clone(),
             session_id,
             tick: 0,
-            tick_ns,
-            clamp_force_n: clamp,
+            tick_ns: (params.sim.tick_s * 1e9).round() as u64,
+            tick_s: params.sim.tick_s,
+            clamp_force_n: params.clutch.nominal_clamp_force_n,
             engine_limit_nm: None,
+            now: None,
+            fault: None,
             actuator_used: Consumed::default(),
             command_used: Consumed::default(),
-        })
+        }
     }
 
     pub fn tick(&self) -> u64 {
@@ -102,14 +165,23 @@ impl PlantTask {
     pub fn total_ticks(&self) -> u64 {
         self.total_ticks
     }
+    /// The scenario has ended, or the model stopped ([`PlantTask::fault`]).
     pub fn done(&self) -> bool {
-        self.tick >= self.total_ticks
+        self.tick >= self.total_ticks || self.fault.is_some()
     }
     pub fn sim_time_ns(&self) -> u64 {
         self.tick * self.tick_ns
     }
-    pub fn driveline(&self) -> &Driveline {
-        &self.driveline
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+    /// The model, in the state the task has brought it to.
+    pub fn into_model(self) -> M {
+        self.model
+    }
+    /// Why the model stopped before the scenario's end, if it did.
+    pub fn fault(&self) -> Option<&ModelFault> {
+        self.fault.as_ref()
     }
 
     /// Clamp force applied from now on [N] (from the actuator).
@@ -129,18 +201,28 @@ impl PlantTask {
         self.scenario.engine_torque.at(self.sim_time_s())
     }
 
-    /// Inputs over the current tick. The engine delivers the demand (or the
-    /// ECU's engine-torque limit, if lower) within its envelope at the
-    /// engine speed at the start of the tick, held over the tick like the
-    /// clamp force (a sampled engine ECU).
-    pub fn inputs(&self) -> PlantInputs {
+    /// Inputs over the current tick: the demand (or the ECU's engine-torque
+    /// limit, if lower) and the clamp force, held over the tick.
+    pub fn inputs(&self) -> ModelInputs {
         let demand = self.demand_nm();
-        let request = self.engine_limit_nm.map_or(demand, |l| demand.min(l));
-        let speed = self.driveline.state().engine_speed_rad_s();
-        PlantInputs {
-            engine_torque_nm: engine::delivered_torque(&self.engine, request, speed).torque_nm,
+        ModelInputs {
+            engine_torque_request_nm: self.engine_limit_nm.map_or(demand, |l| demand.min(l)),
             clamp_force_n: self.clamp_force_n,
             road_gradient_rad: self.scenario.road_gradient_rad,
+            gear: self.scenario.gear,
+        }
+    }
+
+    /// The model's outputs at the current tick for the inputs in effect.
+    fn outputs(&mut self) -> ModelOutputs {
+        let u = self.inputs();
+        match self.now {
+            Some((was, o)) if was == u => o,
+            _ => {
+                let o = self.model.outputs(&u);
+                self.now = Some((u, o));
+                o
+            }
         }
     }
 
@@ -156,56 +238,52 @@ impl PlantTask {
     }
 
     /// What the ECU sees at the current tick.
-    pub fn sensors(&self, stamp_ns: u64) -> Sensors {
-        let u = self.inputs();
-        let mean =
-            |v: &[f64; SPEED_SENSOR_WINDOW]| v.iter().sum::<f64>() / SPEED_SENSOR_WINDOW as f64;
+    pub fn sensors(&mut self, stamp_ns: u64) -> Sensors {
+        let o = self.outputs();
+        let mean = self.speed_sensors.mean();
         Sensors {
             header: self.header(stamp_ns, stamp_ns),
-            engine_speed_rad_s: mean(&self.engine_speeds),
-            wheel_speed_rad_s: mean(&self.wheel_speeds),
-            vehicle_speed_mps: mean(&self.vehicle_speeds),
+            engine_speed_rad_s: mean.engine_rad_s,
+            wheel_speed_rad_s: mean.wheel_rad_s,
+            vehicle_speed_mps: mean.vehicle_mps,
             engine_torque_demand_nm: self.demand_nm(),
-            engine_torque_nm: u.engine_torque_nm,
-            road_gradient_rad: u.road_gradient_rad,
-            gear: self.driveline.gear(),
+            engine_torque_nm: o.engine_torque_nm,
+            road_gradient_rad: self.scenario.road_gradient_rad,
+            gear: self.model.gear(),
             _pad: 0,
         }
     }
 
     /// Full state at the current tick, with the inputs applied over it.
-    pub fn state(&self, stamp_ns: u64) -> PlantState {
-        let s = self.driveline.state();
-        let u = self.inputs();
-        let o = self.driveline.outputs(&u);
+    pub fn state(&mut self, stamp_ns: u64) -> PlantState {
+        let o = self.outputs();
+        // A flag the model does not provide is logged 0 (a u32 has no NaN);
+        // the rig names it missing (plant-rt/fmu).
+        let flag = |v: f64| u32::from(v == 1.0);
         PlantState {
             header: self.header(stamp_ns, stamp_ns),
-            engine_torque_nm: u.engine_torque_nm,
-            engine_speed_rad_s: s.engine_speed_rad_s(),
-            clutch_disc_speed_rad_s: s.clutch_disc_speed_rad_s(),
-            clutch_slip_speed_rad_s: s.clutch_slip_speed_rad_s(),
+            engine_torque_nm: o.engine_torque_nm,
+            engine_speed_rad_s: o.engine_speed_rad_s,
+            clutch_disc_speed_rad_s: o.clutch_disc_speed_rad_s,
+            clutch_slip_speed_rad_s: o.clutch_slip_speed_rad_s,
             clutch_friction_torque_nm: o.clutch_friction_torque_nm,
-            clutch_capacity_nm: if o.clutch_capacity_nm.is_finite() {
-                o.clutch_capacity_nm
-            } else {
-                0.0
-            },
+            clutch_capacity_nm: o.clutch_capacity_nm,
             clamp_force_n: o.clamp_force_n,
-            damper_twist_rad: s.damper_twist_rad(),
+            damper_twist_rad: o.damper_twist_rad,
             damper_torque_nm: o.damper_torque_nm,
-            transmission_speed_rad_s: s.transmission_speed_rad_s(),
-            shaft_twist_rad: s.shaft_twist_rad(),
+            transmission_speed_rad_s: o.transmission_speed_rad_s,
+            shaft_twist_rad: o.shaft_twist_rad,
             shaft_torque_nm: o.shaft_torque_nm,
-            wheel_speed_rad_s: s.wheel_speed_rad_s(),
-            tire_slip: s.tire_slip(),
+            wheel_speed_rad_s: o.wheel_speed_rad_s,
+            tire_slip: o.tire_slip,
             tire_force_n: o.tire_force_n,
-            vehicle_speed_mps: s.vehicle_speed_mps(),
+            vehicle_speed_mps: o.vehicle_speed_mps,
             vehicle_accel_mps2: o.vehicle_accel_mps2,
-            vehicle_position_m: s.vehicle_position_m(),
-            clutch_work_j: s.clutch_work_j(),
-            clutch_slip_angle_rad: s.clutch_slip_angle_rad(),
-            clutch_stuck: o.clutch_stuck as u32,
-            backlash_contact: o.backlash_contact as u32,
+            vehicle_position_m: o.vehicle_position_m,
+            clutch_work_j: o.clutch_work_j,
+            clutch_slip_angle_rad: o.clutch_slip_angle_rad,
+            clutch_stuck: flag(o.clutch_stuck),
+            backlash_contact: flag(o.backlash_contact),
             overrun: 0,
             _pad: 0,
             actuator_used: self.actuator_used,
@@ -213,19 +291,22 @@ impl PlantTask {
         }
     }
 
-    /// Integrate over the current tick and move to the next. Allocation-free.
+    /// Integrate over the current tick and move to the next. Allocation-free
+    /// (a model fault allocates its message once, and ends the run).
     pub fn advance(&mut self) {
         let u = self.inputs();
-        self.driveline.step(&u);
+        let t = self.sim_time_s();
+        self.now = None;
+        if let Err(fault) = self.model.step(&u, t, self.tick_s) {
+            self.fault = Some(fault);
+            return;
+        }
         self.tick += 1;
-        let slot = (self.tick as usize) % SPEED_SENSOR_WINDOW;
-        self.wheel_speeds[slot] = self.driveline.state().wheel_speed_rad_s();
-        self.engine_speeds[slot] = self.driveline.state().engine_speed_rad_s();
-        self.vehicle_speeds[slot] = self.driveline.state().vehicle_speed_mps();
+        self.speed_sensors.record(self.tick, self.model.speeds());
     }
 }
 
-impl Task for PlantTask {
+impl<M: PlantModel> Task for PlantTask<M> {
     type Sample = Sensors;
     type Inputs = PlantIn;
     type Outputs = PlantOut;

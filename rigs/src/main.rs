@@ -39,6 +39,8 @@ enum Cmd {
     Remote(cli::RemoteArgs),
     /// Export a recording (run folder or .rrd) for measurement tools: ASAM MDF 4.
     Export(cli::ExportArgs),
+    /// FMI: export the driveline as a co-simulation FMU (an FMU as the plant: `[plant] fmu` in a scenario).
+    Fmu(cli::FmuArgs),
     /// List scenarios, controllers and parameters.
     List,
     /// Print the resolved run spec (JSON) the processes read with --spec.
@@ -87,6 +89,7 @@ fn main() -> ExitCode {
         Cmd::Replay(a) => cli::replay(a),
         Cmd::Remote(a) => cli::remote(a),
         Cmd::Export(a) => cli::export(a),
+        Cmd::Fmu(a) => cli::fmu(a),
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),
         Cmd::Test(a) => rigs::suite::test(a),

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 mod bench;
 mod compare;
+mod fmu;
 mod inspect;
 mod inspect_assess;
 mod remote;
@@ -541,6 +542,7 @@ pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
 pub use bench::bench;
 pub(crate) use compare::run_many;
 pub use compare::{compare, parse_sweep, sweep};
+pub use fmu::{fmu, FmuArgs};
 pub use inspect::inspect;
 pub use remote::{remote, RemoteArgs};
 pub use replay::{replay, ReplayArgs};

@@ -1,0 +1,450 @@
+//! One instance of the exported driveline FMU, in Rust: the variables'
+//! values, the FMI 2.0 co-simulation life cycle (instantiated →
+//! initialization → stepping → terminated) and the step. The C ABI
+//! (`plant-rt/fmu/cdylib`) only converts pointers and status codes.
+//!
+//! The plant is the one `rig run` steps: [`NativeDriveline`] (the engine's
+//! envelope, then the driveline), started in the same equilibrium
+//! (`PlantTask::new`, so the same checks), one `sim.tick_s` tick at a time,
+//! with the same speed sensors.
+
+use plant_rt::{
+    DriveScenario, ModelInputs, ModelOutputs, NativeDriveline, PlantModel, PlantTask, SpeedSensors,
+    TorqueProfile,
+};
+
+use super::variables::{variables, Role, Type, Variable};
+use crate::params::{self, Param, Value};
+use crate::signals::{Input, INPUTS, OUTPUTS};
+
+/// Where an instance is in its life cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    Instantiated,
+    Initialization,
+    Stepping,
+    Terminated,
+    /// A step failed; only reset or free may follow.
+    Failed,
+}
+
+/// A refused call: the message the FMU logs.
+pub type Refusal = String;
+
+#[derive(Debug, Clone)]
+pub struct Instance {
+    vars: Vec<Variable>,
+    params: Vec<Param>,
+    initial_speed_given: bool,
+    initial_speed_mps: f64,
+    /// `INPUTS` in order: demand [Nm], clamp force [N], gradient [rad], gear.
+    inputs: [f64; 4],
+    phase: Phase,
+    running: Option<Running>,
+}
+
+#[derive(Debug, Clone)]
+struct Running {
+    model: NativeDriveline,
+    sensors: SpeedSensors,
+    tick: u64,
+    tick_s: f64,
+    gear: u32,
+    now: Option<(ModelInputs, ModelOutputs)>,
+}
+
+impl Default for Instance {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Instance {
+    /// A fresh instance with the shipped parameters as its start values.
+    pub fn new() -> Self {
+        let defaults = plant_rt::DrivelineParams::default();
+        let vars = variables(&defaults);
+        let mut inputs = [0.0; 4];
+        for v in &vars {
+            if let (Role::Input(i), Some(start)) = (v.role, &v.start) {
+                inputs[i] = start.parse().expect("input starts are numbers");
+            }
+        }
+        Instance {
+            params: params::flatten(&defaults),
+            vars,
+            initial_speed_given: false,
+            initial_speed_mps: 10.0,
+            inputs,
+            phase: Phase::Instantiated,
+            running: None,
+        }
+    }
+
+    /// The interface's GUID (what the model description names).
+    pub fn guid(&self) -> String {
+        super::variables::guid(&self.vars)
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn enter_initialization(&mut self) -> Result<(), Refusal> {
+        self.expect(&[Phase::Instantiated], "fmi2EnterInitializationMode")?;
+        self.phase = Phase::Initialization;
+        Ok(())
+    }
+
+    pub fn exit_initialization(&mut self) -> Result<(), Refusal> {
+        self.expect(&[Phase::Initialization], "fmi2ExitInitializationMode")?;
+        self.running()?;
+        self.phase = Phase::Stepping;
+        Ok(())
+    }
+
+    pub fn terminate(&mut self) -> Result<(), Refusal> {
+        self.expect(&[Phase::Stepping, Phase::Failed], "fmi2Terminate")?;
+        self.phase = Phase::Terminated;
+        Ok(())
+    }
+
+    /// Back to the state after instantiation (start values).
+    pub fn reset(&mut self) {
+        *self = Instance::new();
+    }
+
+    fn expect(&self, phases: &[Phase], call: &str) -> Result<(), Refusal> {
+        if phases.contains(&self.phase) {
+            Ok(())
+        } else {
+            Err(format!("{call} is not allowed in phase {:?}", self.phase))
+        }
+    }
+
+    fn variable(&self, vr: u32, ty: Type) -> Result<&Variable, Refusal> {
+        // The table is sorted by value reference.
+        let i = self
+            .vars
+            .binary_search_by_key(&vr, |v| v.vr)
+            .map_err(|_| format!("no variable has value reference {vr}"))?;
+        let v = &self.vars[i];
+        if v.ty != ty {
+            return Err(format!("{} is {:?}, not {ty:?}", v.name, v.ty));
+        }
+        Ok(v)
+    }
+
+    /// The model, built from the parameters and inputs on first need (in
+    /// initialization mode, a set invalidates it).
+    fn running(&mut self) -> Result<&mut Running, Refusal> {
+        if self.running.is_none() {
+            if self.phase == Phase::Instantiated {
+                return Err("outputs exist from fmi2EnterInitializationMode on".into());
+            }
+            self.running = Some(self.build()?);
+        }
+        Ok(self.running.as_mut().expect("just built"))
+    }
+
+    fn build(&self) -> Result<Running, Refusal> {
+        let p = params::unflatten(&self.params).map_err(|e| format!("parameter {e}"))?;
+        let gear = self.inputs[3];
+        if !(gear >= 1.0 && gear.fract() == 0.0) {
+            return Err(format!("gear must be a positive integer, got {gear}"));
+        }
+        let scenario = DriveScenario {
+            gear: gear as u32,
+            duration_s: 3600.0,
+            initial_speed_mps: self.initial_speed_given.then_some(self.initial_speed_mps),
+            road_gradient_rad: self.inputs[2],
+            engine_torque: TorqueProfile(vec![[0.0, self.inputs[0]]]),
+        };
+        // The rig's own start: the equilibrium and its checks, at the clamp
+        // force input (the parameter N_0 only names the rig's start; the
+        // driveline does not read it).
+        let mut p_start = p.clone();
+        p_start.clutch.nominal_clamp_force_n = self.inputs[1];
+        let task = PlantTask::new(&p_start, &scenario, 0).map_err(|e| {
+            let key = e
+                .key
+                .strip_prefix("scenario.")
+                .unwrap_or(&e.key)
+                .to_string();
+            format!("initial state: {key}: {}", e.reason)
+        })?;
+        let mut model = task.into_model();
+        Ok(Running {
+            sensors: SpeedSensors::new(model.speeds()),
+            model,
+            tick: 0,
+            tick_s: p.sim.tick_s,
+            gear: gear as u32,
+            now: None,
+        })
+    }
+
+    fn model_inputs(&self) -> ModelInputs {
+        ModelInputs {
+            engine_torque_request_nm: self.inputs[0],
+            clamp_force_n: self.inputs[1],
+            road_gradient_rad: self.inputs[2],
+            gear: self.inputs[3] as u32,
+        }
+    }
+
+    fn outputs(&mut self) -> Result<ModelOutputs, Refusal> {
+        let u = self.model_inputs();
+        let r = self.running()?;
+        Ok(match r.now {
+            Some((was, o)) if was == u => o,
+            _ => {
+                let o = r.model.outputs(&u);
+                r.now = Some((u, o));
+                o
+            }
+        })
+    }
+
+    /// Before initialization ends, a set may change the start: rebuild then.
+    fn changed_start(&mut self) {
+        if self.phase != Phase::Stepping {
+            self.running = None;
+        }
+    }
+
+    fn settable(&self, v: &Variable) -> Result<(), Refusal> {
+        let before_run = matches!(self.phase, Phase::Instantiated | Phase::Initialization);
+        match v.role {
+            Role::Input(i) if INPUTS[i].what == Input::Gear && !before_run => Err(format!(
+                "{} is read at initialization (the driveline has no gearshift model)",
+                v.name
+            )),
+            Role::Input(_)
+                if matches!(
+                    self.phase,
+                    Phase::Stepping | Phase::Instantiated | Phase::Initialization
+                ) =>
+            {
+                Ok(())
+            }
+            Role::Param(_) | Role::InitialSpeed | Role::InitialSpeedGiven if before_run => Ok(()),
+            Role::Output(_) | Role::Sensor(_) => Err(format!("{} is an output", v.name)),
+            _ => Err(format!(
+                "{} cannot be set in phase {:?}",
+                v.name, self.phase
+            )),
+        }
+    }
+
+    pub fn get_real(&mut self, vr: u32) -> Result<f64, Refusal> {
+        let role = self.variable(vr, Type::Real)?.role;
+        Ok(match role {
+            Role::Input(i) => self.inputs[i],
+            Role::Output(i) => (OUTPUTS[i].what.0)(&self.outputs()?),
+            Role::Sensor(i) => {
+                let m = self.running()?.sensors.mean();
+                [m.engine_rad_s, m.wheel_rad_s, m.vehicle_mps][i]
+            }
+            Role::InitialSpeed => self.initial_speed_mps,
+            Role::Param(i) => match self.params[i].value {
+                Value::Real(x) => x,
+                _ => unreachable!("typed by the table"),
+            },
+            Role::InitialSpeedGiven => unreachable!("typed by the table"),
+        })
+    }
+
+    pub fn set_real(&mut self, vr: u32, x: f64) -> Result<(), Refusal> {
+        let v = self.variable(vr, Type::Real)?;
+        self.settable(v)?;
+        if !x.is_finite() {
+            return Err(format!("{} must be finite, got {x}", v.name));
+        }
+        match v.role {
+            Role::Input(i) => self.inputs[i] = x,
+            Role::InitialSpeed => self.initial_speed_mps = x,
+            Role::Param(i) => self.params[i].value = Value::Real(x),
+            _ => unreachable!("settable"),
+        }
+        self.changed_start();
+        Ok(())
+    }
+
+    pub fn get_integer(&mut self, vr: u32) -> Result<i32, Refusal> {
+        let v = self.variable(vr, Type::Integer)?;
+        Ok(match v.role {
+            Role::Input(i) => self.inputs[i] as i32,
+            Role::Param(i) => match self.params[i].value {
+                Value::Integer(n) => n as i32,
+                _ => unreachable!("typed by the table"),
+            },
+            _ => unreachable!("typed by the table"),
+        })
+    }
+
+    pub fn set_integer(&mut self, vr: u32, n: i32) -> Result<(), Refusal> {
+        let v = self.variable(vr, Type::Integer)?;
+        self.settable(v)?;
+        match v.role {
+            Role::Input(i) => self.inputs[i] = f64::from(n),
+            Role::Param(i) => self.params[i].value = Value::Integer(i64::from(n)),
+            _ => unreachable!("settable"),
+        }
+        self.changed_start();
+        Ok(())
+    }
+
+    pub fn get_boolean(&mut self, vr: u32) -> Result<bool, Refusal> {
+        self.variable(vr, Type::Boolean)?;
+        Ok(self.initial_speed_given)
+    }
+
+    pub fn set_boolean(&mut self, vr: u32, b: bool) -> Result<(), Refusal> {
+        let v = self.variable(vr, Type::Boolean)?;
+        self.settable(v)?;
+        self.initial_speed_given = b;
+        self.changed_start();
+        Ok(())
+    }
+
+    pub fn get_string(&mut self, vr: u32) -> Result<&str, Refusal> {
+        let role = self.variable(vr, Type::String)?.role;
+        match (role, &self.params) {
+            (Role::Param(i), p) => match &p[i].value {
+                Value::String(s) => Ok(s),
+                _ => unreachable!("typed by the table"),
+            },
+            _ => unreachable!("typed by the table"),
+        }
+    }
+
+    pub fn set_string(&mut self, vr: u32, s: &str) -> Result<(), Refusal> {
+        let v = self.variable(vr, Type::String)?;
+        self.settable(v)?;
+        let Role::Param(i) = v.role else {
+            unreachable!("settable")
+        };
+        self.params[i].value = Value::String(s.to_string());
+        self.changed_start();
+        Ok(())
+    }
+
+    /// Integrates `[t, t + h]`: `h` must be a whole number of `sim.tick_s`
+    /// ticks (the plant's fixed step), inputs held.
+    pub fn do_step(&mut self, _t: f64, h: f64) -> Result<(), Refusal> {
+        self.expect(&[Phase::Stepping], "fmi2DoStep")?;
+        let u = self.model_inputs();
+        let r = self.running()?;
+        if r.gear != u.gear {
+            return Err("gear changed after initialization".into());
+        }
+        let n = (h / r.tick_s).round();
+        if !(n >= 1.0 && (n * r.tick_s - h).abs() <= 1e-9 * h.abs().max(r.tick_s)) {
+            return Err(format!(
+                "communicationStepSize {h} s is not a whole number of the plant's {} s ticks",
+                r.tick_s
+            ));
+        }
+        for _ in 0..n as u64 {
+            let t = r.tick as f64 * r.tick_s;
+            r.model.step(&u, t, r.tick_s).map_err(|e| e.0)?;
+            r.tick += 1;
+            r.sensors.record(r.tick, r.model.speeds());
+        }
+        r.now = None;
+        Ok(())
+    }
+
+    /// Marks the instance failed (after a refused step).
+    pub fn fail(&mut self) {
+        self.phase = Phase::Failed;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vr(name: &str) -> u32 {
+        Instance::new()
+            .vars
+            .iter()
+            .find(|v| v.name == name)
+            .unwrap()
+            .vr
+    }
+
+    #[test]
+    fn steps_as_the_rigs_plant_task_does() {
+        // A 1 s tip-in through the instance and through PlantTask: equal bits.
+        let params = plant_rt::DrivelineParams::default();
+        let scenario = DriveScenario {
+            gear: 2,
+            duration_s: 1.0,
+            initial_speed_mps: None,
+            road_gradient_rad: 0.0,
+            engine_torque: TorqueProfile(vec![[0.2, 10.0], [0.3, 90.0]]),
+        };
+        let mut task = PlantTask::new(&params, &scenario, 0).unwrap();
+        let mut fmu = Instance::new();
+        fmu.set_real(vr("engine_torque_demand"), 10.0).unwrap();
+        fmu.enter_initialization().unwrap();
+        fmu.exit_initialization().unwrap();
+        for k in 0..1000 {
+            let want = task.state(0);
+            let sensors = task.sensors(0);
+            fmu.set_real(vr("engine_torque_demand"), task.demand_nm())
+                .unwrap();
+            assert_eq!(
+                fmu.get_real(vr("vehicle_accel")).unwrap(),
+                want.vehicle_accel_mps2,
+                "tick {k}"
+            );
+            assert_eq!(
+                fmu.get_real(vr("clutch_slip_speed")).unwrap(),
+                want.clutch_slip_speed_rad_s
+            );
+            assert_eq!(
+                fmu.get_real(vr("sensor_engine_speed")).unwrap(),
+                sensors.engine_speed_rad_s
+            );
+            task.advance();
+            fmu.do_step(k as f64 * 1e-3, 1e-3).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_life_cycle_and_the_step_are_checked() {
+        let mut fmu = Instance::new();
+        assert!(fmu.get_real(vr("vehicle_accel")).is_err());
+        assert!(fmu.do_step(0.0, 1e-3).is_err());
+        fmu.enter_initialization().unwrap();
+        fmu.exit_initialization().unwrap();
+        assert!(fmu
+            .do_step(0.0, 1.5e-3)
+            .unwrap_err()
+            .contains("whole number"));
+        fmu.do_step(0.0, 10e-3).unwrap();
+        assert!(fmu.set_real(vr("clutch.mu_slip"), 0.3).is_err());
+        assert!(fmu
+            .set_integer(vr("gear"), 3)
+            .unwrap_err()
+            .contains("initialization"));
+        assert!(fmu
+            .set_real(vr("vehicle_accel"), 1.0)
+            .unwrap_err()
+            .contains("output"));
+    }
+
+    #[test]
+    fn a_bad_parameter_is_refused_at_initialization_naming_it() {
+        let mut fmu = Instance::new();
+        fmu.set_real(vr("clutch.mu_slip"), -1.0).unwrap();
+        fmu.enter_initialization().unwrap();
+        assert!(fmu
+            .exit_initialization()
+            .unwrap_err()
+            .contains("clutch.mu_slip"));
+    }
+}

@@ -1,0 +1,230 @@
+//! The exported FMU's variables, in one table: value reference, name, type,
+//! causality, unit, start. The model description is written from it
+//! (`description.rs`) and the binary's get/set dispatch on it
+//! (`instance.rs`), so the two cannot disagree; the GUID is its hash.
+
+use plant_rt::DrivelineParams;
+
+use crate::params::{self, Param, Value};
+use crate::signals::{INPUTS, OUTPUTS, SENSOR_OUTPUTS};
+
+/// FMI scalar type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Type {
+    Real,
+    Integer,
+    Boolean,
+    String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Causality {
+    Input,
+    Output,
+    Parameter,
+}
+
+/// What a variable is, for get/set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// `INPUTS[i]`.
+    Input(usize),
+    /// `OUTPUTS[i]`.
+    Output(usize),
+    /// `SENSOR_OUTPUTS[i]`.
+    Sensor(usize),
+    /// The i-th leaf of the parameter table ([`params::flatten`]).
+    Param(usize),
+    /// Start at the scenario's initial speed rather than the cruise speed.
+    InitialSpeedGiven,
+    /// The initial vehicle speed [m/s] (when given).
+    InitialSpeed,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variable {
+    pub vr: u32,
+    pub name: String,
+    pub ty: Type,
+    pub causality: Causality,
+    pub unit: Option<&'static str>,
+    pub description: String,
+    /// Start value as written in the XML (inputs and parameters).
+    pub start: Option<String>,
+    pub role: Role,
+}
+
+/// Value references: inputs from 1, outputs from 100, the initial-speed
+/// parameters at 900, the driveline's parameters from 1000.
+const INPUT_VR: u32 = 1;
+const OUTPUT_VR: u32 = 100;
+const SENSOR_VR: u32 = 200;
+const INITIAL_VR: u32 = 900;
+const PARAM_VR: u32 = 1000;
+
+/// The variables of the FMU exported with `defaults` (their start values).
+pub fn variables(defaults: &DrivelineParams) -> Vec<Variable> {
+    let mut v = Vec::new();
+    for (i, p) in INPUTS.iter().enumerate() {
+        let (ty, start) = match p.what {
+            crate::signals::Input::Gear => (Type::Integer, "2".to_string()),
+            crate::signals::Input::ClampForce => {
+                (Type::Real, real(defaults.clutch.nominal_clamp_force_n))
+            }
+            crate::signals::Input::EngineTorqueDemand => (Type::Real, "10".to_string()),
+            crate::signals::Input::RoadGradient => (Type::Real, "0".to_string()),
+        };
+        v.push(Variable {
+            vr: INPUT_VR + i as u32,
+            name: p.name.into(),
+            ty,
+            causality: Causality::Input,
+            unit: p.unit,
+            description: p.description.into(),
+            start: Some(start),
+            role: Role::Input(i),
+        });
+    }
+    for (i, p) in OUTPUTS.iter().enumerate() {
+        v.push(Variable {
+            vr: OUTPUT_VR + i as u32,
+            name: p.name.into(),
+            ty: Type::Real,
+            causality: Causality::Output,
+            unit: p.unit,
+            description: p.description.into(),
+            start: None,
+            role: Role::Output(i),
+        });
+    }
+    for (i, (name, unit, description)) in SENSOR_OUTPUTS.iter().enumerate() {
+        v.push(Variable {
+            vr: SENSOR_VR + i as u32,
+            name: (*name).into(),
+            ty: Type::Real,
+            causality: Causality::Output,
+            unit: *unit,
+            description: (*description).into(),
+            start: None,
+            role: Role::Sensor(i),
+        });
+    }
+    v.push(Variable {
+        vr: INITIAL_VR,
+        name: "initial_speed_given".into(),
+        ty: Type::Boolean,
+        causality: Causality::Parameter,
+        unit: None,
+        description: "true: start at initial_vehicle_speed; false: at the cruise speed of the initial engine torque demand (both in the initial equilibrium)".into(),
+        start: Some("false".into()),
+        role: Role::InitialSpeedGiven,
+    });
+    v.push(Variable {
+        vr: INITIAL_VR + 1,
+        name: "initial_vehicle_speed".into(),
+        ty: Type::Real,
+        causality: Causality::Parameter,
+        unit: Some("m/s"),
+        description: "initial vehicle speed (used when initial_speed_given)".into(),
+        start: Some("10".into()),
+        role: Role::InitialSpeed,
+    });
+    for (i, p) in params::flatten(defaults).into_iter().enumerate() {
+        v.push(param_variable(i, p));
+    }
+    v
+}
+
+fn param_variable(i: usize, p: Param) -> Variable {
+    let (ty, start) = match &p.value {
+        Value::Real(x) => (Type::Real, real(*x)),
+        Value::Integer(n) => (Type::Integer, n.to_string()),
+        Value::String(s) => (Type::String, s.clone()),
+    };
+    Variable {
+        vr: PARAM_VR + i as u32,
+        unit: if ty == Type::Real {
+            params::unit_of(&p.name)
+        } else {
+            None
+        },
+        description: format!("driveline parameter {} (params/driveline.toml)", p.name),
+        name: p.name,
+        ty,
+        causality: Causality::Parameter,
+        start: Some(start),
+        role: Role::Param(i),
+    }
+}
+
+/// A real as the XML writes it: the shortest text that reads back exactly.
+pub fn real(x: f64) -> String {
+    format!("{x:?}")
+}
+
+/// Every unit the variables use, sorted, each once.
+pub fn units(vars: &[Variable]) -> Vec<&'static str> {
+    let mut u: Vec<&'static str> = vars.iter().filter_map(|v| v.unit).collect();
+    u.sort();
+    u.dedup();
+    u
+}
+
+/// The FMU's GUID: a hash of the variable table's interface (names,
+/// references, types, causalities) and the crate version, in GUID form. The
+/// binary computes the same at instantiation and refuses another.
+pub fn guid(vars: &[Variable]) -> String {
+    // FNV-1a, 128 bits: stable across builds and platforms.
+    let mut h: u128 = 0x6c62272e07bb014262b821756295c58d;
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            h ^= u128::from(*b);
+            h = h.wrapping_mul(0x0000000001000000000000000000013B);
+        }
+    };
+    eat(env!("CARGO_PKG_VERSION").as_bytes());
+    for v in vars {
+        eat(format!("{}|{}|{:?}|{:?};", v.vr, v.name, v.ty, v.causality).as_bytes());
+    }
+    let x = format!("{h:032x}");
+    format!(
+        "{{{}-{}-{}-{}-{}}}",
+        &x[0..8],
+        &x[8..12],
+        &x[12..16],
+        &x[16..20],
+        &x[20..32]
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn value_references_and_names_are_unique() {
+        let vars = variables(&DrivelineParams::default());
+        let mut vrs: Vec<u32> = vars.iter().map(|v| v.vr).collect();
+        let mut names: Vec<&str> = vars.iter().map(|v| v.name.as_str()).collect();
+        vrs.sort();
+        vrs.dedup();
+        names.sort();
+        names.dedup();
+        assert_eq!(vrs.len(), vars.len());
+        assert_eq!(names.len(), vars.len());
+        assert!(vars
+            .iter()
+            .all(|v| v.vr < SENSOR_VR || v.role != Role::Output(0)));
+    }
+
+    #[test]
+    fn the_guid_follows_the_table() {
+        let p = DrivelineParams::default();
+        let a = guid(&variables(&p));
+        assert_eq!(a, guid(&variables(&p)));
+        let mut q = variables(&p);
+        q[0].name = "another".into();
+        assert_ne!(a, guid(&q));
+        assert_eq!(a.len(), 38);
+    }
+}
