@@ -160,6 +160,9 @@ pub enum ExitCode {
     BadInput = 2,
     /// The overrun policy halted the run.
     OverrunHalt = 3,
+    /// The plant's model could not step (an FMU's fmi2DoStep failed): the
+    /// run ended at that tick.
+    ModelFailed = 4,
 }
 
 /// How a loop process ended, as written to its status file.
@@ -169,6 +172,8 @@ pub enum ProcessOutcome {
     Done,
     OverrunHalt,
     Failed,
+    /// The task's model stopped ([`ExitCode::ModelFailed`]).
+    ModelFailed,
 }
 
 /// `status-<process>.json`, written next to the run spec when a loop process

@@ -338,4 +338,8 @@ impl<M: PlantModel> Task for PlantTask<M> {
     fn done(&self) -> bool {
         PlantTask::done(self)
     }
+
+    fn failure(&self) -> Option<String> {
+        self.fault.as_ref().map(|f| f.0.clone())
+    }
 }

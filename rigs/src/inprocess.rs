@@ -11,13 +11,15 @@ use hil_core::msg::HasHeader;
 use hil_core::schedule::Arrival;
 use hil_core::system::{Message, System, Transport};
 use hil_core::topology::{TaskId, Topology};
+use plant_fmu::import::FmuSource;
+use plant_fmu::AnyPlant;
 use plant_rt::PlantTask;
 
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;
 
 /// The three tasks of a run, built from its spec.
-pub type RunSystem = System<PlantTask, ActuatorTask, ControllerTask>;
+pub type RunSystem = System<PlantTask<AnyPlant>, ActuatorTask, ControllerTask>;
 
 /// The system of `spec` with every task in this process, on `topology`
 /// (`None`: the standard links with the spec's ECU period).
@@ -67,8 +69,13 @@ pub fn process_system(
     .map_err(anyhow::Error::msg)
 }
 
-fn plant_task(spec: &RunSpec, session_id: u64) -> anyhow::Result<PlantTask> {
-    Ok(PlantTask::new(&spec.params, &spec.drive, session_id)?)
+/// The run's plant: the rig's driveline, or the FMU its `[plant]` names
+/// (already checked when the spec was resolved).
+fn plant_task(spec: &RunSpec, session_id: u64) -> anyhow::Result<PlantTask<AnyPlant>> {
+    let fmu = FmuSource::of(&spec.plant);
+    let (task, _warnings) =
+        plant_fmu::plant_task(&spec.params, &spec.drive, fmu.as_ref(), session_id)?;
+    Ok(task)
 }
 
 fn actuator_task(spec: &RunSpec) -> anyhow::Result<ActuatorTask> {
@@ -92,12 +99,27 @@ pub fn run(spec: &RunSpec, session_id: u64) -> anyhow::Result<RunTrace> {
     run_on(spec, session_id, None)
 }
 
-/// [`run`] on another topology (a test's changed link lags).
+/// [`run`] on another topology (a test's changed link lags). A plant
+/// model that could not step is an error here ([`run_recorded`] keeps the
+/// trace up to it).
 pub fn run_on(
     spec: &RunSpec,
     session_id: u64,
     topology: Option<Topology>,
 ) -> anyhow::Result<RunTrace> {
+    match run_recorded(spec, session_id, topology)? {
+        (trace, None) => Ok(trace),
+        (_, Some(failure)) => Err(anyhow::anyhow!(failure)),
+    }
+}
+
+/// The run's trace, and why the plant's model stopped before the end if it
+/// did (the trace then ends at that tick).
+pub fn run_recorded(
+    spec: &RunSpec,
+    session_id: u64,
+    topology: Option<Topology>,
+) -> anyhow::Result<(RunTrace, Option<String>)> {
     let mut system = system(spec, session_id, topology)?;
     let ticks = system.plant.as_ref().map_or(0, |p| p.total_ticks()) as usize;
     let per_ecu = system.topology().controller_period_ticks as usize;
@@ -116,7 +138,7 @@ pub fn run_on(
         system.step_tick(k, &mut memory);
         k += 1;
     }
-    Ok(memory.trace)
+    Ok((memory.trace, system.failure()))
 }
 
 /// The in-memory transport: every message is "received" when it is sent,

@@ -4,12 +4,13 @@
 //! Every error names the file, the key and the reason, on one line.
 
 use hil_core::error::FieldError;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use actuator_model::ActuatorParams;
 use controller_rt::{ControllerKind, ControllerParams};
 use hil_bus::config::TimingSpec;
 use hil_core::link::Links;
+use hil_core::run_file::PlantSection;
 pub use hil_core::run_file::{ExternalSpec, RunFile, EXTERNAL_CONTROLLER};
 pub use hil_core::run_mode::RunMode as Mode;
 use plant_rt::params::{
@@ -92,6 +93,9 @@ struct ScenarioFile {
     controller: toml::Table,
     #[serde(default)]
     actuator: ActuatorParams,
+    /// The plant's model: an FMU instead of the rig's driveline.
+    #[serde(default)]
+    plant: PlantSection,
     #[serde(default)]
     links: Links,
     #[serde(default)]
@@ -233,14 +237,29 @@ impl RunSpec {
         }
         // Delays must fit the links' in-flight buffers (same sizes in every mode).
         check_links(&f.links, params.sim.tick_s).map_err(|e| field_err(&file, e))?;
-        // The initial operating point must exist (e.g. a cruise speed).
-        plant_rt::PlantTask::new(&params, &f.drive, 0).map_err(|e| {
-            let key = e
-                .key
-                .strip_prefix("scenario.")
-                .map(|k| format!("drive.{k}"))
-                .unwrap_or(e.key);
-            err(&key, e.reason)
+        // The plant must start: the rig's driveline in its initial operating
+        // point (e.g. a cruise speed), or the FMU checked, mapped and
+        // initialized there.
+        let plant = plant_section(f.plant, scenario, &source, sets);
+        let fmu = plant_fmu::import::FmuSource::of(&plant);
+        plant_fmu::plant_task(&params, &f.drive, fmu.as_ref(), 0).map_err(|e| match e {
+            plant_fmu::PlantError::Param(e) => {
+                let key = e
+                    .key
+                    .strip_prefix("scenario.")
+                    .map(|k| format!("drive.{k}"))
+                    .unwrap_or(e.key);
+                err(&key, e.reason)
+            }
+            plant_fmu::PlantError::Fmu(e) => {
+                let key = match e.variable() {
+                    Some(_) if matches!(e, plant_fmu::import::PlantFmuError::UnknownKey { .. }) => {
+                        "plant.fmu_map".to_string()
+                    }
+                    _ => "plant.fmu".to_string(),
+                };
+                err(&key, e.to_string())
+            }
         })?;
         controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear)
             .map_err(|e| field_err(&file, e))?;
@@ -257,6 +276,7 @@ impl RunSpec {
             controller: name,
             controller_params,
             actuator: f.actuator,
+            plant,
             links: f.links,
             timing: f.timing,
             overrides: sets.to_vec(),
@@ -264,6 +284,30 @@ impl RunSpec {
         });
         Ok((spec, tables))
     }
+}
+
+/// The `[plant]` section with its FMU's path made absolute: a path given
+/// with `--set` (or in a built-in scenario) is relative to the current
+/// folder, one written in a scenario file to that file's folder.
+fn plant_section(
+    mut plant: PlantSection,
+    scenario: &str,
+    source: &str,
+    sets: &[String],
+) -> PlantSection {
+    if let Some(fmu) = plant.fmu.take() {
+        let path = Path::new(&fmu);
+        let from_set = sets.iter().any(|s| s.trim_start().starts_with("plant.fmu"));
+        let base = match Path::new(scenario).parent() {
+            Some(dir) if !from_set && source != "built-in" && path.is_relative() => {
+                dir.to_path_buf()
+            }
+            _ => PathBuf::new(),
+        };
+        let joined = base.join(path);
+        plant.fmu = Some(plant_fmu::import::absolute(&joined).display().to_string());
+    }
+    plant
 }
 
 /// A scenario's TOML document as written (built-in name or path), with the

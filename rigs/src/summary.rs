@@ -196,10 +196,12 @@ pub enum FaultKind {
     ExternalResumed,
     /// It connected, but none of its messages was accepted.
     ExternalRefused,
+    /// The plant's model could not step (an FMU's fmi2DoStep failed).
+    ModelFailed,
 }
 
 impl FaultKind {
-    pub const ALL: [FaultKind; 10] = [
+    pub const ALL: [FaultKind; 11] = [
         FaultKind::Died,
         FaultKind::Killed,
         FaultKind::Restarted,
@@ -210,6 +212,7 @@ impl FaultKind {
         FaultKind::ExternalSilent,
         FaultKind::ExternalResumed,
         FaultKind::ExternalRefused,
+        FaultKind::ModelFailed,
     ];
     /// The name in `summary.json`.
     pub fn name(self) -> &'static str {
@@ -224,6 +227,7 @@ impl FaultKind {
             FaultKind::ExternalSilent => "external-silent",
             FaultKind::ExternalResumed => "external-resumed",
             FaultKind::ExternalRefused => "external-refused",
+            FaultKind::ModelFailed => "model-failed",
         }
     }
     /// By its name in `summary.json`.

@@ -42,6 +42,10 @@ pub struct RunFile<Drive, Plant, Ecu, Actuator, Timing> {
     pub timing: Timing,
     /// The `--set` overrides applied, for the record.
     pub overrides: Vec<String>,
+    /// The plant's model: the rig's own driveline (the section left out), or
+    /// an FMU (`[plant] fmu`).
+    #[serde(default, skip_serializing_if = "PlantSection::is_builtin")]
+    pub plant: PlantSection,
     /// Processes attached from outside (`rig run --external`); with an
     /// external controller, `controller` is [`EXTERNAL_CONTROLLER`] and
     /// `controller_params` only give its period.
@@ -79,6 +83,26 @@ pub struct ExternalSpec {
     pub period_ns: u64,
     /// How long the rig waits for its ports [s].
     pub connect_timeout_s: f64,
+}
+
+/// `[plant]`: which model the plant process steps.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// An FMI 2.0 co-simulation FMU to step instead of the rig's driveline
+    /// (an absolute path in `run.json`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fmu: Option<String>,
+    /// Rig signal name → the FMU's variable name, where they differ.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub fmu_map: std::collections::BTreeMap<String, String>,
+}
+
+impl PlantSection {
+    /// The rig's own driveline (nothing to write in `run.json`).
+    pub fn is_builtin(&self) -> bool {
+        self.fmu.is_none() && self.fmu_map.is_empty()
+    }
 }
 
 /// A `controller_params` section as some reader types it: whatever else it

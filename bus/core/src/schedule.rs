@@ -63,6 +63,11 @@ pub trait Task {
     fn done(&self) -> bool {
         false
     }
+    /// Why the task stopped before its end, if it did (a plant model that
+    /// could not step): the run ends there, as a fault.
+    fn failure(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Typed inputs of one plant step: what arrived at this tick, if anything.

@@ -210,6 +210,11 @@ where
         self.is_local(self.schedule.stages[0].task())
     }
 
+    /// Why a local task stopped early ([`Task::failure`]), if one did.
+    pub fn failure(&self) -> Option<String> {
+        self.plant.as_ref().and_then(|p| p.failure())
+    }
+
     /// A local task has nothing left to do (the plant's scenario ended).
     pub fn done(&self) -> bool {
         self.plant.as_ref().is_some_and(|p| p.done())

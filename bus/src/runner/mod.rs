@@ -155,13 +155,17 @@ where
     let mut warnings = Vec::new();
     let mut sent = Vec::new();
     let result = run_system(node_name, &mut system, &cfg, &mut warnings, &mut sent);
+    let failure = system.failure();
     let (status, code) = match &result {
+        Ok(Finish::Done) if failure.is_some() => {
+            (ProcessOutcome::ModelFailed, ExitCode::ModelFailed)
+        }
         Ok(Finish::Done) => (ProcessOutcome::Done, ExitCode::Ok),
         Ok(Finish::OverrunHalt { .. }) => (ProcessOutcome::OverrunHalt, ExitCode::OverrunHalt),
         Err(_) => (ProcessOutcome::Failed, ExitCode::Failure),
     };
     let detail = match &result {
-        Ok(Finish::Done) => String::new(),
+        Ok(Finish::Done) => failure.unwrap_or_default(),
         Ok(Finish::OverrunHalt { cycle, tick }) => {
             format!(
                 "overrun policy \"{}\" halted the run at cycle {cycle} (tick {tick})",

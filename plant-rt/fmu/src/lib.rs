@@ -9,6 +9,9 @@
 //!   rig's signals ([`signals`]), checked before the run.
 
 pub mod export;
-// pub mod import;
+pub mod import;
 pub mod params;
+pub mod plant;
 pub mod signals;
+
+pub use plant::{plant_task, AnyPlant, PlantError};

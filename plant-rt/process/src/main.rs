@@ -1,7 +1,8 @@
 //! plant-rt: the driveline plant process, 1 kHz. Builds `plant_rt::PlantTask`
 //! from the run spec and hands it to the runner (`hil_bus::runner`): sensors
 //! and full state out, clamp force (from the actuator) and engine-torque
-//! limit (from the ECU) in. In lockstep mode the plant leads the tick.
+//! limit (from the ECU) in. In lockstep mode the plant leads the tick. The
+//! model is the rig's driveline, or the FMU the run's `[plant]` names.
 //!
 //! Usage: plant-rt --instance ID --session N --mode realtime|lockstep --spec RUN.json
 
@@ -12,6 +13,8 @@ use hil_bus::runner::{run_process, RunConfig};
 use hil_core::alloc_count::CountingAllocator;
 use hil_core::system::PlantProcess;
 use hil_core::topology::TaskId;
+use plant_fmu::import::FmuSource;
+use plant_fmu::{plant_task, AnyPlant};
 use plant_rt::{PlantRun, PlantTask};
 
 #[global_allocator]
@@ -27,11 +30,18 @@ fn main() {
 
 /// The process's system (its task) and runner configuration, from the
 /// arguments and run spec.
-fn build() -> Result<(PlantProcess<PlantTask>, RunConfig), ProcessError> {
+fn build() -> Result<(PlantProcess<PlantTask<AnyPlant>>, RunConfig), ProcessError> {
     let args = ProcessArgs::parse()?;
     let run: PlantRun<TimingSpec> = args.load_run()?;
-    let task = PlantTask::new(&run.params, &run.drive, args.session)
-        .map_err(|e| args.spec_error(format!("params: {e}")))?;
+    let fmu = FmuSource::of(&run.plant);
+    let (task, warnings) = plant_task(&run.params, &run.drive, fmu.as_ref(), args.session)
+        .map_err(|e| match e {
+            plant_fmu::PlantError::Param(e) => args.spec_error(format!("params: {e}")),
+            plant_fmu::PlantError::Fmu(e) => args.spec_error(format!("plant.fmu: {e}")),
+        })?;
+    for w in warnings {
+        eprintln!("{NAME}: warning: {w}");
+    }
     let tick_s = run.params.sim.tick_s;
     let cfg = RunConfig::new(&args, run, tick_s, TaskId::Plant)?;
     Ok((cfg.system(Some(task), None, None)?, cfg))

@@ -37,6 +37,7 @@ pub const PROCESSES: [&str; 4] = ["plant-rt", "actuator-model", "controller-rt",
 
 /// Exit code of a process loop that stopped on its overrun policy.
 const OVERRUN_HALT: i32 = hil_bus::process::ExitCode::OverrunHalt as i32;
+const MODEL_FAILED: i32 = hil_bus::process::ExitCode::ModelFailed as i32;
 
 /// Run the rig. Returns the summary (already complete; the caller writes it).
 pub fn run(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Result<Summary> {

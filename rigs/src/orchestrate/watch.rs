@@ -14,7 +14,7 @@ use iceoryx2::port::update_connections::UpdateConnections as _;
 use indicatif::ProgressBar;
 
 use super::procs::describe;
-use super::{OnDeath, Rig, RunOptions, Watched, OVERRUN_HALT};
+use super::{OnDeath, Rig, RunOptions, Watched, MODEL_FAILED, OVERRUN_HALT};
 use crate::spec::RunSpec;
 use crate::summary::{Fault, FaultKind, Outcome, Process};
 use crate::ui::progress_bar;
@@ -128,6 +128,15 @@ pub(super) fn watch(
                         Process::Plant,
                         FaultKind::OverrunHalt,
                         halt_detail(dir, Process::Plant),
+                    ));
+                }
+                Some(MODEL_FAILED) => {
+                    outcome = Outcome::Failed;
+                    faults.push(fault(
+                        t_s,
+                        Process::Plant,
+                        FaultKind::ModelFailed,
+                        status_detail(dir, Process::Plant, "the plant's model could not step"),
                     ));
                 }
                 _ => {
@@ -272,9 +281,14 @@ pub(super) fn drain_reports(
 
 /// The one-line reason a process gave for its halt (its status file).
 fn halt_detail(dir: &Path, process: Process) -> String {
+    status_detail(dir, process, "overrun policy halted the run")
+}
+
+/// The one line a process's status file gives for how it ended, or `otherwise`.
+fn status_detail(dir: &Path, process: Process, otherwise: &str) -> String {
     match ProcessStatus::read(dir, process.name()) {
         Ok(Some(st)) if !st.detail.is_empty() => st.detail,
-        Ok(_) => "overrun policy halted the run".into(),
-        Err(e) => format!("overrun policy halted the run (status unreadable: {e})"),
+        Ok(_) => otherwise.into(),
+        Err(e) => format!("{otherwise} (status unreadable: {e})"),
     }
 }
