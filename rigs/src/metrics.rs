@@ -88,7 +88,10 @@ pub mod warning {
     pub const ECU_STATE_MISSING: &str = "ecu-state-missing";
     /// An external process stopped delivering before the end of the run.
     pub const EXTERNAL_STOPPED: &str = "external-stopped";
-    pub const ALL: [&str; 10] = [
+    /// The plant FMU does not give some of the rig's plant signals: they are
+    /// NaN in the trace and the metrics on them are null.
+    pub const PLANT_SIGNALS_MISSING: &str = "plant-signals-missing";
+    pub const ALL: [&str; 11] = [
         NEVER_LOCKED_UP,
         ENDED_SLIPPING,
         LIMIT_CYCLE,
@@ -99,6 +102,7 @@ pub mod warning {
         ENGINE_ENVELOPE,
         ECU_STATE_MISSING,
         EXTERNAL_STOPPED,
+        PLANT_SIGNALS_MISSING,
     ];
 }
 
@@ -189,6 +193,46 @@ pub struct Metrics {
     /// oscillation left after the first shunt.
     #[serde(default)]
     pub residual_rms_mps2: Option<f64>,
+}
+
+/// The metrics that read a plant signal the FMU does not give: null (NaN
+/// for the plain numbers, JSON null), never a number made of NaN or 0.
+fn null_missing(m: &mut Metrics, missing: &[String]) {
+    let gone = |name: &str| missing.iter().any(|s| s == name);
+    if gone("vehicle_accel") {
+        *m = Metrics {
+            clutch_work_j: m.clutch_work_j,
+            clutch_slip_rad: m.clutch_slip_rad,
+            max_slip_speed_rad_s: m.max_slip_speed_rad_s,
+            clutch_work_active_j: m.clutch_work_active_j,
+            clutch_work_handback_j: m.clutch_work_handback_j,
+            lockup_time_s: m.lockup_time_s,
+            final_slip_rad_s: m.final_slip_rad_s,
+            engine_flare_rad_s: m.engine_flare_rad_s,
+            stick_slip_per_s: m.stick_slip_per_s,
+            command_reversals_per_s: m.command_reversals_per_s,
+            ecu_repeated_samples: m.ecu_repeated_samples,
+            ecu_late_samples: m.ecu_late_samples,
+            ..Metrics::default()
+        };
+    }
+    if gone("clutch_work") {
+        m.clutch_work_j = f64::NAN;
+        m.clutch_work_active_j = None;
+        m.clutch_work_handback_j = None;
+    }
+    if gone("clutch_slip_angle") {
+        m.clutch_slip_rad = f64::NAN;
+    }
+    if gone("clutch_slip_speed") {
+        m.max_slip_speed_rad_s = f64::NAN;
+        m.final_slip_rad_s = None;
+        m.engine_flare_rad_s = None;
+    }
+    if gone("clutch_stuck") {
+        m.lockup_time_s = None;
+        m.stick_slip_per_s = None;
+    }
 }
 
 /// 2nd-order Butterworth low-pass, forward then backward.
@@ -619,7 +663,23 @@ impl RunTrace {
             .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
         let mut s = self.signals(spec.params.sim.tick_s, rev_limit);
         s.shuffle_model_hz = shuffle_model_hz(spec);
+        let plant = &spec.plant;
+        if plant.missing.iter().any(|m| m == "clutch_stuck") {
+            // A flag the FMU does not give is logged 0: no metric may read it.
+            s.clutch_stuck.clear();
+        }
         let mut a = analyse(&s);
+        null_missing(&mut a.metrics, &plant.missing);
+        if !(plant.missing.is_empty() && plant.ignored_inputs.is_empty()) {
+            a.warnings.push(Warning {
+                kind: warning::PLANT_SIGNALS_MISSING.into(),
+                detail: plant_fmu::import::gaps_warning(
+                    plant.fmu.as_deref().unwrap_or("?"),
+                    &plant.missing,
+                    &plant.ignored_inputs,
+                ),
+            });
+        }
         a.warnings.extend(self.envelope_warning(spec));
         if self.controller.is_empty() && !self.commands.is_empty() {
             a.warnings.push(Warning {

@@ -240,27 +240,32 @@ impl RunSpec {
         // The plant must start: the rig's driveline in its initial operating
         // point (e.g. a cruise speed), or the FMU checked, mapped and
         // initialized there.
-        let plant = plant_section(f.plant, scenario, &source, sets);
+        let mut plant = plant_section(f.plant, scenario, &source, sets);
         let fmu = plant_fmu::import::FmuSource::of(&plant);
-        plant_fmu::plant_task(&params, &f.drive, fmu.as_ref(), 0).map_err(|e| match e {
-            plant_fmu::PlantError::Param(e) => {
-                let key = e
-                    .key
-                    .strip_prefix("scenario.")
-                    .map(|k| format!("drive.{k}"))
-                    .unwrap_or(e.key);
-                err(&key, e.reason)
-            }
-            plant_fmu::PlantError::Fmu(e) => {
-                let key = match e.variable() {
-                    Some(_) if matches!(e, plant_fmu::import::PlantFmuError::UnknownKey { .. }) => {
-                        "plant.fmu_map".to_string()
-                    }
-                    _ => "plant.fmu".to_string(),
-                };
-                err(&key, e.to_string())
-            }
-        })?;
+        let (_, gaps) =
+            plant_fmu::plant_task(&params, &f.drive, fmu.as_ref(), 0).map_err(|e| match e {
+                plant_fmu::PlantError::Param(e) => {
+                    let key = e
+                        .key
+                        .strip_prefix("scenario.")
+                        .map(|k| format!("drive.{k}"))
+                        .unwrap_or(e.key);
+                    err(&key, e.reason)
+                }
+                plant_fmu::PlantError::Fmu(e) => {
+                    let key = match e.variable() {
+                        Some(_)
+                            if matches!(e, plant_fmu::import::PlantFmuError::UnknownKey { .. }) =>
+                        {
+                            "plant.fmu_map".to_string()
+                        }
+                        _ => "plant.fmu".to_string(),
+                    };
+                    err(&key, e.to_string())
+                }
+            })?;
+        plant.missing = gaps.missing.iter().map(|s| s.to_string()).collect();
+        plant.ignored_inputs = gaps.ignored_inputs.iter().map(|s| s.to_string()).collect();
         controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear)
             .map_err(|e| field_err(&file, e))?;
         let spec = RunSpec(RunFile {

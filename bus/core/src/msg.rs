@@ -602,27 +602,48 @@ impl Validate for Sensors {
     }
 }
 
+/// A plant-state field a plant model may not give (an FMU plant without
+/// it): NaN means "not provided" and passes; any other value is checked.
+#[inline]
+fn unless_missing(
+    v: f64,
+    check: impl FnOnce(f64) -> Result<(), RejectReason>,
+) -> Result<(), RejectReason> {
+    if v.is_nan() {
+        Ok(())
+    } else {
+        check(v)
+    }
+}
+
 impl Validate for PlantState {
+    /// Engine, wheel and vehicle speed, engine torque and clamp force are
+    /// always given (the sensors and the ECU need them); the other physical
+    /// fields may be NaN where the plant's model does not give them.
     fn validate(&self, session_id: u64) -> Result<(), RejectReason> {
         use limits::*;
         self.header.validate(session_id)?;
         for (field, v) in [
             ("engine_speed_rad_s", self.engine_speed_rad_s),
-            ("clutch_disc_speed_rad_s", self.clutch_disc_speed_rad_s),
-            ("clutch_slip_speed_rad_s", self.clutch_slip_speed_rad_s),
-            ("transmission_speed_rad_s", self.transmission_speed_rad_s),
             ("wheel_speed_rad_s", self.wheel_speed_rad_s),
         ] {
             abs_le(field, v, MAX_ABS_SPEED_RAD_S)?;
         }
         for (field, v) in [
-            ("engine_torque_nm", self.engine_torque_nm),
+            ("clutch_disc_speed_rad_s", self.clutch_disc_speed_rad_s),
+            ("clutch_slip_speed_rad_s", self.clutch_slip_speed_rad_s),
+            ("transmission_speed_rad_s", self.transmission_speed_rad_s),
+        ] {
+            unless_missing(v, |v| abs_le(field, v, MAX_ABS_SPEED_RAD_S))?;
+        }
+        abs_le("engine_torque_nm", self.engine_torque_nm, MAX_ABS_TORQUE_NM)?;
+        for (field, v) in [
             ("clutch_friction_torque_nm", self.clutch_friction_torque_nm),
             ("clutch_capacity_nm", self.clutch_capacity_nm),
             ("damper_torque_nm", self.damper_torque_nm),
             ("shaft_torque_nm", self.shaft_torque_nm),
         ] {
-            abs_le(field, v, MAX_ABS_TORQUE_NM)?;
+            unless_missing(v, |v| abs_le(field, v, MAX_ABS_TORQUE_NM))?;
         }
         within("clamp_force_n", self.clamp_force_n, 0.0, MAX_CLAMP_FORCE_N)?;
         abs_le(
@@ -640,7 +661,7 @@ impl Validate for PlantState {
             ("clutch_work_j", self.clutch_work_j),
             ("clutch_slip_angle_rad", self.clutch_slip_angle_rad),
         ] {
-            finite(field, v)?;
+            unless_missing(v, |v| finite(field, v).map(|_| ()))?;
         }
         flag("clutch_stuck", self.clutch_stuck)?;
         flag("backlash_contact", self.backlash_contact)?;

@@ -86,7 +86,7 @@ pub struct ExternalSpec {
 }
 
 /// `[plant]`: which model the plant process steps.
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
     /// An FMI 2.0 co-simulation FMU to step instead of the rig's driveline
@@ -96,12 +96,28 @@ pub struct PlantSection {
     /// Rig signal name → the FMU's variable name, where they differ.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub fmu_map: std::collections::BTreeMap<String, String>,
+    /// The FMU's own parameters to set (name → value; a Boolean is 0 or 1),
+    /// after the rig's driveline parameters of the same names.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub fmu_params: std::collections::BTreeMap<String, f64>,
+    /// The rig's plant signals the FMU does not give, as found when the run
+    /// was resolved (recorded NaN, flags 0; the metrics on them are null).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing: Vec<String>,
+    /// The rig's inputs the FMU does not take (the scenario's values of them
+    /// do not reach the model).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ignored_inputs: Vec<String>,
 }
 
 impl PlantSection {
     /// The rig's own driveline (nothing to write in `run.json`).
     pub fn is_builtin(&self) -> bool {
-        self.fmu.is_none() && self.fmu_map.is_empty()
+        self.fmu.is_none()
+            && self.fmu_map.is_empty()
+            && self.fmu_params.is_empty()
+            && self.missing.is_empty()
+            && self.ignored_inputs.is_empty()
     }
 }
 

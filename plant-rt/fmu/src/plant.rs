@@ -7,7 +7,7 @@ use plant_rt::{
     ParamError, PlantModel, PlantTask, Speeds,
 };
 
-use crate::import::{FmuPlant, FmuSource, PlantFmuError};
+use crate::import::{FmuPlant, FmuSource, Gaps, PlantFmuError};
 
 /// The plant's model.
 pub enum AnyPlant {
@@ -54,26 +54,26 @@ pub enum PlantError {
 }
 
 /// The plant task of a run: on the FMU if one is named, else the rig's
-/// driveline; with the warnings the FMU gives (signals it does not provide).
+/// driveline; with what the FMU lacks of the rig's signals.
 pub fn plant_task(
     params: &DrivelineParams,
     scenario: &DriveScenario,
     fmu: Option<&FmuSource>,
     session_id: u64,
-) -> Result<(PlantTask<AnyPlant>, Vec<String>), PlantError> {
-    let (model, warnings) = match fmu {
+) -> Result<(PlantTask<AnyPlant>, Gaps), PlantError> {
+    let (model, gaps) = match fmu {
         None => (
             AnyPlant::Native(PlantTask::new(params, scenario, session_id)?.into_model()),
-            Vec::new(),
+            Gaps::default(),
         ),
         Some(source) => {
             scenario.validate()?;
-            let (plant, warnings) = FmuPlant::open(source, params, scenario)?;
-            (AnyPlant::Fmu(Box::new(plant)), warnings)
+            let (plant, gaps) = FmuPlant::open(source, params, scenario)?;
+            (AnyPlant::Fmu(Box::new(plant)), gaps)
         }
     };
     Ok((
         PlantTask::with_model(model, params, scenario, session_id),
-        warnings,
+        gaps,
     ))
 }

@@ -86,13 +86,14 @@ macro_rules! out {
 /// The model's outputs: every physical signal of the plant's state. The
 /// names are the rig's signal names (`signals.rs` of hil-core) except
 /// `clamp_force`, which is the input (the rig logs it as applied, ≥ 0).
-/// Required: what the speed sensors (so the ECU) cannot do without.
+/// Required: what the sensors (so the ECU) cannot do without; the bus
+/// accepts NaN ("not provided") in the plant state's other fields only.
 pub const OUTPUTS: [Port<(Get, Set)>; 21] = [
     out!(
         "engine_torque",
         engine_torque_nm,
         Some("N.m"),
-        false,
+        true,
         "engine torque delivered (within the envelope)"
     ),
     out!(

@@ -34,12 +34,14 @@ fn build() -> Result<(PlantProcess<PlantTask<AnyPlant>>, RunConfig), ProcessErro
     let args = ProcessArgs::parse()?;
     let run: PlantRun<TimingSpec> = args.load_run()?;
     let fmu = FmuSource::of(&run.plant);
-    let (task, warnings) = plant_task(&run.params, &run.drive, fmu.as_ref(), args.session)
-        .map_err(|e| match e {
+    let (task, gaps) =
+        plant_task(&run.params, &run.drive, fmu.as_ref(), args.session).map_err(|e| match e {
             plant_fmu::PlantError::Param(e) => args.spec_error(format!("params: {e}")),
             plant_fmu::PlantError::Fmu(e) => args.spec_error(format!("plant.fmu: {e}")),
         })?;
-    for w in warnings {
+    if let (Some(f), false) = (&fmu, gaps.is_empty()) {
+        let fmu = f.path.display().to_string();
+        let w = plant_fmu::import::gaps_warning(&fmu, &gaps.missing, &gaps.ignored_inputs);
         eprintln!("{NAME}: warning: {w}");
     }
     let tick_s = run.params.sim.tick_s;

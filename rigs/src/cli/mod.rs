@@ -310,8 +310,22 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         Mode::Inprocess => {
             // The processes' runs write it in `orchestrate` (they read it).
             spec.write_run_json(&dir)?;
-            let (trace, analysis) = run_inprocess(&spec)?;
+            // A plant model that could not step ends the run there: its
+            // trace is written, the fault recorded.
+            let (trace, failure) = inprocess::run_recorded(&spec, 1, None)?;
+            let analysis = trace.analyse(&spec);
             let mut s = Summary::of_inprocess(&spec, &trace, analysis).map_err(bad)?;
+            if let Some(detail) = failure {
+                s.faults.push(crate::summary::Fault {
+                    // The tick it could not step over: the last one recorded.
+                    t_s: trace.plant.len().saturating_sub(1) as f64 * spec.params.sim.tick_s,
+                    process: crate::summary::Process::Plant,
+                    kind: crate::summary::FaultKind::ModelFailed,
+                    detail: detail.clone(),
+                });
+                s.outcome = Outcome::Failed;
+                s.outcome_reason = Some(detail);
+            }
             let samples = write_rrd(
                 &trace,
                 &dir.join("trace.rrd"),

@@ -38,6 +38,8 @@ pub(super) fn watch(
     };
     let mut faults: Vec<Fault> = Vec::new();
     let mut outcome = Outcome::Completed;
+    // Faults of processes that exited 0 before the plant finished (index).
+    let mut clean_exits: Vec<usize> = Vec::new();
     let mut sim_tick = 0u64;
     let mut killed_at: Option<Instant> = None;
     let mut plant_done_at: Option<Instant> = None;
@@ -112,6 +114,9 @@ pub(super) fn watch(
                     .iter()
                     .any(|f| f.kind == FaultKind::Killed && f.process == p.process)
                 && st.signal() == Some(9);
+            if st.code() == Some(0) {
+                clean_exits.push(faults.len());
+            }
             faults.push(fault(t_s, p.process, FaultKind::Died, describe(&st)));
             if !injected && opts.on_death == OnDeath::Halt {
                 outcome = Outcome::Failed;
@@ -166,6 +171,15 @@ pub(super) fn watch(
         }
     }
     pb.finish_and_clear();
+    if faults.iter().any(|f| f.kind == FaultKind::ModelFailed) {
+        // The plant ended the run at its model's failure; in lockstep its
+        // peers then end with it (exit 0): that is no death of theirs.
+        let mut i = 0;
+        faults.retain(|_| {
+            i += 1;
+            !clean_exits.contains(&(i - 1))
+        });
+    }
     Ok(Watched {
         outcome,
         faults,

@@ -216,10 +216,6 @@ impl Instance {
     fn settable(&self, v: &Variable) -> Result<(), Refusal> {
         let before_run = matches!(self.phase, Phase::Instantiated | Phase::Initialization);
         match v.role {
-            Role::Input(i) if INPUTS[i].what == Input::Gear && !before_run => Err(format!(
-                "{} is read at initialization (the driveline has no gearshift model)",
-                v.name
-            )),
             Role::Input(_)
                 if matches!(
                     self.phase,
@@ -286,6 +282,15 @@ impl Instance {
     pub fn set_integer(&mut self, vr: u32, n: i32) -> Result<(), Refusal> {
         let v = self.variable(vr, Type::Integer)?;
         self.settable(v)?;
+        if let Role::Input(i) = v.role {
+            let started = !matches!(self.phase, Phase::Instantiated | Phase::Initialization);
+            if INPUTS[i].what == Input::Gear && started && f64::from(n) != self.inputs[i] {
+                return Err(format!(
+                    "{} is read at initialization (the driveline has no gearshift model): {} cannot become {n}",
+                    v.name, self.inputs[i]
+                ));
+            }
+        }
         match v.role {
             Role::Input(i) => self.inputs[i] = f64::from(n),
             Role::Param(i) => self.params[i].value = Value::Integer(i64::from(n)),

@@ -119,10 +119,21 @@ pub struct Mapping {
     pub inputs: Vec<(usize, u32)>,
     /// (index in `OUTPUTS`, value reference).
     pub outputs: Vec<(usize, u32)>,
-    /// Rig signals the FMU does not give.
+    /// Rig outputs the FMU does not give.
     pub missing: Vec<&'static str>,
-    /// The FMU's parameters by name.
-    parameters: HashMap<String, u32>,
+    /// Rig inputs the FMU does not take.
+    pub ignored_inputs: Vec<&'static str>,
+    /// The FMU's parameters by name: value reference and type.
+    parameters: HashMap<String, (u32, ParamType)>,
+}
+
+/// An FMU parameter's type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamType {
+    Real,
+    Integer,
+    Boolean,
+    String,
 }
 
 impl Mapping {
@@ -133,6 +144,9 @@ impl Mapping {
             .map(|o| o.1)
     }
     pub fn parameter_vr(&self, name: &str) -> Option<u32> {
+        self.parameters.get(name).map(|p| p.0)
+    }
+    pub fn parameter(&self, name: &str) -> Option<(u32, ParamType)> {
         self.parameters.get(name).copied()
     }
 }
@@ -143,6 +157,7 @@ pub fn mapping(
     import: &Fmi2Import,
     fmu: &str,
     map: &BTreeMap<String, String>,
+    own_params: &BTreeMap<String, f64>,
 ) -> Result<Mapping, PlantFmuError> {
     for key in map.keys() {
         let known = INPUTS.iter().any(|p| p.name == key) || OUTPUTS.iter().any(|p| p.name == key);
@@ -179,7 +194,17 @@ pub fn mapping(
             .variables
             .iter()
             .filter(|v| v.causality == Causality::Parameter)
-            .map(|v| (v.name.clone(), v.value_reference))
+            .map(|v| {
+                let ty = match v.elem {
+                    ScalarVariableElement::Real(_) => ParamType::Real,
+                    ScalarVariableElement::Integer(_) | ScalarVariableElement::Enumeration => {
+                        ParamType::Integer
+                    }
+                    ScalarVariableElement::Boolean(_) => ParamType::Boolean,
+                    ScalarVariableElement::String => ParamType::String,
+                };
+                (v.name.clone(), (v.value_reference, ty))
+            })
             .collect(),
         ..Mapping::default()
     };
@@ -243,11 +268,25 @@ pub fn mapping(
         }
         Ok(Some(v.value_reference))
     };
+    for (name, value) in own_params {
+        let whole = value.fract() == 0.0 && value.abs() <= f64::from(i32::MAX);
+        let fits = match m.parameter(name).map(|p| p.1) {
+            None => Err("not a parameter of the FMU (plant.fmu_params names it)".to_string()),
+            Some(ParamType::Real) => Ok(()),
+            Some(ParamType::Integer) if whole => Ok(()),
+            Some(ParamType::Boolean) if *value == 0.0 || *value == 1.0 => Ok(()),
+            Some(ParamType::String) => {
+                Err("a String parameter (plant.fmu_params sets numbers)".into())
+            }
+            Some(t) => Err(format!("a {t:?} parameter, and {value} is not one")),
+        };
+        fits.map_err(|reason| err(name, reason))?;
+    }
     for (i, p) in INPUTS.iter().enumerate() {
         let integer = p.what == crate::signals::Input::Gear;
         match find(p.name, p.unit, p.required, true, integer)? {
             Some(vr) => m.inputs.push((i, vr)),
-            None => m.missing.push(p.name),
+            None => m.ignored_inputs.push(p.name),
         }
     }
     for (i, p) in OUTPUTS.iter().enumerate() {

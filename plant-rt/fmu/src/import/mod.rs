@@ -24,6 +24,22 @@ use plant_rt::{
 
 pub use check::{Mapping, PlantFmuError};
 
+/// What an FMU lacks of the rig's plant interface (none for an FMU written
+/// by `rig fmu export`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Gaps {
+    /// Outputs it does not give: NaN in the trace (flags 0), metrics null.
+    pub missing: Vec<&'static str>,
+    /// Inputs it does not take.
+    pub ignored_inputs: Vec<&'static str>,
+}
+
+impl Gaps {
+    pub fn is_empty(&self) -> bool {
+        self.missing.is_empty() && self.ignored_inputs.is_empty()
+    }
+}
+
 use crate::params::{self, Value};
 use crate::signals::{Get, Set, OUTPUTS};
 
@@ -55,6 +71,8 @@ pub struct FmuPlant {
 pub struct FmuSource {
     pub path: PathBuf,
     pub map: BTreeMap<String, String>,
+    /// The FMU's own parameters to set.
+    pub params: BTreeMap<String, f64>,
 }
 
 impl FmuSource {
@@ -63,21 +81,22 @@ impl FmuSource {
         section.fmu.as_ref().map(|p| FmuSource {
             path: PathBuf::from(p),
             map: section.fmu_map.clone(),
+            params: section.fmu_params.clone(),
         })
     }
 }
 
 impl FmuPlant {
-    /// Opens, checks and initializes `source` in the scenario's start. The
-    /// warnings name the rig signals the FMU does not give (recorded NaN).
+    /// Opens, checks and initializes `source` in the scenario's start; also
+    /// the rig signals the FMU does not give (recorded NaN, flags 0).
     pub fn open(
         source: &FmuSource,
         params: &DrivelineParams,
         scenario: &DriveScenario,
-    ) -> Result<(FmuPlant, Vec<String>), PlantFmuError> {
+    ) -> Result<(FmuPlant, Gaps), PlantFmuError> {
         let name = source.path.display().to_string();
         let import = check::import(&source.path)?;
-        let m = check::mapping(&import, &name, &source.map)?;
+        let m = check::mapping(&import, &name, &source.map, &source.params)?;
         log_capture::install();
         let fail = |call: &str, e: fmi::fmi2::Fmi2Error| PlantFmuError::Call {
             fmu: name.clone(),
@@ -97,7 +116,7 @@ impl FmuPlant {
         instance
             .setup_experiment(None, 0.0, None)
             .map_err(|e| fail("fmi2SetupExperiment", e))?;
-        set_parameters(&mut instance, &m, params, scenario)
+        set_parameters(&mut instance, &m, params, scenario, &source.params)
             .map_err(|e| fail("fmi2Set* (parameters)", e))?;
         instance
             .enter_initialization_mode()
@@ -125,15 +144,6 @@ impl FmuPlant {
         instance
             .exit_initialization_mode()
             .map_err(|e| fail("fmi2ExitInitializationMode", e))?;
-        let warnings = if m.missing.is_empty() {
-            Vec::new()
-        } else {
-            vec![format!(
-                "plant FMU {name}: gives no {} (recorded as NaN; metrics on {} are null)",
-                m.missing.join(", "),
-                if m.missing.len() == 1 { "it" } else { "them" }
-            )]
-        };
         let outputs: Vec<(u32, Set)> = m
             .outputs
             .iter()
@@ -159,7 +169,10 @@ impl FmuPlant {
                 _import: import,
                 name,
             },
-            warnings,
+            Gaps {
+                missing: m.missing,
+                ignored_inputs: m.ignored_inputs,
+            },
         ))
     }
 
@@ -249,6 +262,36 @@ impl PlantModel for FmuPlant {
     }
 }
 
+/// The warning for what the FMU at `fmu` lacks: the outputs `missing`
+/// and the inputs `ignored` (either list may be empty, not both).
+pub fn gaps_warning<A: AsRef<str>, B: AsRef<str>>(
+    fmu: &str,
+    missing: &[A],
+    ignored: &[B],
+) -> String {
+    fn join<S: AsRef<str>>(v: &[S]) -> String {
+        v.iter()
+            .map(AsRef::as_ref)
+            .collect::<Vec<&str>>()
+            .join(", ")
+    }
+    let mut parts = Vec::new();
+    if !missing.is_empty() {
+        parts.push(format!(
+            "gives no {} (recorded as NaN, flags as 0; the metrics on {} are null)",
+            join(missing),
+            if missing.len() == 1 { "it" } else { "them" }
+        ));
+    }
+    if !ignored.is_empty() {
+        parts.push(format!(
+            "takes no {} input (the scenario's value does not reach it)",
+            join(ignored)
+        ));
+    }
+    format!("the plant FMU {fmu} {}", parts.join("; it "))
+}
+
 /// Every output NaN: what a model that gives nothing reports.
 fn nan_outputs() -> ModelOutputs {
     let mut o = ModelOutputs::default();
@@ -266,6 +309,7 @@ fn set_parameters(
     m: &Mapping,
     params: &DrivelineParams,
     scenario: &DriveScenario,
+    own: &BTreeMap<String, f64>,
 ) -> Result<(), fmi::fmi2::Fmi2Error> {
     for p in params::flatten(params) {
         let Some(vr) = m.parameter_vr(&p.name) else {
@@ -287,6 +331,21 @@ fn set_parameters(
         instance.set_boolean(&[given], &[i32::from(scenario.initial_speed_mps.is_some())])?;
         if let Some(v) = scenario.initial_speed_mps {
             instance.set_real(&[speed], &[v])?;
+        }
+    }
+    for (name, value) in own {
+        let Some((vr, ty)) = m.parameter(name) else {
+            continue; // checked in `check::mapping`
+        };
+        match ty {
+            check::ParamType::Real => instance.set_real(&[vr], &[*value]).map(|_| ())?,
+            check::ParamType::Integer => {
+                instance.set_integer(&[vr], &[*value as i32]).map(|_| ())?
+            }
+            check::ParamType::Boolean => {
+                instance.set_boolean(&[vr], &[*value as i32]).map(|_| ())?
+            }
+            check::ParamType::String => {}
         }
     }
     Ok(())
