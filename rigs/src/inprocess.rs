@@ -12,7 +12,8 @@ use hil_core::schedule::Arrival;
 use hil_core::system::{Message, System, Transport};
 use hil_core::topology::{TaskId, Topology};
 use plant_fmu::import::FmuSource;
-use plant_fmu::AnyPlant;
+/// The plant model of a run's system (the rig's driveline or an FMU).
+pub use plant_fmu::AnyPlant;
 use plant_rt::PlantTask;
 
 use crate::spec::RunSpec;

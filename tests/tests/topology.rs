@@ -23,7 +23,7 @@ const SESSION: u64 = 42;
 
 /// The plant, recording every state it publishes.
 struct Recorded {
-    plant: plant_rt::PlantTask,
+    plant: plant_rt::PlantTask<rigs::inprocess::AnyPlant>,
     states: Arc<Mutex<Vec<PlantState>>>,
 }
 
