@@ -62,7 +62,10 @@ fn point_mass() -> &'static Path {
                     "modelDescription.xml",
                     std::fs::read(src.join("point_mass.xml")).unwrap(),
                 ),
-                ("binaries/linux64/point_mass.so", std::fs::read(&so).unwrap()),
+                (
+                    "binaries/linux64/point_mass.so",
+                    std::fs::read(&so).unwrap(),
+                ),
             ],
         );
         fmu
@@ -91,7 +94,11 @@ fn write_zip(path: &Path, files: &[(&str, Vec<u8>)]) {
 }
 
 /// `src`'s files, each passed through `edit` (None drops it), as `name`.
-fn rezip(src: &Path, name: &str, edit: impl Fn(&str, Vec<u8>) -> Option<(String, Vec<u8>)>) -> PathBuf {
+fn rezip(
+    src: &Path,
+    name: &str,
+    edit: impl Fn(&str, Vec<u8>) -> Option<(String, Vec<u8>)>,
+) -> PathBuf {
     let mut z = zip::ZipArchive::new(std::fs::File::open(src).unwrap()).unwrap();
     let mut files = Vec::new();
     for i in 0..z.len() {
@@ -165,8 +172,13 @@ fn fmpy_validates_the_exported_fmu_and_reproduces_the_rigs_trace() {
     for signal in ["vehicle_accel", "clutch_slip_speed"] {
         // simulate_fmu interpolates the recorded inputs at its own
         // communication times: equal within 1e-9 of the signal's range.
-        let rel = r["simulate_fmu"][signal]["max_rel_to_range"].as_f64().unwrap();
-        assert!(rel <= 1e-9, "{signal}: simulate_fmu differs by {rel} of its range: {r}");
+        let rel = r["simulate_fmu"][signal]["max_rel_to_range"]
+            .as_f64()
+            .unwrap();
+        assert!(
+            rel <= 1e-9,
+            "{signal}: simulate_fmu differs by {rel} of its range: {r}"
+        );
         // Each tick's inputs set exactly: the rig's bits.
         assert_eq!(
             r["exact_inputs"][signal]["bit_equal_samples"], 10000,
@@ -186,7 +198,11 @@ fn the_exported_fmu_as_the_plant_gives_the_builtin_plants_run() {
             .run();
         fmu.assert_completed();
         assert_eq!(fmu.metrics(), builtin.metrics(), "{mode}: metrics");
-        assert_eq!(fmu.summary()["warnings"], builtin.summary()["warnings"], "{mode}");
+        assert_eq!(
+            fmu.summary()["warnings"],
+            builtin.summary()["warnings"],
+            "{mode}"
+        );
         for csv in ["plant_1khz.csv", "controller_100hz.csv"] {
             let a = std::fs::read(builtin.out.join(csv)).unwrap();
             let b = std::fs::read(fmu.out.join(csv)).unwrap();
@@ -219,11 +235,24 @@ fn a_foreign_fmu_runs_mapped_with_its_gaps_named_and_their_metrics_null() {
         .find(|w| w["kind"] == "plant-signals-missing")
         .unwrap_or_else(|| panic!("no plant-signals-missing warning: {}", s["warnings"]));
     let detail = warning["detail"].as_str().unwrap();
-    for gap in ["clutch_work", "clutch_slip_speed", "clutch_stuck", "road_gradient", "gear"] {
+    for gap in [
+        "clutch_work",
+        "clutch_slip_speed",
+        "clutch_stuck",
+        "road_gradient",
+        "gear",
+    ] {
         assert!(detail.contains(gap), "{gap} not named: {detail}");
     }
     let m = out.metrics();
-    for null in ["clutch_work_j", "clutch_slip_rad", "max_slip_speed_rad_s", "lockup_time_s", "final_slip_rad_s", "engine_flare_rad_s"] {
+    for null in [
+        "clutch_work_j",
+        "clutch_slip_rad",
+        "max_slip_speed_rad_s",
+        "lockup_time_s",
+        "final_slip_rad_s",
+        "engine_flare_rad_s",
+    ] {
         assert!(m[null].is_null(), "{null} should be null: {}", m[null]);
     }
     // What the point mass does give is measured: the car accelerates.
@@ -246,7 +275,11 @@ fn a_step_that_fails_mid_run_ends_it_with_a_fault_and_the_trace_up_to_it() {
         let s = out.summary();
         assert_eq!(s["outcome"], "failed", "{mode}");
         let faults = s["faults"].as_array().unwrap();
-        assert_eq!(faults.len(), 1, "{mode}: one fault, the model's: {faults:?}");
+        assert_eq!(
+            faults.len(),
+            1,
+            "{mode}: one fault, the model's: {faults:?}"
+        );
         let f = &faults[0];
         assert_eq!(f["kind"], "model-failed", "{mode}");
         assert_eq!(f["process"], "plant");
@@ -269,10 +302,22 @@ fn a_step_that_fails_mid_run_ends_it_with_a_fault_and_the_trace_up_to_it() {
 /// `rig run tip-in --set plant.fmu=… [sets]`: exit 2 and one line naming
 /// the FMU (or the key) and the reason, before anything runs.
 fn refused(fmu: &Path, sets: &[&str], says: &[&str]) {
-    let out_dir = fixtures_dir().join(format!("refused-{}", fmu.file_stem().unwrap().to_string_lossy()));
+    let out_dir = fixtures_dir().join(format!(
+        "refused-{}",
+        fmu.file_stem().unwrap().to_string_lossy()
+    ));
     let out = out_dir.display().to_string();
     let set = fmu_set(fmu);
-    let mut args = vec!["run", "tip-in", "--mode", "inprocess", "--out", &out, "--set", &set];
+    let mut args = vec![
+        "run",
+        "tip-in",
+        "--mode",
+        "inprocess",
+        "--out",
+        &out,
+        "--set",
+        &set,
+    ];
     for s in sets {
         args.extend(["--set", s]);
     }
@@ -292,14 +337,24 @@ fn a_bad_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
     let text = dir.join("not-a-zip.fmu");
     std::fs::write(&text, "this is not an FMU").unwrap();
     refused(&text, &[], &["not-a-zip.fmu", "not an FMU"]);
-    refused(&dir.join("absent.fmu"), &[], &["absent.fmu", "no such file"]);
+    refused(
+        &dir.join("absent.fmu"),
+        &[],
+        &["absent.fmu", "no such file"],
+    );
 
     let no_description = rezip(exported(), "no-description.fmu", |n, b| {
         (n != "modelDescription.xml").then(|| (n.to_string(), b))
     });
-    refused(&no_description, &[], &["no-description.fmu", "modelDescription.xml"]);
+    refused(
+        &no_description,
+        &[],
+        &["no-description.fmu", "modelDescription.xml"],
+    );
 
-    let fmi1 = with_description("fmi1.fmu", |x| x.replace(r#"fmiVersion="2.0""#, r#"fmiVersion="1.0""#));
+    let fmi1 = with_description("fmi1.fmu", |x| {
+        x.replace(r#"fmiVersion="2.0""#, r#"fmiVersion="1.0""#)
+    });
     refused(&fmi1, &[], &["fmi1.fmu", "FMI 1.0 is not supported"]);
 
     let me_only = with_description("me-only.fmu", |x| {
@@ -317,7 +372,16 @@ fn a_bad_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
             None => (n.to_string(), b),
         })
     });
-    refused(&windows, &[], &["win64.fmu", "no binary for this platform", "binaries/linux64/clutch_driveline.so", "win64"]);
+    refused(
+        &windows,
+        &[],
+        &[
+            "win64.fmu",
+            "no binary for this platform",
+            "binaries/linux64/clutch_driveline.so",
+            "win64",
+        ],
+    );
 
     refused(
         exported(),
@@ -342,7 +406,15 @@ fn a_bad_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
                 .then(|| line.replace(r#"unit="rad/s""#, r#"unit="rpm""#))
         })
     });
-    refused(&rpm, &[], &["rpm.fmu", "variable engine_speed", r#"unit "rpm" does not fit engine_speed"#]);
+    refused(
+        &rpm,
+        &[],
+        &[
+            "rpm.fmu",
+            "variable engine_speed",
+            r#"unit "rpm" does not fit engine_speed"#,
+        ],
+    );
 
     // An input mapped onto an output: the causality is named.
     refused(

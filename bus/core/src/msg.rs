@@ -937,13 +937,30 @@ mod tests {
                 header: hdr(),
                 ..Default::default()
             };
-            p.vehicle_accel_mps2 = bad;
+            p.engine_speed_rad_s = bad;
             assert_eq!(
                 p.validate(S),
                 Err(RejectReason::NonFinite {
-                    field: "vehicle_accel_mps2"
+                    field: "engine_speed_rad_s"
                 })
             );
+            // A field a plant model may not give: NaN is "not provided",
+            // an infinity still garbage.
+            let mut p = PlantState {
+                header: hdr(),
+                ..Default::default()
+            };
+            p.vehicle_accel_mps2 = bad;
+            if bad.is_nan() {
+                assert_eq!(p.validate(S), Ok(()));
+            } else {
+                assert_eq!(
+                    p.validate(S),
+                    Err(RejectReason::NonFinite {
+                        field: "vehicle_accel_mps2"
+                    })
+                );
+            }
 
             let c = ClutchCommand {
                 header: hdr(),

@@ -10,6 +10,9 @@ use plant_rt::{
 use crate::import::{FmuPlant, FmuSource, Gaps, PlantFmuError};
 
 /// The plant's model.
+// The built-in driveline stays inline (one per process; its tick chases no
+// pointer); the FMU's handle is boxed.
+#[allow(clippy::large_enum_variant)]
 pub enum AnyPlant {
     Native(NativeDriveline),
     Fmu(Box<FmuPlant>),

@@ -485,6 +485,33 @@ pub fn list() -> anyhow::Result<ExitCode> {
     for (name, keys, what) in controller_rt::RIG_ADDITIONS {
         println!("  {name:<24} {what} [{keys}]");
     }
+    println!("\nPlant models ([plant] in a scenario, or --set plant.fmu=PATH):");
+    println!(
+        "  {:<24} the paper's section 2 driveline, Table 3 parameters (the default)",
+        "built-in"
+    );
+    println!("  {:<24} an FMI 2.0 co-simulation FMU stepped one tick per fmi2DoStep; `rig fmu export` writes the built-in one as an FMU", "fmu = \"PATH\"");
+    let names = |ports: &mut dyn Iterator<Item = (&'static str, bool)>| {
+        ports
+            .map(|(n, required)| {
+                if required {
+                    format!("{n} (required)")
+                } else {
+                    n.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    use plant_fmu::signals::{INPUTS, OUTPUTS};
+    println!(
+        "  FMU inputs  ([plant.fmu_map] keys): {}",
+        names(&mut INPUTS.iter().map(|p| (p.name, p.required)))
+    );
+    println!(
+        "  FMU outputs ([plant.fmu_map] keys): {}",
+        names(&mut OUTPUTS.iter().map(|p| (p.name, p.required)))
+    );
     println!("\nParameters (--set KEY=VALUE; driveline keys with or without the params. prefix):");
     // Every line indented by two spaces (blank lines of the defaults dropped).
     let indented = |text: &str| {
