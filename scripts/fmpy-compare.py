@@ -64,29 +64,38 @@ def compare(fmu_signals, data, col):
 
 
 def exact_inputs(fmu, t, demand, clamp, gradient, gear):
-    """The same FMU through fmpy's FMU2Slave, each tick's recorded inputs set
-    exactly (simulate_fmu interpolates them at its own communication times),
-    the outputs read before the step as the rig records them."""
+    """The same FMU through fmpy's FMU2Slave / FMU3Slave, each tick's
+    recorded inputs set exactly (simulate_fmu interpolates them at its own
+    communication times), the outputs read before the step as the rig
+    records them."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
     md = read_model_description(fmu)
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="check")
-    slave.instantiate()
-    slave.setupExperiment(startTime=0.0)
-    slave.enterInitializationMode()
-    slave.setReal([vr["engine_torque_demand"], vr["clamp_force"], vr["road_gradient"]],
-                  [demand[0], clamp[0], gradient[0]])
-    slave.setInteger([vr["gear"]], [int(gear)])
+    args = dict(guid=md.guid, unzipDirectory=extract(fmu),
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="check")
+    inputs = [vr["engine_torque_demand"], vr["clamp_force"], vr["road_gradient"]]
+    refs = [vr[n] for n in SIGNALS]
+    if md.fmiVersion.startswith("3"):
+        from fmpy.fmi3 import FMU3Slave
+        slave = FMU3Slave(**args)
+        slave.instantiate()
+        slave.enterInitializationMode(startTime=0.0)
+        set_real, get_real, set_int = slave.setFloat64, slave.getFloat64, slave.setInt32
+    else:
+        from fmpy.fmi2 import FMU2Slave
+        slave = FMU2Slave(**args)
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        set_real, get_real, set_int = slave.setReal, slave.getReal, slave.setInteger
+    set_real(inputs, [demand[0], clamp[0], gradient[0]])
+    set_int([vr["gear"]], [int(gear)])
     slave.exitInitializationMode()
     out = {n: [] for n in SIGNALS}
-    refs = [vr[n] for n in SIGNALS]
     h = t[1] - t[0]
     for k in range(len(t)):
-        slave.setReal([vr["engine_torque_demand"], vr["clamp_force"], vr["road_gradient"]],
-                      [demand[k], clamp[k], gradient[k]])
-        for n, v in zip(SIGNALS, slave.getReal(refs)):
+        set_real(inputs, [demand[k], clamp[k], gradient[k]])
+        for n, v in zip(SIGNALS, get_real(refs)):
             out[n].append(v)
         slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
     slave.terminate()

@@ -12,18 +12,28 @@ use std::sync::OnceLock;
 use clutch_hil_tests::{repo, rig, RigRun};
 use serde_json::Value;
 
-/// The exported driveline FMU (written once for all tests).
+/// The exported driveline FMU, FMI 2.0 (written once for all tests).
 fn exported() -> &'static Path {
     static FMU: OnceLock<PathBuf> = OnceLock::new();
-    FMU.get_or_init(|| {
-        let dir = fixtures_dir();
-        let fmu = dir.join("driveline.fmu");
-        let out = fmu.display().to_string();
-        let (code, stdout, stderr) = rig(&["fmu", "export", "--out", &out]);
-        assert_eq!(code, 0, "rig fmu export: {stdout}{stderr}");
-        assert!(stdout.contains("FMI 2.0 co-simulation"), "{stdout}");
-        fmu
-    })
+    FMU.get_or_init(|| export("2"))
+}
+
+/// The same, FMI 3.0.
+fn exported_fmi3() -> &'static Path {
+    static FMU: OnceLock<PathBuf> = OnceLock::new();
+    FMU.get_or_init(|| export("3"))
+}
+
+fn export(fmi: &str) -> PathBuf {
+    let fmu = fixtures_dir().join(format!("driveline-fmi{fmi}.fmu"));
+    let out = fmu.display().to_string();
+    let (code, stdout, stderr) = rig(&["fmu", "export", "--fmi", fmi, "--out", &out]);
+    assert_eq!(code, 0, "rig fmu export: {stdout}{stderr}");
+    assert!(
+        stdout.contains(&format!("FMI {fmi}.0 co-simulation")),
+        "{stdout}"
+    );
+    fmu
 }
 
 /// A folder that lives as long as the test process (the FMUs in it are
@@ -157,33 +167,43 @@ fn fmu_set(fmu: &Path) -> String {
 }
 
 #[test]
-fn fmpy_validates_the_exported_fmu_and_reproduces_the_rigs_trace() {
+fn fmpy_validates_the_exported_fmus_and_reproduces_the_rigs_trace() {
     let run = RigRun::new("tip-in", "inprocess").arg("--csv").run();
     run.assert_completed();
     let csv = run.out.join("plant_1khz.csv");
-    let out = fmpy(&[
-        repo().join("scripts/fmpy-compare.py").to_str().unwrap(),
-        exported().to_str().unwrap(),
-        csv.to_str().unwrap(),
-    ]);
-    let r: Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
-    assert_eq!(r["problems"], serde_json::json!([]), "fmpy validate: {r}");
-    assert_eq!(r["samples"], serde_json::json!([10000, 10000]), "{r}");
-    for signal in ["vehicle_accel", "clutch_slip_speed"] {
-        // simulate_fmu interpolates the recorded inputs at its own
-        // communication times: equal within 1e-9 of the signal's range.
-        let rel = r["simulate_fmu"][signal]["max_rel_to_range"]
-            .as_f64()
-            .unwrap();
-        assert!(
-            rel <= 1e-9,
-            "{signal}: simulate_fmu differs by {rel} of its range: {r}"
-        );
-        // Each tick's inputs set exactly: the rig's bits.
+    for fmu in [exported(), exported_fmi3()] {
+        let out = fmpy(&[
+            repo().join("scripts/fmpy-compare.py").to_str().unwrap(),
+            fmu.to_str().unwrap(),
+            csv.to_str().unwrap(),
+        ]);
+        let r: Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
         assert_eq!(
-            r["exact_inputs"][signal]["bit_equal_samples"], 10000,
-            "{signal}: {r}"
+            r["problems"],
+            serde_json::json!([]),
+            "{fmu:?}: fmpy validate: {r}"
         );
+        assert_eq!(
+            r["samples"],
+            serde_json::json!([10000, 10000]),
+            "{fmu:?}: {r}"
+        );
+        for signal in ["vehicle_accel", "clutch_slip_speed"] {
+            // simulate_fmu interpolates the recorded inputs at its own
+            // communication times: equal within 1e-9 of the signal's range.
+            let rel = r["simulate_fmu"][signal]["max_rel_to_range"]
+                .as_f64()
+                .unwrap();
+            assert!(
+                rel <= 1e-9,
+                "{fmu:?}: {signal}: simulate_fmu differs by {rel} of its range: {r}"
+            );
+            // Each tick's inputs set exactly: the rig's bits.
+            assert_eq!(
+                r["exact_inputs"][signal]["bit_equal_samples"], 10000,
+                "{fmu:?}: {signal}: {r}"
+            );
+        }
     }
 }
 
@@ -386,7 +406,7 @@ fn a_bad_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
     refused(
         exported(),
         &["plant.fmu_map.vehicle_accel=car.a"],
-        &["driveline.fmu", "variable car.a", "not in the FMU"],
+        &["driveline-fmi2.fmu", "variable car.a", "not in the FMU"],
     );
     refused(
         exported(),

@@ -36,7 +36,13 @@ fn bench(c: &mut Criterion) {
     let exe = std::env::current_exe().unwrap();
     let binary = plant_fmu::export::find_binary(&exe)
         .expect("libclutch_driveline.so beside the bench (cargo build --release -p driveline-fmu)");
-    plant_fmu::export::write_fmu(&fmu, &binary, "2026-01-01T00:00:00Z").unwrap();
+    plant_fmu::export::write_fmu(
+        &fmu,
+        &binary,
+        plant_fmu::export::FmiVersion::V2,
+        "2026-01-01T00:00:00Z",
+    )
+    .unwrap();
     let source = FmuSource {
         path: fmu,
         map: Default::default(),

@@ -1,4 +1,4 @@
-//! `rig fmu export`: the driveline as an FMI 2.0 co-simulation FMU, for the
+//! `rig fmu export`: the driveline as an FMI 2.0 or 3.0 co-simulation FMU, for the
 //! users' own tools (plant-rt/fmu). The model is the one `rig run` steps.
 
 use std::path::PathBuf;
@@ -25,8 +25,8 @@ pub struct ExportFmuArgs {
     /// The .fmu file to write.
     #[arg(long)]
     pub out: PathBuf,
-    /// FMI version (2.0 co-simulation: what importers accept most widely).
-    #[arg(long, default_value = "2", value_parser = ["2"])]
+    /// FMI version: 2 (2.0 co-simulation, what importers accept most widely) or 3 (3.0 co-simulation).
+    #[arg(long, default_value = "2", value_parser = ["2", "3"])]
     pub fmi: String,
     /// The FMU's binary (default: libclutch_driveline.so beside this rig).
     #[arg(long)]
@@ -40,7 +40,7 @@ pub fn fmu(a: FmuArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn export(a: ExportFmuArgs) -> anyhow::Result<ExitCode> {
-    use plant_fmu::export::{find_binary, write_fmu};
+    use plant_fmu::export::{find_binary, write_fmu, FmiVersion};
     if a.out.extension().is_none_or(|e| e != "fmu") {
         return Err(bad(format!(
             "--out {}: an FMU's file name ends in .fmu",
@@ -61,13 +61,19 @@ fn export(a: ExportFmuArgs) -> anyhow::Result<ExitCode> {
         &stamp[11..13],
         &stamp[13..15]
     );
-    let done = write_fmu(&a.out, &binary, &iso).map_err(|e| match e {
+    let version = if a.fmi == "3" {
+        FmiVersion::V3
+    } else {
+        FmiVersion::V2
+    };
+    let done = write_fmu(&a.out, &binary, version, &iso).map_err(|e| match e {
         plant_fmu::export::ExportError::NoBinary { .. } => bad(e),
         other => anyhow::Error::new(other),
     })?;
     println!(
-        "wrote {} (FMI 2.0 co-simulation, {} variables, GUID {}, {} kB)",
+        "wrote {} (FMI {}.0 co-simulation, {} variables, GUID {}, {} kB)",
         a.out.display(),
+        a.fmi,
         done.variables,
         done.guid,
         done.bytes.div_ceil(1024)

@@ -25,24 +25,11 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// The FMI 2.0 model description of `vars`.
-pub fn fmi2(vars: &[Variable], about: &About) -> String {
-    let mut x = String::new();
-    let w = &mut x;
-    let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        w,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="clutch_hil.Driveline" guid="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
-        guid(vars),
-        esc("Nonlinear dry-clutch driveline of a 1.6 L car (Badrikouhi & Mashadi, section 2; Table 3 parameters): engine envelope, reset-integrator clutch, two-stage damper, gearbox, driveshaft with backlash, Pacejka tire, vehicle. Fixed step: sim.tick_s per tick (RK4 at sim.step_s inside)."),
-        env!("CARGO_PKG_VERSION"),
-        env!("CARGO_PKG_VERSION"),
-        about.generated_utc,
-    );
-    let _ = writeln!(
-        w,
-        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
-    );
+/// What the model is, for both descriptions.
+const DESCRIPTION: &str = "Nonlinear dry-clutch driveline of a 1.6 L car (Badrikouhi & Mashadi, section 2; Table 3 parameters): engine envelope, reset-integrator clutch, two-stage damper, gearbox, driveshaft with backlash, Pacejka tire, vehicle. Fixed step: sim.tick_s per tick (RK4 at sim.step_s inside).";
+
+/// `<UnitDefinitions>` (the same element in FMI 2.0 and 3.0).
+fn unit_definitions(w: &mut String, vars: &[Variable]) {
     let _ = writeln!(w, "  <UnitDefinitions>");
     for u in units(vars) {
         let ([kg, m, s, rad], factor) = base_unit(u).expect("every unit used has base units");
@@ -62,12 +49,38 @@ pub fn fmi2(vars: &[Variable], about: &About) -> String {
         );
     }
     let _ = writeln!(w, "  </UnitDefinitions>");
+}
+
+/// `<LogCategories>`.
+fn log_categories(w: &mut String) {
     let _ = writeln!(w, "  <LogCategories>");
     let _ = writeln!(
         w,
         r#"    <Category name="logStatusError" description="a refused call or a failed step"/>"#
     );
     let _ = writeln!(w, "  </LogCategories>");
+}
+
+/// The FMI 2.0 model description of `vars`.
+pub fn fmi2(vars: &[Variable], about: &About) -> String {
+    let mut x = String::new();
+    let w = &mut x;
+    let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        w,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="clutch_hil.Driveline" guid="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
+        guid(vars),
+        esc(DESCRIPTION),
+        env!("CARGO_PKG_VERSION"),
+        env!("CARGO_PKG_VERSION"),
+        about.generated_utc,
+    );
+    let _ = writeln!(
+        w,
+        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
+    );
+    unit_definitions(w, vars);
+    log_categories(w);
     let _ = writeln!(
         w,
         r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="{}"/>"#,
@@ -121,6 +134,89 @@ pub fn fmi2(vars: &[Variable], about: &About) -> String {
         let _ = writeln!(w, r#"      <Unknown index="{}"/>"#, i + 1);
     }
     let _ = writeln!(w, "    </InitialUnknowns>");
+    let _ = writeln!(w, "  </ModelStructure>");
+    let _ = writeln!(w, "</fmiModelDescription>");
+    x
+}
+
+/// The FMI 3.0 model description of `vars` (co-simulation; value
+/// reference 0 is the independent variable `time`).
+pub fn fmi3(vars: &[Variable], about: &About) -> String {
+    let mut x = String::new();
+    let w = &mut x;
+    let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        w,
+        r#"<fmiModelDescription fmiVersion="3.0" modelName="clutch_hil.Driveline" instantiationToken="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
+        guid(vars),
+        esc(DESCRIPTION),
+        env!("CARGO_PKG_VERSION"),
+        env!("CARGO_PKG_VERSION"),
+        about.generated_utc,
+    );
+    let _ = writeln!(
+        w,
+        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" fixedInternalStepSize="{}" canGetAndSetFMUState="true" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" canBeInstantiatedOnlyOncePerProcess="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false"/>"#,
+        super::variables::real(about.tick_s)
+    );
+    unit_definitions(w, vars);
+    log_categories(w);
+    let _ = writeln!(
+        w,
+        r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="{}"/>"#,
+        super::variables::real(about.tick_s)
+    );
+    let _ = writeln!(w, "  <ModelVariables>");
+    let _ = writeln!(
+        w,
+        r#"    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" description="simulated time" unit="s"/>"#
+    );
+    for v in vars {
+        let (causality, variability) = match (v.causality, v.ty) {
+            (Causality::Input, Type::Real) => ("input", "continuous"),
+            (Causality::Input, _) => ("input", "discrete"),
+            (Causality::Output, _) => ("output", "continuous"),
+            (Causality::Parameter, _) => ("parameter", "fixed"),
+        };
+        let ty = match v.ty {
+            Type::Real => "Float64",
+            Type::Integer => "Int32",
+            Type::Boolean => "Boolean",
+            Type::String => "String",
+        };
+        let _ = write!(
+            w,
+            r#"    <{ty} name="{}" valueReference="{}" description="{}" causality="{causality}" variability="{variability}""#,
+            esc(&v.name),
+            v.vr,
+            esc(&v.description)
+        );
+        if v.causality == Causality::Output {
+            let _ = write!(w, r#" initial="calculated""#);
+        }
+        if let Some(u) = v.unit {
+            let _ = write!(w, r#" unit="{}""#, esc(u));
+        }
+        match (&v.start, v.ty) {
+            (Some(s), Type::String) => {
+                let _ = writeln!(w, ">\n      <Start value=\"{}\"/>\n    </{ty}>", esc(s));
+            }
+            (Some(s), _) => {
+                let _ = writeln!(w, r#" start="{}"/>"#, esc(s));
+            }
+            (None, _) => {
+                let _ = writeln!(w, "/>");
+            }
+        }
+    }
+    let _ = writeln!(w, "  </ModelVariables>");
+    let _ = writeln!(w, "  <ModelStructure>");
+    for v in vars.iter().filter(|v| v.causality == Causality::Output) {
+        let _ = writeln!(w, r#"    <Output valueReference="{}"/>"#, v.vr);
+    }
+    for v in vars.iter().filter(|v| v.causality == Causality::Output) {
+        let _ = writeln!(w, r#"    <InitialUnknown valueReference="{}"/>"#, v.vr);
+    }
     let _ = writeln!(w, "  </ModelStructure>");
     let _ = writeln!(w, "</fmiModelDescription>");
     x

@@ -39,6 +39,8 @@ pub struct Instance {
     initial_speed_mps: f64,
     /// `INPUTS` in order: demand [Nm], clamp force [N], gradient [rad], gear.
     inputs: [f64; 4],
+    /// Simulated time at the start [s] (the experiment's start time).
+    start_s: f64,
     phase: Phase,
     running: Option<Running>,
 }
@@ -76,6 +78,7 @@ impl Instance {
             initial_speed_given: false,
             initial_speed_mps: 10.0,
             inputs,
+            start_s: 0.0,
             phase: Phase::Instantiated,
             running: None,
         }
@@ -88,6 +91,26 @@ impl Instance {
 
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// The experiment's start time [s]: the plant starts there in its
+    /// equilibrium (the model itself has no clock; it counts ticks).
+    pub fn start_at(&mut self, start_s: f64) -> Result<(), Refusal> {
+        self.expect(&[Phase::Instantiated], "setting the start time")?;
+        if !start_s.is_finite() {
+            return Err(format!("startTime must be finite, got {start_s}"));
+        }
+        self.start_s = start_s;
+        Ok(())
+    }
+
+    /// Simulated time now [s]: the start plus the ticks stepped.
+    pub fn time_s(&self) -> f64 {
+        self.start_s
+            + self
+                .running
+                .as_ref()
+                .map_or(0.0, |r| r.tick as f64 * r.tick_s)
     }
 
     pub fn enter_initialization(&mut self) -> Result<(), Refusal> {
@@ -337,8 +360,16 @@ impl Instance {
 
     /// Integrates `[t, t + h]`: `h` must be a whole number of `sim.tick_s`
     /// ticks (the plant's fixed step), inputs held.
-    pub fn do_step(&mut self, _t: f64, h: f64) -> Result<(), Refusal> {
-        self.expect(&[Phase::Stepping], "fmi2DoStep")?;
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), Refusal> {
+        self.expect(&[Phase::Stepping], "doStep")?;
+        let r = self.step_over(t, h);
+        if r.is_err() {
+            self.phase = Phase::Failed;
+        }
+        r
+    }
+
+    fn step_over(&mut self, _t: f64, h: f64) -> Result<(), Refusal> {
         let u = self.model_inputs();
         let r = self.running()?;
         if r.gear != u.gear {
@@ -359,11 +390,6 @@ impl Instance {
         }
         r.now = None;
         Ok(())
-    }
-
-    /// Marks the instance failed (after a refused step).
-    pub fn fail(&mut self) {
-        self.phase = Phase::Failed;
     }
 }
 
@@ -426,20 +452,20 @@ mod tests {
         assert!(fmu.do_step(0.0, 1e-3).is_err());
         fmu.enter_initialization().unwrap();
         fmu.exit_initialization().unwrap();
-        assert!(fmu
-            .do_step(0.0, 1.5e-3)
-            .unwrap_err()
-            .contains("whole number"));
         fmu.do_step(0.0, 10e-3).unwrap();
+        assert_eq!(fmu.time_s(), 10e-3);
         assert!(fmu.set_real(vr("clutch.mu_slip"), 0.3).is_err());
-        assert!(fmu
-            .set_integer(vr("gear"), 3)
-            .unwrap_err()
-            .contains("initialization"));
-        assert!(fmu
-            .set_real(vr("vehicle_accel"), 1.0)
-            .unwrap_err()
-            .contains("output"));
+        // The gear may be set again, not changed.
+        fmu.set_integer(vr("gear"), 2).unwrap();
+        let e = fmu.set_integer(vr("gear"), 3).unwrap_err();
+        assert!(e.contains("initialization"), "{e}");
+        let e = fmu.set_real(vr("vehicle_accel"), 1.0).unwrap_err();
+        assert!(e.contains("output"), "{e}");
+        // A step of no whole number of ticks is refused, and ends the instance.
+        let e = fmu.do_step(0.01, 1.5e-3).unwrap_err();
+        assert!(e.contains("whole number"), "{e}");
+        assert_eq!(fmu.phase(), Phase::Failed);
+        assert!(fmu.do_step(0.01, 1e-3).is_err());
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! Export: the driveline as an FMI 2.0 co-simulation FMU (`rig fmu export`).
+//! Export: the driveline as an FMI 2.0 or 3.0 co-simulation FMU (`rig fmu
+//! export`). One binary serves both (its fmi2* and fmi3* functions).
 //! The model and its life cycle are [`instance::Instance`]; the C ABI that
 //! exposes it is the `driveline-fmu` cdylib (plant-rt/fmu/cdylib); this
 //! module writes the archive around that binary.
@@ -36,6 +37,25 @@ pub fn find_binary(exe: &Path) -> Result<PathBuf, ExportError> {
         })
 }
 
+/// The FMI version of an export.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FmiVersion {
+    /// FMI 2.0 co-simulation: what importers accept most widely.
+    V2,
+    /// FMI 3.0 co-simulation.
+    V3,
+}
+
+impl FmiVersion {
+    /// Where the binary goes in the archive.
+    fn binary_in_archive(self) -> String {
+        match self {
+            FmiVersion::V2 => format!("binaries/linux64/{MODEL_IDENTIFIER}.so"),
+            FmiVersion::V3 => format!("binaries/x86_64-linux/{MODEL_IDENTIFIER}.so"),
+        }
+    }
+}
+
 /// What was written.
 #[derive(Debug, Clone)]
 pub struct Exported {
@@ -46,7 +66,12 @@ pub struct Exported {
 
 /// Writes the FMU to `out` (through a temporary file, so a failed export
 /// leaves no partial FMU): the model description and `binary`.
-pub fn write_fmu(out: &Path, binary: &Path, generated_utc: &str) -> Result<Exported, ExportError> {
+pub fn write_fmu(
+    out: &Path,
+    binary: &Path,
+    version: FmiVersion,
+    generated_utc: &str,
+) -> Result<Exported, ExportError> {
     let io = |path: &Path| {
         let path = path.display().to_string();
         move |e: std::io::Error| ExportError::Io {
@@ -56,13 +81,14 @@ pub fn write_fmu(out: &Path, binary: &Path, generated_utc: &str) -> Result<Expor
     };
     let defaults = plant_rt::DrivelineParams::default();
     let vars = variables::variables(&defaults);
-    let xml = description::fmi2(
-        &vars,
-        &description::About {
-            generated_utc: generated_utc.to_string(),
-            tick_s: defaults.sim.tick_s,
-        },
-    );
+    let about = description::About {
+        generated_utc: generated_utc.to_string(),
+        tick_s: defaults.sim.tick_s,
+    };
+    let xml = match version {
+        FmiVersion::V2 => description::fmi2(&vars, &about),
+        FmiVersion::V3 => description::fmi3(&vars, &about),
+    };
     let so = std::fs::read(binary).map_err(io(binary))?;
     let tmp = out.with_extension("fmu.partial");
     let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
@@ -75,7 +101,7 @@ pub fn write_fmu(out: &Path, binary: &Path, generated_utc: &str) -> Result<Expor
     };
     zip.start_file("modelDescription.xml", opts).map_err(zerr)?;
     zip.write_all(xml.as_bytes()).map_err(io(&tmp))?;
-    zip.start_file(format!("binaries/linux64/{MODEL_IDENTIFIER}.so"), opts)
+    zip.start_file(version.binary_in_archive(), opts)
         .map_err(zerr)?;
     zip.write_all(&so).map_err(io(&tmp))?;
     zip.finish().map_err(zerr)?;
