@@ -443,3 +443,53 @@ fn a_bad_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
         &["variable vehicle_accel", "causality Output"],
     );
 }
+
+/// fmpy drives the FMU with the actuator inside: a clamp-force command
+/// released from N_0 to 0 at 0.5 s.
+const RELEASE_IN_FMPY: &str = r#"
+import sys, json
+import numpy as np
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+fmu = sys.argv[1]
+t = np.arange(0, 1.0, 0.001)
+inputs = np.array(list(zip(t, np.where(t < 0.5, 4000.0, 0.0), np.full_like(t, 10.0), np.full_like(t, 2, dtype=np.int32))),
+                  dtype=[("time", float), ("clamp_force_cmd", float), ("engine_torque_demand", float), ("gear", np.int32)])
+res = simulate_fmu(fmu, fmi_type="CoSimulation", stop_time=0.999, output_interval=0.001, input=inputs,
+                   output=["clamp_force", "clutch_slip_speed"])
+f = res["clamp_force"]
+released = res["time"][(res["time"] > 0.5) & (f <= 0.02 * 4000)]
+print(json.dumps({"problems": validate_fmu(fmu),
+                  "release_s": float(released[0] - 0.5) if len(released) else None,
+                  "max_slip": float(np.abs(res["clutch_slip_speed"]).max())}))
+"#;
+
+#[test]
+fn the_fmu_with_the_actuator_validates_and_releases_in_the_papers_0_1_s() {
+    for fmi in ["2", "3"] {
+        let fmu = fixtures_dir().join(format!("with-actuator-fmi{fmi}.fmu"));
+        let out = fmu.display().to_string();
+        let (code, stdout, stderr) = rig(&[
+            "fmu",
+            "export",
+            "--with-actuator",
+            "--fmi",
+            fmi,
+            "--out",
+            &out,
+        ]);
+        assert_eq!(code, 0, "rig fmu export --with-actuator: {stdout}{stderr}");
+        let r: Value =
+            serde_json::from_str(fmpy(&["-c", RELEASE_IN_FMPY, &out]).lines().last().unwrap())
+                .unwrap();
+        assert_eq!(r["problems"], serde_json::json!([]), "FMI {fmi}: {r}");
+        // The actuator's stroke (0.1 s to within 2 %, paper §3.7) and lag.
+        let release = r["release_s"].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            (0.09..=0.12).contains(&release),
+            "FMI {fmi}: release in {release} s: {r}"
+        );
+        // Released, the clutch slips.
+        assert!(r["max_slip"].as_f64().unwrap() > 5.0, "FMI {fmi}: {r}");
+    }
+}

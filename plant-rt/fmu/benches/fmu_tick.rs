@@ -40,6 +40,7 @@ fn bench(c: &mut Criterion) {
         &fmu,
         &binary,
         plant_fmu::export::FmiVersion::V2,
+        plant_fmu::export::Variant::Plant,
         "2026-01-01T00:00:00Z",
     )
     .unwrap();

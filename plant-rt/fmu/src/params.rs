@@ -97,11 +97,55 @@ fn name_of(path: &[Step]) -> String {
     s
 }
 
+/// The leaves of a section `T` whose names start with `section.`
+/// (`actuator.stroke_time_s`).
+pub fn flatten_section<T: serde::Serialize>(section: &str, value: &T) -> Vec<Param> {
+    let mut table = toml::Table::new();
+    table.insert(
+        section.to_string(),
+        toml::Value::try_from(value).expect("the section serialises"),
+    );
+    let mut out = Vec::new();
+    walk(&toml::Value::Table(table), &mut Vec::new(), &mut out);
+    out
+}
+
+/// `default` with the leaves of [`flatten_section`] written back.
+pub fn unflatten_section<T: serde::Serialize + serde::de::DeserializeOwned>(
+    section: &str,
+    default: &T,
+    params: &[Param],
+) -> Result<T, ParamError> {
+    let mut table = toml::Table::new();
+    table.insert(
+        section.to_string(),
+        toml::Value::try_from(default).expect("the section serialises"),
+    );
+    let mut value = toml::Value::Table(table);
+    write_back(&mut value, params)?;
+    let inner = value
+        .get(section)
+        .cloned()
+        .expect("the section is where it was put");
+    inner
+        .try_into()
+        .map_err(|e: toml::de::Error| ParamError::new(section, one_line(&e.to_string())))
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
 /// The parameters with `params`' values written back, validated.
 pub fn unflatten(params: &[Param]) -> Result<DrivelineParams, ParamError> {
     let mut value = DrivelineParams::default_value();
+    write_back(&mut value, params)?;
+    DrivelineParams::from_value(value)
+}
+
+fn write_back(value: &mut toml::Value, params: &[Param]) -> Result<(), ParamError> {
     for p in params {
-        let slot = p.path.iter().try_fold(&mut value, |v, step| match step {
+        let slot = p.path.iter().try_fold(&mut *value, |v, step| match step {
             Step::Key(k) => v.get_mut(k.as_str()),
             Step::Index(i) => v.get_mut(*i),
         });
@@ -114,7 +158,7 @@ pub fn unflatten(params: &[Param]) -> Result<DrivelineParams, ParamError> {
             Value::String(s) => toml::Value::String(s.clone()),
         };
     }
-    DrivelineParams::from_value(value)
+    Ok(())
 }
 
 /// The FMI unit of a parameter, from the unit its key ends in

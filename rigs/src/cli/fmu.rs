@@ -28,6 +28,9 @@ pub struct ExportFmuArgs {
     /// FMI version: 2 (2.0 co-simulation, what importers accept most widely) or 3 (3.0 co-simulation).
     #[arg(long, default_value = "2", value_parser = ["2", "3"])]
     pub fmi: String,
+    /// Put the clutch actuator (0.1 s engagement, a scenario's [actuator] defaults) in front: the input is the clamp-force command.
+    #[arg(long)]
+    pub with_actuator: bool,
     /// The FMU's binary (default: libclutch_driveline.so beside this rig).
     #[arg(long)]
     pub binary: Option<PathBuf>,
@@ -40,7 +43,7 @@ pub fn fmu(a: FmuArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn export(a: ExportFmuArgs) -> anyhow::Result<ExitCode> {
-    use plant_fmu::export::{find_binary, write_fmu, FmiVersion};
+    use plant_fmu::export::{find_binary, write_fmu, FmiVersion, Variant};
     if a.out.extension().is_none_or(|e| e != "fmu") {
         return Err(bad(format!(
             "--out {}: an FMU's file name ends in .fmu",
@@ -66,14 +69,24 @@ fn export(a: ExportFmuArgs) -> anyhow::Result<ExitCode> {
     } else {
         FmiVersion::V2
     };
-    let done = write_fmu(&a.out, &binary, version, &iso).map_err(|e| match e {
+    let variant = if a.with_actuator {
+        Variant::WithActuator
+    } else {
+        Variant::Plant
+    };
+    let done = write_fmu(&a.out, &binary, version, variant, &iso).map_err(|e| match e {
         plant_fmu::export::ExportError::NoBinary { .. } => bad(e),
         other => anyhow::Error::new(other),
     })?;
     println!(
-        "wrote {} (FMI {}.0 co-simulation, {} variables, GUID {}, {} kB)",
+        "wrote {} (FMI {}.0 co-simulation{}, {} variables, GUID {}, {} kB)",
         a.out.display(),
         a.fmi,
+        if a.with_actuator {
+            ", with the actuator"
+        } else {
+            ""
+        },
         done.variables,
         done.guid,
         done.bytes.div_ceil(1024)

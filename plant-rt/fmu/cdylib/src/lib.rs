@@ -122,14 +122,7 @@ unsafe fn text(p: *const c_char) -> String {
 /// A fresh instance for `token` (the model description's GUID or
 /// instantiation token), or why not.
 fn instance_for(token: &str) -> Result<Instance, String> {
-    let instance = catch_unwind(Instance::new).map_err(|_| "internal error (panic)".to_string())?;
-    if token != instance.guid() {
-        return Err(format!(
-            "GUID/instantiation token {token} is not this binary's {} (another model description)",
-            instance.guid()
-        ));
-    }
-    Ok(instance)
+    catch_unwind(|| Instance::for_token(token)).map_err(|_| "internal error (panic)".to_string())?
 }
 
 /// Copies the instance's state into an FMU state slot (null: a new one).

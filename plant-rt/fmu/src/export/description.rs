@@ -16,6 +16,25 @@ pub struct About {
     pub generated_utc: String,
     /// The plant tick [s] (`sim.tick_s`): the default communication step.
     pub tick_s: f64,
+    /// The clutch actuator is inside (the input is the clamp-force command).
+    pub with_actuator: bool,
+}
+
+impl About {
+    fn model_name(&self) -> &'static str {
+        if self.with_actuator {
+            "clutch_hil.DrivelineWithActuator"
+        } else {
+            "clutch_hil.Driveline"
+        }
+    }
+    fn description(&self) -> String {
+        if self.with_actuator {
+            format!("{DESCRIPTION} With the clutch actuator in front (paper 3.7: 0.1 s stroke, first-order lag, dead time): the input is the clamp-force command.")
+        } else {
+            DESCRIPTION.to_string()
+        }
+    }
 }
 
 fn esc(s: &str) -> String {
@@ -68,9 +87,10 @@ pub fn fmi2(vars: &[Variable], about: &About) -> String {
     let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         w,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="clutch_hil.Driveline" guid="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
+        about.model_name(),
         guid(vars),
-        esc(DESCRIPTION),
+        esc(&about.description()),
         env!("CARGO_PKG_VERSION"),
         env!("CARGO_PKG_VERSION"),
         about.generated_utc,
@@ -147,9 +167,10 @@ pub fn fmi3(vars: &[Variable], about: &About) -> String {
     let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         w,
-        r#"<fmiModelDescription fmiVersion="3.0" modelName="clutch_hil.Driveline" instantiationToken="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
+        r#"<fmiModelDescription fmiVersion="3.0" modelName="{}" instantiationToken="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
+        about.model_name(),
         guid(vars),
-        esc(DESCRIPTION),
+        esc(&about.description()),
         env!("CARGO_PKG_VERSION"),
         env!("CARGO_PKG_VERSION"),
         about.generated_utc,

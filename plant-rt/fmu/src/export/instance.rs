@@ -6,14 +6,18 @@
 //! The plant is the one `rig run` steps: [`NativeDriveline`] (the engine's
 //! envelope, then the driveline), started in the same equilibrium
 //! (`PlantTask::new`, so the same checks), one `sim.tick_s` tick at a time,
-//! with the same speed sensors.
+//! with the same speed sensors. With the actuator inside
+//! ([`Variant::WithActuator`]), the rig's `ClutchActuator` steps first in
+//! each tick and its clamp force acts over that tick, as the rig's
+//! zero-lag actuator → plant link has it.
 
+use actuator_model::{ActuatorParams, ClutchActuator};
 use plant_rt::{
     DriveScenario, ModelInputs, ModelOutputs, NativeDriveline, PlantModel, PlantTask, SpeedSensors,
     TorqueProfile,
 };
 
-use super::variables::{variables, Role, Type, Variable};
+use super::variables::{actuator_defaults, variables, Role, Type, Variable, Variant};
 use crate::params::{self, Param, Value};
 use crate::signals::{Input, INPUTS, OUTPUTS};
 
@@ -33,11 +37,15 @@ pub type Refusal = String;
 
 #[derive(Debug, Clone)]
 pub struct Instance {
+    variant: Variant,
     vars: Vec<Variable>,
     params: Vec<Param>,
+    /// The actuator's parameters ([`Variant::WithActuator`]; else empty).
+    actuator_params: Vec<Param>,
     initial_speed_given: bool,
     initial_speed_mps: f64,
-    /// `INPUTS` in order: demand [Nm], clamp force [N], gradient [rad], gear.
+    /// `INPUTS` in order: demand [Nm], clamp force [N] (its command, with
+    /// the actuator inside), gradient [rad], gear.
     inputs: [f64; 4],
     /// Simulated time at the start [s] (the experiment's start time).
     start_s: f64,
@@ -52,6 +60,11 @@ struct Running {
     tick: u64,
     tick_s: f64,
     gear: u32,
+    /// The actuator ([`Variant::WithActuator`]) as it stands before this tick.
+    actuator: Option<ClutchActuator>,
+    /// This tick's applied clamp force for a command (the actuator stepped
+    /// on a copy: outputs are read before the step).
+    applied: Option<(f64, f64)>,
     now: Option<(ModelInputs, ModelOutputs)>,
 }
 
@@ -62,18 +75,32 @@ impl Default for Instance {
 }
 
 impl Instance {
-    /// A fresh instance with the shipped parameters as its start values.
+    /// A fresh instance of the driveline with the shipped parameters as its
+    /// start values.
     pub fn new() -> Self {
+        Self::of(Variant::Plant)
+    }
+
+    /// A fresh instance of `variant`.
+    pub fn of(variant: Variant) -> Self {
         let defaults = plant_rt::DrivelineParams::default();
-        let vars = variables(&defaults);
+        let vars = variables(&defaults, variant);
         let mut inputs = [0.0; 4];
         for v in &vars {
             if let (Role::Input(i), Some(start)) = (v.role, &v.start) {
                 inputs[i] = start.parse().expect("input starts are numbers");
             }
         }
+        let actuator_params = match variant {
+            Variant::Plant => Vec::new(),
+            Variant::WithActuator => {
+                params::flatten_section("actuator", &actuator_defaults(&defaults))
+            }
+        };
         Instance {
+            variant,
             params: params::flatten(&defaults),
+            actuator_params,
             vars,
             initial_speed_given: false,
             initial_speed_mps: 10.0,
@@ -82,6 +109,22 @@ impl Instance {
             phase: Phase::Instantiated,
             running: None,
         }
+    }
+
+    /// A fresh instance for the FMU whose GUID (or instantiation token) is
+    /// `token`: either variant, as the model description names it.
+    pub fn for_token(token: &str) -> Result<Self, Refusal> {
+        let known = [Variant::Plant, Variant::WithActuator].map(Instance::of);
+        let guids: Vec<String> = known.iter().map(Instance::guid).collect();
+        known
+            .into_iter()
+            .find(|i| i.guid() == token)
+            .ok_or_else(|| {
+                format!(
+                    "GUID/instantiation token {token} is none of this binary's ({}): another model description",
+                    guids.join(", ")
+                )
+            })
     }
 
     /// The interface's GUID (what the model description names).
@@ -134,7 +177,7 @@ impl Instance {
 
     /// Back to the state after instantiation (start values).
     pub fn reset(&mut self) {
-        *self = Instance::new();
+        *self = Instance::of(self.variant);
     }
 
     fn expect(&self, phases: &[Phase], call: &str) -> Result<(), Refusal> {
@@ -187,7 +230,9 @@ impl Instance {
         // force input (the parameter N_0 only names the rig's start; the
         // driveline does not read it).
         let mut p_start = p.clone();
-        p_start.clutch.nominal_clamp_force_n = self.inputs[1];
+        if self.variant == Variant::Plant {
+            p_start.clutch.nominal_clamp_force_n = self.inputs[1];
+        }
         let task = PlantTask::new(&p_start, &scenario, 0).map_err(|e| {
             let key = e
                 .key
@@ -197,27 +242,72 @@ impl Instance {
             format!("initial state: {key}: {}", e.reason)
         })?;
         let mut model = task.into_model();
+        let actuator = match self.variant {
+            Variant::Plant => None,
+            Variant::WithActuator => Some(self.actuator(&p)?),
+        };
         Ok(Running {
             sensors: SpeedSensors::new(model.speeds()),
             model,
             tick: 0,
             tick_s: p.sim.tick_s,
             gear: gear as u32,
+            actuator,
+            applied: None,
             now: None,
         })
     }
 
-    fn model_inputs(&self) -> ModelInputs {
+    /// The rig's actuator from the parameters, engaged at N_0 as the rig's
+    /// starts (its tick must be the plant's).
+    fn actuator(&self, p: &plant_rt::DrivelineParams) -> Result<ClutchActuator, Refusal> {
+        let a: ActuatorParams =
+            params::unflatten_section("actuator", &actuator_defaults(p), &self.actuator_params)
+                .map_err(|e| format!("parameter {e}"))?;
+        if (a.tick_s - p.sim.tick_s).abs() > 1e-12 {
+            return Err(format!(
+                "parameter actuator.tick_s: must equal sim.tick_s ({} s), got {}",
+                p.sim.tick_s, a.tick_s
+            ));
+        }
+        let n0 = p.clutch.nominal_clamp_force_n;
+        ClutchActuator::new(&a, n0, n0).map_err(|e| format!("parameter actuator.{e}"))
+    }
+
+    /// The inputs over this tick with `clamp_force_n` applied.
+    fn model_inputs_with(&self, clamp_force_n: f64) -> ModelInputs {
         ModelInputs {
             engine_torque_request_nm: self.inputs[0],
-            clamp_force_n: self.inputs[1],
+            clamp_force_n,
             road_gradient_rad: self.inputs[2],
             gear: self.inputs[3] as u32,
         }
     }
 
+    /// The clamp force over this tick: the input, or what the actuator
+    /// applies for the command (stepped on a copy, cached per command).
+    fn clamp_now(&mut self) -> Result<f64, Refusal> {
+        let cmd = self.inputs[1];
+        let r = self.running()?;
+        let Some(actuator) = &r.actuator else {
+            return Ok(cmd);
+        };
+        if let Some((was, applied)) = r.applied {
+            if was == cmd {
+                return Ok(applied);
+            }
+        }
+        let now = (r.tick * (r.tick_s * 1e9).round() as u64) as f64 * 1e-9;
+        let mut a = actuator.clone();
+        a.command(cmd, now);
+        let applied = a.step(now).clamp_force_n;
+        r.applied = Some((cmd, applied));
+        Ok(applied)
+    }
+
     fn outputs(&mut self) -> Result<ModelOutputs, Refusal> {
-        let u = self.model_inputs();
+        let clamp = self.clamp_now()?;
+        let u = self.model_inputs_with(clamp);
         let r = self.running()?;
         Ok(match r.now {
             Some((was, o)) if was == u => o,
@@ -247,8 +337,17 @@ impl Instance {
             {
                 Ok(())
             }
-            Role::Param(_) | Role::InitialSpeed | Role::InitialSpeedGiven if before_run => Ok(()),
-            Role::Output(_) | Role::Sensor(_) => Err(format!("{} is an output", v.name)),
+            Role::Param(_)
+            | Role::ActuatorParam(_)
+            | Role::InitialSpeed
+            | Role::InitialSpeedGiven
+                if before_run =>
+            {
+                Ok(())
+            }
+            Role::Output(_) | Role::Sensor(_) | Role::AppliedClampForce => {
+                Err(format!("{} is an output", v.name))
+            }
             _ => Err(format!(
                 "{} cannot be set in phase {:?}",
                 v.name, self.phase
@@ -266,7 +365,12 @@ impl Instance {
                 [m.engine_rad_s, m.wheel_rad_s, m.vehicle_mps][i]
             }
             Role::InitialSpeed => self.initial_speed_mps,
+            Role::AppliedClampForce => self.clamp_now()?,
             Role::Param(i) => match self.params[i].value {
+                Value::Real(x) => x,
+                _ => unreachable!("typed by the table"),
+            },
+            Role::ActuatorParam(i) => match self.actuator_params[i].value {
                 Value::Real(x) => x,
                 _ => unreachable!("typed by the table"),
             },
@@ -284,6 +388,7 @@ impl Instance {
             Role::Input(i) => self.inputs[i] = x,
             Role::InitialSpeed => self.initial_speed_mps = x,
             Role::Param(i) => self.params[i].value = Value::Real(x),
+            Role::ActuatorParam(i) => self.actuator_params[i].value = Value::Real(x),
             _ => unreachable!("settable"),
         }
         self.changed_start();
@@ -370,7 +475,8 @@ impl Instance {
     }
 
     fn step_over(&mut self, _t: f64, h: f64) -> Result<(), Refusal> {
-        let u = self.model_inputs();
+        let cmd = self.inputs[1];
+        let mut u = self.model_inputs_with(cmd);
         let r = self.running()?;
         if r.gear != u.gear {
             return Err("gear changed after initialization".into());
@@ -384,11 +490,18 @@ impl Instance {
         }
         for _ in 0..n as u64 {
             let t = r.tick as f64 * r.tick_s;
+            if let Some(a) = &mut r.actuator {
+                // The rig's actuator clock: its tick in whole nanoseconds.
+                let now = (r.tick * (r.tick_s * 1e9).round() as u64) as f64 * 1e-9;
+                a.command(cmd, now);
+                u.clamp_force_n = a.step(now).clamp_force_n;
+            }
             r.model.step(&u, t, r.tick_s).map_err(|e| e.0)?;
             r.tick += 1;
             r.sensors.record(r.tick, r.model.speeds());
         }
         r.now = None;
+        r.applied = None;
         Ok(())
     }
 }
@@ -443,6 +556,55 @@ mod tests {
             task.advance();
             fmu.do_step(k as f64 * 1e-3, 1e-3).unwrap();
         }
+    }
+
+    #[test]
+    fn with_the_actuator_it_steps_as_the_rigs_actuator_then_plant() {
+        use actuator_model::task::ActuatorTask;
+        let params = plant_rt::DrivelineParams::default();
+        let n0 = params.clutch.nominal_clamp_force_n;
+        let scenario = DriveScenario {
+            gear: 2,
+            duration_s: 1.0,
+            initial_speed_mps: None,
+            road_gradient_rad: 0.0,
+            engine_torque: TorqueProfile(vec![[0.2, 10.0], [0.3, 90.0]]),
+        };
+        let mut plant = PlantTask::new(&params, &scenario, 0).unwrap();
+        let mut actuator = ActuatorTask::new(&actuator_defaults(&params), n0).unwrap();
+        let mut fmu = Instance::of(Variant::WithActuator);
+        let vr = |name: &str| fmu.vars.iter().find(|v| v.name == name).unwrap().vr;
+        let (demand, cmd_vr) = (vr("engine_torque_demand"), vr("clamp_force_cmd"));
+        let (applied, friction) = (vr("clamp_force"), vr("clutch_friction_torque"));
+        fmu.set_real(demand, 10.0).unwrap();
+        fmu.enter_initialization().unwrap();
+        fmu.exit_initialization().unwrap();
+        for k in 0..1000u64 {
+            // An ECU's command: released to 800 N from 0.25 s, back at 0.6 s.
+            let cmd = if (250..600).contains(&k) { 800.0 } else { n0 };
+            // The rig: the command delivered, the actuator steps, its force
+            // acts over this tick (the zero-lag actuator → plant link).
+            let command = hil_core::msg::ClutchCommand {
+                clamp_force_cmd_n: cmd,
+                ..Default::default()
+            };
+            actuator.on_command(&command, k);
+            let a = actuator.step_at(k, None, 0, 0);
+            plant.set_clamp_force(a.clamp_force_n);
+            let want = plant.state(0);
+            fmu.set_real(demand, plant.demand_nm()).unwrap();
+            fmu.set_real(cmd_vr, cmd).unwrap();
+            assert_eq!(fmu.get_real(applied).unwrap(), a.clamp_force_n, "tick {k}");
+            assert_eq!(
+                fmu.get_real(friction).unwrap(),
+                want.clutch_friction_torque_nm,
+                "tick {k}"
+            );
+            plant.advance();
+            fmu.do_step(k as f64 * 1e-3, 1e-3).unwrap();
+        }
+        // The release did slip the clutch (the comparison saw dynamics).
+        assert!(plant.driveline().state().clutch_work_j() > 1.0);
     }
 
     #[test]

@@ -12,6 +12,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 pub use description::MODEL_IDENTIFIER;
+pub use variables::Variant;
 
 /// The cdylib's file name as cargo builds it.
 pub const BINARY_FILE: &str = "libclutch_driveline.so";
@@ -70,6 +71,7 @@ pub fn write_fmu(
     out: &Path,
     binary: &Path,
     version: FmiVersion,
+    variant: Variant,
     generated_utc: &str,
 ) -> Result<Exported, ExportError> {
     let io = |path: &Path| {
@@ -80,10 +82,11 @@ pub fn write_fmu(
         }
     };
     let defaults = plant_rt::DrivelineParams::default();
-    let vars = variables::variables(&defaults);
+    let vars = variables::variables(&defaults, variant);
     let about = description::About {
         generated_utc: generated_utc.to_string(),
         tick_s: defaults.sim.tick_s,
+        with_actuator: variant == Variant::WithActuator,
     };
     let xml = match version {
         FmiVersion::V2 => description::fmi2(&vars, &about),

@@ -3,6 +3,7 @@
 //! (`description.rs`) and the binary's get/set dispatch on it
 //! (`instance.rs`), so the two cannot disagree; the GUID is its hash.
 
+use actuator_model::ActuatorParams;
 use plant_rt::DrivelineParams;
 
 use crate::params::{self, Param, Value};
@@ -35,6 +36,10 @@ pub enum Role {
     Sensor(usize),
     /// The i-th leaf of the parameter table ([`params::flatten`]).
     Param(usize),
+    /// The clamp force the actuator applies (with the actuator inside).
+    AppliedClampForce,
+    /// The i-th leaf of the actuator's parameters (with the actuator inside).
+    ActuatorParam(usize),
     /// Start at the scenario's initial speed rather than the cruise speed.
     InitialSpeedGiven,
     /// The initial vehicle speed [m/s] (when given).
@@ -55,17 +60,42 @@ pub struct Variable {
 }
 
 /// Value references: inputs from 1, outputs from 100, the initial-speed
-/// parameters at 900, the driveline's parameters from 1000.
+/// parameters at 900, the driveline's parameters from 1000, the actuator's
+/// from 3000.
 const INPUT_VR: u32 = 1;
 const OUTPUT_VR: u32 = 100;
 const SENSOR_VR: u32 = 200;
+const APPLIED_CLAMP_VR: u32 = 300;
 const INITIAL_VR: u32 = 900;
 const PARAM_VR: u32 = 1000;
+const ACTUATOR_PARAM_VR: u32 = 3000;
+
+/// Which plant an FMU holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// The driveline: the clamp force is an input.
+    Plant,
+    /// The clutch actuator (0.1 s engagement, paper §3.7) in front of the
+    /// driveline: the clamp-force command is the input.
+    WithActuator,
+}
+
+/// The clamp-force command input of [`Variant::WithActuator`] (in the place
+/// of `clamp_force`).
+pub const CLAMP_FORCE_CMD: &str = "clamp_force_cmd";
 
 /// The variables of the FMU exported with `defaults` (their start values).
-pub fn variables(defaults: &DrivelineParams) -> Vec<Variable> {
+pub fn variables(defaults: &DrivelineParams, variant: Variant) -> Vec<Variable> {
     let mut v = Vec::new();
+    let actuator = variant == Variant::WithActuator;
     for (i, p) in INPUTS.iter().enumerate() {
+        let (name, description) = match p.what {
+            crate::signals::Input::ClampForce if actuator => (
+                CLAMP_FORCE_CMD,
+                "clamp-force command to the clutch actuator (its stroke, lag and dead time apply inside), held over the step",
+            ),
+            _ => (p.name, p.description),
+        };
         let (ty, start) = match p.what {
             crate::signals::Input::Gear => (Type::Integer, "2".to_string()),
             crate::signals::Input::ClampForce => {
@@ -76,11 +106,11 @@ pub fn variables(defaults: &DrivelineParams) -> Vec<Variable> {
         };
         v.push(Variable {
             vr: INPUT_VR + i as u32,
-            name: p.name.into(),
+            name: name.into(),
             ty,
             causality: Causality::Input,
             unit: p.unit,
-            description: p.description.into(),
+            description: description.into(),
             start: Some(start),
             role: Role::Input(i),
         });
@@ -109,6 +139,18 @@ pub fn variables(defaults: &DrivelineParams) -> Vec<Variable> {
             role: Role::Sensor(i),
         });
     }
+    if actuator {
+        v.push(Variable {
+            vr: APPLIED_CLAMP_VR,
+            name: "clamp_force".into(),
+            ty: Type::Real,
+            causality: Causality::Output,
+            unit: Some("N"),
+            description: "the clamp force the actuator applies over the step".into(),
+            start: None,
+            role: Role::AppliedClampForce,
+        });
+    }
     v.push(Variable {
         vr: INITIAL_VR,
         name: "initial_speed_given".into(),
@@ -130,30 +172,54 @@ pub fn variables(defaults: &DrivelineParams) -> Vec<Variable> {
         role: Role::InitialSpeed,
     });
     for (i, p) in params::flatten(defaults).into_iter().enumerate() {
-        v.push(param_variable(i, p));
+        v.push(param_variable(PARAM_VR, Role::Param(i), i, p));
+    }
+    if actuator {
+        let leaves = params::flatten_section("actuator", &actuator_defaults(defaults));
+        for (i, p) in leaves.into_iter().enumerate() {
+            v.push(param_variable(
+                ACTUATOR_PARAM_VR,
+                Role::ActuatorParam(i),
+                i,
+                p,
+            ));
+        }
     }
     v
 }
 
-fn param_variable(i: usize, p: Param) -> Variable {
+/// The actuator's defaults, on the driveline's tick.
+pub fn actuator_defaults(defaults: &DrivelineParams) -> ActuatorParams {
+    ActuatorParams {
+        tick_s: defaults.sim.tick_s,
+        ..ActuatorParams::default()
+    }
+}
+
+fn param_variable(base: u32, role: Role, i: usize, p: Param) -> Variable {
     let (ty, start) = match &p.value {
         Value::Real(x) => (Type::Real, real(*x)),
         Value::Integer(n) => (Type::Integer, n.to_string()),
         Value::String(s) => (Type::String, s.clone()),
     };
     Variable {
-        vr: PARAM_VR + i as u32,
+        vr: base + i as u32,
         unit: if ty == Type::Real {
             params::unit_of(&p.name)
         } else {
             None
         },
-        description: format!("driveline parameter {} (params/driveline.toml)", p.name),
+        description: match role {
+            Role::ActuatorParam(_) => {
+                format!("actuator parameter {} (a scenario's [actuator])", p.name)
+            }
+            _ => format!("driveline parameter {} (params/driveline.toml)", p.name),
+        },
         name: p.name,
         ty,
         causality: Causality::Parameter,
         start: Some(start),
-        role: Role::Param(i),
+        role,
     }
 }
 
@@ -203,7 +269,7 @@ mod tests {
 
     #[test]
     fn value_references_and_names_are_unique() {
-        let vars = variables(&DrivelineParams::default());
+        let vars = variables(&DrivelineParams::default(), Variant::Plant);
         let mut vrs: Vec<u32> = vars.iter().map(|v| v.vr).collect();
         let mut names: Vec<&str> = vars.iter().map(|v| v.name.as_str()).collect();
         vrs.sort();
@@ -220,9 +286,9 @@ mod tests {
     #[test]
     fn the_guid_follows_the_table() {
         let p = DrivelineParams::default();
-        let a = guid(&variables(&p));
-        assert_eq!(a, guid(&variables(&p)));
-        let mut q = variables(&p);
+        let a = guid(&variables(&p, Variant::Plant));
+        assert_eq!(a, guid(&variables(&p, Variant::Plant)));
+        let mut q = variables(&p, Variant::Plant);
         q[0].name = "another".into();
         assert_ne!(a, guid(&q));
         assert_eq!(a.len(), 38);
