@@ -151,10 +151,14 @@ pub struct Metrics {
     pub rise_time_s: Option<f64>,
     /// Event → 90 % of the demanded (final) acceleration [s].
     pub time_to_90pct_s: Option<f64>,
-    /// ∫|T_fric·ω_slip| dt over the run [J].
+    /// ∫|T_fric·ω_slip| dt over the run [J]. NaN (JSON null) where the
+    /// plant does not give the signal (an FMU plant), for these three.
+    #[serde(deserialize_with = "nan_if_null")]
     pub clutch_work_j: f64,
     /// ∫|ω_slip| dt over the run [rad].
+    #[serde(deserialize_with = "nan_if_null")]
     pub clutch_slip_rad: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_slip_speed_rad_s: f64,
     /// Clutch work while the controller was active (mode 1) [J] ...
     pub clutch_work_active_j: Option<f64>,
@@ -233,6 +237,12 @@ fn null_missing(m: &mut Metrics, missing: &[String]) {
         m.lockup_time_s = None;
         m.stick_slip_per_s = None;
     }
+}
+
+/// A number as `summary.json` writes it: NaN is written null (serde_json),
+/// so null reads back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// 2nd-order Butterworth low-pass, forward then backward.

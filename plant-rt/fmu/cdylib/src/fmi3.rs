@@ -321,6 +321,18 @@ pub unsafe extern "C" fn fmi3SetString(
     })
 }
 
+/// A get or set of `nvr` variables of type `name`, of which this FMU has none:
+/// only the empty call is fine.
+fn none_of(c: Instance, nvr: usize, name: &str) -> Status {
+    with(c, |_| {
+        if nvr == 0 {
+            Ok(())
+        } else {
+            Err(format!("this FMU has no {name} variable"))
+        }
+    })
+}
+
 /// Get/set of a type the FMU has no variable of: only the empty call is fine.
 macro_rules! no_variables_of {
     ($get:ident, $set:ident, $ty:ty, $name:literal) => {
@@ -332,13 +344,7 @@ macro_rules! no_variables_of {
             _v: *mut $ty,
             _n: usize,
         ) -> Status {
-            with(c, |_| {
-                if nvr == 0 {
-                    Ok(())
-                } else {
-                    Err(concat!("this FMU has no ", $name, " variable").into())
-                }
-            })
+            none_of(c, nvr, $name)
         }
         #[no_mangle]
         pub extern "C" fn $set(
@@ -348,13 +354,7 @@ macro_rules! no_variables_of {
             _v: *const $ty,
             _n: usize,
         ) -> Status {
-            with(c, |_| {
-                if nvr == 0 {
-                    Ok(())
-                } else {
-                    Err(concat!("this FMU has no ", $name, " variable").into())
-                }
-            })
+            none_of(c, nvr, $name)
         }
     };
 }
@@ -377,13 +377,7 @@ pub extern "C" fn fmi3GetBinary(
     _values: *mut *const u8,
     _n: usize,
 ) -> Status {
-    with(c, |_| {
-        if nvr == 0 {
-            Ok(())
-        } else {
-            Err("this FMU has no Binary variable".into())
-        }
-    })
+    none_of(c, nvr, "Binary")
 }
 
 #[no_mangle]
@@ -395,13 +389,7 @@ pub extern "C" fn fmi3SetBinary(
     _values: *const *const u8,
     _n: usize,
 ) -> Status {
-    with(c, |_| {
-        if nvr == 0 {
-            Ok(())
-        } else {
-            Err("this FMU has no Binary variable".into())
-        }
-    })
+    none_of(c, nvr, "Binary")
 }
 
 #[no_mangle]

@@ -80,14 +80,14 @@ fn log_categories(w: &mut String) {
     let _ = writeln!(w, "  </LogCategories>");
 }
 
-/// The FMI 2.0 model description of `vars`.
-pub fn fmi2(vars: &[Variable], about: &About) -> String {
-    let mut x = String::new();
-    let w = &mut x;
+/// The XML declaration and the opening `<fmiModelDescription>` of FMI
+/// `version`, the GUID under `token` (`guid` in 2.0, `instantiationToken`
+/// in 3.0).
+fn root(w: &mut String, vars: &[Variable], about: &About, version: &str, token: &str) {
     let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         w,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
+        r#"<fmiModelDescription fmiVersion="{version}" modelName="{}" {token}="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
         about.model_name(),
         guid(vars),
         esc(&about.description()),
@@ -95,6 +95,13 @@ pub fn fmi2(vars: &[Variable], about: &About) -> String {
         env!("CARGO_PKG_VERSION"),
         about.generated_utc,
     );
+}
+
+/// The FMI 2.0 model description of `vars`.
+pub fn fmi2(vars: &[Variable], about: &About) -> String {
+    let mut x = String::new();
+    let w = &mut x;
+    root(w, vars, about, "2.0", "guid");
     let _ = writeln!(
         w,
         r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
@@ -164,17 +171,7 @@ pub fn fmi2(vars: &[Variable], about: &About) -> String {
 pub fn fmi3(vars: &[Variable], about: &About) -> String {
     let mut x = String::new();
     let w = &mut x;
-    let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        w,
-        r#"<fmiModelDescription fmiVersion="3.0" modelName="{}" instantiationToken="{}" description="{}" author="clutch-hil" version="{}" generationTool="clutch-hil rig fmu export {}" generationDateAndTime="{}" variableNamingConvention="structured" license="MIT OR Apache-2.0">"#,
-        about.model_name(),
-        guid(vars),
-        esc(&about.description()),
-        env!("CARGO_PKG_VERSION"),
-        env!("CARGO_PKG_VERSION"),
-        about.generated_utc,
-    );
+    root(w, vars, about, "3.0", "instantiationToken");
     let _ = writeln!(
         w,
         r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" fixedInternalStepSize="{}" canGetAndSetFMUState="true" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" canBeInstantiatedOnlyOncePerProcess="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false"/>"#,
