@@ -1,7 +1,7 @@
 //! The `rig` subcommands. Each returns an exit code or an error; bad input
 //! is a [`crate::error::BadInput`] (exit 2), everything else a failed run (exit 1).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -280,6 +280,52 @@ pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
     Ok((trace, analysis))
 }
 
+/// `rig run --mode inprocess`: the run in this process, its run.json,
+/// trace.rrd and summary. A plant model that could not step ends the run
+/// there: its trace is written, the fault recorded.
+fn run_inprocess_into(
+    spec: &RunSpec,
+    dir: &Path,
+    started: Instant,
+) -> anyhow::Result<(Summary, RunTrace)> {
+    // The processes' runs write it in `orchestrate` (they read it).
+    spec.write_run_json(dir)?;
+    let (trace, failure) = inprocess::run_recorded(spec, 1, None)?;
+    let analysis = trace.analyse(spec);
+    let mut s = Summary::of_inprocess(spec, &trace, analysis).map_err(bad)?;
+    if let Some(detail) = failure {
+        s.faults.push(crate::summary::Fault {
+            // The tick it could not step over: the last one recorded.
+            t_s: trace.plant.len().saturating_sub(1) as f64 * spec.params.sim.tick_s,
+            process: crate::summary::Process::Plant,
+            kind: crate::summary::FaultKind::ModelFailed,
+            detail: detail.clone(),
+        });
+        s.outcome = Outcome::Failed;
+        s.outcome_reason = Some(detail);
+    }
+    let samples = write_rrd(
+        &trace,
+        &dir.join("trace.rrd"),
+        &format!("{}-{}", spec.scenario, spec.controller),
+        // Named like a realtime run's: scenario / controller / mode / time.
+        &viewer::trace::recording_name(
+            &spec.scenario,
+            &spec.controller,
+            "inprocess",
+            &crate::ui::timestamp(),
+        ),
+    )?;
+    s.trace = TraceInfo {
+        path: "trace.rrd".into(),
+        samples,
+        dropped: 0,
+        topics: Default::default(),
+    };
+    s.wall_s = started.elapsed().as_secs_f64();
+    Ok((s, trace))
+}
+
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let (mut spec, tables) =
         crate::expect::resolve_tables(&a.scenario, a.controller.as_deref(), &a.sets)?;
@@ -308,43 +354,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let (summary, trace) = match a.mode {
         Mode::Inprocess => {
-            // The processes' runs write it in `orchestrate` (they read it).
-            spec.write_run_json(&dir)?;
-            // A plant model that could not step ends the run there: its
-            // trace is written, the fault recorded.
-            let (trace, failure) = inprocess::run_recorded(&spec, 1, None)?;
-            let analysis = trace.analyse(&spec);
-            let mut s = Summary::of_inprocess(&spec, &trace, analysis).map_err(bad)?;
-            if let Some(detail) = failure {
-                s.faults.push(crate::summary::Fault {
-                    // The tick it could not step over: the last one recorded.
-                    t_s: trace.plant.len().saturating_sub(1) as f64 * spec.params.sim.tick_s,
-                    process: crate::summary::Process::Plant,
-                    kind: crate::summary::FaultKind::ModelFailed,
-                    detail: detail.clone(),
-                });
-                s.outcome = Outcome::Failed;
-                s.outcome_reason = Some(detail);
-            }
-            let samples = write_rrd(
-                &trace,
-                &dir.join("trace.rrd"),
-                &format!("{}-{}", spec.scenario, spec.controller),
-                // Named like a realtime run's: scenario / controller / mode / time.
-                &viewer::trace::recording_name(
-                    &spec.scenario,
-                    &spec.controller,
-                    "inprocess",
-                    &crate::ui::timestamp(),
-                ),
-            )?;
-            s.trace = TraceInfo {
-                path: "trace.rrd".into(),
-                samples,
-                dropped: 0,
-                topics: Default::default(),
-            };
-            s.wall_s = started.elapsed().as_secs_f64();
+            let (s, trace) = run_inprocess_into(&spec, &dir, started)?;
             (s, Some(trace))
         }
         Mode::Realtime | Mode::Lockstep => {

@@ -8,7 +8,7 @@ use plant_fmu::export::instance::Phase;
 
 use super::{
     c_message, free_state, get_state, instance_for, set_state, slice, slice_mut, text, with,
-    Component, Status, DISCARD, ERROR,
+    Component, Log, Status, DISCARD, ERROR,
 };
 
 type Fmi2Component = *mut c_void;
@@ -32,7 +32,7 @@ pub struct CallbackFunctions {
 }
 
 /// The importer's logger as a closure (a no-op without one).
-fn logger(logger: Option<Logger>, env: *mut c_void, name: CString) -> Box<dyn Fn(Status, &str)> {
+fn logger(logger: Option<Logger>, env: *mut c_void, name: CString) -> Log {
     Box::new(move |status, message| {
         let Some(logger) = logger else { return };
         let message = c_message(message);
@@ -87,7 +87,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
         instance_for(&guid)
     };
     match instance {
-        Ok(instance) => Component::new(instance, log),
+        Ok(instance) => Component::into_handle(instance, log),
         Err(refusal) => {
             let _ = catch_unwind(std::panic::AssertUnwindSafe(|| log(ERROR, &refusal)));
             std::ptr::null_mut()

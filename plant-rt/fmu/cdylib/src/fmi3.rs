@@ -9,7 +9,7 @@ use std::ffi::{c_char, c_void, CString};
 
 use super::{
     c_message, free_state, get_state, instance_for, set_state, slice, slice_mut, text, with,
-    Component, Status, ERROR,
+    Component, Log, Status, ERROR,
 };
 
 type Instance = *mut c_void;
@@ -20,7 +20,7 @@ type LogMessage = unsafe extern "C" fn(*mut c_void, Status, *const c_char, *cons
 /// The value reference of the independent variable.
 const TIME_VR: Vr = 0;
 
-fn logger(log: Option<LogMessage>, env: *mut c_void) -> Box<dyn Fn(Status, &str)> {
+fn logger(log: Option<LogMessage>, env: *mut c_void) -> Log {
     Box::new(move |status, message| {
         let Some(log) = log else { return };
         let message = c_message(message);
@@ -63,7 +63,7 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     // SAFETY: an FMI string from the importer.
     let token = unsafe { text(instantiation_token) };
     match instance_for(&token) {
-        Ok(instance) => Component::new(instance, log),
+        Ok(instance) => Component::into_handle(instance, log),
         Err(refusal) => {
             log(ERROR, &refusal);
             std::ptr::null_mut()

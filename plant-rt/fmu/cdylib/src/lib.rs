@@ -29,17 +29,21 @@ const DISCARD: Status = 2;
 const ERROR: Status = 3;
 const FATAL: Status = 4;
 
+/// The importer's logger for one instance: (status, message).
+type Log = Box<dyn Fn(Status, &str)>;
+
 /// What an instance handle (`fmi2Component`, `fmi3Instance`) points to.
 struct Component {
     instance: Instance,
     /// The importer's logger, for this instance.
-    log: Box<dyn Fn(Status, &str)>,
+    log: Log,
     /// Strings handed out by a get-string call (valid until the next one).
     strings: Vec<CString>,
 }
 
 impl Component {
-    fn new(instance: Instance, log: Box<dyn Fn(Status, &str)>) -> *mut c_void {
+    /// A new handle for `instance` (freed by [`Component::free`]).
+    fn into_handle(instance: Instance, log: Log) -> *mut c_void {
         Box::into_raw(Box::new(Component {
             instance,
             log,

@@ -152,121 +152,32 @@ impl Mapping {
 }
 
 /// Maps the rig's signals onto `import`'s variables through `map` (rig name
-/// → FMU name; a signal not in it is looked up by its own name).
+/// → FMU name; a signal not in it is looked up by its own name), and checks
+/// the FMU's own parameters the run sets.
 pub fn mapping(
     import: &Fmi2Import,
     fmu: &str,
     map: &BTreeMap<String, String>,
     own_params: &BTreeMap<String, f64>,
 ) -> Result<Mapping, PlantFmuError> {
-    for key in map.keys() {
-        let known = INPUTS.iter().any(|p| p.name == key) || OUTPUTS.iter().any(|p| p.name == key);
-        if !known {
-            return Err(PlantFmuError::UnknownKey {
-                key: key.clone(),
-                inputs: INPUTS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
-                outputs: OUTPUTS
-                    .iter()
-                    .map(|p| p.name)
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            });
-        }
-    }
+    check_map_keys(map)?;
     let md = import.model_description();
     let xml = std::fs::read_to_string(import.archive_path().join("modelDescription.xml"))
         .unwrap_or_default();
-    let units = units_of(&xml);
-    let vars: HashMap<&str, &fmi::schema::fmi2::ScalarVariable> = md
-        .model_variables
-        .variables
-        .iter()
-        .map(|v| (v.name.as_str(), v))
-        .collect();
-    let err = |variable: &str, reason: String| PlantFmuError::Variable {
-        fmu: fmu.to_string(),
-        variable: variable.to_string(),
-        reason,
-    };
-    let mut m = Mapping {
-        parameters: md
+    let lookup = Lookup {
+        fmu,
+        map,
+        vars: md
             .model_variables
             .variables
             .iter()
-            .filter(|v| v.causality == Causality::Parameter)
-            .map(|v| {
-                let ty = match v.elem {
-                    ScalarVariableElement::Real(_) => ParamType::Real,
-                    ScalarVariableElement::Integer(_) | ScalarVariableElement::Enumeration => {
-                        ParamType::Integer
-                    }
-                    ScalarVariableElement::Boolean(_) => ParamType::Boolean,
-                    ScalarVariableElement::String => ParamType::String,
-                };
-                (v.name.clone(), (v.value_reference, ty))
-            })
+            .map(|v| (v.name.as_str(), v))
             .collect(),
-        ..Mapping::default()
+        units: units_of(&xml),
     };
-    // Each rig port: its FMU variable, or missing (an error when required
-    // or named in the map).
-    let find = |rig: &'static str,
-                unit: Option<&str>,
-                required: bool,
-                input: bool,
-                integer: bool|
-     -> Result<Option<u32>, PlantFmuError> {
-        let mapped = map.get(rig);
-        let name = mapped.map_or(rig, String::as_str);
-        let Some(v) = vars.get(name) else {
-            let how = match mapped {
-                Some(_) => format!("not in the FMU (plant.fmu_map.{rig} names it)"),
-                None if required => format!(
-                    "not in the FMU, and the rig needs {rig} (map it: [plant.fmu_map] {rig} = \"<the FMU's name>\")"
-                ),
-                None => return Ok(None),
-            };
-            return Err(err(name, how));
-        };
-        let causality_ok = if input {
-            v.causality == Causality::Input
-        } else {
-            matches!(v.causality, Causality::Output | Causality::Local)
-        };
-        if !causality_ok {
-            return Err(err(
-                name,
-                format!(
-                    "causality {:?}, but the rig {} it as {rig}",
-                    v.causality,
-                    if input { "sets" } else { "reads" }
-                ),
-            ));
-        }
-        let type_ok = match &v.elem {
-            ScalarVariableElement::Real(_) => !integer,
-            ScalarVariableElement::Integer(_) | ScalarVariableElement::Enumeration => integer,
-            _ => false,
-        };
-        if !type_ok {
-            return Err(err(
-                name,
-                format!(
-                    "type {:?}, but {rig} is {}",
-                    v.elem,
-                    if integer { "an Integer" } else { "a Real" }
-                ),
-            ));
-        }
-        if let (Some(want), Some(has)) = (unit, units.get(name)) {
-            if !same_unit(want, has) {
-                return Err(err(
-                    name,
-                    format!("unit \"{has}\" does not fit {rig}, which is in {want}"),
-                ));
-            }
-        }
-        Ok(Some(v.value_reference))
+    let mut m = Mapping {
+        parameters: parameters_of(md),
+        ..Mapping::default()
     };
     for (name, value) in own_params {
         let whole = value.fract() == 0.0 && value.abs() <= f64::from(i32::MAX);
@@ -280,22 +191,134 @@ pub fn mapping(
             }
             Some(t) => Err(format!("a {t:?} parameter, and {value} is not one")),
         };
-        fits.map_err(|reason| err(name, reason))?;
+        fits.map_err(|reason| lookup.err(name, reason))?;
     }
     for (i, p) in INPUTS.iter().enumerate() {
         let integer = p.what == crate::signals::Input::Gear;
-        match find(p.name, p.unit, p.required, true, integer)? {
+        match lookup.port(p.name, p.unit, p.required, true, integer)? {
             Some(vr) => m.inputs.push((i, vr)),
             None => m.ignored_inputs.push(p.name),
         }
     }
     for (i, p) in OUTPUTS.iter().enumerate() {
-        match find(p.name, p.unit, p.required, false, false)? {
+        match lookup.port(p.name, p.unit, p.required, false, false)? {
             Some(vr) => m.outputs.push((i, vr)),
             None => m.missing.push(p.name),
         }
     }
     Ok(m)
+}
+
+/// Every key of `[plant.fmu_map]` must be a rig signal.
+fn check_map_keys(map: &BTreeMap<String, String>) -> Result<(), PlantFmuError> {
+    let names =
+        |ports: &mut dyn Iterator<Item = &'static str>| ports.collect::<Vec<_>>().join(", ");
+    match map.keys().find(|key| {
+        !(INPUTS.iter().any(|p| p.name == key.as_str())
+            || OUTPUTS.iter().any(|p| p.name == key.as_str()))
+    }) {
+        None => Ok(()),
+        Some(key) => Err(PlantFmuError::UnknownKey {
+            key: key.clone(),
+            inputs: names(&mut INPUTS.iter().map(|p| p.name)),
+            outputs: names(&mut OUTPUTS.iter().map(|p| p.name)),
+        }),
+    }
+}
+
+/// The FMU's parameters by name: value reference and type.
+fn parameters_of(
+    md: &fmi::schema::fmi2::Fmi2ModelDescription,
+) -> HashMap<String, (u32, ParamType)> {
+    md.model_variables
+        .variables
+        .iter()
+        .filter(|v| v.causality == Causality::Parameter)
+        .map(|v| {
+            let ty = match v.elem {
+                ScalarVariableElement::Real(_) => ParamType::Real,
+                ScalarVariableElement::Integer(_) | ScalarVariableElement::Enumeration => {
+                    ParamType::Integer
+                }
+                ScalarVariableElement::Boolean(_) => ParamType::Boolean,
+                ScalarVariableElement::String => ParamType::String,
+            };
+            (v.name.clone(), (v.value_reference, ty))
+        })
+        .collect()
+}
+
+/// The FMU's variables, by name, for the rig's ports.
+struct Lookup<'a> {
+    fmu: &'a str,
+    map: &'a BTreeMap<String, String>,
+    vars: HashMap<&'a str, &'a fmi::schema::fmi2::ScalarVariable>,
+    units: HashMap<String, String>,
+}
+
+impl Lookup<'_> {
+    fn err(&self, variable: &str, reason: String) -> PlantFmuError {
+        PlantFmuError::Variable {
+            fmu: self.fmu.to_string(),
+            variable: variable.to_string(),
+            reason,
+        }
+    }
+
+    /// The value reference of the FMU variable for rig port `rig`, checked
+    /// for causality, type and unit; `None` when the FMU has none and the
+    /// port is optional (an error when required or named in the map).
+    fn port(
+        &self,
+        rig: &'static str,
+        unit: Option<&str>,
+        required: bool,
+        input: bool,
+        integer: bool,
+    ) -> Result<Option<u32>, PlantFmuError> {
+        let mapped = self.map.get(rig);
+        let name = mapped.map_or(rig, String::as_str);
+        let Some(v) = self.vars.get(name) else {
+            let how = match mapped {
+                Some(_) => format!("not in the FMU (plant.fmu_map.{rig} names it)"),
+                None if required => format!(
+                    "not in the FMU, and the rig needs {rig} (map it: [plant.fmu_map] {rig} = \"<the FMU's name>\")"
+                ),
+                None => return Ok(None),
+            };
+            return Err(self.err(name, how));
+        };
+        let causality_ok = if input {
+            v.causality == Causality::Input
+        } else {
+            matches!(v.causality, Causality::Output | Causality::Local)
+        };
+        if !causality_ok {
+            let how = if input { "sets" } else { "reads" };
+            return Err(self.err(
+                name,
+                format!("causality {:?}, but the rig {how} it as {rig}", v.causality),
+            ));
+        }
+        let type_ok = match &v.elem {
+            ScalarVariableElement::Real(_) => !integer,
+            ScalarVariableElement::Integer(_) | ScalarVariableElement::Enumeration => integer,
+            _ => false,
+        };
+        if !type_ok {
+            let want = if integer { "an Integer" } else { "a Real" };
+            return Err(self.err(name, format!("type {:?}, but {rig} is {want}", v.elem)));
+        }
+        if let (Some(want), Some(has)) = (unit, self.units.get(name)) {
+            if !same_unit(want, has) {
+                return Err(self.err(
+                    name,
+                    format!("unit \"{has}\" does not fit {rig}, which is in {want}"),
+                ));
+            }
+        }
+        Ok(Some(v.value_reference))
+    }
 }
 
 /// Each variable's unit (its own, or its declared type's), from the XML:
