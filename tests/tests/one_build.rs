@@ -70,3 +70,39 @@ fn the_rig_binary_resolves_every_dependency_as_the_workspace_tests_do() {
         differ.join("\n")
     );
 }
+
+/// The model crates (and hil-core under them) build without the transport:
+/// no iceoryx2 crate in their dependency tree. hil-core's zero-copy marker
+/// is a feature only hil-bus turns on.
+#[test]
+fn the_model_crates_have_no_iceoryx2_in_their_dependency_tree() {
+    let crates = [
+        "hil-core",
+        "driveline",
+        "plant-rt",
+        "actuator-model",
+        "controller-rt",
+        "plant-fmu",
+    ];
+    for p in crates {
+        let tree = features(&["-p", p, "-e", "normal,build"]);
+        assert!(
+            tree.len() > 3,
+            "{p}: cargo tree listed only {:?}",
+            tree.keys()
+        );
+        let transport: Vec<&String> = tree
+            .keys()
+            .filter(|k| k.starts_with("iceoryx2") || k.starts_with("hil-bus "))
+            .collect();
+        assert!(
+            transport.is_empty(),
+            "{p} pulls the transport: {transport:?}"
+        );
+    }
+    // ... while the transport does have it (the check above can fail).
+    let bus = features(&["-p", "hil-bus", "-e", "normal"]);
+    assert!(bus
+        .keys()
+        .any(|k| k.starts_with("iceoryx2-bb-derive-macros")));
+}

@@ -20,7 +20,12 @@
 //! [`RigControl`]) catches the rest: a message of another ABI version is
 //! rejected ([`RejectReason::AbiVersion`]) and counted, never used.
 
+// The zero-copy marker (iceoryx2's `ZeroCopySend` with an explicit type
+// name) only where the transport is built: `hil-bus` turns on the
+// `zero-copy` feature; the model crates build without iceoryx2.
+#[cfg(feature = "zero-copy")]
 use iceoryx2_bb_derive_macros::ZeroCopySend;
+#[cfg(feature = "zero-copy")]
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of the bus ABI: bump on any change of a payload's layout, units or
@@ -41,8 +46,12 @@ pub const TYPE_NAMES: [(&str, &str); 8] = [
 ];
 
 /// Common header of every payload (except [`RigControl`]).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("clutch_hil::Header")]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::Header")
+)]
 #[repr(C)]
 pub struct Header {
     /// Bus ABI version of the sender ([`ABI_VERSION`]); other versions are rejected.
@@ -70,10 +79,12 @@ pub struct Header {
 }
 
 /// What an ECU can see: published by the plant each tick (1 kHz).
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::Sensors")
 )]
-#[type_name("clutch_hil::Sensors")]
 #[repr(C)]
 pub struct Sensors {
     pub header: Header,
@@ -99,10 +110,12 @@ pub struct Sensors {
 /// across a producer restart (a restarted sender numbers from 0 again, but at
 /// later ticks). Written by the consuming task from its typed inputs, so every
 /// mode records it; `rig replay` feeds each step exactly these samples again.
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::Consumed")
 )]
-#[type_name("clutch_hil::Consumed")]
 #[repr(C)]
 pub struct Consumed {
     /// The producer sample's `header.tick`.
@@ -131,10 +144,12 @@ impl Consumed {
 }
 
 /// Full plant state (truth), published each tick for logging only.
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::PlantState")
 )]
-#[type_name("clutch_hil::PlantState")]
 #[repr(C)]
 pub struct PlantState {
     pub header: Header,
@@ -173,10 +188,12 @@ pub struct PlantState {
 
 /// The controller's command: clamp force to the actuator, and (for the
 /// engine-side baseline only) an engine-torque limit to the plant's engine.
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::ClutchCommand")
 )]
-#[type_name("clutch_hil::ClutchCommand")]
 #[repr(C)]
 pub struct ClutchCommand {
     pub header: Header,
@@ -191,10 +208,12 @@ pub struct ClutchCommand {
 }
 
 /// Controller internals, for logging.
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::ControllerState")
 )]
-#[type_name("clutch_hil::ControllerState")]
 #[repr(C)]
 pub struct ControllerState {
     pub header: Header,
@@ -224,10 +243,12 @@ pub struct ControllerState {
 }
 
 /// Actuator state, published each tick (1 kHz); the plant applies `clamp_force_n`.
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::ActuatorState")
 )]
-#[type_name("clutch_hil::ActuatorState")]
 #[repr(C)]
 pub struct ActuatorState {
     pub header: Header,
@@ -257,13 +278,16 @@ pub struct ActuatorState {
     Copy,
     Default,
     PartialEq,
-    ZeroCopySend,
     bytemuck::Pod,
     bytemuck::Zeroable,
     serde::Serialize,
     serde::Deserialize,
 )]
-#[type_name("clutch_hil::Percentiles")]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::Percentiles")
+)]
 #[repr(C)]
 pub struct Percentiles {
     pub min: f64,
@@ -275,10 +299,12 @@ pub struct Percentiles {
 
 /// Timing statistics of one process loop, published about once per second
 /// and once more at the end of the run.
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::TimingReport")
 )]
-#[type_name("clutch_hil::TimingReport")]
 #[repr(C)]
 pub struct TimingReport {
     pub header: Header,
@@ -309,8 +335,12 @@ pub struct TimingReport {
 /// Before the start the rig publishes it with `start_mono_ns = 0`: that
 /// announces the session id to processes that were not given it (an external
 /// ECU); history 1 hands it to late subscribers.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("clutch_hil::RigControl")]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[cfg_attr(
+    feature = "zero-copy",
+    derive(ZeroCopySend),
+    type_name("clutch_hil::RigControl")
+)]
 #[repr(C)]
 pub struct RigControl {
     pub session_id: u64,
@@ -1165,6 +1195,7 @@ mod tests {
         assert_eq!(RigControl::default().abi_version, ABI_VERSION);
     }
 
+    #[cfg(feature = "zero-copy")]
     #[test]
     fn type_names_are_explicit_and_stable() {
         use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
