@@ -71,7 +71,7 @@ fn the_rig_binary_resolves_every_dependency_as_the_workspace_tests_do() {
     );
 }
 
-/// The model crates (and hil-core under them) build without the transport:
+/// The model crates (and hil-core under them) build and test without the transport:
 /// no iceoryx2 crate in their dependency tree. hil-core's zero-copy marker
 /// is a feature only hil-bus turns on.
 #[test]
@@ -85,7 +85,8 @@ fn the_model_crates_have_no_iceoryx2_in_their_dependency_tree() {
         "plant-fmu",
     ];
     for p in crates {
-        let tree = features(&["-p", p, "-e", "normal,build"]);
+        // Its build and its tests (dev-dependencies too).
+        let tree = features(&["-p", p, "-e", "normal,build,dev"]);
         assert!(
             tree.len() > 3,
             "{p}: cargo tree listed only {:?}",
