@@ -139,11 +139,33 @@ impl ProcessArgs {
     /// A failure is a warning on stderr: the run goes on without the record.
     pub fn write_rt_obtained(&self, process: &str, obtained: &RtObtained) {
         let dir = self.spec.parent().unwrap_or(std::path::Path::new("."));
-        let path = dir.join(format!("rt-{process}.json"));
+        let path = rt_obtained_path(dir, process);
         let text = serde_json::to_string_pretty(obtained).expect("RtObtained serialises");
         if let Err(e) = crate::files::write_atomic(&path, text.as_bytes()) {
             eprintln!("{process}: warning: {e}");
         }
+    }
+}
+
+/// `rt-<process>.json` in a run folder: what the OS granted the process.
+pub fn rt_obtained_path(run_dir: &std::path::Path, process: &str) -> std::path::PathBuf {
+    run_dir.join(format!("rt-{process}.json"))
+}
+
+/// `rt-<process>.json` read back through the type that wrote it: `None`
+/// when the process wrote none (it did not start its loop), an error naming
+/// the file when it is unreadable.
+pub fn read_rt_obtained(
+    run_dir: &std::path::Path,
+    process: &str,
+) -> Result<Option<RtObtained>, crate::files::ReadError> {
+    let path = rt_obtained_path(run_dir, process);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| crate::files::ReadError::parse(&path, e)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(crate::files::ReadError::io(&path, e)),
     }
 }
 
@@ -303,6 +325,36 @@ impl Control {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rt_obtained_reads_back_through_its_type_and_a_damaged_one_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(read_rt_obtained(dir.path(), "plant").unwrap().is_none());
+        let granted = RtObtained {
+            sched_policy: "SCHED_FIFO".into(),
+            rt_priority: Some(80),
+            warnings: vec!["mlockall: refused".into()],
+            ..Default::default()
+        };
+        let text = serde_json::to_string(&granted).unwrap();
+        std::fs::write(rt_obtained_path(dir.path(), "plant"), text).unwrap();
+        assert_eq!(
+            read_rt_obtained(dir.path(), "plant").unwrap(),
+            Some(granted)
+        );
+        std::fs::write(
+            rt_obtained_path(dir.path(), "actuator"),
+            "{\"sched_policy\": 3",
+        )
+        .unwrap();
+        let e = read_rt_obtained(dir.path(), "actuator")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("rt-actuator.json") && e.contains("not valid"),
+            "{e}"
+        );
+    }
 
     fn parse(args: &[&str]) -> Result<ProcessArgs, ProcessError> {
         ProcessArgs::parse_from(args.iter().map(|s| s.to_string()))

@@ -221,26 +221,21 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
 /// the processes wrote (the OS refusing an RT knob: `rt-<p>.json`; a peer
 /// that stopped answering: `status-<p>.json`), never parsed from their logs.
 fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
-    let mut obtained: serde_json::Map<String, serde_json::Value> =
-        ["plant", "actuator", "controller"]
-            .iter()
-            .filter_map(|p| {
-                let text = std::fs::read_to_string(dir.join(format!("rt-{p}.json"))).ok()?;
-                Some((p.to_string(), serde_json::from_str(&text).ok()?))
-            })
-            .collect();
+    let mut obtained: serde_json::Map<String, serde_json::Value> = serde_json::Map::new();
     let mut warnings: Vec<String> = Vec::new();
     for p in ["plant", "actuator", "controller"] {
-        if let Some(ws) = obtained
-            .get(p)
-            .and_then(|o| o.get("warnings"))
-            .and_then(|w| w.as_array())
-        {
-            warnings.extend(
-                ws.iter()
-                    .filter_map(|w| w.as_str())
-                    .map(|w| format!("{p}: warning: {w}")),
-            );
+        // Read through the type that wrote it; a damaged file is a warning
+        // naming it, never silently absent.
+        match hil_bus::process::read_rt_obtained(dir, p) {
+            Ok(Some(o)) => {
+                warnings.extend(o.warnings.iter().map(|w| format!("{p}: warning: {w}")));
+                obtained.insert(
+                    p.to_string(),
+                    serde_json::to_value(&o).expect("RtObtained serialises"),
+                );
+            }
+            Ok(None) => {}
+            Err(e) => warnings.push(format!("{p}: warning: unreadable: {e}")),
         }
         match ProcessStatus::read(dir, p) {
             Ok(Some(st)) => {
