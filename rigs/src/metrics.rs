@@ -77,8 +77,9 @@ pub mod warning {
     pub const FAILSAFE: &str = "failsafe";
     pub const HANDBACK_TIMEOUT: &str = "handback-timeout";
     pub const REV_LIMITER: &str = "rev-limiter";
-    /// The rig could not establish the trace's counts or link ages (the
-    /// logger wrote no status, or the recording lacks its consumption map).
+    /// The rig could not establish the trace's counts, link ages or metrics
+    /// (the logger wrote no status, the recording lacks its consumption map,
+    /// or it could not be read back into the run's trace).
     pub const TRACE_INCOMPLETE: &str = "trace-incomplete";
     /// The engine's envelope capped the scenario's torque demand
     /// (`crate::envelope`): demanded vs delivered, for how long.

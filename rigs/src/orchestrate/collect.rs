@@ -144,9 +144,16 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
     };
     match viewer::rrd::read_trace(dir.join("trace.rrd")) {
         Ok(t) => {
-            if let Ok(a) = crate::metrics::of_recording(&t, spec) {
-                s.metrics = a.metrics;
-                s.warnings = a.warnings;
+            match crate::metrics::of_recording(&t, spec) {
+                Ok(a) => {
+                    s.metrics = a.metrics;
+                    s.warnings = a.warnings;
+                }
+                // Said, not swallowed: the metrics stay null.
+                Err(e) => problems.push(format!(
+                    "metrics not computed from the recording: {}",
+                    plant_rt::params::one_line(&format!("{e:#}"))
+                )),
             }
             // Link ages from the consumption map and the senders' own clocks.
             if let (Some(timing), Ok(every)) = (
