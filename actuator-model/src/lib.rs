@@ -439,7 +439,7 @@ pub mod task {
                     nominal_clamp_force_n,
                     nominal_clamp_force_n,
                 )?,
-                tick_ns: (params.tick_s * 1e9).round() as u64,
+                tick_ns: hil_core::run_file::tick_ns(params.tick_s),
                 command_stamp_ns: 0,
                 command_used: Consumed::default(),
             })

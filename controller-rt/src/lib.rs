@@ -67,7 +67,7 @@ pub mod task {
             let period_ticks = p.period_ticks(plant.sim.tick_s)?;
             Ok(ControllerTask {
                 ecu: Ecu::new(kind, p, plant, gear)?,
-                tick_ns: (plant.sim.tick_s * 1e9).round() as u64,
+                tick_ns: hil_core::run_file::tick_ns(plant.sim.tick_s),
                 period_ticks,
             })
         }

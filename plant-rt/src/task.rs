@@ -145,7 +145,7 @@ impl<M: PlantModel> PlantTask<M> {
             scenario: scenario.clone(),
             session_id,
             tick: 0,
-            tick_ns: (params.sim.tick_s * 1e9).round() as u64,
+            tick_ns: hil_core::run_file::tick_ns(params.sim.tick_s),
             tick_s: params.sim.tick_s,
             clamp_force_n: params.clutch.nominal_clamp_force_n,
             engine_limit_nm: None,

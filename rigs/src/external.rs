@@ -94,7 +94,7 @@ pub fn parse(external: &[String]) -> anyhow::Result<Vec<Role>> {
 /// `external` (summary, run.json, recording name, run folder) and
 /// `spec.external` records what the rig knows of each before it connects.
 pub fn mark_spec(spec: &mut crate::spec::RunSpec, external: &[Role], connect_timeout_s: f64) {
-    let tick_ns = (spec.params.sim.tick_s * 1e9).round() as u64;
+    let tick_ns = hil_core::run_file::tick_ns(spec.params.sim.tick_s);
     // Validated at resolve time: a whole number of plant ticks.
     let ecu_ticks = spec
         .ecu_period_ticks(spec.params.sim.tick_s)

@@ -221,7 +221,7 @@ impl RunSpec {
             .map_err(|e| field_err(&file, e))?;
         f.links.validate().map_err(|e| field_err(&file, e))?;
         // A phase must fit in its loop's period (the ECU's is `controller.period_ms`).
-        let plant_period_ns = (params.sim.tick_s * 1e9).round() as u64;
+        let plant_period_ns = hil_core::run_file::tick_ns(params.sim.tick_s);
         let controller_period_ns = controller_params
             .period_ticks(params.sim.tick_s)
             .map_err(|e| field_err(&file, e))?

@@ -67,6 +67,12 @@ impl<D, P, E: EcuSection, A, T> RunFile<D, P, E, A, T> {
     }
 }
 
+/// A period [s] in whole nanoseconds: the one conversion of the plant tick
+/// (and of any period given in seconds) every loop, timeline and the rig use.
+pub fn tick_ns(tick_s: f64) -> u64 {
+    (tick_s * 1e9).round() as u64
+}
+
 /// The controller name of a run whose ECU is an external process.
 pub const EXTERNAL_CONTROLLER: &str = "external";
 

@@ -90,7 +90,7 @@ impl RunConfig {
     }
 
     pub fn tick_ns(&self) -> u64 {
-        (self.tick_s * 1e9).round() as u64
+        hil_core::run_file::tick_ns(self.tick_s)
     }
     /// This process's system: its task (the others `None`) and its links.
     pub fn system<P, A, C>(

@@ -86,7 +86,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             &spec_path,
             ext,
             opts.connect_timeout_s,
-            controller_every_ticks * (spec.params.sim.tick_s * 1e9).round() as u64,
+            controller_every_ticks * hil_core::run_file::tick_ns(spec.params.sim.tick_s),
         );
         Some(external::announce(dir, &info, opts.quiet)?)
     };
@@ -99,7 +99,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             opts,
             spec,
             &spec_path,
-            controller_every_ticks * (spec.params.sim.tick_s * 1e9).round() as u64,
+            controller_every_ticks * hil_core::run_file::tick_ns(spec.params.sim.tick_s),
         )?),
     };
 

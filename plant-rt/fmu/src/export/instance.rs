@@ -68,6 +68,14 @@ struct Running {
     now: Option<(ModelInputs, ModelOutputs)>,
 }
 
+impl Running {
+    /// The actuator's clock at this tick, as the rig's actuator task keeps
+    /// it: the tick in whole nanoseconds.
+    fn actuator_now_s(&self) -> f64 {
+        (self.tick * hil_core::run_file::tick_ns(self.tick_s)) as f64 * 1e-9
+    }
+}
+
 impl Default for Instance {
     fn default() -> Self {
         Self::new()
@@ -297,7 +305,7 @@ impl Instance {
                 return Ok(applied);
             }
         }
-        let now = (r.tick * (r.tick_s * 1e9).round() as u64) as f64 * 1e-9;
+        let now = r.actuator_now_s();
         let mut a = actuator.clone();
         a.command(cmd, now);
         let applied = a.step(now).clamp_force_n;
@@ -490,9 +498,8 @@ impl Instance {
         }
         for _ in 0..n as u64 {
             let t = r.tick as f64 * r.tick_s;
+            let now = r.actuator_now_s();
             if let Some(a) = &mut r.actuator {
-                // The rig's actuator clock: its tick in whole nanoseconds.
-                let now = (r.tick * (r.tick_s * 1e9).round() as u64) as f64 * 1e-9;
                 a.command(cmd, now);
                 u.clamp_force_n = a.step(now).clamp_force_n;
             }
