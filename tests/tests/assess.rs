@@ -197,7 +197,8 @@ fn impossible_timing_budget_is_invalid() {
         "--out",
         &s(&tmp.path().join("runs")),
     ]);
-    assert_eq!(st.code(), Some(1), "{stdout}\n{stderr}");
+    // Exit 3: the rig's timing broke the test (not 1, a violated requirement).
+    assert_eq!(st.code(), Some(3), "{stdout}\n{stderr}");
     let r = json(&rep);
     let t = &r["tests"][0];
     assert_eq!(t["status"], "invalid", "{t:#}");

@@ -206,11 +206,7 @@ pub(super) fn finish(
         std::fs::write(p, junit::write(report))
             .map_err(|e| anyhow::anyhow!("--junit {}: {e}", p.display()))?;
     }
-    Ok(if report.all_passed() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(ExitCode::from(report.exit_code()))
 }
 
 pub(super) fn check_writable(p: &Path) -> anyhow::Result<()> {

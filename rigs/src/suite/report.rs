@@ -145,10 +145,40 @@ pub struct SuiteReport {
     pub tests: Vec<TestResult>,
 }
 
+/// `rig test`'s exit codes, so a CI job can tell a violated requirement
+/// from a test the rig's timing broke from one the run could not decide;
+/// the most severe present wins (2 is bad input, as for every command).
+pub mod exit {
+    /// Every test passed (flaky and skipped ones count as passed).
+    pub const PASSED: u8 = 0;
+    /// A requirement was violated (FAIL), or a test could not run (ERROR).
+    pub const FAILED: u8 = 1;
+    /// No FAIL or ERROR, but a realtime run's timing broke a test's budget
+    /// (INVALID): rerun where the timing holds.
+    pub const INVALID: u8 = 3;
+    /// No FAIL, ERROR or INVALID, but a run did not reach what decides a
+    /// requirement (INCONCLUSIVE).
+    pub const INCONCLUSIVE: u8 = 4;
+}
+
 impl SuiteReport {
-    /// Exit code: 1 when any test failed or errored.
+    /// Whether every test passed (exit code 0).
     pub fn all_passed(&self) -> bool {
         !self.tests.iter().any(|t| t.status.is_bad())
+    }
+
+    /// The exit code ([`exit`]): the most severe status present.
+    pub fn exit_code(&self) -> u8 {
+        let any = |f: fn(Status) -> bool| self.tests.iter().any(|t| f(t.status));
+        if any(|s| matches!(s, Status::Fail | Status::Error)) {
+            exit::FAILED
+        } else if any(|s| s == Status::Invalid) {
+            exit::INVALID
+        } else if any(|s| s == Status::Inconclusive) {
+            exit::INCONCLUSIVE
+        } else {
+            exit::PASSED
+        }
     }
 
     /// "12 tests: 10 passed, 1 flaky, 1 failed, 0 errors, 0 skipped, 0 invalid, 0 inconclusive in 3.4 s".
@@ -267,5 +297,56 @@ impl TestResult {
         } else {
             Status::Pass
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn suite(statuses: &[Status]) -> SuiteReport {
+        let tests: Vec<TestResult> = statuses
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                serde_json::from_value(serde_json::json!({
+                    "id": format!("t{i}.toml"), "index": i, "scenario": "tip-in",
+                    "controller": "linear", "mode": "realtime", "status": s, "duration_s": 1.0,
+                }))
+                .unwrap()
+            })
+            .collect();
+        SuiteReport {
+            format: FORMAT.into(),
+            partition: None,
+            merged_partitions: vec![],
+            suite_size: tests.len(),
+            mode_override: None,
+            started_utc: "2026-12-24T00:00:00Z".into(),
+            duration_s: 1.0,
+            counts: Counts::of(&tests),
+            tests,
+        }
+    }
+
+    #[test]
+    fn the_exit_code_tells_a_violation_from_broken_timing_from_undecided() {
+        use Status::*;
+        assert_eq!(suite(&[Pass, Flaky, Skip]).exit_code(), exit::PASSED);
+        assert_eq!(suite(&[Pass, Inconclusive]).exit_code(), exit::INCONCLUSIVE);
+        assert_eq!(suite(&[Inconclusive, Invalid]).exit_code(), exit::INVALID);
+        assert_eq!(
+            suite(&[Invalid, Fail, Inconclusive]).exit_code(),
+            exit::FAILED
+        );
+        assert_eq!(suite(&[Error, Pass]).exit_code(), exit::FAILED);
+        // Never the bad-input code of every command.
+        assert!(![
+            exit::PASSED,
+            exit::FAILED,
+            exit::INVALID,
+            exit::INCONCLUSIVE
+        ]
+        .contains(&2));
     }
 }
