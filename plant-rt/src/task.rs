@@ -1,7 +1,8 @@
-//! The plant as a task (copper-rs style): the driveline plus the scenario it
-//! plays, speaking the bus's message types. Used unchanged by the plant-rt
-//! process and by the rig's in-process loop, so both step identically.
-//! No I/O and no clocks here: timestamps are passed in.
+//! The plant as a task (copper-rs style): its model (the rig's driveline, or
+//! an FMU: [`PlantModel`]) plus the scenario it plays, the speed sensors and
+//! the consumption map, speaking the bus's message types. Used unchanged by
+//! the plant-rt process and by the rig's in-process loop, so both step
+//! identically. No I/O and no clocks here: timestamps are passed in.
 
 use hil_core::msg::{Consumed, Header, PlantState, ProcessKind, Sensors};
 use hil_core::schedule::{PlantIn, PlantOut, Task};
