@@ -62,6 +62,7 @@ pub(super) fn watch(
         );
         pb.set_position(sim_tick.min(total_ticks));
         let t_s = sim_tick as f64 * spec.params.sim.tick_s;
+        pb.set_message(crate::ui::run_progress(t_s, spec.drive.duration_s));
         for (process, kind, detail) in rig.observer.poll() {
             faults.push(fault(t_s, process, kind, detail));
         }

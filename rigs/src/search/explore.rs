@@ -234,7 +234,7 @@ fn by_margin(a: &Tried, b: &Tried) -> std::cmp::Ordering {
     key(a).total_cmp(&key(b)).then(a.index.cmp(&b.index))
 }
 
-/// Runs the search. `on_batch` is told how many candidates have run.
+/// Runs the search. `on_batch` is shown every candidate run so far.
 pub fn search(
     target: &Target,
     knobs: &[Knob],
@@ -242,7 +242,7 @@ pub fn search(
     budget: Budget,
     partition: Partition,
     jobs: usize,
-    on_batch: &dyn Fn(usize),
+    on_batch: &dyn Fn(&[Tried]),
 ) -> (Vec<Tried>, bool) {
     let started = Instant::now();
     let out_of_time = || {
@@ -275,7 +275,7 @@ pub fn search(
         }
         let points = chunk.iter().map(|i| sample(knobs, seed, *i)).collect();
         record(&mut tried, chunk.to_vec(), points);
-        on_batch(tried.len());
+        on_batch(&tried);
     }
     // Phase 2: this slice's share of the guided budget, with indices unique
     // across slices.
@@ -309,7 +309,7 @@ pub fn search(
             .collect();
         record(&mut tried, idx, points);
         done += n;
-        on_batch(tried.len());
+        on_batch(&tried);
     }
     (tried, timed_out)
 }

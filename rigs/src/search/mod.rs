@@ -234,10 +234,18 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     } else {
         crate::ui::progress_bar(budget.candidates.div_ceil(partition.n) as u64, "search")
     };
-    let (tried, timed_out) =
-        explore::search(&target, &space.knobs, seed, budget, partition, jobs, &|n| {
-            bar.set_position(n as u64)
-        });
+    let (tried, timed_out) = explore::search(
+        &target,
+        &space.knobs,
+        seed,
+        budget,
+        partition,
+        jobs,
+        &|tried| {
+            bar.set_position(tried.len() as u64);
+            bar.set_message(crate::ui::search_progress(tried));
+        },
+    );
     bar.finish_and_clear();
     rep.budget = budget.candidates;
     rep.timed_out = timed_out;

@@ -20,9 +20,18 @@ pub(super) fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<T
     let (tx, rx) = crossbeam_channel::unbounded::<TestResult>();
     let mut results = Vec::with_capacity(cases.len());
     let failed = AtomicUsize::new(0);
+    let passed = AtomicUsize::new(0);
+    let counts = || {
+        (
+            passed.load(Ordering::Relaxed),
+            failed.load(Ordering::Relaxed),
+        )
+    };
     let report = |r: TestResult, results: &mut Vec<TestResult>| {
         if r.status.is_bad() {
             failed.fetch_add(1, Ordering::Relaxed);
+        } else if matches!(r.status, Status::Pass | Status::Flaky) {
+            passed.fetch_add(1, Ordering::Relaxed);
         }
         pb.suspend(|| {
             println!(
@@ -39,7 +48,8 @@ pub(super) fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<T
             }
         });
         pb.inc(1);
-        pb.set_message(format!("{} failed", failed.load(Ordering::Relaxed)));
+        let (p, f) = counts();
+        pb.set_message(crate::ui::suite_progress(p, f, &format!("last: {}", r.id)));
         results.push(r);
     };
     let next = AtomicUsize::new(0);
@@ -66,10 +76,11 @@ pub(super) fn run_all(cases: &[TestCase], cfg: &RunConfig, jobs: usize) -> Vec<T
         }
     });
     for case in serial {
-        pb.set_message(format!(
-            "{} failed, running {} (realtime)",
-            failed.load(Ordering::Relaxed),
-            case.id
+        let (p, f) = counts();
+        pb.set_message(crate::ui::suite_progress(
+            p,
+            f,
+            &format!("running {} (realtime)", case.id),
         ));
         let r = if hil_bus::shutdown::requested() {
             interrupted(case, cfg)
