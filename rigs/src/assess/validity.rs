@@ -6,16 +6,30 @@
 //! ```toml
 //! [test.timing]                  # every key optional; defaults from the rates
 //! max_miss_ratio = 0.001         # deadline misses / cycles, each loop (0.1 %: 10 per 10 s at 1 kHz)
+//! max_stall_ms = 5.0             # longest run of consecutive misses, each loop
 //! max_link_age_ms = 2.0          # age of a sample at its first use, each link
 //! max_wake_late_us = 200.0       # p99 wake-up lateness, each loop
 //! require_rt_priority = false    # SCHED_FIFO granted to every loop
 //! ```
 //!
-//! Defaults: misses 0.1 % of each loop's cycles; link age: the link's
-//! configured delay + jitter + the faster of its two periods + one plant
-//! tick (the schedule's worst case plus a tick of slack); wake-up lateness
-//! p99: 20 % of each loop's period (200 µs at 1 kHz, 2 ms for the 100 Hz
-//! ECU). Lockstep and in-process runs are valid by construction: every step
+//! The defaults are derived from what can change the result:
+//! - **Misses** come as host stalls: a loop may lose one stall's worth of
+//!   cycles however short the run ([`DEFAULT_STALL_MS`], 5 ms: 5 cycles at
+//!   1 kHz, one ECU period), and 0.1 % of its cycles in all; a longer
+//!   stall (a whole ECU period and more lost at once) is INVALID whatever
+//!   the count.
+//! - **A link's sample age** may exceed the schedule's worst case (the
+//!   link's configured delay and jitter, the faster of its two periods, a
+//!   tick of slack) by what its consumer cannot tell: a quarter of the
+//!   consuming loop's period ([`DEFAULT_AGE_FRACTION`]). A 1 kHz consumer
+//!   keeps the worst case (2 ms); the 100 Hz ECU's sensor samples may be
+//!   2.5 ms older than the tick (3.5 ms): a sample that late is still one
+//!   from the first quarter of the interval the ECU holds it for, while a
+//!   sample 5 ms late is half an ECU period off and INVALID.
+//! - **Wake-up lateness** p99: 20 % of each loop's period (200 µs at
+//!   1 kHz, 2 ms for the 100 Hz ECU).
+//!
+//! Lockstep and in-process runs are valid by construction: every step
 //! waits for its inputs, so timing cannot change the signals.
 
 use serde::{Deserialize, Serialize};
@@ -30,6 +44,8 @@ pub struct TimingBudget {
     #[serde(default)]
     pub max_miss_ratio: Option<f64>,
     #[serde(default)]
+    pub max_stall_ms: Option<f64>,
+    #[serde(default)]
     pub max_link_age_ms: Option<f64>,
     #[serde(default)]
     pub max_wake_late_us: Option<f64>,
@@ -41,6 +57,12 @@ pub struct TimingBudget {
 pub const DEFAULT_MISS_RATIO: f64 = 1e-3;
 /// Default p99 wake-up lateness budget: this fraction of the loop's period.
 pub const DEFAULT_WAKE_FRACTION: f64 = 0.2;
+/// Default longest stall a loop may lose (consecutive misses) [ms]; the
+/// miss count may always reach one such stall.
+pub const DEFAULT_STALL_MS: f64 = 5.0;
+/// Default lateness of a sample beyond the schedule's worst case: this
+/// fraction of the consuming loop's period.
+pub const DEFAULT_AGE_FRACTION: f64 = 0.25;
 
 impl TimingBudget {
     /// Ranges (the keys themselves are checked by serde, as `[test]`'s).
@@ -53,6 +75,7 @@ impl TimingBudget {
         let b = self;
         for (k, x) in [
             ("max_miss_ratio", b.max_miss_ratio),
+            ("max_stall_ms", b.max_stall_ms),
             ("max_link_age_ms", b.max_link_age_ms),
             ("max_wake_late_us", b.max_wake_late_us),
         ] {
@@ -166,7 +189,10 @@ fn period_of(spec: &RunSpec, process: &str) -> f64 {
     }
 }
 
-/// Default age budget of a link [ms].
+/// Default age budget of a link [ms]: its configured delay and jitter, one
+/// tick of slack, and the larger of the schedule's worst case (the faster
+/// of its two periods) and what the consumer cannot tell (a quarter of its
+/// own period).
 pub fn default_link_age_ms(spec: &RunSpec, link: &str) -> f64 {
     let (tick, ecu) = periods(spec);
     let (faults, producer, consumer) = match link {
@@ -174,9 +200,14 @@ pub fn default_link_age_ms(spec: &RunSpec, link: &str) -> f64 {
         "controller_actuator" => (&spec.links.controller_actuator, ecu, tick),
         _ => (&spec.links.actuator_plant, tick, tick),
     };
-    faults.delay_ms.unwrap_or(0.0)
-        + faults.jitter_ms.unwrap_or(0.0)
-        + 1e3 * (producer.min(consumer) + tick)
+    let unseen = producer.min(consumer).max(DEFAULT_AGE_FRACTION * consumer);
+    faults.delay_ms.unwrap_or(0.0) + faults.jitter_ms.unwrap_or(0.0) + 1e3 * (unseen + tick)
+}
+
+/// The cycles a stall of `stall_ms` takes from a loop of `period_s` (at
+/// least one).
+fn stall_cycles(stall_ms: f64, period_s: f64) -> f64 {
+    (stall_ms * 1e-3 / period_s - 1e-9).ceil().max(1.0)
 }
 
 /// Judges a finished run (`summary` is its summary.json) against `budget`.
@@ -215,17 +246,38 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         let cycles = t["cycles"].as_f64().unwrap_or(0.0);
         let misses = t["deadline_misses"].as_f64().unwrap_or(0.0);
         let ratio = budget.max_miss_ratio.unwrap_or(DEFAULT_MISS_RATIO);
-        let allowed = (ratio * cycles).floor();
+        let stall_ms = budget.max_stall_ms.unwrap_or(DEFAULT_STALL_MS);
+        let stall = stall_cycles(stall_ms, period_of(spec, p));
+        // An explicit ratio is the budget as written; the default always
+        // allows one stall's worth, however short the run.
+        let allowed = match budget.max_miss_ratio {
+            Some(_) => (ratio * cycles).floor(),
+            None => (ratio * cycles).floor().max(stall),
+        };
         check(
             format!("{p}: deadline misses"),
             misses,
             allowed,
             "misses",
             format!(
-                "{misses} in {cycles} cycles (budget {allowed}: {} % of the cycles)",
-                ratio * 100.0
+                "{misses} in {cycles} cycles (budget {allowed}: {} % of the cycles{})",
+                ratio * 100.0,
+                if budget.max_miss_ratio.is_none() && allowed == stall {
+                    format!(", at least one {stall_ms} ms stall")
+                } else {
+                    String::new()
+                }
             ),
         );
+        if let Some(run) = t["max_consecutive_misses"].as_f64() {
+            check(
+                format!("{p}: longest stall (consecutive misses)"),
+                run,
+                stall,
+                "misses",
+                format!("{run} in a row (budget {stall}: {stall_ms} ms)"),
+            );
+        }
         if let Some(late) = t["wake_late_us"]["p99"].as_f64() {
             let wake_budget = budget
                 .max_wake_late_us
@@ -294,7 +346,95 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
 
 #[cfg(test)]
 mod tests {
-    use super::shown_apart;
+    use super::*;
+
+    fn tip_in() -> RunSpec {
+        RunSpec::resolve("tip-in", None, &[]).unwrap()
+    }
+
+    /// A realtime summary: every loop on time over 3 s, link ages as given [µs].
+    fn summary(sensor_age_us: f64, plant_misses: (f64, f64)) -> Value {
+        let lp = |cycles: f64, misses: f64, run: f64| {
+            serde_json::json!({"cycles": cycles, "deadline_misses": misses,
+                "max_consecutive_misses": run, "wake_late_us": {"p99": 20.0}})
+        };
+        serde_json::json!({"timing": {
+            "plant": lp(3000.0, plant_misses.0, plant_misses.1),
+            "actuator": lp(3000.0, 0.0, 0.0),
+            "controller": lp(300.0, 0.0, 0.0),
+            "links": {
+                "sensors_controller": {"fresh_age_us": {"max": sensor_age_us}},
+                "controller_actuator": {"fresh_age_us": {"max": 1000.0}},
+                "actuator_plant": {"fresh_age_us": {"max": 50.0}},
+            }
+        }})
+    }
+
+    fn verdict(s: &Value) -> TimingVerdict {
+        judge(&TimingBudget::default(), &tip_in(), Mode::Realtime, s)
+    }
+
+    #[test]
+    fn default_link_budgets_follow_the_consumers_period() {
+        let spec = tip_in();
+        // The 100 Hz ECU: a quarter of its 10 ms period beyond the tick.
+        assert!((default_link_age_ms(&spec, "sensors_controller") - 3.5).abs() < 1e-9);
+        // 1 kHz consumers: the schedule's worst case (the faster period + a tick).
+        assert!((default_link_age_ms(&spec, "controller_actuator") - 2.0).abs() < 1e-9);
+        assert!((default_link_age_ms(&spec, "actuator_plant") - 2.0).abs() < 1e-9);
+        // A configured delay and jitter add to it.
+        let mut slow = spec.clone();
+        slow.links.sensors_controller.delay_ms = Some(4.0);
+        slow.links.sensors_controller.jitter_ms = Some(1.0);
+        assert!((default_link_age_ms(&slow, "sensors_controller") - 8.5).abs() < 1e-9);
+        // A stall of 5 ms: 5 plant cycles, one ECU period.
+        assert_eq!(stall_cycles(DEFAULT_STALL_MS, 1e-3), 5.0);
+        assert_eq!(stall_cycles(DEFAULT_STALL_MS, 10e-3), 1.0);
+    }
+
+    #[test]
+    fn a_sample_60_us_late_is_valid_and_one_5_ms_late_is_invalid() {
+        // The ECU's nominal sample is ~0.3 ms old (its phase after the plant).
+        let nominal = 300.0 + 1000.0;
+        assert_eq!(
+            verdict(&summary(nominal + 60.0, (0.0, 0.0))).validity,
+            Validity::Valid
+        );
+        let late = verdict(&summary(nominal + 5000.0, (0.0, 0.0)));
+        assert_eq!(late.validity, Validity::Invalid);
+        assert!(
+            late.reasons.iter().any(|r| r.contains("sensors_controller") && r.contains("6.30 ms (budget 3.50 ms)")),
+            "{:?}",
+            late.reasons
+        );
+    }
+
+    #[test]
+    fn misses_are_budgeted_as_stalls() {
+        // One host stall of 4 ms in a 3 s run (the measured false INVALID): valid.
+        assert_eq!(
+            verdict(&summary(500.0, (4.0, 4.0))).validity,
+            Validity::Valid
+        );
+        // A 12 ms stall (an ECU period lost at once): INVALID, whatever the count.
+        let long = verdict(&summary(500.0, (12.0, 12.0)));
+        assert_eq!(long.validity, Validity::Invalid);
+        assert!(
+            long.reasons.iter().any(|r| r.contains("longest stall")),
+            "{:?}",
+            long.reasons
+        );
+        // Eight isolated misses: more than one stall's worth (5) in 3000 cycles.
+        let many = verdict(&summary(500.0, (8.0, 1.0)));
+        assert_eq!(many.validity, Validity::Invalid);
+        assert!(
+            many.reasons
+                .iter()
+                .any(|r| r.contains("plant: deadline misses 8")),
+            "{:?}",
+            many.reasons
+        );
+    }
 
     #[test]
     fn a_violation_is_printed_with_the_digits_that_show_it() {
