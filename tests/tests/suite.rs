@@ -677,7 +677,7 @@ fn retries_rerun_a_failed_realtime_test() {
         // A timing budget nothing breaks: the test is about retrying a FAIL
         // (a broken budget would make the run INVALID instead).
         "name = \"rt\"\n[drive]\ngear = 2\nduration_s = 0.5\nengine_torque = [[0.0, 10.0]]\n[test]\nmode = \"inprocess\"\n\
-         [test.timing]\nmax_miss_ratio = 1.0\nmax_link_age_ms = 1e6\nmax_wake_late_us = 1e9\n\
+         [test.timing]\nmax_miss_ratio = 1.0\nmax_stall_ms = 1e6\nmax_link_age_ms = 1e6\nmax_wake_late_us = 1e9\n\
          [expect]\n\"trace.samples\" = \"> 1000000\"\n",
     )
     .unwrap();
