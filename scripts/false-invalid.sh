@@ -17,6 +17,7 @@ rig="$target/release/rig"
 suite="$out/suite"
 mkdir -p "$suite"
 cp "$repo"/rigs/hil/realtime-*.toml "$suite/"
+cp -r "$repo"/rigs/hil/golden "$suite/"   # realtime-vs-lockstep's baseline
 cat >"$suite/plain-realtime-tip-in.toml" <<'TOML'
 name = "plain-realtime-tip-in"
 description = "a plain 3 s realtime tip-in, linear controller, the default timing budget"
