@@ -19,22 +19,6 @@ pub fn suite_progress(passed: usize, failed: usize, now: &str) -> String {
     format!("{passed} passed, {failed} not passed; {now}")
 }
 
-/// The search's line: how many candidates falsify the scenario so far, and
-/// the closest margin seen (< 0: a failure).
-pub fn search_progress(tried: &[crate::search::explore::Tried]) -> String {
-    let failing = tried.iter().filter(|t| t.eval.fails).count();
-    let closest = tried
-        .iter()
-        .map(|t| t.eval.margin)
-        .filter(|m| m.is_finite())
-        .fold(f64::INFINITY, f64::min);
-    if closest.is_finite() {
-        format!("{failing} failing so far, closest margin {closest:+.3}")
-    } else {
-        format!("{failing} failing so far")
-    }
-}
-
 /// A run's line: simulated time reached of the scenario's.
 pub fn run_progress(sim_s: f64, total_s: f64) -> String {
     format!("t = {sim_s:.1} / {total_s:.1} s simulated")
@@ -56,6 +40,5 @@ mod tests {
             "3 passed, 1 not passed; running rt.toml (realtime)"
         );
         assert_eq!(run_progress(3.25, 3600.0), "t = 3.2 / 3600.0 s simulated");
-        assert_eq!(search_progress(&[]), "0 failing so far");
     }
 }

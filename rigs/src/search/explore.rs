@@ -234,6 +234,22 @@ fn by_margin(a: &Tried, b: &Tried) -> std::cmp::Ordering {
     key(a).total_cmp(&key(b)).then(a.index.cmp(&b.index))
 }
 
+/// The search's progress line: how many candidates falsify the scenario so
+/// far, and the closest margin seen (< 0: a failure).
+pub fn progress_line(tried: &[Tried]) -> String {
+    let failing = tried.iter().filter(|t| t.eval.fails).count();
+    let closest = tried
+        .iter()
+        .map(|t| t.eval.margin)
+        .filter(|m| m.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    if closest.is_finite() {
+        format!("{failing} failing so far, closest margin {closest:+.3}")
+    } else {
+        format!("{failing} failing so far")
+    }
+}
+
 /// Runs the search. `on_batch` is shown every candidate run so far.
 pub fn search(
     target: &Target,

@@ -243,7 +243,7 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
         jobs,
         &|tried| {
             bar.set_position(tried.len() as u64);
-            bar.set_message(crate::ui::search_progress(tried));
+            bar.set_message(explore::progress_line(tried));
         },
     );
     bar.finish_and_clear();
