@@ -302,7 +302,11 @@ fn plant_section(
 ) -> PlantSection {
     if let Some(fmu) = plant.fmu.take() {
         let path = Path::new(&fmu);
-        let from_set = sets.iter().any(|s| s.trim_start().starts_with("plant.fmu"));
+        // `plant.fmu=…` itself (not `plant.fmu_map.…`, which leaves the path where it was written).
+        let from_set = sets.iter().any(|s| {
+            s.split_once('=')
+                .is_some_and(|(k, _)| k.trim() == "plant.fmu")
+        });
         let base = match Path::new(scenario).parent() {
             Some(dir) if !from_set && source != "built-in" && path.is_relative() => {
                 dir.to_path_buf()

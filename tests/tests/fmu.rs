@@ -493,3 +493,30 @@ fn the_fmu_with_the_actuator_validates_and_releases_in_the_papers_0_1_s() {
         assert!(r["max_slip"].as_f64().unwrap() > 5.0, "FMI {fmi}: {r}");
     }
 }
+
+#[test]
+fn a_relative_fmu_path_is_the_scenario_files_and_run_json_holds_it_absolute() {
+    let dir = fixtures_dir().join("scenario-dir");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(exported(), dir.join("car.fmu")).unwrap();
+    let file = dir.join("tip-in-fmu.toml");
+    std::fs::write(
+        &file,
+        "[drive]\ngear = 2\nduration_s = 1.0\nengine_torque = [[0.5, 10.0], [0.6, 90.0]]\n[plant]\nfmu = \"car.fmu\"\n",
+    )
+    .unwrap();
+    // A map key given with --set leaves the path where the file wrote it.
+    let (code, stdout, stderr) = rig(&[
+        "resolve",
+        file.to_str().unwrap(),
+        "--set",
+        "plant.fmu_map.vehicle_accel=vehicle_accel",
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let spec: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(
+        spec["plant"]["fmu"],
+        dir.join("car.fmu").display().to_string(),
+        "{stdout}"
+    );
+}
