@@ -430,6 +430,48 @@ impl TimingSpec {
 mod tests {
     use super::*;
 
+    /// The realtime phases are the schedule's intra-tick order on the
+    /// clock: every zero-lag link of the standard topology has its producer
+    /// run before its consumer within the tick. The plant samples at its
+    /// phase and steps at the end of the tick (its next wake-up), so a
+    /// consumer of the plant's sample must come after the plant's phase and a
+    /// producer for the plant's step before the tick's end.
+    #[test]
+    fn default_phases_follow_the_topologys_schedule() {
+        use hil_core::topology::{Stage, TaskId, Topology};
+        let phase_ns = |t: TaskId| {
+            let kind = match t {
+                TaskId::Plant => ProcessKind::Plant,
+                TaskId::Actuator => ProcessKind::Actuator,
+                TaskId::Controller => ProcessKind::Controller,
+            };
+            TimedProcess::from(kind).default_phase_us() * 1000
+        };
+        let at = |s: Stage| match s {
+            Stage::Sample(t) => phase_ns(t),
+            Stage::Step(TaskId::Plant) => phase_ns(TaskId::Plant) + PLANT_PERIOD_NS,
+            Stage::Step(t) => phase_ns(t),
+        };
+        let topology = Topology::standard(CONTROLLER_PERIOD_NS / PLANT_PERIOD_NS);
+        let schedule = topology.schedule().unwrap();
+        let mut links = 0;
+        for consumer in schedule.stages {
+            for producer in topology.zero_lag_producers(consumer) {
+                links += 1;
+                assert!(
+                    at(producer) < at(consumer),
+                    "{producer:?} at {} ns must run before {consumer:?} at {} ns",
+                    at(producer),
+                    at(consumer)
+                );
+            }
+        }
+        assert!(
+            links >= 3,
+            "the standard topology's zero-lag links: {links}"
+        );
+    }
+
     fn parse(text: &str) -> Result<TimingSpec, String> {
         let t: TimingSpec = toml::from_str(text).map_err(|e| e.to_string())?;
         t.validate().map_err(|e| e.to_string())?;
