@@ -90,6 +90,20 @@ impl ReadError {
     }
 }
 
+/// A JSON file of the run read back through the type that wrote it:
+/// `None` when there is none, an error naming the file when unreadable.
+pub fn read_json_if_present<T: serde::de::DeserializeOwned>(
+    path: &Path,
+) -> Result<Option<T>, ReadError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| ReadError::parse(path, e)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(ReadError::io(path, e)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

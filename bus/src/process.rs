@@ -159,14 +159,7 @@ pub fn read_rt_obtained(
     run_dir: &std::path::Path,
     process: &str,
 ) -> Result<Option<RtObtained>, crate::files::ReadError> {
-    let path = rt_obtained_path(run_dir, process);
-    match std::fs::read_to_string(&path) {
-        Ok(text) => serde_json::from_str(&text)
-            .map(Some)
-            .map_err(|e| crate::files::ReadError::parse(&path, e)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(crate::files::ReadError::io(&path, e)),
-    }
+    crate::files::read_json_if_present(&rt_obtained_path(run_dir, process))
 }
 
 /// How a loop process exits; the rig maps these codes to a run outcome
@@ -224,14 +217,7 @@ impl ProcessStatus {
         run_dir: &std::path::Path,
         process: &str,
     ) -> Result<Option<Self>, crate::files::ReadError> {
-        let path = Self::path(run_dir, process);
-        match std::fs::read_to_string(&path) {
-            Ok(text) => serde_json::from_str(&text)
-                .map(Some)
-                .map_err(|e| crate::files::ReadError::parse(&path, e)),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(crate::files::ReadError::io(&path, e)),
-        }
+        crate::files::read_json_if_present(&Self::path(run_dir, process))
     }
 }
 

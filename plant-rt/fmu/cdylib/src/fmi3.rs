@@ -7,6 +7,8 @@
 
 use std::ffi::{c_char, c_void, CString};
 
+use plant_fmu::export::instance::Instance as Model;
+
 use super::{
     c_message, free_state, get_state, instance_for, set_state, slice, slice_mut, text, with,
     Component, Log, Status, ERROR,
@@ -160,57 +162,25 @@ pub extern "C" fn fmi3EnterStepMode(c: Instance) -> Status {
     with(c, |_| Ok(()))
 }
 
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetFloat64(
-    c: Instance,
-    vr: *const Vr,
-    nvr: usize,
-    values: *mut f64,
-    n_values: usize,
-) -> Status {
-    with(c, |comp| {
-        // SAFETY: nvr references, n_values values (scalars: equal).
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice_mut(values, n_values)?) };
-        if vr.len() != values.len() {
-            return Err("every variable is a scalar: nValues must equal nValueReferences".into());
-        }
-        for (r, v) in vr.iter().zip(values) {
-            *v = if *r == TIME_VR {
-                comp.instance.time_s()
-            } else {
-                comp.instance.get_real(*r)?
-            };
-        }
-        Ok(())
-    })
+/// Float64 by value reference: reference 0 is the independent variable.
+fn get_float64(instance: &mut Model, vr: Vr) -> Result<f64, String> {
+    if vr == TIME_VR {
+        Ok(instance.time_s())
+    } else {
+        instance.get_real(vr)
+    }
 }
 
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetFloat64(
-    c: Instance,
-    vr: *const Vr,
-    nvr: usize,
-    values: *const f64,
-    n_values: usize,
-) -> Status {
-    with(c, |comp| {
-        // SAFETY: nvr references, n_values values.
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice(values, n_values)?) };
-        if vr.len() != values.len() {
-            return Err("every variable is a scalar: nValues must equal nValueReferences".into());
-        }
-        for (r, v) in vr.iter().zip(values) {
-            if *r == TIME_VR {
-                return Err("time is the independent variable".into());
-            }
-            comp.instance.set_real(*r, *v)?;
-        }
-        Ok(())
-    })
+fn set_float64(instance: &mut Model, vr: Vr, x: f64) -> Result<(), String> {
+    if vr == TIME_VR {
+        Err("time is the independent variable".into())
+    } else {
+        instance.set_real(vr, x)
+    }
 }
 
 macro_rules! get_set_scalar {
-    ($get:ident, $set:ident, $ty:ty, $iget:ident, $iset:ident) => {
+    ($get:ident, $set:ident, $ty:ty, $iget:expr, $iset:expr) => {
         #[no_mangle]
         pub unsafe extern "C" fn $get(
             c: Instance,
@@ -228,7 +198,7 @@ macro_rules! get_set_scalar {
                     );
                 }
                 for (r, v) in vr.iter().zip(values) {
-                    *v = comp.instance.$iget(*r)?;
+                    *v = $iget(&mut comp.instance, *r)?;
                 }
                 Ok(())
             })
@@ -251,7 +221,7 @@ macro_rules! get_set_scalar {
                     );
                 }
                 for (r, v) in vr.iter().zip(values) {
-                    comp.instance.$iset(*r, *v)?;
+                    $iset(&mut comp.instance, *r, *v)?;
                 }
                 Ok(())
             })
@@ -259,13 +229,26 @@ macro_rules! get_set_scalar {
     };
 }
 
-get_set_scalar!(fmi3GetInt32, fmi3SetInt32, i32, get_integer, set_integer);
+get_set_scalar!(
+    fmi3GetFloat64,
+    fmi3SetFloat64,
+    f64,
+    get_float64,
+    set_float64
+);
+get_set_scalar!(
+    fmi3GetInt32,
+    fmi3SetInt32,
+    i32,
+    Model::get_integer,
+    Model::set_integer
+);
 get_set_scalar!(
     fmi3GetBoolean,
     fmi3SetBoolean,
     bool,
-    get_boolean,
-    set_boolean
+    Model::get_boolean,
+    Model::set_boolean
 );
 
 #[no_mangle]

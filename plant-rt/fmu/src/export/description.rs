@@ -70,6 +70,18 @@ fn unit_definitions(w: &mut String, vars: &[Variable]) {
     let _ = writeln!(w, "  </UnitDefinitions>");
 }
 
+/// What follows the interface element, the same in FMI 2.0 and 3.0: the
+/// units, the log categories and the default experiment.
+fn after_interface(w: &mut String, vars: &[Variable], about: &About) {
+    unit_definitions(w, vars);
+    log_categories(w);
+    let _ = writeln!(
+        w,
+        r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="{}"/>"#,
+        super::variables::real(about.tick_s)
+    );
+}
+
 /// `<LogCategories>`.
 fn log_categories(w: &mut String) {
     let _ = writeln!(w, "  <LogCategories>");
@@ -106,13 +118,7 @@ pub fn fmi2(vars: &[Variable], about: &About) -> String {
         w,
         r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
     );
-    unit_definitions(w, vars);
-    log_categories(w);
-    let _ = writeln!(
-        w,
-        r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="{}"/>"#,
-        super::variables::real(about.tick_s)
-    );
+    after_interface(w, vars, about);
     let _ = writeln!(w, "  <ModelVariables>");
     for v in vars {
         let (causality, variability, initial) = match (v.causality, v.ty) {
@@ -177,13 +183,7 @@ pub fn fmi3(vars: &[Variable], about: &About) -> String {
         r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" fixedInternalStepSize="{}" canGetAndSetFMUState="true" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" canBeInstantiatedOnlyOncePerProcess="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false"/>"#,
         super::variables::real(about.tick_s)
     );
-    unit_definitions(w, vars);
-    log_categories(w);
-    let _ = writeln!(
-        w,
-        r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="{}"/>"#,
-        super::variables::real(about.tick_s)
-    );
+    after_interface(w, vars, about);
     let _ = writeln!(w, "  <ModelVariables>");
     let _ = writeln!(
         w,

@@ -526,17 +526,22 @@ mod tests {
             .vr
     }
 
-    #[test]
-    fn steps_as_the_rigs_plant_task_does() {
-        // A 1 s tip-in through the instance and through PlantTask: equal bits.
-        let params = plant_rt::DrivelineParams::default();
-        let scenario = DriveScenario {
+    /// A 1 s tip-in from steady cruise: 10 → 90 Nm at 0.2 s.
+    fn tip_in_1s() -> DriveScenario {
+        DriveScenario {
             gear: 2,
             duration_s: 1.0,
             initial_speed_mps: None,
             road_gradient_rad: 0.0,
             engine_torque: TorqueProfile(vec![[0.2, 10.0], [0.3, 90.0]]),
-        };
+        }
+    }
+
+    #[test]
+    fn steps_as_the_rigs_plant_task_does() {
+        // A 1 s tip-in through the instance and through PlantTask: equal bits.
+        let params = plant_rt::DrivelineParams::default();
+        let scenario = tip_in_1s();
         let mut task = PlantTask::new(&params, &scenario, 0).unwrap();
         let mut fmu = Instance::new();
         fmu.set_real(vr("engine_torque_demand"), 10.0).unwrap();
@@ -570,13 +575,7 @@ mod tests {
         use actuator_model::task::ActuatorTask;
         let params = plant_rt::DrivelineParams::default();
         let n0 = params.clutch.nominal_clamp_force_n;
-        let scenario = DriveScenario {
-            gear: 2,
-            duration_s: 1.0,
-            initial_speed_mps: None,
-            road_gradient_rad: 0.0,
-            engine_torque: TorqueProfile(vec![[0.2, 10.0], [0.3, 90.0]]),
-        };
+        let scenario = tip_in_1s();
         let mut plant = PlantTask::new(&params, &scenario, 0).unwrap();
         let mut actuator = ActuatorTask::new(&actuator_defaults(&params), n0).unwrap();
         let mut fmu = Instance::of(Variant::WithActuator);
