@@ -21,6 +21,7 @@ pub mod metrics;
 pub mod orchestrate;
 pub mod paper;
 pub mod replay;
+pub mod rerun_viewer;
 pub mod report;
 pub mod rt_permission;
 pub mod search;

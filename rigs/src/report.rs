@@ -212,5 +212,11 @@ pub fn print_run_summary(s: &Summary, dir: &Path) {
     for f in &s.faults {
         println!("    t={:.3} s {} {} {}", f.t_s, f.process, f.kind, f.detail);
     }
+    if let Some(l) = &s.trace.live {
+        println!(
+            "  live: {} to {}: {} messages sent, {} not sent ({} dropped, {} after the viewer left)",
+            l.end, l.url, l.sent, l.not_sent(), l.dropped, l.undelivered
+        );
+    }
     println!("  written to {}", dir.display());
 }

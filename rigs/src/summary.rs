@@ -34,6 +34,10 @@ pub struct TraceInfo {
     /// Empty in in-process mode (no bus).
     #[serde(default)]
     pub topics: std::collections::BTreeMap<String, TopicTrace>,
+    /// `--live`: what the Rerun viewer got while the file was written
+    /// (`viewer.json` `live`); absent without `--live`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<viewer::live::LiveStats>,
 }
 
 /// The accounting of one topic in `summary.trace.topics`.

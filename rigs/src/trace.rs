@@ -43,22 +43,27 @@ impl RunTrace {
 }
 
 /// Write the in-memory trace of an inprocess run to `.rrd`, named `name`
-/// in the viewer ([`viewer::trace::recording_name`]).
+/// in the viewer ([`viewer::trace::recording_name`]), and, with `live` (a
+/// gRPC URL), stream it to that Rerun viewer too: the plant rows written and
+/// what the viewer got.
 pub fn write_rrd(
     trace: &RunTrace,
     path: &Path,
     recording_id: &str,
     name: &str,
-) -> anyhow::Result<u64> {
+    live: Option<&str>,
+) -> anyhow::Result<(u64, Option<viewer::live::LiveStats>)> {
     let name = name.to_owned();
     let mut w = viewer::trace::TraceWriter::with_options(
         path,
         recording_id,
         viewer::trace::TraceOptions {
             recording_name: Some(name),
+            live: live.map(str::to_owned),
             ..Default::default()
         },
     )?;
+    let live = w.take_live();
     use hil_core::system::Message;
     let (mut c, mut m) = (0, 0);
     for (k, p) in trace.plant.iter().enumerate() {
@@ -75,7 +80,8 @@ pub fn write_rrd(
             m += 1;
         }
     }
-    Ok(w.finish()?.plant)
+    let samples = w.finish()?.plant;
+    Ok((samples, live.map(|h| h.finish(viewer::live::FINISH_TIMEOUT))))
 }
 
 /// Rebuild the in-memory trace from a recording (for CSV/plots of IPC runs).

@@ -148,6 +148,7 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
         samples: w.replayed.plant.len() as u64,
         dropped: 0,
         topics: Default::default(),
+        live: None,
     };
     if let Some(r) = &recorded {
         s.outcome = r.outcome;

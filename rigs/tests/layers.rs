@@ -10,7 +10,7 @@ use std::path::Path;
 /// `SAME_LAYER_EDGES`.
 const LAYERS: &[&[&str]] = &[
     &["utc"],
-    &["ui"],
+    &["ui", "rerun_viewer"],
     &["spec"],
     &["error", "trace"],
     &["envelope"],

@@ -39,6 +39,9 @@ pub enum TraceError {
     /// Writing what is pending to the file failed.
     #[error("flushing trace file {}: {reason}", path.display())]
     Flush { path: PathBuf, reason: String },
+    /// The live viewer's address is not one (`--live`).
+    #[error("live viewer: {0}")]
+    Live(String),
     /// A writer option is out of range.
     #[error("{0}")]
     Options(&'static str),

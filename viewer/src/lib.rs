@@ -22,6 +22,7 @@ pub mod diff;
 pub mod error;
 pub mod event;
 pub mod layout;
+pub mod live;
 pub mod overlay;
 pub mod process;
 pub mod rrd;

@@ -4,6 +4,7 @@
 //! ```text
 //! viewer --instance ID --session N --out PATH/trace.rrd --mode realtime|lockstep
 //!        [--status PATH/viewer.json] [--recording-id ID] [--idle-timeout-s 5]
+//!        [--live rerun+http://HOST:PORT/proxy]
 //! ```
 //!
 //! Prints nothing on success. Exit codes: 0 the run ended and the trace was
@@ -51,6 +52,13 @@ struct Cli {
     /// Plant ticks per ECU step (`controller.period_ms` / tick).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=100))]
     controller_every_ticks: u64,
+    /// Also stream the trace live to this Rerun viewer (rerun+http://HOST:PORT/proxy or HOST:PORT).
+    #[arg(long, value_parser = live_url)]
+    live: Option<String>,
+}
+
+fn live_url(s: &str) -> Result<String, String> {
+    viewer::live::parse_url(s).map(|_| s.to_owned())
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -74,6 +82,7 @@ fn main() -> ExitCode {
     opts.recording_name = cli.recording_name;
     opts.idle_timeout = Duration::from_secs_f64(cli.idle_timeout_s);
     opts.controller_every_ticks = cli.controller_every_ticks;
+    opts.live = cli.live;
     match process::run(&opts) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {

@@ -67,6 +67,8 @@ pub struct Options {
     /// Plant ticks per ECU step (`controller.period_ms` / tick), for the
     /// controller streams' gap counting. Default 10 (100 Hz).
     pub controller_every_ticks: u64,
+    /// Also stream the trace live to this Rerun viewer ([`crate::live`]).
+    pub live: Option<String>,
 }
 
 impl Options {
@@ -90,6 +92,7 @@ impl Options {
             straggler_quiet: Duration::from_millis(50),
             straggler_max: Duration::from_secs(1),
             controller_every_ticks: CONTROLLER_EVERY_TICKS,
+            live: None,
         }
     }
 }
@@ -456,6 +459,9 @@ pub struct Status {
     pub wall_s: f64,
     /// What went wrong, if the run ended with an error.
     pub error: Option<String>,
+    /// What the live viewer got (`--live`; absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<crate::live::LiveStats>,
 }
 
 /// All subscriptions of the viewer.
@@ -617,6 +623,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         &recording_id,
         crate::trace::TraceOptions {
             recording_name: opts.recording_name.clone(),
+            live: opts.live.clone(),
             ..Default::default()
         },
     )?;
@@ -664,7 +671,11 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
     let stats = viewer.topic_stats();
     let acks_sent = viewer.acks.as_ref().map_or(0, |(_, c)| c.sent());
     let samples = viewer.writer.samples();
-    let (counts, error) = match (viewer.writer.finish(), error) {
+    let live_handle = viewer.writer.take_live();
+    let finished = viewer.writer.finish();
+    // After the file is complete; bounded (a viewer that stalls costs at most this).
+    let live = live_handle.map(|h| h.finish(crate::live::FINISH_TIMEOUT));
+    let (counts, error) = match (finished, error) {
         (Ok(c), e) => (c, e),
         (Err(fe), None) => (
             SampleCounts {
@@ -689,7 +700,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         end
     };
 
-    let status = build_status(
+    let mut status = build_status(
         opts,
         &stats,
         counts,
@@ -698,6 +709,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         t0.elapsed(),
         error.as_ref(),
     );
+    status.live = live;
     if let Some(path) = &opts.status {
         write_status(path, &status)?;
     }
@@ -795,6 +807,7 @@ fn build_status(
         end,
         wall_s: wall.as_secs_f64(),
         error: error.map(|e| format!("{e:#}")),
+        live: None,
     };
     for (name, s) in stats {
         status

@@ -91,6 +91,9 @@ pub struct TraceOptions {
     /// The name the Rerun viewer shows (`scenario / controller / mode /
     /// time`, see [`recording_name`]); none: Rerun shows `<unknown>`.
     pub recording_name: Option<String>,
+    /// Also stream everything to this Rerun viewer over gRPC
+    /// ([`crate::live`]: `rerun+http://HOST:PORT/proxy` or `HOST:PORT`).
+    pub live: Option<String>,
 }
 
 /// The name of a run's recording: `scenario / controller / mode / time`.
@@ -104,6 +107,7 @@ impl Default for TraceOptions {
             block_rows: DEFAULT_BLOCK_ROWS,
             blueprint: true,
             recording_name: None,
+            live: None,
         }
     }
 }
@@ -465,6 +469,8 @@ pub struct TraceWriter {
     event: EventDetector,
     blueprint: bool,
     counts: SampleCounts,
+    /// The live stream's end, if the run streams live ([`Self::take_live`]).
+    live: Option<crate::live::LiveHandle>,
     /// Dropped last (fields drop in declaration order), after the blocks were
     /// sent by `Drop`; dropping it writes the footer.
     rec: RecordingStream,
@@ -498,10 +504,23 @@ impl TraceWriter {
             // SDK (the viewer then lists the run as `<unknown>`): back on.
             builder = builder.recording_name(name.clone()).send_properties(true);
         }
-        let rec = builder.save(&path).map_err(|e| TraceError::Create {
+        let create = |reason: String| TraceError::Create {
             path: path.clone(),
-            reason: e.to_string(),
-        })?;
+            reason,
+        };
+        let (rec, live) = match &options.live {
+            None => (builder.save(&path).map_err(|e| create(e.to_string()))?, None),
+            Some(url) => {
+                let uri = crate::live::parse_url(url).map_err(TraceError::Live)?;
+                let file = rerun::sink::FileSink::new(&path).map_err(|e| create(e.to_string()))?;
+                let (sink, handle) = crate::live::connect(uri);
+                let sinks: Vec<Box<dyn rerun::sink::LogSink>> = vec![Box::new(file), Box::new(sink)];
+                let rec = builder
+                    .set_sinks(sinks)
+                    .map_err(|e| create(e.to_string()))?;
+                (rec, Some(handle))
+            }
+        };
         // `log_static` would otherwise stamp wall-clock time; traces must be reproducible.
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
@@ -567,6 +586,7 @@ impl TraceWriter {
             event: EventDetector::new(),
             blueprint: options.blueprint,
             counts: SampleCounts::default(),
+            live,
             rec,
         })
     }
@@ -577,6 +597,12 @@ impl TraceWriter {
         if start_mono_ns > 0 {
             self.clock_origin_ns = Some(start_mono_ns);
         }
+    }
+
+    /// The live stream's handle (once): after [`Self::finish`], its
+    /// [`crate::live::LiveHandle::finish`] says what the viewer got.
+    pub fn take_live(&mut self) -> Option<crate::live::LiveHandle> {
+        self.live.take()
     }
 
     /// Path of the file being written.

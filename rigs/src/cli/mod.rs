@@ -23,7 +23,7 @@ use crate::metrics::Analysis;
 use crate::orchestrate::RunOptions;
 use crate::spec::{self, Mode, RunSpec};
 use crate::summary::{Outcome, Summary, TraceInfo};
-use crate::trace::{write_rrd, RunTrace};
+use crate::trace::RunTrace;
 use crate::ui::timestamp;
 
 /// `--mode`: the run-mode names (listed by `--help`), parsed by [`Mode`]'s
@@ -106,6 +106,12 @@ pub struct RunArgs {
         requires = "remote_listen"
     )]
     pub remote_poll_us: u64,
+    /// Also stream the run to a Rerun viewer while trace.rrd is written:
+    /// to the viewer or gRPC server at URL (rerun+http://HOST:PORT/proxy or
+    /// HOST:PORT), or, without URL, to one the rig starts (native window,
+    /// else the web viewer; its address is printed).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "")]
+    pub live: Option<String>,
 }
 
 impl RunArgs {
@@ -136,6 +142,14 @@ impl RunArgs {
                     })
                 })
                 .transpose()?,
+            live: match self.live.as_deref() {
+                // Started by `run` (after every other check).
+                None | Some("") => None,
+                Some(url) => {
+                    viewer::live::parse_url(url).map_err(|e| bad(format!("--live: {e}")))?;
+                    Some(url.to_owned())
+                }
+            },
         }
         .validated()
     }
@@ -287,6 +301,7 @@ fn run_inprocess_into(
     spec: &RunSpec,
     dir: &Path,
     started: Instant,
+    live: Option<&str>,
 ) -> anyhow::Result<(Summary, RunTrace)> {
     // The processes' runs write it in `orchestrate` (they read it).
     spec.write_run_json(dir)?;
@@ -304,7 +319,7 @@ fn run_inprocess_into(
         s.outcome = Outcome::Failed;
         s.outcome_reason = Some(detail);
     }
-    let samples = write_rrd(
+    let (samples, live) = crate::trace::write_rrd(
         &trace,
         &dir.join("trace.rrd"),
         &format!("{}-{}", spec.scenario, spec.controller),
@@ -315,12 +330,14 @@ fn run_inprocess_into(
             "inprocess",
             &crate::ui::timestamp(),
         ),
+        live,
     )?;
     s.trace = TraceInfo {
         path: "trace.rrd".into(),
         samples,
         dropped: 0,
         topics: Default::default(),
+        live,
     };
     s.wall_s = started.elapsed().as_secs_f64();
     Ok((s, trace))
@@ -351,10 +368,24 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
+    // `--live` without an address: a viewer of the rig's own, ended on every path.
+    let live_viewer = match a.live.as_deref() {
+        Some("") => {
+            let v = crate::rerun_viewer::Viewer::start(&crate::rerun_viewer::Start {
+                ui: crate::rerun_viewer::Ui::Auto,
+                bind: "127.0.0.1".into(),
+                file: None,
+            })?;
+            eprintln!("{}", v.banner());
+            opts.live = Some(v.grpc_url.clone());
+            Some(v)
+        }
+        _ => None,
+    };
     let started = Instant::now();
     let (summary, trace) = match a.mode {
         Mode::Inprocess => {
-            let (s, trace) = run_inprocess_into(&spec, &dir, started)?;
+            let (s, trace) = run_inprocess_into(&spec, &dir, started, opts.live.as_deref())?;
             (s, Some(trace))
         }
         Mode::Realtime | Mode::Lockstep => {
@@ -412,6 +443,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     // The reason of a run that did not complete, last, also under --quiet.
     if let Some(reason) = &summary.outcome_reason {
         eprintln!("rig: run {}: {reason}", summary.outcome);
+    }
+    if let Some(v) = live_viewer {
+        v.keep_until_enter();
     }
     Ok(if summary.outcome == Outcome::Completed {
         ExitCode::SUCCESS

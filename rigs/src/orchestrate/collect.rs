@@ -141,6 +141,7 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
         samples: status.as_ref().map_or(0, |st| st.samples),
         dropped: topics.values().map(|t| t.dropped).sum(),
         topics,
+        live: status.as_ref().and_then(|st| st.live.clone()),
     };
     match viewer::rrd::read_trace(dir.join("trace.rrd")) {
         Ok(t) => {

@@ -82,6 +82,8 @@ pub struct RunOptions {
     /// `--remote-listen`: the external controller's services, served to an
     /// ECU on another host (`rig remote`).
     pub remote: Option<RemoteListen>,
+    /// `--live`: the Rerun viewer the logger also streams to (gRPC URL).
+    pub live: Option<String>,
 }
 
 /// Where and how the rig serves its ECU's services across a network.
@@ -110,6 +112,7 @@ impl RunOptions {
             external: Vec::new(),
             connect_timeout_s: 30.0,
             remote: None,
+            live: None,
         }
     }
 

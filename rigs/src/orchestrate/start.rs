@@ -124,6 +124,10 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             &crate::ui::timestamp(),
         ),
     ];
+    let mut viewer_args = viewer_args;
+    if let Some(url) = &opts.live {
+        viewer_args.extend(["--live".into(), url.clone()]);
+    }
     let mut procs: Vec<Proc> = Vec::new();
     for p in Process::SPAWNED {
         if external::spawns(p.binary(), ext) {

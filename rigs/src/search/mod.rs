@@ -370,6 +370,7 @@ fn run_case(path: &Path, out: &Path, mode: Mode) -> anyhow::Result<Confirmation>
         retries: 0,
         out: out.to_path_buf(),
         update_golden: false,
+        live: None,
     };
     let r = runner::run_test(&case, &cfg);
     Ok(Confirmation {

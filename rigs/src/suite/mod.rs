@@ -75,6 +75,11 @@ pub struct TestArgs {
     /// Rewrite each golden recording from this run instead of comparing.
     #[arg(long)]
     pub update_golden: bool,
+    /// Stream every test's run to a Rerun viewer, each its own recording:
+    /// the one at URL (rerun+http://HOST:PORT/proxy or HOST:PORT), or,
+    /// without URL, one the rig starts (its address is printed).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "")]
+    pub live: Option<String>,
 }
 
 #[derive(Subcommand, Debug, Clone)]
@@ -142,6 +147,13 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
             None => PathBuf::from("runs").join(format!("test-{}", crate::ui::timestamp())),
         },
         update_golden: a.update_golden,
+        live: match a.live.as_deref() {
+            None | Some("") => None,
+            Some(url) => {
+                viewer::live::parse_url(url).map_err(|e| bad(format!("--live: {e}")))?;
+                Some(url.to_owned())
+            }
+        },
     };
     if a.list {
         for c in &selected {
@@ -152,6 +164,20 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&cfg.out)
         .map_err(|e| bad(format!("--out {}: cannot create: {e}", cfg.out.display())))?;
     let _ = hil_bus::shutdown::install();
+    let mut cfg = cfg;
+    let live_viewer = match a.live.as_deref() {
+        Some("") => {
+            let v = crate::rerun_viewer::Viewer::start(&crate::rerun_viewer::Start {
+                ui: crate::rerun_viewer::Ui::Auto,
+                bind: "127.0.0.1".into(),
+                file: None,
+            })?;
+            println!("{}", v.banner());
+            cfg.live = Some(v.grpc_url.clone());
+            Some(v)
+        }
+        _ => None,
+    };
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -183,7 +209,11 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         counts: Counts::of(&tests),
         tests,
     };
-    finish(&report, &a.json, &a.junit, Some(cfg.out.as_path()))
+    let code = finish(&report, &a.json, &a.junit, Some(cfg.out.as_path()));
+    if let Some(v) = live_viewer {
+        v.keep_until_enter();
+    }
+    code
 }
 
 /// Print the table, write the reports, pick the exit code.

@@ -22,6 +22,8 @@ pub struct RunConfig {
     pub retries: u32,
     pub out: PathBuf,
     pub update_golden: bool,
+    /// `--live`: the Rerun viewer every test streams to (gRPC URL).
+    pub live: Option<String>,
 }
 
 impl TestCase {
@@ -144,6 +146,7 @@ fn run_once(
         remote_listen: None,
         zenoh_config: None,
         remote_poll_us: 50,
+        live: cfg.live.clone(),
     };
     // The exit code only says whether the outcome was "completed"; the
     // expectations decide (a test may expect "halted").
