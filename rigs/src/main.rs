@@ -33,6 +33,8 @@ enum Cmd {
     Bench(cli::BenchArgs),
     /// Inspect a recorded trace.rrd without a display.
     Inspect(cli::InspectArgs),
+    /// Open a recording (run folder or .rrd) in the Rerun viewer: a window, or --web for a browser.
+    View(cli::ViewArgs),
     /// Re-execute a recorded run deterministically from its consumption map.
     Replay(cli::ReplayArgs),
     /// The ECU host's side of a run whose rig is elsewhere (`rig run --remote-listen`): its bus here, bridged.
@@ -86,6 +88,7 @@ fn main() -> ExitCode {
         Cmd::Model(a) => cli::model(a),
         Cmd::Bench(a) => cli::bench(a),
         Cmd::Inspect(a) => cli::inspect(a),
+        Cmd::View(a) => cli::view(a),
         Cmd::Replay(a) => cli::replay(a),
         Cmd::Remote(a) => cli::remote(a),
         Cmd::Export(a) => cli::export(a),

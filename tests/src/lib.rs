@@ -653,3 +653,109 @@ pub fn iceoryx2_python() -> &'static Path {
         PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
     })
 }
+
+/// The pinned `rerun` CLI (`scripts/rerun-cli.sh`, installed on first use):
+/// the real viewer binary inside the venv, not the PyPI wrapper script (which
+/// would leave its child behind when ended).
+pub fn rerun_binary() -> &'static Path {
+    static BIN: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BIN.get_or_init(|| {
+        let out = Command::new("bash")
+            .arg(repo().join("scripts/rerun-cli.sh"))
+            .output()
+            .expect("running scripts/rerun-cli.sh");
+        assert!(
+            out.status.success(),
+            "scripts/rerun-cli.sh failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let wrapper = PathBuf::from(String::from_utf8(out.stdout).unwrap().trim());
+        let venv = wrapper.parent().unwrap().parent().unwrap().to_path_buf();
+        std::fs::read_dir(venv.join("lib"))
+            .unwrap()
+            .flatten()
+            .map(|e| e.path().join("site-packages/rerun_sdk/rerun_cli/rerun"))
+            .find(|p| p.is_file())
+            .unwrap_or_else(|| panic!("no rerun_cli/rerun under {}", venv.display()))
+    })
+}
+
+/// A free TCP port on loopback (the OS's pick).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A headless Rerun gRPC server on loopback that saves what it gets
+/// (`rerun --bind 127.0.0.1 --port P --save FILE`); killed on drop.
+pub struct RerunServer {
+    child: std::process::Child,
+    pub port: u16,
+}
+
+impl RerunServer {
+    pub fn start(save: &Path) -> RerunServer {
+        let port = free_port();
+        let log = std::fs::File::create(save.with_extension("log")).unwrap();
+        let child = Command::new(rerun_binary())
+            .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+            .arg(save)
+            .env("CI", "1")
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .expect("starting rerun");
+        let t0 = Instant::now();
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(t0.elapsed() < Duration::from_secs(30), "rerun did not listen on {port}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        RerunServer { child, port }
+    }
+
+    pub fn url(&self) -> String {
+        format!("rerun+http://127.0.0.1:{}/proxy", self.port)
+    }
+
+    /// SIGTERM (the server finishes its file), then wait.
+    pub fn stop(mut self) {
+        // SAFETY: signalling our own unreaped child.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let _ = self.child.wait();
+    }
+
+    /// SIGKILL: the viewer goes away without a word.
+    pub fn kill(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for RerunServer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Running processes whose command line contains `needle` (pid, command line).
+pub fn processes_with(needle: &str) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&raw).replace('\0', " ");
+        if cmd.contains(needle) && pid != std::process::id() {
+            out.push((pid, cmd));
+        }
+    }
+    out
+}

@@ -30,6 +30,10 @@ pub const QUEUE_MESSAGES: usize = 1024;
 /// How long the end of a run waits for the viewer to take what is queued.
 pub const FINISH_TIMEOUT: Duration = Duration::from_secs(3);
 
+/// The forwarder's last flush: shorter than [`FINISH_TIMEOUT`], so that a
+/// viewer that never came is told apart from one still taking data.
+const FLUSH_TIMEOUT: Duration = Duration::from_secs(2);
+
 /// The default port of a Rerun viewer's gRPC server (`rerun --port`).
 pub const DEFAULT_PORT: u16 = rerun::DEFAULT_SERVER_PORT;
 
@@ -194,7 +198,7 @@ fn forward(grpc: GrpcSink, rx: &Receiver<LogMsg>, c: &Counters, closing: &Atomic
         return;
     }
     // Bounded: the client gives up after its 5 s connect timeout, or at ours.
-    let flushed = grpc.flush_blocking(FINISH_TIMEOUT).is_ok();
+    let flushed = grpc.flush_blocking(FLUSH_TIMEOUT).is_ok();
     c.flushed.store(flushed, Ordering::Relaxed);
     match grpc.status() {
         GrpcSinkConnectionState::Connected => c.connected.store(true, Ordering::Relaxed),

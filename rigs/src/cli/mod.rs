@@ -12,6 +12,7 @@ mod inspect;
 mod inspect_assess;
 mod remote;
 mod replay;
+mod view;
 
 use clap::Args;
 use controller_rt::ControllerKind;
@@ -631,6 +632,7 @@ pub use fmu::{fmu, FmuArgs};
 pub use inspect::inspect;
 pub use remote::{remote, RemoteArgs};
 pub use replay::{replay, ReplayArgs};
+pub use view::{view, ViewArgs};
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
     let mode: crate::bench::RoundTripMode =
