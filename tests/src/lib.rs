@@ -759,3 +759,62 @@ pub fn processes_with(needle: &str) -> Vec<(u32, String)> {
     }
     out
 }
+
+/// A network namespace with only loopback, for the browser; removed on drop.
+pub struct LoopbackOnly(String);
+
+impl LoopbackOnly {
+    pub fn new(tag: &str) -> LoopbackOnly {
+        assert!(is_root(), "this test gives the browser a network namespace of its own: run it as root (CI does)");
+        let name = format!("{tag}{}", std::process::id() % 100_000);
+        let ok = |args: &[&str]| {
+            let st = Command::new("ip").args(args).status().expect("running ip");
+            assert!(st.success(), "ip {args:?} failed");
+        };
+        let _ = Command::new("ip")
+            .args(["netns", "del", &name])
+            .stderr(Stdio::null())
+            .status();
+        ok(&["netns", "add", &name]);
+        ok(&["-n", &name, "link", "set", "lo", "up"]);
+        LoopbackOnly(name)
+    }
+
+    pub fn command(&self, program: &Path) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.0]).arg(program);
+        c.env_remove("CARGO").env_remove("CARGO_MANIFEST_DIR");
+        c
+    }
+}
+
+impl Drop for LoopbackOnly {
+    fn drop(&mut self) {
+        let _ = Command::new("ip").args(["netns", "del", &self.0]).status();
+    }
+}
+
+/// Pixels of a screenshot that are saturated colour (curves, legend dots),
+/// in each cell of a `cols` × `rows` grid over `region` (x0, y0, x1, y1).
+pub fn coloured_pixels(png_path: &Path, region: (usize, usize, usize, usize), cols: usize, rows: usize) -> Vec<usize> {
+    let decoder = png::Decoder::new(std::fs::File::open(png_path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let bpp = info.line_size / info.width as usize;
+    assert!(bpp >= 3, "an RGB screenshot: {:?}", info.color_type);
+    let (x0, y0, x1, y1) = region;
+    let mut counts = vec![0; cols * rows];
+    for y in y0..y1.min(info.height as usize) {
+        for x in x0..x1.min(info.width as usize) {
+            let p = &buf[y * info.line_size + x * bpp..][..3];
+            let (hi, lo) = (*p.iter().max().unwrap(), *p.iter().min().unwrap());
+            if hi - lo > 80 {
+                let (c, r) = ((x - x0) * cols / (x1 - x0), (y - y0) * rows / (y1 - y0));
+                counts[r * cols + c] += 1;
+            }
+        }
+    }
+    counts
+}
+

@@ -9,8 +9,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use clutch_hil_tests::{
-    bin, free_port, is_root, processes_with, repo, require_binaries, rerun_binary, rig_within,
-    RerunServer, RigRun,
+    bin, coloured_pixels, free_port, processes_with, repo, require_binaries, rerun_binary,
+    rig_within, LoopbackOnly, RerunServer, RigRun,
 };
 use serde_json::Value;
 
@@ -152,64 +152,6 @@ fn live_without_an_address_starts_a_viewer_and_leaves_none() {
     assert_eq!(live["dropped"], 0, "{live}");
     let left = processes_with(&format!("--port {grpc_port} "));
     assert!(left.is_empty(), "viewer left running: {left:?}");
-}
-
-/// A network namespace with only loopback, for the browser; removed on drop.
-struct LoopbackOnly(String);
-
-impl LoopbackOnly {
-    fn new(tag: &str) -> LoopbackOnly {
-        assert!(is_root(), "this test gives the browser a network namespace of its own: run it as root (CI does)");
-        let name = format!("{tag}{}", std::process::id() % 100_000);
-        let ok = |args: &[&str]| {
-            let st = Command::new("ip").args(args).status().expect("running ip");
-            assert!(st.success(), "ip {args:?} failed");
-        };
-        let _ = Command::new("ip")
-            .args(["netns", "del", &name])
-            .stderr(Stdio::null())
-            .status();
-        ok(&["netns", "add", &name]);
-        ok(&["-n", &name, "link", "set", "lo", "up"]);
-        LoopbackOnly(name)
-    }
-
-    fn command(&self, program: &Path) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.0]).arg(program);
-        c.env_remove("CARGO").env_remove("CARGO_MANIFEST_DIR");
-        c
-    }
-}
-
-impl Drop for LoopbackOnly {
-    fn drop(&mut self) {
-        let _ = Command::new("ip").args(["netns", "del", &self.0]).status();
-    }
-}
-
-/// Pixels of a screenshot that are saturated colour (curves, legend dots),
-/// in each cell of a `cols` × `rows` grid over `region` (x0, y0, x1, y1).
-fn coloured_pixels(png_path: &Path, region: (usize, usize, usize, usize), cols: usize, rows: usize) -> Vec<usize> {
-    let decoder = png::Decoder::new(std::fs::File::open(png_path).unwrap());
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    let bpp = info.line_size / info.width as usize;
-    assert!(bpp >= 3, "an RGB screenshot: {:?}", info.color_type);
-    let (x0, y0, x1, y1) = region;
-    let mut counts = vec![0; cols * rows];
-    for y in y0..y1.min(info.height as usize) {
-        for x in x0..x1.min(info.width as usize) {
-            let p = &buf[y * info.line_size + x * bpp..][..3];
-            let (hi, lo) = (*p.iter().max().unwrap(), *p.iter().min().unwrap());
-            if hi - lo > 80 {
-                let (c, r) = ((x - x0) * cols / (x1 - x0), (y - y0) * rows / (y1 - y0));
-                counts[r * cols + c] += 1;
-            }
-        }
-    }
-    counts
 }
 
 /// `rig view --web` serves the web viewer; headless Chromium opens it and

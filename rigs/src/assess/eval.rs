@@ -163,7 +163,10 @@ impl CondSeries {
     }
 }
 
-fn series(rec: &Recorded, c: &Condition) -> Result<CondSeries, String> {
+/// The quantity a condition bounds, over time: the samples' times [s], its
+/// values (in the signal's unit) and how far the recording holds every
+/// signal it reads [s].
+fn quantity(rec: &Recorded, c: &Condition) -> Result<(Vec<f64>, Vec<f64>, f64), String> {
     let need = |s: &super::expr::SignalRef| -> Result<&Samples, String> {
         rec.get(s)
             .filter(|x| !x.t_s.is_empty())
@@ -207,15 +210,66 @@ fn series(rec: &Recorded, c: &Condition) -> Result<CondSeries, String> {
     if q.abs {
         x.iter_mut().for_each(|v| *v = v.abs());
     }
+    Ok((main.t_s.clone(), x, reach))
+}
+
+fn series(rec: &Recorded, c: &Condition) -> Result<CondSeries, String> {
+    let (t, x, reach) = quantity(rec, c)?;
     Ok(CondSeries {
         peak: x
             .iter()
             .filter(|v| v.is_finite())
             .fold(0.0, |a: f64, v| a.max(v.abs())),
-        t: main.t_s.clone(),
+        t,
         margin: x.iter().map(|&v| c.op.margin(v)).collect(),
         holds: x.iter().map(|&v| c.op.holds(v)).collect(),
         reach,
+    })
+}
+
+/// What a figure of an assessment draws: the quantity its bound is on
+/// (for a trigger–response, the response's), over the whole recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plotted {
+    /// The bounded quantity as written, e.g. `|vehicle_accel - final|`.
+    pub label: String,
+    pub unit: String,
+    pub t_s: Vec<f64>,
+    pub values: Vec<f64>,
+    /// The bound's levels (one, or a range's two) in `unit`.
+    pub bounds: Vec<f64>,
+}
+
+/// The series behind an assessment's verdict, for a figure of it.
+pub fn plotted(rec: &Recorded, a: &Assessment) -> Result<Plotted, String> {
+    let c = match &a.rule {
+        Kind::Always(c) | Kind::Never(c) | Kind::Eventually(c) => c,
+        Kind::Response { then, .. } => then,
+    };
+    let (t_s, values, _) = quantity(rec, c)?;
+    let bounds = match c.op {
+        super::expr::Op::In(lo, hi) => vec![lo, hi],
+        super::expr::Op::Lt(v)
+        | super::expr::Op::Le(v)
+        | super::expr::Op::Gt(v)
+        | super::expr::Op::Ge(v)
+        | super::expr::Op::Eq(v)
+        | super::expr::Op::Ne(v) => vec![v],
+    };
+    let text = c.text.trim();
+    let label = text
+        .find(['<', '>', '=', '!'])
+        .map_or(text, |i| text[..i].trim())
+        .split(" in ")
+        .next()
+        .unwrap_or(text)
+        .to_string();
+    Ok(Plotted {
+        label,
+        unit: c.quantity.signal.unit.to_string(),
+        t_s,
+        values,
+        bounds,
     })
 }
 

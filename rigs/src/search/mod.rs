@@ -81,6 +81,9 @@ pub struct SearchArgs {
     pub partition: Option<Partition>,
     #[arg(long)]
     pub quiet: bool,
+    /// Write the outcome and the confirmation runs as one self-contained HTML page.
+    #[arg(long, value_name = "PATH")]
+    pub html: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug, Clone)]
@@ -290,6 +293,13 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     if !a.quiet {
         report::print(&rep, &dir);
     }
+    if let Some(p) = &a.html {
+        let (suite, intro) = rep.as_suite();
+        crate::suite::html::write_with(&suite, p, &intro).map_err(|e| anyhow::anyhow!("--html {e:#}"))?;
+        if !a.quiet {
+            println!("report: {}", p.display());
+        }
+    }
     Ok(if rep.falsified() {
         ExitCode::from(crate::error::EXIT_FAILED)
     } else {
@@ -379,10 +389,11 @@ fn run_case(path: &Path, out: &Path, mode: Mode) -> anyhow::Result<Confirmation>
         mode: mode.name().into(),
         status: r.status,
         failed: matches!(r.status, Status::Fail),
-        failures: r.failures,
-        run_dir: r.run_dir,
+        failures: r.failures.clone(),
+        run_dir: r.run_dir.clone(),
         metrics_equal_inprocess: None,
-        metrics: r.metrics,
+        metrics: r.metrics.clone(),
+        result: Some(Box::new(r)),
     })
 }
 

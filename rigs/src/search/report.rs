@@ -38,6 +38,9 @@ pub struct Confirmation {
     pub metrics_equal_inprocess: Option<bool>,
     #[serde(default)]
     pub metrics: Value,
+    /// The run as `rig test` reported it (for `--html`; not in search.json).
+    #[serde(skip)]
+    pub result: Option<Box<crate::suite::report::TestResult>>,
 }
 
 impl Confirmation {
@@ -120,6 +123,42 @@ impl SearchReport {
     }
 
     /// A failing candidate was found (or the scenario fails unperturbed).
+    /// The confirmation runs as a test report (`rig search --html`), with
+    /// the search's outcome in words above it.
+    pub fn as_suite(&self) -> (crate::suite::report::SuiteReport, Vec<String>) {
+        use crate::suite::report::{Counts, SuiteReport};
+        let tests: Vec<_> = self
+            .confirmations
+            .iter()
+            .filter_map(|c| c.result.as_deref().cloned())
+            .collect();
+        let failing = self.tried.iter().filter(|t| t.eval.fails).count();
+        let mut intro = vec![format!(
+            "rig search {} / {}: {} candidates tried, {failing} failing{}",
+            self.scenario,
+            self.controller,
+            self.tried.len(),
+            if self.nominal.fails { " (the unperturbed scenario fails too)" } else { "" }
+        )];
+        if let Some(f) = &self.case_file {
+            intro.push(format!("smallest failing case: {f}; the confirmation runs below"));
+        }
+        (
+            SuiteReport {
+                format: crate::suite::report::FORMAT.into(),
+                partition: None,
+                merged_partitions: vec![],
+                suite_size: tests.len(),
+                mode_override: None,
+                started_utc: String::new(),
+                duration_s: self.wall_s,
+                counts: Counts::of(&tests),
+                tests,
+            },
+            intro,
+        )
+    }
+
     pub fn falsified(&self) -> bool {
         self.nominal.fails || self.tried.iter().any(|t| t.eval.fails)
     }

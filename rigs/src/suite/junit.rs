@@ -298,6 +298,7 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                             checks: vec![],
                             metrics: Value::Object(Default::default()),
                             attempts: vec![],
+                            worst_margin: None,
                         });
                         if empty {
                             report.tests.extend(case.take());
@@ -502,6 +503,7 @@ mod tests {
                     failures: failures.iter().map(|s| s.to_string()).collect(),
                 }]
             },
+            worst_margin: None,
         }
     }
 

@@ -97,7 +97,7 @@ pub fn missing_partitions(have: &[Partition]) -> Vec<Partition> {
 
 /// `rig test merge`.
 pub fn merge(m: MergeArgs) -> anyhow::Result<ExitCode> {
-    for p in [&m.junit, &m.json].into_iter().flatten() {
+    for p in [&m.junit, &m.json, &m.html].into_iter().flatten() {
         check_writable(p)?;
     }
     let parts: Vec<(String, SuiteReport)> = m
@@ -126,7 +126,7 @@ pub fn merge(m: MergeArgs) -> anyhow::Result<ExitCode> {
             merged.suite_size
         );
     }
-    finish(&merged, &m.json, &m.junit, None)
+    finish(&merged, &m.json, &m.junit, &m.html, None)
 }
 
 #[cfg(test)]
@@ -150,6 +150,7 @@ mod tests {
                 checks: vec![],
                 metrics: serde_json::Value::Null,
                 attempts: vec![],
+                worst_margin: None,
             })
             .collect();
         SuiteReport {

@@ -12,6 +12,7 @@
 
 pub mod collect;
 mod golden;
+pub mod html;
 pub mod junit;
 mod merge;
 pub mod partition;
@@ -63,6 +64,10 @@ pub struct TestArgs {
     /// Write a JSON report.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
+    /// Write the report as one self-contained HTML page (counts, every
+    /// test, a figure of what decided each failing one).
+    #[arg(long, value_name = "PATH")]
+    pub html: Option<PathBuf>,
     /// Folder for the run folders (default: runs/test-<UTC time>/).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -99,6 +104,9 @@ pub struct MergeArgs {
     /// Write the merged JUnit XML report.
     #[arg(long, value_name = "PATH")]
     pub junit: Option<PathBuf>,
+    /// Write the merged report as one self-contained HTML page.
+    #[arg(long, value_name = "PATH")]
+    pub html: Option<PathBuf>,
 }
 
 /// `rig test`.
@@ -109,7 +117,7 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
     if a.jobs == Some(0) {
         return Err(bad("--jobs: must be at least 1"));
     }
-    for p in [&a.junit, &a.json].into_iter().flatten() {
+    for p in [&a.junit, &a.json, &a.html].into_iter().flatten() {
         check_writable(p)?;
     }
     // Everything is read and validated before anything runs.
@@ -209,7 +217,7 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         counts: Counts::of(&tests),
         tests,
     };
-    let code = finish(&report, &a.json, &a.junit, Some(cfg.out.as_path()));
+    let code = finish(&report, &a.json, &a.junit, &a.html, Some(cfg.out.as_path()));
     if let Some(v) = live_viewer {
         v.keep_until_enter();
     }
@@ -221,6 +229,7 @@ pub(super) fn finish(
     report: &SuiteReport,
     json: &Option<PathBuf>,
     junit: &Option<PathBuf>,
+    html: &Option<PathBuf>,
     out: Option<&Path>,
 ) -> anyhow::Result<ExitCode> {
     println!();
@@ -235,6 +244,10 @@ pub(super) fn finish(
     if let Some(p) = junit {
         std::fs::write(p, junit::write(report))
             .map_err(|e| anyhow::anyhow!("--junit {}: {e}", p.display()))?;
+    }
+    if let Some(p) = html {
+        html::write(report, p).map_err(|e| anyhow::anyhow!("--html {e:#}"))?;
+        println!("report: {}", p.display());
     }
     Ok(ExitCode::from(report.exit_code()))
 }

@@ -92,6 +92,38 @@ pub struct TestResult {
     pub metrics: Value,
     #[serde(default)]
     pub attempts: Vec<Attempt>,
+    /// The smallest margin of the last attempt's assessments (signal,
+    /// baseline, timing), by margin / scale; absent when none has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_margin: Option<WorstMargin>,
+}
+
+/// The check a test passed (or failed) by the least, and by how much.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorstMargin {
+    /// The check as reported, e.g. `always |vehicle_accel - final| < 0.1 m/s² from event + 0.5 s to end`.
+    pub check: String,
+    /// Signed: > 0 passes by that much, < 0 fails by that much [`unit`].
+    pub margin: f64,
+    pub unit: String,
+    /// `margin / scale` (scale: the bound's natural size), what compares checks of different units.
+    pub normalised: f64,
+}
+
+impl WorstMargin {
+    /// The smallest normalised margin of a run's assessments.
+    pub fn of(a: &crate::assess::run::RunAssessment) -> Option<WorstMargin> {
+        a.margins()
+            .into_iter()
+            .filter(|m| m.robustness.normalised().is_finite())
+            .min_by(|x, y| x.robustness.normalised().total_cmp(&y.robustness.normalised()))
+            .map(|m| WorstMargin {
+                check: m.check,
+                margin: m.robustness.margin,
+                unit: m.unit,
+                normalised: m.robustness.normalised(),
+            })
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -9,7 +9,7 @@ use serde_json::Value;
 
 use super::collect::TestCase;
 use super::golden::check_golden;
-use super::report::{Attempt, Status, TestResult};
+use super::report::{Attempt, Status, TestResult, WorstMargin};
 use crate::cli::RunArgs;
 use crate::expect::Check;
 use crate::spec::Mode;
@@ -62,6 +62,7 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         checks: vec![],
         metrics: Value::Null,
         attempts: vec![],
+        worst_margin: None,
     };
     if let Err(why) = case.options.runs_in(mode) {
         result.failures = vec![why];
@@ -79,7 +80,7 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         }
         let dir = case.run_dir(cfg, attempt);
         let t0 = Instant::now();
-        let (status, failures, checks, metrics) = run_once(case, cfg, mode, &dir);
+        let (status, failures, checks, metrics, worst) = run_once(case, cfg, mode, &dir);
         let dt = t0.elapsed().as_secs_f64();
         result.duration_s += dt;
         result.attempts.push(Attempt {
@@ -90,6 +91,7 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         });
         result.run_dir = Some(dir.display().to_string());
         (result.failures, result.checks, result.metrics) = (failures, checks, metrics);
+        result.worst_margin = worst;
         if status == Status::Pass {
             break;
         }
@@ -114,8 +116,8 @@ fn run_once(
     cfg: &RunConfig,
     mode: Mode,
     dir: &Path,
-) -> (Status, Vec<String>, Vec<Check>, Value) {
-    let error = |msg: String| (Status::Error, vec![msg], vec![], Value::Null);
+) -> (Status, Vec<String>, Vec<Check>, Value, Option<WorstMargin>) {
+    let error = |msg: String| (Status::Error, vec![msg], vec![], Value::Null, None);
     if let Err(e) = std::fs::create_dir_all(dir) {
         return error(format!(
             "cannot create the run folder {}: {e}",
@@ -170,18 +172,25 @@ fn run_once(
     }
     // Signal assessments, baseline and timing validity: what the run
     // itself judged (`rig run` writes assess.json, crate::assess).
-    match assessed_checks(case, cfg, dir) {
-        Ok(more) => checks.extend(more),
+    let worst = match assessed_checks(case, cfg, dir) {
+        Ok((more, worst)) => {
+            checks.extend(more);
+            worst
+        }
         Err(e) => return error(e),
-    }
+    };
     let failures = TestResult::failure_lines(&checks);
     let status = TestResult::status_of(&checks);
-    (status, failures, checks, metrics)
+    (status, failures, checks, metrics, worst)
 }
 
 /// The checks of the run's `assess.json`; with `--update-golden` the
 /// baseline is rewritten from the run instead of compared.
-fn assessed_checks(case: &TestCase, cfg: &RunConfig, dir: &Path) -> Result<Vec<Check>, String> {
+fn assessed_checks(
+    case: &TestCase,
+    cfg: &RunConfig,
+    dir: &Path,
+) -> Result<(Vec<Check>, Option<WorstMargin>), String> {
     use crate::expect::assessed::AssessmentChecks as _;
     let path = dir.join(crate::assess::run::FILE);
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -200,7 +209,7 @@ fn assessed_checks(case: &TestCase, cfg: &RunConfig, dir: &Path) -> Result<Vec<C
     }
     let mut checks = a.checks();
     checks.extend(extra);
-    Ok(checks)
+    Ok((checks, WorstMargin::of(&a)))
 }
 
 #[cfg(test)]

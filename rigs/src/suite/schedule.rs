@@ -107,5 +107,6 @@ fn interrupted(case: &TestCase, cfg: &RunConfig) -> TestResult {
         checks: vec![],
         metrics: serde_json::Value::Null,
         attempts: vec![],
+        worst_margin: None,
     }
 }
