@@ -84,7 +84,12 @@ fn real_binary(wrapper: &Path) -> Option<PathBuf> {
     if !head.starts_with(b"#!") || !String::from_utf8_lossy(&head).contains("rerun_cli") {
         return None;
     }
-    let venv = wrapper.canonicalize().ok()?.parent()?.parent()?.to_path_buf();
+    let venv = wrapper
+        .canonicalize()
+        .ok()?
+        .parent()?
+        .parent()?
+        .to_path_buf();
     std::fs::read_dir(venv.join("lib"))
         .ok()?
         .flatten()
@@ -111,7 +116,9 @@ impl Viewer {
         if s.ui == Ui::Auto && can_open_window() {
             match Self::spawn(&bin, s, false) {
                 Ok(v) => return Ok(v),
-                Err(e) => eprintln!("rig: the native viewer did not start ({e:#}); serving the web viewer"),
+                Err(e) => eprintln!(
+                    "rig: the native viewer did not start ({e:#}); serving the web viewer"
+                ),
             }
         }
         Self::spawn(&bin, s, true)
@@ -119,10 +126,19 @@ impl Viewer {
 
     fn spawn(bin: &Path, s: &Start, web: bool) -> anyhow::Result<Viewer> {
         let port = free_port(&s.bind)?;
-        let mut args: Vec<String> = vec!["--bind".into(), s.bind.clone(), "--port".into(), port.to_string()];
+        let mut args: Vec<String> = vec![
+            "--bind".into(),
+            s.bind.clone(),
+            "--port".into(),
+            port.to_string(),
+        ];
         let web_port = if web {
             let w = free_port(&s.bind)?;
-            args.extend(["--serve-web".into(), "--web-viewer-port".into(), w.to_string()]);
+            args.extend([
+                "--serve-web".into(),
+                "--web-viewer-port".into(),
+                w.to_string(),
+            ]);
             Some(w)
         } else {
             args.push("--expect-data-soon".into());
@@ -131,8 +147,10 @@ impl Viewer {
         if let Some(f) = &s.file {
             args.push(f.display().to_string());
         }
-        let log = std::env::temp_dir().join(format!("rig-viewer-{}-{port}.log", std::process::id()));
-        let out = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let log =
+            std::env::temp_dir().join(format!("rig-viewer-{}-{port}.log", std::process::id()));
+        let out =
+            std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let mut cmd = Command::new(bin);
         cmd.args(&args)
             .env("CI", "1") // no analytics, no first-run notice
@@ -149,13 +167,23 @@ impl Viewer {
                 Ok(())
             });
         }
-        let child = cmd.spawn().with_context(|| format!("starting {}", bin.display()))?;
-        let host = if s.bind == "0.0.0.0" || s.bind == "::" { "127.0.0.1" } else { s.bind.as_str() };
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", bin.display()))?;
+        let host = if s.bind == "0.0.0.0" || s.bind == "::" {
+            "127.0.0.1"
+        } else {
+            s.bind.as_str()
+        };
         let grpc_url = format!("rerun+http://{host}:{port}/proxy");
-        let web_url = web_port.map(|w| {
-            format!("http://{host}:{w}/?url={}", encode_query(&grpc_url))
-        });
-        let mut v = Viewer { child, grpc_url, web_url, log };
+        let web_url =
+            web_port.map(|w| format!("http://{host}:{w}/?url={}", encode_query(&grpc_url)));
+        let mut v = Viewer {
+            child,
+            grpc_url,
+            web_url,
+            log,
+        };
         v.wait_ready(host, port)?;
         Ok(v)
     }
@@ -168,13 +196,19 @@ impl Viewer {
         let t0 = Instant::now();
         loop {
             if let Some(st) = self.child.try_wait()? {
-                bail!("the viewer exited ({st}) before listening; its log:\n{}", self.log_tail());
+                bail!(
+                    "the viewer exited ({st}) before listening; its log:\n{}",
+                    self.log_tail()
+                );
             }
             if TcpStream::connect_timeout(&addr, Duration::from_millis(200)).is_ok() {
                 return Ok(());
             }
             if t0.elapsed() > START_TIMEOUT {
-                bail!("the viewer did not listen on {addr} within {START_TIMEOUT:?}; its log:\n{}", self.log_tail());
+                bail!(
+                    "the viewer did not listen on {addr} within {START_TIMEOUT:?}; its log:\n{}",
+                    self.log_tail()
+                );
             }
             std::thread::sleep(Duration::from_millis(100));
         }
@@ -241,7 +275,8 @@ impl Drop for Viewer {
             // SAFETY: signalling our own child, which has not been reaped.
             unsafe { libc::kill(pid, libc::SIGTERM) };
             let t0 = Instant::now();
-            while matches!(self.child.try_wait(), Ok(None)) && t0.elapsed() < Duration::from_secs(5) {
+            while matches!(self.child.try_wait(), Ok(None)) && t0.elapsed() < Duration::from_secs(5)
+            {
                 std::thread::sleep(Duration::from_millis(50));
             }
             let _ = self.child.kill();
@@ -255,7 +290,9 @@ impl Drop for Viewer {
 fn encode_query(s: &str) -> String {
     s.bytes()
         .map(|b| match b {
-            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' => (b as char).to_string(),
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' => {
+                (b as char).to_string()
+            }
             _ => format!("%{b:02X}"),
         })
         .collect()
@@ -277,13 +314,22 @@ mod tests {
     fn the_pypi_wrapper_resolves_to_the_binary_it_runs() {
         let d = tempfile::tempdir().unwrap();
         let bin = d.path().join("bin");
-        let real = d.path().join("lib/python3.11/site-packages/rerun_sdk/rerun_cli");
+        let real = d
+            .path()
+            .join("lib/python3.11/site-packages/rerun_sdk/rerun_cli");
         std::fs::create_dir_all(&bin).unwrap();
         std::fs::create_dir_all(&real).unwrap();
         std::fs::write(real.join("rerun"), b"\x7fELF").unwrap();
         let wrapper = bin.join("rerun");
-        std::fs::write(&wrapper, "#!/usr/bin/python\nfrom rerun_cli.__main__ import main\n").unwrap();
-        assert_eq!(real_binary(&wrapper).unwrap(), real.join("rerun").canonicalize().unwrap());
+        std::fs::write(
+            &wrapper,
+            "#!/usr/bin/python\nfrom rerun_cli.__main__ import main\n",
+        )
+        .unwrap();
+        assert_eq!(
+            real_binary(&wrapper).unwrap(),
+            real.join("rerun").canonicalize().unwrap()
+        );
         // A binary is its own.
         assert_eq!(real_binary(&real.join("rerun")), None);
     }

@@ -81,7 +81,10 @@ pub fn write_rrd(
         }
     }
     let samples = w.finish()?.plant;
-    Ok((samples, live.map(|h| h.finish(viewer::live::FINISH_TIMEOUT))))
+    Ok((
+        samples,
+        live.map(|h| h.finish(viewer::live::FINISH_TIMEOUT)),
+    ))
 }
 
 /// Rebuild the in-memory trace from a recording (for CSV/plots of IPC runs).

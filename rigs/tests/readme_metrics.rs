@@ -15,3 +15,35 @@ fn readme_lists_every_metric_key() {
         .collect();
     assert!(missing.is_empty(), "README lacks metrics {missing:?}");
 }
+
+/// README documents every key of `trace.live` (`--live`) and of a test's
+/// `worst_margin` (the JSON report the HTML page is held to).
+#[test]
+fn readme_lists_the_live_and_worst_margin_keys() {
+    let readme = include_str!("../../README.md");
+    let live = viewer::live::LiveStats {
+        url: String::new(),
+        connected: false,
+        sent: 0,
+        dropped: 0,
+        undelivered: 0,
+        flushed: false,
+        end: String::new(),
+    };
+    let worst = rigs::suite::report::WorstMargin {
+        check: String::new(),
+        margin: 0.0,
+        unit: String::new(),
+        normalised: 0.0,
+    };
+    for (what, v, anchor) in [
+        ("trace.live", serde_json::to_value(&live).unwrap(), "live: { url"),
+        ("tests[].worst_margin", serde_json::to_value(&worst).unwrap(), "worst_margin: {"),
+    ] {
+        let at = readme.find(anchor).unwrap_or_else(|| panic!("README has no {anchor}"));
+        let line = &readme[at..at + readme[at..].find('}').unwrap()];
+        for k in v.as_object().unwrap().keys() {
+            assert!(line.contains(k.as_str()), "README's {what} lacks {k}: {line}");
+        }
+    }
+}

@@ -32,6 +32,7 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
         &path,
         "readback",
         "tip-in / none / inprocess / now",
+        None,
     )
     .unwrap();
     let read = rigs::trace::trace_from_rrd(&path).unwrap();

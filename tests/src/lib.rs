@@ -711,7 +711,10 @@ impl RerunServer {
             .expect("starting rerun");
         let t0 = Instant::now();
         while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-            assert!(t0.elapsed() < Duration::from_secs(30), "rerun did not listen on {port}");
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "rerun did not listen on {port}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
         RerunServer { child, port }
@@ -765,7 +768,10 @@ pub struct LoopbackOnly(String);
 
 impl LoopbackOnly {
     pub fn new(tag: &str) -> LoopbackOnly {
-        assert!(is_root(), "this test gives the browser a network namespace of its own: run it as root (CI does)");
+        assert!(
+            is_root(),
+            "this test gives the browser a network namespace of its own: run it as root (CI does)"
+        );
         let name = format!("{tag}{}", std::process::id() % 100_000);
         let ok = |args: &[&str]| {
             let st = Command::new("ip").args(args).status().expect("running ip");
@@ -796,7 +802,12 @@ impl Drop for LoopbackOnly {
 
 /// Pixels of a screenshot that are saturated colour (curves, legend dots),
 /// in each cell of a `cols` × `rows` grid over `region` (x0, y0, x1, y1).
-pub fn coloured_pixels(png_path: &Path, region: (usize, usize, usize, usize), cols: usize, rows: usize) -> Vec<usize> {
+pub fn coloured_pixels(
+    png_path: &Path,
+    region: (usize, usize, usize, usize),
+    cols: usize,
+    rows: usize,
+) -> Vec<usize> {
     let decoder = png::Decoder::new(std::fs::File::open(png_path).unwrap());
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size()];
@@ -817,4 +828,3 @@ pub fn coloured_pixels(png_path: &Path, region: (usize, usize, usize, usize), co
     }
     counts
 }
-

@@ -20,7 +20,14 @@ fn elements(html: &str, open: &str) -> Vec<BTreeMap<String, String>> {
                 let name = rest[..eq].rsplit(' ').next().unwrap().to_string();
                 let after = &rest[eq + 2..];
                 let end = after.find('"').unwrap();
-                attrs.insert(name, after[..end].replace("&quot;", "\"").replace("&lt;", "<").replace("&gt;", ">").replace("&amp;", "&"));
+                attrs.insert(
+                    name,
+                    after[..end]
+                        .replace("&quot;", "\"")
+                        .replace("&lt;", "<")
+                        .replace("&gt;", ">")
+                        .replace("&amp;", "&"),
+                );
                 rest = &after[end + 1..];
             }
             attrs
@@ -51,7 +58,10 @@ fn the_html_report_holds_the_json_reports_numbers_and_renders() {
     let suite = tmp.path().join("suite");
     std::fs::create_dir_all(&suite).unwrap();
     write_suite(&suite);
-    let (html_path, json_path) = (tmp.path().join("report.html"), tmp.path().join("report.json"));
+    let (html_path, json_path) = (
+        tmp.path().join("report.html"),
+        tmp.path().join("report.json"),
+    );
     let (code, stdout, stderr) = rig_within(
         &[
             "test",
@@ -78,7 +88,11 @@ fn the_html_report_holds_the_json_reports_numbers_and_renders() {
         let key = &c["data-count"];
         let i = html.find(&format!("data-count=\"{key}\">")).unwrap() + key.len() + 14;
         let shown: u64 = html[i..i + html[i..].find('<').unwrap()].parse().unwrap();
-        assert_eq!(Some(shown), json["counts"][key.as_str()].as_u64(), "count {key}");
+        assert_eq!(
+            Some(shown),
+            json["counts"][key.as_str()].as_u64(),
+            "count {key}"
+        );
     }
     // Every test: status, duration, worst margin and its check, as in the JSON.
     let rows = elements(&html, "<tr data-test");
@@ -96,12 +110,22 @@ fn the_html_report_holds_the_json_reports_numbers_and_renders() {
                 let (m, n) = (num(&row["data-margin"]), num(&row["data-normalised"]));
                 assert_eq!(m, w["margin"].as_f64().unwrap());
                 assert_eq!(n, w["normalised"].as_f64().unwrap());
-                assert!(html.contains(&format!("<code>{}</code>", w["check"].as_str().unwrap().replace('<', "&lt;").replace('>', "&gt;"))));
+                assert!(html.contains(&format!(
+                    "<code>{}</code>",
+                    w["check"]
+                        .as_str()
+                        .unwrap()
+                        .replace('<', "&lt;")
+                        .replace('>', "&gt;")
+                )));
             }
             None => assert!(!row.contains_key("data-margin")),
         }
     }
-    let tight = tests.iter().find(|t| t["id"].as_str().unwrap().ends_with("tight.toml")).unwrap();
+    let tight = tests
+        .iter()
+        .find(|t| t["id"].as_str().unwrap().ends_with("tight.toml"))
+        .unwrap();
     assert_eq!(tight["status"], "fail");
     assert!(tight["worst_margin"]["margin"].as_f64().unwrap() < 0.0);
     // A figure for each failing test: the signal with its bound, window and
@@ -114,17 +138,30 @@ fn the_html_report_holds_the_json_reports_numbers_and_renders() {
     };
     let fig = section(tight["id"].as_str().unwrap());
     for class in ["signal", "bound", "window", "decision"] {
-        assert!(fig.contains(&format!("class=\"{class}\"")), "tight.toml figure: {class}");
+        assert!(
+            fig.contains(&format!("class=\"{class}\"")),
+            "tight.toml figure: {class}"
+        );
     }
     assert!(fig.contains("bound 0.04"));
-    let metric = tests.iter().find(|t| t["id"].as_str().unwrap().ends_with("metric.toml")).unwrap();
+    let metric = tests
+        .iter()
+        .find(|t| t["id"].as_str().unwrap().ends_with("metric.toml"))
+        .unwrap();
     let fig = section(metric["id"].as_str().unwrap());
-    assert!(fig.contains("class=\"bound\"") && fig.contains("bound 0.1"), "{fig}");
+    assert!(
+        fig.contains("class=\"bound\"") && fig.contains("bound 0.1"),
+        "{fig}"
+    );
     // Links to each run's trace.rrd, relative to the page.
     for t in tests {
         let dir = Path::new(t["run_dir"].as_str().unwrap());
         let rel = dir.strip_prefix(tmp.path()).unwrap().join("trace.rrd");
-        assert!(html.contains(&format!("href=\"{}\"", rel.display())), "{}", rel.display());
+        assert!(
+            html.contains(&format!("href=\"{}\"", rel.display())),
+            "{}",
+            rel.display()
+        );
         assert!(tmp.path().join(&rel).is_file());
     }
 
@@ -144,5 +181,8 @@ fn the_html_report_holds_the_json_reports_numbers_and_renders() {
         let _ = std::fs::copy(&shot, Path::new(&dir).join("report.png"));
     }
     let coloured = coloured_pixels(&shot, (0, 0, 1400, 1400), 1, 2);
-    assert!(coloured[0] > 500 && coloured[1] > 500, "rendered with colour in both halves: {coloured:?}");
+    assert!(
+        coloured[0] > 500 && coloured[1] > 500,
+        "rendered with colour in both halves: {coloured:?}"
+    );
 }

@@ -53,7 +53,10 @@ fn a_live_realtime_run_streams_exactly_what_the_file_has() {
         Duration::from_secs(120),
     );
     assert_eq!(code, 0, "{stdout}{stderr}");
-    assert!(stdout.contains(" 0 differ, 0 only in A, 0 only in B"), "{stdout}");
+    assert!(
+        stdout.contains(" 0 differ, 0 only in A, 0 only in B"),
+        "{stdout}"
+    );
 }
 
 /// A viewer killed half-way through costs the run nothing: it completes on
@@ -78,7 +81,10 @@ fn a_viewer_killed_half_way_costs_the_run_nothing() {
     assert_eq!(live["connected"], true, "{live}");
     assert_eq!(live["flushed"], false, "{live}");
     let not_sent = live["dropped"].as_u64().unwrap() + live["undelivered"].as_u64().unwrap();
-    assert!(not_sent > 0, "the messages after the kill are counted: {live}");
+    assert!(
+        not_sent > 0,
+        "the messages after the kill are counted: {live}"
+    );
     // The whole trace is readable.
     let t = viewer::rrd::read_trace(out.trace_path()).unwrap();
     assert_eq!(t.entity("/vehicle").unwrap().len() as u64, SHORT_TICKS);
@@ -107,7 +113,14 @@ fn a_live_address_that_is_not_one_is_refused_before_anything_runs() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let (code, _, stderr) = rig_within(
-        &["run", "tip-in", "--live", "http://", "--out", &out.display().to_string()],
+        &[
+            "run",
+            "tip-in",
+            "--live",
+            "http://",
+            "--out",
+            &out.display().to_string(),
+        ],
         Duration::from_secs(30),
     );
     assert_eq!(code, 2, "{stderr}");
@@ -125,7 +138,9 @@ fn live_without_an_address_starts_a_viewer_and_leaves_none() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let o = Command::new(bin("rig"))
-        .args(["run", "tip-in", "--mode", "lockstep", "--set", SHORT, "--live", "--quiet", "--out"])
+        .args([
+            "run", "tip-in", "--mode", "lockstep", "--set", SHORT, "--live", "--quiet", "--out",
+        ])
         .arg(&out)
         .env("RIG_RERUN", rerun_binary())
         .env_remove("DISPLAY")
@@ -186,8 +201,14 @@ fn the_web_viewer_shows_the_paper_figures_in_a_real_browser() {
         {
             break u.to_owned();
         }
-        assert!(view.try_wait().unwrap().is_none(), "rig view exited: {text}");
-        assert!(t0.elapsed() < Duration::from_secs(60), "no address printed: {text}");
+        assert!(
+            view.try_wait().unwrap().is_none(),
+            "rig view exited: {text}"
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no address printed: {text}"
+        );
         std::thread::sleep(Duration::from_millis(100));
     };
     let shot = tmp.path().join("web.png");
@@ -209,8 +230,15 @@ fn the_web_viewer_shows_the_paper_figures_in_a_real_browser() {
     assert!(view_status.success(), "rig view: {view_status}");
     // The paper-figures tab: a 2 × 3 grid of panels between the side panels.
     let cells = coloured_pixels(&shot, (200, 55, 1300, 790), 2, 3);
-    assert!(cells.iter().all(|&n| n >= 300), "every panel has curves: {cells:?}");
-    let port = url.split(':').nth(2).and_then(|p| p.split('/').next()).unwrap();
+    assert!(
+        cells.iter().all(|&n| n >= 300),
+        "every panel has curves: {cells:?}"
+    );
+    let port = url
+        .split(':')
+        .nth(2)
+        .and_then(|p| p.split('/').next())
+        .unwrap();
     let left = processes_with(&format!("--web-viewer-port {port}"));
     assert!(left.is_empty(), "viewer left running: {left:?}");
 }

@@ -253,7 +253,10 @@ mod tests {
         let short = parse_url("10.0.0.2:9877").unwrap();
         assert_eq!(short.to_string(), "rerun+http://10.0.0.2:9877/proxy");
         let err = parse_url("http://").unwrap_err();
-        assert!(err.contains("expected rerun+http://HOST:PORT/proxy"), "{err}");
+        assert!(
+            err.contains("expected rerun+http://HOST:PORT/proxy"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -287,6 +290,9 @@ mod tests {
         assert_eq!(stats.end, "never connected");
         assert!(stats.dropped > 0, "{stats:?}");
         // Every message is either sent (queued in the client) or dropped.
-        assert!(stats.sent + stats.not_sent() >= 3 * QUEUE_MESSAGES as u64, "{stats:?}");
+        assert!(
+            stats.sent + stats.not_sent() >= 3 * QUEUE_MESSAGES as u64,
+            "{stats:?}"
+        );
     }
 }

@@ -509,12 +509,16 @@ impl TraceWriter {
             reason,
         };
         let (rec, live) = match &options.live {
-            None => (builder.save(&path).map_err(|e| create(e.to_string()))?, None),
+            None => (
+                builder.save(&path).map_err(|e| create(e.to_string()))?,
+                None,
+            ),
             Some(url) => {
                 let uri = crate::live::parse_url(url).map_err(TraceError::Live)?;
                 let file = rerun::sink::FileSink::new(&path).map_err(|e| create(e.to_string()))?;
                 let (sink, handle) = crate::live::connect(uri);
-                let sinks: Vec<Box<dyn rerun::sink::LogSink>> = vec![Box::new(file), Box::new(sink)];
+                let sinks: Vec<Box<dyn rerun::sink::LogSink>> =
+                    vec![Box::new(file), Box::new(sink)];
                 let rec = builder
                     .set_sinks(sinks)
                     .map_err(|e| create(e.to_string()))?;

@@ -295,7 +295,8 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(p) = &a.html {
         let (suite, intro) = rep.as_suite();
-        crate::suite::html::write_with(&suite, p, &intro).map_err(|e| anyhow::anyhow!("--html {e:#}"))?;
+        crate::suite::html::write_with(&suite, p, &intro)
+            .map_err(|e| anyhow::anyhow!("--html {e:#}"))?;
         if !a.quiet {
             println!("report: {}", p.display());
         }

@@ -138,10 +138,16 @@ impl SearchReport {
             self.scenario,
             self.controller,
             self.tried.len(),
-            if self.nominal.fails { " (the unperturbed scenario fails too)" } else { "" }
+            if self.nominal.fails {
+                " (the unperturbed scenario fails too)"
+            } else {
+                ""
+            }
         )];
         if let Some(f) = &self.case_file {
-            intro.push(format!("smallest failing case: {f}; the confirmation runs below"));
+            intro.push(format!(
+                "smallest failing case: {f}; the confirmation runs below"
+            ));
         }
         (
             SuiteReport {

@@ -116,7 +116,11 @@ impl WorstMargin {
         a.margins()
             .into_iter()
             .filter(|m| m.robustness.normalised().is_finite())
-            .min_by(|x, y| x.robustness.normalised().total_cmp(&y.robustness.normalised()))
+            .min_by(|x, y| {
+                x.robustness
+                    .normalised()
+                    .total_cmp(&y.robustness.normalised())
+            })
             .map(|m| WorstMargin {
                 check: m.check,
                 margin: m.robustness.margin,

@@ -78,9 +78,9 @@ pub fn render(report: &SuiteReport, html: &Path, intro: &[String]) -> String {
         (None, false) => format!("{} partitions merged", report.merged_partitions.len()),
         (None, true) => format!("suite of {}", report.suite_size),
     };
-    let _ = write!(
+    let _ = writeln!(
         s,
-        "<h1>clutch-hil test report</h1><div class=\"meta\">started {} · <span data-duration-s=\"{}\">{:.1} s</span> · {}{}</div>\n",
+        "<h1>clutch-hil test report</h1><div class=\"meta\">started {} · <span data-duration-s=\"{}\">{:.1} s</span> · {}{}</div>",
         esc(&report.started_utc),
         json_num(report.duration_s),
         report.duration_s,
@@ -105,7 +105,10 @@ pub fn render(report: &SuiteReport, html: &Path, intro: &[String]) -> String {
         ("invalid", "invalid", c.invalid),
         ("inconclusive", "inconclusive", c.inconclusive),
     ] {
-        let _ = write!(s, "<div class=\"count\"><b data-count=\"{key}\">{n}</b>{label}</div>");
+        let _ = write!(
+            s,
+            "<div class=\"count\"><b data-count=\"{key}\">{n}</b>{label}</div>"
+        );
     }
     s += "</div>\n<table><thead><tr><th>status</th><th>test</th><th>mode</th><th>duration</th><th>worst margin</th><th>of</th><th>run</th></tr></thead><tbody>\n";
     for t in &report.tests {
@@ -129,14 +132,21 @@ fn table_row(s: &mut String, t: &TestResult, folder: &Path) {
         Some(w) => (
             format!("{:.4} {} ({:+.3})", w.margin, esc(&w.unit), w.normalised),
             esc(&w.check),
-            format!(" data-margin=\"{}\" data-normalised=\"{}\"", json_num(w.margin), json_num(w.normalised)),
+            format!(
+                " data-margin=\"{}\" data-normalised=\"{}\"",
+                json_num(w.margin),
+                json_num(w.normalised)
+            ),
         ),
         None => ("–".into(), String::new(), String::new()),
     };
     let run = match &t.run_dir {
         Some(d) => {
             let rel = relative(folder, &Path::new(d).join("trace.rrd"));
-            format!("<a href=\"{}\">trace.rrd</a>", esc(&rel.display().to_string()))
+            format!(
+                "<a href=\"{}\">trace.rrd</a>",
+                esc(&rel.display().to_string())
+            )
         }
         None => "–".into(),
     };
@@ -193,7 +203,10 @@ fn figure_of(t: &TestResult) -> String {
         return note("the test did not run");
     };
     if !dir.is_dir() {
-        return note(&format!("the run folder {} is not on this machine", dir.display()));
+        return note(&format!(
+            "the run folder {} is not on this machine",
+            dir.display()
+        ));
     }
     match figure::signal_figure(dir, Path::new(&t.id)) {
         Ok(Some(svg)) => return svg,
@@ -203,7 +216,12 @@ fn figure_of(t: &TestResult) -> String {
     if let Some(svg) = t
         .checks
         .iter()
-        .filter(|c| matches!(c.status, CheckStatus::Fail | CheckStatus::Invalid | CheckStatus::Inconclusive))
+        .filter(|c| {
+            matches!(
+                c.status,
+                CheckStatus::Fail | CheckStatus::Invalid | CheckStatus::Inconclusive
+            )
+        })
         .find_map(number_figure)
     {
         return svg;
@@ -224,7 +242,12 @@ fn number_figure(c: &Check) -> Option<String> {
     let b = crate::expect::Bound::parse(bound).ok()?;
     use crate::expect::Bound as B;
     let level = match b {
-        B::Lt { value } | B::Le { value } | B::Gt { value } | B::Ge { value } | B::Eq { value } | B::Ne { value } => value,
+        B::Lt { value }
+        | B::Le { value }
+        | B::Gt { value }
+        | B::Ge { value }
+        | B::Eq { value }
+        | B::Ne { value } => value,
         B::Approx { value, .. } => value,
         B::Range { low, high } => {
             if (x - low).abs() < (x - high).abs() {
