@@ -37,13 +37,26 @@ fn readme_lists_the_live_and_worst_margin_keys() {
         normalised: 0.0,
     };
     for (what, v, anchor) in [
-        ("trace.live", serde_json::to_value(&live).unwrap(), "live: { url"),
-        ("tests[].worst_margin", serde_json::to_value(&worst).unwrap(), "worst_margin: {"),
+        (
+            "trace.live",
+            serde_json::to_value(&live).unwrap(),
+            "live: { url",
+        ),
+        (
+            "tests[].worst_margin",
+            serde_json::to_value(&worst).unwrap(),
+            "worst_margin: {",
+        ),
     ] {
-        let at = readme.find(anchor).unwrap_or_else(|| panic!("README has no {anchor}"));
+        let at = readme
+            .find(anchor)
+            .unwrap_or_else(|| panic!("README has no {anchor}"));
         let line = &readme[at..at + readme[at..].find('}').unwrap()];
         for k in v.as_object().unwrap().keys() {
-            assert!(line.contains(k.as_str()), "README's {what} lacks {k}: {line}");
+            assert!(
+                line.contains(k.as_str()),
+                "README's {what} lacks {k}: {line}"
+            );
         }
     }
 }

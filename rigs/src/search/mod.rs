@@ -382,6 +382,7 @@ fn run_case(path: &Path, out: &Path, mode: Mode) -> anyhow::Result<Confirmation>
         out: out.to_path_buf(),
         update_golden: false,
         live: None,
+        against: None,
     };
     let r = runner::run_test(&case, &cfg);
     Ok(Confirmation {

@@ -148,6 +148,32 @@ pub fn write(r: &SuiteReport) -> String {
         for (k, v) in t.metrics.as_object().into_iter().flatten() {
             property(&mut s, "        ", &format!("metrics.{k}"), &metric_text(v));
         }
+        // `--against`: each check's margin both ways and their difference.
+        if let Some(a) = &t.against {
+            property(&mut s, "        ", "against.mode", &a.mode);
+            for m in &a.margins {
+                for (what, v) in [
+                    (t.mode.as_str(), m.margin),
+                    (a.mode.as_str(), m.against),
+                    ("difference", m.difference),
+                ] {
+                    property(
+                        &mut s,
+                        "        ",
+                        &format!("margin.{what}.{}", m.check),
+                        &v.to_string(),
+                    );
+                }
+                if m.timing_sensitive {
+                    property(
+                        &mut s,
+                        "        ",
+                        &format!("timing_sensitive.{}", m.check),
+                        &format!("{:.3}", m.share),
+                    );
+                }
+            }
+        }
         s += "      </properties>\n";
         let message = t.failures.join("; ");
         let body = t.failures.join("\n");
@@ -299,6 +325,8 @@ pub fn parse(xml: &str) -> Result<SuiteReport, String> {
                             metrics: Value::Object(Default::default()),
                             attempts: vec![],
                             worst_margin: None,
+                            margins: vec![],
+                            against: None,
                         });
                         if empty {
                             report.tests.extend(case.take());
@@ -504,6 +532,8 @@ mod tests {
                 }]
             },
             worst_margin: None,
+            margins: vec![],
+            against: None,
         }
     }
 

@@ -151,6 +151,8 @@ mod tests {
                 metrics: serde_json::Value::Null,
                 attempts: vec![],
                 worst_margin: None,
+                margins: vec![],
+                against: None,
             })
             .collect();
         SuiteReport {

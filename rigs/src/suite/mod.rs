@@ -85,6 +85,20 @@ pub struct TestArgs {
     /// without URL, one the rig starts (its address is printed).
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "")]
     pub live: Option<String>,
+    /// Also run each test in this mode (lockstep or inprocess: ideal,
+    /// deterministic timing) and report every margin both ways, flagging
+    /// the timing-sensitive ones.
+    #[arg(long, value_name = "MODE", value_parser = crate::cli::mode_arg())]
+    pub against: Option<Mode>,
+    /// With --against: a margin that moved by more than this share of its
+    /// ideal-timing value is timing-sensitive.
+    #[arg(
+        long,
+        value_name = "SHARE",
+        default_value_t = 0.1,
+        requires = "against"
+    )]
+    pub sensitive_share: f64,
 }
 
 #[derive(Subcommand, Debug, Clone)]
@@ -155,6 +169,21 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
             None => PathBuf::from("runs").join(format!("test-{}", crate::ui::timestamp())),
         },
         update_golden: a.update_golden,
+        against: match a.against {
+            None => None,
+            Some(Mode::Realtime) => {
+                return Err(bad(
+                    "--against: lockstep or inprocess (a mode with ideal timing), not realtime",
+                ))
+            }
+            Some(_) if !(a.sensitive_share.is_finite() && a.sensitive_share > 0.0) => {
+                return Err(bad(format!(
+                    "--sensitive-share: a positive share, got {}",
+                    a.sensitive_share
+                )))
+            }
+            Some(m) => Some((m, a.sensitive_share)),
+        },
         live: match a.live.as_deref() {
             None | Some("") => None,
             Some(url) => {

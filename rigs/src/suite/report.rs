@@ -96,6 +96,109 @@ pub struct TestResult {
     /// baseline, timing), by margin / scale; absent when none has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub worst_margin: Option<WorstMargin>,
+    /// Every check's signed margin in the last attempt (`[expect]` bounds,
+    /// signal assessments, baseline, timing).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub margins: Vec<CheckMargin>,
+    /// `--against MODE`: the same test in a mode with ideal timing, and
+    /// what the real timing changed in each margin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub against: Option<Against>,
+}
+
+/// One check's signed margin in one run: > 0 passes by that much, < 0 fails
+/// by that much, in `unit`; `scale` is the bound's natural size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckMargin {
+    /// The check as reported (`metrics.x < 0.2`, an assessment, `timing: …`).
+    pub check: String,
+    pub unit: String,
+    pub margin: f64,
+    pub scale: f64,
+}
+
+impl CheckMargin {
+    pub fn normalised(&self) -> f64 {
+        self.margin / self.scale
+    }
+}
+
+/// `--against`: the test run once more in `mode` (lockstep: ideal,
+/// deterministic timing) and each margin of both runs side by side.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Against {
+    pub mode: String,
+    pub run_dir: Option<String>,
+    pub status: Status,
+    /// A margin is timing-sensitive when it moved by more than this share
+    /// of the ideal-timing margin (`--sensitive-share`).
+    pub sensitive_share: f64,
+    pub margins: Vec<MarginPair>,
+    /// The timing-sensitive checks.
+    pub timing_sensitive: Vec<String>,
+}
+
+/// One check's margin in the test's mode and in the `--against` mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MarginPair {
+    pub check: String,
+    pub unit: String,
+    /// In the test's own mode (e.g. realtime).
+    pub margin: f64,
+    /// In the `--against` mode (e.g. lockstep).
+    pub against: f64,
+    /// `margin − against` [`unit`]: what the timing took (< 0) or gave.
+    pub difference: f64,
+    /// `|difference| / max(|against|, 1 % of the bound's scale)`.
+    pub share: f64,
+    pub timing_sensitive: bool,
+}
+
+impl Against {
+    /// Pairs the checks both runs have margins for (the realtime-only
+    /// timing checks have none in lockstep).
+    pub fn pair(
+        mode: &str,
+        run_dir: Option<String>,
+        status: Status,
+        sensitive_share: f64,
+        real: &[CheckMargin],
+        ideal: &[CheckMargin],
+    ) -> Against {
+        let margins: Vec<MarginPair> = real
+            .iter()
+            .filter_map(|r| {
+                let i = ideal.iter().find(|i| i.check == r.check)?;
+                let difference = r.margin - i.margin;
+                let share = difference.abs()
+                    / i.margin
+                        .abs()
+                        .max(0.01 * i.scale.abs())
+                        .max(f64::MIN_POSITIVE);
+                Some(MarginPair {
+                    check: r.check.clone(),
+                    unit: r.unit.clone(),
+                    margin: r.margin,
+                    against: i.margin,
+                    difference,
+                    share,
+                    timing_sensitive: share > sensitive_share,
+                })
+            })
+            .collect();
+        Against {
+            mode: mode.into(),
+            run_dir,
+            status,
+            sensitive_share,
+            timing_sensitive: margins
+                .iter()
+                .filter(|m| m.timing_sensitive)
+                .map(|m| m.check.clone())
+                .collect(),
+            margins,
+        }
+    }
 }
 
 /// The check a test passed (or failed) by the least, and by how much.
@@ -111,21 +214,17 @@ pub struct WorstMargin {
 }
 
 impl WorstMargin {
-    /// The smallest normalised margin of a run's assessments.
-    pub fn of(a: &crate::assess::run::RunAssessment) -> Option<WorstMargin> {
-        a.margins()
-            .into_iter()
-            .filter(|m| m.robustness.normalised().is_finite())
-            .min_by(|x, y| {
-                x.robustness
-                    .normalised()
-                    .total_cmp(&y.robustness.normalised())
-            })
+    /// The smallest normalised margin of a run's checks.
+    pub fn of(margins: &[CheckMargin]) -> Option<WorstMargin> {
+        margins
+            .iter()
+            .filter(|m| m.normalised().is_finite())
+            .min_by(|x, y| x.normalised().total_cmp(&y.normalised()))
             .map(|m| WorstMargin {
-                check: m.check,
-                margin: m.robustness.margin,
-                unit: m.unit,
-                normalised: m.robustness.normalised(),
+                check: m.check.clone(),
+                margin: m.margin,
+                unit: m.unit.clone(),
+                normalised: m.normalised(),
             })
     }
 }
@@ -294,6 +393,35 @@ impl SuiteReport {
                 }
             }
         }
+        for t in &self.tests {
+            let Some(a) = &t.against else { continue };
+            let _ = writeln!(
+                s,
+                "\n{}: margins in {} vs {} (difference = {} − {}; timing-sensitive when it moved more than {:.0} % of the {} margin)",
+                t.id, t.mode, a.mode, t.mode, a.mode, a.sensitive_share * 100.0, a.mode
+            );
+            for m in &a.margins {
+                let _ = writeln!(
+                    s,
+                    "  {:<17} {:>11} {:>11} {:>11} {:>6.0} %  {}{}",
+                    if m.timing_sensitive {
+                        "TIMING-SENSITIVE"
+                    } else {
+                        ""
+                    },
+                    fmt_margin(m.margin),
+                    fmt_margin(m.against),
+                    fmt_margin(m.difference),
+                    m.share * 100.0,
+                    m.check,
+                    if m.unit.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" [{}]", m.unit)
+                    }
+                );
+            }
+        }
         let _ = writeln!(s, "\n{}", self.totals_line());
         s
     }
@@ -301,6 +429,15 @@ impl SuiteReport {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
     }
+}
+
+/// A margin with the digits that show it (4 significant).
+fn fmt_margin(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (3 - x.abs().log10().floor() as i32).clamp(0, 9) as usize;
+    format!("{x:+.digits$}")
 }
 
 impl TestResult {
@@ -339,6 +476,41 @@ impl TestResult {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn m(check: &str, margin: f64, scale: f64) -> CheckMargin {
+        CheckMargin {
+            check: check.into(),
+            unit: "m/s²".into(),
+            margin,
+            scale,
+        }
+    }
+
+    #[test]
+    fn a_margin_that_moved_more_than_the_share_is_timing_sensitive() {
+        let real = [
+            m("a", 0.050, 0.1),
+            m("b", 0.0570, 0.1),
+            m("timing: plant", 3.0, 10.0),
+            m("c", 0.0005, 4000.0),
+        ];
+        let ideal = [m("a", 0.058, 0.1), m("b", 0.058, 0.1), m("c", 0.0, 4000.0)];
+        let a = Against::pair("lockstep", None, Status::Pass, 0.1, &real, &ideal);
+        // The realtime-only timing check has nothing to pair with.
+        assert_eq!(
+            a.margins
+                .iter()
+                .map(|p| p.check.as_str())
+                .collect::<Vec<_>>(),
+            ["a", "b", "c"]
+        );
+        // a: moved 0.008 of 0.058 (13.8 %); b: 0.001 (1.7 %).
+        assert!(a.margins[0].timing_sensitive && !a.margins[1].timing_sensitive);
+        assert!((a.margins[0].difference + 0.008).abs() < 1e-12);
+        // c: an ideal margin of 0 is measured against 1 % of the bound's scale (40 N), not 0.
+        assert!(!a.margins[2].timing_sensitive, "{:?}", a.margins[2]);
+        assert_eq!(a.timing_sensitive, ["a"]);
+    }
 
     fn suite(statuses: &[Status]) -> SuiteReport {
         let tests: Vec<TestResult> = statuses

@@ -9,7 +9,7 @@ use serde_json::Value;
 
 use super::collect::TestCase;
 use super::golden::check_golden;
-use super::report::{Attempt, Status, TestResult, WorstMargin};
+use super::report::{Against, Attempt, CheckMargin, Status, TestResult, WorstMargin};
 use crate::cli::RunArgs;
 use crate::expect::Check;
 use crate::spec::Mode;
@@ -24,6 +24,9 @@ pub struct RunConfig {
     pub update_golden: bool,
     /// `--live`: the Rerun viewer every test streams to (gRPC URL).
     pub live: Option<String>,
+    /// `--against MODE`: also run each test in MODE (ideal timing) and
+    /// compare the margins; with the `--sensitive-share`.
+    pub against: Option<(Mode, f64)>,
 }
 
 impl TestCase {
@@ -63,6 +66,8 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         metrics: Value::Null,
         attempts: vec![],
         worst_margin: None,
+        margins: vec![],
+        against: None,
     };
     if let Err(why) = case.options.runs_in(mode) {
         result.failures = vec![why];
@@ -80,7 +85,7 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         }
         let dir = case.run_dir(cfg, attempt);
         let t0 = Instant::now();
-        let (status, failures, checks, metrics, worst) = run_once(case, cfg, mode, &dir);
+        let (status, failures, checks, metrics, margins) = run_once(case, cfg, mode, &dir);
         let dt = t0.elapsed().as_secs_f64();
         result.duration_s += dt;
         result.attempts.push(Attempt {
@@ -91,12 +96,29 @@ pub fn run_test(case: &TestCase, cfg: &RunConfig) -> TestResult {
         });
         result.run_dir = Some(dir.display().to_string());
         (result.failures, result.checks, result.metrics) = (failures, checks, metrics);
-        result.worst_margin = worst;
+        result.worst_margin = WorstMargin::of(&margins);
+        result.margins = margins;
         if status == Status::Pass {
             break;
         }
     }
     result.status = final_status(&result.attempts);
+    if let Some((other, share)) = cfg.against.filter(|(m, _)| *m != mode) {
+        if result.status != Status::Skip && !hil_bus::shutdown::requested() {
+            let dir = case
+                .run_dir(cfg, 0)
+                .with_extension(format!("against-{}", other.name()));
+            let (status, _, _, _, ideal) = run_once(case, cfg, other, &dir);
+            result.against = Some(Against::pair(
+                other.name(),
+                Some(dir.display().to_string()),
+                status,
+                share,
+                &result.margins,
+                &ideal,
+            ));
+        }
+    }
     result
 }
 
@@ -116,8 +138,8 @@ fn run_once(
     cfg: &RunConfig,
     mode: Mode,
     dir: &Path,
-) -> (Status, Vec<String>, Vec<Check>, Value, Option<WorstMargin>) {
-    let error = |msg: String| (Status::Error, vec![msg], vec![], Value::Null, None);
+) -> (Status, Vec<String>, Vec<Check>, Value, Vec<CheckMargin>) {
+    let error = |msg: String| (Status::Error, vec![msg], vec![], Value::Null, vec![]);
     if let Err(e) = std::fs::create_dir_all(dir) {
         return error(format!(
             "cannot create the run folder {}: {e}",
@@ -172,16 +194,35 @@ fn run_once(
     }
     // Signal assessments, baseline and timing validity: what the run
     // itself judged (`rig run` writes assess.json, crate::assess).
-    let worst = match assessed_checks(case, cfg, dir) {
-        Ok((more, worst)) => {
+    let mut margins = bound_margins(case, &summary);
+    match assessed_checks(case, cfg, dir) {
+        Ok((more, assessed)) => {
             checks.extend(more);
-            worst
+            margins.extend(assessed);
         }
         Err(e) => return error(e),
-    };
+    }
     let failures = TestResult::failure_lines(&checks);
     let status = TestResult::status_of(&checks);
-    (status, failures, checks, metrics, worst)
+    (status, failures, checks, metrics, margins)
+}
+
+/// The margins of the `[expect]` bounds on summary.json figures that the
+/// run measured (a bound on an absent or null figure has none).
+fn bound_margins(case: &TestCase, summary: &Value) -> Vec<CheckMargin> {
+    case.expect
+        .bounds
+        .iter()
+        .filter_map(|b| {
+            let x = crate::expect::lookup(summary, &b.path)?.as_f64()?;
+            Some(CheckMargin {
+                check: format!("{} {}", b.path, b.bound),
+                unit: String::new(),
+                margin: b.bound.margin(x),
+                scale: b.bound.scale(),
+            })
+        })
+        .collect()
 }
 
 /// The checks of the run's `assess.json`; with `--update-golden` the
@@ -190,7 +231,7 @@ fn assessed_checks(
     case: &TestCase,
     cfg: &RunConfig,
     dir: &Path,
-) -> Result<(Vec<Check>, Option<WorstMargin>), String> {
+) -> Result<(Vec<Check>, Vec<CheckMargin>), String> {
     use crate::expect::assessed::AssessmentChecks as _;
     let path = dir.join(crate::assess::run::FILE);
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -209,7 +250,17 @@ fn assessed_checks(
     }
     let mut checks = a.checks();
     checks.extend(extra);
-    Ok((checks, WorstMargin::of(&a)))
+    let margins = a
+        .margins()
+        .into_iter()
+        .map(|m| CheckMargin {
+            check: m.check,
+            unit: m.unit,
+            margin: m.robustness.margin,
+            scale: m.robustness.scale,
+        })
+        .collect();
+    Ok((checks, margins))
 }
 
 #[cfg(test)]

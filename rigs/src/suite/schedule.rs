@@ -108,5 +108,7 @@ fn interrupted(case: &TestCase, cfg: &RunConfig) -> TestResult {
         metrics: serde_json::Value::Null,
         attempts: vec![],
         worst_margin: None,
+        margins: vec![],
+        against: None,
     }
 }
