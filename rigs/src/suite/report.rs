@@ -400,6 +400,11 @@ impl SuiteReport {
                 "\n{}: margins in {} vs {} (difference = {} − {}; timing-sensitive when it moved more than {:.0} % of the {} margin)",
                 t.id, t.mode, a.mode, t.mode, a.mode, a.sensitive_share * 100.0, a.mode
             );
+            let _ = writeln!(
+                s,
+                "  {:<17} {:>11} {:>11} {:>11} {:>8}  check [unit]",
+                "", t.mode, a.mode, "difference", "share"
+            );
             for m in &a.margins {
                 let _ = writeln!(
                     s,
@@ -435,6 +440,9 @@ impl SuiteReport {
 fn fmt_margin(x: f64) -> String {
     if x == 0.0 || !x.is_finite() {
         return format!("{x}");
+    }
+    if x.abs() < 1e-4 {
+        return format!("{x:+.3e}");
     }
     let digits = (3 - x.abs().log10().floor() as i32).clamp(0, 9) as usize;
     format!("{x:+.digits$}")
