@@ -75,7 +75,12 @@ fn against_lockstep_gives_every_margin_both_ways() {
             "{check}: the realtime margin is the test's own"
         );
         let d = p["margin"].as_f64().unwrap() - p["against"].as_f64().unwrap();
-        assert_eq!(p["difference"].as_f64().unwrap(), d);
+        // (serde_json reads floats to within an ulp: compare as numbers.)
+        let diff = p["difference"].as_f64().unwrap();
+        assert!(
+            (diff - d).abs() <= 1e-12 * d.abs().max(1e-300) + 1e-300,
+            "{check}: {diff} vs {d}"
+        );
         let sensitive = p["timing_sensitive"].as_bool().unwrap();
         assert_eq!(sensitive, p["share"].as_f64().unwrap() > 0.1);
         assert_eq!(
