@@ -211,14 +211,27 @@ fn the_web_viewer_shows_the_paper_figures_in_a_real_browser() {
         );
         std::thread::sleep(Duration::from_millis(100));
     };
+    // The page loads the viewer's wasm and then the recording: on a busy
+    // machine (the other tests of this binary run beside it) that can take
+    // longer than one budget of page time, so up to four, each longer.
     let shot = tmp.path().join("web.png");
-    let st = ns
-        .command(&repo().join("scripts/chromium-screenshot.sh"))
-        .arg(&url)
-        .arg(&shot)
-        .args(["1600x1000", "30000"])
-        .status()
-        .unwrap();
+    let mut cells = vec![];
+    for wait_ms in ["30000", "60000", "120000", "240000"] {
+        let st = ns
+            .command(&repo().join("scripts/chromium-screenshot.sh"))
+            .arg(&url)
+            .arg(&shot)
+            .args(["1600x1000", wait_ms])
+            .status()
+            .unwrap();
+        assert!(st.success(), "chromium-screenshot.sh failed");
+        // The paper-figures tab: a 2 × 3 grid of panels between the side panels.
+        cells = coloured_pixels(&shot, (200, 55, 1300, 790), 2, 3);
+        if cells.iter().all(|&n| n >= 300) {
+            break;
+        }
+        eprintln!("not drawn yet after {wait_ms} ms of page time: {cells:?}");
+    }
     // SIGTERM: `rig view` ends its viewer and exits 0.
     // SAFETY: signalling our own child.
     unsafe { libc::kill(view.id() as i32, libc::SIGTERM) };
@@ -226,10 +239,7 @@ fn the_web_viewer_shows_the_paper_figures_in_a_real_browser() {
     if let Ok(dir) = std::env::var("CLUTCH_HIL_KEEP_SCREENSHOT") {
         let _ = std::fs::copy(&shot, Path::new(&dir).join("web-viewer.png"));
     }
-    assert!(st.success(), "chromium-screenshot.sh failed");
     assert!(view_status.success(), "rig view: {view_status}");
-    // The paper-figures tab: a 2 × 3 grid of panels between the side panels.
-    let cells = coloured_pixels(&shot, (200, 55, 1300, 790), 2, 3);
     assert!(
         cells.iter().all(|&n| n >= 300),
         "every panel has curves: {cells:?}"
