@@ -173,7 +173,7 @@ fn the_html_report_holds_the_json_reports_numbers_and_renders() {
         .command(&repo().join("scripts/chromium-screenshot.sh"))
         .arg(format!("file://{}", html_path.display()))
         .arg(&shot)
-        .args(["1400x1400", "2000"])
+        .args(["1400x1400", "30"])
         .status()
         .unwrap();
     assert!(st.success(), "chromium-screenshot.sh failed");

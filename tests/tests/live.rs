@@ -211,17 +211,17 @@ fn the_web_viewer_shows_the_paper_figures_in_a_real_browser() {
         );
         std::thread::sleep(Duration::from_millis(100));
     };
-    // The page loads the viewer's wasm and then the recording: on a busy
-    // machine (the other tests of this binary run beside it) that can take
-    // longer than one budget of page time, so up to four, each longer.
+    // The page loads the viewer's wasm and then the recording; the script
+    // waits (real time) until the screenshot stops changing. Twice, in case
+    // it settled on a loading screen.
     let shot = tmp.path().join("web.png");
     let mut cells = vec![];
-    for wait_ms in ["30000", "60000", "120000", "240000"] {
+    for max_s in ["120", "120"] {
         let st = ns
             .command(&repo().join("scripts/chromium-screenshot.sh"))
             .arg(&url)
             .arg(&shot)
-            .args(["1600x1000", wait_ms])
+            .args(["1600x1000", max_s])
             .status()
             .unwrap();
         assert!(st.success(), "chromium-screenshot.sh failed");
@@ -230,7 +230,7 @@ fn the_web_viewer_shows_the_paper_figures_in_a_real_browser() {
         if cells.iter().all(|&n| n >= 300) {
             break;
         }
-        eprintln!("not drawn yet after {wait_ms} ms of page time: {cells:?}");
+        eprintln!("not drawn in the settled screenshot: {cells:?}");
     }
     // SIGTERM: `rig view` ends its viewer and exits 0.
     // SAFETY: signalling our own child.
