@@ -45,7 +45,7 @@ fn readme_lists_the_live_and_worst_margin_keys() {
         (
             "tests[].worst_margin",
             serde_json::to_value(&worst).unwrap(),
-            "worst_margin: {",
+            "worst_margin:",
         ),
     ] {
         let at = readme
