@@ -15,6 +15,7 @@ pub mod error;
 pub mod expect;
 pub mod export;
 pub mod external;
+pub mod host_noise;
 pub mod inprocess;
 pub mod links;
 pub mod metrics;

@@ -9,7 +9,7 @@ use std::path::Path;
 /// Lowest first. Modules of one layer may use each other only if listed in
 /// `SAME_LAYER_EDGES`.
 const LAYERS: &[&[&str]] = &[
-    &["utc"],
+    &["utc", "host_noise"],
     &["ui", "rerun_viewer"],
     &["spec"],
     &["error", "trace"],

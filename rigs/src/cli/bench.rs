@@ -212,6 +212,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     progress.inc(1);
     progress.finish_and_clear();
     println!("{}", bench::render_table(&report));
+    for w in crate::host_noise::warnings(std::path::Path::new("/sys")) {
+        println!("warning: {w}");
+    }
 
     // Figures: histograms of every loop against the floor, and the timelines.
     let prio = a

@@ -368,6 +368,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             eprintln!("{line}");
         }
     }
+    if a.mode == Mode::Realtime && !a.quiet {
+        // Also in summary.json rt.warnings.
+        for w in crate::host_noise::warnings(Path::new("/sys")) {
+            eprintln!("rig: warning: {w}");
+        }
+    }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     // `--live` without an address: a viewer of the rig's own, ended on every path.
     let live_viewer = match a.live.as_deref() {

@@ -265,6 +265,13 @@ fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
             .iter()
             .map(|e| format!("rig: warning: {e}")),
     );
+    if rig.mode == crate::spec::Mode::Realtime {
+        warnings.extend(
+            crate::host_noise::warnings(std::path::Path::new("/sys"))
+                .into_iter()
+                .map(|w| format!("host: warning: {w}")),
+        );
+    }
     let dma = match &rig.dma_latency {
         None => serde_json::json!(null),
         Some(Ok(g)) => serde_json::json!({ "requested": g.latency_us, "held": true }),
