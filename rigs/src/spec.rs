@@ -20,7 +20,7 @@ use plant_rt::DriveScenario;
 use serde::{Deserialize, Serialize};
 
 /// The built-in scenarios, by name.
-pub const BUILTIN: [(&str, &str); 4] = [
+pub const BUILTIN: [(&str, &str); 5] = [
     ("tip-in", include_str!("../scenarios/tip-in.toml")),
     (
         "validation-ramp",
@@ -30,6 +30,10 @@ pub const BUILTIN: [(&str, &str); 4] = [
     (
         "tip-in-latency",
         include_str!("../scenarios/tip-in-latency.toml"),
+    ),
+    (
+        "endurance",
+        include_str!("../scenarios/endurance-tip-cycles.toml"),
     ),
 ];
 
