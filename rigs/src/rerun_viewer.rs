@@ -109,7 +109,32 @@ fn can_open_window() -> bool {
         .any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()))
 }
 
+/// `--live`: the address given (checked: bad input otherwise), or, for
+/// `--live` without one (`Some("")`), `None` with `spawn` true.
+pub fn live_arg(arg: Option<&str>) -> anyhow::Result<(Option<String>, bool)> {
+    match arg {
+        None => Ok((None, false)),
+        Some("") => Ok((None, true)),
+        Some(url) => {
+            viewer::live::parse_url(url).map_err(|e| crate::error::bad(format!("--live: {e}")))?;
+            Ok((Some(url.to_owned()), false))
+        }
+    }
+}
+
 impl Viewer {
+    /// `--live` without an address: a viewer of the rig's own on loopback
+    /// (a window, else the web viewer), its banner printed on stderr.
+    pub fn start_for_live() -> anyhow::Result<Viewer> {
+        let v = Self::start(&Start {
+            ui: Ui::Auto,
+            bind: "127.0.0.1".into(),
+            file: None,
+        })?;
+        eprintln!("{}", v.banner());
+        Ok(v)
+    }
+
     /// Starts the viewer and waits until its gRPC port accepts connections.
     pub fn start(s: &Start) -> anyhow::Result<Viewer> {
         let bin = find_rerun()?;

@@ -10,10 +10,10 @@ use std::path::Path;
 /// `SAME_LAYER_EDGES`.
 const LAYERS: &[&[&str]] = &[
     &["utc", "host_noise"],
-    &["ui", "rerun_viewer"],
+    &["ui"],
     &["spec"],
     &["error", "trace"],
-    &["envelope"],
+    &["envelope", "rerun_viewer"],
     &["metrics", "links"],
     &["summary", "assess"],
     &[

@@ -143,14 +143,8 @@ impl RunArgs {
                     })
                 })
                 .transpose()?,
-            live: match self.live.as_deref() {
-                // Started by `run` (after every other check).
-                None | Some("") => None,
-                Some(url) => {
-                    viewer::live::parse_url(url).map_err(|e| bad(format!("--live: {e}")))?;
-                    Some(url.to_owned())
-                }
-            },
+            // Without an address the viewer is started by `run`, after every other check.
+            live: crate::rerun_viewer::live_arg(self.live.as_deref())?.0,
         }
         .validated()
     }
@@ -376,14 +370,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     }
     let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
     // `--live` without an address: a viewer of the rig's own, ended on every path.
-    let live_viewer = match a.live.as_deref() {
-        Some("") => {
-            let v = crate::rerun_viewer::Viewer::start(&crate::rerun_viewer::Start {
-                ui: crate::rerun_viewer::Ui::Auto,
-                bind: "127.0.0.1".into(),
-                file: None,
-            })?;
-            eprintln!("{}", v.banner());
+    let live_viewer = match crate::rerun_viewer::live_arg(a.live.as_deref())? {
+        (_, true) => {
+            let v = crate::rerun_viewer::Viewer::start_for_live()?;
             opts.live = Some(v.grpc_url.clone());
             Some(v)
         }

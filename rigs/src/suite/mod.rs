@@ -184,13 +184,7 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
             }
             Some(m) => Some((m, a.sensitive_share)),
         },
-        live: match a.live.as_deref() {
-            None | Some("") => None,
-            Some(url) => {
-                viewer::live::parse_url(url).map_err(|e| bad(format!("--live: {e}")))?;
-                Some(url.to_owned())
-            }
-        },
+        live: crate::rerun_viewer::live_arg(a.live.as_deref())?.0,
     };
     if a.list {
         for c in &selected {
@@ -202,14 +196,9 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         .map_err(|e| bad(format!("--out {}: cannot create: {e}", cfg.out.display())))?;
     let _ = hil_bus::shutdown::install();
     let mut cfg = cfg;
-    let live_viewer = match a.live.as_deref() {
-        Some("") => {
-            let v = crate::rerun_viewer::Viewer::start(&crate::rerun_viewer::Start {
-                ui: crate::rerun_viewer::Ui::Auto,
-                bind: "127.0.0.1".into(),
-                file: None,
-            })?;
-            println!("{}", v.banner());
+    let live_viewer = match crate::rerun_viewer::live_arg(a.live.as_deref())? {
+        (_, true) => {
+            let v = crate::rerun_viewer::Viewer::start_for_live()?;
             cfg.live = Some(v.grpc_url.clone());
             Some(v)
         }
