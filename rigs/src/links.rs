@@ -51,6 +51,16 @@ pub struct LinkAges {
     /// Consumed samples the recording does not hold (lost before logging).
     #[serde(default)]
     pub unknown: u64,
+    /// Steps that used the producer's last sample after its next one was
+    /// due: the consumer running on past the producer's end (the ECU's
+    /// cycle after the plant's last tick). Not ages: nothing the run
+    /// recorded depends on them.
+    #[serde(default)]
+    pub after_end: u64,
+    /// Simulated time of the consumer step with the oldest fresh sample
+    /// (`fresh_age_us.max`) [s]: where to look when it breaks a budget.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fresh_max_at_s: Option<f64>,
 }
 
 /// `summary.timing.links`: one entry per link of [`LINKS`] (a struct, so
@@ -102,10 +112,16 @@ pub fn link_ages(
         .enumerate()
         .map(|(i, h)| ((h.seq, h.tick), (i, h)))
         .collect();
+    // The producer's period, from its simulated stamps.
+    let producer_period_ns = match produced {
+        [a, b, ..] => Some(b.sim_time_ns.saturating_sub(a.sim_time_ns)).filter(|p| *p > 0),
+        _ => None,
+    };
     let mut out = LinkAges::default();
     let mut ages = Vec::with_capacity(uses.len());
     let mut fresh = Vec::with_capacity(uses.len());
     let mut prev: Option<usize> = None;
+    let mut fresh_max: Option<u64> = None;
     // Steps the current sample has been held (consumer faster than producer).
     let mut held = 0u64;
     let hold_for = (1.0 / samples_per_step).round().max(1.0) as u64;
@@ -122,8 +138,16 @@ pub fn link_ages(
         } else {
             consumer.sim_time_ns.saturating_sub(producer.sim_time_ns)
         };
+        if i + 1 == produced.len() && producer_period_ns.is_some_and(|p| age_ns > p) {
+            out.after_end += 1;
+            continue;
+        }
         ages.push(age_ns as f64 * 1e-3);
         if prev != Some(i) {
+            if fresh_max.is_none_or(|m| age_ns > m) {
+                fresh_max = Some(age_ns);
+                out.fresh_max_at_s = Some(consumer.sim_time_ns as f64 * 1e-9);
+            }
             fresh.push(age_ns as f64 * 1e-3);
         }
         if let Some(p) = prev {
@@ -252,7 +276,11 @@ pub fn describe(links: &BTreeMap<String, LinkAges>) -> Vec<String> {
                 } else {
                     String::new()
                 }
-            ),
+            ) + &if l.after_end > 0 {
+                format!(", {} after the producer's end", l.after_end)
+            } else {
+                String::new()
+            },
             None => format!("{name}: no sample used"),
         })
         .collect()
@@ -301,6 +329,31 @@ mod tests {
         let a = l.age_us.unwrap();
         // Ages: 300, 300, 1300, 300 (step 3 used sample 3 sent at 4 ms, used at 4.3 ms), 300.
         assert_eq!((a.p50, a.max), (300.0, 1300.0));
+    }
+
+    #[test]
+    fn a_consumer_running_past_the_producers_end_is_not_an_age() {
+        // The plant's last sample (tick 29, sent at 30 ms); the ECU's cycles
+        // at ticks 0, 10, 20 use fresh ones 0.4 ms old, and one more cycle
+        // 8.6 ms after the plant ended uses the last sample again: not a
+        // late sample, the run was over (a realtime run's end).
+        let prod: Vec<Header> = (0..30).map(|k| h(k as u32, k, 1_000_000 * (k + 1))).collect();
+        let mut uses: Vec<(Header, Consumed)> = [0usize, 10, 20]
+            .iter()
+            .enumerate()
+            .map(|(c, &k)| (h(c as u32, k as u64, 1_000_000 * (k as u64 + 1) + 400_000), used(&prod[k])))
+            .collect();
+        uses.push((h(3, 29, 38_600_000), used(&prod[29])));
+        let l = link_ages(&prod, &uses, 10.0);
+        assert_eq!((l.uses, l.after_end), (4, 1));
+        let a = l.fresh_age_us.unwrap();
+        assert_eq!(a.max, 400.0);
+        assert_eq!(l.fresh_max_at_s, Some(0.0), "the first of the equal maxima");
+        // Within one producer period of it, the last sample is an ordinary use.
+        uses[3].0.sent_ns = 30_700_000;
+        let l = link_ages(&prod, &uses, 10.0);
+        assert_eq!((l.after_end, l.fresh_age_us.unwrap().max), (0, 700.0));
+        assert_eq!(l.fresh_max_at_s, Some(0.029));
     }
 
     #[test]

@@ -308,7 +308,10 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
             "ms",
             {
                 let (m, b) = shown_apart(age * 1e-3, limit, 2);
-                format!("{m} ms (budget {b} ms)")
+                match timing["links"][link]["fresh_max_at_s"].as_f64() {
+                    Some(t) => format!("{m} ms at {t:.3} s (budget {b} ms)"),
+                    None => format!("{m} ms (budget {b} ms)"),
+                }
             },
         );
     }
