@@ -5,7 +5,7 @@
 //!
 //! ```toml
 //! [test.timing]                  # every key optional; defaults from the rates
-//! max_miss_ratio = 0.001         # deadline misses / cycles, each loop (0.1 %: 10 per 10 s at 1 kHz)
+//! max_miss_ratio = 0.01          # deadline misses / cycles, each loop (1 %: 100 per 10 s at 1 kHz)
 //! max_stall_ms = 5.0             # longest run of consecutive misses, each loop
 //! max_link_age_ms = 2.0          # age of a sample at its first use, each link
 //! max_wake_late_us = 200.0       # p99 wake-up lateness, each loop
@@ -13,11 +13,17 @@
 //! ```
 //!
 //! The defaults are derived from what can change the result:
-//! - **Misses** come as host stalls: a loop may lose one stall's worth of
-//!   cycles however short the run ([`DEFAULT_STALL_MS`], 5 ms: 5 cycles at
-//!   1 kHz, one ECU period), and 0.1 % of its cycles in all; a longer
-//!   stall (a whole ECU period and more lost at once) is INVALID whatever
-//!   the count.
+//! - **Misses** come as host stalls, and what a miss can change is the
+//!   stall it belongs to: a skipped cycle holds the loop's last output one
+//!   period longer and shifts its phase against the others by a period,
+//!   which the links' sample ages (below) already judge where a consumer
+//!   could tell. So the length of a stall is the budget that matters
+//!   ([`DEFAULT_STALL_MS`], 5 ms: 5 cycles at 1 kHz, half an ECU period;
+//!   a longer one is INVALID whatever the count), and the count only says
+//!   the host was healthy: 1 % of the cycles, at least one stall's worth
+//!   however short the run. (0.1 %, the first default, called 2 of 50
+//!   quiet 3 s runs INVALID for 7 misses each, with every stall and sample
+//!   age within budget: PERFORMANCE.md, "Realtime verdicts".)
 //! - **A link's sample age** may exceed the schedule's worst case (the
 //!   link's configured delay and jitter, the faster of its two periods, a
 //!   tick of slack) by what its consumer cannot tell: a quarter of the
@@ -54,7 +60,7 @@ pub struct TimingBudget {
 }
 
 /// Default deadline-miss budget: a fraction of each loop's cycles.
-pub const DEFAULT_MISS_RATIO: f64 = 1e-3;
+pub const DEFAULT_MISS_RATIO: f64 = 1e-2;
 /// Default p99 wake-up lateness budget: this fraction of the loop's period.
 pub const DEFAULT_WAKE_FRACTION: f64 = 0.2;
 /// Default longest stall a loop may lose (consecutive misses) [ms]; the
@@ -427,13 +433,20 @@ mod tests {
             "{:?}",
             long.reasons
         );
-        // Eight isolated misses: more than one stall's worth (5) in 3000 cycles.
-        let many = verdict(&summary(500.0, (8.0, 1.0)));
+        // Eight isolated misses (the measured false INVALID of the 0.1 %
+        // default): each only held an output one tick longer: valid.
+        assert_eq!(
+            verdict(&summary(500.0, (8.0, 1.0))).validity,
+            Validity::Valid
+        );
+        // 31 in 3000 cycles, each alone: more than 1 % (30), the host is not
+        // healthy.
+        let many = verdict(&summary(500.0, (31.0, 1.0)));
         assert_eq!(many.validity, Validity::Invalid);
         assert!(
             many.reasons
                 .iter()
-                .any(|r| r.contains("plant: deadline misses 8")),
+                .any(|r| r.contains("plant: deadline misses 31 in 3000 cycles (budget 30: 1 % of the cycles)")),
             "{:?}",
             many.reasons
         );
