@@ -40,12 +40,14 @@ fn main() {
     // The search on every core.
     let t0 = Instant::now();
     let (tried, _) = explore::search(
+        explore::Strategy::Guided,
         &target,
         &space.knobs,
         space.seed,
         Budget {
             candidates: budget,
             time_s: None,
+            stop_at_first: false,
         },
         Partition { k: 1, n: 1 },
         cores,

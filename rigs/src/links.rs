@@ -337,11 +337,18 @@ mod tests {
         // at ticks 0, 10, 20 use fresh ones 0.4 ms old, and one more cycle
         // 8.6 ms after the plant ended uses the last sample again: not a
         // late sample, the run was over (a realtime run's end).
-        let prod: Vec<Header> = (0..30).map(|k| h(k as u32, k, 1_000_000 * (k + 1))).collect();
+        let prod: Vec<Header> = (0..30)
+            .map(|k| h(k as u32, k, 1_000_000 * (k + 1)))
+            .collect();
         let mut uses: Vec<(Header, Consumed)> = [0usize, 10, 20]
             .iter()
             .enumerate()
-            .map(|(c, &k)| (h(c as u32, k as u64, 1_000_000 * (k as u64 + 1) + 400_000), used(&prod[k])))
+            .map(|(c, &k)| {
+                (
+                    h(c as u32, k as u64, 1_000_000 * (k as u64 + 1) + 400_000),
+                    used(&prod[k]),
+                )
+            })
             .collect();
         uses.push((h(3, 29, 38_600_000), used(&prod[29])));
         let l = link_ages(&prod, &uses, 10.0);

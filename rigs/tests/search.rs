@@ -74,12 +74,14 @@ fn a_planted_delay_failure_is_found_and_shrunk_to_its_boundary() {
     let (target, space) = load(&file, None, &[]).unwrap();
     assert!(!target.evaluate(&[]).fails, "the nominal case passes");
     let (tried, _) = explore::search(
+        explore::Strategy::Guided,
         &target,
         &space.knobs,
         space.seed,
         Budget {
             candidates: 48,
             time_s: None,
+            stop_at_first: false,
         },
         Partition { k: 1, n: 1 },
         2,
@@ -111,12 +113,14 @@ fn knob_count(file: &str) -> usize {
 fn run(file: &str, seed: u64, budget: usize, partition: Partition, jobs: usize) -> Vec<Tried> {
     let (target, space) = load(file, None, &[]).unwrap();
     explore::search(
+        explore::Strategy::Guided,
         &target,
         &space.knobs,
         seed,
         Budget {
             candidates: budget,
             time_s: None,
+            stop_at_first: false,
         },
         partition,
         jobs,
@@ -238,12 +242,14 @@ seed = 2
     );
 
     let (tried, _) = explore::search(
+        explore::Strategy::Guided,
         &target,
         &space.knobs,
         space.seed,
         Budget {
             candidates: 16,
             time_s: None,
+            stop_at_first: false,
         },
         Partition { k: 1, n: 1 },
         2,

@@ -213,3 +213,137 @@ fn partitions_merge_into_the_whole_search() {
     let (code, _, stderr) = rig(&["search", "merge", &parts[0], &parts[0]]);
     assert_eq!(code, 2, "{stderr}");
 }
+
+/// `rig search bench` (issue 33): every requirement of a folder with each
+/// strategy for N seeds, stopping at the first falsification, ARCH-COMP's
+/// table as markdown and JSON; partitions merge into the same table; a
+/// folder without requirements or an unknown strategy is bad input.
+#[test]
+fn the_benchmark_table_counts_falsified_runs_per_strategy_and_partitions_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    let reqs = dir.path().join("reqs");
+    std::fs::create_dir(&reqs).unwrap();
+    // CL1 fails everywhere (the first candidate falsifies it); CL2 holds
+    // everywhere (nothing in the space reaches 100 m/s²).
+    for (name, bound) in [("CL1", "< 0.01"), ("CL2", "< 100")] {
+        std::fs::write(
+            reqs.join(format!("{name}.toml")),
+            format!(
+                r#"name = "{name}"
+description = "{name}: first p2p {bound}"
+[drive]
+gear = 2
+duration_s = 3.0
+engine_torque = [[1.0, 10.0], [1.1, 90.0]]
+[controller]
+name = "linear"
+[expect]
+accel_p2p_first_mps2 = "{bound}"
+[search]
+"{DELAY}" = "0..10 step 1"
+"#
+            ),
+        )
+        .unwrap();
+    }
+    let r = reqs.display().to_string();
+    let whole = dir.path().join("whole");
+    let (code, stdout, stderr) = rig(&[
+        "search",
+        "bench",
+        &r,
+        "--runs",
+        "2",
+        "--budget",
+        "12",
+        "--out",
+        &whole.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("| CL1 | random | 2/2 | 1.0 | 1.0 |"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("| CL2 | cmaes | 0/2 | — | — |"), "{stdout}");
+    let b = json(&whole.join("bench.json"));
+    assert_eq!(
+        b["rows"].as_array().unwrap().len(),
+        6,
+        "2 requirements x 3 strategies"
+    );
+    assert_eq!(b["runs"].as_array().unwrap().len(), 12);
+    for run in b["runs"].as_array().unwrap() {
+        let cl2 = run["requirement"] == "CL2";
+        assert_eq!(run["falsified"], !cl2, "{run}");
+        // CL1: the first candidate; CL2: the whole budget.
+        let (first, sims) = (
+            &run["simulations_to_first"],
+            run["simulations"].as_u64().unwrap(),
+        );
+        assert!(
+            if cl2 {
+                first.is_null() && sims == 12
+            } else {
+                first == 1
+            },
+            "{run}"
+        );
+    }
+    let md = std::fs::read_to_string(whole.join("bench.md")).unwrap();
+    assert!(
+        md.contains("| requirement | strategy | falsified |"),
+        "{md}"
+    );
+
+    // Two slices, merged: the same rows.
+    let mut parts = Vec::new();
+    for k in 1..=2 {
+        let out = dir.path().join(format!("p{k}"));
+        let (code, stdout, stderr) = rig(&[
+            "search",
+            "bench",
+            &r,
+            "--runs",
+            "2",
+            "--budget",
+            "12",
+            "--quiet",
+            "--partition",
+            &format!("{k}/2"),
+            "--out",
+            &out.display().to_string(),
+        ]);
+        assert_eq!(code, 0, "{stdout}\n{stderr}");
+        parts.push(out.join("bench.json").display().to_string());
+    }
+    let merged = dir.path().join("merged");
+    let m = merged.display().to_string();
+    let (code, stdout, stderr) = rig(&[
+        "search", "bench", "merge", &parts[0], &parts[1], "--out", &m,
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let rows = |v: &Value| {
+        v["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                (
+                    r["requirement"].clone(),
+                    r["strategy"].clone(),
+                    r["falsified"].clone(),
+                    r["median_simulations"].clone(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(rows(&json(&merged.join("bench.json"))), rows(&b));
+
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let (code, _, stderr) = rig(&["search", "bench", &empty.display().to_string()]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("no requirement files"), "{stderr}");
+    let (code, _, stderr) = rig(&["search", "bench", &r, "--strategies", "annealing"]);
+    assert_eq!(code, 2, "{stderr}");
+}

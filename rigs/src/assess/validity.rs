@@ -444,9 +444,9 @@ mod tests {
         let many = verdict(&summary(500.0, (31.0, 1.0)));
         assert_eq!(many.validity, Validity::Invalid);
         assert!(
-            many.reasons
-                .iter()
-                .any(|r| r.contains("plant: deadline misses 31 in 3000 cycles (budget 30: 1 % of the cycles)")),
+            many.reasons.iter().any(|r| r.contains(
+                "plant: deadline misses 31 in 3000 cycles (budget 30: 1 % of the cycles)"
+            )),
             "{:?}",
             many.reasons
         );

@@ -1,6 +1,8 @@
-//! The falsifying search: which candidates `rig search` runs, in what order.
+//! The falsifying search: the candidates run ([`Run`]: the budget, `--time`,
+//! the first falsification), and the `guided` strategy (the other
+//! strategies: [`super::strategy`]).
 //!
-//! Two phases, both deterministic for a seed (every candidate's values come
+//! `guided` has two phases, both deterministic for a seed (every candidate's values come
 //! from an RNG seeded by the search seed and the candidate's index, never
 //! from the number of threads or from timing):
 //! 1. **sampling** — the first half of the budget: each knob is perturbed
@@ -25,6 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use super::eval::{Evaluation, Target};
 use super::space::{Domain, Knob, KnobValue};
+pub use super::strategy::Strategy;
 use crate::suite::partition::Partition;
 
 /// Candidates per guided generation (fixed: results must not depend on --jobs).
@@ -112,10 +115,13 @@ pub struct Budget {
     pub candidates: usize,
     /// Stop after the batch in which this much wall time has passed [s].
     pub time_s: Option<f64>,
+    /// Stop after the batch with the first falsifying candidate (`rig
+    /// search bench` counts the simulations to it).
+    pub stop_at_first: bool,
 }
 
 /// The RNG of candidate `index` of a search with `seed`.
-fn rng_of(seed: u64, index: usize) -> ChaCha8Rng {
+pub fn rng_of(seed: u64, index: usize) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(hil_core::link::draw_key(seed, index as u32) ^ index as u64)
 }
 
@@ -223,7 +229,7 @@ pub fn evaluate_all(
 
 /// Orders candidates by how close they came to failing (smallest margin
 /// first; errors last; ties by index).
-fn by_margin(a: &Tried, b: &Tried) -> std::cmp::Ordering {
+pub fn by_margin(a: &Tried, b: &Tried) -> std::cmp::Ordering {
     let key = |t: &Tried| {
         if t.eval.margin.is_nan() {
             f64::INFINITY
@@ -250,8 +256,81 @@ pub fn progress_line(tried: &[Tried]) -> String {
     }
 }
 
-/// Runs the search. `on_batch` is shown every candidate run so far.
+/// The candidates run so far, and when to stop: the budget, `--time`, or
+/// (for `rig search bench`) the first falsification.
+pub struct Run<'a> {
+    pub target: &'a Target,
+    pub knobs: &'a [Knob],
+    pub budget: Budget,
+    pub jobs: usize,
+    pub tried: Vec<Tried>,
+    pub timed_out: bool,
+    started: Instant,
+    on_batch: &'a dyn Fn(&[Tried]),
+}
+
+impl<'a> Run<'a> {
+    pub fn new(
+        target: &'a Target,
+        knobs: &'a [Knob],
+        budget: Budget,
+        jobs: usize,
+        on_batch: &'a dyn Fn(&[Tried]),
+    ) -> Run<'a> {
+        Run {
+            target,
+            knobs,
+            budget,
+            jobs,
+            tried: Vec::new(),
+            timed_out: false,
+            started: Instant::now(),
+            on_batch,
+        }
+    }
+
+    /// Evaluates `points` (candidate indices `idx`) on the run's threads.
+    pub fn record(&mut self, idx: Vec<usize>, points: Vec<Point>) -> Vec<f64> {
+        let evals = evaluate_all(self.target, self.knobs, &points, self.jobs);
+        let margins = evals.iter().map(|e| e.margin).collect();
+        for ((index, point), eval) in idx.into_iter().zip(points).zip(evals) {
+            let cost = point.cost(self.knobs);
+            self.tried.push(Tried {
+                index,
+                point,
+                eval,
+                cost,
+            });
+        }
+        (self.on_batch)(&self.tried);
+        margins
+    }
+
+    /// No more candidates: out of time (remembered), or falsified with
+    /// `stop_at_first`.
+    pub fn should_stop(&mut self) -> bool {
+        if self
+            .budget
+            .time_s
+            .is_some_and(|t| self.started.elapsed().as_secs_f64() >= t)
+        {
+            self.timed_out = true;
+        }
+        self.timed_out || (self.budget.stop_at_first && self.tried.iter().any(|t| t.eval.fails))
+    }
+
+    /// Candidates per evaluation round when the points do not depend on
+    /// each other's results (enough to keep every thread busy).
+    pub fn chunk(&self) -> usize {
+        BATCH * self.jobs.max(1)
+    }
+}
+
+/// Runs the search with `strategy`. `on_batch` is shown every candidate
+/// run so far.
+#[allow(clippy::too_many_arguments)]
 pub fn search(
+    strategy: Strategy,
     target: &Target,
     knobs: &[Knob],
     seed: u64,
@@ -260,49 +339,44 @@ pub fn search(
     jobs: usize,
     on_batch: &dyn Fn(&[Tried]),
 ) -> (Vec<Tried>, bool) {
-    let started = Instant::now();
-    let out_of_time = || {
-        budget
-            .time_s
-            .is_some_and(|t| started.elapsed().as_secs_f64() >= t)
-    };
+    let mut run = Run::new(target, knobs, budget, jobs, on_batch);
+    match strategy {
+        Strategy::Guided => guided(&mut run, seed, partition),
+        Strategy::Random => super::strategy::random(&mut run, seed, partition),
+        Strategy::Cmaes => super::strategy::cmaes(&mut run, seed, partition),
+    }
+    (run.tried, run.timed_out)
+}
+
+/// `--strategy guided`: sparse sampling for half the budget, then
+/// mutation of the closest candidates.
+fn guided(run: &mut Run, seed: u64, partition: Partition) {
+    let knobs = run.knobs;
+    let budget = run.budget;
     let sampling = budget.candidates.div_ceil(2).max(1);
     let guided_total = budget.candidates - sampling.min(budget.candidates);
-    let mut tried: Vec<Tried> = Vec::new();
-    let mut timed_out = false;
-    let record = |tried: &mut Vec<Tried>, idx: Vec<usize>, points: Vec<Point>| {
-        let evals = evaluate_all(target, knobs, &points, jobs);
-        for ((index, point), eval) in idx.into_iter().zip(points).zip(evals) {
-            let cost = point.cost(knobs);
-            tried.push(Tried {
-                index,
-                point,
-                eval,
-                cost,
-            });
-        }
-    };
     // Phase 1, in chunks so --time can stop it.
     let mine: Vec<usize> = (0..sampling).filter(|i| partition.contains(*i)).collect();
-    for chunk in mine.chunks(BATCH * jobs.max(1)) {
-        if out_of_time() {
-            timed_out = true;
-            break;
+    for chunk in mine.chunks(run.chunk()) {
+        if run.should_stop() {
+            return;
         }
         let points = chunk.iter().map(|i| sample(knobs, seed, *i)).collect();
-        record(&mut tried, chunk.to_vec(), points);
-        on_batch(&tried);
+        run.record(chunk.to_vec(), points);
     }
     // Phase 2: this slice's share of the guided budget, with indices unique
     // across slices.
     let share = guided_total.div_ceil(partition.n);
     let mut done = 0;
-    while done < share && !timed_out {
-        if out_of_time() {
-            timed_out = true;
-            break;
+    while done < share {
+        if run.should_stop() {
+            return;
         }
-        let mut ranked: Vec<&Tried> = tried.iter().filter(|t| t.eval.error.is_none()).collect();
+        let mut ranked: Vec<&Tried> = run
+            .tried
+            .iter()
+            .filter(|t| t.eval.error.is_none())
+            .collect();
         ranked.sort_by(|a, b| by_margin(a, b));
         let elites: Vec<Point> = ranked
             .iter()
@@ -323,11 +397,9 @@ pub fn search(
                 None => sample(knobs, seed, i),
             })
             .collect();
-        record(&mut tried, idx, points);
+        run.record(idx, points);
         done += n;
-        on_batch(&tried);
     }
-    (tried, timed_out)
 }
 
 /// The best failing candidate to shrink: the one that failed by the most

@@ -4,19 +4,26 @@
 //!
 //! - [`space`]: the knobs (`[search]` table or the default link-fault space)
 //! - [`eval`]: one candidate, run in process and judged with its margin
-//! - [`explore`]: sampling, then margin-guided mutation; partitions
+//! - [`explore`]: the candidates run and when to stop; the `guided`
+//!   strategy (sampling, then margin-guided mutation); partitions
+//! - [`strategy`]: `--strategy cmaes|guided|random` (cmaes the default);
+//!   [`cmaes`] its optimizer
+//! - [`bench`]: `rig search bench`, the falsification benchmark's table
 //! - [`shrink`]: fewest knobs, then smallest magnitudes
 //! - [`boundary`]: `--boundary A[,B]`, bisection and the pass/fail map
 //! - [`regress`]: the regression scenario file
 //! - [`report`]: `search.json`, the table, `rig search merge`
 
+pub mod bench;
 pub mod boundary;
+pub mod cmaes;
 pub mod eval;
 pub mod explore;
 pub mod regress;
 pub mod report;
 pub mod shrink;
 pub mod space;
+pub mod strategy;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -60,6 +67,11 @@ pub struct SearchArgs {
     /// Seed of the search (default: [search] seed, else 0).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// How candidates are picked: cmaes (CMA-ES on the robustness margin),
+    /// guided (sparse sampling, then mutation of the closest) or random
+    /// (every knob uniform: the baseline).
+    #[arg(long, default_value = "cmaes")]
+    pub strategy: strategy::Strategy,
     /// Threads (default: one per core).
     #[arg(long, short = 'j')]
     pub jobs: Option<usize>,
@@ -90,6 +102,9 @@ pub struct SearchArgs {
 pub enum SearchCmd {
     /// Join the search.json of several partitions into one report.
     Merge(report::MergeArgs),
+    /// The falsification benchmark: every requirement of DIR with each
+    /// strategy for N seeds (ARCH-COMP's table).
+    Bench(bench::BenchArgs),
 }
 
 /// `--confirm`: where and how often.
@@ -127,8 +142,10 @@ impl std::str::FromStr for ConfirmPlan {
 
 /// `rig search`.
 pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
-    if let Some(SearchCmd::Merge(m)) = a.cmd {
-        return report::merge(m);
+    match a.cmd {
+        Some(SearchCmd::Merge(m)) => return report::merge(m),
+        Some(SearchCmd::Bench(b)) => return bench::cmd(b),
+        None => {}
     }
     let scenario = a.scenario.clone().expect("required by clap");
     if a.jobs == Some(0) {
@@ -231,6 +248,7 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     let budget = Budget {
         candidates: a.budget.or(space.budget).unwrap_or(DEFAULT_BUDGET),
         time_s: a.time,
+        stop_at_first: false,
     };
     let bar = if a.quiet {
         indicatif::ProgressBar::hidden()
@@ -238,6 +256,7 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
         crate::ui::progress_bar(budget.candidates.div_ceil(partition.n) as u64, "search")
     };
     let (tried, timed_out) = explore::search(
+        a.strategy,
         &target,
         &space.knobs,
         seed,
@@ -251,6 +270,7 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     );
     bar.finish_and_clear();
     rep.budget = budget.candidates;
+    rep.strategy = a.strategy;
     rep.timed_out = timed_out;
     rep.search_s = started.elapsed().as_secs_f64();
     if nominal.fails {

@@ -66,6 +66,9 @@ pub struct SearchReport {
     pub base_sets: Vec<String>,
     pub seed: u64,
     pub budget: usize,
+    /// `--strategy` (search.json files from before it: guided).
+    #[serde(default = "super::strategy::Strategy::before_strategies")]
+    pub strategy: super::strategy::Strategy,
     pub partition: Partition,
     #[serde(default)]
     pub merged_partitions: Vec<Partition>,
@@ -105,6 +108,7 @@ impl SearchReport {
             base_sets: target.base_sets.clone(),
             seed,
             budget: 0,
+            strategy: Default::default(),
             partition,
             merged_partitions: vec![],
             knobs: space.knobs.clone(),
@@ -338,12 +342,13 @@ pub fn merge_reports(parts: &[(String, SearchReport)]) -> anyhow::Result<SearchR
         let same = p.scenario == first.scenario
             && p.seed == first.seed
             && p.budget == first.budget
+            && p.strategy == first.strategy
             && p.knobs == first.knobs
             && p.base_sets == first.base_sets
             && p.partition.n == first.partition.n;
         if !same {
             return Err(bad(format!(
-                "{name}: not a slice of the same search as {first_name} (scenario, seed, budget, knobs and N must match)"
+                "{name}: not a slice of the same search as {first_name} (scenario, seed, budget, strategy, knobs and N must match)"
             )));
         }
         if out.merged_partitions.contains(&p.partition) {

@@ -87,6 +87,33 @@ impl Knob {
         }
     }
 
+    /// The value at `u` in [0, 1] of the knob's range: floats on their
+    /// grid, whole numbers and choices in equal shares of the interval.
+    /// Uniform `u` gives a uniform value; CMA-ES searches in `u`.
+    pub fn from_unit(&self, u: f64) -> KnobValue {
+        let u = if u.is_finite() {
+            u.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        match &self.domain {
+            Domain::Float { lo, hi, step } => KnobValue::Float(super::explore::quantise(
+                lo + u * (hi - lo),
+                *lo,
+                *hi,
+                *step,
+            )),
+            Domain::Int { lo, hi } => {
+                let span = (hi - lo + 1) as f64;
+                KnobValue::Int((lo + (u * span).floor() as i64).min(*hi))
+            }
+            Domain::Choice { values } => {
+                let i = ((u * values.len() as f64).floor() as usize).min(values.len() - 1);
+                KnobValue::Text(values[i].clone())
+            }
+        }
+    }
+
     /// The two ends of the knob (for checking the keys before anything runs).
     pub fn extremes(&self) -> [KnobValue; 2] {
         match &self.domain {
