@@ -8,7 +8,7 @@
 //! max_miss_ratio = 0.01          # deadline misses / cycles, each loop (1 %: 100 per 10 s at 1 kHz)
 //! max_stall_ms = 5.0             # longest run of consecutive misses, each loop
 //! max_link_age_ms = 2.0          # age of a sample at its first use, each link
-//! max_wake_late_us = 200.0       # p99 wake-up lateness, each loop
+//! max_wake_late_us = 1000.0      # p99 wake-up lateness, each loop
 //! require_rt_priority = false    # SCHED_FIFO granted to every loop
 //! ```
 //!
@@ -26,15 +26,23 @@
 //!   age within budget: PERFORMANCE.md, "Realtime verdicts".)
 //! - **A link's sample age** may exceed the schedule's worst case (the
 //!   link's configured delay and jitter, the faster of its two periods, a
-//!   tick of slack) by what its consumer cannot tell: a quarter of the
-//!   consuming loop's period ([`DEFAULT_AGE_FRACTION`]). A 1 kHz consumer
-//!   keeps the worst case (2 ms); the 100 Hz ECU's sensor samples may be
-//!   2.5 ms older than the tick (3.5 ms): a sample that late is still one
-//!   from the first quarter of the interval the ECU holds it for, while a
-//!   sample 5 ms late is half an ECU period off and INVALID.
-//! - **Wake-up lateness** p99: 20 % of each loop's period (200 µs at
-//!   1 kHz, 2 ms for the 100 Hz ECU).
-//!
+//!   tick of slack) by what the loop cannot tell: a quarter of the link's
+//!   slower period ([`DEFAULT_AGE_FRACTION`]), the time each of its samples
+//!   is held for. The 100 Hz ECU holds a sensor sample for its 10 ms period,
+//!   and the actuator holds each ECU command for those 10 ms: on both links
+//!   a sample may be 2.5 ms older than the tick (3.5 ms), still one from the
+//!   first quarter of the interval it stands for, while one 5 ms late is
+//!   half an ECU period off and INVALID. The 1 kHz actuator → plant link
+//!   keeps the worst case (2 ms).
+//! - **Wake-up lateness** p99 within each loop's period (1 ms at 1 kHz,
+//!   10 ms for the ECU). A late wake-up that does not overrun changes
+//!   nothing the run records unless a consumer then takes an older sample
+//!   (the links' ages) or the cycle is lost (the misses and stalls), each
+//!   judged above; a p99 of a whole period means the loop has lost its
+//!   schedule. (20 % of the period, the first default, called 2 of 50 quiet
+//!   runs INVALID at p99 239 and 553 µs with every sample age and stall
+//!   inside its budget: PERFORMANCE.md.)
+
 //! Lockstep and in-process runs are valid by construction: every step
 //! waits for its inputs, so timing cannot change the signals.
 
@@ -62,7 +70,7 @@ pub struct TimingBudget {
 /// Default deadline-miss budget: a fraction of each loop's cycles.
 pub const DEFAULT_MISS_RATIO: f64 = 1e-2;
 /// Default p99 wake-up lateness budget: this fraction of the loop's period.
-pub const DEFAULT_WAKE_FRACTION: f64 = 0.2;
+pub const DEFAULT_WAKE_FRACTION: f64 = 1.0;
 /// Default longest stall a loop may lose (consecutive misses) [ms]; the
 /// miss count may always reach one such stall.
 pub const DEFAULT_STALL_MS: f64 = 5.0;
@@ -197,8 +205,8 @@ fn period_of(spec: &RunSpec, process: &str) -> f64 {
 
 /// Default age budget of a link [ms]: its configured delay and jitter, one
 /// tick of slack, and the larger of the schedule's worst case (the faster
-/// of its two periods) and what the consumer cannot tell (a quarter of its
-/// own period).
+/// of its two periods) and what the loops cannot tell (a quarter of the
+/// slower period: how long each sample is held).
 pub fn default_link_age_ms(spec: &RunSpec, link: &str) -> f64 {
     let (tick, ecu) = periods(spec);
     let (faults, producer, consumer) = match link {
@@ -206,7 +214,7 @@ pub fn default_link_age_ms(spec: &RunSpec, link: &str) -> f64 {
         "controller_actuator" => (&spec.links.controller_actuator, ecu, tick),
         _ => (&spec.links.actuator_plant, tick, tick),
     };
-    let unseen = producer.min(consumer).max(DEFAULT_AGE_FRACTION * consumer);
+    let unseen = producer.min(consumer).max(DEFAULT_AGE_FRACTION * producer.max(consumer));
     faults.delay_ms.unwrap_or(0.0) + faults.jitter_ms.unwrap_or(0.0) + 1e3 * (unseen + tick)
 }
 
@@ -384,12 +392,13 @@ mod tests {
     }
 
     #[test]
-    fn default_link_budgets_follow_the_consumers_period() {
+    fn default_link_budgets_follow_the_links_slower_period() {
         let spec = tip_in();
         // The 100 Hz ECU: a quarter of its 10 ms period beyond the tick.
         assert!((default_link_age_ms(&spec, "sensors_controller") - 3.5).abs() < 1e-9);
-        // 1 kHz consumers: the schedule's worst case (the faster period + a tick).
-        assert!((default_link_age_ms(&spec, "controller_actuator") - 2.0).abs() < 1e-9);
+        // The actuator holds each 10 ms command: the same quarter.
+        assert!((default_link_age_ms(&spec, "controller_actuator") - 3.5).abs() < 1e-9);
+        // 1 kHz both ends: the schedule's worst case (the faster period + a tick).
         assert!((default_link_age_ms(&spec, "actuator_plant") - 2.0).abs() < 1e-9);
         // A configured delay and jitter add to it.
         let mut slow = spec.clone();
