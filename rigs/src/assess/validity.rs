@@ -214,7 +214,9 @@ pub fn default_link_age_ms(spec: &RunSpec, link: &str) -> f64 {
         "controller_actuator" => (&spec.links.controller_actuator, ecu, tick),
         _ => (&spec.links.actuator_plant, tick, tick),
     };
-    let unseen = producer.min(consumer).max(DEFAULT_AGE_FRACTION * producer.max(consumer));
+    let unseen = producer
+        .min(consumer)
+        .max(DEFAULT_AGE_FRACTION * producer.max(consumer));
     faults.delay_ms.unwrap_or(0.0) + faults.jitter_ms.unwrap_or(0.0) + 1e3 * (unseen + tick)
 }
 
