@@ -42,7 +42,7 @@
 //!   schedule. (20 % of the period, the first default, called 2 of 50 quiet
 //!   runs INVALID at p99 239 and 553 µs with every sample age and stall
 //!   inside its budget: PERFORMANCE.md.)
-
+//!
 //! Lockstep and in-process runs are valid by construction: every step
 //! waits for its inputs, so timing cannot change the signals.
 

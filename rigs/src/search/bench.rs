@@ -381,9 +381,8 @@ fn median(sorted: &[f64]) -> Option<f64> {
 
 /// The table as markdown (ARCH-COMP's layout: FR, then simulations).
 pub fn markdown(rep: &BenchReport) -> String {
-    let mut s = format!(
-        "| requirement | strategy | falsified | median sims | mean sims | wall [s] |\n|---|---|---|---|---|---|\n"
-    );
+    let mut s = "| requirement | strategy | falsified | median sims | mean sims | wall [s] |\n|---|---|---|---|---|---|\n"
+        .to_string();
     let num = |x: Option<f64>| x.map_or("—".to_string(), |v| format!("{v:.1}"));
     for r in &rep.rows {
         s += &format!(
