@@ -54,12 +54,18 @@ pub fn write_rrd(
     live: Option<&str>,
 ) -> anyhow::Result<(u64, Option<viewer::live::LiveStats>)> {
     let name = name.to_owned();
+    // The same file as the logger writes for a run this long (footer or not).
+    let duration_s = trace
+        .plant
+        .last()
+        .map_or(0.0, |p| p.header.sim_time_ns as f64 * 1e-9);
     let mut w = viewer::trace::TraceWriter::with_options(
         path,
         recording_id,
         viewer::trace::TraceOptions {
             recording_name: Some(name),
             live: live.map(str::to_owned),
+            footer: viewer::trace::footer_for(duration_s),
             ..Default::default()
         },
     )?;

@@ -4,7 +4,7 @@
 //! ```text
 //! viewer --instance ID --session N --out PATH/trace.rrd --mode realtime|lockstep
 //!        [--status PATH/viewer.json] [--recording-id ID] [--idle-timeout-s 5]
-//!        [--live rerun+http://HOST:PORT/proxy]
+//!        [--live rerun+http://HOST:PORT/proxy] [--no-footer]
 //! ```
 //!
 //! Prints nothing on success. Exit codes: 0 the run ended and the trace was
@@ -55,6 +55,10 @@ struct Cli {
     /// Also stream the trace live to this Rerun viewer (rerun+http://HOST:PORT/proxy or HOST:PORT).
     #[arg(long, value_parser = live_url)]
     live: Option<String>,
+    /// Write the trace without Rerun's footer (its chunk manifest grows in
+    /// memory for the whole run; `rig` passes this for runs over 10 minutes).
+    #[arg(long)]
+    no_footer: bool,
 }
 
 fn live_url(s: &str) -> Result<String, String> {
@@ -83,6 +87,7 @@ fn main() -> ExitCode {
     opts.idle_timeout = Duration::from_secs_f64(cli.idle_timeout_s);
     opts.controller_every_ticks = cli.controller_every_ticks;
     opts.live = cli.live;
+    opts.footer = !cli.no_footer;
     match process::run(&opts) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {

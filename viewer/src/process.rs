@@ -69,6 +69,8 @@ pub struct Options {
     pub controller_every_ticks: u64,
     /// Also stream the trace live to this Rerun viewer ([`crate::live`]).
     pub live: Option<String>,
+    /// End the trace with Rerun's footer ([`crate::TraceOptions::footer`]).
+    pub footer: bool,
 }
 
 impl Options {
@@ -93,6 +95,7 @@ impl Options {
             straggler_max: Duration::from_secs(1),
             controller_every_ticks: CONTROLLER_EVERY_TICKS,
             live: None,
+            footer: true,
         }
     }
 }
@@ -624,6 +627,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         crate::trace::TraceOptions {
             recording_name: opts.recording_name.clone(),
             live: opts.live.clone(),
+            footer: opts.footer,
             ..Default::default()
         },
     )?;

@@ -78,8 +78,13 @@ pub struct Trace {
     pub recording_id: Option<String>,
     /// Per entity path (`/vehicle`, `/timing/plant`, …).
     pub entities: BTreeMap<String, EntityTrace>,
-    /// The file ends with a footer (RRD manifest): the writer finished cleanly.
+    /// The file ends with Rerun's footer (RRD manifest).
     pub has_footer: bool,
+    /// The writer finished the file: its footer, or in a file written
+    /// without one (a long run, [`crate::trace::footer_for`]) the rig's
+    /// finish mark ([`crate::trace::FINISHED_PROPERTY`]). A file without
+    /// either is one whose writer stopped mid-write.
+    pub finished: bool,
     /// Why the scan stopped before the end of the file, if it did (a corrupt
     /// message; a cut-off last message is not an error, it is just not read).
     pub stopped_early: Option<String>,
@@ -153,7 +158,7 @@ impl Trace {
         for (g, e) in groups.iter().zip(&entities).skip(1) {
             let common = n.min(e.len());
             let agree = e.tick[..common] == rows[..common];
-            if !(agree && (e.len() == n || !self.has_footer)) {
+            if !(agree && (e.len() == n || !self.finished)) {
                 return Err(schema(format!(
                     "{}: {} rows, not on the rows of {} ({})",
                     g.entity,
@@ -281,6 +286,13 @@ fn read(path: &Path, figures: bool) -> Result<Trace, ReadError> {
                         trace.timelines.insert(name.to_string());
                     }
                 }
+                if chunk.entity_path()
+                    == &rerun::EntityPath::properties()
+                        .join(&rerun::EntityPath::from(crate::trace::FINISHED_PROPERTY))
+                {
+                    trace.finished = true;
+                    continue;
+                }
                 if chunk.entity_path() == &rerun::EntityPath::properties() {
                     let name = RecordingInfo::descriptor_name().component;
                     if let Some(name) = last_value::<rerun::components::Name>(&chunk, name) {
@@ -324,6 +336,7 @@ fn read(path: &Path, figures: bool) -> Result<Trace, ReadError> {
     }
     // Footers are parsed as they are met; one present means a clean finish.
     trace.has_footer = decoder.rrd_manifests().is_ok_and(|m| !m.is_empty());
+    trace.finished |= trace.has_footer;
 
     trace.entities = accs
         .into_iter()
@@ -484,6 +497,7 @@ pub struct Summary {
     pub first_ns: Option<i64>,
     pub last_ns: Option<i64>,
     pub has_footer: bool,
+    pub finished: bool,
     pub stopped_early: Option<String>,
     pub skipped_chunks: usize,
 }
@@ -524,6 +538,7 @@ pub fn summary(trace: &Trace) -> Summary {
         last_ns: entities.iter().filter_map(|e| e.last_ns).max(),
         entities,
         has_footer: trace.has_footer,
+        finished: trace.finished,
         stopped_early: trace.stopped_early.clone(),
         skipped_chunks: trace.skipped_chunks,
     }
@@ -557,10 +572,10 @@ impl fmt::Display for Summary {
             fmt_s(self.first_ns),
             fmt_s(self.last_ns),
             self.span_s(),
-            if self.has_footer {
-                ""
-            } else {
-                ", no footer (writer did not finish)"
+            match (self.has_footer, self.finished) {
+                (true, _) => "",
+                (false, true) => ", finished without the footer (a long run)",
+                (false, false) => ", no footer (writer did not finish)",
             },
         )?;
         if let Some(why) = &self.stopped_early {

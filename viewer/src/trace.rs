@@ -94,6 +94,27 @@ pub struct TraceOptions {
     /// Also stream everything to this Rerun viewer over gRPC
     /// ([`crate::live`]: `rerun+http://HOST:PORT/proxy` or `HOST:PORT`).
     pub live: Option<String>,
+    /// End the file with Rerun's footer: a manifest of every chunk, for
+    /// random access. Rerun's encoder keeps that manifest in memory until
+    /// the file is closed (~0.5 kB per chunk: +100 MB over an hour's run),
+    /// so long runs go without ([`footer_for`]); every reader here, and the
+    /// Rerun viewer, reads the file without it (`rerun rrd optimize` adds
+    /// one afterwards).
+    pub footer: bool,
+}
+
+/// Runs longer than this [s] are written without the footer
+/// ([`TraceOptions::footer`]): up to it the manifest costs at most ~15 MB.
+pub const FOOTER_UP_TO_S: f64 = 600.0;
+
+/// The recording property (`/__properties/clutch_hil_finished`) a writer
+/// without the footer logs at [`TraceWriter::finish`], so readers can tell
+/// a finished file from one whose writer stopped mid-write.
+pub const FINISHED_PROPERTY: &str = "clutch_hil_finished";
+
+/// Whether a run of `duration_s` gets the footer.
+pub fn footer_for(duration_s: f64) -> bool {
+    duration_s <= FOOTER_UP_TO_S
 }
 
 /// The name of a run's recording: `scenario / controller / mode / time`.
@@ -108,6 +129,7 @@ impl Default for TraceOptions {
             blueprint: true,
             recording_name: None,
             live: None,
+            footer: true,
         }
     }
 }
@@ -468,6 +490,9 @@ pub struct TraceWriter {
     /// The driver's event, for the window the figures open on.
     event: EventDetector,
     blueprint: bool,
+    /// Rerun's footer at the end ([`TraceOptions::footer`]); without it,
+    /// [`FINISHED_PROPERTY`] marks the finish.
+    footer: bool,
     counts: SampleCounts,
     /// The live stream's end, if the run streams live ([`Self::take_live`]).
     live: Option<crate::live::LiveHandle>,
@@ -508,14 +533,25 @@ impl TraceWriter {
             path: path.clone(),
             reason,
         };
+        let file_options = rerun::sink::FileSinkOptions {
+            write_footer: options.footer,
+        };
         let (rec, live) = match &options.live {
-            None => (
-                builder.save(&path).map_err(|e| create(e.to_string()))?,
-                None,
-            ),
+            None => {
+                let file = rerun::sink::FileSink::with_options(&path, file_options)
+                    .map_err(|e| create(e.to_string()))?;
+                let sinks: Vec<Box<dyn rerun::sink::LogSink>> = vec![Box::new(file)];
+                (
+                    builder
+                        .set_sinks(sinks)
+                        .map_err(|e| create(e.to_string()))?,
+                    None,
+                )
+            }
             Some(url) => {
                 let uri = crate::live::parse_url(url).map_err(TraceError::Live)?;
-                let file = rerun::sink::FileSink::new(&path).map_err(|e| create(e.to_string()))?;
+                let file = rerun::sink::FileSink::with_options(&path, file_options)
+                    .map_err(|e| create(e.to_string()))?;
                 let (sink, handle) = crate::live::connect(uri);
                 let sinks: Vec<Box<dyn rerun::sink::LogSink>> =
                     vec![Box::new(file), Box::new(sink)];
@@ -589,6 +625,7 @@ impl TraceWriter {
             extents,
             event: EventDetector::new(),
             blueprint: options.blueprint,
+            footer: options.footer,
             counts: SampleCounts::default(),
             live,
             rec,
@@ -842,6 +879,17 @@ impl TraceWriter {
         if self.blueprint {
             let placements = self.placements();
             blueprint::send(&self.rec, &blueprint::trace_layout(Some(&placements)))?;
+        }
+        if !self.footer {
+            self.rec
+                .send_property(
+                    FINISHED_PROPERTY,
+                    &rerun::TextDocument::new("the writer finished this file"),
+                )
+                .map_err(|e| TraceError::Flush {
+                    path: self.path.clone(),
+                    reason: e.to_string(),
+                })?;
         }
         self.flush()?;
         let counts = self.counts;

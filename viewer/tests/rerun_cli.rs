@@ -108,7 +108,39 @@ fn rerun_cli_verifies_and_reads_our_files() {
         "rrd stats (no footer):\n{}",
         show(&stats)
     );
-    assert!(!viewer::read_trace(&unfinished).unwrap().has_footer);
+    let t = viewer::read_trace(&unfinished).unwrap();
+    assert!(!t.has_footer && !t.finished);
+
+    // Finished without the footer (a run longer than FOOTER_UP_TO_S: the
+    // footer's manifest would grow in the writer's memory): Rerun's own
+    // tools read it, and the rig's readers know it finished.
+    assert!(viewer::trace::footer_for(600.0) && !viewer::trace::footer_for(600.001));
+    let long = dir.path().join("long.rrd");
+    let mut w = TraceWriter::with_options(
+        &long,
+        "long",
+        viewer::TraceOptions {
+            footer: false,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    feed(&mut w, 0..1000, Some(500));
+    w.finish().unwrap();
+    let stats = rerun(&cli, &["rrd", "stats"], &long);
+    assert!(
+        stats.status.success(),
+        "rrd stats (finished, no footer):\n{}",
+        show(&stats)
+    );
+    let t = viewer::read_trace(&long).unwrap();
+    assert!(t.finished && !t.has_footer);
+    assert!(
+        t.entities.keys().all(|k| !k.starts_with("/__properties")),
+        "the finish mark is not a signal: {:?}",
+        t.entities.keys().collect::<Vec<_>>()
+    );
+    assert_eq!(t.entity("/vehicle").unwrap().len(), 1000);
 }
 
 /// The overlay recording of a baseline comparison (`compare.rrd`: both

@@ -128,6 +128,9 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     if let Some(url) = &opts.live {
         viewer_args.extend(["--live".into(), url.clone()]);
     }
+    if !viewer::trace::footer_for(spec.drive.duration_s) {
+        viewer_args.push("--no-footer".into());
+    }
     let mut procs: Vec<Proc> = Vec::new();
     for p in Process::SPAWNED {
         if external::spawns(p.binary(), ext) {

@@ -71,12 +71,12 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     // its summary counts: anything less is a damaged copy, not a short run.
     if outcome.is_some_and(ran_to_end) {
         let samples = summary.as_ref().map(|s| s.trace.samples);
-        if !t.has_footer || samples.is_some_and(|n| n != rec.plant.len() as u64) {
+        if !t.finished || samples.is_some_and(|n| n != rec.plant.len() as u64) {
             return Err(bad_input(format!(
                 "{}: truncated: {} plant rows{}, the run's summary.json says {} (completed)",
                 rrd.display(),
                 rec.plant.len(),
-                if t.has_footer { "" } else { " and no footer" },
+                if t.finished { "" } else { " and no footer" },
                 samples.map_or("-".into(), |n| n.to_string())
             )));
         }
@@ -85,7 +85,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     // An interrupted run (outcome, or a file without its footer: the logger
     // was stopped) replays up to its last complete tick; a finished run
     // whose steps cannot all be replayed has lost part of its record.
-    if !r.complete && !interrupted && t.has_footer {
+    if !r.complete && !interrupted && t.finished {
         return Err(bad_input(format!(
             "{}: {} recorded steps need samples the recording does not hold: it is incomplete",
             rrd.display(),
@@ -112,7 +112,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         .differing()
         // A file without footer is compared on the rows both hold: its last
         // messages may lack their bus bookkeeping (cut between the two).
-        .filter(|d| (r.complete && t.has_footer) || d.out_of_tolerance > 0)
+        .filter(|d| (r.complete && t.finished) || d.out_of_tolerance > 0)
         .map(|d| match &d.worst {
             Some(w) => format!(
                 "{}: {} differs at sim_time {:.3} s ({} recorded, {} replayed)",
@@ -183,7 +183,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
                 r.last_tick.map_or("-".into(), |t| t.to_string()),
                 r.not_replayed
             );
-        } else if !t.has_footer {
+        } else if !t.finished {
             println!(
                 "the recording has no footer (its logger stopped mid-write: an interrupted run): every plant tick replayed; rows without their bus bookkeeping are not"
             );

@@ -20,7 +20,7 @@ fn merge_bus<T: Default + HasHeader>(
     let Some(mut bus) = t.messages(&[group], hdr::<T>)? else {
         return Ok(false);
     };
-    if !t.has_footer {
+    if !t.finished {
         // A writer stopped mid-run flushed the bookkeeping and the signals
         // of the same message separately: the message ends where the
         // shorter of the two ends.
@@ -66,7 +66,7 @@ pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)
     })?;
     // The plant publishes its state and its sensors every tick; a file cut
     // mid-write may hold fewer of the latter: the run's record ends there.
-    if !t.has_footer && rec.sensors.len() < rec.plant.len() {
+    if !t.finished && rec.sensors.len() < rec.plant.len() {
         rec.plant.truncate(rec.sensors.len());
     }
     // A controller that sent nothing has neither entity.
