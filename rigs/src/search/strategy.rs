@@ -182,7 +182,7 @@ pub fn cmaes(run: &mut Run, seed: u64, partition: Partition) {
             }
         }
         restart += 1;
-        // A fresh start: its random numbers from an index no candidate uses.
+        // A fresh start, drawn from a seed no candidate uses.
         start = unit_uniform(n, seed ^ 0x005E_ED0F_CA5E, restart);
     }
 }
