@@ -16,6 +16,17 @@ pub struct RunTrace {
 }
 
 impl RunTrace {
+    /// Whether a file of this run gets Rerun's footer: as the logger
+    /// decides for a run this long ([`viewer::trace::footer_for`]), so every
+    /// writer of a run (in process, replay) writes the same kind of file.
+    pub fn footer(&self) -> bool {
+        let simulated_s = self
+            .plant
+            .last()
+            .map_or(0.0, |p| p.header.sim_time_ns as f64 * 1e-9);
+        viewer::trace::footer_for(simulated_s)
+    }
+
     /// Append `msg` to its topic's samples.
     pub fn push(&mut self, msg: hil_core::system::Message) {
         use hil_core::system::Message;
@@ -54,18 +65,13 @@ pub fn write_rrd(
     live: Option<&str>,
 ) -> anyhow::Result<(u64, Option<viewer::live::LiveStats>)> {
     let name = name.to_owned();
-    // The same file as the logger writes for a run this long (footer or not).
-    let duration_s = trace
-        .plant
-        .last()
-        .map_or(0.0, |p| p.header.sim_time_ns as f64 * 1e-9);
     let mut w = viewer::trace::TraceWriter::with_options(
         path,
         recording_id,
         viewer::trace::TraceOptions {
             recording_name: Some(name),
             live: live.map(str::to_owned),
-            footer: viewer::trace::footer_for(duration_s),
+            footer: trace.footer(),
             ..Default::default()
         },
     )?;

@@ -15,6 +15,7 @@ pub fn write_trace(
         recording_id,
         viewer::trace::TraceOptions {
             recording_name: Some(name.to_string()),
+            footer: trace.footer(),
             ..Default::default()
         },
     )?;

@@ -70,7 +70,7 @@ pub struct SearchArgs {
     /// How candidates are picked: cmaes (CMA-ES on the robustness margin),
     /// guided (sparse sampling, then mutation of the closest) or random
     /// (every knob uniform: the baseline).
-    #[arg(long, default_value = "cmaes")]
+    #[arg(long, default_value_t = strategy::Strategy::default())]
     pub strategy: strategy::Strategy,
     /// Threads (default: one per core).
     #[arg(long, short = 'j')]
