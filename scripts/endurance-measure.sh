@@ -18,13 +18,15 @@ mkdir -p "$out"
 run="$out/run"
 "$rig" run endurance --set "drive.duration_s=$dur" --quiet --out "$run" >"$out/rig.out" 2>"$out/rig.err" &
 rpid=$!
-echo "t_s,rig_kb,viewer_kb,plant_kb,actuator_kb,controller_kb,trace_bytes" >"$out/samples.csv"
+echo "t_s,rig_kb,viewer_kb,plant_kb,actuator_kb,controller_kb,trace_bytes,viewer_cpu_s,plant_cpu_s" >"$out/samples.csv"
 t0=$(date +%s)
 rss() { ps -C "$1" -o rss= 2>/dev/null | awk '{s+=$1} END {print s+0}'; }
+# Cumulative CPU time (user + system, s) of every process of that name.
+cpu() { ps -C "$1" -o times= 2>/dev/null | awk '{s+=$1} END {print s+0}'; }
 while kill -0 "$rpid" 2>/dev/null; do
     t=$(( $(date +%s) - t0 ))
     size=$(stat -c %s "$run/trace.rrd" 2>/dev/null || echo 0)
-    echo "$t,$(rss rig),$(rss viewer),$(rss plant-rt),$(rss actuator-model),$(rss controller-rt),$size" >>"$out/samples.csv"
+    echo "$t,$(rss rig),$(rss viewer),$(rss plant-rt),$(rss actuator-model),$(rss controller-rt),$size,$(cpu viewer),$(cpu plant-rt)" >>"$out/samples.csv"
     sleep 30
 done
 wait "$rpid" || echo "rig exited $?" >>"$out/rig.err"
@@ -46,4 +48,9 @@ for p in ("plant", "actuator", "controller"):
     print(f"  {p}: {x['cycles']} cycles, {x['deadline_misses']} misses (longest run {x['max_consecutive_misses']}), wake-late p99.9 {x['wake_late_us']['p999']} us, max {x['wake_late_us']['max']} us")
 print(f"  trace: {s['trace']['samples']} samples, {s['trace']['dropped']} dropped; {int(last['trace_bytes'])/1e6:.0f} MB")
 print(f"  viewer RSS {first['viewer_kb']} kB at {first['t_s']} s -> {last['viewer_kb']} kB at {last['t_s']} s")
+ticks = t["plant"]["cycles"]
+lastcpu = [r for r in rows if float(r.get("viewer_cpu_s") or 0) > 0]
+if lastcpu and ticks:
+    v = float(lastcpu[-1]["viewer_cpu_s"])
+    print(f"  logger CPU {v:.1f} s by {lastcpu[-1]['t_s']} s wall, {v / ticks * 1e6:.2f} us per plant tick (of {ticks})")
 PY

@@ -52,7 +52,7 @@ impl Default for ActuatorParams {
             max_clamp_force_n: 4000.0,
             dead_time_s: 0.0,
             watchdog_timeout_s: 0.03,
-            tick_s: 1e-3,
+            tick_s: hil_core::run_file::PLANT_PERIOD_NS as f64 * 1e-9,
         }
     }
 }
@@ -417,8 +417,9 @@ mod tests {
 /// actuator-model process and the rig's in-process loop alike).
 pub mod task {
     use super::{ActuatorParams, ClutchActuator};
-    use hil_core::msg::{ActuatorState, ClutchCommand, Consumed, Header, ProcessKind};
+    use hil_core::msg::{ActuatorState, ClutchCommand, Consumed, Header};
     use hil_core::schedule::{ActuatorIn, Task};
+    use hil_core::topology::TaskId;
 
     pub struct ActuatorTask {
         actuator: ClutchActuator,
@@ -491,7 +492,7 @@ pub mod task {
         type Sample = ();
         type Inputs = ActuatorIn;
         type Outputs = ActuatorState;
-        const KIND: ProcessKind = ProcessKind::Actuator;
+        const KIND: TaskId = TaskId::Actuator;
 
         fn sample(&mut self, _tick: u64, _stamp_ns: u64) {}
 

@@ -34,7 +34,7 @@ use crate::rt::RtKnobs;
 use crate::services::{CONTROLLER_PERIOD_NS, PLANT_PERIOD_NS};
 use crate::timing::OverrunPolicy;
 use hil_core::error::FieldError;
-use hil_core::msg::ProcessKind;
+use hil_core::topology::TaskId;
 
 pub use hil_core::link::Links;
 
@@ -57,54 +57,44 @@ impl TimedProcess {
         TimedProcess::Viewer,
     ];
 
-    pub fn name(self) -> &'static str {
+    /// The task it times (`None`: the logger).
+    pub fn task(self) -> Option<TaskId> {
         match self {
-            TimedProcess::Plant => "plant",
-            TimedProcess::Actuator => "actuator",
-            TimedProcess::Controller => "controller",
-            TimedProcess::Viewer => "viewer",
-        }
-    }
-
-    /// Default phase of the loop's deadlines after `start + k·period` [µs]
-    /// (see the module docs).
-    pub fn default_phase_us(self) -> u64 {
-        match self {
-            TimedProcess::Plant | TimedProcess::Viewer => 0,
-            TimedProcess::Controller => DEFAULT_CONTROLLER_PHASE_US,
-            TimedProcess::Actuator => DEFAULT_ACTUATOR_PHASE_US,
-        }
-    }
-
-    /// Rate-monotonic priority below `[timing] rt_priority = top`: 1 kHz loops
-    /// above the 100 Hz ECU, the plant (the time master) above the actuator;
-    /// the logger never real-time.
-    pub fn rate_monotonic_priority(self, top: i32) -> Option<i32> {
-        match self {
-            TimedProcess::Plant => Some(top),
-            TimedProcess::Actuator => Some((top - 1).max(1)),
-            TimedProcess::Controller => Some((top - 10).max(1)),
+            TimedProcess::Plant => Some(TaskId::Plant),
+            TimedProcess::Actuator => Some(TaskId::Actuator),
+            TimedProcess::Controller => Some(TaskId::Controller),
             TimedProcess::Viewer => None,
         }
     }
-}
 
-impl From<ProcessKind> for TimedProcess {
-    fn from(k: ProcessKind) -> Self {
-        match k {
-            ProcessKind::Plant => TimedProcess::Plant,
-            ProcessKind::Actuator => TimedProcess::Actuator,
-            ProcessKind::Controller => TimedProcess::Controller,
-        }
+    pub fn name(self) -> &'static str {
+        self.task().map_or("viewer", TaskId::name)
+    }
+
+    /// Default phase of the loop's deadlines after `start + k·period` [µs]:
+    /// the task's row ([`hil_core::tasks::RealtimeSlot`]); the logger 0.
+    pub fn default_phase_us(self) -> u64 {
+        self.task().map_or(0, |t| t.spec().realtime.phase_us)
+    }
+
+    /// Rate-monotonic priority below `[timing] rt_priority = top` (the
+    /// task's row: 1 kHz loops above the 100 Hz ECU, the plant, the time
+    /// master, above the actuator); the logger never real-time.
+    pub fn rate_monotonic_priority(self, top: i32) -> Option<i32> {
+        self.task()
+            .map(|t| (top - t.spec().realtime.priority_below_top).max(1))
     }
 }
 
-/// Default ECU phase [µs]: after the plant's wake-up (p99 ≈ 330 µs late
-/// without RT priority on this kind of VM) and its 15–100 µs step.
-pub const DEFAULT_CONTROLLER_PHASE_US: u64 = 300;
-/// Default actuator phase [µs]: after the ECU's step (p99 ≈ 250 µs), and
-/// early enough for the plant's next tick to see the new clamp force.
-pub const DEFAULT_ACTUATOR_PHASE_US: u64 = 600;
+impl From<TaskId> for TimedProcess {
+    fn from(k: TaskId) -> Self {
+        match k {
+            TaskId::Plant => TimedProcess::Plant,
+            TaskId::Actuator => TimedProcess::Actuator,
+            TaskId::Controller => TimedProcess::Controller,
+        }
+    }
+}
 
 /// How lockstep processes wait for each other's tick events.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -438,15 +428,8 @@ mod tests {
     /// producer for the plant's step before the tick's end.
     #[test]
     fn default_phases_follow_the_topologys_schedule() {
-        use hil_core::topology::{Stage, TaskId, Topology};
-        let phase_ns = |t: TaskId| {
-            let kind = match t {
-                TaskId::Plant => ProcessKind::Plant,
-                TaskId::Actuator => ProcessKind::Actuator,
-                TaskId::Controller => ProcessKind::Controller,
-            };
-            TimedProcess::from(kind).default_phase_us() * 1000
-        };
+        use hil_core::topology::{Stage, Topology};
+        let phase_ns = |t: TaskId| TimedProcess::from(t).default_phase_us() * 1000;
         let at = |s: Stage| match s {
             Stage::Sample(t) => phase_ns(t),
             Stage::Step(TaskId::Plant) => phase_ns(TaskId::Plant) + PLANT_PERIOD_NS,

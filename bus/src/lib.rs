@@ -10,6 +10,11 @@
 //!   service names and their fixed settings (one builder per kind, so every
 //!   process opens them identically), the lockstep event services, stale
 //!   resource clean-up, and the [`services::Bus`] helper (node + ports).
+//! - [`connect`]: `connect.json`, what an outside process needs to attach
+//!   ([`connect::ConnectInfo`], written by the rig, read by the C client).
+//! - [`namespace`]: one rig instance's namespace: ids, prefixes, the
+//!   per-user runtime directory, the iceoryx2 config, node listing and
+//!   stale clean-up (re-exported by [`services`]).
 //! - [`error`]: [`error::ProcessError`], why a loop process could not run.
 //! - [`files`]: atomic writes of the run's result files; errors name the file.
 //! - [`shutdown`]: SIGINT/SIGTERM → an atomic flag the loops poll.
@@ -27,8 +32,10 @@
 //! "real-time safe" neither allocate, lock, nor log.
 
 pub mod config;
+pub mod connect;
 pub mod error;
 pub mod files;
+pub mod namespace;
 pub mod process;
 pub mod rt;
 pub mod runner;

@@ -24,7 +24,8 @@ use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
 use crate::rt::CycleTiming;
-use hil_core::msg::{Header, Percentiles, ProcessKind, TimingReport};
+use hil_core::msg::{Header, Percentiles, TimingReport};
+use hil_core::topology::TaskId;
 
 /// Largest value a histogram tracks [ns]; larger values are recorded as this.
 pub const HIST_MAX_NS: u64 = 10_000_000_000;
@@ -297,7 +298,7 @@ impl LoopStats {
     /// The statistics so far as a bus message. Real-time safe, but not free:
     /// four vectorised passes over the histogram counts, ≈ 10 µs here — call
     /// it about once per second, not every cycle.
-    pub fn report(&self, header: Header, process: ProcessKind, is_final: bool) -> TimingReport {
+    pub fn report(&self, header: Header, process: TaskId, is_final: bool) -> TimingReport {
         TimingReport {
             header,
             process: process as u32,
@@ -530,9 +531,9 @@ mod tests {
             tick: 1000,
             ..Default::default()
         };
-        let r = s.report(h, ProcessKind::Actuator, true);
+        let r = s.report(h, TaskId::Actuator, true);
         assert_eq!(r.header, h);
-        assert_eq!(r.process, ProcessKind::Actuator as u32);
+        assert_eq!(r.process, TaskId::Actuator as u32);
         assert_eq!(r.is_final, 1);
         assert_eq!(r.cycles, 1000);
         assert_eq!(r.rejected_messages, 2);
@@ -546,7 +547,7 @@ mod tests {
         assert!(close(r.exec_us.p50, 50.0));
         assert!(close(r.e2e_latency_us.max, 250.0));
         // empty histograms report zeros, not garbage
-        let r0 = LoopStats::new(P).report(Header::default(), ProcessKind::Plant, false);
+        let r0 = LoopStats::new(P).report(Header::default(), TaskId::Plant, false);
         assert_eq!(r0.exec_us, Percentiles::default());
     }
 
@@ -577,7 +578,7 @@ mod tests {
             s.record_e2e_latency_ns(u64::MAX); // saturating path too
             s.add_rejected(1);
             if k % 1000 == 0 {
-                std::hint::black_box(s.report(Header::default(), ProcessKind::Plant, false));
+                std::hint::black_box(s.report(Header::default(), TaskId::Plant, false));
             }
         }
         assert_eq!(thread_allocations(), before, "the real-time path allocated");
@@ -588,7 +589,7 @@ mod tests {
     fn summary_json_shape() {
         let mut s = LoopStats::new(P);
         s.on_cycle_end(&ct(0, 1000, 2000, 0));
-        let r = s.report(Header::default(), ProcessKind::Plant, true);
+        let r = s.report(Header::default(), TaskId::Plant, true);
         let sum = TimingSummary::from(&r);
         assert_eq!(sum.e2e_latency_us, None);
         let v: serde_json::Value = serde_json::to_value(sum).unwrap();
@@ -611,7 +612,7 @@ mod tests {
         }
         assert!(v["e2e_latency_us"].is_null());
         s.record_e2e_latency_ns(5000);
-        let sum = TimingSummary::from(&s.report(Header::default(), ProcessKind::Plant, true));
+        let sum = TimingSummary::from(&s.report(Header::default(), TaskId::Plant, true));
         assert!(sum.e2e_latency_us.is_some());
     }
 }

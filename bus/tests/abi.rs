@@ -362,15 +362,15 @@ fn c_header_declares_the_abi_version_and_type_names() {
     );
     assert_eq!(
         c_define(&text, "CLUTCH_HIL_PROCESS_CONTROLLER"),
-        format!("{}u", msg::ProcessKind::Controller as u32)
+        format!("{}u", hil_core::topology::TaskId::Controller as u32)
     );
     assert_eq!(
         c_define(&text, "CLUTCH_HIL_PROCESS_ACTUATOR"),
-        format!("{}u", msg::ProcessKind::Actuator as u32)
+        format!("{}u", hil_core::topology::TaskId::Actuator as u32)
     );
     assert_eq!(
         c_define(&text, "CLUTCH_HIL_PROCESS_PLANT"),
-        format!("{}u", msg::ProcessKind::Plant as u32)
+        format!("{}u", hil_core::topology::TaskId::Plant as u32)
     );
 }
 
@@ -508,9 +508,15 @@ fn python_mirror_matches_the_rust_types_field_by_field() {
         hil_bus::services::TICK_EVENT_ID_MODULUS
     );
     assert_eq!(c["EVENT_ID_STOP"], hil_bus::services::EVENT_ID_STOP);
-    assert_eq!(c["PROCESS_PLANT"], msg::ProcessKind::Plant as u32);
-    assert_eq!(c["PROCESS_ACTUATOR"], msg::ProcessKind::Actuator as u32);
-    assert_eq!(c["PROCESS_CONTROLLER"], msg::ProcessKind::Controller as u32);
+    assert_eq!(c["PROCESS_PLANT"], hil_core::topology::TaskId::Plant as u32);
+    assert_eq!(
+        c["PROCESS_ACTUATOR"],
+        hil_core::topology::TaskId::Actuator as u32
+    );
+    assert_eq!(
+        c["PROCESS_CONTROLLER"],
+        hil_core::topology::TaskId::Controller as u32
+    );
 }
 
 /// The C client library's header compiles (with the payload header) as

@@ -46,8 +46,9 @@ pub type ControllerRun<Timing> = hil_core::run_file::RunFile<
 pub mod task {
     use crate::{ControllerKind, ControllerParams, Ecu, EcuInputs};
     use driveline::DrivelineParams;
-    use hil_core::msg::{ClutchCommand, Consumed, ControllerState, ProcessKind, Sensors};
+    use hil_core::msg::{ClutchCommand, Consumed, ControllerState, Sensors};
     use hil_core::schedule::{ControllerIn, ControllerOut, Task};
+    use hil_core::topology::TaskId;
 
     pub struct ControllerTask {
         ecu: Ecu,
@@ -139,7 +140,7 @@ pub mod task {
         type Sample = ();
         type Inputs = ControllerIn;
         type Outputs = ControllerOut;
-        const KIND: ProcessKind = ProcessKind::Controller;
+        const KIND: TaskId = TaskId::Controller;
 
         fn sample(&mut self, _tick: u64, _stamp_ns: u64) {}
 

@@ -5,7 +5,7 @@ use hil_core::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Default ECU sample time [ms] (paper §3.7: the VW ECU runs at 0.01 s).
-pub const DEFAULT_ECU_PERIOD_MS: f64 = 10.0;
+pub use hil_core::run_file::DEFAULT_ECU_PERIOD_MS;
 
 /// Which friction coefficient eq. 36 divides by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

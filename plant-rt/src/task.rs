@@ -4,8 +4,9 @@
 //! the plant-rt process and by the rig's in-process loop, so both step
 //! identically. No I/O and no clocks here: timestamps are passed in.
 
-use hil_core::msg::{Consumed, Header, PlantState, ProcessKind, Sensors};
+use hil_core::msg::{Consumed, Header, PlantState, Sensors};
 use hil_core::schedule::{PlantIn, PlantOut, Task};
+use hil_core::topology::TaskId;
 
 use crate::engine::{self, EngineLimit};
 use crate::equilibrium::{driveline_at, OperatingPoint};
@@ -311,7 +312,7 @@ impl<M: PlantModel> Task for PlantTask<M> {
     type Sample = Sensors;
     type Inputs = PlantIn;
     type Outputs = PlantOut;
-    const KIND: ProcessKind = ProcessKind::Plant;
+    const KIND: TaskId = TaskId::Plant;
 
     /// The sensors of the current tick (before this tick's inputs apply).
     fn sample(&mut self, _tick: u64, stamp_ns: u64) -> Sensors {

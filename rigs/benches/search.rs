@@ -23,10 +23,10 @@ fn main() {
     // Baseline: plain in-process runs of the unperturbed scenario, one thread.
     let spec = target.spec(&[]).unwrap();
     let plain_n = 40;
-    rigs::cli::run_inprocess(&spec).unwrap();
+    rigs::pipeline::run_inprocess(&spec).unwrap();
     let t0 = Instant::now();
     for _ in 0..plain_n {
-        std::hint::black_box(rigs::cli::run_inprocess(&spec).unwrap());
+        std::hint::black_box(rigs::pipeline::run_inprocess(&spec).unwrap());
     }
     let plain_s = t0.elapsed().as_secs_f64() / plain_n as f64;
 

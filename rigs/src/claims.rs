@@ -197,6 +197,33 @@ pub fn evaluate(
     sets: &[String],
     rows: &[(String, &Analysis)],
 ) -> anyhow::Result<Vec<Claim>> {
+    let mut out = damps_claim(rows);
+    out.extend(best_response_claims(rows));
+    // 3. The whole of Table 4: both columns, in the paper's order.
+    out.push(table4_column(
+        rows,
+        1,
+        "residual_rms_mps2",
+        |m| m.residual_rms_mps2,
+        " m/s²",
+        3,
+    ));
+    out.push(table4_column(
+        rows,
+        2,
+        "clutch_work_j",
+        |m| Some(m.clutch_work_j),
+        " J",
+        0,
+    ));
+    out.extend(wear_claim(rows));
+    out.extend(k_claim(scenario, sets, rows)?);
+    out.extend(halves_claim(rows));
+    Ok(out)
+}
+
+/// §5: every controller damps the shuffle (first p2p below `none`).
+fn damps_claim(rows: &[(String, &Analysis)]) -> Vec<Claim> {
     let mut out = Vec::new();
     // 1. Every controller damps shuffle.
     let c1 = (
@@ -233,6 +260,12 @@ pub fn evaluate(
             ..missing(c1.0, c1.1, "none")
         }),
     }
+    out
+}
+
+/// §5: linear has the best acceleration response, one claim per metric (the verdicts differ).
+fn best_response_claims(rows: &[(String, &Analysis)]) -> Vec<Claim> {
+    let mut out = Vec::new();
     // 2. Linear has the best acceleration response of the three (§5), on
     // each of three metrics: the verdicts differ, so each is named.
     let three = [
@@ -285,23 +318,12 @@ pub fn evaluate(
             }),
         }
     }
-    // 3. The whole of Table 4: both columns, in the paper's order.
-    out.push(table4_column(
-        rows,
-        1,
-        "residual_rms_mps2",
-        |m| m.residual_rms_mps2,
-        " m/s²",
-        3,
-    ));
-    out.push(table4_column(
-        rows,
-        2,
-        "clutch_work_j",
-        |m| Some(m.clutch_work_j),
-        " J",
-        0,
-    ));
+    out
+}
+
+/// §5: pulse has the least clutch wear of the three.
+fn wear_claim(rows: &[(String, &Analysis)]) -> Vec<Claim> {
+    let mut out = Vec::new();
     // 4. Pulse: least wear of the three (§5).
     let c3 = (
         "pulse has the least clutch wear of rule-based / pulse / linear",
@@ -335,6 +357,16 @@ pub fn evaluate(
             ..missing(c3.0, c3.1, "rule-based, pulse and linear")
         }),
     }
+    out
+}
+
+/// §4.1, fig. 20: larger K, more overshoot and less slip (a K sweep in process).
+fn k_claim(
+    scenario: &str,
+    sets: &[String],
+    rows: &[(String, &Analysis)],
+) -> anyhow::Result<Vec<Claim>> {
+    let mut out = Vec::new();
     // 5. Larger K: more overshoot, less slip (the trend over a sweep).
     let c4 =
         "larger K gives more overshoot (the shunt) and less clutch slip (trend over K = 200…1200, in-process)";
@@ -347,6 +379,12 @@ pub fn evaluate(
             ..missing(c4, "§4.1, Fig. 20", "linear")
         });
     }
+    Ok(out)
+}
+
+/// §5: the gain schedule about halves the wear of K = 600.
+fn halves_claim(rows: &[(String, &Analysis)]) -> Vec<Claim> {
+    let mut out = Vec::new();
     // 6. The gain schedule about halves the wear of K = 600.
     let c5 = "the gain schedule (eq. 51) about halves the clutch wear of constant K = 600";
     match (find(rows, "gain-scheduled"), find(rows, "linear")) {
@@ -368,7 +406,7 @@ pub fn evaluate(
             ..missing(c5, "§5", "gain-scheduled and linear")
         }),
     }
-    Ok(out)
+    out
 }
 
 /// Spearman's ρ of K against the fig. 20 quantities over a K sweep.

@@ -16,13 +16,14 @@ use std::time::{Duration, Instant};
 
 use hil_bus::services::{self, topic, Bus, Topic, TopicSubscriber};
 use hil_core::msg::{
-    self, ActuatorState, ClutchCommand, HasHeader, Percentiles, RejectReason, Validate, ABI_VERSION,
+    ActuatorState, ClutchCommand, HasHeader, Percentiles, RejectReason, Validate, ABI_VERSION,
 };
 use iceoryx2::service::port_factory::PortFactory as _;
-use serde::{Deserialize, Serialize};
 
 use crate::error::bad;
 use crate::summary::{ExternalNode, ExternalReport, FaultKind, Process};
+use hil_bus::connect::ConnectInfo;
+use hil_core::topology::TaskId;
 
 /// A process role an external program can take over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,31 +33,35 @@ pub enum Role {
 }
 
 impl Role {
+    /// By any name [`hil_core::tasks::TASKS`] gives an external-capable
+    /// task (short name, binary, alias such as `ecu`).
     pub fn parse(s: &str) -> anyhow::Result<Role> {
-        match s {
-            "controller" | "controller-rt" | "ecu" => Ok(Role::Controller),
-            "actuator" | "actuator-model" => Ok(Role::Actuator),
-            other => Err(bad(format!(
-                "--external {other}: expected controller or actuator"
+        match TaskId::external_by_name(s) {
+            Some(TaskId::Controller) => Ok(Role::Controller),
+            Some(TaskId::Actuator) => Ok(Role::Actuator),
+            _ => Err(bad(format!(
+                "--external {s}: expected {}",
+                external_names().join(" or ")
             ))),
+        }
+    }
+    /// The task it takes over.
+    pub fn task(self) -> TaskId {
+        match self {
+            Role::Controller => TaskId::Controller,
+            Role::Actuator => TaskId::Actuator,
         }
     }
     /// The sibling binary the rig would otherwise spawn.
     pub fn process(self) -> &'static str {
-        match self {
-            Role::Controller => "controller-rt",
-            Role::Actuator => "actuator-model",
-        }
+        self.task().binary()
     }
     pub fn name(self) -> &'static str {
-        self.process_kind().name()
+        self.task().name()
     }
     /// The rig process this role replaces.
     pub fn process_kind(self) -> Process {
-        match self {
-            Role::Controller => Process::Controller,
-            Role::Actuator => Process::Actuator,
-        }
+        Process::from(self.task())
     }
     /// The topic the external process publishes (what the rig waits for).
     fn output(self) -> &'static str {
@@ -75,6 +80,15 @@ impl Role {
             ],
         }
     }
+}
+
+/// The short names of the tasks an external program may take over.
+fn external_names() -> Vec<&'static str> {
+    hil_core::tasks::TASKS
+        .iter()
+        .filter(|t| t.external.is_some())
+        .map(|t| t.name)
+        .collect()
 }
 
 /// Parses `--external` (duplicates collapse); `--connect-timeout` is checked
@@ -165,155 +179,6 @@ pub fn not_connected_error(
         what.join(" and "),
         connect_json.display()
     )
-}
-
-/// One service as an external process must open it.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct ServiceInfo {
-    pub name: String,
-    pub type_name: String,
-    pub size: usize,
-    pub alignment: usize,
-    pub history_size: usize,
-    pub subscriber_max_buffer_size: usize,
-    pub max_publishers: usize,
-    pub max_subscribers: usize,
-    pub max_nodes: usize,
-}
-
-fn service<T: Topic>() -> ServiceInfo {
-    let s = T::SPEC;
-    ServiceInfo {
-        name: s.name.into(),
-        // SAFETY: type_name() only returns a &'static str.
-        type_name: unsafe { <T::Payload as iceoryx2::prelude::ZeroCopySend>::type_name() }.into(),
-        size: std::mem::size_of::<T::Payload>(),
-        alignment: std::mem::align_of::<T::Payload>(),
-        history_size: s.history_size,
-        subscriber_max_buffer_size: s.subscriber_max_buffer_size,
-        max_publishers: s.max_publishers,
-        max_subscribers: s.max_subscribers,
-        max_nodes: s.max_nodes,
-    }
-}
-
-/// What an external process needs to attach (`connect.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct ConnectInfo {
-    pub abi_version: u32,
-    pub instance: String,
-    /// iceoryx2 config: `global.root-path` and `global.prefix`.
-    pub iceoryx2_root_path: String,
-    pub iceoryx2_prefix: String,
-    pub session_id: u64,
-    pub mode: String,
-    /// The resolved run spec (parameters an ECU may calibrate from).
-    pub spec: PathBuf,
-    pub external: Vec<String>,
-    pub connect_timeout_s: f64,
-    pub plant_period_ns: u64,
-    pub controller_period_ns: u64,
-    pub services: Vec<ServiceInfo>,
-    /// The lockstep event services, with who notifies whom and their settings.
-    pub events: Vec<EventInfo>,
-    pub event_id_stop: usize,
-    pub tick_event_id_modulus: u64,
-}
-
-/// One lockstep event service as an external process must open it.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct EventInfo {
-    pub name: String,
-    /// Who notifies, who listens, when (a sentence).
-    pub notifier: String,
-    pub listener: String,
-    pub max_notifiers: usize,
-    pub max_listeners: usize,
-    pub max_nodes: usize,
-    pub event_id_max_value: usize,
-    pub notifier_created_event: usize,
-    pub notifier_dropped_event: usize,
-    pub notifier_dead_event: usize,
-}
-
-fn event_info(e: &services::EventSpec, notifier: &str, listener: &str) -> EventInfo {
-    EventInfo {
-        name: e.name.into(),
-        notifier: notifier.into(),
-        listener: listener.into(),
-        max_notifiers: e.max_notifiers,
-        max_listeners: e.max_listeners,
-        max_nodes: e.max_nodes,
-        event_id_max_value: services::EVENT_ID_MAX,
-        notifier_created_event: services::EVENT_ID_NOTIFIER_CREATED,
-        notifier_dropped_event: services::EVENT_ID_NOTIFIER_DROPPED,
-        notifier_dead_event: services::EVENT_ID_NOTIFIER_DEAD,
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-pub fn connect_info(
-    cfg: &iceoryx2::config::Config,
-    instance: &str,
-    session_id: u64,
-    mode: &str,
-    spec: &Path,
-    external: &[Role],
-    connect_timeout_s: f64,
-    controller_period_ns: u64,
-) -> ConnectInfo {
-    use services::events;
-    ConnectInfo {
-        abi_version: ABI_VERSION,
-        instance: instance.into(),
-        iceoryx2_root_path: cfg.global.root_path().to_string(),
-        iceoryx2_prefix: cfg.global.prefix.to_string(),
-        session_id,
-        mode: mode.into(),
-        spec: spec.to_path_buf(),
-        external: external.iter().map(|r| r.name().to_string()).collect(),
-        connect_timeout_s,
-        plant_period_ns: services::PLANT_PERIOD_NS,
-        controller_period_ns,
-        services: vec![
-            service::<topic::PlantSensors>(),
-            service::<topic::PlantState>(),
-            service::<topic::ActuatorState>(),
-            service::<topic::ControllerCommand>(),
-            service::<topic::ControllerState>(),
-            service::<topic::TimingReport>(),
-            service::<topic::RigControl>(),
-        ],
-        events: vec![
-            event_info(
-                &events::PLANT_TICK,
-                "plant: after publishing the sensors of every tick k (id k % 250; 251 at the end)",
-                "actuator (and an ECU that wants every tick)",
-            ),
-            event_info(
-                &events::CONTROLLER_TICK,
-                "plant: after publishing the sensors of every ECU tick k (k a multiple of the ECU period; id k % 250; 251 at the end)",
-                "the ECU, the rig's or an external one (the plant waits for two listeners on plant_tick and controller_tick together)",
-            ),
-            event_info(
-                &events::ACTUATOR_DONE,
-                "actuator: after publishing its state for tick k (id k % 250)",
-                "plant",
-            ),
-            event_info(
-                &events::CONTROLLER_DONE,
-                "controller: after publishing its command for ECU tick k (id k % 250)",
-                "plant",
-            ),
-            event_info(
-                &events::VIEWER_DONE,
-                "viewer: flow control, every 512 ticks",
-                "plant",
-            ),
-        ],
-        event_id_stop: services::EVENT_ID_STOP,
-        tick_event_id_modulus: services::TICK_EVENT_ID_MODULUS,
-    }
 }
 
 /// Writes `connect.json` into the run folder and tells the operator (stderr,
@@ -595,7 +460,7 @@ impl Observer {
     /// report; `tick_s` and `duration_s` (simulated) give its rates.
     pub fn finish(
         self,
-        has_timing: impl Fn(msg::ProcessKind) -> bool,
+        has_timing: impl Fn(hil_core::topology::TaskId) -> bool,
         tick_s: f64,
         duration_s: f64,
     ) -> Vec<ExternalReport> {
@@ -604,12 +469,12 @@ impl Observer {
             .map(|w| match w {
                 AnyWatch::Command(w) => {
                     let mut r = w.finish(tick_s, duration_s);
-                    r.timing_report = has_timing(msg::ProcessKind::Controller);
+                    r.timing_report = has_timing(hil_core::topology::TaskId::Controller);
                     r
                 }
                 AnyWatch::Actuator(w) => {
                     let mut r = w.finish(tick_s, duration_s);
-                    r.timing_report = has_timing(msg::ProcessKind::Actuator);
+                    r.timing_report = has_timing(hil_core::topology::TaskId::Actuator);
                     r
                 }
             })
@@ -757,13 +622,13 @@ mod tests {
     fn bus_md_documents_every_connect_json_key_the_abi_and_only_real_services() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/bus.md");
         let doc = std::fs::read_to_string(&path).unwrap();
-        let info = connect_info(
+        let info = hil_bus::connect::connect_info(
             &iceoryx2::config::Config::default(),
             "rig0",
             1,
             "realtime",
             Path::new("run.json"),
-            &[Role::Controller],
+            &[TaskId::Controller],
             30.0,
             services::CONTROLLER_PERIOD_NS,
         );

@@ -30,7 +30,12 @@ pub fn system(
     topology: Option<Topology>,
 ) -> anyhow::Result<RunSystem> {
     let controller = controller_task(spec)?;
-    let topology = topology.unwrap_or_else(|| Topology::standard(controller.period_ticks()));
+    let topology = match topology {
+        Some(t) => t,
+        None => spec
+            .topology(spec.params.sim.tick_s)
+            .map_err(anyhow::Error::msg)?,
+    };
     System::new(
         topology,
         &spec.links,

@@ -21,6 +21,7 @@ pub mod links;
 pub mod metrics;
 pub mod orchestrate;
 pub mod paper;
+pub mod pipeline;
 pub mod replay;
 pub mod report;
 pub mod rerun_viewer;

@@ -26,7 +26,7 @@ enum Cmd {
     /// Sweep one parameter (paper fig. 20).
     Sweep(cli::SweepArgs),
     /// The paper's section 4 reproduced: Table 4 side by side, figures, every claim with its metric, the studies.
-    Paper(rigs::paper::PaperArgs),
+    Paper(cli::PaperArgs),
     /// The simplified model of section 2.6: eq. 37-41 and the shuffle mode.
     Model(cli::ModelArgs),
     /// Timing benchmark: bare loop, iceoryx2 round trip, full rig realtime and lockstep.
@@ -48,9 +48,9 @@ enum Cmd {
     /// Print the resolved run spec (JSON) the processes read with --spec.
     Resolve(cli::ResolveArgs),
     /// Run the scenarios that have expectations ([expect]) as a test suite; `rig test merge` joins reports.
-    Test(rigs::suite::TestArgs),
+    Test(cli::TestArgs),
     /// Falsify a scenario's [expect] over link faults and parameters, shrink the failure, keep it as a regression case; --boundary: the tolerance boundary.
-    Search(rigs::search::SearchArgs),
+    Search(cli::SearchArgs),
     #[command(name = "__bench-pong", hide = true)]
     BenchPong {
         #[arg(long)]
@@ -84,7 +84,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cli::run(a),
         Cmd::Compare(a) => cli::compare(a),
         Cmd::Sweep(a) => cli::sweep(a),
-        Cmd::Paper(a) => rigs::paper::cmd(a),
+        Cmd::Paper(a) => cli::paper(a),
         Cmd::Model(a) => cli::model(a),
         Cmd::Bench(a) => cli::bench(a),
         Cmd::Inspect(a) => cli::inspect(a),
@@ -95,8 +95,8 @@ fn main() -> ExitCode {
         Cmd::Fmu(a) => cli::fmu(a),
         Cmd::List => cli::list(),
         Cmd::Resolve(a) => cli::resolve(a),
-        Cmd::Test(a) => rigs::suite::test(a),
-        Cmd::Search(a) => rigs::search::cmd(a),
+        Cmd::Test(a) => cli::test(a),
+        Cmd::Search(a) => cli::search(a),
         Cmd::BenchPong { instance, mode } => cli::bench_pong(&instance, &mode),
     };
     match result {

@@ -14,6 +14,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::spec::RunSpec;
+use crate::summary::RtDecision;
 
 /// The plant's priority in the default layout (actuator 79, ECU 70), as
 /// `rig bench --rt-priority 80` and cyclictest's usual `-p 80`.
@@ -21,8 +22,6 @@ pub const DEFAULT_TOP_PRIORITY: i32 = 80;
 
 const CAP_IPC_LOCK: u32 = 14;
 const CAP_SYS_NICE: u32 = 23;
-/// The loop binaries that take the priority (the logger never does).
-pub const LOOP_BINARIES: [&str; 3] = ["plant-rt", "actuator-model", "controller-rt"];
 
 /// What this user may have, as probed before a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -166,40 +165,23 @@ pub fn probe(loop_binaries: &[std::path::PathBuf]) -> Permission {
     }
 }
 
-/// What the rig decided (`summary.rt.default`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Decision {
-    /// "granted" (the default layout requested), "refused" (not permitted:
-    /// run as without it), "off" (`--no-rt` / `timing.rt = "off"`) or
-    /// "explicit" (the scenario sets `rt_priority` itself).
-    pub rt: &'static str,
-    /// The plant's priority requested (the others rate-monotonic below it).
-    pub rt_priority: Option<i32>,
-    pub mlockall: bool,
-    /// Why, in the words of [`Permission`].
-    pub because: String,
-    /// The one line printed when something was refused.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub refused: Option<String>,
-}
-
 /// How to allow what was refused (limits.d for a group or user, or file
 /// capabilities on the loop binaries).
 pub fn how_to_allow() -> String {
     format!(
         "allow it with `@<group> - rtprio 99` and `@<group> - memlock unlimited` in /etc/security/limits.d/99-clutch-hil.conf (then log in again), or `sudo setcap cap_sys_nice,cap_ipc_lock+ep` on target/release/{{{}}}; --no-rt or [timing] rt = \"off\" silences this",
-        LOOP_BINARIES.join(",")
+        hil_core::tasks::binaries().collect::<Vec<_>>().join(",")
     )
 }
 
 /// Applies the default to a realtime run's spec: the RT layout when
 /// permitted (`rt_priority`, `mlockall` when that is permitted too, PM QoS
 /// only where it can be held), nothing otherwise.
-pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> Decision {
+pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> RtDecision {
     let t = &mut spec.timing;
     if t.rt_priority.is_some() {
-        return Decision {
-            rt: "explicit",
+        return RtDecision {
+            rt: "explicit".into(),
             rt_priority: t.rt_priority,
             mlockall: t.mlockall,
             because: "timing.rt_priority is set".into(),
@@ -207,8 +189,8 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> Decision {
         };
     }
     if no_rt || t.rt == hil_bus::config::RtDefault::Off {
-        return Decision {
-            rt: "off",
+        return RtDecision {
+            rt: "off".into(),
             rt_priority: None,
             mlockall: t.mlockall,
             because: if no_rt {
@@ -221,8 +203,8 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> Decision {
         };
     }
     let Some(max) = p.max_priority else {
-        return Decision {
-            rt: "refused",
+        return RtDecision {
+            rt: "refused".into(),
             rt_priority: None,
             mlockall: t.mlockall,
             because: p.priority_because.clone(),
@@ -250,8 +232,8 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> Decision {
     if t.cpu_dma_latency_us.is_none() && !p.cpu_dma_latency {
         t.cpu_dma_latency_us = Some(-1);
     }
-    Decision {
-        rt: "granted",
+    RtDecision {
+        rt: "granted".into(),
         rt_priority: Some(top),
         mlockall: t.mlockall,
         because: format!("{}; mlockall: {}", p.priority_because, p.mlock_because),
@@ -292,7 +274,7 @@ mod tests {
         let mut s = spec();
         let d = apply(&mut s, false, &permitted(Some(99), true));
         assert_eq!(
-            (d.rt, d.rt_priority, d.refused.clone()),
+            (d.rt.as_str(), d.rt_priority, d.refused.clone()),
             ("granted", Some(80), None)
         );
         assert!(s.timing.mlockall);
@@ -324,13 +306,13 @@ mod tests {
         assert_eq!(line.lines().count(), 1);
         assert_eq!(s, before);
         let d = apply(&mut s, true, &permitted(Some(99), true));
-        assert_eq!((d.rt, d.refused), ("off", None));
+        assert_eq!((d.rt.as_str(), d.refused), ("off", None));
         assert_eq!(s, before);
         s.timing.rt = hil_bus::config::RtDefault::Off;
         assert_eq!(apply(&mut s, false, &permitted(Some(99), true)).rt, "off");
         let mut s = spec();
         s.timing.rt_priority = Some(30);
         let d = apply(&mut s, false, &permitted(None, false));
-        assert_eq!((d.rt, d.rt_priority), ("explicit", Some(30)));
+        assert_eq!((d.rt.as_str(), d.rt_priority), ("explicit", Some(30)));
     }
 }

@@ -2,6 +2,7 @@
 
 use hil_bus::timing::TimingSummary;
 use hil_core::msg::Percentiles;
+use hil_core::topology::TaskId;
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::{Metrics, Warning};
@@ -129,24 +130,29 @@ impl Process {
         Process::Controller,
         Process::Plant,
     ];
-    /// Short name (faults, status files, `--kill`).
-    pub fn name(self) -> &'static str {
+    /// The task it runs (`None`: the logger and the rig itself).
+    pub fn task(self) -> Option<TaskId> {
         match self {
-            Process::Plant => "plant",
-            Process::Actuator => "actuator",
-            Process::Controller => "controller",
-            Process::Viewer => "viewer",
-            Process::Rig => "rig",
+            Process::Plant => Some(TaskId::Plant),
+            Process::Actuator => Some(TaskId::Actuator),
+            Process::Controller => Some(TaskId::Controller),
+            Process::Viewer | Process::Rig => None,
+        }
+    }
+    /// Short name (faults, status files, `--kill`): the task's row's.
+    pub fn name(self) -> &'static str {
+        match (self, self.task()) {
+            (_, Some(t)) => t.name(),
+            (Process::Viewer, None) => "viewer",
+            _ => "rig",
         }
     }
     /// The binary the rig spawns for it.
     pub fn binary(self) -> &'static str {
-        match self {
-            Process::Plant => "plant-rt",
-            Process::Actuator => "actuator-model",
-            Process::Controller => "controller-rt",
-            Process::Viewer => "viewer",
-            Process::Rig => "rig",
+        match (self, self.task()) {
+            (_, Some(t)) => t.binary(),
+            (Process::Viewer, None) => "viewer",
+            _ => "rig",
         }
     }
     /// By short or binary name.
@@ -160,6 +166,16 @@ impl Process {
         ]
         .into_iter()
         .find(|p| p.name() == s || p.binary() == s)
+    }
+}
+
+impl From<TaskId> for Process {
+    fn from(t: TaskId) -> Self {
+        match t {
+            TaskId::Plant => Process::Plant,
+            TaskId::Actuator => Process::Actuator,
+            TaskId::Controller => Process::Controller,
+        }
     }
 }
 
@@ -314,6 +330,53 @@ pub struct Fault {
     pub detail: String,
 }
 
+/// `summary.rt`: the real-time knobs each process requested and what the
+/// OS granted it, the rig's RT default and every warning the processes
+/// wrote (`rt-<p>.json`, `status-<p>.json`), never parsed from their logs.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RtBlock {
+    /// Per process: `[timing]` resolved (knobs and phase).
+    pub requested: std::collections::BTreeMap<String, hil_bus::config::ProcessTiming>,
+    /// Per process that started its loop (and the logger): what it got.
+    pub obtained: std::collections::BTreeMap<String, hil_bus::rt::RtObtained>,
+    /// `[timing] lockstep_wait`.
+    pub lockstep_wait: String,
+    /// The PM QoS request (`None`: none asked).
+    pub cpu_dma_latency_us: Option<DmaLatency>,
+    pub warnings: Vec<String>,
+    /// The rig instance (iceoryx2 namespace) the run used.
+    pub instance: String,
+    /// `rig run`'s RT default: what it decided and why.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub default: Option<RtDecision>,
+}
+
+/// `summary.rt.cpu_dma_latency_us`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DmaLatency {
+    /// [µs]
+    pub requested: Option<i32>,
+    /// The rig held `/dev/cpu_dma_latency` open for the run.
+    pub held: bool,
+}
+
+/// What the rig decided about real-time priority (`summary.rt.default`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RtDecision {
+    /// "granted" (the default layout requested), "refused" (not permitted:
+    /// run as without it), "off" (`--no-rt` / `timing.rt = "off"`) or
+    /// "explicit" (the scenario sets `rt_priority` itself).
+    pub rt: String,
+    /// The plant's priority requested (the others rate-monotonic below it).
+    pub rt_priority: Option<i32>,
+    pub mlockall: bool,
+    /// Why, in the words of the permission probe.
+    pub because: String,
+    /// The one line printed when something was refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario: String,
@@ -339,9 +402,10 @@ pub struct Summary {
     /// Wall-clock time of the plant loop alone [s] (realtime/lockstep).
     #[serde(default)]
     pub loop_wall_s: Option<f64>,
-    /// Real-time knobs requested and obtained, per process (realtime only).
+    /// Real-time knobs requested and obtained, per process (realtime and
+    /// lockstep; `null` in process).
     #[serde(default)]
-    pub rt: serde_json::Value,
+    pub rt: Option<RtBlock>,
     /// What the rig saw of each external process (`rig run --external`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub external: Vec<ExternalReport>,
@@ -370,7 +434,7 @@ impl Summary {
             faults: Vec::new(),
             wall_s: 0.0,
             loop_wall_s: None,
-            rt: serde_json::Value::Null,
+            rt: None,
             external: Vec::new(),
             remote: None,
             parameters: spec.clone(),

@@ -119,15 +119,15 @@ fn the_model_crates_do_not_depend_on_the_transport() {
 /// package's own integration tests; the end-to-end tests spawn every binary
 /// from the target dir, so each binary needs one such test or CI tests a stale
 /// build (it did, once: the plant binary after it moved into its own package).
-#[test]
-fn every_binary_is_built_by_its_packages_tests() {
+/// Every binary of the workspace: (member folder, binary name).
+fn binaries() -> Vec<(String, String)> {
     let workspace = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
     let members = workspace
         .lines()
         .find(|l| l.starts_with("members"))
         .unwrap()
         .to_string();
-    let mut bins = 0;
+    let mut out = Vec::new();
     for member in members.split('"').skip(1).step_by(2) {
         let dir = root().join(member);
         let manifest = std::fs::read_to_string(dir.join("Cargo.toml")).unwrap();
@@ -145,18 +145,50 @@ fn every_binary_is_built_by_its_packages_tests() {
         if names.is_empty() && dir.join("src/main.rs").is_file() {
             names.push(package);
         }
+        out.extend(
+            names
+                .into_iter()
+                .map(|n| (member.to_string(), n.to_string())),
+        );
+    }
+    out
+}
+
+#[test]
+fn every_binary_is_built_by_its_packages_tests() {
+    let all = binaries();
+    for (member, name) in &all {
+        let dir = root().join(member);
         let mut tests = String::new();
         if dir.join("tests").is_dir() {
             sources(&dir.join("tests"), &mut tests);
         }
-        for name in names {
-            bins += 1;
-            assert!(
-                tests.contains(&format!("CARGO_BIN_EXE_{name}")),
-                "{member}: no integration test under {member}/tests/ runs the `{name}` binary \
-                 (env!(\"CARGO_BIN_EXE_{name}\")), so `cargo test --workspace` does not build it"
-            );
-        }
+        assert!(
+            tests.contains(&format!("CARGO_BIN_EXE_{name}")),
+            "{member}: no integration test under {member}/tests/ runs the `{name}` binary \
+             (env!(\"CARGO_BIN_EXE_{name}\")), so `cargo test --workspace` does not build it"
+        );
     }
-    assert_eq!(bins, 5, "the rig has five binaries");
+    assert_eq!(all.len(), 5, "the rig has five binaries");
+}
+
+/// Each row of the task table names a binary a process package builds, and
+/// "How to add a task" starts from the row.
+#[test]
+fn every_task_row_names_a_binary_of_the_workspace() {
+    let all = binaries();
+    for t in hil_core::tasks::TASKS {
+        assert!(
+            all.iter().any(|(_, name)| name == t.binary),
+            "TASKS row {}: no package builds the binary `{}`",
+            t.name,
+            t.binary
+        );
+    }
+    let doc = doc();
+    let how_to = &doc[doc.find("### How to add a task").unwrap()..];
+    let how_to = &how_to[..how_to[4..].find("\n### ").map_or(how_to.len(), |i| i + 4)];
+    for named in ["`TASKS`", "`bus/core/src/tasks.rs`"] {
+        assert!(how_to.contains(named), "How to add a task: no {named}");
+    }
 }

@@ -26,9 +26,10 @@ const LAYERS: &[&[&str]] = &[
     ],
     &["orchestrate", "export"],
     &["bench", "bench_figures", "report", "rt_permission"],
-    &["cli"],
+    &["pipeline"],
     &["suite", "paper"],
     &["search"],
+    &["cli"],
 ];
 
 /// Allowed uses inside one layer (user → used).

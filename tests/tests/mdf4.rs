@@ -163,23 +163,16 @@ fn a_run_exported_as_mdf4_reads_back_in_asammdf_sample_for_sample() {
     assert_eq!(compared, schema_signals, "every schema signal, once");
 
     // Each loop's own clock beside sim time: increasing, starting near 0.
-    use hil_core::msg::ProcessKind;
     use hil_core::signals::timeline;
+    use hil_core::topology::TaskId;
     for (g, process) in [
-        ("plant 1 kHz", ProcessKind::Plant),
-        ("actuator 1 kHz", ProcessKind::Actuator),
-        ("controller 100 Hz command", ProcessKind::Controller),
+        ("plant 1 kHz", TaskId::Plant),
+        ("actuator 1 kHz", TaskId::Actuator),
+        ("controller 100 Hz command", TaskId::Controller),
     ] {
         let clock = timeline::clock(process);
         let c = floats(&channel(group(&dump, g), clock)["samples"]);
-        assert_eq!(
-            c[0],
-            if process == ProcessKind::Plant {
-                0.0
-            } else {
-                c[0]
-            }
-        );
+        assert_eq!(c[0], if process == TaskId::Plant { 0.0 } else { c[0] });
         assert!(c.windows(2).all(|w| w[1] >= w[0]), "{clock} goes back");
         assert!(
             c[c.len() - 1] > 0.0 && c[c.len() - 1] < 60.0,

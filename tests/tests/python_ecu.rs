@@ -285,7 +285,7 @@ fn nothing_connecting_is_one_clear_line_and_exit_1() {
     assert_eq!(bad.status.code(), Some(2), "{}", bad.stderr);
     assert!(
         bad.stderr
-            .contains("--external plant: expected controller or actuator"),
+            .contains("--external plant: expected actuator or controller"),
         "{}",
         bad.stderr
     );

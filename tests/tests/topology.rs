@@ -13,7 +13,7 @@ use hil_bus::config::{LockstepWait, TimingSpec};
 use hil_bus::process::{Control, ProcessArgs, RunMode};
 use hil_bus::runner::{lockstep, Endpoints, RunConfig};
 use hil_bus::services::{topic, Bus};
-use hil_core::msg::{PlantState, ProcessKind, RigControl, Sensors};
+use hil_core::msg::{PlantState, RigControl, Sensors};
 use hil_core::schedule::{PlantIn, PlantOut, Task};
 use hil_core::system::System;
 use hil_core::topology::{LinkId, TaskId, Topology};
@@ -31,7 +31,7 @@ impl Task for Recorded {
     type Sample = Sensors;
     type Inputs = PlantIn;
     type Outputs = PlantOut;
-    const KIND: ProcessKind = ProcessKind::Plant;
+    const KIND: TaskId = TaskId::Plant;
     fn sample(&mut self, tick: u64, stamp_ns: u64) -> Sensors {
         self.plant.sample(tick, stamp_ns)
     }
@@ -90,7 +90,6 @@ fn config(
             spec: std::env::temp_dir().join("unused-run.json"),
         },
         task,
-        kind: task.kind(),
         topology: *topology,
         links: spec.links.clone(),
         timing: TimingSpec {
@@ -98,8 +97,6 @@ fn config(
             ..Default::default()
         },
         tick_s: spec.params.sim.tick_s,
-        period_ticks: topology.period_ticks(task),
-        controller_period_ticks: topology.controller_period_ticks,
     }
 }
 

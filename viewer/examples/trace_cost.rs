@@ -16,9 +16,9 @@
 use std::time::Instant;
 
 use hil_core::msg::{
-    ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
-    TimingReport,
+    ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors, TimingReport,
 };
+use hil_core::topology::TaskId;
 use viewer::trace::{TraceOptions, DEFAULT_BLOCK_ROWS};
 use viewer::TraceWriter;
 
@@ -171,11 +171,7 @@ fn write(
             })?;
         }
         if k % 1000 == 999 {
-            for p in [
-                ProcessKind::Plant,
-                ProcessKind::Actuator,
-                ProcessKind::Controller,
-            ] {
+            for p in [TaskId::Plant, TaskId::Actuator, TaskId::Controller] {
                 w.timing(&TimingReport {
                     header,
                     process: p as u32,

@@ -14,10 +14,13 @@
 //! - [`process`]: the `viewer` process (binary `viewer`): subscribes to a rig
 //!   instance, logs everything with a [`TraceWriter`], counts drops and
 //!   rejects, runs the lockstep flow control, writes a status JSON.
+//! - [`counting`]: the logger's bookkeeping per stream (gaps, senders'
+//!   numbering, lockstep acks).
 //!
 //! Only this crate depends on Rerun; the real-time processes never do.
 
 pub mod blueprint;
+pub mod counting;
 pub mod diff;
 pub mod error;
 pub mod event;

@@ -12,9 +12,10 @@ use hil_bus::services::{
     VIEWER_ACK_EVERY_TICKS,
 };
 use hil_core::msg::{
-    self, ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState,
-    ProcessKind, Sensors, TimingReport,
+    self, ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState, Sensors,
+    TimingReport,
 };
+use hil_core::topology::TaskId;
 use iceoryx2::service::port_factory::PortFactory as _; // dynamic_config()
 use viewer::{read_trace, TraceWriter};
 
@@ -148,7 +149,7 @@ fn command(k: u64) -> ClutchCommand {
     }
 }
 
-fn timing(k: u64, process: ProcessKind) -> TimingReport {
+fn timing(k: u64, process: TaskId) -> TimingReport {
     let p = process as u64;
     let pct = |base: u32| Percentiles {
         min: u(k, base),
@@ -175,11 +176,7 @@ fn timing(k: u64, process: ProcessKind) -> TimingReport {
     }
 }
 
-const PROCESSES: [ProcessKind; 3] = [
-    ProcessKind::Plant,
-    ProcessKind::Actuator,
-    ProcessKind::Controller,
-];
+const PROCESSES: [TaskId; 3] = [TaskId::Plant, TaskId::Actuator, TaskId::Controller];
 
 /// What the viewer should have written for `ticks`: the same messages fed
 /// straight into a `TraceWriter` (overrun markers as the viewer sets them).
@@ -188,8 +185,7 @@ fn write_reference(path: &Path, ticks: impl Iterator<Item = u64>) {
     for k in ticks {
         w.plant_state(&plant(k)).unwrap();
         if plant_overrun(k) {
-            w.mark_overrun(ProcessKind::Plant, k, k * PERIOD_NS)
-                .unwrap();
+            w.mark_overrun(TaskId::Plant, k, k * PERIOD_NS).unwrap();
         }
         w.sensors(&sensors(k)).unwrap();
         w.actuator(&actuator(k)).unwrap();
@@ -197,7 +193,7 @@ fn write_reference(path: &Path, ticks: impl Iterator<Item = u64>) {
             w.command(&command(k)).unwrap();
             w.controller(&controller(k)).unwrap();
             if controller_overrun(k) {
-                w.mark_overrun(ProcessKind::Controller, k, k * PERIOD_NS)
+                w.mark_overrun(TaskId::Controller, k, k * PERIOD_NS)
                     .unwrap();
             }
         }

@@ -22,6 +22,7 @@ use std::ffi::{c_char, c_int, CStr, CString};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use hil_bus::connect::{ConnectInfo, ServiceInfo};
 use hil_core::msg::{
     ClutchCommand, ControllerState, RigControl, Sensors, TimingReport, Validate, ABI_VERSION,
 };
@@ -84,66 +85,31 @@ pub struct Client {
     stop: bool,
 }
 
-fn field<'a>(v: &'a Value, key: &str, file: &Path) -> Result<&'a Value, String> {
-    v.get(key)
-        .ok_or_else(|| format!("{}: no key \"{key}\"", file.display()))
-}
-
-fn as_u64(v: &Value, key: &str, file: &Path) -> Result<u64, String> {
-    field(v, key, file)?
-        .as_u64()
-        .ok_or_else(|| format!("{}: {key}: not a whole number", file.display()))
-}
-
-fn as_str<'a>(v: &'a Value, key: &str, file: &Path) -> Result<&'a str, String> {
-    field(v, key, file)?
-        .as_str()
-        .ok_or_else(|| format!("{}: {key}: not a string", file.display()))
-}
-
 /// The settings connect.json gives for one service, checked against our type.
-struct Settings<'a>(&'a Value);
-
 fn service_settings<'a, T: ZeroCopySend>(
-    info: &'a Value,
+    info: &'a ConnectInfo,
     name: &str,
     file: &Path,
-) -> Result<Settings<'a>, (c_int, String)> {
-    let cj = |m: String| (CLUTCH_HIL_E_CONNECT_JSON, m);
-    let s = field(info, "services", file)
-        .map_err(cj)?
-        .as_array()
-        .and_then(|a| a.iter().find(|s| s["name"] == name))
-        .ok_or_else(|| cj(format!("{}: services: no \"{name}\"", file.display())))?;
+) -> Result<&'a ServiceInfo, (c_int, String)> {
+    let s = info.service(name).ok_or_else(|| {
+        (
+            CLUTCH_HIL_E_CONNECT_JSON,
+            format!("{}: services: no \"{name}\"", file.display()),
+        )
+    })?;
     // SAFETY: type_name() only returns a &'static str.
     let ours = unsafe { <T as ZeroCopySend>::type_name() };
     let (size, align) = (std::mem::size_of::<T>(), std::mem::align_of::<T>());
-    let theirs = (
-        s["type_name"].as_str().unwrap_or(""),
-        s["size"].as_u64().unwrap_or(0),
-        s["alignment"].as_u64().unwrap_or(0),
-    );
-    if theirs != (ours, size as u64, align as u64) {
+    if (s.type_name.as_str(), s.size, s.alignment) != (ours, size, align) {
         return Err((
             CLUTCH_HIL_E_ABI,
             format!(
                 "{name}: the rig's payload is {} ({} bytes, align {}), this library's {ours} ({size} bytes, align {align})",
-                theirs.0, theirs.1, theirs.2
+                s.type_name, s.size, s.alignment
             ),
         ));
     }
-    Ok(Settings(s))
-}
-
-impl Settings<'_> {
-    fn get(&self, key: &str) -> Result<usize, (c_int, String)> {
-        self.0[key].as_u64().map(|v| v as usize).ok_or_else(|| {
-            (
-                CLUTCH_HIL_E_CONNECT_JSON,
-                format!("services.{}.{key}: missing", self.0["name"]),
-            )
-        })
-    }
+    Ok(s)
 }
 
 fn bus_err(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> (c_int, String) + '_ {
@@ -152,7 +118,7 @@ fn bus_err(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> (c_int, String) + '_ 
 
 fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
-    info: &Value,
+    info: &ConnectInfo,
     name: &str,
     file: &Path,
 ) -> Result<
@@ -163,11 +129,11 @@ fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     let service_name = ServiceName::new(name).map_err(|e| bus_err(name)(&e))?;
     node.service_builder(&service_name)
         .publish_subscribe::<T>()
-        .history_size(s.get("history_size")?)
-        .subscriber_max_buffer_size(s.get("subscriber_max_buffer_size")?)
-        .max_publishers(s.get("max_publishers")?)
-        .max_subscribers(s.get("max_subscribers")?)
-        .max_nodes(s.get("max_nodes")?)
+        .history_size(s.history_size)
+        .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
+        .max_publishers(s.max_publishers)
+        .max_subscribers(s.max_subscribers)
+        .max_nodes(s.max_nodes)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| bus_err(&format!("opening {name}"))(&e))
@@ -182,33 +148,35 @@ fn publisher<T: std::fmt::Debug + ZeroCopySend>(
 
 fn event(
     node: &Node<ipc::Service>,
-    info: &Value,
+    info: &ConnectInfo,
     name: &str,
     file: &Path,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, (c_int, String)> {
-    let e = field(info, "events", file)
-        .map_err(|m| (CLUTCH_HIL_E_CONNECT_JSON, m))?
-        .as_array()
-        .and_then(|a| a.iter().find(|e| e["name"] == name))
-        .ok_or_else(|| {
-            (
-                CLUTCH_HIL_E_CONNECT_JSON,
-                format!("{}: events: no \"{name}\"", file.display()),
-            )
-        })?;
-    let s = Settings(e);
+    let e = info.event(name).ok_or_else(|| {
+        (
+            CLUTCH_HIL_E_CONNECT_JSON,
+            format!("{}: events: no \"{name}\"", file.display()),
+        )
+    })?;
     let service_name = ServiceName::new(name).map_err(|e| bus_err(name)(&e))?;
     node.service_builder(&service_name)
         .event()
-        .max_notifiers(s.get("max_notifiers")?)
-        .max_listeners(s.get("max_listeners")?)
-        .max_nodes(s.get("max_nodes")?)
-        .event_id_max_value(s.get("event_id_max_value")?)
-        .notifier_created_event(EventId::new(s.get("notifier_created_event")?))
-        .notifier_dropped_event(EventId::new(s.get("notifier_dropped_event")?))
-        .notifier_dead_event(EventId::new(s.get("notifier_dead_event")?))
+        .max_notifiers(e.max_notifiers)
+        .max_listeners(e.max_listeners)
+        .max_nodes(e.max_nodes)
+        .event_id_max_value(e.event_id_max_value)
+        .notifier_created_event(EventId::new(e.notifier_created_event))
+        .notifier_dropped_event(EventId::new(e.notifier_dropped_event))
+        .notifier_dead_event(EventId::new(e.notifier_dead_event))
         .open_or_create()
         .map_err(|e| bus_err(&format!("opening {name}"))(&e))
+}
+
+/// connect.json's ABI version alone: read before the rest, so a rig of
+/// another ABI (whose file may differ) is named as such.
+#[derive(serde::Deserialize)]
+struct AbiOnly {
+    abi_version: u32,
 }
 
 impl Client {
@@ -216,26 +184,25 @@ impl Client {
         let cj = |m: String| (CLUTCH_HIL_E_CONNECT_JSON, m);
         let text =
             std::fs::read_to_string(path).map_err(|e| cj(format!("{}: {e}", path.display())))?;
-        let info: Value =
-            serde_json::from_str(&text).map_err(|e| cj(format!("{}: {e}", path.display())))?;
-        let abi = as_u64(&info, "abi_version", path).map_err(cj)?;
-        if abi != u64::from(ABI_VERSION) {
+        let abi = serde_json::from_str::<AbiOnly>(&text)
+            .map_err(|e| cj(format!("{}: {e}", path.display())))?
+            .abi_version;
+        if abi != ABI_VERSION {
             return Err((
                 CLUTCH_HIL_E_ABI,
                 format!("the rig speaks bus ABI {abi}, this library {ABI_VERSION}"),
             ));
         }
-        let spec_path = as_str(&info, "spec", path).map_err(cj)?;
-        let spec: Value = std::fs::read_to_string(spec_path)
+        let info = ConnectInfo::read(path).map_err(|e| cj(e.to_string()))?;
+        let spec: Value = std::fs::read_to_string(&info.spec)
             .map_err(|e| e.to_string())
             .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
-            .map_err(|e| cj(format!("{spec_path}: {e}")))?;
-        let mode = as_str(&info, "mode", path).map_err(cj)?.to_string();
+            .map_err(|e| cj(format!("{}: {e}", info.spec.display())))?;
+        let mode = info.mode.clone();
 
         set_log_level_from_env_or(LogLevel::Error);
         let mut cfg = Config::default();
-        let root = as_str(&info, "iceoryx2_root_path", path).map_err(cj)?;
-        let prefix = as_str(&info, "iceoryx2_prefix", path).map_err(cj)?;
+        let (root, prefix) = (&info.iceoryx2_root_path, &info.iceoryx2_prefix);
         cfg.global.set_root_path(
             &iceoryx2::prelude::Path::new(root.as_bytes())
                 .map_err(|e| cj(format!("iceoryx2_root_path {root}: {e:?}")))?,
@@ -304,9 +271,9 @@ impl Client {
             report,
             tick,
             done,
-            session_id: as_u64(&info, "session_id", path).map_err(cj)?,
-            plant_period_ns: as_u64(&info, "plant_period_ns", path).map_err(cj)?,
-            controller_period_ns: as_u64(&info, "controller_period_ns", path).map_err(cj)?,
+            session_id: info.session_id,
+            plant_period_ns: info.plant_period_ns,
+            controller_period_ns: info.controller_period_ns,
             mode: CString::new(mode).unwrap_or_default(),
             spec,
             seq: [0; 3],

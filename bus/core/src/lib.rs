@@ -3,14 +3,17 @@
 //! iceoryx2 transport (services, runners, RT knobs) is `hil-bus`.
 //!
 //! Modules:
-//! - [`msg`]: the `#[repr(C)]` payloads and their [`msg::Validate`] checks
-//!   (wrong session, NaN/Inf, out-of-range values are rejected, never integrated).
+//! - [`msg`]: the `#[repr(C)]` payloads (the bus ABI).
+//! - [`validate`]: their [`msg::Validate`] checks (wrong session, NaN/Inf,
+//!   out-of-range values are rejected, never integrated).
 //! - [`signals`]: the signal schema — per message, entities, names, units and
 //!   accessors; the trace writer, CSV, `.rrd` read-back and plots read it.
 //! - [`schedule`]: the [`schedule::Task`] trait, each task's typed inputs,
 //!   the visibility rule of every link.
 //! - [`topology`]: the tasks, topics and links of the system, their lags
 //!   and fault sections; the tick order compiled from the zero-lag links.
+//! - [`tasks`]: one row per task ([`tasks::TASKS`]): name, binary, rate,
+//!   lockstep role, realtime phase and priority, external role.
 //! - [`system`]: the tasks of one process and their inbound links, stepped
 //!   by one `step_tick` over a [`system::Transport`] (in-process, lockstep,
 //!   realtime are transports).
@@ -36,7 +39,9 @@ pub mod run_mode;
 pub mod schedule;
 pub mod signals;
 pub mod system;
+pub mod tasks;
 pub mod topology;
+pub mod validate;
 
 // The unit-test binary counts its own allocations so tests can assert that the
 // real-time-path functions allocate nothing.

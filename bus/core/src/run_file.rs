@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::FieldError;
 use crate::link::Links;
+use crate::topology::Topology;
 
 /// `run.json`. Type parameters: the `drive` scenario, the driveline
 /// `params`, the ECU's `controller_params`, the `actuator` and the `timing`
@@ -65,7 +66,21 @@ impl<D, P, E: EcuSection, A, T> RunFile<D, P, E, A, T> {
     pub fn ecu_period_ticks(&self, tick_s: f64) -> Result<u64, FieldError> {
         ecu_period_ticks(self.controller_params.period_ms(), tick_s)
     }
+
+    /// The run's topology: the standard links at its ECU period — the one
+    /// place a run's [`Topology`] is built (the loops, in-process, replay).
+    pub fn topology(&self, tick_s: f64) -> Result<Topology, FieldError> {
+        Ok(Topology::standard(self.ecu_period_ticks(tick_s)?))
+    }
 }
+
+/// The plant tick the rig is built for, 1 kHz [ns] (spec §2; the shipped
+/// driveline's `sim.tick_s`): the one home of the default plant period.
+pub const PLANT_PERIOD_NS: u64 = 1_000_000;
+
+/// The ECU period by default, 100 Hz: the paper's 0.01 s [ms]; the one home
+/// of the default (`[controller] period_ms`, the bus's settings).
+pub const DEFAULT_ECU_PERIOD_MS: f64 = 10.0;
 
 /// A period [s] in whole nanoseconds: the one conversion of the plant tick
 /// (and of any period given in seconds) every loop, timeline and the rig use.

@@ -34,9 +34,9 @@ use crate::link::{
     COMMAND_LINK_CAPACITY, SENSOR_LINK_CAPACITY,
 };
 use crate::msg::{
-    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
-    Sensors,
+    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, Sensors,
 };
+use crate::topology::TaskId;
 use crate::topology::{LinkId, Topology};
 
 /// One periodic task (plant, actuator, ECU): what every runner drives.
@@ -51,7 +51,7 @@ pub trait Task {
     type Outputs: Copy + Debug;
 
     /// Which process runs this task (names its timing report).
-    const KIND: ProcessKind;
+    const KIND: TaskId;
 
     /// Start of tick `tick`, before any input of that tick is taken.
     fn sample(&mut self, tick: u64, stamp_ns: u64) -> Self::Sample;

@@ -326,7 +326,7 @@ pub const TIMING: Group<TimingReport> = Group {
 /// the `.rrd` reader and the blueprint read them, the MDF4 export names its
 /// time channels after them.
 pub mod timeline {
-    use crate::msg::ProcessKind;
+    use crate::topology::TaskId;
 
     /// Simulated time of every row (a duration, integer ns: the header's `sim_time_ns`).
     pub const SIM_TIME: &str = "sim_time";
@@ -334,21 +334,21 @@ pub mod timeline {
     pub const TICK: &str = "tick";
 
     /// A process's own count of the messages it sent on a topic (`header.seq`).
-    pub const fn cycle(process: ProcessKind) -> &'static str {
+    pub const fn cycle(process: TaskId) -> &'static str {
         match process {
-            ProcessKind::Plant => "plant_cycle",
-            ProcessKind::Actuator => "actuator_cycle",
-            ProcessKind::Controller => "controller_cycle",
+            TaskId::Plant => "plant_cycle",
+            TaskId::Actuator => "actuator_cycle",
+            TaskId::Controller => "controller_cycle",
         }
     }
 
     /// A process's own CLOCK_MONOTONIC stamp (`header.sent_ns`) since the
     /// rig's common start.
-    pub const fn clock(process: ProcessKind) -> &'static str {
+    pub const fn clock(process: TaskId) -> &'static str {
         match process {
-            ProcessKind::Plant => "plant_clock",
-            ProcessKind::Actuator => "actuator_clock",
-            ProcessKind::Controller => "controller_clock",
+            TaskId::Plant => "plant_clock",
+            TaskId::Actuator => "actuator_clock",
+            TaskId::Controller => "controller_clock",
         }
     }
 
@@ -356,12 +356,12 @@ pub mod timeline {
     pub const ALL: [&str; 8] = [
         SIM_TIME,
         TICK,
-        cycle(ProcessKind::Plant),
-        clock(ProcessKind::Plant),
-        cycle(ProcessKind::Actuator),
-        clock(ProcessKind::Actuator),
-        cycle(ProcessKind::Controller),
-        clock(ProcessKind::Controller),
+        cycle(TaskId::Plant),
+        clock(TaskId::Plant),
+        cycle(TaskId::Actuator),
+        clock(TaskId::Actuator),
+        cycle(TaskId::Controller),
+        clock(TaskId::Controller),
     ];
 
     /// Whether `name` is one of [`ALL`].

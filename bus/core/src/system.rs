@@ -407,7 +407,6 @@ where
 /// process holds `None` of them, so none is ever constructed or stepped.
 pub mod remote {
     use super::*;
-    use crate::msg::ProcessKind;
 
     macro_rules! remote_task {
         ($name:ident, $kind:ident, $sample:ty, $inputs:ty, $outputs:ty) => {
@@ -418,7 +417,7 @@ pub mod remote {
                 type Sample = $sample;
                 type Inputs = $inputs;
                 type Outputs = $outputs;
-                const KIND: ProcessKind = ProcessKind::$kind;
+                const KIND: TaskId = TaskId::$kind;
                 fn sample(&mut self, _: u64, _: u64) -> $sample {
                     match *self {}
                 }
@@ -485,7 +484,7 @@ mod tests {
         type Sample = Sensors;
         type Inputs = PlantIn;
         type Outputs = PlantOut;
-        const KIND: crate::msg::ProcessKind = crate::msg::ProcessKind::Plant;
+        const KIND: crate::topology::TaskId = crate::topology::TaskId::Plant;
         fn sample(&mut self, _: u64, stamp_ns: u64) -> Sensors {
             let mut s = Sensors::default();
             s.header.tick = self.tick;
@@ -510,7 +509,7 @@ mod tests {
         type Sample = ();
         type Inputs = ControllerIn;
         type Outputs = ControllerOut;
-        const KIND: crate::msg::ProcessKind = crate::msg::ProcessKind::Controller;
+        const KIND: crate::topology::TaskId = crate::topology::TaskId::Controller;
         fn sample(&mut self, _: u64, _: u64) {}
         fn step(&mut self, tick: u64, _: &ControllerIn, _: u64) -> ControllerOut {
             let mut out = ControllerOut::default();

@@ -16,26 +16,21 @@
 
 use crate::error::FieldError;
 use crate::link::{LinkFaults, Links};
-use crate::msg::ProcessKind;
 
-/// A task of the system (one process in the IPC modes).
+/// A task of the system (one process in the IPC modes); its row, names and
+/// binary are in [`crate::tasks::TASKS`]. The number is the wire's
+/// (`TimingReport.process`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
 pub enum TaskId {
-    Plant,
-    Actuator,
-    Controller,
+    Plant = 0,
+    Actuator = 1,
+    Controller = 2,
 }
 
 impl TaskId {
     pub const ALL: [TaskId; 3] = [TaskId::Plant, TaskId::Actuator, TaskId::Controller];
 
-    pub fn kind(self) -> ProcessKind {
-        match self {
-            TaskId::Plant => ProcessKind::Plant,
-            TaskId::Actuator => ProcessKind::Actuator,
-            TaskId::Controller => ProcessKind::Controller,
-        }
-    }
     pub fn index(self) -> usize {
         self as usize
     }
@@ -230,9 +225,9 @@ impl Topology {
 
     /// The task's period in plant ticks.
     pub fn period_ticks(&self, task: TaskId) -> u64 {
-        match task {
-            TaskId::Plant | TaskId::Actuator => 1,
-            TaskId::Controller => self.controller_period_ticks,
+        match task.spec().rate {
+            crate::tasks::Rate::EveryTick => 1,
+            crate::tasks::Rate::EcuPeriod => self.controller_period_ticks,
         }
     }
 

@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::rt;
+use hil_core::tasks::LockstepWake;
 
 /// Outcome of waiting for a plant tick event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -131,22 +132,22 @@ fn stage_event(stage: Stage) -> Option<EventSpec> {
     }
 }
 
-/// The event a follower is woken for its tick on: the ECU on
-/// `controller_tick` (only the ticks it is due), everyone else on `plant_tick`.
+/// The event a follower is woken for its tick on (its row's
+/// [`LockstepWake`]): the ECU on `controller_tick` (only the ticks it is
+/// due), everyone else on `plant_tick`.
 fn tick_event(task: TaskId) -> EventSpec {
-    match task {
-        TaskId::Controller => events::CONTROLLER_TICK,
-        _ => events::PLANT_TICK,
+    match task.spec().lockstep.wake {
+        LockstepWake::ControllerTick => events::CONTROLLER_TICK,
+        LockstepWake::PlantTick | LockstepWake::Leads => events::PLANT_TICK,
     }
 }
 
 /// How long the lockstep leader waits for a peer's stage of one tick, and
-/// whether a silent peer is left behind (`true`: the ECU) or fails the run.
+/// whether a silent peer is left behind (`true`: the ECU) or fails the run:
+/// the task's row.
 fn peer_timeout(task: TaskId) -> (Duration, bool) {
-    match task {
-        TaskId::Controller => (CONTROLLER_TIMEOUT, true),
-        _ => (ACTUATOR_TIMEOUT, false),
-    }
+    let l = task.spec().lockstep;
+    (Duration::from_millis(l.timeout_ms), l.may_be_left_behind)
 }
 
 /// The lockstep transport of one process: events (or spinning on the data)
@@ -293,14 +294,14 @@ impl Transport for Lockstep<'_> {
             _ if may_leave => {
                 self.warnings.push(format!(
                     "the {} did not answer tick {k}; continuing without waiting for it",
-                    task.kind().name()
+                    task.name()
                 ));
                 Wait::Gone
             }
             _ => {
                 self.failure = Some(format!(
                     "the {} did not answer tick {k} within {} s",
-                    task.kind().name(),
+                    task.name(),
                     timeout.as_secs()
                 ));
                 Wait::Stop
@@ -353,7 +354,7 @@ where
         .listener_builder()
         .create()
         .map_err(services::ice(events::VIEWER_DONE.name))?;
-    let mut stats = LockstepStats::new(bus, cfg.kind, cfg.args.session, cfg.tick_ns())?;
+    let mut stats = LockstepStats::new(bus, cfg.task, cfg.args.session, cfg.tick_ns())?;
     // Every event service is opened (created, with our settings) before the
     // start: an external peer opens them as we made them.
     let wait = cfg.timing.lockstep_wait;
@@ -438,7 +439,7 @@ where
     };
     let tick_listener = bus.listener(&tick_event(task))?;
     let period_ns = period_ticks * cfg.tick_ns();
-    let mut stats = LockstepStats::new(bus, cfg.kind, cfg.args.session, period_ns)?;
+    let mut stats = LockstepStats::new(bus, cfg.task, cfg.args.session, period_ns)?;
     let mut t = Lockstep::open(bus, system, ep, control, wait)?;
     t.control.wait_for_start(START_TIMEOUT)?;
     t.ep.connect();

@@ -11,12 +11,13 @@ use crate::rt::{self, PeriodicTimer, RtObtained, WakeLog};
 use crate::services::{topic, Bus, TopicPublisher};
 use crate::timing::{LoopStats, OverrunAction};
 use hil_core::alloc_count;
-use hil_core::msg::{Header, ProcessKind, TimingReport};
+use hil_core::msg::{Header, TimingReport};
+use hil_core::topology::TaskId;
 
 /// The timing reports of one process's loop (`timing/report`), numbered by
 /// its own count so the logger sees a lost one as a gap in `seq`.
 struct Reports {
-    kind: ProcessKind,
+    kind: TaskId,
     session: u64,
     publisher: TopicPublisher<TimingReport>,
     /// Reports sent so far (the next report's `header.seq`).
@@ -24,7 +25,7 @@ struct Reports {
 }
 
 impl Reports {
-    fn new(bus: &Bus, kind: ProcessKind, session: u64) -> Result<Self, ProcessError> {
+    fn new(bus: &Bus, kind: TaskId, session: u64) -> Result<Self, ProcessError> {
         Ok(Reports {
             kind,
             session,
@@ -72,7 +73,7 @@ impl RtLoop {
     /// `start + k·period + phase`.
     pub fn new(
         bus: &Bus,
-        kind: ProcessKind,
+        kind: TaskId,
         session: u64,
         start_ns: u64,
         period_ns: u64,
@@ -154,10 +155,7 @@ impl RtLoop {
     pub fn record_to(&mut self, args: &ProcessArgs, process: &str) {
         args.write_rt_obtained(process, &self.obtained);
         if self.wake_log.cycle.capacity() > 0 {
-            self.wake_log_path = args
-                .spec
-                .parent()
-                .map(|d| d.join(format!("wake-{process}.json")));
+            self.wake_log_path = args.spec.parent().map(|d| WakeLogFile::path(d, process));
         }
     }
 
@@ -170,16 +168,44 @@ impl RtLoop {
 impl Drop for RtLoop {
     fn drop(&mut self) {
         if let Some(path) = self.wake_log_path.take() {
-            let doc = serde_json::json!({
-                "period_ns": self.timer.period_ns(),
-                "phase_ns": self.timer.phase_ns(),
-                "log": &self.wake_log,
-            });
+            let doc = WakeLogFile {
+                period_ns: self.timer.period_ns(),
+                phase_ns: self.timer.phase_ns(),
+                log: std::mem::take(&mut self.wake_log),
+            };
+            let text = serde_json::to_string(&doc).expect("a wake log serialises");
             // After the loop: the run is over, a lost wake log is a warning.
-            if let Err(e) = crate::files::write_atomic(&path, doc.to_string().as_bytes()) {
+            if let Err(e) = crate::files::write_atomic(&path, text.as_bytes()) {
                 eprintln!("{}: warning: {e}", self.reports.kind.name());
             }
         }
+    }
+}
+
+/// `wake-<process>.json` (`[timing] wake_log`): a loop's per-cycle wake-up
+/// lateness, read back through this type (`rig bench`'s timelines).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WakeLogFile {
+    /// The loop's period [ns].
+    pub period_ns: u64,
+    /// Its deadlines' phase after `start + k·period` [ns].
+    pub phase_ns: u64,
+    pub log: crate::rt::WakeLog,
+}
+
+impl WakeLogFile {
+    /// `wake-<process>.json` in a run folder.
+    pub fn path(run_dir: &std::path::Path, process: &str) -> std::path::PathBuf {
+        run_dir.join(format!("wake-{process}.json"))
+    }
+
+    /// The file of `process` in `run_dir`: `None` when it wrote none, an
+    /// error naming the file when unreadable.
+    pub fn read(
+        run_dir: &std::path::Path,
+        process: &str,
+    ) -> Result<Option<WakeLogFile>, crate::files::ReadError> {
+        crate::files::read_json_if_present(&Self::path(run_dir, process))
     }
 }
 
@@ -194,7 +220,7 @@ pub struct LockstepStats {
 impl LockstepStats {
     pub fn new(
         bus: &Bus,
-        kind: ProcessKind,
+        kind: TaskId,
         session: u64,
         period_ns: u64,
     ) -> Result<Self, ProcessError> {

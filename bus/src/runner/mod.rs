@@ -24,8 +24,7 @@ use crate::services::{
 use crate::timing::{IoCounters, OverrunAction};
 use hil_core::alloc_count;
 use hil_core::msg::{
-    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, ProcessKind,
-    Sensors, Validate,
+    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, Sensors, Validate,
 };
 use hil_core::run_file::{EcuSection, RunFile};
 use hil_core::schedule::Arrival;
@@ -36,10 +35,6 @@ use hil_core::topology::{Stage, TaskId, Topic, Topology, STAGES};
 const START_TIMEOUT: Duration = Duration::from_secs(60);
 /// How long a lockstep follower waits for its next plant tick.
 const FOLLOWER_TICK_TIMEOUT: Duration = Duration::from_secs(30);
-/// How long the lockstep plant waits for the actuator's state of a tick.
-const ACTUATOR_TIMEOUT: Duration = Duration::from_secs(10);
-/// How long the lockstep plant waits for the ECU before going on without it.
-const CONTROLLER_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// What a runner needs besides the system: the run's timing and periods.
 #[derive(Debug, Clone)]
@@ -50,15 +45,10 @@ pub struct RunConfig {
     /// The system's tasks, links and periods (the run spec's: the standard
     /// links at its ECU period).
     pub topology: Topology,
-    pub kind: ProcessKind,
     pub links: Links,
     pub timing: TimingSpec,
-    /// Plant tick [s] (every period below is in these ticks).
+    /// Plant tick [s] (every period is in these ticks: [`Topology::period_ticks`]).
     pub tick_s: f64,
-    /// This task's period in plant ticks (plant 1, actuator 1, ECU 10 by default).
-    pub period_ticks: u64,
-    /// The ECU's period in plant ticks (the lockstep leader waits for it).
-    pub controller_period_ticks: u64,
 }
 
 impl RunConfig {
@@ -70,22 +60,14 @@ impl RunConfig {
         tick_s: f64,
         task: TaskId,
     ) -> Result<RunConfig, ProcessError> {
-        let controller_period_ticks = run
-            .ecu_period_ticks(tick_s)
-            .map_err(|e| args.spec_error(e))?;
+        let topology = run.topology(tick_s).map_err(|e| args.spec_error(e))?;
         Ok(RunConfig {
             args: args.clone(),
             task,
-            kind: task.kind(),
-            topology: Topology::standard(controller_period_ticks),
+            topology,
             links: run.links,
             timing: run.timing,
             tick_s,
-            period_ticks: match task {
-                TaskId::Controller => controller_period_ticks,
-                TaskId::Plant | TaskId::Actuator => 1,
-            },
-            controller_period_ticks,
         })
     }
 
@@ -116,9 +98,9 @@ impl RunConfig {
         .map_err(|e| self.args.spec_error(e))
     }
     /// Test hook for the overrun policy: the plant busy-waits in one chosen cycle.
-    fn slow_cycle_hook(&self, kind: ProcessKind, tick: u64) {
+    fn slow_cycle_hook(&self, kind: TaskId, tick: u64) {
         let t = &self.timing;
-        if kind == ProcessKind::Plant && t.slow_cycle_us > 0 && tick == t.slow_cycle {
+        if kind == TaskId::Plant && t.slow_cycle_us > 0 && tick == t.slow_cycle {
             let until = now_ns() + t.slow_cycle_us * 1000;
             while now_ns() < until {
                 std::hint::spin_loop();
@@ -170,7 +152,7 @@ where
             format!(
                 "overrun policy \"{}\" halted the run at cycle {cycle} (tick {tick})",
                 cfg.timing
-                    .overrun_for(crate::config::TimedProcess::from(cfg.kind))
+                    .overrun_for(crate::config::TimedProcess::from(cfg.task))
             )
         }
         Err(e) => e.to_string(),
@@ -179,7 +161,7 @@ where
         eprintln!("{name}: warning: {w}");
     }
     if let Err(e) = cfg.args.write_status(
-        cfg.kind.name(),
+        cfg.task.name(),
         &ProcessStatus {
             outcome: status,
             detail: detail.clone(),
@@ -227,5 +209,5 @@ mod realtime;
 use endpoints::notify;
 pub use endpoints::{send, CountedPublisher, Endpoints};
 pub use lockstep::{lockstep, wait_for_tick, TickWait};
-pub use loops::{LockstepStats, RtLoop};
+pub use loops::{LockstepStats, RtLoop, WakeLogFile};
 pub use realtime::realtime;

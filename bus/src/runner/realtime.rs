@@ -43,7 +43,7 @@ where
     A: ActuatorSlot,
     C: ControllerSlot,
 {
-    let kind = cfg.kind;
+    let kind = cfg.task;
     let period_ticks = system.topology().period_ticks(cfg.task);
     let start = control.wait_for_start(START_TIMEOUT)?;
     let period_ns = period_ticks * cfg.tick_ns();

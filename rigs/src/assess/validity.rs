@@ -164,8 +164,6 @@ pub struct TimingVerdict {
     pub notes: Vec<String>,
 }
 
-const LOOPS: [&str; 3] = ["plant", "actuator", "controller"];
-
 /// `measured` and `budget` printed with the fewest decimals (at least
 /// `min`) that tell them apart when they differ, and that never print a
 /// non-zero budget as 0: a reader must see the violation ("max 2.01 ms
@@ -251,7 +249,7 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         })
     };
     let timing = &summary["timing"];
-    for p in LOOPS {
+    for p in hil_core::tasks::names() {
         let t = &timing[p];
         if t.is_null() {
             notes.push(format!(
@@ -332,7 +330,7 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         );
     }
     if budget.require_rt_priority {
-        for p in LOOPS {
+        for p in hil_core::tasks::names() {
             let policy = summary["rt"]["obtained"][p]["sched_policy"]
                 .as_str()
                 .unwrap_or("unknown");

@@ -301,13 +301,43 @@ fn fmt_opt(x: Option<f64>) -> String {
 /// followed by the ratios against the SPEC §12 / issue 13 goals. Missing
 /// parts show "—".
 pub fn render_table(r: &BenchReport) -> String {
-    struct Row {
-        label: String,
-        n: Option<u64>,
-        p: Option<Percentiles>,
-        mean: Option<f64>,
-        misses: Option<u64>,
+    let mut rows = host_rows(r);
+    rows.extend(rig_rows(r));
+    let mut out = String::new();
+    write_rows(&mut out, &rows);
+    out.push('\n');
+    write_ratios(&mut out, r);
+    for w in &r.bare_loop.rt.warnings {
+        let _ = writeln!(out, "warning (bare loop): {w}");
     }
+    out
+}
+
+/// One line of the measurement table [µs].
+struct Row {
+    label: String,
+    n: Option<u64>,
+    p: Option<Percentiles>,
+    mean: Option<f64>,
+    misses: Option<u64>,
+}
+
+impl Row {
+    /// A measurement that was not taken, with why in its label.
+    fn absent(label: String) -> Row {
+        Row {
+            label,
+            n: None,
+            p: None,
+            mean: None,
+            misses: None,
+        }
+    }
+}
+
+/// What the host gives without the rig: the bare loop, cyclictest, the
+/// iceoryx2 and network round trips.
+fn host_rows(r: &BenchReport) -> Vec<Row> {
     let mut rows = Vec::new();
     let b = &r.bare_loop;
     rows.push(Row {
@@ -317,25 +347,19 @@ pub fn render_table(r: &BenchReport) -> String {
         mean: None,
         misses: Some(b.deadline_misses),
     });
-    match &r.cyclictest {
-        Some(c) => rows.push(Row {
+    rows.push(match &r.cyclictest {
+        Some(c) => Row {
             label: "cyclictest 1 kHz (misses: ≥ 1 ms late)".into(),
             n: Some(c.cycles),
             p: Some(c.wake_late_us),
             mean: Some(c.avg_us),
             misses: Some(c.late_by_a_period),
-        }),
-        None => rows.push(Row {
-            label: format!(
-                "cyclictest ({})",
-                r.cyclictest_note.as_deref().unwrap_or("not run")
-            ),
-            n: None,
-            p: None,
-            mean: None,
-            misses: None,
-        }),
-    }
+        },
+        None => Row::absent(format!(
+            "cyclictest ({})",
+            r.cyclictest_note.as_deref().unwrap_or("not run")
+        )),
+    });
     for (label, rt) in [
         ("iceoryx2 round trip, event", &r.ipc_roundtrip_us.event),
         ("iceoryx2 round trip, spin", &r.ipc_roundtrip_us.spin),
@@ -357,9 +381,15 @@ pub fn render_table(r: &BenchReport) -> String {
             misses: Some(x.pings.saturating_sub(x.round_trips)),
         });
     }
+    rows
+}
+
+/// The rig's own runs: realtime wake-ups and latency, lockstep cost.
+fn rig_rows(r: &BenchReport) -> Vec<Row> {
+    let mut rows = Vec::new();
     match &r.rig_realtime {
         Some(v) => {
-            for process in ["plant", "actuator", "controller"] {
+            for process in hil_core::tasks::names() {
                 let Some(pv) = v.get(process) else { continue };
                 rows.push(Row {
                     label: format!("rig realtime, {process} wake-up lateness"),
@@ -374,64 +404,49 @@ pub fn render_table(r: &BenchReport) -> String {
                 .and_then(|x| serde_json::from_value::<Percentiles>(x.clone()).ok())
             {
                 rows.push(Row {
-                    label: "rig realtime, end-to-end latency".into(),
-                    n: None,
                     p: Some(e2e),
-                    mean: None,
-                    misses: None,
+                    ..Row::absent("rig realtime, end-to-end latency".into())
                 });
             }
         }
-        None => rows.push(Row {
-            label: "rig realtime (not run)".into(),
-            n: None,
-            p: None,
-            mean: None,
-            misses: None,
-        }),
+        None => rows.push(Row::absent("rig realtime (not run)".into())),
     }
     for (label, l) in [
         ("rig lockstep, cost per tick", &r.rig_lockstep),
         ("rig lockstep spin, cost per tick", &r.rig_lockstep_spin),
     ] {
-        match l {
-            Some(l) => rows.push(Row {
-                label: label.into(),
+        rows.push(match l {
+            Some(l) => Row {
                 n: Some(l.ticks),
-                p: None,
                 mean: Some(l.per_tick_us),
-                misses: None,
-            }),
-            None => rows.push(Row {
-                label: format!("{} (not run)", label.trim_end_matches(", cost per tick")),
-                n: None,
-                p: None,
-                mean: None,
-                misses: None,
-            }),
-        }
+                ..Row::absent(label.into())
+            },
+            None => Row::absent(format!(
+                "{} (not run)",
+                label.trim_end_matches(", cost per tick")
+            )),
+        });
     }
+    rows
+}
 
+fn write_rows(out: &mut String, rows: &[Row]) {
     let w = rows
         .iter()
         .map(|r| r.label.chars().count())
         .max()
         .unwrap_or(0)
         .max(20);
-    let mut out = String::new();
     let _ = writeln!(
         out,
         "{:<w$} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
         "all times in µs", "n", "min", "p50", "p99", "p99.9", "max", "mean", "misses"
     );
     let _ = writeln!(out, "{}", "-".repeat(w + 1 + 9 * 7 + 1 + 7));
-    for row in &rows {
+    for row in rows {
         let n = row.n.map(|n| n.to_string()).unwrap_or_else(|| "—".into());
         let p = |f: fn(&Percentiles) -> f64| fmt_opt(row.p.as_ref().map(f));
-        let misses = row
-            .misses
-            .map(|m| m.to_string())
-            .unwrap_or_else(|| "".into());
+        let misses = row.misses.map(|m| m.to_string()).unwrap_or_default();
         let _ = writeln!(
             out,
             "{:<w$} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
@@ -446,133 +461,117 @@ pub fn render_table(r: &BenchReport) -> String {
             misses
         );
     }
+}
+
+/// The same-run ratios with their goals.
+fn write_ratios(out: &mut String, r: &BenchReport) {
     let q = r.ratios();
-    out.push('\n');
+    let mut lines: Vec<(&str, Option<f64>, &str)> = vec![
+        (
+            "rig realtime plant wake p99 / bare loop p99",
+            q.realtime_plant_wake_p99_to_bare_p99,
+            "≤ 1.2",
+        ),
+        (
+            "rig realtime actuator wake p99 / bare loop p99",
+            q.realtime_actuator_wake_p99_to_bare_p99,
+            "≤ 1.2",
+        ),
+        (
+            "rig realtime controller wake p99 / bare loop p99",
+            q.realtime_controller_wake_p99_to_bare_p99,
+            "≤ 1.2",
+        ),
+        (
+            "rig realtime plant wake p99 / cyclictest p99",
+            q.realtime_plant_wake_p99_to_cyclictest_p99,
+            "",
+        ),
+        (
+            "bare loop wake p99 / cyclictest p99",
+            q.bare_wake_p99_to_cyclictest_p99,
+            "",
+        ),
+        (
+            "rig realtime plant misses per 10 000 deadlines",
+            q.realtime_plant_misses_per_10k,
+            "",
+        ),
+        (
+            "rig realtime actuator misses per 10 000 deadlines",
+            q.realtime_actuator_misses_per_10k,
+            "",
+        ),
+        (
+            "rig realtime controller misses per 10 000 deadlines",
+            q.realtime_controller_misses_per_10k,
+            "",
+        ),
+        (
+            "bare loop misses per 10 000 deadlines (floor)",
+            q.bare_loop_misses_per_10k,
+            "",
+        ),
+        (
+            "plant misses / bare loop misses",
+            q.realtime_plant_misses_to_bare,
+            "≤ 1.2",
+        ),
+        (
+            "actuator misses / bare loop misses",
+            q.realtime_actuator_misses_to_bare,
+            "≤ 1.2",
+        ),
+        (
+            "controller misses / bare loop misses",
+            q.realtime_controller_misses_to_bare,
+            "≤ 1.2",
+        ),
+        (
+            "sensor → actuation latency p50 [µs]",
+            q.e2e_latency_p50_us,
+            "≤ 1200",
+        ),
+    ];
+    if r.remote_roundtrip_us.is_some() {
+        lines.push((
+            "bridge round trip p50 / iceoryx2 event round trip p50",
+            q.remote_roundtrip_p50_to_event_p50,
+            "",
+        ));
+    }
+    lines.extend([
+        (
+            "rig lockstep per tick / event round trip mean",
+            q.lockstep_per_tick_to_event_mean,
+            "≤ 1.3",
+        ),
+        (
+            "rig lockstep per tick / event round trip p50",
+            q.lockstep_per_tick_to_event_p50,
+            "",
+        ),
+        (
+            "lockstep spin per tick / spin round trip mean",
+            q.lockstep_spin_per_tick_to_spin_roundtrip_mean,
+            "",
+        ),
+        (
+            "lockstep spin speed-up over event",
+            q.lockstep_spin_speedup_over_event,
+            "",
+        ),
+        (
+            "lockstep spin, simulated / wall time",
+            q.lockstep_spin_realtime_factor,
+            "≥ 50",
+        ),
+    ]);
     let _ = writeln!(
         out,
         "ratios (same run)                                     value   goal"
     );
-    let line = |out: &mut String, label: &str, v: Option<f64>, target: &str| {
-        let _ = writeln!(out, "  {label:<50} {:>7}   {target}", fmt_opt(v));
-    };
-    line(
-        &mut out,
-        "rig realtime plant wake p99 / bare loop p99",
-        q.realtime_plant_wake_p99_to_bare_p99,
-        "≤ 1.2",
-    );
-    line(
-        &mut out,
-        "rig realtime actuator wake p99 / bare loop p99",
-        q.realtime_actuator_wake_p99_to_bare_p99,
-        "≤ 1.2",
-    );
-    line(
-        &mut out,
-        "rig realtime controller wake p99 / bare loop p99",
-        q.realtime_controller_wake_p99_to_bare_p99,
-        "≤ 1.2",
-    );
-    line(
-        &mut out,
-        "rig realtime plant wake p99 / cyclictest p99",
-        q.realtime_plant_wake_p99_to_cyclictest_p99,
-        "",
-    );
-    line(
-        &mut out,
-        "bare loop wake p99 / cyclictest p99",
-        q.bare_wake_p99_to_cyclictest_p99,
-        "",
-    );
-    line(
-        &mut out,
-        "rig realtime plant misses per 10 000 deadlines",
-        q.realtime_plant_misses_per_10k,
-        "",
-    );
-    line(
-        &mut out,
-        "rig realtime actuator misses per 10 000 deadlines",
-        q.realtime_actuator_misses_per_10k,
-        "",
-    );
-    line(
-        &mut out,
-        "rig realtime controller misses per 10 000 deadlines",
-        q.realtime_controller_misses_per_10k,
-        "",
-    );
-    line(
-        &mut out,
-        "bare loop misses per 10 000 deadlines (floor)",
-        q.bare_loop_misses_per_10k,
-        "",
-    );
-    line(
-        &mut out,
-        "plant misses / bare loop misses",
-        q.realtime_plant_misses_to_bare,
-        "≤ 1.2",
-    );
-    line(
-        &mut out,
-        "actuator misses / bare loop misses",
-        q.realtime_actuator_misses_to_bare,
-        "≤ 1.2",
-    );
-    line(
-        &mut out,
-        "controller misses / bare loop misses",
-        q.realtime_controller_misses_to_bare,
-        "≤ 1.2",
-    );
-    line(
-        &mut out,
-        "sensor → actuation latency p50 [µs]",
-        q.e2e_latency_p50_us,
-        "≤ 1200",
-    );
-    if r.remote_roundtrip_us.is_some() {
-        line(
-            &mut out,
-            "bridge round trip p50 / iceoryx2 event round trip p50",
-            q.remote_roundtrip_p50_to_event_p50,
-            "",
-        );
+    for (label, v, goal) in lines {
+        let _ = writeln!(out, "  {label:<50} {:>7}   {goal}", fmt_opt(v));
     }
-    line(
-        &mut out,
-        "rig lockstep per tick / event round trip mean",
-        q.lockstep_per_tick_to_event_mean,
-        "≤ 1.3",
-    );
-    line(
-        &mut out,
-        "rig lockstep per tick / event round trip p50",
-        q.lockstep_per_tick_to_event_p50,
-        "",
-    );
-    line(
-        &mut out,
-        "lockstep spin per tick / spin round trip mean",
-        q.lockstep_spin_per_tick_to_spin_roundtrip_mean,
-        "",
-    );
-    line(
-        &mut out,
-        "lockstep spin speed-up over event",
-        q.lockstep_spin_speedup_over_event,
-        "",
-    );
-    line(
-        &mut out,
-        "lockstep spin, simulated / wall time",
-        q.lockstep_spin_realtime_factor,
-        "≥ 50",
-    );
-    for w in &r.bare_loop.rt.warnings {
-        let _ = writeln!(out, "warning (bare loop): {w}");
-    }
-    out
 }

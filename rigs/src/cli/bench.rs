@@ -7,14 +7,65 @@ use super::BenchArgs;
 use crate::error::bad;
 use crate::spec::Mode;
 
+/// A loop's wake-up log from the rig's realtime run: (process, log, period [ns]).
+type RigWakeLog = (&'static str, hil_bus::rt::WakeLog, u64);
+
 pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
-    use crate::bench::{self, RoundTripMode, RoundTrips};
+    // Bad input is rejected before anything is measured.
     if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 3600.0) {
         return Err(bad(format!(
             "--seconds: must be in (0, 3600], got {}",
             a.seconds
         )));
     }
+    let knobs = knobs_of(&a)?;
+    let remote = remote_endpoint(&a)?;
+    let sets = rig_sets(&a, &knobs);
+    let spec = crate::expect::resolve("tip-in", None, &sets)?;
+    let mut spin_sets = sets.clone();
+    spin_sets.push("timing.lockstep_wait=\"spin\"".into());
+    let spin_spec = crate::expect::resolve("tip-in", None, &spin_sets)?;
+
+    // The floor is measured under the same PM QoS as the rig's layout (held
+    // for the whole bench; cyclictest gets the same value, or is told not to
+    // tune the system when the layout does not).
+    let dma_latency = spec.timing.cpu_dma_latency();
+    let _dma_guard = match dma_latency.map(hil_bus::rt::request_cpu_dma_latency) {
+        Some(Err(e)) => {
+            eprintln!("warning: {e}");
+            None
+        }
+        other => other.and_then(Result::ok),
+    };
+    let _load = (a.load > 0).then(|| crate::bench::spawn_cpu_load(a.load));
+    let dir = match &a.out {
+        Some(d) => d.clone(),
+        None => std::path::PathBuf::from("runs").join(format!("bench-{}", crate::ui::timestamp())),
+    };
+    std::fs::create_dir_all(&dir)?;
+    let progress = crate::ui::progress_bar(7, "bench");
+    let mut report = measure_floor(&a, &knobs, remote, dma_latency, &dir, &progress)?;
+    let logs = measure_rig(&mut report, &spec, &spin_spec, &dir, &progress)?;
+    progress.finish_and_clear();
+    println!("{}", crate::bench::render_table(&report));
+    for w in crate::host_noise::warnings(std::path::Path::new("/sys")) {
+        println!("warning: {w}");
+    }
+    write_figures(&a, &report, &logs, dma_latency, &dir);
+    let text = report.to_json()? + "\n";
+    std::fs::write(dir.join("bench.json"), &text)?;
+    if let Some(p) = &a.json {
+        std::fs::write(p, &text).map_err(|e| bad(format!("--json {}: {e}", p.display())))?;
+    }
+    println!(
+        "written to {} (bench.json, latency-histogram.png, wake-timeline.png)",
+        dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The floor's RT knobs from the flags, checked.
+fn knobs_of(a: &BenchArgs) -> anyhow::Result<hil_bus::rt::RtKnobs> {
     let knobs = hil_bus::rt::RtKnobs {
         rt_priority: a.rt_priority,
         cpus: if a.cpu.is_empty() {
@@ -33,7 +84,12 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     knobs
         .validate()
         .map_err(|e| bad(format!("--{}: {}", e.key.replace('_', "-"), e.reason)))?;
-    let remote: Option<hil_remote::Endpoint> = a
+    Ok(knobs)
+}
+
+/// `--remote`, checked with `--remote-timeout`.
+fn remote_endpoint(a: &BenchArgs) -> anyhow::Result<Option<hil_remote::Endpoint>> {
+    let remote = a
         .remote
         .as_deref()
         .map(|ep| {
@@ -48,10 +104,14 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
             a.remote_timeout
         )));
     }
-    // The full rig, realtime, for `seconds` of the tip-in (event at 6 s),
-    // then lockstep (event and spin waits): the same knobs as the floor, as
-    // `[timing]`, so every loop gets the default layout derived from them
-    // (rate-monotonic priorities, phases); `--set` changes the layout.
+    Ok(remote)
+}
+
+/// The full rig's `--set`s: `seconds` of the tip-in (event at 6 s) with the
+/// same knobs as the floor, as `[timing]`, so every loop gets the default
+/// layout derived from them (rate-monotonic priorities, phases); the user's
+/// `--set`s last (they change the layout).
+fn rig_sets(a: &BenchArgs, knobs: &hil_bus::rt::RtKnobs) -> Vec<String> {
     let mut sets = vec![
         format!("drive.duration_s={}", a.seconds.max(1.0)),
         "timing.wake_log=true".to_string(),
@@ -76,39 +136,29 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
         ));
     }
     sets.extend(a.sets.iter().cloned());
-    // Bad input is rejected before anything is measured.
-    let spec = crate::expect::resolve("tip-in", None, &sets)?;
-    let mut spin_sets = sets.clone();
-    spin_sets.push("timing.lockstep_wait=\"spin\"".into());
-    let spin_spec = crate::expect::resolve("tip-in", None, &spin_sets)?;
+    sets
+}
 
-    // The floor is measured under the same PM QoS as the rig's layout (held
-    // for the whole bench; cyclictest gets the same value, or is told not to
-    // tune the system when the layout does not).
-    let dma_latency = spec.timing.cpu_dma_latency();
-    let _dma_guard = match dma_latency.map(hil_bus::rt::request_cpu_dma_latency) {
-        Some(Err(e)) => {
-            eprintln!("warning: {e}");
-            None
-        }
-        other => other.and_then(Result::ok),
-    };
-    let _load = (a.load > 0).then(|| bench::spawn_cpu_load(a.load));
+/// What the host gives without the rig: the bare loop, cyclictest, the
+/// iceoryx2 round trips and, with `--remote`, the bridge's.
+fn measure_floor(
+    a: &BenchArgs,
+    knobs: &hil_bus::rt::RtKnobs,
+    remote: Option<hil_remote::Endpoint>,
+    dma_latency: Option<i32>,
+    dir: &std::path::Path,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<crate::bench::BenchReport> {
+    use crate::bench::{self, RoundTripMode, RoundTrips};
     let exe = std::env::current_exe()?;
-    let dir = match &a.out {
-        Some(d) => d.clone(),
-        None => std::path::PathBuf::from("runs").join(format!("bench-{}", crate::ui::timestamp())),
-    };
-    std::fs::create_dir_all(&dir)?;
-    let progress = crate::ui::progress_bar(7, "bench");
     progress.set_message("bare loop");
-    let bare = bench::bare_loop(a.seconds, &knobs);
+    let bare = bench::bare_loop(a.seconds, knobs);
     progress.inc(1);
     progress.set_message("cyclictest");
     let cyclictest = bench::cyclictest(
         "cyclictest",
         a.seconds,
-        &knobs,
+        knobs,
         dma_latency,
         &dir.join("cyclictest.json"),
     );
@@ -116,27 +166,22 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     progress.set_message("iceoryx2 round trip (event)");
     let instance = format!("bench{}", std::process::id());
     let rt_seconds = RoundTrips::Seconds(a.seconds.min(10.0));
-    let event = bench::ipc_roundtrip_rt(rt_seconds, RoundTripMode::Event, &exe, &instance, &knobs)?;
+    let event = bench::ipc_roundtrip_rt(rt_seconds, RoundTripMode::Event, &exe, &instance, knobs)?;
     progress.inc(1);
     progress.set_message("iceoryx2 round trip (spin)");
-    let spin = bench::ipc_roundtrip_rt(rt_seconds, RoundTripMode::Spin, &exe, &instance, &knobs)?;
+    let spin = bench::ipc_roundtrip_rt(rt_seconds, RoundTripMode::Spin, &exe, &instance, knobs)?;
     progress.inc(1);
-    let remote_rt = match remote {
-        Some(ep) => {
-            progress.set_message("bridge round trip (network)");
-            let r = bench::remote::remote_roundtrip(
-                ep,
-                a.seconds.min(10.0),
-                std::time::Duration::from_micros(20),
-                std::time::Duration::from_secs_f64(a.remote_timeout),
-                a.rt_priority.map(hil_remote::rtprio::bridge_priority),
-            )?;
-            Some(r)
-        }
-        None => None,
-    };
     let mut report = bench::BenchReport::new(bare, Some(event), Some(spin));
-    report.remote_roundtrip_us = remote_rt;
+    if let Some(ep) = remote {
+        progress.set_message("bridge round trip (network)");
+        report.remote_roundtrip_us = Some(bench::remote::remote_roundtrip(
+            ep,
+            a.seconds.min(10.0),
+            std::time::Duration::from_micros(20),
+            std::time::Duration::from_secs_f64(a.remote_timeout),
+            a.rt_priority.map(hil_remote::rtprio::bridge_priority),
+        )?);
+    }
     match cyclictest {
         Ok(Some(c)) => report.cyclictest = Some(c),
         Ok(None) => report.cyclictest_note = Some("not installed: Debian package rt-tests".into()),
@@ -144,79 +189,91 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
             report.cyclictest_note = Some(format!("failed: {}", crate::error::one_line_error(&e)))
         }
     }
+    Ok(report)
+}
 
+/// The full rig: realtime (its timing, RT block and every loop's wake-up
+/// log into `report`), then lockstep with event and spin waits.
+fn measure_rig(
+    report: &mut crate::bench::BenchReport,
+    spec: &crate::spec::RunSpec,
+    spin_spec: &crate::spec::RunSpec,
+    dir: &std::path::Path,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<Vec<RigWakeLog>> {
     progress.set_message("full rig, realtime");
     let rt_opts = crate::orchestrate::RunOptions {
         quiet: true,
         ..crate::orchestrate::RunOptions::new(Mode::Realtime)
     };
     std::fs::create_dir_all(dir.join("realtime"))?;
-    let rt = crate::orchestrate::run(&spec, &dir.join("realtime"), &rt_opts)?;
+    let rt = crate::orchestrate::run(spec, &dir.join("realtime"), &rt_opts)?;
     rt.write(&dir.join("realtime").join("summary.json"))?;
     report.rig_realtime = Some(serde_json::to_value(&rt.timing)?);
-    report.rig_realtime_rt = Some(rt.rt.clone());
-    let mut logs = Vec::new();
-    for p in ["plant", "actuator", "controller"] {
-        let Some(doc) =
-            std::fs::read_to_string(dir.join("realtime").join(format!("wake-{p}.json")))
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        else {
-            continue;
-        };
-        let (Some(log), Some(period_ns)) = (
-            doc.get("log")
-                .and_then(|l| serde_json::from_value::<hil_bus::rt::WakeLog>(l.clone()).ok()),
-            doc["period_ns"].as_u64(),
-        ) else {
-            continue;
-        };
+    report.rig_realtime_rt = Some(serde_json::to_value(&rt.rt)?);
+    let logs = wake_logs(&dir.join("realtime"));
+    for (p, log, _) in &logs {
         report.histograms_us.insert(
             p.to_string(),
-            bench::histogram_from_us(log.wake_late_us.iter().map(|&x| x as f64)),
+            crate::bench::histogram_from_us(log.wake_late_us.iter().map(|&x| x as f64)),
         );
-        logs.push((p, log, period_ns));
     }
     progress.inc(1);
-    let lockstep = |spec: &crate::spec::RunSpec,
-                    name: &str,
-                    sets: &[String]|
-     -> anyhow::Result<bench::LockstepBench> {
-        let _ = sets; // already in `spec`
-        let ls_opts = crate::orchestrate::RunOptions {
-            mode: Mode::Lockstep,
-            ..rt_opts.clone()
+    let lockstep =
+        |spec: &crate::spec::RunSpec, name: &str| -> anyhow::Result<crate::bench::LockstepBench> {
+            let ls_opts = crate::orchestrate::RunOptions {
+                mode: Mode::Lockstep,
+                ..rt_opts.clone()
+            };
+            std::fs::create_dir_all(dir.join(name))?;
+            let ls = crate::orchestrate::run(spec, &dir.join(name), &ls_opts)?;
+            ls.write(&dir.join(name).join("summary.json"))?;
+            let ticks = ls
+                .timing
+                .as_ref()
+                .and_then(|t| t.plant.as_ref())
+                .map_or(0, |p| p.cycles);
+            Ok(crate::bench::LockstepBench::new(
+                ticks,
+                ls.loop_wall_s.unwrap_or(ls.wall_s),
+                report.ipc_roundtrip_us.event.as_ref(),
+            )
+            .with_spin(report.ipc_roundtrip_us.spin.as_ref()))
         };
-        std::fs::create_dir_all(dir.join(name))?;
-        let ls = crate::orchestrate::run(spec, &dir.join(name), &ls_opts)?;
-        ls.write(&dir.join(name).join("summary.json"))?;
-        let ticks = ls
-            .timing
-            .as_ref()
-            .and_then(|t| t.plant.as_ref())
-            .map_or(0, |p| p.cycles);
-        Ok(bench::LockstepBench::new(
-            ticks,
-            ls.loop_wall_s.unwrap_or(ls.wall_s),
-            report.ipc_roundtrip_us.event.as_ref(),
-        )
-        .with_spin(report.ipc_roundtrip_us.spin.as_ref()))
-    };
     progress.set_message("full rig, lockstep (event)");
-    let ls_event = lockstep(&spec, "lockstep", &sets)?;
+    let ls_event = lockstep(spec, "lockstep")?;
     progress.inc(1);
     progress.set_message("full rig, lockstep (spin)");
-    let ls_spin = lockstep(&spin_spec, "lockstep-spin", &spin_sets)?;
+    let ls_spin = lockstep(spin_spec, "lockstep-spin")?;
     report.rig_lockstep = Some(ls_event);
     report.rig_lockstep_spin = Some(ls_spin);
     progress.inc(1);
-    progress.finish_and_clear();
-    println!("{}", bench::render_table(&report));
-    for w in crate::host_noise::warnings(std::path::Path::new("/sys")) {
-        println!("warning: {w}");
-    }
+    Ok(logs)
+}
 
-    // Figures: histograms of every loop against the floor, and the timelines.
+/// Every loop's wake-up log of a realtime run folder (`wake-<p>.json`); an
+/// unreadable one is a warning naming it.
+fn wake_logs(run_dir: &std::path::Path) -> Vec<RigWakeLog> {
+    let mut logs = Vec::new();
+    for p in hil_core::tasks::names() {
+        match hil_bus::runner::WakeLogFile::read(run_dir, p) {
+            Ok(Some(f)) => logs.push((p, f.log, f.period_ns)),
+            Ok(None) => {}
+            Err(e) => eprintln!("warning: {e}"),
+        }
+    }
+    logs
+}
+
+/// Histograms of every loop against the floor, and the per-cycle timelines
+/// (a figure that cannot be drawn is a warning).
+fn write_figures(
+    a: &BenchArgs,
+    report: &crate::bench::BenchReport,
+    logs: &[RigWakeLog],
+    dma_latency: Option<i32>,
+    dir: &std::path::Path,
+) {
     let prio = a
         .rt_priority
         .map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"));
@@ -227,7 +284,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     };
     let dma = dma_latency.map_or(String::new(), |v| format!(", cpu_dma_latency {v} µs"));
     let what = format!("{prio}, spin {} µs{dma}{load}, {} s", a.spin_us, a.seconds);
-    let mut hists: Vec<(String, &bench::HistogramUs)> =
+    let mut hists: Vec<(String, &crate::bench::HistogramUs)> =
         vec![("bare loop".into(), &report.bare_loop.histogram_us)];
     if let Some(c) = &report.cyclictest {
         hists.push(("cyclictest".into(), &c.histogram_us));
@@ -246,9 +303,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let mut panels: Vec<(String, &hil_bus::rt::WakeLog, u64)> = vec![(
         "bare loop".into(),
         &report.bare_loop.wake_log,
-        bench::BARE_LOOP_PERIOD_NS,
+        crate::bench::BARE_LOOP_PERIOD_NS,
     )];
-    for (p, log, period) in &logs {
+    for (p, log, period) in logs {
         panels.push((format!("rig {p}"), log, *period));
     }
     let timeline_png = dir.join("wake-timeline.png");
@@ -259,14 +316,4 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     ) {
         eprintln!("warning: {timeline_png:?}: {e:#}");
     }
-    let text = report.to_json()? + "\n";
-    std::fs::write(dir.join("bench.json"), &text)?;
-    if let Some(p) = &a.json {
-        std::fs::write(p, &text).map_err(|e| bad(format!("--json {}: {e}", p.display())))?;
-    }
-    println!(
-        "written to {} (bench.json, latency-histogram.png, wake-timeline.png)",
-        dir.display()
-    );
-    Ok(ExitCode::SUCCESS)
 }

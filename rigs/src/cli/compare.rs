@@ -1,15 +1,14 @@
 //! `rig compare` and `rig sweep`: several runs of one scenario, tabulated.
 
-use std::path::Path;
 use std::process::ExitCode;
 
 use controller_rt::ControllerKind;
 
-use super::{out_dir, run_inprocess, CompareArgs, SweepArgs};
+use super::{CompareArgs, SweepArgs};
 use crate::error::bad;
 use crate::metrics::Analysis;
-use crate::orchestrate::RunOptions;
-use crate::spec::{self, Mode, RunSpec};
+use crate::pipeline::{out_dir, run_many};
+use crate::spec::{self, RunSpec};
 use crate::trace::RunTrace;
 
 fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
@@ -30,63 +29,6 @@ fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
         }
     }
     Ok(list.to_vec())
-}
-
-/// Runs of several specs, in parallel over the cores for inprocess.
-pub(crate) fn run_many(
-    specs: &[RunSpec],
-    mode: Mode,
-    dir: &Path,
-) -> anyhow::Result<Vec<(RunTrace, Analysis)>> {
-    match mode {
-        Mode::Inprocess => {
-            let threads = std::thread::available_parallelism()
-                .map_or(1, |n| n.get())
-                .min(specs.len().max(1));
-            let mut results: Vec<Option<anyhow::Result<(RunTrace, Analysis)>>> =
-                (0..specs.len()).map(|_| None).collect();
-            std::thread::scope(|scope| {
-                let chunks: Vec<_> = results
-                    .chunks_mut(specs.len().div_ceil(threads))
-                    .enumerate()
-                    .collect();
-                let size = specs.len().div_ceil(threads);
-                for (ci, chunk) in chunks {
-                    scope.spawn(move || {
-                        for (j, slot) in chunk.iter_mut().enumerate() {
-                            *slot = Some(run_inprocess(&specs[ci * size + j]));
-                        }
-                    });
-                }
-            });
-            results
-                .into_iter()
-                .map(|r| r.expect("every slot ran"))
-                .collect()
-        }
-        Mode::Lockstep | Mode::Realtime => specs
-            .iter()
-            .enumerate()
-            .map(|(i, s)| {
-                let sub = dir.join(format!("{:02}-{}", i, s.controller));
-                std::fs::create_dir_all(&sub)?;
-                let opts = RunOptions {
-                    quiet: true,
-                    ..RunOptions::new(mode)
-                };
-                let summary = crate::orchestrate::run(s, &sub, &opts)?;
-                summary.write(&sub.join("summary.json"))?;
-                let trace = crate::trace::trace_from_rrd(&sub.join("trace.rrd"))?;
-                Ok((
-                    trace,
-                    Analysis {
-                        metrics: summary.metrics,
-                        warnings: summary.warnings,
-                    },
-                ))
-            })
-            .collect(),
-    }
 }
 
 pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {

@@ -1,17 +1,19 @@
 //! The `rig` subcommands. Each returns an exit code or an error; bad input
 //! is a [`crate::error::BadInput`] (exit 2), everything else a failed run (exit 1).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 mod bench;
 mod compare;
 mod fmu;
 mod inspect;
 mod inspect_assess;
+mod paper;
 mod remote;
 mod replay;
+mod search_cmd;
+mod test_cmd;
 mod view;
 
 use clap::Args;
@@ -19,13 +21,8 @@ use controller_rt::ControllerKind;
 use plant_rt::{DrivelineParams, SimplifiedModel};
 
 use crate::error::bad;
-use crate::inprocess;
-use crate::metrics::Analysis;
-use crate::orchestrate::RunOptions;
-use crate::spec::{self, Mode, RunSpec};
-use crate::summary::{Outcome, Summary, TraceInfo};
-use crate::trace::RunTrace;
-use crate::ui::timestamp;
+use crate::pipeline::RunPlan;
+use crate::spec::{self, Mode};
 
 /// `--mode`: the run-mode names (listed by `--help`), parsed by [`Mode`]'s
 /// one parser (`FromStr`); the run-mode type itself knows no clap.
@@ -116,46 +113,30 @@ pub struct RunArgs {
 }
 
 impl RunArgs {
-    /// The validated options of a realtime/lockstep run (bad input is
-    /// rejected here, before anything runs, in every mode).
-    pub fn options(&self) -> anyhow::Result<RunOptions> {
-        RunOptions {
+    /// The run this command line asks for, as plain values.
+    pub fn plan(&self) -> RunPlan {
+        RunPlan {
+            scenario: self.scenario.clone(),
+            controller: self.controller.clone(),
             mode: self.mode,
+            out: self.out.clone(),
+            sets: self.sets.clone(),
+            csv: self.csv,
+            plots: self.plots,
+            mdf4: self.mdf4,
             instance: self.instance.clone(),
-            on_death: self.on_death.parse()?,
-            kill: self.kill.as_deref().map(str::parse).transpose()?,
-            restart_after_s: self.restart_after,
+            on_death: self.on_death.clone(),
+            kill: self.kill.clone(),
+            restart_after: self.restart_after,
             quiet: self.quiet,
-            external: self.external_roles()?,
-            connect_timeout_s: self.connect_timeout,
-            remote: self
-                .remote_listen
-                .as_deref()
-                .map(|ep| -> anyhow::Result<_> {
-                    Ok(crate::orchestrate::RemoteListen {
-                        endpoint: ep
-                            .parse()
-                            .map_err(|e| bad(format!("--remote-listen {e}")))?,
-                        zenoh_config: self.zenoh_config.clone(),
-                        // Set from the resolved spec by `run`.
-                        scenario_controller: String::new(),
-                        poll_us: self.remote_poll_us,
-                    })
-                })
-                .transpose()?,
-            // Without an address the viewer is started by `run`, after every other check.
-            live: crate::rerun_viewer::live_arg(self.live.as_deref())?.0,
+            external: self.external.clone(),
+            connect_timeout: self.connect_timeout,
+            no_rt: self.no_rt,
+            remote_listen: self.remote_listen.clone(),
+            zenoh_config: self.zenoh_config.clone(),
+            remote_poll_us: self.remote_poll_us,
+            live: self.live.clone(),
         }
-        .validated()
-    }
-
-    /// `--external`, plus the controller when it is served remotely.
-    fn external_roles(&self) -> anyhow::Result<Vec<crate::external::Role>> {
-        let mut roles = crate::external::parse(&self.external)?;
-        if self.remote_listen.is_some() && !roles.contains(&crate::external::Role::Controller) {
-            roles.push(crate::external::Role::Controller);
-        }
-        Ok(roles)
     }
 }
 
@@ -272,178 +253,10 @@ pub struct ResolveArgs {
     pub sets: Vec<String>,
 }
 
-pub(crate) fn out_dir(out: &Option<PathBuf>, what: &str) -> anyhow::Result<PathBuf> {
-    let dir = match out {
-        Some(d) => d.clone(),
-        None => PathBuf::from("runs").join(format!("{what}-{}", timestamp())),
-    };
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| bad(format!("--out {}: cannot create: {e}", dir.display())))?;
-    Ok(dir)
-}
-
-/// One in-process run with its metrics and warnings.
-pub fn run_inprocess(spec: &RunSpec) -> anyhow::Result<(RunTrace, Analysis)> {
-    let trace = inprocess::run(spec, 1)?;
-    let analysis = trace.analyse(spec);
-    Ok((trace, analysis))
-}
-
-/// `rig run --mode inprocess`: the run in this process, its run.json,
-/// trace.rrd and summary. A plant model that could not step ends the run
-/// there: its trace is written, the fault recorded.
-fn run_inprocess_into(
-    spec: &RunSpec,
-    dir: &Path,
-    started: Instant,
-    live: Option<&str>,
-) -> anyhow::Result<(Summary, RunTrace)> {
-    // The processes' runs write it in `orchestrate` (they read it).
-    spec.write_run_json(dir)?;
-    let (trace, failure) = inprocess::run_recorded(spec, 1, None)?;
-    let analysis = trace.analyse(spec);
-    let mut s = Summary::of_inprocess(spec, &trace, analysis).map_err(bad)?;
-    if let Some(detail) = failure {
-        s.faults.push(crate::summary::Fault {
-            // The tick it could not step over: the last one recorded.
-            t_s: trace.plant.len().saturating_sub(1) as f64 * spec.params.sim.tick_s,
-            process: crate::summary::Process::Plant,
-            kind: crate::summary::FaultKind::ModelFailed,
-            detail: detail.clone(),
-        });
-        s.outcome = Outcome::Failed;
-        s.outcome_reason = Some(detail);
-    }
-    let (samples, live) = crate::trace::write_rrd(
-        &trace,
-        &dir.join("trace.rrd"),
-        &format!("{}-{}", spec.scenario, spec.controller),
-        // Named like a realtime run's: scenario / controller / mode / time.
-        &viewer::trace::recording_name(
-            &spec.scenario,
-            &spec.controller,
-            "inprocess",
-            &crate::ui::timestamp(),
-        ),
-        live,
-    )?;
-    s.trace = TraceInfo {
-        path: "trace.rrd".into(),
-        samples,
-        dropped: 0,
-        topics: Default::default(),
-        live,
-    };
-    s.wall_s = started.elapsed().as_secs_f64();
-    Ok((s, trace))
-}
-
+/// `rig run`: the run pipeline ([`crate::pipeline::run`]); exit 1 unless
+/// the run completed.
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let (mut spec, tables) =
-        crate::expect::resolve_tables(&a.scenario, a.controller.as_deref(), &a.sets)?;
-    let mut opts = a.options()?;
-    if let Some(r) = opts.remote.as_mut() {
-        r.scenario_controller = spec.controller.clone();
-    }
-    if !opts.external.is_empty() {
-        crate::external::mark_spec(&mut spec, &opts.external, opts.connect_timeout_s);
-    }
-    // RT priority by default where permitted (realtime only: the other modes
-    // do not depend on timing).
-    let rt_default = (a.mode == Mode::Realtime).then(|| {
-        let bins: Vec<PathBuf> = crate::rt_permission::LOOP_BINARIES
-            .iter()
-            .filter_map(|b| crate::orchestrate::sibling(b).ok())
-            .collect();
-        crate::rt_permission::apply(&mut spec, a.no_rt, &crate::rt_permission::probe(&bins))
-    });
-    if let Some(line) = rt_default.as_ref().and_then(|d| d.refused.as_ref()) {
-        if !a.quiet {
-            eprintln!("{line}");
-        }
-    }
-    if a.mode == Mode::Realtime && !a.quiet {
-        // Also in summary.json rt.warnings.
-        for w in crate::host_noise::warnings(Path::new("/sys")) {
-            eprintln!("rig: warning: {w}");
-        }
-    }
-    let dir = out_dir(&a.out, &format!("{}-{}", spec.scenario, spec.controller))?;
-    // `--live` without an address: a viewer of the rig's own, ended on every path.
-    let live_viewer = match crate::rerun_viewer::live_arg(a.live.as_deref())? {
-        (_, true) => {
-            let v = crate::rerun_viewer::Viewer::start_for_live()?;
-            opts.live = Some(v.grpc_url.clone());
-            Some(v)
-        }
-        _ => None,
-    };
-    let started = Instant::now();
-    let (summary, trace) = match a.mode {
-        Mode::Inprocess => {
-            let (s, trace) = run_inprocess_into(&spec, &dir, started, opts.live.as_deref())?;
-            (s, Some(trace))
-        }
-        Mode::Realtime | Mode::Lockstep => {
-            let mut outcome = crate::orchestrate::run(&spec, &dir, &opts)?;
-            if let (Some(d), Some(rt)) = (&rt_default, outcome.rt.as_object_mut()) {
-                rt.insert("default".into(), serde_json::to_value(d)?);
-            }
-            (outcome, None)
-        }
-    };
-    summary.write(&dir.join("summary.json"))?;
-    if a.mdf4 {
-        crate::export::mdf4::export_run(&dir, &dir.join("trace.mf4"))?;
-    }
-    if a.csv || a.plots {
-        let trace = match trace {
-            Some(t) => t,
-            None => crate::trace::trace_from_rrd(&dir.join("trace.rrd"))?,
-        };
-        if a.csv {
-            crate::export::write_csv(&trace, &dir)?;
-        }
-        if a.plots {
-            let mut baseline_spec = spec.clone();
-            baseline_spec.controller = "none".into();
-            let (baseline, _) = run_inprocess(&baseline_spec)?;
-            let title = format!("{}: {} vs none", spec.scenario, spec.controller);
-            let runs: Vec<(&str, &RunTrace)> =
-                vec![("none", &baseline), (spec.controller.as_str(), &trace)];
-            crate::export::plot_run(
-                &dir.join("figure.png"),
-                &title,
-                &runs,
-                &crate::export::PlotOptions::around_event(&trace, 1.0, 3.0),
-            )?;
-        }
-    }
-    if !a.quiet {
-        crate::report::print_run_summary(&summary, &dir);
-    }
-    if let Some((expect, test)) = &tables {
-        // A scenario with expectations: its signal assessments, baseline and
-        // timing validity, judged on what the run recorded (assess.json).
-        let verdicts = crate::assess::run::judge_run(
-            &dir,
-            &spec,
-            a.mode,
-            &serde_json::to_value(&summary)?,
-            &expect.asked(test),
-        )?;
-        if !a.quiet {
-            crate::expect::assessed::print(&verdicts);
-        }
-    }
-    // The reason of a run that did not complete, last, also under --quiet.
-    if let Some(reason) = &summary.outcome_reason {
-        eprintln!("rig: run {}: {reason}", summary.outcome);
-    }
-    if let Some(v) = live_viewer {
-        v.keep_until_enter();
-    }
-    Ok(if summary.outcome == Outcome::Completed {
+    Ok(if crate::pipeline::run(&a.plan())? {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
@@ -621,12 +434,14 @@ pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
 }
 
 pub use bench::bench;
-pub(crate) use compare::run_many;
 pub use compare::{compare, parse_sweep, sweep};
 pub use fmu::{fmu, FmuArgs};
 pub use inspect::inspect;
+pub use paper::{paper, PaperArgs};
 pub use remote::{remote, RemoteArgs};
 pub use replay::{replay, ReplayArgs};
+pub use search_cmd::{search, SearchArgs};
+pub use test_cmd::{test, TestArgs};
 pub use view::{view, ViewArgs};
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {

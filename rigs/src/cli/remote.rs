@@ -13,7 +13,6 @@ use hil_remote::ecu_side::{self, EcuConnect};
 use hil_remote::stats::SideStats;
 
 use crate::error::bad;
-use crate::external::{self, Role};
 use crate::orchestrate::Proc;
 use crate::summary::Process;
 
@@ -144,13 +143,13 @@ pub fn remote(mut a: RemoteArgs) -> anyhow::Result<ExitCode> {
     let run_json = a.out.join("run.json");
     hil_bus::files::write_atomic(&run_json, w.run_json.as_bytes())?;
     let bridge = connected.serve(&lock.id, poll, life, w.bridge_rt_priority)?;
-    let info = external::connect_info(
+    let info = hil_bus::connect::connect_info(
         &cfg,
         &lock.id,
         a.session,
         &w.mode,
         &run_json,
-        &[Role::Controller],
+        &[hil_core::topology::TaskId::Controller],
         w.connect_timeout_s,
         w.controller_period_ns,
     );

@@ -477,7 +477,7 @@ mod tests {
             ..Default::default()
         };
         let tv = serde_json::to_value(t).unwrap();
-        for process in ["plant", "actuator", "controller"] {
+        for process in hil_core::tasks::names() {
             for k in keys(&tv) {
                 let p = format!("timing.{process}.{k}");
                 let s = shape.at(&p).unwrap_or_else(|| panic!("{p} missing"));
@@ -501,7 +501,13 @@ mod tests {
             assert_eq!(shape.at(p), Some(&Shape::Number), "{p}");
         }
         assert_eq!(shape.at("outcome"), Some(&Shape::Text));
-        assert_eq!(shape.at("rt.anything.below"), Some(&Shape::Open));
+        // summary.rt is typed: its per-process maps are open, its own keys not.
+        assert_eq!(
+            shape.at("rt.obtained.plant.sched_policy"),
+            Some(&Shape::Open)
+        );
+        assert_eq!(shape.at("rt.instance"), Some(&Shape::Text));
+        assert!(shape.at("rt.no_such_key").is_none());
         assert!(shape.at("metrics.no_such_metric").is_none());
         assert!(shape.at("timing.plant.deadline_misses.p99").is_none());
         assert!(matches!(shape.at("faults"), Some(Shape::List(_))));

@@ -44,16 +44,8 @@ impl TestOptions {
         }
         if let Some(k) = &o.kill {
             let ok = k.split_once('@').is_some_and(|(who, at)| {
-                [
-                    "plant",
-                    "actuator",
-                    "controller",
-                    "viewer",
-                    "plant-rt",
-                    "actuator-model",
-                    "controller-rt",
-                ]
-                .contains(&who)
+                crate::summary::Process::parse(who)
+                    .is_some_and(|p| p != crate::summary::Process::Rig)
                     && at.parse::<f64>().is_ok_and(|t| t.is_finite() && t >= 0.0)
             });
             if !ok {

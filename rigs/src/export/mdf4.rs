@@ -28,8 +28,8 @@
 use std::path::Path;
 
 use anyhow::Context;
-use hil_core::msg::ProcessKind;
 use hil_core::signals::{self, timeline, Group, Kind};
+use hil_core::topology::TaskId;
 use mdf4_rs::blocks::{FileHistoryBlock, MetadataBlock};
 use mdf4_rs::{DataType, DecodedValue, MdfWriter};
 
@@ -113,28 +113,28 @@ pub fn layout(timing_processes: &[&str]) -> Vec<ChannelGroupSpec> {
             name: "plant 1 kHz".into(),
             comment: "plant-rt: the driveline's state and the sensors it publishes, one sample per plant tick".into(),
             clock_entity: Some(signals::PLANT_BUS.entity),
-            clock_name: timeline::clock(ProcessKind::Plant),
+            clock_name: timeline::clock(TaskId::Plant),
             channels: plant,
         },
         ChannelGroupSpec {
             name: "actuator 1 kHz".into(),
             comment: "actuator-model: clamp force and watchdog, one sample per actuator cycle (on its own tick)".into(),
             clock_entity: Some(signals::ACTUATOR_BUS.entity),
-            clock_name: timeline::clock(ProcessKind::Actuator),
+            clock_name: timeline::clock(TaskId::Actuator),
             channels: channels_of(&signals::ACTUATOR, signals::ACTUATOR.entity, "actuator (ActuatorState)"),
         },
         ChannelGroupSpec {
             name: "controller 100 Hz ECU internals".into(),
             comment: "controller-rt: the ECU's internals, one sample per controller step".into(),
             clock_entity: Some(signals::CONTROLLER_BUS.entity),
-            clock_name: timeline::clock(ProcessKind::Controller),
+            clock_name: timeline::clock(TaskId::Controller),
             channels: channels_of(&signals::CONTROLLER, signals::CONTROLLER.entity, "ECU internals (ControllerState)"),
         },
         ChannelGroupSpec {
             name: "controller 100 Hz command".into(),
             comment: "controller-rt: the command sent on the bus (hold commands before the first sensor sample included)".into(),
             clock_entity: Some(signals::COMMAND_BUS.entity),
-            clock_name: timeline::clock(ProcessKind::Controller),
+            clock_name: timeline::clock(TaskId::Controller),
             channels: channels_of(&signals::COMMAND, signals::COMMAND.entity, "ECU command (ClutchCommand)"),
         },
     ];
@@ -248,8 +248,7 @@ fn mdf(e: mdf4_rs::Error) -> anyhow::Error {
 
 /// The groups present in `t` (timing reports for the processes that sent any).
 pub fn layout_of(t: &viewer::rrd::Trace) -> Vec<ChannelGroupSpec> {
-    let timing: Vec<&str> = ["plant", "actuator", "controller"]
-        .into_iter()
+    let timing: Vec<&str> = hil_core::tasks::names()
         .filter(|p| t.entity(&signals::timing_entity(p)).is_some())
         .collect();
     layout(&timing)
@@ -396,7 +395,7 @@ mod tests {
 
     #[test]
     fn the_layout_covers_every_schema_signal_once_per_entity() {
-        let l = layout(&["plant", "actuator", "controller"]);
+        let l = layout(&hil_core::tasks::names().collect::<Vec<_>>());
         let names: Vec<&str> = l
             .iter()
             .flat_map(|g| g.channels.iter().map(|c| c.name.as_str()))

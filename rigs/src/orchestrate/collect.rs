@@ -6,11 +6,13 @@ use std::path::Path;
 
 use hil_bus::process::ProcessStatus;
 use hil_bus::timing::TimingSummary;
-use hil_core::msg::ProcessKind;
+use hil_core::topology::TaskId;
 
 use super::{Rig, Watched};
 use crate::spec::RunSpec;
-use crate::summary::{Fault, FaultKind, Process, Summary, TimingBlock, TraceInfo};
+use crate::summary::{
+    DmaLatency, Fault, FaultKind, Process, RtBlock, Summary, TimingBlock, TraceInfo,
+};
 
 /// Assembles `summary.json` of a run that has been stopped.
 pub(super) fn collect(mut rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> Summary {
@@ -22,11 +24,11 @@ pub(super) fn collect(mut rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> S
         .map(|b| b.finish(std::time::Duration::from_secs(3)));
     s.outcome = w.outcome;
     s.wall_s = rig.wall0.elapsed().as_secs_f64();
-    s.rt = rt_block(&rig, spec, dir);
+    s.rt = Some(rt_block(&rig, spec, dir));
     let reports = &rig.reports;
     // The plant loop runs from the common start time to its final report.
     s.loop_wall_s = reports
-        .get(&(ProcessKind::Plant as u32))
+        .get(&(TaskId::Plant as u32))
         .filter(|r| r.is_final == 1 && r.header.sent_ns > rig.start_mono_ns)
         .map(|r| (r.header.sent_ns - rig.start_mono_ns) as f64 * 1e-9)
         .or(w.loop_wall_s);
@@ -36,13 +38,13 @@ pub(super) fn collect(mut rig: Rig, w: Watched, spec: &RunSpec, dir: &Path) -> S
         tick_s,
         (w.sim_tick + 1) as f64 * tick_s,
     );
-    let report_of = |k: ProcessKind| reports.get(&(k as u32)).map(TimingSummary::from);
-    let plant = report_of(ProcessKind::Plant);
+    let report_of = |k: TaskId| reports.get(&(k as u32)).map(TimingSummary::from);
+    let plant = report_of(TaskId::Plant);
     s.timing = Some(TimingBlock {
         e2e_latency_us: plant.and_then(|p| p.e2e_latency_us),
         plant,
-        actuator: report_of(ProcessKind::Actuator),
-        controller: report_of(ProcessKind::Controller),
+        actuator: report_of(TaskId::Actuator),
+        controller: report_of(TaskId::Controller),
         links: Default::default(),
     });
     trace_and_metrics(&mut s, spec, dir);
@@ -228,19 +230,16 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
 /// `summary.rt`: knobs requested vs obtained per process and every warning
 /// the processes wrote (the OS refusing an RT knob: `rt-<p>.json`; a peer
 /// that stopped answering: `status-<p>.json`), never parsed from their logs.
-fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
-    let mut obtained: serde_json::Map<String, serde_json::Value> = serde_json::Map::new();
+fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> RtBlock {
+    let mut obtained = std::collections::BTreeMap::new();
     let mut warnings: Vec<String> = Vec::new();
-    for p in ["plant", "actuator", "controller"] {
+    for p in hil_core::tasks::names() {
         // Read through the type that wrote it; a damaged file is a warning
         // naming it, never silently absent.
         match hil_bus::process::read_rt_obtained(dir, p) {
             Ok(Some(o)) => {
                 warnings.extend(o.warnings.iter().map(|w| format!("{p}: warning: {w}")));
-                obtained.insert(
-                    p.to_string(),
-                    serde_json::to_value(&o).expect("RtObtained serialises"),
-                );
+                obtained.insert(p.to_string(), o);
             }
             Ok(None) => {}
             Err(e) => warnings.push(format!("{p}: warning: unreadable: {e}")),
@@ -253,12 +252,8 @@ fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
             Err(e) => warnings.push(format!("{p}: warning: unreadable status: {e}")),
         }
     }
-    if let Some(v) = rig
-        .viewer_obtained
-        .as_ref()
-        .and_then(|v| serde_json::to_value(v).ok())
-    {
-        obtained.insert("viewer".into(), v);
+    if let Some(v) = &rig.viewer_obtained {
+        obtained.insert("viewer".into(), v.clone());
     }
     warnings.extend(
         rig.control_failures
@@ -272,18 +267,34 @@ fn rt_block(rig: &Rig, spec: &RunSpec, dir: &Path) -> serde_json::Value {
                 .map(|w| format!("host: warning: {w}")),
         );
     }
-    let dma = match &rig.dma_latency {
-        None => serde_json::json!(null),
-        Some(Ok(g)) => serde_json::json!({ "requested": g.latency_us, "held": true }),
+    let cpu_dma_latency_us = match &rig.dma_latency {
+        None => None,
+        Some(Ok(g)) => Some(DmaLatency {
+            requested: Some(g.latency_us),
+            held: true,
+        }),
         Some(Err(e)) => {
             warnings.push(format!("rig: warning: {e}"));
-            serde_json::json!({ "requested": spec.timing.cpu_dma_latency(), "held": false })
+            Some(DmaLatency {
+                requested: spec.timing.cpu_dma_latency(),
+                held: false,
+            })
         }
     };
-    serde_json::json!({
-        "requested": spec.timing.requested(), "obtained": obtained, "lockstep_wait": spec.timing.lockstep_wait.name(),
-        "cpu_dma_latency_us": dma, "warnings": warnings, "instance": rig.instance,
-    })
+    RtBlock {
+        requested: spec
+            .timing
+            .requested()
+            .into_iter()
+            .map(|(p, t)| (p.to_string(), t))
+            .collect(),
+        obtained,
+        lockstep_wait: spec.timing.lockstep_wait.name().to_string(),
+        cpu_dma_latency_us,
+        warnings,
+        instance: rig.instance.clone(),
+        default: None,
+    }
 }
 
 /// `summary.trace.topics`: per topic, the sender's own count of messages
@@ -295,7 +306,8 @@ fn trace_topics(
     viewer_status: &viewer::process::Status,
 ) -> std::collections::BTreeMap<String, crate::summary::TopicTrace> {
     let mut sender_counts = std::collections::BTreeMap::<String, u64>::new();
-    for p in ["plant", "actuator", "controller"] {
+    for p in hil_core::tasks::names() {
+        // An unreadable status file is already a warning ([`rt_block`]).
         if let Ok(Some(st)) = ProcessStatus::read(dir, p) {
             sender_counts.extend(st.sent);
         }

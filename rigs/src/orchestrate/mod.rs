@@ -32,9 +32,6 @@ pub use start::new_session_id;
 use crate::spec::RunSpec;
 use crate::summary::{Fault, Outcome, Summary};
 
-/// The binaries the rig spawns.
-pub const PROCESSES: [&str; 4] = ["plant-rt", "actuator-model", "controller-rt", "viewer"];
-
 /// Exit code of a process loop that stopped on its overrun policy.
 const OVERRUN_HALT: i32 = hil_bus::process::ExitCode::OverrunHalt as i32;
 const MODEL_FAILED: i32 = hil_bus::process::ExitCode::ModelFailed as i32;

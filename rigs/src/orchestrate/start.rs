@@ -42,7 +42,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         .map(hil_bus::rt::request_cpu_dma_latency);
     let spec_path = spec.write_run_json(dir)?;
     // Status files of an earlier run in the same folder must not be read as this run's.
-    for p in ["plant", "actuator", "controller"] {
+    for p in hil_core::tasks::names() {
         let _ = std::fs::remove_file(ProcessStatus::path(dir, p));
     }
     let session = new_session_id();
@@ -59,16 +59,12 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             spec_path.display().to_string(),
         ]
     };
-    let bus = Bus::open(&instance, "rig").map_err(|e| anyhow::anyhow!("{e}"))?;
-    let control_pub = bus
-        .publisher::<topic::RigControl>()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let timing_sub = bus
-        .subscriber::<topic::TimingReport>()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let progress_sub = bus
-        .subscriber::<topic::PlantState>()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let RigPorts {
+        bus,
+        control_pub,
+        timing_sub,
+        progress_sub,
+    } = open_ports(&instance)?;
     // Announce the session before anyone starts (start time 0 = not yet):
     // an external process learns it here (history 1).
     control_pub
@@ -78,13 +74,14 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     let connect_json = if ext.is_empty() {
         None
     } else {
-        let info = external::connect_info(
+        let tasks: Vec<_> = ext.iter().map(|r| r.task()).collect();
+        let info = hil_bus::connect::connect_info(
             &cfg,
             &instance,
             session,
             mode,
             &spec_path,
-            ext,
+            &tasks,
             opts.connect_timeout_s,
             controller_every_ticks * hil_core::run_file::tick_ns(spec.params.sim.tick_s),
         );
@@ -103,34 +100,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         )?),
     };
 
-    let viewer_args = vec![
-        "--instance".into(),
-        instance.clone(),
-        "--session".into(),
-        session.to_string(),
-        "--mode".into(),
-        mode.into(),
-        "--out".into(),
-        dir.join("trace.rrd").display().to_string(),
-        "--status".into(),
-        dir.join("viewer.json").display().to_string(),
-        "--controller-every-ticks".into(),
-        controller_every_ticks.to_string(),
-        "--recording-name".into(),
-        viewer::trace::recording_name(
-            &spec.scenario,
-            &spec.controller,
-            mode,
-            &crate::ui::timestamp(),
-        ),
-    ];
-    let mut viewer_args = viewer_args;
-    if let Some(url) = &opts.live {
-        viewer_args.extend(["--live".into(), url.clone()]);
-    }
-    if !viewer::trace::footer_for(spec.drive.duration_s) {
-        viewer_args.push("--no-footer".into());
-    }
+    let viewer_args = viewer_args(spec, dir, &instance, session, opts, controller_every_ticks);
     let mut procs: Vec<Proc> = Vec::new();
     for p in Process::SPAWNED {
         if external::spawns(p.binary(), ext) {
@@ -142,70 +112,15 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             procs.push(Proc::spawn(p, args, dir)?);
         }
     }
-    // The logger runs no loop of ours: its knobs (cpus, timer slack) are applied from here.
-    let viewer_obtained = procs
-        .iter()
-        .find(|p| p.process == Process::Viewer)
-        .and_then(|p| p.child.as_ref())
-        .map(|c| {
-            hil_bus::rt::apply_to_process(
-                c.id(),
-                &spec
-                    .timing
-                    .for_process(hil_bus::config::TimedProcess::Viewer)
-                    .knobs,
-            )
-        });
+    let viewer_obtained = apply_viewer_knobs(spec, &procs);
     let wall0 = Instant::now();
-
-    // Every port connected before the start: sensors (actuator, controller,
-    // viewer, ...), plant state (viewer, rig), control (all four).
-    // External processes (if any) must have their ports too, within --connect-timeout.
-    let sensor_subs = external::expected_sensor_subscribers(ext);
-    let ready_timeout = if ext.is_empty() {
-        Duration::from_secs(30)
-    } else {
-        Duration::from_secs_f64(opts.connect_timeout_s)
-    };
-    let ready = wait_until(ready_timeout, &mut procs, || {
-        let sensors = subscribers_of::<topic::PlantSensors>(&bus);
-        let state = subscribers_of::<topic::PlantState>(&bus);
-        let control = subscribers_of::<topic::RigControl>(&bus);
-        let actuator = subscribers_of::<topic::ActuatorState>(&bus);
-        let _ = control_pub.update_connections();
-        sensors >= sensor_subs
-            && state >= 2
-            && control >= 4
-            && actuator >= 2
-            && external::connected(&bus, ext)
-    });
-    if let Err(e) = ready {
-        for p in procs.iter_mut() {
-            p.signal(libc::SIGTERM);
-            p.finish(Duration::from_millis(500));
-        }
-        if let (Some(path), true) = (&connect_json, matches!(e, NotReady::Timeout(_))) {
-            return Err(external::not_connected_error(
-                ext,
-                opts.connect_timeout_s,
-                path,
-            ));
-        }
-        let logs: String = procs
-            .iter()
-            .map(|p| p.log_text())
-            .filter(|l| !l.trim().is_empty())
-            .collect::<Vec<_>>()
-            .join(" | ");
-        anyhow::bail!(
-            "the rig did not come up: {e}{}",
-            if logs.is_empty() {
-                String::new()
-            } else {
-                format!(": {}", plant_rt::params::one_line(&logs))
-            }
-        );
-    }
+    wait_ready(
+        &bus,
+        &control_pub,
+        &mut procs,
+        opts,
+        connect_json.as_deref(),
+    )?;
     let mut observer = observer;
     observer.mark_connected(&bus, wall0.elapsed());
     let start_mono_ns = now_ns() + START_LEAD_NS;
@@ -238,6 +153,140 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         rejected_reports: 0,
         control_failures: Vec::new(),
     })
+}
+
+/// The rig's node and ports: control out, timing reports and progress in.
+struct RigPorts {
+    bus: Bus,
+    control_pub: services::TopicPublisher<RigControl>,
+    timing_sub: services::TopicSubscriber<hil_core::msg::TimingReport>,
+    progress_sub: services::TopicSubscriber<hil_core::msg::PlantState>,
+}
+
+fn open_ports(instance: &str) -> anyhow::Result<RigPorts> {
+    let e = |e: services::BusError| anyhow::anyhow!("{e}");
+    let bus = Bus::open(instance, "rig").map_err(e)?;
+    Ok(RigPorts {
+        control_pub: bus.publisher::<topic::RigControl>().map_err(e)?,
+        timing_sub: bus.subscriber::<topic::TimingReport>().map_err(e)?,
+        progress_sub: bus.subscriber::<topic::PlantState>().map_err(e)?,
+        bus,
+    })
+}
+
+/// The logger runs no loop of ours: its knobs (cpus, timer slack) are
+/// applied from here, once it is spawned.
+fn apply_viewer_knobs(spec: &RunSpec, procs: &[Proc]) -> Option<hil_bus::rt::RtObtained> {
+    let viewer = procs
+        .iter()
+        .find(|p| p.process == Process::Viewer)
+        .and_then(|p| p.child.as_ref())?;
+    Some(hil_bus::rt::apply_to_process(
+        viewer.id(),
+        &spec
+            .timing
+            .for_process(hil_bus::config::TimedProcess::Viewer)
+            .knobs,
+    ))
+}
+
+/// The logger's command line.
+fn viewer_args(
+    spec: &RunSpec,
+    dir: &Path,
+    instance: &str,
+    session: u64,
+    opts: &RunOptions,
+    controller_every_ticks: u64,
+) -> Vec<String> {
+    let mode = opts.mode.name();
+    let mut args = vec![
+        "--instance".into(),
+        instance.to_string(),
+        "--session".into(),
+        session.to_string(),
+        "--mode".into(),
+        mode.into(),
+        "--out".into(),
+        dir.join("trace.rrd").display().to_string(),
+        "--status".into(),
+        dir.join("viewer.json").display().to_string(),
+        "--controller-every-ticks".into(),
+        controller_every_ticks.to_string(),
+        "--recording-name".into(),
+        viewer::trace::recording_name(
+            &spec.scenario,
+            &spec.controller,
+            mode,
+            &crate::ui::timestamp(),
+        ),
+    ];
+    if let Some(url) = &opts.live {
+        args.extend(["--live".into(), url.clone()]);
+    }
+    if !viewer::trace::footer_for(spec.drive.duration_s) {
+        args.push("--no-footer".into());
+    }
+    args
+}
+
+/// Every port connected before the start: sensors (actuator, controller,
+/// viewer, ...), plant state (viewer, rig), control (all four). External
+/// processes (if any) must have their ports too, within --connect-timeout.
+/// When they do not, every child is stopped and the error says why (for
+/// an external process, what it should have opened: `connect_json`).
+fn wait_ready(
+    bus: &Bus,
+    control_pub: &services::TopicPublisher<RigControl>,
+    procs: &mut [Proc],
+    opts: &RunOptions,
+    connect_json: Option<&Path>,
+) -> anyhow::Result<()> {
+    let ext = &opts.external;
+    let sensor_subs = external::expected_sensor_subscribers(ext);
+    let ready_timeout = if ext.is_empty() {
+        Duration::from_secs(30)
+    } else {
+        Duration::from_secs_f64(opts.connect_timeout_s)
+    };
+    let ready = wait_until(ready_timeout, procs, || {
+        let sensors = subscribers_of::<topic::PlantSensors>(bus);
+        let state = subscribers_of::<topic::PlantState>(bus);
+        let control = subscribers_of::<topic::RigControl>(bus);
+        let actuator = subscribers_of::<topic::ActuatorState>(bus);
+        let _ = control_pub.update_connections();
+        sensors >= sensor_subs
+            && state >= 2
+            && control >= 4
+            && actuator >= 2
+            && external::connected(bus, ext)
+    });
+    let Err(e) = ready else { return Ok(()) };
+    for p in procs.iter_mut() {
+        p.signal(libc::SIGTERM);
+        p.finish(Duration::from_millis(500));
+    }
+    if let (Some(path), true) = (connect_json, matches!(e, NotReady::Timeout(_))) {
+        return Err(external::not_connected_error(
+            ext,
+            opts.connect_timeout_s,
+            path,
+        ));
+    }
+    let logs: String = procs
+        .iter()
+        .map(|p| p.log_text())
+        .filter(|l| !l.trim().is_empty())
+        .collect::<Vec<_>>()
+        .join(" | ");
+    anyhow::bail!(
+        "the rig did not come up: {e}{}",
+        if logs.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", plant_rt::params::one_line(&logs))
+        }
+    );
 }
 
 /// A fresh session id: odd, never 0, different for every run and process.

@@ -36,158 +36,221 @@ pub(super) fn watch(
             &format!("{} {}", spec.scenario, rig.mode.name()),
         )
     };
-    let mut faults: Vec<Fault> = Vec::new();
-    let mut outcome = Outcome::Completed;
-    // Faults of processes that exited 0 before the plant finished (index).
-    let mut clean_exits: Vec<usize> = Vec::new();
-    let mut sim_tick = 0u64;
-    let mut killed_at: Option<Instant> = None;
-    let mut plant_done_at: Option<Instant> = None;
-    let mut interrupted = false;
-    let fault = |t_s: f64, process: Process, kind: FaultKind, detail: String| Fault {
-        t_s,
-        process,
-        kind,
-        detail,
+    let mut w = Watch {
+        faults: Vec::new(),
+        outcome: Outcome::Completed,
+        clean_exits: Vec::new(),
+        sim_tick: 0,
+        killed_at: None,
+        plant_done_at: None,
+        interrupted: false,
+        total_ticks,
     };
     loop {
         std::thread::sleep(Duration::from_millis(10));
         let _ = rig.control_pub.update_connections();
-        drain_progress(&rig.progress_sub, rig.session, &mut sim_tick);
+        drain_progress(&rig.progress_sub, rig.session, &mut w.sim_tick);
         drain_reports(
             &rig.timing_sub,
             rig.session,
             &mut rig.reports,
             &mut rig.rejected_reports,
         );
-        pb.set_position(sim_tick.min(total_ticks));
-        let t_s = sim_tick as f64 * spec.params.sim.tick_s;
+        pb.set_position(w.sim_tick.min(total_ticks));
+        let t_s = w.sim_tick as f64 * spec.params.sim.tick_s;
         pb.set_message(crate::ui::run_progress(t_s, spec.drive.duration_s));
         for (process, kind, detail) in rig.observer.poll() {
-            faults.push(fault(t_s, process, kind, detail));
+            w.fault(t_s, process, kind, detail);
         }
         if hil_bus::shutdown::requested() {
-            interrupted = true;
-            outcome = Outcome::Interrupted;
+            w.interrupted = true;
+            w.outcome = Outcome::Interrupted;
             break;
         }
-        // Fault injection: SIGKILL a process at a simulated time.
-        if let Some(kill) = &opts.kill {
-            if killed_at.is_none() && t_s >= kill.at_s {
-                if let Some(p) = rig.procs.iter().find(|p| p.process == kill.process) {
-                    p.signal(libc::SIGKILL);
-                    killed_at = Some(Instant::now());
-                    faults.push(fault(
-                        t_s,
-                        p.process,
-                        FaultKind::Killed,
-                        "SIGKILL injected by --kill".into(),
-                    ));
-                }
+        w.inject(rig, opts, t_s)?;
+        if let Some(st) = w.poll_children(rig, opts, t_s) {
+            w.plant_exited(st, dir, t_s);
+            break;
+        }
+        if w.outcome != Outcome::Completed || w.loop_halted(rig, dir, t_s) {
+            break;
+        }
+    }
+    pb.finish_and_clear();
+    Ok(w.finish(rig.wall0))
+}
+
+/// What [`watch`] has seen so far.
+struct Watch {
+    faults: Vec<Fault>,
+    outcome: Outcome,
+    /// Faults of processes that exited 0 before the plant finished (index).
+    clean_exits: Vec<usize>,
+    sim_tick: u64,
+    killed_at: Option<Instant>,
+    plant_done_at: Option<Instant>,
+    interrupted: bool,
+    total_ticks: u64,
+}
+
+impl Watch {
+    fn fault(&mut self, t_s: f64, process: Process, kind: FaultKind, detail: String) {
+        self.faults.push(Fault {
+            t_s,
+            process,
+            kind,
+            detail,
+        });
+    }
+
+    /// Fault injection: SIGKILL a process at a simulated time, restart it
+    /// `--restart-after` later.
+    fn inject(&mut self, rig: &mut Rig, opts: &RunOptions, t_s: f64) -> anyhow::Result<()> {
+        let Some(kill) = &opts.kill else {
+            return Ok(());
+        };
+        if self.killed_at.is_none() && t_s >= kill.at_s {
+            if let Some(p) = rig.procs.iter().find(|p| p.process == kill.process) {
+                p.signal(libc::SIGKILL);
+                self.killed_at = Some(Instant::now());
+                let process = p.process;
+                self.fault(
+                    t_s,
+                    process,
+                    FaultKind::Killed,
+                    "SIGKILL injected by --kill".into(),
+                );
             }
-            if let (Some(k), Some(after)) = (killed_at, opts.restart_after_s) {
-                if let Some(p) = rig.procs.iter_mut().find(|p| p.process == kill.process) {
-                    if !p.running() && p.exit.is_some() && k.elapsed().as_secs_f64() >= after {
-                        p.start()?;
-                        faults.push(fault(t_s, p.process, FaultKind::Restarted, String::new()));
-                        killed_at = Some(Instant::now() + Duration::from_secs(1_000_000));
-                    }
+        }
+        if let (Some(k), Some(after)) = (self.killed_at, opts.restart_after_s) {
+            if let Some(p) = rig.procs.iter_mut().find(|p| p.process == kill.process) {
+                if !p.running() && p.exit.is_some() && k.elapsed().as_secs_f64() >= after {
+                    p.start()?;
+                    let process = p.process;
+                    self.fault(t_s, process, FaultKind::Restarted, String::new());
+                    self.killed_at = Some(Instant::now() + Duration::from_secs(1_000_000));
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Every child that exited since the last poll: a death is a fault (and
+    /// ends the run with `--on-death halt`); the plant's exit is returned.
+    fn poll_children(
+        &mut self,
+        rig: &mut Rig,
+        opts: &RunOptions,
+        t_s: f64,
+    ) -> Option<std::process::ExitStatus> {
         let mut plant_exit = None;
-        for p in rig.procs.iter_mut() {
-            let Some(st) = p.poll() else { continue };
-            if p.process == Process::Plant {
+        for i in 0..rig.procs.len() {
+            let Some(st) = rig.procs[i].poll() else {
+                continue;
+            };
+            let process = rig.procs[i].process;
+            if process == Process::Plant {
                 plant_exit = Some(st);
                 continue;
             }
             if st.code() == Some(0)
-                && plant_finished(&rig.progress_sub, rig.session, &mut sim_tick, total_ticks)
+                && plant_finished(
+                    &rig.progress_sub,
+                    rig.session,
+                    &mut self.sim_tick,
+                    self.total_ticks,
+                )
             {
                 // Lockstep: the actuator and the controller exit 0 when
                 // the plant signals the end after its last tick. That is
                 // the end of the run, not a death.
                 continue;
             }
-            let injected = opts.kill.is_some_and(|k| k.process == p.process)
-                && faults
+            let injected = opts.kill.is_some_and(|k| k.process == process)
+                && self
+                    .faults
                     .iter()
-                    .any(|f| f.kind == FaultKind::Killed && f.process == p.process)
+                    .any(|f| f.kind == FaultKind::Killed && f.process == process)
                 && st.signal() == Some(9);
             if st.code() == Some(0) {
-                clean_exits.push(faults.len());
+                self.clean_exits.push(self.faults.len());
             }
-            faults.push(fault(t_s, p.process, FaultKind::Died, describe(&st)));
+            self.fault(t_s, process, FaultKind::Died, describe(&st));
             if !injected && opts.on_death == OnDeath::Halt {
-                outcome = Outcome::Failed;
+                self.outcome = Outcome::Failed;
             }
         }
-        if let Some(st) = plant_exit {
-            plant_done_at = Some(Instant::now());
-            match st.code() {
-                Some(0) => {}
-                Some(OVERRUN_HALT) => {
-                    outcome = Outcome::Halted;
-                    faults.push(fault(
-                        t_s,
-                        Process::Plant,
-                        FaultKind::OverrunHalt,
-                        halt_detail(dir, Process::Plant),
-                    ));
-                }
-                Some(MODEL_FAILED) => {
-                    outcome = Outcome::Failed;
-                    faults.push(fault(
-                        t_s,
-                        Process::Plant,
-                        FaultKind::ModelFailed,
-                        status_detail(dir, Process::Plant, "the plant's model could not step"),
-                    ));
-                }
-                _ => {
-                    outcome = Outcome::Failed;
-                    faults.push(fault(t_s, Process::Plant, FaultKind::Died, describe(&st)));
-                }
+        plant_exit
+    }
+
+    /// The plant ended the run: how.
+    fn plant_exited(&mut self, st: std::process::ExitStatus, dir: &Path, t_s: f64) {
+        self.plant_done_at = Some(Instant::now());
+        match st.code() {
+            Some(0) => {}
+            Some(OVERRUN_HALT) => {
+                self.outcome = Outcome::Halted;
+                self.fault(
+                    t_s,
+                    Process::Plant,
+                    FaultKind::OverrunHalt,
+                    halt_detail(dir, Process::Plant),
+                );
             }
-            break;
+            Some(MODEL_FAILED) => {
+                self.outcome = Outcome::Failed;
+                self.fault(
+                    t_s,
+                    Process::Plant,
+                    FaultKind::ModelFailed,
+                    status_detail(dir, Process::Plant, "the plant's model could not step"),
+                );
+            }
+            _ => {
+                self.outcome = Outcome::Failed;
+                self.fault(t_s, Process::Plant, FaultKind::Died, describe(&st));
+            }
         }
-        if outcome != Outcome::Completed {
-            break;
-        }
-        // An actuator or controller halting on overrun ends the run too.
-        if let Some(p) = rig
+    }
+
+    /// An actuator or controller halting on overrun ends the run too.
+    fn loop_halted(&mut self, rig: &Rig, dir: &Path, t_s: f64) -> bool {
+        let Some(p) = rig
             .procs
             .iter()
             .find(|p| p.exit.and_then(|e| e.code()) == Some(OVERRUN_HALT))
-        {
-            outcome = Outcome::Halted;
-            faults.push(fault(
-                t_s,
-                p.process,
-                FaultKind::OverrunHalt,
-                halt_detail(dir, p.process),
-            ));
-            break;
+        else {
+            return false;
+        };
+        self.outcome = Outcome::Halted;
+        self.fault(
+            t_s,
+            p.process,
+            FaultKind::OverrunHalt,
+            halt_detail(dir, p.process),
+        );
+        true
+    }
+
+    fn finish(mut self, wall0: Instant) -> Watched {
+        if self.faults.iter().any(|f| f.kind == FaultKind::ModelFailed) {
+            // The plant ended the run at its model's failure; in lockstep its
+            // peers then end with it (exit 0): that is no death of theirs.
+            let mut i = 0;
+            let clean = &self.clean_exits;
+            self.faults.retain(|_| {
+                i += 1;
+                !clean.contains(&(i - 1))
+            });
+        }
+        Watched {
+            outcome: self.outcome,
+            faults: self.faults,
+            interrupted: self.interrupted,
+            sim_tick: self.sim_tick,
+            loop_wall_s: self.plant_done_at.map(|t| (t - wall0).as_secs_f64()),
         }
     }
-    pb.finish_and_clear();
-    if faults.iter().any(|f| f.kind == FaultKind::ModelFailed) {
-        // The plant ended the run at its model's failure; in lockstep its
-        // peers then end with it (exit 0): that is no death of theirs.
-        let mut i = 0;
-        faults.retain(|_| {
-            i += 1;
-            !clean_exits.contains(&(i - 1))
-        });
-    }
-    Ok(Watched {
-        outcome,
-        faults,
-        interrupted,
-        sim_tick,
-        loop_wall_s: plant_done_at.map(|t| (t - rig.wall0).as_secs_f64()),
-    })
 }
 
 /// Stops the loops, collects their final timing reports, then stops the

@@ -106,7 +106,6 @@ fn note(p: &Paper, t: &Table4Runs, c: &Claim) -> Option<(&'static str, String)> 
     let why = |text: String| Some(("why (measured)", text));
     let m = |n: &str| t.metrics(n);
     let cl = c.claim.as_str();
-    let pulse = p.pulse.iter().find(|w| w.ecu == t.ecu);
     if cl.contains("damps the shuffle") {
         return failed.then(|| {
             (
@@ -119,35 +118,7 @@ fn note(p: &Paper, t: &Table4Runs, c: &Claim) -> Option<(&'static str, String)> 
         });
     }
     if cl.contains("(by settling)") {
-        let none = m("none").and_then(|x| x.settling_time_s)?;
-        let controllers = ["rule-based", "pulse", "linear"];
-        let beats_all = controllers.iter().all(|n| {
-            m(n).and_then(|x| x.settling_time_s)
-                .is_none_or(|s| s > none)
-        });
-        if !failed && !beats_all {
-            return None;
-        }
-        let rows: Vec<String> = controllers
-            .iter()
-            .filter_map(|n| {
-                m(n).map(|x| {
-                    format!(
-                        "{n} settles {} s, locks up {} s",
-                        f(x.settling_time_s, 2),
-                        f(x.lockup_time_s, 2)
-                    )
-                })
-            })
-            .collect();
-        return Some((
-            if failed { "why (measured)" } else { "but (measured)" },
-            format!(
-                "`none` settles sooner ({none:.2} s) than every controller{}; settling (the last exit from ±5 % of the step) mostly times the clutch's lock-up, which the ECU's ending sets, not the damping: {}. The residual RMS above is the metric that says how much oscillation is left",
-                if beats_all { "" } else { " but one" },
-                rows.join("; ")
-            ),
-        ));
+        return settling_note(t, failed);
     }
     if cl.contains("(by first peak-to-peak)") && failed {
         return why(format!(
@@ -167,154 +138,214 @@ fn note(p: &Paper, t: &Table4Runs, c: &Claim) -> Option<(&'static str, String)> 
         ));
     }
     if cl.starts_with("Table 4 'Clutch wear'") && failed {
-        let share: Vec<String> = p
-            .additions
-            .iter()
-            .map(|a| match t.ecu {
-                EcuChoice::Rig => format!(
-                    "{} {:.0} J, {:.0} % of it in the hand-back",
-                    a.controller,
-                    a.rig_j,
-                    100.0 * a.handback_j / a.rig_j.max(1e-9),
-                ),
-                EcuChoice::Paper => format!(
-                    "{} {:.0} J, slipping {} rad/s at the end",
-                    a.controller,
-                    a.paper_j,
-                    f(a.paper_final_slip_rad_s, 1)
-                ),
-            })
-            .collect();
-        let sliding = pulse.map_or(String::new(), |w| {
-            format!(
-                "; eq. 36 on μ_stick = {:.2} asks for the force at which the clutch *breaks away*, but a sliding clutch passes μ(ω)/μ_stick = {:.3} of it (pulse, end of the active phase), so rule-based and pulse, which sit at or below that force, keep slipping",
-                w.mu_stick, w.mu_ratio_end
-            )
-        });
-        return why(format!(
-            "{}{sliding}. On this ECU the wear column reproduces in: {}; both columns at once in: {}",
-            share.join(", "),
-            cells(p, t.ecu, &|r| r.wear_holds),
-            cells(p, t.ecu, &|r| r.wear_holds && r.performance_holds)
-        ));
+        return wear_note(p, t);
     }
     if cl.contains("pulse has the least") && failed {
-        let w = pulse?;
-        let slip_mu = p
-            .mu_k
-            .iter()
-            .find(|r| r.ecu == t.ecu && r.mu == "slip")
-            .and_then(|r| r.get("pulse"))
-            .map_or("–".into(), |m| format!("{:.0}", m.clutch_work_j));
-        return why(format!(
-            "not the pulsing: with N′ = 0 pulse still does {:.0} J (as written {:.0} J). N_ave comes from eq. 36 with μ_stick = {:.2}, but the sliding clutch passes μ(ω)/μ_stick = {:.3} of the torque it must carry (at the end of the active phase), so the slip grows from {:.1} rad/s {} s after the activation to {:.1} rad/s at its end and {}; with eq. 36 on μ_slip (Table 2) pulse does {slip_mu} J on this ECU (μ × K study)",
-            w.no_pulse_j,
-            w.pulse_j,
-            w.mu_stick,
-            w.mu_ratio_end,
-            w.slip_early_rad_s,
-            super::studies::PULSE_EARLY_S,
-            w.slip_end_rad_s,
-            match (t.ecu, w.lockup_s) {
-                (_, None) => "never closes: the clutch slips to the end of the run".to_string(),
-                (EcuChoice::Rig, Some(l)) => format!("closes only in the hand-back (lock-up {l:.2} s after the event)"),
-                (EcuChoice::Paper, Some(l)) => format!("closes {l:.2} s after the event"),
-            }
-        ));
+        return pulse_note(p, t);
     }
     if cl.contains("larger K") {
-        let rhos: Vec<String> = p
-            .speeds
-            .iter()
-            .filter(|r| r.ecu == t.ecu)
-            .map(|r| {
-                format!(
-                    "{} m/s: ρ(K, shunt) {:.2}, ρ(K, slip) {:.2}, ρ(K, first peak) {:.2}",
-                    speed(r.speed_mps, r.started_mps),
-                    r.rho.shunt,
-                    r.rho.slip,
-                    r.rho.first_peak
-                )
-            })
-            .collect();
-        return Some((
-            if failed {
-                "why (measured)"
-            } else {
-                "but (measured)"
-            },
-            format!(
-                "the trend depends on the initial speed, which the paper does not give: {}",
-                rhos.join("; ")
-            ),
-        ));
+        return speed_note(p, t, failed);
     }
     if cl.contains("about halves") && failed {
-        let sim = &p.simplified;
-        let rates = sim
-            .iter()
-            .map(|r| {
-                format!(
-                    "{} K = {:.0}: {:.1e}",
-                    r.kind.name(),
-                    r.gain,
-                    r.slip_rate_rad_s2
-                )
-            })
-            .collect::<Vec<_>>()
-            .join(", ");
-        let pair = sim
-            .iter()
-            .find(|r| r.kind == ControllerKind::Linear && r.gain == 600.0)
-            .zip(sim.iter().find(|r| r.kind == ControllerKind::GainScheduled));
-        let same = pair.map_or(String::new(), |(l, g)| {
-            format!(
-                "; K = 600 and eq. 51 leave the same slip ({:.2} / {:.2} rad/s) and do the same work ({:.0} / {:.0} J)",
-                l.final_slip_rad_s, g.final_slip_rad_s, l.clutch_work_j, g.clutch_work_j
-            )
-        });
-        let lockup = m("gain-scheduled").and_then(|x| x.lockup_time_s);
-        let k_at = lockup.map(|l| 600.0 + 600.0 * (l - 0.3).max(0.0));
-        let readings: Vec<String> = p
-            .schedule
-            .iter()
-            .map(|r| {
-                format!(
-                    "{} {:.0} J ({} stick↔slip/s)",
-                    r.reading,
-                    r.metrics.clutch_work_j,
-                    f(r.metrics.stick_slip_per_s, 1)
-                )
-            })
-            .collect();
-        let onsets: Vec<String> = p
-            .stability
-            .iter()
-            .map(|st| {
-                format!(
-                    "μ_{} {}",
-                    st.mu,
-                    st.chatter_onset()
-                        .map_or("none swept".into(), |k| format!("K = {k:.0}"))
-                )
-            })
-            .collect();
-        return why(format!(
-            "once a = a_d the slip rate is ṡ = (T_f − T_c*)/I_f − n·a_d (eqs. 6, 41, 44): no K in it. On the simplified model under the I-type law (unit-tested) it is {rates} rad/s² (closed form {:.1e}){same}: eq. 51 raises K after the transient, when there is nothing left for it to act on. {}Readings of eq. 51 that raise K sooner (paper's ECU): {}; the sampled loop gain K·n·T/I_c passes 2 at K = {} (eq. 50's \"stable for any K\" holds in continuous time only) and the measured chatter starts at {}. The paper's \"halves\" compares fig. 19c with fig. 22d, which its own caption calls the clamp-force panel (22c is the wear)",
-            sim.first().map_or(f64::NAN, |r| r.closed_form_rad_s2),
-            lockup.map_or(String::new(), |l| format!(
-                "Here the clutch locks up {l:.2} s after the event, where eq. 51 (t from the activation) has only reached K = {}. ",
-                f(k_at, 0)
-            )),
-            readings.join("; "),
-            p.stability.first().map_or("–".into(), |s| format!("{:.0}", s.bound_k())),
-            onsets.join(", ")
-        ));
+        return halves_note(p, t);
     }
     if cl.contains("stable for any K") && failed {
         return why("the ECU is sampled and the clutch switches between stick and slip: the chatter table below".into());
     }
     None
+}
+
+/// The `(by settling)` claim: why `none` settles sooner.
+fn settling_note(t: &Table4Runs, failed: bool) -> Option<(&'static str, String)> {
+    let m = |n: &str| t.metrics(n);
+    let none = m("none").and_then(|x| x.settling_time_s)?;
+    let controllers = ["rule-based", "pulse", "linear"];
+    let beats_all = controllers.iter().all(|n| {
+        m(n).and_then(|x| x.settling_time_s)
+            .is_none_or(|s| s > none)
+    });
+    if !failed && !beats_all {
+        return None;
+    }
+    let rows: Vec<String> = controllers
+        .iter()
+        .filter_map(|n| {
+            m(n).map(|x| {
+                format!(
+                    "{n} settles {} s, locks up {} s",
+                    f(x.settling_time_s, 2),
+                    f(x.lockup_time_s, 2)
+                )
+            })
+        })
+        .collect();
+    Some((
+        if failed { "why (measured)" } else { "but (measured)" },
+        format!(
+            "`none` settles sooner ({none:.2} s) than every controller{}; settling (the last exit from ±5 % of the step) mostly times the clutch's lock-up, which the ECU's ending sets, not the damping: {}. The residual RMS above is the metric that says how much oscillation is left",
+            if beats_all { "" } else { " but one" },
+            rows.join("; ")
+        ),
+    ))
+}
+
+/// Table 4's wear column: where the work goes.
+fn wear_note(p: &Paper, t: &Table4Runs) -> Option<(&'static str, String)> {
+    let why = |text: String| Some(("why (measured)", text));
+    let pulse = p.pulse.iter().find(|w| w.ecu == t.ecu);
+    let share: Vec<String> = p
+        .additions
+        .iter()
+        .map(|a| match t.ecu {
+            EcuChoice::Rig => format!(
+                "{} {:.0} J, {:.0} % of it in the hand-back",
+                a.controller,
+                a.rig_j,
+                100.0 * a.handback_j / a.rig_j.max(1e-9),
+            ),
+            EcuChoice::Paper => format!(
+                "{} {:.0} J, slipping {} rad/s at the end",
+                a.controller,
+                a.paper_j,
+                f(a.paper_final_slip_rad_s, 1)
+            ),
+        })
+        .collect();
+    let sliding = pulse.map_or(String::new(), |w| {
+        format!(
+            "; eq. 36 on μ_stick = {:.2} asks for the force at which the clutch *breaks away*, but a sliding clutch passes μ(ω)/μ_stick = {:.3} of it (pulse, end of the active phase), so rule-based and pulse, which sit at or below that force, keep slipping",
+            w.mu_stick, w.mu_ratio_end
+        )
+    });
+    why(format!(
+        "{}{sliding}. On this ECU the wear column reproduces in: {}; both columns at once in: {}",
+        share.join(", "),
+        cells(p, t.ecu, &|r| r.wear_holds),
+        cells(p, t.ecu, &|r| r.wear_holds && r.performance_holds)
+    ))
+}
+
+/// "pulse has the least": what the pulsing does not change.
+fn pulse_note(p: &Paper, t: &Table4Runs) -> Option<(&'static str, String)> {
+    let why = |text: String| Some(("why (measured)", text));
+    let pulse = p.pulse.iter().find(|w| w.ecu == t.ecu);
+    let w = pulse?;
+    let slip_mu = p
+        .mu_k
+        .iter()
+        .find(|r| r.ecu == t.ecu && r.mu == "slip")
+        .and_then(|r| r.get("pulse"))
+        .map_or("–".into(), |m| format!("{:.0}", m.clutch_work_j));
+    why(format!(
+        "not the pulsing: with N′ = 0 pulse still does {:.0} J (as written {:.0} J). N_ave comes from eq. 36 with μ_stick = {:.2}, but the sliding clutch passes μ(ω)/μ_stick = {:.3} of the torque it must carry (at the end of the active phase), so the slip grows from {:.1} rad/s {} s after the activation to {:.1} rad/s at its end and {}; with eq. 36 on μ_slip (Table 2) pulse does {slip_mu} J on this ECU (μ × K study)",
+        w.no_pulse_j,
+        w.pulse_j,
+        w.mu_stick,
+        w.mu_ratio_end,
+        w.slip_early_rad_s,
+        super::studies::PULSE_EARLY_S,
+        w.slip_end_rad_s,
+        match (t.ecu, w.lockup_s) {
+            (_, None) => "never closes: the clutch slips to the end of the run".to_string(),
+            (EcuChoice::Rig, Some(l)) => format!("closes only in the hand-back (lock-up {l:.2} s after the event)"),
+            (EcuChoice::Paper, Some(l)) => format!("closes {l:.2} s after the event"),
+        }
+    ))
+}
+
+/// "larger K": the trend against the initial speed.
+fn speed_note(p: &Paper, t: &Table4Runs, failed: bool) -> Option<(&'static str, String)> {
+    let rhos: Vec<String> = p
+        .speeds
+        .iter()
+        .filter(|r| r.ecu == t.ecu)
+        .map(|r| {
+            format!(
+                "{} m/s: ρ(K, shunt) {:.2}, ρ(K, slip) {:.2}, ρ(K, first peak) {:.2}",
+                speed(r.speed_mps, r.started_mps),
+                r.rho.shunt,
+                r.rho.slip,
+                r.rho.first_peak
+            )
+        })
+        .collect();
+    Some((
+        if failed {
+            "why (measured)"
+        } else {
+            "but (measured)"
+        },
+        format!(
+            "the trend depends on the initial speed, which the paper does not give: {}",
+            rhos.join("; ")
+        ),
+    ))
+}
+
+/// "about halves": why eq. 51 changes little.
+fn halves_note(p: &Paper, t: &Table4Runs) -> Option<(&'static str, String)> {
+    let why = |text: String| Some(("why (measured)", text));
+    let m = |n: &str| t.metrics(n);
+    let sim = &p.simplified;
+    let rates = sim
+        .iter()
+        .map(|r| {
+            format!(
+                "{} K = {:.0}: {:.1e}",
+                r.kind.name(),
+                r.gain,
+                r.slip_rate_rad_s2
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    let pair = sim
+        .iter()
+        .find(|r| r.kind == ControllerKind::Linear && r.gain == 600.0)
+        .zip(sim.iter().find(|r| r.kind == ControllerKind::GainScheduled));
+    let same = pair.map_or(String::new(), |(l, g)| {
+        format!(
+            "; K = 600 and eq. 51 leave the same slip ({:.2} / {:.2} rad/s) and do the same work ({:.0} / {:.0} J)",
+            l.final_slip_rad_s, g.final_slip_rad_s, l.clutch_work_j, g.clutch_work_j
+        )
+    });
+    let lockup = m("gain-scheduled").and_then(|x| x.lockup_time_s);
+    let k_at = lockup.map(|l| 600.0 + 600.0 * (l - 0.3).max(0.0));
+    let readings: Vec<String> = p
+        .schedule
+        .iter()
+        .map(|r| {
+            format!(
+                "{} {:.0} J ({} stick↔slip/s)",
+                r.reading,
+                r.metrics.clutch_work_j,
+                f(r.metrics.stick_slip_per_s, 1)
+            )
+        })
+        .collect();
+    let onsets: Vec<String> = p
+        .stability
+        .iter()
+        .map(|st| {
+            format!(
+                "μ_{} {}",
+                st.mu,
+                st.chatter_onset()
+                    .map_or("none swept".into(), |k| format!("K = {k:.0}"))
+            )
+        })
+        .collect();
+    why(format!(
+        "once a = a_d the slip rate is ṡ = (T_f − T_c*)/I_f − n·a_d (eqs. 6, 41, 44): no K in it. On the simplified model under the I-type law (unit-tested) it is {rates} rad/s² (closed form {:.1e}){same}: eq. 51 raises K after the transient, when there is nothing left for it to act on. {}Readings of eq. 51 that raise K sooner (paper's ECU): {}; the sampled loop gain K·n·T/I_c passes 2 at K = {} (eq. 50's \"stable for any K\" holds in continuous time only) and the measured chatter starts at {}. The paper's \"halves\" compares fig. 19c with fig. 22d, which its own caption calls the clamp-force panel (22c is the wear)",
+        sim.first().map_or(f64::NAN, |r| r.closed_form_rad_s2),
+        lockup.map_or(String::new(), |l| format!(
+            "Here the clutch locks up {l:.2} s after the event, where eq. 51 (t from the activation) has only reached K = {}. ",
+            f(k_at, 0)
+        )),
+        readings.join("; "),
+        p.stability.first().map_or("–".into(), |s| format!("{:.0}", s.bound_k())),
+        onsets.join(", ")
+    ))
 }
 
 /// Every claim, both ECUs, with the measured reason where it fails.

@@ -15,26 +15,20 @@ pub mod studies;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::Args;
-
 use crate::spec::Mode;
 use crate::trace::RunTrace;
 use studies::{Base, EcuChoice, Table4Runs};
 
-#[derive(Args, Debug, Clone)]
-pub struct PaperArgs {
-    /// Output folder (default: runs/paper-<scenario>-<UTC time>/).
-    #[arg(long)]
+/// What `rig paper` was asked (the command line's flags, `cli/paper.rs`).
+#[derive(Debug, Clone)]
+pub struct PaperRequest {
+    /// Output folder (`None`: runs/paper-<scenario>-<UTC time>/).
     pub out: Option<PathBuf>,
-    /// Mode of the Table 4 runs: inprocess (default), lockstep or realtime
-    /// (then also in-process, and the differences are shown).
-    #[arg(long, value_parser = crate::cli::mode_arg(), default_value = "inprocess")]
+    /// Mode of the Table 4 runs (not inprocess: also in process, and the
+    /// differences are shown).
     pub mode: Mode,
-    /// Scenario (default: the paper's tip-in).
-    #[arg(long, default_value = "tip-in")]
     pub scenario: String,
-    /// Override a parameter of every run: KEY=VALUE (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    /// KEY=VALUE overrides of every run.
     pub sets: Vec<String>,
 }
 
@@ -79,7 +73,7 @@ fn table4(
         EcuChoice::Paper => "runs-paper-ecu",
         EcuChoice::Rig => "runs-rig-ecu",
     });
-    let results = crate::cli::run_many(&specs, mode, &sub)?;
+    let results = crate::pipeline::run_many(&specs, mode, &sub)?;
     let rows: Vec<(String, RunTrace, crate::metrics::Analysis)> = names
         .into_iter()
         .zip(results)
@@ -122,7 +116,7 @@ pub fn measure(base: &Base, mode: Mode, dir: &std::path::Path) -> anyhow::Result
             )
         })
         .collect::<Result<_, _>>()?;
-    let k_runs = crate::cli::run_many(&k_specs, Mode::Inprocess, dir)?;
+    let k_runs = crate::pipeline::run_many(&k_specs, Mode::Inprocess, dir)?;
     let stability: Vec<studies::Stability> = ["stick", "slip"]
         .into_iter()
         .map(|mu| studies::stability(base, EcuChoice::Paper, mu))
@@ -249,7 +243,8 @@ fn figures(p: &mut Paper, dir: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn cmd(a: PaperArgs) -> anyhow::Result<ExitCode> {
+/// `rig paper`.
+pub fn cmd(a: PaperRequest) -> anyhow::Result<ExitCode> {
     let base = Base {
         scenario: a.scenario.clone(),
         sets: a.sets.clone(),
@@ -258,7 +253,7 @@ pub fn cmd(a: PaperArgs) -> anyhow::Result<ExitCode> {
     for ecu in EcuChoice::BOTH {
         base.spec("linear", ecu, &[])?;
     }
-    let dir = crate::cli::out_dir(&a.out, &format!("paper-{}", a.scenario))?;
+    let dir = crate::pipeline::out_dir(&a.out, &format!("paper-{}", a.scenario))?;
     let started = std::time::Instant::now();
     let mut p = measure(&base, a.mode, &dir)?;
     figures(&mut p, &dir)?;

@@ -25,8 +25,6 @@
 //! producer tick and seq, neither a restart nor a message the receiver never
 //! saw changes what the others looked like: noise replays exactly too.
 
-use hil_core::topology::Topology;
-
 use super::error::{bad, BadRecording};
 use super::published::Published;
 use super::recorded::in_send_order;
@@ -64,8 +62,7 @@ pub fn replay(spec: &RunSpec, rec: &RunTrace, exact_spec: bool) -> Result<Replay
     };
     let session = first.header.session_id;
     // Replay reads the links' receivers, topics and faults, not their lags.
-    let period = spec.ecu_period_ticks(spec.params.sim.tick_s).map_err(bad)?;
-    let topology = Topology::standard(period);
+    let topology = spec.topology(spec.params.sim.tick_s).map_err(bad)?;
     let mut untimed = spec.clone();
     untimed.links = spec.links.untimed();
     let run = Run {

@@ -115,7 +115,7 @@ impl<'a, R: ReplayedTask> TaskReplay<'a, R> {
     fn new(task: R, run: &'a Run<'a>, not_exact: &mut Vec<String>) -> Result<Self, BadRecording> {
         let steps = in_send_order(R::recorded(run.rec), |s| s.header());
         let lives = recorded::lives(R::STEPS, &steps, |s| s.header())?;
-        let name = R::TASK.kind().name();
+        let name = R::TASK.name();
         if !R::RESTARTS && lives.len() > 1 {
             return Err(bad(format!(
                 "{}: the {name} restarted; a {name} cannot be replayed across a restart",

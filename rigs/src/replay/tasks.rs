@@ -39,9 +39,7 @@ pub(super) trait ReplayedTask {
     fn consumed(link: LinkId) -> Option<ConsumedField<Self::Step>>;
     /// Its recorded outputs are fed back as they were (an external process).
     fn opaque(spec: &RunSpec) -> bool {
-        spec.external
-            .iter()
-            .any(|e| e.role == Self::TASK.kind().name())
+        spec.external.iter().any(|e| e.role == Self::TASK.name())
     }
     /// The tick a recorded step runs at: the one it recorded.
     fn tick(_system: &RunSystem, recorded: &Self::Step) -> u64 {
@@ -173,11 +171,8 @@ impl ControllerReplay {
         rec: &RunTrace,
         not_exact: &mut Vec<String>,
     ) -> Result<Self, BadRecording> {
-        let replaces_external = !Self::opaque(spec)
-            && spec
-                .external
-                .iter()
-                .any(|e| e.role == Self::TASK.kind().name());
+        let replaces_external =
+            !Self::opaque(spec) && spec.external.iter().any(|e| e.role == Self::TASK.name());
         if replaces_external {
             not_exact.push(format!(
                 "the recorded external controller is replaced by {}: what it would have done on the same sensor samples at the same times",

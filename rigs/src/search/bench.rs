@@ -15,7 +15,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use clap::{Args, Subcommand};
 use serde::{Deserialize, Serialize};
 
 use super::explore::{self, Budget};
@@ -27,51 +26,33 @@ use crate::suite::partition::Partition;
 /// Format tag of `bench.json`.
 pub const FORMAT: &str = "clutch-hil search bench 1";
 
-#[derive(Args, Debug, Clone)]
-#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
-pub struct BenchArgs {
-    #[command(subcommand)]
-    pub cmd: Option<BenchCmd>,
+/// What `rig search bench` was asked.
+#[derive(Debug, Clone)]
+pub struct BenchRequest {
     /// Folder of requirement files (e.g. rigs/falsification).
-    #[arg(required = true)]
-    pub dir: Option<PathBuf>,
+    pub dir: PathBuf,
     /// Seeds per requirement and strategy.
-    #[arg(long, default_value_t = 10)]
     pub runs: usize,
     /// Simulations per search (ARCH-COMP: 1500).
-    #[arg(long, default_value_t = 1500)]
     pub budget: usize,
     /// Strategies to compare.
-    #[arg(long, value_delimiter = ',', default_value = "random,guided,cmaes")]
     pub strategies: Vec<Strategy>,
     /// Only these requirements (file stems, e.g. CL3,CL4).
-    #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Threads per search (default: one per core).
-    #[arg(long, short = 'j')]
     pub jobs: Option<usize>,
     /// Run slice K of N of the (requirement, strategy, seed) runs.
-    #[arg(long, value_name = "K/N")]
     pub partition: Option<Partition>,
     /// Output folder for bench.json and bench.md (default: runs/search-bench-<UTC time>/).
-    #[arg(long)]
     pub out: Option<PathBuf>,
-    #[arg(long)]
     pub quiet: bool,
 }
 
-#[derive(Subcommand, Debug, Clone)]
-pub enum BenchCmd {
-    /// Join the bench.json of several partitions into one table.
-    Merge(MergeArgs),
-}
-
-#[derive(Args, Debug, Clone)]
-pub struct MergeArgs {
-    #[arg(required = true)]
+/// What `rig search bench merge` was asked.
+#[derive(Debug, Clone)]
+pub struct MergeRequest {
     pub reports: Vec<PathBuf>,
     /// Output folder for the joined bench.json and bench.md (default: .).
-    #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
@@ -138,11 +119,8 @@ pub struct BenchReport {
 }
 
 /// `rig search bench`.
-pub fn cmd(a: BenchArgs) -> anyhow::Result<ExitCode> {
-    if let Some(BenchCmd::Merge(m)) = a.cmd {
-        return merge(m);
-    }
-    let dir = a.dir.clone().expect("required by clap");
+pub fn cmd(a: BenchRequest) -> anyhow::Result<ExitCode> {
+    let dir = a.dir.clone();
     if a.runs == 0 || a.budget == 0 || a.jobs == Some(0) {
         return Err(bad("--runs, --budget and --jobs: at least 1"));
     }
@@ -160,7 +138,7 @@ pub fn cmd(a: BenchArgs) -> anyhow::Result<ExitCode> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let partition = a.partition.unwrap_or(Partition { k: 1, n: 1 });
-    let out = crate::cli::out_dir(&a.out, "search-bench")?;
+    let out = crate::pipeline::out_dir(&a.out, "search-bench")?;
     let _ = hil_bus::shutdown::install();
     let command = std::iter::once("rig".to_string())
         .chain(std::env::args().skip(1))
@@ -414,7 +392,7 @@ fn write(rep: &BenchReport, dir: &Path) -> anyhow::Result<()> {
 }
 
 /// `rig search bench merge`.
-fn merge(m: MergeArgs) -> anyhow::Result<ExitCode> {
+pub fn merge(m: MergeRequest) -> anyhow::Result<ExitCode> {
     let mut parts = Vec::new();
     for p in &m.reports {
         let text = std::fs::read_to_string(p)

@@ -68,7 +68,7 @@ impl Target {
             Err(e) => return failed(e.to_string()),
         };
         let (summary, signals) =
-            match crate::cli::run_inprocess(&spec).and_then(|(trace, analysis)| {
+            match crate::pipeline::run_inprocess(&spec).and_then(|(trace, analysis)| {
                 // `[[expect.signal]]` on the run's own signals, as `rig test` does.
                 let signals = if self.expect.signals.is_empty() {
                     vec![]

@@ -29,7 +29,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use clap::{Args, Subcommand};
 use serde_json::Value;
 
 use crate::error::bad;
@@ -45,66 +44,40 @@ use report::{Confirmation, SearchReport};
 /// Default budget when neither `--budget` nor `[search] budget` gives one.
 pub const DEFAULT_BUDGET: usize = 200;
 
-#[derive(Args, Debug, Clone)]
-#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
-pub struct SearchArgs {
-    #[command(subcommand)]
-    pub cmd: Option<SearchCmd>,
+/// What `rig search` was asked (the command line's flags, `cli/search_cmd.rs`).
+#[derive(Debug, Clone)]
+pub struct SearchRequest {
     /// Scenario file with an [expect] table (and optionally [search]).
-    #[arg(required = true)]
-    pub scenario: Option<String>,
-    #[arg(long)]
+    pub scenario: String,
     pub controller: Option<String>,
     /// Override a parameter of every candidate: KEY=VALUE (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Candidates to run (default: [search] budget, else 200).
-    #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
     /// Stop after this much wall time [s] (then not deterministic: how many ran depends on the machine).
-    #[arg(long, value_name = "S")]
     pub time: Option<f64>,
     /// Seed of the search (default: [search] seed, else 0).
-    #[arg(long)]
     pub seed: Option<u64>,
     /// How candidates are picked: cmaes (CMA-ES on the robustness margin),
     /// guided (sparse sampling, then mutation of the closest) or random
     /// (every knob uniform: the baseline).
-    #[arg(long, default_value_t = strategy::Strategy::default())]
     pub strategy: strategy::Strategy,
     /// Threads (default: one per core).
-    #[arg(long, short = 'j')]
     pub jobs: Option<usize>,
     /// Output folder (default: runs/search-<scenario>-<UTC time>/).
-    #[arg(long)]
     pub out: Option<PathBuf>,
     /// Instead of falsifying: the tolerance boundary of one or two knobs (KEY[,KEY]).
-    #[arg(long, value_name = "KNOB[,KNOB]", value_delimiter = ',')]
     pub boundary: Vec<String>,
     /// Grid points per knob of the boundary map (default 41 for one knob, 11 for two).
-    #[arg(long, value_name = "N", requires = "boundary")]
     pub grid: Option<usize>,
     /// Re-run the smallest failing case (and boundary points) on the real processes:
     /// lockstep (default), realtime[:N], or none.
-    #[arg(long, default_value = "lockstep")]
     pub confirm: String,
     /// Run slice K of N (see `rig search merge`).
-    #[arg(long, value_name = "K/N")]
     pub partition: Option<Partition>,
-    #[arg(long)]
     pub quiet: bool,
     /// Write the outcome and the confirmation runs as one self-contained HTML page.
-    #[arg(long, value_name = "PATH")]
     pub html: Option<PathBuf>,
-}
-
-#[derive(Subcommand, Debug, Clone)]
-pub enum SearchCmd {
-    /// Join the search.json of several partitions into one report.
-    Merge(report::MergeArgs),
-    /// The falsification benchmark: every requirement of DIR with each
-    /// strategy for N seeds (ARCH-COMP's table).
-    Bench(bench::BenchArgs),
 }
 
 /// `--confirm`: where and how often.
@@ -141,13 +114,62 @@ impl std::str::FromStr for ConfirmPlan {
 }
 
 /// `rig search`.
-pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
-    match a.cmd {
-        Some(SearchCmd::Merge(m)) => return report::merge(m),
-        Some(SearchCmd::Bench(b)) => return bench::cmd(b),
-        None => {}
+pub fn cmd(a: SearchRequest) -> anyhow::Result<ExitCode> {
+    let confirm = check_flags(&a)?;
+    // Everything is read and checked before anything runs.
+    let (target, space) = load(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let axes = boundary_axes(&a.boundary, &space)?;
+    let stem = Path::new(&a.scenario)
+        .file_stem()
+        .map_or(a.scenario.clone(), |s| s.to_string_lossy().into_owned());
+    let dir = crate::pipeline::out_dir(&a.out, &format!("search-{stem}"))?;
+    let _ = hil_bus::shutdown::install();
+    let s = Search {
+        seed: a.seed.unwrap_or(space.seed),
+        partition: a.partition.unwrap_or(Partition { k: 1, n: 1 }),
+        jobs: a
+            .jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        // As a user types it (not the binary's absolute path).
+        command: std::iter::once("rig".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
+        started: Instant::now(),
+        a: &a,
+        target: &target,
+        space: &space,
+        dir: &dir,
+        confirm,
+    };
+    let nominal = target.evaluate(&[]);
+    if let Some(e) = &nominal.error {
+        anyhow::bail!("the scenario itself does not run: {e}");
     }
-    let scenario = a.scenario.clone().expect("required by clap");
+    let mut rep = SearchReport::new(
+        &target,
+        &space,
+        s.seed,
+        s.partition,
+        &s.command,
+        nominal.clone(),
+    );
+    if !axes.is_empty() {
+        s.boundary(&axes, &mut rep)?;
+        s.finish(&mut rep, false)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    s.falsify(nominal.fails, &mut rep)?;
+    s.finish(&mut rep, true)?;
+    Ok(if rep.falsified() {
+        ExitCode::from(crate::error::EXIT_FAILED)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// The flags checked before anything is read; the `--confirm` plan.
+fn check_flags(a: &SearchRequest) -> anyhow::Result<ConfirmPlan> {
     if a.jobs == Some(0) {
         return Err(bad("--jobs: must be at least 1"));
     }
@@ -164,13 +186,12 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     if a.grid.is_some_and(|n| n < 2) {
         return Err(bad("--grid: at least 2 points per knob"));
     }
-    let confirm: ConfirmPlan = a.confirm.parse().map_err(bad)?;
-    // Everything is read and checked before anything runs.
-    let (target, space) = load(&scenario, a.controller.as_deref(), &a.sets)?;
-    let seed = a.seed.unwrap_or(space.seed);
-    let partition = a.partition.unwrap_or(Partition { k: 1, n: 1 });
-    let axes: Vec<usize> = a
-        .boundary
+    a.confirm.parse().map_err(bad)
+}
+
+/// `--boundary`'s knobs as indices of the space's (one or two).
+fn boundary_axes(keys: &[String], space: &space::Space) -> anyhow::Result<Vec<usize>> {
+    let axes: Vec<usize> = keys
         .iter()
         .map(|k| {
             space.knobs.iter().position(|x| &x.key == k).ok_or_else(|| {
@@ -189,34 +210,30 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
     if axes.len() > 2 {
         return Err(bad("--boundary: one or two knobs"));
     }
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let dir = crate::cli::out_dir(
-        &a.out,
-        &format!(
-            "search-{}",
-            Path::new(&scenario)
-                .file_stem()
-                .map_or(scenario.clone(), |s| s.to_string_lossy().into_owned())
-        ),
-    )?;
-    let _ = hil_bus::shutdown::install();
-    // As a user types it (not the binary's absolute path).
-    let command = std::iter::once("rig".to_string())
-        .chain(std::env::args().skip(1))
-        .collect::<Vec<_>>()
-        .join(" ");
-    let started = Instant::now();
-    let nominal = target.evaluate(&[]);
-    if let Some(e) = &nominal.error {
-        anyhow::bail!("the scenario itself does not run: {e}");
-    }
-    let mut rep = SearchReport::new(&target, &space, seed, partition, &command, nominal.clone());
+    Ok(axes)
+}
 
-    if !axes.is_empty() {
-        let b = boundary::study(&target, &space.knobs, &axes, a.grid, jobs).map_err(bad)?;
-        if confirm.mode.is_some() {
+/// One `rig search`, checked and ready.
+struct Search<'a> {
+    a: &'a SearchRequest,
+    target: &'a Target,
+    space: &'a space::Space,
+    dir: &'a Path,
+    confirm: ConfirmPlan,
+    seed: u64,
+    partition: Partition,
+    jobs: usize,
+    command: String,
+    started: Instant,
+}
+
+impl Search<'_> {
+    /// `--boundary`: the tolerance boundary of the knobs, each edge point
+    /// confirmed on the real processes, and its map.
+    fn boundary(&self, axes: &[usize], rep: &mut SearchReport) -> anyhow::Result<()> {
+        let (target, space) = (self.target, self.space);
+        let b = boundary::study(target, &space.knobs, axes, self.a.grid, self.jobs).map_err(bad)?;
+        if self.confirm.mode.is_some() {
             for edge in &b.edges {
                 for (what, x) in [
                     ("last pass", edge.last_pass),
@@ -230,102 +247,127 @@ pub fn cmd(a: SearchArgs) -> anyhow::Result<ExitCode> {
                     }
                     let name = format!("boundary-{}", rep.confirmations.len());
                     rep.confirmations.push(confirm_case(
-                        &target, &space, &p, &dir, &name, what, confirm, &command,
+                        target,
+                        space,
+                        &p,
+                        self.dir,
+                        &name,
+                        what,
+                        self.confirm,
+                        &self.command,
                     )?);
                 }
             }
         }
-        report::plot_boundary(&dir.join("boundary.png"), &target, &b)?;
+        report::plot_boundary(&self.dir.join("boundary.png"), target, &b)?;
         rep.boundary = Some(b);
-        rep.wall_s = started.elapsed().as_secs_f64();
-        rep.write(&dir.join("search.json"))?;
-        if !a.quiet {
-            report::print(&rep, &dir);
-        }
-        return Ok(ExitCode::SUCCESS);
+        Ok(())
     }
 
-    let budget = Budget {
-        candidates: a.budget.or(space.budget).unwrap_or(DEFAULT_BUDGET),
-        time_s: a.time,
-        stop_at_first: false,
-    };
-    let bar = if a.quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        crate::ui::progress_bar(budget.candidates.div_ceil(partition.n) as u64, "search")
-    };
-    let (tried, timed_out) = explore::search(
-        a.strategy,
-        &target,
-        &space.knobs,
-        seed,
-        budget,
-        partition,
-        jobs,
-        &|tried| {
-            bar.set_position(tried.len() as u64);
-            bar.set_message(explore::progress_line(tried));
-        },
-    );
-    bar.finish_and_clear();
-    rep.budget = budget.candidates;
-    rep.strategy = a.strategy;
-    rep.timed_out = timed_out;
-    rep.search_s = started.elapsed().as_secs_f64();
-    if nominal.fails {
-        rep.note = Some("the scenario fails without any perturbation: nothing to shrink".into());
-    } else if let Some(worst) = explore::worst_failure(&tried) {
-        let s = shrink::shrink(&target, &space.knobs, &worst.point, &worst.eval);
-        let sets = s.point.sets(&space.knobs);
+    /// The search itself, then the worst failure shrunk, kept as a case
+    /// file and confirmed on the real processes.
+    fn falsify(&self, nominal_fails: bool, rep: &mut SearchReport) -> anyhow::Result<()> {
+        let (a, target, space) = (self.a, self.target, self.space);
+        let budget = Budget {
+            candidates: a.budget.or(space.budget).unwrap_or(DEFAULT_BUDGET),
+            time_s: a.time,
+            stop_at_first: false,
+        };
+        let bar = if a.quiet {
+            indicatif::ProgressBar::hidden()
+        } else {
+            crate::ui::progress_bar(
+                budget.candidates.div_ceil(self.partition.n) as u64,
+                "search",
+            )
+        };
+        let (tried, timed_out) = explore::search(
+            a.strategy,
+            target,
+            &space.knobs,
+            self.seed,
+            budget,
+            self.partition,
+            self.jobs,
+            &|tried| {
+                bar.set_position(tried.len() as u64);
+                bar.set_message(explore::progress_line(tried));
+            },
+        );
+        bar.finish_and_clear();
+        rep.budget = budget.candidates;
+        rep.strategy = a.strategy;
+        rep.timed_out = timed_out;
+        rep.search_s = self.started.elapsed().as_secs_f64();
+        if nominal_fails {
+            rep.note =
+                Some("the scenario fails without any perturbation: nothing to shrink".into());
+        } else if let Some(worst) = explore::worst_failure(&tried) {
+            let s = shrink::shrink(target, &space.knobs, &worst.point, &worst.eval);
+            self.keep_case(&s, rep)?;
+            rep.shrunk = Some(s);
+        }
+        rep.tried = tried;
+        Ok(())
+    }
+
+    /// The shrunk failure as `case.toml` (a regression test), and its
+    /// confirmation runs.
+    fn keep_case(&self, s: &shrink::Shrunk, rep: &mut SearchReport) -> anyhow::Result<()> {
+        let target = self.target;
+        let sets = s.point.sets(&self.space.knobs);
         let all_sets: Vec<String> = target.base_sets.iter().chain(&sets).cloned().collect();
         let text = regress::case_toml(
             &target.scenario,
             target.controller.as_deref(),
             &all_sets,
             &regress::Provenance {
-                command: &command,
+                command: &self.command,
                 values: &sets,
                 failures: &s.eval.failures,
             },
         )?;
-        let case_path = dir.join("case.toml");
+        let case_path = self.dir.join("case.toml");
         regress::write(&case_path, &text)?;
         rep.case_file = Some(case_path.display().to_string());
         rep.case_metrics = target.metrics(&sets).ok();
-        if let Some(mode) = confirm.mode {
-            for i in 0..confirm.runs {
+        if let Some(mode) = self.confirm.mode {
+            for i in 0..self.confirm.runs {
                 let c = run_case(
                     &case_path,
-                    &dir.join(format!("confirm-{}-{i}", mode.name())),
+                    &self.dir.join(format!("confirm-{}-{i}", mode.name())),
                     mode,
                 )?;
-                let what = format!("smallest failing case, run {} of {}", i + 1, confirm.runs);
+                let what = format!(
+                    "smallest failing case, run {} of {}",
+                    i + 1,
+                    self.confirm.runs
+                );
                 rep.confirmations
                     .push(c.with_inprocess(&rep.case_metrics, &what));
             }
         }
-        rep.shrunk = Some(s);
+        Ok(())
     }
-    rep.tried = tried;
-    rep.wall_s = started.elapsed().as_secs_f64();
-    rep.write(&dir.join("search.json"))?;
-    if !a.quiet {
-        report::print(&rep, &dir);
-    }
-    if let Some(p) = &a.html {
-        let (suite, intro) = rep.as_suite();
-        crate::suite::html::write_with(&suite, p, &intro)
-            .map_err(|e| anyhow::anyhow!("--html {e:#}"))?;
-        if !a.quiet {
-            println!("report: {}", p.display());
+
+    /// search.json, the printed outcome and, with `--html` (a falsifying
+    /// search only), the HTML page.
+    fn finish(&self, rep: &mut SearchReport, html: bool) -> anyhow::Result<()> {
+        rep.wall_s = self.started.elapsed().as_secs_f64();
+        rep.write(&self.dir.join("search.json"))?;
+        if !self.a.quiet {
+            report::print(rep, self.dir);
         }
+        if let (Some(p), true) = (&self.a.html, html) {
+            let (suite, intro) = rep.as_suite();
+            crate::suite::html::write_with(&suite, p, &intro)
+                .map_err(|e| anyhow::anyhow!("--html {e:#}"))?;
+            if !self.a.quiet {
+                println!("report: {}", p.display());
+            }
+        }
+        Ok(())
     }
-    Ok(if rep.falsified() {
-        ExitCode::from(crate::error::EXIT_FAILED)
-    } else {
-        ExitCode::SUCCESS
-    })
 }
 
 /// The target and space of a scenario, every knob checked at both ends of
@@ -474,7 +516,7 @@ impl Target {
     /// `metrics` of a candidate's in-process summary.json, as written.
     pub fn metrics(&self, sets: &[String]) -> anyhow::Result<Value> {
         let spec = self.spec(sets)?;
-        let (trace, analysis) = crate::cli::run_inprocess(&spec)?;
+        let (trace, analysis) = crate::pipeline::run_inprocess(&spec)?;
         let s = crate::summary::Summary::of_inprocess(&spec, &trace, analysis)
             .map_err(anyhow::Error::msg)?;
         Ok(eval::as_written(&s)?

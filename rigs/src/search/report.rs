@@ -6,7 +6,6 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use clap::Args;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -316,13 +315,12 @@ pub fn plot_boundary(path: &Path, target: &Target, b: &Boundary) -> anyhow::Resu
     crate::export::plot_map(path, &title, labels, &cells, &edge, x_edge)
 }
 
-#[derive(Args, Debug, Clone)]
-pub struct MergeArgs {
+/// What `rig search merge` was asked.
+#[derive(Debug, Clone)]
+pub struct MergeRequest {
     /// search.json files of the partitions.
-    #[arg(required = true, value_name = "SEARCH_JSON")]
     pub reports: Vec<PathBuf>,
     /// Write the merged report here.
-    #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
 }
 
@@ -384,7 +382,7 @@ pub fn merge_reports(parts: &[(String, SearchReport)]) -> anyhow::Result<SearchR
 }
 
 /// `rig search merge`.
-pub fn merge(m: MergeArgs) -> anyhow::Result<ExitCode> {
+pub fn merge(m: MergeRequest) -> anyhow::Result<ExitCode> {
     let parts: Vec<(String, SearchReport)> = m
         .reports
         .iter()

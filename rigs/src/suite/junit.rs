@@ -268,234 +268,272 @@ fn num_attr(e: &BytesStart, name: &str) -> Result<f64, String> {
 /// XML and come back empty.
 pub fn parse(xml: &str) -> Result<SuiteReport, String> {
     let mut reader = Reader::from_str(xml);
-    let mut report = SuiteReport {
-        format: FORMAT.into(),
-        partition: None,
-        merged_partitions: vec![],
-        suite_size: 0,
-        mode_override: None,
-        started_utc: String::new(),
-        duration_s: 0.0,
-        counts: Counts::default(),
-        tests: vec![],
-    };
-    let mut suites = 0;
-    let mut case: Option<TestResult> = None;
-    // The element whose text is being read, and the attempt it belongs to.
-    let mut text_of: Option<String> = None;
-    let mut text = String::new();
-    let mut pending: Option<(String, Attempt)> = None;
-    let mut depth_in_case_props = false;
+    let mut p = JunitReader::new();
     loop {
         let ev = reader
             .read_event()
             .map_err(|e| format!("at byte {}: {e}", reader.buffer_position()))?;
         match ev {
-            Event::Start(ref e) | Event::Empty(ref e) => {
-                let empty = matches!(ev, Event::Empty(_));
-                let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
-                match tag.as_str() {
-                    "testsuite" => {
-                        suites += 1;
-                        report.duration_s += num_attr(e, "time")?;
-                        if report.started_utc.is_empty() {
-                            report.started_utc = attr(e, "timestamp")?.unwrap_or_default();
-                        }
-                    }
-                    "testcase" => {
-                        let id = match attr(e, "file")? {
-                            Some(f) => f,
-                            None => format!(
-                                "{}.{}",
-                                attr(e, "classname")?.unwrap_or_default(),
-                                attr(e, "name")?.unwrap_or_default()
-                            ),
-                        };
-                        case = Some(TestResult {
-                            id,
-                            index: 0,
-                            scenario: attr(e, "name")?.unwrap_or_default(),
-                            controller: String::new(),
-                            mode: String::new(),
-                            status: Status::Pass,
-                            duration_s: num_attr(e, "time")?,
-                            run_dir: None,
-                            failures: vec![],
-                            checks: vec![],
-                            metrics: Value::Object(Default::default()),
-                            attempts: vec![],
-                            worst_margin: None,
-                            margins: vec![],
-                            against: None,
-                        });
-                        if empty {
-                            report.tests.extend(case.take());
-                        }
-                    }
-                    "properties" if case.is_some() => depth_in_case_props = true,
-                    "property" => {
-                        let (name, value) = (
-                            attr(e, "name")?.unwrap_or_default(),
-                            attr(e, "value")?.unwrap_or_default(),
-                        );
-                        match (&mut case, depth_in_case_props) {
-                            (Some(t), true) => match name.as_str() {
-                                "index" => t.index = value.parse().unwrap_or(0),
-                                "scenario" => t.scenario = value,
-                                "controller" => t.controller = value,
-                                "mode" => t.mode = value,
-                                "run_dir" => t.run_dir = Some(value),
-                                m if m.starts_with("metrics.") => {
-                                    let v = serde_json::from_str::<Value>(&value)
-                                        .unwrap_or(Value::String(value));
-                                    if let Value::Object(o) = &mut t.metrics {
-                                        o.insert(m["metrics.".len()..].to_string(), v);
-                                    }
-                                }
-                                _ => {}
-                            },
-                            _ => match name.as_str() {
-                                "suite_size" => {
-                                    report.suite_size += value.parse::<usize>().unwrap_or(0)
-                                }
-                                "partition" => report
-                                    .merged_partitions
-                                    .extend(value.parse::<Partition>().ok()),
-                                "merged_partition" => report
-                                    .merged_partitions
-                                    .extend(value.parse::<Partition>().ok()),
-                                "mode_override" => report.mode_override = Some(value),
-                                _ => {}
-                            },
-                        }
-                    }
-                    "failure" | "error" | "skipped" => {
-                        if let Some(t) = &mut case {
-                            t.status = match tag.as_str() {
-                                "failure" => Status::Fail,
-                                "error" => {
-                                    status_of_type(attr(e, "type")?.as_deref(), Status::Error)
-                                }
-                                _ => Status::Skip,
-                            };
-                            if tag == "skipped" {
-                                t.failures = attr(e, "message")?
-                                    .into_iter()
-                                    .filter(|m| !m.is_empty())
-                                    .collect();
-                            }
-                        }
-                        if !empty && tag != "skipped" {
-                            text_of = Some(tag);
-                            text.clear();
-                        }
-                    }
-                    "flakyFailure" | "rerunFailure" => {
-                        if let Some(t) = &mut case {
-                            if tag == "flakyFailure" {
-                                t.status = Status::Flaky;
-                            }
-                        }
-                        let status = status_of_type(attr(e, "type")?.as_deref(), Status::Fail);
-                        let failures = attr(e, "message")?
-                            .map(|m| m.split("; ").map(String::from).collect())
-                            .unwrap_or_default();
-                        pending = Some((
-                            tag,
-                            Attempt {
-                                status,
-                                duration_s: num_attr(e, "time")?,
-                                run_dir: None,
-                                failures,
-                            },
-                        ));
-                    }
-                    "system-out" | "stackTrace" => {
-                        text_of = Some(tag);
-                        text.clear();
-                    }
-                    _ => {}
-                }
+            Event::Start(ref e) => p.start(e, false)?,
+            Event::Empty(ref e) => p.start(e, true)?,
+            Event::Text(t) if p.text_of.is_some() => {
+                p.text += &t.unescape().map_err(|e| e.to_string())?;
             }
-            Event::Text(t) if text_of.is_some() => {
-                text += &t.unescape().map_err(|e| e.to_string())?;
-            }
-            Event::End(ref e) => {
-                let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
-                match tag.as_str() {
-                    "properties" => depth_in_case_props = false,
-                    "failure" | "error" => {
-                        if let Some(t) = &mut case {
-                            t.failures = text
-                                .lines()
-                                .map(String::from)
-                                .filter(|l| !l.is_empty())
-                                .collect();
-                        }
-                        text_of = None;
-                    }
-                    "system-out" => {
-                        let dir = text
-                            .lines()
-                            .find_map(|l| l.strip_prefix("run folder: "))
-                            .filter(|d| *d != "-")
-                            .map(String::from);
-                        match (&mut pending, &mut case) {
-                            (Some((_, a)), _) => a.run_dir = dir,
-                            (None, Some(t)) => t.run_dir = t.run_dir.take().or(dir),
-                            _ => {}
-                        }
-                        text_of = None;
-                    }
-                    "stackTrace" => {
-                        if let Some((_, a)) = &mut pending {
-                            a.failures = text
-                                .lines()
-                                .map(String::from)
-                                .filter(|l| !l.is_empty())
-                                .collect();
-                        }
-                        text_of = None;
-                    }
-                    "flakyFailure" | "rerunFailure" => {
-                        if let (Some((_, a)), Some(t)) = (pending.take(), &mut case) {
-                            t.attempts.push(a);
-                        }
-                    }
-                    "testcase" => {
-                        if let Some(mut t) = case.take() {
-                            // The last try is the testcase itself.
-                            if t.status != Status::Skip {
-                                let last_status = if t.status == Status::Flaky {
-                                    Status::Pass
-                                } else {
-                                    t.status
-                                };
-                                t.attempts.push(Attempt {
-                                    status: last_status,
-                                    duration_s: 0.0,
-                                    run_dir: t.run_dir.clone(),
-                                    failures: t.failures.clone(),
-                                });
-                            }
-                            report.tests.push(t);
-                        }
-                    }
-                    _ => {}
-                }
-            }
+            Event::End(ref e) => p.end(&String::from_utf8_lossy(e.name().as_ref())),
             Event::Eof => break,
             _ => {}
         }
     }
-    if suites == 0 {
-        return Err("no <testsuite> element".into());
+    p.finish()
+}
+
+/// The state of [`parse`] between two XML events.
+struct JunitReader {
+    report: SuiteReport,
+    suites: usize,
+    /// The `<testcase>` being read.
+    case: Option<TestResult>,
+    /// The element whose text is being read, and its text so far.
+    text_of: Option<String>,
+    text: String,
+    /// A `<flakyFailure>` / `<rerunFailure>` being read: an earlier try.
+    pending: Option<(String, Attempt)>,
+    /// Inside the current testcase's `<properties>`.
+    in_case_props: bool,
+}
+
+impl JunitReader {
+    fn new() -> Self {
+        JunitReader {
+            report: SuiteReport {
+                format: FORMAT.into(),
+                partition: None,
+                merged_partitions: vec![],
+                suite_size: 0,
+                mode_override: None,
+                started_utc: String::new(),
+                duration_s: 0.0,
+                counts: Counts::default(),
+                tests: vec![],
+            },
+            suites: 0,
+            case: None,
+            text_of: None,
+            text: String::new(),
+            pending: None,
+            in_case_props: false,
+        }
     }
-    if report.merged_partitions.len() == 1 && suites == 1 {
-        report.partition = report.merged_partitions.pop();
+
+    /// An opening (or empty) element.
+    fn start(&mut self, e: &BytesStart, empty: bool) -> Result<(), String> {
+        let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+        match tag.as_str() {
+            "testsuite" => {
+                self.suites += 1;
+                self.report.duration_s += num_attr(e, "time")?;
+                if self.report.started_utc.is_empty() {
+                    self.report.started_utc = attr(e, "timestamp")?.unwrap_or_default();
+                }
+            }
+            "testcase" => {
+                self.case = Some(test_case(e)?);
+                if empty {
+                    self.report.tests.extend(self.case.take());
+                }
+            }
+            "properties" if self.case.is_some() => self.in_case_props = true,
+            "property" => self.property(
+                attr(e, "name")?.unwrap_or_default(),
+                attr(e, "value")?.unwrap_or_default(),
+            ),
+            "failure" | "error" | "skipped" => {
+                if let Some(t) = &mut self.case {
+                    t.status = match tag.as_str() {
+                        "failure" => Status::Fail,
+                        "error" => status_of_type(attr(e, "type")?.as_deref(), Status::Error),
+                        _ => Status::Skip,
+                    };
+                    if tag == "skipped" {
+                        t.failures = attr(e, "message")?
+                            .into_iter()
+                            .filter(|m| !m.is_empty())
+                            .collect();
+                    }
+                }
+                if !empty && tag != "skipped" {
+                    self.read_text_of(tag);
+                }
+            }
+            "flakyFailure" | "rerunFailure" => {
+                if let Some(t) = &mut self.case {
+                    if tag == "flakyFailure" {
+                        t.status = Status::Flaky;
+                    }
+                }
+                let status = status_of_type(attr(e, "type")?.as_deref(), Status::Fail);
+                let failures = attr(e, "message")?
+                    .map(|m| m.split("; ").map(String::from).collect())
+                    .unwrap_or_default();
+                self.pending = Some((
+                    tag,
+                    Attempt {
+                        status,
+                        duration_s: num_attr(e, "time")?,
+                        run_dir: None,
+                        failures,
+                    },
+                ));
+            }
+            "system-out" | "stackTrace" => self.read_text_of(tag),
+            _ => {}
+        }
+        Ok(())
     }
-    report.counts = Counts::of(&report.tests);
-    Ok(report)
+
+    fn read_text_of(&mut self, tag: String) {
+        self.text_of = Some(tag);
+        self.text.clear();
+    }
+
+    /// The text read, one entry per non-empty line.
+    fn lines(&self) -> Vec<String> {
+        self.text
+            .lines()
+            .map(String::from)
+            .filter(|l| !l.is_empty())
+            .collect()
+    }
+
+    /// A `<property>`: the test's (inside its `<properties>`) or the suite's.
+    fn property(&mut self, name: String, value: String) {
+        let report = &mut self.report;
+        match (&mut self.case, self.in_case_props) {
+            (Some(t), true) => match name.as_str() {
+                "index" => t.index = value.parse().unwrap_or(0),
+                "scenario" => t.scenario = value,
+                "controller" => t.controller = value,
+                "mode" => t.mode = value,
+                "run_dir" => t.run_dir = Some(value),
+                m if m.starts_with("metrics.") => {
+                    let v = serde_json::from_str::<Value>(&value).unwrap_or(Value::String(value));
+                    if let Value::Object(o) = &mut t.metrics {
+                        o.insert(m["metrics.".len()..].to_string(), v);
+                    }
+                }
+                _ => {}
+            },
+            _ => match name.as_str() {
+                "suite_size" => report.suite_size += value.parse::<usize>().unwrap_or(0),
+                "partition" | "merged_partition" => report
+                    .merged_partitions
+                    .extend(value.parse::<Partition>().ok()),
+                "mode_override" => report.mode_override = Some(value),
+                _ => {}
+            },
+        }
+    }
+
+    /// A closing element.
+    fn end(&mut self, tag: &str) {
+        match tag {
+            "properties" => self.in_case_props = false,
+            "failure" | "error" => {
+                let lines = self.lines();
+                if let Some(t) = &mut self.case {
+                    t.failures = lines;
+                }
+                self.text_of = None;
+            }
+            "system-out" => {
+                let dir = self
+                    .text
+                    .lines()
+                    .find_map(|l| l.strip_prefix("run folder: "))
+                    .filter(|d| *d != "-")
+                    .map(String::from);
+                match (&mut self.pending, &mut self.case) {
+                    (Some((_, a)), _) => a.run_dir = dir,
+                    (None, Some(t)) => t.run_dir = t.run_dir.take().or(dir),
+                    _ => {}
+                }
+                self.text_of = None;
+            }
+            "stackTrace" => {
+                let lines = self.lines();
+                if let Some((_, a)) = &mut self.pending {
+                    a.failures = lines;
+                }
+                self.text_of = None;
+            }
+            "flakyFailure" | "rerunFailure" => {
+                if let (Some((_, a)), Some(t)) = (self.pending.take(), &mut self.case) {
+                    t.attempts.push(a);
+                }
+            }
+            "testcase" => {
+                if let Some(mut t) = self.case.take() {
+                    // The last try is the testcase itself.
+                    if t.status != Status::Skip {
+                        let last_status = if t.status == Status::Flaky {
+                            Status::Pass
+                        } else {
+                            t.status
+                        };
+                        t.attempts.push(Attempt {
+                            status: last_status,
+                            duration_s: 0.0,
+                            run_dir: t.run_dir.clone(),
+                            failures: t.failures.clone(),
+                        });
+                    }
+                    self.report.tests.push(t);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn finish(mut self) -> Result<SuiteReport, String> {
+        if self.suites == 0 {
+            return Err("no <testsuite> element".into());
+        }
+        let report = &mut self.report;
+        if report.merged_partitions.len() == 1 && self.suites == 1 {
+            report.partition = report.merged_partitions.pop();
+        }
+        report.counts = Counts::of(&report.tests);
+        Ok(self.report)
+    }
+}
+
+/// A `<testcase>`'s own attributes; the rest comes from its children.
+fn test_case(e: &BytesStart) -> Result<TestResult, String> {
+    let id = match attr(e, "file")? {
+        Some(f) => f,
+        None => format!(
+            "{}.{}",
+            attr(e, "classname")?.unwrap_or_default(),
+            attr(e, "name")?.unwrap_or_default()
+        ),
+    };
+    Ok(TestResult {
+        id,
+        index: 0,
+        scenario: attr(e, "name")?.unwrap_or_default(),
+        controller: String::new(),
+        mode: String::new(),
+        status: Status::Pass,
+        duration_s: num_attr(e, "time")?,
+        run_dir: None,
+        failures: vec![],
+        checks: vec![],
+        metrics: Value::Object(Default::default()),
+        attempts: vec![],
+        worst_margin: None,
+        margins: vec![],
+        against: None,
+    })
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use super::partition::Partition;
 use super::report::{Counts, SuiteReport, TestResult, FORMAT};
-use super::{check_writable, finish, junit, MergeArgs};
+use super::{check_writable, finish, junit, MergeRequest};
 use crate::error::bad;
 
 /// Read one partial report, JSON or JUnit (by its first character).
@@ -96,7 +96,7 @@ pub fn missing_partitions(have: &[Partition]) -> Vec<Partition> {
 }
 
 /// `rig test merge`.
-pub fn merge(m: MergeArgs) -> anyhow::Result<ExitCode> {
+pub fn merge(m: MergeRequest) -> anyhow::Result<ExitCode> {
     for p in [&m.junit, &m.json, &m.html].into_iter().flatten() {
         check_writable(p)?;
     }

@@ -3,7 +3,7 @@
 //!
 //! - `crate::expect`: the `[expect]` and `[test]` tables (parsed when a
 //!   scenario is resolved), checked against summary.json
-//! - this file: the `rig test` command and its flags
+//! - this file: the `rig test` command (its flags are `cli/test.rs`)
 //! - [`collect`]: the suite's test cases; [`schedule`]: which run in
 //!   parallel, which alone; [`runner`]: one test through `rig run`'s code
 //!   path, with retries; [`golden`]: the golden-recording check
@@ -24,8 +24,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use clap::{Args, Subcommand};
-
 use crate::error::bad;
 use crate::spec::Mode;
 use collect::TestCase;
@@ -35,99 +33,64 @@ use report::{Counts, SuiteReport, FORMAT};
 use runner::RunConfig;
 use schedule::run_all;
 
-#[derive(Args, Debug, Clone)]
-#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
-pub struct TestArgs {
-    #[command(subcommand)]
-    pub cmd: Option<TestCmd>,
+/// What `rig test` was asked (the command line's flags, `cli/test_cmd.rs`).
+#[derive(Debug, Clone)]
+pub struct TestRequest {
     /// Scenario files and folders (searched recursively for *.toml files with an [expect] table).
-    #[arg(required = true, value_name = "PATH")]
     pub paths: Vec<PathBuf>,
     /// Run every test in this mode instead of its own ([test] mode, default realtime).
-    #[arg(long, value_parser = crate::cli::mode_arg())]
     pub mode: Option<Mode>,
     /// In-process and lockstep tests run in parallel on this many threads (default: one per core).
-    #[arg(long, short = 'j')]
     pub jobs: Option<usize>,
     /// Re-run a failed realtime test up to N times; a pass on a retry is reported as flaky.
-    #[arg(long, default_value_t = 0, value_name = "N")]
     pub retries: u32,
     /// Run only slice K of N (tests by index in sorted order: test i is in slice i mod N + 1).
-    #[arg(long, value_name = "K/N")]
     pub partition: Option<Partition>,
     /// Only the tests whose path contains this text (repeatable: any of them).
-    #[arg(long, value_name = "TEXT")]
     pub filter: Vec<String>,
     /// Write a JUnit XML report.
-    #[arg(long, value_name = "PATH")]
     pub junit: Option<PathBuf>,
     /// Write a JSON report.
-    #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
     /// Write the report as one self-contained HTML page (counts, every
     /// test, a figure of what decided each failing one).
-    #[arg(long, value_name = "PATH")]
     pub html: Option<PathBuf>,
     /// Folder for the run folders (default: runs/test-<UTC time>/).
-    #[arg(long)]
     pub out: Option<PathBuf>,
     /// Override a parameter in every test: KEY=VALUE (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// List the tests (of the partition) and exit without running them.
-    #[arg(long)]
     pub list: bool,
     /// Rewrite each golden recording from this run instead of comparing.
-    #[arg(long)]
     pub update_golden: bool,
     /// Stream every test's run to a Rerun viewer, each its own recording:
     /// the one at URL (rerun+http://HOST:PORT/proxy or HOST:PORT), or,
     /// without URL, one the rig starts (its address is printed).
-    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "")]
     pub live: Option<String>,
     /// Also run each test in this mode (lockstep or inprocess: ideal,
     /// deterministic timing) and report every margin both ways, flagging
     /// the timing-sensitive ones.
-    #[arg(long, value_name = "MODE", value_parser = crate::cli::mode_arg())]
     pub against: Option<Mode>,
     /// With --against: a margin that moved by more than this share of its
     /// ideal-timing value is timing-sensitive.
-    #[arg(
-        long,
-        value_name = "SHARE",
-        default_value_t = 0.1,
-        requires = "against"
-    )]
     pub sensitive_share: f64,
 }
 
-#[derive(Subcommand, Debug, Clone)]
-pub enum TestCmd {
-    /// Join partial reports (JSON or JUnit, e.g. one per partition) into one.
-    Merge(MergeArgs),
-}
-
-#[derive(Args, Debug, Clone)]
-pub struct MergeArgs {
+/// What `rig test merge` was asked.
+#[derive(Debug, Clone)]
+pub struct MergeRequest {
     /// Reports written by `rig test --json` or `--junit`.
-    #[arg(required = true, value_name = "REPORT")]
     pub reports: Vec<PathBuf>,
     /// Write the merged JSON report.
-    #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
     /// Write the merged JUnit XML report.
-    #[arg(long, value_name = "PATH")]
     pub junit: Option<PathBuf>,
     /// Write the merged report as one self-contained HTML page.
-    #[arg(long, value_name = "PATH")]
     pub html: Option<PathBuf>,
 }
 
 /// `rig test`.
-pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
-    if let Some(TestCmd::Merge(m)) = a.cmd {
-        return merge(m);
-    }
+pub fn test(a: TestRequest) -> anyhow::Result<ExitCode> {
     if a.jobs == Some(0) {
         return Err(bad("--jobs: must be at least 1"));
     }
@@ -135,57 +98,8 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         check_writable(p)?;
     }
     // Everything is read and validated before anything runs.
-    let files = collect::collect(&a.paths)?;
-    let cases: Vec<TestCase> = files
-        .iter()
-        .enumerate()
-        .map(|(i, p)| collect::load(p, i, &a.sets, !a.update_golden))
-        .collect::<Result<_, _>>()?;
-    if cases.is_empty() {
-        return Err(bad(format!(
-            "no scenario file with an [expect] table under {}",
-            a.paths
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
-    let filtered: Vec<TestCase> = cases
-        .into_iter()
-        .filter(|c| a.filter.is_empty() || a.filter.iter().any(|f| c.id.contains(f.as_str())))
-        .collect();
-    let suite_size = filtered.len();
-    let selected = match a.partition {
-        Some(p) => p.select(&filtered),
-        None => filtered,
-    };
-    let cfg = RunConfig {
-        mode_override: a.mode,
-        sets: a.sets.clone(),
-        retries: a.retries,
-        out: match &a.out {
-            Some(d) => d.clone(),
-            None => PathBuf::from("runs").join(format!("test-{}", crate::ui::timestamp())),
-        },
-        update_golden: a.update_golden,
-        against: match a.against {
-            None => None,
-            Some(Mode::Realtime) => {
-                return Err(bad(
-                    "--against: lockstep or inprocess (a mode with ideal timing), not realtime",
-                ))
-            }
-            Some(_) if !(a.sensitive_share.is_finite() && a.sensitive_share > 0.0) => {
-                return Err(bad(format!(
-                    "--sensitive-share: a positive share, got {}",
-                    a.sensitive_share
-                )))
-            }
-            Some(m) => Some((m, a.sensitive_share)),
-        },
-        live: crate::rerun_viewer::live_arg(a.live.as_deref())?.0,
-    };
+    let (selected, suite_size) = select_cases(&a)?;
+    let mut cfg = run_config(&a)?;
     if a.list {
         for c in &selected {
             println!("{:<9} {}", c.mode(&cfg).name(), c.id);
@@ -195,7 +109,6 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&cfg.out)
         .map_err(|e| bad(format!("--out {}: cannot create: {e}", cfg.out.display())))?;
     let _ = hil_bus::shutdown::install();
-    let mut cfg = cfg;
     let live_viewer = match crate::rerun_viewer::live_arg(a.live.as_deref())? {
         (_, true) => {
             let v = crate::rerun_viewer::Viewer::start_for_live()?;
@@ -240,6 +153,67 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         v.keep_until_enter();
     }
     code
+}
+
+/// The suite's cases under `a.paths`, filtered and partitioned, and the
+/// size of the filtered suite before partitioning.
+fn select_cases(a: &TestRequest) -> anyhow::Result<(Vec<TestCase>, usize)> {
+    let files = collect::collect(&a.paths)?;
+    let cases: Vec<TestCase> = files
+        .iter()
+        .enumerate()
+        .map(|(i, p)| collect::load(p, i, &a.sets, !a.update_golden))
+        .collect::<Result<_, _>>()?;
+    if cases.is_empty() {
+        return Err(bad(format!(
+            "no scenario file with an [expect] table under {}",
+            a.paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    let filtered: Vec<TestCase> = cases
+        .into_iter()
+        .filter(|c| a.filter.is_empty() || a.filter.iter().any(|f| c.id.contains(f.as_str())))
+        .collect();
+    let suite_size = filtered.len();
+    let selected = match a.partition {
+        Some(p) => p.select(&filtered),
+        None => filtered,
+    };
+    Ok((selected, suite_size))
+}
+
+/// What every test run needs from the flags, checked.
+fn run_config(a: &TestRequest) -> anyhow::Result<RunConfig> {
+    Ok(RunConfig {
+        mode_override: a.mode,
+        sets: a.sets.clone(),
+        retries: a.retries,
+        out: match &a.out {
+            Some(d) => d.clone(),
+            None => PathBuf::from("runs").join(format!("test-{}", crate::ui::timestamp())),
+        },
+        update_golden: a.update_golden,
+        against: match a.against {
+            None => None,
+            Some(Mode::Realtime) => {
+                return Err(bad(
+                    "--against: lockstep or inprocess (a mode with ideal timing), not realtime",
+                ))
+            }
+            Some(_) if !(a.sensitive_share.is_finite() && a.sensitive_share > 0.0) => {
+                return Err(bad(format!(
+                    "--sensitive-share: a positive share, got {}",
+                    a.sensitive_share
+                )))
+            }
+            Some(m) => Some((m, a.sensitive_share)),
+        },
+        live: crate::rerun_viewer::live_arg(a.live.as_deref())?.0,
+    })
 }
 
 /// Print the table, write the reports, pick the exit code.

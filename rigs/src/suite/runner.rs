@@ -1,5 +1,5 @@
 //! `rig test`: run one collected test through the same path as `rig run`
-//! ([`crate::cli::run`]), with its retries, then check its `summary.json`,
+//! ([`crate::pipeline::run`]), with its retries, then check its `summary.json`,
 //! its trace (a golden) and its `assess.json`.
 
 use std::path::{Path, PathBuf};
@@ -10,8 +10,8 @@ use serde_json::Value;
 use super::collect::TestCase;
 use super::golden::check_golden;
 use super::report::{Against, Attempt, CheckMargin, Status, TestResult, WorstMargin};
-use crate::cli::RunArgs;
 use crate::expect::Check;
+use crate::pipeline::RunPlan;
 use crate::spec::Mode;
 
 /// What one test run needs besides its case.
@@ -146,15 +146,9 @@ fn run_once(
             dir.display()
         ));
     }
-    let args = RunArgs {
-        scenario: case.path.display().to_string(),
-        controller: None,
-        mode,
+    let plan = RunPlan {
         out: Some(dir.to_path_buf()),
         sets: cfg.sets.clone(),
-        csv: false,
-        plots: false,
-        instance: None,
         on_death: case
             .options
             .on_death
@@ -163,18 +157,12 @@ fn run_once(
         kill: case.options.kill.clone(),
         restart_after: case.options.restart_after,
         quiet: true,
-        external: vec![],
-        connect_timeout: 30.0,
-        no_rt: false,
-        mdf4: false,
-        remote_listen: None,
-        zenoh_config: None,
-        remote_poll_us: 50,
         live: cfg.live.clone(),
+        ..RunPlan::new(case.path.display().to_string(), mode)
     };
-    // The exit code only says whether the outcome was "completed"; the
-    // expectations decide (a test may expect "halted").
-    if let Err(e) = crate::cli::run(args) {
+    // Whether the outcome was "completed" does not decide: the
+    // expectations do (a test may expect "halted").
+    if let Err(e) = crate::pipeline::run(&plan) {
         return error(crate::error::one_line_error(&e));
     }
     // Through the type that wrote it; the checks then address its figures

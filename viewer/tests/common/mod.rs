@@ -7,10 +7,11 @@
 use std::path::Path;
 
 use hil_core::msg::{
-    ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState, ProcessKind,
-    Sensors, TimingReport,
+    ActuatorState, ClutchCommand, ControllerState, Header, Percentiles, PlantState, Sensors,
+    TimingReport,
 };
 use hil_core::signals;
+use hil_core::topology::TaskId;
 use viewer::trace::{SampleCounts, TraceWriter};
 
 /// Plant period [ns].
@@ -133,7 +134,7 @@ fn pct(k: u64, base: u32) -> Percentiles {
     }
 }
 
-pub fn timing(k: u64, process: ProcessKind) -> TimingReport {
+pub fn timing(k: u64, process: TaskId) -> TimingReport {
     let p = process as u64;
     TimingReport {
         header: header(k),
@@ -171,17 +172,12 @@ pub fn feed(w: &mut TraceWriter, range: std::ops::Range<u64>, flush_every: Optio
             w.command(&command(k)).unwrap();
         }
         if k % TIMING_EVERY == 0 {
-            for p in [
-                ProcessKind::Plant,
-                ProcessKind::Actuator,
-                ProcessKind::Controller,
-            ] {
+            for p in [TaskId::Plant, TaskId::Actuator, TaskId::Controller] {
                 w.timing(&timing(k, p)).unwrap();
             }
         }
         if is_overrun(k) {
-            w.mark_overrun(ProcessKind::Plant, k, k * PERIOD_NS)
-                .unwrap();
+            w.mark_overrun(TaskId::Plant, k, k * PERIOD_NS).unwrap();
         }
         if flush_every.is_some_and(|n| (k + 1) % n == 0) {
             w.flush().unwrap();
@@ -246,11 +242,7 @@ pub fn expectations() -> Vec<Expect> {
         CONTROLLER_EVERY,
         command,
     );
-    for p in [
-        ProcessKind::Plant,
-        ProcessKind::Actuator,
-        ProcessKind::Controller,
-    ] {
+    for p in [TaskId::Plant, TaskId::Actuator, TaskId::Controller] {
         let entity = signals::timing_entity(p.name());
         group(
             &mut out,

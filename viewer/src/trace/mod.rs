@@ -45,12 +45,17 @@ use crate::blueprint::{self, Span};
 use crate::error::TraceError;
 use crate::event::{event_window_ns, EventDetector};
 use hil_core::msg::{
-    ActuatorState, ClutchCommand, ControllerState, Header, PlantState, ProcessKind, Sensors,
-    TimingReport,
+    ActuatorState, ClutchCommand, ControllerState, Header, PlantState, Sensors, TimingReport,
 };
 use hil_core::signals::{self, timeline, AnyGroup, Group, MAX_SIGNALS};
+use hil_core::topology::TaskId;
 use rerun::components::Color;
 use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines};
+
+mod block;
+mod figures;
+use block::{Block, Own, Style, ACTUATOR_OWN, CONTROLLER_OWN, PLANT_OWN};
+use figures::{copy_to_figures, Extent, FigurePart, FIGURE_COLOURS};
 
 pub use crate::blueprint::APP_ID;
 /// The simulated-time and plant-tick timelines (named in the schema).
@@ -66,19 +71,18 @@ pub const DEFAULT_BLOCK_ROWS: usize = 1000;
 pub use hil_core::signals::strip_unit;
 
 /// Entity of a process's timing statistics, e.g. `/timing/plant`.
-pub fn timing_entity(process: ProcessKind) -> String {
+pub fn timing_entity(process: TaskId) -> String {
     signals::timing_entity(process.name())
 }
 
 /// Entity of a process's deadline-miss markers, e.g. `/timing/overruns/plant`.
-pub fn overrun_entity(process: ProcessKind) -> String {
+pub fn overrun_entity(process: TaskId) -> String {
     signals::overrun_entity(process.name())
 }
 
 /// Name used in entity paths for the process of a [`TimingReport`].
 fn process_name(process: u32) -> String {
-    ProcessKind::from_u32(process)
-        .map_or_else(|| format!("process{process}"), |p| p.name().to_owned())
+    TaskId::from_u32(process).map_or_else(|| format!("process{process}"), |p| p.name().to_owned())
 }
 
 /// Options of a [`TraceWriter`].
@@ -149,318 +153,6 @@ pub struct SampleCounts {
     pub overruns: u64,
 }
 
-/// The per-process timelines of a block: `(cycle, clock)` names.
-type Own = Option<(&'static str, &'static str)>;
-const fn own(p: ProcessKind) -> Own {
-    Some((timeline::cycle(p), timeline::clock(p)))
-}
-const PLANT_OWN: Own = own(ProcessKind::Plant);
-const ACTUATOR_OWN: Own = own(ProcessKind::Actuator);
-const CONTROLLER_OWN: Own = own(ProcessKind::Controller);
-
-/// How the series of a block are drawn by default.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Style {
-    Lines,
-    Points,
-}
-
-/// Column buffers of one entity, allocated once for `capacity` rows.
-struct Block {
-    entity: EntityPath,
-    names: Vec<String>,
-    /// Explicit series colours (the paper figures' copies), else Rerun's.
-    colors: Option<Vec<Color>>,
-    style: Style,
-    capacity: usize,
-    sim_time_ns: Vec<i64>,
-    tick: Vec<i64>,
-    /// The sender's own timelines (see the module docs), if any.
-    own: Own,
-    cycle: Vec<i64>,
-    sent_ns: Vec<u64>,
-    /// Row-major: `names.len()` values per row.
-    values: Vec<f64>,
-    /// Static names logged yet? (Done on the first row, so groups that never
-    /// get data do not appear in the file.)
-    names_logged: bool,
-}
-
-impl Block {
-    fn new<S: Into<String>>(
-        entity: impl Into<EntityPath>,
-        names: Vec<S>,
-        style: Style,
-        capacity: usize,
-    ) -> Self {
-        let names: Vec<String> = names.into_iter().map(Into::into).collect();
-        let width = names.len();
-        Self {
-            entity: entity.into(),
-            names,
-            colors: None,
-            style,
-            capacity,
-            sim_time_ns: Vec::with_capacity(capacity),
-            tick: Vec::with_capacity(capacity),
-            own: None,
-            cycle: Vec::new(),
-            sent_ns: Vec::new(),
-            values: Vec::with_capacity(capacity * width),
-            names_logged: false,
-        }
-    }
-
-    /// This block's rows also go on the sender's own timelines.
-    fn owned_by(mut self, own: Own) -> Self {
-        self.own = own;
-        self.cycle = Vec::with_capacity(self.capacity);
-        self.sent_ns = Vec::with_capacity(self.capacity);
-        self
-    }
-
-    fn push(
-        &mut self,
-        rec: &RecordingStream,
-        header: &Header,
-        row: &[f64],
-        origin_ns: Option<u64>,
-    ) -> Result<(), TraceError> {
-        self.push_cycle(rec, header, i64::from(header.seq), row, origin_ns)
-    }
-
-    fn push_cycle(
-        &mut self,
-        rec: &RecordingStream,
-        header: &Header,
-        cycle: i64,
-        row: &[f64],
-        origin_ns: Option<u64>,
-    ) -> Result<(), TraceError> {
-        if self.own.is_some() {
-            self.cycle.push(cycle);
-            self.sent_ns.push(header.sent_ns);
-        }
-        self.push_at(rec, header.tick, header.sim_time_ns, row, origin_ns)
-    }
-
-    /// Appends the signals of `msg` as laid out by `group`.
-    fn push_msg<T>(
-        &mut self,
-        rec: &RecordingStream,
-        group: &Group<T>,
-        header: &Header,
-        msg: &T,
-        origin_ns: Option<u64>,
-    ) -> Result<(), TraceError> {
-        let mut row = [0.0; MAX_SIGNALS];
-        let cells = group.fill(msg, &mut row);
-        self.push(rec, header, cells, origin_ns)
-    }
-
-    fn push_at(
-        &mut self,
-        rec: &RecordingStream,
-        tick: u64,
-        sim_time_ns: u64,
-        row: &[f64],
-        origin_ns: Option<u64>,
-    ) -> Result<(), TraceError> {
-        debug_assert_eq!(row.len(), self.names.len(), "row width of {}", self.entity);
-        if !self.names_logged {
-            self.log_names(rec)?;
-        }
-        // Timelines are i64; u64 values beyond i64::MAX (292 years) cannot occur.
-        self.sim_time_ns
-            .push(i64::try_from(sim_time_ns).unwrap_or(i64::MAX));
-        self.tick.push(i64::try_from(tick).unwrap_or(i64::MAX));
-        self.values.extend_from_slice(row);
-        if self.sim_time_ns.len() >= self.capacity {
-            self.send(rec, origin_ns)?;
-        }
-        Ok(())
-    }
-
-    fn log_names(&mut self, rec: &RecordingStream) -> Result<(), TraceError> {
-        match self.style {
-            Style::Lines => {
-                let mut lines = SeriesLines::new().with_names(self.names.iter().cloned());
-                if let Some(c) = &self.colors {
-                    lines = lines.with_colors(c.iter().copied());
-                }
-                rec.log_static(self.entity.clone(), &lines)
-            }
-            Style::Points => rec.log_static(
-                self.entity.clone(),
-                &rerun::SeriesPoints::new()
-                    .with_names(self.names.iter().cloned())
-                    .with_markers([rerun::components::MarkerShape::Cross]),
-            ),
-        }
-        .map_err(|e| TraceError::Log {
-            what: "series names",
-            entity: self.entity.to_string(),
-            reason: e.to_string(),
-        })?;
-        self.names_logged = true;
-        Ok(())
-    }
-
-    /// Sends the buffered rows as one chunk and empties the buffers (keeping
-    /// their allocation).
-    /// `origin_ns`: the common start, for the `<process>_clock` timeline.
-    fn send(&mut self, rec: &RecordingStream, origin_ns: Option<u64>) -> Result<(), TraceError> {
-        let rows = self.sim_time_ns.len();
-        if rows == 0 {
-            return Ok(());
-        }
-        let width = self.names.len();
-        let columns = Scalars::new(self.values.iter().copied())
-            .columns(std::iter::repeat_n(width, rows))
-            .map_err(|e| TraceError::Log {
-                what: "serialising a block",
-                entity: self.entity.to_string(),
-                reason: e.to_string(),
-            })?;
-        let mut timelines = vec![
-            rerun::TimeColumn::new_duration_nanos(SIM_TIME, self.sim_time_ns.iter().copied()),
-            rerun::TimeColumn::new_sequence(TICK, self.tick.iter().copied()),
-        ];
-        if let Some((cycle, clock)) = self.own {
-            timelines.push(rerun::TimeColumn::new_sequence(
-                cycle,
-                self.cycle.iter().copied(),
-            ));
-            // Only stamped rows after the start are on the clock (a row
-            // before it would land at a meaningless negative time).
-            if let Some(o) = origin_ns.filter(|&o| self.sent_ns.iter().all(|&t| t >= o && t > 0)) {
-                timelines.push(rerun::TimeColumn::new_duration_nanos(
-                    clock,
-                    self.sent_ns
-                        .iter()
-                        .map(|&t| i64::try_from(t - o).unwrap_or(i64::MAX)),
-                ));
-            }
-        }
-        rec.send_columns(self.entity.clone(), timelines, columns)
-            .map_err(|e| TraceError::Log {
-                what: "sending a block",
-                entity: self.entity.to_string(),
-                reason: e.to_string(),
-            })?;
-        self.sim_time_ns.clear();
-        self.tick.clear();
-        self.cycle.clear();
-        self.sent_ns.clear();
-        self.values.clear();
-        Ok(())
-    }
-}
-
-/// The copy of one part of a paper figure ([`crate::blueprint`]): some
-/// columns of a signal group, at its rows.
-struct FigurePart {
-    /// Entity of the source group, e.g. `/clutch`.
-    source: &'static str,
-    columns: Vec<usize>,
-    /// Index of its figure in [`blueprint::paper_figures`].
-    figure: usize,
-    block: Block,
-}
-
-/// Width of an [`Extent`] bin at first [ns], and the most bins it keeps
-/// (then it halves its resolution): bounded memory for any run length.
-const EXTENT_BIN_NS: i64 = 20_000_000;
-const EXTENT_MAX_BINS: usize = 4096;
-
-/// The range of a figure's values over time, in bins: where its legend
-/// can go without covering a curve ([`blueprint::place`]).
-struct Extent {
-    bin_ns: i64,
-    bins: Vec<(f64, f64)>,
-}
-
-impl Extent {
-    fn new() -> Self {
-        Self {
-            bin_ns: EXTENT_BIN_NS,
-            bins: Vec::new(),
-        }
-    }
-
-    fn add(&mut self, t_ns: i64, v: f64) {
-        if !v.is_finite() || t_ns < 0 {
-            return;
-        }
-        while (t_ns / self.bin_ns) as usize >= EXTENT_MAX_BINS && self.bin_ns < i64::MAX / 4 {
-            self.bins = self
-                .bins
-                .chunks(2)
-                .map(|c| {
-                    c.iter()
-                        .fold(EMPTY_BIN, |a, b| (a.0.min(b.0), a.1.max(b.1)))
-                })
-                .collect();
-            self.bin_ns *= 2;
-        }
-        let i = ((t_ns / self.bin_ns) as usize).min(EXTENT_MAX_BINS - 1);
-        if self.bins.len() <= i {
-            self.bins.resize(i + 1, EMPTY_BIN);
-        }
-        let b = &mut self.bins[i];
-        *b = (b.0.min(v), b.1.max(v));
-    }
-
-    fn spans(&self) -> Vec<Span> {
-        (0_i64..)
-            .zip(&self.bins)
-            .filter(|(_, b)| b.0 <= b.1)
-            .map(|(i, b)| Span {
-                t0_ns: i * self.bin_ns,
-                t1_ns: (i + 1) * self.bin_ns,
-                lo: b.0,
-                hi: b.1,
-            })
-            .collect()
-    }
-}
-
-const EMPTY_BIN: (f64, f64) = (f64::INFINITY, f64::NEG_INFINITY);
-
-/// Copies `cells` (a row of the group at `source`) into the figure parts
-/// that plot some of its columns.
-fn copy_to_figures(
-    rec: &RecordingStream,
-    parts: &mut [FigurePart],
-    extents: &mut [Extent],
-    source: &str,
-    header: &Header,
-    cells: &[f64],
-) -> Result<(), TraceError> {
-    let t = i64::try_from(header.sim_time_ns).unwrap_or(i64::MAX);
-    for part in parts.iter_mut().filter(|p| p.source == source) {
-        let mut row = [0.0; MAX_SIGNALS];
-        for (cell, &c) in row.iter_mut().zip(&part.columns) {
-            *cell = cells[c];
-            extents[part.figure].add(t, *cell);
-        }
-        let width = part.columns.len();
-        part.block
-            .push_at(rec, header.tick, header.sim_time_ns, &row[..width], None)?;
-    }
-    Ok(())
-}
-
-/// Distinct line colours of a figure's series (matplotlib's "tab10").
-const FIGURE_COLOURS: [(u8, u8, u8); 6] = [
-    (31, 119, 180),
-    (214, 39, 40),
-    (44, 160, 44),
-    (255, 127, 14),
-    (148, 103, 189),
-    (140, 86, 75),
-];
-
 /// Writes a clutch-hil trace to an `.rrd` file. See the [module docs](self).
 ///
 /// Methods take `&mut self`: one writer, fed by the viewer's receive loop.
@@ -482,7 +174,7 @@ pub struct TraceWriter {
     clock_origin_ns: Option<u64>,
     /// Per process, created on its first report (low rate).
     timing: Vec<(u32, Block)>,
-    overruns: Vec<(ProcessKind, Block)>,
+    overruns: Vec<(TaskId, Block)>,
     /// The paper figures' copies of their series and their extents
     /// (empty without a blueprint).
     figure_parts: Vec<FigurePart>,
@@ -793,7 +485,7 @@ impl TraceWriter {
     /// (value 1 at that tick; drawn as crosses).
     pub fn mark_overrun(
         &mut self,
-        process: ProcessKind,
+        process: TaskId,
         tick: u64,
         sim_time_ns: u64,
     ) -> Result<(), TraceError> {
@@ -931,7 +623,7 @@ impl TraceWriter {
         let mark = match msg {
             Message::PlantState(p) => {
                 self.plant_state(p)?;
-                overrun(p.overrun, &p.header, ProcessKind::Plant)
+                overrun(p.overrun, &p.header, TaskId::Plant)
             }
             Message::Sensors(s) => {
                 self.sensors(s)?;
@@ -939,7 +631,7 @@ impl TraceWriter {
             }
             Message::ActuatorState(a) => {
                 self.actuator(a)?;
-                overrun(a.overrun, &a.header, ProcessKind::Actuator)
+                overrun(a.overrun, &a.header, TaskId::Actuator)
             }
             Message::Command(c) => {
                 self.command(c)?;
@@ -947,7 +639,7 @@ impl TraceWriter {
             }
             Message::ControllerState(c) => {
                 self.controller(c)?;
-                overrun(c.overrun, &c.header, ProcessKind::Controller)
+                overrun(c.overrun, &c.header, TaskId::Controller)
             }
         };
         if let Some((process, tick, sim_time_ns)) = mark {
