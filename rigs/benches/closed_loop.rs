@@ -2,14 +2,14 @@
 //! controller 100 Hz, no IPC). Target (SPEC §12): ≤ 20 ms per run.
 //! Baseline in the same run: 10 000 bare plant ticks (the loop's floor).
 use criterion::{criterion_group, criterion_main, Criterion};
-use rigs::spec::RunSpec;
+use rig_run::spec::RunSpec;
 
 fn bench(c: &mut Criterion) {
     let spec = RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap();
     let mut g = c.benchmark_group("tip_in_10s");
     g.sample_size(20);
     g.bench_function("closed_loop_inprocess", |b| {
-        b.iter(|| rigs::inprocess::run(&spec, 1).unwrap())
+        b.iter(|| rig_run::inprocess::run(&spec, 1).unwrap())
     });
     g.bench_function("plant_only_baseline", |b| {
         b.iter(|| {

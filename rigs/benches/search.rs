@@ -6,9 +6,9 @@
 
 use std::time::Instant;
 
-use rigs::search::explore::{self, Budget};
-use rigs::search::load;
-use rigs::suite::partition::Partition;
+use rig_tools::search::explore::{self, Budget};
+use rig_tools::search::load;
+use rig_tools::suite::partition::Partition;
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/search/tip-in-budget.toml");
 
@@ -23,10 +23,10 @@ fn main() {
     // Baseline: plain in-process runs of the unperturbed scenario, one thread.
     let spec = target.spec(&[]).unwrap();
     let plain_n = 40;
-    rigs::pipeline::run_inprocess(&spec).unwrap();
+    rig_run::pipeline::run_inprocess(&spec).unwrap();
     let t0 = Instant::now();
     for _ in 0..plain_n {
-        std::hint::black_box(rigs::pipeline::run_inprocess(&spec).unwrap());
+        std::hint::black_box(rig_run::pipeline::run_inprocess(&spec).unwrap());
     }
     let plain_s = t0.elapsed().as_secs_f64() / plain_n as f64;
 

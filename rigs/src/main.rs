@@ -102,8 +102,8 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", rigs::error::one_line_error(&e));
-            rigs::error::exit_code_for(&e)
+            eprintln!("error: {}", rig_run::error::one_line_error(&e));
+            rig_run::error::exit_code_for(&e)
         }
     }
 }

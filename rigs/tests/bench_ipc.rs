@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use hil_bus::rt::RtKnobs;
 use hil_bus::services::{instance_config, list_nodes, NodeLiveness};
 use hil_core::msg::Percentiles;
-use rigs::bench::{self, BenchReport, LockstepBench, RoundTripMode, RoundTrips};
+use rig_tools::bench::{self, BenchReport, LockstepBench, RoundTripMode, RoundTrips};
 
 const ENV_MODE: &str = "CLUTCH_HIL_PONG";
 const ENV_INSTANCE: &str = "CLUTCH_HIL_PONG_INSTANCE";
@@ -562,7 +562,7 @@ fn bench_figures_render_from_histograms_and_wake_logs() {
     );
     let other: bench::HistogramUs = vec![[3, 100], [40, 7], [2500, 1]];
     let hist = tmp.path().join("h.png");
-    rigs::bench_figures::plot_latency_histograms(
+    rig_tools::bench_figures::plot_latency_histograms(
         &hist,
         "test",
         &[
@@ -572,7 +572,7 @@ fn bench_figures_render_from_histograms_and_wake_logs() {
     )
     .unwrap();
     let timeline = tmp.path().join("t.png");
-    rigs::bench_figures::plot_wake_timelines(
+    rig_tools::bench_figures::plot_wake_timelines(
         &timeline,
         "test",
         &[(
@@ -591,5 +591,5 @@ fn bench_figures_render_from_histograms_and_wake_logs() {
         );
     }
     // nothing to draw is an error, not an empty picture
-    assert!(rigs::bench_figures::plot_latency_histograms(&hist, "x", &[]).is_err());
+    assert!(rig_tools::bench_figures::plot_latency_histograms(&hist, "x", &[]).is_err());
 }

@@ -5,13 +5,13 @@
 //! PERFORMANCE.md with these numbers).
 
 use controller_rt::ControllerKind;
-use rigs::metrics::{Analysis, Metrics};
-use rigs::spec::RunSpec;
+use rig_run::metrics::{Analysis, Metrics};
+use rig_run::spec::RunSpec;
 
 fn run(controller: &str, sets: &[&str]) -> Metrics {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let spec = RunSpec::resolve("tip-in", Some(controller), &sets).unwrap();
-    rigs::inprocess::run(&spec, 1)
+    rig_run::inprocess::run(&spec, 1)
         .unwrap()
         .metrics(spec.params.sim.tick_s)
 }
@@ -52,7 +52,7 @@ fn every_controller_reduces_the_first_shuffle_peak_to_peak() {
 fn analyse(controller: &str, sets: &[&str]) -> Analysis {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let spec = RunSpec::resolve("tip-in", Some(controller), &sets).unwrap();
-    rigs::inprocess::run(&spec, 1).unwrap().analyse(&spec)
+    rig_run::inprocess::run(&spec, 1).unwrap().analyse(&spec)
 }
 
 /// The paper's claims as `rig compare` evaluates them. The ones this model
@@ -68,7 +68,7 @@ fn paper_claims_as_measured() {
         .map(|n| n.to_string())
         .zip(analyses.iter())
         .collect();
-    let claims = rigs::claims::evaluate("tip-in", &[], &rows).unwrap();
+    let claims = rig_run::claims::evaluate("tip-in", &[], &rows).unwrap();
     for c in &claims {
         println!("{:?} {}: {}", c.holds, c.claim, c.evidence);
     }
@@ -125,7 +125,7 @@ fn paper_claims_as_measured() {
 /// lock-up bump instead, which the shunt leaves out.
 #[test]
 fn larger_gain_gives_less_slip_and_more_overshoot_over_the_sweep() {
-    let pts = rigs::claims::k_sweep("tip-in", &[]).unwrap();
+    let pts = rig_run::claims::k_sweep("tip-in", &[]).unwrap();
     for (k, m) in &pts {
         println!(
             "K={k:>6.0}: shunt {:5.1} % (first peak {:5.1} %), slip {:6.2} rad, work {:7.1} J",
@@ -220,7 +220,7 @@ fn every_controller_ends_locked_up() {
         );
         assert!(m.lockup_time_s.is_some(), "{name} never locked up");
         assert!(
-            m.final_slip_rad_s.unwrap() < rigs::metrics::FINAL_SLIP_LIMIT_RAD_S,
+            m.final_slip_rad_s.unwrap() < rig_run::metrics::FINAL_SLIP_LIMIT_RAD_S,
             "{name} ends slipping"
         );
         assert!(
@@ -241,7 +241,7 @@ fn a_demand_above_full_load_is_capped_by_the_engine() {
     for name in ["none", "gain-scheduled"] {
         let sets = ["drive.engine_torque=[[6.0, 10.0], [6.1, 260.0]]"];
         let spec = RunSpec::resolve("tip-in", Some(name), &sets.map(String::from)).unwrap();
-        let t = rigs::inprocess::run(&spec, 1).unwrap();
+        let t = rig_run::inprocess::run(&spec, 1).unwrap();
         let a = t.analyse(&spec);
         let peak_rpm = t
             .plant
@@ -273,7 +273,7 @@ fn a_demand_above_full_load_is_capped_by_the_engine() {
             w.detail
         );
         // Capped from shortly after the step at 6 s to the end of the run (10 s).
-        let capped = rigs::envelope::capped(
+        let capped = rig_run::envelope::capped(
             &spec.params.engine,
             &t.sensors
                 .iter()
@@ -410,12 +410,12 @@ fn the_ecu_period_can_be_set() {
 
 #[test]
 fn compare_and_sweep_are_deterministic() {
-    let a = rigs::inprocess::run(
+    let a = rig_run::inprocess::run(
         &RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap(),
         1,
     )
     .unwrap();
-    let b = rigs::inprocess::run(
+    let b = rig_run::inprocess::run(
         &RunSpec::resolve("tip-in", Some("gain-scheduled"), &[]).unwrap(),
         1,
     )
@@ -546,9 +546,9 @@ fn run_writes_csv_and_figures_on_request() {
 #[test]
 fn hand_back_causes_no_second_shunt() {
     let spec = RunSpec::resolve("tip-in", Some("none"), &[]).unwrap();
-    let none = rigs::inprocess::run(&spec, 1).unwrap();
+    let none = rig_run::inprocess::run(&spec, 1).unwrap();
     let fin = |a: &[f64]| a[a.len() - 500..].iter().sum::<f64>() / 500.0;
-    let accel = |t: &rigs::trace::RunTrace| {
+    let accel = |t: &rig_run::trace::RunTrace| {
         t.plant
             .iter()
             .map(|p| p.vehicle_accel_mps2)
@@ -564,7 +564,7 @@ fn hand_back_causes_no_second_shunt() {
         "input-shaping",
     ] {
         let spec = RunSpec::resolve("tip-in", Some(name), &[]).unwrap();
-        let t = rigs::inprocess::run(&spec, 1).unwrap();
+        let t = rig_run::inprocess::run(&spec, 1).unwrap();
         let a = accel(&t);
         let start = t
             .controller

@@ -6,9 +6,9 @@
 
 use std::path::PathBuf;
 
-use rigs::search::explore::{evaluate_all, Point};
-use rigs::search::load;
-use rigs::search::space::{Domain, KnobValue};
+use rig_tools::search::explore::{evaluate_all, Point};
+use rig_tools::search::load;
+use rig_tools::search::space::{Domain, KnobValue};
 
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("falsification")

@@ -16,7 +16,7 @@ use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use rigs::summary::{Fault, Summary};
+use rig_run::summary::{Fault, Summary};
 use viewer::rrd::Trace;
 
 /// Nominal clamp force N_0 [N] and actuator watchdog timeout [s] (defaults).
@@ -962,7 +962,7 @@ fn bad_inputs_exit_2_with_a_message_naming_the_field() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
     std::fs::write(p("syntax.toml"), "name = \"x\"\n[drive\ngear = 2\n").unwrap();
-    let tip_in = rigs::spec::BUILTIN[0].1;
+    let tip_in = rig_run::spec::BUILTIN[0].1;
     std::fs::write(p("extra-key.toml"), format!("colour = \"red\"\n{tip_in}")).unwrap();
     std::fs::write(
         p("gear-type.toml"),

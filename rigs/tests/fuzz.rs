@@ -18,7 +18,7 @@ use hil_core::msg::{
 };
 use proptest::prelude::*;
 use proptest::test_runner::Config;
-use rigs::spec::RunSpec;
+use rig_run::spec::RunSpec;
 
 const CASES: u32 = 256;
 
@@ -586,7 +586,7 @@ proptest! {
 fn full_tip_in() -> &'static toml::Value {
     static DOC: OnceLock<toml::Value> = OnceLock::new();
     DOC.get_or_init(|| {
-        let mut doc: toml::Value = toml::from_str(rigs::spec::BUILTIN[0].1).unwrap();
+        let mut doc: toml::Value = toml::from_str(rig_run::spec::BUILTIN[0].1).unwrap();
         let t = doc.as_table_mut().unwrap();
         t.insert("params".into(), plant_rt::DrivelineParams::default_value());
         let mut ctl = toml::Value::try_from(controller_rt::ControllerParams::default()).unwrap();

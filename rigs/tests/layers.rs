@@ -1,14 +1,17 @@
-//! The rig's modules form layers (ARCHITECTURE.md): each uses only modules of
-//! its own or a lower layer, never one above it, so there is no cycle such
-//! as cli ↔ orchestrate ↔ report. Read from the sources: a `crate::<module>`
-//! path (or `use crate::{…}`) in a file is a dependency of its module.
+//! The rig's crates and, inside them, modules form layers (ARCHITECTURE.md).
+//! Cargo enforces the crates: `rig` (the command line, `rigs/src/cli`) over
+//! rig-tools (`rigs/tools`) over rig-run (`rigs/run`). Inside each library
+//! crate a module uses only modules of its own or a lower layer, never one
+//! above it, so there is no cycle such as orchestrate ↔ report. Read from
+//! the sources: a `crate::<module>` path (or `use crate::{…}`) in a file is a
+//! dependency of its module.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-/// Lowest first. Modules of one layer may use each other only if listed in
-/// `SAME_LAYER_EDGES`.
-const LAYERS: &[&[&str]] = &[
+/// rig-run's layers, lowest first. Modules of one layer may use each other
+/// only if listed in `RUN_SAME_LAYER_EDGES`.
+const RUN_LAYERS: &[&[&str]] = &[
     &["utc", "host_noise"],
     &["ui"],
     &["spec"],
@@ -25,28 +28,26 @@ const LAYERS: &[&[&str]] = &[
         "whatif",
     ],
     &["orchestrate", "export"],
-    &["bench", "bench_figures", "report", "rt_permission"],
+    &["report", "rt_permission"],
     &["pipeline"],
-    &["suite", "paper"],
-    &["search"],
-    &["cli"],
 ];
 
-/// Allowed uses inside one layer (user → used).
-const SAME_LAYER_EDGES: &[(&str, &str)] = &[
+/// Allowed uses inside one layer of rig-run (user → used).
+const RUN_SAME_LAYER_EDGES: &[(&str, &str)] = &[
     ("claims", "inprocess"),
     ("replay", "inprocess"),
     ("replay", "expect"),
     ("replay", "whatif"),
     ("whatif", "expect"),
-    ("bench_figures", "bench"),
     ("report", "claims"),
 ];
 
-/// Files below `cli` that still name clap, each with the reason; the test
-/// fails when one no longer does (drop it here then). None: the run mode is
-/// `hil_core::run_mode::RunMode`, parsed for clap by `cli::mode_arg`.
-const CLAP_BELOW_CLI_PENDING: &[&str] = &[];
+/// rig-tools' layers (every one may use all of rig-run).
+const TOOLS_LAYERS: &[&[&str]] = &[&["bench", "suite", "paper"], &["bench_figures", "search"]];
+
+fn crate_src(dir: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(dir).join("src")
+}
 
 fn module_of(rel: &Path) -> String {
     let first = rel
@@ -66,6 +67,15 @@ fn uses(text: &str) -> Vec<String> {
         .collect::<Vec<_>>()
         .join("\n");
     for (i, _) in code.match_indices("crate::") {
+        // `rig_run::…` ends in `crate::` too only as a word: skip `$crate::`
+        // and identifiers ending in "crate".
+        if code[..i]
+            .chars()
+            .next_back()
+            .is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '$')
+        {
+            continue;
+        }
         let rest = &code[i + "crate::".len()..];
         if let Some(inner) = rest.strip_prefix('{') {
             // use crate::{a::X, b};
@@ -108,7 +118,7 @@ fn names_clap(code: &str) -> bool {
     })
 }
 
-fn rs_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+fn rs_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
         if p.is_dir() {
@@ -119,22 +129,26 @@ fn rs_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
     }
 }
 
-#[test]
-fn rig_modules_only_use_lower_layers() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let layer: BTreeMap<&str, usize> = LAYERS
+/// Every use of a module of a higher layer (or an unlisted one of the same
+/// layer) in the crate at `src`; and how many uses were checked.
+fn layer_violations(
+    src: &Path,
+    layers: &[&[&str]],
+    same_layer: &[(&str, &str)],
+) -> (usize, Vec<String>) {
+    let layer: BTreeMap<&str, usize> = layers
         .iter()
         .enumerate()
         .flat_map(|(i, l)| l.iter().map(move |m| (*m, i)))
         .collect();
     let mut files = Vec::new();
-    rs_files(&src, &mut files);
+    rs_files(src, &mut files);
     let mut problems = Vec::new();
     let mut checked = 0;
     for f in files {
-        let rel = f.strip_prefix(&src).unwrap();
+        let rel = f.strip_prefix(src).unwrap();
         let module = module_of(rel);
-        if module == "lib" || module == "main" {
+        if module == "lib" {
             continue;
         }
         let Some(&mine) = layer.get(module.as_str()) else {
@@ -151,8 +165,7 @@ fn rig_modules_only_use_lower_layers() {
                 problems.push(format!("{}: uses unknown module {used}", rel.display()));
                 continue;
             };
-            let same_ok =
-                theirs == mine && SAME_LAYER_EDGES.contains(&(module.as_str(), used.as_str()));
+            let same_ok = theirs == mine && same_layer.contains(&(module.as_str(), used.as_str()));
             if theirs > mine || (theirs == mine && !same_ok) {
                 problems.push(format!(
                     "{}: {module} (layer {mine}) uses {used} (layer {theirs})",
@@ -161,6 +174,12 @@ fn rig_modules_only_use_lower_layers() {
             }
         }
     }
+    (checked, problems)
+}
+
+#[test]
+fn rig_run_modules_only_use_lower_layers() {
+    let (checked, problems) = layer_violations(&crate_src("run"), RUN_LAYERS, RUN_SAME_LAYER_EDGES);
     assert!(
         checked > 50,
         "only {checked} uses found: is the scan broken?"
@@ -173,46 +192,57 @@ fn rig_modules_only_use_lower_layers() {
 }
 
 #[test]
+fn rig_tools_modules_only_use_lower_layers() {
+    let (checked, problems) = layer_violations(
+        &crate_src("tools"),
+        TOOLS_LAYERS,
+        &[("bench_figures", "bench"), ("search", "suite")],
+    );
+    assert!(
+        checked >= 2,
+        "only {checked} uses found: is the scan broken?"
+    );
+    assert!(
+        problems.is_empty(),
+        "layer violations:\n{}",
+        problems.join("\n")
+    );
+}
+
+#[test]
 fn the_scan_sees_both_use_forms() {
     let found = uses(
-        "use crate::{spec::Mode, error};\nlet x = crate::trace::write_rrd;\n// crate::cli::run\n",
+        "use crate::{spec::Mode, error};\nlet x = crate::trace::write_rrd;\n// crate::cli::run\nlet y = rig_run::spec::Mode;\n",
     );
     assert_eq!(found, ["spec", "error", "trace"]);
 }
 
 /// ARCHITECTURE.md: "nothing below `cli` sees a clap type". The command
-/// line is parsed in `cli` (and the commands above it) and handed down as
-/// plain types.
+/// line is parsed in the binary's `cli` and handed down as plain requests:
+/// neither library crate depends on clap, nor names it.
 #[test]
 fn nothing_below_cli_sees_a_clap_type() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let cli = LAYERS.iter().position(|l| l.contains(&"cli")).unwrap();
-    let below: Vec<&str> = LAYERS[..cli]
-        .iter()
-        .flat_map(|l| l.iter().copied())
-        .collect();
-    let mut files = Vec::new();
-    rs_files(&src, &mut files);
     let mut problems = Vec::new();
     let mut scanned = 0;
-    for f in files {
-        let rel = f.strip_prefix(&src).unwrap();
-        if !below.contains(&module_of(rel).as_str()) {
-            continue;
+    for krate in ["run", "tools"] {
+        let manifest = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(krate)
+            .join("Cargo.toml");
+        let text = std::fs::read_to_string(&manifest).unwrap();
+        if text.lines().any(|l| l.trim_start().starts_with("clap")) {
+            problems.push(format!("{}: depends on clap", manifest.display()));
         }
-        scanned += 1;
-        let shown = rel.display().to_string();
-        let clap = names_clap(&code_of(&std::fs::read_to_string(&f).unwrap()));
-        let pending = CLAP_BELOW_CLI_PENDING.contains(&shown.as_str());
-        if clap && !pending {
-            problems.push(format!(
-                "{shown}: names clap below cli (move the clap type to rigs/src/cli/)"
-            ));
-        }
-        if pending && !clap {
-            problems.push(format!(
-                "{shown}: no longer names clap: drop it from CLAP_BELOW_CLI_PENDING"
-            ));
+        let src = crate_src(krate);
+        let mut files = Vec::new();
+        rs_files(&src, &mut files);
+        for f in files {
+            scanned += 1;
+            if names_clap(&code_of(&std::fs::read_to_string(&f).unwrap())) {
+                problems.push(format!(
+                    "{}: names clap below cli (move the clap type to rigs/src/cli/)",
+                    f.display()
+                ));
+            }
         }
     }
     assert!(

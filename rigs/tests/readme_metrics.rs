@@ -6,7 +6,7 @@ fn readme_lists_every_metric_key() {
     let readme = include_str!("../../README.md");
     let start = readme.find("## summary.json keys").expect("README section");
     let section = &readme[start..];
-    let v = serde_json::to_value(rigs::metrics::Metrics::default()).unwrap();
+    let v = serde_json::to_value(rig_run::metrics::Metrics::default()).unwrap();
     let missing: Vec<&String> = v
         .as_object()
         .unwrap()
@@ -30,7 +30,7 @@ fn readme_lists_the_live_and_worst_margin_keys() {
         flushed: false,
         end: String::new(),
     };
-    let worst = rigs::suite::report::WorstMargin {
+    let worst = rig_tools::suite::report::WorstMargin {
         check: String::new(),
         margin: 0.0,
         unit: String::new(),

@@ -7,10 +7,10 @@
 
 use std::path::Path;
 
-use rigs::search::explore::{self, Budget, Tried};
-use rigs::search::space::{Domain, KnobValue};
-use rigs::search::{load, shrink};
-use rigs::suite::partition::Partition;
+use rig_tools::search::explore::{self, Budget, Tried};
+use rig_tools::search::space::{Domain, KnobValue};
+use rig_tools::search::{load, shrink};
+use rig_tools::suite::partition::Partition;
 
 /// The ECU's command link delay, searched over 0–20 ms in 0.5 ms steps.
 const DELAY: &str = "links.controller_actuator.delay_ms";
@@ -230,9 +230,9 @@ seed = 2
     let (target, space) = load(&file, None, &[]).unwrap();
     let nominal = target.evaluate(&[]);
     let spec = target.spec(&[]).unwrap();
-    let (trace, _) = rigs::pipeline::run_inprocess(&spec).unwrap();
-    let rec = rigs::assess::Recorded::from_run(&trace, spec.drive.duration_s);
-    let outcome = &rigs::assess::evaluate(&rec, &target.expect.signals)[0];
+    let (trace, _) = rig_run::pipeline::run_inprocess(&spec).unwrap();
+    let rec = rig_run::assess::Recorded::from_run(&trace, spec.drive.duration_s);
+    let outcome = &rig_run::assess::evaluate(&rec, &target.expect.signals)[0];
     let own = outcome.robustness().unwrap().normalised();
     assert!(own > 0.0 && !nominal.fails, "{outcome:?}");
     assert_eq!(nominal.margin, own);

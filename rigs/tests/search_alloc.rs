@@ -5,7 +5,7 @@
 //! are sized from the run's length before the loop; the summary and the
 //! verdict allocate once per run).
 
-use rigs::search::load;
+use rig_tools::search::load;
 
 #[global_allocator]
 static ALLOC: hil_core::alloc_count::CountingAllocator = hil_core::alloc_count::CountingAllocator;

@@ -7,10 +7,10 @@
 
 use std::path::Path;
 
-use rigs::search::bench::summarise;
-use rigs::search::explore::{self, Budget, Strategy, Tried};
-use rigs::search::load;
-use rigs::suite::partition::Partition;
+use rig_tools::search::bench::summarise;
+use rig_tools::search::explore::{self, Budget, Strategy, Tried};
+use rig_tools::search::load;
+use rig_tools::suite::partition::Partition;
 
 /// A 4 s tip-in at 1 s with the gain-scheduled ECU; the first
 /// peak-to-peak's bound; the command and sensor links' delays as knobs.
@@ -58,7 +58,7 @@ fn run(
     .0
 }
 
-fn knobs(file: &str) -> Vec<rigs::search::space::Knob> {
+fn knobs(file: &str) -> Vec<rig_tools::search::space::Knob> {
     load(file, None, &[]).unwrap().1.knobs
 }
 

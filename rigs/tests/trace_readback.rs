@@ -3,7 +3,7 @@
 //! entity — in particular the ECU's commands, which have rows of their own
 //! (hold commands precede the first controller sample).
 
-use rigs::spec::RunSpec;
+use rig_run::spec::RunSpec;
 
 #[test]
 fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
@@ -18,7 +18,7 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
     .map(|s| s.to_string())
     .collect();
     let spec = RunSpec::resolve("tip-in", Some("gain-scheduled"), &sets).unwrap();
-    let written = rigs::inprocess::run(&spec, 1).unwrap();
+    let written = rig_run::inprocess::run(&spec, 1).unwrap();
     assert_eq!(
         written.commands.len(),
         written.controller.len() + 2,
@@ -27,7 +27,7 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
 
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("trace.rrd");
-    rigs::trace::write_rrd(
+    rig_run::trace::write_rrd(
         &written,
         &path,
         "readback",
@@ -35,7 +35,7 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
         None,
     )
     .unwrap();
-    let read = rigs::trace::trace_from_rrd(&path).unwrap();
+    let read = rig_run::trace::trace_from_rrd(&path).unwrap();
 
     assert_eq!(read.plant.len(), written.plant.len());
     assert_eq!(read.sensors.len(), written.sensors.len());
@@ -97,7 +97,9 @@ fn a_recording_without_plant_data_is_an_error_naming_the_file() {
         .unwrap()
         .finish()
         .unwrap();
-    let err = rigs::trace::trace_from_rrd(&path).unwrap_err().to_string();
+    let err = rig_run::trace::trace_from_rrd(&path)
+        .unwrap_err()
+        .to_string();
     assert!(
         err.contains("empty.rrd") && err.contains("/vehicle"),
         "{err}"
@@ -137,7 +139,9 @@ fn controller_states_without_commands_are_an_error_naming_the_entity() {
         }
     }
     w.finish().unwrap();
-    let err = rigs::trace::trace_from_rrd(&path).unwrap_err().to_string();
+    let err = rig_run::trace::trace_from_rrd(&path)
+        .unwrap_err()
+        .to_string();
     assert!(
         err.contains("half.rrd") && err.contains("/command"),
         "{err}"

@@ -159,7 +159,7 @@ def lookup(text):
 
 
 # ---------------------------------------------------------------------------
-# Units, as rigs/src/assess/units.rs: a value in `written` times the factor is
+# Units, as rigs/run/src/assess/units.rs: a value in `written` times the factor is
 # in the schema's unit.
 
 CONVERSIONS = [
@@ -225,7 +225,7 @@ def seconds(text):
 
 
 # ---------------------------------------------------------------------------
-# Conditions and times, as rigs/src/assess/expr.rs.
+# Conditions and times, as rigs/run/src/assess/expr.rs.
 
 STRICT = {"<", ">", "!="}
 

@@ -91,7 +91,7 @@ fn against_lockstep_gives_every_margin_both_ways() {
                 .any(|c| c == check),
             sensitive
         );
-        let escaped = rigs::suite::junit::escape(check);
+        let escaped = rig_tools::suite::junit::escape(check);
         assert!(
             junit.contains(&format!("name=\"margin.lockstep.{escaped}\"")),
             "{check}"

@@ -110,9 +110,9 @@ fn rig_test(scenario: &Path, tmp: &Path, tag: &str, sets: &[&str]) -> (i32, Valu
 
 /// rtamt's side: the run's recording as CSV, then the script's JSON.
 fn rtamt_margins(run_dir: &Path, scenario: &Path) -> Value {
-    let trace = rigs::trace::trace_from_rrd(&run_dir.join("trace.rrd"))
+    let trace = rig_run::trace::trace_from_rrd(&run_dir.join("trace.rrd"))
         .unwrap_or_else(|e| panic!("{}: {e:#}", run_dir.display()));
-    rigs::export::write_csv(&trace, run_dir).unwrap_or_else(|e| panic!("{e:#}"));
+    rig_run::export::write_csv(&trace, run_dir).unwrap_or_else(|e| panic!("{e:#}"));
     let script = repo().join("scripts/stl/rtamt_margins.py");
     let args = [
         script.display().to_string(),

@@ -17,13 +17,13 @@ use hil_core::msg::{PlantState, RigControl, Sensors};
 use hil_core::schedule::{PlantIn, PlantOut, Task};
 use hil_core::system::System;
 use hil_core::topology::{LinkId, TaskId, Topology};
-use rigs::spec::RunSpec;
+use rig_run::spec::RunSpec;
 
 const SESSION: u64 = 42;
 
 /// The plant, recording every state it publishes.
 struct Recorded {
-    plant: plant_rt::PlantTask<rigs::inprocess::AnyPlant>,
+    plant: plant_rt::PlantTask<rig_run::inprocess::AnyPlant>,
     states: Arc<Mutex<Vec<PlantState>>>,
 }
 
@@ -70,7 +70,7 @@ fn signals(states: &[PlantState]) -> Vec<(u64, u64, u64, u64)> {
 }
 
 fn in_process(topology: Topology) -> Vec<PlantState> {
-    rigs::inprocess::run_on(&spec(), SESSION, Some(topology))
+    rig_run::inprocess::run_on(&spec(), SESSION, Some(topology))
         .unwrap()
         .plant
 }
@@ -109,7 +109,7 @@ fn lockstep_run(topology: Topology, wait: LockstepWait) -> Vec<PlantState> {
     for task in TaskId::ALL {
         let (instance, spec, states) = (instance.to_string(), spec.clone(), states.clone());
         handles.push(std::thread::spawn(move || {
-            let mut full = rigs::inprocess::system(&spec, SESSION, Some(topology)).unwrap();
+            let mut full = rig_run::inprocess::system(&spec, SESSION, Some(topology)).unwrap();
             let cfg = config(&instance, task, &spec, &topology, wait);
             let bus = Bus::open(&instance, &format!("{task:?}").to_lowercase()).unwrap();
             let mut ep = Endpoints::open(&bus, &topology, task, SESSION).unwrap();

@@ -4,8 +4,8 @@
 use std::process::ExitCode;
 
 use super::BenchArgs;
-use crate::error::bad;
-use crate::spec::Mode;
+use rig_run::error::bad;
+use rig_run::spec::Mode;
 
 /// A loop's wake-up log from the rig's realtime run: (process, log, period [ns]).
 type RigWakeLog = (&'static str, hil_bus::rt::WakeLog, u64);
@@ -21,10 +21,10 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let knobs = knobs_of(&a)?;
     let remote = remote_endpoint(&a)?;
     let sets = rig_sets(&a, &knobs);
-    let spec = crate::expect::resolve("tip-in", None, &sets)?;
+    let spec = rig_run::expect::resolve("tip-in", None, &sets)?;
     let mut spin_sets = sets.clone();
     spin_sets.push("timing.lockstep_wait=\"spin\"".into());
-    let spin_spec = crate::expect::resolve("tip-in", None, &spin_sets)?;
+    let spin_spec = rig_run::expect::resolve("tip-in", None, &spin_sets)?;
 
     // The floor is measured under the same PM QoS as the rig's layout (held
     // for the whole bench; cyclictest gets the same value, or is told not to
@@ -37,18 +37,20 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
         }
         other => other.and_then(Result::ok),
     };
-    let _load = (a.load > 0).then(|| crate::bench::spawn_cpu_load(a.load));
+    let _load = (a.load > 0).then(|| rig_tools::bench::spawn_cpu_load(a.load));
     let dir = match &a.out {
         Some(d) => d.clone(),
-        None => std::path::PathBuf::from("runs").join(format!("bench-{}", crate::ui::timestamp())),
+        None => {
+            std::path::PathBuf::from("runs").join(format!("bench-{}", rig_run::ui::timestamp()))
+        }
     };
     std::fs::create_dir_all(&dir)?;
-    let progress = crate::ui::progress_bar(7, "bench");
+    let progress = rig_run::ui::progress_bar(7, "bench");
     let mut report = measure_floor(&a, &knobs, remote, dma_latency, &dir, &progress)?;
     let logs = measure_rig(&mut report, &spec, &spin_spec, &dir, &progress)?;
     progress.finish_and_clear();
-    println!("{}", crate::bench::render_table(&report));
-    for w in crate::host_noise::warnings(std::path::Path::new("/sys")) {
+    println!("{}", rig_tools::bench::render_table(&report));
+    for w in rig_run::host_noise::warnings(std::path::Path::new("/sys")) {
         println!("warning: {w}");
     }
     write_figures(&a, &report, &logs, dma_latency, &dir);
@@ -148,8 +150,8 @@ fn measure_floor(
     dma_latency: Option<i32>,
     dir: &std::path::Path,
     progress: &indicatif::ProgressBar,
-) -> anyhow::Result<crate::bench::BenchReport> {
-    use crate::bench::{self, RoundTripMode, RoundTrips};
+) -> anyhow::Result<rig_tools::bench::BenchReport> {
+    use rig_tools::bench::{self, RoundTripMode, RoundTrips};
     let exe = std::env::current_exe()?;
     progress.set_message("bare loop");
     let bare = bench::bare_loop(a.seconds, knobs);
@@ -186,7 +188,7 @@ fn measure_floor(
         Ok(Some(c)) => report.cyclictest = Some(c),
         Ok(None) => report.cyclictest_note = Some("not installed: Debian package rt-tests".into()),
         Err(e) => {
-            report.cyclictest_note = Some(format!("failed: {}", crate::error::one_line_error(&e)))
+            report.cyclictest_note = Some(format!("failed: {}", rig_run::error::one_line_error(&e)))
         }
     }
     Ok(report)
@@ -195,19 +197,19 @@ fn measure_floor(
 /// The full rig: realtime (its timing, RT block and every loop's wake-up
 /// log into `report`), then lockstep with event and spin waits.
 fn measure_rig(
-    report: &mut crate::bench::BenchReport,
-    spec: &crate::spec::RunSpec,
-    spin_spec: &crate::spec::RunSpec,
+    report: &mut rig_tools::bench::BenchReport,
+    spec: &rig_run::spec::RunSpec,
+    spin_spec: &rig_run::spec::RunSpec,
     dir: &std::path::Path,
     progress: &indicatif::ProgressBar,
 ) -> anyhow::Result<Vec<RigWakeLog>> {
     progress.set_message("full rig, realtime");
-    let rt_opts = crate::orchestrate::RunOptions {
+    let rt_opts = rig_run::orchestrate::RunOptions {
         quiet: true,
-        ..crate::orchestrate::RunOptions::new(Mode::Realtime)
+        ..rig_run::orchestrate::RunOptions::new(Mode::Realtime)
     };
     std::fs::create_dir_all(dir.join("realtime"))?;
-    let rt = crate::orchestrate::run(spec, &dir.join("realtime"), &rt_opts)?;
+    let rt = rig_run::orchestrate::run(spec, &dir.join("realtime"), &rt_opts)?;
     rt.write(&dir.join("realtime").join("summary.json"))?;
     report.rig_realtime = Some(serde_json::to_value(&rt.timing)?);
     report.rig_realtime_rt = Some(serde_json::to_value(&rt.rt)?);
@@ -215,31 +217,32 @@ fn measure_rig(
     for (p, log, _) in &logs {
         report.histograms_us.insert(
             p.to_string(),
-            crate::bench::histogram_from_us(log.wake_late_us.iter().map(|&x| x as f64)),
+            rig_tools::bench::histogram_from_us(log.wake_late_us.iter().map(|&x| x as f64)),
         );
     }
     progress.inc(1);
-    let lockstep =
-        |spec: &crate::spec::RunSpec, name: &str| -> anyhow::Result<crate::bench::LockstepBench> {
-            let ls_opts = crate::orchestrate::RunOptions {
-                mode: Mode::Lockstep,
-                ..rt_opts.clone()
-            };
-            std::fs::create_dir_all(dir.join(name))?;
-            let ls = crate::orchestrate::run(spec, &dir.join(name), &ls_opts)?;
-            ls.write(&dir.join(name).join("summary.json"))?;
-            let ticks = ls
-                .timing
-                .as_ref()
-                .and_then(|t| t.plant.as_ref())
-                .map_or(0, |p| p.cycles);
-            Ok(crate::bench::LockstepBench::new(
-                ticks,
-                ls.loop_wall_s.unwrap_or(ls.wall_s),
-                report.ipc_roundtrip_us.event.as_ref(),
-            )
-            .with_spin(report.ipc_roundtrip_us.spin.as_ref()))
+    let lockstep = |spec: &rig_run::spec::RunSpec,
+                    name: &str|
+     -> anyhow::Result<rig_tools::bench::LockstepBench> {
+        let ls_opts = rig_run::orchestrate::RunOptions {
+            mode: Mode::Lockstep,
+            ..rt_opts.clone()
         };
+        std::fs::create_dir_all(dir.join(name))?;
+        let ls = rig_run::orchestrate::run(spec, &dir.join(name), &ls_opts)?;
+        ls.write(&dir.join(name).join("summary.json"))?;
+        let ticks = ls
+            .timing
+            .as_ref()
+            .and_then(|t| t.plant.as_ref())
+            .map_or(0, |p| p.cycles);
+        Ok(rig_tools::bench::LockstepBench::new(
+            ticks,
+            ls.loop_wall_s.unwrap_or(ls.wall_s),
+            report.ipc_roundtrip_us.event.as_ref(),
+        )
+        .with_spin(report.ipc_roundtrip_us.spin.as_ref()))
+    };
     progress.set_message("full rig, lockstep (event)");
     let ls_event = lockstep(spec, "lockstep")?;
     progress.inc(1);
@@ -269,7 +272,7 @@ fn wake_logs(run_dir: &std::path::Path) -> Vec<RigWakeLog> {
 /// (a figure that cannot be drawn is a warning).
 fn write_figures(
     a: &BenchArgs,
-    report: &crate::bench::BenchReport,
+    report: &rig_tools::bench::BenchReport,
     logs: &[RigWakeLog],
     dma_latency: Option<i32>,
     dir: &std::path::Path,
@@ -284,7 +287,7 @@ fn write_figures(
     };
     let dma = dma_latency.map_or(String::new(), |v| format!(", cpu_dma_latency {v} µs"));
     let what = format!("{prio}, spin {} µs{dma}{load}, {} s", a.spin_us, a.seconds);
-    let mut hists: Vec<(String, &crate::bench::HistogramUs)> =
+    let mut hists: Vec<(String, &rig_tools::bench::HistogramUs)> =
         vec![("bare loop".into(), &report.bare_loop.histogram_us)];
     if let Some(c) = &report.cyclictest {
         hists.push(("cyclictest".into(), &c.histogram_us));
@@ -293,7 +296,7 @@ fn write_figures(
         hists.push((format!("rig {p}"), h));
     }
     let hist_png = dir.join("latency-histogram.png");
-    if let Err(e) = crate::bench_figures::plot_latency_histograms(
+    if let Err(e) = rig_tools::bench_figures::plot_latency_histograms(
         &hist_png,
         &format!("wake-up lateness, {what}"),
         &hists,
@@ -303,13 +306,13 @@ fn write_figures(
     let mut panels: Vec<(String, &hil_bus::rt::WakeLog, u64)> = vec![(
         "bare loop".into(),
         &report.bare_loop.wake_log,
-        crate::bench::BARE_LOOP_PERIOD_NS,
+        rig_tools::bench::BARE_LOOP_PERIOD_NS,
     )];
     for (p, log, period) in logs {
         panels.push((format!("rig {p}"), log, *period));
     }
     let timeline_png = dir.join("wake-timeline.png");
-    if let Err(e) = crate::bench_figures::plot_wake_timelines(
+    if let Err(e) = rig_tools::bench_figures::plot_wake_timelines(
         &timeline_png,
         &format!("wake-up lateness per cycle, {what}"),
         &panels,

@@ -5,11 +5,11 @@ use std::process::ExitCode;
 use controller_rt::ControllerKind;
 
 use super::{CompareArgs, SweepArgs};
-use crate::error::bad;
-use crate::metrics::Analysis;
-use crate::pipeline::{out_dir, run_many};
-use crate::spec::{self, RunSpec};
-use crate::trace::RunTrace;
+use rig_run::error::bad;
+use rig_run::metrics::Analysis;
+use rig_run::pipeline::{out_dir, run_many};
+use rig_run::spec::{self, RunSpec};
+use rig_run::trace::RunTrace;
 
 fn controllers_for(list: &[String]) -> anyhow::Result<Vec<String>> {
     if list.is_empty() {
@@ -35,7 +35,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
     let names = controllers_for(&a.controllers)?;
     let specs: Vec<RunSpec> = names
         .iter()
-        .map(|c| crate::expect::resolve(&a.scenario, Some(c), &a.sets))
+        .map(|c| rig_run::expect::resolve(&a.scenario, Some(c), &a.sets))
         .collect::<Result<_, _>>()?;
     let dir = out_dir(&a.out, &format!("compare-{}", specs[0].scenario))?;
     let results = run_many(&specs, a.mode, &dir)?;
@@ -44,11 +44,11 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
         .cloned()
         .zip(results.iter().map(|r| &r.1))
         .collect();
-    let claims = crate::claims::evaluate(&a.scenario, &a.sets, &rows)?;
-    let mut table = crate::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
-    table += &crate::report::claims_markdown(&claims);
+    let claims = rig_run::claims::evaluate(&a.scenario, &a.sets, &rows)?;
+    let mut table = rig_run::report::compare_markdown(&specs[0].scenario, a.mode.name(), &rows);
+    table += &rig_run::report::claims_markdown(&claims);
     std::fs::write(dir.join("compare.md"), &table)?;
-    let json = crate::report::compare_json(&specs[0].scenario, a.mode.name(), &rows, &claims);
+    let json = rig_run::report::compare_json(&specs[0].scenario, a.mode.name(), &rows, &claims);
     std::fs::write(
         dir.join("compare.json"),
         serde_json::to_string_pretty(&json)? + "\n",
@@ -58,11 +58,11 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<ExitCode> {
         .map(|s| s.as_str())
         .zip(results.iter().map(|r| &r.0))
         .collect();
-    crate::export::plot_run(
+    rig_run::export::plot_run(
         &dir.join("compare.png"),
         &format!("{}: controllers compared", specs[0].scenario),
         &runs,
-        &crate::export::PlotOptions::around_event(&results[0].0, 1.0, 3.0),
+        &rig_run::export::PlotOptions::around_event(&results[0].0, 1.0, 3.0),
     )?;
     print!("{table}");
     println!("written to {}", dir.display());
@@ -107,7 +107,7 @@ pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
         .map(|v| {
             let mut sets = a.sets.clone();
             sets.push(format!("{key}={v}"));
-            crate::expect::resolve(&a.scenario, Some(&a.controller), &sets)
+            rig_run::expect::resolve(&a.scenario, Some(&a.controller), &sets)
         })
         .collect::<Result<_, _>>()?;
     let dir = out_dir(
@@ -115,12 +115,12 @@ pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
         &format!("sweep-{}-{}", specs[0].scenario, a.controller),
     )?;
     let results = run_many(&specs, a.mode, &dir)?;
-    let points: Vec<(f64, &crate::metrics::Metrics)> = values
+    let points: Vec<(f64, &rig_run::metrics::Metrics)> = values
         .iter()
         .copied()
         .zip(results.iter().map(|r| &r.1.metrics))
         .collect();
-    let json = crate::report::sweep_json(
+    let json = rig_run::report::sweep_json(
         &specs[0].scenario,
         &a.controller,
         &key,
@@ -131,13 +131,13 @@ pub fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
         dir.join("sweep.json"),
         serde_json::to_string_pretty(&json)? + "\n",
     )?;
-    let md = crate::report::sweep_markdown(&specs[0].scenario, &a.controller, &key, &points);
+    let md = rig_run::report::sweep_markdown(&specs[0].scenario, &a.controller, &key, &points);
     std::fs::write(dir.join("sweep.md"), &md)?;
     let plot: Vec<(f64, f64, f64)> = points
         .iter()
         .map(|(v, m)| (*v, m.shunt_overshoot_pct.unwrap_or(0.0), m.clutch_work_j))
         .collect();
-    crate::export::plot_sweep(
+    rig_run::export::plot_sweep(
         &dir.join("sweep.png"),
         &format!("{} / {}: sweep of {key}", specs[0].scenario, a.controller),
         &key,

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
 
-use crate::error::bad;
+use rig_run::error::bad;
 
 #[derive(Args, Debug, Clone)]
 pub struct FmuArgs {
@@ -54,7 +54,7 @@ fn export(a: ExportFmuArgs) -> anyhow::Result<ExitCode> {
         Some(b) => b,
         None => find_binary(&std::env::current_exe()?).map_err(bad)?,
     };
-    let stamp = crate::utc::now_timestamp();
+    let stamp = rig_run::utc::now_timestamp();
     let iso = format!(
         "{}-{}-{}T{}:{}:{}Z",
         &stamp[0..4],

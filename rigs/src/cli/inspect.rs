@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use serde_json::json;
 
 use super::InspectArgs;
-use crate::error::bad;
+use rig_run::error::bad;
 
 /// The run spec beside a recording (`run.json` in its folder), or — for a
 /// bare `.rrd` with no `run.json` beside it — the built-in tip-in's
@@ -14,14 +14,14 @@ use crate::error::bad;
 /// defaults: the metrics would be computed with another run's parameters.
 pub fn spec_beside(
     trace: &std::path::Path,
-) -> anyhow::Result<(crate::spec::RunSpec, Option<String>)> {
+) -> anyhow::Result<(rig_run::spec::RunSpec, Option<String>)> {
     let path = trace
         .parent()
         .map(|d| d.join("run.json"))
         .filter(|p| p.exists());
     let Some(path) = path else {
         let spec =
-            crate::spec::RunSpec::resolve("tip-in", None, &[]).map_err(|e| bad(e.to_string()))?;
+            rig_run::spec::RunSpec::resolve("tip-in", None, &[]).map_err(|e| bad(e.to_string()))?;
         return Ok((
             spec,
             Some(format!(
@@ -30,7 +30,7 @@ pub fn spec_beside(
             )),
         ));
     };
-    let spec = crate::spec::RunSpec::read_run_json(&path).map_err(|e| bad(e.to_string()))?;
+    let spec = rig_run::spec::RunSpec::read_run_json(&path).map_err(|e| bad(e.to_string()))?;
     Ok((spec, None))
 }
 
@@ -45,9 +45,9 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     if let Some(note) = &defaults_note {
         eprintln!("rig inspect: {note}");
     }
-    let analysis = crate::metrics::of_recording(&t, &spec);
+    let analysis = rig_run::metrics::of_recording(&t, &spec);
     // Why the metrics could not be computed, as the recording says it.
-    let not_computable = analysis.as_ref().err().map(crate::error::one_line_error);
+    let not_computable = analysis.as_ref().err().map(rig_run::error::one_line_error);
     let analysis = analysis.ok();
     let metrics = analysis.as_ref().map(|a| &a.metrics);
     let warnings = analysis.as_ref().map(|a| &a.warnings);
@@ -91,13 +91,13 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
         });
     }
     // Link ages from the consumption map (recordings of bus ABI 2 on).
-    let links = match crate::replay::load_recording(&t) {
+    let links = match rig_run::replay::load_recording(&t) {
         Ok((rec, true)) => {
             let period = spec
                 .controller_params
                 .period_ticks(spec.params.sim.tick_s)
                 .unwrap_or(10);
-            Some(crate::links::from_trace(&rec, period))
+            Some(rig_run::links::from_trace(&rec, period))
         }
         _ => None,
     };
@@ -125,7 +125,7 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
         }
         if let Some(links) = &links {
             println!("links (age of the consumed sample at use, from the consumption map):");
-            for l in crate::links::describe(links) {
+            for l in rig_run::links::describe(links) {
                 println!("  {l}");
             }
         }

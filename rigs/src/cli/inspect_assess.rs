@@ -6,12 +6,12 @@
 use std::process::ExitCode;
 
 use super::InspectArgs;
-use crate::assess::baseline::Tolerance;
-use crate::assess::run::{compare_traces, judge_trace};
-use crate::assess::{expr, Recorded};
-use crate::error::bad;
-use crate::expect::assessed::AssessmentChecks as _;
-use crate::expect::CheckStatus;
+use rig_run::assess::baseline::Tolerance;
+use rig_run::assess::run::{compare_traces, judge_trace};
+use rig_run::assess::{expr, Recorded};
+use rig_run::error::bad;
+use rig_run::expect::assessed::AssessmentChecks as _;
+use rig_run::expect::CheckStatus;
 
 fn ms(name: &str, v: Option<f64>) -> anyhow::Result<f64> {
     match v {
@@ -22,7 +22,7 @@ fn ms(name: &str, v: Option<f64>) -> anyhow::Result<f64> {
 }
 
 pub fn assess(a: &InspectArgs, t: &viewer::rrd::Trace, scenario: &str) -> anyhow::Result<ExitCode> {
-    let (spec, tables) = crate::expect::resolve_tables(scenario, None, &[])?;
+    let (spec, tables) = rig_run::expect::resolve_tables(scenario, None, &[])?;
     let Some((expect, test)) = tables else {
         return Err(bad(format!(
             "--assess {scenario}: no [expect] table (nothing to assess)"
@@ -32,12 +32,12 @@ pub fn assess(a: &InspectArgs, t: &viewer::rrd::Trace, scenario: &str) -> anyhow
     // The recording's own summary.json, when beside it, gives the timing verdict.
     // None beside a bare recording; a damaged one is bad input naming it.
     let summary = match a.trace.parent().map(|d| d.join("summary.json")) {
-        Some(p) => crate::summary::Summary::read_if_there(&p).map_err(|e| bad(e.to_string()))?,
+        Some(p) => rig_run::summary::Summary::read_if_there(&p).map_err(|e| bad(e.to_string()))?,
         None => None,
     };
     let mode = summary
         .as_ref()
-        .and_then(|s| crate::expect::parse_mode(&s.mode));
+        .and_then(|s| rig_run::expect::parse_mode(&s.mode));
     let summary = summary.map(|s| serde_json::to_value(&s)).transpose()?;
     if mode.is_none() {
         asked.timing = None;
@@ -50,7 +50,7 @@ pub fn assess(a: &InspectArgs, t: &viewer::rrd::Trace, scenario: &str) -> anyhow
         if asked.timing.is_none() {
             println!("  timing validity: not judged (no summary.json beside the recording)");
         }
-        crate::expect::assessed::print(&v);
+        rig_run::expect::assessed::print(&v);
     }
     Ok(if v.overall() == CheckStatus::Pass {
         ExitCode::SUCCESS
@@ -125,7 +125,7 @@ pub fn tolerance_diff(a: &InspectArgs, t: &viewer::rrd::Trace) -> anyhow::Result
         }
         println!("{}", report.verdict.label());
     }
-    Ok(if report.verdict == crate::assess::Verdict::Pass {
+    Ok(if report.verdict == rig_run::assess::Verdict::Pass {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)

@@ -1,5 +1,5 @@
 //! The `rig` subcommands. Each returns an exit code or an error; bad input
-//! is a [`crate::error::BadInput`] (exit 2), everything else a failed run (exit 1).
+//! is a [`rig_run::error::BadInput`] (exit 2), everything else a failed run (exit 1).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -20,9 +20,9 @@ use clap::Args;
 use controller_rt::ControllerKind;
 use plant_rt::{DrivelineParams, SimplifiedModel};
 
-use crate::error::bad;
-use crate::pipeline::RunPlan;
-use crate::spec::{self, Mode};
+use rig_run::error::bad;
+use rig_run::pipeline::RunPlan;
+use rig_run::spec::{self, Mode};
 
 /// `--mode`: the run-mode names (listed by `--help`), parsed by [`Mode`]'s
 /// one parser (`FromStr`); the run-mode type itself knows no clap.
@@ -253,10 +253,10 @@ pub struct ResolveArgs {
     pub sets: Vec<String>,
 }
 
-/// `rig run`: the run pipeline ([`crate::pipeline::run`]); exit 1 unless
+/// `rig run`: the run pipeline ([`rig_run::pipeline::run`]); exit 1 unless
 /// the run completed.
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    Ok(if crate::pipeline::run(&a.plan())? {
+    Ok(if rig_run::pipeline::run(&a.plan())? {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
@@ -312,7 +312,7 @@ pub fn model(a: ModelArgs) -> anyhow::Result<ExitCode> {
 pub fn list() -> anyhow::Result<ExitCode> {
     println!("Scenarios (built-in; or pass a path to a TOML file):");
     for (name, _) in spec::BUILTIN {
-        let s = crate::expect::resolve(name, None, &[])?;
+        let s = rig_run::expect::resolve(name, None, &[])?;
         println!("  {name:<16} {}", s.description);
     }
     println!("\nControllers (--controller):");
@@ -417,7 +417,7 @@ pub fn export(a: ExportArgs) -> anyhow::Result<ExitCode> {
             a.input.with_extension("mf4")
         }
     });
-    let groups = crate::export::mdf4::export_run(&a.input, &out)?;
+    let groups = rig_run::export::mdf4::export_run(&a.input, &out)?;
     println!(
         "{}: {} channel groups ({})",
         out.display(),
@@ -428,7 +428,7 @@ pub fn export(a: ExportArgs) -> anyhow::Result<ExitCode> {
 }
 
 pub fn resolve(a: ResolveArgs) -> anyhow::Result<ExitCode> {
-    let spec = crate::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
+    let spec = rig_run::expect::resolve(&a.scenario, a.controller.as_deref(), &a.sets)?;
     println!("{}", serde_json::to_string_pretty(&spec)?);
     Ok(ExitCode::SUCCESS)
 }
@@ -445,8 +445,8 @@ pub use test_cmd::{test, TestArgs};
 pub use view::{view, ViewArgs};
 
 pub fn bench_pong(instance: &str, mode: &str) -> anyhow::Result<ExitCode> {
-    let mode: crate::bench::RoundTripMode =
+    let mode: rig_tools::bench::RoundTripMode =
         mode.parse().map_err(|e| bad(format!("--mode: {e}")))?;
-    crate::bench::pong_main(instance, mode)?;
+    rig_tools::bench::pong_main(instance, mode)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -5,8 +5,8 @@ use std::process::ExitCode;
 
 use clap::Args;
 
-use crate::paper::PaperRequest;
-use crate::spec::Mode;
+use rig_run::spec::Mode;
+use rig_tools::paper::PaperRequest;
 
 #[derive(Args, Debug, Clone)]
 pub struct PaperArgs {
@@ -27,7 +27,7 @@ pub struct PaperArgs {
 
 /// `rig paper`.
 pub fn paper(a: PaperArgs) -> anyhow::Result<ExitCode> {
-    crate::paper::cmd(PaperRequest {
+    rig_tools::paper::cmd(PaperRequest {
         out: a.out,
         mode: a.mode,
         scenario: a.scenario,

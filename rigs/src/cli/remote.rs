@@ -12,9 +12,9 @@ use clap::Args;
 use hil_remote::ecu_side::{self, EcuConnect};
 use hil_remote::stats::SideStats;
 
-use crate::error::bad;
-use crate::orchestrate::Proc;
-use crate::summary::Process;
+use rig_run::error::bad;
+use rig_run::orchestrate::Proc;
+use rig_run::summary::Process;
 
 #[derive(Args, Debug, Clone)]
 pub struct RemoteArgs {
@@ -118,7 +118,7 @@ pub fn remote(mut a: RemoteArgs) -> anyhow::Result<ExitCode> {
         std::path::absolute(&a.out).map_err(|e| bad(format!("--out {}: {e}", a.out.display())))?;
     let _ = hil_bus::shutdown::install();
     std::fs::create_dir_all(&a.out).map_err(|e| bad(format!("--out {}: {e}", a.out.display())))?;
-    let lock = crate::orchestrate::lock_instance(Some(&a.instance))?;
+    let lock = rig_run::orchestrate::lock_instance(Some(&a.instance))?;
     let cfg = hil_bus::services::instance_config(&lock.id).map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = hil_bus::services::cleanup_stale(&cfg);
     eprintln!("rig remote: looking for the rig at {} …", connect.endpoint);
@@ -211,7 +211,7 @@ pub fn remote(mut a: RemoteArgs) -> anyhow::Result<ExitCode> {
         Some(st) if !st.success() => {
             anyhow::bail!(
                 "controller-rt on this host: {} (see {})",
-                crate::orchestrate::describe(&st),
+                rig_run::orchestrate::describe(&st),
                 a.out.join("controller-rt.log").display()
             )
         }

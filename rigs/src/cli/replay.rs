@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use crate::replay::ReplayRequest;
+use rig_run::replay::ReplayRequest;
 
 /// `rig replay RUN_DIR [--out DIR] [--set controller.KEY=VALUE] [--profile]`.
 #[derive(clap::Args, Debug, Clone)]
@@ -28,7 +28,7 @@ pub struct ReplayArgs {
 
 /// `rig replay`.
 pub fn replay(a: ReplayArgs) -> anyhow::Result<ExitCode> {
-    crate::replay::cmd(ReplayRequest {
+    rig_run::replay::cmd(ReplayRequest {
         run_dir: a.run_dir,
         out: a.out,
         sets: a.sets,

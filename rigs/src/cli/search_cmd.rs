@@ -1,13 +1,13 @@
-//! `rig search`'s flags (the command is [`crate::search`]).
+//! `rig search`'s flags (the command is [`rig_tools::search`]).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
 
-use crate::search::strategy::Strategy;
-use crate::search::{bench, report, SearchRequest};
-use crate::suite::partition::Partition;
+use rig_tools::search::strategy::Strategy;
+use rig_tools::search::{bench, report, SearchRequest};
+use rig_tools::suite::partition::Partition;
 
 #[derive(Args, Debug, Clone)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
@@ -153,7 +153,7 @@ pub fn search(a: SearchArgs) -> anyhow::Result<ExitCode> {
                 quiet: b.quiet,
             }),
         },
-        None => crate::search::cmd(SearchRequest {
+        None => rig_tools::search::cmd(SearchRequest {
             scenario: a.scenario.expect("clap requires a scenario"),
             controller: a.controller,
             sets: a.sets,

@@ -1,13 +1,13 @@
-//! `rig test`'s flags (the command is [`crate::suite`]).
+//! `rig test`'s flags (the command is [`rig_tools::suite`]).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
 
-use crate::spec::Mode;
-use crate::suite::partition::Partition;
-use crate::suite::{MergeRequest, TestRequest};
+use rig_run::spec::Mode;
+use rig_tools::suite::partition::Partition;
+use rig_tools::suite::{MergeRequest, TestRequest};
 
 #[derive(Args, Debug, Clone)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
@@ -100,14 +100,14 @@ pub struct MergeArgs {
 /// `rig test` and `rig test merge`.
 pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
     if let Some(TestCmd::Merge(m)) = a.cmd {
-        return crate::suite::merge(MergeRequest {
+        return rig_tools::suite::merge(MergeRequest {
             reports: m.reports,
             json: m.json,
             junit: m.junit,
             html: m.html,
         });
     }
-    crate::suite::test(TestRequest {
+    rig_tools::suite::test(TestRequest {
         paths: a.paths,
         mode: a.mode,
         jobs: a.jobs,

@@ -2,15 +2,15 @@
 //! the Rerun viewer: a native window where one can open, or (`--web`, or no
 //! display) the web viewer served over HTTP for a browser, here or on
 //! another machine (`--bind 0.0.0.0`). Runs until the viewer is closed or
-//! Ctrl-C, then ends the viewer ([`crate::rerun_viewer`]).
+//! Ctrl-C, then ends the viewer ([`rig_run::rerun_viewer`]).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
 
-use crate::error::bad;
-use crate::rerun_viewer::{Start, Ui, Viewer};
+use rig_run::error::bad;
+use rig_run::rerun_viewer::{Start, Ui, Viewer};
 
 #[derive(Args, Debug, Clone)]
 pub struct ViewArgs {
