@@ -98,30 +98,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     // message the recording cannot show), never a silent success.
     let written = viewer::rrd::read_trace(out.join("trace.rrd"))?;
     let differing = differences(&t, &written, r.complete && t.finished);
-    let verified = differing.is_empty();
-    let controller_period = spec
-        .controller_params
-        .period_ticks(spec.params.sim.tick_s)
-        .map_err(bad_input)?;
-    let report = ReplayReport {
-        recording: dir.display().to_string(),
-        bit_exact: r.not_exact.is_empty() && verified,
-        not_exact: r.not_exact.clone(),
-        equals_recording: verified,
-        differences: differing,
-        complete: r.complete,
-        last_tick: r.last_tick,
-        not_replayed_steps: r.not_replayed,
-        steps: [
-            ("plant", r.trace.plant.len()),
-            ("actuator", r.trace.actuator.len()),
-            ("controller", r.trace.commands.len()),
-        ]
-        .into_iter()
-        .map(|(k, n)| (k.to_string(), n))
-        .collect(),
-        links: crate::links::from_trace(&rec, controller_period),
-    };
+    let report = report_of(dir, &spec, &rec, &r, differing)?;
     hil_bus::files::write_atomic(
         &out.join("replay.json"),
         (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
@@ -156,10 +133,44 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         }
     }
     // A what-if is meant to differ; a replay of the recorded spec is not.
-    if exact && !verified {
+    if exact && !report.equals_recording {
         return Ok(std::process::ExitCode::from(crate::error::EXIT_FAILED));
     }
     Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// `replay.json` of a replay `r` of the recording `rec` of `dir`.
+fn report_of(
+    dir: &std::path::Path,
+    spec: &RunSpec,
+    rec: &crate::trace::RunTrace,
+    r: &super::core::Replayed,
+    differing: Vec<String>,
+) -> anyhow::Result<ReplayReport> {
+    let controller_period = spec
+        .controller_params
+        .period_ticks(spec.params.sim.tick_s)
+        .map_err(bad_input)?;
+    let verified = differing.is_empty();
+    Ok(ReplayReport {
+        recording: dir.display().to_string(),
+        bit_exact: r.not_exact.is_empty() && verified,
+        not_exact: r.not_exact.clone(),
+        equals_recording: verified,
+        differences: differing,
+        complete: r.complete,
+        last_tick: r.last_tick,
+        not_replayed_steps: r.not_replayed,
+        steps: [
+            ("plant", r.trace.plant.len()),
+            ("actuator", r.trace.actuator.len()),
+            ("controller", r.trace.commands.len()),
+        ]
+        .into_iter()
+        .map(|(k, n)| (k.to_string(), n))
+        .collect(),
+        links: crate::links::from_trace(rec, controller_period),
+    })
 }
 
 /// The run folder's spec (with `sets`), trace and recording, refused as bad

@@ -463,10 +463,26 @@ fn write_rows(out: &mut String, rows: &[Row]) {
     }
 }
 
+/// One line of the ratio table: what, the value, the goal.
+type RatioLine = (&'static str, Option<f64>, &'static str);
+
 /// The same-run ratios with their goals.
 fn write_ratios(out: &mut String, r: &BenchReport) {
     let q = r.ratios();
-    let mut lines: Vec<(&str, Option<f64>, &str)> = vec![
+    let mut lines = realtime_ratios(&q);
+    lines.extend(lockstep_ratios(&q, r.remote_roundtrip_us.is_some()));
+    let _ = writeln!(
+        out,
+        "ratios (same run)                                     value   goal"
+    );
+    for (label, v, goal) in lines {
+        let _ = writeln!(out, "  {label:<50} {:>7}   {goal}", fmt_opt(v));
+    }
+}
+
+/// The realtime loops against the floor: wake-ups, misses, latency.
+fn realtime_ratios(q: &BenchRatios) -> Vec<RatioLine> {
+    vec![
         (
             "rig realtime plant wake p99 / bare loop p99",
             q.realtime_plant_wake_p99_to_bare_p99,
@@ -532,8 +548,13 @@ fn write_ratios(out: &mut String, r: &BenchReport) {
             q.e2e_latency_p50_us,
             "≤ 1200",
         ),
-    ];
-    if r.remote_roundtrip_us.is_some() {
+    ]
+}
+
+/// The network bridge (when measured) and lockstep against the round trips.
+fn lockstep_ratios(q: &BenchRatios, remote: bool) -> Vec<RatioLine> {
+    let mut lines = Vec::new();
+    if remote {
         lines.push((
             "bridge round trip p50 / iceoryx2 event round trip p50",
             q.remote_roundtrip_p50_to_event_p50,
@@ -567,11 +588,5 @@ fn write_ratios(out: &mut String, r: &BenchReport) {
             "≥ 50",
         ),
     ]);
-    let _ = writeln!(
-        out,
-        "ratios (same run)                                     value   goal"
-    );
-    for (label, v, goal) in lines {
-        let _ = writeln!(out, "  {label:<50} {:>7}   {goal}", fmt_opt(v));
-    }
+    lines
 }
