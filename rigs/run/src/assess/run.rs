@@ -267,17 +267,17 @@ pub fn judge_trace(
 }
 
 /// Judges the run in `dir` (its trace.rrd; summary.json for the timing),
-/// writes `dir/assess.json` (and `dir/compare.rrd` with a baseline); an
-/// error names the file it could not write.
+/// writing `dir/compare.rrd` with a baseline; [`write`] then keeps the
+/// verdicts as `dir/assess.json`.
 pub fn judge_run(
     dir: &Path,
     spec: &RunSpec,
     mode: Mode,
     summary: &Value,
     asked: &Asked,
-) -> Result<RunAssessment, hil_bus::files::FileError> {
+) -> RunAssessment {
     let trace_path = dir.join("trace.rrd");
-    let out = match read(&trace_path) {
+    match read(&trace_path) {
         Ok(t) => judge_trace(
             &t,
             spec,
@@ -308,9 +308,7 @@ pub fn judge_run(
             }
             a
         }
-    };
-    write(dir, &out)?;
-    Ok(out)
+    }
 }
 
 /// Writes `dir/assess.json` (atomically, as every result file), unless

@@ -37,6 +37,11 @@ impl RunResult {
 pub fn execute(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Result<RunResult> {
     let started = Instant::now();
     match opts.mode {
+        Mode::Realtime | Mode::Lockstep => Ok(RunResult {
+            summary: crate::orchestrate::run(spec, dir, opts)?,
+            trace: None,
+            dir: dir.to_path_buf(),
+        }),
         Mode::Inprocess => {
             let (summary, trace) = run_inprocess_into(spec, dir, started, opts.live.as_deref())?;
             Ok(RunResult {
@@ -45,11 +50,6 @@ pub fn execute(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Result<
                 dir: dir.to_path_buf(),
             })
         }
-        Mode::Realtime | Mode::Lockstep => Ok(RunResult {
-            summary: crate::orchestrate::run(spec, dir, opts)?,
-            trace: None,
-            dir: dir.to_path_buf(),
-        }),
     }
 }
 

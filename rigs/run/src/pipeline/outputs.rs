@@ -69,10 +69,11 @@ fn write_output(result: &RunResult, p: &Prepared, step: Output) -> anyhow::Resul
                 p.opts.mode,
                 &serde_json::to_value(summary)?,
                 &expect.asked(test),
-            )?;
+            );
             if print {
                 crate::expect::assessed::print(&verdicts);
             }
+            crate::assess::run::write(dir, &verdicts)?;
         }
     }
     Ok(())
