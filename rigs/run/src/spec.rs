@@ -187,36 +187,7 @@ impl RunSpec {
             .gear_ratio(f.drive.gear)
             .map_err(|e| err("drive.gear", e.reason))?;
 
-        let mut ctrl = f.controller;
-        let name = match ctrl.remove("name") {
-            None => "gain-scheduled".to_string(),
-            Some(toml::Value::String(s)) => s,
-            Some(other) => {
-                return Err(err(
-                    "controller.name",
-                    format!("must be a string, got {other}"),
-                ))
-            }
-        };
-        let Some((kind, variant_sets)) = controller_rt::resolve_controller(&name) else {
-            return Err(err(
-                "controller.name",
-                format!(
-                    "unknown controller \"{name}\" (known: {})",
-                    controller_names()
-                ),
-            ));
-        };
-        // A named variant sets its options unless the scenario or --set does.
-        for (key, value) in variant_sets {
-            if !ctrl.contains_key(*key) {
-                let v: toml::Table =
-                    toml::from_str(&format!("v = {value}")).expect("variant values are TOML");
-                ctrl.insert(key.to_string(), v["v"].clone());
-            }
-        }
-        let controller_params: ControllerParams = deserialize_named(toml::Value::Table(ctrl))
-            .map_err(|e| err(&format!("controller.{}", e.key), e.reason))?;
+        let (name, kind, controller_params) = controller_section(f.controller, &file)?;
         controller_params
             .validate()
             .map_err(|e| field_err(&file, e))?;
@@ -241,35 +212,12 @@ impl RunSpec {
         }
         // Delays must fit the links' in-flight buffers (same sizes in every mode).
         check_links(&f.links, params.sim.tick_s).map_err(|e| field_err(&file, e))?;
-        // The plant must start: the rig's driveline in its initial operating
-        // point (e.g. a cruise speed), or the FMU checked, mapped and
-        // initialized there.
-        let mut plant = plant_section(f.plant, scenario, &source, sets);
-        let fmu = plant_fmu::import::FmuSource::of(&plant);
-        let (_, gaps) =
-            plant_fmu::plant_task(&params, &f.drive, fmu.as_ref(), 0).map_err(|e| match e {
-                plant_fmu::PlantError::Param(e) => {
-                    let key = e
-                        .key
-                        .strip_prefix("scenario.")
-                        .map(|k| format!("drive.{k}"))
-                        .unwrap_or(e.key);
-                    err(&key, e.reason)
-                }
-                plant_fmu::PlantError::Fmu(e) => {
-                    let key = match e.variable() {
-                        Some(_)
-                            if matches!(e, plant_fmu::import::PlantFmuError::UnknownKey { .. }) =>
-                        {
-                            "plant.fmu_map".to_string()
-                        }
-                        _ => "plant.fmu".to_string(),
-                    };
-                    err(&key, e.to_string())
-                }
-            })?;
-        plant.missing = gaps.missing.iter().map(|s| s.to_string()).collect();
-        plant.ignored_inputs = gaps.ignored_inputs.iter().map(|s| s.to_string()).collect();
+        let plant = checked_plant(
+            plant_section(f.plant, scenario, &source, sets),
+            &params,
+            &f.drive,
+            &file,
+        )?;
         controller_rt::Ecu::new(kind, &controller_params, &params, f.drive.gear)
             .map_err(|e| field_err(&file, e))?;
         let spec = RunSpec(RunFile {
@@ -293,6 +241,89 @@ impl RunSpec {
         });
         Ok((spec, tables))
     }
+}
+
+/// `[controller]`: its name (default gain-scheduled), the law it names and
+/// its options, a named variant's settings filled in where the scenario
+/// and `--set` leave them.
+fn controller_section(
+    mut ctrl: toml::Table,
+    file: &str,
+) -> Result<(String, controller_rt::ControllerKind, ControllerParams), SpecError> {
+    let err = |key: &str, reason: String| SpecError {
+        file: file.to_string(),
+        key: key.to_string(),
+        reason,
+    };
+    let name = match ctrl.remove("name") {
+        None => "gain-scheduled".to_string(),
+        Some(toml::Value::String(s)) => s,
+        Some(other) => {
+            return Err(err(
+                "controller.name",
+                format!("must be a string, got {other}"),
+            ))
+        }
+    };
+    let Some((kind, variant_sets)) = controller_rt::resolve_controller(&name) else {
+        return Err(err(
+            "controller.name",
+            format!(
+                "unknown controller \"{name}\" (known: {})",
+                controller_names()
+            ),
+        ));
+    };
+    // A named variant sets its options unless the scenario or --set does.
+    for (key, value) in variant_sets {
+        if !ctrl.contains_key(*key) {
+            let v: toml::Table =
+                toml::from_str(&format!("v = {value}")).expect("variant values are TOML");
+            ctrl.insert(key.to_string(), v["v"].clone());
+        }
+    }
+    let controller_params: ControllerParams = deserialize_named(toml::Value::Table(ctrl))
+        .map_err(|e| err(&format!("controller.{}", e.key), e.reason))?;
+    Ok((name, kind, controller_params))
+}
+
+/// The plant must start: the rig's driveline in its initial operating
+/// point (e.g. a cruise speed), or the FMU checked, mapped and initialized
+/// there. The section comes back with what the FMU lacks and ignores.
+fn checked_plant(
+    mut plant: PlantSection,
+    params: &DrivelineParams,
+    drive: &DriveScenario,
+    file: &str,
+) -> Result<PlantSection, SpecError> {
+    let err = |key: &str, reason: String| SpecError {
+        file: file.to_string(),
+        key: key.to_string(),
+        reason,
+    };
+    let fmu = plant_fmu::import::FmuSource::of(&plant);
+    let (_, gaps) = plant_fmu::plant_task(params, drive, fmu.as_ref(), 0).map_err(|e| match e {
+        plant_fmu::PlantError::Param(e) => {
+            let key = e
+                .key
+                .strip_prefix("scenario.")
+                .map(|k| format!("drive.{k}"))
+                .unwrap_or(e.key);
+            err(&key, e.reason)
+        }
+        plant_fmu::PlantError::Fmu(e) => {
+            let key = match e.variable() {
+                Some(_) if matches!(e, plant_fmu::import::PlantFmuError::UnknownKey { .. }) => {
+                    "plant.fmu_map".to_string()
+                }
+                _ => "plant.fmu".to_string(),
+            };
+            err(&key, e.to_string())
+        }
+    })?;
+    plant.missing = gaps.missing.iter().map(|s| s.to_string()).collect();
+    plant.ignored_inputs = gaps.ignored_inputs.iter().map(|s| s.to_string()).collect();
+    Ok(plant)
 }
 
 /// The `[plant]` section with its FMU's path made absolute: a path given

@@ -256,7 +256,8 @@ pub struct ResolveArgs {
 /// `rig run`: the run pipeline ([`rig_run::pipeline::run`]); exit 1 unless
 /// the run completed.
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    Ok(if rig_run::pipeline::run(&a.plan())? {
+    let plan = a.plan();
+    Ok(if rig_run::pipeline::run(&plan)? {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)

@@ -238,16 +238,6 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         };
     }
     let (mut checked, mut notes) = (Vec::new(), Vec::new());
-    let mut check = |check: String, measured: f64, budget: f64, unit: &str, detail: String| {
-        checked.push(TimingCheck {
-            check,
-            measured: Some(measured),
-            budget: Some(budget),
-            unit: unit.into(),
-            ok: measured <= budget,
-            detail,
-        })
-    };
     let timing = &summary["timing"];
     for p in hil_core::tasks::names() {
         let t = &timing[p];
@@ -257,92 +247,23 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
             ));
             continue;
         }
-        let cycles = t["cycles"].as_f64().unwrap_or(0.0);
-        let misses = t["deadline_misses"].as_f64().unwrap_or(0.0);
-        let ratio = budget.max_miss_ratio.unwrap_or(DEFAULT_MISS_RATIO);
-        let stall_ms = budget.max_stall_ms.unwrap_or(DEFAULT_STALL_MS);
-        let stall = stall_cycles(stall_ms, period_of(spec, p));
-        // An explicit ratio is the budget as written; the default always
-        // allows one stall's worth, however short the run.
-        let allowed = match budget.max_miss_ratio {
-            Some(_) => (ratio * cycles).floor(),
-            None => (ratio * cycles).floor().max(stall),
-        };
-        check(
-            format!("{p}: deadline misses"),
-            misses,
-            allowed,
-            "misses",
-            format!(
-                "{misses} in {cycles} cycles (budget {allowed}: {} % of the cycles{})",
-                ratio * 100.0,
-                if budget.max_miss_ratio.is_none() && allowed == stall {
-                    format!(", at least one {stall_ms} ms stall")
-                } else {
-                    String::new()
-                }
-            ),
-        );
-        if let Some(run) = t["max_consecutive_misses"].as_f64() {
-            check(
-                format!("{p}: longest stall (consecutive misses)"),
-                run,
-                stall,
-                "misses",
-                format!("{run} in a row (budget {stall}: {stall_ms} ms)"),
-            );
-        }
-        if let Some(late) = t["wake_late_us"]["p99"].as_f64() {
-            let wake_budget = budget
-                .max_wake_late_us
-                .unwrap_or(DEFAULT_WAKE_FRACTION * period_of(spec, p) * 1e6);
-            check(
-                format!("{p}: wake-up lateness p99"),
-                late,
-                wake_budget,
-                "µs",
-                {
-                    let (m, b) = shown_apart(late, wake_budget, 0);
-                    format!("{m} µs (budget {b} µs)")
-                },
-            );
-        }
+        checked.extend(loop_checks(budget, spec, p, t));
     }
-    for link in crate::links::LINKS {
-        let Some(age) = timing["links"][link]["fresh_age_us"]["max"].as_f64() else {
-            continue;
-        };
-        let limit = budget
-            .max_link_age_ms
-            .unwrap_or_else(|| default_link_age_ms(spec, link));
-        check(
-            format!("link {link}: sample age at first use, max"),
-            age * 1e-3,
-            limit,
-            "ms",
-            {
-                let (m, b) = shown_apart(age * 1e-3, limit, 2);
-                match timing["links"][link]["fresh_max_at_s"].as_f64() {
-                    Some(t) => format!("{m} ms at {t:.3} s (budget {b} ms)"),
-                    None => format!("{m} ms (budget {b} ms)"),
-                }
-            },
-        );
-    }
+    checked.extend(link_checks(budget, spec, timing));
     if budget.require_rt_priority {
-        for p in hil_core::tasks::names() {
+        checked.extend(hil_core::tasks::names().map(|p| {
             let policy = summary["rt"]["obtained"][p]["sched_policy"]
                 .as_str()
                 .unwrap_or("unknown");
-            checked.push(TimingCheck {
+            TimingCheck {
                 check: format!("{p}: scheduling"),
                 measured: None,
                 budget: None,
                 unit: String::new(),
                 ok: policy == "SCHED_FIFO",
                 detail: format!("{policy} (SCHED_FIFO required: require_rt_priority)"),
-            });
-        }
+            }
+        }));
     }
     let reasons: Vec<String> = checked
         .iter()
@@ -359,6 +280,98 @@ pub fn judge(budget: &TimingBudget, spec: &RunSpec, mode: Mode, summary: &Value)
         checked,
         notes,
     }
+}
+
+/// A measured figure within its budget (`measured ≤ budget`).
+fn within(check: String, measured: f64, budget: f64, unit: &str, detail: String) -> TimingCheck {
+    TimingCheck {
+        check,
+        measured: Some(measured),
+        budget: Some(budget),
+        unit: unit.into(),
+        ok: measured <= budget,
+        detail,
+    }
+}
+
+/// One loop's misses, its longest stall and its wake-up lateness against
+/// their budgets (`t`: the loop's `summary.timing.<p>`).
+fn loop_checks(budget: &TimingBudget, spec: &RunSpec, p: &str, t: &Value) -> Vec<TimingCheck> {
+    let mut out = Vec::new();
+    let cycles = t["cycles"].as_f64().unwrap_or(0.0);
+    let misses = t["deadline_misses"].as_f64().unwrap_or(0.0);
+    let ratio = budget.max_miss_ratio.unwrap_or(DEFAULT_MISS_RATIO);
+    let stall_ms = budget.max_stall_ms.unwrap_or(DEFAULT_STALL_MS);
+    let stall = stall_cycles(stall_ms, period_of(spec, p));
+    // An explicit ratio is the budget as written; the default always
+    // allows one stall's worth, however short the run.
+    let allowed = match budget.max_miss_ratio {
+        Some(_) => (ratio * cycles).floor(),
+        None => (ratio * cycles).floor().max(stall),
+    };
+    out.push(within(
+        format!("{p}: deadline misses"),
+        misses,
+        allowed,
+        "misses",
+        format!(
+            "{misses} in {cycles} cycles (budget {allowed}: {} % of the cycles{})",
+            ratio * 100.0,
+            if budget.max_miss_ratio.is_none() && allowed == stall {
+                format!(", at least one {stall_ms} ms stall")
+            } else {
+                String::new()
+            }
+        ),
+    ));
+    if let Some(run) = t["max_consecutive_misses"].as_f64() {
+        out.push(within(
+            format!("{p}: longest stall (consecutive misses)"),
+            run,
+            stall,
+            "misses",
+            format!("{run} in a row (budget {stall}: {stall_ms} ms)"),
+        ));
+    }
+    if let Some(late) = t["wake_late_us"]["p99"].as_f64() {
+        let wake_budget = budget
+            .max_wake_late_us
+            .unwrap_or(DEFAULT_WAKE_FRACTION * period_of(spec, p) * 1e6);
+        let (m, b) = shown_apart(late, wake_budget, 0);
+        out.push(within(
+            format!("{p}: wake-up lateness p99"),
+            late,
+            wake_budget,
+            "µs",
+            format!("{m} µs (budget {b} µs)"),
+        ));
+    }
+    out
+}
+
+/// Every link's oldest sample at first use against its age budget.
+fn link_checks(budget: &TimingBudget, spec: &RunSpec, timing: &Value) -> Vec<TimingCheck> {
+    let mut out = Vec::new();
+    for link in crate::links::LINKS {
+        let Some(age) = timing["links"][link]["fresh_age_us"]["max"].as_f64() else {
+            continue;
+        };
+        let limit = budget
+            .max_link_age_ms
+            .unwrap_or_else(|| default_link_age_ms(spec, link));
+        let (m, b) = shown_apart(age * 1e-3, limit, 2);
+        out.push(within(
+            format!("link {link}: sample age at first use, max"),
+            age * 1e-3,
+            limit,
+            "ms",
+            match timing["links"][link]["fresh_max_at_s"].as_f64() {
+                Some(t) => format!("{m} ms at {t:.3} s (budget {b} ms)"),
+                None => format!("{m} ms (budget {b} ms)"),
+            },
+        ));
+    }
+    out
 }
 
 #[cfg(test)]

@@ -11,31 +11,35 @@ use super::{Expectations, WarningRule};
 impl Expectations {
     /// Check a finished run. `summary` is its summary.json.
     pub fn check(&self, summary: &Value) -> Vec<Check> {
-        let mut out = Vec::new();
         let outcome = summary
             .get("outcome")
             .and_then(Value::as_str)
             .unwrap_or("(none)");
-        out.push(Check::new(
-            format!("outcome == {}", self.outcome),
-            Value::from(outcome),
-            self.outcome == outcome,
-            String::new(),
-        ));
+        let mut out = vec![
+            Check::new(
+                format!("outcome == {}", self.outcome),
+                Value::from(outcome),
+                self.outcome == outcome,
+                String::new(),
+            ),
+            self.faults_check(&kinds(summary, "faults")),
+        ];
+        out.extend(self.warnings_check(&kinds(summary, "warnings")));
+        let inprocess = summary.get("mode").and_then(Value::as_str) == Some("inprocess");
+        out.extend(
+            self.bounds
+                .iter()
+                .map(|b| bound_check(b, summary, inprocess)),
+        );
+        out
+    }
 
-        let kinds = |list: &str| -> BTreeSet<String> {
-            summary
-                .get(list)
-                .and_then(Value::as_array)
-                .into_iter()
-                .flatten()
-                .filter_map(|f| f.get("kind").and_then(Value::as_str).map(String::from))
-                .collect()
-        };
-        let faults = kinds("faults");
+    /// The run's faults against `faults` (must occur) and `allow_faults`
+    /// (may occur).
+    fn faults_check(&self, faults: &BTreeSet<String>) -> Check {
         let must: BTreeSet<String> = self.faults.iter().map(|k| k.to_string()).collect();
         let allowed: BTreeSet<String> = self.allow_faults.iter().map(|k| k.to_string()).collect();
-        let missing: Vec<&String> = must.difference(&faults).collect();
+        let missing: Vec<&String> = must.difference(faults).collect();
         let unexpected: Vec<&String> = faults
             .iter()
             .filter(|k| !must.contains(*k) && !allowed.contains(*k))
@@ -47,71 +51,50 @@ impl Expectations {
         if !unexpected.is_empty() {
             why.push(format!("unexpected {}", list(&unexpected)));
         }
-        let mut expectation = format!(
-            "faults == [{}]",
-            list(&self.faults.iter().map(|k| k.name()).collect::<Vec<_>>())
-        );
+        let names =
+            |k: &[crate::summary::FaultKind]| list(&k.iter().map(|k| k.name()).collect::<Vec<_>>());
+        let mut expectation = format!("faults == [{}]", names(&self.faults));
         if !self.allow_faults.is_empty() {
-            expectation += &format!(
-                " (allowed: {})",
-                list(
-                    &self
-                        .allow_faults
-                        .iter()
-                        .map(|k| k.name())
-                        .collect::<Vec<_>>()
-                )
-            );
+            expectation += &format!(" (allowed: {})", names(&self.allow_faults));
         }
-        out.push(Check::new(
+        Check::new(
             expectation,
             Value::from(faults.iter().cloned().collect::<Vec<_>>()),
             why.is_empty(),
             why.join("; "),
-        ));
+        )
+    }
 
-        let warnings = kinds("warnings");
+    /// The run's warnings against `warnings` (exactly) or `allow_warnings`.
+    fn warnings_check(&self, warnings: &BTreeSet<String>) -> Option<Check> {
         let warning_list = || Value::from(warnings.iter().cloned().collect::<Vec<_>>());
         match &self.warnings {
-            WarningRule::NotChecked => {}
+            WarningRule::NotChecked => None,
             WarningRule::Exactly(want) => {
                 let want: BTreeSet<String> = want.iter().cloned().collect();
-                let ok = want == warnings;
-                let why = if ok {
-                    String::new()
-                } else {
-                    let miss: Vec<&String> = want.difference(&warnings).collect();
-                    let extra: Vec<&String> = warnings.difference(&want).collect();
-                    [
-                        (!miss.is_empty()).then(|| format!("missing {}", list(&miss))),
-                        (!extra.is_empty()).then(|| format!("unexpected {}", list(&extra))),
-                    ]
-                    .into_iter()
-                    .flatten()
-                    .collect::<Vec<_>>()
-                    .join("; ")
-                };
-                out.push(Check::new(
+                let ok = want == *warnings;
+                let miss: Vec<&String> = want.difference(warnings).collect();
+                let extra: Vec<&String> = warnings.difference(&want).collect();
+                let why = [
+                    (!miss.is_empty()).then(|| format!("missing {}", list(&miss))),
+                    (!extra.is_empty()).then(|| format!("unexpected {}", list(&extra))),
+                ]
+                .into_iter()
+                .flatten()
+                .collect::<Vec<_>>()
+                .join("; ");
+                Some(Check::new(
                     format!("warnings == [{}]", list(&want.iter().collect::<Vec<_>>())),
                     warning_list(),
                     ok,
                     why,
-                ));
+                ))
             }
             WarningRule::Allow(allowed) => {
                 let extra: Vec<&String> =
                     warnings.iter().filter(|w| !allowed.contains(w)).collect();
-                out.push(Check::new(
-                    format!(
-                        "warnings within [{}]",
-                        list(
-                            &self
-                                .allow_faults
-                                .iter()
-                                .map(|k| k.name())
-                                .collect::<Vec<_>>()
-                        )
-                    ),
+                Some(Check::new(
+                    format!("warnings within [{}]", list(allowed)),
                     warning_list(),
                     extra.is_empty(),
                     if extra.is_empty() {
@@ -119,61 +102,69 @@ impl Expectations {
                     } else {
                         format!("unexpected {}", list(&extra))
                     },
-                ));
+                ))
             }
         }
+    }
+}
 
-        let inprocess = summary.get("mode").and_then(Value::as_str) == Some("inprocess");
-        for b in &self.bounds {
-            let expectation = format!("{} {}", b.path, b.bound);
-            let measured = lookup(summary, &b.path);
-            let check = match measured {
-                Some(Value::Number(n)) => {
-                    let x = n.as_f64().unwrap_or(f64::NAN);
-                    let ok = b.bound.holds(x);
-                    Check::new(
-                        expectation,
-                        Value::Number(n.clone()),
-                        ok,
-                        if ok {
-                            String::new()
-                        } else {
-                            format!("measured {x}")
-                        },
-                    )
-                }
-                // Inprocess runs have no real-time loops, hence no timing.
-                None | Some(Value::Null) if inprocess && b.path.starts_with("timing.") => Check {
-                    expectation,
-                    measured: Value::Null,
-                    status: CheckStatus::Skip,
-                    message: "not applicable: no timing in inprocess mode".into(),
+/// The kinds in `summary[list]` (`faults` or `warnings`).
+fn kinds(summary: &Value, list: &str) -> BTreeSet<String> {
+    summary
+        .get(list)
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(|f| f.get("kind").and_then(Value::as_str).map(String::from))
+        .collect()
+}
+
+/// One `[expect]` bound against the figure at its path.
+fn bound_check(b: &super::FigureBound, summary: &Value, inprocess: bool) -> Check {
+    let expectation = format!("{} {}", b.path, b.bound);
+    match lookup(summary, &b.path) {
+        Some(Value::Number(n)) => {
+            let x = n.as_f64().unwrap_or(f64::NAN);
+            let ok = b.bound.holds(x);
+            Check::new(
+                expectation,
+                Value::Number(n.clone()),
+                ok,
+                if ok {
+                    String::new()
+                } else {
+                    format!("measured {x}")
                 },
-                Some(Value::Null) => Check::new(
-                    expectation,
-                    Value::Null,
-                    false,
-                    format!(
-                        "{} is null (not measured in this run: nothing to compare)",
-                        b.path
-                    ),
-                ),
-                None => Check::new(
-                    expectation,
-                    Value::Null,
-                    false,
-                    format!("{} is absent from summary.json", b.path),
-                ),
-                Some(other) => Check::new(
-                    expectation,
-                    other.clone(),
-                    false,
-                    format!("{} is not a number: {other}", b.path),
-                ),
-            };
-            out.push(check);
+            )
         }
-        out
+        // Inprocess runs have no real-time loops, hence no timing.
+        None | Some(Value::Null) if inprocess && b.path.starts_with("timing.") => Check {
+            expectation,
+            measured: Value::Null,
+            status: CheckStatus::Skip,
+            message: "not applicable: no timing in inprocess mode".into(),
+        },
+        Some(Value::Null) => Check::new(
+            expectation,
+            Value::Null,
+            false,
+            format!(
+                "{} is null (not measured in this run: nothing to compare)",
+                b.path
+            ),
+        ),
+        None => Check::new(
+            expectation,
+            Value::Null,
+            false,
+            format!("{} is absent from summary.json", b.path),
+        ),
+        Some(other) => Check::new(
+            expectation,
+            other.clone(),
+            false,
+            format!("{} is not a number: {other}", b.path),
+        ),
     }
 }
 
