@@ -46,19 +46,6 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         let _ = std::fs::remove_file(ProcessStatus::path(dir, p));
     }
     let session = new_session_id();
-    let mode = opts.mode.name();
-    let loop_args = || {
-        vec![
-            "--instance".to_string(),
-            instance.clone(),
-            "--session".into(),
-            session.to_string(),
-            "--mode".into(),
-            mode.into(),
-            "--spec".into(),
-            spec_path.display().to_string(),
-        ]
-    };
     let RigPorts {
         bus,
         control_pub,
@@ -71,22 +58,17 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         .send_copy(RigControl::new(session, 0, false))
         .map_err(|e| anyhow::anyhow!("rig/control: cannot announce the session: {e:?}"))?;
     let observer = external::Observer::new(&bus, session, ext)?;
-    let connect_json = if ext.is_empty() {
-        None
-    } else {
-        let tasks: Vec<_> = ext.iter().map(|r| r.task()).collect();
-        let info = hil_bus::connect::connect_info(
-            &cfg,
-            &instance,
-            session,
-            mode,
-            &spec_path,
-            &tasks,
-            opts.connect_timeout_s,
-            controller_every_ticks * hil_core::run_file::tick_ns(spec.params.sim.tick_s),
-        );
-        Some(external::announce(dir, &info, opts.quiet)?)
-    };
+    let ecu_period_ns =
+        controller_every_ticks * hil_core::run_file::tick_ns(spec.params.sim.tick_s);
+    let connect_json = announce_external(
+        &cfg,
+        &instance,
+        session,
+        &spec_path,
+        opts,
+        ecu_period_ns,
+        dir,
+    )?;
     let remote = match &opts.remote {
         None => None,
         Some(r) => Some(serve_remote(
@@ -96,22 +78,13 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
             opts,
             spec,
             &spec_path,
-            controller_every_ticks * hil_core::run_file::tick_ns(spec.params.sim.tick_s),
+            ecu_period_ns,
         )?),
     };
 
     let viewer_args = viewer_args(spec, dir, &instance, session, opts, controller_every_ticks);
-    let mut procs: Vec<Proc> = Vec::new();
-    for p in Process::SPAWNED {
-        if external::spawns(p.binary(), ext) {
-            let args = if p == Process::Viewer {
-                viewer_args.clone()
-            } else {
-                loop_args()
-            };
-            procs.push(Proc::spawn(p, args, dir)?);
-        }
-    }
+    let loop_args = loop_args(&instance, session, opts.mode.name(), &spec_path);
+    let mut procs = spawn_all(dir, ext, &viewer_args, &loop_args)?;
     let viewer_obtained = apply_viewer_knobs(spec, &procs);
     let wall0 = Instant::now();
     wait_ready(
@@ -123,15 +96,7 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     )?;
     let mut observer = observer;
     observer.mark_connected(&bus, wall0.elapsed());
-    let start_mono_ns = now_ns() + START_LEAD_NS;
-    if let Err(e) = control_pub.send_copy(RigControl::new(session, start_mono_ns, false)) {
-        // Without the start time the loops would only time out: stop them now.
-        for p in procs.iter_mut() {
-            p.signal(libc::SIGTERM);
-            p.finish(Duration::from_millis(500));
-        }
-        anyhow::bail!("rig/control: cannot send the start time: {e:?}");
-    }
+    let start_mono_ns = send_start(&control_pub, session, &mut procs)?;
     Ok(Rig {
         lock,
         cfg,
@@ -153,6 +118,86 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
         rejected_reports: 0,
         control_failures: Vec::new(),
     })
+}
+
+/// The command line of a loop process (plant, actuator, ECU).
+fn loop_args(instance: &str, session: u64, mode: &str, spec_path: &Path) -> Vec<String> {
+    vec![
+        "--instance".to_string(),
+        instance.to_string(),
+        "--session".into(),
+        session.to_string(),
+        "--mode".into(),
+        mode.into(),
+        "--spec".into(),
+        spec_path.display().to_string(),
+    ]
+}
+
+/// With external processes: `connect.json` written and announced.
+fn announce_external(
+    cfg: &iceoryx2::config::Config,
+    instance: &str,
+    session: u64,
+    spec_path: &Path,
+    opts: &RunOptions,
+    ecu_period_ns: u64,
+    dir: &Path,
+) -> anyhow::Result<Option<std::path::PathBuf>> {
+    if opts.external.is_empty() {
+        return Ok(None);
+    }
+    let tasks: Vec<_> = opts.external.iter().map(|r| r.task()).collect();
+    let info = hil_bus::connect::connect_info(
+        cfg,
+        instance,
+        session,
+        opts.mode.name(),
+        spec_path,
+        &tasks,
+        opts.connect_timeout_s,
+        ecu_period_ns,
+    );
+    Ok(Some(external::announce(dir, &info, opts.quiet)?))
+}
+
+/// The common start time, published; without it the loops would only time
+/// out, so a failed send stops them now.
+fn send_start(
+    control_pub: &services::TopicPublisher<RigControl>,
+    session: u64,
+    procs: &mut [Proc],
+) -> anyhow::Result<u64> {
+    let start_mono_ns = now_ns() + START_LEAD_NS;
+    if let Err(e) = control_pub.send_copy(RigControl::new(session, start_mono_ns, false)) {
+        for p in procs.iter_mut() {
+            p.signal(libc::SIGTERM);
+            p.finish(Duration::from_millis(500));
+        }
+        anyhow::bail!("rig/control: cannot send the start time: {e:?}");
+    }
+    Ok(start_mono_ns)
+}
+
+/// Every process the rig spawns (in spawn order), but the external ones.
+fn spawn_all(
+    dir: &Path,
+    ext: &[crate::external::Role],
+    viewer_args: &[String],
+    loop_args: &[String],
+) -> anyhow::Result<Vec<Proc>> {
+    let mut procs = Vec::new();
+    for p in Process::SPAWNED {
+        if external::spawns(p.binary(), ext) {
+            let args = if p == Process::Viewer {
+                viewer_args
+            } else {
+                loop_args
+            };
+            procs.push(Proc::spawn(p, args.to_vec(), dir)?);
+        }
+    }
+    Ok(procs)
 }
 
 /// The rig's node and ports: control out, timing reports and progress in.

@@ -120,131 +120,147 @@ pub fn write(r: &SuiteReport) -> String {
     }
     s += "    </properties>\n";
     for t in &r.tests {
-        let name =
-            t.id.rsplit('/')
-                .next()
-                .unwrap_or(&t.id)
-                .trim_end_matches(".toml");
-        let _ = writeln!(
-            s,
-            "    <testcase name=\"{}\" classname=\"{}\" file=\"{}\" time=\"{:.3}\">",
-            escape(name),
-            escape(&classname(&t.id)),
-            escape(&t.id),
-            t.duration_s
-        );
-        s += "      <properties>\n";
-        for (k, v) in [
-            ("index", t.index.to_string()),
-            ("scenario", t.scenario.clone()),
-            ("controller", t.controller.clone()),
-            ("mode", t.mode.clone()),
-        ] {
-            property(&mut s, "        ", k, &v);
-        }
-        if let Some(d) = &t.run_dir {
-            property(&mut s, "        ", "run_dir", d);
-        }
-        for (k, v) in t.metrics.as_object().into_iter().flatten() {
-            property(&mut s, "        ", &format!("metrics.{k}"), &metric_text(v));
-        }
-        // `--against`: each check's margin both ways and their difference.
-        if let Some(a) = &t.against {
-            property(&mut s, "        ", "against.mode", &a.mode);
-            for m in &a.margins {
-                for (what, v) in [
-                    (t.mode.as_str(), m.margin),
-                    (a.mode.as_str(), m.against),
-                    ("difference", m.difference),
-                ] {
-                    property(
-                        &mut s,
-                        "        ",
-                        &format!("margin.{what}.{}", m.check),
-                        &v.to_string(),
-                    );
-                }
-                if m.timing_sensitive {
-                    property(
-                        &mut s,
-                        "        ",
-                        &format!("timing_sensitive.{}", m.check),
-                        &format!("{:.3}", m.share),
-                    );
-                }
-            }
-        }
-        s += "      </properties>\n";
-        let message = t.failures.join("; ");
-        let body = t.failures.join("\n");
-        match t.status {
-            Status::Fail => {
-                let _ = writeln!(
-                    s,
-                    "      <failure message=\"{}\" type=\"expectation\">{}</failure>",
-                    escape(&message),
-                    escape_text(&body)
-                );
-            }
-            Status::Error | Status::Invalid | Status::Inconclusive => {
-                // INVALID and INCONCLUSIVE are errors (no verdict), told
-                // apart by their type.
-                let _ = writeln!(
-                    s,
-                    "      <error message=\"{}\" type=\"{}\">{}</error>",
-                    escape(&message),
-                    error_type(t.status),
-                    escape_text(&body)
-                );
-            }
-            Status::Skip => {
-                let _ = writeln!(s, "      <skipped message=\"{}\"/>", escape(&message));
-            }
-            Status::Pass | Status::Flaky => {}
-        }
-        // Earlier tries: flaky (passed later) or reruns of a failed test.
-        let last = t.attempts.len().saturating_sub(1);
-        let tag = if t.status == Status::Flaky {
-            "flakyFailure"
-        } else {
-            "rerunFailure"
-        };
-        for a in t
-            .attempts
-            .iter()
-            .take(last)
-            .filter(|a| a.status != Status::Pass)
-        {
-            let _ = write!(
-                s,
-                "      <{tag} message=\"{}\" type=\"{}\" time=\"{:.3}\">",
-                escape(&a.failures.join("; ")),
-                error_type(a.status),
-                a.duration_s
-            );
-            let _ = write!(
-                s,
-                "<system-out>{}</system-out>",
-                escape_text(&format!(
-                    "run folder: {}",
-                    a.run_dir.as_deref().unwrap_or("-")
-                ))
-            );
-            let _ = writeln!(
-                s,
-                "<stackTrace>{}</stackTrace></{tag}>",
-                escape_text(&a.failures.join("\n"))
-            );
-        }
-        let mut out = format!("run folder: {}\n", t.run_dir.as_deref().unwrap_or("-"));
-        for chk in &t.checks {
-            let _ = writeln!(out, "{} {}", chk.status.label(), chk.describe());
-        }
-        let _ = writeln!(s, "      <system-out>{}</system-out>", escape_text(&out));
-        s += "    </testcase>\n";
+        test_case_xml(&mut s, t);
     }
     s += "  </testsuite>\n</testsuites>\n";
     s
+}
+
+/// One `<testcase>`: its properties, its verdict element, its earlier
+/// tries and its `<system-out>`.
+fn test_case_xml(s: &mut String, t: &TestResult) {
+    let name =
+        t.id.rsplit('/')
+            .next()
+            .unwrap_or(&t.id)
+            .trim_end_matches(".toml");
+    let _ = writeln!(
+        s,
+        "    <testcase name=\"{}\" classname=\"{}\" file=\"{}\" time=\"{:.3}\">",
+        escape(name),
+        escape(&classname(&t.id)),
+        escape(&t.id),
+        t.duration_s
+    );
+    test_properties(s, t);
+    let message = t.failures.join("; ");
+    let body = t.failures.join("\n");
+    match t.status {
+        Status::Fail => {
+            let _ = writeln!(
+                s,
+                "      <failure message=\"{}\" type=\"expectation\">{}</failure>",
+                escape(&message),
+                escape_text(&body)
+            );
+        }
+        Status::Error | Status::Invalid | Status::Inconclusive => {
+            // INVALID and INCONCLUSIVE are errors (no verdict), told
+            // apart by their type.
+            let _ = writeln!(
+                s,
+                "      <error message=\"{}\" type=\"{}\">{}</error>",
+                escape(&message),
+                error_type(t.status),
+                escape_text(&body)
+            );
+        }
+        Status::Skip => {
+            let _ = writeln!(s, "      <skipped message=\"{}\"/>", escape(&message));
+        }
+        Status::Pass | Status::Flaky => {}
+    }
+    earlier_tries(s, t);
+    let mut out = format!("run folder: {}\n", t.run_dir.as_deref().unwrap_or("-"));
+    for chk in &t.checks {
+        let _ = writeln!(out, "{} {}", chk.status.label(), chk.describe());
+    }
+    let _ = writeln!(s, "      <system-out>{}</system-out>", escape_text(&out));
+    *s += "    </testcase>\n";
+}
+
+/// A test case's `<properties>`: where it ran, its metrics and, with
+/// `--against`, each check's margin both ways.
+fn test_properties(s: &mut String, t: &TestResult) {
+    *s += "      <properties>\n";
+    for (k, v) in [
+        ("index", t.index.to_string()),
+        ("scenario", t.scenario.clone()),
+        ("controller", t.controller.clone()),
+        ("mode", t.mode.clone()),
+    ] {
+        property(s, "        ", k, &v);
+    }
+    if let Some(d) = &t.run_dir {
+        property(s, "        ", "run_dir", d);
+    }
+    for (k, v) in t.metrics.as_object().into_iter().flatten() {
+        property(s, "        ", &format!("metrics.{k}"), &metric_text(v));
+    }
+    // `--against`: each check's margin both ways and their difference.
+    if let Some(a) = &t.against {
+        property(s, "        ", "against.mode", &a.mode);
+        for m in &a.margins {
+            for (what, v) in [
+                (t.mode.as_str(), m.margin),
+                (a.mode.as_str(), m.against),
+                ("difference", m.difference),
+            ] {
+                property(
+                    s,
+                    "        ",
+                    &format!("margin.{what}.{}", m.check),
+                    &v.to_string(),
+                );
+            }
+            if m.timing_sensitive {
+                property(
+                    s,
+                    "        ",
+                    &format!("timing_sensitive.{}", m.check),
+                    &format!("{:.3}", m.share),
+                );
+            }
+        }
+    }
+    *s += "      </properties>\n";
+}
+
+/// Earlier tries: flaky (passed later) or reruns of a failed test.
+fn earlier_tries(s: &mut String, t: &TestResult) {
+    let last = t.attempts.len().saturating_sub(1);
+    let tag = if t.status == Status::Flaky {
+        "flakyFailure"
+    } else {
+        "rerunFailure"
+    };
+    for a in t
+        .attempts
+        .iter()
+        .take(last)
+        .filter(|a| a.status != Status::Pass)
+    {
+        let _ = write!(
+            s,
+            "      <{tag} message=\"{}\" type=\"{}\" time=\"{:.3}\">",
+            escape(&a.failures.join("; ")),
+            error_type(a.status),
+            a.duration_s
+        );
+        let _ = write!(
+            s,
+            "<system-out>{}</system-out>",
+            escape_text(&format!(
+                "run folder: {}",
+                a.run_dir.as_deref().unwrap_or("-")
+            ))
+        );
+        let _ = writeln!(
+            s,
+            "<stackTrace>{}</stackTrace></{tag}>",
+            escape_text(&a.failures.join("\n"))
+        );
+    }
 }
 
 fn attr(e: &BytesStart, name: &str) -> Result<Option<String>, String> {
