@@ -63,32 +63,7 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
         ));
     }
     if let Some(other) = &a.diff {
-        let b = viewer::rrd::read_trace(other)
-            .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
-        let d = viewer::diff::diff(&t, &b, a.rel_tol, a.abs_tol);
-        if a.json {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(
-                    &json!({"equal": d.is_equal(), "report": d.to_string()})
-                )?
-            );
-        } else {
-            print!("{d}");
-            println!(
-                "{}",
-                if d.is_equal() {
-                    "recordings are equal within tolerance"
-                } else {
-                    "recordings DIFFER"
-                }
-            );
-        }
-        return Ok(if d.is_equal() {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::from(1)
-        });
+        return plain_diff(&a, &t, other);
     }
     // Link ages from the consumption map (recordings of bus ABI 2 on).
     let links = match rig_run::replay::load_recording(&t) {
@@ -96,7 +71,7 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
             let period = spec
                 .controller_params
                 .period_ticks(spec.params.sim.tick_s)
-                .unwrap_or(10);
+                .unwrap_or(hil_bus::services::CONTROLLER_EVERY_TICKS);
             Some(rig_run::links::from_trace(&rec, period))
         }
         _ => None,
@@ -140,4 +115,37 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--diff OTHER`: the two recordings compared signal by signal, exactly or
+/// within `--rel-tol` / `--abs-tol`; exit 1 when they differ.
+fn plain_diff(
+    a: &InspectArgs,
+    t: &viewer::rrd::Trace,
+    other: &std::path::Path,
+) -> anyhow::Result<ExitCode> {
+    let b = viewer::rrd::read_trace(other)
+        .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
+    let d = viewer::diff::diff(&t, &b, a.rel_tol, a.abs_tol);
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"equal": d.is_equal(), "report": d.to_string()}))?
+        );
+    } else {
+        print!("{d}");
+        println!(
+            "{}",
+            if d.is_equal() {
+                "recordings are equal within tolerance"
+            } else {
+                "recordings DIFFER"
+            }
+        );
+    }
+    Ok(if d.is_equal() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

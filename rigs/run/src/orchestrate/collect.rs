@@ -178,40 +178,7 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                     )),
                 }
             }
-            if let Some((time, fs)) = t.series("/actuator", "failsafe") {
-                // One time for the event, everywhere: on the plant's clock,
-                // like every other fault — the plant tick the actuator had
-                // seen at its first fail-safe step (`sensors_used_tick`, the
-                // consumption map; its own tick before it saw any), which is
-                // also what the `failsafe` warning says. The actuator's own
-                // tick (where `/actuator failsafe` shows it) is in the detail.
-                let nested = |name: &str| {
-                    t.series("/bus/actuator", name)
-                        .filter(|(_, v)| v.len() == fs.len())
-                        .map(|(_, v)| v)
-                };
-                let (plant_tick, seen) =
-                    (nested("sensors_used_tick"), nested("sensors_used_valid"));
-                // Every fail-safe episode, not just the first: an early one
-                // (a stalled controller) must not hide the one a death causes.
-                for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
-                    let own_s = time[i] as f64 * 1e-9;
-                    let t_s = match plant_tick {
-                        Some(v) if seen.is_none_or(|ok| ok[i] > 0.5) => {
-                            v[i] * spec.params.sim.tick_s
-                        }
-                        _ => own_s,
-                    };
-                    s.faults.push(Fault {
-                        t_s,
-                        process: Process::Actuator,
-                        kind: FaultKind::Failsafe,
-                        detail: format!(
-                            "watchdog: no command within the timeout (the actuator's own time {own_s:.3} s)"
-                        ),
-                    });
-                }
-            }
+            s.faults.extend(failsafe_faults(&t, spec));
         }
         Err(e) => s.faults.push(Fault {
             t_s: 0.0,
@@ -225,6 +192,43 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
             kind: crate::metrics::warning::TRACE_INCOMPLETE.into(),
             detail,
         }));
+}
+
+/// Every fail-safe episode of the actuator in the recording, as a fault.
+fn failsafe_faults(t: &viewer::rrd::Trace, spec: &RunSpec) -> Vec<Fault> {
+    let mut out = Vec::new();
+    if let Some((time, fs)) = t.series("/actuator", "failsafe") {
+        // One time for the event, everywhere: on the plant's clock,
+        // like every other fault — the plant tick the actuator had
+        // seen at its first fail-safe step (`sensors_used_tick`, the
+        // consumption map; its own tick before it saw any), which is
+        // also what the `failsafe` warning says. The actuator's own
+        // tick (where `/actuator failsafe` shows it) is in the detail.
+        let nested = |name: &str| {
+            t.series("/bus/actuator", name)
+                .filter(|(_, v)| v.len() == fs.len())
+                .map(|(_, v)| v)
+        };
+        let (plant_tick, seen) = (nested("sensors_used_tick"), nested("sensors_used_valid"));
+        // Every fail-safe episode, not just the first: an early one
+        // (a stalled controller) must not hide the one a death causes.
+        for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
+            let own_s = time[i] as f64 * 1e-9;
+            let t_s = match plant_tick {
+                Some(v) if seen.is_none_or(|ok| ok[i] > 0.5) => v[i] * spec.params.sim.tick_s,
+                _ => own_s,
+            };
+            out.push(Fault {
+                t_s,
+                process: Process::Actuator,
+                kind: FaultKind::Failsafe,
+                detail: format!(
+                    "watchdog: no command within the timeout (the actuator's own time {own_s:.3} s)"
+                ),
+            });
+        }
+    }
+    out
 }
 
 /// `summary.rt`: knobs requested vs obtained per process and every warning
