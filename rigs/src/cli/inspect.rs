@@ -126,7 +126,7 @@ fn plain_diff(
 ) -> anyhow::Result<ExitCode> {
     let b = viewer::rrd::read_trace(other)
         .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
-    let d = viewer::diff::diff(&t, &b, a.rel_tol, a.abs_tol);
+    let d = viewer::diff::diff(t, &b, a.rel_tol, a.abs_tol);
     if a.json {
         println!(
             "{}",
