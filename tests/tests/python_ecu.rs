@@ -127,11 +127,17 @@ fn python_ecu_runs_the_tip_in_and_damps_the_shuffle() {
     );
     // It ran the whole time: never silent. (A Python loop on a loaded
     // 2-core machine can miss the actuator's 30 ms watchdog now and then;
-    // a brief failsafe is then recorded, which is the rig working.)
+    // a brief failsafe is then recorded, which is the rig working.) A
+    // silence is the ECU's unless the host stalled the rig's own SCHED_FIFO
+    // plant as long (`rig run`'s 100 ms silence threshold): then nothing
+    // ran, the ECU included.
     let f = faults(&out);
+    let plant_stall_us = out.summary()["timing"]["plant"]["wake_late_us"]["max"]
+        .as_f64()
+        .unwrap_or(0.0);
     assert!(
-        !f.iter().any(|(_, k, _)| k.starts_with("external-")),
-        "faults {f:?}\n{ctx}"
+        !f.iter().any(|(_, k, _)| k.starts_with("external-")) || plant_stall_us >= 90_000.0,
+        "faults {f:?} (the plant's longest wake-up delay {plant_stall_us} µs: no host stall)\n{ctx}"
     );
     assert!(
         ecu_log.contains("python-ecu:") && ecu_log.contains("cycles"),
