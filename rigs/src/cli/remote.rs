@@ -125,39 +125,14 @@ pub fn remote(mut a: RemoteArgs) -> anyhow::Result<ExitCode> {
     let connected = ecu_side::connect(&connect)?;
     let w = connected.welcome().clone();
     let clock = connected.clock();
-    match (w.mode == "echo", a.echo) {
-        (true, false) => anyhow::bail!(
-            "the rig at {} is `rig bench --remote`: answer it with --echo",
-            connect.endpoint
-        ),
-        (false, true) => anyhow::bail!(
-            "the rig at {} runs a {} run, not `rig bench --remote`: --echo answers only a bench",
-            connect.endpoint,
-            w.mode
-        ),
-        _ => {}
-    }
+    check_answers(&w.mode, a.echo, &connect.endpoint.to_string())?;
     let life = previous_life(&a.out, a.session) + 1;
     write_lives(&a.out, a.session, life, None)?;
     // The run as the rig resolved it, verbatim (controller "external").
     let run_json = a.out.join("run.json");
     hil_bus::files::write_atomic(&run_json, w.run_json.as_bytes())?;
     let bridge = connected.serve(&lock.id, poll, life, w.bridge_rt_priority)?;
-    let info = hil_bus::connect::connect_info(
-        &cfg,
-        &lock.id,
-        a.session,
-        &w.mode,
-        &run_json,
-        &[hil_core::topology::TaskId::Controller],
-        w.connect_timeout_s,
-        w.controller_period_ns,
-    );
-    let connect_json = a.out.join("connect.json");
-    hil_bus::files::write_atomic(
-        &connect_json,
-        (serde_json::to_string_pretty(&info)? + "\n").as_bytes(),
-    )?;
+    let connect_json = write_connect_json(&cfg, &lock.id, a.session, &w, &run_json, &a.out)?;
     eprintln!(
         "rig remote: the rig at {} accepted session {} ({}, bridge life {life}); clock offset {:+.1} µs (± {:.1} µs); ECU services on instance {}: connect with {}",
         connect.endpoint,
@@ -217,6 +192,50 @@ pub fn remote(mut a: RemoteArgs) -> anyhow::Result<ExitCode> {
         }
         _ => Ok(ExitCode::SUCCESS),
     }
+}
+
+/// `--echo` answers a bench and only a bench; a run wants an ECU.
+fn check_answers(mode: &str, echo: bool, endpoint: &str) -> anyhow::Result<()> {
+    match (mode == "echo", echo) {
+        (true, false) => anyhow::bail!(
+            "the rig at {} is `rig bench --remote`: answer it with --echo",
+            endpoint
+        ),
+        (false, true) => anyhow::bail!(
+            "the rig at {} runs a {} run, not `rig bench --remote`: --echo answers only a bench",
+            endpoint,
+            mode
+        ),
+        _ => {}
+    }
+    Ok(())
+}
+
+/// `connect.json` for the ECU on this host: the rig's run, served here.
+fn write_connect_json(
+    cfg: &iceoryx2::config::Config,
+    lock_id: &str,
+    session: u64,
+    w: &hil_remote::hello::Welcome,
+    run_json: &std::path::Path,
+    out: &std::path::Path,
+) -> anyhow::Result<std::path::PathBuf> {
+    let info = hil_bus::connect::connect_info(
+        cfg,
+        lock_id,
+        session,
+        &w.mode,
+        run_json,
+        &[hil_core::topology::TaskId::Controller],
+        w.connect_timeout_s,
+        w.controller_period_ns,
+    );
+    let connect_json = out.join("connect.json");
+    hil_bus::files::write_atomic(
+        &connect_json,
+        (serde_json::to_string_pretty(&info)? + "\n").as_bytes(),
+    )?;
+    Ok(connect_json)
 }
 
 /// The rig's ECU on this host, from the run as the rig resolved it, with

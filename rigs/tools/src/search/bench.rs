@@ -173,42 +173,7 @@ pub fn cmd(a: BenchRequest) -> anyhow::Result<ExitCode> {
                 if hil_bus::shutdown::requested() {
                     anyhow::bail!("interrupted");
                 }
-                let started = Instant::now();
-                let (tried, _) = explore::search(
-                    strategy,
-                    target,
-                    &space.knobs,
-                    seed,
-                    Budget {
-                        candidates: a.budget,
-                        time_s: None,
-                        stop_at_first: true,
-                    },
-                    Partition { k: 1, n: 1 },
-                    jobs,
-                    &|_| {},
-                );
-                let r = summarise(
-                    &name,
-                    strategy,
-                    seed,
-                    &space.knobs,
-                    &tried,
-                    started.elapsed().as_secs_f64(),
-                );
-                if !a.quiet {
-                    println!(
-                        "{name:<6} {:<7} seed {seed:<3} {}",
-                        strategy.name(),
-                        match r.simulations_to_first {
-                            Some(n) => format!("falsified at simulation {n}"),
-                            None => format!(
-                                "not falsified in {} (closest margin {:+.4})",
-                                r.simulations, r.closest_margin
-                            ),
-                        }
-                    );
-                }
+                let r = one_search(&a, &name, strategy, seed, target, space, jobs);
                 runs.push(r);
             }
         }
@@ -232,6 +197,56 @@ pub fn cmd(a: BenchRequest) -> anyhow::Result<ExitCode> {
         println!("bench: {}", out.join("bench.json").display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// One search of the benchmark: `strategy` from `seed` up to the first
+/// falsification or the budget, summarised (and reported unless quiet).
+fn one_search(
+    a: &BenchRequest,
+    name: &str,
+    strategy: Strategy,
+    seed: u64,
+    target: &super::eval::Target,
+    space: &super::space::Space,
+    jobs: usize,
+) -> BenchRun {
+    let started = Instant::now();
+    let (tried, _) = explore::search(
+        strategy,
+        target,
+        &space.knobs,
+        seed,
+        Budget {
+            candidates: a.budget,
+            time_s: None,
+            stop_at_first: true,
+        },
+        Partition { k: 1, n: 1 },
+        jobs,
+        &|_| {},
+    );
+    let r = summarise(
+        name,
+        strategy,
+        seed,
+        &space.knobs,
+        &tried,
+        started.elapsed().as_secs_f64(),
+    );
+    if !a.quiet {
+        println!(
+            "{name:<6} {:<7} seed {seed:<3} {}",
+            strategy.name(),
+            match r.simulations_to_first {
+                Some(n) => format!("falsified at simulation {n}"),
+                None => format!(
+                    "not falsified in {} (closest margin {:+.4})",
+                    r.simulations, r.closest_margin
+                ),
+            }
+        );
+    }
+    r
 }
 
 /// The `*.toml` files of `dir`, sorted (CL1, CL2, …, CL10 by number).
