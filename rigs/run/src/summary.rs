@@ -333,7 +333,11 @@ pub struct Fault {
 /// `summary.rt`: the real-time knobs each process requested and what the
 /// OS granted it, the rig's RT default and every warning the processes
 /// wrote (`rt-<p>.json`, `status-<p>.json`), never parsed from their logs.
+///
+/// A key an older rig did not write reads as its default, so an old run
+/// folder's summary.json still reads.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct RtBlock {
     /// Per process: `[timing]` resolved (knobs and phase).
     pub requested: std::collections::BTreeMap<String, hil_bus::config::ProcessTiming>,
