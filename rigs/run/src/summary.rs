@@ -157,15 +157,11 @@ impl Process {
     }
     /// By short or binary name.
     pub fn parse(s: &str) -> Option<Process> {
-        [
-            Process::Plant,
-            Process::Actuator,
-            Process::Controller,
-            Process::Viewer,
-            Process::Rig,
-        ]
-        .into_iter()
-        .find(|p| p.name() == s || p.binary() == s)
+        TaskId::parse(s).map(Process::from).or_else(|| {
+            [Process::Viewer, Process::Rig]
+                .into_iter()
+                .find(|p| p.name() == s || p.binary() == s)
+        })
     }
 }
 
