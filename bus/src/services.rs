@@ -262,6 +262,28 @@ pub mod topic {
     }
 }
 
+/// The service of a data topic, by its payload (`Data<msg::Sensors>` is
+/// `plant/sensors`): what code generic over
+/// [`hil_core::per_topic::TopicPayload`] opens.
+pub struct Data<T>(std::marker::PhantomData<T>);
+
+impl<T: hil_core::per_topic::TopicPayload> Topic for Data<T> {
+    type Payload = T;
+    const SPEC: TopicSpec = data_spec(T::TOPIC);
+}
+
+/// The settings of a data topic's service (one of [`topic`]'s).
+pub const fn data_spec(t: hil_core::topology::Topic) -> TopicSpec {
+    use hil_core::topology::Topic as T;
+    match t {
+        T::Sensors => topic::PlantSensors::SPEC,
+        T::PlantState => topic::PlantState::SPEC,
+        T::ActuatorState => topic::ActuatorState::SPEC,
+        T::Command => topic::ControllerCommand::SPEC,
+        T::ControllerState => topic::ControllerState::SPEC,
+    }
+}
+
 /// Opens (or creates) the service of topic `T` with its fixed settings.
 pub fn open_topic<T: Topic>(node: &IpcNode) -> Result<TopicService<T::Payload>, BusError> {
     let s = T::SPEC;
@@ -614,6 +636,22 @@ mod tests {
     use super::*;
     use hil_core::msg::{self, ActuatorState, Header, Sensors};
     use iceoryx2::port::update_connections::UpdateConnections as _;
+
+    /// A data topic opened by its payload is the topic of that payload.
+    #[test]
+    fn a_data_topic_by_payload_is_the_named_topic() {
+        fn same<X: Topic>()
+        where
+            X::Payload: hil_core::per_topic::TopicPayload,
+        {
+            assert_eq!(Data::<X::Payload>::SPEC, X::SPEC, "{}", X::SPEC.name);
+        }
+        same::<topic::PlantSensors>();
+        same::<topic::PlantState>();
+        same::<topic::ActuatorState>();
+        same::<topic::ControllerCommand>();
+        same::<topic::ControllerState>();
+    }
 
     /// An instance id unique per test process and tag, so parallel and
     /// repeated runs never collide. iceoryx2 keeps one tiny persistent

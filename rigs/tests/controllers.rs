@@ -592,7 +592,7 @@ fn hand_back_causes_no_second_shunt() {
         );
         if start < 8000 {
             assert_eq!(
-                t.commands.last().unwrap().clamp_force_cmd_n,
+                t.command.last().unwrap().clamp_force_cmd_n,
                 4000.0,
                 "{name} hands back to N_0"
             );

@@ -20,7 +20,7 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
     let spec = RunSpec::resolve("tip-in", Some("gain-scheduled"), &sets).unwrap();
     let written = rig_run::inprocess::run(&spec, 1).unwrap();
     assert_eq!(
-        written.commands.len(),
+        written.command.len(),
         written.controller.len() + 2,
         "the scenario must produce hold commands"
     );
@@ -42,11 +42,11 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
     assert_eq!(read.actuator.len(), written.actuator.len());
     assert_eq!(read.controller.len(), written.controller.len());
     assert_eq!(
-        read.commands.len(),
-        written.commands.len(),
+        read.command.len(),
+        written.command.len(),
         "every command, the last one included"
     );
-    for (r, w) in read.commands.iter().zip(&written.commands) {
+    for (r, w) in read.command.iter().zip(&written.command) {
         assert_eq!(
             r.header.tick, w.header.tick,
             "command rows keep their own ticks"

@@ -72,6 +72,7 @@ fn signals(states: &[PlantState]) -> Vec<(u64, u64, u64, u64)> {
 fn in_process(topology: Topology) -> Vec<PlantState> {
     rig_run::inprocess::run_on(&spec(), SESSION, Some(topology))
         .unwrap()
+        .0
         .plant
 }
 

@@ -27,11 +27,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use hil_bus::services::{
-    events, tick_event_id, topic, Bus, EventNotifier, Topic, TopicSubscriber,
+    events, tick_event_id, topic, Bus, Data, EventNotifier, Topic, TopicSubscriber,
     CONTROLLER_EVERY_TICKS, VIEWER_ACK_EVERY_TICKS,
 };
 use hil_bus::shutdown;
 use hil_core::msg::{self, RejectReason, TimingReport, Validate};
+use hil_core::per_topic::{EachSlot, PerTopic, Slots, TopicPayload};
 
 use crate::trace::{SampleCounts, TraceWriter};
 
@@ -151,29 +152,18 @@ impl TopicStats {
     }
 }
 
-/// Which sender of a topic a sample is from (see [`TopicStats::seq`]).
-pub trait Sender {
-    #[inline]
-    fn sender(&self) -> usize {
-        0
-    }
-}
-impl Sender for msg::Sensors {}
-impl Sender for msg::PlantState {}
-impl Sender for msg::ActuatorState {}
-impl Sender for msg::ClutchCommand {}
-impl Sender for msg::ControllerState {}
-impl Sender for TimingReport {
-    #[inline]
-    fn sender(&self) -> usize {
-        (self.process as usize).min(2)
-    }
+/// Which sender of a topic a sample is from (see [`TopicStats::seq`]):
+/// the reporting process on `timing/report`, 0 on the data topics.
+fn timing_sender(r: &TimingReport) -> usize {
+    (r.process as usize).min(2)
 }
 
 /// One subscribed topic: subscriber, counters and the batch of valid samples
 /// of the last drain, in tick order.
 struct Stream<T: Topic> {
     sub: TopicSubscriber<T::Payload>,
+    /// Which sender a sample is from (see [`TopicStats::seq`]).
+    sender: fn(&T::Payload) -> usize,
     stats: TopicStats,
     batch: Vec<T::Payload>,
     /// Newest tick of a rejected sample of this session (flow control only).
@@ -182,12 +172,22 @@ struct Stream<T: Topic> {
 
 impl<T: Topic> Stream<T>
 where
-    T::Payload: Validate + HasHeader + Sender,
+    T::Payload: Validate + HasHeader,
 {
+    /// A data topic's stream (one sender); `stride`: ticks between samples.
     fn new(bus: &Bus, stride: Option<u64>) -> anyhow::Result<Self> {
+        Self::with_senders(bus, stride, |_| 0)
+    }
+
+    fn with_senders(
+        bus: &Bus,
+        stride: Option<u64>,
+        sender: fn(&T::Payload) -> usize,
+    ) -> anyhow::Result<Self> {
         let sub = bus.subscriber::<T>()?;
         Ok(Self {
             sub,
+            sender,
             stats: TopicStats::new(stride),
             batch: Vec::with_capacity(T::SPEC.subscriber_max_buffer_size),
             rejected_own_tick: None,
@@ -211,7 +211,7 @@ where
             match v.validate(session) {
                 Ok(()) => {
                     // In receive order: one sender's samples arrive in its send order.
-                    self.stats.seq[v.sender()].observe(u64::from(v.header().seq));
+                    self.stats.seq[(self.sender)(&v)].observe(u64::from(v.header().seq));
                     self.batch.push(v);
                 }
                 Err(reason) => {
@@ -299,13 +299,15 @@ pub struct Status {
     pub live: Option<crate::live::LiveStats>,
 }
 
+/// A data topic's stream.
+struct DataStreams;
+impl Slots for DataStreams {
+    type Slot<T: TopicPayload> = Stream<Data<T>>;
+}
+
 /// All subscriptions of the viewer.
 struct Streams {
-    plant: Stream<topic::PlantState>,
-    sensors: Stream<topic::PlantSensors>,
-    actuator: Stream<topic::ActuatorState>,
-    command: Stream<topic::ControllerCommand>,
-    controller: Stream<topic::ControllerState>,
+    data: PerTopic<DataStreams>,
     timing: Stream<topic::TimingReport>,
     control: TopicSubscriber<msg::RigControl>,
     control_stats: TopicStats,
@@ -338,42 +340,34 @@ impl Viewer {
         let s = self.session;
         let st = &mut self.streams;
         let mut r = Round::default();
-        for n in [
-            st.plant.drain(s)?,
-            st.sensors.drain(s)?,
-            st.actuator.drain(s)?,
-            st.command.drain(s)?,
-            st.controller.drain(s)?,
-            st.timing.drain(s)?,
-        ] {
-            r.data += n;
-            r.largest = r.largest.max(n);
+        let mut drained = DrainAll {
+            session: s,
+            round: &mut r,
+            error: None,
+        };
+        st.data.for_each(&mut drained);
+        if let Some(e) = drained.error {
+            return Err(e);
         }
+        let n = st.timing.drain(s)?;
+        r.data += n;
+        r.largest = r.largest.max(n);
 
-        let w = &mut self.writer;
-        use hil_core::system::Message;
-        for p in &st.plant.batch {
-            w.message(&Message::PlantState(*p))?;
-        }
-        for v in &st.sensors.batch {
-            w.message(&Message::Sensors(*v))?;
-        }
-        for a in &st.actuator.batch {
-            w.message(&Message::ActuatorState(*a))?;
-        }
-        for c in &st.command.batch {
-            w.message(&Message::Command(*c))?;
-        }
-        for c in &st.controller.batch {
-            w.message(&Message::ControllerState(*c))?;
+        let mut written = WriteAll {
+            writer: &mut self.writer,
+            error: None,
+        };
+        st.data.for_each(&mut written);
+        if let Some(e) = written.error {
+            return Err(e.into());
         }
         for t in &st.timing.batch {
-            w.timing(t)?;
+            self.writer.timing(t)?;
         }
 
         if let Some((notifier, counter)) = &mut self.acks {
-            let logged = st.plant.stats.gaps.and_then(|g| g.last());
-            let through = match (logged, st.plant.rejected_own_tick) {
+            let logged = st.data.plant.stats.gaps.and_then(|g| g.last());
+            let through = match (logged, st.data.plant.rejected_own_tick) {
                 (Some(a), Some(b)) => Some(a.max(b)),
                 (a, b) => a.or(b),
             };
@@ -420,17 +414,62 @@ impl Viewer {
         Ok(r)
     }
 
-    fn topic_stats(&self) -> [(&'static str, TopicStats); 7] {
-        let st = &self.streams;
-        [
-            (topic::PlantState::SPEC.name, st.plant.stats),
-            (topic::PlantSensors::SPEC.name, st.sensors.stats),
-            (topic::ActuatorState::SPEC.name, st.actuator.stats),
-            (topic::ControllerCommand::SPEC.name, st.command.stats),
-            (topic::ControllerState::SPEC.name, st.controller.stats),
+    fn topic_stats(&mut self) -> Vec<(&'static str, TopicStats)> {
+        /// Each data topic's name and counters, in the streams' order.
+        struct Stats(Vec<(&'static str, TopicStats)>);
+        impl EachSlot<DataStreams> for Stats {
+            fn slot<T: TopicPayload>(&mut self, s: &mut Stream<Data<T>>) {
+                self.0.push((Data::<T>::SPEC.name, s.stats));
+            }
+        }
+        let st = &mut self.streams;
+        let mut stats = Stats(Vec::with_capacity(7));
+        st.data.for_each(&mut stats);
+        stats.0.extend([
             (topic::TimingReport::SPEC.name, st.timing.stats),
             (topic::RigControl::SPEC.name, st.control_stats),
-        ]
+        ]);
+        stats.0
+    }
+}
+
+/// Drains every data stream once, counting into the round; the first error stops it.
+struct DrainAll<'a> {
+    session: u64,
+    round: &'a mut Round,
+    error: Option<anyhow::Error>,
+}
+impl EachSlot<DataStreams> for DrainAll<'_> {
+    fn slot<T: TopicPayload>(&mut self, s: &mut Stream<Data<T>>) {
+        if self.error.is_some() {
+            return;
+        }
+        match s.drain(self.session) {
+            Ok(n) => {
+                self.round.data += n;
+                self.round.largest = self.round.largest.max(n);
+            }
+            Err(e) => self.error = Some(e),
+        }
+    }
+}
+
+/// Writes every data stream's batch, topic by topic (the logger's order:
+/// plant state first); the first error stops it.
+struct WriteAll<'a> {
+    writer: &'a mut TraceWriter,
+    error: Option<crate::error::TraceError>,
+}
+impl EachSlot<DataStreams> for WriteAll<'_> {
+    fn slot<T: TopicPayload>(&mut self, s: &mut Stream<Data<T>>) {
+        for v in &s.batch {
+            if self.error.is_some() {
+                return;
+            }
+            if let Err(e) = self.writer.message(&v.into_message()) {
+                self.error = Some(e);
+            }
+        }
     }
 }
 
@@ -474,18 +513,20 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         Mode::Realtime | Mode::Inprocess => None,
     };
     let control = bus.subscriber::<topic::RigControl>()?;
-    let timing = Stream::new(&bus, None)?;
+    let timing = Stream::with_senders(&bus, None, timing_sender)?;
     let controller = Stream::new(&bus, Some(opts.controller_every_ticks))?;
     let command = Stream::new(&bus, Some(opts.controller_every_ticks))?;
     let actuator = Stream::new(&bus, Some(1))?;
     let sensors = Stream::new(&bus, Some(1))?;
     let plant = Stream::new(&bus, Some(1))?;
     let streams = Streams {
-        plant,
-        sensors,
-        actuator,
-        command,
-        controller,
+        data: PerTopic {
+            plant,
+            sensors,
+            actuator,
+            command,
+            controller,
+        },
         timing,
         control,
         control_stats: TopicStats::new(None),

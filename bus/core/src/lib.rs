@@ -34,6 +34,7 @@ pub mod alloc_count;
 pub mod error;
 pub mod link;
 pub mod msg;
+pub mod per_topic;
 pub mod run_file;
 pub mod run_mode;
 pub mod schedule;

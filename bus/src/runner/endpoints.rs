@@ -4,6 +4,7 @@
 //! link is a row in `hil_core::topology` plus its line in the two matches.
 
 use super::*;
+use hil_core::per_topic::{EachSlot, MakeSlot, PerTopic, Slots, TopicPayload, WithSlot};
 use hil_core::system::Message;
 use hil_core::topology::{TaskId, Topic, Topology};
 
@@ -77,17 +78,23 @@ where
     }
 }
 
+/// A counted publisher where this process's task produces the topic.
+pub struct Publishers;
+impl Slots for Publishers {
+    type Slot<T: TopicPayload> = Option<CountedPublisher<T>>;
+}
+
+/// A subscriber where one of this process's links receives the topic.
+pub struct Subscribers;
+impl Slots for Subscribers {
+    type Slot<T: TopicPayload> = Option<TopicSubscriber<T>>;
+}
+
 /// One process's publishers and subscribers.
 pub struct Endpoints {
     session: u64,
-    sensors_pub: Option<CountedPublisher<Sensors>>,
-    plant_pub: Option<CountedPublisher<PlantState>>,
-    actuator_pub: Option<CountedPublisher<ActuatorState>>,
-    command_pub: Option<CountedPublisher<ClutchCommand>>,
-    controller_pub: Option<CountedPublisher<ControllerState>>,
-    sensors_sub: Option<TopicSubscriber<Sensors>>,
-    actuator_sub: Option<TopicSubscriber<ActuatorState>>,
-    command_sub: Option<TopicSubscriber<ClutchCommand>>,
+    publishers: PerTopic<Publishers>,
+    subscribers: PerTopic<Subscribers>,
     /// Tick of the newest message received per topic (before any link fault).
     newest: [Option<u64>; 5],
     /// Header of the newest message published (stamps timing reports).
@@ -102,34 +109,14 @@ impl Endpoints {
         task: TaskId,
         session: u64,
     ) -> Result<Self, ProcessError> {
-        let produces = |t: Topic| t.producer().task() == task;
-        let receives = |t: Topic| topology.links.iter().any(|l| l.topic == t && l.to == task);
         Ok(Endpoints {
             session,
-            sensors_pub: produces(Topic::Sensors)
-                .then(|| CountedPublisher::new::<topic::PlantSensors>(bus))
-                .transpose()?,
-            plant_pub: produces(Topic::PlantState)
-                .then(|| CountedPublisher::new::<topic::PlantState>(bus))
-                .transpose()?,
-            actuator_pub: produces(Topic::ActuatorState)
-                .then(|| CountedPublisher::new::<topic::ActuatorState>(bus))
-                .transpose()?,
-            command_pub: produces(Topic::Command)
-                .then(|| CountedPublisher::new::<topic::ControllerCommand>(bus))
-                .transpose()?,
-            controller_pub: produces(Topic::ControllerState)
-                .then(|| CountedPublisher::new::<topic::ControllerState>(bus))
-                .transpose()?,
-            sensors_sub: receives(Topic::Sensors)
-                .then(|| bus.subscriber::<topic::PlantSensors>())
-                .transpose()?,
-            actuator_sub: receives(Topic::ActuatorState)
-                .then(|| bus.subscriber::<topic::ActuatorState>())
-                .transpose()?,
-            command_sub: receives(Topic::Command)
-                .then(|| bus.subscriber::<topic::ControllerCommand>())
-                .transpose()?,
+            publishers: PerTopic::try_new(OpenPublishers { bus, task })?,
+            subscribers: PerTopic::try_new(OpenSubscribers {
+                bus,
+                topology,
+                task,
+            })?,
             newest: [None; 5],
             header: Header {
                 session_id: session,
@@ -141,32 +128,14 @@ impl Endpoints {
     /// Connect to every peer now, outside the measured loop (the first
     /// receive/send would otherwise open shared memory inside cycle 0).
     pub fn connect(&mut self) {
-        macro_rules! each {
-            ($($p:ident),*) => { $( if let Some(p) = &self.$p { p.update_connections(); } )* };
-        }
-        each!(
-            sensors_pub,
-            plant_pub,
-            actuator_pub,
-            command_pub,
-            controller_pub
-        );
-        macro_rules! subs {
-            ($($s:ident),*) => { $( if let Some(s) = &self.$s { let _ = s.update_connections(); } )* };
-        }
-        subs!(sensors_sub, actuator_sub, command_sub);
+        self.publishers.for_each(&mut ConnectPublisher);
+        self.subscribers.for_each(&mut ConnectSubscriber);
     }
 
     /// Number `msg`, mark its overrun bit, send it. Real-time safe.
     pub fn publish(&mut self, msg: &mut Message, missed: bool, io: &mut IoCounters) {
         msg.set_overrun(missed);
-        match msg {
-            Message::Sensors(m) => send_on(&mut self.sensors_pub, m, io),
-            Message::PlantState(m) => send_on(&mut self.plant_pub, m, io),
-            Message::ActuatorState(m) => send_on(&mut self.actuator_pub, m, io),
-            Message::Command(m) => send_on(&mut self.command_pub, m, io),
-            Message::ControllerState(m) => send_on(&mut self.controller_pub, m, io),
-        }
+        self.publishers.with_message(msg, Send { io });
         // Timing reports are stamped with the newest output, not the sample.
         if !matches!(msg, Message::Sensors(_)) {
             self.header = *msg.header();
@@ -175,25 +144,12 @@ impl Endpoints {
 
     /// Drain every subscriber, validated, into `sink`. Real-time safe.
     pub fn receive(&mut self, io: &mut IoCounters, sink: &mut dyn FnMut(Message)) {
-        let (session, newest) = (self.session, &mut self.newest);
-        if let Some(s) = &self.sensors_sub {
-            drain(s, session, io, |m: Sensors| {
-                newest[Topic::Sensors.index()] = Some(m.header.tick);
-                sink(Message::Sensors(m))
-            });
-        }
-        if let Some(s) = &self.actuator_sub {
-            drain(s, session, io, |m: ActuatorState| {
-                newest[Topic::ActuatorState.index()] = Some(m.header.tick);
-                sink(Message::ActuatorState(m))
-            });
-        }
-        if let Some(s) = &self.command_sub {
-            drain(s, session, io, |m: ClutchCommand| {
-                newest[Topic::Command.index()] = Some(m.header.tick);
-                sink(Message::Command(m))
-            });
-        }
+        self.subscribers.for_each(&mut Drain {
+            session: self.session,
+            io,
+            newest: &mut self.newest,
+            sink,
+        });
     }
 
     /// Tick of the newest message received on `topic`.
@@ -207,25 +163,103 @@ impl Endpoints {
     }
 
     /// Messages sent so far per data topic (the sender's own count).
-    pub fn sent(&self) -> Vec<(&'static str, u64)> {
-        let mut v = Vec::new();
-        v.extend(self.sensors_pub.as_ref().map(|p| p.sent()));
-        v.extend(self.plant_pub.as_ref().map(|p| p.sent()));
-        v.extend(self.actuator_pub.as_ref().map(|p| p.sent()));
-        v.extend(self.command_pub.as_ref().map(|p| p.sent()));
-        v.extend(self.controller_pub.as_ref().map(|p| p.sent()));
-        v
+    pub fn sent(&mut self) -> Vec<(&'static str, u64)> {
+        /// Collects each publisher's count.
+        struct Sent(Vec<(&'static str, u64)>);
+        impl EachSlot<Publishers> for Sent {
+            fn slot<T: TopicPayload>(&mut self, p: &mut Option<CountedPublisher<T>>) {
+                self.0.extend(p.as_ref().map(|p| p.sent()));
+            }
+        }
+        let mut sent = Sent(Vec::new());
+        self.publishers.for_each(&mut sent);
+        sent.0
     }
 }
 
-#[inline]
-fn send_on<T>(p: &mut Option<CountedPublisher<T>>, m: &mut T, io: &mut IoCounters)
-where
-    T: std::fmt::Debug + Copy + ZeroCopySend + HasHeader + 'static,
-{
-    match p {
-        Some(p) => p.send(m, io),
-        // A task publishing a topic the topology gives another producer.
-        None => io.send_failures += 1,
+/// Opens the publishers of the topics `task` produces.
+struct OpenPublishers<'a> {
+    bus: &'a Bus,
+    task: TaskId,
+}
+impl MakeSlot<Publishers> for OpenPublishers<'_> {
+    type Error = ProcessError;
+    fn make<T: TopicPayload>(&mut self) -> Result<Option<CountedPublisher<T>>, ProcessError> {
+        (T::TOPIC.producer().task() == self.task)
+            .then(|| CountedPublisher::new::<Data<T>>(self.bus))
+            .transpose()
+    }
+}
+
+/// Opens a subscriber for each topic one of `task`'s links receives.
+struct OpenSubscribers<'a> {
+    bus: &'a Bus,
+    topology: &'a Topology,
+    task: TaskId,
+}
+impl MakeSlot<Subscribers> for OpenSubscribers<'_> {
+    type Error = ProcessError;
+    fn make<T: TopicPayload>(&mut self) -> Result<Option<TopicSubscriber<T>>, ProcessError> {
+        let receives = self
+            .topology
+            .links
+            .iter()
+            .any(|l| l.topic == T::TOPIC && l.to == self.task);
+        Ok(receives
+            .then(|| self.bus.subscriber::<Data<T>>())
+            .transpose()?)
+    }
+}
+
+struct ConnectPublisher;
+impl EachSlot<Publishers> for ConnectPublisher {
+    fn slot<T: TopicPayload>(&mut self, p: &mut Option<CountedPublisher<T>>) {
+        if let Some(p) = p {
+            p.update_connections();
+        }
+    }
+}
+
+struct ConnectSubscriber;
+impl EachSlot<Subscribers> for ConnectSubscriber {
+    fn slot<T: TopicPayload>(&mut self, s: &mut Option<TopicSubscriber<T>>) {
+        if let Some(s) = s {
+            let _ = s.update_connections();
+        }
+    }
+}
+
+/// Sends a message on its topic's publisher. Real-time safe.
+struct Send<'a> {
+    io: &'a mut IoCounters,
+}
+impl WithSlot<Publishers> for Send<'_> {
+    type Out = ();
+    #[inline]
+    fn apply<T: TopicPayload>(self, p: &mut Option<CountedPublisher<T>>, m: &mut T) {
+        match p {
+            Some(p) => p.send(m, self.io),
+            // A task publishing a topic the topology gives another producer.
+            None => self.io.send_failures += 1,
+        }
+    }
+}
+
+/// Drains each subscriber, validated, into `sink`. Real-time safe.
+struct Drain<'a> {
+    session: u64,
+    io: &'a mut IoCounters,
+    newest: &'a mut [Option<u64>; 5],
+    sink: &'a mut dyn FnMut(Message),
+}
+impl EachSlot<Subscribers> for Drain<'_> {
+    #[inline]
+    fn slot<T: TopicPayload>(&mut self, s: &mut Option<TopicSubscriber<T>>) {
+        let Some(s) = s else { return };
+        let (newest, sink) = (&mut *self.newest, &mut *self.sink);
+        drain(s, self.session, self.io, |m: T| {
+            newest[T::TOPIC.index()] = Some(m.header().tick);
+            sink(m.into_message())
+        });
     }
 }

@@ -18,14 +18,12 @@ use crate::error::ProcessError;
 use crate::process::{Control, ExitCode, ProcessArgs, ProcessOutcome, ProcessStatus, RunMode};
 use crate::rt::now_ns;
 use crate::services::{
-    self, drain_each, events, tick_event_id, topic, Bus, EventListener, EventNotifier, EventSpec,
+    self, drain_each, events, tick_event_id, Bus, Data, EventListener, EventNotifier, EventSpec,
     TopicPublisher, TopicSubscriber, EVENT_ID_STOP, VIEWER_ACK_EVERY_TICKS,
 };
 use crate::timing::{IoCounters, OverrunAction};
 use hil_core::alloc_count;
-use hil_core::msg::{
-    ActuatorState, ClutchCommand, ControllerState, HasHeader, Header, PlantState, Sensors, Validate,
-};
+use hil_core::msg::{HasHeader, Header, Validate};
 use hil_core::run_file::{EcuSection, RunFile};
 use hil_core::schedule::Arrival;
 use hil_core::system::{ActuatorSlot, ControllerSlot, Message, PlantSlot, System, Transport, Wait};

@@ -8,6 +8,7 @@
 use actuator_model::task::ActuatorTask;
 use controller_rt::task::ControllerTask;
 use hil_core::msg::HasHeader;
+use hil_core::per_topic::{PerTopic, Same, TopicPayload, WithSlot};
 use hil_core::schedule::Arrival;
 use hil_core::system::{Message, System, Transport};
 use hil_core::topology::{TaskId, Topology};
@@ -130,13 +131,13 @@ pub fn run_recorded(
     let ticks = system.plant.as_ref().map_or(0, |p| p.total_ticks()) as usize;
     let per_ecu = system.topology().controller_period_ticks as usize;
     let mut memory = InMemory {
-        trace: RunTrace {
-            sensors: Vec::with_capacity(ticks),
+        trace: RunTrace(PerTopic {
             plant: Vec::with_capacity(ticks),
+            sensors: Vec::with_capacity(ticks),
             actuator: Vec::with_capacity(ticks),
+            command: Vec::with_capacity(ticks / per_ecu + 1),
             controller: Vec::with_capacity(ticks / per_ecu + 1),
-            commands: Vec::with_capacity(ticks / per_ecu + 1),
-        },
+        }),
         seq: Numbering::default(),
     };
     let mut k = 0;
@@ -185,24 +186,25 @@ impl Seq {
 
 /// One [`Seq`] per topic.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct Numbering {
-    pub sensors: Seq,
-    pub plant: Seq,
-    pub actuator: Seq,
-    pub command: Seq,
-    pub controller: Seq,
-}
+pub struct Numbering(PerTopic<Same<Seq>>);
 
 impl Numbering {
     /// Number `msg` where it is, on its topic's count.
     pub fn number(&mut self, msg: &mut Message) {
-        match msg {
-            Message::Sensors(m) => *m = self.sensors.number(*m),
-            Message::PlantState(m) => *m = self.plant.number(*m),
-            Message::ActuatorState(m) => *m = self.actuator.number(*m),
-            Message::Command(m) => *m = self.command.number(*m),
-            Message::ControllerState(m) => *m = self.controller.number(*m),
+        /// Takes the next number of the message's topic.
+        struct Next;
+        impl WithSlot<Same<Seq>> for Next {
+            type Out = ();
+            fn apply<T: TopicPayload>(self, seq: &mut Seq, m: &mut T) {
+                *m = seq.number(*m);
+            }
         }
+        self.0.with_message(msg, Next);
+    }
+
+    /// Count `T`'s topic from 0 again, as a restarted sender does.
+    pub fn restart<T: TopicPayload>(&mut self) {
+        *self.0.get_mut::<T>() = Seq::default();
     }
 }
 

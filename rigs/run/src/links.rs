@@ -228,10 +228,10 @@ pub fn from_trace(trace: &RunTrace, controller_period_ticks: u64) -> BTreeMap<St
     let period = controller_period_ticks.max(1) as f64;
     let headers = |v: &[Header]| v.to_vec();
     let sensors: Vec<Header> = trace.sensors.iter().map(|s| s.header).collect();
-    let commands: Vec<Header> = trace.commands.iter().map(|c| c.header).collect();
+    let commands: Vec<Header> = trace.command.iter().map(|c| c.header).collect();
     let actuator: Vec<Header> = trace.actuator.iter().map(|a| a.header).collect();
     let ecu_uses: Vec<(Header, Consumed)> = trace
-        .commands
+        .command
         .iter()
         .map(|c| (c.header, c.sensors_used))
         .collect();

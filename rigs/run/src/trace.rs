@@ -3,16 +3,25 @@
 
 use std::path::Path;
 
-use hil_core::msg::{ActuatorState, ClutchCommand, ControllerState, PlantState, Sensors};
+use hil_core::per_topic::{PerTopic, Samples, TopicPayload, WithSlot};
+use hil_core::system::Message;
 
-/// Everything one run produced, one entry per sample.
+/// Everything one run produced, one entry per sample: each topic's
+/// samples ([`PerTopic`] of [`Samples`]; `trace.plant`, `trace.command`, …).
 #[derive(Debug, Clone, Default)]
-pub struct RunTrace {
-    pub sensors: Vec<Sensors>,
-    pub plant: Vec<PlantState>,
-    pub actuator: Vec<ActuatorState>,
-    pub controller: Vec<ControllerState>,
-    pub commands: Vec<ClutchCommand>,
+pub struct RunTrace(pub PerTopic<Samples>);
+
+impl std::ops::Deref for RunTrace {
+    type Target = PerTopic<Samples>;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for RunTrace {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
 }
 
 impl RunTrace {
@@ -28,28 +37,29 @@ impl RunTrace {
     }
 
     /// Append `msg` to its topic's samples.
-    pub fn push(&mut self, msg: hil_core::system::Message) {
-        use hil_core::system::Message;
-        match msg {
-            Message::Sensors(m) => self.sensors.push(m),
-            Message::PlantState(m) => self.plant.push(m),
-            Message::ActuatorState(m) => self.actuator.push(m),
-            Message::Command(m) => self.commands.push(m),
-            Message::ControllerState(m) => self.controller.push(m),
+    pub fn push(&mut self, mut msg: Message) {
+        /// Appends the message to its topic's samples.
+        struct Append;
+        impl WithSlot<Samples> for Append {
+            type Out = ();
+            fn apply<T: TopicPayload>(self, samples: &mut Vec<T>, m: &mut T) {
+                samples.push(*m);
+            }
         }
+        self.0.with_message(&mut msg, Append);
     }
 
     /// Every message, topic by topic (the order the logger writes a batch
     /// in: plant state, sensors, actuator, command, controller).
-    pub fn messages(&self) -> impl Iterator<Item = hil_core::system::Message> + '_ {
-        use hil_core::system::Message;
-        self.plant
-            .iter()
-            .map(|m| Message::PlantState(*m))
-            .chain(self.sensors.iter().map(|m| Message::Sensors(*m)))
-            .chain(self.actuator.iter().map(|m| Message::ActuatorState(*m)))
-            .chain(self.commands.iter().map(|m| Message::Command(*m)))
-            .chain(self.controller.iter().map(|m| Message::ControllerState(*m)))
+    pub fn messages(&self) -> impl Iterator<Item = Message> + '_ {
+        fn each<T: TopicPayload>(v: &[T]) -> impl Iterator<Item = Message> + '_ {
+            v.iter().map(|m| m.into_message())
+        }
+        each(&self.plant)
+            .chain(each(&self.sensors))
+            .chain(each(&self.actuator))
+            .chain(each(&self.command))
+            .chain(each(&self.controller))
     }
 }
 
@@ -76,7 +86,6 @@ pub fn write_rrd(
         },
     )?;
     let live = w.take_live();
-    use hil_core::system::Message;
     let (mut c, mut m) = (0, 0);
     for (k, p) in trace.plant.iter().enumerate() {
         w.message(&Message::PlantState(*p))?;
@@ -87,8 +96,8 @@ pub fn write_rrd(
             c += 1;
         }
         // Commands include the hold commands sent before the first sample.
-        while m < trace.commands.len() && trace.commands[m].header.tick <= p.header.tick {
-            w.message(&Message::Command(trace.commands[m]))?;
+        while m < trace.command.len() && trace.command[m].header.tick <= p.header.tick {
+            w.message(&Message::Command(trace.command[m]))?;
             m += 1;
         }
     }
@@ -122,7 +131,7 @@ pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
     if let (Some(_), None) = (&controller, &commands) {
         return Err(need(signals::COMMAND.entity));
     }
-    Ok(RunTrace {
+    Ok(RunTrace(PerTopic {
         plant: t
             .messages(&signals::PLANT, |m| &mut m.header)?
             .ok_or_else(|| need(&plant_entities.join(", ")))?,
@@ -132,7 +141,7 @@ pub fn trace_from_loaded(t: &viewer::rrd::Trace) -> anyhow::Result<RunTrace> {
         actuator: t
             .messages(&[&signals::ACTUATOR], |m| &mut m.header)?
             .ok_or_else(|| need("/actuator"))?,
+        command: commands.unwrap_or_default(),
         controller: controller.unwrap_or_default(),
-        commands: commands.unwrap_or_default(),
-    })
+    }))
 }

@@ -90,7 +90,7 @@ impl Recorded {
         r.add_group(&signals::SENSORS, &run.sensors);
         r.add_group(&signals::ACTUATOR, &run.actuator);
         r.add_group(&signals::CONTROLLER, &run.controller);
-        r.add_group(&signals::COMMAND, &run.commands);
+        r.add_group(&signals::COMMAND, &run.command);
         r
     }
 

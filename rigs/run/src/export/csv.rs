@@ -183,7 +183,7 @@ pub(super) fn controller_group(
         Part {
             prefix: "cmd_",
             groups: &[&signals::COMMAND],
-            items: &trace.commands,
+            items: &trace.command,
         },
     )
 }

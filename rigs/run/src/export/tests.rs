@@ -79,7 +79,7 @@ fn synthetic(damped: bool) -> RunTrace {
                 mode: if on > 0.0 { 1 } else { 0 },
                 ..Default::default()
             });
-            t.commands.push(ClutchCommand {
+            t.command.push(ClutchCommand {
                 header: hdr(k),
                 clamp_force_cmd_n: clamp,
                 ..Default::default()

@@ -81,7 +81,7 @@ impl RunTrace {
             });
         }
         a.warnings.extend(self.envelope_warning(spec));
-        if self.controller.is_empty() && !self.commands.is_empty() {
+        if self.controller.is_empty() && !self.command.is_empty() {
             a.warnings.push(Warning {
                 kind: warning::ECU_STATE_MISSING.into(),
                 detail: format!(

@@ -164,7 +164,7 @@ fn report_of(
         steps: [
             ("plant", r.trace.plant.len()),
             ("actuator", r.trace.actuator.len()),
-            ("controller", r.trace.commands.len()),
+            ("controller", r.trace.command.len()),
         ]
         .into_iter()
         .map(|(k, n)| (k.to_string(), n))
@@ -287,7 +287,7 @@ fn print_outcome(
         "replayed {} plant ticks, {} actuator and {} controller steps of {} -> {}",
         r.trace.plant.len(),
         r.trace.actuator.len(),
-        r.trace.commands.len(),
+        r.trace.command.len(),
         report.recording,
         out.join("trace.rrd").display()
     );

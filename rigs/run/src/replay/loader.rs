@@ -67,11 +67,12 @@ pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)
     // The plant publishes its state and its sensors every tick; a file cut
     // mid-write may hold fewer of the latter: the run's record ends there.
     if !t.finished && rec.sensors.len() < rec.plant.len() {
-        rec.plant.truncate(rec.sensors.len());
+        let written = rec.sensors.len();
+        rec.plant.truncate(written);
     }
     // A controller that sent nothing has neither entity.
-    if !rec.commands.is_empty() {
-        all &= merge_bus(t, &signals::COMMAND_BUS, &mut rec.commands, |m, b| {
+    if !rec.command.is_empty() {
+        all &= merge_bus(t, &signals::COMMAND_BUS, &mut rec.command, |m, b| {
             m.sensors_used = b.sensors_used;
         })?;
     }

@@ -180,7 +180,7 @@ impl ControllerReplay {
             ));
         }
         if (!rec.controller.is_empty() || replaces_external)
-            && rec.commands.iter().all(|c| c.sensors_used.valid == 0)
+            && rec.command.iter().all(|c| c.sensors_used.valid == 0)
         {
             return Err(bad("controller/command: no command names the sensor sample it used (sensors_used, docs/bus.md): which sample each step saw is unknown, so no controller can be replayed on this schedule"));
         }
@@ -203,7 +203,7 @@ impl ReplayedTask for ControllerReplay {
     const STEPS_AT_WALL_TICK: bool = false;
 
     fn recorded(rec: &RunTrace) -> &[ClutchCommand] {
-        &rec.commands
+        &rec.command
     }
     fn message(step: ClutchCommand) -> Message {
         Message::Command(step)

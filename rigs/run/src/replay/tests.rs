@@ -4,6 +4,7 @@
 //! actuator; and a what-if that must not.
 
 use hil_core::link::LinkFaults;
+use hil_core::msg::{ActuatorState, ClutchCommand, ControllerState};
 use hil_core::schedule::Arrival;
 use hil_core::system::{Message, Transport};
 use hil_core::topology::{TaskId, Topology};
@@ -139,12 +140,12 @@ fn jittery_run_with(spec: &RunSpec, seed: u64, restarts: &[Restart]) -> RunTrace
                     TaskId::Plant => unreachable!("the plant is not restarted"),
                     TaskId::Actuator => {
                         actuator = fresh;
-                        bus.seq.actuator = Default::default();
+                        bus.seq.restart::<ActuatorState>();
                     }
                     TaskId::Controller => {
                         controller = fresh;
-                        bus.seq.command = Default::default();
-                        bus.seq.controller = Default::default();
+                        bus.seq.restart::<ClutchCommand>();
+                        bus.seq.restart::<ControllerState>();
                     }
                 }
             }
@@ -176,7 +177,7 @@ fn assert_same(a: &RunTrace, b: &RunTrace) {
     }
     assert_eq!(a.sensors, b.sensors);
     assert_eq!(a.actuator, b.actuator);
-    assert_eq!(a.commands, b.commands);
+    assert_eq!(a.command, b.command);
     assert_eq!(a.controller, b.controller);
 }
 
@@ -245,16 +246,16 @@ fn a_run_with_a_restarted_actuator_and_ecu_replays_bit_for_bit() {
         1
     );
     assert_eq!(
-        restarts_of(rec.commands.iter().map(|c| c.header.seq).collect()),
+        restarts_of(rec.command.iter().map(|c| c.header.seq).collect()),
         1
     );
     // The restarted ECU held N_0 first: its new link had no sample yet.
     let second_life = 1 + rec
-        .commands
+        .command
         .windows(2)
         .position(|w| w[1].header.seq <= w[0].header.seq)
         .unwrap();
-    let held = rec.commands[second_life..]
+    let held = rec.command[second_life..]
         .iter()
         .take_while(|c| c.sensors_used.valid == 0)
         .count();
@@ -283,7 +284,7 @@ fn a_changed_parameter_is_a_what_if_and_says_so() {
     let r = replay(&other, &rec, false).unwrap();
     assert!(r.complete);
     assert!(r.not_exact[0].contains("--set"));
-    assert_ne!(r.trace.commands, rec.commands, "the new gain acted");
+    assert_ne!(r.trace.command, rec.command, "the new gain acted");
 }
 
 /// `spec` as a run with an external ECU (what `rig run --external controller` records).
@@ -340,11 +341,11 @@ fn an_external_controller_replays_as_recorded_and_can_be_replaced() {
     assert_eq!(r.trace.plant, rec.plant);
     // What it sent is what acts: other commands, another run.
     let mut other = rec.clone();
-    for c in other.commands.iter_mut().filter(|c| c.header.tick > 6100) {
+    for c in other.command.iter_mut().filter(|c| c.header.tick > 6100) {
         c.clamp_force_cmd_n = 1500.0;
     }
     let r = replay(&ext, &other, true).unwrap();
-    assert_eq!(r.trace.commands, other.commands);
+    assert_eq!(r.trace.command, other.command);
     assert_ne!(
         r.trace.plant, rec.plant,
         "the recorded commands act on the plant"
@@ -365,10 +366,10 @@ fn an_external_controller_replays_as_recorded_and_can_be_replaced() {
     assert_same(&r.trace, &rec);
     // A sender whose seq does not count its messages cannot be replayed.
     let mut uncounted = rec.clone();
-    for c in uncounted.commands.iter_mut() {
+    for c in uncounted.command.iter_mut() {
         c.header.seq = 0;
     }
-    uncounted.commands[1].header.tick = uncounted.commands[0].header.tick;
+    uncounted.command[1].header.tick = uncounted.command[0].header.tick;
     let e = replay(&ext, &uncounted, true).unwrap_err();
     assert!(e.0.contains("header.seq must be its own count"), "{e}");
 }
@@ -382,6 +383,6 @@ fn an_in_process_run_replays_bit_for_bit() {
     assert_eq!(r.trace.plant, rec.plant);
     assert_eq!(r.trace.sensors, rec.sensors);
     assert_eq!(r.trace.actuator, rec.actuator);
-    assert_eq!(r.trace.commands, rec.commands);
+    assert_eq!(r.trace.command, rec.command);
     assert_eq!(r.trace.controller, rec.controller);
 }
