@@ -267,7 +267,7 @@ pub fn judge_trace(
 }
 
 /// Judges the run in `dir` (its trace.rrd; summary.json for the timing),
-/// writing `dir/compare.rrd` with a baseline; [`write`] then keeps the
+/// writing `dir/compare.rrd` with a baseline; [`write_assess_json`] then keeps the
 /// verdicts as `dir/assess.json`.
 pub fn judge_run(
     dir: &Path,
@@ -313,7 +313,7 @@ pub fn judge_run(
 
 /// Writes `dir/assess.json` (atomically, as every result file), unless
 /// there is nothing in it.
-pub fn write(dir: &Path, a: &RunAssessment) -> Result<(), hil_bus::files::FileError> {
+pub fn write_assess_json(dir: &Path, a: &RunAssessment) -> Result<(), hil_bus::files::FileError> {
     if a.is_empty() {
         return Ok(());
     }

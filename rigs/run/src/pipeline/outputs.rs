@@ -73,7 +73,7 @@ fn write_output(result: &RunResult, p: &Prepared, step: Output) -> anyhow::Resul
             if print {
                 crate::expect::assessed::print(&verdicts);
             }
-            crate::assess::run::write(dir, &verdicts)?;
+            crate::assess::run::write_assess_json(dir, &verdicts)?;
         }
     }
     Ok(())

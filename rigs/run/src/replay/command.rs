@@ -359,7 +359,7 @@ fn assess_replay(
         &asked,
         Some(&out.join(crate::assess::run::OVERLAY)),
     );
-    crate::assess::run::write(out, &v)?;
+    crate::assess::run::write_assess_json(out, &v)?;
     if !quiet {
         crate::expect::assessed::print(&v);
     }
