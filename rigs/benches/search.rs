@@ -6,8 +6,9 @@
 
 use std::time::Instant;
 
-use rig_tools::search::explore::{self, Budget};
+use rig_tools::search::explore::Budget;
 use rig_tools::search::load;
+use rig_tools::search::strategy;
 use rig_tools::suite::partition::Partition;
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/search/tip-in-budget.toml");
@@ -39,8 +40,8 @@ fn main() {
 
     // The search on every core.
     let t0 = Instant::now();
-    let (tried, _) = explore::search(
-        explore::Strategy::Guided,
+    let (tried, _) = strategy::search(
+        strategy::Strategy::Guided,
         &target,
         &space.knobs,
         space.seed,

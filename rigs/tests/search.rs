@@ -9,6 +9,7 @@ use std::path::Path;
 
 use rig_tools::search::explore::{self, Budget, Tried};
 use rig_tools::search::space::{Domain, KnobValue};
+use rig_tools::search::strategy;
 use rig_tools::search::{load, shrink};
 use rig_tools::suite::partition::Partition;
 
@@ -73,8 +74,8 @@ fn a_planted_delay_failure_is_found_and_shrunk_to_its_boundary() {
     let file = scenario(dir.path(), &format!("<= {limit:?}"));
     let (target, space) = load(&file, None, &[]).unwrap();
     assert!(!target.evaluate(&[]).fails, "the nominal case passes");
-    let (tried, _) = explore::search(
-        explore::Strategy::Guided,
+    let (tried, _) = strategy::search(
+        strategy::Strategy::Guided,
         &target,
         &space.knobs,
         space.seed,
@@ -112,8 +113,8 @@ fn knob_count(file: &str) -> usize {
 
 fn run(file: &str, seed: u64, budget: usize, partition: Partition, jobs: usize) -> Vec<Tried> {
     let (target, space) = load(file, None, &[]).unwrap();
-    explore::search(
-        explore::Strategy::Guided,
+    strategy::search(
+        strategy::Strategy::Guided,
         &target,
         &space.knobs,
         seed,
@@ -241,8 +242,8 @@ seed = 2
         "{nominal:?}"
     );
 
-    let (tried, _) = explore::search(
-        explore::Strategy::Guided,
+    let (tried, _) = strategy::search(
+        strategy::Strategy::Guided,
         &target,
         &space.knobs,
         space.seed,

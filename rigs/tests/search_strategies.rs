@@ -8,8 +8,9 @@
 use std::path::Path;
 
 use rig_tools::search::bench::summarise;
-use rig_tools::search::explore::{self, Budget, Strategy, Tried};
+use rig_tools::search::explore::{Budget, Tried};
 use rig_tools::search::load;
+use rig_tools::search::strategy::{self, Strategy};
 use rig_tools::suite::partition::Partition;
 
 /// A 4 s tip-in at 1 s with the gain-scheduled ECU; the first
@@ -45,7 +46,7 @@ fn run(
     jobs: usize,
 ) -> Vec<Tried> {
     let (target, space) = load(file, None, &[]).unwrap();
-    explore::search(
+    strategy::search(
         strategy,
         &target,
         &space.knobs,

@@ -11,7 +11,24 @@
 //! inbound impls, and a process package (ARCHITECTURE.md, "How to add a
 //! task").
 
-use crate::topology::TaskId;
+/// A task of the system (one process in the IPC modes); its row, names and
+/// binary are in [`TASKS`]. The number is the wire's
+/// (`TimingReport.process`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum TaskId {
+    Plant = 0,
+    Actuator = 1,
+    Controller = 2,
+}
+
+impl TaskId {
+    pub const ALL: [TaskId; 3] = [TaskId::Plant, TaskId::Actuator, TaskId::Controller];
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
 
 /// How often a task steps, in plant ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

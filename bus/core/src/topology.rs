@@ -17,24 +17,7 @@
 use crate::error::FieldError;
 use crate::link::{LinkFaults, Links};
 
-/// A task of the system (one process in the IPC modes); its row, names and
-/// binary are in [`crate::tasks::TASKS`]. The number is the wire's
-/// (`TimingReport.process`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[repr(u32)]
-pub enum TaskId {
-    Plant = 0,
-    Actuator = 1,
-    Controller = 2,
-}
-
-impl TaskId {
-    pub const ALL: [TaskId; 3] = [TaskId::Plant, TaskId::Actuator, TaskId::Controller];
-
-    pub fn index(self) -> usize {
-        self as usize
-    }
-}
+pub use crate::tasks::TaskId;
 
 /// One stage of a tick: a task's sample (published before it takes any
 /// input: the plant's sensors) or its step.

@@ -17,8 +17,8 @@ mod outputs;
 mod plan;
 
 pub use execute::{execute, out_dir, run_inprocess, run_many, RunResult};
-pub use outputs::{write_outputs, Output};
-pub use plan::{prepare, Prepared, RunPlan};
+pub use outputs::write_outputs;
+pub use plan::{prepare, Output, Prepared, RunPlan};
 
 use crate::summary::Outcome;
 

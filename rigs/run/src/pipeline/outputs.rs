@@ -3,26 +3,8 @@
 //! (summary.json comes first).
 
 use super::execute::{run_inprocess, RunResult};
-use super::plan::Prepared;
+use super::plan::{Output, Prepared};
 use crate::trace::RunTrace;
-
-/// One step after a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Output {
-    /// `summary.json`.
-    SummaryJson,
-    /// `trace.mf4` (ASAM MDF 4), from the run folder's trace.rrd.
-    Mdf4,
-    /// The CSV files.
-    Csv,
-    /// `figure.png`: the run against the same scenario without control.
-    Figure,
-    /// The human summary on stdout.
-    PrintSummary,
-    /// The scenario's signal assessments, baseline and timing validity,
-    /// judged on what the run recorded (`assess.json`); printed unless quiet.
-    Assessments { print: bool },
-}
 
 /// Run every step of `steps` on `result`, in order.
 pub fn write_outputs(result: &RunResult, p: &Prepared, steps: &[Output]) -> anyhow::Result<()> {

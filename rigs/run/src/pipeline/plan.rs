@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 
-use super::outputs::Output;
 use crate::error::bad;
 use crate::expect::{Expectations, TestOptions};
 use crate::external::Role;
@@ -212,4 +211,22 @@ pub fn prepare(plan: &RunPlan) -> anyhow::Result<Prepared> {
         rt_default,
         live_viewer,
     })
+}
+
+/// One step after a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// `summary.json`.
+    SummaryJson,
+    /// `trace.mf4` (ASAM MDF 4), from the run folder's trace.rrd.
+    Mdf4,
+    /// The CSV files.
+    Csv,
+    /// `figure.png`: the run against the same scenario without control.
+    Figure,
+    /// The human summary on stdout.
+    PrintSummary,
+    /// The scenario's signal assessments, baseline and timing validity,
+    /// judged on what the run recorded (`assess.json`); printed unless quiet.
+    Assessments { print: bool },
 }

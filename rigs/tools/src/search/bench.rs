@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::explore::{self, Budget};
 use super::space::Knob;
-use super::strategy::Strategy;
+use super::strategy::{self, Strategy};
 use crate::suite::partition::Partition;
 use rig_run::error::bad;
 
@@ -211,7 +211,7 @@ fn one_search(
     jobs: usize,
 ) -> BenchRun {
     let started = Instant::now();
-    let (tried, _) = explore::search(
+    let (tried, _) = strategy::search(
         strategy,
         target,
         &space.knobs,

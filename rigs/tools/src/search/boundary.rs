@@ -8,7 +8,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::eval::Target;
-use super::explore::{evaluate_all, quantise, Point};
+use super::explore::{evaluate_all, Point};
+use super::space::quantise;
 use super::space::{Domain, Knob, KnobValue};
 
 /// Grid points per axis of the map (default; `--grid` sets it).

@@ -26,9 +26,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::eval::{Evaluation, Target};
-use super::space::{Domain, Knob, KnobValue};
-pub use super::strategy::Strategy;
-use crate::suite::partition::Partition;
+use super::space::{quantise, Domain, Knob, KnobValue};
 
 /// Candidates per guided generation (fixed: results must not depend on --jobs).
 pub const BATCH: usize = 8;
@@ -135,11 +133,6 @@ fn uniform(knob: &Knob, rng: &mut ChaCha8Rng) -> KnobValue {
             KnobValue::Text(values[rng.gen_range(0..values.len())].clone())
         }
     }
-}
-
-/// `x` on the knob's grid (multiples of `step` from `lo`), inside the range.
-pub fn quantise(x: f64, lo: f64, hi: f64, step: f64) -> f64 {
-    (lo + ((x - lo) / step).round() * step).clamp(lo, hi)
 }
 
 /// A sampling-phase point.
@@ -323,82 +316,6 @@ impl<'a> Run<'a> {
     /// each other's results (enough to keep every thread busy).
     pub fn chunk(&self) -> usize {
         BATCH * self.jobs.max(1)
-    }
-}
-
-/// Runs the search with `strategy`. `on_batch` is shown every candidate
-/// run so far.
-#[allow(clippy::too_many_arguments)]
-pub fn search(
-    strategy: Strategy,
-    target: &Target,
-    knobs: &[Knob],
-    seed: u64,
-    budget: Budget,
-    partition: Partition,
-    jobs: usize,
-    on_batch: &dyn Fn(&[Tried]),
-) -> (Vec<Tried>, bool) {
-    let mut run = Run::new(target, knobs, budget, jobs, on_batch);
-    match strategy {
-        Strategy::Guided => guided(&mut run, seed, partition),
-        Strategy::Random => super::strategy::random(&mut run, seed, partition),
-        Strategy::Cmaes => super::strategy::cmaes(&mut run, seed, partition),
-    }
-    (run.tried, run.timed_out)
-}
-
-/// `--strategy guided`: sparse sampling for half the budget, then
-/// mutation of the closest candidates.
-fn guided(run: &mut Run, seed: u64, partition: Partition) {
-    let knobs = run.knobs;
-    let budget = run.budget;
-    let sampling = budget.candidates.div_ceil(2).max(1);
-    let guided_total = budget.candidates - sampling.min(budget.candidates);
-    // Phase 1, in chunks so --time can stop it.
-    let mine: Vec<usize> = (0..sampling).filter(|i| partition.contains(*i)).collect();
-    for chunk in mine.chunks(run.chunk()) {
-        if run.should_stop() {
-            return;
-        }
-        let points = chunk.iter().map(|i| sample(knobs, seed, *i)).collect();
-        run.record(chunk.to_vec(), points);
-    }
-    // Phase 2: this slice's share of the guided budget, with indices unique
-    // across slices.
-    let share = guided_total.div_ceil(partition.n);
-    let mut done = 0;
-    while done < share {
-        if run.should_stop() {
-            return;
-        }
-        let mut ranked: Vec<&Tried> = run
-            .tried
-            .iter()
-            .filter(|t| t.eval.error.is_none())
-            .collect();
-        ranked.sort_by(|a, b| by_margin(a, b));
-        let elites: Vec<Point> = ranked
-            .iter()
-            .take(ELITES)
-            .map(|t| t.point.clone())
-            .collect();
-        let n = BATCH.min(share - done);
-        let progress = done as f64 / share.max(1) as f64;
-        let sigma = 0.15 * (1.0 - progress) + 0.02;
-        let idx: Vec<usize> = (0..n)
-            .map(|j| sampling + (partition.k - 1) + partition.n * (done + j))
-            .collect();
-        let points: Vec<Point> = idx
-            .iter()
-            .enumerate()
-            .map(|(j, &i)| match elites.get(j % elites.len().max(1)) {
-                Some(parent) => mutate(knobs, parent, seed, i, sigma),
-                None => sample(knobs, seed, i),
-            })
-            .collect();
-        run.record(idx, points);
-        done += n;
     }
 }
 

@@ -281,7 +281,7 @@ impl Search<'_> {
                 "search",
             )
         };
-        let (tried, timed_out) = explore::search(
+        let (tried, timed_out) = strategy::search(
             a.strategy,
             target,
             &space.knobs,

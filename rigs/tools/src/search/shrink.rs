@@ -7,7 +7,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::eval::{Evaluation, Target};
-use super::explore::{quantise, Point};
+use super::explore::Point;
+use super::space::quantise;
 use super::space::{Domain, Knob, KnobValue};
 
 /// The result of shrinking.

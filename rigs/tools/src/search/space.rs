@@ -97,12 +97,9 @@ impl Knob {
             0.0
         };
         match &self.domain {
-            Domain::Float { lo, hi, step } => KnobValue::Float(super::explore::quantise(
-                lo + u * (hi - lo),
-                *lo,
-                *hi,
-                *step,
-            )),
+            Domain::Float { lo, hi, step } => {
+                KnobValue::Float(quantise(lo + u * (hi - lo), *lo, *hi, *step))
+            }
             Domain::Int { lo, hi } => {
                 let span = (hi - lo + 1) as f64;
                 KnobValue::Int((lo + (u * span).floor() as i64).min(*hi))
@@ -316,6 +313,11 @@ pub fn default_knobs(scenario_value: &dyn Fn(&str) -> Option<toml::Value>) -> Ve
         }
     }
     out
+}
+
+/// `x` on the knob's grid (multiples of `step` from `lo`), inside the range.
+pub fn quantise(x: f64, lo: f64, hi: f64, step: f64) -> f64 {
+    (lo + ((x - lo) / step).round() * step).clamp(lo, hi)
 }
 
 #[cfg(test)]
