@@ -16,6 +16,9 @@
 
 use crate::params::{ClutchModel, DrivelineParams, ParamError, Switch, TireModel};
 
+// The right-hand side, one function per physical concern.
+mod rhs;
+
 /// Number of integrated states (see the index constants).
 pub const N_STATES: usize = 14;
 
@@ -213,18 +216,6 @@ struct TickConsts {
     tire_kappa0: f64,
     tire_f0: f64,
     tire_df: f64,
-}
-
-/// Right-hand side result: derivative and the torques behind it.
-#[derive(Clone, Copy)]
-struct Rhs {
-    dx: [f64; N_STATES],
-    friction_torque: f64,
-    stuck: bool,
-    damper_torque: f64,
-    shaft_torque: f64,
-    contact: bool,
-    tire_force: f64,
 }
 
 impl Driveline {
@@ -459,149 +450,6 @@ impl Driveline {
             tire_kappa0: 0.0,
             tire_f0: 0.0,
             tire_df: 0.0,
-        }
-    }
-
-    /// The right-hand side. Pure; allocation-free.
-    #[inline]
-    fn rhs(&self, x: &[f64; N_STATES], u: &PlantInputs, c: &TickConsts) -> Rhs {
-        let r = &self.r;
-        let n = r.ratio;
-        let w_f = x[ENGINE_SPEED];
-        let w_d = x[DISC_SPEED];
-        let w_t = x[TRANS_SPEED];
-        let w_w = x[WHEEL_SPEED];
-        let v = x[VEHICLE_SPEED];
-        let clamp = c.clamp_n;
-        let mut dx = [0.0; N_STATES];
-
-        // Driveshaft with backlash: modified dead zone, eq. 12–14.
-        let theta = x[SHAFT_TWIST];
-        let dtheta = w_t - w_w;
-        let a = r.half_lash;
-        let (t_dz, excess) = if theta > a {
-            (r.shaft_k * (theta - a) + r.shaft_c * dtheta, theta - a)
-        } else if theta < -a {
-            (r.shaft_k * (theta + a) + r.shaft_c * dtheta, theta + a)
-        } else {
-            (0.0, 0.0)
-        };
-        // Eq. 14: the shaft can push but never pull the lash faces together.
-        let pulling = (t_dz < 0.0 && theta > 0.0) || (t_dz > 0.0 && theta < 0.0);
-        let t_d = if pulling { 0.0 } else { t_dz };
-        let contact = excess != 0.0 && !pulling;
-        // Shaft losses: damping in contact; in the clipped (pulling) case the
-        // spring energy is released without doing work.
-        let shaft_loss = if contact {
-            r.shaft_c * dtheta * dtheta
-        } else if excess != 0.0 {
-            -r.shaft_k * excess * dtheta
-        } else {
-            0.0
-        };
-
-        // Road loads, eq. 9–11 (rolling resistance faded in near standstill).
-        let (f_aero, f_roll, f_grade) = if r.resistance {
-            // tanh saturates to ±1 in f64 beyond |x| = 20: skip it there.
-            let x_roll = v / r.rolling_threshold;
-            let fade = if x_roll.abs() > 20.0 {
-                x_roll.signum()
-            } else {
-                x_roll.tanh()
-            };
-            (
-                r.drag * v * v.abs(),
-                r.rolling * r.mass * r.gravity * c.cos_gradient * fade,
-                r.mass * r.gravity * c.sin_gradient,
-            )
-        } else {
-            (0.0, 0.0, 0.0)
-        };
-        let f_resist = f_aero + f_roll + f_grade;
-
-        // Wheels, tire and vehicle, eq. 8–11, 15–16.
-        let tire_force;
-        let tire_loss;
-        if r.rigid_tire {
-            let j = r.wheels_inertia + r.mass * r.wheel_radius * r.wheel_radius;
-            let dw = (t_d - r.wheel_radius * f_resist) / j;
-            dx[WHEEL_SPEED] = dw;
-            dx[VEHICLE_SPEED] = r.wheel_radius * dw;
-            tire_force = r.mass * dx[VEHICLE_SPEED] + f_resist;
-            tire_loss = 0.0;
-        } else {
-            let kappa = x[TIRE_SLIP];
-            tire_force = c.tire_f0 + c.tire_df * (kappa - c.tire_kappa0);
-            let contact_speed = r.wheel_radius * w_w;
-            // Relaxation: κ lags eq. 15's slip (rω − v)/max(|rω|, |v|) with
-            // time constant σ/max(|rω|,|v|); at standstill it is a tread spring.
-            let reference = contact_speed.abs().max(v.abs());
-            dx[TIRE_SLIP] = ((contact_speed - v) - reference * kappa) / r.relaxation;
-            dx[WHEEL_SPEED] = (t_d - r.wheel_radius * tire_force) / r.wheels_inertia;
-            dx[VEHICLE_SPEED] = (tire_force - f_resist) / r.mass;
-            tire_loss = tire_force * (contact_speed - v);
-        }
-        dx[SHAFT_TWIST] = dtheta;
-        dx[POSITION] = v;
-
-        // Engine side: clutch friction, disc, damper, transmission (eq. 1–7).
-        let mut friction_torque;
-        let stuck;
-        let damper_torque;
-        let mut damper_loss = 0.0;
-        let slip = w_f - w_d;
-        if r.rigid_clutch {
-            let dw_f = (u.engine_torque_nm - (r.trans_damping * w_t + t_d) / n) / r.locked_inertia;
-            dx[ENGINE_SPEED] = dw_f;
-            dx[DISC_SPEED] = dw_f;
-            dx[TRANS_SPEED] = dw_f / n;
-            friction_torque = u.engine_torque_nm - r.engine_inertia * dw_f;
-            damper_torque = friction_torque - r.disc_inertia * dw_f;
-            stuck = true;
-        } else {
-            // Reset integrator (Haessig & Friedland): the bristle follows the
-            // slip until it reaches ±z_0, then the interface slides (eq. 2–3).
-            let k_stick = c.k_stick;
-            let z = x[BRISTLE];
-            let z0 = r.stick_deflection;
-            let sliding = (z >= z0 && slip > 0.0) || (z <= -z0 && slip < 0.0);
-            if sliding {
-                let mu = sliding_mu(r.mu_slip, r.mu_stick, r.stribeck_speed, r.mu_viscous, slip);
-                friction_torque = mu * clamp * r.friction_arm_m * slip.signum();
-                dx[BRISTLE] = 0.0;
-                stuck = false;
-            } else {
-                friction_torque = k_stick * z + c.b_stick * slip;
-                dx[BRISTLE] = slip;
-                stuck = true;
-            }
-            if clamp == 0.0 {
-                friction_torque = 0.0;
-            }
-            let twist = x[DAMPER_TWIST];
-            let dtwist = w_d - n * w_t;
-            damper_torque = damper_spring(r, twist) + r.damper_damping * dtwist;
-            damper_loss = r.damper_damping * dtwist * dtwist;
-            dx[ENGINE_SPEED] = (u.engine_torque_nm - friction_torque) / r.engine_inertia;
-            dx[DISC_SPEED] = (friction_torque - damper_torque) / r.disc_inertia;
-            dx[DAMPER_TWIST] = dtwist;
-            dx[TRANS_SPEED] = (n * damper_torque - r.trans_damping * w_t - t_d) / r.trans_inertia;
-        }
-
-        dx[ENGINE_WORK] = u.engine_torque_nm * w_f;
-        dx[CLUTCH_WORK] = (friction_torque * slip).abs();
-        dx[SLIP_ANGLE] = slip.abs();
-        dx[OTHER_LOSS] =
-            damper_loss + r.trans_damping * w_t * w_t + shaft_loss + tire_loss + f_resist * v;
-
-        Rhs {
-            dx,
-            friction_torque,
-            stuck,
-            damper_torque,
-            shaft_torque: t_d,
-            contact,
-            tire_force,
         }
     }
 }
