@@ -96,115 +96,26 @@ fn slip_for_force(p: &DrivelineParams, f: f64) -> Result<f64, ParamError> {
 /// Solve the operating point.
 pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, ParamError> {
     p.validate()?;
-    let n = p.gear_ratio(op.gear)?;
-    let r = p.wheel.radius_m;
-    let m = p.vehicle.mass_kg;
-    let rigid_clutch = p.model.clutch == ClutchModel::Rigid;
-    let (i_f, i_d, i_t) = (
-        p.engine.flywheel_inertia_kg_m2,
-        p.clutch.disc_inertia_kg_m2,
-        p.transmission.inertia_kg_m2,
-    );
-    let i_w2 = 2.0 * p.wheel.inertia_kg_m2;
-    let b_t = p.transmission.damping_nm_s_per_rad;
-    let t_f = op.engine_torque_nm;
-    if !t_f.is_finite() {
-        return Err(ParamError::new("scenario.engine_torque", "must be finite"));
-    }
-
-    // ω_w = G·v with G from the steady slip: traction rω = v/(1−κ), braking rω = v(1+κ).
-    let gain_for = |kappa: f64| {
-        if kappa >= 0.0 {
-            1.0 / (r * (1.0 - kappa))
-        } else {
-            (1.0 + kappa) / r
-        }
-    };
-    // Uniform acceleration a of the whole chain at speed v with slip κ.
-    let accel = |v: f64, kappa: f64| {
-        let g = gain_for(kappa);
-        (n * t_f - b_t * g * v - r * resistance(p, v, op.road_gradient_rad))
-            / (n * n * g * (i_f + i_d) + g * (i_t + i_w2) + r * m)
-    };
-    let mut kappa = 0.0;
-    let mut v = op.vehicle_speed_mps.unwrap_or(0.0);
-    let mut a = 0.0;
-    for _ in 0..50 {
-        match op.vehicle_speed_mps {
-            Some(speed) => {
-                v = speed;
-                a = accel(v, kappa);
-            }
-            None => {
-                // Cruise speed: accel(v) = 0, decreasing in v; bisection.
-                let (mut lo, mut hi) = (0.0_f64, 150.0_f64);
-                if accel(hi, kappa) > 0.0 {
-                    return Err(ParamError::new("scenario.initial_speed_mps", format!(
-                        "no steady cruise exists for {t_f} Nm in gear {} (resistance too small); set an initial speed", op.gear)));
-                }
-                if accel(lo, kappa) < 0.0 {
-                    return Err(ParamError::new("scenario.initial_speed_mps", format!(
-                        "{t_f} Nm in gear {} cannot hold the car at rest on this gradient; set an initial speed", op.gear)));
-                }
-                for _ in 0..200 {
-                    let mid = 0.5 * (lo + hi);
-                    if accel(mid, kappa) > 0.0 {
-                        lo = mid
-                    } else {
-                        hi = mid
-                    }
-                }
-                v = 0.5 * (lo + hi);
-                a = 0.0;
-            }
-        }
-        let f_t = m * a + resistance(p, v, op.road_gradient_rad);
-        let new_kappa = slip_for_force(p, f_t)?;
-        if (new_kappa - kappa).abs() < 1e-15 {
-            kappa = new_kappa;
-            break;
-        }
-        kappa = new_kappa;
-    }
-    let g = gain_for(kappa);
+    let chain = Chain::new(p, op)?;
+    let (v, a, kappa) = speed_and_slip(&chain, op)?;
+    let Chain {
+        n,
+        r,
+        i_d,
+        i_t,
+        i_w2,
+        b_t,
+        ..
+    } = chain;
+    let g = chain.wheel_gain(kappa);
     let w_w = g * v;
     let alpha_w = g * a;
-    let f_t = m * a + resistance(p, v, op.road_gradient_rad);
+    let f_t = chain.tire_force(v, a);
     let t_d = i_w2 * alpha_w + r * f_t;
-    let half_lash = if p.model.backlash == Switch::On {
-        0.5 * p.driveshaft.backlash_rad
-    } else {
-        0.0
-    };
-    let shaft_twist = if t_d > 0.0 {
-        half_lash + t_d / p.driveshaft.stiffness_nm_per_rad
-    } else if t_d < 0.0 {
-        -half_lash + t_d / p.driveshaft.stiffness_nm_per_rad
-    } else {
-        0.0
-    };
+    let shaft_twist = shaft_twist_for(p, t_d);
     let t_c = (i_t * alpha_w + b_t * w_w + t_d) / n;
     let t_fric = i_d * n * alpha_w + t_c;
-    let (damper_twist, bristle) = if rigid_clutch {
-        (0.0, 0.0)
-    } else {
-        let capacity = p.clutch.mu_stick * op.clamp_force_n * p.clutch_torque_per_mu_n();
-        if t_fric.abs() >= capacity {
-            return Err(ParamError::new(
-                "scenario.initial_engine_torque",
-                format!(
-                    "the clutch must transmit {:.1} Nm but can hold only {:.1} Nm at {} N",
-                    t_fric.abs(),
-                    capacity,
-                    op.clamp_force_n
-                ),
-            ));
-        }
-        (
-            damper_twist_for(p, t_c),
-            t_fric / capacity * p.clutch.stick_deflection_rad,
-        )
-    };
+    let (damper_twist, bristle) = clutch_preload(p, op, t_c, t_fric)?;
     let state = Driveline::state_from([
         (StateVar::EngineSpeed, n * w_w),
         (StateVar::Bristle, bristle),
@@ -221,4 +132,177 @@ pub fn solve(p: &DrivelineParams, op: &OperatingPoint) -> Result<Equilibrium, Pa
         vehicle_accel_mps2: a,
         tire_force_n: f_t,
     })
+}
+
+/// The driveline in gear moving as one body (every speed proportional to
+/// the vehicle's), with the engine torque held: what the steady states are
+/// solved on.
+#[derive(Clone, Copy)]
+struct Chain<'a> {
+    p: &'a DrivelineParams,
+    /// Overall ratio n.
+    n: f64,
+    /// Wheel radius r_w [m].
+    r: f64,
+    /// Vehicle mass [kg].
+    m: f64,
+    /// Flywheel, disc, transmission and both wheels' inertias [kg·m²].
+    i_f: f64,
+    i_d: f64,
+    i_t: f64,
+    i_w2: f64,
+    /// Transmission damping [Nm·s/rad].
+    b_t: f64,
+    /// Engine torque [Nm].
+    t_f: f64,
+    /// Road gradient [rad].
+    gradient: f64,
+}
+
+impl<'a> Chain<'a> {
+    /// The chain of `op`'s gear; the engine torque must be finite.
+    fn new(p: &'a DrivelineParams, op: &OperatingPoint) -> Result<Self, ParamError> {
+        let n = p.gear_ratio(op.gear)?;
+        let t_f = op.engine_torque_nm;
+        if !t_f.is_finite() {
+            return Err(ParamError::new("scenario.engine_torque", "must be finite"));
+        }
+        Ok(Chain {
+            p,
+            n,
+            r: p.wheel.radius_m,
+            m: p.vehicle.mass_kg,
+            i_f: p.engine.flywheel_inertia_kg_m2,
+            i_d: p.clutch.disc_inertia_kg_m2,
+            i_t: p.transmission.inertia_kg_m2,
+            i_w2: 2.0 * p.wheel.inertia_kg_m2,
+            b_t: p.transmission.damping_nm_s_per_rad,
+            t_f,
+            gradient: op.road_gradient_rad,
+        })
+    }
+
+    /// ω_w = G·v with G from the steady slip: traction rω = v/(1−κ), braking rω = v(1+κ).
+    #[inline]
+    fn wheel_gain(&self, kappa: f64) -> f64 {
+        if kappa >= 0.0 {
+            1.0 / (self.r * (1.0 - kappa))
+        } else {
+            (1.0 + kappa) / self.r
+        }
+    }
+
+    /// Uniform acceleration a of the whole chain at speed v with slip κ.
+    #[inline]
+    fn accel(&self, v: f64, kappa: f64) -> f64 {
+        let (n, r, m) = (self.n, self.r, self.m);
+        let g = self.wheel_gain(kappa);
+        (n * self.t_f - self.b_t * g * v - r * resistance(self.p, v, self.gradient))
+            / (n * n * g * (self.i_f + self.i_d) + g * (self.i_t + self.i_w2) + r * m)
+    }
+
+    /// Tire force [N] accelerating the vehicle at `a` against the road at `v`.
+    #[inline]
+    fn tire_force(&self, v: f64, a: f64) -> f64 {
+        self.m * a + resistance(self.p, v, self.gradient)
+    }
+}
+
+/// Speed, acceleration and tire slip that agree: the slip sets the wheel
+/// gain, speed and acceleration set the tire force and so the slip;
+/// iterated to a fixed point. The speed is `op`'s, or the cruise speed.
+fn speed_and_slip(chain: &Chain, op: &OperatingPoint) -> Result<(f64, f64, f64), ParamError> {
+    let mut kappa = 0.0;
+    let mut v = op.vehicle_speed_mps.unwrap_or(0.0);
+    let mut a = 0.0;
+    for _ in 0..50 {
+        match op.vehicle_speed_mps {
+            Some(speed) => {
+                v = speed;
+                a = chain.accel(v, kappa);
+            }
+            None => {
+                v = cruise_speed(chain, kappa, op.gear)?;
+                a = 0.0;
+            }
+        }
+        let f_t = chain.tire_force(v, a);
+        let new_kappa = slip_for_force(chain.p, f_t)?;
+        if (new_kappa - kappa).abs() < 1e-15 {
+            kappa = new_kappa;
+            break;
+        }
+        kappa = new_kappa;
+    }
+    Ok((v, a, kappa))
+}
+
+/// Cruise speed at slip κ: accel(v) = 0, decreasing in v; bisection.
+fn cruise_speed(chain: &Chain, kappa: f64, gear: u32) -> Result<f64, ParamError> {
+    let t_f = chain.t_f;
+    let (mut lo, mut hi) = (0.0_f64, 150.0_f64);
+    if chain.accel(hi, kappa) > 0.0 {
+        return Err(ParamError::new("scenario.initial_speed_mps", format!(
+            "no steady cruise exists for {t_f} Nm in gear {gear} (resistance too small); set an initial speed")));
+    }
+    if chain.accel(lo, kappa) < 0.0 {
+        return Err(ParamError::new("scenario.initial_speed_mps", format!(
+            "{t_f} Nm in gear {gear} cannot hold the car at rest on this gradient; set an initial speed")));
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if chain.accel(mid, kappa) > 0.0 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    Ok(0.5 * (lo + hi))
+}
+
+/// Driveshaft twist θ_rel [rad] carrying torque `t_d` [Nm]: across the
+/// lash, then the spring.
+fn shaft_twist_for(p: &DrivelineParams, t_d: f64) -> f64 {
+    let half_lash = if p.model.backlash == Switch::On {
+        0.5 * p.driveshaft.backlash_rad
+    } else {
+        0.0
+    };
+    if t_d > 0.0 {
+        half_lash + t_d / p.driveshaft.stiffness_nm_per_rad
+    } else if t_d < 0.0 {
+        -half_lash + t_d / p.driveshaft.stiffness_nm_per_rad
+    } else {
+        0.0
+    }
+}
+
+/// Damper twist and bristle deflection [rad] of a stuck friction clutch
+/// passing `t_c` [Nm] through the damper and `t_fric` [Nm] through the
+/// interface; none for a rigid clutch. The clutch must hold `t_fric`.
+fn clutch_preload(
+    p: &DrivelineParams,
+    op: &OperatingPoint,
+    t_c: f64,
+    t_fric: f64,
+) -> Result<(f64, f64), ParamError> {
+    if p.model.clutch == ClutchModel::Rigid {
+        return Ok((0.0, 0.0));
+    }
+    let capacity = p.clutch.mu_stick * op.clamp_force_n * p.clutch_torque_per_mu_n();
+    if t_fric.abs() >= capacity {
+        return Err(ParamError::new(
+            "scenario.initial_engine_torque",
+            format!(
+                "the clutch must transmit {:.1} Nm but can hold only {:.1} Nm at {} N",
+                t_fric.abs(),
+                capacity,
+                op.clamp_force_n
+            ),
+        ));
+    }
+    Ok((
+        damper_twist_for(p, t_c),
+        t_fric / capacity * p.clutch.stick_deflection_rad,
+    ))
 }
