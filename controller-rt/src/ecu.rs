@@ -58,6 +58,46 @@ struct LastSample {
     engine_torque_nm: f64,
 }
 
+/// What the ECU makes of one step's demand: eq. 41 and what follows from
+/// it (the law's view of the step, less the shaper and the clock).
+#[derive(Debug, Clone, Copy)]
+struct Targets {
+    /// T_t, the road load at the wheels (eq. 28) [Nm].
+    load_torque_nm: f64,
+    /// T_f of eq. 41: the engine torque for the demand [Nm].
+    engine_torque_nm: f64,
+    /// Eq. 41: the desired wheel acceleration [rad/s²].
+    desired_wheel_accel_rad_s2: f64,
+    /// Desired − measured wheel acceleration [rad/s²].
+    error_rad_s2: f64,
+    /// Eq. 44: the clutch torque for the desired acceleration [Nm].
+    predicted_torque_nm: f64,
+}
+
+impl Targets {
+    /// The law's view of the step: these targets, the inputs, the measured
+    /// acceleration [rad/s²], the time since activation [s] and the shaper.
+    fn step<'a>(
+        &self,
+        inputs: &'a EcuInputs,
+        shaper: &'a ZvShaper,
+        active_for_s: f64,
+        wheel_accel_rad_s2: f64,
+    ) -> Step<'a> {
+        Step {
+            inputs,
+            active_for_s,
+            wheel_accel_rad_s2,
+            desired_wheel_accel_rad_s2: self.desired_wheel_accel_rad_s2,
+            error_rad_s2: self.error_rad_s2,
+            predicted_torque_nm: self.predicted_torque_nm,
+            engine_torque_nm: self.engine_torque_nm,
+            load_torque_nm: self.load_torque_nm,
+            shaper,
+        }
+    }
+}
+
 /// The ECU: the shared logic + one law.
 #[derive(Debug)]
 pub struct Ecu {
@@ -176,23 +216,59 @@ impl Ecu {
     /// One ECU step. Allocation-free.
     pub fn step(&mut self, inp: &EcuInputs) -> EcuOutput {
         let t = inp.ecu_time_s;
-        let demand = inp.engine_torque_demand_nm;
         let prev = self.sense(inp);
-        let cal = &self.cal;
-        let ratio = cal.ratio;
-        let wheel_radius = cal.wheel_radius_m;
-        let nominal = cal.nominal_n;
         // Demand history for the shaper (one entry per ECU step).
-        self.shaper.push(demand);
+        self.shaper.push(inp.engine_torque_demand_nm);
+        let targets = self.targets(inp);
+        let activated = self.detect_transient(t, inp, prev);
+        let active_for = t - self.t0;
+        if activated {
+            let step = targets.step(inp, &self.shaper, active_for, self.wheel_accel);
+            self.law.activate(&self.cal, &step, &mut self.cmd);
+        }
+        // The paper's ECU stays active to the end: no window, no hand-back.
+        if self.mode == EcuMode::Active && self.p.ecu == EcuPhases::Rig {
+            self.end_transient(t, active_for, &targets);
+        }
+        let report = match self.mode {
+            EcuMode::Idle => {
+                self.hold_nominal(targets.load_torque_nm);
+                LawOutput::default()
+            }
+            EcuMode::HandBack | EcuMode::HandBackTimeout => {
+                self.hand_back(t, inp, targets.predicted_torque_nm);
+                LawOutput::default()
+            }
+            EcuMode::Active => {
+                let step = targets.step(inp, &self.shaper, active_for, self.wheel_accel);
+                self.law.act(&self.cal, &step, &mut self.cmd)
+            }
+        };
+        self.output(&targets, report)
+    }
 
+    /// Eq. 41's desired wheel acceleration for this step's demand, and
+    /// what follows from it (the error, eq. 44's clutch torque).
+    fn targets(&self, inp: &EcuInputs) -> Targets {
+        let cal = &self.cal;
         let load = cal.load_torque(inp);
         // Eq. 41 [rad/s²] on the torque the engine will deliver for the demand.
-        let engine_torque = cal.engine_torque_for_eq41(demand, inp.engine_speed_rad_s);
+        let engine_torque =
+            cal.engine_torque_for_eq41(inp.engine_torque_demand_nm, inp.engine_speed_rad_s);
         let desired_wheel_accel = cal.gain_engine * engine_torque + cal.gain_load * load;
-        let error = desired_wheel_accel - self.wheel_accel;
-        let predicted_torque = cal.clutch_torque_for(desired_wheel_accel, load);
+        Targets {
+            load_torque_nm: load,
+            engine_torque_nm: engine_torque,
+            desired_wheel_accel_rad_s2: desired_wheel_accel,
+            error_rad_s2: desired_wheel_accel - self.wheel_accel,
+            predicted_torque_nm: cal.clutch_torque_for(desired_wheel_accel, load),
+        }
+    }
 
-        // Tip-in / tip-out detection (§3.1).
+    /// Tip-in / tip-out detection (§3.1): a fast enough demand change
+    /// activates a law that wants it, unless already active. Returns
+    /// whether it did.
+    fn detect_transient(&mut self, t: f64, inp: &EcuInputs, prev: Option<LastSample>) -> bool {
         let activated = self.law.activates()
             && self.demand_rate.abs() > self.p.detect_rate_nm_per_s
             && self.mode != EcuMode::Active;
@@ -203,79 +279,78 @@ impl Ecu {
             // Start from the torque the clutch transmits now: the engine
             // torque before the change, less what accelerates the flywheel.
             let before = prev.map_or(inp.engine_torque_nm, |s| s.engine_torque_nm);
-            let engine_share = cal.engine_inertia * ratio * self.wheel_accel;
+            let engine_share = self.cal.engine_inertia * self.cal.ratio * self.wheel_accel;
             self.cmd.clutch_torque_limit_nm = before - engine_share;
         }
-        let active_for = t - self.t0;
-        let step = Step {
-            inputs: inp,
-            active_for_s: active_for,
-            wheel_accel_rad_s2: self.wheel_accel,
-            desired_wheel_accel_rad_s2: desired_wheel_accel,
-            error_rad_s2: error,
-            predicted_torque_nm: predicted_torque,
-            engine_torque_nm: engine_torque,
-            load_torque_nm: load,
-            shaper: &self.shaper,
-        };
-        if activated {
-            self.law.activate(cal, &step, &mut self.cmd);
-        }
+        activated
+    }
 
-        // The paper's ECU stays active to the end: no window, no hand-back.
-        if self.mode == EcuMode::Active && self.p.ecu == EcuPhases::Rig {
-            // End of transient: settled for long enough, or timed out.
-            let band = (self.p.settle_band * (desired_wheel_accel * wheel_radius).abs()).max(0.05);
-            if (error * wheel_radius).abs() < band {
-                self.settled_since.get_or_insert(t);
-            } else {
-                self.settled_since = None;
-            }
-            let settled = self
-                .settled_since
-                .is_some_and(|s| t - s >= self.p.settle_hold_s);
-            if active_for >= self.p.max_active_s || (active_for >= self.p.min_active_s && settled) {
-                self.mode = EcuMode::HandBack;
-                self.handback_since = t;
-            }
+    /// End of transient (the rig's ECU): settled for long enough, or
+    /// timed out, the law hands back.
+    fn end_transient(&mut self, t: f64, active_for: f64, targets: &Targets) {
+        let wheel_radius = self.cal.wheel_radius_m;
+        let band = (self.p.settle_band * (targets.desired_wheel_accel_rad_s2 * wheel_radius).abs())
+            .max(0.05);
+        if (targets.error_rad_s2 * wheel_radius).abs() < band {
+            self.settled_since.get_or_insert(t);
+        } else {
+            self.settled_since = None;
         }
-        let mut report = LawOutput::default();
-        match self.mode {
-            EcuMode::Idle => {
-                self.cmd.clamp_force_n = nominal;
-                self.cmd.clutch_torque_limit_nm = cal.clutch_torque_for(self.wheel_accel, load);
-            }
-            EcuMode::HandBack | EcuMode::HandBackTimeout => {
-                let slip = inp.engine_speed_rad_s - ratio * inp.wheel_speed_rad_s;
-                let ramped = (self.cmd.clamp_force_n + self.p.handback_rate_n_per_s * cal.period_s)
-                    .min(nominal);
-                let slipping = slip.abs() > self.p.handback_slip_rad_s;
-                if self.mode == EcuMode::HandBack
-                    && slipping
-                    && t - self.handback_since > self.p.handback_timeout_s
-                {
-                    self.mode = EcuMode::HandBackTimeout;
-                }
-                self.cmd.clamp_force_n = if self.mode == EcuMode::HandBack && slipping {
-                    // Close the slip first: feedback on the slip itself,
-                    // the clamp force rising no faster than the ramp.
-                    let closing = predicted_torque.abs()
-                        + self.p.handback_margin_nm
-                        + self.p.handback_slip_gain_nm_per_rad_s * slip.abs();
-                    cal.clamp_for_torque(closing).min(ramped)
-                } else {
-                    ramped
-                };
-                if self.cmd.clamp_force_n >= nominal {
-                    self.mode = EcuMode::Idle;
-                }
-            }
-            EcuMode::Active => report = self.law.act(cal, &step, &mut self.cmd),
+        let settled = self
+            .settled_since
+            .is_some_and(|s| t - s >= self.p.settle_hold_s);
+        if active_for >= self.p.max_active_s || (active_for >= self.p.min_active_s && settled) {
+            self.mode = EcuMode::HandBack;
+            self.handback_since = t;
         }
+    }
+
+    /// Idle: the nominal clamp force N_0, the clutch torque limit following
+    /// the measured acceleration under the road load `load` [Nm].
+    fn hold_nominal(&mut self, load: f64) {
+        self.cmd.clamp_force_n = self.cal.nominal_n;
+        self.cmd.clutch_torque_limit_nm = self.cal.clutch_torque_for(self.wheel_accel, load);
+    }
+
+    /// Hand-back: the clamp force ramps back to N_0, closing the slip
+    /// first (unless that timed out); idle again once at N_0.
+    /// `predicted_torque` is eq. 44's clutch torque [Nm].
+    fn hand_back(&mut self, t: f64, inp: &EcuInputs, predicted_torque: f64) {
+        let cal = &self.cal;
+        let nominal = cal.nominal_n;
+        let slip = inp.engine_speed_rad_s - cal.ratio * inp.wheel_speed_rad_s;
+        let ramped =
+            (self.cmd.clamp_force_n + self.p.handback_rate_n_per_s * cal.period_s).min(nominal);
+        let slipping = slip.abs() > self.p.handback_slip_rad_s;
+        if self.mode == EcuMode::HandBack
+            && slipping
+            && t - self.handback_since > self.p.handback_timeout_s
+        {
+            self.mode = EcuMode::HandBackTimeout;
+        }
+        self.cmd.clamp_force_n = if self.mode == EcuMode::HandBack && slipping {
+            // Close the slip first: feedback on the slip itself,
+            // the clamp force rising no faster than the ramp.
+            let closing = predicted_torque.abs()
+                + self.p.handback_margin_nm
+                + self.p.handback_slip_gain_nm_per_rad_s * slip.abs();
+            cal.clamp_for_torque(closing).min(ramped)
+        } else {
+            ramped
+        };
+        if self.cmd.clamp_force_n >= nominal {
+            self.mode = EcuMode::Idle;
+        }
+    }
+
+    /// This step's output: the command, the accelerations at the wheel
+    /// radius, what the law reported, the mode and the sample counts.
+    fn output(&self, targets: &Targets, report: LawOutput) -> EcuOutput {
+        let wheel_radius = self.cal.wheel_radius_m;
         EcuOutput {
             clamp_force_cmd_n: self.cmd.clamp_force_n,
             engine_torque_limit_nm: report.engine_torque_limit_nm,
-            desired_accel_mps2: desired_wheel_accel * wheel_radius,
+            desired_accel_mps2: targets.desired_wheel_accel_rad_s2 * wheel_radius,
             measured_accel_mps2: self.wheel_accel * wheel_radius,
             gain: report.gain,
             clutch_torque_limit_nm: self.cmd.clutch_torque_limit_nm,
