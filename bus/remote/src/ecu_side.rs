@@ -11,8 +11,11 @@ use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use hil_bus::services::{topic, Bus, EventListener, EventNotifier, TopicPublisher, EVENT_ID_STOP};
-use hil_core::msg::{RigControl, Sensors};
+use hil_bus::services::{
+    topic, Bus, EventListener, EventNotifier, EventService, TopicPublisher, TopicService,
+    TopicSubscriber, EVENT_ID_STOP,
+};
+use hil_core::msg::{ClutchCommand, ControllerState, RigControl, Sensors, TimingReport};
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::EventId;
 use iceoryx2::service::port_factory::PortFactory as _;
@@ -452,6 +455,62 @@ struct Uplink {
     ecu_every_ticks: u64,
 }
 
+/// The ECU host's bus ports for what goes up.
+struct UpPorts {
+    /// The command service: its publisher count says the ECU is there.
+    command_svc: TopicService<ClutchCommand>,
+    command: TopicSubscriber<ClutchCommand>,
+    state: TopicSubscriber<ControllerState>,
+    report: TopicSubscriber<TimingReport>,
+    /// The tick events: their listener counts say how the ECU is driven.
+    plant_tick: EventService,
+    controller_tick: EventService,
+    /// Lockstep: the ECU's done event, woken on; empty otherwise (paced).
+    listeners: Vec<(Event, EventListener)>,
+}
+
+impl UpPorts {
+    /// Opens them on this host's bus (in lockstep with the done listener).
+    fn open(bus: &Bus, lockstep: bool) -> Result<Self, RemoteError> {
+        let command_svc = bus.topic::<topic::ControllerCommand>()?;
+        let command = command_svc
+            .subscriber_builder()
+            .create()
+            .map_err(zerr_dbg)?;
+        let state = bus.subscriber::<topic::ControllerState>()?;
+        let report = bus.subscriber::<topic::TimingReport>()?;
+        let plant_tick = bus.event(&Event::PlantTick.spec())?;
+        let controller_tick = bus.event(&Event::ControllerTick.spec())?;
+        let listeners: Vec<(Event, EventListener)> = if lockstep {
+            vec![(
+                Event::ControllerDone,
+                bus.listener(&Event::ControllerDone.spec())?,
+            )]
+        } else {
+            Vec::new()
+        };
+        Ok(UpPorts {
+            command_svc,
+            command,
+            state,
+            report,
+            plant_tick,
+            controller_tick,
+            listeners,
+        })
+    }
+
+    /// What the rig is told of this bridge: the ECU's tick listeners now.
+    fn attach(&self, life: u32, bridge_id: u64) -> Attach {
+        Attach {
+            plant_tick_listeners: self.plant_tick.dynamic_config().number_of_listeners(),
+            controller_tick_listeners: self.controller_tick.dynamic_config().number_of_listeners(),
+            bridge_life: life,
+            bridge_id,
+        }
+    }
+}
+
 /// ECU host bus → network: the ECU's outputs (attach first).
 fn uplink(
     zs: &zenoh::Session,
@@ -462,30 +521,8 @@ fn uplink(
     how: Uplink,
     ready: &mpsc::Sender<Result<(), String>>,
 ) -> Result<(), RemoteError> {
-    let Uplink {
-        lockstep,
-        poll: poll_every,
-        life,
-        ..
-    } = how;
     let bus = Bus::open(instance, "remote-ecu-up")?;
-    let command_svc = bus.topic::<topic::ControllerCommand>()?;
-    let command = command_svc
-        .subscriber_builder()
-        .create()
-        .map_err(zerr_dbg)?;
-    let state = bus.subscriber::<topic::ControllerState>()?;
-    let report = bus.subscriber::<topic::TimingReport>()?;
-    let plant_tick = bus.event(&Event::PlantTick.spec())?;
-    let controller_tick = bus.event(&Event::ControllerTick.spec())?;
-    let listeners: Vec<(Event, EventListener)> = if lockstep {
-        vec![(
-            Event::ControllerDone,
-            bus.listener(&Event::ControllerDone.spec())?,
-        )]
-    } else {
-        Vec::new()
-    };
+    let ports = UpPorts::open(&bus, how.lockstep)?;
     let publisher = zs
         .declare_publisher(hello::up_key(session))
         .congestion_control(zenoh::qos::CongestionControl::Block)
@@ -494,26 +531,8 @@ fn uplink(
         .map_err(zerr)?;
     let _ = ready.send(Ok(()));
     let bridge_id = hil_bus::rt::now_ns() ^ (u64::from(std::process::id()) << 40);
-    // Attach: the ECU's command port, and in lockstep its tick listener.
-    let mut seen_publisher: Option<Instant> = None;
-    let attach = loop {
-        if sh.stop.load(Relaxed) {
-            return Ok(());
-        }
-        if command_svc.dynamic_config().number_of_publishers() > 0 {
-            let since = *seen_publisher.get_or_insert_with(Instant::now);
-            let a = Attach {
-                plant_tick_listeners: plant_tick.dynamic_config().number_of_listeners(),
-                controller_tick_listeners: controller_tick.dynamic_config().number_of_listeners(),
-                bridge_life: life,
-                bridge_id,
-            };
-            let listens = a.plant_tick_listeners + a.controller_tick_listeners > 0;
-            if !lockstep || listens || since.elapsed() > LISTENER_GRACE {
-                break a;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(1));
+    let Some(attach) = wait_for_attach(&ports, sh, &how, bridge_id) else {
+        return Ok(());
     };
     let mut batch = BatchWriter::new(session);
     batch.push(&Item::Attach(
@@ -522,27 +541,53 @@ fn uplink(
     send(&publisher, &batch, &sh.counters)?;
     batch.clear();
     poll::tight_timer_slack();
+    forward_up(&ports, &publisher, sh, offset_ns, &how, attach, batch)
+}
+
+/// Attach: waits for the ECU's command port, and in lockstep for its tick
+/// listener (or [`LISTENER_GRACE`] without one). `None`: stopped first.
+fn wait_for_attach(ports: &UpPorts, sh: &Shared, how: &Uplink, bridge_id: u64) -> Option<Attach> {
+    let mut seen_publisher: Option<Instant> = None;
+    loop {
+        if sh.stop.load(Relaxed) {
+            return None;
+        }
+        if ports.command_svc.dynamic_config().number_of_publishers() > 0 {
+            let since = *seen_publisher.get_or_insert_with(Instant::now);
+            let a = ports.attach(how.life, bridge_id);
+            let listens = a.plant_tick_listeners + a.controller_tick_listeners > 0;
+            if !how.lockstep || listens || since.elapsed() > LISTENER_GRACE {
+                return Some(a);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// The steady state, until the stop (one last drain after it): on the
+/// ECU's schedule, what it published goes up in one batch. No allocation
+/// but a changed attach (a listener the ECU opened later) told to the rig.
+fn forward_up(
+    ports: &UpPorts,
+    publisher: &zenoh::pubsub::Publisher<'_>,
+    sh: &Shared,
+    offset_ns: i64,
+    how: &Uplink,
+    attach: Attach,
+    mut batch: BatchWriter,
+) -> Result<(), RemoteError> {
+    let poll_every = how.poll;
     let mut events: Vec<(Event, u16)> = Vec::with_capacity(64);
     let mut told = attach;
     // Realtime: on the ECU's schedule (a command every ECU period).
     let mut pacer = poll::Pacer::new(how.tick_ns, how.ecu_every_ticks, poll_every, poll_every * 4);
     let mut checked = Instant::now();
-    let up = |item: Item, batch: &mut BatchWriter| {
-        let mut item = item;
-        wire::shift_item(&mut item, -offset_ns);
-        push(batch, item, &sh.counters);
-    };
     loop {
         let stopping = sh.stop.load(Relaxed);
         // A listener the ECU opened later (after the start) is told to the rig.
-        if lockstep && checked.elapsed() > Duration::from_millis(5) {
+        if how.lockstep && checked.elapsed() > Duration::from_millis(5) {
             checked = Instant::now();
-            let now = Attach {
-                plant_tick_listeners: plant_tick.dynamic_config().number_of_listeners(),
-                controller_tick_listeners: controller_tick.dynamic_config().number_of_listeners(),
-                bridge_life: life,
-                bridge_id,
-            };
+            let now = ports.attach(how.life, attach.bridge_id);
             if now != told {
                 batch.push(&Item::Attach(
                     serde_json::to_vec(&now).expect("Attach serialises"),
@@ -550,32 +595,58 @@ fn uplink(
                 told = now;
             }
         }
-        if listeners.is_empty() {
+        if ports.listeners.is_empty() {
             pacer.wait();
         } else {
-            poll::wait(&listeners, poll_every, &mut events);
+            poll::wait(&ports.listeners, poll_every, &mut events);
         }
-        while let Ok(Some(s)) = command.receive() {
-            pacer.arrived(s.payload().header.tick, hil_bus::rt::now_ns());
-            up(Item::Command(*s.payload()), &mut batch);
-        }
-        while let Ok(Some(s)) = state.receive() {
-            up(Item::ControllerState(*s.payload()), &mut batch);
-        }
-        while let Ok(Some(s)) = report.receive() {
-            up(Item::TimingReport(*s.payload()), &mut batch);
-        }
-        for (e, id) in events.drain(..) {
-            up(Item::Event(e, id), &mut batch);
-        }
+        collect_up(
+            ports,
+            &mut pacer,
+            &mut events,
+            &mut batch,
+            offset_ns,
+            &sh.counters,
+        );
         if !batch.is_empty() {
-            send(&publisher, &batch, &sh.counters)?;
+            send(publisher, &batch, &sh.counters)?;
             batch.clear();
         }
         // One last drain after the stop, then out.
         if stopping {
             return Ok(());
         }
+    }
+}
+
+/// Everything the ECU published since the last look, and the events woken
+/// on, into `batch` with their stamps moved to the rig's clock; the pacer
+/// learns when the commands arrive.
+fn collect_up(
+    ports: &UpPorts,
+    pacer: &mut poll::Pacer,
+    events: &mut Vec<(Event, u16)>,
+    batch: &mut BatchWriter,
+    offset_ns: i64,
+    counters: &Counters,
+) {
+    let mut up = |item: Item| {
+        let mut item = item;
+        wire::shift_item(&mut item, -offset_ns);
+        push(batch, item, counters);
+    };
+    while let Ok(Some(s)) = ports.command.receive() {
+        pacer.arrived(s.payload().header.tick, hil_bus::rt::now_ns());
+        up(Item::Command(*s.payload()));
+    }
+    while let Ok(Some(s)) = ports.state.receive() {
+        up(Item::ControllerState(*s.payload()));
+    }
+    while let Ok(Some(s)) = ports.report.receive() {
+        up(Item::TimingReport(*s.payload()));
+    }
+    for (e, id) in events.drain(..) {
+        up(Item::Event(e, id));
     }
 }
 
