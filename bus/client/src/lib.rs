@@ -139,13 +139,6 @@ fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         .map_err(|e| bus_err(&format!("opening {name}"))(&e))
 }
 
-fn publisher<T: std::fmt::Debug + ZeroCopySend>(
-    p: Result<Pub<T>, iceoryx2::port::publisher::PublisherCreateError>,
-    what: &str,
-) -> Result<Pub<T>, (c_int, String)> {
-    p.map_err(|e| bus_err(what)(&e))
-}
-
 fn event(
     node: &Node<ipc::Service>,
     info: &ConnectInfo,
@@ -179,89 +172,114 @@ struct AbiOnly {
     abi_version: u32,
 }
 
+/// connect.json at `path` (its ABI version checked first) and the run spec
+/// it names.
+fn read_connect_json(path: &Path) -> Result<(ConnectInfo, Value), (c_int, String)> {
+    let cj = |m: String| (CLUTCH_HIL_E_CONNECT_JSON, m);
+    let text = std::fs::read_to_string(path).map_err(|e| cj(format!("{}: {e}", path.display())))?;
+    let abi = serde_json::from_str::<AbiOnly>(&text)
+        .map_err(|e| cj(format!("{}: {e}", path.display())))?
+        .abi_version;
+    if abi != ABI_VERSION {
+        return Err((
+            CLUTCH_HIL_E_ABI,
+            format!("the rig speaks bus ABI {abi}, this library {ABI_VERSION}"),
+        ));
+    }
+    let info = ConnectInfo::read(path).map_err(|e| cj(e.to_string()))?;
+    let spec: Value = std::fs::read_to_string(&info.spec)
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+        .map_err(|e| cj(format!("{}: {e}", info.spec.display())))?;
+    Ok((info, spec))
+}
+
+/// The ECU's iceoryx2 node `node_name`, in the rig's root path and prefix.
+fn open_node(info: &ConnectInfo, node_name: &str) -> Result<Node<ipc::Service>, (c_int, String)> {
+    let cj = |m: String| (CLUTCH_HIL_E_CONNECT_JSON, m);
+    set_log_level_from_env_or(LogLevel::Error);
+    let mut cfg = Config::default();
+    let (root, prefix) = (&info.iceoryx2_root_path, &info.iceoryx2_prefix);
+    cfg.global.set_root_path(
+        &iceoryx2::prelude::Path::new(root.as_bytes())
+            .map_err(|e| cj(format!("iceoryx2_root_path {root}: {e:?}")))?,
+    );
+    cfg.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| cj(format!("iceoryx2_prefix {prefix}: {e:?}")))?;
+    let name = NodeName::new(node_name).map_err(|e| bus_err("node name")(&e))?;
+    NodeBuilder::new()
+        .name(&name)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| bus_err("creating the node")(&e))
+}
+
+/// Lockstep's tick listener and done notifier.
+fn lockstep_events(
+    node: &Node<ipc::Service>,
+    info: &ConnectInfo,
+    path: &Path,
+) -> Result<(Listener<ipc::Service>, Notifier<ipc::Service>), (c_int, String)> {
+    let tick = event(node, info, "lockstep/controller_tick", path)?
+        .listener_builder()
+        .create()
+        .map_err(|e| bus_err("lockstep/controller_tick listener")(&e))?;
+    let done = event(node, info, "lockstep/controller_done", path)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| bus_err("lockstep/controller_done notifier")(&e))?;
+    Ok((tick, done))
+}
+
+/// A subscriber on topic `name`.
+fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    info: &ConnectInfo,
+    name: &str,
+    path: &Path,
+) -> Result<Sub<T>, (c_int, String)> {
+    topic::<T>(node, info, name, path)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| bus_err(&format!("{name} subscriber"))(&e))
+}
+
+/// A publisher on topic `name` that never blocks (`DiscardData`).
+fn discarding_publisher<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    info: &ConnectInfo,
+    name: &str,
+    path: &Path,
+) -> Result<Pub<T>, (c_int, String)> {
+    topic::<T>(node, info, name, path)?
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| bus_err(&format!("{name} publisher"))(&e))
+}
+
 impl Client {
     fn connect(path: &Path, node_name: &str) -> Result<Client, (c_int, String)> {
-        let cj = |m: String| (CLUTCH_HIL_E_CONNECT_JSON, m);
-        let text =
-            std::fs::read_to_string(path).map_err(|e| cj(format!("{}: {e}", path.display())))?;
-        let abi = serde_json::from_str::<AbiOnly>(&text)
-            .map_err(|e| cj(format!("{}: {e}", path.display())))?
-            .abi_version;
-        if abi != ABI_VERSION {
-            return Err((
-                CLUTCH_HIL_E_ABI,
-                format!("the rig speaks bus ABI {abi}, this library {ABI_VERSION}"),
-            ));
-        }
-        let info = ConnectInfo::read(path).map_err(|e| cj(e.to_string()))?;
-        let spec: Value = std::fs::read_to_string(&info.spec)
-            .map_err(|e| e.to_string())
-            .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
-            .map_err(|e| cj(format!("{}: {e}", info.spec.display())))?;
+        let (info, spec) = read_connect_json(path)?;
         let mode = info.mode.clone();
-
-        set_log_level_from_env_or(LogLevel::Error);
-        let mut cfg = Config::default();
-        let (root, prefix) = (&info.iceoryx2_root_path, &info.iceoryx2_prefix);
-        cfg.global.set_root_path(
-            &iceoryx2::prelude::Path::new(root.as_bytes())
-                .map_err(|e| cj(format!("iceoryx2_root_path {root}: {e:?}")))?,
-        );
-        cfg.global.prefix = FileName::new(prefix.as_bytes())
-            .map_err(|e| cj(format!("iceoryx2_prefix {prefix}: {e:?}")))?;
-        let name = NodeName::new(node_name).map_err(|e| bus_err("node name")(&e))?;
-        let node = NodeBuilder::new()
-            .name(&name)
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| bus_err("creating the node")(&e))?;
-
+        let node = open_node(&info, node_name)?;
         // Lockstep: the tick listener exists before the command publisher
         // (the rig starts the run once it sees the publisher; the plant then
         // waits for the ECU's listener).
         let (tick, done) = if mode == "lockstep" {
-            let tick = event(&node, &info, "lockstep/controller_tick", path)?
-                .listener_builder()
-                .create()
-                .map_err(|e| bus_err("lockstep/controller_tick listener")(&e))?;
-            let done = event(&node, &info, "lockstep/controller_done", path)?
-                .notifier_builder()
-                .create()
-                .map_err(|e| bus_err("lockstep/controller_done notifier")(&e))?;
+            let (tick, done) = lockstep_events(&node, &info, path)?;
             (Some(tick), Some(done))
         } else {
             (None, None)
         };
-        let sensors = topic::<Sensors>(&node, &info, "plant/sensors", path)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| bus_err("plant/sensors subscriber")(&e))?;
-        let control = topic::<RigControl>(&node, &info, "rig/control", path)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| bus_err("rig/control subscriber")(&e))?;
-        let state = publisher(
-            topic::<ControllerState>(&node, &info, "controller/state", path)?
-                .publisher_builder()
-                .backpressure_strategy(BackpressureStrategy::DiscardData)
-                .create(),
-            "controller/state publisher",
-        )?;
-        let report = publisher(
-            topic::<TimingReport>(&node, &info, "timing/report", path)?
-                .publisher_builder()
-                .backpressure_strategy(BackpressureStrategy::DiscardData)
-                .create(),
-            "timing/report publisher",
-        )?;
-        let command = publisher(
-            topic::<ClutchCommand>(&node, &info, "controller/command", path)?
-                .publisher_builder()
-                .backpressure_strategy(BackpressureStrategy::DiscardData)
-                .create(),
-            "controller/command publisher",
-        )?;
+        let sensors = subscriber::<Sensors>(&node, &info, "plant/sensors", path)?;
+        let control = subscriber::<RigControl>(&node, &info, "rig/control", path)?;
+        let state =
+            discarding_publisher::<ControllerState>(&node, &info, "controller/state", path)?;
+        let report = discarding_publisher::<TimingReport>(&node, &info, "timing/report", path)?;
+        let command =
+            discarding_publisher::<ClutchCommand>(&node, &info, "controller/command", path)?;
         Ok(Client {
             _node: node,
             sensors,
