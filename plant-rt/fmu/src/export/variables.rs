@@ -86,8 +86,18 @@ pub const CLAMP_FORCE_CMD: &str = "clamp_force_cmd";
 
 /// The variables of the FMU exported with `defaults` (their start values).
 pub fn variables(defaults: &DrivelineParams, variant: Variant) -> Vec<Variable> {
-    let mut v = Vec::new();
     let actuator = variant == Variant::WithActuator;
+    let mut v = input_variables(defaults, actuator);
+    v.extend(output_variables(actuator));
+    v.extend(initial_speed_variables());
+    v.extend(parameter_variables(defaults, actuator));
+    v
+}
+
+/// The inputs, started at the defaults (with the actuator inside, the
+/// clamp force is its command).
+fn input_variables(defaults: &DrivelineParams, actuator: bool) -> Vec<Variable> {
+    let mut v = Vec::new();
     for (i, p) in INPUTS.iter().enumerate() {
         let (name, description) = match p.what {
             crate::signals::Input::ClampForce if actuator => (
@@ -115,6 +125,13 @@ pub fn variables(defaults: &DrivelineParams, variant: Variant) -> Vec<Variable> 
             role: Role::Input(i),
         });
     }
+    v
+}
+
+/// The outputs: the plant's signals, its sensors, and with the actuator
+/// inside the clamp force it applies.
+fn output_variables(actuator: bool) -> Vec<Variable> {
+    let mut v = Vec::new();
     for (i, p) in OUTPUTS.iter().enumerate() {
         v.push(Variable {
             vr: OUTPUT_VR + i as u32,
@@ -151,26 +168,39 @@ pub fn variables(defaults: &DrivelineParams, variant: Variant) -> Vec<Variable> 
             role: Role::AppliedClampForce,
         });
     }
-    v.push(Variable {
-        vr: INITIAL_VR,
-        name: "initial_speed_given".into(),
-        ty: Type::Boolean,
-        causality: Causality::Parameter,
-        unit: None,
-        description: "true: start at initial_vehicle_speed; false: at the cruise speed of the initial engine torque demand (both in the initial equilibrium)".into(),
-        start: Some("false".into()),
-        role: Role::InitialSpeedGiven,
-    });
-    v.push(Variable {
-        vr: INITIAL_VR + 1,
-        name: "initial_vehicle_speed".into(),
-        ty: Type::Real,
-        causality: Causality::Parameter,
-        unit: Some("m/s"),
-        description: "initial vehicle speed (used when initial_speed_given)".into(),
-        start: Some("10".into()),
-        role: Role::InitialSpeed,
-    });
+    v
+}
+
+/// Where the initial equilibrium starts: a given speed, or the cruise speed.
+fn initial_speed_variables() -> [Variable; 2] {
+    [
+        Variable {
+            vr: INITIAL_VR,
+            name: "initial_speed_given".into(),
+            ty: Type::Boolean,
+            causality: Causality::Parameter,
+            unit: None,
+            description: "true: start at initial_vehicle_speed; false: at the cruise speed of the initial engine torque demand (both in the initial equilibrium)".into(),
+            start: Some("false".into()),
+            role: Role::InitialSpeedGiven,
+        },
+        Variable {
+            vr: INITIAL_VR + 1,
+            name: "initial_vehicle_speed".into(),
+            ty: Type::Real,
+            causality: Causality::Parameter,
+            unit: Some("m/s"),
+            description: "initial vehicle speed (used when initial_speed_given)".into(),
+            start: Some("10".into()),
+            role: Role::InitialSpeed,
+        },
+    ]
+}
+
+/// One parameter per leaf of the driveline's parameters, and with the
+/// actuator inside of its parameters, started at the defaults.
+fn parameter_variables(defaults: &DrivelineParams, actuator: bool) -> Vec<Variable> {
+    let mut v = Vec::new();
     for (i, p) in params::flatten(defaults).into_iter().enumerate() {
         v.push(param_variable(PARAM_VR, Role::Param(i), i, p));
     }
