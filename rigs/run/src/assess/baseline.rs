@@ -65,11 +65,7 @@ impl Baseline {
         v: &toml::Value,
         require: bool,
     ) -> Result<Baseline, SpecError> {
-        let err = |key: &str, reason: String| SpecError {
-            file: file.to_string(),
-            key: format!("expect.baseline{key}"),
-            reason,
-        };
+        let err = |key: &str, reason: String| baseline_err(file, key, reason);
         let t = v.as_table().ok_or_else(|| {
             err(
                 "",
@@ -85,62 +81,11 @@ impl Baseline {
                 ));
             }
         }
-        let shown = t
-            .get("path")
-            .and_then(|p| p.as_str())
-            .ok_or_else(|| err(".path", "missing: the baseline recording (.rrd)".into()))?
-            .to_string();
-        let path = dir.join(&shown);
-        if require && !path.is_file() {
-            return Err(err(
-                ".path",
-                format!(
-                    "{}: no such file (rig test --update-golden writes it)",
-                    path.display()
-                ),
-            ));
-        }
-        let duration = |t: &toml::Table, k: &str, prefix: &str| -> Result<Option<f64>, SpecError> {
-            match t.get(k) {
-                None => Ok(None),
-                Some(toml::Value::String(s)) => {
-                    let d = units::seconds(s).map_err(|e| err(&format!("{prefix}.{k}"), e))?;
-                    if d < 0.0 {
-                        return Err(err(
-                            &format!("{prefix}.{k}"),
-                            format!("\"{s}\": must be >= 0"),
-                        ));
-                    }
-                    Ok(Some(d))
-                }
-                Some(other) => Err(err(
-                    &format!("{prefix}.{k}"),
-                    format!("expected a duration such as \"2 ms\", got {other}"),
-                )),
-            }
-        };
-        let rel = |t: &toml::Table, prefix: &str| -> Result<Option<f64>, SpecError> {
-            match t.get("rel") {
-                None => Ok(None),
-                Some(x) => {
-                    let r = x
-                        .as_float()
-                        .or_else(|| x.as_integer().map(|i| i as f64))
-                        .filter(|r| r.is_finite() && *r >= 0.0)
-                        .ok_or_else(|| {
-                            err(
-                                &format!("{prefix}.rel"),
-                                format!("expected a fraction >= 0 (0.05 = 5 %), got {x}"),
-                            )
-                        })?;
-                    Ok(Some(r))
-                }
-            }
-        };
+        let (shown, path) = recording_path(file, dir, t, require)?;
         let defaults = Defaults {
-            rel: rel(t, "")?.unwrap_or(0.0),
-            lead_s: duration(t, "lead", "")?.unwrap_or(0.0),
-            lag_s: duration(t, "lag", "")?.unwrap_or(0.0),
+            rel: rel(file, t, "")?.unwrap_or(0.0),
+            lead_s: duration(file, t, "lead", "")?.unwrap_or(0.0),
+            lag_s: duration(file, t, "lag", "")?.unwrap_or(0.0),
         };
         let list = t
             .get("signals")
@@ -155,57 +100,7 @@ impl Baseline {
             })?;
         let mut signals = Vec::new();
         for (name, spec) in list {
-            let prefix = format!(".signals.{name}");
-            let signal = lookup(name).map_err(|e| err(&prefix, e))?;
-            let st = spec.as_table().ok_or_else(|| {
-                err(
-                    &prefix,
-                    format!("expected {{ abs = \"… {}\", rel, lead, lag }}", signal.unit),
-                )
-            })?;
-            if let Some(k) = st
-                .keys()
-                .find(|k| !matches!(k.as_str(), "abs" | "rel" | "lead" | "lag"))
-            {
-                return Err(err(
-                    &format!("{prefix}.{k}"),
-                    "unknown key (known: abs, rel, lead, lag)".into(),
-                ));
-            }
-            let abs = match st.get("abs") {
-                None => 0.0,
-                Some(toml::Value::String(s)) => {
-                    units::value_in(s, signal.unit).map_err(|e| err(&format!("{prefix}.abs"), e))?
-                }
-                Some(other) if !units::has_dimension(signal.unit) => other
-                    .as_float()
-                    .or_else(|| other.as_integer().map(|i| i as f64))
-                    .ok_or_else(|| {
-                        err(
-                            &format!("{prefix}.abs"),
-                            format!("expected a number, got {other}"),
-                        )
-                    })?,
-                Some(other) => {
-                    return Err(err(
-                        &format!("{prefix}.abs"),
-                        format!(
-                        "{other} has no unit; {signal} is in {}: write e.g. abs = \"{other} {}\"",
-                        signal.unit, signal.unit
-                    ),
-                    ))
-                }
-            };
-            if !(abs.is_finite() && abs >= 0.0) {
-                return Err(err(&format!("{prefix}.abs"), "must be >= 0".into()));
-            }
-            signals.push(Tolerance {
-                signal,
-                abs,
-                rel: rel(st, &prefix)?.unwrap_or(defaults.rel),
-                lead_s: duration(st, "lead", &prefix)?.unwrap_or(defaults.lead_s),
-                lag_s: duration(st, "lag", &prefix)?.unwrap_or(defaults.lag_s),
-            });
+            signals.push(signal_tolerance(file, name, spec, defaults)?);
         }
         Ok(Baseline {
             shown,
@@ -213,6 +108,159 @@ impl Baseline {
             signals,
         })
     }
+}
+
+/// A problem with `expect.baseline<key>` of `file`.
+fn baseline_err(file: &str, key: &str, reason: String) -> SpecError {
+    SpecError {
+        file: file.to_string(),
+        key: format!("expect.baseline{key}"),
+        reason,
+    }
+}
+
+/// `path`: as written, and joined to the scenario's folder `dir`; with
+/// `require`, the recording must exist.
+fn recording_path(
+    file: &str,
+    dir: &Path,
+    t: &toml::Table,
+    require: bool,
+) -> Result<(String, PathBuf), SpecError> {
+    let err = |key: &str, reason: String| baseline_err(file, key, reason);
+    let shown = t
+        .get("path")
+        .and_then(|p| p.as_str())
+        .ok_or_else(|| err(".path", "missing: the baseline recording (.rrd)".into()))?
+        .to_string();
+    let path = dir.join(&shown);
+    if require && !path.is_file() {
+        return Err(err(
+            ".path",
+            format!(
+                "{}: no such file (rig test --update-golden writes it)",
+                path.display()
+            ),
+        ));
+    }
+    Ok((shown, path))
+}
+
+/// The time tolerance `k` (`lead`, `lag`) of table `t` at `prefix`, if given.
+fn duration(file: &str, t: &toml::Table, k: &str, prefix: &str) -> Result<Option<f64>, SpecError> {
+    let err = |key: &str, reason: String| baseline_err(file, key, reason);
+    match t.get(k) {
+        None => Ok(None),
+        Some(toml::Value::String(s)) => {
+            let d = units::seconds(s).map_err(|e| err(&format!("{prefix}.{k}"), e))?;
+            if d < 0.0 {
+                return Err(err(
+                    &format!("{prefix}.{k}"),
+                    format!("\"{s}\": must be >= 0"),
+                ));
+            }
+            Ok(Some(d))
+        }
+        Some(other) => Err(err(
+            &format!("{prefix}.{k}"),
+            format!("expected a duration such as \"2 ms\", got {other}"),
+        )),
+    }
+}
+
+/// The relative tolerance of table `t` at `prefix`, if given.
+fn rel(file: &str, t: &toml::Table, prefix: &str) -> Result<Option<f64>, SpecError> {
+    let err = |key: &str, reason: String| baseline_err(file, key, reason);
+    match t.get("rel") {
+        None => Ok(None),
+        Some(x) => {
+            let r = x
+                .as_float()
+                .or_else(|| x.as_integer().map(|i| i as f64))
+                .filter(|r| r.is_finite() && *r >= 0.0)
+                .ok_or_else(|| {
+                    err(
+                        &format!("{prefix}.rel"),
+                        format!("expected a fraction >= 0 (0.05 = 5 %), got {x}"),
+                    )
+                })?;
+            Ok(Some(r))
+        }
+    }
+}
+
+/// `signals.<name> = { abs, rel, lead, lag }`: the signal and its
+/// tolerances, the table's `defaults` where not given.
+fn signal_tolerance(
+    file: &str,
+    name: &str,
+    spec: &toml::Value,
+    defaults: Defaults,
+) -> Result<Tolerance, SpecError> {
+    let err = |key: &str, reason: String| baseline_err(file, key, reason);
+    let prefix = format!(".signals.{name}");
+    let signal = lookup(name).map_err(|e| err(&prefix, e))?;
+    let st = spec.as_table().ok_or_else(|| {
+        err(
+            &prefix,
+            format!("expected {{ abs = \"… {}\", rel, lead, lag }}", signal.unit),
+        )
+    })?;
+    if let Some(k) = st
+        .keys()
+        .find(|k| !matches!(k.as_str(), "abs" | "rel" | "lead" | "lag"))
+    {
+        return Err(err(
+            &format!("{prefix}.{k}"),
+            "unknown key (known: abs, rel, lead, lag)".into(),
+        ));
+    }
+    Ok(Tolerance {
+        signal,
+        abs: abs_tolerance(file, st, &prefix, signal)?,
+        rel: rel(file, st, &prefix)?.unwrap_or(defaults.rel),
+        lead_s: duration(file, st, "lead", &prefix)?.unwrap_or(defaults.lead_s),
+        lag_s: duration(file, st, "lag", &prefix)?.unwrap_or(defaults.lag_s),
+    })
+}
+
+/// The absolute tolerance of `signal` (0 if not given) in its unit: a
+/// quantity with a unit, or a bare number for a dimensionless signal.
+fn abs_tolerance(
+    file: &str,
+    st: &toml::Table,
+    prefix: &str,
+    signal: SignalRef,
+) -> Result<f64, SpecError> {
+    let err = |key: &str, reason: String| baseline_err(file, key, reason);
+    let abs = match st.get("abs") {
+        None => 0.0,
+        Some(toml::Value::String(s)) => {
+            units::value_in(s, signal.unit).map_err(|e| err(&format!("{prefix}.abs"), e))?
+        }
+        Some(other) if !units::has_dimension(signal.unit) => other
+            .as_float()
+            .or_else(|| other.as_integer().map(|i| i as f64))
+            .ok_or_else(|| {
+                err(
+                    &format!("{prefix}.abs"),
+                    format!("expected a number, got {other}"),
+                )
+            })?,
+        Some(other) => {
+            return Err(err(
+                &format!("{prefix}.abs"),
+                format!(
+                    "{other} has no unit; {signal} is in {}: write e.g. abs = \"{other} {}\"",
+                    signal.unit, signal.unit
+                ),
+            ))
+        }
+    };
+    if !(abs.is_finite() && abs >= 0.0) {
+        return Err(err(&format!("{prefix}.abs"), "must be >= 0".into()));
+    }
+    Ok(abs)
 }
 
 /// One signal of a run against its baseline.
@@ -258,17 +306,42 @@ pub struct Band {
     pub upper: Vec<f64>,
 }
 
+/// Slack of the time comparisons [s].
+const EPS_S: f64 = 1e-12;
+
 /// Compares `run` with `baseline` under `tol` (both in the signal's unit).
 pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComparison {
     let b = baseline;
-    let width = |v: f64| tol.abs.max(tol.rel * v.abs());
-    let hi: Vec<f64> = b.v.iter().map(|&v| v + width(v)).collect();
-    let lo: Vec<f64> = b.v.iter().map(|&v| v - width(v)).collect();
-    let n = b.t_s.len();
-    let eps = 1e-12;
-    let (mut max_q, mut min_q) = (VecDeque::<usize>::new(), VecDeque::<usize>::new());
-    let mut end = 0; // exclusive: baseline samples with τ <= t + lead
-    let mut out = SignalComparison {
+    let mut out = nothing_compared_yet(run, b, tol);
+    let (first_b, last_b) = match (b.t_s.first(), b.t_s.last()) {
+        (Some(&f), Some(&l)) => (f, l),
+        _ => {
+            out.not_compared = run.t_s.len();
+            out.band.lower = vec![f64::NAN; run.t_s.len()];
+            out.band.upper = vec![f64::NAN; run.t_s.len()];
+            return out;
+        }
+    };
+    let mut window = BandWindow::new(b, tol);
+    for (&t, &x) in run.t_s.iter().zip(&run.v) {
+        let (from, to) = (t - tol.lag_s, t + tol.lead_s);
+        if to < first_b - EPS_S || from > last_b + b.interval_s() + EPS_S {
+            out.not_compared_at_sample();
+            continue;
+        }
+        match window.bounds(from, to) {
+            Some((upper, lower)) => out.compared_at_sample(t, x, upper, lower, b),
+            None => out.not_compared_at_sample(),
+        }
+    }
+    out.pass = out.violations == 0 && out.compared > 0;
+    out
+}
+
+/// The comparison of `run` against `b` before any sample: the tolerances,
+/// the scale, room for the band.
+fn nothing_compared_yet(run: &Samples, b: &Samples, tol: &Tolerance) -> SignalComparison {
+    SignalComparison {
         signal: tol.signal.to_string(),
         unit: tol.signal.unit.to_string(),
         abs: tol.abs,
@@ -279,20 +352,7 @@ pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComp
         not_compared: 0,
         violations: 0,
         margin: None,
-        scale: {
-            let peak =
-                b.v.iter()
-                    .filter(|v| v.is_finite())
-                    .fold(0.0, |a: f64, v| a.max(v.abs()));
-            let tol = tol.abs.max(tol.rel * peak);
-            if tol > 0.0 {
-                tol
-            } else if peak > 0.0 {
-                peak
-            } else {
-                1.0
-            }
-        },
+        scale: tolerance_scale(b, tol),
         worst_s: None,
         first_violation_s: None,
         first_violation: None,
@@ -302,76 +362,119 @@ pub fn compare(run: &Samples, baseline: &Samples, tol: &Tolerance) -> SignalComp
             lower: Vec::with_capacity(run.t_s.len()),
             upper: Vec::with_capacity(run.t_s.len()),
         },
-    };
-    let (first_b, last_b) = match (b.t_s.first(), b.t_s.last()) {
-        (Some(&f), Some(&l)) => (f, l),
-        _ => {
-            out.not_compared = run.t_s.len();
-            out.band.lower = vec![f64::NAN; run.t_s.len()];
-            out.band.upper = vec![f64::NAN; run.t_s.len()];
-            return out;
+    }
+}
+
+/// [`SignalComparison::scale`]: max(abs, rel · peak |baseline|), else the
+/// peak |baseline|, else 1.
+fn tolerance_scale(b: &Samples, tol: &Tolerance) -> f64 {
+    let peak =
+        b.v.iter()
+            .filter(|v| v.is_finite())
+            .fold(0.0, |a: f64, v| a.max(v.abs()));
+    let tol = tol.abs.max(tol.rel * peak);
+    if tol > 0.0 {
+        tol
+    } else if peak > 0.0 {
+        peak
+    } else {
+        1.0
+    }
+}
+
+/// The band's bounds over the baseline samples in force in a window that
+/// only moves forward: sliding maximum and minimum (monotonic queues of
+/// indices, each sample entering and leaving once).
+struct BandWindow<'a> {
+    t_s: &'a [f64],
+    /// Baseline plus / minus its value tolerance, per sample.
+    hi: Vec<f64>,
+    lo: Vec<f64>,
+    max_q: VecDeque<usize>,
+    min_q: VecDeque<usize>,
+    /// Exclusive: baseline samples with τ <= t + lead.
+    end: usize,
+}
+
+impl<'a> BandWindow<'a> {
+    fn new(b: &'a Samples, tol: &Tolerance) -> Self {
+        let width = |v: f64| tol.abs.max(tol.rel * v.abs());
+        BandWindow {
+            t_s: &b.t_s,
+            hi: b.v.iter().map(|&v| v + width(v)).collect(),
+            lo: b.v.iter().map(|&v| v - width(v)).collect(),
+            max_q: VecDeque::new(),
+            min_q: VecDeque::new(),
+            end: 0,
         }
-    };
-    for (&t, &x) in run.t_s.iter().zip(&run.v) {
-        let (from, to) = (t - tol.lag_s, t + tol.lead_s);
-        if to < first_b - eps || from > last_b + b.interval_s() + eps {
-            out.not_compared += 1;
-            out.band.lower.push(f64::NAN);
-            out.band.upper.push(f64::NAN);
-            continue;
-        }
-        while end < n && b.t_s[end] <= to + eps {
-            while max_q.back().is_some_and(|&k| hi[k] <= hi[end]) {
-                max_q.pop_back();
+    }
+
+    /// (upper, lower) over the samples in force in [from, to]; `None` if
+    /// there is none.
+    fn bounds(&mut self, from: f64, to: f64) -> Option<(f64, f64)> {
+        let (hi, lo) = (&self.hi, &self.lo);
+        while self.end < self.t_s.len() && self.t_s[self.end] <= to + EPS_S {
+            let end = self.end;
+            while self.max_q.back().is_some_and(|&k| hi[k] <= hi[end]) {
+                self.max_q.pop_back();
             }
-            max_q.push_back(end);
-            while min_q.back().is_some_and(|&k| lo[k] >= lo[end]) {
-                min_q.pop_back();
+            self.max_q.push_back(end);
+            while self.min_q.back().is_some_and(|&k| lo[k] >= lo[end]) {
+                self.min_q.pop_back();
             }
-            min_q.push_back(end);
-            end += 1;
+            self.min_q.push_back(end);
+            self.end += 1;
         }
         // The first sample in force in the interval: the newest at or before `from`.
-        let start = b
+        let start = self
             .t_s
-            .partition_point(|&x| x <= from + eps)
+            .partition_point(|&x| x <= from + EPS_S)
             .saturating_sub(1);
-        while max_q.front().is_some_and(|&k| k < start) {
-            max_q.pop_front();
+        while self.max_q.front().is_some_and(|&k| k < start) {
+            self.max_q.pop_front();
         }
-        while min_q.front().is_some_and(|&k| k < start) {
-            min_q.pop_front();
+        while self.min_q.front().is_some_and(|&k| k < start) {
+            self.min_q.pop_front();
         }
-        let (Some(&kh), Some(&kl)) = (max_q.front(), min_q.front()) else {
-            out.not_compared += 1;
-            out.band.lower.push(f64::NAN);
-            out.band.upper.push(f64::NAN);
-            continue;
+        let (Some(&kh), Some(&kl)) = (self.max_q.front(), self.min_q.front()) else {
+            return None;
         };
-        let (upper, lower) = (hi[kh], lo[kl]);
-        out.band.lower.push(lower);
-        out.band.upper.push(upper);
-        out.compared += 1;
+        Some((hi[kh], lo[kl]))
+    }
+}
+
+impl SignalComparison {
+    /// A run sample with no baseline to compare it with.
+    fn not_compared_at_sample(&mut self) {
+        self.not_compared += 1;
+        self.band.lower.push(f64::NAN);
+        self.band.upper.push(f64::NAN);
+    }
+
+    /// Run sample `x` at `t` against the band [lower, upper]: its margin,
+    /// the worst one so far, the first violation (with baseline `b`'s value).
+    fn compared_at_sample(&mut self, t: f64, x: f64, upper: f64, lower: f64, b: &Samples) {
+        self.band.lower.push(lower);
+        self.band.upper.push(upper);
+        self.compared += 1;
         let margin = if x.is_nan() {
             f64::NEG_INFINITY
         } else {
             (upper - x).min(x - lower)
         };
-        if out.margin.is_none_or(|m| margin < m) {
-            out.margin = Some(margin);
-            out.worst_s = Some(t);
+        if self.margin.is_none_or(|m| margin < m) {
+            self.margin = Some(margin);
+            self.worst_s = Some(t);
         }
         if margin < 0.0 {
-            out.violations += 1;
-            if out.first_violation_s.is_none() {
-                out.first_violation_s = Some(t);
+            self.violations += 1;
+            if self.first_violation_s.is_none() {
+                self.first_violation_s = Some(t);
                 let bi = b.at(t).unwrap_or(0);
-                out.first_violation = Some([x, b.v[bi]]);
+                self.first_violation = Some([x, b.v[bi]]);
             }
         }
     }
-    out.pass = out.violations == 0 && out.compared > 0;
-    out
 }
 
 impl SignalComparison {
