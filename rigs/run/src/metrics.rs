@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;
 
+mod acceleration;
 mod from_trace;
 mod judged;
 pub use from_trace::{of_recording, shuffle_model_hz, ECU_STATE_METRICS};
@@ -281,180 +282,12 @@ pub fn filtfilt_lowpass(x: &[f64], dt: f64, corner_hz: f64) -> Vec<f64> {
     b
 }
 
-fn mean(x: &[f64]) -> f64 {
-    x.iter().sum::<f64>() / x.len().max(1) as f64
-}
-
 /// Compute all metrics.
 pub fn compute(s: &Signals) -> Metrics {
-    let mut m = acceleration_metrics(s);
+    let mut m = acceleration::acceleration_metrics(s);
     clutch_and_ecu(s, &mut m);
     judged::judged(s, &mut m);
     m
-}
-
-fn acceleration_metrics(s: &Signals) -> Metrics {
-    let n = s.vehicle_accel_mps2.len();
-    let dt = s.dt_s;
-    let mut m = Metrics::default();
-    if n == 0 {
-        return m;
-    }
-    let first = |v: &Vec<f64>| v.first().copied().unwrap_or(0.0);
-    let last = |v: &Vec<f64>| v.last().copied().unwrap_or(0.0);
-    m.clutch_work_j = last(&s.clutch_work_j) - first(&s.clutch_work_j);
-    m.clutch_slip_rad = last(&s.clutch_slip_angle_rad) - first(&s.clutch_slip_angle_rad);
-    m.max_slip_speed_rad_s = s
-        .clutch_slip_speed_rad_s
-        .iter()
-        .fold(0.0, |a, v| a.max(v.abs()));
-
-    // The event: the first change of the torque demand.
-    let d0 = s.engine_torque_demand_nm.first().copied().unwrap_or(0.0);
-    let Some(event) = s
-        .engine_torque_demand_nm
-        .iter()
-        .position(|d| (d - d0).abs() > 0.5)
-    else {
-        return m;
-    };
-    let event = event.saturating_sub(1);
-    let a = filtfilt_lowpass(&s.vehicle_accel_mps2, dt, ACCEL_FILTER_HZ);
-    let win = ((0.5 / dt) as usize).max(1);
-    // The baseline ends 50 ms before the event: the zero-phase filter rings
-    // a little ahead of a step.
-    let guard = (0.05 / dt) as usize;
-    let before_end = event.saturating_sub(guard).max(1);
-    let before = mean(&a[before_end.saturating_sub(win)..before_end]);
-    let after_start = n.saturating_sub(win).max(event + 1);
-    if after_start >= n {
-        return m;
-    }
-    let fin = mean(&a[after_start..]);
-    let step = fin - before;
-    let t_event = event as f64 * dt;
-    m.event_time_s = Some(t_event);
-    m.accel_before_mps2 = Some(before);
-    m.accel_final_mps2 = Some(fin);
-    if step.abs() < 1e-3 {
-        return m;
-    }
-    let sign = step.signum();
-    // Everything below works on the normalised response: 0 before, 1 final.
-    let y: Vec<f64> = a.iter().map(|v| (v - before) / step).collect();
-    let cross = |level: f64| (event..n).find(|&i| y[i] >= level).map(|i| i as f64 * dt);
-    let t10 = cross(0.1);
-    let t90 = cross(0.9);
-    m.response_delay_s = t10.map(|t| t - t_event);
-    m.time_to_90pct_s = t90.map(|t| t - t_event);
-    m.rise_time_s = match (t10, t90) {
-        (Some(a), Some(b)) => Some(b - a),
-        _ => None,
-    };
-    // Jerk from the filtered acceleration.
-    let from = event.saturating_sub((0.1 / dt) as usize);
-    m.jerk_max_mps3 = Some(
-        (from + 1..n)
-            .map(|i| ((a[i] - a[i - 1]) / dt).abs())
-            .fold(0.0, f64::max),
-    );
-    // Local extrema of the response after it reached half the step.
-    let start = (event..n).find(|&i| y[i] >= 0.5).unwrap_or(n);
-    let prominence = 0.02;
-    let mut extrema: Vec<(usize, f64)> = Vec::new(); // (index, y); alternating max/min
-    let mut looking_for_max = true;
-    let mut cand = start;
-    for i in start..n {
-        if looking_for_max {
-            if y[i] > y[cand] {
-                cand = i;
-            }
-            if y[cand] - y[i] > prominence {
-                extrema.push((cand, y[cand]));
-                looking_for_max = false;
-                cand = i;
-            }
-        } else {
-            if y[i] < y[cand] {
-                cand = i;
-            }
-            if y[i] - y[cand] > prominence {
-                extrema.push((cand, y[cand]));
-                looking_for_max = true;
-                cand = i;
-            }
-        }
-    }
-    let peak = a[start..]
-        .iter()
-        .map(|v| (v - before) * sign)
-        .fold(f64::MIN, f64::max);
-    if let Some(&(_, y_peak)) = extrema.first() {
-        m.accel_overshoot_pct = Some(100.0 * (y_peak - 1.0).max(0.0));
-        m.accel_p2p_first_mps2 = extrema
-            .get(1)
-            .map(|&(_, y_min)| (y_peak - y_min) * step.abs())
-            .or(Some(0.0));
-    } else {
-        m.accel_overshoot_pct = Some(100.0 * (peak / step.abs() - 1.0).max(0.0));
-        m.accel_p2p_first_mps2 = Some(0.0);
-    }
-    // Shuffle frequency and damping: only from a consistent oscillation —
-    // a peak above and a trough below the final value, then a second peak,
-    // within 2 s of the event, with half periods that agree within 25 % and
-    // a frequency in the 1–10 Hz shuffle band. Anything else (a controlled
-    // response with a wiggle, a limit cycle) is not a shuffle mode.
-    (m.shuffle_freq_hz, m.shuffle_damping) = shuffle_mode(&extrema, dt, event);
-    // Settling: last sample outside the band.
-    let band = (0.05_f64).max(0.05 / step.abs());
-    m.settling_time_s = (event..n)
-        .rev()
-        .find(|&i| (y[i] - 1.0).abs() > band)
-        .map(|i| (i + 1) as f64 * dt - t_event);
-    // Residual oscillation after settling (or over the last second).
-    let from = m
-        .settling_time_s
-        .map_or(n.saturating_sub((1.0 / dt) as usize), |ts| {
-            ((t_event + ts) / dt) as usize
-        })
-        .min(n - 1);
-    let (lo, hi) = a[from..]
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-    m.residual_p2p_mps2 = Some(hi - lo);
-    // Engine flare: slip in the direction of the step, after the event.
-    m.engine_flare_rad_s = Some(
-        s.clutch_slip_speed_rad_s
-            .get(event..)
-            .unwrap_or(&[])
-            .iter()
-            .fold(0.0, |f: f64, &w| f.max(w * sign)),
-    );
-    m
-}
-
-fn shuffle_mode(extrema: &[(usize, f64)], dt: f64, event: usize) -> (Option<f64>, Option<f64>) {
-    if extrema.len() < 3 {
-        return (None, None);
-    }
-    let (p1, t1, p2) = (extrema[0], extrema[1], extrema[2]);
-    let window = (2.0 / dt) as usize;
-    let oscillates = p1.1 > 1.0 && t1.1 < 1.0 && p2.1 > 1.0 && p2.0 <= event + window;
-    let half1 = (t1.0 - p1.0) as f64 * dt;
-    let half2 = (p2.0 - t1.0) as f64 * dt;
-    if !oscillates || (half1 - half2).abs() > 0.25 * half1.max(half2) {
-        return (None, None);
-    }
-    let freq = 1.0 / (half1 + half2);
-    if !(1.0..=10.0).contains(&freq) {
-        return (None, None);
-    }
-    let (x1, x2) = (p1.1 - 1.0, p2.1 - 1.0);
-    let damping = (x2 < x1).then(|| {
-        let delta = (x1 / x2).ln();
-        delta / (4.0 * std::f64::consts::PI.powi(2) + delta * delta).sqrt()
-    });
-    (Some(freq), damping)
 }
 
 /// The metrics of the clutch and the ECU that need more than the
