@@ -59,23 +59,6 @@ impl Expectations {
         table: &toml::Table,
         require_golden: bool,
     ) -> Result<Expectations, SpecError> {
-        let err = |key: &str, reason: String| SpecError {
-            file: file.to_string(),
-            key: format!("expect.{key}"),
-            reason,
-        };
-        let strings = |key: &str, v: &toml::Value| -> Result<Vec<String>, SpecError> {
-            let arr = v
-                .as_array()
-                .ok_or_else(|| err(key, format!("expected an array of strings, got {v}")))?;
-            arr.iter()
-                .map(|s| {
-                    s.as_str().map(String::from).ok_or_else(|| {
-                        err(key, format!("expected an array of strings, got {s} in it"))
-                    })
-                })
-                .collect()
-        };
         let mut e = Expectations {
             outcome: Outcome::Completed,
             faults: vec![],
@@ -87,7 +70,8 @@ impl Expectations {
             baseline: None,
         };
         if table.contains_key("warnings") && table.contains_key("allow_warnings") {
-            return Err(err(
+            return Err(expect_err(
+                file,
                 "allow_warnings",
                 "give either warnings (exactly these) or allow_warnings (at most these), not both"
                     .into(),
@@ -95,61 +79,10 @@ impl Expectations {
         }
         for (key, v) in table {
             match key.as_str() {
-                "outcome" => {
-                    let o = v
-                        .as_str()
-                        .ok_or_else(|| err(key, format!("expected a string, got {v}")))?;
-                    e.outcome = Outcome::parse(o).ok_or_else(|| {
-                        err(
-                            key,
-                            format!(
-                                "expected one of {}, got \"{o}\"",
-                                Outcome::ALL.map(Outcome::name).join(", ")
-                            ),
-                        )
-                    })?;
-                }
-                "faults" | "allow_faults" => {
-                    let kinds = strings(key, v)?
-                        .iter()
-                        .map(|k| {
-                            FaultKind::parse(k).ok_or_else(|| {
-                                err(
-                                    key,
-                                    format!(
-                                        "unknown fault kind \"{k}\" (known: {})",
-                                        FaultKind::ALL.map(FaultKind::name).join(", ")
-                                    ),
-                                )
-                            })
-                        })
-                        .collect::<Result<Vec<_>, _>>()?;
-                    if key == "faults" {
-                        e.faults = kinds;
-                    } else {
-                        e.allow_faults = kinds;
-                    }
-                }
-                "warnings" | "allow_warnings" => {
-                    let kinds = strings(key, v)?;
-                    if let Some(k) = kinds
-                        .iter()
-                        .find(|k| !crate::metrics::warning::ALL.contains(&k.as_str()))
-                    {
-                        return Err(err(
-                            key,
-                            format!(
-                                "unknown warning kind \"{k}\" (known: {})",
-                                crate::metrics::warning::ALL.join(", ")
-                            ),
-                        ));
-                    }
-                    e.warnings = if key == "warnings" {
-                        WarningRule::Exactly(kinds)
-                    } else {
-                        WarningRule::Allow(kinds)
-                    };
-                }
+                "outcome" => e.outcome = parse_outcome(file, key, v)?,
+                "faults" => e.faults = parse_fault_kinds(file, key, v)?,
+                "allow_faults" => e.allow_faults = parse_fault_kinds(file, key, v)?,
+                "warnings" | "allow_warnings" => e.warnings = parse_warning_rule(file, key, v)?,
                 "golden" => e.golden = Some(parse_golden(file, dir, v, require_golden)?),
                 "signal" => e.signals = crate::assess::parse_list(file, v)?,
                 "baseline" => e.baseline = Some(Baseline::parse(file, dir, v, require_golden)?),
@@ -158,6 +91,89 @@ impl Expectations {
         }
         Ok(e)
     }
+}
+
+/// A problem with `expect.<key>` of `file`.
+fn expect_err(file: &str, key: &str, reason: String) -> SpecError {
+    SpecError {
+        file: file.to_string(),
+        key: format!("expect.{key}"),
+        reason,
+    }
+}
+
+/// `expect.<key>` as an array of strings.
+fn strings(file: &str, key: &str, v: &toml::Value) -> Result<Vec<String>, SpecError> {
+    let err = |key: &str, reason: String| expect_err(file, key, reason);
+    let arr = v
+        .as_array()
+        .ok_or_else(|| err(key, format!("expected an array of strings, got {v}")))?;
+    arr.iter()
+        .map(|s| {
+            s.as_str()
+                .map(String::from)
+                .ok_or_else(|| err(key, format!("expected an array of strings, got {s} in it")))
+        })
+        .collect()
+}
+
+/// `outcome = "<outcome>"`.
+fn parse_outcome(file: &str, key: &str, v: &toml::Value) -> Result<Outcome, SpecError> {
+    let err = |key: &str, reason: String| expect_err(file, key, reason);
+    let o = v
+        .as_str()
+        .ok_or_else(|| err(key, format!("expected a string, got {v}")))?;
+    Outcome::parse(o).ok_or_else(|| {
+        err(
+            key,
+            format!(
+                "expected one of {}, got \"{o}\"",
+                Outcome::ALL.map(Outcome::name).join(", ")
+            ),
+        )
+    })
+}
+
+/// `faults` / `allow_faults = ["<kind>", ...]`.
+fn parse_fault_kinds(file: &str, key: &str, v: &toml::Value) -> Result<Vec<FaultKind>, SpecError> {
+    let err = |key: &str, reason: String| expect_err(file, key, reason);
+    strings(file, key, v)?
+        .iter()
+        .map(|k| {
+            FaultKind::parse(k).ok_or_else(|| {
+                err(
+                    key,
+                    format!(
+                        "unknown fault kind \"{k}\" (known: {})",
+                        FaultKind::ALL.map(FaultKind::name).join(", ")
+                    ),
+                )
+            })
+        })
+        .collect()
+}
+
+/// `warnings` (exactly these kinds) / `allow_warnings` (at most these).
+fn parse_warning_rule(file: &str, key: &str, v: &toml::Value) -> Result<WarningRule, SpecError> {
+    let kinds = strings(file, key, v)?;
+    if let Some(k) = kinds
+        .iter()
+        .find(|k| !crate::metrics::warning::ALL.contains(&k.as_str()))
+    {
+        return Err(expect_err(
+            file,
+            key,
+            format!(
+                "unknown warning kind \"{k}\" (known: {})",
+                crate::metrics::warning::ALL.join(", ")
+            ),
+        ));
+    }
+    Ok(if key == "warnings" {
+        WarningRule::Exactly(kinds)
+    } else {
+        WarningRule::Allow(kinds)
+    })
 }
 
 fn parse_golden(
