@@ -10,7 +10,8 @@ use hdrhistogram::Histogram;
 use hil_bus::rt::{self, now_ns, RtKnobs, RtObtained};
 use hil_bus::services::bench::{Ping, Pong, PING_EVENT, PONG_EVENT};
 use hil_bus::services::{
-    cleanup_stale, instance_config, wait_for_listeners, wait_for_subscribers, Bus,
+    cleanup_stale, instance_config, wait_for_listeners, wait_for_subscribers, Bus, EventListener,
+    EventNotifier, EventService, TopicPublisher, TopicService, TopicSubscriber,
 };
 use hil_bus::shutdown;
 use hil_bus::timing::{percentiles_us, HIST_MAX_NS};
@@ -242,58 +243,180 @@ pub fn ipc_roundtrip_with(
     let cfg = instance_config(instance_id)?;
     cleanup_stale(&cfg).context("cleaning stale bench resources")?;
     let bus = Bus::open(instance_id, "bench-ping")?;
-    let ping_pub = bus.publisher::<Ping>()?;
-    let pong_sub = bus.subscriber::<Pong>()?;
-    let ping_topic = bus.topic::<Ping>()?;
-    let pong_topic = bus.topic::<Pong>()?;
-    let (ping_event, pong_event) = (bus.event(&PING_EVENT)?, bus.event(&PONG_EVENT)?);
-    let event_ports = match mode {
-        RoundTripMode::Event => Some((bus.notifier(&PING_EVENT)?, bus.listener(&PONG_EVENT)?)),
-        RoundTripMode::Spin => None,
-    };
-
+    let ports = PingPorts::open(&bus, mode)?;
     let mut child = PongChild::spawn(pong).context("starting the bench pong process")?;
-
-    // Wait until the child's ports are there, failing fast if it exits.
-    let t_connect = std::time::Instant::now();
-    loop {
-        let connected = wait_for_subscribers(&ping_topic, 1, Duration::ZERO)
-            && pong_topic.dynamic_config().number_of_publishers() >= 1
-            && (mode == RoundTripMode::Spin
-                || (wait_for_listeners(&ping_event, 1, Duration::ZERO)
-                    && pong_event.dynamic_config().number_of_notifiers() >= 1));
-        if connected {
-            break;
-        }
-        child.check_alive()?;
-        if t_connect.elapsed() > CONNECT_TIMEOUT {
-            bail!(
-                "bench pong process did not connect within {} s",
-                CONNECT_TIMEOUT.as_secs()
-            );
-        }
-        if shutdown::requested() {
-            bail!("interrupted");
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    // Make sure the child's subscriber is connected before the first sample.
-    ping_pub
-        .update_connections()
-        .map_err(|e| anyhow!("bench/ping: update_connections: {e:?}"))?;
+    ports.wait_for_pong(mode, &mut child)?;
 
     // A session id of our own, so echoes of anything else are recognised.
     let session_id = (u64::from(std::process::id()) << 32) ^ (now_ns() & 0xffff_ffff) | 1;
-    let mut hist =
-        Histogram::<u64>::new_with_bounds(1, HIST_MAX_NS, 3).expect("valid histogram bounds");
-    let mut sum_ns: u128 = 0;
-    let mut stray = 0u64;
-    let mut tick = 0u64;
+    let mut pinger = Pinger {
+        ports: &ports,
+        session_id,
+        stray: 0,
+    };
+    let run = pinger.measure(amount, &mut child);
+    // Stop the child on every path, then reap it.
+    ports.stop_pong(session_id);
+    let pong_pid = child.pid();
+    let status = child.finish(STOP_GRACE);
+    let (hist, sum_ns) = run?;
+    let status = status.context("reaping the bench pong process")?;
+    let n = hist.len();
+    Ok(RoundTripResult {
+        mode,
+        round_trips: n,
+        warmup: IPC_WARMUP_ROUND_TRIPS,
+        mean: if n == 0 {
+            0.0
+        } else {
+            sum_ns as f64 / n as f64 / 1000.0
+        },
+        latency: percentiles_us(&hist),
+        stray_samples: pinger.stray,
+        pong_pid,
+        pong_exit_code: status.code(),
+        knobs: None,
+        ping_rt: None,
+    })
+}
 
-    let one = |tick: u64, stray: &mut u64, child: &mut PongChild| -> anyhow::Result<u64> {
-        let ping = Sensors {
+/// The measuring side's ports: `bench/ping` publisher, `bench/pong`
+/// subscriber, both services (to see the child's ports), and in event mode
+/// the `bench/ping` notifier and `bench/pong` listener.
+struct PingPorts {
+    ping_pub: TopicPublisher<Sensors>,
+    pong_sub: TopicSubscriber<Sensors>,
+    ping_topic: TopicService<Sensors>,
+    pong_topic: TopicService<Sensors>,
+    ping_event: EventService,
+    pong_event: EventService,
+    event_ports: Option<(EventNotifier, EventListener)>,
+}
+
+impl PingPorts {
+    /// Opens them on `bus` (the event ports in event mode only).
+    fn open(bus: &Bus, mode: RoundTripMode) -> anyhow::Result<Self> {
+        let ping_pub = bus.publisher::<Ping>()?;
+        let pong_sub = bus.subscriber::<Pong>()?;
+        let ping_topic = bus.topic::<Ping>()?;
+        let pong_topic = bus.topic::<Pong>()?;
+        let (ping_event, pong_event) = (bus.event(&PING_EVENT)?, bus.event(&PONG_EVENT)?);
+        let event_ports = match mode {
+            RoundTripMode::Event => Some((bus.notifier(&PING_EVENT)?, bus.listener(&PONG_EVENT)?)),
+            RoundTripMode::Spin => None,
+        };
+        Ok(PingPorts {
+            ping_pub,
+            pong_sub,
+            ping_topic,
+            pong_topic,
+            ping_event,
+            pong_event,
+            event_ports,
+        })
+    }
+
+    /// Waits until the child's ports are there, failing fast if it exits,
+    /// then connects the ping publisher to its subscriber.
+    fn wait_for_pong(&self, mode: RoundTripMode, child: &mut PongChild) -> anyhow::Result<()> {
+        let t_connect = std::time::Instant::now();
+        loop {
+            let connected = wait_for_subscribers(&self.ping_topic, 1, Duration::ZERO)
+                && self.pong_topic.dynamic_config().number_of_publishers() >= 1
+                && (mode == RoundTripMode::Spin
+                    || (wait_for_listeners(&self.ping_event, 1, Duration::ZERO)
+                        && self.pong_event.dynamic_config().number_of_notifiers() >= 1));
+            if connected {
+                break;
+            }
+            child.check_alive()?;
+            if t_connect.elapsed() > CONNECT_TIMEOUT {
+                bail!(
+                    "bench pong process did not connect within {} s",
+                    CONNECT_TIMEOUT.as_secs()
+                );
+            }
+            if shutdown::requested() {
+                bail!("interrupted");
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // Make sure the child's subscriber is connected before the first sample.
+        self.ping_pub
+            .update_connections()
+            .map_err(|e| anyhow!("bench/ping: update_connections: {e:?}"))
+    }
+
+    /// The stop message (and its notification), best effort.
+    fn stop_pong(&self, session_id: u64) {
+        let stop = Sensors {
             header: Header {
                 session_id,
+                tick: STOP_TICK,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let _ = self.ping_pub.send_copy(stop);
+        if let Some((notifier, _)) = &self.event_ports {
+            let _ = notifier.notify();
+        }
+    }
+}
+
+/// The measuring side's round trips in one session.
+struct Pinger<'a> {
+    ports: &'a PingPorts,
+    session_id: u64,
+    /// Samples that did not answer the ping in flight.
+    stray: u64,
+}
+
+impl Pinger<'_> {
+    /// The warm-up, then the measured round trips: their histogram and the
+    /// sum of their times [ns].
+    fn measure(
+        &mut self,
+        amount: RoundTrips,
+        child: &mut PongChild,
+    ) -> anyhow::Result<(Histogram<u64>, u128)> {
+        let mut hist =
+            Histogram::<u64>::new_with_bounds(1, HIST_MAX_NS, 3).expect("valid histogram bounds");
+        let mut sum_ns: u128 = 0;
+        let mut tick = 0u64;
+        for _ in 0..IPC_WARMUP_ROUND_TRIPS {
+            self.round_trip(tick, child)?;
+            tick += 1;
+        }
+        let t_start = now_ns();
+        let mut measured = 0u64;
+        loop {
+            let done = match amount {
+                RoundTrips::Count(n) => measured >= n,
+                RoundTrips::Seconds(s) => (now_ns() - t_start) as f64 >= s * 1e9,
+            };
+            if done {
+                break;
+            }
+            if shutdown::requested() {
+                bail!("interrupted");
+            }
+            let ns = self.round_trip(tick, child)?;
+            tick += 1;
+            measured += 1;
+            sum_ns += u128::from(ns);
+            hist.saturating_record(ns.max(1));
+        }
+        Ok((hist, sum_ns))
+    }
+
+    /// One round trip [ns]: publish a sample of `tick` [+ notify], wait for
+    /// the child's echo of it (checking the child and the time while waiting).
+    fn round_trip(&mut self, tick: u64, child: &mut PongChild) -> anyhow::Result<u64> {
+        let ports = self.ports;
+        let ping = Sensors {
+            header: Header {
+                session_id: self.session_id,
                 tick,
                 sent_ns: now_ns(),
                 ..Default::default()
@@ -301,28 +424,30 @@ pub fn ipc_roundtrip_with(
             ..Default::default()
         };
         let t0 = now_ns();
-        ping_pub
+        ports
+            .ping_pub
             .send_copy(ping)
             .map_err(|e| anyhow!("bench/ping: send: {e:?}"))?;
-        if let Some((notifier, _)) = &event_ports {
+        if let Some((notifier, _)) = &ports.event_ports {
             notifier
                 .notify()
                 .map_err(|e| anyhow!("bench/ping: notify: {e:?}"))?;
         }
         let mut polls = 0u32;
         loop {
-            if let Some(s) = pong_sub
+            if let Some(s) = ports
+                .pong_sub
                 .receive()
                 .map_err(|e| anyhow!("bench/pong: receive: {e:?}"))?
             {
                 let h = s.payload().header;
-                if h.session_id == session_id && h.tick == tick {
+                if h.session_id == self.session_id && h.tick == tick {
                     return Ok(now_ns() - t0);
                 }
-                *stray += 1;
+                self.stray += 1;
                 continue;
             }
-            let check = match &event_ports {
+            let check = match &ports.event_ports {
                 Some((_, listener)) => {
                     let n = listener
                         .timed_wait(|_| {}, WAIT_SLICE)
@@ -351,69 +476,7 @@ pub fn ipc_roundtrip_with(
                 }
             }
         }
-    };
-
-    let run = (|| -> anyhow::Result<()> {
-        for _ in 0..IPC_WARMUP_ROUND_TRIPS {
-            one(tick, &mut stray, &mut child)?;
-            tick += 1;
-        }
-        let t_start = now_ns();
-        let mut measured = 0u64;
-        loop {
-            let done = match amount {
-                RoundTrips::Count(n) => measured >= n,
-                RoundTrips::Seconds(s) => (now_ns() - t_start) as f64 >= s * 1e9,
-            };
-            if done {
-                break;
-            }
-            if shutdown::requested() {
-                bail!("interrupted");
-            }
-            let ns = one(tick, &mut stray, &mut child)?;
-            tick += 1;
-            measured += 1;
-            sum_ns += u128::from(ns);
-            hist.saturating_record(ns.max(1));
-        }
-        Ok(())
-    })();
-
-    // Stop the child on every path, then reap it.
-    let stop = Sensors {
-        header: Header {
-            session_id,
-            tick: STOP_TICK,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let _ = ping_pub.send_copy(stop);
-    if let Some((notifier, _)) = &event_ports {
-        let _ = notifier.notify();
     }
-    let pong_pid = child.pid();
-    let status = child.finish(STOP_GRACE);
-    run?;
-    let status = status.context("reaping the bench pong process")?;
-    let n = hist.len();
-    Ok(RoundTripResult {
-        mode,
-        round_trips: n,
-        warmup: IPC_WARMUP_ROUND_TRIPS,
-        mean: if n == 0 {
-            0.0
-        } else {
-            sum_ns as f64 / n as f64 / 1000.0
-        },
-        latency: percentiles_us(&hist),
-        stray_samples: stray,
-        pong_pid,
-        pong_exit_code: status.code(),
-        knobs: None,
-        ping_rt: None,
-    })
 }
 
 /// The pong child: reaped (and killed first if still running) when dropped.
@@ -519,6 +582,22 @@ pub fn pong_main_with(
     idle_timeout: Duration,
 ) -> anyhow::Result<()> {
     shutdown::install().context("installing the signal handler")?;
+    apply_pong_knobs()?;
+    let parent = std::os::unix::process::parent_id();
+    let parent_gone = || std::os::unix::process::parent_id() != parent;
+    let cfg = instance_config(instance_id)?;
+    cleanup_stale(&cfg).context("cleaning stale bench resources")?;
+    let bus = Bus::open(instance_id, "bench-pong")?;
+    let ports = PongPorts::open(&bus, mode)?;
+    if !ports.wait_for_ping(idle_timeout, &parent_gone)? {
+        return Ok(());
+    }
+    ports.echo_until_stop(idle_timeout, &parent_gone)
+}
+
+/// The RT knobs the parent passed in [`PONG_KNOBS_ENV`], applied (what the
+/// OS refused is a warning).
+fn apply_pong_knobs() -> anyhow::Result<()> {
     if let Ok(text) = std::env::var(PONG_KNOBS_ENV) {
         let knobs: RtKnobs = serde_json::from_str(&text)
             .with_context(|| format!("{PONG_KNOBS_ENV}: not RT knobs: {text}"))?;
@@ -526,102 +605,155 @@ pub fn pong_main_with(
             eprintln!("bench pong: warning: {w}");
         }
     }
-    let parent = std::os::unix::process::parent_id();
-    let parent_gone = || std::os::unix::process::parent_id() != parent;
-    let cfg = instance_config(instance_id)?;
-    cleanup_stale(&cfg).context("cleaning stale bench resources")?;
-    let bus = Bus::open(instance_id, "bench-pong")?;
-    let ping_sub = bus.subscriber::<Ping>()?;
-    let pong_pub = bus.publisher::<Pong>()?;
-    let pong_topic = bus.topic::<Pong>()?;
-    let event_ports = match mode {
-        RoundTripMode::Event => Some((
-            bus.listener(&PING_EVENT)?,
-            bus.notifier(&PONG_EVENT)?,
-            bus.event(&PONG_EVENT)?,
-        )),
-        RoundTripMode::Spin => None,
-    };
+    Ok(())
+}
 
-    // Wait for the parent's ports (they exist before we are started).
-    let t0 = std::time::Instant::now();
-    loop {
-        let connected = wait_for_subscribers(&pong_topic, 1, Duration::ZERO)
-            && event_ports
-                .as_ref()
-                .is_none_or(|(_, _, svc)| wait_for_listeners(svc, 1, Duration::ZERO));
-        if connected {
-            break;
-        }
-        if parent_gone() {
-            bail!("bench pong: parent process is gone");
-        }
-        if shutdown::requested() {
-            return Ok(());
-        }
-        if t0.elapsed() > idle_timeout {
-            bail!("bench pong: nobody connected within {:?}", idle_timeout);
-        }
-        std::thread::sleep(Duration::from_millis(1));
+/// The pong child's ports: `bench/ping` subscriber, `bench/pong` publisher
+/// and its service, and in event mode the `bench/ping` listener, the
+/// `bench/pong` notifier and its service.
+struct PongPorts {
+    ping_sub: TopicSubscriber<Sensors>,
+    pong_pub: TopicPublisher<Sensors>,
+    pong_topic: TopicService<Sensors>,
+    event_ports: Option<(EventListener, EventNotifier, EventService)>,
+}
+
+impl PongPorts {
+    /// Opens them on `bus` (the event ports in event mode only).
+    fn open(bus: &Bus, mode: RoundTripMode) -> anyhow::Result<Self> {
+        let ping_sub = bus.subscriber::<Ping>()?;
+        let pong_pub = bus.publisher::<Pong>()?;
+        let pong_topic = bus.topic::<Pong>()?;
+        let event_ports = match mode {
+            RoundTripMode::Event => Some((
+                bus.listener(&PING_EVENT)?,
+                bus.notifier(&PONG_EVENT)?,
+                bus.event(&PONG_EVENT)?,
+            )),
+            RoundTripMode::Spin => None,
+        };
+        Ok(PongPorts {
+            ping_sub,
+            pong_pub,
+            pong_topic,
+            event_ports,
+        })
     }
-    pong_pub
-        .update_connections()
-        .map_err(|e| anyhow!("bench/pong: update_connections: {e:?}"))?;
 
-    let idle_ns = idle_timeout.as_nanos().min(u64::MAX as u128) as u64;
-    let mut last_ping_ns = now_ns();
-    let mut wakes = 0u32;
-    loop {
-        // Drain: echo every ping, stop on the stop message.
+    /// Waits for the parent's ports (they exist before we are started),
+    /// then connects the pong publisher. `false`: a shutdown came first.
+    fn wait_for_ping(
+        &self,
+        idle_timeout: Duration,
+        parent_gone: &impl Fn() -> bool,
+    ) -> anyhow::Result<bool> {
+        let t0 = std::time::Instant::now();
+        loop {
+            let connected = wait_for_subscribers(&self.pong_topic, 1, Duration::ZERO)
+                && self
+                    .event_ports
+                    .as_ref()
+                    .is_none_or(|(_, _, svc)| wait_for_listeners(svc, 1, Duration::ZERO));
+            if connected {
+                break;
+            }
+            if parent_gone() {
+                bail!("bench pong: parent process is gone");
+            }
+            if shutdown::requested() {
+                return Ok(false);
+            }
+            if t0.elapsed() > idle_timeout {
+                bail!("bench pong: nobody connected within {:?}", idle_timeout);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.pong_pub
+            .update_connections()
+            .map_err(|e| anyhow!("bench/pong: update_connections: {e:?}"))?;
+        Ok(true)
+    }
+
+    /// Echoes every ping until the stop message, a shutdown, the parent
+    /// gone or no ping for `idle_timeout`.
+    fn echo_until_stop(
+        &self,
+        idle_timeout: Duration,
+        parent_gone: &impl Fn() -> bool,
+    ) -> anyhow::Result<()> {
+        let idle_ns = idle_timeout.as_nanos().min(u64::MAX as u128) as u64;
+        let mut last_ping_ns = now_ns();
+        let mut wakes = 0u32;
+        loop {
+            match self.echo_pending()? {
+                Echoed::Stop => return Ok(()),
+                Echoed::Pings => {
+                    last_ping_ns = now_ns();
+                    continue;
+                }
+                Echoed::Nothing => {}
+            }
+            // Liveness checks only when idle (or rarely), never between a ping and its echo.
+            let check = match &self.event_ports {
+                Some((listener, _, _)) => {
+                    let n = listener
+                        .timed_wait(|_| {}, WAIT_SLICE)
+                        .map_err(|e| anyhow!("bench/ping: wait: {e:?}"))?;
+                    wakes = wakes.wrapping_add(1);
+                    n == 0 || wakes.is_multiple_of(1024)
+                }
+                None => {
+                    std::hint::spin_loop();
+                    wakes = wakes.wrapping_add(1);
+                    wakes.is_multiple_of(16_384)
+                }
+            };
+            if check {
+                if shutdown::requested() {
+                    return Ok(());
+                }
+                if parent_gone() {
+                    bail!("bench pong: parent process is gone");
+                }
+                if now_ns() - last_ping_ns > idle_ns {
+                    bail!("bench pong: no ping for {:?}", idle_timeout);
+                }
+            }
+        }
+    }
+
+    /// Drains `bench/ping`: echoes every ping [+ notify], up to the stop message.
+    fn echo_pending(&self) -> anyhow::Result<Echoed> {
         let mut got = false;
-        while let Some(s) = ping_sub
+        while let Some(s) = self
+            .ping_sub
             .receive()
             .map_err(|e| anyhow!("bench/ping: receive: {e:?}"))?
         {
             let ping = *s.payload();
             drop(s);
             if ping.header.tick == STOP_TICK {
-                return Ok(());
+                return Ok(Echoed::Stop);
             }
-            pong_pub
+            self.pong_pub
                 .send_copy(ping)
                 .map_err(|e| anyhow!("bench/pong: send: {e:?}"))?;
-            if let Some((_, notifier, _)) = &event_ports {
+            if let Some((_, notifier, _)) = &self.event_ports {
                 notifier
                     .notify()
                     .map_err(|e| anyhow!("bench/pong: notify: {e:?}"))?;
             }
             got = true;
         }
-        if got {
-            last_ping_ns = now_ns();
-            continue;
-        }
-        // Liveness checks only when idle (or rarely), never between a ping and its echo.
-        let check = match &event_ports {
-            Some((listener, _, _)) => {
-                let n = listener
-                    .timed_wait(|_| {}, WAIT_SLICE)
-                    .map_err(|e| anyhow!("bench/ping: wait: {e:?}"))?;
-                wakes = wakes.wrapping_add(1);
-                n == 0 || wakes.is_multiple_of(1024)
-            }
-            None => {
-                std::hint::spin_loop();
-                wakes = wakes.wrapping_add(1);
-                wakes.is_multiple_of(16_384)
-            }
-        };
-        if check {
-            if shutdown::requested() {
-                return Ok(());
-            }
-            if parent_gone() {
-                bail!("bench pong: parent process is gone");
-            }
-            if now_ns() - last_ping_ns > idle_ns {
-                bail!("bench pong: no ping for {:?}", idle_timeout);
-            }
-        }
+        Ok(if got { Echoed::Pings } else { Echoed::Nothing })
     }
+}
+
+/// What one drain of `bench/ping` found.
+enum Echoed {
+    /// The stop message.
+    Stop,
+    /// Pings, echoed.
+    Pings,
+    Nothing,
 }
