@@ -100,38 +100,7 @@ fn fmt_tick(v: f64) -> String {
 
 /// The SVG of a signal assessment's quantity, bound, window and decision point.
 pub fn signal_svg(p: &Plotted, o: &Outcome) -> String {
-    // The window with a little of what led into it (a quarter of its
-    // length, at least 0.5 s), within the recording.
-    let first = p.t_s.first().copied().unwrap_or(0.0);
-    let last = p.t_s.last().copied().unwrap_or(1.0);
-    let (t0, t1) = match o.window_s {
-        Some([a, b]) if b > a => (
-            (a - (0.25 * (b - a)).max(0.5)).max(first),
-            b.min(last).max(a + 1e-9),
-        ),
-        _ => (first, last.max(first + 1e-9)),
-    };
-    let shown = || {
-        p.t_s
-            .iter()
-            .zip(&p.values)
-            .filter(move |(t, v)| **t >= t0 && **t <= t1 && v.is_finite())
-            .map(|(_, v)| *v)
-    };
-    let (mut lo, mut hi) = shown().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    for b in &p.bounds {
-        lo = lo.min(*b);
-        hi = hi.max(*b);
-    }
-    if !lo.is_finite() || !hi.is_finite() {
-        (lo, hi) = (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.08).max(1e-9);
-    let (lo, hi) = (lo - pad, hi + pad);
-    let x = |t: f64| LEFT + (t - t0) / (t1 - t0) * (W - LEFT - RIGHT);
-    let y = |v: f64| TOP + (hi - v) / (hi - lo) * (H - TOP - BOTTOM);
+    let f = Frame::of(p, o);
     let mut s = String::new();
     let _ = write!(
         s,
@@ -145,94 +114,187 @@ pub fn signal_svg(p: &Plotted, o: &Outcome) -> String {
         H - TOP - BOTTOM
     );
     if let Some([a, b]) = o.window_s {
-        let (a, b) = (a.clamp(t0, t1), b.clamp(t0, t1));
+        f.window(&mut s, a, b);
+    }
+    f.axes(&mut s, p);
+    f.signal(&mut s, p);
+    for b in &p.bounds {
+        f.bound(&mut s, *b);
+    }
+    if let Some(at) = o.at_s.filter(|t| t.is_finite()) {
+        f.decision(&mut s, p, o, at);
+    }
+    s += "</svg>";
+    s
+}
+
+/// What [`signal_svg`] shows: time [t0, t1] and value [lo, hi], mapped to
+/// the plot area.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    t0: f64,
+    t1: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl Frame {
+    /// The window with a little of what led into it (a quarter of its
+    /// length, at least 0.5 s), within the recording; the values shown
+    /// there and the bounds, padded.
+    fn of(p: &Plotted, o: &Outcome) -> Frame {
+        let first = p.t_s.first().copied().unwrap_or(0.0);
+        let last = p.t_s.last().copied().unwrap_or(1.0);
+        let (t0, t1) = match o.window_s {
+            Some([a, b]) if b > a => (
+                (a - (0.25 * (b - a)).max(0.5)).max(first),
+                b.min(last).max(a + 1e-9),
+            ),
+            _ => (first, last.max(first + 1e-9)),
+        };
+        let (mut lo, mut hi) = p
+            .t_s
+            .iter()
+            .zip(&p.values)
+            .filter(|(t, v)| **t >= t0 && **t <= t1 && v.is_finite())
+            .map(|(_, v)| *v)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        for b in &p.bounds {
+            lo = lo.min(*b);
+            hi = hi.max(*b);
+        }
+        if !lo.is_finite() || !hi.is_finite() {
+            (lo, hi) = (0.0, 1.0);
+        }
+        let pad = ((hi - lo) * 0.08).max(1e-9);
+        Frame {
+            t0,
+            t1,
+            lo: lo - pad,
+            hi: hi + pad,
+        }
+    }
+
+    /// The x of time `t` [s].
+    fn x(&self, t: f64) -> f64 {
+        LEFT + (t - self.t0) / (self.t1 - self.t0) * (W - LEFT - RIGHT)
+    }
+
+    /// The y of value `v`.
+    fn y(&self, v: f64) -> f64 {
+        TOP + (self.hi - v) / (self.hi - self.lo) * (H - TOP - BOTTOM)
+    }
+
+    /// The assessment's window [a, b] shaded (what of it is shown).
+    fn window(&self, s: &mut String, a: f64, b: f64) {
+        let (a, b) = (a.clamp(self.t0, self.t1), b.clamp(self.t0, self.t1));
         let _ = write!(
             s,
             r##"<rect class="window" x="{:.1}" y="{TOP}" width="{:.1}" height="{}" fill="#1f77b4" fill-opacity="0.08"/>"##,
-            x(a),
-            (x(b) - x(a)).max(0.5),
+            self.x(a),
+            (self.x(b) - self.x(a)).max(0.5),
             H - TOP - BOTTOM
         );
     }
-    for v in ticks(lo, hi, 5) {
-        let _ = write!(
-            s,
-            r##"<line x1="{LEFT}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="11" text-anchor="end" fill="#555">{}</text>"##,
-            W - RIGHT,
-            y(v),
-            y(v),
-            LEFT - 4.0,
-            y(v) + 4.0,
-            fmt_tick(v)
-        );
-    }
-    for t in ticks(t0, t1, 8) {
-        let _ = write!(
-            s,
-            r##"<text x="{:.1}" y="{}" font-size="11" text-anchor="middle" fill="#555">{}</text>"##,
-            x(t),
-            H - BOTTOM + 14.0,
-            fmt_tick(t)
-        );
-    }
-    let _ = write!(
-        s,
-        r##"<text x="{}" y="{}" font-size="11" text-anchor="middle" fill="#555">sim_time [s]</text>"##,
-        (W + LEFT) / 2.0,
-        H - 6.0
-    );
-    let _ = write!(
-        s,
-        r##"<text x="{LEFT}" y="16" font-size="12" fill="#222">{} [{}]</text>"##,
-        esc(&p.label),
-        esc(&p.unit)
-    );
-    // The quantity: min and max per pixel column, so no peak is lost.
-    let cols = MAX_COLUMNS.min(p.t_s.len().max(1));
-    let mut path = String::new();
-    let mut col: Option<(usize, f64, f64)> = None;
-    let flush = |path: &mut String, c: usize, mn: f64, mx: f64| {
-        let cx = LEFT + (c as f64 + 0.5) / cols as f64 * (W - LEFT - RIGHT);
-        let cmd = if path.is_empty() { 'M' } else { 'L' };
-        let _ = write!(path, "{cmd}{cx:.1},{:.1}L{cx:.1},{:.1}", y(mn), y(mx));
-    };
-    for (&t, &v) in p.t_s.iter().zip(&p.values) {
-        if !v.is_finite() || t < t0 || t > t1 {
-            continue;
+
+    /// Value grid and ticks, time ticks, the axis label and the title.
+    fn axes(&self, s: &mut String, p: &Plotted) {
+        for v in ticks(self.lo, self.hi, 5) {
+            let _ = write!(
+                s,
+                r##"<line x1="{LEFT}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="11" text-anchor="end" fill="#555">{}</text>"##,
+                W - RIGHT,
+                self.y(v),
+                self.y(v),
+                LEFT - 4.0,
+                self.y(v) + 4.0,
+                fmt_tick(v)
+            );
         }
-        let c = (((t - t0) / (t1 - t0)) * cols as f64)
-            .floor()
-            .clamp(0.0, cols as f64 - 1.0) as usize;
-        col = match col {
-            Some((k, mn, mx)) if k == c => Some((k, mn.min(v), mx.max(v))),
-            Some((k, mn, mx)) => {
-                flush(&mut path, k, mn, mx);
-                Some((c, v, v))
-            }
-            None => Some((c, v, v)),
+        for t in ticks(self.t0, self.t1, 8) {
+            let _ = write!(
+                s,
+                r##"<text x="{:.1}" y="{}" font-size="11" text-anchor="middle" fill="#555">{}</text>"##,
+                self.x(t),
+                H - BOTTOM + 14.0,
+                fmt_tick(t)
+            );
+        }
+        let _ = write!(
+            s,
+            r##"<text x="{}" y="{}" font-size="11" text-anchor="middle" fill="#555">sim_time [s]</text>"##,
+            (W + LEFT) / 2.0,
+            H - 6.0
+        );
+        let _ = write!(
+            s,
+            r##"<text x="{LEFT}" y="16" font-size="12" fill="#222">{} [{}]</text>"##,
+            esc(&p.label),
+            esc(&p.unit)
+        );
+    }
+
+    /// The quantity: min and max per pixel column, so no peak is lost.
+    fn signal(&self, s: &mut String, p: &Plotted) {
+        let (t0, t1) = (self.t0, self.t1);
+        let cols = MAX_COLUMNS.min(p.t_s.len().max(1));
+        let mut path = String::new();
+        let mut col: Option<(usize, f64, f64)> = None;
+        let flush = |path: &mut String, c: usize, mn: f64, mx: f64| {
+            let cx = LEFT + (c as f64 + 0.5) / cols as f64 * (W - LEFT - RIGHT);
+            let cmd = if path.is_empty() { 'M' } else { 'L' };
+            let _ = write!(
+                path,
+                "{cmd}{cx:.1},{:.1}L{cx:.1},{:.1}",
+                self.y(mn),
+                self.y(mx)
+            );
         };
+        for (&t, &v) in p.t_s.iter().zip(&p.values) {
+            if !v.is_finite() || t < t0 || t > t1 {
+                continue;
+            }
+            let c = (((t - t0) / (t1 - t0)) * cols as f64)
+                .floor()
+                .clamp(0.0, cols as f64 - 1.0) as usize;
+            col = match col {
+                Some((k, mn, mx)) if k == c => Some((k, mn.min(v), mx.max(v))),
+                Some((k, mn, mx)) => {
+                    flush(&mut path, k, mn, mx);
+                    Some((c, v, v))
+                }
+                None => Some((c, v, v)),
+            };
+        }
+        if let Some((k, mn, mx)) = col {
+            flush(&mut path, k, mn, mx);
+        }
+        let _ = write!(
+            s,
+            r##"<path class="signal" d="{path}" fill="none" stroke="#1f77b4" stroke-width="1.2"/>"##
+        );
     }
-    if let Some((k, mn, mx)) = col {
-        flush(&mut path, k, mn, mx);
-    }
-    let _ = write!(
-        s,
-        r##"<path class="signal" d="{path}" fill="none" stroke="#1f77b4" stroke-width="1.2"/>"##
-    );
-    for b in &p.bounds {
+
+    /// A bound `b` as a dashed red line, labelled.
+    fn bound(&self, s: &mut String, b: f64) {
         let _ = write!(
             s,
             r##"<line class="bound" x1="{LEFT}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#d62728" stroke-width="1.5" stroke-dasharray="6 4"/><text x="{}" y="{:.1}" font-size="11" text-anchor="end" fill="#d62728">bound {}</text>"##,
             W - RIGHT,
-            y(*b),
-            y(*b),
+            self.y(b),
+            self.y(b),
             W - RIGHT - 4.0,
-            y(*b) - 4.0,
-            fmt_tick(*b)
+            self.y(b) - 4.0,
+            fmt_tick(b)
         );
     }
-    if let Some(at) = o.at_s.filter(|t| t.is_finite()) {
-        let xa = x(at.clamp(t0, t1));
+
+    /// The decision point `at` [s]: a line, the value there circled, the
+    /// time and the margin written beside it.
+    fn decision(&self, s: &mut String, p: &Plotted, o: &Outcome, at: f64) {
+        let xa = self.x(at.clamp(self.t0, self.t1));
         let v = p
             .t_s
             .partition_point(|&t| t <= at + 1e-12)
@@ -247,7 +309,7 @@ pub fn signal_svg(p: &Plotted, o: &Outcome) -> String {
             let _ = write!(
                 s,
                 r##"<circle cx="{xa:.1}" cy="{:.1}" r="4" fill="none" stroke="#ff7f0e" stroke-width="2"/>"##,
-                y(v)
+                self.y(v)
             );
         }
         let anchor = if xa > (W + LEFT) / 2.0 {
@@ -268,8 +330,6 @@ pub fn signal_svg(p: &Plotted, o: &Outcome) -> String {
             esc(&margin)
         );
     }
-    s += "</svg>";
-    s
 }
 
 /// A number line: the bound and the measured value (a metric, a timing budget).
