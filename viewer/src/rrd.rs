@@ -230,22 +230,14 @@ pub fn read_figures(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
 
 /// `figures`: the `/figures/…` entities only, else all others.
 fn read(path: &Path, figures: bool) -> Result<Trace, ReadError> {
-    let open = |source| ReadError::Open {
+    let file = std::fs::File::open(path).map_err(|source| ReadError::Open {
         path: path.to_path_buf(),
         source,
-    };
-    let file = std::fs::File::open(path).map_err(open)?;
+    })?;
     let mut decoder =
         re_log_encoding::DecoderApp::decode_lazy(BufReader::with_capacity(1 << 20, file));
-
-    let mut trace = Trace {
-        path: path.to_path_buf(),
-        ..Trace::default()
-    };
-    let mut accs: BTreeMap<String, Acc> = BTreeMap::new();
-    let (sim_time, tick) = (TimelineName::from(SIM_TIME), TimelineName::from(TICK));
+    let mut scan = Scan::new(path, figures);
     let mut messages = 0usize;
-
     for msg in &mut decoder {
         let msg = match msg {
             Ok(msg) => msg,
@@ -256,94 +248,144 @@ fn read(path: &Path, figures: bool) -> Result<Trace, ReadError> {
                 });
             }
             Err(err) => {
-                trace.stopped_early = Some(format!("after {messages} messages: {err}"));
+                scan.trace.stopped_early = Some(format!("after {messages} messages: {err}"));
                 break;
             }
         };
         messages += 1;
+        if let Err(err) = scan.message(msg) {
+            scan.trace.stopped_early = Some(format!("after {messages} messages: bad chunk: {err}"));
+            break;
+        }
+    }
+    if messages == 0 {
+        check_rrd_header(path)?;
+    }
+    // Footers are parsed as they are met; one present means a clean finish.
+    let has_footer = decoder.rrd_manifests().is_ok_and(|m| !m.is_empty());
+    Ok(scan.finish(has_footer))
+}
+
+/// The decoder yields nothing (no error) for a file too short to hold a
+/// stream header: an empty or tiny non-RRD file must not read as an empty
+/// recording.
+fn check_rrd_header(path: &Path) -> Result<(), ReadError> {
+    use std::io::Read as _;
+    let mut head = Vec::with_capacity(4);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(4).read_to_end(&mut head))
+        .map_err(|source| ReadError::Open {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    if head[..] != re_log_encoding::RRD_FOURCC[..] {
+        return Err(ReadError::NotRrd {
+            path: path.to_path_buf(),
+            reason: if head.is_empty() {
+                "empty file"
+            } else {
+                "no RRD stream header"
+            }
+            .into(),
+        });
+    }
+    Ok(())
+}
+
+/// What [`read`] has gathered so far: the trace's own fields, and the
+/// entities' rows still to be sorted into columns.
+struct Scan {
+    trace: Trace,
+    accs: BTreeMap<String, Acc>,
+    /// Read the `/figures/…` entities (else all others).
+    figures: bool,
+    sim_time: TimelineName,
+    tick: TimelineName,
+}
+
+impl Scan {
+    fn new(path: &Path, figures: bool) -> Scan {
+        Scan {
+            trace: Trace {
+                path: path.to_path_buf(),
+                ..Trace::default()
+            },
+            accs: BTreeMap::new(),
+            figures,
+            sim_time: TimelineName::from(SIM_TIME),
+            tick: TimelineName::from(TICK),
+        }
+    }
+
+    /// One message of the file; `Err`: a chunk that does not decode.
+    fn message(&mut self, msg: LogMsg) -> Result<(), String> {
         match msg {
             LogMsg::SetStoreInfo(info) if info.info.store_id.kind() == StoreKind::Recording => {
-                trace.application_id = Some(info.info.store_id.application_id().to_string());
-                trace.recording_id = Some(info.info.store_id.recording_id().to_string());
+                self.trace.application_id = Some(info.info.store_id.application_id().to_string());
+                self.trace.recording_id = Some(info.info.store_id.recording_id().to_string());
             }
             LogMsg::ArrowMsg(store_id, arrow_msg) => {
-                let chunk = match Chunk::from_arrow_msg(&arrow_msg) {
-                    Ok(chunk) => chunk,
-                    Err(err) => {
-                        trace.stopped_early =
-                            Some(format!("after {messages} messages: bad chunk: {err}"));
-                        break;
-                    }
-                };
+                let chunk = Chunk::from_arrow_msg(&arrow_msg).map_err(|err| err.to_string())?;
                 if store_id.kind() != StoreKind::Recording {
-                    trace.blueprint_chunks += 1;
-                    read_time_panel(&mut trace, &chunk);
-                    continue;
-                }
-                trace.chunks += 1;
-                for name in chunk.timelines().keys() {
-                    if !trace.timelines.contains(name.as_str()) {
-                        trace.timelines.insert(name.to_string());
-                    }
-                }
-                if chunk.entity_path()
-                    == &rerun::EntityPath::properties()
-                        .join(&rerun::EntityPath::from(crate::trace::FINISHED_PROPERTY))
-                {
-                    trace.finished = true;
-                    continue;
-                }
-                if chunk.entity_path() == &rerun::EntityPath::properties() {
-                    let name = RecordingInfo::descriptor_name().component;
-                    if let Some(name) = last_value::<rerun::components::Name>(&chunk, name) {
-                        trace.recording_name = Some(name.to_string());
-                    }
-                    continue;
-                }
-                let path = chunk.entity_path().to_string();
-                // The paper figures' copies (`crate::blueprint`) repeat signals read here.
-                if path.starts_with(crate::blueprint::FIGURES) != figures {
-                    continue;
-                }
-                let acc = accs.entry(path).or_default();
-                if !add_chunk(acc, &chunk, &sim_time, &tick) {
-                    trace.skipped_chunks += 1;
+                    self.trace.blueprint_chunks += 1;
+                    read_time_panel(&mut self.trace, &chunk);
+                } else {
+                    self.recording_chunk(&chunk);
                 }
             }
             LogMsg::SetStoreInfo(_) | LogMsg::BlueprintActivationCommand(_) => {}
         }
+        Ok(())
     }
-    // The decoder yields nothing (no error) for a file too short to hold a
-    // stream header: an empty or tiny non-RRD file must not read as an
-    // empty recording.
-    if messages == 0 {
-        use std::io::Read as _;
-        let mut head = Vec::with_capacity(4);
-        std::fs::File::open(path)
-            .and_then(|f| f.take(4).read_to_end(&mut head))
-            .map_err(open)?;
-        if head[..] != re_log_encoding::RRD_FOURCC[..] {
-            return Err(ReadError::NotRrd {
-                path: path.to_path_buf(),
-                reason: if head.is_empty() {
-                    "empty file"
-                } else {
-                    "no RRD stream header"
-                }
-                .into(),
-            });
+
+    /// A chunk of the recording store: its timelines, the finish mark, the
+    /// recording's name, or an entity's rows.
+    fn recording_chunk(&mut self, chunk: &Chunk) {
+        let trace = &mut self.trace;
+        trace.chunks += 1;
+        for name in chunk.timelines().keys() {
+            if !trace.timelines.contains(name.as_str()) {
+                trace.timelines.insert(name.to_string());
+            }
+        }
+        if chunk.entity_path()
+            == &rerun::EntityPath::properties()
+                .join(&rerun::EntityPath::from(crate::trace::FINISHED_PROPERTY))
+        {
+            trace.finished = true;
+            return;
+        }
+        if chunk.entity_path() == &rerun::EntityPath::properties() {
+            let name = RecordingInfo::descriptor_name().component;
+            if let Some(name) = last_value::<rerun::components::Name>(chunk, name) {
+                trace.recording_name = Some(name.to_string());
+            }
+            return;
+        }
+        let path = chunk.entity_path().to_string();
+        // The paper figures' copies (`crate::blueprint`) repeat signals read here.
+        if path.starts_with(crate::blueprint::FIGURES) != self.figures {
+            return;
+        }
+        let acc = self.accs.entry(path).or_default();
+        if !add_chunk(acc, chunk, &self.sim_time, &self.tick) {
+            trace.skipped_chunks += 1;
         }
     }
-    // Footers are parsed as they are met; one present means a clean finish.
-    trace.has_footer = decoder.rrd_manifests().is_ok_and(|m| !m.is_empty());
-    trace.finished |= trace.has_footer;
 
-    trace.entities = accs
-        .into_iter()
-        .filter(|(_, acc)| acc.width.is_some() || acc.names.is_some())
-        .map(|(path, acc)| (path, finish_entity(acc)))
-        .collect();
-    Ok(trace)
+    /// The trace, its entities' rows sorted into columns.
+    fn finish(self, has_footer: bool) -> Trace {
+        let mut trace = self.trace;
+        trace.has_footer = has_footer;
+        trace.finished |= trace.has_footer;
+        trace.entities = self
+            .accs
+            .into_iter()
+            .filter(|(_, acc)| acc.width.is_some() || acc.names.is_some())
+            .map(|(path, acc)| (path, finish_entity(acc)))
+            .collect();
+        trace
+    }
 }
 
 /// The last value of `component` in `chunk`, deserialized as `C`.
