@@ -52,7 +52,21 @@ fn last<C: Loggable>(chunks: &[Chunk], component: ComponentIdentifier) -> Option
 
 /// The views of the active blueprint of the `.rrd` at `path`.
 pub fn read_layout(path: impl AsRef<Path>) -> Result<Vec<ViewLayout>, ReadError> {
-    let path = path.as_ref();
+    let Some(entities) = active_blueprint(path.as_ref())? else {
+        return Ok(Vec::new());
+    };
+    let parent = containers(&entities);
+    Ok(entities
+        .iter()
+        .filter_map(|(entity, chunks)| view(&entities, &parent, entity, chunks))
+        .collect())
+}
+
+/// Per entity of a blueprint store, its chunks in file order.
+type Entities = BTreeMap<String, Vec<Chunk>>;
+
+/// The blueprint store the file's last activation command names, if any.
+fn active_blueprint(path: &Path) -> Result<Option<Entities>, ReadError> {
     let file = std::fs::File::open(path).map_err(|source| ReadError::Open {
         path: path.to_path_buf(),
         source,
@@ -63,7 +77,7 @@ pub fn read_layout(path: impl AsRef<Path>) -> Result<Vec<ViewLayout>, ReadError>
     };
     let decoder = re_log_encoding::DecoderApp::decode_lazy(BufReader::new(file));
     // Per blueprint store, per entity, its chunks in file order.
-    let mut stores: BTreeMap<String, BTreeMap<String, Vec<Chunk>>> = BTreeMap::new();
+    let mut stores: BTreeMap<String, Entities> = BTreeMap::new();
     let mut active = None;
     for msg in decoder {
         match msg.map_err(|e| bad(e.to_string()))? {
@@ -82,15 +96,18 @@ pub fn read_layout(path: impl AsRef<Path>) -> Result<Vec<ViewLayout>, ReadError>
             _ => {}
         }
     }
-    let Some(entities) = active.and_then(|id| stores.remove(&id)) else {
-        return Ok(Vec::new());
-    };
-    let name_of = |chunks: &[Chunk], c: ComponentIdentifier| {
-        last::<rerun::components::Name>(chunks, c)
-            .and_then(|v| v.into_iter().next())
-            .map(|n| n.to_string())
-    };
-    // Which container holds each child.
+    Ok(active.and_then(|id| stores.remove(&id)))
+}
+
+/// The first name of `component` in `chunks`.
+fn name_of(chunks: &[Chunk], component: ComponentIdentifier) -> Option<String> {
+    last::<rerun::components::Name>(chunks, component)
+        .and_then(|v| v.into_iter().next())
+        .map(|n| n.to_string())
+}
+
+/// Which container holds each child: the child's path → the container's name.
+fn containers(entities: &Entities) -> BTreeMap<String, Option<String>> {
     let mut parent = BTreeMap::new();
     for chunks in entities.values() {
         let Some(kids) =
@@ -106,64 +123,69 @@ pub fn read_layout(path: impl AsRef<Path>) -> Result<Vec<ViewLayout>, ReadError>
             parent.insert(kid.0.to_string(), name.clone());
         }
     }
-    let mut views = Vec::new();
-    for (entity, chunks) in &entities {
-        let Some(class) = last::<ViewClass>(
-            chunks,
-            ViewBlueprint::descriptor_class_identifier().component,
-        )
-        .and_then(|v| v.into_iter().next()) else {
-            continue;
-        };
-        let prop = |name: &str| {
-            entities
-                .get(&format!("{entity}/{name}"))
-                .map_or(&[][..], |c| &c[..])
-        };
-        let contents = last::<QueryExpression>(
-            prop("ViewContents"),
-            ViewContents::descriptor_query().component,
-        )
-        .unwrap_or_default()
-        .into_iter()
-        .map(|q| q.to_string())
-        .collect();
-        let window_ns = last::<TimeRange>(
-            prop("TimeAxis"),
-            TimeAxis::descriptor_view_range().component,
-        )
-        .and_then(|v| v.into_iter().next())
-        .and_then(|r| match (r.0.start, r.0.end) {
-            (TimeRangeBoundary::Absolute(a), TimeRangeBoundary::Absolute(b)) => Some((a.0, b.0)),
-            _ => None,
-        });
-        let y_range = last::<rerun::components::Range1D>(
-            prop("ScalarAxis"),
-            ScalarAxis::descriptor_range().component,
-        )
-        .and_then(|v| v.into_iter().next())
-        .map(|r| (r.start(), r.end()));
-        let corner = last::<Corner2D>(
-            prop("PlotLegend"),
-            PlotLegend::descriptor_corner().component,
-        )
-        .and_then(|v| v.into_iter().next());
-        let path = entity.trim_start_matches('/').to_owned();
-        views.push(ViewLayout {
-            container: parent
-                .get(&path)
-                .or_else(|| parent.get(entity))
-                .cloned()
-                .flatten(),
-            name: name_of(chunks, ViewBlueprint::descriptor_display_name().component)
-                .unwrap_or_default(),
-            class: class.0.to_string(),
-            contents,
-            window_ns,
-            y_range,
-            corner,
-            path,
-        });
-    }
-    Ok(views)
+    parent
+}
+
+/// The view at `entity` (`None`: the entity is no view), with its
+/// properties (the `<entity>/<property>` entities) and its container.
+fn view(
+    entities: &Entities,
+    parent: &BTreeMap<String, Option<String>>,
+    entity: &str,
+    chunks: &[Chunk],
+) -> Option<ViewLayout> {
+    let class = last::<ViewClass>(
+        chunks,
+        ViewBlueprint::descriptor_class_identifier().component,
+    )
+    .and_then(|v| v.into_iter().next())?;
+    let prop = |name: &str| {
+        entities
+            .get(&format!("{entity}/{name}"))
+            .map_or(&[][..], |c| &c[..])
+    };
+    let contents = last::<QueryExpression>(
+        prop("ViewContents"),
+        ViewContents::descriptor_query().component,
+    )
+    .unwrap_or_default()
+    .into_iter()
+    .map(|q| q.to_string())
+    .collect();
+    let window_ns = last::<TimeRange>(
+        prop("TimeAxis"),
+        TimeAxis::descriptor_view_range().component,
+    )
+    .and_then(|v| v.into_iter().next())
+    .and_then(|r| match (r.0.start, r.0.end) {
+        (TimeRangeBoundary::Absolute(a), TimeRangeBoundary::Absolute(b)) => Some((a.0, b.0)),
+        _ => None,
+    });
+    let y_range = last::<rerun::components::Range1D>(
+        prop("ScalarAxis"),
+        ScalarAxis::descriptor_range().component,
+    )
+    .and_then(|v| v.into_iter().next())
+    .map(|r| (r.start(), r.end()));
+    let corner = last::<Corner2D>(
+        prop("PlotLegend"),
+        PlotLegend::descriptor_corner().component,
+    )
+    .and_then(|v| v.into_iter().next());
+    let path = entity.trim_start_matches('/').to_owned();
+    Some(ViewLayout {
+        container: parent
+            .get(&path)
+            .or_else(|| parent.get(entity))
+            .cloned()
+            .flatten(),
+        name: name_of(chunks, ViewBlueprint::descriptor_display_name().component)
+            .unwrap_or_default(),
+        class: class.0.to_string(),
+        contents,
+        window_ns,
+        y_range,
+        corner,
+        path,
+    })
 }
