@@ -445,58 +445,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
     shutdown::install().context("installing the SIGINT/SIGTERM handler")?;
     let bus = Bus::open(&opts.instance, "viewer")
         .with_context(|| format!("cannot open the bus of instance \"{}\"", opts.instance))?;
-
-    if let Some(dir) = opts.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let recording_id = opts
-        .recording_id
-        .clone()
-        .unwrap_or_else(|| opts.session.to_string());
-    let writer = TraceWriter::with_options(
-        &opts.out,
-        &recording_id,
-        crate::trace::TraceOptions {
-            recording_name: opts.recording_name.clone(),
-            live: opts.live.clone(),
-            footer: opts.footer,
-            ..Default::default()
-        },
-    )?;
-
-    // Notifier before the subscribers, plant/state subscriber last (module docs).
-    let acks = match opts.mode {
-        Mode::Lockstep => Some((
-            bus.notifier(&events::VIEWER_DONE)?,
-            AckCounter::new(VIEWER_ACK_EVERY_TICKS),
-        )),
-        // The CLI refuses inprocess (no processes, no viewer process).
-        Mode::Realtime | Mode::Inprocess => None,
-    };
-    let control = bus.subscriber::<topic::RigControl>()?;
-    let timing = Stream::new(&bus, None)?;
-    let controller = Stream::new(&bus, Some(opts.controller_every_ticks))?;
-    let command = Stream::new(&bus, Some(opts.controller_every_ticks))?;
-    let actuator = Stream::new(&bus, Some(1))?;
-    let sensors = Stream::new(&bus, Some(1))?;
-    let plant = Stream::new(&bus, Some(1))?;
-    let streams = Streams {
-        plant,
-        sensors,
-        actuator,
-        command,
-        controller,
-        timing,
-        control,
-        control_stats: TopicStats::new(None),
-    };
-    let mut viewer = Viewer {
-        session: opts.session,
-        streams,
-        writer,
-        acks,
-        ack_error_reported: false,
-    };
+    let writer = create_trace(opts)?;
+    let mut viewer = Viewer::open(&bus, opts, writer)?;
 
     let parent = std::os::unix::process::parent_id();
     let (end, error) = match main_loop(&mut viewer, opts, parent) {
@@ -506,30 +456,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
 
     let stats = viewer.topic_stats();
     let acks_sent = viewer.acks.as_ref().map_or(0, |(_, c)| c.sent());
-    let samples = viewer.writer.samples();
-    let live_handle = viewer.writer.take_live();
-    let finished = viewer.writer.finish();
-    // After the file is complete; bounded (a viewer that stalls costs at most this).
-    let live = live_handle.map(|h| h.finish(crate::live::FINISH_TIMEOUT));
-    let (counts, error) = match (finished, error) {
-        (Ok(c), e) => (c, e),
-        (Err(fe), None) => (
-            SampleCounts {
-                plant: samples,
-                ..SampleCounts::default()
-            },
-            Some(anyhow::Error::new(fe)),
-        ),
-        (Err(fe), Some(e)) => (
-            SampleCounts {
-                plant: samples,
-                ..SampleCounts::default()
-            },
-            Some(anyhow::anyhow!(
-                "{e:#}; finishing the trace also failed: {fe:#}"
-            )),
-        ),
-    };
+    let (counts, live, error) = finish_trace(viewer.writer, error);
     let end = if error.is_some() {
         EndReason::Error
     } else {
@@ -553,6 +480,104 @@ pub fn run(opts: &Options) -> anyhow::Result<Status> {
         Some(e) => Err(e),
         None => Ok(status),
     }
+}
+
+/// The trace file (its folder created if missing), named after the
+/// session unless a recording id is given.
+fn create_trace(opts: &Options) -> anyhow::Result<TraceWriter> {
+    if let Some(dir) = opts.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let recording_id = opts
+        .recording_id
+        .clone()
+        .unwrap_or_else(|| opts.session.to_string());
+    Ok(TraceWriter::with_options(
+        &opts.out,
+        &recording_id,
+        crate::trace::TraceOptions {
+            recording_name: opts.recording_name.clone(),
+            live: opts.live.clone(),
+            footer: opts.footer,
+            ..Default::default()
+        },
+    )?)
+}
+
+impl Viewer {
+    /// The viewer's ports on `bus`, writing to `writer`: notifier before
+    /// the subscribers, plant/state subscriber last (module docs).
+    fn open(bus: &Bus, opts: &Options, writer: TraceWriter) -> anyhow::Result<Viewer> {
+        let acks = match opts.mode {
+            Mode::Lockstep => Some((
+                bus.notifier(&events::VIEWER_DONE)?,
+                AckCounter::new(VIEWER_ACK_EVERY_TICKS),
+            )),
+            // The CLI refuses inprocess (no processes, no viewer process).
+            Mode::Realtime | Mode::Inprocess => None,
+        };
+        let control = bus.subscriber::<topic::RigControl>()?;
+        let timing = Stream::new(bus, None)?;
+        let controller = Stream::new(bus, Some(opts.controller_every_ticks))?;
+        let command = Stream::new(bus, Some(opts.controller_every_ticks))?;
+        let actuator = Stream::new(bus, Some(1))?;
+        let sensors = Stream::new(bus, Some(1))?;
+        let plant = Stream::new(bus, Some(1))?;
+        let streams = Streams {
+            plant,
+            sensors,
+            actuator,
+            command,
+            controller,
+            timing,
+            control,
+            control_stats: TopicStats::new(None),
+        };
+        Ok(Viewer {
+            session: opts.session,
+            streams,
+            writer,
+            acks,
+            ack_error_reported: false,
+        })
+    }
+}
+
+/// Finishes the file, then the live stream: the rows written, what the
+/// live viewer got, and the run's `error` (a failed finish added to it).
+fn finish_trace(
+    mut writer: TraceWriter,
+    error: Option<anyhow::Error>,
+) -> (
+    SampleCounts,
+    Option<crate::live::LiveStats>,
+    Option<anyhow::Error>,
+) {
+    let samples = writer.samples();
+    let live_handle = writer.take_live();
+    let finished = writer.finish();
+    // After the file is complete; bounded (a viewer that stalls costs at most this).
+    let live = live_handle.map(|h| h.finish(crate::live::FINISH_TIMEOUT));
+    let (counts, error) = match (finished, error) {
+        (Ok(c), e) => (c, e),
+        (Err(fe), None) => (
+            SampleCounts {
+                plant: samples,
+                ..SampleCounts::default()
+            },
+            Some(anyhow::Error::new(fe)),
+        ),
+        (Err(fe), Some(e)) => (
+            SampleCounts {
+                plant: samples,
+                ..SampleCounts::default()
+            },
+            Some(anyhow::anyhow!(
+                "{e:#}; finishing the trace also failed: {fe:#}"
+            )),
+        ),
+    };
+    (counts, live, error)
 }
 
 fn main_loop(v: &mut Viewer, opts: &Options, parent: u32) -> anyhow::Result<EndReason> {
