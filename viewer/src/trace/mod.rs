@@ -212,47 +212,7 @@ impl TraceWriter {
         if options.block_rows == 0 {
             return Err(TraceError::Options("block_rows must be at least 1"));
         }
-        let mut builder = RecordingStreamBuilder::new(APP_ID)
-            .recording_id(recording_id)
-            // The logger's whole job is the file: ignore a `RERUN=off` in the environment.
-            .enabled(true);
-        if let Some(name) = &options.recording_name {
-            // An explicit recording id turns the properties chunk off in the
-            // SDK (the viewer then lists the run as `<unknown>`): back on.
-            builder = builder.recording_name(name.clone()).send_properties(true);
-        }
-        let create = |reason: String| TraceError::Create {
-            path: path.clone(),
-            reason,
-        };
-        let file_options = rerun::sink::FileSinkOptions {
-            write_footer: options.footer,
-        };
-        let (rec, live) = match &options.live {
-            None => {
-                let file = rerun::sink::FileSink::with_options(&path, file_options)
-                    .map_err(|e| create(e.to_string()))?;
-                let sinks: Vec<Box<dyn rerun::sink::LogSink>> = vec![Box::new(file)];
-                (
-                    builder
-                        .set_sinks(sinks)
-                        .map_err(|e| create(e.to_string()))?,
-                    None,
-                )
-            }
-            Some(url) => {
-                let uri = crate::live::parse_url(url).map_err(TraceError::Live)?;
-                let file = rerun::sink::FileSink::with_options(&path, file_options)
-                    .map_err(|e| create(e.to_string()))?;
-                let (sink, handle) = crate::live::connect(uri);
-                let sinks: Vec<Box<dyn rerun::sink::LogSink>> =
-                    vec![Box::new(file), Box::new(sink)];
-                let rec = builder
-                    .set_sinks(sinks)
-                    .map_err(|e| create(e.to_string()))?;
-                (rec, Some(handle))
-            }
-        };
+        let (rec, live) = Self::open_recording(&path, recording_id, &options)?;
         // `log_static` would otherwise stamp wall-clock time; traces must be reproducible.
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
@@ -262,32 +222,11 @@ impl TraceWriter {
         }
 
         let n = options.block_rows;
-        let mut figure_parts = Vec::new();
-        let mut extents = Vec::new();
-        if options.blueprint {
-            for (i, fig) in blueprint::paper_figures().iter().enumerate() {
-                extents.push(Extent::new());
-                let mut colour = FIGURE_COLOURS.iter().cycle();
-                for (((group, _), columns), labels) in
-                    fig.parts.iter().zip(fig.columns()).zip(fig.labels())
-                {
-                    let mut block = Block::new(fig.entity(*group), labels, Style::Lines, n);
-                    block.colors = Some(
-                        columns
-                            .iter()
-                            .zip(&mut colour)
-                            .map(|(_, &(r, g, b))| Color::from_rgb(r, g, b))
-                            .collect(),
-                    );
-                    figure_parts.push(FigurePart {
-                        source: group.entity(),
-                        columns,
-                        figure: i,
-                        block,
-                    });
-                }
-            }
-        }
+        let (figure_parts, extents) = if options.blueprint {
+            Self::figure_blocks(n)
+        } else {
+            (Vec::new(), Vec::new())
+        };
         let block = |g: &dyn AnyGroup, own: Own| {
             Block::new(g.entity(), g.series_names(), Style::Lines, n).owned_by(own)
         };
@@ -322,6 +261,86 @@ impl TraceWriter {
             live,
             rec,
         })
+    }
+
+    /// The recording stream into the file at `path` (and with
+    /// [`TraceOptions::live`] also to that viewer, whose handle comes along).
+    fn open_recording(
+        path: &Path,
+        recording_id: &str,
+        options: &TraceOptions,
+    ) -> Result<(RecordingStream, Option<crate::live::LiveHandle>), TraceError> {
+        let mut builder = RecordingStreamBuilder::new(APP_ID)
+            .recording_id(recording_id)
+            // The logger's whole job is the file: ignore a `RERUN=off` in the environment.
+            .enabled(true);
+        if let Some(name) = &options.recording_name {
+            // An explicit recording id turns the properties chunk off in the
+            // SDK (the viewer then lists the run as `<unknown>`): back on.
+            builder = builder.recording_name(name.clone()).send_properties(true);
+        }
+        let create = |reason: String| TraceError::Create {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let file_options = rerun::sink::FileSinkOptions {
+            write_footer: options.footer,
+        };
+        Ok(match &options.live {
+            None => {
+                let file = rerun::sink::FileSink::with_options(path, file_options)
+                    .map_err(|e| create(e.to_string()))?;
+                let sinks: Vec<Box<dyn rerun::sink::LogSink>> = vec![Box::new(file)];
+                (
+                    builder
+                        .set_sinks(sinks)
+                        .map_err(|e| create(e.to_string()))?,
+                    None,
+                )
+            }
+            Some(url) => {
+                let uri = crate::live::parse_url(url).map_err(TraceError::Live)?;
+                let file = rerun::sink::FileSink::with_options(path, file_options)
+                    .map_err(|e| create(e.to_string()))?;
+                let (sink, handle) = crate::live::connect(uri);
+                let sinks: Vec<Box<dyn rerun::sink::LogSink>> =
+                    vec![Box::new(file), Box::new(sink)];
+                let rec = builder
+                    .set_sinks(sinks)
+                    .map_err(|e| create(e.to_string()))?;
+                (rec, Some(handle))
+            }
+        })
+    }
+
+    /// The paper figures' copies of their series (`n` rows per block, each
+    /// figure's parts in its colours), and one extent per figure.
+    fn figure_blocks(n: usize) -> (Vec<FigurePart>, Vec<Extent>) {
+        let mut figure_parts = Vec::new();
+        let mut extents = Vec::new();
+        for (i, fig) in blueprint::paper_figures().iter().enumerate() {
+            extents.push(Extent::new());
+            let mut colour = FIGURE_COLOURS.iter().cycle();
+            for (((group, _), columns), labels) in
+                fig.parts.iter().zip(fig.columns()).zip(fig.labels())
+            {
+                let mut block = Block::new(fig.entity(*group), labels, Style::Lines, n);
+                block.colors = Some(
+                    columns
+                        .iter()
+                        .zip(&mut colour)
+                        .map(|(_, &(r, g, b))| Color::from_rgb(r, g, b))
+                        .collect(),
+                );
+                figure_parts.push(FigurePart {
+                    source: group.entity(),
+                    columns,
+                    figure: i,
+                    block,
+                });
+            }
+        }
+        (figure_parts, extents)
     }
 
     /// The rig's common start (`RigControl.start_mono_ns`): from now on the
