@@ -207,3 +207,69 @@ fn the_real_viewer_draws_the_paper_figures() {
         );
     }
 }
+
+/// `[trace] figure_copies = false`: the same signals, no `/figures` copies,
+/// the paper panels plot their groups' entities, and the file is smaller.
+#[test]
+fn without_figure_copies_the_panels_plot_the_groups_and_the_trace_is_smaller() {
+    let with = tempfile::tempdir().unwrap();
+    let without = tempfile::tempdir().unwrap();
+    let full = tip_in(with.path());
+    let out = Command::new(env!("CARGO_BIN_EXE_rig"))
+        .args(["run", "tip-in", "--mode", "inprocess", "--quiet"])
+        .args(["--set", "trace.figure_copies=false", "--out"])
+        .arg(without.path())
+        .output()
+        .expect("running rig");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lean = without.path().join("trace.rrd");
+
+    let (a, b) = (
+        viewer::read_trace(&full).unwrap(),
+        viewer::read_trace(&lean).unwrap(),
+    );
+    assert_eq!(
+        a.entities.keys().collect::<Vec<_>>(),
+        b.entities.keys().collect::<Vec<_>>()
+    );
+    for (name, e) in &a.entities {
+        let f = &b.entities[name];
+        assert_eq!(e.series_names, f.series_names, "{name}");
+        assert_eq!(e.tick, f.tick, "{name}");
+        for (x, y) in e.values.iter().zip(&f.values) {
+            assert!(
+                x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
+                "{name}: values differ"
+            );
+        }
+    }
+    assert!(viewer::read_figures(&full).unwrap().entities.len() >= 5);
+    let copies = viewer::read_figures(&lean).unwrap();
+    assert!(
+        copies.entities.is_empty(),
+        "no copies: {:?}",
+        copies.entities.keys()
+    );
+
+    let views = viewer::layout::read_layout(&lean).unwrap();
+    for fig in blueprint::paper_figures() {
+        let view = views
+            .iter()
+            .find(|v| v.name == fig.title())
+            .unwrap_or_else(|| panic!("no panel {}", fig.title()));
+        let groups: Vec<String> = fig
+            .parts
+            .iter()
+            .map(|(g, _)| g.entity().to_owned())
+            .collect();
+        assert_eq!(view.contents, groups, "{}", fig.title());
+    }
+
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len() as f64;
+    let ratio = size(&lean) / size(&full);
+    assert!(ratio < 0.75, "without copies / with: {ratio:.2}");
+}

@@ -33,6 +33,7 @@ fn trace_read_back_from_rrd_matches_the_written_trace_row_for_row() {
         "readback",
         "tip-in / none / inprocess / now",
         None,
+        true,
     )
     .unwrap();
     let read = rig_run::trace::trace_from_rrd(&path).unwrap();

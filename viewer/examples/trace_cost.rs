@@ -8,9 +8,12 @@
 //! With BASELINE_ROWS, the same trace is also written with that many rows
 //! per block (the baseline), alternating three times with the default
 //! ([`viewer::trace::DEFAULT_BLOCK_ROWS`]), and the CPU ratio is printed.
+//! With `copies` instead, the baseline is the trace with the paper figures'
+//! copies of their series (the default), against the trace without them
+//! (`[trace] figure_copies = false`): the CPU and size ratios.
 //!
 //! ```text
-//! cargo run --release --workspace --example trace_cost -- [SECONDS] [OUT.rrd] [BASELINE_ROWS]
+//! cargo run --release --workspace --example trace_cost -- [SECONDS] [OUT.rrd] [BASELINE_ROWS | copies]
 //! ```
 
 use std::time::Instant;
@@ -41,15 +44,19 @@ fn main() -> anyhow::Result<()> {
     let path = args
         .next()
         .map_or_else(|| dir.path().join("trace.rrd"), Into::into);
-    let baseline_rows: Option<usize> = args.next().map(|s| s.parse()).transpose()?;
+    let baseline = args.next();
+    if baseline.as_deref() == Some("copies") {
+        return copies_against_none(seconds, &path);
+    }
+    let baseline_rows: Option<usize> = baseline.map(|s| s.parse()).transpose()?;
     let Some(baseline_rows) = baseline_rows else {
-        write(seconds, &path, DEFAULT_BLOCK_ROWS, true)?;
+        write(seconds, &path, DEFAULT_BLOCK_ROWS, true, true)?;
         return Ok(());
     };
     let mut ratios = Vec::new();
     for _ in 0..3 {
-        let base = write(seconds, &path, baseline_rows, false)?;
-        let new = write(seconds, &path, DEFAULT_BLOCK_ROWS, false)?;
+        let (base, _) = write(seconds, &path, baseline_rows, true, false)?;
+        let (new, _) = write(seconds, &path, DEFAULT_BLOCK_ROWS, true, false)?;
         println!(
             "blocks of {baseline_rows} rows: CPU {base:.3} s; of {DEFAULT_BLOCK_ROWS}: {new:.3} s"
         );
@@ -63,14 +70,39 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes the synthetic trace with `block_rows` rows per block; returns the
-/// process CPU time it took [s].
+/// The trace without the figure copies against with them (the baseline),
+/// alternating three times: CPU and file size, as ratios.
+fn copies_against_none(seconds: u64, path: &std::path::Path) -> anyhow::Result<()> {
+    let (mut cpu, mut size) = (Vec::new(), Vec::new());
+    for _ in 0..3 {
+        let (base_cpu, base_bytes) = write(seconds, path, DEFAULT_BLOCK_ROWS, true, false)?;
+        let (new_cpu, new_bytes) = write(seconds, path, DEFAULT_BLOCK_ROWS, false, false)?;
+        println!(
+            "with copies: CPU {base_cpu:.3} s, {base_bytes} bytes; without: CPU {new_cpu:.3} s, {new_bytes} bytes"
+        );
+        cpu.push(new_cpu / base_cpu);
+        size.push(new_bytes as f64 / base_bytes as f64);
+    }
+    for v in [&mut cpu, &mut size] {
+        v.sort_by(f64::total_cmp);
+    }
+    println!(
+        "without / with the figure copies: CPU median {:.2} (min {:.2}, max {:.2}), size {:.3}",
+        cpu[1], cpu[0], cpu[2], size[1]
+    );
+    Ok(())
+}
+
+/// Writes the synthetic trace with `block_rows` rows per block, with or
+/// without the figure copies; returns the process CPU time it took [s] and
+/// the file's size [bytes].
 fn write(
     seconds: u64,
     path: &std::path::Path,
     block_rows: usize,
+    figure_copies: bool,
     report: bool,
-) -> anyhow::Result<f64> {
+) -> anyhow::Result<(f64, u64)> {
     // A smooth signal: realistic for compression (the real plant is smooth too).
     let sig = |k: u64, f: u32| {
         (k as f64 * 1e-3 * (1.0 + f64::from(f) * 0.37)).sin() * (1.0 + f64::from(f))
@@ -83,6 +115,7 @@ fn write(
         "trace-cost",
         TraceOptions {
             block_rows,
+            figure_copies,
             ..Default::default()
         },
     )?;
@@ -189,7 +222,7 @@ fn write(
     let bytes = std::fs::metadata(path)?.len();
     let s = seconds as f64;
     if !report {
-        return Ok(cpu);
+        return Ok((cpu, bytes));
     }
     println!(
         "trace: {} s, {} plant rows, {:?}",
@@ -207,5 +240,5 @@ fn write(
         bytes,
         bytes as f64 / s * 60.0 / (1024.0 * 1024.0)
     );
-    Ok(cpu)
+    Ok((cpu, bytes))
 }

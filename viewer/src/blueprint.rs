@@ -366,16 +366,23 @@ pub fn time_panel() -> TimePanel {
 
 /// The layout of `trace.rrd`: the paper figures in the first tab (each at
 /// its placement, if known), every signal group in its own plot in a
-/// second, timing in a third.
-pub fn trace_layout(placements: Option<&[Placement]>) -> Layout {
+/// second, timing in a third. `copies`: the figures plot their copies
+/// ([`Figure::entity`]); without them, their signal groups' entities.
+pub fn trace_layout(placements: Option<&[Placement]>, copies: bool) -> Layout {
     let mut properties = Vec::new();
     let paper: Vec<ContainerLike> = paper_figures()
         .iter()
         .enumerate()
         .map(|(i, fig)| {
-            let view = TimeSeriesView::new(fig.title())
-                .with_origin(FIGURES)
-                .with_contents(fig.parts.iter().map(|(g, _)| fig.entity(*g)));
+            let view = if copies {
+                TimeSeriesView::new(fig.title())
+                    .with_origin(FIGURES)
+                    .with_contents(fig.parts.iter().map(|(g, _)| fig.entity(*g)))
+            } else {
+                TimeSeriesView::new(fig.title())
+                    .with_origin("/")
+                    .with_contents(fig.parts.iter().map(|(g, _)| g.entity().to_owned()))
+            };
             let (c, path) = view_with_path(view);
             if let Some(p) = placements.and_then(|p| p.get(i)) {
                 properties.extend(view_properties(&path, p));

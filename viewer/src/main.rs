@@ -59,6 +59,10 @@ struct Cli {
     /// memory for the whole run; `rig` passes this for runs over 10 minutes).
     #[arg(long)]
     no_footer: bool,
+    /// Leave out the paper figures' copies of their series (`[trace]
+    /// figure_copies = false`): the figure panels plot the signal groups.
+    #[arg(long)]
+    no_figure_copies: bool,
 }
 
 fn live_url(s: &str) -> Result<String, String> {
@@ -88,6 +92,7 @@ fn main() -> ExitCode {
     opts.controller_every_ticks = cli.controller_every_ticks;
     opts.live = cli.live;
     opts.footer = !cli.no_footer;
+    opts.figure_copies = !cli.no_figure_copies;
     match process::run(&opts) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {

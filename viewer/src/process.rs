@@ -72,6 +72,8 @@ pub struct Options {
     pub live: Option<String>,
     /// End the trace with Rerun's footer ([`crate::TraceOptions::footer`]).
     pub footer: bool,
+    /// The paper figures' copies ([`crate::TraceOptions::figure_copies`]).
+    pub figure_copies: bool,
 }
 
 impl Options {
@@ -97,6 +99,7 @@ impl Options {
             controller_every_ticks: CONTROLLER_EVERY_TICKS,
             live: None,
             footer: true,
+            figure_copies: true,
         }
     }
 }
@@ -538,6 +541,7 @@ fn create_trace(opts: &Options) -> anyhow::Result<TraceWriter> {
             recording_name: opts.recording_name.clone(),
             live: opts.live.clone(),
             footer: opts.footer,
+            figure_copies: opts.figure_copies,
             ..Default::default()
         },
     )?)

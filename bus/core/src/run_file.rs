@@ -52,6 +52,42 @@ pub struct RunFile<Drive, Plant, Ecu, Actuator, Timing> {
     /// `controller_params` only give its period.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub external: Vec<ExternalSpec>,
+    /// What the trace holds beside the signals (`[trace]`; left out at its
+    /// defaults, so an older run.json reads the same).
+    #[serde(default, skip_serializing_if = "TraceSection::is_default")]
+    pub trace: TraceSection,
+}
+
+/// `[trace]`: what `trace.rrd` holds beside every signal.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TraceSection {
+    /// The paper figures' own copies of the series they plot
+    /// (`/figures/...`): a panel per figure whose legend lists just its
+    /// curves. Off, the figure panels plot their signal groups' entities
+    /// (every series of the group in the legend, the figure's own shown)
+    /// and the trace is about half the size (the rig's addition for long
+    /// runs; `rig list`).
+    #[serde(default = "yes")]
+    pub figure_copies: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for TraceSection {
+    fn default() -> Self {
+        TraceSection {
+            figure_copies: true,
+        }
+    }
+}
+
+impl TraceSection {
+    pub fn is_default(&self) -> bool {
+        *self == TraceSection::default()
+    }
 }
 
 impl<D, P, E, A, T> RunFile<D, P, E, A, T> {

@@ -104,6 +104,8 @@ struct ScenarioFile {
     links: Links,
     #[serde(default)]
     timing: TimingSpec,
+    #[serde(default)]
+    trace: hil_core::run_file::TraceSection,
     /// `rig test`: expectations and how to run the test (see `crate::expect`).
     #[serde(default)]
     expect: Option<toml::Table>,
@@ -238,6 +240,7 @@ impl RunSpec {
             timing: f.timing,
             overrides: sets.to_vec(),
             external: Vec::new(),
+            trace: f.trace,
         });
         Ok((spec, tables))
     }

@@ -66,13 +66,14 @@ impl RunTrace {
 /// Write the in-memory trace of an inprocess run to `.rrd`, named `name`
 /// in the viewer ([`viewer::trace::recording_name`]), and, with `live` (a
 /// gRPC URL), stream it to that Rerun viewer too: the plant rows written and
-/// what the viewer got.
+/// what the viewer got. `figure_copies`: `[trace] figure_copies`.
 pub fn write_rrd(
     trace: &RunTrace,
     path: &Path,
     recording_id: &str,
     name: &str,
     live: Option<&str>,
+    figure_copies: bool,
 ) -> anyhow::Result<(u64, Option<viewer::live::LiveStats>)> {
     let name = name.to_owned();
     let mut w = viewer::trace::TraceWriter::with_options(
@@ -82,6 +83,7 @@ pub fn write_rrd(
             recording_name: Some(name),
             live: live.map(str::to_owned),
             footer: trace.footer(),
+            figure_copies,
             ..Default::default()
         },
     )?;

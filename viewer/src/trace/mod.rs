@@ -105,6 +105,11 @@ pub struct TraceOptions {
     /// Rerun viewer, reads the file without it (`rerun rrd optimize` adds
     /// one afterwards).
     pub footer: bool,
+    /// With the blueprint: write the paper figures' own copies of their
+    /// series (`/figures/...`, legends with just the figure's curves).
+    /// Without them the figure panels plot their groups' entities, and the
+    /// trace is about half the size (`[trace] figure_copies`).
+    pub figure_copies: bool,
 }
 
 /// Runs longer than this [s] are written without the footer
@@ -134,6 +139,7 @@ impl Default for TraceOptions {
             recording_name: None,
             live: None,
             footer: true,
+            figure_copies: true,
         }
     }
 }
@@ -182,6 +188,8 @@ pub struct TraceWriter {
     /// The driver's event, for the window the figures open on.
     event: EventDetector,
     blueprint: bool,
+    /// The figures plot their copies ([`TraceOptions::figure_copies`]).
+    figure_copies: bool,
     /// Rerun's footer at the end ([`TraceOptions::footer`]); without it,
     /// [`FINISHED_PROPERTY`] marks the finish.
     footer: bool,
@@ -218,11 +226,11 @@ impl TraceWriter {
         rec.set_log_tick_enabled(false);
         if options.blueprint {
             // The layout before the event is known; `finish` sends the final one.
-            blueprint::send(&rec, &blueprint::trace_layout(None))?;
+            blueprint::send(&rec, &blueprint::trace_layout(None, options.figure_copies))?;
         }
 
         let n = options.block_rows;
-        let (figure_parts, extents) = if options.blueprint {
+        let (figure_parts, extents) = if options.blueprint && options.figure_copies {
             Self::figure_blocks(n)
         } else {
             (Vec::new(), Vec::new())
@@ -256,6 +264,7 @@ impl TraceWriter {
             extents,
             event: EventDetector::new(),
             blueprint: options.blueprint,
+            figure_copies: options.figure_copies,
             footer: options.footer,
             counts: SampleCounts::default(),
             live,
@@ -589,7 +598,10 @@ impl TraceWriter {
     pub fn finish(mut self) -> Result<SampleCounts, TraceError> {
         if self.blueprint {
             let placements = self.placements();
-            blueprint::send(&self.rec, &blueprint::trace_layout(Some(&placements)))?;
+            blueprint::send(
+                &self.rec,
+                &blueprint::trace_layout(Some(&placements), self.figure_copies),
+            )?;
         }
         if !self.footer {
             self.rec
@@ -627,7 +639,7 @@ impl Drop for TraceWriter {
 /// The default layout (see [`crate::blueprint::trace_layout`]): the paper
 /// figures, every signal group, timing; before the run's event is known.
 pub fn default_blueprint() -> rerun::blueprint::Blueprint {
-    blueprint::trace_layout(None).blueprint
+    blueprint::trace_layout(None, true).blueprint
 }
 
 /// The one message → trace mapping: every writer of a trace (the logger,

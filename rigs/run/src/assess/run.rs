@@ -272,20 +272,13 @@ pub fn judge_trace(
 pub fn judge_run(
     dir: &Path,
     spec: &RunSpec,
-    mode: Mode,
-    summary: &Value,
+    mode: Option<Mode>,
+    summary: Option<&Value>,
     asked: &Asked,
 ) -> RunAssessment {
     let trace_path = dir.join("trace.rrd");
     match read(&trace_path) {
-        Ok(t) => judge_trace(
-            &t,
-            spec,
-            Some(mode),
-            Some(summary),
-            asked,
-            Some(&dir.join(OVERLAY)),
-        ),
+        Ok(t) => judge_trace(&t, spec, mode, summary, asked, Some(&dir.join(OVERLAY))),
         Err(e) => {
             // No readable recording: nothing over time is decided.
             let rec = Recorded {
@@ -301,7 +294,8 @@ pub fn judge_run(
                     signals: vec![],
                     overlay: None,
                 }),
-                timing: asked.timing.as_ref().map(|b| judge(b, spec, mode, summary)),
+                timing: (asked.timing.as_ref().zip(mode.zip(summary)))
+                    .map(|(b, (mode, summary))| judge(b, spec, mode, summary)),
             };
             for o in &mut a.signals {
                 o.reason = format!("no recording: {e}");

@@ -272,6 +272,9 @@ fn viewer_args(
     if !viewer::trace::footer_for(spec.drive.duration_s) {
         args.push("--no-footer".into());
     }
+    if !spec.trace.figure_copies {
+        args.push("--no-figure-copies".into());
+    }
     args
 }
 

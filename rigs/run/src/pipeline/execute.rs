@@ -19,18 +19,6 @@ pub struct RunResult {
     pub dir: PathBuf,
 }
 
-impl RunResult {
-    /// The run's trace: in memory, or read back from its trace.rrd.
-    pub fn trace(&self) -> anyhow::Result<std::borrow::Cow<'_, RunTrace>> {
-        Ok(match &self.trace {
-            Some(t) => std::borrow::Cow::Borrowed(t),
-            None => {
-                std::borrow::Cow::Owned(crate::trace::trace_from_rrd(&self.dir.join("trace.rrd"))?)
-            }
-        })
-    }
-}
-
 /// Run `spec` in `opts.mode` into `dir` (which exists): run.json, trace.rrd
 /// and the summary. In process the run is in this thread; lockstep and
 /// realtime start the processes ([`crate::orchestrate::run`]).
@@ -108,6 +96,7 @@ fn run_inprocess_into(
             &crate::ui::timestamp(),
         ),
         live,
+        spec.trace.figure_copies,
     )?;
     s.trace = TraceInfo {
         path: "trace.rrd".into(),

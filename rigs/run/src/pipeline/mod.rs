@@ -9,15 +9,16 @@
 //! `rig run` is [`run`]; `rig test` runs each case through the same
 //! [`run`]; `rig compare`, `rig paper` and `rig sweep` run many specs
 //! through [`run_many`]; `rig search` evaluates candidates with
-//! [`run_inprocess`]. A new sink (a live view, a report) is one more
-//! [`Output`].
+//! [`run_inprocess`]; `rig replay` judges its replay with the same
+//! [`Output`] steps ([`Finished`] without a summary). A new sink (a live
+//! view, a report) is one more [`Output`].
 
 mod execute;
 mod outputs;
 mod plan;
 
 pub use execute::{execute, out_dir, run_inprocess, run_many, RunResult};
-pub use outputs::write_outputs;
+pub use outputs::{write_outputs, Finished};
 pub use plan::{prepare, Output, Prepared, RunPlan};
 
 use crate::summary::Outcome;
@@ -31,7 +32,7 @@ pub fn run(plan: &RunPlan) -> anyhow::Result<bool> {
     if let (Some(d), Some(rt)) = (&p.rt_default, result.summary.rt.as_mut()) {
         rt.default = Some(d.clone());
     }
-    write_outputs(&result, &p, &p.outputs(plan))?;
+    write_outputs(&Finished::of_run(&result, &p), &p.outputs(plan))?;
     if let Some(reason) = &result.summary.outcome_reason {
         eprintln!("rig: run {}: {reason}", result.summary.outcome);
     }

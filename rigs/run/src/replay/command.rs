@@ -9,8 +9,10 @@ use super::loader::load_recording;
 use super::recorded_spec::replay_spec;
 use super::trace_writer::write_trace;
 use crate::error::bad as bad_input;
+use crate::pipeline::{write_outputs, Finished, Output};
 use crate::spec::RunSpec;
 use crate::summary::{Outcome, Summary};
+use crate::trace::RunTrace;
 
 /// What `rig replay` was asked (the command line's flags, [`crate::cli`]).
 #[derive(Debug, Clone)]
@@ -92,7 +94,13 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         if exact { "replay" } else { "replay (what-if)" },
         &crate::ui::timestamp(),
     );
-    write_trace(&r.trace, &out.join("trace.rrd"), &id, &name)?;
+    write_trace(
+        &r.trace,
+        &out.join("trace.rrd"),
+        &id,
+        &name,
+        spec.trace.figure_copies,
+    )?;
     // The replay checks itself as `rig inspect A --diff B` would: a bit-exact
     // replay that differs from its recording is a bug (or a bus that lost a
     // message the recording cannot show), never a silent success.
@@ -114,7 +122,8 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     if !a.quiet {
         print_outcome(&report, &r, &t, exact, &rrd, &out, a.profile);
     }
-    assess_replay(&spec, &written, &out, a.quiet)?;
+    drop(written); // the assessments read the replay's file again
+    assess_replay(&spec, &r.trace, &out, a.quiet)?;
     // A what-if answers with metrics side by side and the scenario's [expect].
     if !exact {
         let (recorded_spec, _) = replay_spec(dir, &[])?;
@@ -332,12 +341,12 @@ fn print_outcome(
 }
 
 /// The recorded scenario's signal assessments and baseline, judged on the
-/// replay's trace (`OUT/assess.json`): a what-if replay is judged by the
-/// same requirements as the run. Timing is not judged (a replay runs in
-/// one thread).
+/// replay's trace (`OUT/assess.json`) by the run's own output step: a
+/// what-if replay is judged by the same requirements as the run. Timing is
+/// not judged (a replay runs in one thread).
 fn assess_replay(
     spec: &RunSpec,
-    written: &viewer::rrd::Trace,
+    replayed: &RunTrace,
     out: &std::path::Path,
     quiet: bool,
 ) -> anyhow::Result<()> {
@@ -351,17 +360,13 @@ fn assess_replay(
     };
     let mut asked = expect.asked(&test);
     asked.timing = None;
-    let v = crate::assess::run::judge_trace(
-        written,
+    let replay = Finished {
+        dir: out,
         spec,
-        None,
-        None,
-        &asked,
-        Some(&out.join(crate::assess::run::OVERLAY)),
-    );
-    crate::assess::run::write_assess_json(out, &v)?;
-    if !quiet {
-        crate::expect::assessed::print(&v);
-    }
-    Ok(())
+        summary: None,
+        trace: Some(replayed),
+        asked: Some(asked),
+        mode: None,
+    };
+    write_outputs(&replay, &[Output::Assessments { print: !quiet }])
 }

@@ -3,12 +3,14 @@
 
 use crate::trace::RunTrace;
 
-/// Write a replayed trace as the logger writes a recorded one.
+/// Write a replayed trace as the logger writes a recorded one (with the
+/// figure copies if the run had them, `[trace] figure_copies`).
 pub fn write_trace(
     trace: &RunTrace,
     path: &std::path::Path,
     recording_id: &str,
     name: &str,
+    figure_copies: bool,
 ) -> anyhow::Result<u64> {
     let mut w = viewer::trace::TraceWriter::with_options(
         path,
@@ -16,6 +18,7 @@ pub fn write_trace(
         viewer::trace::TraceOptions {
             recording_name: Some(name.to_string()),
             footer: trace.footer(),
+            figure_copies,
             ..Default::default()
         },
     )?;
