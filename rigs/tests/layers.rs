@@ -30,6 +30,7 @@ const RUN_LAYERS: &[&[&str]] = &[
     &["orchestrate", "export"],
     &["report", "rt_permission"],
     &["pipeline"],
+    &["replay_command"],
 ];
 
 /// Allowed uses inside one layer of rig-run (user → used).

@@ -29,6 +29,7 @@ pub mod live;
 pub mod overlay;
 pub mod process;
 pub mod rrd;
+mod streams;
 pub mod trace;
 
 pub use diff::{diff, DiffReport, SeriesDiff};

@@ -27,13 +27,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use hil_bus::services::{
-    events, tick_event_id, topic, Bus, Data, EventNotifier, Topic, TopicSubscriber,
-    CONTROLLER_EVERY_TICKS, VIEWER_ACK_EVERY_TICKS,
+    events, tick_event_id, topic, Bus, Data, EventNotifier, Topic, CONTROLLER_EVERY_TICKS,
+    VIEWER_ACK_EVERY_TICKS,
 };
 use hil_bus::shutdown;
-use hil_core::msg::{self, RejectReason, TimingReport, Validate};
-use hil_core::per_topic::{EachSlot, PerTopic, Slots, TopicPayload};
+use hil_core::msg::{self, Validate};
+use hil_core::per_topic::{EachSlot, PerTopic, TopicPayload};
 
+use crate::streams::{timing_sender, DataStreams, Stream, Streams, TopicStats, BEHIND, MAX_DRAIN};
 use crate::trace::{SampleCounts, TraceWriter};
 
 /// How the rig runs; only lockstep changes what the viewer does (flow control).
@@ -107,139 +108,7 @@ impl Options {
 // Drop counting and flow control: `counting.rs`, re-exported here.
 pub use crate::counting::{AckCounter, SeqCount, TickGaps, TopicCount};
 
-// ---------------------------------------------------------------------------
-// Per-topic receiving
-// ---------------------------------------------------------------------------
-
 pub use hil_core::msg::HasHeader;
-
-/// Most samples taken from one subscriber per drain; the rest wait for the
-/// next round (a publisher can never keep the loop in one drain forever).
-const MAX_DRAIN: usize = 4096;
-/// A drain this large means the viewer is behind: do not sleep.
-const BEHIND: usize = 256;
-
-/// Receive counters of one topic.
-#[derive(Debug, Clone, Copy)]
-struct TopicStats {
-    received: u64,
-    rejected: u64,
-    last_reject: Option<RejectReason>,
-    /// Plant ticks seen (first/last tick, late samples); not the drop count.
-    gaps: Option<TickGaps>,
-    /// Sender's numbering, one per sender: index = `TaskId` for
-    /// `timing/report` (three senders on one topic), 0 otherwise.
-    seq: [SeqCount; 3],
-}
-
-impl TopicStats {
-    fn new(stride: Option<u64>) -> Self {
-        Self {
-            received: 0,
-            rejected: 0,
-            last_reject: None,
-            gaps: stride.map(TickGaps::new),
-            seq: [SeqCount::default(); 3],
-        }
-    }
-
-    fn count(&self) -> TopicCount {
-        let mut c = TopicCount::default();
-        for s in &self.seq {
-            c.sent_seen += s.sent();
-            c.logged += s.logged();
-            c.dropped += s.missing();
-            c.restarts += s.restarts();
-        }
-        c
-    }
-}
-
-/// Which sender of a topic a sample is from (see [`TopicStats::seq`]):
-/// the reporting process on `timing/report`, 0 on the data topics.
-fn timing_sender(r: &TimingReport) -> usize {
-    (r.process as usize).min(2)
-}
-
-/// One subscribed topic: subscriber, counters and the batch of valid samples
-/// of the last drain, in tick order.
-struct Stream<T: Topic> {
-    sub: TopicSubscriber<T::Payload>,
-    /// Which sender a sample is from (see [`TopicStats::seq`]).
-    sender: fn(&T::Payload) -> usize,
-    stats: TopicStats,
-    batch: Vec<T::Payload>,
-    /// Newest tick of a rejected sample of this session (flow control only).
-    rejected_own_tick: Option<u64>,
-}
-
-impl<T: Topic> Stream<T>
-where
-    T::Payload: Validate + HasHeader,
-{
-    /// A data topic's stream (one sender); `stride`: ticks between samples.
-    fn new(bus: &Bus, stride: Option<u64>) -> anyhow::Result<Self> {
-        Self::with_senders(bus, stride, |_| 0)
-    }
-
-    fn with_senders(
-        bus: &Bus,
-        stride: Option<u64>,
-        sender: fn(&T::Payload) -> usize,
-    ) -> anyhow::Result<Self> {
-        let sub = bus.subscriber::<T>()?;
-        Ok(Self {
-            sub,
-            sender,
-            stats: TopicStats::new(stride),
-            batch: Vec::with_capacity(T::SPEC.subscriber_max_buffer_size),
-            rejected_own_tick: None,
-        })
-    }
-
-    /// Receives what is pending into `batch` (valid samples only, sorted by
-    /// tick) and updates the counters. Returns the number received.
-    fn drain(&mut self, session: u64) -> anyhow::Result<usize> {
-        self.batch.clear();
-        let mut received = 0;
-        while received < MAX_DRAIN {
-            let sample = match self.sub.receive() {
-                Ok(Some(s)) => s,
-                Ok(None) => break,
-                Err(e) => anyhow::bail!("receiving from \"{}\": {e:?}", T::SPEC.name),
-            };
-            let v: T::Payload = *sample.payload();
-            drop(sample);
-            received += 1;
-            match v.validate(session) {
-                Ok(()) => {
-                    // In receive order: one sender's samples arrive in its send order.
-                    self.stats.seq[(self.sender)(&v)].observe(u64::from(v.header().seq));
-                    self.batch.push(v);
-                }
-                Err(reason) => {
-                    self.stats.rejected += 1;
-                    self.stats.last_reject = Some(reason);
-                    if !matches!(reason, RejectReason::WrongSession { .. }) {
-                        let t = v.header().tick;
-                        self.rejected_own_tick =
-                            Some(self.rejected_own_tick.map_or(t, |o| o.max(t)));
-                    }
-                }
-            }
-        }
-        self.stats.received += received as u64;
-        if !self.batch.is_sorted_by_key(|v| v.header().tick) {
-            self.batch.sort_by_key(|v| v.header().tick); // stable
-        }
-        if let Some(gaps) = &mut self.stats.gaps {
-            for v in &self.batch {
-                gaps.observe(v.header().tick);
-            }
-        }
-        Ok(received)
-    }
-}
 
 /// Why the run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -300,20 +169,6 @@ pub struct Status {
     /// What the live viewer got (`--live`; absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub live: Option<crate::live::LiveStats>,
-}
-
-/// A data topic's stream.
-struct DataStreams;
-impl Slots for DataStreams {
-    type Slot<T: TopicPayload> = Stream<Data<T>>;
-}
-
-/// All subscriptions of the viewer.
-struct Streams {
-    data: PerTopic<DataStreams>,
-    timing: Stream<topic::TimingReport>,
-    control: TopicSubscriber<msg::RigControl>,
-    control_stats: TopicStats,
 }
 
 /// What one round of draining found.

@@ -21,6 +21,7 @@ pub mod metrics;
 pub mod orchestrate;
 pub mod pipeline;
 pub mod replay;
+pub mod replay_command;
 pub mod report;
 pub mod rerun_viewer;
 pub mod rt_permission;

@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use rig_run::replay::ReplayRequest;
+use rig_run::replay_command::ReplayRequest;
 
 /// `rig replay RUN_DIR [--out DIR] [--set controller.KEY=VALUE] [--profile]`.
 #[derive(clap::Args, Debug, Clone)]
@@ -28,7 +28,7 @@ pub struct ReplayArgs {
 
 /// `rig replay`.
 pub fn replay(a: ReplayArgs) -> anyhow::Result<ExitCode> {
-    rig_run::replay::cmd(ReplayRequest {
+    rig_run::replay_command::cmd(ReplayRequest {
         run_dir: a.run_dir,
         out: a.out,
         sets: a.sets,

@@ -10,9 +10,9 @@
 //! - [`loader`]: reading a `trace.rrd` with its bus bookkeeping;
 //! - [`recorded_spec`]: the recorded run spec with `--set` changes;
 //! - [`trace_writer`]: writing the replayed trace;
-//! - [`command`]: the `rig replay` command (its flags are in [`crate::cli`]).
+//! - the `rig replay` command is [`crate::replay_command`], above the run
+//!   pipeline whose output steps it shares (its flags are in the `rig` binary).
 
-mod command;
 mod core;
 mod error;
 mod loader;
@@ -25,8 +25,8 @@ mod tasks;
 mod tests;
 mod trace_writer;
 
-pub use self::command::{cmd, ReplayRequest};
 pub use self::core::{replay, Replayed};
 pub use self::error::BadRecording;
 pub use self::loader::load_recording;
+pub use self::recorded_spec::replay_spec;
 pub use self::trace_writer::write_trace;

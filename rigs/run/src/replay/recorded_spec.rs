@@ -8,10 +8,7 @@ use crate::spec::RunSpec;
 /// `controller.KEY=VALUE` changes a parameter of the recorded controller;
 /// `controller=NAME` replaces the recorded controller (an external one
 /// included) by a built-in one on the recorded schedule.
-pub(super) fn replay_spec(
-    run_dir: &std::path::Path,
-    sets: &[String],
-) -> anyhow::Result<(RunSpec, bool)> {
+pub fn replay_spec(run_dir: &std::path::Path, sets: &[String]) -> anyhow::Result<(RunSpec, bool)> {
     let spec = RunSpec::read_run_json(&run_dir.join(crate::spec::RUN_JSON))
         .map_err(|e| bad_input(e.to_string()))?;
     if sets.is_empty() {

@@ -4,12 +4,9 @@
 
 use std::path::PathBuf;
 
-use super::core::replay;
-use super::loader::load_recording;
-use super::recorded_spec::replay_spec;
-use super::trace_writer::write_trace;
 use crate::error::bad as bad_input;
 use crate::pipeline::{write_outputs, Finished, Output};
+use crate::replay::{load_recording, replay, replay_spec, write_trace, Replayed};
 use crate::spec::RunSpec;
 use crate::summary::{Outcome, Summary};
 use crate::trace::RunTrace;
@@ -153,7 +150,7 @@ fn report_of(
     dir: &std::path::Path,
     spec: &RunSpec,
     rec: &crate::trace::RunTrace,
-    r: &super::core::Replayed,
+    r: &Replayed,
     differing: Vec<String>,
 ) -> anyhow::Result<ReplayReport> {
     let controller_period = spec
@@ -285,7 +282,7 @@ fn differences(
 /// The human account of a replay.
 fn print_outcome(
     report: &ReplayReport,
-    r: &super::core::Replayed,
+    r: &Replayed,
     t: &viewer::rrd::Trace,
     exact: bool,
     rrd: &std::path::Path,
