@@ -1,7 +1,8 @@
 //! The bus side of one process, opened from the topology: a counted
 //! publisher for every topic its task produces, a subscriber for every topic
-//! one of its links receives. Nothing here is per task: adding a topic or a
-//! link is a row in `hil_core::topology` plus its line in the two matches.
+//! one of its links receives, each a slot of a [`PerTopic`]. Nothing here is
+//! per task or per topic: a link is a row in `hil_core::topology`, a topic
+//! its slot in `hil_core::per_topic` (ARCHITECTURE.md, "How to add a topic").
 
 use super::*;
 use hil_core::per_topic::{EachSlot, MakeSlot, PerTopic, Slots, TopicPayload, WithSlot};
