@@ -321,16 +321,7 @@ fn clutch_and_ecu(s: &Signals, m: &mut Metrics) {
     if s.ecu.is_empty() {
         return;
     }
-    let mut mode = vec![0u32; n];
-    let mut j = 0;
-    for (k, slot) in mode.iter_mut().enumerate() {
-        while j + 1 < s.ecu.len() && s.ecu[j + 1].tick as usize <= k {
-            j += 1;
-        }
-        if s.ecu[j].tick as usize <= k {
-            *slot = s.ecu[j].mode;
-        }
-    }
+    let mode = judged::mode_per_tick(s, n);
     if s.clutch_work_j.len() == n {
         let (mut active, mut handback) = (0.0, 0.0);
         for k in 1..n {

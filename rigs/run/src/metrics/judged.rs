@@ -26,7 +26,7 @@ pub const BUMP_AFTER_S: f64 = 0.5;
 
 /// The ECU mode in force at every plant tick (the newest step at or
 /// before it); empty without ECU steps.
-fn mode_per_tick(s: &Signals, n: usize) -> Vec<u32> {
+pub(super) fn mode_per_tick(s: &Signals, n: usize) -> Vec<u32> {
     if s.ecu.is_empty() {
         return Vec::new();
     }

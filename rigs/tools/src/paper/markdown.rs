@@ -323,18 +323,7 @@ fn halves_note(p: &Paper, t: &Table4Runs) -> Option<(&'static str, String)> {
             )
         })
         .collect();
-    let onsets: Vec<String> = p
-        .stability
-        .iter()
-        .map(|st| {
-            format!(
-                "μ_{} {}",
-                st.mu,
-                st.chatter_onset()
-                    .map_or("none swept".into(), |k| format!("K = {k:.0}"))
-            )
-        })
-        .collect();
+    let onsets = chatter_onsets(p);
     why(format!(
         "once a = a_d the slip rate is ṡ = (T_f − T_c*)/I_f − n·a_d (eqs. 6, 41, 44): no K in it. On the simplified model under the I-type law (unit-tested) it is {rates} rad/s² (closed form {:.1e}){same}: eq. 51 raises K after the transient, when there is nothing left for it to act on. {}Readings of eq. 51 that raise K sooner (paper's ECU): {}; the sampled loop gain K·n·T/I_c passes 2 at K = {} (eq. 50's \"stable for any K\" holds in continuous time only) and the measured chatter starts at {}. The paper's \"halves\" compares fig. 19c with fig. 22d, which its own caption calls the clamp-force panel (22c is the wear)",
         sim.first().map_or(f64::NAN, |r| r.closed_form_rad_s2),
@@ -510,8 +499,14 @@ fn stability(p: &Paper) -> String {
         }
     }
     s += "\nMeasured chatter onset: ";
-    s += &p
-        .stability
+    s += &chatter_onsets(p).join(", ");
+    s + &format!(" (sampled bound K = {:.0}).\n\n", st0.bound_k())
+}
+
+/// The measured chatter onset of each friction coefficient swept, e.g.
+/// `μ_0.3 K = 1400` (or `none swept`).
+fn chatter_onsets(p: &Paper) -> Vec<String> {
+    p.stability
         .iter()
         .map(|st| {
             format!(
@@ -521,9 +516,7 @@ fn stability(p: &Paper) -> String {
                     .map_or("none swept".into(), |k| format!("K = {k:.0}"))
             )
         })
-        .collect::<Vec<_>>()
-        .join(", ");
-    s + &format!(" (sampled bound K = {:.0}).\n\n", st0.bound_k())
+        .collect()
 }
 
 fn schedule(p: &Paper) -> String {
