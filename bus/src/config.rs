@@ -13,7 +13,8 @@
 //! |---|---|---|---|
 //! | `rt_priority` | as given | rate-monotonic from `[timing] rt_priority = P`: plant P, actuator P−1, controller P−10 (≥ 1) | none (SCHED_OTHER) |
 //! | `phase_us` | as given | — | plant 0, controller 300, actuator 600 |
-//! | `cpus`, `mlockall`, `timer_slack_ns`, `spin_us` | as given | `[timing]` | none |
+//! | `cpus` | as given | `[timing]` | none; a realtime run with the RT layout puts the loops on the CPU the device interrupts spare, the logger on the others, where they are lopsided (`rig_run::cpu_placement`) |
+//! | `mlockall`, `timer_slack_ns`, `spin_us` | as given | `[timing]` | none |
 //! | `cpu_dma_latency_us` (rig-wide) | — | `[timing]` | 0 with `rt_priority`, else untouched |
 //!
 //! The logger (`viewer`) is never real-time and never spins: it takes only

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 /// rig-run's layers, lowest first. Modules of one layer may use each other
 /// only if listed in `RUN_SAME_LAYER_EDGES`.
 const RUN_LAYERS: &[&[&str]] = &[
-    &["utc", "host_noise"],
+    &["utc", "host_noise", "cpu_placement"],
     &["ui"],
     &["spec"],
     &["error", "trace"],

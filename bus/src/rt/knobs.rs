@@ -182,7 +182,8 @@ impl CpuSet {
     }
 }
 
-fn current_cpus() -> Vec<usize> {
+/// The CPUs the calling thread may run on (its affinity).
+pub fn current_cpus() -> Vec<usize> {
     CpuSet::of_thread(0).map(|s| s.cpus()).unwrap_or_default()
 }
 

@@ -25,7 +25,7 @@ pub mod timer;
 
 pub use clock::{now_ns, sleep_until_ns, sleep_until_spin_ns, Clock, MockClock, MonotonicClock};
 pub use knobs::{
-    apply, apply_to_process, request_cpu_dma_latency, CpuDmaLatency, CpuDmaLatencyError, RtKnobs,
-    RtObtained,
+    apply, apply_to_process, current_cpus, request_cpu_dma_latency, CpuDmaLatency,
+    CpuDmaLatencyError, RtKnobs, RtObtained,
 };
 pub use timer::{CycleTiming, PeriodicTimer, WakeLog, WAKE_LOG_CAPACITY};

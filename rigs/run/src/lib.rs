@@ -9,6 +9,7 @@
 
 pub mod assess;
 pub mod claims;
+pub mod cpu_placement;
 pub mod envelope;
 pub mod error;
 pub mod expect;

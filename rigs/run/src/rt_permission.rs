@@ -186,6 +186,7 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> RtDecision {
             mlockall: t.mlockall,
             because: "timing.rt_priority is set".into(),
             refused: None,
+            cpus: None,
         };
     }
     if no_rt || t.rt == hil_bus::config::RtDefault::Off {
@@ -200,6 +201,7 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> RtDecision {
             }
             .into(),
             refused: None,
+            cpus: None,
         };
     }
     let Some(max) = p.max_priority else {
@@ -213,6 +215,7 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> RtDecision {
                 p.priority_because,
                 how_to_allow()
             )),
+            cpus: None,
         };
     };
     let top = DEFAULT_TOP_PRIORITY.min(max);
@@ -238,6 +241,7 @@ pub fn apply(spec: &mut RunSpec, no_rt: bool, p: &Permission) -> RtDecision {
         mlockall: t.mlockall,
         because: format!("{}; mlockall: {}", p.priority_because, p.mlock_because),
         refused,
+        cpus: None,
     }
 }
 

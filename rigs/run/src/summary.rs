@@ -375,6 +375,10 @@ pub struct RtDecision {
     /// The one line printed when something was refused.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refused: Option<String>,
+    /// Where the default put the loops and the logger, and why
+    /// ([`crate::cpu_placement`]); absent: unpinned or placed by the spec.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpus: Option<crate::cpu_placement::Placement>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

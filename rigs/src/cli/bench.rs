@@ -18,10 +18,25 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
             a.seconds
         )));
     }
-    let knobs = knobs_of(&a)?;
+    let mut knobs = knobs_of(&a)?;
+    if a.floor_only {
+        if a.cpu.is_empty() {
+            knobs.cpus = floor_cpus(&a);
+        }
+        return floor_only(&a, &knobs);
+    }
     let remote = remote_endpoint(&a)?;
     let sets = rig_sets(&a, &knobs);
-    let spec = rig_run::expect::resolve("tip-in", None, &sets)?;
+    let mut spec = rig_run::expect::resolve("tip-in", None, &sets)?;
+    // The realtime rig where `rig run` would put it, the floor (and the
+    // round trips) on the loops' CPU.
+    if a.cpu.is_empty() {
+        let (interrupts, allowed) = rig_run::cpu_placement::probe();
+        if let Some(p) = rig_run::cpu_placement::apply(&mut spec.timing, &interrupts, &allowed) {
+            println!("{}", p.because);
+            knobs.cpus = Some(p.loops);
+        }
+    }
     let mut spin_sets = sets.clone();
     spin_sets.push("timing.lockstep_wait=\"spin\"".into());
     let spin_spec = rig_run::expect::resolve("tip-in", None, &spin_sets)?;
@@ -66,6 +81,30 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--floor-only`: the bare loop alone, its result as JSON (the
+/// histogram included; every cycle's lateness is not kept).
+fn floor_only(a: &BenchArgs, knobs: &hil_bus::rt::RtKnobs) -> anyhow::Result<ExitCode> {
+    let path = match (&a.json, &a.out) {
+        (Some(p), _) => p.clone(),
+        (None, Some(d)) => d.join("floor.json"),
+        (None, None) => std::path::PathBuf::from("runs")
+            .join(format!("floor-{}", rig_run::ui::timestamp()))
+            .join("floor.json"),
+    };
+    if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).map_err(|e| bad(format!("--out {}: {e}", d.display())))?;
+    }
+    let bare = rig_tools::bench::bare_loop(a.seconds, knobs);
+    let w = &bare.wake_late_us;
+    println!(
+        "bare loop: {} cycles, {} misses (longest run {}), wake-up lateness p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs; CPUs {:?}",
+        bare.cycles, bare.deadline_misses, bare.max_consecutive_misses, w.p99, w.p999, w.max, bare.rt.cpus
+    );
+    std::fs::write(&path, serde_json::to_string_pretty(&bare)? + "\n")?;
+    println!("written to {}", path.display());
+    Ok(ExitCode::SUCCESS)
+}
+
 /// The floor's RT knobs from the flags, checked.
 fn knobs_of(a: &BenchArgs) -> anyhow::Result<hil_bus::rt::RtKnobs> {
     let knobs = hil_bus::rt::RtKnobs {
@@ -87,6 +126,17 @@ fn knobs_of(a: &BenchArgs) -> anyhow::Result<hil_bus::rt::RtKnobs> {
         .validate()
         .map_err(|e| bad(format!("--{}: {}", e.key.replace('_', "-"), e.reason)))?;
     Ok(knobs)
+}
+
+/// `--floor-only` without `--cpu`: where the rig's realtime default puts
+/// the loops ([`rig_run::cpu_placement`]); `None`: unpinned, as they then are.
+fn floor_cpus(a: &BenchArgs) -> Option<Vec<usize>> {
+    let mut timing = hil_bus::config::TimingSpec {
+        rt_priority: a.rt_priority,
+        ..Default::default()
+    };
+    let (interrupts, allowed) = rig_run::cpu_placement::probe();
+    rig_run::cpu_placement::apply(&mut timing, &interrupts, &allowed).map(|p| p.loops)
 }
 
 /// `--remote`, checked with `--remote-timeout`.

@@ -210,6 +210,11 @@ pub struct BenchArgs {
     /// How long to wait for the ECU host's echo to attach [s].
     #[arg(long, value_name = "S", default_value_t = 60.0, requires = "remote")]
     pub remote_timeout: f64,
+    /// Only the bare loop, for `--seconds` (as cyclictest beside a
+    /// workload): run beside a long `rig run`, it is that run's floor of the
+    /// same hour. Writes `floor.json` to `--out` (or `--json`).
+    #[arg(long, conflicts_with_all = ["remote", "load"])]
+    pub floor_only: bool,
 }
 
 #[derive(Args, Debug, Clone)]

@@ -24,6 +24,9 @@
 //!
 //! Values are the recording's f64 samples unchanged, so a reader gets back
 //! exactly what `rig inspect` reads from the `.rrd`.
+//!
+//! `rig export` streams ([`super::mdf4_spool`]): its memory does not grow
+//! with the run. [`write_mdf4`] writes a recording already decoded.
 
 use std::path::Path;
 
@@ -32,6 +35,9 @@ use hil_core::signals::{self, timeline, Group, Kind};
 use hil_core::topology::TaskId;
 use mdf4_rs::blocks::{FileHistoryBlock, MetadataBlock};
 use mdf4_rs::{DataType, DecodedValue, MdfWriter};
+
+use super::mdf4_rows::{Decoded, Source};
+use super::mdf4_spool::Spool;
 
 /// One signal as the export needs it (the schema's row without its type).
 #[derive(Debug, Clone)]
@@ -188,84 +194,32 @@ fn header_xml(h: &Header) -> String {
     s + "</common_properties></HDcomment>"
 }
 
-/// A group's rows: master times, optional clock, and one column per channel.
-struct Rows {
-    sim_time_s: Vec<f64>,
-    clock_s: Option<Vec<f64>>,
-    columns: Vec<Vec<f64>>,
-}
-
-fn rows(
-    t: &viewer::rrd::Trace,
-    g: &ChannelGroupSpec,
-    origin_ns: Option<f64>,
-) -> anyhow::Result<Option<Rows>> {
-    let mut series = Vec::new();
-    for c in &g.channels {
-        let Some(s) = t.series(&c.entity, c.series) else {
-            anyhow::bail!(
-                "{}: {} \"{}\" is not in the recording",
-                t.path.display(),
-                c.entity,
-                c.series
-            );
-        };
-        series.push(s);
-    }
-    // A file cut mid-write may hold one entity's last block and not the next.
-    let Some(n) = series.iter().map(|(ts, _)| ts.len()).min() else {
-        return Ok(None);
-    };
-    let times = &series[0].0[..n];
-    for (c, (ts, _)) in g.channels.iter().zip(&series) {
-        if ts[..n] != *times {
-            anyhow::bail!(
-                "{}: {} is not sampled like the rest of group {}",
-                t.path.display(),
-                c.entity,
-                g.name
-            );
-        }
-    }
-    let columns: Vec<Vec<f64>> = series.iter().map(|(_, vs)| vs[..n].to_vec()).collect();
-    let clock_s = match (g.clock_entity, origin_ns) {
-        (Some(e), Some(origin)) => t
-            .series(e, "sent [ns]")
-            .filter(|(_, v)| v.len() >= n && v[..n].iter().all(|&x| x > 0.0))
-            .map(|(_, v)| v[..n].iter().map(|&x| (x - origin) * 1e-9).collect()),
-        _ => None,
-    };
-    Ok(Some(Rows {
-        sim_time_s: times.iter().map(|&ns| ns as f64 * 1e-9).collect(),
-        clock_s,
-        columns,
-    }))
-}
-
 fn mdf(e: mdf4_rs::Error) -> anyhow::Error {
     anyhow::anyhow!("MDF4 writer: {e}")
 }
 
-/// The groups present in `t` (timing reports for the processes that sent any).
-pub fn layout_of(t: &viewer::rrd::Trace) -> Vec<ChannelGroupSpec> {
+/// The groups of a recording (timing reports for the processes that sent any).
+fn layout_of(source: &dyn Source) -> Vec<ChannelGroupSpec> {
     let timing: Vec<&str> = hil_core::tasks::names()
-        .filter(|p| t.entity(&signals::timing_entity(p)).is_some())
+        .filter(|p| source.has_entity(&signals::timing_entity(p)))
         .collect();
     layout(&timing)
 }
 
-/// Writes `t` as MDF 4 to `out`. Returns the channel groups written (a group
-/// whose entities the recording lacks, e.g. a controller that never sent, is
-/// left out).
+/// Writes the decoded recording `t` as MDF 4 to `out`. Returns the channel
+/// groups written (a group whose entities the recording lacks, e.g. a
+/// controller that never sent, is left out).
 pub fn write_mdf4(
     t: &viewer::rrd::Trace,
     header: &Header,
     out: &Path,
 ) -> anyhow::Result<Vec<String>> {
-    let origin_ns = t
-        .series(signals::PLANT_BUS.entity, "sent [ns]")
-        .and_then(|(_, v)| v.first().copied())
-        .filter(|&x| x > 0.0);
+    write_from(&mut Decoded(t), header, out)
+}
+
+/// Writes the recording `source` gives as MDF 4 to `out` (see [`write_mdf4`]).
+fn write_from(source: &mut dyn Source, header: &Header, out: &Path) -> anyhow::Result<Vec<String>> {
+    let origin_ns = source.clock_origin_ns()?;
     let path = out.to_str().context("MDF4 output path is not UTF-8")?;
     let mut w = MdfWriter::new(path).map_err(mdf)?;
     w.init_mdf_file().map_err(mdf)?;
@@ -280,7 +234,7 @@ pub fn write_mdf4(
     w.update_block_link("hd_block", 32, "fh_0").map_err(mdf)?;
     let fh_comment = format!(
         "<FHcomment><TX>exported from {}</TX><tool_id>rig export</tool_id><tool_vendor>clutch-hil</tool_vendor><tool_version>{}</tool_version></FHcomment>",
-        xml(&t.path.display().to_string()),
+        xml(&source.path().display().to_string()),
         env!("CARGO_PKG_VERSION")
     );
     let md = MetadataBlock::new(&fh_comment).to_bytes().map_err(mdf)?;
@@ -288,12 +242,12 @@ pub fn write_mdf4(
     w.update_block_link("fh_0", 32, "md_fh_0").map_err(mdf)?;
 
     let mut written = Vec::new();
-    for g in layout_of(t) {
-        let present = g.channels.iter().all(|c| t.entity(&c.entity).is_some());
+    for g in layout_of(source) {
+        let present = g.channels.iter().all(|c| source.has_entity(&c.entity));
         if !present {
             continue;
         }
-        let Some(r) = rows(t, &g, origin_ns)? else {
+        let Some(mut r) = source.rows(&g, origin_ns)? else {
             continue;
         };
         let cg = w.add_channel_group(None, |_| {}).map_err(mdf)?;
@@ -311,7 +265,7 @@ pub fn write_mdf4(
         w.set_channel_unit(&master, "s").map_err(mdf)?;
         w.set_channel_comment(&master, "simulated time of each sample (its header's sim_time_ns), the recording's sim_time timeline").map_err(mdf)?;
         let mut prev = master;
-        if r.clock_s.is_some() {
+        if r.has_clock() {
             let cn = w
                 .add_channel(&cg, Some(&prev), |ch| f64_channel(ch, g.clock_name))
                 .map_err(mdf)?;
@@ -334,14 +288,11 @@ pub fn write_mdf4(
             prev = cn;
         }
         w.start_data_block_for_cg(&cg, 0).map_err(mdf)?;
+        let mut values = Vec::with_capacity(g.channels.len() + 2);
         let mut record = Vec::with_capacity(g.channels.len() + 2);
-        for k in 0..r.sim_time_s.len() {
+        while r.next(&mut values)? {
             record.clear();
-            record.push(DecodedValue::Float(r.sim_time_s[k]));
-            if let Some(clock) = &r.clock_s {
-                record.push(DecodedValue::Float(clock[k]));
-            }
-            record.extend(r.columns.iter().map(|col| DecodedValue::Float(col[k])));
+            record.extend(values.iter().map(|&v| DecodedValue::Float(v)));
             w.write_record(&cg, &record).map_err(mdf)?;
         }
         w.finish_data_block(&cg).map_err(mdf)?;
@@ -359,8 +310,6 @@ pub fn export_run(input: &Path, out: &Path) -> anyhow::Result<Vec<String>> {
     } else {
         (input.to_path_buf(), input.parent())
     };
-    let t = viewer::rrd::read_trace(&rrd)
-        .map_err(|e| crate::error::bad(format!("{}: not a readable .rrd: {e}", rrd.display())))?;
     // run.json and summary.json belong to this recording only when they sit
     // beside it; there, they are read through their types (a damaged one is
     // bad input naming it, a missing one is simply not in the header).
@@ -378,6 +327,9 @@ pub fn export_run(input: &Path, out: &Path) -> anyhow::Result<Vec<String>> {
             .map_err(|e| crate::error::bad(e.to_string()))?,
         None => None,
     };
+    // One streaming pass (memory bounded however long the run); a
+    // recording out of time order is read whole instead, which sorts.
+    let (t, mut spool) = Spool::scan(&rrd, out)?;
     let header = Header {
         recording_name: t
             .recording_name
@@ -386,6 +338,12 @@ pub fn export_run(input: &Path, out: &Path) -> anyhow::Result<Vec<String>> {
         run_spec,
         mode: summary.map(|s| s.mode),
     };
+    if spool.in_time_order() {
+        return write_from(&mut spool, &header, out);
+    }
+    drop(spool);
+    let t = viewer::rrd::read_trace(&rrd)
+        .map_err(|e| crate::error::bad(format!("{}: not a readable .rrd: {e}", rrd.display())))?;
     write_mdf4(&t, &header, out)
 }
 

@@ -27,6 +27,8 @@ mod csv;
 mod font;
 mod map;
 pub mod mdf4;
+mod mdf4_rows;
+mod mdf4_spool;
 mod plot;
 #[cfg(test)]
 mod tests;

@@ -330,3 +330,98 @@ fn font_is_found() {
     let p = ensure_font().unwrap();
     assert!(p.exists());
 }
+
+/// A trace of `n` ticks whose every row differs (several of the writer's
+/// blocks per entity, so the streamed export merges blocks).
+fn long_trace(n: u64) -> RunTrace {
+    let mut t = RunTrace::default();
+    for k in 0..n {
+        let x = k as f64;
+        t.plant.push(PlantState {
+            header: hdr(k),
+            vehicle_accel_mps2: (x * 0.01).sin(),
+            engine_speed_rad_s: 150.0 + x / 7.0,
+            clutch_work_j: x * 0.5,
+            ..Default::default()
+        });
+        t.sensors.push(Sensors {
+            header: hdr(k),
+            engine_speed_rad_s: 150.0 + x / 7.0 + 0.25,
+            gear: 2,
+            ..Default::default()
+        });
+        t.actuator.push(ActuatorState {
+            header: hdr(k),
+            clamp_force_n: 4000.0 - x,
+            ..Default::default()
+        });
+        if k % 10 == 0 {
+            t.controller.push(ControllerState {
+                header: hdr(k),
+                gain: 600.0 + x,
+                mode: (k / 10 % 4) as u32,
+                ..Default::default()
+            });
+            t.command.push(ClutchCommand {
+                header: hdr(k),
+                clamp_force_cmd_n: 4000.0 - x,
+                ..Default::default()
+            });
+        }
+    }
+    t
+}
+
+/// Every group, channel, unit and value of an MDF 4 file, as text.
+fn mdf4_contents(path: &Path) -> Vec<String> {
+    let mdf = mdf4_rs::MDF::from_file(path.to_str().unwrap()).unwrap();
+    let mut out = Vec::new();
+    for g in mdf.channel_groups() {
+        out.push(format!("group {:?}", g.name().unwrap()));
+        for c in g.channels() {
+            out.push(format!(
+                "{:?} [{:?}] {:?}",
+                c.name().unwrap(),
+                c.unit().unwrap(),
+                c.values().unwrap()
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_streamed_mdf4_export_equals_the_decoded_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("trace.rrd");
+    crate::trace::write_rrd(&long_trace(2600), &rrd, "7", "export test", None, false).unwrap();
+    let streamed = dir.path().join("streamed.mf4");
+    let groups = super::mdf4::export_run(&rrd, &streamed).unwrap();
+    assert!(groups.len() >= 4, "{groups:?}");
+    let decoded = dir.path().join("decoded.mf4");
+    let t = viewer::rrd::read_trace(&rrd).unwrap();
+    let header = super::mdf4::Header {
+        recording_name: t.recording_name.clone().unwrap(),
+        ..Default::default()
+    };
+    assert_eq!(
+        super::mdf4::write_mdf4(&t, &header, &decoded).unwrap(),
+        groups
+    );
+    let (a, b) = (mdf4_contents(&streamed), mdf4_contents(&decoded));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x, y);
+    }
+    assert!(
+        a.iter().any(|l| l.contains("vehicle.vehicle_accel")),
+        "{a:?}"
+    );
+    // The spool is gone with the export.
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".mdf4-spool"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}

@@ -181,7 +181,12 @@ pub fn prepare(plan: &RunPlan) -> anyhow::Result<Prepared> {
         let bins: Vec<PathBuf> = hil_core::tasks::binaries()
             .filter_map(|b| crate::orchestrate::sibling(b).ok())
             .collect();
-        crate::rt_permission::apply(&mut spec, plan.no_rt, &crate::rt_permission::probe(&bins))
+        let mut d =
+            crate::rt_permission::apply(&mut spec, plan.no_rt, &crate::rt_permission::probe(&bins));
+        // The loops off the CPUs the devices interrupt, where that is lopsided.
+        let (interrupts, allowed) = crate::cpu_placement::probe();
+        d.cpus = crate::cpu_placement::apply(&mut spec.timing, &interrupts, &allowed);
+        d
     });
     if let Some(line) = rt_default.as_ref().and_then(|d| d.refused.as_ref()) {
         if !plan.quiet {

@@ -10,22 +10,25 @@
 //! `sim_time` (ns) and `tick` timelines, with names from a static
 //! `SeriesLines`/`SeriesPoints`. Chunks of other shapes are counted in
 //! [`Trace::skipped_chunks`] and otherwise ignored.
+//!
+//! [`read_trace`] keeps everything, in columns. [`scan()`] hands the same
+//! pass to a [`RowSink`] block by block, for readers that need not hold the
+//! decoded trace (the MDF 4 export: memory bounded, however long the run).
 
 use std::collections::BTreeMap;
 use std::fmt;
-use std::io::BufReader;
 use std::path::{Path, PathBuf};
-
-use rerun::external::arrow::array::{Array as _, AsArray as _, ListArray};
-use rerun::external::arrow::datatypes::Float64Type;
-use rerun::log::{Chunk, LogMsg};
-use rerun::{RecordingInfo, Scalars, SeriesLines, SeriesPoints, StoreKind, TimelineName};
 
 use hil_core::msg::Header;
 use hil_core::signals::Group;
 
 use crate::error::ReadError;
-use crate::trace::{strip_unit, SIM_TIME, TICK};
+use crate::trace::strip_unit;
+
+mod columns;
+mod scan;
+
+pub use scan::{RowSink, Rows};
 
 /// The signals of one entity, sorted by (`sim_time`, `tick`), concatenated
 /// across chunks.
@@ -55,9 +58,7 @@ impl EntityTrace {
     /// Column index of a series, by its full name (`"vehicle_accel [m/s²]"`)
     /// or its name without unit (`"vehicle_accel"`).
     pub fn index_of(&self, name: &str) -> Option<usize> {
-        self.series_names
-            .iter()
-            .position(|s| s == name || strip_unit(s) == name)
+        series_index(&self.series_names, name)
     }
 
     /// `(sim_time_ns, values)` of one series.
@@ -65,6 +66,14 @@ impl EntityTrace {
         let i = self.index_of(name)?;
         Some((&self.sim_time_ns, &self.values[i]))
     }
+}
+
+/// Index of a series among `names` (with units), by its full name
+/// (`"vehicle_accel [m/s²]"`) or its name without unit (`"vehicle_accel"`).
+pub fn series_index(names: &[String], name: &str) -> Option<usize> {
+    names
+        .iter()
+        .position(|s| s == name || strip_unit(s) == name)
 }
 
 /// Everything [`read_trace`] found in a file.
@@ -201,17 +210,6 @@ impl Trace {
     }
 }
 
-/// Per-entity accumulator while scanning.
-#[derive(Default)]
-struct Acc {
-    names: Option<Vec<String>>,
-    width: Option<usize>,
-    sim_time_ns: Vec<i64>,
-    tick: Vec<i64>,
-    /// Row-major, `width` values per row.
-    values: Vec<f64>,
-}
-
 /// Reads an `.rrd` written by [`crate::trace::TraceWriter`] (or any file of
 /// the same shape). Works on a file without footer as far as it is readable.
 ///
@@ -230,283 +228,18 @@ pub fn read_figures(path: impl AsRef<Path>) -> Result<Trace, ReadError> {
 
 /// `figures`: the `/figures/…` entities only, else all others.
 fn read(path: &Path, figures: bool) -> Result<Trace, ReadError> {
-    let file = std::fs::File::open(path).map_err(|source| ReadError::Open {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut decoder =
-        re_log_encoding::DecoderApp::decode_lazy(BufReader::with_capacity(1 << 20, file));
-    let mut scan = Scan::new(path, figures);
-    let mut messages = 0usize;
-    for msg in &mut decoder {
-        let msg = match msg {
-            Ok(msg) => msg,
-            Err(err) if messages == 0 => {
-                return Err(ReadError::NotRrd {
-                    path: path.to_path_buf(),
-                    reason: err.to_string(),
-                });
-            }
-            Err(err) => {
-                scan.trace.stopped_early = Some(format!("after {messages} messages: {err}"));
-                break;
-            }
-        };
-        messages += 1;
-        if let Err(err) = scan.message(msg) {
-            scan.trace.stopped_early = Some(format!("after {messages} messages: bad chunk: {err}"));
-            break;
-        }
-    }
-    if messages == 0 {
-        check_rrd_header(path)?;
-    }
-    // Footers are parsed as they are met; one present means a clean finish.
-    let has_footer = decoder.rrd_manifests().is_ok_and(|m| !m.is_empty());
-    Ok(scan.finish(has_footer))
+    let mut columns = columns::Columns::default();
+    let mut trace = scan::scan(path, figures, &mut columns)?;
+    trace.entities = columns.finish();
+    Ok(trace)
 }
 
-/// The decoder yields nothing (no error) for a file too short to hold a
-/// stream header: an empty or tiny non-RRD file must not read as an empty
-/// recording.
-fn check_rrd_header(path: &Path) -> Result<(), ReadError> {
-    use std::io::Read as _;
-    let mut head = Vec::with_capacity(4);
-    std::fs::File::open(path)
-        .and_then(|f| f.take(4).read_to_end(&mut head))
-        .map_err(|source| ReadError::Open {
-            path: path.to_path_buf(),
-            source,
-        })?;
-    if head[..] != re_log_encoding::RRD_FOURCC[..] {
-        return Err(ReadError::NotRrd {
-            path: path.to_path_buf(),
-            reason: if head.is_empty() {
-                "empty file"
-            } else {
-                "no RRD stream header"
-            }
-            .into(),
-        });
-    }
-    Ok(())
-}
-
-/// What [`read`] has gathered so far: the trace's own fields, and the
-/// entities' rows still to be sorted into columns.
-struct Scan {
-    trace: Trace,
-    accs: BTreeMap<String, Acc>,
-    /// Read the `/figures/…` entities (else all others).
-    figures: bool,
-    sim_time: TimelineName,
-    tick: TimelineName,
-}
-
-impl Scan {
-    fn new(path: &Path, figures: bool) -> Scan {
-        Scan {
-            trace: Trace {
-                path: path.to_path_buf(),
-                ..Trace::default()
-            },
-            accs: BTreeMap::new(),
-            figures,
-            sim_time: TimelineName::from(SIM_TIME),
-            tick: TimelineName::from(TICK),
-        }
-    }
-
-    /// One message of the file; `Err`: a chunk that does not decode.
-    fn message(&mut self, msg: LogMsg) -> Result<(), String> {
-        match msg {
-            LogMsg::SetStoreInfo(info) if info.info.store_id.kind() == StoreKind::Recording => {
-                self.trace.application_id = Some(info.info.store_id.application_id().to_string());
-                self.trace.recording_id = Some(info.info.store_id.recording_id().to_string());
-            }
-            LogMsg::ArrowMsg(store_id, arrow_msg) => {
-                let chunk = Chunk::from_arrow_msg(&arrow_msg).map_err(|err| err.to_string())?;
-                if store_id.kind() != StoreKind::Recording {
-                    self.trace.blueprint_chunks += 1;
-                    read_time_panel(&mut self.trace, &chunk);
-                } else {
-                    self.recording_chunk(&chunk);
-                }
-            }
-            LogMsg::SetStoreInfo(_) | LogMsg::BlueprintActivationCommand(_) => {}
-        }
-        Ok(())
-    }
-
-    /// A chunk of the recording store: its timelines, the finish mark, the
-    /// recording's name, or an entity's rows.
-    fn recording_chunk(&mut self, chunk: &Chunk) {
-        let trace = &mut self.trace;
-        trace.chunks += 1;
-        for name in chunk.timelines().keys() {
-            if !trace.timelines.contains(name.as_str()) {
-                trace.timelines.insert(name.to_string());
-            }
-        }
-        if chunk.entity_path()
-            == &rerun::EntityPath::properties()
-                .join(&rerun::EntityPath::from(crate::trace::FINISHED_PROPERTY))
-        {
-            trace.finished = true;
-            return;
-        }
-        if chunk.entity_path() == &rerun::EntityPath::properties() {
-            let name = RecordingInfo::descriptor_name().component;
-            if let Some(name) = last_value::<rerun::components::Name>(chunk, name) {
-                trace.recording_name = Some(name.to_string());
-            }
-            return;
-        }
-        let path = chunk.entity_path().to_string();
-        // The paper figures' copies (`crate::blueprint`) repeat signals read here.
-        if path.starts_with(crate::blueprint::FIGURES) != self.figures {
-            return;
-        }
-        let acc = self.accs.entry(path).or_default();
-        if !add_chunk(acc, chunk, &self.sim_time, &self.tick) {
-            trace.skipped_chunks += 1;
-        }
-    }
-
-    /// The trace, its entities' rows sorted into columns.
-    fn finish(self, has_footer: bool) -> Trace {
-        let mut trace = self.trace;
-        trace.has_footer = has_footer;
-        trace.finished |= trace.has_footer;
-        trace.entities = self
-            .accs
-            .into_iter()
-            .filter(|(_, acc)| acc.width.is_some() || acc.names.is_some())
-            .map(|(path, acc)| (path, finish_entity(acc)))
-            .collect();
-        trace
-    }
-}
-
-/// The last value of `component` in `chunk`, deserialized as `C`.
-fn last_value<C: rerun::Loggable>(
-    chunk: &Chunk,
-    component: rerun::ComponentIdentifier,
-) -> Option<C> {
-    let list = chunk.components().get_array(component)?;
-    let last = list.len().checked_sub(1)?;
-    C::from_arrow(&*list.value(last)).ok()?.pop()
-}
-
-/// The time panel's timeline and play state, from a blueprint chunk.
-fn read_time_panel(trace: &mut Trace, chunk: &Chunk) {
-    use rerun::blueprint::components::{PlayState, TimelineName as Timeline};
-    use rerun::external::re_sdk_types::blueprint::archetypes::TimePanelBlueprint as Panel;
-    if let Some(t) = last_value::<Timeline>(chunk, Panel::descriptor_timeline().component) {
-        trace.blueprint_timeline = Some(t.as_str().to_owned());
-    }
-    if let Some(p) = last_value::<PlayState>(chunk, Panel::descriptor_play_state().component) {
-        trace.blueprint_play_state = Some(format!("{p:?}"));
-    }
-}
-
-/// Folds one chunk into the accumulator; false if the chunk was not understood.
-fn add_chunk(acc: &mut Acc, chunk: &Chunk, sim_time: &TimelineName, tick: &TimelineName) -> bool {
-    let components = chunk.components();
-    if chunk.is_static() {
-        let names = [
-            SeriesLines::descriptor_names(),
-            SeriesPoints::descriptor_names(),
-        ]
-        .into_iter()
-        .find_map(|d| components.get_array(d.component))
-        .and_then(last_row_strings);
-        return match names {
-            Some(names) => {
-                acc.names = Some(names);
-                true
-            }
-            None => false,
-        };
-    }
-
-    let (Some(times), Some(ticks), Some(list)) = (
-        chunk.timelines().get(sim_time),
-        chunk.timelines().get(tick),
-        components.get_array(Scalars::descriptor_scalars().component),
-    ) else {
-        return false;
-    };
-    let Some(floats) = list.values().as_primitive_opt::<Float64Type>() else {
-        return false;
-    };
-    let offsets = list.value_offsets();
-    let rows = chunk.num_rows();
-    if rows == 0 {
-        return true;
-    }
-    // Every row must have the entity's width and no nulls: then the rows are
-    // one contiguous row-major slice of the values array.
-    let width = (offsets[1] - offsets[0]) as usize;
-    let uniform =
-        (0..rows).all(|r| !list.is_null(r) && (offsets[r + 1] - offsets[r]) as usize == width);
-    if !uniform || width == 0 || acc.width.is_some_and(|w| w != width) || floats.null_count() > 0 {
-        return false;
-    }
-    acc.width = Some(width);
-    let (start, end) = (offsets[0] as usize, offsets[rows] as usize);
-    acc.values.extend_from_slice(&floats.values()[start..end]);
-    acc.sim_time_ns.extend_from_slice(times.times_raw());
-    acc.tick.extend_from_slice(ticks.times_raw());
-    true
-}
-
-/// The strings of the last row of a list-of-strings column.
-fn last_row_strings(list: &ListArray) -> Option<Vec<String>> {
-    let last = list.len().checked_sub(1)?;
-    let row = list.value(last);
-    if let Some(s) = row.as_string_opt::<i32>() {
-        Some(s.iter().map(|v| v.unwrap_or_default().to_owned()).collect())
-    } else {
-        let s = row.as_string_opt::<i64>()?;
-        Some(s.iter().map(|v| v.unwrap_or_default().to_owned()).collect())
-    }
-}
-
-/// Sorts the rows by (`sim_time`, `tick`) — stable, so equal stamps keep
-/// file order — and splits them into columns.
-fn finish_entity(acc: Acc) -> EntityTrace {
-    let width = acc.width.unwrap_or(0);
-    let rows = acc.sim_time_ns.len();
-    let key = |i: usize| (acc.sim_time_ns[i], acc.tick[i]);
-    let mut order: Vec<usize> = (0..rows).collect();
-    if !(1..rows).all(|i| key(i - 1) <= key(i)) {
-        order.sort_by_key(|&i| key(i));
-    }
-    let mut series_names = acc.names.unwrap_or_default();
-    // Unnamed (or short-named) columns get their index as name.
-    for c in series_names.len()..width {
-        series_names.push(c.to_string());
-    }
-    // One column per name, always: an entity whose names were written but
-    // none of its rows (a file cut early) has empty columns, and names
-    // without a value (a malformed file) read as NaN.
-    let mut values = vec![Vec::with_capacity(rows); series_names.len()];
-    for &i in &order {
-        for (c, column) in values.iter_mut().enumerate() {
-            column.push(if c < width {
-                acc.values[i * width + c]
-            } else {
-                f64::NAN
-            });
-        }
-    }
-    EntityTrace {
-        series_names,
-        sim_time_ns: order.iter().map(|&i| acc.sim_time_ns[i]).collect(),
-        tick: order.iter().map(|&i| acc.tick[i]).collect(),
-        values,
-    }
+/// Streams the `.rrd` at `path` into `sink` block by block (its entities
+/// other than the figures' copies), for readers that keep less than the
+/// whole decoded trace; the returned [`Trace`] has the recording's own
+/// fields and no entities.
+pub fn scan(path: impl AsRef<Path>, sink: &mut dyn RowSink) -> Result<Trace, ReadError> {
+    scan::scan(path.as_ref(), false, sink)
 }
 
 /// One entity in a [`Summary`].
