@@ -13,7 +13,7 @@
 //! |---|---|---|---|
 //! | `rt_priority` | as given | rate-monotonic from `[timing] rt_priority = P`: plant P, actuator P−1, controller P−10 (≥ 1) | none (SCHED_OTHER) |
 //! | `phase_us` | as given | — | plant 0, controller 300, actuator 600 |
-//! | `cpus` | as given | `[timing]` | none; a realtime run with the RT layout puts the loops on the CPU the device interrupts spare, the logger on the others, where they are lopsided (`rig_run::cpu_placement`) |
+//! | `cpus` | as given | `[timing]` | none; with `placement = "quiet-cpu"` a realtime run with the RT layout puts the loops on the CPU the device interrupts spare, the logger on the others, where they are lopsided (`rig_run::cpu_placement`) |
 //! | `mlockall`, `timer_slack_ns`, `spin_us` | as given | `[timing]` | none |
 //! | `cpu_dma_latency_us` (rig-wide) | — | `[timing]` | 0 with `rt_priority`, else untouched |
 //!
@@ -134,6 +134,21 @@ pub enum RtDefault {
     Off,
 }
 
+/// Where a realtime run with the RT layout puts its loops when no `cpus`
+/// are given (`[timing] placement`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LoopPlacement {
+    /// Every process on every CPU: the scheduler may move a loop off a
+    /// stalled vCPU (PERFORMANCE.md: the false-INVALID rate measured both ways).
+    #[default]
+    Unpinned,
+    /// Plant, actuator and ECU on the CPU the device interrupts spare, the
+    /// logger on the others, where the interrupts are lopsided (the usual
+    /// RT layout; `rig_run::cpu_placement`).
+    QuietCpu,
+}
+
 /// One process's overrides (`[timing.plant]`, ...): every field left out
 /// falls back to `[timing]` or the default layout ([`TimingSpec::for_process`]).
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -211,6 +226,8 @@ pub struct TimingSpec {
     /// Realtime runs without `rt_priority`: the RT layout where permitted
     /// ("auto") or not ("off").
     pub rt: RtDefault,
+    /// Where the loops run when no `cpus` are given: "unpinned" or "quiet-cpu".
+    pub placement: LoopPlacement,
     /// Test hook: the plant's cycle `slow_cycle` busy-waits `slow_cycle_us`
     /// (to prove the overrun policy fires). 0 = off.
     pub slow_cycle: u64,
@@ -235,6 +252,7 @@ impl Default for TimingSpec {
             cpu_dma_latency_us: None,
             wake_log: false,
             rt: RtDefault::Auto,
+            placement: LoopPlacement::Unpinned,
             slow_cycle: 0,
             slow_cycle_us: 0,
             plant: ProcessTimingSpec::default(),

@@ -432,7 +432,28 @@ fn report_json_shape_and_table() {
     if bare.wake_late_us.p99 > 0.0 {
         assert!((q.realtime_plant_wake_p99_to_bare_p99.unwrap() - 1.5).abs() < 1e-6);
     }
+    // The issue-30 bound: the plant's p99.9 and max against the floor run
+    // before the rig and against the one run beside it.
+    if bare.wake_late_us.p999 > 0.0 {
+        assert!(
+            (q.realtime_plant_wake_p999_to_bare_p999.unwrap() - 40.0 / bare.wake_late_us.p999)
+                .abs()
+                < 1e-9
+        );
+    }
+    assert_eq!(
+        q.realtime_plant_wake_p999_to_beside_p999, None,
+        "no beside loop yet"
+    );
+    let mut beside = bare.clone();
+    beside.wake_late_us.p999 = 20.0;
+    beside.wake_late_us.max = 600.0;
+    report.bare_loop_beside = Some(beside);
+    let q = report.ratios();
+    assert!((q.realtime_plant_wake_p999_to_beside_p999.unwrap() - 2.0).abs() < 1e-9);
+    assert!((q.realtime_plant_wake_max_to_beside_max.unwrap() - 1.5).abs() < 1e-9);
     let table = bench::render_table(&report);
+    assert!(table.contains("bare loop beside the rig"), "{table}");
     for needle in [
         "bare loop",
         "round trip, event",
@@ -592,4 +613,28 @@ fn bench_figures_render_from_histograms_and_wake_logs() {
     }
     // nothing to draw is an error, not an empty picture
     assert!(rig_tools::bench_figures::plot_latency_histograms(&hist, "x", &[]).is_err());
+}
+
+/// The bare loop beside the rig runs until it is told to stop, not for its
+/// whole budget, and counts the cycles it ran.
+#[test]
+fn the_bare_loop_beside_stops_when_told() {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let started = Instant::now();
+    let h = bench::bare_loop_beside(30.0, &RtKnobs::default(), stop.clone()).unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let r = h.join().unwrap();
+    assert!(
+        started.elapsed() < Duration::from_secs(10),
+        "{:?}",
+        started.elapsed()
+    );
+    assert!(
+        (50..=400).contains(&(r.cycles + r.deadline_misses)),
+        "{} cycles, {} misses in ~0.2 s",
+        r.cycles,
+        r.deadline_misses
+    );
+    assert_eq!(r.wake_log.len() as u64, r.cycles);
 }

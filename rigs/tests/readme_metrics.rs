@@ -60,3 +60,47 @@ fn readme_lists_the_live_and_worst_margin_keys() {
         }
     }
 }
+
+/// README's `rt.default` (the RT decision of a realtime run) names every key
+/// it can have, the CPU placement's included.
+#[test]
+fn readme_lists_the_rt_default_and_cpu_placement_keys() {
+    let readme = include_str!("../../README.md");
+    let placement = rig_run::cpu_placement::Placement {
+        loops: vec![0],
+        logger: vec![1],
+        device_interrupts: vec![1, 100],
+        because: String::new(),
+    };
+    let decision = rig_run::summary::RtDecision {
+        rt: "granted".into(),
+        rt_priority: Some(80),
+        mlockall: true,
+        because: String::new(),
+        refused: Some(String::new()),
+        cpus: Some(placement.clone()),
+    };
+    for (what, v, anchor) in [
+        (
+            "rt.default",
+            serde_json::to_value(&decision).unwrap(),
+            "default: {rt:",
+        ),
+        (
+            "rt.default.cpus",
+            serde_json::to_value(&placement).unwrap(),
+            "cpus?: {",
+        ),
+    ] {
+        let at = readme
+            .find(anchor)
+            .unwrap_or_else(|| panic!("README has no {anchor}"));
+        let line = &readme[at..at + readme[at..].find('}').unwrap()];
+        for k in v.as_object().unwrap().keys() {
+            assert!(
+                line.contains(k.as_str()),
+                "README's {what} lacks {k}: {line}"
+            );
+        }
+    }
+}

@@ -1,14 +1,23 @@
-//! Where a realtime run's loops go by default: on the CPU that takes the
-//! fewest device interrupts, with the logger on the others. It is the
-//! field's usual layout for RT loops (keep them off the CPUs the devices
-//! interrupt; housekeeping elsewhere), decided from `/proc/interrupts`.
+//! `[timing] placement = "quiet-cpu"`: a realtime run's loops on the CPU
+//! that takes the fewest device interrupts, with the logger on the others.
+//! It is the field's usual layout for RT loops (keep them off the CPUs the
+//! devices interrupt; housekeeping elsewhere), decided from
+//! `/proc/interrupts`.
+//!
+//! Not the default, measured (PERFORMANCE.md, "CPU placement and the
+//! verdicts"): with plant and actuator on one vCPU, every ~2 ms stall of
+//! that vCPU (the hypervisor's) leaves the plant an actuator sample past its
+//! 2 ms budget, and 5 of 60 quiet realtime tests were INVALID against 0 of
+//! 60 unpinned, interleaved in one sitting. Unpinned, the loops do not all
+//! stall together.
 //!
 //! Measured (PERFORMANCE.md, "The plant's once-a-second late wake"): on
 //! this VM every device interrupt that keeps arriving during a run is on
 //! CPU 1 (the guest agent's vsock, `virtio3-tx`; the balloon's statistics,
-//! `virtio0-stats`; the disk), and a 1 kHz loop there woke 0.5–2 ms late
-//! about once every 1.05 s, the bare loop as well as the plant. On CPU 0
-//! the spike was gone in five sittings of five.
+//! `virtio0-stats`; the disk). What still delays the loops on CPU 0, ~2 ms
+//! stalls and a ~1.05 s late wake, hits a bare loop there as well, even
+//! with every other task and interrupt moved off the CPU: the hypervisor's,
+//! which no placement inside the guest removes.
 //!
 //! Only where the counts are lopsided (the quietest CPU takes at most a
 //! quarter of what each other CPU takes on average): a machine whose
@@ -128,9 +137,9 @@ pub fn choose(
     })
 }
 
-/// Applies the default to a realtime spec with the RT layout: the loops on
-/// the quiet CPU, the logger on the others, unless the spec places any
-/// process itself (`cpus` in `[timing]` or a process's section).
+/// Applies `placement = "quiet-cpu"` to a realtime spec with the RT layout:
+/// the loops on the quiet CPU, the logger on the others, unless the spec
+/// places any process itself (`cpus` in `[timing]` or a process's section).
 pub fn apply(
     timing: &mut hil_bus::config::TimingSpec,
     proc_interrupts: &str,
@@ -141,7 +150,8 @@ pub fn apply(
         || TimedProcess::ALL
             .iter()
             .any(|&p| timing.section(p).cpus.is_some());
-    if placed || timing.rt_priority.is_none() {
+    let asked = timing.placement == hil_bus::config::LoopPlacement::QuietCpu;
+    if placed || !asked || timing.rt_priority.is_none() {
         return None;
     }
     let (totals, named) = device_interrupts(proc_interrupts);
@@ -190,6 +200,12 @@ ERR:          0\n";
             rt_priority: Some(80),
             ..Default::default()
         };
+        assert_eq!(
+            apply(&mut t, LOPSIDED, &[0, 1]),
+            None,
+            "unpinned by default"
+        );
+        t.placement = hil_bus::config::LoopPlacement::QuietCpu;
         let p = apply(&mut t, LOPSIDED, &[0, 1]).expect("lopsided: placed");
         assert_eq!((p.loops.clone(), p.logger.clone()), (vec![0], vec![1]));
         assert!(
@@ -210,13 +226,17 @@ ERR:          0\n";
             "  CPU0 CPU1\n 30: 1000 900 PCI-MSIX x-edge a\n 31: 100 300 PCI-MSIX x-edge b\n";
         let rt = || hil_bus::config::TimingSpec {
             rt_priority: Some(80),
+            placement: hil_bus::config::LoopPlacement::QuietCpu,
             ..Default::default()
         };
         let mut t = rt();
         assert_eq!(apply(&mut t, spread, &[0, 1]), None);
         assert_eq!(t, rt());
         assert_eq!(apply(&mut t, LOPSIDED, &[0]), None, "one CPU allowed");
-        let mut no_rt = hil_bus::config::TimingSpec::default();
+        let mut no_rt = hil_bus::config::TimingSpec {
+            placement: hil_bus::config::LoopPlacement::QuietCpu,
+            ..Default::default()
+        };
         assert_eq!(apply(&mut no_rt, LOPSIDED, &[0, 1]), None, "no RT layout");
         let mut placed = rt();
         placed.viewer.cpus = Some(vec![0]);

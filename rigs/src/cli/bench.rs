@@ -20,16 +20,14 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     }
     let mut knobs = knobs_of(&a)?;
     if a.floor_only {
-        if a.cpu.is_empty() {
-            knobs.cpus = floor_cpus(&a);
-        }
         return floor_only(&a, &knobs);
     }
     let remote = remote_endpoint(&a)?;
     let sets = rig_sets(&a, &knobs);
     let mut spec = rig_run::expect::resolve("tip-in", None, &sets)?;
-    // The realtime rig where `rig run` would put it, the floor (and the
-    // round trips) on the loops' CPU.
+    // The realtime rig where `rig run` would put it (`placement =
+    // "quiet-cpu"` via --set), the floor (and the round trips) on the
+    // loops' CPU then.
     if a.cpu.is_empty() {
         let (interrupts, allowed) = rig_run::cpu_placement::probe();
         if let Some(p) = rig_run::cpu_placement::apply(&mut spec.timing, &interrupts, &allowed) {
@@ -62,7 +60,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&dir)?;
     let progress = rig_run::ui::progress_bar(7, "bench");
     let mut report = measure_floor(&a, &knobs, remote, dma_latency, &dir, &progress)?;
-    let logs = measure_rig(&mut report, &spec, &spin_spec, &dir, &progress)?;
+    let logs = measure_rig(&mut report, &spec, &spin_spec, &knobs, &dir, &progress)?;
     progress.finish_and_clear();
     println!("{}", rig_tools::bench::render_table(&report));
     for w in rig_run::host_noise::warnings(std::path::Path::new("/sys")) {
@@ -126,17 +124,6 @@ fn knobs_of(a: &BenchArgs) -> anyhow::Result<hil_bus::rt::RtKnobs> {
         .validate()
         .map_err(|e| bad(format!("--{}: {}", e.key.replace('_', "-"), e.reason)))?;
     Ok(knobs)
-}
-
-/// `--floor-only` without `--cpu`: where the rig's realtime default puts
-/// the loops ([`rig_run::cpu_placement`]); `None`: unpinned, as they then are.
-fn floor_cpus(a: &BenchArgs) -> Option<Vec<usize>> {
-    let mut timing = hil_bus::config::TimingSpec {
-        rt_priority: a.rt_priority,
-        ..Default::default()
-    };
-    let (interrupts, allowed) = rig_run::cpu_placement::probe();
-    rig_run::cpu_placement::apply(&mut timing, &interrupts, &allowed).map(|p| p.loops)
 }
 
 /// `--remote`, checked with `--remote-timeout`.
@@ -250,6 +237,7 @@ fn measure_rig(
     report: &mut rig_tools::bench::BenchReport,
     spec: &rig_run::spec::RunSpec,
     spin_spec: &rig_run::spec::RunSpec,
+    knobs: &hil_bus::rt::RtKnobs,
     dir: &std::path::Path,
     progress: &indicatif::ProgressBar,
 ) -> anyhow::Result<Vec<RigWakeLog>> {
@@ -259,7 +247,33 @@ fn measure_rig(
         ..rig_run::orchestrate::RunOptions::new(Mode::Realtime)
     };
     std::fs::create_dir_all(dir.join("realtime"))?;
-    let rt = rig_run::orchestrate::run(spec, &dir.join("realtime"), &rt_opts)?;
+    // The floor of the same seconds: a bare loop on the loops' CPU, one
+    // priority above the plant, for as long as the rig runs.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let beside = match knobs.rt_priority {
+        Some(p) => {
+            let beside_knobs = hil_bus::rt::RtKnobs {
+                rt_priority: Some((p + 1).min(99)),
+                ..knobs.clone()
+            };
+            let max_s = spec.drive.duration_s + 60.0;
+            Some(rig_tools::bench::bare_loop_beside(
+                max_s,
+                &beside_knobs,
+                stop.clone(),
+            )?)
+        }
+        None => None,
+    };
+    let rt = rig_run::orchestrate::run(spec, &dir.join("realtime"), &rt_opts);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    if let Some(h) = beside {
+        report.bare_loop_beside = Some(
+            h.join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+        );
+    }
+    let rt = rt?;
     rt.write(&dir.join("realtime").join("summary.json"))?;
     report.rig_realtime = Some(serde_json::to_value(&rt.timing)?);
     report.rig_realtime_rt = Some(serde_json::to_value(&rt.rt)?);
@@ -342,6 +356,9 @@ fn write_figures(
     if let Some(c) = &report.cyclictest {
         hists.push(("cyclictest".into(), &c.histogram_us));
     }
+    if let Some(b) = &report.bare_loop_beside {
+        hists.push(("bare loop beside the rig".into(), &b.histogram_us));
+    }
     for (p, h) in &report.histograms_us {
         hists.push((format!("rig {p}"), h));
     }
@@ -358,6 +375,13 @@ fn write_figures(
         &report.bare_loop.wake_log,
         rig_tools::bench::BARE_LOOP_PERIOD_NS,
     )];
+    if let Some(b) = &report.bare_loop_beside {
+        panels.push((
+            "bare loop beside the rig".into(),
+            &b.wake_log,
+            rig_tools::bench::BARE_LOOP_PERIOD_NS,
+        ));
+    }
     for (p, log, period) in logs {
         panels.push((format!("rig {p}"), log, *period));
     }

@@ -389,7 +389,7 @@ pub fn list() -> anyhow::Result<ExitCode> {
         "\n  [links.<sensors_controller|controller_actuator|actuator_plant|controller_plant>]"
     );
     println!("  delay_ms, jitter_ms, jitter_dist (uniform|normal|exponential), drop_prob, stuck_from_s, offset, noise_std, seed");
-    println!("\n  [timing]\n  rt_priority, cpus, mlockall, timer_slack_ns, spin_us, overrun (ignore | \"tolerate N\" | halt), grace_cycles");
+    println!("\n  [timing]\n  rt_priority, cpus, placement (unpinned | \"quiet-cpu\": the loops on the CPU the device interrupts spare), mlockall, timer_slack_ns, spin_us, overrun (ignore | \"tolerate N\" | halt), grace_cycles");
     println!("\n  [trace]   # the rig's addition: what trace.rrd holds beside every signal");
     println!("  figure_copies = true   # the paper figures' own copies of their series (legends with just their curves); false: the panels plot the signal groups, the trace about half the size (the endurance scenario)");
     Ok(ExitCode::SUCCESS)

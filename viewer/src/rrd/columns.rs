@@ -1,10 +1,10 @@
-//! The sink that keeps everything: each entity's blocks as they come, then
-//! sorted into one column per series ([`super::EntityTrace`]).
+//! The sink that keeps everything: each entity's rows in one column per
+//! series ([`super::EntityTrace`]), sorted by time at the end.
 //!
-//! The blocks are kept as decoded (one allocation each, no growing buffer
-//! to copy) and split into columns one entity at a time, its blocks freed
-//! as soon as its columns are out: the peak is the decoded trace plus one
-//! entity's copy, not two copies of the trace.
+//! Each block goes straight into its entity's columns: the decoded trace
+//! is held once, never a second row-major copy of it. (The columns grow by
+//! reallocation, which for buffers this large moves pages, not values, and
+//! leaves the unused capacity untouched: not resident.)
 
 use std::collections::BTreeMap;
 
@@ -18,8 +18,8 @@ struct Acc {
     width: usize,
     sim_time_ns: Vec<i64>,
     tick: Vec<i64>,
-    /// The blocks' values, row-major, `width` per row.
-    blocks: Vec<Box<[f64]>>,
+    /// One column per value of a row, filled block by block.
+    columns: Vec<Vec<f64>>,
 }
 
 /// Every entity's rows, kept until [`Columns::finish`].
@@ -36,9 +36,12 @@ impl RowSink for Columns {
     fn rows(&mut self, entity: &str, rows: Rows<'_>) {
         let acc = self.acc(entity);
         acc.width = rows.width;
+        acc.columns.resize_with(rows.width, Vec::new);
         acc.sim_time_ns.extend_from_slice(rows.sim_time_ns);
         acc.tick.extend_from_slice(rows.tick);
-        acc.blocks.push(rows.values.into());
+        for (c, column) in acc.columns.iter_mut().enumerate() {
+            column.extend(rows.values.iter().skip(c).step_by(rows.width));
+        }
     }
 }
 
@@ -60,16 +63,19 @@ impl Columns {
 }
 
 /// Sorts the rows by (`sim_time`, `tick`) — stable, so equal stamps keep
-/// file order — and splits them into columns.
+/// file order — and names the columns.
 fn finish_entity(mut acc: Acc) -> EntityTrace {
     let width = acc.width;
     let rows = acc.sim_time_ns.len();
     let key = |i: usize| (acc.sim_time_ns[i], acc.tick[i]);
-    let order: Option<Vec<usize>> = (!(1..rows).all(|i| key(i - 1) <= key(i))).then(|| {
+    if !(1..rows).all(|i| key(i - 1) <= key(i)) {
         let mut order: Vec<usize> = (0..rows).collect();
         order.sort_by_key(|&i| key(i));
-        order
-    });
+        let permute = |v: &mut Vec<f64>| *v = order.iter().map(|&i| v[i]).collect();
+        acc.columns.iter_mut().for_each(permute);
+        acc.sim_time_ns = order.iter().map(|&i| acc.sim_time_ns[i]).collect();
+        acc.tick = order.iter().map(|&i| acc.tick[i]).collect();
+    }
     let mut series_names = acc.names.take().unwrap_or_default();
     // Unnamed (or short-named) columns get their index as name.
     for c in series_names.len()..width {
@@ -78,40 +84,12 @@ fn finish_entity(mut acc: Acc) -> EntityTrace {
     // One column per name, always: an entity whose names were written but
     // none of its rows (a file cut early) has empty columns, and names
     // without a value (a malformed file) read as NaN.
-    let mut values = Vec::with_capacity(series_names.len());
-    for c in 0..series_names.len() {
-        let mut column = Vec::with_capacity(rows);
-        if c < width {
-            for block in &acc.blocks {
-                column.extend(block.iter().skip(c).step_by(width));
-            }
-        } else {
-            column.resize(rows, f64::NAN);
-        }
-        if let Some(order) = &order {
-            column = order.iter().map(|&i| column[i]).collect();
-        }
-        values.push(column);
-        // The last series out of the blocks: they are no longer needed.
-        if c + 1 == width {
-            acc.blocks = Vec::new();
-        }
-    }
-    let (sim_time_ns, tick) = match &order {
-        Some(order) => (
-            order.iter().map(|&i| acc.sim_time_ns[i]).collect(),
-            order.iter().map(|&i| acc.tick[i]).collect(),
-        ),
-        None => {
-            acc.sim_time_ns.shrink_to_fit();
-            acc.tick.shrink_to_fit();
-            (acc.sim_time_ns, acc.tick)
-        }
-    };
+    let mut values = acc.columns;
+    values.resize_with(series_names.len(), || vec![f64::NAN; rows]);
     EntityTrace {
         series_names,
-        sim_time_ns,
-        tick,
+        sim_time_ns: acc.sim_time_ns,
+        tick: acc.tick,
         values,
     }
 }

@@ -95,13 +95,24 @@ impl Spool {
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
+        let layout = super::mdf4::layout(&hil_core::tasks::names().collect::<Vec<_>>());
+        let mut spool = Spool::new(rrd, beside, &layout)?;
+        let trace = viewer::rrd::scan(rrd, &mut spool).map_err(|e| {
+            crate::error::bad(format!("{}: not a readable .rrd: {e}", rrd.display()))
+        })?;
+        spool.flush()?;
+        Ok((trace, spool))
+    }
+
+    /// An empty spool in a temporary folder under `beside` for the
+    /// entities of `layout`'s groups and their clocks.
+    fn new(rrd: &Path, beside: &Path, layout: &[ChannelGroupSpec]) -> anyhow::Result<Spool> {
         let dir = tempfile::Builder::new()
             .prefix(".mdf4-spool-")
             .tempdir_in(beside)
             .map_err(|e| {
                 anyhow::anyhow!("{}: cannot make the export's spool: {e}", beside.display())
             })?;
-        let layout = super::mdf4::layout(&hil_core::tasks::names().collect::<Vec<_>>());
         let mut wanted: BTreeSet<String> = layout
             .iter()
             .flat_map(|g| g.channels.iter().map(|c| c.entity.clone()))
@@ -112,28 +123,29 @@ impl Spool {
                 .filter_map(|g| g.clock_entity.map(str::to_string)),
         );
         wanted.insert(ORIGIN_ENTITY.to_string());
-        let mut spool = Spool {
+        Ok(Spool {
             path: rrd.to_path_buf(),
             dir,
             wanted,
             entities: BTreeMap::new(),
             error: None,
-        };
-        let trace = viewer::rrd::scan(rrd, &mut spool).map_err(|e| {
-            crate::error::bad(format!("{}: not a readable .rrd: {e}", rrd.display()))
-        })?;
-        if let Some(err) = spool.error.take() {
+        })
+    }
+
+    /// Every spool file written out (after the scan).
+    fn flush(&mut self) -> anyhow::Result<()> {
+        if let Some(err) = self.error.take() {
             anyhow::bail!(
                 "{}: writing the export's spool: {err}",
-                spool.dir.path().display()
+                self.dir.path().display()
             );
         }
-        for e in spool.entities.values_mut() {
+        for e in self.entities.values_mut() {
             if let Some(mut w) = e.out.take() {
                 w.flush()?;
             }
         }
-        Ok((trace, spool))
+        Ok(())
     }
 
     /// Every spooled entity's rows were in (`sim_time`, `tick`) order.
@@ -367,5 +379,104 @@ impl GroupRows for SpoolRows<'_> {
         record.extend(self.channels.iter().map(|&(m, c)| value(&self.rows[m], c)));
         self.k += 1;
         Ok(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use viewer::rrd::{RowSink as _, Rows};
+
+    fn group() -> ChannelGroupSpec {
+        let channel = |entity: &str, series: &'static str| super::super::mdf4::Channel {
+            name: format!("{entity}.{series}"),
+            entity: entity.into(),
+            series,
+            unit: "",
+            comment: String::new(),
+            texts: Vec::new(),
+        };
+        ChannelGroupSpec {
+            name: "g".into(),
+            comment: String::new(),
+            clock_entity: Some(ORIGIN_ENTITY),
+            clock_name: "plant_clock",
+            channels: vec![channel("/a", "x"), channel("/b", "z"), channel("/a", "y")],
+        }
+    }
+
+    fn feed(s: &mut Spool, entity: &str, ticks: &[i64], width: usize, values: &[f64]) {
+        let times: Vec<i64> = ticks.iter().map(|t| t * 1_000_000).collect();
+        viewer::rrd::RowSink::rows(
+            s,
+            entity,
+            Rows {
+                sim_time_ns: &times,
+                tick: ticks,
+                width,
+                values,
+            },
+        );
+    }
+
+    fn records(s: &mut Spool) -> anyhow::Result<Vec<Vec<f64>>> {
+        let origin = s.clock_origin_ns()?;
+        let mut rows = Source::rows(s, &group(), origin)?.expect("rows");
+        let mut out = Vec::new();
+        let mut r = Vec::new();
+        while rows.next(&mut r)? {
+            out.push(r.clone());
+        }
+        Ok(out)
+    }
+
+    #[test]
+    fn a_group_is_merged_from_its_entities_blocks_with_its_clock() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = Spool::new(Path::new("t.rrd"), dir.path(), &[group()]).unwrap();
+        s.names("/a", vec!["x [m]".into(), "y [-]".into()]);
+        s.names("/b", vec!["z".into()]);
+        s.names(ORIGIN_ENTITY, vec!["seq [-]".into(), "sent [ns]".into()]);
+        feed(&mut s, "/a", &[0, 1], 2, &[1.0, 10.0, 2.0, 20.0]);
+        feed(&mut s, "/b", &[0], 1, &[100.0]);
+        feed(
+            &mut s,
+            ORIGIN_ENTITY,
+            &[0, 1, 2],
+            2,
+            &[0.0, 5e9, 1.0, 5.001e9, 2.0, 5.002e9],
+        );
+        feed(&mut s, "/a", &[2], 2, &[3.0, 30.0]);
+        feed(&mut s, "/b", &[1, 2], 1, &[200.0, 300.0]);
+        s.flush().unwrap();
+        assert!(s.in_time_order());
+        assert!(!s.wants("/elsewhere") && s.wants("/a"));
+        let rows = records(&mut s).unwrap();
+        assert_eq!(rows.len(), 3);
+        // sim_time [s], the plant's clock since its first stamp [s], x, z, y.
+        assert_eq!(
+            rows[1],
+            vec![1e-3, (5.001e9 - 5e9) * 1e-9, 2.0, 200.0, 20.0]
+        );
+        assert_eq!(rows[2][2..], [3.0, 300.0, 30.0]);
+    }
+
+    #[test]
+    fn rows_off_the_group_are_an_error_and_rows_going_back_are_noticed() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = Spool::new(Path::new("t.rrd"), dir.path(), &[group()]).unwrap();
+        s.names("/a", vec!["x".into(), "y".into()]);
+        s.names("/b", vec!["z".into()]);
+        feed(&mut s, "/a", &[0, 1], 2, &[1.0, 1.0, 2.0, 2.0]);
+        feed(&mut s, "/b", &[0, 2], 1, &[1.0, 2.0]);
+        s.flush().unwrap();
+        assert!(s.in_time_order());
+        let err = records(&mut s).unwrap_err().to_string();
+        assert!(
+            err.contains("/b is not sampled like the rest of group g"),
+            "{err}"
+        );
+        feed(&mut s, "/a", &[0], 2, &[0.0, 0.0]);
+        assert!(!s.in_time_order(), "tick 0 after tick 1");
     }
 }

@@ -183,7 +183,7 @@ pub fn prepare(plan: &RunPlan) -> anyhow::Result<Prepared> {
             .collect();
         let mut d =
             crate::rt_permission::apply(&mut spec, plan.no_rt, &crate::rt_permission::probe(&bins));
-        // The loops off the CPUs the devices interrupt, where that is lopsided.
+        // `placement = "quiet-cpu"`: the loops off the CPUs the devices interrupt.
         let (interrupts, allowed) = crate::cpu_placement::probe();
         d.cpus = crate::cpu_placement::apply(&mut spec.timing, &interrupts, &allowed);
         d

@@ -70,6 +70,27 @@ pub fn bare_loop(seconds: f64, knobs: &RtKnobs) -> BareLoopResult {
     }
 }
 
+/// A bare loop beside something else (the rig's realtime run): started now
+/// in a thread of its own with `knobs`, it runs until `stop` is set (or
+/// `max_seconds`); join the handle for its result. Run on the rig's loops'
+/// CPU one priority above the plant, host stalls hit it as they hit the
+/// plant, in the same seconds: the floor of that very run.
+pub fn bare_loop_beside(
+    max_seconds: f64,
+    knobs: &RtKnobs,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::io::Result<std::thread::JoinHandle<BareLoopResult>> {
+    let deadlines = seconds_to_cycles(max_seconds);
+    let knobs = knobs.clone();
+    std::thread::Builder::new()
+        .name("bench-bare-beside".into())
+        .spawn(move || {
+            run_bare_loop_until(deadlines, &knobs, &|| {
+                stop.load(std::sync::atomic::Ordering::Relaxed)
+            })
+        })
+}
+
 pub(crate) fn seconds_to_cycles(seconds: f64) -> u64 {
     if seconds.is_finite() && seconds > 0.0 {
         (seconds * 1e9 / BARE_LOOP_PERIOD_NS as f64).round() as u64
@@ -79,6 +100,11 @@ pub(crate) fn seconds_to_cycles(seconds: f64) -> u64 {
 }
 
 fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
+    run_bare_loop_until(deadlines, knobs, &|| false)
+}
+
+/// The loop; `stop` is checked once per cycle (a relaxed atomic load).
+fn run_bare_loop_until(deadlines: u64, knobs: &RtKnobs, stop: &dyn Fn() -> bool) -> BareLoopResult {
     let mut wake_log = WakeLog::with_capacity(deadlines.min(rt::WAKE_LOG_CAPACITY as u64) as usize);
     let rt = rt::apply(knobs);
     let mut stats = LoopStats::new(BARE_LOOP_PERIOD_NS);
@@ -97,7 +123,7 @@ fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
             stats.on_cycle_end(&t);
             wake_log.record(&t);
             // Deadlines 0..=t.cycle are done, and the skipped ones after it.
-            if t.cycle + 1 + t.missed_deadlines >= deadlines || shutdown::requested() {
+            if t.cycle + 1 + t.missed_deadlines >= deadlines || shutdown::requested() || stop() {
                 break;
             }
         }

@@ -29,8 +29,8 @@ pub mod remote;
 pub mod report;
 
 pub use bare_loop::{
-    bare_loop, histogram_from_hdr, histogram_from_us, histogram_percentiles, BareLoopResult,
-    HistogramUs, BARE_LOOP_PERIOD_NS,
+    bare_loop, bare_loop_beside, histogram_from_hdr, histogram_from_us, histogram_percentiles,
+    BareLoopResult, HistogramUs, BARE_LOOP_PERIOD_NS,
 };
 pub use cyclictest::{cyclictest, parse_cyclictest_json, CyclictestResult, CYCLICTEST_HIST_MAX_US};
 pub use ipc::{

@@ -121,6 +121,11 @@ pub struct BenchReport {
     /// iceoryx2 ones (`null` without `--remote`).
     #[serde(default)]
     pub remote_roundtrip_us: Option<super::remote::RemoteRoundTrip>,
+    /// A bare loop run during the rig's realtime run, on the loops' CPU one
+    /// priority above the plant ([`super::bare_loop_beside`]): the floor of
+    /// the same seconds (`null` without RT priority).
+    #[serde(default)]
+    pub bare_loop_beside: Option<BareLoopResult>,
 }
 
 impl BenchReport {
@@ -141,6 +146,7 @@ impl BenchReport {
             rig_lockstep: None,
             rig_lockstep_spin: None,
             remote_roundtrip_us: None,
+            bare_loop_beside: None,
         }
     }
 
@@ -193,7 +199,22 @@ impl BenchReport {
         };
         let div = |a: Option<f64>, b: Option<f64>| a.zip(b).and_then(|(a, b)| ratio(a, b));
         let spin = self.rig_lockstep_spin.filter(|l| l.ticks > 0);
+        let plant = self.realtime_wake_late_us("plant");
+        let bare = (self.bare_loop.cycles > 0).then_some(self.bare_loop.wake_late_us);
+        let beside = self
+            .bare_loop_beside
+            .as_ref()
+            .filter(|b| b.cycles > 0)
+            .map(|b| b.wake_late_us);
+        let of = |p: Option<Percentiles>, f: fn(&Percentiles) -> f64| p.as_ref().map(f);
         BenchRatios {
+            realtime_plant_wake_p999_to_bare_p999: div(of(plant, |p| p.p999), of(bare, |p| p.p999)),
+            realtime_plant_wake_max_to_bare_max: div(of(plant, |p| p.max), of(bare, |p| p.max)),
+            realtime_plant_wake_p999_to_beside_p999: div(
+                of(plant, |p| p.p999),
+                of(beside, |p| p.p999),
+            ),
+            realtime_plant_wake_max_to_beside_max: div(of(plant, |p| p.max), of(beside, |p| p.max)),
             realtime_plant_wake_p99_to_bare_p99: div(p99("plant"), bare_p99),
             realtime_actuator_wake_p99_to_bare_p99: div(p99("actuator"), bare_p99),
             realtime_controller_wake_p99_to_bare_p99: div(p99("controller"), bare_p99),
@@ -247,6 +268,13 @@ pub struct BenchRatios {
     pub realtime_plant_wake_p99_to_bare_p99: Option<f64>,
     pub realtime_actuator_wake_p99_to_bare_p99: Option<f64>,
     pub realtime_controller_wake_p99_to_bare_p99: Option<f64>,
+    /// Realtime plant wake-up lateness p99.9 and max / the bare loop's
+    /// (issue 30: within 1.5x, host stalls that hit the bare loop too excepted).
+    pub realtime_plant_wake_p999_to_bare_p999: Option<f64>,
+    pub realtime_plant_wake_max_to_bare_max: Option<f64>,
+    /// The same against the bare loop beside the rig (the same seconds).
+    pub realtime_plant_wake_p999_to_beside_p999: Option<f64>,
+    pub realtime_plant_wake_max_to_beside_max: Option<f64>,
     /// Realtime plant wake p99 / cyclictest p99 at the same priority.
     pub realtime_plant_wake_p99_to_cyclictest_p99: Option<f64>,
     /// Our bare loop's p99 / cyclictest's: is the floor loop itself as good as cyclictest?
@@ -347,6 +375,15 @@ fn host_rows(r: &BenchReport) -> Vec<Row> {
         mean: None,
         misses: Some(b.deadline_misses),
     });
+    if let Some(b) = &r.bare_loop_beside {
+        rows.push(Row {
+            label: "bare loop beside the rig (same seconds)".into(),
+            n: Some(b.cycles),
+            p: (b.cycles > 0).then_some(b.wake_late_us),
+            mean: None,
+            misses: Some(b.deadline_misses),
+        });
+    }
     rows.push(match &r.cyclictest {
         Some(c) => Row {
             label: "cyclictest 1 kHz (misses: ≥ 1 ms late)".into(),
@@ -497,6 +534,26 @@ fn realtime_ratios(q: &BenchRatios) -> Vec<RatioLine> {
             "rig realtime controller wake p99 / bare loop p99",
             q.realtime_controller_wake_p99_to_bare_p99,
             "≤ 1.2",
+        ),
+        (
+            "rig realtime plant wake p99.9 / bare loop p99.9",
+            q.realtime_plant_wake_p999_to_bare_p999,
+            "≤ 1.5",
+        ),
+        (
+            "rig realtime plant wake max / bare loop max",
+            q.realtime_plant_wake_max_to_bare_max,
+            "≤ 1.5",
+        ),
+        (
+            "plant wake p99.9 / bare loop beside's p99.9",
+            q.realtime_plant_wake_p999_to_beside_p999,
+            "≤ 1.5",
+        ),
+        (
+            "plant wake max / bare loop beside's max",
+            q.realtime_plant_wake_max_to_beside_max,
+            "≤ 1.5",
         ),
         (
             "rig realtime plant wake p99 / cyclictest p99",
