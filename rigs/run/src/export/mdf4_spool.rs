@@ -200,7 +200,8 @@ impl Spool {
         let mut row = vec![0.0; e.width];
         for _ in 0..n {
             r.next(&mut row)?;
-            if !(value(&row, c) > 0.0) {
+            // NaN is not a stamp either.
+            if value(&row, c).partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
                 return Ok(None);
             }
         }
