@@ -48,16 +48,21 @@ fn readme_lists_the_live_and_worst_margin_keys() {
             "worst_margin:",
         ),
     ] {
-        let at = readme
-            .find(anchor)
-            .unwrap_or_else(|| panic!("README has no {anchor}"));
-        let line = &readme[at..at + readme[at..].find('}').unwrap()];
-        for k in v.as_object().unwrap().keys() {
-            assert!(
-                line.contains(k.as_str()),
-                "README's {what} lacks {k}: {line}"
-            );
-        }
+        assert_readme_lists(readme, what, &v, anchor);
+    }
+}
+
+/// README's text from `anchor` to the next `}` names every key of `v`.
+fn assert_readme_lists(readme: &str, what: &str, v: &serde_json::Value, anchor: &str) {
+    let at = readme
+        .find(anchor)
+        .unwrap_or_else(|| panic!("README has no {anchor}"));
+    let line = &readme[at..at + readme[at..].find('}').unwrap()];
+    for k in v.as_object().unwrap().keys() {
+        assert!(
+            line.contains(k.as_str()),
+            "README's {what} lacks {k}: {line}"
+        );
     }
 }
 
@@ -92,15 +97,6 @@ fn readme_lists_the_rt_default_and_cpu_placement_keys() {
             "cpus?: {",
         ),
     ] {
-        let at = readme
-            .find(anchor)
-            .unwrap_or_else(|| panic!("README has no {anchor}"));
-        let line = &readme[at..at + readme[at..].find('}').unwrap()];
-        for k in v.as_object().unwrap().keys() {
-            assert!(
-                line.contains(k.as_str()),
-                "README's {what} lacks {k}: {line}"
-            );
-        }
+        assert_readme_lists(readme, what, &v, anchor);
     }
 }
