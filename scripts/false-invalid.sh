@@ -6,7 +6,11 @@
 # budgets still catch broken timing):
 #   CARGO_TARGET_DIR=... scripts/false-invalid.sh [N] [OUT_DIR] [-- EXTRA rig test ARGS]
 # Prints the counts per test; every run's report is kept in OUT_DIR/NNN.json.
+# Two layouts interleaved (one iteration each in turn, the same minutes for
+# both): B='--set timing.placement=quiet-cpu' scripts/false-invalid.sh N OUT
+# (reports OUT/NNN.json for the default, OUT/NNN-b.json for B's arguments).
 set -euo pipefail
+read -r -a b_args <<<"${B:-}"
 n="${1:-50}"
 out="${2:-$(mktemp -d -t clutch-hil-false-invalid-XXXX)}"
 shift 2 || true
@@ -35,14 +39,21 @@ TOML
 for i in $(seq -w 1 "$n"); do
     "$rig" test "$suite" --json "$out/$i.json" --out "$out/runs-$i" "$@" >/dev/null 2>&1 || true
     rm -rf "$out/runs-$i"
+    if [[ ${#b_args[@]} -gt 0 ]]; then
+        "$rig" test "$suite" --json "$out/$i-b.json" --out "$out/runs-$i" "$@" "${b_args[@]}" >/dev/null 2>&1 || true
+        rm -rf "$out/runs-$i"
+    fi
 done
 python3 - "$out" <<'PY'
 import glob, json, sys, collections
-counts = collections.defaultdict(collections.Counter)
-for f in sorted(glob.glob(sys.argv[1] + "/[0-9]*.json")):
-    for t in json.load(open(f))["tests"]:
-        counts[t["id"].rsplit("/", 1)[-1]][t["status"]] += 1
-for test, c in sorted(counts.items()):
-    total = sum(c.values())
-    print(f"{test:<32} {total:>3} runs: " + ", ".join(f"{k} {v}" for k, v in sorted(c.items())))
+for layout, b in (("", False), ("B: ", True)):
+    counts = collections.defaultdict(collections.Counter)
+    for f in sorted(glob.glob(sys.argv[1] + "/[0-9]*.json")):
+        if f.endswith("-b.json") != b:
+            continue
+        for t in json.load(open(f))["tests"]:
+            counts[t["id"].rsplit("/", 1)[-1]][t["status"]] += 1
+    for test, c in sorted(counts.items()):
+        total = sum(c.values())
+        print(f"{layout}{test:<32} {total:>3} runs: " + ", ".join(f"{k} {v}" for k, v in sorted(c.items())))
 PY

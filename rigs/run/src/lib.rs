@@ -21,6 +21,7 @@ pub mod links;
 pub mod metrics;
 pub mod orchestrate;
 pub mod pipeline;
+pub mod read_back;
 pub mod replay;
 pub mod replay_command;
 pub mod report;

@@ -6,6 +6,14 @@
 //! - **age** of the consumed sample at use: consumer stamp − producer stamp
 //!   (CLOCK_MONOTONIC; in-process runs stamp nothing, then the simulated
 //!   times are used: the age the tick schedule gives the sample);
+//! - **age at release**: the same, less the consumer step's own lateness
+//!   (how much later than its best step it sent, against its schedule): the
+//!   sample's age at the instant the step was due. A host stall that stops
+//!   producer and consumer together makes the consumer take the sample from
+//!   before it, as on time, but late: its age at use grows by the stall,
+//!   its age at release does not (the stall is the misses' to judge). An
+//!   external ECU keeps no schedule the rig knows (its `tick` is the sample
+//!   it answered): its steps are taken as due when they ran;
 //! - **reused**: steps that used a sample again where the rates say a new one
 //!   was due (a consumer faster than its producer, the actuator on 100 Hz
 //!   commands, holds each one for its period: those steps are not counted);
@@ -61,6 +69,14 @@ pub struct LinkAges {
     /// (`fresh_age_us.max`) [s]: where to look when it breaks a budget.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fresh_max_at_s: Option<f64>,
+    /// Age of each sample at its first use, at the consumer step's
+    /// scheduled release [µs]: `fresh_age_us` less the step's own lateness
+    /// (what `[test.timing] max_link_age_ms` judges).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fresh_release_age_us: Option<AgeStats>,
+    /// Simulated time of the step with the oldest sample at release [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fresh_release_max_at_s: Option<f64>,
 }
 
 /// `summary.timing.links`: one entry per link of [`LINKS`] (a struct, so
@@ -98,16 +114,56 @@ fn quantile(v: &[f64], q: f64) -> f64 {
     v[i]
 }
 
+/// What the link ages need of a message's header (32 bytes, where a
+/// [`Header`] is 48: an hour's record is read into these, not headers).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Stamp {
+    pub seq: u32,
+    pub tick: u64,
+    /// [ns]
+    pub sim_time_ns: u64,
+    /// CLOCK_MONOTONIC at send [ns]; 0: not stamped (in-process).
+    pub sent_ns: u64,
+}
+
+impl From<&Header> for Stamp {
+    fn from(h: &Header) -> Self {
+        Stamp {
+            seq: h.seq,
+            tick: h.tick,
+            sim_time_ns: h.sim_time_ns,
+            sent_ns: h.sent_ns,
+        }
+    }
+}
+
+/// How late each consumer step sent against its schedule [ns]: its
+/// `sent_ns − sim_time_ns` less the smallest over the run (its release
+/// offset and shortest step). `None` where the steps carry no stamps or keep
+/// no schedule of their own (`on_schedule` false: an external ECU).
+fn step_lateness_ns(uses: &[(Stamp, Consumed)], on_schedule: bool) -> Option<Vec<u64>> {
+    let offset = |h: &Stamp| (h.sent_ns > 0).then(|| h.sent_ns as i128 - h.sim_time_ns as i128);
+    let best = uses.iter().filter_map(|(c, _)| offset(c)).min()?;
+    on_schedule.then(|| {
+        uses.iter()
+            .map(|(c, _)| offset(c).map_or(0, |o| (o - best) as u64))
+            .collect()
+    })
+}
+
 /// Ages, reuses and skips of one link. `produced`: the producer's headers in
 /// the order it sent them; `uses`: per consumer step, its header and the
 /// sample it used; `samples_per_step`: producer samples per consumer step
-/// (consumer period / producer period).
+/// (consumer period / producer period); `on_schedule`: the consumer's steps
+/// are released on its own periodic schedule (every loop of the rig; not an
+/// external ECU), so its lateness can be told from its stamps.
 pub fn link_ages(
-    produced: &[Header],
-    uses: &[(Header, Consumed)],
+    produced: &[Stamp],
+    uses: &[(Stamp, Consumed)],
     samples_per_step: f64,
+    on_schedule: bool,
 ) -> LinkAges {
-    let index: HashMap<(u32, u64), (usize, &Header)> = produced
+    let index: HashMap<(u32, u64), (usize, &Stamp)> = produced
         .iter()
         .enumerate()
         .map(|(i, h)| ((h.seq, h.tick), (i, h)))
@@ -120,13 +176,16 @@ pub fn link_ages(
     let mut out = LinkAges::default();
     let mut ages = Vec::with_capacity(uses.len());
     let mut fresh = Vec::with_capacity(uses.len());
+    let mut at_release = Vec::with_capacity(uses.len());
+    let lateness = step_lateness_ns(uses, on_schedule);
     let mut prev: Option<usize> = None;
     let mut fresh_max: Option<u64> = None;
+    let mut release_max: Option<u64> = None;
     // Steps the current sample has been held (consumer faster than producer).
     let mut held = 0u64;
     let hold_for = (1.0 / samples_per_step).round().max(1.0) as u64;
     let per_step = samples_per_step.round().max(1.0) as usize;
-    for (consumer, used) in uses {
+    for (step, (consumer, used)) in uses.iter().enumerate() {
         let Some(key) = used.key() else { continue };
         out.uses += 1;
         let Some(&(i, producer)) = index.get(&key) else {
@@ -149,6 +208,13 @@ pub fn link_ages(
                 out.fresh_max_at_s = Some(consumer.sim_time_ns as f64 * 1e-9);
             }
             fresh.push(age_ns as f64 * 1e-3);
+            let late_ns = lateness.as_ref().map_or(0, |l| l[step]);
+            let release_ns = age_ns.saturating_sub(late_ns);
+            if release_max.is_none_or(|m| release_ns > m) {
+                release_max = Some(release_ns);
+                out.fresh_release_max_at_s = Some(consumer.sim_time_ns as f64 * 1e-9);
+            }
+            at_release.push(release_ns as f64 * 1e-3);
         }
         if let Some(p) = prev {
             let new = i.saturating_sub(p);
@@ -167,6 +233,7 @@ pub fn link_ages(
     }
     out.age_us = stats(ages);
     out.fresh_age_us = stats(fresh);
+    out.fresh_release_age_us = stats(at_release);
     out
 }
 
@@ -223,39 +290,89 @@ pub fn profile_toml(links: &BTreeMap<String, LinkAges>, tick_s: f64, source: &st
 }
 
 /// Every link of [`LINKS`] from one run's trace. `controller_period_ticks`:
-/// the ECU's period in plant ticks (the plant and the actuator step every tick).
-pub fn from_trace(trace: &RunTrace, controller_period_ticks: u64) -> BTreeMap<String, LinkAges> {
-    let period = controller_period_ticks.max(1) as f64;
-    let headers = |v: &[Header]| v.to_vec();
-    let sensors: Vec<Header> = trace.sensors.iter().map(|s| s.header).collect();
-    let commands: Vec<Header> = trace.command.iter().map(|c| c.header).collect();
-    let actuator: Vec<Header> = trace.actuator.iter().map(|a| a.header).collect();
-    let ecu_uses: Vec<(Header, Consumed)> = trace
-        .command
-        .iter()
-        .map(|c| (c.header, c.sensors_used))
-        .collect();
-    let actuator_uses: Vec<(Header, Consumed)> = trace
-        .actuator
-        .iter()
-        .map(|a| (a.header, a.command_used))
-        .collect();
-    let plant_uses: Vec<(Header, Consumed)> = trace
-        .plant
-        .iter()
-        .map(|p| (p.header, p.actuator_used))
-        .collect();
-    BTreeMap::from([
-        (
-            LINKS[0].to_string(),
-            link_ages(&headers(&sensors), &ecu_uses, period),
-        ),
-        (
-            LINKS[1].to_string(),
-            link_ages(&commands, &actuator_uses, 1.0 / period),
-        ),
-        (LINKS[2].to_string(), link_ages(&actuator, &plant_uses, 1.0)),
-    ])
+/// the ECU's period in plant ticks (the plant and the actuator step every
+/// tick); `external_ecu`: the ECU is not the rig's (it keeps no schedule
+/// the rig knows: its ages are taken at its steps' actual times).
+pub fn from_trace(
+    trace: &RunTrace,
+    controller_period_ticks: u64,
+    external_ecu: bool,
+) -> BTreeMap<String, LinkAges> {
+    let mut inputs = LinkInputs::default();
+    inputs.add(trace);
+    inputs.ages(controller_period_ticks, external_ecu)
+}
+
+/// What the link ages are computed from, gathered from a record in parts
+/// (a recording read window by window): each producer's samples and each
+/// consumer's steps with the sample they used.
+#[derive(Debug, Default)]
+pub struct LinkInputs {
+    sensors: Vec<Stamp>,
+    commands: Vec<Stamp>,
+    actuator: Vec<Stamp>,
+    ecu_uses: Vec<(Stamp, Consumed)>,
+    actuator_uses: Vec<(Stamp, Consumed)>,
+    plant_uses: Vec<(Stamp, Consumed)>,
+}
+
+impl LinkInputs {
+    /// The next part of the record (each topic's messages after the ones
+    /// added before).
+    pub fn add(&mut self, trace: &RunTrace) {
+        let stamps =
+            |v: &mut Vec<Stamp>, h: &mut dyn Iterator<Item = &Header>| v.extend(h.map(Stamp::from));
+        stamps(
+            &mut self.sensors,
+            &mut trace.sensors.iter().map(|s| &s.header),
+        );
+        stamps(
+            &mut self.commands,
+            &mut trace.command.iter().map(|c| &c.header),
+        );
+        stamps(
+            &mut self.actuator,
+            &mut trace.actuator.iter().map(|a| &a.header),
+        );
+        let uses = trace
+            .command
+            .iter()
+            .map(|c| (Stamp::from(&c.header), c.sensors_used));
+        self.ecu_uses.extend(uses);
+        let uses = trace
+            .actuator
+            .iter()
+            .map(|a| (Stamp::from(&a.header), a.command_used));
+        self.actuator_uses.extend(uses);
+        let uses = trace
+            .plant
+            .iter()
+            .map(|p| (Stamp::from(&p.header), p.actuator_used));
+        self.plant_uses.extend(uses);
+    }
+
+    /// Every link of [`LINKS`] (see [`from_trace`]).
+    pub fn ages(
+        &self,
+        controller_period_ticks: u64,
+        external_ecu: bool,
+    ) -> BTreeMap<String, LinkAges> {
+        let period = controller_period_ticks.max(1) as f64;
+        BTreeMap::from([
+            (
+                LINKS[0].to_string(),
+                link_ages(&self.sensors, &self.ecu_uses, period, !external_ecu),
+            ),
+            (
+                LINKS[1].to_string(),
+                link_ages(&self.commands, &self.actuator_uses, 1.0 / period, true),
+            ),
+            (
+                LINKS[2].to_string(),
+                link_ages(&self.actuator, &self.plant_uses, 1.0, true),
+            ),
+        ])
+    }
 }
 
 /// One line per link for the printed summary and `rig inspect`.
@@ -280,6 +397,12 @@ pub fn describe(links: &BTreeMap<String, LinkAges>) -> Vec<String> {
                 format!(", {} after the producer's end", l.after_end)
             } else {
                 String::new()
+            } + &match (l.fresh_age_us, l.fresh_release_age_us) {
+                (Some(f), Some(r)) => format!(
+                    "; first use max {:.0} us, {:.0} us at the step's release",
+                    f.max, r.max
+                ),
+                _ => String::new(),
             },
             None => format!("{name}: no sample used"),
         })
@@ -290,27 +413,30 @@ pub fn describe(links: &BTreeMap<String, LinkAges>) -> Vec<String> {
 mod tests {
     use super::*;
 
-    fn h(seq: u32, tick: u64, sent_ns: u64) -> Header {
-        Header {
+    fn h(seq: u32, tick: u64, sent_ns: u64) -> Stamp {
+        Stamp {
             seq,
             tick,
             sim_time_ns: tick * 1_000_000,
             sent_ns,
-            ..Default::default()
         }
     }
-    fn used(p: &Header) -> Consumed {
-        Consumed::of(p)
+    fn used(p: &Stamp) -> Consumed {
+        Consumed {
+            tick: p.tick,
+            seq: p.seq,
+            valid: 1,
+        }
     }
 
     #[test]
     fn ages_reuses_and_skips_of_a_one_to_one_link() {
         // Producer every 1 ms; the consumer uses 0, 1, 1 (reused), 3 (2 skipped), 4.
-        let prod: Vec<Header> = (0..5)
+        let prod: Vec<Stamp> = (0..5)
             .map(|k| h(k as u32, k, 1_000_000 * (k + 1)))
             .collect();
         let take = [0usize, 1, 1, 3, 4];
-        let uses: Vec<(Header, Consumed)> = take
+        let uses: Vec<(Stamp, Consumed)> = take
             .iter()
             .enumerate()
             .map(|(step, &i)| {
@@ -324,7 +450,7 @@ mod tests {
                 )
             })
             .collect();
-        let l = link_ages(&prod, &uses, 1.0);
+        let l = link_ages(&prod, &uses, 1.0, true);
         assert_eq!((l.uses, l.reused, l.skipped, l.unknown), (5, 1, 1, 0));
         let a = l.age_us.unwrap();
         // Ages: 300, 300, 1300, 300 (step 3 used sample 3 sent at 4 ms, used at 4.3 ms), 300.
@@ -337,10 +463,10 @@ mod tests {
         // at ticks 0, 10, 20 use fresh ones 0.4 ms old, and one more cycle
         // 8.6 ms after the plant ended uses the last sample again: not a
         // late sample, the run was over (a realtime run's end).
-        let prod: Vec<Header> = (0..30)
+        let prod: Vec<Stamp> = (0..30)
             .map(|k| h(k as u32, k, 1_000_000 * (k + 1)))
             .collect();
-        let mut uses: Vec<(Header, Consumed)> = [0usize, 10, 20]
+        let mut uses: Vec<(Stamp, Consumed)> = [0usize, 10, 20]
             .iter()
             .enumerate()
             .map(|(c, &k)| {
@@ -351,14 +477,14 @@ mod tests {
             })
             .collect();
         uses.push((h(3, 29, 38_600_000), used(&prod[29])));
-        let l = link_ages(&prod, &uses, 10.0);
+        let l = link_ages(&prod, &uses, 10.0, true);
         assert_eq!((l.uses, l.after_end), (4, 1));
         let a = l.fresh_age_us.unwrap();
         assert_eq!(a.max, 400.0);
         assert_eq!(l.fresh_max_at_s, Some(0.0), "the first of the equal maxima");
         // Within one producer period of it, the last sample is an ordinary use.
         uses[3].0.sent_ns = 30_700_000;
-        let l = link_ages(&prod, &uses, 10.0);
+        let l = link_ages(&prod, &uses, 10.0, true);
         assert_eq!((l.after_end, l.fresh_age_us.unwrap().max), (0, 700.0));
         assert_eq!(l.fresh_max_at_s, Some(0.029));
     }
@@ -366,16 +492,16 @@ mod tests {
     #[test]
     fn a_decimating_consumer_is_not_skipping_and_a_holding_one_is_not_reusing() {
         // ECU on 1 kHz sensors: every 10th used, once 11 apart (1 skipped).
-        let sensors: Vec<Header> = (0..40).map(|k| h(k as u32, k, 0)).collect();
-        let uses: Vec<(Header, Consumed)> = [0usize, 10, 21, 30]
+        let sensors: Vec<Stamp> = (0..40).map(|k| h(k as u32, k, 0)).collect();
+        let uses: Vec<(Stamp, Consumed)> = [0usize, 10, 21, 30]
             .iter()
             .map(|&i| (h(0, i as u64, 0), used(&sensors[i])))
             .collect();
-        let l = link_ages(&sensors, &uses, 10.0);
+        let l = link_ages(&sensors, &uses, 10.0, true);
         assert_eq!((l.reused, l.skipped), (0, 1));
         assert_eq!(l.age_us.unwrap().max, 0.0, "in-process: simulated age 0");
         // Actuator on 100 Hz commands: each held 10 steps, one held 11 (1 reused).
-        let cmds: Vec<Header> = (0..3).map(|j| h(j as u32, 10 * j, 0)).collect();
+        let cmds: Vec<Stamp> = (0..3).map(|j| h(j as u32, 10 * j, 0)).collect();
         let mut uses = Vec::new();
         for k in 1..32u64 {
             let j = if k <= 10 {
@@ -387,16 +513,65 @@ mod tests {
             };
             uses.push((h(k as u32, k, 0), used(&cmds[j])));
         }
-        let l = link_ages(&cmds, &uses, 0.1);
+        let l = link_ages(&cmds, &uses, 0.1, true);
         assert_eq!((l.uses, l.reused, l.skipped), (31, 1, 0));
         assert_eq!(l.age_us.unwrap().max, 11_000.0, "held 11 ticks");
+    }
+
+    /// The actuator → plant link of a realtime run: the actuator sends at
+    /// +600 µs of each tick, the plant at +50 µs of the next and uses it
+    /// (0.45 ms old). `late`: per plant tick that ran late, by how much
+    /// [ns]; `delay`: ticks the link holds each sample back.
+    fn plant_uses(late: &[(u64, u64)], delay: u64) -> LinkAges {
+        let prod: Vec<Stamp> = (0..20)
+            .map(|k| h(k as u32, k, 1_000_000 * k + 600_000))
+            .collect();
+        let uses: Vec<(Stamp, Consumed)> = (1 + delay..20u64)
+            .map(|k| {
+                let late_ns = late.iter().find(|l| l.0 == k).map_or(0, |l| l.1);
+                let step = h(k as u32, k, 1_000_000 * k + 50_000 + late_ns);
+                (step, used(&prod[(k - 1 - delay) as usize]))
+            })
+            .collect();
+        link_ages(&prod, &uses, 1.0, true)
+    }
+
+    #[test]
+    fn a_stall_that_stops_both_ends_ages_the_use_not_the_sample() {
+        let on_time = plant_uses(&[], 0);
+        assert_eq!(on_time.fresh_age_us.unwrap().max, 450.0);
+        assert_eq!(on_time.fresh_release_age_us.unwrap().max, 450.0);
+        // A 2 ms host stall stops plant and actuator together: the plant's
+        // tick 5 runs 2 ms late, first, and takes the actuator's tick 4 as
+        // on time. 2.45 ms old at use; at the step's release, 0.45 ms (the
+        // measured false INVALID with both loops on one vCPU).
+        let both = plant_uses(&[(5, 2_000_000)], 0);
+        assert_eq!(both.fresh_age_us.unwrap().max, 2450.0);
+        assert_eq!(both.fresh_release_age_us.unwrap().max, 450.0);
+        assert_eq!(both.fresh_max_at_s, Some(0.005));
+        // Samples that arrive 2 ticks late reach steps that ran on time: old
+        // both ways.
+        let delayed = plant_uses(&[], 2);
+        assert_eq!(delayed.fresh_age_us.unwrap().max, 2450.0);
+        assert_eq!(delayed.fresh_release_age_us.unwrap().max, 2450.0);
+        // An external ECU keeps no schedule the rig knows: a late step's
+        // sample is as old as it was at use.
+        let prod: Vec<Stamp> = (0..3).map(|k| h(k as u32, k, 1_000_000 * k)).collect();
+        let uses = [
+            (h(0, 0, 300_000), used(&prod[0])),
+            (h(1, 1, 1_000_000 + 2_300_000), used(&prod[1])),
+        ];
+        let external = link_ages(&prod, &uses, 1.0, false);
+        assert_eq!(external.fresh_release_age_us.unwrap().max, 2300.0);
+        let scheduled = link_ages(&prod, &uses, 1.0, true);
+        assert_eq!(scheduled.fresh_release_age_us.unwrap().max, 300.0);
     }
 
     #[test]
     fn samples_missing_from_the_recording_are_counted_not_guessed() {
         let prod = [h(0, 0, 5)];
         let ghost = h(7, 7, 5);
-        let l = link_ages(&prod, &[(h(0, 8, 9), used(&ghost))], 1.0);
+        let l = link_ages(&prod, &[(h(0, 8, 9), used(&ghost))], 1.0, true);
         assert_eq!((l.uses, l.unknown), (1, 1));
         assert_eq!(l.age_us, None);
     }

@@ -14,7 +14,9 @@ use crate::trace::RunTrace;
 mod acceleration;
 mod from_trace;
 mod judged;
-pub use from_trace::{of_recording, shuffle_model_hz, ECU_STATE_METRICS};
+pub use from_trace::{
+    analyse_recorded, of_recording, shuffle_model_hz, Recorded, ECU_STATE_METRICS,
+};
 pub use judged::{BUMP_AFTER_S, RESIDUAL_WINDOW_S, SHUFFLE_BAND};
 
 /// Low-pass corner for the acceleration metrics [Hz].

@@ -57,6 +57,9 @@ struct Recording {
     rec: crate::trace::RunTrace,
     /// The run was interrupted: it replays up to its last complete tick.
     interrupted: bool,
+    /// The recorded ECU was external (whatever `--set` replaces it by): its
+    /// link ages are taken at its steps' actual times.
+    external_ecu: bool,
 }
 
 /// `rig replay`.
@@ -68,6 +71,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         trace: t,
         rec,
         interrupted,
+        external_ecu,
     } = load_checked(dir, &a.sets)?;
     let rrd = dir.join("trace.rrd");
     let r = replay(&spec, &rec, exact).map_err(|e| bad_input(format!("{}: {e}", rrd.display())))?;
@@ -103,7 +107,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     // message the recording cannot show), never a silent success.
     let written = viewer::rrd::read_trace(out.join("trace.rrd"))?;
     let differing = differences(&t, &written, r.complete && t.finished);
-    let report = report_of(dir, &spec, &rec, &r, differing)?;
+    let report = report_of(dir, &spec, (&rec, external_ecu), &r, differing)?;
     hil_bus::files::write_atomic(
         &out.join("replay.json"),
         (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
@@ -149,7 +153,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
 fn report_of(
     dir: &std::path::Path,
     spec: &RunSpec,
-    rec: &crate::trace::RunTrace,
+    (rec, external_ecu): (&crate::trace::RunTrace, bool),
     r: &Replayed,
     differing: Vec<String>,
 ) -> anyhow::Result<ReplayReport> {
@@ -175,7 +179,7 @@ fn report_of(
         .into_iter()
         .map(|(k, n)| (k.to_string(), n))
         .collect(),
-        links: crate::links::from_trace(rec, controller_period),
+        links: crate::links::from_trace(rec, controller_period, external_ecu),
     })
 }
 
@@ -188,6 +192,11 @@ fn load_checked(dir: &std::path::Path, sets: &[String]) -> anyhow::Result<Record
         return Err(bad_input(format!("{}: no such run folder", dir.display())));
     }
     let (spec, exact) = replay_spec(dir, sets)?;
+    let external_ecu = if exact {
+        spec.has_external_controller()
+    } else {
+        replay_spec(dir, &[])?.0.has_external_controller()
+    };
     let rrd = dir.join("trace.rrd");
     if !rrd.exists() {
         return Err(bad_input(format!("{}: no such file", rrd.display())));
@@ -239,6 +248,7 @@ fn load_checked(dir: &std::path::Path, sets: &[String]) -> anyhow::Result<Record
         trace: t,
         rec,
         interrupted: outcome.is_some_and(|o| !ran_to_end(o)),
+        external_ecu,
     })
 }
 

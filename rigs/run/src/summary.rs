@@ -465,6 +465,7 @@ impl Summary {
             links: crate::links::LinksBlock::from_map(crate::links::from_trace(
                 trace,
                 ecu_period_ticks,
+                spec.has_external_controller(),
             )),
             ..Default::default()
         });

@@ -140,6 +140,7 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
                 .controller_params
                 .period_ticks(w.spec.params.sim.tick_s)
                 .map_err(crate::error::bad)?,
+            w.spec.has_external_controller(),
         )),
         ..Default::default()
     });

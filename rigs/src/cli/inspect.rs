@@ -38,44 +38,43 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     if !a.trace.exists() {
         return Err(bad(format!("{}: no such file", a.trace.display())));
     }
-    let t = viewer::rrd::read_trace(&a.trace)
-        .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display())))?;
-    let summary = viewer::rrd::summary(&t);
+    let unreadable = |e: viewer::error::ReadError| {
+        bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display()))
+    };
     let (spec, defaults_note) = spec_beside(&a.trace)?;
     if let Some(note) = &defaults_note {
         eprintln!("rig inspect: {note}");
     }
-    let analysis = rig_run::metrics::of_recording(&t, &spec);
-    // Why the metrics could not be computed, as the recording says it.
-    let not_computable = analysis.as_ref().err().map(rig_run::error::one_line_error);
-    let analysis = analysis.ok();
-    let metrics = analysis.as_ref().map(|a| &a.metrics);
-    let warnings = analysis.as_ref().map(|a| &a.warnings);
-    if let Some(scenario) = &a.assess {
-        return super::inspect_assess::assess(&a, &t, scenario);
-    }
-    if a.diff.is_some() && (a.lead_ms.is_some() || a.lag_ms.is_some() || a.out.is_some()) {
-        return super::inspect_assess::tolerance_diff(&a, &t);
+    if a.assess.is_some() || a.diff.is_some() {
+        let t = viewer::rrd::read_trace(&a.trace).map_err(unreadable)?;
+        if let Some(scenario) = &a.assess {
+            return super::inspect_assess::assess(&a, &t, scenario);
+        }
+        if a.lead_ms.is_some() || a.lag_ms.is_some() || a.out.is_some() {
+            return super::inspect_assess::tolerance_diff(&a, &t);
+        }
+        let other = a.diff.as_ref().expect("assess or diff");
+        return plain_diff(&a, &t, other);
     }
     if a.out.is_some() || a.lead_ms.is_some() || a.lag_ms.is_some() {
         return Err(bad(
             "--lead-ms, --lag-ms and --out need --diff BASELINE.rrd",
         ));
     }
-    if let Some(other) = &a.diff {
-        return plain_diff(&a, &t, other);
-    }
-    // Link ages from the consumption map (recordings of bus ABI 2 on).
-    let links = match rig_run::replay::load_recording(&t) {
-        Ok((rec, true)) => {
-            let period = spec
-                .controller_params
-                .period_ticks(spec.params.sim.tick_s)
-                .unwrap_or(hil_bus::services::CONTROLLER_EVERY_TICKS);
-            Some(rig_run::links::from_trace(&rec, period))
-        }
-        _ => None,
-    };
+    // One pass: the summary, the metrics and the link ages (from the
+    // consumption map, recordings of bus ABI 2 on), never the whole trace.
+    let read = rig_run::read_back::read(&a.trace, &spec).map_err(unreadable)?;
+    let summary = read.summary;
+    // Why the metrics could not be computed, as the recording says it.
+    let not_computable = read
+        .analysis
+        .as_ref()
+        .err()
+        .map(rig_run::error::one_line_error);
+    let analysis = read.analysis.ok();
+    let metrics = analysis.as_ref().map(|a| &a.metrics);
+    let warnings = analysis.as_ref().map(|a| &a.warnings);
+    let links = read.links.ok().flatten();
     if a.json {
         println!(
             "{}",

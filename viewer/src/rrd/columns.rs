@@ -13,13 +13,47 @@ use super::EntityTrace;
 
 /// One entity while scanning.
 #[derive(Default)]
-struct Acc {
-    names: Option<Vec<String>>,
+pub(super) struct Acc {
+    pub(super) names: Option<Vec<String>>,
     width: usize,
     sim_time_ns: Vec<i64>,
     tick: Vec<i64>,
     /// One column per value of a row, filled block by block.
     columns: Vec<Vec<f64>>,
+}
+
+impl Acc {
+    /// Appends a block's rows.
+    pub(super) fn push(&mut self, rows: Rows<'_>) {
+        self.width = rows.width;
+        self.columns.resize_with(rows.width, Vec::new);
+        self.sim_time_ns.extend_from_slice(rows.sim_time_ns);
+        self.tick.extend_from_slice(rows.tick);
+        for (c, column) in self.columns.iter_mut().enumerate() {
+            column.extend(rows.values.iter().skip(c).step_by(rows.width));
+        }
+    }
+
+    /// The rows at or before `(sim_time, tick)`, for rows in that order.
+    pub(super) fn rows_upto(&self, key: (i64, i64)) -> usize {
+        let (s, t) = (&self.sim_time_ns, &self.tick);
+        (0..s.len()).take_while(|&i| (s[i], t[i]) <= key).count()
+    }
+
+    /// The first `n` rows, removed from `self` (names and width kept).
+    pub(super) fn take_front(&mut self, n: usize) -> Acc {
+        Acc {
+            names: self.names.clone(),
+            width: self.width,
+            sim_time_ns: self.sim_time_ns.drain(..n).collect(),
+            tick: self.tick.drain(..n).collect(),
+            columns: self
+                .columns
+                .iter_mut()
+                .map(|c| c.drain(..n).collect())
+                .collect(),
+        }
+    }
 }
 
 /// Every entity's rows, kept until [`Columns::finish`].
@@ -34,14 +68,7 @@ impl RowSink for Columns {
     }
 
     fn rows(&mut self, entity: &str, rows: Rows<'_>) {
-        let acc = self.acc(entity);
-        acc.width = rows.width;
-        acc.columns.resize_with(rows.width, Vec::new);
-        acc.sim_time_ns.extend_from_slice(rows.sim_time_ns);
-        acc.tick.extend_from_slice(rows.tick);
-        for (c, column) in acc.columns.iter_mut().enumerate() {
-            column.extend(rows.values.iter().skip(c).step_by(rows.width));
-        }
+        self.acc(entity).push(rows);
     }
 }
 
@@ -64,7 +91,7 @@ impl Columns {
 
 /// Sorts the rows by (`sim_time`, `tick`) — stable, so equal stamps keep
 /// file order — and names the columns.
-fn finish_entity(mut acc: Acc) -> EntityTrace {
+pub(super) fn finish_entity(mut acc: Acc) -> EntityTrace {
     let width = acc.width;
     let rows = acc.sim_time_ns.len();
     let key = |i: usize| (acc.sim_time_ns[i], acc.tick[i]);

@@ -27,8 +27,10 @@ use crate::trace::strip_unit;
 
 mod columns;
 mod scan;
+mod windows;
 
 pub use scan::{RowSink, Rows};
+pub use windows::{scan_windows, Windowed};
 
 /// The signals of one entity, sorted by (`sim_time`, `tick`), concatenated
 /// across chunks.

@@ -33,7 +33,12 @@
 //!   a sample may be 2.5 ms older than the tick (3.5 ms), still one from the
 //!   first quarter of the interval it stands for, while one 5 ms late is
 //!   half an ECU period off and INVALID. The 1 kHz actuator → plant link
-//!   keeps the worst case (2 ms).
+//!   keeps the worst case (2 ms). The age is taken at the consuming step's
+//!   release (its age at use less the step's own lateness,
+//!   `fresh_release_age_us`): a host stall that stops both ends makes the
+//!   consumer take the sample from before it, as on time, late, and the
+//!   stall is the misses' to judge. (Taken at use, it called 14 of 50
+//!   quiet runs INVALID with both 1 kHz loops on one vCPU: PERFORMANCE.md.)
 //! - **Wake-up lateness** p99 within each loop's period (1 ms at 1 kHz,
 //!   10 ms for the ECU). A late wake-up that does not overrun changes
 //!   nothing the run records unless a consumer then takes an older sample
@@ -349,26 +354,41 @@ fn loop_checks(budget: &TimingBudget, spec: &RunSpec, p: &str, t: &Value) -> Vec
     out
 }
 
-/// Every link's oldest sample at first use against its age budget.
+/// Every link's oldest sample at first use against its age budget: its age
+/// at the consuming step's release (`fresh_release_age_us`; a summary
+/// from before that figure: its age at use).
 fn link_checks(budget: &TimingBudget, spec: &RunSpec, timing: &Value) -> Vec<TimingCheck> {
     let mut out = Vec::new();
     for link in crate::links::LINKS {
-        let Some(age) = timing["links"][link]["fresh_age_us"]["max"].as_f64() else {
-            continue;
+        let l = &timing["links"][link];
+        let at_use = l["fresh_age_us"]["max"].as_f64();
+        let (age, at_s) = match l["fresh_release_age_us"]["max"].as_f64() {
+            Some(a) => (a, l["fresh_release_max_at_s"].as_f64()),
+            None => match at_use {
+                Some(a) => (a, l["fresh_max_at_s"].as_f64()),
+                None => continue,
+            },
         };
         let limit = budget
             .max_link_age_ms
             .unwrap_or_else(|| default_link_age_ms(spec, link));
         let (m, b) = shown_apart(age * 1e-3, limit, 2);
+        let at = at_s.map_or(String::new(), |t| format!(" at {t:.3} s"));
+        // Where a late step made the sample older at use, say so: the
+        // stall itself is the misses' to judge.
+        let late = match at_use {
+            Some(u) if u > age + 1.0 => {
+                format!("; at use, max {}", shown_apart(u * 1e-3, limit, 2).0)
+                    + " ms, the step itself late"
+            }
+            _ => String::new(),
+        };
         out.push(within(
             format!("link {link}: sample age at first use, max"),
             age * 1e-3,
             limit,
             "ms",
-            match timing["links"][link]["fresh_max_at_s"].as_f64() {
-                Some(t) => format!("{m} ms at {t:.3} s (budget {b} ms)"),
-                None => format!("{m} ms (budget {b} ms)"),
-            },
+            format!("{m} ms{at} (budget {b} ms){late}"),
         ));
     }
     out
@@ -437,6 +457,37 @@ mod tests {
             late.reasons.iter().any(|r| r.contains("sensors_controller") && r.contains("6.30 ms (budget 3.50 ms)")),
             "{:?}",
             late.reasons
+        );
+    }
+
+    #[test]
+    fn a_link_is_judged_at_the_consuming_steps_release() {
+        // Plant and actuator stalled together 2 ms: the plant took the
+        // actuator's sample from before the stall, 2.45 ms old at use, as on
+        // time (0.45 ms at its step's release): valid, said.
+        let mut s = summary(1300.0, (2.0, 2.0));
+        s["timing"]["links"]["actuator_plant"] = serde_json::json!({
+            "fresh_age_us": {"max": 2450.0}, "fresh_max_at_s": 1.2,
+            "fresh_release_age_us": {"max": 450.0}, "fresh_release_max_at_s": 0.7});
+        let v = verdict(&s);
+        assert_eq!(v.validity, Validity::Valid, "{:?}", v.reasons);
+        let c = v
+            .checked
+            .iter()
+            .find(|c| c.check.contains("actuator_plant"))
+            .unwrap();
+        assert_eq!(c.measured, Some(0.45));
+        assert!(c.detail.contains("the step itself late"), "{}", c.detail);
+        // Old at release too: INVALID.
+        s["timing"]["links"]["actuator_plant"]["fresh_release_age_us"]["max"] = 2450.0.into();
+        let v = verdict(&s);
+        assert_eq!(v.validity, Validity::Invalid);
+        assert!(
+            v.reasons
+                .iter()
+                .any(|r| r.contains("2.45 ms at 0.700 s (budget 2.00 ms)")),
+            "{:?}",
+            v.reasons
         );
     }
 

@@ -59,66 +59,84 @@ impl RunTrace {
 
     /// Metrics and warnings, with the run's parameters.
     pub fn analyse(&self, spec: &RunSpec) -> Analysis {
-        let rev_limit = (spec.params.engine.envelope == plant_rt::params::Switch::On)
-            .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
-        let mut s = self.signals(spec.params.sim.tick_s, rev_limit);
-        s.shuffle_model_hz = shuffle_model_hz(spec);
-        let plant = &spec.plant;
-        if plant.missing.iter().any(|m| m == "clutch_stuck") {
-            // A flag the FMU does not give is logged 0: no metric may read it.
-            s.clutch_stuck.clear();
-        }
-        let mut a = analyse(&s);
-        null_missing(&mut a.metrics, &plant.missing);
-        if !(plant.missing.is_empty() && plant.ignored_inputs.is_empty()) {
-            a.warnings.push(Warning {
-                kind: warning::PLANT_SIGNALS_MISSING.into(),
-                detail: plant_fmu::import::gaps_warning(
-                    plant.fmu.as_deref().unwrap_or("?"),
-                    &plant.missing,
-                    &plant.ignored_inputs,
-                ),
-            });
-        }
-        a.warnings.extend(self.envelope_warning(spec));
-        if self.controller.is_empty() && !self.command.is_empty() {
-            a.warnings.push(Warning {
-                kind: warning::ECU_STATE_MISSING.into(),
-                detail: format!(
-                    "no controller/state in the recording (the ECU sent commands only): {} are null; the drivability and wear metrics come from the plant and actuator",
-                    ECU_STATE_METRICS.join(", ")
-                ),
-            });
-        }
-        a
+        let shape = Recorded {
+            controller_state: !self.controller.is_empty(),
+            commands: !self.command.is_empty(),
+        };
+        analyse_recorded(self.signals(spec.params.sim.tick_s, None), shape, spec)
     }
+}
 
-    /// An `engine-envelope` warning where the engine could not deliver the
-    /// scenario's demand (one line per limit that capped it).
-    pub fn envelope_warning(&self, spec: &RunSpec) -> Option<Warning> {
-        let n = self.sensors.len().min(self.plant.len());
-        let demand: Vec<f64> = self.sensors[..n]
-            .iter()
-            .map(|s| s.engine_torque_demand_nm)
-            .collect();
-        let speed: Vec<f64> = self.plant[..n]
-            .iter()
-            .map(|p| p.engine_speed_rad_s)
-            .collect();
-        let capped =
-            crate::envelope::capped(&spec.params.engine, &demand, &speed, spec.params.sim.tick_s);
-        (!capped.is_empty()).then(|| Warning {
-            kind: warning::ENGINE_ENVELOPE.to_string(),
-            detail: format!(
-                "the engine could not deliver the demand: {}",
-                capped
-                    .iter()
-                    .map(crate::envelope::Capped::describe)
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            ),
-        })
+/// Which of the ECU's topics a run's record holds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Recorded {
+    /// `controller/state` (the ECU's own telemetry).
+    pub controller_state: bool,
+    /// `controller/command`.
+    pub commands: bool,
+}
+
+/// Metrics and warnings of a run's metric inputs `s` (as
+/// [`RunTrace::signals`] gives them; its rev limit and shuffle mode are set
+/// here from `spec`), with the run's parameters.
+pub fn analyse_recorded(mut s: Signals, shape: Recorded, spec: &RunSpec) -> Analysis {
+    s.rev_limit_rad_s = (spec.params.engine.envelope == plant_rt::params::Switch::On)
+        .then(|| plant_rt::engine::fuel_cut_from_rad_s(&spec.params.engine));
+    s.shuffle_model_hz = shuffle_model_hz(spec);
+    let plant = &spec.plant;
+    if plant.missing.iter().any(|m| m == "clutch_stuck") {
+        // A flag the FMU does not give is logged 0: no metric may read it.
+        s.clutch_stuck.clear();
     }
+    let mut a = analyse(&s);
+    null_missing(&mut a.metrics, &plant.missing);
+    if !(plant.missing.is_empty() && plant.ignored_inputs.is_empty()) {
+        a.warnings.push(Warning {
+            kind: warning::PLANT_SIGNALS_MISSING.into(),
+            detail: plant_fmu::import::gaps_warning(
+                plant.fmu.as_deref().unwrap_or("?"),
+                &plant.missing,
+                &plant.ignored_inputs,
+            ),
+        });
+    }
+    a.warnings.extend(envelope_warning(&s, spec));
+    if !shape.controller_state && shape.commands {
+        a.warnings.push(Warning {
+            kind: warning::ECU_STATE_MISSING.into(),
+            detail: format!(
+                "no controller/state in the recording (the ECU sent commands only): {} are null; the drivability and wear metrics come from the plant and actuator",
+                ECU_STATE_METRICS.join(", ")
+            ),
+        });
+    }
+    a
+}
+
+/// An `engine-envelope` warning where the engine could not deliver the
+/// scenario's demand (one line per limit that capped it).
+fn envelope_warning(s: &Signals, spec: &RunSpec) -> Option<Warning> {
+    let n = s
+        .engine_torque_demand_nm
+        .len()
+        .min(s.engine_speed_rad_s.len());
+    let capped = crate::envelope::capped(
+        &spec.params.engine,
+        &s.engine_torque_demand_nm[..n],
+        &s.engine_speed_rad_s[..n],
+        spec.params.sim.tick_s,
+    );
+    (!capped.is_empty()).then(|| Warning {
+        kind: warning::ENGINE_ENVELOPE.to_string(),
+        detail: format!(
+            "the engine could not deliver the demand: {}",
+            capped
+                .iter()
+                .map(crate::envelope::Capped::describe)
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    })
 }
 
 /// The shuffle mode of the run's driveline in its gear (simplified model, §2.6) [Hz].

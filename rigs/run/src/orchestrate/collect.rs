@@ -145,9 +145,11 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
         topics,
         live: status.as_ref().and_then(|st| st.live.clone()),
     };
-    match viewer::rrd::read_trace(dir.join("trace.rrd")) {
-        Ok(t) => {
-            match crate::metrics::of_recording(&t, spec) {
+    // One pass over the recording: the metrics, the link ages and the
+    // fail-safe episodes, never the whole decoded trace (an hour's run).
+    match crate::read_back::read(&dir.join("trace.rrd"), spec) {
+        Ok(read) => {
+            match read.analysis {
                 Ok(a) => {
                     s.metrics = a.metrics;
                     s.warnings = a.warnings;
@@ -159,17 +161,13 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                 )),
             }
             // Link ages from the consumption map and the senders' own clocks.
-            if let (Some(timing), Ok(every)) = (
+            if let (Some(timing), Ok(_)) = (
                 s.timing.as_mut(),
                 spec.controller_params.period_ticks(spec.params.sim.tick_s),
             ) {
-                match crate::replay::load_recording(&t) {
-                    Ok((rec, true)) => {
-                        timing.links = crate::links::LinksBlock::from_map(
-                            crate::links::from_trace(&rec, every),
-                        )
-                    }
-                    Ok((_, false)) => problems.push(
+                match read.links {
+                    Ok(Some(links)) => timing.links = crate::links::LinksBlock::from_map(links),
+                    Ok(None) => problems.push(
                         "the recording has no consumption map (/bus/*): no link ages (summary.timing.links)".into(),
                     ),
                     Err(e) => problems.push(format!(
@@ -178,7 +176,8 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                     )),
                 }
             }
-            s.faults.extend(failsafe_faults(&t, spec));
+            s.faults
+                .extend(failsafe_faults(&read.failsafe_onsets, spec));
         }
         Err(e) => s.faults.push(Fault {
             t_s: 0.0,
@@ -195,40 +194,30 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
 }
 
 /// Every fail-safe episode of the actuator in the recording, as a fault.
-fn failsafe_faults(t: &viewer::rrd::Trace, spec: &RunSpec) -> Vec<Fault> {
-    let mut out = Vec::new();
-    if let Some((time, fs)) = t.series("/actuator", "failsafe") {
-        // One time for the event, everywhere: on the plant's clock,
-        // like every other fault — the plant tick the actuator had
-        // seen at its first fail-safe step (`sensors_used_tick`, the
-        // consumption map; its own tick before it saw any), which is
-        // also what the `failsafe` warning says. The actuator's own
-        // tick (where `/actuator failsafe` shows it) is in the detail.
-        let nested = |name: &str| {
-            t.series("/bus/actuator", name)
-                .filter(|(_, v)| v.len() == fs.len())
-                .map(|(_, v)| v)
-        };
-        let (plant_tick, seen) = (nested("sensors_used_tick"), nested("sensors_used_valid"));
-        // Every fail-safe episode, not just the first: an early one
-        // (a stalled controller) must not hide the one a death causes.
-        for i in (0..fs.len()).filter(|&i| fs[i] > 0.5 && (i == 0 || fs[i - 1] <= 0.5)) {
-            let own_s = time[i] as f64 * 1e-9;
-            let t_s = match plant_tick {
-                Some(v) if seen.is_none_or(|ok| ok[i] > 0.5) => v[i] * spec.params.sim.tick_s,
-                _ => own_s,
-            };
-            out.push(Fault {
-                t_s,
+/// One time for the event, everywhere: on the plant's clock, like every
+/// other fault — the plant tick the actuator had seen at its first
+/// fail-safe step (the consumption map; its own tick before it saw any),
+/// which is also what the `failsafe` warning says. The actuator's own tick
+/// (where `/actuator failsafe` shows it) is in the detail. Every episode,
+/// not just the first: an early one (a stalled controller) must not hide
+/// the one a death causes.
+fn failsafe_faults(onsets: &[crate::read_back::FailsafeOnset], spec: &RunSpec) -> Vec<Fault> {
+    onsets
+        .iter()
+        .map(|o| {
+            let own_s = o.own_s;
+            Fault {
+                t_s: o
+                    .plant_tick_seen
+                    .map_or(own_s, |k| k as f64 * spec.params.sim.tick_s),
                 process: Process::Actuator,
                 kind: FaultKind::Failsafe,
                 detail: format!(
                     "watchdog: no command within the timeout (the actuator's own time {own_s:.3} s)"
                 ),
-            });
-        }
-    }
-    out
+            }
+        })
+        .collect()
 }
 
 /// `summary.rt`: knobs requested vs obtained per process and every warning

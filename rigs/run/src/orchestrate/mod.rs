@@ -27,7 +27,7 @@ use hil_core::msg::TimingReport;
 pub use options::{Kill, OnDeath, RemoteListen, RunOptions};
 pub use procs::{describe, Proc};
 pub use procs::{lock_instance, sibling, InstanceLock};
-pub use start::new_session_id;
+pub use start::{new_session_id, START_GRID_NS};
 
 use crate::spec::RunSpec;
 use crate::summary::{Fault, Outcome, Summary};

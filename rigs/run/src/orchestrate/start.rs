@@ -23,6 +23,12 @@ use crate::summary::Process;
 /// have read it before its tick 0.
 const START_LEAD_NS: u64 = 300_000_000;
 
+/// The start falls on a whole millisecond of CLOCK_MONOTONIC: every loop's
+/// releases are then at its phase past each whole millisecond, so a loop
+/// that measures beside the rig (`rig bench`'s floor) can keep clear of
+/// them.
+pub const START_GRID_NS: u64 = 1_000_000;
+
 /// Spawns the processes, waits for their ports and publishes the start.
 pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Result<Rig> {
     let _ = hil_bus::shutdown::install();
@@ -168,7 +174,7 @@ fn send_start(
     session: u64,
     procs: &mut [Proc],
 ) -> anyhow::Result<u64> {
-    let start_mono_ns = now_ns() + START_LEAD_NS;
+    let start_mono_ns = (now_ns() + START_LEAD_NS).next_multiple_of(START_GRID_NS);
     if let Err(e) = control_pub.send_copy(RigControl::new(session, start_mono_ns, false)) {
         for p in procs.iter_mut() {
             p.signal(libc::SIGTERM);

@@ -68,8 +68,16 @@ fn merge_bus<T: HasHeader>(
 /// The recorded messages of a `trace.rrd`, with their bus bookkeeping.
 /// `Ok((trace, false))` when the recording predates the bookkeeping.
 pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)> {
-    use hil_core::signals;
     let mut rec = crate::trace::trace_from_loaded(t)?;
+    let all = add_bookkeeping(t, &mut rec)?;
+    Ok((rec, all))
+}
+
+/// Sets the bus bookkeeping of `t` on its messages `rec` (as
+/// [`crate::trace::trace_from_loaded`] read them); `Ok(false)` when the
+/// recording predates it.
+pub fn add_bookkeeping(t: &viewer::rrd::Trace, rec: &mut RunTrace) -> anyhow::Result<bool> {
+    use hil_core::signals;
     let mut all = true;
     all &= merge_bus(t, &signals::PLANT_BUS, &mut rec.plant)?;
     all &= merge_bus(t, &signals::SENSORS_BUS, &mut rec.sensors)?;
@@ -87,5 +95,5 @@ pub fn load_recording(t: &viewer::rrd::Trace) -> anyhow::Result<(RunTrace, bool)
     if !rec.controller.is_empty() {
         all &= merge_bus(t, &signals::CONTROLLER_BUS, &mut rec.controller)?;
     }
-    Ok((rec, all))
+    Ok(all)
 }

@@ -27,6 +27,6 @@ mod trace_writer;
 
 pub use self::core::{replay, Replayed};
 pub use self::error::BadRecording;
-pub use self::loader::load_recording;
+pub use self::loader::{add_bookkeeping, load_recording};
 pub use self::recorded_spec::replay_spec;
 pub use self::trace_writer::write_trace;

@@ -12,6 +12,11 @@ use serde::Serialize;
 /// Period of the bare loop: 1 kHz, like the plant and actuator loops [ns].
 pub const BARE_LOOP_PERIOD_NS: u64 = services::PLANT_PERIOD_NS;
 
+/// Where the floor beside the rig is released, past each whole millisecond
+/// [ns]: mid-way between the actuator (600 µs) and the plant's next tick
+/// (1000 µs) at the rig's default phases.
+pub const BESIDE_PHASE_NS: u64 = 800_000;
+
 /// Result of [`bare_loop`].
 ///
 /// ```json
@@ -74,7 +79,11 @@ pub fn bare_loop(seconds: f64, knobs: &RtKnobs) -> BareLoopResult {
 /// in a thread of its own with `knobs`, it runs until `stop` is set (or
 /// `max_seconds`); join the handle for its result. Run on the rig's loops'
 /// CPU one priority above the plant, host stalls hit it as they hit the
-/// plant, in the same seconds: the floor of that very run.
+/// plant, in the same seconds: the floor of that very run. Its releases
+/// are [`BESIDE_PHASE_NS`] past each whole millisecond, where the rig
+/// releases no loop (it starts on a whole millisecond,
+/// [`rig_run::orchestrate::START_GRID_NS`]), so that it does not delay the
+/// plant it is compared with.
 pub fn bare_loop_beside(
     max_seconds: f64,
     knobs: &RtKnobs,
@@ -85,10 +94,20 @@ pub fn bare_loop_beside(
     std::thread::Builder::new()
         .name("bench-bare-beside".into())
         .spawn(move || {
-            run_bare_loop_until(deadlines, &knobs, &|| {
+            run_bare_loop_until(deadlines, &knobs, Some(BESIDE_PHASE_NS), &|| {
                 stop.load(std::sync::atomic::Ordering::Relaxed)
             })
         })
+}
+
+/// The loop's first release: a period after `now` (the set-up is not
+/// measured), at `phase` past a whole millisecond when given [ns].
+fn first_release(now: u64, phase: Option<u64>) -> u64 {
+    let first = now + BARE_LOOP_PERIOD_NS;
+    match phase {
+        Some(p) => first.next_multiple_of(rig_run::orchestrate::START_GRID_NS) + p,
+        None => first,
+    }
 }
 
 pub(crate) fn seconds_to_cycles(seconds: f64) -> u64 {
@@ -100,17 +119,22 @@ pub(crate) fn seconds_to_cycles(seconds: f64) -> u64 {
 }
 
 fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
-    run_bare_loop_until(deadlines, knobs, &|| false)
+    run_bare_loop_until(deadlines, knobs, None, &|| false)
 }
 
-/// The loop; `stop` is checked once per cycle (a relaxed atomic load).
-fn run_bare_loop_until(deadlines: u64, knobs: &RtKnobs, stop: &dyn Fn() -> bool) -> BareLoopResult {
+/// The loop; `stop` is checked once per cycle (a relaxed atomic load);
+/// `phase`: its releases that far past each whole millisecond [ns].
+fn run_bare_loop_until(
+    deadlines: u64,
+    knobs: &RtKnobs,
+    phase: Option<u64>,
+    stop: &dyn Fn() -> bool,
+) -> BareLoopResult {
     let mut wake_log = WakeLog::with_capacity(deadlines.min(rt::WAKE_LOG_CAPACITY as u64) as usize);
     let rt = rt::apply(knobs);
     let mut stats = LoopStats::new(BARE_LOOP_PERIOD_NS);
     if deadlines > 0 {
-        // First deadline one period ahead: the set-up above is not measured.
-        let mut timer = PeriodicTimer::new(now_ns() + BARE_LOOP_PERIOD_NS, BARE_LOOP_PERIOD_NS);
+        let mut timer = PeriodicTimer::new(first_release(now_ns(), phase), BARE_LOOP_PERIOD_NS);
         timer.set_spin_ns(knobs.spin_ns());
         loop {
             timer.wait_next();
@@ -200,5 +224,27 @@ pub fn histogram_percentiles(h: &HistogramUs, overflow: u64, overflow_at_us: f64
         } else {
             h.last().map_or(0.0, |b| b[0] as f64)
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_floor_beside_the_rig_is_released_clear_of_the_rigs_loops() {
+        let ms = rig_run::orchestrate::START_GRID_NS;
+        for now in [5 * ms, 5 * ms + 1, 5 * ms + 999_999, 7 * ms + 123_456] {
+            let first = first_release(now, Some(BESIDE_PHASE_NS));
+            assert_eq!(first % ms, BESIDE_PHASE_NS, "{now}");
+            assert!(
+                first > now + BARE_LOOP_PERIOD_NS && first <= now + BARE_LOOP_PERIOD_NS + 2 * ms
+            );
+            // The rig's default phases: plant 0, ECU 300 µs, actuator 600 µs.
+            for rig in [0, 300_000, 600_000, ms] {
+                assert!((first % ms).abs_diff(rig) >= 200_000);
+            }
+        }
+        assert_eq!(first_release(5 * ms + 7, None), 6 * ms + 7);
     }
 }
