@@ -445,15 +445,23 @@ fn report_json_shape_and_table() {
         q.realtime_plant_wake_p999_to_beside_p999, None,
         "no beside loop yet"
     );
-    let mut beside = bare.clone();
-    beside.wake_late_us.p999 = 20.0;
-    beside.wake_late_us.max = 600.0;
-    report.bare_loop_beside = Some(beside);
+    // One floor per CPU: the plant against the worst CPU, per statistic
+    // (p99.9 from CPU 0's, max from CPU 1's).
+    let mut cpu0 = bare.clone();
+    cpu0.rt.cpus = vec![0];
+    cpu0.wake_late_us.p999 = 20.0;
+    cpu0.wake_late_us.max = 400.0;
+    let mut cpu1 = cpu0.clone();
+    cpu1.rt.cpus = vec![1];
+    cpu1.wake_late_us.p999 = 10.0;
+    cpu1.wake_late_us.max = 600.0;
+    report.bare_loop_beside = vec![cpu0, cpu1];
     let q = report.ratios();
     assert!((q.realtime_plant_wake_p999_to_beside_p999.unwrap() - 2.0).abs() < 1e-9);
     assert!((q.realtime_plant_wake_max_to_beside_max.unwrap() - 1.5).abs() < 1e-9);
     let table = bench::render_table(&report);
-    assert!(table.contains("bare loop beside the rig"), "{table}");
+    assert!(table.contains("bare loop beside the rig, CPU 0"), "{table}");
+    assert!(table.contains("bare loop beside the rig, CPU 1"), "{table}");
     for needle in [
         "bare loop",
         "round trip, event",
@@ -621,7 +629,7 @@ fn bench_figures_render_from_histograms_and_wake_logs() {
 fn the_bare_loop_beside_stops_when_told() {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let started = Instant::now();
-    let h = bench::bare_loop_beside(30.0, &RtKnobs::default(), stop.clone()).unwrap();
+    let h = bench::bare_loop_beside(30.0, &RtKnobs::default(), stop.clone(), None).unwrap();
     std::thread::sleep(Duration::from_millis(200));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let r = h.join().unwrap();

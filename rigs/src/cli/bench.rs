@@ -242,33 +242,44 @@ fn measure_rig(
     progress: &indicatif::ProgressBar,
 ) -> anyhow::Result<Vec<RigWakeLog>> {
     progress.set_message("full rig, realtime");
+    // The floor measures the run's own seconds: from its start, for its
+    // duration.
+    let window = rig_tools::bench::BesideWindow {
+        start_ns: std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0)),
+        span_ns: (spec.drive.duration_s * 1e9).round() as u64,
+    };
     let rt_opts = rig_run::orchestrate::RunOptions {
         quiet: true,
+        start_notice: Some(window.start_ns.clone()),
         ..rig_run::orchestrate::RunOptions::new(Mode::Realtime)
     };
     std::fs::create_dir_all(dir.join("realtime"))?;
-    // The floor of the same seconds: a bare loop on the loops' CPU, one
-    // priority above the plant, for as long as the rig runs.
+    // The floor of the same seconds: a bare loop on each CPU the loops may
+    // run on (pinned to it), one priority above the plant, for as long as
+    // the rig runs.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let beside = match knobs.rt_priority {
-        Some(p) => {
+    let mut beside = Vec::new();
+    if let Some(p) = knobs.rt_priority {
+        let cpus = knobs.cpus.clone().unwrap_or_else(hil_bus::rt::current_cpus);
+        for cpu in cpus {
             let beside_knobs = hil_bus::rt::RtKnobs {
                 rt_priority: Some((p + 1).min(99)),
+                cpus: Some(vec![cpu]),
                 ..knobs.clone()
             };
             let max_s = spec.drive.duration_s + 60.0;
-            Some(rig_tools::bench::bare_loop_beside(
+            beside.push(rig_tools::bench::bare_loop_beside(
                 max_s,
                 &beside_knobs,
                 stop.clone(),
-            )?)
+                Some(window.clone()),
+            )?);
         }
-        None => None,
-    };
+    }
     let rt = rig_run::orchestrate::run(spec, &dir.join("realtime"), &rt_opts);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    if let Some(h) = beside {
-        report.bare_loop_beside = Some(
+    for h in beside {
+        report.bare_loop_beside.push(
             h.join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
         );
@@ -290,6 +301,7 @@ fn measure_rig(
      -> anyhow::Result<rig_tools::bench::LockstepBench> {
         let ls_opts = rig_run::orchestrate::RunOptions {
             mode: Mode::Lockstep,
+            start_notice: None,
             ..rt_opts.clone()
         };
         std::fs::create_dir_all(dir.join(name))?;
@@ -356,8 +368,18 @@ fn write_figures(
     if let Some(c) = &report.cyclictest {
         hists.push(("cyclictest".into(), &c.histogram_us));
     }
-    if let Some(b) = &report.bare_loop_beside {
-        hists.push(("bare loop beside the rig".into(), &b.histogram_us));
+    let beside: Vec<String> = report
+        .bare_loop_beside
+        .iter()
+        .map(|b| {
+            format!(
+                "bare loop beside the rig, {}",
+                rig_tools::bench::beside_label(b)
+            )
+        })
+        .collect();
+    for (b, label) in report.bare_loop_beside.iter().zip(&beside) {
+        hists.push((label.clone(), &b.histogram_us));
     }
     for (p, h) in &report.histograms_us {
         hists.push((format!("rig {p}"), h));
@@ -375,9 +397,9 @@ fn write_figures(
         &report.bare_loop.wake_log,
         rig_tools::bench::BARE_LOOP_PERIOD_NS,
     )];
-    if let Some(b) = &report.bare_loop_beside {
+    for (b, label) in report.bare_loop_beside.iter().zip(&beside) {
         panels.push((
-            "bare loop beside the rig".into(),
+            label.clone(),
             &b.wake_log,
             rig_tools::bench::BARE_LOOP_PERIOD_NS,
         ));

@@ -84,6 +84,10 @@ pub struct RunOptions {
     pub remote: Option<RemoteListen>,
     /// `--live`: the Rerun viewer the logger also streams to (gRPC URL).
     pub live: Option<String>,
+    /// Set to the common start time (CLOCK_MONOTONIC [ns]) once it is
+    /// published: what measures beside the run (`rig bench`'s floor) can
+    /// measure the run's own seconds.
+    pub start_notice: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
 }
 
 /// Where and how the rig serves its ECU's services across a network.
@@ -111,6 +115,7 @@ impl RunOptions {
             quiet: false,
             external: Vec::new(),
             connect_timeout_s: 30.0,
+            start_notice: None,
             remote: None,
             live: None,
         }

@@ -103,6 +103,9 @@ pub(super) fn start(spec: &RunSpec, dir: &Path, opts: &RunOptions) -> anyhow::Re
     let mut observer = observer;
     observer.mark_connected(&bus, wall0.elapsed());
     let start_mono_ns = send_start(&control_pub, session, &mut procs)?;
+    if let Some(n) = &opts.start_notice {
+        n.store(start_mono_ns, std::sync::atomic::Ordering::Release);
+    }
     Ok(Rig {
         lock,
         cfg,

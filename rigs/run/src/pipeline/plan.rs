@@ -91,6 +91,7 @@ impl RunPlan {
             quiet: self.quiet,
             external: self.external_roles()?,
             connect_timeout_s: self.connect_timeout,
+            start_notice: None,
             remote: self
                 .remote_listen
                 .as_deref()

@@ -75,28 +75,54 @@ pub fn bare_loop(seconds: f64, knobs: &RtKnobs) -> BareLoopResult {
     }
 }
 
+/// The span a floor beside a run measures: the run's own seconds, from its
+/// start (CLOCK_MONOTONIC [ns], set once the run publishes it:
+/// [`rig_run::orchestrate::RunOptions::start_notice`]; 0 until then) for
+/// `span_ns`. The cycles before it (the rig spawning its processes, in
+/// this very process) and after it (the run's read-back) are not the
+/// run's and not measured.
+#[derive(Debug, Clone)]
+pub struct BesideWindow {
+    pub start_ns: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    pub span_ns: u64,
+}
+
+impl BesideWindow {
+    /// The window once its start is known: `[start, end)` [ns].
+    fn span(&self) -> Option<(u64, u64)> {
+        let s = self.start_ns.load(std::sync::atomic::Ordering::Acquire);
+        (s != 0).then(|| (s, s + self.span_ns))
+    }
+}
+
 /// A bare loop beside something else (the rig's realtime run): started now
-/// in a thread of its own with `knobs`, it runs until `stop` is set (or
-/// `max_seconds`); join the handle for its result. Run on the rig's loops'
-/// CPU one priority above the plant, host stalls hit it as they hit the
-/// plant, in the same seconds: the floor of that very run. Its releases
-/// are [`BESIDE_PHASE_NS`] past each whole millisecond, where the rig
-/// releases no loop (it starts on a whole millisecond,
+/// in a thread of its own with `knobs`, it runs until `stop` is set, the
+/// `window` has passed, or `max_seconds`; join the handle for its result.
+/// Run on the rig's loops' CPU one priority above the plant, host stalls
+/// hit it as they hit the plant, in the same seconds: the floor of that
+/// very run (with `window`, only the cycles in it are measured). Its
+/// releases are [`BESIDE_PHASE_NS`] past each whole millisecond, where the
+/// rig releases no loop (it starts on a whole millisecond,
 /// [`rig_run::orchestrate::START_GRID_NS`]), so that it does not delay the
 /// plant it is compared with.
 pub fn bare_loop_beside(
     max_seconds: f64,
     knobs: &RtKnobs,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    window: Option<BesideWindow>,
 ) -> std::io::Result<std::thread::JoinHandle<BareLoopResult>> {
     let deadlines = seconds_to_cycles(max_seconds);
     let knobs = knobs.clone();
     std::thread::Builder::new()
         .name("bench-bare-beside".into())
         .spawn(move || {
-            run_bare_loop_until(deadlines, &knobs, Some(BESIDE_PHASE_NS), &|| {
-                stop.load(std::sync::atomic::Ordering::Relaxed)
-            })
+            run_bare_loop_until(
+                deadlines,
+                &knobs,
+                Some(BESIDE_PHASE_NS),
+                window.as_ref(),
+                &|| stop.load(std::sync::atomic::Ordering::Relaxed),
+            )
         })
 }
 
@@ -119,15 +145,17 @@ pub(crate) fn seconds_to_cycles(seconds: f64) -> u64 {
 }
 
 fn run_bare_loop(deadlines: u64, knobs: &RtKnobs) -> BareLoopResult {
-    run_bare_loop_until(deadlines, knobs, None, &|| false)
+    run_bare_loop_until(deadlines, knobs, None, None, &|| false)
 }
 
 /// The loop; `stop` is checked once per cycle (a relaxed atomic load);
-/// `phase`: its releases that far past each whole millisecond [ns].
+/// `phase`: its releases that far past each whole millisecond [ns];
+/// `window`: only its cycles are measured, and the loop ends after it.
 fn run_bare_loop_until(
     deadlines: u64,
     knobs: &RtKnobs,
     phase: Option<u64>,
+    window: Option<&BesideWindow>,
     stop: &dyn Fn() -> bool,
 ) -> BareLoopResult {
     let mut wake_log = WakeLog::with_capacity(deadlines.min(rt::WAKE_LOG_CAPACITY as u64) as usize);
@@ -144,10 +172,29 @@ fn run_bare_loop_until(
             // Releases skipped past the end of the span are not this loop's
             // misses (a very late last wake would otherwise overshoot).
             t.missed_deadlines = t.missed_deadlines.min(deadlines - (t.cycle + 1));
-            stats.on_cycle_end(&t);
-            wake_log.record(&t);
+            let span = window.map(BesideWindow::span);
+            let measured = match span {
+                None => true,
+                Some(None) => false,
+                Some(Some((from, until))) => {
+                    // Releases skipped past the window's end are not its misses.
+                    let left = until.saturating_sub(t.deadline_ns + 1) / BARE_LOOP_PERIOD_NS;
+                    t.missed_deadlines = t.missed_deadlines.min(left);
+                    (from..until).contains(&t.deadline_ns)
+                }
+            };
+            if measured {
+                stats.on_cycle_end(&t);
+                wake_log.record(&t);
+            }
+            let past_window = matches!(span, Some(Some((_, until)))
+                if t.deadline_ns + (1 + t.missed_deadlines) * BARE_LOOP_PERIOD_NS >= until);
             // Deadlines 0..=t.cycle are done, and the skipped ones after it.
-            if t.cycle + 1 + t.missed_deadlines >= deadlines || shutdown::requested() || stop() {
+            if t.cycle + 1 + t.missed_deadlines >= deadlines
+                || past_window
+                || shutdown::requested()
+                || stop()
+            {
                 break;
             }
         }
@@ -246,5 +293,35 @@ mod tests {
             }
         }
         assert_eq!(first_release(5 * ms + 7, None), 6 * ms + 7);
+    }
+
+    /// With a window, only its cycles are measured and the loop ends after
+    /// it: here a 150 ms window set ~100 ms into the loop.
+    #[test]
+    fn the_floor_beside_measures_only_the_runs_window() {
+        let window = BesideWindow {
+            start_ns: std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0)),
+            span_ns: 150_000_000,
+        };
+        let w = window.clone();
+        let setter = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            let start =
+                (now_ns() + 20_000_000).next_multiple_of(rig_run::orchestrate::START_GRID_NS);
+            w.start_ns
+                .store(start, std::sync::atomic::Ordering::Release);
+            start
+        });
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let started = std::time::Instant::now();
+        let h = bare_loop_beside(30.0, &RtKnobs::default(), stop, Some(window)).unwrap();
+        setter.join().unwrap();
+        let r = h.join().unwrap();
+        assert!(started.elapsed() < std::time::Duration::from_secs(5));
+        // 150 releases in the window (a late wake just before it may skip
+        // one or two of them, not its to count), none outside it.
+        let n = r.cycles + r.deadline_misses;
+        assert!((145..=150).contains(&n), "{n}: {r:?}");
+        assert_eq!(r.wake_log.len() as u64, r.cycles);
     }
 }

@@ -30,7 +30,7 @@ pub mod report;
 
 pub use bare_loop::{
     bare_loop, bare_loop_beside, histogram_from_hdr, histogram_from_us, histogram_percentiles,
-    BareLoopResult, HistogramUs, BARE_LOOP_PERIOD_NS,
+    BareLoopResult, BesideWindow, HistogramUs, BARE_LOOP_PERIOD_NS,
 };
 pub use cyclictest::{cyclictest, parse_cyclictest_json, CyclictestResult, CYCLICTEST_HIST_MAX_US};
 pub use ipc::{
@@ -39,4 +39,6 @@ pub use ipc::{
     PONG_IDLE_TIMEOUT, PONG_KNOBS_ENV, PONG_SUBCOMMAND,
 };
 pub use load::{spawn_cpu_load, LoadGuard};
-pub use report::{render_table, BenchRatios, BenchReport, IpcRoundTrips, LockstepBench};
+pub use report::{
+    beside_label, render_table, BenchRatios, BenchReport, IpcRoundTrips, LockstepBench,
+};

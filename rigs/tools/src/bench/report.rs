@@ -121,11 +121,12 @@ pub struct BenchReport {
     /// iceoryx2 ones (`null` without `--remote`).
     #[serde(default)]
     pub remote_roundtrip_us: Option<super::remote::RemoteRoundTrip>,
-    /// A bare loop run during the rig's realtime run, on the loops' CPU one
-    /// priority above the plant ([`super::bare_loop_beside`]): the floor of
-    /// the same seconds (`null` without RT priority).
+    /// Bare loops run during the rig's realtime run, one on each CPU the
+    /// loops may run on (its `rt.cpus`), one priority above the plant
+    /// ([`super::bare_loop_beside`]): the floor of the same seconds, per CPU
+    /// as `cyclictest -S` gives it (empty without RT priority).
     #[serde(default)]
-    pub bare_loop_beside: Option<BareLoopResult>,
+    pub bare_loop_beside: Vec<BareLoopResult>,
 }
 
 impl BenchReport {
@@ -146,7 +147,7 @@ impl BenchReport {
             rig_lockstep: None,
             rig_lockstep_spin: None,
             remote_roundtrip_us: None,
-            bare_loop_beside: None,
+            bare_loop_beside: Vec::new(),
         }
     }
 
@@ -201,20 +202,25 @@ impl BenchReport {
         let spin = self.rig_lockstep_spin.filter(|l| l.ticks > 0);
         let plant = self.realtime_wake_late_us("plant");
         let bare = (self.bare_loop.cycles > 0).then_some(self.bare_loop.wake_late_us);
-        let beside = self
-            .bare_loop_beside
-            .as_ref()
-            .filter(|b| b.cycles > 0)
-            .map(|b| b.wake_late_us);
         let of = |p: Option<Percentiles>, f: fn(&Percentiles) -> f64| p.as_ref().map(f);
+        // The floor of the worst CPU the plant may have run on (a loop that
+        // may move is as late as the CPU it is on; the machine's figure, as
+        // cyclictest's worst thread): per statistic, the largest.
+        let beside_of = |f: fn(&Percentiles) -> f64| {
+            self.bare_loop_beside
+                .iter()
+                .filter(|b| b.cycles > 0)
+                .map(|b| f(&b.wake_late_us))
+                .reduce(f64::max)
+        };
         BenchRatios {
             realtime_plant_wake_p999_to_bare_p999: div(of(plant, |p| p.p999), of(bare, |p| p.p999)),
             realtime_plant_wake_max_to_bare_max: div(of(plant, |p| p.max), of(bare, |p| p.max)),
             realtime_plant_wake_p999_to_beside_p999: div(
                 of(plant, |p| p.p999),
-                of(beside, |p| p.p999),
+                beside_of(|p| p.p999),
             ),
-            realtime_plant_wake_max_to_beside_max: div(of(plant, |p| p.max), of(beside, |p| p.max)),
+            realtime_plant_wake_max_to_beside_max: div(of(plant, |p| p.max), beside_of(|p| p.max)),
             realtime_plant_wake_p99_to_bare_p99: div(p99("plant"), bare_p99),
             realtime_actuator_wake_p99_to_bare_p99: div(p99("actuator"), bare_p99),
             realtime_controller_wake_p99_to_bare_p99: div(p99("controller"), bare_p99),
@@ -272,7 +278,8 @@ pub struct BenchRatios {
     /// (issue 30: within 1.5x, host stalls that hit the bare loop too excepted).
     pub realtime_plant_wake_p999_to_bare_p999: Option<f64>,
     pub realtime_plant_wake_max_to_bare_max: Option<f64>,
-    /// The same against the bare loop beside the rig (the same seconds).
+    /// The same against the floors beside the rig (the same seconds), the
+    /// largest over the CPUs the loops may run on.
     pub realtime_plant_wake_p999_to_beside_p999: Option<f64>,
     pub realtime_plant_wake_max_to_beside_max: Option<f64>,
     /// Realtime plant wake p99 / cyclictest p99 at the same priority.
@@ -363,6 +370,21 @@ impl Row {
     }
 }
 
+/// Which CPU a floor beside the rig ran on ("CPU 1"; "CPUs 0,1" where it
+/// was not pinned to one).
+pub fn beside_label(b: &BareLoopResult) -> String {
+    match b.rt.cpus.as_slice() {
+        [c] => format!("CPU {c}"),
+        cs => format!(
+            "CPUs {}",
+            cs.iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        ),
+    }
+}
+
 /// What the host gives without the rig: the bare loop, cyclictest, the
 /// iceoryx2 and network round trips.
 fn host_rows(r: &BenchReport) -> Vec<Row> {
@@ -375,9 +397,9 @@ fn host_rows(r: &BenchReport) -> Vec<Row> {
         mean: None,
         misses: Some(b.deadline_misses),
     });
-    if let Some(b) = &r.bare_loop_beside {
+    for b in &r.bare_loop_beside {
         rows.push(Row {
-            label: "bare loop beside the rig (same seconds)".into(),
+            label: format!("bare loop beside the rig, {}", beside_label(b)),
             n: Some(b.cycles),
             p: (b.cycles > 0).then_some(b.wake_late_us),
             mean: None,
@@ -546,12 +568,12 @@ fn realtime_ratios(q: &BenchRatios) -> Vec<RatioLine> {
             "≤ 1.5",
         ),
         (
-            "plant wake p99.9 / bare loop beside's p99.9",
+            "plant wake p99.9 / worst CPU's floor beside",
             q.realtime_plant_wake_p999_to_beside_p999,
             "≤ 1.5",
         ),
         (
-            "plant wake max / bare loop beside's max",
+            "plant wake max / worst CPU's floor beside",
             q.realtime_plant_wake_max_to_beside_max,
             "≤ 1.5",
         ),
