@@ -40,9 +40,12 @@ def main() -> int:
     # Its own process group: `rerun` is the SDK's Python wrapper, which runs
     # the real viewer binary as a child; ending the wrapper alone left that
     # child running (400 MB, a port, CPU) after every screenshot.
+    # VIEWER_ARGS: more of the viewer's own flags (scripts/viewer-memory.sh
+    # passes --memory-limit).
+    extra = os.environ.get("VIEWER_ARGS", "").split()
     viewer = subprocess.Popen(
         [rerun_bin, "--headless", "--bind", "127.0.0.1", "--port", str(port),
-         "--window-size", size, rrd],
+         "--window-size", size, *extra, rrd],
         stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
     )
     try:

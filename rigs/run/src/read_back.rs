@@ -1,8 +1,9 @@
 //! What the rig computes from a recording — the trace's summary, the
 //! metrics and warnings, the link ages — in one pass over the file that
 //! keeps only what it computes from: the metric inputs and the links'
-//! stamps, about 200 bytes per plant tick. The decoded trace and its
-//! messages (about 1.3 kB per tick) are only ever held a window at a time
+//! stamps, about 250 bytes per plant tick (measured: 0.9 GB peak for an
+//! hour). The decoded trace and its messages (about 1.4 kB per tick) are
+//! only ever held a window at a time
 //! ([`viewer::rrd::scan_windows`]). The same code computes them from a
 //! whole trace ([`crate::metrics::of_recording`], [`crate::links::from_trace`]);
 //! tests hold the two equal.
