@@ -27,6 +27,7 @@ const RUN_LAYERS: &[&[&str]] = &[
         "replay",
         "whatif",
     ],
+    &["read_back"],
     &["orchestrate", "export"],
     &["report", "rt_permission"],
     &["pipeline"],

@@ -42,11 +42,15 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
         bad(format!("{}: not a readable .rrd: {e:#}", a.trace.display()))
     };
     let (spec, defaults_note) = spec_beside(&a.trace)?;
-    if let Some(note) = &defaults_note {
-        eprintln!("rig inspect: {note}");
-    }
+    // Said once the file has read: an unreadable one gets its one line.
+    let note = || {
+        if let Some(note) = &defaults_note {
+            eprintln!("rig inspect: {note}");
+        }
+    };
     if a.assess.is_some() || a.diff.is_some() {
         let t = viewer::rrd::read_trace(&a.trace).map_err(unreadable)?;
+        note();
         if let Some(scenario) = &a.assess {
             return super::inspect_assess::assess(&a, &t, scenario);
         }
@@ -64,6 +68,7 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
     // One pass: the summary, the metrics and the link ages (from the
     // consumption map, recordings of bus ABI 2 on), never the whole trace.
     let read = rig_run::read_back::read(&a.trace, &spec).map_err(unreadable)?;
+    note();
     let summary = read.summary;
     // Why the metrics could not be computed, as the recording says it.
     let not_computable = read
