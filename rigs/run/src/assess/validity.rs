@@ -384,7 +384,7 @@ fn link_checks(budget: &TimingBudget, spec: &RunSpec, timing: &Value) -> Vec<Tim
             _ => String::new(),
         };
         out.push(within(
-            format!("link {link}: sample age at first use, max"),
+            format!("link {link}: sample age at first use, at the step's release, max"),
             age * 1e-3,
             limit,
             "ms",
