@@ -5,11 +5,11 @@
 //! `/proc/interrupts`.
 //!
 //! Not the default, measured (PERFORMANCE.md, "CPU placement and the
-//! verdicts"): with plant and actuator on one vCPU, every ~2 ms stall of
-//! that vCPU (the hypervisor's) leaves the plant an actuator sample past its
-//! 2 ms budget, and 5 of 60 quiet realtime tests were INVALID against 0 of
-//! 60 unpinned, interleaved in one sitting. Unpinned, the loops do not all
-//! stall together.
+//! verdicts"): with every loop on one vCPU, a stall of that vCPU (the
+//! hypervisor's) stops them all. Interleaved in one sitting, 2 of 60 quiet
+//! realtime tests were INVALID pinned (6 ms actuator stalls) against 0 of
+//! 60 unpinned; before link ages were taken at the step's release, 5 of 60.
+//! Unpinned, the loops do not all stall together.
 //!
 //! Measured (PERFORMANCE.md, "The plant's once-a-second late wake"): on
 //! this VM every device interrupt that keeps arriving during a run is on

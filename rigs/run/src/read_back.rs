@@ -94,7 +94,7 @@ impl Gather<'_> {
                 return;
             }
         };
-        let part = rec.signals(self.spec.params.sim.tick_s, None);
+        let part = rec.signals(self.spec.params.sim.tick_s);
         match &mut self.signals {
             Some(s) => append(s, part),
             None => self.signals = Some(part),

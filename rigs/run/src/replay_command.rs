@@ -107,7 +107,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     // message the recording cannot show), never a silent success.
     let written = viewer::rrd::read_trace(out.join("trace.rrd"))?;
     let differing = differences(&t, &written, r.complete && t.finished);
-    let report = report_of(dir, &spec, (&rec, external_ecu), &r, differing)?;
+    let report = report_of(dir, &spec, &rec, external_ecu, &r, differing)?;
     hil_bus::files::write_atomic(
         &out.join("replay.json"),
         (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
@@ -153,7 +153,8 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
 fn report_of(
     dir: &std::path::Path,
     spec: &RunSpec,
-    (rec, external_ecu): (&crate::trace::RunTrace, bool),
+    rec: &crate::trace::RunTrace,
+    external_ecu: bool,
     r: &Replayed,
     differing: Vec<String>,
 ) -> anyhow::Result<ReplayReport> {

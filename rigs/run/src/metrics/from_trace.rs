@@ -5,9 +5,9 @@
 use super::*;
 
 impl RunTrace {
-    /// The metric inputs. `rev_limit_rad_s`: the speed the engine's fuel
-    /// cut starts at, for the rev-limiter warning.
-    pub fn signals(&self, dt_s: f64, rev_limit_rad_s: Option<f64>) -> Signals {
+    /// The metric inputs (the rev limit and the shuffle mode, which come
+    /// from the spec, unset: [`analyse_recorded`] sets them).
+    pub fn signals(&self, dt_s: f64) -> Signals {
         Signals {
             dt_s,
             vehicle_accel_mps2: self.plant.iter().map(|p| p.vehicle_accel_mps2).collect(),
@@ -48,13 +48,13 @@ impl RunTrace {
                     late_samples: c.late_samples,
                 })
                 .collect(),
-            rev_limit_rad_s,
+            rev_limit_rad_s: None,
             shuffle_model_hz: None,
         }
     }
 
     pub fn metrics(&self, dt_s: f64) -> Metrics {
-        compute(&self.signals(dt_s, None))
+        compute(&self.signals(dt_s))
     }
 
     /// Metrics and warnings, with the run's parameters.
@@ -63,7 +63,7 @@ impl RunTrace {
             controller_state: !self.controller.is_empty(),
             commands: !self.command.is_empty(),
         };
-        analyse_recorded(self.signals(spec.params.sim.tick_s, None), shape, spec)
+        analyse_recorded(self.signals(spec.params.sim.tick_s), shape, spec)
     }
 }
 

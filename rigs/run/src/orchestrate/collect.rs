@@ -161,10 +161,7 @@ fn trace_and_metrics(s: &mut Summary, spec: &RunSpec, dir: &Path) {
                 )),
             }
             // Link ages from the consumption map and the senders' own clocks.
-            if let (Some(timing), Ok(_)) = (
-                s.timing.as_mut(),
-                spec.controller_params.period_ticks(spec.params.sim.tick_s),
-            ) {
+            if let Some(timing) = s.timing.as_mut() {
                 match read.links {
                     Ok(Some(links)) => timing.links = crate::links::LinksBlock::from_map(links),
                     Ok(None) => problems.push(
