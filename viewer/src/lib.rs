@@ -32,7 +32,7 @@ pub mod rrd;
 mod streams;
 pub mod trace;
 
-pub use diff::{diff, DiffReport, SeriesDiff};
+pub use diff::{diff, diff_files, DiffReport, SeriesDiff};
 pub use error::{ReadError, TraceError};
 pub use rrd::{read_figures, read_trace, summary, EntityTrace, Summary, Trace};
 pub use trace::{default_blueprint, SampleCounts, TraceOptions, TraceWriter};

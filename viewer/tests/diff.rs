@@ -91,3 +91,52 @@ fn identical_traces_are_equal_and_differences_are_located() {
         "{text}"
     );
 }
+
+/// The files compared in windows, a few at a time, give what the whole
+/// traces give: equal files, a perturbed shorter one without `/command`,
+/// and files cut mid-write.
+#[test]
+fn files_compared_in_windows_give_the_whole_traces_diff() {
+    let dir = tempfile::tempdir().unwrap();
+    let a_path = dir.path().join("a.rrd");
+    let b_path = dir.path().join("b.rrd");
+    write_finished(&a_path, 3000);
+    let mut w = TraceWriter::create(&b_path, "b").unwrap();
+    for k in 0..2990 {
+        let mut p = plant(k);
+        if k == 1234 || k == 2500 {
+            p.vehicle_accel_mps2 += 0.5 + k as f64 * 1e-3;
+        }
+        w.plant_state(&p).unwrap();
+        w.sensors(&sensors(k)).unwrap();
+        w.actuator(&actuator(k)).unwrap();
+        if k % CONTROLLER_EVERY == 0 {
+            w.controller(&controller(k)).unwrap();
+        }
+        if (k + 1) % 700 == 0 {
+            w.flush().unwrap();
+        }
+    }
+    w.finish().unwrap();
+    let bytes = std::fs::read(&a_path).unwrap();
+    let cut_path = dir.path().join("cut.rrd");
+    std::fs::write(&cut_path, &bytes[..bytes.len() * 3 / 5]).unwrap();
+    let pairs = [
+        (&a_path, &a_path),
+        (&a_path, &b_path),
+        (&b_path, &a_path),
+        (&a_path, &cut_path),
+    ];
+    for (x, y) in pairs {
+        let whole = diff(&read_trace(x).unwrap(), &read_trace(y).unwrap(), 1e-9, 1e-9);
+        for rows in [400, 5000, 1_000_000] {
+            let windowed = viewer::diff::diff_files_windowed(x, y, 1e-9, 1e-9, rows).unwrap();
+            assert_eq!(windowed, whole, "{} vs {}, {rows} rows", x.display(), y.display());
+        }
+    }
+    let d = viewer::diff_files(&a_path, &b_path, 0.0, 0.0).unwrap();
+    assert!(!d.is_equal());
+    assert!(viewer::diff_files(&a_path, &a_path, 0.0, 0.0)
+        .unwrap()
+        .is_equal());
+}

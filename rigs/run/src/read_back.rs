@@ -17,7 +17,7 @@ use crate::spec::RunSpec;
 
 /// Rows (all wanted entities together) a window holds: about 7 s of an
 /// ordinary run, a few MB.
-const WINDOW_ROWS: usize = 100_000;
+pub(crate) const WINDOW_ROWS: usize = 100_000;
 
 /// What [`read`] gives.
 #[derive(Debug)]
@@ -60,7 +60,7 @@ fn onsets(actuator: &[hil_core::msg::ActuatorState], was: &mut bool, out: &mut V
 }
 
 /// The entities the metrics and the links are read from.
-fn wanted(entity: &str) -> bool {
+pub(crate) fn wanted(entity: &str) -> bool {
     use hil_core::signals;
     signals::fixed_groups()
         .iter()
@@ -299,7 +299,6 @@ mod tests {
         assert_eq!(whole.failsafe_onsets.len(), 2);
         let links = whole.links.as_ref().unwrap().as_ref().unwrap();
         let plant = &links["actuator_plant"];
-        eprintln!("DBG {:?}", links);
         // The stalled plant steps' samples: ~2.45 ms old at use, ~0.45 ms at
         // the steps' release.
         assert!(plant.fresh_age_us.unwrap().max > 2400.0, "{plant:?}");

@@ -1,15 +1,19 @@
-//! `rig replay`: load the recording, re-execute it, write the replayed
-//! trace, check it against the recording, report (replay.json), judge it
-//! by the scenario's requirements, answer a what-if.
+//! `rig replay`: check the recording, re-execute it a window of the file
+//! at a time while writing the replayed trace, check it against the
+//! recording, report (replay.json), judge it by the scenario's
+//! requirements, answer a what-if. Every step reads the files in windows
+//! ([`viewer::rrd::scan_windows`], [`viewer::diff_files`],
+//! [`crate::read_back`]): an hour's run replays in bounded memory.
 
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use crate::error::bad as bad_input;
+use crate::links::{LinkAges, LinkInputs};
 use crate::pipeline::{write_outputs, Finished, Output};
-use crate::replay::{load_recording, replay, replay_spec, write_trace, Replayed};
+use crate::replay::{load_recording, replay_spec, ReplayEnd, Replayer};
 use crate::spec::RunSpec;
 use crate::summary::{Outcome, Summary};
-use crate::trace::RunTrace;
 
 /// What `rig replay` was asked (the command line's flags, [`crate::cli`]).
 #[derive(Debug, Clone)]
@@ -48,66 +52,82 @@ pub struct ReplayReport {
     pub links: std::collections::BTreeMap<String, crate::links::LinkAges>,
 }
 
-/// A recording read and checked: whole for a run that ran to its end.
+/// A recording checked before anything runs: a run that ran to its end
+/// left a finished file with every plant row its summary counts.
 struct Recording {
     spec: RunSpec,
     /// The spec is the recorded one (no `--set`).
     exact: bool,
-    trace: viewer::rrd::Trace,
-    rec: crate::trace::RunTrace,
+    /// The file was finished by its writer (footer or finish mark).
+    finished: bool,
     /// The run was interrupted: it replays up to its last complete tick.
     interrupted: bool,
     /// The recorded ECU was external (whatever `--set` replaces it by): its
     /// link ages are taken at its steps' actual times.
     external_ecu: bool,
+    /// The recorded plant's last `sim_time` [s] (the replay's file gets
+    /// Rerun's footer as the run's did, [`viewer::trace::footer_for`]).
+    plant_last_s: f64,
 }
 
 /// `rig replay`.
 pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     let dir = &a.run_dir;
-    let Recording {
-        spec,
-        exact,
-        trace: t,
-        rec,
-        interrupted,
-        external_ecu,
-    } = load_checked(dir, &a.sets)?;
+    let rec = load_checked(dir, &a.sets)?;
+    let spec = &rec.spec;
+    let exact = rec.exact;
     let rrd = dir.join("trace.rrd");
-    let r = replay(&spec, &rec, exact).map_err(|e| bad_input(format!("{}: {e}", rrd.display())))?;
-    // An interrupted run (outcome, or a file without its footer: the logger
-    // was stopped) replays up to its last complete tick; a finished run
-    // whose steps cannot all be replayed has lost part of its record.
-    if !r.complete && !interrupted && t.finished {
-        return Err(bad_input(format!(
-            "{}: {} recorded steps need samples the recording does not hold: it is incomplete",
-            rrd.display(),
-            r.not_replayed
-        )));
-    }
     let out = a.out.clone().unwrap_or_else(|| dir.join("replay"));
     std::fs::create_dir_all(&out)
         .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", out.display())))?;
-    let id = format!("replay-{}-{}", spec.scenario, spec.controller);
+    let written = out.join("trace.rrd");
+    // Written beside, and in place only once whole: an earlier replay's
+    // trace is not lost to one that fails.
+    let partial = out.join("trace.rrd.partial");
     let name = viewer::trace::recording_name(
         &spec.scenario,
         &spec.controller,
         if exact { "replay" } else { "replay (what-if)" },
         &crate::ui::timestamp(),
     );
-    write_trace(
-        &r.trace,
-        &out.join("trace.rrd"),
-        &id,
-        &name,
-        spec.trace.figure_copies,
-    )?;
+    let target = Target {
+        path: &partial,
+        id: format!("replay-{}-{}", spec.scenario, spec.controller),
+        name,
+        footer: viewer::trace::footer_for(rec.plant_last_s),
+        figure_copies: spec.trace.figure_copies,
+    };
+    let replayed = replay_file(&rrd, spec, exact, &target);
+    let (end, links) = match replayed {
+        Ok(r) => r,
+        Err(e) => {
+            _ = std::fs::remove_file(&partial);
+            return Err(e);
+        }
+    };
+    // An interrupted run (outcome, or a file without its footer: the logger
+    // was stopped) replays up to its last complete tick; a finished run
+    // whose steps cannot all be replayed has lost part of its record.
+    if !end.complete && !rec.interrupted && rec.finished {
+        _ = std::fs::remove_file(&partial);
+        return Err(bad_input(format!(
+            "{}: {} recorded steps need samples the recording does not hold: it is incomplete",
+            rrd.display(),
+            end.not_replayed
+        )));
+    }
+    std::fs::rename(&partial, &written)?;
+    let controller_period = spec
+        .controller_params
+        .period_ticks(spec.params.sim.tick_s)
+        .map_err(bad_input)?;
+    let links = links.ages(controller_period, rec.external_ecu);
     // The replay checks itself as `rig inspect A --diff B` would: a bit-exact
     // replay that differs from its recording is a bug (or a bus that lost a
     // message the recording cannot show), never a silent success.
-    let written = viewer::rrd::read_trace(out.join("trace.rrd"))?;
-    let differing = differences(&t, &written, r.complete && t.finished);
-    let report = report_of(dir, &spec, &rec, external_ecu, &r, differing)?;
+    let check = viewer::diff_files(&rrd, &written, 0.0, 0.0)?;
+    let differing = differences(&check, end.complete && rec.finished);
+    let report = report_of(dir, links, &end, differing);
     hil_bus::files::write_atomic(
         &out.join("replay.json"),
         (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
@@ -121,21 +141,23 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         std::fs::write(out.join("links-profile.toml"), text)?;
     }
     if !a.quiet {
-        print_outcome(&report, &r, &t, exact, &rrd, &out, a.profile);
+        print_outcome(&report, &end, rec.finished, exact, &rrd, &out, a.profile);
     }
-    drop(written); // the assessments read the replay's file again
-    assess_replay(&spec, &r.trace, &out, a.quiet)?;
+    assess_replay(spec, &out, a.quiet)?;
     // A what-if answers with metrics side by side and the scenario's [expect].
     if !exact {
         let (recorded_spec, _) = replay_spec(dir, &[])?;
+        let before = crate::read_back::read(&rrd, &recorded_spec)?;
+        let after = crate::read_back::read(&written, spec)?;
         let answer = crate::whatif::answer(&crate::whatif::WhatIf {
             run_dir: dir,
             out: &out,
             sets: &a.sets,
-            recorded_spec: &recorded_spec,
-            spec: &spec,
-            recording: &rec,
-            replayed: &r.trace,
+            spec,
+            before: &before.analysis?,
+            after: &after.analysis?,
+            replayed_links: after.links?.unwrap_or_default(),
+            replayed_samples: end.plant_steps as u64,
             quiet: a.quiet,
         })?;
         if !answer.holds() {
@@ -149,46 +171,168 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
     Ok(std::process::ExitCode::SUCCESS)
 }
 
-/// `replay.json` of a replay `r` of the recording `rec` of `dir`.
-fn report_of(
-    dir: &std::path::Path,
+/// Where and how the replayed trace is written (as the logger writes a
+/// recorded one).
+struct Target<'a> {
+    path: &'a Path,
+    id: String,
+    name: String,
+    footer: bool,
+    figure_copies: bool,
+}
+
+impl Target<'_> {
+    fn open(&self) -> anyhow::Result<viewer::trace::TraceWriter> {
+        Ok(viewer::trace::TraceWriter::with_options(
+            self.path,
+            &self.id,
+            viewer::trace::TraceOptions {
+                recording_name: Some(self.name.clone()),
+                footer: self.footer,
+                figure_copies: self.figure_copies,
+                ..Default::default()
+            },
+        )?)
+    }
+}
+
+/// The replay of the recording `rrd` of a run of `spec`, written to
+/// `target` as it goes: read and replayed a window at a time, or whole
+/// where the recording cannot be cut into windows (rows out of time order,
+/// or messages out of send order across them: no rig writes such a file).
+/// How it ended, and the recording's link ages' inputs.
+fn replay_file(
+    rrd: &Path,
     spec: &RunSpec,
-    rec: &crate::trace::RunTrace,
-    external_ecu: bool,
-    r: &Replayed,
+    exact: bool,
+    target: &Target,
+) -> anyhow::Result<(ReplayEnd, LinkInputs)> {
+    let mut s = Stream::new(rrd, spec, exact, target.open()?);
+    let scanned = viewer::rrd::scan_windows(
+        rrd,
+        &crate::read_back::wanted,
+        crate::read_back::WINDOW_ROWS,
+        &mut |w| s.window(w),
+    )
+    .map_err(|e| bad_input(format!("{}: not a readable .rrd: {e:#}", rrd.display())))?;
+    if let Some(e) = s.failed.take() {
+        return Err(e);
+    }
+    if !scanned.out_of_order && s.replayer.needs_whole().is_none() {
+        return s.finish();
+    }
+    drop(s);
+    let t = viewer::rrd::read_trace(rrd)
+        .map_err(|e| bad_input(format!("{}: not a readable .rrd: {e:#}", rrd.display())))?;
+    let mut s = Stream::new(rrd, spec, exact, target.open()?);
+    s.window(&t);
+    if let Some(e) = s.failed.take() {
+        return Err(e);
+    }
+    s.finish()
+}
+
+/// The replay as the windows of the recording pass: each replayed, its
+/// output written, its link stamps kept.
+struct Stream<'a> {
+    rrd: &'a Path,
+    replayer: Replayer,
+    writer: viewer::trace::TraceWriter,
+    links: LinkInputs,
+    /// The first error (the windows after it are skipped).
+    failed: Option<anyhow::Error>,
+}
+
+impl<'a> Stream<'a> {
+    fn new(rrd: &'a Path, spec: &RunSpec, exact: bool, writer: viewer::trace::TraceWriter) -> Self {
+        Stream {
+            rrd,
+            replayer: Replayer::new(spec, exact),
+            writer,
+            links: LinkInputs::default(),
+            failed: None,
+        }
+    }
+
+    fn window(&mut self, w: &viewer::rrd::Trace) {
+        if self.failed.is_some() || self.replayer.needs_whole().is_some() {
+            return;
+        }
+        if let Err(e) = self.replay(w) {
+            self.failed = Some(e);
+        }
+    }
+
+    fn replay(&mut self, w: &viewer::rrd::Trace) -> anyhow::Result<()> {
+        let rrd = self.rrd.display();
+        let (rec, bookkept) = load_recording(w)
+            .map_err(|e| bad_input(format!("{rrd}: {}", crate::error::one_line_error(&e))))?;
+        if !bookkept {
+            return Err(no_consumption_map(self.rrd));
+        }
+        self.links.add(&rec);
+        self.replayer
+            .window(&rec)
+            .map_err(|e| bad_input(format!("{rrd}: {e}")))?;
+        for m in self.replayer.drain() {
+            self.writer.message(&m)?;
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> anyhow::Result<(ReplayEnd, LinkInputs)> {
+        let rrd = self.rrd.display().to_string();
+        let end = self
+            .replayer
+            .finish()
+            .map_err(|e| bad_input(format!("{rrd}: {e}")))?;
+        self.writer.finish()?;
+        Ok((end, self.links))
+    }
+}
+
+fn no_consumption_map(rrd: &Path) -> anyhow::Error {
+    bad_input(format!(
+        "{}: no consumption map (/bus/*): recorded before bus ABI 2, cannot replay",
+        rrd.display()
+    ))
+}
+
+/// `replay.json` of a replay that ended as `end`, of the recording of
+/// `dir` whose link ages are `links`.
+fn report_of(
+    dir: &Path,
+    links: BTreeMap<String, LinkAges>,
+    end: &ReplayEnd,
     differing: Vec<String>,
-) -> anyhow::Result<ReplayReport> {
-    let controller_period = spec
-        .controller_params
-        .period_ticks(spec.params.sim.tick_s)
-        .map_err(bad_input)?;
+) -> ReplayReport {
     let verified = differing.is_empty();
-    Ok(ReplayReport {
+    ReplayReport {
         recording: dir.display().to_string(),
-        bit_exact: r.not_exact.is_empty() && verified,
-        not_exact: r.not_exact.clone(),
+        bit_exact: end.not_exact.is_empty() && verified,
+        not_exact: end.not_exact.clone(),
         equals_recording: verified,
         differences: differing,
-        complete: r.complete,
-        last_tick: r.last_tick,
-        not_replayed_steps: r.not_replayed,
+        complete: end.complete,
+        last_tick: end.last_tick,
+        not_replayed_steps: end.not_replayed,
         steps: [
-            ("plant", r.trace.plant.len()),
-            ("actuator", r.trace.actuator.len()),
-            ("controller", r.trace.command.len()),
+            ("plant", end.plant_steps),
+            ("actuator", end.actuator_steps),
+            ("controller", end.commands),
         ]
         .into_iter()
         .map(|(k, n)| (k.to_string(), n))
         .collect(),
-        links: crate::links::from_trace(rec, controller_period, external_ecu),
-    })
+        links,
+    }
 }
 
-/// The run folder's spec (with `sets`), trace and recording, refused as bad
-/// input when the recording cannot be replayed or is not whole: a run that
-/// ran to its end left a finished file with every plant row its summary
-/// counts, anything less is a damaged copy, not a short run.
-fn load_checked(dir: &std::path::Path, sets: &[String]) -> anyhow::Result<Recording> {
+/// The run folder's spec (with `sets`) and what its recording is, refused
+/// as bad input before anything runs when it cannot be replayed or is not
+/// whole. One pass over the file that decodes nothing it keeps.
+fn load_checked(dir: &Path, sets: &[String]) -> anyhow::Result<Recording> {
+    use hil_core::signals;
     if !dir.is_dir() {
         return Err(bad_input(format!("{}: no such run folder", dir.display())));
     }
@@ -202,27 +346,29 @@ fn load_checked(dir: &std::path::Path, sets: &[String]) -> anyhow::Result<Record
     if !rrd.exists() {
         return Err(bad_input(format!("{}: no such file", rrd.display())));
     }
-    let t = viewer::rrd::read_trace(&rrd)
+    let scanned = viewer::rrd::scan_windows(&rrd, &|_| false, usize::MAX, &mut |_| {})
         .map_err(|e| bad_input(format!("{}: not a readable .rrd: {e:#}", rrd.display())))?;
+    let t = &scanned.trace;
     if let Some(why) = &t.stopped_early {
         return Err(bad_input(format!(
             "{}: truncated or corrupt ({why}): cannot replay",
             rrd.display()
         )));
     }
-    let (rec, bookkept) = load_recording(&t).map_err(|e| {
-        bad_input(format!(
-            "{}: {}",
-            rrd.display(),
-            crate::error::one_line_error(&e)
-        ))
-    })?;
-    if !bookkept {
-        return Err(bad_input(format!(
-            "{}: no consumption map (/bus/*): recorded before bus ABI 2, cannot replay",
-            rrd.display()
-        )));
+    let entity = |e: &str| scanned.summary.entities.iter().find(|s| s.entity == e);
+    let rows = |e: &str| entity(e).map_or(0, |s| s.samples);
+    // The bookkeeping of every topic the recording has messages of.
+    let bookkept = signals::bus_groups().iter().all(|bus| {
+        let topic = bus.entity().trim_start_matches("/bus");
+        entity(bus.entity()).is_some() || rows(topic) == 0
+    });
+    if !bookkept || entity(signals::PLANT_BUS.entity).is_none() {
+        return Err(no_consumption_map(&rrd));
     }
+    let plant = signals::PLANT.iter().map(|g| rows(g.entity)).min().unwrap_or(0);
+    let plant_last_s = entity(signals::PLANT[0].entity)
+        .and_then(|e| e.last_ns)
+        .map_or(0.0, |ns| ns as f64 * 1e-9);
     // The run's own summary (none: a run stopped before it wrote one); a
     // damaged one is bad input, not an unknown outcome.
     let summary =
@@ -233,11 +379,11 @@ fn load_checked(dir: &std::path::Path, sets: &[String]) -> anyhow::Result<Record
     let ran_to_end = |o: Outcome| matches!(o, Outcome::Completed | Outcome::Refused);
     if outcome.is_some_and(ran_to_end) {
         let samples = summary.as_ref().map(|s| s.trace.samples);
-        if !t.finished || samples.is_some_and(|n| n != rec.plant.len() as u64) {
+        if !t.finished || samples.is_some_and(|n| n != plant as u64) {
             return Err(bad_input(format!(
                 "{}: truncated: {} plant rows{}, the run's summary.json says {} (completed)",
                 rrd.display(),
-                rec.plant.len(),
+                plant,
                 if t.finished { "" } else { " and no footer" },
                 samples.map_or("-".into(), |n| n.to_string())
             )));
@@ -246,10 +392,10 @@ fn load_checked(dir: &std::path::Path, sets: &[String]) -> anyhow::Result<Record
     Ok(Recording {
         spec,
         exact,
-        trace: t,
-        rec,
+        finished: t.finished,
         interrupted: outcome.is_some_and(|o| !ran_to_end(o)),
         external_ecu,
+        plant_last_s,
     })
 }
 
@@ -257,12 +403,7 @@ fn load_checked(dir: &std::path::Path, sets: &[String]) -> anyhow::Result<Record
 /// series. `whole`: both are complete; otherwise (a file without its
 /// footer) they are compared on the rows both hold, since its last
 /// messages may lack their bus bookkeeping (cut between the two).
-fn differences(
-    recorded: &viewer::rrd::Trace,
-    replayed: &viewer::rrd::Trace,
-    whole: bool,
-) -> Vec<String> {
-    let check = viewer::diff(recorded, replayed, 0.0, 0.0);
+fn differences(check: &viewer::DiffReport, whole: bool) -> Vec<String> {
     check
         .differing()
         .filter(|d| whole || d.out_of_tolerance > 0)
@@ -293,8 +434,8 @@ fn differences(
 /// The human account of a replay.
 fn print_outcome(
     report: &ReplayReport,
-    r: &Replayed,
-    t: &viewer::rrd::Trace,
+    r: &ReplayEnd,
+    finished: bool,
     exact: bool,
     rrd: &std::path::Path,
     out: &std::path::Path,
@@ -302,9 +443,7 @@ fn print_outcome(
 ) {
     println!(
         "replayed {} plant ticks, {} actuator and {} controller steps of {} -> {}",
-        r.trace.plant.len(),
-        r.trace.actuator.len(),
-        r.trace.command.len(),
+        r.plant_steps, r.actuator_steps, r.commands,
         report.recording,
         out.join("trace.rrd").display()
     );
@@ -314,7 +453,7 @@ fn print_outcome(
             r.last_tick.map_or("-".into(), |t| t.to_string()),
             r.not_replayed
         );
-    } else if !t.finished {
+    } else if !finished {
         println!(
             "the recording has no footer (its logger stopped mid-write: an interrupted run): every plant tick replayed; rows without their bus bookkeeping are not"
         );
@@ -352,12 +491,7 @@ fn print_outcome(
 /// replay's trace (`OUT/assess.json`) by the run's own output step: a
 /// what-if replay is judged by the same requirements as the run. Timing is
 /// not judged (a replay runs in one thread).
-fn assess_replay(
-    spec: &RunSpec,
-    replayed: &RunTrace,
-    out: &std::path::Path,
-    quiet: bool,
-) -> anyhow::Result<()> {
+fn assess_replay(spec: &RunSpec, out: &Path, quiet: bool) -> anyhow::Result<()> {
     if spec.source == "built-in" {
         return Ok(());
     }
@@ -372,7 +506,8 @@ fn assess_replay(
         dir: out,
         spec,
         summary: None,
-        trace: Some(replayed),
+        // The assessments read the replay's trace.rrd.
+        trace: None,
         asked: Some(asked),
         mode: None,
     };

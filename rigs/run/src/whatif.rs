@@ -3,9 +3,10 @@
 //! the what-if's own `summary.json`, and the scenario's `[expect]` checked
 //! on it.
 //!
-//! Both sides are computed by the same code from signals (`RunTrace::analyse`:
-//! the recording read back with the recorded parameters, the replay with the
-//! changed ones), so a difference is the parameter's and nothing else's.
+//! Both sides are computed by the same code from signals (the files read
+//! back in windows, [`crate::read_back`]: the recording with the recorded
+//! parameters, the replay with the changed ones), so a difference is the
+//! parameter's and nothing else's.
 //! The what-if runs the recorded schedule in one thread: its summary has
 //! `mode = "inprocess"` (no real-time loops, so timing bounds are SKIP), the
 //! link ages of that schedule, and the recorded outcome and faults (a kill or
@@ -18,7 +19,7 @@ use serde_json::{json, Value};
 use crate::expect::{Check, CheckStatus};
 use crate::spec::RunSpec;
 use crate::summary::{Summary, TimingBlock, TraceInfo};
-use crate::trace::RunTrace;
+use crate::metrics::Analysis;
 
 /// What the caller needs from [`answer`].
 #[derive(Debug, Clone)]
@@ -114,19 +115,21 @@ pub struct WhatIf<'a> {
     pub out: &'a Path,
     /// The `--set` changes.
     pub sets: &'a [String],
-    /// The recorded spec and the changed one.
-    pub recorded_spec: &'a RunSpec,
+    /// The changed spec.
     pub spec: &'a RunSpec,
-    pub recording: &'a RunTrace,
-    pub replayed: &'a RunTrace,
+    /// The recording's metrics (with the recorded spec) and the replay's
+    /// (with the changed one), and the replay's link ages and plant rows.
+    pub before: &'a Analysis,
+    pub after: &'a Analysis,
+    pub replayed_links: std::collections::BTreeMap<String, crate::links::LinkAges>,
+    pub replayed_samples: u64,
     pub quiet: bool,
 }
 
 /// Compares, writes `OUT/summary.json` and `OUT/whatif.json`, checks
 /// `[expect]`, prints the table and the checks (unless quiet).
 pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
-    let before = w.recording.analyse(w.recorded_spec);
-    let after = w.replayed.analyse(w.spec);
+    let (before, after) = (w.before, w.after);
     let rows = rows(&before.metrics, &after.metrics);
 
     let recorded = recorded_summary(w.run_dir)?;
@@ -134,19 +137,12 @@ pub fn answer(w: &WhatIf) -> anyhow::Result<Answer> {
     s.metrics = after.metrics.clone();
     s.warnings = after.warnings.clone();
     s.timing = Some(TimingBlock {
-        links: crate::links::LinksBlock::from_map(crate::links::from_trace(
-            w.replayed,
-            w.spec
-                .controller_params
-                .period_ticks(w.spec.params.sim.tick_s)
-                .map_err(crate::error::bad)?,
-            w.spec.has_external_controller(),
-        )),
+        links: crate::links::LinksBlock::from_map(w.replayed_links.clone()),
         ..Default::default()
     });
     s.trace = TraceInfo {
         path: "trace.rrd".into(),
-        samples: w.replayed.plant.len() as u64,
+        samples: w.replayed_samples,
         dropped: 0,
         topics: Default::default(),
         live: None,

@@ -30,7 +30,7 @@ mod scan;
 mod windows;
 
 pub use scan::{RowSink, Rows};
-pub use windows::{scan_windows, Windowed};
+pub use windows::{scan_windows, scan_windows_keeping, Windowed};
 
 /// The signals of one entity, sorted by (`sim_time`, `tick`), concatenated
 /// across chunks.

@@ -25,7 +25,8 @@ type Key = (i64, i64);
 /// What [`scan_windows`] returns besides the windows.
 #[derive(Debug)]
 pub struct Windowed {
-    /// The recording's own fields (no entities).
+    /// The recording's own fields, with the entities kept whole
+    /// ([`scan_windows_keeping`]; none for [`scan_windows`]).
     pub trace: Trace,
     /// Every entity's series, counts and span, as [`super::summary`] gives
     /// them for the whole trace.
@@ -47,6 +48,9 @@ struct Stats {
 
 struct Windows<'f> {
     wants: &'f dyn Fn(&str) -> bool,
+    keeps: &'f dyn Fn(&str) -> bool,
+    /// The entities kept whole (not wanted in windows, but kept).
+    whole: BTreeMap<String, Acc>,
     on_window: &'f mut dyn FnMut(&Trace),
     path: std::path::PathBuf,
     /// The wanted entities' rows not yet handed on.
@@ -65,6 +69,8 @@ impl RowSink for Windows<'_> {
     fn names(&mut self, entity: &str, names: Vec<String>) {
         if (self.wants)(entity) {
             self.buffered.entry(entity.to_string()).or_default().names = Some(names.clone());
+        } else if (self.keeps)(entity) {
+            self.whole.entry(entity.to_string()).or_default().names = Some(names.clone());
         }
         self.stats.entry(entity.to_string()).or_default().names = Some(names);
     }
@@ -83,7 +89,13 @@ impl RowSink for Windows<'_> {
             s.first = Some(s.first.map_or(k, |f| f.min(k)));
             s.last = Some(s.last.map_or(k, |l| l.max(k)));
         }
-        if !(self.wants)(entity) || self.out_of_order {
+        if !(self.wants)(entity) {
+            if (self.keeps)(entity) {
+                self.whole.entry(entity.to_string()).or_default().push(rows);
+            }
+            return;
+        }
+        if self.out_of_order {
             return;
         }
         // Each row after the entity's previous one and after the last
@@ -109,7 +121,12 @@ impl RowSink for Windows<'_> {
             .or_default()
             .push(rows);
         self.rows_buffered += rows.len();
-        if self.rows_buffered >= self.window_rows {
+        // An entity's series names are a static chunk that the SDK's
+        // batcher may write after its first rows: a window waits for them
+        // (a window without them would name its columns by index).
+        if self.rows_buffered >= self.window_rows
+            && self.buffered.values().all(|a| a.names.is_some())
+        {
             self.hand_on(None, None);
         }
     }
@@ -155,8 +172,24 @@ pub fn scan_windows(
     window_rows: usize,
     on_window: &mut dyn FnMut(&Trace),
 ) -> Result<Windowed, ReadError> {
+    scan_windows_keeping(path, wants, &|_| false, window_rows, on_window)
+}
+
+/// [`scan_windows`], also keeping whole the entities `keeps` accepts of
+/// those `wants` does not (small ones, e.g. the timing reports, whose rows
+/// are too sparse to cut windows at): they come in [`Windowed::trace`], as
+/// [`super::read_trace`] gives them.
+pub fn scan_windows_keeping(
+    path: &Path,
+    wants: &dyn Fn(&str) -> bool,
+    keeps: &dyn Fn(&str) -> bool,
+    window_rows: usize,
+    on_window: &mut dyn FnMut(&Trace),
+) -> Result<Windowed, ReadError> {
     let mut w = Windows {
         wants,
+        keeps,
+        whole: BTreeMap::new(),
         on_window,
         path: path.to_path_buf(),
         buffered: BTreeMap::new(),
@@ -167,11 +200,15 @@ pub fn scan_windows(
         window_rows: window_rows.max(1),
         out_of_order: false,
     };
-    let trace = super::scan::scan(path, false, &mut w)?;
+    let mut trace = super::scan::scan(path, false, &mut w)?;
     if !w.out_of_order {
         w.hand_on(Some((i64::MAX, i64::MAX)), Some(&trace));
     }
     let summary = summary_of(&trace, &w.stats);
+    trace.entities = std::mem::take(&mut w.whole)
+        .into_iter()
+        .map(|(entity, acc)| (entity, finish_entity(acc)))
+        .collect();
     Ok(Windowed {
         trace,
         summary,

@@ -15,3 +15,19 @@ impl std::error::Error for BadRecording {}
 pub(super) fn bad(msg: impl std::fmt::Display) -> BadRecording {
     BadRecording(msg.to_string())
 }
+
+/// Why a replay stops: a recording that cannot be replayed, or one that
+/// cannot be replayed a window at a time (its messages go back in send
+/// order across windows, or a step uses a sample older than the replay
+/// holds), which is then replayed whole.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(super) enum Halt {
+    Bad(BadRecording),
+    Whole(String),
+}
+
+impl From<BadRecording> for Halt {
+    fn from(e: BadRecording) -> Self {
+        Halt::Bad(e)
+    }
+}

@@ -1,8 +1,6 @@
 //! Reading a recording as replay needs it: each topic in send order, a
 //! sender's lives, the topics' names.
 
-use std::ops::Range;
-
 use hil_bus::services::{topic, Topic as _};
 use hil_core::msg::Header;
 use hil_core::system::Message;
@@ -38,31 +36,36 @@ pub(super) fn messages(rec: &RunTrace, t: Topic) -> Vec<Message> {
     in_send_order(&v, Message::header)
 }
 
-/// The sender's lives: a new one starts where `seq` steps back (a restart).
-/// Inside one life `seq` must count up by one: a gap is a lost sample.
-pub(super) fn lives<T>(
-    t: Topic,
-    v: &[T],
-    header: impl Fn(&T) -> &Header,
-) -> Result<Vec<Range<usize>>, BadRecording> {
-    let mut out = Vec::new();
-    let mut start = 0;
-    for i in 0..v.len() {
-        let seq = header(&v[i]).seq;
-        if i > start && seq <= header(&v[i - 1]).seq {
-            out.push(start..i);
-            start = i;
+/// A sender's lives, told as its messages come in send order: a new one
+/// starts where `seq` steps back (a restart). Inside one life `seq` must
+/// count up by one: a gap is a lost sample.
+#[derive(Debug, Default)]
+pub(super) struct Lives {
+    /// Messages told so far.
+    len: usize,
+    /// Where the current life began.
+    start: usize,
+    prev: Option<u32>,
+}
+
+impl Lives {
+    /// Tells the next message's `seq` (of topic `t`); `Ok(true)` when it
+    /// begins a new life after the first.
+    pub(super) fn next(&mut self, t: Topic, seq: u32) -> Result<bool, BadRecording> {
+        let i = self.len;
+        let restart = i > self.start && self.prev.is_some_and(|p| seq <= p);
+        if restart {
+            self.start = i;
         }
-        let expected = (i - start) as u32;
+        let expected = (i - self.start) as u32;
         if seq != expected {
             return Err(bad(format!(
                 "{}: sample seq {seq} where {expected} was due: the recording lost samples (see summary.trace.topics), it cannot be replayed",
                 topic_name(t)
             )));
         }
+        self.prev = Some(seq);
+        self.len += 1;
+        Ok(restart)
     }
-    if !v.is_empty() {
-        out.push(start..v.len());
-    }
-    Ok(out)
 }

@@ -3,27 +3,28 @@
 //! in a fresh `System` per life (the task as the run built it, its links'
 //! value faults without their timing); each step waits until every sample
 //! it consumed has been replayed, then gets exactly those, at its own tick.
+//! The recorded steps come a window of the recording at a time
+//! ([`Replaying::window`]) and are dropped once replayed.
 
-use std::ops::Range;
+use std::collections::VecDeque;
 
-use hil_core::msg::HasHeader;
+use hil_core::msg::{HasHeader, Header};
 use hil_core::schedule::Arrival;
 use hil_core::system::Message;
 use hil_core::topology::{LinkSpec, Stage, TaskId, Topic, Topology};
 
-use super::error::{bad, BadRecording};
-use super::published::Published;
-use super::recorded::{self, in_send_order, messages, topic_name};
+use super::error::{bad, BadRecording, Halt};
+use super::published::{Found, Published};
+use super::recorded::{in_send_order, messages, topic_name, Lives};
 use super::tasks::{ConsumedField, ReplayedTask};
 use crate::inprocess::{Numbering, RunSystem};
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;
 
 /// What every task's replay shares.
-pub(super) struct Run<'a> {
+pub(super) struct Run {
     /// The run's spec with its links untimed ([`hil_core::link::Links::untimed`]).
-    pub spec: &'a RunSpec,
-    pub rec: &'a RunTrace,
+    pub spec: RunSpec,
     pub session: u64,
     pub topology: Topology,
 }
@@ -31,44 +32,53 @@ pub(super) struct Run<'a> {
 /// What the replay loop asks of each task (object-safe: the loop holds
 /// every slot's side by side).
 pub(super) trait Replaying {
+    /// Takes this task's recorded steps (and samples) of the next window
+    /// of the recording.
+    fn window(&mut self, run: &Run, rec: &RunTrace, not_exact: &mut Vec<String>) -> Result<(), Halt>;
     /// Runs every step whose inputs have been replayed; false: none could.
-    fn advance(&mut self, out: &mut Published) -> Result<bool, BadRecording>;
+    fn advance(&mut self, run: &Run, out: &mut Published) -> Result<bool, Halt>;
     /// Recorded steps not replayed (their inputs are not in the recording).
     fn left(&self) -> usize;
+    /// The oldest sample of `t` one of its links still holds.
+    fn holds(&self, t: Topic) -> Option<usize>;
+    /// Checks once the whole recording has been given.
+    fn finish(&self) -> Result<(), BadRecording>;
 }
 
 /// The replay of task slot `task`: `None` for an external process, whose
-/// recorded outputs go into `out` as they were (an opaque task).
-pub(super) fn replaying<'a, R: ReplayedTask + 'a>(
+/// recorded outputs go into the replay as they were (an opaque task,
+/// [`feed_back`]).
+pub(super) fn replaying<R: ReplayedTask + 'static>(
     task: R,
-    run: &'a Run<'a>,
-    out: &mut Published,
-    not_exact: &mut Vec<String>,
-) -> Result<Option<Box<dyn Replaying + 'a>>, BadRecording> {
-    if R::opaque(run.spec) {
-        feed_back::<R>(run, out)?;
+    run: &Run,
+) -> Result<Option<Box<dyn Replaying>>, BadRecording> {
+    if R::opaque(&run.spec) {
         return Ok(None);
     }
-    Ok(Some(Box::new(TaskReplay::new(task, run, not_exact)?)))
+    Ok(Some(Box::new(TaskReplay::new(task, run)?)))
 }
 
-/// An opaque task's recorded outputs, unchanged. Those a link consumes must
-/// each be named uniquely by their header's (seq, tick), which is how the
-/// consumers' map names them.
-fn feed_back<R: ReplayedTask>(run: &Run, out: &mut Published) -> Result<(), BadRecording> {
+/// An opaque task's recorded outputs in `rec` (a window), unchanged. Those
+/// a link consumes must each be named uniquely by their header's (seq,
+/// tick), which is how the consumers' map names them.
+pub(super) fn feed_back(
+    task: TaskId,
+    run: &Run,
+    rec: &RunTrace,
+    out: &mut Published,
+) -> Result<(), BadRecording> {
     let produced = Topic::ALL
         .into_iter()
-        .filter(|t| t.producer().task() == R::TASK);
+        .filter(|t| t.producer().task() == task);
     for t in produced {
         if !run.topology.links.iter().any(|l| l.topic == t) {
             // Nothing reads it: as recorded, in the recording's order.
-            run.rec
-                .messages()
+            rec.messages()
                 .filter(|m| m.topic() == t)
                 .for_each(|m| _ = out.push(m));
             continue;
         }
-        for m in messages(run.rec, t) {
+        for m in messages(rec, t) {
             if !out.push(m) {
                 let h = m.header();
                 return Err(bad(format!(
@@ -91,56 +101,69 @@ struct InLink<S> {
     held: Option<usize>,
 }
 
-struct TaskReplay<'a, R: ReplayedTask> {
+/// Messages of one topic as the windows give them, in send order.
+#[derive(Default)]
+struct Arriving {
+    lives: Lives,
+    /// The (sent_ns, seq) of the last one: the next window's must be later.
+    last: Option<(u64, u32)>,
+    /// Messages taken so far.
+    total: usize,
+}
+
+impl Arriving {
+    /// Takes the window's messages `v` (in send order); `Ok(restarts)`: the
+    /// positions (among all taken) where a new life begins.
+    fn take<T>(&mut self, t: Topic, v: &[T], header: impl Fn(&T) -> &Header) -> Result<Vec<usize>, Halt> {
+        let key = |h: &Header| (h.sent_ns, h.seq);
+        if let (Some(last), Some(first)) = (self.last, v.first()) {
+            if key(header(first)) < last {
+                return Err(Halt::Whole(format!(
+                    "{}: a message sent before the previous window's last",
+                    topic_name(t)
+                )));
+            }
+        }
+        let mut restarts = Vec::new();
+        for m in v {
+            if self.lives.next(t, header(m).seq)? {
+                restarts.push(self.total);
+            }
+            self.total += 1;
+        }
+        if let Some(m) = v.last() {
+            self.last = Some(key(header(m)));
+        }
+        Ok(restarts)
+    }
+}
+
+struct TaskReplay<R: ReplayedTask> {
     task: R,
-    run: &'a Run<'a>,
-    /// Its recorded steps in send order, and the lives they fall into.
-    steps: Vec<R::Step>,
-    lives: Vec<Range<usize>>,
-    life: usize,
-    /// The next recorded step to replay.
-    next: usize,
-    /// Stamps of its recorded samples, for a task with a `Stage::Sample`:
-    /// sample i is taken right before step i.
-    sample_stamps: Option<Vec<u64>>,
+    /// Its recorded steps not yet replayed, in send order (the front is
+    /// the next one), and where a restarted life begins (step indices).
+    steps: VecDeque<R::Step>,
+    arriving: Arriving,
+    life_starts: VecDeque<usize>,
+    /// For a task with a `Stage::Sample`: that topic, the stamps of its
+    /// recorded samples not yet taken (sample i is taken right before
+    /// step i), and how many were recorded.
+    sampled_topic: Option<Topic>,
+    sample_stamps: VecDeque<u64>,
+    samples: Arriving,
     sampled: usize,
     /// This life's process: the task and its inbound links.
     system: RunSystem,
     numbering: Numbering,
     inbound: Vec<InLink<R::Step>>,
     replayed: usize,
+    /// A step of the recording had a stamp (a realtime run).
+    stamped: bool,
 }
 
-impl<'a, R: ReplayedTask> TaskReplay<'a, R> {
-    fn new(task: R, run: &'a Run<'a>, not_exact: &mut Vec<String>) -> Result<Self, BadRecording> {
-        let steps = in_send_order(R::recorded(run.rec), |s| s.header());
-        let lives = recorded::lives(R::STEPS, &steps, |s| s.header())?;
+impl<R: ReplayedTask> TaskReplay<R> {
+    fn new(task: R, run: &Run) -> Result<Self, BadRecording> {
         let name = R::TASK.name();
-        if !R::RESTARTS && lives.len() > 1 {
-            return Err(bad(format!(
-                "{}: the {name} restarted; a {name} cannot be replayed across a restart",
-                topic_name(R::STEPS)
-            )));
-        }
-        let sampled_topic = Topic::ALL
-            .into_iter()
-            .find(|t| t.producer() == Stage::Sample(R::TASK));
-        let sample_stamps = match sampled_topic {
-            None => None,
-            Some(t) => {
-                let samples = messages(run.rec, t);
-                recorded::lives(t, &samples, Message::header)?;
-                if samples.len() < steps.len() {
-                    return Err(bad(format!(
-                        "{}: {} samples for {} {name} steps: the recording lost samples",
-                        topic_name(t),
-                        samples.len(),
-                        steps.len()
-                    )));
-                }
-                Some(samples.iter().map(|m| m.header().sent_ns).collect())
-            }
-        };
         let mut inbound = Vec::new();
         for l in run.topology.links.iter().filter(|l| l.to == R::TASK) {
             let Some(consumed) = R::consumed(l.id) else {
@@ -156,39 +179,29 @@ impl<'a, R: ReplayedTask> TaskReplay<'a, R> {
                 held: None,
             });
         }
-        let stamped = steps.iter().any(|s| s.header().sent_ns > 0);
-        for l in &inbound {
-            let Some(section) = l.spec.faults else {
-                continue;
-            };
-            let faults = l.spec.faults_in(&run.spec.links).map_err(bad)?;
-            if faults.stuck_from_s.is_some() && stamped && !R::STEPS_AT_WALL_TICK {
-                not_exact.push(format!(
-                    "[links.{section}] stuck_from_s: the receiver's wall tick is not recorded, the freeze is replayed at its step tick"
-                ));
-            }
-        }
         Ok(TaskReplay {
             system: life_system(run, R::TASK)?,
             task,
-            run,
-            steps,
-            next: lives.first().map_or(0, |l| l.start),
-            lives,
-            life: 0,
-            sample_stamps,
+            steps: VecDeque::new(),
+            arriving: Arriving::default(),
+            life_starts: VecDeque::new(),
+            sampled_topic: Topic::ALL
+                .into_iter()
+                .find(|t| t.producer() == Stage::Sample(R::TASK)),
+            sample_stamps: VecDeque::new(),
+            samples: Arriving::default(),
             sampled: 0,
             numbering: Numbering::default(),
             inbound,
             replayed: 0,
+            stamped: false,
         })
     }
 
     /// A restarted process: a fresh task and fresh inbound links.
-    fn start_life(&mut self, start: usize) -> Result<(), BadRecording> {
-        self.system = life_system(self.run, R::TASK)?;
+    fn start_life(&mut self, run: &Run) -> Result<(), BadRecording> {
+        self.system = life_system(run, R::TASK)?;
         self.numbering = Numbering::default();
-        self.next = start;
         for l in &mut self.inbound {
             l.held = None;
         }
@@ -201,42 +214,94 @@ impl<'a, R: ReplayedTask> TaskReplay<'a, R> {
     }
 
     /// The producer sample each inbound link delivered to `step` (`None`:
-    /// none yet); `Err(())`: one is not replayed yet.
-    fn consumed_samples(&self, step: &R::Step, out: &Published) -> Result<Vec<Option<usize>>, ()> {
-        self.inbound
-            .iter()
-            .map(|l| match (l.consumed)(step).key() {
-                None => Ok(None),
-                Some(key) => out.position(l.spec.topic, key).map(Some).ok_or(()),
-            })
-            .collect()
+    /// none yet); `Ok(None)`: one is not replayed yet.
+    fn consumed_samples(&self, step: &R::Step, out: &Published) -> Result<Option<Vec<Option<usize>>>, Halt> {
+        let mut v = Vec::with_capacity(self.inbound.len());
+        for l in &self.inbound {
+            let Some(key) = (l.consumed)(step).key() else {
+                v.push(None);
+                continue;
+            };
+            match out.find(l.spec.topic, key) {
+                Found::At(i) => v.push(Some(i)),
+                Found::NotYet => return Ok(None),
+                Found::Dropped => {
+                    return Err(Halt::Whole(format!(
+                        "{}: a step used a sample older than those held",
+                        link_name(&l.spec)
+                    )))
+                }
+            }
+        }
+        Ok(Some(v))
+    }
+
+    /// The notes a realtime recording of this task gets.
+    fn stamped_notes(run: &Run, inbound: &[InLink<R::Step>], not_exact: &mut Vec<String>) -> Result<(), BadRecording> {
+        for l in inbound {
+            let Some(section) = l.spec.faults else {
+                continue;
+            };
+            let faults = l.spec.faults_in(&run.spec.links).map_err(bad)?;
+            if faults.stuck_from_s.is_some() && !R::STEPS_AT_WALL_TICK {
+                not_exact.push(format!(
+                    "[links.{section}] stuck_from_s: the receiver's wall tick is not recorded, the freeze is replayed at its step tick"
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
-impl<R: ReplayedTask> Replaying for TaskReplay<'_, R> {
-    fn advance(&mut self, out: &mut Published) -> Result<bool, BadRecording> {
+impl<R: ReplayedTask> Replaying for TaskReplay<R> {
+    fn window(&mut self, run: &Run, rec: &RunTrace, not_exact: &mut Vec<String>) -> Result<(), Halt> {
+        self.task.window(rec);
+        let steps = in_send_order(R::recorded(rec), |s| s.header());
+        let name = R::TASK.name();
+        for start in self.arriving.take(R::STEPS, &steps, |s| s.header())? {
+            if !R::RESTARTS {
+                return Err(bad(format!(
+                    "{}: the {name} restarted; a {name} cannot be replayed across a restart",
+                    topic_name(R::STEPS)
+                ))
+                .into());
+            }
+            self.life_starts.push_back(start);
+        }
+        if !self.stamped && steps.iter().any(|s| s.header().sent_ns > 0) {
+            self.stamped = true;
+            Self::stamped_notes(run, &self.inbound, not_exact)?;
+        }
+        self.steps.extend(steps);
+        if let Some(t) = self.sampled_topic {
+            let samples = messages(rec, t);
+            self.samples.take(t, &samples, Message::header)?;
+            self.sample_stamps
+                .extend(samples.iter().map(|m| m.header().sent_ns));
+        }
+        Ok(())
+    }
+
+    fn advance(&mut self, run: &Run, out: &mut Published) -> Result<bool, Halt> {
         let mut progress = false;
-        while self.life < self.lives.len() {
-            if self.next == self.lives[self.life].end {
-                self.life += 1;
-                if let Some(l) = self.lives.get(self.life) {
-                    self.start_life(l.start)?;
-                }
-                continue;
+        while let Some(&recorded) = self.steps.front() {
+            if self.life_starts.front() == Some(&self.replayed) {
+                self.life_starts.pop_front();
+                self.start_life(run)?;
             }
             // The sample comes before the step's inputs (a consumer of it
             // may be what the step waits for).
-            if let Some(stamps) = &self.sample_stamps {
-                if self.sampled == self.next {
-                    if let Some(s) = R::sample(&mut self.system, stamps[self.sampled]) {
-                        Self::publish(&mut self.numbering, out, s);
-                    }
-                    self.sampled += 1;
-                    progress = true;
+            if self.sampled_topic.is_some() && self.sampled == self.replayed {
+                let Some(stamp) = self.sample_stamps.pop_front() else {
+                    break;
+                };
+                if let Some(s) = R::sample(&mut self.system, stamp) {
+                    Self::publish(&mut self.numbering, out, s);
                 }
+                self.sampled += 1;
+                progress = true;
             }
-            let recorded = self.steps[self.next];
-            let Ok(samples) = self.consumed_samples(&recorded, out) else {
+            let Some(samples) = self.consumed_samples(&recorded, out)? else {
                 break;
             };
             let k = R::tick(&self.system, &recorded);
@@ -251,7 +316,8 @@ impl<R: ReplayedTask> Replaying for TaskReplay<'_, R> {
                         return Err(bad(format!(
                             "{}: a step used producer sample #{i} after #{h}: the consumption map is not in send order",
                             link_name(&l.spec)
-                        )))
+                        ))
+                        .into())
                     }
                     _ => {}
                 }
@@ -273,11 +339,12 @@ impl<R: ReplayedTask> Replaying for TaskReplay<'_, R> {
                         link_name(&l.spec),
                         sample_name(got),
                         sample_name(want)
-                    )));
+                    ))
+                    .into());
                 }
             }
             Self::publish(&mut self.numbering, out, R::message(step));
-            self.next += 1;
+            self.steps.pop_front();
             self.replayed += 1;
             progress = true;
         }
@@ -285,7 +352,28 @@ impl<R: ReplayedTask> Replaying for TaskReplay<'_, R> {
     }
 
     fn left(&self) -> usize {
-        self.steps.len() - self.replayed
+        self.steps.len()
+    }
+
+    fn holds(&self, t: Topic) -> Option<usize> {
+        self.inbound
+            .iter()
+            .filter(|l| l.spec.topic == t)
+            .filter_map(|l| l.held)
+            .min()
+    }
+
+    fn finish(&self) -> Result<(), BadRecording> {
+        match self.sampled_topic {
+            Some(t) if self.samples.total < self.arriving.total => Err(bad(format!(
+                "{}: {} samples for {} {} steps: the recording lost samples",
+                topic_name(t),
+                self.samples.total,
+                self.arriving.total,
+                R::TASK.name()
+            ))),
+            _ => Ok(()),
+        }
     }
 }
 
@@ -303,6 +391,6 @@ fn sample_name(c: hil_core::msg::Consumed) -> String {
 
 /// A process running only `task`, as the run built it, with fresh inbound links.
 fn life_system(run: &Run, task: TaskId) -> Result<RunSystem, BadRecording> {
-    crate::inprocess::process_system(run.spec, run.session, run.topology, task)
+    crate::inprocess::process_system(&run.spec, run.session, run.topology, task)
         .map_err(|e| bad(format!("{e:#}")))
 }

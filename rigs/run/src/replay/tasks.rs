@@ -45,6 +45,8 @@ pub(super) trait ReplayedTask {
     fn tick(_system: &RunSystem, recorded: &Self::Step) -> u64 {
         recorded.header().tick
     }
+    /// Takes what it keeps of a window of the recording besides its steps.
+    fn window(&mut self, _rec: &RunTrace) {}
     /// The sample taken before each step, stamped `stamp_ns` (a task with a
     /// `Stage::Sample`).
     fn sample(_system: &mut RunSystem, _stamp_ns: u64) -> Option<Message> {
@@ -54,7 +56,7 @@ pub(super) trait ReplayedTask {
     /// hold now; its step message (overrun as recorded), anything else it
     /// publishes into `also`.
     fn step(
-        &self,
+        &mut self,
         system: &mut RunSystem,
         k: u64,
         recorded: &Self::Step,
@@ -94,7 +96,7 @@ impl ReplayedTask for PlantReplay {
         Some(Message::Sensors(plant.sample(plant.tick(), stamp_ns)))
     }
     fn step(
-        &self,
+        &mut self,
         system: &mut RunSystem,
         k: u64,
         recorded: &PlantState,
@@ -135,7 +137,7 @@ impl ReplayedTask for ActuatorReplay {
         }
     }
     fn step(
-        &self,
+        &mut self,
         system: &mut RunSystem,
         k: u64,
         recorded: &ActuatorState,
@@ -155,8 +157,9 @@ impl ReplayedTask for ActuatorReplay {
 /// of the sensor sample it answered). Its internals (`ControllerState`) are
 /// recorded at some steps only; the replay has them where the recording did.
 pub(super) struct ControllerReplay {
-    /// Overrun flag of each recorded `ControllerState`, by its step
-    /// (tick, sent_ns): command and state share the header.
+    /// Overrun flag of each recorded `ControllerState` not yet replayed, by
+    /// its step (tick, sent_ns): command and state share the header (and
+    /// so the window of the recording).
     internals: HashMap<(u64, u64), u32>,
     /// A built-in ECU in a recorded external one's place: it records all
     /// its internals (the external one may have sent none).
@@ -164,34 +167,49 @@ pub(super) struct ControllerReplay {
 }
 
 impl ControllerReplay {
-    /// Refuses a recording whose commands do not say which sensor sample
-    /// they used; says so when a built-in ECU replaces an external one.
-    pub(super) fn new(
-        spec: &RunSpec,
-        rec: &RunTrace,
-        not_exact: &mut Vec<String>,
-    ) -> Result<Self, BadRecording> {
-        let replaces_external =
-            !Self::opaque(spec) && spec.external.iter().any(|e| e.role == Self::TASK.name());
+    /// Says so when a built-in ECU replaces an external one.
+    pub(super) fn new(spec: &RunSpec, not_exact: &mut Vec<String>) -> Self {
+        let replaces_external = Self::replaces_external(spec);
         if replaces_external {
             not_exact.push(format!(
                 "the recorded external controller is replaced by {}: what it would have done on the same sensor samples at the same times",
                 spec.controller
             ));
         }
-        if (!rec.controller.is_empty() || replaces_external)
-            && rec.command.iter().all(|c| c.sensors_used.valid == 0)
-        {
+        ControllerReplay {
+            internals: HashMap::new(),
+            replaces_external,
+        }
+    }
+
+    /// A built-in ECU in a recorded external one's place.
+    pub(super) fn replaces_external(spec: &RunSpec) -> bool {
+        !Self::opaque(spec) && spec.external.iter().any(|e| e.role == Self::TASK.name())
+    }
+}
+
+/// Refuses a recording whose commands do not say which sensor sample they
+/// used (a replayed ECU must get the samples the recorded one got), told
+/// the commands a window at a time.
+#[derive(Debug, Default)]
+pub(super) struct CommandsNamed {
+    /// The recording has the ECU's internals (a replayable built-in ECU).
+    internals: bool,
+    named: bool,
+}
+
+impl CommandsNamed {
+    pub(super) fn window(&mut self, rec: &RunTrace) {
+        self.internals |= !rec.controller.is_empty();
+        self.named |= rec.command.iter().any(|c| c.sensors_used.valid != 0);
+    }
+
+    /// `replaces_external`: a built-in ECU is to replay an external one's.
+    pub(super) fn check(&self, replaces_external: bool) -> Result<(), BadRecording> {
+        if (self.internals || replaces_external) && !self.named {
             return Err(bad("controller/command: no command names the sensor sample it used (sensors_used, docs/bus.md): which sample each step saw is unknown, so no controller can be replayed on this schedule"));
         }
-        Ok(ControllerReplay {
-            internals: rec
-                .controller
-                .iter()
-                .map(|c| ((c.header.tick, c.header.sent_ns), c.overrun))
-                .collect(),
-            replaces_external,
-        })
+        Ok(())
     }
 }
 
@@ -218,8 +236,15 @@ impl ReplayedTask for ControllerReplay {
     fn opaque(spec: &RunSpec) -> bool {
         spec.has_external_controller()
     }
+    fn window(&mut self, rec: &RunTrace) {
+        self.internals.extend(
+            rec.controller
+                .iter()
+                .map(|c| ((c.header.tick, c.header.sent_ns), c.overrun)),
+        );
+    }
     fn step(
-        &self,
+        &mut self,
         system: &mut RunSystem,
         k: u64,
         recorded: &ClutchCommand,
@@ -242,12 +267,12 @@ impl ReplayedTask for ControllerReplay {
             .as_mut()?
             .step(k, &inputs, recorded.header.sent_ns);
         let key = (recorded.header.tick, recorded.header.sent_ns);
-        let recorded_internals = self.internals.get(&key);
+        let recorded_internals = self.internals.remove(&key);
         if let Some(mut state) = out
             .state
             .filter(|_| self.replaces_external || recorded_internals.is_some())
         {
-            state.overrun = recorded_internals.copied().unwrap_or(0);
+            state.overrun = recorded_internals.unwrap_or(0);
             also(Message::ControllerState(state));
         }
         Some(out.command)

@@ -9,7 +9,7 @@ use hil_core::schedule::Arrival;
 use hil_core::system::{Message, Transport};
 use hil_core::topology::{TaskId, Topology};
 
-use super::core::replay;
+use super::core::{replay, Replayer};
 use crate::spec::RunSpec;
 use crate::trace::RunTrace;
 
@@ -201,6 +201,7 @@ fn a_jittery_run_with_link_faults_replays_bit_for_bit() {
         let r = replay(&spec, &rec, true).unwrap();
         assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
         assert_same(&r.trace, &rec);
+        assert_windows_replay_the_same(&spec, &rec, true);
         // The faults really changed the run.
         assert_ne!(rec.plant, crate::inprocess::run(&spec, 7).unwrap().plant);
     }
@@ -266,6 +267,7 @@ fn a_run_with_a_restarted_actuator_and_ecu_replays_bit_for_bit() {
     let r = replay(&spec, &rec, true).unwrap();
     assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
     assert_same(&r.trace, &rec);
+    assert_windows_replay_the_same(&spec, &rec, true);
 }
 
 #[test]
@@ -314,6 +316,7 @@ fn an_external_actuator_replays_as_recorded() {
     let r = replay(&ext, &rec, true).unwrap();
     assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
     assert_same(&r.trace, &rec);
+    assert_windows_replay_the_same(&ext, &rec, true);
     // What it sent is what acts on the plant.
     let mut other = rec.clone();
     for a in other.actuator.iter_mut().filter(|a| a.header.tick > 6100) {
@@ -333,6 +336,7 @@ fn an_external_controller_replays_as_recorded_and_can_be_replaced() {
     let r = replay(&ext, &rec, true).unwrap();
     assert!(r.complete && r.not_exact.is_empty(), "{:?}", r.not_exact);
     assert_same(&r.trace, &rec);
+    assert_windows_replay_the_same(&ext, &rec, true);
     // Without its internals (an ECU that publishes commands only) too.
     let mut bare = rec.clone();
     bare.controller.clear();
@@ -385,4 +389,69 @@ fn an_in_process_run_replays_bit_for_bit() {
     assert_eq!(r.trace.actuator, rec.actuator);
     assert_eq!(r.trace.command, rec.command);
     assert_eq!(r.trace.controller, rec.controller);
+}
+
+/// `rec` cut as a file's windows are ([`viewer::rrd::scan_windows`]):
+/// every topic's messages up to each boundary of simulated time in turn.
+fn windows(rec: &RunTrace, every_ns: u64) -> Vec<RunTrace> {
+    let end = rec.messages().map(|m| m.header().sim_time_ns).max().unwrap_or(0);
+    let mut out = Vec::new();
+    let mut from = 0;
+    while from <= end {
+        let upto = from + every_ns;
+        let mut w = RunTrace::default();
+        rec.messages()
+            .filter(|m| (from..upto).contains(&m.header().sim_time_ns))
+            .for_each(|m| w.push(m));
+        out.push(w);
+        from = upto;
+    }
+    out
+}
+
+/// The replay given `rec` in windows of 45 ms (a step often waits for the
+/// next window's samples) and of 0.7 s equals the replay given it whole.
+fn assert_windows_replay_the_same(spec: &RunSpec, rec: &RunTrace, exact: bool) {
+    let whole = replay(spec, rec, exact).unwrap();
+    for every_ns in [45_000_000, 700_000_000] {
+        let mut r = Replayer::new(spec, exact);
+        let mut out = RunTrace::default();
+        for w in windows(rec, every_ns) {
+            r.window(&w).unwrap();
+            r.drain().into_iter().for_each(|m| out.push(m));
+        }
+        assert_eq!(r.needs_whole(), None, "{every_ns} ns");
+        let end = r.finish().unwrap();
+        assert_same(&out, &whole.trace);
+        assert_eq!(
+            (end.complete, end.last_tick, end.not_replayed, &end.not_exact),
+            (whole.complete, whole.last_tick, whole.not_replayed, &whole.not_exact),
+            "{every_ns} ns"
+        );
+        assert_eq!(end.plant_steps, whole.trace.plant.len());
+    }
+}
+
+/// A replay in windows holds the samples a step may still use, not the run:
+/// 30 s of 1 kHz topics replay holding a bounded number of them.
+#[test]
+fn a_replay_in_windows_holds_a_bounded_number_of_samples() {
+    let mut spec = spec();
+    spec.drive.duration_s = 30.0;
+    let rec = crate::inprocess::run(&spec, 1).unwrap();
+    let mut r = Replayer::new(&spec, true);
+    let mut most = 0;
+    let mut replayed = 0;
+    for w in windows(&rec, 1_000_000_000) {
+        r.window(&w).unwrap();
+        replayed += r.drain().len();
+        most = most.max(r.held());
+    }
+    let end = r.finish().unwrap();
+    assert!(end.complete);
+    assert_eq!(replayed, rec.messages().count());
+    assert!(
+        most <= super::published::KEPT * 3 + 2_000,
+        "held {most} samples of {replayed}"
+    );
 }

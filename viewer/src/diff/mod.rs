@@ -80,54 +80,105 @@ impl DiffReport {
     }
 }
 
+mod files;
+mod join;
+
+pub use files::{diff_files, diff_files_windowed};
+use join::Join;
+
 /// Compares every series of `a` with the same-named series of `b`.
 pub fn diff(a: &Trace, b: &Trace, rel_tol: f64, abs_tol: f64) -> DiffReport {
-    let mut report = DiffReport {
-        rel_tol,
-        abs_tol,
-        missing_in_b: Vec::new(),
-        missing_in_a: Vec::new(),
-        series: Vec::new(),
-        not_compared: Vec::new(),
-    };
-    // A run's timing reports (`/timing/<process>`) exist only where real
-    // loops ran: an entity of them that only one side has is listed as not
-    // compared, not as a difference (a replay or an in-process run against a
-    // realtime recording). Deadline-miss markers come from the messages'
-    // flags and are compared like signals.
+    let mut joins = Joins::new(rel_tol, abs_tol);
     for (path, ea) in &a.entities {
-        if is_timing(path) && !b.entities.contains_key(path) {
-            report.not_compared.push(path.clone());
-            continue;
-        }
-        let eb = b.entities.get(path);
-        for (col, name) in ea.series_names.iter().enumerate() {
-            match eb.and_then(|eb| {
-                eb.series_names
-                    .iter()
-                    .position(|n| n == name)
-                    .map(|i| (eb, i))
-            }) {
-                Some((eb, col_b)) => report
-                    .series
-                    .push(compare(path, name, ea, col, eb, col_b, rel_tol, abs_tol)),
-                None => report.missing_in_b.push(format!("{path}: {name}")),
-            }
-        }
+        joins.feed(path, Side::A, ea);
     }
     for (path, eb) in &b.entities {
-        if is_timing(path) && !a.entities.contains_key(path) {
-            report.not_compared.push(path.clone());
-            continue;
-        }
-        let ea = a.entities.get(path);
-        for name in &eb.series_names {
-            if !ea.is_some_and(|ea| ea.series_names.contains(name)) {
-                report.missing_in_a.push(format!("{path}: {name}"));
-            }
+        joins.feed(path, Side::B, eb);
+    }
+    joins.report()
+}
+
+/// Which trace rows come from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    A,
+    B,
+}
+
+/// Every entity's [`Join`], fed rows of either side in any pieces.
+struct Joins {
+    rel_tol: f64,
+    abs_tol: f64,
+    entities: std::collections::BTreeMap<String, Join>,
+}
+
+impl Joins {
+    fn new(rel_tol: f64, abs_tol: f64) -> Self {
+        Joins {
+            rel_tol,
+            abs_tol,
+            entities: Default::default(),
         }
     }
-    report
+
+    fn feed(&mut self, path: &str, side: Side, rows: &EntityTrace) {
+        if !self.entities.contains_key(path) {
+            let join = Join::new(path, self.rel_tol, self.abs_tol);
+            self.entities.insert(path.to_string(), join);
+        }
+        let join = self.entities.get_mut(path).expect("inserted above");
+        join.feed(side, rows);
+    }
+
+    /// The report, once every row of both sides has been fed.
+    fn report(self) -> DiffReport {
+        let mut report = DiffReport {
+            rel_tol: self.rel_tol,
+            abs_tol: self.abs_tol,
+            missing_in_b: Vec::new(),
+            missing_in_a: Vec::new(),
+            series: Vec::new(),
+            not_compared: Vec::new(),
+        };
+        let joins: Vec<(String, Join)> = self.entities.into_iter().collect();
+        // A run's timing reports (`/timing/<process>`) exist only where real
+        // loops ran: an entity of them that only one side has is listed as not
+        // compared, not as a difference (a replay or an in-process run against a
+        // realtime recording). Deadline-miss markers come from the messages'
+        // flags and are compared like signals.
+        for (path, join) in &joins {
+            let Some(names_a) = join.names(Side::A) else {
+                continue;
+            };
+            let names_b = join.names(Side::B);
+            if is_timing(path) && names_b.is_none() {
+                report.not_compared.push(path.clone());
+                continue;
+            }
+            for (name, d) in names_a.iter().zip(join.diffs()) {
+                match d {
+                    Some(d) => report.series.push(d),
+                    None => report.missing_in_b.push(format!("{path}: {name}")),
+                }
+            }
+        }
+        for (path, join) in &joins {
+            let Some(names_b) = join.names(Side::B) else {
+                continue;
+            };
+            let names_a = join.names(Side::A);
+            if is_timing(path) && names_a.is_none() {
+                report.not_compared.push(path.clone());
+                continue;
+            }
+            for name in names_b {
+                if !names_a.is_some_and(|n| n.contains(name)) {
+                    report.missing_in_a.push(format!("{path}: {name}"));
+                }
+            }
+        }
+        report
+    }
 }
 
 /// Timing measurements of the loops, not signals of the run.
@@ -148,67 +199,6 @@ fn abs_diff(a: f64, b: f64) -> f64 {
             d
         }
     }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn compare(
-    entity: &str,
-    name: &str,
-    ea: &EntityTrace,
-    col_a: usize,
-    eb: &EntityTrace,
-    col_b: usize,
-    rel_tol: f64,
-    abs_tol: f64,
-) -> SeriesDiff {
-    let (ta, va) = (&ea.sim_time_ns, &ea.values[col_a]);
-    let (tb, vb) = (&eb.sim_time_ns, &eb.values[col_b]);
-    let mut d = SeriesDiff {
-        entity: entity.to_owned(),
-        series: name.to_owned(),
-        len_a: ta.len(),
-        len_b: tb.len(),
-        compared: 0,
-        only_in_a: 0,
-        only_in_b: 0,
-        out_of_tolerance: 0,
-        max_abs_diff: 0.0,
-        worst: None,
-    };
-    let (mut i, mut j) = (0, 0);
-    while i < ta.len() && j < tb.len() {
-        match ta[i].cmp(&tb[j]) {
-            std::cmp::Ordering::Less => {
-                d.only_in_a += 1;
-                i += 1;
-            }
-            std::cmp::Ordering::Greater => {
-                d.only_in_b += 1;
-                j += 1;
-            }
-            std::cmp::Ordering::Equal => {
-                let (x, y) = (va[i], vb[j]);
-                let delta = abs_diff(x, y);
-                d.compared += 1;
-                if delta > abs_tol + rel_tol * x.abs().max(y.abs()) {
-                    d.out_of_tolerance += 1;
-                }
-                if delta > d.max_abs_diff {
-                    d.max_abs_diff = delta;
-                    d.worst = Some(Worst {
-                        sim_time_ns: ta[i],
-                        a: x,
-                        b: y,
-                    });
-                }
-                i += 1;
-                j += 1;
-            }
-        }
-    }
-    d.only_in_a += ta.len() - i;
-    d.only_in_b += tb.len() - j;
-    d
 }
 
 impl fmt::Display for DiffReport {
