@@ -90,6 +90,10 @@ impl Gather<'_> {
         let mut rec = match crate::trace::trace_from_loaded(w) {
             Ok(rec) => rec,
             Err(e) => {
+                // The links are read from the same messages.
+                if self.links_error.is_none() {
+                    self.links_error = Some(anyhow::anyhow!("{e}"));
+                }
                 self.metrics_error = Some(e);
                 return;
             }

@@ -121,7 +121,11 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         .controller_params
         .period_ticks(spec.params.sim.tick_s)
         .map_err(bad_input)?;
-    let links = links.ages(controller_period, rec.external_ecu);
+    let links = {
+        // The stamps go before the diff reads the files again.
+        let inputs = links;
+        inputs.ages(controller_period, rec.external_ecu)
+    };
     // The replay checks itself as `rig inspect A --diff B` would: a bit-exact
     // replay that differs from its recording is a bug (or a bus that lost a
     // message the recording cannot show), never a silent success.
