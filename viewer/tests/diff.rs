@@ -131,7 +131,13 @@ fn files_compared_in_windows_give_the_whole_traces_diff() {
         let whole = diff(&read_trace(x).unwrap(), &read_trace(y).unwrap(), 1e-9, 1e-9);
         for rows in [400, 5000, 1_000_000] {
             let windowed = viewer::diff::diff_files_windowed(x, y, 1e-9, 1e-9, rows).unwrap();
-            assert_eq!(windowed, whole, "{} vs {}, {rows} rows", x.display(), y.display());
+            assert_eq!(
+                windowed,
+                whole,
+                "{} vs {}, {rows} rows",
+                x.display(),
+                y.display()
+            );
         }
     }
     let d = viewer::diff_files(&a_path, &b_path, 0.0, 0.0).unwrap();

@@ -1,8 +1,7 @@
 //! What the rig computes from a recording — the trace's summary, the
 //! metrics and warnings, the link ages — in one pass over the file that
-//! keeps only what it computes from: the metric inputs and the links'
-//! stamps, about 250 bytes per plant tick (measured: 0.9 GB peak for an
-//! hour). The decoded trace and its messages (about 1.4 kB per tick) are
+//! keeps only what it computes from: the metric inputs (about 80 bytes per
+//! plant tick) and the link ages ([`crate::links::LinkInputs`]: about 40). The decoded trace and its messages (about 1.4 kB per tick) are
 //! only ever held a window at a time
 //! ([`viewer::rrd::scan_windows`]). The same code computes them from a
 //! whole trace ([`crate::metrics::of_recording`], [`crate::links::from_trace`]);
@@ -162,12 +161,15 @@ fn read_in_windows(
     spec: &RunSpec,
     window_rows: usize,
 ) -> Result<ReadBack, viewer::error::ReadError> {
+    let period = spec.controller_params.period_ticks(spec.params.sim.tick_s);
+    let external = spec.has_external_controller();
     let mut g = Gather {
         spec,
         signals: None,
         shape: Recorded::default(),
         metrics_error: None,
-        links: LinkInputs::default(),
+        // A spec without an ECU period has no link ages (said below).
+        links: LinkInputs::new(*period.as_ref().unwrap_or(&1), external),
         bookkept: None,
         links_error: None,
         failsafe: Vec::new(),
@@ -177,8 +179,6 @@ fn read_in_windows(
     if scanned.out_of_order {
         return read_whole(path, spec);
     }
-    let period = spec.controller_params.period_ticks(spec.params.sim.tick_s);
-    let external = spec.has_external_controller();
     let analysis = match (g.metrics_error, g.signals) {
         (Some(e), _) => Err(e),
         (None, Some(s)) => Ok(crate::metrics::analyse_recorded(s, g.shape, spec)),
@@ -186,7 +186,7 @@ fn read_in_windows(
     };
     let links = match (g.links_error, g.bookkept, period) {
         (Some(e), _, _) => Err(e),
-        (None, Some(true), Ok(p)) => Ok(Some(g.links.ages(p, external))),
+        (None, Some(true), Ok(_)) => Ok(Some(g.links.ages())),
         (None, _, Err(e)) => Err(e.into()),
         (None, _, Ok(_)) => Ok(None),
     };

@@ -97,7 +97,12 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         footer: viewer::trace::footer_for(rec.plant_last_s),
         figure_copies: spec.trace.figure_copies,
     };
-    let replayed = replay_file(&rrd, spec, exact, &target);
+    let controller_period = spec
+        .controller_params
+        .period_ticks(spec.params.sim.tick_s)
+        .map_err(bad_input)?;
+    let links = || LinkInputs::new(controller_period, rec.external_ecu);
+    let replayed = replay_file(&rrd, spec, exact, &target, &links);
     let (end, links) = match replayed {
         Ok(r) => r,
         Err(e) => {
@@ -117,15 +122,7 @@ pub fn cmd(a: ReplayRequest) -> anyhow::Result<std::process::ExitCode> {
         )));
     }
     std::fs::rename(&partial, &written)?;
-    let controller_period = spec
-        .controller_params
-        .period_ticks(spec.params.sim.tick_s)
-        .map_err(bad_input)?;
-    let links = {
-        // The stamps go before the diff reads the files again.
-        let inputs = links;
-        inputs.ages(controller_period, rec.external_ecu)
-    };
+    let links = links.ages();
     // The replay checks itself as `rig inspect A --diff B` would: a bit-exact
     // replay that differs from its recording is a bug (or a bus that lost a
     // message the recording cannot show), never a silent success.
@@ -210,8 +207,9 @@ fn replay_file(
     spec: &RunSpec,
     exact: bool,
     target: &Target,
+    links: &dyn Fn() -> LinkInputs,
 ) -> anyhow::Result<(ReplayEnd, LinkInputs)> {
-    let mut s = Stream::new(rrd, spec, exact, target.open()?);
+    let mut s = Stream::new(rrd, spec, exact, target.open()?, links());
     let scanned = viewer::rrd::scan_windows(
         rrd,
         &crate::read_back::wanted,
@@ -228,7 +226,7 @@ fn replay_file(
     drop(s);
     let t = viewer::rrd::read_trace(rrd)
         .map_err(|e| bad_input(format!("{}: not a readable .rrd: {e:#}", rrd.display())))?;
-    let mut s = Stream::new(rrd, spec, exact, target.open()?);
+    let mut s = Stream::new(rrd, spec, exact, target.open()?, links());
     s.window(&t);
     if let Some(e) = s.failed.take() {
         return Err(e);
@@ -248,12 +246,18 @@ struct Stream<'a> {
 }
 
 impl<'a> Stream<'a> {
-    fn new(rrd: &'a Path, spec: &RunSpec, exact: bool, writer: viewer::trace::TraceWriter) -> Self {
+    fn new(
+        rrd: &'a Path,
+        spec: &RunSpec,
+        exact: bool,
+        writer: viewer::trace::TraceWriter,
+        links: LinkInputs,
+    ) -> Self {
         Stream {
             rrd,
             replayer: Replayer::new(spec, exact),
             writer,
-            links: LinkInputs::default(),
+            links,
             failed: None,
         }
     }
@@ -369,7 +373,11 @@ fn load_checked(dir: &Path, sets: &[String]) -> anyhow::Result<Recording> {
     if !bookkept || entity(signals::PLANT_BUS.entity).is_none() {
         return Err(no_consumption_map(&rrd));
     }
-    let plant = signals::PLANT.iter().map(|g| rows(g.entity)).min().unwrap_or(0);
+    let plant = signals::PLANT
+        .iter()
+        .map(|g| rows(g.entity))
+        .min()
+        .unwrap_or(0);
     let plant_last_s = entity(signals::PLANT[0].entity)
         .and_then(|e| e.last_ns)
         .map_or(0.0, |ns| ns as f64 * 1e-9);
@@ -447,7 +455,9 @@ fn print_outcome(
 ) {
     println!(
         "replayed {} plant ticks, {} actuator and {} controller steps of {} -> {}",
-        r.plant_steps, r.actuator_steps, r.commands,
+        r.plant_steps,
+        r.actuator_steps,
+        r.commands,
         report.recording,
         out.join("trace.rrd").display()
     );

@@ -17,9 +17,9 @@ use std::path::Path;
 use serde_json::{json, Value};
 
 use crate::expect::{Check, CheckStatus};
+use crate::metrics::Analysis;
 use crate::spec::RunSpec;
 use crate::summary::{Summary, TimingBlock, TraceInfo};
-use crate::metrics::Analysis;
 
 /// What the caller needs from [`answer`].
 #[derive(Debug, Clone)]

@@ -47,20 +47,27 @@ pub fn diff_files_windowed(
         let (tb, rxb) = mpsc::sync_channel::<Trace>(1);
         let ha = s.spawn(move || scan_scoped(a, ta, window_rows));
         let hb = s.spawn(move || scan_scoped(b, tb, window_rows));
-        // Take a window of each in turn: the files advance together.
-        let (mut a_open, mut b_open) = (true, true);
-        while a_open || b_open {
-            if a_open {
-                match rxa.recv() {
-                    Ok(w) => feed(&mut joins, Side::A, &w),
-                    Err(_) => a_open = false,
+        // Take the next window of the file behind in simulated time: the
+        // files advance together (their windows need not cover the same
+        // spans: the writers cut their blocks differently).
+        let (mut a_at, mut b_at) = (Some(i64::MIN), Some(i64::MIN));
+        while a_at.is_some() || b_at.is_some() {
+            let take_a = match (a_at, b_at) {
+                (Some(a), Some(b)) => a <= b,
+                (a, _) => a.is_some(),
+            };
+            let (rx, at, side) = if take_a {
+                (&rxa, &mut a_at, Side::A)
+            } else {
+                (&rxb, &mut b_at, Side::B)
+            };
+            match rx.recv() {
+                Ok(w) => {
+                    let end = reached(&w);
+                    *at = Some(at.unwrap_or(i64::MIN).max(end));
+                    feed(&mut joins, side, &w);
                 }
-            }
-            if b_open {
-                match rxb.recv() {
-                    Ok(w) => feed(&mut joins, Side::B, &w),
-                    Err(_) => b_open = false,
-                }
+                Err(_) => *at = None,
             }
         }
         (
@@ -70,7 +77,12 @@ pub fn diff_files_windowed(
     });
     let (wa, wb) = (ra?, rb?);
     if wa.out_of_order || wb.out_of_order {
-        return Ok(super::diff(&read_trace(a)?, &read_trace(b)?, rel_tol, abs_tol));
+        return Ok(super::diff(
+            &read_trace(a)?,
+            &read_trace(b)?,
+            rel_tol,
+            abs_tol,
+        ));
     }
     // The entities kept whole, after the windows: each is fed whole.
     for (path, e) in &wa.trace.entities {
@@ -82,11 +94,24 @@ pub fn diff_files_windowed(
     Ok(joins.report())
 }
 
-fn scan_scoped(path: &Path, tx: mpsc::SyncSender<Trace>, window_rows: usize) -> Result<Windowed, ReadError> {
+fn scan_scoped(
+    path: &Path,
+    tx: mpsc::SyncSender<Trace>,
+    window_rows: usize,
+) -> Result<Windowed, ReadError> {
     scan_windows_keeping(path, &windowed, &|e| !windowed(e), window_rows, &mut |w| {
         // A closed receiver (the other side failed) just ends the join.
         _ = tx.send(w.clone());
     })
+}
+
+/// The latest `sim_time` of a window's rows.
+fn reached(w: &Trace) -> i64 {
+    w.entities
+        .values()
+        .filter_map(|e| e.sim_time_ns.last().copied())
+        .max()
+        .unwrap_or(i64::MIN)
 }
 
 fn feed(joins: &mut Joins, side: Side, w: &Trace) {

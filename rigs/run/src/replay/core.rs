@@ -141,7 +141,10 @@ impl Replayer {
             return Err(bad("plant/state: no samples in the recording"));
         };
         // Replay reads the links' receivers, topics and faults, not their lags.
-        let topology = self.spec.topology(self.spec.params.sim.tick_s).map_err(bad)?;
+        let topology = self
+            .spec
+            .topology(self.spec.params.sim.tick_s)
+            .map_err(bad)?;
         let mut untimed = self.spec.clone();
         untimed.links = self.spec.links.untimed();
         let run = Run {

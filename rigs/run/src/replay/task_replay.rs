@@ -34,7 +34,12 @@ pub(super) struct Run {
 pub(super) trait Replaying {
     /// Takes this task's recorded steps (and samples) of the next window
     /// of the recording.
-    fn window(&mut self, run: &Run, rec: &RunTrace, not_exact: &mut Vec<String>) -> Result<(), Halt>;
+    fn window(
+        &mut self,
+        run: &Run,
+        rec: &RunTrace,
+        not_exact: &mut Vec<String>,
+    ) -> Result<(), Halt>;
     /// Runs every step whose inputs have been replayed; false: none could.
     fn advance(&mut self, run: &Run, out: &mut Published) -> Result<bool, Halt>;
     /// Recorded steps not replayed (their inputs are not in the recording).
@@ -114,7 +119,12 @@ struct Arriving {
 impl Arriving {
     /// Takes the window's messages `v` (in send order); `Ok(restarts)`: the
     /// positions (among all taken) where a new life begins.
-    fn take<T>(&mut self, t: Topic, v: &[T], header: impl Fn(&T) -> &Header) -> Result<Vec<usize>, Halt> {
+    fn take<T>(
+        &mut self,
+        t: Topic,
+        v: &[T],
+        header: impl Fn(&T) -> &Header,
+    ) -> Result<Vec<usize>, Halt> {
         let key = |h: &Header| (h.sent_ns, h.seq);
         if let (Some(last), Some(first)) = (self.last, v.first()) {
             if key(header(first)) < last {
@@ -215,7 +225,11 @@ impl<R: ReplayedTask> TaskReplay<R> {
 
     /// The producer sample each inbound link delivered to `step` (`None`:
     /// none yet); `Ok(None)`: one is not replayed yet.
-    fn consumed_samples(&self, step: &R::Step, out: &Published) -> Result<Option<Vec<Option<usize>>>, Halt> {
+    fn consumed_samples(
+        &self,
+        step: &R::Step,
+        out: &Published,
+    ) -> Result<Option<Vec<Option<usize>>>, Halt> {
         let mut v = Vec::with_capacity(self.inbound.len());
         for l in &self.inbound {
             let Some(key) = (l.consumed)(step).key() else {
@@ -237,7 +251,11 @@ impl<R: ReplayedTask> TaskReplay<R> {
     }
 
     /// The notes a realtime recording of this task gets.
-    fn stamped_notes(run: &Run, inbound: &[InLink<R::Step>], not_exact: &mut Vec<String>) -> Result<(), BadRecording> {
+    fn stamped_notes(
+        run: &Run,
+        inbound: &[InLink<R::Step>],
+        not_exact: &mut Vec<String>,
+    ) -> Result<(), BadRecording> {
         for l in inbound {
             let Some(section) = l.spec.faults else {
                 continue;
@@ -254,7 +272,12 @@ impl<R: ReplayedTask> TaskReplay<R> {
 }
 
 impl<R: ReplayedTask> Replaying for TaskReplay<R> {
-    fn window(&mut self, run: &Run, rec: &RunTrace, not_exact: &mut Vec<String>) -> Result<(), Halt> {
+    fn window(
+        &mut self,
+        run: &Run,
+        rec: &RunTrace,
+        not_exact: &mut Vec<String>,
+    ) -> Result<(), Halt> {
         self.task.window(rec);
         let steps = in_send_order(R::recorded(rec), |s| s.header());
         let name = R::TASK.name();

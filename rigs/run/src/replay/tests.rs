@@ -394,7 +394,11 @@ fn an_in_process_run_replays_bit_for_bit() {
 /// `rec` cut as a file's windows are ([`viewer::rrd::scan_windows`]):
 /// every topic's messages up to each boundary of simulated time in turn.
 fn windows(rec: &RunTrace, every_ns: u64) -> Vec<RunTrace> {
-    let end = rec.messages().map(|m| m.header().sim_time_ns).max().unwrap_or(0);
+    let end = rec
+        .messages()
+        .map(|m| m.header().sim_time_ns)
+        .max()
+        .unwrap_or(0);
     let mut out = Vec::new();
     let mut from = 0;
     while from <= end {
@@ -424,8 +428,18 @@ fn assert_windows_replay_the_same(spec: &RunSpec, rec: &RunTrace, exact: bool) {
         let end = r.finish().unwrap();
         assert_same(&out, &whole.trace);
         assert_eq!(
-            (end.complete, end.last_tick, end.not_replayed, &end.not_exact),
-            (whole.complete, whole.last_tick, whole.not_replayed, &whole.not_exact),
+            (
+                end.complete,
+                end.last_tick,
+                end.not_replayed,
+                &end.not_exact
+            ),
+            (
+                whole.complete,
+                whole.last_tick,
+                whole.not_replayed,
+                &whole.not_exact
+            ),
             "{every_ns} ns"
         );
         assert_eq!(end.plant_steps, whole.trace.plant.len());

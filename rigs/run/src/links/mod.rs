@@ -20,12 +20,15 @@
 //! - **skipped**: producer samples no step used where the rates say one
 //!   should have (the ECU on 1 kHz sensors uses every 10th by design).
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
-use hil_core::msg::{Consumed, Header};
+use hil_core::msg::Header;
 use serde::{Deserialize, Serialize};
 
 use crate::trace::RunTrace;
+
+mod stream;
+pub use stream::{link_ages, LinkInputs};
 
 /// The links whose ages are reported, by their `[faults.<link>]` names.
 pub const LINKS: [&str; 3] = [
@@ -108,12 +111,6 @@ impl LinksBlock {
     }
 }
 
-/// The value at quantile `q` of sorted `v` (nearest rank).
-fn quantile(v: &[f64], q: f64) -> f64 {
-    let i = ((v.len() as f64 * q).ceil() as usize).clamp(1, v.len()) - 1;
-    v[i]
-}
-
 /// What the link ages need of a message's header (32 bytes, where a
 /// [`Header`] is 48: an hour's record is read into these, not headers).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -135,118 +132,6 @@ impl From<&Header> for Stamp {
             sent_ns: h.sent_ns,
         }
     }
-}
-
-/// How late each consumer step sent against its schedule [ns]: its
-/// `sent_ns − sim_time_ns` less the smallest over the run (its release
-/// offset and shortest step). `None` where the steps carry no stamps or keep
-/// no schedule of their own (`on_schedule` false: an external ECU).
-fn step_lateness_ns(uses: &[(Stamp, Consumed)], on_schedule: bool) -> Option<Vec<u64>> {
-    let offset = |h: &Stamp| (h.sent_ns > 0).then(|| h.sent_ns as i128 - h.sim_time_ns as i128);
-    let best = uses.iter().filter_map(|(c, _)| offset(c)).min()?;
-    on_schedule.then(|| {
-        uses.iter()
-            .map(|(c, _)| offset(c).map_or(0, |o| (o - best) as u64))
-            .collect()
-    })
-}
-
-/// Ages, reuses and skips of one link. `produced`: the producer's headers in
-/// the order it sent them; `uses`: per consumer step, its header and the
-/// sample it used; `samples_per_step`: producer samples per consumer step
-/// (consumer period / producer period); `on_schedule`: the consumer's steps
-/// are released on its own periodic schedule (every loop of the rig; not an
-/// external ECU), so its lateness can be told from its stamps.
-pub fn link_ages(
-    produced: &[Stamp],
-    uses: &[(Stamp, Consumed)],
-    samples_per_step: f64,
-    on_schedule: bool,
-) -> LinkAges {
-    let index: HashMap<(u32, u64), (usize, &Stamp)> = produced
-        .iter()
-        .enumerate()
-        .map(|(i, h)| ((h.seq, h.tick), (i, h)))
-        .collect();
-    // The producer's period, from its simulated stamps.
-    let producer_period_ns = match produced {
-        [a, b, ..] => Some(b.sim_time_ns.saturating_sub(a.sim_time_ns)).filter(|p| *p > 0),
-        _ => None,
-    };
-    let mut out = LinkAges::default();
-    let mut ages = Vec::with_capacity(uses.len());
-    let mut fresh = Vec::with_capacity(uses.len());
-    let mut at_release = Vec::with_capacity(uses.len());
-    let lateness = step_lateness_ns(uses, on_schedule);
-    let mut prev: Option<usize> = None;
-    let mut fresh_max: Option<u64> = None;
-    let mut release_max: Option<u64> = None;
-    // Steps the current sample has been held (consumer faster than producer).
-    let mut held = 0u64;
-    let hold_for = (1.0 / samples_per_step).round().max(1.0) as u64;
-    let per_step = samples_per_step.round().max(1.0) as usize;
-    for (step, (consumer, used)) in uses.iter().enumerate() {
-        let Some(key) = used.key() else { continue };
-        out.uses += 1;
-        let Some(&(i, producer)) = index.get(&key) else {
-            out.unknown += 1;
-            continue;
-        };
-        let age_ns = if consumer.sent_ns > 0 && producer.sent_ns > 0 {
-            consumer.sent_ns.saturating_sub(producer.sent_ns)
-        } else {
-            consumer.sim_time_ns.saturating_sub(producer.sim_time_ns)
-        };
-        if i + 1 == produced.len() && producer_period_ns.is_some_and(|p| age_ns > p) {
-            out.after_end += 1;
-            continue;
-        }
-        ages.push(age_ns as f64 * 1e-3);
-        if prev != Some(i) {
-            if fresh_max.is_none_or(|m| age_ns > m) {
-                fresh_max = Some(age_ns);
-                out.fresh_max_at_s = Some(consumer.sim_time_ns as f64 * 1e-9);
-            }
-            fresh.push(age_ns as f64 * 1e-3);
-            let late_ns = lateness.as_ref().map_or(0, |l| l[step]);
-            let release_ns = age_ns.saturating_sub(late_ns);
-            if release_max.is_none_or(|m| release_ns > m) {
-                release_max = Some(release_ns);
-                out.fresh_release_max_at_s = Some(consumer.sim_time_ns as f64 * 1e-9);
-            }
-            at_release.push(release_ns as f64 * 1e-3);
-        }
-        if let Some(p) = prev {
-            let new = i.saturating_sub(p);
-            if new == 0 {
-                held += 1;
-                if samples_per_step >= 1.0 || held >= hold_for {
-                    out.reused += 1;
-                }
-            } else {
-                held = 0;
-                let due = if samples_per_step >= 1.0 { per_step } else { 1 };
-                out.skipped += new.saturating_sub(due) as u64;
-            }
-        }
-        prev = Some(i);
-    }
-    out.age_us = stats(ages);
-    out.fresh_age_us = stats(fresh);
-    out.fresh_release_age_us = stats(at_release);
-    out
-}
-
-fn stats(mut v: Vec<f64>) -> Option<AgeStats> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    Some(AgeStats {
-        p50: quantile(&v, 0.5),
-        p99: quantile(&v, 0.99),
-        max: v[v.len() - 1],
-    })
 }
 
 /// What the tick schedule already gives each link in the event modes [µs]:
@@ -298,81 +183,9 @@ pub fn from_trace(
     controller_period_ticks: u64,
     external_ecu: bool,
 ) -> BTreeMap<String, LinkAges> {
-    let mut inputs = LinkInputs::default();
+    let mut inputs = LinkInputs::new(controller_period_ticks, external_ecu);
     inputs.add(trace);
-    inputs.ages(controller_period_ticks, external_ecu)
-}
-
-/// What the link ages are computed from, gathered from a record in parts
-/// (a recording read window by window): each producer's samples and each
-/// consumer's steps with the sample they used.
-#[derive(Debug, Default)]
-pub struct LinkInputs {
-    sensors: Vec<Stamp>,
-    commands: Vec<Stamp>,
-    actuator: Vec<Stamp>,
-    ecu_uses: Vec<(Stamp, Consumed)>,
-    actuator_uses: Vec<(Stamp, Consumed)>,
-    plant_uses: Vec<(Stamp, Consumed)>,
-}
-
-impl LinkInputs {
-    /// The next part of the record (each topic's messages after the ones
-    /// added before).
-    pub fn add(&mut self, trace: &RunTrace) {
-        let stamps =
-            |v: &mut Vec<Stamp>, h: &mut dyn Iterator<Item = &Header>| v.extend(h.map(Stamp::from));
-        stamps(
-            &mut self.sensors,
-            &mut trace.sensors.iter().map(|s| &s.header),
-        );
-        stamps(
-            &mut self.commands,
-            &mut trace.command.iter().map(|c| &c.header),
-        );
-        stamps(
-            &mut self.actuator,
-            &mut trace.actuator.iter().map(|a| &a.header),
-        );
-        let uses = trace
-            .command
-            .iter()
-            .map(|c| (Stamp::from(&c.header), c.sensors_used));
-        self.ecu_uses.extend(uses);
-        let uses = trace
-            .actuator
-            .iter()
-            .map(|a| (Stamp::from(&a.header), a.command_used));
-        self.actuator_uses.extend(uses);
-        let uses = trace
-            .plant
-            .iter()
-            .map(|p| (Stamp::from(&p.header), p.actuator_used));
-        self.plant_uses.extend(uses);
-    }
-
-    /// Every link of [`LINKS`] (see [`from_trace`]).
-    pub fn ages(
-        &self,
-        controller_period_ticks: u64,
-        external_ecu: bool,
-    ) -> BTreeMap<String, LinkAges> {
-        let period = controller_period_ticks.max(1) as f64;
-        BTreeMap::from([
-            (
-                LINKS[0].to_string(),
-                link_ages(&self.sensors, &self.ecu_uses, period, !external_ecu),
-            ),
-            (
-                LINKS[1].to_string(),
-                link_ages(&self.commands, &self.actuator_uses, 1.0 / period, true),
-            ),
-            (
-                LINKS[2].to_string(),
-                link_ages(&self.actuator, &self.plant_uses, 1.0, true),
-            ),
-        ])
-    }
+    inputs.ages()
 }
 
 /// One line per link for the printed summary and `rig inspect`.
@@ -412,6 +225,7 @@ pub fn describe(links: &BTreeMap<String, LinkAges>) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use hil_core::msg::Consumed;
 
     fn h(seq: u32, tick: u64, sent_ns: u64) -> Stamp {
         Stamp {
