@@ -23,6 +23,17 @@ pub enum ReadError {
     Schema { path: PathBuf, reason: String },
 }
 
+impl ReadError {
+    /// The file it is about.
+    pub fn path(&self) -> &std::path::Path {
+        match self {
+            ReadError::Open { path, .. }
+            | ReadError::NotRrd { path, .. }
+            | ReadError::Schema { path, .. } => path,
+        }
+    }
+}
+
 /// A recording that cannot be written.
 #[derive(Debug, thiserror::Error)]
 pub enum TraceError {

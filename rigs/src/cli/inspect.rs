@@ -48,17 +48,17 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
             eprintln!("rig inspect: {note}");
         }
     };
+    let tolerance_diff = a.lead_ms.is_some() || a.lag_ms.is_some() || a.out.is_some();
+    if let (None, Some(other), false) = (&a.assess, &a.diff, tolerance_diff) {
+        return plain_diff(&a, other, &note);
+    }
     if a.assess.is_some() || a.diff.is_some() {
         let t = viewer::rrd::read_trace(&a.trace).map_err(unreadable)?;
         note();
         if let Some(scenario) = &a.assess {
             return super::inspect_assess::assess(&a, &t, scenario);
         }
-        if a.lead_ms.is_some() || a.lag_ms.is_some() || a.out.is_some() {
-            return super::inspect_assess::tolerance_diff(&a, &t);
-        }
-        let other = a.diff.as_ref().expect("assess or diff");
-        return plain_diff(&a, &t, other);
+        return super::inspect_assess::tolerance_diff(&a, &t);
     }
     if a.out.is_some() || a.lead_ms.is_some() || a.lag_ms.is_some() {
         return Err(bad(
@@ -122,15 +122,20 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// `--diff OTHER`: the two recordings compared signal by signal, exactly or
-/// within `--rel-tol` / `--abs-tol`; exit 1 when they differ.
+/// within `--rel-tol` / `--abs-tol`, a window of each at a time
+/// ([`viewer::diff_files`]); exit 1 when they differ.
 fn plain_diff(
     a: &InspectArgs,
-    t: &viewer::rrd::Trace,
     other: &std::path::Path,
+    note: &dyn Fn(),
 ) -> anyhow::Result<ExitCode> {
-    let b = viewer::rrd::read_trace(other)
-        .map_err(|e| bad(format!("{}: not a readable .rrd: {e:#}", other.display())))?;
-    let d = viewer::diff::diff(t, &b, a.rel_tol, a.abs_tol);
+    let d = viewer::diff_files(&a.trace, other, a.rel_tol, a.abs_tol).map_err(|e| {
+        bad(format!(
+            "{}: not a readable .rrd: {e:#}",
+            e.path().display()
+        ))
+    })?;
+    note();
     if a.json {
         println!(
             "{}",
