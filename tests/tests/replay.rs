@@ -214,3 +214,25 @@ fn a_changed_controller_parameter_replays_as_a_what_if_and_says_so() {
         serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap();
     assert_eq!(report["bit_exact"], false);
 }
+
+/// A recording many read windows long (40 s: ~6 windows of the file): the
+/// replay, the check against the recording and `rig inspect` all read it a
+/// window at a time and give what a short one gives: bit-exact, complete,
+/// and the metrics of the run's own summary.
+#[test]
+fn a_recording_many_windows_long_replays_bit_for_bit_and_reads_back() {
+    let run = RigRun::new("tip-in", "inprocess")
+        .set("drive.duration_s=40")
+        .run();
+    run.assert_completed();
+    let report = replay_and_diff(&run);
+    assert_eq!(report["steps"]["plant"], 40_000, "{report}");
+    let (code, stdout, stderr) =
+        rig(&["inspect", &run.trace_path().display().to_string(), "--json"]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let inspected: Value = serde_json::from_str(&stdout).unwrap();
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(run.out.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(inspected["metrics"], summary["metrics"], "{stdout}");
+}

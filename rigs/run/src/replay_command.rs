@@ -273,8 +273,9 @@ impl<'a> Stream<'a> {
 
     fn replay(&mut self, w: &viewer::rrd::Trace) -> anyhow::Result<()> {
         let rrd = self.rrd.display();
-        let (rec, bookkept) = load_recording(w)
-            .map_err(|e| bad_input(format!("{rrd}: {}", crate::error::one_line_error(&e))))?;
+        // Its errors name the file already (the window's path).
+        let (rec, bookkept) =
+            load_recording(w).map_err(|e| bad_input(crate::error::one_line_error(&e)))?;
         if !bookkept {
             return Err(no_consumption_map(self.rrd));
         }
