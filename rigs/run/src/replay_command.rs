@@ -3,7 +3,8 @@
 //! recording, report (replay.json), judge it by the scenario's
 //! requirements, answer a what-if. Every step reads the files in windows
 //! ([`viewer::rrd::scan_windows`], [`viewer::diff_files`],
-//! [`crate::read_back`]): an hour's run replays in bounded memory.
+//! [`crate::read_back`]): an hour's run replays in a few hundred MB, what
+//! grows with it being the link ages' exact quantiles (~40 bytes a tick).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

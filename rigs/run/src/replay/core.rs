@@ -181,7 +181,8 @@ impl Replayer {
         }
         match self.replay_window(rec) {
             Ok(()) => Ok(()),
-            Err(Halt::Bad(e)) => Err(e),
+            // Steps replayed on samples no command named fail for that reason.
+            Err(Halt::Bad(e)) => self.named.check(self.replaces_external).and(Err(e)),
             Err(Halt::Whole(why)) => {
                 self.whole = Some(why);
                 Ok(())
