@@ -19,6 +19,11 @@
 //! parameter (`--set`) propagates through the loop (then it is no longer a
 //! bit-exact replay, and says so).
 //!
+//! The recording comes a window of the file at a time ([`Replayer`]): a
+//! step whose samples are not replayed yet waits for the next window, and
+//! only the samples a step may still use are held, so what the replay
+//! holds does not grow with the run.
+//!
 //! A process restarted by `--kill … --restart-after` starts a new epoch (its
 //! `seq` starts again at 0): a fresh task and fresh input links, as the new
 //! process had. Because a message's drop and noise draws are keyed by its
