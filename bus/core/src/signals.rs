@@ -481,9 +481,25 @@ pub fn fixed_groups() -> [&'static dyn AnyGroup; 9] {
     ]
 }
 
+/// Whether `entity` holds a row per bus message: a signal group of
+/// [`fixed_groups`] or its bookkeeping ([`bus_groups`]). The readers that
+/// cut a recording into windows of simulated time cut these.
+pub fn is_message_entity(entity: &str) -> bool {
+    fixed_groups()
+        .iter()
+        .chain(bus_groups().iter())
+        .any(|g| g.entity() == entity)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn message_entities_are_the_groups_and_their_bookkeeping() {
+        assert!(is_message_entity("/vehicle") && is_message_entity("/bus/command"));
+        assert!(!is_message_entity("/timing/plant") && !is_message_entity("/figures/fig9/vehicle"));
+    }
 
     /// Every signal reads and writes its own field and no other: a copy-paste
     /// slip in a table (two signals on one field, get and set on different

@@ -1,8 +1,9 @@
 //! What the rig computes from a recording — the trace's summary, the
 //! metrics and warnings, the link ages — in one pass over the file that
 //! keeps only what it computes from: the metric inputs (about 80 bytes per
-//! plant tick) and the link ages ([`crate::links::LinkInputs`]: about 40). The decoded trace and its messages (about 1.4 kB per tick) are
-//! only ever held a window at a time
+//! plant tick) and the link ages ([`crate::links::LinkInputs`]: about 40).
+//! The decoded trace and its messages (about 1.4 kB per tick) are only
+//! ever held a window at a time
 //! ([`viewer::rrd::scan_windows`]). The same code computes them from a
 //! whole trace ([`crate::metrics::of_recording`], [`crate::links::from_trace`]);
 //! tests hold the two equal.
@@ -56,15 +57,6 @@ fn onsets(actuator: &[hil_core::msg::ActuatorState], was: &mut bool, out: &mut V
         }
         *was = now;
     }
-}
-
-/// The entities the metrics and the links are read from.
-pub(crate) fn wanted(entity: &str) -> bool {
-    use hil_core::signals;
-    signals::fixed_groups()
-        .iter()
-        .chain(signals::bus_groups().iter())
-        .any(|g| g.entity() == entity)
 }
 
 /// What the windows have given so far.
@@ -175,7 +167,12 @@ fn read_in_windows(
         failsafe: Vec::new(),
         in_failsafe: false,
     };
-    let scanned = viewer::rrd::scan_windows(path, &wanted, window_rows, &mut |w| g.window(w))?;
+    let scanned = viewer::rrd::scan_windows(
+        path,
+        &hil_core::signals::is_message_entity,
+        window_rows,
+        &mut |w| g.window(w),
+    )?;
     if scanned.out_of_order {
         return read_whole(path, spec);
     }

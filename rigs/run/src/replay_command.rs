@@ -213,7 +213,7 @@ fn replay_file(
     let mut s = Stream::new(rrd, spec, exact, target.open()?, links());
     let scanned = viewer::rrd::scan_windows(
         rrd,
-        &crate::read_back::wanted,
+        &hil_core::signals::is_message_entity,
         crate::read_back::WINDOW_ROWS,
         &mut |w| s.window(w),
     )

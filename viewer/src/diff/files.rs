@@ -12,20 +12,12 @@ use std::sync::mpsc;
 
 use super::{DiffReport, Joins, Side};
 use crate::error::ReadError;
+use hil_core::signals::is_message_entity;
+
 use crate::rrd::{read_trace, scan_windows_keeping, Trace, Windowed};
 
 /// Rows (all windowed entities together) a window holds.
 const WINDOW_ROWS: usize = 100_000;
-
-/// The entities read in windows: the messages' signal groups and their bus
-/// bookkeeping, a row per message.
-fn windowed(entity: &str) -> bool {
-    use hil_core::signals;
-    signals::fixed_groups()
-        .iter()
-        .chain(signals::bus_groups().iter())
-        .any(|g| g.entity() == entity)
-}
 
 /// [`super::diff`] of the files at `a` and `b`, in bounded memory.
 pub fn diff_files(a: &Path, b: &Path, rel_tol: f64, abs_tol: f64) -> Result<DiffReport, ReadError> {
@@ -99,10 +91,16 @@ fn scan_scoped(
     tx: mpsc::SyncSender<Trace>,
     window_rows: usize,
 ) -> Result<Windowed, ReadError> {
-    scan_windows_keeping(path, &windowed, &|e| !windowed(e), window_rows, &mut |w| {
-        // A closed receiver (the other side failed) just ends the join.
-        _ = tx.send(w.clone());
-    })
+    scan_windows_keeping(
+        path,
+        &is_message_entity,
+        &|e| !is_message_entity(e),
+        window_rows,
+        &mut |w| {
+            // A closed receiver (the other side failed) just ends the join.
+            _ = tx.send(w.clone());
+        },
+    )
 }
 
 /// The latest `sim_time` of a window's rows.

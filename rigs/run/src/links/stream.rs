@@ -1,7 +1,7 @@
 //! The link ages computed as the record comes, a window of the recording
 //! at a time, in bounded memory but for the ages themselves (their exact
 //! quantiles need every value: 8 bytes per use, 24 per sample's first use,
-//! ~160 MB for an hour's three links). What is kept of the producer's
+//! by those sizes ~160 MB for an hour's three links). What is kept of the producer's
 //! samples is the newest [`HELD`] and the one the consumer used last; a
 //! step's use waits while what it is cannot be told yet (its sample not
 //! yet read, or the producer's newest, which is "after the end" only if no
